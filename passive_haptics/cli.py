@@ -1,0 +1,88 @@
+"""The ``phd`` (Passive Haptic Device) command line.
+
+Each command group lives in its own module exposing ``register(subparsers)``;
+this module only assembles them. A command handler returns an exit code.
+Usage errors exit with code 2 and a message naming the argument.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import re
+import sys
+
+# Modules that contribute subcommands, in help order.
+COMMAND_MODULES = (
+    "passive_haptics.analysis_cli",
+    "passive_haptics.graph.cli",
+)
+
+_NEGATIVE_VALUE = re.compile(r"^-(\d|\.\d)[\d.eE+\-]*(,[-+]?[\d.eE+\-]+)*$")
+
+
+class CliError(Exception):
+    """A bad command-line value; the message names the argument. Exit code 2."""
+
+
+def join_negative_values(argv: list[str]) -> list[str]:
+    """Let ``--opt -1,0`` mean ``--opt=-1,0``.
+
+    argparse treats ``-1,0`` as an unknown option; lists of negative numbers are
+    common here (forces, normals), so an option followed by such a token is
+    joined with it before parsing.
+    """
+    out: list[str] = []
+    i = 0
+    while i < len(argv):
+        tok = argv[i]
+        if (
+            tok.startswith("--")
+            and "=" not in tok
+            and i + 1 < len(argv)
+            and _NEGATIVE_VALUE.match(argv[i + 1])
+        ):
+            out.append(f"{tok}={argv[i + 1]}")
+            i += 2
+            continue
+        out.append(tok)
+        i += 1
+    return out
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="phd",
+        description="passive-haptics: analysis, experiments and records for planar brake-based haptic devices.",
+    )
+    parser.add_argument("--version", action="version", version="passive-haptics 0.1.0")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name in COMMAND_MODULES:
+        try:
+            module = importlib.import_module(name)
+        except ModuleNotFoundError as exc:
+            if exc.name == name:
+                continue
+            raise
+        module.register(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = join_negative_values(list(sys.argv[1:] if argv is None else argv))
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 2
+    try:
+        return int(args.func(args) or 0)
+    except CliError as exc:
+        print(f"phd {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
