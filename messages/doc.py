@@ -1,0 +1,41 @@
+"""The message reference, rendered from the definitions (``phd msg doc -o docs/messages.md``)."""
+
+from __future__ import annotations
+
+from .schema import HEADER, KINDS, REGISTRY
+from .types import MODE_NAMES
+
+
+def _row(f) -> str:
+    shape = "" if f.length is None else str(f.length)
+    required = "yes" if f.required else f"no (default {f.default() if callable(f.default) else f.default!r})"
+    return f"| `{f.name}` | {f.kind} | {shape} | {f.unit or '–'} | {required} | {f.doc} |"
+
+
+def render_markdown() -> str:
+    lines = [
+        "# Message reference",
+        "",
+        "Generated from `messages/types.py` by `phd msg doc -o docs/messages.md`; a test keeps the two in agreement.",
+        "",
+        "Every message is one msgpack map on the wire, in a two-frame ZeroMQ message `[topic + NUL, payload]`.",
+        "Decoding checks the type name, the schema version, that every required field is present, the lengths",
+        "and that every number is finite; a message that fails is counted in `decode_errors` and dropped.",
+        "A length named `joints` is shared by every field of the message that names it.",
+        "",
+        "## Header (every message)",
+        "",
+        "| field | kind | length | unit | required | meaning |",
+        "|---|---|---|---|---|---|",
+        *(_row(f) for f in HEADER),
+        "",
+        "Kinds: " + "; ".join(f"`{k}` {v}" for k, v in KINDS.items()) + ".",
+        "",
+        "Brake modes (`BrakeCommand.mode`): " + ", ".join(f"{k} {v}" for k, v in MODE_NAMES.items()) + ".",
+        "",
+    ]
+    for name, t in sorted(REGISTRY.items()):
+        lines += [f"## {name} (version {t.version})", "", t.doc, "",
+                  "| field | kind | length | unit | required | meaning |", "|---|---|---|---|---|---|",
+                  *(_row(f) for f in t.fields), ""]
+    return "\n".join(lines)

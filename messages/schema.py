@@ -1,0 +1,229 @@
+"""Message schemas: fields with kinds, shapes and units, and a fast validator.
+
+A message on the wire is one msgpack map. Its header keys are the same for
+every type (see ``HEADER``); the rest are the type's fields. Arrays are msgpack
+arrays of numbers. Decoding validates type, required fields, lengths and
+finiteness and raises :class:`MessageError`, the one error type of this package.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+import msgpack
+
+
+class MessageError(ValueError):
+    """A message that does not match its schema (or is not a message at all)."""
+
+
+# kind -> short description used in docs and errors
+KINDS = {
+    "float": "finite number",
+    "int": "integer",
+    "bool": "boolean",
+    "str": "string",
+    "float[]": "array of finite numbers",
+    "int[]": "array of integers",
+    "bool[]": "array of booleans",
+    "str[]": "array of strings",
+    "float[][2]": "array of [x, y] pairs of finite numbers",
+    "map[str,float]": "map from string to finite number",
+    "map[str,int]": "map from string to integer",
+}
+
+
+@dataclass(frozen=True)
+class Field:
+    """One field of a message type.
+
+    ``length`` is for array kinds: an int for a fixed length (2 for a planar
+    vector), a name such as ``"joints"`` for a length shared by every field of
+    the message that names it, or None for any length.
+    """
+
+    name: str
+    kind: str
+    unit: str
+    doc: str
+    length: int | str | None = None
+    default: Any = None  # a field with a default may be omitted on the wire
+
+    def __post_init__(self) -> None:
+        if self.kind not in KINDS:
+            raise ValueError(f"field {self.name}: unknown kind {self.kind!r}")
+
+    @property
+    def required(self) -> bool:
+        return self.default is None
+
+    def shape_text(self) -> str:
+        if self.length is None:
+            return "any length" if self.kind.endswith("]") else ""
+        return f"length {self.length}"
+
+
+HEADER = (
+    Field("type", "str", "", "message type name"),
+    Field("version", "int", "", "schema version of the type"),
+    Field("stamp_ns", "int", "ns", "time.monotonic_ns() of the publishing host at publication"),
+    Field("seq", "int", "", "per-publisher, per-topic sequence number, 0, 1, 2, ... with no gaps"),
+    Field("source_stamp_ns", "int", "ns", "stamp_ns of the input this message was computed from (its own stamp_ns for a source)"),
+)
+HEADER_NAMES = frozenset(f.name for f in HEADER)
+
+
+def _finite(x: Any) -> bool:
+    return (type(x) is float and math.isfinite(x)) or (type(x) is int)
+
+
+def _check_scalar(kind: str) -> Callable[[Any], bool]:
+    if kind == "float":
+        return _finite
+    if kind == "int":
+        return lambda x: type(x) is int
+    if kind == "bool":
+        return lambda x: type(x) is bool
+    if kind == "str":
+        return lambda x: type(x) is str
+    raise AssertionError(kind)
+
+
+@dataclass
+class MessageType:
+    """A message type: name, version, fields, and a doc string."""
+
+    name: str
+    version: int
+    doc: str
+    fields: tuple[Field, ...]
+    _checks: list = field(default_factory=list, repr=False)
+
+    def __post_init__(self) -> None:
+        names = [f.name for f in self.fields]
+        if len(set(names)) != len(names) or HEADER_NAMES & set(names):
+            raise ValueError(f"{self.name}: duplicate or reserved field names")
+        self._checks = [(f, self._compile(f)) for f in self.fields]
+
+    # -- validation -------------------------------------------------------
+    @staticmethod
+    def _compile(f: Field) -> Callable[[Any, dict], str | None]:
+        """Return check(value, dims) -> error text or None; dims collects named lengths."""
+        kind = f.kind
+        if not kind.endswith("]"):
+            ok = _check_scalar(kind)
+            return lambda v, dims: None if ok(v) else f"expected {KINDS[kind]}, got {v!r:.60}"
+        if kind.startswith("map["):
+            vok = _finite if kind.endswith("float]") else (lambda x: type(x) is int)
+
+            def check_map(v, dims):
+                if type(v) is not dict:
+                    return f"expected {KINDS[kind]}, got {type(v).__name__}"
+                for k, x in v.items():
+                    if type(k) is not str or not vok(x):
+                        return f"expected {KINDS[kind]}, bad entry {k!r}: {x!r:.40}"
+                return None
+
+            return check_map
+        if kind == "float[][2]":
+            def item_ok(x):
+                return type(x) in (list, tuple) and len(x) == 2 and _finite(x[0]) and _finite(x[1])
+        else:
+            item_ok = _check_scalar(kind[:-2])
+        length = f.length
+
+        def check_array(v, dims):
+            if type(v) not in (list, tuple):
+                return f"expected {KINDS[kind]}, got {type(v).__name__}"
+            n = len(v)
+            if type(length) is int:
+                if n != length:
+                    return f"expected length {length}, got {n}"
+            elif length is not None:
+                seen = dims.setdefault(length, n)
+                if seen != n:
+                    return f"expected length {seen} (the message's '{length}'), got {n}"
+            for x in v:
+                if not item_ok(x):
+                    return f"expected {KINDS[kind]}, bad element {x!r:.40}"
+            return None
+
+        return check_array
+
+    def validate(self, msg: Any) -> dict:
+        """Check a decoded map against this type; return it (defaults filled in) or raise."""
+        if type(msg) is not dict:
+            raise MessageError(f"{self.name}: expected a map, got {type(msg).__name__}")
+        for key in ("stamp_ns", "seq", "source_stamp_ns", "version"):
+            if type(msg.get(key)) is not int:
+                raise MessageError(f"{self.name}: header field '{key}' missing or not an integer")
+        if msg["version"] != self.version:
+            raise MessageError(f"{self.name}: schema version {msg['version']}, this build reads {self.version}")
+        dims: dict = {}
+        for f, check in self._checks:
+            if f.name not in msg:
+                if f.default is None:
+                    raise MessageError(f"{self.name}: missing field '{f.name}'")
+                msg[f.name] = f.default() if callable(f.default) else f.default
+                continue
+            err = check(msg[f.name], dims)
+            if err is not None:
+                raise MessageError(f"{self.name}.{f.name}: {err}")
+        return msg
+
+    def make(self, **values: Any) -> dict:
+        """A message body with this type's name and version; header stamps are set on publish."""
+        unknown = set(values) - {f.name for f in self.fields} - HEADER_NAMES
+        if unknown:
+            raise MessageError(f"{self.name}: unknown field(s) {sorted(unknown)}")
+        values["type"] = self.name
+        values["version"] = self.version
+        return values
+
+
+REGISTRY: dict[str, MessageType] = {}
+
+
+def register(mtype: MessageType) -> MessageType:
+    if mtype.name in REGISTRY:
+        raise ValueError(f"message type {mtype.name} registered twice")
+    REGISTRY[mtype.name] = mtype
+    return mtype
+
+
+def lookup(name: str) -> MessageType:
+    try:
+        return REGISTRY[name]
+    except KeyError:
+        raise MessageError(f"unknown message type {name!r}; known: {', '.join(sorted(REGISTRY))}") from None
+
+
+_packer = msgpack.Packer(use_bin_type=True)
+
+
+def encode(msg: dict) -> bytes:
+    """Serialise a message map with msgpack."""
+    try:
+        return _packer.pack(msg)
+    except (TypeError, ValueError, OverflowError) as exc:
+        raise MessageError(f"{msg.get('type', '?')}: cannot encode: {exc}") from None
+
+
+def decode(data: bytes, expected: MessageType | None = None) -> dict:
+    """Parse and validate one message; ``expected`` fixes the type a topic carries."""
+    try:
+        msg = msgpack.unpackb(data, raw=False, strict_map_key=True)
+    except Exception as exc:  # msgpack raises several types for garbage
+        raise MessageError(f"not a msgpack message ({type(exc).__name__}: {exc})") from None
+    if type(msg) is not dict:
+        raise MessageError(f"expected a msgpack map, got {type(msg).__name__}")
+    name = msg.get("type")
+    if expected is not None:
+        if name != expected.name:
+            raise MessageError(f"expected type {expected.name}, got {name!r:.40}")
+        return expected.validate(msg)
+    if type(name) is not str:
+        raise MessageError("header field 'type' missing or not a string")
+    return lookup(name).validate(msg)

@@ -1,0 +1,116 @@
+"""The message types of the graph. One definition each: fields, units, shapes.
+
+``docs/messages.md`` is generated from these definitions (``phd msg doc``) and a
+test keeps the two in agreement. Units are SI and appear in every field name:
+``_m``, ``_rad``, ``_rad_s`` (rad/s), ``_N``, ``_N_m`` (N·m), ``_A``, ``_s``, ``_ns``.
+Per-joint arrays have the message's length ``joints`` (brake coordinates: for a
+directly driven arm the joint angles θ, for a coupled arm the brake angles β).
+"""
+
+from __future__ import annotations
+
+from .schema import Field, MessageType, register
+
+# Brake mode codes, in BrakeCommand.mode (the passive constraint's cases, Eqs. 3-4).
+MODE_FREE = 0  # no wall force wanted: brake off
+MODE_SLIP = 1  # |θ̇| ≥ δ: torque −sgn(θ̇)|τ_Cd| or 0 (Eq. 3)
+MODE_STICK = 2  # |θ̇| < δ: holds against the human torque (Eq. 4)
+MODE_RELEASED = 3  # released on purpose: pullback, wrong sign, invalid or stale data
+MODE_NAMES = {MODE_FREE: "free", MODE_SLIP: "slip", MODE_STICK: "stick", MODE_RELEASED: "released"}
+
+JointState = register(MessageType(
+    "JointState", 1,
+    "Joint angles, velocities and human torques of the device, one sample.",
+    (
+        Field("q_rad", "float[]", "rad", "brake-coordinate angles", length="joints"),
+        Field("qdot_rad_s", "float[]", "rad/s", "brake-coordinate velocities", length="joints"),
+        Field("tau_h_N_m", "float[]", "N·m", "human torque at each joint, from the torque sensors", length="joints"),
+        Field("valid", "bool[]", "", "per joint: false when its sensor data is missing, stale or inconsistent", length="joints"),
+    ),
+))
+
+WallContact = register(MessageType(
+    "WallContact", 1,
+    "Contact of the endpoint with the virtual environment, and the wall's desired force (Eq. 1).",
+    (
+        Field("endpoint_m", "float[]", "m", "endpoint position [x, y]", length=2),
+        Field("in_contact", "bool", "", "true while the endpoint penetrates a wall"),
+        Field("wall_id", "str", "", "id of the wall in contact, '' when none"),
+        Field("penetration_m", "float", "m", "penetration depth Δx ≥ 0"),
+        Field("normal", "float[]", "", "outward unit normal n_s of the wall in contact [nx, ny]", length=2),
+        Field("closest_point_m", "float[]", "m", "closest point on the wall surface [x, y]", length=2),
+        Field("force_desired_N", "float[]", "N", "desired endpoint force F_Cd = k Δx n_s (+ damping) [fx, fy]", length=2),
+    ),
+))
+
+BrakeCommand = register(MessageType(
+    "BrakeCommand", 1,
+    "Brake torques chosen by the passive-force planner.",
+    (
+        Field("torque_N_m", "float[]", "N·m", "signed brake torque τ_C per brake; never the sign of the velocity", length="joints"),
+        Field("mode", "int[]", "", "per brake: 0 free, 1 slip, 2 stick, 3 released", length="joints"),
+        Field("displayable", "bool", "", "F_Cd lies in the passive cone of the current velocity"),
+        Field("release_reason", "str", "", "why all brakes are released ('' when not)", default=""),
+    ),
+))
+
+BrakeDrive = register(MessageType(
+    "BrakeDrive", 1,
+    "Per-brake current set-points sent to the (simulated) brake drivers.",
+    (
+        Field("current_A", "float[]", "A", "commanded brake current ≥ 0", length="joints"),
+        Field("enable", "bool[]", "", "driver enable per brake", length="joints"),
+        Field("direction", "int[]", "", "sign the brake torque must oppose: −1, 0 or +1 (for the simulated device)", length="joints", default=list),
+    ),
+))
+
+BrakeStatus = register(MessageType(
+    "BrakeStatus", 1,
+    "Brake actuation state: currents, faults and the watchdog.",
+    (
+        Field("current_A", "float[]", "A", "current per brake (measured on CAN, commanded in simulation)", length="joints"),
+        Field("fault", "int[]", "", "fault bits per brake (0: none)", length="joints"),
+        Field("watchdog", "str", "", "'ok', 'command_timeout' or 'stale_state'"),
+        Field("released", "bool", "", "all brakes released by the watchdog"),
+        Field("command_age_s", "float", "s", "age of the newest brake command"),
+    ),
+))
+
+PlannerDiagnostics = register(MessageType(
+    "PlannerDiagnostics", 1,
+    "What the planner saw and decided, for plots and analysis (published at a reduced rate).",
+    (
+        Field("reference_labels", "str[]", "", "labels of the reference forces"),
+        Field("reference_forces_N", "float[][2]", "N", "reference forces (‖τ‖ = 1 N·m) [[fx, fy], ...]"),
+        Field("cone_edges_N", "float[][2]", "N", "forces bounding the passive cone of the current velocity"),
+        Field("force_desired_N", "float[]", "N", "desired force F_Cd", length=2),
+        Field("force_displayed_N", "float[]", "N", "force the chosen brake torques display", length=2),
+        Field("angle_error_rad", "float", "rad", "angle between desired and displayed force"),
+        Field("displayable", "bool", "", "F_Cd lies in the passive cone"),
+        Field("guidance_possible", "bool", "", "Fig. 9 verdict: the wall can be followed without locking"),
+    ),
+))
+
+NodeStatus = register(MessageType(
+    "NodeStatus", 1,
+    "Heartbeat of a node, published on 'node_status' by every node.",
+    (
+        Field("node", "str", "", "full node name (namespace/name)"),
+        Field("state", "str", "", "'starting', 'ready', 'running' or 'stopping'"),
+        Field("pid", "int", "", "process id"),
+        Field("uptime_s", "float", "s", "time since the node started"),
+        Field("counters", "map[str,int]", "", "received, published, dropped, decode_errors, and node-specific counters"),
+        Field("rates_hz", "map[str,float]", "Hz", "publication rate per topic over the last status period"),
+        Field("info", "str", "", "free text: the latest warning or state detail", default=""),
+    ),
+))
+
+Event = register(MessageType(
+    "Event", 1,
+    "A marker in the run: experiment start and stop, phase changes, faults.",
+    (
+        Field("name", "str", "", "event name, e.g. 'experiment_start'"),
+        Field("detail", "str", "", "free text", default=""),
+        Field("values", "map[str,float]", "", "numbers that go with the event (SI units, unit in the key)", default=dict),
+    ),
+))

@@ -1,0 +1,137 @@
+"""The bus: peer-to-peer ZeroMQ PUB/SUB carrying msgpack messages.
+
+Every node binds one publishing socket (XPUB, so it can see its subscribers
+arrive) and connects one SUB socket to the publishers of the topics it needs.
+A message is two frames: ``topic + b"\\0"`` and the msgpack payload. The NUL
+terminator makes ZeroMQ's prefix filtering exact: ``joint_state`` never
+receives ``joint_state_raw``. There is no broker in the data path.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections import defaultdict
+
+import zmq
+
+from passive_haptics.messages import MessageError, MessageType, encode
+
+TOPIC_END = b"\0"
+
+
+def topic_frame(topic: str) -> bytes:
+    return topic.encode() + TOPIC_END
+
+
+def ipc_endpoint(directory: str, name: str) -> str:
+    """An ipc endpoint for ``name`` in ``directory`` (which must be short: ipc paths are ≤ 107 bytes)."""
+    path = os.path.join(directory, name.replace("/", ".") + ".sock")
+    if len(path.encode()) > 100:
+        raise ValueError(f"ipc path too long ({len(path)} bytes): {path}")
+    return "ipc://" + path
+
+
+class Publisher:
+    """The node's one publishing socket. Stamps the header of every message.
+
+    ``seq`` counts per topic, so a gap on any topic shows a lost message.
+    """
+
+    def __init__(self, ctx: zmq.Context, endpoint: str, validate: bool = True, hwm: int = 10000):
+        self.sock = ctx.socket(zmq.XPUB)
+        self.sock.setsockopt(zmq.XPUB_VERBOSE, 1)  # every subscription, even a repeated one
+        self.sock.setsockopt(zmq.SNDHWM, hwm)
+        self.sock.setsockopt(zmq.LINGER, 200)
+        self.sock.bind(endpoint)
+        self.endpoint = self.sock.getsockopt_string(zmq.LAST_ENDPOINT) if endpoint.endswith(":*") else endpoint
+        self.validate = validate
+        self._seq: dict[str, int] = defaultdict(int)
+        self._frames: dict[str, bytes] = {}
+        self.sent: dict[str, int] = defaultdict(int)
+        self.subscriptions: dict[str, int] = defaultdict(int)  # topic -> subscriptions seen
+
+    def publish(self, topic: str, mtype: MessageType, msg: dict, source_stamp_ns: int | None = None) -> dict:
+        stamp = time.monotonic_ns()
+        seq = self._seq[topic]
+        msg["type"] = mtype.name
+        msg["version"] = mtype.version
+        msg["stamp_ns"] = stamp
+        msg["seq"] = seq
+        msg["source_stamp_ns"] = stamp if source_stamp_ns is None else source_stamp_ns
+        if self.validate:
+            mtype.validate(msg)  # a bug in a node is caught here, not in every subscriber
+        payload = encode(msg)
+        frame = self._frames.get(topic)
+        if frame is None:
+            frame = self._frames[topic] = topic_frame(topic)
+        self.sock.send(frame, zmq.SNDMORE)
+        self.sock.send(payload)
+        self._seq[topic] = seq + 1
+        self.sent[topic] += 1
+        return msg
+
+    def drain_subscriptions(self) -> None:
+        """Read subscription notices (b'\\x01topic\\0' / b'\\x00topic\\0') off the XPUB socket."""
+        while True:
+            try:
+                note = self.sock.recv(zmq.NOBLOCK)
+            except zmq.Again:
+                return
+            if len(note) >= 2 and note.endswith(TOPIC_END):
+                topic = note[1:-1].decode(errors="replace")
+                if note[0] == 1:
+                    self.subscriptions[topic] += 1
+
+    def close(self) -> None:
+        self.sock.close()
+
+
+class Subscriber:
+    """One SUB socket, connected to the publishers of the wanted topics."""
+
+    def __init__(self, ctx: zmq.Context, hwm: int = 10000):
+        self.sock = ctx.socket(zmq.SUB)
+        self.sock.setsockopt(zmq.RCVHWM, hwm)
+        self.sock.setsockopt(zmq.LINGER, 0)
+        self.endpoints: set[str] = set()
+        self.topics: set[str] = set()
+
+    def connect(self, endpoint: str) -> None:
+        if endpoint not in self.endpoints:
+            self.sock.connect(endpoint)
+            self.endpoints.add(endpoint)
+
+    def subscribe(self, topic: str) -> None:
+        if topic not in self.topics:
+            self.sock.setsockopt(zmq.SUBSCRIBE, topic_frame(topic))
+            self.topics.add(topic)
+
+    def subscribe_prefix(self, prefix: str) -> None:
+        """Every topic whose name starts with ``prefix`` ('' for all): for loggers and tools."""
+        self.sock.setsockopt(zmq.SUBSCRIBE, prefix.encode())
+
+    def recv_pending(self, limit: int = 1000) -> list[tuple[bytes, bytes | None]]:
+        """Everything queued, without blocking: (topic frame, payload or None when malformed)."""
+        out = []
+        sock = self.sock
+        for _ in range(limit):
+            try:
+                frames = sock.recv_multipart(zmq.NOBLOCK)
+            except zmq.Again:
+                break
+            if len(frames) == 2 and frames[0].endswith(TOPIC_END):
+                out.append((frames[0], frames[1]))
+            else:
+                out.append((frames[0] if frames else b"", None))
+        return out
+
+    def close(self) -> None:
+        self.sock.close()
+
+
+def split_topic(frame: bytes) -> str:
+    return frame[:-1].decode(errors="replace")
+
+
+__all__ = ["Publisher", "Subscriber", "topic_frame", "split_topic", "ipc_endpoint", "MessageError", "TOPIC_END"]

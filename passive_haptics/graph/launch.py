@@ -1,0 +1,454 @@
+"""Launch files: TOML experiment descriptions, checked and wired before anything starts.
+
+A launch file has the tables ``[launch]`` (name, description, duration_s,
+startup_timeout_s), ``[args.NAME]`` (default, choices, doc), ``[params]``
+(global parameters, given to every node that declares them), ``[[include]]``
+(file, namespace, args), ``[[node]]`` and ``[[external]]`` (topics published
+outside this graph). ``${name}`` substitutes an argument; a value that is
+exactly ``"${name}"`` takes the argument's type. Built-ins: ``${run_dir}``,
+``${launch_dir}``, ``${env:NAME}``, ``${free_port:NAME}`` (a free TCP port on
+127.0.0.1, the same for every use of NAME in one launch).
+
+Every mistake raises :class:`LaunchError` naming the file, the key and what
+was expected; :func:`load_launch` does all the checking and the wiring, so a
+bad file is rejected before any process starts.
+"""
+
+from __future__ import annotations
+
+import importlib
+import os
+import re
+import socket
+import tomllib
+from dataclasses import dataclass, field
+from typing import Any
+
+from passive_haptics.graph.node import STATUS_TOPIC, Node, ParameterError, find_node_class
+from passive_haptics.graph.runner import resolve_module
+from passive_haptics.messages import REGISTRY
+
+
+class LaunchError(Exception):
+    """A mistake in a launch file: ``file: key: what was expected``."""
+
+    def __init__(self, file: str, key: str, expected: str):
+        self.file, self.key, self.expected = file, key, expected
+        super().__init__(f"{file}: {key}: {expected}" if key else f"{file}: {expected}")
+
+
+LAUNCH_KEYS = {"name": str, "description": str, "duration_s": (int, float), "startup_timeout_s": (int, float),
+               "stop_timeout_s": (int, float), "report": bool}
+ARG_KEYS = {"default", "choices", "doc"}
+INCLUDE_KEYS = {"file", "namespace", "args"}
+NODE_KEYS = {"name", "module", "exec", "namespace", "params", "remap", "respawn", "respawn_delay_s",
+             "respawn_max", "required", "env", "optional"}
+EXTERNAL_KEYS = {"topic", "type", "endpoint"}
+TOP_KEYS = {"launch", "args", "params", "include", "node", "external"}
+_SUBST = re.compile(r"\$\{([^}]*)\}")
+_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
+_TOPIC = re.compile(r"^[A-Za-z_][A-Za-z0-9_/]*$")
+
+
+@dataclass
+class NodeSpec:
+    """One process of the graph after substitution, checks and wiring."""
+
+    name: str  # full name: namespace/name
+    file: str
+    key: str
+    module: str = ""  # node module (resolved dotted path), or '' for an executable
+    exec: list = field(default_factory=list)
+    params: dict = field(default_factory=dict)
+    publishes: dict = field(default_factory=dict)  # port -> {"topic", "type"}
+    subscribes: dict = field(default_factory=dict)  # port -> {"topic", "type", "optional"}
+    respawn: bool = False
+    respawn_delay_s: float = 1.0
+    respawn_max: int = 3
+    required: bool = False
+    env: dict = field(default_factory=dict)
+    subscribes_all: bool = False  # a recorder: wired to every topic
+
+    @property
+    def is_exec(self) -> bool:
+        return not self.module
+
+
+@dataclass
+class LaunchDescription:
+    name: str
+    file: str
+    description: str
+    args: dict
+    duration_s: float
+    startup_timeout_s: float
+    stop_timeout_s: float
+    report: bool
+    nodes: list[NodeSpec]
+    topics: dict  # topic -> {"type", "publisher", "subscribers", "endpoint" (externals)}
+    files: list[str]  # every launch file read
+
+    def node(self, name: str) -> NodeSpec:
+        return next(n for n in self.nodes if n.name == name)
+
+
+def _type_name(kind) -> str:
+    if isinstance(kind, tuple):
+        return "a number"
+    return {str: "a string", bool: "true or false", int: "an integer", list: "a list", dict: "a table"}[kind]
+
+
+def _describe(value: Any) -> str:
+    return f"{type(value).__name__} {value!r:.60}"
+
+
+class _Loader:
+    def __init__(self, overrides: dict[str, str], run_dir: str):
+        self.overrides = dict(overrides)
+        self.used_overrides: set[str] = set()
+        self.run_dir = run_dir
+        self.ports: dict[str, int] = {}
+        self.files: list[str] = []
+        self.nodes: list[NodeSpec] = []
+        self.externals: list[tuple[str, str, dict]] = []
+        self.global_params: dict[str, tuple[Any, str, str]] = {}  # name -> (value, file, key)
+        self.top_scope: dict[str, Any] = {}
+
+    # -- substitution -----------------------------------------------------
+    def subst(self, value: Any, scope: dict, file: str, key: str) -> Any:
+        if isinstance(value, str):
+            whole = _SUBST.fullmatch(value)
+            if whole:
+                return self._resolve(whole.group(1), scope, file, key)
+            return _SUBST.sub(lambda m: str(self._resolve(m.group(1), scope, file, key)), value)
+        if isinstance(value, list):
+            return [self.subst(v, scope, file, f"{key}[{i}]") for i, v in enumerate(value)]
+        if isinstance(value, dict):
+            return {k: self.subst(v, scope, file, f"{key}.{k}") for k, v in value.items()}
+        return value
+
+    def _resolve(self, expr: str, scope: dict, file: str, key: str) -> Any:
+        if expr == "run_dir":
+            return self.run_dir
+        if expr == "launch_dir":
+            return os.path.dirname(os.path.abspath(file))
+        if expr.startswith("env:"):
+            name = expr[4:]
+            if name not in os.environ:
+                raise LaunchError(file, key, f"${{{expr}}}: environment variable {name} is not set")
+            return os.environ[name]
+        if expr.startswith("free_port:"):
+            name = expr[len("free_port:"):]
+            if name not in self.ports:
+                with socket.socket() as s:
+                    s.bind(("127.0.0.1", 0))
+                    self.ports[name] = s.getsockname()[1]
+            return self.ports[name]
+        if expr in scope:
+            return scope[expr]
+        known = ", ".join(sorted(scope)) or "none"
+        raise LaunchError(file, key, f"unresolved ${{{expr}}}: no such argument (declared: {known}; built-ins: run_dir, launch_dir, env:NAME, free_port:NAME)")
+
+    # -- files ------------------------------------------------------------
+    def read(self, path: str, ref: str, ref_key: str) -> dict:
+        if not os.path.isfile(path):
+            raise LaunchError(ref, ref_key, f"launch file {path} does not exist")
+        try:
+            with open(path, "rb") as fh:
+                data = tomllib.load(fh)
+        except tomllib.TOMLDecodeError as exc:
+            raise LaunchError(path, "", f"TOML syntax error: {exc}") from None
+        if os.path.abspath(path) in self.files:
+            raise LaunchError(ref, ref_key, f"{path} includes itself (include cycle)")
+        self.files.append(os.path.abspath(path))
+        for k in data:
+            if k not in TOP_KEYS:
+                raise LaunchError(path, k, f"unknown key (expected one of: {', '.join(sorted(TOP_KEYS))})")
+        return data
+
+    def args_scope(self, data: dict, file: str, given: dict, top: bool) -> dict:
+        args = data.get("args", {})
+        if not isinstance(args, dict):
+            raise LaunchError(file, "args", "expected a table of [args.NAME] tables")
+        scope = {}
+        for name, decl in args.items():
+            key = f"args.{name}"
+            if not _NAME.match(name):
+                raise LaunchError(file, key, "argument names are letters, digits and _")
+            if not isinstance(decl, dict):
+                raise LaunchError(file, key, "expected a table with 'default' (and optional 'choices', 'doc')")
+            for k in decl:
+                if k not in ARG_KEYS:
+                    raise LaunchError(file, f"{key}.{k}", f"unknown key (expected one of: {', '.join(sorted(ARG_KEYS))})")
+            default = decl.get("default")
+            choices = decl.get("choices")
+            if choices is not None and not isinstance(choices, list):
+                raise LaunchError(file, f"{key}.choices", "expected a list")
+            if top and name in self.overrides:
+                value = _parse_override(self.overrides[name], default, file, key)
+                self.used_overrides.add(name)
+            elif name in given:
+                value = given[name]
+            elif default is not None:
+                value = default
+            else:
+                raise LaunchError(file, key, f"argument '{name}' has no default: give it on the command line as {name}=VALUE")
+            if choices is not None and value not in choices:
+                raise LaunchError(file, key, f"expected one of {choices}, got {value!r}")
+            scope[name] = value
+        return scope
+
+    def load(self, path: str, given: dict, namespace: str, top: bool, ref: str = "", ref_key: str = "") -> dict:
+        data = self.read(path, ref or path, ref_key)
+        scope = self.args_scope(data, path, given, top)
+        if top:
+            self.top_scope = dict(scope)
+        launch = data.get("launch", {})
+        if not isinstance(launch, dict):
+            raise LaunchError(path, "launch", "expected a table")
+        for k, v in launch.items():
+            if k not in LAUNCH_KEYS:
+                raise LaunchError(path, f"launch.{k}", f"unknown key (expected one of: {', '.join(sorted(LAUNCH_KEYS))})")
+        launch = self.subst(launch, scope, path, "launch")
+        for k, v in launch.items():
+            kind = LAUNCH_KEYS[k]
+            if not isinstance(v, kind) or isinstance(v, bool) and kind is not bool:
+                raise LaunchError(path, f"launch.{k}", f"expected {_type_name(kind)}, got {_describe(v)}")
+        params = data.get("params", {})
+        if not isinstance(params, dict):
+            raise LaunchError(path, "params", "expected a table of global parameters")
+        for k, v in self.subst(params, scope, path, "params").items():
+            if top or k not in self.global_params:
+                self.global_params.setdefault(k, (v, path, f"params.{k}"))
+        for i, inc in enumerate(_table_list(data, "include", path)):
+            key = f"include[{i}]"
+            _check_keys(inc, INCLUDE_KEYS, path, key)
+            if "file" not in inc:
+                raise LaunchError(path, key, "missing 'file'")
+            inc = self.subst(inc, scope, path, key)
+            if not isinstance(inc["file"], str):
+                raise LaunchError(path, f"{key}.file", f"expected a string, got {_describe(inc['file'])}")
+            sub_ns = _join_ns(namespace, _ns_value(inc.get("namespace", ""), path, f"{key}.namespace"))
+            sub_args = inc.get("args", {})
+            if not isinstance(sub_args, dict):
+                raise LaunchError(path, f"{key}.args", "expected a table")
+            inc_path = os.path.join(os.path.dirname(path), inc["file"])
+            self.load(inc_path, {**scope, **sub_args}, sub_ns, False, path, f"{key}.file")
+        for i, node in enumerate(_table_list(data, "node", path)):
+            self.node(node, scope, path, f"node[{i}]", namespace)
+        for i, ext in enumerate(_table_list(data, "external", path)):
+            key = f"external[{i}]"
+            _check_keys(ext, EXTERNAL_KEYS, path, key)
+            ext = self.subst(ext, scope, path, key)
+            for k in EXTERNAL_KEYS:
+                if not isinstance(ext.get(k), str):
+                    raise LaunchError(path, f"{key}.{k}", "expected a string")
+            if ext["type"] not in REGISTRY:
+                raise LaunchError(path, f"{key}.type", f"unknown message type {ext['type']!r} (known: {', '.join(sorted(REGISTRY))})")
+            if not re.match(r"^(ipc|tcp)://", ext["endpoint"]):
+                raise LaunchError(path, f"{key}.endpoint", "expected an ipc:// or tcp:// endpoint")
+            self.externals.append((path, key, ext))
+        return launch
+
+    def node(self, raw: dict, scope: dict, file: str, key: str, namespace: str) -> None:
+        _check_keys(raw, NODE_KEYS, file, key)
+        name = raw.get("name")
+        if not isinstance(name, str) or not _NAME.match(name):
+            raise LaunchError(file, f"{key}.name", f"expected a node name (letters, digits, _), got {name!r}")
+        key = f"{key} ({name})"
+        node = self.subst(raw, scope, file, key)
+        has_module, has_exec = "module" in node, "exec" in node
+        if has_module == has_exec:
+            raise LaunchError(file, key, "expected exactly one of 'module' (a node module) or 'exec' (a command list)")
+        ns = _join_ns(namespace, _ns_value(node.get("namespace", ""), file, f"{key}.namespace"))
+        spec = NodeSpec(name=_join_ns(ns, name), file=file, key=key)
+        for k, kind in (("respawn", bool), ("required", bool), ("respawn_delay_s", (int, float)), ("respawn_max", int)):
+            if k in node:
+                v = node[k]
+                if not isinstance(v, kind) or (isinstance(v, bool) and kind is not bool):
+                    raise LaunchError(file, f"{key}.{k}", f"expected {_type_name(kind)}, got {_describe(v)}")
+                setattr(spec, k, v)
+        env = node.get("env", {})
+        if not isinstance(env, dict) or not all(isinstance(v, str) for v in env.values()):
+            raise LaunchError(file, f"{key}.env", "expected a table of strings")
+        spec.env = env
+        if has_exec:
+            cmd = node["exec"]
+            if not isinstance(cmd, list) or not cmd or not all(isinstance(c, (str, int, float)) for c in cmd):
+                raise LaunchError(file, f"{key}.exec", "expected a non-empty list of strings (the command and its arguments)")
+            for k in ("params", "remap", "optional"):
+                if k in node:
+                    raise LaunchError(file, f"{key}.{k}", "only node modules take params, remaps and optional ports; this node is an 'exec' command")
+            spec.exec = [str(c) for c in cmd]
+            self.nodes.append(spec)
+            return
+        module_name = node["module"]
+        if not isinstance(module_name, str):
+            raise LaunchError(file, f"{key}.module", f"expected a module name, got {_describe(module_name)}")
+        spec.module = resolve_module(module_name)
+        try:
+            cls = find_node_class(importlib.import_module(spec.module))
+        except ModuleNotFoundError as exc:
+            raise LaunchError(file, f"{key}.module", f"unknown node module {module_name!r} ({exc})") from None
+        except TypeError as exc:
+            raise LaunchError(file, f"{key}.module", str(exc)) from None
+        pubs, subs = cls.declared_ports()
+        remap = node.get("remap", {})
+        if not isinstance(remap, dict):
+            raise LaunchError(file, f"{key}.remap", "expected a table port = \"topic\"")
+        for port, topic in remap.items():
+            if port not in pubs and port not in subs:
+                raise LaunchError(file, f"{key}.remap.{port}", f"no such port (ports of {module_name}: {', '.join(sorted({**pubs, **subs}))})")
+            if not isinstance(topic, str) or not _TOPIC.match(topic.lstrip("/")):
+                raise LaunchError(file, f"{key}.remap.{port}", f"expected a topic name, got {topic!r}")
+        optional = node.get("optional", [])
+        if not isinstance(optional, list) or any(p not in subs for p in optional):
+            raise LaunchError(file, f"{key}.optional", f"expected a list of subscribed ports (of: {', '.join(sorted(subs))})")
+
+        def topic_of(port: str) -> str:
+            t = remap.get(port, port)
+            return t[1:] if t.startswith("/") else _join_ns(ns, t)
+
+        spec.publishes = {p: {"topic": topic_of(p), "type": d.type.name} for p, d in pubs.items()}
+        spec.subscribes = {p: {"topic": topic_of(p), "type": d.type.name, "optional": d.optional or p in optional}
+                           for p, d in subs.items()}
+        params = node.get("params", {})
+        if not isinstance(params, dict):
+            raise LaunchError(file, f"{key}.params", "expected a table")
+        values = {k: v for k, (v, _, _) in self.global_params.items() if k in cls.parameters}
+        values.update(params)
+        try:
+            spec.params = cls.validate_params(values)
+        except ParameterError as exc:
+            pname = re.search(r"parameter '([^']+)'", str(exc))
+            where = f"{key}.params.{pname.group(1)}" if pname else f"{key}.params"
+            if pname and pname.group(1) not in params and pname.group(1) in self.global_params:
+                _, gfile, gkey = self.global_params[pname.group(1)]
+                raise LaunchError(gfile, gkey, f"{exc} (as given to node {spec.name})") from None
+            raise LaunchError(file, where, str(exc)) from None
+        spec.subscribes_all = cls.subscribes_all
+        self.nodes.append(spec)
+
+
+def _table_list(data: dict, key: str, file: str) -> list:
+    value = data.get(key, [])
+    if not isinstance(value, list) or not all(isinstance(v, dict) for v in value):
+        raise LaunchError(file, key, f"expected an array of tables ([[{key}]])")
+    return value
+
+
+def _check_keys(table: dict, allowed: set, file: str, key: str) -> None:
+    for k in table:
+        if k not in allowed:
+            raise LaunchError(file, f"{key}.{k}", f"unknown key (expected one of: {', '.join(sorted(allowed))})")
+
+
+def _ns_value(value: Any, file: str, key: str) -> str:
+    if not isinstance(value, str) or (value and not _TOPIC.match(value.strip("/"))):
+        raise LaunchError(file, key, f"expected a namespace (letters, digits, _, /), got {value!r}")
+    return value.strip("/")
+
+
+def _join_ns(ns: str, name: str) -> str:
+    return f"{ns}/{name}" if ns else name
+
+
+def _parse_override(text: str, default: Any, file: str, key: str) -> Any:
+    """A command-line ``name=value`` as the type of the argument's default."""
+    try:
+        if isinstance(default, bool):
+            if text.lower() in ("true", "1", "yes", "on"):
+                return True
+            if text.lower() in ("false", "0", "no", "off"):
+                return False
+            raise ValueError
+        if isinstance(default, int):
+            return int(text)
+        if isinstance(default, float):
+            return float(text)
+    except ValueError:
+        raise LaunchError(file, key, f"command-line value {text!r}: expected {_type_name(type(default))} like the default {default!r}") from None
+    return text
+
+
+def parse_overrides(items: list[str]) -> dict[str, str]:
+    out = {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        if not sep or not _NAME.match(name):
+            raise LaunchError("command line", item, "expected an argument as name=value")
+        out[name] = value
+    return out
+
+
+def load_launch(path: str, overrides: dict[str, str] | None = None, run_dir: str = "") -> LaunchDescription:
+    """Read, substitute, check and wire a launch file. Raises LaunchError; starts nothing."""
+    loader = _Loader(overrides or {}, run_dir)
+    launch = loader.load(path, {}, "", True)
+    unused = set(loader.overrides) - loader.used_overrides
+    if unused:
+        raise LaunchError(path, f"args.{sorted(unused)[0]}", f"no such argument to override (declared in {path}: see 'phd launch {path} --show-args')")
+    topics = _wire(loader)
+    duration = float(launch.get("duration_s", 0.0))
+    if duration < 0:
+        raise LaunchError(path, "launch.duration_s", f"expected a duration ≥ 0 s, got {duration}")
+    return LaunchDescription(
+        name=launch.get("name") or os.path.splitext(os.path.basename(path))[0],
+        file=os.path.abspath(path),
+        description=launch.get("description", ""),
+        args=loader.top_scope,
+        duration_s=duration,
+        startup_timeout_s=float(launch.get("startup_timeout_s", 15.0)),
+        stop_timeout_s=float(launch.get("stop_timeout_s", 3.0)),
+        report=bool(launch.get("report", False)),
+        nodes=loader.nodes,
+        topics=topics,
+        files=loader.files,
+    )
+
+
+def _wire(loader: _Loader) -> dict:
+    """topic -> publisher, subscribers and type; the graph's consistency checks."""
+    names: dict[str, NodeSpec] = {}
+    for n in loader.nodes:
+        if n.name in names:
+            other = names[n.name]
+            raise LaunchError(n.file, f"{n.key}.name", f"duplicate node name {n.name!r} (also {other.file}: {other.key})")
+        names[n.name] = n
+    topics: dict[str, dict] = {}
+    for file, key, ext in loader.externals:
+        topics[ext["topic"]] = {"type": ext["type"], "publisher": None, "endpoint": ext["endpoint"],
+                                "subscribers": [], "where": (file, key)}
+    for n in loader.nodes:
+        for port, p in n.publishes.items():
+            t = p["topic"]
+            if t == STATUS_TOPIC:
+                raise LaunchError(n.file, f"{n.key}.remap.{port}", f"'{STATUS_TOPIC}' is reserved for node heartbeats")
+            if t in topics:
+                prev = topics[t]
+                who = prev["publisher"] or f"external endpoint {prev['endpoint']}"
+                raise LaunchError(n.file, f"{n.key}.publishes.{port}", f"topic '{t}' has two publishers: {who} and {n.name}")
+            topics[t] = {"type": p["type"], "publisher": n.name, "endpoint": None, "subscribers": [], "where": (n.file, n.key)}
+    for n in loader.nodes:
+        for port, s in n.subscribes.items():
+            t = s["topic"]
+            if t == STATUS_TOPIC:
+                continue
+            if t not in topics:
+                if s["optional"]:
+                    continue
+                raise LaunchError(n.file, f"{n.key}.subscribes.{port}",
+                                  f"topic '{t}' ({s['type']}) has no publisher; publish it, remap the port, or mark it optional")
+            if topics[t]["type"] != s["type"]:
+                pub = topics[t]["publisher"] or "an external endpoint"
+                raise LaunchError(n.file, f"{n.key}.subscribes.{port}",
+                                  f"topic '{t}' carries {topics[t]['type']} (from {pub}) but this port expects {s['type']}")
+            topics[t]["subscribers"].append(n.name)
+    for n in loader.nodes:
+        if n.subscribes_all:
+            for t in topics.values():
+                if n.name not in t["subscribers"]:
+                    t["subscribers"].append(n.name)
+    for t in topics.values():
+        t.pop("where", None)
+    return topics

@@ -1,0 +1,418 @@
+"""Run a launch description: processes, run directory, manifest, watch, stop.
+
+The launcher is not in the data path. It binds one control socket (the start
+signal), subscribes to every node's ``node_status`` for the console and the
+summary, restarts ``respawn`` nodes, stops the graph when a ``required`` node
+exits or ``duration_s`` has passed, and on Ctrl-C stops every child it started:
+SIGINT, then SIGTERM, then SIGKILL, each after a timeout, by process group.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass, field
+from datetime import datetime
+
+import zmq
+
+from passive_haptics.graph.bus import Publisher, Subscriber, ipc_endpoint, split_topic
+from passive_haptics.graph.launch import LaunchDescription, NodeSpec
+from passive_haptics.graph.node import CONTROL_TOPIC, STATUS_TOPIC, NodeConfig
+from passive_haptics.messages import Event, MessageError, NodeStatus, decode
+
+
+def default_run_dir(name: str, root: str = "runs") -> str:
+    stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
+    path = os.path.join(root, f"{stamp}-{name}")
+    n = 1
+    while os.path.exists(path):
+        n += 1
+        path = os.path.join(root, f"{stamp}-{name}-{n}")
+    return path
+
+
+def _free_tcp_endpoint() -> str:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return f"tcp://127.0.0.1:{s.getsockname()[1]}"
+
+
+@dataclass
+class Child:
+    spec: NodeSpec
+    proc: subprocess.Popen | None = None
+    restarts: int = 0
+    respawn_at: float | None = None
+    exit_codes: list = field(default_factory=list)
+    status: dict | None = None  # the latest NodeStatus
+    status_at: float = 0.0
+    started_at: float = 0.0
+
+    @property
+    def alive(self) -> bool:
+        return self.proc is not None and self.proc.poll() is None
+
+
+class Launcher:
+    def __init__(self, desc: LaunchDescription, run_dir: str, transport: str = "ipc", console: bool | None = None,
+                 quiet: bool = False):
+        self.desc = desc
+        self.run_dir = os.path.abspath(run_dir)
+        self.transport = transport
+        self.console = sys.stdout.isatty() if console is None else console
+        self.quiet = quiet
+        self.children = [Child(n) for n in desc.nodes]
+        self.ctx = zmq.Context()
+        self.ipc_dir = ""
+        self.endpoints: dict[str, str] = {}
+        self.control_endpoint = ""
+        self._stop_reason = ""
+        self._exit_code = 0
+        self._lines_drawn = 0
+
+    # -- set-up -----------------------------------------------------------
+    def _prepare(self) -> None:
+        os.makedirs(self.run_dir, exist_ok=True)
+        os.chmod(self.run_dir, 0o700)
+        for sub in ("logs", "config"):
+            os.makedirs(os.path.join(self.run_dir, sub), exist_ok=True)
+        if self.transport == "ipc":
+            candidate = os.path.join(self.run_dir, "ipc")
+            longest = max([len(c.spec.name) for c in self.children] + [8])
+            if len(candidate) + longest + 8 <= 100:
+                os.makedirs(candidate, mode=0o700, exist_ok=True)
+                self.ipc_dir = candidate
+            else:  # ipc paths are limited to ~107 bytes; keep the sockets in a private short dir
+                self.ipc_dir = tempfile.mkdtemp(prefix="phd-ipc-")
+            os.chmod(self.ipc_dir, 0o700)
+            self.control_endpoint = ipc_endpoint(self.ipc_dir, "_launcher")
+            for c in self.children:
+                if not c.spec.is_exec:
+                    self.endpoints[c.spec.name] = ipc_endpoint(self.ipc_dir, c.spec.name)
+        else:
+            self.control_endpoint = _free_tcp_endpoint()
+            for c in self.children:
+                if not c.spec.is_exec:
+                    self.endpoints[c.spec.name] = _free_tcp_endpoint()
+        for topic, t in self.desc.topics.items():
+            t["endpoint"] = t["endpoint"] or self.endpoints[t["publisher"]]
+        status_subs = [c.spec.name for c in self.children
+                       if c.spec.subscribes_all or any(s["topic"] == STATUS_TOPIC for s in c.spec.subscribes.values())]
+        for c in self.children:
+            if c.spec.is_exec:
+                continue
+            expected = {STATUS_TOPIC: 1 + len([n for n in status_subs if n != c.spec.name])}
+            for p in c.spec.publishes.values():
+                subs = self.desc.topics[p["topic"]]["subscribers"]
+                if subs:
+                    expected[p["topic"]] = len(subs)
+            connect = {}
+            all_topics = {}
+            if c.spec.subscribes_all:
+                all_topics = {t: info["type"] for t, info in self.desc.topics.items() if info["publisher"] != c.spec.name}
+                all_topics[STATUS_TOPIC] = "NodeStatus"
+                connect = {t: [self.desc.topics[t]["endpoint"]] for t in all_topics if t != STATUS_TOPIC}
+                connect[STATUS_TOPIC] = [self.endpoints[n] for n in self.endpoints if n != c.spec.name]
+            for s in c.spec.subscribes.values():
+                if s["topic"] == STATUS_TOPIC:
+                    connect[STATUS_TOPIC] = [self.endpoints[n] for n in self.endpoints if n != c.spec.name]
+                elif s["topic"] in self.desc.topics:
+                    connect[s["topic"]] = [self.desc.topics[s["topic"]]["endpoint"]]
+            config = NodeConfig(
+                name=c.spec.name, module=c.spec.module, params=c.spec.params,
+                pub_endpoint=self.endpoints[c.spec.name],
+                topics={**{p: v["topic"] for p, v in c.spec.publishes.items()},
+                        **{p: v["topic"] for p, v in c.spec.subscribes.items()}},
+                connect=connect, expected_subscribers=expected, all_topics=all_topics,
+                control_endpoint=self.control_endpoint, run_dir=self.run_dir,
+            )
+            with open(self._config_path(c), "w") as fh:
+                json.dump(config.__dict__, fh, indent=1)
+        for f in self.desc.files:
+            shutil.copy(f, os.path.join(self.run_dir, "config", os.path.basename(f)))
+
+    def _config_path(self, c: Child) -> str:
+        return os.path.join(self.run_dir, "config", c.spec.name.replace("/", ".") + ".json")
+
+    def _log_path(self, c: Child, stream: str) -> str:
+        return os.path.join(self.run_dir, "logs", f"{c.spec.name.replace('/', '.')}.{stream}")
+
+    def manifest(self, state: str) -> dict:
+        return {
+            "name": self.desc.name,
+            "launch_file": self.desc.file,
+            "description": self.desc.description,
+            "args": self.desc.args,
+            "state": state,
+            "launcher_pid": os.getpid(),
+            "run_dir": self.run_dir,
+            "ipc_dir": self.ipc_dir,
+            "transport": self.transport,
+            "control_endpoint": self.control_endpoint,
+            "duration_s": self.desc.duration_s,
+            "written_at": datetime.now().isoformat(timespec="milliseconds"),
+            "stop_reason": self._stop_reason,
+            "nodes": [
+                {
+                    "name": c.spec.name,
+                    "module": c.spec.module or None,
+                    "exec": c.spec.exec or None,
+                    "pid": c.proc.pid if c.proc else None,
+                    "alive": c.alive,
+                    "endpoint": self.endpoints.get(c.spec.name),
+                    "publishes": c.spec.publishes,
+                    "subscribes": c.spec.subscribes,
+                    "params": c.spec.params,
+                    "respawn": c.spec.respawn,
+                    "required": c.spec.required,
+                    "restarts": c.restarts,
+                    "exit_codes": c.exit_codes,
+                    "stdout": self._log_path(c, "stdout"),
+                    "stderr": self._log_path(c, "stderr"),
+                }
+                for c in self.children
+            ],
+            "topics": {t: {k: v for k, v in info.items()} for t, info in self.desc.topics.items()},
+        }
+
+    def write_manifest(self, state: str) -> None:
+        path = os.path.join(self.run_dir, "graph.json")
+        tmp = path + ".tmp"
+        with open(tmp, "w") as fh:
+            json.dump(self.manifest(state), fh, indent=1)
+        os.replace(tmp, path)  # readers never see a half-written manifest
+
+    # -- processes --------------------------------------------------------
+    def _spawn(self, c: Child) -> None:
+        if c.spec.is_exec:
+            argv = c.spec.exec
+        else:
+            argv = [sys.executable, "-m", "passive_haptics.graph.runner", self._config_path(c)]
+        env = {**os.environ, **c.spec.env, "PHD_RUN_DIR": self.run_dir, "PHD_NODE": c.spec.name, "PYTHONUNBUFFERED": "1"}
+        out = open(self._log_path(c, "stdout"), "ab")
+        err = open(self._log_path(c, "stderr"), "ab")
+        try:
+            c.proc = subprocess.Popen(argv, stdout=out, stderr=err, stdin=subprocess.DEVNULL, cwd=self.run_dir,
+                                      env=env, start_new_session=True)
+        except OSError as exc:
+            err.write(f"cannot start {argv[0]}: {exc}\n".encode())
+            c.proc = None
+            c.exit_codes.append(127)
+            self._say(f"[launch] {c.spec.name}: cannot start {argv[0]}: {exc}")
+        finally:
+            out.close()
+            err.close()
+        c.started_at = time.monotonic()
+        c.respawn_at = None
+        c.status = None
+
+    def _signal(self, c: Child, sig: int) -> None:
+        if c.alive:
+            try:
+                os.killpg(c.proc.pid, sig)  # its own session: the node and what it started, nothing else
+            except ProcessLookupError:
+                pass
+
+    # -- main -------------------------------------------------------------
+    def run(self) -> int:
+        self._prepare()
+        control = Publisher(self.ctx, self.control_endpoint, validate=True)
+        status = Subscriber(self.ctx)
+        for ep in self.endpoints.values():
+            status.connect(ep)
+        status.subscribe(STATUS_TOPIC)
+        stop = {"sig": None}
+
+        def on_signal(signum, frame):
+            stop["sig"] = signum
+
+        old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+        try:
+            for c in self.children:
+                self._spawn(c)
+            self.write_manifest("starting")
+            self._say(f"[launch] {self.desc.name}: {len(self.children)} nodes, run directory {self.run_dir}")
+            t0 = time.monotonic()
+            started = False
+            deadline = None
+            last_start_sent = 0.0
+            last_draw = 0.0
+            while True:
+                now = time.monotonic()
+                self._read_status(status)
+                if stop["sig"] is not None:
+                    self._stop_reason = "interrupted (SIGINT)" if stop["sig"] == signal.SIGINT else "terminated (SIGTERM)"
+                    break
+                if not started:
+                    module_children = [c for c in self.children if not c.spec.is_exec]
+                    ready = all(c.status and c.status["state"] in ("ready", "running") for c in module_children)
+                    if ready or now - t0 > self.desc.startup_timeout_s:
+                        if not ready:
+                            late = [c.spec.name for c in module_children if not (c.status and c.status["state"] in ("ready", "running"))]
+                            self._say(f"[launch] not every node reported ready within {self.desc.startup_timeout_s:g} s: {', '.join(late)}; starting anyway")
+                        started = True
+                        if self.desc.duration_s > 0:
+                            deadline = now + self.desc.duration_s
+                        self.write_manifest("running")
+                        self._say(f"[launch] graph started after {now - t0:.2f} s" + (f", running for {self.desc.duration_s:g} s" if deadline else ", Ctrl-C to stop"))
+                if started and now - last_start_sent > 0.1:
+                    # repeated so that respawned nodes start too; nodes ignore it once running
+                    control.publish(CONTROL_TOPIC, Event, Event.make(name="start"))
+                    last_start_sent = now
+                if deadline is not None and now >= deadline:
+                    self._stop_reason = f"duration {self.desc.duration_s:g} s reached"
+                    break
+                if self._watch_children(now):
+                    break
+                if self.console and now - last_draw > 0.5:
+                    self._draw()
+                    last_draw = now
+                time.sleep(0.02)
+        finally:
+            signal.signal(signal.SIGINT, lambda *a: None)  # a second Ctrl-C must not leave orphans
+            self._stop_all()
+            time.sleep(0.05)
+            self._read_status(status)  # the final counters, for the summary
+            control.close()
+            status.close()
+            self.ctx.term()
+            for s, h in old.items():
+                signal.signal(s, h)
+            self._cleanup_sockets()
+            self.write_manifest("stopped")
+        self._summary()
+        return self._exit_code
+
+    def _read_status(self, sub: Subscriber) -> None:
+        by_name = {c.spec.name: c for c in self.children}
+        for frame, payload in sub.recv_pending():
+            if payload is None or split_topic(frame) != STATUS_TOPIC:
+                continue
+            try:
+                msg = decode(payload, NodeStatus)
+            except MessageError:
+                continue
+            c = by_name.get(msg["node"])
+            if c is not None and c.proc is not None and msg["pid"] == c.proc.pid:
+                c.status = msg
+                c.status_at = time.monotonic()
+
+    def _watch_children(self, now: float) -> bool:
+        """Handle exits: respawn, or stop the graph for a required node. True to stop."""
+        changed = False
+        for c in self.children:
+            if c.respawn_at is not None:
+                if now >= c.respawn_at:
+                    c.restarts += 1
+                    self._spawn(c)
+                    self._say(f"[launch] {c.spec.name}: respawned (restart {c.restarts}), pid {c.proc.pid if c.proc else '-'}")
+                    changed = True
+                continue
+            if c.proc is None or c.proc.poll() is None:
+                continue
+            code = c.proc.returncode
+            if len(c.exit_codes) == c.restarts:
+                c.exit_codes.append(code)
+                changed = True
+                self._say(f"[launch] {c.spec.name}: exited with code {code}")
+                if c.spec.required:
+                    self._stop_reason = f"required node {c.spec.name} exited with code {code}"
+                    self._exit_code = 1 if code != 0 else 0
+                    self.write_manifest("stopping")
+                    return True
+                if c.spec.respawn and (c.spec.respawn_max <= 0 or c.restarts < c.spec.respawn_max):
+                    c.respawn_at = now + c.spec.respawn_delay_s
+                elif c.spec.respawn:
+                    self._say(f"[launch] {c.spec.name}: not respawned again (respawn_max = {c.spec.respawn_max})")
+        if changed:
+            self.write_manifest("running")
+        if all(not c.alive and c.respawn_at is None for c in self.children):
+            self._stop_reason = "all nodes exited"
+            return True
+        return False
+
+    def _stop_all(self) -> None:
+        timeout = self.desc.stop_timeout_s
+        for sig, wait in ((signal.SIGINT, timeout), (signal.SIGTERM, 2.0), (signal.SIGKILL, 2.0)):
+            alive = [c for c in self.children if c.alive]
+            if not alive:
+                break
+            for c in alive:
+                self._signal(c, sig)
+            end = time.monotonic() + wait
+            while time.monotonic() < end and any(c.alive for c in alive):
+                time.sleep(0.01)
+            if sig != signal.SIGINT:
+                for c in alive:
+                    if not c.alive:
+                        self._say(f"[launch] {c.spec.name}: stopped by {signal.Signals(sig).name}")
+        for c in self.children:
+            if c.proc is not None:
+                c.proc.wait()
+                if len(c.exit_codes) == c.restarts:
+                    c.exit_codes.append(c.proc.returncode)
+
+    def _cleanup_sockets(self) -> None:
+        if self.ipc_dir and os.path.isdir(self.ipc_dir):
+            shutil.rmtree(self.ipc_dir, ignore_errors=True)
+
+    # -- console ----------------------------------------------------------
+    def _say(self, text: str) -> None:
+        if self.quiet:
+            return
+        if self.console and self._lines_drawn:
+            sys.stdout.write(f"\x1b[{self._lines_drawn}F\x1b[J")
+            self._lines_drawn = 0
+        print(text, flush=True)
+
+    def status_lines(self) -> list[str]:
+        lines = []
+        now = time.monotonic()
+        for c in self.children:
+            st = c.status
+            if c.spec.is_exec:
+                state = "alive" if c.alive else "exited"
+                lines.append(f"  {c.spec.name:<22} {state:<9} pid {c.proc.pid if c.proc else '-':<8} (executable)")
+                continue
+            state = st["state"] if st and c.alive else ("respawning" if c.respawn_at else ("alive" if c.alive else "exited"))
+            if st and now - c.status_at > 3 * 0.5 + 1.0 and c.alive:
+                state = "silent"
+            rate = ""
+            if st and st["rates_hz"]:
+                topic, hz = max(st["rates_hz"].items(), key=lambda kv: kv[1])
+                rate = f"{topic} {hz:8.1f} Hz"
+            cnt = st["counters"] if st else {}
+            errs = cnt.get("decode_errors", 0) + cnt.get("handler_errors", 0)
+            lines.append(f"  {c.spec.name:<22} {state:<9} pid {c.proc.pid if c.proc else '-':<8} {rate:<32} rx {cnt.get('received', 0):>8} err {errs}")
+        return lines
+
+    def _draw(self) -> None:
+        if self._lines_drawn:
+            sys.stdout.write(f"\x1b[{self._lines_drawn}F\x1b[J")
+        lines = self.status_lines()
+        sys.stdout.write("\n".join(lines) + "\n")
+        sys.stdout.flush()
+        self._lines_drawn = len(lines)
+
+    def _summary(self) -> None:
+        if self.quiet:
+            return
+        if self.console and self._lines_drawn:
+            sys.stdout.write(f"\x1b[{self._lines_drawn}F\x1b[J")
+            self._lines_drawn = 0
+        print(f"[launch] stopped: {self._stop_reason or 'all nodes exited'}")
+        print(f"  {'node':<22} {'exit':>5} {'restarts':>8} {'received':>9} {'published':>9} {'dropped':>8} {'decode_err':>10}")
+        for c in self.children:
+            cnt = (c.status or {}).get("counters", {})
+            code = c.exit_codes[-1] if c.exit_codes else "-"
+            print(f"  {c.spec.name:<22} {code!s:>5} {c.restarts:>8} {cnt.get('received', 0):>9} {cnt.get('published', 0):>9} "
+                  f"{cnt.get('dropped', 0):>8} {cnt.get('decode_errors', 0):>10}")
+        print(f"  run directory: {self.run_dir}")

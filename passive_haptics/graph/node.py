@@ -1,0 +1,502 @@
+"""The node base: declared ports and parameters, a blocking poll loop, timers.
+
+A node module defines one subclass of :class:`Node` and names it ``NODE``::
+
+    class Wall(Node):
+        publishes = {"wall_contact": Pub(WallContact)}
+        subscribes = {"joint_state": Sub(JointState)}
+        parameters = {"stiffness_N_m": Param(float, 2000.0, unit="N/m", doc="wall stiffness k")}
+
+        def on_joint_state(self, msg): ...
+    NODE = Wall
+
+Ports are declared names; the launcher maps each to a topic (namespace and
+remaps) and computes the wiring before any process starts. ``on_<port>`` is
+called for every message of a subscribed port; a ``latest`` port (the default,
+for state topics) only ever sees the newest sample of a burst, never a queue of
+stale ones. Timers run on absolute deadlines and do not drift.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import socket
+import sys
+import time
+import traceback
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+import zmq
+
+from passive_haptics.messages import Event, MessageError, MessageType, NodeStatus, decode, lookup
+from passive_haptics.graph.bus import Publisher, Subscriber, split_topic, topic_frame
+
+STATUS_TOPIC = "node_status"  # every node publishes it: the one topic with many publishers
+CONTROL_TOPIC = "graph_control"  # the launcher's start signal
+
+
+class ParameterError(ValueError):
+    """A parameter value that does not match its declaration."""
+
+
+@dataclass(frozen=True)
+class Pub:
+    type: MessageType
+    doc: str = ""
+
+
+@dataclass(frozen=True)
+class Sub:
+    type: MessageType
+    doc: str = ""
+    latest: bool = True  # act on the newest sample only (state topics)
+    optional: bool = False  # no publisher is not an error
+
+
+@dataclass(frozen=True)
+class Param:
+    """A typed parameter with a default and a unit.
+
+    ``kind``: float, int, bool, str, or list (of floats, ``length`` fixed or None).
+    """
+
+    kind: type
+    default: Any
+    unit: str = ""
+    doc: str = ""
+    choices: tuple | None = None
+    length: int | None = None
+    minimum: float | None = None
+    maximum: float | None = None
+    item_kind: type = float
+
+    def describe(self) -> str:
+        text = {float: "a number", int: "an integer", bool: "true or false", str: "a string", list: "a list", dict: "a table"}[self.kind]
+        if self.kind is list:
+            text = f"a list of {'numbers' if self.item_kind is float else self.item_kind.__name__}"
+            if self.length is not None:
+                text += f" of length {self.length}"
+        if self.choices:
+            text += " (one of " + ", ".join(map(repr, self.choices)) + ")"
+        if self.minimum is not None:
+            text += f" ≥ {self.minimum}"
+        if self.maximum is not None:
+            text += f" ≤ {self.maximum}"
+        if self.unit:
+            text += f" [{self.unit}]"
+        return text
+
+    def coerce(self, value: Any) -> Any:
+        """The value as this parameter's type, or ParameterError saying what was expected."""
+        kind = self.kind
+        bad = ParameterError(f"expected {self.describe()}, got {value!r:.80}")
+        if kind is float:
+            if type(value) not in (int, float) or not math.isfinite(value):
+                raise bad
+            value = float(value)
+        elif kind is int:
+            if type(value) is not int:
+                raise bad
+        elif kind is bool:
+            if type(value) is not bool:
+                raise bad
+        elif kind is str:
+            if type(value) is not str:
+                raise bad
+        elif kind is dict:
+            if type(value) is not dict:
+                raise bad
+        elif kind is list:
+            if type(value) not in (list, tuple) or (self.length is not None and len(value) != self.length):
+                raise bad
+            if self.item_kind is float:
+                if not all(type(x) in (int, float) and math.isfinite(x) for x in value):
+                    raise bad
+                value = [float(x) for x in value]
+            elif not all(type(x) is self.item_kind for x in value):
+                raise bad
+        if self.choices is not None and value not in self.choices:
+            raise bad
+        for x in value if kind is list else ([value] if kind in (int, float) else []):
+            if (self.minimum is not None and x < self.minimum) or (self.maximum is not None and x > self.maximum):
+                raise bad
+        return value
+
+
+class Params:
+    """Attribute access to a node's validated parameters."""
+
+    def __init__(self, values: dict):
+        self.__dict__.update(values)
+
+    def as_dict(self) -> dict:
+        return dict(self.__dict__)
+
+
+@dataclass
+class NodeConfig:
+    """What the launcher hands a node process (``graph.json`` holds the same)."""
+
+    name: str
+    module: str
+    params: dict = field(default_factory=dict)
+    pub_endpoint: str = ""
+    topics: dict = field(default_factory=dict)  # port -> topic
+    connect: dict = field(default_factory=dict)  # topic -> [publisher endpoints]
+    expected_subscribers: dict = field(default_factory=dict)  # topic -> count, gates 'ready'
+    all_topics: dict = field(default_factory=dict)  # topic -> type name, for subscribes_all nodes
+    control_endpoint: str = ""  # the launcher's start signal; '' starts at once
+    run_dir: str = "."
+    status_period_s: float = 0.5
+
+    @classmethod
+    def load(cls, path: str) -> "NodeConfig":
+        with open(path) as fh:
+            return cls(**json.load(fh))
+
+
+class Timer:
+    """A periodic callback on absolute deadlines: start + k·period, never drifting.
+
+    A deadline missed by more than a period is skipped and counted in ``overruns``.
+    ``precise`` timers sleep the last fraction of a millisecond (poll has 1 ms resolution).
+    """
+
+    def __init__(self, period_s: float, callback: Callable[[], None], precise: bool = False):
+        if not period_s > 0:
+            raise ValueError("timer period must be > 0 s")
+        self.period_ns = int(round(period_s * 1e9))
+        self.callback = callback
+        self.precise = precise
+        self.next_ns = 0
+        self.ticks = 0
+        self.overruns = 0
+        self.active = False
+
+    def start(self, now_ns: int | None = None) -> None:
+        self.next_ns = (time.monotonic_ns() if now_ns is None else now_ns) + self.period_ns
+        self.active = True
+
+    def stop(self) -> None:
+        self.active = False
+
+
+class Node:
+    """Base class of every node process. Subclasses declare ports and parameters."""
+
+    publishes: dict[str, Pub] = {}
+    subscribes: dict[str, Sub] = {}
+    parameters: dict[str, Param] = {}
+    description: str = ""
+    # A recorder subscribes to every topic of the graph (and node_status) and
+    # receives each message, in order, in on_message(topic, msg).
+    subscribes_all: bool = False
+
+    # -- declarations -----------------------------------------------------
+    @classmethod
+    def declared_ports(cls) -> tuple[dict, dict]:
+        return dict(cls.publishes), dict(cls.subscribes)
+
+    @classmethod
+    def validate_params(cls, values: dict) -> dict:
+        """Defaults filled in and every value checked; unknown names are errors."""
+        out = {}
+        unknown = set(values) - set(cls.parameters)
+        if unknown:
+            name = sorted(unknown)[0]
+            raise ParameterError(f"unknown parameter '{name}' (declared: {', '.join(sorted(cls.parameters)) or 'none'})")
+        for name, decl in cls.parameters.items():
+            value = values.get(name, decl.default)
+            try:
+                out[name] = decl.coerce(value)
+            except ParameterError as exc:
+                raise ParameterError(f"parameter '{name}': {exc}") from None
+        return out
+
+    # -- construction -----------------------------------------------------
+    def __init__(self, config: NodeConfig, ctx: zmq.Context | None = None):
+        self.config = config
+        self.name = config.name
+        self.params = Params(self.validate_params(config.params))
+        self.run_dir = config.run_dir
+        self.ctx = ctx or zmq.Context.instance()
+        self.counters: dict[str, int] = {"received": 0, "published": 0, "dropped": 0, "decode_errors": 0, "handler_errors": 0}
+        self.state = "starting"
+        self.info = ""
+        self.exit_code = 0  # what run() returns after a clean stop
+        self._start_ns = time.monotonic_ns()
+        self._timers: list[Timer] = []
+        self._gated_timers: list[Timer] = []
+        self._stop = False
+        self._started = False
+        self._last_warn: dict[str, float] = {}
+        self._topic_of = {port: config.topics.get(port, port) for port in {**self.publishes, **self.subscribes}}
+        # topic frame -> (port, type, latest); the control topic is handled here
+        self._routes: dict[bytes, tuple[str, MessageType, bool]] = {}
+        self._pub = Publisher(self.ctx, config.pub_endpoint) if config.pub_endpoint else None
+        self._sub = Subscriber(self.ctx)
+        for port, decl in self.subscribes.items():
+            topic = self._topic_of[port]
+            self._routes[topic_frame(topic)] = (port, decl.type, decl.latest)
+            for ep in config.connect.get(topic, []):
+                self._sub.connect(ep)
+            self._sub.subscribe(topic)
+        if self.subscribes_all:
+            # subscribed to all, as the launcher's wiring counts on; unwanted topics are skipped on arrival
+            for topic, type_name in config.all_topics.items():
+                route = ("*", lookup(type_name), False) if self.wants_topic(topic) else ("", None, False)
+                self._routes[topic_frame(topic)] = route
+                for ep in config.connect.get(topic, []):
+                    self._sub.connect(ep)
+                self._sub.subscribe(topic)
+        if config.control_endpoint:
+            self._sub.connect(config.control_endpoint)
+            self._sub.subscribe(CONTROL_TOPIC)
+        self._handlers = {port: getattr(self, f"on_{port}", None) for port in self.subscribes}
+        self._handlers["*"] = None
+        self._last_status_ns = self._start_ns
+        self._sent_at_status: dict[str, int] = {}
+        self._status_timer = self.add_timer(config.status_period_s, self.publish_status, gated=False)
+
+    # -- API for subclasses ---------------------------------------------
+    def setup(self) -> None:
+        """Called once before the loop starts (sockets exist, parameters are valid)."""
+
+    def on_start(self) -> None:
+        """Called when the graph is wired (every expected subscriber is connected)."""
+
+    def teardown(self) -> None:
+        """Called once on shutdown, before the sockets close (e.g. release the brakes)."""
+
+    def wants_topic(self, topic: str) -> bool:
+        """For subscribes_all nodes: which of the graph's topics to take (all by default)."""
+        return True
+
+    def on_message(self, topic: str, msg: dict) -> None:
+        """For subscribes_all nodes: every message of every wanted topic, in arrival order."""
+
+    def topic(self, port: str) -> str:
+        return self._topic_of[port]
+
+    def publish(self, port: str, msg: dict, source_stamp_ns: int | None = None) -> dict:
+        """Publish on a declared port. The header is stamped here."""
+        if self._pub is None:
+            raise RuntimeError(f"{self.name}: no publishing endpoint configured")
+        out = self._pub.publish(self._topic_of[port], self.publishes[port].type, msg, source_stamp_ns)
+        self.counters["published"] += 1
+        return out
+
+    def add_timer(self, period_s: float, callback: Callable[[], None], precise: bool = False, gated: bool = True) -> Timer:
+        """A periodic callback. ``gated`` timers start when the graph is wired (on_start)."""
+        timer = Timer(period_s, callback, precise)
+        self._timers.append(timer)
+        if gated and not self._started:
+            self._gated_timers.append(timer)
+        else:
+            timer.start()
+        return timer
+
+    def count(self, name: str, n: int = 1) -> None:
+        self.counters[name] = self.counters.get(name, 0) + n
+
+    def warn(self, text: str, key: str | None = None, every_s: float = 1.0) -> None:
+        """Log a warning to stderr, at most once per ``every_s`` per key; the latest shows in node_status."""
+        self.info = text
+        key = key or text
+        now = time.monotonic()
+        if now - self._last_warn.get(key, -1e9) >= every_s:
+            self._last_warn[key] = now
+            print(f"[{self.name}] {text}", file=sys.stderr, flush=True)
+
+    def request_stop(self) -> None:
+        self._stop = True
+
+    # -- status -----------------------------------------------------------
+    def publish_status(self) -> None:
+        if self._pub is None:
+            return
+        now = time.monotonic_ns()
+        dt = max((now - self._last_status_ns) / 1e9, 1e-9)
+        rates = {t: (n - self._sent_at_status.get(t, 0)) / dt for t, n in self._pub.sent.items() if t != STATUS_TOPIC}
+        self._sent_at_status = dict(self._pub.sent)
+        self._last_status_ns = now
+        for t in self._timers:
+            if t.overruns:
+                self.counters["timer_overruns"] = sum(x.overruns for x in self._timers)
+        msg = NodeStatus.make(
+            node=self.name, state=self.state, pid=os.getpid(), uptime_s=(now - self._start_ns) / 1e9,
+            counters=dict(self.counters), rates_hz=rates, info=self.info,
+        )
+        self._pub.publish(STATUS_TOPIC, NodeStatus, msg)
+
+    # -- the loop ---------------------------------------------------------
+    def _wired(self) -> bool:
+        if self._pub is None:
+            return True
+        self._pub.drain_subscriptions()
+        subs = self._pub.subscriptions
+        return all(subs.get(t, 0) >= n for t, n in self.config.expected_subscribers.items())
+
+    def _begin(self) -> None:
+        self._started = True
+        self.state = "running"
+        now = time.monotonic_ns()
+        for t in self._gated_timers:
+            t.start(now)
+        self._gated_timers.clear()
+        self.on_start()
+        self.publish_status()
+
+    def _dispatch(self, batch: list) -> None:
+        last_index: dict[bytes, int] = {}
+        for i, (frame, _) in enumerate(batch):
+            route = self._routes.get(frame)
+            if route is not None and route[2]:
+                last_index[frame] = i
+        for i, (frame, payload) in enumerate(batch):
+            route = self._routes.get(frame)
+            if route is None:
+                if frame == b"graph_control\0" and payload is not None:
+                    self._on_control(payload)
+                    continue
+                self.counters["dropped"] += 1
+                continue
+            port, mtype, latest = route
+            if mtype is None:
+                continue
+            if latest and last_index[frame] != i:
+                self.counters["dropped"] += 1  # superseded by a newer sample in this burst
+                continue
+            if payload is None:
+                self.counters["decode_errors"] += 1
+                self.warn(f"malformed frames on '{split_topic(frame)}'", key="frames:" + port)
+                continue
+            try:
+                msg = decode(payload, mtype)
+            except MessageError as exc:
+                self.counters["decode_errors"] += 1
+                self.warn(f"rejected message on '{split_topic(frame)}': {exc}", key="decode:" + port)
+                continue
+            self.counters["received"] += 1
+            try:
+                if port == "*":
+                    self.on_message(split_topic(frame), msg)
+                    continue
+                handler = self._handlers[port]
+                if handler is not None:
+                    handler(msg)
+            except Exception:
+                self.counters["handler_errors"] += 1
+                self.warn(f"on_{port} failed:\n{traceback.format_exc()}", key="handler:" + port)
+
+    def _on_control(self, payload: bytes) -> None:
+        try:
+            msg = decode(payload, Event)
+        except MessageError:
+            self.counters["decode_errors"] += 1
+            return
+        if msg["name"] == "start" and not self._started and self._wired():
+            self._begin()
+        elif msg["name"] == "shutdown":
+            self._stop = True
+
+    def _run_timers(self) -> None:
+        now = time.monotonic_ns()
+        for t in self._timers:
+            if t.active and now >= t.next_ns:
+                late = (now - t.next_ns) // t.period_ns
+                if late:
+                    t.overruns += late
+                t.next_ns += (late + 1) * t.period_ns
+                t.ticks += 1
+                t.callback()
+                now = time.monotonic_ns()
+
+    def run(self) -> int:
+        """Set up, then loop until SIGINT/SIGTERM or request_stop(). Returns the exit code."""
+        wake_r, wake_w = socket.socketpair()
+        wake_r.setblocking(False)
+        wake_w.setblocking(False)
+        old_fd = signal.set_wakeup_fd(wake_w.fileno(), warn_on_full_buffer=False)
+
+        def on_signal(signum, frame):
+            self._stop = True
+
+        old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+        poller = zmq.Poller()
+        poller.register(self._sub.sock, zmq.POLLIN)
+        if self._pub is not None:
+            poller.register(self._pub.sock, zmq.POLLIN)
+        poller.register(wake_r, zmq.POLLIN)
+        code = None
+        try:
+            self.setup()
+            self.publish_status()
+            while not self._stop:
+                if not self._started and self._wired():
+                    if self.state != "ready":
+                        self.state = "ready"
+                        self.publish_status()  # the launcher starts the graph once all are ready
+                    if not self.config.control_endpoint:
+                        self._begin()
+                timeout_ms, precise_ns = self._poll_timeout()
+                events = dict(poller.poll(timeout_ms))
+                if self._stop:
+                    break
+                if self._pub is not None and self._pub.sock in events:
+                    self._pub.drain_subscriptions()
+                if self._sub.sock in events:
+                    self._dispatch(self._sub.recv_pending())
+                elif precise_ns is not None:
+                    remaining = precise_ns - time.monotonic_ns()
+                    if 0 < remaining < 2_000_000:
+                        time.sleep(remaining / 1e9)
+                self._run_timers()
+        except Exception:
+            traceback.print_exc()
+            code = 1
+        finally:
+            self.state = "stopping"
+            try:
+                self.teardown()
+            except Exception:
+                traceback.print_exc()
+                code = 1
+            try:
+                self.publish_status()
+            except Exception:
+                pass
+            for s, h in old.items():
+                signal.signal(s, h)
+            signal.set_wakeup_fd(old_fd)
+            wake_r.close()
+            wake_w.close()
+            self._sub.close()
+            if self._pub is not None:
+                self._pub.close()
+        return self.exit_code if code is None else code
+
+    def _poll_timeout(self) -> tuple[int, int | None]:
+        """Milliseconds to block in poll, and the deadline to sleep to when a precise timer is next."""
+        active = [t for t in self._timers if t.active]
+        if not active:
+            return 200, None
+        nxt = min(active, key=lambda t: t.next_ns)
+        remaining_ns = nxt.next_ns - time.monotonic_ns()
+        if remaining_ns <= 0:
+            return 0, None
+        if nxt.precise:
+            # wake up to 1 ms early, then sleep the rest: poll only has ms resolution
+            return max(0, remaining_ns // 1_000_000 - 1), nxt.next_ns
+        return -(-remaining_ns // 1_000_000), None
+
+
+def find_node_class(module) -> type[Node]:
+    cls = getattr(module, "NODE", None)
+    if not (isinstance(cls, type) and issubclass(cls, Node)):
+        raise TypeError(f"module {module.__name__} defines no NODE = <Node subclass>")
+    return cls
