@@ -1,0 +1,171 @@
+"""Planar serial arms with brakes: forward kinematics and Jacobians.
+
+A mechanism is given by its link lengths ``links`` (n,) in m and, optionally, a
+linear transmission ``T`` (n, n) from brake coordinates β to joint angles,
+θ = T β. Without a transmission the brakes sit on the joints (T = I).
+The paper's tendon-coupled arm (Eq. 10) is ``cvt_transmission(k)``.
+
+All functions take joint angles ``theta`` of shape (..., n) in rad and are
+vectorised over the leading axes.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .errors import MechanismError, SingularConfigurationError
+
+# Relative tolerance below which a determinant or a norm counts as zero.
+SINGULAR_TOL = 1e-9
+
+
+def validate_links(links) -> np.ndarray:
+    """Link lengths as a float array (n,), n ≥ 1, every length finite and > 0 (m)."""
+    arr = np.asarray(links, dtype=float)
+    if arr.ndim != 1 or arr.size == 0:
+        raise MechanismError("links", "expected a non-empty list of link lengths")
+    if not np.all(np.isfinite(arr)):
+        raise MechanismError("links", "link lengths must be finite numbers")
+    if np.any(arr <= 0):
+        raise MechanismError("links", f"link lengths must be > 0 m, got {arr.tolist()}")
+    return arr
+
+
+def validate_angles(theta, n: int, argument: str = "theta") -> np.ndarray:
+    """Angles as a float array (..., n), all finite."""
+    arr = np.asarray(theta, dtype=float)
+    if arr.ndim == 0 or arr.shape[-1] != n:
+        raise MechanismError(argument, f"expected {n} values (one per joint), got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise MechanismError(argument, "values must be finite numbers")
+    return arr
+
+
+def validate_transmission(transmission, n: int) -> np.ndarray:
+    """A square, finite, non-singular transmission matrix T (n, n) with θ = T β."""
+    T = np.asarray(transmission, dtype=float)
+    if T.shape != (n, n):
+        raise MechanismError("transmission", f"expected a {n}x{n} matrix for {n} joints, got shape {T.shape}")
+    if not np.all(np.isfinite(T)):
+        raise MechanismError("transmission", "entries must be finite numbers")
+    scale = max(float(np.abs(T).max()), 1e-300) ** n
+    if abs(float(np.linalg.det(T))) <= SINGULAR_TOL * scale:
+        raise MechanismError("transmission", "matrix is singular: brake coordinates would not determine the joint angles")
+    return T
+
+
+def cvt_transmission(k: float) -> np.ndarray:
+    """Transmission of the tendon-coupled arm, Eq. 10: θ2 = k θ3 − k θ1.
+
+    Brakes act on θ1 and θ3, so β = (θ1, θ3) and θ = T β with
+    T = [[1, 0], [−k, k]]. ``k`` (dimensionless) is the pulley ratio P1:P2,
+    varied by a CVT; k = 0 decouples θ2 from the brakes and is rejected.
+    """
+    k = float(k)
+    if not np.isfinite(k) or k == 0.0:
+        raise MechanismError("cvt", f"ratio k must be finite and non-zero, got {k}")
+    return np.array([[1.0, 0.0], [-k, k]])
+
+
+def brake_coordinates(theta, transmission=None) -> np.ndarray:
+    """Brake coordinates β = T⁻¹ θ (rad) for joint angles θ (..., n)."""
+    theta = np.asarray(theta, dtype=float)
+    if transmission is None:
+        return theta.copy()
+    return np.linalg.solve(transmission, theta[..., None])[..., 0]
+
+
+def joint_angles(beta, transmission=None) -> np.ndarray:
+    """Joint angles θ = T β (rad) for brake coordinates β (..., n)."""
+    beta = np.asarray(beta, dtype=float)
+    if transmission is None:
+        return beta.copy()
+    return beta @ np.asarray(transmission, dtype=float).T
+
+
+def _absolute_angles(theta):
+    # Link m points along φ_m = θ_1 + ... + θ_m (Denavit-Hartenberg, planar).
+    return np.cumsum(theta, axis=-1)
+
+
+def forward_kinematics(links, theta) -> np.ndarray:
+    """Endpoint position (..., 2) in m (Section 3: x = l1 c1 + l2 c12, y = l1 s1 + l2 s12)."""
+    links = np.asarray(links, dtype=float)
+    phi = _absolute_angles(np.asarray(theta, dtype=float))
+    return np.stack([(links * np.cos(phi)).sum(-1), (links * np.sin(phi)).sum(-1)], axis=-1)
+
+
+def joint_positions(links, theta) -> np.ndarray:
+    """Positions of the base, every joint and the endpoint, (..., n + 1, 2) in m."""
+    links = np.asarray(links, dtype=float)
+    phi = _absolute_angles(np.asarray(theta, dtype=float))
+    seg = np.stack([links * np.cos(phi), links * np.sin(phi)], axis=-1)
+    base = np.zeros(seg.shape[:-2] + (1, 2))
+    return np.concatenate([base, np.cumsum(seg, axis=-2)], axis=-2)
+
+
+def joint_jacobian(links, theta) -> np.ndarray:
+    """Endpoint Jacobian w.r.t. the joint angles, (..., 2, n) in m/rad.
+
+    For two links this is the paper's
+    J = [[−l1 s1 − l2 s12, −l2 s12], [l1 c1 + l2 c12, l2 c12]] (Section 3).
+    """
+    links = np.asarray(links, dtype=float)
+    phi = _absolute_angles(np.asarray(theta, dtype=float))
+    # Column j sums the links from j outwards: a reversed cumulative sum.
+    lx = links * np.cos(phi)
+    ly = links * np.sin(phi)
+    jx = -np.flip(np.cumsum(np.flip(ly, -1), -1), -1)
+    jy = np.flip(np.cumsum(np.flip(lx, -1), -1), -1)
+    return np.stack([jx, jy], axis=-2)
+
+
+def jacobian(links, theta, transmission=None) -> np.ndarray:
+    """Endpoint Jacobian w.r.t. the brake coordinates, J_β = J_θ T, (..., 2, n).
+
+    Endpoint velocity v = J_β β̇ (m/s) and brake torques τ = J_βᵀ F (Eq. 5) for
+    an endpoint force F (N).
+    """
+    J = joint_jacobian(links, theta)
+    if transmission is None:
+        return J
+    return J @ np.asarray(transmission, dtype=float)
+
+
+def sdof_acceleration(links, theta, transmission=None) -> np.ndarray:
+    """Second derivative of the endpoint along each SDOF line, (..., n, 2) in m/rad².
+
+    Row i is d²x/dβ_i² with every other brake coordinate fixed: the curvature
+    of the path traced when only brake i is free (Fig. 8). Used to decide on
+    which side of a wall an SDOF line bends when it is tangent to it.
+    """
+    links = np.asarray(links, dtype=float)
+    theta = np.asarray(theta, dtype=float)
+    n = links.shape[-1]
+    T = np.eye(n) if transmission is None else np.asarray(transmission, dtype=float)
+    phi = _absolute_angles(theta)
+    # Moving β_i turns link m by w_m = Σ_{j≤m} T_ji; x'' = −Σ_m l_m w_m² (cos φ_m, sin φ_m).
+    w = np.cumsum(T, axis=0).T  # (n_brake, n_link)
+    lc = links * np.cos(phi)
+    ls = links * np.sin(phi)
+    ax = -(lc[..., None, :] * w**2).sum(-1)
+    ay = -(ls[..., None, :] * w**2).sum(-1)
+    return np.stack([ax, ay], axis=-1)
+
+
+def require_regular(jacobian_matrix, argument: str = "theta") -> None:
+    """Raise ``SingularConfigurationError`` if J_β Jᵀ_β is singular anywhere.
+
+    The FME (Eq. 6) and the reference forces need the rank-2 Jacobian; this is
+    the check a front end makes before reporting them.
+    """
+    J = np.asarray(jacobian_matrix, dtype=float)
+    M = J @ np.swapaxes(J, -1, -2)
+    det = M[..., 0, 0] * M[..., 1, 1] - M[..., 0, 1] * M[..., 1, 0]
+    scale = (M[..., 0, 0] + M[..., 1, 1]) ** 2
+    bad = ~(det > SINGULAR_TOL * scale)
+    if np.any(bad):
+        raise SingularConfigurationError(
+            argument, "singular configuration: the endpoint cannot move in some direction, "
+            "so the FME and the reference forces are undefined there"
+        )

@@ -1,0 +1,276 @@
+"""Passive constraint, reference forces, passive FME and displayability (Sections 2 and 4).
+
+A brake can only dissipate: its torque opposes the joint velocity (slip) or
+holds against the user's push (stick). Mapping the allowed brake torques
+through τ = Jᵀ F (Eq. 5) gives the passive FME, a sector of the FME bounded by
+*reference forces*: the endpoint forces with one brake released and the
+others giving ‖τ‖ = 1 N·m. A reference force with brake i released is normal
+to the i-th column J_i of the Jacobian (w.r.t. the brake coordinates).
+
+Labels: for two brakes, exactly the paper's A: τ = (0, −1), B: (+1, 0),
+C: (0, +1), D: (−1, 0). For n brakes, ``R{i}{±}``: brake i released, ± the
+sign of the torque of the lowest-numbered other brake (so for n = 2,
+A = R1−, B = R2+, C = R1+, D = R2−).
+
+Velocity sign patterns s ∈ {−1, 0, +1}ⁿ (3ⁿ of them) select the passive FME:
+a moving brake (s_i ≠ 0) needs s_i τ_i ≤ 0; a brake at rest may take either
+sign (Eq. 4). With no brake moving the passive FME is the whole ellipse.
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+from typing import NamedTuple
+
+import numpy as np
+
+# Per-joint brake modes returned by ``passive_constraint``.
+FREE = 0       # nothing to render on this joint (τ_Cd = 0): brake off
+SLIP = 1       # joint moving (or breaking away), brake applies τ_Cd against the motion (Eq. 3)
+STICK = 2      # joint at rest, brake holds against the user's push, τ_C = −τ_H (Eq. 4)
+RELEASED = 3   # brake released: τ_Cd would push along the motion (Eq. 3) or the user pulls back (Eq. 4)
+MODE_NAMES = {FREE: "free", SLIP: "slip", STICK: "stick", RELEASED: "released"}
+
+# Relative tolerance for "on the boundary of the cone": a force along a reference
+# force (one brake torque exactly 0) must count as displayable despite rounding.
+CONE_TOL = 1e-9
+
+
+class PassiveConstraint(NamedTuple):
+    """Result of ``passive_constraint``; all arrays (..., n).
+
+    torque: brake torques τ_C in N·m (never of the sign of a joint velocity outside the stick band).
+    mode: per-joint FREE / SLIP / STICK / RELEASED.
+    capacity: friction capacity to command in N·m (≥ 0): |τ_Cd| where the brake engages, else 0.
+    """
+
+    torque: np.ndarray
+    mode: np.ndarray
+    capacity: np.ndarray
+
+
+def passive_constraint(qdot, tau_cd, tau_h, delta: float = 0.0) -> PassiveConstraint:
+    """Brake torques from desired torques under the stick-slip model, Eqs. 3-4.
+
+    qdot: joint (brake-coordinate) velocities (..., n), rad/s.
+    tau_cd: desired brake torques (..., n), N·m, e.g. Jᵀ F_Cd (Eq. 5).
+    tau_h: human joint torques (..., n), N·m, from the torque sensors.
+    delta: stick band in rad/s; |θ̇| < δ counts as at rest.
+
+    Slip (|θ̇| ≥ δ): τ_C = τ_Cd if sgn θ̇ ≠ sgn τ_Cd, else 0 (Eq. 3).
+    Stick (|θ̇| < δ): τ_C = −τ_H if sgn τ_H ≠ sgn τ_Cd, else 0 (Eq. 4) — the
+    pullback release: the brake lets go the moment the user pulls away. The
+    stick reaction is bounded by the capacity |τ_Cd|; past it the joint breaks
+    away and τ_C = τ_Cd.
+    """
+    qdot = np.asarray(qdot, dtype=float)
+    tau_cd = np.asarray(tau_cd, dtype=float)
+    tau_h = np.asarray(tau_h, dtype=float)
+    moving = (np.abs(qdot) >= delta) & (qdot != 0)
+    s_v, s_d, s_h = np.sign(qdot), np.sign(tau_cd), np.sign(tau_h)
+    wanted = s_d != 0
+    opposes = moving & wanted & (s_v != s_d)
+    holds = ~moving & wanted & (s_h != s_d)
+    breakaway = holds & (np.abs(tau_h) > np.abs(tau_cd))
+    torque = np.where(opposes | breakaway, tau_cd, np.where(holds, -tau_h, 0.0))
+    capacity = np.where(opposes | holds, np.abs(tau_cd), 0.0)
+    mode = np.full(np.broadcast(qdot, tau_cd, tau_h).shape, RELEASED, dtype=np.int8)
+    mode[~wanted] = FREE
+    mode[opposes | breakaway] = SLIP
+    mode[holds & ~breakaway] = STICK
+    return PassiveConstraint(torque, mode, capacity)
+
+
+def velocity_pattern(qdot, delta: float = 0.0) -> np.ndarray:
+    """Sign pattern s ∈ {−1, 0, +1} (..., n) of the joint velocities (rad/s); |θ̇| < δ gives 0."""
+    qdot = np.asarray(qdot, dtype=float)
+    moving = (np.abs(qdot) >= delta) & (qdot != 0)
+    return np.where(moving, np.sign(qdot), 0.0).astype(np.int8)
+
+
+@lru_cache(maxsize=None)
+def reference_order(n: int) -> tuple[tuple[int, int], ...]:
+    """(released brake index, sign) of each reference force, in label order."""
+    if n == 2:
+        return ((0, -1), (1, +1), (0, +1), (1, -1))  # A, B, C, D
+    return tuple((i, s) for i in range(n) for s in (-1, +1))
+
+
+@lru_cache(maxsize=None)
+def reference_labels(n: int) -> tuple[str, ...]:
+    """Labels of the 2n reference forces: A-D for two brakes, else R1-, R1+, R2-, ..."""
+    if n == 2:
+        return ("A", "B", "C", "D")
+    return tuple(f"R{i + 1}{'+' if s > 0 else '-'}" for i, s in reference_order(n))
+
+
+class ReferenceForces(NamedTuple):
+    """The 2n reference forces of a configuration (Section 4).
+
+    forces: (..., 2n, 2) endpoint forces, N, normal to the released brake's Jacobian column.
+    torques: (..., 2n, n) their brake torques, N·m, unit norm, the released one 0.
+    released: (2n,) index of the released brake of each.
+    labels: (2n,) labels, see the module docstring.
+    NaN where the configuration is singular (no force has ‖Jᵀ F‖ = 1 there).
+    """
+
+    forces: np.ndarray
+    torques: np.ndarray
+    released: np.ndarray
+    labels: tuple[str, ...]
+
+
+def reference_forces(jacobian) -> ReferenceForces:
+    """Reference forces: brake i released (τ_i = 0, so F ⊥ J_i) and ‖Jᵀ F‖ = 1 (Eqs. 5-6, Fig. 5).
+
+    ``jacobian``: (..., 2, n) w.r.t. the brake coordinates, m/rad.
+    """
+    J = np.asarray(jacobian, dtype=float)
+    n = J.shape[-1]
+    order = reference_order(n)
+    released = np.array([i for i, _ in order])
+    signs = np.array([s for _, s in order], dtype=float)
+    Jc = J[..., :, released]
+    # Rotating the released column by +90° gives the one direction with τ_i = 0.
+    fx, fy = -Jc[..., 1, :], Jc[..., 0, :]
+    tau0 = fx[..., :, None] * J[..., 0, None, :] + fy[..., :, None] * J[..., 1, None, :]
+    norm = np.sqrt((tau0**2).sum(-1))
+    others = np.ones((2 * n, n), dtype=bool)
+    others[np.arange(2 * n), released] = False
+    significant = (np.abs(tau0) > CONE_TOL * norm[..., None]) & others
+    first = np.argmax(significant, axis=-1)
+    ref = np.take_along_axis(tau0, first[..., None], -1)[..., 0]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        scale = np.where(norm > 0, signs * np.sign(ref) / norm, np.nan)
+    forces = np.stack([fx * scale, fy * scale], axis=-1)
+    return ReferenceForces(forces, tau0 * scale[..., None], released, reference_labels(n))
+
+
+class PassiveCone(NamedTuple):
+    """Passive FME of a velocity sign pattern: the cone of displayable forces (Section 4).
+
+    edges: (..., 2n, 2) the reference forces (N); ``mask`` marks those bounding the cone.
+    mask: (..., 2n) bool.
+    full: (...,) bool, no brake moving: every force is displayable (the whole FME).
+    labels: (2n,) labels of ``edges``.
+    """
+
+    edges: np.ndarray
+    mask: np.ndarray
+    full: np.ndarray
+    labels: tuple[str, ...]
+
+
+def passive_cone(jacobian, pattern, refs: ReferenceForces | None = None) -> PassiveCone:
+    """Bounding reference forces of the passive FME for the sign pattern ``pattern`` (..., n).
+
+    A moving brake i (s_i ≠ 0) allows s_i τ_i ≤ 0, a half-plane of forces whose
+    boundary is normal to J_i; the cone is their intersection, bounded by the
+    reference forces of moving brakes that satisfy every other constraint
+    (e.g. region 2 of the 2-link, s = (−1, +1), is bounded by A and B).
+    """
+    refs = reference_forces(jacobian) if refs is None else refs
+    s = np.asarray(pattern, dtype=float)
+    allowed = np.all(s[..., None, :] * refs.torques <= CONE_TOL, axis=-1)
+    boundary = s[..., refs.released] != 0
+    return PassiveCone(refs.forces, allowed & boundary, np.all(s == 0, axis=-1), refs.labels)
+
+
+def is_displayable(jacobian, pattern, force) -> np.ndarray:
+    """Whether ``force`` (..., 2) in N lies in the passive FME of ``pattern`` (Section 4).
+
+    Membership means s_i (Jᵀ F)_i ≤ 0 for every moving brake, so
+    F · v = (Jᵀ F) · θ̇ ≤ 0 for any velocity with that pattern (Eq. 8).
+    """
+    J = np.asarray(jacobian, dtype=float)
+    F = np.asarray(force, dtype=float)
+    tau = F[..., 0, None] * J[..., 0, :] + F[..., 1, None] * J[..., 1, :]
+    scale = np.sqrt((J**2).sum((-2, -1)) * (F**2).sum(-1))
+    s = np.asarray(pattern, dtype=float)
+    return np.all(s * tau <= CONE_TOL * scale[..., None], axis=-1)
+
+
+class Approximation(NamedTuple):
+    """Best displayable approximation of a desired force (Section 4); arrays over (...).
+
+    force: (..., 2) the approximation in N (F_Cd itself when displayable).
+    displayable: F_Cd lies in the passive cone.
+    nearest: index of the bounding reference force nearest to F_Cd in angle (−1: cone has no edge).
+    angle_to_nearest: angle from F_Cd to it, rad (NaN when the cone has no edge).
+    edge: index of the reference force the approximation lies along (−1 when F_Cd is displayable).
+    angle_error: angle between F_Cd and the approximation's direction, rad.
+    magnitude_error: ‖approximation‖ − ‖F_Cd‖, N.
+    """
+
+    force: np.ndarray
+    displayable: np.ndarray
+    nearest: np.ndarray
+    angle_to_nearest: np.ndarray
+    edge: np.ndarray
+    angle_error: np.ndarray
+    magnitude_error: np.ndarray
+
+
+STRATEGIES = ("nearest_reference", "projection")
+
+
+def approximate_force(jacobian, pattern, force, strategy: str = "nearest_reference",
+                      cone: PassiveCone | None = None) -> Approximation:
+    """Displayable approximation of ``force`` (..., 2, N) in the passive cone of ``pattern``.
+
+    Strategies:
+      - ``"nearest_reference"`` (Section 4): the bounding reference force nearest
+        in angle, scaled by the projection of F_Cd onto it, max(F_Cd·ê, 0) ê.
+        In the plane this is also the Euclidean least-squares projection onto
+        the (convex) cone.
+      - ``"projection"``: least-squares projection onto the cone in the torque
+        metric, the displayable F minimising ‖Jᵀ(F − F_Cd)‖ (brake torques
+        closest to the desired ones). For two brakes this is exactly what the
+        bare passive constraint (Eq. 3) displays when it zeroes the forbidden
+        torques.
+    Either is displayable and equals F_Cd when F_Cd is displayable.
+    """
+    if strategy not in STRATEGIES:
+        raise ValueError(f"strategy: expected one of {STRATEGIES}, got {strategy!r}")
+    J = np.asarray(jacobian, dtype=float)
+    F = np.asarray(force, dtype=float)
+    cone = passive_cone(J, pattern) if cone is None else cone
+    inside = is_displayable(J, pattern, F) | cone.full
+    edges = np.nan_to_num(cone.edges)
+    enorm = np.sqrt((edges**2).sum(-1))
+    unit = edges / np.where(enorm > 0, enorm, 1.0)[..., None]
+    fnorm = np.sqrt((F**2).sum(-1))
+    fhat = F / np.where(fnorm > 0, fnorm, 1.0)[..., None]
+    cos = np.where(cone.mask, (unit * fhat[..., None, :]).sum(-1), -np.inf)
+    has_edge = np.any(cone.mask, axis=-1)
+    nearest = np.where(has_edge, np.argmax(cos, axis=-1), -1)
+    cos_near = np.take_along_axis(cos, np.maximum(nearest, 0)[..., None], -1)[..., 0]
+    angle_to_nearest = np.where(has_edge, np.arccos(np.clip(cos_near, -1.0, 1.0)), np.nan)
+
+    if strategy == "nearest_reference":
+        edge = nearest
+        e = _pick(unit, edge)
+        along = np.maximum((F * e).sum(-1), 0.0)[..., None] * e
+    else:
+        tau_d = F[..., 0, None] * J[..., 0, :] + F[..., 1, None] * J[..., 1, :]
+        tau_ref = np.nan_to_num(np.asarray(cone.edges) @ J)  # (..., 2n, n), unit norm
+        # On the ray β F_k (‖Jᵀ F_k‖ = 1) the torque error is least at β = τ_k · τ_Cd.
+        gain = np.where(cone.mask, (tau_ref * tau_d[..., None, :]).sum(-1), -np.inf)
+        best = np.argmax(gain, axis=-1)
+        best_gain = np.take_along_axis(gain, best[..., None], -1)[..., 0]
+        # Nothing positive: the approximation is 0; report the angularly nearest edge.
+        edge = np.where(best_gain > 0, best, nearest)
+        e_raw = _pick(edges, edge)
+        along = np.maximum(best_gain, 0.0)[..., None] * e_raw
+        e = _pick(unit, edge)
+    approx = np.where(inside[..., None], F, np.where(has_edge[..., None], along, 0.0))
+    edge = np.where(inside, -1, edge)
+    cos_err = np.where(has_edge, (fhat * e).sum(-1), -1.0)
+    angle_error = np.where(inside | (fnorm == 0), 0.0, np.arccos(np.clip(cos_err, -1.0, 1.0)))
+    magnitude_error = np.sqrt((approx**2).sum(-1)) - fnorm
+    return Approximation(approx, inside, nearest, angle_to_nearest, edge, angle_error, magnitude_error)
+
+
+def _pick(vectors, index):
+    # vectors (..., k, 2), index (...,) with −1 meaning none (any row; masked by the caller).
+    return np.take_along_axis(vectors, np.maximum(index, 0)[..., None, None], -2)[..., 0, :]

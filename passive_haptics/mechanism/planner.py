@@ -1,0 +1,171 @@
+"""Passive force planner: one function per control tick (Sections 2, 4).
+
+Per tick: is the desired endpoint force displayable with the current joint
+velocities (Eq. 8, cone membership)? If not, replace it by its best
+displayable approximation; turn it into desired brake torques τ_Cd = Jᵀ F
+(Eq. 5); apply the passive constraint with the stick/slip band (Eqs. 3-4).
+The result never has the sign of a joint velocity outside the stick band.
+
+``plan_brake_torques`` handles one state and takes a plain-float fast path
+for two brakes (a 1 kHz loop spends microseconds here, not tens of them);
+``plan_brake_torques_batch`` is the vectorised form over leading axes, used
+for replaying logs and for checking the fast path.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+from .passive import (CONE_TOL, FREE, RELEASED, SLIP, STICK, STRATEGIES, approximate_force,
+                      passive_constraint, passive_cone, reference_labels, velocity_pattern)
+
+
+class BrakePlan(NamedTuple):
+    """One planner tick. Tuples of Python floats/ints for ``plan_brake_torques``
+    (ready for msgpack), arrays over the leading axes for ``plan_brake_torques_batch``.
+
+    torque: brake torques τ_C, N·m per brake (Eqs. 3-4).
+    capacity: friction capacity to command, N·m ≥ 0 (|τ_Cd| where the brake engages).
+    modes: per brake FREE / SLIP / STICK / RELEASED (``passive`` constants).
+    displayable: F_Cd lies in the passive cone of the current velocity (Eq. 8).
+    force: the force rendered, N: F_Cd if displayable, else its approximation.
+    angle_error: angle between F_Cd and ``force``'s direction, rad.
+    desired_torque: τ_Cd = Jᵀ ``force``, N·m (Eq. 5).
+    reference_forces: (2n, 2) the reference forces, N, labels ``reference_labels(n)``.
+    cone_mask: (2n,) which reference forces bound the current passive cone.
+    edge: index of the reference force the approximation follows (−1: none, F_Cd displayed as is).
+    """
+
+    torque: tuple
+    capacity: tuple
+    modes: tuple
+    displayable: bool
+    force: tuple
+    angle_error: float
+    desired_torque: tuple
+    reference_forces: tuple
+    cone_mask: tuple
+    edge: int
+
+    @property
+    def labels(self) -> tuple[str, ...]:
+        return reference_labels(len(self.cone_mask) // 2 if isinstance(self.cone_mask, tuple)
+                                else np.shape(self.cone_mask)[-1] // 2)
+
+
+def plan_brake_torques_batch(jacobian, qdot, tau_h, f_desired, delta: float = 0.0,
+                             strategy: str = "nearest_reference") -> BrakePlan:
+    """Vectorised planner tick over (...): J (..., 2, n) m/rad, θ̇ (..., n) rad/s,
+    τ_H (..., n) N·m, F_Cd (..., 2) N, stick band δ rad/s. Eqs. 3-5, 8."""
+    J = np.asarray(jacobian, dtype=float)
+    qdot = np.asarray(qdot, dtype=float)
+    pattern = velocity_pattern(qdot, delta)
+    cone = passive_cone(J, pattern)
+    approx = approximate_force(J, pattern, f_desired, strategy, cone=cone)
+    F = approx.force
+    tau_cd = F[..., 0, None] * J[..., 0, :] + F[..., 1, None] * J[..., 1, :]
+    pc = passive_constraint(qdot, tau_cd, tau_h, delta)
+    return BrakePlan(pc.torque, pc.capacity, pc.mode, approx.displayable, F, approx.angle_error,
+                     tau_cd, cone.edges, cone.mask, approx.edge)
+
+
+def plan_brake_torques(jacobian, qdot, tau_h, f_desired, delta: float = 0.0,
+                       strategy: str = "nearest_reference") -> BrakePlan:
+    """One planner tick for one state (see ``plan_brake_torques_batch``); Eqs. 3-5, 8.
+
+    jacobian: (2, n) w.r.t. the brake coordinates, m/rad; qdot: (n,) rad/s;
+    tau_h: (n,) human torques N·m; f_desired: (2,) N; delta: stick band rad/s;
+    strategy: ``"nearest_reference"`` or ``"projection"`` (see ``approximate_force``).
+    Returns a ``BrakePlan`` of tuples. At a singular configuration with the
+    force not displayable, the brakes are released (a released brake cannot hurt).
+    """
+    if strategy not in STRATEGIES:
+        raise ValueError(f"strategy: expected one of {STRATEGIES}, got {strategy!r}")
+    rows = jacobian.tolist() if isinstance(jacobian, np.ndarray) else jacobian
+    if len(rows) == 2 and len(rows[0]) == 2:
+        plan = _plan_two_brakes(rows, qdot, tau_h, f_desired, float(delta), strategy)
+        if plan is not None:
+            return plan
+    p = plan_brake_torques_batch(np.asarray(rows, dtype=float), qdot, tau_h, f_desired, delta, strategy)
+    return BrakePlan(tuple(p.torque.tolist()), tuple(p.capacity.tolist()), tuple(p.modes.tolist()),
+                     bool(p.displayable), tuple(p.force.tolist()), float(p.angle_error),
+                     tuple(p.desired_torque.tolist()), tuple(map(tuple, p.reference_forces.tolist())),
+                     tuple(p.cone_mask.tolist()), int(p.edge))
+
+
+def _sign(x: float) -> int:
+    return (x > 0) - (x < 0)
+
+
+def _brake(qd: float, tcd: float, th: float, delta: float):
+    # Eqs. 3-4 for one joint: (torque, capacity, mode); see passive.passive_constraint.
+    if tcd == 0.0:
+        return 0.0, 0.0, FREE
+    if qd != 0.0 and abs(qd) >= delta:
+        if _sign(qd) != _sign(tcd):
+            return tcd, abs(tcd), SLIP
+        return 0.0, 0.0, RELEASED
+    if _sign(th) != _sign(tcd):
+        if abs(th) > abs(tcd):
+            return tcd, abs(tcd), SLIP
+        return -th, abs(tcd), STICK
+    return 0.0, 0.0, RELEASED
+
+
+def _plan_two_brakes(rows, qdot, tau_h, f_desired, delta, strategy):
+    (j00, j01), (j10, j11) = rows
+    det = j00 * j11 - j01 * j10
+    scale_j = j00 * j00 + j01 * j01 + j10 * j10 + j11 * j11
+    if not abs(det) > 1e-9 * scale_j:
+        return None  # singular: the general path copes
+    q1, q2 = float(qdot[0]), float(qdot[1])
+    fx, fy = float(f_desired[0]), float(f_desired[1])
+    s1 = _sign(q1) if abs(q1) >= delta else 0
+    s2 = _sign(q2) if abs(q2) >= delta else 0
+    # Reference forces are the rows of J⁻ᵀ: A = J⁻ᵀ(0, −1), B = J⁻ᵀ(1, 0), C = −A, D = −B.
+    ax, ay = j10 / det, -j00 / det
+    bx, by = j11 / det, -j01 / det
+    refs = ((ax, ay), (bx, by), (-ax, -ay), (-bx, -by))
+    mask = (s1 != 0 and s2 >= 0, s2 != 0 and s1 <= 0, s1 != 0 and s2 <= 0, s2 != 0 and s1 >= 0)
+    t1 = fx * j00 + fy * j10
+    t2 = fx * j01 + fy * j11
+    fnorm = math.sqrt(fx * fx + fy * fy)
+    tol = CONE_TOL * math.sqrt(scale_j) * fnorm
+    inside = s1 * t1 <= tol and s2 * t2 <= tol
+    edge = -1
+    angle_error = 0.0
+    if inside:
+        gx, gy = fx, fy
+    else:
+        # cos to each bounding edge; the torques of A..D are (0,−1), (1,0), (0,1), (−1,0).
+        best_cos, nearest = -2.0, -1
+        for k in range(4):
+            if mask[k]:
+                ex, ey = refs[k]
+                c = (ex * fx + ey * fy) / (math.sqrt(ex * ex + ey * ey) * fnorm)
+                if c > best_cos:
+                    best_cos, nearest = c, k
+        edge = nearest
+        ex, ey = refs[edge]
+        if strategy == "nearest_reference":
+            en = math.sqrt(ex * ex + ey * ey)
+            g = max((ex * fx + ey * fy) / en, 0.0) / en
+        else:
+            gains = (-t2, t1, t2, -t1)
+            best = max((gains[k], k) for k in range(4) if mask[k])
+            if best[0] > 0:
+                edge = best[1]
+                ex, ey = refs[edge]
+                best_cos = (ex * fx + ey * fy) / (math.sqrt(ex * ex + ey * ey) * fnorm)
+            g = max(best[0], 0.0)
+        gx, gy = g * ex, g * ey
+        angle_error = math.acos(max(-1.0, min(1.0, best_cos)))
+    d1 = gx * j00 + gy * j10
+    d2 = gx * j01 + gy * j11
+    b1 = _brake(q1, d1, float(tau_h[0]), delta)
+    b2 = _brake(q2, d2, float(tau_h[1]), delta)
+    return BrakePlan((b1[0], b2[0]), (b1[1], b2[1]), (b1[2], b2[2]), inside, (gx, gy), angle_error,
+                     (d1, d2), refs, mask, edge)
