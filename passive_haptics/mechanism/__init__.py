@@ -1,0 +1,32 @@
+"""Mechanism math for planar brake-based haptic devices (pure numpy, no I/O).
+
+Equation numbers refer to the paper restated in the project's shared notes
+("Performance analysis of a 2-link haptic device with electric brakes").
+Angles in rad, lengths in m, forces in N, torques in N·m, time in s.
+Every function is vectorised over leading axes: configurations (..., n),
+Jacobians (..., 2, n) w.r.t. the brake coordinates.
+
+- ``kinematics``: forward kinematics, Jacobians, transmissions (CVT, Eq. 10).
+- ``fme``: the force manipulability ellipsoid (Eq. 6), isotropy, manipulability.
+- ``passive``: the passive constraint (Eqs. 3-4), reference forces, the
+  passive FME of a velocity sign pattern, displayability (Eq. 8), force approximation.
+- ``planner``: one planner tick, ``plan_brake_torques`` (Eqs. 3-5, 8).
+- ``guidance``: SDOF lines, Eq. 9, the Fig. 9 verdict, the quasi-static wall simulation (Fig. 7).
+- ``workspace``: design indices over the workspace (Section 6).
+"""
+
+from .errors import MechanismError, SingularConfigurationError
+from .fme import FME, fme, force_metric, isotropy, manipulability
+from .guidance import (GuidanceRun, GuidanceVerdict, SDOFLines, guidance_verdict, sdof_coefficients,
+                       sdof_tangents, simulate_guidance)
+from .kinematics import (brake_coordinates, cvt_transmission, forward_kinematics, jacobian, joint_angles,
+                         joint_jacobian, joint_positions, require_regular, sdof_acceleration, validate_angles,
+                         validate_links, validate_transmission)
+from .passive import (FREE, MODE_NAMES, RELEASED, SLIP, STICK, STRATEGIES, Approximation, PassiveCone,
+                      PassiveConstraint, ReferenceForces, approximate_force, is_displayable, passive_constraint,
+                      passive_cone, reference_forces, reference_labels, velocity_pattern)
+from .planner import BrakePlan, plan_brake_torques, plan_brake_torques_batch
+from .workspace import (INDEXES, displayable_directions, displayable_fraction, inverse_kinematics_2link,
+                        velocity_patterns, workspace_grid, worst_angle)
+
+__all__ = [name for name in dir() if not name.startswith("_")]
