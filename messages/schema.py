@@ -178,6 +178,9 @@ class MessageType:
         unknown = set(values) - {f.name for f in self.fields} - HEADER_NAMES
         if unknown:
             raise MessageError(f"{self.name}: unknown field(s) {sorted(unknown)}")
+        for f in self.fields:
+            if f.name not in values and f.default is not None:
+                values[f.name] = f.default() if callable(f.default) else f.default
         values["type"] = self.name
         values["version"] = self.version
         return values

@@ -21,8 +21,7 @@ COMMAND_MODULES = (
 _NEGATIVE_VALUE = re.compile(r"^-(\d|\.\d)[\d.eE+\-]*(,[-+]?[\d.eE+\-]+)*$")
 
 
-class CliError(Exception):
-    """A bad command-line value; the message names the argument. Exit code 2."""
+from passive_haptics.errors import CliError  # noqa: F401  (re-exported for command modules)
 
 
 def join_negative_values(argv: list[str]) -> list[str]:

@@ -95,7 +95,7 @@ class LaunchDescription:
 def _type_name(kind) -> str:
     if isinstance(kind, tuple):
         return "a number"
-    return {str: "a string", bool: "true or false", int: "an integer", list: "a list", dict: "a table"}[kind]
+    return {str: "a string", bool: "true or false", int: "an integer", float: "a number", list: "a list", dict: "a table"}[kind]
 
 
 def _describe(value: Any) -> str:
@@ -109,6 +109,7 @@ class _Loader:
         self.run_dir = run_dir
         self.ports: dict[str, int] = {}
         self.files: list[str] = []
+        self.stack: list[str] = []  # the include chain being read, for cycle detection
         self.nodes: list[NodeSpec] = []
         self.externals: list[tuple[str, str, dict]] = []
         self.global_params: dict[str, tuple[Any, str, str]] = {}  # name -> (value, file, key)
@@ -158,9 +159,10 @@ class _Loader:
                 data = tomllib.load(fh)
         except tomllib.TOMLDecodeError as exc:
             raise LaunchError(path, "", f"TOML syntax error: {exc}") from None
-        if os.path.abspath(path) in self.files:
+        if os.path.abspath(path) in self.stack:
             raise LaunchError(ref, ref_key, f"{path} includes itself (include cycle)")
-        self.files.append(os.path.abspath(path))
+        if os.path.abspath(path) not in self.files:
+            self.files.append(os.path.abspath(path))
         for k in data:
             if k not in TOP_KEYS:
                 raise LaunchError(path, k, f"unknown key (expected one of: {', '.join(sorted(TOP_KEYS))})")
@@ -200,6 +202,13 @@ class _Loader:
 
     def load(self, path: str, given: dict, namespace: str, top: bool, ref: str = "", ref_key: str = "") -> dict:
         data = self.read(path, ref or path, ref_key)
+        self.stack.append(os.path.abspath(path))
+        try:
+            return self._load(data, path, given, namespace, top)
+        finally:
+            self.stack.pop()
+
+    def _load(self, data: dict, path: str, given: dict, namespace: str, top: bool) -> dict:
         scope = self.args_scope(data, path, given, top)
         if top:
             self.top_scope = dict(scope)
@@ -251,11 +260,11 @@ class _Loader:
         return launch
 
     def node(self, raw: dict, scope: dict, file: str, key: str, namespace: str) -> None:
-        _check_keys(raw, NODE_KEYS, file, key)
         name = raw.get("name")
         if not isinstance(name, str) or not _NAME.match(name):
             raise LaunchError(file, f"{key}.name", f"expected a node name (letters, digits, _), got {name!r}")
         key = f"{key} ({name})"
+        _check_keys(raw, NODE_KEYS, file, key)
         node = self.subst(raw, scope, file, key)
         has_module, has_exec = "module" in node, "exec" in node
         if has_module == has_exec:
@@ -350,7 +359,7 @@ def _ns_value(value: Any, file: str, key: str) -> str:
 
 
 def _join_ns(ns: str, name: str) -> str:
-    return f"{ns}/{name}" if ns else name
+    return f"{ns}/{name}" if ns and name else ns or name
 
 
 def _parse_override(text: str, default: Any, file: str, key: str) -> Any:

@@ -184,6 +184,16 @@ class Timer:
     def stop(self) -> None:
         self.active = False
 
+    def due(self, now_ns: int) -> bool:
+        """True when a deadline has passed; moves to the next deadline on the grid start + k·period."""
+        if not self.active or now_ns < self.next_ns:
+            return False
+        late = (now_ns - self.next_ns) // self.period_ns
+        self.overruns += late
+        self.next_ns += (late + 1) * self.period_ns
+        self.ticks += 1
+        return True
+
 
 class Node:
     """Base class of every node process. Subclasses declare ports and parameters."""
@@ -379,7 +389,7 @@ class Node:
                 msg = decode(payload, mtype)
             except MessageError as exc:
                 self.counters["decode_errors"] += 1
-                self.warn(f"rejected message on '{split_topic(frame)}': {exc}", key="decode:" + port)
+                self.warn(f"rejected message on '{split_topic(frame)}': {exc}", key=f"decode:{port}:{str(exc).split(':')[0]}")  # rate-limited per kind of mistake
                 continue
             self.counters["received"] += 1
             try:
@@ -407,12 +417,7 @@ class Node:
     def _run_timers(self) -> None:
         now = time.monotonic_ns()
         for t in self._timers:
-            if t.active and now >= t.next_ns:
-                late = (now - t.next_ns) // t.period_ns
-                if late:
-                    t.overruns += late
-                t.next_ns += (late + 1) * t.period_ns
-                t.ticks += 1
+            if t.due(now):
                 t.callback()
                 now = time.monotonic_ns()
 

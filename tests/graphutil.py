@@ -1,0 +1,138 @@
+"""Helpers for process-level tests: start a real graph with `phd launch`, read its manifest, stop it.
+
+Every graph runs in its own run directory; the tests kill only the processes
+they started, by pid (the launcher, then any node pid its manifest names).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+
+import zmq
+
+from passive_haptics.graph.bus import Subscriber
+from passive_haptics.messages import NodeStatus, decode
+
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+def phd(*args: str, timeout: float = 60, cwd: str | None = None) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "passive_haptics.cli", *args], capture_output=True, text=True,
+                          timeout=timeout, cwd=cwd or REPO)
+
+
+def write(path: str, text: str) -> str:
+    os.makedirs(os.path.dirname(path), exist_ok=True)
+    with open(path, "w") as fh:
+        fh.write(textwrap.dedent(text))
+    return path
+
+
+def pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    # a zombie still answers kill(0): look at its state
+    try:
+        with open(f"/proc/{pid}/stat") as fh:
+            return fh.read().split(")")[-1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
+def wait_for(predicate, timeout: float, interval: float = 0.05, what: str = "condition"):
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        value = predicate()
+        if value:
+            return value
+        time.sleep(interval)
+    raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+
+
+class Graph:
+    """A `phd launch` subprocess; use as a context manager."""
+
+    def __init__(self, launch_file: str, run_dir: str, *arguments: str, transport: str = "ipc"):
+        self.launch_file, self.run_dir, self.arguments, self.transport = launch_file, run_dir, arguments, transport
+        self.proc: subprocess.Popen | None = None
+        self.seen_pids: set[int] = set()
+
+    def __enter__(self) -> "Graph":
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "passive_haptics.cli", "launch", self.launch_file, *self.arguments,
+             "--run-dir", self.run_dir, "--no-console", "--transport", self.transport],
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=REPO, start_new_session=True)
+        return self
+
+    def manifest(self) -> dict | None:
+        try:
+            with open(os.path.join(self.run_dir, "graph.json")) as fh:
+                m = json.load(fh)
+        except (OSError, json.JSONDecodeError):
+            return None
+        self.seen_pids.update(n["pid"] for n in m["nodes"] if n["pid"])
+        return m
+
+    def wait_running(self, timeout: float = 30) -> dict:
+        def running():
+            if self.proc.poll() is not None:
+                out, err = self.proc.communicate()
+                raise AssertionError(f"launcher exited early with {self.proc.returncode}:\n{out}\n{err}")
+            m = self.manifest()
+            return m if m and m["state"] == "running" else None
+
+        return wait_for(running, timeout, what="graph running")
+
+    def node_pid(self, name: str) -> int:
+        return next(n["pid"] for n in self.manifest()["nodes"] if n["name"] == name)
+
+    def interrupt(self, timeout: float = 30) -> tuple[int, str, str]:
+        self.proc.send_signal(signal.SIGINT)
+        out, err = self.proc.communicate(timeout=timeout)
+        self.manifest()
+        return self.proc.returncode, out, err
+
+    def wait(self, timeout: float = 60) -> tuple[int, str, str]:
+        out, err = self.proc.communicate(timeout=timeout)
+        self.manifest()
+        return self.proc.returncode, out, err
+
+    def __exit__(self, *exc) -> None:
+        if self.proc and self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGINT)
+            try:
+                self.proc.communicate(timeout=20)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.communicate()
+        self.manifest()
+        for pid in self.seen_pids:  # only what this graph started
+            if pid_alive(pid):
+                os.kill(pid, signal.SIGKILL)
+
+
+def node_status(endpoint: str, node: str, timeout: float = 10, predicate=lambda s: True) -> dict:
+    """The first NodeStatus of ``node`` read from its endpoint that satisfies ``predicate``."""
+    ctx = zmq.Context.instance()
+    sub = Subscriber(ctx)
+    sub.connect(endpoint)
+    sub.subscribe("node_status")
+    try:
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            if sub.sock.poll(100):
+                for _, payload in sub.recv_pending():
+                    msg = decode(payload, NodeStatus)
+                    if msg["node"] == node and predicate(msg):
+                        return msg
+        raise AssertionError(f"no matching node_status from {node} within {timeout} s")
+    finally:
+        sub.close()

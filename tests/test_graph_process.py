@@ -1,0 +1,300 @@
+"""Real graphs: processes started by `phd launch`, real ZeroMQ sockets, real files."""
+
+import json
+import math
+import os
+import signal
+import socket
+import time
+
+import msgpack
+import pytest
+import zmq
+
+from graphutil import Graph, node_status, phd, pid_alive, wait_for, write
+
+pytestmark = pytest.mark.process
+
+
+def read_tap(run_dir, name="tap.jsonl"):
+    path = os.path.join(run_dir, name)
+    if not os.path.exists(path):
+        return []
+    with open(path) as fh:
+        return [json.loads(line) for line in fh if line.endswith("\n")]
+
+
+CHAIN = """
+[launch]
+name = "chain"
+duration_s = "${duration}"
+
+[args.duration]
+default = 0.0
+
+[args.respawn]
+default = false
+
+[[node]]
+name = "source"
+module = "signal_source"
+params = { rate_hz = 200.0, joints = 2 }
+
+[[node]]
+name = "relay"
+module = "relay"
+remap = { output = "joint_state_relayed" }
+respawn = "${respawn}"
+respawn_delay_s = 0.2
+
+[[node]]
+name = "tap"
+module = "tap"
+"""
+
+
+def test_messages_flow_through_a_chain(tmp_path):
+    launch = write(str(tmp_path / "chain.toml"), CHAIN)
+    run_dir = str(tmp_path / "run")
+    with Graph(launch, run_dir, "duration=1.5") as g:
+        code, out, err = g.wait(timeout=60)
+    assert code == 0, err
+    assert "duration 1.5 s reached" in out
+    manifest = g.manifest()
+    assert manifest["state"] == "stopped"
+    assert {n["name"] for n in manifest["nodes"]} == {"source", "relay", "tap"}
+    assert manifest["topics"]["joint_state_relayed"] == {
+        "type": "JointState", "publisher": "relay", "endpoint": manifest["nodes"][1]["endpoint"], "subscribers": ["tap"]}
+    assert manifest["nodes"][0]["params"]["rate_hz"] == 200.0
+    rows = read_tap(run_dir)
+    raw = [r["msg"] for r in rows if r["topic"] == "joint_state"]
+    relayed = [r["msg"] for r in rows if r["topic"] == "joint_state_relayed"]
+    assert len(raw) > 100 and len(relayed) > 100
+    seqs = [m["seq"] for m in raw]
+    assert seqs == list(range(seqs[0], seqs[0] + len(seqs))), "sequence gap on joint_state"
+    by_stamp = {m["stamp_ns"]: m for m in raw}
+    for m in relayed:
+        src = by_stamp[m["source_stamp_ns"]]  # every relayed sample traces to its input
+        assert src["q_rad"] == m["q_rad"] and m["stamp_ns"] >= src["stamp_ns"]
+    assert os.path.isfile(os.path.join(run_dir, "logs", "relay.stderr"))
+    assert not os.path.exists(os.path.join(run_dir, "ipc"))
+
+
+def test_remapping_namespaces_and_exact_topics(tmp_path):
+    write(str(tmp_path / "arm.toml"), """
+        [args.amplitude]
+        default = 0.1
+
+        [[node]]
+        name = "source"
+        module = "signal_source"
+        params = { rate_hz = 100.0, amplitude_rad = "${amplitude}" }
+
+        [[node]]
+        name = "relay"
+        module = "relay"
+    """)
+    launch = write(str(tmp_path / "two.toml"), """
+        [[include]]
+        file = "arm.toml"
+        namespace = "left"
+        args = { amplitude = 0.1 }
+
+        [[include]]
+        file = "arm.toml"
+        namespace = "right"
+        args = { amplitude = 0.2 }
+
+        # a three-joint source on joint_state_raw: a prefix of nothing above, and never received by them
+        [[node]]
+        name = "raw"
+        module = "signal_source"
+        namespace = "left"
+        params = { rate_hz = 100.0, joints = 3 }
+        remap = { joint_state = "joint_state_raw" }
+
+        [[node]]
+        name = "shared"
+        module = "relay"
+        remap = { joint_state = "/right/output", output = "/both" }
+
+        [[node]]
+        name = "tap"
+        module = "tap"
+    """)
+    run_dir = str(tmp_path / "run")
+    with Graph(launch, run_dir) as g:
+        g.wait_running()
+        wait_for(lambda: len([r for r in read_tap(run_dir) if r["topic"] == "both"]) > 20, 20, what="messages on /both")
+        code, _, err = g.interrupt()
+    assert code == 0, err
+    topics = g.manifest()["topics"]
+    assert set(topics) == {"left/joint_state", "left/output", "right/joint_state", "right/output", "left/joint_state_raw", "both"}
+    rows = read_tap(run_dir)
+
+    def amplitude(topic):
+        msgs = [r["msg"] for r in rows if r["topic"] == topic]
+        assert msgs, topic
+        return max(abs(q) for m in msgs for q in m["q_rad"]), {len(m["q_rad"]) for m in msgs}
+
+    assert amplitude("left/output") == (pytest.approx(0.1, abs=0.01), {2})
+    assert amplitude("right/output") == (pytest.approx(0.2, abs=0.02), {2})
+    assert amplitude("both")[1] == {2}
+    assert amplitude("left/joint_state_raw")[1] == {3}
+
+
+def test_respawn_restarts_a_killed_node(tmp_path):
+    launch = write(str(tmp_path / "chain.toml"), CHAIN)
+    run_dir = str(tmp_path / "run")
+    with Graph(launch, run_dir, "respawn=true") as g:
+        g.wait_running()
+        old = g.node_pid("relay")
+        wait_for(lambda: any(r["topic"] == "joint_state_relayed" for r in read_tap(run_dir)), 20, what="relay output")
+        os.kill(old, signal.SIGKILL)
+        new = wait_for(lambda: (p := g.node_pid("relay")) != old and p, 20, what="a new relay pid")
+        killed_at = time.monotonic_ns()
+        assert pid_alive(new) and not pid_alive(old)
+        # the new process is wired again: fresh relayed samples arrive
+        wait_for(lambda: any(r["topic"] == "joint_state_relayed" and r["msg"]["stamp_ns"] > killed_at
+                             for r in read_tap(run_dir)), 20, what="relayed samples after the respawn")
+        node = next(n for n in g.manifest()["nodes"] if n["name"] == "relay")
+        assert node["restarts"] == 1 and node["exit_codes"][0] == -signal.SIGKILL
+        code, out, _ = g.interrupt()
+    assert code == 0
+
+
+def test_required_node_exit_stops_the_graph(tmp_path):
+    launch = write(str(tmp_path / "req.toml"), """
+        [[node]]
+        name = "source"
+        module = "signal_source"
+        required = true
+        params = { rate_hz = 50.0, exit_after_s = 1.0, exit_code = 3 }
+
+        [[node]]
+        name = "relay"
+        module = "relay"
+    """)
+    run_dir = str(tmp_path / "run")
+    with Graph(launch, run_dir) as g:
+        code, out, err = g.wait(timeout=60)
+    assert code == 1
+    assert "required node source exited with code 3" in out
+    for n in g.manifest()["nodes"]:
+        assert not pid_alive(n["pid"])
+
+
+def test_ctrl_c_leaves_no_process_and_no_socket(tmp_path):
+    launch = write(str(tmp_path / "g.toml"), CHAIN + """
+        [[node]]
+        name = "sleeper"
+        exec = ["python3", "-c", "import time; time.sleep(120)"]
+    """.replace("        ", ""))
+    run_dir = str(tmp_path / "run")
+    with Graph(launch, run_dir) as g:
+        manifest = g.wait_running()
+        pids = [n["pid"] for n in manifest["nodes"]]
+        ipc_dir = manifest["ipc_dir"]
+        assert all(pid_alive(p) for p in pids) and os.listdir(ipc_dir)
+        code, out, err = g.interrupt()
+    assert code == 0, err
+    assert "interrupted" in out
+    assert not any(pid_alive(p) for p in pids)
+    assert not os.path.exists(ipc_dir)
+    assert g.manifest()["state"] == "stopped"
+
+
+def free_port():
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_node_fed_garbage_keeps_running_and_counts(tmp_path):
+    port = free_port()
+    launch = write(str(tmp_path / "ext.toml"), f"""
+        [[external]]
+        topic = "joint_state"
+        type = "JointState"
+        endpoint = "tcp://127.0.0.1:{port}"
+
+        [[node]]
+        name = "relay"
+        module = "relay"
+        params = {{ keep_all = true }}
+        optional = []
+
+        [[node]]
+        name = "tap"
+        module = "tap"
+    """)
+    ctx = zmq.Context.instance()
+    pub = ctx.socket(zmq.XPUB)
+    pub.bind(f"tcp://127.0.0.1:{port}")
+    run_dir = str(tmp_path / "run")
+    try:
+        with Graph(launch, run_dir) as g:
+            manifest = g.wait_running()
+            assert pub.poll(20000), "relay never subscribed"
+            pub.recv()
+
+            def js(**over):
+                m = dict(type="JointState", version=1, stamp_ns=time.monotonic_ns(), seq=0, source_stamp_ns=0,
+                         q_rad=[0.1, 0.2], qdot_rad_s=[0.0, 0.0], tau_h_N_m=[0.0, 0.0], valid=[True, True])
+                m.update(over)
+                return msgpack.packb(m)
+
+            frame = b"joint_state\0"
+            bad = [
+                [frame, b"\xc1\xc1 garbage"],  # not msgpack
+                [frame, msgpack.packb({"type": "WallContact", "version": 1})],  # wrong type
+                [frame, js(q_rad=[math.nan, 0.0])],  # NaN
+                [frame, js(q_rad=[0.1, 0.2, 0.3])],  # wrong length
+                [frame, js(valid="yes")],  # wrong field type
+                [frame],  # one frame only
+                [frame, b"x", b"y"],  # three frames
+            ]
+            for frames in bad:
+                pub.send_multipart(frames)
+                time.sleep(0.02)  # one by one: the relay acts on the newest only, so space them
+            pub.send_multipart([frame, js(q_rad=[0.5, 0.6])])
+            endpoint = next(n["endpoint"] for n in manifest["nodes"] if n["name"] == "relay")
+            st = node_status(endpoint, "relay", predicate=lambda s: s["counters"]["decode_errors"] >= len(bad) and s["counters"]["received"] >= 1)
+            assert st["counters"]["decode_errors"] == len(bad)
+            assert st["state"] == "running" and pid_alive(g.node_pid("relay"))
+            wait_for(lambda: any(r["topic"] == "output" and r["msg"]["q_rad"] == [0.5, 0.6] for r in read_tap(run_dir)), 10,
+                     what="the valid message relayed")
+            assert not any(r["topic"] == "output" and r["msg"]["q_rad"] != [0.5, 0.6] for r in read_tap(run_dir))
+            code, _, _ = g.interrupt()
+        with open(os.path.join(run_dir, "logs", "relay.stderr")) as fh:
+            log = fh.read()
+        assert "NaN" in log or "finite" in log
+    finally:
+        pub.close()
+
+
+def test_introspection_commands(tmp_path):
+    launch = write(str(tmp_path / "chain.toml"), CHAIN)
+    run_dir = str(tmp_path / "run")
+    with Graph(launch, run_dir, transport="tcp") as g:
+        g.wait_running()
+        r = phd("topic", "list", "--run-dir", run_dir, "--json")
+        assert r.returncode == 0, r.stderr
+        assert {t["topic"] for t in json.loads(r.stdout)} == {"joint_state", "joint_state_relayed"}
+        assert json.loads(r.stdout)[0]["endpoint"].startswith("tcp://127.0.0.1:")
+        r = phd("topic", "echo", "joint_state_relayed", "--run-dir", run_dir, "-n", "3", "--json", "--timeout", "20")
+        assert r.returncode == 0, r.stderr
+        msgs = [json.loads(line) for line in r.stdout.splitlines()]
+        assert len(msgs) == 3 and all(m["type"] == "JointState" for m in msgs)
+        r = phd("topic", "hz", "joint_state", "--run-dir", run_dir, "--duration", "2.5", "--json")
+        assert r.returncode == 0, r.stderr
+        rep = json.loads(r.stdout)
+        assert 100 < rep["rate_hz"] < 400 and rep["lost"] == 0
+        r = phd("node", "list", "--runs", str(tmp_path), "--json")  # found as the newest running graph
+        assert r.returncode == 0, r.stderr
+        assert {n["name"]: n["alive"] for n in json.loads(r.stdout)} == {"source": True, "relay": True, "tap": True}
+        r = phd("topic", "echo", "nope", "--run-dir", run_dir)
+        assert r.returncode == 2 and "no such topic" in r.stderr
+        g.interrupt()
+    r = phd("topic", "list", "--run-dir", run_dir)
+    assert r.returncode == 2 and "not running" in r.stderr

@@ -1,0 +1,134 @@
+"""Message schemas: round trips, and every kind of bad input rejected with a clear error."""
+
+import math
+import os
+
+import msgpack
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from passive_haptics import messages as m
+from passive_haptics.messages.doc import render_markdown
+from graphutil import REPO
+
+
+def stamped(msg: dict) -> dict:
+    msg.update(stamp_ns=10, seq=0, source_stamp_ns=5)
+    return msg
+
+
+def joint_state(n=2, **over):
+    fields = dict(q_rad=[0.1] * n, qdot_rad_s=[0.0] * n, tau_h_N_m=[0.0] * n, valid=[True] * n)
+    fields.update(over)
+    return stamped(m.JointState.make(**fields))
+
+
+SAMPLES = {
+    "JointState": lambda: joint_state(),
+    "WallContact": lambda: stamped(m.WallContact.make(endpoint_m=[0.1, 0.2], in_contact=True, wall_id="w0", penetration_m=0.001,
+                                                       normal=[0.0, 1.0], closest_point_m=[0.1, 0.201], force_desired_N=[0.0, 2.0])),
+    "BrakeCommand": lambda: stamped(m.BrakeCommand.make(torque_N_m=[-0.1, 0.0], mode=[1, 3], displayable=False)),
+    "BrakeDrive": lambda: stamped(m.BrakeDrive.make(current_A=[0.1, 0.0], enable=[True, False], direction=[1, 0])),
+    "BrakeStatus": lambda: stamped(m.BrakeStatus.make(current_A=[0.1, 0.0], fault=[0, 0], watchdog="ok", released=False, command_age_s=0.001)),
+    "PlannerDiagnostics": lambda: stamped(m.PlannerDiagnostics.make(
+        reference_labels=["A", "B"], reference_forces_N=[[1.0, 0.0], [0.0, 1.0]], cone_edges_N=[[1.0, 0.0]],
+        force_desired_N=[0.0, 1.0], force_displayed_N=[0.0, 1.0], angle_error_rad=0.0, displayable=True, guidance_possible=True)),
+    "NodeStatus": lambda: stamped(m.NodeStatus.make(node="n", state="running", pid=1, uptime_s=1.0, counters={"received": 1}, rates_hz={"t": 1.0})),
+    "Event": lambda: stamped(m.Event.make(name="experiment_start")),
+}
+
+
+def test_every_type_has_a_sample():
+    assert set(SAMPLES) == set(m.REGISTRY)
+
+
+@pytest.mark.parametrize("name", sorted(SAMPLES))
+def test_round_trip(name):
+    msg = SAMPLES[name]()
+    out = m.decode(m.encode(msg), m.lookup(name))
+    assert out == msg
+    assert m.decode(m.encode(msg)) == msg  # by the type in the header
+
+
+@given(st.lists(st.floats(allow_nan=False, allow_infinity=False, width=64), min_size=1, max_size=8))
+@settings(max_examples=100, deadline=None)
+def test_joint_state_round_trip_any_finite(values):
+    n = len(values)
+    msg = joint_state(n, q_rad=values, qdot_rad_s=values[::-1], tau_h_N_m=values)
+    assert m.decode(m.encode(msg), m.JointState) == msg
+
+
+def bad(msg_or_bytes, expected=m.JointState):
+    data = msg_or_bytes if isinstance(msg_or_bytes, bytes) else msgpack.packb(msg_or_bytes)
+    with pytest.raises(m.MessageError) as info:
+        m.decode(data, expected)
+    return str(info.value)
+
+
+def test_garbage_bytes():
+    assert "not a msgpack message" in bad(b"\xc1\xff\x00garbage")
+    assert "expected a msgpack map" in bad(msgpack.packb([1, 2, 3]))
+
+
+def test_wrong_type():
+    assert "expected type JointState" in bad(SAMPLES["WallContact"]())
+
+
+def test_missing_field():
+    msg = joint_state()
+    del msg["tau_h_N_m"]
+    assert "missing field 'tau_h_N_m'" in bad(msg)
+
+
+def test_missing_header():
+    msg = joint_state()
+    del msg["seq"]
+    assert "'seq'" in bad(msg)
+
+
+def test_wrong_length_between_joint_fields():
+    err = bad(joint_state(q_rad=[0.1, 0.2, 0.3]))
+    assert "JointState.qdot_rad_s" in err and "joints" in err
+
+
+def test_wrong_fixed_length():
+    msg = SAMPLES["WallContact"]()
+    msg["normal"] = [0.0, 1.0, 0.0]
+    assert "WallContact.normal: expected length 2, got 3" in bad(msg, m.WallContact)
+
+
+@pytest.mark.parametrize("value", [math.nan, math.inf, -math.inf])
+def test_non_finite_numbers(value):
+    assert "JointState.q_rad" in bad(joint_state(q_rad=[0.1, value]))
+    msg = SAMPLES["WallContact"]()
+    msg["penetration_m"] = value
+    assert "penetration_m" in bad(msg, m.WallContact)
+
+
+def test_wrong_element_types():
+    assert "q_rad" in bad(joint_state(q_rad=["a", 0.0]))
+    assert "valid" in bad(joint_state(valid=[1, 0]))  # an int is not a bool
+    assert "q_rad" in bad(joint_state(q_rad=[True, 0.0]))  # nor a bool a number
+
+
+def test_version_mismatch():
+    msg = joint_state()
+    msg["version"] = 99
+    assert "schema version 99" in bad(msg)
+
+
+def test_defaults_filled_in():
+    msg = SAMPLES["BrakeCommand"]()
+    del msg["release_reason"]
+    assert m.decode(m.encode(msg), m.BrakeCommand)["release_reason"] == ""
+
+
+def test_unknown_field_rejected_when_making():
+    with pytest.raises(m.MessageError, match="unknown field"):
+        m.JointState.make(q=[0.0])
+
+
+def test_docs_agree_with_definitions():
+    with open(os.path.join(REPO, "docs", "messages.md")) as fh:
+        assert fh.read() == render_markdown(), "docs/messages.md is stale: run 'phd msg doc -o docs/messages.md'"

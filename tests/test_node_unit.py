@@ -1,0 +1,75 @@
+"""The node base without processes: parameters, timers on absolute deadlines, latest-value dispatch."""
+
+import pytest
+
+from passive_haptics.graph.bus import topic_frame
+from passive_haptics.graph.node import Node, NodeConfig, Param, ParameterError, Pub, Sub, Timer
+from passive_haptics.messages import JointState, encode
+
+
+class Probe(Node):
+    publishes = {"out": Pub(JointState)}
+    subscribes = {"state": Sub(JointState), "events": Sub(JointState, latest=False)}
+    parameters = {"gain": Param(float, 1.0, unit="N/m", minimum=0.0), "names": Param(list, [], item_kind=str),
+                  "mode": Param(str, "a", choices=("a", "b")), "vec": Param(list, [0.0, 0.0], length=2)}
+
+    def setup(self):
+        self.seen = []
+
+    def on_state(self, msg):
+        self.seen.append(("state", msg["seq"]))
+
+    def on_events(self, msg):
+        self.seen.append(("events", msg["seq"]))
+
+
+def test_params_defaults_and_coercion():
+    p = Probe.validate_params({"gain": 2})
+    assert p["gain"] == 2.0 and isinstance(p["gain"], float) and p["mode"] == "a"
+
+
+@pytest.mark.parametrize("values,fragment", [
+    ({"gian": 1.0}, "unknown parameter 'gian'"),
+    ({"gain": "x"}, "parameter 'gain': expected a number"),
+    ({"gain": -1.0}, "≥ 0.0"),
+    ({"gain": float("nan")}, "expected a number"),
+    ({"mode": "c"}, "one of 'a', 'b'"),
+    ({"vec": [1.0]}, "of length 2"),
+    ({"names": [1]}, "parameter 'names'"),
+    ({"gain": True}, "expected a number"),
+])
+def test_params_rejected(values, fragment):
+    with pytest.raises(ParameterError, match=fragment):
+        Probe.validate_params(values)
+
+
+def test_timer_stays_on_its_grid():
+    t = Timer(0.001, lambda: None)
+    t.start(now_ns=0)
+    assert not t.due(999_999)
+    assert t.due(1_000_000) and t.next_ns == 2_000_000
+    # 3.5 periods late: the missed deadlines are counted and skipped, the grid is kept
+    assert t.due(5_500_000) and t.next_ns == 6_000_000 and t.overruns == 3
+    assert not t.due(5_900_000)
+
+
+def make_msg(seq):
+    msg = JointState.make(q_rad=[0.0], qdot_rad_s=[0.0], tau_h_N_m=[0.0], valid=[True])
+    msg.update(type="JointState", version=1, stamp_ns=seq, seq=seq, source_stamp_ns=seq)
+    return encode(msg)
+
+
+def test_latest_value_dispatch_acts_on_newest_only(tmp_path):
+    node = Probe(NodeConfig(name="probe", module="x", run_dir=str(tmp_path)))
+    node.setup()
+    state, events = topic_frame("state"), topic_frame("events")
+    batch = [(state, make_msg(0)), (events, make_msg(0)), (state, make_msg(1)), (events, make_msg(1)),
+             (state, make_msg(2)), (state, b"\xc1garbage"), (topic_frame("other"), make_msg(9))]
+    node._dispatch(batch)
+    # the newest 'state' sample is malformed: it is rejected, and the stale ones are not acted on
+    assert node.seen == [("events", 0), ("events", 1)]
+    assert node.counters["decode_errors"] == 1
+    assert node.counters["dropped"] == 3 + 1  # three superseded state samples and one unknown topic
+    node._dispatch([(state, make_msg(3)), (state, make_msg(4))])
+    assert node.seen[-1] == ("state", 4) and ("state", 3) not in node.seen
+    node._sub.close()
