@@ -26,7 +26,7 @@ from .passive import (FREE, MODE_NAMES, RELEASED, SLIP, STICK, STRATEGIES, Appro
                       PassiveConstraint, ReferenceForces, approximate_force, is_displayable, passive_constraint,
                       passive_cone, reference_forces, reference_labels, velocity_pattern)
 from .planner import BrakePlan, plan_brake_torques, plan_brake_torques_batch
-from .workspace import (INDEXES, displayable_directions, displayable_fraction, inverse_kinematics_2link,
+from .workspace import (INDEXES, displayable_directions, displayable_fraction, inverse_kinematics_2link, realisable_velocities,
                         velocity_patterns, workspace_grid, worst_angle)
 
 __all__ = [name for name in dir() if not name.startswith("_")]

@@ -185,7 +185,7 @@ def is_displayable(jacobian, pattern, force) -> np.ndarray:
     J = np.asarray(jacobian, dtype=float)
     F = np.asarray(force, dtype=float)
     tau = F[..., 0, None] * J[..., 0, :] + F[..., 1, None] * J[..., 1, :]
-    scale = np.sqrt((J**2).sum((-2, -1)) * (F**2).sum(-1))
+    scale = np.sqrt((J**2).sum((-2, -1))) * np.hypot(F[..., 0], F[..., 1])
     s = np.asarray(pattern, dtype=float)
     return np.all(s * tau <= CONE_TOL * scale[..., None], axis=-1)
 
@@ -237,9 +237,9 @@ def approximate_force(jacobian, pattern, force, strategy: str = "nearest_referen
     cone = passive_cone(J, pattern) if cone is None else cone
     inside = is_displayable(J, pattern, F) | cone.full
     edges = np.nan_to_num(cone.edges)
-    enorm = np.sqrt((edges**2).sum(-1))
+    enorm = np.hypot(edges[..., 0], edges[..., 1])
     unit = edges / np.where(enorm > 0, enorm, 1.0)[..., None]
-    fnorm = np.sqrt((F**2).sum(-1))
+    fnorm = np.hypot(F[..., 0], F[..., 1])  # hypot: no underflow for tiny forces
     fhat = F / np.where(fnorm > 0, fnorm, 1.0)[..., None]
     cos = np.where(cone.mask, (unit * fhat[..., None, :]).sum(-1), -np.inf)
     has_edge = np.any(cone.mask, axis=-1)
@@ -267,7 +267,7 @@ def approximate_force(jacobian, pattern, force, strategy: str = "nearest_referen
     edge = np.where(inside, -1, edge)
     cos_err = np.where(has_edge, (fhat * e).sum(-1), -1.0)
     angle_error = np.where(inside | (fnorm == 0), 0.0, np.arccos(np.clip(cos_err, -1.0, 1.0)))
-    magnitude_error = np.sqrt((approx**2).sum(-1)) - fnorm
+    magnitude_error = np.hypot(approx[..., 0], approx[..., 1]) - fnorm
     return Approximation(approx, inside, nearest, angle_to_nearest, edge, angle_error, magnitude_error)
 
 

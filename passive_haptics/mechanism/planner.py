@@ -67,6 +67,9 @@ def plan_brake_torques_batch(jacobian, qdot, tau_h, f_desired, delta: float = 0.
     approx = approximate_force(J, pattern, f_desired, strategy, cone=cone)
     F = approx.force
     tau_cd = F[..., 0, None] * J[..., 0, :] + F[..., 1, None] * J[..., 1, :]
+    # A force along a reference force leaves its released brake at exactly 0, not at rounding noise.
+    noise = CONE_TOL * np.sqrt((J**2).sum((-2, -1))) * np.hypot(F[..., 0], F[..., 1])
+    tau_cd = np.where(np.abs(tau_cd) <= noise[..., None], 0.0, tau_cd)
     pc = passive_constraint(qdot, tau_cd, tau_h, delta)
     return BrakePlan(pc.torque, pc.capacity, pc.mode, approx.displayable, F, approx.angle_error,
                      tau_cd, cone.edges, cone.mask, approx.edge)
@@ -132,7 +135,7 @@ def _plan_two_brakes(rows, qdot, tau_h, f_desired, delta, strategy):
     mask = (s1 != 0 and s2 >= 0, s2 != 0 and s1 <= 0, s1 != 0 and s2 <= 0, s2 != 0 and s1 >= 0)
     t1 = fx * j00 + fy * j10
     t2 = fx * j01 + fy * j11
-    fnorm = math.sqrt(fx * fx + fy * fy)
+    fnorm = math.hypot(fx, fy)
     tol = CONE_TOL * math.sqrt(scale_j) * fnorm
     inside = s1 * t1 <= tol and s2 * t2 <= tol
     edge = -1
@@ -145,13 +148,13 @@ def _plan_two_brakes(rows, qdot, tau_h, f_desired, delta, strategy):
         for k in range(4):
             if mask[k]:
                 ex, ey = refs[k]
-                c = (ex * fx + ey * fy) / (math.sqrt(ex * ex + ey * ey) * fnorm)
+                c = (ex * fx + ey * fy) / (math.hypot(ex, ey) * fnorm)
                 if c > best_cos:
                     best_cos, nearest = c, k
         edge = nearest
         ex, ey = refs[edge]
         if strategy == "nearest_reference":
-            en = math.sqrt(ex * ex + ey * ey)
+            en = math.hypot(ex, ey)
             g = max((ex * fx + ey * fy) / en, 0.0) / en
         else:
             gains = (-t2, t1, t2, -t1)
@@ -159,12 +162,17 @@ def _plan_two_brakes(rows, qdot, tau_h, f_desired, delta, strategy):
             if best[0] > 0:
                 edge = best[1]
                 ex, ey = refs[edge]
-                best_cos = (ex * fx + ey * fy) / (math.sqrt(ex * ex + ey * ey) * fnorm)
+                best_cos = (ex * fx + ey * fy) / (math.hypot(ex, ey) * fnorm)
             g = max(best[0], 0.0)
         gx, gy = g * ex, g * ey
         angle_error = math.acos(max(-1.0, min(1.0, best_cos)))
     d1 = gx * j00 + gy * j10
     d2 = gx * j01 + gy * j11
+    noise = CONE_TOL * math.sqrt(scale_j) * math.hypot(gx, gy)
+    if abs(d1) <= noise:
+        d1 = 0.0
+    if abs(d2) <= noise:
+        d2 = 0.0
     b1 = _brake(q1, d1, float(tau_h[0]), delta)
     b2 = _brake(q2, d2, float(tau_h[1]), delta)
     return BrakePlan((b1[0], b2[0]), (b1[1], b2[1]), (b1[2], b2[2]), inside, (gx, gy), angle_error,

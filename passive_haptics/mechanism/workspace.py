@@ -65,7 +65,8 @@ def velocity_patterns(jacobian, velocity) -> np.ndarray:
 def displayable_directions(jacobian, n_velocity: int = 24, n_force: int = 180) -> np.ndarray:
     """Which force directions are displayable, (..., n_velocity, n_force) bool (Section 4).
 
-    NaN-free; a velocity direction no brake pair can produce counts as nothing displayable.
+    A velocity direction no brake pair can produce (singular configuration)
+    counts as nothing displayable; see ``realisable_velocities``.
     """
     J = np.asarray(jacobian, dtype=float)
     f = _unit_circle(n_force)
@@ -84,9 +85,26 @@ def displayable_directions(jacobian, n_velocity: int = 24, n_force: int = 180) -
     return out
 
 
+def realisable_velocities(jacobian, n_velocity: int = 24) -> np.ndarray:
+    """Which sampled velocity directions some pair of free brakes produces, (..., n_velocity) bool."""
+    pats = velocity_patterns(jacobian, _unit_circle(n_velocity))
+    return np.any(np.all(np.isfinite(pats), axis=-1), axis=-1)
+
+
+def _over_velocities(per_velocity, jacobian, n_velocity, reduce):
+    # Average / worst over the velocity directions the arm can produce; NaN if none (singular).
+    ok = realisable_velocities(jacobian, n_velocity)
+    return np.where(ok.any(-1), reduce(np.where(ok, per_velocity, 0.0), ok), np.nan)
+
+
 def displayable_fraction(jacobian, n_velocity: int = 24, n_force: int = 180) -> np.ndarray:
-    """Fraction ∈ [0, 1] of force directions displayable, averaged over velocity directions."""
-    return displayable_directions(jacobian, n_velocity, n_force).mean(axis=(-2, -1))
+    """Fraction ∈ [0, 1] of force directions displayable, averaged over velocity directions.
+
+    NaN at a singular configuration (no velocity direction realisable).
+    """
+    per_v = displayable_directions(jacobian, n_velocity, n_force).mean(axis=-1)
+    return _over_velocities(per_v, jacobian, n_velocity,
+                            lambda x, ok: x.sum(-1) / np.maximum(ok.sum(-1), 1))
 
 
 def worst_angle(jacobian, n_velocity: int = 24, n_force: int = 180) -> np.ndarray:
@@ -94,7 +112,8 @@ def worst_angle(jacobian, n_velocity: int = 24, n_force: int = 180) -> np.ndarra
 
     Per velocity direction it is half the widest gap between displayable
     directions (a wedge of width w gives π − w/2); the maximum over velocity
-    directions is returned. π when nothing is displayable. Resolution π/n_force.
+    directions is returned; π when nothing is displayable, NaN at a singular
+    configuration. Resolution π/n_force.
     """
     ok = displayable_directions(jacobian, n_velocity, n_force)
     m = ok.shape[-1]
@@ -104,7 +123,7 @@ def worst_angle(jacobian, n_velocity: int = 24, n_force: int = 180) -> np.ndarra
     run = np.where(last_true >= 0, idx - last_true, 0).max(axis=-1)  # longest run of misses
     gap = np.where(ok.any(-1), (run + 1) * (2 * np.pi / m), 2 * np.pi)
     gap = np.where(ok.all(-1), 0.0, gap)
-    return (gap / 2).max(axis=-1)
+    return _over_velocities(gap / 2, jacobian, n_velocity, lambda x, ok: x.max(-1))
 
 
 INDEX_FUNCTIONS: dict[str, Callable] = {
