@@ -254,3 +254,16 @@ def test_fast_planner_agrees_with_the_vectorised_one_and_never_pushes(case, tau_
     for t, v in zip(fast.torque, qdot):
         if abs(v) >= delta and v != 0:
             assert t * v <= 0
+
+
+@settings(max_examples=60, deadline=None)
+@given(state(2, 2))
+def test_two_brake_reference_forces_match_the_general_formula(case):
+    from passive_haptics.mechanism.passive import _reference_forces_general
+
+    links, theta, _, _ = case
+    J = mech.jacobian(links, theta, mech.cvt_transmission(1.7))
+    assume(mech.isotropy(J) > 1e-6)
+    fast, general = mech.reference_forces(J), _reference_forces_general(J)
+    assert np.allclose(fast.forces, general.forces) and np.allclose(fast.torques, general.torques)
+    assert fast.labels == general.labels and (fast.released == general.released).all()

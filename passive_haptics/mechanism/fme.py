@@ -25,19 +25,32 @@ class FME(NamedTuple):
     directions: np.ndarray
 
 
-def _eig_sym2(M):
-    # Closed form for a symmetric 2x2: faster than np.linalg.eigh over big grids.
-    a, b, c = M[..., 0, 0], M[..., 0, 1], M[..., 1, 1]
+def _metric_entries(jacobian):
+    J = np.asarray(jacobian, dtype=float)
+    jx, jy = J[..., 0, :], J[..., 1, :]
+    return (jx * jx).sum(-1), (jx * jy).sum(-1), (jy * jy).sum(-1)
+
+
+def _eig_sym2(jacobian):
+    """λ1 ≥ λ2 of J Jᵀ and the unit eigenvector u1 of λ1, closed form (no eigh, no trig)."""
+    a, b, c = _metric_entries(jacobian)
     mean = 0.5 * (a + c)
     radius = np.hypot(0.5 * (a - c), b)
-    psi = 0.5 * np.arctan2(2.0 * b, a - c)  # direction of the larger eigenvalue
-    return mean + radius, np.maximum(mean - radius, 0.0), psi
+    lam1 = mean + radius
+    # (λ1 − c, b) and (b, λ1 − a) are both eigenvectors; take the better conditioned one.
+    first = a >= c
+    ux = np.where(first, lam1 - c, b)
+    uy = np.where(first, b, lam1 - a)
+    norm = np.hypot(ux, uy)
+    ok = norm > 0  # isotropic: any direction is an axis
+    safe = np.where(ok, norm, 1.0)
+    return lam1, np.maximum(mean - radius, 0.0), np.where(ok, ux / safe, 1.0), np.where(ok, uy / safe, 0.0)
 
 
 def force_metric(jacobian) -> np.ndarray:
     """M = J Jᵀ (..., 2, 2), the quadratic form of the FME, Eq. 6 (N·m / N)²."""
-    J = np.asarray(jacobian, dtype=float)
-    return J @ np.swapaxes(J, -1, -2)
+    a, b, c = _metric_entries(jacobian)
+    return np.stack([np.stack([a, b], -1), np.stack([b, c], -1)], -2)
 
 
 def fme(jacobian) -> FME:
@@ -45,11 +58,10 @@ def fme(jacobian) -> FME:
 
     ``jacobian``: (..., 2, n) with respect to the brake coordinates, m/rad.
     """
-    lam1, lam2, psi = _eig_sym2(force_metric(jacobian))
+    lam1, lam2, c, s = _eig_sym2(jacobian)
     with np.errstate(divide="ignore"):
         major = 1.0 / np.sqrt(lam2)
         minor = 1.0 / np.sqrt(lam1)
-    c, s = np.cos(psi), np.sin(psi)
     u_minor = np.stack([c, s], axis=-1)
     u_major = np.stack([-s, c], axis=-1)
     return FME(np.stack([major, minor], axis=-1), np.stack([u_major, u_minor], axis=-2))
@@ -57,12 +69,12 @@ def fme(jacobian) -> FME:
 
 def isotropy(jacobian) -> np.ndarray:
     """FME isotropy σ_min/σ_max ∈ [0, 1] (1: circle, 0: singular), from Eq. 6."""
-    lam1, lam2, _ = _eig_sym2(force_metric(jacobian))
+    lam1, lam2, _, _ = _eig_sym2(jacobian)
     with np.errstate(invalid="ignore", divide="ignore"):
         return np.where(lam1 > 0, np.sqrt(lam2 / np.where(lam1 > 0, lam1, 1.0)), 0.0)
 
 
 def manipulability(jacobian) -> np.ndarray:
     """Yoshikawa measure √det(J Jᵀ) in m²/rad²; the force ellipse of Eq. 6 has area π / it."""
-    lam1, lam2, _ = _eig_sym2(force_metric(jacobian))
+    lam1, lam2, _, _ = _eig_sym2(jacobian)
     return np.sqrt(lam1 * lam2)

@@ -112,11 +112,12 @@ def joint_jacobian(links, theta) -> np.ndarray:
     """
     links = np.asarray(links, dtype=float)
     phi = _absolute_angles(np.asarray(theta, dtype=float))
-    # Column j sums the links from j outwards: a reversed cumulative sum.
+    # Column j sums the links from j outwards: total − (cumulative sum before j).
     lx = links * np.cos(phi)
     ly = links * np.sin(phi)
-    jx = -np.flip(np.cumsum(np.flip(ly, -1), -1), -1)
-    jy = np.flip(np.cumsum(np.flip(lx, -1), -1), -1)
+    cx, cy = np.cumsum(lx, -1), np.cumsum(ly, -1)
+    jx = -(cy[..., -1:] - cy + ly)
+    jy = cx[..., -1:] - cx + lx
     return np.stack([jx, jy], axis=-2)
 
 

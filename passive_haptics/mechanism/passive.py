@@ -126,6 +126,29 @@ def reference_forces(jacobian) -> ReferenceForces:
     ``jacobian``: (..., 2, n) w.r.t. the brake coordinates, m/rad.
     """
     J = np.asarray(jacobian, dtype=float)
+    if J.shape[-1] == 2:
+        return _reference_forces_two(J)
+    return _reference_forces_general(J)
+
+
+_TWO_TORQUES = np.array([[0.0, -1.0], [1.0, 0.0], [0.0, 1.0], [-1.0, 0.0]])
+
+
+def _reference_forces_two(J):
+    # Two brakes: A..D are J⁻ᵀ applied to their torques, i.e. ± the rows of J⁻¹ rotated.
+    j00, j01, j10, j11 = J[..., 0, 0], J[..., 0, 1], J[..., 1, 0], J[..., 1, 1]
+    det = j00 * j11 - j01 * j10
+    scale = np.abs(j00) + np.abs(j01) + np.abs(j10) + np.abs(j11)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        inv = np.where(np.abs(det) > 1e-12 * scale**2, 1.0 / det, np.nan)
+    ax, ay, bx, by = j10 * inv, -j00 * inv, j11 * inv, -j01 * inv
+    forces = np.stack([np.stack([ax, ay], -1), np.stack([bx, by], -1),
+                       np.stack([-ax, -ay], -1), np.stack([-bx, -by], -1)], -2)
+    torques = np.where(np.isnan(inv)[..., None, None], np.nan, _TWO_TORQUES)
+    return ReferenceForces(forces, torques, np.array([0, 1, 0, 1]), reference_labels(2))
+
+
+def _reference_forces_general(J):
     n = J.shape[-1]
     order = reference_order(n)
     released = np.array([i for i, _ in order])
@@ -135,11 +158,17 @@ def reference_forces(jacobian) -> ReferenceForces:
     fx, fy = -Jc[..., 1, :], Jc[..., 0, :]
     tau0 = fx[..., :, None] * J[..., 0, None, :] + fy[..., :, None] * J[..., 1, None, :]
     norm = np.sqrt((tau0**2).sum(-1))
-    others = np.ones((2 * n, n), dtype=bool)
-    others[np.arange(2 * n), released] = False
-    significant = (np.abs(tau0) > CONE_TOL * norm[..., None]) & others
-    first = np.argmax(significant, axis=-1)
-    ref = np.take_along_axis(tau0, first[..., None], -1)[..., 0]
+    # The label's sign is that of the lowest-numbered other brake's torque...
+    rows = np.arange(2 * n)
+    ref = tau0[..., rows, np.where(released == 0, 1, 0)]
+    weak = np.abs(ref) <= CONE_TOL * norm
+    if n > 2 and np.any(weak):
+        # ...or, where that one is 0 at this configuration, of the next one that is not.
+        others = np.ones((2 * n, n), dtype=bool)
+        others[rows, released] = False
+        significant = (np.abs(tau0) > CONE_TOL * norm[..., None]) & others
+        first = np.argmax(significant, axis=-1)
+        ref = np.where(weak, np.take_along_axis(tau0, first[..., None], -1)[..., 0], ref)
     with np.errstate(invalid="ignore", divide="ignore"):
         scale = np.where(norm > 0, signs * np.sign(ref) / norm, np.nan)
     forces = np.stack([fx * scale, fy * scale], axis=-1)
