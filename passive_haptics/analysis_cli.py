@@ -12,6 +12,7 @@ import argparse
 import functools
 import json
 import math
+import os
 import sys
 
 import numpy as np
@@ -131,6 +132,10 @@ def _guarded(handler):
         except (CliError, mech.MechanismError) as exc:
             print(f"phd {args.command}: error: {exc}", file=sys.stderr)
             return 2
+        except BrokenPipeError:
+            # The reader left (``phd fme ... | head``): not our error; silence the final flush.
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+            return 0
 
     return run
 
@@ -175,8 +180,9 @@ def register(subparsers) -> None:
                     "paper's Fig. 7(a), which locks; '--wall-normal C' is Fig. 7(b), which does not.")
     _common(p)
     p.add_argument("--q", default=None, metavar="Q1,Q2[,...]", help="initial joint angles θ (default 45,90 deg)")
-    p.add_argument("--wall-normal", default="A", metavar="NX,NY|LABEL",
-                   help="outward wall normal n_s, or a reference-force label (A-D, R1+...) to take its direction (default A)")
+    p.add_argument("--wall-normal", default=None, metavar="NX,NY|LABEL",
+                   help="outward wall normal n_s, or a reference-force label (A-D, R1+...) to take its direction "
+                        "(default A, or R1- for other than two brakes)")
     p.add_argument("--wall-point", metavar="X,Y", help="a point of the wall in m (default: the initial endpoint)")
     h = p.add_mutually_exclusive_group()
     h.add_argument("--human-force", metavar="FX,FY", help="constant human endpoint force in N")
@@ -364,6 +370,8 @@ def cmd_guide(args) -> int:
     J = m.regular_jacobian(theta)
     x0 = mech.forward_kinematics(m.links, theta)
     labels = mech.reference_labels(m.n)
+    if args.wall_normal is None:
+        args.wall_normal = labels[0]  # A for two brakes: Fig. 7(a)
     if args.wall_normal.strip() in labels:
         normal = mech.reference_forces(J).forces[labels.index(args.wall_normal.strip())]
         normal_from = args.wall_normal.strip()
@@ -607,7 +615,7 @@ def plot_fme(m: Mechanism, theta, out: dict, path: str, have_qdot: bool) -> None
             a = np.asarray(s["approximation"], dtype=float)
             if not d["displayable"] and np.hypot(*a) > 0:
                 col, ls = styles[name]
-                ax_f.plot([0, a[0]], [0, a[1]], color=col, ls=ls, lw=2.2,
+                ax_f.plot([0, a[0]], [0, a[1]], color=col, ls=ls, lw=2.2, marker="o", markevery=[1], ms=7,
                           label=f"{name}: {s['angle_error_deg']:.0f}° off, |F| {np.hypot(*a):.2f} N")
     title = "Passive FME (Fig. 5)" if have_qdot else ("FME and passive FMEs of regions 1-4 (Fig. 5(a))" if two else "FME and reference forces")
     ax_f.set_title(f"{title}\nq = {_fmt(out['q'], 3)} {m.unit}")

@@ -85,6 +85,13 @@ def test_guide_numeric_normal_and_human_force():
     assert isinstance(out["locked"], bool)
 
 
+def test_guide_three_links_and_cvt_defaults():
+    three = phd_json("guide", "--links", "1,0.7,0.3", "--steps", "50")
+    assert three["wall"]["normal_from_reference"] == "R1-" and len(three["modes"][0]) == 3
+    cvt = phd_json("guide", "--links", "1,1", "--cvt", "2")
+    assert cvt["locked"] is False and max(cvt["penetration"]) > 0  # slides along its wall
+
+
 def test_workspace_json():
     out = phd_json("workspace", "--links", "1,1", "--index", "displayable_fraction", "--grid", "9")
     assert len(out["values"]) == 9 and len(out["values"][0]) == 9
