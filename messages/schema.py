@@ -106,6 +106,7 @@ class MessageType:
         if len(set(names)) != len(names) or HEADER_NAMES & set(names):
             raise ValueError(f"{self.name}: duplicate or reserved field names")
         self._checks = [(f, self._compile(f)) for f in self.fields]
+        self._fast = _generate_fast_check(self)
 
     # -- validation -------------------------------------------------------
     @staticmethod
@@ -154,6 +155,12 @@ class MessageType:
 
     def validate(self, msg: Any) -> dict:
         """Check a decoded map against this type; return it (defaults filled in) or raise."""
+        if type(msg) is dict and self._fast(msg):
+            return msg
+        return self._validate_slow(msg)
+
+    def _validate_slow(self, msg: Any) -> dict:
+        """The same checks one by one, so the error says exactly what was wrong."""
         if type(msg) is not dict:
             raise MessageError(f"{self.name}: expected a map, got {type(msg).__name__}")
         for key in ("stamp_ns", "seq", "source_stamp_ns", "version"):
@@ -184,6 +191,53 @@ class MessageType:
         values["type"] = self.name
         values["version"] = self.version
         return values
+
+
+def _generate_fast_check(mtype: "MessageType") -> Callable[[dict], bool]:
+    """A straight-line check for one type (true when valid and complete), generated once.
+
+    Every message on the 1 kHz path goes through it; anything it rejects (or a
+    field left to its default) is checked again by the slow path, which names
+    the mistake. ``x - x == 0.0`` is false exactly for NaN and ±inf.
+    """
+    lines = ["def fast(msg):", "    g = msg.get",
+             "    if type(g('stamp_ns')) is not int or type(g('seq')) is not int or type(g('source_stamp_ns')) is not int: return False",
+             f"    if g('version') != {mtype.version}: return False"]
+    dims: dict = {}
+    item = {
+        "float": "(type(x) is float and x - x == 0.0) or type(x) is int",
+        "int": "type(x) is int", "bool": "type(x) is bool", "str": "type(x) is str",
+        "float[][2]": "type(x) in (list, tuple) and len(x) == 2 and all((type(e) is float and e - e == 0.0) or type(e) is int for e in x)",
+    }
+    for i, f in enumerate(mtype.fields):
+        v = f"v{i}"
+        lines.append(f"    {v} = g({f.name!r})")
+        if f.kind in ("float", "int", "bool", "str"):
+            lines.append(f"    x = {v}")
+            lines.append(f"    if not ({item[f.kind]}): return False")
+            continue
+        if f.kind.startswith("map["):
+            vk = "float" if f.kind.endswith("float]") else "int"
+            lines.append(f"    if type({v}) is not dict: return False")
+            lines.append(f"    for k, x in {v}.items():")
+            lines.append(f"        if type(k) is not str or not ({item[vk]}): return False")
+            continue
+        lines.append(f"    if type({v}) is not list and type({v}) is not tuple: return False")
+        if type(f.length) is int:
+            lines.append(f"    if len({v}) != {f.length}: return False")
+        elif f.length is not None:
+            if f.length in dims:
+                lines.append(f"    if len({v}) != {dims[f.length]}: return False")
+            else:
+                dims[f.length] = f"n_{len(dims)}"
+                lines.append(f"    {dims[f.length]} = len({v})")
+        elem = item["float[][2]"] if f.kind == "float[][2]" else item[f.kind[:-2]]
+        lines.append(f"    for x in {v}:")
+        lines.append(f"        if not ({elem}): return False")
+    lines.append("    return True")
+    namespace: dict = {}
+    exec("\n".join(lines), namespace)  # noqa: S102 - source built from our own schema only
+    return namespace["fast"]
 
 
 REGISTRY: dict[str, MessageType] = {}

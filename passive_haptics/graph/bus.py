@@ -52,15 +52,16 @@ class Publisher:
         self.subscriptions: dict[str, int] = defaultdict(int)  # topic -> subscriptions seen
 
     def publish(self, topic: str, mtype: MessageType, msg: dict, source_stamp_ns: int | None = None) -> dict:
-        stamp = time.monotonic_ns()
         seq = self._seq[topic]
         msg["type"] = mtype.name
         msg["version"] = mtype.version
-        msg["stamp_ns"] = stamp
         msg["seq"] = seq
-        msg["source_stamp_ns"] = stamp if source_stamp_ns is None else source_stamp_ns
+        msg["stamp_ns"] = msg["source_stamp_ns"] = 0
         if self.validate:
             mtype.validate(msg)  # a bug in a node is caught here, not in every subscriber
+        stamp = time.monotonic_ns()  # after the check: the stamp is the moment of publication
+        msg["stamp_ns"] = stamp
+        msg["source_stamp_ns"] = stamp if source_stamp_ns is None else source_stamp_ns
         payload = encode(msg)
         frame = self._frames.get(topic)
         if frame is None:
@@ -112,18 +113,32 @@ class Subscriber:
         self.sock.setsockopt(zmq.SUBSCRIBE, prefix.encode())
 
     def recv_pending(self, limit: int = 1000) -> list[tuple[bytes, bytes | None]]:
-        """Everything queued, without blocking: (topic frame, payload or None when malformed)."""
+        """Everything queued, without blocking: (topic frame, payload or None when malformed).
+
+        Call when poll reported the socket readable. Frame by frame with RCVMORE
+        checks rather than recv_multipart and a final zmq.Again: a third of the
+        cost on the 1 kHz path.
+        """
         out = []
         sock = self.sock
-        for _ in range(limit):
+        recv, opt = sock.recv, sock.getsockopt
+        for i in range(limit):
+            if i and not opt(zmq.EVENTS) & zmq.POLLIN:
+                break
             try:
-                frames = sock.recv_multipart(zmq.NOBLOCK)
+                head = recv(zmq.NOBLOCK)
+                if not opt(zmq.RCVMORE):
+                    out.append((head, None))  # one frame: not ours
+                    continue
+                payload = recv(zmq.NOBLOCK)
+                if opt(zmq.RCVMORE):
+                    while opt(zmq.RCVMORE):  # three frames or more: drop the rest of it
+                        recv(zmq.NOBLOCK)
+                    out.append((head, None))
+                    continue
             except zmq.Again:
                 break
-            if len(frames) == 2 and frames[0].endswith(TOPIC_END):
-                out.append((frames[0], frames[1]))
-            else:
-                out.append((frames[0] if frames else b"", None))
+            out.append((head, payload) if head.endswith(TOPIC_END) else (head, None))
         return out
 
     def close(self) -> None:

@@ -23,7 +23,6 @@ import json
 import math
 import os
 import signal
-import socket
 import sys
 import time
 import traceback
@@ -37,6 +36,9 @@ from passive_haptics.graph.bus import Publisher, Subscriber, split_topic, topic_
 
 STATUS_TOPIC = "node_status"  # every node publishes it: the one topic with many publishers
 CONTROL_TOPIC = "graph_control"  # the launcher's start signal
+# A signal only sets a flag (it never interrupts a callback half-way); poll
+# returns at least this often to look at it, so a stop takes at most this long.
+MAX_POLL_MS = 50
 
 
 class ParameterError(ValueError):
@@ -423,11 +425,6 @@ class Node:
 
     def run(self) -> int:
         """Set up, then loop until SIGINT/SIGTERM or request_stop(). Returns the exit code."""
-        wake_r, wake_w = socket.socketpair()
-        wake_r.setblocking(False)
-        wake_w.setblocking(False)
-        old_fd = signal.set_wakeup_fd(wake_w.fileno(), warn_on_full_buffer=False)
-
         def on_signal(signum, frame):
             self._stop = True
 
@@ -436,7 +433,6 @@ class Node:
         poller.register(self._sub.sock, zmq.POLLIN)
         if self._pub is not None:
             poller.register(self._pub.sock, zmq.POLLIN)
-        poller.register(wake_r, zmq.POLLIN)
         code = None
         try:
             self.setup()
@@ -477,9 +473,6 @@ class Node:
                 pass
             for s, h in old.items():
                 signal.signal(s, h)
-            signal.set_wakeup_fd(old_fd)
-            wake_r.close()
-            wake_w.close()
             self._sub.close()
             if self._pub is not None:
                 self._pub.close()
@@ -489,7 +482,7 @@ class Node:
         """Milliseconds to block in poll, and the deadline to sleep to when a precise timer is next."""
         active = [t for t in self._timers if t.active]
         if not active:
-            return 200, None
+            return MAX_POLL_MS, None
         nxt = min(active, key=lambda t: t.next_ns)
         remaining_ns = nxt.next_ns - time.monotonic_ns()
         if remaining_ns <= 0:
@@ -497,7 +490,7 @@ class Node:
         if nxt.precise:
             # wake up to 1 ms early, then sleep the rest: poll only has ms resolution
             return max(0, remaining_ns // 1_000_000 - 1), nxt.next_ns
-        return -(-remaining_ns // 1_000_000), None
+        return min(MAX_POLL_MS, -(-remaining_ns // 1_000_000)), None
 
 
 def find_node_class(module) -> type[Node]:
