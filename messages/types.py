@@ -60,7 +60,6 @@ BrakeDrive = register(MessageType(
     (
         Field("current_A", "float[]", "A", "commanded brake current ≥ 0", length="joints"),
         Field("enable", "bool[]", "", "driver enable per brake", length="joints"),
-        Field("direction", "int[]", "", "sign the brake torque must oppose: −1, 0 or +1 (for the simulated device)", length="joints", default=list),
     ),
 ))
 

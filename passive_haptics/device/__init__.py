@@ -1,0 +1,1 @@
+"""Device models shared by the simulated device and the CAN device emulator: arm dynamics, brakes, sensors, operator."""

@@ -1,0 +1,1 @@
+"""The virtual environment: wall geometry, contact and the desired wall force (Eq. 1)."""
