@@ -1,0 +1,615 @@
+"""MCAP logs of a graph run: the writer the logger uses, and a reader that survives a killed writer.
+
+Layout of a log (see ``docs/records.md``):
+
+- one channel per topic, message encoding ``msgpack`` (the wire payload of the
+  bus, unchanged) or ``json`` (exports for Foxglove); channel metadata names
+  the message type and its schema version;
+- one schema per message type, schema encoding ``jsonschema``, generated from
+  the type's fields with kinds, shapes and units (``json_schema``);
+- per message: ``log_time`` = the logger's ``time.monotonic_ns()`` at receipt,
+  ``publish_time`` = the header's ``stamp_ns``, ``sequence`` = the header's ``seq``;
+- attachments (``graph.json``, ``config/*.toml``) and metadata (``run``);
+- zstd chunks, closed on every :meth:`LogWriter.flush`: what was flushed is a
+  complete record on disk, so a SIGKILL loses at most the chunk in progress.
+
+The reader parses top-level records itself (with ``mcap.records`` for the
+record bodies) so that a file without footer or summary, or cut in the middle
+of a record, reads up to its last complete record. It validates every payload
+against the message schemas: a message that fails is counted and skipped.
+"""
+
+from __future__ import annotations
+
+import heapq
+import io
+import json
+import math
+import os
+import struct
+import sys
+import time
+import zlib
+from collections import Counter
+from dataclasses import dataclass, field
+from typing import IO, Any, Iterable, Iterator, NamedTuple
+
+import msgpack
+from mcap.data_stream import ReadDataStream
+from mcap.exceptions import McapError
+from mcap.records import Attachment, Channel, Chunk, Footer, Header, Metadata, Schema
+from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, Writer
+
+from passive_haptics import __version__
+from passive_haptics.messages import HEADER, REGISTRY, MessageError, MessageType, encode, lookup
+
+MAGIC = bytes((137, 77, 67, 65, 80, 48, 13, 10))
+SCHEMA_ENCODING = "jsonschema"
+ENCODINGS = ("msgpack", "json")
+LIBRARY = f"passive-haptics {__version__} ({LIBRARY_IDENTIFIER})"
+STATUS_TOPIC = "node_status"  # many publishers: sequence numbers are per node
+
+_OP_HEADER, _OP_FOOTER, _OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE = 0x01, 0x02, 0x03, 0x04, 0x05
+_OP_CHUNK, _OP_ATTACHMENT, _OP_METADATA, _OP_DATA_END = 0x06, 0x09, 0x0C, 0x0F
+_RECORD_HEAD = struct.Struct("<BQ")
+_MESSAGE_HEAD = struct.Struct("<HIQQ")  # channel id, sequence, log time, publish time
+
+
+class LogFileError(Exception):
+    """A file that cannot be read as a log at all: missing, unreadable, or not MCAP."""
+
+
+# -- schemas --------------------------------------------------------------------
+_ITEM = {"float": {"type": "number"}, "int": {"type": "integer"}, "bool": {"type": "boolean"}, "str": {"type": "string"}}
+
+
+def _field_schema(f) -> dict:
+    kind = f.kind
+    if kind in _ITEM:
+        out = dict(_ITEM[kind])
+    elif kind.startswith("map["):
+        out = {"type": "object", "additionalProperties": _ITEM["float" if kind.endswith("float]") else "int"]}
+    elif kind == "float[][2]":
+        out = {"type": "array", "items": {"type": "array", "items": {"type": "number"}, "minItems": 2, "maxItems": 2}}
+    else:
+        out = {"type": "array", "items": _ITEM[kind[:-2]]}
+        if type(f.length) is int:
+            out["minItems"] = out["maxItems"] = f.length
+    text = f.doc
+    if f.unit:
+        text += f" [{f.unit}]"
+    if isinstance(f.length, str):
+        text += f" (length '{f.length}', shared by the message's per-{f.length[:-1]} arrays)"
+    out["description"] = text
+    return out
+
+
+def json_schema(mtype: MessageType) -> dict:
+    """A JSON Schema (draft 2020-12) for one message type: header and fields, units in the descriptions."""
+    props = {f.name: _field_schema(f) for f in (*HEADER, *mtype.fields)}
+    props["type"]["const"] = mtype.name
+    props["version"]["const"] = mtype.version
+    return {
+        "$schema": "https://json-schema.org/draft/2020-12/schema",
+        "title": mtype.name,
+        "description": f"{mtype.doc} (passive_haptics message type {mtype.name}, version {mtype.version})",
+        "type": "object",
+        "properties": props,
+        "required": [f.name for f in HEADER] + [f.name for f in mtype.fields if f.required],
+    }
+
+
+# -- writing --------------------------------------------------------------------
+_COMPRESSION = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}
+
+
+class LogWriter:
+    """Writes one MCAP log. Use as a context manager, or call :meth:`close`.
+
+    ``encoding``: ``msgpack`` (the wire format) or ``json``. Messages are kept
+    in the chunk in progress until :meth:`flush`, which closes the chunk and
+    writes it out (the logger calls it every ``flush_period_s``); a chunk is
+    also closed when it exceeds ``chunk_size`` bytes. ``fsync`` makes every
+    flush durable against power loss too (a killed process loses nothing the
+    OS has already been given).
+    """
+
+    def __init__(self, output: str | IO[bytes], encoding: str = "msgpack", compression: str = "zstd",
+                 chunk_size: int = 1 << 20, fsync: bool = False, library: str = LIBRARY):
+        if encoding not in ENCODINGS:
+            raise ValueError(f"encoding must be one of {ENCODINGS}, got {encoding!r}")
+        if compression not in _COMPRESSION:
+            raise ValueError(f"compression must be one of {tuple(_COMPRESSION)}, got {compression!r}")
+        self._own = isinstance(output, (str, os.PathLike))
+        self._fh = open(output, "wb") if self._own else output
+        self.path = os.fspath(output) if self._own else getattr(output, "name", "")
+        self.encoding = encoding
+        self.fsync = fsync
+        self._w = Writer(self._fh, chunk_size=chunk_size, compression=_COMPRESSION[compression])
+        self._w.start(profile="", library=library)
+        self._schemas: dict[str, int] = {}
+        self._channels: dict[str, tuple[int, str]] = {}  # topic -> (channel id, type name)
+        self._encode = encode if encoding == "msgpack" else _json_bytes
+        self._last_log_ns = 0
+        self.written = 0
+        self.closed = False
+
+    def schema_id(self, mtype: MessageType) -> int:
+        sid = self._schemas.get(mtype.name)
+        if sid is None:
+            data = json.dumps(json_schema(mtype), ensure_ascii=False).encode()
+            sid = self._schemas[mtype.name] = self._w.register_schema(mtype.name, SCHEMA_ENCODING, data)
+        return sid
+
+    def add_channel(self, topic: str, mtype: MessageType, metadata: dict[str, str] | None = None) -> int:
+        """The channel of ``topic`` (created on first use); one topic carries one type."""
+        known = self._channels.get(topic)
+        if known is not None:
+            if known[1] != mtype.name:
+                raise MessageError(f"topic '{topic}' carries {known[1]} in this log, not {mtype.name}")
+            return known[0]
+        meta = {"type": mtype.name, "version": str(mtype.version), **(metadata or {})}
+        cid = self._w.register_channel(topic, self.encoding, self.schema_id(mtype), meta)
+        self._channels[topic] = (cid, mtype.name)
+        return cid
+
+    def write(self, topic: str, msg: dict, log_time_ns: int | None = None) -> None:
+        """One validated message (a map with its header), received at ``log_time_ns`` (default: now)."""
+        known = self._channels.get(topic)
+        cid = known[0] if known is not None and known[1] == msg["type"] else self.add_channel(topic, lookup(msg["type"]))
+        self.write_raw(cid, self._encode(msg), msg["stamp_ns"], msg["seq"], log_time_ns)
+
+    def write_raw(self, channel_id: int, payload: bytes, publish_time_ns: int, seq: int, log_time_ns: int | None = None) -> None:
+        """A payload as it is, on a channel from :meth:`add_channel` (replay, tests of bad payloads)."""
+        if log_time_ns is None:
+            log_time_ns = max(time.monotonic_ns(), self._last_log_ns)
+        self._last_log_ns = log_time_ns
+        self._w.add_message(channel_id, log_time_ns, payload, publish_time_ns, seq & 0xFFFFFFFF)
+        self.written += 1
+
+    def attach(self, name: str, data: bytes, media_type: str = "application/octet-stream",
+               log_time_ns: int | None = None, create_time_ns: int = 0) -> None:
+        self._w.add_attachment(create_time_ns, time.monotonic_ns() if log_time_ns is None else log_time_ns, name, media_type, data)
+        self._fh.flush()
+
+    def add_metadata(self, name: str, values: dict[str, Any]) -> None:
+        """A metadata record; values that are not strings are stored as JSON."""
+        self._w.add_metadata(name, {k: v if isinstance(v, str) else json.dumps(v) for k, v in values.items()})
+        self._fh.flush()
+
+    def flush(self) -> None:
+        """Close the chunk in progress and hand everything to the OS: it is now readable and survives a kill."""
+        self._w.flush()
+        if self.fsync and hasattr(self._fh, "fileno"):
+            os.fsync(self._fh.fileno())
+
+    def close(self) -> None:
+        """Write the summary (schemas, channels, statistics, indexes) and the footer."""
+        if self.closed:
+            return
+        self.closed = True
+        self._w.finish()
+        self._fh.flush()
+        if self._own:
+            self._fh.close()
+
+    def __enter__(self) -> "LogWriter":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def _json_bytes(msg: dict) -> bytes:
+    return json.dumps(msg, separators=(",", ":"), ensure_ascii=False).encode()
+
+
+# -- reading --------------------------------------------------------------------
+class LogMessage(NamedTuple):
+    topic: str
+    log_time_ns: int
+    msg: dict
+
+
+@dataclass
+class ChannelInfo:
+    id: int
+    topic: str
+    encoding: str
+    schema_name: str
+    schema_encoding: str
+    metadata: dict
+    mtype: MessageType | None = None  # None: a type this build does not know
+
+
+@dataclass
+class AttachmentInfo:
+    name: str
+    media_type: str
+    log_time_ns: int
+    create_time_ns: int
+    data: bytes = field(repr=False)
+
+
+class LogReader:
+    """Reads a log written by :class:`LogWriter` (or any MCAP file with our message types).
+
+    ``source``: a path, or the bytes of a file. Opening checks the magic
+    (:class:`LogFileError` when missing or not MCAP); every read scans the file
+    from the start, so a file still being written reads up to its last flush.
+
+    After a scan: ``truncated`` (no footer: the writer was killed, or the file
+    was cut), ``bad`` (topic -> messages skipped because they failed the
+    schema check), ``bad_examples`` (the first few reasons), ``channels``,
+    ``attachments``, ``metadata``, ``library``, ``bytes_read``.
+    """
+
+    def __init__(self, source: str | os.PathLike | bytes, validate: bool = True):
+        self.source = source
+        self.validate = validate
+        self.path = "" if isinstance(source, (bytes, bytearray)) else os.fspath(source)
+        if self.path:
+            if not os.path.exists(self.path):
+                raise LogFileError(f"{self.path}: no such file")
+            if os.path.isdir(self.path):
+                raise LogFileError(f"{self.path}: is a directory, not an MCAP file")
+        with self._open() as fh:
+            head = fh.read(len(MAGIC))
+        if head != MAGIC and not (len(head) < len(MAGIC) and MAGIC.startswith(head)):
+            raise LogFileError(f"{self.path or '<bytes>'}: not an MCAP file (bad magic {head[:8]!r})")
+        self._reset()
+
+    def _open(self) -> IO[bytes]:
+        if self.path:
+            try:
+                return open(self.path, "rb")
+            except OSError as exc:
+                raise LogFileError(f"{self.path}: {exc.strerror}") from None
+        return io.BytesIO(self.source)
+
+    def _reset(self) -> None:
+        self.channels: dict[int, ChannelInfo] = {}
+        self._schemas: dict[int, Schema] = {}
+        self.attachments: list[AttachmentInfo] = []
+        self.metadata: dict[str, dict] = {}
+        self.library = ""
+        self.profile = ""
+        self.truncated = False
+        self.has_footer = False
+        self.corrupt_chunks = 0
+        self.bytes_read = 0
+        self.file_size = 0
+        self.bad: Counter = Counter()
+        self.bad_examples: list[str] = []
+
+    # -- record level -----------------------------------------------------
+    def _top_records(self) -> Iterator[tuple[int, bytes]]:
+        """(opcode, body) of each complete top-level record; stops at the footer or the first incomplete record."""
+        self._reset()
+        with self._open() as fh:
+            size = _size(fh)
+            self.file_size = size
+            if fh.read(len(MAGIC)) != MAGIC:
+                self.truncated = True
+                return
+            pos = self.bytes_read = len(MAGIC)
+            while True:
+                head = fh.read(_RECORD_HEAD.size)
+                if len(head) < _RECORD_HEAD.size:
+                    self.truncated = True
+                    return
+                opcode, length = _RECORD_HEAD.unpack(head)
+                if length > size - pos - _RECORD_HEAD.size:
+                    size = self.file_size = _size(fh)  # the file may be growing
+                    if length > size - pos - _RECORD_HEAD.size:
+                        self.truncated = True
+                        return
+                body = fh.read(length)
+                pos += _RECORD_HEAD.size + length
+                self.bytes_read = pos
+                if opcode == _OP_FOOTER:
+                    self.has_footer = fh.read(len(MAGIC)) == MAGIC
+                    self.truncated = not self.has_footer
+                    if self.has_footer:
+                        self.bytes_read += len(MAGIC)
+                    return
+                yield opcode, body
+
+    def _meta_record(self, opcode: int, body: bytes) -> None:
+        """Schema, channel, header, attachment and metadata records (top level or in a chunk)."""
+        try:
+            stream = ReadDataStream(io.BytesIO(body))
+            if opcode == _OP_SCHEMA:
+                s = Schema.read(stream)
+                self._schemas[s.id] = s
+            elif opcode == _OP_CHANNEL:
+                c = Channel.read(stream)
+                schema = self._schemas.get(c.schema_id)
+                name = schema.name if schema else c.metadata.get("type", "")
+                mtype = REGISTRY.get(name)
+                self.channels[c.id] = ChannelInfo(c.id, c.topic, c.message_encoding, name,
+                                                  schema.encoding if schema else "", dict(c.metadata), mtype)
+            elif opcode == _OP_HEADER:
+                h = Header.read(stream)
+                self.library, self.profile = h.library, h.profile
+            elif opcode == _OP_ATTACHMENT:
+                a = Attachment.read(stream)
+                self.attachments.append(AttachmentInfo(a.name, a.media_type, a.log_time, a.create_time, a.data))
+            elif opcode == _OP_METADATA:
+                m = Metadata.read(stream)
+                self.metadata[m.name] = dict(m.metadata)
+        except (McapError, UnicodeDecodeError, struct.error):
+            self._bad_record(f"unreadable record (opcode 0x{opcode:02x})")
+
+    def _bad_record(self, why: str, topic: str = "") -> None:
+        self.bad[topic] += 1
+        if len(self.bad_examples) < 5:
+            self.bad_examples.append(f"{topic}: {why}" if topic else why)
+
+    def _chunk_messages(self, body: bytes) -> list[tuple[int, int, int, int, bytes]]:
+        """(log time, channel id, sequence, publish time, payload) of the messages of one chunk."""
+        try:
+            chunk = Chunk.read(ReadDataStream(io.BytesIO(body)))
+            data = _decompress(chunk)
+        except Exception as exc:  # unknown compression, bad zstd frame, short record
+            self.corrupt_chunks += 1
+            self._bad_record(f"unreadable chunk ({type(exc).__name__})")
+            return []
+        if chunk.uncompressed_crc and zlib.crc32(data) != chunk.uncompressed_crc:
+            self.corrupt_chunks += 1
+            self._bad_record("chunk CRC mismatch")
+            return []
+        out = []
+        off, n = 0, len(data)
+        while off + _RECORD_HEAD.size <= n:
+            opcode, length = _RECORD_HEAD.unpack_from(data, off)
+            off += _RECORD_HEAD.size
+            if off + length > n:
+                self._bad_record("record runs past the end of its chunk")
+                break
+            if opcode == _OP_MESSAGE and length >= _MESSAGE_HEAD.size:
+                cid, seq, log_ns, pub_ns = _MESSAGE_HEAD.unpack_from(data, off)
+                out.append((log_ns, cid, seq, pub_ns, data[off + _MESSAGE_HEAD.size:off + length]))
+            elif opcode != _OP_MESSAGE:
+                self._meta_record(opcode, data[off:off + length])
+            off += length
+        out.sort(key=lambda m: m[0])  # stable: file order among equal times
+        return out
+
+    def raw_messages(self) -> Iterator[tuple[int, int, int, int, bytes]]:
+        """(log time, channel id, sequence, publish time, payload) in log-time order, undecoded.
+
+        Order: each chunk is sorted; across chunks, messages are merged on the
+        assumption (true of every writer that writes as it receives) that a
+        chunk starts no earlier than the chunk before it started.
+        """
+        pending: list = []
+        counter = 0
+        for opcode, body in self._top_records():
+            if opcode == _OP_CHUNK:
+                batch = self._chunk_messages(body)
+            elif opcode == _OP_MESSAGE:
+                if len(body) < _MESSAGE_HEAD.size:
+                    continue
+                cid, seq, log_ns, pub_ns = _MESSAGE_HEAD.unpack_from(body)
+                batch = [(log_ns, cid, seq, pub_ns, body[_MESSAGE_HEAD.size:])]
+            else:
+                if opcode != _OP_DATA_END:
+                    self._meta_record(opcode, body)
+                continue
+            if not batch:
+                continue
+            watermark = batch[0][0]
+            while pending and pending[0][0] <= watermark:
+                yield heapq.heappop(pending)[2]
+            for m in batch:
+                heapq.heappush(pending, (m[0], counter, m))
+                counter += 1
+        while pending:
+            yield heapq.heappop(pending)[2]
+
+    # -- message level ----------------------------------------------------
+    def messages(self, topics: Iterable[str] | None = None, start_ns: int | None = None,
+                 end_ns: int | None = None) -> Iterator[LogMessage]:
+        """(topic, log_time_ns, msg) in log-time order; ``topics`` limits the topics, the window is [start_ns, end_ns)."""
+        wanted = set(topics) if topics is not None else None
+        decoders: dict[int, Any] = {}
+        for log_ns, cid, _seq, _pub, payload in self.raw_messages():
+            if (start_ns is not None and log_ns < start_ns) or (end_ns is not None and log_ns >= end_ns):
+                continue
+            ch = self.channels.get(cid)
+            if ch is None:
+                self._bad_record(f"message on unknown channel {cid}")
+                continue
+            if wanted is not None and ch.topic not in wanted:
+                continue
+            decode = decoders.get(cid)
+            if decode is None:
+                decode = decoders[cid] = self._decoder(ch)
+            try:
+                msg = decode(payload)
+            except MessageError as exc:
+                self._bad_record(str(exc), ch.topic)
+                continue
+            yield LogMessage(ch.topic, log_ns, msg)
+
+    def _decoder(self, ch: ChannelInfo):
+        if ch.encoding == "msgpack":
+            def parse(data):
+                try:
+                    return msgpack.unpackb(data, raw=False, strict_map_key=True)
+                except Exception as exc:
+                    raise MessageError(f"not a msgpack message ({type(exc).__name__})") from None
+        elif ch.encoding == "json":
+            def parse(data):
+                try:
+                    return json.loads(data)
+                except ValueError as exc:
+                    raise MessageError(f"not a JSON message ({exc})") from None
+        else:
+            def parse(data):
+                raise MessageError(f"message encoding '{ch.encoding}' is not one this reader decodes")
+        mtype = ch.mtype
+        if not self.validate:
+            return parse
+
+        def decode(data):
+            msg = parse(data)
+            if mtype is None:
+                raise MessageError(f"unknown message type '{ch.schema_name}'")
+            if type(msg) is not dict or msg.get("type") != mtype.name:
+                raise MessageError(f"expected type {mtype.name}, got {(msg.get('type') if type(msg) is dict else type(msg).__name__)!r:.40}")
+            return mtype.validate(msg)
+
+        return decode
+
+    def by_topic(self, topics: Iterable[str] | None = None, start_ns: int | None = None,
+                 end_ns: int | None = None) -> dict[str, list[LogMessage]]:
+        """Every message, grouped by topic (each list in log-time order)."""
+        out: dict[str, list[LogMessage]] = {}
+        for m in self.messages(topics, start_ns, end_ns):
+            out.setdefault(m.topic, []).append(m)
+        return out
+
+    def topics(self) -> dict[str, str]:
+        """topic -> type name (scans the file)."""
+        for _ in self.raw_messages():
+            pass
+        return {c.topic: c.schema_name for c in self.channels.values()}
+
+    def summary(self) -> dict:
+        """What ``phd log info`` shows: one scan that decodes and checks every message."""
+        per: dict[str, dict] = {}
+        last_seq: dict[tuple, int] = {}
+        first_ns = last_ns = None
+        for topic, log_ns, msg in self.messages():
+            s = per.get(topic)
+            if s is None:
+                s = per[topic] = {"count": 0, "first_ns": log_ns, "last_ns": log_ns, "seq_gaps": 0, "seq_restarts": 0}
+            s["count"] += 1
+            s["last_ns"] = log_ns
+            first_ns = log_ns if first_ns is None else first_ns
+            last_ns = log_ns
+            key = (topic, msg.get("node")) if topic == STATUS_TOPIC else (topic,)
+            prev = last_seq.get(key)
+            seq = msg["seq"]
+            if prev is not None:
+                if seq > prev + 1:
+                    s["seq_gaps"] += seq - prev - 1
+                elif seq <= prev:
+                    s["seq_restarts"] += 1  # a respawned publisher counts from 0 again
+            last_seq[key] = seq
+        topics = {}
+        for ch in sorted(self.channels.values(), key=lambda c: c.topic):
+            s = per.get(ch.topic, {"count": 0, "first_ns": None, "last_ns": None, "seq_gaps": 0, "seq_restarts": 0})
+            span = (s["last_ns"] - s["first_ns"]) / 1e9 if s["count"] > 1 else 0.0
+            topics[ch.topic] = {
+                "type": ch.schema_name, "encoding": ch.encoding, "schema_encoding": ch.schema_encoding,
+                **s, "rate_hz": (s["count"] - 1) / span if span > 0 else 0.0, "bad": self.bad.get(ch.topic, 0),
+            }
+        return {
+            "file": self.path, "file_size": self.file_size, "bytes_read": self.bytes_read,
+            "truncated": self.truncated, "library": self.library,
+            "message_count": sum(s["count"] for s in per.values()),
+            "bad_messages": sum(self.bad.values()), "bad_examples": list(self.bad_examples),
+            "corrupt_chunks": self.corrupt_chunks,
+            "start_ns": first_ns, "end_ns": last_ns,
+            "duration_s": (last_ns - first_ns) / 1e9 if first_ns is not None else 0.0,
+            "topics": topics,
+            "attachments": [{"name": a.name, "media_type": a.media_type, "size": len(a.data), "log_time_ns": a.log_time_ns}
+                            for a in self.attachments],
+            "metadata": self.metadata,
+        }
+
+    def attachment(self, name: str) -> bytes | None:
+        """The data of the attachment called ``name`` (after a scan; scans if none was made)."""
+        if not self.bytes_read:
+            self.topics()
+        for a in self.attachments:
+            if a.name == name:
+                return a.data
+        return None
+
+
+def _size(fh) -> int:
+    try:
+        return os.fstat(fh.fileno()).st_size
+    except (AttributeError, OSError, io.UnsupportedOperation):
+        return len(fh.getbuffer())
+
+
+def _decompress(chunk: Chunk) -> bytes:
+    if chunk.compression == "":
+        return chunk.data
+    if chunk.compression == "zstd":
+        import zstandard
+
+        return zstandard.ZstdDecompressor().decompress(chunk.data, max_output_size=chunk.uncompressed_size)
+    if chunk.compression == "lz4":
+        import lz4.frame
+
+        return lz4.frame.decompress(chunk.data)
+    raise ValueError(f"unknown chunk compression {chunk.compression!r}")
+
+
+def read_log(path: str | os.PathLike, topics: Iterable[str] | None = None) -> dict[str, list[LogMessage]]:
+    """Every (validated) message of a log grouped by topic: the one call a report needs."""
+    return LogReader(path).by_topic(topics)
+
+
+# -- write cost -------------------------------------------------------------------
+def bench(rate_hz: float = 4000.0, seconds: float = 5.0, flush_period_s: float = 0.1, path: str | None = None) -> dict:
+    """Write ``seconds`` worth of a 5-topic mix at ``rate_hz`` messages/s as fast as possible; the cost per message."""
+    import tempfile
+
+    from passive_haptics.messages import BrakeCommand, BrakeDrive, BrakeStatus, JointState, WallContact
+
+    samples = [
+        ("joint_state", JointState.make(q_rad=[0.1, 0.2], qdot_rad_s=[0.3, -0.4], tau_h_N_m=[0.01, 0.02], valid=[True, True])),
+        ("wall_contact", WallContact.make(endpoint_m=[0.3, 0.1], in_contact=True, wall_id="w0", penetration_m=0.001,
+                                          normal=[0.0, 1.0], closest_point_m=[0.3, 0.1], force_desired_N=[0.0, 2.0])),
+        ("brake_command", BrakeCommand.make(torque_N_m=[0.5, -0.2], mode=[1, 2], displayable=True)),
+        ("brake_drive", BrakeDrive.make(current_A=[0.4, 0.1], enable=[True, True])),
+        ("brake_status", BrakeStatus.make(current_A=[0.4, 0.1], fault=[0, 0], watchdog="ok", released=False, command_age_s=0.001)),
+    ]
+    n = int(rate_hz * seconds)
+    per_flush = max(1, int(rate_hz * flush_period_s))
+    tmpdir = None
+    if path is None:
+        tmpdir = tempfile.mkdtemp(prefix="phd-bench-")
+        path = os.path.join(tmpdir, "bench.mcap")
+    msgs = []
+    for i in range(n):
+        topic, body = samples[i % len(samples)]
+        msg = {**body, "seq": i, "stamp_ns": 1_000_000 * i, "source_stamp_ns": 1_000_000 * i}
+        for key, value in body.items():  # measured values vary in every sample: no free compression
+            if type(value) is list and value and type(value[0]) is float:
+                msg[key] = [x + math.sin(i * 0.001 + k) * 1e-3 for k, x in enumerate(value)]
+        msgs.append((topic, msg))
+    t0 = time.perf_counter()
+    flush_s = 0.0
+    with LogWriter(path) as w:
+        for i, (topic, msg) in enumerate(msgs):
+            w.write(topic, msg, log_time_ns=250_000 * i)
+            if (i + 1) % per_flush == 0:
+                f0 = time.perf_counter()
+                w.flush()
+                flush_s += time.perf_counter() - f0
+    total = time.perf_counter() - t0
+    size = os.path.getsize(path)
+    if tmpdir:
+        os.remove(path)
+        os.rmdir(tmpdir)
+    return {"messages": n, "us_per_message": total / n * 1e6, "flush_ms": flush_s / max(1, n // per_flush) * 1e3,
+            "cpu_fraction_at_rate": total / seconds, "bytes_per_s": size / seconds, "bytes_per_message": size / n}
+
+
+if __name__ == "__main__":
+    if sys.argv[1:2] == ["bench"]:
+        for rate in (1000.0, 4000.0, 5000.0):
+            r = bench(rate)
+            print(f"{rate:6.0f} msg/s: {r['us_per_message']:.1f} µs/message, flush {r['flush_ms']:.2f} ms, "
+                  f"{100 * r['cpu_fraction_at_rate']:.1f} % of a core, {r['bytes_per_s'] / 1024:.1f} KiB/s "
+                  f"({r['bytes_per_message']:.1f} B/message)")
+    else:
+        print("usage: python -m passive_haptics.graph.mcaplog bench", file=sys.stderr)
