@@ -19,6 +19,7 @@ from .types import (
     BrakeCommand,
     BrakeDrive,
     BrakeStatus,
+    DeviceTruth,
     Event,
     JointState,
     NodeStatus,
@@ -29,6 +30,6 @@ from .types import (
 __all__ = [
     "HEADER", "REGISTRY", "Field", "MessageError", "MessageType", "decode", "encode", "lookup",
     "MODE_FREE", "MODE_NAMES", "MODE_RELEASED", "MODE_SLIP", "MODE_STICK",
-    "BrakeCommand", "BrakeDrive", "BrakeStatus", "Event", "JointState", "NodeStatus",
+    "BrakeCommand", "BrakeDrive", "BrakeStatus", "DeviceTruth", "Event", "JointState", "NodeStatus",
     "PlannerDiagnostics", "WallContact",
 ]

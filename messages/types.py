@@ -90,6 +90,22 @@ PlannerDiagnostics = register(MessageType(
     ),
 ))
 
+DeviceTruth = register(MessageType(
+    "DeviceTruth", 1,
+    "The simulated device's true state (no sensor error), for analysis and tests; published by sim_device only.",
+    (
+        Field("sim_time_s", "float", "s", "simulation time"),
+        Field("q_rad", "float[]", "rad", "true brake-coordinate angles", length="joints"),
+        Field("qdot_rad_s", "float[]", "rad/s", "true brake-coordinate velocities", length="joints"),
+        Field("brake_torque_N_m", "float[]", "N·m", "brake torque applied over the last step (τ_B·θ̇ ≤ 0)", length="joints"),
+        Field("brake_capacity_N_m", "float[]", "N·m", "friction capacity of each brake (after the current lag)", length="joints"),
+        Field("tau_h_N_m", "float[]", "N·m", "true human joint torque", length="joints"),
+        Field("endpoint_m", "float[]", "m", "endpoint position [x, y]", length=2),
+        Field("hand_force_N", "float[]", "N", "force of the scripted hand on the endpoint [fx, fy]", length=2),
+        Field("hand_target_m", "float[]", "m", "where the scripted hand pulls the endpoint to [x, y]", length=2),
+    ),
+))
+
 NodeStatus = register(MessageType(
     "NodeStatus", 1,
     "Heartbeat of a node, published on 'node_status' by every node.",

@@ -34,6 +34,9 @@ SAMPLES = {
     "PlannerDiagnostics": lambda: stamped(m.PlannerDiagnostics.make(
         reference_labels=["A", "B"], reference_forces_N=[[1.0, 0.0], [0.0, 1.0]], cone_edges_N=[[1.0, 0.0]],
         force_desired_N=[0.0, 1.0], force_displayed_N=[0.0, 1.0], angle_error_rad=0.0, displayable=True, guidance_possible=True)),
+    "DeviceTruth": lambda: stamped(m.DeviceTruth.make(
+        sim_time_s=0.1, q_rad=[0.1, 0.2], qdot_rad_s=[0.0, 0.1], brake_torque_N_m=[0.0, -0.1], brake_capacity_N_m=[0.0, 0.2],
+        tau_h_N_m=[0.0, 0.1], endpoint_m=[0.1, 0.2], hand_force_N=[1.0, 0.0], hand_target_m=[0.2, 0.2])),
     "NodeStatus": lambda: stamped(m.NodeStatus.make(node="n", state="running", pid=1, uptime_s=1.0, counters={"received": 1}, rates_hz={"t": 1.0})),
     "Event": lambda: stamped(m.Event.make(name="experiment_start")),
 }

@@ -227,7 +227,16 @@ class Node:
                 out[name] = decl.coerce(value)
             except ParameterError as exc:
                 raise ParameterError(f"parameter '{name}': {exc}") from None
+        cls.check_params(Params(out))
         return out
+
+    @classmethod
+    def check_params(cls, params: "Params") -> None:
+        """Checks across parameters (lengths that must agree, a matrix that must be regular...).
+
+        Raise ParameterError naming the parameter; the launcher calls this before
+        any process starts, so a bad combination never reaches a running graph.
+        """
 
     # -- construction -----------------------------------------------------
     def __init__(self, config: NodeConfig, ctx: zmq.Context | None = None):

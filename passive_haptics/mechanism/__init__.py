@@ -19,7 +19,7 @@ from .errors import MechanismError, SingularConfigurationError
 from .fme import FME, fme, force_metric, isotropy, manipulability
 from .guidance import (GuidanceRun, GuidanceVerdict, SDOFLines, guidance_verdict, sdof_coefficients,
                        sdof_tangents, simulate_guidance)
-from .kinematics import (brake_coordinates, cvt_transmission, forward_kinematics, jacobian, joint_angles,
+from .kinematics import (brake_coordinates, cvt_transmission, endpoint_and_jacobian, forward_kinematics, jacobian, joint_angles,
                          joint_jacobian, joint_positions, require_regular, sdof_acceleration, validate_angles,
                          validate_links, validate_transmission)
 from .passive import (FREE, MODE_NAMES, RELEASED, SLIP, STICK, STRATEGIES, Approximation, PassiveCone,

@@ -11,6 +11,8 @@ vectorised over the leading axes.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from .errors import MechanismError, SingularConfigurationError
@@ -170,3 +172,34 @@ def require_regular(jacobian_matrix, argument: str = "theta") -> None:
             argument, "singular configuration: the endpoint cannot move in some direction, "
             "so the FME and the reference forces are undefined there"
         )
+
+
+def endpoint_and_jacobian(links, beta, transmission=None) -> tuple[tuple[float, float], list[list[float]]]:
+    """Endpoint (x, y) in m and J_β (2 × n, m/rad) for ONE configuration, in plain floats.
+
+    The per-tick path of the 1 kHz nodes: the same values as ``forward_kinematics``
+    and ``jacobian`` (Section 3; J_β = J_θ T), without numpy's per-call overhead,
+    which dominates for n = 2 or 3. ``transmission`` is a list of rows or None.
+    """
+    n = len(links)
+    if transmission is None or len(transmission) == 0:
+        theta = [float(b) for b in beta]
+    else:
+        theta = [sum(transmission[i][j] * beta[j] for j in range(n)) for i in range(n)]
+    phi = 0.0
+    lx, ly = [0.0] * n, [0.0] * n
+    for i in range(n):
+        phi += theta[i]
+        lx[i] = links[i] * math.cos(phi)
+        ly[i] = links[i] * math.sin(phi)
+    # column j: the links from j outwards turn about joint j
+    jx, jy = [0.0] * n, [0.0] * n
+    sx = sy = 0.0
+    for j in range(n - 1, -1, -1):
+        sx += lx[j]
+        sy += ly[j]
+        jx[j], jy[j] = -sy, sx
+    if transmission is not None and len(transmission):
+        jx = [sum(jx[i] * transmission[i][j] for i in range(n)) for j in range(n)]
+        jy = [sum(jy[i] * transmission[i][j] for i in range(n)) for j in range(n)]
+    return (sx, sy), [jx, jy]

@@ -1,0 +1,154 @@
+"""Brake actuation: torque commands to driver currents, limits, and the watchdog.
+
+Per brake_command: |τ| through the brake's calibration (gain, offset,
+saturation, optional lookup table) to a current, with a magnitude limit and a
+sign limit (a command with the sign of the joint velocity outside the stick
+band is zeroed: brakes never add energy). The watchdog releases every brake
+when no fresh command came within ``command_timeout_s`` or no fresh
+joint_state within ``state_timeout_s``: a locked brake traps the user's hand,
+a released one cannot hurt. Zero current on shutdown.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from passive_haptics.graph.node import Node, Param, ParameterError, Pub, Sub
+from passive_haptics.messages import BrakeCommand, BrakeDrive, BrakeStatus, JointState
+
+
+def torque_to_current(torque_N_m, gain_N_m_A, offset_A, max_current_A, lut_torque_N_m=None, lut_current_A=None):
+    """Brake calibration: current (A) for a torque magnitude (N·m).
+
+    Linear: i = |τ| / gain + offset (the offset overcomes the brake's
+    remanence), or a monotone lookup table when given; clipped to [0, max]; 0 A
+    for a zero torque.
+    """
+    t = abs(torque_N_m)
+    if t == 0.0:
+        return 0.0
+    if lut_torque_N_m:
+        i = float(np.interp(t, lut_torque_N_m, lut_current_A))
+    else:
+        i = t / gain_N_m_A + offset_A
+    return min(max(i, 0.0), max_current_A)
+
+
+class Brake(Node):
+    description = "Brake commands to driver currents with calibration, limits and a watchdog."
+    publishes = {
+        "brake_drive": Pub(BrakeDrive, "current set-points (simulated device)"),
+        "brake_status": Pub(BrakeStatus, "currents, faults, watchdog"),
+    }
+    subscribes = {
+        "brake_command": Sub(BrakeCommand, "from the planner"),
+        "joint_state": Sub(JointState, "for the sign limit and the stale-state watchdog"),
+    }
+    parameters = {
+        "output": Param(str, "sim", doc="where currents go: 'sim' (brake_drive topic)", choices=("sim",)),
+        "joints": Param(int, 2, doc="number of brakes", minimum=1),
+        "gain_N_m_A": Param(list, [1.0, 1.0], unit="N·m/A", doc="torque per ampere, per brake"),
+        "offset_A": Param(list, [0.0, 0.0], unit="A", doc="current added to any non-zero command, per brake"),
+        "max_current_A": Param(list, [2.0, 2.0], unit="A", doc="driver saturation, per brake"),
+        "max_torque_N_m": Param(list, [2.0, 2.0], unit="N·m", doc="magnitude limit of a command, per brake"),
+        "lut_torque_N_m": Param(list, [], unit="N·m", doc="optional calibration table: torques (increasing), same for every brake"),
+        "lut_current_A": Param(list, [], unit="A", doc="optional calibration table: currents for lut_torque_N_m"),
+        "stick_velocity_rad_s": Param(float, 0.02, unit="rad/s", doc="stick band δ; outside it the sign limit applies", minimum=0.0),
+        "command_timeout_s": Param(float, 0.01, unit="s", doc="no command for this long releases the brakes", minimum=0.0),
+        "state_timeout_s": Param(float, 0.01, unit="s", doc="no joint_state for this long releases the brakes", minimum=0.0),
+        "watchdog_period_s": Param(float, 0.001, unit="s", doc="how often the watchdog looks", minimum=1e-4),
+        "status_rate_hz": Param(float, 50.0, unit="Hz", doc="brake_status rate", minimum=0.1),
+    }
+
+    @classmethod
+    def check_params(cls, p) -> None:
+        n = p.joints
+        for name in ("gain_N_m_A", "offset_A", "max_current_A", "max_torque_N_m"):
+            if len(getattr(p, name)) != n:
+                raise ParameterError(f"parameter '{name}': expected {n} values (joints = {n}), got {len(getattr(p, name))}")
+        if any(g <= 0 for g in p.gain_N_m_A):
+            raise ParameterError("parameter 'gain_N_m_A': every gain must be > 0 N·m/A")
+        if len(p.lut_torque_N_m) != len(p.lut_current_A) or any(
+                b <= a for a, b in zip(p.lut_torque_N_m, p.lut_torque_N_m[1:])):
+            raise ParameterError("parameter 'lut_torque_N_m': must increase and have as many entries as lut_current_A")
+
+    def setup(self) -> None:
+        p = self.params
+        n = self.n = p.joints
+        self.current = [0.0] * n
+        self.enable = [False] * n
+        self.last_command_ns = 0
+        self.last_state_ns = 0
+        self.qdot = [0.0] * n
+        self.watchdog = "command_timeout"  # nothing commanded yet: released
+        self.released = True
+        self.last_source_ns = 0
+        self.add_timer(p.watchdog_period_s, self.check_watchdog)
+        self.add_timer(1.0 / p.status_rate_hz, self.publish_brake_status)
+
+    def on_joint_state(self, msg: dict) -> None:
+        self.last_state_ns = time.monotonic_ns()
+        if len(msg["qdot_rad_s"]) == self.n and all(msg["valid"]):
+            self.qdot = msg["qdot_rad_s"]
+
+    def on_brake_command(self, msg: dict) -> None:
+        p = self.params
+        if len(msg["torque_N_m"]) != self.n:
+            self.warn(f"brake_command for {len(msg['torque_N_m'])} brakes, this node drives {self.n}: ignored", key="n")
+            self.count("wrong_length_commands")
+            return
+        now = time.monotonic_ns()
+        self.last_command_ns = now
+        self.last_source_ns = msg["source_stamp_ns"]
+        if now - self.last_state_ns > p.state_timeout_s * 1e9:
+            self.set_released("stale_state", msg["source_stamp_ns"])
+            return
+        current = []
+        for i, tau in enumerate(msg["torque_N_m"]):
+            if tau * self.qdot[i] > 0.0 and abs(self.qdot[i]) >= p.stick_velocity_rad_s:
+                self.count("sign_limited")  # would push along the motion: never
+                tau = 0.0
+            if abs(tau) > p.max_torque_N_m[i]:
+                self.count("torque_limited")
+                tau = max(-p.max_torque_N_m[i], min(p.max_torque_N_m[i], tau))
+            current.append(torque_to_current(tau, p.gain_N_m_A[i], p.offset_A[i], p.max_current_A[i],
+                                             p.lut_torque_N_m, p.lut_current_A))
+        self.watchdog, self.released = "ok", False
+        self.drive(current, msg["source_stamp_ns"])
+
+    def drive(self, current: list, source_stamp_ns: int | None) -> None:
+        self.current = current
+        self.enable = [c > 0.0 for c in current]
+        self.publish("brake_drive", BrakeDrive.make(current_A=current, enable=self.enable), source_stamp_ns=source_stamp_ns)
+
+    def set_released(self, reason: str, source_stamp_ns: int | None = None) -> None:
+        if self.watchdog != reason:
+            self.count("watchdog_" + reason)
+            self.warn(f"watchdog: {reason.replace('_', ' ')}, brakes released", key="wd")
+        self.watchdog, self.released = reason, True
+        self.drive([0.0] * self.n, source_stamp_ns)
+
+    def check_watchdog(self) -> None:
+        if self.released:
+            return
+        now = time.monotonic_ns()
+        p = self.params
+        if now - self.last_command_ns > p.command_timeout_s * 1e9:
+            self.set_released("command_timeout")
+            self.publish_brake_status()
+        elif now - self.last_state_ns > p.state_timeout_s * 1e9:
+            self.set_released("stale_state")
+            self.publish_brake_status()
+
+    def publish_brake_status(self) -> None:
+        age = (time.monotonic_ns() - self.last_command_ns) / 1e9 if self.last_command_ns else 1e9
+        self.publish("brake_status", BrakeStatus.make(current_A=list(self.current), fault=[0] * self.n, watchdog=self.watchdog,
+                                                      released=self.released, command_age_s=min(age, 1e9)))
+
+    def teardown(self) -> None:
+        self.drive([0.0] * self.n, None)  # zero current on the way out
+
+
+NODE = Brake

@@ -1,0 +1,159 @@
+"""Passive-force planner: brake torques that display the wall's force as well as brakes can.
+
+Per wall_contact (computed by the wall node from one joint_state): J from the
+state, τ_Cd = Jᵀ F_Cd (Eq. 5), the passive constraint with stick and slip and
+the pullback release (Eqs. 3-4), displayability in the passive cone (Eq. 8), the
+best displayable approximation, and the locking guard of Section 5. One
+brake_command per state, carrying that state's stamp as its source stamp.
+
+Safety: a command is never computed from an invalid or stale state; the brakes
+are released instead, with the reason in ``release_reason``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+from passive_haptics.graph.node import Node, Param, ParameterError, Pub, Sub
+from passive_haptics.mechanism import (STRATEGIES, MechanismError, endpoint_and_jacobian, guidance_verdict, plan_brake_torques,
+                                       reference_labels, sdof_acceleration, validate_links, validate_transmission)
+from passive_haptics.messages import (MODE_FREE, MODE_RELEASED, MODE_STICK, BrakeCommand, JointState,
+                                      PlannerDiagnostics, WallContact)
+
+KEEP_STATES = 64  # joint states remembered to pair with their wall_contact
+
+
+class Planner(Node):
+    description = "Brake torques from the wall's desired force: Eqs. 3-5, 8, force approximation, locking guard."
+    publishes = {
+        "brake_command": Pub(BrakeCommand, "one per joint_state, source stamp = that state's stamp"),
+        "planner_diagnostics": Pub(PlannerDiagnostics, "reference forces, cone, desired vs displayed force"),
+    }
+    subscribes = {
+        "joint_state": Sub(JointState, "device state (every sample kept, to pair with wall_contact)", latest=False),
+        "wall_contact": Sub(WallContact, "contact and desired force F_Cd"),
+    }
+    parameters = {
+        "link_lengths_m": Param(list, [0.3, 0.3], unit="m", doc="link lengths l1, l2, ..."),
+        "transmission": Param(list, [], doc="θ = T β, rows of T; [] for brakes on the joints", item_kind=list),
+        "stick_velocity_rad_s": Param(float, 0.02, unit="rad/s", doc="stick band δ of Eqs. 3-4", minimum=0.0),
+        "strategy": Param(str, "nearest_reference", doc="force approximation when F_Cd is not displayable", choices=STRATEGIES),
+        "max_state_age_s": Param(float, 0.005, unit="s", doc="a state older than this (by its stamp) is stale: release", minimum=0.0),
+        "locking_guard": Param(bool, True, doc="release the brakes when the device locks against the wall (Section 5)"),
+        "guard_hold_s": Param(float, 0.05, unit="s", doc="locked this long (every brake stuck, penetrating, Fig. 9 verdict 'impossible') triggers the guard", minimum=0.0),
+        "guard_release_s": Param(float, 0.03, unit="s", doc="how long the guard releases the brakes", minimum=0.0),
+        "diagnostics_rate_hz": Param(float, 50.0, unit="Hz", doc="planner_diagnostics rate (0: none)", minimum=0.0),
+    }
+
+    @classmethod
+    def check_params(cls, p) -> None:
+        try:
+            links = validate_links(p.link_lengths_m)
+            if p.transmission:
+                validate_transmission(p.transmission, len(links))
+        except MechanismError as exc:
+            name = "link_lengths_m" if exc.argument == "links" else exc.argument
+            raise ParameterError(f"parameter '{name}': {exc.reason}") from None
+
+    def setup(self) -> None:
+        p = self.params
+        self.links = [float(x) for x in p.link_lengths_m]
+        self.T = [[float(x) for x in row] for row in p.transmission] if p.transmission else None
+        self.n = n = len(self.links)
+        self.labels = list(reference_labels(n))
+        self.states: dict[int, dict] = {}
+        self.order: list[int] = []
+        self.locked_since_ns: int | None = None
+        self.guard_until_ns = 0
+        self.diag_period_ns = int(1e9 / p.diagnostics_rate_hz) if p.diagnostics_rate_hz > 0 else 0
+        self.next_diag_ns = 0
+        self.max_age_ns = int(p.max_state_age_s * 1e9)
+
+    def on_joint_state(self, msg: dict) -> None:
+        stamp = msg["stamp_ns"]
+        self.states[stamp] = msg
+        self.order.append(stamp)
+        if len(self.order) > KEEP_STATES:
+            self.states.pop(self.order.pop(0), None)
+
+    def release(self, state_stamp: int, reason: str, n: int) -> None:
+        self.count("releases_" + reason)
+        self.publish("brake_command", BrakeCommand.make(torque_N_m=[0.0] * n, mode=[MODE_RELEASED] * n,
+                                                        displayable=False, release_reason=reason),
+                     source_stamp_ns=state_stamp)
+
+    def on_wall_contact(self, wc: dict) -> None:
+        stamp = wc["source_stamp_ns"]
+        js = self.states.get(stamp)
+        now = time.monotonic_ns()
+        if js is None:
+            # the state it came from never reached us: act on nothing we have not seen
+            self.count("unpaired_contacts")
+            self.release(stamp, "unpaired_contact", self.n)
+            return
+        n = len(js["q_rad"])
+        if n != self.n:
+            self.warn(f"joint_state has {n} joints, link_lengths_m has {self.n}: releasing", key="joints")
+            self.release(stamp, "wrong_joint_count", n)
+            return
+        if not all(js["valid"]):
+            self.release(stamp, "invalid_state", n)
+            return
+        if now - stamp > self.max_age_ns:
+            self.release(stamp, "stale_state", n)
+            return
+        if not wc["in_contact"]:
+            self.locked_since_ns = None
+            self.publish("brake_command", BrakeCommand.make(torque_N_m=[0.0] * n, mode=[MODE_FREE] * n, displayable=True),
+                         source_stamp_ns=stamp)
+            return
+        _, J = endpoint_and_jacobian(self.links, js["q_rad"], self.T)
+        p = self.params
+        plan = plan_brake_torques(J, js["qdot_rad_s"], js["tau_h_N_m"], wc["force_desired_N"], p.stick_velocity_rad_s, p.strategy)
+        guidance_possible = True
+        if p.locking_guard or (self.diag_period_ns and now >= self.next_diag_ns):
+            guidance_possible = self.guidance_possible(J, js, wc)
+        if p.locking_guard:
+            locked = wc["penetration_m"] > 0.0 and all(m == MODE_STICK for m in plan.modes) and not guidance_possible
+            if not locked:
+                self.locked_since_ns = None
+            elif self.locked_since_ns is None:
+                self.locked_since_ns = now
+            elif now - self.locked_since_ns >= p.guard_hold_s * 1e9:
+                self.guard_until_ns = now + int(p.guard_release_s * 1e9)
+                self.locked_since_ns = None
+                self.count("guard_activations")
+            if now < self.guard_until_ns:
+                self.release(stamp, "locking_guard", n)
+                self.diagnostics(now, plan, wc, guidance_possible, stamp)
+                return
+        # the command's magnitude is the capacity to hold or slip with; its sign the desired torque's
+        torque = [math.copysign(c, d) if c > 0.0 else 0.0 for c, d in zip(plan.capacity, plan.desired_torque)]
+        self.publish("brake_command", BrakeCommand.make(torque_N_m=torque, mode=list(plan.modes), displayable=plan.displayable),
+                     source_stamp_ns=stamp)
+        self.diagnostics(now, plan, wc, guidance_possible, stamp)
+
+    def guidance_possible(self, J, js, wc) -> bool:
+        curvature = sdof_acceleration(self.links, self.joint_angles(js["q_rad"]), self.T)
+        return bool(guidance_verdict(J, wc["normal"], js["tau_h_N_m"], curvature).possible)
+
+    def joint_angles(self, beta):
+        if self.T is None:
+            return beta
+        return [sum(self.T[i][j] * beta[j] for j in range(self.n)) for i in range(self.n)]
+
+    def diagnostics(self, now: int, plan, wc: dict, guidance_possible: bool, stamp: int) -> None:
+        if not self.diag_period_ns or now < self.next_diag_ns:
+            return
+        self.next_diag_ns = now + self.diag_period_ns
+        refs = [list(r) for r in plan.reference_forces]
+        self.publish("planner_diagnostics", PlannerDiagnostics.make(
+            reference_labels=self.labels, reference_forces_N=refs,
+            cone_edges_N=[r for r, m in zip(refs, plan.cone_mask) if m],
+            force_desired_N=list(wc["force_desired_N"]), force_displayed_N=list(plan.force),
+            angle_error_rad=float(plan.angle_error), displayable=bool(plan.displayable),
+            guidance_possible=guidance_possible), source_stamp_ns=stamp)
+
+
+NODE = Planner
