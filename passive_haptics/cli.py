@@ -16,6 +16,7 @@ import sys
 COMMAND_MODULES = (
     "passive_haptics.analysis_cli",
     "passive_haptics.graph.cli",
+    "passive_haptics.records_cli",
 )
 
 _NEGATIVE_VALUE = re.compile(r"^-(\d|\.\d)[\d.eE+\-]*(,[-+]?[\d.eE+\-]+)*$")

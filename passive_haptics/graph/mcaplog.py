@@ -292,6 +292,7 @@ class LogReader:
             if fh.read(len(MAGIC)) != MAGIC:
                 self.truncated = True
                 return
+            self._summary_channels(fh, size)
             pos = self.bytes_read = len(MAGIC)
             while True:
                 head = fh.read(_RECORD_HEAD.size)
@@ -314,6 +315,33 @@ class LogReader:
                         self.bytes_read += len(MAGIC)
                     return
                 yield opcode, body
+
+    def _summary_channels(self, fh, size: int) -> None:
+        """Schemas and channels from the summary of a complete file, first: a damaged chunk cannot hide them.
+
+        (In the data section, the writer puts them in the first chunk that has a message of the channel.)
+        """
+        tail = _RECORD_HEAD.size + 20 + len(MAGIC)
+        if size < len(MAGIC) + tail:
+            return
+        fh.seek(size - tail)
+        data = fh.read(tail)
+        opcode, length = _RECORD_HEAD.unpack_from(data)
+        if data[-len(MAGIC):] != MAGIC or opcode != _OP_FOOTER or length != 20:
+            fh.seek(len(MAGIC))
+            return
+        start, offsets_start = struct.unpack_from("<QQ", data, _RECORD_HEAD.size)
+        end = offsets_start or size - tail
+        if len(MAGIC) < start < end:
+            fh.seek(start)
+            pos = start
+            while pos + _RECORD_HEAD.size <= end:
+                opcode, length = _RECORD_HEAD.unpack(fh.read(_RECORD_HEAD.size))
+                if opcode not in (_OP_SCHEMA, _OP_CHANNEL) or pos + _RECORD_HEAD.size + length > end:
+                    break
+                self._meta_record(opcode, fh.read(length))
+                pos += _RECORD_HEAD.size + length
+        fh.seek(len(MAGIC))
 
     def _meta_record(self, opcode: int, body: bytes) -> None:
         """Schema, channel, header, attachment and metadata records (top level or in a chunk)."""

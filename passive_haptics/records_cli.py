@@ -1,0 +1,316 @@
+"""``phd log info|export|cat``: look into and convert the MCAP logs of runs.
+
+Thin front end over :mod:`passive_haptics.graph.mcaplog`. Every mistake (no
+such file, not an MCAP file, a topic the log does not have) is a ``CliError``
+naming the argument (exit code 2); ``--json`` prints machine-readable output.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import datetime
+import json
+import os
+import sys
+
+# CliError -> 'phd log: error: ...', exit code 2; a closed pipe (| head) is not an error
+from passive_haptics.analysis_cli import _guarded
+from passive_haptics.errors import CliError
+from passive_haptics.graph.mcaplog import LogFileError, LogReader, LogWriter
+from passive_haptics.messages import HEADER
+
+CSV_HEADER = ("log_time_ns", "stamp_ns", "seq", "source_stamp_ns")  # the first columns of every CSV file
+_SKIPPED = frozenset(("type", "version", *CSV_HEADER))  # in the file name / schema, or a column already
+
+
+def open_log(path: str) -> LogReader:
+    try:
+        return LogReader(path)
+    except LogFileError as exc:
+        raise CliError(f"LOG {exc}") from None
+
+
+def _topics_arg(reader: LogReader, values: list[str] | None) -> list[str] | None:
+    """The --topics values (space- or comma-separated), each checked against the log."""
+    if not values:
+        return None
+    wanted = [t for v in values for t in v.split(",") if t]
+    known = reader.topics()
+    for t in wanted:
+        if t not in known:
+            raise CliError(f"--topics {t}: not a topic of {reader.path} (topics: {', '.join(sorted(known)) or 'none'})")
+    return wanted
+
+
+def _window(reader: LogReader, args) -> tuple[int | None, int | None]:
+    """--start/--end (s from the first message) as absolute log times in ns."""
+    if args.start is None and args.end is None:
+        return None, None
+    first = next(iter(reader.raw_messages()), None)
+    t0 = first[0] if first else 0
+    for name in ("start", "end"):
+        value = getattr(args, name)
+        if value is not None and not value >= 0:
+            raise CliError(f"--{name} {value}: expected seconds ≥ 0 from the start of the log")
+    if args.start is not None and args.end is not None and args.end <= args.start:
+        raise CliError(f"--end {args.end}: must be after --start {args.start}")
+    return (None if args.start is None else t0 + int(args.start * 1e9),
+            None if args.end is None else t0 + int(args.end * 1e9))
+
+
+def _size_text(n: int) -> str:
+    for unit in ("B", "KiB", "MiB", "GiB"):
+        if n < 1024 or unit == "GiB":
+            return f"{n:.0f} {unit}" if unit == "B" else f"{n:.1f} {unit}"
+        n /= 1024
+    return ""
+
+
+def _wall_clock(summary: dict, mono_ns: int | None) -> str:
+    clock = summary["metadata"].get("clock", {})
+    try:
+        wall_ns = int(clock["wall_time_ns"]) + (mono_ns - int(clock["monotonic_ns"]))
+    except (KeyError, TypeError, ValueError):
+        return ""
+    return datetime.datetime.fromtimestamp(wall_ns / 1e9).isoformat(sep=" ", timespec="milliseconds")
+
+
+# -- info ------------------------------------------------------------------------
+def cmd_info(args) -> int:
+    reader = open_log(args.log)
+    s = reader.summary()
+    if args.json:
+        print(json.dumps(s, indent=1))
+        return 0
+    print("\n".join(info_lines(s)))
+    return 0
+
+
+def info_lines(s: dict) -> list[str]:
+    lines = [f"file:        {s['file']}  ({_size_text(s['file_size'])})",
+             f"library:     {s['library'] or '-'}"]
+    if s["truncated"]:
+        lines.append(f"state:       TRUNCATED (no footer: the writer was killed or the file cut); "
+                     f"read up to the last complete record, byte {s['bytes_read']} of {s['file_size']}")
+    else:
+        lines.append("state:       complete (summary and footer written)")
+    run = s["metadata"].get("run")
+    if run:
+        lines.append(f"run:         {run.get('name') or '-'}  launch file {run.get('launch_file') or '-'}  args {run.get('args', '{}')}")
+    if s["start_ns"] is not None:
+        for name in ("start", "end"):
+            ns = s[f"{name}_ns"]
+            wall = _wall_clock(s, ns)
+            lines.append(f"{name + ':':<12} {ns / 1e9:.6f} s (monotonic)" + (f"  {wall}" if wall else ""))
+    lines.append(f"duration:    {s['duration_s']:.3f} s")
+    lines.append(f"messages:    {s['message_count']}" + (f"  (skipped, failing the schema check: {s['bad_messages']})" if s["bad_messages"] else ""))
+    for example in s["bad_examples"]:
+        lines.append(f"             e.g. {example}")
+    lines.append(f"channels:    {len(s['topics'])}")
+    width = max([len(t) for t in s["topics"]] + [5])
+    lines.append(f"  {'topic':<{width}}  {'type':<20} {'count':>8} {'rate':>11}  {'seq gaps':>8}  {'bad':>5}")
+    for topic, t in s["topics"].items():
+        lines.append(f"  {topic:<{width}}  {t['type']:<20} {t['count']:>8} {t['rate_hz']:>8.1f} Hz  {t['seq_gaps']:>8}  {t['bad']:>5}"
+                     + (f"  ({t['seq_restarts']} restarts)" if t["seq_restarts"] else ""))
+    lines.append(f"attachments: {len(s['attachments'])}")
+    for a in s["attachments"]:
+        lines.append(f"  {a['name']:<{width}}  {a['media_type']:<20} {_size_text(a['size']):>10}")
+    lines.append(f"metadata:    {len(s['metadata'])}")
+    for name, values in s["metadata"].items():
+        lines.append(f"  {name}: " + ", ".join(f"{k}={v}" for k, v in values.items()))
+    return lines
+
+
+# -- cat -------------------------------------------------------------------------
+def cmd_cat(args) -> int:
+    reader = open_log(args.log)
+    topics = _topics_arg(reader, args.topics)
+    start_ns, end_ns = _window(reader, args)
+    if args.count is not None and args.count < 1:
+        raise CliError(f"-n {args.count}: expected a count ≥ 1")
+    t0 = None
+    n = 0
+    for topic, log_ns, msg in reader.messages(topics, start_ns, end_ns):
+        if args.json:
+            print(json.dumps({"topic": topic, "log_time_ns": log_ns, "msg": msg}))
+        else:
+            t0 = log_ns if t0 is None else t0
+            fields = " ".join(f"{k}={v}" for k, v in msg.items() if k not in _SKIPPED)
+            print(f"{(log_ns - t0) / 1e9:10.6f} {topic} #{msg['seq']} stamp {msg['stamp_ns']} {fields}")
+        n += 1
+        if args.count is not None and n >= args.count:
+            break
+    if reader.bad and not args.json:
+        print(f"# skipped {sum(reader.bad.values())} message(s) failing the schema check", file=sys.stderr)
+    return 0
+
+
+# -- export ----------------------------------------------------------------------
+def flatten(msg: dict) -> dict:
+    """``{'q_rad': [1, 2]}`` -> ``{'q_rad.0': 1, 'q_rad.1': 2}``; maps by key, booleans as 0/1; header kept."""
+    out: dict = {}
+
+    def put(name, v):
+        if type(v) in (list, tuple):
+            for i, x in enumerate(v):
+                put(f"{name}.{i}", x)
+        elif type(v) is dict:
+            for k, x in v.items():
+                put(f"{name}.{k}", x)
+        elif type(v) is bool:
+            out[name] = int(v)
+        else:
+            out[name] = v
+
+    for k, v in msg.items():
+        if k not in ("type", "version"):
+            put(k, v)
+    return out
+
+
+def csv_name(topic: str) -> str:
+    return topic.strip("/").replace("/", ".") + ".csv"
+
+
+def _progress(total: int, desc: str):
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc=desc, unit="msg", file=sys.stderr, disable=not sys.stderr.isatty(), leave=False)
+
+
+def export_csv(reader: LogReader, out_dir: str, topics=None, start_ns=None, end_ns=None) -> dict:
+    """One CSV per topic in ``out_dir``; returns {topic: {"file", "rows", "columns"}}."""
+    columns: dict[str, dict[str, dict]] = {}  # topic -> field -> flattened names (ordered sets)
+    counts: dict[str, int] = {}
+    for topic, _, msg in reader.messages(topics, start_ns, end_ns):  # pass 1: the columns
+        fields = columns.setdefault(topic, {})
+        for name in flatten(msg):
+            fields.setdefault(name.split(".", 1)[0], {})[name] = None
+        counts[topic] = counts.get(topic, 0) + 1
+    header_names = [f.name for f in HEADER]
+    types = {c.topic: c.mtype for c in reader.channels.values()}
+    order: dict[str, list[str]] = {}
+    for topic, fields in columns.items():
+        names = list(CSV_HEADER)
+        field_order = [f.name for f in types[topic].fields] + [f for f in fields if f not in header_names]
+        for f in dict.fromkeys(field_order):
+            names += [n for n in fields.get(f, ()) if n not in CSV_HEADER]
+        order[topic] = names
+    os.makedirs(out_dir, exist_ok=True)
+    files, writers = {}, {}
+    result = {}
+    try:
+        for topic in order:
+            path = os.path.join(out_dir, csv_name(topic))
+            files[topic] = open(path, "w", newline="")
+            writers[topic] = csv.DictWriter(files[topic], fieldnames=order[topic], restval="")
+            writers[topic].writeheader()
+            result[topic] = {"file": path, "rows": counts[topic], "columns": len(order[topic])}
+        with _progress(sum(counts.values()), "phd log export") as bar:
+            for topic, log_ns, msg in reader.messages(topics, start_ns, end_ns):  # pass 2: the rows
+                row = flatten(msg)
+                row["log_time_ns"] = log_ns
+                writers[topic].writerow(row)
+                bar.update()
+    finally:
+        for fh in files.values():
+            fh.close()
+    return result
+
+
+def export_json_mcap(reader: LogReader, out_path: str, topics=None, start_ns=None, end_ns=None) -> dict:
+    """The log re-encoded with message encoding ``json`` (jsonschema schemas): what Foxglove opens."""
+    total = sum(1 for _ in reader.raw_messages())
+    n = 0
+    with LogWriter(out_path, encoding="json") as w:
+        for topic in reader.topics():  # channels also for topics without messages
+            ch = next(c for c in reader.channels.values() if c.topic == topic)
+            if ch.mtype is not None and (topics is None or topic in topics):
+                w.add_channel(topic, ch.mtype)
+        with _progress(total, "phd log export") as bar:
+            for topic, log_ns, msg in reader.messages(topics, start_ns, end_ns):
+                w.write(topic, msg, log_time_ns=log_ns)
+                n += 1
+                bar.update()
+        for a in reader.attachments:
+            w.attach(a.name, a.data, a.media_type, a.log_time_ns, a.create_time_ns)
+        for name, values in reader.metadata.items():
+            w.add_metadata(name, values)
+    return {"file": out_path, "messages": n}
+
+
+def cmd_export(args) -> int:
+    reader = open_log(args.log)
+    topics = _topics_arg(reader, args.topics)
+    start_ns, end_ns = _window(reader, args)
+    out = args.out
+    if os.path.abspath(out) == os.path.abspath(args.log):
+        raise CliError(f"--out {out}: is the log itself")
+    if args.format == "csv":
+        if os.path.exists(out) and not os.path.isdir(out):
+            raise CliError(f"--out {out}: exists and is not a directory (CSV export writes one file per topic)")
+        result = {"format": "csv", "out": out, "topics": export_csv(reader, out, topics, start_ns, end_ns)}
+        messages = sum(t["rows"] for t in result["topics"].values())
+    else:
+        if os.path.isdir(out):
+            raise CliError(f"--out {out}: is a directory (json-mcap export writes one file)")
+        parent = os.path.dirname(os.path.abspath(out))
+        if not os.path.isdir(parent):
+            raise CliError(f"--out {out}: no directory {parent}")
+        result = {"format": "json-mcap", "out": out, **export_json_mcap(reader, out, topics, start_ns, end_ns)}
+        messages = result["messages"]
+    result["skipped"] = sum(reader.bad.values())
+    result["truncated_input"] = reader.truncated
+    if args.json:
+        print(json.dumps(result, indent=1))
+    else:
+        print(f"wrote {messages} messages to {out}" + (f" ({len(result['topics'])} CSV files)" if args.format == "csv" else "")
+              + (f"; skipped {result['skipped']} failing the schema check" if result["skipped"] else ""))
+        for t in result.get("topics", {}).values():
+            print(f"  {t['file']}  {t['rows']} rows, {t['columns']} columns")
+    return 0
+
+
+# -- parser ----------------------------------------------------------------------
+def _window_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--topics", nargs="+", metavar="TOPIC", help="only these topics (space- or comma-separated)")
+    p.add_argument("--start", type=float, metavar="S", help="from S seconds after the first message")
+    p.add_argument("--end", type=float, metavar="S", help="up to S seconds after the first message")
+
+
+def register(subparsers) -> None:
+    """Add ``log info|export|cat`` to the ``phd`` subcommands."""
+    log = subparsers.add_parser("log", help="inspect and export MCAP logs of runs (info, export, cat)",
+                                description="Inspect and export the MCAP logs the logger node writes (see docs/records.md).")
+    log.set_defaults(func=lambda args: (log.print_help(), 2)[1])
+    sub = log.add_subparsers(dest="log_cmd", metavar="CMD")
+
+    p = sub.add_parser("info", help="topics, types, counts, rates, time span, attachments, metadata",
+                       description="Summary of a log: channels with message counts, rates and sequence gaps, "
+                                   "time span, attachments, metadata, and whether the file was truncated "
+                                   "(a killed writer). Every message is decoded and checked.")
+    p.add_argument("log", metavar="LOG", help="MCAP file")
+    p.add_argument("--json", action="store_true", help="the summary as JSON")
+    p.set_defaults(func=_guarded(cmd_info))
+
+    p = sub.add_parser("export", help="write CSV files (one per topic) or a JSON-encoded MCAP (Foxglove)",
+                       description="csv: one file per topic in the --out directory; columns log_time_ns, stamp_ns, "
+                                   "seq, source_stamp_ns, then the fields flattened (q_rad.0, q_rad.1, ...; "
+                                   "booleans as 0/1). json-mcap: the same log with message encoding json and "
+                                   "jsonschema schemas, which Foxglove opens.")
+    p.add_argument("log", metavar="LOG", help="MCAP file")
+    p.add_argument("--format", required=True, choices=("csv", "json-mcap"), help="output format")
+    p.add_argument("--out", required=True, metavar="PATH", help="a directory (csv) or a file (json-mcap)")
+    _window_args(p)
+    p.add_argument("--json", action="store_true", help="what was written, as JSON")
+    p.set_defaults(func=_guarded(cmd_export))
+
+    p = sub.add_parser("cat", help="print the messages of a log",
+                       description="Print messages in log-time order: one line each (time from the first "
+                                   "printed message, topic, #seq, stamp, fields), or JSON lines with --json.")
+    p.add_argument("log", metavar="LOG", help="MCAP file")
+    _window_args(p)
+    p.add_argument("-n", "--count", type=int, metavar="N", help="stop after N messages")
+    p.add_argument("--json", action="store_true", help="one JSON object per line: {topic, log_time_ns, msg}")
+    p.set_defaults(func=_guarded(cmd_cat))
