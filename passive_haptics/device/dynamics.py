@@ -1,0 +1,176 @@
+"""Rigid-body dynamics of a planar serial arm and the brakes' Coulomb friction.
+
+Eq. 2 (I θ̈ = τ_H + τ_C) generalised to n links, horizontal plane (no gravity):
+
+    M(q) q̈ + h(q, q̇) = τ_H + τ_B − D q̇
+
+M the mass matrix, h the Coriolis/centrifugal torques, D = diag(d_i) the
+viscous joint damping, τ_H the human torque and τ_B the brake torques.
+
+Brakes (stick and slip, Eqs. 3-4 as the physics rather than the command):
+the time-stepping (implicit) Coulomb law. Over a step of length h the brake
+impulse p_i = h τ_B,i satisfies
+
+    p_i = −h c_i sgn(θ̇⁺_i)   if the joint moves at the end of the step (slip),
+    |p_i| ≤ h c_i, θ̇⁺_i = 0  if it is held (stick),
+
+with the other joints free or held as the constrained dynamics decide. This is
+the limit of the Karnopp stick band for a band that shrinks with the step, with
+nothing to tune: a joint that would stop or reverse within the step is held if
+the torque needed to hold it is within ±c_i, otherwise it slips against the
+impending motion. The new velocity is the unique minimiser of the convex problem
+
+    min_u ½ (u − w)ᵀ M (u − w) + ½ h uᵀ D u + h Σ c_i |u_i|,
+
+so τ_B,i θ̇⁺_i = −c_i |θ̇⁺_i| ≤ 0 holds exactly, a held joint has θ̇⁺_i = 0
+exactly, and the brakes and damping can only lower the kinetic energy (the
+minimiser is a proximal map of a function minimal at rest: ‖u‖_M ≤ ‖w‖_M).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from passive_haptics.mechanism import joint_jacobian
+
+
+class ArmDynamics:
+    """M(q) and h(q, q̇) of a planar serial arm with n links, vectorised-free numpy (one state).
+
+    links_m, com_m: link lengths and centre-of-mass distances from the proximal joint, m.
+    masses_kg: link masses, kg. inertia_com_kg_m2: inertias about the centres of mass, kg·m².
+    This is the general reference; ``SimDevice`` uses ``mass_matrix_2link`` / ``bias_2link``
+    for two links, which the tests check against it.
+    """
+
+    def __init__(self, links_m, masses_kg, com_m, inertia_com_kg_m2):
+        self.links = np.asarray(links_m, dtype=float)
+        self.masses = np.asarray(masses_kg, dtype=float)
+        self.com = np.asarray(com_m, dtype=float)
+        self.inertia = np.asarray(inertia_com_kg_m2, dtype=float)
+        self.n = self.links.size
+        # Link k turns with φ_k = q_1 + ... + q_k: its angular-velocity Jacobian is [1]*k + [0]*(n-k).
+        self._omega = np.tril(np.ones((self.n, self.n)))
+
+    def com_jacobians(self, q) -> np.ndarray:
+        """Jacobians of the link centres of mass w.r.t. q, (n, 2, n) in m/rad."""
+        q = np.asarray(q, dtype=float)
+        J = np.zeros((self.n, 2, self.n))
+        for k in range(self.n):
+            # The COM of link k is the endpoint of the chain l_1..l_{k-1}, c_k.
+            chain = np.concatenate([self.links[:k], self.com[k:k + 1]])
+            J[k, :, :k + 1] = joint_jacobian(chain, q[:k + 1])
+        return J
+
+    def mass_matrix(self, q) -> np.ndarray:
+        """M(q) = Σ_k m_k J_kᵀ J_k + I_k ω_kᵀ ω_k, (n, n) in kg·m²."""
+        J = self.com_jacobians(q)
+        M = np.einsum("k,kai,kaj->ij", self.masses, J, J)
+        return M + np.einsum("k,ki,kj->ij", self.inertia, self._omega, self._omega)
+
+    def bias(self, q, qdot) -> np.ndarray:
+        """Coriolis and centrifugal torques h(q, q̇) = Σ_k m_k J_kᵀ J̇_k q̇, (n,) in N·m."""
+        q = np.asarray(q, dtype=float)
+        qdot = np.asarray(qdot, dtype=float)
+        phi, w = np.cumsum(q), np.cumsum(qdot)
+        e = np.stack([np.cos(phi), np.sin(phi)], axis=-1)  # link directions (n, 2)
+        J = self.com_jacobians(q)
+        # J̇_k q̇ at q̈ = 0: the centripetal acceleration of COM k, −Σ_{j<k} l_j ω_j² e_j − c_k ω_k² e_k.
+        along = self.links[:, None] * (w**2)[:, None] * e
+        before = np.cumsum(along, axis=0) - along
+        acc = -(before + (self.com * w**2)[:, None] * e)
+        return np.einsum("k,kai,ka->i", self.masses, J, acc)
+
+    def kinetic_energy(self, q, qdot) -> float:
+        """T = ½ q̇ᵀ M(q) q̇, J."""
+        qdot = np.asarray(qdot, dtype=float)
+        return 0.5 * float(qdot @ self.mass_matrix(q) @ qdot)
+
+
+def mass_matrix_2link(links_m, masses_kg, com_m, inertia_com_kg_m2, q2_rad: float):
+    """(M11, M12, M22) of the 2-link arm in plain floats, kg·m² (depends on q2 only)."""
+    l1 = links_m[0]
+    m1, m2 = masses_kg
+    c1, c2 = com_m
+    i1, i2 = inertia_com_kg_m2
+    k = m2 * l1 * c2 * math.cos(q2_rad)
+    m22 = i2 + m2 * c2 * c2
+    return i1 + m1 * c1 * c1 + m2 * l1 * l1 + m22 + 2 * k, m22 + k, m22
+
+
+def bias_2link(links_m, masses_kg, com_m, q2_rad: float, qd1: float, qd2: float):
+    """(h1, h2) Coriolis/centrifugal torques of the 2-link arm in plain floats, N·m."""
+    s = masses_kg[1] * links_m[0] * com_m[1] * math.sin(q2_rad)
+    return -s * (2 * qd1 + qd2) * qd2, s * qd1 * qd1
+
+
+def _soft(x: float, k: float) -> float:
+    return x - k if x > k else (x + k if x < -k else 0.0)
+
+
+def brake_step_2(a11, a12, a22, b1, b2, k1, k2):
+    """The implicit Coulomb step for two joints in plain floats (see the module docstring).
+
+    Solves A u = b + p with A = M + h D (SPD, 2×2 as a11, a12, a22), b = M w,
+    brake impulse bounds k_i = h c_i ≥ 0 (N·m·s): each joint is either moving
+    with p_i = −k_i sgn(u_i) or held with u_i = 0, |p_i| ≤ k_i.
+    Returns (u1, u2, p1, p2): joint velocities (rad/s) and brake impulses (N·m·s).
+    """
+    if abs(b1) <= k1 and abs(b2) <= k2:
+        return 0.0, 0.0, -b1, -b2
+    u2 = _soft(b2, k2) / a22  # joint 1 held, joint 2 free to slip
+    p1 = a12 * u2 - b1
+    if u2 != 0.0 and abs(p1) <= k1:
+        return 0.0, u2, p1, (-k2 if u2 > 0 else k2)
+    u1 = _soft(b1, k1) / a11  # joint 2 held
+    p2 = a12 * u1 - b2
+    if u1 != 0.0 and abs(p2) <= k2:
+        return u1, 0.0, (-k1 if u1 > 0 else k1), p2
+    det = a11 * a22 - a12 * a12
+    f1 = 1.0 if a22 * b1 - a12 * b2 >= 0 else -1.0  # signs of the brake-free solution first
+    f2 = 1.0 if a11 * b2 - a12 * b1 >= 0 else -1.0
+    for s1, s2 in ((f1, f2), (f1, -f2), (-f1, f2), (-f1, -f2)):
+        r1, r2 = b1 - k1 * s1, b2 - k2 * s2
+        u1 = (a22 * r1 - a12 * r2) / det
+        u2 = (a11 * r2 - a12 * r1) / det
+        if u1 * s1 >= 0.0 and u2 * s2 >= 0.0:
+            return u1, u2, -k1 * s1, -k2 * s2
+    # Only rounding at a stick/slip boundary gets here: the general solver decides.
+    u, p = brake_step(np.array([[a11, a12], [a12, a22]]), np.array([b1, b2]), np.array([k1, k2]))
+    return float(u[0]), float(u[1]), float(p[0]), float(p[1])
+
+
+def brake_step(A, b, k, sweeps: int = 500, tol: float = 1e-15):
+    """The implicit Coulomb step for n joints: (u, p) with A u = b + p (see ``brake_step_2``).
+
+    A (n, n) SPD, b (n,), impulse bounds k (n,) ≥ 0. Coordinate descent (each
+    coordinate is a soft threshold, so held joints come out exactly 0) finds
+    the stick/slip pattern; an exact solve on that pattern then polishes it.
+    """
+    A = np.asarray(A, dtype=float)
+    b = np.asarray(b, dtype=float)
+    k = np.asarray(k, dtype=float)
+    n = b.size
+    Al, bl, kl = A.tolist(), b.tolist(), k.tolist()
+    u = [0.0] * n
+    scale = max(1e-300, max(abs(x) for x in bl) / min(Al[i][i] for i in range(n)))
+    for _ in range(sweeps):
+        change = 0.0
+        for i in range(n):
+            r = bl[i] - sum(Al[i][j] * u[j] for j in range(n) if j != i)
+            new = _soft(r, kl[i]) / Al[i][i]
+            change = max(change, abs(new - u[i]))
+            u[i] = new
+        if change <= tol * scale:
+            break
+    u = np.array(u)
+    moving = u != 0.0
+    s = np.sign(u)
+    if moving.any():
+        exact = np.linalg.solve(A[np.ix_(moving, moving)], b[moving] - k[moving] * s[moving])
+        if np.all(exact * s[moving] >= 0.0):
+            u[moving] = exact
+    p = np.where(moving, -k * s, np.clip(A @ u - b, -k, k))
+    return u, p

@@ -1,0 +1,277 @@
+"""The simulated brake-based arm: dynamics, brakes, sensors and (optionally) the scripted hand.
+
+``SimDevice`` is what a ``sim_device`` node (and a CAN device emulator) drives:
+``command()`` sets the brake-driver inputs (held until the next command, like a
+driver), ``step(dt)`` advances the physics and samples the sensors once at the
+end of the step, ``measurement`` is that sample and ``state()`` the true state.
+
+Integration (per substep of length h = dt / ceil(dt / max_substep_s)):
+1. brake current lag, exact for a held command: i += (i_cmd − i)(1 − e^(−h/τ)), c = k_t i;
+2. conservative kick with the human torque at the start of the substep:
+   w = q̇ + h M⁻¹ (τ_H − h(q, q̇));
+3. brakes and damping, the implicit Coulomb step of ``dynamics`` (exact stick,
+   τ_B θ̇ ≤ 0, never adds energy); q̇⁺ = u;
+4. drift q⁺ = q + h q̇⁺ (semi-implicit Euler);
+5. energy consistency: the explicit Coriolis kick and the drift each change the
+   kinetic energy at O(h), cancelling only to O(h²) with either sign. q̇⁺ is
+   rescaled (by 1 + O(h²), which keeps held joints at exactly 0 and every sign)
+   so that T(q⁺, q̇⁺) = T(q, q̇) + W_H + ΔT_brakes+damping with the human work
+   W_H = ½ h τ_H · (q̇ + w). Hence a free undamped arm keeps its energy, and with
+   no human torque the kinetic energy never increases, to rounding.
+Two links take a plain-float path (numpy call overhead would dominate);
+``general=True`` forces the numpy n-link path, which the tests compare with it.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+from passive_haptics.mechanism import endpoint_and_jacobian
+
+from .dynamics import ArmDynamics, bias_2link, brake_step, brake_step_2, mass_matrix_2link
+from .operator import ScriptedOperator
+from .params import DeviceParams
+from .sensors import Encoder, TorqueSensor, VelocityEstimator
+
+# Below this kinetic energy (J) the energy rescaling is skipped: rounding dominates there.
+_ENERGY_FLOOR_J = 1e-18
+# Largest rescaling factor; it only ever lowers energy further, so the guarantee holds.
+_MAX_SCALE = 1.1
+
+
+class DeviceState(NamedTuple):
+    """True state of the simulated device at ``t_s`` (s); tuples of floats, one per joint unless noted.
+
+    q_rad, qdot_rad_s: joint angles (rad) and velocities (rad/s).
+    brake_current_A: effective brake current after the lag, A.
+    brake_capacity_N_m: friction capacity c_i = k_t,i i_i, N·m.
+    brake_torque_N_m: brake torque τ_B applied over the last substep, N·m (τ_B,i θ̇_i ≤ 0).
+    stuck: per joint, held by its brake at the end of the step (θ̇_i = 0 exactly).
+    tau_h_N_m: human joint torque τ_H at the end of the step, N·m.
+    hand_force_N: the scripted hand's endpoint force [fx, fy], N ((0, 0) without an operator).
+    hand_target_m: the hand's target [x, y], m (the endpoint itself without an operator).
+    endpoint_m, endpoint_velocity_m_s: endpoint position (m) and velocity (m/s).
+    kinetic_energy_J: T = ½ q̇ᵀ M q̇, J.
+    brake_dissipated_J: energy the brakes have dissipated since the start, J (≥ 0, non-decreasing).
+    """
+
+    t_s: float
+    q_rad: tuple
+    qdot_rad_s: tuple
+    brake_current_A: tuple
+    brake_capacity_N_m: tuple
+    brake_torque_N_m: tuple
+    stuck: tuple
+    tau_h_N_m: tuple
+    hand_force_N: tuple
+    hand_target_m: tuple
+    endpoint_m: tuple
+    endpoint_velocity_m_s: tuple
+    kinetic_energy_J: float
+    brake_dissipated_J: float
+
+
+class Measurement(NamedTuple):
+    """What the sensors report at ``t_s`` (s): the fields of a ``JointState`` message.
+
+    q_rad: quantised encoder angles, rad. qdot_rad_s: estimated velocities, rad/s.
+    tau_h_N_m: noisy human torques, N·m. valid: per joint, the estimator is primed.
+    """
+
+    t_s: float
+    q_rad: tuple
+    qdot_rad_s: tuple
+    tau_h_N_m: tuple
+    valid: tuple
+
+
+class SimDevice:
+    """The simulated device. ``params``: ``DeviceParams`` (defaults if None); ``operator``: the scripted
+    hand (None: only the human torque passed to ``step``); ``general``: use the n-link numpy path."""
+
+    def __init__(self, params: DeviceParams | None = None, operator: ScriptedOperator | None = None,
+                 general: bool = False):
+        p = DeviceParams() if params is None else params
+        self.params = p
+        self.operator = operator
+        self.n = n = p.joints
+        self._two = n == 2 and not general
+        self._arm = ArmDynamics(p.link_lengths_m, p.link_masses_kg, p.com_m, p.inertia_com_kg_m2)
+        self._links = list(p.link_lengths_m)
+        self._kt = list(p.torque_constant_N_m_A)
+        self._imax = list(p.max_current_A)
+        self._damp = list(p.joint_damping_N_m_s_rad)
+        self._tau_lag = list(p.brake_time_constant_s)
+        self.rng = np.random.default_rng(p.seed)
+        self.encoders = [Encoder(p.counts_per_rev) for _ in range(n)]
+        self.estimator = VelocityEstimator(n, p.velocity_cutoff_Hz)
+        self.torque_sensor = TorqueSensor(p.torque_noise_N_m, self.rng)
+        self._t_ns = 0  # integer clock: t_s = _t_ns · 1e-9 does not drift over millions of ticks
+        self.t_s = 0.0
+        self._i_cmd = [0.0] * n
+        self._i = [0.0] * n
+        self._tau_b = [0.0] * n
+        self._dissipated = 0.0
+        self._gain_h = -1.0
+        self._gain = [1.0] * n
+        self._ext = [0.0] * n
+        self.set_state(p.q0_rad, p.qdot0_rad_s)
+
+    # ----------------------------------------------------------------- inputs
+    def command(self, current_A, enable=None) -> None:
+        """Brake-driver set-points, held until the next command: currents (A, clipped to [0, max_current_A])
+        and enable flags (None: all enabled; a disabled brake's current goes to 0 through the lag)."""
+        if len(current_A) != self.n:
+            raise ValueError(f"current_A: expected {self.n} currents, got {len(current_A)}")
+        if enable is not None and len(enable) != self.n:
+            raise ValueError(f"enable: expected {self.n} flags, got {len(enable)}")
+        cmd = []
+        for i, c in enumerate(current_A):
+            c = float(c)
+            if not math.isfinite(c):
+                raise ValueError(f"current_A[{i}]: expected a finite current in A, got {c!r}")
+            on = True if enable is None else bool(enable[i])
+            cmd.append(min(max(c, 0.0), self._imax[i]) if on else 0.0)
+        self._i_cmd = cmd
+
+    def set_state(self, q_rad, qdot_rad_s=None) -> None:
+        """Place the arm at angles (rad) and velocities (rad/s, default rest); re-primes the sensors."""
+        if len(q_rad) != self.n or (qdot_rad_s is not None and len(qdot_rad_s) != self.n):
+            raise ValueError(f"q_rad, qdot_rad_s: expected {self.n} values each")
+        self._q = [float(x) for x in q_rad]
+        self._v = [0.0] * self.n if qdot_rad_s is None else [float(x) for x in qdot_rad_s]
+        self._mass = self._mass_matrix(self._q)
+        self._human_at(self.t_s)
+        q_meas = [e.angle(x) for e, x in zip(self.encoders, self._q)]
+        self.estimator.reset(q_meas, self._v)
+        self.measurement = Measurement(self.t_s, tuple(q_meas), tuple(self._v),
+                                       self.torque_sensor.measure(self._tau_h), (True,) * self.n)
+
+    # ---------------------------------------------------------------- physics
+    def _mass_matrix(self, q):
+        p = self.params
+        if self._two:
+            return mass_matrix_2link(p.link_lengths_m, p.link_masses_kg, p.com_m, p.inertia_com_kg_m2, q[1])
+        return self._arm.mass_matrix(q)
+
+    def _human_at(self, t_s: float) -> None:
+        # τ_H = Jᵀ F_hand + external torque, at the current (q, q̇).
+        (x, y), (jx, jy) = endpoint_and_jacobian(self._links, self._q)
+        v = self._v
+        vx = sum(a * w for a, w in zip(jx, v))
+        vy = sum(a * w for a, w in zip(jy, v))
+        self._x, self._xdot = (x, y), (vx, vy)
+        if self.operator is None:
+            self._force = (0.0, 0.0)
+            self._tau_h = list(self._ext)
+            return
+        fx, fy = self._force = self.operator.force(t_s, self._x, self._xdot)
+        self._tau_h = [a * fx + c * fy + e for a, c, e in zip(jx, jy, self._ext)]
+
+    def _lag(self, h: float):
+        if h != self._gain_h:
+            self._gain_h = h
+            self._gain = [1.0 if tau == 0 else -math.expm1(-h / tau) for tau in self._tau_lag]
+        cur = self._i
+        for i in range(self.n):
+            cur[i] += (self._i_cmd[i] - cur[i]) * self._gain[i]
+        return [k * c * h for k, c in zip(self._kt, cur)]  # impulse bounds h c_i, N·m·s
+
+    def _substep2(self, h: float, t_end_s: float) -> None:
+        k1, k2 = self._lag(h)
+        q1, q2 = self._q
+        v1, v2 = self._v
+        t1, t2 = self._tau_h
+        m11, m12, m22 = self._mass
+        c1, c2 = bias_2link(self.params.link_lengths_m, self.params.link_masses_kg, self.params.com_m, q2, v1, v2)
+        b1 = m11 * v1 + m12 * v2 + h * (t1 - c1)
+        b2 = m12 * v1 + m22 * v2 + h * (t2 - c2)
+        u1, u2, p1, p2 = brake_step_2(m11 + h * self._damp[0], m12, m22 + h * self._damp[1], b1, b2, k1, k2)
+        det = m11 * m22 - m12 * m12
+        w1, w2 = (m22 * b1 - m12 * b2) / det, (m11 * b2 - m12 * b1) / det  # w = M⁻¹ b, the brake-free velocity
+        t_before = 0.5 * (m11 * v1 * v1 + 2 * m12 * v1 * v2 + m22 * v2 * v2)
+        t_free = 0.5 * (b1 * w1 + b2 * w2)
+        t_braked = 0.5 * (m11 * u1 * u1 + 2 * m12 * u1 * u2 + m22 * u2 * u2)
+        target = t_before + 0.5 * h * (t1 * (v1 + w1) + t2 * (v2 + w2)) + t_braked - t_free
+        q = [q1 + h * u1, q2 + h * u2]
+        self._mass = n11, n12, n22 = self._mass_matrix(q)
+        after = 0.5 * (n11 * u1 * u1 + 2 * n12 * u1 * u2 + n22 * u2 * u2)
+        s = self._scale(target, after)
+        self._finish(h, t_end_s, q, [s * u1, s * u2], [p1, p2])
+
+    def _substep_n(self, h: float, t_end_s: float) -> None:
+        k = np.array(self._lag(h))
+        q, v, tau = np.array(self._q), np.array(self._v), np.array(self._tau_h)
+        M = self._mass
+        b = M @ v + h * (tau - self._arm.bias(q, v))
+        u, p = brake_step(M + h * np.diag(self._damp), b, k)
+        w = np.linalg.solve(M, b)
+        target = 0.5 * (v @ M @ v) + 0.5 * h * tau @ (v + w) + 0.5 * (u @ M @ u) - 0.5 * (b @ w)
+        q = q + h * u
+        self._mass = self._mass_matrix(q)
+        s = self._scale(target, 0.5 * (u @ self._mass @ u))
+        self._finish(h, t_end_s, q.tolist(), (s * u).tolist(), p.tolist())
+
+    @staticmethod
+    def _scale(target: float, after: float) -> float:
+        if after <= _ENERGY_FLOOR_J:
+            return 1.0
+        return min(math.sqrt(max(target, 0.0) / after), _MAX_SCALE)
+
+    def _finish(self, h: float, t_end_s: float, q, v, p) -> None:
+        self._q, self._v = q, v
+        self._tau_b = [x / h for x in p]
+        self._dissipated -= sum(x * y for x, y in zip(p, v))
+        self.t_s = t_end_s
+        self._human_at(self.t_s)
+
+    def step(self, dt_s: float, current_A=None, enable=None, tau_h_N_m=None) -> Measurement:
+        """Advance by ``dt_s`` (s) and sample the sensors once at the end; returns the ``Measurement``.
+
+        current_A, enable: optional new brake command (see ``command``); otherwise the last one holds.
+        tau_h_N_m: extra human joint torque (N·m) held over this step, added to the operator's.
+        """
+        if not dt_s > 0 or not math.isfinite(dt_s):
+            raise ValueError(f"dt_s: expected a step > 0 s, got {dt_s!r}")
+        if current_A is not None:
+            self.command(current_A, enable)
+        ext = [0.0] * self.n if tau_h_N_m is None else [float(x) for x in tau_h_N_m]
+        if len(ext) != self.n or not all(math.isfinite(x) for x in ext):
+            raise ValueError(f"tau_h_N_m: expected {self.n} finite torques in N·m")
+        if ext != self._ext:
+            self._ext = ext
+            self._human_at(self.t_s)
+        steps = max(1, math.ceil(dt_s / self.params.max_substep_s - 1e-9))
+        h = dt_s / steps
+        substep = self._substep2 if self._two else self._substep_n
+        t0_ns = self._t_ns
+        dt_ns = round(dt_s * 1e9)
+        for k in range(1, steps + 1):
+            substep(h, (t0_ns + dt_ns * k // steps) * 1e-9)
+        self._t_ns = t0_ns + dt_ns
+        q_meas = [e.angle(x) for e, x in zip(self.encoders, self._q)]
+        qdot = self.estimator.update(q_meas, dt_s)
+        self.measurement = Measurement(self.t_s, tuple(q_meas), qdot, self.torque_sensor.measure(self._tau_h),
+                                       (self.estimator.primed,) * self.n)
+        return self.measurement
+
+    # ---------------------------------------------------------------- outputs
+    def kinetic_energy(self) -> float:
+        """T = ½ q̇ᵀ M(q) q̇ of the current state, J."""
+        v = self._v
+        if self._two:
+            m11, m12, m22 = self._mass
+            return 0.5 * (m11 * v[0] * v[0] + 2 * m12 * v[0] * v[1] + m22 * v[1] * v[1])
+        return 0.5 * float(np.asarray(v) @ self._mass @ np.asarray(v))
+
+    def state(self) -> DeviceState:
+        """The true state (see ``DeviceState``)."""
+        cap = tuple(k * c for k, c in zip(self._kt, self._i))
+        target = self._x if self.operator is None else self.operator.target(self.t_s)
+        return DeviceState(self.t_s, tuple(self._q), tuple(self._v), tuple(self._i), cap, tuple(self._tau_b),
+                           tuple(x == 0.0 and c > 0.0 for x, c in zip(self._v, cap)), tuple(self._tau_h),
+                           tuple(self._force), tuple(target), tuple(self._x), tuple(self._xdot),
+                           self.kinetic_energy(), self._dissipated)
