@@ -1,0 +1,263 @@
+"""A scene of walls from a plain mapping, and the contact of the endpoint with it (Eq. 1 generalised).
+
+Per wall in contact, the desired force is the wall spring of Eq. 1 with an
+optional damper that only resists motion into the wall (it never pulls the
+hand in, and it is zero while the hand moves out):
+
+    F_i = k_i Δx_i n_i + b_i max(0, −v · n_i) n_i,   so F_i · n_i ≥ 0.
+
+Corner rule (several walls in contact at once): the desired force is the sum
+of the per-wall forces (overlapping springs, continuous as the endpoint enters
+a second wall); the reported wall is the one with the largest force (ties:
+the deeper, then the first in the scene), and ``wall_id``, ``penetration_m``,
+``normal`` and ``closest_point_m`` are that wall's. For up to two walls this
+keeps F_Cd · n_s ≥ 0 for the reported normal; all walls in contact are in ``hits``.
+
+Scene tables (what ``tomllib`` gives), e.g.::
+
+    stiffness_N_m = 2000.0          # defaults for every wall (optional)
+    [[walls]]
+    id = "floor"
+    type = "half_plane"             # half_plane | segment | polyline | polygon | circle
+    point_m = [0.0, 0.25]
+    normal = [0.0, 1.0]
+    damping_N_s_m = 5.0
+
+Keys per type: half_plane ``point_m``, ``normal``; segment ``points_m`` (2
+points) and polyline ``points_m`` (≥ 2), both with ``normal_side``, the side the
+outward normal points to ('left' or 'right' of the direction first → last point,
+default 'left'; the solid is on the other side); polygon
+``points_m`` (≥ 3, simple); circle ``center_m``, ``radius_m``, ``inside``
+(default false). Every wall: ``id`` (default ``wall<i>``, unique),
+``stiffness_N_m`` (> 0, default 2000), ``damping_N_s_m`` (≥ 0, default 0),
+``max_depth_m`` (> 0; default 0.05 m for segments and polylines, unlimited otherwise).
+``scene_from_toml_file`` is the one I/O helper: it reads such a table from a file.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from typing import Any, Mapping, NamedTuple, Sequence
+
+from passive_haptics.device.config import ConfigError, check_keys, check_number, check_point
+
+from .walls import Circle, HalfPlane, Polygon, Polyline, Wall
+
+DEFAULT_STIFFNESS_N_M = 2000.0
+DEFAULT_THIN_WALL_DEPTH_M = 0.05
+WALL_TYPES = ("half_plane", "segment", "polyline", "polygon", "circle")
+_COMMON = ("id", "type", "stiffness_N_m", "damping_N_s_m", "max_depth_m")
+_TYPE_KEYS = {
+    "half_plane": ("point_m", "normal"),
+    "segment": ("points_m", "normal_side"),
+    "polyline": ("points_m", "normal_side"),
+    "polygon": ("points_m",),
+    "circle": ("center_m", "radius_m", "inside"),
+}
+_SCENE_KEYS = ("walls", "stiffness_N_m", "damping_N_s_m", "max_depth_m")
+
+
+class SceneError(ConfigError):
+    """A bad scene table; ``key`` names the offending entry (``walls[1].radius_m``)."""
+
+
+class WallHit(NamedTuple):
+    """One wall in contact: id, Δx (m), outward normal n_s, closest surface point (m), its force F_i (N)."""
+
+    wall_id: str
+    penetration_m: float
+    normal: tuple
+    closest_point_m: tuple
+    force_N: tuple
+
+
+class Contact(NamedTuple):
+    """Contact of the endpoint with a scene: the fields of a ``WallContact`` message.
+
+    Out of contact: ``wall_id`` '', penetration 0, normal (0, 0), closest point = the endpoint, force (0, 0).
+    force_N: desired force F_Cd (N), the sum over ``hits``; the other fields are the reported wall's.
+    """
+
+    in_contact: bool
+    wall_id: str
+    penetration_m: float
+    normal: tuple
+    closest_point_m: tuple
+    force_N: tuple
+    hits: tuple
+
+
+class Scene(NamedTuple):
+    """The walls of a virtual environment, in order."""
+
+    walls: tuple
+
+    def wall(self, wall_id: str) -> Wall:
+        """The wall with this id (KeyError if none)."""
+        for w in self.walls:
+            if w.id == wall_id:
+                return w
+        raise KeyError(wall_id)
+
+
+def contact(scene: Scene, x_m, v_m_s=(0.0, 0.0)) -> Contact:
+    """Contact of the endpoint at ``x_m`` (m) moving at ``v_m_s`` (m/s) with ``scene``, and F_Cd (N).
+
+    Eq. 1 generalised per wall, summed over the walls in contact (see the module docstring).
+    """
+    x, y = float(x_m[0]), float(x_m[1])
+    vx, vy = float(v_m_s[0]), float(v_m_s[1])
+    hits = []
+    best = None
+    fx_sum = fy_sum = 0.0
+    for wall in scene.walls:
+        hit = wall.probe(x, y)
+        if hit is None:
+            continue
+        d, nx, ny, cx, cy = hit
+        vn = vx * nx + vy * ny
+        f = wall.stiffness_N_m * d + (wall.damping_N_s_m * -vn if vn < 0.0 else 0.0)
+        fx, fy = f * nx, f * ny
+        fx_sum += fx
+        fy_sum += fy
+        hits.append(WallHit(wall.id, d, (nx, ny), (cx, cy), (fx, fy)))
+        if best is None or (f, d) > best[0]:
+            best = ((f, d), len(hits) - 1)
+    if best is None:
+        return Contact(False, "", 0.0, (0.0, 0.0), (x, y), (0.0, 0.0), ())
+    top = hits[best[1]]
+    return Contact(True, top.wall_id, top.penetration_m, top.normal, top.closest_point_m, (fx_sum, fy_sum), tuple(hits))
+
+
+# --------------------------------------------------------------------------- scene tables
+def _points(value: Any, key: str, minimum: int) -> tuple:
+    if isinstance(value, (str, bytes, Mapping)) or not isinstance(value, Sequence) or len(value) < minimum:
+        raise SceneError(key, f"expected a list of at least {minimum} points [x, y] in m, got {value!r}")
+    pts = tuple(check_point(p, f"{key}[{i}]", SceneError) for i, p in enumerate(value))
+    for i, (a, b) in enumerate(zip(pts, pts[1:])):
+        if a == b:
+            raise SceneError(f"{key}[{i + 1}]", f"repeats the previous point {list(a)}: edges need a length > 0")
+    return pts
+
+
+def _segments_cross(a, b, c, d) -> bool:
+    def orient(p, q, r):
+        v = (q[0] - p[0]) * (r[1] - p[1]) - (q[1] - p[1]) * (r[0] - p[0])
+        return (v > 0) - (v < 0)
+
+    def on(p, q, r):  # r on segment pq, given collinear
+        return min(p[0], q[0]) <= r[0] <= max(p[0], q[0]) and min(p[1], q[1]) <= r[1] <= max(p[1], q[1])
+
+    o1, o2, o3, o4 = orient(a, b, c), orient(a, b, d), orient(c, d, a), orient(c, d, b)
+    if o1 != o2 and o3 != o4:
+        return True
+    return ((o1 == 0 and on(a, b, c)) or (o2 == 0 and on(a, b, d)) or (o3 == 0 and on(c, d, a))
+            or (o4 == 0 and on(c, d, b)))
+
+
+def _check_simple_polygon(pts: tuple, key: str) -> None:
+    n = len(pts)
+    if pts[0] == pts[-1]:
+        raise SceneError(f"{key}[{n - 1}]", "repeats the first point: a polygon closes itself, list each corner once")
+    edges = [(pts[i], pts[(i + 1) % n]) for i in range(n)]
+    for i in range(n):
+        for j in range(i + 1, n):
+            if j == i + 1 or (i == 0 and j == n - 1):
+                continue  # neighbours share a corner
+            if _segments_cross(*edges[i], *edges[j]):
+                raise SceneError(key, f"polygon edges {i} and {j} cross: expected a simple polygon")
+    area2 = sum(ax * by - bx * ay for (ax, ay), (bx, by) in zip(pts, pts[1:] + pts[:1]))
+    scale = max(max(abs(c) for p in pts for c in p), 1e-300) ** 2
+    if abs(area2) <= 1e-12 * scale:
+        raise SceneError(key, "polygon has no area (its points are collinear)")
+
+
+def wall_from_dict(table: Mapping[str, Any], key: str = "walls[0].", defaults: Mapping[str, Any] | None = None,
+                   default_id: str = "wall0") -> Wall:
+    """One wall from its table; ``key`` prefixes error names; ``defaults`` fills the common keys."""
+    if not isinstance(table, Mapping):
+        raise SceneError(key.rstrip("."), f"expected a table describing a wall, got {table!r}")
+    kind = table.get("type")
+    if kind not in WALL_TYPES:
+        raise SceneError(f"{key}type", f"expected one of {', '.join(WALL_TYPES)}, got {kind!r}")
+    check_keys(table, _COMMON + _TYPE_KEYS[kind], key, f"key for a {kind} wall", SceneError)
+    merged = {**(defaults or {}), **table}
+    wall_id = merged.get("id", default_id)
+    if not isinstance(wall_id, str) or not wall_id:
+        raise SceneError(f"{key}id", f"expected a non-empty string, got {wall_id!r}")
+    thin = kind in ("segment", "polyline")
+    common = dict(
+        id=wall_id,
+        stiffness_N_m=check_number(merged.get("stiffness_N_m", DEFAULT_STIFFNESS_N_M), f"{key}stiffness_N_m",
+                                   minimum=0.0, strict=True, error=SceneError),
+        damping_N_s_m=check_number(merged.get("damping_N_s_m", 0.0), f"{key}damping_N_s_m", minimum=0.0, error=SceneError),
+        # A scene-wide max_depth_m is the default of thin walls; solids are unlimited unless they set one.
+        max_depth_m=math.inf if not (thin or "max_depth_m" in table) else check_number(
+            merged.get("max_depth_m", DEFAULT_THIN_WALL_DEPTH_M), f"{key}max_depth_m", minimum=0.0, strict=True,
+            error=SceneError),
+    )
+    for name in _TYPE_KEYS[kind]:
+        if name not in table and name not in ("normal_side", "inside"):
+            raise SceneError(f"{key}{name}", f"missing (a {kind} wall needs {', '.join(_TYPE_KEYS[kind])})")
+    if kind == "half_plane":
+        nx, ny = check_point(table["normal"], f"{key}normal", SceneError)
+        norm = math.hypot(nx, ny)
+        if norm == 0.0:
+            raise SceneError(f"{key}normal", "expected a non-zero vector (the outward normal)")
+        return HalfPlane(**common, point_m=check_point(table["point_m"], f"{key}point_m", SceneError),
+                         normal=(nx / norm, ny / norm))
+    if kind == "circle":
+        inside = table.get("inside", False)
+        if not isinstance(inside, bool):
+            raise SceneError(f"{key}inside", f"expected true or false, got {inside!r}")
+        return Circle(**common, center_m=check_point(table["center_m"], f"{key}center_m", SceneError),
+                      radius_m=check_number(table["radius_m"], f"{key}radius_m", minimum=0.0, strict=True,
+                                            error=SceneError), inside=inside)
+    if kind == "polygon":
+        pts = _points(table["points_m"], f"{key}points_m", 3)
+        _check_simple_polygon(pts, f"{key}points_m")
+        return Polygon(**common, points_m=pts)
+    side = table.get("normal_side", "left")
+    if side not in ("left", "right"):
+        raise SceneError(f"{key}normal_side", f"expected 'left' or 'right' (of the direction first → last point), got {side!r}")
+    pts = _points(table["points_m"], f"{key}points_m", 2)
+    if kind == "segment" and len(pts) != 2:
+        raise SceneError(f"{key}points_m", f"a segment has exactly 2 points, got {len(pts)} (use a polyline)")
+    return Polyline(**common, points_m=pts, normal_side=side)
+
+
+def scene_from_dict(table: Mapping[str, Any], key: str = "") -> Scene:
+    """A ``Scene`` from ``{"walls": [...], [stiffness_N_m, damping_N_s_m, max_depth_m defaults]}``.
+
+    ``key`` prefixes error names (e.g. ``"nodes.wall.scene."``). Wall ids must be unique.
+    """
+    if not isinstance(table, Mapping):
+        raise SceneError(key.rstrip(".") or "scene", f"expected a table with a 'walls' list, got {table!r}")
+    check_keys(table, _SCENE_KEYS, key, "scene key", SceneError)
+    walls = table.get("walls")
+    if isinstance(walls, (str, bytes, Mapping)) or not isinstance(walls, Sequence):
+        raise SceneError(f"{key}walls", f"expected a list of wall tables, got {walls!r}")
+    defaults = {k: table[k] for k in _SCENE_KEYS[1:] if k in table}
+    out = []
+    seen: dict[str, int] = {}
+    for i, w in enumerate(walls):
+        wall = wall_from_dict(w, f"{key}walls[{i}].", defaults, f"wall{i}")
+        if wall.id in seen:
+            raise SceneError(f"{key}walls[{i}].id", f"duplicate id {wall.id!r} (also walls[{seen[wall.id]}])")
+        seen[wall.id] = i
+        out.append(wall)
+    return Scene(tuple(out))
+
+
+def scene_from_toml_file(path) -> Scene:
+    """Read a scene TOML file (a top-level ``walls`` array and optional defaults); errors name the file."""
+    with open(path, "rb") as f:
+        try:
+            table = tomllib.load(f)
+        except tomllib.TOMLDecodeError as err:
+            raise SceneError(str(path), f"not valid TOML: {err}") from None
+    try:
+        return scene_from_dict(table)
+    except SceneError as err:
+        raise SceneError(f"{path}: {err.key}", err.reason) from None
