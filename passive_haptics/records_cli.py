@@ -67,6 +67,10 @@ def _size_text(n: int) -> str:
     return ""
 
 
+def _short(text: str, limit: int = 60) -> str:
+    return text if len(text) <= limit else text[:limit - 1] + "…"
+
+
 def _wall_clock(summary: dict, mono_ns: int | None) -> str:
     clock = summary["metadata"].get("clock", {})
     try:
@@ -108,7 +112,7 @@ def info_lines(s: dict) -> list[str]:
     for example in s["bad_examples"]:
         lines.append(f"             e.g. {example}")
     lines.append(f"channels:    {len(s['topics'])}")
-    width = max([len(t) for t in s["topics"]] + [5])
+    width = max([len(t) for t in s["topics"]] + [len(a["name"]) for a in s["attachments"]] + [5])
     lines.append(f"  {'topic':<{width}}  {'type':<20} {'count':>8} {'rate':>11}  {'seq gaps':>8}  {'bad':>5}")
     for topic, t in s["topics"].items():
         lines.append(f"  {topic:<{width}}  {t['type']:<20} {t['count']:>8} {t['rate_hz']:>8.1f} Hz  {t['seq_gaps']:>8}  {t['bad']:>5}"
@@ -118,7 +122,7 @@ def info_lines(s: dict) -> list[str]:
         lines.append(f"  {a['name']:<{width}}  {a['media_type']:<20} {_size_text(a['size']):>10}")
     lines.append(f"metadata:    {len(s['metadata'])}")
     for name, values in s["metadata"].items():
-        lines.append(f"  {name}: " + ", ".join(f"{k}={v}" for k, v in values.items()))
+        lines.append(f"  {name}: " + ", ".join(f"{k}={_short(v)}" for k, v in values.items()))
     return lines
 
 

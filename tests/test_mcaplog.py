@@ -152,6 +152,25 @@ def test_log_time_order_topic_filter_and_window():
         assert list(reader.messages(topics=["zz"])) == []
 
 
+def test_topic_as_arrays():
+    import numpy as np
+
+    buf = io.BytesIO()
+    buf.close = lambda: None
+    written = write_log(buf, [("js", JointState), ("st", NodeStatus), ("pd", REGISTRY["PlannerDiagnostics"])], 6)
+    reader = LogReader(buf.getvalue())
+    js = reader.arrays("js")
+    msgs = [m for topic, _, m in written if topic == "js"]
+    assert js["q_rad"].shape == (6, 2) and js["q_rad"].dtype == np.float64 and js["valid"].dtype == np.bool_
+    assert js["seq"].tolist() == list(range(6)) and js["log_time_ns"].tolist() == [t for topic, t, _ in written if topic == "js"]
+    assert js["q_rad"].tolist() == [m["q_rad"] for m in msgs] and js["source_stamp_ns"].dtype == np.int64
+    st = reader.arrays("st", start_ns=5_002_000_000)
+    assert st["uptime_s"].shape == (4,) and isinstance(st["counters"], list) and st["node"] == ["s2", "s3", "s4", "s5"]
+    pd = reader.arrays("pd")
+    assert isinstance(pd["reference_forces_N"], list) and pd["force_desired_N"].shape == (6, 2)  # ragged stays a list
+    assert reader.arrays("nothing")["log_time_ns"].shape == (0,)
+
+
 # -- truncation ------------------------------------------------------------------
 def test_truncated_at_every_offset_reads_up_to_the_last_complete_record():
     buf = io.BytesIO()

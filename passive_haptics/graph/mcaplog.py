@@ -499,6 +499,32 @@ class LogReader:
             out.setdefault(m.topic, []).append(m)
         return out
 
+    def arrays(self, topic: str, start_ns: int | None = None, end_ns: int | None = None) -> dict[str, Any]:
+        """One topic as columns: ``log_time_ns``, the header and every field, in log-time order.
+
+        Numbers and booleans become numpy arrays (shape (n,) or (n, k) for
+        per-joint and vector fields); strings, maps and ragged arrays stay lists.
+        """
+        import numpy as np
+
+        rows = [(t, m) for _, t, m in self.messages([topic], start_ns, end_ns)]
+        ch = next((c for c in self.channels.values() if c.topic == topic), None)
+        names = [f.name for f in HEADER if f.name not in ("type", "version")]
+        kinds = {f.name: f.kind for f in HEADER}
+        if ch is not None and ch.mtype is not None:
+            names += [f.name for f in ch.mtype.fields]
+            kinds.update({f.name: f.kind for f in ch.mtype.fields})
+        out: dict[str, Any] = {"log_time_ns": np.array([t for t, _ in rows], dtype=np.int64)}
+        dtypes = {"float": np.float64, "int": np.int64, "bool": np.bool_}
+        for name in names:
+            values = [m[name] for _, m in rows]
+            base = kinds[name].split("[")[0]
+            if base in dtypes and not kinds[name].startswith("map") and len({len(v) if type(v) is list else -1 for v in values}) <= 1:
+                out[name] = np.array(values, dtype=dtypes[base]) if values else np.zeros(0, dtype=dtypes[base])
+            else:
+                out[name] = values
+        return out
+
     def topics(self) -> dict[str, str]:
         """topic -> type name (scans the file)."""
         for _ in self.raw_messages():
