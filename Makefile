@@ -22,7 +22,7 @@ $(TSTAMP): $(STAMP)
 venv: $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/phd launch launch/demo.toml
+	$(BIN)/phd launch launch/virtual_wall.toml
 
 test: $(TSTAMP)
 	$(BIN)/python -m pytest -q

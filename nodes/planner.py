@@ -40,9 +40,12 @@ class Planner(Node):
         "stick_velocity_rad_s": Param(float, 0.02, unit="rad/s", doc="stick band δ of Eqs. 3-4", minimum=0.0),
         "strategy": Param(str, "nearest_reference", doc="force approximation when F_Cd is not displayable", choices=STRATEGIES),
         "max_state_age_s": Param(float, 0.005, unit="s", doc="a state older than this (by its stamp) is stale: release", minimum=0.0),
-        "locking_guard": Param(bool, True, doc="release the brakes when the device locks against the wall (Section 5)"),
-        "guard_hold_s": Param(float, 0.05, unit="s", doc="locked this long (every brake stuck, penetrating, Fig. 9 verdict 'impossible') triggers the guard", minimum=0.0),
-        "guard_release_s": Param(float, 0.03, unit="s", doc="how long the guard releases the brakes", minimum=0.0),
+        "locking_guard": Param(bool, True, doc="when the device locks against the wall, release the brake whose SDOF line runs closest to it (Section 5)"),
+        "guard_hold_samples": Param(int, 50, doc="locked for this many consecutive states (every brake stuck, penetrating, "
+                                    "Fig. 9 verdict 'impossible', pushing along the wall) triggers the guard; samples, not "
+                                    "seconds, so a lockstep run is deterministic (50 = 50 ms at 1 kHz)", minimum=1),
+        "guard_min_tangential_N": Param(float, 1.0, unit="N", doc="the guard acts only while the hand pushes along the wall "
+                                        "with at least this force (pressing straight in is a wall, not a lock)", minimum=0.0),
         "diagnostics_rate_hz": Param(float, 50.0, unit="Hz", doc="planner_diagnostics rate (0: none)", minimum=0.0),
     }
 
@@ -64,8 +67,9 @@ class Planner(Node):
         self.labels = list(reference_labels(n))
         self.states: dict[int, dict] = {}
         self.order: list[int] = []
-        self.locked_since_ns: int | None = None
-        self.guard_until_ns = 0
+        self.waiting: dict | None = None  # a wall_contact that came before its joint_state
+        self.locked_samples = 0
+        self.guard_brake: int | None = None  # the brake the locking guard holds released
         self.diag_period_ns = int(1e9 / p.diagnostics_rate_hz) if p.diagnostics_rate_hz > 0 else 0
         self.next_diag_ns = 0
         self.max_age_ns = int(p.max_state_age_s * 1e9)
@@ -76,6 +80,9 @@ class Planner(Node):
         self.order.append(stamp)
         if len(self.order) > KEEP_STATES:
             self.states.pop(self.order.pop(0), None)
+        if self.waiting is not None and self.waiting["source_stamp_ns"] == stamp:
+            wc, self.waiting = self.waiting, None
+            self.on_wall_contact(wc)
 
     def release(self, state_stamp: int, reason: str, n: int) -> None:
         self.count("releases_" + reason)
@@ -88,9 +95,12 @@ class Planner(Node):
         js = self.states.get(stamp)
         now = time.monotonic_ns()
         if js is None:
-            # the state it came from never reached us: act on nothing we have not seen
-            self.count("unpaired_contacts")
-            self.release(stamp, "unpaired_contact", self.n)
+            # Two paths from the device (direct, and through the wall node) may deliver out of
+            # order: wait for the state, but never act on a contact whose state we have not seen.
+            if self.waiting is not None:
+                self.count("unpaired_contacts")
+                self.release(self.waiting["source_stamp_ns"], "unpaired_contact", self.n)
+            self.waiting = wc
             return
         n = len(js["q_rad"])
         if n != self.n:
@@ -104,39 +114,74 @@ class Planner(Node):
             self.release(stamp, "stale_state", n)
             return
         if not wc["in_contact"]:
-            self.locked_since_ns = None
+            self.locked_samples, self.guard_brake = 0, None
             self.publish("brake_command", BrakeCommand.make(torque_N_m=[0.0] * n, mode=[MODE_FREE] * n, displayable=True),
                          source_stamp_ns=stamp)
             return
         _, J = endpoint_and_jacobian(self.links, js["q_rad"], self.T)
         p = self.params
         plan = plan_brake_torques(J, js["qdot_rad_s"], js["tau_h_N_m"], wc["force_desired_N"], p.stick_velocity_rad_s, p.strategy)
-        guidance_possible = True
+        verdict = None
         if p.locking_guard or (self.diag_period_ns and now >= self.next_diag_ns):
-            guidance_possible = self.guidance_possible(J, js, wc)
-        if p.locking_guard:
-            locked = wc["penetration_m"] > 0.0 and all(m == MODE_STICK for m in plan.modes) and not guidance_possible
-            if not locked:
-                self.locked_since_ns = None
-            elif self.locked_since_ns is None:
-                self.locked_since_ns = now
-            elif now - self.locked_since_ns >= p.guard_hold_s * 1e9:
-                self.guard_until_ns = now + int(p.guard_release_s * 1e9)
-                self.locked_since_ns = None
-                self.count("guard_activations")
-            if now < self.guard_until_ns:
-                self.release(stamp, "locking_guard", n)
-                self.diagnostics(now, plan, wc, guidance_possible, stamp)
-                return
+            verdict = self.verdict(J, js, wc)
+        guidance_possible = True if verdict is None else bool(verdict.possible)
         # the command's magnitude is the capacity to hold or slip with; its sign the desired torque's
         torque = [math.copysign(c, d) if c > 0.0 else 0.0 for c, d in zip(plan.capacity, plan.desired_torque)]
-        self.publish("brake_command", BrakeCommand.make(torque_N_m=torque, mode=list(plan.modes), displayable=plan.displayable),
-                     source_stamp_ns=stamp)
+        modes = list(plan.modes)
+        reason = ""
+        if p.locking_guard:
+            brake = self.locking_guard(plan, wc, J, js, verdict)
+            if brake is not None:
+                torque[brake], modes[brake], reason = 0.0, MODE_RELEASED, "locking_guard"
+        self.publish("brake_command", BrakeCommand.make(torque_N_m=torque, mode=modes, displayable=plan.displayable,
+                                                        release_reason=reason), source_stamp_ns=stamp)
         self.diagnostics(now, plan, wc, guidance_possible, stamp)
 
-    def guidance_possible(self, J, js, wc) -> bool:
+    def locking_guard(self, plan, wc: dict, J, js: dict, verdict) -> int | None:
+        """The brake to release against locking (Section 5), or None.
+
+        Locked: every brake stuck, the endpoint in the wall, the Fig. 9 verdict
+        'impossible' (every signed SDOF tangent points into the wall) and the hand
+        pushing along the wall, for guard_hold_samples states. Then the brake whose SDOF line
+        runs closest to the wall (the least inward signed tangent) is released, so
+        the hand can slide along that line instead of being held; the others keep
+        rendering the wall. The guard holds until the verdict turns possible, the
+        hand stops pushing along the wall, or contact ends.
+        """
+        p = self.params
+        push = self.tangential_push(J, js["tau_h_N_m"], wc["normal"])
+        if self.guard_brake is not None:
+            if verdict.possible or push < p.guard_min_tangential_N:
+                self.guard_brake = None
+            return self.guard_brake
+        locked = (wc["penetration_m"] > 0.0 and all(m == MODE_STICK for m in plan.modes)
+                  and not verdict.possible and push >= p.guard_min_tangential_N)
+        self.locked_samples = self.locked_samples + 1 if locked else 0
+        if self.locked_samples >= p.guard_hold_samples:
+            along = (verdict.signed_tangents @ [wc["normal"][0], wc["normal"][1]]).tolist()
+            self.guard_brake = max(range(self.n), key=lambda i: along[i])
+            self.locked_samples = 0
+            self.count("guard_activations")
+        return self.guard_brake
+
+    @staticmethod
+    def tangential_push(J, tau_h, normal) -> float:
+        """|F_H along the wall| in N, from the torque sensors: F_H = J⁻ᵀ τ_H (Eq. 5 inverted; 2 brakes)."""
+        if len(tau_h) != 2:
+            return math.inf  # no unique hand force: let the verdict alone decide
+        (a, b), (c, d) = J
+        det = a * d - b * c
+        if det == 0.0:
+            return 0.0
+        # Jᵀ F = τ  ->  F = (Jᵀ)⁻¹ τ
+        fx = (d * tau_h[0] - c * tau_h[1]) / det
+        fy = (-b * tau_h[0] + a * tau_h[1]) / det
+        return abs(-normal[1] * fx + normal[0] * fy)
+
+    def verdict(self, J, js, wc):
+        """Fig. 9 verdict for the wall in contact and the human torques (Eq. 9 signs from τ_H)."""
         curvature = sdof_acceleration(self.links, self.joint_angles(js["q_rad"]), self.T)
-        return bool(guidance_verdict(J, wc["normal"], js["tau_h_N_m"], curvature).possible)
+        return guidance_verdict(J, wc["normal"], js["tau_h_N_m"], curvature)
 
     def joint_angles(self, beta):
         if self.T is None:

@@ -284,7 +284,8 @@ def _window_args(p: argparse.ArgumentParser) -> None:
 
 
 def register(subparsers) -> None:
-    """Add ``log info|export|cat`` to the ``phd`` subcommands."""
+    """Add ``log info|export|cat`` and ``report`` to the ``phd`` subcommands."""
+    register_report(subparsers)
     log = subparsers.add_parser("log", help="inspect and export MCAP logs of runs (info, export, cat)",
                                 description="Inspect and export the MCAP logs the logger node writes (see docs/records.md).")
     log.set_defaults(func=lambda args: (log.print_help(), 2)[1])
@@ -318,3 +319,29 @@ def register(subparsers) -> None:
     p.add_argument("-n", "--count", type=int, metavar="N", help="stop after N messages")
     p.add_argument("--json", action="store_true", help="one JSON object per line: {topic, log_time_ns, msg}")
     p.set_defaults(func=_guarded(cmd_cat))
+
+
+def cmd_report(args) -> int:
+    from passive_haptics.report import format_summary, report
+
+    if not os.path.isfile(os.path.join(args.run_dir, "log.mcap")):
+        raise CliError(f"RUN_DIR {args.run_dir}: no log.mcap there (was a logger node in the launch file?)")
+    summary, files = report(args.run_dir, plots=not args.no_plots)
+    if args.json:
+        print(json.dumps(summary, indent=1))
+    else:
+        print(format_summary(summary))
+        for f in files:
+            print(f"  plot               {f}")
+    return 0
+
+
+def register_report(sub) -> None:
+    p = sub.add_parser("report", help="summary and plots of an experiment run",
+                       description="Figures of merit (penetration, brake power, displayability, modes, loop period, "
+                                   "sensing-to-brake latency, lost messages) and plots from RUN_DIR/log.mcap; "
+                                   "writes report.json and report_*.png into RUN_DIR.")
+    p.add_argument("run_dir", help="run directory (holds log.mcap and graph.json)")
+    p.add_argument("--json", action="store_true", help="the summary as JSON")
+    p.add_argument("--no-plots", action="store_true", help="only the summary")
+    p.set_defaults(func=_guarded(cmd_report))

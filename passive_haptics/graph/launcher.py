@@ -289,7 +289,23 @@ class Launcher:
             self._cleanup_sockets()
             self.write_manifest("stopped")
         self._summary()
+        if self.desc.report and os.path.isfile(os.path.join(self.run_dir, "log.mcap")):
+            self._report()
         return self._exit_code
+
+    def _report(self) -> None:
+        """``phd report`` on the run, as the launch file asks; a failure here never changes the exit code."""
+        try:
+            from passive_haptics.report import format_summary, report
+
+            summary, files = report(self.run_dir)
+        except Exception as exc:  # the run itself is complete and logged
+            print(f"[launch] report failed: {type(exc).__name__}: {exc}", file=sys.stderr)
+            return
+        if not self.quiet:
+            print(format_summary(summary))
+            for f in files:
+                print(f"  plot               {f}")
 
     def _read_status(self, sub: Subscriber) -> None:
         by_name = {c.spec.name: c for c in self.children}

@@ -1,0 +1,72 @@
+"""Wall: the virtual environment. Per joint_state, the endpoint's contact and the desired force.
+
+Forward kinematics of the state (the mechanism library), the endpoint velocity
+v = J β̇, then ``environment.contact``: penetration Δx, outward normal n_s,
+closest point and F_Cd = k Δx n_s (+ damping into the wall), Eq. 1
+generalised. The scene is the ``walls`` parameter (a list of wall tables) or a
+scene TOML file; see ``passive_haptics.environment.scene``.
+"""
+
+from __future__ import annotations
+
+import os
+
+from passive_haptics.environment import SceneError, contact, scene_from_dict, scene_from_toml_file
+from passive_haptics.graph.node import Node, Param, ParameterError, Pub, Sub
+from passive_haptics.mechanism import endpoint_and_jacobian
+from passive_haptics.messages import JointState, WallContact
+from passive_haptics.nodes.planner import Planner
+
+
+def load_scene(p):
+    """The scene of the parameters: a file if ``scene_file`` is set, else the ``walls`` list."""
+    if p.scene_file:
+        if p.walls:
+            raise ParameterError("parameter 'scene_file': give either scene_file or walls, not both")
+        if not os.path.isfile(p.scene_file):
+            raise ParameterError(f"parameter 'scene_file': no such file {p.scene_file}")
+        try:
+            return scene_from_toml_file(p.scene_file)
+        except SceneError as exc:
+            raise ParameterError(f"parameter 'scene_file': {p.scene_file}: {exc}") from None
+    table = {"walls": p.walls}
+    try:
+        return scene_from_dict(table)
+    except SceneError as exc:
+        raise ParameterError(f"parameter '{exc.key.split('.')[0].split('[')[0] or 'walls'}': {exc}") from None
+
+
+class Wall(Node):
+    description = "Contact of the endpoint with the walls and the desired force F_Cd = k Δx n_s (Eq. 1)."
+    publishes = {"wall_contact": Pub(WallContact, "one per joint_state, source stamp = that state's stamp")}
+    subscribes = {"joint_state": Sub(JointState, "device state")}
+    parameters = {
+        "link_lengths_m": Planner.parameters["link_lengths_m"],
+        "transmission": Planner.parameters["transmission"],
+        "walls": Param(list, [], doc="wall tables: id, type (half_plane|segment|polyline|polygon|circle), geometry, "
+                                     "stiffness_N_m, damping_N_s_m", item_kind=dict),
+        "scene_file": Param(str, "", doc="a scene TOML file with [[walls]] tables (instead of walls)"),
+    }
+
+    @classmethod
+    def check_params(cls, p) -> None:
+        Planner.check_params(p)
+        load_scene(p)
+
+    def setup(self) -> None:
+        self.scene = load_scene(self.params)
+        self.links = [float(x) for x in self.params.link_lengths_m]
+        self.T = self.params.transmission or None
+
+    def on_joint_state(self, js: dict) -> None:
+        (x, y), J = endpoint_and_jacobian(self.links, js["q_rad"], self.T)
+        qd = js["qdot_rad_s"]
+        v = (sum(a * b for a, b in zip(J[0], qd)), sum(a * b for a, b in zip(J[1], qd)))
+        c = contact(self.scene, (x, y), v)
+        self.publish("wall_contact", WallContact.make(
+            endpoint_m=[x, y], in_contact=c.in_contact, wall_id=c.wall_id, penetration_m=c.penetration_m,
+            normal=list(c.normal), closest_point_m=list(c.closest_point_m), force_desired_N=list(c.force_N),
+        ), source_stamp_ns=js["stamp_ns"])
+
+
+NODE = Wall

@@ -1,0 +1,303 @@
+"""The report of an experiment run: figures of merit from its MCAP log, and plots.
+
+``run_summary(run_dir)`` reads ``log.mcap`` (and ``graph.json`` for the wall
+geometry) and returns plain numbers; ``write_plots`` draws the endpoint path
+against the walls, the penetration, desired vs displayed force, brake torques
+and modes, and histograms of the loop period and the sensing-to-brake latency.
+``phd report RUN_DIR`` prints and plots; the launcher calls it at exit when
+the launch file says ``report = true``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections import Counter
+
+import numpy as np
+
+from passive_haptics.graph.mcaplog import LogReader
+from passive_haptics.messages import MODE_NAMES
+
+TOPICS = ("joint_state", "wall_contact", "brake_command", "brake_drive", "device_truth", "planner_diagnostics", "events")
+
+
+def _percentiles(x_us: np.ndarray) -> dict:
+    if len(x_us) == 0:
+        return {"n": 0}
+    p50, p99 = np.percentile(x_us, [50, 99])
+    return {"n": int(len(x_us)), "p50_us": float(p50), "p99_us": float(p99), "max_us": float(x_us.max()),
+            "mean_us": float(x_us.mean())}
+
+
+def load_run(run_dir: str, log_name: str = "log.mcap") -> dict:
+    """Columns of the report's topics (``LogReader.arrays``), the manifest and the reader's summary."""
+    path = os.path.join(run_dir, log_name)
+    reader = LogReader(path)
+    present = reader.topics()
+    data = {t: reader.arrays(t) for t in TOPICS if t in present}
+    manifest = None
+    gj = os.path.join(run_dir, "graph.json")
+    if os.path.isfile(gj):
+        with open(gj) as fh:
+            manifest = json.load(fh)
+    return {"data": data, "manifest": manifest, "log": reader.summary(), "path": path}
+
+
+def _node_params(manifest: dict | None, module_suffix: str) -> dict:
+    for n in (manifest or {}).get("nodes", []):
+        if (n.get("module") or "").endswith("." + module_suffix):
+            return n.get("params", {})
+    return {}
+
+
+def run_summary(run_dir: str, run: dict | None = None) -> dict:
+    """Figures of merit of a run (SI units; times in µs where named so)."""
+    run = run or load_run(run_dir)
+    d = run["data"]
+    js, wc, bc, bd = (d.get(t) for t in ("joint_state", "wall_contact", "brake_command", "brake_drive"))
+    out: dict = {"run_dir": os.path.abspath(run_dir), "log": run["path"]}
+    m = run["manifest"] or {}
+    out["name"], out["args"] = m.get("name"), m.get("args", {})
+    if js is not None and len(js["stamp_ns"]):
+        st = js["stamp_ns"]
+        out["ticks"] = int(len(st))
+        out["loop_period"] = _percentiles(np.diff(st) / 1e3)
+        if len(st) > 2:
+            out["loop_period"]["std_us"] = float(np.std(np.diff(st) / 1e3))
+    truth = d.get("device_truth")
+    if truth is not None and len(truth["sim_time_s"]):
+        out["sim_time_s"] = float(truth["sim_time_s"][-1])
+        power = truth["brake_torque_N_m"] * truth["qdot_rad_s"]
+        out["brake_power_max_W"] = float(power.max())  # ≤ 0: brakes never add energy
+        dt = np.diff(truth["sim_time_s"], prepend=truth["sim_time_s"][0])
+        out["brake_energy_dissipated_J"] = float(-(power.sum(axis=1) * dt).sum())
+    if wc is not None and len(wc["penetration_m"]):
+        pen = wc["penetration_m"]
+        contact = wc["in_contact"]
+        out["penetration_max_m"] = float(pen.max())
+        out["contact_fraction"] = float(contact.mean())
+        out["penetration_mean_in_contact_m"] = float(pen[contact].mean()) if contact.any() else 0.0
+    if bc is not None and len(bc["stamp_ns"]):
+        reasons = Counter(r for r in bc["release_reason"] if r)
+        out["release_reasons"] = dict(reasons)
+        rel = np.array([r == "locking_guard" for r in bc["release_reason"]])
+        out["guard_activations"] = int(np.count_nonzero(rel[1:] & ~rel[:-1]) + (1 if len(rel) and rel[0] else 0))
+        modes = bc["mode"]
+        out["modes"] = {f"brake{j + 1}": {MODE_NAMES[k]: int(np.count_nonzero(modes[:, j] == k)) for k in MODE_NAMES}
+                        for j in range(modes.shape[1])}
+        if js is not None:
+            index = {s: i for i, s in enumerate(js["stamp_ns"].tolist())}
+            src = [index.get(s, -1) for s in bc["source_stamp_ns"].tolist()]
+            found = np.array([i >= 0 for i in src])
+            out["commands_traced_to_state"] = float(found.mean())
+            delta = float(_node_params(m, "planner").get("stick_velocity_rad_s", 0.0))
+            qd = js["qdot_rad_s"][[i for i in src if i >= 0]]
+            tau = bc["torque_N_m"][found]
+            moving = np.abs(qd) >= delta
+            p = np.where(moving, tau * qd, 0.0)
+            out["command_power_max_W"] = float(p.max()) if p.size else 0.0  # outside the stick band
+        if wc is not None:
+            incontact = wc["in_contact"]
+            disp = bc["displayable"][: len(incontact)]
+            out["displayable_fraction_in_contact"] = float(disp[incontact[: len(disp)]].mean()) if incontact.any() else None
+    if bd is not None and js is not None:
+        states = set(js["stamp_ns"].tolist())
+        keep = np.array([s in states for s in bd["source_stamp_ns"].tolist()], dtype=bool)
+        out["sensing_to_brake"] = _percentiles((bd["stamp_ns"][keep] - bd["source_stamp_ns"][keep]) / 1e3)
+    if bc is not None and wc is not None and truth is not None and len(truth["sim_time_s"]) > 1:
+        out.update(lock_metrics(bc, wc, truth))
+    diag = d.get("planner_diagnostics")
+    if diag is not None and len(diag["angle_error_rad"]):
+        out["angle_error_mean_deg"] = float(np.degrees(diag["angle_error_rad"]).mean())
+    out["seq_gaps"] = {t: info.get("seq_gaps", 0) for t, info in run["log"].get("topics", {}).items()}
+    out["lost_control_messages"] = int(sum(out["seq_gaps"].get(t, 0) for t in ("joint_state", "wall_contact", "brake_command", "brake_drive")))
+    return out
+
+
+def lock_metrics(bc: dict, wc: dict, truth: dict, min_push_N: float = 1.0) -> dict:
+    """Locking (Section 5): the longest stretch of samples with every brake stuck, the endpoint in a
+    wall and the hand pushing along it (≥ ``min_push_N``); and how far the endpoint slid along the wall."""
+    t_of = dict(zip(truth["source_stamp_ns"].tolist(), range(len(truth["sim_time_s"]))))
+    w_of = dict(zip(wc["source_stamp_ns"].tolist(), range(len(wc["penetration_m"]))))
+    best = cur = 0.0
+    period = float(np.median(np.diff(truth["sim_time_s"])))
+    along = []
+    for k, src in enumerate(bc["source_stamp_ns"].tolist()):
+        i, j = t_of.get(src), w_of.get(src)
+        if i is None or j is None:
+            continue
+        n = wc["normal"][j]
+        f = truth["hand_force_N"][i]
+        push = abs(-n[1] * f[0] + n[0] * f[1])
+        locked = wc["in_contact"][j] and bool((bc["mode"][k] == 2).all()) and push >= min_push_N
+        cur = cur + period if locked else 0.0
+        best = max(best, cur)
+        if wc["in_contact"][j]:
+            along.append(-n[1] * wc["endpoint_m"][j][0] + n[0] * wc["endpoint_m"][j][1])
+    return {"longest_lock_s": best, "slide_m": float(max(along) - min(along)) if along else 0.0}
+
+
+def format_summary(s: dict) -> str:
+    def us(k):
+        v = s.get(k) or {}
+        return f"p50 {v['p50_us']:.0f} µs, p99 {v['p99_us']:.0f} µs, max {v['max_us']:.0f} µs (n = {v['n']})" if v.get("n") else "–"
+
+    lines = [f"run {s.get('name')}: {s['run_dir']}"]
+    if "sim_time_s" in s:
+        lines.append(f"  simulated time     {s['sim_time_s']:.3f} s, {s.get('ticks', 0)} samples")
+    if "penetration_max_m" in s:
+        lines.append(f"  penetration        max {s['penetration_max_m'] * 1e3:.2f} mm, mean in contact "
+                     f"{s['penetration_mean_in_contact_m'] * 1e3:.2f} mm, in contact {s['contact_fraction'] * 100:.0f} % of samples")
+    if "brake_power_max_W" in s:
+        lines.append(f"  brake power        max {s['brake_power_max_W']:.3g} W (≤ 0: brakes only dissipate), "
+                     f"dissipated {s['brake_energy_dissipated_J']:.3g} J")
+    if s.get("displayable_fraction_in_contact") is not None:
+        lines.append(f"  displayable        {s['displayable_fraction_in_contact'] * 100:.0f} % of contact samples; "
+                     f"mean angle error {s.get('angle_error_mean_deg', float('nan')):.1f}°")
+    if "modes" in s:
+        lines.append("  brake modes        " + "; ".join(f"{b}: " + ", ".join(f"{k} {v}" for k, v in m.items() if v)
+                                                     for b, m in s["modes"].items()))
+    if s.get("release_reasons"):
+        lines.append("  released           " + ", ".join(f"{k} ×{v}" for k, v in s["release_reasons"].items())
+                     + f"; guard activations {s.get('guard_activations', 0)}")
+    if "longest_lock_s" in s:
+        lines.append(f"  locking            longest lock {s['longest_lock_s']:.3f} s (every brake stuck in a wall while the "
+                     f"hand pushes along it); slid {s['slide_m'] * 1e3:.1f} mm along the wall")
+    lines.append(f"  loop period        {us('loop_period')}")
+    lines.append(f"  sensing → brake    {us('sensing_to_brake')}")
+    lines.append(f"  lost messages      {s['lost_control_messages']} on control topics; "
+                 f"commands traced to their state {s.get('commands_traced_to_state', 0) * 100:.1f} %")
+    return "\n".join(lines)
+
+
+def write_plots(run_dir: str, run: dict | None = None) -> list[str]:
+    """report_path.png, report_forces.png, report_timing.png in ``run_dir``; returns their paths."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from passive_haptics.environment import scene_from_dict, wall_outline
+
+    run = run or load_run(run_dir)
+    d = run["data"]
+    js, wc, bc, bd = (d.get(t) for t in ("joint_state", "wall_contact", "brake_command", "brake_drive"))
+    truth, diag, events = d.get("device_truth"), d.get("planner_diagnostics"), d.get("events")
+    t0 = int(js["stamp_ns"][0]) if js is not None and len(js["stamp_ns"]) else 0
+    sim = truth is not None and len(truth["sim_time_s"]) > 1
+
+    def t(cols):
+        """Simulated time when the device reports it (a lockstep run is not wall-clock paced), else stamps."""
+        if sim:
+            return np.interp(cols["stamp_ns"], truth["source_stamp_ns"], truth["sim_time_s"])
+        return (cols["stamp_ns"] - t0) / 1e9
+
+    paths = []
+
+    def phases(ax):
+        if events is None:
+            return
+        for ts, name, detail in zip(t(events), events["name"], events["detail"]):
+            if name == "phase":
+                ax.axvline(ts, color="0.7", lw=0.8, ls=":")
+                ax.text(ts, ax.get_ylim()[1], f" {detail}", rotation=90, va="top", ha="left", fontsize=7, color="0.4")
+
+    # 1. path and penetration
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(12, 5))
+    if wc is not None and len(wc["endpoint_m"]):
+        xy = wc["endpoint_m"]
+        pad = 0.05
+        extent = (xy[:, 0].min() - pad, xy[:, 0].max() + pad, xy[:, 1].min() - pad, xy[:, 1].max() + pad)
+        walls = _node_params(run["manifest"], "wall").get("walls", [])
+        if walls:
+            for w in scene_from_dict({"walls": walls}).walls:
+                pts = wall_outline(w, extent)
+                ax1.plot(pts[:, 0], pts[:, 1], "k-", lw=2)
+                ax1.text(pts[0, 0], pts[0, 1], f" {w.id}", fontsize=8)
+        if truth is not None:
+            ax1.plot(truth["hand_target_m"][:, 0], truth["hand_target_m"][:, 1], color="tab:orange", lw=1, ls="--", label="hand target")
+        contact = wc["in_contact"]
+        ax1.plot(xy[:, 0], xy[:, 1], color="tab:blue", lw=1, label="endpoint")
+        ax1.plot(xy[contact, 0], xy[contact, 1], ".", color="tab:red", ms=2, label="in contact")
+        ax1.set_xlim(extent[0], extent[1])
+        ax1.set_ylim(extent[2], extent[3])
+        ax1.set_aspect("equal")
+        ax1.set_xlabel("x (m)")
+        ax1.set_ylabel("y (m)")
+        ax1.legend(fontsize=8)
+        ax1.set_title("endpoint path and walls")
+        ax2.plot(t(wc), wc["penetration_m"] * 1e3, color="tab:red")
+        ax2.set_xlabel("simulated time (s)" if sim else "t (s)")
+        ax2.set_ylabel("penetration Δx (mm)")
+        ax2.set_title("penetration")
+        phases(ax2)
+    fig.tight_layout()
+    paths.append(os.path.join(run_dir, "report_path.png"))
+    fig.savefig(paths[-1], dpi=110)
+    plt.close(fig)
+
+    # 2. forces, torques, modes
+    fig, axes = plt.subplots(3, 1, figsize=(11, 9), sharex=True)
+    if diag is not None and len(diag["stamp_ns"]):
+        td = t(diag)
+        for k, c in ((0, "tab:blue"), (1, "tab:green")):
+            axes[0].plot(td, diag["force_desired_N"][:, k], color=c, lw=1.2, label=f"desired F_{'xy'[k]}")
+            axes[0].plot(td, diag["force_displayed_N"][:, k], color=c, lw=1, ls="--", label=f"displayed F_{'xy'[k]}")
+        axes[0].set_ylabel("force (N)")
+        axes[0].legend(fontsize=8, ncol=4)
+        axes[0].set_title("desired vs displayed endpoint force (planner diagnostics)")
+    if bc is not None and len(bc["stamp_ns"]):
+        tb = t(bc)
+        for j in range(bc["torque_N_m"].shape[1]):
+            axes[1].plot(tb, bc["torque_N_m"][:, j], lw=1, label=f"command, brake {j + 1}")
+            axes[2].step(tb, bc["mode"][:, j] + 0.08 * j, where="post", lw=1, label=f"brake {j + 1}")
+        if truth is not None:
+            for j in range(truth["brake_torque_N_m"].shape[1]):
+                axes[1].plot(t(truth), truth["brake_torque_N_m"][:, j], lw=0.8, alpha=0.6, label=f"applied, brake {j + 1}")
+        axes[1].set_ylabel("brake torque (N·m)")
+        axes[1].legend(fontsize=8, ncol=4)
+        axes[2].set_yticks(list(MODE_NAMES), [MODE_NAMES[k] for k in MODE_NAMES])
+        axes[2].set_ylabel("mode")
+        axes[2].legend(fontsize=8)
+    axes[2].set_xlabel("simulated time (s)" if sim else "t (s)")
+    for ax in axes:
+        phases(ax)
+    fig.tight_layout()
+    paths.append(os.path.join(run_dir, "report_forces.png"))
+    fig.savefig(paths[-1], dpi=110)
+    plt.close(fig)
+
+    # 3. timing
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4))
+    if js is not None and len(js["stamp_ns"]) > 1:
+        period = np.diff(js["stamp_ns"]) / 1e3
+        ax1.hist(period, bins=100, color="tab:blue")
+        ax1.set_yscale("log")
+        ax1.set_xlabel("loop period (µs)")
+        ax1.set_ylabel("samples")
+        ax1.set_title(f"joint_state period: mean {period.mean():.0f} µs, std {period.std():.0f} µs")
+    if bd is not None and js is not None:
+        states = set(js["stamp_ns"].tolist())
+        keep = np.array([s in states for s in bd["source_stamp_ns"].tolist()], dtype=bool)
+        lat = (bd["stamp_ns"][keep] - bd["source_stamp_ns"][keep]) / 1e3
+        if len(lat):
+            ax2.hist(lat, bins=100, color="tab:red")
+            ax2.set_yscale("log")
+            p50, p99 = np.percentile(lat, [50, 99])
+            ax2.set_title(f"sensing → brake latency: p50 {p50:.0f} µs, p99 {p99:.0f} µs")
+            ax2.set_xlabel("brake_drive stamp − joint_state stamp (µs)")
+    fig.tight_layout()
+    paths.append(os.path.join(run_dir, "report_timing.png"))
+    fig.savefig(paths[-1], dpi=110)
+    plt.close(fig)
+    return paths
+
+
+def report(run_dir: str, plots: bool = True) -> tuple[dict, list[str]]:
+    run = load_run(run_dir)
+    summary = run_summary(run_dir, run)
+    files = write_plots(run_dir, run) if plots else []
+    with open(os.path.join(run_dir, "report.json"), "w") as fh:
+        json.dump(summary, fh, indent=1)
+    return summary, files
