@@ -19,7 +19,8 @@ import numpy as np
 from passive_haptics.graph.mcaplog import LogReader
 from passive_haptics.messages import MODE_NAMES
 
-TOPICS = ("joint_state", "wall_contact", "brake_command", "brake_drive", "device_truth", "planner_diagnostics", "events")
+TOPICS = ("joint_state", "wall_contact", "brake_command", "brake_drive", "brake_status", "device_truth",
+          "planner_diagnostics", "events")
 
 
 def _percentiles(x_us: np.ndarray) -> dict:

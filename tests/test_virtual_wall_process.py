@@ -1,0 +1,172 @@
+"""The virtual-wall experiment as a real graph: sim device, wall, planner, brake and logger processes.
+
+Lockstep clock (deterministic), one run shared by the tests that read its log;
+the watchdog test runs on the realtime clock and kills the planner by pid.
+"""
+
+import os
+import signal
+import time
+
+import numpy as np
+import pytest
+
+from graphutil import REPO, Graph, wait_for
+from passive_haptics.report import load_run, run_summary
+
+pytestmark = pytest.mark.process
+
+VIRTUAL_WALL = os.path.join(REPO, "launch", "virtual_wall.toml")
+PATH_GUIDANCE = os.path.join(REPO, "launch", "path_guidance.toml")
+WALL_CORNER = os.path.join(REPO, "launch", "wall_corner.toml")
+
+
+def run_graph(launch, run_dir, *args, timeout=180):
+    with Graph(launch, run_dir, *args) as g:
+        code, out, err = g.wait(timeout=timeout)
+    assert code == 0, f"{out}\n{err}"
+    run = load_run(run_dir)
+    return run, run_summary(run_dir, run), out
+
+
+@pytest.fixture(scope="module")
+def wall_run(tmp_path_factory):
+    run_dir = str(tmp_path_factory.mktemp("vw") / "run")
+    return run_graph(VIRTUAL_WALL, run_dir, "clock=lockstep", "seed=1")
+
+
+def node_params(run, suffix):
+    return next(n["params"] for n in run["manifest"]["nodes"] if (n["module"] or "").endswith(suffix))
+
+
+def test_run_is_recorded_and_reported(wall_run):
+    run, summary, out = wall_run
+    assert "penetration" in out and "sensing → brake" in out  # the report printed at exit
+    run_dir = summary["run_dir"]
+    for f in ("log.mcap", "graph.json", "report.json", "report_path.png", "report_forces.png", "report_timing.png"):
+        assert os.path.getsize(os.path.join(run_dir, f)) > 0, f
+    assert summary["sim_time_s"] == pytest.approx(5.5, abs=0.002)
+    assert summary["contact_fraction"] > 0.3
+
+
+def test_penetration_stays_within_the_bound(wall_run):
+    """Static: the brakes hold once k Δx ≥ |F_H · n_s| ≤ F_max, so Δx ≤ F_max / k; dynamic overshoot:
+    the approach speed into the wall times the brake's current lag and the loop's two-sample delay."""
+    run, summary, _ = wall_run
+    operator = node_params(run, "sim_device")["operator"]
+    wall = node_params(run, "wall")["walls"][0]
+    f_max, k = operator["force_limit_N"], wall["stiffness_N_m"]
+    truth = run["data"]["device_truth"]
+    t, xy = truth["sim_time_s"], truth["endpoint_m"]
+    v_in = np.max(np.maximum(0.0, -(np.diff(xy, axis=0) @ np.asarray(wall["normal"], float)) / np.diff(t)))
+    tau_lag, rate = 0.010, 1000.0
+    bound = f_max / k + v_in * (tau_lag + 2 / rate)
+    assert 0.0 < summary["penetration_max_m"] <= bound
+    assert summary["penetration_max_m"] > 0.5 * f_max / k  # the hand does press into the wall
+
+
+def test_brakes_never_add_energy(wall_run):
+    run, summary, _ = wall_run
+    truth = run["data"]["device_truth"]
+    power = truth["brake_torque_N_m"] * truth["qdot_rad_s"]
+    assert power.max() <= 0.0, "a brake pushed along the motion"
+    assert summary["brake_energy_dissipated_J"] > 0.0
+    # the commands too: outside the stick band a torque never has the sign of the velocity
+    assert summary["command_power_max_W"] <= 0.0
+    assert (np.abs(run["data"]["brake_command"]["torque_N_m"]) > 0).any()
+
+
+def test_pulling_back_releases_the_brakes(wall_run):
+    """Pullback release (Eq. 4): a brake in the stick band is let go once the hand's torque at its joint
+    has turned to the side the wall pushes (sgn τ_H = sgn τ_Cd), within 3 samples of the turn
+    (3 ms: torque-sensor noise and the estimator), so a stuck joint never traps the hand."""
+    run, _, _ = wall_run
+    d = run["data"]
+    truth, bc, js = d["device_truth"], d["brake_command"], d["joint_state"]
+    delta = node_params(run, "planner")["stick_velocity_rad_s"]
+    assert (bc["source_stamp_ns"] == truth["source_stamp_ns"]).all() and (js["stamp_ns"] == truth["source_stamp_ns"]).all()
+    cmd, tau_h, qdot = bc["torque_N_m"], truth["tau_h_N_m"], js["qdot_rad_s"]
+    margin = 0.02  # N·m, four times the torque-sensor noise
+    held_against_pull, released_on_pull = 0, 0
+    for k in range(3, len(cmd)):
+        for i in range(cmd.shape[1]):
+            side = np.sign(cmd[k - 3, i])  # the side the wall pushes this joint to (sgn τ_Cd)
+            pulling = side != 0 and all(tau_h[j, i] * side > margin for j in range(k - 2, k + 1))
+            if not pulling or abs(qdot[k, i]) >= delta:
+                continue
+            if cmd[k, i] != 0.0:
+                held_against_pull += 1
+            else:
+                released_on_pull += 1
+    assert released_on_pull > 0, "the script never pulls back on an engaged brake"
+    assert held_against_pull == 0
+
+
+def test_every_command_traces_to_its_state_without_gaps(wall_run):
+    run, summary, _ = wall_run
+    d = run["data"]
+    js, wc, bc, bd = (d[t] for t in ("joint_state", "wall_contact", "brake_command", "brake_drive"))
+    states = js["stamp_ns"].tolist()
+    assert wc["source_stamp_ns"].tolist() == states  # one contact per state, in order
+    assert bc["source_stamp_ns"].tolist() == states  # one command per state, in order (lockstep)
+    from_states = [s for s in bd["source_stamp_ns"].tolist() if s in set(states)]
+    assert from_states == states  # every state reached the brake drivers
+    for topic in ("joint_state", "wall_contact", "brake_command", "brake_drive", "device_truth"):
+        seq = d[topic]["seq"]
+        assert (np.diff(seq) == 1).all() and seq[0] == 0, f"sequence gap on {topic}"
+    assert summary["lost_control_messages"] == 0
+
+
+def test_fig7a_locks_without_the_guard_and_the_guard_frees_it(tmp_path):
+    run_a, off, _ = run_graph(PATH_GUIDANCE, str(tmp_path / "a_off"), "case=a", "guard=false", "clock=lockstep")
+    run_g, on, _ = run_graph(PATH_GUIDANCE, str(tmp_path / "a_on"), "case=a", "guard=true", "clock=lockstep")
+    run_b, b, _ = run_graph(PATH_GUIDANCE, str(tmp_path / "b_off"), "case=b", "guard=false", "clock=lockstep")
+    # (a): every brake stuck in the wall while the hand keeps pushing along it, for most of the push
+    assert off["longest_lock_s"] > 0.3
+    hold = node_params(run_g, "planner")["guard_hold_samples"] / 1000.0
+    # the guard lets go after guard_hold_samples: no lock lasts longer, and the hand slides on
+    assert on["longest_lock_s"] <= hold + 0.002
+    assert on["guard_activations"] >= 1 and on["slide_m"] > off["slide_m"] + 0.03
+    assert off.get("guard_activations", 0) == 0
+    # the price, as documented: with the guard the hand sinks deeper into the wall
+    assert on["penetration_max_m"] > off["penetration_max_m"]
+    # (b): the same push slides along the wall with a shallow penetration
+    assert b["slide_m"] > 0.1 and b["penetration_max_m"] < 0.005
+
+
+def test_killing_the_planner_releases_the_brakes_through_the_watchdog(tmp_path):
+    run_dir = str(tmp_path / "run")
+    with Graph(VIRTUAL_WALL, run_dir, "clock=realtime", "sim_duration=4.0") as g:
+        g.wait_running()
+        time.sleep(2.3)  # the hand presses on the wall from about 1 s of simulated time on
+        planner = g.node_pid("planner")
+        os.kill(planner, signal.SIGKILL)
+        code, out, err = g.wait(timeout=60)
+    assert code == 0, err
+    run = load_run(run_dir)
+    d = run["data"]
+    bc, bd, st = d["brake_command"], d["brake_drive"], d["brake_status"]
+    last_command = int(bc["stamp_ns"][-1])
+    engaged = np.abs(bc["torque_N_m"][-20:]).max()
+    assert engaged > 0, "the brakes were not engaged when the planner died: nothing to release"
+    # drives after the one computed from the last command: the watchdog's
+    last_drive = np.nonzero(bd["source_stamp_ns"] == bc["source_stamp_ns"][-1])[0][-1]
+    after = np.arange(len(bd["stamp_ns"])) > last_drive
+    released = after & (bd["current_A"].max(axis=1) == 0.0)
+    assert released.any(), "the brakes were never released after the planner died"
+    brake = node_params(run, "brake")
+    delay_s = (bd["stamp_ns"][released][0] - last_command) / 1e9
+    # within the command timeout, one watchdog period and scheduling slack on a shared machine
+    assert delay_s <= brake["command_timeout_s"] + brake["watchdog_period_s"] + 0.05
+    assert all(c == 0.0 for c in bd["current_A"][after].ravel()), "a current after the release"
+    assert "command_timeout" in st["watchdog"] and st["released"][-1]
+
+
+def test_wall_corner_renders_both_walls(tmp_path):
+    run, summary, _ = run_graph(WALL_CORNER, str(tmp_path / "run"), "clock=lockstep")
+    wc = run["data"]["wall_contact"]
+    assert {"top", "left"} <= set(wc["wall_id"])
+    assert summary["brake_power_max_W"] <= 0.0 and summary["lost_control_messages"] == 0
+    # in the corner the desired force is the sum of both springs: it has a component along each normal
+    both = [i for i, w in enumerate(wc["wall_id"]) if w == "left" and wc["endpoint_m"][i][1] > 0.45]
+    assert both and all(wc["force_desired_N"][i][1] < 0 and wc["force_desired_N"][i][0] > 0 for i in both)
