@@ -1,0 +1,601 @@
+"""The closed loop of the virtual-wall experiment versus a raw-pyzmq chain of the same hops, in one run.
+
+    python benchmarks/bench_loop.py [--seconds 5] [--rates 1000,2000] [--repeat 1] [--json] [--keep]
+
+"ours": the realtime virtual-wall experiment (``launch/virtual_wall.toml``,
+``clock=realtime``, logger on) started with ``phd launch`` in a fresh run
+directory for ``--seconds`` of simulated time, then read back from its
+``log.mcap``. Rates other than the default of ``launch/devices/sim.toml`` run a
+copy of ``virtual_wall.toml`` written into the temp directory at run time whose
+device include also passes ``rate_hz`` (everything else is read from the real
+file, so the two cannot drift apart).
+
+"raw": what one would write without our runtime, with the same processes and
+wiring: a source (the device) ticking at the same rate on absolute deadlines
+(poll to 1 ms before the deadline, then sleep; late deadlines skipped on the
+grid, like our precise timer) and publishing ``joint_state`` and
+``device_truth``; three relays, each binding one XPUB and connecting one SUB
+like our nodes, subscribed to what our node of the same name subscribes to
+(wall: joint_state; planner: joint_state, wall_contact; brake: joint_state,
+brake_command), ``msgpack.unpackb`` of every message, and for the newest
+trigger message of a burst a fresh stamp and ``msgpack.packb`` of a payload of
+the same size as ours (the median-sized message of that topic in our first
+log) carrying the source stamp; the brake relay's ``brake_drive`` goes back to
+the source (the 4th hop). A recorder process subscribed to every topic stands
+in for the logger: it appends the raw frames to a file, written out every
+100 ms, and the benchmark decodes that file after the run. Per-tick topics
+only: our 50 Hz ``brake_status`` / ``planner_diagnostics`` and the 2 Hz
+heartbeats have no raw counterpart, and the raw relays compute nothing (ours
+compute contact, plan and calibration: that is part of the ratio).
+
+Sensing-to-brake latency, the same span for both: ``brake_drive.stamp_ns −
+brake_drive.source_stamp_ns`` for every brake_drive whose source stamp is the
+stamp of a ``joint_state``, i.e. from the moment the device stamps a sample to
+the moment the brake stamps the drive computed from it: 3 hops (device → wall
+→ planner → brake); the 4th hop, brake_drive back to the device, is not in it.
+Stamps are ``time.monotonic_ns()`` (CLOCK_MONOTONIC, shared by the processes),
+taken right before encoding. Per hop: wall_contact − joint_state, brake_command
+− wall_contact, brake_drive − brake_command, matched by source stamp.
+
+Tick period: statistics of ``np.diff(joint_state.stamp_ns)``; "late" counts
+periods longer than 1.5 nominal periods. Lost control messages: seq gaps on
+joint_state, wall_contact, brake_command and brake_drive, plus joint_states
+that never produced a brake_drive (dropped by a latest-value port somewhere
+down the chain), not counting those after the last answered one (in flight
+when the device stopped the run).
+
+Runs are interleaved (per rate: ours, raw, ours, raw, ...) and pooled. Targets
+(1 kHz): p99 sensing-to-brake ≤ 1 ms, zero lost control messages, ours within
+1.3× raw at p50. Nothing asserts a time: the script prints whether each target
+was met. Every process it starts it stops (by pid); the temp dir is removed
+unless ``--keep``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import re
+import select
+import shutil
+import signal
+import struct
+import subprocess
+import sys
+import tempfile
+import time
+import tomllib
+
+import msgpack
+import numpy as np
+import zmq
+
+from passive_haptics.graph.bus import ipc_endpoint, topic_frame
+from passive_haptics.graph.mcaplog import LogReader
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+EXPERIMENT = os.path.join(ROOT, "launch", "virtual_wall.toml")
+DEVICE_FILE = os.path.join(ROOT, "launch", "devices", "sim.toml")
+CONTROL = ("joint_state", "wall_contact", "brake_command", "brake_drive")
+TOPICS = ("joint_state", "device_truth", "wall_contact", "brake_command", "brake_drive")
+HOPS = (("device→wall", "joint_state", "wall_contact"), ("wall→planner", "wall_contact", "brake_command"),
+        ("planner→brake", "brake_command", "brake_drive"))
+# The raw chain: our graph's per-tick wiring. name -> (published topic(s), subscribed topics, trigger topic)
+RAW_RELAYS = {
+    "wall": ("wall_contact", ("joint_state",), "joint_state"),
+    "planner": ("brake_command", ("joint_state", "wall_contact"), "wall_contact"),
+    "brake": ("brake_drive", ("joint_state", "brake_command"), "brake_command"),
+}
+RAW_PUBLISHERS = {"source": ("joint_state", "device_truth"), **{n: (r[0],) for n, r in RAW_RELAYS.items()}}
+RAW_SUBSCRIBES = {"source": ("brake_drive",), **{n: r[1] for n, r in RAW_RELAYS.items()}, "recorder": TOPICS}
+RECORD = struct.Struct("<BqI")  # topic index, receipt time, payload length
+
+
+class CpuSampler:
+    """CPU time of a set of processes (utime + stime from /proc), sampled while they run."""
+
+    def __init__(self):
+        self.samples: list[tuple[int, dict]] = []
+        self.tick = os.sysconf("SC_CLK_TCK")
+
+    def sample(self, pids: dict[str, int]) -> None:
+        vals = {}
+        for name, pid in pids.items():
+            try:
+                with open(f"/proc/{pid}/stat") as fh:
+                    f = fh.read().rsplit(")", 1)[1].split()
+                vals[name] = (int(f[11]) + int(f[12])) / self.tick
+            except (OSError, IndexError, ValueError):
+                pass
+        self.samples.append((time.monotonic_ns(), vals))
+
+    def watch(self, proc: subprocess.Popen, pids, timeout_s: float, period_s: float = 0.25) -> None:
+        """Sample ``pids()`` until ``proc`` exits; TimeoutExpired after ``timeout_s``."""
+        end = time.monotonic() + timeout_s
+        while proc.poll() is None:
+            if time.monotonic() > end:
+                raise subprocess.TimeoutExpired(proc.args, timeout_s)
+            self.sample(pids())
+            time.sleep(period_s)
+
+    def cores(self, t0_ns: int, t1_ns: int) -> dict[str, float]:
+        """Per process, the fraction of one core it used between the samples inside [t0, t1]."""
+        inside = [s for s in self.samples if t0_ns <= s[0] <= t1_ns]
+        out = {}
+        for name in {n for _, v in inside for n in v}:
+            have = [(t, v[name]) for t, v in inside if name in v]
+            if len(have) > 1 and have[-1][0] > have[0][0]:
+                out[name] = (have[-1][1] - have[0][1]) / ((have[-1][0] - have[0][0]) / 1e9)
+        return out
+
+
+def cpu_window(cols: dict) -> tuple[int, int]:
+    """The steady part of a run: from 0.5 s after the first joint_state to the last."""
+    st = cols["joint_state"]["stamp_ns"]
+    return (int(st.min()) + 500_000_000, int(st.max())) if len(st) else (0, 0)
+
+
+# -- ours: the experiment through phd launch ------------------------------------------------------
+def _toml_value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (int, float)):
+        return repr(v)
+    if isinstance(v, str):
+        return json.dumps(v)  # JSON string escapes are TOML basic-string escapes
+    if isinstance(v, list):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    if isinstance(v, dict):
+        return "{ " + ", ".join(f"{_toml_key(k)} = {_toml_value(x)}" for k, x in v.items()) + " }" if v else "{}"
+    raise TypeError(f"no TOML for {type(v).__name__}")
+
+
+def _toml_key(k: str) -> str:
+    return k if re.fullmatch(r"[A-Za-z0-9_-]+", k) else json.dumps(k)
+
+
+def _toml_dump(data: dict) -> str:
+    """Tables as [name] / [[name]] with inline values: enough for a launch file read by tomllib."""
+    lines = []
+    for name, table in data.items():
+        for t in table if isinstance(table, list) else [table]:
+            lines.append(f"[[{name}]]" if isinstance(table, list) else f"[{name}]")
+            lines += [f"{_toml_key(k)} = {_toml_value(v)}" for k, v in t.items()]
+            lines.append("")
+    return "\n".join(lines)
+
+
+def default_rate_hz() -> float:
+    with open(DEVICE_FILE, "rb") as fh:
+        return float(tomllib.load(fh)["args"]["rate_hz"]["default"])
+
+
+def experiment_file(rate_hz: float, tmp: str) -> str:
+    """virtual_wall.toml itself at the device's default rate, else a copy whose device include passes rate_hz."""
+    if rate_hz == default_rate_hz():
+        return EXPERIMENT
+    with open(EXPERIMENT, "rb") as fh:
+        data = tomllib.load(fh)
+    devices = [inc for inc in data["include"] if inc["file"].startswith("devices/")]
+    assert len(devices) == 1, f"{EXPERIMENT}: expected one devices/ include"
+    devices[0]["file"] = os.path.join(os.path.dirname(EXPERIMENT), devices[0]["file"])
+    devices[0].setdefault("args", {})["rate_hz"] = float(rate_hz)
+    path = os.path.join(tmp, f"virtual_wall_{int(rate_hz)}Hz.toml")
+    with open(path, "w") as fh:
+        fh.write(f"# written by {os.path.basename(__file__)}: {EXPERIMENT} with rate_hz = {rate_hz} for the device\n\n")
+        fh.write(_toml_dump(data))
+    return path
+
+
+def phd_command() -> list[str]:
+    exe = os.path.join(os.path.dirname(sys.executable), "phd")
+    return [exe] if os.path.exists(exe) else [sys.executable, "-c", "from passive_haptics.cli import main; main()"]
+
+
+def run_ours(rate_hz: float, seconds: float, tmp: str, tag: str) -> tuple[dict, dict, str]:
+    """One experiment run; (columns of the control topics, CPU per node, log path)."""
+    run_dir = os.path.join(tmp, f"ours-{tag}")
+    cmd = phd_command() + ["launch", experiment_file(rate_hz, tmp), "clock=realtime", f"sim_duration={seconds}",
+                           "--run-dir", run_dir, "--no-console", "--quiet"]
+    proc = subprocess.Popen(cmd, start_new_session=True)
+    cpu, pids = CpuSampler(), {}
+
+    def node_pids() -> dict:
+        if not pids:
+            try:
+                with open(os.path.join(run_dir, "graph.json")) as fh:
+                    nodes = json.load(fh)["nodes"]
+                if all(n.get("pid") for n in nodes):
+                    pids.update({n["name"]: n["pid"] for n in nodes})
+            except (OSError, ValueError, KeyError):
+                pass
+        return pids
+
+    try:
+        cpu.watch(proc, node_pids, seconds * 4 + 60)
+        rc = proc.wait()
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGINT)  # the launcher stops its nodes (and they die with it)
+        rc = proc.wait(timeout=30)
+        raise RuntimeError(f"phd launch did not end within {seconds * 4 + 60:.0f} s (stopped; see {run_dir}/logs)")
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    if rc != 0:
+        raise RuntimeError(f"phd launch exited with code {rc} (see {run_dir}/logs)")
+    path = os.path.join(run_dir, "log.mcap")
+    reader = LogReader(path)
+    cols = {}
+    for t in CONTROL:
+        a = reader.arrays(t)
+        cols[t] = {k: a[k] for k in ("stamp_ns", "seq", "source_stamp_ns")}
+    return cols, cpu.cores(*cpu_window(cols)), path
+
+
+def templates_from_log(path: str) -> dict:
+    """Per topic, the median-sized message of our log: the raw chain sends payloads of the same size."""
+    sizes: dict[str, list] = {t: [] for t in TOPICS}
+    for topic, _, msg in LogReader(path).messages(TOPICS):
+        sizes[topic].append((len(msgpack.packb(msg)), msg))
+    out = {}
+    for t, rows in sizes.items():
+        rows.sort(key=lambda r: r[0])
+        out[t] = dict(rows[len(rows) // 2][1])
+    return out
+
+
+# -- raw: the same hops with hand-driven pyzmq ---------------------------------------------------
+class _Stop:
+    flag = False
+
+    @classmethod
+    def install(cls) -> None:
+        def on_signal(signum, frame):
+            cls.flag = True
+        for s in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(s, on_signal)
+
+
+def _raw_sockets(cfg: dict, name: str):
+    ctx = zmq.Context()
+    pub = None
+    if name in RAW_PUBLISHERS:
+        pub = ctx.socket(zmq.XPUB)
+        pub.setsockopt(zmq.XPUB_VERBOSE, 1)
+        pub.setsockopt(zmq.SNDHWM, 10000)
+        pub.setsockopt(zmq.LINGER, 200)
+        pub.bind(cfg["endpoints"][name])
+    sub = ctx.socket(zmq.SUB)
+    sub.setsockopt(zmq.RCVHWM, 10000)
+    sub.setsockopt(zmq.LINGER, 0)
+    for p, topics in RAW_PUBLISHERS.items():
+        if any(t in RAW_SUBSCRIBES[name] for t in topics):
+            sub.connect(cfg["endpoints"][p])
+    for t in RAW_SUBSCRIBES[name]:
+        sub.setsockopt(zmq.SUBSCRIBE, topic_frame(t))
+    if pub is not None:  # wait for every subscriber of our topics, then say so to the benchmark
+        need = {t: sum(t in subs for subs in RAW_SUBSCRIBES.values()) for t in RAW_PUBLISHERS[name]}
+        while any(n > 0 for n in need.values()) and not _Stop.flag:
+            if pub.poll(50):
+                note = pub.recv()
+                topic = note[1:-1].decode()
+                if note[:1] == b"\x01" and topic in need:
+                    need[topic] -= 1
+        sys.stdout.write("ready\n")
+        sys.stdout.flush()
+    return ctx, pub, sub
+
+
+def _drain(sub) -> list[tuple[bytes, bytes]]:
+    out = []
+    while True:
+        try:
+            frames = sub.recv_multipart(zmq.NOBLOCK)
+        except zmq.Again:
+            return out
+        if len(frames) == 2:
+            out.append((frames[0], frames[1]))
+
+
+def raw_source(cfg: dict) -> None:
+    ctx, pub, sub = _raw_sockets(cfg, "source")
+    sys.stdin.readline()  # "start", once every publisher has its subscribers
+    js_tpl, truth_tpl = cfg["templates"]["joint_state"], cfg["templates"]["device_truth"]
+    f_js, f_truth = topic_frame("joint_state"), topic_frame("device_truth")
+    poller = zmq.Poller()
+    poller.register(sub, zmq.POLLIN)
+    period = int(round(1e9 / cfg["rate_hz"]))
+    next_ns = time.monotonic_ns()
+    for seq in range(cfg["ticks"]):
+        while not _Stop.flag:
+            rem = next_ns - time.monotonic_ns()
+            if rem <= 0:
+                break
+            if poller.poll(max(0, rem // 1_000_000 - 1)):  # wake up to 1 ms early ...
+                for _, payload in _drain(sub):
+                    msgpack.unpackb(payload)  # brake_drive: the device would hold the newest until its tick
+            else:
+                rem = next_ns - time.monotonic_ns()
+                if 0 < rem < 2_000_000:
+                    time.sleep(rem / 1e9)  # ... then sleep the rest
+        if _Stop.flag:
+            break
+        now = time.monotonic_ns()
+        next_ns += ((now - next_ns) // period + 1) * period  # late deadlines skipped, never bursts
+        js = dict(js_tpl, seq=seq, stamp_ns=now, source_stamp_ns=now)
+        pub.send(f_js, zmq.SNDMORE)
+        pub.send(msgpack.packb(js))
+        truth = dict(truth_tpl, seq=seq, source_stamp_ns=now, stamp_ns=time.monotonic_ns())
+        pub.send(f_truth, zmq.SNDMORE)
+        pub.send(msgpack.packb(truth))
+    time.sleep(0.05)
+    pub.close()
+    sub.close()
+    ctx.term()
+
+
+def raw_relay(cfg: dict, name: str) -> None:
+    out_topic, _, trigger = RAW_RELAYS[name]
+    tpl, frame, trig = cfg["templates"][out_topic], topic_frame(out_topic), topic_frame(trigger)
+    ctx, pub, sub = _raw_sockets(cfg, name)
+    poller = zmq.Poller()
+    poller.register(sub, zmq.POLLIN)
+    seq = 0
+    while not _Stop.flag:
+        if not poller.poll(50):
+            continue
+        newest = None
+        for head, payload in _drain(sub):
+            msg = msgpack.unpackb(payload)
+            if head == trig:
+                newest = msg  # latest value: only the newest of a burst is acted on
+        if newest is not None:
+            out = dict(tpl, seq=seq, source_stamp_ns=newest["source_stamp_ns"], stamp_ns=time.monotonic_ns())
+            pub.send(frame, zmq.SNDMORE)
+            pub.send(msgpack.packb(out))
+            seq += 1
+    pub.close()
+    sub.close()
+    ctx.term()
+
+
+def raw_recorder(cfg: dict) -> None:
+    ctx, _, sub = _raw_sockets(cfg, "recorder")
+    index = {topic_frame(t): i for i, t in enumerate(TOPICS)}
+    buf = bytearray()
+    next_flush = time.monotonic_ns() + 100_000_000
+    with open(cfg["record"], "wb") as fh:
+        while not _Stop.flag:
+            timeout = max(0, (next_flush - time.monotonic_ns()) // 1_000_000)
+            if sub.poll(min(timeout, 50)):
+                for head, payload in _drain(sub):
+                    buf += RECORD.pack(index[head], time.monotonic_ns(), len(payload))
+                    buf += payload
+            if time.monotonic_ns() >= next_flush:
+                fh.write(buf)
+                fh.flush()
+                buf.clear()
+                next_flush += 100_000_000
+        fh.write(buf)
+    sub.close()
+    ctx.term()
+
+
+def read_record(path: str) -> dict:
+    rows: dict[str, list] = {t: [] for t in TOPICS}
+    with open(path, "rb") as fh:
+        data = fh.read()
+    off = 0
+    while off + RECORD.size <= len(data):
+        i, _, n = RECORD.unpack_from(data, off)
+        off += RECORD.size
+        m = msgpack.unpackb(data[off:off + n])
+        off += n
+        rows[TOPICS[i]].append((m["stamp_ns"], m["seq"], m["source_stamp_ns"]))
+    return {t: {k: np.array([r[j] for r in rows[t]], dtype=np.int64) for j, k in enumerate(("stamp_ns", "seq", "source_stamp_ns"))}
+            for t in CONTROL}
+
+
+def run_raw(rate_hz: float, seconds: float, templates: dict, tmp: str, tag: str) -> tuple[dict, dict]:
+    """One run of the raw chain; (columns of the control topics, CPU per process)."""
+    d = os.path.join(tmp, f"raw-{tag}")
+    os.makedirs(d)
+    cfg = {"endpoints": {n: ipc_endpoint(d, n) for n in RAW_PUBLISHERS}, "templates": templates, "rate_hz": rate_hz,
+           "ticks": int(round(seconds * rate_hz)) + 1, "record": os.path.join(d, "record.bin")}
+    cfg_path = os.path.join(d, "config.msgpack")
+    with open(cfg_path, "wb") as fh:
+        fh.write(msgpack.packb(cfg))
+    procs: dict[str, subprocess.Popen] = {}
+    try:
+        for name in ("recorder", *RAW_RELAYS, "source"):
+            procs[name] = subprocess.Popen([sys.executable, os.path.abspath(__file__), "--role", name, "--config", cfg_path],
+                                           stdin=subprocess.PIPE if name == "source" else subprocess.DEVNULL,
+                                           stdout=subprocess.PIPE if name in RAW_PUBLISHERS else subprocess.DEVNULL)
+        deadline = time.monotonic() + 30
+        for name in RAW_PUBLISHERS:
+            out = procs[name].stdout
+            if not select.select([out], [], [], max(0.0, deadline - time.monotonic()))[0] or out.readline() != b"ready\n":
+                raise RuntimeError(f"raw chain: {name} never had its subscribers")
+        procs["source"].stdin.write(b"start\n")
+        procs["source"].stdin.flush()
+        cpu = CpuSampler()
+        cpu.watch(procs["source"], lambda: {n: p.pid for n, p in procs.items()}, seconds * 4 + 30)
+        time.sleep(0.2)  # the last samples through the chain and into the recorder
+    finally:
+        for name, p in procs.items():  # every process we started, stopped by its pid
+            if p.poll() is None:
+                p.send_signal(signal.SIGTERM)
+        for name, p in procs.items():
+            try:
+                p.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()
+    cols = read_record(cfg["record"])
+    return cols, cpu.cores(*cpu_window(cols))
+
+
+# -- figures -------------------------------------------------------------------------------------
+def _pct(x_us: np.ndarray) -> dict:
+    if not len(x_us):
+        return {"n": 0, "p50_us": float("nan"), "p99_us": float("nan"), "max_us": float("nan")}
+    p50, p99 = np.percentile(x_us, [50, 99])
+    return {"n": int(len(x_us)), "p50_us": float(p50), "p99_us": float(p99), "max_us": float(x_us.max())}
+
+
+def analyse(cols: dict, cpu: dict, rate_hz: float) -> dict:
+    """Latency, per-hop times, tick period and losses of one run, from the stamps of the control topics."""
+    js, bd = cols["joint_state"], cols["brake_drive"]
+    states = np.sort(js["stamp_ns"])
+    answered = np.isin(bd["source_stamp_ns"], states)
+    lat_ns = bd["stamp_ns"][answered] - bd["source_stamp_ns"][answered]
+    hops = {}
+    for label, a, b in HOPS:
+        sa = dict(zip(cols[a]["source_stamp_ns"].tolist(), cols[a]["stamp_ns"].tolist()))
+        diffs = [s - sa[src] for src, s in zip(cols[b]["source_stamp_ns"].tolist(), cols[b]["stamp_ns"].tolist()) if src in sa]
+        hops[label] = np.array(diffs, dtype=np.int64)
+    period_ns = np.diff(js["stamp_ns"])
+    gaps = {}
+    for t in CONTROL:
+        seq = np.unique(cols[t]["seq"])
+        gaps[t] = int(seq[-1] - seq[0] + 1 - len(seq)) if len(seq) else 0
+    done = np.isin(states, bd["source_stamp_ns"])
+    last = int(np.flatnonzero(done)[-1]) if done.any() else -1
+    unanswered = int(np.count_nonzero(~done[: last + 1]))
+    # where the unanswered ones stopped: no wall_contact, no brake_command, or no brake_drive
+    stopped = {}
+    have = states[: last + 1]
+    for t in ("wall_contact", "brake_command", "brake_drive"):
+        reached = np.isin(have, cols[t]["source_stamp_ns"])
+        stopped[t] = int(np.count_nonzero(~reached))
+        have = have[reached]
+    return {"cpu": cpu, "lat_ns": lat_ns, "hops_ns": hops, "period_ns": period_ns, "rate_hz": rate_hz, "ticks": int(len(states)),
+            "seq_gaps": gaps, "unanswered": unanswered, "unanswered_at": stopped, "in_flight_at_stop": int(len(states) - 1 - last)}
+
+
+def pool(runs: list[dict]) -> dict:
+    """The runs of one kind at one rate, pooled: every sample of every run."""
+    rate = runs[0]["rate_hz"]
+    period = np.concatenate([r["period_ns"] for r in runs]) / 1e3
+    nominal_us = 1e6 / rate
+    gaps = {t: sum(r["seq_gaps"][t] for r in runs) for t in CONTROL}
+    return {
+        "runs": len(runs), "ticks": sum(r["ticks"] for r in runs),
+        "sensing_to_brake": _pct(np.concatenate([r["lat_ns"] for r in runs]) / 1e3),
+        "hops": {h: _pct(np.concatenate([r["hops_ns"][h] for r in runs]) / 1e3) for h, _, _ in HOPS},
+        "tick_period": {"nominal_us": nominal_us, "mean_us": float(period.mean()), "std_us": float(period.std()),
+                        "p99_us": float(np.percentile(period, 99)), "max_us": float(period.max()),
+                        "late_gt_1.5T": int(np.count_nonzero(period > 1.5 * nominal_us))},
+        "seq_gaps": gaps, "unanswered_joint_states": sum(r["unanswered"] for r in runs),
+        "unanswered_stopped_before": {t: sum(r["unanswered_at"][t] for r in runs) for t in runs[0]["unanswered_at"]},
+        "in_flight_at_stop": sum(r["in_flight_at_stop"] for r in runs),
+        "lost_control_messages": sum(gaps.values()) + sum(r["unanswered"] for r in runs),
+        "cpu_cores": {n: float(np.mean([r["cpu"].get(n, np.nan) for r in runs])) for n in runs[0]["cpu"]},
+    }
+
+
+def targets(table: dict) -> list[dict]:
+    row = table.get("1000")
+    if row is None:
+        return []
+    ours, raw = row["ours"], row["raw"]
+    p99, lost, ratio = ours["sensing_to_brake"].get("p99_us", float("inf")), ours["lost_control_messages"], row["ratio_p50"]
+    return [
+        {"target": "1 kHz: p99 sensing-to-brake ≤ 1000 µs", "value": f"{p99:.0f} µs", "met": p99 <= 1000.0},
+        {"target": "1 kHz: zero lost control messages", "value": str(lost), "met": lost == 0},
+        {"target": "1 kHz: ours within 1.3× raw at p50", "value": f"{ratio:.2f}×", "met": ratio <= 1.3},
+    ]
+
+
+def print_table(table: dict, seconds: float, repeat: int, tgts: list[dict]) -> None:
+    print(f"virtual wall, realtime clock, logger on: {seconds:g} s simulated per run, {repeat} run(s) per rate and kind, "
+          "ours and raw interleaved")
+    print("sensing-to-brake = brake_drive stamp − its joint_state's stamp: device → wall → planner → brake, 3 hops")
+    for rate, row in table.items():
+        print(f"\n{rate} Hz")
+        print(f"  {'':<7} {'sensing-to-brake µs':^30} | {'tick period µs':^40} | lost")
+        print(f"  {'':<7} {'n':>6} {'p50':>7} {'p99':>7} {'max':>8} | {'mean':>7} {'std':>7} {'p99':>7} {'max':>8} {'>1.5T':>7} |"
+              f" {'total':>5}  (seq gaps, unanswered; in flight at stop)")
+        for kind in ("ours", "raw"):
+            s, p = row[kind]["sensing_to_brake"], row[kind]["tick_period"]
+            r = row[kind]
+            print(f"  {kind:<7} {s['n']:>6} {s['p50_us']:7.0f} {s['p99_us']:7.0f} {s['max_us']:8.0f} | {p['mean_us']:7.1f} "
+                  f"{p['std_us']:7.1f} {p['p99_us']:7.0f} {p['max_us']:8.0f} {p['late_gt_1.5T']:>7} | "
+                  f"{r['lost_control_messages']:>5}  ({sum(r['seq_gaps'].values())}, {r['unanswered_joint_states']}; "
+                  f"{r['in_flight_at_stop']})")
+        print(f"  ours/raw: p50 {row['ratio_p50']:.2f}×, p99 {row['ratio_p99']:.2f}×")
+        print("  per hop, p50 / p99 µs (stamp of a hop's output − stamp of its input, same source):")
+        for kind in ("ours", "raw"):
+            print(f"    {kind:<5} " + "   ".join(f"{h} {v['p50_us']:5.0f} / {v['p99_us']:5.0f}" for h, v in row[kind]["hops"].items()))
+        print("  CPU, % of one core, steady state:")
+        for kind in ("ours", "raw"):
+            c = row[kind]["cpu_cores"]
+            print(f"    {kind:<5} " + ", ".join(f"{n} {v * 100:.0f}" for n, v in sorted(c.items())) + f"  (total {sum(c.values()) * 100:.0f})")
+        un = row["ours"]["unanswered_stopped_before"]
+        if row["ours"]["unanswered_joint_states"]:
+            print("  ours, unanswered joint_states got no " + ", ".join(f"{t} {n}" for t, n in un.items()))
+    if tgts:
+        print("\ntargets")
+        for t in tgts:
+            print(f"  {t['target']:<42} {t['value']:>10}   {'met' if t['met'] else 'NOT MET'}")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--role", default="main", help=argparse.SUPPRESS)
+    ap.add_argument("--config", help=argparse.SUPPRESS)
+    ap.add_argument("--seconds", type=float, default=5.0, help="simulated seconds per run (default 5)")
+    ap.add_argument("--rates", default="1000,2000", help="loop rates in Hz, comma-separated (default 1000,2000)")
+    ap.add_argument("--repeat", type=int, default=1, help="runs of each kind per rate, interleaved ours, raw, ours, ...")
+    ap.add_argument("--json", action="store_true", help="print the figures as JSON")
+    ap.add_argument("--keep", action="store_true", help="keep the temp dir (run dirs, logs, raw records)")
+    args = ap.parse_args()
+    if args.role != "main":
+        with open(args.config, "rb") as fh:
+            cfg = msgpack.unpackb(fh.read())
+        _Stop.install()
+        if args.role == "source":
+            return raw_source(cfg)
+        if args.role == "recorder":
+            return raw_recorder(cfg)
+        return raw_relay(cfg, args.role)
+    rates = [float(r) for r in args.rates.split(",") if r.strip()]
+    tmp = tempfile.mkdtemp(prefix="phd-bench-loop-")
+    runs: dict[tuple, list] = {}
+    templates = None
+    t0 = time.monotonic()
+    try:
+        for rate in rates:
+            for r in range(args.repeat):
+                tag = f"{int(rate)}-{r}"
+                cols, cpu, log = run_ours(rate, args.seconds, tmp, tag)
+                runs.setdefault((rate, "ours"), []).append(analyse(cols, cpu, rate))
+                templates = templates or templates_from_log(log)
+                cols, cpu = run_raw(rate, args.seconds, templates, tmp, tag)
+                runs.setdefault((rate, "raw"), []).append(analyse(cols, cpu, rate))
+    finally:
+        if args.keep:
+            print(f"kept {tmp}", file=sys.stderr)
+        else:
+            shutil.rmtree(tmp, ignore_errors=True)
+    table: dict[str, dict] = {}
+    for (rate, kind), rs in runs.items():
+        table.setdefault(f"{rate:g}", {})[kind] = pool(rs)
+    for row in table.values():
+        o, w = row["ours"]["sensing_to_brake"], row["raw"]["sensing_to_brake"]
+        row["ratio_p50"] = o["p50_us"] / w["p50_us"]
+        row["ratio_p99"] = o["p99_us"] / w["p99_us"]
+    tgts = targets(table)
+    if args.json:
+        sizes = {t: len(msgpack.packb(m)) for t, m in (templates or {}).items()}
+        print(json.dumps({"seconds": args.seconds, "repeat": args.repeat, "payload_bytes": sizes, "rates": table,
+                          "targets": tgts, "wall_time_s": time.monotonic() - t0}, indent=1))
+        return
+    print_table(table, args.seconds, args.repeat, tgts)
+    print(f"\n(wall time {time.monotonic() - t0:.0f} s)")
+
+
+if __name__ == "__main__":
+    main()
