@@ -84,6 +84,19 @@ def drain(bus: can.BusABC, limit: int = 10000) -> list[can.Message]:
     return out
 
 
+def close_bus(bus: can.BusABC | None) -> None:
+    """``bus.shutdown()`` that never raises: a python-can-remote bus whose server went away fails in its
+    own shutdown (and again when garbage-collected); this marks it shut down either way."""
+    if bus is None:
+        return
+    try:
+        bus.shutdown()
+    except Exception:
+        pass
+    finally:
+        bus._is_shutdown = True  # python-can's flag: no second shutdown from BusABC.__del__
+
+
 class FrameRecorder:
     """Raw CAN frames to a file with python-can's own writers, chosen by extension:
     ``.blf`` (``can.BLFWriter``, Vector binary logging format) or ``.asc`` (``can.ASCWriter``, Vector ASCII).
