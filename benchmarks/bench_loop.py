@@ -73,6 +73,7 @@ import zmq
 
 from passive_haptics.graph.bus import ipc_endpoint, topic_frame
 from passive_haptics.graph.mcaplog import LogReader
+from passive_haptics.graph.runner import set_realtime_priority
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 EXPERIMENT = os.path.join(ROOT, "launch", "virtual_wall.toml")
@@ -556,6 +557,9 @@ def main() -> None:
         with open(args.config, "rb") as fh:
             cfg = msgpack.unpackb(fh.read())
         _Stop.install()
+        if args.role != "recorder":
+            # the same scheduling as our control nodes (launch files: realtime_priority = 50), like for like
+            set_realtime_priority(50)
         if args.role == "source":
             return raw_source(cfg)
         if args.role == "recorder":

@@ -1,5 +1,12 @@
 """Brake actuation: torque commands to driver currents, limits, and the watchdog.
 
+Output ``sim``: the currents go out on the ``brake_drive`` topic (to
+``sim_device``). Output ``can``: also as ``BRAKE_CMD_i`` frames (current,
+enable, rolling counter) on the CAN bus, one set per command, with a host
+heartbeat at 10 Hz; the drivers' ``BRAKE_STATUS_i`` frames give the measured
+current and fault bits in ``brake_status``. ``brake_drive`` is published in both
+cases: it is the record of what was commanded, and of the sensing-to-brake latency.
+
 Per brake_command: |τ| through the brake's calibration (gain, offset,
 saturation, optional lookup table) to a current, with a magnitude limit and a
 sign limit (a command with the sign of the joint velocity outside the stick
@@ -17,6 +24,7 @@ import numpy as np
 
 from passive_haptics.graph.node import Node, Param, ParameterError, Pub, Sub
 from passive_haptics.messages import BrakeCommand, BrakeDrive, BrakeStatus, JointState
+from passive_haptics.nodes.can_sensing import CAN_PARAMS, close_bus, connect_bus, make_codec
 
 
 def torque_to_current(torque_N_m, gain_N_m_A, offset_A, max_current_A, lut_torque_N_m=None, lut_current_A=None):
@@ -47,7 +55,8 @@ class Brake(Node):
         "joint_state": Sub(JointState, "for the sign limit and the stale-state watchdog"),
     }
     parameters = {
-        "output": Param(str, "sim", doc="where currents go: 'sim' (brake_drive topic)", choices=("sim",)),
+        "output": Param(str, "sim", doc="where currents go: 'sim' (the brake_drive topic only) or 'can' (BRAKE_CMD frames too)",
+                        choices=("sim", "can")),
         "joints": Param(int, 2, doc="number of brakes", minimum=1),
         "gain_N_m_A": Param(list, [1.0, 1.0], unit="N·m/A", doc="torque per ampere, per brake"),
         "offset_A": Param(list, [0.0, 0.0], unit="A", doc="current added to any non-zero command, per brake"),
@@ -60,6 +69,7 @@ class Brake(Node):
         "state_timeout_s": Param(float, 0.01, unit="s", doc="no joint_state for this long releases the brakes", minimum=0.0),
         "watchdog_period_s": Param(float, 0.001, unit="s", doc="how often the watchdog looks", minimum=1e-4),
         "status_rate_hz": Param(float, 50.0, unit="Hz", doc="brake_status rate", minimum=0.1),
+        **CAN_PARAMS,
     }
 
     @classmethod
@@ -87,6 +97,19 @@ class Brake(Node):
         self.last_source_ns = 0
         self.add_timer(p.watchdog_period_s, self.check_watchdog)
         self.add_timer(1.0 / p.status_rate_hz, self.publish_brake_status)
+        self.bus = None
+        self.measured = [0.0] * n
+        self.fault = [0] * n
+        if p.output == "can":
+            from passive_haptics.can import drain, next_counter
+
+            self._drain, self._next = drain, next_counter
+            self.codec = make_codec(self, n)
+            self.bus = connect_bus(self)
+            self.cmd_counter = [0] * n
+            self.hb_counter = 0
+            self.add_reader(self.bus, self.read_status)
+            self.add_timer(0.1, self.send_heartbeat, gated=False)
 
     def on_joint_state(self, msg: dict) -> None:
         self.last_state_ns = time.monotonic_ns()
@@ -121,7 +144,25 @@ class Brake(Node):
     def drive(self, current: list, source_stamp_ns: int | None) -> None:
         self.current = current
         self.enable = [c > 0.0 for c in current]
+        if self.bus is not None:
+            for i, c in enumerate(current):
+                self.bus.send(self.codec.brake_command_frame(i, c, self.enable[i], self.cmd_counter[i]))
+                self.cmd_counter[i] = self._next(self.cmd_counter[i])
         self.publish("brake_drive", BrakeDrive.make(current_A=current, enable=self.enable), source_stamp_ns=source_stamp_ns)
+
+    def read_status(self) -> None:
+        for msg in self._drain(self.bus):
+            try:
+                d = self.codec.decode(msg)
+            except Exception:
+                continue
+            if d is not None and d.kind == "brake_status" and d.index < self.n:
+                self.measured[d.index] = float(d.values["current"])
+                self.fault[d.index] = int(d.values["fault"])
+
+    def send_heartbeat(self) -> None:
+        self.bus.send(self.codec.heartbeat_frame(2, 2 if self.released and self.watchdog != "ok" else 1, self.hb_counter))
+        self.hb_counter = self._next(self.hb_counter)
 
     def set_released(self, reason: str, source_stamp_ns: int | None = None) -> None:
         if self.watchdog != reason:
@@ -144,11 +185,14 @@ class Brake(Node):
 
     def publish_brake_status(self) -> None:
         age = (time.monotonic_ns() - self.last_command_ns) / 1e9 if self.last_command_ns else 1e9
-        self.publish("brake_status", BrakeStatus.make(current_A=list(self.current), fault=[0] * self.n, watchdog=self.watchdog,
+        measured = self.measured if self.bus is not None else self.current
+        self.publish("brake_status", BrakeStatus.make(current_A=list(measured), fault=list(self.fault), watchdog=self.watchdog,
                                                       released=self.released, command_age_s=min(age, 1e9)))
 
     def teardown(self) -> None:
         self.drive([0.0] * self.n, None)  # zero current on the way out
+        if self.bus is not None:
+            close_bus(self.bus)
 
 
 NODE = Brake

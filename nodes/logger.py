@@ -25,6 +25,7 @@ from passive_haptics.messages import lookup
 class Logger(Node):
     description = "Records every topic (or a selection) into an MCAP file, flushed every flush_period_s."
     subscribes_all = True
+    drain_on_stop_s = 2.0  # write out the backlog of a busy moment before closing
     parameters = {
         "file": Param(str, "log.mcap", doc="output file, relative to the run directory"),
         "topics": Param(list, [], doc="topics to record (empty: all)", item_kind=str),

@@ -122,14 +122,19 @@ class Planner(Node):
         p = self.params
         plan = plan_brake_torques(J, js["qdot_rad_s"], js["tau_h_N_m"], wc["force_desired_N"], p.stick_velocity_rad_s, p.strategy)
         verdict = None
-        if p.locking_guard or (self.diag_period_ns and now >= self.next_diag_ns):
+        diag_due = self.diag_period_ns and now >= self.next_diag_ns
+        # the verdict costs tens of µs: only when the guard could act (every brake stuck, or engaged) or for diagnostics
+        guard_needs = p.locking_guard and (self.guard_brake is not None or all(m == MODE_STICK for m in plan.modes))
+        if guard_needs or diag_due:
             verdict = self.verdict(J, js, wc)
         guidance_possible = True if verdict is None else bool(verdict.possible)
         # the command's magnitude is the capacity to hold or slip with; its sign the desired torque's
         torque = [math.copysign(c, d) if c > 0.0 else 0.0 for c, d in zip(plan.capacity, plan.desired_torque)]
         modes = list(plan.modes)
         reason = ""
-        if p.locking_guard:
+        if p.locking_guard and verdict is None:
+            self.locked_samples = 0  # not every brake stuck: not locked
+        elif p.locking_guard:
             brake = self.locking_guard(plan, wc, J, js, verdict)
             if brake is not None:
                 torque[brake], modes[brake], reason = 0.0, MODE_RELEASED, "locking_guard"

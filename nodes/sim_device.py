@@ -35,6 +35,40 @@ def build_device(p) -> SimDevice:
     return SimDevice(params, operator)
 
 
+def truth_message(s) -> dict:
+    """A DeviceTruth from a ``DeviceState``."""
+    return DeviceTruth.make(
+        sim_time_s=s.t_s, q_rad=list(s.q_rad), qdot_rad_s=list(s.qdot_rad_s), brake_torque_N_m=list(s.brake_torque_N_m),
+        brake_capacity_N_m=list(s.brake_capacity_N_m), tau_h_N_m=list(s.tau_h_N_m), endpoint_m=list(s.endpoint_m),
+        hand_force_N=list(s.hand_force_N), hand_target_m=list(s.hand_target_m))
+
+
+class ExperimentEvents:
+    """The ``events`` a simulated device publishes: start, the hand script's phases, stop."""
+
+    def __init__(self, node: Node, sim: SimDevice, detail: str):
+        self.node, self.sim, self.phase = node, sim, None
+        node.publish("events", Event.make(name="experiment_start", detail=detail,
+                                          values={"rate_hz": node.params.rate_hz, "seed": float(node.params.seed)}))
+
+    def sample(self, t_s: float) -> None:
+        if self.sim.operator is None:
+            return
+        phase = self.sim.operator.phase(t_s)
+        if phase != self.phase and phase:
+            self.node.publish("events", Event.make(name="phase", detail=phase, values={"sim_time_s": t_s}))
+        self.phase = phase
+
+    def stop(self) -> bool:
+        """True (and the stop event published) once sim_duration_s is reached."""
+        end = self.node.params.sim_duration_s
+        if end and self.sim.t_s >= end - 1e-12:
+            self.node.publish("events", Event.make(name="experiment_stop", detail="sim_duration_s reached",
+                                                   values={"sim_time_s": self.sim.t_s}))
+            return True
+        return False
+
+
 class SimDeviceNode(Node):
     description = "Simulated 2-link brake device with sensors and a scripted hand (realtime or lockstep clock)."
     publishes = {
@@ -72,12 +106,10 @@ class SimDeviceNode(Node):
         self.waiting_for: int | None = None
         self.wait_since_ns = 0
         self.pending = None  # newest brake_drive (realtime)
-        self.phase = None
         self.ticks = 0
 
     def on_start(self) -> None:
-        self.publish("events", Event.make(name="experiment_start", detail=f"clock={self.params.clock}",
-                                          values={"rate_hz": self.params.rate_hz, "seed": float(self.params.seed)}))
+        self.events = ExperimentEvents(self, self.sim, f"clock={self.params.clock}")
         self.publish_sample()
         if self.lockstep:
             self.add_timer(0.001, self.check_lockstep)
@@ -109,9 +141,7 @@ class SimDeviceNode(Node):
 
     def advance(self) -> None:
         self.waiting_for = None
-        if self.params.sim_duration_s and self.sim.t_s >= self.params.sim_duration_s - 1e-12:
-            self.publish("events", Event.make(name="experiment_stop", detail="sim_duration_s reached",
-                                              values={"sim_time_s": self.sim.t_s}))
+        if self.events.stop():
             self.request_stop()
             return
         self.sim.step(self.dt)
@@ -122,15 +152,8 @@ class SimDeviceNode(Node):
         js = self.publish("joint_state", JointState.make(q_rad=list(m.q_rad), qdot_rad_s=list(m.qdot_rad_s),
                                                          tau_h_N_m=list(m.tau_h_N_m), valid=list(m.valid)))
         s = self.sim.state()
-        self.publish("device_truth", DeviceTruth.make(
-            sim_time_s=s.t_s, q_rad=list(s.q_rad), qdot_rad_s=list(s.qdot_rad_s), brake_torque_N_m=list(s.brake_torque_N_m),
-            brake_capacity_N_m=list(s.brake_capacity_N_m), tau_h_N_m=list(s.tau_h_N_m), endpoint_m=list(s.endpoint_m),
-            hand_force_N=list(s.hand_force_N), hand_target_m=list(s.hand_target_m)), source_stamp_ns=js["stamp_ns"])
-        if self.sim.operator is not None:
-            phase = self.sim.operator.phase(s.t_s)
-            if phase != self.phase and phase:
-                self.publish("events", Event.make(name="phase", detail=phase, values={"sim_time_s": s.t_s}))
-            self.phase = phase
+        self.publish("device_truth", truth_message(s), source_stamp_ns=js["stamp_ns"])
+        self.events.sample(s.t_s)
         if self.lockstep:
             self.waiting_for = js["stamp_ns"]
             self.wait_since_ns = time.monotonic_ns()

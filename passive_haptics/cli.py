@@ -50,6 +50,30 @@ def join_negative_values(argv: list[str]) -> list[str]:
     return out
 
 
+_LAUNCH_ARG = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*=")
+_LAUNCH_VALUED = {"--run-dir", "--runs", "--transport"}
+
+
+def gather_launch_arguments(argv: list[str]) -> list[str]:
+    """``phd launch FILE --dry-run a=1 --quiet b=2``: put the name=value tokens right after FILE,
+    where argparse expects the positional list (it will not take one split by options)."""
+    if not argv or argv[0] != "launch":
+        return argv
+    rest, assigns, i = [], [], 1
+    while i < len(argv):
+        tok = argv[i]
+        if tok in _LAUNCH_VALUED and i + 1 < len(argv):
+            rest += [tok, argv[i + 1]]
+            i += 2
+            continue
+        (assigns if _LAUNCH_ARG.match(tok) else rest).append(tok)
+        i += 1
+    for k, tok in enumerate(rest):
+        if not tok.startswith("-") and (k == 0 or rest[k - 1] not in _LAUNCH_VALUED):
+            return ["launch", *rest[:k + 1], *assigns, *rest[k + 1:]]
+    return ["launch", *rest, *assigns]
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="phd",
@@ -69,7 +93,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    argv = join_negative_values(list(sys.argv[1:] if argv is None else argv))
+    argv = gather_launch_arguments(join_negative_values(list(sys.argv[1:] if argv is None else argv)))
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):

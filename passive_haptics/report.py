@@ -112,7 +112,15 @@ def run_summary(run_dir: str, run: dict | None = None) -> dict:
     if diag is not None and len(diag["angle_error_rad"]):
         out["angle_error_mean_deg"] = float(np.degrees(diag["angle_error_rad"]).mean())
     out["seq_gaps"] = {t: info.get("seq_gaps", 0) for t, info in run["log"].get("topics", {}).items()}
-    out["lost_control_messages"] = int(sum(out["seq_gaps"].get(t, 0) for t in ("joint_state", "wall_contact", "brake_command", "brake_drive")))
+    gaps = int(sum(out["seq_gaps"].get(t, 0) for t in ("joint_state", "wall_contact", "brake_command", "brake_drive")))
+    unanswered = 0
+    if js is not None and bd is not None and len(js["stamp_ns"]):
+        answered = set(bd["source_stamp_ns"].tolist())
+        last = max((s for s in js["stamp_ns"].tolist() if s in answered), default=None)
+        # states after the last answered one were in flight when the graph stopped
+        unanswered = sum(1 for s in js["stamp_ns"].tolist() if s not in answered and last is not None and s < last)
+    out["unanswered_states"] = unanswered
+    out["lost_control_messages"] = gaps + unanswered  # seq gaps, and states that never reached the brake drivers
     return out
 
 
@@ -167,7 +175,8 @@ def format_summary(s: dict) -> str:
                      f"hand pushes along it); slid {s['slide_m'] * 1e3:.1f} mm along the wall")
     lines.append(f"  loop period        {us('loop_period')}")
     lines.append(f"  sensing → brake    {us('sensing_to_brake')}")
-    lines.append(f"  lost messages      {s['lost_control_messages']} on control topics; "
+    lines.append(f"  lost messages      {s['lost_control_messages']} on control topics ({s.get('unanswered_states', 0)} states "
+                 f"never reached the brake drivers); "
                  f"commands traced to their state {s.get('commands_traced_to_state', 0) * 100:.1f} %")
     return "\n".join(lines)
 

@@ -89,7 +89,7 @@ def cmd_launch(args) -> int:
     try:
         overrides = parse_overrides(args.arguments)
         if args.show_args:
-            return _show_args(args.file)
+            return _show_args(args.file, overrides)
         run_dir = args.run_dir
         desc = load_launch(args.file, overrides, run_dir=os.path.abspath(run_dir) if run_dir else "")
         if not run_dir:
@@ -109,17 +109,17 @@ def cmd_launch(args) -> int:
     return launcher.run()
 
 
-def _show_args(path: str) -> int:
-    import tomllib
+def _show_args(path: str, overrides: dict) -> int:
+    """Every argument of the file and of the files it includes (with these overrides), like ros2 launch --show-args."""
+    from passive_haptics.graph.launch import load_launch
 
-    with open(path, "rb") as fh:
-        data = tomllib.load(fh)
-    args = data.get("args", {})
-    if not args:
+    desc = load_launch(path, overrides)
+    if not desc.declared_args:
         print(f"{path}: no arguments")
-    for name, decl in args.items():
-        choices = f"  (one of {decl['choices']})" if "choices" in decl else ""
-        print(f"{name} = {decl.get('default')!r}{choices}\n    {decl.get('doc', '')}")
+    for name, a in desc.declared_args.items():
+        choices = f"  (one of {a['choices']})" if a["choices"] else ""
+        where = "" if os.path.abspath(a["file"]) == desc.file else f"  [{os.path.relpath(a['file'], os.path.dirname(desc.file))}]"
+        print(f"{name} = {a['value']!r}{choices}{where}\n    {a['doc']}")
     return 0
 
 

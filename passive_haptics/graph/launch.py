@@ -6,8 +6,10 @@ startup_timeout_s), ``[args.NAME]`` (default, choices, doc), ``[params]``
 (file, namespace, args), ``[[node]]`` and ``[[external]]`` (topics published
 outside this graph). ``${name}`` substitutes an argument; a value that is
 exactly ``"${name}"`` takes the argument's type. Built-ins: ``${run_dir}``,
-``${launch_dir}``, ``${env:NAME}``, ``${free_port:NAME}`` (a free TCP port on
-127.0.0.1, the same for every use of NAME in one launch).
+``${launch_dir}``, ``${python}`` (this interpreter), ``${env:NAME}``,
+``${free_port:NAME}`` (a free TCP port on 127.0.0.1, the same for every use of
+NAME in one launch). A node or include with ``if = false`` (typically
+``if = "${some_bool_arg}"``) is left out of the graph.
 
 Every mistake raises :class:`LaunchError` naming the file, the key and what
 was expected; :func:`load_launch` does all the checking and the wiring, so a
@@ -20,6 +22,7 @@ import importlib
 import os
 import re
 import socket
+import sys
 import tomllib
 from dataclasses import dataclass, field
 from typing import Any
@@ -40,9 +43,9 @@ class LaunchError(Exception):
 LAUNCH_KEYS = {"name": str, "description": str, "duration_s": (int, float), "startup_timeout_s": (int, float),
                "stop_timeout_s": (int, float), "report": bool}
 ARG_KEYS = {"default", "choices", "doc"}
-INCLUDE_KEYS = {"file", "namespace", "args"}
+INCLUDE_KEYS = {"file", "namespace", "args", "if"}
 NODE_KEYS = {"name", "module", "exec", "namespace", "params", "remap", "respawn", "respawn_delay_s",
-             "respawn_max", "required", "env", "optional"}
+             "respawn_max", "required", "env", "optional", "if", "realtime_priority"}
 EXTERNAL_KEYS = {"topic", "type", "endpoint"}
 TOP_KEYS = {"launch", "args", "params", "include", "node", "external"}
 _SUBST = re.compile(r"\$\{([^}]*)\}")
@@ -68,6 +71,7 @@ class NodeSpec:
     required: bool = False
     env: dict = field(default_factory=dict)
     subscribes_all: bool = False  # a recorder: wired to every topic
+    realtime_priority: int = 0  # SCHED_FIFO priority 1-99 for a control-loop node (0: the normal scheduler)
 
     @property
     def is_exec(self) -> bool:
@@ -87,6 +91,7 @@ class LaunchDescription:
     nodes: list[NodeSpec]
     topics: dict  # topic -> {"type", "publisher", "subscribers", "endpoint" (externals)}
     files: list[str]  # every launch file read
+    declared_args: dict = field(default_factory=dict)  # name -> file, default, value, choices, doc
 
     def node(self, name: str) -> NodeSpec:
         return next(n for n in self.nodes if n.name == name)
@@ -114,6 +119,7 @@ class _Loader:
         self.externals: list[tuple[str, str, dict]] = []
         self.global_params: dict[str, tuple[Any, str, str]] = {}  # name -> (value, file, key)
         self.top_scope: dict[str, Any] = {}
+        self.declared: dict[str, dict] = {}  # every argument of every file read, for --show-args
 
     # -- substitution -----------------------------------------------------
     def subst(self, value: Any, scope: dict, file: str, key: str) -> Any:
@@ -133,6 +139,8 @@ class _Loader:
             return self.run_dir
         if expr == "launch_dir":
             return os.path.dirname(os.path.abspath(file))
+        if expr == "python":
+            return sys.executable
         if expr.startswith("env:"):
             name = expr[4:]
             if name not in os.environ:
@@ -148,7 +156,7 @@ class _Loader:
         if expr in scope:
             return scope[expr]
         known = ", ".join(sorted(scope)) or "none"
-        raise LaunchError(file, key, f"unresolved ${{{expr}}}: no such argument (declared: {known}; built-ins: run_dir, launch_dir, env:NAME, free_port:NAME)")
+        raise LaunchError(file, key, f"unresolved ${{{expr}}}: no such argument (declared: {known}; built-ins: run_dir, launch_dir, python, env:NAME, free_port:NAME)")
 
     # -- files ------------------------------------------------------------
     def read(self, path: str, ref: str, ref_key: str) -> dict:
@@ -186,18 +194,20 @@ class _Loader:
             choices = decl.get("choices")
             if choices is not None and not isinstance(choices, list):
                 raise LaunchError(file, f"{key}.choices", "expected a list")
-            if top and name in self.overrides:
+            if name in self.overrides:  # the command line reaches every file's arguments, as in ROS 2
                 value = _parse_override(self.overrides[name], default, file, key)
                 self.used_overrides.add(name)
             elif name in given:
                 value = given[name]
             elif default is not None:
-                value = default
+                value = self.subst(default, scope, file, f"{key}.default")  # built-ins and earlier arguments
             else:
                 raise LaunchError(file, key, f"argument '{name}' has no default: give it on the command line as {name}=VALUE")
             if choices is not None and value not in choices:
                 raise LaunchError(file, key, f"expected one of {choices}, got {value!r}")
             scope[name] = value
+            self.declared.setdefault(name, {"file": file, "default": default, "value": value,
+                                            "choices": choices, "doc": decl.get("doc", "")})
         return scope
 
     def load(self, path: str, given: dict, namespace: str, top: bool, ref: str = "", ref_key: str = "") -> dict:
@@ -235,6 +245,8 @@ class _Loader:
             if "file" not in inc:
                 raise LaunchError(path, key, "missing 'file'")
             inc = self.subst(inc, scope, path, key)
+            if not _condition(inc, path, key):
+                continue
             if not isinstance(inc["file"], str):
                 raise LaunchError(path, f"{key}.file", f"expected a string, got {_describe(inc['file'])}")
             sub_ns = _join_ns(namespace, _ns_value(inc.get("namespace", ""), path, f"{key}.namespace"))
@@ -266,17 +278,22 @@ class _Loader:
         key = f"{key} ({name})"
         _check_keys(raw, NODE_KEYS, file, key)
         node = self.subst(raw, scope, file, key)
+        if not _condition(node, file, key):
+            return
         has_module, has_exec = "module" in node, "exec" in node
         if has_module == has_exec:
             raise LaunchError(file, key, "expected exactly one of 'module' (a node module) or 'exec' (a command list)")
         ns = _join_ns(namespace, _ns_value(node.get("namespace", ""), file, f"{key}.namespace"))
         spec = NodeSpec(name=_join_ns(ns, name), file=file, key=key)
-        for k, kind in (("respawn", bool), ("required", bool), ("respawn_delay_s", (int, float)), ("respawn_max", int)):
+        for k, kind in (("respawn", bool), ("required", bool), ("respawn_delay_s", (int, float)), ("respawn_max", int),
+                        ("realtime_priority", int)):
             if k in node:
                 v = node[k]
                 if not isinstance(v, kind) or (isinstance(v, bool) and kind is not bool):
                     raise LaunchError(file, f"{key}.{k}", f"expected {_type_name(kind)}, got {_describe(v)}")
                 setattr(spec, k, v)
+        if not 0 <= spec.realtime_priority <= 99:
+            raise LaunchError(file, f"{key}.realtime_priority", f"expected 0 (normal) or a SCHED_FIFO priority 1-99, got {spec.realtime_priority}")
         env = node.get("env", {})
         if not isinstance(env, dict) or not all(isinstance(v, str) for v in env.values()):
             raise LaunchError(file, f"{key}.env", "expected a table of strings")
@@ -298,9 +315,14 @@ class _Loader:
         try:
             cls = find_node_class(importlib.import_module(spec.module))
         except ModuleNotFoundError as exc:
-            raise LaunchError(file, f"{key}.module", f"unknown node module {module_name!r} ({exc})") from None
+            if exc.name and spec.module.startswith(exc.name):
+                raise LaunchError(file, f"{key}.module", f"unknown node module {module_name!r} ({exc})") from None
+            raise LaunchError(file, f"{key}.module", f"node module {module_name!r} cannot be imported: {exc}") from None
         except TypeError as exc:
             raise LaunchError(file, f"{key}.module", str(exc)) from None
+        except Exception as exc:  # a broken node module: say which, and why
+            raise LaunchError(file, f"{key}.module", f"node module {module_name!r} cannot be imported: "
+                                                     f"{type(exc).__name__}: {exc}") from None
         pubs, subs = cls.declared_ports()
         remap = node.get("remap", {})
         if not isinstance(remap, dict):
@@ -337,6 +359,14 @@ class _Loader:
             raise LaunchError(file, where, str(exc)) from None
         spec.subscribes_all = cls.subscribes_all
         self.nodes.append(spec)
+
+
+def _condition(table: dict, file: str, key: str) -> bool:
+    """``if = "${arg}"``: the node or include is part of the graph only when true."""
+    value = table.get("if", True)
+    if not isinstance(value, bool):
+        raise LaunchError(file, f"{key}.if", f"expected true or false (e.g. \"${{emulator}}\" of a bool argument), got {value!r}")
+    return value
 
 
 def _table_list(data: dict, key: str, file: str) -> list:
@@ -396,7 +426,8 @@ def load_launch(path: str, overrides: dict[str, str] | None = None, run_dir: str
     launch = loader.load(path, {}, "", True)
     unused = set(loader.overrides) - loader.used_overrides
     if unused:
-        raise LaunchError(path, f"args.{sorted(unused)[0]}", f"no such argument to override (declared in {path}: see 'phd launch {path} --show-args')")
+        raise LaunchError(path, f"args.{sorted(unused)[0]}", f"no such argument to override in {path} or the files it includes "
+                                                               f"(see 'phd launch {path} --show-args')")
     topics = _wire(loader)
     duration = float(launch.get("duration_s", 0.0))
     if duration < 0:
@@ -413,6 +444,7 @@ def load_launch(path: str, overrides: dict[str, str] | None = None, run_dir: str
         nodes=loader.nodes,
         topics=topics,
         files=loader.files,
+        declared_args=loader.declared,
     )
 
 

@@ -45,6 +45,16 @@ def _free_tcp_endpoint() -> str:
         return f"tcp://127.0.0.1:{s.getsockname()[1]}"
 
 
+def _exec_setup(priority: int):
+    """In a plain executable's child before exec: die with the launcher, and its scheduling."""
+    def setup() -> None:
+        from passive_haptics.graph.runner import die_with_parent, set_realtime_priority
+
+        die_with_parent()
+        set_realtime_priority(priority)
+    return setup
+
+
 @dataclass
 class Child:
     spec: NodeSpec
@@ -173,6 +183,7 @@ class Launcher:
                     "params": c.spec.params,
                     "respawn": c.spec.respawn,
                     "required": c.spec.required,
+                    "realtime_priority": c.spec.realtime_priority,
                     "restarts": c.restarts,
                     "exit_codes": c.exit_codes,
                     "stdout": self._log_path(c, "stdout"),
@@ -196,12 +207,14 @@ class Launcher:
             argv = c.spec.exec
         else:
             argv = [sys.executable, "-m", "passive_haptics.graph.runner", self._config_path(c)]
-        env = {**os.environ, **c.spec.env, "PHD_RUN_DIR": self.run_dir, "PHD_NODE": c.spec.name, "PYTHONUNBUFFERED": "1"}
+        env = {**os.environ, **c.spec.env, "PHD_RUN_DIR": self.run_dir, "PHD_NODE": c.spec.name, "PYTHONUNBUFFERED": "1",
+               "PHD_REALTIME_PRIORITY": str(c.spec.realtime_priority)}
         out = open(self._log_path(c, "stdout"), "ab")
         err = open(self._log_path(c, "stderr"), "ab")
         try:
             c.proc = subprocess.Popen(argv, stdout=out, stderr=err, stdin=subprocess.DEVNULL, cwd=self.run_dir,
-                                      env=env, start_new_session=True)
+                                      env=env, start_new_session=True,
+                                      preexec_fn=_exec_setup(c.spec.realtime_priority) if c.spec.is_exec else None)
         except OSError as exc:
             err.write(f"cannot start {argv[0]}: {exc}\n".encode())
             c.proc = None
@@ -356,9 +369,20 @@ class Launcher:
         return False
 
     def _stop_all(self) -> None:
+        # node modules first, then plain executables: those are often the infrastructure the
+        # nodes use (a CAN bus server), and a node's teardown still needs it (zero brake current)
+        for group in ([c for c in self.children if not c.spec.is_exec], [c for c in self.children if c.spec.is_exec]):
+            self._stop_group(group)
+        for c in self.children:
+            if c.proc is not None:
+                c.proc.wait()
+                if len(c.exit_codes) == c.restarts:
+                    c.exit_codes.append(c.proc.returncode)
+
+    def _stop_group(self, group: list) -> None:
         timeout = self.desc.stop_timeout_s
         for sig, wait in ((signal.SIGINT, timeout), (signal.SIGTERM, 2.0), (signal.SIGKILL, 2.0)):
-            alive = [c for c in self.children if c.alive]
+            alive = [c for c in group if c.alive]
             if not alive:
                 break
             for c in alive:
@@ -370,11 +394,6 @@ class Launcher:
                 for c in alive:
                     if not c.alive:
                         self._say(f"[launch] {c.spec.name}: stopped by {signal.Signals(sig).name}")
-        for c in self.children:
-            if c.proc is not None:
-                c.proc.wait()
-                if len(c.exit_codes) == c.restarts:
-                    c.exit_codes.append(c.proc.returncode)
 
     def _cleanup_sockets(self) -> None:
         if self.ipc_dir and os.path.isdir(self.ipc_dir):

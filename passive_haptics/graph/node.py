@@ -207,6 +207,9 @@ class Node:
     # A recorder subscribes to every topic of the graph (and node_status) and
     # receives each message, in order, in on_message(topic, msg).
     subscribes_all: bool = False
+    # On a stop signal, first handle what is already queued (at most this long, s): a
+    # recorder must not lose the backlog of a busy moment. 0 for control nodes: stop at once.
+    drain_on_stop_s: float = 0.0
 
     # -- declarations -----------------------------------------------------
     @classmethod
@@ -251,6 +254,7 @@ class Node:
         self.exit_code = 0  # what run() returns after a clean stop
         self._start_ns = time.monotonic_ns()
         self._timers: list[Timer] = []
+        self._readers: list[tuple] = []
         self._gated_timers: list[Timer] = []
         self._stop = False
         self._started = False
@@ -320,6 +324,11 @@ class Node:
         else:
             timer.start()
         return timer
+
+    def add_reader(self, source, callback: Callable[[], None]) -> None:
+        """Poll a file descriptor (or an object with fileno(), e.g. a python-can bus) in the loop;
+        ``callback()`` runs when it is readable. For inputs that are not ZeroMQ sockets."""
+        self._readers.append((source, callback))
 
     def count(self, name: str, n: int = 1) -> None:
         self.counters[name] = self.counters.get(name, 0) + n
@@ -445,6 +454,9 @@ class Node:
         code = None
         try:
             self.setup()
+            readers = {(s if isinstance(s, int) else s.fileno()): cb for s, cb in self._readers}
+            for fd in readers:
+                poller.register(fd, zmq.POLLIN)
             self.publish_status()
             while not self._stop:
                 if not self._started and self._wired():
@@ -459,6 +471,14 @@ class Node:
                     break
                 if self._pub is not None and self._pub.sock in events:
                     self._pub.drain_subscriptions()
+                if readers:
+                    for fd, cb in readers.items():
+                        if fd in events:
+                            try:
+                                cb()
+                            except Exception:
+                                self.counters["handler_errors"] += 1
+                                self.warn(f"reader callback failed:\n{traceback.format_exc()}", key=f"reader:{fd}")
                 if self._sub.sock in events:
                     self._dispatch(self._sub.recv_pending())
                 elif precise_ns is not None:
@@ -471,6 +491,8 @@ class Node:
             code = 1
         finally:
             self.state = "stopping"
+            if self.drain_on_stop_s > 0 and code is None:
+                self._drain_backlog(poller)
             try:
                 self.teardown()
             except Exception:
@@ -486,6 +508,11 @@ class Node:
             if self._pub is not None:
                 self._pub.close()
         return self.exit_code if code is None else code
+
+    def _drain_backlog(self, poller) -> None:
+        end = time.monotonic() + self.drain_on_stop_s
+        while time.monotonic() < end and dict(poller.poll(20)).get(self._sub.sock):
+            self._dispatch(self._sub.recv_pending())
 
     def _poll_timeout(self) -> tuple[int, int | None]:
         """Milliseconds to block in poll, and the deadline to sleep to when a precise timer is next."""

@@ -24,6 +24,19 @@ def die_with_parent(sig: int = signal.SIGTERM) -> None:
         pass
 
 
+def set_realtime_priority(priority: int) -> str:
+    """SCHED_FIFO at ``priority`` for a control-loop node, so the 1 kHz chain preempts logging and
+    other work on a busy machine. Needs CAP_SYS_NICE (root); otherwise the node runs on the normal
+    scheduler and says so. Nodes block in poll, so a FIFO node never starves the machine."""
+    if priority <= 0:
+        return ""
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+        return ""
+    except (OSError, AttributeError) as exc:
+        return f"realtime_priority {priority} not applied ({exc}); running on the normal scheduler"
+
+
 def resolve_module(name: str) -> str:
     """A bare node name refers to ``passive_haptics.nodes.<name>``; a dotted path is used as is."""
     return name if "." in name else f"passive_haptics.nodes.{name}"
@@ -39,8 +52,11 @@ def main(argv: list[str] | None = None) -> int:
     die_with_parent()
     if os.getppid() != parent:  # the launcher died before prctl took effect
         return 1
+    warning = set_realtime_priority(int(os.environ.get("PHD_REALTIME_PRIORITY", "0") or 0))
     module = importlib.import_module(resolve_module(config.module))
     node = find_node_class(module)(config)
+    if warning:
+        node.warn(warning)
     return node.run()
 
 

@@ -1,0 +1,181 @@
+"""CAN sensing: joint boards' encoder and torque frames to ``joint_state``.
+
+Reads the frames of the DBC (``passive_haptics.can``) from any python-can bus
+(SocketCAN ``can0`` on the lab machine; python-can-remote over the ``virtual``
+interface without hardware), turns encoder counts into angles, estimates the
+velocities as the board's firmware would (finite difference + first-order
+low-pass, ``passive_haptics.device.VelocityEstimator``), and publishes one
+``joint_state`` per cycle: when every joint's encoder and torque frames of the
+cycle are in. A joint whose frames stop (``frame_timeout_s``) or arrive with a
+bad rolling counter is marked invalid, so nothing downstream acts on it.
+Unknown IDs, wrong DLCs and error frames are counted and survived. This node
+sees every frame on the bus, so it also records the raw traffic
+(``record_file``, .blf or .asc) with python-can's writers.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+
+from passive_haptics.device import DeviceParams, VelocityEstimator
+from passive_haptics.graph.node import Node, Param, Pub
+from passive_haptics.messages import JointState
+
+# The bus parameters every CAN node declares (the launch file sets them globally).
+CAN_PARAMS = {
+    "can_interface": Param(str, "remote", doc="python-can interface: socketcan, remote (python-can-remote), virtual, pcan, ..."),
+    "can_channel": Param(str, "ws://127.0.0.1:54701/", doc="python-can channel: can0, or ws://127.0.0.1:PORT/ for remote"),
+    "can_bitrate": Param(int, 1_000_000, unit="bit/s", doc="bus bitrate", minimum=10_000),
+    "dbc_file": Param(str, "", doc="DBC of the boards ('' = the packaged passive_haptics/can/device.dbc)"),
+    "can_connect_timeout_s": Param(float, 10.0, unit="s", doc="keep trying to open the bus this long (a server may still be starting)", minimum=0.0),
+}
+
+
+def connect_bus(node: Node):
+    """Open the node's CAN bus from its parameters, retrying until can_connect_timeout_s."""
+    from passive_haptics.can import open_bus
+
+    p = node.params
+    end = time.monotonic() + p.can_connect_timeout_s
+    while True:
+        try:
+            return open_bus(p.can_interface, p.can_channel, p.can_bitrate)
+        except Exception as exc:  # python-can raises several types; the last one is reported
+            if time.monotonic() >= end:
+                raise RuntimeError(f"{node.name}: cannot open CAN bus interface={p.can_interface} channel={p.can_channel}: {exc}") from None
+            time.sleep(0.05)
+
+
+def close_bus(bus) -> None:
+    """Shut a bus down; a server that is already gone (the graph is stopping) is not an error."""
+    try:
+        bus.shutdown()
+    except OSError:
+        pass
+
+
+def make_codec(node: Node, joints: int):
+    from passive_haptics.can import DeviceCodec
+
+    return DeviceCodec(node.params.dbc_file or None, joints=joints)
+
+
+class CanSensing(Node):
+    description = "Encoder and torque-sensor CAN frames to joint_state; invalid joints on timeouts and bad counters."
+    publishes = {"joint_state": Pub(JointState, "one per complete cycle of frames, and invalid samples while frames are missing")}
+    parameters = {
+        **CAN_PARAMS,
+        "joints": Param(int, 2, doc="number of joints", minimum=1, maximum=8),
+        "device": Param(dict, {}, doc="the device's constants (DeviceParams fields); counts_per_rev and velocity_cutoff_Hz are read from it"),
+        "rate_hz": Param(float, 1000.0, unit="Hz", doc="the boards' frame rate", minimum=1.0),
+        "frame_timeout_s": Param(float, 0.005, unit="s", doc="a joint without frames for this long is invalid", minimum=0.0),
+        "record_file": Param(str, "can.blf", doc="raw CAN traffic, relative to the run directory (.blf or .asc; '' = none)"),
+    }
+
+    def setup(self) -> None:
+        from passive_haptics.can import FrameError, FrameRecorder, counter_ok, drain
+
+        self._FrameError, self._counter_ok, self._drain = FrameError, counter_ok, drain
+        p = self.params
+        self.n = p.joints
+        self.codec = make_codec(self, self.n)
+        self.bus = connect_bus(self)
+        self.recorder = FrameRecorder(os.path.join(self.run_dir, p.record_file)) if p.record_file else None
+        # the same constants as the simulated device's sensing, from the same table
+        dev = DeviceParams(link_lengths_m=[1.0] * self.n, q0_rad=[0.0] * self.n,
+                           **{k: v for k, v in p.device.items() if k in ("counts_per_rev", "velocity_cutoff_Hz")})
+        self.scale = 2 * math.pi / dev.counts_per_rev
+        self.period = 1.0 / p.rate_hz
+        self.estimator = VelocityEstimator(self.n, dev.velocity_cutoff_Hz)
+        self.primed = False
+        self.counts = [None] * self.n
+        self.enc_counter = [None] * self.n
+        self.tau = [0.0] * self.n
+        self.tau_counter = [None] * self.n
+        self.fresh_enc = [False] * self.n
+        self.fresh_tau = [False] * self.n
+        self.bad = [False] * self.n  # a bad counter spoils the joint until its next good frame
+        self.last_frame = [0.0] * self.n
+        self.steps = [1] * self.n
+        self.timed_out = False
+        self.add_reader(self.bus, self.read)
+        self.add_timer(p.frame_timeout_s / 2 if p.frame_timeout_s > 0 else 0.001, self.check_timeouts)
+
+    def read(self) -> None:
+        for msg in self._drain(self.bus):
+            if self.recorder is not None:
+                self.recorder.write(msg)
+            try:
+                d = self.codec.decode(msg)
+            except self._FrameError as exc:
+                self.count(exc.reason)
+                continue
+            if d is None:
+                self.count("unknown_id")
+                continue
+            i = d.index
+            if d.kind not in ("encoder", "torque") or i >= self.n:
+                continue
+            now = time.monotonic()
+            if d.kind == "encoder":
+                prev = self.enc_counter[i]
+                if not self._counter_ok(prev, d.counter):
+                    self.count("bad_counter")
+                    self.bad[i] = True
+                    # frames lost in between: the estimator's step spans them
+                    self.steps[i] = (d.counter - prev) % 16 or 16
+                else:
+                    self.bad[i] = False
+                    self.steps[i] = 1
+                self.enc_counter[i] = d.counter
+                self.counts[i] = d.values["counts"]
+                self.fresh_enc[i] = True
+                self.last_frame[i] = now
+            else:
+                prev = self.tau_counter[i]
+                if not self._counter_ok(prev, d.counter):
+                    self.count("bad_counter")
+                    self.bad[i] = True
+                self.tau_counter[i] = d.counter
+                self.tau[i] = float(d.values["tau_h"])
+                self.fresh_tau[i] = True
+            if all(self.fresh_enc) and all(self.fresh_tau):
+                self.publish_cycle()
+
+    def publish_cycle(self) -> None:
+        q = [c * self.scale for c in self.counts]
+        if not self.primed:
+            self.estimator.reset(q, [0.0] * self.n)
+            self.primed = True
+            qdot = [0.0] * self.n
+        else:
+            qdot = list(self.estimator.update(q, self.period * max(self.steps)))
+        valid = [not b for b in self.bad]
+        self.fresh_enc = [False] * self.n
+        self.fresh_tau = [False] * self.n
+        self.timed_out = False
+        self.publish("joint_state", JointState.make(q_rad=q, qdot_rad_s=qdot, tau_h_N_m=list(self.tau), valid=valid))
+
+    def check_timeouts(self) -> None:
+        now = time.monotonic()
+        late = [now - t > self.params.frame_timeout_s for t in self.last_frame]
+        if not any(late) or not self.primed:
+            return
+        if not self.timed_out:
+            self.count("frame_timeouts")
+            self.warn("joint frames missing: " + ", ".join(f"joint {i}" for i, x in enumerate(late) if x) + "; marking invalid", key="timeout")
+        self.timed_out = True
+        # an invalid sample, so the planner releases at once rather than waiting for staleness
+        q = [(c or 0) * self.scale for c in self.counts]
+        self.publish("joint_state", JointState.make(q_rad=q, qdot_rad_s=[0.0] * self.n, tau_h_N_m=[0.0] * self.n,
+                                                    valid=[not x and not b for x, b in zip(late, self.bad)]))
+
+    def teardown(self) -> None:
+        if self.recorder is not None:
+            self.recorder.close()
+        close_bus(self.bus)
+
+
+NODE = CanSensing

@@ -1,0 +1,180 @@
+"""Device emulator: plays the device's CAN boards on a bus, with the physics of the simulated device.
+
+The joint board sends ``ENCODER_i`` and ``TORQUE_i`` frames every tick, the
+brake driver board reacts to ``BRAKE_CMD_i`` frames (held until the next, as a
+driver does) and reports ``BRAKE_STATUS_i`` at 100 Hz; both send heartbeats
+at 10 Hz. The physics, sensors and scripted hand are ``SimDevice``, the same
+code as ``sim_device`` (its parameters are the same). Like ``sim_device`` it
+publishes ``device_truth`` and ``events`` for analysis.
+
+Clocks: ``realtime`` ticks at ``rate_hz``; ``lockstep`` sends a tick's frames
+and waits for one brake command per brake (with a timeout) before the next.
+
+Fault injection (``faults`` table), for testing that the host detects them:
+``drop_rate`` (fraction of sensor frames not sent, seeded), ``stuck_joint`` and
+``stuck_at_s`` (from then on that joint's encoder frame repeats verbatim: a
+frozen board), ``bad_counter_joint`` and ``bad_counter_at_s`` (one frame with a
+skipped counter), ``silence_at_s`` and ``silence_for_s`` (no sensor frames at all).
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from passive_haptics.can import next_counter
+from passive_haptics.graph.node import Node, Param, ParameterError, Pub
+from passive_haptics.nodes.can_sensing import CAN_PARAMS, close_bus, connect_bus, make_codec
+from passive_haptics.nodes.sim_device import ExperimentEvents, SimDeviceNode, truth_message
+
+FAULT_KEYS = {"drop_rate", "stuck_joint", "stuck_at_s", "bad_counter_joint", "bad_counter_at_s", "silence_at_s", "silence_for_s"}
+
+
+class DeviceEmulator(Node):
+    description = "Plays the encoder, torque and brake-driver boards on a CAN bus, with the sim_device physics."
+    publishes = {
+        "device_truth": SimDeviceNode.publishes["device_truth"],
+        "events": SimDeviceNode.publishes["events"],
+    }
+    parameters = {
+        **CAN_PARAMS,
+        **{k: SimDeviceNode.parameters[k] for k in ("link_lengths_m", "clock", "rate_hz", "lockstep_timeout_s",
+                                                    "sim_duration_s", "seed", "device", "operator")},
+        "faults": Param(dict, {}, doc="fault injection: drop_rate, stuck_joint/stuck_at_s, bad_counter_joint/bad_counter_at_s, "
+                                      "silence_at_s/silence_for_s (s of simulated time)"),
+    }
+
+    @classmethod
+    def check_params(cls, p) -> None:
+        SimDeviceNode.check_params(p)
+        unknown = set(p.faults) - FAULT_KEYS
+        if unknown:
+            raise ParameterError(f"parameter 'faults': unknown key {sorted(unknown)[0]!r} (known: {', '.join(sorted(FAULT_KEYS))})")
+        for k, v in p.faults.items():
+            if type(v) not in (int, float) or v < 0:
+                raise ParameterError(f"parameter 'faults': {k} must be a number ≥ 0, got {v!r}")
+
+    def setup(self) -> None:
+        from passive_haptics.can import drain
+        from passive_haptics.nodes.sim_device import build_device
+
+        self._drain = drain
+        self.sim = build_device(self.params)
+        self.n = self.sim.n
+        self.codec = make_codec(self, self.n)
+        self.bus = connect_bus(self)
+        self.dt = 1.0 / self.params.rate_hz
+        self.lockstep = self.params.clock == "lockstep"
+        self.rng = np.random.default_rng(self.params.seed + 7919)
+        self.enc_counter = [0] * self.n
+        self.tau_counter = [0] * self.n
+        self.status_counter = [0] * self.n
+        self.hb_counter = [0, 0]
+        self.current = [0.0] * self.n
+        self.enable = [False] * self.n
+        self.stuck_frame = None
+        self.bad_counter_done = False
+        self.awaiting: set[int] = set()
+        self.wait_since = 0.0
+        self.add_reader(self.bus, self.read)
+
+    def on_start(self) -> None:
+        self.events = ExperimentEvents(self, self.sim, f"clock={self.params.clock} (CAN emulator)")
+        self.send_sample()
+        if self.lockstep:
+            self.add_timer(0.001, self.check_lockstep)
+        else:
+            self.add_timer(self.dt, self.tick, precise=True)
+        self.add_timer(0.01, self.send_status)
+        self.add_timer(0.1, self.send_heartbeats)
+
+    # -- the brake driver board ------------------------------------------
+    def read(self) -> None:
+        for msg in self._drain(self.bus):
+            try:
+                d = self.codec.decode(msg)
+            except Exception:
+                self.count("bad_frames")
+                continue
+            if d is None or d.kind != "brake_command" or d.index >= self.n:
+                continue
+            self.current[d.index] = float(d.values["current"])
+            self.enable[d.index] = bool(d.values["enable"])
+            self.sim.command(self.current, self.enable)
+            if self.lockstep and self.awaiting:
+                self.awaiting.discard(d.index)
+                if not self.awaiting:
+                    self.advance()
+
+    def send_status(self) -> None:
+        s = self.sim.state()
+        for i in range(self.n):
+            self.bus.send(self.codec.brake_status_frame(i, s.brake_current_A[i], 0, self.status_counter[i]))
+            self.status_counter[i] = next_counter(self.status_counter[i])
+
+    def send_heartbeats(self) -> None:
+        for board in (0, 1):
+            self.bus.send(self.codec.heartbeat_frame(board, 1, self.hb_counter[board]))
+            self.hb_counter[board] = next_counter(self.hb_counter[board])
+
+    # -- the clock -------------------------------------------------------
+    def tick(self) -> None:
+        self.advance()
+
+    def check_lockstep(self) -> None:
+        if self.awaiting and time.monotonic() - self.wait_since > self.params.lockstep_timeout_s:
+            self.count("lockstep_timeouts")
+            self.advance()
+
+    def advance(self) -> None:
+        self.awaiting = set()
+        if self.events.stop():
+            self.request_stop()
+            return
+        self.sim.step(self.dt)
+        self.send_sample()
+
+    # -- the joint board -------------------------------------------------
+    def send_sample(self) -> None:
+        f = self.params.faults
+        s = self.sim.state()
+        m = self.sim.measurement
+        t = s.t_s
+        silent = "silence_at_s" in f and f["silence_at_s"] <= t < f["silence_at_s"] + f.get("silence_for_s", 1e9)
+        for i in range(self.n):
+            if silent:
+                break
+            enc = self.codec.encoder_frame(i, self.sim.encoders[i].counts(s.q_rad[i]), self.enc_counter[i])
+            if "stuck_joint" in f and int(f["stuck_joint"]) == i and t >= f.get("stuck_at_s", 0.0):
+                self.stuck_frame = self.stuck_frame or enc
+                enc = self.stuck_frame  # a frozen board repeats its last frame
+            if ("bad_counter_joint" in f and int(f["bad_counter_joint"]) == i and not self.bad_counter_done
+                    and t >= f.get("bad_counter_at_s", 0.0)):
+                self.enc_counter[i] = next_counter(self.enc_counter[i])  # one value skipped
+                enc = self.codec.encoder_frame(i, self.sim.encoders[i].counts(s.q_rad[i]), self.enc_counter[i])
+                self.bad_counter_done = True
+                self.count("injected_bad_counters")
+            tau = self.codec.torque_frame(i, m.tau_h_N_m[i], self.tau_counter[i])
+            self.enc_counter[i] = next_counter(self.enc_counter[i])
+            self.tau_counter[i] = next_counter(self.tau_counter[i])
+            for frame in (enc, tau):
+                if f.get("drop_rate", 0.0) and self.rng.random() < f["drop_rate"]:
+                    self.count("injected_drops")
+                    continue
+                self.bus.send(frame)
+        if silent:
+            self.count("injected_silent_ticks")
+        self.publish("device_truth", truth_message(s))
+        self.events.sample(t)
+        if self.lockstep:
+            self.awaiting = set(range(self.n)) if not silent else set()
+            self.wait_since = time.monotonic()
+            if silent:  # nothing was sent, so no command will come back: keep time moving
+                self.awaiting = {-1}
+
+    def teardown(self) -> None:
+        close_bus(self.bus)
+
+
+NODE = DeviceEmulator
