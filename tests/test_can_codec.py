@@ -226,6 +226,24 @@ def test_other_ids_scaling_and_sizes_come_from_the_dbc(tmp_path):
     assert codec.bus_load(1000) == pytest.approx(DeviceCodec().bus_load(1000) + 2 * (135 - 95) * 1000 / 1e6)
 
 
+def test_extended_ids_and_big_endian_signals_from_the_dbc(tmp_path):
+    text = re.sub(r"(BO_|CM_ BO_|CM_ SG_|BA_ \"GenMsgCycleTime\" BO_) 256\b", r"\1 %d" % (0x18FF0100 | 0x80000000),
+                  dbc_text())
+    text = text.replace("tau_h : 0|16@1- (0.001,0)", "tau_h : 7|16@0- (0.001,0)")  # Motorola byte order
+    codec = DeviceCodec(write_dbc(tmp_path, text))
+    enc = codec.encoder_frame(0, 77, counter=3)
+    assert enc.is_extended_id and enc.arbitration_id == 0x18FF0100
+    assert codec.decode(enc).values["counts"] == 77
+    assert codec.frame_bits(enc) == 160
+    with pytest.raises(FrameError) as info:
+        codec.decode(can.Message(arbitration_id=0x18FF0100, is_extended_id=False, data=bytes(8)))
+    assert info.value.reason == "standard_id"
+    tq = codec.torque_frame(0, -1.0, counter=1)
+    assert bytes(tq.data[:2]) == (-1000).to_bytes(2, "big", signed=True)
+    assert codec.decode(tq).values["tau_h"] == pytest.approx(-1.0)
+    assert codec.filters("encoder")[0] == {"can_id": 0x18FF0100, "can_mask": 0x1FFFFFFF, "extended": True}
+
+
 def test_a_signal_the_lab_adds_is_sent_and_decoded(tmp_path):
     text = dbc_text().replace(
         ' SG_ counter : 40|4@1+ (1,0) [0|15] "" HOST\n\nBO_ 257',
