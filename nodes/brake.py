@@ -24,7 +24,8 @@ import numpy as np
 
 from passive_haptics.graph.node import Node, Param, ParameterError, Pub, Sub
 from passive_haptics.messages import BrakeCommand, BrakeDrive, BrakeStatus, JointState
-from passive_haptics.nodes.can_sensing import CAN_PARAMS, close_bus, connect_bus, make_codec
+from passive_haptics.can import close_bus
+from passive_haptics.nodes.can_sensing import CAN_PARAMS, connect_bus, make_codec
 
 
 def torque_to_current(torque_N_m, gain_N_m_A, offset_A, max_current_A, lut_torque_N_m=None, lut_current_A=None):

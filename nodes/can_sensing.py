@@ -19,6 +19,7 @@ import math
 import os
 import time
 
+from passive_haptics.can import close_bus
 from passive_haptics.device import DeviceParams, VelocityEstimator
 from passive_haptics.graph.node import Node, Param, Pub
 from passive_haptics.messages import JointState
@@ -46,14 +47,6 @@ def connect_bus(node: Node):
             if time.monotonic() >= end:
                 raise RuntimeError(f"{node.name}: cannot open CAN bus interface={p.can_interface} channel={p.can_channel}: {exc}") from None
             time.sleep(0.05)
-
-
-def close_bus(bus) -> None:
-    """Shut a bus down; a server that is already gone (the graph is stopping) is not an error."""
-    try:
-        bus.shutdown()
-    except OSError:
-        pass
 
 
 def make_codec(node: Node, joints: int):

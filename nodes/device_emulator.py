@@ -25,7 +25,8 @@ import numpy as np
 
 from passive_haptics.can import next_counter
 from passive_haptics.graph.node import Node, Param, ParameterError, Pub
-from passive_haptics.nodes.can_sensing import CAN_PARAMS, close_bus, connect_bus, make_codec
+from passive_haptics.can import close_bus
+from passive_haptics.nodes.can_sensing import CAN_PARAMS, connect_bus, make_codec
 from passive_haptics.nodes.sim_device import ExperimentEvents, SimDeviceNode, truth_message
 
 FAULT_KEYS = {"drop_rate", "stuck_joint", "stuck_at_s", "bad_counter_joint", "bad_counter_at_s", "silence_at_s", "silence_for_s"}

@@ -1,0 +1,146 @@
+"""The CAN back-end as real processes: a python-can-remote server sharing a `virtual` bus on 127.0.0.1,
+the device emulator playing the boards, can_sensing and the brake node on that bus."""
+
+import json
+import math
+import os
+import time
+
+import can
+import numpy as np
+import pytest
+
+from graphutil import REPO, Graph, node_status, wait_for
+from passive_haptics.can import DEFAULT_DBC, read_frames
+from passive_haptics.report import load_run, run_summary
+
+pytestmark = pytest.mark.process
+
+VIRTUAL_WALL = os.path.join(REPO, "launch", "virtual_wall.toml")
+
+
+def run_graph(run_dir, *args, timeout=240):
+    with Graph(VIRTUAL_WALL, run_dir, *args) as g:
+        code, out, err = g.wait(timeout=timeout)
+    assert code == 0, f"{out}\n{err}"
+    run = load_run(run_dir)
+    return run, run_summary(run_dir, run)
+
+
+@pytest.fixture(scope="module")
+def sim_and_can(tmp_path_factory):
+    base = tmp_path_factory.mktemp("can")
+    sim = run_graph(str(base / "sim"), "device=sim", "clock=lockstep", "seed=2")
+    over_can = run_graph(str(base / "can"), "device=can", "clock=lockstep", "seed=2", "frame_timeout=0.5")
+    return sim, over_can, str(base / "can")
+
+
+def on_sim_time(run, topic, field):
+    """A field of a topic against simulated time (from device_truth, paired by stamps)."""
+    d = run["data"]
+    truth = d["device_truth"]
+    t = np.interp(d[topic]["stamp_ns"], truth["stamp_ns"], truth["sim_time_s"])
+    return t, d[topic][field]
+
+
+def test_can_experiment_gives_the_sim_experiments_wall(sim_and_can):
+    """Same seed, same physics (shared code), same sensing algorithm: the wall behaves the same within
+    1 mm of peak penetration, 5 % of contact time and 2 mm RMS of endpoint path. The residue comes from
+    the frames' quantisation (1 mN·m torques, 1 mA currents) and from CAN timing."""
+    (sim_run, sim), (can_run, over_can), _ = sim_and_can
+    assert over_can["sim_time_s"] == pytest.approx(sim["sim_time_s"], abs=0.01)
+    assert abs(over_can["penetration_max_m"] - sim["penetration_max_m"]) < 0.001
+    assert abs(over_can["contact_fraction"] - sim["contact_fraction"]) < 0.05
+    ts, xs = sim_run["data"]["device_truth"]["sim_time_s"], sim_run["data"]["device_truth"]["endpoint_m"]
+    tc, xc = can_run["data"]["device_truth"]["sim_time_s"], can_run["data"]["device_truth"]["endpoint_m"]
+    diff = np.stack([np.interp(ts, tc, xc[:, k]) for k in range(2)], axis=1) - xs
+    assert float(np.sqrt((diff ** 2).sum(axis=1).mean())) < 0.002
+    assert over_can["brake_power_max_W"] <= 0.0
+    assert over_can["contact_fraction"] > 0.3  # the hand did meet the wall over CAN
+
+
+def test_recorded_can_frames_give_the_logged_angles(sim_and_can):
+    """can.blf, read back with python-can's reader and decoded with cantools through the DBC, holds the
+    encoder counts behind every joint_state angle in the MCAP log, in order."""
+    import cantools
+
+    _, (can_run, _), run_dir = sim_and_can
+    db = cantools.database.load_file(DEFAULT_DBC)
+    params = next(n["params"] for n in can_run["manifest"]["nodes"] if n["name"] == "can_sensing")
+    cpr = params["device"].get("counts_per_rev", 10000)
+    frames = {0: [], 1: []}
+    for msg in read_frames(os.path.join(run_dir, "can.blf")):
+        for j in (0, 1):
+            if msg.arbitration_id == db.get_message_by_name(f"ENCODER_{j}").frame_id:
+                frames[j].append(db.decode_message(msg.arbitration_id, msg.data)["counts"] * 2 * math.pi / cpr)
+    q = can_run["data"]["joint_state"]["q_rad"]
+    valid = can_run["data"]["joint_state"]["valid"].all(axis=1)
+    for j in (0, 1):
+        assert len(frames[j]) >= valid.sum()
+        it = iter(frames[j])
+        for value in q[valid, j]:  # each logged angle is a recorded frame's, in the same order
+            assert any(abs(value - f) < 1e-12 for f in it), f"joint {j}: angle {value} not in the CAN record"
+
+
+FAULTS = {
+    # fault: (the counter that must show it, the fault's start in simulated s)
+    "drop": ("bad_counter", 0.0),
+    "stuck": ("bad_counter", 1.5),
+    "bad_counter": ("bad_counter", 1.5),
+    "silence": ("frame_timeouts", 1.5),
+}
+
+
+@pytest.mark.parametrize("fault", sorted(FAULTS))
+def test_injected_faults_are_detected_and_release_the_brakes(tmp_path, fault):
+    counter, _ = FAULTS[fault]
+    run, summary = run_graph(str(tmp_path / "run"), "device=can", f"faults={fault}", "sim_duration=2.5")
+    d = run["data"]
+    statuses = [m for m in d.get("node_status", {}).get("node", [])] if False else None
+    js, bc, bd = d["joint_state"], d["brake_command"], d["brake_drive"]
+    invalid = ~js["valid"].all(axis=1)
+    assert invalid.any(), f"{fault}: no joint was ever marked invalid"
+    # never a command computed from an invalid state: every one of them is a full release
+    bad_states = set(js["stamp_ns"][invalid].tolist())
+    for k, src in enumerate(bc["source_stamp_ns"].tolist()):
+        if src in bad_states:
+            assert (bc["torque_N_m"][k] == 0.0).all() and bc["release_reason"][k] == "invalid_state"
+    for k, src in enumerate(bd["source_stamp_ns"].tolist()):
+        if src in bad_states:
+            assert (bd["current_A"][k] == 0.0).all()
+    # and node_status reports it
+    from passive_haptics.graph.mcaplog import LogReader
+
+    last = {}
+    for _, _, msg in LogReader(os.path.join(str(tmp_path / "run"), "log.mcap")).messages(["node_status"]):
+        last[msg["node"]] = msg
+    assert last["can_sensing"]["counters"].get(counter, 0) >= 1, last["can_sensing"]["counters"]
+    if fault == "stuck":  # a frozen board stays invalid: the brakes stay released to the end
+        assert invalid[-10:].all() and (bd["current_A"][-10:] == 0.0).all()
+
+
+def test_unknown_ids_wrong_dlc_and_error_frames_are_counted_and_survived(tmp_path):
+    run_dir = str(tmp_path / "run")
+    with Graph(VIRTUAL_WALL, run_dir, "device=can", "sim_duration=4.0") as g:
+        manifest = g.wait_running()
+        server = next(n for n in manifest["nodes"] if n["name"] == "can_server")
+        port = int(server["exec"][server["exec"].index("--port") + 1])
+        bus = can.Bus(interface="remote", channel=f"ws://127.0.0.1:{port}/", bitrate=1_000_000)
+        try:
+            for _ in range(5):
+                bus.send(can.Message(arbitration_id=0x555, data=bytes(8), is_extended_id=False))
+            for _ in range(3):
+                bus.send(can.Message(arbitration_id=0x100, data=bytes(3), is_extended_id=False))  # ENCODER_0 is DLC 8
+            for _ in range(2):
+                bus.send(can.Message(arbitration_id=0x0, is_error_frame=True, data=bytes(0)))
+        finally:
+            bus.shutdown()
+        sensing = next(n for n in manifest["nodes"] if n["name"] == "can_sensing")
+        st = node_status(sensing["endpoint"], "can_sensing", timeout=10,
+                         predicate=lambda s: s["counters"].get("unknown_id", 0) >= 5 and s["counters"].get("wrong_dlc", 0) >= 3
+                         and s["counters"].get("error_frame", 0) >= 2)
+        assert st["state"] == "running"
+        code, out, err = g.wait(timeout=60)
+    assert code == 0, err
+    summary = run_summary(run_dir)
+    assert summary["sim_time_s"] == pytest.approx(4.0, abs=0.01)  # the graph ran on to the end
