@@ -194,11 +194,11 @@ def phd_command() -> list[str]:
     return [exe] if os.path.exists(exe) else [sys.executable, "-c", "from passive_haptics.cli import main; main()"]
 
 
-def run_ours(rate_hz: float, seconds: float, tmp: str, tag: str) -> tuple[dict, dict, str]:
-    """One experiment run; (columns of the control topics, CPU per node, log path)."""
+def run_ours(rate_hz: float, seconds: float, tmp: str, tag: str, extra: list[str] = ()) -> tuple[dict, dict, str]:
+    """One experiment run (``extra``: more launch arguments); (columns of the control topics, CPU per node, log path)."""
     run_dir = os.path.join(tmp, f"ours-{tag}")
     cmd = phd_command() + ["launch", experiment_file(rate_hz, tmp), "clock=realtime", f"sim_duration={seconds}",
-                           "--run-dir", run_dir, "--no-console", "--quiet"]
+                           *extra, "--run-dir", run_dir, "--no-console", "--quiet"]
     proc = subprocess.Popen(cmd, start_new_session=True)
     cpu, pids = CpuSampler(), {}
 
