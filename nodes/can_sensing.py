@@ -95,6 +95,8 @@ class CanSensing(Node):
         self.timed_out = False
         self.add_reader(self.bus, self.read)
         self.add_timer(p.frame_timeout_s / 2 if p.frame_timeout_s > 0 else 0.001, self.check_timeouts)
+        if self.recorder is not None:
+            self.add_timer(0.5, self.recorder.flush, gated=False)  # a killed run keeps its CAN record
 
     def read(self) -> None:
         for msg in self._drain(self.bus):
