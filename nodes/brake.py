@@ -68,7 +68,7 @@ class Brake(Node):
         "stick_velocity_rad_s": Param(float, 0.02, unit="rad/s", doc="stick band δ; outside it the sign limit applies", minimum=0.0),
         "command_timeout_s": Param(float, 0.01, unit="s", doc="no command for this long releases the brakes", minimum=0.0),
         "state_timeout_s": Param(float, 0.01, unit="s", doc="no joint_state for this long releases the brakes", minimum=0.0),
-        "watchdog_period_s": Param(float, 0.001, unit="s", doc="how often the watchdog looks", minimum=1e-4),
+        "watchdog_period_s": Param(float, 0.002, unit="s", doc="how often the watchdog looks (a release comes at most this long after the timeout)", minimum=1e-4),
         "status_rate_hz": Param(float, 50.0, unit="Hz", doc="brake_status rate", minimum=0.1),
         **CAN_PARAMS,
     }
