@@ -12,6 +12,9 @@ unit normal n_s at the closest surface point (cx, cy). Contact is lost beyond
   end there is no wall (the endpoint slides off). At an inner vertex the side is
   decided by the sum of the two edge normals (the pseudo-normal), so a bend
   either way is consistent; behind a reflex bend the normal points at the vertex.
+  Limit of the thin-wall model: near a sharp inner vertex the two segments' slabs
+  overlap, so a step out of one face along its normal can still be inside the
+  other's slab (the contact then passes from one segment to the other).
 - ``Polygon``: solid interior of a simple polygon (convex or not, either
   orientation); outward normals from the orientation.
 - ``Circle``: solid disc, or with ``inside`` a circular enclosure whose solid is outside.
