@@ -286,6 +286,7 @@ def _window_args(p: argparse.ArgumentParser) -> None:
 def register(subparsers) -> None:
     """Add ``log info|export|cat`` and ``report`` to the ``phd`` subcommands."""
     register_report(subparsers)
+    register_replay(subparsers)
     log = subparsers.add_parser("log", help="inspect and export MCAP logs of runs (info, export, cat)",
                                 description="Inspect and export the MCAP logs the logger node writes (see docs/records.md).")
     log.set_defaults(func=lambda args: (log.print_help(), 2)[1])
@@ -345,3 +346,57 @@ def register_report(sub) -> None:
     p.add_argument("--json", action="store_true", help="the summary as JSON")
     p.add_argument("--no-plots", action="store_true", help="only the summary")
     p.set_defaults(func=_guarded(cmd_report))
+
+
+def cmd_replay(args) -> int:
+    """A graph of one replay node (and a logger with --record), run like any launch file."""
+    import tempfile
+
+    from passive_haptics.graph.launch import LaunchError, load_launch
+    from passive_haptics.graph.launcher import Launcher, default_run_dir
+
+    if not os.path.isfile(args.log):
+        raise CliError(f"LOG {args.log}: no such file")
+    topics = [t for v in (args.topics or []) for t in v.split(",") if t]
+    params = {"file": os.path.abspath(args.log), "topics": topics, "rate": args.rate, "start_s": args.start,
+              "duration_s": args.duration, "loop": args.loop}
+    text = ['[launch]', 'name = "replay"', f'description = "replay of {os.path.abspath(args.log)}"', "",
+            "[[node]]", 'name = "replay"', 'module = "replay"', "required = true",
+            "params = " + _toml_inline(params)]
+    if args.record:
+        text += ["", "[[node]]", 'name = "logger"', 'module = "logger"']
+    with tempfile.TemporaryDirectory(prefix="phd-replay-") as tmp:
+        path = os.path.join(tmp, "replay.toml")
+        with open(path, "w") as fh:
+            fh.write("\n".join(text) + "\n")
+        try:
+            desc = load_launch(path)
+        except LaunchError as exc:
+            raise CliError(str(exc).replace(path + ": ", "")) from None
+        run_dir = args.run_dir or default_run_dir("replay", args.runs)
+        return Launcher(desc, run_dir, transport=args.transport, quiet=args.quiet).run()
+
+
+def _toml_inline(d: dict) -> str:
+    # a TOML inline table from JSON: keys become bare keys (they are identifiers), values are valid TOML
+    return "{ " + ", ".join(f"{k} = {json.dumps(v)}" for k, v in d.items()) + " }"
+
+
+def register_replay(sub) -> None:
+    p = sub.add_parser("replay", help="publish a recorded log back into a graph",
+                       description="Publish the topics of LOG at recorded timing (or faster) from a replay node, as a "
+                                   "graph of its own: `phd topic echo` and `phd topic hz` see it. To feed recorded data "
+                                   "into other nodes (a new planner), put the replay node in a launch file: see "
+                                   "launch/replan.toml.")
+    p.add_argument("log", help="MCAP log (runs/<run>/log.mcap)")
+    p.add_argument("--topics", nargs="*", help="topics to play (default: all but node_status)")
+    p.add_argument("--rate", type=float, default=1.0, help="speed factor (0: as fast as possible); default 1")
+    p.add_argument("--start", type=float, default=0.0, help="start this many seconds into the log")
+    p.add_argument("--duration", type=float, default=0.0, help="play this many seconds (0: to the end)")
+    p.add_argument("--loop", action="store_true", help="start again at the end (Ctrl-C to stop)")
+    p.add_argument("--record", action="store_true", help="also record the replay into the run directory")
+    p.add_argument("--run-dir", help="run directory (default: runs/<time>-replay/)")
+    p.add_argument("--runs", default="runs", help="parent of default run directories")
+    p.add_argument("--transport", choices=("ipc", "tcp"), default="ipc")
+    p.add_argument("--quiet", action="store_true")
+    p.set_defaults(func=_guarded(cmd_replay))

@@ -119,8 +119,9 @@ def run_summary(run_dir: str, run: dict | None = None) -> dict:
         last = max((s for s in js["stamp_ns"].tolist() if s in answered), default=None)
         # states after the last answered one were in flight when the graph stopped
         unanswered = sum(1 for s in js["stamp_ns"].tolist() if s not in answered and last is not None and s < last)
-    out["unanswered_states"] = unanswered
-    out["lost_control_messages"] = gaps + unanswered  # seq gaps, and states that never reached the brake drivers
+    # lost: gone in transport (seq gaps); superseded: a node acted on a newer sample of a burst (latest value)
+    out["superseded_states"] = unanswered
+    out["lost_control_messages"] = gaps
     return out
 
 
@@ -175,8 +176,8 @@ def format_summary(s: dict) -> str:
                      f"hand pushes along it); slid {s['slide_m'] * 1e3:.1f} mm along the wall")
     lines.append(f"  loop period        {us('loop_period')}")
     lines.append(f"  sensing → brake    {us('sensing_to_brake')}")
-    lines.append(f"  lost messages      {s['lost_control_messages']} on control topics ({s.get('unanswered_states', 0)} states "
-                 f"never reached the brake drivers); "
+    lines.append(f"  lost messages      {s['lost_control_messages']} on control topics (seq gaps); "
+                 f"{s.get('superseded_states', 0)} states superseded by a newer sample; "
                  f"commands traced to their state {s.get('commands_traced_to_state', 0) * 100:.1f} %")
     return "\n".join(lines)
 

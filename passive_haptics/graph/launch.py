@@ -27,7 +27,7 @@ import tomllib
 from dataclasses import dataclass, field
 from typing import Any
 
-from passive_haptics.graph.node import STATUS_TOPIC, Node, ParameterError, find_node_class
+from passive_haptics.graph.node import STATUS_TOPIC, Node, ParameterError, Params, find_node_class
 from passive_haptics.graph.runner import resolve_module
 from passive_haptics.messages import REGISTRY
 
@@ -323,7 +323,25 @@ class _Loader:
         except Exception as exc:  # a broken node module: say which, and why
             raise LaunchError(file, f"{key}.module", f"node module {module_name!r} cannot be imported: "
                                                      f"{type(exc).__name__}: {exc}") from None
-        pubs, subs = cls.declared_ports()
+        params = node.get("params", {})
+        if not isinstance(params, dict):
+            raise LaunchError(file, f"{key}.params", "expected a table")
+        values = {k: v for k, (v, _, _) in self.global_params.items() if k in cls.parameters}
+        values.update(params)
+        try:
+            spec.params = cls.validate_params(values)
+        except ParameterError as exc:
+            pname = re.search(r"parameter '([^']+)'", str(exc))
+            where = f"{key}.params.{pname.group(1)}" if pname else f"{key}.params"
+            if pname and pname.group(1) not in params and pname.group(1) in self.global_params:
+                _, gfile, gkey = self.global_params[pname.group(1)]
+                raise LaunchError(gfile, gkey, f"{exc} (as given to node {spec.name})") from None
+            raise LaunchError(file, where, str(exc)) from None
+        try:
+            pubs, subs = cls.ports_for(Params(spec.params))  # after the parameters: ports may follow from them
+        except ParameterError as exc:
+            pname = re.search(r"parameter '([^']+)'", str(exc))
+            raise LaunchError(file, f"{key}.params.{pname.group(1)}" if pname else f"{key}.params", str(exc)) from None
         remap = node.get("remap", {})
         if not isinstance(remap, dict):
             raise LaunchError(file, f"{key}.remap", "expected a table port = \"topic\"")
@@ -343,20 +361,6 @@ class _Loader:
         spec.publishes = {p: {"topic": topic_of(p), "type": d.type.name} for p, d in pubs.items()}
         spec.subscribes = {p: {"topic": topic_of(p), "type": d.type.name, "optional": d.optional or p in optional}
                            for p, d in subs.items()}
-        params = node.get("params", {})
-        if not isinstance(params, dict):
-            raise LaunchError(file, f"{key}.params", "expected a table")
-        values = {k: v for k, (v, _, _) in self.global_params.items() if k in cls.parameters}
-        values.update(params)
-        try:
-            spec.params = cls.validate_params(values)
-        except ParameterError as exc:
-            pname = re.search(r"parameter '([^']+)'", str(exc))
-            where = f"{key}.params.{pname.group(1)}" if pname else f"{key}.params"
-            if pname and pname.group(1) not in params and pname.group(1) in self.global_params:
-                _, gfile, gkey = self.global_params[pname.group(1)]
-                raise LaunchError(gfile, gkey, f"{exc} (as given to node {spec.name})") from None
-            raise LaunchError(file, where, str(exc)) from None
         spec.subscribes_all = cls.subscribes_all
         self.nodes.append(spec)
 

@@ -208,7 +208,8 @@ class Launcher:
         else:
             argv = [sys.executable, "-m", "passive_haptics.graph.runner", self._config_path(c)]
         env = {**os.environ, **c.spec.env, "PHD_RUN_DIR": self.run_dir, "PHD_NODE": c.spec.name, "PYTHONUNBUFFERED": "1",
-               "PHD_REALTIME_PRIORITY": str(c.spec.realtime_priority)}
+               "PHD_REALTIME_PRIORITY": str(c.spec.realtime_priority),
+               "PHD_LAUNCH_CWD": os.getcwd()}  # nodes run in the run directory; user paths are relative to here
         out = open(self._log_path(c, "stdout"), "ab")
         err = open(self._log_path(c, "stderr"), "ab")
         try:

@@ -213,7 +213,9 @@ class Node:
 
     # -- declarations -----------------------------------------------------
     @classmethod
-    def declared_ports(cls) -> tuple[dict, dict]:
+    def ports_for(cls, params: "Params") -> tuple[dict, dict]:
+        """(publishes, subscribes) of a node with these parameters: the class's declarations,
+        unless a node's ports follow from its parameters (a log player's topics come from its log)."""
         return dict(cls.publishes), dict(cls.subscribes)
 
     @classmethod
@@ -246,6 +248,7 @@ class Node:
         self.config = config
         self.name = config.name
         self.params = Params(self.validate_params(config.params))
+        self.publishes, self.subscribes = type(self).ports_for(self.params)
         self.run_dir = config.run_dir
         self.ctx = ctx or zmq.Context.instance()
         self.counters: dict[str, int] = {"received": 0, "published": 0, "dropped": 0, "decode_errors": 0, "handler_errors": 0}

@@ -1,0 +1,109 @@
+"""Replaying logs into graphs: `phd replay` and the replay node in a launch file (real processes, real MCAP)."""
+
+import json
+import os
+import shutil
+
+import pytest
+
+from graphutil import REPO, Graph, phd, write
+from passive_haptics.graph.mcaplog import LogReader
+from passive_haptics.report import run_summary
+
+pytestmark = pytest.mark.process
+
+RECORD = """
+[launch]
+name = "rec"
+duration_s = 1.5
+
+[[node]]
+name = "source"
+module = "signal_source"
+params = { rate_hz = 400.0 }
+
+[[node]]
+name = "relay"
+module = "relay"
+remap = { output = "relayed" }
+
+[[node]]
+name = "logger"
+module = "logger"
+"""
+
+
+@pytest.fixture(scope="module")
+def recorded(tmp_path_factory):
+    base = tmp_path_factory.mktemp("rec")
+    launch = write(str(base / "rec.toml"), RECORD)
+    with Graph(launch, str(base / "run")) as g:
+        code, out, err = g.wait(timeout=60)
+    assert code == 0, err
+    return os.path.join(str(base / "run"), "log.mcap")
+
+
+def messages(path, topic):
+    return [m for _, _, m in LogReader(path).messages([topic])]
+
+
+def body(m):
+    return {k: v for k, v in m.items() if k not in ("stamp_ns", "seq", "source_stamp_ns")}
+
+
+def test_replay_publishes_the_log_again_in_order_with_fresh_headers(recorded, tmp_path):
+    out_dir = str(tmp_path / "replay")
+    r = phd("replay", recorded, "--rate", "2", "--record", "--run-dir", out_dir, timeout=60)
+    assert r.returncode == 0, r.stderr
+    replayed = os.path.join(out_dir, "log.mcap")
+    for topic in ("joint_state", "relayed"):
+        a, b = messages(recorded, topic), messages(replayed, topic)
+        assert len(b) == len(a) > 100
+        assert [body(m) for m in b] == [body(m) for m in a]  # same data, same order
+        assert [m["seq"] for m in b] == list(range(len(b)))  # a fresh publisher's sequence
+        assert min(m["stamp_ns"] for m in b) > max(m["stamp_ns"] for m in a)  # fresh stamps
+    # the chain of source stamps is carried over: every relayed sample names a replayed state
+    states = {m["stamp_ns"] for m in messages(replayed, "joint_state")}
+    assert all(m["source_stamp_ns"] in states for m in messages(replayed, "relayed"))
+
+
+def test_truncated_log_replays_up_to_its_last_complete_record(recorded, tmp_path):
+    cut = str(tmp_path / "cut.mcap")
+    shutil.copy(recorded, cut)
+    with open(cut, "r+b") as fh:
+        fh.truncate(os.path.getsize(cut) * 2 // 3)
+    readable = len(messages(cut, "joint_state"))
+    assert 0 < readable < len(messages(recorded, "joint_state"))
+    out_dir = str(tmp_path / "replay")
+    r = phd("replay", cut, "--topics", "joint_state", "--rate", "0", "--record", "--run-dir", out_dir, timeout=60)
+    assert r.returncode == 0, r.stderr
+    assert len(messages(os.path.join(out_dir, "log.mcap"), "joint_state")) == readable
+
+
+def test_bad_replay_input_is_rejected_before_anything_starts(recorded, tmp_path):
+    r = phd("replay", str(tmp_path / "nothing.mcap"))
+    assert r.returncode == 2 and "LOG" in r.stderr and "no such file" in r.stderr
+    r = phd("replay", recorded, "--topics", "wall_contact", "--run-dir", str(tmp_path / "x"))
+    assert r.returncode == 2 and "'topics'" in r.stderr and "wall_contact" in r.stderr
+    assert not os.path.exists(str(tmp_path / "x"))
+
+
+def test_a_new_planner_runs_on_recorded_sensor_data(tmp_path):
+    """Record the virtual wall, then re-run it through launch/replan.toml with the other approximation
+    strategy: the new planner answers every replayed state, and its commands trace back to them."""
+    with Graph(os.path.join(REPO, "launch", "virtual_wall.toml"), str(tmp_path / "orig"), "clock=lockstep",
+               "sim_duration=3.0") as g:
+        code, _, err = g.wait(timeout=120)
+    assert code == 0, err
+    log = os.path.join(str(tmp_path / "orig"), "log.mcap")
+    with Graph(os.path.join(REPO, "launch", "replan.toml"), str(tmp_path / "replan"), f"log={log}",
+               "strategy=projection") as g:
+        code, out, err = g.wait(timeout=120)
+    assert code == 0, err
+    s = run_summary(str(tmp_path / "replan"))
+    assert s["commands_traced_to_state"] == 1.0
+    assert s["ticks"] == len(messages(log, "joint_state"))
+    with open(os.path.join(str(tmp_path / "replan"), "graph.json")) as fh:
+        new = {n["name"]: n for n in json.load(fh)["nodes"]}
+    assert new["planner"]["params"]["strategy"] == "projection"
+    assert s["command_power_max_W"] <= 0.0
