@@ -287,7 +287,7 @@ def register(subparsers) -> None:
     """Add ``log info|export|cat`` and ``report`` to the ``phd`` subcommands."""
     register_report(subparsers)
     register_replay(subparsers)
-    log = subparsers.add_parser("log", help="inspect and export MCAP logs of runs (info, export, cat)",
+    log = subparsers.add_parser("log", help="inspect, plot and export MCAP logs of runs (info, export, plot, cat)",
                                 description="Inspect and export the MCAP logs the logger node writes (see docs/records.md).")
     log.set_defaults(func=lambda args: (log.print_help(), 2)[1])
     sub = log.add_subparsers(dest="log_cmd", metavar="CMD")
@@ -312,6 +312,16 @@ def register(subparsers) -> None:
     p.add_argument("--json", action="store_true", help="what was written, as JSON")
     p.set_defaults(func=_guarded(cmd_export))
 
+    p = sub.add_parser("plot", help="plot fields of topics over time into a PNG",
+                       description="One panel per FIELD, each TOPIC.FIELD over time from the first message "
+                                   "(s); array fields draw one line per element. E.g. "
+                                   "`phd log plot LOG wall_contact.penetration_m brake_command.torque_N_m --out p.png`.")
+    p.add_argument("log", metavar="LOG", help="MCAP file")
+    p.add_argument("series", nargs="+", metavar="TOPIC.FIELD", help="what to plot")
+    p.add_argument("--out", required=True, metavar="FILE.png", help="the PNG to write")
+    _window_args(p)
+    p.set_defaults(func=_guarded(cmd_plot))
+
     p = sub.add_parser("cat", help="print the messages of a log",
                        description="Print messages in log-time order: one line each (time from the first "
                                    "printed message, topic, #seq, stamp, fields), or JSON lines with --json.")
@@ -320,6 +330,47 @@ def register(subparsers) -> None:
     p.add_argument("-n", "--count", type=int, metavar="N", help="stop after N messages")
     p.add_argument("--json", action="store_true", help="one JSON object per line: {topic, log_time_ns, msg}")
     p.set_defaults(func=_guarded(cmd_cat))
+
+
+def cmd_plot(args) -> int:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    reader = open_log(args.log)
+    start, end = _window(reader, args)
+    wanted = []
+    for item in args.series:
+        topic, dot, field = item.rpartition(".")
+        if not dot or not topic:
+            raise CliError(f"TOPIC.FIELD {item!r}: expected a topic and a field, e.g. joint_state.q_rad")
+        wanted.append((topic, field))
+    _topics_arg(reader, [t for t, _ in wanted])
+    columns = {t: reader.arrays(t, start, end) for t in {t for t, _ in wanted}}
+    t0 = min((int(c["stamp_ns"][0]) for c in columns.values() if len(c["stamp_ns"])), default=0)
+    fig, axes = plt.subplots(len(wanted), 1, figsize=(10, 2.6 * len(wanted)), sharex=True, squeeze=False)
+    for ax, (topic, field) in zip(axes[:, 0], wanted):
+        cols = columns[topic]
+        if field not in cols:
+            raise CliError(f"TOPIC.FIELD {topic}.{field}: no such field (fields: {', '.join(k for k in cols if k != 'log_time_ns')})")
+        y = cols[field]
+        if not isinstance(y, np.ndarray) or y.dtype.kind not in "biuf":
+            raise CliError(f"TOPIC.FIELD {topic}.{field}: not numeric, nothing to plot")
+        t = (cols["stamp_ns"] - t0) / 1e9
+        y = y.astype(float).reshape(len(t), -1)
+        for k in range(y.shape[1]):
+            ax.plot(t, y[:, k], lw=1, label=f"{field}[{k}]" if y.shape[1] > 1 else field)
+        ax.set_ylabel(f"{topic}\n{field}", fontsize=8)
+        ax.legend(fontsize=7, loc="upper right")
+        ax.grid(alpha=0.3)
+    axes[-1, 0].set_xlabel("t (s, from the first message; stamp_ns)")
+    fig.tight_layout()
+    fig.savefig(args.out, dpi=110)
+    plt.close(fig)
+    print(args.out)
+    return 0
 
 
 def cmd_report(args) -> int:

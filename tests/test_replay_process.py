@@ -107,3 +107,15 @@ def test_a_new_planner_runs_on_recorded_sensor_data(tmp_path):
         new = {n["name"]: n for n in json.load(fh)["nodes"]}
     assert new["planner"]["params"]["strategy"] == "projection"
     assert s["command_power_max_W"] <= 0.0
+
+
+def test_log_plot_draws_fields_and_rejects_unknown_ones(recorded, tmp_path):
+    png = str(tmp_path / "p.png")
+    r = phd("log", "plot", recorded, "joint_state.q_rad", "relayed.qdot_rad_s", "--out", png)
+    assert r.returncode == 0, r.stderr
+    with open(png, "rb") as fh:
+        assert fh.read(8) == b"\x89PNG\r\n\x1a\n"
+    r = phd("log", "plot", recorded, "joint_state.nope", "--out", png)
+    assert r.returncode == 2 and "joint_state.nope" in r.stderr and "q_rad" in r.stderr
+    r = phd("log", "plot", recorded, "wall_contact.penetration_m", "--out", png)
+    assert r.returncode == 2 and "wall_contact" in r.stderr
