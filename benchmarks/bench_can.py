@@ -28,7 +28,7 @@ import tempfile
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from bench_loop import CONTROL, analyse, pool, run_ours  # noqa: E402  (the same runner and figures as bench_loop)
+from bench_loop import analyse, pool, run_ours  # noqa: E402  (the same runner and figures as bench_loop)
 
 from passive_haptics.can import DEFAULT_DBC, DeviceCodec, read_frames  # noqa: E402
 

@@ -501,7 +501,7 @@ def targets(table: dict) -> list[dict]:
     row = table.get("1000")
     if row is None:
         return []
-    ours, raw = row["ours"], row["raw"]
+    ours = row["ours"]
     p99, ratio = ours["sensing_to_brake"].get("p99_us", float("inf")), row["ratio_p50"]
     # Lost = gone in transport (a seq gap). A joint_state left unanswered because a node took the
     # newer sample of a burst (the latest-value rule of the node base) is superseded, by design,

@@ -24,7 +24,7 @@ import time
 import numpy as np
 
 from passive_haptics.can import next_counter
-from passive_haptics.graph.node import Node, Param, ParameterError, Pub
+from passive_haptics.graph.node import Node, Param, ParameterError
 from passive_haptics.can import close_bus
 from passive_haptics.nodes.can_sensing import CAN_PARAMS, connect_bus, make_codec
 from passive_haptics.nodes.sim_device import ExperimentEvents, SimDeviceNode, truth_message

@@ -9,10 +9,8 @@ Angles are in degrees unless ``--rad`` is given (velocities then in deg/s).
 from __future__ import annotations
 
 import argparse
-import functools
 import json
 import math
-import os
 import sys
 
 import numpy as np
@@ -117,29 +115,6 @@ def _print_json(payload: dict) -> None:
     print(json.dumps(_jsonable(payload), indent=2, allow_nan=False))
 
 
-def _guarded(handler):
-    """Report a ``CliError`` as ``phd CMD: error: ...`` with exit code 2.
-
-    ``passive_haptics.cli.main`` does the same, but under ``python -m
-    passive_haptics.cli`` it runs as ``__main__`` with its own copy of the
-    exception class, so the command catches its own errors.
-    """
-
-    @functools.wraps(handler)
-    def run(args):
-        try:
-            return handler(args)
-        except (CliError, mech.MechanismError) as exc:
-            print(f"phd {args.command}: error: {exc}", file=sys.stderr)
-            return 2
-        except BrokenPipeError:
-            # The reader left (``phd fme ... | head``): not our error; silence the final flush.
-            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
-            return 0
-
-    return run
-
-
 def _common(p: argparse.ArgumentParser, transmission: bool = True) -> None:
     p.add_argument("--links", required=True, metavar="L1,L2[,...]", help="link lengths in m, each > 0")
     if transmission:
@@ -170,7 +145,7 @@ def register(subparsers) -> None:
                    help="approximation reported as desired.approximation (both are in desired.strategies)")
     p.add_argument("--cvt-sweep", metavar="K1,K2,...",
                    help="with a 2-link: reference forces for each CVT ratio k (Fig. 11), added to the JSON and the plot")
-    p.set_defaults(func=_guarded(cmd_fme))
+    p.set_defaults(func=cmd_fme)
 
     p = subparsers.add_parser(
         "guide", help="quasi-static wall following: penetration, modes, locking, SDOF verdict (Figs. 7-9)",
@@ -194,7 +169,7 @@ def register(subparsers) -> None:
     p.add_argument("--dt", type=float, default=1e-3, help="step in s (default 0.001)")
     p.add_argument("--delta", type=float, default=None,
                    help="stick band in deg/s (rad/s with --rad); default 0.001 rad/s")
-    p.set_defaults(func=_guarded(cmd_guide))
+    p.set_defaults(func=cmd_guide)
 
     p = subparsers.add_parser(
         "workspace", help="heat map of a design index over the reachable workspace (Section 6)",
@@ -211,7 +186,7 @@ def register(subparsers) -> None:
     p.add_argument("--postures", type=int, default=12, help="postures tried per point for 3+ links (default 12)")
     p.add_argument("--velocity-directions", type=int, default=24, help="velocity directions sampled (default 24)")
     p.add_argument("--force-directions", type=int, default=180, help="force directions sampled (default 180)")
-    p.set_defaults(func=_guarded(cmd_workspace))
+    p.set_defaults(func=cmd_workspace)
 
 
 # -------------------------------------------------------------------- fme ---

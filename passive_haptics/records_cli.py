@@ -14,8 +14,6 @@ import json
 import os
 import sys
 
-# CliError -> 'phd log: error: ...', exit code 2; a closed pipe (| head) is not an error
-from passive_haptics.analysis_cli import _guarded
 from passive_haptics.errors import CliError
 from passive_haptics.graph.mcaplog import LogFileError, LogReader, LogWriter
 from passive_haptics.messages import HEADER
@@ -298,7 +296,7 @@ def register(subparsers) -> None:
                                    "(a killed writer). Every message is decoded and checked.")
     p.add_argument("log", metavar="LOG", help="MCAP file")
     p.add_argument("--json", action="store_true", help="the summary as JSON")
-    p.set_defaults(func=_guarded(cmd_info))
+    p.set_defaults(func=cmd_info)
 
     p = sub.add_parser("export", help="write CSV files (one per topic) or a JSON-encoded MCAP (Foxglove)",
                        description="csv: one file per topic in the --out directory; columns log_time_ns, stamp_ns, "
@@ -310,7 +308,7 @@ def register(subparsers) -> None:
     p.add_argument("--out", required=True, metavar="PATH", help="a directory (csv) or a file (json-mcap)")
     _window_args(p)
     p.add_argument("--json", action="store_true", help="what was written, as JSON")
-    p.set_defaults(func=_guarded(cmd_export))
+    p.set_defaults(func=cmd_export)
 
     p = sub.add_parser("plot", help="plot fields of topics over time into a PNG",
                        description="One panel per FIELD, each TOPIC.FIELD over time from the first message "
@@ -320,7 +318,7 @@ def register(subparsers) -> None:
     p.add_argument("series", nargs="+", metavar="TOPIC.FIELD", help="what to plot")
     p.add_argument("--out", required=True, metavar="FILE.png", help="the PNG to write")
     _window_args(p)
-    p.set_defaults(func=_guarded(cmd_plot))
+    p.set_defaults(func=cmd_plot)
 
     p = sub.add_parser("cat", help="print the messages of a log",
                        description="Print messages in log-time order: one line each (time from the first "
@@ -329,7 +327,7 @@ def register(subparsers) -> None:
     _window_args(p)
     p.add_argument("-n", "--count", type=int, metavar="N", help="stop after N messages")
     p.add_argument("--json", action="store_true", help="one JSON object per line: {topic, log_time_ns, msg}")
-    p.set_defaults(func=_guarded(cmd_cat))
+    p.set_defaults(func=cmd_cat)
 
 
 def cmd_plot(args) -> int:
@@ -396,7 +394,7 @@ def register_report(sub) -> None:
     p.add_argument("run_dir", help="run directory (holds log.mcap and graph.json)")
     p.add_argument("--json", action="store_true", help="the summary as JSON")
     p.add_argument("--no-plots", action="store_true", help="only the summary")
-    p.set_defaults(func=_guarded(cmd_report))
+    p.set_defaults(func=cmd_report)
 
 
 def cmd_replay(args) -> int:
@@ -450,4 +448,4 @@ def register_replay(sub) -> None:
     p.add_argument("--runs", default="runs", help="parent of default run directories")
     p.add_argument("--transport", choices=("ipc", "tcp"), default="ipc")
     p.add_argument("--quiet", action="store_true")
-    p.set_defaults(func=_guarded(cmd_replay))
+    p.set_defaults(func=cmd_replay)

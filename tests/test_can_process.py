@@ -1,16 +1,14 @@
 """The CAN back-end as real processes: a python-can-remote server sharing a `virtual` bus on 127.0.0.1,
 the device emulator playing the boards, can_sensing and the brake node on that bus."""
 
-import json
 import math
 import os
-import time
 
 import can
 import numpy as np
 import pytest
 
-from graphutil import REPO, Graph, node_status, wait_for
+from graphutil import REPO, Graph, node_status
 from passive_haptics.can import DEFAULT_DBC, read_frames
 from passive_haptics.report import load_run, run_summary
 
@@ -96,7 +94,6 @@ def test_injected_faults_are_detected_and_release_the_brakes(tmp_path, fault):
     counter, _ = FAULTS[fault]
     run, summary = run_graph(str(tmp_path / "run"), "device=can", f"faults={fault}", "sim_duration=2.5")
     d = run["data"]
-    statuses = [m for m in d.get("node_status", {}).get("node", [])] if False else None
     js, bc, bd = d["joint_state"], d["brake_command"], d["brake_drive"]
     invalid = ~js["valid"].all(axis=1)
     assert invalid.any(), f"{fault}: no joint was ever marked invalid"

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from passive_haptics.environment import (Circle, HalfPlane, Polygon, Polyline, outline_normals, penetration,
+from passive_haptics.environment import (Circle, HalfPlane, Polyline, outline_normals, penetration,
                                          scene_from_dict, wall_outline)
 
 S2 = math.sqrt(0.5)

@@ -11,7 +11,7 @@ import time
 import numpy as np
 import pytest
 
-from graphutil import REPO, Graph, wait_for
+from graphutil import REPO, Graph
 from passive_haptics.report import load_run, run_summary
 
 pytestmark = pytest.mark.process

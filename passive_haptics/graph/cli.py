@@ -6,7 +6,6 @@ import argparse
 import glob
 import json
 import os
-import signal
 import statistics
 import sys
 import time

@@ -27,7 +27,7 @@ import tomllib
 from dataclasses import dataclass, field
 from typing import Any
 
-from passive_haptics.graph.node import STATUS_TOPIC, Node, ParameterError, Params, find_node_class
+from passive_haptics.graph.node import STATUS_TOPIC, ParameterError, Params, find_node_class
 from passive_haptics.graph.runner import resolve_module
 from passive_haptics.messages import REGISTRY
 

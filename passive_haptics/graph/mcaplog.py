@@ -37,7 +37,7 @@ from typing import IO, Any, Iterable, Iterator, NamedTuple
 import msgpack
 from mcap.data_stream import ReadDataStream
 from mcap.exceptions import McapError
-from mcap.records import Attachment, Channel, Chunk, Footer, Header, Metadata, Schema
+from mcap.records import Attachment, Channel, Chunk, Header, Metadata, Schema
 from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, Writer
 
 from passive_haptics import __version__
