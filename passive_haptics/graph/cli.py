@@ -64,15 +64,18 @@ def topic_endpoints(manifest: dict, topic: str) -> tuple[str, list[str]]:
 
 
 def _subscribe(manifest: dict, topic: str):
+    """(message type, SUB socket wrapper, poller) for one topic of a running graph."""
     from passive_haptics.graph.bus import Subscriber
+    from passive_haptics.messages import lookup
 
     type_name, endpoints = topic_endpoints(manifest, topic)
-    ctx = zmq.Context.instance()
-    sub = Subscriber(ctx)
+    sub = Subscriber(zmq.Context.instance())
     for ep in endpoints:
         sub.connect(ep)
     sub.subscribe(topic)
-    return type_name, sub
+    poller = zmq.Poller()
+    poller.register(sub.sock, zmq.POLLIN)
+    return lookup(type_name), sub, poller
 
 
 def _add_run_dir(p: argparse.ArgumentParser) -> None:
@@ -154,13 +157,9 @@ def cmd_topic_list(args) -> int:
 
 
 def cmd_topic_echo(args) -> int:
-    from passive_haptics.messages import MessageError, decode, lookup
+    from passive_haptics.messages import MessageError, decode
 
-    manifest = load_manifest(args.run_dir, args.runs)
-    type_name, sub = _subscribe(manifest, args.topic)
-    mtype = lookup(type_name)
-    poller = zmq.Poller()
-    poller.register(sub.sock, zmq.POLLIN)
+    mtype, sub, poller = _subscribe(load_manifest(args.run_dir, args.runs), args.topic)
     count, errors = 0, 0
     end = time.monotonic() + args.timeout if args.timeout else None
     try:
@@ -197,13 +196,9 @@ def cmd_topic_echo(args) -> int:
 
 
 def cmd_topic_hz(args) -> int:
-    from passive_haptics.messages import MessageError, decode, lookup
+    from passive_haptics.messages import MessageError, decode
 
-    manifest = load_manifest(args.run_dir, args.runs)
-    type_name, sub = _subscribe(manifest, args.topic)
-    mtype = lookup(type_name)
-    poller = zmq.Poller()
-    poller.register(sub.sock, zmq.POLLIN)
+    mtype, sub, poller = _subscribe(load_manifest(args.run_dir, args.runs), args.topic)
     stamps: list[int] = []
     seqs: list[int] = []
     reports = []
