@@ -140,6 +140,8 @@ def send(kind: str, endpoint: str, n: int, rate_hz: float) -> np.ndarray:
     proc.wait(timeout=120)
     sock.close()
     ctx.term()
+    if endpoint.startswith("ipc://") and os.path.exists(endpoint[6:]):
+        os.unlink(endpoint[6:])  # leave no socket file behind
     data = np.load(out)
     os.unlink(out)
     return data, size
