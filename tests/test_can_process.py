@@ -43,16 +43,16 @@ def on_sim_time(run, topic, field):
 
 def test_can_experiment_gives_the_sim_experiments_wall(sim_and_can):
     """Same seed, same physics (shared code), same sensing algorithm: the wall behaves the same within
-    1 mm of peak penetration, 5 % of contact time and 2 mm RMS of endpoint path. The residue comes from
-    the frames' quantisation (1 mN·m torques, 1 mA currents) and from CAN timing."""
+    0.5 mm of peak penetration, 2 % of contact time and 0.5 mm RMS of endpoint path (measured: 0.02 mm,
+    0.02 %, 0.06 mm). The residue comes from the frames' quantisation (1 mN·m torques, 1 mA currents)."""
     (sim_run, sim), (can_run, over_can), _ = sim_and_can
     assert over_can["sim_time_s"] == pytest.approx(sim["sim_time_s"], abs=0.01)
-    assert abs(over_can["penetration_max_m"] - sim["penetration_max_m"]) < 0.001
-    assert abs(over_can["contact_fraction"] - sim["contact_fraction"]) < 0.05
+    assert abs(over_can["penetration_max_m"] - sim["penetration_max_m"]) < 0.0005
+    assert abs(over_can["contact_fraction"] - sim["contact_fraction"]) < 0.02
     ts, xs = sim_run["data"]["device_truth"]["sim_time_s"], sim_run["data"]["device_truth"]["endpoint_m"]
     tc, xc = can_run["data"]["device_truth"]["sim_time_s"], can_run["data"]["device_truth"]["endpoint_m"]
     diff = np.stack([np.interp(ts, tc, xc[:, k]) for k in range(2)], axis=1) - xs
-    assert float(np.sqrt((diff ** 2).sum(axis=1).mean())) < 0.002
+    assert float(np.sqrt((diff ** 2).sum(axis=1).mean())) < 0.0005
     assert over_can["brake_power_max_W"] <= 0.0
     assert over_can["contact_fraction"] > 0.3  # the hand did meet the wall over CAN
 
