@@ -70,6 +70,8 @@ class Brake(Node):
         "state_timeout_s": Param(float, 0.01, unit="s", doc="no joint_state for this long releases the brakes", minimum=0.0),
         "watchdog_period_s": Param(float, 0.002, unit="s", doc="how often the watchdog looks (a release comes at most this long after the timeout)", minimum=1e-4),
         "status_rate_hz": Param(float, 50.0, unit="Hz", doc="brake_status rate", minimum=0.1),
+        "clock": Param(str, "realtime", doc="the device's clock; in lockstep a command cannot be late, so its "
+                                             "source's age is not checked", choices=("realtime", "lockstep")),
         **CAN_PARAMS,
     }
 
@@ -96,7 +98,7 @@ class Brake(Node):
         self.watchdog = "command_timeout"  # nothing commanded yet: released
         self.released = True
         self.last_source_ns = 0
-        self.add_timer(p.watchdog_period_s, self.check_watchdog)
+        self.add_timer(p.watchdog_period_s, self.check_watchdog, gated=False)  # from the first moment, start or not
         self.add_timer(1.0 / p.status_rate_hz, self.publish_brake_status)
         self.bus = None
         self.measured = [0.0] * n
@@ -113,8 +115,10 @@ class Brake(Node):
             self.add_timer(0.1, self.send_heartbeat, gated=False)
 
     def on_joint_state(self, msg: dict) -> None:
-        self.last_state_ns = time.monotonic_ns()
+        # only a valid state of this device counts as fresh: invalid samples during a sensor outage must not
+        # keep the stale-state watchdog quiet, and the sign limit needs a velocity it can trust
         if len(msg["qdot_rad_s"]) == self.n and all(msg["valid"]):
+            self.last_state_ns = time.monotonic_ns()
             self.qdot = msg["qdot_rad_s"]
 
     def on_brake_command(self, msg: dict) -> None:
@@ -126,8 +130,9 @@ class Brake(Node):
         now = time.monotonic_ns()
         self.last_command_ns = now
         self.last_source_ns = msg["source_stamp_ns"]
-        if now - self.last_state_ns > p.state_timeout_s * 1e9:
-            self.set_released("stale_state", msg["source_stamp_ns"])
+        if now - self.last_state_ns > p.state_timeout_s * 1e9 or (
+                p.clock == "realtime" and now - msg["source_stamp_ns"] > p.state_timeout_s * 1e9):
+            self.set_released("stale_state", msg["source_stamp_ns"])  # no fresh state, or a command from an old one
             return
         current = []
         for i, tau in enumerate(msg["torque_N_m"]):
@@ -146,9 +151,13 @@ class Brake(Node):
         self.current = current
         self.enable = [c > 0.0 for c in current]
         if self.bus is not None:
-            for i, c in enumerate(current):
-                self.bus.send(self.codec.brake_command_frame(i, c, self.enable[i], self.cmd_counter[i]))
-                self.cmd_counter[i] = self._next(self.cmd_counter[i])
+            try:
+                for i, c in enumerate(current):
+                    self.bus.send(self.codec.brake_command_frame(i, c, self.enable[i], self.cmd_counter[i]))
+                    self.cmd_counter[i] = self._next(self.cmd_counter[i])
+            except Exception as exc:  # a full or broken bus must not kill the node that releases the brakes
+                self.count("can_send_errors")
+                self.warn(f"CAN send failed: {exc}", key="can_send")
         self.publish("brake_drive", BrakeDrive.make(current_A=current, enable=self.enable), source_stamp_ns=source_stamp_ns)
 
     def read_status(self) -> None:
@@ -174,6 +183,8 @@ class Brake(Node):
 
     def check_watchdog(self) -> None:
         if self.released:
+            if self.bus is not None and self.last_command_ns:
+                self.drive([0.0] * self.n, None)  # the drivers keep hearing 'zero', at the watchdog's rate
             return
         now = time.monotonic_ns()
         p = self.params

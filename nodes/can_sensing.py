@@ -19,7 +19,11 @@ import math
 import os
 import time
 
-from passive_haptics.can import close_bus
+from passive_haptics.can import EncoderStatus, TorqueStatus, close_bus
+
+# status bits that make a reading meaningless: the joint is invalid while they are set
+BAD_ENCODER = EncoderStatus.SIGNAL_LOST | EncoderStatus.COUNT_ERROR
+BAD_TORQUE = TorqueStatus.SENSOR_FAULT
 from passive_haptics.device import DeviceParams, VelocityEstimator
 from passive_haptics.graph.node import Node, Param, Pub
 from passive_haptics.messages import JointState
@@ -90,9 +94,13 @@ class CanSensing(Node):
         self.fresh_enc = [False] * self.n
         self.fresh_tau = [False] * self.n
         self.bad = [False] * self.n  # a bad counter spoils the joint until its next good frame
-        self.last_frame = [0.0] * self.n
+        self.bad_status = [False] * self.n  # the encoder board flags its reading as meaningless
+        self.bad_torque = [False] * self.n  # the torque sensor flags its reading as meaningless
+        self.last_frame = [0.0] * self.n  # newest encoder frame per joint (monotonic s)
+        self.last_torque = [0.0] * self.n  # newest torque frame per joint
         self.steps = [1] * self.n
         self.timed_out = False
+        self.gap = False
         self.add_reader(self.bus, self.read)
         self.add_timer(p.frame_timeout_s / 2 if p.frame_timeout_s > 0 else 0.001, self.check_timeouts)
         if self.recorder is not None:
@@ -126,6 +134,10 @@ class CanSensing(Node):
                     self.steps[i] = 1
                 self.enc_counter[i] = d.counter
                 self.counts[i] = d.values["counts"]
+                enc_bad = bool(int(d.values.get("status", 0)) & BAD_ENCODER)
+                if enc_bad:
+                    self.count("encoder_status_faults")
+                self.bad_status[i] = enc_bad
                 self.fresh_enc[i] = True
                 self.last_frame[i] = now
             else:
@@ -136,6 +148,11 @@ class CanSensing(Node):
                 self.tau_counter[i] = d.counter
                 self.tau[i] = float(d.values["tau_h"])
                 self.fresh_tau[i] = True
+                self.last_torque[i] = now
+                tau_bad = bool(int(d.values.get("status", 0)) & BAD_TORQUE)
+                if tau_bad:
+                    self.count("torque_status_faults")
+                self.bad_torque[i] = tau_bad
             if all(self.fresh_enc) and all(self.fresh_tau):
                 self.publish_cycle()
 
@@ -147,7 +164,13 @@ class CanSensing(Node):
             qdot = [0.0] * self.n
         else:
             qdot = list(self.estimator.update(q, self.period * max(self.steps)))
-        valid = [not b for b in self.bad]
+        valid = [not (b or s or t) for b, s, t in zip(self.bad, self.bad_status, self.bad_torque)]
+        if self.gap:
+            # the first cycle after an outage: the estimator restarts from it, and it is not acted on
+            self.estimator.reset(q, [0.0] * self.n)
+            qdot = [0.0] * self.n
+            valid = [False] * self.n
+            self.gap = False
         self.fresh_enc = [False] * self.n
         self.fresh_tau = [False] * self.n
         self.timed_out = False
@@ -155,17 +178,19 @@ class CanSensing(Node):
 
     def check_timeouts(self) -> None:
         now = time.monotonic()
-        late = [now - t > self.params.frame_timeout_s for t in self.last_frame]
+        late = [now - max(0.0, min(e, t)) > self.params.frame_timeout_s  # encoder or torque frames stopped
+                for e, t in zip(self.last_frame, self.last_torque)]
         if not any(late) or not self.primed:
             return
         if not self.timed_out:
             self.count("frame_timeouts")
             self.warn("joint frames missing: " + ", ".join(f"joint {i}" for i, x in enumerate(late) if x) + "; marking invalid", key="timeout")
         self.timed_out = True
+        self.gap = True  # the velocity estimate must not difference across the outage
         # an invalid sample, so the planner releases at once rather than waiting for staleness
         q = [(c or 0) * self.scale for c in self.counts]
         self.publish("joint_state", JointState.make(q_rad=q, qdot_rad_s=[0.0] * self.n, tau_h_N_m=[0.0] * self.n,
-                                                    valid=[not x and not b for x, b in zip(late, self.bad)]))
+                                                    valid=[False] * self.n))  # after an outage nothing is trusted
 
     def teardown(self) -> None:
         if self.recorder is not None:

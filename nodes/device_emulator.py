@@ -25,7 +25,7 @@ import numpy as np
 
 from passive_haptics.can import next_counter
 from passive_haptics.graph.node import Node, Param, ParameterError
-from passive_haptics.can import close_bus
+from passive_haptics.can import BrakeFault, close_bus
 from passive_haptics.nodes.can_sensing import CAN_PARAMS, connect_bus, make_codec
 from passive_haptics.nodes.sim_device import ExperimentEvents, SimDeviceNode, truth_message
 
@@ -41,7 +41,7 @@ class DeviceEmulator(Node):
     parameters = {
         **CAN_PARAMS,
         **{k: SimDeviceNode.parameters[k] for k in ("link_lengths_m", "clock", "rate_hz", "lockstep_timeout_s",
-                                                    "sim_duration_s", "seed", "device", "operator")},
+                                                    "sim_duration_s", "seed", "device", "operator", "driver_timeout_s")},
         "faults": Param(dict, {}, doc="fault injection: drop_rate, stuck_joint/stuck_at_s, bad_counter_joint/bad_counter_at_s, "
                                       "silence_at_s/silence_for_s (s of simulated time)"),
     }
@@ -74,6 +74,8 @@ class DeviceEmulator(Node):
         self.hb_counter = [0, 0]
         self.current = [0.0] * self.n
         self.enable = [False] * self.n
+        self.last_command_t = [0.0] * self.n  # simulated time of each brake's last BRAKE_CMD
+        self.timed_out = [False] * self.n
         self.stuck_frame = None
         self.bad_counter_done = False
         self.awaiting: set[int] = set()
@@ -103,6 +105,7 @@ class DeviceEmulator(Node):
             self.current[d.index] = float(d.values["current"])
             self.enable[d.index] = bool(d.values["enable"])
             self.sim.command(self.current, self.enable)
+            self.last_command_t[d.index] = self.sim.t_s
             if self.lockstep and self.awaiting:
                 self.awaiting.discard(d.index)
                 if not self.awaiting:
@@ -111,7 +114,8 @@ class DeviceEmulator(Node):
     def send_status(self) -> None:
         s = self.sim.state()
         for i in range(self.n):
-            self.bus.send(self.codec.brake_status_frame(i, s.brake_current_A[i], 0, self.status_counter[i]))
+            fault = int(BrakeFault.COMMAND_TIMEOUT) if self.timed_out[i] else 0
+            self.bus.send(self.codec.brake_status_frame(i, s.brake_current_A[i], fault, self.status_counter[i]))
             self.status_counter[i] = next_counter(self.status_counter[i])
 
     def send_heartbeats(self) -> None:
@@ -133,6 +137,13 @@ class DeviceEmulator(Node):
         if self.events.stop():
             self.request_stop()
             return
+        for i in range(self.n):  # the driver board's own command timeout: a dead host cannot leave a brake on
+            late = self.sim.t_s - self.last_command_t[i] > self.params.driver_timeout_s
+            if late and not self.timed_out[i] and self.current[i] > 0:
+                self.count("driver_timeouts")
+                self.current[i], self.enable[i] = 0.0, False
+                self.sim.command(self.current, self.enable)
+            self.timed_out[i] = late
         self.sim.step(self.dt)
         self.send_sample()
 

@@ -18,7 +18,7 @@ import socket
 import time
 
 from passive_haptics.graph.mcaplog import LogWriter
-from passive_haptics.graph.node import STATUS_TOPIC, Node, Param
+from passive_haptics.graph.node import STATUS_TOPIC, Node, Param, ParameterError
 from passive_haptics.messages import lookup
 
 
@@ -34,6 +34,12 @@ class Logger(Node):
                                 minimum=0.001, maximum=10.0),
         "include_status": Param(bool, True, doc="also record node_status heartbeats"),
     }
+
+    @classmethod
+    def check_params(cls, p) -> None:
+        norm = os.path.normpath(p.file)
+        if not p.file or os.path.isabs(p.file) or norm.startswith(".."):
+            raise ParameterError(f"parameter 'file': expected a path inside the run directory, got {p.file!r}")
 
     def wants_topic(self, topic: str) -> bool:
         p = self.params

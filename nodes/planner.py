@@ -47,6 +47,9 @@ class Planner(Node):
         "guard_min_tangential_N": Param(float, 1.0, unit="N", doc="the guard acts only while the hand pushes along the wall "
                                         "with at least this force (pressing straight in is a wall, not a lock)", minimum=0.0),
         "diagnostics_rate_hz": Param(float, 50.0, unit="Hz", doc="planner_diagnostics rate (0: none)", minimum=0.0),
+        "clock": Param(str, "realtime", doc="the device's clock; in lockstep the device waits for each command, "
+                                             "so a state cannot go stale and its wall-clock age is not checked",
+                       choices=("realtime", "lockstep")),
     }
 
     @classmethod
@@ -91,6 +94,13 @@ class Planner(Node):
                      source_stamp_ns=state_stamp)
 
     def on_wall_contact(self, wc: dict) -> None:
+        try:
+            self.plan(wc)
+        except Exception:
+            self.release(wc["source_stamp_ns"], "planner_error", self.n)  # never leave the last command standing
+            raise  # counted and logged by the node base
+
+    def plan(self, wc: dict) -> None:
         stamp = wc["source_stamp_ns"]
         js = self.states.get(stamp)
         now = time.monotonic_ns()
@@ -110,7 +120,7 @@ class Planner(Node):
         if not all(js["valid"]):
             self.release(stamp, "invalid_state", n)
             return
-        if now - stamp > self.max_age_ns:
+        if self.params.clock == "realtime" and now - stamp > self.max_age_ns:
             self.release(stamp, "stale_state", n)
             return
         if not wc["in_contact"]:

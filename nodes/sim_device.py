@@ -84,6 +84,9 @@ class SimDeviceNode(Node):
         "lockstep_timeout_s": Param(float, 0.05, unit="s", doc="lockstep: longest wait for a tick's brake command", minimum=0.0),
         "sim_duration_s": Param(float, 0.0, unit="s", doc="stop at this simulated time (0: run until stopped)", minimum=0.0),
         "seed": Param(int, 0, doc="seed of the sensor noise"),
+        "driver_timeout_s": Param(float, 0.02, unit="s", doc="the brake drivers zero their current when no command "
+                                  "came for this long (simulated time): a dead brake node cannot leave the brakes on",
+                                  minimum=0.001),
         "device": Param(dict, {}, doc="DeviceParams fields (masses, brakes, sensors, q0_rad...); see passive_haptics.device.params"),
         "operator": Param(dict, {}, doc="scripted hand: waypoints [{t_s, x_m, y_m, label}], stiffness_N_m, damping_N_s_m, force_limit_N"),
     }
@@ -106,6 +109,8 @@ class SimDeviceNode(Node):
         self.waiting_for: int | None = None
         self.wait_since_ns = 0
         self.pending = None  # newest brake_drive (realtime)
+        self.last_drive_t = 0.0  # simulated time of the last drive, for the drivers' own timeout
+        self.driver_timed_out = True  # no current before the first command
         self.ticks = 0
 
     def on_start(self) -> None:
@@ -124,9 +129,16 @@ class SimDeviceNode(Node):
         if not self.lockstep:
             self.pending = msg
             return
-        self.sim.command(msg["current_A"], msg["enable"])  # a release from the watchdog applies at once
-        if msg["source_stamp_ns"] == self.waiting_for:
-            self.advance()
+        if msg["source_stamp_ns"] != self.waiting_for:
+            self.count("unmatched_drives")  # lockstep applies exactly the drive computed from each tick
+            return
+        self.apply(msg)
+        self.advance()
+
+    def apply(self, msg: dict) -> None:
+        self.sim.command(msg["current_A"], msg["enable"])
+        self.last_drive_t = self.sim.t_s
+        self.driver_timed_out = not any(c > 0 for c in msg["current_A"])  # nothing to time out while released
 
     def check_lockstep(self) -> None:
         if self.waiting_for is not None and time.monotonic_ns() - self.wait_since_ns > self.params.lockstep_timeout_s * 1e9:
@@ -135,7 +147,7 @@ class SimDeviceNode(Node):
 
     def tick(self) -> None:
         if self.pending is not None:
-            self.sim.command(self.pending["current_A"], self.pending["enable"])
+            self.apply(self.pending)
             self.pending = None
         self.advance()
 
@@ -144,6 +156,11 @@ class SimDeviceNode(Node):
         if self.events.stop():
             self.request_stop()
             return
+        if not self.driver_timed_out and self.sim.t_s - self.last_drive_t > self.params.driver_timeout_s:
+            self.count("driver_timeouts")
+            self.warn("brake drivers: no command for driver_timeout_s, current to zero", key="driver")
+            self.sim.command([0.0] * self.sim.n, [False] * self.sim.n)
+            self.driver_timed_out = True
         self.sim.step(self.dt)
         self.publish_sample()
 

@@ -112,6 +112,8 @@ def test_injected_faults_are_detected_and_release_the_brakes(tmp_path, fault):
     for _, _, msg in LogReader(os.path.join(str(tmp_path / "run"), "log.mcap")).messages(["node_status"]):
         last[msg["node"]] = msg
     assert last["can_sensing"]["counters"].get(counter, 0) >= 1, last["can_sensing"]["counters"]
+    # no valid state carries a velocity differenced across a gap (the estimator restarts after an outage)
+    assert abs(js["qdot_rad_s"][~invalid]).max() < 5.0
     if fault == "stuck":  # a frozen board stays invalid: the brakes stay released to the end
         assert invalid[-10:].all() and (bd["current_A"][-10:] == 0.0).all()
 

@@ -73,3 +73,26 @@ def test_latest_value_dispatch_acts_on_newest_only(tmp_path):
     node._dispatch([(state, make_msg(3)), (state, make_msg(4))])
     assert node.seen[-1] == ("state", 4) and ("state", 3) not in node.seen
     node._sub.close()
+
+
+def test_sim_device_drivers_zero_the_current_when_commands_stop(tmp_path):
+    """A dead brake node cannot leave the simulated brakes on: the drivers time out to zero current."""
+    from passive_haptics.graph.bus import ipc_endpoint
+    from passive_haptics.nodes.sim_device import SimDeviceNode
+
+    node = SimDeviceNode(NodeConfig(name="sim", module="sim_device", run_dir=str(tmp_path),
+                                    pub_endpoint=ipc_endpoint(str(tmp_path), "sim"),
+                                    params={"clock": "realtime", "driver_timeout_s": 0.02}))
+    node.setup()
+    node.on_start()
+    node.pending = {"current_A": [1.0, 1.0], "enable": [True, True]}
+    node.tick()
+    for _ in range(15):  # commands still 'fresh': the current rises through the lag
+        node.tick()
+    assert min(node.sim.state().brake_capacity_N_m) > 0.5
+    for _ in range(200):  # no command for 200 ms
+        node.tick()
+    assert node.counters["driver_timeouts"] == 1
+    assert max(node.sim.state().brake_capacity_N_m) < 1e-3
+    node._pub.close()
+    node._sub.close()

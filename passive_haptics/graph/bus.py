@@ -86,6 +86,11 @@ class Publisher:
 
     def close(self) -> None:
         self.sock.close()
+        if self.endpoint.startswith("ipc://"):
+            try:  # leave no socket file behind, even when the launcher cannot clean up after us
+                os.unlink(self.endpoint[len("ipc://"):])
+            except OSError:
+                pass
 
 
 class Subscriber:

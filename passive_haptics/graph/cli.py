@@ -37,7 +37,9 @@ def load_manifest(run_dir: str | None, runs_root: str = "runs", need_running: bo
         with open(path) as fh:
             manifest = json.load(fh)
         if need_running and not _pid_alive(manifest.get("launcher_pid")):
-            raise CliError(f"--run-dir {run_dir}: that graph is not running (state '{manifest.get('state')}')")
+            state = manifest.get("state")
+            why = "its launcher died" if state in ("starting", "running", "stopping") else f"state '{state}'"
+            raise CliError(f"--run-dir {run_dir}: that graph is not running ({why})")
         return manifest
     candidates = sorted(glob.glob(os.path.join(runs_root, "*", "graph.json")), key=os.path.getmtime, reverse=True)
     for path in candidates:
@@ -106,6 +108,12 @@ def cmd_launch(args) -> int:
         return 0
     if os.path.isdir(run_dir) and os.path.exists(os.path.join(run_dir, "graph.json")):
         raise CliError(f"--run-dir {run_dir}: already holds a run (graph.json); choose a new directory")
+    try:
+        os.makedirs(run_dir, exist_ok=True)
+        if not os.access(run_dir, os.W_OK):
+            raise PermissionError(f"not writable: {run_dir}")
+    except OSError as exc:
+        raise CliError(f"--run-dir {run_dir}: cannot create a run directory there ({exc})") from None
     launcher = Launcher(desc, run_dir, transport=args.transport, quiet=args.quiet,
                         console=False if args.no_console else None)
     return launcher.run()
@@ -334,8 +342,11 @@ def cmd_msg_doc(args) -> int:
 
     text = render_markdown()
     if args.output:
-        with open(args.output, "w") as fh:
-            fh.write(text)
+        try:
+            with open(args.output, "w") as fh:
+                fh.write(text)
+        except OSError as exc:
+            raise CliError(f"--output {args.output}: {exc.strerror}") from None
     else:
         sys.stdout.write(text)
     return 0

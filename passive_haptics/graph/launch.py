@@ -292,6 +292,10 @@ class _Loader:
                 if not isinstance(v, kind) or (isinstance(v, bool) and kind is not bool):
                     raise LaunchError(file, f"{key}.{k}", f"expected {_type_name(kind)}, got {_describe(v)}")
                 setattr(spec, k, v)
+        if spec.respawn_max < 0:
+            raise LaunchError(file, f"{key}.respawn_max", f"expected a count ≥ 0 (0: no limit), got {spec.respawn_max}")
+        if spec.respawn_delay_s < 0:
+            raise LaunchError(file, f"{key}.respawn_delay_s", f"expected a delay ≥ 0 s, got {spec.respawn_delay_s}")
         if not 0 <= spec.realtime_priority <= 99:
             raise LaunchError(file, f"{key}.realtime_priority", f"expected 0 (normal) or a SCHED_FIFO priority 1-99, got {spec.realtime_priority}")
         env = node.get("env", {})

@@ -432,8 +432,8 @@ class Node:
         except MessageError:
             self.counters["decode_errors"] += 1
             return
-        if msg["name"] == "start" and not self._started and self._wired():
-            self._begin()
+        if msg["name"] == "start" and not self._started:
+            self._begin()  # the launcher says go (every node ready, or its start-up timeout passed)
         elif msg["name"] == "shutdown":
             self._stop = True
 
@@ -441,7 +441,11 @@ class Node:
         now = time.monotonic_ns()
         for t in self._timers:
             if t.due(now):
-                t.callback()
+                try:
+                    t.callback()
+                except Exception:
+                    self.counters["handler_errors"] += 1
+                    self.warn(f"timer callback failed:\n{traceback.format_exc()}", key=f"timer:{id(t)}")
                 now = time.monotonic_ns()
 
     def run(self) -> int:
