@@ -170,3 +170,11 @@ def test_wall_corner_renders_both_walls(tmp_path):
     # in the corner the desired force is the sum of both springs: it has a component along each normal
     both = [i for i, w in enumerate(wc["wall_id"]) if w == "left" and wc["endpoint_m"][i][1] > 0.45]
     assert both and all(wc["force_desired_N"][i][1] < 0 and wc["force_desired_N"][i][0] > 0 for i in both)
+
+
+def test_lockstep_runs_are_deterministic_for_a_seed(tmp_path):
+    a, _, _ = run_graph(VIRTUAL_WALL, str(tmp_path / "a"), "clock=lockstep", "seed=4", "sim_duration=2.0")
+    b, _, _ = run_graph(VIRTUAL_WALL, str(tmp_path / "b"), "clock=lockstep", "seed=4", "sim_duration=2.0")
+    for topic, field in (("device_truth", "endpoint_m"), ("device_truth", "brake_torque_N_m"),
+                         ("joint_state", "qdot_rad_s"), ("brake_command", "torque_N_m"), ("brake_command", "mode")):
+        assert np.array_equal(a["data"][topic][field], b["data"][topic][field]), f"{topic}.{field} differs"
