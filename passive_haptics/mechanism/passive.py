@@ -139,7 +139,7 @@ def _reference_forces_two(J):
     j00, j01, j10, j11 = J[..., 0, 0], J[..., 0, 1], J[..., 1, 0], J[..., 1, 1]
     det = j00 * j11 - j01 * j10
     scale = np.abs(j00) + np.abs(j01) + np.abs(j10) + np.abs(j11)
-    with np.errstate(invalid="ignore", divide="ignore"):
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):  # the singular ones are masked to NaN
         inv = np.where(np.abs(det) > 1e-12 * scale**2, 1.0 / det, np.nan)
     ax, ay, bx, by = j10 * inv, -j00 * inv, j11 * inv, -j01 * inv
     forces = np.stack([np.stack([ax, ay], -1), np.stack([bx, by], -1),
