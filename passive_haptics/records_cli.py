@@ -285,6 +285,7 @@ def register(subparsers) -> None:
     """Add ``log info|export|cat`` and ``report`` to the ``phd`` subcommands."""
     register_report(subparsers)
     register_replay(subparsers)
+    register_record(subparsers)
     log = subparsers.add_parser("log", help="inspect, plot and export MCAP logs of runs (info, export, plot, cat)",
                                 description="Inspect and export the MCAP logs the logger node writes (see docs/records.md).")
     log.set_defaults(func=lambda args: (log.print_help(), 2)[1])
@@ -449,3 +450,88 @@ def register_replay(sub) -> None:
     p.add_argument("--transport", choices=("ipc", "tcp"), default="ipc")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=cmd_replay)
+
+
+def cmd_record(args) -> int:
+    """Record topics of a running graph from outside it (like `ros2 bag record`), into one MCAP file."""
+    import signal
+    import time
+
+    import zmq
+
+    from passive_haptics.graph.bus import Subscriber, split_topic
+    from passive_haptics.graph.cli import load_manifest, topic_endpoints
+    from passive_haptics.messages import MessageError, decode, lookup
+
+    manifest = load_manifest(args.run_dir, args.runs)
+    topics = [t for v in (args.topics or []) for t in v.split(",") if t] or sorted(manifest["topics"])
+    sub = Subscriber(zmq.Context.instance())
+    types = {}
+    for t in topics:
+        type_name, endpoints = topic_endpoints(manifest, t)  # CliError for a topic the graph does not have
+        types[t] = lookup(type_name)
+        for ep in endpoints:
+            sub.connect(ep)
+        sub.subscribe(t)
+    out = args.output or os.path.join(manifest["run_dir"], f"record-{time.strftime('%Y%m%d-%H%M%S')}.mcap")
+    try:
+        writer = LogWriter(out)
+    except OSError as exc:
+        raise CliError(f"--output {out}: {exc.strerror}") from None
+    for t in topics:
+        writer.add_channel(t, types[t])
+    gj = os.path.join(manifest["run_dir"], "graph.json")
+    with open(gj, "rb") as fh:
+        writer.attach("graph.json", fh.read(), "application/json")
+    writer.add_metadata("record", {"graph": manifest["name"], "run_dir": manifest["run_dir"], "topics": ",".join(topics)})
+    stop = {"flag": False}
+    old = signal.signal(signal.SIGINT, lambda *a: stop.update(flag=True))
+    poller = zmq.Poller()
+    poller.register(sub.sock, zmq.POLLIN)
+    counts = {t: 0 for t in topics}
+    bad = 0
+    end = time.monotonic() + args.duration if args.duration else None
+    last_flush = time.monotonic()
+    print(f"recording {len(topics)} topics of {manifest['name']} into {out} (Ctrl-C to stop)", file=sys.stderr)
+    try:
+        while not stop["flag"] and (end is None or time.monotonic() < end):
+            if poller.poll(50):
+                for frame, payload in sub.recv_pending():
+                    topic = split_topic(frame)
+                    try:
+                        msg = decode(payload, types[topic]) if payload is not None and topic in types else None
+                    except MessageError:
+                        msg = None
+                    if msg is None:
+                        bad += 1
+                        continue
+                    writer.write(topic, msg, time.monotonic_ns())
+                    counts[topic] += 1
+            if time.monotonic() - last_flush > 0.1:
+                writer.flush()
+                last_flush = time.monotonic()
+    finally:
+        signal.signal(signal.SIGINT, old)
+        writer.close()
+        sub.close()
+    summary = {"file": out, "messages": counts, "rejected": bad}
+    if args.json:
+        print(json.dumps(summary, indent=1))
+    else:
+        print(f"{out}: " + ", ".join(f"{t} {n}" for t, n in counts.items()) + (f"; {bad} rejected" if bad else ""))
+    return 0
+
+
+def register_record(sub) -> None:
+    p = sub.add_parser("record", help="record topics of a running graph into an MCAP file",
+                       description="Attach to the newest running graph (or --run-dir), record its topics "
+                                   "(all, or --topics) into one MCAP file until Ctrl-C or --duration; flushed "
+                                   "every 100 ms. The experiments' own logger node records from inside the graph; "
+                                   "this records from outside, e.g. a graph launched without one.")
+    p.add_argument("--topics", nargs="*", help="topics to record (default: every topic of the graph)")
+    p.add_argument("-o", "--output", help="MCAP file (default: record-<time>.mcap in the graph's run directory)")
+    p.add_argument("--duration", type=float, default=0.0, help="stop after this many seconds")
+    p.add_argument("--run-dir", help="run directory of the graph (default: the newest running graph under ./runs)")
+    p.add_argument("--runs", default="runs", help="where to look for running graphs")
+    p.add_argument("--json", action="store_true", help="what was recorded, as JSON")
+    p.set_defaults(func=cmd_record)

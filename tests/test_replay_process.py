@@ -119,3 +119,23 @@ def test_log_plot_draws_fields_and_rejects_unknown_ones(recorded, tmp_path):
     assert r.returncode == 2 and "joint_state.nope" in r.stderr and "q_rad" in r.stderr
     r = phd("log", "plot", recorded, "wall_contact.penetration_m", "--out", png)
     assert r.returncode == 2 and "wall_contact" in r.stderr
+
+
+def test_record_attaches_to_a_running_graph(tmp_path):
+    launch = write(str(tmp_path / "g.toml"), RECORD.replace("duration_s = 1.5", "duration_s = 0.0"))
+    run_dir = str(tmp_path / "run")
+    out = str(tmp_path / "rec.mcap")
+    with Graph(launch, run_dir) as g:
+        g.wait_running()
+        r = phd("record", "--run-dir", run_dir, "--topics", "joint_state", "relayed", "-o", out, "--duration", "1.5",
+                "--json", timeout=60)
+        assert r.returncode == 0, r.stderr
+        r2 = phd("record", "--run-dir", run_dir, "--topics", "nope", "-o", str(tmp_path / "x.mcap"))
+        g.interrupt()
+    counts = json.loads(r.stdout)["messages"]
+    assert counts["joint_state"] > 300 and counts["relayed"] > 300
+    got = messages(out, "joint_state")
+    assert len(got) == counts["joint_state"]
+    seqs = [m["seq"] for m in got]
+    assert seqs == list(range(seqs[0], seqs[0] + len(seqs)))  # nothing lost while recording
+    assert r2.returncode == 2 and "no such topic" in r2.stderr
