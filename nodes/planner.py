@@ -16,7 +16,7 @@ import math
 import time
 
 from passive_haptics.graph.node import Node, Param, ParameterError, Pub, Sub
-from passive_haptics.mechanism import (STRATEGIES, MechanismError, endpoint_and_jacobian, guidance_verdict, plan_brake_torques,
+from passive_haptics.mechanism import (STRATEGIES, MechanismError, joint_angles, endpoint_and_jacobian, guidance_verdict, plan_brake_torques,
                                        reference_labels, sdof_acceleration, validate_links, validate_transmission)
 from passive_haptics.messages import (MODE_FREE, MODE_RELEASED, MODE_STICK, BrakeCommand, JointState,
                                       PlannerDiagnostics, WallContact)
@@ -195,13 +195,8 @@ class Planner(Node):
 
     def verdict(self, J, js, wc):
         """Fig. 9 verdict for the wall in contact and the human torques (Eq. 9 signs from τ_H)."""
-        curvature = sdof_acceleration(self.links, self.joint_angles(js["q_rad"]), self.T)
+        curvature = sdof_acceleration(self.links, joint_angles(js["q_rad"], self.T), self.T)
         return guidance_verdict(J, wc["normal"], js["tau_h_N_m"], curvature)
-
-    def joint_angles(self, beta):
-        if self.T is None:
-            return beta
-        return [sum(self.T[i][j] * beta[j] for j in range(self.n)) for i in range(self.n)]
 
     def diagnostics(self, now: int, plan, wc: dict, guidance_possible: bool, stamp: int) -> None:
         if not self.diag_period_ns or now < self.next_diag_ns:

@@ -237,8 +237,7 @@ class _Loader:
         if not isinstance(params, dict):
             raise LaunchError(path, "params", "expected a table of global parameters")
         for k, v in self.subst(params, scope, path, "params").items():
-            if top or k not in self.global_params:
-                self.global_params.setdefault(k, (v, path, f"params.{k}"))
+            self.global_params.setdefault(k, (v, path, f"params.{k}"))  # the top file is read first: it wins
         for i, inc in enumerate(_table_list(data, "include", path)):
             key = f"include[{i}]"
             _check_keys(inc, INCLUDE_KEYS, path, key)

@@ -357,9 +357,9 @@ class Node:
         rates = {t: (n - self._sent_at_status.get(t, 0)) / dt for t, n in self._pub.sent.items() if t != STATUS_TOPIC}
         self._sent_at_status = dict(self._pub.sent)
         self._last_status_ns = now
-        for t in self._timers:
-            if t.overruns:
-                self.counters["timer_overruns"] = sum(x.overruns for x in self._timers)
+        overruns = sum(t.overruns for t in self._timers)
+        if overruns:
+            self.counters["timer_overruns"] = overruns
         msg = NodeStatus.make(
             node=self.name, state=self.state, pid=os.getpid(), uptime_s=(now - self._start_ns) / 1e9,
             counters=dict(self.counters), rates_hz=rates, info=self.info,
@@ -523,10 +523,12 @@ class Node:
 
     def _poll_timeout(self) -> tuple[int, int | None]:
         """Milliseconds to block in poll, and the deadline to sleep to when a precise timer is next."""
-        active = [t for t in self._timers if t.active]
-        if not active:
+        nxt = None
+        for t in self._timers:  # every loop pass: no list, no lambda
+            if t.active and (nxt is None or t.next_ns < nxt.next_ns):
+                nxt = t
+        if nxt is None:
             return MAX_POLL_MS, None
-        nxt = min(active, key=lambda t: t.next_ns)
         remaining_ns = nxt.next_ns - time.monotonic_ns()
         if remaining_ns <= 0:
             return 0, None
