@@ -14,6 +14,13 @@ band is zeroed: brakes never add energy). The watchdog releases every brake
 when no fresh command came within ``command_timeout_s`` or no fresh
 joint_state within ``state_timeout_s``: a locked brake traps the user's hand,
 a released one cannot hurt. Zero current on shutdown.
+
+On the lockstep clock the device's time stands still while the graph computes,
+so a wall-clock age says nothing about it (a loaded machine would release the
+brakes at random and the run would not be reproducible). There the watchdog
+counts the device's samples instead: more than ``command_timeout_s · rate_hz``
+valid states without a command release the brakes, answering the state that
+tripped it; a state cannot go stale, since no device time passes without one.
 """
 
 from __future__ import annotations
@@ -70,8 +77,9 @@ class Brake(Node):
         "state_timeout_s": Param(float, 0.01, unit="s", doc="no joint_state for this long releases the brakes", minimum=0.0),
         "watchdog_period_s": Param(float, 0.002, unit="s", doc="how often the watchdog looks (a release comes at most this long after the timeout)", minimum=1e-4),
         "status_rate_hz": Param(float, 50.0, unit="Hz", doc="brake_status rate", minimum=0.1),
-        "clock": Param(str, "realtime", doc="the device's clock; in lockstep a command cannot be late, so its "
-                                             "source's age is not checked", choices=("realtime", "lockstep")),
+        "clock": Param(str, "realtime", doc="the device's clock; in lockstep the watchdog counts device samples "
+                                             "(rate_hz) instead of wall-clock time", choices=("realtime", "lockstep")),
+        "rate_hz": Param(float, 1000.0, unit="Hz", doc="the device's sample rate (lockstep: the watchdog's time base)", minimum=1.0),
         **CAN_PARAMS,
     }
 
@@ -98,6 +106,8 @@ class Brake(Node):
         self.watchdog = "command_timeout"  # nothing commanded yet: released
         self.released = True
         self.last_source_ns = 0
+        self.lockstep = p.clock == "lockstep"
+        self.states_since_command = 0  # lockstep: the watchdog's clock, in device samples
         self.add_timer(p.watchdog_period_s, self.check_watchdog, gated=False)  # from the first moment, start or not
         self.add_timer(1.0 / p.status_rate_hz, self.publish_brake_status)
         self.bus = None
@@ -120,6 +130,11 @@ class Brake(Node):
         if len(msg["qdot_rad_s"]) == self.n and all(msg["valid"]):
             self.last_state_ns = time.monotonic_ns()
             self.qdot = msg["qdot_rad_s"]
+            if self.lockstep:
+                self.states_since_command += 1
+                if not self.released and self.states_since_command > self.params.command_timeout_s * self.params.rate_hz:
+                    self.set_released("command_timeout", msg["stamp_ns"])  # the device moved on without commands
+                    self.publish_brake_status()
 
     def on_brake_command(self, msg: dict) -> None:
         p = self.params
@@ -130,8 +145,9 @@ class Brake(Node):
         now = time.monotonic_ns()
         self.last_command_ns = now
         self.last_source_ns = msg["source_stamp_ns"]
-        if now - self.last_state_ns > p.state_timeout_s * 1e9 or (
-                p.clock == "realtime" and now - msg["source_stamp_ns"] > p.state_timeout_s * 1e9):
+        self.states_since_command = 0
+        if not self.lockstep and (now - self.last_state_ns > p.state_timeout_s * 1e9
+                                  or now - msg["source_stamp_ns"] > p.state_timeout_s * 1e9):
             self.set_released("stale_state", msg["source_stamp_ns"])  # no fresh state, or a command from an old one
             return
         current = []
@@ -182,6 +198,8 @@ class Brake(Node):
         self.drive([0.0] * self.n, source_stamp_ns)
 
     def check_watchdog(self) -> None:
+        if self.lockstep:
+            return  # device time: counted in on_joint_state; a repeated zero would read as the next tick's answer
         if self.released:
             if self.bus is not None and self.last_command_ns:
                 self.drive([0.0] * self.n, None)  # the drivers keep hearing 'zero', at the watchdog's rate

@@ -128,7 +128,13 @@ class DeviceEmulator(Node):
         self.advance()
 
     def check_lockstep(self) -> None:
-        if self.awaiting and time.monotonic() - self.wait_since > self.params.lockstep_timeout_s:
+        if not self.awaiting:
+            return
+        waited = time.monotonic() - self.wait_since
+        if self.awaiting == {-1}:  # a silent tick awaits nothing: it lasts its period of wall-clock time
+            if waited >= self.dt:
+                self.advance()
+        elif waited > self.params.lockstep_timeout_s:
             self.count("lockstep_timeouts")
             self.advance()
 
@@ -182,7 +188,8 @@ class DeviceEmulator(Node):
         if self.lockstep:
             self.awaiting = set(range(self.n)) if not silent else set()
             self.wait_since = time.monotonic()
-            if silent:  # nothing was sent, so no command will come back: keep time moving
+            if silent:  # nothing was sent, so no command will come back: time runs on in real time, and the
+                # host's frame timeouts see the silence as they would on the device
                 self.awaiting = {-1}
 
     def teardown(self) -> None:

@@ -12,7 +12,9 @@ Clocks:
 - ``lockstep``: each tick waits for the brake_drive computed from its own sample
   (matched by source stamp), then steps; deterministic for a seed, as fast as the
   graph goes. A drive that does not come within ``lockstep_timeout_s`` is
-  counted (``lockstep_timeouts``) and the tick proceeds with the held command.
+  counted (``lockstep_timeouts``) and the tick proceeds with the held command;
+  such a run is no longer reproducible, so the timeout is long (0.5 s: a stall
+  of a loaded machine, not a slow graph) and the report names the count.
 With ``sim_duration_s`` > 0 the node stops itself at that simulated time (mark
 it ``required`` so the graph stops with it).
 """
@@ -81,7 +83,7 @@ class SimDeviceNode(Node):
         "link_lengths_m": Param(list, [0.3, 0.3], unit="m", doc="link lengths"),
         "clock": Param(str, "realtime", doc="realtime: wall-clock ticks; lockstep: each tick waits for its brake command", choices=CLOCKS),
         "rate_hz": Param(float, 1000.0, unit="Hz", doc="tick rate (the physics steps 1/rate_hz per tick)", minimum=1.0, maximum=20000.0),
-        "lockstep_timeout_s": Param(float, 0.05, unit="s", doc="lockstep: longest wait for a tick's brake command", minimum=0.0),
+        "lockstep_timeout_s": Param(float, 0.5, unit="s", doc="lockstep: longest wait for a tick's brake command", minimum=0.0),
         "sim_duration_s": Param(float, 0.0, unit="s", doc="stop at this simulated time (0: run until stopped)", minimum=0.0),
         "seed": Param(int, 0, doc="seed of the sensor noise"),
         "driver_timeout_s": Param(float, 0.02, unit="s", doc="the brake drivers zero their current when no command "

@@ -37,12 +37,16 @@ def load_run(run_dir: str, log_name: str = "log.mcap") -> dict:
     reader = LogReader(path)
     present = reader.topics()
     data = {t: reader.arrays(t) for t in TOPICS if t in present}
+    counters: dict = {}
+    if "node_status" in present:  # each node's last heartbeat holds its final counters
+        for _, _, msg in reader.messages(["node_status"]):
+            counters[msg["node"]] = msg["counters"]
     manifest = None
     gj = os.path.join(run_dir, "graph.json")
     if os.path.isfile(gj):
         with open(gj) as fh:
             manifest = json.load(fh)
-    return {"data": data, "manifest": manifest, "log": reader.summary(), "path": path}
+    return {"data": data, "manifest": manifest, "log": reader.summary(), "path": path, "node_counters": counters}
 
 
 def _node_params(manifest: dict | None, module_suffix: str) -> dict:
@@ -122,6 +126,11 @@ def run_summary(run_dir: str, run: dict | None = None) -> dict:
     # lost: gone in transport (seq gaps); superseded: a node acted on a newer sample of a burst (latest value)
     out["superseded_states"] = unanswered
     out["lost_control_messages"] = gaps
+    counters = run.get("node_counters") or {}
+    out["node_counters"] = counters
+    out["lockstep_timeouts"] = int(sum(c.get("lockstep_timeouts", 0) for c in counters.values()))
+    out["watchdog_releases"] = {k[len("watchdog_"):]: v for c in counters.values() for k, v in c.items()
+                                if k.startswith("watchdog_") and v}
     return out
 
 
@@ -129,12 +138,22 @@ def lock_metrics(bc: dict, wc: dict, truth: dict, min_push_N: float = 1.0) -> di
     """Locking (Section 5): the longest stretch of samples with every brake stuck, the endpoint in a
     wall and the hand pushing along it (≥ ``min_push_N``); and how far the endpoint slid along the wall."""
     t_of = dict(zip(truth["source_stamp_ns"].tolist(), range(len(truth["sim_time_s"]))))
+    truth_stamps = truth["stamp_ns"]
+
+    def truth_index(src):
+        # sim_device stamps its truth with the state's stamp; the CAN emulator's truth has its own stamps, so
+        # the state's is the newest truth published before the state was
+        i = t_of.get(src)
+        if i is None:
+            i = int(np.searchsorted(truth_stamps, src, side="right")) - 1
+        return i if i >= 0 else None
+
     w_of = dict(zip(wc["source_stamp_ns"].tolist(), range(len(wc["penetration_m"]))))
     best = cur = 0.0
     period = float(np.median(np.diff(truth["sim_time_s"])))
     along = []
     for k, src in enumerate(bc["source_stamp_ns"].tolist()):
-        i, j = t_of.get(src), w_of.get(src)
+        i, j = truth_index(src), w_of.get(src)
         if i is None or j is None:
             continue
         n = wc["normal"][j]
@@ -160,7 +179,7 @@ def format_summary(s: dict) -> str:
         lines.append(f"  penetration        max {s['penetration_max_m'] * 1e3:.2f} mm, mean in contact "
                      f"{s['penetration_mean_in_contact_m'] * 1e3:.2f} mm, in contact {s['contact_fraction'] * 100:.0f} % of samples")
     if "brake_power_max_W" in s:
-        lines.append(f"  brake power        max {s['brake_power_max_W']:.3g} W (≤ 0: brakes only dissipate), "
+        lines.append(f"  brake power        max {s['brake_power_max_W'] + 0.0:.3g} W (≤ 0: brakes only dissipate), "
                      f"dissipated {s['brake_energy_dissipated_J']:.3g} J")
     if s.get("displayable_fraction_in_contact") is not None:
         lines.append(f"  displayable        {s['displayable_fraction_in_contact'] * 100:.0f} % of contact samples; "
@@ -176,6 +195,12 @@ def format_summary(s: dict) -> str:
                      f"hand pushes along it); slid {s['slide_m'] * 1e3:.1f} mm along the wall")
     lines.append(f"  loop period        {us('loop_period')}")
     lines.append(f"  sensing → brake    {us('sensing_to_brake')}")
+    if s.get("watchdog_releases"):
+        lines.append("  watchdog           " + ", ".join(f"{k.replace('_', ' ')} ×{v}" for k, v in s["watchdog_releases"].items())
+                     + " (brakes released)")
+    if (s.get("args") or {}).get("clock") == "lockstep":
+        lines.append(f"  lockstep           {s.get('lockstep_timeouts', 0)} timeouts"
+                     + (" (the device moved on without a command: not reproducible)" if s.get("lockstep_timeouts") else ""))
     lines.append(f"  lost messages      {s['lost_control_messages']} on control topics (seq gaps); "
                  f"{s.get('superseded_states', 0)} states superseded by a newer sample; "
                  f"commands traced to their state {s.get('commands_traced_to_state', 0) * 100:.1f} %")

@@ -46,6 +46,9 @@ def test_can_experiment_gives_the_sim_experiments_wall(sim_and_can):
     0.5 mm of peak penetration, 2 % of contact time and 0.5 mm RMS of endpoint path (measured: 0.02 mm,
     0.02 %, 0.06 mm). The residue comes from the frames' quantisation (1 mN·m torques, 1 mA currents)."""
     (sim_run, sim), (can_run, over_can), _ = sim_and_can
+    for s in (sim, over_can):  # every tick answered by its own command, no wall-clock watchdog in device time
+        assert s["lockstep_timeouts"] == 0 and not s["watchdog_releases"], s["node_counters"]
+    assert over_can["superseded_states"] == 0
     assert over_can["sim_time_s"] == pytest.approx(sim["sim_time_s"], abs=0.01)
     assert abs(over_can["penetration_max_m"] - sim["penetration_max_m"]) < 0.0005
     assert abs(over_can["contact_fraction"] - sim["contact_fraction"]) < 0.02

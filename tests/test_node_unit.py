@@ -96,3 +96,53 @@ def test_sim_device_drivers_zero_the_current_when_commands_stop(tmp_path):
     assert max(node.sim.state().brake_capacity_N_m) < 1e-3
     node._pub.close()
     node._sub.close()
+
+
+def _brake(tmp_path, clock, **params):
+    from passive_haptics.graph.bus import ipc_endpoint
+    from passive_haptics.nodes.brake import Brake
+
+    node = Brake(NodeConfig(name="brake", module="brake", run_dir=str(tmp_path), pub_endpoint=ipc_endpoint(str(tmp_path), "brake"),
+                            params={"clock": clock, "command_timeout_s": 0.01, "state_timeout_s": 0.01, "rate_hz": 1000.0,
+                                    **params}))
+    node.setup()
+    return node
+
+
+def _state(stamp_ns):
+    return {"stamp_ns": stamp_ns, "q_rad": [0.0, 0.0], "qdot_rad_s": [0.0, 0.0], "tau_h_N_m": [0.0, 0.0], "valid": [True, True]}
+
+
+def _command(source_ns):
+    return {"source_stamp_ns": source_ns, "torque_N_m": [0.5, -0.5]}
+
+
+@pytest.mark.parametrize("clock", ["realtime", "lockstep"])
+def test_brake_watchdog_runs_on_the_devices_clock(tmp_path, clock):
+    """A stalled machine (50 ms between a state and its command, longer than the 10 ms timeouts) releases
+    the brakes on the realtime clock; on the lockstep clock no device time passed, so the command holds.
+    There, 10 device samples without a command are the timeout."""
+    import time
+
+    node = _brake(tmp_path, clock)
+    t0 = time.monotonic_ns()
+    node.on_joint_state(_state(t0))
+    node.on_brake_command(_command(t0))
+    assert not node.released and node.current[0] > 0
+    for k in range(1, 4):
+        time.sleep(0.05)  # the stall
+        node.check_watchdog()
+        stamp = time.monotonic_ns()
+        node.on_joint_state(_state(stamp))
+        node.on_brake_command(_command(stamp))
+    if clock == "realtime":
+        assert node.counters.get("watchdog_command_timeout", 0) + node.counters.get("watchdog_stale_state", 0) >= 1
+    else:
+        assert not node.released and node.current[0] > 0 and not any(k.startswith("watchdog_") for k in node.counters)
+        for k in range(10):  # the planner stops answering: the device moves on for 10 samples, held
+            node.on_joint_state(_state(time.monotonic_ns()))
+            assert not node.released
+        node.on_joint_state(_state(time.monotonic_ns()))  # the 11th: more than 10 ms of device time
+        assert node.released and node.current == [0.0, 0.0] and node.counters["watchdog_command_timeout"] == 1
+    node._pub.close()
+    node._sub.close()

@@ -173,8 +173,10 @@ def test_wall_corner_renders_both_walls(tmp_path):
 
 
 def test_lockstep_runs_are_deterministic_for_a_seed(tmp_path):
-    a, _, _ = run_graph(VIRTUAL_WALL, str(tmp_path / "a"), "clock=lockstep", "seed=4", "sim_duration=2.0")
-    b, _, _ = run_graph(VIRTUAL_WALL, str(tmp_path / "b"), "clock=lockstep", "seed=4", "sim_duration=2.0")
+    a, sa, _ = run_graph(VIRTUAL_WALL, str(tmp_path / "a"), "clock=lockstep", "seed=4", "sim_duration=2.0")
+    b, sb, _ = run_graph(VIRTUAL_WALL, str(tmp_path / "b"), "clock=lockstep", "seed=4", "sim_duration=2.0")
+    for s in (sa, sb):
+        assert s["lockstep_timeouts"] == 0 and not s["watchdog_releases"], s["node_counters"]
     for topic, field in (("device_truth", "endpoint_m"), ("device_truth", "brake_torque_N_m"),
                          ("joint_state", "qdot_rad_s"), ("brake_command", "torque_N_m"), ("brake_command", "mode")):
         assert np.array_equal(a["data"][topic][field], b["data"][topic][field]), f"{topic}.{field} differs"
