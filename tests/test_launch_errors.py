@@ -102,3 +102,16 @@ def test_dry_run_prints_wiring(tmp_path):
     import json
     wiring = json.loads(r.stdout)
     assert wiring["topics"]["joint_state"]["publisher"] == "source"
+
+
+def test_emulator_refuses_a_hardware_bus(tmp_path):
+    """device=can with a real interface but the emulator left on would put fake sensor frames on the
+    device's bus: rejected before anything starts, pointing at emulator=false."""
+    run_dir = tmp_path / "run"
+    r = phd("launch", os.path.join("launch", "virtual_wall.toml"), "--run-dir", str(run_dir), "device=can",
+            "can_interface=socketcan", "can_channel=can0")
+    assert r.returncode == 2 and "emulator=false" in r.stderr and "socketcan" in r.stderr, r.stderr
+    assert not run_dir.exists()
+    ok = phd("launch", os.path.join("launch", "virtual_wall.toml"), "--dry-run", "device=can", "emulator=false",
+             "can_interface=socketcan", "can_channel=can0")
+    assert ok.returncode == 0, ok.stderr
