@@ -114,14 +114,15 @@ class Brake(Node):
         self.measured = [0.0] * n
         self.fault = [0] * n
         if p.output == "can":
-            from passive_haptics.can import drain, next_counter
+            from passive_haptics.can import BusReceiver, next_counter
 
-            self._drain, self._next = drain, next_counter
+            self._next = next_counter
             self.codec = make_codec(self, n)
             self.bus = connect_bus(self)
             self.cmd_counter = [0] * n
             self.hb_counter = 0
-            self.add_reader(self.bus, self.read_status)
+            self.rx = BusReceiver(self.bus)  # a poll descriptor on every interface
+            self.add_reader(self.rx, self.read_status)
             self.add_timer(0.1, self.send_heartbeat, gated=False)
 
     def on_joint_state(self, msg: dict) -> None:
@@ -177,7 +178,7 @@ class Brake(Node):
         self.publish("brake_drive", BrakeDrive.make(current_A=current, enable=self.enable), source_stamp_ns=source_stamp_ns)
 
     def read_status(self) -> None:
-        for msg in self._drain(self.bus):
+        for msg in self.rx.drain():
             try:
                 d = self.codec.decode(msg)
             except Exception:
@@ -222,6 +223,7 @@ class Brake(Node):
     def teardown(self) -> None:
         self.drive([0.0] * self.n, None)  # zero current on the way out
         if self.bus is not None:
+            self.rx.close()
             close_bus(self.bus)
 
 

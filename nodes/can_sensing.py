@@ -72,9 +72,9 @@ class CanSensing(Node):
     }
 
     def setup(self) -> None:
-        from passive_haptics.can import FrameError, FrameRecorder, counter_ok, drain
+        from passive_haptics.can import BusReceiver, FrameError, FrameRecorder, counter_ok
 
-        self._FrameError, self._counter_ok, self._drain = FrameError, counter_ok, drain
+        self._FrameError, self._counter_ok = FrameError, counter_ok
         p = self.params
         self.n = p.joints
         self.codec = make_codec(self, self.n)
@@ -101,13 +101,14 @@ class CanSensing(Node):
         self.steps = [1] * self.n
         self.timed_out = False
         self.gap = False
-        self.add_reader(self.bus, self.read)
+        self.rx = BusReceiver(self.bus)  # a poll descriptor on every interface
+        self.add_reader(self.rx, self.read)
         self.add_timer(p.frame_timeout_s / 2 if p.frame_timeout_s > 0 else 0.001, self.check_timeouts)
         if self.recorder is not None:
             self.add_timer(0.5, self.recorder.flush, gated=False)  # a killed run keeps its CAN record
 
     def read(self) -> None:
-        for msg in self._drain(self.bus):
+        for msg in self.rx.drain():
             if self.recorder is not None:
                 self.recorder.write(msg)
             try:
@@ -195,6 +196,7 @@ class CanSensing(Node):
     def teardown(self) -> None:
         if self.recorder is not None:
             self.recorder.close()
+        self.rx.close()
         close_bus(self.bus)
 
 

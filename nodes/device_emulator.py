@@ -63,10 +63,9 @@ class DeviceEmulator(Node):
                 raise ParameterError(f"parameter 'faults': {k} must be a number ≥ 0, got {v!r}")
 
     def setup(self) -> None:
-        from passive_haptics.can import drain
+        from passive_haptics.can import BusReceiver
         from passive_haptics.nodes.sim_device import build_device
 
-        self._drain = drain
         self.sim = build_device(self.params)
         self.n = self.sim.n
         self.codec = make_codec(self, self.n)
@@ -86,7 +85,8 @@ class DeviceEmulator(Node):
         self.bad_counter_done = False
         self.awaiting: set[int] = set()
         self.wait_since = 0.0
-        self.add_reader(self.bus, self.read)
+        self.rx = BusReceiver(self.bus)  # a poll descriptor on every interface
+        self.add_reader(self.rx, self.read)
 
     def on_start(self) -> None:
         self.events = ExperimentEvents(self, self.sim, f"clock={self.params.clock} (CAN emulator)")
@@ -100,7 +100,7 @@ class DeviceEmulator(Node):
 
     # -- the brake driver board ------------------------------------------
     def read(self) -> None:
-        for msg in self._drain(self.bus):
+        for msg in self.rx.drain():
             try:
                 d = self.codec.decode(msg)
             except Exception:
@@ -199,6 +199,7 @@ class DeviceEmulator(Node):
                 self.awaiting = {-1}
 
     def teardown(self) -> None:
+        self.rx.close()
         close_bus(self.bus)
 
 

@@ -3,7 +3,7 @@
 See docs/can.md for the frame table, the bus load and how a lab adapts the DBC.
 """
 
-from passive_haptics.can.bus import RECORD_FORMATS, FrameRecorder, close_bus, drain, open_bus, read_frames
+from passive_haptics.can.bus import RECORD_FORMATS, BusReceiver, FrameRecorder, bus_fileno, close_bus, drain, open_bus, read_frames
 from passive_haptics.can.codec import (
     BOARD_BRAKE,
     BOARD_HOST,
@@ -27,7 +27,7 @@ from passive_haptics.can.codec import (
 
 __all__ = [
     "BOARD_BRAKE", "BOARD_HOST", "BOARD_JOINT", "BOARDS", "COUNTER_MODULO", "DEFAULT_DBC", "FRAME_ERROR_REASONS",
-    "KINDS", "RECORD_FORMATS", "BoardState", "BrakeFault", "Decoded", "DeviceCodec", "EncoderStatus", "FrameError",
+    "KINDS", "RECORD_FORMATS", "BoardState", "BrakeFault", "BusReceiver", "bus_fileno", "Decoded", "DeviceCodec", "EncoderStatus", "FrameError",
     "FrameRecorder", "TorqueStatus", "can_frame_bits", "close_bus", "counter_ok", "drain", "next_counter", "open_bus",
     "read_frames",
 ]

@@ -56,12 +56,7 @@ def drain(bus: can.BusABC, limit: int = 10000) -> list[can.Message]:
     ``fileno()`` the drain goes on while the descriptor polls readable. A python-can-remote server that
     closes the connection raises ConnectionError (the frames read before it are in ``exc.frames``)."""
     out: list[can.Message] = []
-    try:
-        fd = bus.fileno()
-    except (NotImplementedError, AttributeError, OSError, ValueError):
-        fd = None
-    if fd is not None and fd < 0:
-        fd = None
+    fd = bus_fileno(bus)
     idle = 0
     try:
         while len(out) < limit:
@@ -82,6 +77,103 @@ def drain(bus: can.BusABC, limit: int = 10000) -> list[can.Message]:
             raise err from exc
         raise
     return out
+
+
+def bus_fileno(bus: can.BusABC) -> int | None:
+    """The bus's file descriptor for a poll loop, or None when its interface has none (pcan, kvaser, vector,
+    ixxat, virtual, ...)."""
+    try:
+        fd = bus.fileno()
+    except (NotImplementedError, AttributeError, OSError, ValueError):
+        return None
+    return fd if fd is not None and fd >= 0 else None
+
+
+class BusReceiver:
+    """A bus's received frames for a node's poll loop, on every python-can interface.
+
+    A bus with a file descriptor (socketcan, python-can-remote, serial, slcan, udp_multicast) is polled
+    directly and :meth:`drain` is :func:`drain`. A bus without one is read by a thread blocked in
+    ``bus.recv`` (as python-can's ``Notifier`` does) that queues the frames and wakes the loop through a
+    pipe, so the loop polls a descriptor either way and never busy-waits. An error in the thread (a bus
+    that went away) is raised by the next :meth:`drain`.
+    """
+
+    def __init__(self, bus: can.BusABC, recv_timeout_s: float = 0.1):
+        self.bus = bus
+        self._fd = bus_fileno(bus)
+        self._thread = None
+        if self._fd is not None:
+            return
+        import collections
+        import threading
+
+        self._queue: collections.deque = collections.deque()
+        self._error: BaseException | None = None
+        self._running = True
+        self._rfd, self._wfd = os.pipe()
+        os.set_blocking(self._rfd, False)
+        os.set_blocking(self._wfd, False)
+        self._timeout = recv_timeout_s
+        self._thread = threading.Thread(target=self._run, name="can-rx", daemon=True)
+        self._thread.start()
+
+    @property
+    def threaded(self) -> bool:
+        return self._thread is not None
+
+    def _wake(self) -> None:
+        try:
+            os.write(self._wfd, b"\0")
+        except (BlockingIOError, OSError):
+            pass  # the pipe is full: the loop is awake already
+
+    def _run(self) -> None:
+        while self._running:
+            try:
+                msg = self.bus.recv(timeout=self._timeout)
+            except Exception as exc:  # handed to the loop thread, which owns the error handling
+                if self._running:
+                    self._error = exc
+                    self._wake()
+                return
+            if msg is not None:
+                self._queue.append(msg)
+                self._wake()
+
+    def fileno(self) -> int:
+        return self._fd if self._fd is not None else self._rfd
+
+    def drain(self, limit: int = 10000) -> list[can.Message]:
+        if self._thread is None:
+            return drain(self.bus, limit)
+        try:
+            while os.read(self._rfd, 4096):
+                pass
+        except (BlockingIOError, OSError):
+            pass
+        out = []
+        while self._queue and len(out) < limit:
+            out.append(self._queue.popleft())
+        if self._queue:
+            self._wake()  # more than limit: come back
+        if self._error is not None and not out:
+            err, self._error = self._error, None
+            raise err
+        return out
+
+    def close(self) -> None:
+        """Stop the reader thread (the bus itself is closed by :func:`close_bus`)."""
+        if self._thread is None:
+            return
+        self._running = False
+        self._thread.join(timeout=2 * self._timeout + 1.0)
+        for fd in (self._rfd, self._wfd):
+            try:
+                os.close(fd)
+            except OSError:
+                pass
+        self._thread = None
 
 
 def close_bus(bus: can.BusABC | None) -> None:
