@@ -3,7 +3,8 @@
 A message on the wire is one msgpack map. Its header keys are the same for
 every type (see ``HEADER``); the rest are the type's fields. Arrays are msgpack
 arrays of numbers. Decoding validates type, required fields, lengths and
-finiteness and raises :class:`MessageError`, the one error type of this package.
+finiteness (and that the header's ``stamp_ns``, ``seq`` and ``source_stamp_ns``
+are integers ≥ 0) and raises :class:`MessageError`, the one error type of this package.
 """
 
 from __future__ import annotations
@@ -166,6 +167,9 @@ class MessageType:
         for key in ("stamp_ns", "seq", "source_stamp_ns", "version"):
             if type(msg.get(key)) is not int:
                 raise MessageError(f"{self.name}: header field '{key}' missing or not an integer")
+        for key in ("stamp_ns", "seq", "source_stamp_ns"):
+            if msg[key] < 0:
+                raise MessageError(f"{self.name}: header field '{key}' must be an integer ≥ 0, got {msg[key]}")
         if msg["version"] != self.version:
             raise MessageError(f"{self.name}: schema version {msg['version']}, this build reads {self.version}")
         dims: dict = {}
@@ -198,10 +202,13 @@ def _generate_fast_check(mtype: "MessageType") -> Callable[[dict], bool]:
 
     Every message on the 1 kHz path goes through it; anything it rejects (or a
     field left to its default) is checked again by the slow path, which names
-    the mistake. ``x - x == 0.0`` is false exactly for NaN and ±inf.
+    the mistake. ``x - x == 0.0`` is false exactly for NaN and ±inf. The header
+    integers must be ≥ 0: three comparisons with 0 (about 25 ns a message;
+    cheaper than ``(s | q | r) < 0``, which builds a new int for nanosecond stamps).
     """
     lines = ["def fast(msg):", "    g = msg.get",
-             "    if type(g('stamp_ns')) is not int or type(g('seq')) is not int or type(g('source_stamp_ns')) is not int: return False",
+             "    s = g('stamp_ns'); q = g('seq'); r = g('source_stamp_ns')",
+             "    if type(s) is not int or type(q) is not int or type(r) is not int or s < 0 or q < 0 or r < 0: return False",
              f"    if g('version') != {mtype.version}: return False"]
     dims: dict = {}
     item = {

@@ -298,3 +298,133 @@ def test_introspection_commands(tmp_path):
         g.interrupt()
     r = phd("topic", "list", "--run-dir", run_dir)
     assert r.returncode == 2 and "not running" in r.stderr
+
+
+def test_node_that_cannot_start_fails_the_launch(tmp_path):
+    """An executable that passes the load-time check but cannot be exec'd (no #! line, not a binary): the
+    graph is not run, what did start is stopped, and phd launch exits 1, not 0."""
+    bad = write(str(tmp_path / "not_a_program"), "this is not a program\n")
+    os.chmod(bad, 0o755)
+    launch = write(str(tmp_path / "g.toml"), f"""
+        [launch]
+        duration_s = 30.0
+
+        [[node]]
+        name = "source"
+        module = "signal_source"
+        params = {{ rate_hz = 50.0 }}
+
+        [[node]]
+        name = "broken"
+        exec = ["{bad}"]
+    """)
+    run_dir = str(tmp_path / "run")
+    with Graph(launch, run_dir) as g:
+        code, out, err = g.wait(timeout=60)
+    assert code == 1, (out, err)
+    assert "node broken could not be started" in out and "Exec format error" in out
+    manifest = g.manifest()
+    assert manifest["state"] == "stopped"
+    nodes = {n["name"]: n for n in manifest["nodes"]}
+    assert nodes["broken"]["exit_codes"] == [127] and nodes["broken"]["pid"] is None
+    assert not pid_alive(nodes["source"]["pid"])
+    with open(os.path.join(run_dir, "logs", "broken.stderr")) as fh:
+        assert "cannot start" in fh.read()
+
+
+def test_required_executable_exit_codes(tmp_path):
+    """A required node ending with 0 ends the graph with 0 (the simulated device at the end of its
+    sim_duration); with an error code, the launch fails."""
+    def run(code: int, name: str):
+        launch = write(str(tmp_path / f"{name}.toml"), f"""
+            [[node]]
+            name = "source"
+            module = "signal_source"
+            params = {{ rate_hz = 50.0 }}
+
+            [[node]]
+            name = "device"
+            exec = ["python3", "-c", "import time, sys; time.sleep(1.0); sys.exit({code})"]
+            required = true
+        """)
+        with Graph(launch, str(tmp_path / name)) as g:
+            return g.wait(timeout=60)
+
+    code, out, err = run(0, "ok")
+    assert code == 0 and "required node device exited with code 0" in out, (out, err)
+    code, out, err = run(4, "fails")
+    assert code == 1 and "required node device exited with code 4" in out, (out, err)
+
+
+def test_graph_of_failed_nodes_does_not_report_success(tmp_path):
+    """Every node exited, one of them with an error: not a success."""
+    launch = write(str(tmp_path / "g.toml"), """
+        [[node]]
+        name = "ok"
+        exec = ["python3", "-c", "pass"]
+
+        [[node]]
+        name = "fails"
+        exec = ["python3", "-c", "import sys; sys.exit(3)"]
+    """)
+    with Graph(launch, str(tmp_path / "run")) as g:
+        code, out, err = g.wait(timeout=60)
+    assert code == 1, (out, err)
+    assert "all nodes exited (fails with an error)" in out
+    launch = write(str(tmp_path / "g2.toml"), """
+        [[node]]
+        name = "ok"
+        exec = ["python3", "-c", "pass"]
+    """)
+    with Graph(launch, str(tmp_path / "run2")) as g:
+        code, out, err = g.wait(timeout=60)
+    assert code == 0 and "all nodes exited" in out, (out, err)
+
+
+def test_recorder_subscriptions_are_shown(tmp_path):
+    """tap subscribes to every topic: node list and graph.json say so, as topic list does."""
+    launch = write(str(tmp_path / "chain.toml"), CHAIN)
+    run_dir = str(tmp_path / "run")
+    with Graph(launch, run_dir) as g:
+        manifest = g.wait_running()
+        tap = next(n for n in manifest["nodes"] if n["name"] == "tap")
+        assert tap["subscribes_all"] is True
+        assert {s["topic"] for s in tap["subscribes"].values()} == {"joint_state", "joint_state_relayed"}
+        assert all(s["all_topics"] for s in tap["subscribes"].values())
+        relay = next(n for n in manifest["nodes"] if n["name"] == "relay")
+        assert relay["subscribes_all"] is False and list(relay["subscribes"]) == ["joint_state"]
+        r = phd("node", "list", "-v", "--run-dir", run_dir)
+        assert r.returncode == 0, r.stderr
+        lines = r.stdout.splitlines()
+        at = next(i for i, line in enumerate(lines) if line.startswith("tap "))
+        assert lines[at + 2].strip() == "subscribes: * (all topics): joint_state, joint_state_relayed", r.stdout
+        r = phd("node", "list", "--json", "--run-dir", run_dir)
+        rows = {n["name"]: n for n in json.loads(r.stdout)}
+        assert rows["tap"]["subscribes"] == ["joint_state", "joint_state_relayed"] and rows["tap"]["subscribes_all"]
+        assert rows["relay"]["subscribes"] == ["joint_state"] and not rows["relay"]["subscribes_all"]
+        r = phd("topic", "list", "-v", "--json", "--run-dir", run_dir)
+        listed = {t["topic"] for t in json.loads(r.stdout) if "tap" in t["subscribers"]}
+        assert listed == set(rows["tap"]["subscribes"])
+        code, _, err = g.interrupt()
+    assert code == 0, err
+
+
+def test_respawn_that_cannot_start_counts_as_a_failed_exit(tmp_path):
+    """The program removes itself and fails: each respawn cannot start (exit 127, up to respawn_max),
+    and the graph, whose every node has then exited with an error, fails."""
+    tool = write(str(tmp_path / "vanishing.sh"), '#!/bin/sh\nrm -f "$0"\nexit 1\n')
+    os.chmod(tool, 0o755)
+    launch = write(str(tmp_path / "g.toml"), f"""
+        [[node]]
+        name = "vanishing"
+        exec = ["{tool}"]
+        respawn = true
+        respawn_delay_s = 0.1
+        respawn_max = 2
+    """)
+    with Graph(launch, str(tmp_path / "run")) as g:
+        code, out, err = g.wait(timeout=60)
+    assert code == 1, (out, err)
+    node = g.manifest()["nodes"][0]
+    assert node["exit_codes"] == [1, 127, 127] and node["restarts"] == 2, node
+    assert "vanishing: cannot start" in out and "not respawned again" in out

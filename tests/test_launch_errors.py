@@ -1,10 +1,11 @@
 """Every launch-file mistake is reported with file, key and what was expected, exit code 2, and starts nothing."""
 
+import json
 import os
 
 import pytest
 
-from graphutil import phd, write
+from graphutil import REPO, phd, write
 from passive_haptics.graph.launch import LaunchError, load_launch
 
 GOOD = """
@@ -99,7 +100,6 @@ def test_dry_run_prints_wiring(tmp_path):
     path = write(str(tmp_path / "good.toml"), GOOD)
     r = phd("launch", path, "--dry-run", "--json")
     assert r.returncode == 0, r.stderr
-    import json
     wiring = json.loads(r.stdout)
     assert wiring["topics"]["joint_state"]["publisher"] == "source"
 
@@ -115,3 +115,225 @@ def test_emulator_refuses_a_hardware_bus(tmp_path):
     ok = phd("launch", os.path.join("launch", "virtual_wall.toml"), "--dry-run", "device=can", "emulator=false",
              "can_interface=socketcan", "can_channel=can0")
     assert ok.returncode == 0, ok.stderr
+
+
+# -- plain executables are checked at load time ---------------------------------------------------
+def test_missing_executable_is_a_launch_error(tmp_path):
+    path = write(str(tmp_path / "bad.toml"), "[[node]]\nname = 'a'\nexec = ['/nonexistent/binary']\n")
+    with pytest.raises(LaunchError) as info:
+        load_launch(path)
+    assert info.value.file == path and info.value.key == "node[0] (a).exec", str(info.value)
+    assert "/nonexistent/binary does not exist" in info.value.expected
+
+
+def test_executable_not_on_path_or_not_executable(tmp_path):
+    path = write(str(tmp_path / "bad.toml"), "[[node]]\nname = 'a'\nexec = ['no-such-program-phd-test', '-x']\n")
+    with pytest.raises(LaunchError, match=r"node\[0\] \(a\)\.exec: .*'no-such-program-phd-test' is not found on PATH"):
+        load_launch(path)
+    plain = write(str(tmp_path / "data.txt"), "not a program\n")
+    os.chmod(plain, 0o644)
+    path = write(str(tmp_path / "bad2.toml"), f"[[node]]\nname = 'a'\nexec = ['{plain}']\n")
+    with pytest.raises(LaunchError, match="is not an executable file"):
+        load_launch(path)
+    path = write(str(tmp_path / "bad3.toml"), f"[[node]]\nname = 'a'\nexec = ['{tmp_path}']\n")  # a directory
+    with pytest.raises(LaunchError, match="is not an executable file"):
+        load_launch(path)
+
+
+def test_executable_found_on_path_or_by_path(tmp_path):
+    tool = write(str(tmp_path / "bin" / "phd-test-tool"), "#!/bin/sh\nexit 0\n")
+    os.chmod(tool, 0o755)
+    text = f"""
+        [[node]]
+        name = "by_name"
+        exec = ["python3", "-c", "pass"]
+
+        [[node]]
+        name = "by_env_path"
+        exec = ["phd-test-tool"]
+        env = {{ PATH = "{tmp_path / 'bin'}" }}
+
+        [[node]]
+        name = "by_path"
+        exec = ["${{launch_dir}}/bin/phd-test-tool"]
+    """
+    desc = load_launch(write(str(tmp_path / "ok.toml"), text))
+    assert desc.node("by_name").exec[0] == "python3"
+    assert desc.node("by_env_path").exec[0] == "phd-test-tool"
+    assert desc.node("by_path").exec[0] == tool
+    # a relative path is relative to where phd launch runs, and made absolute (nodes run in the run directory)
+    r = phd("launch", "ok.toml", "--dry-run", "--json", cwd=str(tmp_path))
+    assert r.returncode == 0, r.stderr
+    rel = write(str(tmp_path / "rel.toml"), "[[node]]\nname = 'a'\nexec = ['bin/phd-test-tool']\n")
+    r = phd("launch", rel, "--dry-run", "--json", cwd=str(tmp_path))
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout)["nodes"][0]["exec"] == [tool]
+    r = phd("launch", rel, "--dry-run")  # from another directory the relative path names nothing
+    assert r.returncode == 2 and "bin/phd-test-tool does not exist" in r.stderr, r.stderr
+
+
+def test_cli_missing_executable_exit_2_and_nothing_started(tmp_path):
+    path = write(str(tmp_path / "bad.toml"), GOOD + "\n[[node]]\nname = 'a'\nexec = ['/nonexistent/binary']\n")
+    run_dir = tmp_path / "run"
+    r = phd("launch", path, "--run-dir", str(run_dir))
+    assert r.returncode == 2, (r.stdout, r.stderr)
+    assert "bad.toml: node[1] (a).exec:" in r.stderr and "does not exist" in r.stderr
+    assert not run_dir.exists()
+
+
+# -- global parameters must be declared by some node ------------------------------------------------
+def test_global_param_no_node_declares(tmp_path):
+    path = write(str(tmp_path / "bad.toml"), "[params]\nbogus_param = 3\n" + GOOD)
+    with pytest.raises(LaunchError) as info:
+        load_launch(path)
+    assert info.value.file == path and info.value.key == "params.bogus_param"
+    assert "no node declares this parameter" in info.value.expected
+    r = phd("launch", path, "--dry-run")
+    assert r.returncode == 2 and "params.bogus_param: no node declares this parameter" in r.stderr
+
+
+def test_global_param_in_an_included_file_names_that_file(tmp_path):
+    inc = write(str(tmp_path / "devices" / "d.toml"), "[params]\nbogus_param = 3\n")
+    path = write(str(tmp_path / "top.toml"), GOOD + "\n[[include]]\nfile = 'devices/d.toml'\n")
+    with pytest.raises(LaunchError) as info:
+        load_launch(path)
+    assert info.value.file == inc and info.value.key == "params.bogus_param"
+
+
+def test_global_params_shared_across_files_and_conditions(tmp_path):
+    """A global parameter is fine when one node anywhere in the launch declares it: a node of an included
+    file, several nodes (each gets it), or a node or include that an `if` leaves out."""
+    write(str(tmp_path / "devices" / "d.toml"), """
+        [[node]]
+        name = "relay"
+        module = "relay"
+    """)
+    write(str(tmp_path / "devices" / "opt.toml"), """
+        [[node]]
+        name = "dev"
+        module = "sim_device"
+    """)
+    path = write(str(tmp_path / "top.toml"), """
+        [args.with_tap]
+        default = false
+
+        [args.with_dev]
+        default = false
+
+        [params]
+        joints = 2            # signal_source (and brake, can_sensing) declare it
+        keep_all = true       # only the relay, in an included file
+        include_status = true # only the tap, left out by its condition
+        operator = {}         # only sim_device, in an include left out by its condition
+
+        [[include]]
+        file = "devices/d.toml"
+
+        [[include]]
+        file = "devices/opt.toml"
+        if = "${with_dev}"
+
+        [[node]]
+        name = "source"
+        module = "signal_source"
+
+        [[node]]
+        name = "tap"
+        module = "tap"
+        if = "${with_tap}"
+    """)
+    desc = load_launch(path)
+    assert desc.node("source").params["joints"] == 2 and desc.node("relay").params["keep_all"] is True
+    assert "include_status" not in desc.node("source").params
+    assert load_launch(path, {"with_tap": "true"}).node("tap").params["include_status"] is True
+
+
+@pytest.mark.parametrize("args", [
+    [], ["device=can"], ["device=can", "clock=lockstep"], ["device=can", "faults=stuck"],
+    ["device=can", "emulator=false", "can_interface=socketcan", "can_channel=can0"],
+])
+@pytest.mark.parametrize("name", ["virtual_wall.toml", "wall_corner.toml", "path_guidance.toml"])
+def test_repository_launch_files_load(name, args):
+    """The experiments' global parameters (clock, link_lengths_m, operator, device, the CAN parameters)
+    are all declared by some node, for every device back-end; emulator=false leaves out the nodes that
+    take [params.operator], which still counts as declared."""
+    from passive_haptics.graph.launch import parse_overrides
+
+    desc = load_launch(os.path.join(REPO, "launch", name), parse_overrides(args))
+    assert desc.nodes
+    for extra in (["case=b"] if name == "path_guidance.toml" else []):
+        assert load_launch(os.path.join(REPO, "launch", name), parse_overrides(args + [extra])).nodes
+
+
+def test_demo_launch_file_loads():
+    assert {n.name for n in load_launch(os.path.join(REPO, "launch", "demo.toml")).nodes} == {"source", "relay", "tap"}
+
+
+# -- include arguments must be declared by the included file --------------------------------------
+def test_include_argument_not_declared(tmp_path):
+    write(str(tmp_path / "d.toml"), "[args.rate]\ndefault = 50.0\n\n[[node]]\nname = 's'\nmodule = 'signal_source'\n"
+                                    "params = { rate_hz = '${rate}' }\n")
+    path = write(str(tmp_path / "top.toml"), "[[include]]\nfile = 'd.toml'\nargs = { rate = 20.0 }\n\n"
+                                             "[[include]]\nfile = 'd.toml'\nnamespace = 'b'\nargs = { nosuch = 1 }\n")
+    with pytest.raises(LaunchError) as info:
+        load_launch(path)
+    assert info.value.file == path and info.value.key == "include[1].args.nosuch", str(info.value)
+    assert "declares no argument 'nosuch'" in info.value.expected and "rate" in info.value.expected
+    r = phd("launch", path, "--dry-run")
+    assert r.returncode == 2 and "include[1].args.nosuch" in r.stderr
+
+
+def test_include_arguments_declared_and_implicit(tmp_path):
+    """Explicit args that the file declares are taken; the including file's own arguments still reach it by name."""
+    write(str(tmp_path / "d.toml"), "[args.rate]\ndefault = 50.0\n\n[args.joints]\ndefault = 1\n\n"
+                                    "[[node]]\nname = 's'\nmodule = 'signal_source'\n"
+                                    "params = { rate_hz = '${rate}', joints = '${joints}' }\n")
+    path = write(str(tmp_path / "top.toml"), "[args.joints]\ndefault = 3\n\n"
+                                             "[[include]]\nfile = 'd.toml'\nargs = { rate = 20.0 }\n")
+    params = load_launch(path).node("s").params
+    assert params["rate_hz"] == 20.0 and params["joints"] == 3
+
+
+# -- times must be finite numbers -------------------------------------------------------------------
+@pytest.mark.parametrize("value", ["nan", "inf", "-inf"])
+def test_non_finite_command_line_number(tmp_path, value):
+    path = write(str(tmp_path / "ok.toml"), GOOD)
+    with pytest.raises(LaunchError) as info:
+        load_launch(path, {"duration": value})
+    assert info.value.key == "args.duration" and "expected a finite number" in info.value.expected
+    r = phd("launch", path, f"duration={value}", "--dry-run")
+    assert r.returncode == 2 and "args.duration" in r.stderr and "finite" in r.stderr, r.stderr
+
+
+@pytest.mark.parametrize("text, key", [
+    ("[launch]\nduration_s = nan\n", "launch.duration_s"),
+    ("[launch]\nduration_s = inf\n", "launch.duration_s"),
+    ("[launch]\nstartup_timeout_s = inf\n", "launch.startup_timeout_s"),
+    ("[launch]\nstop_timeout_s = nan\n", "launch.stop_timeout_s"),
+    ("[launch]\nstop_timeout_s = -1.0\n", "launch.stop_timeout_s"),
+    ("[args.d]\ndefault = nan\n[launch]\nduration_s = '${d}'\n", "launch.duration_s"),
+    ("[[node]]\nname = 'a'\nexec = ['python3']\nrespawn_delay_s = nan\n", "node[0] (a).respawn_delay_s"),
+    ("[[node]]\nname = 'a'\nexec = ['python3']\nrespawn_delay_s = inf\n", "node[0] (a).respawn_delay_s"),
+])
+def test_non_finite_times_in_the_file(tmp_path, text, key):
+    path = write(str(tmp_path / "bad.toml"), text)
+    with pytest.raises(LaunchError) as info:
+        load_launch(path)
+    assert info.value.file == path and info.value.key == key, str(info.value)
+    assert "finite" in info.value.expected
+
+
+def test_finite_times_still_accepted(tmp_path):
+    path = write(str(tmp_path / "ok.toml"), "[launch]\nduration_s = 0\nstartup_timeout_s = 2.5\nstop_timeout_s = 1\n\n"
+                                            "[[node]]\nname = 'a'\nexec = ['python3']\nrespawn_delay_s = 0.5\n")
+    desc = load_launch(path)
+    assert (desc.duration_s, desc.startup_timeout_s, desc.stop_timeout_s) == (0.0, 2.5, 1.0)
+
+
+# -- --json means something only with --dry-run -----------------------------------------------------
+def test_json_without_dry_run_is_an_error(tmp_path):
+    path = write(str(tmp_path / "good.toml"), GOOD)
+    run_dir = tmp_path / "run"
+    r = phd("launch", path, "--json", "--run-dir", str(run_dir), timeout=30)
+    assert r.returncode == 2 and "--json" in r.stderr and "only with --dry-run" in r.stderr, (r.stdout, r.stderr)
+    assert not run_dir.exists()

@@ -135,3 +135,24 @@ def test_unknown_field_rejected_when_making():
 def test_docs_agree_with_definitions():
     with open(os.path.join(REPO, "docs", "messages.md")) as fh:
         assert fh.read() == render_markdown(), "docs/messages.md is stale: run 'phd msg doc -o docs/messages.md'"
+
+
+@pytest.mark.parametrize("key", ["seq", "stamp_ns", "source_stamp_ns"])
+@pytest.mark.parametrize("name", sorted(SAMPLES))
+def test_negative_header_integers_rejected(name, key):
+    msg = SAMPLES[name]()
+    msg[key] = -1
+    mtype = m.lookup(name)
+    assert not mtype._fast(msg)  # the generated validator on the 1 kHz path rejects it too
+    err = bad(msg, mtype)
+    assert f"header field '{key}' must be an integer ≥ 0, got -1" in err
+    with pytest.raises(m.MessageError, match=f"'{key}'"):
+        m.decode(msgpack.packb(msg))  # by the type in the header
+
+
+def test_header_integers_zero_and_large_accepted():
+    for value in (0, 2**63 - 1):
+        msg = joint_state()
+        msg.update(stamp_ns=value, seq=value, source_stamp_ns=value)
+        assert m.JointState._fast(msg)
+        assert m.decode(m.encode(msg), m.JointState) == msg

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import glob
 import json
+import math
 import os
 import statistics
 import sys
@@ -80,6 +81,28 @@ def _subscribe(manifest: dict, topic: str):
     return lookup(type_name), sub, poller
 
 
+def _int_at_least(low: int):
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an integer ≥ {low}, got {text!r}") from None
+        if value < low:
+            raise argparse.ArgumentTypeError(f"expected an integer ≥ {low}, got {value}")
+        return value
+    return parse
+
+
+def _positive_seconds(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number of seconds > 0, got {text!r}") from None
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"expected a finite number of seconds > 0, got {text!r}")
+    return value
+
+
 def _add_run_dir(p: argparse.ArgumentParser) -> None:
     p.add_argument("--run-dir", help="run directory of the graph (default: the newest running graph under ./runs)")
     p.add_argument("--runs", default="runs", help="where to look for running graphs (default: ./runs)")
@@ -90,6 +113,8 @@ def cmd_launch(args) -> int:
     from passive_haptics.graph.launch import LaunchError, load_launch, parse_overrides
     from passive_haptics.graph.launcher import Launcher, default_run_dir
 
+    if args.json and not args.dry_run:
+        raise CliError("--json: only with --dry-run (it prints the wiring as JSON instead of starting the graph)")
     try:
         overrides = parse_overrides(args.arguments)
         if args.show_args:
@@ -137,7 +162,8 @@ def _print_wiring(desc, as_json: bool) -> None:
     if as_json:
         print(json.dumps({"name": desc.name, "args": desc.args, "duration_s": desc.duration_s,
                           "nodes": [{"name": n.name, "module": n.module or None, "exec": n.exec or None,
-                                     "params": n.params, "publishes": n.publishes, "subscribes": n.subscribes}
+                                     "params": n.params, "publishes": n.publishes, "subscribes": n.subscribes,
+                                     "subscribes_all": n.subscribes_all}
                                     for n in desc.nodes],
                           "topics": desc.topics}, indent=1))
         return
@@ -148,6 +174,9 @@ def _print_wiring(desc, as_json: bool) -> None:
             print(f"    pub {port} -> {p['topic']} [{p['type']}]")
         for port, s in n.subscribes.items():
             print(f"    sub {port} <- {s['topic']} [{s['type']}]{' (optional)' if s['optional'] else ''}")
+        if n.subscribes_all:
+            every = sorted(t for t, info in desc.topics.items() if n.name in info["subscribers"])
+            print(f"    sub * <- all topics: {', '.join(every) or '(none)'}")
 
 
 # -- phd topic ----------------------------------------------------------------
@@ -169,9 +198,9 @@ def cmd_topic_echo(args) -> int:
 
     mtype, sub, poller = _subscribe(load_manifest(args.run_dir, args.runs), args.topic)
     count, errors = 0, 0
-    end = time.monotonic() + args.timeout if args.timeout else None
+    end = time.monotonic() + args.timeout if args.timeout is not None else None
     try:
-        while args.count == 0 or count < args.count:
+        while args.count is None or count < args.count:
             if end is not None and time.monotonic() > end:
                 break
             if not poller.poll(100):
@@ -200,7 +229,7 @@ def cmd_topic_echo(args) -> int:
         pass
     finally:
         sub.close()
-    return 0 if count or not args.count else 1
+    return 0 if count or args.count is None else 1
 
 
 def cmd_topic_hz(args) -> int:
@@ -210,7 +239,7 @@ def cmd_topic_hz(args) -> int:
     stamps: list[int] = []
     seqs: list[int] = []
     reports = []
-    end = time.monotonic() + args.duration if args.duration else None
+    end = time.monotonic() + args.duration if args.duration is not None else None
     next_report = time.monotonic() + args.every
     try:
         while end is None or time.monotonic() < end:
@@ -254,12 +283,21 @@ def _rate_report(stamps: list[int], seqs: list[int]) -> dict | None:
 
 
 # -- phd node -----------------------------------------------------------------
+def _node_subscriptions(manifest: dict, n: dict) -> list[str]:
+    """Every topic a node is wired to: its ports' topics and, for a recorder (subscribes_all), each topic
+    that lists it as a subscriber, the same answer as ``phd topic list -v``."""
+    topics = {s["topic"] for s in n["subscribes"].values()}
+    topics.update(t for t, info in manifest["topics"].items() if n["name"] in info["subscribers"])
+    return sorted(topics)
+
+
 def cmd_node_list(args) -> int:
     manifest = load_manifest(args.run_dir, args.runs)
     rows = [{"name": n["name"], "pid": n["pid"], "alive": _pid_alive(n["pid"]), "module": n["module"], "exec": n["exec"],
              "restarts": n["restarts"], "endpoint": n["endpoint"],
              "publishes": sorted(p["topic"] for p in n["publishes"].values()),
-             "subscribes": sorted(s["topic"] for s in n["subscribes"].values())} for n in manifest["nodes"]]
+             "subscribes": _node_subscriptions(manifest, n),
+             "subscribes_all": bool(n.get("subscribes_all"))} for n in manifest["nodes"]]
     if args.json:
         print(json.dumps(rows, indent=1))
     else:
@@ -267,7 +305,10 @@ def cmd_node_list(args) -> int:
             what = r["module"] or " ".join(r["exec"])
             print(f"{r['name']:<22} pid {r['pid']!s:<8} {'alive' if r['alive'] else 'dead':<6} {what}")
             if args.verbose:
-                print(f"    publishes: {', '.join(r['publishes']) or '-'}\n    subscribes: {', '.join(r['subscribes']) or '-'}")
+                subs = ", ".join(r["subscribes"]) or "-"
+                if r["subscribes_all"]:
+                    subs = f"* (all topics): {', '.join(r['subscribes']) or '(none yet)'}"
+                print(f"    publishes: {', '.join(r['publishes']) or '-'}\n    subscribes: {subs}")
     return 0
 
 
@@ -376,16 +417,20 @@ def register(sub) -> None:
     te = t.add_parser("echo", help="print the messages of a topic")
     te.add_argument("topic")
     _add_run_dir(te)
-    te.add_argument("-n", "--count", type=int, default=0, help="stop after N messages (default: until Ctrl-C)")
-    te.add_argument("--timeout", type=float, default=0.0, help="stop after this many seconds")
+    te.add_argument("-n", "--count", type=_int_at_least(1), default=None,
+                    help="stop after N ≥ 1 messages; exit 1 if fewer came (default: until Ctrl-C)")
+    te.add_argument("--timeout", type=_positive_seconds, default=None,
+                    help="stop after this many seconds, > 0 (default: no limit)")
     te.add_argument("--json", action="store_true", help="one JSON object per line")
     te.set_defaults(func=cmd_topic_echo)
     th = t.add_parser("hz", help="publication rate of a topic, from the message stamps")
     th.add_argument("topic")
     _add_run_dir(th)
-    th.add_argument("--window", type=int, default=10000, help="messages in the rate window")
-    th.add_argument("--every", type=float, default=1.0, help="seconds between reports")
-    th.add_argument("--duration", type=float, default=0.0, help="stop after this many seconds")
+    th.add_argument("--window", type=_int_at_least(2), default=10000,
+                    help="messages in the rate window, ≥ 2 (a rate needs two stamps; default: 10000)")
+    th.add_argument("--every", type=_positive_seconds, default=1.0, help="seconds between reports, > 0 (default: 1)")
+    th.add_argument("--duration", type=_positive_seconds, default=None,
+                    help="stop after this many seconds, > 0 (default: until Ctrl-C)")
     th.add_argument("--json", action="store_true", help="print the last report as JSON at the end")
     th.set_defaults(func=cmd_topic_hz)
 

@@ -13,14 +13,21 @@ NAME in one launch). A node or include with ``if = false`` (typically
 
 Every mistake raises :class:`LaunchError` naming the file, the key and what
 was expected; :func:`load_launch` does all the checking and the wiring, so a
-bad file is rejected before any process starts.
+bad file is rejected before any process starts. Among the checks: a plain
+executable's command must exist (a path to an executable file, or a name on
+PATH); a global parameter must be declared by at least one node of the launch
+(nodes and includes left out by ``if`` count); an include's ``args`` must be
+arguments of the included file; times (``[launch]``, ``respawn_delay_s``) and
+command-line numbers must be finite.
 """
 
 from __future__ import annotations
 
 import importlib
+import math
 import os
 import re
+import shutil
 import socket
 import sys
 import tomllib
@@ -120,6 +127,10 @@ class _Loader:
         self.global_params: dict[str, tuple[Any, str, str]] = {}  # name -> (value, file, key)
         self.top_scope: dict[str, Any] = {}
         self.declared: dict[str, dict] = {}  # every argument of every file read, for --show-args
+        # parameter names declared by the node modules of the launch; also those of nodes and includes
+        # left out by `if = false`, so a global parameter shared with them is not taken for a typo
+        self.declared_params: set[str] = set()
+        self.scanned: set[str] = set()  # left-out files already scanned for declarations
 
     # -- substitution -----------------------------------------------------
     def subst(self, value: Any, scope: dict, file: str, key: str) -> Any:
@@ -210,8 +221,16 @@ class _Loader:
                                             "choices": choices, "doc": decl.get("doc", "")})
         return scope
 
-    def load(self, path: str, given: dict, namespace: str, top: bool, ref: str = "", ref_key: str = "") -> dict:
+    def load(self, path: str, given: dict, namespace: str, top: bool, ref: str = "", ref_key: str = "",
+             explicit: tuple = ()) -> dict:
         data = self.read(path, ref or path, ref_key)
+        declared = data.get("args", {})
+        for name in explicit:  # an include's `args = {...}`: each must be an argument of the included file
+            if not isinstance(declared, dict) or name not in declared:
+                known = ", ".join(sorted(declared)) if isinstance(declared, dict) and declared else "none"
+                raise LaunchError(ref, f"{ref_key.rsplit('.', 1)[0]}.args.{name}",
+                                  f"{os.path.relpath(path, os.path.dirname(ref) or '.')} declares no argument '{name}' "
+                                  f"(its [args]: {known})")
         self.stack.append(os.path.abspath(path))
         try:
             return self._load(data, path, given, namespace, top)
@@ -233,6 +252,8 @@ class _Loader:
             kind = LAUNCH_KEYS[k]
             if not isinstance(v, kind) or isinstance(v, bool) and kind is not bool:
                 raise LaunchError(path, f"launch.{k}", f"expected {_type_name(kind)}, got {_describe(v)}")
+            if kind is not bool and kind is not str and not (math.isfinite(v) and v >= 0):
+                raise LaunchError(path, f"launch.{k}", f"expected a finite number of seconds ≥ 0, got {v!r}")
         params = data.get("params", {})
         if not isinstance(params, dict):
             raise LaunchError(path, "params", "expected a table of global parameters")
@@ -245,6 +266,8 @@ class _Loader:
                 raise LaunchError(path, key, "missing 'file'")
             inc = self.subst(inc, scope, path, key)
             if not _condition(inc, path, key):
+                if isinstance(inc["file"], str) and isinstance(inc.get("args", {}), dict):
+                    self.scan_declarations(os.path.join(os.path.dirname(path), inc["file"]), {**scope, **inc.get("args", {})})
                 continue
             if not isinstance(inc["file"], str):
                 raise LaunchError(path, f"{key}.file", f"expected a string, got {_describe(inc['file'])}")
@@ -253,7 +276,9 @@ class _Loader:
             if not isinstance(sub_args, dict):
                 raise LaunchError(path, f"{key}.args", "expected a table")
             inc_path = os.path.join(os.path.dirname(path), inc["file"])
-            self.load(inc_path, {**scope, **sub_args}, sub_ns, False, path, f"{key}.file")
+            # the including file's arguments reach the included file implicitly; the ones given in
+            # `args` explicitly must be arguments it declares
+            self.load(inc_path, {**scope, **sub_args}, sub_ns, False, path, f"{key}.file", explicit=tuple(sub_args))
         for i, node in enumerate(_table_list(data, "node", path)):
             self.node(node, scope, path, f"node[{i}]", namespace)
         for i, ext in enumerate(_table_list(data, "external", path)):
@@ -278,6 +303,7 @@ class _Loader:
         _check_keys(raw, NODE_KEYS, file, key)
         node = self.subst(raw, scope, file, key)
         if not _condition(node, file, key):
+            self._declare_module(node.get("module"))
             return
         has_module, has_exec = "module" in node, "exec" in node
         if has_module == has_exec:
@@ -293,8 +319,8 @@ class _Loader:
                 setattr(spec, k, v)
         if spec.respawn_max < 0:
             raise LaunchError(file, f"{key}.respawn_max", f"expected a count ≥ 0 (0: no limit), got {spec.respawn_max}")
-        if spec.respawn_delay_s < 0:
-            raise LaunchError(file, f"{key}.respawn_delay_s", f"expected a delay ≥ 0 s, got {spec.respawn_delay_s}")
+        if not (math.isfinite(spec.respawn_delay_s) and spec.respawn_delay_s >= 0):
+            raise LaunchError(file, f"{key}.respawn_delay_s", f"expected a finite delay ≥ 0 s, got {spec.respawn_delay_s}")
         if not 0 <= spec.realtime_priority <= 99:
             raise LaunchError(file, f"{key}.realtime_priority", f"expected 0 (normal) or a SCHED_FIFO priority 1-99, got {spec.realtime_priority}")
         env = node.get("env", {})
@@ -309,6 +335,7 @@ class _Loader:
                 if k in node:
                     raise LaunchError(file, f"{key}.{k}", "only node modules take params, remaps and optional ports; this node is an 'exec' command")
             spec.exec = [str(c) for c in cmd]
+            spec.exec[0] = _check_executable(spec.exec[0], env, file, f"{key}.exec")
             self.nodes.append(spec)
             return
         module_name = node["module"]
@@ -329,6 +356,7 @@ class _Loader:
         params = node.get("params", {})
         if not isinstance(params, dict):
             raise LaunchError(file, f"{key}.params", "expected a table")
+        self.declared_params.update(cls.parameters)
         values = {k: v for k, (v, _, _) in self.global_params.items() if k in cls.parameters}
         values.update(params)
         try:
@@ -366,6 +394,75 @@ class _Loader:
                            for p, d in subs.items()}
         spec.subscribes_all = cls.subscribes_all
         self.nodes.append(spec)
+
+    # -- declarations of left-out parts --------------------------------------
+    def _declare_module(self, module_name: Any) -> None:
+        """Note the parameters a node module declares (a node left out by ``if``); never fails."""
+        if not isinstance(module_name, str) or "${" in module_name:
+            return
+        try:
+            cls = find_node_class(importlib.import_module(resolve_module(module_name)))
+        except Exception:  # a left-out node is not checked; its module only counts when it imports
+            return
+        self.declared_params.update(cls.parameters)
+
+    def scan_declarations(self, path: str, given: dict) -> None:
+        """The node modules of an include left out by ``if = false`` (and of its includes), best effort:
+        their parameter names count as declared, nothing else of the file is checked or wired."""
+        key = os.path.abspath(path)
+        if key in self.scanned or key in self.stack:
+            return
+        self.scanned.add(key)
+        try:
+            with open(path, "rb") as fh:
+                data = tomllib.load(fh)
+        except (OSError, tomllib.TOMLDecodeError):
+            return
+        scope = dict(given)
+        args = data.get("args")
+        for name, decl in (args.items() if isinstance(args, dict) else ()):
+            if not isinstance(decl, dict):
+                continue
+            try:
+                if name in self.overrides:
+                    scope[name] = _parse_override(self.overrides[name], decl.get("default"), path, name)
+                elif name not in scope and "default" in decl:
+                    scope[name] = self.subst(decl["default"], scope, path, name)
+            except LaunchError:
+                pass
+        for raw in data.get("node", []) if isinstance(data.get("node"), list) else ():
+            if isinstance(raw, dict):
+                try:
+                    self._declare_module(self.subst(raw.get("module"), scope, path, "module"))
+                except LaunchError:
+                    pass
+        for inc in data.get("include", []) if isinstance(data.get("include"), list) else ():
+            if not isinstance(inc, dict):
+                continue
+            try:
+                file, sub_args = self.subst(inc.get("file"), scope, path, "file"), self.subst(inc.get("args", {}), scope, path, "args")
+            except LaunchError:
+                continue
+            if isinstance(file, str) and isinstance(sub_args, dict):
+                self.scan_declarations(os.path.join(os.path.dirname(path), file), {**scope, **sub_args})
+
+
+def _check_executable(cmd: str, env: dict, file: str, key: str) -> str:
+    """exec[0] of a plain executable, checked now rather than failing at start: a path (absolute, or
+    relative to the directory phd launch runs in) must be an executable file and becomes absolute; a bare
+    name must be found on PATH (the node's env PATH if it sets one)."""
+    if os.sep in cmd or (os.altsep and os.altsep in cmd):
+        path = os.path.abspath(cmd)
+        if not os.path.exists(path):
+            raise LaunchError(file, key, f"expected an executable as the command, but {cmd} does not exist")
+        if not os.path.isfile(path) or not os.access(path, os.X_OK):
+            raise LaunchError(file, key, f"expected an executable as the command, but {cmd} is not an executable file")
+        return path
+    search = env.get("PATH", os.environ.get("PATH", os.defpath))
+    if not cmd or shutil.which(cmd, path=search) is None:
+        raise LaunchError(file, key, f"expected an executable as the command, but {cmd!r} is not found on PATH "
+                                     f"(give a path, e.g. \"${{launch_dir}}/{cmd}\", or fix PATH)")
+    return cmd
 
 
 def _condition(table: dict, file: str, key: str) -> bool:
@@ -411,7 +508,10 @@ def _parse_override(text: str, default: Any, file: str, key: str) -> Any:
         if isinstance(default, int):
             return int(text)
         if isinstance(default, float):
-            return float(text)
+            value = float(text)
+            if not math.isfinite(value):
+                raise LaunchError(file, key, f"command-line value {text!r}: expected a finite number like the default {default!r}")
+            return value
     except ValueError:
         raise LaunchError(file, key, f"command-line value {text!r}: expected {_type_name(type(default))} like the default {default!r}") from None
     return text
@@ -435,10 +535,12 @@ def load_launch(path: str, overrides: dict[str, str] | None = None, run_dir: str
     if unused:
         raise LaunchError(path, f"args.{sorted(unused)[0]}", f"no such argument to override in {path} or the files it includes "
                                                                f"(see 'phd launch {path} --show-args')")
+    for name, (_, gfile, gkey) in loader.global_params.items():
+        if name not in loader.declared_params:
+            raise LaunchError(gfile, gkey, "no node declares this parameter (a global parameter goes to the nodes that "
+                                           "declare it; 'phd node info MODULE' lists a node's parameters)")
     topics = _wire(loader)
-    duration = float(launch.get("duration_s", 0.0))
-    if duration < 0:
-        raise LaunchError(path, "launch.duration_s", f"expected a duration ≥ 0 s, got {duration}")
+    duration = float(launch.get("duration_s", 0.0))  # finite and ≥ 0: checked with the [launch] table
     return LaunchDescription(
         name=launch.get("name") or os.path.splitext(os.path.basename(path))[0],
         file=os.path.abspath(path),

@@ -5,6 +5,11 @@ signal), subscribes to every node's ``node_status`` for the console and the
 summary, restarts ``respawn`` nodes, stops the graph when a ``required`` node
 exits or ``duration_s`` has passed, and on Ctrl-C stops every child it started:
 SIGINT, then SIGTERM, then SIGKILL, each after a timeout, by process group.
+
+Exit code: 0 when the graph ran to its end (duration, Ctrl-C, a required node
+exiting with 0, or every node exiting with 0); 1 when a node could not be
+started, a required node exited with a non-zero code (or was killed), or the
+graph ended because every node exited and one of them failed.
 """
 
 from __future__ import annotations
@@ -65,6 +70,7 @@ class Child:
     status: dict | None = None  # the latest NodeStatus
     status_at: float = 0.0
     started_at: float = 0.0
+    start_error: str = ""  # why the last start failed (the process never ran)
 
     @property
     def alive(self) -> bool:
@@ -179,7 +185,8 @@ class Launcher:
                     "alive": c.alive,
                     "endpoint": self.endpoints.get(c.spec.name),
                     "publishes": c.spec.publishes,
-                    "subscribes": c.spec.subscribes,
+                    "subscribes": self._subscriptions(c.spec),
+                    "subscribes_all": c.spec.subscribes_all,
                     "params": c.spec.params,
                     "respawn": c.spec.respawn,
                     "required": c.spec.required,
@@ -194,6 +201,16 @@ class Launcher:
             "topics": {t: {k: v for k, v in info.items()} for t, info in self.desc.topics.items()},
         }
 
+    def _subscriptions(self, spec: NodeSpec) -> dict:
+        """port -> topic of a node; a recorder (subscribes_all) is wired to every topic of the graph, and
+        each of those appears under its topic name, marked ``"all_topics": true``."""
+        subs = dict(spec.subscribes)
+        if spec.subscribes_all:
+            for t, info in sorted(self.desc.topics.items()):
+                if spec.name in info["subscribers"] and t not in subs:
+                    subs[t] = {"topic": t, "type": info["type"], "optional": True, "all_topics": True}
+        return subs
+
     def write_manifest(self, state: str) -> None:
         path = os.path.join(self.run_dir, "graph.json")
         tmp = path + ".tmp"
@@ -202,7 +219,7 @@ class Launcher:
         os.replace(tmp, path)  # readers never see a half-written manifest
 
     # -- processes --------------------------------------------------------
-    def _spawn(self, c: Child) -> None:
+    def _spawn(self, c: Child) -> bool:
         if c.spec.is_exec:
             argv = c.spec.exec
         else:
@@ -216,17 +233,20 @@ class Launcher:
             c.proc = subprocess.Popen(argv, stdout=out, stderr=err, stdin=subprocess.DEVNULL, cwd=self.run_dir,
                                       env=env, start_new_session=True,
                                       preexec_fn=_exec_setup(c.spec.realtime_priority) if c.spec.is_exec else None)
-        except OSError as exc:
+        except (OSError, subprocess.SubprocessError) as exc:
             err.write(f"cannot start {argv[0]}: {exc}\n".encode())
             c.proc = None
-            c.exit_codes.append(127)
-            self._say(f"[launch] {c.spec.name}: cannot start {argv[0]}: {exc}")
+            c.start_error = f"cannot start {argv[0]}: {exc}"
+            self._say(f"[launch] {c.spec.name}: {c.start_error}")
+        else:
+            c.start_error = ""
         finally:
             out.close()
             err.close()
         c.started_at = time.monotonic()
         c.respawn_at = None
         c.status = None
+        return not c.start_error
 
     def _signal(self, c: Child, sig: int) -> None:
         if c.alive:
@@ -250,46 +270,16 @@ class Launcher:
 
         old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
         try:
-            for c in self.children:
-                self._spawn(c)
+            failed = [c for c in self.children if not self._spawn(c)]
             self.write_manifest("starting")
-            self._say(f"[launch] {self.desc.name}: {len(self.children)} nodes, run directory {self.run_dir}")
-            t0 = time.monotonic()
-            started = False
-            deadline = None
-            last_start_sent = 0.0
-            last_draw = 0.0
-            while True:
-                now = time.monotonic()
-                self._read_status(status)
-                if stop["sig"] is not None:
-                    self._stop_reason = "interrupted (SIGINT)" if stop["sig"] == signal.SIGINT else "terminated (SIGTERM)"
-                    break
-                if not started:
-                    module_children = [c for c in self.children if not c.spec.is_exec]
-                    ready = all(c.status and c.status["state"] in ("ready", "running") for c in module_children)
-                    if ready or now - t0 > self.desc.startup_timeout_s:
-                        if not ready:
-                            late = [c.spec.name for c in module_children if not (c.status and c.status["state"] in ("ready", "running"))]
-                            self._say(f"[launch] not every node reported ready within {self.desc.startup_timeout_s:g} s: {', '.join(late)}; starting anyway")
-                        started = True
-                        if self.desc.duration_s > 0:
-                            deadline = now + self.desc.duration_s
-                        self.write_manifest("running")
-                        self._say(f"[launch] graph started after {now - t0:.2f} s" + (f", running for {self.desc.duration_s:g} s" if deadline else ", Ctrl-C to stop"))
-                if started and now - last_start_sent > 0.1:
-                    # repeated so that respawned nodes start too; nodes ignore it once running
-                    control.publish(CONTROL_TOPIC, Event, Event.make(name="start"))
-                    last_start_sent = now
-                if deadline is not None and now >= deadline:
-                    self._stop_reason = f"duration {self.desc.duration_s:g} s reached"
-                    break
-                if self._watch_children(now):
-                    break
-                if self.console and now - last_draw > 0.5:
-                    self._draw()
-                    last_draw = now
-                time.sleep(0.02)
+            if failed:  # an incomplete graph is not run: stop what did start, and report the failure
+                for c in failed:
+                    c.exit_codes.append(127)
+                self._stop_reason = f"node {failed[0].spec.name} could not be started ({failed[0].start_error})"
+                self._exit_code = 1
+            else:
+                self._say(f"[launch] {self.desc.name}: {len(self.children)} nodes, run directory {self.run_dir}")
+                self._loop(control, status, stop)
         finally:
             signal.signal(signal.SIGINT, lambda *a: None)  # a second Ctrl-C must not leave orphans
             self._stop_all()
@@ -306,6 +296,45 @@ class Launcher:
         if self.desc.report and os.path.isfile(os.path.join(self.run_dir, "log.mcap")):
             self._report()
         return self._exit_code
+
+    def _loop(self, control: Publisher, status: Subscriber, stop: dict) -> None:
+        """Start the graph once every node is ready, then watch it until a reason to stop."""
+        t0 = time.monotonic()
+        started = False
+        deadline = None
+        last_start_sent = 0.0
+        last_draw = 0.0
+        while True:
+            now = time.monotonic()
+            self._read_status(status)
+            if stop["sig"] is not None:
+                self._stop_reason = "interrupted (SIGINT)" if stop["sig"] == signal.SIGINT else "terminated (SIGTERM)"
+                return
+            if not started:
+                module_children = [c for c in self.children if not c.spec.is_exec]
+                ready = all(c.status and c.status["state"] in ("ready", "running") for c in module_children)
+                if ready or now - t0 > self.desc.startup_timeout_s:
+                    if not ready:
+                        late = [c.spec.name for c in module_children if not (c.status and c.status["state"] in ("ready", "running"))]
+                        self._say(f"[launch] not every node reported ready within {self.desc.startup_timeout_s:g} s: {', '.join(late)}; starting anyway")
+                    started = True
+                    if self.desc.duration_s > 0:
+                        deadline = now + self.desc.duration_s
+                    self.write_manifest("running")
+                    self._say(f"[launch] graph started after {now - t0:.2f} s" + (f", running for {self.desc.duration_s:g} s" if deadline else ", Ctrl-C to stop"))
+            if started and now - last_start_sent > 0.1:
+                # repeated so that respawned nodes start too; nodes ignore it once running
+                control.publish(CONTROL_TOPIC, Event, Event.make(name="start"))
+                last_start_sent = now
+            if deadline is not None and now >= deadline:
+                self._stop_reason = f"duration {self.desc.duration_s:g} s reached"
+                return
+            if self._watch_children(now):
+                return
+            if self.console and now - last_draw > 0.5:
+                self._draw()
+                last_draw = now
+            time.sleep(0.02)
 
     def _report(self) -> None:
         """``phd report`` on the run, as the launch file asks; a failure here never changes the exit code."""
@@ -340,21 +369,25 @@ class Launcher:
         changed = False
         for c in self.children:
             if c.respawn_at is not None:
-                if now >= c.respawn_at:
-                    c.restarts += 1
-                    self._spawn(c)
-                    self._say(f"[launch] {c.spec.name}: respawned (restart {c.restarts}), pid {c.proc.pid if c.proc else '-'}")
-                    changed = True
+                if now < c.respawn_at:
+                    continue
+                c.restarts += 1
+                changed = True
+                if self._spawn(c):
+                    self._say(f"[launch] {c.spec.name}: respawned (restart {c.restarts}), pid {c.proc.pid}")
+                    continue
+            if c.proc is None and c.start_error:  # a respawn that could not start: an exit with 127, now
+                code, what = 127, c.start_error
+            elif c.proc is None or c.proc.poll() is None:
                 continue
-            if c.proc is None or c.proc.poll() is None:
-                continue
-            code = c.proc.returncode
+            else:
+                code, what = c.proc.returncode, f"exited with code {c.proc.returncode}"
             if len(c.exit_codes) == c.restarts:
                 c.exit_codes.append(code)
                 changed = True
-                self._say(f"[launch] {c.spec.name}: exited with code {code}")
+                self._say(f"[launch] {c.spec.name}: {what}")
                 if c.spec.required:
-                    self._stop_reason = f"required node {c.spec.name} exited with code {code}"
+                    self._stop_reason = f"required node {c.spec.name} {what}"
                     self._exit_code = 1 if code != 0 else 0
                     self.write_manifest("stopping")
                     return True
@@ -365,7 +398,9 @@ class Launcher:
         if changed:
             self.write_manifest("running")
         if all(not c.alive and c.respawn_at is None for c in self.children):
-            self._stop_reason = "all nodes exited"
+            failed = [c.spec.name for c in self.children if c.exit_codes and c.exit_codes[-1] != 0]
+            self._stop_reason = "all nodes exited" + (f" ({', '.join(failed)} with an error)" if failed else "")
+            self._exit_code = 1 if failed else 0
             return True
         return False
 
