@@ -69,7 +69,7 @@ BrakeStatus = register(MessageType(
     (
         Field("current_A", "float[]", "A", "current per brake (measured on CAN, commanded in simulation)", length="joints"),
         Field("fault", "int[]", "", "fault bits per brake (0: none)", length="joints"),
-        Field("watchdog", "str", "", "'ok', 'command_timeout' or 'stale_state'"),
+        Field("watchdog", "str", "", "'ok', 'command_timeout', 'stale_state' or 'driver_lost' (CAN: a driver's status frames stopped)"),
         Field("released", "bool", "", "all brakes released by the watchdog"),
         Field("command_age_s", "float", "s", "age of the newest brake command"),
     ),

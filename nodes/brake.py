@@ -25,6 +25,7 @@ tripped it; a state cannot go stale, since no device time passes without one.
 
 from __future__ import annotations
 
+import math
 import time
 
 import numpy as np
@@ -70,13 +71,17 @@ class Brake(Node):
         "offset_A": Param(list, [0.0, 0.0], unit="A", doc="current added to any non-zero command, per brake"),
         "max_current_A": Param(list, [2.0, 2.0], unit="A", doc="driver saturation, per brake"),
         "max_torque_N_m": Param(list, [2.0, 2.0], unit="N·m", doc="magnitude limit of a command, per brake"),
-        "lut_torque_N_m": Param(list, [], unit="N·m", doc="optional calibration table: torques (increasing), same for every brake"),
-        "lut_current_A": Param(list, [], unit="A", doc="optional calibration table: currents for lut_torque_N_m"),
+        "lut_torque_N_m": Param(list, [], unit="N·m", doc="optional calibration table: torques (increasing); one list for "
+                                "every brake, or a list per brake ([] for a brake on its linear calibration)", item_kind=object),
+        "lut_current_A": Param(list, [], unit="A", doc="optional calibration table: currents for lut_torque_N_m, same shape", item_kind=object),
         "stick_velocity_rad_s": Param(float, 0.02, unit="rad/s", doc="stick band δ; outside it the sign limit applies", minimum=0.0),
         "command_timeout_s": Param(float, 0.01, unit="s", doc="no command for this long releases the brakes", minimum=0.0),
         "state_timeout_s": Param(float, 0.01, unit="s", doc="no joint_state for this long releases the brakes", minimum=0.0),
         "watchdog_period_s": Param(float, 0.002, unit="s", doc="how often the watchdog looks (a release comes at most this long after the timeout)", minimum=1e-4),
         "status_rate_hz": Param(float, 50.0, unit="Hz", doc="brake_status rate", minimum=0.1),
+        "driver_status_timeout_s": Param(float, 0.05, unit="s", doc="output can, realtime: a driver whose BRAKE_STATUS "
+                                         "frames stop this long (after its first) is lost: brakes released until they "
+                                         "come back (0: not watched)", minimum=0.0),
         "clock": Param(str, "realtime", doc="the device's clock; in lockstep the watchdog counts device samples "
                                              "(rate_hz) instead of wall-clock time", choices=("realtime", "lockstep")),
         "rate_hz": Param(float, 1000.0, unit="Hz", doc="the device's sample rate (lockstep: the watchdog's time base)", minimum=1.0),
@@ -91,13 +96,33 @@ class Brake(Node):
                 raise ParameterError(f"parameter '{name}': expected {n} values (joints = {n}), got {len(getattr(p, name))}")
         if any(g <= 0 for g in p.gain_N_m_A):
             raise ParameterError("parameter 'gain_N_m_A': every gain must be > 0 N·m/A")
-        if len(p.lut_torque_N_m) != len(p.lut_current_A) or any(
-                b <= a for a, b in zip(p.lut_torque_N_m, p.lut_torque_N_m[1:])):
-            raise ParameterError("parameter 'lut_torque_N_m': must increase and have as many entries as lut_current_A")
+        cls.lookup_tables(p)
+
+    @staticmethod
+    def lookup_tables(p) -> list[tuple[list, list]]:
+        """The calibration table of each brake, (torques, currents), from the one shared or per-brake lists."""
+        n = p.joints
+        per_brake = any(isinstance(x, list) for x in p.lut_torque_N_m + p.lut_current_A)
+        if per_brake:
+            if len(p.lut_torque_N_m) != n or len(p.lut_current_A) != n or not all(
+                    isinstance(x, list) for x in p.lut_torque_N_m + p.lut_current_A):
+                raise ParameterError(f"parameter 'lut_torque_N_m': per-brake tables need a list of {n} lists in both "
+                                     f"lut_torque_N_m and lut_current_A")
+            tables = list(zip(p.lut_torque_N_m, p.lut_current_A))
+        else:
+            tables = [(p.lut_torque_N_m, p.lut_current_A)] * n
+        for i, (t, c) in enumerate(tables):
+            where = f" (brake {i})" if per_brake else ""
+            if len(t) != len(c) or any(b <= a for a, b in zip(t, t[1:])):
+                raise ParameterError(f"parameter 'lut_torque_N_m'{where}: must increase and have as many entries as lut_current_A")
+            if not all(isinstance(x, (int, float)) and math.isfinite(x) and x >= 0 for x in list(t) + list(c)):
+                raise ParameterError(f"parameter 'lut_torque_N_m'{where}: torques and currents must be finite numbers ≥ 0")
+        return [([float(x) for x in t], [float(x) for x in c]) for t, c in tables]
 
     def setup(self) -> None:
         p = self.params
         n = self.n = p.joints
+        self.tables = self.lookup_tables(p)
         self.current = [0.0] * n
         self.enable = [False] * n
         self.last_command_ns = 0
@@ -113,6 +138,9 @@ class Brake(Node):
         self.bus = None
         self.measured = [0.0] * n
         self.fault = [0] * n
+        self.status_counter: list[int | None] = [None] * n
+        self.last_status = [None] * n  # monotonic s of each driver's newest BRAKE_STATUS
+        self.driver_lost = False
         if p.output == "can":
             from passive_haptics.can import BusReceiver, next_counter
 
@@ -147,6 +175,9 @@ class Brake(Node):
         self.last_command_ns = now
         self.last_source_ns = msg["source_stamp_ns"]
         self.states_since_command = 0
+        if self.driver_lost:
+            self.set_released("driver_lost", msg["source_stamp_ns"])  # a driver that does not report is not trusted
+            return
         if not self.lockstep and (now - self.last_state_ns > p.state_timeout_s * 1e9
                                   or now - msg["source_stamp_ns"] > p.state_timeout_s * 1e9):
             self.set_released("stale_state", msg["source_stamp_ns"])  # no fresh state, or a command from an old one
@@ -159,8 +190,8 @@ class Brake(Node):
             if abs(tau) > p.max_torque_N_m[i]:
                 self.count("torque_limited")
                 tau = max(-p.max_torque_N_m[i], min(p.max_torque_N_m[i], tau))
-            current.append(torque_to_current(tau, p.gain_N_m_A[i], p.offset_A[i], p.max_current_A[i],
-                                             p.lut_torque_N_m, p.lut_current_A))
+            lut_t, lut_c = self.tables[i]
+            current.append(torque_to_current(tau, p.gain_N_m_A[i], p.offset_A[i], p.max_current_A[i], lut_t, lut_c))
         self.watchdog, self.released = "ok", False
         self.drive(current, msg["source_stamp_ns"])
 
@@ -178,14 +209,23 @@ class Brake(Node):
         self.publish("brake_drive", BrakeDrive.make(current_A=current, enable=self.enable), source_stamp_ns=source_stamp_ns)
 
     def read_status(self) -> None:
+        from passive_haptics.can import FrameError, counter_ok
+
         for msg in self.rx.drain():
             try:
                 d = self.codec.decode(msg)
-            except Exception:
+            except FrameError as exc:
+                self.count("bus_" + exc.reason)  # the whole bus is seen here: counted, survived
                 continue
-            if d is not None and d.kind == "brake_status" and d.index < self.n:
-                self.measured[d.index] = float(d.values["current"])
-                self.fault[d.index] = int(d.values["fault"])
+            if d is None or d.kind != "brake_status" or d.index >= self.n:
+                continue
+            i = d.index
+            if not counter_ok(self.status_counter[i], d.counter):
+                self.count("status_bad_counter")
+            self.status_counter[i] = d.counter
+            self.last_status[i] = time.monotonic()
+            self.measured[i] = float(d.values["current"])
+            self.fault[i] = int(d.values["fault"])
 
     def send_heartbeat(self) -> None:
         self.bus.send(self.codec.heartbeat_frame(2, 2 if self.released and self.watchdog != "ok" else 1, self.hb_counter))
@@ -201,6 +241,7 @@ class Brake(Node):
     def check_watchdog(self) -> None:
         if self.lockstep:
             return  # device time: counted in on_joint_state; a repeated zero would read as the next tick's answer
+        self.check_drivers()
         if self.released:
             if self.bus is not None and self.last_command_ns:
                 self.drive([0.0] * self.n, None)  # the drivers keep hearing 'zero', at the watchdog's rate
@@ -213,6 +254,22 @@ class Brake(Node):
         elif now - self.last_state_ns > p.state_timeout_s * 1e9:
             self.set_released("stale_state")
             self.publish_brake_status()
+
+    def check_drivers(self) -> None:
+        """CAN: every driver that has reported must go on reporting; one that stops may not be obeying either."""
+        timeout = self.params.driver_status_timeout_s
+        if self.bus is None or not timeout or None in self.last_status:
+            return
+        now = time.monotonic()
+        lost = [i for i, t in enumerate(self.last_status) if now - t > timeout]
+        if lost and not self.driver_lost:
+            self.count("driver_status_timeouts")
+            self.warn("brake driver status frames stopped: " + ", ".join(f"brake {i}" for i in lost), key="driver")
+            self.driver_lost = True
+            self.set_released("driver_lost")
+            self.publish_brake_status()
+        elif not lost and self.driver_lost:
+            self.driver_lost = False  # reporting again: the next command applies
 
     def publish_brake_status(self) -> None:
         age = (time.monotonic_ns() - self.last_command_ns) / 1e9 if self.last_command_ns else 1e9

@@ -67,7 +67,12 @@ class CanSensing(Node):
         "joints": Param(int, 2, doc="number of joints", minimum=1, maximum=8),
         "device": Param(dict, {}, doc="the device's constants (DeviceParams fields); counts_per_rev and velocity_cutoff_Hz are read from it"),
         "rate_hz": Param(float, 1000.0, unit="Hz", doc="the boards' frame rate", minimum=1.0),
-        "frame_timeout_s": Param(float, 0.005, unit="s", doc="a joint without frames for this long is invalid", minimum=0.0),
+        "frame_timeout_s": Param(float, 0.005, unit="s", doc="a joint without frames for this long is invalid "
+                                                             "(lockstep: this long after a brake command)", minimum=0.0),
+        "clock": Param(str, "realtime", doc="the device's clock; in lockstep the boards answer the brake frames, and "
+                                            "the frame timeout counts from the newest of them", choices=("realtime", "lockstep")),
+        "lockstep_frame_timeout_s": Param(float, 0.5, unit="s", doc="lockstep: the least frame timeout (an emulated "
+                                                                    "board's answer to a command may stall this long)", minimum=0.0),
         "record_file": Param(str, "can.blf", doc="raw CAN traffic, relative to the run directory (.blf or .asc; '' = none)"),
     }
 
@@ -101,6 +106,9 @@ class CanSensing(Node):
         self.steps = [1] * self.n
         self.timed_out = False
         self.gap = False
+        self.cycle: int | None = None  # the counter of the cycle being assembled
+        self.lockstep = p.clock == "lockstep"
+        self.last_command_frame = 0.0  # newest BRAKE_CMD frame seen on the bus (monotonic s)
         self.rx = BusReceiver(self.bus)  # a poll descriptor on every interface
         self.add_reader(self.rx, self.read)
         self.add_timer(p.frame_timeout_s / 2 if p.frame_timeout_s > 0 else 0.001, self.check_timeouts)
@@ -120,11 +128,18 @@ class CanSensing(Node):
                 self.count("unknown_id")
                 continue
             i = d.index
+            now = time.monotonic()
+            if d.kind == "brake_command":
+                self.last_command_frame = now  # lockstep: the boards answer these
+                continue
             if d.kind not in ("encoder", "torque") or i >= self.n:
                 continue
-            now = time.monotonic()
+            prev = self.enc_counter[i] if d.kind == "encoder" else self.tau_counter[i]
+            new_sample = prev is None or (d.counter - prev) % 16 in range(1, 8)  # not a repeat, not from the past
+            if new_sample and not self.join_cycle(d.counter):
+                self.count("late_frames")  # a frame of a cycle already given up: its values are not used
+                continue
             if d.kind == "encoder":
-                prev = self.enc_counter[i]
                 if not self._counter_ok(prev, d.counter):
                     self.count("bad_counter")
                     self.bad[i] = True
@@ -142,7 +157,6 @@ class CanSensing(Node):
                 self.fresh_enc[i] = True
                 self.last_frame[i] = now
             else:
-                prev = self.tau_counter[i]
                 if not self._counter_ok(prev, d.counter):
                     self.count("bad_counter")
                     self.bad[i] = True
@@ -156,6 +170,26 @@ class CanSensing(Node):
                 self.bad_torque[i] = tau_bad
             if all(self.fresh_enc) and all(self.fresh_tau):
                 self.publish_cycle()
+
+    def join_cycle(self, counter: int) -> bool:
+        """Place a new sample's frame in the cycle being assembled; False for a frame older than it.
+
+        The joint board stamps every frame of one sample with the same counter, so a cycle is the frames
+        of one counter value. A frame of a newer cycle ends the one being assembled: a frame of it was
+        lost, and publishing it once the missing signal came in the next sample would pair one joint's
+        sample with the others' previous one, one tick late, for good. The unfinished cycle is published
+        invalid instead and assembly restarts from the newer frame."""
+        if self.cycle is None or counter == self.cycle:
+            self.cycle = counter
+            return True
+        if (counter - self.cycle) % 16 >= 8:
+            return False
+        self.count("incomplete_cycles")
+        self.publish_invalid()
+        self.fresh_enc = [False] * self.n
+        self.fresh_tau = [False] * self.n
+        self.cycle = counter
+        return True
 
     def publish_cycle(self) -> None:
         q = [c * self.scale for c in self.counts]
@@ -174,13 +208,29 @@ class CanSensing(Node):
             self.gap = False
         self.fresh_enc = [False] * self.n
         self.fresh_tau = [False] * self.n
+        self.cycle = None
         self.timed_out = False
         self.publish("joint_state", JointState.make(q_rad=q, qdot_rad_s=qdot, tau_h_N_m=list(self.tau), valid=valid))
 
+    def publish_invalid(self) -> None:
+        """An all-invalid sample, so the planner releases at once rather than waiting for staleness."""
+        q = [(c or 0) * self.scale for c in self.counts]
+        self.publish("joint_state", JointState.make(q_rad=q, qdot_rad_s=[0.0] * self.n, tau_h_N_m=[0.0] * self.n,
+                                                    valid=[False] * self.n))
+
     def check_timeouts(self) -> None:
         now = time.monotonic()
-        late = [now - max(0.0, min(e, t)) > self.params.frame_timeout_s  # encoder or torque frames stopped
-                for e, t in zip(self.last_frame, self.last_torque)]
+        timeout = self.params.frame_timeout_s
+        if self.lockstep:
+            # the boards answer the brake frames: a joint is late when a command went out after its last
+            # frame and no frame followed within the timeout (the graph's own computing time does not count,
+            # and the emulating board is a process of a possibly loaded machine)
+            timeout = max(timeout, self.params.lockstep_frame_timeout_s)
+            cmd = self.last_command_frame
+            late = [cmd > min(e, t) and now - cmd > timeout for e, t in zip(self.last_frame, self.last_torque)]
+        else:
+            late = [now - max(0.0, min(e, t)) > timeout  # encoder or torque frames stopped
+                    for e, t in zip(self.last_frame, self.last_torque)]
         if not any(late) or not self.primed:
             return
         if not self.timed_out:
@@ -188,10 +238,10 @@ class CanSensing(Node):
             self.warn("joint frames missing: " + ", ".join(f"joint {i}" for i, x in enumerate(late) if x) + "; marking invalid", key="timeout")
         self.timed_out = True
         self.gap = True  # the velocity estimate must not difference across the outage
-        # an invalid sample, so the planner releases at once rather than waiting for staleness
-        q = [(c or 0) * self.scale for c in self.counts]
-        self.publish("joint_state", JointState.make(q_rad=q, qdot_rad_s=[0.0] * self.n, tau_h_N_m=[0.0] * self.n,
-                                                    valid=[False] * self.n))  # after an outage nothing is trusted
+        self.publish_invalid()  # after an outage nothing is trusted
+        self.fresh_enc = [False] * self.n  # nor a cycle begun before it
+        self.fresh_tau = [False] * self.n
+        self.cycle = None
 
     def teardown(self) -> None:
         if self.recorder is not None:

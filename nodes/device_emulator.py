@@ -13,8 +13,8 @@ and waits for one brake command per brake (with a timeout) before the next.
 Fault injection (``faults`` table), for testing that the host detects them:
 ``drop_rate`` (fraction of sensor frames not sent, seeded), ``stuck_joint`` and
 ``stuck_at_s`` (from then on that joint's encoder frame repeats verbatim: a
-frozen board), ``bad_counter_joint`` and ``bad_counter_at_s`` (one frame with a
-skipped counter), ``silence_at_s`` and ``silence_for_s`` (no sensor frames at all).
+frozen board), ``bad_counter_joint`` and ``bad_counter_at_s`` (one encoder frame
+whose counter skips a value; the next frames count on as before), ``silence_at_s`` and ``silence_for_s`` (no sensor frames at all).
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ import time
 
 import numpy as np
 
-from passive_haptics.can import next_counter
+from passive_haptics.can import counter_ok, next_counter
 from passive_haptics.graph.node import Node, Param, ParameterError
 from passive_haptics.can import BrakeFault, close_bus
 from passive_haptics.nodes.can_sensing import CAN_PARAMS, connect_bus, make_codec
@@ -81,6 +81,8 @@ class DeviceEmulator(Node):
         self.enable = [False] * self.n
         self.last_command_t = [0.0] * self.n  # simulated time of each brake's last BRAKE_CMD
         self.timed_out = [False] * self.n
+        self.cmd_counter: list[int | None] = [None] * self.n  # the driver board checks the host's rolling counters
+        self.cmd_counter_fault = [False] * self.n
         self.stuck_frame = None
         self.bad_counter_done = False
         self.awaiting: set[int] = set()
@@ -108,6 +110,10 @@ class DeviceEmulator(Node):
                 continue
             if d is None or d.kind != "brake_command" or d.index >= self.n:
                 continue
+            if not counter_ok(self.cmd_counter[d.index], d.counter):
+                self.count("bad_command_counters")
+                self.cmd_counter_fault[d.index] = True  # reported in the next BRAKE_STATUS, as a driver does
+            self.cmd_counter[d.index] = d.counter
             self.current[d.index] = float(d.values["current"])
             self.enable[d.index] = bool(d.values["enable"])
             self.sim.command(self.current, self.enable)
@@ -121,6 +127,9 @@ class DeviceEmulator(Node):
         s = self.sim.state()
         for i in range(self.n):
             fault = int(BrakeFault.COMMAND_TIMEOUT) if self.timed_out[i] else 0
+            if self.cmd_counter_fault[i]:
+                fault |= int(BrakeFault.BAD_COUNTER)
+                self.cmd_counter_fault[i] = False
             self.bus.send(self.codec.brake_status_frame(i, s.brake_current_A[i], fault, self.status_counter[i]))
             self.status_counter[i] = next_counter(self.status_counter[i])
 
@@ -175,8 +184,8 @@ class DeviceEmulator(Node):
                 enc = self.stuck_frame  # a frozen board repeats its last frame
             if ("bad_counter_joint" in f and int(f["bad_counter_joint"]) == i and not self.bad_counter_done
                     and t >= f.get("bad_counter_at_s", 0.0)):
-                self.enc_counter[i] = next_counter(self.enc_counter[i])  # one value skipped
-                enc = self.codec.encoder_frame(i, self.sim.encoders[i].counts(s.q_rad[i]), self.enc_counter[i])
+                glitch = next_counter(self.enc_counter[i])  # one frame carries the value after its own
+                enc = self.codec.encoder_frame(i, self.sim.encoders[i].counts(s.q_rad[i]), glitch)
                 self.bad_counter_done = True
                 self.count("injected_bad_counters")
             tau = self.codec.torque_frame(i, m.tau_h_N_m[i], self.tau_counter[i])

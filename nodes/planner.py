@@ -46,7 +46,9 @@ class Planner(Node):
                                     "seconds, so a lockstep run is deterministic (50 = 50 ms at 1 kHz)", minimum=1),
         "guard_min_tangential_N": Param(float, 1.0, unit="N", doc="the guard acts only while the hand pushes along the wall "
                                         "with at least this force (pressing straight in is a wall, not a lock)", minimum=0.0),
-        "diagnostics_rate_hz": Param(float, 50.0, unit="Hz", doc="planner_diagnostics rate (0: none)", minimum=0.0),
+        "diagnostics_rate_hz": Param(float, 50.0, unit="Hz", doc="planner_diagnostics rate (0: none); in lockstep "
+                                     "every rate_hz/diagnostics_rate_hz-th state, so the log is reproducible", minimum=0.0),
+        "rate_hz": Param(float, 1000.0, unit="Hz", doc="the device's sample rate (lockstep: the diagnostics' time base)", minimum=1.0),
         "clock": Param(str, "realtime", doc="the device's clock; in lockstep the device waits for each command, "
                                              "so a state cannot go stale and its wall-clock age is not checked",
                        choices=("realtime", "lockstep")),
@@ -75,6 +77,8 @@ class Planner(Node):
         self.guard_brake: int | None = None  # the brake the locking guard holds released
         self.diag_period_ns = int(1e9 / p.diagnostics_rate_hz) if p.diagnostics_rate_hz > 0 else 0
         self.next_diag_ns = 0
+        self.diag_every = max(1, round(p.rate_hz / p.diagnostics_rate_hz)) if p.diagnostics_rate_hz > 0 else 0
+        self.plans = 0  # states planned in contact: lockstep's diagnostics clock
         self.max_age_ns = int(p.max_state_age_s * 1e9)
 
     def on_joint_state(self, msg: dict) -> None:
@@ -132,7 +136,11 @@ class Planner(Node):
         p = self.params
         plan = plan_brake_torques(J, js["qdot_rad_s"], js["tau_h_N_m"], wc["force_desired_N"], p.stick_velocity_rad_s, p.strategy)
         verdict = None
-        diag_due = self.diag_period_ns and now >= self.next_diag_ns
+        self.plans += 1
+        if p.clock == "lockstep":
+            diag_due = bool(self.diag_every) and (self.plans - 1) % self.diag_every == 0
+        else:
+            diag_due = bool(self.diag_period_ns) and now >= self.next_diag_ns
         # the verdict costs tens of µs: only when the guard could act (every brake stuck, or engaged) or for diagnostics
         guard_needs = p.locking_guard and (self.guard_brake is not None or all(m == MODE_STICK for m in plan.modes))
         if guard_needs or diag_due:
@@ -150,7 +158,12 @@ class Planner(Node):
                 torque[brake], modes[brake], reason = 0.0, MODE_RELEASED, "locking_guard"
         self.publish("brake_command", BrakeCommand.make(torque_N_m=torque, mode=modes, displayable=plan.displayable,
                                                         release_reason=reason), source_stamp_ns=stamp)
-        self.diagnostics(now, plan, wc, guidance_possible, stamp)
+        if diag_due:
+            try:  # the command is out: a diagnostics failure must not reach it
+                self.diagnostics(now, plan, wc, guidance_possible, stamp)
+            except Exception as exc:
+                self.count("diagnostics_errors")
+                self.warn(f"planner_diagnostics not published: {type(exc).__name__}: {exc}", key="diag")
 
     def locking_guard(self, plan, wc: dict, J, js: dict, verdict) -> int | None:
         """The brake to release against locking (Section 5), or None.
@@ -199,10 +212,11 @@ class Planner(Node):
         return guidance_verdict(J, wc["normal"], js["tau_h_N_m"], curvature)
 
     def diagnostics(self, now: int, plan, wc: dict, guidance_possible: bool, stamp: int) -> None:
-        if not self.diag_period_ns or now < self.next_diag_ns:
-            return
         self.next_diag_ns = now + self.diag_period_ns
         refs = [list(r) for r in plan.reference_forces]
+        if not all(math.isfinite(x) for r in refs for x in r) or not all(math.isfinite(x) for x in (*plan.force, plan.angle_error)):
+            self.count("diagnostics_singular")  # reference forces are undefined at a singular configuration
+            return
         self.publish("planner_diagnostics", PlannerDiagnostics.make(
             reference_labels=self.labels, reference_forces_N=refs,
             cone_edges_N=[r for r, m in zip(refs, plan.cone_mask) if m],

@@ -129,8 +129,17 @@ def run_summary(run_dir: str, run: dict | None = None) -> dict:
     counters = run.get("node_counters") or {}
     out["node_counters"] = counters
     out["lockstep_timeouts"] = int(sum(c.get("lockstep_timeouts", 0) for c in counters.values()))
-    out["watchdog_releases"] = {k[len("watchdog_"):]: v for c in counters.values() for k, v in c.items()
-                                if k.startswith("watchdog_") and v}
+    releases = Counter({k[len("watchdog_"):]: v for c in counters.values() for k, v in c.items() if k.startswith("watchdog_")})
+    bs = d.get("brake_status")
+    if bs is not None and js is not None and len(js["log_time_ns"]) and len(bs["log_time_ns"]):
+        # the device's end leaves the brake without states: that release is the end of the run, not a fault
+        end = js["log_time_ns"][-1]
+        prev = None
+        for w, t in zip(bs["watchdog"], bs["log_time_ns"].tolist()):
+            if w != "ok" and prev == "ok" and t > end:
+                releases[w] -= 1
+            prev = w
+    out["watchdog_releases"] = {k: v for k, v in releases.items() if v > 0}
     return out
 
 

@@ -29,7 +29,7 @@ def run_graph(run_dir, *args, timeout=240):
 def sim_and_can(tmp_path_factory):
     base = tmp_path_factory.mktemp("can")
     sim = run_graph(str(base / "sim"), "device=sim", "clock=lockstep", "seed=2")
-    over_can = run_graph(str(base / "can"), "device=can", "clock=lockstep", "seed=2", "frame_timeout=0.5")
+    over_can = run_graph(str(base / "can"), "device=can", "clock=lockstep", "seed=2")  # default frame timeout
     return sim, over_can, str(base / "can")
 
 
@@ -49,6 +49,10 @@ def test_can_experiment_gives_the_sim_experiments_wall(sim_and_can):
     for s in (sim, over_can):  # every tick answered by its own command, no wall-clock watchdog in device time
         assert s["lockstep_timeouts"] == 0 and not s["watchdog_releases"], s["node_counters"]
     assert over_can["superseded_states"] == 0
+    assert not over_can["node_counters"]["can_sensing"].get("incomplete_cycles")
+    valid = can_run["data"]["joint_state"]["valid"].all(axis=1)
+    last_valid = int(np.nonzero(valid)[0][-1])
+    assert valid[:last_valid].all()  # no false frame timeout in lockstep (after the emulator's end, a true one)
     assert over_can["sim_time_s"] == pytest.approx(sim["sim_time_s"], abs=0.01)
     assert abs(over_can["penetration_max_m"] - sim["penetration_max_m"]) < 0.0005
     assert abs(over_can["contact_fraction"] - sim["contact_fraction"]) < 0.02

@@ -146,3 +146,72 @@ def test_brake_watchdog_runs_on_the_devices_clock(tmp_path, clock):
         assert node.released and node.current == [0.0, 0.0] and node.counters["watchdog_command_timeout"] == 1
     node._pub.close()
     node._sub.close()
+
+
+def _planner(tmp_path, **params):
+    from passive_haptics.graph.bus import ipc_endpoint
+    from passive_haptics.nodes.planner import Planner
+
+    node = Planner(NodeConfig(name="planner", module="planner", run_dir=str(tmp_path), pub_endpoint=ipc_endpoint(str(tmp_path), "pl"),
+                              params=params))
+    node.setup()
+    out = []
+    node.publish = lambda topic, msg, source_stamp_ns=None: out.append((topic, msg))
+    return node, out
+
+
+def _contact(stamp, force=(0.0, -5.0)):
+    return {"source_stamp_ns": stamp, "in_contact": True, "penetration_m": 0.002, "normal": [0.0, -1.0],
+            "force_desired_N": list(force), "endpoint_m": [0.6, 0.0], "wall_id": "w", "closest_m": [0.6, 0.0]}
+
+
+def test_planner_at_a_singular_configuration_sends_one_command_and_no_nan_diagnostics(tmp_path):
+    """Stretched arm (θ2 = 0): reference forces are undefined. The command goes out once; the diagnostics
+    are skipped and counted, never a NaN message, never a second 'planner_error' command."""
+    import time
+
+    node, out = _planner(tmp_path, clock="lockstep")
+    stamp = time.monotonic_ns()
+    node.on_joint_state({"stamp_ns": stamp, "q_rad": [0.3, 0.0], "qdot_rad_s": [0.0, 0.0], "tau_h_N_m": [0.0, 0.0],
+                         "valid": [True, True]})
+    node.on_wall_contact(_contact(stamp))
+    commands = [m for t, m in out if t == "brake_command"]
+    assert len(commands) == 1 and commands[0]["release_reason"] != "planner_error"
+    assert not [m for t, m in out if t == "planner_diagnostics"]
+    assert node.counters["diagnostics_singular"] == 1
+
+
+def test_planner_diagnostics_in_lockstep_come_every_nth_state(tmp_path):
+    import time
+
+    node, out = _planner(tmp_path, clock="lockstep", diagnostics_rate_hz=100.0, rate_hz=1000.0)
+    for k in range(35):
+        stamp = time.monotonic_ns()
+        node.on_joint_state({"stamp_ns": stamp, "q_rad": [0.785, 1.571], "qdot_rad_s": [0.0, 0.0],
+                             "tau_h_N_m": [0.0, 0.0], "valid": [True, True]})
+        node.on_wall_contact(_contact(stamp))
+    diag = [k for k, (t, _) in enumerate([o for o in out if o[0] in ("brake_command", "planner_diagnostics")]) if t == "planner_diagnostics"]
+    assert len(diag) == 4  # states 1, 11, 21, 31: by sample count, not by the wall clock
+
+
+def test_brake_calibration_tables_per_brake(tmp_path):
+    import time
+
+    node = _brake(tmp_path, "lockstep", lut_torque_N_m=[[0.0, 1.0, 2.0], []], lut_current_A=[[0.0, 0.2, 1.0], []],
+                  gain_N_m_A=[1.0, 0.5])
+    t0 = time.monotonic_ns()
+    node.on_joint_state(_state(t0))
+    node.on_brake_command({"source_stamp_ns": t0, "torque_N_m": [1.5, -0.5]})
+    assert node.current == pytest.approx([0.6, 1.0])  # brake 0 from its table, brake 1 linear (0.5 N·m / 0.5 N·m/A)
+    node._pub.close()
+    node._sub.close()
+
+
+@pytest.mark.parametrize("torques, currents, fragment", [
+    ([[0.0, 1.0], [0.0]], [[0.0, 1.0], [0.0, 1.0]], "brake 1"),
+    ([[0.0, 1.0]], [[0.0, 1.0]], "list of 2 lists"),
+    ([0.0, 2.0, 1.0], [0.0, 1.0, 2.0], "must increase"),
+])
+def test_brake_calibration_tables_rejected(tmp_path, torques, currents, fragment):
+    with pytest.raises(ParameterError, match=fragment):
+        _brake(tmp_path, "realtime", lut_torque_N_m=torques, lut_current_A=currents)

@@ -79,7 +79,7 @@ class Param:
     def describe(self) -> str:
         text = {float: "a number", int: "an integer", bool: "true or false", str: "a string", list: "a list", dict: "a table"}[self.kind]
         if self.kind is list:
-            text = f"a list of {'numbers' if self.item_kind is float else self.item_kind.__name__}"
+            text = {float: "a list of numbers", object: "a list"}.get(self.item_kind, f"a list of {self.item_kind.__name__}")
             if self.length is not None:
                 text += f" of length {self.length}"
         if self.choices:
@@ -119,11 +119,11 @@ class Param:
                 if not all(type(x) in (int, float) and math.isfinite(x) for x in value):
                     raise bad
                 value = [float(x) for x in value]
-            elif not all(type(x) is self.item_kind for x in value):
-                raise bad
+            elif self.item_kind is not object and not all(type(x) is self.item_kind for x in value):
+                raise bad  # object: the node checks the items itself
         if self.choices is not None and value not in self.choices:
             raise bad
-        for x in value if kind is list else ([value] if kind in (int, float) else []):
+        for x in value if kind is list and self.item_kind is not object else ([value] if kind in (int, float) else []):
             if (self.minimum is not None and x < self.minimum) or (self.maximum is not None and x > self.maximum):
                 raise bad
         return value

@@ -1,0 +1,168 @@
+"""can_sensing's cycle assembly on frames sent over python-can's in-process virtual bus: a state never
+pairs one joint's sample with another's, whatever frames are lost, repeated or mis-counted."""
+
+import math
+import select
+import uuid
+
+import can
+import pytest
+
+from passive_haptics.can import DeviceCodec
+from passive_haptics.graph.bus import ipc_endpoint
+from passive_haptics.graph.node import NodeConfig
+from passive_haptics.nodes.can_sensing import CanSensing
+
+CPR = 10000
+
+
+@pytest.fixture
+def sensing(tmp_path):
+    channel = f"cs-{uuid.uuid4().hex}"
+    node = CanSensing(NodeConfig(name="can_sensing", module="can_sensing", run_dir=str(tmp_path),
+                                 pub_endpoint=ipc_endpoint(str(tmp_path), "cs"),
+                                 params={"can_interface": "virtual", "can_channel": channel, "record_file": "",
+                                         "frame_timeout_s": 10.0, "device": {"counts_per_rev": CPR}}))
+    node.setup()
+    states = []
+    node.publish = lambda topic, msg, **kw: states.append(msg)  # the states as published, without a transport
+    board = can.Bus(interface="virtual", channel=channel)
+    yield node, board, states
+    board.shutdown()
+    node.teardown()
+    node._pub.close()
+    node._sub.close()
+
+
+def counts_of(tick: int, joint: int) -> int:
+    return 100 * tick + 10 * joint  # a state's ticks can be read back from its angles
+
+
+def send_tick(node, board, codec, tick, skip=(), counter=None, enc_counter=None):
+    """One sample from the joint board, in its frame order; ``skip``: (kind, joint) frames lost."""
+    c = tick % 16 if counter is None else counter
+    for j in range(2):
+        if ("encoder", j) not in skip:
+            cc = enc_counter.get(j, c) if enc_counter else c
+            board.send(codec.encoder_frame(j, counts_of(tick, j), cc))
+        if ("torque", j) not in skip:
+            board.send(codec.torque_frame(j, 0.1 * j, c))
+    deliver(node)
+
+
+def deliver(node, read=None):
+    for k in range(50):  # the reader thread hands frames over through its pipe
+        if not select.select([node.rx.fileno()], [], [], 0.5 if k == 0 else 0.02)[0]:
+            break
+        (read or node.read)()
+
+
+def ticks_in(state):
+    return [round(q * CPR / (2 * math.pi) - 10 * j) / 100 for j, q in enumerate(state["q_rad"])]
+
+
+def assert_never_mixed(states):
+    for s in states:
+        if all(s["valid"]):
+            t = ticks_in(s)
+            assert t[0] == t[1], f"a valid state mixes samples {t}"
+
+
+def test_a_lost_frame_costs_its_cycle_and_never_skews_the_next(sensing):
+    node, board, states = sensing
+    codec = DeviceCodec(joints=2)
+    for t in range(1, 4):
+        send_tick(node, board, codec, t)
+    send_tick(node, board, codec, 4, skip={("encoder", 0)})  # joint 0's encoder frame of sample 4 is lost
+    for t in range(5, 12):
+        send_tick(node, board, codec, t)
+    assert_never_mixed(states)
+    valid = [ticks_in(s)[0] for s in states if all(s["valid"])]
+    assert valid[-6:] == [6, 7, 8, 9, 10, 11]  # back in step: every later sample published, valid, on time
+    assert node.counters["incomplete_cycles"] == 1
+    assert 4 not in valid and 5 not in valid  # the broken cycle, and the next whose counter skipped, are invalid
+
+
+def test_a_lost_torque_frame_and_a_lost_last_frame(sensing):
+    node, board, states = sensing
+    codec = DeviceCodec(joints=2)
+    for t in range(1, 3):
+        send_tick(node, board, codec, t)
+    send_tick(node, board, codec, 3, skip={("torque", 1)})  # the last frame of a sample
+    send_tick(node, board, codec, 4, skip={("torque", 0)})
+    for t in range(5, 10):
+        send_tick(node, board, codec, t)
+    assert_never_mixed(states)
+    assert [ticks_in(s)[0] for s in states if all(s["valid"])][-4:] == [6, 7, 8, 9]
+
+
+def test_a_frozen_board_and_a_counter_glitch_make_the_joint_invalid_not_skewed(sensing):
+    node, board, states = sensing
+    codec = DeviceCodec(joints=2)
+    for t in range(1, 4):
+        send_tick(node, board, codec, t)
+    send_tick(node, board, codec, 4, enc_counter={0: 6})  # joint 0's counter jumps once
+    for t in range(5, 9):
+        send_tick(node, board, codec, t)
+    assert_never_mixed(states)
+    assert [ticks_in(s)[0] for s in states if all(s["valid"])][-2:] == [7, 8]
+    assert node.counters["bad_counter"] >= 1
+    n = len(states)
+    frozen = codec.encoder_frame(1, counts_of(8, 1), 8 % 16)
+    for t in range(9, 14):  # joint 1's encoder board repeats its last frame verbatim
+        c = t % 16
+        board.send(codec.encoder_frame(0, counts_of(t, 0), c))
+        board.send(codec.torque_frame(0, 0.0, c))
+        board.send(frozen)
+        board.send(codec.torque_frame(1, 0.1, c))
+        deliver(node)
+    later = states[n:]
+    assert len(later) == 5 and not any(all(s["valid"]) for s in later)  # one state per sample, each invalid
+
+
+def test_brake_releases_while_a_driver_stops_reporting(tmp_path):
+    """output = can: the driver boards' BRAKE_STATUS frames are watched; while one board is silent the
+    brakes are released (its commands may not be obeyed either), and commands apply again once it reports."""
+    import time
+
+    from passive_haptics.nodes.brake import Brake
+
+    channel = f"br-{uuid.uuid4().hex}"
+    node = Brake(NodeConfig(name="brake", module="brake", run_dir=str(tmp_path), pub_endpoint=ipc_endpoint(str(tmp_path), "br"),
+                            params={"output": "can", "can_interface": "virtual", "can_channel": channel,
+                                    "driver_status_timeout_s": 0.05, "command_timeout_s": 10.0, "state_timeout_s": 10.0}))
+    node.setup()
+    node.publish = lambda topic, msg, **kw: None
+    driver = can.Bus(interface="virtual", channel=channel)
+    codec = DeviceCodec(joints=2)
+    try:
+        def report(k):
+            for b in range(2):
+                driver.send(codec.brake_status_frame(b, 0.0, 0, k % 16))
+            deliver(node, node.read_status)
+
+        def command():
+            t = time.monotonic_ns()
+            node.on_joint_state({"stamp_ns": t, "q_rad": [0.0, 0.0], "qdot_rad_s": [0.0, 0.0], "tau_h_N_m": [0.0, 0.0],
+                                 "valid": [True, True]})
+            node.on_brake_command({"source_stamp_ns": t, "torque_N_m": [0.5, 0.5]})
+
+        report(0)
+        command()
+        assert not node.released and node.current[0] > 0
+        time.sleep(0.08)  # the driver board goes quiet
+        node.check_watchdog()
+        assert node.released and node.watchdog == "driver_lost" and node.counters["driver_status_timeouts"] == 1
+        command()
+        assert node.released and node.current == [0.0, 0.0]  # no command applies while it is silent
+        report(1)
+        node.check_watchdog()
+        command()
+        assert not node.released and node.current[0] > 0
+        report(3)  # a skipped status counter is counted
+        assert node.counters["status_bad_counter"] == 2  # one per driver
+    finally:
+        driver.shutdown()
+        node.teardown()
+        node._pub.close()
+        node._sub.close()
