@@ -9,6 +9,7 @@ import signal
 import socket
 import subprocess
 import sys
+import math
 import time
 
 import can
@@ -211,8 +212,10 @@ def recorded_frames(t0: float) -> list[can.Message]:
 
 
 @pytest.mark.parametrize("ext, tol", [(".blf", 1e-6), (".asc", 1.5e-6)])
-def test_recorder_files_read_back_identically(tmp_path, ext, tol):
-    sent = recorded_frames(time.time())
+@pytest.mark.parametrize("start", ["now", "9 ms past a second"])  # python-can's ASC header drops leading zeros
+def test_recorder_files_read_back_identically(tmp_path, ext, tol, start):
+    now = time.time()
+    sent = recorded_frames(now if start == "now" else math.floor(now) + 0.009)
     path = str(tmp_path / f"can{ext}")
     with FrameRecorder(path) as rec:
         for m in sent:

@@ -214,8 +214,9 @@ class FrameRecorder:
             raise ValueError(f"CAN record file {self.path!r} is closed")
         if self.format == "asc" and self.count == 0:
             # ASC times are relative to the first event and its "Begin Triggerblock" date keeps only
-            # milliseconds: start the block on a whole millisecond so absolute times read back exactly.
-            t0 = math.floor(msg.timestamp * 1000.0) / 1000.0
+            # milliseconds, which python-can writes without leading zeros (9 ms as "…:20.9") and reads back
+            # as a fraction (0.9 s): start the block on a whole tenth of a second, where both agree.
+            t0 = math.floor(msg.timestamp * 10.0) / 10.0
             self._writer.log_event("passive-haptics CAN record", timestamp=t0)
         self._writer.on_message_received(msg)
         self.count += 1
