@@ -4,14 +4,19 @@ Thin front end over ``passive_haptics.mechanism``: parse and check the values
 (every bad one is a ``CliError`` naming the option, exit code 2), call the
 library, print text or ``--json`` on stdout, draw ``--plot FILE.png``.
 Angles are in degrees unless ``--rad`` is given (velocities then in deg/s).
+Every number is bounded to a physically sensible range, so nothing overflows:
+a command never prints a numpy warning, a traceback or a NaN.
 """
 
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import math
+import os
 import sys
+import warnings
 
 import numpy as np
 
@@ -21,53 +26,131 @@ from passive_haptics.cli import CliError
 # ---------------------------------------------------------------- parsing ---
 
 
-def _numbers(text: str, option: str, count: int | None = None, what: str = "values") -> list[float]:
-    """Comma-separated finite numbers; ``count`` checks how many."""
+# Magnitude bound for forces (N), torques (N·m), positions (m), angles and velocities
+# (deg or rad): far beyond any device, far below where products of them overflow.
+LIMIT = 1e6
+# Link lengths, m: a micrometre to a thousand kilometres.
+LINK_RANGE = (1e-6, 1e6)
+# CVT pulley ratio |k| (Eq. 10): beyond it the Jacobian is numerically singular.
+CVT_RANGE = (1e-3, 1e3)
+
+
+def _numbers(text: str, option: str, count: int | None = None, what: str = "values",
+             limit: float | None = LIMIT, shown: str | None = None) -> list[float]:
+    """Comma-separated finite numbers, |x| ≤ ``limit``; ``count`` checks how many.
+
+    ``shown`` is the whole option value quoted in errors (a row of --transmission is part of one).
+    """
+    shown = text if shown is None else shown
     try:
         values = [float(tok) for tok in text.split(",")]
     except ValueError:
-        raise CliError(f"{option} {text!r}: expected comma-separated numbers") from None
+        raise CliError(f"{option} {shown!r}: expected comma-separated numbers") from None
     if not all(math.isfinite(v) for v in values):
-        raise CliError(f"{option} {text!r}: values must be finite (no NaN or inf)")
+        raise CliError(f"{option} {shown!r}: values must be finite (no NaN or inf)")
     if count is not None and len(values) != count:
-        raise CliError(f"{option} {text!r}: expected {count} {what}, got {len(values)}")
+        raise CliError(f"{option} {shown!r}: expected {count} {what}, got {len(values)}")
+    if limit is not None and any(abs(v) > limit for v in values):
+        raise CliError(f"{option} {shown!r}: values must be at most {limit:g} in magnitude")
     return values
 
 
-def _positive(value: float, option: str) -> float:
-    if not (math.isfinite(value) and value > 0):
-        raise CliError(f"{option} {value}: must be a finite number > 0")
+def _in_range(value: float, option: str, low: float, high: float, unit: str = "", low_open: bool = False) -> float:
+    """A finite number in [low, high] (or (low, high] with ``low_open``)."""
+    ok = math.isfinite(value) and (value > low if low_open else value >= low) and value <= high
+    if not ok:
+        lo = f"> {low:g}" if low_open else f"≥ {low:g}"
+        raise CliError(f"{option} {value:g}: must be a finite number {lo} and ≤ {high:g}{' ' + unit if unit else ''}")
     return value
+
+
+def _positive(value: float, option: str, high: float = LIMIT, unit: str = "") -> float:
+    return _in_range(value, option, 0.0, high, unit, low_open=True)
+
+
+def _require_finite(option: str, *arrays) -> None:
+    """The last guard against a silent NaN: results of bounded inputs must be finite."""
+    for a in arrays:
+        if a is not None and not np.all(np.isfinite(np.asarray(a, dtype=float))):
+            raise CliError(f"{option}: the result is not finite (overflow); use smaller values")
+
+
+def _plot_path(path: str | None) -> str | None:
+    """``--plot FILE.png``, checked before any work: PNG only, a file in an existing directory."""
+    if path is None:
+        return None
+    if not path.strip():
+        raise CliError("--plot '': expected a file name ending in .png")
+    if os.path.isdir(path):
+        raise CliError(f"--plot {path!r}: is a directory; expected a file name ending in .png")
+    if not path.lower().endswith(".png") or os.path.basename(path).lower() == ".png":
+        raise CliError(f"--plot {path!r}: only PNG figures are written; the file name must end in .png")
+    parent = os.path.dirname(path) or "."
+    if not os.path.isdir(parent):
+        raise CliError(f"--plot {path!r}: directory {parent!r} does not exist")
+    return path
+
+
+def _quiet(command):
+    """Run a command with numpy's floating-point warnings off: inputs are bounded and the results
+    checked with ``_require_finite``, so a warning could only be noise before a clean error."""
+
+    @functools.wraps(command)
+    def run(args):
+        with np.errstate(all="ignore"), warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            return command(args)
+
+    return run
+
+
+def _cvt_ratio(k: float, option: str) -> float:
+    if k == 0:
+        raise CliError(f"{option} 0: the ratio k must be non-zero (k = 0 decouples θ2 from the brakes)")
+    if not CVT_RANGE[0] <= abs(k) <= CVT_RANGE[1]:
+        raise CliError(f"{option} {k:g}: the ratio |k| must be between {CVT_RANGE[0]:g} and {CVT_RANGE[1]:g} "
+                       f"(beyond, the arm of Eq. 10 is numerically singular)")
+    return k
 
 
 class Mechanism:
     """The mechanism named on the command line: links, transmission, angle units."""
 
     def __init__(self, args: argparse.Namespace):
-        self.links = np.array(_numbers(args.links, "--links", what="link lengths"))
+        self.links = np.array(_numbers(args.links, "--links", what="link lengths", limit=None))
         if np.any(self.links <= 0):
             raise CliError(f"--links {args.links!r}: link lengths must be > 0 (m)")
+        if np.any((self.links < LINK_RANGE[0]) | (self.links > LINK_RANGE[1])):
+            raise CliError(f"--links {args.links!r}: link lengths must be between {LINK_RANGE[0]:g} and "
+                           f"{LINK_RANGE[1]:g} m")
         self.n = self.links.size
+        if self.n < 2:
+            # One link moves the endpoint on a circle only: no 2x2 Jacobian, FME or wall to follow.
+            raise CliError(f"--links {args.links!r}: the analysis needs at least two links (a planar "
+                           f"endpoint has two coordinates), got {self.n}")
         self.rad = bool(getattr(args, "rad", False))
         self.unit = "rad" if self.rad else "deg"
         self.transmission = None
+        self.transmission_option = None
         if getattr(args, "cvt", None) is not None:
             if self.n != 2:
                 raise CliError(f"--cvt: the tendon-coupled arm (Eq. 10) has two links, --links gives {self.n}")
-            k = _numbers(args.cvt, "--cvt", 1, "ratio")[0]
-            if k == 0:
-                raise CliError("--cvt 0: the ratio k must be non-zero (k = 0 decouples θ2 from the brakes)")
+            k = _cvt_ratio(_numbers(args.cvt, "--cvt", 1, "ratio", limit=None)[0], "--cvt")
             self.transmission = mech.cvt_transmission(k)
-        elif getattr(args, "transmission", None):
-            rows = [r for r in args.transmission.split(";")]
+            self.transmission_option = "--cvt"
+        elif getattr(args, "transmission", None) is not None:
+            text = args.transmission
+            rows = [r for r in text.split(";")]
             if len(rows) != self.n:
-                raise CliError(f"--transmission {args.transmission!r}: expected {self.n} rows separated by ';' "
-                               f"(an {self.n}x{self.n} matrix for {self.n} joints), got {len(rows)}")
-            T = [_numbers(r, "--transmission", self.n, f"entries per row ({self.n}x{self.n} matrix)") for r in rows]
+                raise CliError(f"--transmission {text!r}: expected {self.n} rows separated by ';' "
+                               f"(a {self.n}x{self.n} matrix for {self.n} joints), got {len(rows)}")
+            T = [_numbers(r, "--transmission", self.n, f"entries per row ({self.n}x{self.n} matrix)", shown=text)
+                 for r in rows]
             try:
                 self.transmission = mech.validate_transmission(T, self.n)
             except mech.MechanismError as exc:
-                raise CliError(f"--transmission {args.transmission!r}: {exc.reason}") from None
+                raise CliError(f"--transmission {text!r}: {exc.reason}") from None
+            self.transmission_option = "--transmission"
 
     def angles(self, text: str, option: str) -> np.ndarray:
         values = np.array(_numbers(text, option, self.n, f"angles (one per joint, --links has {self.n})"))
@@ -76,6 +159,11 @@ class Mechanism:
     def rates(self, text: str, option: str) -> np.ndarray:
         values = np.array(_numbers(text, option, self.n, f"velocities (one per brake, --links has {self.n})"))
         return values if self.rad else np.radians(values)
+
+    def band(self, value: float, option: str = "--delta") -> float:
+        """A stick band ≥ 0 in the angle unit per s, returned in rad/s."""
+        value = _in_range(value, option, 0.0, LIMIT, f"{self.unit}/s")
+        return value if self.rad else math.radians(value)
 
     def out_angle(self, radians):
         return np.asarray(radians) if self.rad else np.degrees(radians)
@@ -89,9 +177,22 @@ class Mechanism:
             mech.require_regular(J, option)
         except mech.SingularConfigurationError:
             shown = ",".join(f"{v:g}" for v in self.out_angle(theta))
+            if self.transmission is not None and _is_regular(mech.joint_jacobian(self.links, theta)):
+                # The arm itself is regular: J_θ T is singular only numerically, T is ill-conditioned.
+                raise CliError(f"{self.transmission_option}: with --q {shown} the brake-coordinate Jacobian "
+                               f"J_θ T is numerically singular although the arm itself is not: the "
+                               f"transmission is too close to singular (ill-conditioned)") from None
             raise CliError(f"{option} {shown}: singular configuration (the arm is stretched or folded, "
                            f"J Jᵀ is not invertible): the FME and the reference forces are undefined there") from None
         return J
+
+
+def _is_regular(J) -> bool:
+    try:
+        mech.require_regular(J)
+    except mech.SingularConfigurationError:
+        return False
+    return True
 
 
 def _jsonable(x):
@@ -116,15 +217,25 @@ def _print_json(payload: dict) -> None:
 
 
 def _common(p: argparse.ArgumentParser, transmission: bool = True) -> None:
-    p.add_argument("--links", required=True, metavar="L1,L2[,...]", help="link lengths in m, each > 0")
+    p.add_argument("--links", required=True, metavar="L1,L2[,...]",
+                   help=f"two or more link lengths in m, each between {LINK_RANGE[0]:g} and {LINK_RANGE[1]:g}")
     if transmission:
         g = p.add_mutually_exclusive_group()
         g.add_argument("--transmission", metavar='"a,b;c,d"',
                        help="n x n matrix T from brake coordinates β to joint angles, θ = T β (rows separated by ';')")
-        g.add_argument("--cvt", metavar="K", help="tendon-coupled 2-link of Eq. 10, θ2 = kθ3 − kθ1, brakes on θ1 and θ3")
+        g.add_argument("--cvt", metavar="K", help="tendon-coupled 2-link of Eq. 10, θ2 = kθ3 − kθ1, brakes on θ1 and θ3 "
+                                                   f"({CVT_RANGE[0]:g} ≤ |k| ≤ {CVT_RANGE[1]:g})")
     p.add_argument("--rad", action="store_true", help="angles in rad (velocities rad/s) instead of degrees")
     p.add_argument("--json", action="store_true", help="machine-readable output on stdout")
-    p.add_argument("--plot", metavar="FILE.png", help="write a figure (PNG)")
+    p.add_argument("--plot", metavar="FILE.png", help="write a figure; PNG only, the name must end in .png")
+
+
+# phd guide: without --steps, run until at rest for good, at most this many steps.
+GUIDE_MAX_STEPS = 5000
+STEPS_MAX = 1_000_000
+DT_MAX = 1.0                  # s: a quasi-static step longer than a second says nothing
+STIFFNESS_MAX = 1e9           # N/m
+DAMPING_RANGE = (1e-6, 1e6)   # N·m·s/rad: β̇ = τ / b stays far from overflow
 
 
 def register(subparsers) -> None:
@@ -145,14 +256,18 @@ def register(subparsers) -> None:
                    help="approximation reported as desired.approximation (both are in desired.strategies)")
     p.add_argument("--cvt-sweep", metavar="K1,K2,...",
                    help="with a 2-link: reference forces for each CVT ratio k (Fig. 11), added to the JSON and the plot")
-    p.set_defaults(func=cmd_fme)
+    p.set_defaults(func=_quiet(cmd_fme))
 
     p = subparsers.add_parser(
         "guide", help="quasi-static wall following: penetration, modes, locking, SDOF verdict (Figs. 7-9)",
         description="Simulate a human pushing the endpoint along a virtual wall rendered by brakes "
                     "(Section 5): inertia neglected, joint velocity = net torque / damping, brakes as Coulomb "
-                    "friction with the capacity of the passive constraint (Eqs. 3-4). Defaults are the "
-                    "paper's Fig. 7(a), which locks; '--wall-normal C' is Fig. 7(b), which does not.")
+                    "friction with the capacity of the passive constraint (Eqs. 3-4). With --links 1,1 the "
+                    "defaults are the paper's Fig. 7(a) (q = 45,90 deg, wall through the endpoint with its "
+                    "normal along reference force A, τ_H = 1 N·m per brake), which locks at step 321; add '--wall-normal C' "
+                    "for Fig. 7(b), which does not lock. Without --steps the run stops once the arm is at "
+                    f"rest for good (e.g. locked), or after {GUIDE_MAX_STEPS} steps: the same set-up with "
+                    "equal links of 0.05 m or longer locks within that.")
     _common(p)
     p.add_argument("--q", default=None, metavar="Q1,Q2[,...]", help="initial joint angles θ (default 45,90 deg)")
     p.add_argument("--wall-normal", default=None, metavar="NX,NY|LABEL",
@@ -163,13 +278,17 @@ def register(subparsers) -> None:
     h.add_argument("--human-force", metavar="FX,FY", help="constant human endpoint force in N")
     h.add_argument("--human-torque", metavar="T1,T2[,...]",
                    help="constant human torques per brake in N·m (default 1 each: τ_H1 > 0, τ_H2 > 0 as in Fig. 7)")
-    p.add_argument("--stiffness", type=float, default=1000.0, help="wall stiffness k in N/m (default 1000)")
-    p.add_argument("--damping", type=float, default=1.0, help="joint damping b in N·m·s/rad (default 1)")
-    p.add_argument("--steps", type=int, default=600, help="number of steps (default 600)")
-    p.add_argument("--dt", type=float, default=1e-3, help="step in s (default 0.001)")
+    p.add_argument("--stiffness", type=float, default=1000.0,
+                   help=f"wall stiffness k in N/m, > 0 and ≤ {STIFFNESS_MAX:g} (default 1000)")
+    p.add_argument("--damping", type=float, default=1.0,
+                   help=f"joint damping b in N·m·s/rad, {DAMPING_RANGE[0]:g} to {DAMPING_RANGE[1]:g} (default 1)")
+    p.add_argument("--steps", type=int, default=None,
+                   help=f"run exactly this many steps, 1 to {STEPS_MAX} (default: until the arm is at rest for "
+                        f"good, e.g. locked, at most {GUIDE_MAX_STEPS} steps)")
+    p.add_argument("--dt", type=float, default=1e-3, help=f"step in s, > 0 and ≤ {DT_MAX:g} (default 0.001)")
     p.add_argument("--delta", type=float, default=None,
                    help="stick band in deg/s (rad/s with --rad); default 0.001 rad/s")
-    p.set_defaults(func=cmd_guide)
+    p.set_defaults(func=_quiet(cmd_guide))
 
     p = subparsers.add_parser(
         "workspace", help="heat map of a design index over the reachable workspace (Section 6)",
@@ -186,7 +305,7 @@ def register(subparsers) -> None:
     p.add_argument("--postures", type=int, default=12, help="postures tried per point for 3+ links (default 12)")
     p.add_argument("--velocity-directions", type=int, default=24, help="velocity directions sampled (default 24)")
     p.add_argument("--force-directions", type=int, default=180, help="force directions sampled (default 180)")
-    p.set_defaults(func=cmd_workspace)
+    p.set_defaults(func=_quiet(cmd_workspace))
 
 
 # -------------------------------------------------------------------- fme ---
@@ -247,8 +366,11 @@ def analyse_fme(m: Mechanism, theta, qdot=None, desired=None, delta=0.0, strateg
                 "error_norm": float(np.linalg.norm(a.force - F)),
                 "torque_error_norm": float(np.linalg.norm(J.T @ (a.force - F)))}
         a = mech.approximate_force(J, pattern, F, strategy, cone=cone)
+        dot_v = float(F @ v)
+        # F ⊥ v computes as ±1e-18, not 0: rounding noise would read as a sign for Eq. 8.
+        dot_v = 0.0 if abs(dot_v) <= 1e-12 * float(np.linalg.norm(F) * np.linalg.norm(v)) else dot_v
         out["desired"] = {
-            "force": F, "displayable": bool(a.displayable), "dot_v": float(F @ v),
+            "force": F, "displayable": bool(a.displayable), "dot_v": dot_v,
             "nearest_reference": cone.labels[a.nearest] if a.nearest >= 0 else None,
             "angle_to_nearest_deg": math.degrees(a.angle_to_nearest) if a.nearest >= 0 else None,
             "approximation": a.force, "strategy": strategy, "strategies": strategies,
@@ -260,8 +382,7 @@ def cvt_sweep(m: Mechanism, theta, ks: list[float]) -> list[dict]:
     """Reference forces of the Eq. 10 arm for each ratio k (Fig. 11)."""
     rows = []
     for k in ks:
-        if k == 0:
-            raise CliError("--cvt-sweep: ratios must be non-zero")
+        _cvt_ratio(k, "--cvt-sweep")
         J = mech.jacobian(m.links, theta, mech.cvt_transmission(k))
         try:
             mech.require_regular(J, "--cvt-sweep")
@@ -272,20 +393,26 @@ def cvt_sweep(m: Mechanism, theta, ks: list[float]) -> list[dict]:
 
 
 def cmd_fme(args) -> int:
+    plot = _plot_path(args.plot)
     m = Mechanism(args)
     theta = m.angles(args.q, "--q")
-    qdot = m.rates(args.qdot, "--qdot") if args.qdot else None
-    desired = _numbers(args.desired, "--desired", 2, "force components") if args.desired else None
-    if not math.isfinite(args.delta) or args.delta < 0:
-        raise CliError(f"--delta {args.delta}: must be a finite number ≥ 0")
-    delta = args.delta if m.rad else math.radians(args.delta)
-    out = analyse_fme(m, theta, qdot, desired, delta, args.strategy)
-    if args.cvt_sweep:
+    qdot = m.rates(args.qdot, "--qdot") if args.qdot is not None else None
+    desired = _numbers(args.desired, "--desired", 2, "force components") if args.desired is not None else None
+    delta = m.band(args.delta)
+    ks = None
+    if args.cvt_sweep is not None:
         if m.n != 2:
             raise CliError(f"--cvt-sweep: the tendon-coupled arm (Eq. 10) has two links, --links gives {m.n}")
-        out["cvt_sweep"] = cvt_sweep(m, theta, _numbers(args.cvt_sweep, "--cvt-sweep"))
-    if args.plot:
-        plot_fme(m, theta, out, args.plot, qdot is not None)
+        ks = _numbers(args.cvt_sweep, "--cvt-sweep", limit=None)
+    out = analyse_fme(m, theta, qdot, desired, delta, args.strategy)
+    _require_finite("--links/--q", out["jacobian"], out["endpoint"], out["fme"]["semi_axes"],
+                    [r["force"] for r in out["reference_forces"]])
+    if desired is not None:
+        _require_finite("--desired", out["desired"]["approximation"], out["desired"]["desired_torque"])
+    if ks is not None:
+        out["cvt_sweep"] = cvt_sweep(m, theta, ks)
+    if plot is not None:
+        plot_fme(m, theta, out, plot, qdot is not None)
     if args.json:
         _print_json(out)
     else:
@@ -330,56 +457,90 @@ def _print_fme(out: dict) -> None:
 # ------------------------------------------------------------------ guide ---
 
 
-def cmd_guide(args) -> int:
-    m = Mechanism(args)
-    theta = m.angles(args.q, "--q") if args.q else np.radians([45.0, 90.0] if m.n == 2 else [45.0] + [90.0 / (m.n - 1)] * (m.n - 1))
-    stiffness = _positive(args.stiffness, "--stiffness")
-    damping = _positive(args.damping, "--damping")
-    dt = _positive(args.dt, "--dt")
-    if args.steps < 1 or args.steps > 1_000_000:
-        raise CliError(f"--steps {args.steps}: must be between 1 and 1000000")
-    if args.delta is None:
-        delta = 1e-3
+def _verdict_text(verdict, n: int) -> tuple[bool | None, str]:
+    """(JSON value, text) of the Fig. 9 verdict: impossible when every signed SDOF tangent points
+    into the wall, possible when one points out; not applicable when τ_H = 0 sets no sign at all."""
+    pushed = [i for i in range(n) if verdict.signs[i] != 0]
+    if not pushed:
+        return None, "not applicable (no human push, τ_H = 0: no SDOF line has a direction to take)"
+
+    def names(idx):
+        return " and ".join(", ".join(f"SDOF{i + 1}" for i in idx).rsplit(", ", 1))
+
+    if verdict.possible:
+        out = [i for i in range(n) if verdict.outward[i]]
+        many = len(out) > 1
+        return True, (f"possible (Fig. 9: the signed tangent{'s' if many else ''} of {names(out)} "
+                      f"point{'' if many else 's'} out of the wall)")
+    if len(pushed) == n:
+        every = "both signed SDOF tangents point" if n == 2 else f"all {n} signed SDOF tangents point"
     else:
-        delta = _positive(args.delta, "--delta") if m.rad else math.radians(_positive(args.delta, "--delta"))
+        many = len(pushed) > 1
+        every = (f"the signed tangent{'s' if many else ''} of {names(pushed)}, the only "
+                 f"line{'s' if many else ''} pushed, point{'' if many else 's'}")
+    return False, f"impossible (Fig. 9: {every} into the wall)"
+
+
+def cmd_guide(args) -> int:
+    plot = _plot_path(args.plot)
+    m = Mechanism(args)
+    theta = m.angles(args.q, "--q") if args.q is not None else np.radians([45.0, 90.0] if m.n == 2 else [45.0] + [90.0 / (m.n - 1)] * (m.n - 1))
+    stiffness = _positive(args.stiffness, "--stiffness", STIFFNESS_MAX, "N/m")
+    damping = _in_range(args.damping, "--damping", *DAMPING_RANGE, "N·m·s/rad")
+    dt = _positive(args.dt, "--dt", DT_MAX, "s")
+    if args.steps is not None and not 1 <= args.steps <= STEPS_MAX:
+        raise CliError(f"--steps {args.steps}: must be between 1 and {STEPS_MAX}")
+    steps = GUIDE_MAX_STEPS if args.steps is None else args.steps
+    delta = 1e-3 if args.delta is None else m.band(args.delta)
     J = m.regular_jacobian(theta)
     x0 = mech.forward_kinematics(m.links, theta)
     labels = mech.reference_labels(m.n)
     if args.wall_normal is None:
         args.wall_normal = labels[0]  # A for two brakes: Fig. 7(a)
-    if args.wall_normal.strip() in labels:
+    if args.wall_normal.strip() in labels:  # a label: the direction of that reference force
         normal = mech.reference_forces(J).forces[labels.index(args.wall_normal.strip())]
         normal_from = args.wall_normal.strip()
     else:
         if args.wall_normal[:1].isalpha():
             raise CliError(f"--wall-normal {args.wall_normal!r}: expected NX,NY or one of the labels {', '.join(labels)}")
-        normal = np.array(_numbers(args.wall_normal, "--wall-normal", 2, "components"))
+        normal = np.array(_numbers(args.wall_normal, "--wall-normal", 2, "components", limit=None))
         normal_from = None
-    if not np.hypot(*normal) > 0:
+    top = float(np.abs(normal).max())
+    if not top > 0:
         raise CliError(f"--wall-normal {args.wall_normal!r}: must be a non-zero vector")
+    normal = normal / top  # scaled first: hypot of huge components would overflow
     normal = normal / np.hypot(*normal)
-    point = np.array(_numbers(args.wall_point, "--wall-point", 2, "coordinates")) if args.wall_point else x0
+    point = (np.array(_numbers(args.wall_point, "--wall-point", 2, "coordinates"))
+             if args.wall_point is not None else x0)
     human = {}
-    if args.human_force:
+    if args.human_force is not None:
         human["human_force"] = np.array(_numbers(args.human_force, "--human-force", 2, "force components"))
         tau_h0 = J.T @ human["human_force"]
     else:
         tau = (_numbers(args.human_torque, "--human-torque", m.n, f"torques (one per brake, --links has {m.n})")
-               if args.human_torque else [1.0] * m.n)
+               if args.human_torque is not None else [1.0] * m.n)
         human["human_torque"] = np.array(tau)
         tau_h0 = human["human_torque"]
     beta0 = mech.brake_coordinates(theta, m.transmission)
     run = mech.simulate_guidance(m.links, beta0, point, normal, stiffness=stiffness, damping=damping, dt=dt,
-                                 steps=args.steps, delta=delta, transmission=m.transmission, **human)
+                                 steps=steps, delta=delta, transmission=m.transmission,
+                                 until_rest=args.steps is None, **human)
+    # Bounded inputs keep every value finite; should one not be, say so rather than print NaN.
+    push = "--human-force" if args.human_force is not None else "--human-torque"
+    _require_finite(f"{push}, --stiffness, --damping, --dt, --wall-point", run.endpoint, run.penetration,
+                    run.velocity, run.brake_torque, run.beta)
     curvature = mech.sdof_acceleration(m.links, theta, m.transmission)
     verdict = mech.guidance_verdict(J, normal, tau_h0, curvature)
+    possible, verdict_text = _verdict_text(verdict, m.n)
     f_h0 = np.linalg.lstsq(J.T, tau_h0, rcond=None)[0]
+    rows = run.penetration.size
     out = {
         "links": m.links, "q": m.out_angle(theta), "angle_unit": m.unit, "transmission": m.transmission,
         "wall": {"point": point, "normal": normal, "normal_from_reference": normal_from, "stiffness": stiffness},
         "human": {"force": human.get("human_force"), "torque": human.get("human_torque"),
                   "initial_torque": tau_h0, "presses_into_wall": bool(f_h0 @ normal < 0)},
-        "damping": damping, "dt": dt, "steps": args.steps, "delta_rad_s": delta,
+        "damping": damping, "dt": dt, "steps": rows, "max_steps": steps, "until_rest": args.steps is None,
+        "at_rest": run.at_rest, "delta_rad_s": delta,
         "penetration": run.penetration, "endpoint": run.endpoint,
         "modes": [[mech.MODE_NAMES[int(c)] for c in row] for row in run.modes],
         "velocity": m.out_angle(run.velocity), "brake_torque": run.brake_torque,
@@ -388,24 +549,34 @@ def cmd_guide(args) -> int:
         "max_penetration": float(run.penetration.max()),
         "sdof": {"tangents": verdict.tangents, "normals": verdict.normals, "signs": verdict.signs,
                  "signed_tangents": verdict.signed_tangents, "outward": verdict.outward},
-        "guidance_possible": bool(verdict.possible),
+        "guidance_possible": possible, "guidance_verdict": verdict_text.split(" (")[0],
         "units": {"penetration": "m (≥ 0)", "endpoint": "m", "velocity": f"{m.unit}/s per brake",
                   "brake_torque": "N·m", "wall.stiffness": "N/m", "damping": "N·m·s/rad", "dt": "s"},
     }
-    if args.plot:
-        plot_guide(m, theta, run, out, args.plot)
+    if plot is not None:
+        plot_guide(m, theta, run, out, plot)
     if args.json:
         _print_json(out)
     else:
         state = f"LOCKED at step {run.locked_step} (t = {run.locked_step * dt:.3f} s)" if run.locked else "did not lock"
+        if args.steps is not None:
+            stop = ""
+        elif run.at_rest:
+            stop = " (stopped: at rest for good)"
+        else:
+            stop = f" (the {steps}-step limit: still moving)"
         print(f"wall          point {_fmt(point)} m, normal {_fmt(normal)}" + (f" (reference force {normal_from})" if normal_from else ""))
         print(f"human         τ_H = {_fmt(tau_h0)} N·m at start" + (" (pressing into the wall)" if out["human"]["presses_into_wall"] else ""))
-        print(f"run           {args.steps} steps of {dt:g} s: {state}; max penetration {run.penetration.max() * 1000:.3f} mm")
+        print(f"run           {rows} steps of {dt:g} s{stop}: {state}; max penetration {run.penetration.max() * 1000:.3f} mm")
         print(f"final modes   {', '.join(out['modes'][-1])}; endpoint {_fmt(run.endpoint[-1])} m")
         for i in range(m.n):
-            side = "out of" if verdict.outward[i] else "into/along"
-            print(f"SDOF{i + 1}         t = {_fmt(verdict.tangents[i])}, sign {int(verdict.signs[i]):+d}: points {side} the wall")
-        print(f"guidance      {'possible' if verdict.possible else 'impossible'} (Fig. 9: unless every signed tangent points into the wall)")
+            if verdict.signs[i] == 0:
+                where = f"does not move (τ_H{i + 1} = 0)"
+            else:
+                where = f"points {'out of' if verdict.outward[i] else 'into/along'} the wall"
+            sign = f"{int(verdict.signs[i]):+d}" if verdict.signs[i] else "0"
+            print(f"SDOF{i + 1:<9d} t = {_fmt(verdict.tangents[i])}, sign {sign}: {where}")
+        print(f"guidance      {verdict_text}")
     return 0
 
 
@@ -441,9 +612,8 @@ def compute_workspace(m: Mechanism, index: str, grid: int, elbow: int, postures:
 
 
 def cmd_workspace(args) -> int:
-    m = Mechanism(args)
-    if m.n < 2:
-        raise CliError(f"--links {args.links!r}: a planar workspace map needs at least two links")
+    plot = _plot_path(args.plot)
+    m = Mechanism(args)  # rejects fewer than two links
     if not 2 <= args.grid <= 400:
         raise CliError(f"--grid {args.grid}: must be between 2 and 400")
     for opt, val, lo in (("--postures", args.postures, 1), ("--velocity-directions", args.velocity_directions, 4),
@@ -465,8 +635,8 @@ def cmd_workspace(args) -> int:
     out = {"index": args.index, "unit": unit, "links": m.links, "transmission": m.transmission, "design": design,
            "grid": args.grid, "x": g.x, "y": g.y, "values": shown, "summary": summary,
            "note": "values[iy][ix] at (x[ix], y[iy]) in m; null where unreachable or singular"}
-    if args.plot:
-        plot_workspace(m, g, shown, args.index, unit, design, args.plot)
+    if plot is not None:
+        plot_workspace(m, g, shown, args.index, unit, design, plot)
     if args.json:
         _print_json(out)
     else:
@@ -492,9 +662,11 @@ def _figure(ncols: int = 1, size=(6.0, 5.5)):
 def _save(plt, fig, path: str) -> None:
     fig.tight_layout()
     try:
-        fig.savefig(path, dpi=110)
+        fig.savefig(path, dpi=110, format="png")  # format pinned: the name was checked for .png
     except OSError as exc:
-        raise CliError(f"--plot {path}: cannot write ({exc.strerror})") from None
+        raise CliError(f"--plot {path}: cannot write ({exc.strerror or exc})") from None
+    except ValueError as exc:  # matplotlib's own refusals; never a traceback
+        raise CliError(f"--plot {path}: cannot write ({exc})") from None
     finally:
         plt.close(fig)
 
@@ -683,7 +855,7 @@ def plot_guide(m: Mechanism, theta, run: mech.GuidanceRun, out: dict, path: str)
     ax.plot(*arm0.T, "o-", color="0.2", lw=3, ms=5, label="arm at start")
     ax.plot(*arm1.T, "o-", color="0.6", lw=2, ms=4, label="arm at end")
     ax.plot(*run.endpoint.T, color="tab:red", lw=2, label="endpoint path")
-    verdict = "guidance possible" if out["guidance_possible"] else "guidance impossible"
+    verdict = f"guidance {out['guidance_verdict']}"
     state = f"LOCKED at t = {out['locked_time']:.3f} s" if out["locked"] else "no locking"
     ax.set_title(f"Path guidance on a virtual wall (Figs. 7-9)\n{state}; Fig. 9: {verdict}")
     ax.set_aspect("equal")

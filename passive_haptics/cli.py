@@ -20,7 +20,10 @@ COMMAND_MODULES = (
     "passive_haptics.records_cli",
 )
 
-_NEGATIVE_VALUE = re.compile(r"^-(\d|\.\d)[\d.eE+\-]*(,[-+]?[\d.eE+\-]+)*$")
+# A list of numbers whose first starts with '-': "-1,0", "-1e-3", "-1,0;0,-1" (matrix rows
+# split by ';'), "-inf,0" (refused later, by name, rather than as an unknown option).
+_NUMBER = r"[-+]?(?:\d[\d.eE+\-]*|\.\d[\d.eE+\-]*|inf(?:inity)?|nan)"
+_NEGATIVE_VALUE = re.compile(rf"^(?=-){_NUMBER}(?:\s*[,;]\s*{_NUMBER})*$", re.IGNORECASE)
 
 
 from passive_haptics.errors import CliError  # noqa: F401  (re-exported for command modules)
@@ -30,8 +33,8 @@ def join_negative_values(argv: list[str]) -> list[str]:
     """Let ``--opt -1,0`` mean ``--opt=-1,0``.
 
     argparse treats ``-1,0`` as an unknown option; lists of negative numbers are
-    common here (forces, normals), so an option followed by such a token is
-    joined with it before parsing.
+    common here (forces, normals, ``--transmission "-1,0;0,-1"``), so an option
+    followed by such a token is joined with it before parsing.
     """
     out: list[str] = []
     i = 0

@@ -94,3 +94,53 @@ def test_simulation_argument_errors():
     with pytest.raises(mech.MechanismError) as err:
         mech.simulate_guidance(LINKS, Q, X0, [0, 0], human_torque=[1, 1])
     assert err.value.argument == "wall_normal"
+
+
+def test_until_rest_stops_at_the_fixed_point():
+    full = run(REFS["A"], steps=600)
+    short = run(REFS["A"], steps=600, until_rest=True)
+    assert short.at_rest and not full.at_rest
+    assert short.locked_step == full.locked_step == 321
+    rows = short.penetration.size
+    assert rows < 600 and all(len(a) == rows for a in (short.endpoint, short.modes, short.velocity, short.beta))
+    # a fixed point: the full run repeats the last row from there on
+    assert np.array_equal(short.endpoint, full.endpoint[:rows])
+    assert np.allclose(full.endpoint[rows:], short.endpoint[-1]) and (full.modes[rows:] == short.modes[-1]).all()
+
+
+def test_until_rest_runs_to_the_limit_while_moving():
+    r = run(REFS["C"], steps=200, until_rest=True)
+    assert not r.at_rest and r.penetration.size == 200
+
+
+@pytest.mark.parametrize("kw, argument", [
+    (dict(dt=0.0), "dt"), (dict(dt=np.inf), "dt"), (dict(damping=0.0), "damping"), (dict(damping=[1, 1, 1]), "damping"),
+    (dict(stiffness=np.nan), "stiffness"), (dict(delta=-1.0), "delta"), (dict(steps=0), "steps"),
+    (dict(steps=2.5), "steps"), (dict(human_torque=[1, np.nan]), "human_torque"),
+    (dict(human_torque=[1, 1, 1]), "human_torque"), (dict(human_torque=None, human_force=[np.inf, 0]), "human_force"),
+    (dict(transmission=[[1, 2], [2, 4]]), "transmission"),
+])
+def test_simulation_validates_every_argument(kw, argument):
+    with pytest.raises(mech.MechanismError) as err:
+        run(REFS["A"], **kw)
+    assert err.value.argument == argument
+
+
+def test_simulation_validates_the_mechanism():
+    with pytest.raises(mech.MechanismError) as err:
+        mech.simulate_guidance([1, -1], Q, X0, [0, 1], human_torque=[1, 1])
+    assert err.value.argument == "links"
+    with pytest.raises(mech.MechanismError) as err:
+        mech.simulate_guidance(LINKS, [0.1, 0.2, 0.3], X0, [0, 1], human_torque=[1, 1])
+    assert err.value.argument == "beta0"
+
+
+def test_huge_wall_normal_components_still_give_a_unit_normal():
+    r = run([1e308, 1e308], steps=3)
+    assert np.all(np.isfinite(r.endpoint)) and np.all(np.isfinite(r.penetration))
+
+
+def test_verdict_without_a_push_has_no_sign():
+    # τ_H = 0: every sign 0, nothing outward; front ends report "not applicable" (GuidanceVerdict)
+    v = mech.guidance_verdict(J, REFS["A"], [0, 0], mech.sdof_acceleration(LINKS, Q))
+    assert not v.signs.any() and not v.outward.any() and not v.possible

@@ -122,3 +122,41 @@ def test_fme_axes_lie_on_the_ellipse_eq6(case):
     assert abs(e.directions[0] @ e.directions[1]) < 1e-9
     assert e.semi_axes[0] >= e.semi_axes[1]
     assert 0 <= mech.isotropy(J) <= 1
+
+
+# The public entry points validate their input and name the argument (module docstring).
+@pytest.mark.parametrize("call, argument", [
+    (lambda: mech.jacobian([1, -1], [0.3, 1.0]), "links"),
+    (lambda: mech.jacobian([1, 1], [0.3, np.nan]), "theta"),
+    (lambda: mech.jacobian([1, 1], [0.3, 1.0, 2.0]), "theta"),  # was a bare numpy broadcast error
+    (lambda: mech.jacobian([1, 1], np.zeros((5, 3))), "theta"),
+    (lambda: mech.jacobian([1, 1], [0.3, 1.0], [[1, 0], [0, 1], [0, 0]]), "transmission"),
+    (lambda: mech.jacobian([1, 1], [0.3, 1.0], [[1, 2], [2, 4]]), "transmission"),
+    (lambda: mech.jacobian([1, 1], [0.3, 1.0], [[1, 0], [0, np.inf]]), "transmission"),
+    (lambda: mech.forward_kinematics([1, 0], [0.3, 1.0]), "links"),
+    (lambda: mech.forward_kinematics([1, 1], [np.inf, 1.0]), "theta"),
+    (lambda: mech.forward_kinematics([1, 1], [0.3]), "theta"),
+    (lambda: mech.joint_positions([1, 1], [0.3, 1.0, 2.0]), "theta"),
+    (lambda: mech.brake_coordinates([0.3, np.nan], None), "theta"),
+    (lambda: mech.brake_coordinates([0.3, 1.0], [[1, 1], [1, 1]]), "transmission"),
+    (lambda: mech.brake_coordinates([0.3, 1.0], np.eye(3)), "transmission"),
+    (lambda: mech.jacobian([[1, 1], [1]], [0.3, 1.0]), "links"),  # ragged
+])
+def test_public_entry_points_validate(call, argument):
+    with pytest.raises(mech.MechanismError) as err:
+        call()
+    assert err.value.argument == argument
+
+
+def test_validation_keeps_the_vectorised_results():
+    th = np.random.default_rng(2).uniform(-3, 3, (7, 2))
+    T = mech.cvt_transmission(2)
+    assert np.allclose(mech.jacobian([1, 1], th, T), mech.joint_jacobian([1, 1], th) @ T)
+
+
+def test_transmission_check_is_scale_free():
+    # det of T scaled to max |T_ij| = 1: no overflow for large entries, no false singular for small ones
+    mech.validate_transmission(np.eye(2) * 1e200, 2)
+    mech.validate_transmission(np.eye(3) * 1e-200, 3)
+    with pytest.raises(mech.MechanismError):
+        mech.validate_transmission(np.zeros((2, 2)), 2)

@@ -1,6 +1,7 @@
 """Workspace indices (Section 6)."""
 
 import numpy as np
+import pytest
 
 from passive_haptics import mechanism as mech
 
@@ -54,3 +55,13 @@ def test_inverse_kinematics_elbow_branches():
     down = mech.inverse_kinematics_2link(1, 1, p, -1)
     assert down[1] < 0 and np.allclose(mech.forward_kinematics([1, 1], down), p)
     assert np.isnan(mech.inverse_kinematics_2link(1, 1, [3.0, 0], +1)).all()
+
+
+@pytest.mark.parametrize("kw, argument", [
+    (dict(links=[1]), "links"), (dict(links=[1, -1]), "links"), (dict(links=[1, np.nan]), "links"),
+    (dict(links=[1, 1], grid=0), "grid"), (dict(links=[1, 1, 1], postures=0), "postures"),
+])
+def test_workspace_grid_validates(kw, argument):
+    with pytest.raises(mech.MechanismError) as err:
+        mech.workspace_grid(**{"grid": 5, **kw})
+    assert err.value.argument == argument

@@ -13,6 +13,20 @@ Jacobians (..., 2, n) w.r.t. the brake coordinates.
 - ``planner``: one planner tick, ``plan_brake_torques`` (Eqs. 3-5, 8).
 - ``guidance``: SDOF lines, Eq. 9, the Fig. 9 verdict, the quasi-static wall simulation (Fig. 7).
 - ``workspace``: design indices over the workspace (Section 6).
+
+Input checks. The entry points that take a mechanism — ``forward_kinematics``,
+``joint_positions``, ``jacobian``, ``brake_coordinates``, ``cvt_transmission``,
+``simulate_guidance``, ``workspace_grid``, ``inverse_kinematics_2link`` —
+validate it and raise ``MechanismError`` naming the argument (a link ≤ 0, NaN
+or inf, the wrong number of angles, a transmission of the wrong shape or a
+singular one). Everything downstream of a Jacobian (``fme``, ``passive``,
+``planner``, ``guidance_verdict``, the workspace indices) takes J from
+``jacobian`` and assumes it is valid, and so do the per-tick helpers of the
+1 kHz loops, which must not pay for checks on every call:
+``endpoint_and_jacobian``, ``joint_jacobian``, ``joint_angles``,
+``sdof_acceleration`` and ``plan_brake_torques``. Their callers validate once,
+at start-up, with ``validate_links``, ``validate_angles`` and
+``validate_transmission``.
 """
 
 from .errors import MechanismError, SingularConfigurationError

@@ -5,6 +5,9 @@ the ellipse Fᵀ J Jᵀ F ≤ 1 (Eq. 6). With M = J Jᵀ = U diag(λ1, λ2) Uᵀ
 λ1 ≥ λ2, the force ellipse has semi-axes 1/√λ2 (major, along u2) and 1/√λ1
 (minor, along u1): the directions in which the arm moves least are the ones
 in which it resists most.
+
+The functions take a Jacobian from the validated ``kinematics.jacobian`` and
+assume valid input (they are vectorised over millions of configurations).
 """
 
 from __future__ import annotations

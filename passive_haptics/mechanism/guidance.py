@@ -8,16 +8,23 @@ released. With this indexing the factor k_i of Eq. 9, v_r = Σ k_i t_i, is
 ‖J_i‖ β̇_i and carries the sign of the joint velocity, as the paper states;
 for the 2-link, SDOF1 is the circle about joint 1 (the paper's path cd in
 Fig. 8) and SDOF2 the circle of radius l2 about joint 2.
+
+Input checks: ``simulate_guidance`` validates its arguments (``MechanismError``
+naming the argument). ``sdof_tangents``, ``sdof_coefficients`` and
+``guidance_verdict`` take a Jacobian from the validated
+``kinematics.jacobian`` and assume valid input: the verdict is the planner's
+per-tick locking guard.
 """
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import numpy as np
 
 from .errors import MechanismError
-from .kinematics import forward_kinematics, jacobian as brake_jacobian, joint_angles
+from .kinematics import _forward_kinematics, _jacobian, joint_angles, validate_angles, validate_links, validate_transmission
 from .passive import FREE, RELEASED, SLIP, STICK, passive_constraint
 
 TANGENT_TOL = 1e-9
@@ -66,7 +73,9 @@ class GuidanceVerdict(NamedTuple):
     signs: sign of k_i, set by the human torque τ_Hi (0: that brake coordinate does not move).
     signed_tangents: signs · tangents, the directions the endpoint can take (..., n, 2).
     outward: the signed tangent leaves the wall (or runs along it while bending outwards).
-    possible: (...) guidance possible — some signed tangent does not point into the wall.
+    possible: (...) guidance possible — some signed tangent points out of the wall; impossible when
+    every signed tangent points into it. Also False where τ_H = 0 (every sign 0): with no push there
+    is nothing to guide, and a front end should report "not applicable" (see ``signs``).
     """
 
     tangents: np.ndarray
@@ -85,7 +94,8 @@ def guidance_verdict(jacobian, wall_normal, tau_h, curvature=None) -> GuidanceVe
     curvature: optional (..., n, 2) from ``kinematics.sdof_acceleration``, m/rad²,
     deciding a tangent that runs exactly along the wall (Fig. 7: the stick-mode
     circle is tangent to the wall, and bends into it in (a), out of it in (b)).
-    Guidance is possible unless every signed tangent points into the wall.
+    Guidance is impossible when every signed tangent points into the wall (none points out of it),
+    possible when at least one points out.
     """
     lines = sdof_tangents(jacobian)
     n_s = np.asarray(wall_normal, dtype=float)
@@ -101,12 +111,14 @@ def guidance_verdict(jacobian, wall_normal, tau_h, curvature=None) -> GuidanceVe
 
 
 class GuidanceRun(NamedTuple):
-    """Quasi-static guidance run, one row per step (``steps`` rows).
+    """Quasi-static guidance run, one row per step run (``steps`` rows, fewer with ``until_rest``).
 
     endpoint: (steps, 2) m, at the start of each step; penetration: (steps,) m ≥ 0;
     modes: (steps, n) FREE/SLIP/STICK/RELEASED; velocity: (steps, n) brake-coordinate
     velocities rad/s; brake_torque, human_torque: (steps, n) N·m; beta: (steps, n) rad;
     locked: every brake stuck while penetrating at some step; locked_step: the first such step (−1: never).
+    at_rest: the run ended at a fixed point — every velocity 0 for two steps running, so every later
+    step would repeat the last one (only with ``until_rest``).
     """
 
     endpoint: np.ndarray
@@ -118,11 +130,12 @@ class GuidanceRun(NamedTuple):
     beta: np.ndarray
     locked: bool
     locked_step: int
+    at_rest: bool = False
 
 
 def simulate_guidance(links, beta0, wall_point, wall_normal, *, human_force=None, human_torque=None,
                       stiffness: float = 1000.0, damping=1.0, dt: float = 1e-3, steps: int = 600,
-                      delta: float = 1e-3, transmission=None) -> GuidanceRun:
+                      delta: float = 1e-3, transmission=None, until_rest: bool = False) -> GuidanceRun:
     """Quasi-static wall following with brakes (Section 5, Fig. 7).
 
     Per step: penetration d = max(0, (p_w − x) · n_s) (m), desired force
@@ -136,30 +149,52 @@ def simulate_guidance(links, beta0, wall_point, wall_normal, *, human_force=None
     links (n,) m; beta0 (n,) brake coordinates rad; wall_point (2,) m; wall_normal (2,)
     outward; human_force (2,) N (constant, τ_H = Jᵀ F_H) or human_torque (n,) N·m;
     stiffness N/m; damping N·m·s/rad (scalar or per brake); dt s; delta rad/s.
+    until_rest: stop early, after the first step at which the run reaches a fixed point (every
+    velocity 0 for two steps running: the same state and inputs again, so nothing changes any
+    more, e.g. once locked); ``steps`` is then the limit. Every argument is validated
+    (``MechanismError`` naming it); the loop itself then checks nothing.
     """
     if (human_force is None) == (human_torque is None):
         raise MechanismError("human", "give exactly one of human_force and human_torque")
-    n_s = np.asarray(wall_normal, dtype=float)
-    nn = float(np.hypot(*n_s))
-    if not nn > 0:
+    links = validate_links(links)
+    n = links.size
+    beta = validate_angles(beta0, n, "beta0").astype(float, copy=True)
+    if beta.ndim != 1:
+        raise MechanismError("beta0", f"expected one configuration of {n} brake coordinates, got shape {beta.shape}")
+    T = None if transmission is None else validate_transmission(transmission, n)
+    p_w = _vector(wall_point, 2, "wall_point", "coordinates (x, y) in m")
+    n_s = _vector(wall_normal, 2, "wall_normal", "components")
+    # Scale first: hypot of two huge components would overflow to inf and give a zero normal.
+    top = float(np.abs(n_s).max())
+    if not top > 0:
         raise MechanismError("wall_normal", "must be a non-zero vector")
-    n_s = n_s / nn
-    p_w = np.asarray(wall_point, dtype=float)
-    beta = np.array(beta0, dtype=float)
-    n = beta.shape[0]
-    b = np.broadcast_to(np.asarray(damping, dtype=float), (n,))
+    n_s = n_s / top
+    n_s = n_s / float(np.hypot(*n_s))
+    if human_force is not None:
+        human_force = _vector(human_force, 2, "human_force", "force components in N")
+    else:
+        human_torque = _vector(human_torque, n, "human_torque", "torques in N·m (one per brake)")
+    b = _as_positive(damping, "damping", n)
+    for name, value, low_ok in (("stiffness", stiffness, True), ("dt", dt, False), ("delta", delta, True)):
+        v = _scalar(value, name)
+        if not (math.isfinite(v) and (v >= 0 if low_ok else v > 0)):
+            raise MechanismError(name, f"must be a finite number {'≥' if low_ok else '>'} 0, got {value}")
+    if isinstance(steps, bool) or not _scalar(steps, "steps").is_integer() or steps < 1:
+        raise MechanismError("steps", f"must be a whole number ≥ 1, got {steps}")
+    steps = int(steps)
     qdot = np.zeros(n)
     out = {k: np.zeros((steps, n)) for k in ("velocity", "brake_torque", "human_torque", "beta")}
     endpoint = np.zeros((steps, 2))
     penetration = np.zeros(steps)
     modes = np.zeros((steps, n), dtype=np.int8)
     locked_step = -1
+    rows, at_rest = steps, False
     for k in range(steps):
-        theta = joint_angles(beta, transmission)
-        x = forward_kinematics(links, theta)
-        J = brake_jacobian(links, theta, transmission)
+        theta = joint_angles(beta, T)
+        x = _forward_kinematics(links, theta)
+        J = _jacobian(links, theta, T)
         d = max(0.0, float((p_w - x) @ n_s))
-        tau_h = np.asarray(human_torque, dtype=float) if human_force is None else J.T @ np.asarray(human_force, float)
+        tau_h = human_torque if human_force is None else J.T @ human_force
         pc = passive_constraint(qdot, J.T @ (stiffness * d * n_s), tau_h, delta)
         excess = np.abs(tau_h) - pc.capacity
         new = np.where(excess > 0, np.sign(tau_h) * excess / b, 0.0)
@@ -173,7 +208,43 @@ def simulate_guidance(links, beta0, wall_point, wall_normal, *, human_force=None
         endpoint[k], penetration[k], modes[k] = x, d, mode
         out["velocity"][k], out["brake_torque"][k] = new, np.where(engaged | stuck, torque, 0.0)
         out["human_torque"][k], out["beta"][k] = tau_h, beta
+        if until_rest and not new.any() and not qdot.any():
+            # Step k + 1 would see the same β and θ̇ as step k: a fixed point, nothing changes any more.
+            rows, at_rest = k + 1, True
+            break
         beta = beta + new * dt
         qdot = new
-    return GuidanceRun(endpoint, penetration, modes, out["velocity"], out["brake_torque"],
-                       out["human_torque"], out["beta"], locked_step >= 0, locked_step)
+    return GuidanceRun(endpoint[:rows], penetration[:rows], modes[:rows], out["velocity"][:rows],
+                       out["brake_torque"][:rows], out["human_torque"][:rows], out["beta"][:rows],
+                       locked_step >= 0, locked_step, at_rest)
+
+
+def _scalar(value, argument: str) -> float:
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        raise MechanismError(argument, f"expected a number, got {value!r}") from None
+
+
+def _vector(value, size: int, argument: str, what: str) -> np.ndarray:
+    """A finite float vector of ``size`` entries."""
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise MechanismError(argument, f"expected {size} numbers, got {value!r}") from None
+    if arr.shape != (size,):
+        raise MechanismError(argument, f"expected {size} {what}, got shape {arr.shape}")
+    if not np.isfinite(arr).all():
+        raise MechanismError(argument, "values must be finite numbers")
+    return arr
+
+
+def _as_positive(value, argument: str, n: int) -> np.ndarray:
+    """A scalar or (n,) of finite numbers > 0, broadcast to (n,)."""
+    try:
+        arr = np.broadcast_to(np.asarray(value, dtype=float), (n,))
+    except (TypeError, ValueError):
+        raise MechanismError(argument, f"expected a number or {n} numbers, got {value!r}") from None
+    if not ((arr > 0) & (arr < np.inf)).all():
+        raise MechanismError(argument, f"must be finite and > 0, got {np.asarray(value).tolist()}")
+    return arr

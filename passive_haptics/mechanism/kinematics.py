@@ -7,6 +7,20 @@ The paper's tendon-coupled arm (Eq. 10) is ``cvt_transmission(k)``.
 
 All functions take joint angles ``theta`` of shape (..., n) in rad and are
 vectorised over the leading axes.
+
+Which functions check their input. The general entry points
+``forward_kinematics``, ``joint_positions``, ``jacobian`` and
+``brake_coordinates`` validate it (``validate_links``, ``validate_angles``,
+``validate_transmission``) and raise ``MechanismError`` naming the argument
+(``links``, ``theta``, ``transmission``): a link ≤ 0, NaN or inf, the wrong
+number of angles, a transmission of the wrong shape or a singular one. The
+validation costs a few µs per call and nothing that matters per
+configuration of a vectorised call. The per-tick functions of the 1 kHz
+loops assume valid input and check nothing: ``endpoint_and_jacobian`` (the
+planner, the wall and the device nodes), ``joint_jacobian`` (the device
+dynamics, every physics step), ``joint_angles`` and ``sdof_acceleration``
+(the planner's locking guard). Their callers validate once, at start-up
+(the nodes check their parameters with the ``validate_*`` helpers).
 """
 
 from __future__ import annotations
@@ -21,39 +35,71 @@ from .errors import MechanismError, SingularConfigurationError
 SINGULAR_TOL = 1e-9
 
 
+def _as_floats(value, argument: str) -> np.ndarray:
+    try:
+        return np.asarray(value, dtype=float)
+    except (TypeError, ValueError):  # ragged lists, strings: numpy's own message names nothing
+        raise MechanismError(argument, f"expected numbers, got {value!r}") from None
+
+
+# Up to this many values a Python loop checks faster than numpy's ufuncs (one scalar call).
+_SMALL = 64
+
+
+def _all_finite(arr: np.ndarray) -> bool:
+    if arr.size <= _SMALL:
+        return all(map(math.isfinite, arr.ravel().tolist()))
+    return bool(np.isfinite(arr).all())
+
+
 def validate_links(links) -> np.ndarray:
     """Link lengths as a float array (n,), n ≥ 1, every length finite and > 0 (m)."""
-    arr = np.asarray(links, dtype=float)
+    arr = _as_floats(links, "links")
     if arr.ndim != 1 or arr.size == 0:
         raise MechanismError("links", "expected a non-empty list of link lengths")
-    if not np.all(np.isfinite(arr)):
-        raise MechanismError("links", "link lengths must be finite numbers")
-    if np.any(arr <= 0):
+    # One pass for the common case: NaN, inf and ≤ 0 all fail 0 < l < inf.
+    if not (all(0 < x < math.inf for x in arr.tolist()) if arr.size <= _SMALL
+            else ((arr > 0) & (arr < math.inf)).all()):
+        if not _all_finite(arr):
+            raise MechanismError("links", "link lengths must be finite numbers")
         raise MechanismError("links", f"link lengths must be > 0 m, got {arr.tolist()}")
     return arr
 
 
 def validate_angles(theta, n: int, argument: str = "theta") -> np.ndarray:
     """Angles as a float array (..., n), all finite."""
-    arr = np.asarray(theta, dtype=float)
+    arr = _as_floats(theta, argument)
     if arr.ndim == 0 or arr.shape[-1] != n:
         raise MechanismError(argument, f"expected {n} values (one per joint), got shape {arr.shape}")
-    if not np.all(np.isfinite(arr)):
+    if not _all_finite(arr):
         raise MechanismError(argument, "values must be finite numbers")
     return arr
 
 
 def validate_transmission(transmission, n: int) -> np.ndarray:
     """A square, finite, non-singular transmission matrix T (n, n) with θ = T β."""
-    T = np.asarray(transmission, dtype=float)
+    T = _as_floats(transmission, "transmission")
     if T.shape != (n, n):
         raise MechanismError("transmission", f"expected a {n}x{n} matrix for {n} joints, got shape {T.shape}")
-    if not np.all(np.isfinite(T)):
+    if not _all_finite(T):
         raise MechanismError("transmission", "entries must be finite numbers")
-    scale = max(float(np.abs(T).max()), 1e-300) ** n
-    if abs(float(np.linalg.det(T))) <= SINGULAR_TOL * scale:
+    # det of T scaled to max |T_ij| = 1: scale-free, and no overflow for large entries.
+    top = float(np.abs(T).max())
+    if top > 0 and n == 2:  # closed form: np.linalg.det costs more than the rest of a 2-link jacobian()
+        (a, b), (c, d) = (T / top).tolist()
+        det = a * d - b * c
+    else:
+        det = float(np.linalg.det(T / top)) if top > 0 else 0.0
+    if abs(det) <= SINGULAR_TOL:
         raise MechanismError("transmission", "matrix is singular: brake coordinates would not determine the joint angles")
     return T
+
+
+def _validated(links, theta, transmission=None):
+    links = validate_links(links)
+    theta = validate_angles(theta, links.size, "theta")
+    T = None if transmission is None else validate_transmission(transmission, links.size)
+    return links, theta, T
 
 
 def cvt_transmission(k: float) -> np.ndarray:
@@ -70,15 +116,17 @@ def cvt_transmission(k: float) -> np.ndarray:
 
 
 def brake_coordinates(theta, transmission=None) -> np.ndarray:
-    """Brake coordinates β = T⁻¹ θ (rad) for joint angles θ (..., n)."""
-    theta = np.asarray(theta, dtype=float)
+    """Brake coordinates β = T⁻¹ θ (rad) for joint angles θ (..., n). Validates its input."""
+    theta = _as_floats(theta, "theta")
+    theta = validate_angles(theta, theta.shape[-1] if theta.ndim else 1, "theta")
     if transmission is None:
         return theta.copy()
-    return np.linalg.solve(transmission, theta[..., None])[..., 0]
+    T = validate_transmission(transmission, theta.shape[-1])
+    return np.linalg.solve(T, theta[..., None])[..., 0]
 
 
 def joint_angles(beta, transmission=None) -> np.ndarray:
-    """Joint angles θ = T β (rad) for brake coordinates β (..., n)."""
+    """Joint angles θ = T β (rad) for brake coordinates β (..., n). Assumes valid input (per tick)."""
     beta = np.asarray(beta, dtype=float)
     if transmission is None:
         return beta.copy()
@@ -91,16 +139,22 @@ def _absolute_angles(theta):
 
 
 def forward_kinematics(links, theta) -> np.ndarray:
-    """Endpoint position (..., 2) in m (Section 3: x = l1 c1 + l2 c12, y = l1 s1 + l2 s12)."""
-    links = np.asarray(links, dtype=float)
+    """Endpoint position (..., 2) in m (Section 3: x = l1 c1 + l2 c12, y = l1 s1 + l2 s12).
+
+    Validates ``links`` and ``theta`` (``MechanismError``)."""
+    return _forward_kinematics(*_validated(links, theta)[:2])
+
+
+def _forward_kinematics(links, theta) -> np.ndarray:
+    # Unchecked: for loops that validated once (simulate_guidance).
     phi = _absolute_angles(np.asarray(theta, dtype=float))
     return np.stack([(links * np.cos(phi)).sum(-1), (links * np.sin(phi)).sum(-1)], axis=-1)
 
 
 def joint_positions(links, theta) -> np.ndarray:
-    """Positions of the base, every joint and the endpoint, (..., n + 1, 2) in m."""
-    links = np.asarray(links, dtype=float)
-    phi = _absolute_angles(np.asarray(theta, dtype=float))
+    """Positions of the base, every joint and the endpoint, (..., n + 1, 2) in m. Validates its input."""
+    links, theta, _ = _validated(links, theta)
+    phi = _absolute_angles(theta)
     seg = np.stack([links * np.cos(phi), links * np.sin(phi)], axis=-1)
     base = np.zeros(seg.shape[:-2] + (1, 2))
     return np.concatenate([base, np.cumsum(seg, axis=-2)], axis=-2)
@@ -111,6 +165,7 @@ def joint_jacobian(links, theta) -> np.ndarray:
 
     For two links this is the paper's
     J = [[−l1 s1 − l2 s12, −l2 s12], [l1 c1 + l2 c12, l2 c12]] (Section 3).
+    Assumes valid input: the device dynamics call it every physics step.
     """
     links = np.asarray(links, dtype=float)
     phi = _absolute_angles(np.asarray(theta, dtype=float))
@@ -127,8 +182,14 @@ def jacobian(links, theta, transmission=None) -> np.ndarray:
     """Endpoint Jacobian w.r.t. the brake coordinates, J_β = J_θ T, (..., 2, n).
 
     Endpoint velocity v = J_β β̇ (m/s) and brake torques τ = J_βᵀ F (Eq. 5) for
-    an endpoint force F (N).
+    an endpoint force F (N). Validates ``links``, ``theta`` and ``transmission``
+    (``MechanismError`` naming the argument).
     """
+    return _jacobian(*_validated(links, theta, transmission))
+
+
+def _jacobian(links, theta, transmission=None) -> np.ndarray:
+    # Unchecked: for loops that validated once (simulate_guidance).
     J = joint_jacobian(links, theta)
     if transmission is None:
         return J
@@ -141,6 +202,7 @@ def sdof_acceleration(links, theta, transmission=None) -> np.ndarray:
     Row i is d²x/dβ_i² with every other brake coordinate fixed: the curvature
     of the path traced when only brake i is free (Fig. 8). Used to decide on
     which side of a wall an SDOF line bends when it is tangent to it.
+    Assumes valid input: the planner's locking guard calls it per tick.
     """
     links = np.asarray(links, dtype=float)
     theta = np.asarray(theta, dtype=float)
@@ -180,6 +242,7 @@ def endpoint_and_jacobian(links, beta, transmission=None) -> tuple[tuple[float, 
     The per-tick path of the 1 kHz nodes: the same values as ``forward_kinematics``
     and ``jacobian`` (Section 3; J_β = J_θ T), without numpy's per-call overhead,
     which dominates for n = 2 or 3. ``transmission`` is a list of rows or None.
+    Assumes valid input (validate once with the ``validate_*`` helpers).
     """
     n = len(links)
     if transmission is None or len(transmission) == 0:

@@ -15,6 +15,9 @@ A = R1−, B = R2+, C = R1+, D = R2−).
 Velocity sign patterns s ∈ {−1, 0, +1}ⁿ (3ⁿ of them) select the passive FME:
 a moving brake (s_i ≠ 0) needs s_i τ_i ≤ 0; a brake at rest may take either
 sign (Eq. 4). With no brake moving the passive FME is the whole ellipse.
+
+These functions take a Jacobian from the validated ``kinematics.jacobian``
+and assume valid, finite input (the planner calls them per tick).
 """
 
 from __future__ import annotations

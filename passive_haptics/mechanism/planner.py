@@ -10,6 +10,11 @@ The result never has the sign of a joint velocity outside the stick band.
 for two brakes (a 1 kHz loop spends microseconds here, not tens of them);
 ``plan_brake_torques_batch`` is the vectorised form over leading axes, used
 for replaying logs and for checking the fast path.
+
+Neither checks its input (no per-tick validation on the 1 kHz path): pass a
+Jacobian from ``kinematics.jacobian`` or ``endpoint_and_jacobian`` of a
+mechanism validated once with ``validate_links`` / ``validate_transmission``,
+and finite velocities, torques and forces.
 """
 
 from __future__ import annotations

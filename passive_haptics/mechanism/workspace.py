@@ -14,6 +14,10 @@ A redundant arm (n > 2 brakes) realises v in many ways; the planner can hold
 n − 2 brakes and let two move, so a force counts as displayable if some such
 choice displays it (this is how the 3-link's six reference forces widen the
 passive FME).
+
+Input checks: ``workspace_grid`` and ``inverse_kinematics_2link`` validate
+the link lengths (``MechanismError``); the indices take Jacobians from the
+validated ``kinematics.jacobian`` and assume valid input.
 """
 
 from __future__ import annotations
@@ -23,7 +27,9 @@ from typing import Callable, NamedTuple
 
 import numpy as np
 
+from .errors import MechanismError
 from .fme import isotropy, manipulability
+from .kinematics import validate_links
 from .passive import CONE_TOL
 
 INDEXES = ("displayable_fraction", "worst_angle", "isotropy", "manipulability")
@@ -139,6 +145,7 @@ def inverse_kinematics_2link(l1: float, l2: float, point, elbow: int = +1) -> np
 
     ``elbow`` = +1 takes θ2 ≥ 0 (the paper's θ2 = 90° posture), −1 θ2 ≤ 0.
     """
+    l1, l2 = validate_links([l1, l2])
     p = np.asarray(point, dtype=float)
     r2 = (p**2).sum(-1)
     c2 = (r2 - l1 * l1 - l2 * l2) / (2 * l1 * l2)
@@ -163,14 +170,17 @@ def workspace_grid(links, grid: int, postures: int = 12, elbow: int = +1, seed: 
     orientations of the links beyond the second (evenly spaced for three links,
     seeded random for more), each solved for the first two by inverse kinematics.
     """
-    links = np.asarray(links, dtype=float)
+    links = validate_links(links)
     n = links.size
+    if n == 1:
+        raise MechanismError("links", "a workspace map needs at least two links")
+    for name, value in (("grid", grid), ("postures", postures)):
+        if isinstance(value, bool) or int(value) != value or value < 1:
+            raise MechanismError(name, f"must be a whole number ≥ 1, got {value}")
     reach = links.sum()
-    xs = np.linspace(-reach, reach, grid)
+    xs = np.linspace(-reach, reach, int(grid))
     X, Y = np.meshgrid(xs, xs)
     P = np.stack([X, Y], axis=-1)
-    if n == 1:
-        raise ValueError("links: a workspace map needs at least two links")
     if n == 2:
         return WorkspaceGrid(xs, xs, inverse_kinematics_2link(links[0], links[1], P, elbow)[:, :, None, :])
     if n == 3:
