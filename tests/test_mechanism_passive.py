@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from hypothesis import assume, given, settings, strategies as st
+from hypothesis import assume, example, given, settings, strategies as st
 
 from passive_haptics import mechanism as mech
 from passive_haptics.mechanism import FREE, RELEASED, SLIP, STICK
@@ -236,6 +236,7 @@ def test_planner_at_a_singular_configuration_releases_rather_than_fails():
 
 @settings(max_examples=200, deadline=None)
 @given(state(2, 2), st.tuples(TOR, TOR), st.floats(0, 0.5), st.sampled_from(mech.STRATEGIES))
+@example(([1.0, 1.0], [0.0, 3.0], [0.0, 1.0], (0.0, -5e-324)), (0.0, 0.0), 0.0, "nearest_reference")  # a subnormal force
 def test_fast_planner_agrees_with_the_vectorised_one_and_never_pushes(case, tau_h, delta, strategy):
     links, theta, qdot, F = case
     J = mech.jacobian(links, theta)

@@ -28,6 +28,11 @@ from .passive import (CONE_TOL, FREE, RELEASED, SLIP, STICK, STRATEGIES, approxi
                       passive_constraint, passive_cone, reference_labels, velocity_pattern)
 
 
+#: Desired forces smaller than this are zero (N): far below any brake's resolution, and a force near the
+#: smallest floats (a subnormal) has too few bits for a direction, so the cone test would be noise.
+FORCE_FLOOR_N = 1e-9
+
+
 class BrakePlan(NamedTuple):
     """One planner tick. Tuples of Python floats/ints for ``plan_brake_torques``
     (ready for msgpack), arrays over the leading axes for ``plan_brake_torques_batch``.
@@ -67,6 +72,9 @@ def plan_brake_torques_batch(jacobian, qdot, tau_h, f_desired, delta: float = 0.
     τ_H (..., n) N·m, F_Cd (..., 2) N, stick band δ rad/s. Eqs. 3-5, 8."""
     J = np.asarray(jacobian, dtype=float)
     qdot = np.asarray(qdot, dtype=float)
+    f_desired = np.asarray(f_desired, dtype=float)
+    tiny = np.hypot(f_desired[..., 0], f_desired[..., 1]) < FORCE_FLOOR_N
+    f_desired = np.where(tiny[..., None], 0.0, f_desired)
     pattern = velocity_pattern(qdot, delta)
     cone = passive_cone(J, pattern)
     approx = approximate_force(J, pattern, f_desired, strategy, cone=cone)
@@ -131,6 +139,8 @@ def _plan_two_brakes(rows, qdot, tau_h, f_desired, delta, strategy):
         return None  # singular: the general path copes
     q1, q2 = float(qdot[0]), float(qdot[1])
     fx, fy = float(f_desired[0]), float(f_desired[1])
+    if math.hypot(fx, fy) < FORCE_FLOOR_N:
+        fx = fy = 0.0
     s1 = _sign(q1) if abs(q1) >= delta else 0
     s2 = _sign(q2) if abs(q2) >= delta else 0
     # Reference forces are the rows of J⁻ᵀ: A = J⁻ᵀ(0, −1), B = J⁻ᵀ(1, 0), C = −A, D = −B.
