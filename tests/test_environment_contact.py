@@ -96,6 +96,11 @@ GOOD_CIRCLE = {"type": "circle", "center_m": [0, 0], "radius_m": 0.1}
     ({"walls": [{"type": "polygon", "points_m": [[0, 0], [1, 1]]}]}, "walls[0].points_m", "at least 3"),
     ({"walls": [{"type": "polygon", "points_m": [[0, 0], [1, 1], [1, 0], [0, 1]]}]}, "walls[0].points_m", "cross"),
     ({"walls": [{"type": "polygon", "points_m": [[0, 0], [1, 1], [2, 2]]}]}, "walls[0].points_m", "no area"),
+    ({"walls": [{"type": "polyline", "points_m": [[-0.5, 0], [0.5, 0], [0, 0.5], [0, -0.5]]}]}, "walls[0].points_m",
+     "segments 0 and 2 cross"),  # the case hypothesis found: no consistent inside
+    ({"walls": [{"type": "polyline", "points_m": [[0, 0], [1, 0], [0.5, 0]]}]}, "walls[0].points_m", "fold back"),
+    ({"walls": [{"type": "polyline", "points_m": [[0.0625, 1e-9], [0, 0], [0.5, 0]]}]}, "walls[0].points_m", "fold back"),
+    ({"walls": [{"type": "polygon", "points_m": [[0, 0], [1, 0], [0.5, 1e-9]]}]}, "walls[0].points_m", "fold back"),
     ({"walls": [{"type": "polygon", "points_m": [[0, 0], [1, 0], [1, 1], [0, 0]]}]}, "walls[0].points_m[3]",
      "repeats"),
     ({"walls": [1]}, "walls[0]", "table"),
@@ -131,11 +136,12 @@ def wall_tables():
     line = st.fixed_dictionaries({"type": st.just("polyline"), "normal_side": st.sampled_from(["left", "right"]),
                                   "points_m": st.lists(point, min_size=2, max_size=5, unique=True),
                                   "max_depth_m": st.floats(0.01, 0.2), **common})
-    # Star-shaped polygons (sorted angles about a centre) are simple, convex or not.
-    poly = st.builds(lambda c, radii, angles, extra: {"type": "polygon", **extra, "points_m": [
-        [c[0] + r * math.cos(a), c[1] + r * math.sin(a)] for r, a in zip(radii, sorted(angles))]},
+    # Star-shaped polygons (sorted angles about a centre) are simple, convex or not. Angles are whole
+    # degrees: two as close as 0 and 2π (or 1e-180) would make a sliver of zero width, not a polygon.
+    poly = st.builds(lambda c, radii, degrees, extra: {"type": "polygon", **extra, "points_m": [
+        [c[0] + r * math.cos(math.radians(a)), c[1] + r * math.sin(math.radians(a))] for r, a in zip(radii, sorted(degrees))]},
         point, st.lists(st.floats(0.05, 0.3), min_size=8, max_size=8),
-        st.lists(st.floats(0.0, 2 * math.pi), min_size=3, max_size=8, unique=True),
+        st.lists(st.integers(0, 359), min_size=3, max_size=8, unique=True),
         st.fixed_dictionaries(common))
     return st.one_of(half, circle, line, poly)
 

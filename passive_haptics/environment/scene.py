@@ -24,10 +24,10 @@ Scene tables (what ``tomllib`` gives), e.g.::
     damping_N_s_m = 5.0
 
 Keys per type: half_plane ``point_m``, ``normal``; segment ``points_m`` (2
-points) and polyline ``points_m`` (≥ 2), both with ``normal_side``, the side the
+points) and polyline ``points_m`` (≥ 2, not crossing or folding back on itself), both with ``normal_side``, the side the
 outward normal points to ('left' or 'right' of the direction first → last point,
 default 'left'; the solid is on the other side); polygon
-``points_m`` (≥ 3, simple); circle ``center_m``, ``radius_m``, ``inside``
+``points_m`` (≥ 3, simple, no zero-width spike); circle ``center_m``, ``radius_m``, ``inside``
 (default false). Every wall: ``id`` (default ``wall<i>``, unique),
 ``stiffness_N_m`` (> 0, default 2000), ``damping_N_s_m`` (≥ 0, default 0),
 ``max_depth_m`` (> 0; default 0.05 m for segments and polylines, unlimited otherwise).
@@ -171,6 +171,35 @@ def _check_simple_polygon(pts: tuple, key: str) -> None:
     scale = max(max(abs(c) for p in pts for c in p), 1e-300) ** 2
     if abs(area2) <= 1e-12 * scale:
         raise SceneError(key, "polygon has no area (its points are collinear)")
+    for i in range(n):
+        if _folds_back(pts[i - 1], pts[i], pts[(i + 1) % n]):
+            raise SceneError(key, f"polygon edges meeting at point {i} fold back onto each other: expected a simple polygon")
+
+
+#: Two edges meeting at a corner fold back onto each other when they turn by 180° within this (sin of
+#: the angle left between them): a spike of no width, whose two faces are the same line.
+FOLD_SIN = 1e-6
+
+
+def _folds_back(a, b, c) -> bool:
+    """Edges a→b and b→c turn back onto each other (180° within FOLD_SIN)."""
+    ux, uy, vx, vy = b[0] - a[0], b[1] - a[1], c[0] - b[0], c[1] - b[1]
+    return ux * vx + uy * vy < 0.0 and abs(ux * vy - uy * vx) <= FOLD_SIN * math.hypot(ux, uy) * math.hypot(vx, vy)
+
+
+def _check_simple_polyline(pts: tuple, key: str) -> None:
+    # A crossing polyline has no consistent inside: a step out of one face lands behind another.
+    n = len(pts) - 1
+    for i in range(n):
+        for j in range(i + 1, n):
+            a, b, c, d = pts[i], pts[i + 1], pts[j], pts[j + 1]
+            if j == i + 1:  # neighbours share b == c: only folding back onto each other is wrong
+                if _folds_back(a, b, d):
+                    raise SceneError(key, f"polyline segments {i} and {j} fold back onto each other: expected a "
+                                          f"polyline that does not cross itself")
+                continue
+            if _segments_cross(a, b, c, d):
+                raise SceneError(key, f"polyline segments {i} and {j} cross: expected a polyline that does not cross itself")
 
 
 def wall_from_dict(table: Mapping[str, Any], key: str = "walls[0].", defaults: Mapping[str, Any] | None = None,
@@ -224,6 +253,7 @@ def wall_from_dict(table: Mapping[str, Any], key: str = "walls[0].", defaults: M
     pts = _points(table["points_m"], f"{key}points_m", 2)
     if kind == "segment" and len(pts) != 2:
         raise SceneError(f"{key}points_m", f"a segment has exactly 2 points, got {len(pts)} (use a polyline)")
+    _check_simple_polyline(pts, f"{key}points_m")
     return Polyline(**common, points_m=pts, normal_side=side)
 
 
