@@ -5,7 +5,7 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 TSTAMP := $(VENV)/.installed-test
 
-.PHONY: demo test venv bench clean
+.PHONY: demo test explore venv bench clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -26,6 +26,10 @@ demo: $(STAMP)
 
 test: $(TSTAMP)
 	$(BIN)/python -m pytest -q
+
+# the property tests on fresh random examples (CI runs a fixed sequence of them)
+explore: $(TSTAMP)
+	HYPOTHESIS_PROFILE=explore $(BIN)/python -m pytest -q -p no:cacheprovider -m "not process" $$(grep -l hypothesis tests/test_*.py)
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_mechanism.py

@@ -175,6 +175,19 @@ def test_force_is_never_attractive_and_zero_out_of_contact(tables, x, v):
         assert h.penetration_m <= wall.max_depth_m
 
 
+def reflex_corners(pts) -> tuple:
+    """The corners of a simple polygon whose interior angle exceeds 180°."""
+    n = len(pts)
+    area2 = sum(ax * by - bx * ay for (ax, ay), (bx, by) in zip(pts, pts[1:] + pts[:1]))
+    out = []
+    for i in range(n):
+        (ax, ay), (bx, by), (qx, qy) = pts[i - 1], pts[i], pts[(i + 1) % n]
+        turn = (bx - ax) * (qy - by) - (by - ay) * (qx - bx)
+        if turn * area2 < 0:  # turning against the polygon's orientation
+            out.append(pts[i])
+    return tuple(out)
+
+
 @given(wall_tables(), point)
 @settings(max_examples=200, deadline=None)
 def test_closest_point_is_out_of_contact_and_penetration_agrees(table, x):
@@ -190,6 +203,9 @@ def test_closest_point_is_out_of_contact_and_penetration_agrees(table, x):
         # A thin wall's inner vertex is the documented exception: there the slabs of the two
         # segments overlap, and a step out of one face can land in the other's slab.
         inner = getattr(wall, "points_m", ())[1:-1] if table["type"] == "polyline" else ()
+        # So is a polygon's reflex corner (a notch into the solid): the way out from a point below it,
+        # through the corner, can run on into the solid on the notch's far side.
+        inner = tuple(inner) + (reflex_corners(wall.points_m) if table["type"] == "polygon" else ())
         assume(not any(math.hypot(cx - px, cy - py) < 1e-9 for px, py in inner))
         # Just outside the surface point along the normal there is no contact.
         assert wall.probe(cx + 1e-7 * c.normal[0], cy + 1e-7 * c.normal[1]) is None
