@@ -457,12 +457,13 @@ def _print_fme(out: dict) -> None:
 # ------------------------------------------------------------------ guide ---
 
 
-def _verdict_text(verdict, n: int) -> tuple[bool | None, str]:
+def _verdict_text(verdict, n: int) -> tuple[bool, str]:
     """(JSON value, text) of the Fig. 9 verdict: impossible when every signed SDOF tangent points
-    into the wall, possible when one points out; not applicable when τ_H = 0 sets no sign at all."""
+    into the wall, possible when one points out; not applicable when τ_H = 0 sets no sign at all
+    (the JSON stays a bool, true: no signed tangent points into the wall, so nothing can lock)."""
     pushed = [i for i in range(n) if verdict.signs[i] != 0]
     if not pushed:
-        return None, "not applicable (no human push, τ_H = 0: no SDOF line has a direction to take)"
+        return True, "not applicable (no human push, τ_H = 0: no SDOF line has a direction to take)"
 
     def names(idx):
         return " and ".join(", ".join(f"SDOF{i + 1}" for i in idx).rsplit(", ", 1))

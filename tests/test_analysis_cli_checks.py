@@ -158,7 +158,7 @@ def test_guide_verdict_wording():
 @pytest.mark.parametrize("push", [["--human-torque", "0,0"], ["--human-force", "0,0"]])
 def test_guide_without_a_push_has_no_verdict(push):
     out = phd_json("guide", "--links", "1,1", *push)
-    assert out["guidance_possible"] is None and out["guidance_verdict"] == "not applicable"
+    assert out["guidance_possible"] is True and out["guidance_verdict"] == "not applicable"  # a bool, as documented
     assert out["at_rest"] is True  # nothing pushes: at rest from the first step
     text = phd("guide", "--links", "1,1", *push).stdout
     assert "guidance      not applicable" in text and "impossible" not in text
