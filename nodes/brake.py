@@ -33,7 +33,7 @@ import numpy as np
 from passive_haptics.graph.node import Node, Param, ParameterError, Pub, Sub
 from passive_haptics.messages import BrakeCommand, BrakeDrive, BrakeStatus, JointState
 from passive_haptics.can import close_bus
-from passive_haptics.nodes.can_sensing import CAN_PARAMS, connect_bus, make_codec
+from passive_haptics.nodes.can_sensing import CAN_PARAMS, check_lockstep_bus, connect_bus, make_codec
 
 
 def torque_to_current(torque_N_m, gain_N_m_A, offset_A, max_current_A, lut_torque_N_m=None, lut_current_A=None):
@@ -80,8 +80,8 @@ class Brake(Node):
         "watchdog_period_s": Param(float, 0.002, unit="s", doc="how often the watchdog looks (a release comes at most this long after the timeout)", minimum=1e-4),
         "status_rate_hz": Param(float, 50.0, unit="Hz", doc="brake_status rate", minimum=0.1),
         "driver_status_timeout_s": Param(float, 0.05, unit="s", doc="output can, realtime: a driver whose BRAKE_STATUS "
-                                         "frames stop this long (after its first) is lost: brakes released until they "
-                                         "come back (0: not watched)", minimum=0.0),
+                                         "frames stop this long, or that has not reported 10 timeouts after the first "
+                                         "command, is lost: brakes released until it reports (0: not watched)", minimum=0.0),
         "clock": Param(str, "realtime", doc="the device's clock; in lockstep the watchdog counts device samples "
                                              "(rate_hz) instead of wall-clock time", choices=("realtime", "lockstep")),
         "rate_hz": Param(float, 1000.0, unit="Hz", doc="the device's sample rate (lockstep: the watchdog's time base)", minimum=1.0),
@@ -97,6 +97,7 @@ class Brake(Node):
         if any(g <= 0 for g in p.gain_N_m_A):
             raise ParameterError("parameter 'gain_N_m_A': every gain must be > 0 N·m/A")
         cls.lookup_tables(p)
+        check_lockstep_bus(p)
 
     @staticmethod
     def lookup_tables(p) -> list[tuple[list, list]]:
@@ -113,10 +114,10 @@ class Brake(Node):
             tables = [(p.lut_torque_N_m, p.lut_current_A)] * n
         for i, (t, c) in enumerate(tables):
             where = f" (brake {i})" if per_brake else ""
+            if not all(type(x) in (int, float) and math.isfinite(x) and x >= 0 for x in list(t) + list(c)):
+                raise ParameterError(f"parameter 'lut_torque_N_m'{where}: torques and currents must be finite numbers ≥ 0")
             if len(t) != len(c) or any(b <= a for a, b in zip(t, t[1:])):
                 raise ParameterError(f"parameter 'lut_torque_N_m'{where}: must increase and have as many entries as lut_current_A")
-            if not all(isinstance(x, (int, float)) and math.isfinite(x) and x >= 0 for x in list(t) + list(c)):
-                raise ParameterError(f"parameter 'lut_torque_N_m'{where}: torques and currents must be finite numbers ≥ 0")
         return [([float(x) for x in t], [float(x) for x in c]) for t, c in tables]
 
     def setup(self) -> None:
@@ -141,6 +142,7 @@ class Brake(Node):
         self.status_counter: list[int | None] = [None] * n
         self.last_status = [None] * n  # monotonic s of each driver's newest BRAKE_STATUS
         self.driver_lost = False
+        self.first_command_s = 0.0
         if p.output == "can":
             from passive_haptics.can import BusReceiver, next_counter
 
@@ -156,14 +158,16 @@ class Brake(Node):
     def on_joint_state(self, msg: dict) -> None:
         # only a valid state of this device counts as fresh: invalid samples during a sensor outage must not
         # keep the stale-state watchdog quiet, and the sign limit needs a velocity it can trust
+        if self.lockstep and len(msg["qdot_rad_s"]) == self.n:
+            # every sample is device time, valid or not: a planner gone silent during a sensor fault
+            # must still time out
+            self.states_since_command += 1
+            if not self.released and self.states_since_command > self.params.command_timeout_s * self.params.rate_hz:
+                self.set_released("command_timeout", msg["stamp_ns"])  # the device moved on without commands
+                self.publish_brake_status()
         if len(msg["qdot_rad_s"]) == self.n and all(msg["valid"]):
             self.last_state_ns = time.monotonic_ns()
             self.qdot = msg["qdot_rad_s"]
-            if self.lockstep:
-                self.states_since_command += 1
-                if not self.released and self.states_since_command > self.params.command_timeout_s * self.params.rate_hz:
-                    self.set_released("command_timeout", msg["stamp_ns"])  # the device moved on without commands
-                    self.publish_brake_status()
 
     def on_brake_command(self, msg: dict) -> None:
         p = self.params
@@ -258,10 +262,14 @@ class Brake(Node):
     def check_drivers(self) -> None:
         """CAN: every driver that has reported must go on reporting; one that stops may not be obeying either."""
         timeout = self.params.driver_status_timeout_s
-        if self.bus is None or not timeout or None in self.last_status:
-            return
+        if self.bus is None or not timeout or not self.last_command_ns:
+            return  # watched from the first command on: before it the brakes are released anyway
         now = time.monotonic()
-        lost = [i for i, t in enumerate(self.last_status) if now - t > timeout]
+        since = self.first_command_s = self.first_command_s or now
+        # a driver is lost when its frames stop, or when it never reported within a grace period after
+        # the first command (ten timeouts: a board still starting up)
+        lost = [i for i, t in enumerate(self.last_status)
+                if (now - t > timeout if t is not None else now - since > 10 * timeout)]
         if lost and not self.driver_lost:
             self.count("driver_status_timeouts")
             self.warn("brake driver status frames stopped: " + ", ".join(f"brake {i}" for i in lost), key="driver")

@@ -25,7 +25,7 @@ from passive_haptics.can import EncoderStatus, TorqueStatus, close_bus
 BAD_ENCODER = EncoderStatus.SIGNAL_LOST | EncoderStatus.COUNT_ERROR
 BAD_TORQUE = TorqueStatus.SENSOR_FAULT
 from passive_haptics.device import DeviceParams, VelocityEstimator
-from passive_haptics.graph.node import Node, Param, Pub
+from passive_haptics.graph.node import Node, Param, ParameterError, Pub
 from passive_haptics.messages import JointState
 
 # The bus parameters every CAN node declares (the launch file sets them globally).
@@ -53,6 +53,19 @@ def connect_bus(node: Node):
             time.sleep(0.05)
 
 
+SOFTWARE_BUSES = ("remote", "virtual")  # python-can-remote, python-can's in-process bus
+
+
+def check_lockstep_bus(p) -> None:
+    """Lockstep is a clock of emulated devices: on a hardware bus it would switch off the wall-clock timeouts
+    that guard the real one."""
+    if getattr(p, "clock", "realtime") == "lockstep" and getattr(p, "output", "can") == "can" \
+            and p.can_interface not in SOFTWARE_BUSES:
+        raise ParameterError(f"parameter 'clock': lockstep runs only with an emulated device on a software bus "
+                             f"({', '.join(SOFTWARE_BUSES)}), not on {p.can_interface!r}: a real device runs on "
+                             f"clock=realtime")
+
+
 def make_codec(node: Node, joints: int):
     from passive_haptics.can import DeviceCodec
 
@@ -76,6 +89,10 @@ class CanSensing(Node):
         "record_file": Param(str, "can.blf", doc="raw CAN traffic, relative to the run directory (.blf or .asc; '' = none)"),
     }
 
+    @classmethod
+    def check_params(cls, p) -> None:
+        check_lockstep_bus(p)
+
     def setup(self) -> None:
         from passive_haptics.can import BusReceiver, FrameError, FrameRecorder, counter_ok
 
@@ -98,12 +115,10 @@ class CanSensing(Node):
         self.tau_counter = [None] * self.n
         self.fresh_enc = [False] * self.n
         self.fresh_tau = [False] * self.n
-        self.bad = [False] * self.n  # a bad counter spoils the joint until its next good frame
         self.bad_status = [False] * self.n  # the encoder board flags its reading as meaningless
         self.bad_torque = [False] * self.n  # the torque sensor flags its reading as meaningless
         self.last_frame = [0.0] * self.n  # newest encoder frame per joint (monotonic s)
         self.last_torque = [0.0] * self.n  # newest torque frame per joint
-        self.steps = [1] * self.n
         self.timed_out = False
         self.gap = False
         self.cycle: int | None = None  # the counter of the cycle being assembled
@@ -135,19 +150,21 @@ class CanSensing(Node):
             if d.kind not in ("encoder", "torque") or i >= self.n:
                 continue
             prev = self.enc_counter[i] if d.kind == "encoder" else self.tau_counter[i]
-            new_sample = prev is None or (d.counter - prev) % 16 in range(1, 8)  # not a repeat, not from the past
-            if new_sample and not self.join_cycle(d.counter):
+            if prev is not None and d.counter == prev:
+                # the same sample again (a frozen board repeats its frame): nothing new, nothing used; the
+                # joint's cycles stay incomplete, so its states are invalid until it moves on
+                self.count("bad_counter")
+                self.count("repeated_frames")
+                continue
+            if not self.join_cycle(d.counter):
                 self.count("late_frames")  # a frame of a cycle already given up: its values are not used
                 continue
+            if not self._counter_ok(prev, d.counter):
+                # samples lost in between (how many, a 4-bit counter cannot tell): this cycle is not acted
+                # on and the velocity estimate restarts from it, never differencing across the loss
+                self.count("bad_counter")
+                self.gap = True
             if d.kind == "encoder":
-                if not self._counter_ok(prev, d.counter):
-                    self.count("bad_counter")
-                    self.bad[i] = True
-                    # frames lost in between: the estimator's step spans them
-                    self.steps[i] = (d.counter - prev) % 16 or 16
-                else:
-                    self.bad[i] = False
-                    self.steps[i] = 1
                 self.enc_counter[i] = d.counter
                 self.counts[i] = d.values["counts"]
                 enc_bad = bool(int(d.values.get("status", 0)) & BAD_ENCODER)
@@ -157,9 +174,6 @@ class CanSensing(Node):
                 self.fresh_enc[i] = True
                 self.last_frame[i] = now
             else:
-                if not self._counter_ok(prev, d.counter):
-                    self.count("bad_counter")
-                    self.bad[i] = True
                 self.tau_counter[i] = d.counter
                 self.tau[i] = float(d.values["tau_h"])
                 self.fresh_tau[i] = True
@@ -184,8 +198,10 @@ class CanSensing(Node):
             return True
         if (counter - self.cycle) % 16 >= 8:
             return False
-        self.count("incomplete_cycles")
-        self.publish_invalid()
+        if self.primed:  # (before the first cycle, joining the bus mid-sample is no loss)
+            self.count("incomplete_cycles")
+            self.gap = True  # a sample is missing: the next cycle is not differenced against an older one
+            self.publish_invalid()
         self.fresh_enc = [False] * self.n
         self.fresh_tau = [False] * self.n
         self.cycle = counter
@@ -198,8 +214,8 @@ class CanSensing(Node):
             self.primed = True
             qdot = [0.0] * self.n
         else:
-            qdot = list(self.estimator.update(q, self.period * max(self.steps)))
-        valid = [not (b or s or t) for b, s, t in zip(self.bad, self.bad_status, self.bad_torque)]
+            qdot = list(self.estimator.update(q, self.period))  # consecutive samples: one period apart
+        valid = [not (s or t) for s, t in zip(self.bad_status, self.bad_torque)]
         if self.gap:
             # the first cycle after an outage: the estimator restarts from it, and it is not acted on
             self.estimator.reset(q, [0.0] * self.n)

@@ -176,8 +176,10 @@ class DeviceEmulator(Node):
         t = s.t_s
         silent = "silence_at_s" in f and f["silence_at_s"] <= t < f["silence_at_s"] + f.get("silence_for_s", 1e9)
         for i in range(self.n):
-            if silent:
-                break
+            if silent:  # the board samples on, only its frames do not reach the bus
+                self.enc_counter[i] = next_counter(self.enc_counter[i])
+                self.tau_counter[i] = next_counter(self.tau_counter[i])
+                continue
             enc = self.codec.encoder_frame(i, self.sim.encoders[i].counts(s.q_rad[i]), self.enc_counter[i])
             if "stuck_joint" in f and int(f["stuck_joint"]) == i and t >= f.get("stuck_at_s", 0.0):
                 self.stuck_frame = self.stuck_frame or enc

@@ -38,15 +38,18 @@ def load_run(run_dir: str, log_name: str = "log.mcap") -> dict:
     present = reader.topics()
     data = {t: reader.arrays(t) for t in TOPICS if t in present}
     counters: dict = {}
+    counters_at: dict = {}  # log time of each node's last heartbeat
     if "node_status" in present:  # each node's last heartbeat holds its final counters
-        for _, _, msg in reader.messages(["node_status"]):
+        for _, t, msg in reader.messages(["node_status"]):
             counters[msg["node"]] = msg["counters"]
+            counters_at[msg["node"]] = t
     manifest = None
     gj = os.path.join(run_dir, "graph.json")
     if os.path.isfile(gj):
         with open(gj) as fh:
             manifest = json.load(fh)
-    return {"data": data, "manifest": manifest, "log": reader.summary(), "path": path, "node_counters": counters}
+    return {"data": data, "manifest": manifest, "log": reader.summary(), "path": path, "node_counters": counters,
+            "node_counters_at_ns": counters_at}
 
 
 def _node_params(manifest: dict | None, module_suffix: str) -> dict:
@@ -134,9 +137,12 @@ def run_summary(run_dir: str, run: dict | None = None) -> dict:
     if bs is not None and js is not None and len(js["log_time_ns"]) and len(bs["log_time_ns"]):
         # the device's end leaves the brake without states: that release is the end of the run, not a fault
         end = js["log_time_ns"][-1]
+        at = run.get("node_counters_at_ns") or {}
+        counted_until = max((at.get(node, 0) for node, c in counters.items() if any(k.startswith("watchdog_") for k in c)),
+                            default=0)
         prev = None
         for w, t in zip(bs["watchdog"], bs["log_time_ns"].tolist()):
-            if w != "ok" and prev == "ok" and t > end:
+            if w != "ok" and prev == "ok" and end < t <= counted_until:  # only what the counters include
                 releases[w] -= 1
             prev = w
     out["watchdog_releases"] = {k: v for k, v in releases.items() if v > 0}

@@ -150,3 +150,14 @@ def test_unknown_ids_wrong_dlc_and_error_frames_are_counted_and_survived(tmp_pat
     assert code == 0, err
     summary = run_summary(run_dir)
     assert summary["sim_time_s"] == pytest.approx(4.0, abs=0.01)  # the graph ran on to the end
+
+
+def test_lockstep_silence_is_caught_by_the_counters(tmp_path):
+    """On the lockstep clock the frame timeout is long (the graph's stalls must not count), so a 200 ms
+    bus silence is caught by the sample counters that ran on meanwhile: the first cycle after it is invalid
+    and the velocity estimate restarts, never differencing 200 ms of motion over one period."""
+    run, _ = run_graph(str(tmp_path / "run"), "device=can", "clock=lockstep", "faults=silence", "sim_duration=2.5")
+    js = run["data"]["joint_state"]
+    valid = js["valid"].all(axis=1)
+    assert (~valid).any() and run["node_counters"]["can_sensing"].get("bad_counter", 0) >= 1
+    assert abs(js["qdot_rad_s"][valid]).max() < 5.0

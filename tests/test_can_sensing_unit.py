@@ -81,6 +81,10 @@ def test_a_lost_frame_costs_its_cycle_and_never_skews_the_next(sensing):
     assert valid[-6:] == [6, 7, 8, 9, 10, 11]  # back in step: every later sample published, valid, on time
     assert node.counters["incomplete_cycles"] == 1
     assert 4 not in valid and 5 not in valid  # the broken cycle, and the next whose counter skipped, are invalid
+    # never a velocity differenced across the lost sample: the true rate is 100 counts per period, and the
+    # estimate (low-pass, restarted after the loss) may only approach it from below
+    true_rate = 100 * 2 * math.pi / CPR / 0.001
+    assert all(abs(v) <= true_rate * (1 + 1e-9) for s in states if all(s["valid"]) for v in s["qdot_rad_s"])
 
 
 def test_a_lost_torque_frame_and_a_lost_last_frame(sensing):
@@ -117,7 +121,8 @@ def test_a_frozen_board_and_a_counter_glitch_make_the_joint_invalid_not_skewed(s
         board.send(codec.torque_frame(1, 0.1, c))
         deliver(node)
     later = states[n:]
-    assert len(later) == 5 and not any(all(s["valid"]) for s in later)  # one state per sample, each invalid
+    # one state per sample (the newest still being assembled), each invalid
+    assert len(later) >= 4 and not any(all(s["valid"]) for s in later)
 
 
 def test_brake_releases_while_a_driver_stops_reporting(tmp_path):

@@ -337,3 +337,10 @@ def test_json_without_dry_run_is_an_error(tmp_path):
     r = phd("launch", path, "--json", "--run-dir", str(run_dir), timeout=30)
     assert r.returncode == 2 and "--json" in r.stderr and "only with --dry-run" in r.stderr, (r.stdout, r.stderr)
     assert not run_dir.exists()
+
+
+def test_lockstep_refuses_a_hardware_bus(tmp_path):
+    """Lockstep switches off the wall-clock watchdogs (device time is the emulator's): never on a real bus."""
+    r = phd("launch", os.path.join("launch", "virtual_wall.toml"), "--dry-run", "device=can", "emulator=false",
+            "clock=lockstep", "can_interface=socketcan", "can_channel=can0")
+    assert r.returncode == 2 and "parameter 'clock'" in r.stderr and "realtime" in r.stderr, r.stderr

@@ -155,8 +155,8 @@ class BusReceiver:
         out = []
         while self._queue and len(out) < limit:
             out.append(self._queue.popleft())
-        if self._queue:
-            self._wake()  # more than limit: come back
+        if self._queue or (self._error is not None and out):
+            self._wake()  # more than limit, or an error behind these frames: come back
         if self._error is not None and not out:
             err, self._error = self._error, None
             raise err
@@ -168,6 +168,8 @@ class BusReceiver:
             return
         self._running = False
         self._thread.join(timeout=2 * self._timeout + 1.0)
+        if self._thread.is_alive():
+            return  # stuck in the driver's recv: its pipe stays open rather than be reused under it
         for fd in (self._rfd, self._wfd):
             try:
                 os.close(fd)
