@@ -19,7 +19,7 @@ On the lockstep clock the device's time stands still while the graph computes,
 so a wall-clock age says nothing about it (a loaded machine would release the
 brakes at random and the run would not be reproducible). There the watchdog
 counts the device's samples instead: more than ``command_timeout_s · rate_hz``
-valid states without a command release the brakes, answering the state that
+states (valid or not) without a command release the brakes, answering the state that
 tripped it; a state cannot go stale, since no device time passes without one.
 """
 
@@ -32,7 +32,7 @@ import numpy as np
 
 from passive_haptics.graph.node import Node, Param, ParameterError, Pub, Sub
 from passive_haptics.messages import BrakeCommand, BrakeDrive, BrakeStatus, JointState
-from passive_haptics.can import close_bus
+from passive_haptics.can import BusReceiver, FrameError, close_bus, counter_ok, next_counter
 from passive_haptics.nodes.can_sensing import CAN_PARAMS, check_lockstep_bus, connect_bus, make_codec
 
 
@@ -144,9 +144,6 @@ class Brake(Node):
         self.driver_lost = False
         self.first_command_s = 0.0
         if p.output == "can":
-            from passive_haptics.can import BusReceiver, next_counter
-
-            self._next = next_counter
             self.codec = make_codec(self, n)
             self.bus = connect_bus(self)
             self.cmd_counter = [0] * n
@@ -206,15 +203,13 @@ class Brake(Node):
             try:
                 for i, c in enumerate(current):
                     self.bus.send(self.codec.brake_command_frame(i, c, self.enable[i], self.cmd_counter[i]))
-                    self.cmd_counter[i] = self._next(self.cmd_counter[i])
+                    self.cmd_counter[i] = next_counter(self.cmd_counter[i])
             except Exception as exc:  # a full or broken bus must not kill the node that releases the brakes
                 self.count("can_send_errors")
                 self.warn(f"CAN send failed: {exc}", key="can_send")
         self.publish("brake_drive", BrakeDrive.make(current_A=current, enable=self.enable), source_stamp_ns=source_stamp_ns)
 
     def read_status(self) -> None:
-        from passive_haptics.can import FrameError, counter_ok
-
         for msg in self.rx.drain():
             try:
                 d = self.codec.decode(msg)
@@ -233,7 +228,7 @@ class Brake(Node):
 
     def send_heartbeat(self) -> None:
         self.bus.send(self.codec.heartbeat_frame(2, 2 if self.released and self.watchdog != "ok" else 1, self.hb_counter))
-        self.hb_counter = self._next(self.hb_counter)
+        self.hb_counter = next_counter(self.hb_counter)
 
     def set_released(self, reason: str, source_stamp_ns: int | None = None) -> None:
         if self.watchdog != reason:

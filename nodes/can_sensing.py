@@ -113,15 +113,13 @@ class CanSensing(Node):
         self.enc_counter = [None] * self.n
         self.tau = [0.0] * self.n
         self.tau_counter = [None] * self.n
-        self.fresh_enc = [False] * self.n
-        self.fresh_tau = [False] * self.n
+        self.new_cycle()
         self.bad_status = [False] * self.n  # the encoder board flags its reading as meaningless
         self.bad_torque = [False] * self.n  # the torque sensor flags its reading as meaningless
         self.last_frame = [0.0] * self.n  # newest encoder frame per joint (monotonic s)
         self.last_torque = [0.0] * self.n  # newest torque frame per joint
         self.timed_out = False
         self.gap = False
-        self.cycle: int | None = None  # the counter of the cycle being assembled
         self.lockstep = p.clock == "lockstep"
         self.last_command_frame = 0.0  # newest BRAKE_CMD frame seen on the bus (monotonic s)
         self.rx = BusReceiver(self.bus)  # a poll descriptor on every interface
@@ -202,29 +200,30 @@ class CanSensing(Node):
             self.count("incomplete_cycles")
             self.gap = True  # a sample is missing: the next cycle is not differenced against an older one
             self.publish_invalid()
+        self.new_cycle(counter)
+        return True
+
+    def new_cycle(self, counter: int | None = None) -> None:
+        """Start assembling the cycle of ``counter`` (None: of the next frame to come); ``self.cycle`` is the
+        counter of the cycle being assembled."""
         self.fresh_enc = [False] * self.n
         self.fresh_tau = [False] * self.n
         self.cycle = counter
-        return True
 
     def publish_cycle(self) -> None:
         q = [c * self.scale for c in self.counts]
-        if not self.primed:
-            self.estimator.reset(q, [0.0] * self.n)
-            self.primed = True
-            qdot = [0.0] * self.n
-        else:
-            qdot = list(self.estimator.update(q, self.period))  # consecutive samples: one period apart
         valid = [not (s or t) for s, t in zip(self.bad_status, self.bad_torque)]
-        if self.gap:
-            # the first cycle after an outage: the estimator restarts from it, and it is not acted on
+        if self.primed and not self.gap:
+            qdot = list(self.estimator.update(q, self.period))  # consecutive samples: one period apart
+        else:
+            # the first cycle, or the first after lost samples: the estimator restarts from it, and after
+            # a loss the cycle is not acted on
             self.estimator.reset(q, [0.0] * self.n)
             qdot = [0.0] * self.n
-            valid = [False] * self.n
-            self.gap = False
-        self.fresh_enc = [False] * self.n
-        self.fresh_tau = [False] * self.n
-        self.cycle = None
+            if self.gap:
+                valid = [False] * self.n
+            self.primed, self.gap = True, False
+        self.new_cycle()
         self.timed_out = False
         self.publish("joint_state", JointState.make(q_rad=q, qdot_rad_s=qdot, tau_h_N_m=list(self.tau), valid=valid))
 
@@ -255,9 +254,7 @@ class CanSensing(Node):
         self.timed_out = True
         self.gap = True  # the velocity estimate must not difference across the outage
         self.publish_invalid()  # after an outage nothing is trusted
-        self.fresh_enc = [False] * self.n  # nor a cycle begun before it
-        self.fresh_tau = [False] * self.n
-        self.cycle = None
+        self.new_cycle()  # nor a cycle begun before it
 
     def teardown(self) -> None:
         if self.recorder is not None:

@@ -26,10 +26,9 @@ import numpy as np
 from passive_haptics.can import counter_ok, next_counter
 from passive_haptics.graph.node import Node, Param, ParameterError
 from passive_haptics.can import BrakeFault, close_bus
-from passive_haptics.nodes.can_sensing import CAN_PARAMS, connect_bus, make_codec
+from passive_haptics.nodes.can_sensing import CAN_PARAMS, SOFTWARE_BUSES, connect_bus, make_codec
 from passive_haptics.nodes.sim_device import ExperimentEvents, SimDeviceNode, truth_message
 
-EMULATOR_INTERFACES = ("remote", "virtual")  # software buses: python-can-remote, python-can's in-process bus
 FAULT_KEYS = {"drop_rate", "stuck_joint", "stuck_at_s", "bad_counter_joint", "bad_counter_at_s", "silence_at_s", "silence_for_s"}
 
 
@@ -49,10 +48,10 @@ class DeviceEmulator(Node):
 
     @classmethod
     def check_params(cls, p) -> None:
-        if p.can_interface not in EMULATOR_INTERFACES:
+        if p.can_interface not in SOFTWARE_BUSES:
             # on a hardware bus its fake encoder and torque frames would reach the real device's host and boards
             raise ParameterError(f"parameter 'can_interface': the device emulator runs only on a software bus "
-                                 f"({', '.join(EMULATOR_INTERFACES)}), not on {p.can_interface!r}; on the real device "
+                                 f"({', '.join(SOFTWARE_BUSES)}), not on {p.can_interface!r}; on the real device "
                                  f"launch with emulator=false")
         SimDeviceNode.check_params(p)
         unknown = set(p.faults) - FAULT_KEYS
