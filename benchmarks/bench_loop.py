@@ -72,7 +72,7 @@ import numpy as np
 import zmq
 
 from passive_haptics.graph.bus import ipc_endpoint, topic_frame
-from passive_haptics.graph.mcaplog import LogReader
+from passive_haptics.records.mcaplog import LogReader
 from passive_haptics.graph.runner import set_realtime_priority
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))

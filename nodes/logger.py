@@ -17,7 +17,7 @@ import os
 import socket
 import time
 
-from passive_haptics.graph.mcaplog import LogWriter
+from passive_haptics.records.mcaplog import LogWriter
 from passive_haptics.graph.node import STATUS_TOPIC, Node, Param, ParameterError
 from passive_haptics.messages import lookup
 

@@ -26,7 +26,7 @@ _HEADER = {f.name for f in HEADER}
 
 @lru_cache(maxsize=8)
 def _log_topics(path: str, mtime: float) -> dict:
-    from passive_haptics.graph.mcaplog import LogFileError, LogReader
+    from passive_haptics.records.mcaplog import LogFileError, LogReader
 
     try:
         return LogReader(path).topics()
@@ -68,7 +68,7 @@ class Replay(Node):
         return {t: Pub(lookup(topics[t]), f"replayed from {os.path.basename(p.file)}") for t in wanted}, {}
 
     def setup(self) -> None:
-        from passive_haptics.graph.mcaplog import LogReader
+        from passive_haptics.records.mcaplog import LogReader
 
         p = self.params
         rows = [(m["stamp_ns"], topic, m) for topic, _, m in LogReader(self.log_path(p)).messages(list(self.publishes))]

@@ -10,7 +10,7 @@ import pytest
 
 from graphutil import REPO, Graph, node_status
 from passive_haptics.can import DEFAULT_DBC, read_frames
-from passive_haptics.report import load_run, run_summary
+from passive_haptics.records.report import load_run, run_summary
 
 pytestmark = pytest.mark.process
 
@@ -113,7 +113,7 @@ def test_injected_faults_are_detected_and_release_the_brakes(tmp_path, fault):
         if src in bad_states:
             assert (bd["current_A"][k] == 0.0).all()
     # and node_status reports it
-    from passive_haptics.graph.mcaplog import LogReader
+    from passive_haptics.records.mcaplog import LogReader
 
     last = {}
     for _, _, msg in LogReader(os.path.join(str(tmp_path / "run"), "log.mcap")).messages(["node_status"]):

@@ -9,8 +9,8 @@ import time
 import pytest
 
 from graphutil import Graph, phd, pid_alive, wait_for, write
-from passive_haptics.graph.mcaplog import LogReader
-from passive_haptics.records_cli import flatten
+from passive_haptics.records.mcaplog import LogReader
+from passive_haptics.cli.logs import flatten
 
 pytestmark = pytest.mark.process
 

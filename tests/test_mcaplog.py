@@ -11,11 +11,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from passive_haptics.cli import main as phd_main
-from passive_haptics.graph.mcaplog import LogFileError, LogReader, LogWriter, json_schema, read_log
+from passive_haptics.records.mcaplog import LogFileError, LogReader, LogWriter, json_schema, read_log
 from passive_haptics.graph.node import NodeConfig
 from passive_haptics.messages import REGISTRY, JointState, NodeStatus, encode
 from passive_haptics.nodes.logger import Logger
-from passive_haptics.records_cli import flatten
+from passive_haptics.cli.logs import flatten
 
 
 def sample(mtype, i: int, joints: int = 2) -> dict:

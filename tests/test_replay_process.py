@@ -7,8 +7,8 @@ import shutil
 import pytest
 
 from graphutil import REPO, Graph, phd, write
-from passive_haptics.graph.mcaplog import LogReader
-from passive_haptics.report import run_summary
+from passive_haptics.records.mcaplog import LogReader
+from passive_haptics.records.report import run_summary
 
 pytestmark = pytest.mark.process
 

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from graphutil import REPO, Graph
-from passive_haptics.report import load_run, run_summary
+from passive_haptics.records.report import load_run, run_summary
 
 pytestmark = pytest.mark.process
 

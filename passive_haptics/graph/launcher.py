@@ -339,7 +339,7 @@ class Launcher:
     def _report(self) -> None:
         """``phd report`` on the run, as the launch file asks; a failure here never changes the exit code."""
         try:
-            from passive_haptics.report import format_summary, report
+            from passive_haptics.records.report import format_summary, report
 
             summary, files = report(self.run_dir)
         except Exception as exc:  # the run itself is complete and logged

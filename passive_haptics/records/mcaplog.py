@@ -666,4 +666,4 @@ if __name__ == "__main__":
                   f"{100 * r['cpu_fraction_at_rate']:.1f} % of a core, {r['bytes_per_s'] / 1024:.1f} KiB/s "
                   f"({r['bytes_per_message']:.1f} B/message)")
     else:
-        print("usage: python -m passive_haptics.graph.mcaplog bench", file=sys.stderr)
+        print("usage: python -m passive_haptics.records.mcaplog bench", file=sys.stderr)

@@ -21,7 +21,7 @@ import warnings
 import numpy as np
 
 from passive_haptics import mechanism as mech
-from passive_haptics.cli import CliError
+from passive_haptics.errors import CliError
 
 # ---------------------------------------------------------------- parsing ---
 

@@ -13,7 +13,7 @@ import time
 
 import zmq
 
-from passive_haptics.cli import CliError
+from passive_haptics.errors import CliError
 
 
 # -- finding a running graph --------------------------------------------------

@@ -15,9 +15,9 @@ import sys
 
 # Modules that contribute subcommands, in help order.
 COMMAND_MODULES = (
-    "passive_haptics.analysis_cli",
-    "passive_haptics.graph.cli",
-    "passive_haptics.records_cli",
+    "passive_haptics.cli.analysis",
+    "passive_haptics.cli.graph",
+    "passive_haptics.cli.logs",
 )
 
 # A list of numbers whose first starts with '-': "-1,0", "-1e-3", "-1,0;0,-1" (matrix rows

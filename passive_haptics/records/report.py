@@ -16,7 +16,7 @@ from collections import Counter
 
 import numpy as np
 
-from passive_haptics.graph.mcaplog import LogReader
+from passive_haptics.records.mcaplog import LogReader
 from passive_haptics.messages import MODE_NAMES
 
 TOPICS = ("joint_state", "wall_contact", "brake_command", "brake_drive", "brake_status", "device_truth",

@@ -1,6 +1,6 @@
 """``phd log info|export|cat``: look into and convert the MCAP logs of runs.
 
-Thin front end over :mod:`passive_haptics.graph.mcaplog`. Every mistake (no
+Thin front end over :mod:`passive_haptics.records.mcaplog`. Every mistake (no
 such file, not an MCAP file, a topic the log does not have) is a ``CliError``
 naming the argument (exit code 2); ``--json`` prints machine-readable output.
 """
@@ -15,7 +15,8 @@ import os
 import sys
 
 from passive_haptics.errors import CliError
-from passive_haptics.graph.mcaplog import LogFileError, LogReader, LogWriter
+from passive_haptics.records.compare import DETERMINISTIC_TOPICS, compare_logs
+from passive_haptics.records.mcaplog import LogFileError, LogReader, LogWriter
 from passive_haptics.messages import HEADER
 
 CSV_HEADER = ("log_time_ns", "stamp_ns", "seq", "source_stamp_ns")  # the first columns of every CSV file
@@ -330,6 +331,31 @@ def register(subparsers) -> None:
     p.add_argument("--json", action="store_true", help="one JSON object per line: {topic, log_time_ns, msg}")
     p.set_defaults(func=cmd_cat)
 
+    p = sub.add_parser("diff", help="compare two logs message for message (header stamps aside)",
+                       description="Align two logs per topic by message order (seq) and compare every field but "
+                                   "the header stamps. Exit code 0 when the topics are identical, 1 when they differ. "
+                                   "Two lockstep runs of one seed are identical on the default topics.")
+    p.add_argument("log_a", metavar="A", help="MCAP file")
+    p.add_argument("log_b", metavar="B", help="MCAP file")
+    p.add_argument("--topics", nargs="+", metavar="TOPIC", help="topics to compare (default: the deterministic "
+                   "control topics: " + ", ".join(DETERMINISTIC_TOPICS) + ")")
+    p.add_argument("--json", action="store_true", help="the comparison as JSON")
+    p.set_defaults(func=cmd_diff)
+
+
+def cmd_diff(args) -> int:
+    open_log(args.log_a), open_log(args.log_b)  # a clean error for a missing or foreign file
+    diffs = compare_logs(args.log_a, args.log_b, args.topics or DETERMINISTIC_TOPICS)
+    if args.json:
+        print(json.dumps([{**d._asdict(), "identical": d.identical} for d in diffs], indent=1, default=str))
+    else:
+        for d in diffs:
+            verdict = "identical" if d.identical else (
+                f"differ at message {d.first_index}" + (f", field {d.first_field}: {_short(repr(d.first_a))} vs "
+                                                        f"{_short(repr(d.first_b))}" if d.first_field else " (one log ends)"))
+            print(f"{d.topic:<22} {d.count_a:>7} vs {d.count_b:<7} {d.equal:>7} equal  {verdict}")
+    return 0 if all(d.identical for d in diffs) else 1
+
 
 def cmd_plot(args) -> int:
     import matplotlib
@@ -373,7 +399,7 @@ def cmd_plot(args) -> int:
 
 
 def cmd_report(args) -> int:
-    from passive_haptics.report import format_summary, report
+    from passive_haptics.records.report import format_summary, report
 
     if not os.path.isfile(os.path.join(args.run_dir, "log.mcap")):
         raise CliError(f"RUN_DIR {args.run_dir}: no log.mcap there (was a logger node in the launch file?)")
@@ -460,7 +486,7 @@ def cmd_record(args) -> int:
     import zmq
 
     from passive_haptics.graph.bus import Subscriber, split_topic
-    from passive_haptics.graph.cli import load_manifest, topic_endpoints
+    from passive_haptics.cli.graph import load_manifest, topic_endpoints
     from passive_haptics.messages import MessageError, decode, lookup
 
     manifest = load_manifest(args.run_dir, args.runs)
