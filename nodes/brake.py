@@ -93,9 +93,9 @@ class Brake(Node):
         n = p.joints
         for name in ("gain_N_m_A", "offset_A", "max_current_A", "max_torque_N_m"):
             if len(getattr(p, name)) != n:
-                raise ParameterError(f"parameter '{name}': expected {n} values (joints = {n}), got {len(getattr(p, name))}")
+                raise ParameterError(name, f"expected {n} values (joints = {n}), got {len(getattr(p, name))}")
         if any(g <= 0 for g in p.gain_N_m_A):
-            raise ParameterError("parameter 'gain_N_m_A': every gain must be > 0 N·m/A")
+            raise ParameterError("gain_N_m_A", "every gain must be > 0 N·m/A")
         cls.lookup_tables(p)
         check_lockstep_bus(p)
 
@@ -107,17 +107,17 @@ class Brake(Node):
         if per_brake:
             if len(p.lut_torque_N_m) != n or len(p.lut_current_A) != n or not all(
                     isinstance(x, list) for x in p.lut_torque_N_m + p.lut_current_A):
-                raise ParameterError(f"parameter 'lut_torque_N_m': per-brake tables need a list of {n} lists in both "
+                raise ParameterError("lut_torque_N_m", f"per-brake tables need a list of {n} lists in both "
                                      f"lut_torque_N_m and lut_current_A")
             tables = list(zip(p.lut_torque_N_m, p.lut_current_A))
         else:
             tables = [(p.lut_torque_N_m, p.lut_current_A)] * n
         for i, (t, c) in enumerate(tables):
-            where = f" (brake {i})" if per_brake else ""
+            where = f"brake {i}: " if per_brake else ""
             if not all(type(x) in (int, float) and math.isfinite(x) and x >= 0 for x in list(t) + list(c)):
-                raise ParameterError(f"parameter 'lut_torque_N_m'{where}: torques and currents must be finite numbers ≥ 0")
+                raise ParameterError("lut_torque_N_m", f"{where}torques and currents must be finite numbers ≥ 0")
             if len(t) != len(c) or any(b <= a for a, b in zip(t, t[1:])):
-                raise ParameterError(f"parameter 'lut_torque_N_m'{where}: must increase and have as many entries as lut_current_A")
+                raise ParameterError("lut_torque_N_m", f"{where}must increase and have as many entries as lut_current_A")
         return [([float(x) for x in t], [float(x) for x in c]) for t, c in tables]
 
     def setup(self) -> None:

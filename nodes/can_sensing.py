@@ -61,7 +61,7 @@ def check_lockstep_bus(p) -> None:
     that guard the real one."""
     if getattr(p, "clock", "realtime") == "lockstep" and getattr(p, "output", "can") == "can" \
             and p.can_interface not in SOFTWARE_BUSES:
-        raise ParameterError(f"parameter 'clock': lockstep runs only with an emulated device on a software bus "
+        raise ParameterError("clock", f"lockstep runs only with an emulated device on a software bus "
                              f"({', '.join(SOFTWARE_BUSES)}), not on {p.can_interface!r}: a real device runs on "
                              f"clock=realtime")
 

@@ -50,16 +50,16 @@ class DeviceEmulator(Node):
     def check_params(cls, p) -> None:
         if p.can_interface not in SOFTWARE_BUSES:
             # on a hardware bus its fake encoder and torque frames would reach the real device's host and boards
-            raise ParameterError(f"parameter 'can_interface': the device emulator runs only on a software bus "
+            raise ParameterError("can_interface", f"the device emulator runs only on a software bus "
                                  f"({', '.join(SOFTWARE_BUSES)}), not on {p.can_interface!r}; on the real device "
                                  f"launch with emulator=false")
         SimDeviceNode.check_params(p)
         unknown = set(p.faults) - FAULT_KEYS
         if unknown:
-            raise ParameterError(f"parameter 'faults': unknown key {sorted(unknown)[0]!r} (known: {', '.join(sorted(FAULT_KEYS))})")
+            raise ParameterError("faults", f"unknown key {sorted(unknown)[0]!r} (known: {', '.join(sorted(FAULT_KEYS))})")
         for k, v in p.faults.items():
             if type(v) not in (int, float) or v < 0:
-                raise ParameterError(f"parameter 'faults': {k} must be a number ≥ 0, got {v!r}")
+                raise ParameterError("faults", f"{k} must be a number ≥ 0, got {v!r}")
 
     def setup(self) -> None:
         from passive_haptics.can import BusReceiver

@@ -39,7 +39,7 @@ class Logger(Node):
     def check_params(cls, p) -> None:
         norm = os.path.normpath(p.file)
         if not p.file or os.path.isabs(p.file) or norm.startswith(".."):
-            raise ParameterError(f"parameter 'file': expected a path inside the run directory, got {p.file!r}")
+            raise ParameterError("file", f"expected a path inside the run directory, got {p.file!r}")
 
     def wants_topic(self, topic: str) -> bool:
         p = self.params

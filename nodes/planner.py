@@ -61,8 +61,7 @@ class Planner(Node):
             if p.transmission:
                 validate_transmission(p.transmission, len(links))
         except MechanismError as exc:
-            name = "link_lengths_m" if exc.argument == "links" else exc.argument
-            raise ParameterError(f"parameter '{name}': {exc.reason}") from None
+            raise ParameterError.of(exc, {"links": "link_lengths_m"}) from None
 
     def setup(self) -> None:
         p = self.params

@@ -31,7 +31,7 @@ def _log_topics(path: str, mtime: float) -> dict:
     try:
         return LogReader(path).topics()
     except LogFileError as exc:
-        raise ParameterError(f"parameter 'file': {exc}") from None
+        raise ParameterError("file", str(exc)) from None
 
 
 class Replay(Node):
@@ -54,17 +54,17 @@ class Replay(Node):
     @classmethod
     def ports_for(cls, p) -> tuple[dict, dict]:
         if not p.file:
-            raise ParameterError("parameter 'file': the log to replay is required")
+            raise ParameterError("file", "the log to replay is required")
         path = cls.log_path(p)
         if not os.path.isfile(path):
-            raise ParameterError(f"parameter 'file': no such file {path}")
+            raise ParameterError("file", f"no such file {path}")
         topics = _log_topics(os.path.abspath(path), os.path.getmtime(path))
         wanted = list(p.topics) or [t for t in topics if t != STATUS_TOPIC]
         for t in wanted:
             if t not in topics:
-                raise ParameterError(f"parameter 'topics': {t!r} is not in {p.file} (topics: {', '.join(sorted(topics))})")
+                raise ParameterError("topics", f"{t!r} is not in {p.file} (topics: {', '.join(sorted(topics))})")
             if t == STATUS_TOPIC:
-                raise ParameterError("parameter 'topics': node_status is not replayed (every node publishes its own)")
+                raise ParameterError("topics", "node_status is not replayed (every node publishes its own)")
         return {t: Pub(lookup(topics[t]), f"replayed from {os.path.basename(p.file)}") for t in wanted}, {}
 
     def setup(self) -> None:

@@ -98,11 +98,10 @@ class SimDeviceNode(Node):
         try:
             build_device(p)
         except DeviceConfigError as exc:
-            top = exc.key.split(".")[0].split("[")[0]
-            name = top if top in ("operator", "link_lengths_m", "seed") else "device"
-            raise ParameterError(f"parameter '{name}': {exc}") from None
+            own = {k: k for k in ("operator", "link_lengths_m", "seed")}  # the rest are fields of 'device'
+            raise ParameterError.of(exc, own, default="device") from None
         except TypeError as exc:  # an unknown DeviceParams field
-            raise ParameterError(f"parameter 'device': {exc}") from None
+            raise ParameterError("device", str(exc)) from None
 
     def setup(self) -> None:
         self.sim = build_device(self.params)

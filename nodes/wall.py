@@ -22,18 +22,18 @@ def load_scene(p):
     """The scene of the parameters: a file if ``scene_file`` is set, else the ``walls`` list."""
     if p.scene_file:
         if p.walls:
-            raise ParameterError("parameter 'scene_file': give either scene_file or walls, not both")
+            raise ParameterError("scene_file", "give either scene_file or walls, not both")
         if not os.path.isfile(p.scene_file):
-            raise ParameterError(f"parameter 'scene_file': no such file {p.scene_file}")
+            raise ParameterError("scene_file", f"no such file {p.scene_file}")
         try:
             return scene_from_toml_file(p.scene_file)
         except SceneError as exc:
-            raise ParameterError(f"parameter 'scene_file': {p.scene_file}: {exc}") from None
+            raise ParameterError("scene_file", f"{p.scene_file}: {exc}") from None
     table = {"walls": p.walls}
     try:
         return scene_from_dict(table)
     except SceneError as exc:
-        raise ParameterError(f"parameter '{exc.key.split('.')[0].split('[')[0] or 'walls'}': {exc}") from None
+        raise ParameterError.of(exc, default="walls") from None
 
 
 class Wall(Node):

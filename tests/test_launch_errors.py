@@ -29,7 +29,7 @@ CASES = {
     "wrong_param_type": ("[[node]]\nname = 'a'\nmodule = 'signal_source'\nparams = { rate_hz = 'fast' }\n",
                          "node[0] (a).params.rate_hz", "expected a number"),
     "unknown_param": ("[[node]]\nname = 'a'\nmodule = 'signal_source'\nparams = { rate = 5.0 }\n",
-                      "node[0] (a).params.rate", "unknown parameter 'rate'"),
+                      "node[0] (a).params.rate", "parameter 'rate': not a parameter of this node"),
     "unknown_module": ("[[node]]\nname = 'a'\nmodule = 'no_such_node'\n", "node[0] (a).module", "unknown node module"),
     "missing_include": ("[[include]]\nfile = 'devices/nothing.toml'\n", "include[0].file", "does not exist"),
     "unresolved": ("[[node]]\nname = 'a'\nmodule = 'signal_source'\nparams = { rate_hz = '${speed}' }\n",

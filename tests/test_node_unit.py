@@ -29,7 +29,7 @@ def test_params_defaults_and_coercion():
 
 
 @pytest.mark.parametrize("values,fragment", [
-    ({"gian": 1.0}, "unknown parameter 'gian'"),
+    ({"gian": 1.0}, "parameter 'gian': not a parameter of this node"),
     ({"gain": "x"}, "parameter 'gain': expected a number"),
     ({"gain": -1.0}, "≥ 0.0"),
     ({"gain": float("nan")}, "expected a number"),

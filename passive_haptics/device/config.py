@@ -10,18 +10,11 @@ from __future__ import annotations
 import math
 from typing import Any, Iterable, Mapping
 
+from passive_haptics.errors import KeyedError
 
-class ConfigError(ValueError):
+
+class ConfigError(KeyedError):
     """A bad configuration value; ``key`` names it (``link_masses_kg[1]``, ``walls[0].normal``)."""
-
-    def __init__(self, key: str, message: str):
-        super().__init__(f"{key}: {message}")
-        self.key = key
-        self.reason = message
-
-    def under(self, prefix: str) -> "ConfigError":
-        """The same error with ``prefix`` put before the key (for a value nested in a larger table)."""
-        return type(self)(f"{prefix}{self.key}", self.reason)
 
 
 class DeviceConfigError(ConfigError):

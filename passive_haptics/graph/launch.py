@@ -362,17 +362,15 @@ class _Loader:
         try:
             spec.params = cls.validate_params(values)
         except ParameterError as exc:
-            pname = re.search(r"parameter '([^']+)'", str(exc))
-            where = f"{key}.params.{pname.group(1)}" if pname else f"{key}.params"
-            if pname and pname.group(1) not in params and pname.group(1) in self.global_params:
-                _, gfile, gkey = self.global_params[pname.group(1)]
+            where = f"{key}.params.{exc.key}" if exc.key else f"{key}.params"
+            if exc.key and exc.key not in params and exc.key in self.global_params:
+                _, gfile, gkey = self.global_params[exc.key]
                 raise LaunchError(gfile, gkey, f"{exc} (as given to node {spec.name})") from None
             raise LaunchError(file, where, str(exc)) from None
         try:
             pubs, subs = cls.ports_for(Params(spec.params))  # after the parameters: ports may follow from them
         except ParameterError as exc:
-            pname = re.search(r"parameter '([^']+)'", str(exc))
-            raise LaunchError(file, f"{key}.params.{pname.group(1)}" if pname else f"{key}.params", str(exc)) from None
+            raise LaunchError(file, f"{key}.params.{exc.key}" if exc.key else f"{key}.params", str(exc)) from None
         remap = node.get("remap", {})
         if not isinstance(remap, dict):
             raise LaunchError(file, f"{key}.remap", "expected a table port = \"topic\"")

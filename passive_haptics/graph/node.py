@@ -31,6 +31,7 @@ from typing import Any, Callable
 
 import zmq
 
+from passive_haptics.errors import KeyedError
 from passive_haptics.messages import Event, MessageError, MessageType, NodeStatus, decode, lookup
 from passive_haptics.graph.bus import Publisher, Subscriber, split_topic, topic_frame
 
@@ -41,8 +42,26 @@ CONTROL_TOPIC = "graph_control"  # the launcher's start signal
 MAX_POLL_MS = 50
 
 
-class ParameterError(ValueError):
-    """A parameter value that does not match its declaration."""
+class ParameterError(KeyedError):
+    """A parameter value that does not match its declaration; ``key`` is the parameter's name."""
+
+    def __str__(self) -> str:
+        return f"parameter '{self.key}': {self.reason}" if self.key else self.reason
+
+    @classmethod
+    def of(cls, exc: KeyedError, names: dict[str, str] | None = None, default: str | None = None) -> "ParameterError":
+        """A library error as the error of the parameter it came from.
+
+        The outermost name of the library's key is the parameter (``walls`` of
+        ``walls[1].radius_m``), renamed through ``names`` (a library argument
+        ``links`` is the parameter ``link_lengths_m``); a key that is no
+        parameter of its own is ``default``'s. The reason keeps the nested key.
+        """
+        names = names or {}
+        top = exc.top_key
+        name = names.get(top, top if default is None else default) or default or top
+        whole = exc.key == top and (top in names or top == name)  # the key says nothing the name does not
+        return cls(name, exc.reason if whole else str(exc))
 
 
 @dataclass(frozen=True)
@@ -95,7 +114,7 @@ class Param:
     def coerce(self, value: Any) -> Any:
         """The value as this parameter's type, or ParameterError saying what was expected."""
         kind = self.kind
-        bad = ParameterError(f"expected {self.describe()}, got {value!r:.80}")
+        bad = ParameterError("", f"expected {self.describe()}, got {value!r:.80}")
         if kind is float:
             if type(value) not in (int, float) or not math.isfinite(value):
                 raise bad
@@ -225,13 +244,13 @@ class Node:
         unknown = set(values) - set(cls.parameters)
         if unknown:
             name = sorted(unknown)[0]
-            raise ParameterError(f"unknown parameter '{name}' (declared: {', '.join(sorted(cls.parameters)) or 'none'})")
+            raise ParameterError(name, f"not a parameter of this node (declared: {', '.join(sorted(cls.parameters)) or 'none'})")
         for name, decl in cls.parameters.items():
             value = values.get(name, decl.default)
             try:
                 out[name] = decl.coerce(value)
             except ParameterError as exc:
-                raise ParameterError(f"parameter '{name}': {exc}") from None
+                raise ParameterError(name, exc.reason) from None
         cls.check_params(Params(out))
         return out
 
