@@ -32,6 +32,7 @@ explore: $(TSTAMP)
 	HYPOTHESIS_PROFILE=explore $(BIN)/python -m pytest -q -p no:cacheprovider -m "not process" $$(grep -l hypothesis tests/test_*.py)
 
 bench: $(STAMP)
+	$(BIN)/python -m pip install --quiet -e '.[bench]'
 	$(BIN)/python benchmarks/bench_mechanism.py
 	$(BIN)/python benchmarks/bench_bus.py
 
