@@ -1,7 +1,20 @@
 """Mechanism math for planar brake-based haptic devices (pure numpy, no I/O).
 
-Equation numbers refer to the paper restated in the project's shared notes
-("Performance analysis of a 2-link haptic device with electric brakes").
+Reference. The mechanism math follows the paper "Performance analysis of a
+2-link haptic device with electric brakes": a 2-link passive haptic device
+with electric brakes, its passive constraint (Section 2), the force
+manipulability ellipsoid (FME, Section 3) and its passive form with the
+reference forces (Section 4), path guidance along a virtual wall (Section 5)
+and design issues (Section 6). The title is the one the project's design
+card gives; the text of the paper the project works from begins at its
+abstract and states no authors, venue or year, so none are given here.
+Equation, figure and section numbers in the docstrings ("Eq. 8", "Fig. 7(a)",
+"Section 5") are that paper's, as restated in the project's notes on it;
+``docs/analysis.md`` (Reference) lists which function implements which.
+The docstring examples use the paper's own worked example, θ = (45°, 90°),
+l1 = l2 = 1 m, moving in region 2 (θ̇1 < 0, θ̇2 > 0), and are run as doctests
+by ``tests/test_docstring_examples.py``.
+
 Angles in rad, lengths in m, forces in N, torques in N·m, time in s.
 Every function is vectorised over leading axes: configurations (..., n),
 Jacobians (..., 2, n) w.r.t. the brake coordinates.
