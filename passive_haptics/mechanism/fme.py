@@ -60,6 +60,23 @@ def fme(jacobian) -> FME:
     """Semi-axes and directions of the force ellipse Fᵀ J Jᵀ F ≤ 1 (Eq. 6).
 
     ``jacobian``: (..., 2, n) with respect to the brake coordinates, m/rad.
+
+    Example: the paper's θ = (45°, 90°), l1 = l2 = 1 m (Fig. 4). The force at
+    the tip of the major axis lies on the ellipse of Eq. 6:
+
+    >>> import numpy as np
+    >>> from passive_haptics.mechanism import fme, force_metric, isotropy, jacobian
+    >>> J = jacobian([1.0, 1.0], np.radians([45, 90]))
+    >>> e = fme(J)
+    >>> e.semi_axes.round(3).tolist()
+    [1.618, 0.618]
+    >>> e.directions.round(3).tolist()
+    [[-0.23, 0.973], [0.973, 0.23]]
+    >>> F = e.semi_axes[0] * e.directions[0]
+    >>> round(float(F @ force_metric(J) @ F), 9)
+    1.0
+    >>> round(float(isotropy(J)), 3)
+    0.382
     """
     lam1, lam2, c, s = _eig_sym2(jacobian)
     with np.errstate(divide="ignore"):

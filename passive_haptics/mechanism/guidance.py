@@ -7,7 +7,10 @@ n_i = R(+90°) t_i, which is the direction of the reference forces with brake i
 released. With this indexing the factor k_i of Eq. 9, v_r = Σ k_i t_i, is
 ‖J_i‖ β̇_i and carries the sign of the joint velocity, as the paper states;
 for the 2-link, SDOF1 is the circle about joint 1 (the paper's path cd in
-Fig. 8) and SDOF2 the circle of radius l2 about joint 2.
+Fig. 8) and SDOF2 the circle of radius l2 about joint 2. The paper's wording
+"SDOF_i: the endpoint path with brake i locked" would swap the two indices;
+Fig. 8 and the signs of k_i in Eq. 9 and Fig. 9 (set by τ_Hi) agree with the
+indexing used here.
 
 Input checks: ``simulate_guidance`` validates its arguments (``MechanismError``
 naming the argument). ``sdof_tangents``, ``sdof_coefficients`` and
@@ -38,7 +41,21 @@ class SDOFLines(NamedTuple):
 
 
 def sdof_tangents(jacobian) -> SDOFLines:
-    """Unit tangents and normals of the SDOF lines (Fig. 8) from J (..., 2, n) in m/rad."""
+    """Unit tangents and normals of the SDOF lines (Fig. 8) from J (..., 2, n) in m/rad.
+
+    Example: the paper's θ = (45°, 90°), l1 = l2 = 1 m. t1 (the circle about
+    joint 1) is −x at P, t2 (the circle of radius l2 about joint 2) is
+    (−1, −1)/√2; n_i is the direction of the reference forces with brake i
+    released (n1 along C, n2 along D):
+
+    >>> import numpy as np
+    >>> from passive_haptics.mechanism import jacobian, sdof_tangents
+    >>> lines = sdof_tangents(jacobian([1.0, 1.0], np.radians([45, 90])))
+    >>> (lines.tangents.round(3) + 0.0).tolist()
+    [[-1.0, 0.0], [-0.707, -0.707]]
+    >>> (lines.normals.round(3) + 0.0).tolist()
+    [[0.0, -1.0], [0.707, -0.707]]
+    """
     J = np.asarray(jacobian, dtype=float)
     cols = np.swapaxes(J, -1, -2)
     norm = np.sqrt((cols**2).sum(-1, keepdims=True))
@@ -52,6 +69,16 @@ def sdof_coefficients(jacobian, velocity) -> np.ndarray:
 
     Two brakes: the unique solution (NaN where t1 ∥ t2). More: the minimum-norm one.
     k_i is in m/s; k_i = ‖J_i‖ β̇_i when v_r = J β̇.
+
+    Example: at the paper's θ = (45°, 90°), l1 = l2 = 1 m, the region-2 motion
+    θ̇ = (−1, 2) rad/s moves P in −y; k = (‖J_1‖·(−1), ‖J_2‖·2) = (−√2, 2),
+    each k_i of the sign of θ̇_i:
+
+    >>> import numpy as np
+    >>> from passive_haptics.mechanism import jacobian, sdof_coefficients
+    >>> J = jacobian([1.0, 1.0], np.radians([45, 90]))
+    >>> sdof_coefficients(J, J @ [-1.0, 2.0]).round(3).tolist()
+    [-1.414, 2.0]
     """
     t = sdof_tangents(jacobian).tangents  # (..., n, 2)
     v = np.asarray(velocity, dtype=float)
@@ -96,6 +123,29 @@ def guidance_verdict(jacobian, wall_normal, tau_h, curvature=None) -> GuidanceVe
     circle is tangent to the wall, and bends into it in (a), out of it in (b)).
     Guidance is impossible when every signed tangent points into the wall (none points out of it),
     possible when at least one points out.
+
+    Example: Fig. 7 at the paper's θ = (45°, 90°), l1 = l2 = 1 m, τ_H = (1, 1) N·m.
+    In (a) the wall is below P (n_s along A, +y): t1 runs along the wall and
+    bends into it, t2 points into it, so guidance is impossible (the device
+    locks). In (b) the wall is above P (n_s along C, −y) and both leave it:
+
+    >>> import numpy as np
+    >>> from passive_haptics.mechanism import guidance_verdict, jacobian, sdof_acceleration
+    >>> q = np.radians([45, 90])
+    >>> J, bend = jacobian([1.0, 1.0], q), sdof_acceleration([1.0, 1.0], q)
+    >>> a = guidance_verdict(J, [0.0, 1.0], [1.0, 1.0], bend)
+    >>> a.outward.tolist(), bool(a.possible)
+    ([False, False], False)
+    >>> b = guidance_verdict(J, [0.0, -1.0], [1.0, 1.0], bend)
+    >>> b.outward.tolist(), bool(b.possible)
+    ([True, True], True)
+
+    Fig. 9's case F_HB: n_s in region 2 (between A and B), τ_H1 < 0 < τ_H2, so
+    −t1 and t2 both point into the wall:
+
+    >>> c = guidance_verdict(J, [-0.38268, 0.92388], [-1.0, 1.0], bend)
+    >>> c.signs.tolist(), c.outward.tolist(), bool(c.possible)
+    ([-1.0, 1.0], [False, False], False)
     """
     lines = sdof_tangents(jacobian)
     n_s = np.asarray(wall_normal, dtype=float)
@@ -153,6 +203,20 @@ def simulate_guidance(links, beta0, wall_point, wall_normal, *, human_force=None
     velocity 0 for two steps running: the same state and inputs again, so nothing changes any
     more, e.g. once locked); ``steps`` is then the limit. Every argument is validated
     (``MechanismError`` naming it); the loop itself then checks nothing.
+
+    Example: Fig. 7(a), the paper's θ = (45°, 90°), l1 = l2 = 1 m, a wall through
+    P with its normal along A (+y), τ_H = (1, 1) N·m; both brakes end stuck
+    while P is inside the wall (``phd guide --links 1,1`` runs the same case):
+
+    >>> import numpy as np
+    >>> from passive_haptics.mechanism import MODE_NAMES, forward_kinematics, simulate_guidance
+    >>> q = np.radians([45, 90])
+    >>> run = simulate_guidance([1.0, 1.0], q, forward_kinematics([1.0, 1.0], q), [0.0, 1.0],
+    ...                         human_torque=[1.0, 1.0], steps=5000, until_rest=True)
+    >>> run.locked, run.locked_step, round(float(run.penetration.max()) * 1e3, 2)
+    (True, 321, 7.56)
+    >>> [MODE_NAMES[m] for m in run.modes[-1].tolist()]
+    ['stick', 'stick']
     """
     if (human_force is None) == (human_torque is None):
         raise MechanismError("human", "give exactly one of human_force and human_torque")

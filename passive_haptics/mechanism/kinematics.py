@@ -108,6 +108,19 @@ def cvt_transmission(k: float) -> np.ndarray:
     Brakes act on θ1 and θ3, so β = (θ1, θ3) and θ = T β with
     T = [[1, 0], [−k, k]]. ``k`` (dimensionless) is the pulley ratio P1:P2,
     varied by a CVT; k = 0 decouples θ2 from the brakes and is rejected.
+
+    Example: k = 2, brakes at β = (θ1, θ3) = (45°, 90°) give θ2 = 2·90° − 2·45° = 90°,
+    the paper's posture, and the Jacobian w.r.t. the brakes is J_θ T:
+
+    >>> import numpy as np
+    >>> from passive_haptics.mechanism import cvt_transmission, jacobian, joint_angles
+    >>> T = cvt_transmission(2.0)
+    >>> T.tolist()
+    [[1.0, 0.0], [-2.0, 2.0]]
+    >>> np.degrees(joint_angles(np.radians([45, 90]), T)).round(3).tolist()
+    [45.0, 90.0]
+    >>> (jacobian([1.0, 1.0], np.radians([45, 90]), T).round(3) + 0.0).tolist()
+    [[0.0, -1.414], [1.414, -1.414]]
     """
     k = float(k)
     if not np.isfinite(k) or k == 0.0:
@@ -141,7 +154,16 @@ def _absolute_angles(theta):
 def forward_kinematics(links, theta) -> np.ndarray:
     """Endpoint position (..., 2) in m (Section 3: x = l1 c1 + l2 c12, y = l1 s1 + l2 s12).
 
-    Validates ``links`` and ``theta`` (``MechanismError``)."""
+    Validates ``links`` and ``theta`` (``MechanismError``).
+
+    Example: the paper's configuration θ = (45°, 90°), l1 = l2 = 1 m puts the
+    endpoint P straight above the base (``+ 0.0`` turns a rounded −0.0 into 0.0):
+
+    >>> import numpy as np
+    >>> from passive_haptics.mechanism import forward_kinematics
+    >>> (forward_kinematics([1.0, 1.0], np.radians([45, 90])).round(3) + 0.0).tolist()
+    [0.0, 1.414]
+    """
     return _forward_kinematics(*_validated(links, theta)[:2])
 
 
@@ -184,6 +206,21 @@ def jacobian(links, theta, transmission=None) -> np.ndarray:
     Endpoint velocity v = J_β β̇ (m/s) and brake torques τ = J_βᵀ F (Eq. 5) for
     an endpoint force F (N). Validates ``links``, ``theta`` and ``transmission``
     (``MechanismError`` naming the argument).
+
+    Example: at the paper's θ = (45°, 90°), l1 = l2 = 1 m (Section 3's
+    J = [[−l1 s1 − l2 s12, −l2 s12], [l1 c1 + l2 c12, l2 c12]]), θ̇ = (−1, 2) rad/s
+    moves P in −y (region 2 of Section 4: θ̇1 < 0, θ̇2 > 0), and a force of 1 N in
+    −x needs the brake torques Jᵀ F (Eq. 5):
+
+    >>> import numpy as np
+    >>> from passive_haptics.mechanism import jacobian
+    >>> J = jacobian([1.0, 1.0], np.radians([45, 90]))
+    >>> (J.round(3) + 0.0).tolist()
+    [[-1.414, -0.707], [0.0, -0.707]]
+    >>> ((J @ [-1.0, 2.0]).round(3) + 0.0).tolist()
+    [0.0, -1.414]
+    >>> (J.T @ [-1.0, 0.0]).round(3).tolist()
+    [1.414, 0.707]
     """
     return _jacobian(*_validated(links, theta, transmission))
 
@@ -203,6 +240,14 @@ def sdof_acceleration(links, theta, transmission=None) -> np.ndarray:
     of the path traced when only brake i is free (Fig. 8). Used to decide on
     which side of a wall an SDOF line bends when it is tangent to it.
     Assumes valid input: the planner's locking guard calls it per tick.
+
+    Example: at θ = (45°, 90°), l1 = l2 = 1 m, SDOF1 (the circle of radius √2
+    about joint 1, tangent to −x at P) bends towards −y, towards the base:
+
+    >>> import numpy as np
+    >>> from passive_haptics.mechanism import sdof_acceleration
+    >>> (sdof_acceleration([1.0, 1.0], np.radians([45, 90])).round(3) + 0.0).tolist()
+    [[0.0, -1.414], [0.707, -0.707]]
     """
     links = np.asarray(links, dtype=float)
     theta = np.asarray(theta, dtype=float)
@@ -243,6 +288,14 @@ def endpoint_and_jacobian(links, beta, transmission=None) -> tuple[tuple[float, 
     and ``jacobian`` (Section 3; J_β = J_θ T), without numpy's per-call overhead,
     which dominates for n = 2 or 3. ``transmission`` is a list of rows or None.
     Assumes valid input (validate once with the ``validate_*`` helpers).
+
+    Example (the paper's θ = (45°, 90°), l1 = l2 = 1 m; compare ``jacobian``):
+
+    >>> import math
+    >>> from passive_haptics.mechanism import endpoint_and_jacobian
+    >>> p, J = endpoint_and_jacobian([1.0, 1.0], [math.pi / 4, math.pi / 2])
+    >>> [round(c, 3) + 0.0 for c in p], [[round(c, 3) + 0.0 for c in row] for row in J]
+    ([0.0, 1.414], [[-1.414, -0.707], [0.0, -0.707]])
     """
     n = len(links)
     if transmission is None or len(transmission) == 0:

@@ -15,6 +15,10 @@ A = R1−, B = R2+, C = R1+, D = R2−).
 Velocity sign patterns s ∈ {−1, 0, +1}ⁿ (3ⁿ of them) select the passive FME:
 a moving brake (s_i ≠ 0) needs s_i τ_i ≤ 0; a brake at rest may take either
 sign (Eq. 4). With no brake moving the passive FME is the whole ellipse.
+For the 2-link the paper's regions (Section 4: Fig. 3 numbers them, Fig. 4
+shows their torques, Fig. 5 their passive FMEs) are the patterns
+1: (+1, +1), 2: (−1, +1), 3: (−1, −1), 4: (+1, −1), bounded by A-D, A-B, B-C
+and C-D respectively.
 
 These functions take a Jacobian from the validated ``kinematics.jacobian``
 and assume valid, finite input (the planner calls them per tick).
@@ -65,6 +69,33 @@ def passive_constraint(qdot, tau_cd, tau_h, delta: float = 0.0) -> PassiveConstr
     pullback release: the brake lets go the moment the user pulls away. The
     stick reaction is bounded by the capacity |τ_Cd|; past it the joint breaks
     away and τ_C = τ_Cd.
+
+    Example, slip (Eq. 3): the paper's configuration moving in region 2,
+    θ̇ = (−1, 1) rad/s, asked for F_Cd = (−1, 0) N, so τ_Cd = Jᵀ F_Cd (Eq. 5).
+    Brake 1 opposes its joint's motion and applies τ_Cd1; brake 2 would push
+    joint 2 along its motion and is released:
+
+    >>> import numpy as np
+    >>> from passive_haptics.mechanism import MODE_NAMES, jacobian, passive_constraint
+    >>> J = jacobian([1.0, 1.0], np.radians([45, 90]))
+    >>> tau_cd = J.T @ [-1.0, 0.0]
+    >>> pc = passive_constraint([-1.0, 1.0], tau_cd, [0.0, 0.0])
+    >>> pc.torque.round(3).tolist(), [MODE_NAMES[m] for m in pc.mode.tolist()]
+    ([1.414, 0.0], ['slip', 'released'])
+
+    Stick (Eq. 4), both joints at rest within δ: brake 1 holds against the
+    push τ_H1 = −0.2 N·m (τ_C1 = −τ_H1) with capacity |τ_Cd1|; on joint 2 the
+    user pulls back (sgn τ_H2 = sgn τ_Cd2), so brake 2 lets go:
+
+    >>> pc = passive_constraint([0.0, 0.0], [0.5, -0.5], [-0.2, -0.2], delta=0.01)
+    >>> pc.torque.tolist(), pc.capacity.tolist(), [MODE_NAMES[m] for m in pc.mode.tolist()]
+    ([0.2, 0.0], [0.5, 0.0], ['stick', 'released'])
+
+    A push beyond the capacity breaks the joint away (slip at τ_Cd):
+
+    >>> pc = passive_constraint([0.0], [0.5], [-0.7], delta=0.01)
+    >>> pc.torque.tolist(), [MODE_NAMES[m] for m in pc.mode.tolist()]
+    ([0.5], ['slip'])
     """
     qdot = np.asarray(qdot, dtype=float)
     tau_cd = np.asarray(tau_cd, dtype=float)
@@ -85,7 +116,16 @@ def passive_constraint(qdot, tau_cd, tau_h, delta: float = 0.0) -> PassiveConstr
 
 
 def velocity_pattern(qdot, delta: float = 0.0) -> np.ndarray:
-    """Sign pattern s ∈ {−1, 0, +1} (..., n) of the joint velocities (rad/s); |θ̇| < δ gives 0."""
+    """Sign pattern s ∈ {−1, 0, +1} (..., n) of the joint velocities (rad/s); |θ̇| < δ gives 0.
+
+    For two joints, (−1, +1) is the paper's region 2 (Section 4; see the module docstring).
+
+    Example:
+
+    >>> from passive_haptics.mechanism import velocity_pattern
+    >>> velocity_pattern([-1.0, 2.0, 0.0005], delta=1e-3).tolist()
+    [-1, 1, 0]
+    """
     qdot = np.asarray(qdot, dtype=float)
     moving = (np.abs(qdot) >= delta) & (qdot != 0)
     return np.where(moving, np.sign(qdot), 0.0).astype(np.int8)
@@ -127,6 +167,20 @@ def reference_forces(jacobian) -> ReferenceForces:
     """Reference forces: brake i released (τ_i = 0, so F ⊥ J_i) and ‖Jᵀ F‖ = 1 (Eqs. 5-6, Fig. 5).
 
     ``jacobian``: (..., 2, n) w.r.t. the brake coordinates, m/rad.
+
+    Example: the paper's θ = (45°, 90°), l1 = l2 = 1 m. A points along +y and
+    B along (−1, 1); their brake torques are exactly the paper's A: τ = (0, −1),
+    B: (+1, 0), C: (0, +1), D: (−1, 0):
+
+    >>> import numpy as np
+    >>> from passive_haptics.mechanism import jacobian, reference_forces
+    >>> r = reference_forces(jacobian([1.0, 1.0], np.radians([45, 90])))
+    >>> r.labels
+    ('A', 'B', 'C', 'D')
+    >>> (r.forces.round(3) + 0.0).tolist()
+    [[0.0, 1.414], [-0.707, 0.707], [0.0, -1.414], [0.707, -0.707]]
+    >>> r.torques.tolist()
+    [[0.0, -1.0], [1.0, 0.0], [0.0, 1.0], [-1.0, 0.0]]
     """
     J = np.asarray(jacobian, dtype=float)
     if J.shape[-1] == 2:
@@ -200,6 +254,14 @@ def passive_cone(jacobian, pattern, refs: ReferenceForces | None = None) -> Pass
     boundary is normal to J_i; the cone is their intersection, bounded by the
     reference forces of moving brakes that satisfy every other constraint
     (e.g. region 2 of the 2-link, s = (−1, +1), is bounded by A and B).
+
+    Example: region 2 at the paper's θ = (45°, 90°), l1 = l2 = 1 m:
+
+    >>> import numpy as np
+    >>> from passive_haptics.mechanism import jacobian, passive_cone
+    >>> cone = passive_cone(jacobian([1.0, 1.0], np.radians([45, 90])), [-1, 1])
+    >>> [label for label, bounds in zip(cone.labels, cone.mask.tolist()) if bounds], bool(cone.full)
+    (['A', 'B'], False)
     """
     refs = reference_forces(jacobian) if refs is None else refs
     s = np.asarray(pattern, dtype=float)
@@ -213,6 +275,18 @@ def is_displayable(jacobian, pattern, force) -> np.ndarray:
 
     Membership means s_i (Jᵀ F)_i ≤ 0 for every moving brake, so
     F · v = (Jᵀ F) · θ̇ ≤ 0 for any velocity with that pattern (Eq. 8).
+
+    Example: Section 4's worked example, region 2 at θ = (45°, 90°), l1 = l2 = 1 m.
+    Neither +x nor −x is displayable; a force between A (+y) and B is. With
+    θ̇ = (−1, 1) the +x force would do positive work, F · v > 0 (Eq. 8 fails):
+
+    >>> import numpy as np
+    >>> from passive_haptics.mechanism import is_displayable, jacobian
+    >>> J = jacobian([1.0, 1.0], np.radians([45, 90]))
+    >>> [bool(is_displayable(J, [-1, 1], F)) for F in ([1.0, 0.0], [-1.0, 0.0], [-0.3, 1.0])]
+    [False, False, True]
+    >>> round(float(np.dot([1.0, 0.0], J @ [-1.0, 1.0])), 3)
+    0.707
     """
     J = np.asarray(jacobian, dtype=float)
     F = np.asarray(force, dtype=float)
@@ -261,6 +335,24 @@ def approximate_force(jacobian, pattern, force, strategy: str = "nearest_referen
         bare passive constraint (Eq. 3) displays when it zeroes the forbidden
         torques.
     Either is displayable and equals F_Cd when F_Cd is displayable.
+
+    Example: Section 4's worked example, region 2 at θ = (45°, 90°),
+    l1 = l2 = 1 m. A force in −x is roughly displayed by B, 45° away; a force
+    in +x cannot be displayed at all (the nearest reference force, A, is 90° away):
+
+    >>> import numpy as np
+    >>> from passive_haptics.mechanism import approximate_force, jacobian, reference_labels
+    >>> J = jacobian([1.0, 1.0], np.radians([45, 90]))
+    >>> a = approximate_force(J, [-1, 1], [-1.0, 0.0])
+    >>> bool(a.displayable), reference_labels(2)[a.edge], round(float(np.degrees(a.angle_error)), 1)
+    (False, 'B', 45.0)
+    >>> a.force.round(3).tolist()
+    [-0.5, 0.5]
+    >>> a = approximate_force(J, [-1, 1], [1.0, 0.0])
+    >>> reference_labels(2)[a.nearest], round(float(np.degrees(a.angle_to_nearest)), 1)
+    ('A', 90.0)
+    >>> (a.force.round(3) + 0.0).tolist()
+    [0.0, 0.0]
     """
     if strategy not in STRATEGIES:
         raise ValueError(f"strategy: expected one of {STRATEGIES}, got {strategy!r}")

@@ -97,6 +97,24 @@ def plan_brake_torques(jacobian, qdot, tau_h, f_desired, delta: float = 0.0,
     strategy: ``"nearest_reference"`` or ``"projection"`` (see ``approximate_force``).
     Returns a ``BrakePlan`` of tuples. At a singular configuration with the
     force not displayable, the brakes are released (a released brake cannot hurt).
+
+    Example: Section 4's worked example, region 2 (θ̇ = (−1, 1) rad/s) at the
+    paper's θ = (45°, 90°), l1 = l2 = 1 m. A force between A and B is displayed
+    as asked, both brakes slipping against their joints (Eq. 8 holds); the −x
+    force is not displayable and is replaced by its projection on B, which
+    brake 1 alone renders (B has τ = (+1, 0)):
+
+    >>> import numpy as np
+    >>> from passive_haptics.mechanism import MODE_NAMES, jacobian, plan_brake_torques
+    >>> J = jacobian([1.0, 1.0], np.radians([45, 90]))
+    >>> p = plan_brake_torques(J, [-1.0, 1.0], [0.0, 0.0], [-0.3, 1.0])
+    >>> p.displayable, [round(t, 3) for t in p.torque], [MODE_NAMES[m] for m in p.modes]
+    (True, [0.424, -0.495], ['slip', 'slip'])
+    >>> p = plan_brake_torques(J, [-1.0, 1.0], [0.0, 0.0], [-1.0, 0.0])
+    >>> p.displayable, p.labels[p.edge], [round(f, 3) for f in p.force]
+    (False, 'B', [-0.5, 0.5])
+    >>> [round(t, 3) for t in p.torque], [MODE_NAMES[m] for m in p.modes]
+    ([0.707, 0.0], ['slip', 'free'])
     """
     if strategy not in STRATEGIES:
         raise ValueError(f"strategy: expected one of {STRATEGIES}, got {strategy!r}")

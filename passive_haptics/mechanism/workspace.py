@@ -107,6 +107,17 @@ def displayable_fraction(jacobian, n_velocity: int = 24, n_force: int = 180) -> 
     """Fraction ∈ [0, 1] of force directions displayable, averaged over velocity directions.
 
     NaN at a singular configuration (no velocity direction realisable).
+
+    Example: at the paper's θ = (45°, 90°), l1 = l2 = 1 m, a passive FME covers
+    about a fifth of the force directions, the redundant 3-link of
+    ``docs/analysis.md`` (six reference forces) about a quarter:
+
+    >>> import numpy as np
+    >>> from passive_haptics.mechanism import displayable_fraction, jacobian
+    >>> round(float(displayable_fraction(jacobian([1.0, 1.0], np.radians([45, 90])))), 4)
+    0.1903
+    >>> round(float(displayable_fraction(jacobian([1.0, 0.8, 0.5], np.radians([30, 50, 40])))), 4)
+    0.2417
     """
     per_v = displayable_directions(jacobian, n_velocity, n_force).mean(axis=-1)
     return _over_velocities(per_v, jacobian, n_velocity,
@@ -120,6 +131,13 @@ def worst_angle(jacobian, n_velocity: int = 24, n_force: int = 180) -> np.ndarra
     directions (a wedge of width w gives π − w/2); the maximum over velocity
     directions is returned; π when nothing is displayable, NaN at a singular
     configuration. Resolution π/n_force.
+
+    Example (the paper's θ = (45°, 90°), l1 = l2 = 1 m; degrees):
+
+    >>> import numpy as np
+    >>> from passive_haptics.mechanism import jacobian, worst_angle
+    >>> round(float(np.degrees(worst_angle(jacobian([1.0, 1.0], np.radians([45, 90]))))), 1)
+    158.0
     """
     ok = displayable_directions(jacobian, n_velocity, n_force)
     m = ok.shape[-1]
@@ -144,6 +162,13 @@ def inverse_kinematics_2link(l1: float, l2: float, point, elbow: int = +1) -> np
     """Joint angles (..., 2) in rad reaching ``point`` (..., 2) m; NaN where out of reach.
 
     ``elbow`` = +1 takes θ2 ≥ 0 (the paper's θ2 = 90° posture), −1 θ2 ≤ 0.
+
+    Example: back from the paper's endpoint P = (0, √2) m to θ = (45°, 90°):
+
+    >>> import numpy as np
+    >>> from passive_haptics.mechanism import inverse_kinematics_2link
+    >>> np.degrees(inverse_kinematics_2link(1.0, 1.0, [0.0, np.sqrt(2.0)])).round(3).tolist()
+    [45.0, 90.0]
     """
     l1, l2 = validate_links([l1, l2])
     p = np.asarray(point, dtype=float)
