@@ -117,6 +117,17 @@ def brake_step_2(a11, a12, a22, b1, b2, k1, k2):
     brake impulse bounds k_i = h c_i ≥ 0 (N·m·s): each joint is either moving
     with p_i = −k_i sgn(u_i) or held with u_i = 0, |p_i| ≤ k_i.
     Returns (u1, u2, p1, p2): joint velocities (rad/s) and brake impulses (N·m·s).
+
+    Example: with A = [[2, 0.5], [0.5, 1]] and k = (1, 1), a free velocity
+    b = (2, 0.1) makes joint 1 slip against its motion (p1 = −k1, the slip of
+    Eq. 3) while brake 2 holds joint 2 with |p2| < k2 (the stick of Eq. 4):
+    A u = b + p, (1, 0.25) = (2 − 1, 0.1 + 0.15). Within both bounds, both stick:
+
+    >>> from passive_haptics.device.dynamics import brake_step_2
+    >>> [round(x, 9) for x in brake_step_2(2.0, 0.5, 1.0, 2.0, 0.1, 1.0, 1.0)]
+    [0.5, 0.0, -1.0, 0.15]
+    >>> brake_step_2(2.0, 0.5, 1.0, 0.5, -0.2, 1.0, 1.0)
+    (0.0, 0.0, -0.5, 0.2)
     """
     if abs(b1) <= k1 and abs(b2) <= k2:
         return 0.0, 0.0, -b1, -b2

@@ -6,6 +6,11 @@ hand in, and it is zero while the hand moves out):
 
     F_i = k_i Δx_i n_i + b_i max(0, −v · n_i) n_i,   so F_i · n_i ≥ 0.
 
+Eq. 1 is the spring term as a brake torque for one link of length l against a
+wall whose outward normal is −y: τ_Cd = Jᵀ (k Δx n_s) = −(k Δx)(l cos θ)
+(Eq. 5 with J = (−l sin θ, l cos θ)ᵀ); the planner maps F_Cd to τ_Cd this way
+for any arm (see ``contact``'s example).
+
 Corner rule (several walls in contact at once): the desired force is the sum
 of the per-wall forces (overlapping springs, continuous as the endpoint enters
 a second wall); the reported wall is the one with the largest force (ties:
@@ -105,6 +110,33 @@ def contact(scene: Scene, x_m, v_m_s=(0.0, 0.0)) -> Contact:
     """Contact of the endpoint at ``x_m`` (m) moving at ``v_m_s`` (m/s) with ``scene``, and F_Cd (N).
 
     Eq. 1 generalised per wall, summed over the walls in contact (see the module docstring).
+
+    Example: a floor at y = 0.25 m, k = 2000 N/m, b = 5 N·s/m, the endpoint
+    1 cm deep: k Δx = 20 N, plus b·0.1 = 0.5 N while moving in at 0.1 m/s, and
+    no damping while moving out:
+
+    >>> from passive_haptics.environment import contact, scene_from_dict
+    >>> floor = scene_from_dict({"walls": [{"id": "floor", "type": "half_plane", "point_m": [0.0, 0.25],
+    ...                                     "normal": [0.0, 1.0], "stiffness_N_m": 2000.0,
+    ...                                     "damping_N_s_m": 5.0}]})
+    >>> c = contact(floor, (0.1, 0.24), (0.0, -0.1))
+    >>> c.wall_id, round(c.penetration_m, 6), [round(f, 6) for f in c.force_N]
+    ('floor', 0.01, [0.0, 20.5])
+    >>> [round(f, 6) for f in contact(floor, (0.1, 0.24), (0.0, 0.1)).force_N]
+    [0.0, 20.0]
+
+    Eq. 1 itself: one link of l = 1 m at θ = 30° pressing 1 cm into a wall
+    above it (normal −y); Jᵀ F_Cd (Eq. 5) is −(k Δx)(l cos θ):
+
+    >>> import math
+    >>> from passive_haptics.mechanism import forward_kinematics, jacobian
+    >>> theta = [math.radians(30)]
+    >>> ceiling = scene_from_dict({"walls": [{"type": "half_plane", "point_m": [0.0, 0.49],
+    ...                                       "normal": [0.0, -1.0]}], "stiffness_N_m": 2000.0})
+    >>> c = contact(ceiling, forward_kinematics([1.0], theta))
+    >>> tau_cd = jacobian([1.0], theta).T @ c.force_N
+    >>> round(float(tau_cd[0]), 3), round(-(2000.0 * c.penetration_m) * (1.0 * math.cos(theta[0])), 3)
+    (-17.321, -17.321)
     """
     x, y = float(x_m[0]), float(x_m[1])
     vx, vy = float(v_m_s[0]), float(v_m_s[1])

@@ -1,7 +1,8 @@
 """Wall shapes: penetration depth, outward normal and closest surface point of an endpoint.
 
 Every wall answers ``probe(x, y)`` in plain floats (the 1 kHz path): None out
-of contact, else ``(depth_m, nx, ny, cx, cy)`` with depth Δx > 0, the outward
+of contact, else ``(depth_m, nx, ny, cx, cy)`` with depth Δx > 0 (the wall
+deflection of the paper's Eq. 1), the outward
 unit normal n_s at the closest surface point (cx, cy). Contact is lost beyond
 ``max_depth_m`` (so an endpoint far behind a thin wall feels nothing).
 
@@ -55,7 +56,16 @@ class Wall:
 
 @dataclass(frozen=True)
 class HalfPlane(Wall):
-    """Solid {x : (x − point_m) · normal < 0}; ``normal`` is the unit outward normal n_s."""
+    """Solid {x : (x − point_m) · normal < 0}; ``normal`` is the unit outward normal n_s.
+
+    Example: a floor at y = 0.25 m probed 1 cm below its surface gives
+    (Δx, n_s, closest surface point):
+
+    >>> from passive_haptics.environment import HalfPlane
+    >>> floor = HalfPlane("floor", 2000.0, 0.0, 0.05, point_m=(0.0, 0.25), normal=(0.0, 1.0))
+    >>> [round(v, 6) for v in floor.probe(0.1, 0.24)], floor.probe(0.1, 0.26)
+    ([0.01, 0.0, 1.0, 0.1, 0.25], None)
+    """
 
     point_m: tuple = (0.0, 0.0)
     normal: tuple = (0.0, 1.0)
