@@ -14,86 +14,31 @@ import argparse
 import functools
 import json
 import math
-import os
 import sys
 import warnings
 
 import numpy as np
 
 from passive_haptics import mechanism as mech
+from passive_haptics import plots
+from passive_haptics.cli import args as cli_args
+from passive_haptics.cli.args import LIMIT, in_range, int_between, numbers, plot_path, positive, require_finite
 from passive_haptics.errors import CliError
+from passive_haptics.mechanism import analysis
+from passive_haptics.plots import vector_text as _fmt
 
 # ---------------------------------------------------------------- parsing ---
 
 
-# Magnitude bound for forces (N), torques (N·m), positions (m), angles and velocities
-# (deg or rad): far beyond any device, far below where products of them overflow.
-LIMIT = 1e6
 # Link lengths, m: a micrometre to a thousand kilometres.
 LINK_RANGE = (1e-6, 1e6)
 # CVT pulley ratio |k| (Eq. 10): beyond it the Jacobian is numerically singular.
 CVT_RANGE = (1e-3, 1e3)
 
 
-def _numbers(text: str, option: str, count: int | None = None, what: str = "values",
-             limit: float | None = LIMIT, shown: str | None = None) -> list[float]:
-    """Comma-separated finite numbers, |x| ≤ ``limit``; ``count`` checks how many.
-
-    ``shown`` is the whole option value quoted in errors (a row of --transmission is part of one).
-    """
-    shown = text if shown is None else shown
-    try:
-        values = [float(tok) for tok in text.split(",")]
-    except ValueError:
-        raise CliError(f"{option} {shown!r}: expected comma-separated numbers") from None
-    if not all(math.isfinite(v) for v in values):
-        raise CliError(f"{option} {shown!r}: values must be finite (no NaN or inf)")
-    if count is not None and len(values) != count:
-        raise CliError(f"{option} {shown!r}: expected {count} {what}, got {len(values)}")
-    if limit is not None and any(abs(v) > limit for v in values):
-        raise CliError(f"{option} {shown!r}: values must be at most {limit:g} in magnitude")
-    return values
-
-
-def _in_range(value: float, option: str, low: float, high: float, unit: str = "", low_open: bool = False) -> float:
-    """A finite number in [low, high] (or (low, high] with ``low_open``)."""
-    ok = math.isfinite(value) and (value > low if low_open else value >= low) and value <= high
-    if not ok:
-        lo = f"> {low:g}" if low_open else f"≥ {low:g}"
-        raise CliError(f"{option} {value:g}: must be a finite number {lo} and ≤ {high:g}{' ' + unit if unit else ''}")
-    return value
-
-
-def _positive(value: float, option: str, high: float = LIMIT, unit: str = "") -> float:
-    return _in_range(value, option, 0.0, high, unit, low_open=True)
-
-
-def _require_finite(option: str, *arrays) -> None:
-    """The last guard against a silent NaN: results of bounded inputs must be finite."""
-    for a in arrays:
-        if a is not None and not np.all(np.isfinite(np.asarray(a, dtype=float))):
-            raise CliError(f"{option}: the result is not finite (overflow); use smaller values")
-
-
-def _plot_path(path: str | None) -> str | None:
-    """``--plot FILE.png``, checked before any work: PNG only, a file in an existing directory."""
-    if path is None:
-        return None
-    if not path.strip():
-        raise CliError("--plot '': expected a file name ending in .png")
-    if os.path.isdir(path):
-        raise CliError(f"--plot {path!r}: is a directory; expected a file name ending in .png")
-    if not path.lower().endswith(".png") or os.path.basename(path).lower() == ".png":
-        raise CliError(f"--plot {path!r}: only PNG figures are written; the file name must end in .png")
-    parent = os.path.dirname(path) or "."
-    if not os.path.isdir(parent):
-        raise CliError(f"--plot {path!r}: directory {parent!r} does not exist")
-    return path
-
-
 def _quiet(command):
     """Run a command with numpy's floating-point warnings off: inputs are bounded and the results
-    checked with ``_require_finite``, so a warning could only be noise before a clean error."""
+    checked with ``require_finite``, so a warning could only be noise before a clean error."""
 
     @functools.wraps(command)
     def run(args):
@@ -117,7 +62,7 @@ class Mechanism:
     """The mechanism named on the command line: links, transmission, angle units."""
 
     def __init__(self, args: argparse.Namespace):
-        self.links = np.array(_numbers(args.links, "--links", what="link lengths", limit=None))
+        self.links = np.array(numbers(args.links, "--links", what="link lengths", limit=None))
         if np.any(self.links <= 0):
             raise CliError(f"--links {args.links!r}: link lengths must be > 0 (m)")
         if np.any((self.links < LINK_RANGE[0]) | (self.links > LINK_RANGE[1])):
@@ -135,17 +80,12 @@ class Mechanism:
         if getattr(args, "cvt", None) is not None:
             if self.n != 2:
                 raise CliError(f"--cvt: the tendon-coupled arm (Eq. 10) has two links, --links gives {self.n}")
-            k = _cvt_ratio(_numbers(args.cvt, "--cvt", 1, "ratio", limit=None)[0], "--cvt")
+            k = _cvt_ratio(numbers(args.cvt, "--cvt", 1, "ratio", limit=None)[0], "--cvt")
             self.transmission = mech.cvt_transmission(k)
             self.transmission_option = "--cvt"
         elif getattr(args, "transmission", None) is not None:
             text = args.transmission
-            rows = [r for r in text.split(";")]
-            if len(rows) != self.n:
-                raise CliError(f"--transmission {text!r}: expected {self.n} rows separated by ';' "
-                               f"(a {self.n}x{self.n} matrix for {self.n} joints), got {len(rows)}")
-            T = [_numbers(r, "--transmission", self.n, f"entries per row ({self.n}x{self.n} matrix)", shown=text)
-                 for r in rows]
+            T = cli_args.matrix(text, "--transmission", self.n)
             try:
                 self.transmission = mech.validate_transmission(T, self.n)
             except mech.MechanismError as exc:
@@ -153,37 +93,36 @@ class Mechanism:
             self.transmission_option = "--transmission"
 
     def angles(self, text: str, option: str) -> np.ndarray:
-        values = np.array(_numbers(text, option, self.n, f"angles (one per joint, --links has {self.n})"))
+        values = np.array(numbers(text, option, self.n, f"angles (one per joint, --links has {self.n})"))
         return values if self.rad else np.radians(values)
 
     def rates(self, text: str, option: str) -> np.ndarray:
-        values = np.array(_numbers(text, option, self.n, f"velocities (one per brake, --links has {self.n})"))
+        values = np.array(numbers(text, option, self.n, f"velocities (one per brake, --links has {self.n})"))
         return values if self.rad else np.radians(values)
 
     def band(self, value: float, option: str = "--delta") -> float:
         """A stick band ≥ 0 in the angle unit per s, returned in rad/s."""
-        value = _in_range(value, option, 0.0, LIMIT, f"{self.unit}/s")
+        value = in_range(value, option, 0.0, LIMIT, f"{self.unit}/s")
         return value if self.rad else math.radians(value)
 
     def out_angle(self, radians):
         return np.asarray(radians) if self.rad else np.degrees(radians)
 
-    def jacobian(self, theta) -> np.ndarray:
-        return mech.jacobian(self.links, theta, self.transmission)
+    def singular(self, theta, option: str = "--q") -> CliError:
+        """The error for a configuration where J Jᵀ is singular, naming what is at fault."""
+        shown = ",".join(f"{v:g}" for v in self.out_angle(theta))
+        if self.transmission is not None and _is_regular(mech.joint_jacobian(self.links, theta)):
+            # The arm itself is regular: J_θ T is singular only numerically, T is ill-conditioned.
+            return CliError(f"{self.transmission_option}: with --q {shown} the brake-coordinate Jacobian "
+                            f"J_θ T is numerically singular although the arm itself is not: the "
+                            f"transmission is too close to singular (ill-conditioned)")
+        return CliError(f"{option} {shown}: singular configuration (the arm is stretched or folded, "
+                        f"J Jᵀ is not invertible): the FME and the reference forces are undefined there")
 
     def regular_jacobian(self, theta, option: str = "--q") -> np.ndarray:
-        J = self.jacobian(theta)
-        try:
-            mech.require_regular(J, option)
-        except mech.SingularConfigurationError:
-            shown = ",".join(f"{v:g}" for v in self.out_angle(theta))
-            if self.transmission is not None and _is_regular(mech.joint_jacobian(self.links, theta)):
-                # The arm itself is regular: J_θ T is singular only numerically, T is ill-conditioned.
-                raise CliError(f"{self.transmission_option}: with --q {shown} the brake-coordinate Jacobian "
-                               f"J_θ T is numerically singular although the arm itself is not: the "
-                               f"transmission is too close to singular (ill-conditioned)") from None
-            raise CliError(f"{option} {shown}: singular configuration (the arm is stretched or folded, "
-                           f"J Jᵀ is not invertible): the FME and the reference forces are undefined there") from None
+        J = mech.jacobian(self.links, theta, self.transmission)
+        if not _is_regular(J):
+            raise self.singular(theta, option)
         return J
 
 
@@ -226,8 +165,8 @@ def _common(p: argparse.ArgumentParser, transmission: bool = True) -> None:
         g.add_argument("--cvt", metavar="K", help="tendon-coupled 2-link of Eq. 10, θ2 = kθ3 − kθ1, brakes on θ1 and θ3 "
                                                    f"({CVT_RANGE[0]:g} ≤ |k| ≤ {CVT_RANGE[1]:g})")
     p.add_argument("--rad", action="store_true", help="angles in rad (velocities rad/s) instead of degrees")
-    p.add_argument("--json", action="store_true", help="machine-readable output on stdout")
-    p.add_argument("--plot", metavar="FILE.png", help="write a figure; PNG only, the name must end in .png")
+    cli_args.add_json(p, "machine-readable output on stdout")
+    cli_args.add_plot(p)
 
 
 # phd guide: without --steps, run until at rest for good, at most this many steps.
@@ -311,120 +250,105 @@ def register(subparsers) -> None:
 # -------------------------------------------------------------------- fme ---
 
 
-def _cone_opening(cone_edges: np.ndarray, full: bool) -> float:
-    if full:
-        return 2 * math.pi
-    if len(cone_edges) < 2:
-        return 0.0
-    a, b = cone_edges[0], cone_edges[1]
-    return math.acos(max(-1.0, min(1.0, float(a @ b) / float(np.linalg.norm(a) * np.linalg.norm(b)))))
+def _reference_table(refs) -> list[dict]:
+    return [{"label": r.label, "released_brake": r.released_brake, "torque": r.torque_N_m, "force": r.force_N,
+             "direction_deg": math.degrees(r.direction_rad)} for r in refs]
 
 
-def _reference_table(refs: mech.ReferenceForces) -> list[dict]:
-    return [{"label": label, "released_brake": int(refs.released[k]) + 1, "torque": refs.torques[k],
-             "force": refs.forces[k], "direction_deg": math.degrees(math.atan2(refs.forces[k][1], refs.forces[k][0]))}
-            for k, label in enumerate(refs.labels)]
+def _approximation_json(s: analysis.ForceApproximation) -> dict:
+    return {"approximation": s.force_N, "along": s.along, "angle_error_deg": math.degrees(s.angle_error_rad),
+            "magnitude_error": s.magnitude_error_N, "error_norm": s.error_norm_N,
+            "torque_error_norm": s.torque_error_norm_N_m}
 
 
-def analyse_fme(m: Mechanism, theta, qdot=None, desired=None, delta=0.0, strategy="nearest_reference") -> dict:
+def fme_json(m: Mechanism, a: analysis.FmeAnalysis) -> dict:
     """Everything ``phd fme`` reports, as a JSON-ready dict (SI units, angles per ``m.unit``)."""
-    J = m.regular_jacobian(theta)
-    ell = mech.fme(J)
-    refs = mech.reference_forces(J)
     out = {
-        "links": m.links, "q": m.out_angle(theta), "angle_unit": m.unit,
+        "links": m.links, "q": m.out_angle(a.theta_rad), "angle_unit": m.unit,
         "transmission": m.transmission,
-        "brake_coordinates": m.out_angle(mech.brake_coordinates(theta, m.transmission)),
-        "endpoint": mech.forward_kinematics(m.links, theta),
-        "jacobian": J,
-        "fme": {"semi_axes": ell.semi_axes, "directions": ell.directions,
-                "isotropy": mech.isotropy(J), "manipulability": mech.manipulability(J)},
-        "reference_forces": _reference_table(refs),
+        "brake_coordinates": m.out_angle(a.beta_rad),
+        "endpoint": a.endpoint_m,
+        "jacobian": a.jacobian_m_rad,
+        "fme": {"semi_axes": a.fme.semi_axes, "directions": a.fme.directions,
+                "isotropy": a.isotropy, "manipulability": a.manipulability},
+        "reference_forces": _reference_table(a.reference_forces),
         "units": {"endpoint": "m", "jacobian": "m/rad (w.r.t. brake coordinates)",
                   "fme.semi_axes": "N per N·m of brake torque", "reference_forces.force": "N (‖τ‖ = 1 N·m)",
                   "reference_forces.torque": "N·m", "desired.force": "N", "desired.dot_v": "W (F·v)",
                   "passive_cone.endpoint_velocity": "m/s"},
     }
-    qd = np.zeros(m.n) if qdot is None else qdot
-    pattern = mech.velocity_pattern(qd, delta)
-    cone = mech.passive_cone(J, pattern, refs)
-    v = J @ qd
-    if qdot is not None:
-        edges = cone.edges[cone.mask]
+    c = a.passive_fme
+    if c is not None:
         out["passive_cone"] = {
-            "pattern": pattern, "edges": edges, "labels": [l for l, k in zip(cone.labels, cone.mask) if k],
-            "full": bool(cone.full), "endpoint_velocity": v,
-            "opening_deg": math.degrees(_cone_opening(edges, bool(cone.full)))}
-    if desired is not None:
-        F = np.asarray(desired, dtype=float)
-        strategies = {}
-        for name in mech.STRATEGIES:
-            a = mech.approximate_force(J, pattern, F, name, cone=cone)
-            strategies[name] = {
-                "approximation": a.force, "along": cone.labels[a.edge] if a.edge >= 0 else None,
-                "angle_error_deg": math.degrees(a.angle_error), "magnitude_error": a.magnitude_error,
-                "error_norm": float(np.linalg.norm(a.force - F)),
-                "torque_error_norm": float(np.linalg.norm(J.T @ (a.force - F)))}
-        a = mech.approximate_force(J, pattern, F, strategy, cone=cone)
-        dot_v = float(F @ v)
-        # F ⊥ v computes as ±1e-18, not 0: rounding noise would read as a sign for Eq. 8.
-        dot_v = 0.0 if abs(dot_v) <= 1e-12 * float(np.linalg.norm(F) * np.linalg.norm(v)) else dot_v
+            "pattern": c.pattern, "edges": c.edges_N, "labels": list(c.labels), "full": c.full,
+            "endpoint_velocity": c.endpoint_velocity_m_s, "opening_deg": math.degrees(c.opening_rad)}
+    d = a.desired
+    if d is not None:
         out["desired"] = {
-            "force": F, "displayable": bool(a.displayable), "dot_v": dot_v,
-            "nearest_reference": cone.labels[a.nearest] if a.nearest >= 0 else None,
-            "angle_to_nearest_deg": math.degrees(a.angle_to_nearest) if a.nearest >= 0 else None,
-            "approximation": a.force, "strategy": strategy, "strategies": strategies,
-            "desired_torque": J.T @ F}
+            "force": d.force_N, "displayable": d.displayable, "dot_v": d.dot_v_W,
+            "nearest_reference": d.nearest_reference,
+            "angle_to_nearest_deg": math.degrees(d.angle_to_nearest_rad) if d.nearest_reference is not None else None,
+            "approximation": d.approximation.force_N, "strategy": d.strategy,
+            "strategies": {name: _approximation_json(s) for name, s in d.strategies.items()},
+            "desired_torque": d.desired_torque_N_m}
     return out
 
 
-def cvt_sweep(m: Mechanism, theta, ks: list[float]) -> list[dict]:
-    """Reference forces of the Eq. 10 arm for each ratio k (Fig. 11)."""
+def _cvt_sweep(m: Mechanism, theta, ks: list[float]) -> tuple[analysis.CvtSweepRow, ...]:
+    """Reference forces of the Eq. 10 arm for each ratio k (Fig. 11), each ratio checked in turn."""
     rows = []
     for k in ks:
         _cvt_ratio(k, "--cvt-sweep")
-        J = mech.jacobian(m.links, theta, mech.cvt_transmission(k))
         try:
-            mech.require_regular(J, "--cvt-sweep")
+            rows.append(analysis.cvt_reference_forces(m.links, theta, k))
         except mech.SingularConfigurationError:
             raise CliError(f"--cvt-sweep {k:g}: singular configuration for this ratio") from None
-        rows.append({"k": k, "reference_forces": _reference_table(mech.reference_forces(J))})
-    return rows
+    return tuple(rows)
+
+
+def _write_plot(path: str, draw) -> None:
+    """``draw(path)``; a failure to write the file is an error of --plot."""
+    try:
+        draw(path)
+    except OSError as exc:
+        raise CliError(f"--plot {path}: cannot write ({exc.strerror or exc})") from None
+    except ValueError as exc:  # matplotlib's own refusals; never a traceback
+        raise CliError(f"--plot {path}: cannot write ({exc})") from None
 
 
 def cmd_fme(args) -> int:
-    plot = _plot_path(args.plot)
+    plot = plot_path(args.plot)
     m = Mechanism(args)
     theta = m.angles(args.q, "--q")
     qdot = m.rates(args.qdot, "--qdot") if args.qdot is not None else None
-    desired = _numbers(args.desired, "--desired", 2, "force components") if args.desired is not None else None
+    desired = numbers(args.desired, "--desired", 2, "force components") if args.desired is not None else None
     delta = m.band(args.delta)
     ks = None
     if args.cvt_sweep is not None:
         if m.n != 2:
             raise CliError(f"--cvt-sweep: the tendon-coupled arm (Eq. 10) has two links, --links gives {m.n}")
-        ks = _numbers(args.cvt_sweep, "--cvt-sweep", limit=None)
-    out = analyse_fme(m, theta, qdot, desired, delta, args.strategy)
-    _require_finite("--links/--q", out["jacobian"], out["endpoint"], out["fme"]["semi_axes"],
-                    [r["force"] for r in out["reference_forces"]])
+        ks = numbers(args.cvt_sweep, "--cvt-sweep", limit=None)
+    try:
+        a = analysis.analyse_fme(m.links, theta, m.transmission, qdot, desired, delta, args.strategy)
+    except mech.SingularConfigurationError:
+        raise m.singular(theta) from None
+    out = fme_json(m, a)
+    require_finite("--links/--q", out["jacobian"], out["endpoint"], out["fme"]["semi_axes"],
+                   [r["force"] for r in out["reference_forces"]])
     if desired is not None:
-        _require_finite("--desired", out["desired"]["approximation"], out["desired"]["desired_torque"])
+        require_finite("--desired", out["desired"]["approximation"], out["desired"]["desired_torque"])
+    sweep = None
     if ks is not None:
-        out["cvt_sweep"] = cvt_sweep(m, theta, ks)
+        sweep = _cvt_sweep(m, theta, ks)
+        out["cvt_sweep"] = [{"k": row.ratio, "reference_forces": _reference_table(row.reference_forces)}
+                            for row in sweep]
     if plot is not None:
-        plot_fme(m, theta, out, plot, qdot is not None)
+        _write_plot(plot, lambda p: plots.fme_figure(a, p, out["q"], m.unit, sweep))
     if args.json:
         _print_json(out)
     else:
         _print_fme(out)
     return 0
-
-
-def _fmt(v, digits=4) -> str:
-    arr = np.atleast_1d(np.asarray(v, dtype=float))
-    # Rounding noise (1e-16 beside 1) reads as a real component; show it as 0.
-    arr = np.where(np.abs(arr) < 1e-12 * max(1.0, float(np.abs(arr).max(initial=0.0))), 0.0, arr)
-    return "[" + ", ".join(f"{x:.{digits}g}" for x in arr) + "]"
 
 
 def _print_fme(out: dict) -> None:
@@ -483,63 +407,53 @@ def _verdict_text(verdict, n: int) -> tuple[bool, str]:
 
 
 def cmd_guide(args) -> int:
-    plot = _plot_path(args.plot)
+    plot = plot_path(args.plot)
     m = Mechanism(args)
     theta = m.angles(args.q, "--q") if args.q is not None else np.radians([45.0, 90.0] if m.n == 2 else [45.0] + [90.0 / (m.n - 1)] * (m.n - 1))
-    stiffness = _positive(args.stiffness, "--stiffness", STIFFNESS_MAX, "N/m")
-    damping = _in_range(args.damping, "--damping", *DAMPING_RANGE, "N·m·s/rad")
-    dt = _positive(args.dt, "--dt", DT_MAX, "s")
-    if args.steps is not None and not 1 <= args.steps <= STEPS_MAX:
-        raise CliError(f"--steps {args.steps}: must be between 1 and {STEPS_MAX}")
+    stiffness = positive(args.stiffness, "--stiffness", STIFFNESS_MAX, "N/m")
+    damping = in_range(args.damping, "--damping", *DAMPING_RANGE, "N·m·s/rad")
+    dt = positive(args.dt, "--dt", DT_MAX, "s")
+    if args.steps is not None:
+        int_between(args.steps, "--steps", 1, STEPS_MAX)
     steps = GUIDE_MAX_STEPS if args.steps is None else args.steps
     delta = 1e-3 if args.delta is None else m.band(args.delta)
-    J = m.regular_jacobian(theta)
-    x0 = mech.forward_kinematics(m.links, theta)
+    m.regular_jacobian(theta)
     labels = mech.reference_labels(m.n)
     if args.wall_normal is None:
         args.wall_normal = labels[0]  # A for two brakes: Fig. 7(a)
     if args.wall_normal.strip() in labels:  # a label: the direction of that reference force
-        normal = mech.reference_forces(J).forces[labels.index(args.wall_normal.strip())]
-        normal_from = args.wall_normal.strip()
+        normal = args.wall_normal.strip()
     else:
         if args.wall_normal[:1].isalpha():
             raise CliError(f"--wall-normal {args.wall_normal!r}: expected NX,NY or one of the labels {', '.join(labels)}")
-        normal = np.array(_numbers(args.wall_normal, "--wall-normal", 2, "components", limit=None))
-        normal_from = None
-    top = float(np.abs(normal).max())
-    if not top > 0:
-        raise CliError(f"--wall-normal {args.wall_normal!r}: must be a non-zero vector")
-    normal = normal / top  # scaled first: hypot of huge components would overflow
-    normal = normal / np.hypot(*normal)
-    point = (np.array(_numbers(args.wall_point, "--wall-point", 2, "coordinates"))
-             if args.wall_point is not None else x0)
+        normal = np.array(numbers(args.wall_normal, "--wall-normal", 2, "components", limit=None))
+        if not float(np.abs(normal).max()) > 0:
+            raise CliError(f"--wall-normal {args.wall_normal!r}: must be a non-zero vector")
+    point = (np.array(numbers(args.wall_point, "--wall-point", 2, "coordinates"))
+             if args.wall_point is not None else None)
     human = {}
     if args.human_force is not None:
-        human["human_force"] = np.array(_numbers(args.human_force, "--human-force", 2, "force components"))
-        tau_h0 = J.T @ human["human_force"]
+        human["human_force_N"] = np.array(numbers(args.human_force, "--human-force", 2, "force components"))
     else:
-        tau = (_numbers(args.human_torque, "--human-torque", m.n, f"torques (one per brake, --links has {m.n})")
+        tau = (numbers(args.human_torque, "--human-torque", m.n, f"torques (one per brake, --links has {m.n})")
                if args.human_torque is not None else [1.0] * m.n)
-        human["human_torque"] = np.array(tau)
-        tau_h0 = human["human_torque"]
-    beta0 = mech.brake_coordinates(theta, m.transmission)
-    run = mech.simulate_guidance(m.links, beta0, point, normal, stiffness=stiffness, damping=damping, dt=dt,
-                                 steps=steps, delta=delta, transmission=m.transmission,
-                                 until_rest=args.steps is None, **human)
+        human["human_torque_N_m"] = np.array(tau)
+    g = analysis.analyse_guidance(m.links, theta, m.transmission, wall_normal=normal, wall_point_m=point,
+                                  stiffness_N_m=stiffness, damping_N_m_s_rad=damping, dt_s=dt, steps=steps,
+                                  stick_band_rad_s=delta, until_rest=args.steps is None, **human)
+    run, verdict = g.run, g.verdict
     # Bounded inputs keep every value finite; should one not be, say so rather than print NaN.
     push = "--human-force" if args.human_force is not None else "--human-torque"
-    _require_finite(f"{push}, --stiffness, --damping, --dt, --wall-point", run.endpoint, run.penetration,
-                    run.velocity, run.brake_torque, run.beta)
-    curvature = mech.sdof_acceleration(m.links, theta, m.transmission)
-    verdict = mech.guidance_verdict(J, normal, tau_h0, curvature)
+    require_finite(f"{push}, --stiffness, --damping, --dt, --wall-point", run.endpoint, run.penetration,
+                   run.velocity, run.brake_torque, run.beta)
     possible, verdict_text = _verdict_text(verdict, m.n)
-    f_h0 = np.linalg.lstsq(J.T, tau_h0, rcond=None)[0]
     rows = run.penetration.size
     out = {
         "links": m.links, "q": m.out_angle(theta), "angle_unit": m.unit, "transmission": m.transmission,
-        "wall": {"point": point, "normal": normal, "normal_from_reference": normal_from, "stiffness": stiffness},
-        "human": {"force": human.get("human_force"), "torque": human.get("human_torque"),
-                  "initial_torque": tau_h0, "presses_into_wall": bool(f_h0 @ normal < 0)},
+        "wall": {"point": g.wall_point_m, "normal": g.wall_normal, "normal_from_reference": g.wall_normal_label,
+                 "stiffness": stiffness},
+        "human": {"force": g.human_force_N, "torque": g.human_torque_N_m,
+                  "initial_torque": g.initial_human_torque_N_m, "presses_into_wall": g.presses_into_wall},
         "damping": damping, "dt": dt, "steps": rows, "max_steps": steps, "until_rest": args.steps is None,
         "at_rest": run.at_rest, "delta_rad_s": delta,
         "penetration": run.penetration, "endpoint": run.endpoint,
@@ -555,10 +469,11 @@ def cmd_guide(args) -> int:
                   "brake_torque": "N·m", "wall.stiffness": "N/m", "damping": "N·m·s/rad", "dt": "s"},
     }
     if plot is not None:
-        plot_guide(m, theta, run, out, plot)
+        _write_plot(plot, lambda p: plots.guide_figure(g, p, out["guidance_verdict"]))
     if args.json:
         _print_json(out)
     else:
+        point, normal, normal_from, tau_h0 = g.wall_point_m, g.wall_normal, g.wall_normal_label, g.initial_human_torque_N_m
         state = f"LOCKED at step {run.locked_step} (t = {run.locked_step * dt:.3f} s)" if run.locked else "did not lock"
         if args.steps is not None:
             stop = ""
@@ -584,47 +499,26 @@ def cmd_guide(args) -> int:
 # -------------------------------------------------------------- workspace ---
 
 
-def compute_workspace(m: Mechanism, index: str, grid: int, elbow: int, postures: int,
-                      n_velocity: int, n_force: int, progress: bool = False):
-    """Index map (grid, grid) over the workspace, NaN where unreachable; best posture for 3+ links."""
+WORKSPACE_COUNT_MAX = 10000
+
+
+def _progress_bar(desc: str):
     from tqdm import tqdm
 
-    g = mech.workspace_grid(m.links, grid, postures, elbow)
-    theta = g.theta.reshape(-1, m.n)
-    ok = np.all(np.isfinite(theta), axis=-1)
-    values = np.full(theta.shape[0], np.nan)
-    func = mech.workspace.INDEX_FUNCTIONS[index]
-    todo = np.flatnonzero(ok)
-    chunks = np.array_split(todo, max(1, len(todo) // 512))
-    for chunk in tqdm(chunks, desc=f"phd workspace {index}", unit="chunk", disable=not progress, file=sys.stderr):
-        if chunk.size:
-            values[chunk] = func(m.jacobian(theta[chunk]), n_velocity, n_force)
-    values = values.reshape(g.theta.shape[:-1])
-    if np.all(np.isnan(values), axis=-1).all():
-        return g, np.full((grid, grid), np.nan)
-    pick = np.nanmax if mech.workspace.HIGHER_IS_BETTER[index] else np.nanmin
-    with np.errstate(all="ignore"):
-        import warnings
-
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", RuntimeWarning)
-            best = pick(values, axis=-1)
-    return g, best
+    return lambda chunks: tqdm(chunks, desc=desc, unit="chunk", file=sys.stderr)
 
 
 def cmd_workspace(args) -> int:
-    plot = _plot_path(args.plot)
+    plot = plot_path(args.plot)
     m = Mechanism(args)  # rejects fewer than two links
-    if not 2 <= args.grid <= 400:
-        raise CliError(f"--grid {args.grid}: must be between 2 and 400")
+    int_between(args.grid, "--grid", 2, 400)
     for opt, val, lo in (("--postures", args.postures, 1), ("--velocity-directions", args.velocity_directions, 4),
                          ("--force-directions", args.force_directions, 8)):
-        if not lo <= val <= 10000:
-            raise CliError(f"{opt} {val}: must be between {lo} and 10000")
-    progress = not args.json and sys.stderr.isatty()
-    g, values = compute_workspace(m, args.index, args.grid, +1 if args.elbow == "up" else -1, args.postures,
-                                  args.velocity_directions, args.force_directions, progress)
-    shown = m.out_angle(values) if args.index == "worst_angle" else values
+        int_between(val, opt, lo, WORKSPACE_COUNT_MAX)
+    progress = _progress_bar(f"phd workspace {args.index}") if not args.json and sys.stderr.isatty() else None
+    w = analysis.workspace_map(m.links, args.index, args.grid, m.transmission, +1 if args.elbow == "up" else -1,
+                               args.postures, args.velocity_directions, args.force_directions, progress)
+    shown = m.out_angle(w.values) if args.index == "worst_angle" else w.values
     unit = {"displayable_fraction": "fraction of force directions (0-1)", "worst_angle": m.unit,
             "isotropy": "σ_min/σ_max (0-1)", "manipulability": "m²/rad²"}[args.index]
     finite = shown[np.isfinite(shown)]
@@ -634,10 +528,10 @@ def cmd_workspace(args) -> int:
                "max": float(finite.max()) if finite.size else None}
     design = "cvt k=%g" % (m.transmission[1, 1]) if args.cvt else ("transmission" if m.transmission is not None else f"{m.n}-link")
     out = {"index": args.index, "unit": unit, "links": m.links, "transmission": m.transmission, "design": design,
-           "grid": args.grid, "x": g.x, "y": g.y, "values": shown, "summary": summary,
+           "grid": args.grid, "x": w.x_m, "y": w.y_m, "values": shown, "summary": summary,
            "note": "values[iy][ix] at (x[ix], y[iy]) in m; null where unreachable or singular"}
     if plot is not None:
-        plot_workspace(m, g, shown, args.index, unit, design, plot)
+        _write_plot(plot, lambda p: plots.workspace_figure(m.links, w, shown, unit, design, p))
     if args.json:
         _print_json(out)
     else:
@@ -645,260 +539,3 @@ def cmd_workspace(args) -> int:
         print(f"reachable {summary['reachable_fraction']:.1%}; mean {summary['mean']:.4g}, min {summary['min']:.4g}, max {summary['max']:.4g}"
               if finite.size else "no reachable non-singular point on the grid")
     return 0
-
-
-# ------------------------------------------------------------------ plots ---
-
-
-def _figure(ncols: int = 1, size=(6.0, 5.5)):
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(1, ncols, figsize=(size[0] * ncols, size[1]), squeeze=False)
-    return plt, fig, axes[0]
-
-
-def _save(plt, fig, path: str) -> None:
-    fig.tight_layout()
-    try:
-        fig.savefig(path, dpi=110, format="png")  # format pinned: the name was checked for .png
-    except OSError as exc:
-        raise CliError(f"--plot {path}: cannot write ({exc.strerror or exc})") from None
-    except ValueError as exc:  # matplotlib's own refusals; never a traceback
-        raise CliError(f"--plot {path}: cannot write ({exc})") from None
-    finally:
-        plt.close(fig)
-
-
-def _arc_runs(ok: np.ndarray) -> list[np.ndarray]:
-    """Index runs of True in a circular boolean array."""
-    if ok.all():
-        return [np.arange(ok.size + 1) % ok.size]
-    start = int(np.argmin(ok))
-    rolled = np.roll(ok, -start)
-    runs, cur = [], []
-    for i, flag in enumerate(rolled):
-        if flag:
-            cur.append((i + start) % ok.size)
-        elif cur:
-            runs.append(np.array(cur))
-            cur = []
-    if cur:
-        runs.append(np.array(cur))
-    return runs
-
-
-def _ellipse(J, phis):
-    u = np.stack([np.cos(phis), np.sin(phis)], -1)
-    r = 1.0 / np.sqrt(np.einsum("ki,ij,kj->k", u, J @ J.T, u))
-    return u * r[:, None]
-
-
-REGION_PATTERNS = ((1, 1), (-1, 1), (-1, -1), (1, -1))  # the paper's regions 1-4
-REGION_COLOURS = ("#9ecae1", "#fdd0a2", "#c7e9c0", "#dadaeb")
-
-
-def plot_fme(m: Mechanism, theta, out: dict, path: str, have_qdot: bool) -> None:
-    """Fig. 4 (allowed brake torques) and Fig. 5 (FME, passive FME, reference forces, desired force)."""
-    J = np.asarray(out["jacobian"], dtype=float)
-    two = m.n == 2
-    sweep = out.get("cvt_sweep")
-    plt, fig, axes = _figure(2 if (two and not sweep) else 1)
-    phis = np.linspace(0, 2 * np.pi, 721)[:-1]
-    pts = _ellipse(J, phis)
-    refs = out["reference_forces"]
-    if sweep:
-        ax = axes[0]
-        cmap = plt.get_cmap("viridis")
-        for j, row in enumerate(sweep):
-            colour = cmap(j / max(1, len(sweep) - 1))
-            Jk = mech.jacobian(m.links, theta, mech.cvt_transmission(row["k"]))
-            e = _ellipse(Jk, phis)
-            ax.plot(*np.vstack([e, e[:1]]).T, color=colour, lw=0.8, alpha=0.5)
-            for r in row["reference_forces"]:
-                f = np.asarray(r["force"])
-                ax.annotate("", xy=f, xytext=(0, 0), arrowprops=dict(arrowstyle="->", color=colour, lw=1.4))
-                ax.text(*(f * 1.06), r["label"], color=colour, fontsize=8, ha="center", va="center")
-            ax.plot([], [], color=colour, label=f"k = {row['k']:g}")
-        ax.set_title("Reference forces of the Eq. 10 arm vs CVT ratio k (Fig. 11)\n"
-                     "A, C (brake θ1 released) turn with k; B, D keep their direction")
-        ax.legend(loc="best", fontsize=8)
-        _force_axes(ax)
-        _save(plt, fig, path)
-        return
-    ax_f = axes[-1]
-    ax_f.plot(*np.vstack([pts, pts[:1]]).T, color="0.3", lw=1.2, label="FME (Eq. 6)")
-    if have_qdot:
-        pattern = np.asarray(out["passive_cone"]["pattern"], dtype=float)
-        ok = mech.is_displayable(J, pattern, np.stack([np.cos(phis), np.sin(phis)], -1))
-        for run in _arc_runs(ok):
-            poly = np.vstack([[0, 0], pts[run], [0, 0]])
-            ax_f.fill(*poly.T, color="#fdae6b", alpha=0.7, lw=0)
-        ax_f.fill([], [], color="#fdae6b", alpha=0.7, label=f"passive FME, pattern {list(map(int, pattern))}")
-        v = np.asarray(out["passive_cone"]["endpoint_velocity"], dtype=float)
-        if np.hypot(*v) > 0:
-            vv = v / np.hypot(*v) * 0.5 * float(np.max(np.abs(pts)))
-            ax_f.annotate("", xy=vv, xytext=(0, 0), arrowprops=dict(arrowstyle="-|>", color="tab:green", lw=2))
-            ax_f.text(*(vv * 1.12), "v", color="tab:green", fontsize=11, ha="center")
-    elif two:
-        for k, pat in enumerate(REGION_PATTERNS):
-            ok = mech.is_displayable(J, np.array(pat, float), np.stack([np.cos(phis), np.sin(phis)], -1))
-            for run in _arc_runs(ok):
-                ax_f.fill(*np.vstack([[0, 0], pts[run], [0, 0]]).T, color=REGION_COLOURS[k], alpha=0.55, lw=0)
-                mid = pts[run[len(run) // 2]] * 0.55
-                ax_f.text(*mid, str(k + 1), fontsize=12, ha="center", va="center", weight="bold")
-    for r in refs:
-        f = np.asarray(r["force"])
-        ax_f.annotate("", xy=f, xytext=(0, 0), arrowprops=dict(arrowstyle="->", color="k", lw=1.3))
-        ax_f.text(*(f * 1.1), r["label"], fontsize=11, ha="center", va="center")
-    if "desired" in out:
-        d = out["desired"]
-        F = np.asarray(d["force"], dtype=float)
-        ax_f.annotate("", xy=F, xytext=(0, 0), arrowprops=dict(arrowstyle="-|>", color="tab:red", lw=2))
-        ax_f.plot([], [], color="tab:red", lw=2, label=f"F_Cd ({'displayable' if d['displayable'] else 'not displayable'})")
-        styles = {"nearest_reference": ("tab:purple", "--"), "projection": ("tab:blue", ":")}
-        for name, s in d["strategies"].items():
-            a = np.asarray(s["approximation"], dtype=float)
-            if not d["displayable"] and np.hypot(*a) > 0:
-                col, ls = styles[name]
-                ax_f.plot([0, a[0]], [0, a[1]], color=col, ls=ls, lw=2.2, marker="o", markevery=[1], ms=7,
-                          label=f"{name}: {s['angle_error_deg']:.0f}° off, |F| {np.hypot(*a):.2f} N")
-    title = "Passive FME (Fig. 5)" if have_qdot else ("FME and passive FMEs of regions 1-4 (Fig. 5(a))" if two else "FME and reference forces")
-    ax_f.set_title(f"{title}\nq = {_fmt(out['q'], 3)} {m.unit}")
-    _force_axes(ax_f)
-    ax_f.legend(loc="lower left", fontsize=8)
-    if two:
-        _plot_torque_plane(axes[0], out, have_qdot)
-    _save(plt, fig, path)
-
-
-def _force_axes(ax) -> None:
-    ax.axhline(0, color="0.8", lw=0.6)
-    ax.axvline(0, color="0.8", lw=0.6)
-    ax.set_aspect("equal", adjustable="datalim")
-    ax.set_xlabel("F_x (N)")
-    ax.set_ylabel("F_y (N)")
-
-
-def _plot_torque_plane(ax, out: dict, have_qdot: bool) -> None:
-    """Fig. 4: brake torques allowed by the passive constraint, inside ‖τ‖ ≤ 1."""
-    phis = np.linspace(0, 2 * np.pi, 721)[:-1]
-    circle = np.stack([np.cos(phis), np.sin(phis)], -1)
-    ax.plot(*np.vstack([circle, circle[:1]]).T, color="0.3", lw=1.2)
-    patterns = [np.asarray(out["passive_cone"]["pattern"], float)] if have_qdot else [np.array(p, float) for p in REGION_PATTERNS]
-    for k, pat in enumerate(patterns):
-        ok = np.all(pat * circle <= 1e-12, axis=-1)
-        colour = "#fdae6b" if have_qdot else REGION_COLOURS[k]
-        for run in _arc_runs(ok):
-            ax.fill(*np.vstack([[0, 0], circle[run], [0, 0]]).T, color=colour, alpha=0.6, lw=0)
-            if not have_qdot:
-                ax.text(*(circle[run[len(run) // 2]] * 0.55), str(k + 1), fontsize=12, ha="center", weight="bold")
-    for r in out["reference_forces"]:
-        t = np.asarray(r["torque"])
-        ax.plot(*t, "ko")
-        ax.text(*(t * 1.15), r["label"], fontsize=11, ha="center", va="center")
-    if "desired" in out:
-        t = np.asarray(out["desired"]["desired_torque"], float)
-        if np.hypot(*t) > 0:
-            t = t / max(1.0, np.hypot(*t))
-            ax.annotate("", xy=t, xytext=(0, 0), arrowprops=dict(arrowstyle="-|>", color="tab:red", lw=2))
-            ax.text(*(t * 1.12), "τ_Cd", color="tab:red")
-    ax.axhline(0, color="0.8", lw=0.6)
-    ax.axvline(0, color="0.8", lw=0.6)
-    ax.set_aspect("equal")
-    ax.set_xlim(-1.35, 1.35)
-    ax.set_ylim(-1.35, 1.35)
-    ax.set_xlabel("τ_C1 (N·m)")
-    ax.set_ylabel("τ_C2 (N·m)")
-    ax.set_title("Allowed brake torques, ‖τ‖ ≤ 1 (Fig. 4)" + (
-        f"\npattern {list(map(int, out['passive_cone']['pattern']))}" if have_qdot else "\nregions 1-4 of joint-velocity signs"))
-
-
-def _sdof_path(m: Mechanism, theta, i: int, span: float = math.pi) -> np.ndarray:
-    beta = mech.brake_coordinates(theta, m.transmission)
-    s = np.linspace(-span, span, 361)
-    b = np.repeat(beta[None, :], s.size, 0)
-    b[:, i] += s
-    return mech.forward_kinematics(m.links, mech.joint_angles(b, m.transmission))
-
-
-def plot_guide(m: Mechanism, theta, run: mech.GuidanceRun, out: dict, path: str) -> None:
-    """Figs. 7-9: the wall, the arm, the SDOF lines with t_i and n_i, the endpoint path."""
-    plt, fig, axes = _figure(2, size=(6.0, 5.5))
-    ax = axes[0]
-    point = np.asarray(out["wall"]["point"], float)
-    normal = np.asarray(out["wall"]["normal"], float)
-    reach = float(m.links.sum())
-    along = np.array([-normal[1], normal[0]])
-    w = np.array([point - along * 2 * reach, point + along * 2 * reach])
-    inside = np.array([w[0], w[1], w[1] - normal * 3 * reach, w[0] - normal * 3 * reach])
-    ax.fill(*inside.T, color="0.85", label="wall W (inside)")
-    ax.plot(*w.T, color="k", lw=1.5)
-    ax.annotate("", xy=point + normal * 0.25 * reach, xytext=point,
-                arrowprops=dict(arrowstyle="-|>", color="tab:red", lw=2))
-    ax.text(*(point + normal * 0.3 * reach), "n_s", color="tab:red")
-    colours = ("tab:blue", "tab:orange", "tab:green", "tab:purple")
-    p0 = run.endpoint[0]
-    for i in range(m.n):
-        c = colours[i % 4]
-        ax.plot(*_sdof_path(m, theta, i).T, color=c, lw=1, ls="--", label=f"SDOF{i + 1} (brake {i + 1} free)")
-        t = np.asarray(out["sdof"]["signed_tangents"][i], float)
-        t = t if np.hypot(*t) > 0 else np.asarray(out["sdof"]["tangents"][i], float)
-        ax.annotate("", xy=p0 + t * 0.3 * reach, xytext=p0, arrowprops=dict(arrowstyle="-|>", color=c, lw=2))
-        ax.text(*(p0 + t * 0.36 * reach), f"{'−' if out['sdof']['signs'][i] < 0 else ''}t{i + 1}", color=c)
-        nrm = np.asarray(out["sdof"]["normals"][i], float)
-        ax.annotate("", xy=p0 + nrm * 0.15 * reach, xytext=p0, arrowprops=dict(arrowstyle="->", color=c, lw=1))
-        ax.text(*(p0 + nrm * 0.2 * reach), f"n{i + 1}", color=c, fontsize=8)
-    arm0 = mech.joint_positions(m.links, theta)
-    arm1 = mech.joint_positions(m.links, mech.joint_angles(run.beta[-1] + run.velocity[-1] * out["dt"], m.transmission))
-    ax.plot(*arm0.T, "o-", color="0.2", lw=3, ms=5, label="arm at start")
-    ax.plot(*arm1.T, "o-", color="0.6", lw=2, ms=4, label="arm at end")
-    ax.plot(*run.endpoint.T, color="tab:red", lw=2, label="endpoint path")
-    verdict = f"guidance {out['guidance_verdict']}"
-    state = f"LOCKED at t = {out['locked_time']:.3f} s" if out["locked"] else "no locking"
-    ax.set_title(f"Path guidance on a virtual wall (Figs. 7-9)\n{state}; Fig. 9: {verdict}")
-    ax.set_aspect("equal")
-    ax.set_xlim(-1.1 * reach, 1.1 * reach)
-    ax.set_ylim(-1.1 * reach, 1.1 * reach)
-    ax.set_xlabel("x (m)")
-    ax.set_ylabel("y (m)")
-    ax.legend(loc="lower left", fontsize=7)
-    ax2 = axes[1]
-    t = np.arange(run.penetration.size) * out["dt"]
-    ax2.plot(t, run.penetration * 1000, color="tab:red", label="penetration (mm)")
-    ax2.set_xlabel("t (s)")
-    ax2.set_ylabel("penetration (mm)")
-    ax3 = ax2.twinx()
-    for i in range(m.n):
-        ax3.step(t, run.modes[:, i] + 0.08 * i, where="post", color=colours[i % 4], lw=1, label=f"mode brake {i + 1}")
-    ax3.set_yticks(list(mech.MODE_NAMES), [mech.MODE_NAMES[k] for k in mech.MODE_NAMES])
-    if out["locked"]:
-        ax2.axvline(out["locked_time"], color="k", ls=":", label="locked")
-    ax2.set_title("Penetration and brake modes per step")
-    h1, l1 = ax2.get_legend_handles_labels()
-    h2, l2 = ax3.get_legend_handles_labels()
-    ax2.legend(h1 + h2, l1 + l2, loc="center right", fontsize=8)
-    _save(plt, fig, path)
-
-
-def plot_workspace(m: Mechanism, g: mech.workspace.WorkspaceGrid, values, index: str, unit: str, design: str,
-                   path: str) -> None:
-    """Heat map of a design index over the reachable workspace (Section 6)."""
-    plt, fig, axes = _figure(1, size=(6.4, 5.5))
-    ax = axes[0]
-    mesh = ax.pcolormesh(g.x, g.y, np.ma.masked_invalid(values), shading="nearest", cmap="viridis")
-    fig.colorbar(mesh, ax=ax, label=f"{index} ({unit})")
-    phis = np.linspace(0, 2 * np.pi, 361)
-    reach = m.links.sum()
-    inner = max(0.0, m.links.max() - (m.links.sum() - m.links.max()))
-    for r in (reach, inner):
-        if r > 0:
-            ax.plot(r * np.cos(phis), r * np.sin(phis), color="0.4", lw=0.8)
-    ax.plot(0, 0, "k+", ms=10)
-    ax.set_aspect("equal")
-    ax.set_xlabel("x (m)")
-    ax.set_ylabel("y (m)")
-    ax.set_title(f"{index} over the workspace\n{design}, links {_fmt(m.links, 3)} m")
-    _save(plt, fig, path)
