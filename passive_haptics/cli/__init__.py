@@ -1,9 +1,10 @@
 """The ``phd`` (Passive Haptic Device) command line: one module per command family.
 
 - ``main``: the entry point, assembles the command modules;
-- ``analysis``: ``phd fme``, ``phd guide``, ``phd workspace`` (the mechanism library);
-- ``graph``: ``phd launch``, ``topic``, ``node``, ``msg`` (the graph runtime);
-- ``logs``: ``phd log``, ``report``, ``replay``, ``record`` (the records package).
+- ``args``: argument types and option builders every command module uses;
+- ``analysis``: ``phd fme``, ``phd guide``, ``phd workspace`` (``mechanism.analysis``, ``plots``);
+- ``graph``: ``phd launch``, ``topic``, ``node``, ``msg``, ``replay``, ``record`` (the graph runtime, ``graph.client``);
+- ``logs``: ``phd log``, ``report`` (the records package).
 """
 
 from passive_haptics.errors import CliError

@@ -1,111 +1,49 @@
-"""``phd launch``, ``phd topic``, ``phd node``, ``phd msg``: running and inspecting graphs."""
+"""``phd launch``, ``topic``, ``node``, ``msg``, ``replay``, ``record``: running graphs and tools attached to them.
+
+Tools that attach to a running graph (``topic``, ``node list``, ``record``) take ``--run-dir``/``--runs``
+(``args.add_run_dir``) and go through ``passive_haptics.graph.client``: ``manifest_of`` finds the
+graph, ``subscribe`` receives its checked messages; lookup failures become ``CliError`` here.
+"""
 
 from __future__ import annotations
 
-import argparse
-import glob
+import collections
 import json
-import math
 import os
+import signal
 import statistics
 import sys
 import time
 
-import zmq
-
+from passive_haptics.cli.args import add_json, add_run_dir, int_at_least, positive_seconds, split_list
 from passive_haptics.errors import CliError
+from passive_haptics.graph.client import GraphClient, GraphNotFound, Subscription, UnknownTopic, load_manifest, pid_alive
 
 
-# -- finding a running graph --------------------------------------------------
-def _pid_alive(pid: int | None) -> bool:
-    if not pid:
-        return False
+# -- attaching to a running graph ---------------------------------------------
+def manifest_of(args) -> dict:
+    """graph.json of ``--run-dir``, or of the newest running graph under ``--runs``."""
     try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
+        return load_manifest(args.run_dir, args.runs)
+    except GraphNotFound as exc:
+        raise _graph_error(exc) from None
 
 
-def load_manifest(run_dir: str | None, runs_root: str = "runs", need_running: bool = True) -> dict:
-    """graph.json of ``run_dir``, or of the newest running graph under ``runs_root``."""
-    if run_dir:
-        path = os.path.join(run_dir, "graph.json")
-        if not os.path.isfile(path):
-            raise CliError(f"--run-dir {run_dir}: no graph.json there")
-        with open(path) as fh:
-            manifest = json.load(fh)
-        if need_running and not _pid_alive(manifest.get("launcher_pid")):
-            state = manifest.get("state")
-            why = "its launcher died" if state in ("starting", "running", "stopping") else f"state '{state}'"
-            raise CliError(f"--run-dir {run_dir}: that graph is not running ({why})")
-        return manifest
-    candidates = sorted(glob.glob(os.path.join(runs_root, "*", "graph.json")), key=os.path.getmtime, reverse=True)
-    for path in candidates:
-        try:
-            with open(path) as fh:
-                manifest = json.load(fh)
-        except (OSError, json.JSONDecodeError):
-            continue
-        if manifest.get("state") in ("starting", "running") and _pid_alive(manifest.get("launcher_pid")):
-            return manifest
-    raise CliError(f"no running graph found under {runs_root}/ (start one with 'phd launch FILE' or give --run-dir)")
+def _graph_error(exc: GraphNotFound) -> CliError:
+    if exc.reason == "no_manifest":
+        return CliError(f"--run-dir {exc.run_dir}: no graph.json there")
+    if exc.reason in ("launcher_died", "not_running"):
+        why = "its launcher died" if exc.reason == "launcher_died" else f"state '{exc.state}'"
+        return CliError(f"--run-dir {exc.run_dir}: that graph is not running ({why})")
+    return CliError(f"no running graph found under {exc.runs_root}/ (start one with 'phd launch FILE' or give --run-dir)")
 
 
-def topic_endpoints(manifest: dict, topic: str) -> tuple[str, list[str]]:
-    """(type name, publisher endpoints) of a topic in a running graph."""
-    from passive_haptics.graph.node import STATUS_TOPIC
-
-    if topic == STATUS_TOPIC:
-        return "NodeStatus", [n["endpoint"] for n in manifest["nodes"] if n.get("endpoint")]
-    info = manifest["topics"].get(topic)
-    if info is None:
-        raise CliError(f"TOPIC {topic!r}: no such topic (topics: {', '.join(sorted(manifest['topics']))}, node_status)")
-    return info["type"], [info["endpoint"]]
-
-
-def _subscribe(manifest: dict, topic: str):
-    """(message type, SUB socket wrapper, poller) for one topic of a running graph."""
-    from passive_haptics.graph.bus import Subscriber
-    from passive_haptics.messages import lookup
-
-    type_name, endpoints = topic_endpoints(manifest, topic)
-    sub = Subscriber(zmq.Context.instance())
-    for ep in endpoints:
-        sub.connect(ep)
-    sub.subscribe(topic)
-    poller = zmq.Poller()
-    poller.register(sub.sock, zmq.POLLIN)
-    return lookup(type_name), sub, poller
-
-
-def _int_at_least(low: int):
-    def parse(text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected an integer ≥ {low}, got {text!r}") from None
-        if value < low:
-            raise argparse.ArgumentTypeError(f"expected an integer ≥ {low}, got {value}")
-        return value
-    return parse
-
-
-def _positive_seconds(text: str) -> float:
+def subscribe(manifest: dict, topics, **options) -> Subscription:
+    """A subscription to ``topics`` of the graph of ``manifest`` (``GraphClient.subscribe``)."""
     try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number of seconds > 0, got {text!r}") from None
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"expected a finite number of seconds > 0, got {text!r}")
-    return value
-
-
-def _add_run_dir(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--run-dir", help="run directory of the graph (default: the newest running graph under ./runs)")
-    p.add_argument("--runs", default="runs", help="where to look for running graphs (default: ./runs)")
+        return GraphClient(manifest).subscribe(topics, **options)
+    except UnknownTopic as exc:
+        raise CliError(f"TOPIC {exc.topic!r}: no such topic (topics: {', '.join(exc.topics)}, node_status)") from None
 
 
 # -- phd launch ---------------------------------------------------------------
@@ -181,7 +119,7 @@ def _print_wiring(desc, as_json: bool) -> None:
 
 # -- phd topic ----------------------------------------------------------------
 def cmd_topic_list(args) -> int:
-    manifest = load_manifest(args.run_dir, args.runs)
+    manifest = manifest_of(args)
     rows = [{"topic": t, "type": i["type"], "publisher": i["publisher"], "subscribers": i["subscribers"],
              "endpoint": i["endpoint"]} for t, i in sorted(manifest["topics"].items())]
     if args.json:
@@ -194,37 +132,24 @@ def cmd_topic_list(args) -> int:
 
 
 def cmd_topic_echo(args) -> int:
-    from passive_haptics.messages import MessageError, decode
+    def rejected(topic, exc):
+        if exc is not None:
+            print(f"# rejected: {exc}", file=sys.stderr)
 
-    mtype, sub, poller = _subscribe(load_manifest(args.run_dir, args.runs), args.topic)
-    count, errors = 0, 0
-    end = time.monotonic() + args.timeout if args.timeout is not None else None
+    sub = subscribe(manifest_of(args), [args.topic], duration_s=args.timeout, poll_ms=100, on_rejected=rejected)
+    count = 0
     try:
-        while args.count is None or count < args.count:
-            if end is not None and time.monotonic() > end:
+        for _, msg in sub:
+            if args.json:
+                print(json.dumps(msg), flush=True)
+            else:
+                print("---")
+                for k, v in msg.items():
+                    print(f"{k}: {v}")
+                sys.stdout.flush()
+            count += 1
+            if args.count and count >= args.count:
                 break
-            if not poller.poll(100):
-                continue
-            for _, payload in sub.recv_pending():
-                try:
-                    msg = decode(payload, mtype) if payload is not None else None
-                except MessageError as exc:
-                    errors += 1
-                    print(f"# rejected: {exc}", file=sys.stderr)
-                    continue
-                if msg is None:
-                    errors += 1
-                    continue
-                if args.json:
-                    print(json.dumps(msg), flush=True)
-                else:
-                    print("---")
-                    for k, v in msg.items():
-                        print(f"{k}: {v}")
-                    sys.stdout.flush()
-                count += 1
-                if args.count and count >= args.count:
-                    break
     except KeyboardInterrupt:
         pass
     finally:
@@ -233,36 +158,24 @@ def cmd_topic_echo(args) -> int:
 
 
 def cmd_topic_hz(args) -> int:
-    from passive_haptics.messages import MessageError, decode
-
-    mtype, sub, poller = _subscribe(load_manifest(args.run_dir, args.runs), args.topic)
-    stamps: list[int] = []
-    seqs: list[int] = []
+    sub = subscribe(manifest_of(args), [args.topic], duration_s=args.duration, tick_s=args.every, batch=100000)
+    stamps: collections.deque = collections.deque(maxlen=args.window)
+    seqs: collections.deque = collections.deque(maxlen=args.window)
     reports = []
-    end = time.monotonic() + args.duration if args.duration is not None else None
-    next_report = time.monotonic() + args.every
     try:
-        while end is None or time.monotonic() < end:
-            if poller.poll(50):
-                for _, payload in sub.recv_pending(100000):
-                    try:
-                        msg = decode(payload, mtype) if payload is not None else None
-                    except MessageError:
-                        continue
-                    if msg is not None:
-                        stamps.append(msg["stamp_ns"])
-                        seqs.append(msg["seq"])
-                stamps, seqs = stamps[-args.window:], seqs[-args.window:]
-            if time.monotonic() >= next_report:
-                next_report += args.every
-                rep = _rate_report(stamps, seqs)
-                if rep:
-                    reports.append(rep)
-                    if not args.json:
-                        print(f"average rate: {rep['rate_hz']:.3f} Hz\n\tmin: {rep['min_period_s']:.6f} s max: {rep['max_period_s']:.6f} s "
-                              f"std dev: {rep['std_period_s']:.6f} s window: {rep['window']} lost: {rep['lost']}", flush=True)
-                elif not args.json:
-                    print("no new messages", flush=True)
+        for item in sub:
+            if item is not None:
+                stamps.append(item[1]["stamp_ns"])
+                seqs.append(item[1]["seq"])
+                continue
+            rep = _rate_report(list(stamps), list(seqs))
+            if rep:
+                reports.append(rep)
+                if not args.json:
+                    print(f"average rate: {rep['rate_hz']:.3f} Hz\n\tmin: {rep['min_period_s']:.6f} s max: {rep['max_period_s']:.6f} s "
+                          f"std dev: {rep['std_period_s']:.6f} s window: {rep['window']} lost: {rep['lost']}", flush=True)
+            elif not args.json:
+                print("no new messages", flush=True)
     except KeyboardInterrupt:
         pass
     finally:
@@ -292,8 +205,8 @@ def _node_subscriptions(manifest: dict, n: dict) -> list[str]:
 
 
 def cmd_node_list(args) -> int:
-    manifest = load_manifest(args.run_dir, args.runs)
-    rows = [{"name": n["name"], "pid": n["pid"], "alive": _pid_alive(n["pid"]), "module": n["module"], "exec": n["exec"],
+    manifest = manifest_of(args)
+    rows = [{"name": n["name"], "pid": n["pid"], "alive": pid_alive(n["pid"]), "module": n["module"], "exec": n["exec"],
              "restarts": n["restarts"], "endpoint": n["endpoint"],
              "publishes": sorted(p["topic"] for p in n["publishes"].values()),
              "subscribes": _node_subscriptions(manifest, n),
@@ -394,6 +307,7 @@ def cmd_msg_doc(args) -> int:
 
 
 def register(sub) -> None:
+    """``launch``, ``topic``, ``node``, ``msg``."""
     p = sub.add_parser("launch", help="run a graph from a launch file",
                        description="Run the graph of a launch file. Arguments of the file are given as name=value.")
     p.add_argument("file", help="launch file (TOML)")
@@ -403,56 +317,167 @@ def register(sub) -> None:
     p.add_argument("--transport", choices=("ipc", "tcp"), default="ipc", help="ipc sockets in the run directory, or tcp on 127.0.0.1")
     p.add_argument("--dry-run", action="store_true", help="check the file and print the wiring; start nothing")
     p.add_argument("--show-args", action="store_true", help="print the file's arguments and exit")
-    p.add_argument("--json", action="store_true", help="with --dry-run: the wiring as JSON")
+    add_json(p, "with --dry-run: the wiring as JSON")
     p.add_argument("--quiet", action="store_true", help="print nothing but errors")
     p.add_argument("--no-console", action="store_true", help="no live status lines, even on a terminal")
     p.set_defaults(func=cmd_launch)
 
     t = sub.add_parser("topic", help="inspect the topics of a running graph").add_subparsers(dest="topic_cmd", metavar="CMD")
     tl = t.add_parser("list", help="topics with their types")
-    _add_run_dir(tl)
+    add_run_dir(tl)
     tl.add_argument("-v", "--verbose", action="store_true", help="show publisher and subscribers")
-    tl.add_argument("--json", action="store_true")
+    add_json(tl)
     tl.set_defaults(func=cmd_topic_list)
     te = t.add_parser("echo", help="print the messages of a topic")
     te.add_argument("topic")
-    _add_run_dir(te)
-    te.add_argument("-n", "--count", type=_int_at_least(1), default=None,
+    add_run_dir(te)
+    te.add_argument("-n", "--count", type=int_at_least(1), default=None,
                     help="stop after N ≥ 1 messages; exit 1 if fewer came (default: until Ctrl-C)")
-    te.add_argument("--timeout", type=_positive_seconds, default=None,
+    te.add_argument("--timeout", type=positive_seconds, default=None,
                     help="stop after this many seconds, > 0 (default: no limit)")
-    te.add_argument("--json", action="store_true", help="one JSON object per line")
+    add_json(te, "one JSON object per line")
     te.set_defaults(func=cmd_topic_echo)
     th = t.add_parser("hz", help="publication rate of a topic, from the message stamps")
     th.add_argument("topic")
-    _add_run_dir(th)
-    th.add_argument("--window", type=_int_at_least(2), default=10000,
+    add_run_dir(th)
+    th.add_argument("--window", type=int_at_least(2), default=10000,
                     help="messages in the rate window, ≥ 2 (a rate needs two stamps; default: 10000)")
-    th.add_argument("--every", type=_positive_seconds, default=1.0, help="seconds between reports, > 0 (default: 1)")
-    th.add_argument("--duration", type=_positive_seconds, default=None,
+    th.add_argument("--every", type=positive_seconds, default=1.0, help="seconds between reports, > 0 (default: 1)")
+    th.add_argument("--duration", type=positive_seconds, default=None,
                     help="stop after this many seconds, > 0 (default: until Ctrl-C)")
-    th.add_argument("--json", action="store_true", help="print the last report as JSON at the end")
+    add_json(th, "print the last report as JSON at the end")
     th.set_defaults(func=cmd_topic_hz)
 
     n = sub.add_parser("node", help="nodes of a running graph, or a node module's declarations").add_subparsers(dest="node_cmd", metavar="CMD")
     nl = n.add_parser("list", help="nodes with pids and state")
-    _add_run_dir(nl)
+    add_run_dir(nl)
     nl.add_argument("-v", "--verbose", action="store_true")
-    nl.add_argument("--json", action="store_true")
+    add_json(nl)
     nl.set_defaults(func=cmd_node_list)
     ni = n.add_parser("info", help="ports and parameters of a node module")
     ni.add_argument("module", help="node module, e.g. 'wall' or 'mypkg.mynode'")
-    ni.add_argument("--json", action="store_true")
+    add_json(ni)
     ni.set_defaults(func=cmd_node_info)
 
     m = sub.add_parser("msg", help="message types").add_subparsers(dest="msg_cmd", metavar="CMD")
     ml = m.add_parser("list", help="every message type")
-    ml.add_argument("--json", action="store_true")
+    add_json(ml)
     ml.set_defaults(func=cmd_msg_list)
     ms = m.add_parser("show", help="fields, units and shapes of a type")
     ms.add_argument("type")
-    ms.add_argument("--json", action="store_true")
+    add_json(ms)
     ms.set_defaults(func=cmd_msg_show)
     md = m.add_parser("doc", help="the message reference as Markdown (docs/messages.md)")
     md.add_argument("-o", "--output", help="write to this file")
     md.set_defaults(func=cmd_msg_doc)
+
+
+def cmd_replay(args) -> int:
+    """A graph of one replay node (and a logger with --record), run like any launch file."""
+    import tempfile
+
+    from passive_haptics.graph.launch import LaunchError, load_launch
+    from passive_haptics.graph.launcher import Launcher, default_run_dir
+
+    if not os.path.isfile(args.log):
+        raise CliError(f"LOG {args.log}: no such file")
+    topics = split_list(args.topics)
+    params = {"file": os.path.abspath(args.log), "topics": topics, "rate": args.rate, "start_s": args.start,
+              "duration_s": args.duration, "loop": args.loop}
+    text = ['[launch]', 'name = "replay"', f'description = "replay of {os.path.abspath(args.log)}"', "",
+            "[[node]]", 'name = "replay"', 'module = "replay"', "required = true",
+            "params = " + _toml_inline(params)]
+    if args.record:
+        text += ["", "[[node]]", 'name = "logger"', 'module = "logger"']
+    with tempfile.TemporaryDirectory(prefix="phd-replay-") as tmp:
+        path = os.path.join(tmp, "replay.toml")
+        with open(path, "w") as fh:
+            fh.write("\n".join(text) + "\n")
+        try:
+            desc = load_launch(path)
+        except LaunchError as exc:
+            raise CliError(str(exc).replace(path + ": ", "")) from None
+        run_dir = args.run_dir or default_run_dir("replay", args.runs)
+        return Launcher(desc, run_dir, transport=args.transport, quiet=args.quiet).run()
+
+
+def _toml_inline(d: dict) -> str:
+    # a TOML inline table from JSON: keys become bare keys (they are identifiers), values are valid TOML
+    return "{ " + ", ".join(f"{k} = {json.dumps(v)}" for k, v in d.items()) + " }"
+
+
+def register_replay(sub) -> None:
+    p = sub.add_parser("replay", help="publish a recorded log back into a graph",
+                       description="Publish the topics of LOG at recorded timing (or faster) from a replay node, as a "
+                                   "graph of its own: `phd topic echo` and `phd topic hz` see it. To feed recorded data "
+                                   "into other nodes (a new planner), put the replay node in a launch file: see "
+                                   "launch/replan.toml.")
+    p.add_argument("log", help="MCAP log (runs/<run>/log.mcap)")
+    p.add_argument("--topics", nargs="*", help="topics to play (default: all but node_status)")
+    p.add_argument("--rate", type=float, default=1.0, help="speed factor (0: as fast as possible); default 1")
+    p.add_argument("--start", type=float, default=0.0, help="start this many seconds into the log")
+    p.add_argument("--duration", type=float, default=0.0, help="play this many seconds (0: to the end)")
+    p.add_argument("--loop", action="store_true", help="start again at the end (Ctrl-C to stop)")
+    p.add_argument("--record", action="store_true", help="also record the replay into the run directory")
+    p.add_argument("--run-dir", help="run directory (default: runs/<time>-replay/)")
+    p.add_argument("--runs", default="runs", help="parent of default run directories")
+    p.add_argument("--transport", choices=("ipc", "tcp"), default="ipc")
+    p.add_argument("--quiet", action="store_true")
+    p.set_defaults(func=cmd_replay)
+
+
+def cmd_record(args) -> int:
+    """Record topics of a running graph from outside it (like `ros2 bag record`), into one MCAP file."""
+    from passive_haptics.records.mcaplog import LogWriter
+
+    manifest = manifest_of(args)
+    topics = split_list(args.topics) or sorted(manifest["topics"])
+    sub = subscribe(manifest, topics, duration_s=args.duration or None, tick_s=0.1)
+    out = args.output or os.path.join(manifest["run_dir"], f"record-{time.strftime('%Y%m%d-%H%M%S')}.mcap")
+    try:
+        writer = LogWriter(out)
+    except OSError as exc:
+        sub.close()
+        raise CliError(f"--output {out}: {exc.strerror}") from None
+    for t in topics:
+        writer.add_channel(t, sub.types[t])
+    gj = os.path.join(manifest["run_dir"], "graph.json")
+    with open(gj, "rb") as fh:
+        writer.attach("graph.json", fh.read(), "application/json")
+    writer.add_metadata("record", {"graph": manifest["name"], "run_dir": manifest["run_dir"], "topics": ",".join(topics)})
+    old = signal.signal(signal.SIGINT, lambda *a: sub.stop())
+    counts = {t: 0 for t in topics}
+    print(f"recording {len(topics)} topics of {manifest['name']} into {out} (Ctrl-C to stop)", file=sys.stderr)
+    try:
+        for item in sub:
+            if item is None:  # every 100 ms
+                writer.flush()
+                continue
+            topic, msg = item
+            writer.write(topic, msg, time.monotonic_ns())
+            counts[topic] += 1
+    finally:
+        signal.signal(signal.SIGINT, old)
+        writer.close()
+        sub.close()
+    bad = sub.rejected
+    summary = {"file": out, "messages": counts, "rejected": bad}
+    if args.json:
+        print(json.dumps(summary, indent=1))
+    else:
+        print(f"{out}: " + ", ".join(f"{t} {n}" for t, n in counts.items()) + (f"; {bad} rejected" if bad else ""))
+    return 0
+
+
+def register_record(sub) -> None:
+    p = sub.add_parser("record", help="record topics of a running graph into an MCAP file",
+                       description="Attach to the newest running graph (or --run-dir), record its topics "
+                                   "(all, or --topics) into one MCAP file until Ctrl-C or --duration; flushed "
+                                   "every 100 ms. The experiments' own logger node records from inside the graph; "
+                                   "this records from outside, e.g. a graph launched without one.")
+    p.add_argument("--topics", nargs="*", help="topics to record (default: every topic of the graph)")
+    p.add_argument("-o", "--output", help="MCAP file (default: record-<time>.mcap in the graph's run directory)")
+    p.add_argument("--duration", type=float, default=0.0, help="stop after this many seconds")
+    add_run_dir(p, runs_help="where to look for running graphs")
+    add_json(p, "what was recorded, as JSON")
+    p.set_defaults(func=cmd_record)

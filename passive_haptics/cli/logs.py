@@ -1,6 +1,6 @@
-"""``phd log info|export|cat``: look into and convert the MCAP logs of runs.
+"""``phd log info|export|plot|cat|diff`` and ``phd report``: look into, convert and report the MCAP logs of runs.
 
-Thin front end over :mod:`passive_haptics.records.mcaplog`. Every mistake (no
+Thin front end over :mod:`passive_haptics.records` (figures by :mod:`passive_haptics.plots`). Every mistake (no
 such file, not an MCAP file, a topic the log does not have) is a ``CliError``
 naming the argument (exit code 2); ``--json`` prints machine-readable output.
 """
@@ -14,6 +14,7 @@ import json
 import os
 import sys
 
+from passive_haptics.cli.args import add_json, count_at_least, nonnegative_seconds, split_list
 from passive_haptics.errors import CliError
 from passive_haptics.records.compare import DETERMINISTIC_TOPICS, compare_logs
 from passive_haptics.records.mcaplog import LogFileError, LogReader, LogWriter
@@ -34,7 +35,7 @@ def _topics_arg(reader: LogReader, values: list[str] | None) -> list[str] | None
     """The --topics values (space- or comma-separated), each checked against the log."""
     if not values:
         return None
-    wanted = [t for v in values for t in v.split(",") if t]
+    wanted = split_list(values)
     known = reader.topics()
     for t in wanted:
         if t not in known:
@@ -50,8 +51,8 @@ def _window(reader: LogReader, args) -> tuple[int | None, int | None]:
     t0 = first[0] if first else 0
     for name in ("start", "end"):
         value = getattr(args, name)
-        if value is not None and not value >= 0:
-            raise CliError(f"--{name} {value}: expected seconds ≥ 0 from the start of the log")
+        if value is not None:
+            nonnegative_seconds(value, f"--{name}")
     if args.start is not None and args.end is not None and args.end <= args.start:
         raise CliError(f"--end {args.end}: must be after --start {args.start}")
     return (None if args.start is None else t0 + int(args.start * 1e9),
@@ -130,8 +131,8 @@ def cmd_cat(args) -> int:
     reader = open_log(args.log)
     topics = _topics_arg(reader, args.topics)
     start_ns, end_ns = _window(reader, args)
-    if args.count is not None and args.count < 1:
-        raise CliError(f"-n {args.count}: expected a count ≥ 1")
+    if args.count is not None:
+        count_at_least(args.count, "-n", 1)
     t0 = None
     n = 0
     for topic, log_ns, msg in reader.messages(topics, start_ns, end_ns):
@@ -282,11 +283,8 @@ def _window_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--end", type=float, metavar="S", help="up to S seconds after the first message")
 
 
-def register(subparsers) -> None:
-    """Add ``log info|export|cat`` and ``report`` to the ``phd`` subcommands."""
-    register_report(subparsers)
-    register_replay(subparsers)
-    register_record(subparsers)
+def register_log(subparsers) -> None:
+    """``log info|export|plot|cat|diff``."""
     log = subparsers.add_parser("log", help="inspect, plot and export MCAP logs of runs (info, export, plot, cat)",
                                 description="Inspect and export the MCAP logs the logger node writes (see docs/records.md).")
     log.set_defaults(func=lambda args: (log.print_help(), 2)[1])
@@ -297,7 +295,7 @@ def register(subparsers) -> None:
                                    "time span, attachments, metadata, and whether the file was truncated "
                                    "(a killed writer). Every message is decoded and checked.")
     p.add_argument("log", metavar="LOG", help="MCAP file")
-    p.add_argument("--json", action="store_true", help="the summary as JSON")
+    add_json(p, "the summary as JSON")
     p.set_defaults(func=cmd_info)
 
     p = sub.add_parser("export", help="write CSV files (one per topic) or a JSON-encoded MCAP (Foxglove)",
@@ -309,7 +307,7 @@ def register(subparsers) -> None:
     p.add_argument("--format", required=True, choices=("csv", "json-mcap"), help="output format")
     p.add_argument("--out", required=True, metavar="PATH", help="a directory (csv) or a file (json-mcap)")
     _window_args(p)
-    p.add_argument("--json", action="store_true", help="what was written, as JSON")
+    add_json(p, "what was written, as JSON")
     p.set_defaults(func=cmd_export)
 
     p = sub.add_parser("plot", help="plot fields of topics over time into a PNG",
@@ -328,7 +326,7 @@ def register(subparsers) -> None:
     p.add_argument("log", metavar="LOG", help="MCAP file")
     _window_args(p)
     p.add_argument("-n", "--count", type=int, metavar="N", help="stop after N messages")
-    p.add_argument("--json", action="store_true", help="one JSON object per line: {topic, log_time_ns, msg}")
+    add_json(p, "one JSON object per line: {topic, log_time_ns, msg}")
     p.set_defaults(func=cmd_cat)
 
     p = sub.add_parser("diff", help="compare two logs message for message (header stamps aside)",
@@ -339,7 +337,7 @@ def register(subparsers) -> None:
     p.add_argument("log_b", metavar="B", help="MCAP file")
     p.add_argument("--topics", nargs="+", metavar="TOPIC", help="topics to compare (default: the deterministic "
                    "control topics: " + ", ".join(DETERMINISTIC_TOPICS) + ")")
-    p.add_argument("--json", action="store_true", help="the comparison as JSON")
+    add_json(p, "the comparison as JSON")
     p.set_defaults(func=cmd_diff)
 
 
@@ -358,11 +356,9 @@ def cmd_diff(args) -> int:
 
 
 def cmd_plot(args) -> int:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
     import numpy as np
+
+    from passive_haptics.plots import log_series_figure
 
     reader = open_log(args.log)
     start, end = _window(reader, args)
@@ -375,8 +371,8 @@ def cmd_plot(args) -> int:
     _topics_arg(reader, [t for t, _ in wanted])
     columns = {t: reader.arrays(t, start, end) for t in {t for t, _ in wanted}}
     t0 = min((int(c["stamp_ns"][0]) for c in columns.values() if len(c["stamp_ns"])), default=0)
-    fig, axes = plt.subplots(len(wanted), 1, figsize=(10, 2.6 * len(wanted)), sharex=True, squeeze=False)
-    for ax, (topic, field) in zip(axes[:, 0], wanted):
+    panels = []
+    for topic, field in wanted:
         cols = columns[topic]
         if field not in cols:
             raise CliError(f"TOPIC.FIELD {topic}.{field}: no such field (fields: {', '.join(k for k in cols if k != 'log_time_ns')})")
@@ -384,16 +380,8 @@ def cmd_plot(args) -> int:
         if not isinstance(y, np.ndarray) or y.dtype.kind not in "biuf":
             raise CliError(f"TOPIC.FIELD {topic}.{field}: not numeric, nothing to plot")
         t = (cols["stamp_ns"] - t0) / 1e9
-        y = y.astype(float).reshape(len(t), -1)
-        for k in range(y.shape[1]):
-            ax.plot(t, y[:, k], lw=1, label=f"{field}[{k}]" if y.shape[1] > 1 else field)
-        ax.set_ylabel(f"{topic}\n{field}", fontsize=8)
-        ax.legend(fontsize=7, loc="upper right")
-        ax.grid(alpha=0.3)
-    axes[-1, 0].set_xlabel("t (s, from the first message; stamp_ns)")
-    fig.tight_layout()
-    fig.savefig(args.out, dpi=110)
-    plt.close(fig)
+        panels.append((topic, field, t, y.astype(float).reshape(len(t), -1)))
+    log_series_figure(panels, args.out)
     print(args.out)
     return 0
 
@@ -419,145 +407,6 @@ def register_report(sub) -> None:
                                    "sensing-to-brake latency, lost messages) and plots from RUN_DIR/log.mcap; "
                                    "writes report.json and report_*.png into RUN_DIR.")
     p.add_argument("run_dir", help="run directory (holds log.mcap and graph.json)")
-    p.add_argument("--json", action="store_true", help="the summary as JSON")
+    add_json(p, "the summary as JSON")
     p.add_argument("--no-plots", action="store_true", help="only the summary")
     p.set_defaults(func=cmd_report)
-
-
-def cmd_replay(args) -> int:
-    """A graph of one replay node (and a logger with --record), run like any launch file."""
-    import tempfile
-
-    from passive_haptics.graph.launch import LaunchError, load_launch
-    from passive_haptics.graph.launcher import Launcher, default_run_dir
-
-    if not os.path.isfile(args.log):
-        raise CliError(f"LOG {args.log}: no such file")
-    topics = [t for v in (args.topics or []) for t in v.split(",") if t]
-    params = {"file": os.path.abspath(args.log), "topics": topics, "rate": args.rate, "start_s": args.start,
-              "duration_s": args.duration, "loop": args.loop}
-    text = ['[launch]', 'name = "replay"', f'description = "replay of {os.path.abspath(args.log)}"', "",
-            "[[node]]", 'name = "replay"', 'module = "replay"', "required = true",
-            "params = " + _toml_inline(params)]
-    if args.record:
-        text += ["", "[[node]]", 'name = "logger"', 'module = "logger"']
-    with tempfile.TemporaryDirectory(prefix="phd-replay-") as tmp:
-        path = os.path.join(tmp, "replay.toml")
-        with open(path, "w") as fh:
-            fh.write("\n".join(text) + "\n")
-        try:
-            desc = load_launch(path)
-        except LaunchError as exc:
-            raise CliError(str(exc).replace(path + ": ", "")) from None
-        run_dir = args.run_dir or default_run_dir("replay", args.runs)
-        return Launcher(desc, run_dir, transport=args.transport, quiet=args.quiet).run()
-
-
-def _toml_inline(d: dict) -> str:
-    # a TOML inline table from JSON: keys become bare keys (they are identifiers), values are valid TOML
-    return "{ " + ", ".join(f"{k} = {json.dumps(v)}" for k, v in d.items()) + " }"
-
-
-def register_replay(sub) -> None:
-    p = sub.add_parser("replay", help="publish a recorded log back into a graph",
-                       description="Publish the topics of LOG at recorded timing (or faster) from a replay node, as a "
-                                   "graph of its own: `phd topic echo` and `phd topic hz` see it. To feed recorded data "
-                                   "into other nodes (a new planner), put the replay node in a launch file: see "
-                                   "launch/replan.toml.")
-    p.add_argument("log", help="MCAP log (runs/<run>/log.mcap)")
-    p.add_argument("--topics", nargs="*", help="topics to play (default: all but node_status)")
-    p.add_argument("--rate", type=float, default=1.0, help="speed factor (0: as fast as possible); default 1")
-    p.add_argument("--start", type=float, default=0.0, help="start this many seconds into the log")
-    p.add_argument("--duration", type=float, default=0.0, help="play this many seconds (0: to the end)")
-    p.add_argument("--loop", action="store_true", help="start again at the end (Ctrl-C to stop)")
-    p.add_argument("--record", action="store_true", help="also record the replay into the run directory")
-    p.add_argument("--run-dir", help="run directory (default: runs/<time>-replay/)")
-    p.add_argument("--runs", default="runs", help="parent of default run directories")
-    p.add_argument("--transport", choices=("ipc", "tcp"), default="ipc")
-    p.add_argument("--quiet", action="store_true")
-    p.set_defaults(func=cmd_replay)
-
-
-def cmd_record(args) -> int:
-    """Record topics of a running graph from outside it (like `ros2 bag record`), into one MCAP file."""
-    import signal
-    import time
-
-    import zmq
-
-    from passive_haptics.graph.bus import Subscriber, split_topic
-    from passive_haptics.cli.graph import load_manifest, topic_endpoints
-    from passive_haptics.messages import MessageError, decode, lookup
-
-    manifest = load_manifest(args.run_dir, args.runs)
-    topics = [t for v in (args.topics or []) for t in v.split(",") if t] or sorted(manifest["topics"])
-    sub = Subscriber(zmq.Context.instance())
-    types = {}
-    for t in topics:
-        type_name, endpoints = topic_endpoints(manifest, t)  # CliError for a topic the graph does not have
-        types[t] = lookup(type_name)
-        for ep in endpoints:
-            sub.connect(ep)
-        sub.subscribe(t)
-    out = args.output or os.path.join(manifest["run_dir"], f"record-{time.strftime('%Y%m%d-%H%M%S')}.mcap")
-    try:
-        writer = LogWriter(out)
-    except OSError as exc:
-        raise CliError(f"--output {out}: {exc.strerror}") from None
-    for t in topics:
-        writer.add_channel(t, types[t])
-    gj = os.path.join(manifest["run_dir"], "graph.json")
-    with open(gj, "rb") as fh:
-        writer.attach("graph.json", fh.read(), "application/json")
-    writer.add_metadata("record", {"graph": manifest["name"], "run_dir": manifest["run_dir"], "topics": ",".join(topics)})
-    stop = {"flag": False}
-    old = signal.signal(signal.SIGINT, lambda *a: stop.update(flag=True))
-    poller = zmq.Poller()
-    poller.register(sub.sock, zmq.POLLIN)
-    counts = {t: 0 for t in topics}
-    bad = 0
-    end = time.monotonic() + args.duration if args.duration else None
-    last_flush = time.monotonic()
-    print(f"recording {len(topics)} topics of {manifest['name']} into {out} (Ctrl-C to stop)", file=sys.stderr)
-    try:
-        while not stop["flag"] and (end is None or time.monotonic() < end):
-            if poller.poll(50):
-                for frame, payload in sub.recv_pending():
-                    topic = split_topic(frame)
-                    try:
-                        msg = decode(payload, types[topic]) if payload is not None and topic in types else None
-                    except MessageError:
-                        msg = None
-                    if msg is None:
-                        bad += 1
-                        continue
-                    writer.write(topic, msg, time.monotonic_ns())
-                    counts[topic] += 1
-            if time.monotonic() - last_flush > 0.1:
-                writer.flush()
-                last_flush = time.monotonic()
-    finally:
-        signal.signal(signal.SIGINT, old)
-        writer.close()
-        sub.close()
-    summary = {"file": out, "messages": counts, "rejected": bad}
-    if args.json:
-        print(json.dumps(summary, indent=1))
-    else:
-        print(f"{out}: " + ", ".join(f"{t} {n}" for t, n in counts.items()) + (f"; {bad} rejected" if bad else ""))
-    return 0
-
-
-def register_record(sub) -> None:
-    p = sub.add_parser("record", help="record topics of a running graph into an MCAP file",
-                       description="Attach to the newest running graph (or --run-dir), record its topics "
-                                   "(all, or --topics) into one MCAP file until Ctrl-C or --duration; flushed "
-                                   "every 100 ms. The experiments' own logger node records from inside the graph; "
-                                   "this records from outside, e.g. a graph launched without one.")
-    p.add_argument("--topics", nargs="*", help="topics to record (default: every topic of the graph)")
-    p.add_argument("-o", "--output", help="MCAP file (default: record-<time>.mcap in the graph's run directory)")
-    p.add_argument("--duration", type=float, default=0.0, help="stop after this many seconds")
-    p.add_argument("--run-dir", help="run directory of the graph (default: the newest running graph under ./runs)")
-    p.add_argument("--runs", default="runs", help="where to look for running graphs")
-    p.add_argument("--json", action="store_true", help="what was recorded, as JSON")
-    p.set_defaults(func=cmd_record)

@@ -1,8 +1,10 @@
 """The ``phd`` (Passive Haptic Device) command line.
 
-Each command group lives in its own module exposing ``register(subparsers)``;
-this module only assembles them. A command handler returns an exit code.
-Usage errors exit with code 2 and a message naming the argument.
+One module per command family (``analysis``, ``graph``, ``logs``), each exposing
+``register*(subparsers)`` functions; this module only assembles them, in the
+order ``COMMANDS`` gives for ``phd --help``. Shared argument types and option
+builders are in ``args``. A command handler returns an exit code. Usage errors
+exit with code 2 and a message naming the argument.
 """
 
 from __future__ import annotations
@@ -13,11 +15,14 @@ import os
 import re
 import sys
 
-# Modules that contribute subcommands, in help order.
-COMMAND_MODULES = (
-    "passive_haptics.cli.analysis",
-    "passive_haptics.cli.graph",
-    "passive_haptics.cli.logs",
+# (module, function) adding subcommands, in help order.
+COMMANDS = (
+    ("passive_haptics.cli.analysis", "register"),         # fme, guide, workspace
+    ("passive_haptics.cli.graph", "register"),            # launch, topic, node, msg
+    ("passive_haptics.cli.logs", "register_report"),      # report
+    ("passive_haptics.cli.graph", "register_replay"),     # replay
+    ("passive_haptics.cli.graph", "register_record"),     # record
+    ("passive_haptics.cli.logs", "register_log"),         # log info|export|plot|cat|diff
 )
 
 # A list of numbers whose first starts with '-': "-1,0", "-1e-3", "-1,0;0,-1" (matrix rows
@@ -85,14 +90,14 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--version", action="version", version="passive-haptics 0.1.0")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    for name in COMMAND_MODULES:
+    for name, function in COMMANDS:
         try:
             module = importlib.import_module(name)
         except ModuleNotFoundError as exc:
             if exc.name == name:
                 continue
             raise
-        module.register(sub)
+        getattr(module, function)(sub)
     return parser
 
 

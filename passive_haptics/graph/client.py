@@ -1,0 +1,197 @@
+"""A tool's connection to a running graph, from outside it (``phd topic echo|hz``, ``phd record``).
+
+``load_manifest`` finds the graph: the ``graph.json`` of a run directory, or of
+the newest graph under a runs directory whose launcher is alive.
+``GraphClient(manifest).subscribe(topics)`` connects one SUB socket to the
+publishers of the topics and iterates over ``(topic, msg)``, every message
+checked by ``messages.decode``; malformed frames and rejected messages are
+counted (``Subscription.rejected``), never yielded. The iteration ends after
+``duration_s``, on ``Subscription.stop()`` (from a signal handler) or when the
+caller stops iterating; Ctrl-C raises ``KeyboardInterrupt`` to the caller.
+"""
+
+from __future__ import annotations
+
+import glob
+import json
+import os
+import time
+from typing import Callable, Iterable, Iterator
+
+import zmq
+
+from passive_haptics.graph.bus import Subscriber, split_topic
+from passive_haptics.graph.node import STATUS_TOPIC
+from passive_haptics.messages import MessageError, decode, lookup
+
+ACTIVE_STATES = ("starting", "running")
+
+
+class GraphNotFound(LookupError):
+    """No running graph where one was asked for.
+
+    ``reason``: ``"no_manifest"`` (``run_dir`` has no graph.json), ``"launcher_died"`` (its state says it
+    runs, its launcher pid is gone), ``"not_running"`` (its state, ``state``, says it ended),
+    ``"none_running"`` (no running graph under ``runs_root``; ``run_dir`` is None).
+    """
+
+    def __init__(self, reason: str, run_dir: str | None = None, runs_root: str | None = None,
+                 state: str | None = None):
+        super().__init__(reason, run_dir or runs_root)
+        self.reason, self.run_dir, self.runs_root, self.state = reason, run_dir, runs_root, state
+
+
+class UnknownTopic(LookupError):
+    """``topic`` is not a topic of the graph; ``topics``: the ones it has (sorted; ``node_status`` aside)."""
+
+    def __init__(self, topic: str, topics: list[str]):
+        super().__init__(topic)
+        self.topic, self.topics = topic, topics
+
+
+def pid_alive(pid: int | None) -> bool:
+    if not pid:
+        return False
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def load_manifest(run_dir: str | None, runs_root: str = "runs", need_running: bool = True) -> dict:
+    """graph.json of ``run_dir`` (running, unless ``need_running`` is false), or of the newest running
+    graph under ``runs_root``; ``GraphNotFound`` otherwise."""
+    if run_dir:
+        path = os.path.join(run_dir, "graph.json")
+        if not os.path.isfile(path):
+            raise GraphNotFound("no_manifest", run_dir=run_dir)
+        with open(path) as fh:
+            manifest = json.load(fh)
+        if need_running and not pid_alive(manifest.get("launcher_pid")):
+            state = manifest.get("state")
+            raise GraphNotFound("launcher_died" if state in (*ACTIVE_STATES, "stopping") else "not_running",
+                                run_dir=run_dir, state=state)
+        return manifest
+    candidates = sorted(glob.glob(os.path.join(runs_root, "*", "graph.json")), key=os.path.getmtime, reverse=True)
+    for path in candidates:
+        try:
+            with open(path) as fh:
+                manifest = json.load(fh)
+        except (OSError, json.JSONDecodeError):
+            continue
+        if manifest.get("state") in ACTIVE_STATES and pid_alive(manifest.get("launcher_pid")):
+            return manifest
+    raise GraphNotFound("none_running", runs_root=runs_root)
+
+
+def topic_endpoints(manifest: dict, topic: str) -> tuple[str, list[str]]:
+    """(type name, publisher endpoints) of a topic in a running graph; ``UnknownTopic`` if it has none."""
+    if topic == STATUS_TOPIC:
+        return "NodeStatus", [n["endpoint"] for n in manifest["nodes"] if n.get("endpoint")]
+    info = manifest["topics"].get(topic)
+    if info is None:
+        raise UnknownTopic(topic, sorted(manifest["topics"]))
+    return info["type"], [info["endpoint"]]
+
+
+class Subscription:
+    """Messages of some topics of a running graph; iterate for ``(topic, msg)``, or ``None`` every
+    ``tick_s`` (when given) so that a caller can report or flush while no message comes."""
+
+    def __init__(self, manifest: dict, topics: Iterable[str], *, duration_s: float | None = None,
+                 tick_s: float | None = None, poll_ms: int = 50, batch: int = 1000,
+                 on_rejected: Callable[[str, MessageError | None], None] | None = None,
+                 context: zmq.Context | None = None):
+        self.types = {}
+        sub = Subscriber(context or zmq.Context.instance())
+        try:
+            for t in topics:
+                type_name, endpoints = topic_endpoints(manifest, t)
+                self.types[t] = lookup(type_name)
+                for ep in endpoints:
+                    sub.connect(ep)
+                sub.subscribe(t)
+        except BaseException:
+            sub.close()
+            raise
+        self._sub = sub
+        self._poller = zmq.Poller()
+        self._poller.register(sub.sock, zmq.POLLIN)
+        self.duration_s, self.tick_s, self.poll_ms, self.batch = duration_s, tick_s, poll_ms, batch
+        self.on_rejected = on_rejected
+        self.rejected = 0  # malformed frames, messages failing their schema, topics not asked for
+        self._stopped = False
+
+    def stop(self) -> None:
+        """End the iteration at its next poll (safe from a signal handler)."""
+        self._stopped = True
+
+    def __iter__(self) -> Iterator[tuple[str, dict] | None]:
+        now = time.monotonic
+        end = None if self.duration_s is None else now() + self.duration_s
+        next_tick = None if self.tick_s is None else now() + self.tick_s
+        while not self._stopped and (end is None or now() < end):
+            if self._poller.poll(self.poll_ms):
+                for frame, payload in self._sub.recv_pending(self.batch):
+                    topic = split_topic(frame)
+                    error = None
+                    try:
+                        mtype = self.types.get(topic)
+                        msg = decode(payload, mtype) if payload is not None and mtype is not None else None
+                    except MessageError as exc:
+                        msg, error = None, exc
+                    if msg is None:
+                        self.rejected += 1
+                        if self.on_rejected is not None:
+                            self.on_rejected(topic, error)
+                        continue
+                    yield topic, msg
+            if next_tick is not None and now() >= next_tick:
+                next_tick += self.tick_s
+                yield None
+
+    def close(self) -> None:
+        self._sub.close()
+
+    def __enter__(self) -> "Subscription":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+class GraphClient:
+    """A running graph seen from outside: its manifest and subscriptions to its topics."""
+
+    def __init__(self, manifest: dict):
+        self.manifest = manifest
+
+    @classmethod
+    def attach(cls, run_dir: str | None = None, runs_root: str = "runs") -> "GraphClient":
+        """The graph of ``run_dir``, or the newest running one under ``runs_root`` (``load_manifest``)."""
+        return cls(load_manifest(run_dir, runs_root))
+
+    @property
+    def name(self) -> str:
+        return self.manifest["name"]
+
+    @property
+    def run_dir(self) -> str:
+        return self.manifest["run_dir"]
+
+    @property
+    def topics(self) -> list[str]:
+        """Every topic of the graph but ``node_status``, sorted."""
+        return sorted(self.manifest["topics"])
+
+    def subscribe(self, topics: Iterable[str], **options) -> Subscription:
+        """A ``Subscription`` to ``topics`` (``UnknownTopic`` for one the graph lacks); ``options``:
+        ``duration_s``, ``tick_s``, ``poll_ms``, ``batch``, ``on_rejected``."""
+        return Subscription(self.manifest, topics, **options)
+
+
+__all__ = ["ACTIVE_STATES", "GraphClient", "GraphNotFound", "Subscription", "UnknownTopic", "load_manifest",
+           "pid_alive", "topic_endpoints"]
