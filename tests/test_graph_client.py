@@ -1,0 +1,133 @@
+"""graph/client.py: a tool attached to a running graph; and phd record, which uses it, on a real graph."""
+
+import json
+import os
+import time
+
+import numpy as np
+import pytest
+import zmq
+
+from graphutil import Graph, phd, write
+from passive_haptics.graph.bus import Publisher
+from passive_haptics.graph.client import GraphClient, GraphNotFound, UnknownTopic, load_manifest
+from passive_haptics.messages import JointState, MessageError
+from passive_haptics.records.mcaplog import LogReader
+
+
+def joint_state(q):
+    return JointState.make(q_rad=[q, 0.0], qdot_rad_s=[0.0, 0.0], tau_h_N_m=[0.0, 0.0], valid=[True, True])
+
+
+@pytest.fixture
+def graph(tmp_path):
+    """A publisher on 127.0.0.1 and a graph.json naming it, as a launcher writes one (this process as launcher)."""
+    pub = Publisher(zmq.Context.instance(), "tcp://127.0.0.1:*")
+    run_dir = tmp_path / "runs" / "fake"
+    run_dir.mkdir(parents=True)
+    manifest = {"name": "fake", "run_dir": str(run_dir), "launcher_pid": os.getpid(), "state": "running",
+                "topics": {"joint_state": {"type": "JointState", "endpoint": pub.endpoint, "publisher": "p",
+                                           "subscribers": []}},
+                "nodes": [{"name": "p", "endpoint": pub.endpoint}]}
+    (run_dir / "graph.json").write_text(json.dumps(manifest))
+    yield pub, str(run_dir)
+    pub.close()
+
+
+def wait_subscribed(pub, topic, timeout_s=20.0):
+    end = time.monotonic() + timeout_s
+    while not pub.subscriptions.get(topic):
+        assert time.monotonic() < end, "the subscription never arrived"
+        pub.sock.poll(100)
+        pub.drain_subscriptions()
+
+
+def test_manifest_lookup(graph, tmp_path):
+    _, run_dir = graph
+    assert load_manifest(run_dir)["name"] == "fake"
+    assert load_manifest(None, str(tmp_path / "runs"))["run_dir"] == run_dir  # the newest running one
+    with pytest.raises(GraphNotFound) as e:
+        load_manifest(str(tmp_path))
+    assert (e.value.reason, e.value.run_dir) == ("no_manifest", str(tmp_path))
+    with pytest.raises(GraphNotFound) as e:
+        load_manifest(None, str(tmp_path / "elsewhere"))
+    assert (e.value.reason, e.value.runs_root) == ("none_running", str(tmp_path / "elsewhere"))
+    done = tmp_path / "done"
+    done.mkdir()
+    (done / "graph.json").write_text(json.dumps({"state": "stopped", "launcher_pid": 0}))
+    with pytest.raises(GraphNotFound) as e:
+        load_manifest(str(done))
+    assert (e.value.reason, e.value.state) == ("not_running", "stopped")
+    assert load_manifest(str(done), need_running=False)["state"] == "stopped"
+
+
+def test_subscription_yields_checked_messages_and_counts_bad_frames(graph):
+    pub, run_dir = graph
+    client = GraphClient.attach(run_dir)
+    assert client.topics == ["joint_state"] and client.name == "fake"
+    with pytest.raises(UnknownTopic) as e:
+        client.subscribe(["nope"])
+    assert (e.value.topic, e.value.topics) == ("nope", ["joint_state"])
+    rejected = []
+    with client.subscribe(["joint_state"], duration_s=60, on_rejected=lambda t, exc: rejected.append((t, exc))) as sub:
+        wait_subscribed(pub, "joint_state")
+        pub.publish("joint_state", JointState, joint_state(0.1))
+        pub.sock.send_multipart([b"joint_state\0", b"\xc1 not msgpack"])
+        pub.sock.send_multipart([b"joint_state\0"])  # one frame only
+        pub.publish("joint_state", JointState, joint_state(0.2))
+        got = []
+        for topic, msg in sub:
+            got.append((topic, msg["q_rad"][0], msg["seq"]))
+            if len(got) == 2:
+                break
+    assert got == [("joint_state", 0.1, 0), ("joint_state", 0.2, 1)]
+    assert sub.rejected == 2
+    assert isinstance(rejected[0][1], MessageError) and rejected[1] == ("joint_state", None)
+
+
+def test_subscription_ticks_stops_and_ends(graph):
+    pub, run_dir = graph
+    client = GraphClient.attach(run_dir)
+    with client.subscribe(["joint_state"], tick_s=0.01) as sub:
+        items = []
+        for item in sub:
+            items.append(item)
+            if len(items) == 2:
+                break
+    assert items == [None, None]  # ticks while nothing comes
+    with client.subscribe(["joint_state"]) as sub:
+        sub.stop()
+        assert list(sub) == []
+    with client.subscribe(["joint_state"], duration_s=0.05) as sub:
+        assert list(sub) == []  # the duration ends it
+
+
+SOURCE = """
+[launch]
+name = "source"
+
+[[node]]
+name = "source"
+module = "signal_source"
+params = { rate_hz = 200.0, joints = 2 }
+"""
+
+
+def test_record_from_outside_a_running_graph(tmp_path):
+    launch = write(str(tmp_path / "source.toml"), SOURCE)
+    run_dir, out = str(tmp_path / "run"), str(tmp_path / "js.mcap")
+    with Graph(launch, run_dir, transport="tcp") as g:
+        g.wait_running()
+        r = phd("record", "--run-dir", run_dir, "--topics", "joint_state", "--duration", "1.5", "-o", out, "--json",
+                timeout=60)
+        assert r.returncode == 0, r.stderr
+        r2 = phd("record", "--run-dir", run_dir, "--topics", "nope", "-o", str(tmp_path / "x.mcap"))
+        assert r2.returncode == 2 and "TOPIC 'nope': no such topic (topics: joint_state, node_status)" in r2.stderr
+        g.interrupt()
+    summary = json.loads(r.stdout)
+    assert summary["file"] == out and summary["rejected"] == 0 and summary["messages"]["joint_state"] > 0
+    reader = LogReader(out)
+    seq = reader.arrays("joint_state")["seq"]
+    assert len(seq) == summary["messages"]["joint_state"]
+    assert np.all(np.diff(seq) == 1)  # nothing lost between the graph and the file
+    assert "graph.json" in [a.name for a in reader.attachments] and reader.metadata["record"]["graph"] == "source"
