@@ -2,6 +2,8 @@
 
 from .schema import (
     HEADER,
+    KIND_TEXT,
+    KINDS,
     REGISTRY,
     Field,
     MessageError,
@@ -9,6 +11,7 @@ from .schema import (
     decode,
     encode,
     lookup,
+    value_text,
 )
 from .types import (
     MODE_FREE,
@@ -17,6 +20,7 @@ from .types import (
     MODE_SLIP,
     MODE_STICK,
     BrakeCommand,
+    BrakeMode,
     BrakeDrive,
     BrakeStatus,
     DeviceTruth,
@@ -28,8 +32,8 @@ from .types import (
 )
 
 __all__ = [
-    "HEADER", "REGISTRY", "Field", "MessageError", "MessageType", "decode", "encode", "lookup",
+    "HEADER", "KIND_TEXT", "KINDS", "REGISTRY", "Field", "MessageError", "MessageType", "decode", "encode", "lookup", "value_text",
     "MODE_FREE", "MODE_NAMES", "MODE_RELEASED", "MODE_SLIP", "MODE_STICK",
-    "BrakeCommand", "BrakeDrive", "BrakeStatus", "DeviceTruth", "Event", "JointState", "NodeStatus",
+    "BrakeCommand", "BrakeDrive", "BrakeMode", "BrakeStatus", "DeviceTruth", "Event", "JointState", "NodeStatus",
     "PlannerDiagnostics", "WallContact",
 ]

@@ -4,7 +4,8 @@ A message on the wire is one msgpack map. Its header keys are the same for
 every type (see ``HEADER``); the rest are the type's fields. Arrays are msgpack
 arrays of numbers. Decoding validates type, required fields, lengths and
 finiteness (and that the header's ``stamp_ns``, ``seq`` and ``source_stamp_ns``
-are integers ≥ 0) and raises :class:`MessageError`, the one error type of this package.
+are integers ≥ 0) and raises :class:`MessageError`, the one error type of this package; it
+names the field as data (``exc.key``).
 """
 
 from __future__ import annotations
@@ -15,25 +16,62 @@ from typing import Any, Callable
 
 import msgpack
 
-
-class MessageError(ValueError):
-    """A message that does not match its schema (or is not a message at all)."""
+from passive_haptics.errors import KeyedError
 
 
-# kind -> short description used in docs and errors
-KINDS = {
-    "float": "finite number",
-    "int": "integer",
-    "bool": "boolean",
-    "str": "string",
-    "float[]": "array of finite numbers",
-    "int[]": "array of integers",
-    "bool[]": "array of booleans",
-    "str[]": "array of strings",
-    "float[][2]": "array of [x, y] pairs of finite numbers",
-    "map[str,float]": "map from string to finite number",
-    "map[str,int]": "map from string to integer",
+class MessageError(KeyedError):
+    """A message that does not match its schema (or is not a message at all).
+
+    ``key``: the field or header name that is wrong (``q_rad``, ``stamp_ns``, ``type``), '' when the
+    data is not a message at all; ``reason``: what was expected. ``where`` is what the text names
+    before the reason: the message type (``JointState``) or its field (``JointState.q_rad``).
+    ``MessageError(reason)`` alone is an error about no one field (key '').
+    """
+
+    def __init__(self, key: str, reason: str | None = None, where: str = ""):
+        if reason is None:
+            key, reason = "", key
+        super().__init__(key, reason)
+        self.where = where
+
+    def __str__(self) -> str:
+        return f"{self.where}: {self.reason}" if self.where else self.reason
+
+    def under(self, prefix: str) -> "MessageError":
+        return type(self)(f"{prefix}{self.key}", self.reason, self.where)
+
+
+# Every kind of value the package checks, described once: kind -> (a message field of the kind, in
+# decode errors and the message reference; a launch-file value or node parameter of the kind, in
+# their errors: "expected a number ≥ 0 [N/m]"). The kinds with a message text are the field kinds.
+KIND_TEXT = {
+    "float": ("finite number", "a number"),
+    "int": ("integer", "an integer"),
+    "bool": ("boolean", "true or false"),
+    "str": ("string", "a string"),
+    "float[]": ("array of finite numbers", "a list of numbers"),
+    "int[]": ("array of integers", "a list of integers"),
+    "bool[]": ("array of booleans", "a list of booleans"),
+    "str[]": ("array of strings", "a list of strings"),
+    "float[][2]": ("array of [x, y] pairs of finite numbers", "a list of [x, y] pairs of numbers"),
+    "map[str,float]": ("map from string to finite number", "a table of numbers"),
+    "map[str,int]": ("map from string to integer", "a table of integers"),
+    "list": ("", "a list"),
+    "table": ("", "a table"),
+    "list[]": ("", "a list of lists"),
+    "table[]": ("", "a list of tables"),
 }
+KINDS = {kind: text for kind, (text, _) in KIND_TEXT.items() if text}  # the kinds of message fields
+_KIND_OF_TYPE = {float: "float", int: "int", bool: "bool", str: "str", list: "list", dict: "table"}
+
+
+def value_text(kind: type, item_kind: type = object) -> str:
+    """How a launch-file value or node parameter of Python type ``kind`` (a list: of ``item_kind``,
+    ``object`` for any) reads in an error: ``a number``, ``a list of strings``."""
+    name = _KIND_OF_TYPE[kind]
+    if kind is list and item_kind is not object:
+        name = _KIND_OF_TYPE[item_kind] + "[]"
+    return KIND_TEXT[name][1]
 
 
 @dataclass(frozen=True)
@@ -163,32 +201,32 @@ class MessageType:
     def _validate_slow(self, msg: Any) -> dict:
         """The same checks one by one, so the error says exactly what was wrong."""
         if type(msg) is not dict:
-            raise MessageError(f"{self.name}: expected a map, got {type(msg).__name__}")
+            raise MessageError("", f"expected a map, got {type(msg).__name__}", self.name)
         for key in ("stamp_ns", "seq", "source_stamp_ns", "version"):
             if type(msg.get(key)) is not int:
-                raise MessageError(f"{self.name}: header field '{key}' missing or not an integer")
+                raise MessageError(key, f"header field '{key}' missing or not an integer", self.name)
         for key in ("stamp_ns", "seq", "source_stamp_ns"):
             if msg[key] < 0:
-                raise MessageError(f"{self.name}: header field '{key}' must be an integer ≥ 0, got {msg[key]}")
+                raise MessageError(key, f"header field '{key}' must be an integer ≥ 0, got {msg[key]}", self.name)
         if msg["version"] != self.version:
-            raise MessageError(f"{self.name}: schema version {msg['version']}, this build reads {self.version}")
+            raise MessageError("version", f"schema version {msg['version']}, this build reads {self.version}", self.name)
         dims: dict = {}
         for f, check in self._checks:
             if f.name not in msg:
                 if f.default is None:
-                    raise MessageError(f"{self.name}: missing field '{f.name}'")
+                    raise MessageError(f.name, f"missing field '{f.name}'", self.name)
                 msg[f.name] = f.default() if callable(f.default) else f.default
                 continue
             err = check(msg[f.name], dims)
             if err is not None:
-                raise MessageError(f"{self.name}.{f.name}: {err}")
+                raise MessageError(f.name, err, f"{self.name}.{f.name}")
         return msg
 
     def make(self, **values: Any) -> dict:
         """A message body with this type's name and version; header stamps are set on publish."""
         unknown = set(values) - {f.name for f in self.fields} - HEADER_NAMES
         if unknown:
-            raise MessageError(f"{self.name}: unknown field(s) {sorted(unknown)}")
+            raise MessageError(sorted(unknown)[0], f"unknown field(s) {sorted(unknown)}", self.name)
         for f in self.fields:
             if f.name not in values and f.default is not None:
                 values[f.name] = f.default() if callable(f.default) else f.default
@@ -261,7 +299,7 @@ def lookup(name: str) -> MessageType:
     try:
         return REGISTRY[name]
     except KeyError:
-        raise MessageError(f"unknown message type {name!r}; known: {', '.join(sorted(REGISTRY))}") from None
+        raise MessageError("type", f"unknown message type {name!r}; known: {', '.join(sorted(REGISTRY))}") from None
 
 
 _packer = msgpack.Packer(use_bin_type=True)
@@ -272,7 +310,7 @@ def encode(msg: dict) -> bytes:
     try:
         return _packer.pack(msg)
     except (TypeError, ValueError, OverflowError) as exc:
-        raise MessageError(f"{msg.get('type', '?')}: cannot encode: {exc}") from None
+        raise MessageError("", f"cannot encode: {exc}", str(msg.get('type', '?'))) from None
 
 
 def decode(data: bytes, expected: MessageType | None = None) -> dict:
@@ -280,14 +318,14 @@ def decode(data: bytes, expected: MessageType | None = None) -> dict:
     try:
         msg = msgpack.unpackb(data, raw=False, strict_map_key=True)
     except Exception as exc:  # msgpack raises several types for garbage
-        raise MessageError(f"not a msgpack message ({type(exc).__name__}: {exc})") from None
+        raise MessageError("", f"not a msgpack message ({type(exc).__name__}: {exc})") from None
     if type(msg) is not dict:
-        raise MessageError(f"expected a msgpack map, got {type(msg).__name__}")
+        raise MessageError("", f"expected a msgpack map, got {type(msg).__name__}")
     name = msg.get("type")
     if expected is not None:
         if name != expected.name:
-            raise MessageError(f"expected type {expected.name}, got {name!r:.40}")
+            raise MessageError("type", f"expected type {expected.name}, got {name!r:.40}")
         return expected.validate(msg)
     if type(name) is not str:
-        raise MessageError("header field 'type' missing or not a string")
+        raise MessageError("type", "header field 'type' missing or not a string")
     return lookup(name).validate(msg)

@@ -11,12 +11,14 @@ from __future__ import annotations
 
 from .schema import Field, MessageType, register
 
-# Brake mode codes, in BrakeCommand.mode (the passive constraint's cases, Eqs. 3-4).
-MODE_FREE = 0  # no wall force wanted: brake off
-MODE_SLIP = 1  # |θ̇| ≥ δ: torque −sgn(θ̇)|τ_Cd| or 0 (Eq. 3)
-MODE_STICK = 2  # |θ̇| < δ: holds against the human torque (Eq. 4)
-MODE_RELEASED = 3  # released on purpose: pullback, wrong sign, invalid or stale data
-MODE_NAMES = {MODE_FREE: "free", MODE_SLIP: "slip", MODE_STICK: "stick", MODE_RELEASED: "released"}
+from passive_haptics.mechanism.modes import MODE_NAMES, BrakeMode  # noqa: F401 - re-exported
+
+# Brake mode codes in BrakeCommand.mode (the passive constraint's cases, Eqs. 3-4), as plain ints:
+# the names nodes use; BrakeMode is the definition.
+MODE_FREE = BrakeMode.FREE.value
+MODE_SLIP = BrakeMode.SLIP.value
+MODE_STICK = BrakeMode.STICK.value
+MODE_RELEASED = BrakeMode.RELEASED.value
 
 JointState = register(MessageType(
     "JointState", 1,
@@ -48,7 +50,7 @@ BrakeCommand = register(MessageType(
     "Brake torques chosen by the passive-force planner.",
     (
         Field("torque_N_m", "float[]", "N·m", "signed brake torque τ_C per brake; never the sign of the velocity", length="joints"),
-        Field("mode", "int[]", "", "per brake: 0 free, 1 slip, 2 stick, 3 released", length="joints"),
+        Field("mode", "int[]", "", "per brake: " + ", ".join(f"{m.value} {m.label}" for m in BrakeMode), length="joints"),
         Field("displayable", "bool", "", "F_Cd lies in the passive cone of the current velocity"),
         Field("release_reason", "str", "", "why all brakes are released ('' when not)", default=""),
     ),

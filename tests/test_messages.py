@@ -9,6 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from passive_haptics import messages as m
+from passive_haptics.errors import KeyedError
 from passive_haptics.messages.doc import render_markdown
 from graphutil import REPO
 
@@ -156,3 +157,67 @@ def test_header_integers_zero_and_large_accepted():
         msg.update(stamp_ns=value, seq=value, source_stamp_ns=value)
         assert m.JointState._fast(msg)
         assert m.decode(m.encode(msg), m.JointState) == msg
+
+
+def _error(msg_or_bytes, expected=m.JointState):
+    data = msg_or_bytes if isinstance(msg_or_bytes, bytes) else msgpack.packb(msg_or_bytes)
+    with pytest.raises(m.MessageError) as info:
+        m.decode(data, expected)
+    return info.value
+
+
+def _without(field):
+    msg = joint_state()
+    del msg[field]
+    return msg
+
+
+@pytest.mark.parametrize("data, key, text", [
+    (joint_state(q_rad=[0.1, math.nan]), "q_rad", "JointState.q_rad: expected array of finite numbers, bad element nan"),
+    (joint_state(q_rad=[0.1, 0.2, 0.3]), "qdot_rad_s", "JointState.qdot_rad_s: expected length 3 (the message's 'joints'), got 2"),
+    (_without("tau_h_N_m"), "tau_h_N_m", "JointState: missing field 'tau_h_N_m'"),
+    (_without("seq"), "seq", "JointState: header field 'seq' missing or not an integer"),
+    ({**joint_state(), "stamp_ns": -1}, "stamp_ns", "JointState: header field 'stamp_ns' must be an integer ≥ 0, got -1"),
+    ({**joint_state(), "version": 99}, "version", "JointState: schema version 99, this build reads 1"),
+    (SAMPLES["Event"](), "type", "expected type JointState, got 'Event'"),
+    (msgpack.packb([1, 2]), "", "expected a msgpack map, got list"),
+    (b"\xc1", "", "not a msgpack message (FormatError: "),
+])
+def test_errors_carry_the_field_as_data(data, key, text):
+    """The wrong field is the error's key, and the text is the one users always saw."""
+    err = _error(data)
+    assert isinstance(err, KeyedError) and err.key == key
+    assert str(err).startswith(text), str(err)
+
+
+def test_errors_by_the_header_type_and_when_making():
+    with pytest.raises(m.MessageError) as info:
+        m.decode(msgpack.packb({"type": "Nothing"}))
+    assert info.value.key == "type" and str(info.value).startswith("unknown message type 'Nothing'; known: ")
+    with pytest.raises(m.MessageError) as info:
+        m.JointState.make(q=[0.0], b=1)
+    assert info.value.key == "b" and str(info.value) == "JointState: unknown field(s) ['b', 'q']"
+
+
+def test_brake_modes_are_one_enum_with_the_wire_values():
+    from passive_haptics import mechanism
+    from passive_haptics.mechanism.modes import BrakeMode
+
+    assert [(mode.value, mode.label) for mode in BrakeMode] == [(0, "free"), (1, "slip"), (2, "stick"), (3, "released")]
+    assert (m.MODE_FREE, m.MODE_SLIP, m.MODE_STICK, m.MODE_RELEASED) == tuple(BrakeMode)
+    assert (mechanism.FREE, mechanism.SLIP, mechanism.STICK, mechanism.RELEASED) == tuple(BrakeMode)
+    assert m.MODE_NAMES == mechanism.MODE_NAMES == {0: "free", 1: "slip", 2: "stick", 3: "released"}
+    # plain ints where messages are made: an int field takes exactly int, and the wire carries the code
+    assert all(type(c) is int for c in (m.MODE_STICK, mechanism.STICK))
+    msg = stamped(m.BrakeCommand.make(torque_N_m=[0.0, 0.0], mode=[m.MODE_STICK, m.MODE_RELEASED], displayable=True))
+    assert msgpack.unpackb(m.encode(msg))["mode"] == [2, 3]
+    assert "per brake: 0 free, 1 slip, 2 stick, 3 released" == m.BrakeCommand.fields[1].doc
+
+
+def test_one_table_of_kinds():
+    """Message fields and launch-file values / node parameters are described from the same table."""
+    assert m.KINDS["float[]"] == m.KIND_TEXT["float[]"][0] == "array of finite numbers"
+    assert set(m.KINDS) < set(m.KIND_TEXT)
+    assert m.value_text(float) == "a number" and m.value_text(bool) == "true or false"
+    assert m.value_text(list) == "a list" and m.value_text(list, float) == "a list of numbers"
+    assert m.value_text(list, str) == "a list of strings" and m.value_text(list, dict) == "a list of tables"

@@ -215,3 +215,26 @@ def test_brake_calibration_tables_per_brake(tmp_path):
 def test_brake_calibration_tables_rejected(tmp_path, torques, currents, fragment):
     with pytest.raises(ParameterError, match=fragment):
         _brake(tmp_path, "realtime", lut_torque_N_m=torques, lut_current_A=currents)
+
+
+def _bad_msg(seq, drop=None, **fields):
+    msg = JointState.make(q_rad=[0.0], qdot_rad_s=[0.0], tau_h_N_m=[0.0], valid=[True])
+    msg.update(type="JointState", version=1, stamp_ns=seq, seq=seq, source_stamp_ns=seq, **fields)
+    msg.pop(drop, None)
+    return encode(msg)
+
+
+def test_decode_warnings_are_rate_limited_per_wrong_field(tmp_path, capsys):
+    """One warning per port and field a second: a field missing and the same field bad are one
+    kind of mistake; two different fields missing are two."""
+    node = Probe(NodeConfig(name="probe", module="x", run_dir=str(tmp_path)))
+    node.setup()
+    events = topic_frame("events")
+    node._dispatch([(events, _bad_msg(0, drop="q_rad")), (events, _bad_msg(1, q_rad=[float("nan")])),
+                    (events, _bad_msg(2, drop="valid")), (events, _bad_msg(3, drop="tau_h_N_m"))])
+    assert node.counters["decode_errors"] == 4
+    warned = [line for line in capsys.readouterr().err.splitlines() if "rejected message" in line]
+    assert warned == ["[probe] rejected message on 'events': JointState: missing field 'q_rad'",
+                      "[probe] rejected message on 'events': JointState: missing field 'valid'",
+                      "[probe] rejected message on 'events': JointState: missing field 'tau_h_N_m'"]
+    node._sub.close()

@@ -36,7 +36,7 @@ from typing import Any
 
 from passive_haptics.graph.node import STATUS_TOPIC, ParameterError, Params, find_node_class
 from passive_haptics.graph.runner import resolve_module
-from passive_haptics.messages import REGISTRY
+from passive_haptics.messages import REGISTRY, value_text
 
 
 class LaunchError(Exception):
@@ -105,9 +105,7 @@ class LaunchDescription:
 
 
 def _type_name(kind) -> str:
-    if isinstance(kind, tuple):
-        return "a number"
-    return {str: "a string", bool: "true or false", int: "an integer", float: "a number", list: "a list", dict: "a table"}[kind]
+    return value_text(float if isinstance(kind, tuple) else kind)  # a tuple: (int, float), a number
 
 
 def _describe(value: Any) -> str:

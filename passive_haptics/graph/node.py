@@ -32,11 +32,12 @@ from typing import Any, Callable
 import zmq
 
 from passive_haptics.errors import KeyedError
-from passive_haptics.messages import Event, MessageError, MessageType, NodeStatus, decode, lookup
+from passive_haptics.messages import Event, MessageError, MessageType, NodeStatus, decode, lookup, value_text
 from passive_haptics.graph.bus import Publisher, Subscriber, split_topic, topic_frame
 
 STATUS_TOPIC = "node_status"  # every node publishes it: the one topic with many publishers
 CONTROL_TOPIC = "graph_control"  # the launcher's start signal
+_CONTROL_FRAME = topic_frame(CONTROL_TOPIC)
 # A signal only sets a flag (it never interrupts a callback half-way); poll
 # returns at least this often to look at it, so a stop takes at most this long.
 MAX_POLL_MS = 50
@@ -96,11 +97,9 @@ class Param:
     item_kind: type = float
 
     def describe(self) -> str:
-        text = {float: "a number", int: "an integer", bool: "true or false", str: "a string", list: "a list", dict: "a table"}[self.kind]
-        if self.kind is list:
-            text = {float: "a list of numbers", object: "a list"}.get(self.item_kind, f"a list of {self.item_kind.__name__}")
-            if self.length is not None:
-                text += f" of length {self.length}"
+        text = value_text(self.kind, self.item_kind)
+        if self.kind is list and self.length is not None:
+            text += f" of length {self.length}"
         if self.choices:
             text += " (one of " + ", ".join(map(repr, self.choices)) + ")"
         if self.minimum is not None:
@@ -412,7 +411,7 @@ class Node:
         for i, (frame, payload) in enumerate(batch):
             route = self._routes.get(frame)
             if route is None:
-                if frame == b"graph_control\0" and payload is not None:
+                if frame == _CONTROL_FRAME and payload is not None:
                     self._on_control(payload)
                     continue
                 self.counters["dropped"] += 1
@@ -431,7 +430,7 @@ class Node:
                 msg = decode(payload, mtype)
             except MessageError as exc:
                 self.counters["decode_errors"] += 1
-                self.warn(f"rejected message on '{split_topic(frame)}': {exc}", key=f"decode:{port}:{str(exc).split(':')[0]}")  # rate-limited per kind of mistake
+                self.warn(f"rejected message on '{split_topic(frame)}': {exc}", key=f"decode:{port}:{exc.key}")  # rate-limited per wrong field
                 continue
             self.counters["received"] += 1
             try:

@@ -39,6 +39,7 @@ from .kinematics import (brake_coordinates, cvt_transmission, endpoint_and_jacob
 from .passive import (FREE, MODE_NAMES, RELEASED, SLIP, STICK, STRATEGIES, Approximation, PassiveCone,
                       PassiveConstraint, ReferenceForces, approximate_force, is_displayable, passive_constraint,
                       passive_cone, reference_forces, reference_labels, velocity_pattern)
+from .modes import BrakeMode
 from .planner import BrakePlan, plan_brake_torques, plan_brake_torques_batch
 from .workspace import (INDEXES, displayable_directions, displayable_fraction, inverse_kinematics_2link, realisable_velocities,
                         velocity_patterns, workspace_grid, worst_angle)

@@ -27,12 +27,14 @@ from typing import NamedTuple
 
 import numpy as np
 
-# Per-joint brake modes returned by ``passive_constraint``.
-FREE = 0       # nothing to render on this joint (τ_Cd = 0): brake off
-SLIP = 1       # joint moving (or breaking away), brake applies τ_Cd against the motion (Eq. 3)
-STICK = 2      # joint at rest, brake holds against the user's push, τ_C = −τ_H (Eq. 4)
-RELEASED = 3   # brake released: τ_Cd would push along the motion (Eq. 3) or the user pulls back (Eq. 4)
-MODE_NAMES = {FREE: "free", SLIP: "slip", STICK: "stick", RELEASED: "released"}
+from .modes import MODE_NAMES, BrakeMode  # noqa: F401 - MODE_NAMES re-exported
+
+# Per-joint brake modes returned by ``passive_constraint`` (see ``modes.BrakeMode``), as plain
+# ints: the per-tick code hands them on into messages, whose int fields are exactly int.
+FREE = BrakeMode.FREE.value
+SLIP = BrakeMode.SLIP.value
+STICK = BrakeMode.STICK.value
+RELEASED = BrakeMode.RELEASED.value
 
 # Relative tolerance for "on the boundary of the cone": a force along a reference
 # force (one brake torque exactly 0) must count as displayable despite rounding.

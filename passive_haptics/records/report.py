@@ -17,7 +17,7 @@ from collections import Counter
 import numpy as np
 
 from passive_haptics.records.mcaplog import LogReader
-from passive_haptics.messages import MODE_NAMES
+from passive_haptics.messages import MODE_NAMES, BrakeMode
 
 TOPICS = ("joint_state", "wall_contact", "brake_command", "brake_drive", "brake_status", "device_truth",
           "planner_diagnostics", "events")
@@ -92,7 +92,7 @@ def run_summary(run_dir: str, run: dict | None = None) -> dict:
         rel = np.array([r == "locking_guard" for r in bc["release_reason"]])
         out["guard_activations"] = int(np.count_nonzero(rel[1:] & ~rel[:-1]) + (1 if len(rel) and rel[0] else 0))
         modes = bc["mode"]
-        out["modes"] = {f"brake{j + 1}": {MODE_NAMES[k]: int(np.count_nonzero(modes[:, j] == k)) for k in MODE_NAMES}
+        out["modes"] = {f"brake{j + 1}": {m.label: int(np.count_nonzero(modes[:, j] == m)) for m in BrakeMode}
                         for j in range(modes.shape[1])}
         if js is not None:
             index = {s: i for i, s in enumerate(js["stamp_ns"].tolist())}
@@ -174,7 +174,7 @@ def lock_metrics(bc: dict, wc: dict, truth: dict, min_push_N: float = 1.0) -> di
         n = wc["normal"][j]
         f = truth["hand_force_N"][i]
         push = abs(-n[1] * f[0] + n[0] * f[1])
-        locked = wc["in_contact"][j] and bool((bc["mode"][k] == 2).all()) and push >= min_push_N
+        locked = wc["in_contact"][j] and bool((bc["mode"][k] == BrakeMode.STICK).all()) and push >= min_push_N
         cur = cur + period if locked else 0.0
         best = max(best, cur)
         if wc["in_contact"][j]:
