@@ -18,7 +18,7 @@ import socket
 import time
 
 from passive_haptics.records.mcaplog import LogWriter
-from passive_haptics.graph.node import STATUS_TOPIC, Node, Param, ParameterError
+from passive_haptics.graph.node import STATUS_TOPIC, Node, NodeParams, ParameterError, param
 from passive_haptics.messages import lookup
 
 
@@ -26,17 +26,19 @@ class Logger(Node):
     description = "Records every topic (or a selection) into an MCAP file, flushed every flush_period_s."
     subscribes_all = True
     drain_on_stop_s = 2.0  # write out the backlog of a busy moment before closing
-    parameters = {
-        "file": Param(str, "log.mcap", doc="output file, relative to the run directory"),
-        "topics": Param(list, [], doc="topics to record (empty: all)", item_kind=str),
-        "exclude": Param(list, [], doc="topics not to record", item_kind=str),
-        "flush_period_s": Param(float, 0.1, unit="s", doc="write the chunk in progress out at least this often",
-                                minimum=0.001, maximum=10.0),
-        "include_status": Param(bool, True, doc="also record node_status heartbeats"),
-    }
+
+    class Params(NodeParams):
+        file: str = param("log.mcap", doc="output file, relative to the run directory")
+        topics: list[str] = param([], doc="topics to record (empty: all)")
+        exclude: list[str] = param([], doc="topics not to record")
+        flush_period_s: float = param(0.1, unit="s", doc="write the chunk in progress out at least this often",
+                                      minimum=0.001, maximum=10.0)
+        include_status: bool = param(True, doc="also record node_status heartbeats")
+
+    params: Params
 
     @classmethod
-    def check_params(cls, p) -> None:
+    def check_params(cls, p: Params) -> None:
         norm = os.path.normpath(p.file)
         if not p.file or os.path.isabs(p.file) or norm.startswith(".."):
             raise ParameterError("file", f"expected a path inside the run directory, got {p.file!r}")

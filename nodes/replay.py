@@ -18,7 +18,7 @@ import os
 import time
 from functools import lru_cache
 
-from passive_haptics.graph.node import STATUS_TOPIC, Node, Param, ParameterError, Pub
+from passive_haptics.graph.node import STATUS_TOPIC, Node, NodeParams, ParameterError, Pub, param
 from passive_haptics.messages import HEADER, lookup
 
 _HEADER = {f.name for f in HEADER}
@@ -36,23 +36,25 @@ def _log_topics(path: str, mtime: float) -> dict:
 
 class Replay(Node):
     description = "Publishes a recorded MCAP log back into the graph at recorded timing (rate, start, duration, loop)."
-    parameters = {
-        "file": Param(str, "", doc="the MCAP log to play (e.g. runs/<run>/log.mcap)"),
-        "topics": Param(list, [], doc="topics to play (empty: every topic of the log but node_status)", item_kind=str),
-        "rate": Param(float, 1.0, doc="speed factor on the recorded timing (0: as fast as possible)", minimum=0.0),
-        "start_s": Param(float, 0.0, unit="s", doc="start this far into the log", minimum=0.0),
-        "duration_s": Param(float, 0.0, unit="s", doc="play this much of the log (0: to the end)", minimum=0.0),
-        "loop": Param(bool, False, doc="start again at the end"),
-        "burst": Param(int, 200, doc="with rate 0: messages per loop pass (the rest of the graph must keep up)", minimum=1),
-    }
+
+    class Params(NodeParams):
+        file: str = param("", doc="the MCAP log to play (e.g. runs/<run>/log.mcap)")
+        topics: list[str] = param([], doc="topics to play (empty: every topic of the log but node_status)")
+        rate: float = param(1.0, doc="speed factor on the recorded timing (0: as fast as possible)", minimum=0.0)
+        start_s: float = param(0.0, unit="s", doc="start this far into the log", minimum=0.0)
+        duration_s: float = param(0.0, unit="s", doc="play this much of the log (0: to the end)", minimum=0.0)
+        loop: bool = param(False, doc="start again at the end")
+        burst: int = param(200, doc="with rate 0: messages per loop pass (the rest of the graph must keep up)", minimum=1)
+
+    params: Params
 
     @staticmethod
-    def log_path(p) -> str:
+    def log_path(p: Params) -> str:
         """The ``file`` parameter; a relative path is relative to where ``phd launch`` was run."""
         return os.path.join(os.environ.get("PHD_LAUNCH_CWD", os.getcwd()), p.file)
 
     @classmethod
-    def ports_for(cls, p) -> tuple[dict, dict]:
+    def ports_for(cls, p: Params) -> tuple[dict, dict]:
         if not p.file:
             raise ParameterError("file", "the log to replay is required")
         path = cls.log_path(p)

@@ -9,21 +9,23 @@ from __future__ import annotations
 import math
 import time
 
-from passive_haptics.graph.node import Node, Param, Pub
+from passive_haptics.graph.node import Node, NodeParams, Pub, param
 from passive_haptics.messages import JointState
 
 
 class SignalSource(Node):
     description = "Publishes a sinusoidal JointState at rate_hz."
     publishes = {"joint_state": Pub(JointState, "sinusoidal joint angles and velocities")}
-    parameters = {
-        "rate_hz": Param(float, 100.0, unit="Hz", doc="publication rate", minimum=0.1, maximum=20000.0),
-        "joints": Param(int, 2, doc="number of joints", minimum=1, maximum=16),
-        "amplitude_rad": Param(float, 0.5, unit="rad", doc="amplitude a"),
-        "frequency_hz": Param(float, 0.5, unit="Hz", doc="frequency f"),
-        "exit_after_s": Param(float, 0.0, unit="s", doc="exit on its own after this time (0: never)", minimum=0.0),
-        "exit_code": Param(int, 0, doc="exit code when exit_after_s ends the node"),
-    }
+
+    class Params(NodeParams):
+        rate_hz: float = param(100.0, unit="Hz", doc="publication rate", minimum=0.1, maximum=20000.0)
+        joints: int = param(2, doc="number of joints", minimum=1, maximum=16)
+        amplitude_rad: float = param(0.5, unit="rad", doc="amplitude a")
+        frequency_hz: float = param(0.5, unit="Hz", doc="frequency f")
+        exit_after_s: float = param(0.0, unit="s", doc="exit on its own after this time (0: never)", minimum=0.0)
+        exit_code: int = param(0, doc="exit code when exit_after_s ends the node")
+
+    params: Params
 
     def on_start(self) -> None:
         self.t0 = time.monotonic()

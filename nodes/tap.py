@@ -9,17 +9,19 @@ from __future__ import annotations
 import json
 import os
 
-from passive_haptics.graph.node import STATUS_TOPIC, Node, Param
+from passive_haptics.graph.node import STATUS_TOPIC, Node, NodeParams, param
 
 
 class Tap(Node):
     description = "Writes every received message as a JSON line: {\"topic\": ..., \"msg\": {...}}."
     subscribes_all = True
-    parameters = {
-        "file": Param(str, "tap.jsonl", doc="output file, relative to the run directory"),
-        "topics": Param(list, [], doc="topics to take (empty: all)", item_kind=str),
-        "include_status": Param(bool, False, doc="also write node_status heartbeats"),
-    }
+
+    class Params(NodeParams):
+        file: str = param("tap.jsonl", doc="output file, relative to the run directory")
+        topics: list[str] = param([], doc="topics to take (empty: all)")
+        include_status: bool = param(False, doc="also write node_status heartbeats")
+
+    params: Params
 
     def wants_topic(self, topic: str) -> bool:
         if topic == STATUS_TOPIC:

@@ -1,9 +1,11 @@
 """The node base without processes: parameters, timers on absolute deadlines, latest-value dispatch."""
 
+import dataclasses
+
 import pytest
 
 from passive_haptics.graph.bus import topic_frame
-from passive_haptics.graph.node import Node, NodeConfig, Param, ParameterError, Pub, Sub, Timer
+from passive_haptics.graph.node import Node, NodeConfig, NodeParams, Param, ParameterError, Pub, Sub, Timer, param
 from passive_haptics.messages import JointState, encode
 
 
@@ -41,6 +43,80 @@ def test_params_defaults_and_coercion():
 def test_params_rejected(values, fragment):
     with pytest.raises(ParameterError, match=fragment):
         Probe.validate_params(values)
+
+
+class TypedProbe(Node):
+    """Probe's parameters, declared as a dataclass."""
+
+    class Params(NodeParams):
+        gain: float = param(1.0, unit="N/m", minimum=0.0)
+        names: list[str] = param([])
+        mode: str = param("a", choices=("a", "b"))
+        vec: list[float] = param([0.0, 0.0], length=2)
+
+    params: Params
+
+
+def test_typed_params_declare_the_same_table():
+    assert list(TypedProbe.parameters) == ["gain", "names", "mode", "vec"]
+    assert TypedProbe.parameters == Probe.parameters  # kinds, defaults, units and checks from the fields
+    assert TypedProbe.parameters["names"].item_kind is str and TypedProbe.parameters["vec"].item_kind is float
+
+
+@pytest.mark.parametrize("cls", [TypedProbe, Probe])
+def test_params_of_is_a_frozen_typed_instance(cls):
+    """Either form of declaration: self.params is a frozen dataclass of the node's Params class; graph.json
+    gets the same values as a table, in declaration order."""
+    p = cls.params_of({"gain": 2, "names": ["x"]})
+    assert isinstance(p, cls.Params) and isinstance(p, NodeParams) and dataclasses.is_dataclass(p)
+    assert p.gain == 2.0 and type(p.gain) is float and p.names == ["x"] and p.vec == [0.0, 0.0]
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        p.gain = 3.0
+    assert cls.validate_params({"gain": 2, "names": ["x"]}) == {"gain": 2.0, "names": ["x"], "mode": "a", "vec": [0.0, 0.0]}
+    assert list(cls.validate_params({})) == ["gain", "names", "mode", "vec"]
+    assert cls.Params().names == [] and cls.Params().names is not cls.Params().names  # no shared mutable default
+
+
+@pytest.mark.parametrize("values,fragment", [
+    ({"gian": 1.0}, "parameter 'gian': not a parameter of this node (declared: gain, mode, names, vec)"),
+    ({"gain": -1.0}, "parameter 'gain': expected a number ≥ 0.0 [N/m], got -1.0"),
+    ({"names": [1]}, "parameter 'names': expected a list of strings, got [1]"),
+    ({"vec": [1.0]}, "parameter 'vec': expected a list of numbers of length 2, got [1.0]"),
+])
+def test_typed_params_rejected_as_before(values, fragment):
+    for cls in (TypedProbe, Probe):
+        with pytest.raises(ParameterError) as info:
+            cls.params_of(values)
+        assert str(info.value) == fragment and info.value.key == fragment.split("'")[1]
+
+
+def test_check_params_gets_the_typed_instance(tmp_path):
+    class Checked(TypedProbe):
+        @classmethod
+        def check_params(cls, p):
+            if len(p.names) > p.gain:
+                raise ParameterError("names", f"at most gain = {p.gain:g} names")
+
+    with pytest.raises(ParameterError, match="parameter 'names': at most gain = 1 names"):
+        Checked.params_of({"names": ["a", "b"]})
+    node = Checked(NodeConfig(name="c", module="x", run_dir=str(tmp_path), params={"gain": 2.0, "names": ["a", "b"]}))
+    assert isinstance(node.params, TypedProbe.Params) and node.params.names == ["a", "b"]
+    node._sub.close()
+
+
+def test_bad_declarations_are_refused_at_class_definition():
+    with pytest.raises(TypeError, match="declare the parameters once"):
+        class Both(Node):  # noqa: F841
+            parameters = {"a": Param(float, 1.0)}
+
+            class Params(NodeParams):
+                a: float = param(1.0)
+    with pytest.raises(TypeError, match="not a parameter kind|a parameter is a float"):
+        class Odd(NodeParams):  # noqa: F841
+            when: complex = param(1j)
+    with pytest.raises(TypeError, match="declare a parameter with param"):
+        class Bare(NodeParams):  # noqa: F841
+            gain: float = 1.0
 
 
 def test_timer_stays_on_its_grid():
@@ -237,4 +313,24 @@ def test_decode_warnings_are_rate_limited_per_wrong_field(tmp_path, capsys):
     assert warned == ["[probe] rejected message on 'events': JointState: missing field 'q_rad'",
                       "[probe] rejected message on 'events': JointState: missing field 'valid'",
                       "[probe] rejected message on 'events': JointState: missing field 'tau_h_N_m'"]
+    node._sub.close()
+
+
+@pytest.mark.parametrize("keep_all", [False, True])
+def test_relay_keep_all_relays_every_message_of_a_burst(tmp_path, keep_all):
+    """A burst that arrived faster than the relay reads (one batch of the loop): keep_all relays every
+    sample in order; by default only the newest, the superseded ones counted dropped."""
+    from passive_haptics.graph.bus import ipc_endpoint
+    from passive_haptics.nodes.relay import Relay
+
+    node = Relay(NodeConfig(name="relay", module="relay", run_dir=str(tmp_path), pub_endpoint=ipc_endpoint(str(tmp_path), "relay"),
+                            params={"keep_all": keep_all}))
+    assert node.params.keep_all is keep_all and node.subscribes["joint_state"].latest is not keep_all
+    relayed = []
+    publish = node.publish
+    node.publish = lambda port, msg, source_stamp_ns=None: relayed.append(source_stamp_ns) or publish(port, msg, source_stamp_ns)
+    node._dispatch([(topic_frame("joint_state"), make_msg(seq)) for seq in range(5)])
+    assert relayed == ([0, 1, 2, 3, 4] if keep_all else [4])
+    assert node.counters["dropped"] == (0 if keep_all else 4) and node.counters["published"] == len(relayed)
+    node._pub.close()
     node._sub.close()

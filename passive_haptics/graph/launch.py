@@ -34,7 +34,7 @@ import tomllib
 from dataclasses import dataclass, field
 from typing import Any
 
-from passive_haptics.graph.node import STATUS_TOPIC, ParameterError, Params, find_node_class
+from passive_haptics.graph.node import STATUS_TOPIC, ParameterError, find_node_class
 from passive_haptics.graph.runner import resolve_module
 from passive_haptics.messages import REGISTRY, value_text
 
@@ -358,15 +358,16 @@ class _Loader:
         values = {k: v for k, (v, _, _) in self.global_params.items() if k in cls.parameters}
         values.update(params)
         try:
-            spec.params = cls.validate_params(values)
+            typed = cls.params_of(values)
         except ParameterError as exc:
             where = f"{key}.params.{exc.key}" if exc.key else f"{key}.params"
             if exc.key and exc.key not in params and exc.key in self.global_params:
                 _, gfile, gkey = self.global_params[exc.key]
                 raise LaunchError(gfile, gkey, f"{exc} (as given to node {spec.name})") from None
             raise LaunchError(file, where, str(exc)) from None
+        spec.params = typed.as_dict()
         try:
-            pubs, subs = cls.ports_for(Params(spec.params))  # after the parameters: ports may follow from them
+            pubs, subs = cls.ports_for(typed)  # after the parameters: ports may follow from them
         except ParameterError as exc:
             raise LaunchError(file, f"{key}.params.{exc.key}" if exc.key else f"{key}.params", str(exc)) from None
         remap = node.get("remap", {})

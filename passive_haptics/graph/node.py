@@ -19,6 +19,7 @@ stale ones. Timers run on absolute deadlines and do not drift.
 
 from __future__ import annotations
 
+import copy
 import json
 import math
 import os
@@ -26,8 +27,9 @@ import signal
 import sys
 import time
 import traceback
-from dataclasses import dataclass, field
-from typing import Any, Callable
+import typing
+from dataclasses import dataclass, field, fields
+from typing import Any, Callable, ClassVar
 
 import zmq
 
@@ -147,14 +149,78 @@ class Param:
         return value
 
 
-class Params:
-    """Attribute access to a node's validated parameters."""
+_DECL = "node_param"  # field metadata: the Param of a field
 
-    def __init__(self, values: dict):
-        self.__dict__.update(values)
+
+def param(default: Any, *, unit: str = "", doc: str = "", choices: tuple | None = None, length: int | None = None,
+          minimum: float | None = None, maximum: float | None = None) -> Any:
+    """One parameter of a node, a field of its ``Params`` class (a :class:`NodeParams`)::
+
+        stiffness_N_m: float = param(2000.0, unit="N/m", doc="wall stiffness k", minimum=0.0)
+
+    The field's annotation is the kind: ``float``, ``int``, ``bool``, ``str``, ``dict`` (a table),
+    ``list[float]`` (``list[str]``, ``list[dict]``, ...; a bare ``list`` takes any items, which the
+    node checks itself). ``length`` fixes a list's length.
+    """
+    spec = {"default": default, "unit": unit, "doc": doc, "choices": choices, "length": length,
+            "minimum": minimum, "maximum": maximum}
+    if isinstance(default, (list, dict)):  # a fresh copy per instance, as dataclasses want
+        return field(default_factory=lambda: copy.deepcopy(default), metadata={_DECL: spec})
+    return field(default=default, metadata={_DECL: spec})
+
+
+def _kind_of(hint: Any, where: str) -> tuple[type, type]:
+    """(kind, item_kind) of Param from a field's annotation."""
+    origin, args = typing.get_origin(hint) or hint, typing.get_args(hint)
+    if origin in (float, int, bool, str, dict):
+        return origin, float
+    if origin is list:
+        item = args[0] if args else object
+        item = object if item is Any else typing.get_origin(item) or item
+        if item in (float, int, bool, str, list, dict, object):
+            return list, item
+    raise TypeError(f"{where}: a parameter is a float, int, bool, str, dict or list[...], not {hint!r}")
+
+
+@typing.dataclass_transform(kw_only_default=True, frozen_default=True, field_specifiers=(param,))
+class NodeParams:
+    """A node's validated parameters: a frozen dataclass with one field per parameter.
+
+    A node declares them as a subclass named ``Params`` whose fields are made with :func:`param`;
+    subclassing makes it a frozen, keyword-only dataclass (no decorator needed) and derives the
+    name -> :class:`Param` table, ``Node.parameters``, from it. ``self.params`` of a node is an
+    instance, built by ``Node.params_of`` from checked values.
+    """
+
+    __parameters__: ClassVar[dict[str, Param]] = {}
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        dataclass(frozen=True, kw_only=True)(cls)
+        hints = None
+        table = {}
+        for f in fields(cls):
+            decl = f.metadata.get(_DECL)
+            if decl is None:
+                raise TypeError(f"{cls.__qualname__}.{f.name}: declare a parameter with param(...)")
+            if not isinstance(decl, Param):
+                hints = hints if hints is not None else typing.get_type_hints(cls)
+                kind, item_kind = _kind_of(hints[f.name], f"{cls.__qualname__}.{f.name}")
+                decl = Param(kind, item_kind=item_kind, **decl)
+            table[f.name] = decl
+        cls.__parameters__ = table
 
     def as_dict(self) -> dict:
-        return dict(self.__dict__)
+        """The values by name, in declaration order (what graph.json and a node's config hold)."""
+        return {name: getattr(self, name) for name in self.__parameters__}
+
+
+def _params_class(name: str, table: dict[str, Param]) -> type[NodeParams]:
+    """The Params class of a node that declares its parameters the old way, as a name -> Param table."""
+    namespace: dict[str, Any] = {"__annotations__": {n: Any for n in table}, "__qualname__": name}
+    for n, decl in table.items():
+        namespace[n] = field(default_factory=lambda d=decl.default: copy.deepcopy(d), metadata={_DECL: decl})
+    return type(name, (NodeParams,), namespace)
 
 
 @dataclass
@@ -216,11 +282,19 @@ class Timer:
 
 
 class Node:
-    """Base class of every node process. Subclasses declare ports and parameters."""
+    """Base class of every node process. Subclasses declare ports and parameters.
+
+    Parameters: a nested ``class Params(NodeParams)`` with :func:`param` fields (and ``params: Params``
+    so that type checkers know ``self.params``); ``parameters``, the name -> Param table the launcher
+    and ``phd node info`` read, is derived from it. The older form, ``parameters = {name: Param(...)}``,
+    still works: the Params class is then derived from the table.
+    """
 
     publishes: dict[str, Pub] = {}
     subscribes: dict[str, Sub] = {}
+    Params: type[NodeParams] = NodeParams
     parameters: dict[str, Param] = {}
+    params: NodeParams
     description: str = ""
     # A recorder subscribes to every topic of the graph (and node_status) and
     # receives each message, in order, in on_message(topic, msg).
@@ -229,32 +303,50 @@ class Node:
     # recorder must not lose the backlog of a busy moment. 0 for control nodes: stop at once.
     drain_on_stop_s: float = 0.0
 
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        if "Params" in cls.__dict__ and "parameters" in cls.__dict__:
+            raise TypeError(f"{cls.__qualname__}: declare the parameters once, as a Params class or as a parameters table")
+        if "Params" in cls.__dict__:
+            cls.parameters = dict(cls.Params.__parameters__)
+        elif "parameters" in cls.__dict__:
+            cls.Params = _params_class(f"{cls.__qualname__}.Params", cls.parameters)
+
     # -- declarations -----------------------------------------------------
     @classmethod
-    def ports_for(cls, params: "Params") -> tuple[dict, dict]:
-        """(publishes, subscribes) of a node with these parameters: the class's declarations,
-        unless a node's ports follow from its parameters (a log player's topics come from its log)."""
+    def ports_for(cls, params: NodeParams) -> tuple[dict, dict]:
+        """(publishes, subscribes) of a node with these parameters: the class's declarations, unless
+        a node's ports follow from its parameters (a log player's topics come from its log). The one
+        place that decides them: the launcher wires, and the node subscribes, by what this returns."""
         return dict(cls.publishes), dict(cls.subscribes)
 
     @classmethod
-    def validate_params(cls, values: dict) -> dict:
-        """Defaults filled in and every value checked; unknown names are errors."""
-        out = {}
-        unknown = set(values) - set(cls.parameters)
+    def params_of(cls, values: dict) -> NodeParams:
+        """The typed parameters: defaults filled in, every value checked, then ``check_params``.
+        Unknown names are errors (ParameterError naming the parameter)."""
+        decls = cls.Params.__parameters__
+        unknown = set(values) - set(decls)
         if unknown:
             name = sorted(unknown)[0]
-            raise ParameterError(name, f"not a parameter of this node (declared: {', '.join(sorted(cls.parameters)) or 'none'})")
-        for name, decl in cls.parameters.items():
+            raise ParameterError(name, f"not a parameter of this node (declared: {', '.join(sorted(decls)) or 'none'})")
+        out = {}
+        for name, decl in decls.items():
             value = values.get(name, decl.default)
             try:
                 out[name] = decl.coerce(value)
             except ParameterError as exc:
                 raise ParameterError(name, exc.reason) from None
-        cls.check_params(Params(out))
-        return out
+        params = cls.Params(**out)
+        cls.check_params(params)
+        return params
 
     @classmethod
-    def check_params(cls, params: "Params") -> None:
+    def validate_params(cls, values: dict) -> dict:
+        """``params_of`` as a plain table, in declaration order: what graph.json and the node's config hold."""
+        return cls.params_of(values).as_dict()
+
+    @classmethod
+    def check_params(cls, params: NodeParams) -> None:
         """Checks across parameters (lengths that must agree, a matrix that must be regular...).
 
         Raise ParameterError naming the parameter; the launcher calls this before
@@ -265,7 +357,7 @@ class Node:
     def __init__(self, config: NodeConfig, ctx: zmq.Context | None = None):
         self.config = config
         self.name = config.name
-        self.params = Params(self.validate_params(config.params))
+        self.params = self.params_of(config.params)
         self.publishes, self.subscribes = type(self).ports_for(self.params)
         self.run_dir = config.run_dir
         self.ctx = ctx or zmq.Context.instance()
