@@ -344,3 +344,60 @@ def test_lockstep_refuses_a_hardware_bus(tmp_path):
     r = phd("launch", os.path.join("launch", "virtual_wall.toml"), "--dry-run", "device=can", "emulator=false",
             "clock=lockstep", "can_interface=socketcan", "can_channel=can0")
     assert r.returncode == 2 and "parameter 'clock'" in r.stderr and "realtime" in r.stderr, r.stderr
+
+
+# -- the post-run step ------------------------------------------------------------------------------
+@pytest.mark.parametrize("text, key, expected", [
+    ("post_run = 'report.sh'", "launch.post_run", "expected a non-empty list of strings"),
+    ("post_run = []", "launch.post_run", "expected a non-empty list of strings"),
+    ("post_run = [{ a = 1 }]", "launch.post_run", "expected a non-empty list of strings"),
+    ("post_run = ['/nonexistent/report']", "launch.post_run", "/nonexistent/report does not exist"),
+    ("post_run = ['no-such-program-xyz', '${run_dir}']", "launch.post_run", "'no-such-program-xyz' is not found on PATH"),
+    ("report = true\npost_run = ['${python}', '-c', 'pass']", "launch.post_run", "either report = true"),
+    ("report = 'yes'", "launch.report", "expected true or false, got str 'yes'"),
+])
+def test_post_run_checked_before_start(tmp_path, text, key, expected):
+    path = write(str(tmp_path / "bad.toml"), GOOD.replace('name = "t"', f'name = "t"\n{text}', 1))
+    with pytest.raises(LaunchError) as info:
+        load_launch(path, run_dir=str(tmp_path / "run"))
+    assert info.value.key == key and expected in info.value.expected, str(info.value)
+
+
+def test_post_run_command(tmp_path):
+    import sys
+
+    run_dir = str(tmp_path / "run")
+    report = write(str(tmp_path / "report.toml"), GOOD.replace('name = "t"', 'name = "t"\nreport = true', 1))
+    assert load_launch(report, run_dir=run_dir).post_run == [sys.executable, "-m", "passive_haptics.cli", "report", run_dir]
+    own = write(str(tmp_path / "own.toml"), GOOD.replace(
+        'name = "t"', 'name = "t"\npost_run = ["${python}", "-m", "mypkg.report", "${run_dir}", 3]', 1))
+    assert load_launch(own, run_dir=run_dir).post_run == [sys.executable, "-m", "mypkg.report", run_dir, "3"]
+    assert load_launch(write(str(tmp_path / "none.toml"), GOOD), run_dir=run_dir).post_run == []
+
+
+@pytest.mark.process
+def test_post_run_step_runs_after_the_graph_and_never_changes_its_exit_code(tmp_path):
+    """The step runs once the graph has stopped (after the summary), with the run directory; its output
+    shows, and its failure is reported without changing the exit code."""
+    step = ("import os, sys; print('post-run step in', sys.argv[1], os.path.isfile(os.path.join(sys.argv[1], 'graph.json'))); "
+            "print('step stderr', file=sys.stderr); sys.exit(int(sys.argv[2]))")
+    for code in (0, 3):
+        path = write(str(tmp_path / f"g{code}.toml"), f"""
+            [launch]
+            name = "post"
+            post_run = ["${{python}}", "-c", "{step}", "${{run_dir}}", "{code}"]
+
+            [[node]]
+            name = "source"
+            module = "signal_source"
+            required = true
+            params = {{ rate_hz = 50.0, exit_after_s = 0.2 }}
+        """)
+        run_dir = str(tmp_path / f"run{code}")
+        r = phd("launch", path, "--run-dir", run_dir, "--no-console")
+        assert r.returncode == 0, (r.stdout, r.stderr)
+        lines = r.stdout.splitlines()
+        assert lines[-1] == f"post-run step in {os.path.abspath(run_dir)} True", r.stdout
+        assert any(line.startswith("  run directory: ") for line in lines[:-1])  # the summary came first
+        assert "step stderr" in r.stderr
+        assert ("[launch] post-run step failed (exit code 3)" in r.stderr) == (code == 3), r.stderr

@@ -48,7 +48,9 @@ class LaunchError(Exception):
 
 
 LAUNCH_KEYS = {"name": str, "description": str, "duration_s": (int, float), "startup_timeout_s": (int, float),
-               "stop_timeout_s": (int, float), "report": bool}
+               "stop_timeout_s": (int, float), "report": bool, "post_run": list}
+# What `report = true` runs once the graph has stopped: the experiment report of the run (summary, plots).
+REPORT_COMMAND = ("${python}", "-m", "passive_haptics.cli", "report", "${run_dir}")
 ARG_KEYS = {"default", "choices", "doc"}
 INCLUDE_KEYS = {"file", "namespace", "args", "if"}
 NODE_KEYS = {"name", "module", "exec", "namespace", "params", "remap", "respawn", "respawn_delay_s",
@@ -99,6 +101,7 @@ class LaunchDescription:
     topics: dict  # topic -> {"type", "publisher", "subscribers", "endpoint" (externals)}
     files: list[str]  # every launch file read
     declared_args: dict = field(default_factory=dict)  # name -> file, default, value, choices, doc
+    post_run: list = field(default_factory=list)  # the command run after the graph stopped ([]: none)
 
     def node(self, name: str) -> NodeSpec:
         return next(n for n in self.nodes if n.name == name)
@@ -246,8 +249,17 @@ class _Loader:
             if k not in LAUNCH_KEYS:
                 raise LaunchError(path, f"launch.{k}", f"unknown key (expected one of: {', '.join(sorted(LAUNCH_KEYS))})")
         launch = self.subst(launch, scope, path, "launch")
+        if "post_run" in launch:
+            if launch.get("report") is True:
+                raise LaunchError(path, "launch.post_run", "expected either report = true (the experiment report) or "
+                                                           "post_run (another command after the run), not both")
+            launch["post_run"] = _command(launch["post_run"], {}, path, "launch.post_run")
+        elif launch.get("report") is True:
+            launch["post_run"] = _command(self.subst(list(REPORT_COMMAND), scope, path, "launch.report"), {}, path, "launch.report")
         for k, v in launch.items():
             kind = LAUNCH_KEYS[k]
+            if kind is list:
+                continue  # post_run: checked above
             if not isinstance(v, kind) or isinstance(v, bool) and kind is not bool:
                 raise LaunchError(path, f"launch.{k}", f"expected {_type_name(kind)}, got {_describe(v)}")
             if kind is not bool and kind is not str and not (math.isfinite(v) and v >= 0):
@@ -326,14 +338,10 @@ class _Loader:
             raise LaunchError(file, f"{key}.env", "expected a table of strings")
         spec.env = env
         if has_exec:
-            cmd = node["exec"]
-            if not isinstance(cmd, list) or not cmd or not all(isinstance(c, (str, int, float)) for c in cmd):
-                raise LaunchError(file, f"{key}.exec", "expected a non-empty list of strings (the command and its arguments)")
             for k in ("params", "remap", "optional"):
                 if k in node:
                     raise LaunchError(file, f"{key}.{k}", "only node modules take params, remaps and optional ports; this node is an 'exec' command")
-            spec.exec = [str(c) for c in cmd]
-            spec.exec[0] = _check_executable(spec.exec[0], env, file, f"{key}.exec")
+            spec.exec = _command(node["exec"], env, file, f"{key}.exec")
             self.nodes.append(spec)
             return
         module_name = node["module"]
@@ -444,6 +452,15 @@ class _Loader:
                 self.scan_declarations(os.path.join(os.path.dirname(path), file), {**scope, **sub_args})
 
 
+def _command(cmd: Any, env: dict, file: str, key: str) -> list[str]:
+    """A command list (a plain executable node's ``exec``, ``post_run``): strings, its program checked."""
+    if not isinstance(cmd, list) or not cmd or not all(isinstance(c, (str, int, float)) for c in cmd):
+        raise LaunchError(file, key, "expected a non-empty list of strings (the command and its arguments)")
+    out = [str(c) for c in cmd]
+    out[0] = _check_executable(out[0], env, file, key)
+    return out
+
+
 def _check_executable(cmd: str, env: dict, file: str, key: str) -> str:
     """exec[0] of a plain executable, checked now rather than failing at start: a path (absolute, or
     relative to the directory phd launch runs in) must be an executable file and becomes absolute; a bare
@@ -551,6 +568,7 @@ def load_launch(path: str, overrides: dict[str, str] | None = None, run_dir: str
         topics=topics,
         files=loader.files,
         declared_args=loader.declared,
+        post_run=launch.get("post_run", []),
     )
 
 

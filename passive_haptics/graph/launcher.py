@@ -5,6 +5,8 @@ signal), subscribes to every node's ``node_status`` for the console and the
 summary, restarts ``respawn`` nodes, stops the graph when a ``required`` node
 exits or ``duration_s`` has passed, and on Ctrl-C stops every child it started:
 SIGINT, then SIGTERM, then SIGKILL, each after a timeout, by process group.
+Once the graph has stopped it runs the launch file's post-run step, if any
+(``post_run``, or ``report = true``: ``phd report`` on the run), as a child.
 
 Exit code: 0 when the graph ran to its end (duration, Ctrl-C, a required node
 exiting with 0, or every node exiting with 0); 1 when a node could not be
@@ -269,6 +271,7 @@ class Launcher:
             stop["sig"] = signum
 
         old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+        failed = []
         try:
             failed = [c for c in self.children if not self._spawn(c)]
             self.write_manifest("starting")
@@ -293,8 +296,8 @@ class Launcher:
             self._cleanup_sockets()
             self.write_manifest("stopped")
         self._summary()
-        if self.desc.report and os.path.isfile(os.path.join(self.run_dir, "log.mcap")):
-            self._report()
+        if self.desc.post_run and not failed:
+            self._post_run()
         return self._exit_code
 
     def _loop(self, control: Publisher, status: Subscriber, stop: dict) -> None:
@@ -336,19 +339,22 @@ class Launcher:
                 last_draw = now
             time.sleep(0.02)
 
-    def _report(self) -> None:
-        """``phd report`` on the run, as the launch file asks; a failure here never changes the exit code."""
+    def _post_run(self) -> None:
+        """The launch file's post-run step (``report = true``: ``phd report`` on the run): a child process,
+        in the directory ``phd launch`` runs in, its stderr shown and its stdout too unless quiet. Its
+        failure never changes the exit code: the run itself is complete and logged."""
+        cmd = self.desc.post_run
+        sys.stdout.flush()  # the summary comes first
         try:
-            from passive_haptics.records.report import format_summary, report
-
-            summary, files = report(self.run_dir)
-        except Exception as exc:  # the run itself is complete and logged
-            print(f"[launch] report failed: {type(exc).__name__}: {exc}", file=sys.stderr)
-            return
-        if not self.quiet:
-            print(format_summary(summary))
-            for f in files:
-                print(f"  plot               {f}")
+            code = subprocess.run(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL if self.quiet else None,
+                                  env={**os.environ, "PHD_RUN_DIR": self.run_dir}).returncode
+        except OSError as exc:
+            code = f"not started: {exc}"
+        except KeyboardInterrupt:  # Ctrl-C ends the step (subprocess.run kills it); the launcher returns as usual
+            code = "interrupted"
+        if code != 0:
+            print(f"[launch] post-run step failed ({f'exit code {code}' if isinstance(code, int) else code}): "
+                  f"{' '.join(cmd)}", file=sys.stderr)
 
     def _read_status(self, sub: Subscriber) -> None:
         by_name = {c.spec.name: c for c in self.children}

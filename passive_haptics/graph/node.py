@@ -5,7 +5,11 @@ A node module defines one subclass of :class:`Node` and names it ``NODE``::
     class Wall(Node):
         publishes = {"wall_contact": Pub(WallContact)}
         subscribes = {"joint_state": Sub(JointState)}
-        parameters = {"stiffness_N_m": Param(float, 2000.0, unit="N/m", doc="wall stiffness k")}
+
+        class Params(NodeParams):
+            stiffness_N_m: float = param(2000.0, unit="N/m", doc="wall stiffness k")
+
+        params: Params
 
         def on_joint_state(self, msg): ...
     NODE = Wall
