@@ -396,7 +396,7 @@ def cmd_replay(args) -> int:
         try:
             desc = load_launch(path)
         except LaunchError as exc:
-            raise CliError(str(exc).replace(path + ": ", "")) from None
+            raise CliError(f"{exc.key}: {exc.expected}" if exc.key else exc.expected) from None  # the file is ours
         run_dir = args.run_dir or default_run_dir("replay", args.runs)
         return Launcher(desc, run_dir, transport=args.transport, quiet=args.quiet).run()
 
