@@ -1,11 +1,23 @@
 """Logger: records every topic of the graph into an MCAP file in the run directory.
 
 One channel per topic (message encoding ``msgpack``, a JSON Schema per message
-type), ``log_time`` = receipt time (``time.monotonic_ns()``), ``publish_time``
-= ``stamp_ns``, ``sequence`` = ``seq``. The run's ``graph.json`` and launch
-files are attached and its name and arguments stored as metadata when the
-graph starts. The chunk in progress is written out every ``flush_period_s``,
-so a killed logger loses at most that much; a clean stop writes the summary.
+type). Frames are recorded as received, never decoded and packed again: a
+cheap framing check (a msgpack map with the topic's type name and integer
+``seq`` and ``stamp_ns``; ``records.mcaplog.frame_header``) gives the MCAP
+record its ``publish_time`` = ``stamp_ns`` and ``sequence`` = ``seq``; a
+frame that fails it is counted (``bad_frames``), not written. ``log_time`` =
+receipt time on the epoch clock (``time.monotonic_ns()`` + the offset in the
+``clock`` metadata). The run's ``graph.json`` and launch files are attached
+and its name and arguments stored as metadata when the graph starts.
+
+Nothing is lost silently: the queues toward the logger hold ``buffer_s`` of
+traffic (the launcher sizes every publisher's send queue and the logger's
+receive queue from it); a seq gap of a publisher's topic is counted in
+``node_status`` (``lost``, ``lost:<topic>``), and written into the log as a
+``log_drops`` metadata record (which topic, how many, from when to when). The
+chunk in progress is written out every ``flush_period_s``, by a writer thread
+(``writer_thread``) so that compression and file I/O never hold up receiving;
+a killed logger loses at most that much; a clean stop writes the summary.
 See ``docs/records.md``.
 """
 
@@ -17,7 +29,10 @@ import os
 import socket
 import time
 
-from passive_haptics.records.mcaplog import LogWriter
+import msgpack
+
+from passive_haptics.records.mcaplog import DROPS_RECORD, LogWriter, frame_header, type_key
+from passive_haptics.graph.bus import buffer_hwm
 from passive_haptics.graph.node import STATUS_TOPIC, Node, Param, ParameterError
 from passive_haptics.messages import lookup
 
@@ -25,6 +40,8 @@ from passive_haptics.messages import lookup
 class Logger(Node):
     description = "Records every topic (or a selection) into an MCAP file, flushed every flush_period_s."
     subscribes_all = True
+    records_raw = True
+    output_params = ("file",)  # files in the run directory only this node may write (the launch checks)
     drain_on_stop_s = 2.0  # write out the backlog of a busy moment before closing
     parameters = {
         "file": Param(str, "log.mcap", doc="output file, relative to the run directory"),
@@ -33,6 +50,12 @@ class Logger(Node):
         "flush_period_s": Param(float, 0.1, unit="s", doc="write the chunk in progress out at least this often",
                                 minimum=0.001, maximum=10.0),
         "include_status": Param(bool, True, doc="also record node_status heartbeats"),
+        "buffer_s": Param(float, 20.0, unit="s", doc="seconds of traffic the queues toward the logger hold: a logger "
+                          "stalled this long loses nothing", minimum=0.001, maximum=600.0),
+        "buffer_rate_hz": Param(float, 5000.0, unit="msg/s", doc="one publisher's message rate the buffer is sized for",
+                                minimum=1.0, maximum=1e6),
+        "writer_thread": Param(bool, True, doc="compress and write chunks in a thread of their own"),
+        "compression": Param(str, "zstd", doc="chunk compression", choices=("zstd", "lz4", "none")),
     }
 
     @classmethod
@@ -40,6 +63,11 @@ class Logger(Node):
         norm = os.path.normpath(p.file)
         if not p.file or os.path.isabs(p.file) or norm.startswith(".."):
             raise ParameterError("file", f"expected a path inside the run directory, got {p.file!r}")
+
+    @classmethod
+    def queue_hwm(cls, p) -> int:
+        """The high-water mark of the queues toward this logger (the launcher applies it to every node)."""
+        return buffer_hwm(p.buffer_s, p.buffer_rate_hz)
 
     def wants_topic(self, topic: str) -> bool:
         p = self.params
@@ -50,21 +78,34 @@ class Logger(Node):
         return not p.topics or topic in p.topics
 
     def setup(self) -> None:
-        path = os.path.join(self.run_dir, self.params.file)
+        p = self.params
+        path = os.path.join(self.run_dir, p.file)
         os.makedirs(os.path.dirname(path) or ".", exist_ok=True)
         self.path = path
-        self.writer = LogWriter(path)
+        self.writer = LogWriter(path, compression=p.compression, background=p.writer_thread)
+        # frame -> [channel id, type bytes, topic, next seq, last stamp, last log time] or None (not recorded);
         # channels for every recorded topic up front: a topic that never carried a message still shows
+        self.routes: dict[bytes, list | None] = {}
         for topic, type_name in sorted(self.config.all_topics.items()):
+            frame = topic.encode() + b"\0"
             if self.wants_topic(topic):
-                self.writer.add_channel(topic, lookup(type_name))
+                cid = self.writer.add_channel(topic, lookup(type_name))
+                self.routes[frame] = [cid, type_key(type_name), topic, None, 0, 0]
+            else:
+                self.routes[frame] = None
+        self.status_seq: dict[str, list] = {}  # node_status: one seq per publishing node
+        self.status_frame = STATUS_TOPIC.encode() + b"\0"
+        self.pending_drops: dict[str, dict] = {}  # topic -> this flush period's losses
         self.writer.add_metadata("clock", {
-            "log_time": "time.monotonic_ns() of the logger at receipt",
+            "log_time": "time.monotonic_ns() of the logger at receipt + epoch_offset_ns: the epoch clock",
+            "log_time_clock": "epoch",
             "publish_time": "stamp_ns of the message (time.monotonic_ns() of the publishing host)",
+            "epoch_offset_ns": self.writer.clock_offset_ns,
             "monotonic_ns": time.monotonic_ns(), "wall_time_ns": time.time_ns(), "host": socket.gethostname(),
         })
-        self.add_timer(self.params.flush_period_s, self.flush, gated=False)
-        self.counters["written"] = 0
+        self.add_timer(p.flush_period_s, self.flush, gated=False)
+        for name in ("written", "lost", "bad_frames"):
+            self.counters[name] = 0
 
     def on_start(self) -> None:
         manifest_path = os.path.join(self.run_dir, "graph.json")
@@ -86,18 +127,91 @@ class Logger(Node):
             "logger": self.name, "logger_params": self.params.as_dict(),
         })
 
-    def on_message(self, topic: str, msg: dict) -> None:
-        self.writer.write(topic, msg)
-        self.counters["written"] += 1
+    def on_raw(self, frames: list) -> None:
+        log_ns = self.writer.now_ns()  # one receipt time for the batch: taken off the socket together
+        routes = self.routes
+        write = self.writer.write_raw
+        written = 0
+        for frame, payload in frames:
+            route = routes.get(frame, False)
+            if route is None:
+                continue  # a topic this logger does not record
+            if route is False:
+                self.counters["dropped"] += 1  # a frame of no topic of the graph
+                continue
+            head = frame_header(payload, route[1])
+            if head is None:
+                self.bad_frame(route[2])
+                continue
+            seq, stamp = head
+            state = self.publisher_state(payload, route) if frame == self.status_frame else route
+            expected = state[3]
+            if expected is not None and seq != expected:
+                if seq > expected:
+                    self.lost(route[2], state, seq, stamp, log_ns)
+                else:
+                    self.count("seq_restarts")  # a respawned publisher counts from 0 again
+            state[3], state[4], state[5] = seq + 1, stamp, log_ns
+            write(route[0], payload, stamp, seq, log_ns)
+            written += 1
+        self.counters["received"] += written
+        self.counters["written"] += written
+
+    def publisher_state(self, payload: bytes, route: list) -> list:
+        """node_status has a publisher per node, each with its own seq (a few messages a second: decoded)."""
+        try:
+            node = msgpack.unpackb(payload).get("node", "")
+        except Exception:
+            node = ""
+        state = self.status_seq.get(node)
+        if state is None:
+            state = self.status_seq[node] = [None, None, None, None, 0, 0]
+        return state
+
+    def bad_frame(self, topic: str) -> None:
+        self.counters["bad_frames"] += 1
+        self.count("bad_frames:" + topic)
+        self.warn(f"frames on '{topic}' fail the framing check (not msgpack maps of the topic's type with a header)",
+                  key="frames:" + topic)
+
+    def lost(self, topic: str, state: list, seq: int, stamp: int, log_ns: int) -> None:
+        """A seq gap: messages the publisher sent that never came (a queue toward the logger overflowed)."""
+        n = seq - state[3]
+        self.counters["lost"] += n
+        self.count("lost:" + topic, n)
+        d = self.pending_drops.get(topic)
+        if d is None:
+            d = self.pending_drops[topic] = {
+                "topic": topic, "lost": 0, "gaps": 0, "first_lost_seq": state[3],
+                "from_stamp_ns": state[4], "from_log_time_ns": state[5]}
+        d["lost"] += n
+        d["gaps"] += 1
+        d["last_lost_seq"] = seq - 1
+        d["to_stamp_ns"], d["to_log_time_ns"] = stamp, log_ns
+        self.warn(f"lost {n} message(s) on '{topic}' (seq {state[3]}..{seq - 1}); counted and recorded in the log",
+                  key="lost:" + topic)
+
+    def write_drops(self) -> None:
+        for d in self.pending_drops.values():
+            self.writer.add_metadata(DROPS_RECORD, {k: str(v) for k, v in d.items()})
+        self.pending_drops.clear()
 
     def flush(self) -> None:
+        self.write_drops()
         self.writer.flush()
 
     def teardown(self) -> None:
         writer = getattr(self, "writer", None)
         if writer is not None:
+            self.write_drops()
+            c = self.counters
+            writer.add_metadata("log_counts", {
+                "written": c["written"], "lost": c["lost"], "bad_frames": c["bad_frames"],
+                "lost_by_topic": {k[5:]: v for k, v in c.items() if k.startswith("lost:")},
+                "bad_frames_by_topic": {k[11:]: v for k, v in c.items() if k.startswith("bad_frames:")},
+            })
             writer.close()
-            self.info = f"{writer.written} messages in {self.path}"
+            self.info = f"{writer.written} messages in {self.path}" + (f"; LOST {c['lost']} (seq gaps)" if c["lost"] else "")
 
 
 NODE = Logger

@@ -105,11 +105,13 @@ def test_every_published_message_is_in_the_log_with_no_seq_gaps(run):
         assert t["rate_hz"] == pytest.approx(500, rel=0.3)
     times = [x.log_time_ns for x in reader.messages()]
     assert times == sorted(times)
-    # publish_time and sequence of the MCAP records are the header's stamp_ns and seq
+    # publish_time and sequence of the MCAP records are the header's stamp_ns and seq; log_time is on the epoch
+    offset = reader.epoch_offset_ns()
+    assert abs(offset - (time.time_ns() - time.monotonic_ns())) < 60e9  # the same offset as this host's, give or take a clock step
     for log_ns, cid, seq, pub_ns, _ in reader.raw_messages():
         if reader.channels[cid].topic == "joint_state":
             assert (seq, pub_ns) == (by["joint_state"][seq].msg["seq"], by["joint_state"][seq].msg["stamp_ns"])
-            assert log_ns >= pub_ns  # received after it was published (one monotonic clock)
+            assert log_ns - offset >= pub_ns  # received after it was published (one monotonic clock)
 
 
 def test_attachments_and_metadata(run):
@@ -136,9 +138,10 @@ def test_a_killed_logger_leaves_a_file_that_reads_up_to_near_the_kill(run):
     for x in reader.messages(["joint_state", "joint_state_relayed"]):
         assert (x.topic, x.msg["seq"], x.msg["stamp_ns"]) in clean
     # how much the kill lost: the samples after its last flush (reported, not asserted: no timing in tests)
-    lost_s = (run["kill_ns"] - js[-1].log_time_ns) / 1e9
+    received_ns = js[-1].log_time_ns - reader.epoch_offset_ns()  # the logger's monotonic clock
+    lost_s = (run["kill_ns"] - received_ns) / 1e9
     print(f"killed logger: {len(js)} joint_state samples kept, last {lost_s * 1e3:.0f} ms before the kill")
-    assert js[-1].log_time_ns < run["kill_ns"]
+    assert received_ns < run["kill_ns"]
 
 
 def test_phd_log_on_the_run(run, tmp_path):
@@ -169,3 +172,22 @@ def test_phd_log_on_the_run(run, tmp_path):
     assert [tuple(x) for x in LogReader(fox).messages()] == [tuple(x) for x in LogReader(run["killed"]).messages()]
     r = phd("log", "cat", run["log"], "--topics", "brake_drive")
     assert r.returncode == 2 and "--topics brake_drive: not a topic" in r.stderr
+
+
+def test_phd_log_repair_makes_the_killed_loggers_file_whole(run, tmp_path):
+    import mcap.reader
+
+    with open(run["killed"], "rb") as fh:
+        with pytest.raises(Exception):  # the official seeking reader cannot open a killed logger's file
+            list(mcap.reader.make_reader(fh).iter_messages())
+    src = LogReader(run["killed"])
+    expect = [(src.channels[cid].topic, t, pub, seq, p) for t, cid, seq, pub, p in src.raw_messages()]
+    out = str(tmp_path / "repaired.mcap")
+    r = phd("log", "repair", run["killed"], "-o", out)
+    assert r.returncode == 0, r.stderr
+    with open(out, "rb") as fh:
+        reader = mcap.reader.make_reader(fh)
+        got = [(ch.topic, m.log_time, m.publish_time, m.sequence, m.data) for _, ch, m in reader.iter_messages()]
+        assert reader.get_summary().statistics.message_count == len(got)
+    assert got == expect  # every message up to the last flush, as it was
+    assert len([g for g in got if g[0] == "joint_state"]) >= len(run["before"])

@@ -306,14 +306,16 @@ def test_one_topic_carries_one_type():
 
 
 # -- the logger node, in process ------------------------------------------------
-def test_logger_node_filters_attaches_and_closes(tmp_path):
+@pytest.mark.parametrize("writer_thread", [True, False])
+def test_logger_node_filters_attaches_and_closes(tmp_path, writer_thread):
     run = tmp_path / "run"
     (run / "config").mkdir(parents=True)
     (run / "config" / "exp.toml").write_text("[launch]\nname = 'exp'\n")
     (run / "config" / "source.json").write_text("{}")  # node configs are not launch files
     (run / "graph.json").write_text(json.dumps({"name": "exp", "launch_file": "exp.toml", "args": {"duration": 2.0}}))
     config = NodeConfig(name="logger", module="logger", run_dir=str(run),
-                        params={"file": "logs/out.mcap", "exclude": ["noisy"], "flush_period_s": 0.05},
+                        params={"file": "logs/out.mcap", "exclude": ["noisy"], "flush_period_s": 0.05,
+                                "writer_thread": writer_thread},
                         all_topics={"joint_state": "JointState", "noisy": "JointState", "unused": "JointState",
                                     "node_status": "NodeStatus"})
     node = Logger(config)
@@ -321,10 +323,10 @@ def test_logger_node_filters_attaches_and_closes(tmp_path):
         assert [node.wants_topic(t) for t in ("joint_state", "noisy", "node_status")] == [True, False, True]
         node.setup()
         node.on_start()
-        for i in range(5):
-            node.on_message("joint_state", sample(JointState, i))
-        node.on_message("node_status", sample(NodeStatus, 0))
+        frames = [(b"joint_state\0", encode(sample(JointState, i))) for i in range(5)]
+        node.on_raw(frames + [(b"noisy\0", encode(sample(JointState, 0))), (b"node_status\0", encode(sample(NodeStatus, 0)))])
         node.flush()
+        node.writer.sync()
         assert LogReader(str(run / "logs" / "out.mcap")).summary()["message_count"] == 6
         node.teardown()
     finally:
@@ -336,7 +338,11 @@ def test_logger_node_filters_attaches_and_closes(tmp_path):
     assert s["topics"]["unused"]["count"] == 0
     assert [a["name"] for a in s["attachments"]] == ["graph.json", "config/exp.toml"]
     assert s["metadata"]["run"]["name"] == "exp" and json.loads(s["metadata"]["run"]["args"]) == {"duration": 2.0}
-    assert {"monotonic_ns", "wall_time_ns"} <= set(s["metadata"]["clock"])
+    assert {"monotonic_ns", "wall_time_ns", "epoch_offset_ns"} <= set(s["metadata"]["clock"])
+    # frames are written as received: the very payloads, with their header's stamp and seq as publish time and sequence
+    reader = LogReader(str(run / "logs" / "out.mcap"))
+    recorded = [(reader.channels[cid].topic, payload, seq, pub) for _, cid, seq, pub, payload in reader.raw_messages()]
+    assert recorded[:5] == [("joint_state", p, i, sample(JointState, i)["stamp_ns"]) for i, (_, p) in enumerate(frames)]
     assert Logger.validate_params({})["include_status"] is True
     assert not Logger(NodeConfig(name="l", module="logger", params={"include_status": False, "topics": ["a"]})).wants_topic("node_status")
 

@@ -73,7 +73,8 @@ def _short(text: str, limit: int = 60) -> str:
 def _wall_clock(summary: dict, mono_ns: int | None) -> str:
     clock = summary["metadata"].get("clock", {})
     try:
-        wall_ns = int(clock["wall_time_ns"]) + (mono_ns - int(clock["monotonic_ns"]))
+        # log times on the epoch clock are the date already; older logs' monotonic ones are mapped
+        wall_ns = mono_ns if clock.get("log_time_clock") == "epoch" else int(clock["wall_time_ns"]) + (mono_ns - int(clock["monotonic_ns"]))
     except (KeyError, TypeError, ValueError):
         return ""
     return datetime.datetime.fromtimestamp(wall_ns / 1e9).isoformat(sep=" ", timespec="milliseconds")
@@ -102,20 +103,30 @@ def info_lines(s: dict) -> list[str]:
     if run:
         lines.append(f"run:         {run.get('name') or '-'}  launch file {run.get('launch_file') or '-'}  args {run.get('args', '{}')}")
     if s["start_ns"] is not None:
+        epoch = s["metadata"].get("clock", {}).get("log_time_clock") == "epoch"
         for name in ("start", "end"):
             ns = s[f"{name}_ns"]
             wall = _wall_clock(s, ns)
-            lines.append(f"{name + ':':<12} {ns / 1e9:.6f} s (monotonic)" + (f"  {wall}" if wall else ""))
+            lines.append(f"{name + ':':<12} {ns / 1e9:.6f} s ({'epoch' if epoch else 'monotonic'})" + (f"  {wall}" if wall else ""))
     lines.append(f"duration:    {s['duration_s']:.3f} s")
     lines.append(f"messages:    {s['message_count']}" + (f"  (skipped, failing the schema check: {s['bad_messages']})" if s["bad_messages"] else ""))
     for example in s["bad_examples"]:
         lines.append(f"             e.g. {example}")
+    if s.get("lost_messages"):
+        lines.append(f"LOST:        {s['lost_messages']} messages the logger knows it lost (seq gaps, in "
+                     f"{len(s['drops'])} drop records); per topic below")
+        for d in s["drops"][:5]:
+            span = (d.get("to_stamp_ns", 0) - d.get("from_stamp_ns", 0)) / 1e9
+            lines.append(f"             {d['topic']}: {d['lost']} (seq {d.get('first_lost_seq', '?')}..{d.get('last_lost_seq', '?')}) "
+                         f"in {span:.3f} s from {_wall_clock(s, d.get('from_log_time_ns')) or '-'}")
+        if len(s["drops"]) > 5:
+            lines.append(f"             ... {len(s['drops']) - 5} more drop records (--json lists them)")
     lines.append(f"channels:    {len(s['topics'])}")
     width = max([len(t) for t in s["topics"]] + [len(a["name"]) for a in s["attachments"]] + [5])
-    lines.append(f"  {'topic':<{width}}  {'type':<20} {'count':>8} {'rate':>11}  {'seq gaps':>8}  {'bad':>5}")
+    lines.append(f"  {'topic':<{width}}  {'type':<20} {'count':>8} {'rate':>11}  {'seq gaps':>8}  {'lost':>6}  {'bad':>5}")
     for topic, t in s["topics"].items():
-        lines.append(f"  {topic:<{width}}  {t['type']:<20} {t['count']:>8} {t['rate_hz']:>8.1f} Hz  {t['seq_gaps']:>8}  {t['bad']:>5}"
-                     + (f"  ({t['seq_restarts']} restarts)" if t["seq_restarts"] else ""))
+        lines.append(f"  {topic:<{width}}  {t['type']:<20} {t['count']:>8} {t['rate_hz']:>8.1f} Hz  {t['seq_gaps']:>8}  "
+                     f"{t.get('lost', 0):>6}  {t['bad']:>5}" + (f"  ({t['seq_restarts']} restarts)" if t["seq_restarts"] else ""))
     lines.append(f"attachments: {len(s['attachments'])}")
     for a in s["attachments"]:
         lines.append(f"  {a['name']:<{width}}  {a['media_type']:<20} {_size_text(a['size']):>10}")
@@ -287,7 +298,7 @@ def register(subparsers) -> None:
     register_report(subparsers)
     register_replay(subparsers)
     register_record(subparsers)
-    log = subparsers.add_parser("log", help="inspect, plot and export MCAP logs of runs (info, export, plot, cat)",
+    log = subparsers.add_parser("log", help="inspect, plot, export and repair MCAP logs of runs (info, export, plot, cat, diff, repair)",
                                 description="Inspect and export the MCAP logs the logger node writes (see docs/records.md).")
     log.set_defaults(func=lambda args: (log.print_help(), 2)[1])
     sub = log.add_subparsers(dest="log_cmd", metavar="CMD")
@@ -341,6 +352,35 @@ def register(subparsers) -> None:
                    "control topics: " + ", ".join(DETERMINISTIC_TOPICS) + ")")
     p.add_argument("--json", action="store_true", help="the comparison as JSON")
     p.set_defaults(func=cmd_diff)
+
+    p = sub.add_parser("repair", help="rewrite a truncated log (a killed logger's) into a complete, indexed MCAP file",
+                       description="Copy everything up to the last complete record of LOG (schemas, channels, "
+                                   "messages with their times and sequence numbers, attachments, metadata) into OUT "
+                                   "with a summary, indexes and footer, so any MCAP tool opens it.")
+    p.add_argument("log", metavar="LOG", help="MCAP file (truncated or not)")
+    p.add_argument("-o", "--out", required=True, metavar="OUT", help="the repaired file to write (not LOG)")
+    p.add_argument("--json", action="store_true", help="what was done, as JSON")
+    p.set_defaults(func=cmd_repair)
+
+
+def cmd_repair(args) -> int:
+    from passive_haptics.records.mcaplog import repair
+
+    open_log(args.log)
+    if os.path.abspath(args.out) == os.path.abspath(args.log):
+        raise CliError(f"-o {args.out}: the repaired file must be a new file, not LOG")
+    try:
+        result = repair(args.log, args.out)
+    except OSError as exc:
+        raise CliError(f"-o {args.out}: {exc.strerror}") from None
+    if args.json:
+        print(json.dumps(result, indent=1))
+    else:
+        state = "truncated" if result["source_truncated"] else "complete"
+        print(f"wrote {result['messages']} messages to {args.out} (from a {state} log, read up to byte "
+              f"{result['source_bytes_read']} of {result['source_size']})"
+              + (f"; left out {result['orphan_messages']} on undefined channels" if result["orphan_messages"] else ""))
+    return 0
 
 
 def cmd_diff(args) -> int:

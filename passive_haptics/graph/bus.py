@@ -18,6 +18,15 @@ import zmq
 from passive_haptics.messages import MessageError, MessageType, encode
 
 TOPIC_END = b"\0"
+_EVENTS, _POLLIN = int(zmq.EVENTS), int(zmq.POLLIN)  # plain ints: pyzmq's enum arithmetic costs 0.7 µs a message
+# Messages queued per peer (each pipe of a socket) before ZeroMQ drops: the default of a graph without a recorder.
+# A recorder sizes the queues toward it in seconds of traffic instead (``buffer_hwm``; the launcher applies it).
+DEFAULT_HWM = 10000
+
+
+def buffer_hwm(buffer_s: float, rate_hz: float) -> int:
+    """The high-water mark (messages per peer) that holds ``buffer_s`` seconds of one publisher's traffic at ``rate_hz``."""
+    return max(1, int(buffer_s * rate_hz + 0.5))
 
 
 def topic_frame(topic: str) -> bytes:
@@ -38,7 +47,7 @@ class Publisher:
     ``seq`` counts per topic, so a gap on any topic shows a lost message.
     """
 
-    def __init__(self, ctx: zmq.Context, endpoint: str, validate: bool = True, hwm: int = 10000):
+    def __init__(self, ctx: zmq.Context, endpoint: str, validate: bool = True, hwm: int = DEFAULT_HWM):
         self.sock = ctx.socket(zmq.XPUB)
         self.sock.setsockopt(zmq.XPUB_VERBOSE, 1)  # every subscription, even a repeated one
         self.sock.setsockopt(zmq.SNDHWM, hwm)
@@ -96,7 +105,7 @@ class Publisher:
 class Subscriber:
     """One SUB socket, connected to the publishers of the wanted topics."""
 
-    def __init__(self, ctx: zmq.Context, hwm: int = 10000):
+    def __init__(self, ctx: zmq.Context, hwm: int = DEFAULT_HWM):
         self.sock = ctx.socket(zmq.SUB)
         self.sock.setsockopt(zmq.RCVHWM, hwm)
         self.sock.setsockopt(zmq.LINGER, 0)
@@ -128,7 +137,7 @@ class Subscriber:
         sock = self.sock
         recv, opt = sock.recv, sock.getsockopt
         for i in range(limit):
-            if i and not opt(zmq.EVENTS) & zmq.POLLIN:
+            if i and not opt(_EVENTS) & _POLLIN:
                 break
             try:
                 head = recv(zmq.NOBLOCK)
@@ -154,4 +163,4 @@ def split_topic(frame: bytes) -> str:
     return frame[:-1].decode(errors="replace")
 
 
-__all__ = ["Publisher", "Subscriber", "topic_frame", "split_topic", "ipc_endpoint", "MessageError", "TOPIC_END"]
+__all__ = ["Publisher", "Subscriber", "DEFAULT_HWM", "buffer_hwm", "topic_frame", "split_topic", "ipc_endpoint", "MessageError", "TOPIC_END"]

@@ -79,6 +79,8 @@ class NodeSpec:
     env: dict = field(default_factory=dict)
     subscribes_all: bool = False  # a recorder: wired to every topic
     realtime_priority: int = 0  # SCHED_FIFO priority 1-99 for a control-loop node (0: the normal scheduler)
+    queue_hwm: int = 0  # a recorder's: the ZeroMQ queues toward it must hold this many messages per peer (0: default)
+    output_files: dict = field(default_factory=dict)  # parameter -> file in the run directory only this node writes
 
     @property
     def is_exec(self) -> bool:
@@ -391,6 +393,10 @@ class _Loader:
         spec.subscribes = {p: {"topic": topic_of(p), "type": d.type.name, "optional": d.optional or p in optional}
                            for p, d in subs.items()}
         spec.subscribes_all = cls.subscribes_all
+        # a recorder may size the queues toward it and name the files it writes (the logger does)
+        if callable(getattr(cls, "queue_hwm", None)):
+            spec.queue_hwm = int(cls.queue_hwm(Params(spec.params)))
+        spec.output_files = {name: os.path.normpath(spec.params[name]) for name in getattr(cls, "output_params", ())}
         self.nodes.append(spec)
 
     # -- declarations of left-out parts --------------------------------------
@@ -563,6 +569,15 @@ def _wire(loader: _Loader) -> dict:
             other = names[n.name]
             raise LaunchError(n.file, f"{n.key}.name", f"duplicate node name {n.name!r} (also {other.file}: {other.key})")
         names[n.name] = n
+    writers: dict[str, tuple[NodeSpec, str]] = {}  # file in the run directory -> the node that writes it
+    for n in loader.nodes:
+        for param, path in n.output_files.items():
+            if path in writers:
+                other, other_param = writers[path]
+                raise LaunchError(n.file, f"{n.key}.params.{param}",
+                                  f"expected a file of its own in the run directory, but '{path}' is also written by "
+                                  f"node {other.name!r} ({other.file}: {other.key}.params.{other_param})")
+            writers[path] = (n, param)
     topics: dict[str, dict] = {}
     for file, key, ext in loader.externals:
         topics[ext["topic"]] = {"type": ext["type"], "publisher": None, "endpoint": ext["endpoint"],

@@ -122,6 +122,8 @@ class Launcher:
             t["endpoint"] = t["endpoint"] or self.endpoints[t["publisher"]]
         status_subs = [c.spec.name for c in self.children
                        if c.spec.subscribes_all or any(s["topic"] == STATUS_TOPIC for s in c.spec.subscribes.values())]
+        # every queue of the graph holds what its recorders ask for (a publisher cannot tell its recorder pipes apart)
+        queue_hwm = max([c.spec.queue_hwm for c in self.children], default=0)
         for c in self.children:
             if c.spec.is_exec:
                 continue
@@ -148,7 +150,7 @@ class Launcher:
                 topics={**{p: v["topic"] for p, v in c.spec.publishes.items()},
                         **{p: v["topic"] for p, v in c.spec.subscribes.items()}},
                 connect=connect, expected_subscribers=expected, all_topics=all_topics,
-                control_endpoint=self.control_endpoint, run_dir=self.run_dir,
+                control_endpoint=self.control_endpoint, run_dir=self.run_dir, queue_hwm=queue_hwm,
             )
             with open(self._config_path(c), "w") as fh:
                 json.dump(config.__dict__, fh, indent=1)
@@ -486,4 +488,9 @@ class Launcher:
             code = c.exit_codes[-1] if c.exit_codes else "-"
             print(f"  {c.spec.name:<22} {code!s:>5} {c.restarts:>8} {cnt.get('received', 0):>9} {cnt.get('published', 0):>9} "
                   f"{cnt.get('dropped', 0):>8} {cnt.get('decode_errors', 0):>10}")
+        for c in self.children:  # a recorder that knows it lost messages (seq gaps) says so
+            cnt = (c.status or {}).get("counters", {})
+            if cnt.get("lost"):
+                by_topic = ", ".join(f"{k[5:]} {v}" for k, v in sorted(cnt.items()) if k.startswith("lost:"))
+                print(f"  {c.spec.name} LOST {cnt['lost']} messages (seq gaps): {by_topic}; see 'phd log info'")
         print(f"  run directory: {self.run_dir}")

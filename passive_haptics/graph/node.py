@@ -173,6 +173,7 @@ class NodeConfig:
     control_endpoint: str = ""  # the launcher's start signal; '' starts at once
     run_dir: str = "."
     status_period_s: float = 0.5
+    queue_hwm: int = 0  # ZeroMQ high-water mark of the node's sockets, messages per peer (0: the bus default)
 
     @classmethod
     def load(cls, path: str) -> "NodeConfig":
@@ -229,6 +230,9 @@ class Node:
     # On a stop signal, first handle what is already queued (at most this long, s): a
     # recorder must not lose the backlog of a busy moment. 0 for control nodes: stop at once.
     drain_on_stop_s: float = 0.0
+    # A recorder (subscribes_all) that takes the frames as received, undecoded: on_raw((topic frame, payload) list)
+    # instead of on_message; only the launcher's control topic is decoded by the base.
+    records_raw: bool = False
 
     # -- declarations -----------------------------------------------------
     @classmethod
@@ -284,8 +288,9 @@ class Node:
         self._topic_of = {port: config.topics.get(port, port) for port in {**self.publishes, **self.subscribes}}
         # topic frame -> (port, type, latest); the control topic is handled here
         self._routes: dict[bytes, tuple[str, MessageType, bool]] = {}
-        self._pub = Publisher(self.ctx, config.pub_endpoint) if config.pub_endpoint else None
-        self._sub = Subscriber(self.ctx)
+        hwm = {"hwm": config.queue_hwm} if config.queue_hwm else {}
+        self._pub = Publisher(self.ctx, config.pub_endpoint, **hwm) if config.pub_endpoint else None
+        self._sub = Subscriber(self.ctx, **hwm)
         for port, decl in self.subscribes.items():
             topic = self._topic_of[port]
             self._routes[topic_frame(topic)] = (port, decl.type, decl.latest)
@@ -325,6 +330,10 @@ class Node:
 
     def on_message(self, topic: str, msg: dict) -> None:
         """For subscribes_all nodes: every message of every wanted topic, in arrival order."""
+
+    def on_raw(self, frames: list) -> None:
+        """For records_raw nodes: each batch of (topic frame, payload or None when malformed), in arrival
+        order, unchecked and undecoded (topics the node does not want included)."""
 
     def topic(self, port: str) -> str:
         return self._topic_of[port]
@@ -404,6 +413,19 @@ class Node:
         self.publish_status()
 
     def _dispatch(self, batch: list) -> None:
+        if self.records_raw:
+            frames = [f for f in batch if f[0] != b"graph_control\0"]
+            if len(frames) < len(batch):
+                for frame, payload in batch:
+                    if frame == b"graph_control\0" and payload is not None:
+                        self._on_control(payload)
+            if frames:
+                try:
+                    self.on_raw(frames)
+                except Exception:
+                    self.counters["handler_errors"] += 1
+                    self.warn(f"on_raw failed:\n{traceback.format_exc()}", key="handler:raw")
+            return
         last_index: dict[bytes, int] = {}
         for i, (frame, _) in enumerate(batch):
             route = self._routes.get(frame)

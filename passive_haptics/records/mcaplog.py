@@ -26,8 +26,10 @@ import io
 import json
 import math
 import os
+import queue
 import struct
 import sys
+import threading
 import time
 import zlib
 from collections import Counter
@@ -35,10 +37,11 @@ from dataclasses import dataclass, field
 from typing import IO, Any, Iterable, Iterator, NamedTuple
 
 import msgpack
-from mcap.data_stream import ReadDataStream
+from mcap.data_stream import ReadDataStream, RecordBuilder
 from mcap.exceptions import McapError
-from mcap.records import Attachment, Channel, Chunk, Header, Metadata, Schema
-from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, Writer
+from mcap.records import (Attachment, AttachmentIndex, Channel, Chunk, ChunkIndex, DataEnd, Footer, Header, Metadata,
+                          MetadataIndex, Schema, Statistics, SummaryOffset)
+from mcap.writer import LIBRARY_IDENTIFIER
 
 from passive_haptics import __version__
 from passive_haptics.messages import HEADER, REGISTRY, MessageError, MessageType, encode, lookup
@@ -50,9 +53,16 @@ LIBRARY = f"passive-haptics {__version__} ({LIBRARY_IDENTIFIER})"
 STATUS_TOPIC = "node_status"  # many publishers: sequence numbers are per node
 
 _OP_HEADER, _OP_FOOTER, _OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE = 0x01, 0x02, 0x03, 0x04, 0x05
-_OP_CHUNK, _OP_ATTACHMENT, _OP_METADATA, _OP_DATA_END = 0x06, 0x09, 0x0C, 0x0F
+_OP_CHUNK, _OP_MESSAGE_INDEX, _OP_CHUNK_INDEX, _OP_ATTACHMENT = 0x06, 0x07, 0x08, 0x09
+_OP_ATTACHMENT_INDEX, _OP_STATISTICS, _OP_METADATA, _OP_METADATA_INDEX, _OP_DATA_END = 0x0A, 0x0B, 0x0C, 0x0D, 0x0F
 _RECORD_HEAD = struct.Struct("<BQ")
 _MESSAGE_HEAD = struct.Struct("<HIQQ")  # channel id, sequence, log time, publish time
+
+
+# A drop record (MCAP metadata, one per topic and flush period with losses): what the logger knows it lost.
+DROPS_RECORD = "log_drops"
+DROP_INT_FIELDS = frozenset(("lost", "gaps", "first_lost_seq", "last_lost_seq", "from_stamp_ns", "to_stamp_ns",
+                             "from_log_time_ns", "to_log_time_ns"))
 
 
 class LogFileError(Exception):
@@ -100,7 +110,17 @@ def json_schema(mtype: MessageType) -> dict:
 
 
 # -- writing --------------------------------------------------------------------
-_COMPRESSION = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}
+_COMPRESSION = ("zstd", "lz4", "none")
+_MESSAGE_RECORD = struct.Struct("<BQHIQQ")  # opcode, length, then the message head: one pack per message
+_MESSAGE_RECORD_SIZE = _MESSAGE_RECORD.size
+_CHUNK_HEAD = struct.Struct("<QQQI")  # start time, end time, uncompressed size, uncompressed CRC
+
+
+def epoch_offset_ns() -> int:
+    """``time.time_ns() - time.monotonic_ns()`` now: log times are monotonic readings moved onto the epoch
+    by this one offset, so they never step back (an NTP step changes no log time) and stay comparable with
+    the stamps (``log_time_ns - offset`` is the receiving host's ``time.monotonic_ns()``)."""
+    return time.time_ns() - time.monotonic_ns()
 
 
 class LogWriter:
@@ -112,33 +132,111 @@ class LogWriter:
     also closed when it exceeds ``chunk_size`` bytes. ``fsync`` makes every
     flush durable against power loss too (a killed process loses nothing the
     OS has already been given).
+
+    Schemas and channels are written at the top level when they are added,
+    before any chunk that uses them, and again in the summary. The default
+    ``log_time`` is the epoch clock (:func:`epoch_offset_ns`); ``clock_offset_ns``
+    is the offset in use. With ``background``, chunks are built, compressed and
+    written by a thread of the writer's own (compression and file writes
+    release the GIL): :meth:`write_raw` only appends to the chunk in progress,
+    and every record reaches the file in the order it was given.
     """
 
     def __init__(self, output: str | IO[bytes], encoding: str = "msgpack", compression: str = "zstd",
-                 chunk_size: int = 1 << 20, fsync: bool = False, library: str = LIBRARY):
+                 chunk_size: int = 1 << 20, fsync: bool = False, library: str = LIBRARY, background: bool = False):
         if encoding not in ENCODINGS:
             raise ValueError(f"encoding must be one of {ENCODINGS}, got {encoding!r}")
         if compression not in _COMPRESSION:
-            raise ValueError(f"compression must be one of {tuple(_COMPRESSION)}, got {compression!r}")
+            raise ValueError(f"compression must be one of {_COMPRESSION}, got {compression!r}")
         self._own = isinstance(output, (str, os.PathLike))
         self._fh = open(output, "wb") if self._own else output
         self.path = os.fspath(output) if self._own else getattr(output, "name", "")
         self.encoding = encoding
+        self.compression = compression
+        self.chunk_size = chunk_size
         self.fsync = fsync
-        self._w = Writer(self._fh, chunk_size=chunk_size, compression=_COMPRESSION[compression])
-        self._w.start(profile="", library=library)
-        self._schemas: dict[str, int] = {}
-        self._channels: dict[str, tuple[int, str]] = {}  # topic -> (channel id, type name)
+        self.clock_offset_ns = epoch_offset_ns()
         self._encode = encode if encoding == "msgpack" else _json_bytes
-        self._last_log_ns = 0
+        self._compress = _compressor(compression)
+        self._pos = 0
+        self._schemas: dict[str, int] = {}
+        self._schema_records: list[Schema] = []
+        self._channels: dict[str, tuple[int, str]] = {}  # topic -> (channel id, type name)
+        self._channel_records: list[Channel] = []
+        self._rows: list = []  # the chunk in progress: (channel id, sequence, log time, publish time, payload)
+        self._rows_size = 0
+        self._chunk_indexes: list[ChunkIndex] = []
+        self._attachment_indexes: list[AttachmentIndex] = []
+        self._metadata_indexes: list[MetadataIndex] = []
+        self._channel_counts: Counter = Counter()
+        self._time_span: list[int] = []  # [first, last] log time written
         self.written = 0
         self.closed = False
+        self.error: BaseException | None = None  # the writer thread's, raised again on the next call
+        self._jobs: queue.Queue | None = None
+        self._thread: threading.Thread | None = None
+        if background:
+            self._jobs = queue.Queue()
+            self._thread = threading.Thread(target=self._work, name="log-writer", daemon=True)
+            self._thread.start()
+        self._out(MAGIC)
+        self._record(Header(profile="", library=library))
 
+    # -- output, in order (here or in the writer thread) --------------------------
+    def _do(self, job, *args) -> None:
+        if self._jobs is None:
+            job(*args)
+            return
+        if self.error is not None:
+            raise LogWriterError(f"{self.path}: the writer thread failed: {self.error!r}") from self.error
+        self._jobs.put((job, args))
+
+    def _work(self) -> None:
+        while True:
+            job, args = self._jobs.get()
+            try:
+                if job is None:
+                    return
+                if self.error is None:
+                    job(*args)
+            except BaseException as exc:  # kept for the caller; later jobs are skipped
+                self.error = exc
+            finally:
+                self._jobs.task_done()
+
+    def sync(self) -> None:
+        """Wait until the writer thread has done everything asked of it so far (a flush: on disk)."""
+        if self._jobs is not None:
+            self._jobs.join()
+        if self.error is not None:
+            raise LogWriterError(f"{self.path}: the writer thread failed: {self.error!r}") from self.error
+
+    def _out(self, data: bytes) -> None:
+        self._fh.write(data)
+        self._pos += len(data)
+
+    def _record(self, record) -> int:
+        """Write one mcap.records record at the top level; returns its offset."""
+        builder = RecordBuilder()
+        record.write(builder)
+        offset = self._pos
+        self._out(builder.end())
+        return offset
+
+    # -- channels -----------------------------------------------------------------
     def schema_id(self, mtype: MessageType) -> int:
         sid = self._schemas.get(mtype.name)
         if sid is None:
             data = json.dumps(json_schema(mtype), ensure_ascii=False).encode()
-            sid = self._schemas[mtype.name] = self._w.register_schema(mtype.name, SCHEMA_ENCODING, data)
+            sid = self.add_schema(mtype.name, SCHEMA_ENCODING, data)
+        return sid
+
+    def add_schema(self, name: str, encoding: str, data: bytes) -> int:
+        """A schema record as given (``repair`` copies a log's own); ``schema_id`` makes ours."""
+        sid = self._schemas[name] = len(self._schema_records) + 1
+        schema = Schema(id=sid, data=data, encoding=encoding, name=name)
+        self._schema_records.append(schema)
+        self._do(self._record, schema)
         return sid
 
     def add_channel(self, topic: str, mtype: MessageType, metadata: dict[str, str] | None = None) -> int:
@@ -149,9 +247,21 @@ class LogWriter:
                 raise MessageError(f"topic '{topic}' carries {known[1]} in this log, not {mtype.name}")
             return known[0]
         meta = {"type": mtype.name, "version": str(mtype.version), **(metadata or {})}
-        cid = self._w.register_channel(topic, self.encoding, self.schema_id(mtype), meta)
-        self._channels[topic] = (cid, mtype.name)
+        return self.add_channel_as(topic, self.encoding, self.schema_id(mtype), mtype.name, meta)
+
+    def add_channel_as(self, topic: str, encoding: str, schema_id: int, type_name: str, metadata: dict[str, str]) -> int:
+        """A channel record as given (``repair`` copies a log's own)."""
+        cid = len(self._channel_records) + 1
+        channel = Channel(id=cid, topic=topic, message_encoding=encoding, schema_id=schema_id, metadata=dict(metadata))
+        self._channel_records.append(channel)
+        self._channels[topic] = (cid, type_name)
+        self._do(self._record, channel)
         return cid
+
+    # -- messages -----------------------------------------------------------------
+    def now_ns(self) -> int:
+        """The log time of a message received now (epoch clock)."""
+        return time.monotonic_ns() + self.clock_offset_ns
 
     def write(self, topic: str, msg: dict, log_time_ns: int | None = None) -> None:
         """One validated message (a map with its header), received at ``log_time_ns`` (default: now)."""
@@ -160,38 +270,143 @@ class LogWriter:
         self.write_raw(cid, self._encode(msg), msg["stamp_ns"], msg["seq"], log_time_ns)
 
     def write_raw(self, channel_id: int, payload: bytes, publish_time_ns: int, seq: int, log_time_ns: int | None = None) -> None:
-        """A payload as it is, on a channel from :meth:`add_channel` (replay, tests of bad payloads)."""
-        if log_time_ns is None:
-            log_time_ns = max(time.monotonic_ns(), self._last_log_ns)
-        self._last_log_ns = log_time_ns
-        self._w.add_message(channel_id, log_time_ns, payload, publish_time_ns, seq & 0xFFFFFFFF)
+        """A payload as it is, on a channel from :meth:`add_channel` (the logger's frames, replay, repair)."""
+        self._rows.append((channel_id, seq & 0xFFFFFFFF, self.now_ns() if log_time_ns is None else log_time_ns,
+                           publish_time_ns, payload))
+        self._rows_size += _MESSAGE_RECORD_SIZE + len(payload)
         self.written += 1
+        if self._rows_size > self.chunk_size:
+            self._seal()
 
+    def _seal(self) -> None:
+        if self._rows:
+            rows, self._rows, self._rows_size = self._rows, [], 0
+            self._do(self._write_chunk, rows)
+
+    def _write_chunk(self, rows: list) -> None:
+        """One chunk record and its message indexes (MCAP's layout: the indexes follow their chunk)."""
+        parts = []
+        index: dict[int, list] = {}
+        pack = _MESSAGE_RECORD.pack
+        offset = 0
+        for cid, seq, log_ns, pub_ns, payload in rows:
+            n = len(payload)
+            parts.append(pack(_OP_MESSAGE, _MESSAGE_HEAD.size + n, cid, seq, log_ns, pub_ns))
+            parts.append(payload)
+            entries = index.get(cid)
+            if entries is None:
+                entries = index[cid] = []
+            entries.append(log_ns)
+            entries.append(offset)
+            offset += _MESSAGE_RECORD_SIZE + n
+        data = b"".join(parts)
+        start = min(min(e[0::2]) for e in index.values())
+        end = max(max(e[0::2]) for e in index.values())
+        packed, name = self._compress(data)
+        name_bytes = name.encode()
+        head = (_CHUNK_HEAD.pack(start, end, len(data), zlib.crc32(data)) + struct.pack("<I", len(name_bytes))
+                + name_bytes + struct.pack("<Q", len(packed)))
+        chunk_offset = self._pos
+        self._out(_RECORD_HEAD.pack(_OP_CHUNK, len(head) + len(packed)) + head)
+        self._out(packed)
+        chunk_length = self._pos - chunk_offset
+        index_offsets = {}
+        index_start = self._pos
+        for cid, entries in index.items():
+            index_offsets[cid] = self._pos
+            body = struct.pack(f"<HI{len(entries)}Q", cid, 8 * len(entries), *entries)
+            self._out(_RECORD_HEAD.pack(_OP_MESSAGE_INDEX, len(body)) + body)
+            self._channel_counts[cid] += len(entries) // 2
+        self._chunk_indexes.append(ChunkIndex(
+            message_start_time=start, message_end_time=end, chunk_start_offset=chunk_offset, chunk_length=chunk_length,
+            message_index_offsets=index_offsets, message_index_length=self._pos - index_start,
+            compression=name, compressed_size=len(packed), uncompressed_size=len(data)))
+        if self._time_span:
+            self._time_span = [min(self._time_span[0], start), max(self._time_span[1], end)]
+        else:
+            self._time_span = [start, end]
+
+    # -- attachments and metadata ---------------------------------------------------
     def attach(self, name: str, data: bytes, media_type: str = "application/octet-stream",
                log_time_ns: int | None = None, create_time_ns: int = 0) -> None:
-        self._w.add_attachment(create_time_ns, time.monotonic_ns() if log_time_ns is None else log_time_ns, name, media_type, data)
+        record = Attachment(create_time=create_time_ns, log_time=self.now_ns() if log_time_ns is None else log_time_ns,
+                            name=name, media_type=media_type, data=data)
+        self._do(self._write_attachment, record)
+
+    def _write_attachment(self, a: Attachment) -> None:
+        offset = self._record(a)
+        self._attachment_indexes.append(AttachmentIndex(
+            offset=offset, length=self._pos - offset, log_time=a.log_time, create_time=a.create_time,
+            data_size=len(a.data), name=a.name, media_type=a.media_type))
         self._fh.flush()
 
     def add_metadata(self, name: str, values: dict[str, Any]) -> None:
-        """A metadata record; values that are not strings are stored as JSON."""
-        self._w.add_metadata(name, {k: v if isinstance(v, str) else json.dumps(v) for k, v in values.items()})
+        """A metadata record; values that are not strings are stored as JSON. Names may repeat (``log_drops``)."""
+        record = Metadata(name=name, metadata={k: v if isinstance(v, str) else json.dumps(v) for k, v in values.items()})
+        self._do(self._write_metadata, record)
+
+    def _write_metadata(self, m: Metadata) -> None:
+        offset = self._record(m)
+        self._metadata_indexes.append(MetadataIndex(offset=offset, length=self._pos - offset, name=m.name))
         self._fh.flush()
 
+    # -- flush and close ------------------------------------------------------------
     def flush(self) -> None:
-        """Close the chunk in progress and hand everything to the OS: it is now readable and survives a kill."""
-        self._w.flush()
+        """Close the chunk in progress and hand everything to the OS: it is now readable and survives a kill.
+
+        With ``background``, this happens in the writer thread, soon after the call."""
+        self._seal()
+        self._do(self._flush_file)
+
+    def _flush_file(self) -> None:
+        self._fh.flush()
         if self.fsync and hasattr(self._fh, "fileno"):
             os.fsync(self._fh.fileno())
 
     def close(self) -> None:
-        """Write the summary (schemas, channels, statistics, indexes) and the footer."""
+        """Write the summary (schemas, channels, statistics, indexes) and the footer; waits for the writer thread."""
         if self.closed:
             return
         self.closed = True
-        self._w.finish()
-        self._fh.flush()
+        self._seal()
+        self._do(self._finish)
+        if self._thread is not None:
+            self._jobs.put((None, ()))
+            self._thread.join()
         if self._own:
             self._fh.close()
+        if self.error is not None:
+            raise LogWriterError(f"{self.path}: writing failed: {self.error!r}") from self.error
+
+    def _finish(self) -> None:
+        self._record(DataEnd(data_section_crc=0))
+        summary_start = self._pos
+        builder = RecordBuilder()
+        offsets = []
+        start, end = self._time_span or (0, 0)
+        stats = Statistics(
+            message_count=sum(self._channel_counts.values()), schema_count=len(self._schema_records),
+            channel_count=len(self._channel_records), attachment_count=len(self._attachment_indexes),
+            metadata_count=len(self._metadata_indexes), chunk_count=len(self._chunk_indexes),
+            message_start_time=start, message_end_time=end, channel_message_counts=dict(self._channel_counts))
+        for opcode, records in ((_OP_SCHEMA, self._schema_records), (_OP_CHANNEL, self._channel_records),
+                                (_OP_STATISTICS, [stats]), (_OP_CHUNK_INDEX, self._chunk_indexes),
+                                (_OP_ATTACHMENT_INDEX, self._attachment_indexes), (_OP_METADATA_INDEX, self._metadata_indexes)):
+            group_start = builder.count
+            for r in records:
+                r.write(builder)
+            if builder.count > group_start:
+                offsets.append(SummaryOffset(group_opcode=opcode, group_start=summary_start + group_start,
+                                             group_length=builder.count - group_start))
+        offsets_start = summary_start + builder.count
+        for o in offsets:
+            o.write(builder)
+        summary = builder.end()
+        crc = zlib.crc32(struct.pack("<BQQQ", _OP_FOOTER, 20, summary_start, offsets_start), zlib.crc32(summary))
+        self._out(summary)
+        self._record(Footer(summary_start=summary_start, summary_offset_start=offsets_start, summary_crc=crc))
+        self._out(MAGIC)
+        self._fh.flush()
 
     def __enter__(self) -> "LogWriter":
         return self
@@ -200,8 +415,79 @@ class LogWriter:
         self.close()
 
 
+class LogWriterError(Exception):
+    """Writing a log failed (in the writer thread: disk full, file closed under it)."""
+
+
+def _compressor(name: str):
+    """compress(data) -> (bytes, the chunk's compression name)."""
+    if name == "zstd":
+        import zstandard
+
+        ctx = zstandard.ZstdCompressor(level=1)  # one context, reused: no set-up per chunk
+        return lambda data: (ctx.compress(data), "zstd")
+    if name == "lz4":
+        import lz4.frame
+
+        return lambda data: (lz4.frame.compress(data), "lz4")
+    return lambda data: (data, "")
+
+
 def _json_bytes(msg: dict) -> bytes:
     return json.dumps(msg, separators=(",", ":"), ensure_ascii=False).encode()
+
+
+# -- the framing check of a recorder ---------------------------------------------------
+_MAP_HEADS = frozenset(range(0x80, 0x90)) | {0xDE, 0xDF}
+_SEQ_KEY = b"\xa3seq"
+_STAMP_KEY = b"\xa8stamp_ns"
+_UINT = {0xCC: struct.Struct(">B"), 0xCD: struct.Struct(">H"), 0xCE: struct.Struct(">I"), 0xCF: struct.Struct(">Q")}
+
+
+def type_key(type_name: str) -> bytes:
+    """The bytes a payload of this type carries for its ``type`` header field (key and value)."""
+    return b"\xa4type" + msgpack.packb(type_name)
+
+
+def frame_header(payload: bytes | None, type_bytes: bytes) -> tuple[int, int] | None:
+    """(seq, stamp_ns) of a wire payload without decoding it, or None when it fails the framing check.
+
+    The check: a msgpack map, carrying ``type_bytes`` (:func:`type_key` of the
+    topic's type), with non-negative integer ``seq`` and ``stamp_ns`` header
+    fields. Byte searches, not a parse: messages are validated where they are
+    published, and readers validate every message again on read. A payload in
+    which a header key's bytes occur more than once (inside a string or as a
+    key of a map field) is parsed instead.
+    """
+    if not payload or payload[0] not in _MAP_HEADS or type_bytes not in payload:
+        return None
+    i = payload.rfind(_SEQ_KEY) + 4
+    j = payload.rfind(_STAMP_KEY) + 9
+    if i < 4 or j < 9:
+        return None
+    if payload.find(_SEQ_KEY) != i - 4 or payload.find(_STAMP_KEY) != j - 9:
+        return _decoded_header(payload, type_bytes)  # the key's bytes occur twice (a string, a map key): parse
+    try:  # a positive fixint, or uint 8/16/32/64 (msgpack packs every integer ≥ 0 as one of them)
+        b = payload[i]
+        seq = b if b < 0x80 else _UINT[b].unpack_from(payload, i + 1)[0]
+        b = payload[j]
+        stamp = b if b < 0x80 else _UINT[b].unpack_from(payload, j + 1)[0]
+    except (IndexError, KeyError, struct.error):
+        return None
+    return seq, stamp
+
+
+def _decoded_header(payload: bytes, type_bytes: bytes) -> tuple[int, int] | None:
+    try:
+        msg = msgpack.unpackb(payload, raw=False, strict_map_key=True)
+    except Exception:
+        return None
+    if type(msg) is not dict or type(msg.get("type")) is not str or type_key(msg["type"]) != type_bytes:
+        return None
+    seq, stamp = msg.get("seq"), msg.get("stamp_ns")
+    if type(seq) is not int or type(stamp) is not int or seq < 0 or stamp < 0:
+        return None
+    return seq, stamp
 
 
 # -- reading --------------------------------------------------------------------
@@ -220,6 +506,7 @@ class ChannelInfo:
     schema_encoding: str
     metadata: dict
     mtype: MessageType | None = None  # None: a type this build does not know
+    schema_id: int = 0
 
 
 @dataclass
@@ -272,6 +559,7 @@ class LogReader:
         self._schemas: dict[int, Schema] = {}
         self.attachments: list[AttachmentInfo] = []
         self.metadata: dict[str, dict] = {}
+        self.metadata_records: list[tuple[str, dict]] = []  # every metadata record, in file order
         self.library = ""
         self.profile = ""
         self.truncated = False
@@ -356,7 +644,7 @@ class LogReader:
                 name = schema.name if schema else c.metadata.get("type", "")
                 mtype = REGISTRY.get(name)
                 self.channels[c.id] = ChannelInfo(c.id, c.topic, c.message_encoding, name,
-                                                  schema.encoding if schema else "", dict(c.metadata), mtype)
+                                                  schema.encoding if schema else "", dict(c.metadata), mtype, c.schema_id)
             elif opcode == _OP_HEADER:
                 h = Header.read(stream)
                 self.library, self.profile = h.library, h.profile
@@ -365,7 +653,8 @@ class LogReader:
                 self.attachments.append(AttachmentInfo(a.name, a.media_type, a.log_time, a.create_time, a.data))
             elif opcode == _OP_METADATA:
                 m = Metadata.read(stream)
-                self.metadata[m.name] = dict(m.metadata)
+                self.metadata[m.name] = dict(m.metadata)  # the last of a name
+                self.metadata_records.append((m.name, dict(m.metadata)))
         except (McapError, UnicodeDecodeError, struct.error):
             self._bad_record(f"unreadable record (opcode 0x{opcode:02x})")
 
@@ -553,6 +842,10 @@ class LogReader:
                 elif seq <= prev:
                     s["seq_restarts"] += 1  # a respawned publisher counts from 0 again
             last_seq[key] = seq
+        drops = self.drops()
+        lost = Counter()
+        for d in drops:
+            lost[d["topic"]] += d["lost"]
         topics = {}
         for ch in sorted(self.channels.values(), key=lambda c: c.topic):
             s = per.get(ch.topic, {"count": 0, "first_ns": None, "last_ns": None, "seq_gaps": 0, "seq_restarts": 0})
@@ -560,6 +853,7 @@ class LogReader:
             topics[ch.topic] = {
                 "type": ch.schema_name, "encoding": ch.encoding, "schema_encoding": ch.schema_encoding,
                 **s, "rate_hz": (s["count"] - 1) / span if span > 0 else 0.0, "bad": self.bad.get(ch.topic, 0),
+                "lost": lost.get(ch.topic, 0),
             }
         return {
             "file": self.path, "file_size": self.file_size, "bytes_read": self.bytes_read,
@@ -567,6 +861,7 @@ class LogReader:
             "message_count": sum(s["count"] for s in per.values()),
             "bad_messages": sum(self.bad.values()), "bad_examples": list(self.bad_examples),
             "corrupt_chunks": self.corrupt_chunks,
+            "lost_messages": sum(lost.values()), "drops": drops,
             "start_ns": first_ns, "end_ns": last_ns,
             "duration_s": (last_ns - first_ns) / 1e9 if first_ns is not None else 0.0,
             "topics": topics,
@@ -574,6 +869,31 @@ class LogReader:
                             for a in self.attachments],
             "metadata": self.metadata,
         }
+
+    def epoch_offset_ns(self) -> int:
+        """What a log time minus is the receiving host's ``time.monotonic_ns()`` (the ``clock`` metadata; after a
+        scan): the logger's epoch offset, 0 for a log of monotonic log times (written before log times were epoch)."""
+        clock = self.metadata.get("clock", {})
+        try:
+            return int(clock["epoch_offset_ns"]) if clock.get("log_time_clock") == "epoch" else 0
+        except (KeyError, ValueError):
+            return 0
+
+    def drops(self) -> list[dict]:
+        """The logger's drop records (after a scan): messages it knows it lost, per topic and stretch of time."""
+        out = []
+        for name, values in self.metadata_records:
+            if name != DROPS_RECORD:
+                continue
+            d = {}
+            for k, v in values.items():
+                try:
+                    d[k] = int(v) if k in DROP_INT_FIELDS else v
+                except ValueError:
+                    d[k] = v
+            if type(d.get("lost")) is int and d.get("topic"):
+                out.append(d)
+        return out
 
     def attachment(self, name: str) -> bytes | None:
         """The data of the attachment called ``name`` (after a scan; scans if none was made)."""
@@ -604,6 +924,47 @@ def _decompress(chunk: Chunk) -> bytes:
 
         return lz4.frame.decompress(chunk.data)
     raise ValueError(f"unknown chunk compression {chunk.compression!r}")
+
+
+def repair(source: str | os.PathLike, output: str | os.PathLike, compression: str = "zstd") -> dict:
+    """Rewrite a log (truncated by a killed writer, or cut) into a complete, indexed MCAP file.
+
+    Everything up to the source's last complete record is kept as it was:
+    schemas, channels, every message (payload, log time, publish time,
+    sequence), attachments and metadata records; a ``repair`` metadata record
+    says where it came from. Messages on a channel the file never defined
+    are left out and counted. Returns what was done.
+    """
+    if os.path.abspath(source) == os.path.abspath(output):
+        raise ValueError("repair writes a new file: the output must not be the input")
+    reader = LogReader(source, validate=False)
+    channel_ids: dict[int, int] = {}
+    schema_ids: dict[int, int] = {}
+    kept = orphans = 0
+    with LogWriter(output, compression=compression) as out:
+        for log_ns, cid, seq, pub_ns, payload in reader.raw_messages():
+            new = channel_ids.get(cid)
+            if new is None:
+                ch = reader.channels.get(cid)
+                if ch is None:
+                    orphans += 1
+                    continue
+                sid = schema_ids.get(ch.schema_id, 0)
+                schema = reader._schemas.get(ch.schema_id)
+                if schema is not None and ch.schema_id not in schema_ids:
+                    sid = schema_ids[ch.schema_id] = out.add_schema(schema.name, schema.encoding, schema.data)
+                new = channel_ids[cid] = out.add_channel_as(ch.topic, ch.encoding, sid, ch.schema_name, ch.metadata)
+            out.write_raw(new, payload, pub_ns, seq, log_ns)
+            kept += 1
+        for a in reader.attachments:
+            out.attach(a.name, a.data, a.media_type, a.log_time_ns, a.create_time_ns)
+        for name, values in reader.metadata_records:
+            out.add_metadata(name, values)
+        done = {"source": os.fspath(source), "source_truncated": reader.truncated, "source_library": reader.library,
+                "source_bytes_read": reader.bytes_read, "source_size": reader.file_size, "messages": kept,
+                "orphan_messages": orphans, "corrupt_chunks": reader.corrupt_chunks}
+        out.add_metadata("repair", done)
+    return {**done, "output": os.fspath(output)}
 
 
 def read_log(path: str | os.PathLike, topics: Iterable[str] | None = None) -> dict[str, list[LogMessage]]:

@@ -129,6 +129,9 @@ def run_summary(run_dir: str, run: dict | None = None) -> dict:
     # lost: gone in transport (seq gaps); superseded: a node acted on a newer sample of a burst (latest value)
     out["superseded_states"] = unanswered
     out["lost_control_messages"] = gaps
+    log = run["log"]
+    out["log_truncated"] = bool(log.get("truncated"))
+    out["log_bytes_read"], out["log_file_size"] = log.get("bytes_read", 0), log.get("file_size", 0)
     counters = run.get("node_counters") or {}
     out["node_counters"] = counters
     out["lockstep_timeouts"] = int(sum(c.get("lockstep_timeouts", 0) for c in counters.values()))
@@ -188,6 +191,10 @@ def format_summary(s: dict) -> str:
         return f"p50 {v['p50_us']:.0f} µs, p99 {v['p99_us']:.0f} µs, max {v['max_us']:.0f} µs (n = {v['n']})" if v.get("n") else "–"
 
     lines = [f"run {s.get('name')}: {s['run_dir']}"]
+    if s.get("log_truncated"):
+        lines.append(f"  log                TRUNCATED (no footer: the logger was killed or the file cut); read up to "
+                     f"byte {s.get('log_bytes_read', 0)} of {s.get('log_file_size', 0)}: the figures below cover only "
+                     f"that. 'phd log repair' rewrites it complete")
     if "sim_time_s" in s:
         lines.append(f"  simulated time     {s['sim_time_s']:.3f} s, {s.get('ticks', 0)} samples")
     if "penetration_max_m" in s:
