@@ -95,7 +95,7 @@ class Logger(Node):
                 self.routes[frame] = None
         self.status_seq: dict[str, list] = {}  # node_status: one seq per publishing node
         self.status_frame = STATUS_TOPIC.encode() + b"\0"
-        self.pending_drops: dict[str, dict] = {}  # topic -> this flush period's losses
+        self.pending_drops: dict[tuple, dict] = {}  # (topic, publishing node on node_status) -> this flush period's losses
         self.writer.add_metadata("clock", {
             "log_time": "time.monotonic_ns() of the logger at receipt + epoch_offset_ns: the epoch clock",
             "log_time_clock": "epoch",
@@ -165,7 +165,7 @@ class Logger(Node):
             node = ""
         state = self.status_seq.get(node)
         if state is None:
-            state = self.status_seq[node] = [None, None, None, None, 0, 0]
+            state = self.status_seq[node] = [None, None, node, None, 0, 0]  # [2]: the publishing node
         return state
 
     def bad_frame(self, topic: str) -> None:
@@ -179,10 +179,11 @@ class Logger(Node):
         n = seq - state[3]
         self.counters["lost"] += n
         self.count("lost:" + topic, n)
-        d = self.pending_drops.get(topic)
+        publisher = state[2] if topic == STATUS_TOPIC else ""
+        d = self.pending_drops.get((topic, publisher))
         if d is None:
-            d = self.pending_drops[topic] = {
-                "topic": topic, "lost": 0, "gaps": 0, "first_lost_seq": state[3],
+            d = self.pending_drops[(topic, publisher)] = {
+                "topic": topic, "publisher": publisher, "lost": 0, "gaps": 0, "first_lost_seq": state[3],
                 "from_stamp_ns": state[4], "from_log_time_ns": state[5]}
         d["lost"] += n
         d["gaps"] += 1

@@ -127,7 +127,7 @@ def test_a_loss_beyond_the_buffer_is_counted_in_status_log_and_info(tmp_path):
     assert code == 0, out + err
     reader = LogReader(log)
     s = reader.summary()
-    gaps = {t: s["topics"][t]["seq_gaps"] for t in ("joint_state", "joint_state_relayed")}
+    gaps = {t: info["seq_gaps"] for t, info in s["topics"].items()}  # node_status: per publishing node
     assert gaps["joint_state"] > 0  # the stall overflowed the queues
     # the log's own drop records say which topic, how many, from when to when: as many as the gaps in it
     drops = s["drops"]

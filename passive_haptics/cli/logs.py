@@ -117,7 +117,8 @@ def info_lines(s: dict) -> list[str]:
                      f"{len(s['drops'])} drop records); per topic below")
         for d in s["drops"][:5]:
             span = (d.get("to_stamp_ns", 0) - d.get("from_stamp_ns", 0)) / 1e9
-            lines.append(f"             {d['topic']}: {d['lost']} (seq {d.get('first_lost_seq', '?')}..{d.get('last_lost_seq', '?')}) "
+            who = f" from {d['publisher']}" if d.get("publisher") else ""
+            lines.append(f"             {d['topic']}{who}: {d['lost']} (seq {d.get('first_lost_seq', '?')}..{d.get('last_lost_seq', '?')}) "
                          f"in {span:.3f} s from {_wall_clock(s, d.get('from_log_time_ns')) or '-'}")
         if len(s["drops"]) > 5:
             lines.append(f"             ... {len(s['drops']) - 5} more drop records (--json lists them)")

@@ -7,11 +7,20 @@ Layout of a log (see ``docs/records.md``):
   the message type and its schema version;
 - one schema per message type, schema encoding ``jsonschema``, generated from
   the type's fields with kinds, shapes and units (``json_schema``);
-- per message: ``log_time`` = the logger's ``time.monotonic_ns()`` at receipt,
+- schemas and channels at the top level before the first chunk that uses
+  them, and again in the summary;
+- per message: ``log_time`` = receipt time on the epoch clock (the logger's
+  ``time.monotonic_ns()`` + ``epoch_offset_ns`` of the ``clock`` metadata),
   ``publish_time`` = the header's ``stamp_ns``, ``sequence`` = the header's ``seq``;
-- attachments (``graph.json``, ``config/*.toml``) and metadata (``run``);
+- attachments (``graph.json``, ``config/*.toml``) and metadata (``clock``,
+  ``run``, ``log_drops`` drop records, ``log_counts``);
 - zstd chunks, closed on every :meth:`LogWriter.flush`: what was flushed is a
-  complete record on disk, so a SIGKILL loses at most the chunk in progress.
+  complete record on disk, so a SIGKILL loses at most the chunk in progress;
+  :func:`repair` rewrites such a file complete, with summary and indexes.
+
+The writer builds chunks itself (one struct pack per message, no record
+objects) so that the logger can record frames as received at ≥ 50,000 msg/s;
+:func:`frame_header` is the logger's framing check.
 
 The reader parses top-level records itself (with ``mcap.records`` for the
 record bodies) so that a file without footer or summary, or cut in the middle
@@ -24,11 +33,9 @@ from __future__ import annotations
 import heapq
 import io
 import json
-import math
 import os
 import queue
 import struct
-import sys
 import threading
 import time
 import zlib
@@ -970,61 +977,3 @@ def repair(source: str | os.PathLike, output: str | os.PathLike, compression: st
 def read_log(path: str | os.PathLike, topics: Iterable[str] | None = None) -> dict[str, list[LogMessage]]:
     """Every (validated) message of a log grouped by topic: the one call a report needs."""
     return LogReader(path).by_topic(topics)
-
-
-# -- write cost -------------------------------------------------------------------
-def bench(rate_hz: float = 4000.0, seconds: float = 5.0, flush_period_s: float = 0.1, path: str | None = None) -> dict:
-    """Write ``seconds`` worth of a 5-topic mix at ``rate_hz`` messages/s as fast as possible; the cost per message."""
-    import tempfile
-
-    from passive_haptics.messages import BrakeCommand, BrakeDrive, BrakeStatus, JointState, WallContact
-
-    samples = [
-        ("joint_state", JointState.make(q_rad=[0.1, 0.2], qdot_rad_s=[0.3, -0.4], tau_h_N_m=[0.01, 0.02], valid=[True, True])),
-        ("wall_contact", WallContact.make(endpoint_m=[0.3, 0.1], in_contact=True, wall_id="w0", penetration_m=0.001,
-                                          normal=[0.0, 1.0], closest_point_m=[0.3, 0.1], force_desired_N=[0.0, 2.0])),
-        ("brake_command", BrakeCommand.make(torque_N_m=[0.5, -0.2], mode=[1, 2], displayable=True)),
-        ("brake_drive", BrakeDrive.make(current_A=[0.4, 0.1], enable=[True, True])),
-        ("brake_status", BrakeStatus.make(current_A=[0.4, 0.1], fault=[0, 0], watchdog="ok", released=False, command_age_s=0.001)),
-    ]
-    n = int(rate_hz * seconds)
-    per_flush = max(1, int(rate_hz * flush_period_s))
-    tmpdir = None
-    if path is None:
-        tmpdir = tempfile.mkdtemp(prefix="phd-bench-")
-        path = os.path.join(tmpdir, "bench.mcap")
-    msgs = []
-    for i in range(n):
-        topic, body = samples[i % len(samples)]
-        msg = {**body, "seq": i, "stamp_ns": 1_000_000 * i, "source_stamp_ns": 1_000_000 * i}
-        for key, value in body.items():  # measured values vary in every sample: no free compression
-            if type(value) is list and value and type(value[0]) is float:
-                msg[key] = [x + math.sin(i * 0.001 + k) * 1e-3 for k, x in enumerate(value)]
-        msgs.append((topic, msg))
-    t0 = time.perf_counter()
-    flush_s = 0.0
-    with LogWriter(path) as w:
-        for i, (topic, msg) in enumerate(msgs):
-            w.write(topic, msg, log_time_ns=250_000 * i)
-            if (i + 1) % per_flush == 0:
-                f0 = time.perf_counter()
-                w.flush()
-                flush_s += time.perf_counter() - f0
-    total = time.perf_counter() - t0
-    size = os.path.getsize(path)
-    if tmpdir:
-        os.remove(path)
-        os.rmdir(tmpdir)
-    return {"messages": n, "us_per_message": total / n * 1e6, "flush_ms": flush_s / max(1, n // per_flush) * 1e3,
-            "cpu_fraction_at_rate": total / seconds, "bytes_per_s": size / seconds, "bytes_per_message": size / n}
-
-
-if __name__ == "__main__":
-    if sys.argv[1:2] == ["bench"]:
-        for rate in (1000.0, 4000.0, 5000.0):
-            r = bench(rate)
-            print(f"{rate:6.0f} msg/s: {r['us_per_message']:.1f} µs/message, flush {r['flush_ms']:.2f} ms, "
-                  f"{100 * r['cpu_fraction_at_rate']:.1f} % of a core, {r['bytes_per_s'] / 1024:.1f} KiB/s "
-                  f"({r['bytes_per_message']:.1f} B/message)")
-    else:
-        print("usage: python -m passive_haptics.records.mcaplog bench", file=sys.stderr)
