@@ -402,7 +402,7 @@ class _Loader:
         spec.subscribes_all = cls.subscribes_all
         # a recorder may size the queues toward it and name the files it writes (the logger does)
         if callable(getattr(cls, "queue_hwm", None)):
-            spec.queue_hwm = int(cls.queue_hwm(Params(spec.params)))
+            spec.queue_hwm = int(cls.queue_hwm(typed))
         spec.output_files = {name: os.path.normpath(spec.params[name]) for name in getattr(cls, "output_params", ())}
         self.nodes.append(spec)
 
