@@ -16,10 +16,11 @@ import sys
 
 from passive_haptics.errors import CliError
 from passive_haptics.records.compare import DETERMINISTIC_TOPICS, compare_logs
+from passive_haptics.records.frames import clock_of, flatten, iso_time, write_sidecar  # noqa: F401 (flatten: cli API)
 from passive_haptics.records.mcaplog import LogFileError, LogReader, LogWriter
 from passive_haptics.messages import HEADER
 
-CSV_HEADER = ("log_time_ns", "stamp_ns", "seq", "source_stamp_ns")  # the first columns of every CSV file
+CSV_HEADER = ("t_s", "wall_time", "log_time_ns", "stamp_ns", "seq", "source_stamp_ns")  # the first columns of every CSV file
 _SKIPPED = frozenset(("type", "version", *CSV_HEADER))  # in the file name / schema, or a column already
 
 
@@ -150,28 +151,6 @@ def cmd_cat(args) -> int:
 
 
 # -- export ----------------------------------------------------------------------
-def flatten(msg: dict) -> dict:
-    """``{'q_rad': [1, 2]}`` -> ``{'q_rad.0': 1, 'q_rad.1': 2}``; maps by key, booleans as 0/1; header kept."""
-    out: dict = {}
-
-    def put(name, v):
-        if type(v) in (list, tuple):
-            for i, x in enumerate(v):
-                put(f"{name}.{i}", x)
-        elif type(v) is dict:
-            for k, x in v.items():
-                put(f"{name}.{k}", x)
-        elif type(v) is bool:
-            out[name] = int(v)
-        else:
-            out[name] = v
-
-    for k, v in msg.items():
-        if k not in ("type", "version"):
-            put(k, v)
-    return out
-
-
 def csv_name(topic: str) -> str:
     return topic.strip("/").replace("/", ".") + ".csv"
 
@@ -183,7 +162,8 @@ def _progress(total: int, desc: str):
 
 
 def export_csv(reader: LogReader, out_dir: str, topics=None, start_ns=None, end_ns=None) -> dict:
-    """One CSV per topic in ``out_dir``; returns {topic: {"file", "rows", "columns"}}."""
+    """One CSV per topic in ``out_dir`` and their ``meta.json``; returns {topic: {"file", "rows", "columns"}}."""
+    clock = clock_of(reader)
     columns: dict[str, dict[str, dict]] = {}  # topic -> field -> flattened names (ordered sets)
     counts: dict[str, int] = {}
     for topic, _, msg in reader.messages(topics, start_ns, end_ns):  # pass 1: the columns
@@ -214,11 +194,13 @@ def export_csv(reader: LogReader, out_dir: str, topics=None, start_ns=None, end_
             for topic, log_ns, msg in reader.messages(topics, start_ns, end_ns):  # pass 2: the rows
                 row = flatten(msg)
                 row["log_time_ns"] = log_ns
+                row["t_s"], row["wall_time"] = clock.t_s(log_ns), iso_time(clock.wall_ns(log_ns))
                 writers[topic].writerow(row)
                 bar.update()
     finally:
         for fh in files.values():
             fh.close()
+    write_sidecar(out_dir, reader, result, order, clock)
     return result
 
 
@@ -261,7 +243,11 @@ def cmd_export(args) -> int:
         parent = os.path.dirname(os.path.abspath(out))
         if not os.path.isdir(parent):
             raise CliError(f"--out {out}: no directory {parent}")
-        result = {"format": "json-mcap", "out": out, **export_json_mcap(reader, out, topics, start_ns, end_ns)}
+        if args.format == "foxglove":  # the live view's scene, transforms, joint states and log lines too
+            from passive_haptics.records.foxglove import export_foxglove
+            result = {"format": "foxglove", "out": out, **export_foxglove(reader, out, topics, start_ns, end_ns)}
+        else:
+            result = {"format": "json-mcap", "out": out, **export_json_mcap(reader, out, topics, start_ns, end_ns)}
         messages = result["messages"]
     result["skipped"] = sum(reader.bad.values())
     result["truncated_input"] = reader.truncated
@@ -304,9 +290,10 @@ def register(subparsers) -> None:
                        description="csv: one file per topic in the --out directory; columns log_time_ns, stamp_ns, "
                                    "seq, source_stamp_ns, then the fields flattened (q_rad.0, q_rad.1, ...; "
                                    "booleans as 0/1). json-mcap: the same log with message encoding json and "
-                                   "jsonschema schemas, which Foxglove opens.")
+                                   "jsonschema schemas, which Foxglove opens. foxglove: json-mcap with wall-clock log times and "
+                                   "the live view's scene, transforms, joint states and log lines (docs/visualization.md).")
     p.add_argument("log", metavar="LOG", help="MCAP file")
-    p.add_argument("--format", required=True, choices=("csv", "json-mcap"), help="output format")
+    p.add_argument("--format", required=True, choices=("csv", "json-mcap", "foxglove"), help="output format")
     p.add_argument("--out", required=True, metavar="PATH", help="a directory (csv) or a file (json-mcap)")
     _window_args(p)
     p.add_argument("--json", action="store_true", help="what was written, as JSON")

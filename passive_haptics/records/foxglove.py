@@ -1,0 +1,451 @@
+"""The experiment as Foxglove sees it: a 3D scene, frame transforms, joint states and log lines.
+
+Pure functions from the graph's messages to messages of Foxglove's well-known
+schemas, in their JSON form (the field names of the ``foxglove.*`` schemas;
+enums as integers, times as ``{"sec", "nsec"}``), each with a JSON Schema under
+the well-known name (``foxglove.SceneUpdate``, ...) so that Foxglove's 3D, log
+and plot panels take them. The live bridge (``nodes/foxglove_bridge.py``)
+sends them over the Foxglove WebSocket; :func:`export_foxglove` writes them
+into an MCAP file beside the graph's topics as JSON (``phd log export
+--format foxglove``). JSON rather than the SDK's protobuf classes: the export
+needs no native SDK, and every message can be checked against its schema.
+
+The scene lies in the plane z = 0 of the frame ``world``, the arm's base at
+the origin, x and y as in the paper (m). Forces are drawn from the endpoint
+as arrows of ``FORCE_SCALE_M_PER_N`` m per N (10 N is 0.1 m). Entities:
+
+- ``arm``: the links as a line strip through the base, the joints and the
+  endpoint (``mechanism.joint_positions`` of θ = T β), joints and endpoint as spheres;
+- ``walls``: each wall's outline (``environment.wall_outline``), clipped to
+  the arm's reach, with ticks along its outward normal;
+- ``forces``: the desired force F_Cd (``wall_contact.force_desired_N``, red)
+  and the displayed force (``planner_diagnostics.force_displayed_N``, green);
+- ``passive_fme``: the FME of the state (Eq. 6, per N·m of brake torque, on
+  the same force scale), the reference forces (thin grey arrows: one brake
+  released, ‖τ‖ = 1 N·m) and the passive FME, the sector of the FME between the
+  cone's bounding reference forces (``planner_diagnostics.cone_edges_N``, orange).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from typing import Any, Iterable
+
+import numpy as np
+
+from passive_haptics.environment import SceneError, scene_from_dict, scene_from_toml_file, wall_outline
+from passive_haptics.environment.walls import outline_normals
+from passive_haptics.mechanism import endpoint_and_jacobian, fme, joint_angles, joint_positions
+
+FORCE_SCALE_M_PER_N = 0.01  # arrow length per newton of force
+WORLD_FRAME = "world"
+SCENE_TOPIC, TF_TOPIC, JOINTS_TOPIC, LOG_TOPIC = "/scene", "/tf", "/joint_states", "/log"
+DEFAULT_RATE_HZ = 30.0
+
+# Foxglove's enums, as integers in the JSON form
+LINE_STRIP, LINE_LOOP, LINE_LIST = 0, 1, 2
+LOG_DEBUG, LOG_INFO, LOG_WARNING, LOG_ERROR = 1, 2, 3, 4
+
+_COLORS = {
+    "link": (0.55, 0.57, 0.60, 1.0), "joint": (0.20, 0.22, 0.25, 1.0), "endpoint": (0.10, 0.45, 0.90, 1.0),
+    "wall": (0.60, 0.30, 0.15, 1.0), "desired": (0.90, 0.15, 0.15, 1.0), "displayed": (0.10, 0.70, 0.25, 1.0),
+    "reference": (0.50, 0.50, 0.50, 0.8), "fme": (0.35, 0.60, 0.95, 0.8), "passive": (1.00, 0.55, 0.00, 1.0),
+}
+
+
+# -- the well-known schemas (JSON Schema of their JSON form) -----------------------------
+def _obj(props: dict, required: Iterable[str] | None = None, title: str | None = None) -> dict:
+    out = {"type": "object", "properties": props, "required": list(props if required is None else required)}
+    if title:
+        out["title"] = title
+    return out
+
+
+_NUM, _INT, _STR, _BOOL = {"type": "number"}, {"type": "integer"}, {"type": "string"}, {"type": "boolean"}
+_TIME = _obj({"sec": {"type": "integer", "minimum": 0}, "nsec": {"type": "integer", "minimum": 0, "maximum": 999_999_999}})
+_DURATION = _obj({"sec": _INT, "nsec": {"type": "integer", "minimum": 0, "maximum": 999_999_999}})
+_VEC3 = _obj({"x": _NUM, "y": _NUM, "z": _NUM})
+_QUAT = _obj({"x": _NUM, "y": _NUM, "z": _NUM, "w": _NUM})
+_POSE = _obj({"position": _VEC3, "orientation": _QUAT})
+_COLOR = _obj({k: {"type": "number", "minimum": 0, "maximum": 1} for k in "rgba"})
+_ARROW = _obj({"pose": _POSE, "shaft_length": _NUM, "shaft_diameter": _NUM, "head_length": _NUM,
+               "head_diameter": _NUM, "color": _COLOR})
+_SPHERE = _obj({"pose": _POSE, "size": _VEC3, "color": _COLOR})
+_LINE = _obj({"type": {"type": "integer", "enum": [LINE_STRIP, LINE_LOOP, LINE_LIST]}, "pose": _POSE, "thickness": _NUM,
+              "scale_invariant": _BOOL, "points": {"type": "array", "items": _VEC3}, "color": _COLOR,
+              "colors": {"type": "array", "items": _COLOR}, "indices": {"type": "array", "items": _INT}})
+_ANY = {"type": "array", "items": {"type": "object"}}  # primitives this project does not draw
+_ENTITY = _obj({"timestamp": _TIME, "frame_id": _STR, "id": _STR, "lifetime": _DURATION, "frame_locked": _BOOL,
+                "metadata": {"type": "array", "items": _obj({"key": _STR, "value": _STR})},
+                "arrows": {"type": "array", "items": _ARROW}, "cubes": _ANY,
+                "spheres": {"type": "array", "items": _SPHERE}, "cylinders": _ANY,
+                "lines": {"type": "array", "items": _LINE}, "triangles": _ANY, "texts": _ANY, "models": _ANY})
+_DELETION = _obj({"timestamp": _TIME, "type": {"type": "integer", "enum": [0, 1]}, "id": _STR})
+_TRANSFORM = _obj({"timestamp": _TIME, "parent_frame_id": _STR, "child_frame_id": _STR, "translation": _VEC3,
+                   "rotation": _QUAT})
+_JOINT = _obj({"name": _STR, "position": _NUM, "velocity": _NUM, "acceleration": _NUM, "effort": _NUM},
+              required=("name", "position", "velocity", "effort"))
+
+WELL_KNOWN_SCHEMAS: dict[str, dict] = {
+    "foxglove.SceneUpdate": _obj({"deletions": {"type": "array", "items": _DELETION},
+                                  "entities": {"type": "array", "items": _ENTITY}}),
+    "foxglove.FrameTransforms": _obj({"transforms": {"type": "array", "items": _TRANSFORM}}),
+    "foxglove.JointStates": _obj({"timestamp": _TIME, "joints": {"type": "array", "items": _JOINT}}),
+    "foxglove.Log": _obj({"timestamp": _TIME, "level": {"type": "integer", "enum": [0, 1, 2, 3, 4, 5]},
+                          "message": _STR, "name": _STR, "file": _STR, "line": {"type": "integer", "minimum": 0}}),
+}
+for _name, _schema in WELL_KNOWN_SCHEMAS.items():
+    _schema.update({"$schema": "https://json-schema.org/draft/2020-12/schema", "title": _name})
+TOPIC_SCHEMAS = {SCENE_TOPIC: "foxglove.SceneUpdate", TF_TOPIC: "foxglove.FrameTransforms",
+                 JOINTS_TOPIC: "foxglove.JointStates", LOG_TOPIC: "foxglove.Log"}
+
+
+def schema_bytes(name: str) -> bytes:
+    return json.dumps(WELL_KNOWN_SCHEMAS[name], separators=(",", ":")).encode()
+
+
+# -- small builders -------------------------------------------------------------
+def timestamp(wall_ns: int) -> dict:
+    sec, nsec = divmod(int(wall_ns), 1_000_000_000)
+    return {"sec": sec, "nsec": nsec}
+
+
+def _vec(x: float, y: float, z: float = 0.0) -> dict:
+    return {"x": float(x), "y": float(y), "z": float(z)}
+
+
+def _yaw(angle_rad: float) -> dict:
+    return {"x": 0.0, "y": 0.0, "z": math.sin(angle_rad / 2), "w": math.cos(angle_rad / 2)}
+
+
+def _pose(x: float = 0.0, y: float = 0.0, yaw_rad: float = 0.0) -> dict:
+    return {"position": _vec(x, y), "orientation": _yaw(yaw_rad)}
+
+
+def _color(name: str) -> dict:
+    r, g, b, a = _COLORS[name]
+    return {"r": r, "g": g, "b": b, "a": a}
+
+
+def _line(points, color: str, thickness_m: float, kind: int = LINE_STRIP) -> dict:
+    return {"type": kind, "pose": _pose(), "thickness": thickness_m, "scale_invariant": False,
+            "points": [_vec(x, y) for x, y in points], "color": _color(color), "colors": [], "indices": []}
+
+
+def _sphere(x: float, y: float, diameter_m: float, color: str) -> dict:
+    return {"pose": _pose(x, y), "size": _vec(diameter_m, diameter_m, diameter_m), "color": _color(color)}
+
+
+def arrow(origin_m, force_N, color: str, shaft_diameter_m: float = 0.006) -> dict | None:
+    """An arrow from ``origin_m`` along ``force_N``, FORCE_SCALE_M_PER_N m per N; None for a zero force."""
+    fx, fy = float(force_N[0]), float(force_N[1])
+    length = math.hypot(fx, fy) * FORCE_SCALE_M_PER_N
+    if not length > 1e-6:
+        return None
+    head = min(0.3 * length, 3 * shaft_diameter_m)
+    return {"pose": _pose(origin_m[0], origin_m[1], math.atan2(fy, fx)), "shaft_length": length - head,
+            "shaft_diameter": shaft_diameter_m, "head_length": head, "head_diameter": 2 * shaft_diameter_m,
+            "color": _color(color)}
+
+
+def entity(entity_id: str, wall_ns: int, **primitives) -> dict:
+    """A scene entity in ``world`` that lives until replaced (lifetime 0) by the next one of its id."""
+    out = {"timestamp": timestamp(wall_ns), "frame_id": WORLD_FRAME, "id": entity_id, "lifetime": {"sec": 0, "nsec": 0},
+           "frame_locked": False, "metadata": [{"key": k, "value": str(v)} for k, v in primitives.pop("metadata", {}).items()]}
+    for kind in ("arrows", "cubes", "spheres", "cylinders", "lines", "triangles", "texts", "models"):
+        out[kind] = [p for p in primitives.get(kind, []) if p is not None]
+    return out
+
+
+# -- geometry of a run ---------------------------------------------------------------
+class Geometry:
+    """What the scene needs to know of a run: link lengths, transmission, walls, the drawing's extent."""
+
+    def __init__(self, link_lengths_m, transmission=None, scene=None):
+        self.links = [float(x) for x in link_lengths_m]
+        self.transmission = [[float(x) for x in row] for row in transmission] if transmission else None
+        self.walls = tuple(scene.walls) if scene is not None else ()
+        reach = 1.25 * sum(self.links)
+        self.extent = (-reach, reach, -reach, reach)
+        self.joint_names = [f"joint{i + 1}" for i in range(len(self.links))]
+
+
+def geometry_from_manifest(manifest: dict, run_dir: str = "") -> Geometry:
+    """The geometry of a run from its ``graph.json``: the wall node's parameters (links, walls or scene file).
+
+    The node whose parameters hold ``walls`` or ``scene_file`` is the wall; without one the
+    arm is drawn from any node's ``link_lengths_m`` and there are no walls.
+    """
+    nodes = manifest.get("nodes", [])
+    params_of = [n.get("params") or {} for n in nodes]
+    wall = next((p for p in params_of if "walls" in p or "scene_file" in p), None)
+    arm = wall or next((p for p in params_of if "link_lengths_m" in p), {})
+    scene = None
+    if wall is not None:
+        scene = _scene(wall, run_dir or manifest.get("run_dir", ""))
+    return Geometry(arm.get("link_lengths_m", [0.3, 0.3]), arm.get("transmission") or None, scene)
+
+
+def _scene(params: dict, run_dir: str):
+    path = params.get("scene_file") or ""
+    try:
+        if path:
+            for candidate in (path, os.path.join(run_dir, path)):
+                if os.path.isfile(candidate):
+                    return scene_from_toml_file(candidate)
+            return None
+        return scene_from_dict({"walls": params.get("walls", [])})
+    except SceneError:
+        return None  # the launcher checked it; a log from elsewhere may not hold a valid one
+
+
+# -- messages of one moment ---------------------------------------------------------------
+def arm_entity(geo: Geometry, q_rad, wall_ns: int) -> dict:
+    theta = joint_angles(q_rad, geo.transmission)
+    pts = joint_positions(geo.links, theta)
+    spheres = [_sphere(x, y, 0.025, "joint") for x, y in pts[:-1]] + [_sphere(*pts[-1], 0.02, "endpoint")]
+    return entity("arm", wall_ns, lines=[_line(pts, "link", 0.012)], spheres=spheres)
+
+
+def walls_entity(geo: Geometry, wall_ns: int) -> dict:
+    lines, meta = [], {}
+    for w in geo.walls:
+        pts = wall_outline(w, geo.extent)
+        if len(pts) < 2:
+            continue
+        lines.append(_line(pts, "wall", 0.006))
+        mids, normals = outline_normals(w, geo.extent)
+        step = max(1, len(mids) // 12)
+        ticks = []
+        for (mx, my), (nx, ny) in zip(mids[::step], normals[::step]):
+            ticks += [(mx, my), (mx - 0.015 * nx, my - 0.015 * ny)]  # hatching on the solid side
+        lines.append(_line(ticks, "wall", 0.003, LINE_LIST))
+        meta[w.id] = f"{type(w).__name__} k={w.stiffness_N_m:g} N/m"
+    return entity("walls", wall_ns, lines=lines, metadata=meta)
+
+
+def forces_entity(endpoint_m, wall_ns: int, wall_contact: dict | None, diagnostics: dict | None) -> dict:
+    arrows = []
+    if wall_contact is not None:
+        arrows.append(arrow(endpoint_m, wall_contact["force_desired_N"], "desired"))
+    if diagnostics is not None:
+        arrows.append(arrow(endpoint_m, diagnostics["force_displayed_N"], "displayed"))
+    return entity("forces", wall_ns, arrows=arrows, metadata={"scale_m_per_N": FORCE_SCALE_M_PER_N})
+
+
+def fme_outline(jacobian, samples: int = 72) -> np.ndarray:
+    """Points (k, 2) of the FME boundary Fᵀ J Jᵀ F = 1 (Eq. 6), N per N·m."""
+    e = fme(np.asarray(jacobian, dtype=float))
+    phi = np.linspace(0.0, 2 * np.pi, samples, endpoint=False)
+    (a, b), (major, minor) = e.semi_axes, e.directions
+    return np.outer(a * np.cos(phi), major) + np.outer(b * np.sin(phi), minor)
+
+
+def passive_sector(outline: np.ndarray, edges) -> np.ndarray:
+    """The part of the FME ``outline`` inside the cone of two bounding forces, as a closed sector (N)."""
+    e1, e2 = np.asarray(edges[0], dtype=float), np.asarray(edges[1], dtype=float)
+    span = e1[0] * e2[1] - e1[1] * e2[0]
+    side1 = (e1[0] * outline[:, 1] - e1[1] * outline[:, 0]) * span
+    side2 = (outline[:, 0] * e2[1] - outline[:, 1] * e2[0]) * span
+    inside = outline[(side1 >= 0) & (side2 >= 0)]
+    order = np.argsort(np.arctan2(e1[0] * inside[:, 1] - e1[1] * inside[:, 0], inside @ e1))
+    return np.vstack([[0.0, 0.0], e1, inside[order], e2, [0.0, 0.0]])
+
+
+def fme_entity(geo: Geometry, q_rad, wall_ns: int, diagnostics: dict | None) -> dict:
+    (x, y), J = endpoint_and_jacobian(geo.links, q_rad, geo.transmission)
+    s = FORCE_SCALE_M_PER_N
+    outline = fme_outline(J)
+    lines = [_line([(x + s * fx, y + s * fy) for fx, fy in outline], "fme", 0.002, LINE_LOOP)]
+    arrows = []
+    if diagnostics is not None:
+        arrows = [arrow((x, y), f, "reference", 0.002) for f in diagnostics["reference_forces_N"]]
+        edges = diagnostics["cone_edges_N"]
+        if len(edges) == 2:
+            sector = passive_sector(outline, edges)
+            lines.append(_line([(x + s * fx, y + s * fy) for fx, fy in sector], "passive", 0.004))
+        else:  # one brake moving: a half-plane; none: the whole FME (Section 4)
+            arrows += [arrow((x, y), f, "passive", 0.003) for f in edges]
+    return entity("passive_fme", wall_ns, lines=lines, arrows=arrows)
+
+
+def scene_update(geo: Geometry, wall_ns: int, joint_state: dict, wall_contact: dict | None = None,
+                 diagnostics: dict | None = None) -> dict:
+    """The ``foxglove.SceneUpdate`` of one moment: arm, walls, force arrows, FME and passive FME."""
+    (x, y), _ = endpoint_and_jacobian(geo.links, joint_state["q_rad"], geo.transmission)
+    return {"deletions": [], "entities": [
+        arm_entity(geo, joint_state["q_rad"], wall_ns), walls_entity(geo, wall_ns),
+        forces_entity((x, y), wall_ns, wall_contact, diagnostics), fme_entity(geo, joint_state["q_rad"], wall_ns, diagnostics),
+    ]}
+
+
+def frame_transforms(geo: Geometry, wall_ns: int, joint_state: dict) -> dict:
+    """``foxglove.FrameTransforms``: world → link1 → link2 ... → endpoint, each link's frame turned by its θ."""
+    theta = joint_angles(joint_state["q_rad"], geo.transmission)
+    ts = timestamp(wall_ns)
+    out, parent, offset = [], WORLD_FRAME, 0.0
+    for i, angle in enumerate(theta):
+        child = f"link{i + 1}"
+        out.append({"timestamp": ts, "parent_frame_id": parent, "child_frame_id": child,
+                    "translation": _vec(offset, 0.0), "rotation": _yaw(float(angle))})
+        parent, offset = child, geo.links[i]
+    out.append({"timestamp": ts, "parent_frame_id": parent, "child_frame_id": "endpoint",
+                "translation": _vec(offset, 0.0), "rotation": _yaw(0.0)})
+    return {"transforms": out}
+
+
+def joint_states(geo: Geometry, wall_ns: int, joint_state: dict) -> dict:
+    """``foxglove.JointStates`` of the brake coordinates: position rad, velocity rad/s, effort = human torque N·m."""
+    return {"timestamp": timestamp(wall_ns), "joints": [
+        {"name": name, "position": float(q), "velocity": float(v), "effort": float(t)}
+        for name, q, v, t in zip(geo.joint_names, joint_state["q_rad"], joint_state["qdot_rad_s"], joint_state["tau_h_N_m"])]}
+
+
+def log_line(wall_ns: int, level: int, name: str, message: str) -> dict:
+    return {"timestamp": timestamp(wall_ns), "level": level, "message": message, "name": name, "file": "", "line": 0}
+
+
+class LogLines:
+    """Log lines from the graph's events, node status changes and brake watchdog changes.
+
+    Events are logged one each (WARNING when their name says fault, release or error);
+    a node's heartbeat is logged only when its state or its info text changes; the brake
+    watchdog when it leaves or returns to 'ok'.
+    """
+
+    def __init__(self):
+        self._status: dict[str, tuple[str, str]] = {}
+        self._watchdog = "ok"
+
+    def of(self, topic: str, msg: dict, wall_ns: int) -> list[dict]:
+        kind = msg.get("type")
+        if kind == "Event":
+            values = " ".join(f"{k}={v:g}" for k, v in msg.get("values", {}).items())
+            text = " ".join(t for t in (msg["name"], msg.get("detail", ""), values) if t)
+            bad = any(w in msg["name"] for w in ("fault", "release", "error", "timeout"))
+            return [log_line(wall_ns, LOG_WARNING if bad else LOG_INFO, topic, text)]
+        if kind == "NodeStatus":
+            now = (msg["state"], msg.get("info", ""))
+            before = self._status.get(msg["node"])
+            self._status[msg["node"]] = now
+            if now == before:
+                return []
+            errors = sum(msg["counters"].get(k, 0) for k in ("handler_errors", "decode_errors"))
+            text = f"{now[0]}" + (f": {now[1]}" if now[1] else "") + (f" ({errors} errors)" if errors else "")
+            return [log_line(wall_ns, LOG_WARNING if errors else LOG_INFO, msg["node"], text)]
+        if kind == "BrakeStatus" and msg["watchdog"] != self._watchdog:
+            self._watchdog = msg["watchdog"]
+            level = LOG_INFO if msg["watchdog"] == "ok" else LOG_ERROR
+            return [log_line(wall_ns, level, topic, f"watchdog {msg['watchdog']}" + (" (brakes released)" if msg["released"] else ""))]
+        return []
+
+
+class Frames:
+    """The newest message of each topic, and the Foxglove messages of a displayed frame.
+
+    ``take`` every message (cheap: it keeps a reference); ``frame(wall_ns)`` gives the
+    (foxglove topic, message) pairs of one frame: the scene, transforms and joint
+    states when a joint_state is known. Live and export share it, so they show the same.
+    """
+
+    def __init__(self, geo: Geometry, state_topic: str = "joint_state", contact_topic: str = "wall_contact",
+                 diagnostics_topic: str = "planner_diagnostics"):
+        self.geo = geo
+        self.topics = (state_topic, contact_topic, diagnostics_topic)
+        self.latest: dict[str, dict] = {}
+        self.log = LogLines()
+
+    def take(self, topic: str, msg: dict) -> None:
+        self.latest[topic] = msg
+
+    def frame(self, wall_ns: int) -> list[tuple[str, dict]]:
+        js = self.latest.get(self.topics[0])
+        if js is None:
+            return []
+        wc, diag = (self.latest.get(t) for t in self.topics[1:])
+        return [(SCENE_TOPIC, scene_update(self.geo, wall_ns, js, wc, diag)),
+                (TF_TOPIC, frame_transforms(self.geo, wall_ns, js)),
+                (JOINTS_TOPIC, joint_states(self.geo, wall_ns, js))]
+
+
+# -- the export ---------------------------------------------------------------------
+def export_foxglove(reader, out_path: str, topics=None, start_ns=None, end_ns=None, rate_hz: float = DEFAULT_RATE_HZ,
+                    progress=None) -> dict:
+    """An MCAP that Foxglove opens with the live view's layout: the scene, transforms, joint states and
+    log lines at ``rate_hz`` (well-known schemas), beside every graph topic as JSON with its schema.
+
+    Every log time is wall-clock time (ns since 1970) through the log's clock mapping; the
+    frames lie on the grid first message + k / rate_hz, each from the newest messages
+    received by then (one scene per displayed frame, as the live bridge sends them).
+    """
+    from mcap.writer import CompressionType, Writer
+
+    from passive_haptics.records.frames import clock_of
+    from passive_haptics.records.mcaplog import LIBRARY, SCHEMA_ENCODING, _json_bytes, json_schema
+
+    if not rate_hz > 0:
+        raise ValueError(f"rate_hz must be > 0, got {rate_hz!r}")
+    clock = clock_of(reader)
+    graph = reader.attachment("graph.json")
+    try:
+        manifest = json.loads(graph) if graph else {}
+    except ValueError:
+        manifest = {}
+    frames = Frames(geometry_from_manifest(manifest, os.path.dirname(reader.path)))
+    period_ns = int(round(1e9 / rate_hz))
+    counts = {t: 0 for t in TOPIC_SCHEMAS}
+    n = 0
+    with open(out_path, "wb") as fh:
+        w = Writer(fh, compression=CompressionType.ZSTD)
+        w.start(profile="", library=LIBRARY)
+        fox = {}
+        for topic, name in TOPIC_SCHEMAS.items():
+            sid = w.register_schema(name, SCHEMA_ENCODING, schema_bytes(name))
+            fox[topic] = w.register_channel(topic, "json", sid, {})
+        graph_channels, schema_ids = {}, {}
+        for topic in reader.topics():
+            ch = next(c for c in reader.channels.values() if c.topic == topic)
+            if ch.mtype is None or (topics is not None and topic not in topics):
+                continue
+            sid = schema_ids.get(ch.mtype.name)
+            if sid is None:
+                sid = schema_ids[ch.mtype.name] = w.register_schema(
+                    ch.mtype.name, SCHEMA_ENCODING, json.dumps(json_schema(ch.mtype), ensure_ascii=False).encode())
+            graph_channels[topic] = w.register_channel(topic, "json", sid, {"type": ch.mtype.name, "version": str(ch.mtype.version)})
+
+        def put(topic: str, msg: dict, wall_ns: int) -> None:
+            w.add_message(fox[topic], wall_ns, _json_bytes(msg), wall_ns, counts[topic] & 0xFFFFFFFF)
+            counts[topic] += 1
+
+        next_frame_ns = None
+        for topic, log_ns, msg in reader.messages(None, start_ns, end_ns):
+            if next_frame_ns is None:
+                next_frame_ns = log_ns
+            while log_ns > next_frame_ns:  # the frames due before this message, from what came before it
+                for ftopic, fmsg in frames.frame(clock.wall_ns(next_frame_ns)):
+                    put(ftopic, fmsg, clock.wall_ns(next_frame_ns))
+                next_frame_ns += period_ns
+            frames.take(topic, msg)
+            wall_ns = clock.wall_ns(log_ns)
+            for line in frames.log.of(topic, msg, wall_ns):
+                put(LOG_TOPIC, line, wall_ns)
+            if topic in graph_channels:
+                w.add_message(graph_channels[topic], wall_ns, _json_bytes(msg), clock.wall_ns(msg["stamp_ns"]),
+                              msg["seq"] & 0xFFFFFFFF)
+                n += 1
+            if progress is not None:
+                progress()
+        if next_frame_ns is not None:  # the frame of the last messages
+            for ftopic, fmsg in frames.frame(clock.wall_ns(next_frame_ns)):
+                put(ftopic, fmsg, clock.wall_ns(next_frame_ns))
+        for a in reader.attachments:
+            w.add_attachment(a.create_time_ns, clock.wall_ns(a.log_time_ns), a.name, a.media_type, a.data)
+        for name, values in reader.metadata.items():
+            w.add_metadata(name, values)
+        w.add_metadata("foxglove_export", {"rate_hz": repr(float(rate_hz)), "force_scale_m_per_N": repr(FORCE_SCALE_M_PER_N),
+                                           "clock_offset_ns": str(clock.offset_ns), "clock_source": clock.source})
+        w.finish()
+    return {"file": out_path, "messages": n, "frames": counts[SCENE_TOPIC], "log_lines": counts[LOG_TOPIC],
+            "clock": clock.source}
