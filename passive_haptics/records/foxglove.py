@@ -317,7 +317,12 @@ class LogLines:
 
     def __init__(self):
         self._status: dict[str, tuple[str, str]] = {}
+        self._lines: dict[str, dict] = {}  # node -> its latest status line
         self._watchdog = "ok"
+
+    def current(self) -> list[dict]:
+        """The latest status line of every node: what a viewer that connects late is shown first."""
+        return list(self._lines.values())
 
     def of(self, topic: str, msg: dict, wall_ns: int) -> list[dict]:
         kind = msg.get("type")
@@ -334,7 +339,8 @@ class LogLines:
                 return []
             errors = sum(msg["counters"].get(k, 0) for k in ("handler_errors", "decode_errors"))
             text = f"{now[0]}" + (f": {now[1]}" if now[1] else "") + (f" ({errors} errors)" if errors else "")
-            return [log_line(wall_ns, LOG_WARNING if errors else LOG_INFO, msg["node"], text)]
+            line = self._lines[msg["node"]] = log_line(wall_ns, LOG_WARNING if errors else LOG_INFO, msg["node"], text)
+            return [line]
         if kind == "BrakeStatus" and msg["watchdog"] != self._watchdog:
             self._watchdog = msg["watchdog"]
             level = LOG_INFO if msg["watchdog"] == "ok" else LOG_ERROR

@@ -1,0 +1,158 @@
+"""Foxglove bridge: a live view of the experiment over the Foxglove WebSocket protocol.
+
+Serves ws://HOST:PORT (127.0.0.1:8765 by default, as Foxglove's own bridges do)
+with foxglove-sdk, an optional extra (``pip install 'passive-haptics[viz]'``),
+and publishes, at ``rate_hz`` (a display needs 30-60 Hz, not the 1 kHz of the
+loop: only the newest message of each topic is kept and sent on a timer):
+
+- ``/scene`` (``foxglove.SceneUpdate``): the arm, the walls, the desired and
+  displayed force arrows, the FME and the passive FME (``records.foxglove``);
+- ``/tf`` (``foxglove.FrameTransforms``) and ``/joint_states`` (``foxglove.JointStates``);
+- ``/log`` (``foxglove.Log``): events, node status changes, brake watchdog changes, at once;
+- every graph topic as JSON with its JSON Schema, for plots (events: every message).
+
+The walls and link lengths come from the run's ``graph.json`` (the wall node's
+parameters), read when the graph starts. Times are wall-clock: a message's
+``stamp_ns`` (monotonic) plus this host's wall − monotonic offset. The WebSocket
+is unauthenticated: keep it on 127.0.0.1, a trusted network, or an SSH tunnel
+(docs/visualization.md).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+
+from passive_haptics.graph.node import STATUS_TOPIC, Node, Param, ParameterError
+from passive_haptics.messages import lookup
+from passive_haptics.records.foxglove import (LOG_TOPIC, TOPIC_SCHEMAS, Frames, Geometry,
+                                              geometry_from_manifest, schema_bytes)
+from passive_haptics.records.mcaplog import json_schema
+
+INSTALL_HINT = "pip install 'passive-haptics[viz]'"
+
+
+def foxglove_sdk():
+    """The foxglove-sdk module, or ImportError saying how to install it."""
+    try:
+        import foxglove
+    except ImportError as exc:
+        raise ImportError(f"the foxglove_bridge node needs foxglove-sdk ({exc}): {INSTALL_HINT}") from None
+    return foxglove
+
+
+class FoxgloveBridge(Node):
+    description = "Live Foxglove view: scene, transforms, joint states, log lines and every topic as JSON, at rate_hz."
+    subscribes_all = True
+    parameters = {
+        "host": Param(str, "127.0.0.1", doc="address to serve on (0.0.0.0: every interface; the WebSocket is unauthenticated)"),
+        "port": Param(int, 8765, doc="TCP port of the WebSocket (0: any free port)", minimum=0, maximum=65535),
+        "rate_hz": Param(float, 30.0, unit="Hz", doc="frames sent per second (newest message of each topic)",
+                         minimum=1.0, maximum=200.0),
+        "topics": Param(list, [], doc="graph topics to send as JSON (empty: all)", item_kind=str),
+        "include_status": Param(bool, True, doc="also send node_status as JSON (its changes are log lines either way)"),
+    }
+
+    @classmethod
+    def check_params(cls, p) -> None:
+        try:
+            foxglove_sdk()
+        except ImportError as exc:
+            raise ParameterError("", str(exc)) from None  # the launch check says so before anything starts
+
+    def wants_topic(self, topic: str) -> bool:
+        return True  # every topic feeds the log lines and the scene; `topics` limits what is sent as JSON
+
+    def setup(self) -> None:
+        fox = foxglove_sdk()
+        p = self.params
+        self.offset_ns = time.time_ns() - time.monotonic_ns()
+        self.ctx = fox.Context()
+        self.replay_status = False
+        self.server = fox.start_server(name=f"passive-haptics {self.name}", host=p.host, port=p.port, context=self.ctx,
+                                       server_listener=_Listener(self))
+        self.channels = {}
+        for topic, name in TOPIC_SCHEMAS.items():
+            self.channels[topic] = self._channel(fox, topic, name, schema_bytes(name))
+        self.every = set()  # topics sent message by message: events are rare and each one matters
+        for topic, type_name in sorted(self.config.all_topics.items()):
+            if (p.topics and topic not in p.topics) or (topic == STATUS_TOPIC and not p.include_status):
+                continue
+            mtype = lookup(type_name)
+            self.channels[topic] = self._channel(fox, topic, mtype.name, json.dumps(json_schema(mtype)).encode(),
+                                                 {"type": mtype.name, "version": str(mtype.version)})
+            if mtype.name == "Event":
+                self.every.add(topic)
+        self.frames = Frames(Geometry([0.3, 0.3]))
+        self.pending: dict[str, dict] = {}
+        self.fresh_state = False
+        self.add_timer(1.0 / p.rate_hz, self.send_frame)
+        self.counters.update(frames=0, sent=0)
+        self.info = f"ws://{p.host}:{self.server.port}"
+        print(f"[{self.name}] Foxglove WebSocket on {self.info}", flush=True)
+
+    def _channel(self, fox, topic: str, schema_name: str, data: bytes, metadata: dict | None = None):
+        schema = fox.Schema(name=schema_name, encoding="jsonschema", data=data)
+        return fox.Channel(topic, schema=schema, message_encoding="json", context=self.ctx, metadata=metadata)
+
+    def on_start(self) -> None:
+        try:
+            with open(os.path.join(self.run_dir, "graph.json")) as fh:
+                self.frames.geo = geometry_from_manifest(json.load(fh), self.run_dir)
+        except (OSError, ValueError) as exc:
+            self.warn(f"no graph.json ({exc}): the arm is drawn with 0.3 m links and no walls")
+
+    def on_message(self, topic: str, msg: dict) -> None:
+        self.frames.take(topic, msg)
+        if topic == self.frames.topics[0]:
+            self.fresh_state = True
+        wall_ns = msg["stamp_ns"] + self.offset_ns
+        for line in self.frames.log.of(topic, msg, wall_ns):
+            self._send(LOG_TOPIC, line, wall_ns)
+        if topic in self.every:
+            self._send(topic, msg, wall_ns)
+        elif topic in self.channels:
+            self.pending[topic] = msg
+
+    def send_frame(self) -> None:
+        if self.replay_status:  # a viewer subscribed to the log: show it every node's state first
+            self.replay_status = False
+            for line in self.frames.log.current():
+                self.channels[LOG_TOPIC].log(line, log_time=time.time_ns())
+        pending, self.pending = self.pending, {}
+        for topic, msg in pending.items():
+            self._send(topic, msg, msg["stamp_ns"] + self.offset_ns)
+        if not self.fresh_state or not any(self.channels[t].has_sinks() for t in TOPIC_SCHEMAS):
+            return
+        self.fresh_state = False
+        js = self.frames.latest[self.frames.topics[0]]
+        wall_ns = js["stamp_ns"] + self.offset_ns
+        for topic, msg in self.frames.frame(wall_ns):
+            self._send(topic, msg, wall_ns)
+        self.counters["frames"] += 1
+
+    def _send(self, topic: str, msg: dict, wall_ns: int) -> None:
+        channel = self.channels[topic]
+        if channel.has_sinks():  # nobody subscribed: no JSON to encode
+            channel.log(msg, log_time=wall_ns)
+            self.counters["sent"] += 1
+
+    def teardown(self) -> None:
+        server = getattr(self, "server", None)
+        if server is not None:
+            server.stop()
+
+
+class _Listener:
+    """The SDK's server callbacks (on its own threads): only set a flag the node's loop reads."""
+
+    def __init__(self, node: FoxgloveBridge):
+        self.node = node
+
+    def on_subscribe(self, client, channel) -> None:
+        if channel.topic == LOG_TOPIC:
+            self.node.replay_status = True
+
+
+NODE = FoxgloveBridge
