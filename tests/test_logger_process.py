@@ -153,15 +153,15 @@ def test_phd_log_on_the_run(run, tmp_path):
     out_dir = str(tmp_path / "csv")
     r = phd("log", "export", run["log"], "--format", "csv", "--out", out_dir, "--topics", "joint_state", "joint_state_relayed")
     assert r.returncode == 0, r.stderr
-    assert sorted(os.listdir(out_dir)) == ["joint_state.csv", "joint_state_relayed.csv"]
+    assert sorted(os.listdir(out_dir)) == ["joint_state.csv", "joint_state_relayed.csv", "meta.json"]
     msgs = LogReader(run["log"]).by_topic(["joint_state"])["joint_state"]
     with open(os.path.join(out_dir, "joint_state.csv"), newline="") as fh:
         rows = list(csv.DictReader(fh))
-    assert list(rows[0])[:4] == ["log_time_ns", "stamp_ns", "seq", "source_stamp_ns"] and "q_rad.1" in rows[0]
+    assert list(rows[0])[:6] == ["t_s", "wall_time", "log_time_ns", "stamp_ns", "seq", "source_stamp_ns"] and "q_rad.1" in rows[0]
     assert len(rows) == len(msgs)
     for row, m in zip(rows, msgs):
         flat = {**flatten(m.msg), "log_time_ns": m.log_time_ns}
-        assert row == {k: str(v) for k, v in flat.items()}
+        assert {k: v for k, v in row.items() if k not in ("t_s", "wall_time")} == {k: str(v) for k, v in flat.items()}
         assert float(row["q_rad.0"]) == m.msg["q_rad"][0]
     fox = str(tmp_path / "fox.mcap")
     r = phd("log", "export", run["killed"], "--format", "json-mcap", "--out", fox)

@@ -367,13 +367,13 @@ def test_phd_log_info_cat_export(small_log, tmp_path, capsys):
     with open(os.path.join(out_dir, "joint_state.csv")) as fh:
         header = fh.readline().strip().split(",")
         rows = [line.strip().split(",") for line in fh]
-    assert header == ["log_time_ns", "stamp_ns", "seq", "source_stamp_ns", "q_rad.0", "q_rad.1", "qdot_rad_s.0", "qdot_rad_s.1",
+    assert header == ["t_s", "wall_time", "log_time_ns", "stamp_ns", "seq", "source_stamp_ns", "q_rad.0", "q_rad.1", "qdot_rad_s.0", "qdot_rad_s.1",
                       "tau_h_N_m.0", "tau_h_N_m.1", "valid.0", "valid.1"]
     js = [(t, m) for topic, t, m in written if topic == "joint_state"]
     assert len(rows) == len(js)
     for row, (t, m) in zip(rows, js):
         flat = {**flatten(m), "log_time_ns": t}
-        assert [str(flat[c]) for c in header] == row
+        assert [str(flat[c]) for c in header[2:]] == row[2:]
     out_mcap = str(tmp_path / "foxglove.mcap")
     assert phd_main(["log", "export", path, "--format", "json-mcap", "--out", out_mcap]) == 0
     capsys.readouterr()
@@ -406,4 +406,4 @@ def test_phd_log_help(capsys):
         with pytest.raises(SystemExit) as exc:
             phd_main(["log", cmd, "--help"])
         assert exc.value.code == 0
-    assert "--format {csv,json-mcap}" in capsys.readouterr().out
+    assert "--format {csv,json-mcap,foxglove}" in capsys.readouterr().out
