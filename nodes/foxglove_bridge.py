@@ -3,7 +3,9 @@
 Serves ws://HOST:PORT (127.0.0.1:8765 by default, as Foxglove's own bridges do)
 with foxglove-sdk, an optional extra (``pip install 'passive-haptics[viz]'``),
 and publishes, at ``rate_hz`` (a display needs 30-60 Hz, not the 1 kHz of the
-loop: only the newest message of each topic is kept and sent on a timer):
+loop: on a timer, only the newest message of each state topic is decoded and
+sent; those topics are read from a socket of the bridge's own that is never
+polled, so the 1 kHz messages cost it a receive, not a wake-up and a decode):
 
 - ``/scene`` (``foxglove.SceneUpdate``): the arm, the walls, the desired and
   displayed force arrows, the FME and the passive FME (``records.foxglove``);
@@ -24,13 +26,21 @@ import json
 import os
 import time
 
+import zmq
+
+from passive_haptics.graph.bus import Subscriber, split_topic, topic_frame
 from passive_haptics.graph.node import STATUS_TOPIC, Node, Param, ParameterError
-from passive_haptics.messages import lookup
+from passive_haptics.messages import MessageError, decode, lookup
 from passive_haptics.records.foxglove import (LOG_TOPIC, TOPIC_SCHEMAS, Frames, Geometry,
                                               geometry_from_manifest, schema_bytes)
 from passive_haptics.records.mcaplog import json_schema
 
 INSTALL_HINT = "pip install 'passive-haptics[viz]'"
+# Topics whose every message matters (log lines, events); the node runtime delivers these. The others
+# (the 1 kHz state topics) are read here, on the frame timer, from a socket of the bridge's own that
+# is never polled: the newest message of each is decoded, the rest are only received.
+EVERY_MESSAGE_TYPES = ("Event", "NodeStatus", "BrakeStatus")
+STATE_DRAIN_LIMIT = 4000  # messages taken per frame: 120 k/s at 30 Hz, 20x what a 1 kHz graph sends
 
 
 def foxglove_sdk():
@@ -62,15 +72,15 @@ class FoxgloveBridge(Node):
             raise ParameterError("", str(exc)) from None  # the launch check says so before anything starts
 
     def wants_topic(self, topic: str) -> bool:
-        return True  # every topic feeds the log lines and the scene; `topics` limits what is sent as JSON
+        return self.config.all_topics.get(topic) in EVERY_MESSAGE_TYPES
 
     def setup(self) -> None:
         fox = foxglove_sdk()
         p = self.params
         self.offset_ns = time.time_ns() - time.monotonic_ns()
-        self.ctx = fox.Context()
+        self.fox_ctx = fox.Context()
         self.replay_status = False
-        self.server = fox.start_server(name=f"passive-haptics {self.name}", host=p.host, port=p.port, context=self.ctx,
+        self.server = fox.start_server(name=f"passive-haptics {self.name}", host=p.host, port=p.port, context=self.fox_ctx,
                                        server_listener=_Listener(self))
         self.channels = {}
         for topic, name in TOPIC_SCHEMAS.items():
@@ -84,6 +94,14 @@ class FoxgloveBridge(Node):
                                                  {"type": mtype.name, "version": str(mtype.version)})
             if mtype.name == "Event":
                 self.every.add(topic)
+        self.state_sub = Subscriber(self.ctx, hwm=STATE_DRAIN_LIMIT)  # a backlog of at most one drain
+        self.state_types = {}
+        for topic, type_name in self.config.all_topics.items():
+            if type_name not in EVERY_MESSAGE_TYPES:
+                self.state_types[topic] = lookup(type_name)
+                for ep in self.config.connect.get(topic, []):
+                    self.state_sub.connect(ep)
+                self.state_sub.subscribe(topic)
         self.frames = Frames(Geometry([0.3, 0.3]))
         self.pending: dict[str, dict] = {}
         self.fresh_state = False
@@ -94,9 +112,16 @@ class FoxgloveBridge(Node):
 
     def _channel(self, fox, topic: str, schema_name: str, data: bytes, metadata: dict | None = None):
         schema = fox.Schema(name=schema_name, encoding="jsonschema", data=data)
-        return fox.Channel(topic, schema=schema, message_encoding="json", context=self.ctx, metadata=metadata)
+        return fox.Channel(topic, schema=schema, message_encoding="json", context=self.fox_ctx, metadata=metadata)
 
     def on_start(self) -> None:
+        # The runtime subscribed its socket to every topic for the launcher's wiring (which counts
+        # subscriptions before the start); now wired, it need not wake up for the state topics read
+        # on the frame timer. Best effort: a runtime without that socket only costs more CPU.
+        runtime_sub = getattr(getattr(self, "_sub", None), "sock", None)
+        if runtime_sub is not None:
+            for topic in self.state_types:
+                runtime_sub.setsockopt(zmq.UNSUBSCRIBE, topic_frame(topic))
         try:
             with open(os.path.join(self.run_dir, "graph.json")) as fh:
                 self.frames.geo = geometry_from_manifest(json.load(fh), self.run_dir)
@@ -104,9 +129,7 @@ class FoxgloveBridge(Node):
             self.warn(f"no graph.json ({exc}): the arm is drawn with 0.3 m links and no walls")
 
     def on_message(self, topic: str, msg: dict) -> None:
-        self.frames.take(topic, msg)
-        if topic == self.frames.topics[0]:
-            self.fresh_state = True
+        """Events, node status and brake status: each one, for the log lines."""
         wall_ns = msg["stamp_ns"] + self.offset_ns
         for line in self.frames.log.of(topic, msg, wall_ns):
             self._send(LOG_TOPIC, line, wall_ns)
@@ -115,7 +138,31 @@ class FoxgloveBridge(Node):
         elif topic in self.channels:
             self.pending[topic] = msg
 
+    def take_states(self) -> None:
+        """Everything queued on the state topics; the newest message of each is decoded and kept."""
+        # one bounded drain per frame: the frame timer stays on time when the graph outruns the bridge
+        batch = self.state_sub.recv_pending(limit=STATE_DRAIN_LIMIT)
+        newest = dict(batch)
+        self.counters["received_states"] = self.counters.get("received_states", 0) + len(batch)
+        for frame, payload in newest.items():
+            topic = split_topic(frame)
+            mtype = self.state_types.get(topic)
+            if mtype is None or payload is None:
+                continue
+            try:
+                msg = decode(payload, mtype)
+            except MessageError as exc:
+                self.counters["decode_errors"] += 1
+                self.warn(f"rejected message on '{topic}': {exc}", key=f"decode:{topic}")
+                continue
+            self.frames.take(topic, msg)
+            if topic == self.frames.topics[0]:
+                self.fresh_state = True
+            if topic in self.channels:
+                self.pending[topic] = msg
+
     def send_frame(self) -> None:
+        self.take_states()
         if self.replay_status:  # a viewer subscribed to the log: show it every node's state first
             self.replay_status = False
             for line in self.frames.log.current():
@@ -139,6 +186,9 @@ class FoxgloveBridge(Node):
             self.counters["sent"] += 1
 
     def teardown(self) -> None:
+        sub = getattr(self, "state_sub", None)
+        if sub is not None:
+            sub.close()
         server = getattr(self, "server", None)
         if server is not None:
             server.stop()
@@ -153,6 +203,15 @@ class _Listener:
     def on_subscribe(self, client, channel) -> None:
         if channel.topic == LOG_TOPIC:
             self.node.replay_status = True
+
+    def on_unsubscribe(self, client, channel) -> None:
+        pass
+
+    def on_client_advertise(self, client, channel) -> None:
+        pass
+
+    def on_client_unadvertise(self, client, client_channel_id) -> None:
+        pass
 
 
 NODE = FoxgloveBridge

@@ -191,3 +191,40 @@ def test_without_the_sdk_the_launch_check_says_how_to_install_it(monkeypatch):
     with pytest.raises(LaunchError, match=r"foxglove_bridge.*needs foxglove-sdk.*pip install 'passive-haptics\[viz\]'"):
         load_launch(os.path.join(REPO, "launch", "virtual_wall.toml"), {"viz": "foxglove"})
     load_launch(os.path.join(REPO, "launch", "virtual_wall.toml"), {"viz": "none"})  # the default needs nothing
+
+
+def test_the_shipped_layout_shows_the_published_topics():
+    import importlib.resources
+    import json
+
+    shipped = importlib.resources.files("passive_haptics.records") / "foxglove_layout.json"
+    layout = json.loads(shipped.read_text())
+    assert os.path.samefile(str(shipped), fx.LAYOUT_FILE)
+    panels = {k.split("!")[0]: v for k, v in layout["configById"].items()}
+    assert set(panels) == {"3D", "Plot", "RosOut", "RawMessages"}
+    assert panels["3D"]["topics"]["/scene"]["visible"] and panels["3D"]["followTf"] == fx.WORLD_FRAME
+    assert panels["RosOut"]["topicToRender"] == fx.LOG_TOPIC
+    paths = [p["value"] for p in panels["Plot"]["paths"]]
+    assert paths[0] == "wall_contact.penetration_m" and all(p.startswith(("wall_contact.", "brake_command.")) for p in paths)
+    leaves = []
+
+    def walk(node):
+        if isinstance(node, str):
+            leaves.append(node)
+        else:
+            walk(node["first"]), walk(node["second"])
+
+    walk(layout["layout"])
+    assert sorted(leaves) == sorted(layout["configById"])
+
+
+def test_draw_scene_draws_every_entity(tmp_path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots()
+    fx.draw_scene(fx.scene_update(geometry(), T0, state(), contact(), diagnostics()), ax)
+    assert len(ax.lines) >= 5 and len(ax.patches) == 6  # two force arrows, four reference forces
+    plt.close(fig)

@@ -41,8 +41,10 @@ from passive_haptics.mechanism import endpoint_and_jacobian, fme, joint_angles, 
 
 FORCE_SCALE_M_PER_N = 0.01  # arrow length per newton of force
 WORLD_FRAME = "world"
+HATCH_SPACING_M = 0.03  # ticks on a wall's solid side
 SCENE_TOPIC, TF_TOPIC, JOINTS_TOPIC, LOG_TOPIC = "/scene", "/tf", "/joint_states", "/log"
 DEFAULT_RATE_HZ = 30.0
+LAYOUT_FILE = os.path.join(os.path.dirname(os.path.abspath(__file__)), "foxglove_layout.json")  # Foxglove: Import layout
 
 # Foxglove's enums, as integers in the JSON form
 LINE_STRIP, LINE_LOOP, LINE_LIST = 0, 1, 2
@@ -216,11 +218,13 @@ def walls_entity(geo: Geometry, wall_ns: int) -> dict:
         if len(pts) < 2:
             continue
         lines.append(_line(pts, "wall", 0.006))
-        mids, normals = outline_normals(w, geo.extent)
-        step = max(1, len(mids) // 12)
+        _, normals = outline_normals(w, geo.extent)
         ticks = []
-        for (mx, my), (nx, ny) in zip(mids[::step], normals[::step]):
-            ticks += [(mx, my), (mx - 0.015 * nx, my - 0.015 * ny)]  # hatching on the solid side
+        for a, b, (nx, ny) in zip(pts[:-1], pts[1:], normals):
+            k = max(1, int(np.hypot(*(b - a)) / HATCH_SPACING_M))
+            for s in (np.arange(k) + 0.5) / k:
+                mx, my = a + s * (b - a)
+                ticks += [(mx, my), (mx - 0.015 * nx, my - 0.015 * ny)]  # hatching on the solid side
         lines.append(_line(ticks, "wall", 0.003, LINE_LIST))
         meta[w.id] = f"{type(w).__name__} k={w.stiffness_N_m:g} N/m"
     return entity("walls", wall_ns, lines=lines, metadata=meta)
@@ -374,6 +378,39 @@ class Frames:
         return [(SCENE_TOPIC, scene_update(self.geo, wall_ns, js, wc, diag)),
                 (TF_TOPIC, frame_transforms(self.geo, wall_ns, js)),
                 (JOINTS_TOPIC, joint_states(self.geo, wall_ns, js))]
+
+
+def draw_scene(scene: dict, ax) -> None:
+    """Draw a ``foxglove.SceneUpdate`` (this module's entities) on a matplotlib axis, top view in m.
+
+    What Foxglove's 3D panel shows from above, drawn from the same entities: lines,
+    spheres as dots, arrows with their heads. For documentation and for a look at a
+    frame without Foxglove; not a screenshot of Foxglove.
+    """
+    def rgba(c):
+        return (c["r"], c["g"], c["b"], c["a"])
+
+    for e in scene["entities"]:
+        for line in e["lines"]:
+            pts = [(p["x"], p["y"]) for p in line["points"]]
+            if line["type"] == LINE_LIST:
+                segments = list(zip(pts[::2], pts[1::2]))
+            else:
+                segments = [pts + pts[:1]] if line["type"] == LINE_LOOP else [pts]
+            for seg in segments:
+                xs, ys = zip(*seg)
+                ax.plot(xs, ys, color=rgba(line["color"]), lw=max(0.6, line["thickness"] * 300), solid_capstyle="round")
+        for sph in e["spheres"]:
+            p = sph["pose"]["position"]
+            ax.plot(p["x"], p["y"], "o", color=rgba(sph["color"]), ms=sph["size"]["x"] * 400, zorder=5)
+        for a in e["arrows"]:
+            p, q = a["pose"]["position"], a["pose"]["orientation"]
+            yaw = 2 * math.atan2(q["z"], q["w"])
+            length = a["shaft_length"] + a["head_length"]
+            ax.arrow(p["x"], p["y"], length * math.cos(yaw), length * math.sin(yaw), width=a["shaft_diameter"] * 0.6,
+                     head_width=a["head_diameter"] * 1.4, head_length=a["head_length"], length_includes_head=True,
+                     color=rgba(a["color"]), zorder=6)
+    ax.set_aspect("equal")
 
 
 # -- the export ---------------------------------------------------------------------
