@@ -1,0 +1,221 @@
+"""Brake actuation: calibration from torque to driver current, its limits, and the watchdog.
+
+:class:`BrakeCalibration`: |τ| through each brake's calibration (gain, offset,
+saturation, or a lookup table) to a current, after a magnitude limit and a
+sign limit (a command with the sign of the joint velocity outside the stick
+band is zeroed: brakes never add energy).
+
+:class:`Watchdog`: releases every brake when no command came within
+``command_timeout_s`` or no valid state within ``state_timeout_s`` (a locked
+brake traps the user's hand, a released one cannot hurt), and while a driver
+board stops reporting. Its time is the node's clock
+(``passive_haptics.graph.clock``, passed in): on the realtime clock wall-clock
+time; on the lockstep clock the device's samples, since the device waits while
+the graph computes and a wall-clock age says nothing about it (a loaded machine
+would release the brakes at random). There, more than ``command_timeout_s ·
+rate_hz`` states (valid or not) without a command release the brakes, and no
+state is ever stale.
+
+Pure: no I/O; the node drives the currents and publishes the reasons.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import NamedTuple, Sequence
+
+import numpy as np
+
+from passive_haptics.errors import KeyedError
+
+RELEASE_REASONS = ("command_timeout", "stale_state", "driver_lost")
+# a driver board that has not reported this many status timeouts after the first command is lost
+# (a board still starting up gets that long)
+DRIVER_GRACE_TIMEOUTS = 10
+
+
+def torque_to_current(torque_N_m, gain_N_m_A, offset_A, max_current_A, lut_torque_N_m=None, lut_current_A=None):
+    """Brake calibration: current (A) for a torque magnitude (N·m).
+
+    Linear: i = |τ| / gain + offset (the offset overcomes the brake's
+    remanence), or a monotone lookup table when given; clipped to [0, max]; 0 A
+    for a zero torque.
+    """
+    t = abs(torque_N_m)
+    if t == 0.0:
+        return 0.0
+    if lut_torque_N_m:
+        i = float(np.interp(t, lut_torque_N_m, lut_current_A))
+    else:
+        i = t / gain_N_m_A + offset_A
+    return min(max(i, 0.0), max_current_A)
+
+
+def lookup_tables(joints: int, lut_torque_N_m: list, lut_current_A: list) -> list[tuple[list, list]]:
+    """The calibration table of each brake, (torques, currents), from one shared table or a list per brake
+    (``[]`` for a brake on its linear calibration). KeyedError ``lut_torque_N_m`` on a mistake."""
+    n = joints
+    per_brake = any(isinstance(x, list) for x in lut_torque_N_m + lut_current_A)
+    if per_brake:
+        if len(lut_torque_N_m) != n or len(lut_current_A) != n or not all(
+                isinstance(x, list) for x in lut_torque_N_m + lut_current_A):
+            raise KeyedError("lut_torque_N_m", f"per-brake tables need a list of {n} lists in both "
+                             f"lut_torque_N_m and lut_current_A")
+        tables = list(zip(lut_torque_N_m, lut_current_A))
+    else:
+        tables = [(lut_torque_N_m, lut_current_A)] * n
+    for i, (t, c) in enumerate(tables):
+        where = f"brake {i}: " if per_brake else ""
+        if not all(type(x) in (int, float) and math.isfinite(x) and x >= 0 for x in list(t) + list(c)):
+            raise KeyedError("lut_torque_N_m", f"{where}torques and currents must be finite numbers ≥ 0")
+        if len(t) != len(c) or any(b <= a for a, b in zip(t, t[1:])):
+            raise KeyedError("lut_torque_N_m", f"{where}must increase and have as many entries as lut_current_A")
+    return [([float(x) for x in t], [float(x) for x in c]) for t, c in tables]
+
+
+class Currents(NamedTuple):
+    """Driver currents for one command, and how many brakes each limit changed."""
+
+    current_A: list[float]
+    sign_limited: int
+    torque_limited: int
+
+
+@dataclass(frozen=True)
+class BrakeCalibration:
+    """Per brake: gain (N·m/A), offset (A), saturation (A), torque limit (N·m), lookup table; the stick band."""
+
+    gain_N_m_A: tuple[float, ...]
+    offset_A: tuple[float, ...]
+    max_current_A: tuple[float, ...]
+    max_torque_N_m: tuple[float, ...]
+    tables: tuple[tuple[list, list], ...]
+    stick_velocity_rad_s: float
+
+    @classmethod
+    def of(cls, joints: int, gain_N_m_A, offset_A, max_current_A, max_torque_N_m, lut_torque_N_m=(), lut_current_A=(),
+           stick_velocity_rad_s: float = 0.0) -> "BrakeCalibration":
+        """Checked: one value per brake, gains > 0, tables as :func:`lookup_tables`. KeyedError naming the argument."""
+        lists = {"gain_N_m_A": gain_N_m_A, "offset_A": offset_A, "max_current_A": max_current_A, "max_torque_N_m": max_torque_N_m}
+        for name, values in lists.items():
+            if len(values) != joints:
+                raise KeyedError(name, f"expected {joints} values (joints = {joints}), got {len(values)}")
+        if any(g <= 0 for g in gain_N_m_A):
+            raise KeyedError("gain_N_m_A", "every gain must be > 0 N·m/A")
+        tables = lookup_tables(joints, list(lut_torque_N_m), list(lut_current_A))
+        return cls(*(tuple(float(x) for x in v) for v in lists.values()), tuple(tables), float(stick_velocity_rad_s))
+
+    @property
+    def joints(self) -> int:
+        return len(self.gain_N_m_A)
+
+    def currents(self, torque_N_m: Sequence[float], qdot_rad_s: Sequence[float]) -> Currents:
+        """The currents for a command: sign limit (never along the motion outside the stick band), magnitude
+        limit, then each brake's calibration."""
+        out, sign_limited, torque_limited = [], 0, 0
+        for i, tau in enumerate(torque_N_m):
+            if tau * qdot_rad_s[i] > 0.0 and abs(qdot_rad_s[i]) >= self.stick_velocity_rad_s:
+                sign_limited += 1  # would push along the motion: never
+                tau = 0.0
+            limit = self.max_torque_N_m[i]
+            if abs(tau) > limit:
+                torque_limited += 1
+                tau = max(-limit, min(limit, tau))
+            lut_t, lut_c = self.tables[i]
+            out.append(torque_to_current(tau, self.gain_N_m_A[i], self.offset_A[i], self.max_current_A[i], lut_t, lut_c))
+        return Currents(out, sign_limited, torque_limited)
+
+
+class Watchdog:
+    """When the brakes must be released, and why, on the node's clock.
+
+    ``reason``: "ok" while commands apply, else the release reason (one of :data:`RELEASE_REASONS`);
+    ``released``. Nothing commanded yet: released for ``command_timeout``. ``drivers``: the number of
+    driver boards to supervise (``driver_status_timeout_s`` 0: none), watched from the first command on.
+    Each of state(), command() and check() returns the reason to release for now, or None.
+    """
+
+    def __init__(self, clock, command_timeout_s: float, state_timeout_s: float, drivers: int = 0,
+                 driver_status_timeout_s: float = 0.0):
+        self.clock = clock
+        self.state_timeout_s = float(state_timeout_s)
+        self.command_due = clock.deadline(command_timeout_s)
+        self.state_ns = 0  # wall clock of the newest valid state (0: none yet)
+        self.command_ns = 0  # wall clock of the newest command (0: none yet)
+        self.reason = "command_timeout"
+        self.released = True
+        self.driver_status_timeout_s = float(driver_status_timeout_s)
+        self.drivers_due = [clock.deadline(driver_status_timeout_s) for _ in range(drivers if driver_status_timeout_s else 0)]
+        self.drivers_grace = clock.deadline(DRIVER_GRACE_TIMEOUTS * driver_status_timeout_s)
+        self.reported = [False] * len(self.drivers_due)
+        self.driver_lost = False
+        self.lost: list[int] = []  # the drivers found silent by the last check
+
+    @property
+    def commanded(self) -> bool:
+        return self.command_ns != 0
+
+    def command_age_s(self) -> float:
+        return (self.clock.now_ns() - self.command_ns) / 1e9 if self.command_ns else 1e9
+
+    def state(self, valid: bool) -> str | None:
+        """A state of this device came (valid or not: device time either way); only a valid one is fresh."""
+        self.clock.on_sample()
+        timed_out = not self.released and self.command_due.expired()
+        if valid:
+            self.state_ns = self.clock.now_ns()
+        return "command_timeout" if timed_out else None
+
+    def command(self, source_stamp_ns: int) -> str | None:
+        """A command came, computed from the state stamped ``source_stamp_ns``: None when it may apply
+        (then :meth:`engage`), else why not: a driver not reporting, no fresh state or a command from an old one."""
+        self.command_ns = self.clock.now_ns()
+        self.command_due.restart()
+        if self.driver_lost:
+            return "driver_lost"  # a driver that does not report is not trusted
+        if self.clock.is_stale(self.state_ns, self.state_timeout_s) or self.clock.is_stale(source_stamp_ns, self.state_timeout_s):
+            return "stale_state"
+        return None
+
+    def engage(self) -> None:
+        self.reason, self.released = "ok", False
+
+    def release(self, reason: str) -> bool:
+        """Released for ``reason``; True when that is a new reason (to count and report)."""
+        new = self.reason != reason
+        self.reason, self.released = reason, True
+        return new
+
+    def driver_status(self, index: int) -> None:
+        """Driver board ``index`` reported (a status frame)."""
+        if index < len(self.drivers_due):
+            self.drivers_due[index].restart()
+            self.reported[index] = True
+
+    def check_drivers(self) -> str | None:
+        """Every driver that reported must go on reporting, and every one must report within a grace period after
+        the first command; one that stops may not be obeying either. "driver_lost" on the first loss; a driver
+        reporting again clears it (the next command applies)."""
+        if not self.drivers_due or not self.commanded:
+            return None  # watched from the first command on: before it the brakes are released anyway
+        if not self.drivers_grace.restarted:
+            self.drivers_grace.restart()
+        self.lost = [i for i, d in enumerate(self.drivers_due)
+                     if (d.expired() if self.reported[i] else self.drivers_grace.expired())]
+        if self.lost and not self.driver_lost:
+            self.driver_lost = True
+            return "driver_lost"
+        if not self.lost:
+            self.driver_lost = False
+        return None
+
+    def check(self) -> str | None:
+        """The periodic look while engaged: the command timeout, then a stale state."""
+        if self.released:
+            return None
+        if self.command_due.expired():
+            return "command_timeout"
+        if self.clock.is_stale(self.state_ns, self.state_timeout_s):
+            return "stale_state"
+        return None

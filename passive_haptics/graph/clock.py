@@ -1,0 +1,295 @@
+"""The graph's clock: one time service for every node, realtime or lockstep.
+
+The launcher reads the graph's clock from the top launch file's ``[launch]``
+table (``clock``, ``rate_hz``, ``lockstep_timeout_s``) and hands it to every
+node in its config, as ROS hands ``use_sim_time`` to every node; the node base
+builds ``self.clock`` from it. A node asks the clock, it never asks which clock
+it is::
+
+    self.command_due = self.clock.deadline(0.01)   # nothing for 10 ms of device time
+    self.clock.is_stale(msg["stamp_ns"], 0.005)    # too old to act on
+    self.pacer = self.clock.pacer(self.tick)       # a device node's ticks
+
+Device time is what the clocks disagree on, and the reason there are two:
+
+- ``realtime``: device time is wall-clock time (``time.monotonic_ns``, or an
+  injected source in tests). Deadlines expire on it, stamps age on it, a device
+  ticks on a precise timer at ``rate_hz``.
+- ``lockstep``: the (emulated) device waits for each tick's answer, so device
+  time stands still while the graph computes, however loaded the machine.
+  Wall-clock ages say nothing there (releasing the brakes on them made runs
+  irreproducible), so device time is counted in the samples a node sees
+  (:meth:`Clock.on_sample`): a deadline of 10 ms at 1 kHz expires on the 11th
+  sample without a restart, and no stamp is ever stale. Only the wait for an
+  answer runs on the wall clock: a device tick that is not answered within
+  ``lockstep_timeout_s`` goes on without it (counted ``lockstep_timeouts``:
+  such a run is no longer reproducible), and a deadline the node armed with
+  :meth:`Deadline.asked` (it asked the device for a sample) expires when the
+  answer is that late.
+
+Header stamps are wall-clock on both clocks (``now_ns``): latencies stay
+measurable. ``name`` is for records (an event's detail), never for a branch:
+what differs between the clocks is here, once.
+
+Lockstep is a clock of emulated devices only (``emulated_only``): a real
+device's time cannot wait, and lockstep switches off the wall-clock watchdogs
+that guard it (see ``passive_haptics.can.require_software_bus``).
+
+Timers of the pacer and of :meth:`Clock.supervise` are the node's (the ``host``:
+anything with ``add_timer(period_s, callback, precise=False, gated=True)`` and
+``count(name)``), so they run in the node's one loop; the deadlines, the stale
+check and the throttle need no host and no socket.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Callable, Hashable, Iterable
+
+CLOCKS = ("realtime", "lockstep")
+DEFAULT_RATE_HZ = 1000.0
+DEFAULT_LOCKSTEP_TIMEOUT_S = 0.5  # a stall of a loaded machine, not a slow graph
+LOCKSTEP_CHECK_S = 0.001  # how often a lockstep pacer looks at its wait (wall clock)
+
+
+class Clock:
+    """The time service of one node (the base of :class:`RealtimeClock` and :class:`LockstepClock`).
+
+    ``rate_hz``: the device's sample rate; ``lockstep_timeout_s``: the longest wall-clock wait for an
+    answer on the lockstep clock; ``host``: the node whose timers pace and supervise; ``time_ns``: the
+    wall clock (monotonic ns), injectable for tests.
+    """
+
+    name = ""
+    emulated_only = False  # True: only an emulated device can keep this clock
+
+    def __init__(self, rate_hz: float = DEFAULT_RATE_HZ, lockstep_timeout_s: float = DEFAULT_LOCKSTEP_TIMEOUT_S,
+                 host=None, time_ns: Callable[[], int] = time.monotonic_ns):
+        if not rate_hz > 0:
+            raise ValueError(f"clock rate must be > 0 Hz, got {rate_hz!r}")
+        self.rate_hz = float(rate_hz)
+        self.period_s = 1.0 / self.rate_hz
+        self.lockstep_timeout_s = float(lockstep_timeout_s)
+        self.host = host
+        self._time_ns = time_ns
+        self.samples = 0  # device samples this node has seen (on_sample)
+
+    def now_ns(self) -> int:
+        """Wall-clock monotonic ns: header stamps, latencies (the same on both clocks)."""
+        return self._time_ns()
+
+    def on_sample(self) -> None:
+        """A device sample went by (a node saw one state of its device). Lockstep counts device time in these."""
+        self.samples += 1
+
+    def deadline(self, timeout_s: float) -> "Deadline":
+        """A deadline ``timeout_s`` of device time after its last ``restart()`` (expired until the first)."""
+        return Deadline(self, timeout_s)
+
+    def is_stale(self, stamp_ns: int, max_age_s: float) -> bool:
+        """True when a wall-clock stamp is older than ``max_age_s`` of device time."""
+        raise NotImplementedError
+
+    def throttle(self, rate_hz: float) -> "Throttle":
+        """``due()`` at most ``rate_hz`` times per second of device time, for a node calling it once per sample."""
+        return Throttle(self, rate_hz)
+
+    def pacer(self, on_tick: Callable[[], None]) -> "Pacer":
+        """The ticks of a device node, each calling ``on_tick``; see :class:`Pacer`."""
+        raise NotImplementedError
+
+    def supervise(self, period_s: float, callback: Callable[[], None]) -> None:
+        """Run ``callback`` every ``period_s`` of wall-clock time, from the node's first moment: the
+        supervision of wall-clock-timed hardware (drivers that must go on reporting, set-points they
+        must go on hearing). Realtime only: a lockstep device is emulated (``emulated_only``) and its
+        time stands still between samples, so there is nothing to supervise on the wall clock, and a
+        repeated set-point would read as the answer to the next tick."""
+
+    # -- what Deadline, Throttle and Pacer ask of their clock -------------
+    def _expired(self, d: "Deadline") -> bool:
+        raise NotImplementedError
+
+    def _due(self, t: "Throttle") -> bool:
+        raise NotImplementedError
+
+
+class RealtimeClock(Clock):
+    """Device time is wall-clock time."""
+
+    name = "realtime"
+
+    def is_stale(self, stamp_ns: int, max_age_s: float) -> bool:
+        return self.now_ns() - stamp_ns > max_age_s * 1e9
+
+    def pacer(self, on_tick: Callable[[], None]) -> "Pacer":
+        return RealtimePacer(self, on_tick)
+
+    def supervise(self, period_s: float, callback: Callable[[], None]) -> None:
+        self.host.add_timer(period_s, callback, gated=False)
+
+    def _expired(self, d: "Deadline") -> bool:
+        return self.now_ns() - d.start_ns > d.timeout_s * 1e9
+
+    def _due(self, t: "Throttle") -> bool:
+        now = self.now_ns()
+        if now < t.next_ns:
+            return False
+        t.next_ns = now + t.period_ns
+        return True
+
+
+class LockstepClock(Clock):
+    """Device time is the samples a node has seen; only the wait for an answer runs on the wall clock."""
+
+    name = "lockstep"
+    emulated_only = True
+
+    def is_stale(self, stamp_ns: int, max_age_s: float) -> bool:
+        return False  # the device waits for the graph: no device time passes between a sample and its answer
+
+    def pacer(self, on_tick: Callable[[], None]) -> "Pacer":
+        return LockstepPacer(self, on_tick)
+
+    def _expired(self, d: "Deadline") -> bool:
+        if self.samples - d.start_samples > d.timeout_s * self.rate_hz:
+            return True
+        # asked for a sample and not answered: the device went on without this node (a silent or stalled
+        # emulator), after at least the stall an emulated board may take to answer
+        wait_s = max(d.timeout_s, self.lockstep_timeout_s)
+        return d.asked_ns is not None and self.now_ns() - d.asked_ns > wait_s * 1e9
+
+    def _due(self, t: "Throttle") -> bool:
+        return (t.calls - 1) % max(1, round(self.rate_hz / t.rate_hz)) == 0
+
+
+def make_clock(kind: str = "realtime", rate_hz: float = DEFAULT_RATE_HZ,
+               lockstep_timeout_s: float = DEFAULT_LOCKSTEP_TIMEOUT_S, host=None,
+               time_ns: Callable[[], int] = time.monotonic_ns) -> Clock:
+    """The clock named ``kind`` (one of :data:`CLOCKS`)."""
+    classes = {"realtime": RealtimeClock, "lockstep": LockstepClock}
+    if kind not in classes:
+        raise ValueError(f"unknown clock {kind!r} (one of: {', '.join(CLOCKS)})")
+    return classes[kind](rate_hz, lockstep_timeout_s, host, time_ns)
+
+
+class Deadline:
+    """Expires ``timeout_s`` of device time after the last :meth:`restart` (the awaited thing came).
+
+    Realtime: wall-clock time. Lockstep: more than ``timeout_s · rate_hz`` samples (``clock.on_sample``)
+    since the restart, or, once the node said it :meth:`asked` the device for a sample, the answer
+    later than ``max(timeout_s, lockstep_timeout_s)`` of wall-clock time after the newest ask.
+    Expired until the first restart: nothing has come yet.
+    """
+
+    def __init__(self, clock: Clock, timeout_s: float):
+        self.clock = clock
+        self.timeout_s = float(timeout_s)
+        self.restarted = False
+        self.start_ns = 0  # wall clock of the last restart
+        self.start_samples = 0  # device samples at the last restart
+        self.asked_ns: int | None = None  # newest ask not yet answered by a restart
+
+    def restart(self) -> None:
+        self.restarted = True
+        self.start_ns = self.clock.now_ns()
+        self.start_samples = self.clock.samples
+        self.asked_ns = None
+
+    def asked(self) -> None:
+        """The node asked the device for a sample (sent a command it answers): an answer is owed from now."""
+        self.asked_ns = self.clock.now_ns()
+
+    def expired(self) -> bool:
+        return not self.restarted or self.clock._expired(self)
+
+
+class Throttle:
+    """``due()`` at most ``rate_hz`` times per second of device time (``rate_hz`` 0: never).
+
+    Realtime: when ``1/rate_hz`` of wall-clock time passed since the last due call. Lockstep: on the
+    first call and every ``round(clock_rate / rate_hz)``-th after it, each call being one sample, so
+    what a throttled output holds is the same in every run.
+    """
+
+    def __init__(self, clock: Clock, rate_hz: float):
+        self.clock = clock
+        self.rate_hz = float(rate_hz)
+        self.period_ns = int(1e9 / rate_hz) if rate_hz > 0 else 0
+        self.calls = 0
+        self.next_ns = 0  # realtime: wall clock of the next due call
+
+    def due(self) -> bool:
+        if not self.rate_hz:
+            return False
+        self.calls += 1
+        return self.clock._due(self)
+
+
+class Pacer:
+    """The ticks of a device node. The node says what answers a tick; the clock says when the next one runs.
+
+    Realtime: ``on_tick`` runs on a precise timer at ``rate_hz`` (absolute deadlines, no drift); answers
+    are held by the node for the next tick. Lockstep: after a tick's output the node calls
+    :meth:`wait_for` with the answers that end the tick (the stamp of the sample it published, or one
+    key per brake); the next tick runs as soon as the last of them came (:meth:`answered`), or after
+    ``lockstep_timeout_s`` without them (counted ``lockstep_timeouts``); a tick that awaits nothing (a
+    silent device: nothing was sent, so nothing comes back) lasts one period of wall-clock time.
+    Call :meth:`start` when the graph starts (on_start), after the first sample went out.
+    """
+
+    def __init__(self, clock: Clock, on_tick: Callable[[], None]):
+        self.clock = clock
+        self.on_tick = on_tick
+        self.awaiting: set | None = None  # None: not waiting (before the first tick's output, or stopped)
+        self.since_ns = 0
+
+    def start(self) -> None:
+        raise NotImplementedError
+
+    def wait_for(self, answers: Iterable[Hashable]) -> None:
+        """The tick's output went out; these answers end it (lockstep)."""
+
+    def expects(self, answer: Hashable) -> bool:
+        """True when ``answer`` is one the node should act on: realtime every one, lockstep the tick's own."""
+        return True
+
+    def answered(self, answer: Hashable) -> None:
+        """An answer came (after the node acted on it); the tick's last one runs the next tick at once (lockstep)."""
+
+    def _tick(self) -> None:
+        self.awaiting = None
+        self.on_tick()
+
+
+class RealtimePacer(Pacer):
+    def start(self) -> None:
+        self.clock.host.add_timer(self.clock.period_s, self._tick, precise=True)
+
+
+class LockstepPacer(Pacer):
+    def start(self) -> None:
+        self.clock.host.add_timer(LOCKSTEP_CHECK_S, self._check)
+
+    def wait_for(self, answers: Iterable[Hashable]) -> None:
+        self.awaiting = set(answers)
+        self.since_ns = self.clock.now_ns()
+
+    def expects(self, answer: Hashable) -> bool:
+        return self.awaiting is not None and answer in self.awaiting
+
+    def answered(self, answer: Hashable) -> None:
+        if self.awaiting and answer in self.awaiting:
+            self.awaiting.discard(answer)
+            if not self.awaiting:
+                self._tick()
+
+    def _check(self) -> None:
+        if self.awaiting is None:
+            return
+        waited_ns = self.clock.now_ns() - self.since_ns
+        if not self.awaiting:  # a silent tick: nothing will answer it
+            if waited_ns >= self.clock.period_s * 1e9:
+                self._tick()
+        elif waited_ns > self.clock.lockstep_timeout_s * 1e9:
+            self.clock.host.count("lockstep_timeouts")
+            self._tick()

@@ -1,0 +1,101 @@
+"""The locking guard of Section 5: release one brake when the device locks against a wall.
+
+Path guidance along a wall can lock the device (Fig. 7(a)): every brake
+stuck, the endpoint in the wall, the Fig. 9 verdict 'impossible' (every signed
+SDOF tangent points into the wall), and the hand pushing along the wall, held
+there although the wall would let it slide. :class:`LockingGuard` watches for
+that state over ``hold_samples`` consecutive samples and then releases the
+brake whose SDOF line runs closest to the wall (the least inward signed
+tangent), so the hand slides along that line while the other brakes keep
+rendering the wall. It holds the release until the verdict turns possible, the
+hand stops pushing along the wall, or contact ends.
+
+Samples, not seconds: a lockstep run is deterministic. Pure: no I/O.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Sequence
+
+from passive_haptics.mechanism.guidance import guidance_verdict
+from passive_haptics.mechanism.kinematics import joint_angles, sdof_acceleration
+from passive_haptics.mechanism.passive import STICK  # = messages.MODE_STICK, a brake holding its joint
+
+
+def hand_force_N(J, tau_h_N_m: Sequence[float]) -> tuple[float, float] | None:
+    """F_H from the torque sensors: the solution of Jᵀ F = τ_H (Eq. 5 inverted), for 2 brakes.
+
+    None with more or fewer than 2 brakes (no unique hand force); (0, 0) at a singular J.
+    """
+    if len(tau_h_N_m) != 2:
+        return None
+    (a, b), (c, d) = J
+    det = a * d - b * c
+    if det == 0.0:
+        return 0.0, 0.0
+    # Jᵀ = [[a, c], [b, d]]: Cramer's rule, no matrix library in the 1 kHz path
+    return (d * tau_h_N_m[0] - c * tau_h_N_m[1]) / det, (-b * tau_h_N_m[0] + a * tau_h_N_m[1]) / det
+
+
+def tangential_push_N(J, tau_h_N_m: Sequence[float], normal: Sequence[float]) -> float:
+    """|F_H along the wall| (N): the hand force's component along the wall's tangent (−n_y, n_x).
+
+    Infinite when the hand force is not unique (not 2 brakes): the verdict alone decides then.
+    """
+    f = hand_force_N(J, tau_h_N_m)
+    if f is None:
+        return math.inf
+    return abs(-normal[1] * f[0] + normal[0] * f[1])
+
+
+def lock_verdict(links: Sequence[float], q_rad: Sequence[float], T, J, normal: Sequence[float],
+                 tau_h_N_m: Sequence[float]):
+    """The Fig. 9 verdict for the wall in contact and the human torques (Eq. 9 signs from τ_H)."""
+    curvature = sdof_acceleration(links, joint_angles(q_rad, T), T)
+    return guidance_verdict(J, normal, tau_h_N_m, curvature)
+
+
+class LockingGuard:
+    """The guard's state machine; one :meth:`update` per planned sample in contact.
+
+    ``brake``: the brake held released (None: not acting). ``activated``: the last update engaged it.
+    """
+
+    def __init__(self, hold_samples: int, min_tangential_N: float):
+        self.hold_samples = int(hold_samples)
+        self.min_tangential_N = float(min_tangential_N)
+        self.locked_samples = 0
+        self.brake: int | None = None
+        self.activated = False
+
+    def needs_verdict(self, modes: Sequence[int]) -> bool:
+        """Whether the next update needs the verdict (it costs tens of µs): engaged, or every brake stuck."""
+        return self.brake is not None or all(m == STICK for m in modes)
+
+    def reset(self) -> None:
+        """Out of contact: not locked, nothing held."""
+        self.locked_samples, self.brake, self.activated = 0, None, False
+
+    def update(self, modes: Sequence[int], penetration_m: float, normal: Sequence[float], J,
+               tau_h_N_m: Sequence[float], verdict=None) -> int | None:
+        """The brake to release for this sample, or None. ``verdict`` None: not computed, since not every
+        brake is stuck and the guard is not engaged (see :meth:`needs_verdict`): not locked."""
+        self.activated = False
+        if verdict is None:
+            self.locked_samples = 0
+            return None
+        push = tangential_push_N(J, tau_h_N_m, normal)
+        if self.brake is not None:
+            if verdict.possible or push < self.min_tangential_N:
+                self.brake = None
+            return self.brake
+        locked = (penetration_m > 0.0 and all(m == STICK for m in modes)
+                  and not verdict.possible and push >= self.min_tangential_N)
+        self.locked_samples = self.locked_samples + 1 if locked else 0
+        if self.locked_samples >= self.hold_samples:
+            along = (verdict.signed_tangents @ [normal[0], normal[1]]).tolist()
+            self.brake = max(range(len(along)), key=lambda i: along[i])
+            self.locked_samples = 0
+            self.activated = True
+        return self.brake

@@ -1,0 +1,224 @@
+"""The graph's clock without nodes or sockets: deadlines, staleness, throttles and the pacer on both clocks,
+the wall clock injected."""
+
+import pytest
+
+from passive_haptics.graph.clock import CLOCKS, LockstepClock, RealtimeClock, make_clock
+
+
+class FakeTime:
+    def __init__(self, t_ns=10**12):
+        self.t_ns = t_ns
+
+    def __call__(self):
+        return self.t_ns
+
+    def advance_s(self, s):
+        self.t_ns += int(round(s * 1e9))
+
+
+class Host:
+    """What a clock asks of its node: timers it can fire by hand, counters."""
+
+    def __init__(self):
+        self.timers, self.counters = [], {}
+
+    def add_timer(self, period_s, callback, precise=False, gated=True):
+        self.timers.append((period_s, callback, precise, gated))
+
+    def count(self, name, n=1):
+        self.counters[name] = self.counters.get(name, 0) + n
+
+    def fire(self):
+        for _, callback, _, _ in self.timers:
+            callback()
+
+
+def clocks(kind, rate_hz=1000.0, lockstep_timeout_s=0.5):
+    t, host = FakeTime(), Host()
+    return make_clock(kind, rate_hz, lockstep_timeout_s, host=host, time_ns=t), t, host
+
+
+def test_make_clock_names_and_rejects():
+    assert [make_clock(k).name for k in CLOCKS] == ["realtime", "lockstep"]
+    assert isinstance(make_clock("realtime"), RealtimeClock) and isinstance(make_clock("lockstep"), LockstepClock)
+    assert make_clock("lockstep").emulated_only and not make_clock("realtime").emulated_only
+    with pytest.raises(ValueError, match="unknown clock"):
+        make_clock("simulated")
+    with pytest.raises(ValueError, match="> 0 Hz"):
+        make_clock("realtime", 0.0)
+
+
+@pytest.mark.parametrize("kind", CLOCKS)
+def test_a_deadline_is_expired_until_its_first_restart(kind):
+    clock, _, _ = clocks(kind)
+    d = clock.deadline(0.01)
+    assert d.expired()
+    d.restart()
+    assert not d.expired()
+
+
+def test_realtime_deadline_expires_on_wall_time_only():
+    clock, t, _ = clocks("realtime")
+    d = clock.deadline(0.01)
+    d.restart()
+    for _ in range(100):
+        clock.on_sample()  # samples are no time on the realtime clock
+    t.advance_s(0.01)
+    assert not d.expired()  # exactly the timeout: not yet
+    t.advance_s(1e-9)
+    assert d.expired()
+    d.restart()
+    assert not d.expired()
+
+
+def test_lockstep_deadline_expires_after_exactly_n_samples_whatever_the_wall_clock():
+    clock, t, _ = clocks("lockstep")
+    d = clock.deadline(0.01)  # 10 samples at 1 kHz
+    d.restart()
+    t.advance_s(60.0)  # a stalled machine: no device time
+    for _ in range(10):
+        clock.on_sample()
+        assert not d.expired()
+    clock.on_sample()  # the 11th: more than 10 ms of device time
+    assert d.expired()
+    d.restart()
+    assert not d.expired()
+
+
+def test_lockstep_deadline_asked_and_unanswered_expires_after_the_answer_timeout():
+    clock, t, _ = clocks("lockstep", lockstep_timeout_s=0.5)
+    d = clock.deadline(0.005)
+    d.restart()
+    t.advance_s(10.0)
+    assert not d.expired()  # nothing asked: the device owes nothing
+    d.asked()
+    t.advance_s(0.3)
+    d.asked()  # counts from the newest ask
+    t.advance_s(0.5)
+    assert not d.expired()
+    t.advance_s(0.001)
+    assert d.expired()
+    d.restart()  # the answer came
+    t.advance_s(5.0)
+    assert not d.expired()
+    longer = clock.deadline(2.0)  # a timeout longer than the answer timeout wins
+    longer.restart()
+    longer.asked()
+    t.advance_s(1.0)
+    assert not longer.expired()
+    t.advance_s(1.01)
+    assert longer.expired()
+
+
+def test_realtime_deadline_ignores_asks():
+    clock, t, _ = clocks("realtime")
+    d = clock.deadline(0.005)
+    d.restart()
+    d.asked()
+    t.advance_s(0.004)
+    assert not d.expired()
+    t.advance_s(0.002)
+    assert d.expired()
+
+
+def test_staleness():
+    rt, t, _ = clocks("realtime")
+    stamp = t()
+    t.advance_s(0.005)
+    assert not rt.is_stale(stamp, 0.005)
+    t.advance_s(1e-9)
+    assert rt.is_stale(stamp, 0.005)
+    ls, t, _ = clocks("lockstep")
+    stamp = t()
+    t.advance_s(100.0)
+    assert not ls.is_stale(stamp, 0.005)  # the device waited: no device time passed
+    assert not ls.is_stale(0, 0.0)
+
+
+def test_lockstep_throttle_counts_calls():
+    clock, t, _ = clocks("lockstep", rate_hz=1000.0)
+    th = clock.throttle(100.0)
+    due = [k for k in range(35) if th.due()]
+    assert due == [0, 10, 20, 30]  # by samples, not by the wall clock (which stands still here)
+    assert not any(clock.throttle(0.0).due() for _ in range(5))
+
+
+def test_realtime_throttle_on_wall_time():
+    clock, t, _ = clocks("realtime")
+    th = clock.throttle(50.0)
+    assert th.due() and not th.due()
+    t.advance_s(0.0199)
+    assert not th.due()
+    t.advance_s(0.0002)
+    assert th.due() and not th.due()
+
+
+def test_realtime_pacer_ticks_on_a_precise_timer_and_takes_every_answer():
+    clock, t, host = clocks("realtime", rate_hz=500.0)
+    ticks = []
+    pacer = clock.pacer(lambda: ticks.append(t()))
+    pacer.start()
+    assert [(p, precise) for p, _, precise, _ in host.timers] == [(1 / 500.0, True)]
+    pacer.wait_for([123])
+    assert pacer.expects(999) and pacer.expects(123)  # realtime: the node holds the newest answer
+    pacer.answered(123)
+    assert ticks == []  # answers never tick: the timer does
+    host.fire()
+    assert len(ticks) == 1
+
+
+def test_lockstep_pacer_ticks_on_the_last_answer():
+    clock, t, host = clocks("lockstep")
+    ticks = []
+    pacer = clock.pacer(lambda: ticks.append(1))
+    pacer.wait_for(range(2))  # one answer per brake
+    pacer.start()
+    assert not pacer.expects(5) and pacer.expects(0)
+    pacer.answered(5)  # not awaited
+    pacer.answered(0)
+    assert ticks == []
+    pacer.answered(1)
+    assert ticks == [1] and pacer.awaiting is None
+    pacer.answered(1)  # not waiting: nothing
+    assert ticks == [1] and not pacer.expects(1)
+
+
+def test_lockstep_pacer_times_out_and_counts():
+    clock, t, host = clocks("lockstep", lockstep_timeout_s=0.5)
+    ticks = []
+    pacer = clock.pacer(lambda: ticks.append(1))
+    pacer.start()
+    pacer.wait_for([42])
+    t.advance_s(0.5)
+    host.fire()
+    assert ticks == []
+    t.advance_s(0.001)
+    host.fire()
+    assert ticks == [1] and host.counters == {"lockstep_timeouts": 1}
+    host.fire()
+    assert ticks == [1]  # not waiting after the tick
+
+
+def test_lockstep_silent_tick_lasts_one_period_uncounted():
+    clock, t, host = clocks("lockstep", rate_hz=1000.0)
+    ticks = []
+    pacer = clock.pacer(lambda: ticks.append(1))
+    pacer.start()
+    pacer.wait_for(())  # nothing sent, nothing answers
+    pacer.answered(0)
+    t.advance_s(0.0009)
+    host.fire()
+    assert ticks == []
+    t.advance_s(0.0001)
+    host.fire()
+    assert ticks == [1] and host.counters == {}
+
+
+def test_supervision_runs_on_the_realtime_clock_only():
+    rt, _, host = clocks("realtime")
+    rt.supervise(0.002, lambda: None)
+    assert [(p, gated) for p, _, _, gated in host.timers] == [(0.002, False)]  # from the first moment
+    ls, _, host = clocks("lockstep")
+    ls.supervise(0.002, lambda: None)
+    assert host.timers == []
