@@ -66,6 +66,10 @@ def test_messages_flow_through_a_chain(tmp_path):
     assert manifest["topics"]["joint_state_relayed"] == {
         "type": "JointState", "publisher": "relay", "endpoint": manifest["nodes"][1]["endpoint"], "subscribers": ["tap"]}
     assert manifest["nodes"][0]["params"]["rate_hz"] == 200.0
+    # the graph's clock (no [launch] clock: realtime at the default rate), and every node's config has it
+    assert manifest["clock"] == {"clock": "realtime", "rate_hz": 1000.0, "lockstep_timeout_s": 0.5}
+    with open(os.path.join(run_dir, "config", "relay.json")) as fh:
+        assert json.load(fh)["clock"] == "realtime"
     rows = read_tap(run_dir)
     raw = [r["msg"] for r in rows if r["topic"] == "joint_state"]
     relayed = [r["msg"] for r in rows if r["topic"] == "joint_state_relayed"]

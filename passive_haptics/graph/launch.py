@@ -1,7 +1,8 @@
 """Launch files: TOML experiment descriptions, checked and wired before anything starts.
 
 A launch file has the tables ``[launch]`` (name, description, duration_s,
-startup_timeout_s), ``[args.NAME]`` (default, choices, doc), ``[params]``
+startup_timeout_s, and the graph's clock: ``clock``, ``rate_hz``,
+``lockstep_timeout_s``, read from the top file only), ``[args.NAME]`` (default, choices, doc), ``[params]``
 (global parameters, given to every node that declares them), ``[[include]]``
 (file, namespace, args), ``[[node]]`` and ``[[external]]`` (topics published
 outside this graph). ``${name}`` substitutes an argument; a value that is
@@ -34,6 +35,8 @@ import tomllib
 from dataclasses import dataclass, field
 from typing import Any
 
+from passive_haptics.errors import KeyedError
+from passive_haptics.graph.clock import CLOCKS, DEFAULT_LOCKSTEP_TIMEOUT_S, DEFAULT_RATE_HZ, make_clock
 from passive_haptics.graph.node import STATUS_TOPIC, ParameterError, Params, find_node_class
 from passive_haptics.graph.runner import resolve_module
 from passive_haptics.messages import REGISTRY
@@ -48,7 +51,10 @@ class LaunchError(Exception):
 
 
 LAUNCH_KEYS = {"name": str, "description": str, "duration_s": (int, float), "startup_timeout_s": (int, float),
-               "stop_timeout_s": (int, float), "report": bool}
+               "stop_timeout_s": (int, float), "report": bool, "clock": str, "rate_hz": (int, float),
+               "lockstep_timeout_s": (int, float)}
+CLOCK_KEYS = ("clock", "rate_hz", "lockstep_timeout_s")  # the graph's clock: the top file's, given to every node
+MAX_RATE_HZ = 20000.0
 ARG_KEYS = {"default", "choices", "doc"}
 INCLUDE_KEYS = {"file", "namespace", "args", "if"}
 NODE_KEYS = {"name", "module", "exec", "namespace", "params", "remap", "respawn", "respawn_delay_s",
@@ -99,6 +105,9 @@ class LaunchDescription:
     topics: dict  # topic -> {"type", "publisher", "subscribers", "endpoint" (externals)}
     files: list[str]  # every launch file read
     declared_args: dict = field(default_factory=dict)  # name -> file, default, value, choices, doc
+    clock: str = "realtime"  # the graph's clock, rate and lockstep wait ([launch] of the top file)
+    rate_hz: float = DEFAULT_RATE_HZ
+    lockstep_timeout_s: float = DEFAULT_LOCKSTEP_TIMEOUT_S
 
     def node(self, name: str) -> NodeSpec:
         return next(n for n in self.nodes if n.name == name)
@@ -131,6 +140,8 @@ class _Loader:
         # left out by `if = false`, so a global parameter shared with them is not taken for a typo
         self.declared_params: set[str] = set()
         self.scanned: set[str] = set()  # left-out files already scanned for declarations
+        self.clock = make_clock()  # the graph's, from the top file's [launch]: what check_clock sees
+        self.clock_where = ("", "launch.clock")  # (file, key) a clock error is reported at
 
     # -- substitution -----------------------------------------------------
     def subst(self, value: Any, scope: dict, file: str, key: str) -> Any:
@@ -252,8 +263,19 @@ class _Loader:
             kind = LAUNCH_KEYS[k]
             if not isinstance(v, kind) or isinstance(v, bool) and kind is not bool:
                 raise LaunchError(path, f"launch.{k}", f"expected {_type_name(kind)}, got {_describe(v)}")
+            if k in CLOCK_KEYS and not top:
+                raise LaunchError(path, f"launch.{k}", "the graph's clock is set in the top launch file's [launch] "
+                                                       "table (pass it on as an argument), not in an included file")
+            if k == "clock" and v not in CLOCKS:
+                raise LaunchError(path, "launch.clock", f"expected one of {list(CLOCKS)}, got {v!r}")
+            if k == "rate_hz" and not (math.isfinite(v) and 1.0 <= v <= MAX_RATE_HZ):
+                raise LaunchError(path, "launch.rate_hz", f"expected a sample rate from 1 to {MAX_RATE_HZ:g} Hz, got {v!r}")
             if kind is not bool and kind is not str and not (math.isfinite(v) and v >= 0):
                 raise LaunchError(path, f"launch.{k}", f"expected a finite number of seconds ≥ 0, got {v!r}")
+        if top:
+            self.clock = make_clock(launch.get("clock", "realtime"), float(launch.get("rate_hz", DEFAULT_RATE_HZ)),
+                                    float(launch.get("lockstep_timeout_s", DEFAULT_LOCKSTEP_TIMEOUT_S)))
+            self.clock_where = (path, "launch.clock")
         params = data.get("params", {})
         if not isinstance(params, dict):
             raise LaunchError(path, "params", "expected a table of global parameters")
@@ -367,6 +389,10 @@ class _Loader:
                 _, gfile, gkey = self.global_params[exc.key]
                 raise LaunchError(gfile, gkey, f"{exc} (as given to node {spec.name})") from None
             raise LaunchError(file, where, str(exc)) from None
+        try:
+            cls.check_clock(Params(spec.params), self.clock)
+        except KeyedError as exc:
+            raise LaunchError(*self.clock_where, f"{exc.reason} (node {spec.name})") from None
         try:
             pubs, subs = cls.ports_for(Params(spec.params))  # after the parameters: ports may follow from them
         except ParameterError as exc:
@@ -552,6 +578,9 @@ def load_launch(path: str, overrides: dict[str, str] | None = None, run_dir: str
         topics=topics,
         files=loader.files,
         declared_args=loader.declared,
+        clock=loader.clock.name,
+        rate_hz=loader.clock.rate_hz,
+        lockstep_timeout_s=loader.clock.lockstep_timeout_s,
     )
 
 

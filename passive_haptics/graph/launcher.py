@@ -149,6 +149,7 @@ class Launcher:
                         **{p: v["topic"] for p, v in c.spec.subscribes.items()}},
                 connect=connect, expected_subscribers=expected, all_topics=all_topics,
                 control_endpoint=self.control_endpoint, run_dir=self.run_dir,
+                clock=self.desc.clock, rate_hz=self.desc.rate_hz, lockstep_timeout_s=self.desc.lockstep_timeout_s,
             )
             with open(self._config_path(c), "w") as fh:
                 json.dump(config.__dict__, fh, indent=1)
@@ -174,6 +175,8 @@ class Launcher:
             "transport": self.transport,
             "control_endpoint": self.control_endpoint,
             "duration_s": self.desc.duration_s,
+            "clock": {"clock": self.desc.clock, "rate_hz": self.desc.rate_hz,
+                      "lockstep_timeout_s": self.desc.lockstep_timeout_s},
             "written_at": datetime.now().isoformat(timespec="milliseconds"),
             "stop_reason": self._stop_reason,
             "nodes": [

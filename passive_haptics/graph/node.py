@@ -15,6 +15,11 @@ remaps) and computes the wiring before any process starts. ``on_<port>`` is
 called for every message of a subscribed port; a ``latest`` port (the default,
 for state topics) only ever sees the newest sample of a burst, never a queue of
 stale ones. Timers run on absolute deadlines and do not drift.
+
+Time is the runtime's service: ``self.clock`` is the graph's clock (realtime
+or lockstep, at the graph's ``rate_hz``), from the launcher through the config.
+A node asks it for deadlines, staleness, throttles and a device's pacing, and
+never asks which clock it is; see ``passive_haptics.graph.clock``.
 """
 
 from __future__ import annotations
@@ -34,6 +39,7 @@ import zmq
 from passive_haptics.errors import KeyedError
 from passive_haptics.messages import Event, MessageError, MessageType, NodeStatus, decode, lookup
 from passive_haptics.graph.bus import Publisher, Subscriber, split_topic, topic_frame
+from passive_haptics.graph.clock import DEFAULT_LOCKSTEP_TIMEOUT_S, DEFAULT_RATE_HZ, Clock, make_clock
 
 STATUS_TOPIC = "node_status"  # every node publishes it: the one topic with many publishers
 CONTROL_TOPIC = "graph_control"  # the launcher's start signal
@@ -173,6 +179,9 @@ class NodeConfig:
     control_endpoint: str = ""  # the launcher's start signal; '' starts at once
     run_dir: str = "."
     status_period_s: float = 0.5
+    clock: str = "realtime"  # the graph's clock (graph.clock.CLOCKS), its rate and lockstep wait: [launch] of the top file
+    rate_hz: float = DEFAULT_RATE_HZ
+    lockstep_timeout_s: float = DEFAULT_LOCKSTEP_TIMEOUT_S
 
     @classmethod
     def load(cls, path: str) -> "NodeConfig":
@@ -262,11 +271,20 @@ class Node:
         any process starts, so a bad combination never reaches a running graph.
         """
 
+    @classmethod
+    def check_clock(cls, params: "Params", clock: Clock) -> None:
+        """Checks of the parameters against the graph's clock (lockstep needs an emulated device...).
+
+        Raise KeyedError; the launcher reports it at the top file's ``launch.clock``, before any process starts.
+        """
+
     # -- construction -----------------------------------------------------
     def __init__(self, config: NodeConfig, ctx: zmq.Context | None = None):
         self.config = config
         self.name = config.name
         self.params = Params(self.validate_params(config.params))
+        self.clock = make_clock(config.clock, config.rate_hz, config.lockstep_timeout_s, host=self)
+        type(self).check_clock(self.params, self.clock)
         self.publishes, self.subscribes = type(self).ports_for(self.params)
         self.run_dir = config.run_dir
         self.ctx = ctx or zmq.Context.instance()
