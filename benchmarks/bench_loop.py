@@ -5,10 +5,10 @@
 "ours": the realtime virtual-wall experiment (``launch/virtual_wall.toml``,
 ``clock=realtime``, logger on) started with ``phd launch`` in a fresh run
 directory for ``--seconds`` of simulated time, then read back from its
-``log.mcap``. Rates other than the default of ``launch/devices/sim.toml`` run a
-copy of ``virtual_wall.toml`` written into the temp directory at run time whose
-device include also passes ``rate_hz`` (everything else is read from the real
-file, so the two cannot drift apart).
+``log.mcap``. Rates other than the default of its ``rate_hz`` argument (the
+graph's rate, ``[launch] rate_hz``) run a copy of ``virtual_wall.toml`` written
+into the temp directory at run time with that default changed (everything else
+is read from the real file, so the two cannot drift apart).
 
 "raw": what one would write without our runtime, with the same processes and
 wiring: a source (the device) ticking at the same rate on absolute deadlines
@@ -77,7 +77,6 @@ from passive_haptics.graph.runner import set_realtime_priority
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 EXPERIMENT = os.path.join(ROOT, "launch", "virtual_wall.toml")
-DEVICE_FILE = os.path.join(ROOT, "launch", "devices", "sim.toml")
 CONTROL = ("joint_state", "wall_contact", "brake_command", "brake_drive")
 TOPICS = ("joint_state", "device_truth", "wall_contact", "brake_command", "brake_drive")
 HOPS = (("device→wall", "joint_state", "wall_contact"), ("wall→planner", "wall_contact", "brake_command"),
@@ -168,20 +167,19 @@ def _toml_dump(data: dict) -> str:
 
 
 def default_rate_hz() -> float:
-    with open(DEVICE_FILE, "rb") as fh:
+    with open(EXPERIMENT, "rb") as fh:
         return float(tomllib.load(fh)["args"]["rate_hz"]["default"])
 
 
 def experiment_file(rate_hz: float, tmp: str) -> str:
-    """virtual_wall.toml itself at the device's default rate, else a copy whose device include passes rate_hz."""
+    """virtual_wall.toml itself at the device's default rate, else a copy whose rate_hz argument defaults to it."""
     if rate_hz == default_rate_hz():
         return EXPERIMENT
     with open(EXPERIMENT, "rb") as fh:
         data = tomllib.load(fh)
-    devices = [inc for inc in data["include"] if inc["file"].startswith("devices/")]
-    assert len(devices) == 1, f"{EXPERIMENT}: expected one devices/ include"
-    devices[0]["file"] = os.path.join(os.path.dirname(EXPERIMENT), devices[0]["file"])
-    devices[0].setdefault("args", {})["rate_hz"] = float(rate_hz)
+    for inc in data["include"]:
+        inc["file"] = os.path.join(os.path.dirname(EXPERIMENT), inc["file"])
+    data["args"]["rate_hz"]["default"] = float(rate_hz)  # the graph's rate ([launch] rate_hz)
     path = os.path.join(tmp, f"virtual_wall_{int(rate_hz)}Hz.toml")
     with open(path, "w") as fh:
         fh.write(f"# written by {os.path.basename(__file__)}: {EXPERIMENT} with rate_hz = {rate_hz} for the device\n\n")

@@ -7,8 +7,12 @@ at 10 Hz. The physics, sensors and scripted hand are ``SimDevice``, the same
 code as ``sim_device`` (its parameters are the same). Like ``sim_device`` it
 publishes ``device_truth`` and ``events`` for analysis.
 
-Clocks: ``realtime`` ticks at ``rate_hz``; ``lockstep`` sends a tick's frames
-and waits for one brake command per brake (with a timeout) before the next.
+The graph's clock paces the ticks (``Node.clock.pacer``): on the realtime
+clock at ``rate_hz``; on the lockstep clock a tick's frames go out and the next
+tick comes once one brake command per brake came back (or after the clock's
+``lockstep_timeout_s``); a silent tick (no frames sent, so nothing answers it)
+lasts one period of wall-clock time, so the host's frame timeouts see the
+silence as they would on the device.
 
 Fault injection (``faults`` table), for testing that the host detects them:
 ``drop_rate`` (fraction of sensor frames not sent, seeded), ``stuck_joint`` and
@@ -19,15 +23,13 @@ whose counter skips a value; the next frames count on as before), ``silence_at_s
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 
-from passive_haptics.can import counter_ok, next_counter
-from passive_haptics.graph.node import Node, Param, ParameterError
-from passive_haptics.can import BrakeFault, close_bus
-from passive_haptics.nodes.can_sensing import CAN_PARAMS, SOFTWARE_BUSES, connect_bus, make_codec
-from passive_haptics.nodes.sim_device import ExperimentEvents, SimDeviceNode, truth_message
+from passive_haptics.can import BrakeFault, BusReceiver, close_bus, counter_ok, next_counter
+from passive_haptics.can.host import SOFTWARE_BUSES, connect_bus, make_codec
+from passive_haptics.graph.node import Node, Param, ParameterError, Pub
+from passive_haptics.messages import DeviceTruth, Event
+from passive_haptics.parameters import CAN_PARAMS, SIM_DEVICE_PARAMS, ExperimentEvents, build_device, check_sim_device, truth_message
 
 FAULT_KEYS = {"drop_rate", "stuck_joint", "stuck_at_s", "bad_counter_joint", "bad_counter_at_s", "silence_at_s", "silence_for_s"}
 
@@ -35,13 +37,12 @@ FAULT_KEYS = {"drop_rate", "stuck_joint", "stuck_at_s", "bad_counter_joint", "ba
 class DeviceEmulator(Node):
     description = "Plays the encoder, torque and brake-driver boards on a CAN bus, with the sim_device physics."
     publishes = {
-        "device_truth": SimDeviceNode.publishes["device_truth"],
-        "events": SimDeviceNode.publishes["events"],
+        "device_truth": Pub(DeviceTruth, "true state per tick"),
+        "events": Pub(Event, "experiment_start, phase changes of the hand's script, experiment_stop"),
     }
     parameters = {
         **CAN_PARAMS,
-        **{k: SimDeviceNode.parameters[k] for k in ("link_lengths_m", "clock", "rate_hz", "lockstep_timeout_s",
-                                                    "sim_duration_s", "seed", "device", "operator", "driver_timeout_s")},
+        **SIM_DEVICE_PARAMS,
         "faults": Param(dict, {}, doc="fault injection: drop_rate, stuck_joint/stuck_at_s, bad_counter_joint/bad_counter_at_s, "
                                       "silence_at_s/silence_for_s (s of simulated time)"),
     }
@@ -53,7 +54,7 @@ class DeviceEmulator(Node):
             raise ParameterError("can_interface", f"the device emulator runs only on a software bus "
                                  f"({', '.join(SOFTWARE_BUSES)}), not on {p.can_interface!r}; on the real device "
                                  f"launch with emulator=false")
-        SimDeviceNode.check_params(p)
+        check_sim_device(p)
         unknown = set(p.faults) - FAULT_KEYS
         if unknown:
             raise ParameterError("faults", f"unknown key {sorted(unknown)[0]!r} (known: {', '.join(sorted(FAULT_KEYS))})")
@@ -62,15 +63,12 @@ class DeviceEmulator(Node):
                 raise ParameterError("faults", f"{k} must be a number ≥ 0, got {v!r}")
 
     def setup(self) -> None:
-        from passive_haptics.can import BusReceiver
-        from passive_haptics.nodes.sim_device import build_device
-
         self.sim = build_device(self.params)
         self.n = self.sim.n
-        self.codec = make_codec(self, self.n)
-        self.bus = connect_bus(self)
-        self.dt = 1.0 / self.params.rate_hz
-        self.lockstep = self.params.clock == "lockstep"
+        self.codec = make_codec(self.params, self.n)
+        self.bus = connect_bus(self.params, self.name)
+        self.dt = self.clock.period_s
+        self.pacer = self.clock.pacer(self.advance)
         self.rng = np.random.default_rng(self.params.seed + 7919)
         self.enc_counter = [0] * self.n
         self.tau_counter = [0] * self.n
@@ -84,18 +82,13 @@ class DeviceEmulator(Node):
         self.cmd_counter_fault = [False] * self.n
         self.stuck_frame = None
         self.bad_counter_done = False
-        self.awaiting: set[int] = set()
-        self.wait_since = 0.0
         self.rx = BusReceiver(self.bus)  # a poll descriptor on every interface
         self.add_reader(self.rx, self.read)
 
     def on_start(self) -> None:
-        self.events = ExperimentEvents(self, self.sim, f"clock={self.params.clock} (CAN emulator)")
+        self.events = ExperimentEvents(self, self.sim, f"clock={self.clock.name} (CAN emulator)")
         self.send_sample()
-        if self.lockstep:
-            self.add_timer(0.001, self.check_lockstep)
-        else:
-            self.add_timer(self.dt, self.tick, precise=True)
+        self.pacer.start()
         self.add_timer(0.01, self.send_status)
         self.add_timer(0.1, self.send_heartbeats)
 
@@ -117,10 +110,7 @@ class DeviceEmulator(Node):
             self.enable[d.index] = bool(d.values["enable"])
             self.sim.command(self.current, self.enable)
             self.last_command_t[d.index] = self.sim.t_s
-            if self.lockstep and self.awaiting:
-                self.awaiting.discard(d.index)
-                if not self.awaiting:
-                    self.advance()
+            self.pacer.answered(d.index)  # one command per brake ends the tick
 
     def send_status(self) -> None:
         s = self.sim.state()
@@ -137,23 +127,8 @@ class DeviceEmulator(Node):
             self.bus.send(self.codec.heartbeat_frame(board, 1, self.hb_counter[board]))
             self.hb_counter[board] = next_counter(self.hb_counter[board])
 
-    # -- the clock -------------------------------------------------------
-    def tick(self) -> None:
-        self.advance()
-
-    def check_lockstep(self) -> None:
-        if not self.awaiting:
-            return
-        waited = time.monotonic() - self.wait_since
-        if self.awaiting == {-1}:  # a silent tick awaits nothing: it lasts its period of wall-clock time
-            if waited >= self.dt:
-                self.advance()
-        elif waited > self.params.lockstep_timeout_s:
-            self.count("lockstep_timeouts")
-            self.advance()
-
+    # -- the tick --------------------------------------------------------
     def advance(self) -> None:
-        self.awaiting = set()
         if self.events.stop():
             self.request_stop()
             return
@@ -201,12 +176,8 @@ class DeviceEmulator(Node):
             self.count("injected_silent_ticks")
         self.publish("device_truth", truth_message(s))
         self.events.sample(t)
-        if self.lockstep:
-            self.awaiting = set(range(self.n)) if not silent else set()
-            self.wait_since = time.monotonic()
-            if silent:  # nothing was sent, so no command will come back: time runs on in real time, and the
-                # host's frame timeouts see the silence as they would on the device
-                self.awaiting = {-1}
+        # nothing sent, nothing comes back: a silent tick awaits no answer and lasts one period
+        self.pacer.wait_for(() if silent else range(self.n))
 
     def teardown(self) -> None:
         self.rx.close()

@@ -15,7 +15,7 @@ from passive_haptics.environment import SceneError, contact, scene_from_dict, sc
 from passive_haptics.graph.node import Node, Param, ParameterError, Pub, Sub
 from passive_haptics.mechanism import endpoint_and_jacobian
 from passive_haptics.messages import JointState, WallContact
-from passive_haptics.nodes.planner import Planner
+from passive_haptics.parameters import MECHANISM_PARAMS, check_mechanism
 
 
 def load_scene(p):
@@ -41,8 +41,7 @@ class Wall(Node):
     publishes = {"wall_contact": Pub(WallContact, "one per joint_state, source stamp = that state's stamp")}
     subscribes = {"joint_state": Sub(JointState, "device state")}
     parameters = {
-        "link_lengths_m": Planner.parameters["link_lengths_m"],
-        "transmission": Planner.parameters["transmission"],
+        **MECHANISM_PARAMS,
         "walls": Param(list, [], doc="wall tables: id, type (half_plane|segment|polyline|polygon|circle), geometry, "
                                      "stiffness_N_m, damping_N_s_m", item_kind=dict),
         "scene_file": Param(str, "", doc="a scene TOML file with [[walls]] tables (instead of walls)"),
@@ -50,7 +49,7 @@ class Wall(Node):
 
     @classmethod
     def check_params(cls, p) -> None:
-        Planner.check_params(p)
+        check_mechanism(p)
         load_scene(p)
 
     def setup(self) -> None:

@@ -1,5 +1,6 @@
-"""can_sensing's cycle assembly on frames sent over python-can's in-process virtual bus: a state never
-pairs one joint's sample with another's, whatever frames are lost, repeated or mis-counted."""
+"""can_sensing and the brake node on python-can's in-process virtual bus: a state never pairs one joint's
+sample with another's, whatever frames are lost, repeated or mis-counted (the rules themselves, without a
+bus: test_can_cycle.py), and a driver board that stops reporting releases the brakes."""
 
 import math
 import select
@@ -154,16 +155,16 @@ def test_brake_releases_while_a_driver_stops_reporting(tmp_path):
 
         report(0)
         command()
-        assert not node.released and node.current[0] > 0
+        assert not node.watchdog.released and node.current[0] > 0
         time.sleep(0.08)  # the driver board goes quiet
         node.check_watchdog()
-        assert node.released and node.watchdog == "driver_lost" and node.counters["driver_status_timeouts"] == 1
+        assert node.watchdog.released and node.watchdog.reason == "driver_lost" and node.counters["driver_status_timeouts"] == 1
         command()
-        assert node.released and node.current == [0.0, 0.0]  # no command applies while it is silent
+        assert node.watchdog.released and node.current == [0.0, 0.0]  # no command applies while it is silent
         report(1)
         node.check_watchdog()
         command()
-        assert not node.released and node.current[0] > 0
+        assert not node.watchdog.released and node.current[0] > 0
         report(3)  # a skipped status counter is counted
         assert node.counters["status_bad_counter"] == 2  # one per driver
     finally:

@@ -62,6 +62,7 @@ def test_realtime_deadline_expires_on_wall_time_only():
     clock, t, _ = clocks("realtime")
     d = clock.deadline(0.01)
     d.restart()
+    d.asked()  # nor is an ask: the device runs on by itself
     for _ in range(100):
         clock.on_sample()  # samples are no time on the realtime clock
     t.advance_s(0.01)
@@ -109,17 +110,6 @@ def test_lockstep_deadline_asked_and_unanswered_expires_after_the_answer_timeout
     assert not longer.expired()
     t.advance_s(1.01)
     assert longer.expired()
-
-
-def test_realtime_deadline_ignores_asks():
-    clock, t, _ = clocks("realtime")
-    d = clock.deadline(0.005)
-    d.restart()
-    d.asked()
-    t.advance_s(0.004)
-    assert not d.expired()
-    t.advance_s(0.002)
-    assert d.expired()
 
 
 def test_staleness():

@@ -44,6 +44,10 @@ CASES = {
     "duplicate_name": ("[[node]]\nname = 'a'\nmodule = 'signal_source'\n[[node]]\nname = 'a'\nmodule = 'relay'\nremap = { joint_state = 'joint_state' }\n",
                        "node[1] (a).name", "duplicate node name"),
     "bad_remap_port": ("[[node]]\nname = 'a'\nmodule = 'signal_source'\nremap = { nothing = 'x' }\n", "node[0] (a).remap.nothing", "no such port"),
+    "unknown_clock": ("[launch]\nclock = 'simulated'\n", "launch.clock", "expected one of ['realtime', 'lockstep']"),
+    "clock_not_a_string": ("[launch]\nclock = 1\n", "launch.clock", "expected a string"),
+    "rate_out_of_range": ("[launch]\nrate_hz = 0.5\n", "launch.rate_hz", "expected a sample rate from 1 to 20000 Hz"),
+    "lockstep_timeout_negative": ("[launch]\nlockstep_timeout_s = -1.0\n", "launch.lockstep_timeout_s", "≥ 0"),
     "module_and_exec": ("[[node]]\nname = 'a'\nmodule = 'signal_source'\nexec = ['true']\n", "node[0] (a)", "exactly one of"),
 }
 
@@ -58,6 +62,29 @@ def test_mistake_reported(tmp_path, case):
     assert err.file.endswith(".toml")
     assert err.key == key, str(err)
     assert expected in err.expected, str(err)
+
+
+def test_the_graphs_clock_from_arguments(tmp_path):
+    """[launch] clock and rate_hz take arguments; every node's config gets them (no node declares them)."""
+    path = write(str(tmp_path / "c.toml"), GOOD.replace('duration_s = "${duration}"', 'duration_s = "${duration}"\n'
+                                                         'clock = "${clock}"\nrate_hz = "${rate}"')
+                 + "\n[args.clock]\ndefault = 'realtime'\n\n[args.rate]\ndefault = 1000.0\n")
+    desc = load_launch(path)
+    assert (desc.clock, desc.rate_hz, desc.lockstep_timeout_s) == ("realtime", 1000.0, 0.5)
+    desc = load_launch(path, {"clock": "lockstep", "rate": "500"})
+    assert (desc.clock, desc.rate_hz) == ("lockstep", 500.0)
+    assert "clock" not in desc.node("source").params
+    with pytest.raises(LaunchError) as info:
+        load_launch(path, {"clock": "sim"})
+    assert info.value.key == "launch.clock"
+
+
+def test_the_clock_is_the_top_files(tmp_path):
+    write(str(tmp_path / "d.toml"), "[launch]\nclock = 'lockstep'\n\n[[node]]\nname = 'a'\nmodule = 'signal_source'\n")
+    path = write(str(tmp_path / "top.toml"), "[[include]]\nfile = 'd.toml'\n")
+    with pytest.raises(LaunchError) as info:
+        load_launch(path)
+    assert info.value.file.endswith("d.toml") and info.value.key == "launch.clock" and "top launch file" in info.value.expected
 
 
 def test_syntax_error_names_the_line(tmp_path):
@@ -254,7 +281,7 @@ def test_global_params_shared_across_files_and_conditions(tmp_path):
 ])
 @pytest.mark.parametrize("name", ["virtual_wall.toml", "wall_corner.toml", "path_guidance.toml"])
 def test_repository_launch_files_load(name, args):
-    """The experiments' global parameters (clock, link_lengths_m, operator, device, the CAN parameters)
+    """The experiments' global parameters (link_lengths_m, operator, device, the CAN parameters)
     are all declared by some node, for every device back-end; emulator=false leaves out the nodes that
     take [params.operator], which still counts as declared."""
     from passive_haptics.graph.launch import parse_overrides
@@ -343,4 +370,5 @@ def test_lockstep_refuses_a_hardware_bus(tmp_path):
     """Lockstep switches off the wall-clock watchdogs (device time is the emulator's): never on a real bus."""
     r = phd("launch", os.path.join("launch", "virtual_wall.toml"), "--dry-run", "device=can", "emulator=false",
             "clock=lockstep", "can_interface=socketcan", "can_channel=can0")
-    assert r.returncode == 2 and "parameter 'clock'" in r.stderr and "realtime" in r.stderr, r.stderr
+    assert r.returncode == 2 and "virtual_wall.toml: launch.clock:" in r.stderr and "'socketcan'" in r.stderr \
+        and "clock=realtime" in r.stderr, r.stderr

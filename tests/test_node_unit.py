@@ -81,8 +81,8 @@ def test_sim_device_drivers_zero_the_current_when_commands_stop(tmp_path):
     from passive_haptics.nodes.sim_device import SimDeviceNode
 
     node = SimDeviceNode(NodeConfig(name="sim", module="sim_device", run_dir=str(tmp_path),
-                                    pub_endpoint=ipc_endpoint(str(tmp_path), "sim"),
-                                    params={"clock": "realtime", "driver_timeout_s": 0.02}))
+                                    pub_endpoint=ipc_endpoint(str(tmp_path), "sim"), clock="realtime",
+                                    params={"driver_timeout_s": 0.02}))
     node.setup()
     node.on_start()
     node.pending = {"current_A": [1.0, 1.0], "enable": [True, True]}
@@ -103,8 +103,8 @@ def _brake(tmp_path, clock, **params):
     from passive_haptics.nodes.brake import Brake
 
     node = Brake(NodeConfig(name="brake", module="brake", run_dir=str(tmp_path), pub_endpoint=ipc_endpoint(str(tmp_path), "brake"),
-                            params={"clock": clock, "command_timeout_s": 0.01, "state_timeout_s": 0.01, "rate_hz": 1000.0,
-                                    **params}))
+                            clock=clock, rate_hz=1000.0,
+                            params={"command_timeout_s": 0.01, "state_timeout_s": 0.01, **params}))
     node.setup()
     return node
 
@@ -128,7 +128,7 @@ def test_brake_watchdog_runs_on_the_devices_clock(tmp_path, clock):
     t0 = time.monotonic_ns()
     node.on_joint_state(_state(t0))
     node.on_brake_command(_command(t0))
-    assert not node.released and node.current[0] > 0
+    assert not node.watchdog.released and node.current[0] > 0
     for k in range(1, 4):
         time.sleep(0.05)  # the stall
         node.check_watchdog()
@@ -138,22 +138,29 @@ def test_brake_watchdog_runs_on_the_devices_clock(tmp_path, clock):
     if clock == "realtime":
         assert node.counters.get("watchdog_command_timeout", 0) + node.counters.get("watchdog_stale_state", 0) >= 1
     else:
-        assert not node.released and node.current[0] > 0 and not any(k.startswith("watchdog_") for k in node.counters)
+        assert not node.watchdog.released and node.current[0] > 0 and not any(k.startswith("watchdog_") for k in node.counters)
         for k in range(10):  # the planner stops answering: the device moves on for 10 samples, held
             node.on_joint_state(_state(time.monotonic_ns()))
-            assert not node.released
-        node.on_joint_state(_state(time.monotonic_ns()))  # the 11th: more than 10 ms of device time
-        assert node.released and node.current == [0.0, 0.0] and node.counters["watchdog_command_timeout"] == 1
+            assert not node.watchdog.released
+        drives = []
+        node.publish = lambda port, msg, source_stamp_ns=None: drives.append((port, source_stamp_ns))
+        tripping = time.monotonic_ns()
+        node.on_joint_state(_state(tripping))  # the 11th: more than 10 ms of device time
+        assert node.watchdog.released and node.current == [0.0, 0.0] and node.counters["watchdog_command_timeout"] == 1
+        assert ("brake_drive", tripping) in drives  # the release answers the state that tripped it
+        for k in range(5):
+            node.on_joint_state(_state(time.monotonic_ns()))
+        assert [d for d in drives if d[0] == "brake_drive"] == [("brake_drive", tripping)]  # no repeated zeros
     node._pub.close()
     node._sub.close()
 
 
-def _planner(tmp_path, **params):
+def _planner(tmp_path, clock="realtime", rate_hz=1000.0, **params):
     from passive_haptics.graph.bus import ipc_endpoint
     from passive_haptics.nodes.planner import Planner
 
     node = Planner(NodeConfig(name="planner", module="planner", run_dir=str(tmp_path), pub_endpoint=ipc_endpoint(str(tmp_path), "pl"),
-                              params=params))
+                              clock=clock, rate_hz=rate_hz, params=params))
     node.setup()
     out = []
     node.publish = lambda topic, msg, source_stamp_ns=None: out.append((topic, msg))

@@ -1,5 +1,8 @@
 """CAN layer: the device's frame set in a DBC (``device.dbc``), its codec, bus opening and frame recording.
 
+``cycle``: the joint boards' frames of one sample counter to one state (``CycleAssembler``); ``host``: a
+node's bus and codec from its CAN parameters, and which buses are emulated.
+
 See docs/can.md for the frame table, the bus load and how a lab adapts the DBC.
 """
 

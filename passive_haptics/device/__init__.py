@@ -5,6 +5,7 @@
 - ``sensors``: ``Encoder``, ``VelocityEstimator`` (finite difference + first-order low-pass), ``TorqueSensor``.
 - ``operator``: ``ScriptedOperator``, the spring-damper hand following timed waypoints.
 - ``sim``: ``SimDevice``, what the ``sim_device`` node steps at 1 kHz.
+- ``brakes``: ``BrakeCalibration`` (torque to driver current, limits) and the brake ``Watchdog`` (on a clock passed in).
 Pure computation: no I/O, no graph imports.
 """
 

@@ -1,0 +1,107 @@
+"""Parameter groups several nodes declare, and what is built from them.
+
+A node module imports the library, never another node: what two nodes share
+lives here. ``MECHANISM_PARAMS`` (the planner's and the wall's arm),
+``CAN_PARAMS`` (every CAN node's bus; the launch file sets them globally),
+``SIM_DEVICE_PARAMS`` (the simulated device, which the CAN device emulator
+plays too) with :func:`build_device`, :func:`truth_message` and
+:class:`ExperimentEvents`. The graph's clock and rate are no parameters: every
+node has them from the launcher (``Node.clock``, ``passive_haptics.graph.clock``).
+"""
+
+from __future__ import annotations
+
+from passive_haptics.device import DeviceConfigError, DeviceParams, ScriptedOperator, SimDevice
+from passive_haptics.graph.node import Param, ParameterError
+from passive_haptics.mechanism import MechanismError, validate_links, validate_transmission
+from passive_haptics.messages import DeviceTruth, Event
+
+MECHANISM_PARAMS = {
+    "link_lengths_m": Param(list, [0.3, 0.3], unit="m", doc="link lengths l1, l2, ..."),
+    "transmission": Param(list, [], doc="θ = T β, rows of T; [] for brakes on the joints", item_kind=list),
+}
+
+
+def check_mechanism(p) -> None:
+    """``link_lengths_m`` and ``transmission`` describe an arm (ParameterError naming the one that does not)."""
+    try:
+        links = validate_links(p.link_lengths_m)
+        if p.transmission:
+            validate_transmission(p.transmission, len(links))
+    except MechanismError as exc:
+        raise ParameterError.of(exc, {"links": "link_lengths_m"}) from None
+
+
+CAN_PARAMS = {
+    "can_interface": Param(str, "remote", doc="python-can interface: socketcan, remote (python-can-remote), virtual, pcan, ..."),
+    "can_channel": Param(str, "ws://127.0.0.1:54701/", doc="python-can channel: can0, or ws://127.0.0.1:PORT/ for remote"),
+    "can_bitrate": Param(int, 1_000_000, unit="bit/s", doc="bus bitrate", minimum=10_000),
+    "dbc_file": Param(str, "", doc="DBC of the boards ('' = the packaged passive_haptics/can/device.dbc)"),
+    "can_connect_timeout_s": Param(float, 10.0, unit="s", doc="keep trying to open the bus this long (a server may still be starting)", minimum=0.0),
+}
+
+SIM_DEVICE_PARAMS = {
+    "link_lengths_m": Param(list, [0.3, 0.3], unit="m", doc="link lengths"),
+    "sim_duration_s": Param(float, 0.0, unit="s", doc="stop at this simulated time (0: run until stopped)", minimum=0.0),
+    "seed": Param(int, 0, doc="seed of the sensor noise"),
+    "driver_timeout_s": Param(float, 0.02, unit="s", doc="the brake drivers zero their current when no command "
+                              "came for this long (simulated time): a dead brake node cannot leave the brakes on",
+                              minimum=0.001),
+    "device": Param(dict, {}, doc="DeviceParams fields (masses, brakes, sensors, q0_rad...); see passive_haptics.device.params"),
+    "operator": Param(dict, {}, doc="scripted hand: waypoints [{t_s, x_m, y_m, label}], stiffness_N_m, damping_N_s_m, force_limit_N"),
+}
+
+
+def build_device(p) -> SimDevice:
+    """The SimDevice of the node parameters (DeviceConfigError naming the key on a mistake)."""
+    params = DeviceParams(link_lengths_m=p.link_lengths_m, seed=p.seed, **p.device)
+    operator = ScriptedOperator.from_config(p.operator, "operator.") if p.operator else None
+    return SimDevice(params, operator)
+
+
+def check_sim_device(p) -> None:
+    """The simulated device of ``SIM_DEVICE_PARAMS`` can be built (ParameterError naming the parameter)."""
+    try:
+        build_device(p)
+    except DeviceConfigError as exc:
+        own = {k: k for k in ("operator", "link_lengths_m", "seed")}  # the rest are fields of 'device'
+        raise ParameterError.of(exc, own, default="device") from None
+    except TypeError as exc:  # an unknown DeviceParams field
+        raise ParameterError("device", str(exc)) from None
+
+
+def truth_message(s) -> dict:
+    """A DeviceTruth from a ``DeviceState``."""
+    return DeviceTruth.make(
+        sim_time_s=s.t_s, q_rad=list(s.q_rad), qdot_rad_s=list(s.qdot_rad_s), brake_torque_N_m=list(s.brake_torque_N_m),
+        brake_capacity_N_m=list(s.brake_capacity_N_m), tau_h_N_m=list(s.tau_h_N_m), endpoint_m=list(s.endpoint_m),
+        hand_force_N=list(s.hand_force_N), hand_target_m=list(s.hand_target_m))
+
+
+class ExperimentEvents:
+    """The ``events`` a simulated device publishes: start, the hand script's phases, stop.
+
+    ``node``: the device node (its ``publish``, ``clock``, ``seed`` and ``sim_duration_s`` parameters).
+    """
+
+    def __init__(self, node, sim: SimDevice, detail: str):
+        self.node, self.sim, self.phase = node, sim, None
+        node.publish("events", Event.make(name="experiment_start", detail=detail,
+                                          values={"rate_hz": node.clock.rate_hz, "seed": float(node.params.seed)}))
+
+    def sample(self, t_s: float) -> None:
+        if self.sim.operator is None:
+            return
+        phase = self.sim.operator.phase(t_s)
+        if phase != self.phase and phase:
+            self.node.publish("events", Event.make(name="phase", detail=phase, values={"sim_time_s": t_s}))
+        self.phase = phase
+
+    def stop(self) -> bool:
+        """True (and the stop event published) once sim_duration_s is reached."""
+        end = self.node.params.sim_duration_s
+        if end and self.sim.t_s >= end - 1e-12:
+            self.node.publish("events", Event.make(name="experiment_stop", detail="sim_duration_s reached",
+                                                   values={"sim_time_s": self.sim.t_s}))
+            return True
+        return False
