@@ -43,8 +43,9 @@ from passive_haptics.graph.clock import DEFAULT_LOCKSTEP_TIMEOUT_S, DEFAULT_RATE
 
 STATUS_TOPIC = "node_status"  # every node publishes it: the one topic with many publishers
 CONTROL_TOPIC = "graph_control"  # the launcher's start signal
-# A signal only sets a flag (it never interrupts a callback half-way); poll
-# returns at least this often to look at it, so a stop takes at most this long.
+# A signal only sets a flag (it never interrupts a callback half-way), and wakes the
+# poll through a wakeup pipe so a stop is seen at once (a brake node's teardown zero
+# must reach the recorder before it stops draining); poll returns at least this often anyway.
 MAX_POLL_MS = 50
 
 
@@ -495,6 +496,14 @@ class Node:
         poller.register(self._sub.sock, zmq.POLLIN)
         if self._pub is not None:
             poller.register(self._pub.sock, zmq.POLLIN)
+        wake_r, wake_w = os.pipe()
+        os.set_blocking(wake_r, False)
+        os.set_blocking(wake_w, False)
+        try:
+            old_wakeup = signal.set_wakeup_fd(wake_w)  # the signal writes a byte: poll returns at once
+        except ValueError:  # not the main thread: the flag is seen within MAX_POLL_MS
+            old_wakeup = None
+        poller.register(wake_r, zmq.POLLIN)
         code = None
         try:
             self.setup()
@@ -513,6 +522,8 @@ class Node:
                 events = dict(poller.poll(timeout_ms))
                 if self._stop:
                     break
+                if wake_r in events:
+                    os.read(wake_r, 512)
                 if self._pub is not None and self._pub.sock in events:
                     self._pub.drain_subscriptions()
                 if readers:
@@ -535,6 +546,7 @@ class Node:
             code = 1
         finally:
             self.state = "stopping"
+            poller.unregister(wake_r)  # a second signal must not end the drain of the backlog
             if self.drain_on_stop_s > 0 and code is None:
                 self._drain_backlog(poller)
             try:
@@ -548,6 +560,10 @@ class Node:
                 pass
             for s, h in old.items():
                 signal.signal(s, h)
+            if old_wakeup is not None:
+                signal.set_wakeup_fd(old_wakeup)
+            os.close(wake_r)
+            os.close(wake_w)
             self._sub.close()
             if self._pub is not None:
                 self._pub.close()
