@@ -19,6 +19,11 @@ remaps) and computes the wiring before any process starts. ``on_<port>`` is
 called for every message of a subscribed port; a ``latest`` port (the default,
 for state topics) only ever sees the newest sample of a burst, never a queue of
 stale ones. Timers run on absolute deadlines and do not drift.
+
+Time is the runtime's service: ``self.clock`` is the graph's clock (realtime
+or lockstep, at the graph's ``rate_hz``), from the launcher through the config.
+A node asks it for deadlines, staleness, throttles and a device's pacing, and
+never asks which clock it is; see ``passive_haptics.graph.clock``.
 """
 
 from __future__ import annotations
@@ -40,12 +45,14 @@ import zmq
 from passive_haptics.errors import KeyedError
 from passive_haptics.messages import Event, MessageError, MessageType, NodeStatus, decode, lookup, value_text
 from passive_haptics.graph.bus import Publisher, Subscriber, split_topic, topic_frame
+from passive_haptics.graph.clock import DEFAULT_LOCKSTEP_TIMEOUT_S, DEFAULT_RATE_HZ, Clock, make_clock
 
 STATUS_TOPIC = "node_status"  # every node publishes it: the one topic with many publishers
 CONTROL_TOPIC = "graph_control"  # the launcher's start signal
 _CONTROL_FRAME = topic_frame(CONTROL_TOPIC)
-# A signal only sets a flag (it never interrupts a callback half-way); poll
-# returns at least this often to look at it, so a stop takes at most this long.
+# A signal only sets a flag (it never interrupts a callback half-way), and wakes the
+# poll through a wakeup pipe so a stop is seen at once (a brake node's teardown zero
+# must reach the recorder before it stops draining); poll returns at least this often anyway.
 MAX_POLL_MS = 50
 
 
@@ -243,6 +250,9 @@ class NodeConfig:
     run_dir: str = "."
     status_period_s: float = 0.5
     queue_hwm: int = 0  # ZeroMQ high-water mark of the node's sockets, messages per peer (0: the bus default)
+    clock: str = "realtime"  # the graph's clock (graph.clock.CLOCKS), its rate and lockstep wait: [launch] of the top file
+    rate_hz: float = DEFAULT_RATE_HZ
+    lockstep_timeout_s: float = DEFAULT_LOCKSTEP_TIMEOUT_S
 
     @classmethod
     def load(cls, path: str) -> "NodeConfig":
@@ -361,11 +371,20 @@ class Node:
         any process starts, so a bad combination never reaches a running graph.
         """
 
+    @classmethod
+    def check_clock(cls, params: "Params", clock: Clock) -> None:
+        """Checks of the parameters against the graph's clock (lockstep needs an emulated device...).
+
+        Raise KeyedError; the launcher reports it at the top file's ``launch.clock``, before any process starts.
+        """
+
     # -- construction -----------------------------------------------------
     def __init__(self, config: NodeConfig, ctx: zmq.Context | None = None):
         self.config = config
         self.name = config.name
         self.params = self.params_of(config.params)
+        self.clock = make_clock(config.clock, config.rate_hz, config.lockstep_timeout_s, host=self)
+        type(self).check_clock(self.params, self.clock)
         self.publishes, self.subscribes = type(self).ports_for(self.params)
         self.run_dir = config.run_dir
         self.ctx = ctx or zmq.Context.instance()
@@ -594,6 +613,14 @@ class Node:
         poller.register(self._sub.sock, zmq.POLLIN)
         if self._pub is not None:
             poller.register(self._pub.sock, zmq.POLLIN)
+        wake_r, wake_w = os.pipe()
+        os.set_blocking(wake_r, False)
+        os.set_blocking(wake_w, False)
+        try:
+            old_wakeup = signal.set_wakeup_fd(wake_w)  # the signal writes a byte: poll returns at once
+        except ValueError:  # not the main thread: the flag is seen within MAX_POLL_MS
+            old_wakeup = None
+        poller.register(wake_r, zmq.POLLIN)
         code = None
         try:
             self.setup()
@@ -612,6 +639,8 @@ class Node:
                 events = dict(poller.poll(timeout_ms))
                 if self._stop:
                     break
+                if wake_r in events:
+                    os.read(wake_r, 512)
                 if self._pub is not None and self._pub.sock in events:
                     self._pub.drain_subscriptions()
                 if readers:
@@ -634,6 +663,7 @@ class Node:
             code = 1
         finally:
             self.state = "stopping"
+            poller.unregister(wake_r)  # a second signal must not end the drain of the backlog
             if self.drain_on_stop_s > 0 and code is None:
                 self._drain_backlog(poller)
             try:
@@ -647,6 +677,10 @@ class Node:
                 pass
             for s, h in old.items():
                 signal.signal(s, h)
+            if old_wakeup is not None:
+                signal.set_wakeup_fd(old_wakeup)
+            os.close(wake_r)
+            os.close(wake_w)
             self._sub.close()
             if self._pub is not None:
                 self._pub.close()
