@@ -20,9 +20,9 @@ from passive_haptics.can import BusReceiver, FrameError, close_bus, counter_ok, 
 from passive_haptics.can.host import require_software_bus, connect_bus, make_codec
 from passive_haptics.device.brakes import BrakeCalibration, Watchdog
 from passive_haptics.errors import KeyedError
-from passive_haptics.graph.node import Node, Param, ParameterError, Pub, Sub
+from passive_haptics.graph.node import Node, ParameterError, Pub, Sub, param
 from passive_haptics.messages import BrakeCommand, BrakeDrive, BrakeStatus, JointState
-from passive_haptics.parameters import CAN_PARAMS
+from passive_haptics.parameters import CanBusParams
 
 
 def calibration(p) -> BrakeCalibration:
@@ -43,28 +43,29 @@ class Brake(Node):
         "brake_command": Sub(BrakeCommand, "from the planner"),
         "joint_state": Sub(JointState, "for the sign limit and the stale-state watchdog"),
     }
-    parameters = {
-        "output": Param(str, "sim", doc="where currents go: 'sim' (the brake_drive topic only) or 'can' (BRAKE_CMD frames too)",
-                        choices=("sim", "can")),
-        "joints": Param(int, 2, doc="number of brakes", minimum=1),
-        "gain_N_m_A": Param(list, [1.0, 1.0], unit="N·m/A", doc="torque per ampere, per brake"),
-        "offset_A": Param(list, [0.0, 0.0], unit="A", doc="current added to any non-zero command, per brake"),
-        "max_current_A": Param(list, [2.0, 2.0], unit="A", doc="driver saturation, per brake"),
-        "max_torque_N_m": Param(list, [2.0, 2.0], unit="N·m", doc="magnitude limit of a command, per brake"),
-        "lut_torque_N_m": Param(list, [], unit="N·m", doc="optional calibration table: torques (increasing); one list for "
-                                "every brake, or a list per brake ([] for a brake on its linear calibration)", item_kind=object),
-        "lut_current_A": Param(list, [], unit="A", doc="optional calibration table: currents for lut_torque_N_m, same shape", item_kind=object),
-        "stick_velocity_rad_s": Param(float, 0.02, unit="rad/s", doc="stick band δ; outside it the sign limit applies", minimum=0.0),
-        "command_timeout_s": Param(float, 0.01, unit="s", doc="no command for this long (device time) releases the brakes", minimum=0.0),
-        "state_timeout_s": Param(float, 0.01, unit="s", doc="no joint_state for this long (device time) releases the brakes", minimum=0.0),
-        "watchdog_period_s": Param(float, 0.002, unit="s", doc="how often the watchdog looks on the realtime clock (a release "
-                                   "comes at most this long after the timeout)", minimum=1e-4),
-        "status_rate_hz": Param(float, 50.0, unit="Hz", doc="brake_status rate", minimum=0.1),
-        "driver_status_timeout_s": Param(float, 0.05, unit="s", doc="output can, realtime: a driver whose BRAKE_STATUS "
-                                         "frames stop this long, or that has not reported 10 timeouts after the first "
-                                         "command, is lost: brakes released until it reports (0: not watched)", minimum=0.0),
-        **CAN_PARAMS,
-    }
+
+    class Params(CanBusParams):
+        output: str = param("sim", doc="where currents go: 'sim' (the brake_drive topic only) or 'can' (BRAKE_CMD frames too)",
+                            choices=("sim", "can"))
+        joints: int = param(2, doc="number of brakes", minimum=1)
+        gain_N_m_A: list[float] = param([1.0, 1.0], unit="N·m/A", doc="torque per ampere, per brake")
+        offset_A: list[float] = param([0.0, 0.0], unit="A", doc="current added to any non-zero command, per brake")
+        max_current_A: list[float] = param([2.0, 2.0], unit="A", doc="driver saturation, per brake")
+        max_torque_N_m: list[float] = param([2.0, 2.0], unit="N·m", doc="magnitude limit of a command, per brake")
+        lut_torque_N_m: list = param([], unit="N·m", doc="optional calibration table: torques (increasing); one list for "
+                                     "every brake, or a list per brake ([] for a brake on its linear calibration)")
+        lut_current_A: list = param([], unit="A", doc="optional calibration table: currents for lut_torque_N_m, same shape")
+        stick_velocity_rad_s: float = param(0.02, unit="rad/s", doc="stick band δ; outside it the sign limit applies", minimum=0.0)
+        command_timeout_s: float = param(0.01, unit="s", doc="no command for this long (device time) releases the brakes", minimum=0.0)
+        state_timeout_s: float = param(0.01, unit="s", doc="no joint_state for this long (device time) releases the brakes", minimum=0.0)
+        watchdog_period_s: float = param(0.002, unit="s", doc="how often the watchdog looks on the realtime clock (a release "
+                                         "comes at most this long after the timeout)", minimum=1e-4)
+        status_rate_hz: float = param(50.0, unit="Hz", doc="brake_status rate", minimum=0.1)
+        driver_status_timeout_s: float = param(0.05, unit="s", doc="output can, realtime: a driver whose BRAKE_STATUS "
+                                               "frames stop this long, or that has not reported 10 timeouts after the first "
+                                               "command, is lost: brakes released until it reports (0: not watched)", minimum=0.0)
+
+    params: Params
 
     @classmethod
     def check_params(cls, p) -> None:

@@ -22,22 +22,23 @@ from passive_haptics.can import BusReceiver, FrameError, FrameRecorder, close_bu
 from passive_haptics.can.cycle import CycleAssembler
 from passive_haptics.can.host import require_software_bus, connect_bus, make_codec
 from passive_haptics.device import DeviceParams
-from passive_haptics.graph.node import Node, Param, Pub
+from passive_haptics.graph.node import Node, Pub, param
 from passive_haptics.messages import JointState
-from passive_haptics.parameters import CAN_PARAMS
+from passive_haptics.parameters import CanBusParams
 
 
 class CanSensing(Node):
     description = "Encoder and torque-sensor CAN frames to joint_state; invalid joints on timeouts and bad counters."
     publishes = {"joint_state": Pub(JointState, "one per complete cycle of frames, and invalid samples while frames are missing")}
-    parameters = {
-        **CAN_PARAMS,
-        "joints": Param(int, 2, doc="number of joints", minimum=1, maximum=8),
-        "device": Param(dict, {}, doc="the device's constants (DeviceParams fields); counts_per_rev and velocity_cutoff_Hz are read from it"),
-        "frame_timeout_s": Param(float, 0.005, unit="s", doc="a joint without frames for this long is invalid "
-                                                             "(lockstep: this long after a brake command)", minimum=0.0),
-        "record_file": Param(str, "can.blf", doc="raw CAN traffic, relative to the run directory (.blf or .asc; '' = none)"),
-    }
+
+    class Params(CanBusParams):
+        joints: int = param(2, doc="number of joints", minimum=1, maximum=8)
+        device: dict = param({}, doc="the device's constants (DeviceParams fields); counts_per_rev and velocity_cutoff_Hz are read from it")
+        frame_timeout_s: float = param(0.005, unit="s", doc="a joint without frames for this long is invalid "
+                                                                   "(lockstep: this long after a brake command)", minimum=0.0)
+        record_file: str = param("can.blf", doc="raw CAN traffic, relative to the run directory (.blf or .asc; '' = none)")
+
+    params: Params
 
     @classmethod
     def check_clock(cls, p, clock) -> None:

@@ -27,9 +27,9 @@ import numpy as np
 
 from passive_haptics.can import BrakeFault, BusReceiver, close_bus, counter_ok, next_counter
 from passive_haptics.can.host import SOFTWARE_BUSES, connect_bus, make_codec
-from passive_haptics.graph.node import Node, Param, ParameterError, Pub
+from passive_haptics.graph.node import Node, ParameterError, Pub, param
 from passive_haptics.messages import DeviceTruth, Event
-from passive_haptics.parameters import CAN_PARAMS, SIM_DEVICE_PARAMS, ExperimentEvents, build_device, check_sim_device, truth_message
+from passive_haptics.parameters import CanBusParams, SimDeviceParams, ExperimentEvents, build_device, check_sim_device, truth_message
 
 FAULT_KEYS = {"drop_rate", "stuck_joint", "stuck_at_s", "bad_counter_joint", "bad_counter_at_s", "silence_at_s", "silence_for_s"}
 
@@ -40,12 +40,12 @@ class DeviceEmulator(Node):
         "device_truth": Pub(DeviceTruth, "true state per tick"),
         "events": Pub(Event, "experiment_start, phase changes of the hand's script, experiment_stop"),
     }
-    parameters = {
-        **CAN_PARAMS,
-        **SIM_DEVICE_PARAMS,
-        "faults": Param(dict, {}, doc="fault injection: drop_rate, stuck_joint/stuck_at_s, bad_counter_joint/bad_counter_at_s, "
-                                      "silence_at_s/silence_for_s (s of simulated time)"),
-    }
+
+    class Params(CanBusParams, SimDeviceParams):
+        faults: dict = param({}, doc="fault injection: drop_rate, stuck_joint/stuck_at_s, bad_counter_joint/bad_counter_at_s, "
+                                           "silence_at_s/silence_for_s (s of simulated time)")
+
+    params: Params
 
     @classmethod
     def check_params(cls, p) -> None:

@@ -29,7 +29,7 @@ import time
 import zmq
 
 from passive_haptics.graph.bus import Subscriber, split_topic, topic_frame
-from passive_haptics.graph.node import STATUS_TOPIC, Node, Param, ParameterError
+from passive_haptics.graph.node import STATUS_TOPIC, Node, NodeParams, ParameterError, param
 from passive_haptics.messages import MessageError, decode, lookup
 from passive_haptics.records.foxglove import (LOG_TOPIC, TOPIC_SCHEMAS, Frames, Geometry,
                                               geometry_from_manifest, schema_bytes)
@@ -55,14 +55,16 @@ def foxglove_sdk():
 class FoxgloveBridge(Node):
     description = "Live Foxglove view: scene, transforms, joint states, log lines and every topic as JSON, at rate_hz."
     subscribes_all = True
-    parameters = {
-        "host": Param(str, "127.0.0.1", doc="address to serve on (0.0.0.0: every interface; the WebSocket is unauthenticated)"),
-        "port": Param(int, 8765, doc="TCP port of the WebSocket (0: any free port)", minimum=0, maximum=65535),
-        "rate_hz": Param(float, 30.0, unit="Hz", doc="frames sent per second (newest message of each topic)",
-                         minimum=1.0, maximum=200.0),
-        "topics": Param(list, [], doc="graph topics to send as JSON (empty: all)", item_kind=str),
-        "include_status": Param(bool, True, doc="also send node_status as JSON (its changes are log lines either way)"),
-    }
+
+    class Params(NodeParams):
+        host: str = param("127.0.0.1", doc="address to serve on (0.0.0.0: every interface; the WebSocket is unauthenticated)")
+        port: int = param(8765, doc="TCP port of the WebSocket (0: any free port)", minimum=0, maximum=65535)
+        rate_hz: float = param(30.0, unit="Hz", doc="frames sent per second (newest message of each topic)",
+                               minimum=1.0, maximum=200.0)
+        topics: list[str] = param([], doc="graph topics to send as JSON (empty: all)")
+        include_status: bool = param(True, doc="also send node_status as JSON (its changes are log lines either way)")
+
+    params: Params
 
     @classmethod
     def check_params(cls, p) -> None:

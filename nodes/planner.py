@@ -16,11 +16,11 @@ from __future__ import annotations
 
 import math
 
-from passive_haptics.graph.node import Node, Param, Pub, Sub
+from passive_haptics.graph.node import Node, Pub, Sub, param
 from passive_haptics.mechanism import STRATEGIES, endpoint_and_jacobian, plan_brake_torques, reference_labels
 from passive_haptics.mechanism.guard import LockingGuard, lock_verdict
 from passive_haptics.messages import MODE_FREE, MODE_RELEASED, BrakeCommand, JointState, PlannerDiagnostics, WallContact
-from passive_haptics.parameters import MECHANISM_PARAMS, check_mechanism
+from passive_haptics.parameters import MechanismParams, check_mechanism
 
 KEEP_STATES = 64  # joint states remembered to pair with their wall_contact
 
@@ -35,20 +35,21 @@ class Planner(Node):
         "joint_state": Sub(JointState, "device state (every sample kept, to pair with wall_contact)", latest=False),
         "wall_contact": Sub(WallContact, "contact and desired force F_Cd"),
     }
-    parameters = {
-        **MECHANISM_PARAMS,
-        "stick_velocity_rad_s": Param(float, 0.02, unit="rad/s", doc="stick band δ of Eqs. 3-4", minimum=0.0),
-        "strategy": Param(str, "nearest_reference", doc="force approximation when F_Cd is not displayable", choices=STRATEGIES),
-        "max_state_age_s": Param(float, 0.005, unit="s", doc="a state older than this (by its stamp, in device time) is stale: release", minimum=0.0),
-        "locking_guard": Param(bool, True, doc="when the device locks against the wall, release the brake whose SDOF line runs closest to it (Section 5)"),
-        "guard_hold_samples": Param(int, 50, doc="locked for this many consecutive states (every brake stuck, penetrating, "
-                                    "Fig. 9 verdict 'impossible', pushing along the wall) triggers the guard; samples, not "
-                                    "seconds, so a lockstep run is deterministic (50 = 50 ms at 1 kHz)", minimum=1),
-        "guard_min_tangential_N": Param(float, 1.0, unit="N", doc="the guard acts only while the hand pushes along the wall "
-                                        "with at least this force (pressing straight in is a wall, not a lock)", minimum=0.0),
-        "diagnostics_rate_hz": Param(float, 50.0, unit="Hz", doc="planner_diagnostics rate in device time (0: none); in "
-                                     "lockstep every rate_hz/diagnostics_rate_hz-th state, so the log is reproducible", minimum=0.0),
-    }
+
+    class Params(MechanismParams):
+        stick_velocity_rad_s: float = param(0.02, unit="rad/s", doc="stick band δ of Eqs. 3-4", minimum=0.0)
+        strategy: str = param("nearest_reference", doc="force approximation when F_Cd is not displayable", choices=STRATEGIES)
+        max_state_age_s: float = param(0.005, unit="s", doc="a state older than this (by its stamp, in device time) is stale: release", minimum=0.0)
+        locking_guard: bool = param(True, doc="when the device locks against the wall, release the brake whose SDOF line runs closest to it (Section 5)")
+        guard_hold_samples: int = param(50, doc="locked for this many consecutive states (every brake stuck, penetrating, "
+                                        "Fig. 9 verdict 'impossible', pushing along the wall) triggers the guard; samples, not "
+                                        "seconds, so a lockstep run is deterministic (50 = 50 ms at 1 kHz)", minimum=1)
+        guard_min_tangential_N: float = param(1.0, unit="N", doc="the guard acts only while the hand pushes along the wall "
+                                              "with at least this force (pressing straight in is a wall, not a lock)", minimum=0.0)
+        diagnostics_rate_hz: float = param(50.0, unit="Hz", doc="planner_diagnostics rate in device time (0: none); in "
+                                           "lockstep every rate_hz/diagnostics_rate_hz-th state, so the log is reproducible", minimum=0.0)
+
+    params: Params
 
     @classmethod
     def check_params(cls, p) -> None:

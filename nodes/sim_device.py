@@ -21,7 +21,7 @@ from __future__ import annotations
 
 from passive_haptics.graph.node import Node, Pub, Sub
 from passive_haptics.messages import BrakeDrive, DeviceTruth, Event, JointState
-from passive_haptics.parameters import SIM_DEVICE_PARAMS, ExperimentEvents, build_device, check_sim_device, truth_message
+from passive_haptics.parameters import SimDeviceParams, ExperimentEvents, build_device, check_sim_device, truth_message
 
 
 class SimDeviceNode(Node):
@@ -32,7 +32,11 @@ class SimDeviceNode(Node):
         "events": Pub(Event, "experiment_start, phase changes of the hand's script, experiment_stop"),
     }
     subscribes = {"brake_drive": Sub(BrakeDrive, "brake currents", latest=False)}
-    parameters = dict(SIM_DEVICE_PARAMS)
+
+    class Params(SimDeviceParams):
+        """The simulated device's parameters (the CAN device emulator declares the same)."""
+
+    params: Params
 
     @classmethod
     def check_params(cls, p) -> None:

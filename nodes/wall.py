@@ -12,10 +12,10 @@ from __future__ import annotations
 import os
 
 from passive_haptics.environment import SceneError, contact, scene_from_dict, scene_from_toml_file
-from passive_haptics.graph.node import Node, Param, ParameterError, Pub, Sub
+from passive_haptics.graph.node import Node, ParameterError, Pub, Sub, param
 from passive_haptics.mechanism import endpoint_and_jacobian
 from passive_haptics.messages import JointState, WallContact
-from passive_haptics.parameters import MECHANISM_PARAMS, check_mechanism
+from passive_haptics.parameters import MechanismParams, check_mechanism
 
 
 def load_scene(p):
@@ -40,12 +40,13 @@ class Wall(Node):
     description = "Contact of the endpoint with the walls and the desired force F_Cd = k Δx n_s (Eq. 1)."
     publishes = {"wall_contact": Pub(WallContact, "one per joint_state, source stamp = that state's stamp")}
     subscribes = {"joint_state": Sub(JointState, "device state")}
-    parameters = {
-        **MECHANISM_PARAMS,
-        "walls": Param(list, [], doc="wall tables: id, type (half_plane|segment|polyline|polygon|circle), geometry, "
-                                     "stiffness_N_m, damping_N_s_m", item_kind=dict),
-        "scene_file": Param(str, "", doc="a scene TOML file with [[walls]] tables (instead of walls)"),
-    }
+
+    class Params(MechanismParams):
+        walls: list[dict] = param([], doc="wall tables: id, type (half_plane|segment|polyline|polygon|circle), geometry, "
+                                                "stiffness_N_m, damping_N_s_m")
+        scene_file: str = param("", doc="a scene TOML file with [[walls]] tables (instead of walls)")
+
+    params: Params
 
     @classmethod
     def check_params(cls, p) -> None:

@@ -1,9 +1,9 @@
 """Parameter groups several nodes declare, and what is built from them.
 
 A node module imports the library, never another node: what two nodes share
-lives here. ``MECHANISM_PARAMS`` (the planner's and the wall's arm),
-``CAN_PARAMS`` (every CAN node's bus; the launch file sets them globally),
-``SIM_DEVICE_PARAMS`` (the simulated device, which the CAN device emulator
+lives here. ``MechanismParams`` (the planner's and the wall's arm),
+``CanBusParams`` (every CAN node's bus; the launch file sets them globally),
+``SimDeviceParams`` (the simulated device, which the CAN device emulator
 plays too) with :func:`build_device`, :func:`truth_message` and
 :class:`ExperimentEvents`. The graph's clock and rate are no parameters: every
 node has them from the launcher (``Node.clock``, ``passive_haptics.graph.clock``).
@@ -12,14 +12,14 @@ node has them from the launcher (``Node.clock``, ``passive_haptics.graph.clock``
 from __future__ import annotations
 
 from passive_haptics.device import DeviceConfigError, DeviceParams, ScriptedOperator, SimDevice
-from passive_haptics.graph.node import Param, ParameterError
+from passive_haptics.graph.node import NodeParams, ParameterError, param
 from passive_haptics.mechanism import MechanismError, validate_links, validate_transmission
 from passive_haptics.messages import DeviceTruth, Event
 
-MECHANISM_PARAMS = {
-    "link_lengths_m": Param(list, [0.3, 0.3], unit="m", doc="link lengths l1, l2, ..."),
-    "transmission": Param(list, [], doc="θ = T β, rows of T; [] for brakes on the joints", item_kind=list),
-}
+
+class MechanismParams(NodeParams):
+    link_lengths_m: list[float] = param([0.3, 0.3], unit="m", doc="link lengths l1, l2, ...")
+    transmission: list[list] = param([], doc="θ = T β, rows of T; [] for brakes on the joints")
 
 
 def check_mechanism(p) -> None:
@@ -32,24 +32,23 @@ def check_mechanism(p) -> None:
         raise ParameterError.of(exc, {"links": "link_lengths_m"}) from None
 
 
-CAN_PARAMS = {
-    "can_interface": Param(str, "remote", doc="python-can interface: socketcan, remote (python-can-remote), virtual, pcan, ..."),
-    "can_channel": Param(str, "ws://127.0.0.1:54701/", doc="python-can channel: can0, or ws://127.0.0.1:PORT/ for remote"),
-    "can_bitrate": Param(int, 1_000_000, unit="bit/s", doc="bus bitrate", minimum=10_000),
-    "dbc_file": Param(str, "", doc="DBC of the boards ('' = the packaged passive_haptics/can/device.dbc)"),
-    "can_connect_timeout_s": Param(float, 10.0, unit="s", doc="keep trying to open the bus this long (a server may still be starting)", minimum=0.0),
-}
+class CanBusParams(NodeParams):
+    can_interface: str = param("remote", doc="python-can interface: socketcan, remote (python-can-remote), virtual, pcan, ...")
+    can_channel: str = param("ws://127.0.0.1:54701/", doc="python-can channel: can0, or ws://127.0.0.1:PORT/ for remote")
+    can_bitrate: int = param(1_000_000, unit="bit/s", doc="bus bitrate", minimum=10_000)
+    dbc_file: str = param("", doc="DBC of the boards ('' = the packaged passive_haptics/can/device.dbc)")
+    can_connect_timeout_s: float = param(10.0, unit="s", doc="keep trying to open the bus this long (a server may still be starting)", minimum=0.0)
 
-SIM_DEVICE_PARAMS = {
-    "link_lengths_m": Param(list, [0.3, 0.3], unit="m", doc="link lengths"),
-    "sim_duration_s": Param(float, 0.0, unit="s", doc="stop at this simulated time (0: run until stopped)", minimum=0.0),
-    "seed": Param(int, 0, doc="seed of the sensor noise"),
-    "driver_timeout_s": Param(float, 0.02, unit="s", doc="the brake drivers zero their current when no command "
-                              "came for this long (simulated time): a dead brake node cannot leave the brakes on",
-                              minimum=0.001),
-    "device": Param(dict, {}, doc="DeviceParams fields (masses, brakes, sensors, q0_rad...); see passive_haptics.device.params"),
-    "operator": Param(dict, {}, doc="scripted hand: waypoints [{t_s, x_m, y_m, label}], stiffness_N_m, damping_N_s_m, force_limit_N"),
-}
+
+class SimDeviceParams(NodeParams):
+    link_lengths_m: list[float] = param([0.3, 0.3], unit="m", doc="link lengths")
+    sim_duration_s: float = param(0.0, unit="s", doc="stop at this simulated time (0: run until stopped)", minimum=0.0)
+    seed: int = param(0, doc="seed of the sensor noise")
+    driver_timeout_s: float = param(0.02, unit="s", doc="the brake drivers zero their current when no command "
+                                    "came for this long (simulated time): a dead brake node cannot leave the brakes on",
+                                    minimum=0.001)
+    device: dict = param({}, doc="DeviceParams fields (masses, brakes, sensors, q0_rad...); see passive_haptics.device.params")
+    operator: dict = param({}, doc="scripted hand: waypoints [{t_s, x_m, y_m, label}], stiffness_N_m, damping_N_s_m, force_limit_N")
 
 
 def build_device(p) -> SimDevice:
