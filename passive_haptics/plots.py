@@ -429,3 +429,48 @@ def log_series_figure(panels, path: str) -> None:
         ax.grid(alpha=0.3)
     axes[-1, 0].set_xlabel("t (s, from the first message; stamp_ns)")
     _save(plt, fig, path, format=None)
+
+
+SWEEP_FIGURES = (("penetration_max_m", "peak penetration [mm]", 1e3), ("displayable_fraction_in_contact", "displayable fraction", 1.0),
+                 ("angle_error_mean_deg", "mean angle error [°]", 1.0), ("longest_lock_s", "longest lock [s]", 1.0),
+                 ("slide_m", "slide along the wall [mm]", 1e3))
+
+
+def sweep_figure(rows: list[dict], swept: list[str], path: str) -> None:
+    """``phd sweep --plot``: each figure of merit (a row of panels) against each swept argument (a column);
+    points that share the other arguments are joined, seeds shown as separate marks."""
+    plt = _pyplot()
+    ok = [r for r in rows if r.get("status") == "ok"]
+    fig, axes = plt.subplots(len(SWEEP_FIGURES), len(swept), figsize=(4.0 * len(swept), 2.4 * len(SWEEP_FIGURES)),
+                             squeeze=False)
+    for j, name in enumerate(swept):
+        numeric = all(_is_number(r.get(name)) for r in ok)
+        order = sorted({r[name] for r in ok}, key=(float if numeric else str))
+        x_of = {v: float(v) for v in order} if numeric else {v: k for k, v in enumerate(order)}
+        others = [n for n in swept if n != name]
+        groups: dict[tuple, list[dict]] = {}
+        for r in ok:
+            groups.setdefault(tuple(r.get(n) for n in others), []).append(r)
+        for i, (key, label, scale) in enumerate(SWEEP_FIGURES):
+            ax = axes[i][j]
+            for gkey, members in groups.items():
+                pts = sorted(((x_of[r[name]], r[key] * scale) for r in members if r.get(key) is not None))
+                if pts:
+                    xs, ys = zip(*pts)
+                    ax.plot(xs, ys, "o-", ms=3, lw=1, label=", ".join(f"{n}={v}" for n, v in zip(others, gkey)) or None)
+            if not numeric:
+                ax.set_xticks(range(len(order)), order, rotation=20, fontsize=7)
+            ax.set_xlabel(name)
+            ax.set_ylabel(label, fontsize=8)
+            ax.grid(alpha=0.3)
+        if others and len(groups) <= 8:
+            axes[0][j].legend(fontsize=6)
+    _save(plt, fig, path)
+
+
+def _is_number(v) -> bool:
+    try:
+        float(v)
+        return True
+    except (TypeError, ValueError):
+        return False
