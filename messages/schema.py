@@ -113,6 +113,40 @@ HEADER = (
 )
 HEADER_NAMES = frozenset(f.name for f in HEADER)
 
+# The largest valid message of a type (``MessageType.max_size_bytes``) follows from these: a per-joint
+# array has at most MAX_JOINTS elements, an array of any length at most MAX_ITEMS, a map at most
+# MAP_MAX_ENTRIES entries; a string field holds at most TEXT_MAX_BYTES of UTF-8, a map key or an item
+# of a string array (a name: a topic, a counter, a label) at most NAME_MAX_BYTES. A subscriber's
+# socket refuses anything larger (ZeroMQ MAXMSGSIZE, graph/bus.py), and a publisher never sends it.
+MAX_JOINTS = 8
+MAX_ITEMS = 64
+MAP_MAX_ENTRIES = 64
+TEXT_MAX_BYTES = 4096
+NAME_MAX_BYTES = 128
+# msgpack's worst case per element: a 64-bit number is 9 bytes, a bool 1, a str/array/map header 5
+_PACKED_BYTES = {"float": 9, "int": 9, "bool": 1, "str": 5 + NAME_MAX_BYTES, "float[2]": 5 + 2 * 9}
+
+
+def _max_field_bytes(f: Field) -> int:
+    """The largest msgpack encoding of one field (its key included) within the bounds above."""
+    key = 5 + len(f.name.encode())
+    kind = f.kind
+    if kind == "str":
+        return key + 5 + TEXT_MAX_BYTES
+    if kind in _PACKED_BYTES:
+        return key + _PACKED_BYTES[kind]
+    if kind.startswith("map["):
+        return key + 5 + MAP_MAX_ENTRIES * (5 + NAME_MAX_BYTES + 9)
+    n = f.length if type(f.length) is int else MAX_JOINTS if f.length == "joints" else MAX_ITEMS
+    item = _PACKED_BYTES["float[2]" if kind == "float[][2]" else kind[:-2]]
+    return key + 5 + n * item
+
+
+def clip_text(text: str, limit: int = TEXT_MAX_BYTES) -> str:
+    """``text`` cut to at most ``limit`` bytes of UTF-8 (a string field's bound), never mid-character."""
+    data = text.encode()
+    return text if len(data) <= limit else data[:limit].decode(errors="ignore")
+
 
 def _finite(x: Any) -> bool:
     return (type(x) is float and math.isfinite(x)) or (type(x) is int)
@@ -146,6 +180,10 @@ class MessageType:
             raise ValueError(f"{self.name}: duplicate or reserved field names")
         self._checks = [(f, self._compile(f)) for f in self.fields]
         self._fast = _generate_fast_check(self)
+        # the largest valid message: a map header, 'type' (this name), the other header fields and the
+        # fields, each at its bound
+        type_bytes = 5 + len("type") + 5 + len(self.name.encode())
+        self.max_size_bytes = 5 + type_bytes + sum(_max_field_bytes(f) for f in (*HEADER[1:], *self.fields))
 
     # -- validation -------------------------------------------------------
     @staticmethod

@@ -16,8 +16,13 @@ from collections import defaultdict
 import zmq
 
 from passive_haptics.messages import MessageError, MessageType, encode
+from passive_haptics.messages.schema import NAME_MAX_BYTES
 
 TOPIC_END = b"\0"
+# A subscription notice longer than any topic name can be disconnects its peer: ZeroMQ keeps every
+# notice it reads in a table of its own, so their length bounds what each costs. ZMTP 3.1 sends a
+# subscription as a SUBSCRIBE command (its name, length-prefixed: 10 bytes), then the topic frame.
+SUBSCRIPTION_MAX_BYTES = len(b"\x09SUBSCRIBE") + NAME_MAX_BYTES + len(TOPIC_END)
 
 
 def topic_frame(topic: str) -> bytes:
@@ -43,6 +48,7 @@ class Publisher:
         self.sock.setsockopt(zmq.XPUB_VERBOSE, 1)  # every subscription, even a repeated one
         self.sock.setsockopt(zmq.SNDHWM, hwm)
         self.sock.setsockopt(zmq.LINGER, 200)
+        self.sock.setsockopt(zmq.MAXMSGSIZE, SUBSCRIPTION_MAX_BYTES)  # before bind: accepted peers take it
         self.sock.bind(endpoint)
         self.endpoint = self.sock.getsockopt_string(zmq.LAST_ENDPOINT) if endpoint.endswith(":*") else endpoint
         self.validate = validate
@@ -50,6 +56,8 @@ class Publisher:
         self._frames: dict[str, bytes] = {}
         self.sent: dict[str, int] = defaultdict(int)
         self.subscriptions: dict[str, int] = defaultdict(int)  # topic -> subscriptions seen
+        self._honoured: tuple[bytes, ...] | None = None  # honour_only: the topic frames subscriptions may match
+        self.foreign_subscriptions = 0
 
     def publish(self, topic: str, mtype: MessageType, msg: dict, source_stamp_ns: int | None = None) -> dict:
         seq = self._seq[topic]
@@ -63,6 +71,9 @@ class Publisher:
         msg["stamp_ns"] = stamp
         msg["source_stamp_ns"] = stamp if source_stamp_ns is None else source_stamp_ns
         payload = encode(msg)
+        if len(payload) > mtype.max_size_bytes:  # its subscribers would refuse it (Subscriber.limit_message_size)
+            raise MessageError("", f"{len(payload)} bytes encoded, more than the largest valid {mtype.name} "
+                                   f"({mtype.max_size_bytes} bytes)", mtype.name)
         frame = self._frames.get(topic)
         if frame is None:
             frame = self._frames[topic] = topic_frame(topic)
@@ -79,10 +90,35 @@ class Publisher:
                 note = self.sock.recv(zmq.NOBLOCK)
             except zmq.Again:
                 return
+            if self._honoured is not None and not self._honour(note):
+                continue
             if len(note) >= 2 and note.endswith(TOPIC_END):
                 topic = note[1:-1].decode(errors="replace")
                 if note[0] == 1:
                     self.subscriptions[topic] += 1
+
+    def honour_only(self, topics) -> None:
+        """Keep only subscriptions that can match these topics (a node's own and ``node_status``).
+
+        ZeroMQ then matches messages against those alone (XPUB_MANUAL); any other subscription is
+        counted in ``foreign_subscriptions`` and ignored (a recorder's subscriptions to the graph's
+        other topics are counted too). Call right after construction, before peers arrive.
+        """
+        self.sock.setsockopt(zmq.XPUB_MANUAL, 1)
+        self._honoured = tuple(topic_frame(t) for t in topics)
+
+    def _honour(self, note: bytes) -> bool:
+        """Apply one (un)subscription notice read in manual mode if it is a prefix of one of our topic
+        frames ('' included: a recorder's or a tool's prefix subscription); count it otherwise."""
+        prefix = note[1:]
+        if not note or note[0] > 1 or not any(f.startswith(prefix) for f in self._honoured):
+            self.foreign_subscriptions += note[:1] == b"\x01"
+            return False
+        try:
+            self.sock.setsockopt(zmq.SUBSCRIBE if note[0] == 1 else zmq.UNSUBSCRIBE, prefix)
+        except zmq.ZMQError:
+            pass  # an unsubscription of a peer that left: ZeroMQ has already removed its subscriptions
+        return True
 
     def close(self) -> None:
         self.sock.close()
@@ -107,6 +143,14 @@ class Subscriber:
         if endpoint not in self.endpoints:
             self.sock.connect(endpoint)
             self.endpoints.add(endpoint)
+
+    def limit_message_size(self, max_bytes: int) -> None:
+        """Refuse any message part larger than ``max_bytes`` (ZeroMQ MAXMSGSIZE; the largest valid
+        message of the subscribed types, ``MessageType.max_size_bytes``): ZeroMQ drops the connection
+        to a publisher that sends one, before the message is read, and reconnects. Call before connect."""
+        if self.endpoints:
+            raise RuntimeError("limit_message_size: call it before the first connect")
+        self.sock.setsockopt(zmq.MAXMSGSIZE, max_bytes)
 
     def subscribe(self, topic: str) -> None:
         if topic not in self.topics:

@@ -262,6 +262,7 @@ class Launcher:
         self._prepare()
         control = Publisher(self.ctx, self.control_endpoint, validate=True)
         status = Subscriber(self.ctx)
+        status.limit_message_size(NodeStatus.max_size_bytes)
         for ep in self.endpoints.values():
             status.connect(ep)
         status.subscribe(STATUS_TOPIC)

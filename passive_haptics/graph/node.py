@@ -39,6 +39,7 @@ import zmq
 
 from passive_haptics.errors import KeyedError
 from passive_haptics.messages import Event, MessageError, MessageType, NodeStatus, decode, lookup, value_text
+from passive_haptics.messages.schema import clip_text
 from passive_haptics.graph.bus import Publisher, Subscriber, split_topic, topic_frame
 
 STATUS_TOPIC = "node_status"  # every node publishes it: the one topic with many publishers
@@ -380,7 +381,11 @@ class Node:
         # topic frame -> (port, type, latest); the control topic is handled here
         self._routes: dict[bytes, tuple[str, MessageType, bool]] = {}
         self._pub = Publisher(self.ctx, config.pub_endpoint) if config.pub_endpoint else None
+        if self._pub is not None:  # bounded: only subscriptions to what this node publishes are kept
+            self._pub.honour_only([*(self._topic_of[p] for p in self.publishes), STATUS_TOPIC])
         self._sub = Subscriber(self.ctx)
+        self._sub.limit_message_size(max(t.max_size_bytes for t in (
+            Event, *(d.type for d in self.subscribes.values()), *map(lookup, config.all_topics.values()))))
         for port, decl in self.subscribes.items():
             topic = self._topic_of[port]
             self._routes[topic_frame(topic)] = (port, decl.type, decl.latest)
@@ -474,9 +479,11 @@ class Node:
         overruns = sum(t.overruns for t in self._timers)
         if overruns:
             self.counters["timer_overruns"] = overruns
+        if self._pub.foreign_subscriptions:
+            self.counters["foreign_subscriptions"] = self._pub.foreign_subscriptions
         msg = NodeStatus.make(
             node=self.name, state=self.state, pid=os.getpid(), uptime_s=(now - self._start_ns) / 1e9,
-            counters=dict(self.counters), rates_hz=rates, info=self.info,
+            counters=dict(self.counters), rates_hz=rates, info=clip_text(self.info),
         )
         self._pub.publish(STATUS_TOPIC, NodeStatus, msg)
 

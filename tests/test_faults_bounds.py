@@ -1,0 +1,189 @@
+"""Bounded inputs: a maximum message size per SUB socket, only the graph's subscriptions honoured."""
+
+import json
+import os
+
+import msgpack
+import pytest
+import zmq
+from zmq.utils.monitor import recv_monitor_message
+
+from graphutil import Graph, node_status, wait_for, write
+from passive_haptics.graph.bus import Publisher, Subscriber, topic_frame
+from passive_haptics.messages import REGISTRY, JointState, MessageError, decode, encode
+from passive_haptics.messages.schema import MAP_MAX_ENTRIES, MAX_ITEMS, MAX_JOINTS, NAME_MAX_BYTES, TEXT_MAX_BYTES
+
+HEADER = {"stamp_ns": 2**64 - 1, "seq": 2**64 - 1, "source_stamp_ns": 2**64 - 1}
+
+
+def largest(mtype) -> dict:
+    """The largest valid message of a type: every array, map and string at its bound."""
+    msg = {"type": mtype.name, "version": mtype.version, **HEADER}
+    for f in mtype.fields:
+        n = f.length if type(f.length) is int else MAX_JOINTS if f.length == "joints" else MAX_ITEMS
+        item = {"float": -1.5e308, "int": -(2**63), "bool": True, "str": "é" * (TEXT_MAX_BYTES // 2)}
+        if f.kind in item:
+            msg[f.name] = item[f.kind]
+        elif f.kind.startswith("map["):
+            value = -1.5e308 if f.kind.endswith("float]") else -(2**63)
+            msg[f.name] = {f"{i:03d}" + "k" * (NAME_MAX_BYTES - 3): value for i in range(MAP_MAX_ENTRIES)}
+        elif f.kind == "float[][2]":
+            msg[f.name] = [[-1.5e308, 1.5e308]] * n
+        elif f.kind == "str[]":
+            msg[f.name] = ["n" * NAME_MAX_BYTES] * n
+        else:
+            msg[f.name] = [item[f.kind[:-2]]] * n
+    return msg
+
+
+@pytest.mark.parametrize("name", sorted(REGISTRY))
+def test_the_largest_valid_message_of_each_type_fits_its_bound(name):
+    mtype = REGISTRY[name]
+    msg = largest(mtype)
+    payload = msgpack.packb(msg, use_bin_type=True)
+    assert decode(payload, mtype) and len(payload) <= mtype.max_size_bytes
+    assert mtype.max_size_bytes < 64 * 1024  # what a node's socket accepts is small: no 13 MB message
+
+
+def test_a_publisher_refuses_a_message_beyond_the_bound():
+    pub = Publisher(zmq.Context.instance(), "tcp://127.0.0.1:*")
+    try:
+        n = MAX_JOINTS + 30  # valid by schema, beyond the bound of at most 8 joints
+        msg = JointState.make(q_rad=[0.1] * n, qdot_rad_s=[0.0] * n, tau_h_N_m=[0.0] * n, valid=[True] * n)
+        with pytest.raises(MessageError, match="more than the largest valid JointState"):
+            pub.publish("joint_state", JointState, msg)
+        assert pub.sent["joint_state"] == 0
+    finally:
+        pub.close()
+
+
+def test_an_oversized_message_disconnects_its_publisher_before_it_is_read():
+    # ZeroMQ takes it for a protocol error: that publisher is cut off for good (no reconnect)
+    ctx = zmq.Context.instance()
+    pub = ctx.socket(zmq.XPUB)
+    port = pub.bind_to_random_port("tcp://127.0.0.1")
+    sub = Subscriber(ctx)
+    sub.limit_message_size(JointState.max_size_bytes)
+    try:
+        sub.connect(f"tcp://127.0.0.1:{port}")
+        sub.subscribe("joint_state")
+        assert pub.poll(20000) and pub.recv() == b"\x01joint_state\0"
+        mon = sub.sock.get_monitor_socket(zmq.EVENT_DISCONNECTED)
+        pub.send_multipart([topic_frame("joint_state"), b"\x00" * 13_000_000])  # 13 MB
+        assert mon.poll(20000), "the subscriber never dropped the publisher"
+        assert recv_monitor_message(mon)["event"] == zmq.EVENT_DISCONNECTED
+        sub.sock.disable_monitor()
+        mon.close()
+        assert sub.recv_pending() == []  # nothing of it was read
+    finally:
+        sub.close()
+        pub.close(linger=0)
+
+
+def test_a_subscription_longer_than_any_topic_disconnects_its_peer():
+    ctx = zmq.Context.instance()
+    pub = Publisher(ctx, "tcp://127.0.0.1:*")
+    pub.honour_only(["joint_state", "node_status"])
+    sub = ctx.socket(zmq.SUB)
+    try:
+        mon = sub.get_monitor_socket(zmq.EVENT_DISCONNECTED)
+        sub.connect(pub.endpoint)
+        sub.setsockopt(zmq.SUBSCRIBE, b"x" * 100_000)
+        while not mon.poll(50):
+            pub.drain_subscriptions()  # the notice never reaches the publisher's table
+        assert recv_monitor_message(mon)["event"] == zmq.EVENT_DISCONNECTED
+        sub.disable_monitor()
+        mon.close()
+        pub.drain_subscriptions()
+        assert pub.foreign_subscriptions == 0 and not pub.subscriptions
+    finally:
+        sub.close(linger=0)
+        pub.close()
+
+
+RELAY = """
+[[external]]
+topic = "joint_state"
+type = "JointState"
+endpoint = "tcp://127.0.0.1:{port}"
+
+[[node]]
+name = "relay"
+module = "relay"
+params = {{ keep_all = true }}
+
+[[node]]
+name = "tap"
+module = "tap"
+"""
+
+
+@pytest.mark.process
+def test_a_node_survives_a_13_MB_message_and_a_subscription_flood(tmp_path):
+    ctx = zmq.Context.instance()
+    ext = ctx.socket(zmq.XPUB)
+    port = ext.bind_to_random_port("tcp://127.0.0.1")
+    launch = write(str(tmp_path / "relay.toml"), RELAY.format(port=port))
+    run_dir = str(tmp_path / "run")
+    flood = ctx.socket(zmq.SUB)
+    flood.setsockopt(zmq.SNDHWM, 0)  # every subscription goes out
+    try:
+        with Graph(launch, run_dir) as g:
+            manifest = g.wait_running()
+            assert ext.poll(20000), "relay never subscribed"
+            ext.recv()
+            relay = next(n for n in manifest["nodes"] if n["name"] == "relay")
+            n = 400_000  # a JointState of 400,000 joints: 14 MB, valid by its schema
+            huge = dict(JointState.make(q_rad=[0.1] * n, qdot_rad_s=[0.0] * n, tau_h_N_m=[0.0] * n, valid=[True] * n),
+                        **HEADER)
+            mon = ext.get_monitor_socket(zmq.EVENT_DISCONNECTED)
+            ext.send_multipart([b"joint_state\0", msgpack.packb(huge)])
+            assert mon.poll(30000), "the relay never dropped the publisher of the 14 MB message"
+            ext.disable_monitor()
+            mon.close()
+            st = node_status(relay["endpoint"], "relay", timeout=30)  # alive, and it never read the message
+            assert st["state"] == "running" and st["counters"]["received"] == 0
+            assert st["counters"]["decode_errors"] == 0 and st["counters"]["handler_errors"] == 0
+
+            # 3,000 subscriptions to topics that are no topic of the relay: counted, not kept
+            flood.connect(relay["endpoint"])
+            for i in range(3000):
+                flood.setsockopt(zmq.SUBSCRIBE, f"foreign/{i:05d}/".encode() + b"z" * 100)
+            st = node_status(relay["endpoint"], "relay", timeout=60,
+                             predicate=lambda s: s["counters"].get("foreign_subscriptions", 0) >= 3000)
+            code, _, err = g.interrupt()
+            assert code == 0, err
+    finally:
+        flood.close(linger=0)
+        ext.close(linger=0)
+
+
+def test_a_subscription_to_the_longest_topic_name_is_honoured():
+    ctx = zmq.Context.instance()
+    longest = "t" * NAME_MAX_BYTES
+    pub = Publisher(ctx, "tcp://127.0.0.1:*")
+    pub.honour_only([longest, "node_status"])
+    sub = Subscriber(ctx)
+    try:
+        sub.connect(pub.endpoint)
+        sub.subscribe("other")  # foreign: counted, not kept
+        sub.subscribe(longest)
+        sub.subscribe_prefix("")  # a tool's prefix subscription matches our topics: kept, not counted
+
+        def subscribed():
+            pub.sock.poll(50)
+            pub.drain_subscriptions()
+            return pub.subscriptions.get(longest)
+
+        wait_for(subscribed, 20, what="the subscription to the longest topic")
+        assert pub.foreign_subscriptions == 1 and set(pub.subscriptions) == {longest}
+        msg = JointState.make(q_rad=[0.0], qdot_rad_s=[0.0], tau_h_N_m=[0.0], valid=[True])
+
+        def received():
+            pub.publish(longest, JointState, dict(msg))
+            return sub.sock.poll(50) and sub.recv_pending()
+
+        assert wait_for(received, 20, what="a message on the longest topic")[0][0] == topic_frame(longest)
+    finally:
+        sub.close()
+        pub.close()
