@@ -33,9 +33,12 @@ def _graph_error(exc: GraphNotFound) -> CliError:
     if exc.reason == "no_manifest":
         return CliError(f"--run-dir {exc.run_dir}: no graph.json there")
     if exc.reason in ("launcher_died", "not_running"):
-        why = "its launcher died" if exc.reason == "launcher_died" else f"state '{exc.state}'"
+        why = ("its graph.json says it runs, but its launcher is gone (killed?)" if exc.reason == "launcher_died"
+               else f"state '{exc.state}'")
         return CliError(f"--run-dir {exc.run_dir}: that graph is not running ({why})")
-    return CliError(f"no running graph found under {exc.runs_root}/ (start one with 'phd launch FILE' or give --run-dir)")
+    dead = (f"; {len(exc.dead)} graph(s) there say they run, but their launcher is gone (killed?): "
+            f"{', '.join(exc.dead)}") if exc.dead else ""
+    return CliError(f"no running graph found under {exc.runs_root}/{dead} (start one with 'phd launch FILE' or give --run-dir)")
 
 
 def subscribe(manifest: dict, topics, **options) -> Subscription:

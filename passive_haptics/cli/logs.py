@@ -387,11 +387,16 @@ def cmd_plot(args) -> int:
 
 
 def cmd_report(args) -> int:
-    from passive_haptics.records.report import format_summary, report
+    from passive_haptics.records.report import ReportError, format_summary, report
 
     if not os.path.isfile(os.path.join(args.run_dir, "log.mcap")):
         raise CliError(f"RUN_DIR {args.run_dir}: no log.mcap there (was a logger node in the launch file?)")
-    summary, files = report(args.run_dir, plots=not args.no_plots)
+    try:
+        summary, files = report(args.run_dir, plots=not args.no_plots)
+    except ReportError as exc:
+        raise CliError(f"RUN_DIR {args.run_dir}: cannot report on {exc}") from None
+    except OSError as exc:  # report.json or a plot could not be written (a full disk, a read-only directory)
+        raise CliError(f"RUN_DIR {args.run_dir}: cannot write the report: {exc.strerror or exc}") from None
     if args.json:
         print(json.dumps(summary, indent=1))
     else:

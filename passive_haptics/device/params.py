@@ -14,6 +14,8 @@ from typing import Any, Mapping
 
 from .config import DeviceConfigError, check_keys, check_number
 
+MAX_LINK_LENGTH_M = 100.0  # a desktop or room-sized device; far beyond any real one
+
 
 def _per_joint(value, n: int, key: str, minimum: float | None, strict: bool) -> tuple[float, ...]:
     if isinstance(value, (int, float)) and not isinstance(value, bool):
@@ -78,6 +80,10 @@ class DeviceParams:
         n = len(links)
         put = lambda name, value: object.__setattr__(self, name, value)  # noqa: E731
         put("link_lengths_m", _per_joint(links, n, "link_lengths_m", 0.0, True))
+        for i, length in enumerate(self.link_lengths_m):
+            if length > MAX_LINK_LENGTH_M:  # beyond, inertias (m l²) and the dynamics overflow to NaN
+                raise DeviceConfigError(f"link_lengths_m[{i}]", f"expected a length ≤ {MAX_LINK_LENGTH_M:g} m "
+                                                                f"(a physical device), got {length:g}")
         put("link_masses_kg", _per_joint(self.link_masses_kg, n, "link_masses_kg", 0.0, True))
         masses, lengths = self.link_masses_kg, self.link_lengths_m
         put("com_m", tuple(l / 2 for l in lengths) if self.com_m is None

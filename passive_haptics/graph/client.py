@@ -32,13 +32,15 @@ class GraphNotFound(LookupError):
 
     ``reason``: ``"no_manifest"`` (``run_dir`` has no graph.json), ``"launcher_died"`` (its state says it
     runs, its launcher pid is gone), ``"not_running"`` (its state, ``state``, says it ended),
-    ``"none_running"`` (no running graph under ``runs_root``; ``run_dir`` is None).
+    ``"none_running"`` (no running graph under ``runs_root``; ``run_dir`` is None; ``dead``: the run
+    directories there whose graph.json says running although their launcher is gone).
     """
 
     def __init__(self, reason: str, run_dir: str | None = None, runs_root: str | None = None,
-                 state: str | None = None):
+                 state: str | None = None, dead: list[str] | None = None):
         super().__init__(reason, run_dir or runs_root)
         self.reason, self.run_dir, self.runs_root, self.state = reason, run_dir, runs_root, state
+        self.dead = dead or []
 
 
 class UnknownTopic(LookupError):
@@ -61,6 +63,40 @@ def pid_alive(pid: int | None) -> bool:
     return True
 
 
+def process_start_ticks(pid: int) -> int | None:
+    """When process ``pid`` started (clock ticks since boot, /proc/PID/stat field 22); None if there is none.
+    With the pid it names one process for good: a pid reused by a later process has another start time."""
+    try:
+        with open(f"/proc/{pid}/stat") as fh:
+            return int(fh.read().rsplit(")", 1)[1].split()[19])
+    except (OSError, ValueError, IndexError):
+        return None
+
+
+def launcher_alive(manifest: dict) -> bool:
+    """The launcher that wrote ``manifest`` still runs: its pid is alive and, when graph.json records it, the
+    process of that pid started when the launcher did (not a later process that reused the pid)."""
+    pid = manifest.get("launcher_pid")
+    if not pid_alive(pid):
+        return False
+    ticks = manifest.get("launcher_start_ticks")
+    return ticks is None or process_start_ticks(pid) in (ticks, None)
+
+
+def dead_graphs(runs_root: str) -> list[dict]:
+    """Manifests under ``runs_root`` that say their graph runs although its launcher is gone (killed)."""
+    out = []
+    for path in glob.glob(os.path.join(runs_root, "*", "graph.json")):
+        try:
+            with open(path) as fh:
+                manifest = json.load(fh)
+        except (OSError, json.JSONDecodeError):
+            continue
+        if manifest.get("state") in (*ACTIVE_STATES, "stopping") and not launcher_alive(manifest):
+            out.append(manifest)
+    return out
+
+
 def load_manifest(run_dir: str | None, runs_root: str = "runs", need_running: bool = True) -> dict:
     """graph.json of ``run_dir`` (running, unless ``need_running`` is false), or of the newest running
     graph under ``runs_root``; ``GraphNotFound`` otherwise."""
@@ -70,7 +106,7 @@ def load_manifest(run_dir: str | None, runs_root: str = "runs", need_running: bo
             raise GraphNotFound("no_manifest", run_dir=run_dir)
         with open(path) as fh:
             manifest = json.load(fh)
-        if need_running and not pid_alive(manifest.get("launcher_pid")):
+        if need_running and not launcher_alive(manifest):
             state = manifest.get("state")
             raise GraphNotFound("launcher_died" if state in (*ACTIVE_STATES, "stopping") else "not_running",
                                 run_dir=run_dir, state=state)
@@ -82,9 +118,10 @@ def load_manifest(run_dir: str | None, runs_root: str = "runs", need_running: bo
                 manifest = json.load(fh)
         except (OSError, json.JSONDecodeError):
             continue
-        if manifest.get("state") in ACTIVE_STATES and pid_alive(manifest.get("launcher_pid")):
+        if manifest.get("state") in ACTIVE_STATES and launcher_alive(manifest):
             return manifest
-    raise GraphNotFound("none_running", runs_root=runs_root)
+    dead = sorted(m.get("run_dir", "") for m in dead_graphs(runs_root))
+    raise GraphNotFound("none_running", runs_root=runs_root, dead=dead)
 
 
 def topic_endpoints(manifest: dict, topic: str) -> tuple[str, list[str]]:
@@ -193,5 +230,5 @@ class GraphClient:
         return Subscription(self.manifest, topics, **options)
 
 
-__all__ = ["ACTIVE_STATES", "GraphClient", "GraphNotFound", "Subscription", "UnknownTopic", "load_manifest",
-           "pid_alive", "topic_endpoints"]
+__all__ = ["ACTIVE_STATES", "GraphClient", "GraphNotFound", "Subscription", "UnknownTopic", "dead_graphs",
+           "launcher_alive", "load_manifest", "pid_alive", "process_start_ticks", "topic_endpoints"]

@@ -37,6 +37,7 @@ from typing import Any
 from passive_haptics.graph.node import STATUS_TOPIC, ParameterError, find_node_class
 from passive_haptics.graph.runner import resolve_module
 from passive_haptics.messages import REGISTRY, value_text
+from passive_haptics.messages.schema import NAME_MAX_BYTES
 
 
 class LaunchError(Exception):
@@ -60,6 +61,10 @@ TOP_KEYS = {"launch", "args", "params", "include", "node", "external"}
 _SUBST = re.compile(r"\$\{([^}]*)\}")
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 _TOPIC = re.compile(r"^[A-Za-z_][A-Za-z0-9_/]*$")
+# A node's full name names its socket (ipc paths are ≤ 107 bytes) and its files; a topic name is a
+# message's first frame, bounded like every name on the bus (messages/schema.py).
+NODE_NAME_MAX = 64
+MAX_DEPTH = 16  # tables and arrays in tables and arrays: deeper is no launch file
 
 
 @dataclass
@@ -179,6 +184,9 @@ class _Loader:
                 data = tomllib.load(fh)
         except tomllib.TOMLDecodeError as exc:
             raise LaunchError(path, "", f"TOML syntax error: {exc}") from None
+        except RecursionError:  # tomllib parses nested arrays recursively
+            raise LaunchError(path, "", f"expected values nested at most {MAX_DEPTH} levels deep") from None
+        _check_depth(data, path)
         if os.path.abspath(path) in self.stack:
             raise LaunchError(ref, ref_key, f"{path} includes itself (include cycle)")
         if os.path.abspath(path) not in self.files:
@@ -320,6 +328,9 @@ class _Loader:
             raise LaunchError(file, key, "expected exactly one of 'module' (a node module) or 'exec' (a command list)")
         ns = _join_ns(namespace, _ns_value(node.get("namespace", ""), file, f"{key}.namespace"))
         spec = NodeSpec(name=_join_ns(ns, name), file=file, key=key)
+        if len(spec.name) > NODE_NAME_MAX:
+            raise LaunchError(file, f"{key}.name", f"expected a node name of at most {NODE_NAME_MAX} characters, namespace "
+                                                   f"included (it names the node's socket), got {len(spec.name)}")
         for k, kind in (("respawn", bool), ("required", bool), ("respawn_delay_s", (int, float)), ("respawn_max", int),
                         ("realtime_priority", int)):
             if k in node:
@@ -479,6 +490,25 @@ def _check_executable(cmd: str, env: dict, file: str, key: str) -> str:
     return cmd
 
 
+def _check_topic_length(topic: str, file: str, key: str) -> None:
+    if len(topic.encode()) > NAME_MAX_BYTES:
+        raise LaunchError(file, key, f"expected a topic name of at most {NAME_MAX_BYTES} characters, namespace included, "
+                                     f"got {len(topic.encode())}")
+
+
+def _check_depth(data: dict, file: str) -> None:
+    """Tables and arrays nested at most MAX_DEPTH levels; the key of the first that is deeper."""
+    stack = [(data, "", 0)]
+    while stack:
+        value, key, depth = stack.pop()
+        if depth > MAX_DEPTH:
+            raise LaunchError(file, key, f"expected values nested at most {MAX_DEPTH} levels deep")
+        items = value.items() if isinstance(value, dict) else enumerate(value) if isinstance(value, list) else ()
+        for k, v in items:
+            if isinstance(v, (dict, list)):
+                stack.append((v, f"{key}[{k}]" if isinstance(k, int) else f"{key}.{k}" if key else k, depth + 1))
+
+
 def _condition(table: dict, file: str, key: str) -> bool:
     """``if = "${arg}"``: the node or include is part of the graph only when true."""
     value = table.get("if", True)
@@ -553,6 +583,9 @@ def load_launch(path: str, overrides: dict[str, str] | None = None, run_dir: str
         if name not in loader.declared_params:
             raise LaunchError(gfile, gkey, "no node declares this parameter (a global parameter goes to the nodes that "
                                            "declare it; 'phd node info MODULE' lists a node's parameters)")
+    if not loader.nodes:
+        raise LaunchError(path, "node", "expected at least one [[node]] in the graph (none is there, or every one is "
+                                        "left out by 'if')")
     topics = _wire(loader)
     duration = float(launch.get("duration_s", 0.0))  # finite and ≥ 0: checked with the [launch] table
     return LaunchDescription(
@@ -582,11 +615,13 @@ def _wire(loader: _Loader) -> dict:
         names[n.name] = n
     topics: dict[str, dict] = {}
     for file, key, ext in loader.externals:
+        _check_topic_length(ext["topic"], file, f"{key}.topic")
         topics[ext["topic"]] = {"type": ext["type"], "publisher": None, "endpoint": ext["endpoint"],
                                 "subscribers": [], "where": (file, key)}
     for n in loader.nodes:
         for port, p in n.publishes.items():
             t = p["topic"]
+            _check_topic_length(t, n.file, f"{n.key}.publishes.{port}")
             if t == STATUS_TOPIC:
                 raise LaunchError(n.file, f"{n.key}.remap.{port}", f"'{STATUS_TOPIC}' is reserved for node heartbeats")
             if t in topics:
@@ -597,6 +632,7 @@ def _wire(loader: _Loader) -> dict:
     for n in loader.nodes:
         for port, s in n.subscribes.items():
             t = s["topic"]
+            _check_topic_length(t, n.file, f"{n.key}.subscribes.{port}")
             if t == STATUS_TOPIC:
                 continue
             if t not in topics:

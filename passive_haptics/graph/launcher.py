@@ -16,6 +16,7 @@ graph ended because every node exited and one of them failed.
 
 from __future__ import annotations
 
+import glob
 import json
 import os
 import shutil
@@ -31,9 +32,39 @@ from datetime import datetime
 import zmq
 
 from passive_haptics.graph.bus import Publisher, Subscriber, ipc_endpoint, split_topic
+from passive_haptics.graph.client import dead_graphs, launcher_alive, process_start_ticks
 from passive_haptics.graph.launch import LaunchDescription, NodeSpec
 from passive_haptics.graph.node import CONTROL_TOPIC, STATUS_TOPIC, NodeConfig
 from passive_haptics.messages import Event, MessageError, NodeStatus, decode
+
+
+IPC_PREFIX = "phd-ipc-"  # a private short directory for the sockets when the run directory's path is too long
+IPC_OWNER = "launcher.json"  # in it: the launcher's pid and start time, so a later launch knows it is stale
+MANIFEST_RESERVE = 4096  # trailing blanks in graph.json: room to write its final state on a full disk
+
+
+def clean_dead_graphs(runs_root: str) -> list[str]:
+    """Remove what a killed launcher left: the socket directories of graphs under ``runs_root`` whose
+    launcher is gone, and the /tmp/phd-ipc-* directories of such launchers. Returns what was removed."""
+    removed = []
+    for m in dead_graphs(runs_root):
+        ipc = m.get("ipc_dir") or ""
+        mine = ipc == os.path.join(m.get("run_dir", ""), "ipc") or os.path.basename(ipc).startswith(IPC_PREFIX)
+        if ipc and mine and os.path.isdir(ipc):
+            shutil.rmtree(ipc, ignore_errors=True)
+            removed.append(ipc)
+    for ipc in glob.glob(os.path.join(tempfile.gettempdir(), IPC_PREFIX + "*")):
+        try:
+            if os.stat(ipc).st_uid != os.getuid():
+                continue
+            with open(os.path.join(ipc, IPC_OWNER)) as fh:
+                owner = json.load(fh)
+        except (OSError, ValueError):
+            continue  # not ours, or not one of these
+        if not launcher_alive(owner):
+            shutil.rmtree(ipc, ignore_errors=True)
+            removed.append(ipc)
+    return removed
 
 
 def default_run_dir(name: str, root: str = "runs") -> str:
@@ -95,6 +126,9 @@ class Launcher:
         self._stop_reason = ""
         self._exit_code = 0
         self._lines_drawn = 0
+        self._t0 = time.monotonic()
+        self.lost: list[dict] = []  # nodes that exited while the graph ran: name, exit_code, at_s, respawned
+        self.errors: list[str] = []  # the launcher's own failures (graph.json not written: a full disk)
 
     # -- set-up -----------------------------------------------------------
     def _prepare(self) -> None:
@@ -109,7 +143,10 @@ class Launcher:
                 os.makedirs(candidate, mode=0o700, exist_ok=True)
                 self.ipc_dir = candidate
             else:  # ipc paths are limited to ~107 bytes; keep the sockets in a private short dir
-                self.ipc_dir = tempfile.mkdtemp(prefix="phd-ipc-")
+                self.ipc_dir = tempfile.mkdtemp(prefix=IPC_PREFIX)
+                with open(os.path.join(self.ipc_dir, IPC_OWNER), "w") as fh:  # whose it is, for clean_dead_graphs
+                    json.dump({"launcher_pid": os.getpid(), "launcher_start_ticks": process_start_ticks(os.getpid()),
+                               "run_dir": self.run_dir}, fh)
             os.chmod(self.ipc_dir, 0o700)
             self.control_endpoint = ipc_endpoint(self.ipc_dir, "_launcher")
             for c in self.children:
@@ -171,6 +208,7 @@ class Launcher:
             "args": self.desc.args,
             "state": state,
             "launcher_pid": os.getpid(),
+            "launcher_start_ticks": process_start_ticks(os.getpid()),  # with the pid: this launcher, not a reuse
             "run_dir": self.run_dir,
             "ipc_dir": self.ipc_dir,
             "transport": self.transport,
@@ -178,6 +216,8 @@ class Launcher:
             "duration_s": self.desc.duration_s,
             "written_at": datetime.now().isoformat(timespec="milliseconds"),
             "stop_reason": self._stop_reason,
+            "lost_nodes": self.lost,
+            "errors": self.errors,
             "nodes": [
                 {
                     "name": c.spec.name,
@@ -214,11 +254,35 @@ class Launcher:
         return subs
 
     def write_manifest(self, state: str) -> None:
+        """graph.json, replaced whole (readers never see a half-written one). It carries MANIFEST_RESERVE
+        bytes of trailing blanks: on a full disk the file is overwritten in place, in the space it has, so
+        that its last state ("stopped", with the error) is still written. A failure is in ``errors``."""
         path = os.path.join(self.run_dir, "graph.json")
         tmp = path + ".tmp"
-        with open(tmp, "w") as fh:
-            json.dump(self.manifest(state), fh, indent=1)
-        os.replace(tmp, path)  # readers never see a half-written manifest
+        text = json.dumps(self.manifest(state), indent=1) + "\n"
+        try:
+            with open(tmp, "w") as fh:
+                fh.write(text + " " * MANIFEST_RESERVE)
+            os.replace(tmp, path)
+            return
+        except OSError as exc:
+            error = f"graph.json not written: {exc.strerror or exc}"
+            try:
+                os.unlink(tmp)
+            except OSError:
+                pass
+        if error not in self.errors:
+            self.errors.append(error)
+            print(f"[launch] {error} ({path}); writing it in place", file=sys.stderr)
+            text = json.dumps(self.manifest(state), indent=1) + "\n"
+        try:
+            with open(path, "r+") as fh:  # the blocks it has: no new space needed
+                room = os.fstat(fh.fileno()).st_size
+                if len(text.encode()) > room:
+                    raise OSError(28, f"graph.json needs {len(text.encode())} bytes, has {room}")
+                fh.write(text + " " * (room - len(text.encode())))
+        except OSError as exc:
+            print(f"[launch] cannot write {path} ({exc}): it is out of date", file=sys.stderr)
 
     # -- processes --------------------------------------------------------
     def _spawn(self, c: Child) -> bool:
@@ -259,6 +323,9 @@ class Launcher:
 
     # -- main -------------------------------------------------------------
     def run(self) -> int:
+        self._t0 = time.monotonic()
+        for gone in clean_dead_graphs(os.path.dirname(self.run_dir)):
+            self._say(f"[launch] removed the sockets of a graph whose launcher is gone: {gone}")
         self._prepare()
         control = Publisher(self.ctx, self.control_endpoint, validate=True)
         status = Subscriber(self.ctx)
@@ -295,7 +362,14 @@ class Launcher:
             for s, h in old.items():
                 signal.signal(s, h)
             self._cleanup_sockets()
+            for n in self.lost:  # a node's last words come in its final heartbeat, maybe after its exit was seen
+                c = next(c for c in self.children if c.spec.name == n["name"])
+                if not n["respawned"]:
+                    n["info"] = self._last_words(c) or n["info"]
             self.write_manifest("stopped")
+        failures = [n for n in self.lost if n["exit_code"] != 0 and not n["respawned"]]
+        if (failures or self.errors) and self._exit_code == 0:
+            self._exit_code = 1  # the graph went on without a node, or the run's records are incomplete
         self._summary()
         if self.desc.post_run and not failed:
             self._post_run()
@@ -393,6 +467,10 @@ class Launcher:
                 c.exit_codes.append(code)
                 changed = True
                 self._say(f"[launch] {c.spec.name}: {what}")
+                if not c.spec.required:
+                    respawn = c.spec.respawn and (c.spec.respawn_max <= 0 or c.restarts < c.spec.respawn_max)
+                    self.lost.append({"name": c.spec.name, "exit_code": code, "at_s": round(now - self._t0, 3),
+                                      "respawned": respawn, "info": (c.status or {}).get("info", "")})
                 if c.spec.required:
                     self._stop_reason = f"required node {c.spec.name} {what}"
                     self._exit_code = 1 if code != 0 else 0
@@ -437,6 +515,20 @@ class Launcher:
                 for c in alive:
                     if not c.alive:
                         self._say(f"[launch] {c.spec.name}: stopped by {signal.Signals(sig).name}")
+
+    def _last_words(self, c: Child) -> str:
+        """The last line a node said: its final heartbeat's info (it arrives even when its stderr is on a
+        full disk), else the last line of its stderr file (a node that died before its heartbeat was heard)."""
+        info = ((c.status or {}).get("info") or "").strip()
+        if info:
+            return info.splitlines()[-1]
+        try:
+            with open(self._log_path(c, "stderr"), "rb") as fh:
+                fh.seek(max(0, os.fstat(fh.fileno()).st_size - 4096))
+                lines = fh.read().decode(errors="replace").strip().splitlines()
+        except OSError:
+            return ""
+        return lines[-1] if lines else ""
 
     def _cleanup_sockets(self) -> None:
         if self.ipc_dir and os.path.isdir(self.ipc_dir):
@@ -493,4 +585,14 @@ class Launcher:
             code = c.exit_codes[-1] if c.exit_codes else "-"
             print(f"  {c.spec.name:<22} {code!s:>5} {c.restarts:>8} {cnt.get('received', 0):>9} {cnt.get('published', 0):>9} "
                   f"{cnt.get('dropped', 0):>8} {cnt.get('decode_errors', 0):>10}")
+        for n in self.lost:
+            then = "respawned" if n["respawned"] else "the graph went on without it"
+            print(f"  lost {n['name']}: exit code {n['exit_code']} at {n['at_s']:.2f} s ({then})"
+                  + (f": {n['info']}" if n["info"] and n["exit_code"] != 0 else ""))
+        for c in self.children:  # what a failed node said last
+            info = self._last_words(c)
+            if c.exit_codes and c.exit_codes[-1] != 0 and info and not any(n["name"] == c.spec.name for n in self.lost):
+                print(f"  {c.spec.name}: {info}")
+        for e in self.errors:
+            print(f"  launcher error: {e}")
         print(f"  run directory: {self.run_dir}")

@@ -462,7 +462,7 @@ class Node:
         now = time.monotonic()
         if now - self._last_warn.get(key, -1e9) >= every_s:
             self._last_warn[key] = now
-            print(f"[{self.name}] {text}", file=sys.stderr, flush=True)
+            _to_stderr(f"[{self.name}] {text}")
 
     def request_stop(self) -> None:
         self._stop = True
@@ -615,7 +615,8 @@ class Node:
                         time.sleep(remaining / 1e9)
                 self._run_timers()
         except Exception:
-            traceback.print_exc()
+            self.info = _last_error()  # in the final node_status too: its stderr may be on a full disk
+            _to_stderr(traceback.format_exc())
             code = 1
         finally:
             self.state = "stopping"
@@ -624,7 +625,8 @@ class Node:
             try:
                 self.teardown()
             except Exception:
-                traceback.print_exc()
+                self.info = _last_error()
+                _to_stderr(traceback.format_exc())
                 code = 1
             try:
                 self.publish_status()
@@ -657,6 +659,19 @@ class Node:
             # wake up to 1 ms early, then sleep the rest: poll only has ms resolution
             return max(0, remaining_ns // 1_000_000 - 1), nxt.next_ns
         return min(MAX_POLL_MS, -(-remaining_ns // 1_000_000)), None
+
+
+def _to_stderr(text: str) -> None:
+    """A line on stderr, unless it cannot be written (a full disk): a node never stops over its log."""
+    try:
+        print(text, file=sys.stderr, flush=True)
+    except OSError:
+        pass
+
+
+def _last_error() -> str:
+    """The exception being handled, in one line: ``OSError: [Errno 28] No space left on device``."""
+    return "".join(traceback.format_exception_only(*sys.exc_info()[:2])).strip()
 
 
 def find_node_class(module) -> type[Node]:

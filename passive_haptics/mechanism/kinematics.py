@@ -42,6 +42,10 @@ def _as_floats(value, argument: str) -> np.ndarray:
         raise MechanismError(argument, f"expected numbers, got {value!r}") from None
 
 
+# Beyond this, products of lengths (l², J^T J) lose the precision the maths needs, and 1e308 overflows
+# to inf; the analysis command line takes lengths up to it too.
+MAX_LINK_LENGTH_M = 1e6
+
 # Up to this many values a Python loop checks faster than numpy's ufuncs (one scalar call).
 _SMALL = 64
 
@@ -53,15 +57,17 @@ def _all_finite(arr: np.ndarray) -> bool:
 
 
 def validate_links(links) -> np.ndarray:
-    """Link lengths as a float array (n,), n ≥ 1, every length finite and > 0 (m)."""
+    """Link lengths as a float array (n,), n ≥ 1, every length finite, > 0 and ≤ MAX_LINK_LENGTH_M (m)."""
     arr = _as_floats(links, "links")
     if arr.ndim != 1 or arr.size == 0:
         raise MechanismError("links", "expected a non-empty list of link lengths")
-    # One pass for the common case: NaN, inf and ≤ 0 all fail 0 < l < inf.
-    if not (all(0 < x < math.inf for x in arr.tolist()) if arr.size <= _SMALL
-            else ((arr > 0) & (arr < math.inf)).all()):
+    # One pass for the common case: NaN, inf, ≤ 0 and too long all fail 0 < l ≤ MAX_LINK_LENGTH_M.
+    if not (all(0 < x <= MAX_LINK_LENGTH_M for x in arr.tolist()) if arr.size <= _SMALL
+            else ((arr > 0) & (arr <= MAX_LINK_LENGTH_M)).all()):
         if not _all_finite(arr):
             raise MechanismError("links", "link lengths must be finite numbers")
+        if (arr > 0).all():
+            raise MechanismError("links", f"link lengths must be ≤ {MAX_LINK_LENGTH_M:g} m, got {arr.tolist()}")
         raise MechanismError("links", f"link lengths must be > 0 m, got {arr.tolist()}")
     return arr
 

@@ -16,11 +16,50 @@ from collections import Counter
 
 import numpy as np
 
-from passive_haptics.records.mcaplog import LogReader
-from passive_haptics.messages import MODE_NAMES, BrakeMode
+from passive_haptics.records.mcaplog import LogFileError, LogReader
+from passive_haptics.messages import MODE_NAMES, REGISTRY, BrakeMode
 
 TOPICS = ("joint_state", "wall_contact", "brake_command", "brake_drive", "brake_status", "device_truth",
           "planner_diagnostics", "events")
+
+
+# Beyond this no logged quantity is physical (N·m, rad/s, m, A, s): a product of two would overflow.
+MAX_MAGNITUDE = 1e9
+
+
+class ReportError(Exception):
+    """A log the report cannot be computed from: ``path`` (the file), ``key`` (``topic.field``, '' for the
+    whole file) and ``reason``."""
+
+    def __init__(self, path: str, key: str, reason: str):
+        super().__init__(path, key, reason)
+        self.path, self.key, self.reason = path, key, reason
+
+    def __str__(self) -> str:
+        return f"{self.path}: {self.key}: {self.reason}" if self.key else f"{self.path}: {self.reason}"
+
+
+def _check_columns(path: str, data: dict, types: dict) -> None:
+    """What the figures assume of a log (``data``: columns by topic, ``types``: type names by topic):
+    one joint count, physical magnitudes."""
+    joints = None
+    for topic, cols in data.items():
+        mtype = REGISTRY.get(types.get(topic, ""))
+        fields = mtype.fields if mtype is not None else ()
+        for f in fields:
+            col = cols.get(f.name)
+            if f.length == "joints":
+                if not isinstance(col, np.ndarray) or col.ndim != 2 and len(col):
+                    raise ReportError(path, f"{topic}.{f.name}", "the joint count changes within the log")
+                n = col.shape[1] if col.ndim == 2 else None
+                if n is not None and joints is not None and n != joints[0]:
+                    raise ReportError(path, f"{topic}.{f.name}", f"{n} joints, but {joints[1]} has {joints[0]}")
+                joints = joints or ((n, f"{topic}.{f.name}") if n is not None else None)
+            if isinstance(col, np.ndarray) and col.dtype == np.float64 and col.size:
+                top = float(np.abs(col).max())
+                if top > MAX_MAGNITUDE:
+                    raise ReportError(path, f"{topic}.{f.name}", f"|value| up to {top:g}, beyond any physical value "
+                                                                 f"(≤ {MAX_MAGNITUDE:g})")
 
 
 def _percentiles(x_us: np.ndarray) -> dict:
@@ -34,9 +73,19 @@ def _percentiles(x_us: np.ndarray) -> dict:
 def load_run(run_dir: str, log_name: str = "log.mcap") -> dict:
     """Columns of the report's topics (``LogReader.arrays``), the manifest and the reader's summary."""
     path = os.path.join(run_dir, log_name)
-    reader = LogReader(path)
-    present = reader.topics()
-    data = {t: reader.arrays(t) for t in TOPICS if t in present}
+    try:
+        reader = LogReader(path)
+        present = reader.topics()
+        data = {}
+        for t in TOPICS:
+            if t in present:
+                try:
+                    data[t] = reader.arrays(t)
+                except OverflowError:  # numpy's int64 columns: a stamp or an integer ≥ 2⁶³
+                    raise ReportError(path, t, "an integer (a stamp, a sequence number) ≥ 2⁶³") from None
+    except LogFileError as exc:
+        raise ReportError(path, "", str(exc).removeprefix(f"{path}: ")) from None
+    _check_columns(path, data, present)
     counters: dict = {}
     counters_at: dict = {}  # log time of each node's last heartbeat
     if "node_status" in present:  # each node's last heartbeat holds its final counters
@@ -67,6 +116,9 @@ def run_summary(run_dir: str, run: dict | None = None) -> dict:
     out: dict = {"run_dir": os.path.abspath(run_dir), "log": run["path"]}
     m = run["manifest"] or {}
     out["name"], out["args"] = m.get("name"), m.get("args", {})
+    # nodes that exited while the graph ran (the launcher's record, graph.json), and the launcher's own errors
+    out["lost_nodes"] = [{k: n.get(k) for k in ("name", "exit_code", "at_s", "respawned")} for n in m.get("lost_nodes", [])]
+    out["launcher_errors"] = list(m.get("errors", []))
     if js is not None and len(js["stamp_ns"]):
         st = js["stamp_ns"]
         out["ticks"] = int(len(st))
@@ -216,6 +268,11 @@ def format_summary(s: dict) -> str:
     if (s.get("args") or {}).get("clock") == "lockstep":
         lines.append(f"  lockstep           {s.get('lockstep_timeouts', 0)} timeouts"
                      + (" (the device moved on without a command: not reproducible)" if s.get("lockstep_timeouts") else ""))
+    for n in s.get("lost_nodes", []):
+        lines.append(f"  lost node          {n['name']}: exit code {n['exit_code']} at {n['at_s']:.2f} s after launch"
+                     + (" (respawned)" if n["respawned"] else " (the graph went on without it)"))
+    for e in s.get("launcher_errors", []):
+        lines.append(f"  launcher error     {e}")
     lines.append(f"  lost messages      {s['lost_control_messages']} on control topics (seq gaps); "
                  f"{s.get('superseded_states', 0)} states superseded by a newer sample; "
                  f"commands traced to their state {s.get('commands_traced_to_state', 0) * 100:.1f} %")

@@ -1,0 +1,155 @@
+"""Faults off the control path end cleanly: a lost node, a killed launcher, a full disk."""
+
+import errno
+import json
+import os
+import signal
+import subprocess
+
+import pytest
+
+from graphutil import Graph, phd, pid_alive, wait_for, write
+from passive_haptics.graph.client import GraphNotFound, load_manifest, process_start_ticks
+
+pytestmark = pytest.mark.process
+
+GRAPH = """
+[launch]
+name = "faults"
+duration_s = "${duration}"
+
+[args.duration]
+default = 0.0
+
+[[node]]
+name = "source"
+module = "signal_source"
+params = { rate_hz = 100.0, joints = 2 }
+
+[[node]]
+name = "relay"
+module = "relay"
+
+[[node]]
+name = "logger"
+module = "logger"
+"""
+
+
+def test_a_lost_node_is_named_in_the_summary_the_manifest_and_the_report(tmp_path):
+    launch = write(str(tmp_path / "g.toml"), GRAPH)
+    run_dir = str(tmp_path / "run")
+    with Graph(launch, run_dir) as g:
+        g.wait_running()
+        os.kill(g.node_pid("relay"), signal.SIGKILL)
+        wait_for(lambda: (g.manifest() or {}).get("lost_nodes"), 30, what="the loss recorded in graph.json")
+        assert all(pid_alive(g.node_pid(n)) for n in ("source", "logger"))  # not required: the graph goes on
+        code, out, err = g.interrupt()
+    assert code == 1, out + err  # a node died with a failure
+    assert "lost relay: exit code -9 at " in out and "the graph went on without it" in out
+    [lost] = g.manifest()["lost_nodes"]
+    assert (lost["name"], lost["exit_code"], lost["respawned"]) == ("relay", -9, False) and lost["at_s"] > 0
+    r = phd("report", run_dir, "--no-plots")
+    assert r.returncode == 0, r.stderr
+    assert f"lost node          relay: exit code -9 at {lost['at_s']:.2f} s after launch" in r.stdout
+
+
+def test_a_killed_launchers_graph_is_recognised_and_its_sockets_removed(tmp_path):
+    launch = write(str(tmp_path / "g.toml"), GRAPH)
+    runs = tmp_path / "runs"
+    run_dir = str(runs / ("r" * 90))  # too long for ipc paths: the sockets go to /tmp/phd-ipc-*
+    with Graph(launch, run_dir) as g:
+        manifest = g.wait_running()
+        ipc_dir = manifest["ipc_dir"]
+        assert os.path.basename(ipc_dir).startswith("phd-ipc-")
+        g.proc.kill()  # SIGKILL: no clean-up of its own
+        g.proc.communicate(timeout=30)
+        nodes = [n["pid"] for n in manifest["nodes"]]
+        wait_for(lambda: not any(pid_alive(p) for p in nodes), 30, what="the nodes to follow their launcher")
+    assert g.manifest()["state"] == "running" and os.path.isdir(ipc_dir)  # what the kill left
+    r = phd("node", "list", "--run-dir", run_dir)
+    assert r.returncode == 2 and "its launcher is gone" in r.stderr, r.stderr
+    r = phd("topic", "list", "--runs", str(runs))
+    assert r.returncode == 2 and run_dir in r.stderr and "launcher is gone" in r.stderr, r.stderr
+    # the next launch removes the dead graph's sockets
+    r = phd("launch", launch, "duration=0.5", "--run-dir", str(runs / "next"), "--no-console", timeout=120)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert not os.path.exists(ipc_dir) and f"removed the sockets of a graph whose launcher is gone: {ipc_dir}" in r.stdout
+
+
+def test_a_reused_launcher_pid_is_not_taken_for_the_launcher(tmp_path):
+    other = subprocess.Popen(["sleep", "60"])  # alive, but not the process that wrote the manifest
+    try:
+        run_dir = tmp_path / "run"
+        run_dir.mkdir()
+        ticks = process_start_ticks(other.pid)
+        for start, alive in ((ticks, True), (ticks - 1, False)):
+            (run_dir / "graph.json").write_text(json.dumps({"state": "running", "launcher_pid": other.pid,
+                                                            "launcher_start_ticks": start, "nodes": [], "topics": {}}))
+            if alive:
+                assert load_manifest(str(run_dir))["launcher_pid"] == other.pid
+                continue
+            with pytest.raises(GraphNotFound) as e:
+                load_manifest(str(run_dir))
+            assert e.value.reason == "launcher_died"
+    finally:
+        other.kill()
+        other.wait()
+
+
+def test_a_logger_that_cannot_write_is_a_failed_run(tmp_path):
+    """ENOSPC injected: the log file is /dev/full. The logger's error reaches the summary by its heartbeat."""
+    launch = write(str(tmp_path / "g.toml"), GRAPH)
+    run_dir = tmp_path / "run"
+    run_dir.mkdir()
+    os.symlink("/dev/full", run_dir / "log.mcap")
+    with Graph(launch, str(run_dir), "duration=2") as g:
+        code, out, err = g.wait(timeout=120)
+    assert code == 1, out + err
+    assert "No space left on device" in out and "Traceback" not in out + err
+    m = g.manifest()
+    assert m["state"] == "stopped"
+    assert next(n for n in m["nodes"] if n["name"] == "logger")["exit_codes"][-1] != 0
+
+
+@pytest.fixture
+def small_disk(tmp_path):
+    """A 1 MB tmpfs (needs root and a kernel that allows the mount; skipped otherwise)."""
+    mnt = tmp_path / "disk"
+    mnt.mkdir()
+    if subprocess.run(["mount", "-t", "tmpfs", "-o", "size=1m", "tmpfs", str(mnt)], capture_output=True).returncode:
+        pytest.skip("cannot mount a tmpfs here")
+    yield mnt
+    subprocess.run(["umount", "-l", str(mnt)], check=False)
+
+
+def fill(directory) -> None:
+    """Write a file into ``directory`` until its disk is full."""
+    with open(os.path.join(directory, "filler"), "wb", buffering=0) as fh:
+        try:
+            while True:
+                fh.write(b"\0" * 65536)
+        except OSError as exc:
+            assert exc.errno == errno.ENOSPC
+    with open(os.path.join(directory, "filler"), "ab", buffering=0) as fh:
+        try:
+            while True:
+                fh.write(b"\0")
+        except OSError as exc:
+            assert exc.errno == errno.ENOSPC
+
+
+def test_a_full_disk_ends_with_a_summary_and_a_stopped_manifest(small_disk):
+    launch = write(str(small_disk.parent / "g.toml"), GRAPH)
+    run_dir = str(small_disk / "run")
+    with Graph(launch, run_dir) as g:
+        g.wait_running()
+        fill(small_disk)
+        code, out, err = g.interrupt(timeout=60)
+    assert code == 1, out + err
+    assert "Traceback" not in out + err
+    assert "[launch] stopped: interrupted" in out and "launcher error: graph.json not written: No space left on device" in out
+    with open(os.path.join(run_dir, "graph.json")) as fh:
+        m = json.load(fh)
+    assert m["state"] == "stopped" and m["errors"] == ["graph.json not written: No space left on device"]
+    assert [n["exit_codes"] for n in m["nodes"]] == [[0], [0], [1]]  # the logger could not close its log
