@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from .schema import HEADER, KINDS, REGISTRY
+from .schema import HEADER, KINDS, MAP_MAX_ENTRIES, MAX_ITEMS, MAX_JOINTS, NAME_MAX_BYTES, REGISTRY, TEXT_MAX_BYTES
 from .types import MODE_NAMES
 
 
@@ -23,6 +23,12 @@ def render_markdown() -> str:
         "and that every number is finite; a message that fails is counted in `decode_errors` and dropped.",
         "A length named `joints` is shared by every field of the message that names it.",
         "",
+        f"Every message is bounded: a `joints` array has at most {MAX_JOINTS} elements, any other array of any",
+        f"length at most {MAX_ITEMS}, a map at most {MAP_MAX_ENTRIES} entries; a string field at most {TEXT_MAX_BYTES} bytes",
+        f"of UTF-8, a map key or an item of a `str[]` at most {NAME_MAX_BYTES}. A type's largest valid message follows",
+        "(`MessageType.max_size_bytes`, below); a publisher refuses a larger one, and a node's socket drops the",
+        "connection to a publisher that sends one before reading it (docs/safety.md).",
+        "",
         "## Header (every message)",
         "",
         "| field | kind | length | unit | required | meaning |",
@@ -35,7 +41,7 @@ def render_markdown() -> str:
         "",
     ]
     for name, t in sorted(REGISTRY.items()):
-        lines += [f"## {name} (version {t.version})", "", t.doc, "",
+        lines += [f"## {name} (version {t.version})", "", t.doc, f"At most {t.max_size_bytes} bytes.", "",
                   "| field | kind | length | unit | required | meaning |", "|---|---|---|---|---|---|",
                   *(_row(f) for f in t.fields), ""]
     return "\n".join(lines)

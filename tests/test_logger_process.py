@@ -80,7 +80,8 @@ def run(tmp_path_factory):
 
         wait_for(relay_done, timeout=30, interval=0.2, what="the relay's status after the source stopped")
         code, out, err = g.interrupt()
-    assert code == 0, err
+    assert code == 1, err  # the graph went on without the killed logger, and says so
+    assert "lost logger_killed: exit code -9" in out
     return {"dir": run_dir, "log": log, "killed": killed, "before": before, "kill_ns": kill_ns, "launch": launch, "out": out}
 
 

@@ -142,7 +142,8 @@ def test_killing_the_planner_releases_the_brakes_through_the_watchdog(tmp_path):
         planner = g.node_pid("planner")
         os.kill(planner, signal.SIGKILL)
         code, out, err = g.wait(timeout=60)
-    assert code == 0, err
+    assert code == 1, err  # the graph went on without the planner and ended at sim_duration, and says so
+    assert "lost planner: exit code -9" in out
     run = load_run(run_dir)
     d = run["data"]
     bc, bd, st = d["brake_command"], d["brake_drive"], d["brake_status"]

@@ -10,8 +10,11 @@ Once the graph has stopped it runs the launch file's post-run step, if any
 
 Exit code: 0 when the graph ran to its end (duration, Ctrl-C, a required node
 exiting with 0, or every node exiting with 0); 1 when a node could not be
-started, a required node exited with a non-zero code (or was killed), or the
-graph ended because every node exited and one of them failed.
+started, a required node exited with a non-zero code (or was killed), the
+graph ended because every node exited and one of them failed, a node that is
+not required died with a failure and was not respawned (the graph goes on
+without it: it is named in the summary and in graph.json's ``lost_nodes``), or
+graph.json could not be written (a full disk: it is then rewritten in place).
 """
 
 from __future__ import annotations
