@@ -49,12 +49,12 @@ def _check_columns(path: str, data: dict, types: dict) -> None:
         for f in fields:
             col = cols.get(f.name)
             if f.length == "joints":
-                if not isinstance(col, np.ndarray) or col.ndim != 2 and len(col):
+                if not isinstance(col, np.ndarray) or (col.ndim != 2 and len(col)):  # ragged: a list of rows
                     raise ReportError(path, f"{topic}.{f.name}", "the joint count changes within the log")
-                n = col.shape[1] if col.ndim == 2 else None
-                if n is not None and joints is not None and n != joints[0]:
-                    raise ReportError(path, f"{topic}.{f.name}", f"{n} joints, but {joints[1]} has {joints[0]}")
-                joints = joints or ((n, f"{topic}.{f.name}") if n is not None else None)
+                if col.ndim == 2 and joints is None:
+                    joints = (col.shape[1], f"{topic}.{f.name}")
+                elif col.ndim == 2 and col.shape[1] != joints[0]:
+                    raise ReportError(path, f"{topic}.{f.name}", f"{col.shape[1]} joints, but {joints[1]} has {joints[0]}")
             if isinstance(col, np.ndarray) and col.dtype == np.float64 and col.size:
                 top = float(np.abs(col).max())
                 if top > MAX_MAGNITUDE:
