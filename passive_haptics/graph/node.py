@@ -44,6 +44,7 @@ import zmq
 
 from passive_haptics.errors import KeyedError
 from passive_haptics.messages import Event, MessageError, MessageType, NodeStatus, decode, lookup, value_text
+from passive_haptics.messages.schema import clip_text
 from passive_haptics.graph.bus import Publisher, Subscriber, split_topic, topic_frame
 from passive_haptics.graph.clock import DEFAULT_LOCKSTEP_TIMEOUT_S, DEFAULT_RATE_HZ, Clock, make_clock
 
@@ -404,7 +405,11 @@ class Node:
         self._routes: dict[bytes, tuple[str, MessageType, bool]] = {}
         hwm = {"hwm": config.queue_hwm} if config.queue_hwm else {}
         self._pub = Publisher(self.ctx, config.pub_endpoint, **hwm) if config.pub_endpoint else None
+        if self._pub is not None:  # bounded: only subscriptions to what this node publishes are kept
+            self._pub.honour_only([*(self._topic_of[p] for p in self.publishes), STATUS_TOPIC])
         self._sub = Subscriber(self.ctx, **hwm)
+        self._sub.limit_message_size(max(t.max_size_bytes for t in (
+            Event, *(d.type for d in self.subscribes.values()), *map(lookup, config.all_topics.values()))))
         for port, decl in self.subscribes.items():
             topic = self._topic_of[port]
             self._routes[topic_frame(topic)] = (port, decl.type, decl.latest)
@@ -485,7 +490,7 @@ class Node:
         now = time.monotonic()
         if now - self._last_warn.get(key, -1e9) >= every_s:
             self._last_warn[key] = now
-            print(f"[{self.name}] {text}", file=sys.stderr, flush=True)
+            _to_stderr(f"[{self.name}] {text}")
 
     def request_stop(self) -> None:
         self._stop = True
@@ -502,9 +507,11 @@ class Node:
         overruns = sum(t.overruns for t in self._timers)
         if overruns:
             self.counters["timer_overruns"] = overruns
+        if self._pub.foreign_subscriptions:
+            self.counters["foreign_subscriptions"] = self._pub.foreign_subscriptions
         msg = NodeStatus.make(
             node=self.name, state=self.state, pid=os.getpid(), uptime_s=(now - self._start_ns) / 1e9,
-            counters=dict(self.counters), rates_hz=rates, info=self.info,
+            counters=dict(self.counters), rates_hz=rates, info=clip_text(self.info),
         )
         self._pub.publish(STATUS_TOPIC, NodeStatus, msg)
 
@@ -659,7 +666,8 @@ class Node:
                         time.sleep(remaining / 1e9)
                 self._run_timers()
         except Exception:
-            traceback.print_exc()
+            self.info = _last_error()  # in the final node_status too: its stderr may be on a full disk
+            _to_stderr(traceback.format_exc())
             code = 1
         finally:
             self.state = "stopping"
@@ -669,7 +677,8 @@ class Node:
             try:
                 self.teardown()
             except Exception:
-                traceback.print_exc()
+                self.info = _last_error()
+                _to_stderr(traceback.format_exc())
                 code = 1
             try:
                 self.publish_status()
@@ -706,6 +715,19 @@ class Node:
             # wake up to 1 ms early, then sleep the rest: poll only has ms resolution
             return max(0, remaining_ns // 1_000_000 - 1), nxt.next_ns
         return min(MAX_POLL_MS, -(-remaining_ns // 1_000_000)), None
+
+
+def _to_stderr(text: str) -> None:
+    """A line on stderr, unless it cannot be written (a full disk): a node never stops over its log."""
+    try:
+        print(text, file=sys.stderr, flush=True)
+    except OSError:
+        pass
+
+
+def _last_error() -> str:
+    """The exception being handled, in one line: ``OSError: [Errno 28] No space left on device``."""
+    return "".join(traceback.format_exception_only(*sys.exc_info()[:2])).strip()
 
 
 def find_node_class(module) -> type[Node]:
