@@ -22,6 +22,7 @@ from .types import (
     BrakeCommand,
     BrakeMode,
     BrakeDrive,
+    BrakeMeasurement,
     BrakeStatus,
     DeviceTruth,
     Event,
@@ -34,6 +35,6 @@ from .types import (
 __all__ = [
     "HEADER", "KIND_TEXT", "KINDS", "REGISTRY", "Field", "MessageError", "MessageType", "decode", "encode", "lookup", "value_text",
     "MODE_FREE", "MODE_NAMES", "MODE_RELEASED", "MODE_SLIP", "MODE_STICK",
-    "BrakeCommand", "BrakeDrive", "BrakeMode", "BrakeStatus", "DeviceTruth", "Event", "JointState", "NodeStatus",
+    "BrakeCommand", "BrakeDrive", "BrakeMeasurement", "BrakeMode", "BrakeStatus", "DeviceTruth", "Event", "JointState", "NodeStatus",
     "PlannerDiagnostics", "WallContact",
 ]

@@ -71,9 +71,19 @@ BrakeStatus = register(MessageType(
     (
         Field("current_A", "float[]", "A", "current per brake (measured on CAN, commanded in simulation)", length="joints"),
         Field("fault", "int[]", "", "fault bits per brake (0: none)", length="joints"),
-        Field("watchdog", "str", "", "'ok', 'command_timeout', 'stale_state' or 'driver_lost' (CAN: a driver's status frames stopped)"),
+        Field("watchdog", "str", "", "'ok' or the release reason: 'command_timeout', 'stale_state', 'future_stamp', 'driver_lost' (CAN: a driver's status frames stopped), 'brake_fault' (a driver's fault or a current nothing commanded), 'active_power'"),
         Field("released", "bool", "", "all brakes released by the watchdog"),
         Field("command_age_s", "float", "s", "age of the newest brake command"),
+    ),
+))
+
+BrakeMeasurement = register(MessageType(
+    "BrakeMeasurement", 1,
+    "What the brake drivers measure: coil current and fault bits per brake (the simulated device's drivers; "
+    "on CAN the BRAKE_STATUS frames carry the same).",
+    (
+        Field("current_A", "float[]", "A", "measured coil current per brake", length="joints"),
+        Field("fault", "int[]", "", "fault bits per brake, as BRAKE_STATUS.fault (0: none)", length="joints"),
     ),
 ))
 

@@ -4,12 +4,18 @@ Output ``sim``: the currents go out on the ``brake_drive`` topic (to
 ``sim_device``). Output ``can``: also as ``BRAKE_CMD_i`` frames (current,
 enable, rolling counter) on the CAN bus, one set per command, with a host
 heartbeat at 10 Hz; the drivers' ``BRAKE_STATUS_i`` frames give the measured
-current and fault bits in ``brake_status``. ``brake_drive`` is published in both
+current and fault bits in ``brake_status``; with output ``sim`` the simulated drivers' ``brake_measured``
+topic says the same. ``brake_drive`` is published in both
 cases: it is the record of what was commanded, and of the sensing-to-brake latency.
 
-The calibration and its limits, and the watchdog (no fresh command, no fresh
-state, a driver board gone quiet: every brake released, the reason in
-``brake_status``) are ``passive_haptics.device.brakes``, on the graph's clock:
+The calibration and its limits, the watchdog (no fresh command, no fresh
+state, a command from a future stamp, a driver board gone quiet: every brake
+released, the reason in ``brake_status``) and the supervision of what the
+drivers report (``BrakeSupervisor``: a fault bit, or a measured current above
+what this node commanded, is a brake fault: every brake released for the rest
+of the run, counted in ``node_status``, a ``brake_fault`` event on
+``brake_events``, and the node exits with code 1, which stops the graph as a
+required node, unless ``stop_on_fault = false``) are ``passive_haptics.device.brakes``, on the graph's clock:
 its time is the device's, so on the lockstep clock the watchdog counts device
 samples, and a release answers the state that tripped it. Zero current on shutdown.
 """
@@ -18,10 +24,10 @@ from __future__ import annotations
 
 from passive_haptics.can import BusReceiver, FrameError, close_bus, counter_ok, next_counter
 from passive_haptics.can.host import require_software_bus, connect_bus, make_codec
-from passive_haptics.device.brakes import BrakeCalibration, Watchdog
+from passive_haptics.device.brakes import BrakeCalibration, BrakeFinding, BrakeSupervisor, Watchdog
 from passive_haptics.errors import KeyedError
 from passive_haptics.graph.node import Node, ParameterError, Pub, Sub, param
-from passive_haptics.messages import BrakeCommand, BrakeDrive, BrakeStatus, JointState
+from passive_haptics.messages import BrakeCommand, BrakeDrive, BrakeMeasurement, BrakeStatus, Event, JointState
 from passive_haptics.parameters import CanBusParams
 
 
@@ -38,10 +44,13 @@ class Brake(Node):
     publishes = {
         "brake_drive": Pub(BrakeDrive, "current set-points (simulated device)"),
         "brake_status": Pub(BrakeStatus, "currents, faults, watchdog"),
+        "brake_events": Pub(Event, "brake faults found by the supervision (brake_fault, brake_current_deficit)"),
     }
     subscribes = {
         "brake_command": Sub(BrakeCommand, "from the planner"),
         "joint_state": Sub(JointState, "for the sign limit and the stale-state watchdog"),
+        "brake_measured": Sub(BrakeMeasurement, "output sim: the simulated drivers' measured currents and faults",
+                              latest=False, optional=True),
     }
 
     class Params(CanBusParams):
@@ -64,12 +73,26 @@ class Brake(Node):
         driver_status_timeout_s: float = param(0.05, unit="s", doc="output can, realtime: a driver whose BRAKE_STATUS "
                                                "frames stop this long, or that has not reported 10 timeouts after the first "
                                                "command, is lost: brakes released until it reports (0: not watched)", minimum=0.0)
+        current_tolerance_A: float = param(0.1, unit="A", doc="supervision: a measured current further than this outside "
+                                           "the currents commanded over current_settle_s is a fault", minimum=0.0)
+        current_settle_s: float = param(0.2, unit="s", doc="supervision: the window of commands a measured current may "
+                                        "still follow (≥ 5 coil time constants, and longer than a stall of the host or "
+                                        "the emulated bus: 67 ms seen under RT throttling)", minimum=0.0)
+        stop_on_fault: bool = param(True, doc="a brake fault (driver fault bit, a current nothing commanded) ends the run "
+                                    "with exit code 1 (a required node); false: brakes held released to the end")
 
     params: Params
 
     @classmethod
     def check_params(cls, p) -> None:
         calibration(p)
+
+    @classmethod
+    def ports_for(cls, p) -> tuple[dict, dict]:
+        subs = dict(cls.subscribes)
+        if p.output == "can":
+            del subs["brake_measured"]  # the drivers' BRAKE_STATUS frames say it on the bus
+        return dict(cls.publishes), subs
 
     @classmethod
     def check_clock(cls, p, clock) -> None:
@@ -90,6 +113,7 @@ class Brake(Node):
         self.add_timer(1.0 / p.status_rate_hz, self.publish_brake_status)
         self.measured = [0.0] * n
         self.fault = [0] * n
+        self.supervisor = BrakeSupervisor(n, p.current_tolerance_A, p.current_settle_s)
         self.status_counter: list[int | None] = [None] * n
         if p.output == "can":
             self.codec = make_codec(p, n)
@@ -119,6 +143,8 @@ class Brake(Node):
             return
         refused = self.watchdog.command(msg["source_stamp_ns"])
         if refused:
+            if refused == "future_stamp":
+                self.count("future_stamps")  # every one: no drive from a forged or foreign stamp
             self.set_released(refused, msg["source_stamp_ns"])
             return
         out = self.calibration.currents(msg["torque_N_m"], self.qdot)
@@ -131,6 +157,7 @@ class Brake(Node):
 
     def drive(self, current: list, source_stamp_ns: int | None) -> None:
         self.current = current
+        self.supervisor.commanded(self.clock.device_time_s(), current)
         self.enable = [c > 0.0 for c in current]
         if self.bus is not None:
             try:
@@ -158,6 +185,41 @@ class Brake(Node):
             self.watchdog.driver_status(i)
             self.measured[i] = float(d.values["current"])
             self.fault[i] = int(d.values["fault"])
+            self.supervise(i)
+
+    def on_brake_measured(self, msg: dict) -> None:
+        if len(msg["current_A"]) != self.n:
+            self.count("wrong_length_measurements")
+            return
+        self.measured, self.fault = list(msg["current_A"]), list(msg["fault"])
+        for i in range(self.n):
+            self.supervise(i)
+
+    def supervise(self, i: int) -> None:
+        """Driver ``i`` reported: its fault bits and its current against what this node commanded."""
+        finding = self.supervisor.report(self.clock.device_time_s(), i, self.measured[i], self.fault[i])
+        if finding is not None:
+            self.on_brake_fault(finding)
+
+    def on_brake_fault(self, f: BrakeFinding) -> None:
+        self.count("brake_" + f.fault)
+        name = "brake_fault" if f.stops else "brake_current_deficit"
+        self.publish("brake_events", Event.make(name=name, detail=f"brake {f.brake}: {f.fault.replace('_', ' ')}", values={
+            "brake": float(f.brake), "measured_current_A": f.measured_A, "commanded_low_A": f.commanded_low_A,
+            "commanded_high_A": f.commanded_high_A, "fault_bits": float(f.fault_bits)}))
+        if not f.stops:
+            self.warn(f"brake {f.brake}: {f.measured_A:.3f} A measured, commanded ≥ {f.commanded_low_A:.3f} A", key="deficit")
+            return
+        if self.watchdog.latch("brake_fault"):
+            self.count("watchdog_brake_fault")
+        self.warn(f"brake {f.brake}: {f.fault.replace('_', ' ')} ({f.measured_A:.3f} A measured, ≤ {f.commanded_high_A:.3f} A "
+                  f"commanded, fault bits 0x{f.fault_bits:02x}): brakes released" +
+                  (", stopping the run" if self.params.stop_on_fault else " to the end of the run"), key="fault")
+        self.drive([0.0] * self.n, None)
+        self.publish_brake_status()
+        if self.params.stop_on_fault:
+            self.exit_code = 1
+            self.request_stop()
 
     def send_heartbeat(self) -> None:
         wd = self.watchdog

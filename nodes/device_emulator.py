@@ -2,7 +2,9 @@
 
 The joint board sends ``ENCODER_i`` and ``TORQUE_i`` frames every tick, the
 brake driver board reacts to ``BRAKE_CMD_i`` frames (held until the next, as a
-driver does) and reports ``BRAKE_STATUS_i`` at 100 Hz; both send heartbeats
+driver does; one with a bad rolling counter releases that brake and is reported
+at once with ``BAD_COUNTER``, as the driver releases on any fault it flags) and
+reports ``BRAKE_STATUS_i`` at 100 Hz; both send heartbeats
 at 10 Hz. The physics, sensors and scripted hand are ``SimDevice``, the same
 code as ``sim_device`` (its parameters are the same). Like ``sim_device`` it
 publishes ``device_truth`` and ``events`` for analysis.
@@ -102,25 +104,33 @@ class DeviceEmulator(Node):
                 continue
             if d is None or d.kind != "brake_command" or d.index >= self.n:
                 continue
-            if not counter_ok(self.cmd_counter[d.index], d.counter):
+            i = d.index
+            bad = not counter_ok(self.cmd_counter[i], d.counter)
+            self.cmd_counter[i] = d.counter
+            if bad:  # a driver releases on any fault it flags, and reports it at once
                 self.count("bad_command_counters")
-                self.cmd_counter_fault[d.index] = True  # reported in the next BRAKE_STATUS, as a driver does
-            self.cmd_counter[d.index] = d.counter
-            self.current[d.index] = float(d.values["current"])
-            self.enable[d.index] = bool(d.values["enable"])
+                self.cmd_counter_fault[i] = True
+                self.current[i], self.enable[i] = 0.0, False
+                self.send_status_of(i)
+            else:
+                self.current[i] = float(d.values["current"])
+                self.enable[i] = bool(d.values["enable"])
             self.sim.command(self.current, self.enable)
             self.last_command_t[d.index] = self.sim.t_s
             self.pacer.answered(d.index)  # one command per brake ends the tick
 
     def send_status(self) -> None:
-        s = self.sim.state()
         for i in range(self.n):
-            fault = int(BrakeFault.COMMAND_TIMEOUT) if self.timed_out[i] else 0
-            if self.cmd_counter_fault[i]:
-                fault |= int(BrakeFault.BAD_COUNTER)
-                self.cmd_counter_fault[i] = False
-            self.bus.send(self.codec.brake_status_frame(i, s.brake_current_A[i], fault, self.status_counter[i]))
-            self.status_counter[i] = next_counter(self.status_counter[i])
+            self.send_status_of(i)
+
+    def send_status_of(self, i: int) -> None:
+        fault = int(BrakeFault.COMMAND_TIMEOUT) if self.timed_out[i] else 0
+        if self.cmd_counter_fault[i]:
+            fault |= int(BrakeFault.BAD_COUNTER)
+            self.cmd_counter_fault[i] = False
+        current_A = self.sim.state().brake_current_A[i]
+        self.bus.send(self.codec.brake_status_frame(i, current_A, fault, self.status_counter[i]))
+        self.status_counter[i] = next_counter(self.status_counter[i])
 
     def send_heartbeats(self) -> None:
         for board in (0, 1):

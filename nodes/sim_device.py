@@ -2,7 +2,10 @@
 
 Publishes ``joint_state`` (what the real sensing would report: quantised
 encoders, estimated velocities, noisy torque sensors) and ``device_truth`` (the
-true state) every tick; consumes ``brake_drive``. The physics is
+true state) every tick, and ``brake_measured`` (what the brake drivers measure:
+the coil currents after their lag, the COMMAND_TIMEOUT bit after the drivers'
+own timeout) at 100 Hz, as the CAN drivers' BRAKE_STATUS frames; consumes
+``brake_drive``. The physics is
 ``passive_haptics.device.SimDevice``, shared with the CAN device emulator.
 
 Each tick applies the newest brake_drive (as a driver holds its last
@@ -20,7 +23,8 @@ counted (``lockstep_timeouts``; the report names them). With
 from __future__ import annotations
 
 from passive_haptics.graph.node import Node, Pub, Sub
-from passive_haptics.messages import BrakeDrive, DeviceTruth, Event, JointState
+from passive_haptics.device.brakes import DRIVER_TIMEOUT_BIT
+from passive_haptics.messages import BrakeDrive, BrakeMeasurement, DeviceTruth, Event, JointState
 from passive_haptics.parameters import SimDeviceParams, ExperimentEvents, build_device, check_sim_device, truth_message
 
 
@@ -30,6 +34,7 @@ class SimDeviceNode(Node):
         "joint_state": Pub(JointState, "sensor sample per tick"),
         "device_truth": Pub(DeviceTruth, "true state per tick"),
         "events": Pub(Event, "experiment_start, phase changes of the hand's script, experiment_stop"),
+        "brake_measured": Pub(BrakeMeasurement, "the drivers' measured coil currents and fault bits, 100 Hz"),
     }
     subscribes = {"brake_drive": Sub(BrakeDrive, "brake currents", latest=False)}
 
@@ -49,6 +54,8 @@ class SimDeviceNode(Node):
         self.pending = None  # the newest brake_drive, applied at the next tick
         self.last_drive_t = 0.0  # simulated time of the last drive, for the drivers' own timeout
         self.driver_timed_out = True  # no current before the first command
+        self.driver_timeout_fired = False  # reported as the drivers' COMMAND_TIMEOUT bit until the next drive
+        self.measured_due = self.clock.throttle(100.0)  # the drivers report at 100 Hz, as on CAN
 
     def on_start(self) -> None:
         self.events = ExperimentEvents(self, self.sim, f"clock={self.clock.name}")
@@ -71,6 +78,7 @@ class SimDeviceNode(Node):
             self.sim.command(self.pending["current_A"], self.pending["enable"])
             self.last_drive_t = self.sim.t_s
             self.driver_timed_out = not any(c > 0 for c in self.pending["current_A"])  # nothing to time out while released
+            self.driver_timeout_fired = False
             self.pending = None
         if self.events.stop():
             self.request_stop()
@@ -79,7 +87,7 @@ class SimDeviceNode(Node):
             self.count("driver_timeouts")
             self.warn("brake drivers: no command for driver_timeout_s, current to zero", key="driver")
             self.sim.command([0.0] * self.sim.n, [False] * self.sim.n)
-            self.driver_timed_out = True
+            self.driver_timed_out = self.driver_timeout_fired = True
         self.sim.step(self.dt)
         self.publish_sample()
 
@@ -90,6 +98,10 @@ class SimDeviceNode(Node):
         s = self.sim.state()
         self.publish("device_truth", truth_message(s), source_stamp_ns=js["stamp_ns"])
         self.events.sample(s.t_s)
+        if self.measured_due.due():
+            fault = DRIVER_TIMEOUT_BIT if self.driver_timeout_fired else 0
+            self.publish("brake_measured", BrakeMeasurement.make(current_A=list(s.brake_current_A), fault=[fault] * self.sim.n),
+                         source_stamp_ns=js["stamp_ns"])
         self.pacer.wait_for([js["stamp_ns"]])  # the brake_drive computed from this sample ends the tick
 
 

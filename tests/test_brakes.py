@@ -166,3 +166,81 @@ def test_a_driver_that_never_reports_gets_a_grace_period():
     t.advance_s(0.11)
     wd.driver_status(0)
     assert wd.check_drivers() == "driver_lost" and wd.lost == [1]
+
+
+# -- future stamps and the latch ------------------------------------------------------------------
+@pytest.mark.parametrize("kind", ["realtime", "lockstep"])
+def test_a_command_from_a_future_stamp_is_refused_on_both_clocks(kind):
+    wd, t = watchdog(kind)
+    engage(wd, t)
+    assert wd.command(2**63 - 1) == "future_stamp"
+    assert wd.command(t() + 5_000_000) == "future_stamp"  # 5 ms ahead: beyond the 1 ms tolerance
+    assert wd.command(t()) is None
+
+
+def test_a_latched_release_refuses_every_later_command():
+    wd, t = watchdog("realtime")
+    engage(wd, t)
+    assert wd.latch("brake_fault") and wd.released and wd.reason == "brake_fault"
+    wd.state(True)
+    assert wd.command(t()) == "brake_fault"
+    assert not wd.latch("active_power") and wd.reason == "brake_fault"  # the first latched reason stays
+
+
+# -- brake supervision -----------------------------------------------------------------------------
+from passive_haptics.can import BrakeFault  # noqa: E402
+from passive_haptics.device.brakes import DRIVER_TIMEOUT_BIT, BrakeSupervisor  # noqa: E402
+
+
+def supervisor():
+    return BrakeSupervisor(2, tolerance_A=0.1, settle_s=0.05)
+
+
+def test_driver_timeout_bit_is_the_codecs():
+    assert DRIVER_TIMEOUT_BIT == int(BrakeFault.COMMAND_TIMEOUT)
+
+
+def test_current_while_commanding_zero_is_an_excess_that_stops():
+    s = supervisor()
+    for k in range(100):
+        s.commanded(k * 0.001, [0.0, 0.0])
+    assert s.report(0.1, 1, 0.05, 0) is None  # noise within the tolerance
+    f = s.report(0.1, 0, 1.6, 0)  # the red-team case: 1.6 A measured, 0 A commanded
+    assert f.fault == "current_excess" and f.stops and f.brake == 0 and f.commanded_high_A == 0.0
+
+
+def test_a_lagging_current_after_a_release_is_no_fault_within_the_settle_window():
+    s = supervisor()
+    s.commanded(0.0, [2.0, 0.0])
+    s.commanded(0.1, [0.0, 0.0])  # released at 100 ms: the coil current decays with τ = 10 ms
+    assert s.report(0.12, 0, 2.0 * 0.135, 0) is None  # 20 ms later 0.27 A: still in the window
+    assert s.report(0.149, 0, 0.05, 0) is None
+    f = s.report(0.151, 0, 0.5, 0)  # 51 ms after the release 0.5 A: nothing commanded it
+    assert f.fault == "current_excess"
+
+
+def test_any_fault_bit_but_the_drivers_timeout_is_a_driver_fault():
+    s = supervisor()
+    s.commanded(0.0, [0.0, 0.0])
+    f = s.report(0.01, 1, 0.0, int(BrakeFault.BAD_COUNTER))
+    assert f.fault == "driver_fault" and f.stops and f.fault_bits == 0x20
+    assert s.report(0.01, 0, 0.0, int(BrakeFault.COMMAND_TIMEOUT)) is None and s.driver_timeouts == 1
+    assert s.report(0.01, 0, 0.0, int(BrakeFault.COMMAND_TIMEOUT | BrakeFault.OPEN_COIL)).fault == "driver_fault"
+
+
+def test_a_deficit_is_reported_once_and_does_not_stop():
+    s = supervisor()
+    s.commanded(0.0, [1.0, 1.0])
+    assert s.report(0.06, 0, 0.95, 0) is None
+    f = s.report(0.07, 0, 0.2, 0)
+    assert f.fault == "current_deficit" and not f.stops
+    assert s.report(0.08, 0, 0.2, 0) is None  # once, when it starts
+    assert s.report(0.09, 0, 1.0, 0) is None and s.report(0.10, 0, 0.2, 0).fault == "current_deficit"
+    assert s.report(0.11, 1, 0.0, int(BrakeFault.COMMAND_TIMEOUT)) is None  # the driver said why
+
+
+def test_history_stays_bounded_without_reports():
+    s = supervisor()
+    for k in range(10_000):
+        s.commanded(k * 0.001, [float(k % 7), 0.0])
+    assert len(s.history[0]) <= 52 and s.envelope(0, 9.999) == (0.0, 6.0)

@@ -212,3 +212,29 @@ def test_supervision_runs_on_the_realtime_clock_only():
     ls, _, host = clocks("lockstep")
     ls.supervise(0.002, lambda: None)
     assert host.timers == []
+
+
+@pytest.mark.parametrize("kind", CLOCKS)
+def test_a_stamp_from_the_future_is_stale_on_both_clocks(kind):
+    """A stamp later than now beyond the tolerance is invalid, never fresh (an injected 2⁶³−1 was fresh before)."""
+    from passive_haptics.graph.clock import FUTURE_TOLERANCE_NS
+
+    clock, t, _ = clocks(kind)
+    now = t()
+    assert clock.is_stale(2**63 - 1, 0.005) and clock.is_future(2**63 - 1)
+    assert clock.is_stale(now + FUTURE_TOLERANCE_NS + 1, 10.0)
+    assert not clock.is_stale(now + FUTURE_TOLERANCE_NS, 10.0) and not clock.is_future(now + FUTURE_TOLERANCE_NS)
+    assert not clock.is_stale(now, 0.005) and not clock.is_future(now - 10**9)
+
+
+def test_device_time_is_wall_time_realtime_and_samples_lockstep():
+    rt, t, _ = clocks("realtime")
+    before = rt.device_time_s()
+    t.advance_s(0.25)
+    assert rt.device_time_s() - before == pytest.approx(0.25)
+    ls, t, _ = clocks("lockstep", rate_hz=1000.0)
+    t.advance_s(100.0)
+    assert ls.device_time_s() == 0.0
+    for _ in range(30):
+        ls.on_sample()
+    assert ls.device_time_s() == pytest.approx(0.030)

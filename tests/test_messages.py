@@ -32,6 +32,7 @@ SAMPLES = {
     "BrakeCommand": lambda: stamped(m.BrakeCommand.make(torque_N_m=[-0.1, 0.0], mode=[1, 3], displayable=False)),
     "BrakeDrive": lambda: stamped(m.BrakeDrive.make(current_A=[0.1, 0.0], enable=[True, False])),
     "BrakeStatus": lambda: stamped(m.BrakeStatus.make(current_A=[0.1, 0.0], fault=[0, 0], watchdog="ok", released=False, command_age_s=0.001)),
+    "BrakeMeasurement": lambda: stamped(m.BrakeMeasurement.make(current_A=[0.1, 0.0], fault=[0, 0x20])),
     "PlannerDiagnostics": lambda: stamped(m.PlannerDiagnostics.make(
         reference_labels=["A", "B"], reference_forces_N=[[1.0, 0.0], [0.0, 1.0]], cone_edges_N=[[1.0, 0.0]],
         force_desired_N=[0.0, 1.0], force_displayed_N=[0.0, 1.0], angle_error_rad=0.0, displayable=True, guidance_possible=True)),

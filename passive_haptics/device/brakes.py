@@ -22,6 +22,7 @@ Pure: no I/O; the node drives the currents and publishes the reasons.
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass
 from typing import NamedTuple, Sequence
 
@@ -29,7 +30,7 @@ import numpy as np
 
 from passive_haptics.errors import KeyedError
 
-RELEASE_REASONS = ("command_timeout", "stale_state", "driver_lost")
+RELEASE_REASONS = ("command_timeout", "stale_state", "future_stamp", "driver_lost", "brake_fault", "active_power")
 # a driver board that has not reported this many status timeouts after the first command is lost
 # (a board still starting up gets that long)
 DRIVER_GRACE_TIMEOUTS = 10
@@ -151,6 +152,7 @@ class Watchdog:
         self.reported = [False] * len(self.drivers_due)
         self.driver_lost = False
         self.lost: list[int] = []  # the drivers found silent by the last check
+        self.latched = ""  # a reason no command clears (latch())
 
     @property
     def commanded(self) -> bool:
@@ -172,14 +174,23 @@ class Watchdog:
         (then :meth:`engage`), else why not: a driver not reporting, no fresh state or a command from an old one."""
         self.command_ns = self.clock.now_ns()
         self.command_due.restart()
+        if self.latched:
+            return self.latched  # a brake fault holds the brakes released to the end of the run
         if self.driver_lost:
             return "driver_lost"  # a driver that does not report is not trusted
+        if self.clock.is_future(source_stamp_ns):
+            return "future_stamp"  # computed from no sample of this device (a forged or foreign stamp)
         if self.clock.is_stale(self.state_ns, self.state_timeout_s) or self.clock.is_stale(source_stamp_ns, self.state_timeout_s):
             return "stale_state"
         return None
 
     def engage(self) -> None:
         self.reason, self.released = "ok", False
+
+    def latch(self, reason: str) -> bool:
+        """Released for ``reason`` until the end of the run: every later command is refused with it."""
+        self.latched = self.latched or reason
+        return self.release(self.latched)
 
     def release(self, reason: str) -> bool:
         """Released for ``reason``; True when that is a new reason (to count and report)."""
@@ -219,3 +230,82 @@ class Watchdog:
         if self.clock.is_stale(self.state_ns, self.state_timeout_s):
             return "stale_state"
         return None
+
+
+# Fault bits a driver reports that the host's own supervision already covers: a driver's command timeout is
+# its answer to the host's silence (the host's watchdog and the realtime budget are about that), counted only.
+DRIVER_TIMEOUT_BIT = 0x04  # BrakeFault.COMMAND_TIMEOUT (passive_haptics.can.codec); device/ does not import can/
+SUPERVISION_FAULTS = ("driver_fault", "current_excess", "current_deficit")
+# the faults that stop the run: a brake that holds when it should not traps the user's hand
+STOPPING_FAULTS = ("driver_fault", "current_excess")
+
+
+class BrakeFinding(NamedTuple):
+    """What :meth:`BrakeSupervisor.report` found wrong with one driver report."""
+
+    brake: int
+    fault: str  # one of SUPERVISION_FAULTS
+    measured_A: float
+    commanded_low_A: float  # the envelope of the currents commanded over the settle window
+    commanded_high_A: float
+    fault_bits: int
+
+    @property
+    def stops(self) -> bool:
+        return self.fault in STOPPING_FAULTS
+
+
+class BrakeSupervisor:
+    """Checks what each brake driver reports (measured current, fault bits) against what the host commanded.
+
+    A fault bit other than the driver's own command timeout is a ``driver_fault``. A measured current above
+    every current commanded over the last ``settle_s`` of device time, by more than ``tolerance_A``, is a
+    ``current_excess`` (a brake engaged by something else than this host: foreign frames, a stuck driver);
+    below every one of them by more than ``tolerance_A`` (no fault bit set) a ``current_deficit`` (counted,
+    it cannot trap a hand). Why an envelope over a window: the coil current follows a command through a
+    first-order lag τ, so it is a weighted mean of past commands; what lies outside the window weighs at
+    most e^(−settle_s/τ) (50 ms over τ = 10 ms: 0.7 %, 13 mA at 2 A), far inside the tolerance.
+
+    Time is device time in seconds (``Clock.device_time_s``), passed in: pure, no clock, no I/O.
+    """
+
+    def __init__(self, joints: int, tolerance_A: float, settle_s: float):
+        self.tolerance_A = float(tolerance_A)
+        self.settle_s = float(settle_s)
+        # per brake: (device time, current) at each change of the commanded current, oldest first
+        self.history = [deque([(-math.inf, 0.0)]) for _ in range(joints)]
+        self.deficit = [False] * joints  # a deficit is reported once, when it starts
+        self.driver_timeouts = 0
+
+    def commanded(self, t_s: float, current_A: Sequence[float]) -> None:
+        """The host commanded these currents at device time ``t_s``."""
+        start = t_s - self.settle_s
+        for h, c in zip(self.history, current_A):
+            if h[-1][1] != c:
+                h.append((t_s, c))
+                while h[1][0] <= start:  # bounded by the window whether or not a driver reports
+                    h.popleft()
+
+    def envelope(self, index: int, t_s: float) -> tuple[float, float]:
+        """The lowest and highest current brake ``index`` was commanded over [t_s − settle_s, t_s]."""
+        h = self.history[index]
+        start = t_s - self.settle_s
+        while len(h) > 1 and h[1][0] <= start:
+            h.popleft()  # the value in force at the window's start stays first
+        values = [c for _, c in h]
+        return min(values), max(values)
+
+    def report(self, t_s: float, index: int, measured_A: float, fault_bits: int) -> BrakeFinding | None:
+        """Driver ``index`` reported at device time ``t_s``: what is wrong, or None."""
+        low, high = self.envelope(index, t_s)
+        bits = int(fault_bits)
+        if bits & DRIVER_TIMEOUT_BIT:
+            self.driver_timeouts += 1
+        if bits & ~DRIVER_TIMEOUT_BIT:
+            return BrakeFinding(index, "driver_fault", measured_A, low, high, bits)
+        if measured_A > high + self.tolerance_A:
+            return BrakeFinding(index, "current_excess", measured_A, low, high, bits)
+        deficit = not bits and measured_A < low - self.tolerance_A
+        new_deficit = deficit and not self.deficit[index]
+        self.deficit[index] = deficit
+        return BrakeFinding(index, "current_deficit", measured_A, low, high, bits) if new_deficit else None

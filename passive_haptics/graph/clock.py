@@ -50,6 +50,10 @@ CLOCKS = ("realtime", "lockstep")
 DEFAULT_RATE_HZ = 1000.0
 DEFAULT_LOCKSTEP_TIMEOUT_S = 0.5  # a stall of a loaded machine, not a slow graph
 LOCKSTEP_CHECK_S = 0.001  # how often a lockstep pacer looks at its wait (wall clock)
+# A stamp later than now by more than this is from the future: invalid, never fresh. Every stamp of a graph
+# on one host is CLOCK_MONOTONIC read before the message was sent, so a true one is never later than its
+# reader's now; the tolerance only covers a peer's clock read a little after ours (an external publisher).
+FUTURE_TOLERANCE_NS = 1_000_000
 
 
 class Clock:
@@ -87,7 +91,17 @@ class Clock:
         return Deadline(self, timeout_s)
 
     def is_stale(self, stamp_ns: int, max_age_s: float) -> bool:
-        """True when a wall-clock stamp is older than ``max_age_s`` of device time."""
+        """True when a wall-clock stamp is older than ``max_age_s`` of device time, or from the future
+        (:meth:`is_future`): a stamp later than now is invalid, never fresh."""
+        raise NotImplementedError
+
+    def is_future(self, stamp_ns: int) -> bool:
+        """True when a wall-clock stamp is later than now by more than :data:`FUTURE_TOLERANCE_NS` (on both
+        clocks: header stamps are wall-clock on both)."""
+        return stamp_ns - self.now_ns() > FUTURE_TOLERANCE_NS
+
+    def device_time_s(self) -> float:
+        """Device time in seconds since an arbitrary origin: realtime the wall clock, lockstep the samples seen."""
         raise NotImplementedError
 
     def throttle(self, rate_hz: float) -> "Throttle":
@@ -119,7 +133,11 @@ class RealtimeClock(Clock):
     name = "realtime"
 
     def is_stale(self, stamp_ns: int, max_age_s: float) -> bool:
-        return self.now_ns() - stamp_ns > max_age_s * 1e9
+        age_ns = self.now_ns() - stamp_ns
+        return age_ns > max_age_s * 1e9 or age_ns < -FUTURE_TOLERANCE_NS
+
+    def device_time_s(self) -> float:
+        return self.now_ns() / 1e9
 
     def pacer(self, on_tick: Callable[[], None]) -> "Pacer":
         return RealtimePacer(self, on_tick)
@@ -145,7 +163,12 @@ class LockstepClock(Clock):
     emulated_only = True
 
     def is_stale(self, stamp_ns: int, max_age_s: float) -> bool:
-        return False  # the device waits for the graph: no device time passes between a sample and its answer
+        # the device waits for the graph: no device time passes between a sample and its answer; a stamp
+        # from the future is still no sample of this device
+        return self.is_future(stamp_ns)
+
+    def device_time_s(self) -> float:
+        return self.samples * self.period_s
 
     def pacer(self, on_tick: Callable[[], None]) -> "Pacer":
         return LockstepPacer(self, on_tick)

@@ -1,0 +1,103 @@
+"""The brake node acting on what its drivers report and refusing stamps from the future, node-level:
+the node built from its config, its handlers called, its publications captured (no graph)."""
+
+import time
+
+import pytest
+
+from passive_haptics.graph.bus import ipc_endpoint
+from passive_haptics.graph.node import NodeConfig
+from passive_haptics.nodes.brake import Brake
+
+
+def brake(tmp_path, clock="realtime", **params):
+    node = Brake(NodeConfig(name="brake", module="brake", run_dir=str(tmp_path), pub_endpoint=ipc_endpoint(str(tmp_path), "b"),
+                            clock=clock, rate_hz=1000.0, params={"command_timeout_s": 10.0, "state_timeout_s": 10.0, **params}))
+    node.setup()
+    node.sent = []
+    node.publish = lambda port, msg, source_stamp_ns=None: node.sent.append((port, msg)) or msg
+    return node
+
+
+def close(node):
+    node._pub.close()
+    node._sub.close()
+
+
+def state(node, stamp_ns=None):
+    node.on_joint_state({"stamp_ns": stamp_ns or time.monotonic_ns(), "q_rad": [0.0, 0.0], "qdot_rad_s": [0.0, 0.0],
+                         "tau_h_N_m": [0.0, 0.0], "valid": [True, True]})
+
+
+def drives(node):
+    return [m["current_A"] for p, m in node.sent if p == "brake_drive"]
+
+
+@pytest.mark.parametrize("clock", ["realtime", "lockstep"])
+def test_a_command_stamped_2_63_minus_1_never_drives_and_is_counted(tmp_path, clock):
+    node = brake(tmp_path, clock)
+    try:
+        for _ in range(5):
+            state(node)
+            node.on_brake_command({"source_stamp_ns": 2**63 - 1, "torque_N_m": [0.5, -0.5]})
+        assert all(c == [0.0, 0.0] for c in drives(node)) and node.counters["future_stamps"] == 5
+        assert node.watchdog.reason == "future_stamp" and node.watchdog.released
+        state(node)
+        node.on_brake_command({"source_stamp_ns": time.monotonic_ns(), "torque_N_m": [0.5, -0.5]})
+        assert drives(node)[-1][0] > 0  # a command from a true sample applies again
+    finally:
+        close(node)
+
+
+@pytest.mark.parametrize("clock", ["realtime", "lockstep"])
+def test_sim_current_nothing_commanded_releases_reports_and_stops(tmp_path, clock):
+    node = brake(tmp_path, clock)
+    try:
+        assert "brake_measured" in node.subscribes
+        state(node)
+        node.on_brake_measured({"current_A": [0.02, 0.0], "fault": [0, 0]})  # within the tolerance of 0 A
+        assert not node._stop and node.exit_code == 0
+        node.on_brake_measured({"current_A": [1.6, 0.0], "fault": [0, 0]})  # 0 A commanded, 1.6 A measured
+        assert node._stop and node.exit_code == 1 and node.counters["brake_current_excess"] == 1
+        assert node.watchdog.released and node.watchdog.reason == "brake_fault"
+        events = [m for p, m in node.sent if p == "brake_events"]
+        assert events[0]["name"] == "brake_fault" and events[0]["values"]["measured_current_A"] == 1.6
+        assert [m for p, m in node.sent if p == "brake_status"][-1]["watchdog"] == "brake_fault"
+        state(node)
+        node.on_brake_command({"source_stamp_ns": time.monotonic_ns(), "torque_N_m": [0.5, -0.5]})
+        assert drives(node)[-1] == [0.0, 0.0]  # latched: no command applies after a brake fault
+    finally:
+        close(node)
+
+
+def test_stop_on_fault_false_holds_released_and_runs_on(tmp_path):
+    node = brake(tmp_path, stop_on_fault=False)
+    try:
+        state(node)
+        node.on_brake_measured({"current_A": [0.0, 0.0], "fault": [0, 0x40]})  # DRIVER_FAULT
+        assert not node._stop and node.exit_code == 0 and node.counters["brake_driver_fault"] == 1
+        state(node)
+        node.on_brake_command({"source_stamp_ns": time.monotonic_ns(), "torque_N_m": [0.5, -0.5]})
+        assert drives(node)[-1] == [0.0, 0.0] and node.watchdog.reason == "brake_fault"
+    finally:
+        close(node)
+
+
+def test_a_commanded_current_is_followed_without_a_fault(tmp_path):
+    node = brake(tmp_path)
+    try:
+        state(node)
+        node.on_brake_command({"source_stamp_ns": time.monotonic_ns(), "torque_N_m": [0.5, -0.5]})
+        commanded = drives(node)[-1]
+        node.on_brake_measured({"current_A": commanded, "fault": [0, 0]})
+        node.on_brake_measured({"current_A": [c * 0.5 for c in commanded], "fault": [0, 0]})  # still rising: no excess
+        assert not node._stop and not any(k.startswith("brake_") for k in node.counters)
+    finally:
+        close(node)
+
+
+def test_can_output_takes_the_bus_not_the_topic():
+    from passive_haptics.nodes.brake import Brake as B
+
+    _, subs = B.ports_for(B.params_of({"output": "can"}))
+    assert "brake_measured" not in subs
