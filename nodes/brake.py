@@ -24,7 +24,8 @@ from __future__ import annotations
 
 from passive_haptics.can import BusReceiver, FrameError, close_bus, counter_ok, next_counter
 from passive_haptics.can.host import require_software_bus, connect_bus, make_codec
-from passive_haptics.device.brakes import BrakeCalibration, BrakeFinding, BrakeSupervisor, Watchdog
+from passive_haptics.device.brakes import (BrakeCalibration, BrakeFinding, BrakeSupervisor, PassivityMonitor, Watchdog,
+                                           velocity_noise_bound_rad_s)
 from passive_haptics.errors import KeyedError
 from passive_haptics.graph.node import Node, ParameterError, Pub, Sub, param
 from passive_haptics.messages import BrakeCommand, BrakeDrive, BrakeMeasurement, BrakeStatus, Event, JointState
@@ -78,6 +79,11 @@ class Brake(Node):
         current_settle_s: float = param(0.2, unit="s", doc="supervision: the window of commands a measured current may "
                                         "still follow (≥ 5 coil time constants, and longer than a stall of the host or "
                                         "the emulated bus: 67 ms seen under RT throttling)", minimum=0.0)
+        velocity_noise_rad_s: float = param(round(velocity_noise_bound_rad_s(10000, 50.0, 1000.0), 4), unit="rad/s",
+                                            doc="passivity monitor: the velocity estimate's worst-case quantisation error "
+                                            "α·2π/(counts·T) (the default: 10 000 counts, 50 Hz filter, 1 kHz)", minimum=0.0)
+        active_power_ticks: int = param(3, doc="passivity monitor: states in a row whose brake power Σ τ·θ̇ exceeds the "
+                                        "noise allowance are an alarm (an event, a counter, a release)", minimum=1)
         stop_on_fault: bool = param(True, doc="a brake fault (driver fault bit, a current nothing commanded) ends the run "
                                     "with exit code 1 (a required node); false: brakes held released to the end")
 
@@ -114,6 +120,9 @@ class Brake(Node):
         self.measured = [0.0] * n
         self.fault = [0] * n
         self.supervisor = BrakeSupervisor(n, p.current_tolerance_A, p.current_settle_s)
+        self.passivity = PassivityMonitor(p.velocity_noise_rad_s, p.stick_velocity_rad_s, p.active_power_ticks)
+        self.zero_torque = [0.0] * n
+        self.passivity.applied(self.zero_torque)
         self.status_counter: list[int | None] = [None] * n
         if p.output == "can":
             self.codec = make_codec(p, n)
@@ -135,6 +144,9 @@ class Brake(Node):
             self.publish_brake_status()
         if valid:
             self.qdot = msg["qdot_rad_s"]
+            alarm = self.passivity.state(self.qdot)
+            if alarm:
+                self.on_active_power(alarm, msg["stamp_ns"])
 
     def on_brake_command(self, msg: dict) -> None:
         if len(msg["torque_N_m"]) != self.n:
@@ -153,11 +165,12 @@ class Brake(Node):
         if out.torque_limited:
             self.count("torque_limited", out.torque_limited)
         self.watchdog.engage()
-        self.drive(out.current_A, msg["source_stamp_ns"])
+        self.drive(out.current_A, msg["source_stamp_ns"], out.torque_N_m)
 
-    def drive(self, current: list, source_stamp_ns: int | None) -> None:
+    def drive(self, current: list, source_stamp_ns: int | None, torque_N_m: list | None = None) -> None:
         self.current = current
         self.supervisor.commanded(self.clock.device_time_s(), current)
+        self.passivity.applied(torque_N_m if torque_N_m is not None else self.zero_torque)
         self.enable = [c > 0.0 for c in current]
         if self.bus is not None:
             try:
@@ -200,6 +213,15 @@ class Brake(Node):
         finding = self.supervisor.report(self.clock.device_time_s(), i, self.measured[i], self.fault[i])
         if finding is not None:
             self.on_brake_fault(finding)
+
+    def on_active_power(self, alarm: tuple[float, float], stamp_ns: int) -> None:
+        """The held torques pushed along the measured motion for active_power_ticks states: released."""
+        power_W, allowed_W = alarm
+        self.count("active_power_alarms")
+        self.publish("brake_events", Event.make(name="active_power", detail="brake power above the sensors' noise",
+                                                values={"power_W": power_W, "allowed_W": allowed_W}))
+        self.set_released("active_power", stamp_ns)
+        self.publish_brake_status()
 
     def on_brake_fault(self, f: BrakeFinding) -> None:
         self.count("brake_" + f.fault)

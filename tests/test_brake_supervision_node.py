@@ -101,3 +101,43 @@ def test_can_output_takes_the_bus_not_the_topic():
 
     _, subs = B.ports_for(B.params_of({"output": "can"}))
     assert "brake_measured" not in subs
+
+
+def moving(node, qdot):
+    node.on_joint_state({"stamp_ns": time.monotonic_ns(), "q_rad": [0.0, 0.0], "qdot_rad_s": qdot,
+                         "tau_h_N_m": [0.0, 0.0], "valid": [True, True]})
+
+
+def test_held_torques_pushing_along_the_motion_are_an_active_power_alarm(tmp_path):
+    node = brake(tmp_path)
+    try:
+        moving(node, [-1.0, 1.0])
+        node.on_brake_command({"source_stamp_ns": time.monotonic_ns(), "torque_N_m": [0.5, -0.5]})  # dissipating
+        assert drives(node)[-1][0] > 0
+        moving(node, [-1.0, 1.0])
+        moving(node, [1.0, -1.0])  # reversed, and no command came: the held torques now push
+        moving(node, [1.0, -1.0])
+        assert not node.counters.get("active_power_alarms")
+        moving(node, [1.0, -1.0])  # the third state in a row
+        assert node.counters["active_power_alarms"] == 1 and node.watchdog.reason == "active_power"
+        assert drives(node)[-1] == [0.0, 0.0]
+        event = [m for p, m in node.sent if p == "brake_events"][-1]
+        assert event["name"] == "active_power" and event["values"]["power_W"] == pytest.approx(1.0)
+        moving(node, [1.0, -1.0])
+        assert node.counters["active_power_alarms"] == 1  # released: no power, no second alarm
+    finally:
+        close(node)
+
+
+def test_passivity_monitor_cost_per_state_is_small(tmp_path):
+    """The hot-path cost, printed for docs/safety-supervision.md (no timed assert)."""
+    import timeit
+
+    from passive_haptics.device.brakes import PassivityMonitor
+
+    m = PassivityMonitor(0.17, 0.02)
+    m.applied([0.5, -0.5])
+    n = 20000
+    per_call_us = timeit.timeit(lambda: m.state([-0.3, 0.2]), number=n) / n * 1e6
+    print(f"PassivityMonitor.state: {per_call_us:.2f} µs per state")
+    assert m.above == 0

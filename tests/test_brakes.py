@@ -1,5 +1,7 @@
 """Brake calibration and the watchdog as pure classes, on both clocks with an injected wall clock."""
 
+import math
+
 import pytest
 
 from passive_haptics.device.brakes import BrakeCalibration, Watchdog, lookup_tables, torque_to_current
@@ -244,3 +246,44 @@ def test_history_stays_bounded_without_reports():
     for k in range(10_000):
         s.commanded(k * 0.001, [float(k % 7), 0.0])
     assert len(s.history[0]) <= 52 and s.envelope(0, 9.999) == (0.0, 6.0)
+
+
+# -- the passivity monitor -------------------------------------------------------------------------
+from passive_haptics.device.brakes import PassivityMonitor, velocity_noise_bound_rad_s  # noqa: E402
+
+
+def test_velocity_noise_bound_from_the_encoder_and_the_filter():
+    assert velocity_noise_bound_rad_s(10000, math.inf, 1000.0) == pytest.approx(2 * math.pi / 10000 * 1000)
+    assert velocity_noise_bound_rad_s(10000, 50.0, 1000.0) == pytest.approx(0.1694, abs=1e-4)
+
+
+def test_the_bound_holds_for_the_sensings_estimator_on_a_quantised_ramp():
+    """The estimator of the simulated sensing, fed quantised angles of a smooth motion: its error after the
+    filter's transient stays within α·Δ/T."""
+    import numpy as np
+
+    from passive_haptics.device.sensors import Encoder, VelocityEstimator
+
+    enc, est = Encoder(10000), VelocityEstimator(1, 50.0)
+    bound = velocity_noise_bound_rad_s(10000, 50.0, 1000.0)
+    t = np.arange(3000) * 1e-3
+    q = 0.3 * np.sin(2 * np.pi * 0.5 * t) + 0.05 * t
+    quantised = [est.update([enc.angle(qk)], 1e-3)[0] for qk in q]
+    ref = VelocityEstimator(1, 50.0)  # the same filter on the exact angles: the difference is the quantisation's
+    exact = [ref.update([qk], 1e-3)[0] for qk in q]
+    diff = np.abs(np.array(quantised) - np.array(exact))[10:]
+    assert diff.max() <= bound + 1e-12 and diff.max() > 0.3 * bound
+
+
+def test_a_torque_along_the_motion_for_three_states_is_the_alarm():
+    m = PassivityMonitor(velocity_noise_rad_s=0.17, stick_velocity_rad_s=0.02, ticks=3)
+    m.applied([0.5, -0.5])
+    assert m.state([-1.0, 1.0]) is None  # opposing the motion: dissipating
+    assert m.state([0.1, 0.0]) is None  # along it but inside the noise: 0.05 W ≤ 1.0 × 0.17
+    assert m.state([1.0, 0.0]) is None and m.state([1.0, 0.0]) is None  # a reversal the next command answers
+    power, allowed = m.state([1.0, 0.0])  # the third in a row
+    assert power == pytest.approx(0.5) and allowed == pytest.approx(0.17)
+    assert m.state([1.0, 0.0]) is None  # reported once per episode
+    m.applied([0.0, 0.0])
+    assert m.state([5.0, 5.0]) is None and m.above == 0  # released: nothing to push with
+    assert m.power_max_W == pytest.approx(0.5)

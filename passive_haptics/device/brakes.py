@@ -81,6 +81,7 @@ class Currents(NamedTuple):
     current_A: list[float]
     sign_limited: int
     torque_limited: int
+    torque_N_m: list[float]  # the signed torques the currents stand for, after both limits
 
 
 @dataclass(frozen=True)
@@ -114,7 +115,7 @@ class BrakeCalibration:
     def currents(self, torque_N_m: Sequence[float], qdot_rad_s: Sequence[float]) -> Currents:
         """The currents for a command: sign limit (never along the motion outside the stick band), magnitude
         limit, then each brake's calibration."""
-        out, sign_limited, torque_limited = [], 0, 0
+        out, applied, sign_limited, torque_limited = [], [], 0, 0
         for i, tau in enumerate(torque_N_m):
             if tau * qdot_rad_s[i] > 0.0 and abs(qdot_rad_s[i]) >= self.stick_velocity_rad_s:
                 sign_limited += 1  # would push along the motion: never
@@ -125,7 +126,8 @@ class BrakeCalibration:
                 tau = max(-limit, min(limit, tau))
             lut_t, lut_c = self.tables[i]
             out.append(torque_to_current(tau, self.gain_N_m_A[i], self.offset_A[i], self.max_current_A[i], lut_t, lut_c))
-        return Currents(out, sign_limited, torque_limited)
+            applied.append(tau)
+        return Currents(out, sign_limited, torque_limited, applied)
 
 
 class Watchdog:
@@ -309,3 +311,57 @@ class BrakeSupervisor:
         new_deficit = deficit and not self.deficit[index]
         self.deficit[index] = deficit
         return BrakeFinding(index, "current_deficit", measured_A, low, high, bits) if new_deficit else None
+
+
+# -- the online passivity monitor ----------------------------------------------------------------------------
+def velocity_noise_bound_rad_s(counts_per_rev: int, cutoff_Hz: float, rate_hz: float) -> float:
+    """Worst-case error of the sensing's velocity estimate from encoder quantisation alone: α·Δ/T.
+
+    The estimate is the finite difference of quantised angles (each off by at most Δ/2, Δ = 2π/counts_per_rev)
+    over T = 1/rate_hz, through a first-order low-pass of gain α = 1 − e^(−2π f_c T) per sample
+    (``passive_haptics.device.sensors.VelocityEstimator``). Summed by parts, the filtered difference of the
+    angle errors is α/T times the newest error minus a weighted mean of older ones, so at most α·Δ/T
+    (10 000 counts, 50 Hz, 1 kHz: 0.169 rad/s; no filter, f_c = inf: Δ/T = 0.628 rad/s).
+    """
+    delta_rad = 2.0 * math.pi / counts_per_rev
+    alpha = 1.0 if math.isinf(cutoff_Hz) else -math.expm1(-2.0 * math.pi * cutoff_Hz / rate_hz)
+    return alpha * delta_rad * rate_hz
+
+
+class PassivityMonitor:
+    """Online check that the applied brake torques never push along the measured motion.
+
+    Every state, the power of the torques held since the last command (:meth:`applied`) at the state's
+    velocity, Σ τ_i θ̇_i, against what the sensors' noise allows: Σ |τ_i| · max(δ, velocity noise) (inside
+    the stick band δ a torque may hold along a velocity that is noise, and the estimate is off by up to
+    :func:`velocity_noise_bound_rad_s`). One state above it is a velocity that reversed since the command
+    (the next command answers it through the sign limit); ``ticks`` states in a row are an active command,
+    the alarm. Pure: no clock, no I/O.
+    """
+
+    def __init__(self, velocity_noise_rad_s: float, stick_velocity_rad_s: float, ticks: int = 3):
+        self.band_rad_s = max(float(velocity_noise_rad_s), float(stick_velocity_rad_s))
+        self.ticks = int(ticks)
+        self.torque_N_m: Sequence[float] = ()
+        self.above = 0  # consecutive states above the noise
+        self.power_max_W = 0.0
+
+    def applied(self, torque_N_m: Sequence[float]) -> None:
+        """The brakes now hold these signed torques (zeros when released)."""
+        self.torque_N_m = torque_N_m
+
+    def state(self, qdot_rad_s: Sequence[float]) -> tuple[float, float] | None:
+        """A valid state's velocities: (power W, allowed W) on the alarm, else None."""
+        power = 0.0
+        allowed = 0.0
+        for t, v in zip(self.torque_N_m, qdot_rad_s):
+            power += t * v
+            allowed += abs(t)
+        if power > self.power_max_W:
+            self.power_max_W = power
+        allowed *= self.band_rad_s
+        if power <= allowed:
+            self.above = 0
+            return None
+        self.above += 1
+        return (power, allowed) if self.above == self.ticks else None

@@ -17,6 +17,7 @@ graph ended because every node exited and one of them failed.
 from __future__ import annotations
 
 import json
+import math
 import os
 import shutil
 import signal
@@ -33,6 +34,7 @@ import zmq
 from passive_haptics.graph.bus import Publisher, Subscriber, ipc_endpoint, split_topic
 from passive_haptics.graph.launch import LaunchDescription, NodeSpec
 from passive_haptics.graph.node import CONTROL_TOPIC, STATUS_TOPIC, NodeConfig
+from passive_haptics.graph.rtbudget import RealtimeBudget, demote, is_fifo, kernel_budget_cores, process_cpu_s
 from passive_haptics.messages import Event, MessageError, NodeStatus, decode
 
 
@@ -95,6 +97,9 @@ class Launcher:
         self._stop_reason = ""
         self._exit_code = 0
         self._lines_drawn = 0
+        self.rt_budget = RealtimeBudget(kernel_budget_cores())
+        self.demoted: list[dict] = []  # FIFO nodes moved to the normal scheduler to stay within the budget
+        self.over_budget = False  # over the limit with only the top-priority nodes left (reported once)
 
     # -- set-up -----------------------------------------------------------
     def _prepare(self) -> None:
@@ -183,6 +188,7 @@ class Launcher:
                       "lockstep_timeout_s": self.desc.lockstep_timeout_s},
             "written_at": datetime.now().isoformat(timespec="milliseconds"),
             "stop_reason": self._stop_reason,
+            "realtime": self._realtime_record(),
             "nodes": [
                 {
                     "name": c.spec.name,
@@ -339,6 +345,8 @@ class Launcher:
                 return
             if self._watch_children(now):
                 return
+            if started:
+                self._check_realtime_budget(now)
             if self.console and now - last_draw > 0.5:
                 self._draw()
                 last_draw = now
@@ -447,6 +455,43 @@ class Launcher:
             shutil.rmtree(self.ipc_dir, ignore_errors=True)
 
     # -- console ----------------------------------------------------------
+    def _realtime_record(self) -> dict:
+        b = self.rt_budget
+        finite = math.isfinite(b.budget_cores)
+        return {"budget_cores": b.budget_cores if finite else None, "limit_cores": b.limit_cores if finite else None,
+                "peak_fifo_cores": b.peak_cores, "demoted": list(self.demoted), "over_budget": self.over_budget}
+
+    def _check_realtime_budget(self, now: float) -> None:
+        """Once per window: the FIFO nodes' CPU share; past the limit the lowest-priority one goes to the
+        normal scheduler (see ``graph/rtbudget.py``)."""
+        if not math.isfinite(self.rt_budget.budget_cores):
+            return
+        if self.rt_budget.start_s is not None and now - self.rt_budget.start_s < self.rt_budget.window_s:
+            return  # no /proc reads between windows
+        fifo, pids = {}, {}
+        for c in self.children:
+            if c.alive and c.spec.realtime_priority > 0 and is_fifo(c.proc.pid):
+                cpu = process_cpu_s(c.proc.pid)
+                if cpu is not None:
+                    fifo[c.spec.name], pids[c.spec.name] = (c.spec.realtime_priority, cpu), c.proc.pid
+        share = self.rt_budget.sample(time.monotonic(), fifo)  # the time of the reads: a loaded launcher lags its loop
+        if share is None or not share.over:
+            return
+        if share.demote is None:
+            if not self.over_budget:
+                self.over_budget = True
+                self._say(f"[launch] realtime budget: the SCHED_FIFO nodes used {share.cores:.2f} cores, over "
+                          f"{self.rt_budget.limit_cores:.2f} of the kernel's {self.rt_budget.budget_cores:.2f}, with only "
+                          f"the control chain left at FIFO: expect throttling stalls")
+                self.write_manifest("running")
+            return
+        if demote(pids[share.demote]):
+            self.demoted.append({"node": share.demote, "fifo_cores": round(share.cores, 3)})
+            self._say(f"[launch] realtime budget: the SCHED_FIFO nodes used {share.cores:.2f} cores, over "
+                      f"{self.rt_budget.limit_cores:.2f} of the kernel's {self.rt_budget.budget_cores:.2f}: "
+                      f"{share.demote} moved to the normal scheduler")
+            self.write_manifest("running")
+
     def _say(self, text: str) -> None:
         if self.quiet:
             return

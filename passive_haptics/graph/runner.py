@@ -27,7 +27,8 @@ def die_with_parent(sig: int = signal.SIGTERM) -> None:
 def set_realtime_priority(priority: int) -> str:
     """SCHED_FIFO at ``priority`` for a control-loop node, so the 1 kHz chain preempts logging and
     other work on a busy machine. Needs CAP_SYS_NICE (root); otherwise the node runs on the normal
-    scheduler and says so. Nodes block in poll, so a FIFO node never starves the machine."""
+    scheduler and says so. Nodes block in poll, but FIFO nodes together can exceed the kernel's realtime
+    budget: the launcher watches their share (``passive_haptics.graph.rtbudget``)."""
     if priority <= 0:
         return ""
     try:
