@@ -23,6 +23,7 @@ COMMANDS = (
     ("passive_haptics.cli.graph", "register_replay"),     # replay
     ("passive_haptics.cli.graph", "register_record"),     # record
     ("passive_haptics.cli.logs", "register_log"),         # log info|export|plot|cat|diff
+    ("passive_haptics.cli.keys", "register"),             # keys create|list
 )
 
 # A list of numbers whose first starts with '-': "-1,0", "-1e-3", "-1,0;0,-1" (matrix rows
