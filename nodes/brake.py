@@ -225,6 +225,8 @@ class Brake(Node):
 
     def on_brake_fault(self, f: BrakeFinding) -> None:
         self.count("brake_" + f.fault)
+        if f.stops and self.watchdog.latched:
+            return  # released already: counted, one event per run (a driver reports at 100 Hz)
         name = "brake_fault" if f.stops else "brake_current_deficit"
         self.publish("brake_events", Event.make(name=name, detail=f"brake {f.brake}: {f.fault.replace('_', ' ')}", values={
             "brake": float(f.brake), "measured_current_A": f.measured_A, "commanded_low_A": f.commanded_low_A,

@@ -76,6 +76,8 @@ def test_stop_on_fault_false_holds_released_and_runs_on(tmp_path):
         state(node)
         node.on_brake_measured({"current_A": [0.0, 0.0], "fault": [0, 0x40]})  # DRIVER_FAULT
         assert not node._stop and node.exit_code == 0 and node.counters["brake_driver_fault"] == 1
+        node.on_brake_measured({"current_A": [0.0, 0.0], "fault": [0, 0x40]})  # the driver reports on at 100 Hz
+        assert node.counters["brake_driver_fault"] == 2 and len([p for p, _ in node.sent if p == "brake_events"]) == 1
         state(node)
         node.on_brake_command({"source_stamp_ns": time.monotonic_ns(), "torque_N_m": [0.5, -0.5]})
         assert drives(node)[-1] == [0.0, 0.0] and node.watchdog.reason == "brake_fault"

@@ -336,6 +336,10 @@ class Launcher:
                         deadline = now + self.desc.duration_s
                     self.write_manifest("running")
                     self._say(f"[launch] graph started after {now - t0:.2f} s" + (f", running for {self.desc.duration_s:g} s" if deadline else ", Ctrl-C to stop"))
+                    fifo = sum(1 for c in self.children if c.spec.realtime_priority > 0)
+                    if fifo > self.rt_budget.budget_cores:  # each could take a core: only their measured share is watched
+                        self._say(f"[launch] {fifo} SCHED_FIFO nodes on {self.rt_budget.budget_cores:.2f} cores of realtime "
+                                  f"budget: past {self.rt_budget.limit_cores:.2f} cores the lower priorities go to the normal scheduler")
             if started and now - last_start_sent > 0.1:
                 # repeated so that respawned nodes start too; nodes ignore it once running
                 control.publish(CONTROL_TOPIC, Event, Event.make(name="start"))
