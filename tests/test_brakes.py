@@ -1,5 +1,7 @@
 """Brake calibration and the watchdog as pure classes, on both clocks with an injected wall clock."""
 
+import math
+
 import pytest
 
 from passive_haptics.device.brakes import BrakeCalibration, Watchdog, lookup_tables, torque_to_current
@@ -166,3 +168,122 @@ def test_a_driver_that_never_reports_gets_a_grace_period():
     t.advance_s(0.11)
     wd.driver_status(0)
     assert wd.check_drivers() == "driver_lost" and wd.lost == [1]
+
+
+# -- future stamps and the latch ------------------------------------------------------------------
+@pytest.mark.parametrize("kind", ["realtime", "lockstep"])
+def test_a_command_from_a_future_stamp_is_refused_on_both_clocks(kind):
+    wd, t = watchdog(kind)
+    engage(wd, t)
+    assert wd.command(2**63 - 1) == "future_stamp"
+    assert wd.command(t() + 5_000_000) == "future_stamp"  # 5 ms ahead: beyond the 1 ms tolerance
+    assert wd.command(t()) is None
+
+
+def test_a_latched_release_refuses_every_later_command():
+    wd, t = watchdog("realtime")
+    engage(wd, t)
+    assert wd.latch("brake_fault") and wd.released and wd.reason == "brake_fault"
+    wd.state(True)
+    assert wd.command(t()) == "brake_fault"
+    assert not wd.latch("active_power") and wd.reason == "brake_fault"  # the first latched reason stays
+
+
+# -- brake supervision -----------------------------------------------------------------------------
+from passive_haptics.can import BrakeFault  # noqa: E402
+from passive_haptics.device.brakes import DRIVER_TIMEOUT_BIT, BrakeSupervisor  # noqa: E402
+
+
+def supervisor():
+    return BrakeSupervisor(2, tolerance_A=0.1, settle_s=0.05)
+
+
+def test_driver_timeout_bit_is_the_codecs():
+    assert DRIVER_TIMEOUT_BIT == int(BrakeFault.COMMAND_TIMEOUT)
+
+
+def test_current_while_commanding_zero_is_an_excess_that_stops():
+    s = supervisor()
+    for k in range(100):
+        s.commanded(k * 0.001, [0.0, 0.0])
+    assert s.report(0.1, 1, 0.05, 0) is None  # noise within the tolerance
+    f = s.report(0.1, 0, 1.6, 0)  # the red-team case: 1.6 A measured, 0 A commanded
+    assert f.fault == "current_excess" and f.stops and f.brake == 0 and f.commanded_high_A == 0.0
+
+
+def test_a_lagging_current_after_a_release_is_no_fault_within_the_settle_window():
+    s = supervisor()
+    s.commanded(0.0, [2.0, 0.0])
+    s.commanded(0.1, [0.0, 0.0])  # released at 100 ms: the coil current decays with τ = 10 ms
+    assert s.report(0.12, 0, 2.0 * 0.135, 0) is None  # 20 ms later 0.27 A: still in the window
+    assert s.report(0.149, 0, 0.05, 0) is None
+    f = s.report(0.151, 0, 0.5, 0)  # 51 ms after the release 0.5 A: nothing commanded it
+    assert f.fault == "current_excess"
+
+
+def test_any_fault_bit_but_the_drivers_timeout_is_a_driver_fault():
+    s = supervisor()
+    s.commanded(0.0, [0.0, 0.0])
+    f = s.report(0.01, 1, 0.0, int(BrakeFault.BAD_COUNTER))
+    assert f.fault == "driver_fault" and f.stops and f.fault_bits == 0x20
+    assert s.report(0.01, 0, 0.0, int(BrakeFault.COMMAND_TIMEOUT)) is None and s.driver_timeouts == 1
+    assert s.report(0.01, 0, 0.0, int(BrakeFault.COMMAND_TIMEOUT | BrakeFault.OPEN_COIL)).fault == "driver_fault"
+
+
+def test_a_deficit_is_reported_once_and_does_not_stop():
+    s = supervisor()
+    s.commanded(0.0, [1.0, 1.0])
+    assert s.report(0.06, 0, 0.95, 0) is None
+    f = s.report(0.07, 0, 0.2, 0)
+    assert f.fault == "current_deficit" and not f.stops
+    assert s.report(0.08, 0, 0.2, 0) is None  # once, when it starts
+    assert s.report(0.09, 0, 1.0, 0) is None and s.report(0.10, 0, 0.2, 0).fault == "current_deficit"
+    assert s.report(0.11, 1, 0.0, int(BrakeFault.COMMAND_TIMEOUT)) is None  # the driver said why
+
+
+def test_history_stays_bounded_without_reports():
+    s = supervisor()
+    for k in range(10_000):
+        s.commanded(k * 0.001, [float(k % 7), 0.0])
+    assert len(s.history[0]) <= 52 and s.envelope(0, 9.999) == (0.0, 6.0)
+
+
+# -- the passivity monitor -------------------------------------------------------------------------
+from passive_haptics.device.brakes import PassivityMonitor, velocity_noise_bound_rad_s  # noqa: E402
+
+
+def test_velocity_noise_bound_from_the_encoder_and_the_filter():
+    assert velocity_noise_bound_rad_s(10000, math.inf, 1000.0) == pytest.approx(2 * math.pi / 10000 * 1000)
+    assert velocity_noise_bound_rad_s(10000, 50.0, 1000.0) == pytest.approx(0.1694, abs=1e-4)
+
+
+def test_the_bound_holds_for_the_sensings_estimator_on_a_quantised_ramp():
+    """The estimator of the simulated sensing, fed quantised angles of a smooth motion: its error after the
+    filter's transient stays within α·Δ/T."""
+    import numpy as np
+
+    from passive_haptics.device.sensors import Encoder, VelocityEstimator
+
+    enc, est = Encoder(10000), VelocityEstimator(1, 50.0)
+    bound = velocity_noise_bound_rad_s(10000, 50.0, 1000.0)
+    t = np.arange(3000) * 1e-3
+    q = 0.3 * np.sin(2 * np.pi * 0.5 * t) + 0.05 * t
+    quantised = [est.update([enc.angle(qk)], 1e-3)[0] for qk in q]
+    ref = VelocityEstimator(1, 50.0)  # the same filter on the exact angles: the difference is the quantisation's
+    exact = [ref.update([qk], 1e-3)[0] for qk in q]
+    diff = np.abs(np.array(quantised) - np.array(exact))[10:]
+    assert diff.max() <= bound + 1e-12 and diff.max() > 0.3 * bound
+
+
+def test_a_torque_along_the_motion_for_three_states_is_the_alarm():
+    m = PassivityMonitor(velocity_noise_rad_s=0.17, stick_velocity_rad_s=0.02, ticks=3)
+    m.applied([0.5, -0.5])
+    assert m.state([-1.0, 1.0]) is None  # opposing the motion: dissipating
+    assert m.state([0.1, 0.0]) is None  # along it but inside the noise: 0.05 W ≤ 1.0 × 0.17
+    assert m.state([1.0, 0.0]) is None and m.state([1.0, 0.0]) is None  # a reversal the next command answers
+    power, allowed = m.state([1.0, 0.0])  # the third in a row
+    assert power == pytest.approx(0.5) and allowed == pytest.approx(0.17)
+    assert m.state([1.0, 0.0]) is None  # reported once per episode
+    m.applied([0.0, 0.0])
+    assert m.state([5.0, 5.0]) is None and m.above == 0  # released: nothing to push with
+    assert m.power_max_W == pytest.approx(0.5)

@@ -22,6 +22,7 @@ Pure: no I/O; the node drives the currents and publishes the reasons.
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass
 from typing import NamedTuple, Sequence
 
@@ -29,7 +30,7 @@ import numpy as np
 
 from passive_haptics.errors import KeyedError
 
-RELEASE_REASONS = ("command_timeout", "stale_state", "driver_lost")
+RELEASE_REASONS = ("command_timeout", "stale_state", "future_stamp", "driver_lost", "brake_fault", "active_power")
 # a driver board that has not reported this many status timeouts after the first command is lost
 # (a board still starting up gets that long)
 DRIVER_GRACE_TIMEOUTS = 10
@@ -80,6 +81,7 @@ class Currents(NamedTuple):
     current_A: list[float]
     sign_limited: int
     torque_limited: int
+    torque_N_m: list[float]  # the signed torques the currents stand for, after both limits
 
 
 @dataclass(frozen=True)
@@ -113,7 +115,7 @@ class BrakeCalibration:
     def currents(self, torque_N_m: Sequence[float], qdot_rad_s: Sequence[float]) -> Currents:
         """The currents for a command: sign limit (never along the motion outside the stick band), magnitude
         limit, then each brake's calibration."""
-        out, sign_limited, torque_limited = [], 0, 0
+        out, applied, sign_limited, torque_limited = [], [], 0, 0
         for i, tau in enumerate(torque_N_m):
             if tau * qdot_rad_s[i] > 0.0 and abs(qdot_rad_s[i]) >= self.stick_velocity_rad_s:
                 sign_limited += 1  # would push along the motion: never
@@ -124,7 +126,8 @@ class BrakeCalibration:
                 tau = max(-limit, min(limit, tau))
             lut_t, lut_c = self.tables[i]
             out.append(torque_to_current(tau, self.gain_N_m_A[i], self.offset_A[i], self.max_current_A[i], lut_t, lut_c))
-        return Currents(out, sign_limited, torque_limited)
+            applied.append(tau)
+        return Currents(out, sign_limited, torque_limited, applied)
 
 
 class Watchdog:
@@ -151,6 +154,7 @@ class Watchdog:
         self.reported = [False] * len(self.drivers_due)
         self.driver_lost = False
         self.lost: list[int] = []  # the drivers found silent by the last check
+        self.latched = ""  # a reason no command clears (latch())
 
     @property
     def commanded(self) -> bool:
@@ -172,14 +176,23 @@ class Watchdog:
         (then :meth:`engage`), else why not: a driver not reporting, no fresh state or a command from an old one."""
         self.command_ns = self.clock.now_ns()
         self.command_due.restart()
+        if self.latched:
+            return self.latched  # a brake fault holds the brakes released to the end of the run
         if self.driver_lost:
             return "driver_lost"  # a driver that does not report is not trusted
+        if self.clock.is_future(source_stamp_ns):
+            return "future_stamp"  # computed from no sample of this device (a forged or foreign stamp)
         if self.clock.is_stale(self.state_ns, self.state_timeout_s) or self.clock.is_stale(source_stamp_ns, self.state_timeout_s):
             return "stale_state"
         return None
 
     def engage(self) -> None:
         self.reason, self.released = "ok", False
+
+    def latch(self, reason: str) -> bool:
+        """Released for ``reason`` until the end of the run: every later command is refused with it."""
+        self.latched = self.latched or reason
+        return self.release(self.latched)
 
     def release(self, reason: str) -> bool:
         """Released for ``reason``; True when that is a new reason (to count and report)."""
@@ -219,3 +232,136 @@ class Watchdog:
         if self.clock.is_stale(self.state_ns, self.state_timeout_s):
             return "stale_state"
         return None
+
+
+# Fault bits a driver reports that the host's own supervision already covers: a driver's command timeout is
+# its answer to the host's silence (the host's watchdog and the realtime budget are about that), counted only.
+DRIVER_TIMEOUT_BIT = 0x04  # BrakeFault.COMMAND_TIMEOUT (passive_haptics.can.codec); device/ does not import can/
+SUPERVISION_FAULTS = ("driver_fault", "current_excess", "current_deficit")
+# the faults that stop the run: a brake that holds when it should not traps the user's hand
+STOPPING_FAULTS = ("driver_fault", "current_excess")
+
+
+class BrakeFinding(NamedTuple):
+    """What :meth:`BrakeSupervisor.report` found wrong with one driver report."""
+
+    brake: int
+    fault: str  # one of SUPERVISION_FAULTS
+    measured_A: float
+    commanded_low_A: float  # the envelope of the currents commanded over the settle window
+    commanded_high_A: float
+    fault_bits: int
+
+    @property
+    def stops(self) -> bool:
+        return self.fault in STOPPING_FAULTS
+
+
+class BrakeSupervisor:
+    """Checks what each brake driver reports (measured current, fault bits) against what the host commanded.
+
+    A fault bit other than the driver's own command timeout is a ``driver_fault``. A measured current above
+    every current commanded over the last ``settle_s`` of device time, by more than ``tolerance_A``, is a
+    ``current_excess`` (a brake engaged by something else than this host: foreign frames, a stuck driver);
+    below every one of them by more than ``tolerance_A`` (no fault bit set) a ``current_deficit`` (counted,
+    it cannot trap a hand). Why an envelope over a window: the coil current follows a command through a
+    first-order lag τ, so it is a weighted mean of past commands; what lies outside the window weighs at
+    most e^(−settle_s/τ) (50 ms over τ = 10 ms: 0.7 %, 13 mA at 2 A), far inside the tolerance.
+
+    Time is device time in seconds (``Clock.device_time_s``), passed in: pure, no clock, no I/O.
+    """
+
+    def __init__(self, joints: int, tolerance_A: float, settle_s: float):
+        self.tolerance_A = float(tolerance_A)
+        self.settle_s = float(settle_s)
+        # per brake: (device time, current) at each change of the commanded current, oldest first
+        self.history = [deque([(-math.inf, 0.0)]) for _ in range(joints)]
+        self.deficit = [False] * joints  # a deficit is reported once, when it starts
+        self.driver_timeouts = 0
+
+    def commanded(self, t_s: float, current_A: Sequence[float]) -> None:
+        """The host commanded these currents at device time ``t_s``."""
+        start = t_s - self.settle_s
+        for h, c in zip(self.history, current_A):
+            if h[-1][1] != c:
+                h.append((t_s, c))
+                while h[1][0] <= start:  # bounded by the window whether or not a driver reports
+                    h.popleft()
+
+    def envelope(self, index: int, t_s: float) -> tuple[float, float]:
+        """The lowest and highest current brake ``index`` was commanded over [t_s − settle_s, t_s]."""
+        h = self.history[index]
+        start = t_s - self.settle_s
+        while len(h) > 1 and h[1][0] <= start:
+            h.popleft()  # the value in force at the window's start stays first
+        values = [c for _, c in h]
+        return min(values), max(values)
+
+    def report(self, t_s: float, index: int, measured_A: float, fault_bits: int) -> BrakeFinding | None:
+        """Driver ``index`` reported at device time ``t_s``: what is wrong, or None."""
+        low, high = self.envelope(index, t_s)
+        bits = int(fault_bits)
+        if bits & DRIVER_TIMEOUT_BIT:
+            self.driver_timeouts += 1
+        if bits & ~DRIVER_TIMEOUT_BIT:
+            return BrakeFinding(index, "driver_fault", measured_A, low, high, bits)
+        if measured_A > high + self.tolerance_A:
+            return BrakeFinding(index, "current_excess", measured_A, low, high, bits)
+        deficit = not bits and measured_A < low - self.tolerance_A
+        new_deficit = deficit and not self.deficit[index]
+        self.deficit[index] = deficit
+        return BrakeFinding(index, "current_deficit", measured_A, low, high, bits) if new_deficit else None
+
+
+# -- the online passivity monitor ----------------------------------------------------------------------------
+def velocity_noise_bound_rad_s(counts_per_rev: int, cutoff_Hz: float, rate_hz: float) -> float:
+    """Worst-case error of the sensing's velocity estimate from encoder quantisation alone: α·Δ/T.
+
+    The estimate is the finite difference of quantised angles (each off by at most Δ/2, Δ = 2π/counts_per_rev)
+    over T = 1/rate_hz, through a first-order low-pass of gain α = 1 − e^(−2π f_c T) per sample
+    (``passive_haptics.device.sensors.VelocityEstimator``). Summed by parts, the filtered difference of the
+    angle errors is α/T times the newest error minus a weighted mean of older ones, so at most α·Δ/T
+    (10 000 counts, 50 Hz, 1 kHz: 0.169 rad/s; no filter, f_c = inf: Δ/T = 0.628 rad/s).
+    """
+    delta_rad = 2.0 * math.pi / counts_per_rev
+    alpha = 1.0 if math.isinf(cutoff_Hz) else -math.expm1(-2.0 * math.pi * cutoff_Hz / rate_hz)
+    return alpha * delta_rad * rate_hz
+
+
+class PassivityMonitor:
+    """Online check that the applied brake torques never push along the measured motion.
+
+    Every state, the power of the torques held since the last command (:meth:`applied`) at the state's
+    velocity, Σ τ_i θ̇_i, against what the sensors' noise allows: Σ |τ_i| · max(δ, velocity noise) (inside
+    the stick band δ a torque may hold along a velocity that is noise, and the estimate is off by up to
+    :func:`velocity_noise_bound_rad_s`). One state above it is a velocity that reversed since the command
+    (the next command answers it through the sign limit); ``ticks`` states in a row are an active command,
+    the alarm. Pure: no clock, no I/O.
+    """
+
+    def __init__(self, velocity_noise_rad_s: float, stick_velocity_rad_s: float, ticks: int = 3):
+        self.band_rad_s = max(float(velocity_noise_rad_s), float(stick_velocity_rad_s))
+        self.ticks = int(ticks)
+        self.torque_N_m: Sequence[float] = ()
+        self.above = 0  # consecutive states above the noise
+        self.power_max_W = 0.0
+
+    def applied(self, torque_N_m: Sequence[float]) -> None:
+        """The brakes now hold these signed torques (zeros when released)."""
+        self.torque_N_m = torque_N_m
+
+    def state(self, qdot_rad_s: Sequence[float]) -> tuple[float, float] | None:
+        """A valid state's velocities: (power W, allowed W) on the alarm, else None."""
+        power = 0.0
+        allowed = 0.0
+        for t, v in zip(self.torque_N_m, qdot_rad_s):
+            power += t * v
+            allowed += abs(t)
+        if power > self.power_max_W:
+            self.power_max_W = power
+        allowed *= self.band_rad_s
+        if power <= allowed:
+            self.above = 0
+            return None
+        self.above += 1
+        return (power, allowed) if self.above == self.ticks else None
