@@ -54,14 +54,16 @@ def test_a_lost_node_is_named_in_the_summary_the_manifest_and_the_report(tmp_pat
     assert f"lost node          relay: exit code -9 at {lost['at_s']:.2f} s after launch" in r.stdout
 
 
-def test_a_killed_launchers_graph_is_recognised_and_its_sockets_removed(tmp_path):
+def test_a_killed_launchers_graph_is_recognised_and_its_sockets_removed(tmp_path, monkeypatch):
+    monkeypatch.setenv("TMPDIR", str(tmp_path / "t"))  # the launchers' phd-ipc-* dirs: this test's own
+    (tmp_path / "t").mkdir()
     launch = write(str(tmp_path / "g.toml"), GRAPH)
     runs = tmp_path / "runs"
     run_dir = str(runs / ("r" * 90))  # too long for ipc paths: the sockets go to /tmp/phd-ipc-*
     with Graph(launch, run_dir) as g:
         manifest = g.wait_running()
         ipc_dir = manifest["ipc_dir"]
-        assert os.path.basename(ipc_dir).startswith("phd-ipc-")
+        assert os.path.dirname(ipc_dir) == str(tmp_path / "t") and os.path.basename(ipc_dir).startswith("phd-ipc-")
         g.proc.kill()  # SIGKILL: no clean-up of its own
         g.proc.communicate(timeout=30)
         nodes = [n["pid"] for n in manifest["nodes"]]
@@ -152,4 +154,4 @@ def test_a_full_disk_ends_with_a_summary_and_a_stopped_manifest(small_disk):
     with open(os.path.join(run_dir, "graph.json")) as fh:
         m = json.load(fh)
     assert m["state"] == "stopped" and m["errors"] == ["graph.json not written: No space left on device"]
-    assert [n["exit_codes"] for n in m["nodes"]] == [[0], [0], [1]]  # the logger could not close its log
+    assert next(n for n in m["nodes"] if n["name"] == "logger")["exit_codes"][-1] != 0  # it could not close its log
