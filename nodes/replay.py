@@ -10,6 +10,21 @@ publish), from ``start_s`` into the log, for ``duration_s``, once or on a
 its ``source_stamp_ns`` is mapped to the fresh stamp of the replayed message it
 came from, so the chain of source stamps (and the planner's pairing of a
 contact with its state, and its staleness checks) holds in the replay too.
+The ports are the recorded topics; a launch file's ``remap`` (``phd replay
+--remap old:=new``) publishes one under another name.
+
+Paced (``answer`` names the port whose message answers a state, e.g.
+``brake_drive``): the replay is a device of the graph's clock
+(``Node.clock.pacer``) instead of following the recorded timing (``rate`` and
+``burst`` do not apply): on the realtime clock a tick every 1/rate_hz, on the
+lockstep clock a tick when the previous one was answered. Each tick publishes the
+next message of ``paced_topic`` (``joint_state``) with the messages recorded
+after it up to the next one (its ``device_truth``, ``events``), then waits for
+(lockstep) the answer whose ``source_stamp_ns`` is that state's fresh stamp, or the
+clock's ``lockstep_timeout_s`` (counted ``lockstep_timeouts``), as a lockstep
+device waits for the drive computed from its sample. So every recorded state
+reaches the chain, one at a time, and two re-plans of one log are identical.
+Counters: ``states_released``, ``states_answered``, ``unmatched_answers``.
 """
 
 from __future__ import annotations
@@ -18,10 +33,11 @@ import os
 import time
 from functools import lru_cache
 
-from passive_haptics.graph.node import STATUS_TOPIC, Node, NodeParams, ParameterError, Pub, param
-from passive_haptics.messages import HEADER, lookup
+from passive_haptics.graph.node import STATUS_TOPIC, Node, NodeParams, ParameterError, Pub, Sub, param
+from passive_haptics.messages import HEADER, BrakeCommand, BrakeDrive, lookup
 
 _HEADER = {f.name for f in HEADER}
+ANSWERS = {"brake_drive": BrakeDrive, "brake_command": BrakeCommand}  # answer port -> its type
 
 
 @lru_cache(maxsize=8)
@@ -45,6 +61,9 @@ class Replay(Node):
         duration_s: float = param(0.0, unit="s", doc="play this much of the log (0: to the end)", minimum=0.0)
         loop: bool = param(False, doc="start again at the end")
         burst: int = param(200, doc="with rate 0: messages per loop pass (the rest of the graph must keep up)", minimum=1)
+        answer: str = param("", doc="lockstep clock: the port whose message (source stamp = a replayed state's stamp) "
+                            "answers a state, the next one released then ('': not paced by answers)", choices=("", *ANSWERS))
+        paced_topic: str = param("joint_state", doc="lockstep clock: the recorded topic released one message per tick")
 
     params: Params
 
@@ -67,7 +86,10 @@ class Replay(Node):
                 raise ParameterError("topics", f"{t!r} is not in {p.file} (topics: {', '.join(sorted(topics))})")
             if t == STATUS_TOPIC:
                 raise ParameterError("topics", "node_status is not replayed (every node publishes its own)")
-        return {t: Pub(lookup(topics[t]), f"replayed from {os.path.basename(p.file)}") for t in wanted}, {}
+        if p.answer and p.paced_topic not in wanted:
+            raise ParameterError("paced_topic", f"{p.paced_topic!r} is not among the replayed topics ({', '.join(wanted)})")
+        subs = {p.answer: Sub(ANSWERS[p.answer], "the chain's answer to a replayed state (lockstep)", latest=False)} if p.answer else {}
+        return {t: Pub(lookup(topics[t]), f"replayed from {os.path.basename(p.file)}") for t in wanted}, subs
 
     def setup(self) -> None:
         from passive_haptics.records.mcaplog import LogReader
@@ -85,10 +107,15 @@ class Replay(Node):
         self.i = 0
         self.stamp_map: dict[int, int] = {}
         self.plays = 0
+        self.pacer = self.clock.pacer(self.release) if p.answer else None  # a device of the graph's clock
 
     def on_start(self) -> None:
         self.begin()
-        self.add_timer(0.001, self.tick, precise=True)
+        if self.pacer is None:
+            self.add_timer(0.001, self.tick, precise=True)
+            return
+        self.release()  # the first state goes out before the pacer runs
+        self.pacer.start()
 
     def begin(self) -> None:
         self.i = 0
@@ -97,27 +124,61 @@ class Replay(Node):
         self.t_wall0 = time.monotonic_ns()
         self.plays += 1
 
+    def at_end(self) -> bool:
+        """At the end of the rows: start again (loop) or stop; True when there is nothing to play now."""
+        if self.i < len(self.rows):
+            return False
+        if self.params.loop and self.rows:
+            self.count("loops")
+            self.begin()
+            return False
+        self.request_stop()  # mark the node required to end the graph with the log
+        return True
+
+    def play(self, stamp: int, topic: str, msg: dict) -> dict:
+        body = {k: v for k, v in msg.items() if k not in _HEADER}
+        src = msg["source_stamp_ns"]
+        out = self.publish(topic, body, source_stamp_ns=self.stamp_map.get(src) if src != stamp else None)
+        self.stamp_map[stamp] = out["stamp_ns"]
+        self.i += 1
+        return out
+
+    def release(self) -> None:
+        """Lockstep tick: the next paced state and what was recorded after it, then wait for its answer."""
+        if self.at_end():
+            return
+        rows, paced, awaited = self.rows, self.params.paced_topic, []
+        while self.i < len(rows) and not (awaited and rows[self.i][1] == paced):
+            stamp, topic, msg = rows[self.i]
+            out = self.play(stamp, topic, msg)
+            if topic == paced:
+                awaited.append(out["stamp_ns"])
+                self.count("states_released")
+        self.pacer.wait_for(awaited)  # nothing paced left: a silent tick, one period
+
+    def on_answer(self, msg: dict) -> None:
+        if self.pacer is None:
+            return
+        if not self.pacer.expects(msg["source_stamp_ns"]):
+            self.count("unmatched_answers")  # a second answer to a state (a watchdog release), or a late one
+            return
+        self.count("states_answered")
+        self.pacer.answered(msg["source_stamp_ns"])
+
+    on_brake_drive = on_brake_command = on_answer
+
     def tick(self) -> None:
         p = self.params
         n = len(self.rows)
-        if self.i >= n:
-            if p.loop and n:
-                self.count("loops")
-                self.begin()
-            else:
-                self.request_stop()  # mark the node required to end the graph with the log
-                return
+        if self.at_end():
+            return
         now = time.monotonic_ns()
         budget = p.burst if p.rate == 0 else n
         while self.i < n and budget:
             stamp, topic, msg = self.rows[self.i]
             if p.rate and self.t_wall0 + (stamp - self.t_log0) / p.rate > now:
                 break
-            body = {k: v for k, v in msg.items() if k not in _HEADER}
-            src = msg["source_stamp_ns"]
-            out = self.publish(topic, body, source_stamp_ns=self.stamp_map.get(src) if src != stamp else None)
-            self.stamp_map[stamp] = out["stamp_ns"]
-            self.i += 1
+            self.play(stamp, topic, msg)
             budget -= 1
 
 

@@ -372,8 +372,26 @@ def register(sub) -> None:
     md.set_defaults(func=cmd_msg_doc)
 
 
+REPLAN_LAUNCH = os.path.join(os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))),
+                             "launch", "replan.toml")
+
+
+def parse_remaps(items: list[str] | None) -> dict[str, str]:
+    """``--remap old:=new`` (ROS style), repeatable: recorded topic -> the topic it is published on."""
+    out: dict[str, str] = {}
+    for item in items or []:
+        old, sep, new = item.partition(":=")
+        if not sep or not old or not new:
+            raise CliError(f"--remap {item}: expected OLD:=NEW (a recorded topic and the topic to publish it on)")
+        if old in out:
+            raise CliError(f"--remap {item}: {old} is remapped twice")
+        out[old] = new
+    return out
+
+
 def cmd_replay(args) -> int:
-    """A graph of one replay node (and a logger with --record), run like any launch file."""
+    """A graph of one replay node (and a logger with --record), run like any launch file; with --replan,
+    launch/replan.toml on the log, with the recording's settings."""
     import tempfile
 
     from passive_haptics.graph.launch import LaunchError, load_launch
@@ -381,12 +399,17 @@ def cmd_replay(args) -> int:
 
     if not os.path.isfile(args.log):
         raise CliError(f"LOG {args.log}: no such file")
+    remap = parse_remaps(args.remap)
+    if args.replan is not None:
+        return _replan(args, remap)
     topics = split_list(args.topics)
     params = {"file": os.path.abspath(args.log), "topics": topics, "rate": args.rate, "start_s": args.start,
               "duration_s": args.duration, "loop": args.loop}
     text = ['[launch]', 'name = "replay"', f'description = "replay of {os.path.abspath(args.log)}"', "",
             "[[node]]", 'name = "replay"', 'module = "replay"', "required = true",
             "params = " + _toml_inline(params)]
+    if remap:
+        text.append("remap = " + _toml_inline(remap))
     if args.record:
         text += ["", "[[node]]", 'name = "logger"', 'module = "logger"']
     with tempfile.TemporaryDirectory(prefix="phd-replay-") as tmp:
@@ -401,24 +424,61 @@ def cmd_replay(args) -> int:
         return Launcher(desc, run_dir, transport=args.transport, quiet=args.quiet).run()
 
 
+def _replan(args, remap: dict) -> int:
+    """``--replan ARG=VALUE ...``: the re-plan launch file on LOG, every other setting from the recording."""
+    from passive_haptics.graph.launch import LaunchError, load_launch, parse_overrides
+    from passive_haptics.graph.launcher import Launcher, default_run_dir
+    from passive_haptics.records.replan import ReplanError, apply_recording
+
+    for option in ("topics", "remap"):
+        if getattr(args, option):
+            raise CliError(f"--{option}: not with --replan (the re-plan launch file names the replayed topics)")
+    if args.record or args.loop:
+        raise CliError("--record/--loop: not with --replan (a re-plan is logged, and ends with the log)")
+    if args.rate != 1.0 or args.start or args.duration:
+        raise CliError("--rate/--start/--duration: not with --replan (the clock paces a re-plan, over the whole log)")
+    try:
+        overrides = {**parse_overrides(args.replan), "log": os.path.abspath(args.log)}
+        desc = load_launch(args.launch, overrides)
+        run_dir = args.run_dir or default_run_dir(desc.name, args.runs)
+        desc = load_launch(args.launch, overrides, run_dir=os.path.abspath(run_dir))
+    except LaunchError as exc:
+        print(f"phd replay: error: {exc}", file=sys.stderr)
+        return 2
+    try:
+        taken = apply_recording(desc, args.launch, args.log)
+    except ReplanError as exc:
+        raise CliError(f"LOG {exc.reason}") from None
+    if not args.quiet:
+        for node, names in taken["nodes"].items():
+            print(f"[replan] {node}: {len(names)} parameters from the recording", file=sys.stderr)
+    return Launcher(desc, run_dir, transport=args.transport, quiet=args.quiet, console=False).run()
+
+
 def _toml_inline(d: dict) -> str:
-    # a TOML inline table from JSON: keys become bare keys (they are identifiers), values are valid TOML
-    return "{ " + ", ".join(f"{k} = {json.dumps(v)}" for k, v in d.items()) + " }"
+    # a TOML inline table from JSON: keys are quoted (topics may hold '/'), values are valid TOML
+    return "{ " + ", ".join(f"{json.dumps(k)} = {json.dumps(v)}" for k, v in d.items()) + " }"
 
 
 def register_replay(sub) -> None:
-    p = sub.add_parser("replay", help="publish a recorded log back into a graph",
+    p = sub.add_parser("replay", help="publish a recorded log back into a graph, or re-plan it",
                        description="Publish the topics of LOG at recorded timing (or faster) from a replay node, as a "
-                                   "graph of its own: `phd topic echo` and `phd topic hz` see it. To feed recorded data "
-                                   "into other nodes (a new planner), put the replay node in a launch file: see "
-                                   "launch/replan.toml.")
+                                   "graph of its own: `phd topic echo` and `phd topic hz` see it. With --replan, run "
+                                   "launch/replan.toml on LOG (a new planner on the recorded states, lockstep: every "
+                                   "state planned, reproducible), the wall, planner and brake settings taken from the "
+                                   "recording. See docs/records.md.")
     p.add_argument("log", help="MCAP log (runs/<run>/log.mcap)")
     p.add_argument("--topics", nargs="*", help="topics to play (default: all but node_status)")
+    p.add_argument("--remap", action="append", metavar="OLD:=NEW",
+                   help="publish the recorded topic OLD as NEW (repeatable)")
     p.add_argument("--rate", type=float, default=1.0, help="speed factor (0: as fast as possible); default 1")
     p.add_argument("--start", type=float, default=0.0, help="start this many seconds into the log")
     p.add_argument("--duration", type=float, default=0.0, help="play this many seconds (0: to the end)")
     p.add_argument("--loop", action="store_true", help="start again at the end (Ctrl-C to stop)")
     p.add_argument("--record", action="store_true", help="also record the replay into the run directory")
+    p.add_argument("--replan", nargs="*", metavar="ARG=VALUE",
+                   help="re-plan LOG with the re-plan launch file and these arguments (strategy=projection guard=false ...)")
+    p.add_argument("--launch", default=REPLAN_LAUNCH, help="the re-plan launch file (default: launch/replan.toml)")
     p.add_argument("--run-dir", help="run directory (default: runs/<time>-replay/)")
     p.add_argument("--runs", default="runs", help="parent of default run directories")
     p.add_argument("--transport", choices=("ipc", "tcp"), default="ipc")
