@@ -429,3 +429,26 @@ def log_series_figure(panels, path: str) -> None:
         ax.grid(alpha=0.3)
     axes[-1, 0].set_xlabel("t (s, from the first message; stamp_ns)")
     _save(plt, fig, path, format=None)
+
+
+def log_diff_figure(series, label_a: str, label_b: str, path: str) -> None:
+    """``phd log diff --plot``: one panel per (topic, field, t_s, values A, values B) of ``series`` (values
+    n×k), A solid and B dashed per element, and B − A below each."""
+    plt = _pyplot()
+    fig, axes = plt.subplots(2 * len(series), 1, figsize=(10, 2.2 * 2 * len(series)), sharex=True, squeeze=False,
+                             gridspec_kw={"height_ratios": [2, 1] * len(series)})
+    for n, (topic, field, t, a, b) in enumerate(series):
+        ax, dax = axes[2 * n, 0], axes[2 * n + 1, 0]
+        a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+        for k in range(a.shape[1]):
+            tag = f"[{k}]" if a.shape[1] > 1 else ""
+            line, = ax.plot(t, a[:, k], lw=1, label=f"{label_a}{tag}")
+            ax.plot(t, b[:, k], lw=1, ls="--", color=line.get_color(), label=f"{label_b}{tag}")
+            dax.plot(t, b[:, k] - a[:, k], lw=1, color=line.get_color())
+        ax.set_ylabel(f"{topic}\n{field}", fontsize=8)
+        dax.set_ylabel("B − A", fontsize=8)
+        ax.legend(fontsize=7, loc="upper right")
+        for x in (ax, dax):
+            x.grid(alpha=0.3)
+    axes[-1, 0].set_xlabel("t (s, from A's first message; stamp_ns)")
+    _save(plt, fig, path, format=None)

@@ -14,9 +14,9 @@ import json
 import os
 import sys
 
-from passive_haptics.cli.args import add_json, count_at_least, nonnegative_seconds, split_list
+from passive_haptics.cli.args import add_json, add_plot, count_at_least, nonnegative_seconds, plot_path, split_list
 from passive_haptics.errors import CliError
-from passive_haptics.records.compare import DETERMINISTIC_TOPICS, compare_logs
+from passive_haptics.records.compare import ALIGNMENTS, DETERMINISTIC_TOPICS, MERITS, compare_logs, differing_series, merits
 from passive_haptics.records.frames import clock_of, flatten, iso_time, write_sidecar  # noqa: F401 (flatten: cli API)
 from passive_haptics.records.mcaplog import LogFileError, LogReader, LogWriter
 from passive_haptics.messages import HEADER
@@ -329,13 +329,20 @@ def register_log(subparsers) -> None:
     p.set_defaults(func=cmd_cat)
 
     p = sub.add_parser("diff", help="compare two logs message for message (header stamps aside)",
-                       description="Align two logs per topic by message order (seq) and compare every field but "
-                                   "the header stamps. Exit code 0 when the topics are identical, 1 when they differ. "
-                                   "Two lockstep runs of one seed are identical on the default topics.")
+                       description="Align two logs per topic (by the sample each message was computed from, or by "
+                                   "seq) and compare every field but the header stamps: per topic and field the pairs "
+                                   "matched, the largest and RMS difference and the first that differs; the report's "
+                                   "figures of merit side by side. Exit code 0 when the topics are identical, 1 when "
+                                   "they differ. Two lockstep runs of one seed are identical on the default topics.")
     p.add_argument("log_a", metavar="A", help="MCAP file")
     p.add_argument("log_b", metavar="B", help="MCAP file")
     p.add_argument("--topics", nargs="+", metavar="TOPIC", help="topics to compare (default: the deterministic "
                    "control topics: " + ", ".join(DETERMINISTIC_TOPICS) + ")")
+    p.add_argument("--align", choices=ALIGNMENTS, default="source",
+                   help="source (default): by the sample a message was computed from (its source_stamp_ns, followed "
+                        "to the root sample's position in its topic); seq: by the header seq")
+    p.add_argument("--no-merits", action="store_true", help="leave out the report's figures of merit")
+    add_plot(p)
     add_json(p, "the comparison as JSON")
     p.set_defaults(func=cmd_diff)
 
@@ -369,18 +376,62 @@ def cmd_repair(args) -> int:
     return 0
 
 
+def _number_text(v) -> str:
+    return "–" if v is None else f"{v:.6g}"
+
+
+def _merit_text(v, scale: float, unit: str) -> str:
+    if v is None:
+        return "–"
+    return f"{v * scale:.4g}{' ' + unit if unit else ''}"
+
+
 def cmd_diff(args) -> int:
-    open_log(args.log_a), open_log(args.log_b)  # a clean error for a missing or foreign file
-    diffs = compare_logs(args.log_a, args.log_b, args.topics or DETERMINISTIC_TOPICS)
+    png = plot_path(args.plot)
+    topics = None
+    for path in (args.log_a, args.log_b):
+        reader = open_log(path)  # a clean error for a missing or foreign file
+        if args.topics:
+            topics = _topics_arg(reader, args.topics) if topics is None else topics
+    diffs = compare_logs(args.log_a, args.log_b, topics or DETERMINISTIC_TOPICS, align=args.align)
+    figures = None if args.no_merits else (merits(args.log_a), merits(args.log_b))
+    identical = all(d.identical for d in diffs)
     if args.json:
-        print(json.dumps([{**d._asdict(), "identical": d.identical} for d in diffs], indent=1, default=str))
+        print(json.dumps({"identical": identical, "align": args.align, "a": args.log_a, "b": args.log_b,
+                          "topics": [{**d._asdict(), "fields": [f._asdict() for f in d.fields], "identical": d.identical}
+                                     for d in diffs],
+                          "merits": None if figures is None else {k: {"a": figures[0][k], "b": figures[1][k]}
+                                                                  for k, *_ in MERITS}},
+                         indent=1, default=str))
     else:
         for d in diffs:
             verdict = "identical" if d.identical else (
                 f"differ at message {d.first_index}" + (f", field {d.first_field}: {_short(repr(d.first_a))} vs "
                                                         f"{_short(repr(d.first_b))}" if d.first_field else " (one log ends)"))
             print(f"{d.topic:<22} {d.count_a:>7} vs {d.count_b:<7} {d.equal:>7} equal  {verdict}")
-    return 0 if all(d.identical for d in diffs) else 1
+            if d.unmatched_a or d.unmatched_b:
+                print(f"  {d.matched} aligned, {d.unmatched_a} only in A, {d.unmatched_b} only in B")
+            for f in d.fields:
+                print(f"  {f.field:<20} {f.differing:>7} of {f.matched:<7} differ  max {_number_text(f.max_abs):<11} "
+                      f"rms {_number_text(f.rms):<11} first #{f.first_index}")
+        if figures is not None:
+            print(f"{'figure of merit':<30} {'A':>14} {'B':>14}")
+            for key, label, scale, unit in MERITS:
+                a, b = figures[0][key], figures[1][key]
+                if a is None and b is None:
+                    continue
+                print(f"  {label:<28} {_merit_text(a, scale, unit):>14} {_merit_text(b, scale, unit):>14}"
+                      + ("" if a == b else "  *"))
+    if png:
+        from passive_haptics.plots import log_diff_figure
+
+        series = differing_series(args.log_a, args.log_b, diffs, args.align)
+        if series:
+            log_diff_figure(series, "A", "B", png)
+            print(f"plot {png}: {len(series)} differing fields", file=sys.stderr)
+        else:
+            print(f"plot {png}: not written, no numeric field differs", file=sys.stderr)
+    return 0 if identical else 1
 
 
 def cmd_plot(args) -> int:
