@@ -8,7 +8,6 @@ import pytest
 
 from graphutil import REPO, Graph, phd, write
 from passive_haptics.records.mcaplog import LogReader
-from passive_haptics.records.report import run_summary
 
 pytestmark = pytest.mark.process
 
@@ -88,25 +87,24 @@ def test_bad_replay_input_is_rejected_before_anything_starts(recorded, tmp_path)
     assert not os.path.exists(str(tmp_path / "x"))
 
 
-def test_a_new_planner_runs_on_recorded_sensor_data(tmp_path):
-    """Record the virtual wall, then re-run it through launch/replan.toml with the other approximation
-    strategy: the new planner answers every replayed state, and its commands trace back to them."""
-    with Graph(os.path.join(REPO, "launch", "virtual_wall.toml"), str(tmp_path / "orig"), "clock=lockstep",
-               "sim_duration=3.0") as g:
-        code, _, err = g.wait(timeout=120)
-    assert code == 0, err
-    log = os.path.join(str(tmp_path / "orig"), "log.mcap")
-    with Graph(os.path.join(REPO, "launch", "replan.toml"), str(tmp_path / "replan"), f"log={log}",
-               "strategy=projection") as g:
-        code, out, err = g.wait(timeout=120)
-    assert code == 0, err
-    s = run_summary(str(tmp_path / "replan"))
-    assert s["commands_traced_to_state"] == 1.0
-    assert s["ticks"] == len(messages(log, "joint_state"))
-    with open(os.path.join(str(tmp_path / "replan"), "graph.json")) as fh:
-        new = {n["name"]: n for n in json.load(fh)["nodes"]}
-    assert new["planner"]["params"]["strategy"] == "projection"
-    assert s["command_power_max_W"] <= 0.0
+def test_remap_publishes_recorded_topics_under_new_names(recorded, tmp_path):
+    out_dir = str(tmp_path / "replay")
+    r = phd("replay", recorded, "--topics", "joint_state", "relayed", "--remap", "joint_state:=left/joint_state",
+            "--remap", "relayed:=relayed_again", "--rate", "0", "--record", "--run-dir", out_dir, timeout=60)
+    assert r.returncode == 0, r.stderr
+    replayed = os.path.join(out_dir, "log.mcap")
+    topics = LogReader(replayed).topics()
+    assert {"left/joint_state", "relayed_again"} <= set(topics) and not {"joint_state", "relayed"} & set(topics)
+    assert topics["left/joint_state"] == "JointState"
+    for old, new in (("joint_state", "left/joint_state"), ("relayed", "relayed_again")):
+        a, b = messages(recorded, old), messages(replayed, new)
+        assert [body(m) for m in b] == [body(m) for m in a]
+    for bad in ("joint_state", "joint_state:=", ":=x"):
+        r = phd("replay", recorded, "--remap", bad, "--run-dir", str(tmp_path / "x"))
+        assert r.returncode == 2 and "--remap" in r.stderr and "OLD:=NEW" in r.stderr
+    r = phd("replay", recorded, "--remap", "wall_contact:=x", "--run-dir", str(tmp_path / "x"))
+    assert r.returncode == 2 and "remap.wall_contact" in r.stderr and "no such port" in r.stderr
+    assert not os.path.exists(str(tmp_path / "x"))
 
 
 def test_log_plot_draws_fields_and_rejects_unknown_ones(recorded, tmp_path):

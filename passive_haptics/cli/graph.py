@@ -428,7 +428,7 @@ def _replan(args, remap: dict) -> int:
     """``--replan ARG=VALUE ...``: the re-plan launch file on LOG, every other setting from the recording."""
     from passive_haptics.graph.launch import LaunchError, load_launch, parse_overrides
     from passive_haptics.graph.launcher import Launcher, default_run_dir
-    from passive_haptics.records.replan import ReplanError, apply_recording
+    from passive_haptics.records.replan import ReplanError, apply_recording, recorded_manifest
 
     for option in ("topics", "remap"):
         if getattr(args, option):
@@ -437,6 +437,10 @@ def _replan(args, remap: dict) -> int:
         raise CliError("--record/--loop: not with --replan (a re-plan is logged, and ends with the log)")
     if args.rate != 1.0 or args.start or args.duration:
         raise CliError("--rate/--start/--duration: not with --replan (the clock paces a re-plan, over the whole log)")
+    try:
+        recorded_manifest(args.log)  # before the launch file: its replay node would name a missing topic first
+    except ReplanError as exc:
+        raise CliError(f"LOG {exc.reason}") from None
     try:
         overrides = {**parse_overrides(args.replan), "log": os.path.abspath(args.log)}
         desc = load_launch(args.launch, overrides)

@@ -383,7 +383,8 @@ def _number_text(v) -> str:
 def _merit_text(v, scale: float, unit: str) -> str:
     if v is None:
         return "–"
-    return f"{v * scale:.4g}{' ' + unit if unit else ''}"
+    x = v * scale
+    return f"{x:.0f}{' ' + unit if unit else ''}" if abs(x) >= 1000 else f"{x:.4g}{' ' + unit if unit else ''}"
 
 
 def cmd_diff(args) -> int:
