@@ -18,7 +18,8 @@ Alignment (which message of B is compared with which of A), per topic:
   the stamps (each run, and each replay, stamps afresh: a replayed state's
   source stamps are the replay's, see docs/records.md), and a topic that skips
   a state in one log lines up again after it. Several messages computed from
-  one sample are taken in order.
+  one sample are taken in order; a message whose source is not in the log (its
+  topic was not recorded) by its order among such messages of its topic.
 - ``seq``: by the header ``seq`` (a publisher's count of its messages on the
   topic): the n-th message of A with the n-th of B.
 
@@ -110,8 +111,11 @@ def _keys(msgs: list[dict], roots: dict, align: str) -> list:
     """The alignment key of each message of one topic (see the module's doc)."""
     seen: dict = defaultdict(int)
     keys = []
+    unresolved = 0
     for m in msgs:
-        base = m.get("seq") if align == "seq" else roots.get(m.get("source_stamp_ns"), ("", m.get("stamp_ns")))
+        base = m.get("seq") if align == "seq" else roots.get(m.get("source_stamp_ns"))
+        if base is None:  # its source is not in the log (a topic not recorded): by its order among such
+            base, unresolved = ("?", unresolved), unresolved + 1
         keys.append((base, seen[base]))
         seen[base] += 1
     return keys
