@@ -401,7 +401,7 @@ def cmd_replay(args) -> int:
         raise CliError(f"LOG {args.log}: no such file")
     remap = parse_remaps(args.remap)
     if args.replan is not None:
-        return _replan(args, remap)
+        return _replan(args)
     topics = split_list(args.topics)
     params = {"file": os.path.abspath(args.log), "topics": topics, "rate": args.rate, "start_s": args.start,
               "duration_s": args.duration, "loop": args.loop}
@@ -424,7 +424,7 @@ def cmd_replay(args) -> int:
         return Launcher(desc, run_dir, transport=args.transport, quiet=args.quiet).run()
 
 
-def _replan(args, remap: dict) -> int:
+def _replan(args) -> int:
     """``--replan ARG=VALUE ...``: the re-plan launch file on LOG, every other setting from the recording."""
     from passive_haptics.graph.launch import LaunchError, load_launch, parse_overrides
     from passive_haptics.graph.launcher import Launcher, default_run_dir
@@ -449,6 +449,8 @@ def _replan(args, remap: dict) -> int:
     except LaunchError as exc:
         print(f"phd replay: error: {exc}", file=sys.stderr)
         return 2
+    if os.path.exists(os.path.join(run_dir, "graph.json")):
+        raise CliError(f"--run-dir {run_dir}: already holds a run (graph.json); choose a new directory")
     try:
         taken = apply_recording(desc, args.launch, args.log)
     except ReplanError as exc:
