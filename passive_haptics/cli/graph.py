@@ -15,6 +15,7 @@ import statistics
 import sys
 import time
 
+from passive_haptics.cli import experiments
 from passive_haptics.cli.args import add_json, add_run_dir, int_at_least, positive_seconds, split_list
 from passive_haptics.errors import CliError
 from passive_haptics.graph.client import GraphClient, GraphNotFound, Subscription, UnknownTopic, load_manifest, pid_alive
@@ -51,6 +52,11 @@ def cmd_launch(args) -> int:
     from passive_haptics.graph.launch import LaunchError, load_launch, parse_overrides
     from passive_haptics.graph.launcher import Launcher, default_run_dir
 
+    if args.list:
+        return _list_experiments(args.json)
+    if args.file is None:
+        raise CliError("FILE: give a launch file or the name of a packaged experiment ('phd launch --list' lists them)")
+    args.file = experiments.resolve(args.file)
     if args.json and not args.dry_run:
         raise CliError("--json: only with --dry-run (it prints the wiring as JSON instead of starting the graph)")
     try:
@@ -80,6 +86,27 @@ def cmd_launch(args) -> int:
     launcher = Launcher(desc, run_dir, transport=args.transport, quiet=args.quiet,
                         console=False if args.no_console else None)
     return launcher.run()
+
+
+def _list_experiments(as_json: bool) -> int:
+    rows = [{"name": name, "file": path, "description": experiments.description(path)}
+            for name, path in experiments.experiments().items()]
+    if as_json:
+        print(json.dumps(rows, indent=1))
+    else:
+        width = max((len(r["name"]) for r in rows), default=0)
+        for r in rows:
+            print(f"{r['name']:<{width}}  {r['description']}")
+    return 0
+
+
+def cmd_init(args) -> int:
+    """Copy the packaged experiments into a directory a lab edits and launches from."""
+    written = experiments.copy_to(args.dir, force=args.force)
+    if not args.quiet:
+        print(f"{len(written)} launch files copied into {args.dir}/ (from {experiments.packaged_dir()})")
+        print(f"run one with: phd launch {os.path.join(args.dir, 'virtual_wall.toml')}")
+    return 0
 
 
 def _show_args(path: str, overrides: dict) -> int:
@@ -308,19 +335,31 @@ def cmd_msg_doc(args) -> int:
 
 def register(sub) -> None:
     """``launch``, ``topic``, ``node``, ``msg``."""
-    p = sub.add_parser("launch", help="run a graph from a launch file",
-                       description="Run the graph of a launch file. Arguments of the file are given as name=value.")
-    p.add_argument("file", help="launch file (TOML)")
+    p = sub.add_parser("launch", help="run a graph from a launch file or a packaged experiment",
+                       description="Run the graph of a launch file, or of a packaged experiment by name "
+                                   "(phd launch virtual_wall; a path that exists wins). Arguments of the file "
+                                   "are given as name=value.")
+    p.add_argument("file", nargs="?", help="launch file (TOML), or the name of a packaged experiment")
     p.add_argument("arguments", nargs="*", metavar="name=value", help="launch-file arguments")
     p.add_argument("--run-dir", help="run directory (default: runs/<time>-<name>/)")
     p.add_argument("--runs", default="runs", help="parent of default run directories (default: ./runs)")
     p.add_argument("--transport", choices=("ipc", "tcp"), default="ipc", help="ipc sockets in the run directory, or tcp on 127.0.0.1")
     p.add_argument("--dry-run", action="store_true", help="check the file and print the wiring; start nothing")
     p.add_argument("--show-args", action="store_true", help="print the file's arguments and exit")
-    add_json(p, "with --dry-run: the wiring as JSON")
+    p.add_argument("--list", action="store_true", help="list the packaged experiments with their descriptions")
+    add_json(p, "with --dry-run: the wiring as JSON; with --list: the experiments")
     p.add_argument("--quiet", action="store_true", help="print nothing but errors")
     p.add_argument("--no-console", action="store_true", help="no live status lines, even on a terminal")
     p.set_defaults(func=cmd_launch)
+
+    i = sub.add_parser("init", help="copy the packaged experiments into a directory to edit",
+                       description="Copy every packaged launch file (experiments, devices, faults, Fig. 7 cases, "
+                                   "viz) into DIR, keeping the tree so the includes resolve; then edit them and "
+                                   "run 'phd launch DIR/virtual_wall.toml'.")
+    i.add_argument("dir", metavar="DIR", help="directory to copy into (created if missing)")
+    i.add_argument("--force", action="store_true", help="overwrite launch files already in DIR")
+    i.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    i.set_defaults(func=cmd_init)
 
     t = sub.add_parser("topic", help="inspect the topics of a running graph").add_subparsers(dest="topic_cmd", metavar="CMD")
     tl = t.add_parser("list", help="topics with their types")

@@ -31,6 +31,7 @@ _NUMBER = r"[-+]?(?:\d[\d.eE+\-]*|\.\d[\d.eE+\-]*|inf(?:inity)?|nan)"
 _NEGATIVE_VALUE = re.compile(rf"^(?=-){_NUMBER}(?:\s*[,;]\s*{_NUMBER})*$", re.IGNORECASE)
 
 
+from passive_haptics import __version__
 from passive_haptics.errors import CliError  # noqa: F401  (re-exported for command modules)
 
 
@@ -88,7 +89,7 @@ def build_parser() -> argparse.ArgumentParser:
         prog="phd",
         description="passive-haptics: analysis, experiments and records for planar brake-based haptic devices.",
     )
-    parser.add_argument("--version", action="version", version="passive-haptics 0.1.0")
+    parser.add_argument("--version", action="version", version=f"passive-haptics {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name, function in COMMANDS:
         try:
