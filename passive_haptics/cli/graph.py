@@ -222,6 +222,122 @@ def _rate_report(stamps: list[int], seqs: list[int]) -> dict | None:
             "std_period_s": statistics.pstdev(periods), "window": len(stamps), "lost": lost}
 
 
+def _topic_info(manifest: dict, topic: str) -> dict:
+    info = manifest["topics"].get(topic)
+    if info is None:
+        raise CliError(f"TOPIC {topic!r}: no such topic (topics: {', '.join(sorted(manifest['topics']))})")
+    return info
+
+
+def cmd_topic_info(args) -> int:
+    """Type, publisher, subscribers and the measured rate of one topic, like ``ros2 topic info -v``."""
+    manifest = manifest_of(args)
+    info = _topic_info(manifest, args.topic)
+    stamps, seqs = [], []
+    if args.duration:
+        with subscribe(manifest, [args.topic], duration_s=args.duration, batch=100000) as sub:
+            for _, msg in sub:
+                stamps.append(msg["stamp_ns"])
+                seqs.append(msg["seq"])
+    rate = _rate_report(stamps, seqs)
+    row = {"topic": args.topic, "type": info["type"], "publisher": info["publisher"],
+           "external": info["publisher"] is None, "endpoint": info["endpoint"], "subscribers": info["subscribers"],
+           "measured_s": args.duration, "messages": len(stamps), "rate_hz": rate["rate_hz"] if rate else 0.0}
+    if args.json:
+        print(json.dumps(row, indent=1))
+        return 0
+    print(f"Topic: {row['topic']}\nType: {row['type']}")
+    print(f"Publisher: {row['publisher'] or '(external: phd topic pub, or a process outside the graph)'}"
+          f"  at {row['endpoint']}")
+    print(f"Subscription count: {len(row['subscribers'])}" + "".join(f"\n  {s}" for s in row["subscribers"]))
+    if args.duration:
+        print(f"Rate: {row['rate_hz']:.3f} Hz ({row['messages']} messages in {args.duration:g} s)")
+    return 0
+
+
+def _message_from_text(text: str, mtype) -> dict:
+    """The body of a message of ``mtype`` from YAML or JSON (``'{q_rad: [0.1, 0.2], ...}'``), checked."""
+    import yaml
+
+    from passive_haptics.messages import MessageError
+    from passive_haptics.messages.schema import HEADER_NAMES
+
+    try:
+        values = yaml.safe_load(text) if text.strip() else {}
+    except yaml.YAMLError as exc:
+        raise CliError(f"VALUES: not YAML or JSON ({str(exc).splitlines()[0]})") from None
+    if values is None:
+        values = {}
+    if not isinstance(values, dict):
+        raise CliError(f"VALUES: expected a map of field: value, got {type(values).__name__}")
+    body = {k: v for k, v in values.items() if k not in HEADER_NAMES}  # the header is stamped on publish
+    try:
+        msg = mtype.make(**body)
+        mtype.validate({**msg, "seq": 0, "stamp_ns": 0, "source_stamp_ns": 0})
+    except MessageError as exc:
+        raise CliError(f"VALUES: {mtype.name}: {exc}") from None
+    return msg
+
+
+def cmd_topic_pub(args) -> int:
+    """Publish messages on a topic the graph declares ``[[external]]``: bind its endpoint, wait for the graph's
+    subscribers, then publish (once, or at ``--rate`` until ``-n`` or Ctrl-C)."""
+    import zmq
+
+    from passive_haptics.graph.bus import Publisher
+    from passive_haptics.messages import MessageError, lookup
+
+    manifest = manifest_of(args)
+    info = _topic_info(manifest, args.topic)
+    if info["publisher"] is not None:
+        raise CliError(f"TOPIC {args.topic!r}: published by node {info['publisher']} inside the graph; phd topic pub "
+                       f"publishes only topics the launch file declares [[external]] (docs/launch.md)")
+    try:
+        mtype = lookup(args.type)
+    except MessageError as exc:
+        raise CliError(f"TYPE: {exc}") from None
+    if mtype.name != info["type"]:
+        raise CliError(f"TYPE {args.type!r}: topic {args.topic!r} carries {info['type']}")
+    body = _message_from_text(args.values, mtype)
+    count = args.count if args.count is not None else (None if args.rate else 1)
+    ctx = zmq.Context()
+    try:
+        pub = Publisher(ctx, info["endpoint"], validate=True)
+    except zmq.ZMQError as exc:
+        ctx.term()
+        raise CliError(f"TOPIC {args.topic!r}: cannot bind its endpoint {info['endpoint']} ({exc}); "
+                       f"is another publisher on it?") from None
+    stop = {"now": False}
+    old = signal.signal(signal.SIGINT, lambda *a: stop.update(now=True))
+    sent = 0
+    try:
+        wanted = len(info["subscribers"])
+        end = time.monotonic() + args.wait
+        while pub.subscriptions[args.topic] < wanted and time.monotonic() < end and not stop["now"]:
+            if pub.sock.poll(50):
+                pub.drain_subscriptions()
+        if pub.subscriptions[args.topic] < wanted and not args.quiet:
+            print(f"# {pub.subscriptions[args.topic]} of {wanted} subscribers connected within {args.wait:g} s; "
+                  f"publishing anyway", file=sys.stderr)
+        period = 1.0 / args.rate if args.rate else 0.0
+        next_at = time.monotonic()
+        while not stop["now"] and (count is None or sent < count):
+            msg = pub.publish(args.topic, mtype, dict(body))
+            sent += 1
+            if not args.quiet:
+                print(f"publishing #{sent}: {json.dumps({k: v for k, v in msg.items() if k != 'type'})}", flush=True)
+            if count is not None and sent >= count:
+                break
+            next_at += period
+            while not stop["now"] and time.monotonic() < next_at:
+                time.sleep(min(0.05, max(0.0, next_at - time.monotonic())))
+    finally:
+        signal.signal(signal.SIGINT, old)
+        pub.close()  # lingers 200 ms: the last message still goes out
+        ctx.term()
+    return 0
+
+
 # -- phd node -----------------------------------------------------------------
 def _node_subscriptions(manifest: dict, n: dict) -> list[str]:
     """Every topic a node is wired to: its ports' topics and, for a recorder (subscribes_all), each topic
@@ -386,6 +502,30 @@ def register(sub) -> None:
                     help="stop after this many seconds, > 0 (default: until Ctrl-C)")
     add_json(th, "print the last report as JSON at the end")
     th.set_defaults(func=cmd_topic_hz)
+
+    ti = t.add_parser("info", help="type, publisher, subscribers and rate of a topic")
+    ti.add_argument("topic")
+    add_run_dir(ti)
+    ti.add_argument("--duration", type=float, default=1.0,
+                    help="seconds to measure the rate over (0: do not measure; default: 1)")
+    add_json(ti)
+    ti.set_defaults(func=cmd_topic_info)
+    tp = t.add_parser("pub", help="publish messages on a topic the launch file declares [[external]]",
+                      description="Bind the endpoint of a topic the launch file declares [[external]], wait for the "
+                                  "graph's subscribers to connect, and publish VALUES (YAML or JSON: the message's "
+                                  "fields; the header is stamped) once, or at --rate until -n or Ctrl-C. A topic a "
+                                  "node of the graph publishes is refused: its subscribers listen to that node only.")
+    tp.add_argument("topic")
+    tp.add_argument("type", help="message type (phd msg list), checked against the topic's")
+    tp.add_argument("values", nargs="?", default="{}", help="the fields as YAML or JSON, e.g. '{q_rad: [0.1, 0.2]}'")
+    add_run_dir(tp)
+    tp.add_argument("-r", "--rate", type=float, default=0.0, help="publish at this many Hz (default: once)")
+    tp.add_argument("-n", "--count", type=int_at_least(1), default=None,
+                    help="publish N ≥ 1 messages (default: 1, or until Ctrl-C with --rate)")
+    tp.add_argument("--wait", type=float, default=5.0,
+                    help="seconds to wait for the topic's subscribers to connect (default: 5)")
+    tp.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    tp.set_defaults(func=cmd_topic_pub)
 
     n = sub.add_parser("node", help="nodes of a running graph, or a node module's declarations").add_subparsers(dest="node_cmd", metavar="CMD")
     nl = n.add_parser("list", help="nodes with pids and state")
