@@ -455,7 +455,8 @@ def register(sub) -> None:
                        description="Run the graph of a launch file, or of a packaged experiment by name "
                                    "(phd launch virtual_wall; a path that exists wins). Arguments of the file "
                                    "are given as name=value.")
-    p.add_argument("file", nargs="?", help="launch file (TOML), or the name of a packaged experiment")
+    p.add_argument("file", nargs="?", help="launch file (TOML), or the name of a packaged experiment"
+                   ).complete = {"bash": "_shtab_compgen_files", "zsh": "_files", "tcsh": "f"}  # shtab.FILE
     p.add_argument("arguments", nargs="*", metavar="name=value", help="launch-file arguments")
     p.add_argument("--run-dir", help="run directory (default: runs/<time>-<name>/)")
     p.add_argument("--runs", default="runs", help="parent of default run directories (default: ./runs)")

@@ -23,7 +23,10 @@ COMMANDS = (
     ("passive_haptics.cli.graph", "register_replay"),     # replay
     ("passive_haptics.cli.graph", "register_record"),     # record
     ("passive_haptics.cli.logs", "register_log"),         # log info|export|plot|cat|diff
+    ("passive_haptics.cli.main", "register_completion"),  # completion bash|zsh
 )
+
+COMPLETION_SHELLS = ("bash", "zsh", "tcsh")
 
 # A list of numbers whose first starts with '-': "-1,0", "-1e-3", "-1,0;0,-1" (matrix rows
 # split by ';'), "-inf,0" (refused later, by name, rather than as an unknown option).
@@ -82,6 +85,23 @@ def gather_launch_arguments(argv: list[str]) -> list[str]:
         if not tok.startswith("-") and (k == 0 or rest[k - 1] not in _LAUNCH_VALUED):
             return ["launch", *rest[:k + 1], *assigns, *rest[k + 1:]]
     return ["launch", *rest, *assigns]
+
+
+def cmd_completion(args) -> int:
+    """The shell completion script for ``phd`` (shtab), from the parser itself: every command and option."""
+    import shtab
+
+    sys.stdout.write(shtab.complete(build_parser(), shell=args.shell))
+    return 0
+
+
+def register_completion(sub) -> None:
+    p = sub.add_parser("completion", help="print the shell completion script (bash, zsh, tcsh)",
+                       description="Print a completion script for phd. bash: add "
+                                   "'eval \"$(phd completion bash)\"' to ~/.bashrc; zsh: "
+                                   "'phd completion zsh > ~/.zfunc/_phd' with ~/.zfunc on fpath before compinit.")
+    p.add_argument("shell", choices=COMPLETION_SHELLS)
+    p.set_defaults(func=cmd_completion)
 
 
 def build_parser() -> argparse.ArgumentParser:

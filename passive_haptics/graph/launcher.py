@@ -62,6 +62,18 @@ def _exec_setup(priority: int):
     return setup
 
 
+def console_mode(stream, environ=os.environ) -> tuple[bool, bool]:
+    """(live status lines, colour) for ``stream``: live lines on a terminal that can move the cursor (not
+    ``TERM=dumb``); colour on top of that unless ``NO_COLOR`` is set to anything (https://no-color.org)."""
+    live = stream.isatty() and environ.get("TERM", "") != "dumb"
+    return live, live and not environ.get("NO_COLOR")
+
+
+# the state column of the live console: running green, on the way yellow, gone red (ANSI SGR colours)
+_STATE_COLOURS = {"running": "32", "ready": "33", "starting": "33", "respawning": "33", "alive": "32",
+                  "exited": "31", "silent": "31", "stopping": "33"}
+
+
 @dataclass
 class Child:
     spec: NodeSpec
@@ -85,7 +97,9 @@ class Launcher:
         self.desc = desc
         self.run_dir = os.path.abspath(run_dir)
         self.transport = transport
-        self.console = sys.stdout.isatty() if console is None else console
+        live, self.colour = console_mode(sys.stdout)
+        self.console = live if console is None else console
+        self.colour = self.colour and self.console
         self.quiet = quiet
         self.children = [Child(n) for n in desc.nodes]
         self.ctx = zmq.Context()
@@ -473,7 +487,8 @@ class Launcher:
                 rate = f"{topic} {hz:8.1f} Hz"
             cnt = st["counters"] if st else {}
             errs = cnt.get("decode_errors", 0) + cnt.get("handler_errors", 0)
-            lines.append(f"  {c.spec.name:<22} {state:<9} pid {c.proc.pid if c.proc else '-':<8} {rate:<32} rx {cnt.get('received', 0):>8} err {errs}")
+            shown = f"\x1b[{_STATE_COLOURS[state]}m{state:<9}\x1b[0m" if self.colour and state in _STATE_COLOURS else f"{state:<9}"
+            lines.append(f"  {c.spec.name:<22} {shown} pid {c.proc.pid if c.proc else '-':<8} {rate:<32} rx {cnt.get('received', 0):>8} err {errs}")
         return lines
 
     def _draw(self) -> None:

@@ -1,0 +1,100 @@
+"""Shell completion (phd completion) and the live console's NO_COLOR / TERM=dumb, seen through a real terminal."""
+
+from __future__ import annotations
+
+import io
+import os
+import pty
+import re
+import select
+import shutil
+import subprocess
+import sys
+import time
+
+import pytest
+
+from graphutil import REPO
+from passive_haptics.cli import main
+from passive_haptics.graph.launcher import console_mode
+
+
+SGR_COLOUR = re.compile(rb"\x1b\[3\dm")
+
+
+class _Tty(io.StringIO):
+    def isatty(self):
+        return True
+
+
+@pytest.mark.parametrize("tty, env, expected", [
+    (True, {"TERM": "xterm-256color"}, (True, True)),
+    (True, {"TERM": "xterm", "NO_COLOR": "1"}, (True, False)),
+    (True, {"TERM": "xterm", "NO_COLOR": ""}, (True, True)),  # set but empty: no effect (no-color.org)
+    (True, {"TERM": "dumb"}, (False, False)),
+    (False, {"TERM": "xterm"}, (False, False)),
+])
+def test_console_mode(tty, env, expected):
+    assert console_mode(_Tty() if tty else io.StringIO(), env) == expected
+
+
+def test_completion_prints_a_script_that_completes_commands_and_options(capsys):
+    assert main(["completion", "bash"]) == 0
+    script = capsys.readouterr().out
+    assert "_shtab_phd" in script
+    assert main(["completion", "zsh"]) == 0
+    assert "#compdef phd" in capsys.readouterr().out
+    if shutil.which("bash") is None:
+        pytest.skip("no bash to run the completion with")
+
+    def complete(*words):
+        line = " ".join(words)
+        r = subprocess.run(["bash", "-c", f'source /dev/stdin; COMP_WORDS=({line}); COMP_CWORD={len(words) - 1}; '
+                                          f'_shtab_phd phd {words[-1]} {words[-2]}; echo "${{COMPREPLY[@]}}"'],
+                           input=script, capture_output=True, text=True, timeout=30)
+        assert r.returncode == 0, r.stderr
+        return r.stdout.split()
+
+    assert complete("phd", "topic", "p") == ["pub"]
+    assert complete("phd", "launch", "--l") == ["--list"]
+    assert "completion" in complete("phd", "c")
+
+
+def _console_output(tmp_path, env: dict) -> bytes:
+    """What `phd launch demo` prints on a terminal (a pty) with ``env``."""
+    pid, fd = pty.fork()
+    if pid == 0:  # the child: phd on the pty
+        os.chdir(REPO)
+        os.execve(sys.executable, [sys.executable, "-m", "passive_haptics.cli", "launch", "demo", "duration=2.5",
+                                   "--run-dir", str(tmp_path / "run")],
+                  {**{k: v for k, v in os.environ.items() if k not in ("NO_COLOR", "TERM")}, **env})
+    out = b""
+    end = time.monotonic() + 90
+    try:
+        while time.monotonic() < end:
+            if select.select([fd], [], [], 1.0)[0]:
+                try:
+                    chunk = os.read(fd, 65536)
+                except OSError:  # the child closed the pty
+                    break
+                if not chunk:
+                    break
+                out += chunk
+    finally:
+        done, status = os.waitpid(pid, os.WNOHANG)
+        if not done:
+            os.kill(pid, 9)
+            os.waitpid(pid, 0)
+        os.close(fd)
+    assert b"[launch] stopped" in out, out[-2000:]
+    return out
+
+
+@pytest.mark.process
+def test_the_live_console_on_a_terminal_honours_no_color_and_term_dumb(tmp_path):
+    coloured = _console_output(tmp_path / "a", {"TERM": "xterm"})
+    assert SGR_COLOUR.search(coloured) and b"F\x1b[J" in coloured  # coloured states, redrawn lines
+    plain = _console_output(tmp_path / "b", {"TERM": "xterm", "NO_COLOR": "1"})
+    assert b"running" in plain and b"F\x1b[J" in plain and not SGR_COLOUR.search(plain)
+    dumb = _console_output(tmp_path / "c", {"TERM": "dumb"})
+    assert b"\x1b" not in dumb and b"[launch] graph started" in dumb
