@@ -193,7 +193,7 @@ def test_decoded_carries_the_message_timestamp(codec):
 def test_other_ids_scaling_and_sizes_come_from_the_dbc(tmp_path):
     text = dbc_text()
     # ENCODER_0 moved to 0x300
-    text = re.sub(r"(BO_|CM_ BO_|CM_ SG_|BA_ \"GenMsgCycleTime\" BO_) 256\b", r"\1 768", text)
+    text = re.sub(r"(BO_|CM_ BO_|CM_ SG_|VAL_|BA_ \"\w+\" BO_) 256\b", r"\1 768", text)
     # torque: 32-bit signal at 0.1 mN.m in an 8-byte frame, +-1000 N.m
     def torque32(m: re.Match) -> str:
         return (m.group(1) + "8" + m.group(2)
@@ -227,7 +227,7 @@ def test_other_ids_scaling_and_sizes_come_from_the_dbc(tmp_path):
 
 
 def test_extended_ids_and_big_endian_signals_from_the_dbc(tmp_path):
-    text = re.sub(r"(BO_|CM_ BO_|CM_ SG_|BA_ \"GenMsgCycleTime\" BO_) 256\b", r"\1 %d" % (0x18FF0100 | 0x80000000),
+    text = re.sub(r"(BO_|CM_ BO_|CM_ SG_|VAL_|BA_ \"\w+\" BO_) 256\b", r"\1 %d" % (0x18FF0100 | 0x80000000),
                   dbc_text())
     text = text.replace("tau_h : 0|16@1- (0.001,0)", "tau_h : 7|16@0- (0.001,0)")  # Motorola byte order
     codec = DeviceCodec(write_dbc(tmp_path, text))
@@ -303,3 +303,48 @@ def test_bus_load_at_1_khz_for_two_joints_by_hand(codec):
     assert rates["ENCODER_1"] == 1000.0 and rates["BRAKE_STATUS_1"] == 100.0 and rates["HEARTBEAT_2"] == 10.0
     with pytest.raises(ValueError, match="NOPE"):
         codec.bus_load(1000.0, frames={"NOPE": 1.0})
+
+
+# -- the DBC for the standard tools: value tables and send types -----------
+def test_cantools_decodes_fault_and_status_bits_to_names(codec):
+    import subprocess
+    import sys
+
+    import cantools
+
+    from passive_haptics.can import EncoderStatus, TorqueStatus
+
+    db = cantools.database.load_file(DEFAULT_DBC)
+    fault = BrakeFault.COMMAND_TIMEOUT | BrakeFault.BAD_COUNTER
+    msg = codec.brake_status_frame(0, 2.0, int(fault), counter=3)
+    decoded = db.decode_message(msg.arbitration_id, msg.data)
+    assert str(decoded["fault"]) == "COMMAND_TIMEOUT|BAD_COUNTER" and decoded["fault"].value == int(fault)
+    assert codec.decode(msg).values["fault"] == int(fault)  # the codec still reads the number
+    assert str(db.decode_message(0x210, codec.brake_status_frame(0, 0.0, 0, 0).data)["fault"]) == "OK"
+    # every combination of every flag field has its name, and it is the codec's
+    for name, signal, flags in (("ENCODER_0", "status", EncoderStatus), ("TORQUE_1", "status", TorqueStatus),
+                                ("BRAKE_STATUS_7", "fault", BrakeFault)):
+        choices = db.get_message_by_name(name).get_signal_by_name(signal).choices
+        assert len(choices) == 1 << len(flags)
+        for value, text in choices.items():
+            assert text == ("|".join(m.name for m in flags if value & m) or "OK")
+    hb = db.decode_message(0x701, codec.heartbeat_frame(1, BoardState.FAULT, 0).data)
+    assert str(hb["state"]) == "FAULT"
+    assert str(db.decode_message(0x200, codec.brake_command_frame(0, 1.0, True, 0).data)["enable"]) == "DRIVE"
+    # the command-line tool prints the names (candump format on stdin)
+    line = f"  vcan0  {msg.arbitration_id:03X}   [4]  {' '.join(f'{b:02X}' for b in msg.data)}\n"
+    r = subprocess.run([sys.executable, "-m", "cantools", "decode", "--single-line", DEFAULT_DBC], input=line,
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+    assert "BRAKE_STATUS_0(current: 2.0 A, fault: COMMAND_TIMEOUT|BAD_COUNTER, counter: 3)" in r.stdout
+
+
+def test_every_frame_has_a_send_type():
+    import cantools
+
+    db = cantools.database.load_file(DEFAULT_DBC)
+    send = {m.name: m.send_type for m in db.messages}
+    assert {send[f"ENCODER_{i}"] for i in range(J)} == {"Cyclic"} == {send[f"TORQUE_{i}"] for i in range(J)}
+    assert {send[f"BRAKE_CMD_{i}"] for i in range(J)} == {"Spontaneous"}  # one per command the brake node computes
+    assert {send[f"BRAKE_STATUS_{i}"] for i in range(J)} == {"CyclicAndSpontaneous"}  # 100 Hz and on a fault change
+    assert {send[f"HEARTBEAT_{b}"] for b in range(3)} == {"Cyclic"}
