@@ -5,7 +5,7 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 TSTAMP := $(VENV)/.installed-test
 
-.PHONY: demo test explore venv bench clean
+.PHONY: demo test explore venv bench clean check-min
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -36,5 +36,15 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_mechanism.py
 	$(BIN)/python benchmarks/bench_bus.py
 
+# the lowest version of every dependency pyproject.toml allows (tools/min_constraints.py), installed into
+# .venv-min, then the tests that need no processes: a lower bound below an API the code uses fails here
+MIN := .venv-min
+check-min:
+	$(PYTHON) -m venv $(MIN)
+	$(PYTHON) tools/min_constraints.py > $(MIN)/constraints.txt
+	$(MIN)/bin/python -m pip install --quiet -c $(MIN)/constraints.txt -e '.[test]'
+	cat $(MIN)/constraints.txt
+	$(MIN)/bin/python -m pytest -q -m "not process" -p no:cacheprovider
+
 clean:
-	rm -rf $(VENV) build *.egg-info runs
+	rm -rf $(VENV) $(MIN) build *.egg-info runs
