@@ -3,32 +3,17 @@
 from __future__ import annotations
 
 import json
-import os
-import socket
 import subprocess
 import sys
 
 import pytest
 
 from graphutil import REPO, Graph, phd, wait_for, write
+from test_graph_process import free_port, read_tap
 
 pytestmark = pytest.mark.process
 
 STATE = "{q_rad: [0.5, 0.6], qdot_rad_s: [0, 0], tau_h_N_m: [0.0, 0.0], valid: [true, true]}"
-
-
-def free_port():
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def read_tap(run_dir):
-    path = os.path.join(run_dir, "tap.jsonl")
-    if not os.path.exists(path):
-        return []
-    with open(path) as fh:
-        return [json.loads(line) for line in fh if line.endswith("\n")]
 
 
 @pytest.fixture
