@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import collections
 import json
+import math
 import os
 import signal
 import statistics
@@ -231,6 +232,8 @@ def _topic_info(manifest: dict, topic: str) -> dict:
 
 def cmd_topic_info(args) -> int:
     """Type, publisher, subscribers and the measured rate of one topic, like ``ros2 topic info -v``."""
+    if not (math.isfinite(args.duration) and args.duration >= 0):
+        raise CliError(f"--duration {args.duration}: expected a finite number of seconds ≥ 0 (0: no rate)")
     manifest = manifest_of(args)
     info = _topic_info(manifest, args.topic)
     stamps, seqs = [], []
@@ -287,6 +290,8 @@ def cmd_topic_pub(args) -> int:
     from passive_haptics.graph.bus import Publisher
     from passive_haptics.messages import MessageError, lookup
 
+    if not (math.isfinite(args.rate) and args.rate >= 0):
+        raise CliError(f"--rate {args.rate}: expected a finite rate ≥ 0 Hz (0: once)")
     manifest = manifest_of(args)
     info = _topic_info(manifest, args.topic)
     if info["publisher"] is not None:
