@@ -102,7 +102,7 @@ def test_the_live_console_on_a_terminal_honours_no_color_and_term_dumb(tmp_path)
 
 def test_topic_pub_and_info_refuse_bad_numbers_before_looking_for_a_graph(tmp_path, capsys):
     assert main(["topic", "pub", "js", "JointState", "--rate", "-1", "--runs", str(tmp_path)]) == 2
-    assert "--rate -1.0: expected a finite rate" in capsys.readouterr().err
+    assert "--rate -1: must be a finite number ≥ 0" in capsys.readouterr().err
     assert main(["topic", "info", "js", "--duration", "inf", "--runs", str(tmp_path)]) == 2
     assert "--duration inf" in capsys.readouterr().err
     assert main(["topic", "info", "js", "--runs", str(tmp_path)]) == 2

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import collections
 import json
-import math
 import os
 import signal
 import statistics
@@ -17,7 +16,7 @@ import sys
 import time
 
 from passive_haptics.cli import experiments
-from passive_haptics.cli.args import add_json, add_run_dir, int_at_least, positive_seconds, split_list
+from passive_haptics.cli.args import add_json, add_run_dir, in_range, int_at_least, positive_seconds, split_list
 from passive_haptics.errors import CliError
 from passive_haptics.graph.client import GraphClient, GraphNotFound, Subscription, UnknownTopic, load_manifest, pid_alive
 
@@ -232,8 +231,7 @@ def _topic_info(manifest: dict, topic: str) -> dict:
 
 def cmd_topic_info(args) -> int:
     """Type, publisher, subscribers and the measured rate of one topic, like ``ros2 topic info -v``."""
-    if not (math.isfinite(args.duration) and args.duration >= 0):
-        raise CliError(f"--duration {args.duration}: expected a finite number of seconds ≥ 0 (0: no rate)")
+    in_range(args.duration, "--duration", 0.0, 3600.0, "s (0: no rate)")
     manifest = manifest_of(args)
     info = _topic_info(manifest, args.topic)
     stamps, seqs = [], []
@@ -290,8 +288,8 @@ def cmd_topic_pub(args) -> int:
     from passive_haptics.graph.bus import Publisher
     from passive_haptics.messages import MessageError, lookup
 
-    if not (math.isfinite(args.rate) and args.rate >= 0):
-        raise CliError(f"--rate {args.rate}: expected a finite rate ≥ 0 Hz (0: once)")
+    in_range(args.rate, "--rate", 0.0, 1e5, "Hz (0: once)")
+    in_range(args.wait, "--wait", 0.0, 3600.0, "s")
     manifest = manifest_of(args)
     info = _topic_info(manifest, args.topic)
     if info["publisher"] is not None:
