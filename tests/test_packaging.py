@@ -142,3 +142,18 @@ def test_the_wheel_runs_the_experiments_from_a_fresh_environment(tmp_path):
     r = sh(phd, "launch", "lab/virtual_wall.toml", "device=can", "faults=stuck", "--dry-run")
     assert "can_sensing" in r.stdout
     assert sh(phd, "--version").stdout.strip() == f"passive-haptics {passive_haptics.__version__}"
+
+
+def test_min_constraints_pin_every_dependency_to_its_lower_bound():
+    r = subprocess.run([sys.executable, os.path.join(REPO, "tools", "min_constraints.py")], capture_output=True,
+                       text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+    pins = dict(line.split("==") for line in r.stdout.split())
+    with open(os.path.join(REPO, "pyproject.toml"), "rb") as fh:
+        project = tomllib.load(fh)["project"]
+    declared = project["dependencies"] + project["optional-dependencies"]["viz"] + project["optional-dependencies"]["analysis"]
+    assert len(pins) == len(declared)
+    for req in declared:
+        name, _, low = req.partition(">=")
+        assert pins[name.strip()] == low.split(",")[0].strip(), req
+    assert pins["mcap"] == "1.1" and pins["python-can"] == "4.6"
