@@ -25,7 +25,10 @@ COMMANDS = (
     ("passive_haptics.cli.logs", "register_log"),         # log info|export|plot|cat|diff
     ("passive_haptics.cli.sweep", "register_sweep"),      # sweep
     ("passive_haptics.cli.keys", "register"),             # keys create|list
+    ("passive_haptics.cli.main", "register_completion"),  # completion bash|zsh
 )
+
+COMPLETION_SHELLS = ("bash", "zsh", "tcsh")
 
 # A list of numbers whose first starts with '-': "-1,0", "-1e-3", "-1,0;0,-1" (matrix rows
 # split by ';'), "-inf,0" (refused later, by name, rather than as an unknown option).
@@ -33,6 +36,7 @@ _NUMBER = r"[-+]?(?:\d[\d.eE+\-]*|\.\d[\d.eE+\-]*|inf(?:inity)?|nan)"
 _NEGATIVE_VALUE = re.compile(rf"^(?=-){_NUMBER}(?:\s*[,;]\s*{_NUMBER})*$", re.IGNORECASE)
 
 
+from passive_haptics import __version__
 from passive_haptics.errors import CliError  # noqa: F401  (re-exported for command modules)
 
 
@@ -85,12 +89,29 @@ def gather_launch_arguments(argv: list[str]) -> list[str]:
     return ["launch", *rest, *assigns]
 
 
+def cmd_completion(args) -> int:
+    """The shell completion script for ``phd`` (shtab), from the parser itself: every command and option."""
+    import shtab
+
+    sys.stdout.write(shtab.complete(build_parser(), shell=args.shell))
+    return 0
+
+
+def register_completion(sub) -> None:
+    p = sub.add_parser("completion", help="print the shell completion script (bash, zsh, tcsh)",
+                       description="Print a completion script for phd. bash: add "
+                                   "'eval \"$(phd completion bash)\"' to ~/.bashrc; zsh: "
+                                   "'phd completion zsh > ~/.zfunc/_phd' with ~/.zfunc on fpath before compinit.")
+    p.add_argument("shell", choices=COMPLETION_SHELLS)
+    p.set_defaults(func=cmd_completion)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="phd",
         description="passive-haptics: analysis, experiments and records for planar brake-based haptic devices.",
     )
-    parser.add_argument("--version", action="version", version="passive-haptics 0.1.0")
+    parser.add_argument("--version", action="version", version=f"passive-haptics {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name, function in COMMANDS:
         try:
