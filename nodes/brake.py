@@ -41,7 +41,9 @@ class Brake(Node):
     }
     subscribes = {
         "brake_command": Sub(BrakeCommand, "from the planner"),
-        "joint_state": Sub(JointState, "for the sign limit and the stale-state watchdog"),
+        # read when a command arrives or the watchdog looks, never a wake-up of its own: the sign limit needs
+        # the newest velocity when a command comes, the watchdog the state's time when it looks
+        "joint_state": Sub(JointState, "for the sign limit and the stale-state watchdog", wakes=False),
     }
 
     class Params(CanBusParams):
@@ -86,7 +88,9 @@ class Brake(Node):
         self.bus = None
         self.watchdog = Watchdog(self.clock, p.command_timeout_s, p.state_timeout_s,
                                  drivers=n if p.output == "can" else 0, driver_status_timeout_s=p.driver_status_timeout_s)
-        self.clock.supervise(p.watchdog_period_s, self.check_watchdog)  # from the first moment, start or not
+        # from the first moment, start or not; put off by every command while no driver board is supervised
+        # (what the look checks is met while commands come: no wake-up of its own between them)
+        self.watchdog_look = self.clock.supervise(p.watchdog_period_s, self.check_watchdog)
         self.add_timer(1.0 / p.status_rate_hz, self.publish_brake_status)
         self.measured = [0.0] * n
         self.fault = [0] * n
@@ -127,6 +131,8 @@ class Brake(Node):
         if out.torque_limited:
             self.count("torque_limited", out.torque_limited)
         self.watchdog.engage()
+        if self.watchdog_look is not None and self.bus is None:
+            self.watchdog_look.postpone()
         self.drive(out.current_A, msg["source_stamp_ns"])
 
     def drive(self, current: list, source_stamp_ns: int | None) -> None:

@@ -31,7 +31,9 @@ class SimDeviceNode(Node):
         "device_truth": Pub(DeviceTruth, "true state per tick"),
         "events": Pub(Event, "experiment_start, phase changes of the hand's script, experiment_stop"),
     }
-    subscribes = {"brake_drive": Sub(BrakeDrive, "brake currents", latest=False)}
+    # realtime: read at the tick (the drive is held until then anyway), not a wake-up of its own; lockstep:
+    # the drive ends the tick, so it wakes the device (``wakes``)
+    subscribes = {"brake_drive": Sub(BrakeDrive, "brake currents", latest=False, wakes=False)}
 
     class Params(SimDeviceParams):
         """The simulated device's parameters (the CAN device emulator declares the same)."""
@@ -41,6 +43,9 @@ class SimDeviceNode(Node):
     @classmethod
     def check_params(cls, p) -> None:
         check_sim_device(p)
+
+    def wakes(self, port, decl) -> bool:
+        return decl.wakes or self.clock.paced_by_answers
 
     def setup(self) -> None:
         self.sim = build_device(self.params)

@@ -126,6 +126,10 @@ class Subscriber:
         """Every topic whose name starts with ``prefix`` ('' for all): for loggers and tools."""
         self.sock.setsockopt(zmq.SUBSCRIBE, prefix.encode())
 
+    def readable(self) -> bool:
+        """A message is queued (without blocking: for a socket the loop drains but does not poll)."""
+        return bool(self.sock.getsockopt(_EVENTS) & _POLLIN)
+
     def recv_pending(self, limit: int = 1000) -> list[tuple[bytes, bytes | None]]:
         """Everything queued, without blocking: (topic frame, payload or None when malformed).
 

@@ -62,6 +62,7 @@ class Clock:
 
     name = ""
     emulated_only = False  # True: only an emulated device can keep this clock
+    paced_by_answers = False  # True: a device ticks when its answers come, so they must wake it
 
     def __init__(self, rate_hz: float = DEFAULT_RATE_HZ, lockstep_timeout_s: float = DEFAULT_LOCKSTEP_TIMEOUT_S,
                  host=None, time_ns: Callable[[], int] = time.monotonic_ns):
@@ -98,12 +99,14 @@ class Clock:
         """The ticks of a device node, each calling ``on_tick``; see :class:`Pacer`."""
         raise NotImplementedError
 
-    def supervise(self, period_s: float, callback: Callable[[], None]) -> None:
+    def supervise(self, period_s: float, callback: Callable[[], None]):
         """Run ``callback`` every ``period_s`` of wall-clock time, from the node's first moment: the
         supervision of wall-clock-timed hardware (drivers that must go on reporting, set-points they
         must go on hearing). Realtime only: a lockstep device is emulated (``emulated_only``) and its
         time stands still between samples, so there is nothing to supervise on the wall clock, and a
-        repeated set-point would read as the answer to the next tick."""
+        repeated set-point would read as the answer to the next tick. Returns the node's timer (None on
+        the lockstep clock), which the node may ``postpone`` while what it supervises keeps arriving."""
+        return None
 
     # -- what Deadline, Throttle and Pacer ask of their clock -------------
     def _expired(self, d: "Deadline") -> bool:
@@ -124,8 +127,8 @@ class RealtimeClock(Clock):
     def pacer(self, on_tick: Callable[[], None]) -> "Pacer":
         return RealtimePacer(self, on_tick)
 
-    def supervise(self, period_s: float, callback: Callable[[], None]) -> None:
-        self.host.add_timer(period_s, callback, gated=False)
+    def supervise(self, period_s: float, callback: Callable[[], None]):
+        return self.host.add_timer(period_s, callback, gated=False)
 
     def _expired(self, d: "Deadline") -> bool:
         return self.now_ns() - d.start_ns > d.timeout_s * 1e9
@@ -143,6 +146,7 @@ class LockstepClock(Clock):
 
     name = "lockstep"
     emulated_only = True
+    paced_by_answers = True
 
     def is_stale(self, stamp_ns: int, max_age_s: float) -> bool:
         return False  # the device waits for the graph: no device time passes between a sample and its answer

@@ -90,6 +90,10 @@ class Sub:
     doc: str = ""
     latest: bool = True  # act on the newest sample only (state topics)
     optional: bool = False  # no publisher is not an error
+    # False: the message does not wake the node; it is read (and its handler run) at the node's next
+    # wake-up, before what woke it (a value needed only when something else arrives or a timer runs).
+    # Such ports share a second SUB socket that the loop drains but does not poll.
+    wakes: bool = True
 
 
 @dataclass(frozen=True)
@@ -285,6 +289,12 @@ class Timer:
     def stop(self) -> None:
         self.active = False
 
+    def postpone(self, now_ns: int | None = None) -> None:
+        """The next deadline one period from now (a watchdog's look, put off while what it guards arrives):
+        a timer that only checks a deadline need not wake the node while the deadline keeps being met."""
+        if self.active:
+            self.next_ns = (time.monotonic_ns() if now_ns is None else now_ns) + self.period_ns
+
     def due(self, now_ns: int) -> bool:
         """True when a deadline has passed; moves to the next deadline on the grid start + k·period."""
         if not self.active or now_ns < self.next_ns:
@@ -405,12 +415,16 @@ class Node:
         hwm = {"hwm": config.queue_hwm} if config.queue_hwm else {}
         self._pub = Publisher(self.ctx, config.pub_endpoint, **hwm) if config.pub_endpoint else None
         self._sub = Subscriber(self.ctx, **hwm)
+        self._quiet: Subscriber | None = None  # the ports that do not wake the node (Sub.wakes False)
         for port, decl in self.subscribes.items():
             topic = self._topic_of[port]
             self._routes[topic_frame(topic)] = (port, decl.type, decl.latest)
+            sub = self._sub
+            if not self.wakes(port, decl):
+                sub = self._quiet = self._quiet or Subscriber(self.ctx, **hwm)
             for ep in config.connect.get(topic, []):
-                self._sub.connect(ep)
-            self._sub.subscribe(topic)
+                sub.connect(ep)
+            sub.subscribe(topic)
         if self.subscribes_all:
             # subscribed to all, as the launcher's wiring counts on; unwanted topics are skipped on arrival
             for topic, type_name in config.all_topics.items():
@@ -429,6 +443,15 @@ class Node:
         self._status_timer = self.add_timer(config.status_period_s, self.publish_status, gated=False)
 
     # -- API for subclasses ---------------------------------------------
+    def wakes(self, port: str, decl: Sub) -> bool:
+        """Whether messages of ``port`` wake the node (its declaration's ``wakes``, unless the node says
+        otherwise from its clock: a lockstep device must wake on the answers that pace it)."""
+        return decl.wakes
+
+    def on_ready(self) -> None:
+        """Called once when every expected subscriber is connected, before the graph starts: the moment
+        to publish what the others need before the first sample (a scene)."""
+
     def setup(self) -> None:
         """Called once before the loop starts (sockets exist, parameters are valid)."""
 
@@ -622,6 +645,7 @@ class Node:
             old_wakeup = None
         poller.register(wake_r, zmq.POLLIN)
         code = None
+        quiet = self._quiet
         try:
             self.setup()
             readers = {(s if isinstance(s, int) else s.fileno()): cb for s, cb in self._readers}
@@ -632,6 +656,7 @@ class Node:
                 if not self._started and self._wired():
                     if self.state != "ready":
                         self.state = "ready"
+                        self.on_ready()
                         self.publish_status()  # the launcher starts the graph once all are ready
                     if not self.config.control_endpoint:
                         self._begin()
@@ -651,12 +676,16 @@ class Node:
                             except Exception:
                                 self.counters["handler_errors"] += 1
                                 self.warn(f"reader callback failed:\n{traceback.format_exc()}", key=f"reader:{fd}")
+                if quiet is not None and quiet.readable():
+                    self._dispatch(quiet.recv_pending())  # before what woke the node: it reads the newest values
                 if self._sub.sock in events:
                     self._dispatch(self._sub.recv_pending())
                 elif precise_ns is not None:
                     remaining = precise_ns - time.monotonic_ns()
                     if 0 < remaining < 2_000_000:
                         time.sleep(remaining / 1e9)
+                    if quiet is not None and quiet.readable():
+                        self._dispatch(quiet.recv_pending())  # what came while sleeping, for the timer
                 self._run_timers()
         except Exception:
             traceback.print_exc()
@@ -682,6 +711,8 @@ class Node:
             os.close(wake_r)
             os.close(wake_w)
             self._sub.close()
+            if self._quiet is not None:
+                self._quiet.close()
             if self._pub is not None:
                 self._pub.close()
         return self.exit_code if code is None else code
