@@ -28,6 +28,7 @@ from .types import (
     JointState,
     NodeStatus,
     PlannerDiagnostics,
+    Scene,
     WallContact,
 )
 
@@ -35,5 +36,5 @@ __all__ = [
     "HEADER", "KIND_TEXT", "KINDS", "REGISTRY", "Field", "MessageError", "MessageType", "decode", "encode", "lookup", "value_text",
     "MODE_FREE", "MODE_NAMES", "MODE_RELEASED", "MODE_SLIP", "MODE_STICK",
     "BrakeCommand", "BrakeDrive", "BrakeMode", "BrakeStatus", "DeviceTruth", "Event", "JointState", "NodeStatus",
-    "PlannerDiagnostics", "WallContact",
+    "PlannerDiagnostics", "Scene", "WallContact",
 ]

@@ -45,6 +45,20 @@ WallContact = register(MessageType(
     ),
 ))
 
+Scene = register(MessageType(
+    "Scene", 1,
+    "The virtual environment as the wall node has it now: published when it changes, while a wall moves every "
+    "update_period_s, and as a heartbeat. Who renders contact at the servo rate reads it (the planner).",
+    (
+        Field("scene_version", "int", "", "counts the scene's changes: the same version, the same walls"),
+        Field("scene_json", "str", "", "the scene table at t_s (walls and defaults, the keys of a scene file) as JSON text"),
+        Field("t_s", "float", "s", "scene time of this scene: since the wall node's start"),
+        Field("moving", "bool", "", "true while a wall moves: the next scene follows within update_period_s"),
+        Field("update_period_s", "float", "s", "the republishing period while a wall moves (the scene's age is at most "
+              "this plus one hop)"),
+    ),
+))
+
 BrakeCommand = register(MessageType(
     "BrakeCommand", 1,
     "Brake torques chosen by the passive-force planner.",

@@ -1,42 +1,58 @@
 """Passive-force planner: brake torques that display the wall's force as well as brakes can.
 
-Per wall_contact (computed by the wall node from one joint_state): J from the
-state, τ_Cd = Jᵀ F_Cd (Eq. 5), the passive constraint with stick and slip and
+Per joint_state: the endpoint's contact with the wall node's scene and the
+desired force F_Cd (``environment.contact``, Eq. 1 generalised; the scene is
+read, without waking the node, when the state comes), J from the state,
+τ_Cd = Jᵀ F_Cd (Eq. 5), the passive constraint with stick and slip and
 the pullback release (Eqs. 3-4), displayability in the passive cone (Eq. 8), the
 best displayable approximation, and the locking guard of Section 5
 (``passive_haptics.mechanism.guard``). One brake_command per state, carrying
-that state's stamp as its source stamp.
+that state's stamp as its source stamp; then, off the critical path, the
+state's ``wall_contact`` (for the log, the report and the tools). With
+``contact_node = "wall"`` (the three-hop loop) the contact comes from the wall
+node's ``wall_contact`` instead, paired with its state by source stamp.
 
 Safety: a command is never computed from an invalid or stale state (the
 clock's staleness: on the lockstep clock the device waits, so no state goes
-stale); the brakes are released instead, with the reason in ``release_reason``.
+stale), nor before the first scene came; the brakes are released instead, with
+the reason in ``release_reason``.
 """
 
 from __future__ import annotations
 
+import json
 import math
 
+from passive_haptics.environment import contact, scene_from_dict
 from passive_haptics.graph.node import Node, Pub, Sub, param
 from passive_haptics.mechanism import STRATEGIES, endpoint_and_jacobian, plan_brake_torques, reference_labels
 from passive_haptics.mechanism.guard import LockingGuard, lock_verdict
-from passive_haptics.messages import MODE_FREE, MODE_RELEASED, BrakeCommand, JointState, PlannerDiagnostics, WallContact
-from passive_haptics.parameters import MechanismParams, check_mechanism
+from passive_haptics.messages import (MODE_FREE, MODE_RELEASED, BrakeCommand, JointState, PlannerDiagnostics, Scene,
+                                      WallContact)
+from passive_haptics.parameters import ContactParams, MechanismParams, check_mechanism
 
 KEEP_STATES = 64  # joint states remembered to pair with their wall_contact
 
 
 class Planner(Node):
-    description = "Brake torques from the wall's desired force: Eqs. 3-5, 8, force approximation, locking guard."
+    description = "Contact with the scene and brake torques for its force: Eqs. 1, 3-5, 8, force approximation, locking guard."
     publishes = {
         "brake_command": Pub(BrakeCommand, "one per joint_state, source stamp = that state's stamp"),
+        "wall_contact": Pub(WallContact, "contact and desired force of each planned state, after its command (log, tools)"),
         "planner_diagnostics": Pub(PlannerDiagnostics, "reference forces, cone, desired vs displayed force"),
     }
     subscribes = {
+        "joint_state": Sub(JointState, "device state: the newest is planned"),
+        # read when a state comes: the scene a state is rendered against, never a wake-up of its own
+        "scene": Sub(Scene, "the wall node's walls", wakes=False),
+    }
+    # contact_node = wall: the three-hop loop (the wall node renders contact and sends wall_contact)
+    three_hop_subscribes = {
         "joint_state": Sub(JointState, "device state (every sample kept, to pair with wall_contact)", latest=False),
         "wall_contact": Sub(WallContact, "contact and desired force F_Cd"),
     }
 
-    class Params(MechanismParams):
+    class Params(MechanismParams, ContactParams):
         stick_velocity_rad_s: float = param(0.02, unit="rad/s", doc="stick band δ of Eqs. 3-4", minimum=0.0)
         strategy: str = param("nearest_reference", doc="force approximation when F_Cd is not displayable", choices=STRATEGIES)
         max_state_age_s: float = param(0.005, unit="s", doc="a state older than this (by its stamp, in device time) is stale: release", minimum=0.0)
@@ -50,6 +66,12 @@ class Planner(Node):
                                            "lockstep every rate_hz/diagnostics_rate_hz-th state, so the log is reproducible", minimum=0.0)
 
     params: Params
+
+    @classmethod
+    def ports_for(cls, p) -> tuple[dict, dict]:
+        if p.contact_node == "wall":
+            return {k: v for k, v in cls.publishes.items() if k != "wall_contact"}, dict(cls.three_hop_subscribes)
+        return dict(cls.publishes), dict(cls.subscribes)
 
     @classmethod
     def check_params(cls, p) -> None:
@@ -66,8 +88,20 @@ class Planner(Node):
         self.waiting: dict | None = None  # a wall_contact that came before its joint_state
         self.guard = LockingGuard(p.guard_hold_samples, p.guard_min_tangential_N)
         self.diagnostics_due = self.clock.throttle(p.diagnostics_rate_hz)  # called once per planned state
+        self.scene = None  # none before the wall node's first
+        self.scene_version = None
+        self.renders = p.contact_node == "planner"
+
+    def on_scene(self, msg: dict) -> None:
+        if msg["scene_version"] != self.scene_version:
+            self.scene = scene_from_dict(json.loads(msg["scene_json"]))
+            self.scene_version = msg["scene_version"]
+            self.count("scene_updates")
 
     def on_joint_state(self, msg: dict) -> None:
+        if self.renders:
+            self.render(msg)
+            return
         stamp = msg["stamp_ns"]
         self.states[stamp] = msg
         self.order.append(stamp)
@@ -83,14 +117,31 @@ class Planner(Node):
                                                         displayable=False, release_reason=reason),
                      source_stamp_ns=state_stamp)
 
-    def on_wall_contact(self, wc: dict) -> None:
+    def render(self, js: dict) -> None:
+        """One state: its contact with the scene, the command, then the contact for the log."""
+        stamp = js["stamp_ns"]
+        n = len(js["q_rad"])
         try:
-            self.plan(wc)
+            if self.scene is None:
+                self.release(stamp, "no_scene", n)
+                return
+            if n != self.n:
+                self.plan(js, None)  # released: wrong joint count
+                return
+            (x, y), J = endpoint_and_jacobian(self.links, js["q_rad"], self.T)
+            qd = js["qdot_rad_s"]
+            v = (sum(a * b for a, b in zip(J[0], qd)), sum(a * b for a, b in zip(J[1], qd)))
+            c = contact(self.scene, (x, y), v)
+            wc = WallContact.make(endpoint_m=[x, y], in_contact=c.in_contact, wall_id=c.wall_id,
+                                  penetration_m=c.penetration_m, normal=list(c.normal),
+                                  closest_point_m=list(c.closest_point_m), force_desired_N=list(c.force_N))
+            self.plan(js, wc, J)
         except Exception:
-            self.release(wc["source_stamp_ns"], "planner_error", self.n)  # never leave the last command standing
+            self.release(stamp, "planner_error", n)  # never leave the last command standing
             raise  # counted and logged by the node base
+        self.publish("wall_contact", wc, source_stamp_ns=stamp)  # off the critical path: the command is out
 
-    def plan(self, wc: dict) -> None:
+    def on_wall_contact(self, wc: dict) -> None:
         stamp = wc["source_stamp_ns"]
         js = self.states.get(stamp)
         if js is None:
@@ -101,6 +152,15 @@ class Planner(Node):
                 self.release(self.waiting["source_stamp_ns"], "unpaired_contact", self.n)
             self.waiting = wc
             return
+        try:
+            self.plan(js, wc)
+        except Exception:
+            self.release(stamp, "planner_error", self.n)  # never leave the last command standing
+            raise  # counted and logged by the node base
+
+    def plan(self, js: dict, wc: dict | None, J=None) -> None:
+        """The command for state ``js`` and its contact ``wc`` (None only with the wrong joint count)."""
+        stamp = js["stamp_ns"]
         n = len(js["q_rad"])
         if n != self.n:
             self.warn(f"joint_state has {n} joints, link_lengths_m has {self.n}: releasing", key="joints")
@@ -117,7 +177,8 @@ class Planner(Node):
             self.publish("brake_command", BrakeCommand.make(torque_N_m=[0.0] * n, mode=[MODE_FREE] * n, displayable=True),
                          source_stamp_ns=stamp)
             return
-        _, J = endpoint_and_jacobian(self.links, js["q_rad"], self.T)
+        if J is None:
+            _, J = endpoint_and_jacobian(self.links, js["q_rad"], self.T)
         p = self.params
         plan = plan_brake_torques(J, js["qdot_rad_s"], js["tau_h_N_m"], wc["force_desired_N"], p.stick_velocity_rad_s, p.strategy)
         diag_due = self.diagnostics_due.due()

@@ -1,62 +1,130 @@
-"""Wall: the virtual environment. Per joint_state, the endpoint's contact and the desired force.
+"""Wall: the virtual environment. Owns the scene, publishes it; contact is rendered where it is needed.
 
-Forward kinematics of the state (the mechanism library), the endpoint velocity
-v = J β̇, then ``environment.contact``: penetration Δx, outward normal n_s,
-closest point and F_Cd = k Δx n_s (+ damping into the wall), Eq. 1
-generalised. The scene is the ``walls`` parameter (a list of wall tables) or a
-scene TOML file; see ``passive_haptics.environment.scene``.
+The two-rate split of haptic rendering (CHAI3D's haptic thread against its
+world): this node owns the walls (their geometry, parameters and motion) and
+publishes the ``scene`` when it changes, every ``1/update_rate_hz`` while a
+wall moves, and every ``1/heartbeat_rate_hz`` as a heartbeat. The planner
+computes the contact of each sample with it at the servo rate (the same
+library code, ``environment.contact``), so the critical path is device →
+planner → brake. The scene is the ``walls`` parameter (a list of wall tables,
+each optionally moving: ``velocity_m_s``, ``move_from_s``, ``move_until_s``)
+or a scene TOML file; see ``passive_haptics.environment.scene``. Scene time is
+wall-clock time since the graph started (``t_s`` of the message); the first
+scene goes out when the node is wired, before the first sample.
+
+With ``contact_node = "wall"`` (the three-hop loop, kept for comparison) this
+node also computes, per joint_state, the endpoint's contact and the desired
+force: forward kinematics of the state (the mechanism library), v = J β̇,
+then ``environment.contact`` (penetration Δx, outward normal n_s, closest
+point, F_Cd = k Δx n_s + damping into the wall, Eq. 1 generalised), published
+as ``wall_contact`` for the planner.
 """
 
 from __future__ import annotations
 
+import json
 import os
 
-from passive_haptics.environment import SceneError, contact, scene_from_dict, scene_from_toml_file
+from passive_haptics.environment import SceneError, contact, moving_at, read_scene_table, scene_at, scene_from_dict
 from passive_haptics.graph.node import Node, ParameterError, Pub, Sub, param
 from passive_haptics.mechanism import endpoint_and_jacobian
-from passive_haptics.messages import JointState, WallContact
-from passive_haptics.parameters import MechanismParams, check_mechanism
+from passive_haptics.messages import JointState, Scene, WallContact
+from passive_haptics.parameters import ContactParams, MechanismParams, check_mechanism
 
 
-def load_scene(p):
-    """The scene of the parameters: a file if ``scene_file`` is set, else the ``walls`` list."""
+def load_scene_table(p) -> dict:
+    """The scene table of the parameters, checked: a file if ``scene_file`` is set, else the ``walls`` list."""
     if p.scene_file:
         if p.walls:
             raise ParameterError("scene_file", "give either scene_file or walls, not both")
         if not os.path.isfile(p.scene_file):
             raise ParameterError("scene_file", f"no such file {p.scene_file}")
         try:
-            return scene_from_toml_file(p.scene_file)
+            return read_scene_table(p.scene_file)
         except SceneError as exc:
             raise ParameterError("scene_file", f"{p.scene_file}: {exc}") from None
     table = {"walls": p.walls}
     try:
-        return scene_from_dict(table)
+        scene_from_dict(table)
     except SceneError as exc:
         raise ParameterError.of(exc, default="walls") from None
+    return table
 
 
 class Wall(Node):
-    description = "Contact of the endpoint with the walls and the desired force F_Cd = k Δx n_s (Eq. 1)."
-    publishes = {"wall_contact": Pub(WallContact, "one per joint_state, source stamp = that state's stamp")}
-    subscribes = {"joint_state": Sub(JointState, "device state")}
+    description = "The virtual environment: publishes the scene (walls, their motion); contact per state in the three-hop loop."
+    publishes = {
+        "scene": Pub(Scene, "on a change, every 1/update_rate_hz while a wall moves, every 1/heartbeat_rate_hz"),
+        "wall_contact": Pub(WallContact, "contact_node = wall: one per joint_state, source stamp = that state's stamp"),
+    }
+    subscribes = {"joint_state": Sub(JointState, "contact_node = wall: device state")}
 
-    class Params(MechanismParams):
+    class Params(MechanismParams, ContactParams):
         walls: list[dict] = param([], doc="wall tables: id, type (half_plane|segment|polyline|polygon|circle), geometry, "
-                                                "stiffness_N_m, damping_N_s_m")
+                                                "stiffness_N_m, damping_N_s_m, optionally velocity_m_s, move_from_s, move_until_s")
         scene_file: str = param("", doc="a scene TOML file with [[walls]] tables (instead of walls)")
+        update_rate_hz: float = param(100.0, unit="Hz", doc="scene republished this often while a wall moves", minimum=0.1)
+        heartbeat_rate_hz: float = param(2.0, unit="Hz", doc="scene republished this often while nothing moves", minimum=0.1)
 
     params: Params
 
     @classmethod
+    def ports_for(cls, p) -> tuple[dict, dict]:
+        if p.contact_node == "wall":
+            return dict(cls.publishes), dict(cls.subscribes)
+        return {"scene": cls.publishes["scene"]}, {}
+
+    @classmethod
     def check_params(cls, p) -> None:
         check_mechanism(p)
-        load_scene(p)
+        load_scene_table(p)
 
     def setup(self) -> None:
-        self.scene = load_scene(self.params)
-        self.links = [float(x) for x in self.params.link_lengths_m]
-        self.T = self.params.transmission or None
+        p = self.params
+        self.table = load_scene_table(p)
+        self.moves = any("velocity_m_s" in w for w in self.table["walls"])
+        self.version = 0
+        self.json = ""
+        self.update(0.0)
+        self.t0_ns: int | None = None  # scene time 0: the graph's start
+        self.update_period_s = 1.0 / p.update_rate_hz
+        self.heartbeat_period_s = 1.0 / p.heartbeat_rate_hz
+        self.look_period_s = self.update_period_s if self.moves else self.heartbeat_period_s
+        self.since_published_s = 0.0
+        self.add_timer(self.look_period_s, self.look)
+        if p.contact_node == "wall":
+            self.links = [float(x) for x in p.link_lengths_m]
+            self.T = p.transmission or None
+
+    def update(self, t_s: float) -> bool:
+        """The scene at scene time ``t_s``; True when it changed (a new version)."""
+        static = scene_at(self.table, t_s)
+        text = json.dumps(static, separators=(",", ":"))
+        if text == self.json:
+            return False
+        self.json, self.version = text, self.version + 1
+        self.scene = scene_from_dict(static)
+        return True
+
+    def on_ready(self) -> None:
+        self.publish_scene(0.0)  # before the first sample: the planner renders against it from the start
+
+    def on_start(self) -> None:
+        self.t0_ns = self.clock.now_ns()
+
+    def look(self) -> None:
+        t = 0.0 if self.t0_ns is None else (self.clock.now_ns() - self.t0_ns) / 1e9
+        self.since_published_s += self.look_period_s
+        changed = self.moves and self.update(t)
+        if changed:
+            self.count("scene_changes")
+        if changed or self.since_published_s >= self.heartbeat_period_s - 1e-9:
+            self.publish_scene(t)
+
+    def publish_scene(self, t_s: float) -> None:
+        self.since_published_s = 0.0
+        self.publish("scene", Scene.make(scene_version=self.version, scene_json=self.json, t_s=t_s,
+                                         moving=moving_at(self.table, t_s), update_period_s=self.update_period_s))
 
     def on_joint_state(self, js: dict) -> None:
         (x, y), J = endpoint_and_jacobian(self.links, js["q_rad"], self.T)

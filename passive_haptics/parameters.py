@@ -104,3 +104,14 @@ class ExperimentEvents:
                                                    values={"sim_time_s": self.sim.t_s}))
             return True
         return False
+
+
+CONTACT_NODES = ("planner", "wall")
+
+
+class ContactParams(NodeParams):
+    """Where the contact of each sample with the scene is computed (the wall node and the planner agree on it)."""
+
+    contact_node: str = param("planner", doc="'planner': the planner renders contact against the wall node's scene "
+                              "(device → planner → brake, two hops); 'wall': the wall node computes it per joint_state "
+                              "and sends wall_contact to the planner (three hops, the earlier loop)", choices=CONTACT_NODES)

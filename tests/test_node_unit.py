@@ -232,6 +232,7 @@ def test_brake_watchdog_runs_on_the_devices_clock(tmp_path, clock):
 
 
 def _planner(tmp_path, clock="realtime", rate_hz=1000.0, **params):
+    params.setdefault("contact_node", "wall")  # these tests hand it the wall node's contacts
     from passive_haptics.graph.bus import ipc_endpoint
     from passive_haptics.nodes.planner import Planner
 

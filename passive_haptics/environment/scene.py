@@ -35,7 +35,9 @@ default 'left'; the solid is on the other side); polygon
 ``points_m`` (≥ 3, simple, no zero-width spike); circle ``center_m``, ``radius_m``, ``inside``
 (default false). Every wall: ``id`` (default ``wall<i>``, unique),
 ``stiffness_N_m`` (> 0, default 2000), ``damping_N_s_m`` (≥ 0, default 0),
-``max_depth_m`` (> 0; default 0.05 m for segments and polylines, unlimited otherwise).
+``max_depth_m`` (> 0; default 0.05 m for segments and polylines, unlimited otherwise), and its motion:
+``velocity_m_s`` [vx, vy] from ``move_from_s`` (default 0) until ``move_until_s`` (default: for ever), in
+scene time (``scene_at`` gives the static table at a time; the wall node publishes it).
 ``scene_from_toml_file`` is the one I/O helper: it reads such a table from a file.
 """
 
@@ -53,6 +55,10 @@ DEFAULT_STIFFNESS_N_M = 2000.0
 DEFAULT_THIN_WALL_DEPTH_M = 0.05
 WALL_TYPES = ("half_plane", "segment", "polyline", "polygon", "circle")
 _COMMON = ("id", "type", "stiffness_N_m", "damping_N_s_m", "max_depth_m")
+# A wall's motion (the wall node's, which owns the scene): translated at velocity_m_s from move_from_s
+# (default 0) until move_until_s (default: for ever), in scene time; see ``scene_at``.
+MOTION_KEYS = ("velocity_m_s", "move_from_s", "move_until_s")
+_GEOMETRY_KEYS = {"half_plane": "point_m", "circle": "center_m"}  # the others: points_m
 _TYPE_KEYS = {
     "half_plane": ("point_m", "normal"),
     "segment": ("points_m", "normal_side"),
@@ -242,7 +248,8 @@ def wall_from_dict(table: Mapping[str, Any], key: str = "walls[0].", defaults: M
     kind = table.get("type")
     if kind not in WALL_TYPES:
         raise SceneError(f"{key}type", f"expected one of {', '.join(WALL_TYPES)}, got {kind!r}")
-    check_keys(table, _COMMON + _TYPE_KEYS[kind], key, f"key for a {kind} wall", SceneError)
+    check_keys(table, _COMMON + MOTION_KEYS + _TYPE_KEYS[kind], key, f"key for a {kind} wall", SceneError)
+    _motion(table, key)
     merged = {**(defaults or {}), **table}
     wall_id = merged.get("id", default_id)
     if not isinstance(wall_id, str) or not wall_id:
@@ -289,6 +296,67 @@ def wall_from_dict(table: Mapping[str, Any], key: str = "walls[0].", defaults: M
     return Polyline(**common, points_m=pts, normal_side=side)
 
 
+def _motion(table: Mapping[str, Any], key: str) -> tuple | None:
+    """(velocity (vx, vy) m/s, from s, until s or inf) of a wall table, None when it does not move."""
+    if "velocity_m_s" not in table:
+        for k in MOTION_KEYS[1:]:
+            if k in table:
+                raise SceneError(f"{key}{k}", "a wall's motion needs velocity_m_s")
+        return None
+    v = check_point(table["velocity_m_s"], f"{key}velocity_m_s", SceneError)
+    start = check_number(table.get("move_from_s", 0.0), f"{key}move_from_s", minimum=0.0, error=SceneError)
+    until = math.inf
+    if "move_until_s" in table:
+        until = check_number(table["move_until_s"], f"{key}move_until_s", minimum=start, strict=True, error=SceneError)
+    return v, start, until
+
+
+def scene_at(table: Mapping[str, Any], t_s: float) -> dict:
+    """The scene table at scene time ``t_s``: every moving wall translated by v·(clamp(t, from, until) − from),
+    the motion keys removed, so the result is a static scene (what a ``Scene`` message carries).
+
+    >>> table = {"walls": [{"id": "w", "type": "half_plane", "point_m": [0.0, 0.45], "normal": [0.0, -1.0],
+    ...                     "velocity_m_s": [0.0, 0.01], "move_from_s": 1.0, "move_until_s": 3.0}]}
+    >>> [round(scene_at(table, t)["walls"][0]["point_m"][1], 6) for t in (0.5, 2.0, 9.0)]
+    [0.45, 0.46, 0.47]
+    """
+    walls = []
+    for i, w in enumerate(table["walls"]):
+        motion = _motion(w, f"walls[{i}].")
+        w = {k: v for k, v in w.items() if k not in MOTION_KEYS}
+        if motion is not None:
+            (vx, vy), start, until = motion
+            dt = min(max(t_s, start), until) - start
+            name = _GEOMETRY_KEYS.get(w["type"], "points_m")
+            move = lambda p: [p[0] + vx * dt, p[1] + vy * dt]  # noqa: E731
+            w[name] = [move(p) for p in w[name]] if name == "points_m" else move(w[name])
+        walls.append(w)
+    return {**table, "walls": walls}
+
+
+def moving_at(table: Mapping[str, Any], t_s: float) -> bool:
+    """True while a wall of the scene table moves at scene time ``t_s`` (from ≤ t < until)."""
+    for i, w in enumerate(table["walls"]):
+        motion = _motion(w, f"walls[{i}].")
+        if motion is not None and motion[0] != (0.0, 0.0) and motion[1] <= t_s < motion[2]:
+            return True
+    return False
+
+
+def read_scene_table(path) -> dict:
+    """The table of a scene TOML file (a top-level ``walls`` array and optional defaults), checked; errors name the file."""
+    with open(path, "rb") as f:
+        try:
+            table = tomllib.load(f)
+        except tomllib.TOMLDecodeError as err:
+            raise SceneError(str(path), f"not valid TOML: {err}") from None
+    try:
+        scene_from_dict(table)
+    except SceneError as err:
+        raise SceneError(f"{path}: {err.key}", err.reason) from None
+    return table
+
+
 def scene_from_dict(table: Mapping[str, Any], key: str = "") -> Scene:
     """A ``Scene`` from ``{"walls": [...], [stiffness_N_m, damping_N_s_m, max_depth_m defaults]}``.
 
@@ -314,12 +382,4 @@ def scene_from_dict(table: Mapping[str, Any], key: str = "") -> Scene:
 
 def scene_from_toml_file(path) -> Scene:
     """Read a scene TOML file (a top-level ``walls`` array and optional defaults); errors name the file."""
-    with open(path, "rb") as f:
-        try:
-            table = tomllib.load(f)
-        except tomllib.TOMLDecodeError as err:
-            raise SceneError(str(path), f"not valid TOML: {err}") from None
-    try:
-        return scene_from_dict(table)
-    except SceneError as err:
-        raise SceneError(f"{path}: {err.key}", err.reason) from None
+    return scene_from_dict(read_scene_table(path))
