@@ -1,9 +1,13 @@
 """The closed loop of the virtual-wall experiment versus a raw-pyzmq chain of the same hops, in one run.
 
-    python benchmarks/bench_loop.py [--seconds 5] [--rates 1000,2000] [--repeat 1] [--json] [--keep]
+    python benchmarks/bench_loop.py [--seconds 5] [--rates 1000,2000] [--repeat 1] [--loops planner,wall] [--json] [--keep]
 
 "ours": the realtime virtual-wall experiment (``launch/virtual_wall.toml``,
-``clock=realtime``, logger on) started with ``phd launch`` in a fresh run
+``clock=realtime``, logger on) in its default loop, the planner rendering each
+sample's contact against the wall node's scene (device → planner → brake, two
+hops); "ours-3hop": the same with ``contact=wall``, the wall node computing
+the contact per sample (device → wall → planner → brake, the earlier loop).
+Each is started with ``phd launch`` in a fresh run
 directory for ``--seconds`` of simulated time, then read back from its
 ``log.mcap``. Rates other than the default of its ``rate_hz`` argument (the
 graph's rate, ``[launch] rate_hz``) run a copy of ``virtual_wall.toml`` written
@@ -31,8 +35,9 @@ compute contact, plan and calibration: that is part of the ratio).
 Sensing-to-brake latency, the same span for both: ``brake_drive.stamp_ns −
 brake_drive.source_stamp_ns`` for every brake_drive whose source stamp is the
 stamp of a ``joint_state``, i.e. from the moment the device stamps a sample to
-the moment the brake stamps the drive computed from it: 3 hops (device → wall
-→ planner → brake); the 4th hop, brake_drive back to the device, is not in it.
+the moment the brake stamps the drive computed from it: 2 hops for ours (device
+→ planner → brake), 3 for ours-3hop and raw (device → wall → planner → brake);
+the hop of brake_drive back to the device is not in it.
 Stamps are ``time.monotonic_ns()`` (CLOCK_MONOTONIC, shared by the processes),
 taken right before encoding. Per hop: wall_contact − joint_state, brake_command
 − wall_contact, brake_drive − brake_command, matched by source stamp.
@@ -44,9 +49,10 @@ that never produced a brake_drive (dropped by a latest-value port somewhere
 down the chain), not counting those after the last answered one (in flight
 when the device stopped the run).
 
-Runs are interleaved (per rate: ours, raw, ours, raw, ...) and pooled. Targets
-(1 kHz): p99 sensing-to-brake ≤ 1 ms, zero lost control messages, ours within
-1.3× raw at p50. Nothing asserts a time: the script prints whether each target
+Runs are interleaved (per rate: ours, ours-3hop, raw, ours, ...) and pooled.
+Targets (issue 14; ours): 1 kHz p99 sensing-to-brake ≤ 1 ms in every run, p50 ≤
+400 µs, zero seq gaps, superseded states ≤ 0.1 %, graph CPU ≤ 0.9 cores and ≤
+the raw three-hop chain's; 2 kHz p99 ≤ 700 µs with ≤ 0.5 % unanswered. Nothing asserts a time: the script prints whether each target
 was met. Every process it starts it stops (by pid); the temp dir is removed
 unless ``--keep``.
 """
@@ -81,6 +87,10 @@ CONTROL = ("joint_state", "wall_contact", "brake_command", "brake_drive")
 TOPICS = ("joint_state", "device_truth", "wall_contact", "brake_command", "brake_drive")
 HOPS = (("device→wall", "joint_state", "wall_contact"), ("wall→planner", "wall_contact", "brake_command"),
         ("planner→brake", "brake_command", "brake_drive"))
+HOPS_2 = (("device→planner", "joint_state", "brake_command"), ("planner→brake", "brake_command", "brake_drive"))
+# our kinds: name -> (launch arguments, hops on the critical path)
+OURS = {"ours": (["contact=planner"], HOPS_2), "ours-3hop": (["contact=wall"], HOPS)}
+LOOPS = {"planner": "ours", "wall": "ours-3hop"}
 # The raw chain: our graph's per-tick wiring. name -> (published topic(s), subscribed topics, trigger topic)
 RAW_RELAYS = {
     "wall": ("wall_contact", ("joint_state",), "joint_state"),
@@ -444,17 +454,17 @@ def _pct(x_us: np.ndarray) -> dict:
     return {"n": int(len(x_us)), "p50_us": float(p50), "p99_us": float(p99), "max_us": float(x_us.max())}
 
 
-def analyse(cols: dict, cpu: dict, rate_hz: float) -> dict:
+def analyse(cols: dict, cpu: dict, rate_hz: float, hops: tuple = HOPS) -> dict:
     """Latency, per-hop times, tick period and losses of one run, from the stamps of the control topics."""
     js, bd = cols["joint_state"], cols["brake_drive"]
     states = np.sort(js["stamp_ns"])
     answered = np.isin(bd["source_stamp_ns"], states)
     lat_ns = bd["stamp_ns"][answered] - bd["source_stamp_ns"][answered]
-    hops = {}
-    for label, a, b in HOPS:
+    hop_ns = {}
+    for label, a, b in hops:
         sa = dict(zip(cols[a]["source_stamp_ns"].tolist(), cols[a]["stamp_ns"].tolist()))
         diffs = [s - sa[src] for src, s in zip(cols[b]["source_stamp_ns"].tolist(), cols[b]["stamp_ns"].tolist()) if src in sa]
-        hops[label] = np.array(diffs, dtype=np.int64)
+        hop_ns[label] = np.array(diffs, dtype=np.int64)
     period_ns = np.diff(js["stamp_ns"])
     gaps = {}
     for t in CONTROL:
@@ -466,11 +476,12 @@ def analyse(cols: dict, cpu: dict, rate_hz: float) -> dict:
     # where the unanswered ones stopped: no wall_contact, no brake_command, or no brake_drive
     stopped = {}
     have = states[: last + 1]
-    for t in ("wall_contact", "brake_command", "brake_drive"):
+    for t in [b for _, _, b in hops]:
         reached = np.isin(have, cols[t]["source_stamp_ns"])
         stopped[t] = int(np.count_nonzero(~reached))
         have = have[reached]
-    return {"cpu": cpu, "lat_ns": lat_ns, "hops_ns": hops, "period_ns": period_ns, "rate_hz": rate_hz, "ticks": int(len(states)),
+    lat_p = _pct(lat_ns / 1e3)
+    return {"cpu": cpu, "lat_ns": lat_ns, "lat_p99_us": lat_p["p99_us"], "lat_p50_us": lat_p["p50_us"], "hops_ns": hop_ns, "period_ns": period_ns, "rate_hz": rate_hz, "ticks": int(len(states)),
             "seq_gaps": gaps, "unanswered": unanswered, "unanswered_at": stopped, "in_flight_at_stop": int(len(states) - 1 - last)}
 
 
@@ -483,7 +494,8 @@ def pool(runs: list[dict]) -> dict:
     return {
         "runs": len(runs), "ticks": sum(r["ticks"] for r in runs),
         "sensing_to_brake": _pct(np.concatenate([r["lat_ns"] for r in runs]) / 1e3),
-        "hops": {h: _pct(np.concatenate([r["hops_ns"][h] for r in runs]) / 1e3) for h, _, _ in HOPS},
+        "hops": {h: _pct(np.concatenate([r["hops_ns"][h] for r in runs]) / 1e3) for h in runs[0]["hops_ns"]},
+        "per_run_p99_us": [r["lat_p99_us"] for r in runs], "per_run_p50_us": [r["lat_p50_us"] for r in runs],
         "tick_period": {"nominal_us": nominal_us, "mean_us": float(period.mean()), "std_us": float(period.std()),
                         "p99_us": float(np.percentile(period, 99)), "max_us": float(period.max()),
                         "late_gt_1.5T": int(np.count_nonzero(period > 1.5 * nominal_us))},
@@ -492,51 +504,76 @@ def pool(runs: list[dict]) -> dict:
         "in_flight_at_stop": sum(r["in_flight_at_stop"] for r in runs),
         "lost_control_messages": sum(gaps.values()) + sum(r["unanswered"] for r in runs),
         "cpu_cores": {n: float(np.mean([r["cpu"].get(n, np.nan) for r in runs])) for n in runs[0]["cpu"]},
+        "per_run_cpu_total": [float(sum(r["cpu"].values())) for r in runs],
     }
 
 
 def targets(table: dict) -> list[dict]:
+    """Issue 14's targets, for our default loop ("ours")."""
+    out = []
     row = table.get("1000")
-    if row is None:
-        return []
-    ours = row["ours"]
-    p99, ratio = ours["sensing_to_brake"].get("p99_us", float("inf")), row["ratio_p50"]
-    # Lost = gone in transport (a seq gap). A joint_state left unanswered because a node took the
-    # newer sample of a burst (the latest-value rule of the node base) is superseded, by design,
-    # and shown beside it; both chains, ours and raw, follow that rule.
-    gaps, superseded = sum(ours["seq_gaps"].values()), ours["unanswered_joint_states"]
-    return [
-        {"target": "1 kHz: p99 sensing-to-brake ≤ 1000 µs", "value": f"{p99:.0f} µs", "met": p99 <= 1000.0},
-        {"target": "1 kHz: zero lost control messages (seq gaps)", "value": str(gaps), "met": gaps == 0,
-         "note": f"{superseded} of {ours['ticks']} states superseded by a newer sample (latest value)"},
-        {"target": "1 kHz: ours within 1.3× raw at p50", "value": f"{ratio:.2f}×", "met": ratio <= 1.3},
-    ]
+    if row is not None and "ours" in row:
+        ours = row["ours"]
+        worst = max(ours["per_run_p99_us"])
+        p50 = ours["sensing_to_brake"]["p50_us"]
+        # Lost = gone in transport (a seq gap). A joint_state left unanswered because a node took the
+        # newer sample of a burst (the latest-value rule of the node base) is superseded, by design.
+        gaps, superseded = sum(ours["seq_gaps"].values()), ours["unanswered_joint_states"]
+        frac = superseded / max(1, ours["ticks"])
+        cpu = sum(ours["cpu_cores"].values())
+        raw_cpu = sum(row["raw"]["cpu_cores"].values()) if "raw" in row else float("nan")
+        out += [
+            {"target": "1 kHz: p99 ≤ 1000 µs in every run", "value": f"{worst:.0f} µs", "met": worst <= 1000.0,
+             "note": "per run: " + ", ".join(f"{v:.0f}" for v in ours["per_run_p99_us"])},
+            {"target": "1 kHz: p50 ≤ 400 µs", "value": f"{p50:.0f} µs", "met": p50 <= 400.0},
+            {"target": "1 kHz: zero seq gaps", "value": str(gaps), "met": gaps == 0},
+            {"target": "1 kHz: superseded ≤ 0.1 %", "value": f"{100 * frac:.3f} %", "met": frac <= 0.001,
+             "note": f"{superseded} of {ours['ticks']} states"},
+            {"target": "1 kHz: graph CPU ≤ 0.9 cores", "value": f"{cpu:.2f}", "met": cpu <= 0.9},
+            {"target": "1 kHz: graph CPU ≤ raw three-hop chain's", "value": f"{cpu / raw_cpu:.2f}×", "met": cpu <= raw_cpu,
+             "note": f"raw {raw_cpu:.2f} cores"},
+        ]
+    row = table.get("2000")
+    if row is not None and "ours" in row:
+        ours = row["ours"]
+        p99 = ours["sensing_to_brake"]["p99_us"]
+        frac = ours["unanswered_joint_states"] / max(1, ours["ticks"])
+        out += [
+            {"target": "2 kHz: p99 ≤ 700 µs", "value": f"{p99:.0f} µs", "met": p99 <= 700.0},
+            {"target": "2 kHz: unanswered ≤ 0.5 %", "value": f"{100 * frac:.2f} %", "met": frac <= 0.005,
+             "note": f"{ours['unanswered_joint_states']} of {ours['ticks']} states"},
+        ]
+    return out
 
 
 def print_table(table: dict, seconds: float, repeat: int, tgts: list[dict]) -> None:
     print(f"virtual wall, realtime clock, logger on: {seconds:g} s simulated per run, {repeat} run(s) per rate and kind, "
           "ours and raw interleaved")
-    print("sensing-to-brake = brake_drive stamp − its joint_state's stamp: device → wall → planner → brake, 3 hops")
+    print("sensing-to-brake = brake_drive stamp − its joint_state's stamp: ours device → planner → brake (2 hops); "
+          "ours-3hop and raw device → wall → planner → brake (3 hops)")
     for rate, row in table.items():
         print(f"\n{rate} Hz")
         print(f"  {'':<7} {'sensing-to-brake µs':^30} | {'tick period µs':^40} | lost")
         print(f"  {'':<7} {'n':>6} {'p50':>7} {'p99':>7} {'max':>8} | {'mean':>7} {'std':>7} {'p99':>7} {'max':>8} {'>1.5T':>7} |"
               f" {'total':>5}  (seq gaps, unanswered; in flight at stop)")
-        for kind in ("ours", "raw"):
+        kinds = [k for k in ("ours", "ours-3hop", "raw") if k in row]
+        for kind in kinds:
             s, p = row[kind]["sensing_to_brake"], row[kind]["tick_period"]
             r = row[kind]
-            print(f"  {kind:<7} {s['n']:>6} {s['p50_us']:7.0f} {s['p99_us']:7.0f} {s['max_us']:8.0f} | {p['mean_us']:7.1f} "
+            print(f"  {kind:<9} {s['n']:>6} {s['p50_us']:7.0f} {s['p99_us']:7.0f} {s['max_us']:8.0f} | {p['mean_us']:7.1f} "
                   f"{p['std_us']:7.1f} {p['p99_us']:7.0f} {p['max_us']:8.0f} {p['late_gt_1.5T']:>7} | "
                   f"{r['lost_control_messages']:>5}  ({sum(r['seq_gaps'].values())}, {r['unanswered_joint_states']}; "
                   f"{r['in_flight_at_stop']})")
         print(f"  ours/raw: p50 {row['ratio_p50']:.2f}×, p99 {row['ratio_p99']:.2f}×")
+        if "ours" in row:
+            print("  ours, p99 per run µs: " + ", ".join(f"{v:.0f}" for v in row["ours"]["per_run_p99_us"]))
         print("  per hop, p50 / p99 µs (stamp of a hop's output − stamp of its input, same source):")
-        for kind in ("ours", "raw"):
-            print(f"    {kind:<5} " + "   ".join(f"{h} {v['p50_us']:5.0f} / {v['p99_us']:5.0f}" for h, v in row[kind]["hops"].items()))
+        for kind in kinds:
+            print(f"    {kind:<9} " + "   ".join(f"{h} {v['p50_us']:5.0f} / {v['p99_us']:5.0f}" for h, v in row[kind]["hops"].items()))
         print("  CPU, % of one core, steady state:")
-        for kind in ("ours", "raw"):
+        for kind in kinds:
             c = row[kind]["cpu_cores"]
-            print(f"    {kind:<5} " + ", ".join(f"{n} {v * 100:.0f}" for n, v in sorted(c.items())) + f"  (total {sum(c.values()) * 100:.0f})")
+            print(f"    {kind:<9} " + ", ".join(f"{n} {v * 100:.0f}" for n, v in sorted(c.items())) + f"  (total {sum(c.values()) * 100:.0f})")
         un = row["ours"]["unanswered_stopped_before"]
         if row["ours"]["unanswered_joint_states"]:
             print("  ours, unanswered joint_states got no " + ", ".join(f"{t} {n}" for t, n in un.items()))
@@ -554,6 +591,8 @@ def main() -> None:
     ap.add_argument("--seconds", type=float, default=5.0, help="simulated seconds per run (default 5)")
     ap.add_argument("--rates", default="1000,2000", help="loop rates in Hz, comma-separated (default 1000,2000)")
     ap.add_argument("--repeat", type=int, default=1, help="runs of each kind per rate, interleaved ours, raw, ours, ...")
+    ap.add_argument("--loops", default="planner,wall", help="our loops to run: planner (two hops, the default loop), "
+                    "wall (the three-hop loop, contact=wall); comma-separated (default planner,wall)")
     ap.add_argument("--json", action="store_true", help="print the figures as JSON")
     ap.add_argument("--keep", action="store_true", help="keep the temp dir (run dirs, logs, raw records)")
     args = ap.parse_args()
@@ -570,6 +609,7 @@ def main() -> None:
             return raw_recorder(cfg)
         return raw_relay(cfg, args.role)
     rates = [float(r) for r in args.rates.split(",") if r.strip()]
+    kinds = [LOOPS[x.strip()] for x in args.loops.split(",") if x.strip()]
     tmp = tempfile.mkdtemp(prefix="phd-bench-loop-")
     runs: dict[tuple, list] = {}
     templates = None
@@ -578,9 +618,11 @@ def main() -> None:
         for rate in rates:
             for r in range(args.repeat):
                 tag = f"{int(rate)}-{r}"
-                cols, cpu, log = run_ours(rate, args.seconds, tmp, tag)
-                runs.setdefault((rate, "ours"), []).append(analyse(cols, cpu, rate))
-                templates = templates or templates_from_log(log)
+                for kind in kinds:
+                    extra, hops = OURS[kind]
+                    cols, cpu, log = run_ours(rate, args.seconds, tmp, f"{kind}-{tag}", extra)
+                    runs.setdefault((rate, kind), []).append(analyse(cols, cpu, rate, hops))
+                    templates = templates or templates_from_log(log)
                 cols, cpu = run_raw(rate, args.seconds, templates, tmp, tag)
                 runs.setdefault((rate, "raw"), []).append(analyse(cols, cpu, rate))
     finally:
@@ -592,7 +634,7 @@ def main() -> None:
     for (rate, kind), rs in runs.items():
         table.setdefault(f"{rate:g}", {})[kind] = pool(rs)
     for row in table.values():
-        o, w = row["ours"]["sensing_to_brake"], row["raw"]["sensing_to_brake"]
+        o, w = row[kinds[0]]["sensing_to_brake"], row["raw"]["sensing_to_brake"]
         row["ratio_p50"] = o["p50_us"] / w["p50_us"]
         row["ratio_p99"] = o["p99_us"] / w["p99_us"]
     tgts = targets(table)

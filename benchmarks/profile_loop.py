@@ -9,6 +9,10 @@ on) and, while it runs, for every node process:
   as a fraction of one core and in µs per device tick;
 - wake-ups per second: voluntary context switches (``/proc/<pid>/status``),
   i.e. how often the process blocked and was woken again;
+
+both measured over ``--clean-seconds`` before py-spy attaches (py-spy stops the
+process for every sample: at 250 Hz that alone adds about 250-500 switches a
+second, and some CPU), then again while it samples (``*_sampled`` in the JSON);
 - the split of its on-CPU time among the runtime's phases, from py-spy
   sampling stacks (``py-spy record --format raw``; a thread blocked in a
   syscall is not sampled, so every sample is Python code running): each
@@ -125,13 +129,14 @@ def node_pids(run_dir: str) -> dict[str, int]:
         return {}
 
 
-def profile(seconds: float, rate_hz: float, sample_hz: int, extra: list[str], tmp: str) -> dict:
+def profile(seconds: float, rate_hz: float, sample_hz: int, extra: list[str], tmp: str, clean_s: float = 2.0) -> dict:
     if shutil.which("py-spy") is None and not os.path.exists(os.path.join(os.path.dirname(sys.executable), "py-spy")):
         sys.exit("py-spy is not installed: pip install -e '.[bench]'")
     spy = shutil.which("py-spy") or os.path.join(os.path.dirname(sys.executable), "py-spy")
     run_dir = os.path.join(tmp, "run")
     settle_s = 1.0  # start-up and the hand's first waypoint: not the steady loop
-    cmd = phd_command() + ["launch", experiment_file(rate_hz, tmp), "clock=realtime", f"sim_duration={seconds + settle_s + 1}",
+    cmd = phd_command() + ["launch", experiment_file(rate_hz, tmp), "clock=realtime",
+                           f"sim_duration={seconds + clean_s + settle_s + 1}",
                            *extra, "--run-dir", run_dir, "--no-console", "--quiet"]
     launcher = subprocess.Popen(cmd, start_new_session=True)
     spies: list[subprocess.Popen] = []
@@ -144,8 +149,12 @@ def profile(seconds: float, rate_hz: float, sample_hz: int, extra: list[str], tm
         if not pids:
             raise RuntimeError(f"the graph did not start (see {run_dir}/logs)")
         time.sleep(settle_s)
+        clean0 = {n: (proc_cpu_s(p), proc_switches(p)) for n, p in pids.items()}
+        c0 = time.monotonic()
+        time.sleep(clean_s)  # nothing attached: the process's own CPU and wake-ups
         before = {n: (proc_cpu_s(p), proc_switches(p)) for n, p in pids.items()}
         t0 = time.monotonic()
+        clean_wall_s = t0 - c0
         for name, pid in pids.items():
             spies.append(subprocess.Popen([spy, "record", "--pid", str(pid), "--duration", str(int(seconds)),
                                            "--rate", str(sample_hz), "--format", "raw",
@@ -169,18 +178,21 @@ def profile(seconds: float, rate_hz: float, sample_hz: int, extra: list[str], tm
     nodes = {}
     for name in pids:
         (c0, w0), (c1, w1) = before[name], after[name]
-        if None in (c0, c1, w0, w1):
+        (k0, v0) = clean0[name]
+        if None in (c0, c1, w0, w1, k0, v0):
             continue
         cpu_s = c1 - c0
         phases = read_profile(os.path.join(tmp, f"{name}.txt"))
         per_tick = {ph: phases[ph] / sample_hz / ticks * 1e6 for ph in PHASES}
         # py-spy samples a thread only while it runs Python code; the rest of the process's CPU is
         # kernel and native time outside it (poll, send and receive syscalls, the ZeroMQ I/O thread)
-        per_tick["kernel+native"] = max(0.0, cpu_s / ticks * 1e6 - sum(per_tick.values()))
+        per_tick["kernel+native"] = max(0.0, cpu_s / ticks * 1e6 - sum(per_tick.values()))  # while sampled
         nodes[name] = {
-            "cpu_cores": cpu_s / wall_s,
-            "cpu_us_per_tick": cpu_s / ticks * 1e6,
-            "wakeups_per_s": (w1 - w0) / wall_s,
+            "cpu_cores": (c0 - k0) / clean_wall_s,
+            "cpu_us_per_tick": (c0 - k0) / (rate_hz * clean_wall_s) * 1e6,
+            "wakeups_per_s": (w0 - v0) / clean_wall_s,
+            "cpu_cores_sampled": cpu_s / wall_s,
+            "wakeups_per_s_sampled": (w1 - w0) / wall_s,
             "samples": sum(phases.values()),
             "phase_us_per_tick": per_tick,
         }
@@ -190,7 +202,7 @@ def profile(seconds: float, rate_hz: float, sample_hz: int, extra: list[str], tm
 
 def print_table(r: dict) -> None:
     print(f"virtual_wall realtime at {r['rate_hz']:g} Hz, {r['seconds']:.1f} s profiled; "
-          f"graph CPU {r['total_cores']:.2f} cores")
+          f"graph CPU {r['total_cores']:.2f} cores (cores, µs/tick, wake/s: before py-spy attached)")
     head = f"{'node':<14}{'cores':>7}{'µs/tick':>9}{'wake/s':>8}  " + "".join(f"{p:>{max(9, len(p) + 1)}}" for p in COLUMNS)
     print(head)
     print("-" * len(head))
@@ -198,7 +210,8 @@ def print_table(r: dict) -> None:
         ph = n["phase_us_per_tick"]
         print(f"{name:<14}{n['cpu_cores']:>7.3f}{n['cpu_us_per_tick']:>9.1f}{n['wakeups_per_s']:>8.0f}  "
               + "".join(f"{ph[p]:>{max(9, len(p) + 1)}.1f}" for p in COLUMNS))
-    print("(phase columns: µs of CPU per device tick; py-spy samples of Python code, kernel+native the rest of /proc's CPU)")
+    print("(phase columns: µs of CPU per device tick while py-spy sampled; py-spy samples of Python code, kernel+native "
+          "the rest of /proc's CPU)")
 
 
 def main() -> None:
@@ -206,11 +219,13 @@ def main() -> None:
     ap.add_argument("--seconds", type=float, default=5.0, help="profiled time [s] (default 5)")
     ap.add_argument("--rate-hz", type=float, default=1000.0, help="device rate [Hz] (default 1000)")
     ap.add_argument("--sample-hz", type=int, default=250, help="py-spy sampling rate [Hz] (default 250)")
+    ap.add_argument("--clean-seconds", type=float, default=2.0, help="CPU and wake-ups measured this long before py-spy "
+                    "attaches [s] (default 2)")
     ap.add_argument("--json", action="store_true", help="print JSON")
     ap.add_argument("launch_args", nargs="*", help="more launch arguments (name=value)")
     args = ap.parse_args()
     with tempfile.TemporaryDirectory(prefix="phd-profile-") as tmp:
-        r = profile(args.seconds, args.rate_hz, args.sample_hz, args.launch_args, tmp)
+        r = profile(args.seconds, args.rate_hz, args.sample_hz, args.launch_args, tmp, args.clean_seconds)
     print(json.dumps(r, indent=1) if args.json else "", end="")
     if not args.json:
         print_table(r)
