@@ -342,3 +342,40 @@ def test_relay_keep_all_relays_every_message_of_a_burst(tmp_path, keep_all):
     assert node.counters["dropped"] == (0 if keep_all else 4) and node.counters["published"] == len(relayed)
     node._pub.close()
     node._sub.close()
+
+
+class QuietProbe(Probe):
+    subscribes = {"state": Sub(JointState, wakes=False), "events": Sub(JointState, latest=False)}
+
+
+def test_a_quiet_port_has_its_own_unpolled_socket_and_keeps_the_latest_value_rule(tmp_path):
+    """Sub(wakes=False): its messages never reach the polled SUB socket (they cannot wake the node); the loop
+    drains them from the second socket, newest sample only, before what woke it."""
+    import zmq
+
+    from passive_haptics.graph.bus import Publisher, ipc_endpoint
+
+    ep = ipc_endpoint(str(tmp_path), "src")
+    pub = Publisher(zmq.Context.instance(), ep)
+    node = QuietProbe(NodeConfig(name="probe", module="x", run_dir=str(tmp_path), connect={"state": [ep], "events": [ep]}))
+    node.setup()
+    assert node._quiet is not None and node._quiet.sock is not node._sub.sock
+    for _ in range(500):  # both subscriptions arrived (bounded: no time asserted)
+        pub.drain_subscriptions()
+        if pub.subscriptions.get("state") and pub.subscriptions.get("events"):
+            break
+        zmq.Poller().poll(10)
+    for k in range(3):
+        pub.publish("state", JointState, JointState.make(q_rad=[0.0], qdot_rad_s=[0.0], tau_h_N_m=[0.0], valid=[True]))
+    pub.publish("events", JointState, JointState.make(q_rad=[0.0], qdot_rad_s=[0.0], tau_h_N_m=[0.0], valid=[True]))
+    assert node._sub.sock.poll(5000)  # the waking message
+    woke = node._sub.recv_pending()
+    assert [f for f, _ in woke] == [topic_frame("events")]  # the state samples are not on the polled socket
+    batch = []
+    while len(batch) < 3 and node._quiet.sock.poll(5000):
+        batch += node._quiet.recv_pending()
+    node._dispatch(batch)
+    assert node.seen == [("state", 2)] and node.counters["dropped"] == 2
+    node._sub.close()
+    node._quiet.close()
+    pub.close()

@@ -4,6 +4,7 @@ Lockstep clock (deterministic), one run shared by the tests that read its log;
 the watchdog test runs on the realtime clock and kills the planner by pid.
 """
 
+import json
 import os
 import signal
 import time
@@ -12,6 +13,7 @@ import numpy as np
 import pytest
 
 from graphutil import REPO, Graph
+from passive_haptics.records.mcaplog import LogReader
 from passive_haptics.records.report import load_run, run_summary
 
 pytestmark = pytest.mark.process
@@ -180,3 +182,57 @@ def test_lockstep_runs_are_deterministic_for_a_seed(tmp_path):
     for topic, field in (("device_truth", "endpoint_m"), ("device_truth", "brake_torque_N_m"),
                          ("joint_state", "qdot_rad_s"), ("brake_command", "torque_N_m"), ("brake_command", "mode")):
         assert np.array_equal(a["data"][topic][field], b["data"][topic][field]), f"{topic}.{field} differs"
+
+
+MOVING_WALL = """
+[launch]
+name = "moving_wall"
+clock = "realtime"
+
+[params]
+link_lengths_m = [0.3, 0.3]
+stick_velocity_rad_s = 0.05
+
+[params.operator]
+stiffness_N_m = 200.0
+damping_N_s_m = 4.0
+force_limit_N = 8.0
+waypoints = [{{ t_s = 0.0, x_m = 0.0, y_m = 0.4243, label = "rest" }}]
+
+[[include]]
+file = "{sim}"
+args = {{ seed = 1, sim_duration = 2.0 }}
+
+[[node]]
+name = "wall"
+module = "wall"
+# comes down from 0.45 m to 0.42 m, past the resting endpoint (0, 0.4243), between 0.2 s and 0.8 s
+params = {{ walls = [{{ id = "w", type = "half_plane", point_m = [0.0, 0.45], normal = [0.0, -1.0], velocity_m_s = [0.0, -0.05], move_from_s = 0.2, move_until_s = 0.8 }}] }}
+
+[[node]]
+name = "planner"
+module = "planner"
+
+[[node]]
+name = "logger"
+module = "logger"
+"""
+
+
+def test_a_moving_wall_reaches_the_planner_through_the_scene(tmp_path):
+    launch = tmp_path / "moving_wall.toml"
+    launch.write_text(MOVING_WALL.format(sim=os.path.join(REPO, "launch", "devices", "sim.toml")))
+    run_dir = str(tmp_path / "run")
+    with Graph(str(launch), run_dir) as g:
+        code, out, err = g.wait(timeout=120)
+    assert code == 0, f"{out}\n{err}"
+    wc = load_run(run_dir)["data"]["wall_contact"]
+    scenes = [m for _, _, m in LogReader(os.path.join(run_dir, "log.mcap")).messages(["scene"])]
+    versions = [m["scene_version"] for m in scenes]
+    assert versions == sorted(versions) and versions[-1] > 2 and any(m["moving"] for m in scenes)  # republished while it moved
+    final = json.loads(scenes[-1]["scene_json"])["walls"][0]
+    assert final["point_m"][1] == pytest.approx(0.42) and "velocity_m_s" not in final
+    assert not wc["in_contact"][0]  # the wall above the endpoint at first
+    # the planner rendered the moved wall: contact with its surface at 0.42 m once the motion ended
+    later = [i for i, c in enumerate(wc["in_contact"]) if c and wc["closest_point_m"][i][1] == pytest.approx(0.42)]
+    assert later and wc["in_contact"][-1]

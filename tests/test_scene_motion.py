@@ -1,0 +1,86 @@
+"""Walls that move (the wall node's scene over time) and the planner rendering contact against its scene."""
+
+import json
+import time
+
+import pytest
+
+from passive_haptics.environment import SceneError, contact, moving_at, scene_at, scene_from_dict
+from passive_haptics.graph.bus import ipc_endpoint
+from passive_haptics.graph.node import NodeConfig
+from passive_haptics.messages import MODE_RELEASED
+
+FLOOR = {"id": "w", "type": "half_plane", "point_m": [0.0, 0.45], "normal": [0.0, -1.0]}
+
+
+def test_a_moving_wall_is_translated_between_its_start_and_stop():
+    table = {"walls": [dict(FLOOR, velocity_m_s=[0.0, -0.05], move_from_s=0.2, move_until_s=0.8),
+                       {"id": "c", "type": "circle", "center_m": [0.1, 0.0], "radius_m": 0.05, "velocity_m_s": [0.1, 0.0]},
+                       {"id": "p", "type": "polyline", "points_m": [[0.0, 0.0], [0.1, 0.0]]}]}
+    at = {t: scene_at(table, t)["walls"] for t in (0.0, 0.5, 2.0)}
+    assert at[0.0][0]["point_m"] == [0.0, 0.45] and at[0.5][0]["point_m"] == pytest.approx([0.0, 0.435])
+    assert at[2.0][0]["point_m"] == pytest.approx([0.0, 0.42])  # stopped at move_until_s
+    assert at[2.0][1]["center_m"] == pytest.approx([0.3, 0.0])  # no move_until_s: for ever
+    assert at[2.0][2] == table["walls"][2]  # a static wall as it was
+    assert not any(k.startswith("move") or k == "velocity_m_s" for w in at[0.5] for k in w)  # a static scene
+    assert [moving_at({"walls": table["walls"][:1]}, t) for t in (0.1, 0.5, 0.9)] == [False, True, False]
+    # the scene at a time is an ordinary scene: contact with the moved wall
+    c = contact(scene_from_dict(scene_at(table, 2.0)), (0.0, 0.43))
+    assert c.in_contact and c.wall_id == "w" and c.penetration_m == pytest.approx(0.01)
+
+
+@pytest.mark.parametrize("extra, key", [
+    ({"velocity_m_s": [0.0]}, "walls[0].velocity_m_s"),
+    ({"move_from_s": 1.0}, "walls[0].move_from_s"),
+    ({"velocity_m_s": [0.0, 1.0], "move_from_s": 1.0, "move_until_s": 0.5}, "walls[0].move_until_s"),
+    ({"velocity_m_s": [0.0, 1.0], "move_from_s": -1.0}, "walls[0].move_from_s"),
+])
+def test_bad_motion_is_refused_naming_its_key(extra, key):
+    with pytest.raises(SceneError) as exc:
+        scene_from_dict({"walls": [dict(FLOOR, **extra)]})
+    assert exc.value.key == key
+
+
+def _planner(tmp_path):
+    from passive_haptics.nodes.planner import Planner
+
+    node = Planner(NodeConfig(name="planner", module="planner", run_dir=str(tmp_path),
+                              pub_endpoint=ipc_endpoint(str(tmp_path), "pl"), clock="lockstep"))
+    node.setup()
+    out = []
+    node.publish = lambda port, msg, source_stamp_ns=None: out.append((port, msg, source_stamp_ns))
+    return node, out
+
+
+def _state(q=(0.785398, 1.570796)):
+    return {"stamp_ns": time.monotonic_ns(), "q_rad": list(q), "qdot_rad_s": [0.0, 0.0], "tau_h_N_m": [0.0, 0.0],
+            "valid": [True, True]}
+
+
+def _scene(version, y_m):
+    return {"scene_version": version, "scene_json": json.dumps({"walls": [dict(FLOOR, point_m=[0.0, y_m])]})}
+
+
+def test_the_planner_renders_each_state_against_the_newest_scene_and_logs_the_contact_after_the_command(tmp_path):
+    node, out = _planner(tmp_path)
+    first = _state()
+    node.on_joint_state(first)  # no scene yet: released, never a command from no walls
+    assert [(p, m["release_reason"]) for p, m, _ in out] == [("brake_command", "no_scene")]
+    out.clear()
+    node.on_scene(_scene(1, 0.45))  # the endpoint (0, 0.4243) is below the wall: free
+    s = _state()
+    node.on_joint_state(s)
+    assert [p for p, _, _ in out] == ["brake_command", "wall_contact"] and all(src == s["stamp_ns"] for _, _, src in out)
+    assert not out[1][1]["in_contact"]
+    out.clear()
+    node.on_scene(_scene(2, 0.42))  # the wall moved down past the endpoint
+    node.on_joint_state(_state())
+    assert [p for p, _, _ in out] == ["brake_command", "planner_diagnostics", "wall_contact"]
+    wc = out[2][1]
+    assert wc["in_contact"] and wc["closest_point_m"][1] == pytest.approx(0.42) and wc["penetration_m"] == pytest.approx(0.0043, abs=1e-4)
+    assert out[0][1]["release_reason"] == "" and MODE_RELEASED not in out[0][1]["mode"]
+    assert node.counters["scene_updates"] == 2
+    node.on_scene(_scene(2, 0.0))  # the same version is the same scene (a heartbeat): not parsed again
+    assert node.counters["scene_updates"] == 2
+    node._pub.close()
+    node._sub.close()
