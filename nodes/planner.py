@@ -23,7 +23,7 @@ from __future__ import annotations
 import json
 import math
 
-from passive_haptics.environment import contact, scene_from_dict
+from passive_haptics.environment import scene_from_dict, state_contact
 from passive_haptics.graph.node import Node, Pub, Sub, param
 from passive_haptics.mechanism import STRATEGIES, endpoint_and_jacobian, plan_brake_torques, reference_labels
 from passive_haptics.mechanism.guard import LockingGuard, lock_verdict
@@ -128,13 +128,8 @@ class Planner(Node):
             if n != self.n:
                 self.plan(js, None)  # released: wrong joint count
                 return
-            (x, y), J = endpoint_and_jacobian(self.links, js["q_rad"], self.T)
-            qd = js["qdot_rad_s"]
-            v = (sum(a * b for a, b in zip(J[0], qd)), sum(a * b for a, b in zip(J[1], qd)))
-            c = contact(self.scene, (x, y), v)
-            wc = WallContact.make(endpoint_m=[x, y], in_contact=c.in_contact, wall_id=c.wall_id,
-                                  penetration_m=c.penetration_m, normal=list(c.normal),
-                                  closest_point_m=list(c.closest_point_m), force_desired_N=list(c.force_N))
+            x, J, c = state_contact(self.scene, self.links, js["q_rad"], js["qdot_rad_s"], self.T)
+            wc = WallContact.make(**c.message_fields(x))
             self.plan(js, wc, J)
         except Exception:
             self.release(stamp, "planner_error", n)  # never leave the last command standing

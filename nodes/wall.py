@@ -25,9 +25,8 @@ from __future__ import annotations
 import json
 import os
 
-from passive_haptics.environment import SceneError, contact, moving_at, read_scene_table, scene_at, scene_from_dict
+from passive_haptics.environment import SceneError, moving_at, read_scene_table, scene_at, scene_from_dict, state_contact
 from passive_haptics.graph.node import Node, ParameterError, Pub, Sub, param
-from passive_haptics.mechanism import endpoint_and_jacobian
 from passive_haptics.messages import JointState, Scene, WallContact
 from passive_haptics.parameters import ContactParams, MechanismParams, check_mechanism
 
@@ -127,14 +126,8 @@ class Wall(Node):
                                          moving=moving_at(self.table, t_s), update_period_s=self.update_period_s))
 
     def on_joint_state(self, js: dict) -> None:
-        (x, y), J = endpoint_and_jacobian(self.links, js["q_rad"], self.T)
-        qd = js["qdot_rad_s"]
-        v = (sum(a * b for a, b in zip(J[0], qd)), sum(a * b for a, b in zip(J[1], qd)))
-        c = contact(self.scene, (x, y), v)
-        self.publish("wall_contact", WallContact.make(
-            endpoint_m=[x, y], in_contact=c.in_contact, wall_id=c.wall_id, penetration_m=c.penetration_m,
-            normal=list(c.normal), closest_point_m=list(c.closest_point_m), force_desired_N=list(c.force_N),
-        ), source_stamp_ns=js["stamp_ns"])
+        x, _, c = state_contact(self.scene, self.links, js["q_rad"], js["qdot_rad_s"], self.T)
+        self.publish("wall_contact", WallContact.make(**c.message_fields(x)), source_stamp_ns=js["stamp_ns"])
 
 
 NODE = Wall

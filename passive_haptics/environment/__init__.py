@@ -9,7 +9,7 @@ Pure computation apart from ``scene_from_toml_file``; no graph imports.
 
 from .scene import (DEFAULT_STIFFNESS_N_M, DEFAULT_THIN_WALL_DEPTH_M, MOTION_KEYS, WALL_TYPES, Contact, Scene, SceneError,
                     WallHit, contact, moving_at, read_scene_table, scene_at, scene_from_dict, scene_from_toml_file,
-                    wall_from_dict)
+                    state_contact, wall_from_dict)
 from .walls import Circle, HalfPlane, Polygon, Polyline, Wall, outline_normals, penetration, wall_outline
 
 __all__ = [name for name in dir() if not name.startswith("_")]

@@ -48,6 +48,7 @@ import tomllib
 from typing import Any, Mapping, NamedTuple, Sequence
 
 from passive_haptics.device.config import ConfigError, check_keys, check_number, check_point
+from passive_haptics.mechanism import endpoint_and_jacobian
 
 from .walls import Circle, HalfPlane, Polygon, Polyline, Wall
 
@@ -97,6 +98,12 @@ class Contact(NamedTuple):
     closest_point_m: tuple
     force_N: tuple
     hits: tuple
+
+    def message_fields(self, endpoint_m) -> dict:
+        """The fields of the ``WallContact`` message of this contact at ``endpoint_m``."""
+        return dict(endpoint_m=list(endpoint_m), in_contact=self.in_contact, wall_id=self.wall_id,
+                    penetration_m=self.penetration_m, normal=list(self.normal),
+                    closest_point_m=list(self.closest_point_m), force_desired_N=list(self.force_N))
 
 
 class Scene(NamedTuple):
@@ -166,6 +173,15 @@ def contact(scene: Scene, x_m, v_m_s=(0.0, 0.0)) -> Contact:
         return Contact(False, "", 0.0, (0.0, 0.0), (x, y), (0.0, 0.0), ())
     top = hits[best[1]]
     return Contact(True, top.wall_id, top.penetration_m, top.normal, top.closest_point_m, (fx_sum, fy_sum), tuple(hits))
+
+
+def state_contact(scene: Scene, links_m, q_rad, qdot_rad_s, transmission=None):
+    """Contact of an arm's endpoint with ``scene`` for one device state (brake angles β, velocities β̇):
+    (endpoint (x, y) m, J_β, Contact), the endpoint velocity being v = J_β β̇ (the per-sample call of
+    whoever renders the scene: plain floats, ``mechanism.endpoint_and_jacobian``)."""
+    (x, y), J = endpoint_and_jacobian(links_m, q_rad, transmission)
+    v = (sum(a * b for a, b in zip(J[0], qdot_rad_s)), sum(a * b for a, b in zip(J[1], qdot_rad_s)))
+    return (x, y), J, contact(scene, (x, y), v)
 
 
 # --------------------------------------------------------------------------- scene tables
