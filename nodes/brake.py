@@ -22,13 +22,14 @@ from passive_haptics.device.brakes import BrakeCalibration, Watchdog
 from passive_haptics.errors import KeyedError
 from passive_haptics.graph.node import Node, ParameterError, Pub, Sub, param
 from passive_haptics.messages import BrakeCommand, BrakeDrive, BrakeStatus, JointState
-from passive_haptics.parameters import CanBusParams
+from passive_haptics.parameters import CanBusParams, DesignParams, brake_count
 
 
 def calibration(p) -> BrakeCalibration:
+    n = brake_count(p)
+    per_brake = [v * n if len(v) == 1 else v for v in (p.gain_N_m_A, p.offset_A, p.max_current_A, p.max_torque_N_m)]
     try:
-        return BrakeCalibration.of(p.joints, p.gain_N_m_A, p.offset_A, p.max_current_A, p.max_torque_N_m,
-                                   p.lut_torque_N_m, p.lut_current_A, p.stick_velocity_rad_s)
+        return BrakeCalibration.of(n, *per_brake, p.lut_torque_N_m, p.lut_current_A, p.stick_velocity_rad_s)
     except KeyedError as exc:
         raise ParameterError.of(exc) from None
 
@@ -44,14 +45,14 @@ class Brake(Node):
         "joint_state": Sub(JointState, "for the sign limit and the stale-state watchdog"),
     }
 
-    class Params(CanBusParams):
+    class Params(CanBusParams, DesignParams):
         output: str = param("sim", doc="where currents go: 'sim' (the brake_drive topic only) or 'can' (BRAKE_CMD frames too)",
                             choices=("sim", "can"))
-        joints: int = param(2, doc="number of brakes", minimum=1)
-        gain_N_m_A: list[float] = param([1.0, 1.0], unit="N·m/A", doc="torque per ampere, per brake")
-        offset_A: list[float] = param([0.0, 0.0], unit="A", doc="current added to any non-zero command, per brake")
-        max_current_A: list[float] = param([2.0, 2.0], unit="A", doc="driver saturation, per brake")
-        max_torque_N_m: list[float] = param([2.0, 2.0], unit="N·m", doc="magnitude limit of a command, per brake")
+        joints: int = param(0, doc="number of brakes (0: the design's; else it must agree with it)", minimum=0)
+        gain_N_m_A: list[float] = param([1.0], unit="N·m/A", doc="torque per ampere, per brake (one value: every brake)")
+        offset_A: list[float] = param([0.0], unit="A", doc="current added to any non-zero command, per brake (one value: every brake)")
+        max_current_A: list[float] = param([2.0], unit="A", doc="driver saturation, per brake (one value: every brake)")
+        max_torque_N_m: list[float] = param([2.0], unit="N·m", doc="magnitude limit of a command, per brake (one value: every brake)")
         lut_torque_N_m: list = param([], unit="N·m", doc="optional calibration table: torques (increasing); one list for "
                                      "every brake, or a list per brake ([] for a brake on its linear calibration)")
         lut_current_A: list = param([], unit="A", doc="optional calibration table: currents for lut_torque_N_m, same shape")
@@ -78,7 +79,7 @@ class Brake(Node):
 
     def setup(self) -> None:
         p = self.params
-        n = self.n = p.joints
+        n = self.n = brake_count(p)
         self.calibration = calibration(p)
         self.current = [0.0] * n
         self.enable = [False] * n

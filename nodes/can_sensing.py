@@ -24,15 +24,15 @@ from passive_haptics.can.host import require_software_bus, connect_bus, make_cod
 from passive_haptics.device import DeviceParams
 from passive_haptics.graph.node import Node, Pub, param
 from passive_haptics.messages import JointState
-from passive_haptics.parameters import CanBusParams
+from passive_haptics.parameters import CanBusParams, DesignParams, brake_count
 
 
 class CanSensing(Node):
     description = "Encoder and torque-sensor CAN frames to joint_state; invalid joints on timeouts and bad counters."
     publishes = {"joint_state": Pub(JointState, "one per complete cycle of frames, and invalid samples while frames are missing")}
 
-    class Params(CanBusParams):
-        joints: int = param(2, doc="number of joints", minimum=1, maximum=8)
+    class Params(CanBusParams, DesignParams):
+        joints: int = param(0, doc="number of encoders (0: the design's, one per brake; else it must agree with it)", minimum=0, maximum=8)
         device: dict = param({}, doc="the device's constants (DeviceParams fields); counts_per_rev and velocity_cutoff_Hz are read from it")
         frame_timeout_s: float = param(0.005, unit="s", doc="a joint without frames for this long is invalid "
                                                                    "(lockstep: this long after a brake command)", minimum=0.0)
@@ -41,12 +41,16 @@ class CanSensing(Node):
     params: Params
 
     @classmethod
+    def check_params(cls, p) -> None:
+        brake_count(p)
+
+    @classmethod
     def check_clock(cls, p, clock) -> None:
         require_software_bus(clock, p.can_interface)
 
     def setup(self) -> None:
         p = self.params
-        self.n = p.joints
+        self.n = brake_count(p)
         self.codec = make_codec(p, self.n)
         self.bus = connect_bus(p, self.name)
         self.recorder = FrameRecorder(os.path.join(self.run_dir, p.record_file)) if p.record_file else None

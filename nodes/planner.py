@@ -20,7 +20,7 @@ from passive_haptics.graph.node import Node, Pub, Sub, param
 from passive_haptics.mechanism import STRATEGIES, endpoint_and_jacobian, plan_brake_torques, reference_labels
 from passive_haptics.mechanism.guard import LockingGuard, lock_verdict
 from passive_haptics.messages import MODE_FREE, MODE_RELEASED, BrakeCommand, JointState, PlannerDiagnostics, WallContact
-from passive_haptics.parameters import MechanismParams, check_mechanism
+from passive_haptics.parameters import MechanismParams, check_mechanism, resolve_design
 
 KEEP_STATES = 64  # joint states remembered to pair with their wall_contact
 
@@ -57,8 +57,8 @@ class Planner(Node):
 
     def setup(self) -> None:
         p = self.params
-        self.links = [float(x) for x in p.link_lengths_m]
-        self.T = [[float(x) for x in row] for row in p.transmission] if p.transmission else None
+        arm = resolve_design(p)
+        self.links, self.T = list(arm.link_lengths_m), arm.transmission_rows
         self.n = len(self.links)
         self.labels = list(reference_labels(self.n))
         self.states: dict[int, dict] = {}

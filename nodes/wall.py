@@ -15,7 +15,7 @@ from passive_haptics.environment import SceneError, contact, scene_from_dict, sc
 from passive_haptics.graph.node import Node, ParameterError, Pub, Sub, param
 from passive_haptics.mechanism import endpoint_and_jacobian
 from passive_haptics.messages import JointState, WallContact
-from passive_haptics.parameters import MechanismParams, check_mechanism
+from passive_haptics.parameters import MechanismParams, check_mechanism, resolve_design
 
 
 def load_scene(p):
@@ -55,8 +55,8 @@ class Wall(Node):
 
     def setup(self) -> None:
         self.scene = load_scene(self.params)
-        self.links = [float(x) for x in self.params.link_lengths_m]
-        self.T = self.params.transmission or None
+        arm = resolve_design(self.params)
+        self.links, self.T = list(arm.link_lengths_m), arm.transmission_rows
 
     def on_joint_state(self, js: dict) -> None:
         (x, y), J = endpoint_and_jacobian(self.links, js["q_rad"], self.T)

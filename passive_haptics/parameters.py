@@ -1,7 +1,9 @@
 """Parameter groups several nodes declare, and what is built from them.
 
 A node module imports the library, never another node: what two nodes share
-lives here. ``MechanismParams`` (the planner's and the wall's arm),
+lives here. ``DesignParams`` (the mechanism every node of a launch serves:
+``design`` and ``cvt_ratio``, see ``passive_haptics.device.designs``) with
+:func:`resolve_design`, ``MechanismParams`` (the planner's and the wall's arm),
 ``CanBusParams`` (every CAN node's bus; the launch file sets them globally),
 ``SimDeviceParams`` (the simulated device, which the CAN device emulator
 plays too) with :func:`build_device`, :func:`truth_message` and
@@ -11,25 +13,62 @@ node has them from the launcher (``Node.clock``, ``passive_haptics.graph.clock``
 
 from __future__ import annotations
 
+import dataclasses
+
 from passive_haptics.device import DeviceConfigError, DeviceParams, ScriptedOperator, SimDevice
+from passive_haptics.device.designs import DESIGNS, Design, DesignError, design
 from passive_haptics.graph.node import NodeParams, ParameterError, param
-from passive_haptics.mechanism import MechanismError, validate_links, validate_transmission
+from passive_haptics.mechanism import MechanismError, validate_links
 from passive_haptics.messages import DeviceTruth, Event
 
 
-class MechanismParams(NodeParams):
-    link_lengths_m: list[float] = param([0.3, 0.3], unit="m", doc="link lengths l1, l2, ...")
-    transmission: list[list] = param([], doc="θ = T β, rows of T; [] for brakes on the joints")
+class DesignParams(NodeParams):
+    design: str = param("2link", doc="the mechanism (passive_haptics.device.designs): 2link, 3link (redundant, six "
+                        "reference forces) or cvt (tendon-coupled, Eq. 10); it sets the links, brakes, transmission and pose",
+                        choices=tuple(DESIGNS))
+    cvt_ratio: float = param(1.0, doc="pulley ratio k of Eq. 10 (design cvt only; any other design takes 1)")
+
+
+def resolve_design(p) -> Design:
+    """The design of node parameters ``p`` (``design``, ``cvt_ratio`` and, if it has one, ``link_lengths_m``).
+
+    ``link_lengths_m`` [] takes the design's; given, it must have one length per brake of the design
+    and replaces its lengths. ParameterError naming the parameter that disagrees.
+    """
+    try:
+        d = design(p.design, p.cvt_ratio)
+    except DesignError as exc:
+        raise ParameterError(exc.key, exc.reason) from None
+    links = list(getattr(p, "link_lengths_m", []) or [])
+    if not links:
+        return d
+    if len(links) != d.brakes:
+        raise ParameterError("link_lengths_m", f"design {d.name!r} has {d.brakes} links (one brake each), "
+                                               f"link_lengths_m gives {len(links)}: set design, or leave "
+                                               f"link_lengths_m out to take the design's")
+    try:
+        validate_links(links)
+    except MechanismError as exc:
+        raise ParameterError("link_lengths_m", exc.reason) from None
+    return dataclasses.replace(d, link_lengths_m=tuple(float(x) for x in links))
+
+
+def brake_count(p) -> int:
+    """The design's number of brakes (= encoders), checked against a node's ``joints`` (0: the design's)."""
+    n = resolve_design(p).brakes
+    if p.joints and p.joints != n:
+        raise ParameterError("joints", f"design {p.design!r} has {n} brakes and encoders, joints = {p.joints} "
+                                       f"(leave joints out to take the design's)")
+    return n
+
+
+class MechanismParams(DesignParams):
+    link_lengths_m: list[float] = param([], unit="m", doc="link lengths l1, l2, ... ([]: the design's)")
 
 
 def check_mechanism(p) -> None:
-    """``link_lengths_m`` and ``transmission`` describe an arm (ParameterError naming the one that does not)."""
-    try:
-        links = validate_links(p.link_lengths_m)
-        if p.transmission:
-            validate_transmission(p.transmission, len(links))
-    except MechanismError as exc:
-        raise ParameterError.of(exc, {"links": "link_lengths_m"}) from None
+    """The design and ``link_lengths_m`` describe one arm (ParameterError naming the one that does not)."""
+    resolve_design(p)
 
 
 class CanBusParams(NodeParams):
@@ -40,8 +79,8 @@ class CanBusParams(NodeParams):
     can_connect_timeout_s: float = param(10.0, unit="s", doc="keep trying to open the bus this long (a server may still be starting)", minimum=0.0)
 
 
-class SimDeviceParams(NodeParams):
-    link_lengths_m: list[float] = param([0.3, 0.3], unit="m", doc="link lengths")
+class SimDeviceParams(DesignParams):
+    link_lengths_m: list[float] = param([], unit="m", doc="link lengths ([]: the design's)")
     sim_duration_s: float = param(0.0, unit="s", doc="stop at this simulated time (0: run until stopped)", minimum=0.0)
     seed: int = param(0, doc="seed of the sensor noise")
     driver_timeout_s: float = param(0.02, unit="s", doc="the brake drivers zero their current when no command "
@@ -53,13 +92,19 @@ class SimDeviceParams(NodeParams):
 
 def build_device(p) -> SimDevice:
     """The SimDevice of the node parameters (DeviceConfigError naming the key on a mistake)."""
-    params = DeviceParams(link_lengths_m=p.link_lengths_m, seed=p.seed, **p.device)
+    d = resolve_design(p)
+    if "transmission" in p.device:
+        raise DeviceConfigError("transmission", "the transmission is the design's (design, cvt_ratio), not a device field")
+    # the design gives the masses, the transmission and the initial pose; 'device' may override the first and last
+    table = {"link_masses_kg": d.link_masses_kg, "q0_rad": d.q0_rad, **p.device, "transmission": d.transmission}
+    params = DeviceParams(link_lengths_m=d.link_lengths_m, seed=p.seed, **table)
     operator = ScriptedOperator.from_config(p.operator, "operator.") if p.operator else None
     return SimDevice(params, operator)
 
 
 def check_sim_device(p) -> None:
     """The simulated device of ``SIM_DEVICE_PARAMS`` can be built (ParameterError naming the parameter)."""
+    resolve_design(p)
     try:
         build_device(p)
     except DeviceConfigError as exc:

@@ -297,11 +297,11 @@ def workspace_figure(links, w: WorkspaceMap, values_shown, unit: str, design: st
     _save(plt, fig, path)
 
 
-def report_figures(run_dir: str, data: dict, walls: list) -> list[str]:
+def report_figures(run_dir: str, data: dict, walls) -> list[str]:
     """report_path.png, report_forces.png, report_timing.png in ``run_dir``; returns their paths.
 
-    ``data``: columns per topic (``records.report.load_run``); ``walls``: the wall node's ``walls``
-    parameter (drawn on the path), or [].
+    ``data``: columns per topic (``records.report.load_run``); ``walls``: the wall node's scene
+    (a ``Scene``, or a ``walls`` list of wall tables; drawn on the path), or None / [].
     """
     from passive_haptics.environment import scene_from_dict, wall_outline
     from passive_haptics.messages import MODE_NAMES
@@ -335,8 +335,9 @@ def report_figures(run_dir: str, data: dict, walls: list) -> list[str]:
         xy = wc["endpoint_m"]
         pad = 0.05
         extent = (xy[:, 0].min() - pad, xy[:, 0].max() + pad, xy[:, 1].min() - pad, xy[:, 1].max() + pad)
-        if walls:
-            for w in scene_from_dict({"walls": walls}).walls:
+        scene = walls if hasattr(walls, "walls") else scene_from_dict({"walls": walls or []})
+        if scene is not None:
+            for w in scene.walls:
                 pts = wall_outline(w, extent)
                 ax1.plot(pts[:, 0], pts[:, 1], "k-", lw=2)
                 ax1.text(pts[0, 0], pts[0, 1], f" {w.id}", fontsize=8)

@@ -25,6 +25,23 @@ impending motion. The new velocity is the unique minimiser of the convex problem
 so τ_B,i θ̇⁺_i = −c_i |θ̇⁺_i| ≤ 0 holds exactly, a held joint has θ̇⁺_i = 0
 exactly, and the brakes and damping can only lower the kinetic energy (the
 minimiser is a proximal map of a function minimal at rest: ‖u‖_M ≤ ‖w‖_M).
+
+A transmission (Eq. 10, the tendon-coupled arm): the brakes act on brake
+coordinates β with θ = T β, T constant and non-singular (a CVT held at k).
+Then θ̇ = T β̇, θ̈ = T β̈, and the kinetic energy ½ θ̇ᵀ M θ̇ = ½ β̇ᵀ (Tᵀ M T) β̇;
+the virtual work of a joint torque τ is τ · δθ = (Tᵀ τ) · δβ. Lagrange's
+equations in β are therefore the joint equations premultiplied by Tᵀ:
+
+    M_β β̈ + h_β = τ_H,β + τ_B − D_β β̇,
+    M_β = Tᵀ M(θ) T,  h_β = Tᵀ h(θ, T β̇),  D_β = Tᵀ D T,  τ_H,β = Tᵀ τ_H = J_βᵀ F_H,
+
+with J_β = J_θ T, and τ_B the brake torques on the β axes. M_β is SPD (T
+non-singular) and D_β is symmetric positive semi-definite, so the implicit
+Coulomb step above holds in β unchanged (``brake_step`` takes any SPD
+A = M_β + h D_β): τ_B,i β̇⁺_i = −c_i |β̇⁺_i| ≤ 0, a held brake has β̇⁺_i = 0
+exactly, and the brakes never add energy. A held brake of the coupled arm
+holds its coordinate β_i, not a joint: with β = (θ1, θ3), holding brake 2
+holds the pulley θ3, and θ2 = k θ3 − k θ1 still moves with θ1.
 """
 
 from __future__ import annotations
@@ -82,6 +99,14 @@ class ArmDynamics:
         before = np.cumsum(along, axis=0) - along
         acc = -(before + (self.com * w**2)[:, None] * e)
         return np.einsum("k,kai,ka->i", self.masses, J, acc)
+
+    def mass_matrix_beta(self, beta, T) -> np.ndarray:
+        """M_β = Tᵀ M(T β) T (see the module docstring), (n, n) in kg·m²."""
+        return T.T @ self.mass_matrix(T @ np.asarray(beta, dtype=float)) @ T
+
+    def bias_beta(self, beta, betadot, T) -> np.ndarray:
+        """h_β = Tᵀ h(T β, T β̇), (n,) in N·m."""
+        return T.T @ self.bias(T @ np.asarray(beta, dtype=float), T @ np.asarray(betadot, dtype=float))
 
     def kinetic_energy(self, q, qdot) -> float:
         """T = ½ q̇ᵀ M(q) q̇, J."""

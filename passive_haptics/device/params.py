@@ -12,6 +12,8 @@ import math
 from dataclasses import dataclass, fields
 from typing import Any, Mapping
 
+from passive_haptics.mechanism import MechanismError, validate_transmission
+
 from .config import DeviceConfigError, check_keys, check_number
 
 
@@ -37,6 +39,10 @@ class DeviceParams:
       inertia_com_kg_m2: moment of inertia of link i about its centre of mass, kg·m²
         (None: m_i l_i² / 12, a uniform rod).
       joint_damping_N_m_s_rad: viscous damping at joint i, N·m·s/rad.
+      transmission: rows of T in θ = T β (n × n, non-singular), or None for brakes on the joints.
+        With a transmission the brakes act on the brake coordinates β, the encoders measure β
+        and every per-joint brake/sensor field and q0_rad, qdot0_rad_s are per brake coordinate
+        (see ``passive_haptics.device.designs`` and ``dynamics``).
     Brakes (Coulomb friction whose capacity c_i = k_t,i · i_i follows the current):
       torque_constant_N_m_A: k_t,i, N·m/A.
       max_current_A: command saturation, A.
@@ -69,6 +75,7 @@ class DeviceParams:
     q0_rad: Any = None
     qdot0_rad_s: Any = None
     seed: int = 0
+    transmission: Any = None
 
     def __post_init__(self):
         # Normalise in place (frozen): every per-joint field becomes a tuple of n floats.
@@ -106,6 +113,12 @@ class DeviceParams:
             else _per_joint(self.qdot0_rad_s, n, "qdot0_rad_s", None, False))
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise DeviceConfigError("seed", f"expected an integer ≥ 0, got {self.seed!r}")
+        if self.transmission is not None:
+            try:
+                T = validate_transmission(self.transmission, n)
+            except MechanismError as exc:
+                raise DeviceConfigError("transmission", exc.reason) from None
+            put("transmission", tuple(tuple(float(x) for x in row) for row in T.tolist()))
         for i, (c, l) in enumerate(zip(self.com_m, lengths)):
             if c > l:
                 raise DeviceConfigError(f"com_m[{i}]", f"centre of mass {c:g} m lies beyond the link length {l:g} m")

@@ -20,6 +20,13 @@ Integration (per substep of length h = dt / ceil(dt / max_substep_s)):
    no human torque the kinetic energy never increases, to rounding.
 Two links take a plain-float path (numpy call overhead would dominate);
 ``general=True`` forces the numpy n-link path, which the tests compare with it.
+
+With a transmission θ = T β (``DeviceParams.transmission``, the tendon-coupled
+arm of Eq. 10) the state is the brake coordinates β, β̇ (what the brakes act on
+and the encoders on the brake shafts measure) and the steps above run on the
+dynamics in β of ``dynamics`` (M_β = Tᵀ M T, h_β, D_β, τ_H,β = J_βᵀ F), always
+on the numpy path: the brakes still hold or slip exactly and τ_B,i β̇_i ≤ 0.
+``q_rad``/``qdot_rad_s``/``brake_torque_N_m`` of the state and the measurement are then β, β̇, τ_β.
 """
 
 from __future__ import annotations
@@ -98,8 +105,13 @@ class SimDevice:
         self.params = p
         self.operator = operator
         self.n = n = p.joints
-        self._two = n == 2 and not general
+        self._T = None if p.transmission is None else np.array(p.transmission, dtype=float)
+        self._T_rows = None if p.transmission is None else [list(r) for r in p.transmission]
+        self._two = n == 2 and not general and self._T is None
         self._arm = ArmDynamics(p.link_lengths_m, p.link_masses_kg, p.com_m, p.inertia_com_kg_m2)
+        # D_β = Tᵀ D T: the joints' viscous damping seen from the brake coordinates
+        D = np.diag(p.joint_damping_N_m_s_rad)
+        self._D = D if self._T is None else self._T.T @ D @ self._T
         self._links = list(p.link_lengths_m)
         self._kt = list(p.torque_constant_N_m_A)
         self._imax = list(p.max_current_A)
@@ -155,11 +167,13 @@ class SimDevice:
         p = self.params
         if self._two:
             return mass_matrix_2link(p.link_lengths_m, p.link_masses_kg, p.com_m, p.inertia_com_kg_m2, q[1])
+        if self._T is not None:
+            return self._arm.mass_matrix_beta(q, self._T)
         return self._arm.mass_matrix(q)
 
     def _human_at(self, t_s: float) -> None:
         # τ_H = Jᵀ F_hand + external torque, at the current (q, q̇).
-        (x, y), (jx, jy) = endpoint_and_jacobian(self._links, self._q)
+        (x, y), (jx, jy) = endpoint_and_jacobian(self._links, self._q, self._T_rows)
         v = self._v
         vx = sum(a * w for a, w in zip(jx, v))
         vy = sum(a * w for a, w in zip(jy, v))
@@ -206,8 +220,9 @@ class SimDevice:
         k = np.array(self._lag(h))
         q, v, tau = np.array(self._q), np.array(self._v), np.array(self._tau_h)
         M = self._mass
-        b = M @ v + h * (tau - self._arm.bias(q, v))
-        u, p = brake_step(M + h * np.diag(self._damp), b, k)
+        bias = self._arm.bias(q, v) if self._T is None else self._arm.bias_beta(q, v, self._T)
+        b = M @ v + h * (tau - bias)
+        u, p = brake_step(M + h * self._D, b, k)
         w = np.linalg.solve(M, b)
         target = 0.5 * (v @ M @ v) + 0.5 * h * tau @ (v + w) + 0.5 * (u @ M @ u) - 0.5 * (b @ w)
         q = q + h * u

@@ -35,6 +35,7 @@ from typing import Any, Iterable
 
 import numpy as np
 
+from passive_haptics.device.designs import arm_of
 from passive_haptics.environment import SceneError, scene_from_dict, scene_from_toml_file, wall_outline
 from passive_haptics.environment.walls import outline_normals
 from passive_haptics.mechanism import endpoint_and_jacobian, fme, joint_angles, joint_positions
@@ -187,7 +188,8 @@ def geometry_from_manifest(manifest: dict, run_dir: str = "") -> Geometry:
     scene = None
     if wall is not None:
         scene = _scene(wall, run_dir or manifest.get("run_dir", ""))
-    return Geometry(arm.get("link_lengths_m", [0.3, 0.3]), arm.get("transmission") or None, scene)
+    links, transmission = arm_of(arm)  # the node's design (its links and transmission), as it resolved them
+    return Geometry(links, transmission, scene)
 
 
 def _scene(params: dict, run_dir: str):

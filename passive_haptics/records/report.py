@@ -78,6 +78,7 @@ def run_summary(run_dir: str, run: dict | None = None) -> dict:
         out["sim_time_s"] = float(truth["sim_time_s"][-1])
         power = truth["brake_torque_N_m"] * truth["qdot_rad_s"]
         out["brake_power_max_W"] = float(power.max())  # ≤ 0: brakes never add energy
+        out["brake_power_max_W_per_brake"] = [float(x) for x in power.max(axis=0)]  # τ_β,i β̇_i, every brake
         dt = np.diff(truth["sim_time_s"], prepend=truth["sim_time_s"][0])
         out["brake_energy_dissipated_J"] = float(-(power.sum(axis=1) * dt).sum())
     if wc is not None and len(wc["penetration_m"]):
@@ -154,7 +155,9 @@ def run_summary(run_dir: str, run: dict | None = None) -> dict:
 
 def lock_metrics(bc: dict, wc: dict, truth: dict, min_push_N: float = 1.0) -> dict:
     """Locking (Section 5): the longest stretch of samples with every brake stuck, the endpoint in a
-    wall and the hand pushing along it (≥ ``min_push_N``); and how far the endpoint slid along the wall."""
+    wall and the hand pushing along it (≥ ``min_push_N``); and how far the endpoint slid along the wall:
+    the length of its path in contact, Σ |t · Δx| over consecutive samples in contact (t the wall's tangent
+    at the sample), so a corner or a curved wall counts the path, not a projection on one tangent."""
     t_of = dict(zip(truth["source_stamp_ns"].tolist(), range(len(truth["sim_time_s"]))))
     truth_stamps = truth["stamp_ns"]
 
@@ -169,7 +172,7 @@ def lock_metrics(bc: dict, wc: dict, truth: dict, min_push_N: float = 1.0) -> di
     w_of = dict(zip(wc["source_stamp_ns"].tolist(), range(len(wc["penetration_m"]))))
     best = cur = 0.0
     period = float(np.median(np.diff(truth["sim_time_s"])))
-    along = []
+    slide, last = 0.0, None  # last: the previous endpoint in contact
     for k, src in enumerate(bc["source_stamp_ns"].tolist()):
         i, j = truth_index(src), w_of.get(src)
         if i is None or j is None:
@@ -181,8 +184,13 @@ def lock_metrics(bc: dict, wc: dict, truth: dict, min_push_N: float = 1.0) -> di
         cur = cur + period if locked else 0.0
         best = max(best, cur)
         if wc["in_contact"][j]:
-            along.append(-n[1] * wc["endpoint_m"][j][0] + n[0] * wc["endpoint_m"][j][1])
-    return {"longest_lock_s": best, "slide_m": float(max(along) - min(along)) if along else 0.0}
+            x = wc["endpoint_m"][j]
+            if last is not None:
+                slide += abs(-n[1] * (x[0] - last[0]) + n[0] * (x[1] - last[1]))
+            last = x
+        else:
+            last = None
+    return {"longest_lock_s": best, "slide_m": float(slide)}
 
 
 def format_summary(s: dict) -> str:
@@ -201,8 +209,10 @@ def format_summary(s: dict) -> str:
         lines.append(f"  penetration        max {s['penetration_max_m'] * 1e3:.2f} mm, mean in contact "
                      f"{s['penetration_mean_in_contact_m'] * 1e3:.2f} mm, in contact {s['contact_fraction'] * 100:.0f} % of samples")
     if "brake_power_max_W" in s:
-        lines.append(f"  brake power        max {s['brake_power_max_W'] + 0.0:.3g} W (≤ 0: brakes only dissipate), "
-                     f"dissipated {s['brake_energy_dissipated_J']:.3g} J")
+        per = s.get("brake_power_max_W_per_brake") or []
+        lines.append(f"  brake power        max {s['brake_power_max_W'] + 0.0:.3g} W (≤ 0: brakes only dissipate"
+                     + (": " + ", ".join(f"brake {i + 1} {w + 0.0:.3g} W" for i, w in enumerate(per)) if len(per) > 1 else "")
+                     + f"), dissipated {s['brake_energy_dissipated_J']:.3g} J")
     if s.get("displayable_fraction_in_contact") is not None:
         lines.append(f"  displayable        {s['displayable_fraction_in_contact'] * 100:.0f} % of contact samples; "
                      f"mean angle error {s.get('angle_error_mean_deg', float('nan')):.1f}°")
@@ -235,7 +245,19 @@ def write_plots(run_dir: str, run: dict | None = None) -> list[str]:
     from passive_haptics.plots import report_figures
 
     run = run or load_run(run_dir)
-    return report_figures(run_dir, run["data"], _node_params(run["manifest"], "wall").get("walls", []))
+    return report_figures(run_dir, run["data"], _scene_of(_node_params(run["manifest"], "wall")))
+
+
+def _scene_of(wall: dict):
+    """The wall node's scene: its ``walls`` or its ``scene_file`` (None when neither can be read)."""
+    from passive_haptics.environment import SceneError, scene_from_dict, scene_from_toml_file
+
+    try:
+        if wall.get("scene_file"):
+            return scene_from_toml_file(wall["scene_file"])
+        return scene_from_dict({"walls": wall.get("walls", [])})
+    except (OSError, SceneError):
+        return None
 
 
 def report(run_dir: str, plots: bool = True) -> tuple[dict, list[str]]:

@@ -1,0 +1,126 @@
+"""The paper's designs as devices: one description of each mechanism, read by every node.
+
+A ``Design`` is what a node must know of the arm it serves: the link lengths
+and masses, the transmission θ = T β between the brake coordinates β (what the
+brakes act on and the encoders measure) and the joint angles θ, hence the
+number of brakes and encoders, and the initial pose β0. ``design(name,
+cvt_ratio)`` gives one of ``DESIGNS``:
+
+- ``2link``: the paper's plain 2-link arm (Sections 3-5), brakes on the joints,
+  l1 = l2 = 0.3 m, θ0 = (45°, 90°): the endpoint at (0, 0.4243) m. Four
+  reference forces A-D.
+- ``3link``: the kinematically redundant 3-link arm of Section 6 (six reference
+  forces R1±, R2±, R3±), l = 0.2 m each (the same reach, 0.6 m, and the same
+  total mass), brakes on the joints, posed with the endpoint at the same
+  (0, 0.4243) m and the last link at 135° (as the 2-link's second link):
+  θ0 = (25.67°, 75.52°, 33.80°).
+- ``cvt``: the tendon-coupled 2-DOF arm of Eq. 10 (Fig. 10): l1 = l2 = 0.3 m,
+  brakes on θ1 and on the pulley θ3, θ2 = k θ3 − k θ1, so β = (θ1, θ3) and
+  T = [[1, 0], [−k, k]] (``cvt_transmission``); k is the pulley ratio, fixed or
+  set by a CVT. β0 = (45°, 45° + 90°/k) puts the arm at the 2-link's θ0 for
+  every k. The pulley and tendon inertia is neglected: the masses are the links'.
+  The encoders sit on the brake shafts and measure β (a real tendon arm
+  carries them there, with the brakes); θ2 follows through T. Four reference forces.
+
+Every design starts with its endpoint at the same point, so the same walls and
+the same scripted hand give runs that compare.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from passive_haptics.errors import KeyedError
+from passive_haptics.mechanism import MechanismError, cvt_transmission
+
+
+class DesignError(KeyedError):
+    """A design that cannot be built, or a parameter that disagrees with it; ``key`` names the parameter."""
+
+
+@dataclass(frozen=True)
+class Design:
+    """One mechanism (SI units, tuples of floats).
+
+    name: the key of ``DESIGNS``. link_lengths_m, link_masses_kg: per link from the base.
+    transmission: rows of T in θ = T β, or None for brakes on the joints.
+    q0_rad: the initial pose in brake coordinates β0, rad. cvt_ratio: k of Eq. 10 (None: no CVT).
+    """
+
+    name: str
+    link_lengths_m: tuple
+    link_masses_kg: tuple
+    q0_rad: tuple
+    transmission: tuple | None = None
+    cvt_ratio: float | None = None
+
+    @property
+    def brakes(self) -> int:
+        """Number of brakes (one per brake coordinate; T is square)."""
+        return len(self.link_lengths_m)
+
+    @property
+    def encoders(self) -> int:
+        """Number of encoders: one on each brake shaft, measuring β."""
+        return self.brakes
+
+    @property
+    def transmission_rows(self) -> list | None:
+        """T as a list of rows of floats (what the per-tick kinematics take), or None."""
+        return None if self.transmission is None else [list(r) for r in self.transmission]
+
+
+_THREE_LINK_Q0 = (0.4480906819676813, 1.3181160716528182, 0.5899877365718453)  # endpoint (0, 0.4243), φ3 = 135°
+
+
+def _two_link(cvt_ratio: float) -> Design:
+    return Design("2link", (0.3, 0.3), (0.3, 0.3), (math.pi / 4, math.pi / 2))
+
+
+def _three_link(cvt_ratio: float) -> Design:
+    return Design("3link", (0.2, 0.2, 0.2), (0.2, 0.2, 0.2), _THREE_LINK_Q0)
+
+
+def _cvt(cvt_ratio: float) -> Design:
+    try:
+        T = cvt_transmission(cvt_ratio)
+    except MechanismError as exc:
+        raise DesignError("cvt_ratio", exc.reason) from None
+    k = float(cvt_ratio)
+    return Design("cvt", (0.3, 0.3), (0.3, 0.3), (math.pi / 4, math.pi / 4 + math.pi / (2 * k)),
+                  tuple(tuple(float(x) for x in row) for row in T.tolist()), k)
+
+
+DESIGNS = {"2link": _two_link, "3link": _three_link, "cvt": _cvt}
+
+
+def design(name: str, cvt_ratio: float = 1.0) -> Design:
+    """The design ``name`` (a key of ``DESIGNS``); ``cvt_ratio`` is k of Eq. 10 and only the cvt design has one.
+
+    >>> from passive_haptics.device.designs import design
+    >>> d = design("cvt", 2.0)
+    >>> d.brakes, d.transmission, [round(math.degrees(b), 3) for b in d.q0_rad]
+    (2, ((1.0, 0.0), (-2.0, 2.0)), [45.0, 90.0])
+    """
+    if name not in DESIGNS:
+        raise DesignError("design", f"expected one of {', '.join(DESIGNS)}, got {name!r}")
+    if name != "cvt" and cvt_ratio != 1.0:
+        raise DesignError("cvt_ratio", f"the {name} design has no CVT (brakes on the joints): "
+                                       f"cvt_ratio is for design = \"cvt\", got {cvt_ratio:g}")
+    if isinstance(cvt_ratio, bool) or not isinstance(cvt_ratio, (int, float)) or not math.isfinite(cvt_ratio):
+        raise DesignError("cvt_ratio", f"expected a finite number, got {cvt_ratio!r}")
+    return DESIGNS[name](cvt_ratio)
+
+
+def arm_of(params: dict) -> tuple[list[float], list | None]:
+    """(links, T rows or None) of a node's parameter table (a run's manifest), as the node resolved them.
+
+    A node's ``link_lengths_m`` ([] = the design's) and its ``design``/``cvt_ratio``;
+    tables from before the designs (no ``design`` key) keep their links and ``transmission``.
+    """
+    if "design" not in params:
+        return [float(x) for x in params.get("link_lengths_m", [0.3, 0.3])], params.get("transmission") or None
+    d = design(params["design"], params.get("cvt_ratio", 1.0))
+    links = params.get("link_lengths_m") or d.link_lengths_m
+    return [float(x) for x in links], d.transmission_rows
