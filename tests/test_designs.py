@@ -183,3 +183,20 @@ def test_experiments_take_every_design(name):
                 assert node.params["design"] == name, (f, node.name)
         brake = next(x for x in desc.nodes if x.name == "brake")
         assert brake.params["joints"] in (0, n)
+
+
+def test_tendon_arm_at_k2_slides_on_a_straight_sdof_line():
+    """phd guide --links 1,1 --cvt 2: holding the pulley brake, θ2 = −2θ1 + c puts the endpoint on a straight
+    line through the base, here the wall itself; the verdict and the run agree that nothing locks."""
+    from passive_haptics.mechanism import guidance_verdict, jacobian, reference_forces, sdof_acceleration
+
+    links, theta, T = [1.0, 1.0], np.radians([45.0, 90.0]), cvt_transmission(2.0)  # the 2-link pose, β = (45°, 90°)
+    J = jacobian(links, theta, T)
+    normal = reference_forces(J).forces[0]  # A
+    v = guidance_verdict(J, normal, [1.0, 1.0], sdof_acceleration(links, theta, T))
+    assert abs(v.signed_tangents[0] @ normal) < 1e-9 and abs(v.bend[0]) < 1e-9
+    assert bool(v.possible)
+    proc = subprocess.run([sys.executable, "-m", "passive_haptics.cli", "guide", "--links", "1,1", "--cvt", "2"],
+                          cwd=REPO, capture_output=True, text=True, timeout=60)
+    assert "did not lock" in proc.stdout and "guidance      possible" in proc.stdout
+    assert "runs straight along the wall" in proc.stdout

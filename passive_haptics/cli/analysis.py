@@ -21,6 +21,7 @@ import numpy as np
 
 from passive_haptics import mechanism as mech
 from passive_haptics import plots
+from passive_haptics.mechanism.guidance import TANGENT_TOL
 from passive_haptics.cli import args as cli_args
 from passive_haptics.cli.args import LIMIT, in_range, int_between, numbers, plot_path, positive, require_finite
 from passive_haptics.errors import CliError
@@ -381,7 +382,7 @@ def _print_fme(out: dict) -> None:
 # ------------------------------------------------------------------ guide ---
 
 
-def _verdict_text(verdict, n: int) -> tuple[bool, str]:
+def _verdict_text(verdict, n: int, normal) -> tuple[bool, str]:
     """(JSON value, text) of the Fig. 9 verdict: impossible when every signed SDOF tangent points
     into the wall, possible when one points out; not applicable when τ_H = 0 sets no sign at all
     (the JSON stays a bool, true: no signed tangent points into the wall, so nothing can lock)."""
@@ -394,6 +395,11 @@ def _verdict_text(verdict, n: int) -> tuple[bool, str]:
 
     if verdict.possible:
         out = [i for i in range(n) if verdict.outward[i]]
+        straight = [i for i in out if verdict.bend is not None and abs(float(verdict.bend[i])) <= TANGENT_TOL
+                    and abs(float(np.dot(verdict.signed_tangents[i], normal))) <= TANGENT_TOL]
+        if straight == out:  # the tie Fig. 9 leaves open: the line neither enters nor leaves the wall
+            return True, (f"possible (Fig. 9 extended: {names(out)} runs straight along the wall, to second order, so "
+                          f"the endpoint slides on it at constant penetration and the braking never grows)")
         many = len(out) > 1
         return True, (f"possible (Fig. 9: the signed tangent{'s' if many else ''} of {names(out)} "
                       f"point{'' if many else 's'} out of the wall)")
@@ -404,6 +410,17 @@ def _verdict_text(verdict, n: int) -> tuple[bool, str]:
         every = (f"the signed tangent{'s' if many else ''} of {names(pushed)}, the only "
                  f"line{'s' if many else ''} pushed, point{'' if many else 's'}")
     return False, f"impossible (Fig. 9: {every} into the wall)"
+
+
+def _sdof_where(verdict, normal, i: int) -> str:
+    """How the signed SDOF line i meets the wall: first order (t · n_s), then its bend where it runs along it."""
+    along = float(np.dot(verdict.signed_tangents[i], normal))
+    if abs(along) > TANGENT_TOL or verdict.bend is None:
+        return f"points {'out of' if along > TANGENT_TOL else 'into'} the wall"
+    bend = float(verdict.bend[i])
+    if abs(bend) <= TANGENT_TOL:
+        return "runs straight along the wall (no bend: it slides on the surface at constant penetration)"
+    return f"runs along the wall and bends {'out of' if bend > 0 else 'into'} it"
 
 
 def cmd_guide(args) -> int:
@@ -446,7 +463,7 @@ def cmd_guide(args) -> int:
     push = "--human-force" if args.human_force is not None else "--human-torque"
     require_finite(f"{push}, --stiffness, --damping, --dt, --wall-point", run.endpoint, run.penetration,
                    run.velocity, run.brake_torque, run.beta)
-    possible, verdict_text = _verdict_text(verdict, m.n)
+    possible, verdict_text = _verdict_text(verdict, m.n, g.wall_normal)
     rows = run.penetration.size
     out = {
         "links": m.links, "q": m.out_angle(theta), "angle_unit": m.unit, "transmission": m.transmission,
@@ -489,7 +506,7 @@ def cmd_guide(args) -> int:
             if verdict.signs[i] == 0:
                 where = f"does not move (τ_H{i + 1} = 0)"
             else:
-                where = f"points {'out of' if verdict.outward[i] else 'into/along'} the wall"
+                where = _sdof_where(verdict, normal, i)
             sign = f"{int(verdict.signs[i]):+d}" if verdict.signs[i] else "0"
             print(f"SDOF{i + 1:<9d} t = {_fmt(verdict.tangents[i])}, sign {sign}: {where}")
         print(f"guidance      {verdict_text}")

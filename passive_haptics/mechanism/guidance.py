@@ -99,7 +99,9 @@ class GuidanceVerdict(NamedTuple):
     tangents, normals: the SDOF lines (see ``sdof_tangents``).
     signs: sign of k_i, set by the human torque τ_Hi (0: that brake coordinate does not move).
     signed_tangents: signs · tangents, the directions the endpoint can take (..., n, 2).
-    outward: the signed tangent leaves the wall (or runs along it while bending outwards).
+    outward: the signed tangent leaves the wall, or runs along it while bending outwards, or runs
+    along it without bending at all (a straight SDOF line on the wall's surface: the endpoint slides
+    on it at constant penetration, so the braking does not grow and nothing locks).
     possible: (...) guidance possible — some signed tangent points out of the wall; impossible when
     every signed tangent points into it. Also False where τ_H = 0 (every sign 0): with no push there
     is nothing to guide, and a front end should report "not applicable" (see ``signs``).
@@ -111,6 +113,7 @@ class GuidanceVerdict(NamedTuple):
     signed_tangents: np.ndarray
     outward: np.ndarray
     possible: np.ndarray
+    bend: np.ndarray | None = None  # (..., n) curvature · n_s of each SDOF line, m/rad² (None: not given)
 
 
 def guidance_verdict(jacobian, wall_normal, tau_h, curvature=None) -> GuidanceVerdict:
@@ -154,10 +157,12 @@ def guidance_verdict(jacobian, wall_normal, tau_h, curvature=None) -> GuidanceVe
     signed = np.nan_to_num(lines.tangents) * signs[..., None]
     along = (signed * n_s[..., None, :]).sum(-1)
     outward = along > TANGENT_TOL
+    bend = None
     if curvature is not None:
         bend = (np.asarray(curvature, dtype=float) * n_s[..., None, :]).sum(-1)
-        outward |= (np.abs(along) <= TANGENT_TOL) & (signs != 0) & (bend > TANGENT_TOL)
-    return GuidanceVerdict(lines.tangents, lines.normals, signs, signed, outward, np.any(outward, axis=-1))
+        # along the wall: the bend decides; a straight line (no bend either way) stays on the surface
+        outward |= (np.abs(along) <= TANGENT_TOL) & (signs != 0) & (bend >= -TANGENT_TOL)
+    return GuidanceVerdict(lines.tangents, lines.normals, signs, signed, outward, np.any(outward, axis=-1), bend)
 
 
 class GuidanceRun(NamedTuple):

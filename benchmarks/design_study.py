@@ -1,0 +1,116 @@
+"""The design study of Section 6 in closed loop: the same tasks on every design, lockstep, fixed seed.
+
+    python benchmarks/design_study.py [--out DIR] [--designs 2link,3link,cvt:1,cvt:2] [--jobs 2]
+                                      [--figure docs/figures/design_study.png] [--json]
+
+Tasks: ``path_guidance.toml case=a`` (the wall of Fig. 7(a), where the plain 2-link locks) and
+``virtual_wall.toml`` (press into a wall above, slide along it), each with the locking guard
+off and on. Every run is ``phd launch ... clock=lockstep seed=3`` with ``design=`` (and
+``cvt_ratio=`` for ``cvt:K``), so the table is reproducible message for message; the
+figures per run are the experiment report's (``report.json`` in ``DIR/<task>-<design>-guard_<on|off>``).
+
+Per run: longest lock (every brake stuck in the wall while the hand pushes along it), slide
+along the wall (length of the path in contact), displayable fraction of the contact samples,
+mean angle error between desired and displayed force, peak penetration, guard activations.
+Prints a Markdown table (the one in docs/designs.md) and draws one figure.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+from concurrent.futures import ThreadPoolExecutor
+
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+TASKS = {"fig7a": ["launch/path_guidance.toml", "case=a"], "virtual_wall": ["launch/virtual_wall.toml"]}
+SEED = "seed=3"
+COLUMNS = (("longest_lock_s", "longest lock [s]", 1.0, "{:.3f}"), ("slide_m", "slide [mm]", 1e3, "{:.1f}"),
+           ("displayable_fraction_in_contact", "displayable [%]", 100.0, "{:.0f}"),
+           ("angle_error_mean_deg", "angle error [°]", 1.0, "{:.1f}"),
+           ("penetration_max_m", "peak penetration [mm]", 1e3, "{:.2f}"), ("guard_activations", "guard activations", 1, "{:d}"))
+
+
+def design_args(spec: str) -> list[str]:
+    name, _, k = spec.partition(":")
+    return [f"design={name}"] + ([f"cvt_ratio={k}"] if k else [])
+
+
+def run(out: str, task: str, spec: str, guard: bool) -> dict:
+    run_dir = os.path.join(out, f"{task}-{spec.replace(':', '_k')}-guard_{'on' if guard else 'off'}")
+    cmd = [sys.executable, "-m", "passive_haptics.cli", "launch", *TASKS[task], "clock=lockstep", SEED,
+           f"guard={'true' if guard else 'false'}", *design_args(spec), "--run-dir", run_dir, "--quiet", "--no-console"]
+    proc = subprocess.run(cmd, cwd=REPO, text=True, capture_output=True)
+    if proc.returncode != 0:
+        raise SystemExit(f"{' '.join(cmd)}: exit {proc.returncode}\n{proc.stderr}")
+    with open(os.path.join(run_dir, "report.json")) as f:
+        report = json.load(f)
+    return {"task": task, "design": spec, "guard": guard, "run_dir": run_dir,
+            **{k: report.get(k) for k, *_ in COLUMNS}, "lockstep_timeouts": report.get("lockstep_timeouts", 0)}
+
+
+def table(rows: list[dict]) -> str:
+    head = "| task | design | guard | " + " | ".join(c[1] for c in COLUMNS) + " |"
+    lines = [head, "|" + "---|" * (3 + len(COLUMNS))]
+    for r in rows:
+        cells = []
+        for key, _, scale, fmt in COLUMNS:
+            v = r[key]
+            cells.append("–" if v is None else fmt.format(int(v) if fmt == "{:d}" else v * scale))
+        lines.append(f"| {r['task']} | {r['design']} | {'on' if r['guard'] else 'off'} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def figure(rows: list[dict], path: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    keys = [c for c in COLUMNS if c[0] != "guard_activations"]
+    fig, axes = plt.subplots(len(TASKS), len(keys), figsize=(3.2 * len(keys), 3.2 * len(TASKS)), squeeze=False)
+    designs = list(dict.fromkeys(r["design"] for r in rows))
+    x = np.arange(len(designs))
+    for i, task in enumerate(TASKS):
+        for j, (key, label, scale, _) in enumerate(keys):
+            ax = axes[i, j]
+            for g, (guard, colour) in enumerate(((False, "tab:red"), (True, "tab:green"))):
+                vals = [next((r[key] or 0.0) * scale for r in rows if r["task"] == task and r["design"] == d
+                             and r["guard"] == guard) for d in designs]
+                ax.bar(x + (g - 0.5) * 0.38, vals, 0.38, color=colour, label=f"guard {'on' if guard else 'off'}")
+            ax.set_xticks(x, designs, fontsize=8)
+            ax.set_title(f"{task}: {label}", fontsize=9)
+            if i == 0 and j == 0:
+                ax.legend(fontsize=7)
+    fig.suptitle("design study (benchmarks/design_study.py, lockstep, seed 3)")
+    fig.tight_layout()
+    os.makedirs(os.path.dirname(path) or ".", exist_ok=True)
+    fig.savefig(path, dpi=110)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--out", default="runs/design_study", help="run directories go here")
+    ap.add_argument("--designs", default="2link,3link,cvt:1,cvt:2", help="designs, cvt:K for the cvt at ratio K")
+    ap.add_argument("--jobs", type=int, default=2, help="runs at the same time (lockstep: the results do not depend on it)")
+    ap.add_argument("--figure", default="docs/figures/design_study.png")
+    ap.add_argument("--json", action="store_true", help="print the rows as JSON instead of the table")
+    a = ap.parse_args(argv)
+    out = os.path.abspath(a.out)
+    jobs = [(task, spec, guard) for task in TASKS for spec in a.designs.split(",") for guard in (False, True)]
+    with ThreadPoolExecutor(max(1, a.jobs)) as pool:
+        rows = list(pool.map(lambda j: run(out, *j), jobs))
+    if a.json:
+        print(json.dumps(rows, indent=2))
+    else:
+        print(table(rows))
+    if a.figure:
+        figure(rows, os.path.join(REPO, a.figure) if not os.path.isabs(a.figure) else a.figure)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,36 @@
+"""The report's figures away from a single straight wall: the slide along the contact path, scene files drawn."""
+
+import numpy as np
+import pytest
+
+from passive_haptics.records.report import _scene_of, lock_metrics
+
+
+def test_slide_is_the_length_of_the_contact_path_round_a_corner():
+    """10 cm along the top wall (normal −y), then 5 cm up a wall whose normal is +x: 150 mm, wherever the
+    walls are (projecting both legs on one tangent, as before, gives neither)."""
+    top = [(-0.001 * i, 0.45) for i in range(101)]
+    left = [(-0.1, 0.45 - 0.001 * i) for i in range(1, 51)]
+    xy = np.array(top + left)
+    normals = np.array([(0.0, -1.0)] * len(top) + [(1.0, 0.0)] * len(left))
+    n = len(xy)
+    stamps = np.arange(n, dtype=np.int64) * 1000
+    wc = {"source_stamp_ns": stamps, "penetration_m": np.full(n, 1e-3), "normal": normals, "endpoint_m": xy,
+          "in_contact": np.ones(n, dtype=bool)}
+    bc = {"source_stamp_ns": stamps, "mode": np.zeros((n, 2), dtype=int)}
+    truth = {"source_stamp_ns": stamps, "stamp_ns": stamps, "sim_time_s": stamps * 1e-9,
+             "hand_force_N": np.zeros((n, 2))}
+    out = lock_metrics(bc, wc, truth)
+    assert out["slide_m"] == pytest.approx(0.150, abs=1e-9)
+    wc["in_contact"][100] = False  # leaving the wall breaks the path: the step across the gap is not a slide
+    assert lock_metrics(bc, wc, truth)["slide_m"] == pytest.approx(0.148, abs=1e-9)
+
+
+def test_scene_file_walls_are_the_reports_walls(tmp_path):
+    scene = tmp_path / "scene.toml"
+    scene.write_text('[[walls]]\nid = "ring"\ntype = "circle"\ncenter_m = [0.0, 0.5]\nradius_m = 0.05\nstiffness_N_m = 1000.0\n')
+    got = _scene_of({"walls": [], "scene_file": str(scene)})
+    assert [w.id for w in got.walls] == ["ring"]
+    assert [w.id for w in _scene_of({"walls": [{"id": "w", "type": "half_plane", "point_m": [0, 0.45],
+                                                "normal": [0, -1], "stiffness_N_m": 10.0}]}).walls] == ["w"]
+    assert _scene_of({"scene_file": str(tmp_path / "missing.toml")}) is None
