@@ -1,6 +1,9 @@
 """The closed loop of the virtual-wall experiment versus a raw-pyzmq chain of the same hops, in one run.
 
-    python benchmarks/bench_loop.py [--seconds 5] [--rates 1000,2000] [--repeat 1] [--json] [--keep]
+    python benchmarks/bench_loop.py [--seconds 5] [--rates 1000,2000] [--repeat 1] [--designs 3link,cvt:2] [--json] [--keep]
+
+At 1 kHz the same experiment also runs on the other designs (``--designs``, docs/designs.md),
+ours only, with the same targets as the 2-link (p99 sensing-to-brake, no lost messages).
 
 "ours": the realtime virtual-wall experiment (``launch/virtual_wall.toml``,
 ``clock=realtime``, logger on) started with ``phd launch`` in a fresh run
@@ -71,6 +74,7 @@ import msgpack
 import numpy as np
 import zmq
 
+from passive_haptics.device.designs import launch_args
 from passive_haptics.graph.bus import ipc_endpoint, topic_frame
 from passive_haptics.records.mcaplog import LogReader
 from passive_haptics.graph.runner import set_realtime_priority
@@ -513,6 +517,14 @@ def targets(table: dict) -> list[dict]:
     ]
 
 
+def design_targets(spec: str, ours: dict) -> list[dict]:
+    """The 2-link's 1 kHz targets for another design (there is no raw chain to compare it with)."""
+    p99 = ours["sensing_to_brake"].get("p99_us", float("inf"))
+    gaps = sum(ours["seq_gaps"].values())
+    return [{"target": f"1 kHz {spec}: p99 sensing-to-brake ≤ 1000 µs", "value": f"{p99:.0f} µs", "met": p99 <= 1000.0},
+            {"target": f"1 kHz {spec}: zero lost control messages", "value": str(gaps), "met": gaps == 0}]
+
+
 def print_table(table: dict, seconds: float, repeat: int, tgts: list[dict]) -> None:
     print(f"virtual wall, realtime clock, logger on: {seconds:g} s simulated per run, {repeat} run(s) per rate and kind, "
           "ours and raw interleaved")
@@ -556,6 +568,8 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=1, help="runs of each kind per rate, interleaved ours, raw, ours, ...")
     ap.add_argument("--json", action="store_true", help="print the figures as JSON")
     ap.add_argument("--keep", action="store_true", help="keep the temp dir (run dirs, logs, raw records)")
+    ap.add_argument("--designs", default="3link,cvt:2", help="designs run beside the 2-link at 1 kHz, ours only, in the same "
+                    "run (cvt:K for the tendon arm at ratio K; docs/designs.md); '' for none")
     args = ap.parse_args()
     if args.role != "main":
         with open(args.config, "rb") as fh:
@@ -583,24 +597,40 @@ def main() -> None:
                 templates = templates or templates_from_log(log)
                 cols, cpu = run_raw(rate, args.seconds, templates, tmp, tag)
                 runs.setdefault((rate, "raw"), []).append(analyse(cols, cpu, rate))
+                for spec in [s for s in args.designs.split(",") if s.strip()] if rate == 1000.0 else []:
+                    cols, cpu, _ = run_ours(rate, args.seconds, tmp, f"{tag}-{spec.replace(':', '_k')}", launch_args(spec))
+                    runs.setdefault((rate, spec), []).append(analyse(cols, cpu, rate))
     finally:
         if args.keep:
             print(f"kept {tmp}", file=sys.stderr)
         else:
             shutil.rmtree(tmp, ignore_errors=True)
     table: dict[str, dict] = {}
+    designs: dict[str, dict] = {}  # the other designs at 1 kHz, ours only
     for (rate, kind), rs in runs.items():
-        table.setdefault(f"{rate:g}", {})[kind] = pool(rs)
+        if kind in ("ours", "raw"):
+            table.setdefault(f"{rate:g}", {})[kind] = pool(rs)
+        else:
+            designs[kind] = pool(rs)
     for row in table.values():
         o, w = row["ours"]["sensing_to_brake"], row["raw"]["sensing_to_brake"]
         row["ratio_p50"] = o["p50_us"] / w["p50_us"]
         row["ratio_p99"] = o["p99_us"] / w["p99_us"]
     tgts = targets(table)
+    for spec, d in designs.items():
+        tgts += design_targets(spec, d)
     if args.json:
         sizes = {t: len(msgpack.packb(m)) for t, m in (templates or {}).items()}
         print(json.dumps({"seconds": args.seconds, "repeat": args.repeat, "payload_bytes": sizes, "rates": table,
-                          "targets": tgts, "wall_time_s": time.monotonic() - t0}, indent=1))
+                          "designs_1000Hz": designs, "targets": tgts, "wall_time_s": time.monotonic() - t0}, indent=1))
         return
+    if designs:
+        print("designs at 1000 Hz (ours; the 2-link is 'ours' above):")
+        for spec, d in designs.items():
+            s, p = d["sensing_to_brake"], d["tick_period"]
+            print(f"  {spec:<7} sensing-to-brake p50 {s['p50_us']:.0f} µs, p99 {s['p99_us']:.0f} µs; tick period mean "
+                  f"{p['mean_us']:.1f} µs, p99 {p['p99_us']:.0f} µs; lost {d['lost_control_messages']}")
+        print()
     print_table(table, args.seconds, args.repeat, tgts)
     print(f"\n(wall time {time.monotonic() - t0:.0f} s)")
 

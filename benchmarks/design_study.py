@@ -24,6 +24,8 @@ import subprocess
 import sys
 from concurrent.futures import ThreadPoolExecutor
 
+from passive_haptics.device.designs import launch_args
+
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 TASKS = {"fig7a": ["launch/path_guidance.toml", "case=a"], "virtual_wall": ["launch/virtual_wall.toml"]}
 SEED = "seed=3"
@@ -33,20 +35,20 @@ COLUMNS = (("longest_lock_s", "longest lock [s]", 1.0, "{:.3f}"), ("slide_m", "s
            ("penetration_max_m", "peak penetration [mm]", 1e3, "{:.2f}"), ("guard_activations", "guard activations", 1, "{:d}"))
 
 
-def design_args(spec: str) -> list[str]:
-    name, _, k = spec.partition(":")
-    return [f"design={name}"] + ([f"cvt_ratio={k}"] if k else [])
-
-
 def run(out: str, task: str, spec: str, guard: bool) -> dict:
     run_dir = os.path.join(out, f"{task}-{spec.replace(':', '_k')}-guard_{'on' if guard else 'off'}")
     cmd = [sys.executable, "-m", "passive_haptics.cli", "launch", *TASKS[task], "clock=lockstep", SEED,
-           f"guard={'true' if guard else 'false'}", *design_args(spec), "--run-dir", run_dir, "--quiet", "--no-console"]
+           f"guard={'true' if guard else 'false'}", *launch_args(spec), "--run-dir", run_dir, "--quiet", "--no-console"]
     proc = subprocess.run(cmd, cwd=REPO, text=True, capture_output=True)
     if proc.returncode != 0:
         raise SystemExit(f"{' '.join(cmd)}: exit {proc.returncode}\n{proc.stderr}")
     with open(os.path.join(run_dir, "report.json")) as f:
         report = json.load(f)
+    # a lockstep run answers every state; a log without some of them (a logger that fell behind) is no result
+    if report.get("commands_traced_to_state") != 1.0 or report.get("lockstep_timeouts"):
+        raise SystemExit(f"{run_dir}: only {report.get('commands_traced_to_state', 0) * 100:.1f} % of the commands trace to a "
+                         f"logged state ({report.get('lockstep_timeouts', 0)} lockstep timeouts): the log is incomplete, "
+                         f"run it again")
     return {"task": task, "design": spec, "guard": guard, "run_dir": run_dir,
             **{k: report.get(k) for k, *_ in COLUMNS}, "lockstep_timeouts": report.get("lockstep_timeouts", 0)}
 

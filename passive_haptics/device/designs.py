@@ -113,6 +113,16 @@ def design(name: str, cvt_ratio: float = 1.0) -> Design:
     return DESIGNS[name](cvt_ratio)
 
 
+def launch_args(spec: str) -> list[str]:
+    """The experiments' launch arguments of a design written ``NAME`` or ``cvt:K`` (the tendon arm at ratio K).
+
+    >>> launch_args("cvt:2"), launch_args("3link")
+    (['design=cvt', 'cvt_ratio=2'], ['design=3link'])
+    """
+    name, _, k = spec.partition(":")
+    return [f"design={name}"] + ([f"cvt_ratio={k}"] if k else [])
+
+
 def arm_of(params: dict) -> tuple[list[float], list | None]:
     """(links, T rows or None) of a node's parameter table (a run's manifest), as the node resolved them.
 
