@@ -50,7 +50,6 @@ import math
 
 import numpy as np
 
-from passive_haptics.mechanism import joint_jacobian
 
 
 class ArmDynamics:
@@ -70,15 +69,23 @@ class ArmDynamics:
         self.n = self.links.size
         # Link k turns with φ_k = q_1 + ... + q_k: its angular-velocity Jacobian is [1]*k + [0]*(n-k).
         self._omega = np.tril(np.ones((self.n, self.n)))
+        self._cache = None  # (q, com_jacobians(q)) of the last call
 
     def com_jacobians(self, q) -> np.ndarray:
         """Jacobians of the link centres of mass w.r.t. q, (n, 2, n) in m/rad."""
         q = np.asarray(q, dtype=float)
+        if self._cache is not None and np.array_equal(self._cache[0], q):
+            return self._cache[1]  # a substep asks for M(q⁺) and then h(q⁺, ·) at the same q
+        phi = np.cumsum(q)
+        perp = np.stack([-np.sin(phi), np.cos(phi)], axis=-1)  # ∂(link direction)/∂φ, (n, 2)
+        full = self.links[:, None] * perp
         J = np.zeros((self.n, 2, self.n))
         for k in range(self.n):
-            # The COM of link k is the endpoint of the chain l_1..l_{k-1}, c_k.
-            chain = np.concatenate([self.links[:k], self.com[k:k + 1]])
-            J[k, :, :k + 1] = joint_jacobian(chain, q[:k + 1])
+            # The COM of link k is the endpoint of the chain l_1..l_{k-1}, c_k: column j sums the chain from j on.
+            chain = np.concatenate([full[:k], self.com[k] * perp[k:k + 1]])
+            J[k, :, :k + 1] = np.cumsum(chain[::-1], axis=0)[::-1].T
+        J.setflags(write=False)
+        self._cache = (q.copy(), J)
         return J
 
     def mass_matrix(self, q) -> np.ndarray:
@@ -178,12 +185,32 @@ def brake_step_2(a11, a12, a22, b1, b2, k1, k2):
     return float(u[0]), float(u[1]), float(p[0]), float(p[1])
 
 
+def _exact_on_pattern(A, b, k, u):
+    """(u, p) solved exactly on the stick/slip pattern of ``u`` if that meets the optimality conditions, else None."""
+    moving = u != 0.0
+    s = np.sign(u)
+    exact = np.zeros_like(u)
+    if moving.any():
+        exact[moving] = np.linalg.solve(A[np.ix_(moving, moving)], b[moving] - k[moving] * s[moving])
+        if not np.all(exact[moving] * s[moving] > 0.0):
+            return None
+    held_p = (A @ exact - b)[~moving]
+    if np.any(np.abs(held_p) > k[~moving]):
+        return None
+    return exact, np.where(moving, -k * s, A @ exact - b)
+
+
 def brake_step(A, b, k, sweeps: int = 500, tol: float = 1e-15):
     """The implicit Coulomb step for n joints: (u, p) with A u = b + p (see ``brake_step_2``).
 
     A (n, n) SPD, b (n,), impulse bounds k (n,) ≥ 0. Coordinate descent (each
     coordinate is a soft threshold, so held joints come out exactly 0) finds
     the stick/slip pattern; an exact solve on that pattern then polishes it.
+    After every sweep the exact solve on the current pattern is tried, and kept
+    as soon as it meets the optimality conditions (moving joints keep their
+    signs, held ones need |p_i| ≤ k_i): those conditions characterise the unique
+    minimiser, so stopping there is exact, and a slow linear convergence of the
+    descent (strongly coupled joints, as through a transmission) costs nothing.
     """
     A = np.asarray(A, dtype=float)
     b = np.asarray(b, dtype=float)
@@ -201,6 +228,9 @@ def brake_step(A, b, k, sweeps: int = 500, tol: float = 1e-15):
             u[i] = new
         if change <= tol * scale:
             break
+        found = _exact_on_pattern(A, b, k, np.array(u))
+        if found is not None:
+            return found
     u = np.array(u)
     moving = u != 0.0
     s = np.sign(u)

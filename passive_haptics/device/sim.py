@@ -167,9 +167,24 @@ class SimDevice:
         p = self.params
         if self._two:
             return mass_matrix_2link(p.link_lengths_m, p.link_masses_kg, p.com_m, p.inertia_com_kg_m2, q[1])
+        if self._T is not None and self.n == 2:  # the 2-link closed form in θ, then M_β = Tᵀ M T
+            T = self._T
+            m11, m12, m22 = mass_matrix_2link(p.link_lengths_m, p.link_masses_kg, p.com_m, p.inertia_com_kg_m2,
+                                              float(T[1, 0] * q[0] + T[1, 1] * q[1]))
+            return T.T @ np.array([[m11, m12], [m12, m22]]) @ T
         if self._T is not None:
             return self._arm.mass_matrix_beta(q, self._T)
         return self._arm.mass_matrix(q)
+
+    def _bias_beta(self, q, v):
+        """h_β = Tᵀ h(T β, T β̇) (the 2-link closed form for two links)."""
+        T = self._T
+        if self.n == 2:
+            th, thd = T @ q, T @ v
+            p = self.params
+            return T.T @ np.array(bias_2link(p.link_lengths_m, p.link_masses_kg, p.com_m, float(th[1]),
+                                             float(thd[0]), float(thd[1])))
+        return self._arm.bias_beta(q, v, T)
 
     def _human_at(self, t_s: float) -> None:
         # τ_H = Jᵀ F_hand + external torque, at the current (q, q̇).
@@ -220,9 +235,14 @@ class SimDevice:
         k = np.array(self._lag(h))
         q, v, tau = np.array(self._q), np.array(self._v), np.array(self._tau_h)
         M = self._mass
-        bias = self._arm.bias(q, v) if self._T is None else self._arm.bias_beta(q, v, self._T)
+        bias = self._arm.bias(q, v) if self._T is None else self._bias_beta(q, v)
         b = M @ v + h * (tau - bias)
-        u, p = brake_step(M + h * self._D, b, k)
+        A = M + h * self._D
+        if self.n == 2:  # the exact 2×2 solver (a transmission couples the brakes: a12 carries D_β too)
+            u1, u2, p1, p2 = brake_step_2(A[0, 0], A[0, 1], A[1, 1], b[0], b[1], k[0], k[1])
+            u, p = np.array([u1, u2]), np.array([p1, p2])
+        else:
+            u, p = brake_step(A, b, k)
         w = np.linalg.solve(M, b)
         target = 0.5 * (v @ M @ v) + 0.5 * h * tau @ (v + w) + 0.5 * (u @ M @ u) - 0.5 * (b @ w)
         q = q + h * u
