@@ -28,7 +28,7 @@ import os
 from passive_haptics.environment import SceneError, moving_at, read_scene_table, scene_at, scene_from_dict, state_contact
 from passive_haptics.graph.node import Node, ParameterError, Pub, Sub, param
 from passive_haptics.messages import JointState, Scene, WallContact
-from passive_haptics.parameters import ContactParams, MechanismParams, check_mechanism
+from passive_haptics.parameters import ContactParams, MechanismParams, check_mechanism, resolve_design
 
 
 def load_scene_table(p) -> dict:
@@ -92,8 +92,8 @@ class Wall(Node):
         self.since_published_s = 0.0
         self.add_timer(self.look_period_s, self.look)
         if p.contact_node == "wall":
-            self.links = [float(x) for x in p.link_lengths_m]
-            self.T = p.transmission or None
+            arm = resolve_design(p)
+            self.links, self.T = list(arm.link_lengths_m), arm.transmission_rows
 
     def update(self, t_s: float) -> bool:
         """The scene at scene time ``t_s``; True when it changed (a new version)."""

@@ -365,9 +365,19 @@ def test_a_quiet_port_has_its_own_unpolled_socket_and_keeps_the_latest_value_rul
         if pub.subscriptions.get("state") and pub.subscriptions.get("events"):
             break
         zmq.Poller().poll(10)
-    for k in range(3):
-        pub.publish("state", JointState, JointState.make(q_rad=[0.0], qdot_rad_s=[0.0], tau_h_N_m=[0.0], valid=[True]))
-    pub.publish("events", JointState, JointState.make(q_rad=[0.0], qdot_rad_s=[0.0], tau_h_N_m=[0.0], valid=[True]))
+    sample = JointState.make(q_rad=[0.0], qdot_rad_s=[0.0], tau_h_N_m=[0.0], valid=[True])
+    # ZeroMQ reports a subscription before its pipe delivers: the first messages on a fresh connection may be
+    # lost. Publish until each socket has received one (bounded), then start from empty sockets.
+    for topic, sock in (("events", node._sub), ("state", node._quiet)):
+        for _ in range(500):
+            pub.publish(topic, JointState, sample)
+            if sock.sock.poll(10):
+                break
+        assert sock.recv_pending(), f"nothing arrived on {topic}"
+        while sock.sock.poll(50):
+            sock.recv_pending()
+    seqs = [pub.publish("state", JointState, sample)["seq"] for _ in range(3)]
+    pub.publish("events", JointState, sample)
     assert node._sub.sock.poll(5000)  # the waking message
     woke = node._sub.recv_pending()
     assert [f for f, _ in woke] == [topic_frame("events")]  # the state samples are not on the polled socket
@@ -375,7 +385,7 @@ def test_a_quiet_port_has_its_own_unpolled_socket_and_keeps_the_latest_value_rul
     while len(batch) < 3 and node._quiet.sock.poll(5000):
         batch += node._quiet.recv_pending()
     node._dispatch(batch)
-    assert node.seen == [("state", 2)] and node.counters["dropped"] == 2
+    assert node.seen == [("state", seqs[-1])] and node.counters["dropped"] == 2
     node._sub.close()
     node._quiet.close()
     pub.close()
