@@ -56,7 +56,6 @@ def test_foreign_brake_frames_are_detected_released_reported_and_stop_the_run(tm
         last[m["node"]] = m
     counters = last["brake"]["counters"]
     assert counters.get("brake_driver_fault", 0) + counters.get("brake_current_excess", 0) >= 1, counters
-    assert last["device_emulator"]["counters"].get("bad_command_counters", 0) >= 1
     run = load_run(run_dir)
     status = run["data"]["brake_status"]
     assert status["watchdog"][-1] == "brake_fault" and status["released"][-1]

@@ -17,7 +17,7 @@ LAUNCH_CASES = {
     "deep_array": (NODE.format(name="a", extra="params = { x = " + "[" * 500 + "]" * 500 + " }"), "",
                    "nested at most 16 levels"),
     "huge_links": ("[[node]]\nname = 'sim'\nmodule = 'sim_device'\nparams = { link_lengths_m = [1e308, 1e308] }\n",
-                   "node[0] (sim).params.link_lengths_m", "≤ 100 m"),
+                   "node[0] (sim).params.link_lengths_m", "link lengths must be ≤"),
     "empty": ("", "node", "at least one [[node]]"),
     "long_topic": (NODE.format(name="a", extra="remap = { joint_state = '" + "t" * 200 + "' }"),
                    "node[0] (a).publishes.joint_state", "at most 128 characters"),

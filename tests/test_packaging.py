@@ -151,9 +151,10 @@ def test_min_constraints_pin_every_dependency_to_its_lower_bound():
     pins = dict(line.split("==") for line in r.stdout.split())
     with open(os.path.join(REPO, "pyproject.toml"), "rb") as fh:
         project = tomllib.load(fh)["project"]
-    declared = project["dependencies"] + project["optional-dependencies"]["viz"] + project["optional-dependencies"]["analysis"]
+    extras = project["optional-dependencies"]
+    declared = project["dependencies"] + [r for name, reqs in extras.items() if name not in ("bench", "test") for r in reqs]
     assert len(pins) == len(declared)
     for req in declared:
         name, _, low = req.partition(">=")
-        assert pins[name.strip()] == low.split(",")[0].strip(), req
+        assert pins[name.split("[")[0].strip()] == low.split(",")[0].strip(), req
     assert pins["mcap"] == "1.1" and pins["python-can"] == "4.6"
