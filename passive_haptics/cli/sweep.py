@@ -17,11 +17,14 @@ _RANGE = re.compile(r"^[^,:]+:[^,:]+:[^,:]+$")
 
 def split_assignments(items: list[str]) -> tuple[dict[str, str], dict[str, str]]:
     """name=v1,v2 or name=a:b:step are swept; name=v is passed to every run."""
+    from passive_haptics.graph.launch import LaunchError, parse_overrides
+
+    try:
+        given = parse_overrides(items)
+    except LaunchError as exc:
+        raise CliError(f"{exc.key!r}: {exc.expected}, name=v1,v2,... or name=start:stop:step") from None
     swept, fixed = {}, {}
-    for item in items:
-        name, sep, value = item.partition("=")
-        if not sep or not re.match(r"^[A-Za-z_][A-Za-z0-9_]*$", name):
-            raise CliError(f"{item!r}: expected an argument as name=value, name=v1,v2,... or name=start:stop:step")
+    for name, value in given.items():
         (swept if ("," in value or _RANGE.match(value)) else fixed)[name] = value
     return swept, fixed
 
