@@ -131,7 +131,8 @@ class Brake(Node):
         self.status_counter: list[int | None] = [None] * n
         if p.output == "can":
             self.codec = make_codec(p, n)
-            self.bus = connect_bus(p, self.name)
+            # the drivers' status frames only: the 4 k/s sensor frames are can_sensing's (which records the whole bus)
+            self.bus = connect_bus(p, self.name, self.codec.filters("brake_status"))
             self.cmd_counter = [0] * n
             self.hb_counter = 0
             self.rx = BusReceiver(self.bus)  # a poll descriptor on every interface

@@ -68,7 +68,7 @@ class DeviceEmulator(Node):
         self.sim = build_device(self.params)
         self.n = self.sim.n
         self.codec = make_codec(self.params, self.n)
-        self.bus = connect_bus(self.params, self.name)
+        self.bus = connect_bus(self.params, self.name, self.codec.filters("brake_command"))  # a driver board hears its commands
         self.dt = self.clock.period_s
         self.pacer = self.clock.pacer(self.advance)
         self.rng = np.random.default_rng(self.params.seed + 7919)

@@ -16,13 +16,18 @@ from passive_haptics.errors import KeyedError
 SOFTWARE_BUSES = ("remote", "virtual")  # python-can-remote, python-can's in-process bus: no hardware on them
 
 
-def connect_bus(p, who: str):
+def connect_bus(p, who: str, can_filters: list[dict] | None = None):
     """Open the bus of parameters ``p``, retrying until ``can_connect_timeout_s`` (a server may still be starting).
-    RuntimeError naming ``who``, the interface and the channel when it cannot be opened."""
+    RuntimeError naming ``who``, the interface and the channel when it cannot be opened.
+
+    ``can_filters`` (``DeviceCodec.filters``): only those frames reach the node. The filter runs where
+    the frames are: in the kernel on SocketCAN, in the python-can-remote server for the emulated bus
+    (the client passes it in its bus request), so a filtered-out frame costs the node nothing."""
     end = time.monotonic() + p.can_connect_timeout_s
+    extra = {"can_filters": can_filters} if can_filters else {}
     while True:
         try:
-            return open_bus(p.can_interface, p.can_channel, p.can_bitrate)
+            return open_bus(p.can_interface, p.can_channel, p.can_bitrate, **extra)
         except Exception as exc:  # python-can raises several types; the last one is reported
             if time.monotonic() >= end:
                 raise RuntimeError(f"{who}: cannot open CAN bus interface={p.can_interface} channel={p.can_channel}: {exc}") from None
