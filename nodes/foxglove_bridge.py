@@ -5,7 +5,10 @@ with foxglove-sdk, an optional extra (``pip install 'passive-haptics[viz]'``),
 and publishes, at ``rate_hz`` (a display needs 30-60 Hz, not the 1 kHz of the
 loop: on a timer, only the newest message of each state topic is decoded and
 sent; those topics are read from a socket of the bridge's own that is never
-polled, so the 1 kHz messages cost it a receive, not a wake-up and a decode):
+polled, so the 1 kHz messages cost it a receive, not a wake-up and a decode;
+and, as Foxglove's own bridges do, a state topic is subscribed on the graph
+only while a viewer subscribes to its channel or to the scene that draws it,
+so with nobody watching the bridge receives none of them):
 
 - ``/scene`` (``foxglove.SceneUpdate``): the arm, the walls, the desired and
   displayed force arrows, the FME and the passive FME (``records.foxglove``);
@@ -103,7 +106,7 @@ class FoxgloveBridge(Node):
                 self.state_types[topic] = lookup(type_name)
                 for ep in self.config.connect.get(topic, []):
                     self.state_sub.connect(ep)
-                self.state_sub.subscribe(topic)
+        # subscribed while watched (``watch_states``): connected now, so a viewer's first frame needs no handshake
         self.frames = Frames(Geometry([0.3, 0.3]))
         self.pending: dict[str, dict] = {}
         self.fresh_state = False
@@ -140,6 +143,23 @@ class FoxgloveBridge(Node):
         elif topic in self.channels:
             self.pending[topic] = msg
 
+    def watched_states(self) -> set[str]:
+        """The state topics some viewer needs now: those of its subscribed channels, and what the scene draws."""
+        want = {t for t in self.state_types if t in self.channels and self.channels[t].has_sinks()}
+        if any(self.channels[t].has_sinks() for t in TOPIC_SCHEMAS):
+            want.update(t for t in self.frames.topics if t in self.state_types)
+        return want
+
+    def watch_states(self) -> None:
+        """Subscribe the state socket to what is watched and no more (a viewer joined, left or changed panels)."""
+        want = self.watched_states()
+        for topic in want - self.state_sub.topics:
+            self.state_sub.subscribe(topic)
+        for topic in self.state_sub.topics - want:
+            self.state_sub.unsubscribe(topic)
+            self.frames.latest.pop(topic, None)  # no stale arm when it is watched again
+        self.counters["watched_states"] = len(want)
+
     def take_states(self) -> None:
         """Everything queued on the state topics; the newest message of each is decoded and kept."""
         # one bounded drain per frame: the frame timer stays on time when the graph outruns the bridge
@@ -164,6 +184,7 @@ class FoxgloveBridge(Node):
                 self.pending[topic] = msg
 
     def send_frame(self) -> None:
+        self.watch_states()
         self.take_states()
         if self.replay_status:  # a viewer subscribed to the log: show it every node's state first
             self.replay_status = False

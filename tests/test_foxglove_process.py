@@ -97,7 +97,8 @@ def live(tmp_path_factory):
         channels, got, info = read_live(port, want, time.monotonic() + 90)
         code, out, err = g.interrupt()
         manifest = g.manifest()
-    return {"channels": channels, "got": got, "info": info, "code": code, "out": out, "err": err, "manifest": manifest}
+    return {"channels": channels, "got": got, "info": info, "code": code, "out": out, "err": err, "manifest": manifest,
+            "run_dir": run_dir}
 
 
 def test_channels_are_advertised_with_their_schemas(live):
@@ -156,3 +157,25 @@ def test_the_graph_stops_cleanly(live):
     assert live["code"] == 0, live["err"]
     bridge = next(n for n in live["manifest"]["nodes"] if n["name"] == "foxglove_bridge")
     assert bridge["exit_codes"] == [0]
+
+
+def bridge_counters(run_dir: str) -> list[dict]:
+    from passive_haptics.records.mcaplog import LogReader
+
+    return [m.msg["counters"] for m in LogReader(os.path.join(run_dir, "log.mcap")).messages(["node_status"])
+            if m.msg["node"] == "foxglove_bridge"]
+
+
+def test_the_bridge_takes_state_topics_only_while_watched(live, tmp_path):
+    """A viewer watching every channel: the bridge subscribed to every state topic; nobody watching: none of
+    them reaches it (the 1 kHz messages cost an unwatched bridge nothing)."""
+    statuses = bridge_counters(live["run_dir"])
+    assert max(c.get("watched_states", 0) for c in statuses) >= 3, statuses
+    assert statuses[-1]["received_states"] > 0 and statuses[-1]["watched_states"] == 0  # the viewer left first
+    run_dir = str(tmp_path / "run")
+    with Graph(VIRTUAL_WALL, run_dir, "clock=lockstep", "viz=foxglove", f"viz_port={free_port()}",
+               "sim_duration=0.5") as g:
+        code, out, err = g.wait(timeout=60)
+    assert code == 0, err
+    alone = bridge_counters(run_dir)
+    assert all(c.get("watched_states", 0) == 0 and c.get("received_states", 0) == 0 for c in alone), alone

@@ -168,6 +168,11 @@ class Subscriber:
             self.sock.setsockopt(zmq.SUBSCRIBE, topic_frame(topic))
             self.topics.add(topic)
 
+    def unsubscribe(self, topic: str) -> None:
+        if topic in self.topics:
+            self.sock.setsockopt(zmq.UNSUBSCRIBE, topic_frame(topic))
+            self.topics.discard(topic)
+
     def subscribe_prefix(self, prefix: str) -> None:
         """Every topic whose name starts with ``prefix`` ('' for all): for loggers and tools."""
         self.sock.setsockopt(zmq.SUBSCRIBE, prefix.encode())
