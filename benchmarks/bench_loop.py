@@ -9,7 +9,10 @@ ours only, with the same targets as the 2-link (p99 sensing-to-brake, no lost me
 ``clock=realtime``, logger on) in its default loop, the planner rendering each
 sample's contact against the wall node's scene (device → planner → brake, two
 hops); "ours-3hop": the same with ``contact=wall``, the wall node computing
-the contact per sample (device → wall → planner → brake, the earlier loop).
+the contact per sample (device → wall → planner → brake, the earlier loop);
+"ours-viz" (``--loops planner,viz``): the default loop with ``viz=foxglove``
+and a Foxglove WebSocket client subscribed to every channel, reading all it
+is sent (what a watched live view costs the loop).
 Each is started with ``phd launch`` in a fresh run
 directory for ``--seconds`` of simulated time, then read back from its
 ``log.mcap``. Rates other than the default of its ``rate_hz`` argument (the
@@ -73,6 +76,7 @@ import struct
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 import tomllib
 
@@ -93,8 +97,9 @@ HOPS = (("device→wall", "joint_state", "wall_contact"), ("wall→planner", "wa
         ("planner→brake", "brake_command", "brake_drive"))
 HOPS_2 = (("device→planner", "joint_state", "brake_command"), ("planner→brake", "brake_command", "brake_drive"))
 # our kinds: name -> (launch arguments, hops on the critical path)
-OURS = {"ours": (["contact=planner"], HOPS_2), "ours-3hop": (["contact=wall"], HOPS)}
-LOOPS = {"planner": "ours", "wall": "ours-3hop"}
+OURS = {"ours": (["contact=planner"], HOPS_2), "ours-3hop": (["contact=wall"], HOPS),
+        "ours-viz": (["contact=planner", "viz=foxglove"], HOPS_2)}
+LOOPS = {"planner": "ours", "wall": "ours-3hop", "viz": "ours-viz"}
 # The raw chain: our graph's per-tick wiring. name -> (published topic(s), subscribed topics, trigger topic)
 RAW_RELAYS = {
     "wall": ("wall_contact", ("joint_state",), "joint_state"),
@@ -209,9 +214,18 @@ def phd_command() -> list[str]:
 def run_ours(rate_hz: float, seconds: float, tmp: str, tag: str, extra: list[str] = ()) -> tuple[dict, dict, str]:
     """One experiment run (``extra``: more launch arguments); (columns of the control topics, CPU per node, log path)."""
     run_dir = os.path.join(tmp, f"ours-{tag}")
+    viewer = None
+    if "viz=foxglove" in extra:  # the live view with a viewer watching every channel (benchmarks/bench_foxglove.py)
+        from bench_foxglove import client, free_port
+        port = free_port()
+        extra = [*extra, f"viz_port={port}"]
+        viewer_stop, viewer_counts = threading.Event(), {}
+        viewer = threading.Thread(target=client, args=(port, viewer_stop, viewer_counts), daemon=True)
     cmd = phd_command() + ["launch", experiment_file(rate_hz, tmp), "clock=realtime", f"sim_duration={seconds}",
                            *extra, "--run-dir", run_dir, "--no-console", "--quiet"]
     proc = subprocess.Popen(cmd, start_new_session=True)
+    if viewer is not None:
+        viewer.start()
     cpu, pids = CpuSampler(), {}
 
     def node_pids() -> dict:
@@ -236,6 +250,9 @@ def run_ours(rate_hz: float, seconds: float, tmp: str, tag: str, extra: list[str
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
             proc.wait()
+        if viewer is not None:
+            viewer_stop.set()
+            viewer.join(timeout=5)
     if rc != 0:
         raise RuntimeError(f"phd launch exited with code {rc} (see {run_dir}/logs)")
     path = os.path.join(run_dir, "log.mcap")
@@ -568,7 +585,7 @@ def print_table(table: dict, seconds: float, repeat: int, tgts: list[dict]) -> N
         print(f"  {'':<7} {'sensing-to-brake µs':^30} | {'tick period µs':^40} | lost")
         print(f"  {'':<7} {'n':>6} {'p50':>7} {'p99':>7} {'max':>8} | {'mean':>7} {'std':>7} {'p99':>7} {'max':>8} {'>1.5T':>7} |"
               f" {'total':>5}  (seq gaps, unanswered; in flight at stop)")
-        kinds = [k for k in ("ours", "ours-3hop", "raw") if k in row]
+        kinds = [k for k in (*OURS, "raw") if k in row]
         for kind in kinds:
             s, p = row[kind]["sensing_to_brake"], row[kind]["tick_period"]
             r = row[kind]
@@ -577,6 +594,11 @@ def print_table(table: dict, seconds: float, repeat: int, tgts: list[dict]) -> N
                   f"{r['lost_control_messages']:>5}  ({sum(r['seq_gaps'].values())}, {r['unanswered_joint_states']}; "
                   f"{r['in_flight_at_stop']})")
         print(f"  ours/raw: p50 {row['ratio_p50']:.2f}×, p99 {row['ratio_p99']:.2f}×")
+        if "ours" in row and "ours-viz" in row:
+            a, b = row["ours"], row["ours-viz"]
+            print(f"  the live view's cost (ours-viz − ours): p50 {b['sensing_to_brake']['p50_us'] - a['sensing_to_brake']['p50_us']:+.0f} µs, "
+                  f"p99 {b['sensing_to_brake']['p99_us'] - a['sensing_to_brake']['p99_us']:+.0f} µs; the bridge itself "
+                  f"{100 * b['cpu_cores'].get('foxglove_bridge', 0):.1f} % of a core")
         if "ours" in row:
             print("  ours, p99 per run µs: " + ", ".join(f"{v:.0f}" for v in row["ours"]["per_run_p99_us"]))
         print("  per hop, p50 / p99 µs (stamp of a hop's output − stamp of its input, same source):")
@@ -604,7 +626,8 @@ def main() -> None:
     ap.add_argument("--rates", default="1000,2000", help="loop rates in Hz, comma-separated (default 1000,2000)")
     ap.add_argument("--repeat", type=int, default=1, help="runs of each kind per rate, interleaved ours, raw, ours, ...")
     ap.add_argument("--loops", default="planner,wall", help="our loops to run: planner (two hops, the default loop), "
-                    "wall (the three-hop loop, contact=wall); comma-separated (default planner,wall)")
+                    "wall (the three-hop loop, contact=wall), viz (the default loop with the Foxglove bridge and a "
+                    "viewer subscribed to every channel); comma-separated (default planner,wall)")
     ap.add_argument("--json", action="store_true", help="print the figures as JSON")
     ap.add_argument("--keep", action="store_true", help="keep the temp dir (run dirs, logs, raw records)")
     ap.add_argument("--designs", default="3link,cvt:2", help="designs run beside the 2-link at 1 kHz, ours only, in the same "
@@ -650,7 +673,7 @@ def main() -> None:
     table: dict[str, dict] = {}
     designs: dict[str, dict] = {}  # the other designs at 1 kHz, ours only
     for (rate, kind), rs in runs.items():
-        if kind in ("ours", "raw"):
+        if kind in OURS or kind == "raw":
             table.setdefault(f"{rate:g}", {})[kind] = pool(rs)
         else:
             designs[kind] = pool(rs)
