@@ -23,13 +23,17 @@ samples, and a release answers the state that tripped it. Zero current on shutdo
 from __future__ import annotations
 
 from passive_haptics.can import BusReceiver, FrameError, close_bus, counter_ok, next_counter
-from passive_haptics.can.host import require_software_bus, connect_bus, make_codec
+from passive_haptics.can.host import require_software_bus, connect_bus, make_codec, stop_on_bus_loss
 from passive_haptics.device.brakes import (BrakeCalibration, BrakeFinding, BrakeSupervisor, PassivityMonitor, Watchdog,
                                            velocity_noise_bound_rad_s)
 from passive_haptics.errors import KeyedError
 from passive_haptics.graph.node import Node, ParameterError, Pub, Sub, param
 from passive_haptics.messages import BrakeCommand, BrakeDrive, BrakeMeasurement, BrakeStatus, Event, JointState
 from passive_haptics.parameters import CanBusParams, DesignParams, brake_count
+
+# what the brake node says when its bus goes away: it releases, but no frame can carry the release
+NO_BUS_RELEASE = ("brakes released (no bus: the zero-current frames reach no driver; each driver drops its "
+                  "current after its own command timeout)")
 
 
 def calibration(p) -> BrakeCalibration:
@@ -131,7 +135,7 @@ class Brake(Node):
         self.status_counter: list[int | None] = [None] * n
         if p.output == "can":
             self.codec = make_codec(p, n)
-            self.bus = connect_bus(p, self.name)
+            self.bus = connect_bus(p, self.name, on_lost=stop_on_bus_loss(self, NO_BUS_RELEASE))
             self.cmd_counter = [0] * n
             self.hb_counter = 0
             self.rx = BusReceiver(self.bus)  # a poll descriptor on every interface

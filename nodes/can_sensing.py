@@ -20,7 +20,7 @@ import os
 
 from passive_haptics.can import BusReceiver, FrameError, FrameRecorder, close_bus
 from passive_haptics.can.cycle import CycleAssembler
-from passive_haptics.can.host import require_software_bus, connect_bus, make_codec
+from passive_haptics.can.host import require_software_bus, connect_bus, make_codec, stop_on_bus_loss
 from passive_haptics.device import DeviceParams
 from passive_haptics.graph.node import Node, Pub, param
 from passive_haptics.messages import JointState
@@ -52,7 +52,7 @@ class CanSensing(Node):
         p = self.params
         self.n = brake_count(p)
         self.codec = make_codec(p, self.n)
-        self.bus = connect_bus(p, self.name)
+        self.bus = connect_bus(p, self.name, on_lost=stop_on_bus_loss(self, "no joint frames: the brake node releases on stale states"))
         self.recorder = FrameRecorder(os.path.join(self.run_dir, p.record_file)) if p.record_file else None
         # the same constants as the simulated device's sensing, from the same table
         dev = DeviceParams(link_lengths_m=[1.0] * self.n, q0_rad=[0.0] * self.n,

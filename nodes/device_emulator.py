@@ -28,7 +28,7 @@ from __future__ import annotations
 import numpy as np
 
 from passive_haptics.can import BrakeFault, BusReceiver, close_bus, counter_ok, next_counter
-from passive_haptics.can.host import SOFTWARE_BUSES, connect_bus, make_codec
+from passive_haptics.can.host import SOFTWARE_BUSES, connect_bus, make_codec, stop_on_bus_loss
 from passive_haptics.graph.node import Node, ParameterError, Pub, param
 from passive_haptics.messages import DeviceTruth, Event
 from passive_haptics.parameters import CanBusParams, SimDeviceParams, ExperimentEvents, build_device, check_sim_device, truth_message
@@ -68,7 +68,7 @@ class DeviceEmulator(Node):
         self.sim = build_device(self.params)
         self.n = self.sim.n
         self.codec = make_codec(self.params, self.n)
-        self.bus = connect_bus(self.params, self.name)
+        self.bus = connect_bus(self.params, self.name, on_lost=stop_on_bus_loss(self, "the emulated boards are gone with it"))
         self.dt = self.clock.period_s
         self.pacer = self.clock.pacer(self.advance)
         self.rng = np.random.default_rng(self.params.seed + 7919)

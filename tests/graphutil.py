@@ -119,6 +119,14 @@ class Graph:
                 os.kill(pid, signal.SIGKILL)
 
 
+def run_secret(pid: int) -> str:
+    """The run's secret (PHD_RUN_SECRET) from the environment of one of its processes: what a test that
+    plays a member of the run (frames onto its emulated CAN bus) needs; only the same user can read it."""
+    with open(f"/proc/{pid}/environ", "rb") as fh:
+        env = dict(kv.split(b"=", 1) for kv in fh.read().split(b"\0") if b"=" in kv)
+    return env[b"PHD_RUN_SECRET"].decode()
+
+
 def node_status(endpoint: str, node: str, timeout: float = 10, predicate=lambda s: True) -> dict:
     """The first NodeStatus of ``node`` read from its endpoint that satisfies ``predicate``."""
     ctx = zmq.Context.instance()

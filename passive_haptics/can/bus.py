@@ -15,6 +15,8 @@ from collections.abc import Iterator
 
 import can
 
+from passive_haptics.can.remote_server import run_channel
+
 #: Extensions :class:`FrameRecorder` and :func:`read_frames` handle (python-can's own formats).
 RECORD_FORMATS = (".blf", ".asc")
 
@@ -25,6 +27,8 @@ def open_bus(interface: str, channel: str, bitrate: int = 1_000_000, receive_own
     ValueError for an unknown interface or a bad argument, OSError when the bus cannot be opened (no such
     device, server not running, driver missing); both messages name the interface and the channel."""
     where = f"CAN bus interface={interface!r} channel={channel!r}"
+    if interface == "remote":  # the emulated bus of a run serves only the run's processes (remote_server.py)
+        channel = run_channel(channel)
     if interface not in can.VALID_INTERFACES:
         raise ValueError(f"cannot open {where}: unknown python-can interface "
                          f"(known: {', '.join(sorted(can.VALID_INTERFACES))})")

@@ -23,6 +23,7 @@ import glob
 import json
 import math
 import os
+import secrets
 import shutil
 import signal
 import socket
@@ -45,6 +46,7 @@ from passive_haptics.messages import Event, MessageError, NodeStatus, decode
 
 IPC_PREFIX = "phd-ipc-"  # a private short directory for the sockets when the run directory's path is too long
 IPC_OWNER = "launcher.json"  # in it: the launcher's pid and start time, so a later launch knows it is stale
+RUN_SECRET_ENV = "PHD_RUN_SECRET"  # the run's secret, in every child's environment (can/remote_server.py reads it)
 MANIFEST_RESERVE = 4096  # trailing blanks in graph.json: room to write its final state on a full disk
 
 
@@ -151,6 +153,8 @@ class Launcher:
         self.rt_budget = RealtimeBudget(kernel_budget_cores())
         self.demoted: list[dict] = []  # FIFO nodes moved to the normal scheduler to stay within the budget
         self.over_budget = False  # over the limit with only the top-priority nodes left (reported once)
+        # given to every child in its environment (the owner's only): the emulated CAN bus serves only this run
+        self.run_secret = secrets.token_urlsafe(24)
 
     # -- set-up -----------------------------------------------------------
     def _prepare(self) -> None:
@@ -320,7 +324,7 @@ class Launcher:
             argv = [sys.executable, "-m", "passive_haptics.graph.runner", self._config_path(c)]
         env = {**os.environ, **c.spec.env, "PHD_RUN_DIR": self.run_dir, "PHD_NODE": c.spec.name, "PYTHONUNBUFFERED": "1",
                "PHD_REALTIME_PRIORITY": str(c.spec.realtime_priority),
-               "PHD_LAUNCH_CWD": os.getcwd()}  # nodes run in the run directory; user paths are relative to here
+               "PHD_LAUNCH_CWD": os.getcwd(), RUN_SECRET_ENV: self.run_secret}  # nodes run in the run directory; user paths are relative to here
         out = open(self._log_path(c, "stdout"), "ab")
         err = open(self._log_path(c, "stderr"), "ab")
         try:
@@ -482,6 +486,7 @@ class Launcher:
     def _watch_children(self, now: float) -> bool:
         """Handle exits: respawn, or stop the graph for a required node. True to stop."""
         changed = False
+        stop_for = []  # required nodes gone in this pass: every exit of the pass is recorded before stopping
         for c in self.children:
             if c.respawn_at is not None:
                 if now < c.respawn_at:
@@ -501,19 +506,25 @@ class Launcher:
                 c.exit_codes.append(code)
                 changed = True
                 self._say(f"[launch] {c.spec.name}: {what}")
-                if not c.spec.required:
-                    respawn = c.spec.respawn and (c.spec.respawn_max <= 0 or c.restarts < c.spec.respawn_max)
+                if not c.spec.required or code != 0:  # a required node's failure too: it is what ended the run
+                    respawn = not c.spec.required and c.spec.respawn and (c.spec.respawn_max <= 0 or c.restarts < c.spec.respawn_max)
                     self.lost.append({"name": c.spec.name, "exit_code": code, "at_s": round(now - self._t0, 3),
-                                      "respawned": respawn, "info": (c.status or {}).get("info", "")})
+                                      "respawned": respawn, "required": c.spec.required,
+                                      "info": (c.status or {}).get("info", "")})
                 if c.spec.required:
-                    self._stop_reason = f"required node {c.spec.name} {what}"
-                    self._exit_code = 1 if code != 0 else 0
-                    self.write_manifest("stopping")
-                    return True
+                    stop_for.append((c, code, what))
+                    continue
                 if c.spec.respawn and (c.spec.respawn_max <= 0 or c.restarts < c.spec.respawn_max):
                     c.respawn_at = now + c.spec.respawn_delay_s
                 elif c.spec.respawn:
                     self._say(f"[launch] {c.spec.name}: not respawned again (respawn_max = {c.spec.respawn_max})")
+        if stop_for:
+            c, code, what = stop_for[0]
+            self._stop_reason = f"required node {c.spec.name} {what}" + "".join(
+                f" (and {o.spec.name} {w})" for o, _, w in stop_for[1:])
+            self._exit_code = 1 if any(code for _, code, _ in stop_for) else 0
+            self.write_manifest("stopping")
+            return True
         if changed:
             self.write_manifest("running")
         if all(not c.alive and c.respawn_at is None for c in self.children):
@@ -663,7 +674,8 @@ class Launcher:
                 by_topic = ", ".join(f"{k[5:]} {v}" for k, v in sorted(cnt.items()) if k.startswith("lost:"))
                 print(f"  {c.spec.name} LOST {cnt['lost']} messages (seq gaps): {by_topic}; see 'phd log info'")
         for n in self.lost:
-            then = "respawned" if n["respawned"] else "the graph went on without it"
+            then = ("required: the graph stopped" if n.get("required") else
+                    "respawned" if n["respawned"] else "the graph went on without it")
             print(f"  lost {n['name']}: exit code {n['exit_code']} at {n['at_s']:.2f} s ({then})"
                   + (f": {n['info']}" if n["info"] and n["exit_code"] != 0 else ""))
         for c in self.children:  # what a failed node said last

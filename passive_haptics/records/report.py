@@ -117,7 +117,7 @@ def run_summary(run_dir: str, run: dict | None = None) -> dict:
     m = run["manifest"] or {}
     out["name"], out["args"] = m.get("name"), m.get("args", {})
     # nodes that exited while the graph ran (the launcher's record, graph.json), and the launcher's own errors
-    out["lost_nodes"] = [{k: n.get(k) for k in ("name", "exit_code", "at_s", "respawned")} for n in m.get("lost_nodes", [])]
+    out["lost_nodes"] = [{k: n.get(k) for k in ("name", "exit_code", "at_s", "respawned", "required")} for n in m.get("lost_nodes", [])]
     out["launcher_errors"] = list(m.get("errors", []))
     if js is not None and len(js["stamp_ns"]):
         st = js["stamp_ns"]
@@ -287,7 +287,8 @@ def format_summary(s: dict) -> str:
                      + (" (the device moved on without a command: not reproducible)" if s.get("lockstep_timeouts") else ""))
     for n in s.get("lost_nodes", []):
         lines.append(f"  lost node          {n['name']}: exit code {n['exit_code']} at {n['at_s']:.2f} s after launch"
-                     + (" (respawned)" if n["respawned"] else " (the graph went on without it)"))
+                     + (" (required: the run stopped)" if n.get("required") else
+                        " (respawned)" if n["respawned"] else " (the graph went on without it)"))
     for e in s.get("launcher_errors", []):
         lines.append(f"  launcher error     {e}")
     lines.append(f"  lost messages      {s['lost_control_messages']} on control topics (seq gaps); "

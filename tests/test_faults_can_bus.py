@@ -1,0 +1,120 @@
+"""The emulated CAN bus: only the run's own processes reach it (the run's secret), and its server's death
+ends the run cleanly (one line per CAN node, the brake released, the loss in the summary, graph.json and
+the report). Real processes on 127.0.0.1, bounded waits, killed by pid."""
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+
+import can
+import numpy as np
+import pytest
+
+from graphutil import REPO, Graph, phd, pid_alive, wait_for
+from passive_haptics.can import open_bus
+from passive_haptics.can.remote_server import RUN_SECRET_ENV, run_channel
+from passive_haptics.records.report import load_run
+
+pytestmark = pytest.mark.process
+
+VIRTUAL_WALL = os.path.join(REPO, "launch", "virtual_wall.toml")
+CAN_NODES = ("brake", "can_sensing", "device_emulator")
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture
+def secret_server(tmp_path):
+    """The run's bus server with a secret of its own, on a free loopback port; stopped by pid."""
+    port, secret = free_port(), "s3cret-of-this-run-" + os.urandom(6).hex()
+    log = open(tmp_path / "server.log", "wb")
+    proc = subprocess.Popen([sys.executable, "-m", "passive_haptics.can.remote_server", "--interface", "virtual",
+                             "--channel", "t", "--host", "127.0.0.1", "--port", str(port)],
+                            env={**os.environ, RUN_SECRET_ENV: secret}, stdout=log, stderr=log)
+    try:
+        def accepting():
+            try:
+                socket.create_connection(("127.0.0.1", port), timeout=0.2).close()
+                return True
+            except OSError:
+                assert proc.poll() is None, open(tmp_path / "server.log").read()
+                return False
+        wait_for(accepting, 20, what="the bus server to accept")
+        yield f"ws://127.0.0.1:{port}/", secret, str(tmp_path / "server.log")
+    finally:
+        proc.send_signal(signal.SIGINT)
+        try:
+            proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+        log.close()
+
+
+def test_run_channel_puts_the_secret_in_the_path():
+    env = {RUN_SECRET_ENV: "abc"}
+    assert run_channel("ws://127.0.0.1:5/", env) == "ws://127.0.0.1:5/abc"
+    assert run_channel("127.0.0.1:5", env) == "ws://127.0.0.1:5/abc"
+    assert run_channel("ws://127.0.0.1:5/own", env) == "ws://127.0.0.1:5/own"  # a path of its own: kept
+    assert run_channel("ws://127.0.0.1:5/", {}) == "ws://127.0.0.1:5/"
+
+
+def test_the_bus_server_refuses_a_client_without_the_run_secret(secret_server, monkeypatch):
+    channel, secret, log = secret_server
+    monkeypatch.delenv(RUN_SECRET_ENV, raising=False)
+    for stranger in (channel, channel + "guess", channel + secret[:-1]):
+        with pytest.raises(OSError):  # HTTP 403 before any bus is opened for it
+            open_bus("remote", stranger)
+    monkeypatch.setenv(RUN_SECRET_ENV, secret)
+    reader, writer = open_bus("remote", channel), open_bus("remote", channel)
+    try:
+        got = []
+        for k in range(200):  # bounded: the admitted pair's frames cross at once
+            writer.send(can.Message(arbitration_id=0x123, data=[k % 256], is_extended_id=False))
+            msg = reader.recv(timeout=0.05)
+            if msg is not None:
+                got.append(msg.arbitration_id)
+            if len(got) >= 5:
+                break
+        assert len(got) >= 5 and set(got) == {0x123}  # only the admitted writer's frames
+    finally:
+        for b in (reader, writer):
+            b.shutdown()
+    text = open(log).read()
+    assert "3 refused" in text and secret not in text  # counted; the secret never logged
+
+
+def test_a_dead_can_server_ends_the_run_with_one_line_per_node_and_released_brakes(tmp_path):
+    run_dir = str(tmp_path / "run")
+    with Graph(VIRTUAL_WALL, run_dir, "device=can", "sim_duration=0") as g:
+        g.wait_running(timeout=60)
+        # the bus carries the run: wait for the brake's first commands, then kill the server
+        wait_for(lambda: os.path.getsize(os.path.join(run_dir, "can.blf")) > 0, 30, what="frames on the bus")
+        server = g.node_pid("can_server")
+        os.kill(server, signal.SIGKILL)
+        code, out, err = g.wait(timeout=60)
+    assert code == 1, out + err
+    assert "stopped: required node can_server exited with code -9" in out, out
+    assert "lost can_server: exit code -9 at " in out and "(required: the graph stopped)" in out, out
+    m = g.manifest()
+    assert m["state"] == "stopped" and not any(pid_alive(n["pid"]) for n in m["nodes"] if n["pid"])
+    lost = {n["name"]: n for n in m["lost_nodes"]}
+    assert lost["can_server"]["exit_code"] == -9 and lost["can_server"]["required"] and lost["can_server"]["at_s"] > 0
+    for name in CAN_NODES:
+        text = open(os.path.join(run_dir, "logs", f"{name}.stderr")).read()
+        assert text.count("CAN bus lost") <= 1 and "Traceback" not in text, f"{name}:\n{text}"
+    brake = open(os.path.join(run_dir, "logs", "brake.stderr")).read()
+    assert "CAN bus lost" in brake and "brakes released (no bus" in brake, brake
+    drive = load_run(run_dir)["data"]["brake_drive"]["current_A"]
+    assert np.all(drive[-1] == 0.0)  # the brake's last word is a release
+    r = phd("report", run_dir, "--no-plots")
+    assert r.returncode == 0, r.stderr
+    at = lost["can_server"]["at_s"]
+    assert f"lost node          can_server: exit code -9 at {at:.2f} s after launch (required: the run stopped)" in r.stdout
