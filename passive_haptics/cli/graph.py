@@ -78,6 +78,14 @@ def cmd_launch(args) -> int:
     if args.dry_run:
         _print_wiring(desc, args.json)
         return 0
+    if args.bind is not None and args.transport != "tcp":
+        raise CliError("--bind: only with --transport tcp (ipc sockets live in the run directory)")
+    try:  # the transport against the file's peers (CURVE keys), before anything is created
+        launcher = Launcher(desc, run_dir, transport=args.transport, quiet=args.quiet,
+                            console=False if args.no_console else None, bind=args.bind or "127.0.0.1")
+    except LaunchError as exc:
+        print(f"phd launch: error: {exc}", file=sys.stderr)
+        return 2
     if os.path.isdir(run_dir) and os.path.exists(os.path.join(run_dir, "graph.json")):
         raise CliError(f"--run-dir {run_dir}: already holds a run (graph.json); choose a new directory")
     try:
@@ -86,8 +94,6 @@ def cmd_launch(args) -> int:
             raise PermissionError(f"not writable: {run_dir}")
     except OSError as exc:
         raise CliError(f"--run-dir {run_dir}: cannot create a run directory there ({exc})") from None
-    launcher = Launcher(desc, run_dir, transport=args.transport, quiet=args.quiet,
-                        console=False if args.no_console else None)
     return launcher.run()
 
 
@@ -466,7 +472,10 @@ def register(sub) -> None:
     p.add_argument("arguments", nargs="*", metavar="name=value", help="launch-file arguments")
     p.add_argument("--run-dir", help="run directory (default: runs/<time>-<name>/)")
     p.add_argument("--runs", default="runs", help="parent of default run directories (default: ./runs)")
-    p.add_argument("--transport", choices=("ipc", "tcp"), default="ipc", help="ipc sockets in the run directory, or tcp on 127.0.0.1")
+    p.add_argument("--transport", choices=("ipc", "tcp"), default="ipc", help="ipc sockets in the run directory, or tcp "
+                   "(on --bind; CURVE-authenticated when it leaves loopback or the file names a key pair)")
+    p.add_argument("--bind", metavar="ADDRESS", help="with --transport tcp: the address the nodes' publishers bind "
+                   "(default 127.0.0.1; another host's peers need this host's address; 0.0.0.0 for every interface)")
     p.add_argument("--dry-run", action="store_true", help="check the file and print the wiring; start nothing")
     p.add_argument("--show-args", action="store_true", help="print the file's arguments and exit")
     p.add_argument("--list", action="store_true", help="list the packaged experiments with their descriptions")

@@ -66,7 +66,7 @@ def join_negative_values(argv: list[str]) -> list[str]:
 
 
 _LAUNCH_ARG = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*=")
-_LAUNCH_VALUED = {"--run-dir", "--runs", "--transport"}
+_LAUNCH_VALUED = {"--run-dir", "--runs", "--transport", "--bind"}
 
 
 def gather_launch_arguments(argv: list[str]) -> list[str]:

@@ -17,18 +17,29 @@ injects nothing.
   binding socket of the graph is a server; a connecting socket is a client and
   needs the server's public key.
 
-The launcher and bus wiring (``--transport tcp`` with a bind address, keys in
-launch files) is not built on this yet; see docs/safety-supervision.md.
+- :class:`GraphCurve`: one process's CURVE set-up for the graph's sockets, from the
+  ``curve`` table the launcher writes into each node's config (the graph's key
+  pair, the allow-list directory, the server key of each external endpoint).
+- :class:`SocketWatch`: ZeroMQ socket monitors counting refused peers (a failed
+  CURVE or ZAP handshake, a plain-tcp peer on a CURVE socket) and lost
+  publisher connections (an oversized message drops one; so does a publisher
+  that stopped: ZeroMQ gives no reason).
+
+``--transport tcp --bind ADDRESS`` and the launch-file keys (``[launch]
+curve_key``, ``allowed_keys``, ``insecure_plain_tcp``; ``[[external]]
+server_key``) are described in docs/launch.md; what they promise in docs/safety.md.
 """
 
 from __future__ import annotations
 
 import os
+import threading
 from typing import NamedTuple
 
 import zmq
 import zmq.auth
 from zmq.auth.thread import ThreadAuthenticator
+from zmq.utils.monitor import parse_monitor_message
 
 
 class KeyFiles(NamedTuple):
@@ -95,3 +106,108 @@ def curve_client(sock: zmq.Socket, public: bytes, secret: bytes, server_public: 
     """``sock`` (before connect) talks CURVE to a server whose public key is ``server_public``."""
     sock.curve_publickey, sock.curve_secretkey = public, secret
     sock.curve_serverkey = server_public
+
+
+def load_public(public_file: str) -> bytes:
+    """The Z85 public key of a ``.key`` (or ``.key_secret``) file; ValueError when it holds none."""
+    public, _ = zmq.auth.load_certificate(public_file)
+    if not public:
+        raise ValueError(f"{public_file}: no public key in it")
+    return public
+
+
+def write_public(path: str, public: bytes) -> str:
+    """A ``.key`` file holding only ``public`` (the format ``zmq.auth.load_certificate`` reads): for a
+    ZAP allow-list directory."""
+    with open(path, "w") as fh:
+        fh.write(f'#   ZeroMQ CURVE public key (passive-haptics)\nmetadata\ncurve\n    public-key = "{public.decode()}"\n')
+    return path
+
+
+_AUTHENTICATORS: dict[int, tuple[zmq.Context, ThreadAuthenticator, str]] = {}
+_AUTH_LOCK = threading.Lock()
+
+
+def ensure_authenticator(ctx: zmq.Context, allowed_dir: str) -> ThreadAuthenticator:
+    """The one ZAP handler of ``ctx`` (ZeroMQ takes one per context: nodes that share a context share it)."""
+    with _AUTH_LOCK:
+        entry = _AUTHENTICATORS.get(id(ctx))
+        if entry is not None and entry[0] is ctx:
+            if entry[2] != allowed_dir:
+                raise ValueError(f"this context admits the keys of {entry[2]}, not {allowed_dir}")
+            return entry[1]
+        auth = start_authenticator(ctx, allowed_dir)
+        _AUTHENTICATORS[id(ctx)] = (ctx, auth, allowed_dir)
+        return auth
+
+
+def stop_authenticator(ctx: zmq.Context) -> None:
+    """Stop the ZAP handler of ``ctx``, if it has one: before ``ctx.term()``, which waits for its sockets."""
+    with _AUTH_LOCK:
+        entry = _AUTHENTICATORS.pop(id(ctx), None)
+    if entry is not None and entry[0] is ctx:
+        entry[1].stop()
+
+
+class GraphCurve:
+    """CURVE for every socket of one process of the graph: its binding sockets are servers with the graph's
+    key pair (admitting the public keys of ``allowed_dir``); its connections are clients with that pair,
+    toward the graph's own public key, or the server key an external endpoint declares (``server_keys``)."""
+
+    def __init__(self, ctx: zmq.Context, secret_file: str, allowed_dir: str, server_keys: dict | None = None):
+        self.public, self.secret = load_secret(secret_file)
+        self.server_keys = {ep: k.encode() if isinstance(k, str) else k for ep, k in (server_keys or {}).items()}
+        ensure_authenticator(ctx, allowed_dir)
+
+    @classmethod
+    def from_config(cls, ctx: zmq.Context, curve: dict) -> "GraphCurve | None":
+        """From a node config's ``curve`` table ({} when the graph runs without CURVE)."""
+        if not curve:
+            return None
+        return cls(ctx, curve["secret_file"], curve["allowed_dir"], curve.get("server_keys"))
+
+    def server(self, sock: zmq.Socket) -> None:
+        curve_server(sock, self.public, self.secret)
+
+    def client(self, sock: zmq.Socket, endpoint: str) -> None:
+        curve_client(sock, self.public, self.secret, self.server_keys.get(endpoint, self.public))
+
+
+_REFUSED = {int(zmq.EVENT_HANDSHAKE_FAILED_AUTH), int(zmq.EVENT_HANDSHAKE_FAILED_PROTOCOL),
+            int(zmq.EVENT_HANDSHAKE_FAILED_NO_DETAIL)}
+_WATCHED = int(zmq.EVENT_HANDSHAKE_FAILED_AUTH | zmq.EVENT_HANDSHAKE_FAILED_PROTOCOL
+               | zmq.EVENT_HANDSHAKE_FAILED_NO_DETAIL | zmq.EVENT_DISCONNECTED)
+
+
+class SocketWatch:
+    """Monitors on a process's sockets, read in its poll loop (events only: nothing per message).
+
+    ``counts["refused_peers"]``: handshakes that failed (a ZAP denial of an unknown key, a plain-tcp peer on a
+    CURVE socket, a server whose key is not the one declared); ``counts["publisher_disconnects"]``: connections
+    of the subscribing sockets that dropped (an oversized message cuts its publisher off; a publisher that
+    stopped counts too: ZeroMQ gives no reason)."""
+
+    def __init__(self):
+        self.monitors: list[tuple[zmq.Socket, bool]] = []  # (monitor socket, of a subscribing socket)
+        self.counts = {"refused_peers": 0, "publisher_disconnects": 0}
+
+    def watch(self, sock: zmq.Socket, subscribing: bool) -> zmq.Socket:
+        mon = sock.get_monitor_socket(_WATCHED)
+        self.monitors.append((mon, subscribing))
+        return mon
+
+    def read(self, mon: zmq.Socket, subscribing: bool) -> None:
+        while True:
+            try:
+                event = parse_monitor_message(mon.recv_multipart(zmq.NOBLOCK))["event"]
+            except zmq.Again:
+                return
+            if event in _REFUSED:
+                self.counts["refused_peers"] += 1
+            elif event == zmq.EVENT_DISCONNECTED and subscribing:
+                self.counts["publisher_disconnects"] += 1
+
+    def close(self) -> None:
+        for mon, _ in self.monitors:
+            mon.close(linger=0)
+        self.monitors.clear()

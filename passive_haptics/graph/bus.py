@@ -34,6 +34,10 @@ def buffer_hwm(buffer_s: float, rate_hz: float) -> int:
 # notice it reads in a table of its own, so their length bounds what each costs. ZMTP 3.1 sends a
 # subscription as a SUBSCRIBE command (its name, length-prefixed: 10 bytes), then the topic frame.
 SUBSCRIPTION_MAX_BYTES = len(b"\x09SUBSCRIBE") + NAME_MAX_BYTES + len(TOPIC_END)
+# On CURVE the bound applies to what is on the wire: the handshake's commands (HELLO 200 bytes, INITIATE
+# about 300 with its metadata) and every message boxed in a MESSAGE command (name, nonce, MAC, flags).
+CURVE_HANDSHAKE_MAX_BYTES = 1024
+CURVE_MESSAGE_OVERHEAD_BYTES = 64
 
 
 def topic_frame(topic: str) -> bytes:
@@ -54,12 +58,15 @@ class Publisher:
     ``seq`` counts per topic, so a gap on any topic shows a lost message.
     """
 
-    def __init__(self, ctx: zmq.Context, endpoint: str, validate: bool = True, hwm: int = DEFAULT_HWM):
+    def __init__(self, ctx: zmq.Context, endpoint: str, validate: bool = True, hwm: int = DEFAULT_HWM, curve=None):
         self.sock = ctx.socket(zmq.XPUB)
+        if curve is not None:  # a CURVE server (graph/auth.py GraphCurve): only admitted keys connect
+            curve.server(self.sock)
         self.sock.setsockopt(zmq.XPUB_VERBOSE, 1)  # every subscription, even a repeated one
         self.sock.setsockopt(zmq.SNDHWM, hwm)
         self.sock.setsockopt(zmq.LINGER, 200)
-        self.sock.setsockopt(zmq.MAXMSGSIZE, SUBSCRIPTION_MAX_BYTES)  # before bind: accepted peers take it
+        # before bind: accepted peers take it (a CURVE peer has passed the allow-list before it subscribes)
+        self.sock.setsockopt(zmq.MAXMSGSIZE, SUBSCRIPTION_MAX_BYTES if curve is None else CURVE_HANDSHAKE_MAX_BYTES)
         self.sock.bind(endpoint)
         self.endpoint = self.sock.getsockopt_string(zmq.LAST_ENDPOINT) if endpoint.endswith(":*") else endpoint
         self.validate = validate
@@ -143,8 +150,9 @@ class Publisher:
 class Subscriber:
     """One SUB socket, connected to the publishers of the wanted topics."""
 
-    def __init__(self, ctx: zmq.Context, hwm: int = DEFAULT_HWM):
+    def __init__(self, ctx: zmq.Context, hwm: int = DEFAULT_HWM, curve=None):
         self.sock = ctx.socket(zmq.SUB)
+        self.curve = curve  # GraphCurve: every connection a CURVE client toward its endpoint's server key
         self.sock.setsockopt(zmq.RCVHWM, hwm)
         self.sock.setsockopt(zmq.LINGER, 0)
         self.endpoints: set[str] = set()
@@ -152,6 +160,8 @@ class Subscriber:
 
     def connect(self, endpoint: str) -> None:
         if endpoint not in self.endpoints:
+            if self.curve is not None:
+                self.curve.client(self.sock, endpoint)  # the options a connection takes are those set before it
             self.sock.connect(endpoint)
             self.endpoints.add(endpoint)
 
@@ -161,6 +171,8 @@ class Subscriber:
         to a publisher that sends one, before the message is read, and reconnects. Call before connect."""
         if self.endpoints:
             raise RuntimeError("limit_message_size: call it before the first connect")
+        if self.curve is not None:
+            max_bytes = max(max_bytes + CURVE_MESSAGE_OVERHEAD_BYTES, CURVE_HANDSHAKE_MAX_BYTES)
         self.sock.setsockopt(zmq.MAXMSGSIZE, max_bytes)
 
     def subscribe(self, topic: str) -> None:

@@ -36,6 +36,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from passive_haptics.errors import KeyedError
+from passive_haptics.graph.auth import load_public, load_secret
 from passive_haptics.graph.clock import CLOCKS, DEFAULT_LOCKSTEP_TIMEOUT_S, DEFAULT_RATE_HZ, make_clock
 from passive_haptics.graph.node import STATUS_TOPIC, ParameterError, find_node_class
 from passive_haptics.graph.runner import resolve_module
@@ -53,7 +54,9 @@ class LaunchError(Exception):
 
 LAUNCH_KEYS = {"name": str, "description": str, "duration_s": (int, float), "startup_timeout_s": (int, float),
                "stop_timeout_s": (int, float), "report": bool, "post_run": list, "clock": str, "rate_hz": (int, float),
-               "lockstep_timeout_s": (int, float)}
+               "lockstep_timeout_s": (int, float), "curve_key": str, "allowed_keys": list, "insecure_plain_tcp": bool}
+# the graph's CURVE keys and its opt-out (graph/auth.py, docs/safety.md): the top file's only
+CURVE_KEYS = ("curve_key", "allowed_keys", "insecure_plain_tcp")
 # What `report = true` runs once the graph has stopped: the experiment report of the run (summary, plots).
 REPORT_COMMAND = ("${python}", "-m", "passive_haptics.cli", "report", "${run_dir}")
 CLOCK_KEYS = ("clock", "rate_hz", "lockstep_timeout_s")  # the graph's clock: the top file's, given to every node
@@ -61,8 +64,11 @@ MAX_RATE_HZ = 20000.0
 ARG_KEYS = {"default", "choices", "doc"}
 INCLUDE_KEYS = {"file", "namespace", "args", "if"}
 NODE_KEYS = {"name", "module", "exec", "namespace", "params", "remap", "respawn", "respawn_delay_s",
-             "respawn_max", "required", "env", "optional", "if", "realtime_priority"}
+             "respawn_max", "required", "env", "optional", "if", "realtime_priority", "port"}
 EXTERNAL_KEYS = {"topic", "type", "endpoint"}
+EXTERNAL_OPTIONAL_KEYS = {"server_key", "clock", "clock_window"}
+# how a subscriber judges the staleness of an external publisher's stamps (graph/clock.py PeerClock)
+EXTERNAL_CLOCKS = ("same_host", "offset", "arrival")
 TOP_KEYS = {"launch", "args", "params", "include", "node", "external"}
 _SUBST = re.compile(r"\$\{([^}]*)\}")
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
@@ -92,6 +98,7 @@ class NodeSpec:
     env: dict = field(default_factory=dict)
     subscribes_all: bool = False  # a recorder: wired to every topic
     realtime_priority: int = 0  # SCHED_FIFO priority 1-99 for a control-loop node (0: the normal scheduler)
+    port: int = 0  # its publisher's tcp port with --transport tcp (0: a free one); peers' [[external]] name it
     queue_hwm: int = 0  # a recorder's: the ZeroMQ queues toward it must hold this many messages per peer (0: default)
     output_files: dict = field(default_factory=dict)  # parameter -> file in the run directory only this node writes
 
@@ -118,6 +125,9 @@ class LaunchDescription:
     clock: str = "realtime"  # the graph's clock, rate and lockstep wait ([launch] of the top file)
     rate_hz: float = DEFAULT_RATE_HZ
     lockstep_timeout_s: float = DEFAULT_LOCKSTEP_TIMEOUT_S
+    # [launch] curve_key / allowed_keys / insecure_plain_tcp, checked: {"secret_file", "public_key", "where",
+    # "allowed": [{"file", "public_key"}], "insecure_plain_tcp", "file"} (paths absolute, keys Z85 text)
+    curve: dict = field(default_factory=dict)
 
     def node(self, name: str) -> NodeSpec:
         return next(n for n in self.nodes if n.name == name)
@@ -150,6 +160,7 @@ class _Loader:
         self.scanned: set[str] = set()  # left-out files already scanned for declarations
         self.clock = make_clock()  # the graph's, from the top file's [launch]: what check_clock sees
         self.clock_where = ("", "launch.clock")  # (file, key) a clock error is reported at
+        self.curve: dict = {}
 
     # -- substitution -----------------------------------------------------
     def subst(self, value: Any, scope: dict, file: str, key: str) -> Any:
@@ -279,8 +290,10 @@ class _Loader:
             launch["post_run"] = _command(self.subst(list(REPORT_COMMAND), scope, path, "launch.report"), {}, path, "launch.report")
         for k, v in launch.items():
             kind = LAUNCH_KEYS[k]
+            if k in CURVE_KEYS and not top:
+                raise LaunchError(path, f"launch.{k}", "the graph's keys are the top launch file's: set them there")
             if kind is list:
-                continue  # post_run: checked above
+                continue  # post_run, allowed_keys: checked apart
             if not isinstance(v, kind) or isinstance(v, bool) and kind is not bool:
                 raise LaunchError(path, f"launch.{k}", f"expected {_type_name(kind)}, got {_describe(v)}")
             if k in CLOCK_KEYS and not top and v != getattr(self.clock, {"clock": "name"}.get(k, k)):
@@ -295,6 +308,7 @@ class _Loader:
             if kind is not bool and kind is not str and not (math.isfinite(v) and v >= 0):
                 raise LaunchError(path, f"launch.{k}", f"expected a finite number of seconds ≥ 0, got {v!r}")
         if top:
+            self.curve = _curve_keys(launch, path)
             self.clock = make_clock(launch.get("clock", "realtime"), float(launch.get("rate_hz", DEFAULT_RATE_HZ)),
                                     float(launch.get("lockstep_timeout_s", DEFAULT_LOCKSTEP_TIMEOUT_S)))
             self.clock_where = (path, "launch.clock")
@@ -327,11 +341,12 @@ class _Loader:
             self.node(node, scope, path, f"node[{i}]", namespace)
         for i, ext in enumerate(_table_list(data, "external", path)):
             key = f"external[{i}]"
-            _check_keys(ext, EXTERNAL_KEYS, path, key)
+            _check_keys(ext, EXTERNAL_KEYS | EXTERNAL_OPTIONAL_KEYS, path, key)
             ext = self.subst(ext, scope, path, key)
             for k in EXTERNAL_KEYS:
                 if not isinstance(ext.get(k), str):
                     raise LaunchError(path, f"{key}.{k}", "expected a string")
+            _external_peer(ext, path, key)
             if ext["type"] not in REGISTRY:
                 raise LaunchError(path, f"{key}.type", f"unknown message type {ext['type']!r} (known: {', '.join(sorted(REGISTRY))})")
             if not re.match(r"^(ipc|tcp)://", ext["endpoint"]):
@@ -358,7 +373,7 @@ class _Loader:
             raise LaunchError(file, f"{key}.name", f"expected a node name of at most {NODE_NAME_MAX} characters, namespace "
                                                    f"included (it names the node's socket), got {len(spec.name)}")
         for k, kind in (("respawn", bool), ("required", bool), ("respawn_delay_s", (int, float)), ("respawn_max", int),
-                        ("realtime_priority", int)):
+                        ("realtime_priority", int), ("port", int)):
             if k in node:
                 v = node[k]
                 if not isinstance(v, kind) or (isinstance(v, bool) and kind is not bool):
@@ -368,6 +383,8 @@ class _Loader:
             raise LaunchError(file, f"{key}.respawn_max", f"expected a count ≥ 0 (0: no limit), got {spec.respawn_max}")
         if not (math.isfinite(spec.respawn_delay_s) and spec.respawn_delay_s >= 0):
             raise LaunchError(file, f"{key}.respawn_delay_s", f"expected a finite delay ≥ 0 s, got {spec.respawn_delay_s}")
+        if not 0 <= spec.port <= 65535:
+            raise LaunchError(file, f"{key}.port", f"expected a tcp port 1-65535 (0: a free one), got {spec.port}")
         if not 0 <= spec.realtime_priority <= 99:
             raise LaunchError(file, f"{key}.realtime_priority", f"expected 0 (normal) or a SCHED_FIFO priority 1-99, got {spec.realtime_priority}")
         env = node.get("env", {})
@@ -639,7 +656,60 @@ def load_launch(path: str, overrides: dict[str, str] | None = None, run_dir: str
         clock=loader.clock.name,
         rate_hz=loader.clock.rate_hz,
         lockstep_timeout_s=loader.clock.lockstep_timeout_s,
+        curve=loader.curve,
     )
+
+
+def _key_file(value: Any, path: str, key: str, secret: bool) -> tuple[str, str]:
+    """(absolute path, Z85 public key) of a key file made by ``phd keys create`` (relative to the launch
+    file's directory); LaunchError naming the file and the key when it is missing or holds no key."""
+    if not isinstance(value, str) or not value:
+        raise LaunchError(path, key, f"expected the path of a {'.key_secret' if secret else '.key'} file "
+                                     f"(phd keys create NAME), got {_describe(value)}")
+    f = os.path.join(os.path.dirname(os.path.abspath(path)), os.path.expanduser(value))
+    try:
+        public = (load_secret(f)[0] if secret else load_public(f)).decode()
+    except (OSError, ValueError) as exc:  # missing, unreadable, or not a ZeroMQ certificate
+        what = "a key pair's secret file" if secret else "a public key file"
+        raise LaunchError(path, key, f"expected {what} made by 'phd keys create', but {f}: {exc}") from None
+    if secret and os.stat(f).st_mode & 0o077:
+        raise LaunchError(path, key, f"{f}: a secret key readable by others (mode {os.stat(f).st_mode & 0o777:o}); "
+                                     f"expected mode 600")
+    return f, public
+
+
+def _curve_keys(launch: dict, path: str) -> dict:
+    """The top file's [launch] curve_key, allowed_keys and insecure_plain_tcp, each key file read and checked."""
+    out: dict = {"insecure_plain_tcp": bool(launch.get("insecure_plain_tcp", False)), "file": os.path.abspath(path)}
+    if out["insecure_plain_tcp"] and "curve_key" in launch:
+        raise LaunchError(path, "launch.insecure_plain_tcp", "expected either a key pair (curve_key) or plain tcp, not both")
+    if "curve_key" in launch:
+        out["secret_file"], out["public_key"] = _key_file(launch["curve_key"], path, "launch.curve_key", True)
+    allowed = launch.get("allowed_keys", [])
+    if not isinstance(allowed, list):
+        raise LaunchError(path, "launch.allowed_keys", f"expected a list of public key files, got {_describe(allowed)}")
+    if allowed and "curve_key" not in launch:
+        raise LaunchError(path, "launch.allowed_keys", "peers are admitted to a graph with a key pair: set curve_key too")
+    out["allowed"] = [dict(zip(("file", "public_key"), _key_file(v, path, f"launch.allowed_keys[{i}]", False)))
+                      for i, v in enumerate(allowed)]
+    return out
+
+
+def _external_peer(ext: dict, path: str, key: str) -> None:
+    """An [[external]]'s server_key (read: the Z85 key replaces the path) and clock, checked in place."""
+    if "server_key" in ext:
+        ext["server_key_file"], ext["server_key"] = _key_file(ext["server_key"], path, f"{key}.server_key", False)
+    else:
+        ext["server_key"] = None
+    clock = ext.setdefault("clock", "same_host")
+    if clock not in EXTERNAL_CLOCKS:
+        raise LaunchError(path, f"{key}.clock", f"expected one of {list(EXTERNAL_CLOCKS)} (how its stamps are judged "
+                                                f"stale), got {clock!r}")
+    window = ext.setdefault("clock_window", 200)
+    if clock != "offset" and "clock_window" in ext and window != 200:
+        raise LaunchError(path, f"{key}.clock_window", "only an 'offset' peer has a window")
+    if not isinstance(window, int) or isinstance(window, bool) or not 1 <= window <= 100000:
+        raise LaunchError(path, f"{key}.clock_window", f"expected a number of messages 1-100000, got {_describe(window)}")
 
 
 def _wire(loader: _Loader) -> dict:
@@ -663,7 +733,7 @@ def _wire(loader: _Loader) -> dict:
     for file, key, ext in loader.externals:
         _check_topic_length(ext["topic"], file, f"{key}.topic")
         topics[ext["topic"]] = {"type": ext["type"], "publisher": None, "endpoint": ext["endpoint"],
-                                "subscribers": [], "where": (file, key)}
+                                "subscribers": [], "where": (file, key), **{k: ext[k] for k in EXTERNAL_OPTIONAL_KEYS}, "declared": [file, key]}
     for n in loader.nodes:
         for port, p in n.publishes.items():
             t = p["topic"]

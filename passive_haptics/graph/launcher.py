@@ -20,6 +20,7 @@ graph.json could not be written (a full disk: it is then rewritten in place).
 from __future__ import annotations
 
 import glob
+import ipaddress
 import json
 import math
 import os
@@ -36,9 +37,10 @@ from datetime import datetime
 
 import zmq
 
+from passive_haptics.graph.auth import GraphCurve, create_keypair, load_secret, stop_authenticator, write_public
 from passive_haptics.graph.bus import Publisher, Subscriber, ipc_endpoint, split_topic
 from passive_haptics.graph.client import dead_graphs, launcher_alive, process_start_ticks
-from passive_haptics.graph.launch import LaunchDescription, NodeSpec
+from passive_haptics.graph.launch import LaunchDescription, LaunchError, NodeSpec
 from passive_haptics.graph.node import CONTROL_TOPIC, STATUS_TOPIC, NodeConfig
 from passive_haptics.graph.rtbudget import RealtimeBudget, demote, is_fifo, kernel_budget_cores, process_cpu_s
 from passive_haptics.messages import Event, MessageError, NodeStatus, decode
@@ -84,10 +86,23 @@ def default_run_dir(name: str, root: str = "runs") -> str:
     return path
 
 
-def _free_tcp_endpoint() -> str:
+def _free_tcp_endpoint(host: str = "127.0.0.1") -> str:
     with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return f"tcp://127.0.0.1:{s.getsockname()[1]}"
+        s.bind((host, 0))
+        return f"tcp://{host}:{s.getsockname()[1]}"
+
+
+WILDCARD_ADDRESSES = ("0.0.0.0", "*")
+
+
+def is_loopback(address: str) -> bool:
+    """A bind address that only this host reaches (127.0.0.0/8, localhost)."""
+    if address == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(address).is_loopback
+    except ValueError:
+        return False
 
 
 def _exec_setup(priority: int):
@@ -129,12 +144,33 @@ class Child:
         return self.proc is not None and self.proc.poll() is None
 
 
+def check_transport(desc: LaunchDescription, transport: str, bind: str, curve_on: bool) -> None:
+    """The launch file's peers against the transport, before anything starts: LaunchError(file, key)."""
+    for topic, t in desc.topics.items():
+        if t["publisher"] is not None:
+            continue
+        file, key = t["declared"]
+        if curve_on and not t.get("server_key"):
+            raise LaunchError(file, f"{key}.server_key", f"expected the public key file of the graph that publishes "
+                              f"'{topic}': this graph runs CURVE on tcp ({bind}), and connects to CURVE peers only")
+        if t.get("server_key") and not curve_on:
+            raise LaunchError(file, f"{key}.server_key", "a peer's key needs CURVE: --transport tcp and [launch] "
+                              f"curve_key (this graph runs {transport}" + (" with insecure_plain_tcp" if
+                              desc.curve.get("insecure_plain_tcp") else "") + ")")
+
+
 class Launcher:
     def __init__(self, desc: LaunchDescription, run_dir: str, transport: str = "ipc", console: bool | None = None,
-                 quiet: bool = False):
+                 quiet: bool = False, bind: str = "127.0.0.1"):
         self.desc = desc
         self.run_dir = os.path.abspath(run_dir)
         self.transport = transport
+        self.bind = "0.0.0.0" if bind == "*" else bind
+        # CURVE on every socket: tcp with the graph's key pair, or tcp that leaves loopback (unless opted out)
+        self.curve_on = transport == "tcp" and not desc.curve.get("insecure_plain_tcp") and (
+            bool(desc.curve.get("secret_file")) or not is_loopback(self.bind))
+        self.curve: dict = {}  # the nodes' config table (GraphCurve.from_config), once the keys are in place
+        check_transport(desc, transport, self.bind, self.curve_on)
         live, self.colour = console_mode(sys.stdout)
         self.console = live if console is None else console
         self.colour = self.colour and self.console
@@ -142,7 +178,8 @@ class Launcher:
         self.children = [Child(n) for n in desc.nodes]
         self.ctx = zmq.Context()
         self.ipc_dir = ""
-        self.endpoints: dict[str, str] = {}
+        self.endpoints: dict[str, str] = {}  # node -> where its publisher is reached
+        self.bind_endpoints: dict[str, str] = {}  # node -> what it binds, when not that (tcp on a wildcard address)
         self.control_endpoint = ""
         self._stop_reason = ""
         self._exit_code = 0
@@ -179,10 +216,15 @@ class Launcher:
                 if not c.spec.is_exec:
                     self.endpoints[c.spec.name] = ipc_endpoint(self.ipc_dir, c.spec.name)
         else:
-            self.control_endpoint = _free_tcp_endpoint()
+            host = "127.0.0.1" if self.bind in WILDCARD_ADDRESSES else self.bind  # where this host connects
+            self.control_endpoint = _free_tcp_endpoint(host)
             for c in self.children:
                 if not c.spec.is_exec:
-                    self.endpoints[c.spec.name] = _free_tcp_endpoint()
+                    port = c.spec.port or int(_free_tcp_endpoint(self.bind).rsplit(":", 1)[1])
+                    self.endpoints[c.spec.name] = f"tcp://{host}:{port}"
+                    self.bind_endpoints[c.spec.name] = f"tcp://{self.bind}:{port}"
+            if self.curve_on:
+                self._prepare_keys()
         for topic, t in self.desc.topics.items():
             t["endpoint"] = t["endpoint"] or self.endpoints[t["publisher"]]
         status_subs = [c.spec.name for c in self.children
@@ -211,7 +253,7 @@ class Launcher:
                     connect[s["topic"]] = [self.desc.topics[s["topic"]]["endpoint"]]
             config = NodeConfig(
                 name=c.spec.name, module=c.spec.module, params=c.spec.params,
-                pub_endpoint=self.endpoints[c.spec.name],
+                pub_endpoint=self.bind_endpoints.get(c.spec.name, self.endpoints[c.spec.name]), curve=self.curve,
                 topics={**{p: v["topic"] for p, v in c.spec.publishes.items()},
                         **{p: v["topic"] for p, v in c.spec.subscribes.items()}},
                 connect=connect, expected_subscribers=expected, all_topics=all_topics,
@@ -222,6 +264,22 @@ class Launcher:
                 json.dump(config.__dict__, fh, indent=1)
         for f in self.desc.files:
             shutil.copy(f, os.path.join(self.run_dir, "config", os.path.basename(f)))
+
+    def _prepare_keys(self) -> None:
+        """The graph's key pair (the launch file's, or one made for this run in ``keys/``) and its allow-list
+        (``keys/allowed``: the graph's own public key and the admitted peers'), for every node's config."""
+        keys = os.path.join(self.run_dir, "keys")
+        os.makedirs(keys, mode=0o700, exist_ok=True)
+        secret_file = self.desc.curve.get("secret_file") or create_keypair(keys, "graph").secret_file
+        public, _ = load_secret(secret_file)
+        allowed = os.path.join(keys, "allowed")
+        os.makedirs(allowed, mode=0o700, exist_ok=True)
+        write_public(os.path.join(allowed, "graph.key"), public)
+        for i, peer in enumerate(self.desc.curve.get("allowed", [])):
+            write_public(os.path.join(allowed, f"peer{i}.key"), peer["public_key"].encode())
+        server_keys = {t["endpoint"]: t["server_key"] for t in self.desc.topics.values() if t.get("server_key")}
+        self.curve = {"secret_file": secret_file, "allowed_dir": allowed, "server_keys": server_keys}
+        self.curve_public = public.decode()
 
     def _config_path(self, c: Child) -> str:
         return os.path.join(self.run_dir, "config", c.spec.name.replace("/", ".") + ".json")
@@ -241,6 +299,10 @@ class Launcher:
             "run_dir": self.run_dir,
             "ipc_dir": self.ipc_dir,
             "transport": self.transport,
+            "bind": self.bind if self.transport == "tcp" else None,
+            "curve": {"on": self.curve_on, "public_key": getattr(self, "curve_public", None),
+                      "allowed": [p["public_key"] for p in self.desc.curve.get("allowed", [])],
+                      "insecure_plain_tcp": bool(self.desc.curve.get("insecure_plain_tcp"))},
             "control_endpoint": self.control_endpoint,
             "duration_s": self.desc.duration_s,
             "clock": {"clock": self.desc.clock, "rate_hz": self.desc.rate_hz,
@@ -359,8 +421,12 @@ class Launcher:
         for gone in clean_dead_graphs(os.path.dirname(self.run_dir)):
             self._say(f"[launch] removed the sockets of a graph whose launcher is gone: {gone}")
         self._prepare()
-        control = Publisher(self.ctx, self.control_endpoint, validate=True)
-        status = Subscriber(self.ctx)
+        if self.transport == "tcp" and not self.curve_on and not is_loopback(self.bind):
+            print(f"[launch] WARNING: insecure_plain_tcp = true: the graph listens on plain tcp at {self.bind}; anyone "
+                  f"who reaches these ports reads every topic and can publish into the graph", file=sys.stderr)
+        curve = GraphCurve.from_config(self.ctx, self.curve)
+        control = Publisher(self.ctx, self.control_endpoint, validate=True, curve=curve)
+        status = Subscriber(self.ctx, curve=curve)
         status.limit_message_size(NodeStatus.max_size_bytes)
         for ep in self.endpoints.values():
             status.connect(ep)
@@ -390,6 +456,7 @@ class Launcher:
             self._read_status(status)  # the final counters, for the summary
             control.close()
             status.close()
+            stop_authenticator(self.ctx)
             self.ctx.term()
             for s, h in old.items():
                 signal.signal(s, h)
@@ -673,6 +740,10 @@ class Launcher:
             if cnt.get("lost"):
                 by_topic = ", ".join(f"{k[5:]} {v}" for k, v in sorted(cnt.items()) if k.startswith("lost:"))
                 print(f"  {c.spec.name} LOST {cnt['lost']} messages (seq gaps): {by_topic}; see 'phd log info'")
+        for c in self.children:  # peers turned away: a failed CURVE or ZAP handshake, plain tcp on CURVE
+            refused = (c.status or {}).get("counters", {}).get("refused_peers", 0)
+            if refused:
+                print(f"  {c.spec.name} refused {refused} peers (failed CURVE/ZAP handshakes: unknown key or plain tcp)")
         for n in self.lost:
             then = ("required: the graph stopped" if n.get("required") else
                     "respawned" if n["respawned"] else "the graph went on without it")

@@ -45,6 +45,7 @@ import zmq
 from passive_haptics.errors import KeyedError
 from passive_haptics.messages import Event, MessageError, MessageType, NodeStatus, decode, lookup, value_text
 from passive_haptics.messages.schema import clip_text
+from passive_haptics.graph.auth import GraphCurve, SocketWatch
 from passive_haptics.graph.bus import Publisher, Subscriber, split_topic, topic_frame
 from passive_haptics.graph.clock import DEFAULT_LOCKSTEP_TIMEOUT_S, DEFAULT_RATE_HZ, Clock, make_clock
 
@@ -258,6 +259,7 @@ class NodeConfig:
     clock: str = "realtime"  # the graph's clock (graph.clock.CLOCKS), its rate and lockstep wait: [launch] of the top file
     rate_hz: float = DEFAULT_RATE_HZ
     lockstep_timeout_s: float = DEFAULT_LOCKSTEP_TIMEOUT_S
+    curve: dict = field(default_factory=dict)  # graph/auth.py GraphCurve.from_config: {} without CURVE
 
     @classmethod
     def load(cls, path: str) -> "NodeConfig":
@@ -414,6 +416,7 @@ class Node:
         # topic frame -> (port, type, latest); the control topic is handled here
         self._routes: dict[bytes, tuple[str, MessageType, bool]] = {}
         hwm = {"hwm": config.queue_hwm} if config.queue_hwm else {}
+        hwm["curve"] = GraphCurve.from_config(self.ctx, config.curve)  # CURVE on every socket, or None
         self._pub = Publisher(self.ctx, config.pub_endpoint, **hwm) if config.pub_endpoint else None
         if self._pub is not None:  # bounded: only subscriptions to what this node publishes are kept
             self._pub.honour_only([*(self._topic_of[p] for p in self.publishes), STATUS_TOPIC])
@@ -450,6 +453,12 @@ class Node:
         self._last_status_ns = self._start_ns
         self._sent_at_status: dict[str, int] = {}
         self._status_timer = self.add_timer(config.status_period_s, self.publish_status, gated=False)
+        self._watch = SocketWatch()  # refused peers, lost publisher connections: counted in node_status
+        if self._pub is not None:
+            self._watch.watch(self._pub.sock, subscribing=False)
+        for s in (self._sub, self._quiet):
+            if s is not None:
+                self._watch.watch(s.sock, subscribing=True)
 
     # -- API for subclasses ---------------------------------------------
     def wakes(self, port: str, decl: Sub) -> bool:
@@ -536,6 +545,9 @@ class Node:
             self.counters["timer_overruns"] = overruns
         if self._pub.foreign_subscriptions:
             self.counters["foreign_subscriptions"] = self._pub.foreign_subscriptions
+        for name, n in self._watch.counts.items():
+            if n:
+                self.counters[name] = n
         msg = NodeStatus.make(
             node=self.name, state=self.state, pid=os.getpid(), uptime_s=(now - self._start_ns) / 1e9,
             counters=dict(self.counters), rates_hz=rates, info=clip_text(self.info),
@@ -655,6 +667,9 @@ class Node:
         except ValueError:  # not the main thread: the flag is seen within MAX_POLL_MS
             old_wakeup = None
         poller.register(wake_r, zmq.POLLIN)
+        monitors = dict(self._watch.monitors)
+        for mon in monitors:
+            poller.register(mon, zmq.POLLIN)
         code = None
         quiet = self._quiet
         try:
@@ -679,6 +694,9 @@ class Node:
                     os.read(wake_r, 512)
                 if self._pub is not None and self._pub.sock in events:
                     self._pub.drain_subscriptions()
+                for mon, subscribing in monitors.items():
+                    if mon in events:
+                        self._watch.read(mon, subscribing)
                 if readers:
                     for fd, cb in readers.items():
                         if fd in events:
@@ -723,6 +741,7 @@ class Node:
                 signal.set_wakeup_fd(old_wakeup)
             os.close(wake_r)
             os.close(wake_w)
+            self._watch.close()
             self._sub.close()
             if self._quiet is not None:
                 self._quiet.close()
