@@ -52,6 +52,7 @@ topic = "joint_state"
 type = "JointState"
 endpoint = "tcp://127.0.0.1:${port}"
 server_key = "keys/a.key"
+clock = "offset"   # another host's stamps: judged against the estimated offset of its clock
 
 [[external]]   # an impostor with another key where B expects graph A
 topic = "forged_curve"
@@ -128,6 +129,8 @@ def test_two_curve_graphs_talk_and_strangers_get_nothing_in_or_out(tmp_path):
                     time.sleep(0.01)
                 code, out_b, err_b = gb.wait(timeout=60)
             assert code == 0, out_b + err_b
+            config = os.path.join(str(tmp_path / "run_b"), "config", "logger.json")
+            assert '"clock": "offset"' in open(config).read()  # the peer's clock reaches its subscriber
             code, out_a, err_a = ga.interrupt()
         assert code == 0, out_a + err_a
     finally:

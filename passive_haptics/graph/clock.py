@@ -320,3 +320,80 @@ class LockstepPacer(Pacer):
         elif waited_ns > self.clock.lockstep_timeout_s * 1e9:
             self.clock.host.count("lockstep_timeouts")
             self._tick()
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Stamps of another host. Every stamp of a graph is its host's CLOCK_MONOTONIC, which starts at that host's
+# boot: a peer's stamps compared with our clock say nothing. An [[external]] peer declares how its stamps
+# are taken (``clock`` in the launch file), and the receiving node translates them into its own clock before
+# any handler sees the message, so every staleness check of the stack (is_stale, the brake's watchdog) judges
+# them as local stamps:
+#   same_host  the peer is on this host: its stamps are ours (the default; nothing is translated);
+#   offset     stamps + the estimated offset of the peer's clock (PeerClockOffset below);
+#   arrival    the local receive time replaces both stamps: a message is as fresh as its arrival.
+PEER_CLOCKS = ("same_host", "offset", "arrival")
+DEFAULT_OFFSET_WINDOW = 200
+# A peer's clock does not jump: a sample that would move the offset down by more than this (a stamp from
+# that far in the peer's future) is implausible, is not taken into the estimate, and its message is
+# judged with the offset as it was (a stamp from the future: stale).
+MAX_OFFSET_STEP_NS = 1_000_000_000
+
+
+class PeerClockOffset:
+    """The offset of a peer's clock from ours, ``min(receive_ns - stamp_ns)`` over the last ``window``
+    messages (the smallest delay seen is the closest to the clocks' difference: transport delays only
+    add), so that ``stamp_ns + offset_ns`` is a stamp on our clock, early by at most the transport's
+    least delay. A sliding minimum: O(1) per message (amortised), ``window`` values at most.
+
+    ``sample(receive_ns, stamp_ns)`` returns the offset to translate that message with; a sample that
+    would lower the offset by more than ``max_step_ns`` is counted in ``implausible`` and not used.
+    """
+
+    def __init__(self, window: int = DEFAULT_OFFSET_WINDOW, max_step_ns: int = MAX_OFFSET_STEP_NS):
+        if window < 1:
+            raise ValueError(f"window: expected at least 1 message, got {window}")
+        self.window = window
+        self.max_step_ns = max_step_ns
+        self._mins: list[tuple[int, int]] = []  # (index, delay): increasing delays, the window's minimum first
+        self._head = 0
+        self.count = 0
+        self.implausible = 0
+        self.offset_ns: int | None = None
+
+    def sample(self, receive_ns: int, stamp_ns: int) -> int:
+        delay = receive_ns - stamp_ns
+        if self.offset_ns is not None and delay < self.offset_ns - self.max_step_ns:
+            self.implausible += 1
+            return self.offset_ns
+        i = self.count
+        self.count += 1
+        mins = self._mins
+        while len(mins) > self._head and mins[-1][1] >= delay:
+            mins.pop()
+        mins.append((i, delay))
+        if mins[self._head][0] <= i - self.window:
+            self._head += 1
+        if self._head > 64 and self._head * 2 > len(mins):  # keep the list short
+            del mins[:self._head]
+            self._head = 0
+        self.offset_ns = mins[self._head][1]
+        return self.offset_ns
+
+
+class PeerClock:
+    """One [[external]] topic's stamps translated into this node's clock (see PEER_CLOCKS)."""
+
+    def __init__(self, mode: str, window: int = DEFAULT_OFFSET_WINDOW):
+        if mode not in PEER_CLOCKS:
+            raise ValueError(f"clock: expected one of {list(PEER_CLOCKS)}, got {mode!r}")
+        self.mode = mode
+        self.offset = PeerClockOffset(window) if mode == "offset" else None
+
+    def translate(self, msg: dict, receive_ns: int) -> None:
+        """Rewrite ``msg``'s ``stamp_ns`` and ``source_stamp_ns`` into this host's clock, in place."""
+        if self.mode == "arrival":
+            msg["stamp_ns"] = msg["source_stamp_ns"] = receive_ns
+        elif self.offset is not None:
+            off = self.offset.sample(receive_ns, msg["stamp_ns"])
+            msg["stamp_ns"] += off
+            msg["source_stamp_ns"] += off

@@ -37,7 +37,7 @@ from typing import Any
 
 from passive_haptics.errors import KeyedError
 from passive_haptics.graph.auth import load_public, load_secret
-from passive_haptics.graph.clock import CLOCKS, DEFAULT_LOCKSTEP_TIMEOUT_S, DEFAULT_RATE_HZ, make_clock
+from passive_haptics.graph.clock import CLOCKS, DEFAULT_LOCKSTEP_TIMEOUT_S, DEFAULT_OFFSET_WINDOW, DEFAULT_RATE_HZ, PEER_CLOCKS, make_clock
 from passive_haptics.graph.node import STATUS_TOPIC, ParameterError, find_node_class
 from passive_haptics.graph.runner import resolve_module
 from passive_haptics.messages import REGISTRY, value_text
@@ -68,7 +68,7 @@ NODE_KEYS = {"name", "module", "exec", "namespace", "params", "remap", "respawn"
 EXTERNAL_KEYS = {"topic", "type", "endpoint"}
 EXTERNAL_OPTIONAL_KEYS = {"server_key", "clock", "clock_window"}
 # how a subscriber judges the staleness of an external publisher's stamps (graph/clock.py PeerClock)
-EXTERNAL_CLOCKS = ("same_host", "offset", "arrival")
+EXTERNAL_CLOCKS = PEER_CLOCKS
 TOP_KEYS = {"launch", "args", "params", "include", "node", "external"}
 _SUBST = re.compile(r"\$\{([^}]*)\}")
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
@@ -705,9 +705,9 @@ def _external_peer(ext: dict, path: str, key: str) -> None:
     if clock not in EXTERNAL_CLOCKS:
         raise LaunchError(path, f"{key}.clock", f"expected one of {list(EXTERNAL_CLOCKS)} (how its stamps are judged "
                                                 f"stale), got {clock!r}")
-    window = ext.setdefault("clock_window", 200)
-    if clock != "offset" and "clock_window" in ext and window != 200:
+    if clock != "offset" and "clock_window" in ext:
         raise LaunchError(path, f"{key}.clock_window", "only an 'offset' peer has a window")
+    window = ext.setdefault("clock_window", DEFAULT_OFFSET_WINDOW)
     if not isinstance(window, int) or isinstance(window, bool) or not 1 <= window <= 100000:
         raise LaunchError(path, f"{key}.clock_window", f"expected a number of messages 1-100000, got {_describe(window)}")
 

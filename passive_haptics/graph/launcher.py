@@ -259,6 +259,8 @@ class Launcher:
                 connect=connect, expected_subscribers=expected, all_topics=all_topics,
                 control_endpoint=self.control_endpoint, run_dir=self.run_dir, queue_hwm=queue_hwm,
                 clock=self.desc.clock, rate_hz=self.desc.rate_hz, lockstep_timeout_s=self.desc.lockstep_timeout_s,
+                peer_clocks={t: {"clock": self.desc.topics[t]["clock"], "window": self.desc.topics[t]["clock_window"]}
+                             for t in connect if self.desc.topics.get(t, {}).get("clock", "same_host") != "same_host"},
             )
             with open(self._config_path(c), "w") as fh:
                 json.dump(config.__dict__, fh, indent=1)

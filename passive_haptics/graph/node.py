@@ -47,7 +47,8 @@ from passive_haptics.messages import Event, MessageError, MessageType, NodeStatu
 from passive_haptics.messages.schema import clip_text
 from passive_haptics.graph.auth import GraphCurve, SocketWatch
 from passive_haptics.graph.bus import Publisher, Subscriber, split_topic, topic_frame
-from passive_haptics.graph.clock import DEFAULT_LOCKSTEP_TIMEOUT_S, DEFAULT_RATE_HZ, Clock, make_clock
+from passive_haptics.graph.clock import (DEFAULT_LOCKSTEP_TIMEOUT_S, DEFAULT_OFFSET_WINDOW, DEFAULT_RATE_HZ, Clock,
+                                         PeerClock, make_clock)
 
 STATUS_TOPIC = "node_status"  # every node publishes it: the one topic with many publishers
 CONTROL_TOPIC = "graph_control"  # the launcher's start signal
@@ -260,6 +261,7 @@ class NodeConfig:
     rate_hz: float = DEFAULT_RATE_HZ
     lockstep_timeout_s: float = DEFAULT_LOCKSTEP_TIMEOUT_S
     curve: dict = field(default_factory=dict)  # graph/auth.py GraphCurve.from_config: {} without CURVE
+    peer_clocks: dict = field(default_factory=dict)  # [[external]] topic -> {"clock", "window"}: graph/clock.py PeerClock
 
     @classmethod
     def load(cls, path: str) -> "NodeConfig":
@@ -448,6 +450,9 @@ class Node:
         if config.control_endpoint:
             self._sub.connect(config.control_endpoint)
             self._sub.subscribe(CONTROL_TOPIC)
+        # another host's stamps, translated into this node's clock before any handler judges them
+        self._peer_clocks = {topic_frame(t): PeerClock(c["clock"], c.get("window", DEFAULT_OFFSET_WINDOW))
+                             for t, c in config.peer_clocks.items()}
         self._handlers = {port: getattr(self, f"on_{port}", None) for port in self.subscribes}
         self._handlers["*"] = None
         self._last_status_ns = self._start_ns
@@ -545,6 +550,9 @@ class Node:
             self.counters["timer_overruns"] = overruns
         if self._pub.foreign_subscriptions:
             self.counters["foreign_subscriptions"] = self._pub.foreign_subscriptions
+        implausible = sum(c.offset.implausible for c in self._peer_clocks.values() if c.offset is not None)
+        if implausible:
+            self.counters["implausible_peer_stamps"] = implausible
         for name, n in self._watch.counts.items():
             if n:
                 self.counters[name] = n
@@ -616,6 +624,8 @@ class Node:
                 self.warn(f"rejected message on '{split_topic(frame)}': {exc}", key=f"decode:{port}:{exc.key}")  # rate-limited per wrong field
                 continue
             self.counters["received"] += 1
+            if self._peer_clocks and frame in self._peer_clocks:
+                self._peer_clocks[frame].translate(msg, time.monotonic_ns())
             try:
                 if port == "*":
                     self.on_message(split_topic(frame), msg)
