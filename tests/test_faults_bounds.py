@@ -2,6 +2,7 @@
 
 import json
 import os
+import time
 
 import msgpack
 import pytest
@@ -9,7 +10,8 @@ import zmq
 from zmq.utils.monitor import recv_monitor_message
 
 from graphutil import Graph, node_status, wait_for, write
-from passive_haptics.graph.bus import Publisher, Subscriber, topic_frame
+from passive_haptics.graph.bus import Publisher, Subscriber, ipc_endpoint, topic_frame
+from passive_haptics.graph.node import Node, NodeConfig, Sub
 from passive_haptics.messages import REGISTRY, JointState, MessageError, decode, encode
 from passive_haptics.messages.schema import MAP_MAX_ENTRIES, MAX_ITEMS, MAX_JOINTS, NAME_MAX_BYTES, TEXT_MAX_BYTES
 
@@ -187,3 +189,30 @@ def test_a_subscription_to_the_longest_topic_name_is_honoured():
     finally:
         sub.close()
         pub.close()
+
+
+class _Listener(Node):
+    subscribes = {"joint_state": Sub(JointState)}
+
+
+def test_a_publisher_cut_off_by_an_oversized_message_is_counted_in_node_status(tmp_path):
+    ctx = zmq.Context.instance()
+    pub = ctx.socket(zmq.XPUB)
+    port = pub.bind_to_random_port("tcp://127.0.0.1")
+    node = _Listener(NodeConfig(name="l", module="x", run_dir=str(tmp_path), pub_endpoint=ipc_endpoint(str(tmp_path), "l"),
+                                connect={"joint_state": [f"tcp://127.0.0.1:{port}"]}), ctx=ctx)
+    try:
+        assert pub.poll(20000) and pub.recv() == b"\x01joint_state\0"
+        pub.send_multipart([topic_frame("joint_state"), b"\x00" * 13_000_000])
+        [(mon, subscribing)] = [m for m in node._watch.monitors if m[1]]
+        end = time.monotonic() + 20  # bounded: the drop comes at once
+        while not node._watch.counts["publisher_disconnects"] and time.monotonic() < end:
+            if mon.poll(100):
+                node._watch.read(mon, subscribing)  # what the node's loop does when its monitor is readable
+        node.publish_status()
+        assert node.counters["publisher_disconnects"] == 1 and node.counters["received"] == 0
+    finally:
+        node._watch.close()
+        node._sub.close()
+        node._pub.close()
+        pub.close(linger=0)

@@ -10,7 +10,7 @@ import time
 import pytest
 import zmq
 
-from graphutil import Graph, wait_for, write
+from graphutil import Graph, phd, write
 from passive_haptics.graph.auth import create_keypair, curve_client, curve_server, load_secret
 from passive_haptics.graph.bus import Publisher
 from passive_haptics.messages import JointState
@@ -101,6 +101,8 @@ def test_two_curve_graphs_talk_and_strangers_get_nothing_in_or_out(tmp_path):
         with Graph(a_file, str(tmp_path / "run_a"), f"port={port}", transport="tcp") as ga:
             manifest = ga.wait_running()
             assert manifest["curve"]["on"] and manifest["nodes"][0]["endpoint"] == f"tcp://127.0.0.1:{port}"
+            r = phd("topic", "echo", "joint_state", "-n", "2", "--run-dir", str(tmp_path / "run_a"), timeout=60)
+            assert r.returncode == 0 and r.stdout.count("q_rad") == 2, r.stdout + r.stderr  # the run's own tools
             readers = {}
             for name in ("stranger", "plain"):  # would-be readers of graph A
                 s = ctx.socket(zmq.SUB)

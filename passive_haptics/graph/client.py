@@ -20,6 +20,7 @@ from typing import Callable, Iterable, Iterator
 
 import zmq
 
+from passive_haptics.graph.auth import GraphCurve
 from passive_haptics.graph.bus import Subscriber, split_topic
 from passive_haptics.graph.node import STATUS_TOPIC
 from passive_haptics.messages import MessageError, decode, lookup
@@ -143,7 +144,9 @@ class Subscription:
                  on_rejected: Callable[[str, MessageError | None], None] | None = None,
                  context: zmq.Context | None = None):
         self.types = {}
-        sub = Subscriber(context or zmq.Context.instance())
+        ctx = context or zmq.Context.instance()
+        # a CURVE graph admits its own key pair: a tool of the run's user takes it from graph.json's paths
+        sub = Subscriber(ctx, curve=GraphCurve.from_config(ctx, (manifest.get("curve") or {}).get("config") or {}))
         try:
             for t in topics:
                 type_name, endpoints = topic_endpoints(manifest, t)

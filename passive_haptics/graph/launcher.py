@@ -304,7 +304,8 @@ class Launcher:
             "bind": self.bind if self.transport == "tcp" else None,
             "curve": {"on": self.curve_on, "public_key": getattr(self, "curve_public", None),
                       "allowed": [p["public_key"] for p in self.desc.curve.get("allowed", [])],
-                      "insecure_plain_tcp": bool(self.desc.curve.get("insecure_plain_tcp"))},
+                      "insecure_plain_tcp": bool(self.desc.curve.get("insecure_plain_tcp")),
+                      "config": self.curve},  # paths only (graph.json is in the 0700 run directory): for phd's tools
             "control_endpoint": self.control_endpoint,
             "duration_s": self.desc.duration_s,
             "clock": {"clock": self.desc.clock, "rate_hz": self.desc.rate_hz,
