@@ -20,9 +20,11 @@ graph.json could not be written (a full disk: it is then rewritten in place).
 from __future__ import annotations
 
 import glob
+import ipaddress
 import json
 import math
 import os
+import secrets
 import shutil
 import signal
 import socket
@@ -35,9 +37,10 @@ from datetime import datetime
 
 import zmq
 
+from passive_haptics.graph.auth import GraphCurve, create_keypair, load_secret, stop_authenticator, write_public
 from passive_haptics.graph.bus import Publisher, Subscriber, ipc_endpoint, split_topic
 from passive_haptics.graph.client import dead_graphs, launcher_alive, process_start_ticks
-from passive_haptics.graph.launch import LaunchDescription, NodeSpec
+from passive_haptics.graph.launch import LaunchDescription, LaunchError, NodeSpec
 from passive_haptics.graph.node import CONTROL_TOPIC, STATUS_TOPIC, NodeConfig
 from passive_haptics.graph.rtbudget import RealtimeBudget, demote, is_fifo, kernel_budget_cores, process_cpu_s
 from passive_haptics.messages import Event, MessageError, NodeStatus, decode
@@ -45,6 +48,7 @@ from passive_haptics.messages import Event, MessageError, NodeStatus, decode
 
 IPC_PREFIX = "phd-ipc-"  # a private short directory for the sockets when the run directory's path is too long
 IPC_OWNER = "launcher.json"  # in it: the launcher's pid and start time, so a later launch knows it is stale
+RUN_SECRET_ENV = "PHD_RUN_SECRET"  # the run's secret, in every child's environment (can/remote_server.py reads it)
 MANIFEST_RESERVE = 4096  # trailing blanks in graph.json: room to write its final state on a full disk
 
 
@@ -82,10 +86,23 @@ def default_run_dir(name: str, root: str = "runs") -> str:
     return path
 
 
-def _free_tcp_endpoint() -> str:
+def _free_tcp_endpoint(host: str = "127.0.0.1") -> str:
     with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return f"tcp://127.0.0.1:{s.getsockname()[1]}"
+        s.bind((host, 0))
+        return f"tcp://{host}:{s.getsockname()[1]}"
+
+
+WILDCARD_ADDRESSES = ("0.0.0.0", "*")
+
+
+def is_loopback(address: str) -> bool:
+    """A bind address that only this host reaches (127.0.0.0/8, localhost)."""
+    if address == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(address).is_loopback
+    except ValueError:
+        return False
 
 
 def _exec_setup(priority: int):
@@ -127,12 +144,33 @@ class Child:
         return self.proc is not None and self.proc.poll() is None
 
 
+def check_transport(desc: LaunchDescription, transport: str, bind: str, curve_on: bool) -> None:
+    """The launch file's peers against the transport, before anything starts: LaunchError(file, key)."""
+    for topic, t in desc.topics.items():
+        if t["publisher"] is not None:
+            continue
+        file, key = t["declared"]
+        if curve_on and not t.get("server_key"):
+            raise LaunchError(file, f"{key}.server_key", f"expected the public key file of the graph that publishes "
+                              f"'{topic}': this graph runs CURVE on tcp ({bind}), and connects to CURVE peers only")
+        if t.get("server_key") and not curve_on:
+            raise LaunchError(file, f"{key}.server_key", "a peer's key needs CURVE: --transport tcp and [launch] "
+                              f"curve_key (this graph runs {transport}" + (" with insecure_plain_tcp" if
+                              desc.curve.get("insecure_plain_tcp") else "") + ")")
+
+
 class Launcher:
     def __init__(self, desc: LaunchDescription, run_dir: str, transport: str = "ipc", console: bool | None = None,
-                 quiet: bool = False):
+                 quiet: bool = False, bind: str = "127.0.0.1"):
         self.desc = desc
         self.run_dir = os.path.abspath(run_dir)
         self.transport = transport
+        self.bind = "0.0.0.0" if bind == "*" else bind
+        # CURVE on every socket: tcp with the graph's key pair, or tcp that leaves loopback (unless opted out)
+        self.curve_on = transport == "tcp" and not desc.curve.get("insecure_plain_tcp") and (
+            bool(desc.curve.get("secret_file")) or not is_loopback(self.bind))
+        self.curve: dict = {}  # the nodes' config table (GraphCurve.from_config), once the keys are in place
+        check_transport(desc, transport, self.bind, self.curve_on)
         live, self.colour = console_mode(sys.stdout)
         self.console = live if console is None else console
         self.colour = self.colour and self.console
@@ -140,7 +178,8 @@ class Launcher:
         self.children = [Child(n) for n in desc.nodes]
         self.ctx = zmq.Context()
         self.ipc_dir = ""
-        self.endpoints: dict[str, str] = {}
+        self.endpoints: dict[str, str] = {}  # node -> where its publisher is reached
+        self.bind_endpoints: dict[str, str] = {}  # node -> what it binds, when not that (tcp on a wildcard address)
         self.control_endpoint = ""
         self._stop_reason = ""
         self._exit_code = 0
@@ -151,6 +190,8 @@ class Launcher:
         self.rt_budget = RealtimeBudget(kernel_budget_cores())
         self.demoted: list[dict] = []  # FIFO nodes moved to the normal scheduler to stay within the budget
         self.over_budget = False  # over the limit with only the top-priority nodes left (reported once)
+        # given to every child in its environment (the owner's only): the emulated CAN bus serves only this run
+        self.run_secret = secrets.token_urlsafe(24)
 
     # -- set-up -----------------------------------------------------------
     def _prepare(self) -> None:
@@ -175,10 +216,15 @@ class Launcher:
                 if not c.spec.is_exec:
                     self.endpoints[c.spec.name] = ipc_endpoint(self.ipc_dir, c.spec.name)
         else:
-            self.control_endpoint = _free_tcp_endpoint()
+            host = "127.0.0.1" if self.bind in WILDCARD_ADDRESSES else self.bind  # where this host connects
+            self.control_endpoint = _free_tcp_endpoint(host)
             for c in self.children:
                 if not c.spec.is_exec:
-                    self.endpoints[c.spec.name] = _free_tcp_endpoint()
+                    port = c.spec.port or int(_free_tcp_endpoint(self.bind).rsplit(":", 1)[1])
+                    self.endpoints[c.spec.name] = f"tcp://{host}:{port}"
+                    self.bind_endpoints[c.spec.name] = f"tcp://{self.bind}:{port}"
+            if self.curve_on:
+                self._prepare_keys()
         for topic, t in self.desc.topics.items():
             t["endpoint"] = t["endpoint"] or self.endpoints[t["publisher"]]
         status_subs = [c.spec.name for c in self.children
@@ -207,17 +253,35 @@ class Launcher:
                     connect[s["topic"]] = [self.desc.topics[s["topic"]]["endpoint"]]
             config = NodeConfig(
                 name=c.spec.name, module=c.spec.module, params=c.spec.params,
-                pub_endpoint=self.endpoints[c.spec.name],
+                pub_endpoint=self.bind_endpoints.get(c.spec.name, self.endpoints[c.spec.name]), curve=self.curve,
                 topics={**{p: v["topic"] for p, v in c.spec.publishes.items()},
                         **{p: v["topic"] for p, v in c.spec.subscribes.items()}},
                 connect=connect, expected_subscribers=expected, all_topics=all_topics,
                 control_endpoint=self.control_endpoint, run_dir=self.run_dir, queue_hwm=queue_hwm,
                 clock=self.desc.clock, rate_hz=self.desc.rate_hz, lockstep_timeout_s=self.desc.lockstep_timeout_s,
+                peer_clocks={t: {"clock": self.desc.topics[t]["clock"], "window": self.desc.topics[t]["clock_window"]}
+                             for t in connect if self.desc.topics.get(t, {}).get("clock", "same_host") != "same_host"},
             )
             with open(self._config_path(c), "w") as fh:
                 json.dump(config.__dict__, fh, indent=1)
         for f in self.desc.files:
             shutil.copy(f, os.path.join(self.run_dir, "config", os.path.basename(f)))
+
+    def _prepare_keys(self) -> None:
+        """The graph's key pair (the launch file's, or one made for this run in ``keys/``) and its allow-list
+        (``keys/allowed``: the graph's own public key and the admitted peers'), for every node's config."""
+        keys = os.path.join(self.run_dir, "keys")
+        os.makedirs(keys, mode=0o700, exist_ok=True)
+        secret_file = self.desc.curve.get("secret_file") or create_keypair(keys, "graph").secret_file
+        public, _ = load_secret(secret_file)
+        allowed = os.path.join(keys, "allowed")
+        os.makedirs(allowed, mode=0o700, exist_ok=True)
+        write_public(os.path.join(allowed, "graph.key"), public)
+        for i, peer in enumerate(self.desc.curve.get("allowed", [])):
+            write_public(os.path.join(allowed, f"peer{i}.key"), peer["public_key"].encode())
+        server_keys = {t["endpoint"]: t["server_key"] for t in self.desc.topics.values() if t.get("server_key")}
+        self.curve = {"secret_file": secret_file, "allowed_dir": allowed, "server_keys": server_keys}
+        self.curve_public = public.decode()
 
     def _config_path(self, c: Child) -> str:
         return os.path.join(self.run_dir, "config", c.spec.name.replace("/", ".") + ".json")
@@ -237,6 +301,11 @@ class Launcher:
             "run_dir": self.run_dir,
             "ipc_dir": self.ipc_dir,
             "transport": self.transport,
+            "bind": self.bind if self.transport == "tcp" else None,
+            "curve": {"on": self.curve_on, "public_key": getattr(self, "curve_public", None),
+                      "allowed": [p["public_key"] for p in self.desc.curve.get("allowed", [])],
+                      "insecure_plain_tcp": bool(self.desc.curve.get("insecure_plain_tcp")),
+                      "config": self.curve},  # paths only (graph.json is in the 0700 run directory): for phd's tools
             "control_endpoint": self.control_endpoint,
             "duration_s": self.desc.duration_s,
             "clock": {"clock": self.desc.clock, "rate_hz": self.desc.rate_hz,
@@ -320,7 +389,7 @@ class Launcher:
             argv = [sys.executable, "-m", "passive_haptics.graph.runner", self._config_path(c)]
         env = {**os.environ, **c.spec.env, "PHD_RUN_DIR": self.run_dir, "PHD_NODE": c.spec.name, "PYTHONUNBUFFERED": "1",
                "PHD_REALTIME_PRIORITY": str(c.spec.realtime_priority),
-               "PHD_LAUNCH_CWD": os.getcwd()}  # nodes run in the run directory; user paths are relative to here
+               "PHD_LAUNCH_CWD": os.getcwd(), RUN_SECRET_ENV: self.run_secret}  # nodes run in the run directory; user paths are relative to here
         out = open(self._log_path(c, "stdout"), "ab")
         err = open(self._log_path(c, "stderr"), "ab")
         try:
@@ -355,8 +424,12 @@ class Launcher:
         for gone in clean_dead_graphs(os.path.dirname(self.run_dir)):
             self._say(f"[launch] removed the sockets of a graph whose launcher is gone: {gone}")
         self._prepare()
-        control = Publisher(self.ctx, self.control_endpoint, validate=True)
-        status = Subscriber(self.ctx)
+        if self.transport == "tcp" and not self.curve_on and not is_loopback(self.bind):
+            print(f"[launch] WARNING: insecure_plain_tcp = true: the graph listens on plain tcp at {self.bind}; anyone "
+                  f"who reaches these ports reads every topic and can publish into the graph", file=sys.stderr)
+        curve = GraphCurve.from_config(self.ctx, self.curve)
+        control = Publisher(self.ctx, self.control_endpoint, validate=True, curve=curve)
+        status = Subscriber(self.ctx, curve=curve)
         status.limit_message_size(NodeStatus.max_size_bytes)
         for ep in self.endpoints.values():
             status.connect(ep)
@@ -386,6 +459,7 @@ class Launcher:
             self._read_status(status)  # the final counters, for the summary
             control.close()
             status.close()
+            stop_authenticator(self.ctx)
             self.ctx.term()
             for s, h in old.items():
                 signal.signal(s, h)
@@ -482,6 +556,7 @@ class Launcher:
     def _watch_children(self, now: float) -> bool:
         """Handle exits: respawn, or stop the graph for a required node. True to stop."""
         changed = False
+        stop_for = []  # required nodes gone in this pass: every exit of the pass is recorded before stopping
         for c in self.children:
             if c.respawn_at is not None:
                 if now < c.respawn_at:
@@ -501,19 +576,25 @@ class Launcher:
                 c.exit_codes.append(code)
                 changed = True
                 self._say(f"[launch] {c.spec.name}: {what}")
-                if not c.spec.required:
-                    respawn = c.spec.respawn and (c.spec.respawn_max <= 0 or c.restarts < c.spec.respawn_max)
+                if not c.spec.required or code != 0:  # a required node's failure too: it is what ended the run
+                    respawn = not c.spec.required and c.spec.respawn and (c.spec.respawn_max <= 0 or c.restarts < c.spec.respawn_max)
                     self.lost.append({"name": c.spec.name, "exit_code": code, "at_s": round(now - self._t0, 3),
-                                      "respawned": respawn, "info": (c.status or {}).get("info", "")})
+                                      "respawned": respawn, "required": c.spec.required,
+                                      "info": (c.status or {}).get("info", "")})
                 if c.spec.required:
-                    self._stop_reason = f"required node {c.spec.name} {what}"
-                    self._exit_code = 1 if code != 0 else 0
-                    self.write_manifest("stopping")
-                    return True
+                    stop_for.append((c, code, what))
+                    continue
                 if c.spec.respawn and (c.spec.respawn_max <= 0 or c.restarts < c.spec.respawn_max):
                     c.respawn_at = now + c.spec.respawn_delay_s
                 elif c.spec.respawn:
                     self._say(f"[launch] {c.spec.name}: not respawned again (respawn_max = {c.spec.respawn_max})")
+        if stop_for:
+            c, code, what = stop_for[0]
+            self._stop_reason = f"required node {c.spec.name} {what}" + "".join(
+                f" (and {o.spec.name} {w})" for o, _, w in stop_for[1:])
+            self._exit_code = 1 if any(code for _, code, _ in stop_for) else 0
+            self.write_manifest("stopping")
+            return True
         if changed:
             self.write_manifest("running")
         if all(not c.alive and c.respawn_at is None for c in self.children):
@@ -662,8 +743,13 @@ class Launcher:
             if cnt.get("lost"):
                 by_topic = ", ".join(f"{k[5:]} {v}" for k, v in sorted(cnt.items()) if k.startswith("lost:"))
                 print(f"  {c.spec.name} LOST {cnt['lost']} messages (seq gaps): {by_topic}; see 'phd log info'")
+        for c in self.children:  # peers turned away: a failed CURVE or ZAP handshake, plain tcp on CURVE
+            refused = (c.status or {}).get("counters", {}).get("refused_peers", 0)
+            if refused:
+                print(f"  {c.spec.name} refused {refused} peers (failed CURVE/ZAP handshakes: unknown key or plain tcp)")
         for n in self.lost:
-            then = "respawned" if n["respawned"] else "the graph went on without it"
+            then = ("required: the graph stopped" if n.get("required") else
+                    "respawned" if n["respawned"] else "the graph went on without it")
             print(f"  lost {n['name']}: exit code {n['exit_code']} at {n['at_s']:.2f} s ({then})"
                   + (f": {n['info']}" if n["info"] and n["exit_code"] != 0 else ""))
         for c in self.children:  # what a failed node said last

@@ -45,8 +45,10 @@ import zmq
 from passive_haptics.errors import KeyedError
 from passive_haptics.messages import Event, MessageError, MessageType, NodeStatus, decode, lookup, value_text
 from passive_haptics.messages.schema import clip_text
+from passive_haptics.graph.auth import GraphCurve, SocketWatch
 from passive_haptics.graph.bus import Publisher, Subscriber, split_topic, topic_frame
-from passive_haptics.graph.clock import DEFAULT_LOCKSTEP_TIMEOUT_S, DEFAULT_RATE_HZ, Clock, make_clock
+from passive_haptics.graph.clock import (DEFAULT_LOCKSTEP_TIMEOUT_S, DEFAULT_OFFSET_WINDOW, DEFAULT_RATE_HZ, Clock,
+                                         PeerClock, make_clock)
 
 STATUS_TOPIC = "node_status"  # every node publishes it: the one topic with many publishers
 CONTROL_TOPIC = "graph_control"  # the launcher's start signal
@@ -258,6 +260,8 @@ class NodeConfig:
     clock: str = "realtime"  # the graph's clock (graph.clock.CLOCKS), its rate and lockstep wait: [launch] of the top file
     rate_hz: float = DEFAULT_RATE_HZ
     lockstep_timeout_s: float = DEFAULT_LOCKSTEP_TIMEOUT_S
+    curve: dict = field(default_factory=dict)  # graph/auth.py GraphCurve.from_config: {} without CURVE
+    peer_clocks: dict = field(default_factory=dict)  # [[external]] topic -> {"clock", "window"}: graph/clock.py PeerClock
 
     @classmethod
     def load(cls, path: str) -> "NodeConfig":
@@ -414,6 +418,7 @@ class Node:
         # topic frame -> (port, type, latest); the control topic is handled here
         self._routes: dict[bytes, tuple[str, MessageType, bool]] = {}
         hwm = {"hwm": config.queue_hwm} if config.queue_hwm else {}
+        hwm["curve"] = GraphCurve.from_config(self.ctx, config.curve)  # CURVE on every socket, or None
         self._pub = Publisher(self.ctx, config.pub_endpoint, **hwm) if config.pub_endpoint else None
         if self._pub is not None:  # bounded: only subscriptions to what this node publishes are kept
             self._pub.honour_only([*(self._topic_of[p] for p in self.publishes), STATUS_TOPIC])
@@ -445,11 +450,20 @@ class Node:
         if config.control_endpoint:
             self._sub.connect(config.control_endpoint)
             self._sub.subscribe(CONTROL_TOPIC)
+        # another host's stamps, translated into this node's clock before any handler judges them
+        self._peer_clocks = {topic_frame(t): PeerClock(c["clock"], c.get("window", DEFAULT_OFFSET_WINDOW))
+                             for t, c in config.peer_clocks.items()}
         self._handlers = {port: getattr(self, f"on_{port}", None) for port in self.subscribes}
         self._handlers["*"] = None
         self._last_status_ns = self._start_ns
         self._sent_at_status: dict[str, int] = {}
         self._status_timer = self.add_timer(config.status_period_s, self.publish_status, gated=False)
+        self._watch = SocketWatch()  # refused peers, lost publisher connections: counted in node_status
+        if self._pub is not None:
+            self._watch.watch(self._pub.sock, subscribing=False)
+        for s in (self._sub, self._quiet):
+            if s is not None:
+                self._watch.watch(s.sock, subscribing=True)
 
     # -- API for subclasses ---------------------------------------------
     def wakes(self, port: str, decl: Sub) -> bool:
@@ -536,6 +550,12 @@ class Node:
             self.counters["timer_overruns"] = overruns
         if self._pub.foreign_subscriptions:
             self.counters["foreign_subscriptions"] = self._pub.foreign_subscriptions
+        implausible = sum(c.offset.implausible for c in self._peer_clocks.values() if c.offset is not None)
+        if implausible:
+            self.counters["implausible_peer_stamps"] = implausible
+        for name, n in self._watch.counts.items():
+            if n:
+                self.counters[name] = n
         msg = NodeStatus.make(
             node=self.name, state=self.state, pid=os.getpid(), uptime_s=(now - self._start_ns) / 1e9,
             counters=dict(self.counters), rates_hz=rates, info=clip_text(self.info),
@@ -604,6 +624,8 @@ class Node:
                 self.warn(f"rejected message on '{split_topic(frame)}': {exc}", key=f"decode:{port}:{exc.key}")  # rate-limited per wrong field
                 continue
             self.counters["received"] += 1
+            if self._peer_clocks and frame in self._peer_clocks:
+                self._peer_clocks[frame].translate(msg, time.monotonic_ns())
             try:
                 if port == "*":
                     self.on_message(split_topic(frame), msg)
@@ -655,6 +677,9 @@ class Node:
         except ValueError:  # not the main thread: the flag is seen within MAX_POLL_MS
             old_wakeup = None
         poller.register(wake_r, zmq.POLLIN)
+        monitors = dict(self._watch.monitors)
+        for mon in monitors:
+            poller.register(mon, zmq.POLLIN)
         code = None
         quiet = self._quiet
         try:
@@ -679,6 +704,9 @@ class Node:
                     os.read(wake_r, 512)
                 if self._pub is not None and self._pub.sock in events:
                     self._pub.drain_subscriptions()
+                for mon, subscribing in monitors.items():
+                    if mon in events:
+                        self._watch.read(mon, subscribing)
                 if readers:
                     for fd, cb in readers.items():
                         if fd in events:
@@ -723,6 +751,7 @@ class Node:
                 signal.set_wakeup_fd(old_wakeup)
             os.close(wake_r)
             os.close(wake_w)
+            self._watch.close()
             self._sub.close()
             if self._quiet is not None:
                 self._quiet.close()
