@@ -103,7 +103,10 @@ def test_every_published_message_is_in_the_log_with_no_seq_gaps(run):
     for topic in ("joint_state", "joint_state_relayed"):
         t = s["topics"][topic]
         assert t["seq_gaps"] == 0 and t["type"] == "JointState" and t["encoding"] == "msgpack"
-        assert t["rate_hz"] == pytest.approx(500, rel=0.3)
+        # the summary's rate is the log's own (count over the span of log times), not a timing promise
+        log_ns = [x.log_time_ns for x in by[topic]]
+        assert t["count"] == len(log_ns)
+        assert t["rate_hz"] == pytest.approx((len(log_ns) - 1) / ((log_ns[-1] - log_ns[0]) / 1e9), rel=1e-6)
     times = [x.log_time_ns for x in reader.messages()]
     assert times == sorted(times)
     # publish_time and sequence of the MCAP records are the header's stamp_ns and seq; log_time is on the epoch
