@@ -24,6 +24,7 @@ from .types import (
     BrakeDrive,
     BrakeMeasurement,
     BrakeStatus,
+    CvtRatio,
     DeviceTruth,
     Event,
     JointState,
@@ -36,6 +37,6 @@ from .types import (
 __all__ = [
     "HEADER", "KIND_TEXT", "KINDS", "REGISTRY", "Field", "MessageError", "MessageType", "decode", "encode", "lookup", "value_text",
     "MODE_FREE", "MODE_NAMES", "MODE_RELEASED", "MODE_SLIP", "MODE_STICK",
-    "BrakeCommand", "BrakeDrive", "BrakeMeasurement", "BrakeMode", "BrakeStatus", "DeviceTruth", "Event", "JointState", "NodeStatus",
+    "BrakeCommand", "BrakeDrive", "BrakeMeasurement", "BrakeMode", "BrakeStatus", "CvtRatio", "DeviceTruth", "Event", "JointState", "NodeStatus",
     "PlannerDiagnostics", "Scene", "WallContact",
 ]

@@ -28,6 +28,9 @@ JointState = register(MessageType(
         Field("qdot_rad_s", "float[]", "rad/s", "brake-coordinate velocities", length="joints"),
         Field("tau_h_N_m", "float[]", "N·m", "human torque at each joint, from the torque sensors", length="joints"),
         Field("valid", "bool[]", "", "per joint: false when its sensor data is missing, stale or inconsistent", length="joints"),
+        Field("cvt_ratio", "float", "", "pulley ratio k of Eq. 10 the sample's brake coordinates are in and the device "
+              "moved with over the step (the tendon arm with a CVT); 0: no CVT, or a sensing path that does not know "
+              "it (the design's cvt_ratio)", default=0.0),
     ),
 ))
 
@@ -113,6 +116,8 @@ PlannerDiagnostics = register(MessageType(
         Field("angle_error_rad", "float", "rad", "angle between desired and displayed force"),
         Field("displayable", "bool", "", "F_Cd lies in the passive cone"),
         Field("guidance_possible", "bool", "", "Fig. 9 verdict: the wall can be followed without locking"),
+        Field("cvt_ratio", "float", "", "pulley ratio k of Eq. 10 the reference forces were computed with (the state's); "
+              "0: no CVT", default=0.0),
     ),
 ))
 
@@ -129,6 +134,19 @@ DeviceTruth = register(MessageType(
         Field("endpoint_m", "float[]", "m", "endpoint position [x, y]", length=2),
         Field("hand_force_N", "float[]", "N", "force of the scripted hand on the endpoint [fx, fy]", length=2),
         Field("hand_target_m", "float[]", "m", "where the scripted hand pulls the endpoint to [x, y]", length=2),
+        Field("cvt_ratio", "float", "", "pulley ratio k of Eq. 10 applied over the last step (q_rad and qdot_rad_s are in "
+              "its brake coordinates); 0: no CVT", default=0.0),
+    ),
+))
+
+CvtRatio = register(MessageType(
+    "CvtRatio", 1,
+    "A set-point of the CVT's pulley ratio k (Eq. 10, θ2 = kθ3 − kθ1), on 'cvt_ratio': the planner's (cvt_mode planner, "
+    "one per state, source stamp = that state's stamp), the device's scripted schedule (cvt_mode schedule) or anyone's "
+    "(cvt_mode topic, e.g. phd topic pub). The device clips it to the actuator's range and moves toward it at the "
+    "actuator's rate limit; joint_state.cvt_ratio reports the ratio in use.",
+    (
+        Field("cvt_ratio", "float", "", "commanded pulley ratio k (dimensionless, > 0)"),
     ),
 ))
 

@@ -24,7 +24,7 @@ from passive_haptics.can.host import require_software_bus, connect_bus, make_cod
 from passive_haptics.device import DeviceParams
 from passive_haptics.graph.node import Node, Pub, param
 from passive_haptics.messages import JointState
-from passive_haptics.parameters import CanBusParams, DesignParams, brake_count
+from passive_haptics.parameters import CanBusParams, DesignParams, brake_count, require_fixed_cvt
 
 
 class CanSensing(Node):
@@ -43,6 +43,7 @@ class CanSensing(Node):
     @classmethod
     def check_params(cls, p) -> None:
         brake_count(p)
+        require_fixed_cvt(p)
 
     @classmethod
     def check_clock(cls, p, clock) -> None:

@@ -31,7 +31,8 @@ from passive_haptics.can import BrakeFault, BusReceiver, close_bus, counter_ok, 
 from passive_haptics.can.host import SOFTWARE_BUSES, connect_bus, make_codec
 from passive_haptics.graph.node import Node, ParameterError, Pub, param
 from passive_haptics.messages import DeviceTruth, Event
-from passive_haptics.parameters import CanBusParams, SimDeviceParams, ExperimentEvents, build_device, check_sim_device, truth_message
+from passive_haptics.parameters import (CanBusParams, SimDeviceParams, ExperimentEvents, build_device, check_sim_device,
+                                        require_fixed_cvt, resolve_design, truth_message)
 
 FAULT_KEYS = {"drop_rate", "stuck_joint", "stuck_at_s", "bad_counter_joint", "bad_counter_at_s", "silence_at_s", "silence_for_s"}
 
@@ -57,6 +58,7 @@ class DeviceEmulator(Node):
                                  f"({', '.join(SOFTWARE_BUSES)}), not on {p.can_interface!r}; on the real device "
                                  f"launch with emulator=false")
         check_sim_device(p)
+        require_fixed_cvt(p)
         unknown = set(p.faults) - FAULT_KEYS
         if unknown:
             raise ParameterError("faults", f"unknown key {sorted(unknown)[0]!r} (known: {', '.join(sorted(FAULT_KEYS))})")
@@ -66,6 +68,7 @@ class DeviceEmulator(Node):
 
     def setup(self) -> None:
         self.sim = build_device(self.params)
+        self.cvt_ratio = resolve_design(self.params).cvt_ratio or 0.0  # fixed on CAN (require_fixed_cvt)
         self.n = self.sim.n
         self.codec = make_codec(self.params, self.n)
         self.bus = connect_bus(self.params, self.name)
@@ -184,7 +187,7 @@ class DeviceEmulator(Node):
                 self.bus.send(frame)
         if silent:
             self.count("injected_silent_ticks")
-        self.publish("device_truth", truth_message(s))
+        self.publish("device_truth", truth_message(s, self.cvt_ratio))
         self.events.sample(t)
         # nothing sent, nothing comes back: a silent tick awaits no answer and lasts one period
         self.pacer.wait_for(() if silent else range(self.n))

@@ -12,6 +12,16 @@ state's ``wall_contact`` (for the log, the report and the tools). With
 ``contact_node = "wall"`` (the three-hop loop) the contact comes from the wall
 node's ``wall_contact`` instead, paired with its state by source stamp.
 
+The tendon arm's CVT (``design = "cvt"``): each state carries the ratio k its
+brake coordinates are in (``joint_state.cvt_ratio``), and the contact, the
+Jacobian, the reference forces and the guard's verdict of that state use that
+k (T of Eq. 10), so the device, the wall and the planner agree on k at every
+sample. With ``cvt_mode = "planner"`` the planner also sets k: in contact, the
+ratio in the actuator's range whose pulley-brake reference forces lie closest
+to the desired force (``mechanism.cvt_ratio_toward``, Fig. 11), out of contact
+the last one held; one ``cvt_ratio`` per state after its brake command (the
+device moves k toward it at its rate limit).
+
 Safety: a command is never computed from an invalid or stale state (the
 clock's staleness: on the lockstep clock the device waits, so no state goes
 stale), nor before the first scene came; the brakes are released instead, with
@@ -25,10 +35,11 @@ import math
 
 from passive_haptics.environment import scene_from_dict, state_contact
 from passive_haptics.graph.node import Node, Pub, Sub, param
-from passive_haptics.mechanism import STRATEGIES, endpoint_and_jacobian, plan_brake_torques, reference_labels
+from passive_haptics.mechanism import (STRATEGIES, cvt_ratio_toward, endpoint_and_jacobian, joint_angles,
+                                       plan_brake_torques, reference_labels)
 from passive_haptics.mechanism.guard import LockingGuard, lock_verdict
-from passive_haptics.messages import (MODE_FREE, MODE_RELEASED, BrakeCommand, JointState, PlannerDiagnostics, Scene,
-                                      WallContact)
+from passive_haptics.messages import (MODE_FREE, MODE_RELEASED, BrakeCommand, CvtRatio, JointState, PlannerDiagnostics,
+                                      Scene, WallContact)
 from passive_haptics.parameters import ContactParams, MechanismParams, check_mechanism, resolve_design
 
 KEEP_STATES = 64  # joint states remembered to pair with their wall_contact
@@ -67,11 +78,15 @@ class Planner(Node):
 
     params: Params
 
+    cvt_publishes = {"cvt_ratio": Pub(CvtRatio, "cvt_mode planner: the CVT's set-point, one per joint_state after its "
+                                                "brake_command, source stamp = that state's stamp")}
+
     @classmethod
     def ports_for(cls, p) -> tuple[dict, dict]:
+        cvt = cls.cvt_publishes if p.cvt_mode == "planner" else {}
         if p.contact_node == "wall":
-            return {k: v for k, v in cls.publishes.items() if k != "wall_contact"}, dict(cls.three_hop_subscribes)
-        return dict(cls.publishes), dict(cls.subscribes)
+            return {k: v for k, v in {**cls.publishes, **cvt}.items() if k != "wall_contact"}, dict(cls.three_hop_subscribes)
+        return {**cls.publishes, **cvt}, dict(cls.subscribes)
 
     @classmethod
     def check_params(cls, p) -> None:
@@ -80,8 +95,12 @@ class Planner(Node):
     def setup(self) -> None:
         p = self.params
         arm = resolve_design(p)
-        self.links, self.T = list(arm.link_lengths_m), arm.transmission_rows
+        self.links, self.T_at = list(arm.link_lengths_m), arm.transmission_rows_at
         self.n = len(self.links)
+        self.sets_cvt = p.cvt_mode == "planner"
+        self.cvt_range = arm.cvt_ratio_range
+        self.cvt_setpoint = arm.cvt_ratio  # held out of contact
+        self.k_default = arm.cvt_ratio or 0.0  # a state without its k (a sensing path that does not know it)
         self.labels = list(reference_labels(self.n))
         self.states: dict[int, dict] = {}
         self.order: list[int] = []
@@ -111,11 +130,16 @@ class Planner(Node):
             wc, self.waiting = self.waiting, None
             self.on_wall_contact(wc)
 
+    def command(self, cmd: dict, state_stamp: int) -> None:
+        """The brake command of a state; then, with cvt_mode planner, the CVT's set-point for it."""
+        self.publish("brake_command", cmd, source_stamp_ns=state_stamp)
+        if self.sets_cvt:
+            self.publish("cvt_ratio", CvtRatio.make(cvt_ratio=self.cvt_setpoint), source_stamp_ns=state_stamp)
+
     def release(self, state_stamp: int, reason: str, n: int) -> None:
         self.count("releases_" + reason)
-        self.publish("brake_command", BrakeCommand.make(torque_N_m=[0.0] * n, mode=[MODE_RELEASED] * n,
-                                                        displayable=False, release_reason=reason),
-                     source_stamp_ns=state_stamp)
+        self.command(BrakeCommand.make(torque_N_m=[0.0] * n, mode=[MODE_RELEASED] * n, displayable=False,
+                                       release_reason=reason), state_stamp)
 
     def render(self, js: dict) -> None:
         """One state: its contact with the scene, the command, then the contact for the log."""
@@ -128,7 +152,7 @@ class Planner(Node):
             if n != self.n:
                 self.plan(js, None)  # released: wrong joint count
                 return
-            x, J, c = state_contact(self.scene, self.links, js["q_rad"], js["qdot_rad_s"], self.T)
+            x, J, c = state_contact(self.scene, self.links, js["q_rad"], js["qdot_rad_s"], self.T_at(js.get("cvt_ratio", 0.0)))
             wc = WallContact.make(**c.message_fields(x))
             self.plan(js, wc, J)
         except Exception:
@@ -169,17 +193,17 @@ class Planner(Node):
             return
         if not wc["in_contact"]:
             self.guard.reset()
-            self.publish("brake_command", BrakeCommand.make(torque_N_m=[0.0] * n, mode=[MODE_FREE] * n, displayable=True),
-                         source_stamp_ns=stamp)
+            self.command(BrakeCommand.make(torque_N_m=[0.0] * n, mode=[MODE_FREE] * n, displayable=True), stamp)
             return
+        T = self.T_at(js.get("cvt_ratio", 0.0))  # the k of this state's brake coordinates
         if J is None:
-            _, J = endpoint_and_jacobian(self.links, js["q_rad"], self.T)
+            _, J = endpoint_and_jacobian(self.links, js["q_rad"], T)
         p = self.params
         plan = plan_brake_torques(J, js["qdot_rad_s"], js["tau_h_N_m"], wc["force_desired_N"], p.stick_velocity_rad_s, p.strategy)
         diag_due = self.diagnostics_due.due()
         verdict = None
         if (p.locking_guard and self.guard.needs_verdict(plan.modes)) or diag_due:
-            verdict = lock_verdict(self.links, js["q_rad"], self.T, J, wc["normal"], js["tau_h_N_m"])
+            verdict = lock_verdict(self.links, js["q_rad"], T, J, wc["normal"], js["tau_h_N_m"])
         # the command's magnitude is the capacity to hold or slip with; its sign the desired torque's
         torque = [math.copysign(c, d) if c > 0.0 else 0.0 for c, d in zip(plan.capacity, plan.desired_torque)]
         modes = list(plan.modes)
@@ -190,16 +214,21 @@ class Planner(Node):
                 self.count("guard_activations")
             if brake is not None:
                 torque[brake], modes[brake], reason = 0.0, MODE_RELEASED, "locking_guard"
-        self.publish("brake_command", BrakeCommand.make(torque_N_m=torque, mode=modes, displayable=plan.displayable,
-                                                        release_reason=reason), source_stamp_ns=stamp)
+        if self.sets_cvt:
+            # Fig. 11: turn the pulley brake's reference forces toward F_Cd (the device rate-limits)
+            _, Jt = endpoint_and_jacobian(self.links, joint_angles(js["q_rad"], T), None)
+            self.cvt_setpoint, _ = cvt_ratio_toward(Jt, wc["force_desired_N"], self.cvt_range)
+        self.command(BrakeCommand.make(torque_N_m=torque, mode=modes, displayable=plan.displayable, release_reason=reason),
+                     stamp)
         if diag_due:
             try:  # the command is out: a diagnostics failure must not reach it
-                self.diagnostics(plan, wc, True if verdict is None else bool(verdict.possible), stamp)
+                self.diagnostics(plan, wc, True if verdict is None else bool(verdict.possible), stamp,
+                                 js.get("cvt_ratio", 0.0) or self.k_default)
             except Exception as exc:
                 self.count("diagnostics_errors")
                 self.warn(f"planner_diagnostics not published: {type(exc).__name__}: {exc}", key="diag")
 
-    def diagnostics(self, plan, wc: dict, guidance_possible: bool, stamp: int) -> None:
+    def diagnostics(self, plan, wc: dict, guidance_possible: bool, stamp: int, cvt_ratio: float) -> None:
         refs = [list(r) for r in plan.reference_forces]
         if not all(math.isfinite(x) for r in refs for x in r) or not all(math.isfinite(x) for x in (*plan.force, plan.angle_error)):
             self.count("diagnostics_singular")  # reference forces are undefined at a singular configuration
@@ -209,7 +238,7 @@ class Planner(Node):
             cone_edges_N=[r for r, m in zip(refs, plan.cone_mask) if m],
             force_desired_N=list(wc["force_desired_N"]), force_displayed_N=list(plan.force),
             angle_error_rad=float(plan.angle_error), displayable=bool(plan.displayable),
-            guidance_possible=guidance_possible), source_stamp_ns=stamp)
+            guidance_possible=guidance_possible, cvt_ratio=cvt_ratio), source_stamp_ns=stamp)
 
 
 NODE = Planner

@@ -93,7 +93,7 @@ class Wall(Node):
         self.add_timer(self.look_period_s, self.look)
         if p.contact_node == "wall":
             arm = resolve_design(p)
-            self.links, self.T = list(arm.link_lengths_m), arm.transmission_rows
+            self.links, self.T_at = list(arm.link_lengths_m), arm.transmission_rows_at
 
     def update(self, t_s: float) -> bool:
         """The scene at scene time ``t_s``; True when it changed (a new version)."""
@@ -126,7 +126,8 @@ class Wall(Node):
                                          moving=moving_at(self.table, t_s), update_period_s=self.update_period_s))
 
     def on_joint_state(self, js: dict) -> None:
-        x, _, c = state_contact(self.scene, self.links, js["q_rad"], js["qdot_rad_s"], self.T)
+        # the k of this state's brake coordinates (the tendon arm's CVT): the planner's and the device's
+        x, _, c = state_contact(self.scene, self.links, js["q_rad"], js["qdot_rad_s"], self.T_at(js.get("cvt_ratio", 0.0)))
         self.publish("wall_contact", WallContact.make(**c.message_fields(x)), source_stamp_ns=js["stamp_ns"])
 
 

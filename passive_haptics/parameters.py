@@ -14,19 +14,35 @@ node has them from the launcher (``Node.clock``, ``passive_haptics.graph.clock``
 from __future__ import annotations
 
 import dataclasses
+from typing import ClassVar
 
 from passive_haptics.device import DeviceConfigError, DeviceParams, ScriptedOperator, SimDevice
+from passive_haptics.device.cvt import CvtActuator, parse_schedule
 from passive_haptics.device.designs import DESIGNS, Design, DesignError, design
 from passive_haptics.graph.node import NodeParams, ParameterError, param
 from passive_haptics.mechanism import MechanismError, validate_links
 from passive_haptics.messages import DeviceTruth, Event
 
 
+CVT_MODES = ("fixed", "schedule", "planner", "topic")
+
+
 class DesignParams(NodeParams):
     design: str = param("2link", doc="the mechanism (passive_haptics.device.designs): 2link, 3link (redundant, six "
                         "reference forces) or cvt (tendon-coupled, Eq. 10); it sets the links, brakes, transmission and pose",
                         choices=tuple(DESIGNS))
-    cvt_ratio: float = param(1.0, doc="pulley ratio k of Eq. 10 (design cvt only; any other design takes 1)")
+    cvt_ratio: float = param(1.0, doc="pulley ratio k of Eq. 10 (design cvt only; any other design takes 1); with a "
+                             "CVT the ratio at the start")
+    cvt_mode: str = param("fixed", doc="design cvt: who sets k during the run: fixed (nobody), schedule (the device "
+                          "follows cvt_schedule), planner (the planner turns a reference force toward the desired "
+                          "force), topic (anyone publishing on cvt_ratio, e.g. phd topic pub)", choices=CVT_MODES)
+    cvt_schedule: str = param("", doc="cvt_mode schedule: set-points 'T:K,T:K' (from simulated time T s on, ratio K)")
+    cvt_ratio_range: list[float] = param([], doc="[min, max] of k the CVT's actuator reaches ([]: the design's, 0.5-4)")
+    cvt_rate_limit_per_s: float = param(0.0, unit="1/s", doc="the CVT actuator's largest |dk/dt| (0: the design's, 4)",
+                                        minimum=0.0)
+    # every node of a graph serves one arm: a launch where two nodes resolve any of these differently is refused
+    graph_wide: ClassVar[tuple] = ("design", "cvt_ratio", "cvt_mode", "cvt_schedule", "cvt_ratio_range",
+                                   "cvt_rate_limit_per_s")
 
 
 def resolve_design(p) -> Design:
@@ -36,9 +52,18 @@ def resolve_design(p) -> Design:
     and replaces its lengths. ParameterError naming the parameter that disagrees.
     """
     try:
-        d = design(p.design, p.cvt_ratio)
+        d = design(p.design, p.cvt_ratio, p.cvt_ratio_range, p.cvt_rate_limit_per_s)
+        schedule = parse_schedule(p.cvt_schedule)
     except DesignError as exc:
         raise ParameterError(exc.key, exc.reason) from None
+    if p.cvt_mode != "fixed" and d.cvt_ratio is None:
+        raise ParameterError("cvt_mode", f"the {d.name} design has no CVT: cvt_mode {p.cvt_mode!r} is for design = \"cvt\"")
+    if p.cvt_mode != "fixed" and not d.cvt_ratio_range[0] <= d.cvt_ratio <= d.cvt_ratio_range[1]:
+        raise ParameterError("cvt_ratio", f"cvt_mode {p.cvt_mode!r} turns k within the CVT's range "
+                                          f"{list(d.cvt_ratio_range)}: start it there, got {d.cvt_ratio:g}")
+    if bool(schedule) != (p.cvt_mode == "schedule"):
+        raise ParameterError("cvt_schedule", "cvt_mode schedule takes its set-points from cvt_schedule ('T:K,T:K'), "
+                                             "and only it" if schedule else "cvt_mode schedule needs set-points 'T:K,T:K'")
     links = list(getattr(p, "link_lengths_m", []) or [])
     if not links:
         return d
@@ -51,6 +76,13 @@ def resolve_design(p) -> Design:
     except MechanismError as exc:
         raise ParameterError("link_lengths_m", exc.reason) from None
     return dataclasses.replace(d, link_lengths_m=tuple(float(x) for x in links))
+
+
+def require_fixed_cvt(p) -> None:
+    """The CAN path has no CVT: its frames (the DBC) carry no ratio, so k cannot change during a run there."""
+    if p.cvt_mode != "fixed":
+        raise ParameterError("cvt_mode", f"device=can runs the tendon arm at a fixed ratio (the CAN frames carry "
+                                         f"no CVT ratio): cvt_mode {p.cvt_mode!r} needs device=sim")
 
 
 def brake_count(p) -> int:
@@ -102,6 +134,12 @@ def build_device(p) -> SimDevice:
     return SimDevice(params, operator)
 
 
+def build_cvt(p) -> CvtActuator | None:
+    """The CVT actuator of the node parameters' design (None: a design without a CVT), at its initial k."""
+    d = resolve_design(p)
+    return None if d.cvt_ratio is None else CvtActuator(d.cvt_ratio, d.cvt_ratio_range, d.cvt_rate_limit_per_s)
+
+
 def check_sim_device(p) -> None:
     """The simulated device of ``SIM_DEVICE_PARAMS`` can be built (ParameterError naming the parameter)."""
     resolve_design(p)
@@ -114,9 +152,9 @@ def check_sim_device(p) -> None:
         raise ParameterError("device", str(exc)) from None
 
 
-def truth_message(s) -> dict:
-    """A DeviceTruth from a ``DeviceState``."""
-    return DeviceTruth.make(
+def truth_message(s, cvt_ratio: float = 0.0) -> dict:
+    """A DeviceTruth from a ``DeviceState`` (``cvt_ratio``: the k it moved with, 0 without a CVT)."""
+    return DeviceTruth.make(cvt_ratio=cvt_ratio,
         sim_time_s=s.t_s, q_rad=list(s.q_rad), qdot_rad_s=list(s.qdot_rad_s), brake_torque_N_m=list(s.brake_torque_N_m),
         brake_capacity_N_m=list(s.brake_capacity_N_m), tau_h_N_m=list(s.tau_h_N_m), endpoint_m=list(s.endpoint_m),
         hand_force_N=list(s.hand_force_N), hand_target_m=list(s.hand_target_m))

@@ -42,6 +42,7 @@ SAMPLES = {
         tau_h_N_m=[0.0, 0.1], endpoint_m=[0.1, 0.2], hand_force_N=[1.0, 0.0], hand_target_m=[0.2, 0.2])),
     "NodeStatus": lambda: stamped(m.NodeStatus.make(node="n", state="running", pid=1, uptime_s=1.0, counters={"received": 1}, rates_hz={"t": 1.0})),
     "Event": lambda: stamped(m.Event.make(name="experiment_start")),
+    "CvtRatio": lambda: stamped(m.CvtRatio.make(cvt_ratio=2.0)),
 }
 
 

@@ -21,6 +21,9 @@ cvt_ratio)`` gives one of ``DESIGNS``:
   every k. The pulley and tendon inertia is neglected: the masses are the links'.
   The encoders sit on the brake shafts and measure β (a real tendon arm
   carries them there, with the brakes); θ2 follows through T. Four reference forces.
+  With a CVT k may change during a run: ``cvt_ratio_range`` (the actuator's
+  range, default 0.5-4) and ``cvt_rate_limit_per_s`` (how fast it changes k,
+  default 4 per second) are the actuator's (``passive_haptics.device.cvt``).
 
 Every design starts with its endpoint at the same point, so the same walls and
 the same scripted hand give runs that compare.
@@ -29,7 +32,7 @@ the same scripted hand give runs that compare.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from passive_haptics.errors import KeyedError
 from passive_haptics.mechanism import MechanismError, cvt_transmission
@@ -46,6 +49,7 @@ class Design:
     name: the key of ``DESIGNS``. link_lengths_m, link_masses_kg: per link from the base.
     transmission: rows of T in θ = T β, or None for brakes on the joints.
     q0_rad: the initial pose in brake coordinates β0, rad. cvt_ratio: k of Eq. 10 (None: no CVT).
+    cvt_ratio_range: (min, max) of k the CVT's actuator reaches; cvt_rate_limit_per_s: the largest |dk/dt|, 1/s.
     """
 
     name: str
@@ -54,6 +58,8 @@ class Design:
     q0_rad: tuple
     transmission: tuple | None = None
     cvt_ratio: float | None = None
+    cvt_ratio_range: tuple | None = None
+    cvt_rate_limit_per_s: float | None = None
 
     @property
     def brakes(self) -> int:
@@ -70,6 +76,13 @@ class Design:
         """T as a list of rows of floats (what the per-tick kinematics take), or None."""
         return None if self.transmission is None else [list(r) for r in self.transmission]
 
+    def transmission_rows_at(self, ratio: float) -> list | None:
+        """T as rows at the CVT ratio ``ratio`` (a sample's ``cvt_ratio``; 0: this design's own k); the
+        fixed T of a design without a CVT, whatever ``ratio``."""
+        if self.cvt_ratio is None or not ratio or ratio == self.cvt_ratio:
+            return self.transmission_rows
+        return [[1.0, 0.0], [-float(ratio), float(ratio)]]  # Eq. 10, as cvt_transmission
+
 
 _THREE_LINK_Q0 = (0.4480906819676813, 1.3181160716528182, 0.5899877365718453)  # endpoint (0, 0.4243), φ3 = 135°
 
@@ -82,6 +95,10 @@ def _three_link(cvt_ratio: float) -> Design:
     return Design("3link", (0.2, 0.2, 0.2), (0.2, 0.2, 0.2), _THREE_LINK_Q0)
 
 
+CVT_RATIO_RANGE = (0.5, 4.0)  # the CVT actuator's reach, k
+CVT_RATE_LIMIT_PER_S = 4.0  # its largest |dk/dt|: the whole range in under a second
+
+
 def _cvt(cvt_ratio: float) -> Design:
     try:
         T = cvt_transmission(cvt_ratio)
@@ -89,14 +106,18 @@ def _cvt(cvt_ratio: float) -> Design:
         raise DesignError("cvt_ratio", exc.reason) from None
     k = float(cvt_ratio)
     return Design("cvt", (0.3, 0.3), (0.3, 0.3), (math.pi / 4, math.pi / 4 + math.pi / (2 * k)),
-                  tuple(tuple(float(x) for x in row) for row in T.tolist()), k)
+                  tuple(tuple(float(x) for x in row) for row in T.tolist()), k, CVT_RATIO_RANGE, CVT_RATE_LIMIT_PER_S)
 
 
 DESIGNS = {"2link": _two_link, "3link": _three_link, "cvt": _cvt}
 
 
-def design(name: str, cvt_ratio: float = 1.0) -> Design:
+def design(name: str, cvt_ratio: float = 1.0, cvt_ratio_range=None, cvt_rate_limit_per_s: float | None = None) -> Design:
     """The design ``name`` (a key of ``DESIGNS``); ``cvt_ratio`` is k of Eq. 10 and only the cvt design has one.
+
+    ``cvt_ratio_range`` ([min, max]) and ``cvt_rate_limit_per_s`` replace the CVT actuator's (None or
+    empty: the design's). A fixed k may lie outside the range (a pulley pair, or crossed tendons for
+    k < 0); a k the CVT turns starts inside it (``passive_haptics.parameters.resolve_design``).
 
     >>> from passive_haptics.device.designs import design
     >>> d = design("cvt", 2.0)
@@ -110,7 +131,25 @@ def design(name: str, cvt_ratio: float = 1.0) -> Design:
                                        f"cvt_ratio is for design = \"cvt\", got {cvt_ratio:g}")
     if isinstance(cvt_ratio, bool) or not isinstance(cvt_ratio, (int, float)) or not math.isfinite(cvt_ratio):
         raise DesignError("cvt_ratio", f"expected a finite number, got {cvt_ratio!r}")
-    return DESIGNS[name](cvt_ratio)
+    d = DESIGNS[name](cvt_ratio)
+    if d.cvt_ratio is None:
+        if cvt_ratio_range or cvt_rate_limit_per_s:
+            raise DesignError("cvt_ratio_range" if cvt_ratio_range else "cvt_rate_limit_per_s",
+                              f"the {name} design has no CVT: the actuator's range and rate are for design = \"cvt\"")
+        return d
+    lo, hi = d.cvt_ratio_range if not cvt_ratio_range else _ratio_range(cvt_ratio_range)
+    rate = d.cvt_rate_limit_per_s if not cvt_rate_limit_per_s else float(cvt_rate_limit_per_s)
+    if not (isinstance(rate, float) and math.isfinite(rate) and rate > 0):
+        raise DesignError("cvt_rate_limit_per_s", f"expected a rate > 0 per second, got {cvt_rate_limit_per_s!r}")
+    return replace(d, cvt_ratio_range=(lo, hi), cvt_rate_limit_per_s=rate)
+
+
+def _ratio_range(value) -> tuple[float, float]:
+    ok = (isinstance(value, (list, tuple)) and len(value) == 2
+          and all(not isinstance(x, bool) and isinstance(x, (int, float)) and math.isfinite(x) for x in value))
+    if not ok or not 0 < value[0] <= value[1]:
+        raise DesignError("cvt_ratio_range", f"expected [min, max] with 0 < min ≤ max, got {value!r}")
+    return float(value[0]), float(value[1])
 
 
 def launch_args(spec: str) -> list[str]:

@@ -71,6 +71,14 @@ class VelocityEstimator:
         self._prev = None if q_rad is None else [float(x) for x in q_rad]
         self._vel = [0.0] * self.joints if qdot_rad_s is None else [float(x) for x in qdot_rad_s]
 
+    def transform(self, A) -> None:
+        """Re-express the history in new coordinates q' = A q (``A`` rows): a re-referenced coordinate
+        (the CVT's pulley, ``SimDevice.set_transmission``) is no motion, so no velocity spike follows."""
+        n = self.joints
+        if self._prev is not None:
+            self._prev = [sum(A[i][j] * self._prev[j] for j in range(n)) for i in range(n)]
+        self._vel = [sum(A[i][j] * self._vel[j] for j in range(n)) for i in range(n)]
+
     def update(self, q_rad, dt_s: float) -> tuple[float, ...]:
         """Feed the angles (rad) sampled ``dt_s`` (s, > 0) after the previous ones; returns rad/s."""
         q = [float(x) for x in q_rad]

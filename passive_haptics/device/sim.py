@@ -162,6 +162,27 @@ class SimDevice:
         self.measurement = Measurement(self.t_s, tuple(q_meas), tuple(self._v),
                                        self.torque_sensor.measure(self._tau_h), (True,) * self.n)
 
+    def set_transmission(self, transmission) -> None:
+        """A new transmission θ = T' β' (the CVT turned the ratio, ``passive_haptics.device.cvt``), from now on.
+
+        The arm does not jump: θ and θ̇ stay, the brake coordinates are re-expressed, β' = T'⁻¹ T β
+        (the pulley's coordinate is re-referenced; the brake shafts keep their currents and the kinetic
+        energy, ½ θ̇ᵀ M θ̇, is unchanged). The encoders and the velocity estimate follow the same map.
+        """
+        if self._T is None:
+            raise ValueError("transmission: this device has none to change (brakes on the joints)")
+        T = np.array(transmission, dtype=float)
+        if T.shape != self._T.shape:
+            raise ValueError(f"transmission: expected {self.n}×{self.n}, got shape {T.shape}")
+        A = np.linalg.solve(T, self._T)  # β' = A β
+        self._q = (A @ np.array(self._q)).tolist()
+        self._v = (A @ np.array(self._v)).tolist()
+        self._T, self._T_rows = T, T.tolist()
+        self._D = T.T @ np.diag(self.params.joint_damping_N_m_s_rad) @ T
+        self._mass = self._mass_matrix(self._q)
+        self.estimator.transform(A.tolist())
+        self._human_at(self.t_s)
+
     # ---------------------------------------------------------------- physics
     def _mass_matrix(self, q):
         p = self.params

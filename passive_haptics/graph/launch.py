@@ -150,6 +150,9 @@ class _Loader:
         self.scanned: set[str] = set()  # left-out files already scanned for declarations
         self.clock = make_clock()  # the graph's, from the top file's [launch]: what check_clock sees
         self.clock_where = ("", "launch.clock")  # (file, key) a clock error is reported at
+        # parameters every node of the graph must resolve alike (a Params class's ``graph_wide``, e.g. the
+        # design): name -> [(value, node, where it was set: (file, key), or None for the default)]
+        self.graph_wide: dict[str, list] = {}
 
     # -- substitution -----------------------------------------------------
     def subst(self, value: Any, scope: dict, file: str, key: str) -> Any:
@@ -411,6 +414,10 @@ class _Loader:
                 raise LaunchError(gfile, gkey, f"{exc} (as given to node {spec.name})") from None
             raise LaunchError(file, where, str(exc)) from None
         spec.params = typed.as_dict()
+        for name in getattr(type(typed), "graph_wide", ()):
+            where = ((file, f"{key}.params.{name}") if name in params
+                     else self.global_params[name][1:] if name in self.global_params else None)
+            self.graph_wide.setdefault(name, []).append((spec.params[name], spec.name, where))
         try:
             cls.check_clock(typed, self.clock)
         except KeyedError as exc:
@@ -620,6 +627,7 @@ def load_launch(path: str, overrides: dict[str, str] | None = None, run_dir: str
     if not loader.nodes:
         raise LaunchError(path, "node", "expected at least one [[node]] in the graph (none is there, or every one is "
                                         "left out by 'if')")
+    _check_graph_wide(loader)
     topics = _wire(loader)
     duration = float(launch.get("duration_s", 0.0))  # finite and ≥ 0: checked with the [launch] table
     return LaunchDescription(
@@ -640,6 +648,24 @@ def load_launch(path: str, overrides: dict[str, str] | None = None, run_dir: str
         rate_hz=loader.clock.rate_hz,
         lockstep_timeout_s=loader.clock.lockstep_timeout_s,
     )
+
+
+def _check_graph_wide(loader: _Loader) -> None:
+    """Every node resolved the graph-wide parameters alike; else a LaunchError at the node-level setting
+    that departs from the rest (the nodes serve one device: one design, one CVT)."""
+    for name, seen in loader.graph_wide.items():
+        values = [v for v, _, _ in seen]
+        if all(v == values[0] for v in values):
+            continue
+        # the common value: the global one if set, else the one most nodes took
+        common = loader.global_params[name][0] if name in loader.global_params else max(values, key=values.count)
+        value, node, where = next(((v, n, w) for v, n, w in seen if v != common and w is not None),
+                                  next((v, n, w) for v, n, w in seen if v != common))
+        others = sorted({n for v, n, _ in seen if v == common})
+        file, key = where if where is not None else (loader.files[0] if loader.files else "", name)
+        raise LaunchError(file, key, f"node {node} resolves {name} = {value!r}, but {', '.join(others)} "
+                                     f"{'resolves' if len(others) == 1 else 'resolve'} {common!r}: every node of the "
+                                     f"graph serves one device; set {name} once, globally ([params] or the launch argument)")
 
 
 def _wire(loader: _Loader) -> dict:
