@@ -1,12 +1,13 @@
 """The design study of Section 6 in closed loop: the same tasks on every design, lockstep, fixed seed.
 
-    python benchmarks/design_study.py [--out DIR] [--designs 2link,3link,cvt:1,cvt:2] [--jobs 2]
+    python benchmarks/design_study.py [--out DIR] [--designs 2link,3link,cvt:1,cvt:2,cvt:1:planner] [--jobs 2]
                                       [--figure docs/figures/design_study.png] [--json]
 
 Tasks: ``path_guidance.toml case=a`` (the wall of Fig. 7(a), where the plain 2-link locks) and
 ``virtual_wall.toml`` (press into a wall above, slide along it), each with the locking guard
 off and on. Every run is ``phd launch ... clock=lockstep seed=3`` with ``design=`` (and
-``cvt_ratio=`` for ``cvt:K``), so the table is reproducible message for message; the
+``cvt_ratio=`` for ``cvt:K``, and ``cvt_mode=planner`` for ``cvt:K:planner``: the planner sets
+the ratio live from K on, ``docs/designs.md``), so the table is reproducible message for message; the
 figures per run are the experiment report's (``report.json`` in ``DIR/<task>-<design>-guard_<on|off>``).
 
 Per run: longest lock (every brake stuck in the wall while the hand pushes along it), slide
@@ -36,7 +37,7 @@ COLUMNS = (("longest_lock_s", "longest lock [s]", 1.0, "{:.3f}"), ("slide_m", "s
 
 
 def run(out: str, task: str, spec: str, guard: bool) -> dict:
-    run_dir = os.path.join(out, f"{task}-{spec.replace(':', '_k')}-guard_{'on' if guard else 'off'}")
+    run_dir = os.path.join(out, f"{task}-{spec.replace(':', '_k', 1).replace(':', '_')}-guard_{'on' if guard else 'off'}")
     cmd = [sys.executable, "-m", "passive_haptics.cli", "launch", *TASKS[task], "clock=lockstep", SEED,
            f"guard={'true' if guard else 'false'}", *launch_args(spec), "--run-dir", run_dir, "--quiet", "--no-console"]
     proc = subprocess.run(cmd, cwd=REPO, text=True, capture_output=True)
@@ -96,7 +97,8 @@ def figure(rows: list[dict], path: str) -> None:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", default="runs/design_study", help="run directories go here")
-    ap.add_argument("--designs", default="2link,3link,cvt:1,cvt:2", help="designs, cvt:K for the cvt at ratio K")
+    ap.add_argument("--designs", default="2link,3link,cvt:1,cvt:2,cvt:1:planner",
+                    help="designs, cvt:K for the cvt at ratio K, cvt:K:planner for its ratio set live by the planner from K")
     ap.add_argument("--jobs", type=int, default=2, help="runs at the same time (lockstep: the results do not depend on it)")
     ap.add_argument("--figure", default="docs/figures/design_study.png")
     ap.add_argument("--json", action="store_true", help="print the rows as JSON instead of the table")

@@ -147,8 +147,8 @@ def test_cvt_modes_wire_the_topic():
     t, _ = wiring("planner")
     assert t["publisher"] == "planner" and {"sim_device", "logger"} <= set(t["subscribers"])
     assert wiring("schedule", cvt_schedule="1:2")[0]["publisher"] == "sim_device"
-    t, device_subscribes = wiring("topic")
-    assert t is None and device_subscribes["cvt_ratio"]["optional"]  # phd topic pub, or another graph
+    t, _ = wiring("topic")
+    assert t["publisher"] is None and t["endpoint"].startswith("tcp://127.0.0.1:")  # external: phd topic pub
 
 
 def test_an_override_on_one_node_exits_2_before_anything_starts(tmp_path):

@@ -153,13 +153,15 @@ def _ratio_range(value) -> tuple[float, float]:
 
 
 def launch_args(spec: str) -> list[str]:
-    """The experiments' launch arguments of a design written ``NAME`` or ``cvt:K`` (the tendon arm at ratio K).
+    """The experiments' launch arguments of a design written ``NAME``, ``cvt:K`` (the tendon arm at ratio K)
+    or ``cvt:K:MODE`` (its CVT in ``cvt_mode`` MODE from K on, e.g. ``cvt:1:planner``).
 
-    >>> launch_args("cvt:2"), launch_args("3link")
-    (['design=cvt', 'cvt_ratio=2'], ['design=3link'])
+    >>> launch_args("cvt:2"), launch_args("3link"), launch_args("cvt:1:planner")
+    (['design=cvt', 'cvt_ratio=2'], ['design=3link'], ['design=cvt', 'cvt_ratio=1', 'cvt_mode=planner'])
     """
-    name, _, k = spec.partition(":")
-    return [f"design={name}"] + ([f"cvt_ratio={k}"] if k else [])
+    name, _, rest = spec.partition(":")
+    k, _, mode = rest.partition(":")
+    return [f"design={name}"] + ([f"cvt_ratio={k}"] if k else []) + ([f"cvt_mode={mode}"] if mode else [])
 
 
 def arm_of(params: dict) -> tuple[list[float], list | None]:
