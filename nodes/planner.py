@@ -130,11 +130,22 @@ class Planner(Node):
             wc, self.waiting = self.waiting, None
             self.on_wall_contact(wc)
 
-    def command(self, cmd: dict, state_stamp: int) -> None:
-        """The brake command of a state; then, with cvt_mode planner, the CVT's set-point for it."""
+    def command(self, cmd: dict, state_stamp: int, contact: tuple | None = None) -> None:
+        """The brake command of a state; then, with cvt_mode planner, the CVT's set-point for it: in contact
+        (``contact`` = (β, T of the state, F_Cd)) the ratio that turns the pulley brake's reference forces
+        toward F_Cd (Fig. 11; the device rate-limits), else the last one."""
         self.publish("brake_command", cmd, source_stamp_ns=state_stamp)
-        if self.sets_cvt:
-            self.publish("cvt_ratio", CvtRatio.make(cvt_ratio=self.cvt_setpoint), source_stamp_ns=state_stamp)
+        if not self.sets_cvt:
+            return
+        if contact is not None:
+            try:  # after the command: off the critical path, and a failure here cannot reach it
+                beta, T, force_desired = contact
+                _, Jt = endpoint_and_jacobian(self.links, joint_angles(beta, T), None)
+                self.cvt_setpoint, _ = cvt_ratio_toward(Jt, force_desired, self.cvt_range)
+            except Exception as exc:  # J_θ singular: hold the ratio
+                self.count("cvt_setpoint_errors")
+                self.warn(f"cvt_ratio held: {type(exc).__name__}: {exc}", key="cvt")
+        self.publish("cvt_ratio", CvtRatio.make(cvt_ratio=self.cvt_setpoint), source_stamp_ns=state_stamp)
 
     def release(self, state_stamp: int, reason: str, n: int) -> None:
         self.count("releases_" + reason)
@@ -214,12 +225,8 @@ class Planner(Node):
                 self.count("guard_activations")
             if brake is not None:
                 torque[brake], modes[brake], reason = 0.0, MODE_RELEASED, "locking_guard"
-        if self.sets_cvt:
-            # Fig. 11: turn the pulley brake's reference forces toward F_Cd (the device rate-limits)
-            _, Jt = endpoint_and_jacobian(self.links, joint_angles(js["q_rad"], T), None)
-            self.cvt_setpoint, _ = cvt_ratio_toward(Jt, wc["force_desired_N"], self.cvt_range)
         self.command(BrakeCommand.make(torque_N_m=torque, mode=modes, displayable=plan.displayable, release_reason=reason),
-                     stamp)
+                     stamp, (js["q_rad"], T, wc["force_desired_N"]))
         if diag_due:
             try:  # the command is out: a diagnostics failure must not reach it
                 self.diagnostics(plan, wc, True if verdict is None else bool(verdict.possible), stamp,

@@ -13,7 +13,8 @@ set-point), steps the physics by 1/rate_hz and publishes the new sample. The
 graph's clock paces the ticks (``Node.clock.pacer``): on the realtime clock at
 ``rate_hz`` on absolute wall-clock deadlines; on the lockstep clock as soon as
 the brake_drive computed from the tick's own sample (matched by source stamp)
-came (and, with ``cvt_mode = planner``, the planner's ``cvt_ratio`` of that sample), so a run is deterministic for a seed and as fast as the graph goes, a
+came (and, with ``cvt_mode = planner``, the planner's ``cvt_ratio`` of that
+sample), so a run is deterministic for a seed and as fast as the graph goes, a
 drive that does not come within the clock's ``lockstep_timeout_s`` being
 counted (``lockstep_timeouts``; the report names them). With
 ``sim_duration_s`` > 0 the node stops itself at that simulated time (mark it
