@@ -84,7 +84,7 @@ def figure(rows: list[dict], path: str) -> None:
                 vals = [next((r[key] or 0.0) * scale for r in rows if r["task"] == task and r["design"] == d
                              and r["guard"] == guard) for d in designs]
                 ax.bar(x + (g - 0.5) * 0.38, vals, 0.38, color=colour, label=f"guard {'on' if guard else 'off'}")
-            ax.set_xticks(x, designs, fontsize=8)
+            ax.set_xticks(x, designs, fontsize=7, rotation=35, ha="right")
             ax.set_title(f"{task}: {label}", fontsize=9)
             if i == 0 and j == 0:
                 ax.legend(fontsize=7)

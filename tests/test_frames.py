@@ -43,7 +43,7 @@ def test_to_dataframe_has_time_header_and_flattened_fields(tmp_path):
     path = make_log(str(tmp_path / "a.mcap"))
     df = to_dataframe(path, "joint_state")
     assert list(df.columns) == ["t_s", "wall_time", "log_time_ns", "stamp_ns", "seq", "source_stamp_ns", "q_rad.0", "q_rad.1",
-                                "qdot_rad_s.0", "qdot_rad_s.1", "tau_h_N_m.0", "tau_h_N_m.1", "valid.0", "valid.1"]
+                                "qdot_rad_s.0", "qdot_rad_s.1", "tau_h_N_m.0", "tau_h_N_m.1", "valid.0", "valid.1", "cvt_ratio"]
     assert len(df) == 20 and df["t_s"].iloc[0] == 0.0 and df["t_s"].iloc[5] == pytest.approx(0.005)
     assert str(df["wall_time"].dt.tz) == "UTC"
     expected = pd.Timestamp(WALL_NS + (FIRST_NS - MONO_NS), unit="ns", tz="UTC")
