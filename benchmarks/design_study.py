@@ -36,14 +36,16 @@ COLUMNS = (("longest_lock_s", "longest lock [s]", 1.0, "{:.3f}"), ("slide_m", "s
            ("penetration_max_m", "peak penetration [mm]", 1e3, "{:.2f}"), ("guard_activations", "guard activations", 1, "{:d}"))
 
 
-def run(out: str, task: str, spec: str, guard: bool) -> dict:
+def run(out: str, task: str, spec: str, guard: bool, reuse: bool = False) -> dict:
     run_dir = os.path.join(out, f"{task}-{spec.replace(':', '_k', 1).replace(':', '_')}-guard_{'on' if guard else 'off'}")
-    cmd = [sys.executable, "-m", "passive_haptics.cli", "launch", *TASKS[task], "clock=lockstep", SEED,
-           f"guard={'true' if guard else 'false'}", *launch_args(spec), "--run-dir", run_dir, "--quiet", "--no-console"]
-    proc = subprocess.run(cmd, cwd=REPO, text=True, capture_output=True)
-    if proc.returncode != 0:
-        raise SystemExit(f"{' '.join(cmd)}: exit {proc.returncode}\n{proc.stderr}")
-    with open(os.path.join(run_dir, "report.json")) as f:
+    report_file = os.path.join(run_dir, "report.json")
+    if not (reuse and os.path.isfile(report_file)):
+        cmd = [sys.executable, "-m", "passive_haptics.cli", "launch", *TASKS[task], "clock=lockstep", SEED,
+               f"guard={'true' if guard else 'false'}", *launch_args(spec), "--run-dir", run_dir, "--quiet", "--no-console"]
+        proc = subprocess.run(cmd, cwd=REPO, text=True, capture_output=True)
+        if proc.returncode != 0:
+            raise SystemExit(f"{' '.join(cmd)}: exit {proc.returncode}\n{proc.stderr}")
+    with open(report_file) as f:
         report = json.load(f)
     # a lockstep run answers every state; a log without some of them (a logger that fell behind) is no result
     if report.get("commands_traced_to_state") != 1.0 or report.get("lockstep_timeouts"):
@@ -102,11 +104,13 @@ def main(argv=None) -> int:
     ap.add_argument("--jobs", type=int, default=2, help="runs at the same time (lockstep: the results do not depend on it)")
     ap.add_argument("--figure", default="docs/figures/design_study.png")
     ap.add_argument("--json", action="store_true", help="print the rows as JSON instead of the table")
+    ap.add_argument("--reuse", action="store_true", help="take a run whose report.json is already in --out (a study "
+                    "interrupted, or refused for an incomplete log, goes on where it stopped: delete that run's directory)")
     a = ap.parse_args(argv)
     out = os.path.abspath(a.out)
     jobs = [(task, spec, guard) for task in TASKS for spec in a.designs.split(",") for guard in (False, True)]
     with ThreadPoolExecutor(max(1, a.jobs)) as pool:
-        rows = list(pool.map(lambda j: run(out, *j), jobs))
+        rows = list(pool.map(lambda j: run(out, *j, reuse=a.reuse), jobs))
     if a.json:
         print(json.dumps(rows, indent=2))
     else:
