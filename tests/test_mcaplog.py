@@ -374,7 +374,7 @@ def test_phd_log_info_cat_export(small_log, tmp_path, capsys):
         header = fh.readline().strip().split(",")
         rows = [line.strip().split(",") for line in fh]
     assert header == ["t_s", "wall_time", "log_time_ns", "stamp_ns", "seq", "source_stamp_ns", "q_rad.0", "q_rad.1", "qdot_rad_s.0", "qdot_rad_s.1",
-                      "tau_h_N_m.0", "tau_h_N_m.1", "valid.0", "valid.1"]
+                      "tau_h_N_m.0", "tau_h_N_m.1", "valid.0", "valid.1", "cvt_ratio"]
     js = [(t, m) for topic, t, m in written if topic == "joint_state"]
     assert len(rows) == len(js)
     for row, (t, m) in zip(rows, js):
