@@ -1,12 +1,13 @@
 """The design study of Section 6 in closed loop: the same tasks on every design, lockstep, fixed seed.
 
-    python benchmarks/design_study.py [--out DIR] [--designs 2link,3link,cvt:1,cvt:2] [--jobs 2]
+    python benchmarks/design_study.py [--out DIR] [--designs 2link,3link,cvt:1,cvt:2,cvt:1:planner] [--jobs 2]
                                       [--figure docs/figures/design_study.png] [--json]
 
 Tasks: ``path_guidance.toml case=a`` (the wall of Fig. 7(a), where the plain 2-link locks) and
 ``virtual_wall.toml`` (press into a wall above, slide along it), each with the locking guard
 off and on. Every run is ``phd launch ... clock=lockstep seed=3`` with ``design=`` (and
-``cvt_ratio=`` for ``cvt:K``), so the table is reproducible message for message; the
+``cvt_ratio=`` for ``cvt:K``, and ``cvt_mode=planner`` for ``cvt:K:planner``: the planner sets
+the ratio live from K on, ``docs/designs.md``), so the table is reproducible message for message; the
 figures per run are the experiment report's (``report.json`` in ``DIR/<task>-<design>-guard_<on|off>``).
 
 Per run: longest lock (every brake stuck in the wall while the hand pushes along it), slide
@@ -35,14 +36,16 @@ COLUMNS = (("longest_lock_s", "longest lock [s]", 1.0, "{:.3f}"), ("slide_m", "s
            ("penetration_max_m", "peak penetration [mm]", 1e3, "{:.2f}"), ("guard_activations", "guard activations", 1, "{:d}"))
 
 
-def run(out: str, task: str, spec: str, guard: bool) -> dict:
-    run_dir = os.path.join(out, f"{task}-{spec.replace(':', '_k')}-guard_{'on' if guard else 'off'}")
-    cmd = [sys.executable, "-m", "passive_haptics.cli", "launch", *TASKS[task], "clock=lockstep", SEED,
-           f"guard={'true' if guard else 'false'}", *launch_args(spec), "--run-dir", run_dir, "--quiet", "--no-console"]
-    proc = subprocess.run(cmd, cwd=REPO, text=True, capture_output=True)
-    if proc.returncode != 0:
-        raise SystemExit(f"{' '.join(cmd)}: exit {proc.returncode}\n{proc.stderr}")
-    with open(os.path.join(run_dir, "report.json")) as f:
+def run(out: str, task: str, spec: str, guard: bool, reuse: bool = False) -> dict:
+    run_dir = os.path.join(out, f"{task}-{spec.replace(':', '_k', 1).replace(':', '_')}-guard_{'on' if guard else 'off'}")
+    report_file = os.path.join(run_dir, "report.json")
+    if not (reuse and os.path.isfile(report_file)):
+        cmd = [sys.executable, "-m", "passive_haptics.cli", "launch", *TASKS[task], "clock=lockstep", SEED,
+               f"guard={'true' if guard else 'false'}", *launch_args(spec), "--run-dir", run_dir, "--quiet", "--no-console"]
+        proc = subprocess.run(cmd, cwd=REPO, text=True, capture_output=True)
+        if proc.returncode != 0:
+            raise SystemExit(f"{' '.join(cmd)}: exit {proc.returncode}\n{proc.stderr}")
+    with open(report_file) as f:
         report = json.load(f)
     # a lockstep run answers every state; a log without some of them (a logger that fell behind) is no result
     if report.get("commands_traced_to_state") != 1.0 or report.get("lockstep_timeouts"):
@@ -83,7 +86,7 @@ def figure(rows: list[dict], path: str) -> None:
                 vals = [next((r[key] or 0.0) * scale for r in rows if r["task"] == task and r["design"] == d
                              and r["guard"] == guard) for d in designs]
                 ax.bar(x + (g - 0.5) * 0.38, vals, 0.38, color=colour, label=f"guard {'on' if guard else 'off'}")
-            ax.set_xticks(x, designs, fontsize=8)
+            ax.set_xticks(x, designs, fontsize=7, rotation=35, ha="right")
             ax.set_title(f"{task}: {label}", fontsize=9)
             if i == 0 and j == 0:
                 ax.legend(fontsize=7)
@@ -96,15 +99,18 @@ def figure(rows: list[dict], path: str) -> None:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", default="runs/design_study", help="run directories go here")
-    ap.add_argument("--designs", default="2link,3link,cvt:1,cvt:2", help="designs, cvt:K for the cvt at ratio K")
+    ap.add_argument("--designs", default="2link,3link,cvt:1,cvt:2,cvt:1:planner",
+                    help="designs, cvt:K for the cvt at ratio K, cvt:K:planner for its ratio set live by the planner from K")
     ap.add_argument("--jobs", type=int, default=2, help="runs at the same time (lockstep: the results do not depend on it)")
     ap.add_argument("--figure", default="docs/figures/design_study.png")
     ap.add_argument("--json", action="store_true", help="print the rows as JSON instead of the table")
+    ap.add_argument("--reuse", action="store_true", help="take a run whose report.json is already in --out (a study "
+                    "interrupted, or refused for an incomplete log, goes on where it stopped: delete that run's directory)")
     a = ap.parse_args(argv)
     out = os.path.abspath(a.out)
     jobs = [(task, spec, guard) for task in TASKS for spec in a.designs.split(",") for guard in (False, True)]
     with ThreadPoolExecutor(max(1, a.jobs)) as pool:
-        rows = list(pool.map(lambda j: run(out, *j), jobs))
+        rows = list(pool.map(lambda j: run(out, *j, reuse=a.reuse), jobs))
     if a.json:
         print(json.dumps(rows, indent=2))
     else:
