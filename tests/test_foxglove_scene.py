@@ -67,6 +67,22 @@ def test_a_coupled_arm_draws_its_joint_angles():
     np.testing.assert_allclose(pts, joint_positions([0.3, 0.3], np.array(T) @ beta), atol=1e-12)
 
 
+def test_a_cvt_arm_is_drawn_at_each_samples_ratio():
+    """The live CVT: a sample's brake coordinates are in its own k (joint_state.cvt_ratio), so the arm, the
+    transforms and the FME follow the ratio in use, not the run's starting one."""
+    manifest = {"nodes": [{"params": {"design": "cvt", "cvt_ratio": 1.0, "link_lengths_m": [], "walls": [WALL]}}]}
+    geo = fx.geometry_from_manifest(manifest)
+    beta = [0.5, 1.2]
+    for k in (1.0, 2.0, 3.5):
+        js = dict(state(beta), cvt_ratio=k)
+        T = np.array([[1.0, 0.0], [-k, k]])  # Eq. 10
+        scene = entities(fx.scene_update(geo, T0, js))
+        pts = [(p["x"], p["y"]) for p in scene["arm"]["lines"][0]["points"]]
+        np.testing.assert_allclose(pts, joint_positions(geo.links, T @ beta), atol=1e-12)
+        yaws = [tf["rotation"]["z"] for tf in fx.frame_transforms(geo, T0, js)["transforms"][:2]]
+        np.testing.assert_allclose(yaws, np.sin(T @ beta / 2), atol=1e-12)
+
+
 def test_force_arrows_start_at_the_endpoint_with_the_documented_scale():
     scene = fx.scene_update(geometry(), T0, state(), contact(), diagnostics())
     desired, displayed = entities(scene)["forces"]["arrows"]

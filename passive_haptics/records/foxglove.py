@@ -35,7 +35,7 @@ from typing import Any, Iterable
 
 import numpy as np
 
-from passive_haptics.device.designs import arm_of
+from passive_haptics.device.designs import arm_of, design
 from passive_haptics.environment import SceneError, scene_from_dict, scene_from_toml_file, wall_outline
 from passive_haptics.environment.walls import outline_normals
 from passive_haptics.mechanism import endpoint_and_jacobian, fme, joint_angles, joint_positions
@@ -166,13 +166,20 @@ def entity(entity_id: str, wall_ns: int, **primitives) -> dict:
 class Geometry:
     """What the scene needs to know of a run: link lengths, transmission, walls, the drawing's extent."""
 
-    def __init__(self, link_lengths_m, transmission=None, scene=None):
+    def __init__(self, link_lengths_m, transmission=None, scene=None, design=None):
         self.links = [float(x) for x in link_lengths_m]
         self.transmission = [[float(x) for x in row] for row in transmission] if transmission else None
+        self.design = design  # a CVT's T turns with each sample's ratio (``transmission_of``)
         self.walls = tuple(scene.walls) if scene is not None else ()
         reach = 1.25 * sum(self.links)
         self.extent = (-reach, reach, -reach, reach)
         self.joint_names = [f"joint{i + 1}" for i in range(len(self.links))]
+
+    def transmission_of(self, joint_state: dict):
+        """T of one sample: a CVT's at the sample's ``cvt_ratio`` (the ratio its brake coordinates are in)."""
+        if self.design is None:
+            return self.transmission
+        return self.design.transmission_rows_at(joint_state.get("cvt_ratio", 0.0))
 
 
 def geometry_from_manifest(manifest: dict, run_dir: str = "") -> Geometry:
@@ -189,7 +196,11 @@ def geometry_from_manifest(manifest: dict, run_dir: str = "") -> Geometry:
     if wall is not None:
         scene = _scene(wall, run_dir or manifest.get("run_dir", ""))
     links, transmission = arm_of(arm)  # the node's design (its links and transmission), as it resolved them
-    return Geometry(links, transmission, scene)
+    cvt = None
+    if "design" in arm:
+        d = design(arm["design"], arm.get("cvt_ratio", 1.0))
+        cvt = d if d.cvt_ratio is not None else None
+    return Geometry(links, transmission, scene, cvt)
 
 
 def _scene(params: dict, run_dir: str):
@@ -206,8 +217,8 @@ def _scene(params: dict, run_dir: str):
 
 
 # -- messages of one moment ---------------------------------------------------------------
-def arm_entity(geo: Geometry, q_rad, wall_ns: int) -> dict:
-    theta = joint_angles(q_rad, geo.transmission)
+def arm_entity(geo: Geometry, q_rad, wall_ns: int, transmission=None) -> dict:
+    theta = joint_angles(q_rad, transmission if transmission is not None else geo.transmission)
     pts = joint_positions(geo.links, theta)
     spheres = [_sphere(x, y, 0.025, "joint") for x, y in pts[:-1]] + [_sphere(*pts[-1], 0.02, "endpoint")]
     return entity("arm", wall_ns, lines=[_line(pts, "link", 0.012)], spheres=spheres)
@@ -260,8 +271,8 @@ def passive_sector(outline: np.ndarray, edges) -> np.ndarray:
     return np.vstack([[0.0, 0.0], e1, inside[order], e2, [0.0, 0.0]])
 
 
-def fme_entity(geo: Geometry, q_rad, wall_ns: int, diagnostics: dict | None) -> dict:
-    (x, y), J = endpoint_and_jacobian(geo.links, q_rad, geo.transmission)
+def fme_entity(geo: Geometry, q_rad, wall_ns: int, diagnostics: dict | None, transmission=None) -> dict:
+    (x, y), J = endpoint_and_jacobian(geo.links, q_rad, transmission if transmission is not None else geo.transmission)
     s = FORCE_SCALE_M_PER_N
     outline = fme_outline(J)
     lines = [_line([(x + s * fx, y + s * fy) for fx, fy in outline], "fme", 0.002, LINE_LOOP)]
@@ -280,16 +291,17 @@ def fme_entity(geo: Geometry, q_rad, wall_ns: int, diagnostics: dict | None) -> 
 def scene_update(geo: Geometry, wall_ns: int, joint_state: dict, wall_contact: dict | None = None,
                  diagnostics: dict | None = None) -> dict:
     """The ``foxglove.SceneUpdate`` of one moment: arm, walls, force arrows, FME and passive FME."""
-    (x, y), _ = endpoint_and_jacobian(geo.links, joint_state["q_rad"], geo.transmission)
+    T = geo.transmission_of(joint_state)
+    (x, y), _ = endpoint_and_jacobian(geo.links, joint_state["q_rad"], T)
     return {"deletions": [], "entities": [
-        arm_entity(geo, joint_state["q_rad"], wall_ns), walls_entity(geo, wall_ns),
-        forces_entity((x, y), wall_ns, wall_contact, diagnostics), fme_entity(geo, joint_state["q_rad"], wall_ns, diagnostics),
+        arm_entity(geo, joint_state["q_rad"], wall_ns, T), walls_entity(geo, wall_ns),
+        forces_entity((x, y), wall_ns, wall_contact, diagnostics), fme_entity(geo, joint_state["q_rad"], wall_ns, diagnostics, T),
     ]}
 
 
 def frame_transforms(geo: Geometry, wall_ns: int, joint_state: dict) -> dict:
     """``foxglove.FrameTransforms``: world → link1 → link2 ... → endpoint, each link's frame turned by its θ."""
-    theta = joint_angles(joint_state["q_rad"], geo.transmission)
+    theta = joint_angles(joint_state["q_rad"], geo.transmission_of(joint_state))
     ts = timestamp(wall_ns)
     out, parent, offset = [], WORLD_FRAME, 0.0
     for i, angle in enumerate(theta):
