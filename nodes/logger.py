@@ -26,8 +26,6 @@ from __future__ import annotations
 import glob
 import json
 import os
-import socket
-import time
 
 import msgpack
 
@@ -98,13 +96,7 @@ class Logger(Node):
         self.status_seq: dict[str, list] = {}  # node_status: one seq per publishing node
         self.status_frame = STATUS_TOPIC.encode() + b"\0"
         self.pending_drops: dict[tuple, dict] = {}  # (topic, publishing node on node_status) -> this flush period's losses
-        self.writer.add_metadata("clock", {
-            "log_time": "time.monotonic_ns() of the logger at receipt + epoch_offset_ns: the epoch clock",
-            "log_time_clock": "epoch",
-            "publish_time": "stamp_ns of the message (time.monotonic_ns() of the publishing host)",
-            "epoch_offset_ns": self.writer.clock_offset_ns,
-            "monotonic_ns": time.monotonic_ns(), "wall_time_ns": time.time_ns(), "host": socket.gethostname(),
-        })
+        self.writer.add_clock_metadata("the logger")
         self.add_timer(p.flush_period_s, self.flush, gated=False)
         for name in ("written", "lost", "bad_frames"):
             self.counters[name] = 0

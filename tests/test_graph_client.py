@@ -131,3 +131,9 @@ def test_record_from_outside_a_running_graph(tmp_path):
     assert len(seq) == summary["messages"]["joint_state"]
     assert np.all(np.diff(seq) == 1)  # nothing lost between the graph and the file
     assert "graph.json" in [a.name for a in reader.attachments] and reader.metadata["record"]["graph"] == "source"
+    # log times on the epoch clock, as the logger's; the clock metadata maps them back onto the stamps
+    offset = reader.epoch_offset_ns()
+    assert reader.metadata["clock"]["log_time_clock"] == "epoch" and offset > 0
+    rows = [(log_ns, pub_ns) for log_ns, _, _, pub_ns, _ in reader.raw_messages()]
+    assert all(abs(log_ns - time.time_ns()) < 3600e9 for log_ns, _ in rows)
+    assert all(0 <= log_ns - offset - pub_ns < 5e9 for log_ns, pub_ns in rows)  # received after it was published

@@ -697,6 +697,7 @@ def cmd_record(args) -> int:
     with open(gj, "rb") as fh:
         writer.attach("graph.json", fh.read(), "application/json")
     writer.add_metadata("record", {"graph": manifest["name"], "run_dir": manifest["run_dir"], "topics": ",".join(topics)})
+    writer.add_clock_metadata("phd record")
     old = signal.signal(signal.SIGINT, lambda *a: sub.stop())
     counts = {t: 0 for t in topics}
     print(f"recording {len(topics)} topics of {manifest['name']} into {out} (Ctrl-C to stop)", file=sys.stderr)
@@ -706,7 +707,7 @@ def cmd_record(args) -> int:
                 writer.flush()
                 continue
             topic, msg = item
-            writer.write(topic, msg, time.monotonic_ns())
+            writer.write(topic, msg)  # log time: receipt on the epoch clock, as the logger's
             counts[topic] += 1
     finally:
         signal.signal(signal.SIGINT, old)

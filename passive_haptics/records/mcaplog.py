@@ -35,6 +35,7 @@ import io
 import json
 import os
 import queue
+import socket
 import struct
 import threading
 import time
@@ -264,6 +265,18 @@ class LogWriter:
         self._channels[topic] = (cid, type_name)
         self._do(self._record, channel)
         return cid
+
+    def add_clock_metadata(self, receipt: str) -> None:
+        """The ``clock`` metadata record: log times on the epoch clock (``receipt``: whose
+        ``time.monotonic_ns()`` at receipt, moved by ``epoch_offset_ns``), publish times the messages' stamps;
+        :meth:`LogReader.epoch_offset_ns` reads it back to compare log times with stamps."""
+        self.add_metadata("clock", {
+            "log_time": f"time.monotonic_ns() of {receipt} at receipt + epoch_offset_ns: the epoch clock",
+            "log_time_clock": "epoch",
+            "publish_time": "stamp_ns of the message (time.monotonic_ns() of the publishing host)",
+            "epoch_offset_ns": self.clock_offset_ns,
+            "monotonic_ns": time.monotonic_ns(), "wall_time_ns": time.time_ns(), "host": socket.gethostname(),
+        })
 
     # -- messages -----------------------------------------------------------------
     def now_ns(self) -> int:
