@@ -24,8 +24,8 @@ from __future__ import annotations
 
 from passive_haptics.can import BusReceiver, FrameError, close_bus, counter_ok, next_counter
 from passive_haptics.can.host import require_software_bus, connect_bus, make_codec
-from passive_haptics.device.brakes import (BrakeCalibration, BrakeFinding, BrakeSupervisor, PassivityMonitor, Watchdog,
-                                           velocity_noise_bound_rad_s)
+from passive_haptics.device.brakes import (BrakeCalibration, BrakeFinding, BrakeSupervisor, PassivityMonitor, StateRing,
+                                           Watchdog, velocity_noise_bound_rad_s)
 from passive_haptics.errors import KeyedError
 from passive_haptics.graph.node import Node, ParameterError, Pub, Sub, param
 from passive_haptics.messages import BrakeCommand, BrakeDrive, BrakeMeasurement, BrakeStatus, Event, JointState
@@ -51,8 +51,9 @@ class Brake(Node):
     subscribes = {
         "brake_command": Sub(BrakeCommand, "from the planner"),
         # read when a command arrives or the watchdog looks, never a wake-up of its own: the sign limit needs
-        # the newest velocity when a command comes, the watchdog the state's time when it looks
-        "joint_state": Sub(JointState, "for the sign limit and the stale-state watchdog", wakes=False),
+        # the velocity of the command's own state (every state kept, in a ring by stamp), the watchdog the
+        # state's time when it looks
+        "joint_state": Sub(JointState, "for the sign limit and the stale-state watchdog", latest=False, wakes=False),
         "brake_measured": Sub(BrakeMeasurement, "output sim: the simulated drivers' measured currents and faults",
                               latest=False, optional=True),
     }
@@ -73,7 +74,10 @@ class Brake(Node):
         state_timeout_s: float = param(0.01, unit="s", doc="no joint_state for this long (device time) releases the brakes", minimum=0.0)
         watchdog_period_s: float = param(0.002, unit="s", doc="how often the watchdog looks on the realtime clock (a release "
                                          "comes at most this long after the timeout)", minimum=1e-4)
-        status_rate_hz: float = param(50.0, unit="Hz", doc="brake_status rate", minimum=0.1)
+        status_rate_hz: float = param(50.0, unit="Hz", doc="brake_status rate (sent with a command when due; "
+                                      "a timer of the same period only while commands stop)", minimum=0.1)
+        state_wait_s: float = param(0.002, unit="s", doc="how long a command waits for the state it was computed "
+                                    "from, when that state has not come yet (then the command is released)", minimum=0.0)
         driver_status_timeout_s: float = param(0.05, unit="s", doc="output can, realtime: a driver whose BRAKE_STATUS "
                                                "frames stop this long, or that has not reported 10 timeouts after the first "
                                                "command, is lost: brakes released until it reports (0: not watched)", minimum=0.0)
@@ -121,7 +125,11 @@ class Brake(Node):
         # from the first moment, start or not; put off by every command while no driver board is supervised
         # (what the look checks is met while commands come: no wake-up of its own between them)
         self.watchdog_look = self.clock.supervise(p.watchdog_period_s, self.check_watchdog)
-        self.add_timer(1.0 / p.status_rate_hz, self.publish_brake_status)
+        # brake_status rides on the command path (one wake-up per command); the timer, put off by every
+        # command, is the fallback while commands stop
+        self.status_due = self.clock.throttle(p.status_rate_hz)
+        self.status_timer = self.add_timer(1.0 / p.status_rate_hz, self.publish_brake_status)
+        self.states = StateRing()
         self.measured = [0.0] * n
         self.fault = [0] * n
         self.supervisor = BrakeSupervisor(n, p.current_tolerance_A, p.current_settle_s)
@@ -144,6 +152,7 @@ class Brake(Node):
         # every state is device time, valid or not (a planner gone silent during a sensor fault must still
         # time out); only a valid one is fresh and gives a velocity the sign limit can trust
         valid = all(msg["valid"])
+        self.states.add(msg["stamp_ns"], msg["qdot_rad_s"] if valid else None)
         if self.watchdog.state(valid):
             self.set_released("command_timeout", msg["stamp_ns"])  # the device moved on without commands
             self.publish_brake_status()
@@ -164,7 +173,12 @@ class Brake(Node):
                 self.count("future_stamps")  # every one: no drive from a forged or foreign stamp
             self.set_released(refused, msg["source_stamp_ns"])
             return
-        out = self.calibration.currents(msg["torque_N_m"], self.qdot)
+        torque = msg["torque_N_m"]
+        qdot = self.velocity_for(msg["source_stamp_ns"]) if any(torque) else self.zero_torque
+        if qdot is None:  # no velocity to judge it by: this command is released
+            self.count("sign_state_missing")
+            torque = qdot = self.zero_torque
+        out = self.calibration.currents(torque, qdot)
         if out.sign_limited:
             self.count("sign_limited", out.sign_limited)
         if out.torque_limited:
@@ -173,6 +187,24 @@ class Brake(Node):
         if self.watchdog_look is not None and self.bus is None:
             self.watchdog_look.postpone()
         self.drive(out.current_A, msg["source_stamp_ns"], out.torque_N_m)
+        self.status_timer.postpone()
+        if self.status_due.due():
+            self.publish_brake_status()
+
+    def velocity_for(self, source_ns: int) -> list | None:
+        """The velocity the sign limit judges a command by: that of the state it was computed from (a ring by
+        stamp, ``StateRing``), a source not come yet waited for up to state_wait_s within this wake-up; None
+        when no valid state as new as the source is here."""
+        qdot = self.states.velocity_for(source_ns)
+        if qdot is None and not self.states.arrived(source_ns):
+            end_ns = self.clock.now_ns() + int(self.params.state_wait_s * 1e9)
+            while not self.states.arrived(source_ns):
+                left_s = (end_ns - self.clock.now_ns()) / 1e9
+                if left_s <= 0 or not self.read_quiet(left_s):
+                    break
+            qdot = self.states.velocity_for(source_ns)
+            self.count("state_waits")
+        return qdot
 
     def drive(self, current: list, source_stamp_ns: int | None, torque_N_m: list | None = None) -> None:
         self.current = current

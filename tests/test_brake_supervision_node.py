@@ -24,9 +24,12 @@ def close(node):
     node._sub.close()
 
 
-def state(node, stamp_ns=None):
-    node.on_joint_state({"stamp_ns": stamp_ns or time.monotonic_ns(), "q_rad": [0.0, 0.0], "qdot_rad_s": [0.0, 0.0],
+def state(node, stamp_ns=None, qdot=(0.0, 0.0)):
+    """A valid state; its stamp (the source stamp of a command computed from it)."""
+    stamp_ns = stamp_ns or time.monotonic_ns()
+    node.on_joint_state({"stamp_ns": stamp_ns, "q_rad": [0.0, 0.0], "qdot_rad_s": list(qdot),
                          "tau_h_N_m": [0.0, 0.0], "valid": [True, True]})
+    return stamp_ns
 
 
 def drives(node):
@@ -42,8 +45,7 @@ def test_a_command_stamped_2_63_minus_1_never_drives_and_is_counted(tmp_path, cl
             node.on_brake_command({"source_stamp_ns": 2**63 - 1, "torque_N_m": [0.5, -0.5]})
         assert all(c == [0.0, 0.0] for c in drives(node)) and node.counters["future_stamps"] == 5
         assert node.watchdog.reason == "future_stamp" and node.watchdog.released
-        state(node)
-        node.on_brake_command({"source_stamp_ns": time.monotonic_ns(), "torque_N_m": [0.5, -0.5]})
+        node.on_brake_command({"source_stamp_ns": state(node), "torque_N_m": [0.5, -0.5]})
         assert drives(node)[-1][0] > 0  # a command from a true sample applies again
     finally:
         close(node)
@@ -63,8 +65,7 @@ def test_sim_current_nothing_commanded_releases_reports_and_stops(tmp_path, cloc
         events = [m for p, m in node.sent if p == "brake_events"]
         assert events[0]["name"] == "brake_fault" and events[0]["values"]["measured_current_A"] == 1.6
         assert [m for p, m in node.sent if p == "brake_status"][-1]["watchdog"] == "brake_fault"
-        state(node)
-        node.on_brake_command({"source_stamp_ns": time.monotonic_ns(), "torque_N_m": [0.5, -0.5]})
+        node.on_brake_command({"source_stamp_ns": state(node), "torque_N_m": [0.5, -0.5]})
         assert drives(node)[-1] == [0.0, 0.0]  # latched: no command applies after a brake fault
     finally:
         close(node)
@@ -78,8 +79,7 @@ def test_stop_on_fault_false_holds_released_and_runs_on(tmp_path):
         assert not node._stop and node.exit_code == 0 and node.counters["brake_driver_fault"] == 1
         node.on_brake_measured({"current_A": [0.0, 0.0], "fault": [0, 0x40]})  # the driver reports on at 100 Hz
         assert node.counters["brake_driver_fault"] == 2 and len([p for p, _ in node.sent if p == "brake_events"]) == 1
-        state(node)
-        node.on_brake_command({"source_stamp_ns": time.monotonic_ns(), "torque_N_m": [0.5, -0.5]})
+        node.on_brake_command({"source_stamp_ns": state(node), "torque_N_m": [0.5, -0.5]})
         assert drives(node)[-1] == [0.0, 0.0] and node.watchdog.reason == "brake_fault"
     finally:
         close(node)
@@ -88,8 +88,7 @@ def test_stop_on_fault_false_holds_released_and_runs_on(tmp_path):
 def test_a_commanded_current_is_followed_without_a_fault(tmp_path):
     node = brake(tmp_path)
     try:
-        state(node)
-        node.on_brake_command({"source_stamp_ns": time.monotonic_ns(), "torque_N_m": [0.5, -0.5]})
+        node.on_brake_command({"source_stamp_ns": state(node), "torque_N_m": [0.5, -0.5]})
         commanded = drives(node)[-1]
         node.on_brake_measured({"current_A": commanded, "fault": [0, 0]})
         node.on_brake_measured({"current_A": [c * 0.5 for c in commanded], "fault": [0, 0]})  # still rising: no excess
@@ -106,15 +105,13 @@ def test_can_output_takes_the_bus_not_the_topic():
 
 
 def moving(node, qdot):
-    node.on_joint_state({"stamp_ns": time.monotonic_ns(), "q_rad": [0.0, 0.0], "qdot_rad_s": qdot,
-                         "tau_h_N_m": [0.0, 0.0], "valid": [True, True]})
+    return state(node, qdot=qdot)
 
 
 def test_held_torques_pushing_along_the_motion_are_an_active_power_alarm(tmp_path):
     node = brake(tmp_path)
     try:
-        moving(node, [-1.0, 1.0])
-        node.on_brake_command({"source_stamp_ns": time.monotonic_ns(), "torque_N_m": [0.5, -0.5]})  # dissipating
+        node.on_brake_command({"source_stamp_ns": moving(node, [-1.0, 1.0]), "torque_N_m": [0.5, -0.5]})  # dissipating
         assert drives(node)[-1][0] > 0
         moving(node, [-1.0, 1.0])
         moving(node, [1.0, -1.0])  # reversed, and no command came: the held torques now push
@@ -143,3 +140,47 @@ def test_passivity_monitor_cost_per_state_is_small(tmp_path):
     per_call_us = timeit.timeit(lambda: m.state([-0.3, 0.2]), number=n) / n * 1e6
     print(f"PassivityMonitor.state: {per_call_us:.2f} µs per state")
     assert m.above == 0
+
+
+def statuses(node):
+    return [m for p, m in node.sent if p == "brake_status"]
+
+
+@pytest.mark.parametrize("clock", ["realtime", "lockstep"])
+def test_the_sign_limit_judges_a_command_by_its_own_state_not_the_newest(tmp_path, clock):
+    node = brake(tmp_path, clock)
+    try:
+        source = state(node, qdot=(-1.0, 1.0))  # the command below dissipates against this motion
+        state(node, qdot=(1.0, -1.0))  # a newer state, reversed, read before the command came
+        node.on_brake_command({"source_stamp_ns": source, "torque_N_m": [0.5, -0.5]})
+        assert drives(node)[-1][0] > 0 and drives(node)[-1][1] > 0 and not node.counters.get("sign_limited")
+        newer = state(node, qdot=(1.0, -1.0))
+        node.on_brake_command({"source_stamp_ns": newer, "torque_N_m": [0.5, -0.5]})  # along its own state's motion
+        assert drives(node)[-1] == [0.0, 0.0] and node.counters["sign_limited"] == 2
+    finally:
+        close(node)
+
+
+def test_a_command_whose_state_never_comes_is_released_after_the_wait(tmp_path):
+    node = brake(tmp_path, state_wait_s=0.001)
+    try:
+        now = state(node, qdot=(-1.0, 1.0))
+        node.on_brake_command({"source_stamp_ns": now + 1, "torque_N_m": [0.5, -0.5]})  # its state is not here
+        assert drives(node)[-1] == [0.0, 0.0]
+        assert node.counters["state_waits"] == 1 and node.counters["sign_state_missing"] == 1
+        node.on_brake_command({"source_stamp_ns": now + 1, "torque_N_m": [0.0, 0.0]})  # nothing to judge: no wait
+        assert node.counters["state_waits"] == 1
+    finally:
+        close(node)
+
+
+def test_brake_status_rides_on_the_commands_on_the_lockstep_clock(tmp_path):
+    node = brake(tmp_path, "lockstep")  # 1 kHz, 50 Hz status: every 20th command
+    try:
+        node.status_timer.start(time.monotonic_ns() - 10**9)  # overdue, until a command puts it off
+        for _ in range(60):
+            node.on_brake_command({"source_stamp_ns": state(node), "torque_N_m": [0.5, -0.5]})
+        assert len(statuses(node)) == 3 and statuses(node)[-1]["watchdog"] == "ok"
+        assert node.status_timer.next_ns > time.monotonic_ns()  # put off by each command: no wake-up of its own
+    finally:
+        close(node)

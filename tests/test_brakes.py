@@ -4,7 +4,7 @@ import math
 
 import pytest
 
-from passive_haptics.device.brakes import BrakeCalibration, Watchdog, lookup_tables, torque_to_current
+from passive_haptics.device.brakes import BrakeCalibration, StateRing, Watchdog, lookup_tables, torque_to_current
 from passive_haptics.errors import KeyedError
 from passive_haptics.graph.clock import make_clock
 
@@ -287,3 +287,44 @@ def test_a_torque_along_the_motion_for_three_states_is_the_alarm():
     m.applied([0.0, 0.0])
     assert m.state([5.0, 5.0]) is None and m.above == 0  # released: nothing to push with
     assert m.power_max_W == pytest.approx(0.5)
+
+
+# -- the sign limit's state: the one the command was computed from ------------------------------------
+def test_state_ring_gives_the_source_state_not_the_newest():
+    ring = StateRing()
+    ring.add(1_000, [0.5, 0.0])
+    ring.add(2_000, [-0.5, 0.0])  # a newer state overtook the command computed from the first
+    assert ring.velocity_for(1_000) == [0.5, 0.0]
+    assert ring.velocity_for(2_000) == [-0.5, 0.0]
+
+
+def test_state_ring_without_the_source_takes_the_newest_valid_state_no_older_than_it():
+    ring = StateRing()
+    ring.add(1_000, [0.1])
+    ring.add(2_000, None)  # the source, invalid: its velocity is not trusted
+    ring.add(3_000, [0.3])
+    ring.add(4_000, [0.4])
+    ring.add(5_000, None)
+    assert ring.velocity_for(2_000) == [0.4]
+    assert ring.velocity_for(1_500) == [0.4]  # a source never seen (dropped), older than what is here
+    assert ring.arrived(5_000) and ring.velocity_for(5_000) is None  # nothing valid as new: released
+
+
+def test_state_ring_source_not_come_yet():
+    ring = StateRing()
+    assert not ring.arrived(1_000) and ring.velocity_for(1_000) is None  # empty
+    ring.add(1_000, [0.1])
+    assert not ring.arrived(2_000) and ring.velocity_for(2_000) is None  # the older state is no judge
+    ring.add(2_000, [0.2])
+    assert ring.arrived(2_000) and ring.velocity_for(2_000) == [0.2]
+
+
+def test_state_ring_is_bounded():
+    ring = StateRing(size=3)
+    for k in range(1, 6):
+        ring.add(k, [float(k)])
+    assert len(ring.states) == 3
+    assert ring.velocity_for(1) == [5.0]  # the source fell out: the newest state decides
+    with pytest.raises(KeyedError) as exc:
+        StateRing(size=0)
+    assert exc.value.key == "size"

@@ -130,6 +130,45 @@ class BrakeCalibration:
         return Currents(out, sign_limited, torque_limited, applied)
 
 
+class StateRing:
+    """The recent joint states by stamp: the velocity a command's sign limit must use.
+
+    A command is computed from one state (its ``source_stamp_ns`` is that state's stamp), and the sign
+    limit must judge it by that state's velocity, not by whichever state the brake read last: the state
+    and the command come from two publishers in no guaranteed order (a state may overtake a command, or
+    come after it). :meth:`velocity_for` says which velocity applies: the source state's; if it is not
+    here (dropped, or invalid) the newest valid state no older than it (the motion as it is now, the
+    truer judge of a torque held from now on); else None, when the source has not arrived yet
+    (:meth:`arrived` is False: the node may wait for it) or nothing valid is as new (the node releases
+    that command). Bounded to ``size`` states, oldest out first. Pure: no clock, no I/O.
+    """
+
+    def __init__(self, size: int = 64):
+        if size < 1:
+            raise KeyedError("size", f"a ring of at least one state, got {size}")
+        self.states: deque[tuple[int, Sequence[float] | None]] = deque(maxlen=size)
+
+    def add(self, stamp_ns: int, qdot_rad_s: Sequence[float] | None) -> None:
+        """A state as it came (``qdot_rad_s`` None: an invalid state, whose velocity no limit may trust)."""
+        self.states.append((stamp_ns, qdot_rad_s))
+
+    def arrived(self, source_stamp_ns: int) -> bool:
+        """A state as new as the source (or the source itself) is here."""
+        return bool(self.states) and self.states[-1][0] >= source_stamp_ns
+
+    def velocity_for(self, source_stamp_ns: int) -> Sequence[float] | None:
+        """The source state's velocity, else the newest valid one no older than it, else None."""
+        newest = None
+        for stamp_ns, qdot in reversed(self.states):  # newest first: the source is nearly always the last
+            if stamp_ns < source_stamp_ns:
+                break
+            if stamp_ns == source_stamp_ns and qdot is not None:
+                return qdot
+            if newest is None and qdot is not None:
+                newest = qdot
+        return newest
+
+
 class Watchdog:
     """When the brakes must be released, and why, on the node's clock.
 

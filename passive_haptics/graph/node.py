@@ -507,6 +507,17 @@ class Node:
         ``callback()`` runs when it is readable. For inputs that are not ZeroMQ sockets."""
         self._readers.append((source, callback))
 
+    def read_quiet(self, timeout_s: float = 0.0) -> bool:
+        """Wait up to ``timeout_s`` for a message of the ports that do not wake the node (``Sub.wakes``
+        False) and run their handlers on what is queued, now, within this wake-up. True when one came."""
+        quiet = self._quiet
+        if quiet is None:
+            return False
+        if not quiet.readable() and not quiet.sock.poll(max(0, math.ceil(timeout_s * 1000)), zmq.POLLIN):
+            return False
+        self._dispatch(quiet.recv_pending())
+        return True
+
     def count(self, name: str, n: int = 1) -> None:
         self.counters[name] = self.counters.get(name, 0) + n
 
