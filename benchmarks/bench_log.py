@@ -22,7 +22,9 @@ messages / (last receipt − SIGCONT), CPU per message = the process's user + sy
 message per topic per tick (the virtual-wall loop's 5 topics at 1 kHz), for
 ``--paced-s``: the recorder's CPU as % of a core. Replay: ``phd replay LOG
 --rate 0 --record`` of the burst log; throughput = messages / the span of the
-replayed messages' stamps (their moments of publication).
+replayed messages' stamps (their moments of publication); beside it the raw
+floor, the same log's frames sent as they are from a pyzmq XPUB to the raw
+recorder (``--replay-repeat`` runs of each).
 """
 
 from __future__ import annotations
@@ -237,10 +239,51 @@ def replay_throughput(log_path: str, tmp: str) -> dict:
     if r.returncode != 0:
         raise RuntimeError(f"phd replay failed:\n{r.stderr}")
     reader = LogReader(os.path.join(run_dir, "log.mcap"))
-    pubs = [pub for _, cid, _, pub, _ in reader.raw_messages() if reader.channels[cid].topic != "node_status"]
+    pubs, first_seq = [], {}
+    for _, cid, seq, pub, _ in reader.raw_messages():
+        if reader.channels[cid].topic != "node_status":
+            pubs.append(pub)
+            first_seq.setdefault(cid, seq)
     span_s = (max(pubs) - min(pubs)) / 1e9 if len(pubs) > 1 else float("nan")
-    return {"messages": len(pubs), "publish_span_s": span_s, "throughput_msg_s": len(pubs) / span_s,
-            "command_wall_s": wall_s}
+    source = LogReader(log_path)
+    expected = sum(source.channels[cid].topic != "node_status" for _, cid, _, _, _ in source.raw_messages())
+    return {"messages": len(pubs), "lost": expected - len(pubs), "lost_at_start": sum(first_seq.values()), "publish_span_s": span_s,
+            "throughput_msg_s": len(pubs) / span_s, "command_wall_s": wall_s}
+
+
+def raw_replay_throughput(log_path: str, tmp: str) -> dict:
+    """The floor beside ``phd replay --rate 0``: the log's frames, read into memory, sent as they are (no fresh
+    header) by hand from a pyzmq XPUB to the raw recorder, back to back; throughput = messages / the send span."""
+    reader = LogReader(log_path)
+    frames = [(topic_frame(reader.channels[cid].topic), payload) for _, cid, _, _, payload in reader.raw_messages()
+              if reader.channels[cid].topic != "node_status"]
+    topics = sorted({f[:-1].decode() for f, _ in frames})
+    endpoint = f"ipc://{tmp}/raw-replay.sock"
+    ctx = zmq.Context.instance()
+    pub = ctx.socket(zmq.XPUB)
+    pub.setsockopt(zmq.SNDHWM, HWM)
+    pub.bind(endpoint)
+    rec = _child("raw", endpoint, ",".join(topics), str(len(frames)), os.path.join(tmp, "raw-replay.bin"))
+    try:
+        subscribed = set()
+        while len(subscribed) < len(topics):
+            if pub.poll(5000):
+                subscribed.add(pub.recv()[1:-1].decode())
+        time.sleep(0.2)
+        send = pub.send
+        t0 = time.monotonic_ns()
+        for frame, payload in frames:
+            send(frame, zmq.SNDMORE)
+            send(payload)
+        span_s = (time.monotonic_ns() - t0) / 1e9
+        result = json.loads(rec.stdout.readline())
+        rec.stdin.write("\n")
+        rec.stdin.flush()
+    finally:
+        rec.wait(timeout=60)
+        pub.close(linger=0)
+    return {"messages": len(frames), "received": result["received"], "publish_span_s": span_s,
+            "throughput_msg_s": len(frames) / span_s}
 
 
 def median_run(runs: list[dict], key: str) -> dict:
@@ -269,6 +312,7 @@ def main() -> None:
     ap.add_argument("--kinds", default="raw,logger,logger-inline")
     ap.add_argument("--repeat", type=int, default=3, help="runs of each recorder, interleaved; the median is shown")
     ap.add_argument("--no-replay", action="store_true")
+    ap.add_argument("--replay-repeat", type=int, default=1, help="runs of the replay and its raw baseline")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
     topics = topics_for(args.topics)
@@ -291,7 +335,8 @@ def main() -> None:
             results[mode].append(median_run(rs, "cpu_percent" if mode == "paced" else "throughput_msg_s"))
         log = next((r.get("log") for r in results["burst"] if r["kind"].startswith("logger")), None)
         if log and not args.no_replay:
-            results["replay"] = replay_throughput(log, tmp)
+            results["replay"] = [replay_throughput(log, tmp) for _ in range(args.replay_repeat)]
+            results["replay_raw"] = [raw_replay_throughput(log, tmp) for _ in range(args.replay_repeat)]
     for r in results["burst"] + results["paced"]:
         r.pop("log", None)
     if args.json:
@@ -310,10 +355,12 @@ def main() -> None:
             ratio = r["cpu_percent"] / raw["cpu_percent"] if raw and raw["cpu_percent"] else float("nan")
             print(f"  {r['kind']:<14} {r['cpu_percent']:>7.1f} {r['cpu_us_per_msg']:>11.2f} {r['lost']:>6} {ratio:>6.2f}   "
                   + " ".join(f"{x:.1f}" for x in r["all_cpu_percent"]))
-    if results["replay"]:
-        rp = results["replay"]
+    for rp in results["replay"] or ():
         print(f"replay --rate 0: {rp['messages']} messages published in {rp['publish_span_s']:.2f} s: "
-              f"{rp['throughput_msg_s']:,.0f} msg/s (whole command {rp['command_wall_s']:.1f} s)")
+              f"{rp['throughput_msg_s']:,.0f} msg/s, {rp['lost']} lost ({rp['lost_at_start']} before the first received) (whole command {rp['command_wall_s']:.1f} s)")
+    for rp in results.get("replay_raw") or ():
+        print(f"raw pyzmq replay (the log's frames as they are): {rp['messages']} messages sent in "
+              f"{rp['publish_span_s']:.2f} s: {rp['throughput_msg_s']:,.0f} msg/s, {rp['received']} received")
 
 
 if __name__ == "__main__":

@@ -33,10 +33,10 @@ import os
 import time
 from functools import lru_cache
 
+from passive_haptics.graph.bus import pack_body
 from passive_haptics.graph.node import STATUS_TOPIC, Node, NodeParams, ParameterError, Pub, Sub, param
-from passive_haptics.messages import HEADER, BrakeCommand, BrakeDrive, lookup
+from passive_haptics.messages import BrakeCommand, BrakeDrive, lookup
 
-_HEADER = {f.name for f in HEADER}
 ANSWERS = {"brake_drive": BrakeDrive, "brake_command": BrakeCommand}  # answer port -> its type
 
 
@@ -60,7 +60,7 @@ class Replay(Node):
         start_s: float = param(0.0, unit="s", doc="start this far into the log", minimum=0.0)
         duration_s: float = param(0.0, unit="s", doc="play this much of the log (0: to the end)", minimum=0.0)
         loop: bool = param(False, doc="start again at the end")
-        burst: int = param(200, doc="with rate 0: messages per loop pass (the rest of the graph must keep up)", minimum=1)
+        burst: int = param(1000, doc="with rate 0: messages per loop pass (the rest of the graph must keep up)", minimum=1)
         answer: str = param("", doc="lockstep clock: the port whose message (source stamp = a replayed state's stamp) "
                             "answers a state, the next one released then ('': not paced by answers)", choices=("", *ANSWERS))
         paced_topic: str = param("joint_state", doc="lockstep clock: the recorded topic released one message per tick")
@@ -95,7 +95,10 @@ class Replay(Node):
         from passive_haptics.records.mcaplog import LogReader
 
         p = self.params
-        rows = [(m["stamp_ns"], topic, m) for topic, _, m in LogReader(self.log_path(p)).messages(list(self.publishes))]
+        # (stamp, topic, body packed once, source stamp): read and checked here, so that publishing one is a
+        # fresh header on bytes (graph.bus.pack_body), no encode and no check per message
+        rows = [(m["stamp_ns"], topic, pack_body(self.publishes[topic].type, m), m["source_stamp_ns"])
+                for topic, _, m in LogReader(self.log_path(p)).messages(list(self.publishes))]
         rows.sort(key=lambda r: r[0])  # recorded publication order, across publishers
         if rows:
             t0 = rows[0][0] + int(p.start_s * 1e9)
@@ -135,11 +138,9 @@ class Replay(Node):
         self.request_stop()  # mark the node required to end the graph with the log
         return True
 
-    def play(self, stamp: int, topic: str, msg: dict) -> dict:
-        body = {k: v for k, v in msg.items() if k not in _HEADER}
-        src = msg["source_stamp_ns"]
-        out = self.publish(topic, body, source_stamp_ns=self.stamp_map.get(src) if src != stamp else None)
-        self.stamp_map[stamp] = out["stamp_ns"]
+    def play(self, stamp: int, topic: str, packed: bytes, src: int) -> int:
+        """One recorded message with a fresh header; its fresh stamp."""
+        out = self.stamp_map[stamp] = self.publish_packed(topic, packed, self.stamp_map.get(src) if src != stamp else None)
         self.i += 1
         return out
 
@@ -149,10 +150,10 @@ class Replay(Node):
             return
         rows, paced, awaited = self.rows, self.params.paced_topic, []
         while self.i < len(rows) and not (awaited and rows[self.i][1] == paced):
-            stamp, topic, msg = rows[self.i]
-            out = self.play(stamp, topic, msg)
-            if topic == paced:
-                awaited.append(out["stamp_ns"])
+            row = rows[self.i]
+            out = self.play(*row)
+            if row[1] == paced:
+                awaited.append(out)
                 self.count("states_released")
         self.pacer.wait_for(awaited)  # nothing paced left: a silent tick, one period
 
@@ -172,14 +173,17 @@ class Replay(Node):
         n = len(self.rows)
         if self.at_end():
             return
+        rows, play = self.rows, self.play
+        if p.rate == 0:  # as fast as it goes, a burst per loop pass
+            for row in rows[self.i:self.i + p.burst]:
+                play(*row)
+            return
         now = time.monotonic_ns()
-        budget = p.burst if p.rate == 0 else n
-        while self.i < n and budget:
-            stamp, topic, msg = self.rows[self.i]
-            if p.rate and self.t_wall0 + (stamp - self.t_log0) / p.rate > now:
+        while self.i < n:
+            row = rows[self.i]
+            if self.t_wall0 + (row[0] - self.t_log0) / p.rate > now:
                 break
-            self.play(stamp, topic, msg)
-            budget -= 1
+            play(*row)
 
 
 NODE = Replay

@@ -13,12 +13,14 @@ import os
 import time
 from collections import defaultdict
 
+import msgpack
 import zmq
 
 from passive_haptics.messages import MessageError, MessageType, encode
 from passive_haptics.messages.schema import NAME_MAX_BYTES
 
 TOPIC_END = b"\0"
+_int = msgpack.Packer().pack  # one integer, as encode packs it
 _EVENTS, _POLLIN = int(zmq.EVENTS), int(zmq.POLLIN)  # plain ints: pyzmq's enum arithmetic costs 0.7 µs a message
 # Messages queued per peer (each pipe of a socket) before ZeroMQ drops: the default of a graph without a recorder.
 # A recorder sizes the queues toward it in seconds of traffic instead (``buffer_hwm``; the launcher applies it).
@@ -46,6 +48,27 @@ def ipc_endpoint(directory: str, name: str) -> str:
     if len(path.encode()) > 100:
         raise ValueError(f"ipc path too long ({len(path)} bytes): {path}")
     return "ipc://" + path
+
+
+_SEQ_KEY, _STAMP_KEY, _SOURCE_KEY = (encode(k) for k in ("seq", "stamp_ns", "source_stamp_ns"))
+_HEADER_TAIL_MAX_BYTES = len(_STAMP_KEY) + len(_SOURCE_KEY) + 3 * 9  # three uint64 values, their keys
+
+
+def pack_body(mtype: MessageType, body: dict) -> bytes:
+    """A checked message body (its fields, no header) packed once for :meth:`Publisher.publish_packed`, which
+    appends a fresh header: the same payload :meth:`Publisher.publish` sends for it, for one encode and no
+    check per publication (a replay sends a recorded, validated body many times, or fast)."""
+    fields = {k: v for k, v in body.items() if k not in ("type", "version", "seq", "stamp_ns", "source_stamp_ns")}
+    fields["type"] = mtype.name
+    fields["version"] = mtype.version
+    packed = encode(fields)
+    n = len(fields) + 3  # seq, stamp_ns, source_stamp_ns follow
+    head = bytes([0x80 | n]) if n < 16 else b"\xde" + n.to_bytes(2, "big")
+    skip = 1 if packed[0] & 0xF0 == 0x80 else 3  # fixmap or map16 (a body has fewer than 65,536 fields)
+    out = head + packed[skip:] + _SEQ_KEY
+    if len(out) + _HEADER_TAIL_MAX_BYTES > mtype.max_size_bytes:
+        raise MessageError("", f"{len(out)} bytes packed, more than the largest valid {mtype.name}", mtype.name)
+    return out
 
 
 class Publisher:
@@ -93,6 +116,20 @@ class Publisher:
         self._seq[topic] = seq + 1
         self.sent[topic] += 1
         return msg
+
+    def publish_packed(self, topic: str, packed: bytes, source_stamp_ns: int | None = None) -> int:
+        """Publish a body from :func:`pack_body` with a fresh header (seq, stamp, source stamp); its stamp."""
+        seq = self._seq[topic]
+        stamp = time.monotonic_ns()
+        frame = self._frames.get(topic)
+        if frame is None:
+            frame = self._frames[topic] = topic_frame(topic)
+        self.sock.send(frame, zmq.SNDMORE)
+        self.sock.send(b"".join((packed, _int(seq), _STAMP_KEY, _int(stamp), _SOURCE_KEY,
+                                 _int(stamp if source_stamp_ns is None else source_stamp_ns))))
+        self._seq[topic] = seq + 1
+        self.sent[topic] += 1
+        return stamp
 
     def drain_subscriptions(self) -> None:
         """Read subscription notices (b'\\x01topic\\0' / b'\\x00topic\\0') off the XPUB socket."""
@@ -213,4 +250,4 @@ def split_topic(frame: bytes) -> str:
     return frame[:-1].decode(errors="replace")
 
 
-__all__ = ["Publisher", "Subscriber", "DEFAULT_HWM", "buffer_hwm", "topic_frame", "split_topic", "ipc_endpoint", "MessageError", "TOPIC_END"]
+__all__ = ["Publisher", "pack_body", "Subscriber", "DEFAULT_HWM", "buffer_hwm", "topic_frame", "split_topic", "ipc_endpoint", "MessageError", "TOPIC_END"]

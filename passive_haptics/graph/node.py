@@ -492,6 +492,12 @@ class Node:
         self.counters["published"] += 1
         return out
 
+    def publish_packed(self, port: str, packed: bytes, source_stamp_ns: int | None = None) -> int:
+        """Publish a body packed once (``graph.bus.pack_body``, checked there) with a fresh header; its stamp."""
+        stamp = self._pub.publish_packed(self._topic_of[port], packed, source_stamp_ns)
+        self.counters["published"] += 1
+        return stamp
+
     def add_timer(self, period_s: float, callback: Callable[[], None], precise: bool = False, gated: bool = True) -> Timer:
         """A periodic callback. ``gated`` timers start when the graph is wired (on_start)."""
         timer = Timer(period_s, callback, precise)
