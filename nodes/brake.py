@@ -54,8 +54,9 @@ class Brake(Node):
         # the velocity of the command's own state (every state kept, in a ring by stamp), the watchdog the
         # state's time when it looks
         "joint_state": Sub(JointState, "for the sign limit and the stale-state watchdog", latest=False, wakes=False),
+        # 100 Hz, read at the next command (or a timer's look while commands stop): no wake-up of its own
         "brake_measured": Sub(BrakeMeasurement, "output sim: the simulated drivers' measured currents and faults",
-                              latest=False, optional=True),
+                              latest=False, optional=True, wakes=False),
     }
 
     class Params(CanBusParams, DesignParams):

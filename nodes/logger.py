@@ -26,6 +26,7 @@ from __future__ import annotations
 import glob
 import json
 import os
+import time
 
 import msgpack
 
@@ -33,6 +34,8 @@ from passive_haptics.records.mcaplog import DROPS_RECORD, LogWriter, frame_heade
 from passive_haptics.graph.bus import buffer_hwm
 from passive_haptics.graph.node import STATUS_TOPIC, Node, NodeParams, ParameterError, param
 from passive_haptics.messages import lookup
+
+BACKLOG_FRAMES = 1000  # a batch this long (Subscriber.recv_pending's limit) is a backlog: drained without a pause
 
 
 class Logger(Node):
@@ -55,6 +58,10 @@ class Logger(Node):
                                       minimum=1.0, maximum=1e6)
         writer_thread: bool = param(True, doc="compress and write chunks in a thread of their own")
         compression: str = param("zstd", doc="chunk compression", choices=("zstd", "lz4", "none"))
+        batch_period_s: float = param(0.005, unit="s", doc="take frames off the socket at most this often while no "
+                                      "backlog waits (one wake-up per period, not per message; log times are "
+                                      "receipt times of the batch, this late at most; 0: every message)",
+                                      minimum=0.0, maximum=0.1)
 
     params: Params
 
@@ -98,6 +105,7 @@ class Logger(Node):
         self.pending_drops: dict[tuple, dict] = {}  # (topic, publishing node on node_status) -> this flush period's losses
         self.writer.add_clock_metadata("the logger")
         self.add_timer(p.flush_period_s, self.flush, gated=False)
+        self.batch_ns = int(p.batch_period_s * 1e9)
         for name in ("written", "lost", "bad_frames"):
             self.counters[name] = 0
 
@@ -122,10 +130,12 @@ class Logger(Node):
         })
 
     def on_raw(self, frames: list) -> None:
-        log_ns = self.writer.now_ns()  # one receipt time for the batch: taken off the socket together
+        now_ns = time.monotonic_ns()
+        log_ns = now_ns + self.writer.clock_offset_ns  # one receipt time for the batch: taken off the socket together
         routes = self.routes
-        write = self.writer.write_raw
-        written = 0
+        rows = []  # as LogWriter.write_rows takes them
+        add = rows.append
+        size = 0
         for frame, payload in frames:
             route = routes.get(frame, False)
             if route is None:
@@ -146,10 +156,18 @@ class Logger(Node):
                 else:
                     self.count("seq_restarts")  # a respawned publisher counts from 0 again
             state[3], state[4], state[5] = seq + 1, stamp, log_ns
-            write(route[0], payload, stamp, seq, log_ns)
-            written += 1
-        self.counters["received"] += written
-        self.counters["written"] += written
+            add((route[0], seq & 0xFFFFFFFF, log_ns, stamp, payload))
+            size += len(payload)
+        if rows:
+            self.writer.write_rows(rows, size)
+            self.counters["received"] += len(rows)
+            self.counters["written"] += len(rows)
+        if self.batch_ns and len(frames) < BACKLOG_FRAMES and self.state == "running":
+            # no backlog: let the next period's frames gather before the next wake-up (a logger has no
+            # deadline; it costs per wake-up far more than per message)
+            rest_ns = now_ns + self.batch_ns - time.monotonic_ns()
+            if rest_ns > 0:
+                time.sleep(rest_ns / 1e9)
 
     def publisher_state(self, payload: bytes, route: list) -> list:
         """node_status has a publisher per node, each with its own seq (a few messages a second: decoded)."""

@@ -43,6 +43,32 @@ def test_framing_check_agrees_with_decoding_for_every_type():
     assert frame_header(encode(msg), type_key("NodeStatus")) == (41, 10 ** 12)
 
 
+@pytest.mark.parametrize("seq", [0, 127, 128, 255, 256, 65_535, 65_536, 2 ** 32 - 1, 2 ** 32, 2 ** 40])
+def test_framing_check_reads_our_publishers_payloads_from_their_end(seq, tmp_path):
+    """Publisher.publish and publish_packed put type, version, seq and the stamps last: read at fixed offsets
+    from the end (no search), with the same answer as decoding; a wrong type is still refused."""
+    import zmq
+
+    from passive_haptics.graph.bus import Publisher, ipc_endpoint, pack_body
+    from passive_haptics.records.mcaplog import _tail_header
+
+    pub = Publisher(zmq.Context.instance(), ipc_endpoint(str(tmp_path), "p"))
+    sent = []
+    pub.sock.send = lambda data, flags=0: None if flags else sent.append(data)
+    try:
+        body = sample(JointState, 1)
+        pub._seq["js"] = seq
+        pub.publish("js", JointState, {k: v for k, v in body.items() if k not in ("seq", "stamp_ns", "source_stamp_ns")})
+        pub._seq["js"] = seq
+        pub.publish_packed("js", pack_body(JointState, body))
+    finally:
+        pub.close()
+    for payload in sent:
+        msg = msgpack.unpackb(payload)
+        assert _tail_header(payload, JS) == frame_header(payload, JS) == (seq, msg["stamp_ns"])
+        assert frame_header(payload, type_key("NodeStatus")) is None
+
+
 @pytest.mark.parametrize("payload,why", [
     (None, "a malformed multi-part frame"),
     (b"", "empty"),

@@ -298,6 +298,16 @@ class LogWriter:
         if self._rows_size > self.chunk_size:
             self._seal()
 
+    def write_rows(self, rows: list, payload_bytes: int) -> None:
+        """Many payloads at once, each ``(channel id, sequence & 0xFFFFFFFF, log time, publish time, payload)``
+        (what :meth:`write_raw` makes of its arguments), ``payload_bytes`` their payloads' total length: a
+        recorder's batch in one call."""
+        self._rows.extend(rows)
+        self._rows_size += _MESSAGE_RECORD_SIZE * len(rows) + payload_bytes
+        self.written += len(rows)
+        if self._rows_size > self.chunk_size:
+            self._seal()
+
     def _seal(self) -> None:
         if self._rows:
             rows, self._rows, self._rows_size = self._rows, [], 0
@@ -469,17 +479,58 @@ def type_key(type_name: str) -> bytes:
     return b"\xa4type" + msgpack.packb(type_name)
 
 
+_SOURCE_TAIL = b"\xafsource_stamp_ns\xcf"  # the last key of a payload of our publishers, and its uint64's mark
+_STAMP_TAIL = b"\xa8stamp_ns\xcf"
+_VERSION_KEY = b"\xa7version"
+_U64 = _UINT[0xCF]
+_U32 = _UINT[0xCE]
+
+
+def _tail_header(payload: bytes, type_bytes: bytes) -> tuple[int, int] | None:
+    """(seq, stamp_ns) read from the end of a payload laid out as our publishers write it: ``type``,
+    ``version``, ``seq``, ``stamp_ns``, ``source_stamp_ns`` the last five fields, the stamps uint64
+    (``Publisher.publish``, ``publish_packed``); None for any other layout. Slices at fixed offsets, no search:
+    a valid string cannot hold these bytes (0xCF then 0x00 is no UTF-8)."""
+    n = len(payload)
+    if payload[n - 25:n - 8] != _SOURCE_TAIL or payload[n - 43:n - 33] != _STAMP_TAIL:
+        return None
+    end = n - 43  # where the seq value ends; its encodings, commonest first: uint16, fixint, uint32, uint8, uint64
+    if payload[end - 3] == 0xCD and payload[end - 7:end - 3] == _SEQ_KEY:
+        seq, k = (payload[end - 2] << 8) | payload[end - 1], end - 7
+    elif payload[end - 5:end - 1] == _SEQ_KEY and payload[end - 1] < 0x80:
+        seq, k = payload[end - 1], end - 5
+    elif payload[end - 5] == 0xCE and payload[end - 9:end - 5] == _SEQ_KEY:
+        seq, k = _U32.unpack_from(payload, end - 4)[0], end - 9
+    elif payload[end - 2] == 0xCC and payload[end - 6:end - 2] == _SEQ_KEY:
+        seq, k = payload[end - 1], end - 6
+    elif payload[end - 9] == 0xCF and payload[end - 13:end - 9] == _SEQ_KEY:
+        seq, k = _U64.unpack_from(payload, end - 8)[0], end - 13
+    else:
+        return None
+    k -= 1  # the version, one fixint byte, before the seq key
+    if payload[k - 8:k] != _VERSION_KEY or payload[k] >= 0x80 or payload[k - 8 - len(type_bytes):k - 8] != type_bytes:
+        return None
+    return seq, _U64.unpack_from(payload, n - 33)[0]
+
+
 def frame_header(payload: bytes | None, type_bytes: bytes) -> tuple[int, int] | None:
     """(seq, stamp_ns) of a wire payload without decoding it, or None when it fails the framing check.
 
     The check: a msgpack map, carrying ``type_bytes`` (:func:`type_key` of the
     topic's type), with non-negative integer ``seq`` and ``stamp_ns`` header
-    fields. Byte searches, not a parse: messages are validated where they are
-    published, and readers validate every message again on read. A payload in
-    which a header key's bytes occur more than once (inside a string or as a
-    key of a map field) is parsed instead.
+    fields. Not a parse: messages are validated where they are published, and
+    readers validate every message again on read. A payload of our publishers'
+    layout is read at fixed offsets from its end (:func:`_tail_header`); any
+    other by byte searches, and one in which a header key's bytes occur more
+    than once (inside a string or as a key of a map field) is parsed instead.
     """
-    if not payload or payload[0] not in _MAP_HEADS or type_bytes not in payload:
+    if not payload or payload[0] not in _MAP_HEADS:
+        return None
+    if len(payload) > 64:
+        head = _tail_header(payload, type_bytes)
+        if head is not None:
+            return head
+    if type_bytes not in payload:
         return None
     i = payload.rfind(_SEQ_KEY) + 4
     j = payload.rfind(_STAMP_KEY) + 9
