@@ -91,6 +91,12 @@ class Replay(Node):
         subs = {p.answer: Sub(ANSWERS[p.answer], "the chain's answer to a replayed state (lockstep)", latest=False)} if p.answer else {}
         return {t: Pub(lookup(topics[t]), f"replayed from {os.path.basename(p.file)}") for t in wanted}, subs
 
+    def publisher_options(self) -> dict:
+        # rate 0: as fast as the graph takes it, not faster. A full queue toward a subscriber (the logger of
+        # --record) makes the next send wait rather than drop, and a short queue (1,000 messages) is all that
+        # is left on this side when the replay ends: the rest is in the subscribers' queues, which outlive it
+        return {"hwm": 1000, "nodrop": True} if self.params.rate == 0 and not self.params.answer else {}
+
     def setup(self) -> None:
         from passive_haptics.records.mcaplog import LogReader
 

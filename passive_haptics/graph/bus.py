@@ -77,9 +77,12 @@ class Publisher:
     ``seq`` counts per topic, so a gap on any topic shows a lost message.
     """
 
-    def __init__(self, ctx: zmq.Context, endpoint: str, validate: bool = True, hwm: int = DEFAULT_HWM):
+    def __init__(self, ctx: zmq.Context, endpoint: str, validate: bool = True, hwm: int = DEFAULT_HWM,
+                 nodrop: bool = False):
         self.sock = ctx.socket(zmq.XPUB)
         self.sock.setsockopt(zmq.XPUB_VERBOSE, 1)  # every subscription, even a repeated one
+        if nodrop:  # a full queue toward a subscriber makes a send wait instead of dropping (back-pressure)
+            self.sock.setsockopt(zmq.XPUB_NODROP, 1)
         self.sock.setsockopt(zmq.SNDHWM, hwm)
         self.sock.setsockopt(zmq.LINGER, 200)
         self.sock.setsockopt(zmq.MAXMSGSIZE, SUBSCRIPTION_MAX_BYTES)  # before bind: accepted peers take it

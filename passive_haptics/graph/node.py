@@ -414,7 +414,7 @@ class Node:
         # topic frame -> (port, type, latest); the control topic is handled here
         self._routes: dict[bytes, tuple[str, MessageType, bool]] = {}
         hwm = {"hwm": config.queue_hwm} if config.queue_hwm else {}
-        self._pub = Publisher(self.ctx, config.pub_endpoint, **hwm) if config.pub_endpoint else None
+        self._pub = Publisher(self.ctx, config.pub_endpoint, **{**hwm, **self.publisher_options()}) if config.pub_endpoint else None
         if self._pub is not None:  # bounded: only subscriptions to what this node publishes are kept
             self._pub.honour_only([*(self._topic_of[p] for p in self.publishes), STATUS_TOPIC])
         self._sub = Subscriber(self.ctx, **hwm)
@@ -452,6 +452,11 @@ class Node:
         self._status_timer = self.add_timer(config.status_period_s, self.publish_status, gated=False)
 
     # -- API for subclasses ---------------------------------------------
+    def publisher_options(self) -> dict:
+        """Options of this node's ``Publisher`` over the graph's (``hwm``, ``nodrop``), from its parameters
+        (``self.params`` is set): a node that must never drop a message (a replay at full speed) waits instead."""
+        return {}
+
     def wakes(self, port: str, decl: Sub) -> bool:
         """Whether messages of ``port`` wake the node (its declaration's ``wakes``, unless the node says
         otherwise from its clock: a lockstep device must wake on the answers that pace it)."""
