@@ -75,3 +75,34 @@ def test_read_quiet_waits_for_a_quiet_port_and_runs_its_handler_now(tmp_path):
         node._sub.close()
         node._quiet.close()
         pub.close()
+
+
+def test_a_nodrop_publisher_waits_on_a_full_queue_instead_of_dropping(tmp_path):
+    """The replay's back-pressure at rate 0: with nodrop a send to a subscriber whose queue is full does not
+    go (EAGAIN, without blocking here) instead of being dropped; without it, it is dropped and the send 'succeeds'."""
+    ctx = zmq.Context.instance()
+    for nodrop in (True, False):
+        ep = ipc_endpoint(str(tmp_path), f"nd{nodrop}")
+        pub = Publisher(ctx, ep, hwm=10, nodrop=nodrop)
+        sub = ctx.socket(zmq.SUB)
+        sub.setsockopt(zmq.RCVHWM, 10)
+        sub.setsockopt(zmq.SUBSCRIBE, b"js\0")
+        sub.connect(ep)
+        try:
+            for _ in range(500):  # the subscription arrived (bounded)
+                if pub.sock.poll(10):
+                    pub.drain_subscriptions()
+                if pub.subscriptions.get("js"):
+                    break
+            refused = 0
+            for i in range(100_000):  # far more than both queues and the socket buffers hold; nobody reads
+                try:
+                    pub.sock.send(b"js\0", zmq.SNDMORE | zmq.NOBLOCK)
+                    pub.sock.send(b"x" * 200)
+                except zmq.Again:
+                    refused += 1
+                    break
+            assert (refused == 1) is nodrop
+        finally:
+            sub.close(linger=0)
+            pub.close()
