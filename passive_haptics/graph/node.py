@@ -419,7 +419,7 @@ class Node:
         self._routes: dict[bytes, tuple[str, MessageType, bool]] = {}
         hwm = {"hwm": config.queue_hwm} if config.queue_hwm else {}
         hwm["curve"] = GraphCurve.from_config(self.ctx, config.curve)  # CURVE on every socket, or None
-        self._pub = Publisher(self.ctx, config.pub_endpoint, **hwm) if config.pub_endpoint else None
+        self._pub = Publisher(self.ctx, config.pub_endpoint, **{**hwm, **self.publisher_options()}) if config.pub_endpoint else None
         if self._pub is not None:  # bounded: only subscriptions to what this node publishes are kept
             self._pub.honour_only([*(self._topic_of[p] for p in self.publishes), STATUS_TOPIC])
         self._sub = Subscriber(self.ctx, **hwm)
@@ -466,6 +466,11 @@ class Node:
                 self._watch.watch(s.sock, subscribing=True)
 
     # -- API for subclasses ---------------------------------------------
+    def publisher_options(self) -> dict:
+        """Options of this node's ``Publisher`` over the graph's (``hwm``, ``nodrop``), from its parameters
+        (``self.params`` is set): a node that must never drop a message (a replay at full speed) waits instead."""
+        return {}
+
     def wakes(self, port: str, decl: Sub) -> bool:
         """Whether messages of ``port`` wake the node (its declaration's ``wakes``, unless the node says
         otherwise from its clock: a lockstep device must wake on the answers that pace it)."""
@@ -506,6 +511,12 @@ class Node:
         self.counters["published"] += 1
         return out
 
+    def publish_packed(self, port: str, packed: bytes, source_stamp_ns: int | None = None) -> int:
+        """Publish a body packed once (``graph.bus.pack_body``, checked there) with a fresh header; its stamp."""
+        stamp = self._pub.publish_packed(self._topic_of[port], packed, source_stamp_ns)
+        self.counters["published"] += 1
+        return stamp
+
     def add_timer(self, period_s: float, callback: Callable[[], None], precise: bool = False, gated: bool = True) -> Timer:
         """A periodic callback. ``gated`` timers start when the graph is wired (on_start)."""
         timer = Timer(period_s, callback, precise)
@@ -520,6 +531,17 @@ class Node:
         """Poll a file descriptor (or an object with fileno(), e.g. a python-can bus) in the loop;
         ``callback()`` runs when it is readable. For inputs that are not ZeroMQ sockets."""
         self._readers.append((source, callback))
+
+    def read_quiet(self, timeout_s: float = 0.0) -> bool:
+        """Wait up to ``timeout_s`` for a message of the ports that do not wake the node (``Sub.wakes``
+        False) and run their handlers on what is queued, now, within this wake-up. True when one came."""
+        quiet = self._quiet
+        if quiet is None:
+            return False
+        if not quiet.readable() and not quiet.sock.poll(max(0, math.ceil(timeout_s * 1000)), zmq.POLLIN):
+            return False
+        self._dispatch(quiet.recv_pending())
+        return True
 
     def count(self, name: str, n: int = 1) -> None:
         self.counters[name] = self.counters.get(name, 0) + n
