@@ -63,6 +63,7 @@ class Publisher:
         self.sock.bind(endpoint)
         self.endpoint = self.sock.getsockopt_string(zmq.LAST_ENDPOINT) if endpoint.endswith(":*") else endpoint
         self.validate = validate
+        self.time_ns = time.monotonic_ns  # the header stamps' clock
         self._seq: dict[str, int] = defaultdict(int)
         self._frames: dict[str, bytes] = {}
         self.sent: dict[str, int] = defaultdict(int)
@@ -78,7 +79,7 @@ class Publisher:
         msg["stamp_ns"] = msg["source_stamp_ns"] = 0
         if self.validate:
             mtype.validate(msg)  # a bug in a node is caught here, not in every subscriber
-        stamp = time.monotonic_ns()  # after the check: the stamp is the moment of publication
+        stamp = self.time_ns()  # after the check: the stamp is the moment of publication
         msg["stamp_ns"] = stamp
         msg["source_stamp_ns"] = stamp if source_stamp_ns is None else source_stamp_ns
         payload = encode(msg)

@@ -61,7 +61,9 @@ class Clock:
 
     ``rate_hz``: the device's sample rate; ``lockstep_timeout_s``: the longest wall-clock wait for an
     answer on the lockstep clock; ``host``: the node whose timers pace and supervise; ``time_ns``: the
-    wall clock (monotonic ns), injectable for tests.
+    wall clock (monotonic ns), injectable: for tests, and for an executor that simulates the graph's time
+    (``simulated``: the in-process executor, ``passive_haptics.graph.inproc``, where time passes only when
+    the executor moves it on, so waiting costs nothing).
     """
 
     name = ""
@@ -69,7 +71,7 @@ class Clock:
     paced_by_answers = False  # True: a device ticks when its answers come, so they must wake it
 
     def __init__(self, rate_hz: float = DEFAULT_RATE_HZ, lockstep_timeout_s: float = DEFAULT_LOCKSTEP_TIMEOUT_S,
-                 host=None, time_ns: Callable[[], int] = time.monotonic_ns):
+                 host=None, time_ns: Callable[[], int] = time.monotonic_ns, simulated: bool = False):
         if not rate_hz > 0:
             raise ValueError(f"clock rate must be > 0 Hz, got {rate_hz!r}")
         self.rate_hz = float(rate_hz)
@@ -77,6 +79,7 @@ class Clock:
         self.lockstep_timeout_s = float(lockstep_timeout_s)
         self.host = host
         self._time_ns = time_ns
+        self.simulated = simulated
         self.samples = 0  # device samples this node has seen (on_sample)
 
     def now_ns(self) -> int:
@@ -191,12 +194,12 @@ class LockstepClock(Clock):
 
 def make_clock(kind: str = "realtime", rate_hz: float = DEFAULT_RATE_HZ,
                lockstep_timeout_s: float = DEFAULT_LOCKSTEP_TIMEOUT_S, host=None,
-               time_ns: Callable[[], int] = time.monotonic_ns) -> Clock:
+               time_ns: Callable[[], int] = time.monotonic_ns, simulated: bool = False) -> Clock:
     """The clock named ``kind`` (one of :data:`CLOCKS`)."""
     classes = {"realtime": RealtimeClock, "lockstep": LockstepClock}
     if kind not in classes:
         raise ValueError(f"unknown clock {kind!r} (one of: {', '.join(CLOCKS)})")
-    return classes[kind](rate_hz, lockstep_timeout_s, host, time_ns)
+    return classes[kind](rate_hz, lockstep_timeout_s, host, time_ns, simulated)
 
 
 class Deadline:
@@ -261,6 +264,9 @@ class Pacer:
     key per brake); the next tick runs as soon as the last of them came (:meth:`answered`), or after
     ``lockstep_timeout_s`` without them (counted ``lockstep_timeouts``); a tick that awaits nothing (a
     silent device: nothing was sent, so nothing comes back) lasts one period of wall-clock time.
+    On simulated time (``Clock.simulated``) a tick lasts one period at least: an answered tick waits for the
+    next period as a silent one does (waiting costs nothing there), so simulated time is device time and the
+    graph's other timers (heartbeats, status, a moving wall) run on it.
     Call :meth:`start` when the graph starts (on_start), after the first sample went out.
     """
 
@@ -295,7 +301,7 @@ class RealtimePacer(Pacer):
 
 class LockstepPacer(Pacer):
     def start(self) -> None:
-        self.clock.host.add_timer(LOCKSTEP_CHECK_S, self._check)
+        self.clock.host.add_timer(self.clock.period_s if self.clock.simulated else LOCKSTEP_CHECK_S, self._check)
 
     def wait_for(self, answers: Iterable[Hashable]) -> None:
         self.awaiting = set(answers)
@@ -307,7 +313,7 @@ class LockstepPacer(Pacer):
     def answered(self, answer: Hashable) -> None:
         if self.awaiting and answer in self.awaiting:
             self.awaiting.discard(answer)
-            if not self.awaiting:
+            if not self.awaiting and not self.clock.simulated:
                 self._tick()
 
     def _check(self) -> None:
@@ -315,7 +321,7 @@ class LockstepPacer(Pacer):
             return
         waited_ns = self.clock.now_ns() - self.since_ns
         if not self.awaiting:  # a silent tick: nothing will answer it
-            if waited_ns >= self.clock.period_s * 1e9:
+            if waited_ns >= round(self.clock.period_s * 1e9):  # the period as a timer counts it
                 self._tick()
         elif waited_ns > self.clock.lockstep_timeout_s * 1e9:
             self.clock.host.count("lockstep_timeouts")

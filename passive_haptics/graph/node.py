@@ -45,7 +45,8 @@ import zmq
 from passive_haptics.errors import KeyedError
 from passive_haptics.messages import Event, MessageError, MessageType, NodeStatus, decode, lookup, value_text
 from passive_haptics.messages.schema import clip_text
-from passive_haptics.graph.bus import Publisher, Subscriber, split_topic, topic_frame
+from passive_haptics.graph.bus import split_topic, topic_frame
+from passive_haptics.graph.transport import Transport, ZmqTransport
 from passive_haptics.graph.clock import DEFAULT_LOCKSTEP_TIMEOUT_S, DEFAULT_RATE_HZ, Clock, make_clock
 
 STATUS_TOPIC = "node_status"  # every node publishes it: the one topic with many publishers
@@ -272,19 +273,21 @@ class Timer:
     ``precise`` timers sleep the last fraction of a millisecond (poll has 1 ms resolution).
     """
 
-    def __init__(self, period_s: float, callback: Callable[[], None], precise: bool = False):
+    def __init__(self, period_s: float, callback: Callable[[], None], precise: bool = False,
+                 time_ns: Callable[[], int] = time.monotonic_ns):
         if not period_s > 0:
             raise ValueError("timer period must be > 0 s")
         self.period_ns = int(round(period_s * 1e9))
         self.callback = callback
         self.precise = precise
+        self._time_ns = time_ns  # the node's clock (Clock.now_ns): wall clock, or an executor's simulated time
         self.next_ns = 0
         self.ticks = 0
         self.overruns = 0
         self.active = False
 
     def start(self, now_ns: int | None = None) -> None:
-        self.next_ns = (time.monotonic_ns() if now_ns is None else now_ns) + self.period_ns
+        self.next_ns = (self._time_ns() if now_ns is None else now_ns) + self.period_ns
         self.active = True
 
     def stop(self) -> None:
@@ -294,7 +297,7 @@ class Timer:
         """The next deadline one period from now (a watchdog's look, put off while what it guards arrives):
         a timer that only checks a deadline need not wake the node while the deadline keeps being met."""
         if self.active:
-            self.next_ns = (time.monotonic_ns() if now_ns is None else now_ns) + self.period_ns
+            self.next_ns = (self._time_ns() if now_ns is None else now_ns) + self.period_ns
 
     def due(self, now_ns: int) -> bool:
         """True when a deadline has passed; moves to the next deadline on the grid start + k·period."""
@@ -331,6 +334,9 @@ class Node:
     # A recorder (subscribes_all) that takes the frames as received, undecoded: on_raw((topic frame, payload) list)
     # instead of on_message; only the launcher's control topic is decoded by the base.
     records_raw: bool = False
+    # False: the node needs the wall clock or descriptors of its own (a CAN bus, a WebSocket), so it cannot run on
+    # the in-process executor's simulated time (graph.inproc); see runs_in_process
+    in_process: bool = True
 
     def __init_subclass__(cls, **kwargs: Any) -> None:
         super().__init_subclass__(**kwargs)
@@ -383,6 +389,11 @@ class Node:
         """
 
     @classmethod
+    def runs_in_process(cls, params: NodeParams) -> bool:
+        """Whether the node with these parameters can run in one process with the others (``in_process``)."""
+        return cls.in_process
+
+    @classmethod
     def check_clock(cls, params: "Params", clock: Clock) -> None:
         """Checks of the parameters against the graph's clock (lockstep needs an emulated device...).
 
@@ -390,20 +401,23 @@ class Node:
         """
 
     # -- construction -----------------------------------------------------
-    def __init__(self, config: NodeConfig, ctx: zmq.Context | None = None):
+    def __init__(self, config: NodeConfig, ctx: zmq.Context | None = None, transport: Transport | None = None):
         self.config = config
         self.name = config.name
         self.params = self.params_of(config.params)
-        self.clock = make_clock(config.clock, config.rate_hz, config.lockstep_timeout_s, host=self)
+        # the bus and the time it runs on: ZeroMQ and the wall clock, unless an executor gives another
+        self.transport = transport if transport is not None else ZmqTransport(ctx)
+        self.clock = make_clock(config.clock, config.rate_hz, config.lockstep_timeout_s, host=self,
+                                time_ns=self.transport.time_ns, simulated=self.transport.simulated_time)
         type(self).check_clock(self.params, self.clock)
         self.publishes, self.subscribes = type(self).ports_for(self.params)
         self.run_dir = config.run_dir
-        self.ctx = ctx or zmq.Context.instance()
+        self.ctx = self.transport.ctx
         self.counters: dict[str, int] = {"received": 0, "published": 0, "dropped": 0, "decode_errors": 0, "handler_errors": 0}
         self.state = "starting"
         self.info = ""
         self.exit_code = 0  # what run() returns after a clean stop
-        self._start_ns = time.monotonic_ns()
+        self._start_ns = self.clock.now_ns()
         self._timers: list[Timer] = []
         self._readers: list[tuple] = []
         self._gated_timers: list[Timer] = []
@@ -414,21 +428,21 @@ class Node:
         # topic frame -> (port, type, latest); the control topic is handled here
         self._routes: dict[bytes, tuple[str, MessageType, bool]] = {}
         hwm = {"hwm": config.queue_hwm} if config.queue_hwm else {}
-        self._pub = Publisher(self.ctx, config.pub_endpoint, **hwm) if config.pub_endpoint else None
+        self._pub = self.transport.publisher(config.pub_endpoint, **hwm) if config.pub_endpoint else None
         if self._pub is not None:  # bounded: only subscriptions to what this node publishes are kept
             self._pub.honour_only([*(self._topic_of[p] for p in self.publishes), STATUS_TOPIC])
-        self._sub = Subscriber(self.ctx, **hwm)
+        self._sub = self.transport.subscriber(**hwm)
         max_size = max(t.max_size_bytes for t in (
             Event, *(d.type for d in self.subscribes.values()), *map(lookup, config.all_topics.values())))
         self._sub.limit_message_size(max_size)
-        self._quiet: Subscriber | None = None  # the ports that do not wake the node (Sub.wakes False)
+        self._quiet = None  # the subscriber of the ports that do not wake the node (Sub.wakes False)
         for port, decl in self.subscribes.items():
             topic = self._topic_of[port]
             self._routes[topic_frame(topic)] = (port, decl.type, decl.latest)
             sub = self._sub
             if not self.wakes(port, decl):
                 if self._quiet is None:
-                    self._quiet = Subscriber(self.ctx, **hwm)
+                    self._quiet = self.transport.subscriber(wakes=False, **hwm)
                     self._quiet.limit_message_size(max_size)
                 sub = self._quiet
             for ep in config.connect.get(topic, []):
@@ -494,7 +508,7 @@ class Node:
 
     def add_timer(self, period_s: float, callback: Callable[[], None], precise: bool = False, gated: bool = True) -> Timer:
         """A periodic callback. ``gated`` timers start when the graph is wired (on_start)."""
-        timer = Timer(period_s, callback, precise)
+        timer = Timer(period_s, callback, precise, time_ns=self.clock.now_ns)
         self._timers.append(timer)
         if gated and not self._started:
             self._gated_timers.append(timer)
@@ -514,7 +528,7 @@ class Node:
         """Log a warning to stderr, at most once per ``every_s`` per key; the latest shows in node_status."""
         self.info = text
         key = key or text
-        now = time.monotonic()
+        now = self.clock.now_ns() / 1e9
         if now - self._last_warn.get(key, -1e9) >= every_s:
             self._last_warn[key] = now
             _to_stderr(f"[{self.name}] {text}")
@@ -526,7 +540,7 @@ class Node:
     def publish_status(self) -> None:
         if self._pub is None:
             return
-        now = time.monotonic_ns()
+        now = self.clock.now_ns()
         dt = max((now - self._last_status_ns) / 1e9, 1e-9)
         rates = {t: (n - self._sent_at_status.get(t, 0)) / dt for t, n in self._pub.sent.items() if t != STATUS_TOPIC}
         self._sent_at_status = dict(self._pub.sent)
@@ -553,7 +567,7 @@ class Node:
     def _begin(self) -> None:
         self._started = True
         self.state = "running"
-        now = time.monotonic_ns()
+        now = self.clock.now_ns()
         for t in self._gated_timers:
             t.start(now)
         self._gated_timers.clear()
@@ -627,7 +641,7 @@ class Node:
             self._stop = True
 
     def _run_timers(self) -> None:
-        now = time.monotonic_ns()
+        now = self.clock.now_ns()
         for t in self._timers:
             if t.due(now):
                 try:
@@ -635,7 +649,7 @@ class Node:
                 except Exception:
                     self.counters["handler_errors"] += 1
                     self.warn(f"timer callback failed:\n{traceback.format_exc()}", key=f"timer:{id(t)}")
-                now = time.monotonic_ns()
+                now = self.clock.now_ns()
 
     def run(self) -> int:
         """Set up, then loop until SIGINT/SIGTERM or request_stop(). Returns the exit code."""
@@ -692,7 +706,7 @@ class Node:
                 if self._sub.sock in events:
                     self._dispatch(self._sub.recv_pending())
                 elif precise_ns is not None:
-                    remaining = precise_ns - time.monotonic_ns()
+                    remaining = precise_ns - self.clock.now_ns()
                     if 0 < remaining < 2_000_000:
                         time.sleep(remaining / 1e9)
                     if quiet is not None and quiet.readable():
@@ -743,7 +757,7 @@ class Node:
                 nxt = t
         if nxt is None:
             return MAX_POLL_MS, None
-        remaining_ns = nxt.next_ns - time.monotonic_ns()
+        remaining_ns = nxt.next_ns - self.clock.now_ns()
         if remaining_ns <= 0:
             return 0, None
         if nxt.precise:
