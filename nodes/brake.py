@@ -104,6 +104,10 @@ class Brake(Node):
         return dict(cls.publishes), subs
 
     @classmethod
+    def runs_in_process(cls, p) -> bool:
+        return p.output != "can"  # a CAN bus is a device of its own
+
+    @classmethod
     def check_clock(cls, p, clock) -> None:
         if p.output == "can":
             require_software_bus(clock, p.can_interface)

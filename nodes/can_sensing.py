@@ -29,6 +29,7 @@ from passive_haptics.parameters import CanBusParams, DesignParams, brake_count
 
 class CanSensing(Node):
     description = "Encoder and torque-sensor CAN frames to joint_state; invalid joints on timeouts and bad counters."
+    in_process = False  # a CAN bus of its own
     publishes = {"joint_state": Pub(JointState, "one per complete cycle of frames, and invalid samples while frames are missing")}
 
     class Params(CanBusParams, DesignParams):

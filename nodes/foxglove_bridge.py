@@ -54,6 +54,7 @@ def foxglove_sdk():
 
 class FoxgloveBridge(Node):
     description = "Live Foxglove view: scene, transforms, joint states, log lines and every topic as JSON, at rate_hz."
+    in_process = False  # a WebSocket on the wall clock
     subscribes_all = True
 
     class Params(NodeParams):

@@ -52,6 +52,7 @@ def _log_topics(path: str, mtime: float) -> dict:
 
 class Replay(Node):
     description = "Publishes a recorded MCAP log back into the graph at recorded timing (rate, start, duration, loop)."
+    in_process = False  # paced on the wall clock
 
     class Params(NodeParams):
         file: str = param("", doc="the MCAP log to play (e.g. runs/<run>/log.mcap)")

@@ -15,6 +15,7 @@ from passive_haptics.messages import JointState
 
 class SignalSource(Node):
     description = "Publishes a sinusoidal JointState at rate_hz."
+    in_process = False  # the wall clock
     publishes = {"joint_state": Pub(JointState, "sinusoidal joint angles and velocities")}
 
     class Params(NodeParams):

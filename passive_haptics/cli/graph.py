@@ -52,8 +52,9 @@ def subscribe(manifest: dict, topics, **options) -> Subscription:
 
 # -- phd launch ---------------------------------------------------------------
 def cmd_launch(args) -> int:
+    from passive_haptics.graph.inproc import check_inproc, launcher_for
     from passive_haptics.graph.launch import LaunchError, load_launch, parse_overrides
-    from passive_haptics.graph.launcher import Launcher, default_run_dir
+    from passive_haptics.graph.launcher import default_run_dir
 
     if args.list:
         return _list_experiments(args.json)
@@ -72,6 +73,9 @@ def cmd_launch(args) -> int:
             run_dir = default_run_dir(desc.name, args.runs)
             # ${run_dir} may be used in the file: load again with the path now known
             desc = load_launch(args.file, overrides, run_dir=os.path.abspath(run_dir))
+        desc.executor = "inproc" if args.inproc else "processes" if args.processes else desc.executor
+        if desc.executor == "inproc":
+            check_inproc(desc)  # before anything starts: what cannot run in one process, by name
     except LaunchError as exc:
         print(f"phd launch: error: {exc}", file=sys.stderr)
         return 2
@@ -86,8 +90,8 @@ def cmd_launch(args) -> int:
             raise PermissionError(f"not writable: {run_dir}")
     except OSError as exc:
         raise CliError(f"--run-dir {run_dir}: cannot create a run directory there ({exc})") from None
-    launcher = Launcher(desc, run_dir, transport=args.transport, quiet=args.quiet,
-                        console=False if args.no_console else None)
+    launcher = launcher_for(desc.executor)(desc, run_dir, transport=args.transport, quiet=args.quiet,
+                                           console=False if args.no_console else None)
     return launcher.run()
 
 
@@ -467,6 +471,11 @@ def register(sub) -> None:
     p.add_argument("--run-dir", help="run directory (default: runs/<time>-<name>/)")
     p.add_argument("--runs", default="runs", help="parent of default run directories (default: ./runs)")
     p.add_argument("--transport", choices=("ipc", "tcp"), default="ipc", help="ipc sockets in the run directory, or tcp on 127.0.0.1")
+    executor = p.add_mutually_exclusive_group()
+    executor.add_argument("--inproc", action="store_true",
+                          help="every node in this process on simulated lockstep time (fast, reproducible; docs/launch.md)")
+    executor.add_argument("--processes", action="store_true",
+                          help="one process per node, whatever the file's [launch] executor says (the default)")
     p.add_argument("--dry-run", action="store_true", help="check the file and print the wiring; start nothing")
     p.add_argument("--show-args", action="store_true", help="print the file's arguments and exit")
     p.add_argument("--list", action="store_true", help="list the packaged experiments with their descriptions")

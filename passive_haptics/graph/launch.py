@@ -53,9 +53,10 @@ class LaunchError(Exception):
 
 LAUNCH_KEYS = {"name": str, "description": str, "duration_s": (int, float), "startup_timeout_s": (int, float),
                "stop_timeout_s": (int, float), "report": bool, "post_run": list, "clock": str, "rate_hz": (int, float),
-               "lockstep_timeout_s": (int, float)}
+               "lockstep_timeout_s": (int, float), "executor": str}
 # What `report = true` runs once the graph has stopped: the experiment report of the run (summary, plots).
 REPORT_COMMAND = ("${python}", "-m", "passive_haptics.cli", "report", "${run_dir}")
+EXECUTORS = ("processes", "inproc")  # one process per node (graph.launcher), or all in this one (graph.inproc)
 CLOCK_KEYS = ("clock", "rate_hz", "lockstep_timeout_s")  # the graph's clock: the top file's, given to every node
 MAX_RATE_HZ = 20000.0
 ARG_KEYS = {"default", "choices", "doc"}
@@ -118,6 +119,7 @@ class LaunchDescription:
     clock: str = "realtime"  # the graph's clock, rate and lockstep wait ([launch] of the top file)
     rate_hz: float = DEFAULT_RATE_HZ
     lockstep_timeout_s: float = DEFAULT_LOCKSTEP_TIMEOUT_S
+    executor: str = "processes"  # [launch] executor of the top file; phd launch --inproc / --processes override it
 
     def node(self, name: str) -> NodeSpec:
         return next(n for n in self.nodes if n.name == name)
@@ -288,6 +290,9 @@ class _Loader:
                 raise LaunchError(path, f"launch.{k}", f"the graph's clock is the top launch file's "
                                   f"({self.clock_where[0]}: {k} = {getattr(self.clock, {'clock': 'name'}.get(k, k))!r}); "
                                   f"this included file asks for {v!r}: pass it on as an argument")
+            if k == "executor" and (not top or v not in EXECUTORS):
+                raise LaunchError(path, "launch.executor", f"expected one of {list(EXECUTORS)}, got {v!r}" if top else
+                                  "the executor is the top launch file's: not in an included file")
             if k == "clock" and v not in CLOCKS:
                 raise LaunchError(path, "launch.clock", f"expected one of {list(CLOCKS)}, got {v!r}")
             if k == "rate_hz" and not (math.isfinite(v) and 1.0 <= v <= MAX_RATE_HZ):
@@ -639,6 +644,7 @@ def load_launch(path: str, overrides: dict[str, str] | None = None, run_dir: str
         clock=loader.clock.name,
         rate_hz=loader.clock.rate_hz,
         lockstep_timeout_s=loader.clock.lockstep_timeout_s,
+        executor=launch.get("executor", "processes"),
     )
 
 

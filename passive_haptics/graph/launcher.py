@@ -128,6 +128,8 @@ class Child:
 
 
 class Launcher:
+    executor = "processes"  # graph.json's record of how the graph ran (graph.inproc: "inproc")
+
     def __init__(self, desc: LaunchDescription, run_dir: str, transport: str = "ipc", console: bool | None = None,
                  quiet: bool = False):
         self.desc = desc
@@ -158,7 +160,10 @@ class Launcher:
         os.chmod(self.run_dir, 0o700)
         for sub in ("logs", "config"):
             os.makedirs(os.path.join(self.run_dir, sub), exist_ok=True)
-        if self.transport == "ipc":
+        if self.transport == "inproc":  # every node in this process (graph.inproc): endpoints only name publishers
+            self.control_endpoint = "inproc://_launcher"
+            self.endpoints = {c.spec.name: f"inproc://{c.spec.name}" for c in self.children if not c.spec.is_exec}
+        elif self.transport == "ipc":
             candidate = os.path.join(self.run_dir, "ipc")
             longest = max([len(c.spec.name) for c in self.children] + [8])
             if len(candidate) + longest + 8 <= 100:
@@ -237,6 +242,7 @@ class Launcher:
             "run_dir": self.run_dir,
             "ipc_dir": self.ipc_dir,
             "transport": self.transport,
+            "executor": self.executor,
             "control_endpoint": self.control_endpoint,
             "duration_s": self.desc.duration_s,
             "clock": {"clock": self.desc.clock, "rate_hz": self.desc.rate_hz,

@@ -1,0 +1,550 @@
+"""The in-process executor: every node of a launch description in one process, on simulated time.
+
+``phd launch FILE --inproc`` (or ``executor = "inproc"`` in the top file's
+``[launch]``) runs the very description the multi-process launcher runs: the
+same checks (``load_launch``), the same run directory, ``config/*.json`` node
+configs and ``graph.json`` (``"executor": "inproc"``), the same node classes
+and parameters, the same post-run step. What changes is the transport
+(:mod:`passive_haptics.graph.transport`): a published message is stamped,
+validated and encoded by the bus's own ``Publisher.publish``, handed over in
+memory as its two frames, and decoded and validated by the subscriber's
+``Node._dispatch``, as on ZeroMQ; and the time: every node's clock reads one
+simulated time that passes only when the scheduler moves it on, so a run is a
+function of its launch file and arguments alone, its whole log included.
+
+The scheduler (deterministic; the order is part of the executor's contract):
+
+1. A publication is appended, as it is made, to the inbox of every subscriber
+   connected to its publisher and subscribed to its topic, in launch order
+   (the order of the nodes in ``graph.json``). A node with a message in a
+   waking inbox joins the back of the run queue, once.
+2. The node at the front of the run queue runs: its quiet inbox first
+   (``Sub(..., wakes=False)``: read at the node's next wake-up, before what
+   woke it), then everything in its waking inbox as one batch (``latest`` ports
+   keep the newest sample of the batch, a recorder's ``on_raw`` takes the batch
+   whole), exactly as the process loop handles one ``recv_pending``.
+3. When the run queue is empty, simulated time moves on to the earliest timer
+   deadline of any node; every node with a timer due then runs its timers, in
+   launch order (its quiet inbox first), and the deliveries they cause are
+   handled as in 2 before time moves again.
+
+Simulated time is device time: a lockstep device's tick lasts one period
+(``Clock.simulated``: an answered tick waits for the next period instead of
+running at once), so heartbeats, status publications, watchdog looks and a
+moving wall run on the device's time. Header stamps are the simulated time plus
+the count of the instant's publications (1 ns each): unique, ordered, the same
+in every run. ``duration_s`` is simulated seconds here.
+
+What cannot run here is refused before anything starts (:func:`refusals`): the
+realtime clock, plain executables, nodes that need the wall clock or file
+descriptors of their own (``Node.runs_in_process``: a CAN bus, a WebSocket),
+respawned nodes. The nodes' warnings and tracebacks go to ``logs/inproc.stderr``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import importlib
+import os
+import signal
+import sys
+import time
+import traceback
+from collections import defaultdict, deque
+
+import zmq
+
+from passive_haptics.graph.bus import Publisher
+from passive_haptics.graph.launch import EXECUTORS, LaunchDescription, LaunchError
+from passive_haptics.graph.launcher import Launcher
+from passive_haptics.graph.node import STATUS_TOPIC, NodeConfig, find_node_class
+from passive_haptics.graph.transport import Transport
+from passive_haptics.messages import Event
+
+SIM_ORIGIN_NS = 1_000_000_000  # simulated time at the start (not 0: a stamp of 0 reads as none)
+
+
+class SimulatedTime:
+    """The graph's one time: ``time_ns`` for every clock and timer; ``stamp_ns`` for header stamps."""
+
+    def __init__(self, origin_ns: int = SIM_ORIGIN_NS):
+        self.origin_ns = self.now_ns = origin_ns
+        self._stamps = 0  # publications at this instant
+
+    def time_ns(self) -> int:
+        return self.now_ns
+
+    def stamp_ns(self) -> int:
+        self._stamps += 1
+        return self.now_ns + self._stamps
+
+    def advance(self, to_ns: int) -> None:
+        self.now_ns = to_ns
+        self._stamps = 0
+
+    @property
+    def elapsed_s(self) -> float:
+        return (self.now_ns - self.origin_ns) / 1e9
+
+
+class _Slot:
+    """One node of the graph as the scheduler sees it."""
+
+    __slots__ = ("index", "child", "node", "queued", "alive")
+
+    def __init__(self, index: int, child):
+        self.index, self.child = index, child
+        self.node = None
+        self.queued = False  # in the run queue
+        self.alive = False
+
+
+class InprocBus:
+    """The in-memory bus: routes by topic frame and publisher endpoint, as ZeroMQ's subscriptions and connects do."""
+
+    def __init__(self, sim_time: SimulatedTime):
+        self.time = sim_time
+        self.subscribers: list[InprocSubscriber] = []
+        self._routes: dict[bytes, list[InprocSubscriber]] = {}
+        self.run_queue: deque[_Slot] = deque()
+
+    def changed(self) -> None:
+        self._routes.clear()
+
+    def route(self, frame: bytes) -> list:
+        subs = self._routes.get(frame)
+        if subs is None:
+            subs = self._routes[frame] = [s for s in self.subscribers if s.takes(frame)]
+        return subs
+
+    def send(self, endpoint: str, frame: bytes, payload: bytes) -> None:
+        queue = self.run_queue
+        subs = self._routes.get(frame)
+        for sub in self.route(frame) if subs is None else subs:
+            if endpoint in sub.endpoints and len(payload) <= sub.max_bytes:  # bigger: ZeroMQ drops the peer's message
+                sub.inbox.append((frame, payload))
+                slot = sub.slot
+                if sub.wakes and not slot.queued:
+                    slot.queued = True
+                    queue.append(slot)
+
+    def subscriptions_of(self, endpoint: str) -> dict[str, int]:
+        """topic -> subscribers connected to ``endpoint`` (what an XPUB socket counts)."""
+        out: dict[str, int] = defaultdict(int)
+        for s in self.subscribers:
+            if endpoint in s.endpoints:
+                for t in s.topics:
+                    out[t] += 1
+        return out
+
+
+class _Handover:
+    """The socket of an in-process publisher: the two frames of a message go to the bus."""
+
+    def __init__(self, bus: InprocBus):
+        self.bus = bus
+        self.endpoint = ""
+        self._frame = b""
+
+    def setsockopt(self, option, value) -> None:
+        pass
+
+    def bind(self, endpoint: str) -> None:
+        self.endpoint = endpoint
+
+    def send(self, data: bytes, flags: int = 0) -> None:
+        if flags & zmq.SNDMORE:
+            self._frame = data
+        else:
+            self.bus.send(self.endpoint, self._frame, data)
+
+    def recv(self, flags: int = 0):
+        raise zmq.Again()  # no subscription notices: InprocPublisher counts its subscribers from the bus
+
+    def close(self) -> None:
+        pass
+
+
+class _HandoverContext:
+    def __init__(self, bus: InprocBus):
+        self.bus = bus
+
+    def socket(self, kind) -> _Handover:
+        return _Handover(self.bus)
+
+
+class InprocPublisher(Publisher):
+    """The bus's Publisher (header, validation, encoding, size check: its ``publish``) on a handover socket,
+    stamping with simulated time."""
+
+    def __init__(self, bus: InprocBus, endpoint: str, **options):
+        super().__init__(_HandoverContext(bus), endpoint, **options)
+        self.bus = bus
+        self.time_ns = bus.time.stamp_ns
+
+    def drain_subscriptions(self) -> None:
+        self.subscriptions = self.bus.subscriptions_of(self.endpoint)
+
+    def honour_only(self, topics) -> None:
+        pass  # every subscription in one process is one of the graph's own
+
+
+class InprocSubscriber:
+    """A node's subscriber on the in-memory bus (the interface of ``bus.Subscriber``)."""
+
+    def __init__(self, bus: InprocBus, slot: _Slot | None, wakes: bool = True, **options):
+        self.bus, self.slot, self.wakes = bus, slot, wakes and slot is not None
+        self.endpoints: set[str] = set()
+        self.topics: set[str] = set()
+        self.prefixes: list[bytes] = []
+        self.max_bytes = float("inf")
+        self.inbox: list = []
+        self.order = (slot.index if slot is not None else -1, len(bus.subscribers))
+        bus.subscribers.append(self)
+        bus.subscribers.sort(key=lambda s: s.order)  # launch order, then the node's own order of subscribers
+        bus.changed()
+
+    def takes(self, frame: bytes) -> bool:
+        return frame[:-1].decode(errors="replace") in self.topics or any(frame.startswith(p) for p in self.prefixes)
+
+    def connect(self, endpoint: str) -> None:
+        self.endpoints.add(endpoint)
+
+    def limit_message_size(self, max_bytes: int) -> None:
+        self.max_bytes = max_bytes
+
+    def subscribe(self, topic: str) -> None:
+        self.topics.add(topic)
+        self.bus.changed()
+
+    def subscribe_prefix(self, prefix: str) -> None:
+        self.prefixes.append(prefix.encode())
+        self.bus.changed()
+
+    def readable(self) -> bool:
+        return bool(self.inbox)
+
+    def recv_pending(self, limit: int = 0) -> list:
+        out, self.inbox = self.inbox, []
+        return out
+
+    def close(self) -> None:
+        if self in self.bus.subscribers:
+            self.bus.subscribers.remove(self)
+            self.bus.changed()
+        self.inbox = []
+
+
+class InprocTransport(Transport):
+    """The transport of one node of an in-process graph."""
+
+    simulated_time = True
+
+    def __init__(self, bus: InprocBus, slot: _Slot):
+        self.bus, self.slot = bus, slot
+
+    def time_ns(self) -> int:
+        return self.bus.time.now_ns
+
+    def publisher(self, endpoint: str, **options) -> InprocPublisher:
+        return InprocPublisher(self.bus, endpoint, **options)
+
+    def subscriber(self, wakes: bool = True, **options) -> InprocSubscriber:
+        return InprocSubscriber(self.bus, self.slot, wakes)
+
+
+class _Process:
+    """What the launcher's bookkeeping reads of a child process, for a node in this one."""
+
+    def __init__(self):
+        self.pid = os.getpid()
+        self.returncode: int | None = None
+
+    def poll(self) -> int | None:
+        return self.returncode
+
+    def wait(self) -> int | None:
+        return self.returncode
+
+
+def refusals(desc: LaunchDescription) -> list[str]:
+    """Why this graph cannot run in one process: one line per reason, naming the node ([] when it can)."""
+    out = []
+    if desc.clock != "lockstep":
+        out.append(f"the graph's clock is {desc.clock} (the in-process executor runs on the lockstep clock: "
+                   f"give clock=lockstep, or clock = \"lockstep\" in [launch])")
+    for n in desc.nodes:
+        if n.is_exec:
+            out.append(f"{n.name}: a plain executable ({os.path.basename(n.exec[0])})")
+            continue
+        if n.respawn:
+            out.append(f"{n.name}: respawn = true (a node in one process is not restarted)")
+        cls = find_node_class(importlib.import_module(n.module))
+        if not cls.runs_in_process(cls.params_of(n.params)):
+            out.append(f"{n.name}: module {n.module} needs the wall clock or a device of its own (a CAN bus, a socket)")
+    return out
+
+
+def check_inproc(desc: LaunchDescription) -> None:
+    """LaunchError naming every node (and the clock) that cannot run in one process."""
+    found = refusals(desc)
+    if found:
+        raise LaunchError(desc.file, "launch.executor", "cannot run in one process (--inproc): " + "; ".join(found)
+                          + "; run it without --inproc (one process per node)")
+
+
+def _last_error() -> str:
+    return "".join(traceback.format_exception_only(*sys.exc_info()[:2])).strip()
+
+
+class InprocLauncher(Launcher):
+    """Runs a launch description in this process; the run directory, graph.json, summary and post-run step
+    are the multi-process launcher's."""
+
+    executor = "inproc"
+
+    def __init__(self, desc: LaunchDescription, run_dir: str, quiet: bool = False, **_process_options):
+        check_inproc(desc)
+        super().__init__(desc, run_dir, transport="inproc", console=False, quiet=quiet)
+        self.time = SimulatedTime()
+        self.bus = InprocBus(self.time)
+        self.slots = [_Slot(i, c) for i, c in enumerate(self.children)]
+        self._stopping = False
+
+    def _log_path(self, c, stream: str) -> str:
+        return os.path.join(self.run_dir, "logs", f"inproc.{stream}")  # one process: one stdout, one stderr
+
+    # -- one node --------------------------------------------------------
+    def _fail(self, slot: _Slot) -> None:
+        """The node raised outside its handlers (set-up, on_ready, on_start, teardown): it exits with 1."""
+        slot.node.info = _last_error()
+        print(f"[{slot.node.name}] " + traceback.format_exc(), file=sys.stderr)
+        self._end(slot, 1)
+
+    def _construct(self, slot: _Slot) -> bool:
+        c = slot.child
+        c.proc = _Process()
+        c.started_at = time.monotonic()
+        try:
+            config = NodeConfig.load(self._config_path(c))  # what a node process would load
+            cls = find_node_class(importlib.import_module(config.module))
+            slot.node = cls(config, transport=InprocTransport(self.bus, slot))
+        except Exception:
+            c.start_error = f"cannot construct {c.spec.module}: {_last_error()}"
+            print(f"[{c.spec.name}] " + traceback.format_exc(), file=sys.stderr)
+            c.proc = None
+            return False
+        slot.alive = True
+        return True
+
+    def _setup(self, slot: _Slot) -> None:
+        node = slot.node
+        try:
+            node.setup()
+            if node._readers:
+                raise RuntimeError("reads file descriptors of its own (add_reader): it cannot run in one process")
+            node.publish_status()
+        except Exception:
+            self._fail(slot)
+
+    def _ready(self, slot: _Slot) -> bool:
+        node = slot.node
+        try:
+            if not node._wired():
+                return False
+            node.state = "ready"
+            node.on_ready()
+            node.publish_status()
+        except Exception:
+            self._fail(slot)
+        return True
+
+    def _wake(self, slot: _Slot) -> None:
+        node = slot.node
+        try:
+            quiet = node._quiet
+            if quiet is not None and quiet.inbox:
+                node._dispatch(quiet.recv_pending())  # before what woke it: the newest values
+            batch = node._sub.recv_pending()
+            if batch:
+                node._dispatch(batch)
+        except Exception:
+            self._fail(slot)
+            return
+        if node._stop:
+            self._end(slot)
+
+    def _timers(self, slot: _Slot) -> None:
+        node = slot.node
+        try:
+            quiet = node._quiet
+            if quiet is not None and quiet.inbox:
+                node._dispatch(quiet.recv_pending())
+            node._run_timers()
+        except Exception:
+            self._fail(slot)
+            return
+        if node._stop:
+            self._end(slot)
+
+    def _end(self, slot: _Slot, code: int | None = None) -> None:
+        """The node stops (its own request, a failure, or the graph's end): teardown, final status, exit code."""
+        if not slot.alive:
+            return
+        slot.alive = False
+        node, c = slot.node, slot.child
+        node.state = "stopping"
+        if node.drain_on_stop_s > 0 and code is None:
+            with contextlib.suppress(Exception):
+                for sub in (node._quiet, node._sub):
+                    if sub is not None and sub.inbox:
+                        node._dispatch(sub.recv_pending())
+        try:
+            node.teardown()
+        except Exception:
+            node.info = _last_error()
+            print(f"[{node.name}] " + traceback.format_exc(), file=sys.stderr)
+            code = 1
+        with contextlib.suppress(Exception):
+            node.publish_status()
+        for sub in (node._sub, node._quiet):
+            if sub is not None:
+                sub.close()
+        if node._pub is not None:
+            node._pub.close()
+        c.proc.returncode = node.exit_code if code is None else code
+        c.exit_codes.append(c.proc.returncode)
+        if self._stopping:
+            return
+        what = f"exited with code {c.proc.returncode}"
+        self._say(f"[launch] {c.spec.name}: {what}")
+        if c.spec.required:
+            self._stop_reason = f"required node {c.spec.name} {what}"
+            self._exit_code = 1 if c.proc.returncode != 0 else 0
+            self._stopping = True
+        else:
+            self.lost.append({"name": c.spec.name, "exit_code": c.proc.returncode, "at_s": round(self.time.elapsed_s, 3),
+                              "respawned": False, "info": node.info})
+            if not any(s.alive for s in self.slots):
+                failed = [s.child.spec.name for s in self.slots if s.child.exit_codes and s.child.exit_codes[-1] != 0]
+                self._stop_reason = "all nodes exited" + (f" ({', '.join(failed)} with an error)" if failed else "")
+                self._exit_code = 1 if failed else 0
+                self._stopping = True
+
+    # -- the graph -------------------------------------------------------
+    def _deliver(self) -> None:
+        queue = self.bus.run_queue
+        while queue:
+            slot = queue.popleft()
+            slot.queued = False
+            if slot.alive:
+                self._wake(slot)
+
+    def _start(self, control: InprocPublisher) -> None:
+        """Set-up, ready, start: the process loop's first steps, node by node in launch order."""
+        for slot in self.slots:
+            self._setup(slot)  # every node set up before any handles a message, as each process's loop
+        self._deliver()
+        late = [s.child.spec.name for s in self.slots if s.alive and not self._ready(s)]
+        self._deliver()
+        if late:
+            self._say(f"[launch] not every node is wired: {', '.join(late)}; starting anyway")
+        self.write_manifest("running")
+        self._say(f"[launch] graph started in one process" +
+                  (f", running for {self.desc.duration_s:g} s of simulated time" if self.desc.duration_s > 0 else ""))
+        control.publish("graph_control", Event, Event.make(name="start"))
+        self._deliver()
+
+    def _loop(self, stop: dict) -> None:
+        end_ns = self.time.origin_ns + int(self.desc.duration_s * 1e9) if self.desc.duration_s > 0 else None
+        slots = self.slots
+        while not self._stopping:
+            self._deliver()
+            if self._stopping:
+                return
+            if stop["sig"] is not None:
+                self._stop_reason = "interrupted (SIGINT)" if stop["sig"] == signal.SIGINT else "terminated (SIGTERM)"
+                return
+            next_ns = None
+            for slot in slots:
+                if slot.alive:
+                    for t in slot.node._timers:
+                        if t.active and (next_ns is None or t.next_ns < next_ns):
+                            next_ns = t.next_ns
+            if next_ns is None:
+                self._stop_reason = "nothing left to run (no timer, no message)"
+                return
+            if end_ns is not None and next_ns > end_ns:
+                self._stop_reason = f"duration {self.desc.duration_s:g} s of simulated time reached"
+                return
+            self.time.advance(max(next_ns, self.time.now_ns))
+            now = self.time.now_ns
+            for slot in slots:
+                if slot.alive and any(t.active and t.next_ns <= now for t in slot.node._timers):
+                    self._timers(slot)
+
+    def _stop_nodes(self) -> None:
+        """The graph's end: every node still running stops, recorders last (they take the others' last words)."""
+        self._stopping = True
+        for recorders in (False, True):
+            for slot in self.slots:
+                if slot.alive and slot.node.subscribes_all == recorders:
+                    self._end(slot)
+                    self._deliver()
+
+    def run(self) -> int:
+        self._t0 = time.monotonic()
+        self._prepare()
+        control = InprocPublisher(self.bus, self.control_endpoint)
+        status = InprocSubscriber(self.bus, None)  # the launcher's: the summary's counters
+        for ep in self.endpoints.values():
+            status.connect(ep)
+        status.subscribe(STATUS_TOPIC)
+        stop = {"sig": None}
+
+        def on_signal(signum, frame):
+            stop["sig"] = signum
+
+        old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+        cwd, env = os.getcwd(), dict(os.environ)
+        failed = []
+        with open(self._log_path(None, "stderr"), "a") as err, contextlib.redirect_stderr(err):
+            try:
+                os.environ.update({"PHD_RUN_DIR": self.run_dir, "PHD_LAUNCH_CWD": cwd})
+                os.chdir(self.run_dir)  # where node processes run: relative paths of nodes resolve alike
+                failed = [s for s in self.slots if not self._construct(s)]
+                self.write_manifest("starting")
+                if failed:
+                    c = failed[0].child
+                    c.exit_codes.append(127)
+                    self._stop_reason = f"node {c.spec.name} could not be started ({c.start_error})"
+                    self._exit_code = 1
+                else:
+                    self._say(f"[launch] {self.desc.name}: {len(self.children)} nodes in one process, "
+                              f"run directory {self.run_dir}")
+                    self._start(control)
+                    self._loop(stop)
+            finally:
+                self._stop_nodes()
+                self._read_status(status)
+                os.chdir(cwd)
+                os.environ.clear()
+                os.environ.update(env)
+                for s, h in old.items():
+                    signal.signal(s, h)
+                self.ctx.term()
+                self.write_manifest("stopped")
+        failures = [n for n in self.lost if n["exit_code"] != 0]
+        if (failures or self.errors) and self._exit_code == 0:
+            self._exit_code = 1
+        self._summary()
+        if self.desc.post_run and not failed:
+            self._post_run()
+        return self._exit_code
+
+
+def launcher_for(executor: str) -> type[Launcher]:
+    """The launcher class of ``executor`` (one of :data:`EXECUTORS`)."""
+    if executor not in EXECUTORS:
+        raise ValueError(f"unknown executor {executor!r} (one of: {', '.join(EXECUTORS)})")
+    return InprocLauncher if executor == "inproc" else Launcher
