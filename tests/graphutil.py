@@ -27,6 +27,22 @@ def phd(*args: str, timeout: float = 60, cwd: str | None = None) -> subprocess.C
                           timeout=timeout, cwd=cwd or REPO)
 
 
+def run_inproc(launch_file: str, run_dir: str, *arguments: str) -> tuple[int, str]:
+    """A graph run in this process (the in-process executor) without its post-run report: (exit code, stdout)."""
+    import contextlib
+    import io
+
+    from passive_haptics.graph.inproc import InprocLauncher
+    from passive_haptics.graph.launch import load_launch, parse_overrides
+
+    desc = load_launch(launch_file, parse_overrides(list(arguments)), run_dir=run_dir)
+    desc.post_run = []
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        code = InprocLauncher(desc, run_dir).run()
+    return code, out.getvalue()
+
+
 def write(path: str, text: str) -> str:
     os.makedirs(os.path.dirname(path), exist_ok=True)
     with open(path, "w") as fh:

@@ -12,7 +12,7 @@ import os
 import numpy as np
 import pytest
 
-from graphutil import REPO, Graph
+from graphutil import REPO, Graph, run_inproc
 from passive_haptics.device.designs import design
 from passive_haptics.mechanism import forward_kinematics, joint_angles
 from passive_haptics.records.report import load_run
@@ -32,10 +32,15 @@ def run_of(tmp_path_factory, name, experiment, device="sim"):
     if key not in _runs:
         file, *args = EXPERIMENTS[experiment]
         run_dir = str(tmp_path_factory.mktemp(f"{name}-{experiment}-{device}") / "run")
-        with Graph(os.path.join(REPO, "launch", file), run_dir, "clock=lockstep", "seed=2", f"device={device}",
-                   *args, *DESIGN_ARGS[name]) as g:
-            code, out, err = g.wait(timeout=300)
-        assert code == 0, f"{out}\n{err}"
+        launch = os.path.join(REPO, "launch", file)
+        args = ("clock=lockstep", "seed=2", f"device={device}", *args, *DESIGN_ARGS[name])
+        if device == "sim":  # in one process (the same control topics: tests/test_inproc.py)
+            code, out = run_inproc(launch, run_dir, *args)
+            assert code == 0, out
+        else:  # CAN as on the device: one process per node
+            with Graph(launch, run_dir, *args) as g:
+                code, out, err = g.wait(timeout=300)
+            assert code == 0, f"{out}\n{err}"
         _runs[key] = load_run(run_dir)
     return _runs[key]
 

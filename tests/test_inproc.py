@@ -9,7 +9,7 @@ import os
 
 import pytest
 
-from graphutil import REPO, write
+from graphutil import REPO, run_inproc, write
 from passive_haptics.cli import main as phd_main
 from passive_haptics.graph.inproc import InprocLauncher, SIM_ORIGIN_NS, refusals
 from passive_haptics.graph.launch import LaunchError, load_launch
@@ -71,12 +71,10 @@ def tapped(tmp_path_factory):
     base = tmp_path_factory.mktemp("tapped")
     launch = write(str(base / "tapped.toml"), TAPPED.format(launch=os.path.join(REPO, "launch")))
     runs = []
+    assert load_launch(launch).executor == "inproc"
     for i in range(2):
         run_dir = str(base / f"run{i}")
-        desc = load_launch(launch, {}, run_dir=run_dir)
-        desc.post_run = []
-        assert desc.executor == "inproc"
-        assert InprocLauncher(desc, run_dir, quiet=True).run() == 0
+        assert run_inproc(launch, run_dir)[0] == 0
         runs.append(run_dir)
     return runs
 

@@ -76,7 +76,8 @@ def test_local_sweep_rows_match_single_runs_resume_and_failures(tmp_path):
     assert code == 0 and os.path.getmtime(marker) == before
     flaky = tmp_path / "flaky.toml"
     flaky.write_text(FLAKY)
-    code = phd_main(["sweep", str(flaky), "code=0,3,0", "--out", str(tmp_path / "bad"), "--json"])
+    # (a plain executable's exit code: one process per node)
+    code = phd_main(["sweep", str(flaky), "code=0,3,0", "--processes", "--out", str(tmp_path / "bad"), "--json"])
     rows = json.load(open(tmp_path / "bad" / "results.json"))
     assert code == 1 and [r["status"] for r in rows] == ["ok", "failed", "ok"] and "exit code 1" in rows[1]["error"]
     assert rows[0]["penetration_max_m"] == 0.001

@@ -1,7 +1,10 @@
 """The virtual-wall experiment as a real graph: sim device, wall, planner, brake and logger processes.
 
-Lockstep clock (deterministic), one run shared by the tests that read its log;
-the watchdog test runs on the realtime clock and kills the planner by pid.
+Lockstep clock (deterministic), one run shared by the tests that read its log. The tests of the
+experiments' behaviour run the graph in one process (``--inproc``: the same nodes and messages, its
+control topics identical to the multi-process run's, tests/test_inproc.py); the tests of the graph itself
+run one process per node: the watchdog test on the realtime clock, killing the planner by pid, and the
+determinism of a multi-process lockstep run.
 """
 
 import json
@@ -12,7 +15,7 @@ import time
 import numpy as np
 import pytest
 
-from graphutil import REPO, Graph
+from graphutil import REPO, Graph, run_inproc
 from passive_haptics.records.mcaplog import LogReader
 from passive_haptics.records.report import load_run, run_summary
 
@@ -23,8 +26,15 @@ PATH_GUIDANCE = os.path.join(REPO, "launch", "path_guidance.toml")
 WALL_CORNER = os.path.join(REPO, "launch", "wall_corner.toml")
 
 
-def run_graph(launch, run_dir, *args, timeout=180):
-    with Graph(launch, run_dir, *args) as g:
+def run_graph(launch, run_dir, *args, timeout=180, inproc=True, report=False):
+    """One run; in one process and in this one unless ``report`` (``phd launch --inproc``: its report printed)
+    or not ``inproc`` (one process per node)."""
+    if inproc and not report:
+        code, out = run_inproc(launch, run_dir, *args)
+        assert code == 0, out
+        run = load_run(run_dir)
+        return run, run_summary(run_dir, run), out
+    with Graph(launch, run_dir, *args, "--inproc" if inproc else "--processes") as g:
         code, out, err = g.wait(timeout=timeout)
     assert code == 0, f"{out}\n{err}"
     run = load_run(run_dir)
@@ -34,7 +44,7 @@ def run_graph(launch, run_dir, *args, timeout=180):
 @pytest.fixture(scope="module")
 def wall_run(tmp_path_factory):
     run_dir = str(tmp_path_factory.mktemp("vw") / "run")
-    return run_graph(VIRTUAL_WALL, run_dir, "clock=lockstep", "seed=1")
+    return run_graph(VIRTUAL_WALL, run_dir, "clock=lockstep", "seed=1", report=True)
 
 
 def node_params(run, suffix):
@@ -111,7 +121,8 @@ def test_every_command_traces_to_its_state_without_gaps(wall_run):
     states = js["stamp_ns"].tolist()
     assert wc["source_stamp_ns"].tolist() == states  # one contact per state, in order
     assert bc["source_stamp_ns"].tolist() == states  # one command per state, in order (lockstep)
-    from_states = [s for s in bd["source_stamp_ns"].tolist() if s in set(states)]
+    state_set = set(states)
+    from_states = [s for s in bd["source_stamp_ns"].tolist() if s in state_set]
     assert from_states == states  # every state reached the brake drivers
     for topic in ("joint_state", "wall_contact", "brake_command", "brake_drive", "device_truth"):
         seq = d[topic]["seq"]
@@ -176,8 +187,8 @@ def test_wall_corner_renders_both_walls(tmp_path):
 
 
 def test_lockstep_runs_are_deterministic_for_a_seed(tmp_path):
-    a, sa, _ = run_graph(VIRTUAL_WALL, str(tmp_path / "a"), "clock=lockstep", "seed=4", "sim_duration=2.0")
-    b, sb, _ = run_graph(VIRTUAL_WALL, str(tmp_path / "b"), "clock=lockstep", "seed=4", "sim_duration=2.0")
+    a, sa, _ = run_graph(VIRTUAL_WALL, str(tmp_path / "a"), "clock=lockstep", "seed=4", "sim_duration=2.0", inproc=False)
+    b, sb, _ = run_graph(VIRTUAL_WALL, str(tmp_path / "b"), "clock=lockstep", "seed=4", "sim_duration=2.0", inproc=False)
     for s in (sa, sb):
         assert s["lockstep_timeouts"] == 0 and not s["watchdog_releases"], s["node_counters"]
     for topic, field in (("device_truth", "endpoint_m"), ("device_truth", "brake_torque_N_m"),
@@ -188,7 +199,8 @@ def test_lockstep_runs_are_deterministic_for_a_seed(tmp_path):
 MOVING_WALL = """
 [launch]
 name = "moving_wall"
-clock = "realtime"
+clock = "lockstep"
+executor = "inproc"  # the scene moves on simulated time: the same run every time
 
 [params]
 link_lengths_m = [0.3, 0.3]
@@ -224,10 +236,8 @@ def test_a_moving_wall_reaches_the_planner_through_the_scene(tmp_path):
     launch = tmp_path / "moving_wall.toml"
     launch.write_text(MOVING_WALL.format(sim=os.path.join(REPO, "launch", "devices", "sim.toml")))
     run_dir = str(tmp_path / "run")
-    with Graph(str(launch), run_dir) as g:
-        code, out, err = g.wait(timeout=120)
-    assert code == 0, f"{out}\n{err}"
-    wc = load_run(run_dir)["data"]["wall_contact"]
+    run, _, _ = run_graph(str(launch), run_dir)
+    wc = run["data"]["wall_contact"]
     scenes = [m for _, _, m in LogReader(os.path.join(run_dir, "log.mcap")).messages(["scene"])]
     versions = [m["scene_version"] for m in scenes]
     assert versions == sorted(versions) and versions[-1] > 2 and any(m["moving"] for m in scenes)  # republished while it moved

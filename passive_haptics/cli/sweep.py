@@ -93,9 +93,9 @@ def _run_local(args, todo: list, fixed: dict):
     def one(p):
         run_dir = os.path.join(args.out, "points", p.name)
         sw.clean_point_dir(run_dir)
-        return sw.run_point(os.path.abspath(args.file), p, run_dir, fixed)
+        return sw.run_point(os.path.abspath(args.file), p, run_dir, fixed, inproc=not args.processes)
 
-    with ThreadPoolExecutor(max_workers=args.jobs) as pool:  # each run is its own process tree
+    with ThreadPoolExecutor(max_workers=args.jobs) as pool:  # each run is a process (tree) of its own
         for fut in as_completed([pool.submit(one, p) for p in todo]):
             yield fut.result()
 
@@ -111,7 +111,7 @@ def _run_dask(args, todo: list, fixed: dict):
     except OSError as exc:
         raise CliError(f"--scheduler {args.scheduler}: cannot connect ({exc})") from None
     try:
-        futures = {client.submit(sw.run_on_worker, text, name, p, fixed, pure=False): p for p in todo}
+        futures = {client.submit(sw.run_on_worker, text, name, p, fixed, not args.processes, pure=False): p for p in todo}
         for fut in dask_completed(futures):
             p = futures[fut]
             run_dir = os.path.join(args.out, "points", p.name)
@@ -150,7 +150,8 @@ def register_sweep(subparsers) -> None:
         "sweep", help="run a launch file over a grid of argument values (lockstep), one row of figures per run",
         description="Run FILE on the lockstep clock for every combination of the swept arguments "
                     "(name=v1,v2,... or name=start:stop:step; name=v is passed to every run), each in its own "
-                    "run directory under --out/points/. Writes results.csv and results.json (the report's figures "
+                    "run directory under --out/points/, each in one process (phd launch --inproc; --processes: one "
+                    "process per node). Writes results.csv and results.json (the report's figures "
                     "of merit per point). Points already done are skipped; a failing point is recorded and the sweep "
                     "goes on (exit code 1 at the end). Local runs by default (--jobs at a time); --scheduler hands the "
                     "points to a Dask cluster (pip install 'passive-haptics[cluster]'). See docs/sweeps.md.")
@@ -159,6 +160,8 @@ def register_sweep(subparsers) -> None:
     p.add_argument("--seeds", metavar="N-M", help="run every point with these seeds (0-9, 3, 1,4,7): a 'seed' column")
     p.add_argument("--jobs", type=int_at_least(1), default=max(1, (os.cpu_count() or 2) // 2),
                    help="runs at a time on this machine (default: half the cores)")
+    p.add_argument("--processes", action="store_true",
+                   help="run each point with one process per node (the graph as on the device) instead of in one process")
     p.add_argument("--scheduler", metavar="ADDRESS", help="a Dask scheduler (tcp://HOST:8786): run the points on its workers")
     p.add_argument("--out", required=True, metavar="DIR", help="output directory (results and one run directory per point)")
     p.add_argument("--plot", metavar="FILE.png", help="each figure of merit against each swept argument")

@@ -61,6 +61,7 @@ from passive_haptics.graph.node import STATUS_TOPIC, NodeConfig, find_node_class
 from passive_haptics.graph.transport import Transport
 from passive_haptics.messages import Event
 
+_SNDMORE = int(zmq.SNDMORE)  # a plain int: pyzmq's enum arithmetic costs more than the handover itself
 SIM_ORIGIN_NS = 1_000_000_000  # simulated time at the start (not 0: a stamp of 0 reads as none)
 
 
@@ -153,7 +154,7 @@ class _Handover:
         self.endpoint = endpoint
 
     def send(self, data: bytes, flags: int = 0) -> None:
-        if flags & zmq.SNDMORE:
+        if flags & _SNDMORE:
             self._frame = data
         else:
             self.bus.send(self.endpoint, self._frame, data)

@@ -1,7 +1,8 @@
 """Parameter sweeps: one launch file run over the cartesian product of argument values, one row per run.
 
 A *point* is one assignment of the swept launch arguments (and a seed); each
-point is one lockstep run of the launch file in a run directory of its own
+point is one lockstep run of the launch file (in one process, ``phd launch
+--inproc``, unless ``inproc`` is False: one process per node) in a run directory of its own
 under the sweep's output directory, named by the point (``stiffness=4000,seed=1``).
 A finished point leaves ``point.json`` (its arguments, status and figures of
 merit) in that directory, so running the same sweep again skips it: a sweep
@@ -151,11 +152,12 @@ def phd_command() -> list[str]:
 
 
 def run_point(launch_file: str, point: Point, run_dir: str, fixed: dict[str, str] | None = None,
-              timeout_s: float = 600.0) -> dict:
-    """Run one point (lockstep clock) in ``run_dir`` and return its row; the row is also written to point.json."""
+              timeout_s: float = 600.0, inproc: bool = True) -> dict:
+    """Run one point (lockstep clock; in one process unless ``inproc`` is False) in ``run_dir`` and return its
+    row; the row is also written to point.json."""
     args = {**(fixed or {}), **point.as_dict()}
     cmd = phd_command() + ["launch", launch_file, "clock=lockstep", *(f"{k}={v}" for k, v in args.items()),
-                           "--run-dir", run_dir, "--quiet", "--no-console"]
+                           "--run-dir", run_dir, "--quiet", "--no-console", "--inproc" if inproc else "--processes"]
     row: dict[str, Any] = {"point": point.name, **point.as_dict(), "status": "ok", "error": ""}
     try:
         proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout_s)
@@ -188,7 +190,8 @@ def finished_row(run_dir: str) -> dict | None:
         return None
 
 
-def run_on_worker(launch_text: dict[str, str], launch_name: str, point: Point, fixed: dict[str, str]) -> tuple[dict, dict]:
+def run_on_worker(launch_text: dict[str, str], launch_name: str, point: Point, fixed: dict[str, str],
+                  inproc: bool = True) -> tuple[dict, dict]:
     """A point on a Dask worker: the launch files travel with it (name -> text, relative paths kept), the run
     happens in a temporary directory, and the row comes back with the run directory's files (base64)."""
     with tempfile.TemporaryDirectory(prefix="phd-sweep-") as tmp:
@@ -198,7 +201,7 @@ def run_on_worker(launch_text: dict[str, str], launch_name: str, point: Point, f
             with open(path, "w") as fh:
                 fh.write(text)
         run_dir = os.path.join(tmp, "run")
-        row = run_point(os.path.join(tmp, "launch", launch_name), point, run_dir, fixed)
+        row = run_point(os.path.join(tmp, "launch", launch_name), point, run_dir, fixed, inproc=inproc)
         files = {}
         for root, _, names in os.walk(run_dir):
             for n in names:

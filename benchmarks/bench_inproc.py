@@ -1,0 +1,143 @@
+"""One launch file on both executors in one run: one process per node (lockstep) versus ``--inproc``.
+
+    python benchmarks/bench_inproc.py [--launch launch/virtual_wall.toml] [--repeat 1] [--profile] [--json] [name=value ...]
+
+Each executor runs the launch file on the lockstep clock (seed 3 unless given)
+with the logger and without it (the logger's node left out of the resolved
+description, its subscriptions with it), in a fresh run directory, the
+post-run report left out: the wall time is the graph's, from the launcher's
+start (processes spawned, or nodes constructed) to its last node stopped.
+Simulated seconds are the device's (``sim_duration``). Printed per
+configuration: wall time, simulated seconds per wall second, and the ratio of
+the in-process to the multi-process rate; the target (issue 11) is ≥ 10× with
+the logger on. Runs are interleaved (processes, inproc, processes, ...) and
+the medians are reported.
+
+``--profile``: one more in-process run with the logger under cProfile; prints
+the functions with the most own time and the cost per device tick (µs), which
+is where ``docs/performance.md``'s "where the time goes" comes from.
+
+Every process it starts it stops (the launcher does, by pid); the temp dir is
+removed unless ``--keep``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import cProfile
+import io
+import json
+import os
+import pstats
+import shutil
+import statistics
+import sys
+import tempfile
+import time
+
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, REPO)
+
+from passive_haptics.graph.inproc import InprocLauncher  # noqa: E402
+from passive_haptics.graph.launch import load_launch, parse_overrides  # noqa: E402
+from passive_haptics.graph.launcher import Launcher  # noqa: E402
+
+EXECUTORS = {"processes": Launcher, "inproc": InprocLauncher}
+
+
+def description(launch: str, overrides: dict, run_dir: str, logger: bool):
+    desc = load_launch(launch, overrides, run_dir=run_dir)
+    desc.post_run = []
+    if not logger:
+        gone = {n.name for n in desc.nodes if n.module.endswith(".logger")}
+        desc.nodes = [n for n in desc.nodes if n.name not in gone]
+        for t in desc.topics.values():
+            t["subscribers"] = [s for s in t["subscribers"] if s not in gone]
+    return desc
+
+
+def one_run(executor: str, launch: str, overrides: dict, tmp: str, logger: bool, tag: str) -> float:
+    run_dir = os.path.join(tmp, tag)
+    desc = description(launch, overrides, run_dir, logger)
+    t0 = time.perf_counter()
+    code = EXECUTORS[executor](desc, run_dir, quiet=True, console=False).run()
+    wall = time.perf_counter() - t0
+    if code != 0:
+        sys.exit(f"{tag}: the run failed (exit code {code}); see {run_dir}")
+    return wall
+
+
+def profile_run(launch: str, overrides: dict, tmp: str, sim_s: float, rate_hz: float, top: int) -> dict:
+    run_dir = os.path.join(tmp, "profile")
+    desc = description(launch, overrides, run_dir, True)
+    prof = cProfile.Profile()
+    prof.enable()
+    InprocLauncher(desc, run_dir, quiet=True, console=False).run()
+    prof.disable()
+    out = io.StringIO()
+    stats = pstats.Stats(prof, stream=out).sort_stats("tottime")
+    stats.print_stats(top)
+    ticks = sim_s * rate_hz
+    total = sum(v[2] for v in stats.stats.values())
+    return {"ticks": ticks, "us_per_tick": total / ticks * 1e6, "table": out.getvalue()}
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("arguments", nargs="*", metavar="name=value", help="launch-file arguments")
+    ap.add_argument("--launch", default=os.path.join(REPO, "launch", "virtual_wall.toml"))
+    ap.add_argument("--repeat", type=int, default=1, help="runs per configuration (medians reported)")
+    ap.add_argument("--profile", action="store_true", help="profile one in-process run (logger on)")
+    ap.add_argument("--top", type=int, default=25, help="functions shown by --profile")
+    ap.add_argument("--json", action="store_true")
+    ap.add_argument("--keep", action="store_true", help="keep the run directories")
+    a = ap.parse_args(argv)
+    overrides = {"seed": "3", **parse_overrides(a.arguments), "clock": "lockstep"}
+    probe = load_launch(a.launch, overrides)
+    sim_s, rate_hz = float(probe.args.get("sim_duration", 0.0)), probe.rate_hz
+    if not sim_s > 0:
+        sys.exit("the launch file must stop itself: give sim_duration=SECONDS")
+    tmp = tempfile.mkdtemp(prefix="phd-bench-inproc-")
+    walls: dict[tuple, list[float]] = {}
+    try:
+        for i in range(a.repeat):
+            for logger in (True, False):
+                for executor in EXECUTORS:
+                    tag = f"{executor}-{'logger' if logger else 'nologger'}-{i}"
+                    walls.setdefault((executor, logger), []).append(one_run(executor, a.launch, overrides, tmp, logger, tag))
+        rows = []
+        for logger in (True, False):
+            row = {"logger": logger}
+            for executor in EXECUTORS:
+                wall = statistics.median(walls[(executor, logger)])
+                row[executor] = {"wall_s": wall, "sim_s_per_wall_s": sim_s / wall}
+            row["ratio"] = row["processes"]["wall_s"] / row["inproc"]["wall_s"]
+            rows.append(row)
+        prof = profile_run(a.launch, overrides, tmp, sim_s, rate_hz, a.top) if a.profile else None
+    finally:
+        if a.keep:
+            print(f"run directories kept in {tmp}", file=sys.stderr)
+        else:
+            shutil.rmtree(tmp, ignore_errors=True)
+    result = {"launch": os.path.relpath(a.launch, REPO), "arguments": overrides, "sim_s": sim_s, "repeat": a.repeat,
+              "rows": rows, "profile_us_per_tick": prof and prof["us_per_tick"]}
+    if a.json:
+        print(json.dumps(result, indent=1))
+        return 0
+    print(f"{result['launch']} {' '.join(f'{k}={v}' for k, v in overrides.items())}: {sim_s:g} s simulated, "
+          f"median of {a.repeat} run(s)")
+    print(f"  {'logger':<7} {'processes wall':>15} {'sim s/wall s':>13} {'inproc wall':>12} {'sim s/wall s':>13} {'ratio':>7}")
+    for r in rows:
+        p, q = r["processes"], r["inproc"]
+        print(f"  {'on' if r['logger'] else 'off':<7} {p['wall_s']:>13.2f} s {p['sim_s_per_wall_s']:>13.2f} "
+              f"{q['wall_s']:>10.2f} s {q['sim_s_per_wall_s']:>13.2f} {r['ratio']:>6.1f}×")
+    met = rows[0]["ratio"] >= 10
+    print(f"  target ≥ 10× with the logger: {'met' if met else 'NOT met'} ({rows[0]['ratio']:.1f}×)")
+    if prof:
+        print(f"\nprofile (in-process, logger on): {prof['us_per_tick']:.0f} µs of profiled time per device tick "
+              f"({prof['ticks']:.0f} ticks)\n{prof['table']}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
