@@ -8,8 +8,10 @@ description, its subscriptions with it), in a fresh run directory, the
 post-run report left out: the wall time is the graph's, from the launcher's
 start (processes spawned, or nodes constructed) to its last node stopped.
 Simulated seconds are the device's (``sim_duration``). Printed per
-configuration: wall time, simulated seconds per wall second, and the ratio of
-the in-process to the multi-process rate; the target (issue 11) is ≥ 10× with
+configuration: wall time, simulated seconds per wall second, CPU time (this
+process and the node processes it reaped, user and system: less sensitive to
+the other load of a shared machine than the wall time), and the ratios of the
+multi-process to the in-process figures; the target (issue 11) is ≥ 10× with
 the logger on. Runs are interleaved (processes, inproc, processes, ...) and
 the medians are reported.
 
@@ -29,6 +31,7 @@ import io
 import json
 import os
 import pstats
+import resource
 import shutil
 import statistics
 import sys
@@ -43,6 +46,23 @@ from passive_haptics.graph.launch import load_launch, parse_overrides  # noqa: E
 from passive_haptics.graph.launcher import Launcher  # noqa: E402
 
 EXECUTORS = {"processes": Launcher, "inproc": InprocLauncher}
+# where the profiled time goes, by the project file a function is in (numpy and builtins: their nearest
+# project caller's): the first matching prefix of the path relative to the repository names the share
+SHARES = (
+    ("passive_haptics/device/", "device physics, sensors, hand"),
+    ("nodes/sim_device.py", "device physics, sensors, hand"),
+    ("nodes/planner.py", "planner: contact, force approximation"),
+    ("passive_haptics/mechanism/", "planner: contact, force approximation"),
+    ("passive_haptics/environment/", "planner: contact, force approximation"),
+    ("passive_haptics/parameters.py", "planner: contact, force approximation"),
+    ("nodes/brake.py", "brake node, watchdog, calibration"),
+    ("nodes/wall.py", "wall node (scene)"),
+    ("messages/", "messages: make, validate, encode, decode"),
+    ("passive_haptics/graph/bus.py", "messages: make, validate, encode, decode"),
+    ("nodes/logger.py", "logger: framing check, MCAP write"),
+    ("passive_haptics/records/", "logger: framing check, MCAP write"),
+    ("passive_haptics/graph/", "runtime: dispatch, timers, scheduler, handover"),
+)
 
 
 def description(launch: str, overrides: dict, run_dir: str, logger: bool):
@@ -56,15 +76,22 @@ def description(launch: str, overrides: dict, run_dir: str, logger: bool):
     return desc
 
 
-def one_run(executor: str, launch: str, overrides: dict, tmp: str, logger: bool, tag: str) -> float:
+def _cpu_s() -> float:
+    """CPU time of this process and of its reaped children (the node processes), user and system."""
+    return sum(r.ru_utime + r.ru_stime for r in (resource.getrusage(resource.RUSAGE_SELF),
+                                                 resource.getrusage(resource.RUSAGE_CHILDREN)))
+
+
+def one_run(executor: str, launch: str, overrides: dict, tmp: str, logger: bool, tag: str) -> tuple[float, float]:
+    """(wall s, CPU s) of one run."""
     run_dir = os.path.join(tmp, tag)
     desc = description(launch, overrides, run_dir, logger)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), _cpu_s()
     code = EXECUTORS[executor](desc, run_dir, quiet=True, console=False).run()
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, _cpu_s() - c0
     if code != 0:
         sys.exit(f"{tag}: the run failed (exit code {code}); see {run_dir}")
-    return wall
+    return wall, cpu
 
 
 def profile_run(launch: str, overrides: dict, tmp: str, sim_s: float, rate_hz: float, top: int) -> dict:
@@ -79,7 +106,24 @@ def profile_run(launch: str, overrides: dict, tmp: str, sim_s: float, rate_hz: f
     stats.print_stats(top)
     ticks = sim_s * rate_hz
     total = sum(v[2] for v in stats.stats.values())
-    return {"ticks": ticks, "us_per_tick": total / ticks * 1e6, "table": out.getvalue()}
+    shares: dict[str, float] = {}
+    for func, (_, _, tottime, _, callers) in stats.stats.items():
+        share = _share_of(func, callers, stats.stats)
+        shares[share] = shares.get(share, 0.0) + tottime
+    per_tick = {k: v / ticks * 1e6 for k, v in sorted(shares.items(), key=lambda kv: -kv[1])}
+    return {"ticks": ticks, "us_per_tick": total / ticks * 1e6, "shares_us_per_tick": per_tick, "table": out.getvalue()}
+
+
+def _share_of(func, callers, table, depth: int = 0) -> str:
+    """The share a function's own time counts in: its file's, or (outside the project) its main caller's."""
+    path = os.path.relpath(func[0], REPO) if func[0].startswith(REPO) else ""
+    for prefix, share in SHARES:
+        if path.startswith(prefix):
+            return share
+    if path or not callers or depth > 8:
+        return "other (start-up, imports, threads)"
+    caller = max(callers, key=lambda c: callers[c][3])  # the caller that spent the most time in it
+    return _share_of(caller, table.get(caller, (0, 0, 0, 0, {}))[4], table, depth + 1)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -99,19 +143,24 @@ def main(argv: list[str] | None = None) -> int:
         sys.exit("the launch file must stop itself: give sim_duration=SECONDS")
     tmp = tempfile.mkdtemp(prefix="phd-bench-inproc-")
     walls: dict[tuple, list[float]] = {}
+    cpus: dict[tuple, list[float]] = {}
     try:
         for i in range(a.repeat):
             for logger in (True, False):
                 for executor in EXECUTORS:
                     tag = f"{executor}-{'logger' if logger else 'nologger'}-{i}"
-                    walls.setdefault((executor, logger), []).append(one_run(executor, a.launch, overrides, tmp, logger, tag))
+                    wall, cpu = one_run(executor, a.launch, overrides, tmp, logger, tag)
+                    walls.setdefault((executor, logger), []).append(wall)
+                    cpus.setdefault((executor, logger), []).append(cpu)
         rows = []
         for logger in (True, False):
             row = {"logger": logger}
             for executor in EXECUTORS:
                 wall = statistics.median(walls[(executor, logger)])
-                row[executor] = {"wall_s": wall, "sim_s_per_wall_s": sim_s / wall}
+                row[executor] = {"wall_s": wall, "sim_s_per_wall_s": sim_s / wall,
+                                 "cpu_s": statistics.median(cpus[(executor, logger)])}
             row["ratio"] = row["processes"]["wall_s"] / row["inproc"]["wall_s"]
+            row["cpu_ratio"] = row["processes"]["cpu_s"] / row["inproc"]["cpu_s"]
             rows.append(row)
         prof = profile_run(a.launch, overrides, tmp, sim_s, rate_hz, a.top) if a.profile else None
     finally:
@@ -120,22 +169,27 @@ def main(argv: list[str] | None = None) -> int:
         else:
             shutil.rmtree(tmp, ignore_errors=True)
     result = {"launch": os.path.relpath(a.launch, REPO), "arguments": overrides, "sim_s": sim_s, "repeat": a.repeat,
-              "rows": rows, "profile_us_per_tick": prof and prof["us_per_tick"]}
+              "rows": rows, "profile_us_per_tick": prof and prof["us_per_tick"],
+              "profile_shares_us_per_tick": prof and prof["shares_us_per_tick"]}
     if a.json:
         print(json.dumps(result, indent=1))
         return 0
     print(f"{result['launch']} {' '.join(f'{k}={v}' for k, v in overrides.items())}: {sim_s:g} s simulated, "
           f"median of {a.repeat} run(s)")
-    print(f"  {'logger':<7} {'processes wall':>15} {'sim s/wall s':>13} {'inproc wall':>12} {'sim s/wall s':>13} {'ratio':>7}")
+    print(f"  {'logger':<7} {'processes wall':>15} {'sim s/wall s':>13} {'CPU':>7} {'inproc wall':>12} {'sim s/wall s':>13} "
+          f"{'CPU':>7} {'ratio':>7} {'CPU ratio':>10}")
     for r in rows:
         p, q = r["processes"], r["inproc"]
-        print(f"  {'on' if r['logger'] else 'off':<7} {p['wall_s']:>13.2f} s {p['sim_s_per_wall_s']:>13.2f} "
-              f"{q['wall_s']:>10.2f} s {q['sim_s_per_wall_s']:>13.2f} {r['ratio']:>6.1f}×")
+        print(f"  {'on' if r['logger'] else 'off':<7} {p['wall_s']:>13.2f} s {p['sim_s_per_wall_s']:>13.2f} {p['cpu_s']:>5.2f} s "
+              f"{q['wall_s']:>10.2f} s {q['sim_s_per_wall_s']:>13.2f} {q['cpu_s']:>5.2f} s {r['ratio']:>6.1f}× {r['cpu_ratio']:>9.1f}×")
     met = rows[0]["ratio"] >= 10
     print(f"  target ≥ 10× with the logger: {'met' if met else 'NOT met'} ({rows[0]['ratio']:.1f}×)")
     if prof:
         print(f"\nprofile (in-process, logger on): {prof['us_per_tick']:.0f} µs of profiled time per device tick "
-              f"({prof['ticks']:.0f} ticks)\n{prof['table']}")
+              f"({prof['ticks']:.0f} ticks; cProfile roughly doubles it), own time by share:")
+        for share, us in prof["shares_us_per_tick"].items():
+            print(f"  {share:<48} {us:7.1f} µs/tick {100 * us / prof['us_per_tick']:5.1f} %")
+        print(f"\n{prof['table']}")
     return 0
 
 
