@@ -498,18 +498,11 @@ class InprocLauncher(Launcher):
         self._prepare()
         control = InprocPublisher(self.bus, self.control_endpoint)
         status = InprocSubscriber(self.bus, None)  # the launcher's: the summary's counters
-        for ep in self.endpoints.values():
-            status.connect(ep)
+        status.endpoints.update(self.endpoints.values())
         status.subscribe(STATUS_TOPIC)
-        stop = {"sig": None}
-
-        def on_signal(signum, frame):
-            stop["sig"] = signum
-
-        old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
         cwd, env = os.getcwd(), dict(os.environ)
         failed = []
-        with open(self._log_path(None, "stderr"), "a") as err, contextlib.redirect_stderr(err):
+        with open(self._log_path(None, "stderr"), "a") as err, contextlib.redirect_stderr(err), _signal_flag() as stop:
             try:
                 os.environ.update({"PHD_RUN_DIR": self.run_dir, "PHD_LAUNCH_CWD": cwd})
                 os.chdir(self.run_dir)  # where node processes run: relative paths of nodes resolve alike
@@ -531,8 +524,6 @@ class InprocLauncher(Launcher):
                 os.chdir(cwd)
                 os.environ.clear()
                 os.environ.update(env)
-                for s, h in old.items():
-                    signal.signal(s, h)
                 self.ctx.term()
                 self.write_manifest("stopped")
         failures = [n for n in self.lost if n["exit_code"] != 0]
@@ -542,6 +533,18 @@ class InprocLauncher(Launcher):
         if self.desc.post_run and not failed:
             self._post_run()
         return self._exit_code
+
+
+@contextlib.contextmanager
+def _signal_flag():
+    """SIGINT and SIGTERM only set ``["sig"]`` (the scheduler looks between instants); restored after."""
+    stop = {"sig": None}
+    old = {s: signal.signal(s, lambda signum, frame: stop.update(sig=signum)) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield stop
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
 
 
 def launcher_for(executor: str) -> type[Launcher]:
