@@ -52,8 +52,9 @@ def subscribe(manifest: dict, topics, **options) -> Subscription:
 
 # -- phd launch ---------------------------------------------------------------
 def cmd_launch(args) -> int:
+    from passive_haptics.graph.inproc import check_inproc, launcher_for
     from passive_haptics.graph.launch import LaunchError, load_launch, parse_overrides
-    from passive_haptics.graph.launcher import Launcher, default_run_dir
+    from passive_haptics.graph.launcher import default_run_dir
 
     if args.list:
         return _list_experiments(args.json)
@@ -72,6 +73,9 @@ def cmd_launch(args) -> int:
             run_dir = default_run_dir(desc.name, args.runs)
             # ${run_dir} may be used in the file: load again with the path now known
             desc = load_launch(args.file, overrides, run_dir=os.path.abspath(run_dir))
+        desc.executor = "inproc" if args.inproc else "processes" if args.processes else desc.executor
+        if desc.executor == "inproc":
+            check_inproc(desc)  # before anything starts: what cannot run in one process, by name
     except LaunchError as exc:
         print(f"phd launch: error: {exc}", file=sys.stderr)
         return 2
@@ -81,8 +85,8 @@ def cmd_launch(args) -> int:
     if args.bind is not None and args.transport != "tcp":
         raise CliError("--bind: only with --transport tcp (ipc sockets live in the run directory)")
     try:  # the transport against the file's peers (CURVE keys), before anything is created
-        launcher = Launcher(desc, run_dir, transport=args.transport, quiet=args.quiet,
-                            console=False if args.no_console else None, bind=args.bind or "127.0.0.1")
+        launcher = launcher_for(desc.executor)(desc, run_dir, transport=args.transport, quiet=args.quiet,
+                                               console=False if args.no_console else None, bind=args.bind or "127.0.0.1")
     except LaunchError as exc:
         print(f"phd launch: error: {exc}", file=sys.stderr)
         return 2
@@ -476,6 +480,11 @@ def register(sub) -> None:
                    "(on --bind; CURVE-authenticated when it leaves loopback or the file names a key pair)")
     p.add_argument("--bind", metavar="ADDRESS", help="with --transport tcp: the address the nodes' publishers bind "
                    "(default 127.0.0.1; another host's peers need this host's address; 0.0.0.0 for every interface)")
+    executor = p.add_mutually_exclusive_group()
+    executor.add_argument("--inproc", action="store_true",
+                          help="every node in this process on simulated lockstep time (fast, reproducible; docs/launch.md)")
+    executor.add_argument("--processes", action="store_true",
+                          help="one process per node, whatever the file's [launch] executor says (the default)")
     p.add_argument("--dry-run", action="store_true", help="check the file and print the wiring; start nothing")
     p.add_argument("--show-args", action="store_true", help="print the file's arguments and exit")
     p.add_argument("--list", action="store_true", help="list the packaged experiments with their descriptions")

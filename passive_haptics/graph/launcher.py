@@ -160,6 +160,8 @@ def check_transport(desc: LaunchDescription, transport: str, bind: str, curve_on
 
 
 class Launcher:
+    executor = "processes"  # graph.json's record of how the graph ran (graph.inproc: "inproc")
+
     def __init__(self, desc: LaunchDescription, run_dir: str, transport: str = "ipc", console: bool | None = None,
                  quiet: bool = False, bind: str = "127.0.0.1"):
         self.desc = desc
@@ -199,7 +201,10 @@ class Launcher:
         os.chmod(self.run_dir, 0o700)
         for sub in ("logs", "config"):
             os.makedirs(os.path.join(self.run_dir, sub), exist_ok=True)
-        if self.transport == "ipc":
+        if self.transport == "inproc":  # every node in this process (graph.inproc): endpoints only name publishers
+            self.control_endpoint = "inproc://_launcher"
+            self.endpoints = {c.spec.name: f"inproc://{c.spec.name}" for c in self.children if not c.spec.is_exec}
+        elif self.transport == "ipc":
             candidate = os.path.join(self.run_dir, "ipc")
             longest = max([len(c.spec.name) for c in self.children] + [8])
             if len(candidate) + longest + 8 <= 100:
@@ -306,6 +311,7 @@ class Launcher:
                       "allowed": [p["public_key"] for p in self.desc.curve.get("allowed", [])],
                       "insecure_plain_tcp": bool(self.desc.curve.get("insecure_plain_tcp")),
                       "config": self.curve},  # paths only (graph.json is in the 0700 run directory): for phd's tools
+            "executor": self.executor,
             "control_endpoint": self.control_endpoint,
             "duration_s": self.desc.duration_s,
             "clock": {"clock": self.desc.clock, "rate_hz": self.desc.rate_hz,
