@@ -119,20 +119,28 @@ class Graph:
                 os.kill(pid, signal.SIGKILL)
 
 
-def node_status(endpoint: str, node: str, timeout: float = 10, predicate=lambda s: True) -> dict:
-    """The first NodeStatus of ``node`` read from its endpoint that satisfies ``predicate``."""
+def first_message(endpoint: str, topic: str, mtype, timeout: float = 10, predicate=lambda m: True,
+                  what: str = "") -> dict:
+    """The first message on ``topic`` read from ``endpoint`` (decoded as ``mtype``) that satisfies ``predicate``:
+    what a test waits on instead of sleeping for a guessed time."""
     ctx = zmq.Context.instance()
     sub = Subscriber(ctx)
     sub.connect(endpoint)
-    sub.subscribe("node_status")
+    sub.subscribe(topic)
     try:
         end = time.monotonic() + timeout
         while time.monotonic() < end:
             if sub.sock.poll(100):
                 for _, payload in sub.recv_pending():
-                    msg = decode(payload, NodeStatus)
-                    if msg["node"] == node and predicate(msg):
+                    msg = decode(payload, mtype)
+                    if predicate(msg):
                         return msg
-        raise AssertionError(f"no matching node_status from {node} within {timeout} s")
+        raise AssertionError(f"no matching {what or topic} within {timeout} s")
     finally:
         sub.close()
+
+
+def node_status(endpoint: str, node: str, timeout: float = 10, predicate=lambda s: True) -> dict:
+    """The first NodeStatus of ``node`` read from its endpoint that satisfies ``predicate``."""
+    return first_message(endpoint, "node_status", NodeStatus, timeout, lambda s: s["node"] == node and predicate(s),
+                         what=f"node_status from {node}")

@@ -156,8 +156,11 @@ def test_brake_releases_while_a_driver_stops_reporting(tmp_path):
         report(0)
         command()
         assert not node.watchdog.released and node.current[0] > 0
-        time.sleep(0.08)  # the driver board goes quiet
-        node.check_watchdog()
+        # the driver board goes quiet: its status timeout (50 ms) passes, whatever the machine's load
+        end = time.monotonic() + 10.0
+        while not node.watchdog.released and time.monotonic() < end:
+            time.sleep(0.005)
+            node.check_watchdog()
         assert node.watchdog.released and node.watchdog.reason == "driver_lost" and node.counters["driver_status_timeouts"] == 1
         command()
         assert node.watchdog.released and node.current == [0.0, 0.0]  # no command applies while it is silent

@@ -259,8 +259,7 @@ def test_node_fed_garbage_keeps_running_and_counts(tmp_path):
                 [frame, b"x", b"y"],  # three frames
             ]
             for frames in bad:
-                pub.send_multipart(frames)
-                time.sleep(0.02)  # one by one: the relay acts on the newest only, so space them
+                pub.send_multipart(frames)  # keep_all: the relay decodes every one, however close together
             pub.send_multipart([frame, js(q_rad=[0.5, 0.6])])
             endpoint = next(n["endpoint"] for n in manifest["nodes"] if n["name"] == "relay")
             st = node_status(endpoint, "relay", predicate=lambda s: s["counters"]["decode_errors"] >= len(bad) and s["counters"]["received"] >= 1)

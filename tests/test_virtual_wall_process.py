@@ -7,12 +7,12 @@ the watchdog test runs on the realtime clock and kills the planner by pid.
 import json
 import os
 import signal
-import time
 
 import numpy as np
 import pytest
 
-from graphutil import REPO, Graph
+from graphutil import REPO, Graph, first_message
+from passive_haptics.messages import BrakeStatus
 from passive_haptics.records.mcaplog import LogReader
 from passive_haptics.records.report import load_run, run_summary
 
@@ -139,8 +139,11 @@ def test_fig7a_locks_without_the_guard_and_the_guard_frees_it(tmp_path):
 def test_killing_the_planner_releases_the_brakes_through_the_watchdog(tmp_path):
     run_dir = str(tmp_path / "run")
     with Graph(VIRTUAL_WALL, run_dir, "clock=realtime", "sim_duration=4.0") as g:
-        g.wait_running()
-        time.sleep(2.3)  # the hand presses on the wall from about 1 s of simulated time on
+        manifest = g.wait_running()
+        # the hand presses on the wall from about 1 s of simulated time on: wait until the brakes hold
+        brake_endpoint = next(n["endpoint"] for n in manifest["nodes"] if n["name"] == "brake")
+        first_message(brake_endpoint, "brake_status", BrakeStatus, timeout=30, what="engaged brakes",
+                      predicate=lambda m: not m["released"] and max(m["current_A"]) > 0.0)
         planner = g.node_pid("planner")
         os.kill(planner, signal.SIGKILL)
         code, out, err = g.wait(timeout=60)
