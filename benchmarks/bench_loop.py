@@ -107,22 +107,28 @@ RECORD = struct.Struct("<BqI")  # topic index, receipt time, payload length
 
 
 class CpuSampler:
-    """CPU time of a set of processes (utime + stime from /proc), sampled while they run."""
+    """CPU time of a set of processes (utime + stime from /proc), sampled while they run; their resident
+    memory (RSS, bytes) at each sample in ``rss``."""
 
     def __init__(self):
         self.samples: list[tuple[int, dict]] = []
+        self.rss: list[tuple[int, dict]] = []
         self.tick = os.sysconf("SC_CLK_TCK")
+        self.page_bytes = os.sysconf("SC_PAGE_SIZE")
 
     def sample(self, pids: dict[str, int]) -> None:
-        vals = {}
+        vals, rss = {}, {}
         for name, pid in pids.items():
             try:
                 with open(f"/proc/{pid}/stat") as fh:
                     f = fh.read().rsplit(")", 1)[1].split()
                 vals[name] = (int(f[11]) + int(f[12])) / self.tick
+                rss[name] = int(f[21]) * self.page_bytes
             except (OSError, IndexError, ValueError):
                 pass
-        self.samples.append((time.monotonic_ns(), vals))
+        now = time.monotonic_ns()
+        self.samples.append((now, vals))
+        self.rss.append((now, rss))
 
     def watch(self, proc: subprocess.Popen, pids, timeout_s: float, period_s: float = 0.25) -> None:
         """Sample ``pids()`` until ``proc`` exits; TimeoutExpired after ``timeout_s``."""
@@ -206,13 +212,15 @@ def phd_command() -> list[str]:
     return [exe] if os.path.exists(exe) else [sys.executable, "-c", "from passive_haptics.cli import main; main()"]
 
 
-def run_ours(rate_hz: float, seconds: float, tmp: str, tag: str, extra: list[str] = ()) -> tuple[dict, dict, str]:
-    """One experiment run (``extra``: more launch arguments); (columns of the control topics, CPU per node, log path)."""
+def run_ours(rate_hz: float, seconds: float, tmp: str, tag: str, extra: list[str] = (),
+             cpu: CpuSampler | None = None) -> tuple[dict, dict, str]:
+    """One experiment run (``extra``: more launch arguments); (columns of the control topics, CPU per node, log path).
+    ``cpu``: the sampler to fill (its RSS samples too), else a fresh one."""
     run_dir = os.path.join(tmp, f"ours-{tag}")
     cmd = phd_command() + ["launch", experiment_file(rate_hz, tmp), "clock=realtime", f"sim_duration={seconds}",
                            *extra, "--run-dir", run_dir, "--no-console", "--quiet"]
     proc = subprocess.Popen(cmd, start_new_session=True)
-    cpu, pids = CpuSampler(), {}
+    cpu, pids = cpu or CpuSampler(), {}
 
     def node_pids() -> dict:
         if not pids:
