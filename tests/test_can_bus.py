@@ -57,9 +57,7 @@ def test_two_virtual_buses_exchange_frames_through_drain():
         sent = frame_set(50)
         for m in sent:
             a.send(m)
-        t = time.perf_counter()
-        got = drain(b)
-        assert time.perf_counter() - t < 0.5
+        got = drain(b)  # what is queued, at once (a blocking drain would hit the test's timeout)
         same_frames(got, sent)
         assert all(m.timestamp > 1e9 for m in got)  # the bus stamps Unix time
         assert drain(a) == [] and drain(b) == []   # not its own frames; nothing left; never blocks
@@ -148,10 +146,13 @@ def test_two_remote_clients_exchange_frames(server):
         for m in back:
             b.send(m)
         same_frames(collect(a, len(back)), back)
-        time.sleep(0.05)
-        t = time.perf_counter()
-        assert drain(a) == [] and drain(b) == []
-        assert time.perf_counter() - t < 0.1  # drain does not block
+        # nothing else in flight: a marker each way arrives alone (the server keeps the order), instead of a sleep
+        marker = frame_set(1)
+        b.send(marker[0])
+        same_frames(collect(a, 1), marker)
+        a.send(marker[0])
+        same_frames(collect(b, 1), marker)
+        assert drain(a) == [] and drain(b) == []  # empty: drain returns at once (a blocking one would time out)
     finally:
         close_bus(a)
         close_bus(b)
