@@ -29,7 +29,14 @@ FIELDS = (
     Field("opt", "float", "", "with a default", default=0.5),
     Field("optl", "int[]", "", "a list by default", default=list),
 )
-PROBE = MessageType("Probe", 3, "every kind of field", FIELDS)
+
+
+def probe() -> MessageType:
+    """Built in each test, not at import: the schema's compile steps run inside the test (so a mutation run
+    tries each mutant of them here; the shipped types were compiled before any test started)."""
+    return MessageType("Probe", 3, "every kind of field", FIELDS)
+
+
 HEADER = {"type": "Probe", "version": 3, "stamp_ns": 10, "seq": 2, "source_stamp_ns": 7}
 
 
@@ -134,26 +141,27 @@ def messages(draw):
 @example({**HEADER, "f": 0.0, "i": 1, "b": 1, "t": "", "fa": [1.0], "ia": [2], "ba": (True, False), "sa": ("a",),
           "pairs": ((0, 1.0),), "mf": {"a": 1}, "mi": {"b": 2}, "opt": math.inf})
 def test_the_validator_and_its_fast_path_follow_the_rules(msg):
-    want = expected_error(PROBE, msg)
+    mt = probe()
+    want = expected_error(mt, msg)
     complete = all(f.name in msg for f in FIELDS)
-    assert PROBE._fast(msg) is (want is None and complete)
+    assert mt._fast(msg) is (want is None and complete)
     got = copy.deepcopy(msg)
     if want is None:
-        out = PROBE.validate(got)
+        out = mt.validate(got)
         filled = {f.name: f.default() if callable(f.default) else f.default for f in FIELDS if f.name not in msg}
         assert out == {**msg, **filled}
         wire = msgpack.packb(out)
-        assert s.decode(wire, PROBE) == msgpack.unpackb(wire)  # tuples arrive as lists
+        assert s.decode(wire, mt) == msgpack.unpackb(wire)  # tuples arrive as lists
     else:
         with pytest.raises(MessageError) as info:
-            PROBE.validate(got)
+            mt.validate(got)
         assert (info.value.key, str(info.value)) == want
 
 
 def test_a_message_that_is_no_map_is_refused_by_both_paths():
     for value in ([1], "x", None, 3):
         with pytest.raises(MessageError) as info:
-            PROBE.validate(value)
+            probe().validate(value)
         assert info.value.key == "" and str(info.value) == f"Probe: expected a map, got {type(value).__name__}"
 
 
@@ -190,8 +198,11 @@ def worst_case_bytes(value) -> int:
     return 5 + sum(worst_case_bytes(k) + worst_case_bytes(x) for k, x in value.items())
 
 
-@pytest.mark.parametrize("mtype", [PROBE, *s.REGISTRY.values()], ids=lambda t: t.name)
-def test_the_size_bound_is_the_largest_valid_message(mtype):
+@pytest.mark.parametrize("name", ["Probe", *sorted(s.REGISTRY)])
+def test_the_size_bound_is_the_largest_valid_message(name):
+    shipped = s.REGISTRY.get(name) or probe()
+    mtype = MessageType(shipped.name, shipped.version, shipped.doc, shipped.fields)  # compiled here
+    assert mtype.max_size_bytes == shipped.max_size_bytes
     msg = biggest(mtype)
     assert mtype.validate(copy.deepcopy(msg))
     assert mtype.max_size_bytes == worst_case_bytes(msg)
@@ -243,6 +254,7 @@ def test_a_type_registers_once_and_is_found_by_name():
 
 
 def test_make_fills_defaults_and_stamps_the_type():
-    msg = PROBE.make(f=1.0)
+    mt = probe()
+    msg = mt.make(f=1.0)
     assert msg == {"f": 1.0, "opt": 0.5, "optl": [], "type": "Probe", "version": 3}
-    assert PROBE.make(optl=[1])["optl"] == [1] and PROBE.make()["optl"] is not PROBE.make()["optl"]
+    assert mt.make(optl=[1])["optl"] == [1] and mt.make()["optl"] is not mt.make()["optl"]
