@@ -7,9 +7,11 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from passive_haptics.device.brakes import (DRIVER_TIMEOUT_BIT, BrakeFinding, BrakeSupervisor,
-                                           velocity_noise_bound_rad_s)
-from test_brakes import cal, engage, watchdog
+from passive_haptics.device.brakes import (DRIVER_TIMEOUT_BIT, BrakeCalibration, BrakeFinding, BrakeSupervisor,
+                                           PassivityMonitor, Watchdog, lookup_tables, velocity_noise_bound_rad_s)
+from passive_haptics.errors import KeyedError
+from passive_haptics.graph.clock import make_clock
+from test_brakes import FakeTime, cal, engage, watchdog
 
 
 # -- calibration: the sign limit's band edge and the magnitude limit's tie ---------------------------------
@@ -55,13 +57,35 @@ def test_the_command_age_is_seconds_since_the_last_command():
     assert wd.command_age_s() == 1e9  # no command yet
     engage(wd, t)
     t.advance_s(0.25)
-    assert wd.command_age_s() == pytest.approx(0.25)
+    assert wd.command_age_s() == 0.25
 
 
 def test_drivers_are_not_watched_before_the_first_command():
     wd, t = watchdog("realtime", drivers=2, driver_timeout_s=0.02)
-    t.advance_s(1.0)  # far past every timeout and the grace period, but nothing commanded
-    assert wd.check_drivers() is None and wd.driver_lost is False and wd.lost == []
+    for _ in range(3):
+        t.advance_s(1.0)  # far past every timeout and the grace period, but nothing commanded
+        assert wd.check_drivers() is None and wd.driver_lost is False and wd.lost == []
+    engage(wd, t)  # the grace period starts with the first look after a command, not before it
+    assert wd.check_drivers() is None
+    t.advance_s(0.19)
+    assert wd.check_drivers() is None
+    t.advance_s(0.02)  # 10 timeouts of 20 ms after it
+    assert wd.check_drivers() == "driver_lost" and wd.lost == [0, 1]
+
+
+@pytest.mark.parametrize("kw", [dict(driver_status_timeout_s=0.02), dict(drivers=2), dict(drivers=2, driver_status_timeout_s=0.0)])
+def test_drivers_are_supervised_only_with_a_count_and_a_timeout(kw):
+    t = FakeTime()
+    wd = Watchdog(make_clock("realtime", 1000.0, time_ns=t), 10.0, 10.0, **kw)
+    assert wd.drivers_due == []
+    engage(wd, t)
+    t.advance_s(5.0)
+    assert wd.check_drivers() is None and not wd.driver_lost
+
+
+def test_a_command_before_any_state_is_from_no_fresh_state():
+    wd, t = watchdog("realtime")
+    assert wd.command(t()) == "stale_state"
 
 
 def test_a_driver_regained_clears_the_loss_to_false():
@@ -116,3 +140,75 @@ def test_without_a_filter_the_bound_is_one_count_per_period():
     assert velocity_noise_bound_rad_s(1000, math.inf, 500.0) == pytest.approx(2 * math.pi / 1000 * 500.0)
     assert velocity_noise_bound_rad_s(1000, 50.0, 1000.0) == pytest.approx(
         (1 - math.exp(-2 * math.pi * 50.0 / 1000.0)) * 2 * math.pi / 1000 * 1000.0)
+
+
+# -- calibration checks: each argument named, the tables' own mistakes --------------------------------
+def test_the_stick_band_defaults_to_none():
+    c = BrakeCalibration.of(1, [1.0], [0.0], [2.0], [2.0])
+    assert c.stick_velocity_rad_s == 0.0
+    assert c.currents([0.5], [1e-6]).sign_limited == 1  # any motion along the torque: zeroed
+
+
+@pytest.mark.parametrize("name", ["gain_N_m_A", "offset_A", "max_current_A", "max_torque_N_m"])
+def test_a_wrong_count_names_its_argument(name):
+    with pytest.raises(KeyedError) as info:
+        cal(**{name: [1.0]})
+    assert info.value.key == name and info.value.reason == "expected 2 values (joints = 2), got 1"
+
+
+def test_the_gain_and_table_texts():
+    with pytest.raises(KeyedError) as info:
+        cal(gain_N_m_A=[1.0, -1.0])
+    assert info.value.reason == "every gain must be > 0 N·m/A"
+    with pytest.raises(KeyedError) as info:
+        lookup_tables(2, [0.0, 1.0, 1.0], [0.0, 1.0, 2.0])  # a repeated torque: not increasing
+    assert info.value.reason == "must increase and have as many entries as lut_current_A"
+    with pytest.raises(KeyedError) as info:
+        lookup_tables(2, [0.0, -1.0], [0.0, 1.0])
+    assert info.value.reason == "torques and currents must be finite numbers ≥ 0"
+
+
+@pytest.mark.parametrize("torques, currents", [
+    ([[0.0, 1.0]], [[0.0, 1.0], [0.0, 1.0]]),  # one list of torques for two brakes
+    ([[0.0, 1.0], [0.0, 1.0]], [[0.0, 1.0]]),
+    ([[0.0, 1.0], [0.0, 1.0]], [[0.0, 1.0], 1.0]),  # a number where a brake's list belongs
+])
+def test_per_brake_tables_need_a_list_per_brake_in_both(torques, currents):
+    with pytest.raises(KeyedError) as info:
+        lookup_tables(2, torques, currents)
+    assert info.value.key == "lut_torque_N_m" and "per-brake tables need a list of 2 lists" in info.value.reason
+
+
+# -- supervisor: the window's edge, a deficit from the start --------------------------------------------
+def test_a_change_exactly_at_the_windows_start_is_the_value_in_force():
+    s = BrakeSupervisor(1, tolerance_A=0.25, settle_s=0.0625)  # binary-exact times
+    s.commanded(0.0, [1.0])
+    s.commanded(0.0625, [2.0])
+    assert s.envelope(0, 0.125) == (2.0, 2.0)  # the 1 A before the window's start no longer counts
+    assert s.report(0.125, 0, 1.5, 0) == BrakeFinding(0, "current_deficit", 1.5, 2.0, 2.0, 0)
+
+
+def test_a_deficit_on_the_first_report_is_reported():
+    s = BrakeSupervisor(1, tolerance_A=0.1, settle_s=0.05)
+    s.commanded(0.0, [1.0])
+    assert s.report(0.1, 0, 0.0, 0) == BrakeFinding(0, "current_deficit", 0.0, 1.0, 1.0, 0)
+
+
+# -- the passivity monitor: its default, before a command, the allowance ---------------------------------
+def test_three_states_in_a_row_by_default_and_nothing_before_a_command():
+    m = PassivityMonitor(0.1, 0.0)
+    assert m.state([1.0, 1.0]) is None  # no torque applied yet
+    m.applied([1.0, 0.0])
+    assert [m.state([1.0, 0.0]) for _ in range(3)] == [None, None, (1.0, pytest.approx(0.1))]
+
+
+@pytest.mark.parametrize("torque, velocity, alarm", [
+    ([2.0], [0.08], False),  # 0.16 W against 2 N·m · 0.1 rad/s = 0.2 W allowed
+    ([0.5], [0.3], True),  # 0.15 W against 0.05 W
+])
+def test_the_allowance_is_the_torques_times_the_band(torque, velocity, alarm):
+    m = PassivityMonitor(0.1, 0.05, ticks=1)
+    m.applied(torque)
+    got = m.state(velocity)
+    assert (got is not None) is alarm
+    assert m.power_max_W == pytest.approx(torque[0] * velocity[0])

@@ -86,3 +86,20 @@ def test_the_verdict_uses_the_joint_angles_through_the_transmission():
         assert np.array_equal(got.outward, want.outward) and np.allclose(got.signed_tangents, want.signed_tangents)
     bent = sdof_acceleration(LINKS, joint_angles(beta, T), T)
     assert not np.allclose(bent, sdof_acceleration(LINKS, beta, None))  # the transmission matters here
+
+
+@pytest.mark.parametrize("T, beta, line, possible", [
+    ([[1.0, -1.0], [1.0, 1.0]], [0.9151644994350292, 1.3910126185349125], 1, False),
+    ([[1.0, -1.0], [0.5, 1.0]], [1.451249787819863, -1.4917585571920076], 0, True),
+])
+def test_on_a_wall_along_an_sdof_line_the_curvature_in_brake_coordinates_decides(T, beta, line, possible):
+    """The wall runs along SDOF line ``line`` (its normal ⟂ that column of J_β): which side the line bends to is
+    d²x/dβ², through the transmission at the joint angles θ = T β; either one wrong flips the verdict here."""
+    links, tau = [0.3, 0.25], [0.5, 0.3]
+    _, Jb = endpoint_and_jacobian(links, beta, T)
+    Jb = np.asarray(Jb)
+    n = np.array([-Jb[1][line], Jb[0][line]]) / np.hypot(Jb[0][line], Jb[1][line])
+    assert bool(lock_verdict(links, beta, T, Jb, n.tolist(), tau).possible) is possible
+    theta = joint_angles(beta, T)
+    wrong = (sdof_acceleration(links, theta, None), sdof_acceleration(links, np.asarray(beta), T))
+    assert any(bool(guidance_verdict(Jb, n, tau, c).possible) is not possible for c in wrong)

@@ -258,3 +258,20 @@ def test_make_fills_defaults_and_stamps_the_type():
     msg = mt.make(f=1.0)
     assert msg == {"f": 1.0, "opt": 0.5, "optl": [], "type": "Probe", "version": 3}
     assert mt.make(optl=[1])["optl"] == [1] and mt.make()["optl"] is not mt.make()["optl"]
+
+
+def test_a_message_that_cannot_be_encoded_names_its_type():
+    with pytest.raises(MessageError) as info:
+        s.encode({"type": "Probe", "x": object()})
+    e = info.value
+    assert (e.key, e.where) == ("", "Probe") and e.reason.startswith("cannot encode: ") and str(e).startswith("Probe: cannot")
+    with pytest.raises(MessageError) as info:
+        s.encode({"x": 2**64})
+    assert info.value.where == "?" and str(info.value).startswith("?: cannot encode: ")
+
+
+def test_an_unknown_type_lists_the_known_ones():
+    with pytest.raises(MessageError) as info:
+        s.lookup("Nope")
+    assert info.value.key == "type"
+    assert str(info.value) == "unknown message type 'Nope'; known: " + ", ".join(sorted(s.REGISTRY))
