@@ -5,7 +5,7 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 TSTAMP := $(VENV)/.installed-test
 
-.PHONY: demo test explore venv bench clean check-min
+.PHONY: demo test explore venv bench clean check-min mutate
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -35,6 +35,22 @@ bench: $(STAMP)
 	$(BIN)/python -m pip install --quiet -e '.[bench]'
 	$(BIN)/python benchmarks/bench_mechanism.py
 	$(BIN)/python benchmarks/bench_bus.py
+
+# mutation testing of the safety-critical code (docs/safety.md, "Mutation testing"): mutmut in a copy of the
+# tree laid out as installed (messages/, nodes/ and launch/ inside passive_haptics/, so that the tests import
+# the mutants), each mutant against the unit tests that reach it, then the kill rate per module (exit 1 below 90 %)
+MUTATE := build/mutate
+mutate: $(TSTAMP)
+	$(BIN)/python -m pip install --quiet -r tools/mutate/requirements.txt
+	rm -rf $(MUTATE) && mkdir -p $(MUTATE)
+	cp -r passive_haptics tests docs launch $(MUTATE)/
+	cp -r messages $(MUTATE)/passive_haptics/messages
+	cp -r nodes $(MUTATE)/passive_haptics/nodes
+	cp -r launch $(MUTATE)/passive_haptics/launch
+	cp tools/mutate/pyproject.toml $(MUTATE)/
+	find $(MUTATE) -name __pycache__ -prune -exec rm -rf {} +
+	cd $(MUTATE) && set -f && HYPOTHESIS_PROFILE=mutate nice -n 15 $(CURDIR)/$(BIN)/mutmut run $$($(CURDIR)/$(BIN)/python $(CURDIR)/tools/mutation_report.py --scope) > mutmut.log 2>&1
+	$(BIN)/python tools/mutation_report.py $(MUTATE) --survivors
 
 # the lowest version of every dependency pyproject.toml allows (tools/min_constraints.py), installed into
 # .venv-min, then the tests that need no processes: a lower bound below an API the code uses fails here

@@ -95,19 +95,18 @@ def main() -> None:
     if args.seconds <= args.warmup:
         ap.error(f"--seconds ({args.seconds:g}) must exceed --warmup ({args.warmup:g})")
     tmp = tempfile.mkdtemp(prefix="phd-bench-faults-")
-    try:
-        out = {d: soak(d, args.seconds, args.warmup, tmp, args.keep) for d in devices}
-    finally:
-        if not args.keep:
-            shutil.rmtree(tmp, ignore_errors=True)
+    out = {d: soak(d, args.seconds, args.warmup, tmp, args.keep) for d in devices}  # each removes its run dir
+    if not args.keep:
+        os.rmdir(tmp)
     if args.json:
-        print(json.dumps(out, indent=1, default=float))
+        json.dump(out, sys.stdout, indent=1, default=float)
+        print()
         return
     print(f"soak: virtual wall, realtime 1 kHz, logger on, {args.seconds:g} s per device")
     for d, r in out.items():
         s = r["sensing_to_brake"]
         print(f"  {d}: {r['ticks']} ticks | releases without a fault {r['releases_without_fault']} (target 0) "
-              f"{r['releases_by_counter'] or ''}| seq gaps {r['seq_gaps_total']} (target 0), unanswered "
+              f"{r['releases_by_counter'] or ''} | seq gaps {r['seq_gaps_total']} (target 0), unanswered "
               f"{r['unanswered_joint_states']} | sensing-to-brake p50 {s['p50_us']:.0f} µs, p99 {s['p99_us']:.0f} µs, "
               f"max {s['max_us']:.0f} µs")
         for name, m in r["rss"].items():

@@ -1,7 +1,7 @@
 import os
 import sys
 
-from hypothesis import settings
+from hypothesis import Phase, settings
 
 sys.path.insert(0, os.path.dirname(__file__))
 
@@ -10,4 +10,7 @@ sys.path.insert(0, os.path.dirname(__file__))
 # sequence misses (what it finds becomes an explicit @example case or an input check).
 settings.register_profile("fixed", derandomize=True, print_blob=True)
 settings.register_profile("explore", derandomize=False, print_blob=True)
+# `make mutate`: the fixed sequence, and a failure is enough (no shrinking: a killed mutant need not be explained)
+settings.register_profile("mutate", derandomize=True, database=None,
+                          phases=[Phase.explicit, Phase.reuse, Phase.generate])
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "fixed"))
