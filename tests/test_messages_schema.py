@@ -95,6 +95,10 @@ def expected_error(mtype: MessageType, msg: dict) -> tuple[str, str] | None:
     return None
 
 
+VALID = {**HEADER, "f": 0.5, "i": 1, "b": True, "t": "x", "fa": [1.0], "ia": [2], "ba": [True, False], "sa": ["a"],
+         "pairs": [[0.0, 1.0]], "mf": {"a": 1.5}, "mi": {"b": 2}, "opt": 1.0, "optl": [3]}
+
+
 # -- values: a valid one of a field's kind, or anything msgpack carries ----------------------------------
 SCALARS = st.one_of(st.integers(-3, 3), st.sampled_from([2**63 - 1, 1.5, -0.0]), st.floats(), st.booleans(),
                     st.text(max_size=3), st.none())
@@ -125,7 +129,7 @@ def messages(draw):
         msg[draw(st.sampled_from(["stamp_ns", "seq", "source_stamp_ns", "version"]))] = draw(
             st.one_of(st.integers(-2, 4), SCALARS))
     for f in FIELDS:
-        pick = draw(st.integers(0, 9))
+        pick = draw(st.integers(0, 29))  # mostly valid fields, so that many whole messages are valid
         if pick == 0:
             continue  # left out
         msg[f.name] = draw(ANY if pick == 1 else valid_value(f, joints))
@@ -140,6 +144,13 @@ def messages(draw):
           "pairs": [], "mf": {}, "mi": {}})  # an integer is a number, a float is no integer
 @example({**HEADER, "f": 0.0, "i": 1, "b": 1, "t": "", "fa": [1.0], "ia": [2], "ba": (True, False), "sa": ("a",),
           "pairs": ((0, 1.0),), "mf": {"a": 1}, "mi": {"b": 2}, "opt": math.inf})
+@example({**VALID, "mi": {"b": 1.5}})  # a float in an int map
+@example({**VALID, "mi": {1: 2}})  # a key that is no string
+@example({**VALID, "pairs": [[math.nan, 1.0]]})
+@example({**VALID, "pairs": [[1.0, 2.0, 3.0]]})
+@example({**VALID, "pairs": [[1.0]]})
+@example({**VALID, "ba": [True]})  # a fixed length
+@example(VALID)
 def test_the_validator_and_its_fast_path_follow_the_rules(msg):
     mt = probe()
     want = expected_error(mt, msg)
@@ -275,3 +286,24 @@ def test_an_unknown_type_lists_the_known_ones():
         s.lookup("Nope")
     assert info.value.key == "type"
     assert str(info.value) == "unknown message type 'Nope'; known: " + ", ".join(sorted(s.REGISTRY))
+
+
+def test_each_named_length_is_its_own():
+    mt = MessageType("TwoDims", 1, "", (Field("a", "float[]", "", "", length="joints"),
+                                        Field("b", "float[]", "", "", length="links"),
+                                        Field("c", "float[]", "", "", length="links")))
+    ok = {**HEADER, "type": "TwoDims", "version": 1, "a": [1.0, 2.0], "b": [1.0, 2.0, 3.0], "c": [0.0, 0.0, 0.0]}
+    assert mt.validate(copy.deepcopy(ok)) == ok and mt._fast(ok)
+    bad = {**ok, "c": [0.0, 0.0]}
+    with pytest.raises(MessageError) as info:
+        mt.validate(bad)
+    assert info.value.key == "c" and str(info.value) == "TwoDims.c: expected length 3 (the message's 'links'), got 2"
+
+
+def test_decode_refuses_keys_that_are_no_strings_and_a_missing_type():
+    with pytest.raises(MessageError) as info:
+        s.decode(msgpack.packb({"type": "JointState", 1: 2}))  # msgpack's strict map keys
+    assert info.value.key == "" and str(info.value).startswith("not a msgpack message (ValueError: ")
+    with pytest.raises(MessageError) as info:
+        s.decode(msgpack.packb({"version": 1}))
+    assert (info.value.key, str(info.value)) == ("type", "header field 'type' missing or not a string")

@@ -46,6 +46,7 @@ def test_each_joint_follows_eqs_3_4(joints, delta):
     assert pc.torque.tolist() == [w[0] for w in want]
     assert pc.mode.tolist() == [w[1] for w in want]
     assert pc.capacity.tolist() == [w[2] for w in want]
+    assert mech.velocity_pattern(qdot, delta).dtype == np.int8
     assert mech.velocity_pattern(qdot, delta).tolist() == [sign(v) if abs(v) >= delta and v != 0 else 0 for v in qdot]
 
 
