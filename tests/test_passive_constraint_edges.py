@@ -61,3 +61,11 @@ def test_a_batch_is_each_row_on_its_own():
         row = mech.passive_constraint(qdot[k], tau_cd[k], tau_h[k], DELTA)
         assert np.array_equal(row.torque, pc.torque[k]) and np.array_equal(row.mode, pc.mode[k])
         assert np.array_equal(row.capacity, pc.capacity[k])
+
+
+def test_one_velocity_and_one_human_torque_broadcast_over_the_joints():
+    """The desired torques set the shape; a one-element velocity and human torque stand for every joint."""
+    for v, h in ((0.0, 0.0), (1.0, 0.0), (0.0, 0.7)):
+        pc = mech.passive_constraint([v], [0.5, -0.5], [h], DELTA)
+        want = [eq_3_4(v, d, h, DELTA) for d in (0.5, -0.5)]
+        assert pc.mode.tolist() == [w[1] for w in want] and pc.torque.tolist() == [w[0] for w in want]
