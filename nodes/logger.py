@@ -165,9 +165,7 @@ class Logger(Node):
         if self.batch_ns and len(frames) < BACKLOG_FRAMES and self.state == "running":
             # no backlog: let the next period's frames gather before the next wake-up (a logger has no
             # deadline; it costs per wake-up far more than per message)
-            rest_ns = now_ns + self.batch_ns - time.monotonic_ns()
-            if rest_ns > 0:
-                time.sleep(rest_ns / 1e9)
+            self.let_gather((now_ns + self.batch_ns - time.monotonic_ns()) / 1e9)
 
     def publisher_state(self, payload: bytes, route: list) -> list:
         """node_status has a publisher per node, each with its own seq (a few messages a second: decoded)."""

@@ -570,6 +570,13 @@ class Node:
             self._last_warn[key] = now
             _to_stderr(f"[{self.name}] {text}")
 
+    def let_gather(self, seconds: float) -> None:
+        """Wait up to ``seconds`` so that messages gather before the next wake-up: for a node with no
+        deadline that costs more per wake-up than per message (the logger). Nothing on simulated time: the
+        in-process executor delivers at once and in order, so nothing would gather, and the run would wait."""
+        if seconds > 0 and not self.clock.simulated:
+            time.sleep(seconds)
+
     def request_stop(self) -> None:
         self._stop = True
 
