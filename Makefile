@@ -25,7 +25,7 @@ demo: $(STAMP)
 	$(BIN)/phd launch launch/virtual_wall.toml
 
 test: $(TSTAMP)
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n 2 --dist loadfile  # one worker per core; a test file stays on one worker
 
 # the property tests on fresh random examples (CI runs a fixed sequence of them)
 explore: $(TSTAMP)

@@ -3,7 +3,6 @@ refused with the file and what was wrong (exit 2, no traceback)."""
 
 import glob
 import os
-import tempfile
 
 import pytest
 
@@ -25,17 +24,20 @@ LAUNCH_CASES = {
 
 
 @pytest.mark.parametrize("case", sorted(LAUNCH_CASES))
-def test_a_bad_launch_file_is_refused_before_anything_starts(tmp_path, case):
+def test_a_bad_launch_file_is_refused_before_anything_starts(tmp_path, case, monkeypatch):
     text, key, expected = LAUNCH_CASES[case]
     path = write(str(tmp_path / "bad.toml"), text)
-    ipc_before = set(glob.glob(os.path.join(tempfile.gettempdir(), "phd-ipc-*")))
+    tmpdir = tmp_path / "t"  # the launcher's phd-ipc-* dirs go here: this test's own, whatever runs beside it
+    tmpdir.mkdir()
+    monkeypatch.setenv("TMPDIR", str(tmpdir))
+    ipc_before = set(glob.glob(os.path.join(str(tmpdir), "phd-ipc-*")))
     run_dir = tmp_path / "run"
     r = phd("launch", path, "--run-dir", str(run_dir), "--no-console", timeout=120)
     assert r.returncode == 2, r.stderr
     assert "Traceback" not in r.stderr and expected in r.stderr and path in r.stderr
     assert f"{path}: {key}: " in r.stderr if key else f"{path}: expected" in r.stderr
     assert not run_dir.exists()  # nothing started, nothing left behind
-    assert set(glob.glob(os.path.join(tempfile.gettempdir(), "phd-ipc-*"))) <= ipc_before
+    assert set(glob.glob(os.path.join(str(tmpdir), "phd-ipc-*"))) <= ipc_before
 
 
 def js(n: int, stamp: int, seq: int) -> dict:
