@@ -142,15 +142,14 @@ def test_unknown_ids_wrong_dlc_and_error_frames_are_counted_and_survived(tmp_pat
                 bus.send(can.Message(arbitration_id=0x0, is_error_frame=True, data=bytes(0)))
         finally:
             bus.shutdown()
-        sensing = next(n for n in manifest["nodes"] if n["name"] == "can_sensing")
-        st = node_status(sensing["endpoint"], "can_sensing", timeout=10,
-                         predicate=lambda s: s["counters"].get("unknown_id", 0) >= 5 and s["counters"].get("wrong_dlc", 0) >= 3
-                         and s["counters"].get("error_frame", 0) >= 2)
-        assert st["state"] == "running"
         code, out, err = g.wait(timeout=60)
     assert code == 0, err
     summary = run_summary(run_dir)
     assert summary["sim_time_s"] == pytest.approx(4.0, abs=0.01)  # the graph ran on to the end
+    # counted, from can_sensing's last node_status in the log (no wait on a live status: a loaded machine
+    # may take longer to subscribe than the 4 s run lasts)
+    c = summary["node_counters"]["can_sensing"]
+    assert c.get("unknown_id", 0) >= 5 and c.get("wrong_dlc", 0) >= 3 and c.get("error_frame", 0) >= 2, c
 
 
 def test_lockstep_silence_is_caught_by_the_counters(tmp_path):

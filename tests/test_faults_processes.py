@@ -3,8 +3,10 @@
 import errno
 import json
 import os
+import shutil
 import signal
 import subprocess
+import tempfile
 
 import pytest
 
@@ -54,16 +56,19 @@ def test_a_lost_node_is_named_in_the_summary_the_manifest_and_the_report(tmp_pat
     assert f"lost node          relay: exit code -9 at {lost['at_s']:.2f} s after launch" in r.stdout
 
 
-def test_a_killed_launchers_graph_is_recognised_and_its_sockets_removed(tmp_path, monkeypatch):
-    monkeypatch.setenv("TMPDIR", str(tmp_path / "t"))  # the launchers' phd-ipc-* dirs: this test's own
-    (tmp_path / "t").mkdir()
+def test_a_killed_launchers_graph_is_recognised_and_its_sockets_removed(tmp_path, monkeypatch, request):
+    # the launchers' phd-ipc-* dirs: this test's own, and short (a pytest-xdist worker's tmp_path is too
+    # long for a socket path under it)
+    tmpdir = tempfile.mkdtemp(prefix="phdt-", dir="/tmp")
+    request.addfinalizer(lambda: shutil.rmtree(tmpdir, ignore_errors=True))
+    monkeypatch.setenv("TMPDIR", tmpdir)
     launch = write(str(tmp_path / "g.toml"), GRAPH)
     runs = tmp_path / "runs"
     run_dir = str(runs / ("r" * 90))  # too long for ipc paths: the sockets go to /tmp/phd-ipc-*
     with Graph(launch, run_dir) as g:
         manifest = g.wait_running()
         ipc_dir = manifest["ipc_dir"]
-        assert os.path.dirname(ipc_dir) == str(tmp_path / "t") and os.path.basename(ipc_dir).startswith("phd-ipc-")
+        assert os.path.dirname(ipc_dir) == tmpdir and os.path.basename(ipc_dir).startswith("phd-ipc-")
         g.proc.kill()  # SIGKILL: no clean-up of its own
         g.proc.communicate(timeout=30)
         nodes = [n["pid"] for n in manifest["nodes"]]
