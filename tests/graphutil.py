@@ -143,6 +143,16 @@ def run_secret(pid: int) -> str:
     return env[b"PHD_RUN_SECRET"].decode()
 
 
+def member_bus(manifest: dict):
+    """A python-can bus on the run's emulated CAN bus, as a member of the run (its secret): what a test
+    that injects frames, or plays a foreign board, opens."""
+    import can
+
+    server = next(n for n in manifest["nodes"] if n["name"] == "can_server")
+    port = int(server["exec"][server["exec"].index("--port") + 1])
+    return can.Bus(interface="remote", channel=f"ws://127.0.0.1:{port}/{run_secret(server['pid'])}", bitrate=1_000_000)
+
+
 def first_message(endpoint: str, topic: str, mtype, timeout: float = 10, predicate=lambda m: True,
                   what: str = "") -> dict:
     """The first message on ``topic`` read from ``endpoint`` (decoded as ``mtype``) that satisfies ``predicate``:

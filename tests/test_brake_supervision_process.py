@@ -10,7 +10,7 @@ import can
 import numpy as np
 import pytest
 
-from graphutil import REPO, Graph, run_secret
+from graphutil import REPO, Graph, member_bus
 from passive_haptics.can import DeviceCodec
 from passive_haptics.records.mcaplog import LogReader
 from passive_haptics.records.report import load_run
@@ -25,10 +25,7 @@ def test_foreign_brake_frames_are_detected_released_reported_and_stop_the_run(tm
     codec = DeviceCodec(joints=2)
     with Graph(VIRTUAL_WALL, run_dir, "device=can", "sim_duration=30.0") as g:
         manifest = g.wait_running()
-        server = next(n for n in manifest["nodes"] if n["name"] == "can_server")
-        port = int(server["exec"][server["exec"].index("--port") + 1])
-        bus = can.Bus(interface="remote", channel=f"ws://127.0.0.1:{port}/{run_secret(server['pid'])}",  # a member of the run
-                      bitrate=1_000_000)
+        bus = member_bus(manifest)
         sent = 0
         try:
             end = time.monotonic() + 60  # bound: the run stops long before (30 s of simulated time otherwise)

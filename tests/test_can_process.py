@@ -8,7 +8,7 @@ import can
 import numpy as np
 import pytest
 
-from graphutil import REPO, Graph, node_status, run_secret
+from graphutil import REPO, Graph, member_bus
 from passive_haptics.can import DEFAULT_DBC, read_frames
 from passive_haptics.records.report import load_run, run_summary
 
@@ -129,10 +129,7 @@ def test_unknown_ids_wrong_dlc_and_error_frames_are_counted_and_survived(tmp_pat
     run_dir = str(tmp_path / "run")
     with Graph(VIRTUAL_WALL, run_dir, "device=can", "sim_duration=4.0") as g:
         manifest = g.wait_running()
-        server = next(n for n in manifest["nodes"] if n["name"] == "can_server")
-        port = int(server["exec"][server["exec"].index("--port") + 1])
-        bus = can.Bus(interface="remote", channel=f"ws://127.0.0.1:{port}/{run_secret(server['pid'])}",  # a member of the run
-                      bitrate=1_000_000)
+        bus = member_bus(manifest)
         try:
             for _ in range(5):
                 bus.send(can.Message(arbitration_id=0x555, data=bytes(8), is_extended_id=False))
