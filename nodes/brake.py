@@ -127,7 +127,6 @@ class Brake(Node):
         self.calibration = calibration(p)
         self.current = [0.0] * n
         self.enable = [False] * n
-        self.qdot = [0.0] * n
         self.bus = None
         self.watchdog = Watchdog(self.clock, p.command_timeout_s, p.state_timeout_s,
                                  drivers=n if p.output == "can" else 0, driver_status_timeout_s=p.driver_status_timeout_s)
@@ -167,8 +166,7 @@ class Brake(Node):
             self.set_released("command_timeout", msg["stamp_ns"])  # the device moved on without commands
             self.publish_brake_status()
         if valid:
-            self.qdot = msg["qdot_rad_s"]
-            alarm = self.passivity.state(self.qdot)
+            alarm = self.passivity.state(msg["qdot_rad_s"])
             if alarm:
                 self.on_active_power(alarm, msg["stamp_ns"])
 
