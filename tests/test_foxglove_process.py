@@ -17,7 +17,7 @@ import time
 
 import pytest
 
-from graphutil import REPO, Graph
+from graphutil import REPO, Graph, node_status
 
 jsonschema = pytest.importorskip("jsonschema")
 websockets_sync = pytest.importorskip("websockets.sync.client")
@@ -95,6 +95,10 @@ def live(tmp_path_factory):
     with Graph(VIRTUAL_WALL, run_dir, "clock=lockstep", "viz=foxglove", f"viz_port={port}", "sim_duration=120") as g:
         # connected before the graph starts (the server is up from the bridge's setup): the first events are seen
         channels, got, info = read_live(port, want, time.monotonic() + 90)
+        # the viewer has left: stop once the bridge's own status says so (its unsubscribe is asynchronous)
+        bridge = next(n for n in g.wait_running()["nodes"] if n["name"] == "foxglove_bridge")
+        node_status(bridge["endpoint"], "foxglove_bridge", timeout=30,
+                    predicate=lambda s: s["counters"].get("watched_states", -1) == 0)
         code, out, err = g.interrupt()
         manifest = g.manifest()
     return {"channels": channels, "got": got, "info": info, "code": code, "out": out, "err": err, "manifest": manifest,
