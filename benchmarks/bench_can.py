@@ -79,30 +79,36 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--seconds", type=float, default=5.0, help="simulated seconds per run")
     ap.add_argument("--repeat", type=int, default=1, help="runs per device, interleaved (sim, can, sim, ...)")
+    ap.add_argument("--devices", default="sim,can", help="back-ends to run, interleaved: DEVICE or DEVICE:ARG=VALUE[+ARG=VALUE] "
+                    "(e.g. can:bus_in_emulator=false, the bus in a server process of its own)")
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--keep", action="store_true", help="keep the run directories")
     args = ap.parse_args()
     tmp = tempfile.mkdtemp(prefix="phd-bench-can-")
     out = {}
     try:
-        runs = {"sim": [], "can": []}
-        releases = {"sim": [], "can": []}
+        devices = args.devices.split(",")
+        runs = {d: [] for d in devices}
+        releases = {d: [] for d in devices}
         frames = []
         for i in range(args.repeat):
-            for device in ("sim", "can"):
-                cols, cpu, log = run_ours(1000.0, args.seconds, tmp, f"{device}-{i}", extra=[f"device={device}"])
+            for device in devices:
+                name, _, more = device.partition(":")
+                cols, cpu, log = run_ours(1000.0, args.seconds, tmp, f"{name}-{len(runs[device])}-{i}",
+                                          extra=[f"device={name}", *filter(None, more.split("+"))])
                 runs[device].append(analyse(cols, cpu, 1000.0, HOPS_2))
                 releases[device].append(releases_without_fault(log))
-                if device == "can":
+                if device.startswith("can"):
                     frames.append(frame_throughput(os.path.dirname(log)))
                 if not args.keep:
                     shutil.rmtree(os.path.dirname(log), ignore_errors=True)
-        for device in ("sim", "can"):
+        for device in devices:
             out[device] = pool(runs[device])
             out[device]["releases_without_fault_per_run"] = [sum(r.values()) for r in releases[device]]
             out[device]["releases_without_fault_by_counter"] = {
                 k: sum(r.get(k, 0) for r in releases[device]) for k in sorted({k for r in releases[device] for k in r})}
-        out["can"]["frames"] = frames[-1]
+        if frames:
+            out["can_frames"] = frames[-1]
         codec = DeviceCodec(DEFAULT_DBC, joints=2)
         out["bus_load_1kHz"] = codec.bus_load(1000.0)
     finally:
@@ -114,7 +120,7 @@ def main() -> None:
     print(f"virtual wall, realtime 1 kHz, logger on, {args.seconds:g} s simulated per run, {args.repeat} run(s) per device")
     print(f"  {'device':<6} {'n':>6} {'p50 µs':>8} {'p99 µs':>8} {'max µs':>8} | {'period mean':>11} {'std':>6} {'>1.5T':>6} | "
           f"{'seq gaps':>8} {'unanswered':>10} | {'CPU cores':>9} | releases without a fault per run")
-    for device in ("sim", "can"):
+    for device in devices:
         r = out[device]
         s, p = r["sensing_to_brake"], r["tick_period"]
         print(f"  {device:<6} {s['n']:>6} {s['p50_us']:8.0f} {s['p99_us']:8.0f} {s['max_us']:8.0f} | {p['mean_us']:11.1f} "
@@ -122,7 +128,7 @@ def main() -> None:
               f"{np.mean(r['per_run_cpu_total']):9.2f} | {r['releases_without_fault_per_run']}")
         for key, n in r["releases_without_fault_by_counter"].items():
             print(f"           {key}: {n}")
-    f = out["can"]["frames"]
+    f = out.get("can_frames", {"frames": 0})
     print(f"  can frames on the shared bus: {f['frames']} in {f.get('span_s', 0):.2f} s = {f.get('frames_per_s', 0):,.0f} frames/s, "
           f"gap p99 {f.get('gap_p99_us', 0):.0f} µs, max {f.get('gap_max_us', 0):.0f} µs")
     print(f"  bus load of the frame set at 1 kHz (2 joints, worst-case stuffing): {out['bus_load_1kHz'] * 100:.1f} % of 1 Mbit/s")

@@ -28,7 +28,9 @@ from __future__ import annotations
 import numpy as np
 
 from passive_haptics.can import BrakeFault, BusReceiver, close_bus, counter_ok, next_counter
+from passive_haptics.can.bus import open_bus
 from passive_haptics.can.host import SOFTWARE_BUSES, connect_bus, make_codec, stop_on_bus_loss
+from passive_haptics.can.remote_server import serve_bus
 from passive_haptics.graph.node import Node, ParameterError, Pub, param
 from passive_haptics.messages import DeviceTruth, Event
 from passive_haptics.parameters import (CanBusParams, SimDeviceParams, ExperimentEvents, build_device, check_sim_device,
@@ -46,6 +48,9 @@ class DeviceEmulator(Node):
     }
 
     class Params(CanBusParams, SimDeviceParams):
+        serve_bus: bool = param(False, doc="serve the emulated bus at can_channel (ws://127.0.0.1:PORT/) from this "
+                                           "process: python-can-remote over an in-process virtual bus with the boards on "
+                                           "it (false: join a bus server at can_channel as one client)")
         faults: dict = param({}, doc="fault injection: drop_rate, stuck_joint/stuck_at_s, bad_counter_joint/bad_counter_at_s, "
                                            "silence_at_s/silence_for_s (s of simulated time)")
 
@@ -53,6 +58,9 @@ class DeviceEmulator(Node):
 
     @classmethod
     def check_params(cls, p) -> None:
+        if p.serve_bus and p.can_interface != "remote":
+            raise ParameterError("serve_bus", f"the emulator serves a python-can-remote bus (can_interface = 'remote'), "
+                                 f"not {p.can_interface!r}")
         if p.can_interface not in SOFTWARE_BUSES:
             # on a hardware bus its fake encoder and torque frames would reach the real device's host and boards
             raise ParameterError("can_interface", f"the device emulator runs only on a software bus "
@@ -72,8 +80,13 @@ class DeviceEmulator(Node):
         self.cvt_ratio = resolve_design(self.params).cvt_ratio or 0.0  # fixed on CAN (require_fixed_cvt)
         self.n = self.sim.n
         self.codec = make_codec(self.params, self.n)
-        self.bus = connect_bus(self.params, self.name, self.codec.filters("brake_command"),  # a driver board hears its commands
-                               on_lost=stop_on_bus_loss(self, "the emulated boards are gone with it"))
+        if self.params.serve_bus:
+            self.server = serve_bus(self.params.can_channel)
+            self.bus = open_bus("virtual", self.server.virtual_channel, can_filters=self.codec.filters("brake_command"))
+        else:
+            self.server = None
+            self.bus = connect_bus(self.params, self.name, self.codec.filters("brake_command"),  # a driver board hears its commands
+                                   on_lost=stop_on_bus_loss(self, "the emulated boards are gone with it"))
         self.dt = self.clock.period_s
         self.pacer = self.clock.pacer(self.advance)
         self.rng = np.random.default_rng(self.params.seed + 7919)
@@ -197,6 +210,8 @@ class DeviceEmulator(Node):
     def teardown(self) -> None:
         self.rx.close()
         close_bus(self.bus)
+        if self.server is not None:
+            self.server.stop()
 
 
 NODE = DeviceEmulator

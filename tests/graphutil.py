@@ -148,9 +148,9 @@ def member_bus(manifest: dict):
     that injects frames, or plays a foreign board, opens."""
     import can
 
-    server = next(n for n in manifest["nodes"] if n["name"] == "can_server")
-    port = int(server["exec"][server["exec"].index("--port") + 1])
-    return can.Bus(interface="remote", channel=f"ws://127.0.0.1:{port}/{run_secret(server['pid'])}", bitrate=1_000_000)
+    member = next(n for n in manifest["nodes"] if n["params"].get("can_channel"))  # any node on the bus
+    channel = member["params"]["can_channel"].rstrip("/")
+    return can.Bus(interface="remote", channel=f"{channel}/{run_secret(member['pid'])}", bitrate=1_000_000)
 
 
 def first_message(endpoint: str, topic: str, mtype, timeout: float = 10, predicate=lambda m: True,

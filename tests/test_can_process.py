@@ -125,9 +125,10 @@ def test_injected_faults_are_detected_and_release_the_brakes(tmp_path, fault):
         assert invalid[-10:].all() and (bd["current_A"][-10:] == 0.0).all()
 
 
-def test_unknown_ids_wrong_dlc_and_error_frames_are_counted_and_survived(tmp_path):
+@pytest.mark.parametrize("bus_in_emulator", ["false", "true"])
+def test_unknown_ids_wrong_dlc_and_error_frames_are_counted_and_survived(tmp_path, bus_in_emulator):
     run_dir = str(tmp_path / "run")
-    with Graph(VIRTUAL_WALL, run_dir, "device=can", "sim_duration=4.0") as g:
+    with Graph(VIRTUAL_WALL, run_dir, "device=can", "sim_duration=4.0", f"bus_in_emulator={bus_in_emulator}") as g:
         manifest = g.wait_running()
         bus = member_bus(manifest)
         try:
@@ -137,9 +138,14 @@ def test_unknown_ids_wrong_dlc_and_error_frames_are_counted_and_survived(tmp_pat
                 bus.send(can.Message(arbitration_id=0x100, data=bytes(3), is_extended_id=False))  # ENCODER_0 is DLC 8
             for _ in range(2):
                 bus.send(can.Message(arbitration_id=0x0, is_error_frame=True, data=bytes(0)))
+            # open until the run ends: python-can-remote's server may not pass on the frames of a client that
+            # closes right after sending them (seen on a loaded machine)
+            code, out, err = g.wait(timeout=60)
         finally:
-            bus.shutdown()
-        code, out, err = g.wait(timeout=60)
+            try:
+                bus.shutdown()
+            except OSError:  # the server went with the run
+                pass
     assert code == 0, err
     summary = run_summary(run_dir)
     assert summary["sim_time_s"] == pytest.approx(4.0, abs=0.01)  # the graph ran on to the end
@@ -158,3 +164,23 @@ def test_lockstep_silence_is_caught_by_the_counters(tmp_path):
     valid = js["valid"].all(axis=1)
     assert (~valid).any() and run["node_counters"]["can_sensing"].get("bad_counter", 0) >= 1
     assert abs(js["qdot_rad_s"][valid]).max() < 5.0
+
+
+def test_the_bus_served_by_the_emulator_gives_the_same_run_as_a_bus_server_process(sim_and_can, tmp_path):
+    """bus_in_emulator=true (the boards on the emulator's in-process virtual bus, python-can-remote served
+    from its process) and the separate bus server carry the same frames: in lockstep, the control topics
+    are the same message for message; the run ends when the emulator ends it, every node with exit code 0."""
+    from passive_haptics.records.compare import compare_logs
+
+    *_, separate = sim_and_can
+    inside = str(tmp_path / "inside")
+    with Graph(VIRTUAL_WALL, inside, "device=can", "clock=lockstep", "seed=2", "bus_in_emulator=true") as g:
+        code, out, err = g.wait(timeout=240)
+        manifest = g.manifest()
+    assert code == 0, f"{out}\n{err}"
+    assert "required node device_emulator exited with code 0" in out
+    assert "can_server" not in {n["name"] for n in manifest["nodes"]}
+    assert all(n["exit_codes"] == [0] for n in manifest["nodes"]), manifest["nodes"]
+    diffs = compare_logs(os.path.join(separate, "log.mcap"), os.path.join(inside, "log.mcap"),
+                         topics=("joint_state", "wall_contact", "brake_command", "brake_drive", "device_truth"))
+    assert all(d.identical and d.count_a > 100 for d in diffs), "\n".join(map(str, diffs))

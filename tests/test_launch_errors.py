@@ -278,8 +278,53 @@ def test_global_params_shared_across_files_and_conditions(tmp_path):
     assert load_launch(path, {"with_tap": "true"}).node("tap").params["include_status"] is True
 
 
+def test_unless_leaves_a_node_out_when_true_and_both_conditions_must_hold(tmp_path):
+    path = write(str(tmp_path / "top.toml"), """
+        [args.a]
+        default = true
+
+        [args.b]
+        default = false
+
+        [[node]]
+        name = "source"
+        module = "signal_source"
+
+        [[node]]
+        name = "tap"
+        module = "tap"
+        if = "${a}"
+        unless = "${b}"
+    """)
+    assert {n.name for n in load_launch(path).nodes} == {"source", "tap"}
+    assert {n.name for n in load_launch(path, {"b": "true"}).nodes} == {"source"}
+    assert {n.name for n in load_launch(path, {"a": "false"}).nodes} == {"source"}
+    bad = write(str(tmp_path / "bad.toml"), """
+        [[node]]
+        name = "source"
+        module = "signal_source"
+        unless = "yes"
+    """)
+    with pytest.raises(LaunchError) as e:
+        load_launch(bad)
+    assert e.value.key == "node[0] (source).unless" and "true or false" in e.value.expected
+
+
+def test_the_emulated_bus_is_served_by_a_server_process_or_by_the_emulator():
+    from passive_haptics.graph.launch import parse_overrides
+
+    wall = os.path.join(REPO, "launch", "virtual_wall.toml")
+    separate = load_launch(wall, parse_overrides(["device=can"]))
+    assert "can_server" in {n.name for n in separate.nodes} and not separate.node("device_emulator").params["serve_bus"]
+    inside = load_launch(wall, parse_overrides(["device=can", "bus_in_emulator=true"]))
+    assert "can_server" not in {n.name for n in inside.nodes} and inside.node("device_emulator").params["serve_bus"]
+    real = load_launch(wall, parse_overrides(["device=can", "emulator=false", "bus_in_emulator=true"]))
+    assert not {"can_server", "device_emulator"} & {n.name for n in real.nodes}
+
+
 @pytest.mark.parametrize("args", [
     [], ["device=can"], ["device=can", "clock=lockstep"], ["device=can", "faults=stuck"],
+    ["device=can", "bus_in_emulator=true"],
     ["device=can", "emulator=false", "can_interface=socketcan", "can_channel=can0"],
 ])
 @pytest.mark.parametrize("name", ["virtual_wall.toml", "wall_corner.toml", "path_guidance.toml"])

@@ -19,6 +19,8 @@ import hmac
 import logging
 import os
 import sys
+import threading
+import time
 from urllib.parse import urlsplit, urlunsplit
 
 RUN_SECRET_ENV = "PHD_RUN_SECRET"  # set by the launcher (graph/launcher.py) for each run
@@ -62,6 +64,45 @@ def make_server(host: str, port: int, secret: str, **config):
     server.RequestHandlerClass = RunOnlyHandler
     server.refused = 0
     return server
+
+
+class ServedBus:
+    """A run's emulated bus served from a thread of this process (:func:`serve_bus`)."""
+
+    def __init__(self, server, virtual_channel: str):
+        self.server = server
+        self.virtual_channel = virtual_channel
+        self.thread = threading.Thread(target=server.serve_forever, kwargs={"poll_interval": 0.2},
+                                       name="can-server", daemon=True)
+        self.thread.start()
+
+    def stop(self, clients_leave_s: float = 3.0) -> None:
+        """Stop serving once the clients have left (or after ``clients_leave_s``): when the emulated device
+        ends a run, the host's nodes are being stopped and close their buses; the wire stays up till then,
+        so their last frames (the brakes' release) reach it and none of them sees the bus vanish."""
+        end = time.monotonic() + clients_leave_s
+        while self.server.clients and time.monotonic() < end:
+            time.sleep(0.01)
+        self.server.shutdown()
+        self.server.server_close()
+
+
+def serve_bus(channel: str, environ=os.environ) -> ServedBus:
+    """Serve a ``virtual`` bus of this process to the run's python-can-remote clients at ``channel``
+    (``ws://HOST:PORT/``, the remote channel the clients open).
+
+    The device emulator does this with ``serve_port``: its boards' frames go onto the in-process virtual
+    bus directly, and only the host's side (can_sensing, the brake node) crosses the websocket, as the
+    host's side alone crosses the wire to a real device's boards."""
+    secret = environ.get(RUN_SECRET_ENV, "")
+    if len(secret) < 16:
+        raise RuntimeError(f"${RUN_SECRET_ENV} is not set (or shorter than 16 characters): the emulated bus serves "
+                           f"only a launched run's processes")
+    parts = urlsplit(channel if "://" in channel else "ws://" + channel)
+    if parts.scheme != "ws" or not parts.hostname or not parts.port:
+        raise ValueError(f"cannot serve the emulated bus at {channel!r}: expected ws://HOST:PORT/")
+    virtual = f"phd-{os.getpid()}-{parts.port}"  # the virtual interface's channels are this process's own
+    return ServedBus(make_server(parts.hostname, parts.port, secret, channel=virtual, bustype="virtual"), virtual)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -64,9 +64,9 @@ EXECUTORS = ("processes", "inproc")  # one process per node (graph.launcher), or
 CLOCK_KEYS = ("clock", "rate_hz", "lockstep_timeout_s")  # the graph's clock: the top file's, given to every node
 MAX_RATE_HZ = 20000.0
 ARG_KEYS = {"default", "choices", "doc"}
-INCLUDE_KEYS = {"file", "namespace", "args", "if"}
+INCLUDE_KEYS = {"file", "namespace", "args", "if", "unless"}
 NODE_KEYS = {"name", "module", "exec", "namespace", "params", "remap", "respawn", "respawn_delay_s",
-             "respawn_max", "required", "env", "optional", "if", "realtime_priority", "port"}
+             "respawn_max", "required", "env", "optional", "if", "unless", "realtime_priority", "port"}
 EXTERNAL_KEYS = {"topic", "type", "endpoint"}
 EXTERNAL_OPTIONAL_KEYS = {"server_key", "clock", "clock_window"}
 # how a subscriber judges the staleness of an external publisher's stamps (graph/clock.py PeerClock)
@@ -574,11 +574,15 @@ def _check_depth(data: dict, file: str) -> None:
 
 
 def _condition(table: dict, file: str, key: str) -> bool:
-    """``if = "${arg}"``: the node or include is part of the graph only when true."""
-    value = table.get("if", True)
-    if not isinstance(value, bool):
-        raise LaunchError(file, f"{key}.if", f"expected true or false (e.g. \"${{emulator}}\" of a bool argument), got {value!r}")
-    return value
+    """``if = "${arg}"`` / ``unless = "${arg}"`` (ROS 2 launch's IfCondition and UnlessCondition): the node or
+    include is part of the graph only when ``if`` is true and ``unless`` is false."""
+    keep = True
+    for cond, when in (("if", True), ("unless", False)):
+        value = table.get(cond, when)
+        if not isinstance(value, bool):
+            raise LaunchError(file, f"{key}.{cond}", f"expected true or false (e.g. \"${{emulator}}\" of a bool argument), got {value!r}")
+        keep = keep and value == when
+    return keep
 
 
 def _table_list(data: dict, key: str, file: str) -> list:

@@ -185,6 +185,7 @@ class Launcher:
         self.control_endpoint = ""
         self._stop_reason = ""
         self._exit_code = 0
+        self._ending: list[Child] = []  # required nodes that said they were stopping (the reason the run ended)
         self._lines_drawn = 0
         self._t0 = time.monotonic()
         self.lost: list[dict] = []  # nodes that exited while the graph ran: name, exit_code, at_s, respawned
@@ -470,6 +471,14 @@ class Launcher:
             for s, h in old.items():
                 signal.signal(s, h)
             self._cleanup_sockets()
+            for c in self._ending:  # a required node that ended the run: its exit code is the run's, as when seen exiting
+                code = c.exit_codes[-1] if c.exit_codes else None
+                if c is self._ending[0]:
+                    self._stop_reason = f"required node {c.spec.name} exited with code {code}"
+                if code != 0:
+                    self.lost.append({"name": c.spec.name, "exit_code": code, "at_s": round(time.monotonic() - self._t0, 3),
+                                      "respawned": False, "required": True, "info": (c.status or {}).get("info", "")})
+                    self._exit_code = 1
             for n in self.lost:  # a node's last words come in its final heartbeat, maybe after its exit was seen
                 c = next(c for c in self.children if c.spec.name == n["name"])
                 if not n["respawned"]:
@@ -520,6 +529,13 @@ class Launcher:
                 self._stop_reason = f"duration {self.desc.duration_s:g} s reached"
                 return
             if self._watch_children(now):
+                return
+            ending = [c for c in self.children if c.spec.required and c.alive and c.status
+                      and c.status["state"] == "stopping"]
+            if ending:  # it ends the run on its own and says so before its teardown: the rest stop beside it
+                self._ending = ending
+                self._stop_reason = f"required node {ending[0].spec.name} is ending the run"
+                self.write_manifest("stopping")
                 return
             if started:
                 self._check_realtime_budget(now)
@@ -628,7 +644,8 @@ class Launcher:
             if not alive:
                 break
             for c in alive:
-                self._signal(c, sig)
+                if sig != signal.SIGINT or c not in self._ending:  # those stop already: they get the time, not a signal
+                    self._signal(c, sig)
             end = time.monotonic() + wait
             while time.monotonic() < end and any(c.alive for c in alive):
                 time.sleep(0.01)

@@ -426,6 +426,7 @@ class Node:
         self._readers: list[tuple] = []
         self._gated_timers: list[Timer] = []
         self._stop = False
+        self._signalled = False  # the stop came from SIGINT/SIGTERM (the launcher), not from request_stop
         self._started = False
         self._last_warn: dict[str, float] = {}
         self._topic_of = {port: config.topics.get(port, port) for port in {**self.publishes, **self.subscribes}}
@@ -707,6 +708,7 @@ class Node:
         """Set up, then loop until SIGINT/SIGTERM or request_stop(). Returns the exit code."""
         def on_signal(signum, frame):
             self._stop = True
+            self._signalled = True
 
         old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
         poller = zmq.Poller()
@@ -776,6 +778,13 @@ class Node:
             code = 1
         finally:
             self.state = "stopping"
+            if self._stop and not self._signalled:
+                # it ends on its own (request_stop): said before its teardown, so that a launcher stops the
+                # rest of the graph while this node still serves what they need to stop (an emulated bus)
+                try:
+                    self.publish_status()
+                except Exception:
+                    pass
             poller.unregister(wake_r)  # a second signal must not end the drain of the backlog
             if self.drain_on_stop_s > 0 and code is None:
                 self._drain_backlog(poller)
