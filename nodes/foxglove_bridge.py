@@ -25,13 +25,15 @@ is unauthenticated: keep it on 127.0.0.1, a trusted network, or an SSH tunnel
 
 from __future__ import annotations
 
+import functools
+import importlib
 import json
 import os
 import time
 
 import zmq
 
-from passive_haptics.graph.bus import Subscriber, split_topic, topic_frame
+from passive_haptics.graph.bus import TOPIC_END, Subscriber, split_topic, topic_frame
 from passive_haptics.graph.node import STATUS_TOPIC, Node, NodeParams, ParameterError, param
 from passive_haptics.messages import MessageError, decode, lookup
 from passive_haptics.records.foxglove import (LOG_TOPIC, TOPIC_SCHEMAS, Frames, Geometry,
@@ -46,13 +48,54 @@ EVERY_MESSAGE_TYPES = ("Event", "NodeStatus", "BrakeStatus")
 STATE_DRAIN_LIMIT = 4000  # messages taken per frame: 120 k/s at 30 Hz, 20x what a 1 kHz graph sends
 
 
-def foxglove_sdk():
-    """The foxglove-sdk module, or ImportError saying how to install it."""
+def drain_newest(sock: zmq.Socket, limit: int) -> tuple[dict[bytes, bytes | None], int]:
+    """What ``sock`` has queued, without blocking: the newest payload of each topic frame (None when that
+    message was malformed: not two frames, or a head that is no topic frame), and how many messages were
+    taken (at most ``limit``).
+
+    Only the newest of a topic is kept, as frames rather than bytes until then: ``Frame.more`` costs
+    no ``getsockopt`` (which converts its option to an enum in pyzmq 27), so a message costs about
+    1.5 µs here against 3.5 µs through ``Subscriber.recv_pending``; at 1 kHz per watched topic the
+    receive is most of the bridge's CPU with a viewer on every channel.
+    """
+    newest: dict[bytes, zmq.Frame | None] = {}
+    recv, nb = sock.recv, zmq.NOBLOCK
+    taken = 0
     try:
-        import foxglove
-    except ImportError as exc:
-        raise ImportError(f"the foxglove_bridge node needs foxglove-sdk ({exc}): {INSTALL_HINT}") from None
-    return foxglove
+        while taken < limit:
+            head = recv(nb, copy=False)
+            taken += 1
+            if not head.more:
+                newest[head.bytes] = None  # one frame: not ours
+                continue
+            payload = recv(nb, copy=False)
+            if payload.more:
+                while recv(nb, copy=False).more:  # three frames or more: drop the rest of it
+                    pass
+                payload = None
+            key = head.bytes
+            newest[key] = payload if key.endswith(TOPIC_END) else None
+    except zmq.Again:
+        pass
+    return {k: None if f is None else f.bytes for k, f in newest.items()}, taken
+
+
+def foxglove_sdk():
+    """The foxglove-sdk module (and orjson, the ``viz`` extra's JSON encoder), or ImportError saying how to install it."""
+    for module, dist in (("foxglove", "foxglove-sdk"), ("orjson", "orjson")):
+        try:
+            importlib.import_module(module)
+        except ImportError as exc:
+            raise ImportError(f"the foxglove_bridge node needs {dist} ({exc}): {INSTALL_HINT}") from None
+    return importlib.import_module("foxglove")
+
+
+def json_encoder():
+    """bytes of a message as JSON: orjson, 15x the standard library's speed on a scene (20 against 320 µs);
+    numpy scalars and arrays as numbers and lists, compact separators."""
+    import orjson
+
+    return functools.partial(orjson.dumps, option=orjson.OPT_SERIALIZE_NUMPY)
 
 
 class FoxgloveBridge(Node):
@@ -84,6 +127,7 @@ class FoxgloveBridge(Node):
         fox = foxglove_sdk()
         p = self.params
         self.offset_ns = time.time_ns() - time.monotonic_ns()
+        self.encode = json_encoder()  # once per message sent: the SDK's own encoding is the standard library's
         self.fox_ctx = fox.Context()
         self.replay_status = False
         self.server = fox.start_server(name=f"passive-haptics {self.name}", host=p.host, port=p.port, context=self.fox_ctx,
@@ -112,7 +156,7 @@ class FoxgloveBridge(Node):
         self.pending: dict[str, dict] = {}
         self.fresh_state = False
         self.add_timer(1.0 / p.rate_hz, self.send_frame)
-        self.counters.update(frames=0, sent=0)
+        self.counters.update(frames=0, sent=0, received_states=0, superseded_states=0, decoded_states=0)
         self.info = f"ws://{p.host}:{self.server.port}"
         print(f"[{self.name}] Foxglove WebSocket on {self.info}", flush=True)
 
@@ -164,9 +208,10 @@ class FoxgloveBridge(Node):
     def take_states(self) -> None:
         """Everything queued on the state topics; the newest message of each is decoded and kept."""
         # one bounded drain per frame: the frame timer stays on time when the graph outruns the bridge
-        batch = self.state_sub.recv_pending(limit=STATE_DRAIN_LIMIT)
-        newest = dict(batch)
-        self.counters["received_states"] = self.counters.get("received_states", 0) + len(batch)
+        newest, taken = drain_newest(self.state_sub.sock, STATE_DRAIN_LIMIT)
+        c = self.counters
+        c["received_states"] += taken
+        c["superseded_states"] += taken - len(newest)  # received, replaced by a newer one, never decoded
         for frame, payload in newest.items():
             topic = split_topic(frame)
             mtype = self.state_types.get(topic)
@@ -175,9 +220,10 @@ class FoxgloveBridge(Node):
             try:
                 msg = decode(payload, mtype)
             except MessageError as exc:
-                self.counters["decode_errors"] += 1
+                c["decode_errors"] += 1
                 self.warn(f"rejected message on '{topic}': {exc}", key=f"decode:{topic}")
                 continue
+            c["decoded_states"] += 1
             self.frames.take(topic, msg)
             if topic == self.frames.topics[0]:
                 self.fresh_state = True
@@ -190,7 +236,7 @@ class FoxgloveBridge(Node):
         if self.replay_status:  # a viewer subscribed to the log: show it every node's state first
             self.replay_status = False
             for line in self.frames.log.current():
-                self.channels[LOG_TOPIC].log(line, log_time=time.time_ns())
+                self._send(LOG_TOPIC, line, time.time_ns())
         pending, self.pending = self.pending, {}
         for topic, msg in pending.items():
             self._send(topic, msg, msg["stamp_ns"] + self.offset_ns)
@@ -206,7 +252,7 @@ class FoxgloveBridge(Node):
     def _send(self, topic: str, msg: dict, wall_ns: int) -> None:
         channel = self.channels[topic]
         if channel.has_sinks():  # nobody subscribed: no JSON to encode
-            channel.log(msg, log_time=wall_ns)
+            channel.log(self.encode(msg), log_time=wall_ns)
             self.counters["sent"] += 1
 
     def teardown(self) -> None:

@@ -175,7 +175,11 @@ def test_the_bridge_takes_state_topics_only_while_watched(live, tmp_path):
     them reaches it (the 1 kHz messages cost an unwatched bridge nothing)."""
     statuses = bridge_counters(live["run_dir"])
     assert max(c.get("watched_states", 0) for c in statuses) >= 3, statuses
-    assert statuses[-1]["received_states"] > 0 and statuses[-1]["watched_states"] == 0  # the viewer left first
+    last = statuses[-1]
+    assert last["received_states"] > 0 and last["watched_states"] == 0  # the viewer left first
+    # lockstep outruns 30 frames/s: most state messages are superseded within a frame and never decoded
+    assert last["superseded_states"] > 0
+    assert last["decoded_states"] + last["superseded_states"] <= last["received_states"]
     run_dir = str(tmp_path / "run")
     with Graph(VIRTUAL_WALL, run_dir, "clock=lockstep", "viz=foxglove", f"viz_port={free_port()}",
                "sim_duration=0.5") as g:
