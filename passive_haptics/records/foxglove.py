@@ -28,6 +28,7 @@ as arrows of ``FORCE_SCALE_M_PER_N`` m per N (10 N is 0.1 m). Entities:
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import os
@@ -133,8 +134,11 @@ def _color(name: str) -> dict:
 
 
 def _line(points, color: str, thickness_m: float, kind: int = LINE_STRIP) -> dict:
+    if isinstance(points, np.ndarray):
+        points = points.tolist()  # Python floats: a tenth of the cost of iterating the array's rows
     return {"type": kind, "pose": _pose(), "thickness": thickness_m, "scale_invariant": False,
-            "points": [_vec(x, y) for x, y in points], "color": _color(color), "colors": [], "indices": []}
+            "points": [{"x": float(x), "y": float(y), "z": 0.0} for x, y in points], "color": _color(color),
+            "colors": [], "indices": []}
 
 
 def _sphere(x: float, y: float, diameter_m: float, color: str) -> dict:
@@ -174,6 +178,11 @@ class Geometry:
         reach = 1.25 * sum(self.links)
         self.extent = (-reach, reach, -reach, reach)
         self.joint_names = [f"joint{i + 1}" for i in range(len(self.links))]
+
+    @functools.cached_property
+    def wall_lines(self) -> tuple[list[dict], dict]:
+        """``wall_lines(self)``, drawn once: a third of a scene's cost when drawn per frame."""
+        return wall_lines(self)
 
     def transmission_of(self, joint_state: dict):
         """T of one sample: a CVT's at the sample's ``cvt_ratio`` (the ratio its brake coordinates are in)."""
@@ -225,6 +234,12 @@ def arm_entity(geo: Geometry, q_rad, wall_ns: int, transmission=None) -> dict:
 
 
 def walls_entity(geo: Geometry, wall_ns: int) -> dict:
+    lines, meta = geo.wall_lines
+    return entity("walls", wall_ns, lines=lines, metadata=meta)
+
+
+def wall_lines(geo: Geometry) -> tuple[list[dict], dict]:
+    """The walls' outlines and hatching (line primitives) and their metadata: the same in every frame."""
     lines, meta = [], {}
     for w in geo.walls:
         pts = wall_outline(w, geo.extent)
@@ -240,7 +255,7 @@ def walls_entity(geo: Geometry, wall_ns: int) -> dict:
                 ticks += [(mx, my), (mx - 0.015 * nx, my - 0.015 * ny)]  # hatching on the solid side
         lines.append(_line(ticks, "wall", 0.003, LINE_LIST))
         meta[w.id] = f"{type(w).__name__} k={w.stiffness_N_m:g} N/m"
-    return entity("walls", wall_ns, lines=lines, metadata=meta)
+    return lines, meta
 
 
 def forces_entity(endpoint_m, wall_ns: int, wall_contact: dict | None, diagnostics: dict | None) -> dict:
@@ -275,14 +290,14 @@ def fme_entity(geo: Geometry, q_rad, wall_ns: int, diagnostics: dict | None, tra
     (x, y), J = endpoint_and_jacobian(geo.links, q_rad, transmission if transmission is not None else geo.transmission)
     s = FORCE_SCALE_M_PER_N
     outline = fme_outline(J)
-    lines = [_line([(x + s * fx, y + s * fy) for fx, fy in outline], "fme", 0.002, LINE_LOOP)]
+    lines = [_line(np.array([x, y]) + s * outline, "fme", 0.002, LINE_LOOP)]
     arrows = []
     if diagnostics is not None:
         arrows = [arrow((x, y), f, "reference", 0.002) for f in diagnostics["reference_forces_N"]]
         edges = diagnostics["cone_edges_N"]
         if len(edges) == 2:
             sector = passive_sector(outline, edges)
-            lines.append(_line([(x + s * fx, y + s * fy) for fx, fy in sector], "passive", 0.004))
+            lines.append(_line(np.array([x, y]) + s * sector, "passive", 0.004))
         else:  # one brake moving: a half-plane; none: the whole FME (Section 4)
             arrows += [arrow((x, y), f, "passive", 0.003) for f in edges]
     return entity("passive_fme", wall_ns, lines=lines, arrows=arrows)
