@@ -17,8 +17,10 @@ clock (``time.thread_time``; a ``sitecustomize`` on the bridge's PYTHONPATH
 starts it), and the split of its CPU is printed: receive (the state drain and
 the runtime's socket), decode, scene (building the frame's Foxglove
 messages), JSON (encoding), send (the SDK's ``log`` into its queues), timers
-and loop (the rest of the main thread), and the SDK's own threads (the
-WebSocket server: framing and sends), from ``/proc/<pid>/task`` at exit. Per
+and loop (the rest of the main thread), and, from ``/proc/<pid>/task`` at
+exit, ZeroMQ's I/O thread (reading the graph's sockets: every message of the
+watched topics, in C++) and the SDK's own threads (the WebSocket server:
+framing and sends). Per
 second of the run, over the whole process (setup and imports in "setup").
 cProfile's own cost inflates the Python parts (about 2x): read it as a split.
 """
@@ -112,10 +114,10 @@ if os.environ.get("PHD_NODE") == os.environ.get("PHD_BENCH_PROFILE_NODE"):
 
 # the split of the bridge's CPU: (category, functions whose cumulative time it is; file suffix, name)
 SPLIT = (
-    ("receive", (("bus.py", "recv_pending"),)),
+    ("receive", (("bus.py", "recv_pending"), ("foxglove_bridge.py", "drain_newest"))),
     ("decode", (("schema.py", "decode"),)),
     ("scene", (("foxglove.py", "frame"),)),
-    ("JSON", (("json/__init__.py", "dumps"),)),
+    ("JSON", (("json/__init__.py", "dumps"), ("foxglove_bridge.py", "to_json"))),
 )
 
 
@@ -130,13 +132,15 @@ def profile_split(out: str, seconds: float) -> dict:
 
     split = {name: cum(*keys) for name, keys in SPLIT}
     # the SDK's log (its native queueing, and the JSON when it encodes it) less the JSON
-    split["send"] = max(0.0, cum(("channel.py", "log")) - split["JSON"])
+    split["send"] = max(0.0, cum(("channel.py", "log")) - cum(("json/__init__.py", "dumps")))
     in_run = cum(("node.py", "run"))
     split["setup"] = total - in_run + cum(("foxglove_bridge.py", "setup"))  # imports, the server, the channels
     split["timers and loop"] = total - sum(split.values())
     with open(out + ".threads.json") as fh:
         threads = json.load(fh)
-    split["SDK threads"] = sum(t["cpu_s"] for t in threads.values() if not t["main"])
+    zmq_io = [t for t in threads.values() if t["name"].startswith("ZMQbg")]
+    split["ZeroMQ I/O thread"] = sum(t["cpu_s"] for t in zmq_io)
+    split["SDK threads"] = sum(t["cpu_s"] for t in threads.values() if not t["main"] and t not in zmq_io)
     split["main thread (/proc)"] = sum(t["cpu_s"] for t in threads.values() if t["main"])
     return {k: 1000 * v / seconds for k, v in split.items()}
 

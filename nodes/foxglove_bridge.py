@@ -25,7 +25,6 @@ is unauthenticated: keep it on 127.0.0.1, a trusted network, or an SSH tunnel
 
 from __future__ import annotations
 
-import functools
 import importlib
 import json
 import os
@@ -95,7 +94,12 @@ def json_encoder():
     numpy scalars and arrays as numbers and lists, compact separators."""
     import orjson
 
-    return functools.partial(orjson.dumps, option=orjson.OPT_SERIALIZE_NUMPY)
+    dumps, option = orjson.dumps, orjson.OPT_SERIALIZE_NUMPY
+
+    def to_json(msg) -> bytes:
+        return dumps(msg, option=option)
+
+    return to_json
 
 
 class FoxgloveBridge(Node):
