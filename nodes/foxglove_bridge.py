@@ -1,12 +1,13 @@
 """Foxglove bridge: a live view of the experiment over the Foxglove WebSocket protocol.
 
 Serves ws://HOST:PORT (127.0.0.1:8765 by default, as Foxglove's own bridges do)
-with foxglove-sdk, an optional extra (``pip install 'passive-haptics[viz]'``),
+with foxglove-sdk and orjson, an optional extra (``pip install 'passive-haptics[viz]'``),
 and publishes, at ``rate_hz`` (a display needs 30-60 Hz, not the 1 kHz of the
 loop: on a timer, only the newest message of each state topic is decoded and
 sent; those topics are read from a socket of the bridge's own that is never
-polled, so the 1 kHz messages cost it a receive, not a wake-up and a decode;
-and, as Foxglove's own bridges do, a state topic is subscribed on the graph
+polled, so the 1 kHz messages cost it a receive, not a wake-up and a decode
+(``superseded_states`` in its status counts those never decoded); each message
+sent is encoded once, by orjson; and, as Foxglove's own bridges do, a state topic is subscribed on the graph
 only while a viewer subscribes to its channel or to the scene that draws it,
 so with nobody watching the bridge receives none of them):
 
