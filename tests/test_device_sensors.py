@@ -71,6 +71,17 @@ def test_torque_noise_statistics_with_a_fixed_seed():
     assert TorqueSensor(0.0, np.random.default_rng(0)).measure([0.3]) == (0.3,)
 
 
+
+def test_torque_noise_drawn_in_blocks_is_the_draw_of_each_measurement():
+    # the sensor draws ahead in blocks; each sample must be the one a draw per measurement gives
+    sensor = TorqueSensor(0.02, np.random.default_rng(7))
+    reference = np.random.default_rng(7)
+    for i in range(3 * TorqueSensor.NOISE_BLOCK):
+        tau = [0.1, -0.3, 0.2][: 2 + i % 2]  # lengths 2 and 3 in turn: blocks end mid-measurement
+        expected = tuple(t + 0.02 * e for t, e in zip(tau, reference.standard_normal(len(tau)).tolist()))
+        assert sensor.measure(tau) == expected
+
+
 def run(seed, steps=300):
     op = ScriptedOperator([{"t_s": 0.0, "x_m": 0.0, "y_m": 0.42}, {"t_s": 0.3, "x_m": 0.15, "y_m": 0.3}])
     dev = SimDevice(DeviceParams(seed=seed), op)

@@ -106,7 +106,13 @@ class ScriptedOperator:
 
     def target(self, t_s: float) -> tuple[float, float]:
         """Target position at ``t_s`` (s), m."""
-        i = self._segment(t_s)
+        return self._target_in(self._segment(t_s), t_s)
+
+    def target_velocity(self, t_s: float) -> tuple[float, float]:
+        """Target velocity at ``t_s`` (s), m/s (piecewise constant; 0 outside the script)."""
+        return self._velocity_in(self._segment(t_s))
+
+    def _target_in(self, i: int, t_s: float) -> tuple[float, float]:
         w = self.waypoints
         if i < 0:
             return w[0].x_m, w[0].y_m
@@ -116,9 +122,7 @@ class ScriptedOperator:
         f = (t_s - a.t_s) / (b.t_s - a.t_s)
         return a.x_m + f * (b.x_m - a.x_m), a.y_m + f * (b.y_m - a.y_m)
 
-    def target_velocity(self, t_s: float) -> tuple[float, float]:
-        """Target velocity at ``t_s`` (s), m/s (piecewise constant; 0 outside the script)."""
-        i = self._segment(t_s)
+    def _velocity_in(self, i: int) -> tuple[float, float]:
         w = self.waypoints
         if i < 0 or i >= len(w) - 1:
             return 0.0, 0.0
@@ -133,8 +137,9 @@ class ScriptedOperator:
 
     def force(self, t_s: float, endpoint_m, endpoint_velocity_m_s) -> tuple[float, float]:
         """Hand force on the endpoint, N, for the endpoint position (m) and velocity (m/s)."""
-        tx, ty = self.target(t_s)
-        tvx, tvy = self.target_velocity(t_s)
+        i = self._segment(t_s)  # one search for the target and its velocity
+        tx, ty = self._target_in(i, t_s)
+        tvx, tvy = self._velocity_in(i)
         k, b = self.stiffness_N_m, self.damping_N_s_m
         fx = k * (tx - endpoint_m[0]) + b * (tvx - endpoint_velocity_m_s[0])
         fy = k * (ty - endpoint_m[1]) + b * (tvy - endpoint_velocity_m_s[1])

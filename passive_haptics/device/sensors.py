@@ -99,18 +99,32 @@ class VelocityEstimator:
 
 
 class TorqueSensor:
-    """Joint torque sensors with additive Gaussian noise of standard deviation ``sigma_N_m`` (N·m)."""
+    """Joint torque sensors with additive Gaussian noise of standard deviation ``sigma_N_m`` (N·m).
+
+    The noise is drawn from ``rng`` in blocks of ``NOISE_BLOCK`` ahead of use (one numpy call per
+    block instead of one per sample): a generator's normals come as one sequence however many are asked
+    for at a time, so the samples are those of one draw per measurement, provided the sensor is the
+    generator's only user (the simulated device gives it its own).
+    """
+
+    NOISE_BLOCK = 512
 
     def __init__(self, sigma_N_m: float, rng: np.random.Generator):
         if not (isinstance(sigma_N_m, (int, float)) and math.isfinite(sigma_N_m) and sigma_N_m >= 0):
             raise DeviceConfigError("torque_noise_N_m", f"expected a number ≥ 0, got {sigma_N_m!r}")
         self.sigma_N_m = float(sigma_N_m)
         self.rng = rng
+        self._noise: list[float] = []  # drawn, not yet used: self._noise[self._next:]
+        self._next = 0
 
     def measure(self, tau_N_m) -> tuple[float, ...]:
         """Measured torques (N·m) for the true torques ``tau_N_m``."""
         if self.sigma_N_m == 0.0:
             return tuple(float(t) for t in tau_N_m)
-        noise = self.rng.standard_normal(len(tau_N_m)).tolist()
+        n, i = len(tau_N_m), self._next
+        if i + n > len(self._noise):
+            self._noise = self._noise[i:] + self.rng.standard_normal(max(self.NOISE_BLOCK, n)).tolist()
+            i = 0
+        self._next = i + n
         s = self.sigma_N_m
-        return tuple(float(t) + s * e for t, e in zip(tau_N_m, noise))
+        return tuple(float(t) + s * e for t, e in zip(tau_N_m, self._noise[i:i + n]))

@@ -38,7 +38,7 @@ import numpy as np
 
 from passive_haptics.mechanism import endpoint_and_jacobian
 
-from .dynamics import ArmDynamics, bias_2link, brake_step, brake_step_2, mass_matrix_2link
+from .dynamics import ArmDynamics, TwoLinkDynamics, brake_step, brake_step_2
 from .operator import ScriptedOperator
 from .params import DeviceParams
 from .sensors import Encoder, TorqueSensor, VelocityEstimator
@@ -109,6 +109,7 @@ class SimDevice:
         self._T_rows = None if p.transmission is None else [list(r) for r in p.transmission]
         self._two = n == 2 and not general and self._T is None
         self._arm = ArmDynamics(p.link_lengths_m, p.link_masses_kg, p.com_m, p.inertia_com_kg_m2)
+        self._arm2 = TwoLinkDynamics(p.link_lengths_m, p.link_masses_kg, p.com_m, p.inertia_com_kg_m2) if n == 2 else None
         # D_β = Tᵀ D T: the joints' viscous damping seen from the brake coordinates
         D = np.diag(p.joint_damping_N_m_s_rad)
         self._D = D if self._T is None else self._T.T @ D @ self._T
@@ -130,6 +131,7 @@ class SimDevice:
         self._gain_h = -1.0
         self._gain = [1.0] * n
         self._ext = [0.0] * n
+        self._no_ext = [0.0] * n  # step() without an extra human torque (never mutated)
         self.set_state(p.q0_rad, p.qdot0_rad_s)
 
     # ----------------------------------------------------------------- inputs
@@ -185,13 +187,11 @@ class SimDevice:
 
     # ---------------------------------------------------------------- physics
     def _mass_matrix(self, q):
-        p = self.params
         if self._two:
-            return mass_matrix_2link(p.link_lengths_m, p.link_masses_kg, p.com_m, p.inertia_com_kg_m2, q[1])
+            return self._arm2.mass_matrix(q[1])
         if self._T is not None and self.n == 2:  # the 2-link closed form in θ, then M_β = Tᵀ M T
             T = self._T
-            m11, m12, m22 = mass_matrix_2link(p.link_lengths_m, p.link_masses_kg, p.com_m, p.inertia_com_kg_m2,
-                                              float(T[1, 0] * q[0] + T[1, 1] * q[1]))
+            m11, m12, m22 = self._arm2.mass_matrix(float(T[1, 0] * q[0] + T[1, 1] * q[1]))
             return T.T @ np.array([[m11, m12], [m12, m22]]) @ T
         if self._T is not None:
             return self._arm.mass_matrix_beta(q, self._T)
@@ -202,9 +202,7 @@ class SimDevice:
         T = self._T
         if self.n == 2:
             th, thd = T @ q, T @ v
-            p = self.params
-            return T.T @ np.array(bias_2link(p.link_lengths_m, p.link_masses_kg, p.com_m, float(th[1]),
-                                             float(thd[0]), float(thd[1])))
+            return T.T @ np.array(self._arm2.bias(float(th[1]), float(thd[0]), float(thd[1])))
         return self._arm.bias_beta(q, v, T)
 
     def _human_at(self, t_s: float) -> None:
@@ -236,7 +234,7 @@ class SimDevice:
         v1, v2 = self._v
         t1, t2 = self._tau_h
         m11, m12, m22 = self._mass
-        c1, c2 = bias_2link(self.params.link_lengths_m, self.params.link_masses_kg, self.params.com_m, q2, v1, v2)
+        c1, c2 = self._arm2.bias(q2, v1, v2)
         b1 = m11 * v1 + m12 * v2 + h * (t1 - c1)
         b2 = m12 * v1 + m22 * v2 + h * (t2 - c2)
         u1, u2, p1, p2 = brake_step_2(m11 + h * self._damp[0], m12, m22 + h * self._damp[1], b1, b2, k1, k2)
@@ -247,7 +245,7 @@ class SimDevice:
         t_braked = 0.5 * (m11 * u1 * u1 + 2 * m12 * u1 * u2 + m22 * u2 * u2)
         target = t_before + 0.5 * h * (t1 * (v1 + w1) + t2 * (v2 + w2)) + t_braked - t_free
         q = [q1 + h * u1, q2 + h * u2]
-        self._mass = n11, n12, n22 = self._mass_matrix(q)
+        self._mass = n11, n12, n22 = self._arm2.mass_matrix(q[1])
         after = 0.5 * (n11 * u1 * u1 + 2 * n12 * u1 * u2 + n22 * u2 * u2)
         s = self._scale(target, after)
         self._finish(h, t_end_s, q, [s * u1, s * u2], [p1, p2])
@@ -294,9 +292,12 @@ class SimDevice:
             raise ValueError(f"dt_s: expected a step > 0 s, got {dt_s!r}")
         if current_A is not None:
             self.command(current_A, enable)
-        ext = [0.0] * self.n if tau_h_N_m is None else [float(x) for x in tau_h_N_m]
-        if len(ext) != self.n or not all(math.isfinite(x) for x in ext):
-            raise ValueError(f"tau_h_N_m: expected {self.n} finite torques in N·m")
+        if tau_h_N_m is None:
+            ext = self._no_ext
+        else:
+            ext = [float(x) for x in tau_h_N_m]
+            if len(ext) != self.n or not all(math.isfinite(x) for x in ext):
+                raise ValueError(f"tau_h_N_m: expected {self.n} finite torques in N·m")
         if ext != self._ext:
             self._ext = ext
             self._human_at(self.t_s)

@@ -304,6 +304,14 @@ def endpoint_and_jacobian(links, beta, transmission=None) -> tuple[tuple[float, 
     ([0.0, 1.414], [[-1.414, -0.707], [0.0, -0.707]])
     """
     n = len(links)
+    if n == 2 and not transmission:  # the sim device's and the planner's per-sample case, unrolled
+        l0, l1 = links
+        phi = 0.0 + float(beta[0])
+        x0, y0 = l0 * math.cos(phi), l0 * math.sin(phi)
+        phi += float(beta[1])
+        x1, y1 = 0.0 + l1 * math.cos(phi), 0.0 + l1 * math.sin(phi)
+        sx, sy = x1 + x0, y1 + y0
+        return (sx, sy), [[-sy, -y1], [sx, x1]]
     if transmission is None or len(transmission) == 0:
         theta = [float(b) for b in beta]
     else:
