@@ -180,6 +180,8 @@ class MessageType:
             raise ValueError(f"{self.name}: duplicate or reserved field names")
         self._checks = [(f, self._compile(f)) for f in self.fields]
         self._fast = _generate_fast_check(self)
+        self._known = frozenset(names) | HEADER_NAMES  # what make() accepts
+        self._defaults = tuple((f.name, f.default) for f in self.fields if f.default is not None)
         # the largest valid message: a map header, 'type' (this name), the other header fields and the
         # fields, each at its bound
         type_bytes = 5 + len("type") + 5 + len(self.name.encode())
@@ -262,12 +264,12 @@ class MessageType:
 
     def make(self, **values: Any) -> dict:
         """A message body with this type's name and version; header stamps are set on publish."""
-        unknown = set(values) - {f.name for f in self.fields} - HEADER_NAMES
-        if unknown:
-            raise MessageError(sorted(unknown)[0], f"unknown field(s) {sorted(unknown)}", self.name)
-        for f in self.fields:
-            if f.name not in values and f.default is not None:
-                values[f.name] = f.default() if callable(f.default) else f.default
+        if not self._known.issuperset(values):
+            unknown = sorted(set(values) - self._known)
+            raise MessageError(unknown[0], f"unknown field(s) {unknown}", self.name)
+        for name, default in self._defaults:
+            if name not in values:
+                values[name] = default() if callable(default) else default
         values["type"] = self.name
         values["version"] = self.version
         return values
@@ -281,11 +283,13 @@ def _generate_fast_check(mtype: "MessageType") -> Callable[[dict], bool]:
     the mistake. ``x - x == 0.0`` is false exactly for NaN and ±inf. The header
     integers must be ≥ 0: three comparisons with 0 (about 25 ns a message;
     cheaper than ``(s | q | r) < 0``, which builds a new int for nanosecond stamps).
+    Fields are read by subscript (a missing one raises KeyError, caught once: not valid), cheaper than
+    a ``get`` call per field.
     """
-    lines = ["def fast(msg):", "    g = msg.get",
-             "    s = g('stamp_ns'); q = g('seq'); r = g('source_stamp_ns')",
+    lines = ["def fast(msg):", "  try:",
+             "    s = msg['stamp_ns']; q = msg['seq']; r = msg['source_stamp_ns']",
              "    if type(s) is not int or type(q) is not int or type(r) is not int or s < 0 or q < 0 or r < 0: return False",
-             f"    if g('version') != {mtype.version}: return False"]
+             f"    if msg['version'] != {mtype.version}: return False"]
     dims: dict = {}
     item = {
         "float": "(type(x) is float and x - x == 0.0) or type(x) is int",
@@ -294,7 +298,7 @@ def _generate_fast_check(mtype: "MessageType") -> Callable[[dict], bool]:
     }
     for i, f in enumerate(mtype.fields):
         v = f"v{i}"
-        lines.append(f"    {v} = g({f.name!r})")
+        lines.append(f"    {v} = msg[{f.name!r}]")
         if f.kind in ("float", "int", "bool", "str"):
             lines.append(f"    x = {v}")
             lines.append(f"    if not ({item[f.kind]}): return False")
@@ -318,6 +322,8 @@ def _generate_fast_check(mtype: "MessageType") -> Callable[[dict], bool]:
         lines.append(f"    for x in {v}:")
         lines.append(f"        if not ({elem}): return False")
     lines.append("    return True")
+    lines.append("  except KeyError:")
+    lines.append("    return False")
     namespace: dict = {}
     exec("\n".join(lines), namespace)  # noqa: S102 - source built from our own schema only
     return namespace["fast"]

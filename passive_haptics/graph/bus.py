@@ -21,7 +21,8 @@ from passive_haptics.messages.schema import NAME_MAX_BYTES
 
 TOPIC_END = b"\0"
 _int = msgpack.Packer().pack  # one integer, as encode packs it
-_EVENTS, _POLLIN = int(zmq.EVENTS), int(zmq.POLLIN)  # plain ints: pyzmq's enum arithmetic costs 0.7 µs a message
+# plain ints: pyzmq's enum arithmetic costs 0.7 µs a message (and an IntFlag test per frame in the in-process handover)
+_EVENTS, _POLLIN, _SNDMORE, _NOBLOCK, _RCVMORE = (int(f) for f in (zmq.EVENTS, zmq.POLLIN, zmq.SNDMORE, zmq.NOBLOCK, zmq.RCVMORE))
 # Messages queued per peer (each pipe of a socket) before ZeroMQ drops: the default of a graph without a recorder.
 # A recorder sizes the queues toward it in seconds of traffic instead (``buffer_hwm``; the launcher applies it).
 DEFAULT_HWM = 10000
@@ -122,7 +123,7 @@ class Publisher:
         frame = self._frames.get(topic)
         if frame is None:
             frame = self._frames[topic] = topic_frame(topic)
-        self.sock.send(frame, zmq.SNDMORE)
+        self.sock.send(frame, _SNDMORE)
         self.sock.send(payload)
         self._seq[topic] = seq + 1
         self.sent[topic] += 1
@@ -135,7 +136,7 @@ class Publisher:
         frame = self._frames.get(topic)
         if frame is None:
             frame = self._frames[topic] = topic_frame(topic)
-        self.sock.send(frame, zmq.SNDMORE)
+        self.sock.send(frame, _SNDMORE)
         self.sock.send(b"".join((packed, _int(seq), _STAMP_KEY, _int(stamp), _SOURCE_KEY,
                                  _int(stamp if source_stamp_ns is None else source_stamp_ns))))
         self._seq[topic] = seq + 1
@@ -248,14 +249,14 @@ class Subscriber:
             if i and not opt(_EVENTS) & _POLLIN:
                 break
             try:
-                head = recv(zmq.NOBLOCK)
-                if not opt(zmq.RCVMORE):
+                head = recv(_NOBLOCK)
+                if not opt(_RCVMORE):
                     out.append((head, None))  # one frame: not ours
                     continue
-                payload = recv(zmq.NOBLOCK)
-                if opt(zmq.RCVMORE):
-                    while opt(zmq.RCVMORE):  # three frames or more: drop the rest of it
-                        recv(zmq.NOBLOCK)
+                payload = recv(_NOBLOCK)
+                if opt(_RCVMORE):
+                    while opt(_RCVMORE):  # three frames or more: drop the rest of it
+                        recv(_NOBLOCK)
                     out.append((head, None))
                     continue
             except zmq.Again:
