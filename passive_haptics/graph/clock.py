@@ -79,6 +79,7 @@ class Clock:
         self.lockstep_timeout_s = float(lockstep_timeout_s)
         self.host = host
         self._time_ns = time_ns
+        self.now_ns = time_ns  # the source itself: a Python call less per look (timers, stamps, ages)
         self.simulated = simulated
         self.samples = 0  # device samples this node has seen (on_sample)
 

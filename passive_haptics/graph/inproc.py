@@ -243,6 +243,7 @@ class InprocTransport(Transport):
 
     def __init__(self, bus: InprocBus, slot: _Slot):
         self.bus, self.slot = bus, slot
+        self.time_ns = bus.time.time_ns  # the method below without its call (every clock look)
 
     def time_ns(self) -> int:
         return self.bus.time.now_ns
@@ -467,11 +468,17 @@ class InprocLauncher(Launcher):
                 self._stop_reason = "interrupted (SIGINT)" if stop["sig"] == signal.SIGINT else "terminated (SIGTERM)"
                 return
             next_ns = None
+            firsts = []  # (slot, its earliest deadline): only a node's own code changes its timers
             for slot in slots:
                 if slot.alive:
+                    first = None
                     for t in slot.node._timers:
-                        if t.active and (next_ns is None or t.next_ns < next_ns):
-                            next_ns = t.next_ns
+                        if t.active and (first is None or t.next_ns < first):
+                            first = t.next_ns
+                    if first is not None:
+                        firsts.append((slot, first))
+                        if next_ns is None or first < next_ns:
+                            next_ns = first
             if next_ns is None:
                 self._stop_reason = "nothing left to run (no timer, no message)"
                 return
@@ -480,8 +487,8 @@ class InprocLauncher(Launcher):
                 return
             self.time.advance(max(next_ns, self.time.now_ns))
             now = self.time.now_ns
-            for slot in slots:
-                if slot.alive and any(t.active and t.next_ns <= now for t in slot.node._timers):
+            for slot, first in firsts:
+                if first <= now and slot.alive:
                     self._timers(slot)
 
     def _stop_nodes(self) -> None:

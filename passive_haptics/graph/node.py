@@ -638,13 +638,16 @@ class Node:
                     self.counters["handler_errors"] += 1
                     self.warn(f"on_raw failed:\n{traceback.format_exc()}", key="handler:raw")
             return
-        last_index: dict[bytes, int] = {}
-        for i, (frame, _) in enumerate(batch):
-            route = self._routes.get(frame)
-            if route is not None and route[2]:
-                last_index[frame] = i
+        routes = self._routes
+        last_index: dict[bytes, int] | None = None  # one message (the in-process case): nothing superseded
+        if len(batch) > 1:
+            last_index = {}
+            for i, (frame, _) in enumerate(batch):
+                route = routes.get(frame)
+                if route is not None and route[2]:
+                    last_index[frame] = i
         for i, (frame, payload) in enumerate(batch):
-            route = self._routes.get(frame)
+            route = routes.get(frame)
             if route is None:
                 if frame == _CONTROL_FRAME and payload is not None:
                     self._on_control(payload)
@@ -654,7 +657,7 @@ class Node:
             port, mtype, latest = route
             if mtype is None:
                 continue
-            if latest and last_index[frame] != i:
+            if latest and last_index is not None and last_index[frame] != i:
                 self.counters["dropped"] += 1  # superseded by a newer sample in this burst
                 continue
             if payload is None:
