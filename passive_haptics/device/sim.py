@@ -32,6 +32,7 @@ on the numpy path: the brakes still hold or slip exactly and τ_B,i β̇_i ≤ 0
 from __future__ import annotations
 
 import math
+from operator import mul
 from typing import NamedTuple
 
 import numpy as np
@@ -209,8 +210,8 @@ class SimDevice:
         # τ_H = Jᵀ F_hand + external torque, at the current (q, q̇).
         (x, y), (jx, jy) = endpoint_and_jacobian(self._links, self._q, self._T_rows)
         v = self._v
-        vx = sum(a * w for a, w in zip(jx, v))
-        vy = sum(a * w for a, w in zip(jy, v))
+        vx = sum(map(mul, jx, v))  # the same sums as over a generator, a frame less per term
+        vy = sum(map(mul, jy, v))
         self._x, self._xdot = (x, y), (vx, vy)
         if self.operator is None:
             self._force = (0.0, 0.0)

@@ -45,6 +45,7 @@ from __future__ import annotations
 
 import math
 import tomllib
+from operator import mul
 from typing import Any, Mapping, NamedTuple, Sequence
 
 from passive_haptics.device.config import ConfigError, check_keys, check_number, check_point
@@ -180,7 +181,7 @@ def state_contact(scene: Scene, links_m, q_rad, qdot_rad_s, transmission=None):
     (endpoint (x, y) m, J_β, Contact), the endpoint velocity being v = J_β β̇ (the per-sample call of
     whoever renders the scene: plain floats, ``mechanism.endpoint_and_jacobian``)."""
     (x, y), J = endpoint_and_jacobian(links_m, q_rad, transmission)
-    v = (sum(a * b for a, b in zip(J[0], qdot_rad_s)), sum(a * b for a, b in zip(J[1], qdot_rad_s)))
+    v = (sum(map(mul, J[0], qdot_rad_s)), sum(map(mul, J[1], qdot_rad_s)))  # the same sums, no generator
     return (x, y), J, contact(scene, (x, y), v)
 
 
