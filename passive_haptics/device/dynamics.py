@@ -69,12 +69,15 @@ class ArmDynamics:
         self.n = self.links.size
         # Link k turns with φ_k = q_1 + ... + q_k: its angular-velocity Jacobian is [1]*k + [0]*(n-k).
         self._omega = np.tril(np.ones((self.n, self.n)))
-        self._cache = None  # (q, com_jacobians(q)) of the last call
+        # Σ_k I_k ω_kᵀ ω_k does not depend on q: formed once, the same einsum as it would be per call
+        self._inertia_term = np.einsum("k,ki,kj->ij", self.inertia, self._omega, self._omega)
+        self._cache = None  # (q as a list, com_jacobians(q)) of the last call
 
     def com_jacobians(self, q) -> np.ndarray:
         """Jacobians of the link centres of mass w.r.t. q, (n, 2, n) in m/rad."""
         q = np.asarray(q, dtype=float)
-        if self._cache is not None and np.array_equal(self._cache[0], q):
+        key = q.tolist()  # compared by value, as np.array_equal does (0.0 == -0.0, NaN never equal), cheaper
+        if self._cache is not None and self._cache[0] == key:
             return self._cache[1]  # a substep asks for M(q⁺) and then h(q⁺, ·) at the same q
         phi = np.cumsum(q)
         perp = np.stack([-np.sin(phi), np.cos(phi)], axis=-1)  # ∂(link direction)/∂φ, (n, 2)
@@ -85,14 +88,14 @@ class ArmDynamics:
             chain = np.concatenate([full[:k], self.com[k] * perp[k:k + 1]])
             J[k, :, :k + 1] = np.cumsum(chain[::-1], axis=0)[::-1].T
         J.setflags(write=False)
-        self._cache = (q.copy(), J)
+        self._cache = (key, J)
         return J
 
     def mass_matrix(self, q) -> np.ndarray:
         """M(q) = Σ_k m_k J_kᵀ J_k + I_k ω_kᵀ ω_k, (n, n) in kg·m²."""
         J = self.com_jacobians(q)
         M = np.einsum("k,kai,kaj->ij", self.masses, J, J)
-        return M + np.einsum("k,ki,kj->ij", self.inertia, self._omega, self._omega)
+        return M + self._inertia_term
 
     def bias(self, q, qdot) -> np.ndarray:
         """Coriolis and centrifugal torques h(q, q̇) = Σ_k m_k J_kᵀ J̇_k q̇, (n,) in N·m."""
