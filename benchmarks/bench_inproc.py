@@ -15,9 +15,10 @@ multi-process to the in-process figures; the target (issue 11) is ≥ 10× with
 the logger on. Runs are interleaved (processes, inproc, processes, ...) and
 the medians are reported.
 
-``--profile``: one more in-process run with the logger under cProfile; prints
-the functions with the most own time and the cost per device tick (µs), which
-is where ``docs/performance.md``'s "where the time goes" comes from.
+``--profile``: one more in-process run with the logger under cProfile (timed in
+this process's CPU time, so other load on the machine counts less); prints the
+functions with the most own time and the cost per device tick (µs), which is
+where ``docs/performance.md``'s "where the time goes" comes from.
 
 Every process it starts it stops (the launcher does, by pid); the temp dir is
 removed unless ``--keep``.
@@ -97,7 +98,7 @@ def one_run(executor: str, launch: str, overrides: dict, tmp: str, logger: bool,
 def profile_run(launch: str, overrides: dict, tmp: str, sim_s: float, rate_hz: float, top: int) -> dict:
     run_dir = os.path.join(tmp, "profile")
     desc = description(launch, overrides, run_dir, True)
-    prof = cProfile.Profile()
+    prof = cProfile.Profile(time.process_time)  # CPU time: other load on a shared machine does not count
     prof.enable()
     InprocLauncher(desc, run_dir, quiet=True, console=False).run()
     prof.disable()
