@@ -87,6 +87,7 @@ def test_pub_refuses_what_it_cannot_publish(external_graph):
         (("joint_state", "JointState", "{q_rad: [0.1, 0.2], nosuch: 1}"), "nosuch"),
         (("joint_state", "JointState", "[1, 2]"), "expected a map"),
         (("joint_state", "JointState", "{q_rad: [0.5, 0.6"), "not YAML or JSON"),
+        (("joint_state", "JointState", STATE, "--key", "lab.key_secret"), "--key lab.key_secret: this graph runs without CURVE"),
     ]
     for argv, expected in cases:
         r = phd("topic", "pub", *argv, "--run-dir", run_dir)

@@ -293,11 +293,44 @@ def _message_from_text(text: str, mtype) -> dict:
     return msg
 
 
+def _pub_curve(ctx, manifest: dict, key: str | None):
+    """(GraphCurve or None, key file, its public key) for ``phd topic pub``: on a CURVE graph the bound endpoint is
+    a CURVE server with ``--key`` (a ``.key_secret``) or the run's key pair, admitting the graph's own key (the
+    run's allow-list: the graph's subscribers connect with the graph's key pair)."""
+    from passive_haptics.graph.auth import GraphCurve
+
+    config = (manifest.get("curve") or {}).get("config") or {}
+    if not config:
+        if key:
+            raise CliError(f"--key {key}: this graph runs without CURVE ({manifest.get('transport')}); "
+                           f"publish without a key")
+        return None, "", b""
+    key_file = os.path.abspath(key) if key else config["secret_file"]
+    try:
+        curve = GraphCurve(ctx, key_file, config["allowed_dir"])
+    except (OSError, ValueError) as exc:
+        what = "--key" if key else "the run's key pair"
+        raise CliError(f"{what} {key_file}: not a CURVE key pair with its secret ({exc}); make one with "
+                       f"'phd keys create NAME'") from None
+    return curve, key_file, curve.public
+
+
+def _refused_error(key: str | None, key_file: str, public: bytes, refused: int, connected: int, wanted: int,
+                   expected: str | None, topic: str) -> CliError:
+    what = "--key" if key else "the run's key pair"
+    expects = (f"; its [[external]] {topic!r} expects the server key {expected}" if expected else "")
+    return CliError(f"{what} {key_file}: the graph refused this key (public {public.decode()}): {refused} CURVE "
+                    f"handshakes with its subscribers failed and {connected} of {wanted} connected (ZeroMQ gives no "
+                    f"reason; the graph counts each in its nodes' refused_peers, 'phd topic echo node_status'){expects}")
+
+
 def cmd_topic_pub(args) -> int:
     """Publish messages on a topic the graph declares ``[[external]]``: bind its endpoint, wait for the graph's
-    subscribers, then publish (once, or at ``--rate`` until ``-n`` or Ctrl-C)."""
+    subscribers, then publish (once, or at ``--rate`` until ``-n`` or Ctrl-C). On a CURVE graph the endpoint is a
+    CURVE server with ``--key`` or the run's key pair; a refused handshake is an error naming the key."""
     import zmq
 
+    from passive_haptics.graph.auth import SocketWatch, stop_authenticator
     from passive_haptics.graph.bus import Publisher
     from passive_haptics.messages import MessageError, lookup
 
@@ -317,21 +350,33 @@ def cmd_topic_pub(args) -> int:
     body = _message_from_text(args.values, mtype)
     count = args.count if args.count is not None else (None if args.rate else 1)
     ctx = zmq.Context()
-    try:
-        pub = Publisher(ctx, info["endpoint"], validate=True)
-    except zmq.ZMQError as exc:
-        ctx.term()
-        raise CliError(f"TOPIC {args.topic!r}: cannot bind its endpoint {info['endpoint']} ({exc}); "
-                       f"is another publisher on it?") from None
+    watch = SocketWatch()
+    pub = None
     stop = {"now": False}
     old = signal.signal(signal.SIGINT, lambda *a: stop.update(now=True))
     sent = 0
     try:
+        curve, key_file, public = _pub_curve(ctx, manifest, args.key)
+        try:
+            pub = Publisher(ctx, info["endpoint"], validate=True, curve=curve)
+        except zmq.ZMQError as exc:
+            raise CliError(f"TOPIC {args.topic!r}: cannot bind its endpoint {info['endpoint']} ({exc}); "
+                           f"is another publisher on it?") from None
+        monitor = watch.watch(pub.sock, subscribing=False)  # failed handshakes: the graph refused our key
+        poller = zmq.Poller()
+        poller.register(pub.sock, zmq.POLLIN)
+        poller.register(monitor, zmq.POLLIN)
         wanted = len(info["subscribers"])
         end = time.monotonic() + args.wait
         while pub.subscriptions[args.topic] < wanted and time.monotonic() < end and not stop["now"]:
-            if pub.sock.poll(50):
+            if poller.poll(50):
                 pub.drain_subscriptions()
+                watch.read(monitor, False)
+        refused = watch.counts["refused_peers"]
+        if curve is not None and refused and pub.subscriptions[args.topic] < wanted:
+            expected = ((manifest["curve"]["config"].get("server_keys") or {}).get(info["endpoint"]))
+            raise _refused_error(args.key, key_file, public, refused, pub.subscriptions[args.topic], wanted,
+                                 expected, args.topic)
         if pub.subscriptions[args.topic] < wanted and not args.quiet:
             print(f"# {pub.subscriptions[args.topic]} of {wanted} subscribers connected within {args.wait:g} s; "
                   f"publishing anyway", file=sys.stderr)
@@ -349,7 +394,10 @@ def cmd_topic_pub(args) -> int:
                 time.sleep(min(0.05, max(0.0, next_at - time.monotonic())))
     finally:
         signal.signal(signal.SIGINT, old)
-        pub.close()  # lingers 200 ms: the last message still goes out
+        watch.close()
+        if pub is not None:
+            pub.close()  # lingers 200 ms: the last message still goes out
+        stop_authenticator(ctx)
         ctx.term()
     return 0
 
@@ -549,6 +597,9 @@ def register(sub) -> None:
                     help="publish N ≥ 1 messages (default: 1, or until Ctrl-C with --rate)")
     tp.add_argument("--wait", type=float, default=5.0,
                     help="seconds to wait for the topic's subscribers to connect (default: 5)")
+    tp.add_argument("--key", metavar="FILE.key_secret",
+                    help="on a CURVE graph: the key pair to serve the endpoint with, the one whose public key the "
+                         "[[external]]'s server_key names (default: the run's key pair, from graph.json)")
     tp.add_argument("--quiet", action="store_true", help="print nothing but errors")
     tp.set_defaults(func=cmd_topic_pub)
 

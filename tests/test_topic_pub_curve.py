@@ -1,0 +1,56 @@
+"""phd topic pub into a running graph that uses CURVE: the endpoint it binds is a CURVE server with the run's key
+pair (or --key), which the graph's subscribers accept; a key the graph refuses is an error naming the key, and
+the refusals are counted by the graph (refused_peers). Bounded waits, processes killed by pid."""
+
+import pytest
+
+from graphutil import Graph, phd, wait_for, write
+from test_graph_process import free_port, read_tap
+from passive_haptics.graph.auth import create_keypair
+
+pytestmark = pytest.mark.process
+
+STATE = "{q_rad: [0.5, 0.6], qdot_rad_s: [0, 0], tau_h_N_m: [0.0, 0.0], valid: [true, true]}"
+
+
+def test_pub_serves_a_curve_graph_with_its_key_pair_and_names_a_refused_key(tmp_path):
+    keys = str(tmp_path / "keys")
+    create_keypair(keys, "lab")
+    stranger = create_keypair(keys, "stranger")
+    launch = write(str(tmp_path / "curve.toml"), f"""
+        [launch]
+        name = "curve_pub"
+        curve_key = "keys/lab.key_secret"
+
+        [[external]]
+        topic = "joint_state"
+        type = "JointState"
+        endpoint = "tcp://127.0.0.1:{free_port()}"
+        server_key = "keys/lab.key"    # fed by the lab's own tools: phd topic pub with the graph's key pair
+
+        [[node]]
+        name = "tap"
+        module = "tap"
+    """)
+    run_dir = str(tmp_path / "run")
+    with Graph(launch, run_dir, transport="tcp") as g:
+        assert g.wait_running()["curve"]["on"]
+        r = phd("topic", "pub", "joint_state", "JointState", STATE, "-n", "3", "--rate", "20", "--run-dir", run_dir)
+        assert r.returncode == 0, r.stderr
+        assert r.stdout.count("publishing #") == 3 and "subscribers connected" not in r.stderr
+        wait_for(lambda: len([m for m in read_tap(run_dir) if m["topic"] == "joint_state"]) >= 3, 20,
+                 what="3 states through CURVE")
+
+        r = phd("topic", "pub", "joint_state", "JointState", STATE, "--wait", "2", "--key", stranger.secret_file,
+                "--run-dir", run_dir)
+        assert r.returncode == 2 and "publishing" not in r.stdout, r.stdout + r.stderr
+        assert f"--key {stranger.secret_file}: the graph refused this key" in r.stderr, r.stderr
+        assert "refused_peers" in r.stderr and stranger.public_key.decode() in r.stderr
+
+        r = phd("topic", "pub", "joint_state", "JointState", STATE, "--key", str(tmp_path / "keys" / "lab.key"),
+                "--run-dir", run_dir)  # a public key only: nothing to serve with
+        assert r.returncode == 2 and "not a CURVE key pair with its secret" in r.stderr, r.stderr
+        code, out, err = g.interrupt()
+    assert code == 0, out + err
+    assert "tap refused" in out, out  # the stranger's handshakes, counted by the graph
+    assert len([m for m in read_tap(run_dir) if m["topic"] == "joint_state"]) == 3  # the stranger injected nothing
