@@ -118,3 +118,25 @@ def test_a_dead_can_server_ends_the_run_with_one_line_per_node_and_released_brak
     assert r.returncode == 0, r.stderr
     at = lost["can_server"]["at_s"]
     assert f"lost node          can_server: exit code -9 at {at:.2f} s after launch (required: the run stopped)" in r.stdout
+
+
+def test_a_killed_launcher_leaves_no_process_and_the_brakes_release_through_a_live_bus(tmp_path):
+    """SIGKILL of the launcher: every node takes its death signal at once; the bus server (through
+    graph.outlive) stays up until the nodes have exited, so the brake's zero-current frames find the bus."""
+    run_dir = str(tmp_path / "run")
+    with Graph(VIRTUAL_WALL, run_dir, "device=can", "sim_duration=0") as g:
+        m = g.wait_running(timeout=60)
+        wait_for(lambda: os.path.getsize(os.path.join(run_dir, "can.blf")) > 0, 30, what="frames on the bus")
+        pids = {n["name"]: n["pid"] for n in m["nodes"]}
+        kill_ns = time.monotonic_ns()
+        g.proc.kill()  # SIGKILL: no stop of its own
+        g.proc.communicate(timeout=30)
+        wait_for(lambda: not any(pid_alive(p) for p in pids.values()), 60, what="every node to follow its launcher")
+    brake = open(os.path.join(run_dir, "logs", "brake.stderr")).read()
+    assert "CAN bus lost" not in brake and "Traceback" not in brake, brake  # its teardown's frames were sent
+    server = open(os.path.join(run_dir, "logs", "can_server.stderr")).read()
+    assert "outlive: the launcher is gone; staying up until" in server and "still run" not in server, server
+    drive = load_run(run_dir)["data"]["brake_drive"]
+    if drive["stamp_ns"][-1] >= kill_ns:  # the logger heard the brake's last word (it stops at the same time)
+        assert np.all(drive["current_A"][-1] == 0.0)
+        print(f"brake released {(drive['stamp_ns'][-1] - kill_ns) / 1e6:.1f} ms after the kill")
