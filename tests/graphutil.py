@@ -178,3 +178,33 @@ def node_status(endpoint: str, node: str, timeout: float = 10, predicate=lambda 
     """The first NodeStatus of ``node`` read from its endpoint that satisfies ``predicate``."""
     return first_message(endpoint, "node_status", NodeStatus, timeout, lambda s: s["node"] == node and predicate(s),
                          what=f"node_status from {node}")
+
+
+class TopicListener:
+    """Every message on ``topic`` from ``endpoint``, collected in a thread from now until ``stop()``: what a
+    test reads a node's last words from when the graph's logger stops at the same time as the node."""
+
+    def __init__(self, endpoint: str, topic: str, mtype):
+        import threading
+
+        self.messages: list[dict] = []
+        self._stop = threading.Event()
+        self._sub = Subscriber(zmq.Context.instance())
+        self._sub.connect(endpoint)
+        self._sub.subscribe(topic)
+        self._mtype = mtype
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            if self._sub.sock.poll(50):
+                self.messages.extend(decode(p, self._mtype) for _, p in self._sub.recv_pending())
+
+    def stop(self) -> list[dict]:
+        """Stop (after what the socket holds is read) and the messages heard."""
+        self._stop.set()
+        self._thread.join(timeout=10)
+        self.messages.extend(decode(p, self._mtype) for _, p in self._sub.recv_pending())
+        self._sub.close()
+        return self.messages

@@ -3,6 +3,7 @@ ends the run cleanly (one line per CAN node, the brake released, the loss in the
 the report). Real processes on 127.0.0.1, bounded waits, killed by pid."""
 
 import os
+import re
 import signal
 import socket
 import subprocess
@@ -13,9 +14,10 @@ import can
 import numpy as np
 import pytest
 
-from graphutil import REPO, Graph, phd, pid_alive, wait_for
+from graphutil import REPO, Graph, TopicListener, first_message, phd, pid_alive, wait_for
 from passive_haptics.can import open_bus
 from passive_haptics.can.remote_server import RUN_SECRET_ENV, run_channel
+from passive_haptics.messages import BrakeDrive
 from passive_haptics.records.report import load_run
 
 pytestmark = pytest.mark.process
@@ -94,14 +96,25 @@ def test_the_bus_server_refuses_a_client_without_the_run_secret(secret_server, m
 def test_a_dead_can_server_ends_the_run_with_one_line_per_node_and_released_brakes(tmp_path):
     run_dir = str(tmp_path / "run")
     with Graph(VIRTUAL_WALL, run_dir, "device=can", "sim_duration=0") as g:
-        g.wait_running(timeout=60)
-        # the bus carries the run: wait for the brake's first commands, then kill the server
-        wait_for(lambda: os.path.getsize(os.path.join(run_dir, "can.blf")) > 0, 30, what="frames on the bus")
+        m = g.wait_running(timeout=60)
+        # the bus carries the run: wait for the brake's commands (can.blf has a header before any frame), then
+        # kill the server. The brake's last word is heard directly: the logger is stopped at the same time as
+        # the brake and may close before the brake's teardown release comes
+        brake = next(n["endpoint"] for n in m["nodes"] if n["name"] == "brake")
+        drives = TopicListener(brake, "brake_drive", BrakeDrive)
+        first_message(brake, "brake_drive", BrakeDrive, timeout=60, predicate=lambda d: d["seq"] >= 20)
         server = g.node_pid("can_server")
         os.kill(server, signal.SIGKILL)
         code, out, err = g.wait(timeout=60)
+        heard = drives.stop()
     assert code == 1, out + err
-    assert "stopped: required node can_server exited with code -9" in out, out
+    # every required node the launcher finds gone in one pass of its watch is named, in file order: under load
+    # the device emulator, which sees the loss first, can be gone by the time the launcher looks
+    stopped = next(line for line in out.splitlines() if "stopped: required node" in line)
+    assert "can_server exited with code -9" in stopped, out
+    for other in re.findall(r"node (\w+) exited|and (\w+) exited", stopped):
+        name = other[0] or other[1]
+        assert name == "can_server" or f"{name} exited with code 1" in stopped, stopped
     assert "lost can_server: exit code -9 at " in out and "(required: the graph stopped)" in out, out
     m = g.manifest()
     assert m["state"] == "stopped" and not any(pid_alive(n["pid"]) for n in m["nodes"] if n["pid"])
@@ -112,8 +125,8 @@ def test_a_dead_can_server_ends_the_run_with_one_line_per_node_and_released_brak
         assert text.count("CAN bus lost") <= 1 and "Traceback" not in text, f"{name}:\n{text}"
     brake = open(os.path.join(run_dir, "logs", "brake.stderr")).read()
     assert "CAN bus lost" in brake and "brakes released (no bus" in brake, brake
-    drive = load_run(run_dir)["data"]["brake_drive"]["current_A"]
-    assert np.all(drive[-1] == 0.0)  # the brake's last word is a release
+    assert heard and heard[-1]["current_A"] == [0.0, 0.0], heard[-3:]  # the brake's last word is a release
+    assert len(load_run(run_dir)["data"]["brake_drive"]["current_A"]) >= 20  # the log holds the run
     r = phd("report", run_dir, "--no-plots")
     assert r.returncode == 0, r.stderr
     at = lost["can_server"]["at_s"]
