@@ -160,3 +160,48 @@ def test_a_full_disk_ends_with_a_summary_and_a_stopped_manifest(small_disk):
         m = json.load(fh)
     assert m["state"] == "stopped" and m["errors"] == ["graph.json not written: No space left on device"]
     assert next(n for n in m["nodes"] if n["name"] == "logger")["exit_codes"][-1] != 0  # it could not close its log
+
+
+def _connect_as(uid: int, path: str) -> str:
+    """Connect to the unix socket ``path`` from a forked process of user ``uid``: 'ok' or the errno's name
+    (forked, not exec'd: the interpreter may live where that user cannot read)."""
+    import socket
+
+    pid = os.fork()
+    if pid == 0:  # the child: only system calls, then _exit
+        code = 0
+        try:
+            os.setgroups([])
+            os.setgid(uid)
+            os.setuid(uid)
+            socket.socket(socket.AF_UNIX).connect(path)
+        except OSError as exc:
+            code = exc.errno or 255
+        os._exit(code)
+    _, status = os.waitpid(pid, 0)
+    code = os.waitstatus_to_exitcode(status)
+    return "ok" if code == 0 else errno.errorcode.get(code, str(code))
+
+
+@pytest.mark.skipif(os.geteuid() != 0, reason="playing another local user needs root (setuid)")
+@pytest.mark.parametrize("where", ["run_dir", "tmp"])
+def test_another_local_user_cannot_reach_the_ipc_sockets(tmp_path, monkeypatch, request, where):
+    """The run directory and /tmp/phd-ipc-* are 0700: another uid gets EACCES on the node's socket, the owner
+    connects."""
+    tmpdir = tempfile.mkdtemp(prefix="phdt-", dir="/tmp")  # short: room for socket paths
+    request.addfinalizer(lambda: shutil.rmtree(tmpdir, ignore_errors=True))
+    monkeypatch.setenv("TMPDIR", tmpdir)
+    os.chmod(tmpdir, 0o755)  # the parents are open to everyone, as /tmp is
+    base = tmpdir if where == "run_dir" else str(tmp_path)
+    os.chmod(base, 0o755)
+    run_dir = os.path.join(base, "r" if where == "run_dir" else "r" * 90)  # long: the sockets go to /tmp/phd-ipc-*
+    with Graph(write(str(tmp_path / "g.toml"), GRAPH), run_dir) as g:
+        manifest = g.wait_running()
+        ipc_dir = manifest["ipc_dir"]
+        assert (ipc_dir == os.path.join(run_dir, "ipc")) == (where == "run_dir"), ipc_dir
+        sock = manifest["nodes"][0]["endpoint"][len("ipc://"):]
+        assert os.stat(run_dir).st_mode & 0o777 == 0o700 and os.stat(ipc_dir).st_mode & 0o777 == 0o700
+        assert _connect_as(65534, sock) == "EACCES"  # nobody
+        assert _connect_as(os.geteuid(), sock) == "ok"
+        code, out, err = g.interrupt()
+    assert code == 0, out + err
