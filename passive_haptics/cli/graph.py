@@ -319,6 +319,8 @@ def _refused_error(key: str | None, key_file: str, public: bytes, refused: int, 
                    expected: str | None, topic: str) -> CliError:
     what = "--key" if key else "the run's key pair"
     expects = (f"; its [[external]] {topic!r} expects the server key {expected}" if expected else "")
+    if not key:
+        expects += " (give the key pair of that key with --key FILE.key_secret)"
     return CliError(f"{what} {key_file}: the graph refused this key (public {public.decode()}): {refused} CURVE "
                     f"handshakes with its subscribers failed and {connected} of {wanted} connected (ZeroMQ gives no "
                     f"reason; the graph counts each in its nodes' refused_peers, 'phd topic echo node_status'){expects}")
