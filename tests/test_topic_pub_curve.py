@@ -16,7 +16,7 @@ STATE = "{q_rad: [0.5, 0.6], qdot_rad_s: [0, 0], tau_h_N_m: [0.0, 0.0], valid: [
 def test_pub_serves_a_curve_graph_with_its_key_pair_and_names_a_refused_key(tmp_path):
     keys = str(tmp_path / "keys")
     create_keypair(keys, "lab")
-    stranger = create_keypair(keys, "stranger")
+    stranger, peer = create_keypair(keys, "stranger"), create_keypair(keys, "peer")
     launch = write(str(tmp_path / "curve.toml"), f"""
         [launch]
         name = "curve_pub"
@@ -27,6 +27,12 @@ def test_pub_serves_a_curve_graph_with_its_key_pair_and_names_a_refused_key(tmp_
         type = "JointState"
         endpoint = "tcp://127.0.0.1:{free_port()}"
         server_key = "keys/lab.key"    # fed by the lab's own tools: phd topic pub with the graph's key pair
+
+        [[external]]
+        topic = "peer_state"
+        type = "JointState"
+        endpoint = "tcp://127.0.0.1:{free_port()}"
+        server_key = "keys/peer.key"   # fed by a peer with a key pair of its own: phd topic pub --key
 
         [[node]]
         name = "tap"
@@ -47,6 +53,13 @@ def test_pub_serves_a_curve_graph_with_its_key_pair_and_names_a_refused_key(tmp_
         assert f"--key {stranger.secret_file}: the graph refused this key" in r.stderr, r.stderr
         assert "refused_peers" in r.stderr and stranger.public_key.decode() in r.stderr
 
+        r = phd("topic", "pub", "peer_state", "JointState", STATE, "--wait", "2", "--run-dir", run_dir)
+        assert r.returncode == 2 and "the run's key pair" in r.stderr and "the graph refused this key" in r.stderr
+        assert f"expects the server key {peer.public_key.decode()}" in r.stderr and "--key" in r.stderr, r.stderr
+        r = phd("topic", "pub", "peer_state", "JointState", STATE, "--key", peer.secret_file, "--run-dir", run_dir)
+        assert r.returncode == 0 and "subscribers connected" not in r.stderr, r.stderr
+        wait_for(lambda: [m for m in read_tap(run_dir) if m["topic"] == "peer_state"], 20, what="the peer's state")
+
         r = phd("topic", "pub", "joint_state", "JointState", STATE, "--key", str(tmp_path / "keys" / "lab.key"),
                 "--run-dir", run_dir)  # a public key only: nothing to serve with
         assert r.returncode == 2 and "not a CURVE key pair with its secret" in r.stderr, r.stderr
@@ -54,3 +67,4 @@ def test_pub_serves_a_curve_graph_with_its_key_pair_and_names_a_refused_key(tmp_
     assert code == 0, out + err
     assert "tap refused" in out, out  # the stranger's handshakes, counted by the graph
     assert len([m for m in read_tap(run_dir) if m["topic"] == "joint_state"]) == 3  # the stranger injected nothing
+    assert len([m for m in read_tap(run_dir) if m["topic"] == "peer_state"]) == 1  # nor did the refused pair
