@@ -139,17 +139,18 @@ def test_a_killed_launcher_leaves_no_process_and_the_brakes_release_through_a_li
     run_dir = str(tmp_path / "run")
     with Graph(VIRTUAL_WALL, run_dir, "device=can", "sim_duration=0") as g:
         m = g.wait_running(timeout=60)
-        wait_for(lambda: os.path.getsize(os.path.join(run_dir, "can.blf")) > 0, 30, what="frames on the bus")
         pids = {n["name"]: n["pid"] for n in m["nodes"]}
+        brake = next(n["endpoint"] for n in m["nodes"] if n["name"] == "brake")
+        drives = TopicListener(brake, "brake_drive", BrakeDrive)  # its last word, heard from the brake itself
+        first_message(brake, "brake_drive", BrakeDrive, timeout=60, predicate=lambda d: d["seq"] >= 20)
         kill_ns = time.monotonic_ns()
         g.proc.kill()  # SIGKILL: no stop of its own
         g.proc.communicate(timeout=30)
         wait_for(lambda: not any(pid_alive(p) for p in pids.values()), 60, what="every node to follow its launcher")
+        heard = drives.stop()
     brake = open(os.path.join(run_dir, "logs", "brake.stderr")).read()
     assert "CAN bus lost" not in brake and "Traceback" not in brake, brake  # its teardown's frames were sent
     server = open(os.path.join(run_dir, "logs", "can_server.stderr")).read()
     assert "outlive: the launcher is gone; staying up until" in server and "still run" not in server, server
-    drive = load_run(run_dir)["data"]["brake_drive"]
-    if drive["stamp_ns"][-1] >= kill_ns:  # the logger heard the brake's last word (it stops at the same time)
-        assert np.all(drive["current_A"][-1] == 0.0)
-        print(f"brake released {(drive['stamp_ns'][-1] - kill_ns) / 1e6:.1f} ms after the kill")
+    assert heard[-1]["current_A"] == [0.0, 0.0] and heard[-1]["stamp_ns"] > kill_ns, heard[-3:]  # its teardown
+    print(f"the brake's teardown release {(heard[-1]['stamp_ns'] - kill_ns) / 1e6:.1f} ms after the kill")

@@ -1,6 +1,7 @@
-"""phd topic pub into a running graph that uses CURVE: the endpoint it binds is a CURVE server with the run's key
-pair (or --key), which the graph's subscribers accept; a key the graph refuses is an error naming the key, and
-the refusals are counted by the graph (refused_peers). Bounded waits, processes killed by pid."""
+"""phd topic pub, echo and hz on a running graph that uses CURVE: pub's endpoint is a CURVE server with the run's
+key pair (or --key), which the graph's subscribers accept; echo and hz connect with the run's pair or a --key the
+graph admits (allowed_keys). A key the graph refuses is an error naming the key, and the refusals are counted by
+the graph (refused_peers). Bounded waits, processes killed by pid."""
 
 import pytest
 
@@ -13,7 +14,7 @@ pytestmark = pytest.mark.process
 STATE = "{q_rad: [0.5, 0.6], qdot_rad_s: [0, 0], tau_h_N_m: [0.0, 0.0], valid: [true, true]}"
 
 
-def test_pub_serves_a_curve_graph_with_its_key_pair_and_names_a_refused_key(tmp_path):
+def test_pub_echo_and_hz_on_a_curve_graph_with_its_key_pair_or_a_key_and_a_refused_key_named(tmp_path):
     keys = str(tmp_path / "keys")
     create_keypair(keys, "lab")
     stranger, peer = create_keypair(keys, "stranger"), create_keypair(keys, "peer")
@@ -21,6 +22,7 @@ def test_pub_serves_a_curve_graph_with_its_key_pair_and_names_a_refused_key(tmp_
         [launch]
         name = "curve_pub"
         curve_key = "keys/lab.key_secret"
+        allowed_keys = ["keys/peer.key"]   # the peer may read this graph (phd topic echo --key)
 
         [[external]]
         topic = "joint_state"
@@ -59,6 +61,15 @@ def test_pub_serves_a_curve_graph_with_its_key_pair_and_names_a_refused_key(tmp_
         r = phd("topic", "pub", "peer_state", "JointState", STATE, "--key", peer.secret_file, "--run-dir", run_dir)
         assert r.returncode == 0 and "subscribers connected" not in r.stderr, r.stderr
         wait_for(lambda: [m for m in read_tap(run_dir) if m["topic"] == "peer_state"], 20, what="the peer's state")
+
+        r = phd("topic", "echo", "node_status", "-n", "1", "--key", peer.secret_file, "--run-dir", run_dir)
+        assert r.returncode == 0 and "node: tap" in r.stdout, r.stdout + r.stderr  # an allowed key reads
+        r = phd("topic", "echo", "node_status", "-n", "1", "--timeout", "2", "--key", stranger.secret_file,
+                "--run-dir", run_dir)
+        assert r.returncode == 2 and not r.stdout, r.stdout
+        assert f"--key {stranger.secret_file}: the graph refused this key" in r.stderr, r.stderr
+        r = phd("topic", "hz", "node_status", "--duration", "2", "--key", stranger.secret_file, "--run-dir", run_dir)
+        assert r.returncode == 2 and "the graph refused this key" in r.stderr, r.stderr
 
         r = phd("topic", "pub", "joint_state", "JointState", STATE, "--key", str(tmp_path / "keys" / "lab.key"),
                 "--run-dir", run_dir)  # a public key only: nothing to serve with

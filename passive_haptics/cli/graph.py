@@ -42,12 +42,40 @@ def _graph_error(exc: GraphNotFound) -> CliError:
     return CliError(f"no running graph found under {exc.runs_root}/{dead} (start one with 'phd launch FILE' or give --run-dir)")
 
 
-def subscribe(manifest: dict, topics, **options) -> Subscription:
-    """A subscription to ``topics`` of the graph of ``manifest`` (``GraphClient.subscribe``)."""
+def subscribe(manifest: dict, topics, key: str | None = None, **options) -> Subscription:
+    """A subscription to ``topics`` of the graph of ``manifest`` (``GraphClient.subscribe``); on a CURVE graph
+    with the run's key pair, or ``key`` (``--key``: a ``.key_secret`` the graph's allowed_keys admit)."""
+    if key:
+        from passive_haptics.graph.auth import load_secret
+
+        if not (manifest.get("curve") or {}).get("config"):
+            raise CliError(f"--key {key}: this graph runs without CURVE ({manifest.get('transport')}); "
+                           f"subscribe without a key")
+        try:
+            load_secret(key)
+        except (OSError, ValueError) as exc:
+            raise CliError(f"--key {key}: not a CURVE key pair with its secret ({exc})") from None
+        options["key_file"] = os.path.abspath(key)
     try:
         return GraphClient(manifest).subscribe(topics, **options)
     except UnknownTopic as exc:
         raise CliError(f"TOPIC {exc.topic!r}: no such topic (topics: {', '.join(exc.topics)}, node_status)") from None
+
+
+def key_refused(key: str | None, key_file: str, what: str, hint: str = "") -> CliError:
+    """The graph refused our CURVE key (``--key``, or the run's key pair): ``what`` failed, counted there."""
+    who = "--key" if key else "the run's key pair"
+    return CliError(f"{who} {key_file}: the graph refused this key: {what} (ZeroMQ gives no reason; the graph "
+                    f"counts each in its nodes' refused_peers){hint}")
+
+
+def refused_error(sub: Subscription, key: str | None, manifest: dict) -> CliError | None:
+    """The error of a subscription that heard nothing because the graph refused its CURVE key, else None."""
+    if not sub.refused:
+        return None
+    key_file = os.path.abspath(key) if key else manifest["curve"]["config"]["secret_file"]
+    return key_refused(key, key_file, f"{sub.refused} CURVE handshakes with its publishers failed",
+                       "; its publishers admit the keys of [launch] allowed_keys")
 
 
 # -- phd launch ---------------------------------------------------------------
@@ -176,7 +204,8 @@ def cmd_topic_echo(args) -> int:
         if exc is not None:
             print(f"# rejected: {exc}", file=sys.stderr)
 
-    sub = subscribe(manifest_of(args), [args.topic], duration_s=args.timeout, poll_ms=100, on_rejected=rejected)
+    manifest = manifest_of(args)
+    sub = subscribe(manifest, [args.topic], args.key, duration_s=args.timeout, poll_ms=100, on_rejected=rejected)
     count = 0
     try:
         for _, msg in sub:
@@ -194,11 +223,14 @@ def cmd_topic_echo(args) -> int:
         pass
     finally:
         sub.close()
+    if not count and refused_error(sub, args.key, manifest):
+        raise refused_error(sub, args.key, manifest)
     return 0 if count or args.count is None else 1
 
 
 def cmd_topic_hz(args) -> int:
-    sub = subscribe(manifest_of(args), [args.topic], duration_s=args.duration, tick_s=args.every, batch=100000)
+    manifest = manifest_of(args)
+    sub = subscribe(manifest, [args.topic], args.key, duration_s=args.duration, tick_s=args.every, batch=100000)
     stamps: collections.deque = collections.deque(maxlen=args.window)
     seqs: collections.deque = collections.deque(maxlen=args.window)
     reports = []
@@ -220,6 +252,8 @@ def cmd_topic_hz(args) -> int:
         pass
     finally:
         sub.close()
+    if not stamps and refused_error(sub, args.key, manifest):
+        raise refused_error(sub, args.key, manifest)
     if args.json:
         print(json.dumps(reports[-1] if reports else {"rate_hz": 0.0, "window": 0}))
     return 0 if reports else 1
@@ -249,10 +283,12 @@ def cmd_topic_info(args) -> int:
     info = _topic_info(manifest, args.topic)
     stamps, seqs = [], []
     if args.duration:
-        with subscribe(manifest, [args.topic], duration_s=args.duration, batch=100000) as sub:
+        with subscribe(manifest, [args.topic], args.key, duration_s=args.duration, batch=100000) as sub:
             for _, msg in sub:
                 stamps.append(msg["stamp_ns"])
                 seqs.append(msg["seq"])
+        if not stamps and refused_error(sub, args.key, manifest):
+            raise refused_error(sub, args.key, manifest)
     rate = _rate_report(stamps, seqs)
     row = {"topic": args.topic, "type": info["type"], "publisher": info["publisher"],
            "external": info["publisher"] is None, "endpoint": info["endpoint"], "subscribers": info["subscribers"],
@@ -315,17 +351,6 @@ def _pub_curve(ctx, manifest: dict, key: str | None):
     return curve, key_file, curve.public
 
 
-def _refused_error(key: str | None, key_file: str, public: bytes, refused: int, connected: int, wanted: int,
-                   expected: str | None, topic: str) -> CliError:
-    what = "--key" if key else "the run's key pair"
-    expects = (f"; its [[external]] {topic!r} expects the server key {expected}" if expected else "")
-    if not key:
-        expects += " (give the key pair of that key with --key FILE.key_secret)"
-    return CliError(f"{what} {key_file}: the graph refused this key (public {public.decode()}): {refused} CURVE "
-                    f"handshakes with its subscribers failed and {connected} of {wanted} connected (ZeroMQ gives no "
-                    f"reason; the graph counts each in its nodes' refused_peers, 'phd topic echo node_status'){expects}")
-
-
 def cmd_topic_pub(args) -> int:
     """Publish messages on a topic the graph declares ``[[external]]``: bind its endpoint, wait for the graph's
     subscribers, then publish (once, or at ``--rate`` until ``-n`` or Ctrl-C). On a CURVE graph the endpoint is a
@@ -376,9 +401,11 @@ def cmd_topic_pub(args) -> int:
                 watch.read(monitor, False)
         refused = watch.counts["refused_peers"]
         if curve is not None and refused and pub.subscriptions[args.topic] < wanted:
-            expected = ((manifest["curve"]["config"].get("server_keys") or {}).get(info["endpoint"]))
-            raise _refused_error(args.key, key_file, public, refused, pub.subscriptions[args.topic], wanted,
-                                 expected, args.topic)
+            expected = (manifest["curve"]["config"].get("server_keys") or {}).get(info["endpoint"])
+            hint = f"; its [[external]] {args.topic!r} expects the server key {expected}" if expected else ""
+            raise key_refused(args.key, key_file, f"public key {public.decode()}: {refused} CURVE handshakes with "
+                              f"its subscribers failed and {pub.subscriptions[args.topic]} of {wanted} connected",
+                              hint + ("" if args.key else " (give the key pair of that key with --key FILE.key_secret)"))
         if pub.subscriptions[args.topic] < wanted and not args.quiet:
             print(f"# {pub.subscriptions[args.topic]} of {wanted} subscribers connected within {args.wait:g} s; "
                   f"publishing anyway", file=sys.stderr)
@@ -515,6 +542,12 @@ def cmd_msg_doc(args) -> int:
     return 0
 
 
+def add_key(p, what: str = "the key pair to connect with, one of the graph's allowed_keys") -> None:
+    """``--key FILE.key_secret``: on a CURVE graph, another key pair than the run's (graph.json's paths)."""
+    p.add_argument("--key", metavar="FILE.key_secret",
+                   help=f"on a CURVE graph: {what} (default: the run's key pair, from graph.json)")
+
+
 def register(sub) -> None:
     """``launch``, ``topic``, ``node``, ``msg``."""
     p = sub.add_parser("launch", help="run a graph from a launch file or a packaged experiment",
@@ -566,6 +599,7 @@ def register(sub) -> None:
     te.add_argument("--timeout", type=positive_seconds, default=None,
                     help="stop after this many seconds, > 0 (default: no limit)")
     add_json(te, "one JSON object per line")
+    add_key(te)
     te.set_defaults(func=cmd_topic_echo)
     th = t.add_parser("hz", help="publication rate of a topic, from the message stamps")
     th.add_argument("topic")
@@ -576,6 +610,7 @@ def register(sub) -> None:
     th.add_argument("--duration", type=positive_seconds, default=None,
                     help="stop after this many seconds, > 0 (default: until Ctrl-C)")
     add_json(th, "print the last report as JSON at the end")
+    add_key(th)
     th.set_defaults(func=cmd_topic_hz)
 
     ti = t.add_parser("info", help="type, publisher, subscribers and rate of a topic")
@@ -584,6 +619,7 @@ def register(sub) -> None:
     ti.add_argument("--duration", type=float, default=1.0,
                     help="seconds to measure the rate over (0: do not measure; default: 1)")
     add_json(ti)
+    add_key(ti)
     ti.set_defaults(func=cmd_topic_info)
     tp = t.add_parser("pub", help="publish messages on a topic the launch file declares [[external]]",
                       description="Bind the endpoint of a topic the launch file declares [[external]], wait for the "
@@ -599,9 +635,8 @@ def register(sub) -> None:
                     help="publish N ≥ 1 messages (default: 1, or until Ctrl-C with --rate)")
     tp.add_argument("--wait", type=float, default=5.0,
                     help="seconds to wait for the topic's subscribers to connect (default: 5)")
-    tp.add_argument("--key", metavar="FILE.key_secret",
-                    help="on a CURVE graph: the key pair to serve the endpoint with, the one whose public key the "
-                         "[[external]]'s server_key names (default: the run's key pair, from graph.json)")
+    add_key(tp, "the key pair to serve the endpoint with, the one whose public key the [[external]]'s "
+                "server_key names")
     tp.add_argument("--quiet", action="store_true", help="print nothing but errors")
     tp.set_defaults(func=cmd_topic_pub)
 

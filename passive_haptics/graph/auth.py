@@ -152,10 +152,14 @@ def stop_authenticator(ctx: zmq.Context) -> None:
 class GraphCurve:
     """CURVE for every socket of one process of the graph: its binding sockets are servers with the graph's
     key pair (admitting the public keys of ``allowed_dir``); its connections are clients with that pair,
-    toward the graph's own public key, or the server key an external endpoint declares (``server_keys``)."""
+    toward the graph's own public key, or the server key an external endpoint declares (``server_keys``).
+    ``graph_public``: the graph's public key when ``secret_file`` is another pair (a tool with a key of the
+    graph's allowed_keys); by default the pair's own."""
 
-    def __init__(self, ctx: zmq.Context, secret_file: str, allowed_dir: str, server_keys: dict | None = None):
+    def __init__(self, ctx: zmq.Context, secret_file: str, allowed_dir: str, server_keys: dict | None = None,
+                 graph_public: str | bytes | None = None):
         self.public, self.secret = load_secret(secret_file)
+        self.graph_public = (graph_public.encode() if isinstance(graph_public, str) else graph_public) or self.public
         self.server_keys = {ep: k.encode() if isinstance(k, str) else k for ep, k in (server_keys or {}).items()}
         ensure_authenticator(ctx, allowed_dir)
 
@@ -164,13 +168,13 @@ class GraphCurve:
         """From a node config's ``curve`` table ({} when the graph runs without CURVE)."""
         if not curve:
             return None
-        return cls(ctx, curve["secret_file"], curve["allowed_dir"], curve.get("server_keys"))
+        return cls(ctx, curve["secret_file"], curve["allowed_dir"], curve.get("server_keys"), curve.get("graph_public"))
 
     def server(self, sock: zmq.Socket) -> None:
         curve_server(sock, self.public, self.secret)
 
     def client(self, sock: zmq.Socket, endpoint: str) -> None:
-        curve_client(sock, self.public, self.secret, self.server_keys.get(endpoint, self.public))
+        curve_client(sock, self.public, self.secret, self.server_keys.get(endpoint, self.graph_public))
 
 
 _REFUSED = {int(zmq.EVENT_HANDSHAKE_FAILED_AUTH), int(zmq.EVENT_HANDSHAKE_FAILED_PROTOCOL),

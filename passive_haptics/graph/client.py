@@ -20,7 +20,7 @@ from typing import Callable, Iterable, Iterator
 
 import zmq
 
-from passive_haptics.graph.auth import GraphCurve
+from passive_haptics.graph.auth import GraphCurve, SocketWatch
 from passive_haptics.graph.bus import Subscriber, split_topic
 from passive_haptics.graph.node import STATUS_TOPIC
 from passive_haptics.messages import MessageError, decode, lookup
@@ -142,11 +142,17 @@ class Subscription:
     def __init__(self, manifest: dict, topics: Iterable[str], *, duration_s: float | None = None,
                  tick_s: float | None = None, poll_ms: int = 50, batch: int = 1000,
                  on_rejected: Callable[[str, MessageError | None], None] | None = None,
-                 context: zmq.Context | None = None):
+                 context: zmq.Context | None = None, key_file: str | None = None):
         self.types = {}
         ctx = context or zmq.Context.instance()
         # a CURVE graph admits its own key pair: a tool of the run's user takes it from graph.json's paths
-        sub = Subscriber(ctx, curve=GraphCurve.from_config(ctx, (manifest.get("curve") or {}).get("config") or {}))
+        # (``key_file``: another pair, one of the graph's allowed_keys)
+        config = dict((manifest.get("curve") or {}).get("config") or {})
+        if config and key_file:
+            config.update(secret_file=key_file, graph_public=manifest["curve"]["public_key"])
+        sub = Subscriber(ctx, curve=GraphCurve.from_config(ctx, config))
+        self._watch = SocketWatch()  # CURVE handshakes the graph refused (a key it does not admit), from the start
+        self._monitor = self._watch.watch(sub.sock, subscribing=True) if sub.curve is not None else None
         try:
             for t in topics:
                 type_name, endpoints = topic_endpoints(manifest, t)
@@ -155,15 +161,23 @@ class Subscription:
                     sub.connect(ep)
                 sub.subscribe(t)
         except BaseException:
+            self._watch.close()
             sub.close()
             raise
         self._sub = sub
         self._poller = zmq.Poller()
         self._poller.register(sub.sock, zmq.POLLIN)
+        if self._monitor is not None:
+            self._poller.register(self._monitor, zmq.POLLIN)
         self.duration_s, self.tick_s, self.poll_ms, self.batch = duration_s, tick_s, poll_ms, batch
         self.on_rejected = on_rejected
         self.rejected = 0  # malformed frames, messages failing their schema, topics not asked for
         self._stopped = False
+
+    @property
+    def refused(self) -> int:
+        """Failed CURVE handshakes with the graph's publishers (ZeroMQ gives no reason: a key they refuse)."""
+        return self._watch.counts["refused_peers"]
 
     def stop(self) -> None:
         """End the iteration at its next poll (safe from a signal handler)."""
@@ -174,7 +188,10 @@ class Subscription:
         end = None if self.duration_s is None else now() + self.duration_s
         next_tick = None if self.tick_s is None else now() + self.tick_s
         while not self._stopped and (end is None or now() < end):
-            if self._poller.poll(self.poll_ms):
+            ready = dict(self._poller.poll(self.poll_ms))
+            if self._monitor is not None and self._monitor in ready:
+                self._watch.read(self._monitor, True)
+            if self._sub.sock in ready:
                 for frame, payload in self._sub.recv_pending(self.batch):
                     topic = split_topic(frame)
                     error = None
@@ -194,6 +211,7 @@ class Subscription:
                 yield None
 
     def close(self) -> None:
+        self._watch.close()
         self._sub.close()
 
     def __enter__(self) -> "Subscription":
@@ -229,7 +247,8 @@ class GraphClient:
 
     def subscribe(self, topics: Iterable[str], **options) -> Subscription:
         """A ``Subscription`` to ``topics`` (``UnknownTopic`` for one the graph lacks); ``options``:
-        ``duration_s``, ``tick_s``, ``poll_ms``, ``batch``, ``on_rejected``."""
+        ``duration_s``, ``tick_s``, ``poll_ms``, ``batch``, ``on_rejected``, ``key_file`` (a CURVE graph:
+        another key pair than the run's)."""
         return Subscription(self.manifest, topics, **options)
 
 
