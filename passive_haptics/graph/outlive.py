@@ -97,16 +97,24 @@ class Outliver:
 
 def main(argv: list[str] | None = None) -> None:
     argv = sys.argv[1:] if argv is None else argv
+    usage = "usage: python -m passive_haptics.graph.outlive [--timeout-s S] MODULE [ARGS...]"
     timeout_s = OUTLIVE_TIMEOUT_S
-    if argv[:1] == ["--timeout-s"] and len(argv) >= 2:
-        timeout_s, argv = float(argv[1]), argv[2:]
+    if argv[:1] == ["--timeout-s"]:
+        try:
+            timeout_s, argv = float(argv[1]), argv[2:]
+        except (IndexError, ValueError):
+            argv = []
     if not argv:
-        print("usage: python -m passive_haptics.graph.outlive [--timeout-s S] MODULE [ARGS...]", file=sys.stderr)
+        print(f"{usage}\n(--timeout-s: seconds to wait for the node modules, default {OUTLIVE_TIMEOUT_S:g})",
+              file=sys.stderr)
         sys.exit(2)
     outliver = Outliver(os.getppid(), os.environ.get("PHD_RUN_DIR", "."), timeout_s)
     signal.signal(signal.SIGTERM, outliver.on_term)
-    module = importlib.import_module(argv[0])
-    if callable(getattr(module, "main", None)):  # imported already (its package imports it): no second copy
+    package = argv[0].rpartition(".")[0]
+    if package:
+        importlib.import_module(package)
+    module = sys.modules.get(argv[0])
+    if module is not None and callable(getattr(module, "main", None)):  # its package imported it: no second copy
         sys.exit(module.main(argv[1:]))
     sys.argv = argv
     runpy.run_module(argv[0], run_name="__main__", alter_sys=True)
