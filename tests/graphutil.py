@@ -202,9 +202,11 @@ class TopicListener:
                 self.messages.extend(decode(p, self._mtype) for _, p in self._sub.recv_pending())
 
     def stop(self) -> list[dict]:
-        """Stop (after what the socket holds is read) and the messages heard."""
+        """Stop, once everything the socket holds is read (a loaded test falls behind its publisher), and the
+        messages heard."""
         self._stop.set()
         self._thread.join(timeout=10)
-        self.messages.extend(decode(p, self._mtype) for _, p in self._sub.recv_pending())
+        while self._sub.sock.poll(100):
+            self.messages.extend(decode(p, self._mtype) for _, p in self._sub.recv_pending(100000))
         self._sub.close()
         return self.messages
