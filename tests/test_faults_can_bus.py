@@ -60,6 +60,19 @@ def secret_server(tmp_path):
         log.close()
 
 
+def last_drive(run_dir: str, heard: list[dict]) -> dict:
+    """The brake's last brake_drive (highest seq), from what the test heard and what the logger wrote: each can
+    miss the brake's teardown release on a loaded machine (the logger is stopped with the brake and ends its
+    drain after 20 ms without a message; a test starved of CPU falls behind, and the brake's socket lingers
+    only 200 ms for it), both at once far less often."""
+    by_seq = {m["seq"]: m for m in heard}
+    logged = load_run(run_dir)["data"].get("brake_drive", {"seq": []})
+    for i, seq in enumerate(logged["seq"]):
+        by_seq.setdefault(int(seq), {"seq": int(seq), "current_A": [float(c) for c in logged["current_A"][i]],
+                                     "stamp_ns": int(logged["stamp_ns"][i])})
+    return by_seq[max(by_seq)]
+
+
 def test_run_channel_puts_the_secret_in_the_path():
     env = {RUN_SECRET_ENV: "abc"}
     assert run_channel("ws://127.0.0.1:5/", env) == "ws://127.0.0.1:5/abc"
@@ -98,8 +111,7 @@ def test_a_dead_can_server_ends_the_run_with_one_line_per_node_and_released_brak
     with Graph(VIRTUAL_WALL, run_dir, "device=can", "sim_duration=0") as g:
         m = g.wait_running(timeout=60)
         # the bus carries the run: wait for the brake's commands (can.blf has a header before any frame), then
-        # kill the server. The brake's last word is heard directly: the logger is stopped at the same time as
-        # the brake and may close before the brake's teardown release comes
+        # kill the server. The brake's last word: from the log and from the brake directly (last_drive)
         brake = next(n["endpoint"] for n in m["nodes"] if n["name"] == "brake")
         drives = TopicListener(brake, "brake_drive", BrakeDrive)
         first_message(brake, "brake_drive", BrakeDrive, timeout=60, predicate=lambda d: d["seq"] >= 20)
@@ -125,7 +137,7 @@ def test_a_dead_can_server_ends_the_run_with_one_line_per_node_and_released_brak
         assert text.count("CAN bus lost") <= 1 and "Traceback" not in text, f"{name}:\n{text}"
     brake = open(os.path.join(run_dir, "logs", "brake.stderr")).read()
     assert "CAN bus lost" in brake and "brakes released (no bus" in brake, brake
-    assert heard and heard[-1]["current_A"] == [0.0, 0.0], heard[-3:]  # the brake's last word is a release
+    assert last_drive(run_dir, heard)["current_A"] == [0.0, 0.0], heard[-3:]  # the brake's last word is a release
     assert len(load_run(run_dir)["data"]["brake_drive"]["current_A"]) >= 20  # the log holds the run
     r = phd("report", run_dir, "--no-plots")
     assert r.returncode == 0, r.stderr
@@ -141,7 +153,7 @@ def test_a_killed_launcher_leaves_no_process_and_the_brakes_release_through_a_li
         m = g.wait_running(timeout=60)
         pids = {n["name"]: n["pid"] for n in m["nodes"]}
         brake = next(n["endpoint"] for n in m["nodes"] if n["name"] == "brake")
-        drives = TopicListener(brake, "brake_drive", BrakeDrive)  # its last word, heard from the brake itself
+        drives = TopicListener(brake, "brake_drive", BrakeDrive)  # its last word: heard, and logged (last_drive)
         first_message(brake, "brake_drive", BrakeDrive, timeout=60, predicate=lambda d: d["seq"] >= 20)
         kill_ns = time.monotonic_ns()
         g.proc.kill()  # SIGKILL: no stop of its own
@@ -154,5 +166,6 @@ def test_a_killed_launcher_leaves_no_process_and_the_brakes_release_through_a_li
     assert "outlive: the launcher is gone; staying up until" in server, server
     late = re.search(r"node pids \[([\d, ]*)\] still run", server)  # a loaded logger's drain can take longer
     assert not late or str(pids["brake"]) not in late.group(1).split(", "), server
-    assert heard[-1]["current_A"] == [0.0, 0.0] and heard[-1]["stamp_ns"] > kill_ns, heard[-3:]  # its teardown
-    print(f"the brake's teardown release {(heard[-1]['stamp_ns'] - kill_ns) / 1e6:.1f} ms after the kill")
+    last = last_drive(run_dir, heard)
+    assert last["current_A"] == [0.0, 0.0] and last["stamp_ns"] > kill_ns, (last, heard[-3:])  # its teardown's
+    print(f"the brake's teardown release {(last['stamp_ns'] - kill_ns) / 1e6:.1f} ms after the kill")
