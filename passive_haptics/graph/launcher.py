@@ -628,8 +628,13 @@ class Launcher:
 
     def _stop_all(self) -> None:
         # node modules first, then plain executables: those are often the infrastructure the
-        # nodes use (a CAN bus server), and a node's teardown still needs it (zero brake current)
-        for group in ([c for c in self.children if not c.spec.is_exec], [c for c in self.children if c.spec.is_exec]):
+        # nodes use (a CAN bus server), and a node's teardown still needs it (zero brake current);
+        # the recorders (subscribes_all: the logger, the live view) after the other modules, so that
+        # they take the others' last words (the brakes' final zero current, every final node_status),
+        # as the in-process executor does
+        modules = [c for c in self.children if not c.spec.is_exec]
+        for group in ([c for c in modules if not c.spec.subscribes_all], [c for c in modules if c.spec.subscribes_all],
+                      [c for c in self.children if c.spec.is_exec]):
             self._stop_group(group)
         for c in self.children:
             if c.proc is not None:
