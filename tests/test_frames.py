@@ -65,6 +65,22 @@ def test_to_dataframes_gives_every_topic(tmp_path):
     assert frames["node_status"]["t_s"].tolist() == [pytest.approx(0.03)]
 
 
+def test_epoch_log_times_are_wall_times_already(tmp_path):
+    """The logger writes log times on the epoch clock (log_time_clock = epoch): no offset is added again."""
+    path = str(tmp_path / "e.mcap")
+    with LogWriter(path) as w:
+        w.add_clock_metadata("the logger")
+        log_ns = w.now_ns()
+        w.write("joint_state", JointState.make(q_rad=[0.1, 0.2], qdot_rad_s=[0.0, 1.0], tau_h_N_m=[0.5, -0.5],
+                                               valid=[True, True]) | {"seq": 0, "stamp_ns": 1, "source_stamp_ns": 1},
+                log_time_ns=log_ns)
+    reader = LogReader(path)
+    clock = clock_of(reader)
+    assert clock.offset_ns == 0 and clock.wall_ns(log_ns) == log_ns
+    assert clock.stamp_wall_ns(log_ns - w.clock_offset_ns) == log_ns  # a stamp taken at receipt, on the same host
+    assert abs(clock.wall_ns(log_ns) - int(reader.metadata["clock"]["wall_time_ns"])) < 60e9  # today, not 2080
+
+
 def test_a_log_without_clock_metadata_maps_by_the_files_time(tmp_path):
     path = make_log(str(tmp_path / "b.mcap"), clock=False)
     os.utime(path, ns=(WALL_NS, WALL_NS))

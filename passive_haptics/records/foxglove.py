@@ -489,7 +489,7 @@ def export_foxglove(reader, out_path: str, topics=None, start_ns=None, end_ns=No
             for line in frames.log.of(topic, msg, wall_ns):
                 put(LOG_TOPIC, line, wall_ns)
             if topic in graph_channels:
-                w.add_message(graph_channels[topic], wall_ns, _json_bytes(msg), clock.wall_ns(msg["stamp_ns"]),
+                w.add_message(graph_channels[topic], wall_ns, _json_bytes(msg), clock.stamp_wall_ns(msg["stamp_ns"]),
                               msg["seq"] & 0xFFFFFFFF)
                 n += 1
             if progress is not None:

@@ -52,7 +52,8 @@ def flatten(msg: dict) -> dict:
 
 # -- time -------------------------------------------------------------------------
 class Clock(NamedTuple):
-    """Log time (the logger's ``time.monotonic_ns()``) to wall time: wall_ns = log_ns + offset_ns.
+    """Log time to wall time: wall_ns = log_ns + offset_ns (0 for the epoch log times the logger writes;
+    for an older log of the logger's ``time.monotonic_ns()``, its wall − monotonic offset).
 
     ``source``: ``"clock metadata"``, or ``"file modification time"`` for a log without
     one (a recording from outside the graph): then the last message is taken to have
@@ -62,9 +63,13 @@ class Clock(NamedTuple):
     offset_ns: int
     start_ns: int  # log time of the first message: t_s = 0
     source: str
+    stamp_offset_ns: int  # a message's stamp_ns (the publisher's time.monotonic_ns()) to wall time
 
     def wall_ns(self, log_ns: int) -> int:
         return log_ns + self.offset_ns
+
+    def stamp_wall_ns(self, stamp_ns: int) -> int:
+        return stamp_ns + self.stamp_offset_ns
 
     def t_s(self, log_ns: int) -> float:
         return (log_ns - self.start_ns) / 1e9
@@ -78,11 +83,14 @@ def clock_of(reader) -> Clock:
         last = log_ns
     meta = reader.metadata.get("clock", {})
     try:
-        return Clock(int(meta["wall_time_ns"]) - int(meta["monotonic_ns"]), first or 0, "clock metadata")
+        if meta.get("log_time_clock") == "epoch":  # the logger moved its monotonic readings onto the epoch already
+            return Clock(0, first or 0, "clock metadata", int(meta["epoch_offset_ns"]))
+        offset_ns = int(meta["wall_time_ns"]) - int(meta["monotonic_ns"])
+        return Clock(offset_ns, first or 0, "clock metadata", offset_ns)
     except (KeyError, TypeError, ValueError):
         pass
     mtime_ns = os.stat(reader.path).st_mtime_ns if reader.path else 0
-    return Clock(mtime_ns - (last or 0), first or 0, "file modification time")
+    return Clock(mtime_ns - (last or 0), first or 0, "file modification time", mtime_ns - (last or 0))
 
 
 def iso_time(wall_ns: int) -> str:
