@@ -36,9 +36,8 @@ import zmq
 from passive_haptics.graph.bus import TOPIC_END, Subscriber, split_topic, topic_frame
 from passive_haptics.graph.node import STATUS_TOPIC, Node, NodeParams, ParameterError, param
 from passive_haptics.messages import MessageError, decode, lookup
-from passive_haptics.records.foxglove import (LOG_TOPIC, TOPIC_SCHEMAS, Frames, Geometry,
-                                              geometry_from_manifest, schema_bytes)
-from passive_haptics.records.mcaplog import json_schema
+from passive_haptics.records.foxglove import (LOG_TOPIC, TOPIC_SCHEMAS, Frames, Geometry, geometry_from_manifest,
+                                              pair_fields, schema_bytes, viewer_message, viewer_schema)
 
 INSTALL_HINT = "pip install 'passive-haptics[viz]'"
 # Topics whose every message matters (log lines, events); the node runtime delivers these. The others
@@ -140,13 +139,16 @@ class FoxgloveBridge(Node):
         self.channels = {}
         for topic, name in TOPIC_SCHEMAS.items():
             self.channels[topic] = self._channel(fox, topic, name, schema_bytes(name))
+        self.pairs = {}  # topic -> its [x, y] pair fields, sent as {x, y} objects (viewer_schema)
         self.every = set()  # topics sent message by message: events are rare and each one matters
         for topic, type_name in sorted(self.config.all_topics.items()):
             if (p.topics and topic not in p.topics) or (topic == STATUS_TOPIC and not p.include_status):
                 continue
             mtype = lookup(type_name)
-            self.channels[topic] = self._channel(fox, topic, mtype.name, json.dumps(json_schema(mtype)).encode(),
+            self.channels[topic] = self._channel(fox, topic, mtype.name, viewer_schema(mtype),
                                                  {"type": mtype.name, "version": str(mtype.version)})
+            if pair_fields(mtype):
+                self.pairs[topic] = pair_fields(mtype)
             if mtype.name == "Event":
                 self.every.add(topic)
         self.state_sub = Subscriber(self.ctx, hwm=STATE_DRAIN_LIMIT)  # a backlog of at most one drain
@@ -257,6 +259,8 @@ class FoxgloveBridge(Node):
     def _send(self, topic: str, msg: dict, wall_ns: int) -> None:
         channel = self.channels[topic]
         if channel.has_sinks():  # nobody subscribed: no JSON to encode
+            if topic in self.pairs:
+                msg = viewer_message(msg, self.pairs[topic])
             channel.log(self.encode(msg), log_time=wall_ns)
             self.counters["sent"] += 1
 

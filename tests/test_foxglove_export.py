@@ -101,3 +101,31 @@ def test_log_lines_and_attachments(exported):
     assert any(line["name"] == "events" and line["message"].startswith("experiment_start") for line in logs)
     assert any(line["name"] == "planner" and line["message"] == "running" for line in logs)
     assert "run" in exported["metadata"] and "clock" in exported["metadata"]
+
+
+def _nested_arrays(schema: dict, path: str = "") -> list[str]:
+    """Where a JSON Schema has an array whose items are arrays (what Foxglove's schema reader rejects)."""
+    found = []
+    if schema.get("type") == "array" and schema.get("items", {}).get("type") == "array":
+        found.append(path)
+    for key, sub in schema.get("properties", {}).items():
+        found += _nested_arrays(sub, f"{path}.{key}")
+    if isinstance(schema.get("items"), dict):
+        found += _nested_arrays(schema["items"], path + "[]")
+    return found
+
+
+def test_no_viewer_schema_has_an_array_of_arrays_and_pairs_read_as_x_y(exported):
+    """Foxglove's and Lichtblick's JSON Schema readers reject arrays of arrays ("Unsupported type array for array
+    item"): the reference forces and cone edges go to a viewer as {x, y} objects, the log keeps [x, y] pairs."""
+    from passive_haptics.messages.schema import REGISTRY
+    from passive_haptics.records.foxglove import viewer_schema
+
+    for name, mtype in REGISTRY.items():
+        assert not _nested_arrays(json.loads(viewer_schema(mtype))), name
+    diag = [json.loads(m.data) for _, c, m in exported["messages"] if c.topic == "planner_diagnostics"]
+    logged = [m.msg for m in LogReader(exported["log"]).messages(["planner_diagnostics"])]
+    assert len(diag) == len(logged) > 10 and any(m["cone_edges_N"] for m in logged)
+    for viewed, msg in zip(diag, logged):
+        assert viewed["reference_forces_N"] == [{"x": fx, "y": fy} for fx, fy in msg["reference_forces_N"]]
+        assert viewed["cone_edges_N"] == [{"x": fx, "y": fy} for fx, fy in msg["cone_edges_N"]]

@@ -110,6 +110,38 @@ def schema_bytes(name: str) -> bytes:
     return json.dumps(WELL_KNOWN_SCHEMAS[name], separators=(",", ":")).encode()
 
 
+# -- graph topics as a viewer reads them ---------------------------------------------
+def pair_fields(mtype) -> tuple[str, ...]:
+    """The fields of ``mtype`` that hold a list of [x, y] pairs (``float[][2]``: reference forces, cone edges)."""
+    return tuple(f.name for f in mtype.fields if f.kind == "float[][2]")
+
+
+def viewer_schema(mtype) -> bytes:
+    """The JSON Schema of a graph topic's channel for a Foxglove-protocol viewer: ``mcaplog.json_schema`` with
+    each list of [x, y] pairs as a list of ``{x, y}`` objects, as Foxglove's Vector2 is. Foxglove's and
+    Lichtblick's schema readers take no array of arrays ("Unsupported type array for array item"): the
+    channel would not decode, and no panel could plot a reference force."""
+    from passive_haptics.records.mcaplog import json_schema
+
+    schema = json_schema(mtype)
+    for name in pair_fields(mtype):
+        prop = schema["properties"][name]
+        prop["items"] = {"type": "object", "properties": {"x": {"type": "number"}, "y": {"type": "number"}},
+                         "required": ["x", "y"]}
+        prop["description"] = prop["description"].replace("[[fx, fy], ...]", "[{x, y}, ...]")
+    return json.dumps(schema, ensure_ascii=False).encode()
+
+
+def viewer_message(msg: dict, pairs: tuple[str, ...]) -> dict:
+    """A graph message in its viewer form (:func:`viewer_schema`): the ``pairs`` fields as ``{x, y}`` objects."""
+    if not pairs:
+        return msg
+    out = dict(msg)
+    for name in pairs:
+        out[name] = [{"x": p[0], "y": p[1]} for p in msg[name]]
+    return out
+
+
 # -- small builders -------------------------------------------------------------
 def timestamp(wall_ns: int) -> dict:
     sec, nsec = divmod(int(wall_ns), 1_000_000_000)
@@ -455,7 +487,7 @@ def export_foxglove(reader, out_path: str, topics=None, start_ns=None, end_ns=No
     from mcap.writer import CompressionType, Writer
 
     from passive_haptics.records.frames import clock_of
-    from passive_haptics.records.mcaplog import LIBRARY, SCHEMA_ENCODING, _json_bytes, json_schema
+    from passive_haptics.records.mcaplog import LIBRARY, SCHEMA_ENCODING, _json_bytes
 
     if not rate_hz > 0:
         raise ValueError(f"rate_hz must be > 0, got {rate_hz!r}")
@@ -483,9 +515,9 @@ def export_foxglove(reader, out_path: str, topics=None, start_ns=None, end_ns=No
                 continue
             sid = schema_ids.get(ch.mtype.name)
             if sid is None:
-                sid = schema_ids[ch.mtype.name] = w.register_schema(
-                    ch.mtype.name, SCHEMA_ENCODING, json.dumps(json_schema(ch.mtype), ensure_ascii=False).encode())
-            graph_channels[topic] = w.register_channel(topic, "json", sid, {"type": ch.mtype.name, "version": str(ch.mtype.version)})
+                sid = schema_ids[ch.mtype.name] = w.register_schema(ch.mtype.name, SCHEMA_ENCODING, viewer_schema(ch.mtype))
+            graph_channels[topic] = (w.register_channel(topic, "json", sid, {"type": ch.mtype.name, "version": str(ch.mtype.version)}),
+                                     pair_fields(ch.mtype))
 
         def put(topic: str, msg: dict, wall_ns: int) -> None:
             w.add_message(fox[topic], wall_ns, _json_bytes(msg), wall_ns, counts[topic] & 0xFFFFFFFF)
@@ -504,7 +536,8 @@ def export_foxglove(reader, out_path: str, topics=None, start_ns=None, end_ns=No
             for line in frames.log.of(topic, msg, wall_ns):
                 put(LOG_TOPIC, line, wall_ns)
             if topic in graph_channels:
-                w.add_message(graph_channels[topic], wall_ns, _json_bytes(msg), clock.stamp_wall_ns(msg["stamp_ns"]),
+                cid, pairs = graph_channels[topic]
+                w.add_message(cid, wall_ns, _json_bytes(viewer_message(msg, pairs)), clock.stamp_wall_ns(msg["stamp_ns"]),
                               msg["seq"] & 0xFFFFFFFF)
                 n += 1
             if progress is not None:
