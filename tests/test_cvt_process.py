@@ -6,6 +6,9 @@
   independent computation (finite differences of the endpoint, Eq. 10) from the logged state.
 - cvt_mode=planner: one cvt_ratio set-point per state; the ratio the device reports follows the
   set-points at the actuator's rate limit, within its range.
+
+Both run the graph in one process (the in-process executor: the same nodes, messages and control topics
+as one process per node, tests/test_inproc.py): what they test is what the nodes do, not the transport.
 """
 
 import os
@@ -13,7 +16,7 @@ import os
 import numpy as np
 import pytest
 
-from graphutil import REPO, Graph
+from graphutil import REPO, run_inproc
 from passive_haptics.device.designs import design
 from passive_haptics.mechanism import cvt_transmission, forward_kinematics, joint_angles
 from passive_haptics.records.mcaplog import LogReader
@@ -25,10 +28,9 @@ LINKS = design("cvt").link_lengths_m
 
 def run(tmp_path, *args):
     run_dir = str(tmp_path / "run")
-    with Graph(os.path.join(REPO, "launch", "virtual_wall.toml"), run_dir, "clock=lockstep", "seed=3", "design=cvt",
-               "cvt_ratio=1", *args) as g:
-        code, out, err = g.wait(timeout=300)
-    assert code == 0, f"{out}\n{err}"
+    code, out = run_inproc(os.path.join(REPO, "launch", "virtual_wall.toml"), run_dir, "clock=lockstep", "seed=3",
+                           "design=cvt", "cvt_ratio=1", *args)
+    assert code == 0, out
     return {t: [m.msg for m in ms] for t, ms in LogReader(os.path.join(run_dir, "log.mcap")).by_topic().items()}
 
 

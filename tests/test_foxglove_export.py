@@ -1,4 +1,7 @@
-"""`phd log export --format foxglove` of a real run, read back with the mcap package's own reader."""
+"""`phd log export --format foxglove` of a real run, read back with the mcap package's own reader.
+
+The run is the graph in one process (the in-process executor: the same nodes, logger and log as one process
+per node); what is tested is the export of its log, which `phd log export` reads as a file."""
 
 from __future__ import annotations
 
@@ -11,7 +14,7 @@ import numpy as np
 import pytest
 from mcap.reader import make_reader
 
-from graphutil import REPO, Graph, phd
+from graphutil import REPO, phd, run_inproc
 from passive_haptics.mechanism import forward_kinematics
 from passive_haptics.records.frames import clock_of
 from passive_haptics.records.mcaplog import LogReader
@@ -29,9 +32,9 @@ WELL_KNOWN = {"/scene": "foxglove.SceneUpdate", "/tf": "foxglove.FrameTransforms
 def exported(tmp_path_factory):
     base = tmp_path_factory.mktemp("foxexport")
     run_dir = str(base / "run")
-    with Graph(os.path.join(REPO, "launch", "virtual_wall.toml"), run_dir, "clock=lockstep", "sim_duration=2.0", "seed=3") as g:
-        code, out, err = g.wait(timeout=120)
-    assert code == 0, err
+    code, out = run_inproc(os.path.join(REPO, "launch", "virtual_wall.toml"), run_dir, "clock=lockstep", "sim_duration=2.0",
+                           "seed=3")
+    assert code == 0, out
     log = os.path.join(run_dir, "log.mcap")
     out_path = str(base / "run.foxglove.mcap")
     r = phd("log", "export", log, "--format", "foxglove", "--out", out_path, "--json")
