@@ -8,7 +8,7 @@ import can
 import numpy as np
 import pytest
 
-from graphutil import REPO, Graph, member_bus
+from graphutil import REPO, Graph, member_bus, run_inproc
 from passive_haptics.can import DEFAULT_DBC, read_frames
 from passive_haptics.records.report import load_run, run_summary
 
@@ -28,7 +28,11 @@ def run_graph(run_dir, *args, timeout=240):
 @pytest.fixture(scope="module")
 def sim_and_can(tmp_path_factory):
     base = tmp_path_factory.mktemp("can")
-    sim = run_graph(str(base / "sim"), "device=sim", "clock=lockstep", "seed=2")
+    # the sim reference in one process (its control topics are the multi-process run's, tests/test_inproc.py)
+    code, out = run_inproc(VIRTUAL_WALL, str(base / "sim"), "device=sim", "clock=lockstep", "seed=2")
+    assert code == 0, out
+    sim_run = load_run(str(base / "sim"))
+    sim = sim_run, run_summary(str(base / "sim"), sim_run)
     over_can = run_graph(str(base / "can"), "device=can", "clock=lockstep", "seed=2")  # default frame timeout
     return sim, over_can, str(base / "can")
 
