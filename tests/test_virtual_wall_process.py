@@ -190,10 +190,12 @@ def test_wall_corner_renders_both_walls(tmp_path):
 
 
 def test_lockstep_runs_are_deterministic_for_a_seed(tmp_path):
-    a, sa, _ = run_graph(VIRTUAL_WALL, str(tmp_path / "a"), "clock=lockstep", "seed=4", "sim_duration=2.0", inproc=False)
-    b, sb, _ = run_graph(VIRTUAL_WALL, str(tmp_path / "b"), "clock=lockstep", "seed=4", "sim_duration=2.0", inproc=False)
+    # 1.2 s: the approach and 0.3 s of the press, the brakes engaged in every mode (measured: from sample 895)
+    a, sa, _ = run_graph(VIRTUAL_WALL, str(tmp_path / "a"), "clock=lockstep", "seed=4", "sim_duration=1.2", inproc=False)
+    b, sb, _ = run_graph(VIRTUAL_WALL, str(tmp_path / "b"), "clock=lockstep", "seed=4", "sim_duration=1.2", inproc=False)
     for s in (sa, sb):
         assert s["lockstep_timeouts"] == 0 and not s["watchdog_releases"], s["node_counters"]
+    assert (np.abs(a["data"]["brake_command"]["torque_N_m"]) > 0).any()  # the runs compared include the brakes acting
     for topic, field in (("device_truth", "endpoint_m"), ("device_truth", "brake_torque_N_m"),
                          ("joint_state", "qdot_rad_s"), ("brake_command", "torque_N_m"), ("brake_command", "mode")):
         assert np.array_equal(a["data"][topic][field], b["data"][topic][field]), f"{topic}.{field} differs"
