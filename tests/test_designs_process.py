@@ -23,6 +23,8 @@ EXPERIMENTS = {
     "virtual_wall": ("virtual_wall.toml", "sim_duration=2.6"),  # approach, press and part of the slide
     "path_guidance_a": ("path_guidance.toml", "case=a", "sim_duration=1.2"),
 }
+# over CAN (one process per node) the press only: every brake acts from 0.9 s on (measured on sim: 0.894-0.896 s)
+CAN_DURATION = "sim_duration=1.5"
 DESIGN_ARGS = {"2link": ("design=2link",), "3link": ("design=3link",), "cvt": ("design=cvt", "cvt_ratio=2")}
 _runs: dict = {}
 
@@ -33,6 +35,8 @@ def run_of(tmp_path_factory, name, experiment, device="sim"):
         file, *args = EXPERIMENTS[experiment]
         run_dir = str(tmp_path_factory.mktemp(f"{name}-{experiment}-{device}") / "run")
         launch = os.path.join(REPO, "launch", file)
+        if device == "can":
+            args = [a for a in args if not a.startswith("sim_duration=")] + [CAN_DURATION]
         args = ("clock=lockstep", "seed=2", f"device={device}", *args, *DESIGN_ARGS[name])
         if device == "sim":  # in one process (the same control topics: tests/test_inproc.py)
             code, out = run_inproc(launch, run_dir, *args)
