@@ -27,6 +27,37 @@ def phd(*args: str, timeout: float = 60, cwd: str | None = None) -> subprocess.C
                           timeout=timeout, cwd=cwd or REPO)
 
 
+def phd_here(*args: str) -> subprocess.CompletedProcess:
+    """`phd ARGS` by the CLI's main() in this process, as a subprocess would show it: the exit code (argparse's
+    SystemExit too), stdout, and stderr with every Python warning raised written to it (as the interpreter
+    would print it), on an 80-column help. For the commands that start no graph: no interpreter start-up per call."""
+    import contextlib
+    import io
+    import warnings
+
+    from passive_haptics.cli.main import main
+
+    out, err = io.StringIO(), io.StringIO()
+    columns = os.environ.get("COLUMNS")
+    os.environ["COLUMNS"] = "80"  # what a subprocess with a captured stdout formats for
+    try:
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err), \
+                warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            try:
+                code = main(list(args))
+            except SystemExit as exc:
+                code = 0 if exc.code is None else exc.code if isinstance(exc.code, int) else 1
+    finally:
+        if columns is None:
+            del os.environ["COLUMNS"]
+        else:
+            os.environ["COLUMNS"] = columns
+    for w in caught:
+        err.write(warnings.formatwarning(w.message, w.category, w.filename, w.lineno))
+    return subprocess.CompletedProcess(["phd", *args], code, out.getvalue(), err.getvalue())
+
+
 def run_inproc(launch_file: str, run_dir: str, *arguments: str) -> tuple[int, str]:
     """A graph run in this process (the in-process executor) without its post-run report: (exit code, stdout)."""
     import contextlib

@@ -1,18 +1,16 @@
-"""``phd fme`` / ``phd guide`` / ``phd workspace`` as real subprocesses."""
+"""``phd fme`` / ``phd guide`` / ``phd workspace``: by the CLI's main() in this process (its exit code, stdout and
+stderr as a subprocess shows them), and the entry point as a real subprocess (the help)."""
 
 import json
-import subprocess
-import sys
-from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
+from graphutil import phd as phd_subprocess, phd_here
 
 
-def phd(*args, check=True):
-    proc = subprocess.run([sys.executable, "-m", "passive_haptics.cli", *args], cwd=ROOT,
-                          capture_output=True, text=True, timeout=120)
+def phd(*args, check=True, subprocess=False):
+    """``phd ARGS`` by its main() in this process (tests/graphutil.phd_here), or as a real subprocess."""
+    proc = phd_subprocess(*args) if subprocess else phd_here(*args)
     assert "Traceback" not in proc.stderr, proc.stderr
     if check:
         assert proc.returncode == 0, proc.stderr
@@ -142,7 +140,7 @@ def test_bad_input_exits_2_naming_the_argument(args, names):
 
 
 def test_help_lists_the_commands():
-    out = phd("--help").stdout
+    out = phd("--help", subprocess=True).stdout
     for cmd in ("fme", "guide", "workspace"):
         assert cmd in out
-    assert "--desired" in phd("fme", "--help").stdout
+    assert "--desired" in phd("fme", "--help", subprocess=True).stdout

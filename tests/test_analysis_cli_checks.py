@@ -4,21 +4,20 @@ negative lists, --plot, bounded numbers, the Fig. 9 wording, clean errors, the F
 import json
 import re
 import shlex
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from graphutil import phd_here
 from passive_haptics.cli import join_negative_values
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def phd(*args, check=True):
-    proc = subprocess.run([sys.executable, "-m", "passive_haptics.cli", *args], cwd=ROOT,
-                          capture_output=True, text=True, timeout=120)
+    """``phd ARGS`` by its main() in this process (tests/graphutil.phd_here: stderr shows every warning)."""
+    proc = phd_here(*args)
     assert "Traceback" not in proc.stderr, proc.stderr
     assert "Warning" not in proc.stderr, proc.stderr  # no numpy RuntimeWarning, ever
     if check:
