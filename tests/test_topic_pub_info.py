@@ -8,7 +8,7 @@ import sys
 
 import pytest
 
-from graphutil import REPO, Graph, phd, wait_for, write
+from graphutil import REPO, Graph, phd, phd_here, wait_for, write
 from test_graph_process import free_port, read_tap
 
 pytestmark = pytest.mark.process
@@ -88,8 +88,8 @@ def test_pub_refuses_what_it_cannot_publish(external_graph):
         (("joint_state", "JointState", "[1, 2]"), "expected a map"),
         (("joint_state", "JointState", "{q_rad: [0.5, 0.6"), "not YAML or JSON"),
     ]
-    for argv, expected in cases:
-        r = phd("topic", "pub", *argv, "--run-dir", run_dir)
+    for argv, expected in cases:  # by phd's main() in this process: each is refused before anything is sent
+        r = phd_here("topic", "pub", *argv, "--run-dir", run_dir)
         assert r.returncode == 2 and expected in r.stderr, (argv, r.stderr)
         assert "publishing" not in r.stdout
     assert not read_tap(run_dir)
