@@ -8,7 +8,7 @@ import time
 
 import pytest
 
-from graphutil import Graph, phd, pid_alive, wait_for, write
+from graphutil import Graph, phd_here, pid_alive, wait_for, write
 from passive_haptics.records.mcaplog import LogReader
 from passive_haptics.cli.logs import flatten
 
@@ -149,16 +149,17 @@ def test_a_killed_logger_leaves_a_file_that_reads_up_to_near_the_kill(run):
 
 
 def test_phd_log_on_the_run(run, tmp_path):
-    r = phd("log", "info", run["killed"])
+    # the log tools read files: by phd's main() in this process (graphutil.phd_here)
+    r = phd_here("log", "info", run["killed"])
     assert r.returncode == 0 and "TRUNCATED" in r.stdout
-    r = phd("log", "info", run["log"], "--json")
+    r = phd_here("log", "info", run["log"], "--json")
     assert r.returncode == 0, r.stderr
     info = json.loads(r.stdout)
     assert not info["truncated"] and info["topics"]["joint_state"]["seq_gaps"] == 0
-    r = phd("log", "cat", run["log"], "-n", "5", "--json", "--topics", "joint_state_relayed")
+    r = phd_here("log", "cat", run["log"], "-n", "5", "--json", "--topics", "joint_state_relayed")
     assert [json.loads(line)["msg"]["seq"] for line in r.stdout.splitlines()] == [0, 1, 2, 3, 4]
     out_dir = str(tmp_path / "csv")
-    r = phd("log", "export", run["log"], "--format", "csv", "--out", out_dir, "--topics", "joint_state", "joint_state_relayed")
+    r = phd_here("log", "export", run["log"], "--format", "csv", "--out", out_dir, "--topics", "joint_state", "joint_state_relayed")
     assert r.returncode == 0, r.stderr
     assert sorted(os.listdir(out_dir)) == ["joint_state.csv", "joint_state_relayed.csv", "meta.json"]
     msgs = LogReader(run["log"]).by_topic(["joint_state"])["joint_state"]
@@ -171,10 +172,10 @@ def test_phd_log_on_the_run(run, tmp_path):
         assert {k: v for k, v in row.items() if k not in ("t_s", "wall_time")} == {k: str(v) for k, v in flat.items()}
         assert float(row["q_rad.0"]) == m.msg["q_rad"][0]
     fox = str(tmp_path / "fox.mcap")
-    r = phd("log", "export", run["killed"], "--format", "json-mcap", "--out", fox)
+    r = phd_here("log", "export", run["killed"], "--format", "json-mcap", "--out", fox)
     assert r.returncode == 0, r.stderr
     assert [tuple(x) for x in LogReader(fox).messages()] == [tuple(x) for x in LogReader(run["killed"]).messages()]
-    r = phd("log", "cat", run["log"], "--topics", "brake_drive")
+    r = phd_here("log", "cat", run["log"], "--topics", "brake_drive")
     assert r.returncode == 2 and "--topics brake_drive: not a topic" in r.stderr
 
 
@@ -187,7 +188,7 @@ def test_phd_log_repair_makes_the_killed_loggers_file_whole(run, tmp_path):
     src = LogReader(run["killed"])
     expect = [(src.channels[cid].topic, t, pub, seq, p) for t, cid, seq, pub, p in src.raw_messages()]
     out = str(tmp_path / "repaired.mcap")
-    r = phd("log", "repair", run["killed"], "-o", out)
+    r = phd_here("log", "repair", run["killed"], "-o", out)
     assert r.returncode == 0, r.stderr
     with open(out, "rb") as fh:
         reader = mcap.reader.make_reader(fh)

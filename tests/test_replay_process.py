@@ -6,7 +6,7 @@ import shutil
 
 import pytest
 
-from graphutil import REPO, Graph, phd, write
+from graphutil import REPO, Graph, phd, phd_here, write
 from passive_haptics.records.mcaplog import LogReader
 
 pytestmark = pytest.mark.process
@@ -80,9 +80,10 @@ def test_truncated_log_replays_up_to_its_last_complete_record(recorded, tmp_path
 
 
 def test_bad_replay_input_is_rejected_before_anything_starts(recorded, tmp_path):
-    r = phd("replay", str(tmp_path / "nothing.mcap"))
+    # refusals by phd's main() in this process (graphutil.phd_here): nothing starts, so no process is needed
+    r = phd_here("replay", str(tmp_path / "nothing.mcap"))
     assert r.returncode == 2 and "LOG" in r.stderr and "no such file" in r.stderr
-    r = phd("replay", recorded, "--topics", "wall_contact", "--run-dir", str(tmp_path / "x"))
+    r = phd_here("replay", recorded, "--topics", "wall_contact", "--run-dir", str(tmp_path / "x"))
     assert r.returncode == 2 and "'topics'" in r.stderr and "wall_contact" in r.stderr
     assert not os.path.exists(str(tmp_path / "x"))
 
@@ -100,22 +101,22 @@ def test_remap_publishes_recorded_topics_under_new_names(recorded, tmp_path):
         a, b = messages(recorded, old), messages(replayed, new)
         assert [body(m) for m in b] == [body(m) for m in a]
     for bad in ("joint_state", "joint_state:=", ":=x"):
-        r = phd("replay", recorded, "--remap", bad, "--run-dir", str(tmp_path / "x"))
+        r = phd_here("replay", recorded, "--remap", bad, "--run-dir", str(tmp_path / "x"))
         assert r.returncode == 2 and "--remap" in r.stderr and "OLD:=NEW" in r.stderr
-    r = phd("replay", recorded, "--remap", "wall_contact:=x", "--run-dir", str(tmp_path / "x"))
+    r = phd_here("replay", recorded, "--remap", "wall_contact:=x", "--run-dir", str(tmp_path / "x"))
     assert r.returncode == 2 and "remap.wall_contact" in r.stderr and "no such port" in r.stderr
     assert not os.path.exists(str(tmp_path / "x"))
 
 
 def test_log_plot_draws_fields_and_rejects_unknown_ones(recorded, tmp_path):
     png = str(tmp_path / "p.png")
-    r = phd("log", "plot", recorded, "joint_state.q_rad", "relayed.qdot_rad_s", "--out", png)
+    r = phd_here("log", "plot", recorded, "joint_state.q_rad", "relayed.qdot_rad_s", "--out", png)
     assert r.returncode == 0, r.stderr
     with open(png, "rb") as fh:
         assert fh.read(8) == b"\x89PNG\r\n\x1a\n"
-    r = phd("log", "plot", recorded, "joint_state.nope", "--out", png)
+    r = phd_here("log", "plot", recorded, "joint_state.nope", "--out", png)
     assert r.returncode == 2 and "joint_state.nope" in r.stderr and "q_rad" in r.stderr
-    r = phd("log", "plot", recorded, "wall_contact.penetration_m", "--out", png)
+    r = phd_here("log", "plot", recorded, "wall_contact.penetration_m", "--out", png)
     assert r.returncode == 2 and "wall_contact" in r.stderr
 
 
