@@ -6,7 +6,7 @@ import os
 
 import pytest
 
-from graphutil import phd, write
+from graphutil import phd, phd_here, write
 from passive_haptics.messages import BrakeCommand, BrakeDrive, JointState
 from passive_haptics.records.mcaplog import LogWriter
 
@@ -90,7 +90,7 @@ def test_report_refuses_a_log_it_cannot_compute_from(tmp_path, case):
         for topic, mtype in (("joint_state", JointState), ("brake_command", BrakeCommand), ("brake_drive", BrakeDrive)):
             w.add_channel(topic, mtype)
         fill(w)
-    r = phd("report", str(tmp_path))
+    r = phd_here("report", str(tmp_path))  # in this process: it reads files
     assert r.returncode == 2, r.stderr
     assert "Traceback" not in r.stderr
     assert f"{log}: {key}: " in r.stderr and expected in r.stderr
@@ -98,6 +98,6 @@ def test_report_refuses_a_log_it_cannot_compute_from(tmp_path, case):
 
 def test_report_refuses_a_file_that_is_no_mcap(tmp_path):
     (tmp_path / "log.mcap").write_text("a text file, not a log\n")
-    r = phd("report", str(tmp_path))
+    r = phd_here("report", str(tmp_path))  # in this process: it reads files
     assert r.returncode == 2 and "Traceback" not in r.stderr
     assert f"{tmp_path / 'log.mcap'}: not an MCAP file" in r.stderr
