@@ -5,7 +5,7 @@ import os
 
 import pytest
 
-from graphutil import REPO, phd, write
+from graphutil import REPO, phd, phd_here, write
 from passive_haptics.graph.launch import LaunchError, load_launch
 
 GOOD = """
@@ -128,7 +128,7 @@ def test_cli_exit_2_and_nothing_started(tmp_path, case):
 
 def test_dry_run_prints_wiring(tmp_path):
     path = write(str(tmp_path / "good.toml"), GOOD)
-    r = phd("launch", path, "--dry-run", "--json")
+    r = phd_here("launch", path, "--dry-run", "--json")
     assert r.returncode == 0, r.stderr
     wiring = json.loads(r.stdout)
     assert wiring["topics"]["joint_state"]["publisher"] == "source"
@@ -142,8 +142,8 @@ def test_emulator_refuses_a_hardware_bus(tmp_path):
             "can_interface=socketcan", "can_channel=can0")
     assert r.returncode == 2 and "emulator=false" in r.stderr and "socketcan" in r.stderr, r.stderr
     assert not run_dir.exists()
-    ok = phd("launch", os.path.join("launch", "virtual_wall.toml"), "--dry-run", "device=can", "emulator=false",
-             "can_interface=socketcan", "can_channel=can0")
+    ok = phd_here("launch", os.path.join(REPO, "launch", "virtual_wall.toml"), "--dry-run", "device=can",
+                  "emulator=false", "can_interface=socketcan", "can_channel=can0")
     assert ok.returncode == 0, ok.stderr
 
 
@@ -218,7 +218,7 @@ def test_global_param_no_node_declares(tmp_path):
         load_launch(path)
     assert info.value.file == path and info.value.key == "params.bogus_param"
     assert "no node declares this parameter" in info.value.expected
-    r = phd("launch", path, "--dry-run")
+    r = phd_here("launch", path, "--dry-run")
     assert r.returncode == 2 and "params.bogus_param: no node declares this parameter" in r.stderr
 
 
@@ -309,7 +309,7 @@ def test_include_argument_not_declared(tmp_path):
         load_launch(path)
     assert info.value.file == path and info.value.key == "include[1].args.nosuch", str(info.value)
     assert "declares no argument 'nosuch'" in info.value.expected and "rate" in info.value.expected
-    r = phd("launch", path, "--dry-run")
+    r = phd_here("launch", path, "--dry-run")
     assert r.returncode == 2 and "include[1].args.nosuch" in r.stderr
 
 
@@ -331,7 +331,7 @@ def test_non_finite_command_line_number(tmp_path, value):
     with pytest.raises(LaunchError) as info:
         load_launch(path, {"duration": value})
     assert info.value.key == "args.duration" and "expected a finite number" in info.value.expected
-    r = phd("launch", path, f"duration={value}", "--dry-run")
+    r = phd_here("launch", path, f"duration={value}", "--dry-run")
     assert r.returncode == 2 and "args.duration" in r.stderr and "finite" in r.stderr, r.stderr
 
 
@@ -371,8 +371,8 @@ def test_json_without_dry_run_is_an_error(tmp_path):
 
 def test_lockstep_refuses_a_hardware_bus(tmp_path):
     """Lockstep switches off the wall-clock watchdogs (device time is the emulator's): never on a real bus."""
-    r = phd("launch", os.path.join("launch", "virtual_wall.toml"), "--dry-run", "device=can", "emulator=false",
-            "clock=lockstep", "can_interface=socketcan", "can_channel=can0")
+    r = phd_here("launch", os.path.join(REPO, "launch", "virtual_wall.toml"), "--dry-run", "device=can",
+                 "emulator=false", "clock=lockstep", "can_interface=socketcan", "can_channel=can0")
     assert r.returncode == 2 and "virtual_wall.toml: launch.clock:" in r.stderr and "'socketcan'" in r.stderr \
         and "clock=realtime" in r.stderr, r.stderr
 
