@@ -8,7 +8,7 @@ import can
 import numpy as np
 import pytest
 
-from graphutil import REPO, Graph, member_bus, run_inproc
+from graphutil import REPO, Graph, member_bus, node_status, run_inproc
 from passive_haptics.can import DEFAULT_DBC, read_frames
 from passive_haptics.records.report import load_run, run_summary
 
@@ -131,9 +131,15 @@ def test_injected_faults_are_detected_and_release_the_brakes(tmp_path, fault):
 
 @pytest.mark.parametrize("bus_in_emulator", ["false", "true"])
 def test_unknown_ids_wrong_dlc_and_error_frames_are_counted_and_survived(tmp_path, bus_in_emulator):
+    """Foreign frames on the run's bus: counted by can_sensing, and the graph runs on. The run has no end
+    of its own (the SCHED_FIFO graph can starve this test's process for seconds on a 2-core machine: a
+    fixed-length run may end before the frames are sent), it is stopped once the counters are seen."""
+    from passive_haptics.records.report import run_summary as summary_of
+
     run_dir = str(tmp_path / "run")
-    with Graph(VIRTUAL_WALL, run_dir, "device=can", "sim_duration=4.0", f"bus_in_emulator={bus_in_emulator}") as g:
+    with Graph(VIRTUAL_WALL, run_dir, "device=can", f"bus_in_emulator={bus_in_emulator}") as g:
         manifest = g.wait_running()
+        sensing = next(n for n in manifest["nodes"] if n["name"] == "can_sensing")
         bus = member_bus(manifest)
         try:
             for _ in range(5):
@@ -142,21 +148,19 @@ def test_unknown_ids_wrong_dlc_and_error_frames_are_counted_and_survived(tmp_pat
                 bus.send(can.Message(arbitration_id=0x100, data=bytes(3), is_extended_id=False))  # ENCODER_0 is DLC 8
             for _ in range(2):
                 bus.send(can.Message(arbitration_id=0x0, is_error_frame=True, data=bytes(0)))
-            # open until the run ends: python-can-remote's server may not pass on the frames of a client that
-            # closes right after sending them (seen on a loaded machine)
-            code, out, err = g.wait(timeout=60)
+            c = node_status(sensing["endpoint"], "can_sensing", timeout=90, predicate=lambda s: (
+                s["counters"].get("unknown_id", 0) >= 5 and s["counters"].get("wrong_dlc", 0) >= 3
+                and s["counters"].get("error_frame", 0) >= 2))["counters"]
+            code, out, err = g.interrupt()
         finally:
             try:
                 bus.shutdown()
             except OSError:  # the server went with the run
                 pass
     assert code == 0, err
-    summary = run_summary(run_dir)
-    assert summary["sim_time_s"] == pytest.approx(4.0, abs=0.01)  # the graph ran on to the end
-    # counted, from can_sensing's last node_status in the log (no wait on a live status: a loaded machine
-    # may take longer to subscribe than the 4 s run lasts)
-    c = summary["node_counters"]["can_sensing"]
-    assert c.get("unknown_id", 0) >= 5 and c.get("wrong_dlc", 0) >= 3 and c.get("error_frame", 0) >= 2, c
+    summary = summary_of(run_dir)
+    assert summary["sim_time_s"] > 0 and not summary["lost_nodes"], summary  # the graph ran on, nothing lost
+    assert c["published"] > 0
 
 
 def test_lockstep_silence_is_caught_by_the_counters(tmp_path):
