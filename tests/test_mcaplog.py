@@ -97,6 +97,13 @@ def test_official_mcap_reader_reads_our_file(tmp_path):
     assert all(name == REGISTRY[m["type"]].name for _, _, m, name in msgs)
     assert {c.message_encoding for c in summary.channels.values()} == {"msgpack"}
     assert {s.encoding for s in summary.schemas.values()} == {"jsonschema"}
+    # the chunk indexes (kept serialised while the log is written) point at the chunks the reader finds
+    assert summary.statistics.chunk_count == len(summary.chunk_indexes) > 1
+    with open(path, "rb") as fh:
+        data = fh.read()
+    for ci in summary.chunk_indexes:
+        assert data[ci.chunk_start_offset] == 0x06  # a Chunk record's opcode
+        assert ci.message_start_time <= ci.message_end_time and ci.compressed_size > 0
 
 
 def test_json_schema_has_every_field_with_units():

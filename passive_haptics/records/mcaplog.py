@@ -173,7 +173,9 @@ class LogWriter:
         self._channel_records: list[Channel] = []
         self._rows: list = []  # the chunk in progress: (channel id, sequence, log time, publish time, payload)
         self._rows_size = 0
-        self._chunk_indexes: list[ChunkIndex] = []
+        # the summary's chunk indexes, each serialised when its chunk is written: ~230 bytes a chunk rather than a
+        # ChunkIndex and its dict (~1.2 KB): at 10 chunks/s, 0.13 instead of 0.7 MiB per minute of a run
+        self._chunk_indexes: list[bytes] = []
         self._attachment_indexes: list[AttachmentIndex] = []
         self._metadata_indexes: list[MetadataIndex] = []
         self._channel_counts: Counter = Counter()
@@ -347,10 +349,12 @@ class LogWriter:
             body = struct.pack(f"<HI{len(entries)}Q", cid, 8 * len(entries), *entries)
             self._out(_RECORD_HEAD.pack(_OP_MESSAGE_INDEX, len(body)) + body)
             self._channel_counts[cid] += len(entries) // 2
-        self._chunk_indexes.append(ChunkIndex(
-            message_start_time=start, message_end_time=end, chunk_start_offset=chunk_offset, chunk_length=chunk_length,
-            message_index_offsets=index_offsets, message_index_length=self._pos - index_start,
-            compression=name, compressed_size=len(packed), uncompressed_size=len(data)))
+        record = RecordBuilder()
+        ChunkIndex(message_start_time=start, message_end_time=end, chunk_start_offset=chunk_offset,
+                   chunk_length=chunk_length, message_index_offsets=index_offsets,
+                   message_index_length=self._pos - index_start, compression=name, compressed_size=len(packed),
+                   uncompressed_size=len(data)).write(record)
+        self._chunk_indexes.append(bytes(record.end()))
         if self._time_span:
             self._time_span = [min(self._time_span[0], start), max(self._time_span[1], end)]
         else:
@@ -424,7 +428,10 @@ class LogWriter:
                                 (_OP_ATTACHMENT_INDEX, self._attachment_indexes), (_OP_METADATA_INDEX, self._metadata_indexes)):
             group_start = builder.count
             for r in records:
-                r.write(builder)
+                if type(r) is bytes:  # serialised already (the chunk indexes)
+                    builder.write(r)
+                else:
+                    r.write(builder)
             if builder.count > group_start:
                 offsets.append(SummaryOffset(group_opcode=opcode, group_start=summary_start + group_start,
                                              group_length=builder.count - group_start))
