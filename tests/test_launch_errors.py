@@ -279,26 +279,16 @@ def test_global_params_shared_across_files_and_conditions(tmp_path):
 
 
 def test_unless_leaves_a_node_out_when_true_and_both_conditions_must_hold(tmp_path):
+    write(str(tmp_path / "part.toml"), 'node = [{ name = "relay", module = "relay" }]')
     path = write(str(tmp_path / "top.toml"), """
-        [args.a]
-        default = true
-
-        [args.b]
-        default = false
-
-        [[node]]
-        name = "source"
-        module = "signal_source"
-
-        [[node]]
-        name = "tap"
-        module = "tap"
-        if = "${a}"
-        unless = "${b}"
+        args = { a = { default = true }, b = { default = false } }
+        include = [{ file = "part.toml", unless = "${a}" }]
+        node = [{ name = "source", module = "signal_source" },
+                { name = "tap", module = "tap", if = "${a}", unless = "${b}" }]
     """)
     assert {n.name for n in load_launch(path).nodes} == {"source", "tap"}
     assert {n.name for n in load_launch(path, {"b": "true"}).nodes} == {"source"}
-    assert {n.name for n in load_launch(path, {"a": "false"}).nodes} == {"source"}
+    assert {n.name for n in load_launch(path, {"a": "false"}).nodes} == {"source", "relay"}  # the include is in
     bad = write(str(tmp_path / "bad.toml"), """
         [[node]]
         name = "source"
