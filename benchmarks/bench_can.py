@@ -94,7 +94,7 @@ def main() -> None:
         for i in range(args.repeat):
             for device in devices:
                 name, _, more = device.partition(":")
-                cols, cpu, log = run_ours(1000.0, args.seconds, tmp, f"{name}-{len(runs[device])}-{i}",
+                cols, cpu, log = run_ours(1000.0, args.seconds, tmp, f"{name}-{devices.index(device)}-{i}",
                                           extra=[f"device={name}", *filter(None, more.split("+"))])
                 runs[device].append(analyse(cols, cpu, 1000.0, HOPS_2))
                 releases[device].append(releases_without_fault(log))

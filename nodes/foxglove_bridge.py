@@ -139,7 +139,7 @@ class FoxgloveBridge(Node):
         self.channels = {}
         for topic, name in TOPIC_SCHEMAS.items():
             self.channels[topic] = self._channel(fox, topic, name, schema_bytes(name))
-        self.pairs = {}  # topic -> its [x, y] pair fields, sent as {x, y} objects (viewer_schema)
+        self.pairs = {}  # graph topic -> its [x, y] pair fields, sent as {x, y} objects (viewer_schema)
         self.every = set()  # topics sent message by message: events are rare and each one matters
         for topic, type_name in sorted(self.config.all_topics.items()):
             if (p.topics and topic not in p.topics) or (topic == STATUS_TOPIC and not p.include_status):
@@ -147,8 +147,7 @@ class FoxgloveBridge(Node):
             mtype = lookup(type_name)
             self.channels[topic] = self._channel(fox, topic, mtype.name, viewer_schema(mtype),
                                                  {"type": mtype.name, "version": str(mtype.version)})
-            if pair_fields(mtype):
-                self.pairs[topic] = pair_fields(mtype)
+            self.pairs[topic] = pair_fields(mtype)
             if mtype.name == "Event":
                 self.every.add(topic)
         self.state_sub = Subscriber(self.ctx, hwm=STATE_DRAIN_LIMIT)  # a backlog of at most one drain
@@ -259,8 +258,7 @@ class FoxgloveBridge(Node):
     def _send(self, topic: str, msg: dict, wall_ns: int) -> None:
         channel = self.channels[topic]
         if channel.has_sinks():  # nobody subscribed: no JSON to encode
-            if topic in self.pairs:
-                msg = viewer_message(msg, self.pairs[topic])
+            msg = viewer_message(msg, self.pairs.get(topic, ()))
             channel.log(self.encode(msg), log_time=wall_ns)
             self.counters["sent"] += 1
 

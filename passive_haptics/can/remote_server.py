@@ -66,6 +66,15 @@ def make_server(host: str, port: int, secret: str, **config):
     return server
 
 
+def run_secret(environ=os.environ) -> str:
+    """The run's secret from the environment; RuntimeError when it is missing or too short to guard the bus."""
+    secret = environ.get(RUN_SECRET_ENV, "")
+    if len(secret) < 16:
+        raise RuntimeError(f"${RUN_SECRET_ENV} is not set (or shorter than 16 characters): start the server from "
+                           f"a launch file, whose launcher gives it the run's secret")
+    return secret
+
+
 class ServedBus:
     """A run's emulated bus served from a thread of this process (:func:`serve_bus`)."""
 
@@ -91,13 +100,10 @@ def serve_bus(channel: str, environ=os.environ) -> ServedBus:
     """Serve a ``virtual`` bus of this process to the run's python-can-remote clients at ``channel``
     (``ws://HOST:PORT/``, the remote channel the clients open).
 
-    The device emulator does this with ``serve_port``: its boards' frames go onto the in-process virtual
+    The device emulator does this with ``serve_bus``: its boards' frames go onto the in-process virtual
     bus directly, and only the host's side (can_sensing, the brake node) crosses the websocket, as the
     host's side alone crosses the wire to a real device's boards."""
-    secret = environ.get(RUN_SECRET_ENV, "")
-    if len(secret) < 16:
-        raise RuntimeError(f"${RUN_SECRET_ENV} is not set (or shorter than 16 characters): the emulated bus serves "
-                           f"only a launched run's processes")
+    secret = run_secret(environ)
     parts = urlsplit(channel if "://" in channel else "ws://" + channel)
     if parts.scheme != "ws" or not parts.hostname or not parts.port:
         raise ValueError(f"cannot serve the emulated bus at {channel!r}: expected ws://HOST:PORT/")
@@ -114,10 +120,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--host", "-H", default="127.0.0.1")
     ap.add_argument("--port", "-p", type=int, required=True)
     args = ap.parse_args(argv)
-    secret = os.environ.get(RUN_SECRET_ENV, "")
-    if len(secret) < 16:
-        print(f"remote_server: error: ${RUN_SECRET_ENV} is not set (or shorter than 16 characters): "
-              f"start the server from a launch file, whose launcher gives it the run's secret", file=sys.stderr)
+    try:
+        secret = run_secret()
+    except RuntimeError as exc:
+        print(f"remote_server: error: {exc}", file=sys.stderr)
         return 2
     logging.basicConfig(format="%(asctime)-15s %(message)s", level=logging.INFO)
     server = make_server(args.host, args.port, secret, channel=args.channel, bustype=args.interface)

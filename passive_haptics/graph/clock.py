@@ -78,14 +78,11 @@ class Clock:
         self.period_s = 1.0 / self.rate_hz
         self.lockstep_timeout_s = float(lockstep_timeout_s)
         self.host = host
-        self._time_ns = time_ns
-        self.now_ns = time_ns  # the source itself: a Python call less per look (timers, stamps, ages)
+        # now_ns(): wall-clock monotonic ns, header stamps and latencies (the same on both clocks); the source
+        # itself rather than a method calling it, a Python call less per look (timers, stamps, ages)
+        self.now_ns = time_ns
         self.simulated = simulated
         self.samples = 0  # device samples this node has seen (on_sample)
-
-    def now_ns(self) -> int:
-        """Wall-clock monotonic ns: header stamps, latencies (the same on both clocks)."""
-        return self._time_ns()
 
     def on_sample(self) -> None:
         """A device sample went by (a node saw one state of its device). Lockstep counts device time in these."""
