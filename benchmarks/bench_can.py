@@ -49,6 +49,19 @@ def frame_throughput(run_dir: str) -> dict:
             "gap_p99_us": float(np.percentile(gaps, 99)), "gap_max_us": float(gaps.max())}
 
 
+def release_events(reader: LogReader) -> list[tuple[int, str]]:
+    """(stamp_ns, reason) of each turn of the brake watchdog to a release reason other than ``brake_fault``,
+    stamped before the device's last ``joint_state``."""
+    end_ns = int(reader.arrays("joint_state")["stamp_ns"].max())
+    out, reason = [], "ok"
+    for m in reader.messages(["brake_status"]):
+        r = m.msg["watchdog"]
+        if r != reason and r not in ("ok", "brake_fault") and m.msg["stamp_ns"] <= end_ns:
+            out.append((int(m.msg["stamp_ns"]), r))
+        reason = r
+    return out
+
+
 def releases_without_fault(log_path: str) -> dict:
     """Releases of a run that no fault explains, while the device still sampled.
 
@@ -58,14 +71,9 @@ def releases_without_fault(log_path: str) -> dict:
     not a release), plus the drivers' own command timeouts (the device's ``driver_timeouts``
     counter in its last ``node_status``)."""
     reader = LogReader(log_path)
-    end_ns = int(reader.arrays("joint_state")["stamp_ns"].max())
     out: dict[str, int] = {}
-    reason = "ok"
-    for m in reader.messages(["brake_status"]):
-        r = m.msg["watchdog"]
-        if r != reason and r not in ("ok", "brake_fault") and m.msg["stamp_ns"] <= end_ns:
-            out[f"watchdog_{r}"] = out.get(f"watchdog_{r}", 0) + 1
-        reason = r
+    for _, r in release_events(reader):
+        out[f"watchdog_{r}"] = out.get(f"watchdog_{r}", 0) + 1
     last = {}
     for m in reader.messages(["node_status"]):
         last[m.msg["node"]] = m.msg["counters"]

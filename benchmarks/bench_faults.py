@@ -30,8 +30,11 @@ import tempfile
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from bench_can import releases_without_fault  # noqa: E402
+from bench_can import release_events, releases_without_fault  # noqa: E402
 from bench_loop import HOPS_2, CpuSampler, analyse, run_ours  # noqa: E402
+from stalls import StallProbe, chance_of_steal, explain_releases  # noqa: E402
+
+from passive_haptics.records.mcaplog import LogReader  # noqa: E402
 
 MiB = 1024 * 1024
 
@@ -55,9 +58,13 @@ def rss_growth(cpu: CpuSampler, start_ns: int, end_ns: int) -> dict[str, dict]:
     return out
 
 
-def soak(device: str, seconds: float, warmup_s: float, tmp: str, keep: bool) -> dict:
-    cpu = CpuSampler()
-    cols, cores, log = run_ours(1000.0, seconds, tmp, f"soak-{device}", extra=[f"device={device}"], cpu=cpu)
+def soak(device: str, seconds: float, warmup_s: float, tmp: str, keep: bool, explain: bool = False) -> dict:
+    cpu = StallProbe() if explain else CpuSampler()
+    try:
+        cols, cores, log = run_ours(1000.0, seconds, tmp, f"soak-{device}", extra=[f"device={device}"], cpu=cpu)
+    finally:
+        if explain:
+            cpu.stop()
     try:
         r = analyse(cols, cores, 1000.0, HOPS_2)
         releases = releases_without_fault(log)
@@ -74,10 +81,23 @@ def soak(device: str, seconds: float, warmup_s: float, tmp: str, keep: bool) -> 
                                  "max_us": float(lat_us.max()) if len(lat_us) else float("nan")},
             "rss": rss_growth(cpu, *window), "cpu_cores": cores,
             "run_dir": os.path.dirname(log) if keep else None,
+            **({"explained": explained(log, cpu, device, window)} if explain else {}),
         }
     finally:
         if not keep:
             shutil.rmtree(os.path.dirname(log), ignore_errors=True)
+
+
+def explained(log: str, probe: StallProbe, device: str, window: tuple[int, int]) -> dict:
+    """Each release without a fault of the run, explained from the probe (stalls.py), the machine's steal share
+    over the run, and how often the steal test fires at a random instant (the chance a 'vcpu_stolen' is one)."""
+    reader = LogReader(log)
+    out = explain_releases(release_events(reader), reader.arrays("joint_state")["stamp_ns"],
+                           reader.arrays("brake_command")["stamp_ns"], probe,
+                           device_node="sim_device" if device == "sim" else "can_sensing")
+    out["steal_share"] = probe.steal_share()
+    out["steal_by_chance"] = chance_of_steal(probe, *window)
+    return out
 
 
 def main() -> None:
@@ -87,6 +107,9 @@ def main() -> None:
     ap.add_argument("--warmup", type=float, default=5.0, help="seconds before the RSS baseline is taken")
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--keep", action="store_true", help="keep the run directories")
+    ap.add_argument("--explain", action="store_true", help="probe the loop's nodes every 1 ms (benchmarks/stalls.py: "
+                    "~5 %% of a core) and say why each release came: the silent node waited for a CPU, its vCPU "
+                    "was stolen, or it ran")
     args = ap.parse_args()
     devices = [d.strip() for d in args.devices.split(",") if d.strip()]
     bad = [d for d in devices if d not in ("sim", "can")]
@@ -95,7 +118,7 @@ def main() -> None:
     if args.seconds <= args.warmup:
         ap.error(f"--seconds ({args.seconds:g}) must exceed --warmup ({args.warmup:g})")
     tmp = tempfile.mkdtemp(prefix="phd-bench-faults-")
-    out = {d: soak(d, args.seconds, args.warmup, tmp, args.keep) for d in devices}  # each removes its run dir
+    out = {d: soak(d, args.seconds, args.warmup, tmp, args.keep, args.explain) for d in devices}  # each removes its run dir
     if not args.keep:
         os.rmdir(tmp)
     if args.json:
@@ -112,6 +135,11 @@ def main() -> None:
         for name, m in r["rss"].items():
             print(f"      {name:<14} RSS {m['warm_MiB']:7.1f} → {m['end_MiB']:7.1f} MiB "
                   f"(growth {m['growth_MiB']:+6.2f} MiB, {m['growth_MiB_per_min']:+6.3f} MiB/min)")
+        if "explained" in r:
+            e = r["explained"]
+            print(f"      releases by silent node and cause: {e['by_cause'] or 'none'}; steal "
+                  f"{100 * e['steal_share']:.2f} % of the CPUs' time, the steal test true at "
+                  f"{100 * e['steal_by_chance']:.1f} % of random instants")
 
 
 if __name__ == "__main__":

@@ -47,6 +47,7 @@ from passive_haptics.messages import Event, MessageError, MessageType, NodeStatu
 from passive_haptics.messages.schema import clip_text
 from passive_haptics.graph.auth import GraphCurve, SocketWatch
 from passive_haptics.graph.bus import split_topic, topic_frame
+from passive_haptics.graph.gcpause import GcPauses, freeze_setup_heap
 from passive_haptics.graph.clock import (DEFAULT_LOCKSTEP_TIMEOUT_S, DEFAULT_OFFSET_WINDOW, DEFAULT_RATE_HZ, Clock,
                                          PeerClock, make_clock)
 from passive_haptics.graph.transport import Transport, ZmqTransport
@@ -417,6 +418,7 @@ class Node:
         self.publishes, self.subscribes = type(self).ports_for(self.params)
         self.run_dir = config.run_dir
         self.ctx = self.transport.ctx
+        self._gc_pauses: GcPauses | None = None  # measured in a node's own process (run())
         self.counters: dict[str, int] = {"received": 0, "published": 0, "dropped": 0, "decode_errors": 0, "handler_errors": 0}
         self.state = "starting"
         self.info = ""
@@ -601,6 +603,8 @@ class Node:
         for name, n in self._watch.counts.items():
             if n:
                 self.counters[name] = n
+        if self._gc_pauses is not None:
+            self.counters.update(self._gc_pauses.counters())
         msg = NodeStatus.make(
             node=self.name, state=self.state, pid=os.getpid(), uptime_s=(now - self._start_ns) / 1e9,
             counters=dict(self.counters), rates_hz=rates, info=clip_text(self.info),
@@ -733,6 +737,9 @@ class Node:
         quiet = self._quiet
         try:
             self.setup()
+            # what setup built lives as long as the process: no collection traverses it again (gcpause.py)
+            freeze_setup_heap()
+            self._gc_pauses = GcPauses().start()
             readers = {(s if isinstance(s, int) else s.fileno()): cb for s, cb in self._readers}
             for fd in readers:
                 poller.register(fd, zmq.POLLIN)
@@ -801,6 +808,8 @@ class Node:
                 self.publish_status()
             except Exception:
                 pass
+            if self._gc_pauses is not None:
+                self._gc_pauses.stop()
             for s, h in old.items():
                 signal.signal(s, h)
             if old_wakeup is not None:
