@@ -2,8 +2,8 @@
 millisecond beside a run, and the explanation of each release without a fault from them.
 
 A brake release without a fault is the watchdog finding no command (or no state) for its timeout (10 ms) while
-the device samples: one process of the loop did not publish for that long. Three things stop a process that
-long, and the kernel accounts each separately:
+the device samples: one process of the loop did not publish for that long. Four things keep a process silent that
+long; the kernel accounts three of them separately:
 
 - **waited for a CPU**: it was runnable but another task had the CPU (``/proc/<pid>/schedstat``, second field:
   time spent waiting on a run queue, ns). On a 2-core machine, other SCHED_FIFO work of equal or higher
@@ -13,6 +13,10 @@ long, and the kernel accounts each separately:
   other two shows it; it is accounted on the next tick of that vCPU, hence the window after the silence too.
 - **it ran**: its own work took that long (``schedstat`` first field: time on a CPU, ns): a collection of the
   garbage collector, a page fault storm, a slow handler.
+- **it overslept**: none of the three: it was asleep (in poll or a sleep to its next tick) and its wake-up came
+  late. In a VM, an idle vCPU halts, and the timer interrupt that wakes it waits until the host runs that vCPU
+  again; the guest counts that neither as steal nor as run-queue time. ``bench_wakeup.py`` measures how often a
+  lone SCHED_FIFO process, with no graph, oversleeps that long on the host.
 
 :class:`StallProbe` is a :class:`bench_loop.CpuSampler` (it is handed to ``run_ours`` in its place) that also
 samples, from a thread every ``period_s`` (1 ms), the schedstat of the loop's nodes and the steal of each CPU;
@@ -125,7 +129,7 @@ def explain_releases(releases: list[tuple[int, str]], states_ns: np.ndarray, com
                      probe: StallProbe | None, device_node: str = "sim_device") -> dict:
     """Each release (stamp_ns, reason): which publisher fell silent before it (the device: no joint_state for
     SILENT_NS; else the planner: no brake_command), and, with a probe, why: ``waited_for_cpu``,
-    ``vcpu_stolen``, ``ran`` (its own work) or ``unexplained``. Counts by (silent node, cause), and the rows."""
+    ``vcpu_stolen``, ``ran`` (its own work) or ``overslept`` (none of those: it was asleep, and its wake-up came late). Counts by (silent node, cause), and the rows."""
     states_ns, commands_ns = np.sort(states_ns), np.sort(commands_ns)
     rows, counts = [], Counter()
     for t, reason in releases:
@@ -149,7 +153,7 @@ def explain_releases(releases: list[tuple[int, str]], states_ns: np.ndarray, com
             elif steal:
                 cause = "vcpu_stolen"
             else:
-                cause = "unexplained"
+                cause = "overslept"  # asleep past its wake-up: the timer or message reached it late
         row["cause"] = cause
         rows.append(row)
         counts[f"{silent}:{cause}"] += 1

@@ -55,7 +55,7 @@ class LaunchError(Exception):
 LAUNCH_KEYS = {"name": str, "description": str, "duration_s": (int, float), "startup_timeout_s": (int, float),
                "stop_timeout_s": (int, float), "report": bool, "post_run": list, "clock": str, "rate_hz": (int, float),
                "lockstep_timeout_s": (int, float), "curve_key": str, "allowed_keys": list, "insecure_plain_tcp": bool,
-               "executor": str}
+               "executor": str, "realtime_cpus": (str, list)}
 # the graph's CURVE keys and its opt-out (graph/auth.py, docs/safety.md): the top file's only
 CURVE_KEYS = ("curve_key", "allowed_keys", "insecure_plain_tcp")
 # What `report = true` runs once the graph has stopped: the experiment report of the run (summary, plots).
@@ -66,7 +66,7 @@ MAX_RATE_HZ = 20000.0
 ARG_KEYS = {"default", "choices", "doc"}
 INCLUDE_KEYS = {"file", "namespace", "args", "if", "unless"}
 NODE_KEYS = {"name", "module", "exec", "namespace", "params", "remap", "respawn", "respawn_delay_s",
-             "respawn_max", "required", "env", "optional", "if", "unless", "realtime_priority", "port"}
+             "respawn_max", "required", "env", "optional", "if", "unless", "realtime_priority", "realtime_cpus", "port"}
 EXTERNAL_KEYS = {"topic", "type", "endpoint"}
 EXTERNAL_OPTIONAL_KEYS = {"server_key", "clock", "clock_window"}
 # how a subscriber judges the staleness of an external publisher's stamps (graph/clock.py PeerClock)
@@ -100,6 +100,7 @@ class NodeSpec:
     env: dict = field(default_factory=dict)
     subscribes_all: bool = False  # a recorder: wired to every topic
     realtime_priority: int = 0  # SCHED_FIFO priority 1-99 for a control-loop node (0: the normal scheduler)
+    realtime_cpus: tuple | None = None  # its CPUs when the graph pins on the realtime clock (None: the graph's)
     port: int = 0  # its publisher's tcp port with --transport tcp (0: a free one); peers' [[external]] name it
     queue_hwm: int = 0  # a recorder's: the ZeroMQ queues toward it must hold this many messages per peer (0: default)
     output_files: dict = field(default_factory=dict)  # parameter -> file in the run directory only this node writes
@@ -127,6 +128,7 @@ class LaunchDescription:
     clock: str = "realtime"  # the graph's clock, rate and lockstep wait ([launch] of the top file)
     rate_hz: float = DEFAULT_RATE_HZ
     lockstep_timeout_s: float = DEFAULT_LOCKSTEP_TIMEOUT_S
+    realtime_cpus: tuple = ()  # [launch] realtime_cpus: the realtime-priority nodes' CPUs on the realtime clock (): any
     # [launch] curve_key / allowed_keys / insecure_plain_tcp, checked: {"secret_file", "public_key", "where",
     # "allowed": [{"file", "public_key"}], "insecure_plain_tcp", "file"} (paths absolute, keys Z85 text)
     curve: dict = field(default_factory=dict)
@@ -152,6 +154,7 @@ class _Loader:
         self.ports: dict[str, int] = {}
         self.files: list[str] = []
         self.stack: list[str] = []  # the include chain being read, for cycle detection
+        self.realtime_cpus: tuple = ()
         self.nodes: list[NodeSpec] = []
         self.externals: list[tuple[str, str, dict]] = []
         self.global_params: dict[str, tuple[Any, str, str]] = {}  # name -> (value, file, key)
@@ -300,6 +303,11 @@ class _Loader:
                 raise LaunchError(path, f"launch.{k}", "the graph's keys are the top launch file's: set them there")
             if kind is list:
                 continue  # post_run, allowed_keys: checked apart
+            if k == "realtime_cpus":
+                if not top:
+                    raise LaunchError(path, "launch.realtime_cpus", "the graph's CPUs are the top launch file's: not in an included file")
+                self.realtime_cpus = cpu_set(v, path, "launch.realtime_cpus")
+                continue
             if not isinstance(v, kind) or isinstance(v, bool) and kind is not bool:
                 raise LaunchError(path, f"launch.{k}", f"expected {_type_name(kind)}, got {_describe(v)}")
             if k in CLOCK_KEYS and not top and v != getattr(self.clock, {"clock": "name"}.get(k, k)):
@@ -396,6 +404,8 @@ class _Loader:
             raise LaunchError(file, f"{key}.port", f"expected a tcp port 1-65535 (0: a free one), got {spec.port}")
         if not 0 <= spec.realtime_priority <= 99:
             raise LaunchError(file, f"{key}.realtime_priority", f"expected 0 (normal) or a SCHED_FIFO priority 1-99, got {spec.realtime_priority}")
+        if "realtime_cpus" in node:
+            spec.realtime_cpus = cpu_set(node["realtime_cpus"], file, f"{key}.realtime_cpus")
         env = node.get("env", {})
         if not isinstance(env, dict) or not all(isinstance(v, str) for v in env.values()):
             raise LaunchError(file, f"{key}.env", "expected a table of strings")
@@ -676,7 +686,55 @@ def load_launch(path: str, overrides: dict[str, str] | None = None, run_dir: str
         lockstep_timeout_s=loader.clock.lockstep_timeout_s,
         curve=loader.curve,
         executor=launch.get("executor", "processes"),
+        realtime_cpus=loader.realtime_cpus,
     )
+
+
+def available_cpus() -> list[int]:
+    """The CPUs this process may run on (what a node started from it may be pinned to)."""
+    return sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else list(range(os.cpu_count() or 1))
+
+
+def cpu_set(value: Any, path: str, key: str, cpus: list[int] | None = None) -> tuple:
+    """A ``realtime_cpus`` value: a list of CPU numbers, or a string: ``"first"`` or ``"last"`` of the CPUs this
+    launcher may use (portable between machines), a CPU list as taskset writes it (``"1"``, ``"0,2-3"``), or
+    ``""`` (any CPU: not pinned). The CPUs, sorted; LaunchError naming the key when one is not available here."""
+    avail = available_cpus() if cpus is None else cpus
+    listed = f"{avail[0]}-{avail[-1]}" if avail == list(range(avail[0], avail[-1] + 1)) else ",".join(map(str, avail))
+    expected = (f"expected CPUs of this machine ({listed}) as a list of numbers, a CPU list such as \"1\" or \"0,2-3\", "
+                f"\"first\", \"last\", or \"\" (any CPU)")
+    if isinstance(value, list):
+        if not all(isinstance(c, int) and not isinstance(c, bool) for c in value):
+            raise LaunchError(path, key, f"{expected}, got {_describe(value)}")
+        out = set(value)
+    elif isinstance(value, str):
+        text = value.strip()
+        if text in ("", "first", "last"):
+            return () if not text else ((avail[0],) if text == "first" else (avail[-1],))
+        out = set()
+        for part in text.split(","):
+            lo, _, hi = part.strip().partition("-")
+            if not lo.isdigit() or (hi and not hi.isdigit()) or (hi and int(hi) < int(lo)):
+                raise LaunchError(path, key, f"{expected}, got {value!r}")
+            out.update(range(int(lo), int(hi or lo) + 1))
+    else:
+        raise LaunchError(path, key, f"{expected}, got {_describe(value)}")
+    missing = sorted(out - set(avail))
+    if missing:
+        raise LaunchError(path, key, f"{expected}, got {value!r} (not available here: {','.join(map(str, missing))})")
+    return tuple(sorted(out))
+
+
+def node_cpus(desc: "LaunchDescription", spec: NodeSpec) -> tuple:
+    """The CPUs a node runs on: on the realtime clock with ``[launch] realtime_cpus`` set, a node's own
+    ``realtime_cpus``, else the graph's for a node with a realtime priority; otherwise () (any CPU). A lockstep
+    graph has no latency to keep, and lockstep graphs run side by side (sweeps, tests) share the CPUs better
+    unpinned."""
+    if desc.clock != "realtime" or not desc.realtime_cpus:
+        return ()
+    if spec.realtime_cpus is not None:
+        return spec.realtime_cpus
+    return desc.realtime_cpus if spec.realtime_priority > 0 else ()
 
 
 def _key_file(value: Any, path: str, key: str, secret: bool) -> tuple[str, str]:

@@ -40,7 +40,7 @@ import zmq
 from passive_haptics.graph.auth import GraphCurve, create_keypair, load_secret, stop_authenticator, write_public
 from passive_haptics.graph.bus import Publisher, Subscriber, ipc_endpoint, split_topic
 from passive_haptics.graph.client import dead_graphs, launcher_alive, process_start_ticks
-from passive_haptics.graph.launch import LaunchDescription, LaunchError, NodeSpec
+from passive_haptics.graph.launch import LaunchDescription, LaunchError, NodeSpec, node_cpus
 from passive_haptics.graph.node import CONTROL_TOPIC, STATUS_TOPIC, NodeConfig
 from passive_haptics.graph.rtbudget import RealtimeBudget, demote, is_fifo, kernel_budget_cores, process_cpu_s
 from passive_haptics.messages import Event, MessageError, NodeStatus, decode
@@ -105,14 +105,19 @@ def is_loopback(address: str) -> bool:
         return False
 
 
-def _exec_setup(priority: int):
+def _exec_setup(priority: int, cpus: tuple = ()):
     """In a plain executable's child before exec: die with the launcher, and its scheduling."""
     def setup() -> None:
-        from passive_haptics.graph.runner import die_with_parent, set_realtime_priority
+        from passive_haptics.graph.runner import die_with_parent, set_cpus, set_realtime_priority
 
         die_with_parent()
+        set_cpus(cpus)
         set_realtime_priority(priority)
     return setup
+
+
+def _on_cpus(cpus: tuple) -> str:
+    return f" on CPU {','.join(map(str, cpus))}" if cpus else ""
 
 
 def console_mode(stream, environ=os.environ) -> tuple[bool, bool]:
@@ -190,7 +195,13 @@ class Launcher:
         self._t0 = time.monotonic()
         self.lost: list[dict] = []  # nodes that exited while the graph ran: name, exit_code, at_s, respawned
         self.errors: list[str] = []  # the launcher's own failures (graph.json not written: a full disk)
-        self.rt_budget = RealtimeBudget(kernel_budget_cores())
+        # the kernel budgets each CPU: one watch per set of CPUs the FIFO nodes are pinned to (): unpinned, every CPU
+        self.rt_budgets: dict[tuple, RealtimeBudget] = {}
+        for c in self.children:
+            if c.spec.realtime_priority > 0:
+                cpus = node_cpus(self.desc, c.spec)
+                if cpus not in self.rt_budgets:
+                    self.rt_budgets[cpus] = RealtimeBudget(kernel_budget_cores(cpus=len(cpus) if cpus else None))
         self.demoted: list[dict] = []  # FIFO nodes moved to the normal scheduler to stay within the budget
         self.over_budget = False  # over the limit with only the top-priority nodes left (reported once)
         # given to every child in its environment (the owner's only): the emulated CAN bus serves only this run
@@ -337,6 +348,7 @@ class Launcher:
                     "respawn": c.spec.respawn,
                     "required": c.spec.required,
                     "realtime_priority": c.spec.realtime_priority,
+                    "cpus": list(node_cpus(self.desc, c.spec)),
                     "restarts": c.restarts,
                     "exit_codes": c.exit_codes,
                     "stdout": self._log_path(c, "stdout"),
@@ -390,19 +402,20 @@ class Launcher:
 
     # -- processes --------------------------------------------------------
     def _spawn(self, c: Child) -> bool:
+        cpus = node_cpus(self.desc, c.spec)
         if c.spec.is_exec:
             argv = c.spec.exec
         else:
             argv = [sys.executable, "-m", "passive_haptics.graph.runner", self._config_path(c)]
         env = {**os.environ, **c.spec.env, "PHD_RUN_DIR": self.run_dir, "PHD_NODE": c.spec.name, "PYTHONUNBUFFERED": "1",
-               "PHD_REALTIME_PRIORITY": str(c.spec.realtime_priority),
+               "PHD_REALTIME_PRIORITY": str(c.spec.realtime_priority), "PHD_CPUS": ",".join(map(str, cpus)),
                "PHD_LAUNCH_CWD": os.getcwd(), RUN_SECRET_ENV: self.run_secret}  # nodes run in the run directory; user paths are relative to here
         out = open(self._log_path(c, "stdout"), "ab")
         err = open(self._log_path(c, "stderr"), "ab")
         try:
             c.proc = subprocess.Popen(argv, stdout=out, stderr=err, stdin=subprocess.DEVNULL, cwd=self.run_dir,
                                       env=env, start_new_session=True,
-                                      preexec_fn=_exec_setup(c.spec.realtime_priority) if c.spec.is_exec else None)
+                                      preexec_fn=_exec_setup(c.spec.realtime_priority, cpus) if c.spec.is_exec else None)
         except (OSError, subprocess.SubprocessError) as exc:
             err.write(f"cannot start {argv[0]}: {exc}\n".encode())
             c.proc = None
@@ -517,10 +530,12 @@ class Launcher:
                         deadline = now + self.desc.duration_s
                     self.write_manifest("running")
                     self._say(f"[launch] graph started after {now - t0:.2f} s" + (f", running for {self.desc.duration_s:g} s" if deadline else ", Ctrl-C to stop"))
-                    fifo = sum(1 for c in self.children if c.spec.realtime_priority > 0)
-                    if fifo > self.rt_budget.budget_cores:  # each could take a core: only their measured share is watched
-                        self._say(f"[launch] {fifo} SCHED_FIFO nodes on {self.rt_budget.budget_cores:.2f} cores of realtime "
-                                  f"budget: past {self.rt_budget.limit_cores:.2f} cores the lower priorities go to the normal scheduler")
+                    for cpus, budget in self.rt_budgets.items():
+                        fifo = sum(1 for c in self.children if c.spec.realtime_priority > 0 and node_cpus(self.desc, c.spec) == cpus)
+                        if fifo > budget.budget_cores:  # each could take a core: only their measured share is watched
+                            self._say(f"[launch] {fifo} SCHED_FIFO nodes on {budget.budget_cores:.2f} cores of realtime "
+                                      f"budget{_on_cpus(cpus)}: past {budget.limit_cores:.2f} cores the lower priorities go "
+                                      f"to the normal scheduler")
             if started and now - last_start_sent > 0.1:
                 # repeated so that respawned nodes start too; nodes ignore it once running
                 control.publish(CONTROL_TOPIC, Event, Event.make(name="start"))
@@ -679,41 +694,47 @@ class Launcher:
 
     # -- console ----------------------------------------------------------
     def _realtime_record(self) -> dict:
-        b = self.rt_budget
-        finite = math.isfinite(b.budget_cores)
-        return {"budget_cores": b.budget_cores if finite else None, "limit_cores": b.limit_cores if finite else None,
-                "peak_fifo_cores": b.peak_cores, "demoted": list(self.demoted), "over_budget": self.over_budget}
+        groups = [{"cpus": list(cpus), "budget_cores": b.budget_cores if math.isfinite(b.budget_cores) else None,
+                   "limit_cores": b.limit_cores if math.isfinite(b.budget_cores) else None, "peak_fifo_cores": b.peak_cores}
+                  for cpus, b in self.rt_budgets.items()]
+        finite = [g for g in groups if g["budget_cores"] is not None]
+        return {"budget_cores": sum(g["budget_cores"] for g in finite) if finite else None,
+                "limit_cores": sum(g["limit_cores"] for g in finite) if finite else None,
+                "peak_fifo_cores": max((g["peak_fifo_cores"] for g in groups), default=0.0), "groups": groups,
+                "demoted": list(self.demoted), "over_budget": self.over_budget}
 
     def _check_realtime_budget(self, now: float) -> None:
-        """Once per window: the FIFO nodes' CPU share; past the limit the lowest-priority one goes to the
-        normal scheduler (see ``graph/rtbudget.py``)."""
-        if not math.isfinite(self.rt_budget.budget_cores):
-            return
-        if self.rt_budget.start_s is not None and now - self.rt_budget.start_s < self.rt_budget.window_s:
-            return  # no /proc reads between windows
-        fifo, pids = {}, {}
-        for c in self.children:
-            if c.alive and c.spec.realtime_priority > 0 and is_fifo(c.proc.pid):
-                cpu = process_cpu_s(c.proc.pid)
-                if cpu is not None:
-                    fifo[c.spec.name], pids[c.spec.name] = (c.spec.realtime_priority, cpu), c.proc.pid
-        share = self.rt_budget.sample(time.monotonic(), fifo)  # the time of the reads: a loaded launcher lags its loop
-        if share is None or not share.over:
-            return
-        if share.demote is None:
-            if not self.over_budget:
-                self.over_budget = True
-                self._say(f"[launch] realtime budget: the SCHED_FIFO nodes used {share.cores:.2f} cores, over "
-                          f"{self.rt_budget.limit_cores:.2f} of the kernel's {self.rt_budget.budget_cores:.2f}, with only "
-                          f"the control chain left at FIFO: expect throttling stalls")
+        """Once per window: the FIFO nodes' CPU share of each pinned set of CPUs; past its limit the lowest-priority
+        one goes to the normal scheduler (see ``graph/rtbudget.py``)."""
+        for cpus, budget in self.rt_budgets.items():
+            if not math.isfinite(budget.budget_cores):
+                continue
+            if budget.start_s is not None and now - budget.start_s < budget.window_s:
+                continue  # no /proc reads between windows
+            fifo, pids = {}, {}
+            for c in self.children:
+                if (c.alive and c.spec.realtime_priority > 0 and node_cpus(self.desc, c.spec) == cpus
+                        and is_fifo(c.proc.pid)):
+                    cpu = process_cpu_s(c.proc.pid)
+                    if cpu is not None:
+                        fifo[c.spec.name], pids[c.spec.name] = (c.spec.realtime_priority, cpu), c.proc.pid
+            share = budget.sample(time.monotonic(), fifo)  # the time of the reads: a loaded launcher lags its loop
+            if share is None or not share.over:
+                continue
+            if share.demote is None:
+                if not self.over_budget:
+                    self.over_budget = True
+                    self._say(f"[launch] realtime budget{_on_cpus(cpus)}: the SCHED_FIFO nodes used {share.cores:.2f} "
+                              f"cores, over {budget.limit_cores:.2f} of the kernel's {budget.budget_cores:.2f}, with only "
+                              f"the control chain left at FIFO: expect throttling stalls")
+                    self.write_manifest("running")
+                continue
+            if demote(pids[share.demote]):
+                self.demoted.append({"node": share.demote, "fifo_cores": round(share.cores, 3)})
+                self._say(f"[launch] realtime budget{_on_cpus(cpus)}: the SCHED_FIFO nodes used {share.cores:.2f} cores, "
+                          f"over {budget.limit_cores:.2f} of the kernel's {budget.budget_cores:.2f}: "
+                          f"{share.demote} moved to the normal scheduler")
                 self.write_manifest("running")
-            return
-        if demote(pids[share.demote]):
-            self.demoted.append({"node": share.demote, "fifo_cores": round(share.cores, 3)})
-            self._say(f"[launch] realtime budget: the SCHED_FIFO nodes used {share.cores:.2f} cores, over "
-                      f"{self.rt_budget.limit_cores:.2f} of the kernel's {self.rt_budget.budget_cores:.2f}: "
-                      f"{share.demote} moved to the normal scheduler")
-            self.write_manifest("running")
 
     def _say(self, text: str) -> None:
         if self.quiet:

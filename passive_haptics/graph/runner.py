@@ -38,6 +38,22 @@ def set_realtime_priority(priority: int) -> str:
         return f"realtime_priority {priority} not applied ({exc}); running on the normal scheduler"
 
 
+def set_cpus(cpus) -> str:
+    """Pin this process to ``cpus`` (a launch file's ``realtime_cpus``), before the node creates its threads
+    (ZeroMQ's I/O thread inherits it). A 1 kHz chain on one CPU hands each message to the next process
+    without waking another CPU: on the 2-core machine that took the sim graph from 0.84 to 0.58 cores
+    (docs/performance.md)."""
+    if not cpus:
+        return ""
+    try:
+        os.sched_setaffinity(0, set(cpus))
+        for tid in os.listdir("/proc/self/task"):  # the threads already there (numpy's BLAS pool, started at import)
+            os.sched_setaffinity(int(tid), set(cpus))
+        return ""
+    except (OSError, AttributeError) as exc:
+        return f"realtime_cpus {','.join(map(str, cpus))} not applied ({exc}); running on any CPU"
+
+
 def resolve_module(name: str) -> str:
     """A bare node name refers to ``passive_haptics.nodes.<name>``; a dotted path is used as is."""
     return name if "." in name else f"passive_haptics.nodes.{name}"
@@ -53,7 +69,8 @@ def main(argv: list[str] | None = None) -> int:
     die_with_parent()
     if os.getppid() != parent:  # the launcher died before prctl took effect
         return 1
-    warning = set_realtime_priority(int(os.environ.get("PHD_REALTIME_PRIORITY", "0") or 0))
+    cpus = [int(c) for c in os.environ.get("PHD_CPUS", "").split(",") if c]
+    warning = " ".join(w for w in (set_cpus(cpus), set_realtime_priority(int(os.environ.get("PHD_REALTIME_PRIORITY", "0") or 0))) if w)
     module = importlib.import_module(resolve_module(config.module))
     node = find_node_class(module)(config)
     if warning:
