@@ -87,7 +87,8 @@ import zmq
 from passive_haptics.device.designs import launch_args
 from passive_haptics.graph.bus import ipc_endpoint, topic_frame
 from passive_haptics.records.mcaplog import LogReader
-from passive_haptics.graph.runner import set_realtime_priority
+from passive_haptics.graph.launch import cpu_set
+from passive_haptics.graph.runner import set_cpus, set_realtime_priority
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 EXPERIMENT = os.path.join(ROOT, "launch", "virtual_wall.toml")
@@ -98,8 +99,11 @@ HOPS = (("device→wall", "joint_state", "wall_contact"), ("wall→planner", "wa
 HOPS_2 = (("device→planner", "joint_state", "brake_command"), ("planner→brake", "brake_command", "brake_drive"))
 # our kinds: name -> (launch arguments, hops on the critical path)
 OURS = {"ours": (["contact=planner"], HOPS_2), "ours-3hop": (["contact=wall"], HOPS),
-        "ours-viz": (["contact=planner", "viz=foxglove"], HOPS_2)}
-LOOPS = {"planner": "ours", "wall": "ours-3hop", "viz": "ours-viz"}
+        "ours-viz": (["contact=planner", "viz=foxglove"], HOPS_2),
+        "ours-anycpu": (["contact=planner", "loop_cpus="], HOPS_2)}
+LOOPS = {"planner": "ours", "wall": "ours-3hop", "viz": "ours-viz", "anycpu": "ours-anycpu"}
+# where the raw chain's processes run: like our loop (launch files: loop_cpus = "last"), or on any CPU
+RAW_PLACEMENTS = {"last": "raw", "any": "raw-anycpu"}
 # The raw chain: our graph's per-tick wiring. name -> (published topic(s), subscribed topics, trigger topic)
 RAW_RELAYS = {
     "wall": ("wall_contact", ("joint_state",), "joint_state"),
@@ -436,12 +440,14 @@ def read_record(path: str) -> dict:
             for t in CONTROL}
 
 
-def run_raw(rate_hz: float, seconds: float, templates: dict, tmp: str, tag: str) -> tuple[dict, dict]:
-    """One run of the raw chain; (columns of the control topics, CPU per process)."""
-    d = os.path.join(tmp, f"raw-{tag}")
+def run_raw(rate_hz: float, seconds: float, templates: dict, tmp: str, tag: str, placement: str = "last") -> tuple[dict, dict]:
+    """One run of the raw chain (``placement``: "last", every process on the last CPU as our loop runs, or "any");
+    (columns of the control topics, CPU per process)."""
+    d = os.path.join(tmp, f"raw-{placement}-{tag}")
     os.makedirs(d)
+    cpus = list(cpu_set("last" if placement == "last" else "", "bench_loop", "--raw"))
     cfg = {"endpoints": {n: ipc_endpoint(d, n) for n in RAW_PUBLISHERS}, "templates": templates, "rate_hz": rate_hz,
-           "ticks": int(round(seconds * rate_hz)) + 1, "record": os.path.join(d, "record.bin")}
+           "ticks": int(round(seconds * rate_hz)) + 1, "record": os.path.join(d, "record.bin"), "cpus": cpus}
     cfg_path = os.path.join(d, "config.msgpack")
     with open(cfg_path, "wb") as fh:
         fh.write(msgpack.packb(cfg))
@@ -593,7 +599,7 @@ def print_table(table: dict, seconds: float, repeat: int, tgts: list[dict]) -> N
         print(f"  {'':<7} {'sensing-to-brake µs':^30} | {'tick period µs':^40} | lost")
         print(f"  {'':<7} {'n':>6} {'p50':>7} {'p99':>7} {'max':>8} | {'mean':>7} {'std':>7} {'p99':>7} {'max':>8} {'>1.5T':>7} |"
               f" {'total':>5}  (seq gaps, unanswered; in flight at stop)")
-        kinds = [k for k in (*OURS, "raw") if k in row]
+        kinds = [k for k in (*OURS, *RAW_PLACEMENTS.values()) if k in row]
         for kind in kinds:
             s, p = row[kind]["sensing_to_brake"], row[kind]["tick_period"]
             r = row[kind]
@@ -636,15 +642,22 @@ def main() -> None:
     ap.add_argument("--loops", default="planner,wall", help="our loops to run: planner (two hops, the default loop), "
                     "wall (the three-hop loop, contact=wall), viz (the default loop with the Foxglove bridge and a "
                     "viewer subscribed to every channel); comma-separated (default planner,wall)")
+    ap.add_argument("--raw", default="last", help="where the raw chain runs: last (every process on the last CPU, as "
+                    "the launch files put our loop: the chain compared with ours), any (any CPU: raw-anycpu); "
+                    "comma-separated for both (default last)")
     ap.add_argument("--json", action="store_true", help="print the figures as JSON")
     ap.add_argument("--keep", action="store_true", help="keep the temp dir (run dirs, logs, raw records)")
     ap.add_argument("--designs", default="3link,cvt:2", help="designs run beside the 2-link at 1 kHz, ours only, in the same "
                     "run (cvt:K for the tendon arm at ratio K; docs/designs.md); '' for none")
     args = ap.parse_args()
+    bad = [p for p in args.raw.split(",") if p not in RAW_PLACEMENTS]
+    if bad:
+        ap.error(f"--raw: expected last and/or any, got {','.join(bad)}")
     if args.role != "main":
         with open(args.config, "rb") as fh:
             cfg = msgpack.unpackb(fh.read())
         _Stop.install()
+        set_cpus(cfg.get("cpus", ()))  # like the launcher's realtime_cpus: before zmq starts its threads
         if args.role != "recorder":
             # the same scheduling as our control nodes (launch files: realtime_priority = 50), like for like
             set_realtime_priority(50)
@@ -668,8 +681,9 @@ def main() -> None:
                     cols, cpu, log = run_ours(rate, args.seconds, tmp, f"{kind}-{tag}", extra)
                     runs.setdefault((rate, kind), []).append(analyse(cols, cpu, rate, hops))
                     templates = templates or templates_from_log(log)
-                cols, cpu = run_raw(rate, args.seconds, templates, tmp, tag)
-                runs.setdefault((rate, "raw"), []).append(analyse(cols, cpu, rate))
+                for placement in args.raw.split(","):
+                    cols, cpu = run_raw(rate, args.seconds, templates, tmp, tag, placement)
+                    runs.setdefault((rate, RAW_PLACEMENTS[placement]), []).append(analyse(cols, cpu, rate))
                 for spec in [s for s in args.designs.split(",") if s.strip()] if rate == 1000.0 else []:
                     cols, cpu, _ = run_ours(rate, args.seconds, tmp, f"{tag}-{spec.replace(':', '_k')}", launch_args(spec))
                     runs.setdefault((rate, spec), []).append(analyse(cols, cpu, rate))
@@ -681,12 +695,12 @@ def main() -> None:
     table: dict[str, dict] = {}
     designs: dict[str, dict] = {}  # the other designs at 1 kHz, ours only
     for (rate, kind), rs in runs.items():
-        if kind in OURS or kind == "raw":
+        if kind in OURS or kind in RAW_PLACEMENTS.values():
             table.setdefault(f"{rate:g}", {})[kind] = pool(rs)
         else:
             designs[kind] = pool(rs)
     for row in table.values():
-        o, w = row[kinds[0]]["sensing_to_brake"], row["raw"]["sensing_to_brake"]
+        o, w = row[kinds[0]]["sensing_to_brake"], (row.get("raw") or row["raw-anycpu"])["sensing_to_brake"]
         row["ratio_p50"] = o["p50_us"] / w["p50_us"]
         row["ratio_p99"] = o["p99_us"] / w["p99_us"]
     tgts = targets(table)
