@@ -93,7 +93,8 @@ def test_planner_ratio_turns_the_pulley_reference_forces_toward_the_force(force)
     def pulley_angle(k):  # independent: the library's reference forces with brake 1 released (Fig. 11)
         refs = reference_forces(jacobian(links, theta, cvt_transmission(k)))
         f = refs.forces[refs.released == 0][0]
-        return math.acos(min(1.0, abs(f @ force) / np.linalg.norm(f) / np.linalg.norm(force)))
+        # atan2, not acos of the cosine: acos(1 - 1e-16) is 1.5e-8, an ulp of the dot product's rounding
+        return math.atan2(abs(f[0] * force[1] - f[1] * force[0]), abs(f @ force))
 
     assert pulley_angle(k) == pytest.approx(angle, abs=1e-9)
     assert all(pulley_angle(x) >= angle - 1e-9 for x in np.linspace(*rng, 141))  # no ratio in range does better

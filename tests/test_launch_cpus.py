@@ -75,11 +75,15 @@ def test_a_cpu_the_machine_lacks_rejects_the_file_before_anything_starts(tmp_pat
     assert exc.value.key == "launch.realtime_cpus"
 
 
-def test_an_included_file_cannot_pin_the_graph(tmp_path):
-    write(str(tmp_path / "inc.toml"), '[launch]\nrealtime_cpus = "last"\n')
+def test_the_graph_is_pinned_as_its_top_file_says_an_included_experiments_setting_is_checked_only(tmp_path):
+    nodes = "[[node]]" + GRAPH.format(clock="realtime", graph="").split("[[node]]", 1)[1]
+    write(str(tmp_path / "inc.toml"), '[launch]\nrealtime_cpus = "last"\n' + nodes)
+    top = load_launch(write(str(tmp_path / "top.toml"), '[launch]\nrealtime_cpus = "first"\n[[include]]\nfile = "inc.toml"\n'))
+    assert top.realtime_cpus == (AVAIL[0],)
+    write(str(tmp_path / "bad.toml"), f'[launch]\nrealtime_cpus = "{AVAIL[-1] + 1}"\n')
     with pytest.raises(LaunchError) as exc:
-        load_launch(write(str(tmp_path / "top.toml"), '[[include]]\nfile = "inc.toml"\n'))
-    assert exc.value.key == "launch.realtime_cpus" and "top launch file" in exc.value.expected
+        load_launch(write(str(tmp_path / "top2.toml"), '[[include]]\nfile = "bad.toml"\n'))
+    assert exc.value.key == "launch.realtime_cpus" and exc.value.file.endswith("bad.toml")
 
 
 def allowed_cpus(pid: int) -> set[int]:

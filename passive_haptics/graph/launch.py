@@ -304,9 +304,9 @@ class _Loader:
             if kind is list:
                 continue  # post_run, allowed_keys: checked apart
             if k == "realtime_cpus":
-                if not top:
-                    raise LaunchError(path, "launch.realtime_cpus", "the graph's CPUs are the top launch file's: not in an included file")
-                self.realtime_cpus = cpu_set(v, path, "launch.realtime_cpus")
+                cpus = cpu_set(v, path, "launch.realtime_cpus")
+                if top:  # an included experiment's is checked, the top file's is the graph's
+                    self.realtime_cpus = cpus
                 continue
             if not isinstance(v, kind) or isinstance(v, bool) and kind is not bool:
                 raise LaunchError(path, f"launch.{k}", f"expected {_type_name(kind)}, got {_describe(v)}")
