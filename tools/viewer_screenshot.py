@@ -2,14 +2,23 @@
 
     python tools/viewer_screenshot.py /work/lichtblick-src/web/.webpack --out-dir docs/figures
 
-What it does, as a person would: serves the built viewer on 127.0.0.1, starts
-``phd launch virtual_wall viz=foxglove`` (realtime), opens the viewer in
-headless Chromium on the bridge's WebSocket with the project's layout
+What it does, as a person would: serves the built viewer on 127.0.0.1, opens
+it in headless Chromium on ``ws://127.0.0.1:8765`` with the project's layout
 (``passive_haptics/records/foxglove_layout.json``, imported by the viewer's
-``layoutUrl``), screenshots it while the hand slides along the wall
-(``foxglove_live.png``); then ``phd log export --format foxglove`` of that
-run's log, the export opened as a remote file with the same layout and seeked
-to the same moment (``foxglove_log.png``).
+``layoutUrl``), starts ``phd launch virtual_wall viz=foxglove`` (realtime) and
+screenshots the live view ``--at-s`` into the run, while the hand slides along
+the wall (``foxglove_live.png``); then ``phd log export --format foxglove`` of
+that run's log, the export opened as a remote file with the same layout and
+seeked to the same moment (``foxglove_log.png``).
+
+The live view goes through a loopback relay (``Relay``) on the viewer's
+address to the bridge's own port (``--bridge-port``): it holds the viewer's
+connection until the bridge serves, and at the moment stops passing on what
+the bridge sends, so that the viewer, which draws seconds behind the stream
+on a loaded machine, shows what it was sent by then (``--catch-up-s``). A run
+whose view was not up by the moment is run again (``--attempts``).
+
+    python tools/viewer_screenshot.py /work/lichtblick-src/web/.webpack --out-dir docs/figures --only live
 
 Needs (none of it is a dependency of the project, and this is not run in CI):
 - a built web viewer that speaks the Foxglove WebSocket protocol and opens
@@ -22,8 +31,17 @@ Needs (none of it is a dependency of the project, and this is not run in CI):
 - Playwright for Python (``pip install playwright``; it drives that Chromium,
   no browser download) and the project's ``viz`` extra.
 
-Exit status 1 when the live view did not come up in ``--attempts`` runs (the
-recorded run's screenshot is still taken, from the last run's log).
+``--only live`` takes the live screenshot alone, ``--only log`` the recorded
+run's alone (still from a fresh run's log). Exit status 1 when the live view
+did not come up in ``--attempts`` runs (the recorded run's screenshot is still
+taken, from the last run's log).
+
+Nothing here opens a bare TCP connection to the bridge's port: foxglove-sdk
+takes every accepted connection for a WebSocket client, and one that closes
+before sending its HTTP upgrade request is logged as ``Dropping client
+127.0.0.1:…: handshake failed`` (what an earlier version's readiness probe
+did). The bridge is known to be up from the line it prints in its
+``logs/foxglove_bridge.stdout``; a port is known to be free by binding it.
 """
 
 from __future__ import annotations
@@ -32,6 +50,9 @@ import argparse
 import datetime
 import functools
 import http.server
+import json
+import os
+import shlex
 import shutil
 import socket
 import subprocess
@@ -50,6 +71,9 @@ from passive_haptics.records.foxglove import LAYOUT_FILE, SCENE_TOPIC
 CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
                  "--disable-background-networking", "--disable-component-update", "--disable-sync"]
 PNG_LIMIT_BYTES = 500_000
+BRIDGE_UP = "Foxglove WebSocket on ws://"  # the bridge's line once its server listens (nodes/foxglove_bridge.py)
+VIEW_UP = ("passive-haptics foxglove_bridge", "INFO]")  # the server's name in the title, a line in the log panel
+SLIDE_LINE = "phase slide"  # the hand's script (device/operator.py): slides along the wall from 2 to 3.5 s
 LAYOUT_PATH = "/phd/foxglove_layout.json"
 EXPORT_PATH = "/phd/foxglove.mcap"
 
@@ -112,31 +136,127 @@ class ViewerHandler(http.server.SimpleHTTPRequestHandler):
 
 
 def port_is_free(port: int) -> bool:
+    """Whether 127.0.0.1:``port`` can be bound (a bind, not a connect: see the module's docstring)."""
     with socket.socket() as sock:
-        return sock.connect_ex(("127.0.0.1", port)) != 0
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # a closed server's TIME_WAIT is free
+        try:
+            sock.bind(("127.0.0.1", port))
+        except OSError:
+            return False
+        return True
 
 
-def wait_for_port(port: int, run: subprocess.Popen, timeout_s: float) -> float:
-    """Wall time (monotonic) at which the bridge's port accepts connections."""
+def wait_for_bridge(run_dir: Path, run: subprocess.Popen, timeout_s: float) -> float:
+    """Monotonic time at which the bridge says it serves its WebSocket (its stdout, in the run directory)."""
+    stdout_path = run_dir / "logs" / "foxglove_bridge.stdout"
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
         if run.poll() is not None:
-            raise SystemExit(f"the run ended (exit {run.returncode}) before port {port} opened")
-        if not port_is_free(port):
+            raise SystemExit(f"the run ended (exit {run.returncode}) before the bridge served; see {run_dir}")
+        if stdout_path.is_file() and BRIDGE_UP in stdout_path.read_text(errors="replace"):
             return time.monotonic()
-        time.sleep(0.05)
-    raise SystemExit(f"port {port} did not open within {timeout_s} s")
+        time.sleep(0.1)
+    raise SystemExit(f"the bridge did not serve within {timeout_s} s; see {stdout_path}")
 
 
-def wait_for_view(page, run: subprocess.Popen, timeout_s: float) -> float | None:  # noqa: ANN001
-    """Monotonic time at which the viewer shows the bridge's server name and a log line, or None."""
+def page_text(page) -> str:  # noqa: ANN001
+    """The page's text without line breaks: the viewer's title splits a long name over two elements
+    (truncated in the middle), so ``inner_text`` puts a line break inside "passive-haptics foxglove_bridge"."""
+    return page.inner_text("body").replace("\n", "")
+
+
+def wait_for_running(run_dir: Path, run: subprocess.Popen, timeout_s: float) -> float:
+    """Monotonic time at which the launcher says the graph runs (``graph.json``: the clock started)."""
     deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline and run.poll() is None:
-        text = page.inner_text("body")
-        if "passive-haptics foxglove_bridge" in text and "INFO]" in text:
-            return time.monotonic()
-        page.wait_for_timeout(200)
-    return None
+    while time.monotonic() < deadline:
+        if run.poll() is not None:
+            raise SystemExit(f"the run ended (exit {run.returncode}) before it ran; see {run_dir}")
+        try:
+            if json.loads((run_dir / "graph.json").read_text()).get("state") == "running":
+                return time.monotonic()
+        except (OSError, ValueError):  # not written yet, or being replaced
+            pass
+        time.sleep(0.02)
+    raise SystemExit(f"the graph did not run within {timeout_s} s; see {run_dir}")
+
+
+class Relay:
+    """A loopback TCP relay between the viewer and the bridge: what the viewer's address is.
+
+    It accepts the viewer's connection at once and holds it (the HTTP upgrade request waits in the socket)
+    until a bridge serves (``serve(port)``), so the viewer connects the moment the bridge is up rather than
+    at its next retry, up to 3 s later; and ``freeze()`` stops passing on what the bridge sends (it is read
+    and dropped: the bridge and the run go on as before), so that headless Chromium on software WebGL,
+    seconds behind the stream on a loaded machine, can draw all it was sent by that moment. Bytes pass
+    unchanged: the viewer speaks to the bridge itself.
+    """
+
+    HOLD_S = 8.0  # the viewer gives up on a connection after 10 s
+
+    def __init__(self, port: int):
+        self.listener = socket.create_server(("127.0.0.1", port))
+        self.bridge_port: int | None = None
+        self.up = threading.Event()
+        self.frozen = threading.Event()
+        threading.Thread(target=self._accept, daemon=True).start()
+
+    def serve(self, bridge_port: int) -> None:
+        self.frozen.clear()
+        self.bridge_port = bridge_port
+        self.up.set()
+
+    def down(self) -> None:
+        self.up.clear()
+
+    def freeze(self) -> None:
+        self.frozen.set()
+
+    def close(self) -> None:
+        self.listener.close()
+
+    def _accept(self) -> None:
+        while True:
+            try:
+                viewer, _ = self.listener.accept()
+            except OSError:
+                return  # closed
+            threading.Thread(target=self._connect, args=(viewer,), daemon=True).start()
+
+    def _connect(self, viewer: socket.socket) -> None:
+        try:
+            if not self.up.wait(self.HOLD_S):
+                viewer.close()
+                return
+            bridge = socket.create_connection(("127.0.0.1", self.bridge_port))
+        except OSError:
+            viewer.close()
+            return
+        threading.Thread(target=self._pump, args=(viewer, bridge, None), daemon=True).start()
+        self._pump(bridge, viewer, self.frozen)
+
+    @staticmethod
+    def _pump(src: socket.socket, dst: socket.socket, frozen: threading.Event | None) -> None:
+        try:
+            while data := src.recv(1 << 16):
+                if frozen is None or not frozen.is_set():
+                    dst.sendall(data)
+        except OSError:
+            pass
+        for sock in (src, dst):
+            try:
+                sock.shutdown(socket.SHUT_RDWR)
+            except OSError:
+                pass
+
+
+def niced(executable: str, niceness: int, work_dir: Path) -> str:
+    """A wrapper that runs ``executable`` under ``nice -n niceness`` (Playwright takes one program to start)."""
+    if niceness == 0:
+        return executable
+    wrapper = work_dir / "chromium-niced"
+    wrapper.write_text(f'#!/bin/sh\nexec nice -n {niceness} {shlex.quote(executable)} "$@"\n')
+    wrapper.chmod(0o755)
+    return str(wrapper)
 
 
 def viewer_url(http_port: int, **params: str) -> str:
@@ -174,10 +294,17 @@ def main() -> int:
     ap.add_argument("viewer", type=Path, help="the built web viewer (Lichtblick: web/.webpack)")
     ap.add_argument("--out-dir", type=Path, default=Path("docs/figures"))
     ap.add_argument("--http-port", type=int, default=8080, help="port the viewer is served on (127.0.0.1)")
-    ap.add_argument("--viz-port", type=int, default=8765, help="the bridge's WebSocket port (viz_port)")
+    ap.add_argument("--viz-port", type=int, default=8765,
+                    help="the viewer's WebSocket address (the relay, see Relay; its title shows ws://127.0.0.1:PORT)")
+    ap.add_argument("--bridge-port", type=int, default=8764, help="the bridge's own port (viz_port of the run)")
     ap.add_argument("--at-s", type=float, default=3.0,
                     help="seconds into the run for both screenshots (the hand slides along the wall from 2 to 3.5 s)")
-    ap.add_argument("--attempts", type=int, default=4, help="runs to try for a view that is up before --at-s")
+    ap.add_argument("--attempts", type=int, default=4, help="runs to try for a view that is up by --at-s")
+    ap.add_argument("--catch-up-s", type=float, default=8.0,
+                    help="live: seconds the viewer is given to draw what it was sent by --at-s (the bridge paused)")
+    ap.add_argument("--only", choices=("live", "log"), help="take only the live view's or the recorded run's screenshot")
+    ap.add_argument("--chromium-nice", type=int, default=15,
+                    help="niceness of Chromium (the realtime run keeps its own: the viewer should not starve its loop)")
     ap.add_argument("--chromium", default="/usr/bin/chromium")
     ap.add_argument("--width", type=int, default=1600)
     ap.add_argument("--height", type=int, default=900)
@@ -188,9 +315,10 @@ def main() -> int:
 
     if not (args.viewer / "index.html").is_file():
         raise SystemExit(f"{args.viewer}: no index.html (give the built viewer's directory)")
-    for port in (args.http_port, args.viz_port):
+    for port in (args.http_port, args.viz_port, args.bridge_port):
         if not port_is_free(port):
             raise SystemExit(f"port {port} on 127.0.0.1 is in use")
+    bridge_port = args.bridge_port
     args.out_dir.mkdir(parents=True, exist_ok=True)
     work_dir = Path(tempfile.mkdtemp(prefix="viewer_screenshot_"))
     run_dir = work_dir / "run"
@@ -202,41 +330,61 @@ def main() -> int:
     threading.Thread(target=server.serve_forever, daemon=True).start()
     layout_url = f"http://127.0.0.1:{args.http_port}{LAYOUT_PATH}"
     run = None
+    relay = Relay(args.viz_port) if args.only != "log" else None
     status = 0
     try:
         with sync_playwright() as pw:
-            browser = pw.chromium.launch(executable_path=args.chromium, headless=True, args=CHROMIUM_ARGS)
+            browser = pw.chromium.launch(executable_path=niced(args.chromium, args.chromium_nice, work_dir),
+                                         headless=True, args=CHROMIUM_ARGS)
             page = browser.new_page(viewport={"width": args.width, "height": args.height})
 
-            # The live view: the viewer waits on the bridge's address (it retries every 3 s), so it connects
-            # early in the run, or late, or (handshakes that fail, see docs/visualization.md) not at all: a run
-            # whose view came up too late for the slide is run again, the page staying open.
-            page.goto(viewer_url(args.http_port, **{"ds": "foxglove-websocket",
-                                                   "ds.url": f"ws://127.0.0.1:{args.viz_port}",
-                                                   "layoutUrl": layout_url}))
-            page.wait_for_selector("canvas", timeout=120_000)
+            # The live view: the viewer, on the relay's address, connects the moment the bridge serves (shortly
+            # before the graph runs); at --at-s into the run the relay stops passing on what the bridge sends,
+            # the viewer draws what it had by then, and the screenshot is taken if that view shows the bridge's
+            # log lines up to the slide. Otherwise the run is repeated, on the page loaded anew (the last run's
+            # view stays on the page: its name, its log lines).
+            live_url = viewer_url(args.http_port, **{"ds": "foxglove-websocket",
+                                                    "ds.url": f"ws://127.0.0.1:{args.viz_port}",
+                                                    "layoutUrl": layout_url})
             for attempt in range(1, args.attempts + 1):
                 shutil.rmtree(run_dir, ignore_errors=True)
+                if args.only != "log":
+                    page.goto(live_url)
+                    page.wait_for_selector("canvas", timeout=120_000)
                 run = subprocess.Popen(
                     [sys.executable, "-m", "passive_haptics.cli", "launch", "virtual_wall", "viz=foxglove",
-                     f"viz_port={args.viz_port}", "--run-dir", str(run_dir), "--no-console", "--quiet"],
+                     f"viz_port={bridge_port}", "--run-dir", str(run_dir), "--no-console", "--quiet"],
                     stdout=subprocess.DEVNULL)
-                opened_s = wait_for_port(args.viz_port, run, timeout_s=120)
-                connected_s = wait_for_view(page, run, timeout_s=args.at_s + 20)
-                late = connected_s is None or connected_s - opened_s > args.at_s - 0.5
-                print(f"attempt {attempt}: " + ("no view" if connected_s is None else
-                                                f"the view came up {connected_s - opened_s:.1f} s into the run"))
-                if connected_s is not None and (not late or attempt == args.attempts):
-                    settle(page, max(1.5, opened_s + args.at_s - time.monotonic()))
+                if args.only == "log":
+                    break
+                up_s = wait_for_bridge(run_dir, run, timeout_s=120)
+                relay.serve(bridge_port)
+                started_s = wait_for_running(run_dir, run, timeout_s=120)
+                moment_s = started_s + args.at_s  # realtime: the hand's script runs on the wall clock from here
+                page.wait_for_timeout(max(0.0, moment_s - time.monotonic()) * 1000)
+                relay.freeze()  # what the viewer was sent by the moment, drawn at its own pace
+                settle(page, args.catch_up_s)
+                text = page_text(page)
+                taken = all(needle in text for needle in VIEW_UP + (SLIDE_LINE,))
+                print(f"attempt {attempt}: " + ("the view" if taken else "no view of the slide") +
+                      f" {args.at_s} s into the run (the bridge served {started_s - up_s:.1f} s before the run)")
+                if taken:
                     save_png(page, args.out_dir / "foxglove_live.png")
+                relay.down()
                 if run.wait(timeout=300) != 0:
                     raise SystemExit(f"the run failed (exit {run.returncode}); see {run_dir}")
-                if connected_s is not None and (not late or attempt == args.attempts):
+                if taken:
                     break
             else:  # the recorded run is still shown below, from the last run's log
-                print(f"no live screenshot: the viewer never showed the live view in {args.attempts} runs "
-                      f"(the bridge's log: {run_dir / 'logs' / 'foxglove_bridge.stderr'})", file=sys.stderr)
+                print(f"no live screenshot: the viewer did not show the live view by {args.at_s} s into the run in "
+                      f"{args.attempts} runs (the bridge's log: {run_dir / 'logs' / 'foxglove_bridge.stderr'})",
+                      file=sys.stderr)
                 status = 1
+            if run.wait(timeout=300) != 0:
+                raise SystemExit(f"the run failed (exit {run.returncode}); see {run_dir}")
+            if args.only == "live":
+                browser.close()
+                return status
 
             subprocess.run([sys.executable, "-m", "passive_haptics.cli", "log", "export", str(run_dir / "log.mcap"),
                             "--format", "foxglove", "--out", str(export_path)], check=True, stdout=subprocess.DEVNULL)
@@ -253,6 +401,8 @@ def main() -> int:
             run.terminate()
             run.wait(timeout=30)
         server.shutdown()
+        if relay is not None:
+            relay.close()
         if args.keep:
             print(f"run directory: {work_dir}")
         else:
