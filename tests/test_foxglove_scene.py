@@ -244,3 +244,25 @@ def test_draw_scene_draws_every_entity(tmp_path):
     fx.draw_scene(fx.scene_update(geometry(), T0, state(), contact(), diagnostics()), ax)
     assert len(ax.lines) >= 5 and len(ax.patches) == 6  # two force arrows, four reference forces
     plt.close(fig)
+
+
+def test_a_frame_depends_only_on_its_own_messages_whatever_was_built_before():
+    # the scene's constant parts are built once and shared (walls, colours, the unit circle of the FME):
+    # a frame must come out the same after frames of other states, in other geometries
+    import orjson
+
+    frames = fx.Frames(geometry())
+    other = fx.Frames(fx.Geometry([0.25, 0.35], None, scene_from_dict({"walls": [dict(WALL, point_m=[0.0, 0.3])]})))
+
+    def frame_json(fr, q, pattern):
+        fr.take("joint_state", state(q))
+        fr.take("wall_contact", contact())
+        fr.take("planner_diagnostics", diagnostics(q, pattern))
+        return [orjson.dumps(msg) for _, msg in fr.frame(T0)]
+
+    first = frame_json(frames, Q_PAPER, (-1, 1))
+    frame_json(other, [0.3, 1.9], (1, 0))
+    frame_json(frames, [0.2, 1.4], (0, 1))
+    assert frame_json(frames, Q_PAPER, (-1, 1)) == first
+    scene = fx.scene_update(geometry(), T0, state(), contact(), diagnostics())
+    assert orjson.dumps(scene) == first[0]  # as the module's functions build it, without the Frames

@@ -156,25 +156,34 @@ def _yaw(angle_rad: float) -> dict:
     return {"x": 0.0, "y": 0.0, "z": math.sin(angle_rad / 2), "w": math.cos(angle_rad / 2)}
 
 
+# The constant parts of the primitives, built once and shared by every message (never mutated: a
+# message is encoded, drawn or checked, then dropped): a scene is built 30 times a second live.
+_NO_TURN = _yaw(0.0)
+_ORIGIN_POSE = {"position": _vec(0.0, 0.0), "orientation": _NO_TURN}
+_COLOR_OF = {name: {"r": r, "g": g, "b": b, "a": a} for name, (r, g, b, a) in _COLORS.items()}
+
+
 def _pose(x: float = 0.0, y: float = 0.0, yaw_rad: float = 0.0) -> dict:
     return {"position": _vec(x, y), "orientation": _yaw(yaw_rad)}
 
 
 def _color(name: str) -> dict:
-    r, g, b, a = _COLORS[name]
-    return {"r": r, "g": g, "b": b, "a": a}
+    return _COLOR_OF[name]
 
 
 def _line(points, color: str, thickness_m: float, kind: int = LINE_STRIP) -> dict:
     if isinstance(points, np.ndarray):
-        points = points.tolist()  # Python floats: a tenth of the cost of iterating the array's rows
-    return {"type": kind, "pose": _pose(), "thickness": thickness_m, "scale_invariant": False,
-            "points": [{"x": float(x), "y": float(y), "z": 0.0} for x, y in points], "color": _color(color),
-            "colors": [], "indices": []}
+        # Python floats already: a tenth of the cost of iterating the array's rows, and no float() per point
+        pts = [{"x": x, "y": y, "z": 0.0} for x, y in points.tolist()]
+    else:
+        pts = [{"x": float(x), "y": float(y), "z": 0.0} for x, y in points]
+    return {"type": kind, "pose": _ORIGIN_POSE, "thickness": thickness_m, "scale_invariant": False,
+            "points": pts, "color": _COLOR_OF[color], "colors": [], "indices": []}
 
 
 def _sphere(x: float, y: float, diameter_m: float, color: str) -> dict:
-    return {"pose": _pose(x, y), "size": _vec(diameter_m, diameter_m, diameter_m), "color": _color(color)}
+    return {"pose": {"position": _vec(x, y), "orientation": _NO_TURN},
+            "size": _vec(diameter_m, diameter_m, diameter_m), "color": _COLOR_OF[color]}
 
 
 def arrow(origin_m, force_N, color: str, shaft_diameter_m: float = 0.006) -> dict | None:
@@ -189,12 +198,17 @@ def arrow(origin_m, force_N, color: str, shaft_diameter_m: float = 0.006) -> dic
             "color": _color(color)}
 
 
+_PRIMITIVE_KINDS = ("arrows", "cubes", "spheres", "cylinders", "lines", "triangles", "texts", "models")
+
+
 def entity(entity_id: str, wall_ns: int, **primitives) -> dict:
     """A scene entity in ``world`` that lives until replaced (lifetime 0) by the next one of its id."""
+    meta = primitives.pop("metadata", None)
     out = {"timestamp": timestamp(wall_ns), "frame_id": WORLD_FRAME, "id": entity_id, "lifetime": {"sec": 0, "nsec": 0},
-           "frame_locked": False, "metadata": [{"key": k, "value": str(v)} for k, v in primitives.pop("metadata", {}).items()]}
-    for kind in ("arrows", "cubes", "spheres", "cylinders", "lines", "triangles", "texts", "models"):
-        out[kind] = [p for p in primitives.get(kind, []) if p is not None]
+           "frame_locked": False, "metadata": [{"key": k, "value": str(v)} for k, v in meta.items()] if meta else []}
+    for kind in _PRIMITIVE_KINDS:
+        given = primitives.get(kind)
+        out[kind] = [p for p in given if p is not None] if given else []
     return out
 
 
@@ -299,12 +313,18 @@ def forces_entity(endpoint_m, wall_ns: int, wall_contact: dict | None, diagnosti
     return entity("forces", wall_ns, arrows=arrows, metadata={"scale_m_per_N": FORCE_SCALE_M_PER_N})
 
 
+@functools.lru_cache(maxsize=4)
+def _unit_circle(samples: int) -> tuple[np.ndarray, np.ndarray]:
+    phi = np.linspace(0.0, 2 * np.pi, samples, endpoint=False)
+    return np.cos(phi), np.sin(phi)
+
+
 def fme_outline(jacobian, samples: int = 72) -> np.ndarray:
     """Points (k, 2) of the FME boundary Fᵀ J Jᵀ F = 1 (Eq. 6), N per N·m."""
     e = fme(np.asarray(jacobian, dtype=float))
-    phi = np.linspace(0.0, 2 * np.pi, samples, endpoint=False)
+    cos_phi, sin_phi = _unit_circle(samples)
     (a, b), (major, minor) = e.semi_axes, e.directions
-    return np.outer(a * np.cos(phi), major) + np.outer(b * np.sin(phi), minor)
+    return np.outer(a * cos_phi, major) + np.outer(b * sin_phi, minor)
 
 
 def passive_sector(outline: np.ndarray, edges) -> np.ndarray:
@@ -320,6 +340,10 @@ def passive_sector(outline: np.ndarray, edges) -> np.ndarray:
 
 def fme_entity(geo: Geometry, q_rad, wall_ns: int, diagnostics: dict | None, transmission=None) -> dict:
     (x, y), J = endpoint_and_jacobian(geo.links, q_rad, transmission if transmission is not None else geo.transmission)
+    return _fme_entity_at(x, y, J, wall_ns, diagnostics)
+
+
+def _fme_entity_at(x: float, y: float, J, wall_ns: int, diagnostics: dict | None) -> dict:
     s = FORCE_SCALE_M_PER_N
     outline = fme_outline(J)
     lines = [_line(np.array([x, y]) + s * outline, "fme", 0.002, LINE_LOOP)]
@@ -339,10 +363,10 @@ def scene_update(geo: Geometry, wall_ns: int, joint_state: dict, wall_contact: d
                  diagnostics: dict | None = None) -> dict:
     """The ``foxglove.SceneUpdate`` of one moment: arm, walls, force arrows, FME and passive FME."""
     T = geo.transmission_of(joint_state)
-    (x, y), _ = endpoint_and_jacobian(geo.links, joint_state["q_rad"], T)
+    (x, y), J = endpoint_and_jacobian(geo.links, joint_state["q_rad"], T if T is not None else geo.transmission)
     return {"deletions": [], "entities": [
         arm_entity(geo, joint_state["q_rad"], wall_ns, T), walls_entity(geo, wall_ns),
-        forces_entity((x, y), wall_ns, wall_contact, diagnostics), fme_entity(geo, joint_state["q_rad"], wall_ns, diagnostics, T),
+        forces_entity((x, y), wall_ns, wall_contact, diagnostics), _fme_entity_at(x, y, J, wall_ns, diagnostics),
     ]}
 
 
