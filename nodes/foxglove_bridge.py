@@ -72,11 +72,11 @@ def drain_newest(sock: zmq.Socket, limit: int) -> tuple[dict[bytes, bytes | None
                 while recv(nb, copy=False).more:  # three frames or more: drop the rest of it
                     pass
                 payload = None
-            key = head.bytes
-            newest[key] = payload if key.endswith(TOPIC_END) else None
+            newest[head.bytes] = payload
     except zmq.Again:
         pass
-    return {k: None if f is None else f.bytes for k, f in newest.items()}, taken
+    # a head that is no topic frame, checked once per topic rather than per message
+    return {k: None if f is None or not k.endswith(TOPIC_END) else f.bytes for k, f in newest.items()}, taken
 
 
 def foxglove_sdk():
