@@ -50,9 +50,8 @@ import argparse
 import datetime
 import functools
 import http.server
-import json
-import os
 import shlex
+import queue
 import shutil
 import socket
 import subprocess
@@ -74,6 +73,7 @@ PNG_LIMIT_BYTES = 500_000
 BRIDGE_UP = "Foxglove WebSocket on ws://"  # the bridge's line once its server listens (nodes/foxglove_bridge.py)
 VIEW_UP = ("passive-haptics foxglove_bridge", "INFO]")  # the server's name in the title, a line in the log panel
 SLIDE_LINE = "phase slide"  # the hand's script (device/operator.py): slides along the wall from 2 to 3.5 s
+SLIDE_START_S = 2.0
 LAYOUT_PATH = "/phd/foxglove_layout.json"
 EXPORT_PATH = "/phd/foxglove.mcap"
 
@@ -165,19 +165,14 @@ def page_text(page) -> str:  # noqa: ANN001
     return page.inner_text("body").replace("\n", "")
 
 
-def wait_for_running(run_dir: Path, run: subprocess.Popen, timeout_s: float) -> float:
-    """Monotonic time at which the launcher says the graph runs (``graph.json``: the clock started)."""
+def wait_for_mark(relay: "Relay", run: subprocess.Popen, timeout_s: float) -> float | None:
+    """Monotonic time at which the relay passed on the bridge's marker line to the viewer, or None (the run ended,
+    or the viewer connected too late to be sent it)."""
     deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if run.poll() is not None:
-            raise SystemExit(f"the run ended (exit {run.returncode}) before it ran; see {run_dir}")
-        try:
-            if json.loads((run_dir / "graph.json").read_text()).get("state") == "running":
-                return time.monotonic()
-        except (OSError, ValueError):  # not written yet, or being replaced
-            pass
-        time.sleep(0.02)
-    raise SystemExit(f"the graph did not run within {timeout_s} s; see {run_dir}")
+    while time.monotonic() < deadline and run.poll() is None:
+        if relay.marked.wait(0.05):
+            return relay.marked_s
+    return None
 
 
 class Relay:
@@ -193,15 +188,19 @@ class Relay:
 
     HOLD_S = 8.0  # the viewer gives up on a connection after 10 s
 
-    def __init__(self, port: int):
+    def __init__(self, port: int, marker: bytes):
         self.listener = socket.create_server(("127.0.0.1", port))
         self.bridge_port: int | None = None
         self.up = threading.Event()
         self.frozen = threading.Event()
+        self.marker = marker  # bytes of a log line the bridge sends (JSON: as they are in its WebSocket frames)
+        self.marked = threading.Event()
+        self.marked_s = 0.0
         threading.Thread(target=self._accept, daemon=True).start()
 
     def serve(self, bridge_port: int) -> None:
         self.frozen.clear()
+        self.marked.clear()
         self.bridge_port = bridge_port
         self.up.set()
 
@@ -231,18 +230,48 @@ class Relay:
         except OSError:
             viewer.close()
             return
-        threading.Thread(target=self._pump, args=(viewer, bridge, None), daemon=True).start()
-        self._pump(bridge, viewer, self.frozen)
+        threading.Thread(target=self._pump, args=(viewer, bridge), daemon=True).start()
+        chunks: queue.SimpleQueue[bytes | None] = queue.SimpleQueue()
+        threading.Thread(target=self._write, args=(chunks, viewer), daemon=True).start()
+        self._read_bridge(bridge, chunks)
 
-    @staticmethod
-    def _pump(src: socket.socket, dst: socket.socket, frozen: threading.Event | None) -> None:
+    def _read_bridge(self, bridge: socket.socket, chunks: "queue.SimpleQueue[bytes | None]") -> None:
+        """The bridge's stream as it comes (its sends never wait on the viewer), into ``chunks``, until frozen."""
+        tail = b""
         try:
-            while data := src.recv(1 << 16):
-                if frozen is None or not frozen.is_set():
-                    dst.sendall(data)
+            while data := bridge.recv(1 << 16):
+                if not self.marked.is_set() and self.marker in tail + data:
+                    self.marked_s = time.monotonic()
+                    self.marked.set()
+                tail = data[-len(self.marker):]
+                if not self.frozen.is_set():
+                    chunks.put(data)
         except OSError:
             pass
-        for sock in (src, dst):
+        if not self.frozen.is_set():  # frozen: the viewer keeps its connection (and its view) when the run ends
+            chunks.put(None)
+
+    @staticmethod
+    def _write(chunks: "queue.SimpleQueue[bytes | None]", viewer: socket.socket) -> None:
+        try:
+            while (data := chunks.get()) is not None:
+                viewer.sendall(data)
+        except OSError:
+            pass
+        Relay._close(viewer)
+
+    @staticmethod
+    def _pump(viewer: socket.socket, bridge: socket.socket) -> None:
+        try:
+            while data := viewer.recv(1 << 16):
+                bridge.sendall(data)
+        except OSError:
+            pass
+        Relay._close(bridge)
+
+    @staticmethod
+    def _close(*socks: socket.socket) -> None:
+        for sock in socks:
             try:
                 sock.shutdown(socket.SHUT_RDWR)
             except OSError:
@@ -330,7 +359,7 @@ def main() -> int:
     threading.Thread(target=server.serve_forever, daemon=True).start()
     layout_url = f"http://127.0.0.1:{args.http_port}{LAYOUT_PATH}"
     run = None
-    relay = Relay(args.viz_port) if args.only != "log" else None
+    relay = Relay(args.viz_port, SLIDE_LINE.encode()) if args.only != "log" else None
     status = 0
     try:
         with sync_playwright() as pw:
@@ -359,15 +388,17 @@ def main() -> int:
                     break
                 up_s = wait_for_bridge(run_dir, run, timeout_s=120)
                 relay.serve(bridge_port)
-                started_s = wait_for_running(run_dir, run, timeout_s=120)
-                moment_s = started_s + args.at_s  # realtime: the hand's script runs on the wall clock from here
-                page.wait_for_timeout(max(0.0, moment_s - time.monotonic()) * 1000)
+                # timed from the bridge's own stream: the hand's "phase slide" log line, as the relay passes it on
+                slide_s = wait_for_mark(relay, run, timeout_s=120)
+                if slide_s is not None:
+                    time.sleep(max(0.0, slide_s + args.at_s - SLIDE_START_S - time.monotonic()))
                 relay.freeze()  # what the viewer was sent by the moment, drawn at its own pace
                 settle(page, args.catch_up_s)
                 text = page_text(page)
-                taken = all(needle in text for needle in VIEW_UP + (SLIDE_LINE,))
-                print(f"attempt {attempt}: " + ("the view" if taken else "no view of the slide") +
-                      f" {args.at_s} s into the run (the bridge served {started_s - up_s:.1f} s before the run)")
+                taken = slide_s is not None and all(needle in text for needle in VIEW_UP + (SLIDE_LINE,))
+                print(f"attempt {attempt}: " + (f"the view {args.at_s} s into the hand's script" if taken else
+                                                "no view of the slide (the viewer connected after it began)")
+                      + f"; the bridge served {time.monotonic() - up_s:.1f} s ago")
                 if taken:
                     save_png(page, args.out_dir / "foxglove_live.png")
                 relay.down()
