@@ -6,8 +6,8 @@ What it does, as a person would: serves the built viewer on 127.0.0.1, opens
 it in headless Chromium on ``ws://127.0.0.1:8765`` with the project's layout
 (``passive_haptics/records/foxglove_layout.json``, imported by the viewer's
 ``layoutUrl``), starts ``phd launch virtual_wall viz=foxglove`` (realtime) and
-screenshots the live view ``--at-s`` into the run, while the hand slides along
-the wall (``foxglove_live.png``); then ``phd log export --format foxglove`` of
+screenshots the live view ``--at-s`` into the hand's script, while it slides
+along the wall (``foxglove_live.png``); then ``phd log export --format foxglove`` of
 that run's log, the export opened as a remote file with the same layout and
 seeked to the same moment (``foxglove_log.png``).
 
@@ -327,10 +327,10 @@ def main() -> int:
                     help="the viewer's WebSocket address (the relay, see Relay; its title shows ws://127.0.0.1:PORT)")
     ap.add_argument("--bridge-port", type=int, default=8764, help="the bridge's own port (viz_port of the run)")
     ap.add_argument("--at-s", type=float, default=3.0,
-                    help="seconds into the run for both screenshots (the hand slides along the wall from 2 to 3.5 s)")
-    ap.add_argument("--attempts", type=int, default=4, help="runs to try for a view that is up by --at-s")
+                    help="seconds into the hand's script for both screenshots (it slides along the wall from 2 to 3.5 s)")
+    ap.add_argument("--attempts", type=int, default=4, help="runs to try for a viewer connected before the slide")
     ap.add_argument("--catch-up-s", type=float, default=8.0,
-                    help="live: seconds the viewer is given to draw what it was sent by --at-s (the bridge paused)")
+                    help="live: seconds the viewer is given to draw what it was sent by --at-s (the relay passes nothing more on)")
     ap.add_argument("--only", choices=("live", "log"), help="take only the live view's or the recorded run's screenshot")
     ap.add_argument("--chromium-nice", type=int, default=15,
                     help="niceness of Chromium (the realtime run keeps its own: the viewer should not starve its loop)")
@@ -368,9 +368,9 @@ def main() -> int:
             page = browser.new_page(viewport={"width": args.width, "height": args.height})
 
             # The live view: the viewer, on the relay's address, connects the moment the bridge serves (shortly
-            # before the graph runs); at --at-s into the run the relay stops passing on what the bridge sends,
-            # the viewer draws what it had by then, and the screenshot is taken if that view shows the bridge's
-            # log lines up to the slide. Otherwise the run is repeated, on the page loaded anew (the last run's
+            # before the graph runs); --at-s into the hand's script (timed from the slide's log line in the
+            # bridge's stream) the relay stops passing on what the bridge sends, the viewer draws what it had by
+            # then, and the screenshot is taken if that view shows the bridge's log lines up to the slide. Otherwise the run is repeated, on the page loaded anew (the last run's
             # view stays on the page: its name, its log lines).
             live_url = viewer_url(args.http_port, **{"ds": "foxglove-websocket",
                                                     "ds.url": f"ws://127.0.0.1:{args.viz_port}",
@@ -407,7 +407,7 @@ def main() -> int:
                 if taken:
                     break
             else:  # the recorded run is still shown below, from the last run's log
-                print(f"no live screenshot: the viewer did not show the live view by {args.at_s} s into the run in "
+                print(f"no live screenshot: the viewer was not connected before the hand's slide in "
                       f"{args.attempts} runs (the bridge's log: {run_dir / 'logs' / 'foxglove_bridge.stderr'})",
                       file=sys.stderr)
                 status = 1
