@@ -98,15 +98,17 @@ def allowed_cpus(pid: int) -> set[int]:
 
 @pytest.mark.process
 def test_a_realtime_run_puts_every_thread_of_each_node_where_the_launch_file_says(tmp_path):
-    """virtual_wall on the realtime clock: the 1 kHz chain and the logger on the last CPU (graph.json says so,
-    and so does the kernel for each of their threads); device=can would put the emulated device on the first."""
+    """virtual_wall on the realtime clock: the 1 kHz chain on the last CPU (graph.json says so, and so does the
+    kernel for each of their threads), the logger on any; device=can would put the emulated device on the first."""
     with Graph(os.path.join(REPO, "launch", "virtual_wall.toml"), str(tmp_path / "run"), "clock=realtime",
                "sim_duration=60") as g:
         m = g.wait_running()
         nodes = {n["name"]: n for n in m["nodes"]}
-        assert {n: v["cpus"] for n, v in nodes.items()} == {n: [AVAIL[-1]] for n in nodes}
+        assert {n: v["cpus"] for n, v in nodes.items()} == {**{n: [AVAIL[-1]] for n in nodes}, "logger": []}
         for name, n in nodes.items():
+            if name == "logger":
+                continue
             wait_for(lambda: allowed_cpus(n["pid"]) == {AVAIL[-1]}, 10, what=f"{name}'s threads on CPU {AVAIL[-1]}")
-        assert [grp["cpus"] for grp in m["realtime"]["groups"]] == [[AVAIL[-1]]]
+        assert [grp["cpus"] for grp in m["realtime"]["groups"]] == [[AVAIL[-1]], []]  # the chain; the logger
         code, _, _ = g.interrupt()
     assert code == 0

@@ -32,6 +32,7 @@ server_key``) are described in docs/launch.md; what they promise in docs/safety.
 
 from __future__ import annotations
 
+import itertools
 import os
 import threading
 from typing import NamedTuple
@@ -183,6 +184,9 @@ _WATCHED = int(zmq.EVENT_HANDSHAKE_FAILED_AUTH | zmq.EVENT_HANDSHAKE_FAILED_PROT
                | zmq.EVENT_HANDSHAKE_FAILED_NO_DETAIL | zmq.EVENT_DISCONNECTED)
 
 
+_MONITOR_IDS = itertools.count()
+
+
 class SocketWatch:
     """Monitors on a process's sockets, read in its poll loop (events only: nothing per message).
 
@@ -196,7 +200,9 @@ class SocketWatch:
         self.counts = {"refused_peers": 0, "publisher_disconnects": 0}
 
     def watch(self, sock: zmq.Socket, subscribing: bool) -> zmq.Socket:
-        mon = sock.get_monitor_socket(_WATCHED)
+        # a name of our own: pyzmq's default (the socket's address in memory) can still be bound by the monitor
+        # of a socket closed a moment ago at that address (EADDRINUSE in a test process making node after node)
+        mon = sock.get_monitor_socket(_WATCHED, addr=f"inproc://phd-monitor-{os.getpid()}-{next(_MONITOR_IDS)}")
         self.monitors.append((mon, subscribing))
         return mon
 

@@ -26,6 +26,7 @@ _EVENTS, _POLLIN, _SNDMORE, _NOBLOCK, _RCVMORE = (int(f) for f in (zmq.EVENTS, z
 # Messages queued per peer (each pipe of a socket) before ZeroMQ drops: the default of a graph without a recorder.
 # A recorder sizes the queues toward it in seconds of traffic instead (``buffer_hwm``; the launcher applies it).
 DEFAULT_HWM = 10000
+BACKLOG_LINGER_MS = 2000  # the logger's drain_on_stop_s: what it takes in after the others stopped
 
 
 def buffer_hwm(buffer_s: float, rate_hz: float) -> int:
@@ -91,7 +92,10 @@ class Publisher:
         if nodrop:  # a full queue toward a subscriber makes a send wait instead of dropping (back-pressure)
             self.sock.setsockopt(zmq.XPUB_NODROP, 1)
         self.sock.setsockopt(zmq.SNDHWM, hwm)
-        self.sock.setsockopt(zmq.LINGER, 200)
+        # how long a closing publisher still delivers what it queued: 200 ms for the 1 kHz topics; one that
+        # holds a recorder's backlog (a queue above the default, or back-pressure) gets the recorder's own drain
+        # time, else the end of a busy run is lost at close (332 messages of a replay at rate 0 on the loaded machine)
+        self.sock.setsockopt(zmq.LINGER, BACKLOG_LINGER_MS if nodrop or hwm > DEFAULT_HWM else 200)
         # before bind: accepted peers take it (a CURVE peer has passed the allow-list before it subscribes)
         self.sock.setsockopt(zmq.MAXMSGSIZE, SUBSCRIPTION_MAX_BYTES if curve is None else CURVE_HANDSHAKE_MAX_BYTES)
         self.sock.bind(endpoint)
