@@ -1,6 +1,6 @@
 """One launch file on both executors in one run: one process per node (lockstep) versus ``--inproc``.
 
-    python benchmarks/bench_inproc.py [--launch launch/virtual_wall.toml] [--repeat 1] [--profile] [--json] [name=value ...]
+    python benchmarks/bench_inproc.py [--launch launch/virtual_wall.toml] [--repeat 1] [--profile] [--instructions] [--json] [name=value ...]
 
 Each executor runs the launch file on the lockstep clock (seed 3 unless given)
 with the logger and without it (the logger's node left out of the resolved
@@ -20,6 +20,13 @@ this process's CPU time, so other load on the machine counts less); prints the
 functions with the most own time and the cost per device tick (µs), which is
 where ``docs/performance.md``'s "where the time goes" comes from.
 
+``--instructions``: the in-process run with the logger, twice under
+``valgrind --tool=callgrind`` (``sim_duration=0.5`` and the file's), and twice
+under cProfile: instructions and Python calls per device tick between the two
+(start-up, set-up and teardown cancel out). Instruction counts hardly move with
+the machine's load, so they compare two versions of the code on a shared
+machine, where the wall and CPU times do not.
+
 Every process it starts it stops (the launcher does, by pid); the temp dir is
 removed unless ``--keep``.
 """
@@ -35,6 +42,7 @@ import pstats
 import resource
 import shutil
 import statistics
+import subprocess
 import sys
 import tempfile
 import time
@@ -115,6 +123,42 @@ def profile_run(launch: str, overrides: dict, tmp: str, sim_s: float, rate_hz: f
     return {"ticks": ticks, "us_per_tick": total / ticks * 1e6, "shares_us_per_tick": per_tick, "table": out.getvalue()}
 
 
+def one_inproc_run(launch: str, overrides: dict, run_dir: str, calls: bool = False) -> int:
+    """One in-process run with the logger, no report (what ``--instructions`` measures); Python calls when asked."""
+    desc = description(launch, overrides, run_dir, True)
+    prof = cProfile.Profile() if calls else None
+    if prof is not None:
+        prof.enable()
+    code = InprocLauncher(desc, run_dir, quiet=True, console=False).run()
+    if prof is None:
+        return code
+    prof.disable()
+    return sum(v[1] for v in pstats.Stats(prof).stats.values())  # primitive and recursive calls alike
+
+
+def instructions(launch: str, overrides: dict, arguments: list[str], tmp: str, sim_s: float, rate_hz: float) -> dict:
+    """Instructions (callgrind) and Python calls (cProfile) per device tick between sim_duration=0.5 and sim_s."""
+    short_s = 0.5
+    if not sim_s > short_s:
+        sys.exit(f"--instructions needs sim_duration > {short_s} s")
+    counts: dict[float, dict] = {}
+    for s in (short_s, sim_s):
+        out = os.path.join(tmp, f"callgrind.{s:g}.out")
+        cmd = ["valgrind", "--tool=callgrind", f"--callgrind-out-file={out}", sys.executable, os.path.abspath(__file__),
+               "--launch", launch, "--one-run", os.path.join(tmp, f"callgrind-{s:g}"), *arguments, f"sim_duration={s:g}"]
+        proc = subprocess.run(cmd, capture_output=True, text=True)
+        if proc.returncode != 0:
+            sys.exit(f"valgrind run failed ({proc.returncode}):\n{proc.stderr[-2000:]}")
+        with open(out) as fh:
+            total = next(int(line.split()[1]) for line in fh if line.startswith(("summary:", "totals:")))
+        calls = one_inproc_run(launch, {**overrides, "sim_duration": f"{s:g}"}, os.path.join(tmp, f"calls-{s:g}"), calls=True)
+        counts[s] = {"instructions": total, "python_calls": calls}
+    ticks = (sim_s - short_s) * rate_hz
+    return {"ticks": ticks, "from_s": short_s, "to_s": sim_s,
+            "instructions_per_tick": (counts[sim_s]["instructions"] - counts[short_s]["instructions"]) / ticks,
+            "python_calls_per_tick": (counts[sim_s]["python_calls"] - counts[short_s]["python_calls"]) / ticks}
+
+
 def _share_of(func, callers, table, depth: int = 0) -> str:
     """The share a function's own time counts in: its file's, or (outside the project) its main caller's."""
     path = os.path.relpath(func[0], REPO) if func[0].startswith(REPO) else ""
@@ -134,15 +178,32 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--repeat", type=int, default=1, help="runs per configuration (medians reported)")
     ap.add_argument("--profile", action="store_true", help="profile one in-process run (logger on)")
     ap.add_argument("--top", type=int, default=25, help="functions shown by --profile")
+    ap.add_argument("--instructions", action="store_true",
+                    help="instructions (callgrind) and Python calls per device tick of the in-process run, logger on")
+    ap.add_argument("--one-run", metavar="RUN_DIR", help=argparse.SUPPRESS)  # what --instructions runs under valgrind
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--keep", action="store_true", help="keep the run directories")
     a = ap.parse_args(argv)
     overrides = {"seed": "3", **parse_overrides(a.arguments), "clock": "lockstep"}
+    if a.one_run:
+        return one_inproc_run(a.launch, overrides, a.one_run)
     probe = load_launch(a.launch, overrides)
     sim_s, rate_hz = float(probe.args.get("sim_duration", 0.0)), probe.rate_hz
     if not sim_s > 0:
         sys.exit("the launch file must stop itself: give sim_duration=SECONDS")
     tmp = tempfile.mkdtemp(prefix="phd-bench-inproc-")
+    if a.instructions:
+        try:
+            counted = instructions(a.launch, overrides, a.arguments, tmp, sim_s, rate_hz)
+        finally:
+            shutil.rmtree(tmp, ignore_errors=True)
+        if a.json:
+            print(json.dumps(counted, indent=1))
+        else:
+            print(f"in-process, logger on, between {counted['from_s']:g} s and {counted['to_s']:g} s simulated "
+                  f"({counted['ticks']:.0f} ticks): {counted['instructions_per_tick']:,.0f} instructions and "
+                  f"{counted['python_calls_per_tick']:.0f} Python calls per device tick")
+        return 0
     walls: dict[tuple, list[float]] = {}
     cpus: dict[tuple, list[float]] = {}
     try:
