@@ -77,6 +77,15 @@ class ScriptedOperator:
         self.force_limit_N = None if force_limit_N is None else check_number(
             force_limit_N, "force_limit_N", minimum=0.0, strict=True)
         self._times = [w.t_s for w in self.waypoints]
+        # per segment i (index i + 1: −1 before the first waypoint), what force() reads of it, formed once:
+        # (t_a, x_a, y_a, t_b − t_a, x_b − x_a, y_b − y_a, v_x, v_y), the same floats _target_in and
+        # _velocity_in form; a hold (before the first, after the last) as (None, x, y, ...) with v = 0
+        w = self.waypoints
+        self._legs = [(None, w[0].x_m, w[0].y_m, 0.0, 0.0, 0.0, 0.0, 0.0)]
+        for a, b in zip(w, w[1:]):
+            dt, dx, dy = b.t_s - a.t_s, b.x_m - a.x_m, b.y_m - a.y_m
+            self._legs.append((a.t_s, a.x_m, a.y_m, dt, dx, dy, dx / dt, dy / dt))
+        self._legs.append((None, w[-1].x_m, w[-1].y_m, 0.0, 0.0, 0.0, 0.0, 0.0))
 
     @classmethod
     def from_config(cls, config: Mapping[str, Any], key: str = "") -> "ScriptedOperator":
@@ -137,9 +146,11 @@ class ScriptedOperator:
 
     def force(self, t_s: float, endpoint_m, endpoint_velocity_m_s) -> tuple[float, float]:
         """Hand force on the endpoint, N, for the endpoint position (m) and velocity (m/s)."""
-        i = self._segment(t_s)  # one search for the target and its velocity
-        tx, ty = self._target_in(i, t_s)
-        tvx, tvy = self._velocity_in(i)
+        # one search for the target and its velocity: _target_in and _velocity_in on the segment's constants
+        t_a, tx, ty, dt, dx, dy, tvx, tvy = self._legs[bisect.bisect_right(self._times, t_s)]
+        if t_a is not None:
+            f = (t_s - t_a) / dt
+            tx, ty = tx + f * dx, ty + f * dy
         k, b = self.stiffness_N_m, self.damping_N_s_m
         fx = k * (tx - endpoint_m[0]) + b * (tvx - endpoint_velocity_m_s[0])
         fy = k * (ty - endpoint_m[1]) + b * (tvy - endpoint_velocity_m_s[1])

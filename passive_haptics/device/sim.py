@@ -133,6 +133,7 @@ class SimDevice:
         self._gain = [1.0] * n
         self._ext = [0.0] * n
         self._no_ext = [0.0] * n  # step() without an extra human torque (never mutated)
+        self._step_dt_s, self._steps = None, None  # step(): the last step length, (substeps, h, dt in ns) of it
         self.set_state(p.q0_rad, p.qdot0_rad_s)
 
     # ----------------------------------------------------------------- inputs
@@ -220,36 +221,78 @@ class SimDevice:
         fx, fy = self._force = self.operator.force(t_s, self._x, self._xdot)
         self._tau_h = [a * fx + c * fy + e for a, c, e in zip(jx, jy, self._ext)]
 
+    def _lag_gains(self, h: float) -> None:
+        self._gain_h = h
+        self._gain = [1.0 if tau == 0 else -math.expm1(-h / tau) for tau in self._tau_lag]
+
     def _lag(self, h: float):
         if h != self._gain_h:
-            self._gain_h = h
-            self._gain = [1.0 if tau == 0 else -math.expm1(-h / tau) for tau in self._tau_lag]
+            self._lag_gains(h)
         cur = self._i
         for i in range(self.n):
             cur[i] += (self._i_cmd[i] - cur[i]) * self._gain[i]
         return [k * c * h for k, c in zip(self._kt, cur)]  # impulse bounds h c_i, N·m·s
 
     def _substep2(self, h: float, t_end_s: float) -> None:
-        k1, k2 = self._lag(h)
+        # Steps 1-5 of the module docstring for two links, the helpers (_lag, TwoLinkDynamics, _scale,
+        # _finish, _human_at and endpoint_and_jacobian) written out: the same operations in the same
+        # order, so every float is theirs (tests/test_device_fast_path.py), without their calls.
+        if h != self._gain_h:
+            self._lag_gains(h)
+        g1, g2 = self._gain
+        cmd1, cmd2 = self._i_cmd
+        cur = self._i
+        i1, i2 = cur
+        i1 += (cmd1 - i1) * g1
+        i2 += (cmd2 - i2) * g2
+        cur[0], cur[1] = i1, i2
+        kt1, kt2 = self._kt
+        k1, k2 = kt1 * i1 * h, kt2 * i2 * h  # impulse bounds h c_i, N·m·s
         q1, q2 = self._q
         v1, v2 = self._v
         t1, t2 = self._tau_h
         m11, m12, m22 = self._mass
-        c1, c2 = self._arm2.bias(q2, v1, v2)
+        arm = self._arm2
+        sq = arm.m2_l1_c2 * math.sin(q2)  # h(q, q̇) of TwoLinkDynamics.bias
+        c1, c2 = -sq * (2 * v1 + v2) * v2, sq * v1 * v1
         b1 = m11 * v1 + m12 * v2 + h * (t1 - c1)
         b2 = m12 * v1 + m22 * v2 + h * (t2 - c2)
-        u1, u2, p1, p2 = brake_step_2(m11 + h * self._damp[0], m12, m22 + h * self._damp[1], b1, b2, k1, k2)
+        d1, d2 = self._damp
+        u1, u2, p1, p2 = brake_step_2(m11 + h * d1, m12, m22 + h * d2, b1, b2, k1, k2)
         det = m11 * m22 - m12 * m12
         w1, w2 = (m22 * b1 - m12 * b2) / det, (m11 * b2 - m12 * b1) / det  # w = M⁻¹ b, the brake-free velocity
         t_before = 0.5 * (m11 * v1 * v1 + 2 * m12 * v1 * v2 + m22 * v2 * v2)
         t_free = 0.5 * (b1 * w1 + b2 * w2)
         t_braked = 0.5 * (m11 * u1 * u1 + 2 * m12 * u1 * u2 + m22 * u2 * u2)
         target = t_before + 0.5 * h * (t1 * (v1 + w1) + t2 * (v2 + w2)) + t_braked - t_free
-        q = [q1 + h * u1, q2 + h * u2]
-        self._mass = n11, n12, n22 = self._arm2.mass_matrix(q[1])
+        q1, q2 = q1 + h * u1, q2 + h * u2
+        kq = arm.m2_l1_c2 * math.cos(q2)  # M(q⁺) of TwoLinkDynamics.mass_matrix
+        n22 = arm.m22
+        n11, n12 = arm.m11_const + 2 * kq, n22 + kq
+        self._mass = n11, n12, n22
         after = 0.5 * (n11 * u1 * u1 + 2 * n12 * u1 * u2 + n22 * u2 * u2)
-        s = self._scale(target, after)
-        self._finish(h, t_end_s, q, [s * u1, s * u2], [p1, p2])
+        sc = 1.0 if after <= _ENERGY_FLOOR_J else min(math.sqrt(max(target, 0.0) / after), _MAX_SCALE)
+        v1, v2 = sc * u1, sc * u2
+        self._q, self._v = [q1, q2], [v1, v2]
+        self._tau_b = [p1 / h, p2 / h]
+        self._dissipated -= 0.0 + p1 * v1 + p2 * v2  # sum(): 0 + the first term, then the second
+        self.t_s = t_end_s
+        # τ_H = Jᵀ F_hand + external torque at (q⁺, q̇⁺), the endpoint as endpoint_and_jacobian forms it
+        l1, l2 = self._links
+        phi = 0.0 + q1
+        x1, y1 = l1 * math.cos(phi), l1 * math.sin(phi)
+        phi += q2
+        x2, y2 = 0.0 + l2 * math.cos(phi), 0.0 + l2 * math.sin(phi)
+        sx, sy = x2 + x1, y2 + y1
+        self._x = sx, sy
+        self._xdot = 0.0 + -sy * v1 + -y2 * v2, 0.0 + sx * v1 + x2 * v2
+        e1, e2 = self._ext
+        if self.operator is None:
+            self._force = (0.0, 0.0)
+            self._tau_h = [e1, e2]
+            return
+        fx, fy = self._force = self.operator.force(t_end_s, self._x, self._xdot)
+        self._tau_h = [-sy * fx + sx * fy + e1, -y2 * fx + x2 * fy + e2]
 
     def _substep_n(self, h: float, t_end_s: float) -> None:
         k = np.array(self._lag(h))
@@ -302,11 +345,12 @@ class SimDevice:
         if ext != self._ext:
             self._ext = ext
             self._human_at(self.t_s)
-        steps = max(1, math.ceil(dt_s / self.params.max_substep_s - 1e-9))
-        h = dt_s / steps
+        if dt_s != self._step_dt_s:  # the substeps of a step of this length, formed once per length
+            steps = max(1, math.ceil(dt_s / self.params.max_substep_s - 1e-9))
+            self._step_dt_s, self._steps = dt_s, (steps, dt_s / steps, round(dt_s * 1e9))
+        steps, h, dt_ns = self._steps
         substep = self._substep2 if self._two else self._substep_n
         t0_ns = self._t_ns
-        dt_ns = round(dt_s * 1e9)
         for k in range(1, steps + 1):
             substep(h, (t0_ns + dt_ns * k // steps) * 1e-9)
         self._t_ns = t0_ns + dt_ns
