@@ -275,6 +275,19 @@ class MessageType:
         return values
 
 
+_UNROLLED_MAX = 3  # arrays up to this length are checked element by element without a loop
+
+
+def _unrolled(v: str, length: int, check: str, indent: str) -> list[str]:
+    """The loop ``for x in v: if not check: return False`` over ``length`` elements, written out
+    (``check`` a template of one value ``{x}``)."""
+    names = [f"x{i}" for i in range(length)]
+    out = [f"{indent}{', '.join(names)}{',' if length == 1 else ''} = {v}"]
+    for name in names:
+        out.append(f"{indent}if not ({check.replace('{x}', name)}): return False")
+    return out
+
+
 def _generate_fast_check(mtype: "MessageType") -> Callable[[dict], bool]:
     """A straight-line check for one type (true when valid and complete), generated once.
 
@@ -291,11 +304,13 @@ def _generate_fast_check(mtype: "MessageType") -> Callable[[dict], bool]:
              "    if type(s) is not int or type(q) is not int or type(r) is not int or s < 0 or q < 0 or r < 0: return False",
              f"    if msg['version'] != {mtype.version}: return False"]
     dims: dict = {}
-    item = {
-        "float": "(type(x) is float and x - x == 0.0) or type(x) is int",
-        "int": "type(x) is int", "bool": "type(x) is bool", "str": "type(x) is str",
-        "float[][2]": "type(x) in (list, tuple) and len(x) == 2 and all((type(e) is float and e - e == 0.0) or type(e) is int for e in x)",
+    item = {  # the check of one value {x}
+        "float": "(type({x}) is float and {x} - {x} == 0.0) or type({x}) is int",
+        "int": "type({x}) is int", "bool": "type({x}) is bool", "str": "type({x}) is str",
+        "float[][2]": "type({x}) in (list, tuple) and len({x}) == 2 and all((type(e) is float and e - e == 0.0) or type(e) is int for e in {x})",
     }
+    item = {kind: check.replace("{x}", "x") for kind, check in item.items()} | {
+        kind + "@": check for kind, check in item.items()}  # kind@: the template, for _unrolled
     for i, f in enumerate(mtype.fields):
         v = f"v{i}"
         lines.append(f"    {v} = msg[{f.name!r}]")
@@ -310,17 +325,30 @@ def _generate_fast_check(mtype: "MessageType") -> Callable[[dict], bool]:
             lines.append(f"        if type(k) is not str or not ({item[vk]}): return False")
             continue
         lines.append(f"    if type({v}) is not list and type({v}) is not tuple: return False")
+        n = None  # the length's name in the generated code
         if type(f.length) is int:
             lines.append(f"    if len({v}) != {f.length}: return False")
         elif f.length is not None:
             if f.length in dims:
-                lines.append(f"    if len({v}) != {dims[f.length]}: return False")
+                n = dims[f.length]
+                lines.append(f"    if len({v}) != {n}: return False")
             else:
-                dims[f.length] = f"n_{len(dims)}"
-                lines.append(f"    {dims[f.length]} = len({v})")
-        elem = item["float[][2]"] if f.kind == "float[][2]" else item[f.kind[:-2]]
-        lines.append(f"    for x in {v}:")
-        lines.append(f"        if not ({elem}): return False")
+                n = dims[f.length] = f"n_{len(dims)}"
+                lines.append(f"    {n} = len({v})")
+        kind = "float[][2]" if f.kind == "float[][2]" else f.kind[:-2]
+        loop = [f"    for x in {v}:", f"        if not ({item[kind]}): return False"]
+        if f.kind == "float[][2]":
+            lines.extend(loop)
+        elif type(f.length) is int and 0 < f.length <= _UNROLLED_MAX:  # the same checks, no loop
+            lines.extend(_unrolled(v, f.length, item[kind + "@"], "    "))
+        elif n is not None:  # a shared length: the commonest ones (2 and 3 joints) unrolled
+            for k in range(2, _UNROLLED_MAX + 1):
+                lines.append(f"    {'if' if k == 2 else 'elif'} {n} == {k}:")
+                lines.extend(_unrolled(v, k, item[kind + "@"], "        "))
+            lines.append("    else:")
+            lines.extend("    " + line for line in loop)
+        else:
+            lines.extend(loop)
     lines.append("    return True")
     lines.append("  except KeyError:")
     lines.append("    return False")
@@ -347,6 +375,7 @@ def lookup(name: str) -> MessageType:
 
 
 _packer = msgpack.Packer(use_bin_type=True)
+_unpackb = msgpack.unpackb
 
 
 def encode(msg: dict) -> bytes:
@@ -360,7 +389,7 @@ def encode(msg: dict) -> bytes:
 def decode(data: bytes, expected: MessageType | None = None) -> dict:
     """Parse and validate one message; ``expected`` fixes the type a topic carries."""
     try:
-        msg = msgpack.unpackb(data, raw=False, strict_map_key=True)
+        msg = _unpackb(data)  # raw=False, strict_map_key=True: msgpack ≥ 1.0's defaults, no keywords to parse
     except Exception as exc:  # msgpack raises several types for garbage
         raise MessageError("", f"not a msgpack message ({type(exc).__name__}: {exc})") from None
     if type(msg) is not dict:
