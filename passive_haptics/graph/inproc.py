@@ -361,21 +361,6 @@ class InprocLauncher(Launcher):
             self._fail(slot)
         return True
 
-    def _wake(self, slot: _Slot) -> None:
-        node = slot.node
-        try:
-            quiet = node._quiet
-            if quiet is not None and quiet.inbox:
-                node._dispatch(quiet.recv_pending())  # before what woke it: the newest values
-            batch = node._sub.recv_pending()
-            if batch:
-                node._dispatch(batch)
-        except Exception:
-            self._fail(slot)
-            return
-        if node._stop:
-            self._end(slot)
-
     def _timers(self, slot: _Slot) -> None:
         node = slot.node
         try:
@@ -436,11 +421,28 @@ class InprocLauncher(Launcher):
     # -- the graph -------------------------------------------------------
     def _deliver(self) -> None:
         queue = self.bus.run_queue
+        pop = queue.popleft
         while queue:
-            slot = queue.popleft()
+            slot = pop()
             slot.queued = False
-            if slot.alive:
-                self._wake(slot)
+            if not slot.alive:
+                continue
+            node = slot.node  # the node's wake-up, here: one per delivery, about ten a device tick
+            try:
+                quiet = node._quiet
+                if quiet is not None and quiet.inbox:
+                    batch, quiet.inbox = quiet.inbox, []
+                    node._dispatch(batch)  # before what woke it: the newest values
+                sub = node._sub
+                batch = sub.inbox
+                if batch:
+                    sub.inbox = []
+                    node._dispatch(batch)
+            except Exception:
+                self._fail(slot)
+                continue
+            if node._stop:
+                self._end(slot)
 
     def _start(self, control: InprocPublisher) -> None:
         """Set-up, ready, start: the process loop's first steps, node by node in launch order."""

@@ -470,6 +470,11 @@ class Node:
                              for t, c in config.peer_clocks.items()}
         self._handlers = {port: getattr(self, f"on_{port}", None) for port in self.subscribes}
         self._handlers["*"] = None
+        # what _dispatch reads of a frame, built once: (port, type, latest, handler, topic)
+        self._table = {frame: (port, mtype, latest, self._handlers.get(port), split_topic(frame))
+                       for frame, (port, mtype, latest) in self._routes.items()}
+        # what publish reads of a port: (topic, type)
+        self._out = {port: (self._topic_of[port], decl.type) for port, decl in self.publishes.items()}
         self._last_status_ns = self._start_ns
         self._sent_at_status: dict[str, int] = {}
         self._status_timer = self.add_timer(config.status_period_s, self.publish_status, gated=False)
@@ -523,7 +528,8 @@ class Node:
         """Publish on a declared port. The header is stamped here."""
         if self._pub is None:
             raise RuntimeError(f"{self.name}: no publishing endpoint configured")
-        out = self._pub.publish(self._topic_of[port], self.publishes[port].type, msg, source_stamp_ns)
+        topic, mtype = self._out[port]
+        out = self._pub.publish(topic, mtype, msg, source_stamp_ns)
         self.counters["published"] += 1
         return out
 
@@ -639,50 +645,49 @@ class Node:
                     self.counters["handler_errors"] += 1
                     self.warn(f"on_raw failed:\n{traceback.format_exc()}", key="handler:raw")
             return
-        routes = self._routes
+        table = self._table
         last_index: dict[bytes, int] | None = None  # one message (the in-process case): nothing superseded
         if len(batch) > 1:
             last_index = {}
             for i, (frame, _) in enumerate(batch):
-                route = routes.get(frame)
-                if route is not None and route[2]:
+                entry = table.get(frame)
+                if entry is not None and entry[2]:
                     last_index[frame] = i
+        counters = self.counters
         for i, (frame, payload) in enumerate(batch):
-            route = routes.get(frame)
-            if route is None:
+            entry = table.get(frame)
+            if entry is None:
                 if frame == _CONTROL_FRAME and payload is not None:
                     self._on_control(payload)
                     continue
-                self.counters["dropped"] += 1
+                counters["dropped"] += 1
                 continue
-            port, mtype, latest = route
+            port, mtype, latest, handler, topic = entry
             if mtype is None:
                 continue
             if latest and last_index is not None and last_index[frame] != i:
-                self.counters["dropped"] += 1  # superseded by a newer sample in this burst
+                counters["dropped"] += 1  # superseded by a newer sample in this burst
                 continue
             if payload is None:
-                self.counters["decode_errors"] += 1
-                self.warn(f"malformed frames on '{split_topic(frame)}'", key="frames:" + port)
+                counters["decode_errors"] += 1
+                self.warn(f"malformed frames on '{topic}'", key="frames:" + port)
                 continue
             try:
                 msg = decode(payload, mtype)
             except MessageError as exc:
-                self.counters["decode_errors"] += 1
-                self.warn(f"rejected message on '{split_topic(frame)}': {exc}", key=f"decode:{port}:{exc.key}")  # rate-limited per wrong field
+                counters["decode_errors"] += 1
+                self.warn(f"rejected message on '{topic}': {exc}", key=f"decode:{port}:{exc.key}")  # rate-limited per wrong field
                 continue
-            self.counters["received"] += 1
+            counters["received"] += 1
             if self._peer_clocks and frame in self._peer_clocks:
                 self._peer_clocks[frame].translate(msg, time.monotonic_ns())
             try:
                 if port == "*":
-                    self.on_message(split_topic(frame), msg)
-                    continue
-                handler = self._handlers[port]
-                if handler is not None:
+                    self.on_message(topic, msg)
+                elif handler is not None:
                     handler(msg)
             except Exception:
-                self.counters["handler_errors"] += 1
+                counters["handler_errors"] += 1
                 self.warn(f"on_{port} failed:\n{traceback.format_exc()}", key="handler:" + port)
 
     def _on_control(self, payload: bytes) -> None:
@@ -699,7 +704,7 @@ class Node:
     def _run_timers(self) -> None:
         now = self.clock.now_ns()
         for t in self._timers:
-            if t.due(now):
+            if t.active and now >= t.next_ns and t.due(now):  # Timer.due's own test first: no call for one not due
                 try:
                     t.callback()
                 except Exception:
