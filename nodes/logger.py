@@ -105,7 +105,8 @@ class Logger(Node):
         self.pending_drops: dict[tuple, dict] = {}  # (topic, publishing node on node_status) -> this flush period's losses
         self.writer.add_clock_metadata("the logger")
         self.add_timer(p.flush_period_s, self.flush, gated=False)
-        self.batch_ns = int(p.batch_period_s * 1e9)
+        # on simulated time nothing gathers (Node.let_gather): no pause to compute per batch
+        self.batch_ns = 0 if self.clock.simulated else int(p.batch_period_s * 1e9)
         for name in ("written", "lost", "bad_frames"):
             self.counters[name] = 0
 
@@ -132,7 +133,7 @@ class Logger(Node):
     def on_raw(self, frames: list) -> None:
         now_ns = time.monotonic_ns()
         log_ns = now_ns + self.writer.clock_offset_ns  # one receipt time for the batch: taken off the socket together
-        routes = self.routes
+        routes, status_frame = self.routes, self.status_frame
         rows = []  # as LogWriter.write_rows takes them
         add = rows.append
         size = 0
@@ -148,7 +149,7 @@ class Logger(Node):
                 self.bad_frame(route[2])
                 continue
             seq, stamp = head
-            state = self.publisher_state(payload, route) if frame == self.status_frame else route
+            state = self.publisher_state(payload, route) if frame == status_frame else route
             expected = state[3]
             if expected is not None and seq != expected:
                 if seq > expected:

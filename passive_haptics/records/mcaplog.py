@@ -486,8 +486,7 @@ def type_key(type_name: str) -> bytes:
     return b"\xa4type" + msgpack.packb(type_name)
 
 
-_SOURCE_TAIL = b"\xafsource_stamp_ns\xcf"  # the last key of a payload of our publishers, and its uint64's mark
-_STAMP_TAIL = b"\xa8stamp_ns\xcf"
+_SOURCE_KEY = b"\xafsource_stamp_ns"  # the last key of a payload of our publishers
 _VERSION_KEY = b"\xa7version"
 _U64 = _UINT[0xCF]
 _U32 = _UINT[0xCE]
@@ -495,13 +494,31 @@ _U32 = _UINT[0xCE]
 
 def _tail_header(payload: bytes, type_bytes: bytes) -> tuple[int, int] | None:
     """(seq, stamp_ns) read from the end of a payload laid out as our publishers write it: ``type``,
-    ``version``, ``seq``, ``stamp_ns``, ``source_stamp_ns`` the last five fields, the stamps uint64
-    (``Publisher.publish``, ``publish_packed``); None for any other layout. Slices at fixed offsets, no search:
-    a valid string cannot hold these bytes (0xCF then 0x00 is no UTF-8)."""
+    ``version``, ``seq``, ``stamp_ns``, ``source_stamp_ns`` the last five fields, the stamps uint64, or uint32
+    below 2³² ns (the in-process executor's simulated time starts at 1 s: its first 3.3 s) (``Publisher.publish``,
+    ``publish_packed``); None for any other layout. Reads at fixed offsets, no search: a valid string cannot
+    hold these bytes (``type_bytes`` puts a name's str header, 0xA1-0xBF or 0xD9 and a length below 0x80,
+    after the ASCII 'e' of ``type``: no UTF-8; and 0xCF then 0x00 is none either)."""
     n = len(payload)
-    if payload[n - 25:n - 8] != _SOURCE_TAIL or payload[n - 43:n - 33] != _STAMP_TAIL:
+    mark = payload[n - 9]  # source_stamp_ns: uint64, or uint32
+    if mark == 0xCF:
+        k = n - 9
+    elif payload[n - 5] == 0xCE:
+        k = n - 5
+    else:
         return None
-    end = n - 43  # where the seq value ends; its encodings, commonest first: uint16, fixint, uint32, uint8, uint64
+    if payload[k - 16:k] != _SOURCE_KEY:
+        return None
+    k -= 16  # where the stamp's value ends
+    if payload[k - 9] == 0xCF:
+        stamp, end = _U64.unpack_from(payload, k - 8)[0], k - 18
+    elif payload[k - 5] == 0xCE:
+        stamp, end = _U32.unpack_from(payload, k - 4)[0], k - 14
+    else:
+        return None
+    if payload[end:end + 9] != _STAMP_KEY:
+        return None
+    # where the seq value ends; its encodings, commonest first: uint16, fixint, uint32, uint8, uint64
     if payload[end - 3] == 0xCD and payload[end - 7:end - 3] == _SEQ_KEY:
         seq, k = (payload[end - 2] << 8) | payload[end - 1], end - 7
     elif payload[end - 5:end - 1] == _SEQ_KEY and payload[end - 1] < 0x80:
@@ -517,7 +534,7 @@ def _tail_header(payload: bytes, type_bytes: bytes) -> tuple[int, int] | None:
     k -= 1  # the version, one fixint byte, before the seq key
     if payload[k - 8:k] != _VERSION_KEY or payload[k] >= 0x80 or payload[k - 8 - len(type_bytes):k - 8] != type_bytes:
         return None
-    return seq, _U64.unpack_from(payload, n - 33)[0]
+    return seq, stamp
 
 
 def frame_header(payload: bytes | None, type_bytes: bytes) -> tuple[int, int] | None:
