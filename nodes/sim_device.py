@@ -137,7 +137,7 @@ class SimDeviceNode(Node):
         if self.pending is not None:
             self.sim.command(self.pending["current_A"], self.pending["enable"])
             self.last_drive_t = self.sim.t_s
-            self.driver_timed_out = not any(c > 0 for c in self.pending["current_A"])  # nothing to time out while released
+            self.driver_timed_out = not any([c > 0 for c in self.pending["current_A"]])  # nothing to time out while released
             self.driver_timeout_fired = False
             self.pending = None
         if self.events.stop():

@@ -127,4 +127,4 @@ class TorqueSensor:
             i = 0
         self._next = i + n
         s = self.sigma_N_m
-        return tuple(float(t) + s * e for t, e in zip(tau_N_m, self._noise[i:i + n]))
+        return tuple([float(t) + s * e for t, e in zip(tau_N_m, self._noise[i:i + n])])  # a list: no generator per sample

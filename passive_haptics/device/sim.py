@@ -371,9 +371,9 @@ class SimDevice:
 
     def state(self) -> DeviceState:
         """The true state (see ``DeviceState``)."""
-        cap = tuple(k * c for k, c in zip(self._kt, self._i))
+        cap = tuple(map(mul, self._kt, self._i))  # k_t,i i_i
         target = self._x if self.operator is None else self.operator.target(self.t_s)
         return DeviceState(self.t_s, tuple(self._q), tuple(self._v), tuple(self._i), cap, tuple(self._tau_b),
-                           tuple(x == 0.0 and c > 0.0 for x, c in zip(self._v, cap)), tuple(self._tau_h),
+                           tuple([x == 0.0 and c > 0.0 for x, c in zip(self._v, cap)]), tuple(self._tau_h),
                            tuple(self._force), tuple(target), tuple(self._x), tuple(self._xdot),
                            self.kinetic_energy(), self._dissipated)
