@@ -91,13 +91,14 @@ class SimulatedTime:
 class _Slot:
     """One node of the graph as the scheduler sees it."""
 
-    __slots__ = ("index", "child", "node", "queued", "alive")
+    __slots__ = ("index", "child", "node", "queued", "alive", "first_ns")
 
     def __init__(self, index: int, child):
         self.index, self.child = index, child
         self.node = None
         self.queued = False  # in the run queue
         self.alive = False
+        self.first_ns: int | None = None  # its earliest timer deadline when the scheduler last looked
 
 
 class InprocBus:
@@ -107,10 +108,14 @@ class InprocBus:
         self.time = sim_time
         self.subscribers: list[InprocSubscriber] = []
         self._routes: dict[bytes, list[InprocSubscriber]] = {}
+        self._endpoint_routes: dict[str, dict[bytes, list[InprocSubscriber]]] = {}  # endpoint -> frame -> subscribers
         self.run_queue: deque[_Slot] = deque()
 
     def changed(self) -> None:
+        """A subscription, connection or subscriber came or went: every route is worked out again."""
         self._routes.clear()
+        for routes in self._endpoint_routes.values():
+            routes.clear()
 
     def route(self, frame: bytes) -> list:
         subs = self._routes.get(frame)
@@ -118,11 +123,23 @@ class InprocBus:
             subs = self._routes[frame] = [s for s in self.subscribers if s.takes(frame)]
         return subs
 
-    def send(self, endpoint: str, frame: bytes, payload: bytes) -> None:
+    def routes_of(self, endpoint: str) -> dict[bytes, list]:
+        """frame -> the subscribers of it connected to ``endpoint``, filled by :meth:`send` as frames come
+        (kept by the publisher's handover, emptied by :meth:`changed`)."""
+        return self._endpoint_routes.setdefault(endpoint, {})
+
+    def send(self, endpoint: str, frame: bytes, payload: bytes, routes: dict | None = None) -> None:
+        if routes is None:
+            routes = self.routes_of(endpoint)
+        subs = routes.get(frame)
+        if subs is None:
+            subs = routes[frame] = [s for s in self.route(frame) if endpoint in s.endpoints]
+        if not subs:
+            return
         queue = self.run_queue
-        subs = self._routes.get(frame)
-        for sub in self.route(frame) if subs is None else subs:
-            if endpoint in sub.endpoints and len(payload) <= sub.max_bytes:  # bigger: ZeroMQ drops the peer's message
+        size = len(payload)
+        for sub in subs:
+            if size <= sub.max_bytes:  # bigger: ZeroMQ drops the peer's message
                 sub.inbox.append((frame, payload))
                 slot = sub.slot
                 if sub.wakes and not slot.queued:
@@ -146,18 +163,20 @@ class _Handover:
         self.bus = bus
         self.endpoint = ""
         self._frame = b""
+        self._routes: dict = {}
 
     def setsockopt(self, option, value) -> None:
         pass
 
     def bind(self, endpoint: str) -> None:
         self.endpoint = endpoint
+        self._routes = self.bus.routes_of(endpoint)  # this endpoint's routes, looked up once
 
     def send(self, data: bytes, flags: int = 0) -> None:
         if flags & _SNDMORE:
             self._frame = data
         else:
-            self.bus.send(self.endpoint, self._frame, data)
+            self.bus.send(self.endpoint, self._frame, data, self._routes)
 
     def recv(self, flags: int = 0):
         raise zmq.Again()  # no subscription notices: InprocPublisher counts its subscribers from the bus
@@ -210,6 +229,7 @@ class InprocSubscriber:
 
     def connect(self, endpoint: str) -> None:
         self.endpoints.add(endpoint)
+        self.bus.changed()
 
     def limit_message_size(self, max_bytes: int) -> None:
         self.max_bytes = max_bytes
@@ -470,17 +490,15 @@ class InprocLauncher(Launcher):
                 self._stop_reason = "interrupted (SIGINT)" if stop["sig"] == signal.SIGINT else "terminated (SIGTERM)"
                 return
             next_ns = None
-            firsts = []  # (slot, its earliest deadline): only a node's own code changes its timers
-            for slot in slots:
+            for slot in slots:  # each one's earliest deadline: only a node's own code changes its timers
+                first = None
                 if slot.alive:
-                    first = None
                     for t in slot.node._timers:
                         if t.active and (first is None or t.next_ns < first):
                             first = t.next_ns
-                    if first is not None:
-                        firsts.append((slot, first))
-                        if next_ns is None or first < next_ns:
-                            next_ns = first
+                    if first is not None and (next_ns is None or first < next_ns):
+                        next_ns = first
+                slot.first_ns = first
             if next_ns is None:
                 self._stop_reason = "nothing left to run (no timer, no message)"
                 return
@@ -489,8 +507,9 @@ class InprocLauncher(Launcher):
                 return
             self.time.advance(max(next_ns, self.time.now_ns))
             now = self.time.now_ns
-            for slot, first in firsts:
-                if first <= now and slot.alive:
+            for slot in slots:
+                first = slot.first_ns
+                if first is not None and first <= now and slot.alive:
                     self._timers(slot)
 
     def _stop_nodes(self) -> None:
