@@ -1,0 +1,54 @@
+"""The locking guard's verdict for two brakes in plain floats equals the general numpy one, field by field."""
+
+import math
+
+import numpy as np
+from hypothesis import example, given, settings
+from hypothesis import strategies as st
+
+from passive_haptics.mechanism import endpoint_and_jacobian
+from passive_haptics.mechanism.guard import _lock_verdict_two, lock_verdict
+from passive_haptics.mechanism.guidance import guidance_verdict
+from passive_haptics.mechanism.kinematics import joint_angles, sdof_acceleration
+
+angle = st.floats(-math.pi, math.pi)
+length = st.floats(0.05, 1.5)
+torque = st.one_of(st.just(0.0), st.floats(-5.0, 5.0))
+direction = st.floats(-math.pi, math.pi)
+
+
+def general(links, q, J, normal, tau_h):
+    return guidance_verdict(J, normal, tau_h, sdof_acceleration(links, joint_angles(q, None), None))
+
+
+def assert_same(fast, slow):
+    assert fast._fields == slow._fields
+    for name, a, b in zip(fast._fields, fast, slow):
+        a, b = np.asarray(a), np.asarray(b)
+        assert a.dtype == b.dtype and a.shape == b.shape, name
+        assert np.array_equal(a, b, equal_nan=a.dtype.kind == "f"), (name, a, b)
+
+
+@settings(max_examples=400, deadline=None)
+@given(length, length, angle, angle, direction, torque, torque)
+@example(0.3, 0.3, math.pi / 4, math.pi / 2, -math.pi / 2, 1.0, 1.0)  # the shipped wall above the paper's pose
+@example(0.3, 0.3, 0.3, math.pi, math.pi / 2, 1.0, -1.0)  # the endpoint on the base: a zero column, NaN tangent
+@example(0.3, 0.3, 0.0, 0.0, math.pi / 2, 1.0, 0.0)  # stretched out, the wall along both tangents
+def test_two_brake_verdict_is_the_general_one(l1, l2, q1, q2, wall_angle, tau1, tau2):
+    links, q = [l1, l2], [q1, q2]
+    _, J = endpoint_and_jacobian(links, q)
+    normal = [math.cos(wall_angle), math.sin(wall_angle)]
+    fast = _lock_verdict_two(links, q, J, normal, [tau1, tau2])
+    assert_same(fast, general(links, q, J, normal, [tau1, tau2]))
+    assert_same(lock_verdict(links, q, None, J, normal, [tau1, tau2]), fast)  # what the planner calls
+    assert_same(_lock_verdict_two(links, q, np.array(J), normal, [tau1, tau2]), fast)  # J as an array too
+
+
+def test_a_transmission_or_three_brakes_take_the_general_path():
+    links, q, T = [0.3, 0.3], [0.4, 1.2], [[1.0, 0.0], [-0.8, 0.8]]
+    _, J = endpoint_and_jacobian(links, q, T)
+    want = guidance_verdict(J, [0.0, -1.0], [1.0, -0.5], sdof_acceleration(links, joint_angles(q, T), T))
+    assert_same(lock_verdict(links, q, T, J, [0.0, -1.0], [1.0, -0.5]), want)
+    links3, q3 = [0.2, 0.2, 0.2], [0.4, 1.3, 0.6]
+    _, J3 = endpoint_and_jacobian(links3, q3)
+    assert_same(lock_verdict(links3, q3, None, J3, [0.0, -1.0], [1.0, -0.5, 0.2]), general(links3, q3, J3, [0.0, -1.0], [1.0, -0.5, 0.2]))
