@@ -55,22 +55,33 @@ from passive_haptics.graph.launch import load_launch, parse_overrides  # noqa: E
 from passive_haptics.graph.launcher import Launcher  # noqa: E402
 
 EXECUTORS = {"processes": Launcher, "inproc": InprocLauncher}
-# where the profiled time goes, by the project file a function is in (numpy and builtins: their nearest
-# project caller's): the first matching prefix of the path relative to the repository names the share
+# where the profiled time goes, by the project file (and function) a function is in (numpy and builtins: their
+# nearest project caller's): the first matching (path prefix, function name prefix) of the path relative to the
+# repository names the share; the split per device tick of docs/performance.md
 SHARES = (
-    ("passive_haptics/device/", "device physics, sensors, hand"),
-    ("nodes/sim_device.py", "device physics, sensors, hand"),
-    ("nodes/planner.py", "planner: contact, force approximation"),
-    ("passive_haptics/mechanism/", "planner: contact, force approximation"),
-    ("passive_haptics/environment/", "planner: contact, force approximation"),
-    ("passive_haptics/parameters.py", "planner: contact, force approximation"),
-    ("nodes/brake.py", "brake node, watchdog, calibration"),
-    ("nodes/wall.py", "wall node (scene)"),
-    ("messages/", "messages: make, validate, encode, decode"),
-    ("passive_haptics/graph/bus.py", "messages: make, validate, encode, decode"),
-    ("nodes/logger.py", "logger: framing check, MCAP write"),
-    ("passive_haptics/records/", "logger: framing check, MCAP write"),
-    ("passive_haptics/graph/", "runtime: dispatch, timers, scheduler, handover"),
+    ("messages/schema.py", "encode", "encode (msgpack)"),
+    ("messages/schema.py", "decode", "decode and validate on receipt"),
+    ("messages/schema.py", "validate", "validate (generated check)"),
+    ("<string>", "fast", "validate (generated check)"),
+    ("messages/", "", "make (message bodies)"),
+    ("passive_haptics/graph/bus.py", "", "publish: header, stamp, size"),
+    ("passive_haptics/device/brakes.py", "", "brake node, watchdog, calibration"),
+    ("nodes/brake.py", "", "brake node, watchdog, calibration"),
+    ("passive_haptics/device/", "", "device physics, sensors, hand"),
+    ("nodes/sim_device.py", "", "device node: samples, truth, events"),
+    ("passive_haptics/parameters.py", "", "device node: samples, truth, events"),
+    ("passive_haptics/environment/", "", "contact (scene, Eq. 1)"),
+    ("nodes/planner.py", "", "planner: plan, guard, diagnostics"),
+    ("passive_haptics/mechanism/", "", "planner: plan, guard, diagnostics"),
+    ("nodes/wall.py", "", "wall node (scene)"),
+    ("nodes/logger.py", "", "logger: framing check, MCAP write"),
+    ("passive_haptics/records/", "", "logger: framing check, MCAP write"),
+    ("passive_haptics/graph/clock.py", "", "timers and pacing (simulated time)"),
+    ("passive_haptics/graph/node.py", "_run_timers", "timers and pacing (simulated time)"),
+    ("passive_haptics/graph/node.py", "due", "timers and pacing (simulated time)"),
+    ("passive_haptics/graph/inproc.py", "_loop", "timers and pacing (simulated time)"),
+    ("passive_haptics/graph/inproc.py", "_timers", "timers and pacing (simulated time)"),
+    ("passive_haptics/graph/", "", "runtime: delivery, dispatch, handover"),
 )
 
 
@@ -161,9 +172,10 @@ def instructions(launch: str, overrides: dict, arguments: list[str], tmp: str, s
 
 def _share_of(func, callers, table, depth: int = 0) -> str:
     """The share a function's own time counts in: its file's, or (outside the project) its main caller's."""
-    path = os.path.relpath(func[0], REPO) if func[0].startswith(REPO) else ""
-    for prefix, share in SHARES:
-        if path.startswith(prefix):
+    path = (os.path.relpath(func[0], REPO) if func[0].startswith(REPO)
+            else "<string>" if func[0] == "<string>" and func[2] == "fast" else "")  # the generated check
+    for prefix, name, share in SHARES:
+        if path.startswith(prefix) and func[2].startswith(name):
             return share
     if path or not callers or depth > 8:
         return "other (start-up, imports, threads)"
