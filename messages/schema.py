@@ -325,32 +325,33 @@ def _generate_fast_check(mtype: "MessageType") -> Callable[[dict], bool]:
             lines.append(f"        if type(k) is not str or not ({item[vk]}): return False")
             continue
         lines.append(f"    if type({v}) is not list and type({v}) is not tuple: return False")
-        n = None  # the length's name in the generated code
-        if type(f.length) is int:
-            lines.append(f"    if len({v}) != {f.length}: return False")
-        elif f.length is not None:
-            if f.length in dims:
-                n = dims[f.length]
-                lines.append(f"    if len({v}) != {n}: return False")
-            else:
-                n = dims[f.length] = f"n_{len(dims)}"
-                lines.append(f"    {n} = len({v})")
         kind = "float[][2]" if f.kind == "float[][2]" else f.kind[:-2]
         loop = [f"    for x in {v}:", f"        if not ({item[kind]}): return False"]
-        if f.kind == "float[][2]":
-            lines.extend(loop)
-        elif type(f.length) is int and 0 < f.length <= _UNROLLED_MAX:  # the same checks, no loop
-            lines.extend(_unrolled(v, f.length, item[kind + "@"], "    "))
-        elif n is not None:  # a shared length: the commonest ones (2 and 3 joints) unrolled
-            for k in range(2, _UNROLLED_MAX + 1):
-                lines.append(f"    {'if' if k == 2 else 'elif'} {n} == {k}:")
-                lines.extend(_unrolled(v, k, item[kind + "@"], "        "))
-            lines.append("    else:")
-            lines.extend("    " + line for line in loop)
-        else:
-            lines.extend(loop)
+        unroll = f.kind != "float[][2]"
+        if type(f.length) is int:
+            if unroll and 0 < f.length <= _UNROLLED_MAX:  # the same checks, no loop; a wrong length: ValueError
+                lines.extend(_unrolled(v, f.length, item[kind + "@"], "    "))
+                continue
+            lines.append(f"    if len({v}) != {f.length}: return False")
+        elif f.length is not None:
+            first = f.length not in dims
+            n = dims.setdefault(f.length, f"n_{len(dims)}")  # the length's name in the generated code
+            if first:
+                lines.append(f"    {n} = len({v})")
+            if unroll:  # a shared length: the commonest ones (2 and 3 joints) unrolled
+                for k in range(2, _UNROLLED_MAX + 1):
+                    lines.append(f"    {'if' if k == 2 else 'elif'} {n} == {k}:")
+                    lines.extend(_unrolled(v, k, item[kind + "@"], "        "))  # another length: ValueError
+                lines.append("    else:")
+                if not first:
+                    lines.append(f"        if len({v}) != {n}: return False")
+                lines.extend("    " + line for line in loop)
+                continue
+            if not first:
+                lines.append(f"    if len({v}) != {n}: return False")
+        lines.extend(loop)
     lines.append("    return True")
-    lines.append("  except KeyError:")
+    lines.append("  except (KeyError, ValueError):  # a field missing; an array of another length than unpacked")
     lines.append("    return False")
     namespace: dict = {}
     exec("\n".join(lines), namespace)  # noqa: S102 - source built from our own schema only
@@ -398,7 +399,7 @@ def decode(data: bytes, expected: MessageType | None = None) -> dict:
     if expected is not None:
         if name != expected.name:
             raise MessageError("type", f"expected type {expected.name}, got {name!r:.40}")
-        return expected.validate(msg)
+        return msg if expected._fast(msg) else expected._validate_slow(msg)  # validate(), on a map
     if type(name) is not str:
         raise MessageError("type", "header field 'type' missing or not a string")
     return lookup(name).validate(msg)
