@@ -27,6 +27,11 @@ under cProfile: instructions and Python calls per device tick between the two
 the machine's load, so they compare two versions of the code on a shared
 machine, where the wall and CPU times do not.
 
+``--split RAW``: the same shares from a sampling profile instead, which does not inflate every call as cProfile
+does: the main thread's samples inside the scheduler loop of a ``py-spy record -f raw`` file of an in-process run
+(``py-spy record -r 1000 -f raw -o RAW -- python benchmarks/bench_inproc.py --one-run DIR``, from the
+repository), each counted to its innermost frame a share names; ``--us-per-tick`` turns the shares into µs.
+
 Every process it starts it stops (the launcher does, by pid); the temp dir is
 removed unless ``--keep``.
 """
@@ -39,6 +44,7 @@ import io
 import json
 import os
 import pstats
+import re
 import resource
 import shutil
 import statistics
@@ -170,17 +176,55 @@ def instructions(launch: str, overrides: dict, arguments: list[str], tmp: str, s
             "python_calls_per_tick": (counts[sim_s]["python_calls"] - counts[short_s]["python_calls"]) / ticks}
 
 
+def _share_named(path: str, name: str) -> str | None:
+    """The share of a function ``name`` (unqualified) in ``path`` (relative to the repository), None outside them."""
+    for prefix, start, share in SHARES:
+        if path.startswith(prefix) and name.startswith(start):
+            return share
+    return None
+
+
 def _share_of(func, callers, table, depth: int = 0) -> str:
     """The share a function's own time counts in: its file's, or (outside the project) its main caller's."""
     path = (os.path.relpath(func[0], REPO) if func[0].startswith(REPO)
             else "<string>" if func[0] == "<string>" and func[2] == "fast" else "")  # the generated check
-    for prefix, name, share in SHARES:
-        if path.startswith(prefix) and func[2].startswith(name):
-            return share
+    share = _share_named(path, func[2])
+    if share is not None:
+        return share
     if path or not callers or depth > 8:
         return "other (start-up, imports, threads)"
     caller = max(callers, key=lambda c: callers[c][3])  # the caller that spent the most time in it
     return _share_of(caller, table.get(caller, (0, 0, 0, 0, {}))[4], table, depth + 1)
+
+
+_FRAME = re.compile(r"^(?P<name>.*) \((?P<path>.*):\d+\)$")
+
+
+def split_of_samples(raw: str) -> tuple[dict[str, float], int]:
+    """(share -> fraction, samples) of a py-spy raw file's samples in the in-process scheduler's loop."""
+    counts: dict[str, int] = {}
+    total = 0
+    with open(raw) as fh:
+        for line in fh:
+            stack, _, n = line.rstrip("\n").rpartition(" ")
+            if "InprocLauncher._loop" not in stack:
+                continue  # start-up, teardown, the log writer's thread
+            total += int(n)
+            share = "other"
+            for frame in reversed(stack.split(";")):
+                m = _FRAME.match(frame)
+                if m is None:
+                    continue
+                path = m["path"]
+                path = os.path.relpath(path, REPO) if path.startswith(REPO) else path
+                found = _share_named(path, m["name"].rsplit(".", 1)[-1]) if not path.startswith("/") else None
+                if found is not None:
+                    share = found
+                    break
+            counts[share] = counts.get(share, 0) + int(n)
+    if not total:
+        sys.exit(f"{raw}: no samples inside InprocLauncher._loop (record an in-process run: --one-run)")
+    return {k: v / total for k, v in sorted(counts.items(), key=lambda kv: -kv[1])}, total
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -192,13 +236,25 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--top", type=int, default=25, help="functions shown by --profile")
     ap.add_argument("--instructions", action="store_true",
                     help="instructions (callgrind) and Python calls per device tick of the in-process run, logger on")
-    ap.add_argument("--one-run", metavar="RUN_DIR", help=argparse.SUPPRESS)  # what --instructions runs under valgrind
+    ap.add_argument("--one-run", metavar="RUN_DIR", help="one in-process run with the logger into RUN_DIR, nothing "
+                    "printed (what --instructions runs under valgrind; what to record for --split)")
+    ap.add_argument("--split", metavar="RAW", help="the shares of a py-spy raw profile of an in-process run")
+    ap.add_argument("--us-per-tick", type=float, help="with --split: CPU µs per device tick, to print the shares in µs")
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--keep", action="store_true", help="keep the run directories")
     a = ap.parse_args(argv)
     overrides = {"seed": "3", **parse_overrides(a.arguments), "clock": "lockstep"}
     if a.one_run:
         return one_inproc_run(a.launch, overrides, a.one_run)
+    if a.split:
+        shares, samples = split_of_samples(a.split)
+        if a.json:
+            print(json.dumps({"samples": samples, "shares": shares, "us_per_tick": a.us_per_tick}, indent=1))
+            return 0
+        print(f"{samples} samples in the scheduler's loop, by share" + (f" (of {a.us_per_tick:g} µs per tick)" if a.us_per_tick else ""))
+        for share, f in shares.items():
+            print(f"  {share:<48} {100 * f:5.1f} %" + (f" {f * a.us_per_tick:6.1f} µs" if a.us_per_tick else ""))
+        return 0
     probe = load_launch(a.launch, overrides)
     sim_s, rate_hz = float(probe.args.get("sim_duration", 0.0)), probe.rate_hz
     if not sim_s > 0:
