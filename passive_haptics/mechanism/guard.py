@@ -64,7 +64,7 @@ def _lock_verdict_two(links, q_rad, J, normal, tau_h_N_m) -> GuidanceVerdict:
     """``lock_verdict`` of two brakes on their joints (the planner's per-sample case), in plain floats: the
     operations of ``sdof_acceleration`` and ``guidance_verdict`` (with ``sdof_tangents``) one by one, in
     their order, so each value is the same float (tests/test_guard_fast_path.py); numpy's cos and sin, as
-    ``sdof_acceleration`` takes them, and the verdict's arrays. About 10 µs instead of 60-200."""
+    ``sdof_acceleration`` takes them, and the verdict's arrays: 15 µs a call instead of 60-200 (on the loaded machine)."""
     # sdof_acceleration with T = I: φ = (θ1, θ1 + θ2), w = [[1, 1], [0, 1]], row i = −Σ_m l_m w_im² (cos φ_m, sin φ_m)
     q1, q2 = float(q_rad[0]), float(q_rad[1])
     phi = np.array([q1, q1 + q2])
