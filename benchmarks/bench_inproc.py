@@ -1,6 +1,6 @@
 """One launch file on both executors in one run: one process per node (lockstep) versus ``--inproc``.
 
-    python benchmarks/bench_inproc.py [--launch launch/virtual_wall.toml] [--repeat 1] [--profile] [--json] [name=value ...]
+    python benchmarks/bench_inproc.py [--launch launch/virtual_wall.toml] [--repeat 1] [--profile] [--instructions] [--json] [name=value ...]
 
 Each executor runs the launch file on the lockstep clock (seed 3 unless given)
 with the logger and without it (the logger's node left out of the resolved
@@ -20,6 +20,18 @@ this process's CPU time, so other load on the machine counts less); prints the
 functions with the most own time and the cost per device tick (µs), which is
 where ``docs/performance.md``'s "where the time goes" comes from.
 
+``--instructions``: the in-process run with the logger, twice under
+``valgrind --tool=callgrind`` (``sim_duration=0.5`` and the file's), and twice
+under cProfile: instructions and Python calls per device tick between the two
+(start-up, set-up and teardown cancel out). Instruction counts hardly move with
+the machine's load, so they compare two versions of the code on a shared
+machine, where the wall and CPU times do not.
+
+``--split RAW``: the same shares from a sampling profile instead, which does not inflate every call as cProfile
+does: the main thread's samples inside the scheduler loop of a ``py-spy record -f raw`` file of an in-process run
+(``py-spy record -r 1000 -f raw -o RAW -- python benchmarks/bench_inproc.py --one-run DIR``, from the
+repository), each counted to its innermost frame a share names; ``--us-per-tick`` turns the shares into µs.
+
 Every process it starts it stops (the launcher does, by pid); the temp dir is
 removed unless ``--keep``.
 """
@@ -32,9 +44,11 @@ import io
 import json
 import os
 import pstats
+import re
 import resource
 import shutil
 import statistics
+import subprocess
 import sys
 import tempfile
 import time
@@ -47,22 +61,33 @@ from passive_haptics.graph.launch import load_launch, parse_overrides  # noqa: E
 from passive_haptics.graph.launcher import Launcher  # noqa: E402
 
 EXECUTORS = {"processes": Launcher, "inproc": InprocLauncher}
-# where the profiled time goes, by the project file a function is in (numpy and builtins: their nearest
-# project caller's): the first matching prefix of the path relative to the repository names the share
+# where the profiled time goes, by the project file (and function) a function is in (numpy and builtins: their
+# nearest project caller's): the first matching (path prefix, function name prefix) of the path relative to the
+# repository names the share; the split per device tick of docs/performance.md
 SHARES = (
-    ("passive_haptics/device/", "device physics, sensors, hand"),
-    ("nodes/sim_device.py", "device physics, sensors, hand"),
-    ("nodes/planner.py", "planner: contact, force approximation"),
-    ("passive_haptics/mechanism/", "planner: contact, force approximation"),
-    ("passive_haptics/environment/", "planner: contact, force approximation"),
-    ("passive_haptics/parameters.py", "planner: contact, force approximation"),
-    ("nodes/brake.py", "brake node, watchdog, calibration"),
-    ("nodes/wall.py", "wall node (scene)"),
-    ("messages/", "messages: make, validate, encode, decode"),
-    ("passive_haptics/graph/bus.py", "messages: make, validate, encode, decode"),
-    ("nodes/logger.py", "logger: framing check, MCAP write"),
-    ("passive_haptics/records/", "logger: framing check, MCAP write"),
-    ("passive_haptics/graph/", "runtime: dispatch, timers, scheduler, handover"),
+    ("messages/schema.py", "encode", "encode (msgpack)"),
+    ("messages/schema.py", "decode", "decode and validate on receipt"),
+    ("messages/schema.py", "validate", "validate (generated check)"),
+    ("<string>", "fast", "validate (generated check)"),
+    ("messages/", "", "make (message bodies)"),
+    ("passive_haptics/graph/bus.py", "", "publish: header, stamp, size"),
+    ("passive_haptics/device/brakes.py", "", "brake node, watchdog, calibration"),
+    ("nodes/brake.py", "", "brake node, watchdog, calibration"),
+    ("passive_haptics/device/", "", "device physics, sensors, hand"),
+    ("nodes/sim_device.py", "", "device node: samples, truth, events"),
+    ("passive_haptics/parameters.py", "", "device node: samples, truth, events"),
+    ("passive_haptics/environment/", "", "contact (scene, Eq. 1)"),
+    ("nodes/planner.py", "", "planner: plan, guard, diagnostics"),
+    ("passive_haptics/mechanism/", "", "planner: plan, guard, diagnostics"),
+    ("nodes/wall.py", "", "wall node (scene)"),
+    ("nodes/logger.py", "", "logger: framing check, MCAP write"),
+    ("passive_haptics/records/", "", "logger: framing check, MCAP write"),
+    ("passive_haptics/graph/clock.py", "", "timers and pacing (simulated time)"),
+    ("passive_haptics/graph/node.py", "_run_timers", "timers and pacing (simulated time)"),
+    ("passive_haptics/graph/node.py", "due", "timers and pacing (simulated time)"),
+    ("passive_haptics/graph/inproc.py", "_loop", "timers and pacing (simulated time)"),
+    ("passive_haptics/graph/inproc.py", "_timers", "timers and pacing (simulated time)"),
+    ("passive_haptics/graph/", "", "runtime: delivery, dispatch, handover"),
 )
 
 
@@ -115,16 +140,91 @@ def profile_run(launch: str, overrides: dict, tmp: str, sim_s: float, rate_hz: f
     return {"ticks": ticks, "us_per_tick": total / ticks * 1e6, "shares_us_per_tick": per_tick, "table": out.getvalue()}
 
 
+def one_inproc_run(launch: str, overrides: dict, run_dir: str, calls: bool = False) -> int:
+    """One in-process run with the logger, no report (what ``--instructions`` measures); Python calls when asked."""
+    desc = description(launch, overrides, run_dir, True)
+    prof = cProfile.Profile() if calls else None
+    if prof is not None:
+        prof.enable()
+    code = InprocLauncher(desc, run_dir, quiet=True, console=False).run()
+    if prof is None:
+        return code
+    prof.disable()
+    return sum(v[1] for v in pstats.Stats(prof).stats.values())  # primitive and recursive calls alike
+
+
+def instructions(launch: str, overrides: dict, arguments: list[str], tmp: str, sim_s: float, rate_hz: float) -> dict:
+    """Instructions (callgrind) and Python calls (cProfile) per device tick between sim_duration=0.5 and sim_s."""
+    short_s = 0.5
+    if not sim_s > short_s:
+        sys.exit(f"--instructions needs sim_duration > {short_s} s")
+    counts: dict[float, dict] = {}
+    for s in (short_s, sim_s):
+        out = os.path.join(tmp, f"callgrind.{s:g}.out")
+        cmd = ["valgrind", "--tool=callgrind", f"--callgrind-out-file={out}", sys.executable, os.path.abspath(__file__),
+               "--launch", launch, "--one-run", os.path.join(tmp, f"callgrind-{s:g}"), *arguments, f"sim_duration={s:g}"]
+        proc = subprocess.run(cmd, capture_output=True, text=True)
+        if proc.returncode != 0:
+            sys.exit(f"valgrind run failed ({proc.returncode}):\n{proc.stderr[-2000:]}")
+        with open(out) as fh:
+            total = next(int(line.split()[1]) for line in fh if line.startswith(("summary:", "totals:")))
+        calls = one_inproc_run(launch, {**overrides, "sim_duration": f"{s:g}"}, os.path.join(tmp, f"calls-{s:g}"), calls=True)
+        counts[s] = {"instructions": total, "python_calls": calls}
+    ticks = (sim_s - short_s) * rate_hz
+    return {"ticks": ticks, "from_s": short_s, "to_s": sim_s,
+            "instructions_per_tick": (counts[sim_s]["instructions"] - counts[short_s]["instructions"]) / ticks,
+            "python_calls_per_tick": (counts[sim_s]["python_calls"] - counts[short_s]["python_calls"]) / ticks}
+
+
+def _share_named(path: str, name: str) -> str | None:
+    """The share of a function ``name`` (unqualified) in ``path`` (relative to the repository), None outside them."""
+    for prefix, start, share in SHARES:
+        if path.startswith(prefix) and name.startswith(start):
+            return share
+    return None
+
+
 def _share_of(func, callers, table, depth: int = 0) -> str:
     """The share a function's own time counts in: its file's, or (outside the project) its main caller's."""
-    path = os.path.relpath(func[0], REPO) if func[0].startswith(REPO) else ""
-    for prefix, share in SHARES:
-        if path.startswith(prefix):
-            return share
+    path = (os.path.relpath(func[0], REPO) if func[0].startswith(REPO)
+            else "<string>" if func[0] == "<string>" and func[2] == "fast" else "")  # the generated check
+    share = _share_named(path, func[2])
+    if share is not None:
+        return share
     if path or not callers or depth > 8:
         return "other (start-up, imports, threads)"
     caller = max(callers, key=lambda c: callers[c][3])  # the caller that spent the most time in it
     return _share_of(caller, table.get(caller, (0, 0, 0, 0, {}))[4], table, depth + 1)
+
+
+_FRAME = re.compile(r"^(?P<name>.*) \((?P<path>.*):\d+\)$")
+
+
+def split_of_samples(raw: str) -> tuple[dict[str, float], int]:
+    """(share -> fraction, samples) of a py-spy raw file's samples in the in-process scheduler's loop."""
+    counts: dict[str, int] = {}
+    total = 0
+    with open(raw) as fh:
+        for line in fh:
+            stack, _, n = line.rstrip("\n").rpartition(" ")
+            if "InprocLauncher._loop" not in stack:
+                continue  # start-up, teardown, the log writer's thread
+            total += int(n)
+            share = "other"
+            for frame in reversed(stack.split(";")):
+                m = _FRAME.match(frame)
+                if m is None:
+                    continue
+                path = m["path"]
+                path = os.path.relpath(path, REPO) if path.startswith(REPO) else path
+                found = _share_named(path, m["name"].rsplit(".", 1)[-1]) if not path.startswith("/") else None
+                if found is not None:
+                    share = found
+                    break
+            counts[share] = counts.get(share, 0) + int(n)
+    if not total:
+        sys.exit(f"{raw}: no samples inside InprocLauncher._loop (record an in-process run: --one-run)")
+    return {k: v / total for k, v in sorted(counts.items(), key=lambda kv: -kv[1])}, total
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -134,15 +234,44 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--repeat", type=int, default=1, help="runs per configuration (medians reported)")
     ap.add_argument("--profile", action="store_true", help="profile one in-process run (logger on)")
     ap.add_argument("--top", type=int, default=25, help="functions shown by --profile")
+    ap.add_argument("--instructions", action="store_true",
+                    help="instructions (callgrind) and Python calls per device tick of the in-process run, logger on")
+    ap.add_argument("--one-run", metavar="RUN_DIR", help="one in-process run with the logger into RUN_DIR, nothing "
+                    "printed (what --instructions runs under valgrind; what to record for --split)")
+    ap.add_argument("--split", metavar="RAW", help="the shares of a py-spy raw profile of an in-process run")
+    ap.add_argument("--us-per-tick", type=float, help="with --split: CPU µs per device tick, to print the shares in µs")
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--keep", action="store_true", help="keep the run directories")
     a = ap.parse_args(argv)
     overrides = {"seed": "3", **parse_overrides(a.arguments), "clock": "lockstep"}
+    if a.one_run:
+        return one_inproc_run(a.launch, overrides, a.one_run)
+    if a.split:
+        shares, samples = split_of_samples(a.split)
+        if a.json:
+            print(json.dumps({"samples": samples, "shares": shares, "us_per_tick": a.us_per_tick}, indent=1))
+            return 0
+        print(f"{samples} samples in the scheduler's loop, by share" + (f" (of {a.us_per_tick:g} µs per tick)" if a.us_per_tick else ""))
+        for share, f in shares.items():
+            print(f"  {share:<48} {100 * f:5.1f} %" + (f" {f * a.us_per_tick:6.1f} µs" if a.us_per_tick else ""))
+        return 0
     probe = load_launch(a.launch, overrides)
     sim_s, rate_hz = float(probe.args.get("sim_duration", 0.0)), probe.rate_hz
     if not sim_s > 0:
         sys.exit("the launch file must stop itself: give sim_duration=SECONDS")
     tmp = tempfile.mkdtemp(prefix="phd-bench-inproc-")
+    if a.instructions:
+        try:
+            counted = instructions(a.launch, overrides, a.arguments, tmp, sim_s, rate_hz)
+        finally:
+            shutil.rmtree(tmp, ignore_errors=True)
+        if a.json:
+            print(json.dumps(counted, indent=1))
+        else:
+            print(f"in-process, logger on, between {counted['from_s']:g} s and {counted['to_s']:g} s simulated "
+                  f"({counted['ticks']:.0f} ticks): {counted['instructions_per_tick']:,.0f} instructions and "
+                  f"{counted['python_calls_per_tick']:.0f} Python calls per device tick")
+        return 0
     walls: dict[tuple, list[float]] = {}
     cpus: dict[tuple, list[float]] = {}
     try:
