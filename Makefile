@@ -25,7 +25,7 @@ demo: $(STAMP)
 	$(BIN)/phd launch launch/virtual_wall.toml
 
 test: $(TSTAMP)
-	$(BIN)/python -m pytest -q -n 2 --dist loadfile  # one worker per core; a test file stays on one worker
+	$(BIN)/python -m pytest -q -n 2 --dist loadfile --no-loadscope-reorder  # one worker per core; a test file stays on one worker, the slowest files first (tests/conftest.py)
 
 # the property tests on fresh random examples (CI runs a fixed sequence of them)
 explore: $(TSTAMP)

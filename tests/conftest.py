@@ -14,3 +14,20 @@ settings.register_profile("explore", derandomize=False, print_blob=True)
 settings.register_profile("mutate", derandomize=True, database=None,
                           phases=[Phase.explicit, Phase.reuse, Phase.generate])
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "fixed"))
+
+# `make test` hands whole files to two workers (--dist loadfile --no-loadscope-reorder) in the order collected:
+# the longest first, so that no long file starts last while the other worker has nothing left (longest
+# processing time first). These are the slowest files, longest first, as measured with --durations; the others
+# follow them in their usual order. A file much slower than the last one named here belongs in this list.
+SLOWEST_FIRST = (
+    "test_can_process.py", "test_virtual_wall_process.py", "test_replan_process.py", "test_sweep.py",
+    "test_graph_process.py", "test_packaging.py", "test_logger_load_process.py", "test_designs_process.py",
+    "test_inproc.py", "test_faults_processes.py", "test_replay_process.py", "test_can_codec.py",
+    "test_foxglove_process.py", "test_topic_pub_curve.py", "test_cli_habits.py", "test_brake_supervision_process.py",
+    "test_launch_errors.py", "test_mcaplog.py", "test_device_dynamics.py",
+)
+
+
+def pytest_collection_modifyitems(items):
+    rank = {name: i for i, name in enumerate(SLOWEST_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(SLOWEST_FIRST)))  # stable: a file's tests in order
