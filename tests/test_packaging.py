@@ -123,8 +123,10 @@ def test_the_wheel_runs_the_experiments_from_a_fresh_environment(tmp_path):
     sh(sys.executable, "-m", "pip", "wheel", REPO, "--no-deps", "-q", "-w", str(wheels))
     (wheel,) = wheels.glob("passive_haptics-*.whl")
     assert wheel.name.startswith(f"passive_haptics-{passive_haptics.__version__}-")
-    sh(sys.executable, "-m", "venv", venv)
-    sh(_venv_bin(venv, "python"), "-m", "pip", "install", "-q", str(wheel))
+    # this pip installs into the new environment (--python): no pip of its own (ensurepip) and no .pyc compiled
+    # ahead for every file of every dependency (the modules a run imports compile on first use, as in any venv)
+    sh(sys.executable, "-m", "venv", "--without-pip", venv)
+    sh(sys.executable, "-m", "pip", "--python", _venv_bin(venv, "python"), "install", "-q", "--no-compile", str(wheel))
     phd = _venv_bin(venv, "phd")
     # the package comes from the environment, not from the checkout
     where = sh(_venv_bin(venv, "python"), "-c", "import passive_haptics.launch as l; print(l.__file__)").stdout
