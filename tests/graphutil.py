@@ -60,17 +60,29 @@ def phd_here(*args: str) -> subprocess.CompletedProcess:
 
 def run_inproc(launch_file: str, run_dir: str, *arguments: str) -> tuple[int, str]:
     """A graph run in this process (the in-process executor) without its post-run report: (exit code, stdout)."""
+    return run_here(launch_file, run_dir, *arguments, inproc=True)
+
+
+def run_processes(launch_file: str, run_dir: str, *arguments: str) -> tuple[int, str]:
+    """A graph run to its end with one process per node, launched from this process (the launcher `phd launch`
+    builds) without its post-run report (a `phd report` child the tests that read the log do not need):
+    (exit code, stdout)."""
+    return run_here(launch_file, run_dir, *arguments, inproc=False)
+
+
+def run_here(launch_file: str, run_dir: str, *arguments: str, inproc: bool) -> tuple[int, str]:
     import contextlib
     import io
 
     from passive_haptics.graph.inproc import InprocLauncher
     from passive_haptics.graph.launch import load_launch, parse_overrides
+    from passive_haptics.graph.launcher import Launcher
 
     desc = load_launch(launch_file, parse_overrides(list(arguments)), run_dir=run_dir)
     desc.post_run = []
     out = io.StringIO()
     with contextlib.redirect_stdout(out):
-        code = InprocLauncher(desc, run_dir).run()
+        code = (InprocLauncher if inproc else Launcher)(desc, run_dir).run()
     return code, out.getvalue()
 
 

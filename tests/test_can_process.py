@@ -8,7 +8,7 @@ import can
 import numpy as np
 import pytest
 
-from graphutil import REPO, Graph, member_bus, node_status, run_inproc
+from graphutil import REPO, Graph, member_bus, node_status, run_inproc, run_processes
 from passive_haptics.can import DEFAULT_DBC, read_frames
 from passive_haptics.records.report import load_run, run_summary
 
@@ -17,10 +17,10 @@ pytestmark = pytest.mark.process
 VIRTUAL_WALL = os.path.join(REPO, "launch", "virtual_wall.toml")
 
 
-def run_graph(run_dir, *args, timeout=240):
-    with Graph(VIRTUAL_WALL, run_dir, *args) as g:
-        code, out, err = g.wait(timeout=timeout)
-    assert code == 0, f"{out}\n{err}"
+def run_graph(run_dir, *args):
+    """One run to its end, one process per node (without the post-run report: the tests read the log)."""
+    code, out = run_processes(VIRTUAL_WALL, run_dir, *args)
+    assert code == 0, out
     run = load_run(run_dir)
     return run, run_summary(run_dir, run)
 

@@ -12,7 +12,7 @@ import os
 import numpy as np
 import pytest
 
-from graphutil import REPO, Graph, run_inproc
+from graphutil import REPO, run_inproc, run_processes
 from passive_haptics.device.designs import design
 from passive_haptics.mechanism import forward_kinematics, joint_angles
 from passive_haptics.records.report import load_run
@@ -42,9 +42,8 @@ def run_of(tmp_path_factory, name, experiment, device="sim"):
             code, out = run_inproc(launch, run_dir, *args)
             assert code == 0, out
         else:  # CAN as on the device: one process per node
-            with Graph(launch, run_dir, *args) as g:
-                code, out, err = g.wait(timeout=300)
-            assert code == 0, f"{out}\n{err}"
+            code, out = run_processes(launch, run_dir, *args)  # (no post-run report: the log is read)
+            assert code == 0, out
         _runs[key] = load_run(run_dir)
     return _runs[key]
 

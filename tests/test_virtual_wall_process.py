@@ -14,7 +14,7 @@ import signal
 import numpy as np
 import pytest
 
-from graphutil import REPO, Graph, first_message, run_inproc
+from graphutil import REPO, Graph, first_message, run_inproc, run_processes
 from passive_haptics.messages import BrakeStatus
 from passive_haptics.records.mcaplog import LogReader
 from passive_haptics.records.report import load_run, run_summary
@@ -27,10 +27,10 @@ WALL_CORNER = os.path.join(REPO, "launch", "wall_corner.toml")
 
 
 def run_graph(launch, run_dir, *args, timeout=180, inproc=True, report=False):
-    """One run; in one process and in this one unless ``report`` (``phd launch --inproc``: its report printed)
-    or not ``inproc`` (one process per node)."""
-    if inproc and not report:
-        code, out = run_inproc(launch, run_dir, *args)
+    """One run launched from this process without its post-run report, in this process unless not ``inproc``
+    (one process per node); or with ``report``, ``phd launch`` (``--inproc`` or not): its report printed."""
+    if not report:
+        code, out = (run_inproc if inproc else run_processes)(launch, run_dir, *args)
         assert code == 0, out
         run = load_run(run_dir)
         return run, run_summary(run_dir, run), out
