@@ -60,43 +60,50 @@ def test_completion_prints_a_script_that_completes_commands_and_options(capsys):
     assert "completion" in complete("phd", "c")
 
 
-def _console_output(tmp_path, env: dict) -> bytes:
-    """What `phd launch demo` prints on a terminal (a pty) with ``env``."""
-    pid, fd = pty.fork()
-    if pid == 0:  # the child: phd on the pty
-        os.chdir(REPO)
-        os.execve(sys.executable, [sys.executable, "-m", "passive_haptics.cli", "launch", "demo", "duration=2.5",
-                                   "--run-dir", str(tmp_path / "run")],
-                  {**{k: v for k, v in os.environ.items() if k not in ("NO_COLOR", "TERM")}, **env})
-    out = b""
+def _console_outputs(tmp_path, envs: list[dict]) -> list[bytes]:
+    """What `phd launch demo` prints on a terminal (a pty) with each of ``envs``: the runs side by side (each a
+    realtime run of 2.5 s that mostly waits), every pty read until its child closes it."""
+    children = []  # (pid, fd)
+    for i, env in enumerate(envs):
+        pid, fd = pty.fork()
+        if pid == 0:  # the child: phd on the pty
+            os.chdir(REPO)
+            os.execve(sys.executable, [sys.executable, "-m", "passive_haptics.cli", "launch", "demo", "duration=2.5",
+                                       "--run-dir", str(tmp_path / f"run{i}")],
+                      {**{k: v for k, v in os.environ.items() if k not in ("NO_COLOR", "TERM")}, **env})
+        children.append((pid, fd))
+    out = {fd: b"" for _, fd in children}
+    open_fds = set(out)
     end = time.monotonic() + 90
     try:
-        while time.monotonic() < end:
-            if select.select([fd], [], [], 1.0)[0]:
+        while open_fds and time.monotonic() < end:
+            for fd in select.select(list(open_fds), [], [], 1.0)[0]:
                 try:
                     chunk = os.read(fd, 65536)
                 except OSError:  # the child closed the pty
-                    break
-                if not chunk:
-                    break
-                out += chunk
+                    chunk = b""
+                if chunk:
+                    out[fd] += chunk
+                else:
+                    open_fds.discard(fd)
     finally:
-        done, status = os.waitpid(pid, os.WNOHANG)
-        if not done:
-            os.kill(pid, 9)
-            os.waitpid(pid, 0)
-        os.close(fd)
-    assert b"[launch] stopped" in out, out[-2000:]
-    return out
+        for pid, fd in children:
+            done, status = os.waitpid(pid, os.WNOHANG)
+            if not done:
+                os.kill(pid, 9)
+                os.waitpid(pid, 0)
+            os.close(fd)
+    for _, fd in children:
+        assert b"[launch] stopped" in out[fd], out[fd][-2000:]
+    return [out[fd] for _, fd in children]
 
 
 @pytest.mark.process
 def test_the_live_console_on_a_terminal_honours_no_color_and_term_dumb(tmp_path):
-    coloured = _console_output(tmp_path / "a", {"TERM": "xterm"})
+    coloured, plain, dumb = _console_outputs(tmp_path, [{"TERM": "xterm"}, {"TERM": "xterm", "NO_COLOR": "1"},
+                                                        {"TERM": "dumb"}])
     assert SGR_COLOUR.search(coloured) and b"F\x1b[J" in coloured  # coloured states, redrawn lines
-    plain = _console_output(tmp_path / "b", {"TERM": "xterm", "NO_COLOR": "1"})
     assert b"running" in plain and b"F\x1b[J" in plain and not SGR_COLOUR.search(plain)
-    dumb = _console_output(tmp_path / "c", {"TERM": "dumb"})
     assert b"\x1b" not in dumb and b"[launch] graph started" in dumb
 
 
