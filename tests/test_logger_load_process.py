@@ -69,6 +69,10 @@ def test_a_logger_stopped_for_10_s_under_load_loses_nothing(tmp_path):
             g.wait_running(timeout=60)
             wait_for(lambda: live_count(log, "joint_state") >= 200, timeout=60, interval=0.2, what="the logger recording")
             stall(g.node_pid("logger"), 10.0)
+            # the load lasts the whole run; the post-run report after it (the manifest says stopped) needs none
+            wait_for(lambda: (g.manifest() or {}).get("state") == "stopped", timeout=180, interval=0.2,
+                     what="the graph stopped")
+            stop_burners(hogs)
             code, out, err = g.wait(timeout=180)
     finally:
         stop_burners(hogs)
