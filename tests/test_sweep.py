@@ -124,8 +124,8 @@ def test_a_dask_cluster_gives_the_same_rows(tmp_path):
                                            "--no-dashboard", "--local-directory", str(tmp_path / "workers")],
                                           stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=str(tmp_path)))
         args = [VIRTUAL_WALL, "stiffness=2000,4000", *SHORT, "--json"]
+        assert phd_main(["sweep", *args, "--out", str(tmp_path / "local")]) == 0  # while the cluster starts
         assert phd_main(["sweep", *args, "--scheduler", f"tcp://127.0.0.1:{port}", "--out", str(tmp_path / "dask")]) == 0
-        assert phd_main(["sweep", *args, "--out", str(tmp_path / "local")]) == 0
         remote = json.load(open(tmp_path / "dask" / "results.json"))
         local = json.load(open(tmp_path / "local" / "results.json"))
         keys = [k for k in sw.FIGURES if "sensing" not in k]
