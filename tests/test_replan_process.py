@@ -8,7 +8,7 @@ import shlex
 
 import pytest
 
-from graphutil import REPO, phd
+from graphutil import REPO, phd, phd_here
 from passive_haptics.records.compare import compare_logs
 from passive_haptics.records.mcaplog import LogReader
 from passive_haptics.records.report import run_summary
@@ -44,7 +44,8 @@ def example(tmp_path_factory):
     outputs = []
     for args, shown in worked_example():
         args = [a.replace("runs/", runs + "/", 1) if a.startswith("runs/") else a for a in args]
-        r = phd(*args, timeout=180)
+        # the graphs as processes (phd launch, phd replay); phd log diff, which starts none, by the CLI in this process
+        r = phd_here(*args) if args[0] == "log" else phd(*args, timeout=180)
         outputs.append((args, shown, r))
     return runs, outputs
 
