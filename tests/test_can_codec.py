@@ -148,8 +148,7 @@ def test_counters_wrap_at_16_in_every_frame(codec):
 
 @settings(max_examples=200, deadline=None)
 @given(tau=st.floats(-32.767, 32.767), amps=st.floats(0.0, 65.535), counts=st.integers(-(2**31), 2**31 - 1))
-def test_in_range_values_round_trip_within_half_an_lsb(tau, amps, counts):
-    codec = DeviceCodec()
+def test_in_range_values_round_trip_within_half_an_lsb(codec, tau, amps, counts):  # one codec: each parses the DBC
     assert codec.decode(codec.torque_frame(1, tau, 0)).values["tau_h"] == pytest.approx(tau, abs=0.0005 + 1e-12)
     assert codec.decode(codec.brake_command_frame(0, amps, True, 0)).values["current"] == pytest.approx(
         amps, abs=0.0005 + 1e-12)
