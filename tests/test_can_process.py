@@ -1,6 +1,7 @@
 """The CAN back-end as real processes: a python-can-remote server sharing a `virtual` bus on 127.0.0.1,
 the device emulator playing the boards, can_sensing and the brake node on that bus."""
 
+import json
 import math
 import os
 
@@ -182,10 +183,10 @@ def test_the_bus_served_by_the_emulator_gives_the_same_run_as_a_bus_server_proce
 
     *_, separate = sim_and_can
     inside = str(tmp_path / "inside")
-    with Graph(VIRTUAL_WALL, inside, "device=can", "clock=lockstep", "seed=2", "bus_in_emulator=true") as g:
-        code, out, err = g.wait(timeout=240)
-        manifest = g.manifest()
-    assert code == 0, f"{out}\n{err}"
+    code, out = run_processes(VIRTUAL_WALL, inside, "device=can", "clock=lockstep", "seed=2", "bus_in_emulator=true")
+    assert code == 0, out
+    with open(os.path.join(inside, "graph.json")) as fh:
+        manifest = json.load(fh)
     assert "required node device_emulator exited with code 0" in out
     assert "can_server" not in {n["name"] for n in manifest["nodes"]}
     assert all(n["exit_codes"] == [0] for n in manifest["nodes"]), manifest["nodes"]
