@@ -338,7 +338,7 @@ def test_node_that_cannot_start_fails_the_launch(tmp_path):
 def test_required_executable_exit_codes(tmp_path):
     """A required node ending with 0 ends the graph with 0 (the simulated device at the end of its
     sim_duration); with an error code, the launch fails."""
-    def run(code: int, name: str):
+    def graph(code: int, name: str) -> Graph:
         launch = write(str(tmp_path / f"{name}.toml"), f"""
             [[node]]
             name = "source"
@@ -350,12 +350,13 @@ def test_required_executable_exit_codes(tmp_path):
             exec = ["python3", "-c", "import time, sys; time.sleep(1.0); sys.exit({code})"]
             required = true
         """)
-        with Graph(launch, str(tmp_path / name)) as g:
-            return g.wait(timeout=60)
+        return Graph(launch, str(tmp_path / name))
 
-    code, out, err = run(0, "ok")
+    with graph(0, "ok") as ok, graph(4, "fails") as fails:  # the two graphs side by side
+        ok_result, fails_result = ok.wait(timeout=60), fails.wait(timeout=60)
+    code, out, err = ok_result
     assert code == 0 and "required node device exited with code 0" in out, (out, err)
-    code, out, err = run(4, "fails")
+    code, out, err = fails_result
     assert code == 1 and "required node device exited with code 4" in out, (out, err)
 
 
