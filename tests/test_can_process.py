@@ -1,6 +1,7 @@
 """The CAN back-end as real processes: a python-can-remote server sharing a `virtual` bus on 127.0.0.1,
 the device emulator playing the boards, can_sensing and the brake node on that bus."""
 
+import json
 import math
 import os
 
@@ -8,7 +9,7 @@ import can
 import numpy as np
 import pytest
 
-from graphutil import REPO, Graph, member_bus, node_status, run_inproc
+from graphutil import REPO, Graph, member_bus, node_status, run_inproc, run_processes
 from passive_haptics.can import DEFAULT_DBC, read_frames
 from passive_haptics.records.report import load_run, run_summary
 
@@ -17,10 +18,10 @@ pytestmark = pytest.mark.process
 VIRTUAL_WALL = os.path.join(REPO, "launch", "virtual_wall.toml")
 
 
-def run_graph(run_dir, *args, timeout=240):
-    with Graph(VIRTUAL_WALL, run_dir, *args) as g:
-        code, out, err = g.wait(timeout=timeout)
-    assert code == 0, f"{out}\n{err}"
+def run_graph(run_dir, *args):
+    """One run to its end, one process per node (without the post-run report: the tests read the log)."""
+    code, out = run_processes(VIRTUAL_WALL, run_dir, *args)
+    assert code == 0, out
     run = load_run(run_dir)
     return run, run_summary(run_dir, run)
 
@@ -182,10 +183,10 @@ def test_the_bus_served_by_the_emulator_gives_the_same_run_as_a_bus_server_proce
 
     *_, separate = sim_and_can
     inside = str(tmp_path / "inside")
-    with Graph(VIRTUAL_WALL, inside, "device=can", "clock=lockstep", "seed=2", "bus_in_emulator=true") as g:
-        code, out, err = g.wait(timeout=240)
-        manifest = g.manifest()
-    assert code == 0, f"{out}\n{err}"
+    code, out = run_processes(VIRTUAL_WALL, inside, "device=can", "clock=lockstep", "seed=2", "bus_in_emulator=true")
+    assert code == 0, out
+    with open(os.path.join(inside, "graph.json")) as fh:
+        manifest = json.load(fh)
     assert "required node device_emulator exited with code 0" in out
     assert "can_server" not in {n["name"] for n in manifest["nodes"]}
     assert all(n["exit_codes"] == [0] for n in manifest["nodes"]), manifest["nodes"]
