@@ -100,10 +100,10 @@ HOPS_2 = (("device→planner", "joint_state", "brake_command"), ("planner→brak
 # our kinds: name -> (launch arguments, hops on the critical path)
 OURS = {"ours": (["contact=planner"], HOPS_2), "ours-3hop": (["contact=wall"], HOPS),
         "ours-viz": (["contact=planner", "viz=foxglove"], HOPS_2),
-        "ours-anycpu": (["contact=planner", "loop_cpus="], HOPS_2)}
-LOOPS = {"planner": "ours", "wall": "ours-3hop", "viz": "ours-viz", "anycpu": "ours-anycpu"}
-# where the raw chain's processes run: like our loop (launch files: loop_cpus = "last"), or on any CPU
-RAW_PLACEMENTS = {"last": "raw", "any": "raw-anycpu"}
+        "ours-pinned": (["contact=planner", "loop_cpus=last"], HOPS_2)}
+LOOPS = {"planner": "ours", "wall": "ours-3hop", "viz": "ours-viz", "pinned": "ours-pinned"}
+# where the raw chain's processes run: any CPU, as our loop by default, or all on the last CPU (loop_cpus=last)
+RAW_PLACEMENTS = {"any": "raw", "last": "raw-pinned"}
 # The raw chain: our graph's per-tick wiring. name -> (published topic(s), subscribed topics, trigger topic)
 RAW_RELAYS = {
     "wall": ("wall_contact", ("joint_state",), "joint_state"),
@@ -440,8 +440,8 @@ def read_record(path: str) -> dict:
             for t in CONTROL}
 
 
-def run_raw(rate_hz: float, seconds: float, templates: dict, tmp: str, tag: str, placement: str = "last") -> tuple[dict, dict]:
-    """One run of the raw chain (``placement``: "last", every process on the last CPU as our loop runs, or "any");
+def run_raw(rate_hz: float, seconds: float, templates: dict, tmp: str, tag: str, placement: str = "any") -> tuple[dict, dict]:
+    """One run of the raw chain (``placement``: "any" CPU, or "last": every process on the last CPU, as loop_cpus=last);
     (columns of the control topics, CPU per process)."""
     d = os.path.join(tmp, f"raw-{placement}-{tag}")
     os.makedirs(d)
@@ -641,10 +641,11 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=1, help="runs of each kind per rate, interleaved ours, raw, ours, ...")
     ap.add_argument("--loops", default="planner,wall", help="our loops to run: planner (two hops, the default loop), "
                     "wall (the three-hop loop, contact=wall), viz (the default loop with the Foxglove bridge and a "
-                    "viewer subscribed to every channel); comma-separated (default planner,wall)")
-    ap.add_argument("--raw", default="last", help="where the raw chain runs: last (every process on the last CPU, as "
-                    "the launch files put our loop: the chain compared with ours), any (any CPU: raw-anycpu); "
-                    "comma-separated for both (default last)")
+                    "viewer subscribed to every channel), pinned (the default loop on the last CPU, loop_cpus=last); "
+                    "comma-separated (default planner,wall)")
+    ap.add_argument("--raw", default="any", help="where the raw chain runs: any (any CPU, as our loop by default: the "
+                    "chain compared with ours), last (every process on the last CPU, as loop_cpus=last puts ours: "
+                    "raw-pinned); comma-separated for both (default any)")
     ap.add_argument("--json", action="store_true", help="print the figures as JSON")
     ap.add_argument("--keep", action="store_true", help="keep the temp dir (run dirs, logs, raw records)")
     ap.add_argument("--designs", default="3link,cvt:2", help="designs run beside the 2-link at 1 kHz, ours only, in the same "
@@ -700,7 +701,7 @@ def main() -> None:
         else:
             designs[kind] = pool(rs)
     for row in table.values():
-        o, w = row[kinds[0]]["sensing_to_brake"], (row.get("raw") or row["raw-anycpu"])["sensing_to_brake"]
+        o, w = row[kinds[0]]["sensing_to_brake"], (row.get("raw") or row["raw-pinned"])["sensing_to_brake"]
         row["ratio_p50"] = o["p50_us"] / w["p50_us"]
         row["ratio_p99"] = o["p99_us"] / w["p99_us"]
     tgts = targets(table)

@@ -98,10 +98,11 @@ def allowed_cpus(pid: int) -> set[int]:
 
 @pytest.mark.process
 def test_a_realtime_run_puts_every_thread_of_each_node_where_the_launch_file_says(tmp_path):
-    """virtual_wall on the realtime clock: the 1 kHz chain on the last CPU (graph.json says so, and so does the
-    kernel for each of their threads), the logger on any; device=can would put the emulated device on the first."""
+    """virtual_wall on the realtime clock with loop_cpus=last: the 1 kHz chain on the last CPU (graph.json says
+    so, and so does the kernel for each of their threads), the logger on any; device=can would put the emulated
+    device on the first."""
     with Graph(os.path.join(REPO, "launch", "virtual_wall.toml"), str(tmp_path / "run"), "clock=realtime",
-               "sim_duration=60") as g:
+               "sim_duration=60", "loop_cpus=last") as g:
         m = g.wait_running()
         nodes = {n["name"]: n for n in m["nodes"]}
         assert {n: v["cpus"] for n, v in nodes.items()} == {**{n: [AVAIL[-1]] for n in nodes}, "logger": []}
