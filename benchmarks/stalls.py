@@ -66,6 +66,9 @@ class StallProbe(CpuSampler):
         self.sched: dict[str, list[tuple[int, int, int]]] = {}  # node: (t_ns, ran_ns, waited_ns)
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
+        self._t = np.zeros(0, dtype=np.int64)
+        self._s = np.zeros((0, 0), dtype=np.int64)
+        self._sched: dict[str, np.ndarray] = {}
 
     def sample(self, pids: dict[str, int]) -> None:
         super().sample(pids)
@@ -89,25 +92,27 @@ class StallProbe(CpuSampler):
         self._stop.set()
         if self._thread is not None:
             self._thread.join(timeout=2)
+        # the samples as arrays once: every explained release and random instant looks them up
+        self._t = np.asarray(self.t_ns, dtype=np.int64)
+        self._s = np.asarray(self.steal, dtype=np.int64).reshape(len(self.t_ns), -1)
+        self._sched = {n: np.asarray(rows, dtype=np.int64).reshape(-1, 3) for n, rows in self.sched.items()}
 
-    def _delta(self, rows: list, t0: int, t1: int) -> tuple[int, int] | None:
-        """(ran, waited) ns of a node between the samples nearest before t0 and after t1."""
-        if not rows:
+    def delta(self, node: str, t0: int, t1: int) -> tuple[int, int] | None:
+        """(ran, waited) ns of a node between the samples nearest before t0 and after t1 (after :meth:`stop`)."""
+        rows = self._sched.get(node)
+        if rows is None or not len(rows):
             return None
-        t = np.fromiter((r[0] for r in rows), dtype=np.int64, count=len(rows))
-        i = max(int(np.searchsorted(t, t0)) - 1, 0)
-        j = min(int(np.searchsorted(t, t1)), len(rows) - 1)
-        return rows[j][1] - rows[i][1], rows[j][2] - rows[i][2]
+        i = max(int(np.searchsorted(rows[:, 0], t0)) - 1, 0)
+        j = min(int(np.searchsorted(rows[:, 0], t1)), len(rows) - 1)
+        return int(rows[j, 1] - rows[i, 1]), int(rows[j, 2] - rows[i, 2])
 
     def steal_ticks(self, t0: int, t1: int) -> int:
-        """Steal ticks (10 ms each) accounted on any CPU between t0 and t1."""
-        if len(self.t_ns) < 2:
+        """Steal ticks (10 ms each) accounted on any CPU between t0 and t1 (after :meth:`stop`)."""
+        if len(self._t) < 2:
             return 0
-        t = np.asarray(self.t_ns, dtype=np.int64)
-        s = np.asarray(self.steal, dtype=np.int64)
-        i = max(int(np.searchsorted(t, t0)) - 1, 0)
-        j = min(int(np.searchsorted(t, t1)), len(t) - 1)
-        return int((s[j] - s[i]).sum())
+        i = max(int(np.searchsorted(self._t, t0)) - 1, 0)
+        j = min(int(np.searchsorted(self._t, t1)), len(self._t) - 1)
+        return int((self._s[j] - self._s[i]).sum())
 
     def steal_share(self) -> float:
         """The machine's steal over the probe's samples, as a fraction of all CPUs' time."""
@@ -141,7 +146,7 @@ def explain_releases(releases: list[tuple[int, str]], states_ns: np.ndarray, com
         cause = "unprobed"
         if probe is not None:
             gap_ns = max(device_gap if silent == device_node else planner_gap, SILENT_NS)
-            d = probe._delta(probe.sched.get(silent, []), t - gap_ns, t)
+            d = probe.delta(silent, t - gap_ns, t)
             steal = probe.steal_ticks(t - gap_ns, t + STEAL_AFTER_NS)
             row["steal_ticks"] = steal
             if d is not None:
