@@ -23,12 +23,10 @@ import time
 
 import numpy as np
 
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from stalls import cpu_steal_ticks  # noqa: E402
+
 THRESHOLDS_US = (100, 500, 1_000, 5_000, 10_000)
-
-
-def _steal_ticks() -> int:
-    with open("/proc/stat") as fh:
-        return int(fh.readline().split()[8])
 
 
 def _sleeper(cpu: int, seconds: float, priority: int, period_ns: int, out) -> None:
@@ -63,7 +61,7 @@ def main() -> None:
     args = ap.parse_args()
     cpus = sorted(os.sched_getaffinity(0))
     q = mp.Queue()
-    steal0, t0 = _steal_ticks(), time.monotonic()
+    steal0, t0 = sum(cpu_steal_ticks()), time.monotonic()
     procs = [mp.Process(target=_sleeper, args=(c, args.seconds, args.priority, args.period_us * 1000, q)) for c in cpus]
     for p in procs:
         p.start()
@@ -71,7 +69,7 @@ def main() -> None:
     for p in procs:
         p.join()
     wall_s = time.monotonic() - t0
-    steal_share = (_steal_ticks() - steal0) * 0.01 / (wall_s * len(cpus))
+    steal_share = (sum(cpu_steal_ticks()) - steal0) * 0.01 / (wall_s * len(cpus))
     out = {"seconds": args.seconds, "period_us": args.period_us, "steal_share": steal_share, "cpus": {}}
     for cpu, policy, raw in sorted(results):
         late_us = np.frombuffer(raw, dtype=np.int64) / 1e3

@@ -40,7 +40,8 @@ WINDOW_NS = 12_000_000  # what is looked at before a release: the timeout and a 
 STEAL_AFTER_NS = 20_000_000  # steal is accounted at the stolen vCPU's next ticks
 
 
-def _cpu_steal_ticks() -> tuple[int, ...]:
+def cpu_steal_ticks() -> tuple[int, ...]:
+    """Each CPU's steal so far, in USER_HZ ticks (/proc/stat)."""
     with open("/proc/stat") as fh:
         return tuple(int(line.split()[8]) for line in fh if line.startswith("cpu") and line[3].isdigit())
 
@@ -81,7 +82,7 @@ class StallProbe(CpuSampler):
         while not self._stop.is_set():
             now = time.monotonic_ns()
             self.t_ns.append(now)
-            self.steal.append(_cpu_steal_ticks())
+            self.steal.append(cpu_steal_ticks())
             for name, pid in self.pids.items():
                 s = _schedstat(pid)
                 if s is not None:
