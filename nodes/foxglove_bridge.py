@@ -4,12 +4,16 @@ Serves ws://HOST:PORT (127.0.0.1:8765 by default, as Foxglove's own bridges do)
 with foxglove-sdk and orjson, an optional extra (``pip install 'passive-haptics[viz]'``),
 and publishes, at ``rate_hz`` (a display needs 30-60 Hz, not the 1 kHz of the
 loop: on a timer, only the newest message of each state topic is decoded and
-sent; those topics are read from a socket of the bridge's own that is never
-polled, so the 1 kHz messages cost it a receive, not a wake-up and a decode
-(``superseded_states`` in its status counts those never decoded); each message
-sent is encoded once, by orjson; and, as Foxglove's own bridges do, a state topic is subscribed on the graph
-only while a viewer subscribes to its channel or to the scene that draws it,
-so with nobody watching the bridge receives none of them):
+sent). The state topics come from the publishers' sampled feed (graph/bus.py:
+one message per topic per 1 / (2 rate_hz), the first after each boundary of a
+grid all publishers share), read on the frame timer from a socket of the
+bridge's own that is never polled, so the loop's 1 kHz messages cost the bridge
+nothing and a frame's samples come from one turn of the loop
+(``superseded_states`` in its status counts samples never decoded). A topic
+from outside the graph ([[external]]) has no sampled feed and is read whole.
+Each message sent is encoded once, by orjson; and, as Foxglove's own bridges
+do, a state topic is subscribed only while a viewer subscribes to its channel
+or to the scene that draws it, so with nobody watching the bridge receives none of them:
 
 - ``/scene`` (``foxglove.SceneUpdate``): the arm, the walls, the desired and
   displayed force arrows, the FME and the passive FME (``records.foxglove``);
@@ -41,9 +45,10 @@ from passive_haptics.records.foxglove import (LOG_TOPIC, TOPIC_SCHEMAS, Frames, 
 
 INSTALL_HINT = "pip install 'passive-haptics[viz]'"
 # Topics whose every message matters (log lines, events); the node runtime delivers these. The others
-# (the 1 kHz state topics) are read here, on the frame timer, from a socket of the bridge's own that
-# is never polled: the newest message of each is decoded, the rest are only received.
+# (the 1 kHz state topics) are read here, on the frame timer, from the sampled feed on a socket of the
+# bridge's own that is never polled: the newest sample of each is decoded, the rest are only received.
 EVERY_MESSAGE_TYPES = ("Event", "NodeStatus", "BrakeStatus")
+SAMPLES_PER_FRAME = 2  # the sampled feed's rate over the frame rate (sample_rate_hz)
 STATE_DRAIN_LIMIT = 4000  # messages taken per frame: 120 k/s at 30 Hz, 20x what a 1 kHz graph sends
 
 
@@ -118,6 +123,12 @@ class FoxgloveBridge(Node):
     params: Params
 
     @classmethod
+    def sample_rate_hz(cls, p) -> float:
+        """The sampled feed it reads (graph/bus.py): twice the frame rate, so each frame has a sample at most
+        half a frame old, whatever the phase of its timer to the samples' grid."""
+        return SAMPLES_PER_FRAME * p.rate_hz
+
+    @classmethod
     def check_params(cls, p) -> None:
         try:
             foxglove_sdk()
@@ -152,17 +163,22 @@ class FoxgloveBridge(Node):
                 self.every.add(topic)
         self.state_sub = Subscriber(self.ctx, hwm=STATE_DRAIN_LIMIT)  # a backlog of at most one drain
         self.state_types = {}
+        sampled = 0
         for topic, type_name in self.config.all_topics.items():
             if type_name not in EVERY_MESSAGE_TYPES:
                 self.state_types[topic] = lookup(type_name)
-                for ep in self.config.connect.get(topic, []):
+                # the publisher's sampled feed where it has one; every message of a topic from outside the graph
+                endpoints = self.config.samples.get(topic) or self.config.connect.get(topic, [])
+                sampled += topic in self.config.samples
+                for ep in endpoints:
                     self.state_sub.connect(ep)
         # subscribed while watched (``watch_states``): connected now, so a viewer's first frame needs no handshake
         self.frames = Frames(Geometry([0.3, 0.3]))
         self.pending: dict[str, dict] = {}
         self.fresh_state = False
         self.add_timer(1.0 / p.rate_hz, self.send_frame)
-        self.counters.update(frames=0, sent=0, received_states=0, superseded_states=0, decoded_states=0)
+        self.counters.update(frames=0, sent=0, received_states=0, superseded_states=0, decoded_states=0,
+                             sampled_topics=sampled)
         self.info = f"ws://{p.host}:{self.server.port}"
         print(f"[{self.name}] Foxglove WebSocket on {self.info}", flush=True)
 

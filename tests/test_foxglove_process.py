@@ -163,11 +163,15 @@ def test_the_graph_stops_cleanly(live):
     assert bridge["exit_codes"] == [0]
 
 
-def bridge_counters(run_dir: str) -> list[dict]:
+def bridge_statuses(run_dir: str) -> list[dict]:
     from passive_haptics.records.mcaplog import LogReader
 
-    return [m.msg["counters"] for m in LogReader(os.path.join(run_dir, "log.mcap")).messages(["node_status"])
+    return [m.msg for m in LogReader(os.path.join(run_dir, "log.mcap")).messages(["node_status"])
             if m.msg["node"] == "foxglove_bridge"]
+
+
+def bridge_counters(run_dir: str) -> list[dict]:
+    return [m["counters"] for m in bridge_statuses(run_dir)]
 
 
 def test_the_bridge_takes_state_topics_only_while_watched(live, tmp_path):
@@ -180,6 +184,14 @@ def test_the_bridge_takes_state_topics_only_while_watched(live, tmp_path):
     # lockstep outruns 30 frames/s: most state messages are superseded within a frame and never decoded
     assert last["superseded_states"] > 0
     assert last["decoded_states"] + last["superseded_states"] <= last["received_states"]
+    # read from the publishers' sampled feed (graph/bus.py), 2 × 30 samples/s per topic, not every 1 kHz message
+    manifest = live["manifest"]
+    states = {p["topic"] for n in manifest["nodes"] if n["name"] != "foxglove_bridge" for p in n["publishes"].values()
+              if p["type"] not in ("Event", "BrakeStatus")}  # the bridge's runtime takes every one of those
+    assert last["sampled_topics"] == len(states) > 3, (last, states)
+    assert all(n["sample_endpoint"] for n in manifest["nodes"] if n["module"]), manifest["nodes"]
+    uptime_s = max(m["uptime_s"] for m in bridge_statuses(live["run_dir"]))
+    assert last["received_states"] <= (uptime_s * 60 + 2) * len(states), (last, uptime_s)
     run_dir = str(tmp_path / "run")
     with Graph(VIRTUAL_WALL, run_dir, "clock=lockstep", "viz=foxglove", f"viz_port={free_port()}",
                "sim_duration=0.5") as g:

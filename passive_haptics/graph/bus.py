@@ -5,6 +5,18 @@ arrive) and connects one SUB socket to the publishers of the topics it needs.
 A message is two frames: ``topic + b"\\0"`` and the msgpack payload. The NUL
 terminator makes ZeroMQ's prefix filtering exact: ``joint_state`` never
 receives ``joint_state_raw``. There is no broker in the data path.
+
+A graph with a viewer in it (the Foxglove bridge: a display needs 30-60 Hz,
+not the loop's 1 kHz) also gives each publisher a *sampled feed*: a second,
+plain PUB socket that carries, per topic, the first message published after
+each boundary of a grid of ``sample_period_ns`` (DDS's TIME_BASED_FILTER,
+applied where the message is written). The viewer reads that instead of every
+message: ZeroMQ filters by subscription on the publishing side, so a topic
+nobody watches costs its publisher one comparison per message, and a watched
+one a copy of the same frames at the sample rate. The grid is common to every
+publisher of a host (monotonic time), so the samples of one boundary come
+from the same turn of the loop: the arm, its contact and the planner's forces
+drawn together. The socket is never polled: subscriptions to it wake nobody.
 """
 
 from __future__ import annotations
@@ -26,6 +38,7 @@ _EVENTS, _POLLIN, _SNDMORE, _NOBLOCK, _RCVMORE = (int(f) for f in (zmq.EVENTS, z
 # Messages queued per peer (each pipe of a socket) before ZeroMQ drops: the default of a graph without a recorder.
 # A recorder sizes the queues toward it in seconds of traffic instead (``buffer_hwm``; the launcher applies it).
 DEFAULT_HWM = 10000
+SAMPLE_HWM = 100  # samples queued per viewer: a second or more of a display's rate
 BACKLOG_LINGER_MS = 2000  # the logger's drain_on_stop_s: what it takes in after the others stopped
 
 
@@ -84,7 +97,9 @@ class Publisher:
     """
 
     def __init__(self, ctx: zmq.Context, endpoint: str, validate: bool = True, hwm: int = DEFAULT_HWM, curve=None,
-                 nodrop: bool = False):
+                 nodrop: bool = False, sample_endpoint: str = "", sample_period_ns: int = 0):
+        if sample_endpoint and not sample_period_ns > 0:
+            raise ValueError(f"sample_period_ns must be > 0 with a sample endpoint, got {sample_period_ns!r}")
         self.sock = ctx.socket(zmq.XPUB)
         if curve is not None:  # a CURVE server (graph/auth.py GraphCurve): only admitted keys connect
             curve.server(self.sock)
@@ -108,6 +123,35 @@ class Publisher:
         self.subscriptions: dict[str, int] = defaultdict(int)  # topic -> subscriptions seen
         self._honoured: tuple[bytes, ...] | None = None  # honour_only: the topic frames subscriptions may match
         self.foreign_subscriptions = 0
+        self.sample_sock: zmq.Socket | None = None  # the sampled feed (module docstring), when the graph has a viewer
+        self.sample_endpoint = ""
+        self.sampled: dict[str, int] = defaultdict(int)
+        if sample_endpoint:
+            self._open_samples(ctx, sample_endpoint, sample_period_ns, curve)
+
+    def _open_samples(self, ctx: zmq.Context, endpoint: str, period_ns: int, curve) -> None:
+        sock = ctx.socket(zmq.PUB)
+        if curve is not None:
+            curve.server(sock)
+        sock.setsockopt(zmq.SNDHWM, SAMPLE_HWM)
+        sock.setsockopt(zmq.LINGER, 0)  # a display's copy: nothing to deliver after the run
+        sock.setsockopt(zmq.MAXMSGSIZE, SUBSCRIPTION_MAX_BYTES if curve is None else CURVE_HANDSHAKE_MAX_BYTES)
+        sock.bind(endpoint)
+        self.sample_sock = sock
+        self.sample_endpoint = sock.getsockopt_string(zmq.LAST_ENDPOINT) if endpoint.endswith(":*") else endpoint
+        self._sample_period_ns = int(period_ns)
+        self._sample_due: dict[str, int] = defaultdict(int)  # topic -> the next grid boundary it samples after
+
+    def _sample(self, topic: str, frame: bytes, payload: bytes, stamp: int) -> None:
+        """Copy a message to the sampled feed if it is the first of its topic past a grid boundary."""
+        if stamp < self._sample_due[topic]:
+            return
+        period = self._sample_period_ns
+        self._sample_due[topic] = (stamp // period + 1) * period
+        # PUB drops at a viewer's high-water mark: one that falls behind loses samples, never stalls the loop
+        self.sample_sock.send(frame, _SNDMORE)
+        self.sample_sock.send(payload)
+        self.sampled[topic] += 1
 
     def publish(self, topic: str, mtype: MessageType, msg: dict, source_stamp_ns: int | None = None) -> dict:
         seq = self._seq[topic]
@@ -131,6 +175,8 @@ class Publisher:
         self.sock.send(payload)
         self._seq[topic] = seq + 1
         self.sent[topic] += 1
+        if self.sample_sock is not None:
+            self._sample(topic, frame, payload, stamp)
         return msg
 
     def publish_packed(self, topic: str, packed: bytes, source_stamp_ns: int | None = None) -> int:
@@ -140,11 +186,14 @@ class Publisher:
         frame = self._frames.get(topic)
         if frame is None:
             frame = self._frames[topic] = topic_frame(topic)
+        payload = b"".join((packed, _int(seq), _STAMP_KEY, _int(stamp), _SOURCE_KEY,
+                            _int(stamp if source_stamp_ns is None else source_stamp_ns)))
         self.sock.send(frame, _SNDMORE)
-        self.sock.send(b"".join((packed, _int(seq), _STAMP_KEY, _int(stamp), _SOURCE_KEY,
-                                 _int(stamp if source_stamp_ns is None else source_stamp_ns))))
+        self.sock.send(payload)
         self._seq[topic] = seq + 1
         self.sent[topic] += 1
+        if self.sample_sock is not None:
+            self._sample(topic, frame, payload, stamp)
         return stamp
 
     def drain_subscriptions(self) -> None:
@@ -186,11 +235,14 @@ class Publisher:
 
     def close(self) -> None:
         self.sock.close()
-        if self.endpoint.startswith("ipc://"):
-            try:  # leave no socket file behind, even when the launcher cannot clean up after us
-                os.unlink(self.endpoint[len("ipc://"):])
-            except OSError:
-                pass
+        if self.sample_sock is not None:
+            self.sample_sock.close()
+        for ep in (self.endpoint, self.sample_endpoint):
+            if ep.startswith("ipc://"):
+                try:  # leave no socket file behind, even when the launcher cannot clean up after us
+                    os.unlink(ep[len("ipc://"):])
+                except OSError:
+                    pass
 
 
 class Subscriber:

@@ -103,6 +103,7 @@ class NodeSpec:
     realtime_cpus: tuple | None = None  # its CPUs when the graph pins on the realtime clock (None: the graph's)
     port: int = 0  # its publisher's tcp port with --transport tcp (0: a free one); peers' [[external]] name it
     queue_hwm: int = 0  # a recorder's: the ZeroMQ queues toward it must hold this many messages per peer (0: default)
+    sample_rate_hz: float = 0.0  # a viewer's: the sampled feed it reads, samples per second per topic (0: none)
     output_files: dict = field(default_factory=dict)  # parameter -> file in the run directory only this node writes
 
     @property
@@ -479,9 +480,12 @@ class _Loader:
         spec.subscribes = {p: {"topic": topic_of(p), "type": d.type.name, "optional": d.optional or p in optional}
                            for p, d in subs.items()}
         spec.subscribes_all = cls.subscribes_all
-        # a recorder may size the queues toward it and name the files it writes (the logger does)
+        # a recorder may size the queues toward it and name the files it writes (the logger does), a viewer
+        # ask for the sampled feed (the Foxglove bridge)
         if callable(getattr(cls, "queue_hwm", None)):
             spec.queue_hwm = int(cls.queue_hwm(typed))
+        if callable(getattr(cls, "sample_rate_hz", None)):
+            spec.sample_rate_hz = float(cls.sample_rate_hz(typed))
         spec.output_files = {name: os.path.normpath(spec.params[name]) for name in getattr(cls, "output_params", ())}
         self.nodes.append(spec)
 

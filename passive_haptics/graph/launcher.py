@@ -49,6 +49,7 @@ from passive_haptics.messages import Event, MessageError, NodeStatus, decode
 IPC_PREFIX = "phd-ipc-"  # a private short directory for the sockets when the run directory's path is too long
 IPC_OWNER = "launcher.json"  # in it: the launcher's pid and start time, so a later launch knows it is stale
 RUN_SECRET_ENV = "PHD_RUN_SECRET"  # the run's secret, in every child's environment (can/remote_server.py reads it)
+SAMPLE_SUFFIX = ".sample"  # a node's sampled feed on ipc: <node>.sample.sock beside <node>.sock
 MANIFEST_RESERVE = 4096  # trailing blanks in graph.json: room to write its final state on a full disk
 
 
@@ -186,6 +187,8 @@ class Launcher:
         self.ctx = zmq.Context()
         self.ipc_dir = ""
         self.endpoints: dict[str, str] = {}  # node -> where its publisher is reached
+        self.sample_endpoints: dict[str, str] = {}  # node -> where its sampled feed is reached (a graph with a viewer)
+        self.sample_binds: dict[str, str] = {}
         self.bind_endpoints: dict[str, str] = {}  # node -> what it binds, when not that (tcp on a wildcard address)
         self.control_endpoint = ""
         self._stop_reason = ""
@@ -218,7 +221,7 @@ class Launcher:
             self.endpoints = {c.spec.name: f"inproc://{c.spec.name}" for c in self.children if not c.spec.is_exec}
         elif self.transport == "ipc":
             candidate = os.path.join(self.run_dir, "ipc")
-            longest = max([len(c.spec.name) for c in self.children] + [8])
+            longest = max([len(c.spec.name) for c in self.children] + [8]) + len(SAMPLE_SUFFIX)
             if len(candidate) + longest + 8 <= 100:
                 os.makedirs(candidate, mode=0o700, exist_ok=True)
                 self.ipc_dir = candidate
@@ -244,6 +247,9 @@ class Launcher:
                 self._prepare_keys()
         for topic, t in self.desc.topics.items():
             t["endpoint"] = t["endpoint"] or self.endpoints[t["publisher"]]
+        sample_hz = max([c.spec.sample_rate_hz for c in self.children], default=0.0)
+        if sample_hz > 0 and self.transport != "inproc":
+            self._prepare_samples()
         status_subs = [c.spec.name for c in self.children
                        if c.spec.subscribes_all or any(s["topic"] == STATUS_TOPIC for s in c.spec.subscribes.values())]
         # every queue of the graph holds what its recorders ask for (a publisher cannot tell its recorder pipes apart)
@@ -268,8 +274,14 @@ class Launcher:
                     connect[STATUS_TOPIC] = [self.endpoints[n] for n in self.endpoints if n != c.spec.name]
                 elif s["topic"] in self.desc.topics:
                     connect[s["topic"]] = [self.desc.topics[s["topic"]]["endpoint"]]
+            samples = {}
+            if c.spec.sample_rate_hz > 0:  # a viewer: the sampled feed of every topic a graph node publishes
+                samples = {t: [self.sample_endpoints[info["publisher"]]] for t, info in self.desc.topics.items()
+                           if info["publisher"] in self.sample_endpoints and info["publisher"] != c.spec.name}
             config = NodeConfig(
                 name=c.spec.name, module=c.spec.module, params=c.spec.params,
+                sample_endpoint=self.sample_binds.get(c.spec.name, self.sample_endpoints.get(c.spec.name, "")),
+                sample_period_s=1.0 / sample_hz if c.spec.name in self.sample_endpoints else 0.0, samples=samples,
                 pub_endpoint=self.bind_endpoints.get(c.spec.name, self.endpoints[c.spec.name]), curve=self.curve,
                 topics={**{p: v["topic"] for p, v in c.spec.publishes.items()},
                         **{p: v["topic"] for p, v in c.spec.subscribes.items()}},
@@ -283,6 +295,19 @@ class Launcher:
                 json.dump(config.__dict__, fh, indent=1)
         for f in self.desc.files:
             shutil.copy(f, os.path.join(self.run_dir, "config", os.path.basename(f)))
+
+    def _prepare_samples(self) -> None:
+        """An endpoint for each node's sampled feed (graph/bus.py), beside its publisher's."""
+        for c in self.children:
+            if c.spec.is_exec:
+                continue
+            if self.transport == "ipc":
+                self.sample_endpoints[c.spec.name] = ipc_endpoint(self.ipc_dir, c.spec.name + SAMPLE_SUFFIX)
+            else:
+                host = self.endpoints[c.spec.name].rsplit(":", 1)[0]
+                port = int(_free_tcp_endpoint(self.bind).rsplit(":", 1)[1])
+                self.sample_endpoints[c.spec.name] = f"{host}:{port}"
+                self.sample_binds[c.spec.name] = f"tcp://{self.bind}:{port}"
 
     def _prepare_keys(self) -> None:
         """The graph's key pair (the launch file's, or one made for this run in ``keys/``) and its allow-list
@@ -341,6 +366,7 @@ class Launcher:
                     "pid": c.proc.pid if c.proc else None,
                     "alive": c.alive,
                     "endpoint": self.endpoints.get(c.spec.name),
+                    "sample_endpoint": self.sample_endpoints.get(c.spec.name),
                     "publishes": c.spec.publishes,
                     "subscribes": self._subscriptions(c.spec),
                     "subscribes_all": c.spec.subscribes_all,

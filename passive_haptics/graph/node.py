@@ -264,6 +264,11 @@ class NodeConfig:
     lockstep_timeout_s: float = DEFAULT_LOCKSTEP_TIMEOUT_S
     curve: dict = field(default_factory=dict)  # graph/auth.py GraphCurve.from_config: {} without CURVE
     peer_clocks: dict = field(default_factory=dict)  # [[external]] topic -> {"clock", "window"}: graph/clock.py PeerClock
+    # the sampled feed (graph/bus.py), in a graph with a viewer: where this node's publisher copies one message per
+    # topic per period, and, for a viewer (``sample_rate_hz``), topic -> [the feed's endpoints of its publisher]
+    sample_endpoint: str = ""
+    sample_period_s: float = 0.0
+    samples: dict = field(default_factory=dict)
 
     @classmethod
     def load(cls, path: str) -> "NodeConfig":
@@ -339,6 +344,9 @@ class Node:
     # A recorder (subscribes_all) that takes the frames as received, undecoded: on_raw((topic frame, payload) list)
     # instead of on_message; only the launcher's control topic is decoded by the base.
     records_raw: bool = False
+    # A viewer that reads the graph's sampled feed (graph/bus.py) defines ``sample_rate_hz(cls, params) -> float``
+    # (samples per second per topic it needs, 0: none); every publisher of its graph then keeps the feed, and
+    # ``config.samples`` names where each topic's samples are read.
     # False: the node needs the wall clock or descriptors of its own (a CAN bus, a WebSocket), so it cannot run on
     # the in-process executor's simulated time (graph.inproc); see runs_in_process
     in_process: bool = True
@@ -436,7 +444,10 @@ class Node:
         self._routes: dict[bytes, tuple[str, MessageType, bool]] = {}
         hwm = {"hwm": config.queue_hwm} if config.queue_hwm else {}
         hwm["curve"] = GraphCurve.from_config(self.ctx, config.curve)  # CURVE on every socket, or None
-        self._pub = self.transport.publisher(config.pub_endpoint, **{**hwm, **self.publisher_options()}) if config.pub_endpoint else None
+        options = {**hwm, **self.publisher_options()}
+        if config.sample_endpoint:
+            options.update(sample_endpoint=config.sample_endpoint, sample_period_ns=int(round(config.sample_period_s * 1e9)))
+        self._pub = self.transport.publisher(config.pub_endpoint, **options) if config.pub_endpoint else None
         if self._pub is not None:  # bounded: only subscriptions to what this node publishes are kept
             self._pub.honour_only([*(self._topic_of[p] for p in self.publishes), STATUS_TOPIC])
         self._sub = self.transport.subscriber(**hwm)
