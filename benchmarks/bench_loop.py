@@ -12,7 +12,9 @@ hops); "ours-3hop": the same with ``contact=wall``, the wall node computing
 the contact per sample (device → wall → planner → brake, the earlier loop);
 "ours-viz" (``--loops planner,viz``): the default loop with ``viz=foxglove``
 and a Foxglove WebSocket client subscribed to every channel, reading all it
-is sent (what a watched live view costs the loop).
+is sent (what a watched live view costs the loop); "ours-viz-every"
+(``viz-every``) the same with the bridge reading every message of the 1 kHz
+topics instead of the publishers' sampled feed (``viz_sampled=false``).
 Each is started with ``phd launch`` in a fresh run
 directory for ``--seconds`` of simulated time, then read back from its
 ``log.mcap``. Rates other than the default of its ``rate_hz`` argument (the
@@ -100,8 +102,9 @@ HOPS_2 = (("device→planner", "joint_state", "brake_command"), ("planner→brak
 # our kinds: name -> (launch arguments, hops on the critical path)
 OURS = {"ours": (["contact=planner"], HOPS_2), "ours-3hop": (["contact=wall"], HOPS),
         "ours-viz": (["contact=planner", "viz=foxglove"], HOPS_2),
+        "ours-viz-every": (["contact=planner", "viz=foxglove", "viz_sampled=false"], HOPS_2),
         "ours-pinned": (["contact=planner", "loop_cpus=last"], HOPS_2)}
-LOOPS = {"planner": "ours", "wall": "ours-3hop", "viz": "ours-viz", "pinned": "ours-pinned"}
+LOOPS = {"planner": "ours", "wall": "ours-3hop", "viz": "ours-viz", "viz-every": "ours-viz-every", "pinned": "ours-pinned"}
 # where the raw chain's processes run: any CPU, as our loop by default, or all on the last CPU (loop_cpus=last)
 RAW_PLACEMENTS = {"any": "raw", "last": "raw-pinned"}
 # The raw chain: our graph's per-tick wiring. name -> (published topic(s), subscribed topics, trigger topic)
@@ -596,14 +599,14 @@ def print_table(table: dict, seconds: float, repeat: int, tgts: list[dict]) -> N
           "ours-3hop and raw device → wall → planner → brake (3 hops)")
     for rate, row in table.items():
         print(f"\n{rate} Hz")
-        print(f"  {'':<7} {'sensing-to-brake µs':^30} | {'tick period µs':^40} | lost")
-        print(f"  {'':<7} {'n':>6} {'p50':>7} {'p99':>7} {'max':>8} | {'mean':>7} {'std':>7} {'p99':>7} {'max':>8} {'>1.5T':>7} |"
+        print(f"  {'':<12} {'sensing-to-brake µs':^30} | {'tick period µs':^40} | lost")
+        print(f"  {'':<12} {'n':>6} {'p50':>7} {'p99':>7} {'max':>8} | {'mean':>7} {'std':>7} {'p99':>7} {'max':>8} {'>1.5T':>7} |"
               f" {'total':>5}  (seq gaps, unanswered; in flight at stop)")
         kinds = [k for k in (*OURS, *RAW_PLACEMENTS.values()) if k in row]
         for kind in kinds:
             s, p = row[kind]["sensing_to_brake"], row[kind]["tick_period"]
             r = row[kind]
-            print(f"  {kind:<9} {s['n']:>6} {s['p50_us']:7.0f} {s['p99_us']:7.0f} {s['max_us']:8.0f} | {p['mean_us']:7.1f} "
+            print(f"  {kind:<14} {s['n']:>6} {s['p50_us']:7.0f} {s['p99_us']:7.0f} {s['max_us']:8.0f} | {p['mean_us']:7.1f} "
                   f"{p['std_us']:7.1f} {p['p99_us']:7.0f} {p['max_us']:8.0f} {p['late_gt_1.5T']:>7} | "
                   f"{r['lost_control_messages']:>5}  ({sum(r['seq_gaps'].values())}, {r['unanswered_joint_states']}; "
                   f"{r['in_flight_at_stop']})")
@@ -617,11 +620,11 @@ def print_table(table: dict, seconds: float, repeat: int, tgts: list[dict]) -> N
             print("  ours, p99 per run µs: " + ", ".join(f"{v:.0f}" for v in row["ours"]["per_run_p99_us"]))
         print("  per hop, p50 / p99 µs (stamp of a hop's output − stamp of its input, same source):")
         for kind in kinds:
-            print(f"    {kind:<9} " + "   ".join(f"{h} {v['p50_us']:5.0f} / {v['p99_us']:5.0f}" for h, v in row[kind]["hops"].items()))
+            print(f"    {kind:<14} " + "   ".join(f"{h} {v['p50_us']:5.0f} / {v['p99_us']:5.0f}" for h, v in row[kind]["hops"].items()))
         print("  CPU, % of one core, steady state:")
         for kind in kinds:
             c = row[kind]["cpu_cores"]
-            print(f"    {kind:<9} " + ", ".join(f"{n} {v * 100:.0f}" for n, v in sorted(c.items())) + f"  (total {sum(c.values()) * 100:.0f})")
+            print(f"    {kind:<14} " + ", ".join(f"{n} {v * 100:.0f}" for n, v in sorted(c.items())) + f"  (total {sum(c.values()) * 100:.0f})")
         un = row["ours"]["unanswered_stopped_before"]
         if row["ours"]["unanswered_joint_states"]:
             print("  ours, unanswered joint_states got no " + ", ".join(f"{t} {n}" for t, n in un.items()))
@@ -641,7 +644,7 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=1, help="runs of each kind per rate, interleaved ours, raw, ours, ...")
     ap.add_argument("--loops", default="planner,wall", help="our loops to run: planner (two hops, the default loop), "
                     "wall (the three-hop loop, contact=wall), viz (the default loop with the Foxglove bridge and a "
-                    "viewer subscribed to every channel), pinned (the default loop on the last CPU, loop_cpus=last); "
+                    "viewer subscribed to every channel), viz-every (the same, the bridge reading every 1 kHz message rather than the sampled feed), pinned (the default loop on the last CPU, loop_cpus=last); "
                     "comma-separated (default planner,wall)")
     ap.add_argument("--raw", default="any", help="where the raw chain runs: any (any CPU, as our loop by default: the "
                     "chain compared with ours), last (every process on the last CPU, as loop_cpus=last puts ours: "

@@ -119,6 +119,8 @@ class FoxgloveBridge(Node):
                                minimum=1.0, maximum=200.0)
         topics: list[str] = param([], doc="graph topics to send as JSON (empty: all)")
         include_status: bool = param(True, doc="also send node_status as JSON (its changes are log lines either way)")
+        sampled_feed: bool = param(True, doc="read the state topics from the publishers' sampled feed, 2 x rate_hz "
+                                             "(false: every message, as a recorder reads them; twice the bridge's CPU)")
 
     params: Params
 
@@ -126,7 +128,7 @@ class FoxgloveBridge(Node):
     def sample_rate_hz(cls, p) -> float:
         """The sampled feed it reads (graph/bus.py): twice the frame rate, so each frame has a sample at most
         half a frame old, whatever the phase of its timer to the samples' grid."""
-        return SAMPLES_PER_FRAME * p.rate_hz
+        return SAMPLES_PER_FRAME * p.rate_hz if p.sampled_feed else 0.0
 
     @classmethod
     def check_params(cls, p) -> None:

@@ -127,3 +127,22 @@ def test_a_sample_endpoint_needs_a_period():
     with pytest.raises(ValueError, match="sample_period_ns"):
         Publisher(ctx, "inproc://main3", sample_endpoint="inproc://samples3", sample_period_ns=0)
     ctx.term()
+
+
+def test_a_graph_with_the_bridge_asks_for_the_feed_at_twice_its_frame_rate_and_viz_sampled_false_for_none():
+    import os
+
+    pytest.importorskip("foxglove")
+    from graphutil import REPO
+    from passive_haptics.graph.launch import load_launch
+
+    path = os.path.join(REPO, "launch", "virtual_wall.toml")
+
+    def rates(*args):
+        desc = load_launch(path, dict(a.split("=", 1) for a in args))
+        return {n.name: n.sample_rate_hz for n in desc.nodes if n.sample_rate_hz}
+
+    assert rates() == {}  # no viewer: no feed
+    assert rates("viz=foxglove") == {"foxglove_bridge": 60.0}
+    assert rates("viz=foxglove", "viz_rate=50") == {"foxglove_bridge": 100.0}
+    assert rates("viz=foxglove", "viz_sampled=false") == {}
