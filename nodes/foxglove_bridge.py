@@ -37,7 +37,7 @@ import time
 
 import zmq
 
-from passive_haptics.graph.bus import TOPIC_END, Subscriber, split_topic, topic_frame
+from passive_haptics.graph.bus import TOPIC_END, split_topic, topic_frame
 from passive_haptics.graph.node import STATUS_TOPIC, Node, NodeParams, ParameterError, param
 from passive_haptics.messages import MessageError, decode, lookup
 from passive_haptics.records.foxglove import (LOG_TOPIC, TOPIC_SCHEMAS, Frames, Geometry, geometry_from_manifest,
@@ -163,7 +163,7 @@ class FoxgloveBridge(Node):
             self.pairs[topic] = pair_fields(mtype)
             if mtype.name == "Event":
                 self.every.add(topic)
-        self.state_sub = Subscriber(self.ctx, hwm=STATE_DRAIN_LIMIT)  # a backlog of at most one drain
+        self.state_sub = self.own_subscriber(hwm=STATE_DRAIN_LIMIT)  # a backlog of at most one drain
         self.state_types = {}
         sampled = 0
         for topic, type_name in self.config.all_topics.items():

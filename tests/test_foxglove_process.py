@@ -81,7 +81,7 @@ def read_live(port: int, want: set[str], deadline: float) -> tuple[dict, dict[st
             sid, log_time_ns = struct.unpack_from("<IQ", frame, 1)
             topic = next(t for t, ch in channels.items() if ch["id"] == subscribed[sid])
             got.setdefault(topic, []).append((log_time_ns, json.loads(frame[13:])))
-            if all(len(got.get(t, ())) >= 5 for t in want - {"events"}) and got.get("events"):
+            if all(len(got.get(t, ())) >= 5 for t in want - {"events"}) and (got.get("events") or "events" not in want):
                 break
         return channels, got, info
 

@@ -443,7 +443,7 @@ class Node:
         # topic frame -> (port, type, latest); the control topic is handled here
         self._routes: dict[bytes, tuple[str, MessageType, bool]] = {}
         hwm = {"hwm": config.queue_hwm} if config.queue_hwm else {}
-        hwm["curve"] = GraphCurve.from_config(self.ctx, config.curve)  # CURVE on every socket, or None
+        hwm["curve"] = self._curve = GraphCurve.from_config(self.ctx, config.curve)  # CURVE on every socket, or None
         options = {**hwm, **self.publisher_options()}
         if config.sample_endpoint:
             options.update(sample_endpoint=config.sample_endpoint, sample_period_ns=int(round(config.sample_period_s * 1e9)))
@@ -551,6 +551,12 @@ class Node:
         stamp = self._pub.publish_packed(self._topic_of[port], packed, source_stamp_ns)
         self.counters["published"] += 1
         return stamp
+
+    def own_subscriber(self, hwm: int | None = None):
+        """A subscriber of the node's own, outside the runtime's loop (never polled: the node reads it when it
+        chooses), with the graph's CURVE keys on every connection like the runtime's; the node closes it."""
+        hwm = hwm or self.config.queue_hwm
+        return self.transport.subscriber(wakes=False, curve=self._curve, **({"hwm": hwm} if hwm else {}))
 
     def add_timer(self, period_s: float, callback: Callable[[], None], precise: bool = False, gated: bool = True) -> Timer:
         """A periodic callback. ``gated`` timers start when the graph is wired (on_start)."""
