@@ -611,13 +611,16 @@ def print_table(table: dict, seconds: float, repeat: int, tgts: list[dict]) -> N
                   f"{r['lost_control_messages']:>5}  ({sum(r['seq_gaps'].values())}, {r['unanswered_joint_states']}; "
                   f"{r['in_flight_at_stop']})")
         print(f"  ours/raw: p50 {row['ratio_p50']:.2f}×, p99 {row['ratio_p99']:.2f}×")
-        if "ours" in row and "ours-viz" in row:
-            a, b = row["ours"], row["ours-viz"]
-            print(f"  the live view's cost (ours-viz − ours): p50 {b['sensing_to_brake']['p50_us'] - a['sensing_to_brake']['p50_us']:+.0f} µs, "
-                  f"p99 {b['sensing_to_brake']['p99_us'] - a['sensing_to_brake']['p99_us']:+.0f} µs; the bridge itself "
-                  f"{100 * b['cpu_cores'].get('foxglove_bridge', 0):.1f} % of a core")
-        if "ours" in row:
-            print("  ours, p99 per run µs: " + ", ".join(f"{v:.0f}" for v in row["ours"]["per_run_p99_us"]))
+        for viz in ("ours-viz", "ours-viz-every"):
+            if "ours" in row and viz in row:
+                a, b = row["ours"], row[viz]
+                print(f"  the live view's cost ({viz} − ours): p50 {b['sensing_to_brake']['p50_us'] - a['sensing_to_brake']['p50_us']:+.0f} µs, "
+                      f"p99 {b['sensing_to_brake']['p99_us'] - a['sensing_to_brake']['p99_us']:+.0f} µs; the bridge itself "
+                      f"{100 * b['cpu_cores'].get('foxglove_bridge', 0):.1f} % of a core, the graph "
+                      f"{sum(b['cpu_cores'].values()) - sum(a['cpu_cores'].values()):+.2f} cores")
+        for kind in kinds:
+            if kind in OURS and "per_run_p99_us" in row[kind]:
+                print(f"  {kind}, p99 per run µs: " + ", ".join(f"{v:.0f}" for v in row[kind]["per_run_p99_us"]))
         print("  per hop, p50 / p99 µs (stamp of a hop's output − stamp of its input, same source):")
         for kind in kinds:
             print(f"    {kind:<14} " + "   ".join(f"{h} {v['p50_us']:5.0f} / {v['p99_us']:5.0f}" for h, v in row[kind]["hops"].items()))
