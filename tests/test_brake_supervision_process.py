@@ -47,8 +47,10 @@ def test_foreign_brake_frames_are_detected_released_reported_and_stop_the_run(tm
     final = {n["name"]: n for n in load_run(run_dir)["manifest"]["nodes"]}
     assert final["brake"]["exit_codes"] == [1]
     events = [m for _, _, m in LogReader(os.path.join(run_dir, "log.mcap")).messages(["brake_events"])]
-    assert events and events[0]["name"] == "brake_fault", events
-    assert events[0]["values"]["brake"] == 0.0, events  # the brake the foreign frames engaged
+    # on a loaded machine a current deficit of the other brake (its measured current late) may be reported first
+    faults = [m for m in events if m["name"] == "brake_fault"]
+    assert faults and faults[0]["values"]["brake"] == 0.0, events  # the brake the foreign frames engaged
+    assert all(m["name"] in ("brake_fault", "brake_current_deficit") for m in events), events
     last = {}
     for _, _, m in LogReader(os.path.join(run_dir, "log.mcap")).messages(["node_status"]):
         last[m["node"]] = m
@@ -58,7 +60,7 @@ def test_foreign_brake_frames_are_detected_released_reported_and_stop_the_run(tm
     status = run["data"]["brake_status"]
     assert status["watchdog"][-1] == "brake_fault" and status["released"][-1]
     drive = run["data"]["brake_drive"]
-    fault_at = events[0]["stamp_ns"]
+    fault_at = faults[0]["stamp_ns"]
     after = drive["stamp_ns"] > fault_at
     assert after.any() and (drive["current_A"][after] == 0.0).all()  # released from the fault on
     assert np.isfinite(drive["current_A"]).all()

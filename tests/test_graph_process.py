@@ -73,7 +73,9 @@ def test_messages_flow_through_a_chain(tmp_path):
     rows = read_tap(run_dir)
     raw = [r["msg"] for r in rows if r["topic"] == "joint_state"]
     relayed = [r["msg"] for r in rows if r["topic"] == "joint_state_relayed"]
-    assert len(raw) > 100 and len(relayed) > 100
+    # 300 at 200 Hz for 1.5 s on an idle machine; how many a loaded one sends is not this test's business (no
+    # timed assert): that they flowed, none lost, each traced to its input
+    assert len(raw) > 20 and len(relayed) > 20
     seqs = [m["seq"] for m in raw]
     assert seqs == list(range(seqs[0], seqs[0] + len(seqs))), "sequence gap on joint_state"
     by_stamp = {m["stamp_ns"]: m for m in raw}

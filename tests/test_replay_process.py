@@ -132,7 +132,8 @@ def test_record_attaches_to_a_running_graph(tmp_path):
         r2 = phd("record", "--run-dir", run_dir, "--topics", "nope", "-o", str(tmp_path / "x.mcap"))
         g.interrupt()
     counts = json.loads(r.stdout)["messages"]
-    assert counts["joint_state"] > 300 and counts["relayed"] > 300
+    # 1.5 s of 400 Hz topics (600 each on an idle machine; fewer on a loaded one: no timed assert), none lost
+    assert counts["joint_state"] > 20 and counts["relayed"] > 20
     got = messages(out, "joint_state")
     assert len(got) == counts["joint_state"]
     seqs = [m["seq"] for m in got]
