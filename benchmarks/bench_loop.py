@@ -547,7 +547,7 @@ def pool(runs: list[dict]) -> dict:
 
 
 def targets(table: dict) -> list[dict]:
-    """Issue 14's targets, for our default loop ("ours")."""
+    """Issue 14's targets, for our default loop ("ours"), and issue 12's for the live view beside it."""
     out = []
     row = table.get("1000")
     if row is not None and "ours" in row:
@@ -571,6 +571,20 @@ def targets(table: dict) -> list[dict]:
             {"target": "1 kHz: graph CPU ≤ raw three-hop chain's", "value": f"{cpu / raw_cpu:.2f}×", "met": cpu <= raw_cpu,
              "note": f"raw {raw_cpu:.2f} cores"},
         ]
+        for viz in ("ours-viz", "ours-viz-every"):
+            if viz not in row:
+                continue
+            # issue 12: a watched live view leaves the loop's latency within the run-to-run spread of the loop
+            # without it (pooled p50 and p99 between the lowest and highest single run's), the bridge ≤ 10 % of a core
+            view = row[viz]
+            for q in ("p50", "p99"):
+                lo, hi = min(ours[f"per_run_{q}_us"]), max(ours[f"per_run_{q}_us"])
+                v = view["sensing_to_brake"][f"{q}_us"]
+                out.append({"target": f"1 kHz {viz}: {q} within ours' run-to-run spread", "value": f"{v:.0f} µs",
+                            "met": v <= hi, "note": f"ours per run {lo:.0f}–{hi:.0f}"})
+            bridge = view["cpu_cores"].get("foxglove_bridge", float("nan"))
+            out.append({"target": f"1 kHz {viz}: bridge ≤ 10 % of a core", "value": f"{100 * bridge:.1f} %",
+                        "met": bridge <= 0.10})
     row = table.get("2000")
     if row is not None and "ours" in row:
         ours = row["ours"]
