@@ -467,3 +467,28 @@ def test_post_run_step_runs_after_the_graph_and_never_changes_its_exit_code(tmp_
         assert any(line.startswith("  run directory: ") for line in lines[:-1])  # the summary came first
         assert "step stderr" in r.stderr
         assert ("[launch] post-run step failed (exit code 3)" in r.stderr) == (code == 3), r.stderr
+
+
+@pytest.mark.process
+def test_no_report_skips_the_post_run_step(tmp_path):
+    """`phd launch --no-report`: the graph runs and is summarised as usual, its post-run step (report = true,
+    or post_run) does not run."""
+    marker = str(tmp_path / "step-ran")
+    step = f"open({marker!r}, 'w').close(); print('post-run step ran')"
+    path = write(str(tmp_path / "g.toml"), f"""
+        [launch]
+        name = "post"
+        post_run = ["${{python}}", "-c", "{step}"]
+
+        [[node]]
+        name = "source"
+        module = "signal_source"
+        required = true
+        params = {{ rate_hz = 50.0, exit_after_s = 0.2 }}
+    """)
+    run_dir = str(tmp_path / "run")
+    r = phd_here("launch", path, "--run-dir", run_dir, "--no-console", "--no-report")
+    assert r.returncode == 0, (r.stdout, r.stderr)
+    assert any(line.startswith("  run directory: ") for line in r.stdout.splitlines()), r.stdout  # the summary
+    assert "post-run step ran" not in r.stdout and not os.path.exists(marker)
+    assert os.path.isfile(os.path.join(run_dir, "graph.json")) and not os.path.exists(os.path.join(run_dir, "report.json"))

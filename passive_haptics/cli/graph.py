@@ -102,6 +102,8 @@ def cmd_launch(args) -> int:
             # ${run_dir} may be used in the file: load again with the path now known
             desc = load_launch(args.file, overrides, run_dir=os.path.abspath(run_dir))
         desc.executor = "inproc" if args.inproc else "processes" if args.processes else desc.executor
+        if args.no_report:
+            desc.post_run = []  # the launcher runs no post-run step when there is none
         if desc.executor == "inproc":
             check_inproc(desc)  # before anything starts: what cannot run in one process, by name
     except LaunchError as exc:
@@ -574,6 +576,9 @@ def register(sub) -> None:
     add_json(p, "with --dry-run: the wiring as JSON; with --list: the experiments")
     p.add_argument("--quiet", action="store_true", help="print nothing but errors")
     p.add_argument("--no-console", action="store_true", help="no live status lines, even on a terminal")
+    p.add_argument("--no-report", action="store_true",
+                   help="skip the file's post-run step ([launch] report or post_run): a quick check; "
+                        "'phd report RUN_DIR' reports the run later")
     p.set_defaults(func=cmd_launch)
 
     i = sub.add_parser("init", help="copy the packaged experiments into a directory to edit",
