@@ -27,6 +27,24 @@ def phd(*args: str, timeout: float = 60, cwd: str | None = None) -> subprocess.C
                           timeout=timeout, cwd=cwd or REPO)
 
 
+def phd_together(commands: list[list[str]], timeout: float = 60) -> list[subprocess.CompletedProcess]:
+    """`phd ARGS` for each of ``commands``, all started at once (independent runs side by side), each
+    waited for within ``timeout``: their results in the same order."""
+    procs = [subprocess.Popen([sys.executable, "-m", "passive_haptics.cli", *args], stdout=subprocess.PIPE,
+                              stderr=subprocess.PIPE, text=True, cwd=REPO) for args in commands]
+    results = []
+    try:
+        for args, p in zip(commands, procs):
+            out, err = p.communicate(timeout=timeout)
+            results.append(subprocess.CompletedProcess(p.args, p.returncode, out, err))
+    finally:
+        for p in procs:  # only if one timed out: the others are killed, not left running
+            if p.poll() is None:
+                p.kill()
+                p.communicate()
+    return results
+
+
 def phd_here(*args: str) -> subprocess.CompletedProcess:
     """`phd ARGS` by the CLI's main() in this process, as a subprocess would show it: the exit code (argparse's
     SystemExit too), stdout, and stderr with every Python warning raised written to it (as the interpreter
@@ -117,10 +135,12 @@ def wait_for(predicate, timeout: float, interval: float = 0.05, what: str = "con
 
 
 class Graph:
-    """A `phd launch` subprocess; use as a context manager."""
+    """A `phd launch` subprocess; use as a context manager. Without its post-run step (`--no-report`: the
+    report's plots take seconds) unless ``report``."""
 
-    def __init__(self, launch_file: str, run_dir: str, *arguments: str, transport: str = "ipc"):
-        self.launch_file, self.run_dir, self.arguments, self.transport = launch_file, run_dir, arguments, transport
+    def __init__(self, launch_file: str, run_dir: str, *arguments: str, transport: str = "ipc", report: bool = False):
+        self.launch_file, self.run_dir, self.transport = launch_file, run_dir, transport
+        self.arguments = arguments if report else (*arguments, "--no-report")
         self.proc: subprocess.Popen | None = None
         self.seen_pids: set[int] = set()
 

@@ -8,7 +8,7 @@ import shlex
 
 import pytest
 
-from graphutil import REPO, phd, phd_here
+from graphutil import REPO, phd, phd_here, phd_together
 from passive_haptics.records.compare import compare_logs
 from passive_haptics.records.mcaplog import LogReader
 from passive_haptics.records.report import run_summary
@@ -41,13 +41,22 @@ def worked_example() -> list[tuple[list[str], list[str]]]:
 def example(tmp_path_factory):
     """Every command of the worked example, its run directories under a temporary runs/; the outputs."""
     runs = str(tmp_path_factory.mktemp("doc") / "runs")
-    outputs = []
-    for args, shown in worked_example():
-        args = [a.replace("runs/", runs + "/", 1) if a.startswith("runs/") else a for a in args]
-        # the graphs as processes (phd launch, phd replay); phd log diff, which starts none, by the CLI in this process
-        r = phd_here(*args) if args[0] == "log" else phd(*args, timeout=180)
-        outputs.append((args, shown, r))
-    return runs, outputs
+    steps = [([a.replace("runs/", runs + "/", 1) if a.startswith("runs/") else a for a in args], shown)
+             for args, shown in worked_example()]
+    results: dict = {}
+    for k, (args, _) in enumerate(steps):
+        if k in results:
+            continue
+        if args[0] == "log":  # phd log diff, which starts no graph: by the CLI in this process
+            results[k] = phd_here(*args)
+            continue
+        # the graphs as processes (phd launch, phd replay); the replays next to each other read the same
+        # recording into their own run directories: they run side by side
+        group = [k]
+        while args[0] == "replay" and group[-1] + 1 < len(steps) and steps[group[-1] + 1][0][0] == "replay":
+            group.append(group[-1] + 1)
+        results.update(zip(group, phd_together([steps[j][0] for j in group], timeout=180)))
+    return runs, [(args, shown, results[k]) for k, (args, shown) in enumerate(steps)]
 
 
 def test_the_worked_example_prints_what_the_doc_shows(example):
