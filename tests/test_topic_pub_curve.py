@@ -5,7 +5,7 @@ the graph (refused_peers). Bounded waits, processes killed by pid."""
 
 import pytest
 
-from graphutil import Graph, phd, wait_for, write
+from graphutil import Graph, phd, phd_together, wait_for, write
 from test_graph_process import free_port, read_tap
 from passive_haptics.graph.auth import create_keypair
 
@@ -49,13 +49,23 @@ def test_pub_echo_and_hz_on_a_curve_graph_with_its_key_pair_or_a_key_and_a_refus
         wait_for(lambda: len([m for m in read_tap(run_dir) if m["topic"] == "joint_state"]) >= 3, 20,
                  what="3 states through CURVE")
 
-        r = phd("topic", "pub", "joint_state", "JointState", STATE, "--wait", "2", "--key", stranger.secret_file,
-                "--run-dir", run_dir)
+        # the refusals, each waiting its fixed time for a handshake that never succeeds: side by side
+        stranger_pub, own_pair_pub, stranger_echo, stranger_hz, public_only_pub = phd_together([
+            ["topic", "pub", "joint_state", "JointState", STATE, "--wait", "2", "--key", stranger.secret_file,
+             "--run-dir", run_dir],
+            ["topic", "pub", "peer_state", "JointState", STATE, "--wait", "2", "--run-dir", run_dir],
+            ["topic", "echo", "node_status", "-n", "1", "--timeout", "2", "--key", stranger.secret_file,
+             "--run-dir", run_dir],
+            ["topic", "hz", "node_status", "--duration", "2", "--key", stranger.secret_file, "--run-dir", run_dir],
+            ["topic", "pub", "joint_state", "JointState", STATE, "--key", str(tmp_path / "keys" / "lab.key"),
+             "--run-dir", run_dir],  # a public key only: nothing to serve with
+        ])
+        r = stranger_pub
         assert r.returncode == 2 and "publishing" not in r.stdout, r.stdout + r.stderr
         assert f"--key {stranger.secret_file}: the graph refused this key" in r.stderr, r.stderr
         assert "refused_peers" in r.stderr and stranger.public_key.decode() in r.stderr
 
-        r = phd("topic", "pub", "peer_state", "JointState", STATE, "--wait", "2", "--run-dir", run_dir)
+        r = own_pair_pub
         assert r.returncode == 2 and "the run's key pair" in r.stderr and "the graph refused this key" in r.stderr
         assert f"expects the server key {peer.public_key.decode()}" in r.stderr and "--key" in r.stderr, r.stderr
         r = phd("topic", "pub", "peer_state", "JointState", STATE, "--key", peer.secret_file, "--run-dir", run_dir)
@@ -64,15 +74,13 @@ def test_pub_echo_and_hz_on_a_curve_graph_with_its_key_pair_or_a_key_and_a_refus
 
         r = phd("topic", "echo", "node_status", "-n", "1", "--key", peer.secret_file, "--run-dir", run_dir)
         assert r.returncode == 0 and "node: tap" in r.stdout, r.stdout + r.stderr  # an allowed key reads
-        r = phd("topic", "echo", "node_status", "-n", "1", "--timeout", "2", "--key", stranger.secret_file,
-                "--run-dir", run_dir)
+        r = stranger_echo
         assert r.returncode == 2 and not r.stdout, r.stdout
         assert f"--key {stranger.secret_file}: the graph refused this key" in r.stderr, r.stderr
-        r = phd("topic", "hz", "node_status", "--duration", "2", "--key", stranger.secret_file, "--run-dir", run_dir)
+        r = stranger_hz
         assert r.returncode == 2 and "the graph refused this key" in r.stderr, r.stderr
 
-        r = phd("topic", "pub", "joint_state", "JointState", STATE, "--key", str(tmp_path / "keys" / "lab.key"),
-                "--run-dir", run_dir)  # a public key only: nothing to serve with
+        r = public_only_pub
         assert r.returncode == 2 and "not a CURVE key pair with its secret" in r.stderr, r.stderr
         code, out, err = g.interrupt()
     assert code == 0, out + err
