@@ -11,7 +11,7 @@ import msgpack
 import pytest
 import zmq
 
-from graphutil import Graph, node_status, phd, pid_alive, wait_for, write
+from graphutil import Graph, node_status, phd, phd_together, pid_alive, wait_for, write
 
 pytestmark = pytest.mark.process
 
@@ -281,22 +281,30 @@ def test_introspection_commands(tmp_path):
     run_dir = str(tmp_path / "run")
     with Graph(launch, run_dir, transport="tcp") as g:
         g.wait_running()
-        r = phd("topic", "list", "--run-dir", run_dir, "--json")
+        # independent looks at the running graph, side by side (topic hz measures for its 2.5 s meanwhile)
+        listed, echoed, hz, nodes, nope = phd_together([
+            ["topic", "list", "--run-dir", run_dir, "--json"],
+            ["topic", "echo", "joint_state_relayed", "--run-dir", run_dir, "-n", "3", "--json", "--timeout", "20"],
+            ["topic", "hz", "joint_state", "--run-dir", run_dir, "--duration", "2.5", "--json"],
+            ["node", "list", "--runs", str(tmp_path), "--json"],  # found as the newest running graph
+            ["topic", "echo", "nope", "--run-dir", run_dir],
+        ])
+        r = listed
         assert r.returncode == 0, r.stderr
         assert {t["topic"] for t in json.loads(r.stdout)} == {"joint_state", "joint_state_relayed"}
         assert json.loads(r.stdout)[0]["endpoint"].startswith("tcp://127.0.0.1:")
-        r = phd("topic", "echo", "joint_state_relayed", "--run-dir", run_dir, "-n", "3", "--json", "--timeout", "20")
+        r = echoed
         assert r.returncode == 0, r.stderr
         msgs = [json.loads(line) for line in r.stdout.splitlines()]
         assert len(msgs) == 3 and all(m["type"] == "JointState" for m in msgs)
-        r = phd("topic", "hz", "joint_state", "--run-dir", run_dir, "--duration", "2.5", "--json")
+        r = hz
         assert r.returncode == 0, r.stderr
         rep = json.loads(r.stdout)
         assert 100 < rep["rate_hz"] < 400 and rep["lost"] == 0
-        r = phd("node", "list", "--runs", str(tmp_path), "--json")  # found as the newest running graph
+        r = nodes
         assert r.returncode == 0, r.stderr
         assert {n["name"]: n["alive"] for n in json.loads(r.stdout)} == {"source": True, "relay": True, "tap": True}
-        r = phd("topic", "echo", "nope", "--run-dir", run_dir)
+        r = nope
         assert r.returncode == 2 and "no such topic" in r.stderr
         g.interrupt()
     r = phd("topic", "list", "--run-dir", run_dir)
@@ -397,16 +405,19 @@ def test_recorder_subscriptions_are_shown(tmp_path):
         assert all(s["all_topics"] for s in tap["subscribes"].values())
         relay = next(n for n in manifest["nodes"] if n["name"] == "relay")
         assert relay["subscribes_all"] is False and list(relay["subscribes"]) == ["joint_state"]
-        r = phd("node", "list", "-v", "--run-dir", run_dir)
+        verbose, as_json, topics = phd_together([["node", "list", "-v", "--run-dir", run_dir],
+                                                 ["node", "list", "--json", "--run-dir", run_dir],
+                                                 ["topic", "list", "-v", "--json", "--run-dir", run_dir]])
+        r = verbose
         assert r.returncode == 0, r.stderr
         lines = r.stdout.splitlines()
         at = next(i for i, line in enumerate(lines) if line.startswith("tap "))
         assert lines[at + 2].strip() == "subscribes: * (all topics): joint_state, joint_state_relayed", r.stdout
-        r = phd("node", "list", "--json", "--run-dir", run_dir)
+        r = as_json
         rows = {n["name"]: n for n in json.loads(r.stdout)}
         assert rows["tap"]["subscribes"] == ["joint_state", "joint_state_relayed"] and rows["tap"]["subscribes_all"]
         assert rows["relay"]["subscribes"] == ["joint_state"] and not rows["relay"]["subscribes_all"]
-        r = phd("topic", "list", "-v", "--json", "--run-dir", run_dir)
+        r = topics
         listed = {t["topic"] for t in json.loads(r.stdout) if "tap" in t["subscribers"]}
         assert listed == set(rows["tap"]["subscribes"])
         code, _, err = g.interrupt()
