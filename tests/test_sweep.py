@@ -42,21 +42,28 @@ def test_a_bad_argument_is_refused_before_any_run(tmp_path, capsys):
 
 
 SHORT = ["sim_duration=1.2"]
+GRID = ["stiffness=2000,4000", "strategy=nearest_reference,projection"]
+
+
+@pytest.fixture(scope="module")
+def local_sweep(tmp_path_factory):
+    """The sweep of docs/sweeps.md on the local pool: (its --out directory, its rows, the plot's path)."""
+    base = tmp_path_factory.mktemp("local_sweep")
+    out, png = str(base / "sweep"), str(base / "sweep.png")
+    code = phd_main(["sweep", VIRTUAL_WALL, *GRID, *SHORT, "--jobs", "2", "--out", out, "--json", "--plot", png])
+    assert code == 0
+    return out, json.load(open(os.path.join(out, "results.json"))), png
 
 
 @pytest.mark.process
 @pytest.mark.timeout(600)
-def test_local_sweep_rows_match_single_runs_resume_and_failures(tmp_path):
-    out = str(tmp_path / "sweep")
-    code = phd_main(["sweep", VIRTUAL_WALL, "stiffness=2000,4000", "strategy=nearest_reference,projection", *SHORT,
-                     "--jobs", "2", "--out", out, "--json", "--plot", str(tmp_path / "sweep.png")])  # as in docs/sweeps.md
-    assert code == 0
-    rows = json.load(open(os.path.join(out, "results.json")))
+def test_local_sweep_rows_match_single_runs_resume_and_failures(local_sweep, tmp_path):
+    out, rows, png = local_sweep
     assert [r["point"] for r in rows] == ["stiffness=2000,strategy=nearest_reference", "stiffness=2000,strategy=projection",
                                           "stiffness=4000,strategy=nearest_reference", "stiffness=4000,strategy=projection"]
     assert all(r["status"] == "ok" and r["penetration_max_m"] > 0 for r in rows)
     assert rows[0]["penetration_max_m"] != rows[2]["penetration_max_m"]  # the stiffness reached the wall
-    assert os.path.getsize(tmp_path / "sweep.png") > 0
+    assert os.path.getsize(png) > 0
     # docs/sweeps.md shows this sweep's table: the same rows
     table = io.StringIO()
     with contextlib.redirect_stdout(table):
@@ -71,8 +78,7 @@ def test_local_sweep_rows_match_single_runs_resume_and_failures(tmp_path):
     # resuming skips every finished point; a failing point is recorded and the others finish
     marker = os.path.join(out, "points", rows[0]["point"], sw.POINT_FILE)
     before = os.path.getmtime(marker)
-    code = phd_main(["sweep", VIRTUAL_WALL, "stiffness=2000,4000", "strategy=nearest_reference,projection", *SHORT,
-                     "--out", out, "--json"])
+    code = phd_main(["sweep", VIRTUAL_WALL, *GRID, *SHORT, "--out", out, "--json"])
     assert code == 0 and os.path.getmtime(marker) == before
     flaky = tmp_path / "flaky.toml"
     flaky.write_text(FLAKY)
@@ -111,7 +117,7 @@ def free_port() -> int:
 
 @pytest.mark.process
 @pytest.mark.timeout(600)
-def test_a_dask_cluster_gives_the_same_rows(tmp_path):
+def test_a_dask_cluster_gives_the_same_rows(local_sweep, tmp_path):
     pytest.importorskip("distributed")
     port = free_port()
     bindir = os.path.dirname(sys.executable)
@@ -123,12 +129,13 @@ def test_a_dask_cluster_gives_the_same_rows(tmp_path):
             procs.append(subprocess.Popen([os.path.join(bindir, "dask"), "worker", f"tcp://127.0.0.1:{port}", "--nthreads", "1",
                                            "--no-dashboard", "--local-directory", str(tmp_path / "workers")],
                                           stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=str(tmp_path)))
-        args = [VIRTUAL_WALL, "stiffness=2000,4000", *SHORT, "--json"]
-        assert phd_main(["sweep", *args, "--out", str(tmp_path / "local")]) == 0  # while the cluster starts
+        # two points of the local sweep's grid (the local pool ran them: the module's fixture)
+        args = [VIRTUAL_WALL, "stiffness=2000,4000", "strategy=nearest_reference", *SHORT, "--json"]
         assert phd_main(["sweep", *args, "--scheduler", f"tcp://127.0.0.1:{port}", "--out", str(tmp_path / "dask")]) == 0
         remote = json.load(open(tmp_path / "dask" / "results.json"))
-        local = json.load(open(tmp_path / "local" / "results.json"))
-        keys = [k for k in sw.FIGURES if "sensing" not in k]
+        local = [r for r in local_sweep[1] if r["strategy"] == "nearest_reference"]
+        keys = ["stiffness", "status"] + [k for k in sw.FIGURES if "sensing" not in k]  # (strategy: not swept here)
+        assert len(remote) == len(local) == 2
         assert [{k: r[k] for k in keys} for r in remote] == [{k: r[k] for k in keys} for r in local]
         # the worker's run directory came back: its log and report are here, no shared file system needed
         assert os.path.isfile(tmp_path / "dask" / "points" / "stiffness=2000" / "log.mcap")
