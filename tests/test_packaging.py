@@ -134,8 +134,8 @@ def test_the_wheel_runs_the_experiments_from_a_fresh_environment(tmp_path):
 
     r = sh(phd, "launch", "--list")
     assert "virtual_wall" in r.stdout and "brake-rendered half-plane wall" in r.stdout
-    r = sh(phd, "launch", "virtual_wall", "clock=lockstep", "sim_duration=0.5", "--quiet", "--run-dir", "run",
-           timeout=300)
+    r = sh(phd, "launch", "virtual_wall", "clock=lockstep", "sim_duration=0.5", "--quiet", "--no-report", "--run-dir",
+           "run", timeout=300)  # (the report, whose failure would not change the exit code, is not read here)
     assert (work / "run" / "log.mcap").stat().st_size > 0
     manifest = json.loads((work / "run" / "graph.json").read_text())
     assert manifest["state"] == "stopped" and manifest["launch_file"].startswith(venv)
