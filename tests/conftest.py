@@ -22,11 +22,12 @@ settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "fixed"))
 # processing time first). These are the slowest files, longest first, as measured with --durations; the others
 # follow them in their usual order. A file much slower than the last one named here belongs in this list.
 SLOWEST_FIRST = (
-    "test_can_process.py", "test_virtual_wall_process.py", "test_replan_process.py", "test_sweep.py",
-    "test_graph_process.py", "test_packaging.py", "test_logger_load_process.py", "test_designs_process.py",
-    "test_inproc.py", "test_faults_processes.py", "test_replay_process.py", "test_can_codec.py",
-    "test_foxglove_process.py", "test_topic_pub_curve.py", "test_cli_habits.py", "test_brake_supervision_process.py",
-    "test_launch_errors.py", "test_mcaplog.py", "test_device_dynamics.py",
+    "test_can_process.py", "test_virtual_wall_process.py", "test_replan_process.py", "test_graph_process.py",
+    "test_logger_load_process.py", "test_sweep.py", "test_designs_process.py", "test_replay_process.py",
+    "test_packaging.py", "test_faults_can_bus.py", "test_faults_processes.py", "test_inproc.py",
+    "test_topic_pub_curve.py", "test_foxglove_process.py", "test_can_codec.py", "test_two_host_curve.py",
+    "test_cli_habits.py", "test_launch_errors.py", "test_topic_pub_info.py", "test_graph_client.py",
+    "test_brake_supervision_process.py", "test_mcaplog.py", "test_device_dynamics.py",
 )
 
 
