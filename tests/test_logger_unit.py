@@ -221,6 +221,26 @@ def test_report_says_a_log_is_truncated():
     assert "TRUNCATED" not in format_summary({**s, "log_truncated": False})
 
 
+def test_a_watchdog_release_after_the_devices_last_state_is_the_runs_end_not_a_release():
+    """The brake's watchdog counts the release that follows the device's end (no more states): the report
+    leaves it out of watchdog_releases when the counters include it; a release while states came stays."""
+    import numpy as np
+
+    from passive_haptics.records.report import run_summary
+
+    def summary(release_at_ns: int) -> dict:
+        js = {"stamp_ns": np.array([1, 2, 3]), "log_time_ns": np.array([100, 200, 300])}
+        bs = {"watchdog": ["ok", "ok", "command_timeout"], "log_time_ns": np.array([150, 250, release_at_ns])}
+        run = {"data": {"joint_state": js, "brake_status": bs}, "manifest": None, "log": {}, "path": "log.mcap",
+               "node_counters": {"brake": {"watchdog_command_timeout": 1}, "planner": {"published": 3}},
+               "node_counters_at_ns": {"brake": 400, "planner": 400}}
+        return run_summary("run", run)
+
+    assert summary(release_at_ns=350)["watchdog_releases"] == {}  # after the last state (300): the end
+    assert summary(release_at_ns=280)["watchdog_releases"] == {"command_timeout": 1}  # while states came
+    assert summary(release_at_ns=450)["watchdog_releases"] == {"command_timeout": 1}  # after the counters' heartbeat
+
+
 # -- one file per logger ------------------------------------------------------------------------
 TWICE = """
 [launch]
