@@ -832,8 +832,6 @@ class Node:
                 pass
             if self._gc_pauses is not None:
                 self._gc_pauses.stop()
-            for s, h in old.items():
-                signal.signal(s, h)
             if old_wakeup is not None:
                 signal.set_wakeup_fd(old_wakeup)
             os.close(wake_r)
@@ -844,6 +842,10 @@ class Node:
                 self._quiet.close()
             if self._pub is not None:
                 self._pub.close()
+            # last: a stop signal during the teardown (the launcher's, to a node that ended on its own) only
+            # sets the flag, rather than a KeyboardInterrupt out of a socket's close
+            for s, h in old.items():
+                signal.signal(s, h)
         return self.exit_code if code is None else code
 
     def _drain_backlog(self, poller) -> None:

@@ -80,6 +80,9 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return node.run()
     finally:
+        # the node has stopped: the launcher's SIGINT to a node that ended on its own (a lost CAN bus) must
+        # not cut the delivery below short with a KeyboardInterrupt; SIGTERM, its escalation, still ends it
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
         # what the node's publishers still hold goes out within their LINGER: pyzmq does not terminate the
         # context at interpreter exit, and a process that exits with messages queued loses them (248 of a
         # 388-message replay at rate 0, with two CPU burners beside it)
