@@ -45,11 +45,11 @@ at start-up, with ``validate_links``, ``validate_angles`` and
 
 from .errors import MechanismError, SingularConfigurationError
 from .cvt import cvt_ratio_toward, line_angle, pulley_reference_line
-from .fme import FME, fme, force_metric, isotropy, manipulability
+from .fme import FME, fme, fme_axes, force_metric, isotropy, manipulability
 from .guidance import (GuidanceRun, GuidanceVerdict, SDOFLines, guidance_verdict, sdof_coefficients,
                        sdof_tangents, simulate_guidance)
 from .kinematics import (brake_coordinates, cvt_transmission, endpoint_and_jacobian, forward_kinematics, jacobian, joint_angles,
-                         joint_jacobian, joint_positions, require_regular, sdof_acceleration, validate_angles,
+                         joint_jacobian, joint_points, joint_positions, require_regular, sdof_acceleration, theta_of, validate_angles,
                          validate_links, validate_transmission)
 from .passive import (FREE, MODE_NAMES, RELEASED, SLIP, STICK, STRATEGIES, Approximation, PassiveCone,
                       PassiveConstraint, ReferenceForces, approximate_force, is_displayable, passive_constraint,

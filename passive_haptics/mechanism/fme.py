@@ -12,6 +12,7 @@ assume valid input (they are vectorised over millions of configurations).
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import numpy as np
@@ -85,6 +86,33 @@ def fme(jacobian) -> FME:
     u_minor = np.stack([c, s], axis=-1)
     u_major = np.stack([-s, c], axis=-1)
     return FME(np.stack([major, minor], axis=-1), np.stack([u_major, u_minor], axis=-2))
+
+
+def fme_axes(jacobian) -> tuple[float, float, tuple[float, float], tuple[float, float]]:
+    """``fme`` of ONE 2 × n Jacobian in plain floats: (major, minor) semi-axes in N per N·m (Eq. 6; inf at a
+    singularity) and their unit directions, by the same closed form (``_eig_sym2``), without numpy's per-call
+    cost: for a display drawing the FME 30-60 times a second.
+
+    >>> import math
+    >>> from passive_haptics.mechanism import fme_axes
+    >>> J = [[-math.sqrt(2), -math.sqrt(0.5)], [0.0, -math.sqrt(0.5)]]   # θ = (45°, 90°), l1 = l2 = 1 m (Fig. 4)
+    >>> major, minor, u_major, u_minor = fme_axes(J)
+    >>> round(major, 3), round(minor, 3), [round(c, 3) for c in u_major]
+    (1.618, 0.618, [-0.23, 0.973])
+    """
+    jx, jy = jacobian[0], jacobian[1]
+    a = sum(v * v for v in jx)
+    b = sum(v * w for v, w in zip(jx, jy))
+    c = sum(w * w for w in jy)
+    mean = 0.5 * (a + c)
+    radius = math.hypot(0.5 * (a - c), b)
+    lam1, lam2 = mean + radius, max(mean - radius, 0.0)
+    ux, uy = (lam1 - c, b) if a >= c else (b, lam1 - a)
+    norm = math.hypot(ux, uy)
+    ux, uy = (ux / norm, uy / norm) if norm > 0 else (1.0, 0.0)
+    major = 1.0 / math.sqrt(lam2) if lam2 > 0 else math.inf
+    minor = 1.0 / math.sqrt(lam1) if lam1 > 0 else math.inf
+    return major, minor, (-uy, ux), (ux, uy)
 
 
 def isotropy(jacobian) -> np.ndarray:

@@ -287,6 +287,36 @@ def require_regular(jacobian_matrix, argument: str = "theta") -> None:
         )
 
 
+def theta_of(beta, transmission=None) -> list[float]:
+    """Joint angles θ = T β (rad) of ONE configuration in plain floats (``joint_angles`` without numpy's
+    per-call cost). ``transmission`` is a list of rows or None; assumes valid input."""
+    if transmission is None or len(transmission) == 0:
+        return [float(b) for b in beta]
+    n = len(beta)
+    return [sum(transmission[i][j] * beta[j] for j in range(n)) for i in range(n)]
+
+
+def joint_points(links, beta, transmission=None) -> list[tuple[float, float]]:
+    """The base, every joint and the endpoint (x, y) in m for ONE configuration in brake coordinates β, in
+    plain floats: ``joint_positions`` of θ = T β (Section 3) without numpy's per-call cost, for a display
+    drawing the arm 30-60 times a second. ``transmission`` is a list of rows or None; assumes valid input.
+
+    >>> import math
+    >>> from passive_haptics.mechanism import joint_points
+    >>> [(round(x, 3) + 0.0, round(y, 3) + 0.0) for x, y in joint_points([1.0, 1.0], [math.pi / 4, math.pi / 2])]
+    [(0.0, 0.0), (0.707, 0.707), (0.0, 1.414)]
+    """
+    theta = theta_of(beta, transmission)
+    out = [(0.0, 0.0)]
+    x = y = phi = 0.0
+    for i in range(len(links)):
+        phi += theta[i]
+        x += links[i] * math.cos(phi)
+        y += links[i] * math.sin(phi)
+        out.append((x, y))
+    return out
+
+
 def endpoint_and_jacobian(links, beta, transmission=None) -> tuple[tuple[float, float], list[list[float]]]:
     """Endpoint (x, y) in m and J_β (2 × n, m/rad) for ONE configuration, in plain floats.
 
@@ -312,10 +342,7 @@ def endpoint_and_jacobian(links, beta, transmission=None) -> tuple[tuple[float, 
         x1, y1 = 0.0 + l1 * math.cos(phi), 0.0 + l1 * math.sin(phi)
         sx, sy = x1 + x0, y1 + y0
         return (sx, sy), [[-sy, -y1], [sx, x1]]
-    if transmission is None or len(transmission) == 0:
-        theta = [float(b) for b in beta]
-    else:
-        theta = [sum(transmission[i][j] * beta[j] for j in range(n)) for i in range(n)]
+    theta = theta_of(beta, transmission)
     phi = 0.0
     lx, ly = [0.0] * n, [0.0] * n
     for i in range(n):

@@ -15,7 +15,7 @@ the origin, x and y as in the paper (m). Forces are drawn from the endpoint
 as arrows of ``FORCE_SCALE_M_PER_N`` m per N (10 N is 0.1 m). Entities:
 
 - ``arm``: the links as a line strip through the base, the joints and the
-  endpoint (``mechanism.joint_positions`` of θ = T β), joints and endpoint as spheres;
+  endpoint (``mechanism.joint_points``: the positions of θ = T β), joints and endpoint as spheres;
 - ``walls``: each wall's outline (``environment.wall_outline``), clipped to
   the arm's reach, with ticks along its outward normal;
 - ``forces``: the desired force F_Cd (``wall_contact.force_desired_N``, red)
@@ -39,7 +39,7 @@ import numpy as np
 from passive_haptics.device.designs import arm_of, design
 from passive_haptics.environment import SceneError, scene_from_dict, scene_from_toml_file, wall_outline
 from passive_haptics.environment.walls import outline_normals
-from passive_haptics.mechanism import endpoint_and_jacobian, fme, joint_angles, joint_positions
+from passive_haptics.mechanism import endpoint_and_jacobian, fme_axes, joint_points, theta_of
 
 FORCE_SCALE_M_PER_N = 0.01  # arrow length per newton of force
 WORLD_FRAME = "world"
@@ -273,8 +273,7 @@ def _scene(params: dict, run_dir: str):
 
 # -- messages of one moment ---------------------------------------------------------------
 def arm_entity(geo: Geometry, q_rad, wall_ns: int, transmission=None) -> dict:
-    theta = joint_angles(q_rad, transmission if transmission is not None else geo.transmission)
-    pts = joint_positions(geo.links, theta)
+    pts = joint_points(geo.links, q_rad, transmission if transmission is not None else geo.transmission)
     spheres = [_sphere(x, y, 0.025, "joint") for x, y in pts[:-1]] + [_sphere(*pts[-1], 0.02, "endpoint")]
     return entity("arm", wall_ns, lines=[_line(pts, "link", 0.012)], spheres=spheres)
 
@@ -321,9 +320,8 @@ def _unit_circle(samples: int) -> tuple[np.ndarray, np.ndarray]:
 
 def fme_outline(jacobian, samples: int = 72) -> np.ndarray:
     """Points (k, 2) of the FME boundary Fᵀ J Jᵀ F = 1 (Eq. 6), N per N·m."""
-    e = fme(np.asarray(jacobian, dtype=float))
+    a, b, major, minor = fme_axes(np.asarray(jacobian, dtype=float).tolist())  # one J: plain floats
     cos_phi, sin_phi = _unit_circle(samples)
-    (a, b), (major, minor) = e.semi_axes, e.directions
     return np.outer(a * cos_phi, major) + np.outer(b * sin_phi, minor)
 
 
@@ -372,7 +370,7 @@ def scene_update(geo: Geometry, wall_ns: int, joint_state: dict, wall_contact: d
 
 def frame_transforms(geo: Geometry, wall_ns: int, joint_state: dict) -> dict:
     """``foxglove.FrameTransforms``: world → link1 → link2 ... → endpoint, each link's frame turned by its θ."""
-    theta = joint_angles(joint_state["q_rad"], geo.transmission_of(joint_state))
+    theta = theta_of(joint_state["q_rad"], geo.transmission_of(joint_state))
     ts = timestamp(wall_ns)
     out, parent, offset = [], WORLD_FRAME, 0.0
     for i, angle in enumerate(theta):
