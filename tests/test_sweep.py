@@ -129,8 +129,9 @@ def test_a_dask_cluster_gives_the_same_rows(local_sweep, tmp_path):
             procs.append(subprocess.Popen([os.path.join(bindir, "dask"), "worker", f"tcp://127.0.0.1:{port}", "--nthreads", "1",
                                            "--no-dashboard", "--local-directory", str(tmp_path / "workers")],
                                           stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=str(tmp_path)))
-        # two points of the local sweep's grid (the local pool ran them: the module's fixture)
-        args = [VIRTUAL_WALL, "stiffness=2000,4000", "strategy=nearest_reference", *SHORT, "--json"]
+        # two points of the local sweep's grid (the local pool ran them: the module's fixture), their reports
+        # without plots (--no-plots: the same figures)
+        args = [VIRTUAL_WALL, "stiffness=2000,4000", "strategy=nearest_reference", *SHORT, "--json", "--no-plots"]
         assert phd_main(["sweep", *args, "--scheduler", f"tcp://127.0.0.1:{port}", "--out", str(tmp_path / "dask")]) == 0
         remote = json.load(open(tmp_path / "dask" / "results.json"))
         local = [r for r in local_sweep[1] if r["strategy"] == "nearest_reference"]
@@ -138,7 +139,10 @@ def test_a_dask_cluster_gives_the_same_rows(local_sweep, tmp_path):
         assert len(remote) == len(local) == 2
         assert [{k: r[k] for k in keys} for r in remote] == [{k: r[k] for k in keys} for r in local]
         # the worker's run directory came back: its log and report are here, no shared file system needed
-        assert os.path.isfile(tmp_path / "dask" / "points" / "stiffness=2000" / "log.mcap")
+        point = tmp_path / "dask" / "points" / "stiffness=2000"
+        assert os.path.isfile(point / "log.mcap") and os.path.isfile(point / "report.json")
+        assert not [f for f in os.listdir(point) if f.endswith(".png")]  # --no-plots
+        assert [f for f in os.listdir(os.path.join(local_sweep[0], "points", local[0]["point"])) if f.endswith(".png")]
     finally:
         for p in procs:  # exactly the processes started here
             p.terminate()

@@ -93,7 +93,8 @@ def _run_local(args, todo: list, fixed: dict):
     def one(p):
         run_dir = os.path.join(args.out, "points", p.name)
         sw.clean_point_dir(run_dir)
-        return sw.run_point(os.path.abspath(args.file), p, run_dir, fixed, inproc=not args.processes)
+        return sw.run_point(os.path.abspath(args.file), p, run_dir, fixed, inproc=not args.processes,
+                            plots=not args.no_plots)
 
     with ThreadPoolExecutor(max_workers=args.jobs) as pool:  # each run is a process (tree) of its own
         for fut in as_completed([pool.submit(one, p) for p in todo]):
@@ -111,7 +112,7 @@ def _run_dask(args, todo: list, fixed: dict):
     except OSError as exc:
         raise CliError(f"--scheduler {args.scheduler}: cannot connect ({exc})") from None
     try:
-        futures = {client.submit(sw.run_on_worker, text, name, p, fixed, not args.processes, pure=False): p for p in todo}
+        futures = {client.submit(sw.run_on_worker, text, name, p, fixed, not args.processes, not args.no_plots, pure=False): p for p in todo}
         for fut in dask_completed(futures):
             p = futures[fut]
             run_dir = os.path.join(args.out, "points", p.name)
@@ -165,6 +166,8 @@ def register_sweep(subparsers) -> None:
     p.add_argument("--scheduler", metavar="ADDRESS", help="a Dask scheduler (tcp://HOST:8786): run the points on its workers")
     p.add_argument("--out", required=True, metavar="DIR", help="output directory (results and one run directory per point)")
     p.add_argument("--plot", metavar="FILE.png", help="each figure of merit against each swept argument")
+    p.add_argument("--no-plots", action="store_true",
+                   help="each point's report without its plots (report.json only: most of a short point's time)")
     add_json(p, "the results as JSON")
     p.set_defaults(func=cmd_sweep)
 

@@ -32,6 +32,7 @@ import shutil
 import subprocess
 import sys
 import tempfile
+import time
 from typing import Any, Iterable, NamedTuple
 
 from passive_haptics.errors import KeyedError
@@ -152,21 +153,28 @@ def phd_command() -> list[str]:
 
 
 def run_point(launch_file: str, point: Point, run_dir: str, fixed: dict[str, str] | None = None,
-              timeout_s: float = 600.0, inproc: bool = True) -> dict:
+              timeout_s: float = 600.0, inproc: bool = True, plots: bool = True) -> dict:
     """Run one point (lockstep clock; in one process unless ``inproc`` is False) in ``run_dir`` and return its
-    row; the row is also written to point.json."""
+    row; the row is also written to point.json. ``plots`` False: the run's report without its plots (``phd
+    report --no-plots`` in place of the launch file's post-run step; the plots take most of a short point's time)."""
     args = {**(fixed or {}), **point.as_dict()}
     cmd = phd_command() + ["launch", launch_file, "clock=lockstep", *(f"{k}={v}" for k, v in args.items()),
                            "--run-dir", run_dir, "--quiet", "--no-console", "--inproc" if inproc else "--processes"]
+    steps = [cmd + ([] if plots else ["--no-report"])]
+    if not plots:
+        steps.append(phd_command() + ["report", run_dir, "--no-plots", "--json"])
     row: dict[str, Any] = {"point": point.name, **point.as_dict(), "status": "ok", "error": ""}
-    try:
-        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout_s)
-    except subprocess.TimeoutExpired:
-        proc = None
-        row.update(status="failed", error=f"did not finish within {timeout_s:g} s")
-    if proc is not None and proc.returncode != 0:
-        last = (proc.stderr.strip().splitlines() or [f"exit code {proc.returncode}"])[-1]
-        row.update(status="failed", error=f"exit code {proc.returncode}: {last}")
+    end = time.monotonic() + timeout_s
+    for step in steps:
+        try:
+            proc = subprocess.run(step, capture_output=True, text=True, timeout=max(1.0, end - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            row.update(status="failed", error=f"did not finish within {timeout_s:g} s")
+            break
+        if proc.returncode != 0:
+            last = (proc.stderr.strip().splitlines() or [f"exit code {proc.returncode}"])[-1]
+            row.update(status="failed", error=f"exit code {proc.returncode}: {last}")
+            break
     report_path = os.path.join(run_dir, "report.json")
     if row["status"] == "ok":
         try:
@@ -191,7 +199,7 @@ def finished_row(run_dir: str) -> dict | None:
 
 
 def run_on_worker(launch_text: dict[str, str], launch_name: str, point: Point, fixed: dict[str, str],
-                  inproc: bool = True) -> tuple[dict, dict]:
+                  inproc: bool = True, plots: bool = True) -> tuple[dict, dict]:
     """A point on a Dask worker: the launch files travel with it (name -> text, relative paths kept), the run
     happens in a temporary directory, and the row comes back with the run directory's files (base64)."""
     with tempfile.TemporaryDirectory(prefix="phd-sweep-") as tmp:
@@ -201,7 +209,7 @@ def run_on_worker(launch_text: dict[str, str], launch_name: str, point: Point, f
             with open(path, "w") as fh:
                 fh.write(text)
         run_dir = os.path.join(tmp, "run")
-        row = run_point(os.path.join(tmp, "launch", launch_name), point, run_dir, fixed, inproc=inproc)
+        row = run_point(os.path.join(tmp, "launch", launch_name), point, run_dir, fixed, inproc=inproc, plots=plots)
         files = {}
         for root, _, names in os.walk(run_dir):
             for n in names:
