@@ -121,7 +121,8 @@ def test_every_message_matches_its_advertised_schema(live):
             validator.validate(msg)
             assert log_time_ns > 1_577_836_800 * 10**9, "log times are wall-clock (after 2020)"
     missing = (set(FOXGLOVE_TOPICS) | set(GRAPH_TOPICS)) - set(live["got"])
-    assert not missing, f"no messages on {missing}\n{live['err']}"
+    assert not missing, (f"no messages on {missing} (got {sorted(live['got'])}); the bridge's last counters: "
+                         f"{(bridge_counters(live['run_dir']) or [None])[-1]}\n{live['err']}")
 
 
 def test_scene_shows_the_arm_and_the_wall(live):
