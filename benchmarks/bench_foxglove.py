@@ -1,6 +1,7 @@
 """What the Foxglove bridge costs: its own CPU over a realtime virtual-wall run at 1 kHz.
 
     python benchmarks/bench_foxglove.py [--seconds 5] [--forms sampled,every] [--repeat N] [--no-client] [--json]
+    python benchmarks/bench_foxglove.py --scene-log RUN/log.mcap     # the cost of building one displayed frame
 
 Runs ``launch/virtual_wall.toml viz=foxglove`` (realtime clock, 1 kHz, logger
 on) for ``--seconds`` of simulated time with the bridge on a free port of
@@ -242,6 +243,30 @@ def run_once(args, form: str) -> dict:
     return out
 
 
+def scene_cost(log_path: str, every: int = 200, passes: int = 5) -> dict:
+    """µs to build one displayed frame (scene, transforms, joint states: ``records.foxglove.Frames.frame``) from a
+    recorded run, warm: every ``every``-th message's newest states, the best of ``passes`` passes over them."""
+    from passive_haptics.records.foxglove import Frames, geometry_from_manifest
+    from passive_haptics.records.mcaplog import LogReader
+
+    reader = LogReader(log_path)
+    graph = reader.attachment("graph.json")
+    frames = Frames(geometry_from_manifest(json.loads(graph) if graph else {}, os.path.dirname(log_path)))
+    moments = []
+    for i, (topic, _, msg) in enumerate(reader.messages(None, None, None)):
+        frames.take(topic, msg)
+        if i % every == 0 and frames.topics[0] in frames.latest:
+            moments.append(dict(frames.latest))
+    best = float("inf")
+    for _ in range(passes):
+        t0 = time.perf_counter()
+        for latest in moments:
+            frames.latest = latest
+            frames.frame(0)
+        best = min(best, (time.perf_counter() - t0) / max(1, len(moments)))
+    return {"log": log_path, "frames": len(moments), "frame_us": 1e6 * best}
+
+
 def median(values):
     v = sorted(values)
     return v[len(v) // 2] if len(v) % 2 else 0.5 * (v[len(v) // 2 - 1] + v[len(v) // 2]) if v else float("nan")
@@ -256,8 +281,15 @@ def main() -> int:
     ap.add_argument("--no-client", action="store_true", help="no viewer connected")
     ap.add_argument("--profile", action="store_true", help="the bridge under cProfile: the split of its CPU")
     ap.add_argument("--profile-out", metavar="FILE", help="with --profile: keep the cProfile stats there (pstats)")
+    ap.add_argument("--scene-log", metavar="LOG.mcap", help="instead of a run: µs to build one displayed frame from "
+                    "this recorded run (warm, best of 5 passes over every 200th message's states)")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
+    if args.scene_log:
+        cost = scene_cost(args.scene_log)
+        print(json.dumps(cost) if args.json else f"{cost['frame_us']:.1f} µs per frame (scene, transforms, joint "
+              f"states), best of 5 passes over {cost['frames']} frames of {cost['log']}")
+        return 0
     forms = [f.strip() for f in args.forms.split(",") if f.strip()]
     bad = [f for f in forms if f not in FORMS]
     if bad or not forms or args.repeat < 1:
