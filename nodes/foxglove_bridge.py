@@ -120,7 +120,7 @@ class FoxgloveBridge(Node):
         topics: list[str] = param([], doc="graph topics to send as JSON (empty: all)")
         include_status: bool = param(True, doc="also send node_status as JSON (its changes are log lines either way)")
         sampled_feed: bool = param(True, doc="read the state topics from the publishers' sampled feed, 2 x rate_hz "
-                                             "(false: every message, as a recorder reads them; twice the bridge's CPU)")
+                                             "(false: every message, as a recorder reads them; about 1.5x the bridge's CPU)")
 
     params: Params
 

@@ -320,7 +320,7 @@ def _unit_circle(samples: int) -> tuple[np.ndarray, np.ndarray]:
 
 def fme_outline(jacobian, samples: int = 72) -> np.ndarray:
     """Points (k, 2) of the FME boundary Fᵀ J Jᵀ F = 1 (Eq. 6), N per N·m."""
-    a, b, major, minor = fme_axes(np.asarray(jacobian, dtype=float).tolist())  # one J: plain floats
+    a, b, major, minor = fme_axes(jacobian.tolist() if isinstance(jacobian, np.ndarray) else jacobian)  # one J: plain floats
     cos_phi, sin_phi = _unit_circle(samples)
     return np.outer(a * cos_phi, major) + np.outer(b * sin_phi, minor)
 
