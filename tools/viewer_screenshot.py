@@ -1,6 +1,6 @@
 """Screenshots of the live view and of an exported log in a Foxglove-protocol viewer (Lichtblick's web app).
 
-    python tools/viewer_screenshot.py /work/lichtblick-src/web/.webpack --out-dir docs/figures
+    python tools/viewer_screenshot.py "$LICHTBLICK_DIR/web/.webpack" --out-dir docs/figures
 
 What it does, as a person would: serves the built viewer on 127.0.0.1, opens
 it in headless Chromium on ``ws://127.0.0.1:8765`` with the project's layout
@@ -18,7 +18,10 @@ the bridge sends, so that the viewer, which draws seconds behind the stream
 on a loaded machine, shows what it was sent by then (``--catch-up-s``). A run
 whose view was not up by the moment is run again (``--attempts``).
 
-    python tools/viewer_screenshot.py /work/lichtblick-src/web/.webpack --out-dir docs/figures --only live
+    python tools/viewer_screenshot.py "$LICHTBLICK_DIR/web/.webpack" --out-dir docs/figures --only live
+
+``LICHTBLICK_DIR`` is where you cloned and built Lichtblick; without the
+argument the tool takes ``$LICHTBLICK_DIR/web/.webpack``.
 
 Needs (none of it is a dependency of the project, and this is not run in CI):
 - a built web viewer that speaks the Foxglove WebSocket protocol and opens
@@ -50,6 +53,7 @@ import argparse
 import datetime
 import functools
 import http.server
+import os
 import shlex
 import queue
 import shutil
@@ -320,7 +324,8 @@ def settle(page, seconds: float) -> None:  # noqa: ANN001
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("viewer", type=Path, help="the built web viewer (Lichtblick: web/.webpack)")
+    ap.add_argument("viewer", type=Path, nargs="?",
+                    help="the built web viewer (Lichtblick: web/.webpack); default $LICHTBLICK_DIR/web/.webpack")
     ap.add_argument("--out-dir", type=Path, default=Path("docs/figures"))
     ap.add_argument("--http-port", type=int, default=8080, help="port the viewer is served on (127.0.0.1)")
     ap.add_argument("--viz-port", type=int, default=8765,
@@ -339,6 +344,10 @@ def main() -> int:
     ap.add_argument("--height", type=int, default=900)
     ap.add_argument("--keep", action="store_true", help="keep the run directory (printed)")
     args = ap.parse_args()
+    if args.viewer is None:
+        if not os.environ.get("LICHTBLICK_DIR"):
+            ap.error("viewer: give the built viewer's directory, or set LICHTBLICK_DIR to Lichtblick's checkout")
+        args.viewer = Path(os.environ["LICHTBLICK_DIR"]) / "web" / ".webpack"
 
     from playwright.sync_api import sync_playwright  # not a project dependency
 
