@@ -1,7 +1,7 @@
 """The design study of Section 6 in closed loop: the same tasks on every design, lockstep, fixed seed.
 
     python benchmarks/design_study.py [--out DIR] [--designs 2link,3link,cvt:1,cvt:2,cvt:1:planner] [--jobs 2]
-                                      [--figure docs/figures/design_study.png] [--json]
+                                      [--update-docs | --figure PATH] [--json]
 
 Tasks: ``path_guidance.toml case=a`` (the wall of Fig. 7(a), where the plain 2-link locks) and
 ``virtual_wall.toml`` (press into a wall above, slide along it), each with the locking guard
@@ -13,7 +13,9 @@ figures per run are the experiment report's (``report.json`` in ``DIR/<task>-<de
 Per run: longest lock (every brake stuck in the wall while the hand pushes along it), slide
 along the wall (length of the path in contact), displayable fraction of the contact samples,
 mean angle error between desired and displayed force, peak penetration, guard activations.
-Prints a Markdown table (the one in docs/designs.md) and draws one figure.
+Prints a Markdown table (the one in docs/designs.md) and draws one figure: ``DIR/design_study.png``
+(``--out``, default ``runs/design_study``), or the tracked ``docs/figures/design_study.png`` with
+``--update-docs`` (the figure docs/designs.md shows: run it with the designs listed there).
 """
 
 from __future__ import annotations
@@ -30,6 +32,7 @@ from passive_haptics.device.designs import launch_args
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 TASKS = {"fig7a": ["launch/path_guidance.toml", "case=a"], "virtual_wall": ["launch/virtual_wall.toml"]}
 SEED = "seed=3"
+DOCS_FIGURE = "docs/figures/design_study.png"
 COLUMNS = (("longest_lock_s", "longest lock [s]", 1.0, "{:.3f}"), ("slide_m", "slide [mm]", 1e3, "{:.1f}"),
            ("displayable_fraction_in_contact", "displayable [%]", 100.0, "{:.0f}"),
            ("angle_error_mean_deg", "angle error [°]", 1.0, "{:.1f}"),
@@ -102,7 +105,9 @@ def main(argv=None) -> int:
     ap.add_argument("--designs", default="2link,3link,cvt:1,cvt:2,cvt:1:planner",
                     help="designs, cvt:K for the cvt at ratio K, cvt:K:planner for its ratio set live by the planner from K")
     ap.add_argument("--jobs", type=int, default=2, help="runs at the same time (lockstep: the results do not depend on it)")
-    ap.add_argument("--figure", default="docs/figures/design_study.png")
+    where = ap.add_mutually_exclusive_group()
+    where.add_argument("--figure", help="draw the figure here (default: OUT/design_study.png; '' draws none)")
+    where.add_argument("--update-docs", action="store_true", help=f"draw it as {DOCS_FIGURE}, the figure docs/designs.md shows")
     ap.add_argument("--json", action="store_true", help="print the rows as JSON instead of the table")
     ap.add_argument("--reuse", action="store_true", help="take a run whose report.json is already in --out (a study "
                     "interrupted, or refused for an incomplete log, goes on where it stopped: delete that run's directory)")
@@ -115,8 +120,13 @@ def main(argv=None) -> int:
         print(json.dumps(rows, indent=2))
     else:
         print(table(rows))
-    if a.figure:
-        figure(rows, os.path.join(REPO, a.figure) if not os.path.isabs(a.figure) else a.figure)
+    if a.update_docs:
+        path = os.path.join(REPO, DOCS_FIGURE)
+    else:  # a study of a few designs must not replace the tracked figure
+        path = os.path.join(out, "design_study.png") if a.figure is None else a.figure
+    if path:
+        figure(rows, path)
+        print(f"figure: {path}", file=sys.stderr)
     return 0
 
 
