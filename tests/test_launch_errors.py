@@ -492,3 +492,29 @@ def test_no_report_skips_the_post_run_step(tmp_path):
     assert any(line.startswith("  run directory: ") for line in r.stdout.splitlines()), r.stdout  # the summary
     assert "post-run step ran" not in r.stdout and not os.path.exists(marker)
     assert os.path.isfile(os.path.join(run_dir, "graph.json")) and not os.path.exists(os.path.join(run_dir, "report.json"))
+
+
+def test_show_args_lists_a_default_file_that_does_not_exist(tmp_path):
+    """--show-args lists the arguments without checking the nodes: replan.toml's default log (runs/latest/log.mcap,
+    relative to where phd runs) need not exist for that; the launch itself still refuses it."""
+    replan = os.path.join(REPO, "launch", "replan.toml")
+    r = phd("launch", replan, "--show-args", cwd=str(tmp_path))
+    assert r.returncode == 0, r.stderr
+    assert "log = 'runs/latest/log.mcap'\n    the log to take the joint states from" in r.stdout
+    assert "strategy = 'nearest_reference'  (one of ['nearest_reference', 'projection'])" in r.stdout
+    r = phd("launch", replan, "--show-args", "strategy=projection", cwd=str(tmp_path))
+    assert r.returncode == 0 and "strategy = 'projection'" in r.stdout, r.stderr
+    r = phd("launch", replan, "--show-args", "stratgy=projection", cwd=str(tmp_path))
+    assert r.returncode == 2 and "args.stratgy: no such argument to override" in r.stderr
+    r = phd("launch", replan, "--dry-run", cwd=str(tmp_path))
+    assert r.returncode == 2 and "params.file: parameter 'file': no such file" in r.stderr
+    assert "Traceback" not in r.stderr
+
+
+def test_show_args_names_the_included_file_of_an_argument(tmp_path):
+    write(str(tmp_path / "devices" / "d.toml"), "[args.gain]\ndefault = 2.0\ndoc = 'the gain'\n"
+                                                "[[node]]\nname = 'a'\nmodule = 'no_such_node'\n")
+    path = write(str(tmp_path / "top.toml"), "[args.speed]\ndefault = 1\n[[include]]\nfile = 'devices/d.toml'\n")
+    r = phd("launch", path, "--show-args", "gain=3")
+    assert r.returncode == 0, r.stderr
+    assert "speed = 1\n" in r.stdout and f"gain = 3.0  [{os.path.join('devices', 'd.toml')}]\n    the gain" in r.stdout

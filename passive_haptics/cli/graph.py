@@ -154,14 +154,14 @@ def cmd_init(args) -> int:
 
 def _show_args(path: str, overrides: dict) -> int:
     """Every argument of the file and of the files it includes (with these overrides), like ros2 launch --show-args."""
-    from passive_haptics.graph.launch import load_launch
+    from passive_haptics.graph.launch import declared_args
 
-    desc = load_launch(path, overrides)
-    if not desc.declared_args:
+    declared, top = declared_args(path, overrides), os.path.abspath(path)
+    if not declared:
         print(f"{path}: no arguments")
-    for name, a in desc.declared_args.items():
+    for name, a in declared.items():
         choices = f"  (one of {a['choices']})" if a["choices"] else ""
-        where = "" if os.path.abspath(a["file"]) == desc.file else f"  [{os.path.relpath(a['file'], os.path.dirname(desc.file))}]"
+        where = "" if os.path.abspath(a["file"]) == top else f"  [{os.path.relpath(a['file'], os.path.dirname(top))}]"
         print(f"{name} = {a['value']!r}{choices}{where}\n    {a['doc']}")
     return 0
 

@@ -653,14 +653,36 @@ def parse_overrides(items: list[str]) -> dict[str, str]:
     return out
 
 
-def load_launch(path: str, overrides: dict[str, str] | None = None, run_dir: str = "") -> LaunchDescription:
-    """Read, substitute, check and wire a launch file. Raises LaunchError; starts nothing."""
-    loader = _Loader(overrides or {}, run_dir)
-    launch = loader.load(path, {}, "", True)
+class _ArgsLoader(_Loader):
+    """Reads the arguments of a file and of the files it includes, and no node: what the arguments are does not
+    depend on the nodes' parameters holding (a replayed log that exists, a scene file); the launch checks those."""
+
+    def node(self, raw: dict, scope: dict, file: str, key: str, namespace: str) -> None:
+        pass
+
+
+def _check_overrides_used(loader: _Loader, path: str) -> None:
     unused = set(loader.overrides) - loader.used_overrides
     if unused:
         raise LaunchError(path, f"args.{sorted(unused)[0]}", f"no such argument to override in {path} or the files it includes "
                                                                f"(see 'phd launch {path} --show-args')")
+
+
+def declared_args(path: str, overrides: dict[str, str] | None = None) -> dict[str, dict]:
+    """Every argument of a launch file and of the files it includes, with these overrides: name -> file, default,
+    value, choices, doc (``phd launch FILE --show-args``). Raises LaunchError on a bad file or override; reads
+    no node, so a default naming a file that does not exist yet is listed, not refused."""
+    loader = _ArgsLoader(overrides or {}, "")
+    loader.load(path, {}, "", True)
+    _check_overrides_used(loader, path)
+    return loader.declared
+
+
+def load_launch(path: str, overrides: dict[str, str] | None = None, run_dir: str = "") -> LaunchDescription:
+    """Read, substitute, check and wire a launch file. Raises LaunchError; starts nothing."""
+    loader = _Loader(overrides or {}, run_dir)
+    launch = loader.load(path, {}, "", True)
+    _check_overrides_used(loader, path)
     for name, (_, gfile, gkey) in loader.global_params.items():
         if name not in loader.declared_params:
             raise LaunchError(gfile, gkey, "no node declares this parameter (a global parameter goes to the nodes that "
