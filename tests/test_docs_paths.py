@@ -8,7 +8,7 @@ does not start with ``phd-``. ``/tmp/phd-*`` names what the project's code makes
 socket directories, ``/tmp/phd-ipc-*``) and stays allowed; system paths (``/usr/bin/chromium``,
 ``/dev/shm``, ``/proc``) are not a developer's folder and are not checked. A folder that differs per
 machine comes from an argument or an environment variable (``$LICHTBLICK_DIR``, a baseline directory
-given to ``tools/lockstep_logs.py check DIR``).
+given to ``tools/lockstep_logs.py check DIR``). This file's own examples of the rule are not scanned.
 """
 
 from __future__ import annotations
@@ -40,7 +40,8 @@ def test_the_rule():
 
 def test_no_tracked_file_names_a_machine_path():
     files = subprocess.run(["git", "ls-files"], cwd=REPO, capture_output=True, text=True, check=True).stdout.split()
-    checked = [f for f in files if f.endswith(SUFFIXES) or f.rsplit("/", 1)[-1] == "Makefile"]
+    checked = [f for f in files if (f.endswith(SUFFIXES) or f.rsplit("/", 1)[-1] == "Makefile")
+               and f != "tests/test_docs_paths.py"]
     assert len(checked) > 100  # the listing worked
     found = []
     for name in checked:
