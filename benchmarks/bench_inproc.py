@@ -18,7 +18,7 @@ the medians are reported.
 ``--profile``: one more in-process run with the logger under cProfile (timed in
 this process's CPU time, so other load on the machine counts less); prints the
 functions with the most own time and the cost per device tick (µs), which is
-where ``docs/performance.md``'s "where the time goes" comes from.
+where the cProfile shares of ``benchmarks/results/history.md`` ("where it goes") come from.
 
 ``--instructions``: the in-process run with the logger, twice under
 ``valgrind --tool=callgrind`` (``sim_duration=0.5`` and the file's), and twice
