@@ -8,6 +8,9 @@ current and fault bits in ``brake_status``; with output ``sim`` the simulated dr
 topic says the same. ``brake_drive`` is published in both
 cases: it is the record of what was commanded, and of the sensing-to-brake latency.
 
+The back-end is a ``BrakeDriver`` (``passive_haptics.device.drivers``: ``SimBrakeDriver``;
+``passive_haptics.can.brake_driver``: ``CanBrakeDriver``), picked once at setup from ``output``.
+
 The calibration and its limits, the watchdog (no fresh command, no fresh
 state, a command from a future stamp, a driver board gone quiet: every brake
 released, the reason in ``brake_status``) and the supervision of what the
@@ -22,14 +25,20 @@ samples, and a release answers the state that tripped it. Zero current on shutdo
 
 from __future__ import annotations
 
-from passive_haptics.can import BusReceiver, FrameError, close_bus, counter_ok, next_counter
-from passive_haptics.can.host import require_software_bus, connect_bus, make_codec, stop_on_bus_loss
+from passive_haptics.can import BoardState
+from passive_haptics.can.brake_driver import CanBrakeDriver
+from passive_haptics.can.host import stop_on_bus_loss
 from passive_haptics.device.brakes import (BrakeCalibration, BrakeFinding, BrakeSupervisor, PassivityMonitor, StateRing,
                                            Watchdog, velocity_noise_bound_rad_s)
+from passive_haptics.device.drivers import BrakeDriver, DriverReport, SimBrakeDriver
 from passive_haptics.errors import KeyedError
 from passive_haptics.graph.node import Node, ParameterError, Pub, Sub, param
 from passive_haptics.messages import BrakeCommand, BrakeDrive, BrakeMeasurement, BrakeStatus, Event, JointState
 from passive_haptics.parameters import CanBusParams, DesignParams, brake_count
+
+#: the back-ends of parameter ``output``: picked once, at setup
+DRIVERS: dict[str, type[BrakeDriver]] = {"sim": SimBrakeDriver, "can": CanBrakeDriver}
+REPORT_PORTS = {port for driver in DRIVERS.values() for port in driver.report_ports}
 
 # what the brake node says when its bus goes away: it releases, but no frame can carry the release
 NO_BUS_RELEASE = ("brakes released (no bus: the zero-current frames reach no driver; each driver drops its "
@@ -99,6 +108,11 @@ class Brake(Node):
         stop_on_fault: bool = param(True, doc="a brake fault (driver fault bit, a current nothing commanded) ends the run "
                                     "with exit code 1 (a required node); false: brakes held released to the end")
 
+        def device_facts(self) -> dict:
+            """The drivers' saturation, per brake: one limit with the simulated device's device.max_current_A
+            (the launch refuses a graph where they differ)."""
+            return {"drive_max_current_A": (calibration(self).max_current_A, "max_current_A")}
+
     params: Params
 
     @classmethod
@@ -107,19 +121,18 @@ class Brake(Node):
 
     @classmethod
     def ports_for(cls, p) -> tuple[dict, dict]:
-        subs = dict(cls.subscribes)
-        if p.output == "can":
-            del subs["brake_measured"]  # the drivers' BRAKE_STATUS frames say it on the bus
+        # a report topic only for the back-end whose reports come on it (CAN: BRAKE_STATUS frames on the bus)
+        subs = {port: sub for port, sub in cls.subscribes.items()
+                if port not in REPORT_PORTS or port in DRIVERS[p.output].report_ports}
         return dict(cls.publishes), subs
 
     @classmethod
     def runs_in_process(cls, p) -> bool:
-        return p.output != "can"  # a CAN bus is a device of its own
+        return DRIVERS[p.output].runs_in_process
 
     @classmethod
     def check_clock(cls, p, clock) -> None:
-        if p.output == "can":
-            require_software_bus(clock, p.can_interface)
+        DRIVERS[p.output].check_clock(p, clock)
 
     def setup(self) -> None:
         p = self.params
@@ -127,9 +140,6 @@ class Brake(Node):
         self.calibration = calibration(p)
         self.current = [0.0] * n
         self.enable = [False] * n
-        self.bus = None
-        self.watchdog = Watchdog(self.clock, p.command_timeout_s, p.state_timeout_s,
-                                 drivers=n if p.output == "can" else 0, driver_status_timeout_s=p.driver_status_timeout_s)
         # from the first moment, start or not; put off by every command while no driver board is supervised
         # (what the look checks is met while commands come: no wake-up of its own between them)
         self.watchdog_look = self.clock.supervise(p.watchdog_period_s, self.check_watchdog)
@@ -144,16 +154,12 @@ class Brake(Node):
         self.passivity = PassivityMonitor(p.velocity_noise_rad_s, p.stick_velocity_rad_s, p.active_power_ticks)
         self.zero_torque = [0.0] * n
         self.passivity.applied(self.zero_torque)
-        self.status_counter: list[int | None] = [None] * n
-        if p.output == "can":
-            self.codec = make_codec(p, n)
-            # the drivers' status frames only: the 4 k/s sensor frames are can_sensing's (which records the whole bus)
-            self.bus = connect_bus(p, self.name, self.codec.filters("brake_status"), on_lost=stop_on_bus_loss(self, NO_BUS_RELEASE))
-            self.cmd_counter = [0] * n
-            self.hb_counter = 0
-            self.rx = BusReceiver(self.bus)  # a poll descriptor on every interface
-            self.add_reader(self.rx, self.read_status)
-            self.add_timer(0.1, self.send_heartbeat, gated=False)
+        # last, as it may fail (a bus that does not open): teardown has nothing to zero then
+        self.driver = DRIVERS[p.output].from_params(p, n, self.name, self.count,
+                                                    on_lost=stop_on_bus_loss(self, NO_BUS_RELEASE))
+        self.watchdog = Watchdog(self.clock, p.command_timeout_s, p.state_timeout_s,
+                                 drivers=self.driver.boards, driver_status_timeout_s=p.driver_status_timeout_s)
+        self.driver.attach(self, self.read_reports, self.heartbeat_state)
 
     def on_joint_state(self, msg: dict) -> None:
         if len(msg["qdot_rad_s"]) != self.n:
@@ -192,7 +198,7 @@ class Brake(Node):
         if out.torque_limited:
             self.count("torque_limited", out.torque_limited)
         self.watchdog.engage()
-        if self.watchdog_look is not None and self.bus is None:
+        if self.watchdog_look is not None and not self.driver.boards:
             self.watchdog_look.postpone()
         self.drive(out.current_A, msg["source_stamp_ns"], out.torque_N_m)
         self.status_timer.postpone()
@@ -219,41 +225,30 @@ class Brake(Node):
         self.supervisor.commanded(self.clock.device_time_s(), current)
         self.passivity.applied(torque_N_m if torque_N_m is not None else self.zero_torque)
         self.enable = [c > 0.0 for c in current]
-        if self.bus is not None:
-            try:
-                for i, c in enumerate(current):
-                    self.bus.send(self.codec.brake_command_frame(i, c, self.enable[i], self.cmd_counter[i]))
-                    self.cmd_counter[i] = next_counter(self.cmd_counter[i])
-            except Exception as exc:  # a full or broken bus must not kill the node that releases the brakes
-                self.count("can_send_errors")
-                self.warn(f"CAN send failed: {exc}", key="can_send")
+        try:
+            self.driver.send(current, self.enable)
+        except Exception as exc:  # a full or broken bus must not kill the node that releases the brakes
+            self.count("can_send_errors")
+            self.warn(f"CAN send failed: {exc}", key="can_send")
         self.publish("brake_drive", BrakeDrive.make(current_A=current, enable=self.enable), source_stamp_ns=source_stamp_ns)
 
-    def read_status(self) -> None:
-        for msg in self.rx.drain():
-            try:
-                d = self.codec.decode(msg)
-            except FrameError as exc:
-                self.count("bus_" + exc.reason)  # the whole bus is seen here: counted, survived
-                continue
-            if d is None or d.kind != "brake_status" or d.index >= self.n:
-                continue
-            i = d.index
-            if not counter_ok(self.status_counter[i], d.counter):
-                self.count("status_bad_counter")
-            self.status_counter[i] = d.counter
+    def read_reports(self) -> None:
+        for report in self.driver.poll():
+            self.on_report(report)
+
+    def on_report(self, r: DriverReport) -> None:
+        if not r.counter_ok:
+            self.count("status_bad_counter")
+        for i, current_A, fault in zip(r.brakes, r.current_A, r.fault):
             self.watchdog.driver_status(i)
-            self.measured[i] = float(d.values["current"])
-            self.fault[i] = int(d.values["fault"])
+            self.measured[i] = float(current_A)
+            self.fault[i] = int(fault)
+        for i in r.brakes:
             self.supervise(i)
 
     def on_brake_measured(self, msg: dict) -> None:
-        if len(msg["current_A"]) != self.n:
-            self.count("wrong_length_measurements")
-            return
-        self.measured, self.fault = list(msg["current_A"]), list(msg["fault"])
-        for i in range(self.n):
-            self.supervise(i)
+        self.driver.receive("brake_measured", msg)
+        self.read_reports()
 
     def supervise(self, i: int) -> None:
         """Driver ``i`` reported: its fault bits and its current against what this node commanded."""
@@ -292,10 +287,9 @@ class Brake(Node):
             self.exit_code = 1
             self.request_stop()
 
-    def send_heartbeat(self) -> None:
+    def heartbeat_state(self) -> int:
         wd = self.watchdog
-        self.bus.send(self.codec.heartbeat_frame(2, 2 if wd.released and wd.reason != "ok" else 1, self.hb_counter))
-        self.hb_counter = next_counter(self.hb_counter)
+        return BoardState.FAULT if wd.released and wd.reason != "ok" else BoardState.OPERATIONAL
 
     def set_released(self, reason: str, source_stamp_ns: int | None = None) -> None:
         if self.watchdog.release(reason):
@@ -312,7 +306,7 @@ class Brake(Node):
             self.set_released("driver_lost")
             self.publish_brake_status()
         if wd.released:
-            if self.bus is not None and wd.commanded:
+            if self.driver.boards and wd.commanded:
                 self.drive([0.0] * self.n, None)  # the drivers keep hearing 'zero', at the watchdog's rate
             return
         reason = wd.check()
@@ -322,15 +316,15 @@ class Brake(Node):
 
     def publish_brake_status(self) -> None:
         wd = self.watchdog
-        measured = self.measured if self.bus is not None else self.current
+        measured = self.measured if self.driver.measures_current else self.current
         self.publish("brake_status", BrakeStatus.make(current_A=list(measured), fault=list(self.fault), watchdog=wd.reason,
                                                       released=wd.released, command_age_s=min(wd.command_age_s(), 1e9)))
 
     def teardown(self) -> None:
+        if not hasattr(self, "driver"):
+            return  # setup stopped before a driver opened: nothing was driven
         self.drive([0.0] * self.n, None)  # zero current on the way out
-        if self.bus is not None:
-            self.rx.close()
-            close_bus(self.bus)
+        self.driver.close()
 
 
 NODE = Brake

@@ -121,15 +121,26 @@ class SimDeviceParams(DesignParams):
     device: dict = param({}, doc="DeviceParams fields (masses, brakes, sensors, q0_rad...); see passive_haptics.device.params")
     operator: dict = param({}, doc="scripted hand: waypoints [{t_s, x_m, y_m, label}], stiffness_N_m, damping_N_s_m, force_limit_N")
 
+    def device_facts(self) -> dict:
+        """What this node says of the device that another must say alike (the launch checks it):
+        name -> (value, parameter). The drivers' saturation, per brake: the brake node's max_current_A."""
+        return {"drive_max_current_A": (device_params(self).max_current_A, "device.max_current_A")}
 
-def build_device(p) -> SimDevice:
-    """The SimDevice of the node parameters (DeviceConfigError naming the key on a mistake)."""
+
+def device_params(p) -> DeviceParams:
+    """The DeviceParams of the node parameters: the design's, ``device`` over them."""
     d = resolve_design(p)
     if "transmission" in p.device:
         raise DeviceConfigError("transmission", "the transmission is the design's (design, cvt_ratio), not a device field")
     # the design gives the masses, the transmission and the initial pose; 'device' may override the first and last
     table = {"link_masses_kg": d.link_masses_kg, "q0_rad": d.q0_rad, **p.device, "transmission": d.transmission}
     params = DeviceParams(link_lengths_m=d.link_lengths_m, seed=p.seed, **table)
+    return params
+
+
+def build_device(p) -> SimDevice:
+    """The SimDevice of the node parameters (DeviceConfigError naming the key on a mistake)."""
+    params = device_params(p)
     operator = ScriptedOperator.from_config(p.operator, "operator.") if p.operator else None
     return SimDevice(params, operator)
 

@@ -51,9 +51,9 @@ def send_tick(node, board, codec, tick, skip=(), counter=None, enc_counter=None)
     deliver(node)
 
 
-def deliver(node, read=None):
+def deliver(node, read=None, rx=None):
     for k in range(50):  # the reader thread hands frames over through its pipe
-        if not select.select([node.rx.fileno()], [], [], 0.5 if k == 0 else 0.02)[0]:
+        if not select.select([(rx or node.rx).fileno()], [], [], 0.5 if k == 0 else 0.02)[0]:
             break
         (read or node.read)()
 
@@ -145,7 +145,7 @@ def test_brake_releases_while_a_driver_stops_reporting(tmp_path):
         def report(k):
             for b in range(2):
                 driver.send(codec.brake_status_frame(b, 0.0, 0, k % 16))
-            deliver(node, node.read_status)
+            deliver(node, node.read_reports, node.driver.rx)
 
         def command():
             t = time.monotonic_ns()

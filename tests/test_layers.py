@@ -1,5 +1,6 @@
 """The layering rules of docs/architecture.md, checked on the source: a node imports no other node,
-the runtime (graph/) imports neither the command line nor the records, the maths imports no I/O layer."""
+the runtime (graph/) imports neither the command line nor the records, the maths imports no I/O layer,
+the device library (device/: the brake drivers' interface among it) imports neither the runtime nor the bus."""
 
 import ast
 import glob
@@ -20,6 +21,10 @@ def imports(path: str) -> set[str]:
             out.add(node.module)
             out.update(f"{node.module}.{a.name}" for a in node.names)
     return out
+
+
+# what neither the maths nor the device library may import
+IO_LAYERS = ("passive_haptics.graph", "passive_haptics.cli", "passive_haptics.records", "passive_haptics.nodes", "zmq", "can")
 
 
 def files(pattern: str) -> list[str]:
@@ -46,7 +51,11 @@ def test_the_runtime_imports_no_tool(path):
 
 @pytest.mark.parametrize("path", files("passive_haptics/mechanism/*.py"), ids=os.path.basename)
 def test_the_maths_imports_no_io_layer(path):
-    bad = sorted(m for m in imports(path)
-                 if m.startswith(("passive_haptics.graph", "passive_haptics.cli", "passive_haptics.records",
-                                  "passive_haptics.nodes", "zmq", "matplotlib", "can")))
+    bad = sorted(m for m in imports(path) if m.startswith(IO_LAYERS + ("matplotlib",)))
     assert not bad, f"mechanism/{os.path.basename(path)} imports {bad}: the maths is pure numpy"
+
+
+@pytest.mark.parametrize("path", files("passive_haptics/device/*.py"), ids=os.path.basename)
+def test_the_device_library_imports_neither_the_runtime_nor_the_bus(path):
+    bad = sorted(m for m in imports(path) if m.startswith(IO_LAYERS + ("passive_haptics.can",)))
+    assert not bad, f"device/{os.path.basename(path)} imports {bad}: a back-end on the bus lives in can/"

@@ -171,6 +171,9 @@ class _Loader:
         # parameters every node of the graph must resolve alike (a Params class's ``graph_wide``, e.g. the
         # design): name -> [(value, node, where it was set: (file, key), or None for the default)]
         self.graph_wide: dict[str, list] = {}
+        # what several nodes say of the one device (a Params class's ``device_facts()``, e.g. the drive's
+        # current limit): name -> [(value, node, parameter, (file, key), set explicitly)]
+        self.device_facts: dict[str, list] = {}
 
     # -- substitution -----------------------------------------------------
     def subst(self, value: Any, scope: dict, file: str, key: str) -> Any:
@@ -452,6 +455,13 @@ class _Loader:
             where = ((file, f"{key}.params.{name}") if name in params
                      else self.global_params[name][1:] if name in self.global_params else None)
             self.graph_wide.setdefault(name, []).append((spec.params[name], spec.name, where))
+        for name, (value, param) in (typed.device_facts() if hasattr(typed, "device_facts") else {}).items():
+            top = param.split(".")[0]
+            where = ((file, f"{key}.params.{param}") if top in params
+                     else (self.global_params[top][1], self.global_params[top][2] + param[len(top):])
+                     if top in self.global_params else (file, f"{key}.params.{param}"))
+            explicit = top in params or top in self.global_params
+            self.device_facts.setdefault(name, []).append((value, spec.name, param, where, explicit))
         try:
             cls.check_clock(typed, self.clock)
         except KeyedError as exc:
@@ -669,6 +679,7 @@ def load_launch(path: str, overrides: dict[str, str] | None = None, run_dir: str
         raise LaunchError(path, "node", "expected at least one [[node]] in the graph (none is there, or every one is "
                                         "left out by 'if')")
     _check_graph_wide(loader)
+    _check_device_facts(loader)
     topics = _wire(loader)
     duration = float(launch.get("duration_s", 0.0))  # finite and ≥ 0: checked with the [launch] table
     return LaunchDescription(
@@ -809,6 +820,21 @@ def _check_graph_wide(loader: _Loader) -> None:
         raise LaunchError(file, key, f"node {node} resolves {name} = {value!r}, but {', '.join(others)} "
                                      f"{'resolves' if len(others) == 1 else 'resolve'} {common!r}: every node of the "
                                      f"graph serves one device; set {name} once, globally ([params] or the launch argument)")
+
+
+def _check_device_facts(loader: _Loader) -> None:
+    """What several nodes say of the one device agrees (the drive's current limit: the brake node's
+    max_current_A, the simulated device's device.max_current_A); else a LaunchError at the setting that
+    departs (the one set explicitly when the other is a default)."""
+    for name, seen in loader.device_facts.items():
+        first = seen[0]
+        for other in seen[1:]:
+            if other[0] == first[0]:
+                continue
+            bad, good = (first, other) if first[4] and not other[4] else (other, first)
+            raise LaunchError(*bad[3], f"node {bad[1]} resolves {bad[2]} = {list(bad[0])}, but node {good[1]} "
+                                       f"resolves {good[2]} = {list(good[0])}: the two say one limit of the device "
+                                       f"({name}); give them the same value")
 
 
 def _wire(loader: _Loader) -> dict:
