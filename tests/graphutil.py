@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import os
+import secrets
 import signal
 import subprocess
 import sys
@@ -143,12 +144,22 @@ class Graph:
         self.arguments = arguments if report else (*arguments, "--no-report")
         self.proc: subprocess.Popen | None = None
         self.seen_pids: set[int] = set()
+        # the run's secret, given to the launcher as it gives it to its children (graph/runsecret.py): what a
+        # test that plays a member of the run (member_bus) needs
+        self.secret = secrets.token_urlsafe(24)
 
     def __enter__(self) -> "Graph":
-        self.proc = subprocess.Popen(
-            [sys.executable, "-m", "passive_haptics.cli", "launch", self.launch_file, *self.arguments,
-             "--run-dir", self.run_dir, "--no-console", "--transport", self.transport],
-            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=REPO, start_new_session=True)
+        from passive_haptics.graph.runsecret import child_env, secret_pipe
+
+        fd = secret_pipe(self.secret)
+        try:
+            self.proc = subprocess.Popen(
+                [sys.executable, "-m", "passive_haptics.cli", "launch", self.launch_file, *self.arguments,
+                 "--run-dir", self.run_dir, "--no-console", "--transport", self.transport],
+                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=REPO, start_new_session=True,
+                env=child_env(dict(os.environ), fd), pass_fds=(fd,))
+        finally:
+            os.close(fd)
         return self
 
     def manifest(self) -> dict | None:
@@ -198,22 +209,14 @@ class Graph:
                 os.kill(pid, signal.SIGKILL)
 
 
-def run_secret(pid: int) -> str:
-    """The run's secret (PHD_RUN_SECRET) from the environment of one of its processes: what a test that
-    plays a member of the run (frames onto its emulated CAN bus) needs; only the same user can read it."""
-    with open(f"/proc/{pid}/environ", "rb") as fh:
-        env = dict(kv.split(b"=", 1) for kv in fh.read().split(b"\0") if b"=" in kv)
-    return env[b"PHD_RUN_SECRET"].decode()
-
-
-def member_bus(manifest: dict):
-    """A python-can bus on the run's emulated CAN bus, as a member of the run (its secret): what a test
-    that injects frames, or plays a foreign board, opens."""
+def member_bus(manifest: dict, secret: str):
+    """A python-can bus on the run's emulated CAN bus, as a member of the run (its secret, ``Graph.secret``):
+    what a test that injects frames, or plays a foreign board, opens."""
     import can
 
     member = next(n for n in manifest["nodes"] if n["params"].get("can_channel"))  # any node on the bus
     channel = member["params"]["can_channel"].rstrip("/")
-    return can.Bus(interface="remote", channel=f"{channel}/{run_secret(member['pid'])}", bitrate=1_000_000)
+    return can.Bus(interface="remote", channel=f"{channel}/{secret}", bitrate=1_000_000)
 
 
 def first_message(endpoint: str, topic: str, mtype, timeout: float = 10, predicate=lambda m: True,

@@ -25,7 +25,7 @@ def test_foreign_brake_frames_are_detected_released_reported_and_stop_the_run(tm
     codec = DeviceCodec(joints=2)
     with Graph(VIRTUAL_WALL, run_dir, "device=can", "sim_duration=30.0") as g:
         manifest = g.wait_running()
-        bus = member_bus(manifest)
+        bus = member_bus(manifest, g.secret)
         sent = 0
         try:
             end = time.monotonic() + 60  # bound: the run stops long before (30 s of simulated time otherwise)

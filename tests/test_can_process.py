@@ -138,10 +138,10 @@ def test_unknown_ids_wrong_dlc_and_error_frames_are_counted_and_survived(tmp_pat
     from passive_haptics.records.report import run_summary as summary_of
 
     run_dir = str(tmp_path / "run")
-    with Graph(VIRTUAL_WALL, run_dir, "device=can", f"bus_in_emulator={bus_in_emulator}") as g:
+    with Graph(VIRTUAL_WALL, run_dir, "device=can", "sim_duration=0", f"bus_in_emulator={bus_in_emulator}") as g:
         manifest = g.wait_running()
         sensing = next(n for n in manifest["nodes"] if n["name"] == "can_sensing")
-        bus = member_bus(manifest)
+        bus = member_bus(manifest, g.secret)
         try:
             for _ in range(5):
                 bus.send(can.Message(arbitration_id=0x555, data=bytes(8), is_extended_id=False))

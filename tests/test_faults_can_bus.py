@@ -14,8 +14,8 @@ import can
 import numpy as np
 import pytest
 
-from graphutil import REPO, Graph, TopicListener, first_message, phd, pid_alive, wait_for
-from passive_haptics.can import open_bus
+from graphutil import REPO, Graph, TopicListener, first_message, member_bus, phd, pid_alive, wait_for
+from passive_haptics.can import DeviceCodec, open_bus
 from passive_haptics.can.remote_server import RUN_SECRET_ENV, run_channel
 from passive_haptics.messages import BrakeDrive
 from passive_haptics.records.report import load_run
@@ -104,6 +104,27 @@ def test_the_bus_server_refuses_a_client_without_the_run_secret(secret_server, m
             b.shutdown()
     text = open(log).read()
     assert "3 refused" in text and secret not in text  # counted; the secret never logged
+
+
+def test_the_run_secret_is_in_no_environment_of_the_run_and_admits_its_members(tmp_path):
+    """The launcher gives each child the secret through a pipe (graph/runsecret.py): no /proc/PID/environ of the
+    run holds it (a process of the same user reads those), the run's CAN nodes reach their bus with it, and a
+    member given the same secret by the launcher's parent (the test) reads the run's frames."""
+    with Graph(VIRTUAL_WALL, str(tmp_path / "run"), "device=can", "sim_duration=0") as g:  # no end of its own
+        manifest = g.wait_running()
+        pids = {n["name"]: n["pid"] for n in manifest["nodes"] if n["pid"]}
+        assert set(CAN_NODES) | {"can_server"} <= set(pids), pids
+        for name, pid in pids.items():
+            with open(f"/proc/{pid}/environ", "rb") as fh:
+                environ = fh.read()
+            assert g.secret.encode() not in environ and b"PHD_RUN_SECRET=" not in environ, name
+            assert b"PHD_RUN_SECRET_FD=" in environ, name
+        bus = member_bus(manifest, g.secret)
+        try:
+            seen = wait_for(lambda: bus.recv(timeout=0.5), 30, what="a frame of the run's bus")
+        finally:
+            bus.shutdown()
+    assert DeviceCodec(joints=2).decode(seen) is not None  # a frame of the device's set
 
 
 def test_a_dead_can_server_ends_the_run_with_one_line_per_node_and_released_brakes(tmp_path):

@@ -2,14 +2,14 @@
 
 ``python -m passive_haptics.can.remote_server --interface virtual --channel phd --host 127.0.0.1 --port PORT``
 serves one python-can bus to websocket clients as ``python -m can_remote`` does, with one difference: a
-client must open ``ws://HOST:PORT/<secret>``, where the secret is the run's (``PHD_RUN_SECRET``, made by
-the launcher for each run and given to every process it starts, in the environment). Any other request
-(another path, the trace web page) gets HTTP 403 before a bus is opened for it, so it reads no frame and
-sends none; it is counted and logged without the path.
+client must open ``ws://HOST:PORT/<secret>``, where the secret is the run's (made by the launcher for each
+run and given to every process it starts through an inherited pipe: ``graph/runsecret.py``; outside a
+launcher, ``PHD_RUN_SECRET``). Any other request (another path, the trace web page) gets HTTP 403 before a
+bus is opened for it, so it reads no frame and sends none; it is counted and logged without the path.
 
-The secret travels in the environment, never on a command line: ``/proc/PID/cmdline`` is readable by every
-local user, ``/proc/PID/environ`` only by the process's owner. :func:`run_channel` adds it to a
-``remote`` channel; ``open_bus`` does that for every node of the run.
+The secret is never on a command line (``/proc/PID/cmdline`` is readable by every local user) nor, from a
+launcher, in the environment (``/proc/PID/environ``: every process of the same user). :func:`run_channel`
+adds it to a ``remote`` channel; ``open_bus`` does that for every node of the run.
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ import threading
 import time
 from urllib.parse import urlsplit, urlunsplit
 
-RUN_SECRET_ENV = "PHD_RUN_SECRET"  # set by the launcher (graph/launcher.py) for each run
+from passive_haptics.graph.runsecret import RUN_SECRET_ENV, RUN_SECRET_FD_ENV, given_secret
 
 logger = logging.getLogger("passive_haptics.can.remote_server")
 
@@ -31,7 +31,7 @@ logger = logging.getLogger("passive_haptics.can.remote_server")
 def run_channel(channel: str, environ=os.environ) -> str:
     """A python-can-remote channel with the run's secret as its path (unchanged outside a run, or when it
     names a path of its own)."""
-    secret = environ.get(RUN_SECRET_ENV, "")
+    secret = given_secret(environ)
     if not secret:
         return channel
     parts = urlsplit(channel if "://" in channel else "ws://" + channel)
@@ -67,11 +67,12 @@ def make_server(host: str, port: int, secret: str, **config):
 
 
 def run_secret(environ=os.environ) -> str:
-    """The run's secret from the environment; RuntimeError when it is missing or too short to guard the bus."""
-    secret = environ.get(RUN_SECRET_ENV, "")
+    """The run's secret as given to this process (``given_secret``); RuntimeError when it is missing or too
+    short to guard the bus."""
+    secret = given_secret(environ)
     if len(secret) < 16:
-        raise RuntimeError(f"${RUN_SECRET_ENV} is not set (or shorter than 16 characters): start the server from "
-                           f"a launch file, whose launcher gives it the run's secret")
+        raise RuntimeError(f"no run secret given (${RUN_SECRET_FD_ENV} from a launcher, or ${RUN_SECRET_ENV}; at least "
+                           f"16 characters): start the server from a launch file, whose launcher gives it the run's secret")
     return secret
 
 

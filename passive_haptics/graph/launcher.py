@@ -42,13 +42,13 @@ from passive_haptics.graph.bus import Publisher, Subscriber, ipc_endpoint, split
 from passive_haptics.graph.client import dead_graphs, launcher_alive, process_start_ticks
 from passive_haptics.graph.launch import LaunchDescription, LaunchError, NodeSpec, node_cpus
 from passive_haptics.graph.node import CONTROL_TOPIC, STATUS_TOPIC, NodeConfig
+from passive_haptics.graph.runsecret import child_env, given_secret, secret_pipe
 from passive_haptics.graph.rtbudget import RealtimeBudget, demote, is_fifo, kernel_budget_cores, process_cpu_s
 from passive_haptics.messages import Event, MessageError, NodeStatus, decode
 
 
 IPC_PREFIX = "phd-ipc-"  # a private short directory for the sockets when the run directory's path is too long
 IPC_OWNER = "launcher.json"  # in it: the launcher's pid and start time, so a later launch knows it is stale
-RUN_SECRET_ENV = "PHD_RUN_SECRET"  # the run's secret, in every child's environment (can/remote_server.py reads it)
 SAMPLE_SUFFIX = ".sample"  # a node's sampled feed on ipc: <node>.sample.sock beside <node>.sock
 MANIFEST_RESERVE = 4096  # trailing blanks in graph.json: room to write its final state on a full disk
 
@@ -207,8 +207,9 @@ class Launcher:
                     self.rt_budgets[cpus] = RealtimeBudget(kernel_budget_cores(cpus=len(cpus) if cpus else None))
         self.demoted: list[dict] = []  # FIFO nodes moved to the normal scheduler to stay within the budget
         self.over_budget = False  # over the limit with only the top-priority nodes left (reported once)
-        # given to every child in its environment (the owner's only): the emulated CAN bus serves only this run
-        self.run_secret = secrets.token_urlsafe(24)
+        # given to every child through an inherited pipe (graph/runsecret.py): the emulated CAN bus serves only
+        # this run; a parent that gave the launcher one (a test playing a member of the bus) shares it
+        self.run_secret = given_secret() or secrets.token_urlsafe(24)
 
     # -- set-up -----------------------------------------------------------
     def _prepare(self) -> None:
@@ -435,12 +436,13 @@ class Launcher:
             argv = [sys.executable, "-m", "passive_haptics.graph.runner", self._config_path(c)]
         env = {**os.environ, **c.spec.env, "PHD_RUN_DIR": self.run_dir, "PHD_NODE": c.spec.name, "PYTHONUNBUFFERED": "1",
                "PHD_REALTIME_PRIORITY": str(c.spec.realtime_priority), "PHD_CPUS": ",".join(map(str, cpus)),
-               "PHD_LAUNCH_CWD": os.getcwd(), RUN_SECRET_ENV: self.run_secret}  # nodes run in the run directory; user paths are relative to here
+               "PHD_LAUNCH_CWD": os.getcwd()}  # nodes run in the run directory; user paths are relative to here
         out = open(self._log_path(c, "stdout"), "ab")
         err = open(self._log_path(c, "stderr"), "ab")
+        secret_fd = secret_pipe(self.run_secret)
         try:
             c.proc = subprocess.Popen(argv, stdout=out, stderr=err, stdin=subprocess.DEVNULL, cwd=self.run_dir,
-                                      env=env, start_new_session=True,
+                                      env=child_env(env, secret_fd), pass_fds=(secret_fd,), start_new_session=True,
                                       preexec_fn=_exec_setup(c.spec.realtime_priority, cpus) if c.spec.is_exec else None)
         except (OSError, subprocess.SubprocessError) as exc:
             err.write(f"cannot start {argv[0]}: {exc}\n".encode())
@@ -450,6 +452,7 @@ class Launcher:
         else:
             c.start_error = ""
         finally:
+            os.close(secret_fd)
             out.close()
             err.close()
         c.started_at = time.monotonic()

@@ -25,6 +25,8 @@ import sys
 import threading
 import time
 
+from passive_haptics.graph.runsecret import given_secret
+
 OUTLIVE_TIMEOUT_S = 5.0  # the longest a node's teardown is waited for (the launcher's stop waits that long by default)
 
 
@@ -108,6 +110,7 @@ def main(argv: list[str] | None = None) -> None:
         print(f"{usage}\n(--timeout-s: seconds to wait for the node modules, default {OUTLIVE_TIMEOUT_S:g})",
               file=sys.stderr)
         sys.exit(2)
+    given_secret()  # the run's secret out of its pipe at once (graph/runsecret.py), for the module run below
     outliver = Outliver(os.getppid(), os.environ.get("PHD_RUN_DIR", "."), timeout_s)
     signal.signal(signal.SIGTERM, outliver.on_term)
     package = argv[0].rpartition(".")[0]

@@ -15,6 +15,7 @@ import sys
 import zmq
 
 from passive_haptics.graph.node import NodeConfig, find_node_class
+from passive_haptics.graph.runsecret import given_secret
 
 
 def die_with_parent(sig: int = signal.SIGTERM) -> None:
@@ -67,6 +68,7 @@ def main(argv: list[str] | None = None) -> int:
         print("usage: python -m passive_haptics.graph.runner CONFIG.json", file=sys.stderr)
         return 2
     config = NodeConfig.load(argv[0])
+    given_secret()  # the run's secret out of its pipe at once: a pipe left open is readable through /proc/PID/fd
     parent = os.getppid()
     die_with_parent()
     if os.getppid() != parent:  # the launcher died before prctl took effect
