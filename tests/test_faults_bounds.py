@@ -216,3 +216,45 @@ def test_a_publisher_cut_off_by_an_oversized_message_is_counted_in_node_status(t
         node._sub.close()
         node._pub.close()
         pub.close(linger=0)
+
+
+@pytest.mark.process
+def test_an_external_publisher_cut_off_by_a_13_MB_message_is_heard_again(tmp_path):
+    """ZeroMQ ends a connection on a message part beyond MAXMSGSIZE as on a protocol error, and does not retry
+    it: the node connects again (SocketWatch.revive, within a status period), and the peer's next valid
+    messages arrive."""
+    ctx = zmq.Context.instance()
+    ext = ctx.socket(zmq.XPUB)
+    port = ext.bind_to_random_port("tcp://127.0.0.1")
+    launch = write(str(tmp_path / "relay.toml"), RELAY.format(port=port))
+    status = Subscriber(ctx)
+    try:
+        with Graph(launch, str(tmp_path / "run")) as g:
+            manifest = g.wait_running()
+            assert ext.poll(20000), "relay never subscribed"
+            ext.recv()
+            relay = next(n for n in manifest["nodes"] if n["name"] == "relay")
+            ext.send_multipart([b"joint_state\0", b"\x00" * 13_000_000])
+            status.connect(relay["endpoint"])
+            status.subscribe("node_status")
+            valid = JointState.make(q_rad=[0.1], qdot_rad_s=[0.0], tau_h_N_m=[0.0], valid=[True])
+            seq, heard, end = 0, None, time.monotonic() + 60  # generous: the machine may be loaded
+            while heard is None and time.monotonic() < end:
+                while ext.poll(0):
+                    ext.recv()  # the relay's subscription again, after the reconnection
+                ext.send_multipart([b"joint_state\0", encode(dict(valid, seq=seq, stamp_ns=time.monotonic_ns(),
+                                                                   source_stamp_ns=time.monotonic_ns()))])
+                seq += 1
+                if status.sock.poll(20):
+                    for _, payload in status.recv_pending():
+                        st = decode(payload, REGISTRY["NodeStatus"])
+                        if st["node"] == "relay" and st["counters"].get("received", 0) > 0:
+                            heard = st
+            assert heard is not None, "the relay never heard the publisher again after the 13 MB message"
+            c = heard["counters"]
+            assert c["publisher_disconnects"] >= 1 and c["publisher_reconnects"] >= 1 and c["decode_errors"] == 0
+            code, _, err = g.interrupt()
+            assert code == 0, err
+    finally:
+        status.close()
+        ext.close(linger=0)

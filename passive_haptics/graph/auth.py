@@ -35,6 +35,7 @@ from __future__ import annotations
 import itertools
 import os
 import threading
+import time
 from typing import NamedTuple
 
 import zmq
@@ -181,7 +182,13 @@ class GraphCurve:
 _REFUSED = {int(zmq.EVENT_HANDSHAKE_FAILED_AUTH), int(zmq.EVENT_HANDSHAKE_FAILED_PROTOCOL),
             int(zmq.EVENT_HANDSHAKE_FAILED_NO_DETAIL)}
 _WATCHED = int(zmq.EVENT_HANDSHAKE_FAILED_AUTH | zmq.EVENT_HANDSHAKE_FAILED_PROTOCOL
-               | zmq.EVENT_HANDSHAKE_FAILED_NO_DETAIL | zmq.EVENT_DISCONNECTED)
+               | zmq.EVENT_HANDSHAKE_FAILED_NO_DETAIL | zmq.EVENT_DISCONNECTED
+               | zmq.EVENT_HANDSHAKE_SUCCEEDED | zmq.EVENT_CONNECT_RETRIED)
+# A connection ZeroMQ drops on a protocol error (a message part beyond MAXMSGSIZE) is not retried: the session
+# ends, and with it the link to that publisher for the rest of the run. A dropped connection that ZeroMQ retries
+# reports CONNECT_RETRIED right after DISCONNECTED (the same I/O thread, microseconds); one without it this long
+# after is reconnected by the node (SocketWatch.revive).
+RETRY_GRACE_NS = 100_000_000
 
 
 _MONITOR_IDS = itertools.count()
@@ -193,29 +200,64 @@ class SocketWatch:
     ``counts["refused_peers"]``: handshakes that failed (a ZAP denial of an unknown key, a plain-tcp peer on a
     CURVE socket, a server whose key is not the one declared); ``counts["publisher_disconnects"]``: connections
     of the subscribing sockets that dropped (an oversized message cuts its publisher off; a publisher that
-    stopped counts too: ZeroMQ gives no reason)."""
+    stopped counts too: ZeroMQ gives no reason); ``counts["publisher_reconnects"]``: those :meth:`revive` made
+    again because ZeroMQ would not (the oversized message's)."""
 
     def __init__(self):
         self.monitors: list[tuple[zmq.Socket, bool]] = []  # (monitor socket, of a subscribing socket)
-        self.counts = {"refused_peers": 0, "publisher_disconnects": 0}
+        self.counts = {"refused_peers": 0, "publisher_disconnects": 0, "publisher_reconnects": 0}
+        self._reconnect: dict[zmq.Socket, object] = {}  # monitor -> reconnect(endpoint) of its subscribing socket
+        self._handshaken: set[tuple[zmq.Socket, bytes]] = set()  # (monitor, endpoint) whose connection is up
+        self._lost: dict[tuple[zmq.Socket, bytes], int] = {}  # (monitor, endpoint) -> when it dropped unretried
 
-    def watch(self, sock: zmq.Socket, subscribing: bool) -> zmq.Socket:
+    def watch(self, sock: zmq.Socket, subscribing: bool, reconnect=None) -> zmq.Socket:
+        """Monitor ``sock``; ``reconnect(endpoint)`` (a subscribing socket's, e.g. ``Subscriber.reconnect``):
+        called by :meth:`revive` for a publisher whose connection ZeroMQ dropped and will not retry."""
         # a name of our own: pyzmq's default (the socket's address in memory) can still be bound by the monitor
         # of a socket closed a moment ago at that address (EADDRINUSE in a test process making node after node)
         mon = sock.get_monitor_socket(_WATCHED, addr=f"inproc://phd-monitor-{os.getpid()}-{next(_MONITOR_IDS)}")
         self.monitors.append((mon, subscribing))
+        if subscribing and reconnect is not None:
+            self._reconnect[mon] = reconnect
         return mon
 
     def read(self, mon: zmq.Socket, subscribing: bool) -> None:
         while True:
             try:
-                event = parse_monitor_message(mon.recv_multipart(zmq.NOBLOCK))["event"]
+                event = parse_monitor_message(mon.recv_multipart(zmq.NOBLOCK))
             except zmq.Again:
                 return
-            if event in _REFUSED:
+            kind = event["event"]
+            if kind in _REFUSED:
                 self.counts["refused_peers"] += 1
-            elif event == zmq.EVENT_DISCONNECTED and subscribing:
+            elif not subscribing:
+                continue
+            key = (mon, event["endpoint"])
+            if kind == zmq.EVENT_DISCONNECTED:
                 self.counts["publisher_disconnects"] += 1
+                if key in self._handshaken and mon in self._reconnect:  # a refused handshake is never retried
+                    self._lost[key] = time.monotonic_ns()
+                self._handshaken.discard(key)
+            elif kind == zmq.EVENT_HANDSHAKE_SUCCEEDED:
+                self._handshaken.add(key)
+            elif kind == zmq.EVENT_CONNECT_RETRIED:
+                self._lost.pop(key, None)  # ZeroMQ reconnects by itself
+
+    def revive(self) -> int:
+        """Reconnect the publishers whose connection dropped without ZeroMQ retrying it (RETRY_GRACE_NS);
+        how many. Bounded work, nothing when no connection dropped: call it from a periodic timer."""
+        if not self._lost:
+            return 0
+        for mon, subscribing in self.monitors:  # the retry events read first: only the connections left for good
+            if mon in self._reconnect:
+                self.read(mon, subscribing)
+        now = time.monotonic_ns()
+        due = [key for key, at in self._lost.items() if now - at >= RETRY_GRACE_NS]
+        for mon, endpoint in due:
+            del self._lost[(mon, endpoint)]
+            if self._reconnect[mon](endpoint.decode(errors="replace")):
+                self.counts["publisher_reconnects"] += 1
+        return len(due)
 
     def close(self) -> None:
         for mon, _ in self.monitors:

@@ -263,10 +263,25 @@ class Subscriber:
             self.sock.connect(endpoint)
             self.endpoints.add(endpoint)
 
+    def reconnect(self, endpoint: str) -> bool:
+        """Connect again to ``endpoint`` (one of ours) whose connection ZeroMQ ended for good: a message part
+        beyond ``limit_message_size`` is a protocol error, and ZeroMQ does not retry after one. False: not ours."""
+        if endpoint not in self.endpoints:
+            return False
+        try:
+            self.sock.disconnect(endpoint)
+        except zmq.ZMQError:
+            pass  # the ended session may have taken the endpoint with it
+        if self.curve is not None:
+            self.curve.client(self.sock, endpoint)
+        self.sock.connect(endpoint)
+        return True
+
     def limit_message_size(self, max_bytes: int) -> None:
         """Refuse any message part larger than ``max_bytes`` (ZeroMQ MAXMSGSIZE; the largest valid
         message of the subscribed types, ``MessageType.max_size_bytes``): ZeroMQ drops the connection
-        to a publisher that sends one, before the message is read, and reconnects. Call before connect."""
+        to a publisher that sends one, before the message is read, and does not reconnect (a protocol error):
+        a node's ``SocketWatch.revive`` calls :meth:`reconnect`. Call before connect."""
         if self.endpoints:
             raise RuntimeError("limit_message_size: call it before the first connect")
         if self.curve is not None:

@@ -497,7 +497,7 @@ class Node:
                 self._watch.watch(self._pub.sock, subscribing=False)
             for s in (self._sub, self._quiet):
                 if s is not None:
-                    self._watch.watch(s.sock, subscribing=True)
+                    self._watch.watch(s.sock, subscribing=True, reconnect=s.reconnect)
 
     # -- API for subclasses ---------------------------------------------
     def publisher_options(self) -> dict:
@@ -623,6 +623,7 @@ class Node:
         implausible = sum(c.offset.implausible for c in self._peer_clocks.values() if c.offset is not None)
         if implausible:
             self.counters["implausible_peer_stamps"] = implausible
+        self._watch.revive()  # a publisher cut off by an oversized message: connected again within a status period
         for name, n in self._watch.counts.items():
             if n:
                 self.counters[name] = n
