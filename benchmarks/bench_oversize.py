@@ -3,7 +3,7 @@ on the bus").
 
     python benchmarks/bench_oversize.py [--runs 3] [--size-bytes 13000000] [--json]
 
-Per run: a relay node subscribes to ``joint_state`` from an XPUB this script binds (an ``[[external]]``); the
+Per run: a relay node (the test's graph) subscribes to ``joint_state`` from an XPUB this script binds (an ``[[external]]``); the
 script sends one message of ``--size-bytes`` (beyond JointState's bound: the relay's SUB drops the connection
 before reading it, and ZeroMQ does not retry after that protocol error), then a valid JointState every few ms,
 and times the first ``node_status`` of the relay that counts one received. Bound (baseline): RETRY_GRACE_NS
@@ -23,22 +23,12 @@ import zmq
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "tests"))
 from graphutil import Graph, write  # noqa: E402
+from test_faults_bounds import RELAY  # noqa: E402  the relay (and a tap) under an [[external]]
 
 from passive_haptics.graph.auth import RETRY_GRACE_NS  # noqa: E402
 from passive_haptics.graph.bus import Subscriber  # noqa: E402
 from passive_haptics.messages import REGISTRY, JointState, decode, encode  # noqa: E402
 
-RELAY = """
-[[external]]
-topic = "joint_state"
-type = "JointState"
-endpoint = "tcp://127.0.0.1:{port}"
-
-[[node]]
-name = "relay"
-module = "relay"
-params = {{ keep_all = true }}
-"""
 STATUS_PERIOD_S = 0.5  # NodeConfig.status_period_s
 
 
