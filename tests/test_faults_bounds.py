@@ -1,7 +1,10 @@
 """Bounded inputs: a maximum message size per SUB socket, only the graph's subscriptions honoured."""
 
+import contextlib
 import json
 import os
+import subprocess
+import sys
 import time
 
 import msgpack
@@ -10,7 +13,7 @@ import zmq
 from zmq.utils.monitor import recv_monitor_message
 
 from graphutil import Graph, node_status, wait_for, write
-from passive_haptics.graph.bus import Publisher, Subscriber, ipc_endpoint, topic_frame
+from passive_haptics.graph.bus import FOREIGN_PER_PEER, Publisher, Subscriber, ipc_endpoint, topic_frame
 from passive_haptics.graph.node import Node, NodeConfig, Sub
 from passive_haptics.messages import REGISTRY, JointState, MessageError, decode, encode
 from passive_haptics.messages.schema import MAP_MAX_ENTRIES, MAX_ITEMS, MAX_JOINTS, NAME_MAX_BYTES, TEXT_MAX_BYTES
@@ -103,6 +106,44 @@ def test_a_subscription_longer_than_any_topic_disconnects_its_peer():
         pub.close()
 
 
+FLOOD = """
+import sys, time, zmq
+endpoint, connections, subscriptions = sys.argv[1], int(sys.argv[2]), int(sys.argv[3])
+ctx = zmq.Context()
+socks = []
+for i in range(connections):
+    s = ctx.socket(zmq.SUB)
+    s.setsockopt(zmq.SNDHWM, 0)  # every subscription goes out
+    s.setsockopt(zmq.LINGER, 0)
+    s.connect(endpoint)
+    socks.append(s)
+for k in range(subscriptions):  # ~115 bytes each, short of the longest topic name: only their number bounds them
+    socks[k % connections].setsockopt(zmq.SUBSCRIBE, f"foreign/{k:06d}/".encode() + b"z" * 100)
+print("sent", flush=True)
+sys.stdin.read()  # held until the test has measured
+"""
+
+
+def rss_bytes(pid: int) -> int:
+    with open(f"/proc/{pid}/statm") as fh:
+        return int(fh.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
+
+
+@contextlib.contextmanager
+def flooding(endpoint: str, connections: int, subscriptions: int):
+    """Another process floods ``endpoint`` with foreign subscriptions (not this one: it reads the node's status,
+    and the node cuts the flooding process) and holds its sockets open until the block ends."""
+    flood = subprocess.Popen([sys.executable, "-c", FLOOD, endpoint, str(connections), str(subscriptions)],
+                             stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    try:
+        assert flood.stdout.readline() == "sent\n"
+        yield flood
+    finally:
+        flood.kill()
+        flood.wait()
+
+
+
 RELAY = """
 [[external]]
 topic = "joint_state"
@@ -127,8 +168,6 @@ def test_a_node_survives_a_13_MB_message_and_a_subscription_flood(tmp_path):
     port = ext.bind_to_random_port("tcp://127.0.0.1")
     launch = write(str(tmp_path / "relay.toml"), RELAY.format(port=port))
     run_dir = str(tmp_path / "run")
-    flood = ctx.socket(zmq.SUB)
-    flood.setsockopt(zmq.SNDHWM, 0)  # every subscription goes out
     try:
         with Graph(launch, run_dir) as g:
             manifest = g.wait_running()
@@ -147,16 +186,14 @@ def test_a_node_survives_a_13_MB_message_and_a_subscription_flood(tmp_path):
             assert st["state"] == "running" and st["counters"]["received"] == 0
             assert st["counters"]["decode_errors"] == 0 and st["counters"]["handler_errors"] == 0
 
-            # 3,000 subscriptions to topics that are no topic of the relay: counted, not kept
-            flood.connect(relay["endpoint"])
-            for i in range(3000):
-                flood.setsockopt(zmq.SUBSCRIBE, f"foreign/{i:05d}/".encode() + b"z" * 100)
-            st = node_status(relay["endpoint"], "relay", timeout=60,
-                             predicate=lambda s: s["counters"].get("foreign_subscriptions", 0) >= 3000)
+            # 3,000 subscriptions to topics that are no topic of the relay, from another process: counted, not
+            # kept; beyond FOREIGN_PER_PEER its connection is cut (this process reads the status)
+            with flooding(relay["endpoint"], 1, 3000):
+                node_status(relay["endpoint"], "relay", timeout=60, predicate=lambda s: (
+                    s["counters"].get("foreign_subscriptions", 0) > FOREIGN_PER_PEER and s["counters"].get("peers_cut")))
             code, _, err = g.interrupt()
             assert code == 0, err
     finally:
-        flood.close(linger=0)
         ext.close(linger=0)
 
 
@@ -257,4 +294,36 @@ def test_an_external_publisher_cut_off_by_a_13_MB_message_is_heard_again(tmp_pat
             assert code == 0, err
     finally:
         status.close()
+        ext.close(linger=0)
+
+
+
+@pytest.mark.process
+def test_a_flood_of_short_foreign_subscriptions_is_cut_and_bounds_memory(tmp_path):
+    """50,000 foreign subscriptions of ~115 bytes over 900 connections of one process (issue: +266 MB): the
+    process is cut off once it holds FOREIGN_PER_PEER of them, its connections beyond CONNECTIONS_PER_PEER and
+    its reconnections as they come, so ZeroMQ frees what it kept; the node's memory grows by less than 50 MB
+    (900 idle connections alone cost ZeroMQ 21 MB) and the node goes on."""
+    ext = zmq.Context.instance().socket(zmq.XPUB)
+    port = ext.bind_to_random_port("tcp://127.0.0.1")
+    launch = write(str(tmp_path / "relay.toml"), RELAY.format(port=port))
+    try:
+        with Graph(launch, str(tmp_path / "run")) as g:
+            manifest = g.wait_running()
+            relay = next(n for n in manifest["nodes"] if n["name"] == "relay")
+            assert relay["endpoint"].startswith("ipc://")  # the default transport: a notice names its process
+            before = rss_bytes(relay["pid"])
+            with flooding(relay["endpoint"], 900, 50000):
+                st = node_status(relay["endpoint"], "relay", timeout=120, predicate=lambda s: (
+                    s["counters"].get("peers_cut", 0) >= 900
+                    and s["counters"].get("foreign_subscriptions", 0) > FOREIGN_PER_PEER))
+                # the flood's process is cut whenever it connects again: what is left of it is bounded
+                st = node_status(relay["endpoint"], "relay", timeout=30,
+                                 predicate=lambda s: s["counters"]["peers_cut"] > st["counters"]["peers_cut"])
+                growth = rss_bytes(relay["pid"]) - before
+            assert growth < 50 * 2**20, f"relay RSS grew {growth / 2**20:.0f} MB"  # was +266 MB
+            assert st["state"] == "running" and st["counters"]["handler_errors"] == 0
+            code, _, err = g.interrupt()
+            assert code == 0, err
+    finally:
         ext.close(linger=0)

@@ -183,7 +183,7 @@ _REFUSED = {int(zmq.EVENT_HANDSHAKE_FAILED_AUTH), int(zmq.EVENT_HANDSHAKE_FAILED
             int(zmq.EVENT_HANDSHAKE_FAILED_NO_DETAIL)}
 _WATCHED = int(zmq.EVENT_HANDSHAKE_FAILED_AUTH | zmq.EVENT_HANDSHAKE_FAILED_PROTOCOL
                | zmq.EVENT_HANDSHAKE_FAILED_NO_DETAIL | zmq.EVENT_DISCONNECTED
-               | zmq.EVENT_HANDSHAKE_SUCCEEDED | zmq.EVENT_CONNECT_RETRIED)
+               | zmq.EVENT_HANDSHAKE_SUCCEEDED | zmq.EVENT_CONNECT_RETRIED | zmq.EVENT_ACCEPTED)
 # A connection ZeroMQ drops on a protocol error (a message part beyond MAXMSGSIZE) is not retried: the session
 # ends, and with it the link to that publisher for the rest of the run. A dropped connection that ZeroMQ retries
 # reports CONNECT_RETRIED right after DISCONNECTED (the same I/O thread, microseconds); one without it this long
@@ -209,16 +209,21 @@ class SocketWatch:
         self._reconnect: dict[zmq.Socket, object] = {}  # monitor -> reconnect(endpoint) of its subscribing socket
         self._handshaken: set[tuple[zmq.Socket, bytes]] = set()  # (monitor, endpoint) whose connection is up
         self._lost: dict[tuple[zmq.Socket, bytes], int] = {}  # (monitor, endpoint) -> when it dropped unretried
+        self._on_peer: dict[zmq.Socket, object] = {}  # monitor -> on_peer(fd, accepted) of its publishing socket
 
-    def watch(self, sock: zmq.Socket, subscribing: bool, reconnect=None) -> zmq.Socket:
+    def watch(self, sock: zmq.Socket, subscribing: bool, reconnect=None, on_peer=None) -> zmq.Socket:
         """Monitor ``sock``; ``reconnect(endpoint)`` (a subscribing socket's, e.g. ``Subscriber.reconnect``):
-        called by :meth:`revive` for a publisher whose connection ZeroMQ dropped and will not retry."""
+        called by :meth:`revive` for a publisher whose connection ZeroMQ dropped and will not retry;
+        ``on_peer(fd, accepted)`` (a publishing socket's, ``Publisher.peer_event``): each connection accepted
+        and ended, with its descriptor."""
         # a name of our own: pyzmq's default (the socket's address in memory) can still be bound by the monitor
         # of a socket closed a moment ago at that address (EADDRINUSE in a test process making node after node)
         mon = sock.get_monitor_socket(_WATCHED, addr=f"inproc://phd-monitor-{os.getpid()}-{next(_MONITOR_IDS)}")
         self.monitors.append((mon, subscribing))
         if subscribing and reconnect is not None:
             self._reconnect[mon] = reconnect
+        if not subscribing and on_peer is not None:
+            self._on_peer[mon] = on_peer
         return mon
 
     def read(self, mon: zmq.Socket, subscribing: bool) -> None:
@@ -231,6 +236,8 @@ class SocketWatch:
             if kind in _REFUSED:
                 self.counts["refused_peers"] += 1
             elif not subscribing:
+                if mon in self._on_peer and kind in (zmq.EVENT_ACCEPTED, zmq.EVENT_DISCONNECTED):
+                    self._on_peer[mon](event["value"], kind == zmq.EVENT_ACCEPTED)
                 continue
             key = (mon, event["endpoint"])
             if kind == zmq.EVENT_DISCONNECTED:

@@ -22,6 +22,8 @@ drawn together. The socket is never polled: subscriptions to it wake nobody.
 from __future__ import annotations
 
 import os
+import socket
+import struct
 import time
 from collections import defaultdict
 
@@ -55,6 +57,19 @@ SUBSCRIPTION_MAX_BYTES = len(b"\x09SUBSCRIBE") + NAME_MAX_BYTES + len(TOPIC_END)
 # about 300 with its metadata) and every message boxed in a MESSAGE command (name, nonce, MAC, flags).
 CURVE_HANDSHAKE_MAX_BYTES = 1024
 CURVE_MESSAGE_OVERHEAD_BYTES = 64
+# Foreign subscriptions a peer process may hold on one publisher before its connections are cut: above a
+# recorder's (every topic of the graph) and a tool's. ZeroMQ keeps each in XPUB_MANUAL's table (about 6 kB for
+# a 115-byte name), freed only when its connection ends. A notice names its process on ipc (ZeroMQ's
+# Peer-Address property, ":uid:gid:pid" from SO_PEERCRED).
+FOREIGN_PER_PEER = 256
+# Connections one process may hold to a publisher (a node has two SUB sockets at most, a tool one or two): the
+# rest are cut as they are accepted, before they subscribe (each costs ZeroMQ about 23 kB, and could bring up to
+# NOTICES_QUEUED notices into the table before the first is read). Notices queued per connection: more wait in
+# the peer (ZeroMQ's back-pressure from SUB to XPUB loses no subscription).
+CONNECTIONS_PER_PEER = 8
+NOTICES_QUEUED = 64
+NOTICES_PER_DRAIN = 512  # notices read per pass of the loop: a flood is read between the node's timers
+_UCRED = struct.Struct("3i")  # struct ucred: pid, uid, gid
 
 
 def topic_frame(topic: str) -> bytes:
@@ -107,6 +122,7 @@ class Publisher:
         if nodrop:  # a full queue toward a subscriber makes a send wait instead of dropping (back-pressure)
             self.sock.setsockopt(zmq.XPUB_NODROP, 1)
         self.sock.setsockopt(zmq.SNDHWM, hwm)
+        self.sock.setsockopt(zmq.RCVHWM, NOTICES_QUEUED)
         # how long a closing publisher still delivers what it queued: 200 ms for the 1 kHz topics; one that
         # holds a recorder's backlog (a queue above the default, or back-pressure) gets the recorder's own drain
         # time, else the end of a busy run is lost at close (332 messages of a replay at rate 0 on the loaded machine)
@@ -123,6 +139,12 @@ class Publisher:
         self.subscriptions: dict[str, int] = defaultdict(int)  # topic -> subscriptions seen
         self._honoured: tuple[bytes, ...] | None = None  # honour_only: the topic frames subscriptions may match
         self.foreign_subscriptions = 0
+        self.peers_cut = 0  # connections cut: of a process beyond FOREIGN_PER_PEER or CONNECTIONS_PER_PEER
+        self._ipc_path = self.endpoint[len("ipc://"):] if self.endpoint.startswith("ipc://") else ""
+        self._peer_pid: dict[int, int] = {}  # accepted connection (fd) -> its process (ipc)
+        self._conns_of: dict[int, int] = defaultdict(int)  # process -> its connections
+        self._foreign_of: dict[int, int] = defaultdict(int)  # process -> foreign subscriptions of its connections
+        self._banned: set[int] = set()  # processes beyond FOREIGN_PER_PEER: every connection of theirs is cut
         self.sample_sock: zmq.Socket | None = None  # the sampled feed (module docstring), when the graph has a viewer
         self.sample_endpoint = ""
         self.sampled: dict[str, int] = defaultdict(int)
@@ -196,19 +218,76 @@ class Publisher:
             self._sample(topic, frame, payload, stamp)
         return stamp
 
-    def drain_subscriptions(self) -> None:
-        """Read subscription notices (b'\\x01topic\\0' / b'\\x00topic\\0') off the XPUB socket."""
-        while True:
+    def drain_subscriptions(self, limit: int = NOTICES_PER_DRAIN) -> None:
+        """Read subscription notices (b'\\x01topic\\0' / b'\\x00topic\\0') off the XPUB socket, at most ``limit``
+        (the rest wake the next pass of the loop)."""
+        for _ in range(limit):
             try:
-                note = self.sock.recv(zmq.NOBLOCK)
+                frame = self.sock.recv(zmq.NOBLOCK, copy=False)
             except zmq.Again:
                 return
+            note = frame.bytes
             if self._honoured is not None and not self._honour(note):
+                if note[:1] == b"\x01" and self._ipc_path:
+                    self._foreign_from(frame)
                 continue
             if len(note) >= 2 and note.endswith(TOPIC_END):
                 topic = note[1:-1].decode(errors="replace")
                 if note[0] == 1:
                     self.subscriptions[topic] += 1
+
+    def _foreign_from(self, frame: zmq.Frame) -> None:
+        """Count a foreign subscription against its process; beyond FOREIGN_PER_PEER, cut its connections."""
+        try:
+            pid = int(frame.get("Peer-Address").rsplit(":", 1)[1])
+        except (zmq.ZMQError, ValueError, IndexError):
+            return  # no process named (an unsubscription ZeroMQ made for a closed connection)
+        self._foreign_of[pid] += 1
+        if self._foreign_of[pid] > FOREIGN_PER_PEER and pid not in self._banned:
+            self._banned.add(pid)
+            for fd in [fd for fd, p in self._peer_pid.items() if p == pid]:
+                self._cut_if(fd, lambda p: p == pid)
+
+    def peer_event(self, fd: int, accepted: bool) -> None:
+        """A connection accepted or ended (the socket monitor's ACCEPTED / DISCONNECTED, with its descriptor):
+        one of a banned process, or beyond CONNECTIONS_PER_PEER of its process, is cut at once."""
+        if not self._ipc_path:
+            return
+        if accepted:
+            self._cut_if(fd, lambda pid: pid in self._banned or self._conns_of[pid] > CONNECTIONS_PER_PEER)
+            return
+        pid = self._peer_pid.pop(fd, None)
+        if pid is not None:
+            self._conns_of[pid] -= 1
+            if not self._conns_of[pid]:
+                del self._conns_of[pid]
+                if pid not in self._banned:
+                    self._foreign_of.pop(pid, None)  # its last connection ended: ZeroMQ dropped its subscriptions
+
+    def _cut_if(self, fd: int, cut) -> None:
+        """Note the process at the other end of ``fd`` (a connection to our ipc endpoint: a descriptor ZeroMQ
+        reported may have been closed and reused since) and end the connection if ``cut(pid)``: ZeroMQ reads the
+        end of the stream, ends the connection and frees its subscriptions."""
+        try:
+            s = socket.socket(fileno=os.dup(fd))
+        except OSError:
+            return
+        try:
+            if s.family != socket.AF_UNIX or s.getsockname() != self._ipc_path:
+                return
+            pid = _UCRED.unpack(s.getsockopt(socket.SOL_SOCKET, socket.SO_PEERCRED, _UCRED.size))[0]
+            if self._peer_pid.get(fd) != pid:
+                if fd in self._peer_pid:  # a reused descriptor whose end we did not see
+                    self.peer_event(fd, False)
+                self._peer_pid[fd] = pid
+                self._conns_of[pid] += 1
+            if cut(pid):
+                s.shutdown(socket.SHUT_RDWR)
+                self.peers_cut += 1
+        except OSError:
+            pass
+        finally:
+            s.close()  # the duplicate only: ZeroMQ's descriptor stays open until it sees the end
 
     def honour_only(self, topics) -> None:
         """Keep only subscriptions that can match these topics (a node's own and ``node_status``).

@@ -494,7 +494,7 @@ class Node:
         self._watch = SocketWatch()  # refused peers, lost publisher connections: counted in node_status
         if isinstance(self.transport, ZmqTransport):  # in one process there are no connections to watch
             if self._pub is not None:
-                self._watch.watch(self._pub.sock, subscribing=False)
+                self._watch.watch(self._pub.sock, subscribing=False, on_peer=self._pub.peer_event)
             for s in (self._sub, self._quiet):
                 if s is not None:
                     self._watch.watch(s.sock, subscribing=True, reconnect=s.reconnect)
@@ -620,6 +620,8 @@ class Node:
             self.counters["timer_overruns"] = overruns
         if self._pub.foreign_subscriptions:
             self.counters["foreign_subscriptions"] = self._pub.foreign_subscriptions
+        if getattr(self._pub, "peers_cut", 0):  # a bus of sockets only (graph/bus.py FOREIGN_PER_PEER)
+            self.counters["peers_cut"] = self._pub.peers_cut
         implausible = sum(c.offset.implausible for c in self._peer_clocks.values() if c.offset is not None)
         if implausible:
             self.counters["implausible_peer_stamps"] = implausible
