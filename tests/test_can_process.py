@@ -134,11 +134,13 @@ def test_injected_faults_are_detected_and_release_the_brakes(tmp_path, fault):
 def test_unknown_ids_wrong_dlc_and_error_frames_are_counted_and_survived(tmp_path, bus_in_emulator):
     """Foreign frames on the run's bus: counted by can_sensing, and the graph runs on. The run has no end
     of its own (the SCHED_FIFO graph can starve this test's process for seconds on a 2-core machine: a
-    fixed-length run may end before the frames are sent), it is stopped once the counters are seen."""
+    fixed-length run may end before the frames are sent), it is stopped once the counters are seen. Was: the
+    default sim_duration (5.5 s) ended it; under load the emulator had ended the run and the bus server was gone
+    before the test joined the bus (ConnectionRefusedError) or before can_sensing counted the frames."""
     from passive_haptics.records.report import run_summary as summary_of
 
     run_dir = str(tmp_path / "run")
-    with Graph(VIRTUAL_WALL, run_dir, "device=can", f"bus_in_emulator={bus_in_emulator}") as g:
+    with Graph(VIRTUAL_WALL, run_dir, "device=can", f"bus_in_emulator={bus_in_emulator}", "sim_duration=3600") as g:
         manifest = g.wait_running()
         sensing = next(n for n in manifest["nodes"] if n["name"] == "can_sensing")
         bus = member_bus(manifest)
