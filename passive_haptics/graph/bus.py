@@ -62,11 +62,11 @@ CURVE_MESSAGE_OVERHEAD_BYTES = 64
 # a 115-byte name), freed only when its connection ends. A notice names its process on ipc (ZeroMQ's
 # Peer-Address property, ":uid:gid:pid" from SO_PEERCRED).
 FOREIGN_PER_PEER = 256
-# Connections one process may hold to a publisher (a node has two SUB sockets at most, a tool one or two): the
+# Connections one process may hold to a publisher (a node has two SUB sockets, a tool one or two, a test a few): the
 # rest are cut as they are accepted, before they subscribe (each costs ZeroMQ about 23 kB, and could bring up to
 # NOTICES_QUEUED notices into the table before the first is read). Notices queued per connection: more wait in
 # the peer (ZeroMQ's back-pressure from SUB to XPUB loses no subscription).
-CONNECTIONS_PER_PEER = 8
+CONNECTIONS_PER_PEER = 32
 NOTICES_QUEUED = 64
 NOTICES_PER_DRAIN = 512  # notices read per pass of the loop: a flood is read between the node's timers
 _UCRED = struct.Struct("3i")  # struct ucred: pid, uid, gid
