@@ -89,19 +89,18 @@ def run_processes(launch_file: str, run_dir: str, *arguments: str) -> tuple[int,
 
 
 def run_here(launch_file: str, run_dir: str, *arguments: str, inproc: bool) -> tuple[int, str]:
+    """A graph run to its end by ``api.run`` from this process: (exit code, what the launcher printed)."""
     import contextlib
     import io
 
-    from passive_haptics.graph.inproc import InprocLauncher
-    from passive_haptics.graph.launch import load_launch, parse_overrides
-    from passive_haptics.graph.launcher import Launcher
+    from passive_haptics import api
+    from passive_haptics.graph.launch import parse_overrides
 
-    desc = load_launch(launch_file, parse_overrides(list(arguments)), run_dir=run_dir)
-    desc.post_run = []
+    desc = api.LaunchDescription.load(launch_file, run_dir=run_dir, **parse_overrides(list(arguments)))
     out = io.StringIO()
     with contextlib.redirect_stdout(out):
-        code = (InprocLauncher if inproc else Launcher)(desc, run_dir).run()
-    return code, out.getvalue()
+        result = api.run(desc, "inproc" if inproc else "processes", run_dir, quiet=False, console=None)
+    return result.exit_code, out.getvalue()
 
 
 def write(path: str, text: str) -> str:

@@ -80,9 +80,8 @@ def refused_error(sub: Subscription, key: str | None, manifest: dict) -> CliErro
 
 # -- phd launch ---------------------------------------------------------------
 def cmd_launch(args) -> int:
-    from passive_haptics.graph.inproc import check_inproc, launcher_for
-    from passive_haptics.graph.launch import LaunchError, load_launch, parse_overrides
-    from passive_haptics.graph.launcher import default_run_dir
+    from passive_haptics import api
+    from passive_haptics.graph.launch import LaunchError, parse_overrides
 
     if args.list:
         return _list_experiments(args.json)
@@ -95,40 +94,26 @@ def cmd_launch(args) -> int:
         overrides = parse_overrides(args.arguments)
         if args.show_args:
             return _show_args(args.file, overrides)
-        run_dir = args.run_dir
-        desc = load_launch(args.file, overrides, run_dir=os.path.abspath(run_dir) if run_dir else "")
-        if not run_dir:
-            run_dir = default_run_dir(desc.name, args.runs)
-            # ${run_dir} may be used in the file: load again with the path now known
-            desc = load_launch(args.file, overrides, run_dir=os.path.abspath(run_dir))
-        desc.executor = "inproc" if args.inproc else "processes" if args.processes else desc.executor
-        if args.no_report:
-            desc.post_run = []  # the launcher runs no post-run step when there is none
-        if desc.executor == "inproc":
-            check_inproc(desc)  # before anything starts: what cannot run in one process, by name
+        desc = api.LaunchDescription.load(args.file, run_dir=args.run_dir or "", **overrides)
+        executor = "inproc" if args.inproc else "processes" if args.processes else desc.executor
+        if args.dry_run:
+            if executor == "inproc":
+                from passive_haptics.graph.inproc import check_inproc
+
+                check_inproc(desc)  # what cannot run in one process, by name
+            _print_wiring(desc, args.json)
+            return 0
+        if args.bind is not None and args.transport != "tcp":
+            raise CliError("--bind: only with --transport tcp (ipc sockets live in the run directory)")
+        # the transport against the file's peers (CURVE keys), then the run directory, before anything is created
+        return api.run(desc, executor, args.run_dir, runs=args.runs, report=not args.no_report, transport=args.transport,
+                       quiet=args.quiet, console=False if args.no_console else None, bind=args.bind or "127.0.0.1",
+                       plots=True).exit_code
     except LaunchError as exc:
         print(f"phd launch: error: {exc}", file=sys.stderr)
         return 2
-    if args.dry_run:
-        _print_wiring(desc, args.json)
-        return 0
-    if args.bind is not None and args.transport != "tcp":
-        raise CliError("--bind: only with --transport tcp (ipc sockets live in the run directory)")
-    try:  # the transport against the file's peers (CURVE keys), before anything is created
-        launcher = launcher_for(desc.executor)(desc, run_dir, transport=args.transport, quiet=args.quiet,
-                                               console=False if args.no_console else None, bind=args.bind or "127.0.0.1")
-    except LaunchError as exc:
-        print(f"phd launch: error: {exc}", file=sys.stderr)
-        return 2
-    if os.path.isdir(run_dir) and os.path.exists(os.path.join(run_dir, "graph.json")):
-        raise CliError(f"--run-dir {run_dir}: already holds a run (graph.json); choose a new directory")
-    try:
-        os.makedirs(run_dir, exist_ok=True)
-        if not os.access(run_dir, os.W_OK):
-            raise PermissionError(f"not writable: {run_dir}")
-    except OSError as exc:
-        raise CliError(f"--run-dir {run_dir}: cannot create a run directory there ({exc})") from None
-    return launcher.run()
+    except api.RunDirError as exc:
+        raise CliError(f"--run-dir {exc.run_dir}: {exc.reason}") from None
 
 
 def _list_experiments(as_json: bool) -> int:
@@ -687,12 +672,10 @@ def parse_remaps(items: list[str] | None) -> dict[str, str]:
 
 
 def cmd_replay(args) -> int:
-    """A graph of one replay node (and a logger with --record), run like any launch file; with --replan,
-    launch/replan.toml on the log, with the recording's settings."""
-    import tempfile
-
-    from passive_haptics.graph.launch import LaunchError, load_launch
-    from passive_haptics.graph.launcher import Launcher, default_run_dir
+    """A graph of one replay node (and a logger with --record), built in code and run like any launch file; with
+    --replan, launch/replan.toml on the log, with the recording's settings."""
+    from passive_haptics import api
+    from passive_haptics.graph.launch import LaunchError
 
     if not os.path.isfile(args.log):
         raise CliError(f"LOG {args.log}: no such file")
@@ -702,29 +685,24 @@ def cmd_replay(args) -> int:
     topics = split_list(args.topics)
     params = {"file": os.path.abspath(args.log), "topics": topics, "rate": args.rate, "start_s": args.start,
               "duration_s": args.duration, "loop": args.loop}
-    text = ['[launch]', 'name = "replay"', f'description = "replay of {os.path.abspath(args.log)}"', "",
-            "[[node]]", 'name = "replay"', 'module = "replay"', "required = true",
-            "params = " + _toml_inline(params)]
-    if remap:
-        text.append("remap = " + _toml_inline(remap))
+    nodes = [api.node("replay", params=params, remap=remap, required=True)]
     if args.record:
-        text += ["", "[[node]]", 'name = "logger"', 'module = "logger"']
-    with tempfile.TemporaryDirectory(prefix="phd-replay-") as tmp:
-        path = os.path.join(tmp, "replay.toml")
-        with open(path, "w") as fh:
-            fh.write("\n".join(text) + "\n")
-        try:
-            desc = load_launch(path)
-        except LaunchError as exc:
-            raise CliError(f"{exc.key}: {exc.expected}" if exc.key else exc.expected) from None  # the file is ours
-        run_dir = args.run_dir or default_run_dir("replay", args.runs)
-        return Launcher(desc, run_dir, transport=args.transport, quiet=args.quiet).run()
+        nodes.append(api.node("logger"))
+    try:
+        desc = api.LaunchDescription.build("replay", nodes, description=f"replay of {os.path.abspath(args.log)}")
+        return api.run(desc, "processes", args.run_dir, runs=args.runs, transport=args.transport, quiet=args.quiet,
+                       console=None).exit_code
+    except LaunchError as exc:
+        raise CliError(f"{exc.key}: {exc.expected}" if exc.key else exc.expected) from None  # the description is ours
+    except api.RunDirError as exc:
+        raise CliError(f"--run-dir {exc.run_dir}: {exc.reason}") from None
 
 
 def _replan(args) -> int:
     """``--replan ARG=VALUE ...``: the re-plan launch file on LOG, every other setting from the recording."""
-    from passive_haptics.graph.launch import LaunchError, load_launch, parse_overrides
-    from passive_haptics.graph.launcher import Launcher, default_run_dir
+    from passive_haptics import api
+    from passive_haptics.graph.launch import LaunchError, parse_overrides
+    from passive_haptics.graph.launcher import default_run_dir
     from passive_haptics.records.replan import ReplanError, apply_recording, recorded_manifest
 
     for option in ("topics", "remap"):
@@ -740,9 +718,9 @@ def _replan(args) -> int:
         raise CliError(f"LOG {exc.reason}") from None
     try:
         overrides = {**parse_overrides(args.replan), "log": os.path.abspath(args.log)}
-        desc = load_launch(args.launch, overrides)
-        run_dir = args.run_dir or default_run_dir(desc.name, args.runs)
-        desc = load_launch(args.launch, overrides, run_dir=os.path.abspath(run_dir))
+        desc = api.LaunchDescription.load(args.launch, **overrides)
+        run_dir = os.path.abspath(args.run_dir or default_run_dir(desc.name, args.runs))
+        desc = desc.with_run_dir(run_dir)
     except LaunchError as exc:
         print(f"phd replay: error: {exc}", file=sys.stderr)
         return 2
@@ -755,12 +733,13 @@ def _replan(args) -> int:
     if not args.quiet:
         for node, names in taken["nodes"].items():
             print(f"[replan] {node}: {len(names)} parameters from the recording", file=sys.stderr)
-    return Launcher(desc, run_dir, transport=args.transport, quiet=args.quiet, console=False).run()
-
-
-def _toml_inline(d: dict) -> str:
-    # a TOML inline table from JSON: keys are quoted (topics may hold '/'), values are valid TOML
-    return "{ " + ", ".join(f"{json.dumps(k)} = {json.dumps(v)}" for k, v in d.items()) + " }"
+    try:
+        return api.run(desc, "processes", run_dir, report=True, transport=args.transport, quiet=args.quiet).exit_code
+    except LaunchError as exc:
+        print(f"phd replay: error: {exc}", file=sys.stderr)
+        return 2
+    except api.RunDirError as exc:
+        raise CliError(f"--run-dir {exc.run_dir}: {exc.reason}") from None
 
 
 def register_replay(sub) -> None:

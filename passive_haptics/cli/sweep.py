@@ -6,7 +6,7 @@ import argparse
 import json
 import os
 import re
-from concurrent.futures import ThreadPoolExecutor, as_completed
+from concurrent.futures import ProcessPoolExecutor, as_completed
 
 from passive_haptics.cli.args import add_json, int_at_least, plot_path
 from passive_haptics.errors import CliError
@@ -90,15 +90,26 @@ def _progress(total: int, initial: int, quiet: bool):
 
 
 def _run_local(args, todo: list, fixed: dict):
-    def one(p):
-        run_dir = os.path.join(args.out, "points", p.name)
-        sw.clean_point_dir(run_dir)
-        return sw.run_point(os.path.abspath(args.file), p, run_dir, fixed, inproc=not args.processes,
-                            plots=not args.no_plots)
+    """Each point by ``api.run``: here, one after the other (``--jobs 1``), or in a pool of ``--jobs`` worker
+    processes, each running points one after the other (an in-process graph takes its process's working
+    directory, environment and signals): no command line started per point."""
+    jobs = [(os.path.abspath(args.file), p, os.path.join(args.out, "points", p.name), fixed, not args.processes,
+             not args.no_plots) for p in todo]
+    if args.jobs == 1 or len(jobs) <= 1:
+        for job in jobs:
+            yield _point(*job)
+        return
+    import multiprocessing
 
-    with ThreadPoolExecutor(max_workers=args.jobs) as pool:  # each run is a process (tree) of its own
-        for fut in as_completed([pool.submit(one, p) for p in todo]):
+    # spawn: a worker starts clean (no copy of this process's sockets, threads or locks)
+    with ProcessPoolExecutor(max_workers=min(args.jobs, len(jobs)), mp_context=multiprocessing.get_context("spawn")) as pool:
+        for fut in as_completed([pool.submit(_point, *job) for job in jobs]):
             yield fut.result()
+
+
+def _point(launch_file: str, point, run_dir: str, fixed: dict, inproc: bool, plots: bool) -> dict:
+    sw.clean_point_dir(run_dir)
+    return sw.run_point(launch_file, point, run_dir, fixed, inproc=inproc, plots=plots)
 
 
 def _run_dask(args, todo: list, fixed: dict):

@@ -56,7 +56,7 @@ import zmq
 
 from passive_haptics.graph.bus import Publisher
 from passive_haptics.graph.launch import EXECUTORS, LaunchDescription, LaunchError
-from passive_haptics.graph.launcher import Launcher
+from passive_haptics.graph.launcher import Launcher, catch_signals
 from passive_haptics.graph.node import STATUS_TOPIC, NodeConfig, find_node_class
 from passive_haptics.graph.transport import Transport
 from passive_haptics.messages import Event
@@ -530,7 +530,7 @@ class InprocLauncher(Launcher):
         status.subscribe(STATUS_TOPIC)
         cwd, env = os.getcwd(), dict(os.environ)
         failed = []
-        with open(self._log_path(None, "stderr"), "a") as err, contextlib.redirect_stderr(err), _signal_flag() as stop:
+        with open(self._log_path(None, "stderr"), "a") as err, contextlib.redirect_stderr(err), _signal_flag(self._stop_request) as stop:
             try:
                 os.environ.update({"PHD_RUN_DIR": self.run_dir, "PHD_LAUNCH_CWD": cwd})
                 os.chdir(self.run_dir)  # where node processes run: relative paths of nodes resolve alike
@@ -564,10 +564,9 @@ class InprocLauncher(Launcher):
 
 
 @contextlib.contextmanager
-def _signal_flag():
+def _signal_flag(stop: dict):
     """SIGINT and SIGTERM only set ``["sig"]`` (the scheduler looks between instants); restored after."""
-    stop = {"sig": None}
-    old = {s: signal.signal(s, lambda signum, frame: stop.update(sig=signum)) for s in (signal.SIGINT, signal.SIGTERM)}
+    old = catch_signals(lambda signum, frame: stop.update(sig=signum))
     try:
         yield stop
     finally:

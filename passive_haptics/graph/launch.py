@@ -134,6 +134,9 @@ class LaunchDescription:
     # "allowed": [{"file", "public_key"}], "insecure_plain_tcp", "file"} (paths absolute, keys Z85 text)
     curve: dict = field(default_factory=dict)
     executor: str = "processes"  # [launch] executor of the top file; phd launch --inproc / --processes override it
+    # what it was loaded from, to load it again once the run directory is known (``${run_dir}``):
+    # {"path", "overrides", "document", "run_dir"} (document: the top file's tables when built in code, else None)
+    source: dict = field(default_factory=dict)
 
     def node(self, name: str) -> NodeSpec:
         return next(n for n in self.nodes if n.name == name)
@@ -148,8 +151,9 @@ def _describe(value: Any) -> str:
 
 
 class _Loader:
-    def __init__(self, overrides: dict[str, str], run_dir: str):
+    def __init__(self, overrides: dict[str, str], run_dir: str, documents: dict[str, dict] | None = None):
         self.overrides = dict(overrides)
+        self.documents = documents or {}  # path -> its tables, for a description built in code (no file)
         self.used_overrides: set[str] = set()
         self.run_dir = run_dir
         self.ports: dict[str, int] = {}
@@ -211,6 +215,13 @@ class _Loader:
 
     # -- files ------------------------------------------------------------
     def read(self, path: str, ref: str, ref_key: str) -> dict:
+        if path in self.documents:  # built in code: checked as a file's tables, never copied to the run
+            data = self.documents[path]
+            _check_depth(data, path)
+            for k in data:
+                if k not in TOP_KEYS:
+                    raise LaunchError(path, k, f"unknown key (expected one of: {', '.join(sorted(TOP_KEYS))})")
+            return data
         if not os.path.isfile(path):
             raise LaunchError(ref, ref_key, f"launch file {path} does not exist")
         try:
@@ -653,9 +664,11 @@ def parse_overrides(items: list[str]) -> dict[str, str]:
     return out
 
 
-def load_launch(path: str, overrides: dict[str, str] | None = None, run_dir: str = "") -> LaunchDescription:
-    """Read, substitute, check and wire a launch file. Raises LaunchError; starts nothing."""
-    loader = _Loader(overrides or {}, run_dir)
+def load_launch(path: str, overrides: dict[str, str] | None = None, run_dir: str = "",
+                document: dict | None = None) -> LaunchDescription:
+    """Read, substitute, check and wire a launch file (or ``document``, the tables of one built in code, named
+    ``path`` in errors; its includes are relative to ``path``'s directory). Raises LaunchError; starts nothing."""
+    loader = _Loader(overrides or {}, run_dir, {path: document} if document is not None else None)
     launch = loader.load(path, {}, "", True)
     unused = set(loader.overrides) - loader.used_overrides
     if unused:
@@ -673,7 +686,7 @@ def load_launch(path: str, overrides: dict[str, str] | None = None, run_dir: str
     duration = float(launch.get("duration_s", 0.0))  # finite and ≥ 0: checked with the [launch] table
     return LaunchDescription(
         name=launch.get("name") or os.path.splitext(os.path.basename(path))[0],
-        file=os.path.abspath(path),
+        file=path if document is not None else os.path.abspath(path),
         description=launch.get("description", ""),
         args=loader.top_scope,
         duration_s=duration,
@@ -691,6 +704,7 @@ def load_launch(path: str, overrides: dict[str, str] | None = None, run_dir: str
         curve=loader.curve,
         executor=launch.get("executor", "processes"),
         realtime_cpus=loader.realtime_cpus,
+        source={"path": path, "overrides": dict(overrides or {}), "document": document, "run_dir": run_dir},
     )
 
 

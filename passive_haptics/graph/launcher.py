@@ -31,6 +31,7 @@ import socket
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from dataclasses import dataclass, field
 from datetime import datetime
@@ -51,6 +52,14 @@ IPC_OWNER = "launcher.json"  # in it: the launcher's pid and start time, so a la
 RUN_SECRET_ENV = "PHD_RUN_SECRET"  # the run's secret, in every child's environment (can/remote_server.py reads it)
 SAMPLE_SUFFIX = ".sample"  # a node's sampled feed on ipc: <node>.sample.sock beside <node>.sock
 MANIFEST_RESERVE = 4096  # trailing blanks in graph.json: room to write its final state on a full disk
+
+
+def catch_signals(handler) -> dict:
+    """SIGINT and SIGTERM to ``handler``; the handlers they had (restore them after). Only the main thread
+    may set them: elsewhere (a graph started from a notebook's thread, a Dask worker) none, and {}."""
+    if threading.current_thread() is not threading.main_thread():
+        return {}
+    return {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
 
 
 def clean_dead_graphs(runs_root: str) -> list[str]:
@@ -209,6 +218,11 @@ class Launcher:
         self.over_budget = False  # over the limit with only the top-priority nodes left (reported once)
         # given to every child in its environment (the owner's only): the emulated CAN bus serves only this run
         self.run_secret = secrets.token_urlsafe(24)
+        self._stop_request = {"sig": None}  # set by SIGINT/SIGTERM, or by request_stop from another thread
+
+    def request_stop(self, sig: int = signal.SIGTERM) -> None:
+        """Stop the graph as SIGTERM (SIGINT) would: from another thread than the one in ``run`` (api.start)."""
+        self._stop_request["sig"] = sig
 
     # -- set-up -----------------------------------------------------------
     def _prepare(self) -> None:
@@ -480,12 +494,12 @@ class Launcher:
         for ep in self.endpoints.values():
             status.connect(ep)
         status.subscribe(STATUS_TOPIC)
-        stop = {"sig": None}
+        stop = self._stop_request
 
         def on_signal(signum, frame):
             stop["sig"] = signum
 
-        old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+        old = catch_signals(on_signal)
         failed = []
         try:
             failed = [c for c in self.children if not self._spawn(c)]
@@ -499,7 +513,8 @@ class Launcher:
                 self._say(f"[launch] {self.desc.name}: {len(self.children)} nodes, run directory {self.run_dir}")
                 self._loop(control, status, stop)
         finally:
-            signal.signal(signal.SIGINT, lambda *a: None)  # a second Ctrl-C must not leave orphans
+            if old:
+                signal.signal(signal.SIGINT, lambda *a: None)  # a second Ctrl-C must not leave orphans
             self._stop_all()
             time.sleep(0.05)
             self._read_status(status)  # the final counters, for the summary

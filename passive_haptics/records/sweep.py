@@ -1,21 +1,21 @@
 """Parameter sweeps: one launch file run over the cartesian product of argument values, one row per run.
 
 A *point* is one assignment of the swept launch arguments (and a seed); each
-point is one lockstep run of the launch file (in one process, ``phd launch
---inproc``, unless ``inproc`` is False: one process per node) in a run directory of its own
+point is one lockstep run of the launch file by ``passive_haptics.api.run`` (in the
+sweeping process or its worker, on the in-process executor, unless ``inproc`` is False: one process per node) in a run directory of its own
 under the sweep's output directory, named by the point (``stiffness=4000,seed=1``).
 A finished point leaves ``point.json`` (its arguments, status and figures of
 merit) in that directory, so running the same sweep again skips it: a sweep
 that was stopped resumes where it was. A point that fails is recorded with its
 error and the sweep goes on.
 
-The figures of merit are the run report's (``passive_haptics.records.report``
-via the ``phd report`` the experiment's launch file runs at its end): peak
+The figures of merit are the run report's (``passive_haptics.records.report``,
+computed in the process that ran the point, as ``report = true`` in the launch file asks): peak
 penetration, displayable fraction, angle error, longest lock, slide along the
 wall, sensing-to-brake latency, releases and faults.
 
-Executors: a local pool of ``jobs`` runs at a time (each run is its own
-process tree, so threads only wait on it), or a Dask distributed cluster
+Executors: the sweeping process itself (``jobs`` 1), a pool of ``jobs`` worker processes, each running
+one point after the other, or a Dask distributed cluster
 (``run_on_worker`` runs a point in a temporary directory on the worker and
 returns its row and files, which the client writes under the output
 directory: no shared file system is needed).
@@ -29,10 +29,7 @@ import json
 import math
 import os
 import shutil
-import subprocess
-import sys
 import tempfile
-import time
 from typing import Any, Iterable, NamedTuple
 
 from passive_haptics.errors import KeyedError
@@ -148,33 +145,26 @@ def figures_of(report: dict) -> dict[str, Any]:
     return out
 
 
-def phd_command() -> list[str]:
-    return [sys.executable, "-m", "passive_haptics.cli"]
-
-
 def run_point(launch_file: str, point: Point, run_dir: str, fixed: dict[str, str] | None = None,
               timeout_s: float = 600.0, inproc: bool = True, plots: bool = True) -> dict:
-    """Run one point (lockstep clock; in one process unless ``inproc`` is False) in ``run_dir`` and return its
-    row; the row is also written to point.json. ``plots`` False: the run's report without its plots (``phd
-    report --no-plots`` in place of the launch file's post-run step; the plots take most of a short point's time)."""
-    args = {**(fixed or {}), **point.as_dict()}
-    cmd = phd_command() + ["launch", launch_file, "clock=lockstep", *(f"{k}={v}" for k, v in args.items()),
-                           "--run-dir", run_dir, "--quiet", "--no-console", "--inproc" if inproc else "--processes"]
-    steps = [cmd + ([] if plots else ["--no-report"])]
-    if not plots:
-        steps.append(phd_command() + ["report", run_dir, "--no-plots", "--json"])
+    """Run one point (lockstep clock; in this process unless ``inproc`` is False: one process per node) in
+    ``run_dir`` by ``api.run``, its report computed here (``plots`` False: without its plots, which take most of
+    a short point's time), and return its row; the row is also written to point.json."""
+    from passive_haptics import api
+
+    args = {"clock": "lockstep", **(fixed or {}), **point.as_dict()}
     row: dict[str, Any] = {"point": point.name, **point.as_dict(), "status": "ok", "error": ""}
-    end = time.monotonic() + timeout_s
-    for step in steps:
-        try:
-            proc = subprocess.run(step, capture_output=True, text=True, timeout=max(1.0, end - time.monotonic()))
-        except subprocess.TimeoutExpired:
+    try:
+        desc = api.LaunchDescription.load(launch_file, run_dir=run_dir, **args)
+        result = api.run(desc, "inproc" if inproc else "processes", run_dir, report=True, plots=plots,
+                         timeout_s=timeout_s)
+    except (api.LaunchError, api.RunDirError) as exc:
+        row.update(status="failed", error=str(exc))
+    else:
+        if result.timed_out:
             row.update(status="failed", error=f"did not finish within {timeout_s:g} s")
-            break
-        if proc.returncode != 0:
-            last = (proc.stderr.strip().splitlines() or [f"exit code {proc.returncode}"])[-1]
-            row.update(status="failed", error=f"exit code {proc.returncode}: {last}")
-            break
+        elif result.exit_code != 0:
+            row.update(status="failed", error=f"exit code {result.exit_code}: {result.stop_reason}")
     report_path = os.path.join(run_dir, "report.json")
     if row["status"] == "ok":
         try:
