@@ -139,7 +139,7 @@ def profile_split(out: str, seconds: float) -> dict:
     split = {name: cum(*keys) for name, keys in SPLIT}
     # the SDK's log (its native queueing, and the JSON when it encodes it) less the JSON
     split["send"] = max(0.0, cum(("channel.py", "log")) - cum(("json/__init__.py", "dumps")))
-    in_run = cum(("node.py", "run"))
+    in_run = cum(("executors.py", "run"))
     split["setup"] = total - in_run + cum(("foxglove_bridge.py", "setup"))  # imports, the server, the channels
     split["timers and loop"] = total - sum(split.values())
     with open(out + ".threads.json") as fh:

@@ -22,10 +22,10 @@ second, and some CPU), then again while it samples (``*_sampled`` in the JSON);
 Phases, by the innermost matching frame:
   encode   ``encode``/``packb`` (msgpack, header) under ``publish``
   send     ``send``/``send_multipart`` (pyzmq) under ``publish``
-  decode   ``decode``/``validate``/``unpackb`` under ``_dispatch``
+  decode   ``decode``/``validate``/``unpackb`` under ``dispatch``
   receive  ``recv_pending``/``recv`` (the SUB socket)
-  timers   ``_run_timers``, ``_poll_timeout``, ``publish_status`` (the runtime's bookkeeping)
-  handler  ``on_*`` and the node's own code under ``_dispatch`` or a timer callback (a
+  timers   ``run_timers``, ``_poll_timeout``, ``publish_status`` (the runtime's bookkeeping)
+  handler  ``on_*`` and the node's own code under ``dispatch`` or a timer callback (a
            device's tick is a timer callback: its physics step counts here)
   wake-up  ``poll`` and the loop itself (``run``): the syscall and the loop pass around it
   other    anything else (start-up, imports, GC)
@@ -71,14 +71,14 @@ def phase_of(stack: list[str]) -> str:
             return "encode"
         if "publish" in under and name in ("send", "send_multipart"):
             return "send"
-        if "_dispatch" in under and (name in ("decode", "validate", "unpackb", "_check") or "schema.py" in file):
+        if "dispatch" in under and (name in ("decode", "validate", "unpackb", "_check") or "schema.py" in file):
             return "decode"
         if name in ("recv_pending", "recv", "recv_multipart"):
             return "receive"
-        if name in ("_run_timers", "_poll_timeout", "publish_status", "due"):
+        if name in ("run_timers", "_poll_timeout", "publish_status", "due"):
             # the runtime's own timer bookkeeping, or a node's timer callback (its work: handler)
-            return "timers" if depth == 0 or name != "_run_timers" else "handler"
-        if name.startswith("on_") or name in ("_dispatch",):
+            return "timers" if depth == 0 or name != "run_timers" else "handler"
+        if name.startswith("on_") or name in ("dispatch",):
             return "handler"
         if name in ("poll", "run"):
             return "wake-up"

@@ -20,8 +20,8 @@ def brake(tmp_path, clock="realtime", **params):
 
 
 def close(node):
-    node._pub.close()
-    node._sub.close()
+    node.publisher.close()
+    node.subscriber.close()
 
 
 def state(node, stamp_ns=None, qdot=(0.0, 0.0)):
@@ -58,9 +58,9 @@ def test_sim_current_nothing_commanded_releases_reports_and_stops(tmp_path, cloc
         assert "brake_measured" in node.subscribes
         state(node)
         node.on_brake_measured({"current_A": [0.02, 0.0], "fault": [0, 0]})  # within the tolerance of 0 A
-        assert not node._stop and node.exit_code == 0
+        assert not node.stop_requested and node.exit_code == 0
         node.on_brake_measured({"current_A": [1.6, 0.0], "fault": [0, 0]})  # 0 A commanded, 1.6 A measured
-        assert node._stop and node.exit_code == 1 and node.counters["brake_current_excess"] == 1
+        assert node.stop_requested and node.exit_code == 1 and node.counters["brake_current_excess"] == 1
         assert node.watchdog.released and node.watchdog.reason == "brake_fault"
         events = [m for p, m in node.sent if p == "brake_events"]
         assert events[0]["name"] == "brake_fault" and events[0]["values"]["measured_current_A"] == 1.6
@@ -76,7 +76,7 @@ def test_stop_on_fault_false_holds_released_and_runs_on(tmp_path):
     try:
         state(node)
         node.on_brake_measured({"current_A": [0.0, 0.0], "fault": [0, 0x40]})  # DRIVER_FAULT
-        assert not node._stop and node.exit_code == 0 and node.counters["brake_driver_fault"] == 1
+        assert not node.stop_requested and node.exit_code == 0 and node.counters["brake_driver_fault"] == 1
         node.on_brake_measured({"current_A": [0.0, 0.0], "fault": [0, 0x40]})  # the driver reports on at 100 Hz
         assert node.counters["brake_driver_fault"] == 2 and len([p for p, _ in node.sent if p == "brake_events"]) == 1
         node.on_brake_command({"source_stamp_ns": state(node), "torque_N_m": [0.5, -0.5]})
@@ -92,7 +92,7 @@ def test_a_commanded_current_is_followed_without_a_fault(tmp_path):
         commanded = drives(node)[-1]
         node.on_brake_measured({"current_A": commanded, "fault": [0, 0]})
         node.on_brake_measured({"current_A": [c * 0.5 for c in commanded], "fault": [0, 0]})  # still rising: no excess
-        assert not node._stop and not any(k.startswith("brake_") for k in node.counters)
+        assert not node.stop_requested and not any(k.startswith("brake_") for k in node.counters)
     finally:
         close(node)
 

@@ -31,8 +31,8 @@ def sensing(tmp_path):
     yield node, board, states
     board.shutdown()
     node.teardown()
-    node._pub.close()
-    node._sub.close()
+    node.publisher.close()
+    node.subscriber.close()
 
 
 def counts_of(tick: int, joint: int) -> int:
@@ -173,5 +173,5 @@ def test_brake_releases_while_a_driver_stops_reporting(tmp_path):
     finally:
         driver.shutdown()
         node.teardown()
-        node._pub.close()
-        node._sub.close()
+        node.publisher.close()
+        node.subscriber.close()

@@ -204,15 +204,15 @@ def test_a_publisher_cut_off_by_an_oversized_message_is_counted_in_node_status(t
     try:
         assert pub.poll(20000) and pub.recv() == b"\x01joint_state\0"
         pub.send_multipart([topic_frame("joint_state"), b"\x00" * 13_000_000])
-        [(mon, subscribing)] = [m for m in node._watch.monitors if m[1]]
+        [(mon, subscribing)] = [m for m in node.socket_watch.monitors if m[1]]
         end = time.monotonic() + 20  # bounded: the drop comes at once
-        while not node._watch.counts["publisher_disconnects"] and time.monotonic() < end:
+        while not node.socket_watch.counts["publisher_disconnects"] and time.monotonic() < end:
             if mon.poll(100):
-                node._watch.read(mon, subscribing)  # what the node's loop does when its monitor is readable
+                node.socket_watch.read(mon, subscribing)  # what the node's loop does when its monitor is readable
         node.publish_status()
         assert node.counters["publisher_disconnects"] == 1 and node.counters["received"] == 0
     finally:
-        node._watch.close()
-        node._sub.close()
-        node._pub.close()
+        node.socket_watch.close()
+        node.subscriber.close()
+        node.publisher.close()
         pub.close(linger=0)

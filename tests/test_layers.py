@@ -50,3 +50,41 @@ def test_the_maths_imports_no_io_layer(path):
                  if m.startswith(("passive_haptics.graph", "passive_haptics.cli", "passive_haptics.records",
                                   "passive_haptics.nodes", "zmq", "matplotlib", "can")))
     assert not bad, f"mechanism/{os.path.basename(path)} imports {bad}: the maths is pure numpy"
+
+
+def node_private_names() -> set[str]:
+    """The private members of ``Node`` (graph/node.py): its ``self._x`` attributes and ``_x`` methods."""
+    tree = ast.parse(open(os.path.join(REPO, "passive_haptics", "graph", "node.py")).read())
+    cls = next(n for n in tree.body if isinstance(n, ast.ClassDef) and n.name == "Node")
+    out = set()
+    for n in ast.walk(cls):
+        if isinstance(n, ast.Attribute) and isinstance(n.value, ast.Name) and n.value.id == "self":
+            out.add(n.attr)
+        elif isinstance(n, ast.FunctionDef):
+            out.add(n.name)
+    return {name for name in out if name.startswith("_") and not name.startswith("__")}
+
+
+NODE_PRIVATE = node_private_names()
+
+
+@pytest.mark.parametrize("path", [p for p in files("passive_haptics/*.py") + files("passive_haptics/*/*.py") + files("nodes/*.py")
+                                  if not p.endswith(os.path.join("graph", "node.py"))],
+                         ids=lambda p: os.path.relpath(p, REPO))
+def test_only_the_node_module_touches_node_privates(path):
+    """Executors (graph/executors.py, graph/inproc.py) and everything else use Node's public interface; a
+    node's own module may use only the private names it assigns itself (``self._x = ...``)."""
+    tree = ast.parse(open(path).read(), path)
+    own = {t.attr for n in ast.walk(tree) if isinstance(n, (ast.Assign, ast.AnnAssign, ast.AugAssign))
+           for t in (n.targets if isinstance(n, ast.Assign) else [n.target])
+           if isinstance(t, ast.Attribute) and isinstance(t.value, ast.Name) and t.value.id == "self"}
+    own |= {n.name for n in ast.walk(tree) if isinstance(n, ast.FunctionDef)}
+    bad = sorted({f"{ast.unparse(n)} (line {n.lineno})" for n in ast.walk(tree)
+                  if isinstance(n, ast.Attribute) and n.attr in NODE_PRIVATE
+                  and not (isinstance(n.value, ast.Name) and n.value.id in ("self", "cls") and n.attr in own)})
+    assert not bad, f"{os.path.relpath(path, REPO)} touches Node's private members {bad}: use its public interface"
+
+
+def test_the_node_privates_rule_sees_them():
+    assert {"_stop", "_started", "_table", "_on_control"} <= NODE_PRIVATE
+    assert not NODE_PRIVATE & {"dispatch", "wired", "run_timers", "publisher", "subscriber", "timers"}

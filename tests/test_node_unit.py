@@ -101,7 +101,7 @@ def test_check_params_gets_the_typed_instance(tmp_path):
         Checked.params_of({"names": ["a", "b"]})
     node = Checked(NodeConfig(name="c", module="x", run_dir=str(tmp_path), params={"gain": 2.0, "names": ["a", "b"]}))
     assert isinstance(node.params, TypedProbe.Params) and node.params.names == ["a", "b"]
-    node._sub.close()
+    node.subscriber.close()
 
 
 def test_bad_declarations_are_refused_at_class_definition():
@@ -141,14 +141,14 @@ def test_latest_value_dispatch_acts_on_newest_only(tmp_path):
     state, events = topic_frame("state"), topic_frame("events")
     batch = [(state, make_msg(0)), (events, make_msg(0)), (state, make_msg(1)), (events, make_msg(1)),
              (state, make_msg(2)), (state, b"\xc1garbage"), (topic_frame("other"), make_msg(9))]
-    node._dispatch(batch)
+    node.dispatch(batch)
     # the newest 'state' sample is malformed: it is rejected, and the stale ones are not acted on
     assert node.seen == [("events", 0), ("events", 1)]
     assert node.counters["decode_errors"] == 1
     assert node.counters["dropped"] == 3 + 1  # three superseded state samples and one unknown topic
-    node._dispatch([(state, make_msg(3)), (state, make_msg(4))])
+    node.dispatch([(state, make_msg(3)), (state, make_msg(4))])
     assert node.seen[-1] == ("state", 4) and ("state", 3) not in node.seen
-    node._sub.close()
+    node.subscriber.close()
 
 
 def test_sim_device_drivers_zero_the_current_when_commands_stop(tmp_path):
@@ -170,8 +170,8 @@ def test_sim_device_drivers_zero_the_current_when_commands_stop(tmp_path):
         node.tick()
     assert node.counters["driver_timeouts"] == 1
     assert max(node.sim.state().brake_capacity_N_m) < 1e-3
-    node._pub.close()
-    node._sub.close()
+    node.publisher.close()
+    node.subscriber.close()
 
 
 def _brake(tmp_path, clock, **params):
@@ -227,8 +227,8 @@ def test_brake_watchdog_runs_on_the_devices_clock(tmp_path, clock):
         for k in range(5):
             node.on_joint_state(_state(time.monotonic_ns()))
         assert [d for d in drives if d[0] == "brake_drive"] == [("brake_drive", tripping)]  # no repeated zeros
-    node._pub.close()
-    node._sub.close()
+    node.publisher.close()
+    node.subscriber.close()
 
 
 def _planner(tmp_path, clock="realtime", rate_hz=1000.0, **params):
@@ -287,8 +287,8 @@ def test_brake_calibration_tables_per_brake(tmp_path):
     node.on_joint_state(_state(t0))
     node.on_brake_command({"source_stamp_ns": t0, "torque_N_m": [1.5, -0.5]})
     assert node.current == pytest.approx([0.6, 1.0])  # brake 0 from its table, brake 1 linear (0.5 N·m / 0.5 N·m/A)
-    node._pub.close()
-    node._sub.close()
+    node.publisher.close()
+    node.subscriber.close()
 
 
 @pytest.mark.parametrize("torques, currents, fragment", [
@@ -314,14 +314,14 @@ def test_decode_warnings_are_rate_limited_per_wrong_field(tmp_path, capsys):
     node = Probe(NodeConfig(name="probe", module="x", run_dir=str(tmp_path)))
     node.setup()
     events = topic_frame("events")
-    node._dispatch([(events, _bad_msg(0, drop="q_rad")), (events, _bad_msg(1, q_rad=[float("nan")])),
+    node.dispatch([(events, _bad_msg(0, drop="q_rad")), (events, _bad_msg(1, q_rad=[float("nan")])),
                     (events, _bad_msg(2, drop="valid")), (events, _bad_msg(3, drop="tau_h_N_m"))])
     assert node.counters["decode_errors"] == 4
     warned = [line for line in capsys.readouterr().err.splitlines() if "rejected message" in line]
     assert warned == ["[probe] rejected message on 'events': JointState: missing field 'q_rad'",
                       "[probe] rejected message on 'events': JointState: missing field 'valid'",
                       "[probe] rejected message on 'events': JointState: missing field 'tau_h_N_m'"]
-    node._sub.close()
+    node.subscriber.close()
 
 
 @pytest.mark.parametrize("keep_all", [False, True])
@@ -337,11 +337,11 @@ def test_relay_keep_all_relays_every_message_of_a_burst(tmp_path, keep_all):
     relayed = []
     publish = node.publish
     node.publish = lambda port, msg, source_stamp_ns=None: relayed.append(source_stamp_ns) or publish(port, msg, source_stamp_ns)
-    node._dispatch([(topic_frame("joint_state"), make_msg(seq)) for seq in range(5)])
+    node.dispatch([(topic_frame("joint_state"), make_msg(seq)) for seq in range(5)])
     assert relayed == ([0, 1, 2, 3, 4] if keep_all else [4])
     assert node.counters["dropped"] == (0 if keep_all else 4) and node.counters["published"] == len(relayed)
-    node._pub.close()
-    node._sub.close()
+    node.publisher.close()
+    node.subscriber.close()
 
 
 class QuietProbe(Probe):
@@ -359,7 +359,7 @@ def test_a_quiet_port_has_its_own_unpolled_socket_and_keeps_the_latest_value_rul
     pub = Publisher(zmq.Context.instance(), ep)
     node = QuietProbe(NodeConfig(name="probe", module="x", run_dir=str(tmp_path), connect={"state": [ep], "events": [ep]}))
     node.setup()
-    assert node._quiet is not None and node._quiet.sock is not node._sub.sock
+    assert node.quiet_subscriber is not None and node.quiet_subscriber.sock is not node.subscriber.sock
     for _ in range(500):  # both subscriptions arrived (bounded: no time asserted)
         pub.drain_subscriptions()
         if pub.subscriptions.get("state") and pub.subscriptions.get("events"):
@@ -368,7 +368,7 @@ def test_a_quiet_port_has_its_own_unpolled_socket_and_keeps_the_latest_value_rul
     sample = JointState.make(q_rad=[0.0], qdot_rad_s=[0.0], tau_h_N_m=[0.0], valid=[True])
     # ZeroMQ reports a subscription before its pipe delivers: the first messages on a fresh connection may be
     # lost. Publish until each socket has received one (bounded), then start from empty sockets.
-    for topic, sock in (("events", node._sub), ("state", node._quiet)):
+    for topic, sock in (("events", node.subscriber), ("state", node.quiet_subscriber)):
         for _ in range(500):
             pub.publish(topic, JointState, sample)
             if sock.sock.poll(10):
@@ -378,14 +378,14 @@ def test_a_quiet_port_has_its_own_unpolled_socket_and_keeps_the_latest_value_rul
             sock.recv_pending()
     seqs = [pub.publish("state", JointState, sample)["seq"] for _ in range(3)]
     pub.publish("events", JointState, sample)
-    assert node._sub.sock.poll(5000)  # the waking message
-    woke = node._sub.recv_pending()
+    assert node.subscriber.sock.poll(5000)  # the waking message
+    woke = node.subscriber.recv_pending()
     assert [f for f, _ in woke] == [topic_frame("events")]  # the state samples are not on the polled socket
     batch = []
-    while len(batch) < 3 and node._quiet.sock.poll(5000):
-        batch += node._quiet.recv_pending()
-    node._dispatch(batch)
+    while len(batch) < 3 and node.quiet_subscriber.sock.poll(5000):
+        batch += node.quiet_subscriber.recv_pending()
+    node.dispatch(batch)
     assert node.seen == [("state", seqs[-1])] and node.counters["dropped"] == 2
-    node._sub.close()
-    node._quiet.close()
+    node.subscriber.close()
+    node.quiet_subscriber.close()
     pub.close()

@@ -78,7 +78,7 @@ def test_the_node_judges_a_peers_stamps_by_its_declared_clock(tmp_path, mode):
 
     frame = topic_frame("remote_state")
     for seq in range(5):
-        node._dispatch([(frame, peer_msg(seq, time.monotonic_ns() + PEER_AHEAD_NS))])
+        node.dispatch([(frame, peer_msg(seq, time.monotonic_ns() + PEER_AHEAD_NS))])
     fresh = [not stale for _, _, stale in node.seen]
     if mode == "same_host":
         assert not any(fresh)  # a peer's clock read as ours: 5000 s in the future, never fresh
@@ -86,4 +86,4 @@ def test_the_node_judges_a_peers_stamps_by_its_declared_clock(tmp_path, mode):
         assert all(fresh)  # translated into our clock: as fresh as they are
         s, src, _ = node.seen[-1]
         assert abs(time.monotonic_ns() - s) < 10**9 and s - src == (1000 if mode == "offset" else 0)
-    node._sub.close()
+    node.subscriber.close()

@@ -8,7 +8,7 @@ and parameters, the same post-run step. What changes is the transport
 (:mod:`passive_haptics.graph.transport`): a published message is stamped,
 validated and encoded by the bus's own ``Publisher.publish``, handed over in
 memory as its two frames, and decoded and validated by the subscriber's
-``Node._dispatch``, as on ZeroMQ; and the time: every node's clock reads one
+``Node.dispatch``, as on ZeroMQ; and the time: every node's clock reads one
 simulated time that passes only when the scheduler moves it on, so a run is a
 function of its launch file and arguments alone, its whole log included.
 
@@ -363,7 +363,7 @@ class InprocLauncher(Launcher):
         node = slot.node
         try:
             node.setup()
-            if node._readers:
+            if node.readers:
                 raise RuntimeError("reads file descriptors of its own (add_reader): it cannot run in one process")
             node.publish_status()
         except Exception:
@@ -372,7 +372,7 @@ class InprocLauncher(Launcher):
     def _ready(self, slot: _Slot) -> bool:
         node = slot.node
         try:
-            if not node._wired():
+            if not node.wired():
                 return False
             node.state = "ready"
             node.on_ready()
@@ -384,14 +384,14 @@ class InprocLauncher(Launcher):
     def _timers(self, slot: _Slot) -> None:
         node = slot.node
         try:
-            quiet = node._quiet
+            quiet = node.quiet_subscriber
             if quiet is not None and quiet.inbox:
-                node._dispatch(quiet.recv_pending())
-            node._run_timers()
+                node.dispatch(quiet.recv_pending())
+            node.run_timers()
         except Exception:
             self._fail(slot)
             return
-        if node._stop:
+        if node.stop_requested:
             self._end(slot)
 
     def _end(self, slot: _Slot, code: int | None = None) -> None:
@@ -403,9 +403,9 @@ class InprocLauncher(Launcher):
         node.state = "stopping"
         if node.drain_on_stop_s > 0 and code is None:
             with contextlib.suppress(Exception):
-                for sub in (node._quiet, node._sub):
+                for sub in (node.quiet_subscriber, node.subscriber):
                     if sub is not None and sub.inbox:
-                        node._dispatch(sub.recv_pending())
+                        node.dispatch(sub.recv_pending())
         try:
             node.teardown()
         except Exception:
@@ -414,11 +414,7 @@ class InprocLauncher(Launcher):
             code = 1
         with contextlib.suppress(Exception):
             node.publish_status()
-        for sub in (node._sub, node._quiet):
-            if sub is not None:
-                sub.close()
-        if node._pub is not None:
-            node._pub.close()
+        node.close()
         c.proc.returncode = node.exit_code if code is None else code
         c.exit_codes.append(c.proc.returncode)
         if self._stopping:
@@ -449,19 +445,19 @@ class InprocLauncher(Launcher):
                 continue
             node = slot.node  # the node's wake-up, here: one per delivery, about ten a device tick
             try:
-                quiet = node._quiet
+                quiet = node.quiet_subscriber
                 if quiet is not None and quiet.inbox:
                     batch, quiet.inbox = quiet.inbox, []
-                    node._dispatch(batch)  # before what woke it: the newest values
-                sub = node._sub
+                    node.dispatch(batch)  # before what woke it: the newest values
+                sub = node.subscriber
                 batch = sub.inbox
                 if batch:
                     sub.inbox = []
-                    node._dispatch(batch)
+                    node.dispatch(batch)
             except Exception:
                 self._fail(slot)
                 continue
-            if node._stop:
+            if node.stop_requested:
                 self._end(slot)
 
     def _start(self, control: InprocPublisher) -> None:
@@ -493,7 +489,7 @@ class InprocLauncher(Launcher):
             for slot in slots:  # each one's earliest deadline: only a node's own code changes its timers
                 first = None
                 if slot.alive:
-                    for t in slot.node._timers:
+                    for t in slot.node.timers:
                         if t.active and (first is None or t.next_ns < first):
                             first = t.next_ns
                     if first is not None and (next_ns is None or first < next_ns):

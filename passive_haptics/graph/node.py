@@ -31,7 +31,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import signal
 import sys
 import time
 import traceback
@@ -44,7 +43,7 @@ from passive_haptics.messages import Event, MessageError, MessageType, NodeStatu
 from passive_haptics.messages.schema import clip_text
 from passive_haptics.graph.auth import GraphCurve, SocketWatch
 from passive_haptics.graph.bus import split_topic, topic_frame
-from passive_haptics.graph.gcpause import GcPauses, freeze_setup_heap
+from passive_haptics.graph.gcpause import GcPauses
 from passive_haptics.graph.clock import (DEFAULT_LOCKSTEP_TIMEOUT_S, DEFAULT_OFFSET_WINDOW, DEFAULT_RATE_HZ, Clock,
                                          PeerClock, make_clock)
 from passive_haptics.graph.transport import Transport, ZmqTransport
@@ -55,10 +54,6 @@ from passive_haptics.graph.timer import Timer
 STATUS_TOPIC = "node_status"  # every node publishes it: the one topic with many publishers
 CONTROL_TOPIC = "graph_control"  # the launcher's start signal
 _CONTROL_FRAME = topic_frame(CONTROL_TOPIC)
-# A signal only sets a flag (it never interrupts a callback half-way), and wakes the
-# poll through a wakeup pipe so a stop is seen at once (a brake node's teardown zero
-# must reach the recorder before it stops draining); poll returns at least this often anyway.
-MAX_POLL_MS = 50
 
 
 @dataclass(frozen=True)
@@ -218,17 +213,16 @@ class Node:
         self.publishes, self.subscribes = type(self).ports_for(self.params)
         self.run_dir = config.run_dir
         self.ctx = self.transport.ctx
-        self._gc_pauses: GcPauses | None = None  # measured in a node's own process (run())
+        self.gc_pauses: GcPauses | None = None  # measured in a node's own process (the process executor)
         self.counters: dict[str, int] = {"received": 0, "published": 0, "dropped": 0, "decode_errors": 0, "handler_errors": 0}
         self.state = "starting"
         self.info = ""
         self.exit_code = 0  # what run() returns after a clean stop
         self._start_ns = self.clock.now_ns()
-        self._timers: list[Timer] = []
-        self._readers: list[tuple] = []
+        self.timers: list[Timer] = []
+        self.readers: list[tuple] = []
         self._gated_timers: list[Timer] = []
         self._stop = False
-        self._signalled = False  # the stop came from SIGINT/SIGTERM (the launcher), not from request_stop
         self._started = False
         self._last_warn: dict[str, float] = {}
         self._topic_of = {port: config.topics.get(port, port) for port in {**self.publishes, **self.subscribes}}
@@ -239,23 +233,23 @@ class Node:
         options = {**hwm, **self.publisher_options()}
         if config.sample_endpoint:
             options.update(sample_endpoint=config.sample_endpoint, sample_period_ns=int(round(config.sample_period_s * 1e9)))
-        self._pub = self.transport.publisher(config.pub_endpoint, **options) if config.pub_endpoint else None
-        if self._pub is not None:  # bounded: only subscriptions to what this node publishes are kept
-            self._pub.honour_only([*(self._topic_of[p] for p in self.publishes), STATUS_TOPIC])
-        self._sub = self.transport.subscriber(**hwm)
+        self.publisher = self.transport.publisher(config.pub_endpoint, **options) if config.pub_endpoint else None
+        if self.publisher is not None:  # bounded: only subscriptions to what this node publishes are kept
+            self.publisher.honour_only([*(self._topic_of[p] for p in self.publishes), STATUS_TOPIC])
+        self.subscriber = self.transport.subscriber(**hwm)
         max_size = max(t.max_size_bytes for t in (
             Event, *(d.type for d in self.subscribes.values()), *map(lookup, config.all_topics.values())))
-        self._sub.limit_message_size(max_size)
-        self._quiet = None  # the subscriber of the ports that do not wake the node (Sub.wakes False)
+        self.subscriber.limit_message_size(max_size)
+        self.quiet_subscriber = None  # the subscriber of the ports that do not wake the node (Sub.wakes False)
         for port, decl in self.subscribes.items():
             topic = self._topic_of[port]
             self._routes[topic_frame(topic)] = (port, decl.type, decl.latest)
-            sub = self._sub
+            sub = self.subscriber
             if not self.wakes(port, decl):
-                if self._quiet is None:
-                    self._quiet = self.transport.subscriber(wakes=False, **hwm)
-                    self._quiet.limit_message_size(max_size)
-                sub = self._quiet
+                if self.quiet_subscriber is None:
+                    self.quiet_subscriber = self.transport.subscriber(wakes=False, **hwm)
+                    self.quiet_subscriber.limit_message_size(max_size)
+                sub = self.quiet_subscriber
             for ep in config.connect.get(topic, []):
                 sub.connect(ep)
             sub.subscribe(topic)
@@ -265,17 +259,17 @@ class Node:
                 route = ("*", lookup(type_name), False) if self.wants_topic(topic) else ("", None, False)
                 self._routes[topic_frame(topic)] = route
                 for ep in config.connect.get(topic, []):
-                    self._sub.connect(ep)
-                self._sub.subscribe(topic)
+                    self.subscriber.connect(ep)
+                self.subscriber.subscribe(topic)
         if config.control_endpoint:
-            self._sub.connect(config.control_endpoint)
-            self._sub.subscribe(CONTROL_TOPIC)
+            self.subscriber.connect(config.control_endpoint)
+            self.subscriber.subscribe(CONTROL_TOPIC)
         # another host's stamps, translated into this node's clock before any handler judges them
         self._peer_clocks = {topic_frame(t): PeerClock(c["clock"], c.get("window", DEFAULT_OFFSET_WINDOW))
                              for t, c in config.peer_clocks.items()}
         self._handlers = {port: getattr(self, f"on_{port}", None) for port in self.subscribes}
         self._handlers["*"] = None
-        # what _dispatch reads of a frame, built once: (port, type, latest, handler, topic)
+        # what dispatch reads of a frame, built once: (port, type, latest, handler, topic)
         self._table = {frame: (port, mtype, latest, self._handlers.get(port), split_topic(frame))
                        for frame, (port, mtype, latest) in self._routes.items()}
         # what publish reads of a port: (topic, type)
@@ -283,13 +277,13 @@ class Node:
         self._last_status_ns = self._start_ns
         self._sent_at_status: dict[str, int] = {}
         self._status_timer = self.add_timer(config.status_period_s, self.publish_status, gated=False)
-        self._watch = SocketWatch()  # refused peers, lost publisher connections: counted in node_status
+        self.socket_watch = SocketWatch()  # refused peers, lost publisher connections: counted in node_status
         if isinstance(self.transport, ZmqTransport):  # in one process there are no connections to watch
-            if self._pub is not None:
-                self._watch.watch(self._pub.sock, subscribing=False)
-            for s in (self._sub, self._quiet):
+            if self.publisher is not None:
+                self.socket_watch.watch(self.publisher.sock, subscribing=False)
+            for s in (self.subscriber, self.quiet_subscriber):
                 if s is not None:
-                    self._watch.watch(s.sock, subscribing=True)
+                    self.socket_watch.watch(s.sock, subscribing=True)
 
     # -- API for subclasses ---------------------------------------------
     def publisher_options(self) -> dict:
@@ -331,16 +325,16 @@ class Node:
 
     def publish(self, port: str, msg: dict, source_stamp_ns: int | None = None) -> dict:
         """Publish on a declared port. The header is stamped here."""
-        if self._pub is None:
+        if self.publisher is None:
             raise RuntimeError(f"{self.name}: no publishing endpoint configured")
         topic, mtype = self._out[port]
-        out = self._pub.publish(topic, mtype, msg, source_stamp_ns)
+        out = self.publisher.publish(topic, mtype, msg, source_stamp_ns)
         self.counters["published"] += 1
         return out
 
     def publish_packed(self, port: str, packed: bytes, source_stamp_ns: int | None = None) -> int:
         """Publish a body packed once (``graph.bus.pack_body``, checked there) with a fresh header; its stamp."""
-        stamp = self._pub.publish_packed(self._topic_of[port], packed, source_stamp_ns)
+        stamp = self.publisher.publish_packed(self._topic_of[port], packed, source_stamp_ns)
         self.counters["published"] += 1
         return stamp
 
@@ -353,7 +347,7 @@ class Node:
     def add_timer(self, period_s: float, callback: Callable[[], None], precise: bool = False, gated: bool = True) -> Timer:
         """A periodic callback. ``gated`` timers start when the graph is wired (on_start)."""
         timer = Timer(period_s, callback, precise, time_ns=self.clock.now_ns)
-        self._timers.append(timer)
+        self.timers.append(timer)
         if gated and not self._started:
             self._gated_timers.append(timer)
         else:
@@ -363,17 +357,17 @@ class Node:
     def add_reader(self, source, callback: Callable[[], None]) -> None:
         """Poll a file descriptor (or an object with fileno(), e.g. a python-can bus) in the loop;
         ``callback()`` runs when it is readable. For inputs that are not ZeroMQ sockets."""
-        self._readers.append((source, callback))
+        self.readers.append((source, callback))
 
     def read_quiet(self, timeout_s: float = 0.0) -> bool:
         """Wait up to ``timeout_s`` for a message of the ports that do not wake the node (``Sub.wakes``
         False) and run their handlers on what is queued, now, within this wake-up. True when one came."""
-        quiet = self._quiet
+        quiet = self.quiet_subscriber
         if quiet is None:
             return False
         if not quiet.readable() and not quiet.sock.poll(max(0, math.ceil(timeout_s * 1000)), zmq.POLLIN):
             return False
-        self._dispatch(quiet.recv_pending())
+        self.dispatch(quiet.recv_pending())
         return True
 
     def count(self, name: str, n: int = 1) -> None:
@@ -386,7 +380,7 @@ class Node:
         now = self.clock.now_ns() / 1e9
         if now - self._last_warn.get(key, -1e9) >= every_s:
             self._last_warn[key] = now
-            _to_stderr(f"[{self.name}] {text}")
+            to_stderr(f"[{self.name}] {text}")
 
     def let_gather(self, seconds: float) -> None:
         """Wait up to ``seconds`` so that messages gather before the next wake-up: for a node with no
@@ -398,43 +392,53 @@ class Node:
     def request_stop(self) -> None:
         self._stop = True
 
+    @property
+    def stop_requested(self) -> bool:
+        """The node is to stop: its own request_stop, the launcher's shutdown, or its executor's signal."""
+        return self._stop
+
+    @property
+    def started(self) -> bool:
+        """The graph has started (the launcher's start signal, or at once without a launcher)."""
+        return self._started
+
     # -- status -----------------------------------------------------------
     def publish_status(self) -> None:
-        if self._pub is None:
+        if self.publisher is None:
             return
         now = self.clock.now_ns()
         dt = max((now - self._last_status_ns) / 1e9, 1e-9)
-        rates = {t: (n - self._sent_at_status.get(t, 0)) / dt for t, n in self._pub.sent.items() if t != STATUS_TOPIC}
-        self._sent_at_status = dict(self._pub.sent)
+        rates = {t: (n - self._sent_at_status.get(t, 0)) / dt for t, n in self.publisher.sent.items() if t != STATUS_TOPIC}
+        self._sent_at_status = dict(self.publisher.sent)
         self._last_status_ns = now
-        overruns = sum(t.overruns for t in self._timers)
+        overruns = sum(t.overruns for t in self.timers)
         if overruns:
             self.counters["timer_overruns"] = overruns
-        if self._pub.foreign_subscriptions:
-            self.counters["foreign_subscriptions"] = self._pub.foreign_subscriptions
+        if self.publisher.foreign_subscriptions:
+            self.counters["foreign_subscriptions"] = self.publisher.foreign_subscriptions
         implausible = sum(c.offset.implausible for c in self._peer_clocks.values() if c.offset is not None)
         if implausible:
             self.counters["implausible_peer_stamps"] = implausible
-        for name, n in self._watch.counts.items():
+        for name, n in self.socket_watch.counts.items():
             if n:
                 self.counters[name] = n
-        if self._gc_pauses is not None:
-            self.counters.update(self._gc_pauses.counters())
+        if self.gc_pauses is not None:
+            self.counters.update(self.gc_pauses.counters())
         msg = NodeStatus.make(
             node=self.name, state=self.state, pid=os.getpid(), uptime_s=(now - self._start_ns) / 1e9,
             counters=dict(self.counters), rates_hz=rates, info=clip_text(self.info),
         )
-        self._pub.publish(STATUS_TOPIC, NodeStatus, msg)
+        self.publisher.publish(STATUS_TOPIC, NodeStatus, msg)
 
     # -- the loop ---------------------------------------------------------
-    def _wired(self) -> bool:
-        if self._pub is None:
+    def wired(self) -> bool:
+        if self.publisher is None:
             return True
-        self._pub.drain_subscriptions()
-        subs = self._pub.subscriptions
+        self.publisher.drain_subscriptions()
+        subs = self.publisher.subscriptions
         return all(subs.get(t, 0) >= n for t, n in self.config.expected_subscribers.items())
 
-    def _begin(self) -> None:
+    def start_running(self) -> None:
         self._started = True
         self.state = "running"
         now = self.clock.now_ns()
@@ -444,7 +448,7 @@ class Node:
         self.on_start()
         self.publish_status()
 
-    def _dispatch(self, batch: list) -> None:
+    def dispatch(self, batch: list) -> None:
         if self.records_raw:
             frames = [f for f in batch if f[0] != b"graph_control\0"]
             if len(frames) < len(batch):
@@ -510,13 +514,13 @@ class Node:
             self.counters["decode_errors"] += 1
             return
         if msg["name"] == "start" and not self._started:
-            self._begin()  # the launcher says go (every node ready, or its start-up timeout passed)
+            self.start_running()  # the launcher says go (every node ready, or its start-up timeout passed)
         elif msg["name"] == "shutdown":
             self._stop = True
 
-    def _run_timers(self) -> None:
+    def run_timers(self) -> None:
         now = self.clock.now_ns()
-        for t in self._timers:
+        for t in self.timers:
             if t.active and now >= t.next_ns and t.due(now):  # Timer.due's own test first: no call for one not due
                 try:
                     t.callback()
@@ -525,144 +529,17 @@ class Node:
                     self.warn(f"timer callback failed:\n{traceback.format_exc()}", key=f"timer:{id(t)}")
                 now = self.clock.now_ns()
 
-    def run(self) -> int:
-        """Set up, then loop until SIGINT/SIGTERM or request_stop(). Returns the exit code."""
-        def on_signal(signum, frame):
-            self._stop = True
-            self._signalled = True
-
-        old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
-        poller = zmq.Poller()
-        poller.register(self._sub.sock, zmq.POLLIN)
-        if self._pub is not None:
-            poller.register(self._pub.sock, zmq.POLLIN)
-        wake_r, wake_w = os.pipe()
-        os.set_blocking(wake_r, False)
-        os.set_blocking(wake_w, False)
-        try:
-            old_wakeup = signal.set_wakeup_fd(wake_w)  # the signal writes a byte: poll returns at once
-        except ValueError:  # not the main thread: the flag is seen within MAX_POLL_MS
-            old_wakeup = None
-        poller.register(wake_r, zmq.POLLIN)
-        monitors = dict(self._watch.monitors)
-        for mon in monitors:
-            poller.register(mon, zmq.POLLIN)
-        code = None
-        quiet = self._quiet
-        try:
-            self.setup()
-            # what setup built lives as long as the process: no collection traverses it again (gcpause.py)
-            freeze_setup_heap()
-            self._gc_pauses = GcPauses().start()
-            readers = {(s if isinstance(s, int) else s.fileno()): cb for s, cb in self._readers}
-            for fd in readers:
-                poller.register(fd, zmq.POLLIN)
-            self.publish_status()
-            while not self._stop:
-                if not self._started and self._wired():
-                    if self.state != "ready":
-                        self.state = "ready"
-                        self.on_ready()
-                        self.publish_status()  # the launcher starts the graph once all are ready
-                    if not self.config.control_endpoint:
-                        self._begin()
-                timeout_ms, precise_ns = self._poll_timeout()
-                events = dict(poller.poll(timeout_ms))
-                if self._stop:
-                    break
-                if wake_r in events:
-                    os.read(wake_r, 512)
-                if self._pub is not None and self._pub.sock in events:
-                    self._pub.drain_subscriptions()
-                for mon, subscribing in monitors.items():
-                    if mon in events:
-                        self._watch.read(mon, subscribing)
-                if readers:
-                    for fd, cb in readers.items():
-                        if fd in events:
-                            try:
-                                cb()
-                            except Exception:
-                                self.counters["handler_errors"] += 1
-                                self.warn(f"reader callback failed:\n{traceback.format_exc()}", key=f"reader:{fd}")
-                if quiet is not None and quiet.readable():
-                    self._dispatch(quiet.recv_pending())  # before what woke the node: it reads the newest values
-                if self._sub.sock in events:
-                    self._dispatch(self._sub.recv_pending())
-                elif precise_ns is not None:
-                    remaining = precise_ns - self.clock.now_ns()
-                    if 0 < remaining < 2_000_000:
-                        time.sleep(remaining / 1e9)
-                    if quiet is not None and quiet.readable():
-                        self._dispatch(quiet.recv_pending())  # what came while sleeping, for the timer
-                self._run_timers()
-        except Exception:
-            self.info = _last_error()  # in the final node_status too: its stderr may be on a full disk
-            _to_stderr(traceback.format_exc())
-            code = 1
-        finally:
-            self.state = "stopping"
-            if self._stop and not self._signalled:
-                # it ends on its own (request_stop): said before its teardown, so that a launcher stops the
-                # rest of the graph while this node still serves what they need to stop (an emulated bus)
-                try:
-                    self.publish_status()
-                except Exception:
-                    pass
-            poller.unregister(wake_r)  # a second signal must not end the drain of the backlog
-            if self.drain_on_stop_s > 0 and code is None:
-                self._drain_backlog(poller)
-            try:
-                self.teardown()
-            except Exception:
-                self.info = _last_error()
-                _to_stderr(traceback.format_exc())
-                code = 1
-            try:
-                self.publish_status()
-            except Exception:
-                pass
-            if self._gc_pauses is not None:
-                self._gc_pauses.stop()
-            if old_wakeup is not None:
-                signal.set_wakeup_fd(old_wakeup)
-            os.close(wake_r)
-            os.close(wake_w)
-            self._watch.close()
-            self._sub.close()
-            if self._quiet is not None:
-                self._quiet.close()
-            if self._pub is not None:
-                self._pub.close()
-            # last: a stop signal during the teardown (the launcher's, to a node that ended on its own) only
-            # sets the flag, rather than a KeyboardInterrupt out of a socket's close
-            for s, h in old.items():
-                signal.signal(s, h)
-        return self.exit_code if code is None else code
-
-    def _drain_backlog(self, poller) -> None:
-        end = time.monotonic() + self.drain_on_stop_s
-        while time.monotonic() < end and dict(poller.poll(20)).get(self._sub.sock):
-            self._dispatch(self._sub.recv_pending())
-
-    def _poll_timeout(self) -> tuple[int, int | None]:
-        """Milliseconds to block in poll, and the deadline to sleep to when a precise timer is next."""
-        nxt = None
-        for t in self._timers:  # every loop pass: no list, no lambda
-            if t.active and (nxt is None or t.next_ns < nxt.next_ns):
-                nxt = t
-        if nxt is None:
-            return MAX_POLL_MS, None
-        remaining_ns = nxt.next_ns - self.clock.now_ns()
-        if remaining_ns <= 0:
-            return 0, None
-        if nxt.precise:
-            # wake up to 1 ms early, then sleep the rest: poll only has ms resolution
-            return max(0, remaining_ns // 1_000_000 - 1), nxt.next_ns
-        return min(MAX_POLL_MS, -(-remaining_ns // 1_000_000)), None
+    def close(self) -> None:
+        """Close the node's sockets (its executor's last step, after the teardown and the final status)."""
+        self.socket_watch.close()
+        self.subscriber.close()
+        if self.quiet_subscriber is not None:
+            self.quiet_subscriber.close()
+        if self.publisher is not None:
+            self.publisher.close()
 
 
-def _to_stderr(text: str) -> None:
+def to_stderr(text: str) -> None:
     """A line on stderr, unless it cannot be written (a full disk): a node never stops over its log."""
     try:
         print(text, file=sys.stderr, flush=True)
@@ -670,7 +547,7 @@ def _to_stderr(text: str) -> None:
         pass
 
 
-def _last_error() -> str:
+def last_error() -> str:
     """The exception being handled, in one line: ``OSError: [Errno 28] No space left on device``."""
     return "".join(traceback.format_exception_only(*sys.exc_info()[:2])).strip()
 

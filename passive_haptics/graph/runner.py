@@ -14,6 +14,7 @@ import sys
 
 import zmq
 
+from passive_haptics.graph.executors import ProcessExecutor
 from passive_haptics.graph.node import NodeConfig, find_node_class
 
 
@@ -78,7 +79,7 @@ def main(argv: list[str] | None = None) -> int:
     if warning:
         node.warn(warning)
     try:
-        return node.run()
+        return ProcessExecutor(node).run()
     finally:
         # the node has stopped: the launcher's SIGINT to a node that ended on its own (a lost CAN bus) must
         # not cut the delivery below short with a KeyboardInterrupt; SIGTERM, its escalation, still ends it

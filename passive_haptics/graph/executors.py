@@ -1,0 +1,172 @@
+"""Executors: what runs a node's loop. A node (graph/node.py) is the entity: declared ports, parameters,
+sockets, timers, handlers; an executor drives it through its public interface — ``setup``, ``wired``,
+``start_running``, ``dispatch``, ``run_timers``, ``publish_status``, ``teardown``, ``close``, and its
+``subscriber``, ``quiet_subscriber``, ``publisher``, ``timers``, ``readers``, ``socket_watch``,
+``stop_requested`` — never through its private members (tests/test_layers.py), as rclpy's executors
+read a node's entity lists.
+
+- :class:`ProcessExecutor`: one node in its own process (``graph.runner``), a blocking ZeroMQ poll loop on
+  the wall clock, stopped by SIGINT/SIGTERM or ``request_stop``.
+- The in-process executor (``graph.inproc``): every node of a graph in one process on simulated time.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import time
+import traceback
+
+import zmq
+
+from passive_haptics.graph.gcpause import GcPauses, freeze_setup_heap
+from passive_haptics.graph.node import Node, last_error, to_stderr
+
+# A signal only sets a flag (it never interrupts a callback half-way), and wakes the
+# poll through a wakeup pipe so a stop is seen at once (a brake node's teardown zero
+# must reach the recorder before it stops draining); poll returns at least this often anyway.
+MAX_POLL_MS = 50
+
+
+class ProcessExecutor:
+    """One node, the only one of its process: its loop on a ZeroMQ poller, its signals, its stop."""
+
+    def __init__(self, node: Node):
+        self.node = node
+
+    def run(self) -> int:
+        """Set up, then loop until SIGINT/SIGTERM or request_stop(). Returns the exit code."""
+        node = self.node
+        signalled = False  # the stop came from SIGINT/SIGTERM (the launcher), not from request_stop
+
+        def on_signal(signum, frame):
+            nonlocal signalled
+            node.request_stop()
+            signalled = True
+
+        old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+        poller = zmq.Poller()
+        poller.register(node.subscriber.sock, zmq.POLLIN)
+        if node.publisher is not None:
+            poller.register(node.publisher.sock, zmq.POLLIN)
+        wake_r, wake_w = os.pipe()
+        os.set_blocking(wake_r, False)
+        os.set_blocking(wake_w, False)
+        try:
+            old_wakeup = signal.set_wakeup_fd(wake_w)  # the signal writes a byte: poll returns at once
+        except ValueError:  # not the main thread: the flag is seen within MAX_POLL_MS
+            old_wakeup = None
+        poller.register(wake_r, zmq.POLLIN)
+        monitors = dict(node.socket_watch.monitors)
+        for mon in monitors:
+            poller.register(mon, zmq.POLLIN)
+        code = None
+        quiet = node.quiet_subscriber
+        try:
+            node.setup()
+            # what setup built lives as long as the process: no collection traverses it again (gcpause.py)
+            freeze_setup_heap()
+            node.gc_pauses = GcPauses().start()
+            readers = {(s if isinstance(s, int) else s.fileno()): cb for s, cb in node.readers}
+            for fd in readers:
+                poller.register(fd, zmq.POLLIN)
+            node.publish_status()
+            while not node.stop_requested:
+                if not node.started and node.wired():
+                    if node.state != "ready":
+                        node.state = "ready"
+                        node.on_ready()
+                        node.publish_status()  # the launcher starts the graph once all are ready
+                    if not node.config.control_endpoint:
+                        node.start_running()
+                timeout_ms, precise_ns = self._poll_timeout()
+                events = dict(poller.poll(timeout_ms))
+                if node.stop_requested:
+                    break
+                if wake_r in events:
+                    os.read(wake_r, 512)
+                if node.publisher is not None and node.publisher.sock in events:
+                    node.publisher.drain_subscriptions()
+                for mon, subscribing in monitors.items():
+                    if mon in events:
+                        node.socket_watch.read(mon, subscribing)
+                if readers:
+                    for fd, cb in readers.items():
+                        if fd in events:
+                            try:
+                                cb()
+                            except Exception:
+                                node.counters["handler_errors"] += 1
+                                node.warn(f"reader callback failed:\n{traceback.format_exc()}", key=f"reader:{fd}")
+                if quiet is not None and quiet.readable():
+                    node.dispatch(quiet.recv_pending())  # before what woke the node: it reads the newest values
+                if node.subscriber.sock in events:
+                    node.dispatch(node.subscriber.recv_pending())
+                elif precise_ns is not None:
+                    remaining = precise_ns - node.clock.now_ns()
+                    if 0 < remaining < 2_000_000:
+                        time.sleep(remaining / 1e9)
+                    if quiet is not None and quiet.readable():
+                        node.dispatch(quiet.recv_pending())  # what came while sleeping, for the timer
+                node.run_timers()
+        except Exception:
+            node.info = last_error()  # in the final node_status too: its stderr may be on a full disk
+            to_stderr(traceback.format_exc())
+            code = 1
+        finally:
+            node.state = "stopping"
+            if node.stop_requested and not signalled:
+                # it ends on its own (request_stop): said before its teardown, so that a launcher stops the
+                # rest of the graph while this node still serves what they need to stop (an emulated bus)
+                try:
+                    node.publish_status()
+                except Exception:
+                    pass
+            poller.unregister(wake_r)  # a second signal must not end the drain of the backlog
+            if node.drain_on_stop_s > 0 and code is None:
+                self._drain_backlog(poller)
+            try:
+                node.teardown()
+            except Exception:
+                node.info = last_error()
+                to_stderr(traceback.format_exc())
+                code = 1
+            try:
+                node.publish_status()
+            except Exception:
+                pass
+            if node.gc_pauses is not None:
+                node.gc_pauses.stop()
+            if old_wakeup is not None:
+                signal.set_wakeup_fd(old_wakeup)
+            os.close(wake_r)
+            os.close(wake_w)
+            node.close()
+            # last: a stop signal during the teardown (the launcher's, to a node that ended on its own) only
+            # sets the flag, rather than a KeyboardInterrupt out of a socket's close
+            for s, h in old.items():
+                signal.signal(s, h)
+        return node.exit_code if code is None else code
+
+    def _drain_backlog(self, poller) -> None:
+        node = self.node
+        end = time.monotonic() + node.drain_on_stop_s
+        while time.monotonic() < end and dict(poller.poll(20)).get(node.subscriber.sock):
+            node.dispatch(node.subscriber.recv_pending())
+
+    def _poll_timeout(self) -> tuple[int, int | None]:
+        """Milliseconds to block in poll, and the deadline to sleep to when a precise timer is next."""
+        node = self.node
+        nxt = None
+        for t in node.timers:  # every loop pass: no list, no lambda
+            if t.active and (nxt is None or t.next_ns < nxt.next_ns):
+                nxt = t
+        if nxt is None:
+            return MAX_POLL_MS, None
+        remaining_ns = nxt.next_ns - node.clock.now_ns()
+        if remaining_ns <= 0:
+            return 0, None
+        if nxt.precise:
+            # wake up to 1 ms early, then sleep the rest: poll only has ms resolution
+            return max(0, remaining_ns // 1_000_000 - 1), nxt.next_ns
+        return min(MAX_POLL_MS, -(-remaining_ns // 1_000_000)), None
