@@ -20,8 +20,7 @@ def brake(tmp_path, clock="realtime", **params):
 
 
 def close(node):
-    node.publisher.close()
-    node.subscriber.close()
+    node.close()
 
 
 def state(node, stamp_ns=None, qdot=(0.0, 0.0)):

@@ -31,8 +31,7 @@ def sensing(tmp_path):
     yield node, board, states
     board.shutdown()
     node.teardown()
-    node.publisher.close()
-    node.subscriber.close()
+    node.close()
 
 
 def counts_of(tick: int, joint: int) -> int:
@@ -173,5 +172,4 @@ def test_brake_releases_while_a_driver_stops_reporting(tmp_path):
     finally:
         driver.shutdown()
         node.teardown()
-        node.publisher.close()
-        node.subscriber.close()
+        node.close()

@@ -212,7 +212,5 @@ def test_a_publisher_cut_off_by_an_oversized_message_is_counted_in_node_status(t
         node.publish_status()
         assert node.counters["publisher_disconnects"] == 1 and node.counters["received"] == 0
     finally:
-        node.socket_watch.close()
-        node.subscriber.close()
-        node.publisher.close()
+        node.close()
         pub.close(linger=0)

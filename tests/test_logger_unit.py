@@ -110,7 +110,7 @@ def test_bad_frames_are_counted_per_topic_and_not_written(tmp_path):
                      frame("joint_state", JointState, 1), (b"nobody\0", b"x")])
         node.teardown()
     finally:
-        node.subscriber.close()
+        node.close()
     c = node.counters
     assert (c["written"], c["received"], c["bad_frames"], c["bad_frames:joint_state"], c["lost"], c["dropped"]) == (2, 2, 3, 3, 0, 1)
     s = LogReader(node.path).summary()
@@ -130,7 +130,7 @@ def test_seq_gaps_are_counted_and_recorded_as_drop_records(tmp_path, capsys):
         node.on_raw([frame("node_status", NodeStatus, 3, node="b")])  # b's 2 lost
         node.teardown()
     finally:
-        node.subscriber.close()
+        node.close()
     c = node.counters
     assert (c["lost"], c["lost:joint_state"], c["lost:node_status"], c["seq_restarts"]) == (14, 13, 1, 1)
     assert "lost:wall_contact" not in c and c["written"] == 16
@@ -157,7 +157,7 @@ def test_log_time_is_the_epoch_and_the_clock_metadata_maps_it(tmp_path):
         node.on_raw([frame("joint_state", JointState, 0)])
         node.teardown()
     finally:
-        node.subscriber.close()
+        node.close()
     reader = LogReader(node.path)
     (log_ns, _, _, pub_ns, _), = [m for m in reader.raw_messages() if reader.channels[m[1]].topic == "joint_state"]
     clock = reader.metadata["clock"]

@@ -337,7 +337,7 @@ def test_logger_node_filters_attaches_and_closes(tmp_path, writer_thread):
         assert LogReader(str(run / "logs" / "out.mcap")).summary()["message_count"] == 6
         node.teardown()
     finally:
-        node.subscriber.close()
+        node.close()
     assert node.counters["written"] == 6
     s = LogReader(str(run / "logs" / "out.mcap")).summary()
     assert not s["truncated"]

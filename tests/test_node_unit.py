@@ -8,6 +8,8 @@ from passive_haptics.graph.bus import topic_frame
 from passive_haptics.graph.node import Node, NodeConfig, NodeParams, Param, ParameterError, Pub, Sub, Timer, param
 from passive_haptics.messages import JointState, encode
 
+from nodeharness import TEST_ENDPOINT, NodeHarness
+
 
 class Probe(Node):
     publishes = {"out": Pub(JointState)}
@@ -99,9 +101,8 @@ def test_check_params_gets_the_typed_instance(tmp_path):
 
     with pytest.raises(ParameterError, match="parameter 'names': at most gain = 1 names"):
         Checked.params_of({"names": ["a", "b"]})
-    node = Checked(NodeConfig(name="c", module="x", run_dir=str(tmp_path), params={"gain": 2.0, "names": ["a", "b"]}))
-    assert isinstance(node.params, TypedProbe.Params) and node.params.names == ["a", "b"]
-    node.subscriber.close()
+    with NodeHarness(Checked, {"gain": 2.0, "names": ["a", "b"]}, run_dir=str(tmp_path)) as h:
+        assert isinstance(h.node.params, TypedProbe.Params) and h.node.params.names == ["a", "b"]
 
 
 def test_bad_declarations_are_refused_at_class_definition():
@@ -136,8 +137,8 @@ def make_msg(seq):
 
 
 def test_latest_value_dispatch_acts_on_newest_only(tmp_path):
-    node = Probe(NodeConfig(name="probe", module="x", run_dir=str(tmp_path)))
-    node.setup()
+    h = NodeHarness(Probe, run_dir=str(tmp_path))
+    node = h.node
     state, events = topic_frame("state"), topic_frame("events")
     batch = [(state, make_msg(0)), (events, make_msg(0)), (state, make_msg(1)), (events, make_msg(1)),
              (state, make_msg(2)), (state, b"\xc1garbage"), (topic_frame("other"), make_msg(9))]
@@ -148,7 +149,12 @@ def test_latest_value_dispatch_acts_on_newest_only(tmp_path):
     assert node.counters["dropped"] == 3 + 1  # three superseded state samples and one unknown topic
     node.dispatch([(state, make_msg(3)), (state, make_msg(4))])
     assert node.seen[-1] == ("state", 4) and ("state", 3) not in node.seen
-    node.subscriber.close()
+    # published by a peer and delivered by the in-process executor: the same rule
+    for seq in (5, 6):
+        h.bus.send(TEST_ENDPOINT, state, make_msg(seq))
+    h.deliver()
+    assert node.seen[-1] == ("state", 6) and ("state", 5) not in node.seen
+    h.close()
 
 
 def test_sim_device_drivers_zero_the_current_when_commands_stop(tmp_path):
@@ -170,8 +176,7 @@ def test_sim_device_drivers_zero_the_current_when_commands_stop(tmp_path):
         node.tick()
     assert node.counters["driver_timeouts"] == 1
     assert max(node.sim.state().brake_capacity_N_m) < 1e-3
-    node.publisher.close()
-    node.subscriber.close()
+    node.close()
 
 
 def _brake(tmp_path, clock, **params):
@@ -227,8 +232,7 @@ def test_brake_watchdog_runs_on_the_devices_clock(tmp_path, clock):
         for k in range(5):
             node.on_joint_state(_state(time.monotonic_ns()))
         assert [d for d in drives if d[0] == "brake_drive"] == [("brake_drive", tripping)]  # no repeated zeros
-    node.publisher.close()
-    node.subscriber.close()
+    node.close()
 
 
 def _planner(tmp_path, clock="realtime", rate_hz=1000.0, **params):
@@ -287,8 +291,7 @@ def test_brake_calibration_tables_per_brake(tmp_path):
     node.on_joint_state(_state(t0))
     node.on_brake_command({"source_stamp_ns": t0, "torque_N_m": [1.5, -0.5]})
     assert node.current == pytest.approx([0.6, 1.0])  # brake 0 from its table, brake 1 linear (0.5 N·m / 0.5 N·m/A)
-    node.publisher.close()
-    node.subscriber.close()
+    node.close()
 
 
 @pytest.mark.parametrize("torques, currents, fragment", [
@@ -321,27 +324,24 @@ def test_decode_warnings_are_rate_limited_per_wrong_field(tmp_path, capsys):
     assert warned == ["[probe] rejected message on 'events': JointState: missing field 'q_rad'",
                       "[probe] rejected message on 'events': JointState: missing field 'valid'",
                       "[probe] rejected message on 'events': JointState: missing field 'tau_h_N_m'"]
-    node.subscriber.close()
+    node.close()
 
 
 @pytest.mark.parametrize("keep_all", [False, True])
 def test_relay_keep_all_relays_every_message_of_a_burst(tmp_path, keep_all):
     """A burst that arrived faster than the relay reads (one batch of the loop): keep_all relays every
     sample in order; by default only the newest, the superseded ones counted dropped."""
-    from passive_haptics.graph.bus import ipc_endpoint
     from passive_haptics.nodes.relay import Relay
 
-    node = Relay(NodeConfig(name="relay", module="relay", run_dir=str(tmp_path), pub_endpoint=ipc_endpoint(str(tmp_path), "relay"),
-                            params={"keep_all": keep_all}))
-    assert node.params.keep_all is keep_all and node.subscribes["joint_state"].latest is not keep_all
-    relayed = []
-    publish = node.publish
-    node.publish = lambda port, msg, source_stamp_ns=None: relayed.append(source_stamp_ns) or publish(port, msg, source_stamp_ns)
-    node.dispatch([(topic_frame("joint_state"), make_msg(seq)) for seq in range(5)])
-    assert relayed == ([0, 1, 2, 3, 4] if keep_all else [4])
-    assert node.counters["dropped"] == (0 if keep_all else 4) and node.counters["published"] == len(relayed)
-    node.publisher.close()
-    node.subscriber.close()
+    with NodeHarness(Relay, {"keep_all": keep_all}, run_dir=str(tmp_path)) as h:
+        node = h.node
+        assert node.params.keep_all is keep_all and node.subscribes["joint_state"].latest is not keep_all
+        for seq in range(5):  # queued before the relay wakes: one batch
+            h.bus.send(TEST_ENDPOINT, topic_frame("joint_state"), make_msg(seq))
+        h.deliver()
+        relayed = [m["source_stamp_ns"] for m in h.published("output")]
+        assert relayed == ([0, 1, 2, 3, 4] if keep_all else [4])
+        assert node.counters["dropped"] == (0 if keep_all else 4) and node.counters["published"] == len(relayed)
 
 
 class QuietProbe(Probe):
@@ -386,6 +386,19 @@ def test_a_quiet_port_has_its_own_unpolled_socket_and_keeps_the_latest_value_rul
         batch += node.quiet_subscriber.recv_pending()
     node.dispatch(batch)
     assert node.seen == [("state", seqs[-1])] and node.counters["dropped"] == 2
-    node.subscriber.close()
-    node.quiet_subscriber.close()
+    node.close()
     pub.close()
+
+
+def test_the_harness_publishes_to_a_node_collects_its_output_and_runs_its_timers_on_simulated_time():
+    from passive_haptics.nodes.relay import Relay
+
+    state = JointState.make(q_rad=[0.5], qdot_rad_s=[0.0], tau_h_N_m=[0.0], valid=[True])
+    with NodeHarness(Relay) as h:
+        sent = h.publish("joint_state", state)
+        [out] = h.published("output")
+        assert out["q_rad"] == [0.5] and out["source_stamp_ns"] == sent["stamp_ns"]  # checked and decoded both ways
+        status = next(t for t in h.node.timers if t.active)  # the heartbeat, every 0.5 s of the node's clock
+        h.advance(1.0)
+        assert status.ticks == 2 and h.node.clock.now_ns() - sent["stamp_ns"] >= 10**9 - 1
+    assert not h.bus.subscribers  # the node's sockets and the harness's closed

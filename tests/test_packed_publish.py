@@ -72,8 +72,7 @@ def test_read_quiet_waits_for_a_quiet_port_and_runs_its_handler_now(tmp_path):
             pass
         assert node.seen[-1] == seq
     finally:
-        node.subscriber.close()
-        node.quiet_subscriber.close()
+        node.close()
         pub.close()
 
 

@@ -86,4 +86,4 @@ def test_the_node_judges_a_peers_stamps_by_its_declared_clock(tmp_path, mode):
         assert all(fresh)  # translated into our clock: as fresh as they are
         s, src, _ = node.seen[-1]
         assert abs(time.monotonic_ns() - s) < 10**9 and s - src == (1000 if mode == "offset" else 0)
-    node.subscriber.close()
+    node.close()

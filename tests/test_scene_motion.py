@@ -82,5 +82,4 @@ def test_the_planner_renders_each_state_against_the_newest_scene_and_logs_the_co
     assert node.counters["scene_updates"] == 2
     node.on_scene(_scene(2, 0.0))  # the same version is the same scene (a heartbeat): not parsed again
     assert node.counters["scene_updates"] == 2
-    node.publisher.close()
-    node.subscriber.close()
+    node.close()

@@ -88,7 +88,7 @@ class SimulatedTime:
         return (self.now_ns - self.origin_ns) / 1e9
 
 
-class _Slot:
+class Slot:
     """One node of the graph as the scheduler sees it."""
 
     __slots__ = ("index", "child", "node", "queued", "alive", "first_ns")
@@ -109,7 +109,7 @@ class InprocBus:
         self.subscribers: list[InprocSubscriber] = []
         self._routes: dict[bytes, list[InprocSubscriber]] = {}
         self._endpoint_routes: dict[str, dict[bytes, list[InprocSubscriber]]] = {}  # endpoint -> frame -> subscribers
-        self.run_queue: deque[_Slot] = deque()
+        self.run_queue: deque[Slot] = deque()
 
     def changed(self) -> None:
         """A subscription, connection or subscriber came or went: every route is worked out again."""
@@ -212,7 +212,7 @@ class InprocPublisher(Publisher):
 class InprocSubscriber:
     """A node's subscriber on the in-memory bus (the interface of ``bus.Subscriber``)."""
 
-    def __init__(self, bus: InprocBus, slot: _Slot | None, wakes: bool = True, **options):
+    def __init__(self, bus: InprocBus, slot: Slot | None, wakes: bool = True, **options):
         self.bus, self.slot, self.wakes = bus, slot, wakes and slot is not None
         self.endpoints: set[str] = set()
         self.topics: set[str] = set()
@@ -261,7 +261,7 @@ class InprocTransport(Transport):
 
     simulated_time = True
 
-    def __init__(self, bus: InprocBus, slot: _Slot):
+    def __init__(self, bus: InprocBus, slot: Slot):
         self.bus, self.slot = bus, slot
         self.time_ns = bus.time.time_ns  # the method below without its call (every clock look)
 
@@ -330,20 +330,20 @@ class InprocLauncher(Launcher):
         super().__init__(desc, run_dir, transport="inproc", console=False, quiet=quiet)
         self.time = SimulatedTime()
         self.bus = InprocBus(self.time)
-        self.slots = [_Slot(i, c) for i, c in enumerate(self.children)]
+        self.slots = [Slot(i, c) for i, c in enumerate(self.children)]
         self._stopping = False
 
     def _log_path(self, c, stream: str) -> str:
         return os.path.join(self.run_dir, "logs", f"inproc.{stream}")  # one process: one stdout, one stderr
 
     # -- one node --------------------------------------------------------
-    def _fail(self, slot: _Slot) -> None:
+    def _fail(self, slot: Slot) -> None:
         """The node raised outside its handlers (set-up, on_ready, on_start, teardown): it exits with 1."""
         slot.node.info = _last_error()
         print(f"[{slot.node.name}] " + traceback.format_exc(), file=sys.stderr)
         self._end(slot, 1)
 
-    def _construct(self, slot: _Slot) -> bool:
+    def _construct(self, slot: Slot) -> bool:
         c = slot.child
         c.proc = _Process()
         c.started_at = time.monotonic()
@@ -359,7 +359,7 @@ class InprocLauncher(Launcher):
         slot.alive = True
         return True
 
-    def _setup(self, slot: _Slot) -> None:
+    def _setup(self, slot: Slot) -> None:
         node = slot.node
         try:
             node.setup()
@@ -369,7 +369,7 @@ class InprocLauncher(Launcher):
         except Exception:
             self._fail(slot)
 
-    def _ready(self, slot: _Slot) -> bool:
+    def _ready(self, slot: Slot) -> bool:
         node = slot.node
         try:
             if not node.wired():
@@ -381,7 +381,7 @@ class InprocLauncher(Launcher):
             self._fail(slot)
         return True
 
-    def _timers(self, slot: _Slot) -> None:
+    def _timers(self, slot: Slot) -> None:
         node = slot.node
         try:
             quiet = node.quiet_subscriber
@@ -394,7 +394,7 @@ class InprocLauncher(Launcher):
         if node.stop_requested:
             self._end(slot)
 
-    def _end(self, slot: _Slot, code: int | None = None) -> None:
+    def _end(self, slot: Slot, code: int | None = None) -> None:
         """The node stops (its own request, a failure, or the graph's end): teardown, final status, exit code."""
         if not slot.alive:
             return

@@ -1,0 +1,100 @@
+"""One node on the in-process executor's transport, for unit tests: publish to its ports, collect what it
+publishes, move its simulated time; its sockets are closed when the ``with`` block ends.
+
+    with NodeHarness(Relay, {"keep_all": True}) as h:
+        h.publish("joint_state", msg)          # dispatched at once, as the in-process scheduler does
+        h.published("joint_state")             # what the node published there, decoded
+        h.advance(0.5)                         # 0.5 s of simulated time: its timers run on their deadlines
+
+The node sees what a node of an ``--inproc`` graph sees (graph/inproc.py): messages encoded and checked by
+the bus's Publisher, decoded and checked by ``Node.dispatch``, a clock on simulated time.
+"""
+
+from __future__ import annotations
+
+import tempfile
+
+from passive_haptics.graph.bus import topic_frame
+from passive_haptics.graph.inproc import InprocBus, InprocPublisher, InprocSubscriber, InprocTransport, SimulatedTime, Slot
+from passive_haptics.graph.node import Node, NodeConfig
+from passive_haptics.graph.bus import split_topic
+from passive_haptics.messages import decode
+
+TEST_ENDPOINT = "inproc://test"  # the test's publisher, to every port the node subscribes
+
+
+class NodeHarness:
+    def __init__(self, cls: type[Node], params: dict | None = None, *, name: str = "node", run_dir: str | None = None,
+                 clock: str = "lockstep", rate_hz: float = 1000.0, topics: dict | None = None, setup: bool = True):
+        self._tmp = tempfile.TemporaryDirectory(prefix="phd-harness-") if run_dir is None else None
+        self.time = SimulatedTime()
+        self.bus = InprocBus(self.time)
+        self.slot = Slot(0, None)
+        publishes, subscribes = cls.ports_for(cls.params_of(params or {}))
+        topics = {**{p: p for p in {**publishes, **subscribes}}, **(topics or {})}
+        config = NodeConfig(name=name, module=cls.__module__, params=dict(params or {}), pub_endpoint=f"inproc://{name}",
+                            topics=topics, connect={topics[p]: [TEST_ENDPOINT] for p in subscribes},
+                            run_dir=run_dir or self._tmp.name, clock=clock, rate_hz=rate_hz)
+        self.node = cls(config, transport=InprocTransport(self.bus, self.slot))
+        self.slot.node, self.slot.alive = self.node, True
+        self._types = {topics[p]: d.type for p, d in {**publishes, **subscribes}.items()}
+        self._pub = InprocPublisher(self.bus, TEST_ENDPOINT)
+        self._collector = InprocSubscriber(self.bus, None)  # takes everything the node publishes, wakes nobody
+        self._collector.connect(config.pub_endpoint)
+        for p in publishes:
+            self._collector.subscribe(topics[p])
+        self._seen: dict[str, list[dict]] = {}
+        if setup:
+            self.node.setup()
+
+    # -- in --------------------------------------------------------------
+    def publish(self, topic: str, msg: dict, source_stamp_ns: int | None = None) -> dict:
+        """``msg`` on ``topic`` (a subscribed port's topic) from the test, handled by the node at once."""
+        out = self._pub.publish(topic, self._types[topic], dict(msg), source_stamp_ns)
+        self.deliver()
+        return out
+
+    def deliver(self) -> None:
+        """The node's wake-ups for what is queued: its quiet inbox, then its waking inbox as one batch."""
+        node, queue = self.node, self.bus.run_queue
+        while queue:
+            queue.popleft().queued = False
+            for sub in (node.quiet_subscriber, node.subscriber):
+                if sub is not None and sub.readable():
+                    node.dispatch(sub.recv_pending())
+
+    def advance(self, seconds: float) -> None:
+        """Simulated time moves on by ``seconds``; each timer deadline on the way runs the node's timers."""
+        end = self.time.now_ns + int(round(seconds * 1e9))
+        while True:
+            due = [t.next_ns for t in self.node.timers if t.active]
+            if not due or min(due) > end:
+                break
+            self.time.advance(max(min(due), self.time.now_ns))
+            self.deliver()
+            self.node.run_timers()
+            self.deliver()
+        self.time.advance(end)
+
+    # -- out -------------------------------------------------------------
+    def published(self, topic: str) -> list[dict]:
+        """Every message the node published on ``topic`` so far, decoded and checked, in order."""
+        for frame, payload in self._collector.recv_pending():
+            t = split_topic(frame)
+            self._seen.setdefault(t, []).append(decode(payload, self._types[t]))
+        return list(self._seen.get(topic, []))
+
+    def close(self) -> None:
+        self.node.close()
+        self._collector.close()
+        if self._tmp is not None:
+            self._tmp.cleanup()
+
+    def __enter__(self) -> "NodeHarness":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+__all__ = ["NodeHarness", "TEST_ENDPOINT", "topic_frame"]
