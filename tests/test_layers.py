@@ -86,5 +86,5 @@ def test_only_the_node_module_touches_node_privates(path):
 
 
 def test_the_node_privates_rule_sees_them():
-    assert {"_stop", "_started", "_table", "_on_control"} <= NODE_PRIVATE
+    assert {"_table", "_routes", "_on_control", "_peer_clocks"} <= NODE_PRIVATE
     assert not NODE_PRIVATE & {"dispatch", "wired", "run_timers", "publisher", "subscriber", "timers"}

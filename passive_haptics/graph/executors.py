@@ -1,8 +1,8 @@
 """Executors: what runs a node's loop. A node (graph/node.py) is the entity: declared ports, parameters,
 sockets, timers, handlers; an executor drives it through its public interface — ``setup``, ``wired``,
-``start_running``, ``dispatch``, ``run_timers``, ``publish_status``, ``teardown``, ``close``, and its
+``start_running``, ``dispatch``, ``run_timers``, ``publish_status``, ``teardown``, ``close``, ``request_stop``, and its
 ``subscriber``, ``quiet_subscriber``, ``publisher``, ``timers``, ``readers``, ``socket_watch``,
-``stop_requested`` — never through its private members (tests/test_layers.py), as rclpy's executors
+``stop_requested``, ``started`` — never through its private members (tests/test_layers.py), as rclpy's executors
 read a node's entity lists.
 
 - :class:`ProcessExecutor`: one node in its own process (``graph.runner``), a blocking ZeroMQ poll loop on

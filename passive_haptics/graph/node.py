@@ -222,8 +222,10 @@ class Node:
         self.timers: list[Timer] = []
         self.readers: list[tuple] = []
         self._gated_timers: list[Timer] = []
-        self._stop = False
-        self._started = False
+        # plain attributes, read on every wake-up by the executors: the node is to stop (request_stop, the
+        # launcher's shutdown, a signal), and the graph has started (the launcher's start signal)
+        self.stop_requested = False
+        self.started = False
         self._last_warn: dict[str, float] = {}
         self._topic_of = {port: config.topics.get(port, port) for port in {**self.publishes, **self.subscribes}}
         # topic frame -> (port, type, latest); the control topic is handled here
@@ -348,7 +350,7 @@ class Node:
         """A periodic callback. ``gated`` timers start when the graph is wired (on_start)."""
         timer = Timer(period_s, callback, precise, time_ns=self.clock.now_ns)
         self.timers.append(timer)
-        if gated and not self._started:
+        if gated and not self.started:
             self._gated_timers.append(timer)
         else:
             timer.start()
@@ -390,17 +392,8 @@ class Node:
             time.sleep(seconds)
 
     def request_stop(self) -> None:
-        self._stop = True
+        self.stop_requested = True
 
-    @property
-    def stop_requested(self) -> bool:
-        """The node is to stop: its own request_stop, the launcher's shutdown, or its executor's signal."""
-        return self._stop
-
-    @property
-    def started(self) -> bool:
-        """The graph has started (the launcher's start signal, or at once without a launcher)."""
-        return self._started
 
     # -- status -----------------------------------------------------------
     def publish_status(self) -> None:
@@ -439,7 +432,7 @@ class Node:
         return all(subs.get(t, 0) >= n for t, n in self.config.expected_subscribers.items())
 
     def start_running(self) -> None:
-        self._started = True
+        self.started = True
         self.state = "running"
         now = self.clock.now_ns()
         for t in self._gated_timers:
@@ -513,10 +506,10 @@ class Node:
         except MessageError:
             self.counters["decode_errors"] += 1
             return
-        if msg["name"] == "start" and not self._started:
+        if msg["name"] == "start" and not self.started:
             self.start_running()  # the launcher says go (every node ready, or its start-up timeout passed)
         elif msg["name"] == "shutdown":
-            self._stop = True
+            self.stop_requested = True
 
     def run_timers(self) -> None:
         now = self.clock.now_ns()
