@@ -11,9 +11,9 @@ import pytest
 
 from graphutil import REPO, run_inproc, write
 from passive_haptics.cli import main as phd_main
-from passive_haptics.graph.inproc import InprocLauncher, SIM_ORIGIN_NS, refusals
+from passive_haptics import api
+from passive_haptics.graph.inproc import SIM_ORIGIN_NS, refusals
 from passive_haptics.graph.launch import LaunchError, load_launch
-from passive_haptics.graph.launcher import Launcher
 from passive_haptics.graph.node import Timer
 from passive_haptics.records.compare import compare_logs
 from passive_haptics.records.mcaplog import LogReader
@@ -26,12 +26,11 @@ EXPERIMENTS = {
 }
 
 
-def run(launcher_class, file: str, run_dir: str, *args: str) -> str:
-    """One lockstep run (seed 3) without its post-run report; returns the log's path."""
+def run(executor: str, file: str, run_dir: str, *args: str) -> str:
+    """One lockstep run (seed 3) by ``api.run``, without its post-run report; returns the log's path."""
     overrides = dict(a.split("=", 1) for a in ("clock=lockstep", "seed=3", *args))
-    desc = load_launch(os.path.join(REPO, "launch", file), overrides, run_dir=run_dir)
-    desc.post_run = []
-    assert launcher_class(desc, run_dir, quiet=True, console=False).run() == 0
+    desc = api.LaunchDescription.load(os.path.join(REPO, "launch", file), run_dir=run_dir, **overrides)
+    assert api.run(desc, executor, run_dir).exit_code == 0
     return os.path.join(run_dir, "log.mcap")
 
 
@@ -40,8 +39,8 @@ def run(launcher_class, file: str, run_dir: str, *args: str) -> str:
 @pytest.mark.parametrize("name", list(EXPERIMENTS))
 def test_both_executors_give_the_same_control_topics(tmp_path, name):
     file, *args = EXPERIMENTS[name]
-    processes = run(Launcher, file, str(tmp_path / "processes"), *args)
-    inproc = run(InprocLauncher, file, str(tmp_path / "inproc"), *args)
+    processes = run("processes", file, str(tmp_path / "processes"), *args)
+    inproc = run("inproc", file, str(tmp_path / "inproc"), *args)
     diffs = compare_logs(processes, inproc, topics=CONTROL_TOPICS)
     assert all(d.identical and d.count_a > 100 for d in diffs), "\n".join(map(str, diffs))
     manifest = json.load(open(tmp_path / "inproc" / "graph.json"))

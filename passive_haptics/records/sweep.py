@@ -24,6 +24,7 @@ directory: no shared file system is needed).
 from __future__ import annotations
 
 import base64
+import contextlib
 import itertools
 import json
 import math
@@ -192,7 +193,7 @@ def run_on_worker(launch_text: dict[str, str], launch_name: str, point: Point, f
                   inproc: bool = True, plots: bool = True) -> tuple[dict, dict]:
     """A point on a Dask worker: the launch files travel with it (name -> text, relative paths kept), the run
     happens in a temporary directory, and the row comes back with the run directory's files (base64)."""
-    with tempfile.TemporaryDirectory(prefix="phd-sweep-") as tmp:
+    with tempfile.TemporaryDirectory(prefix="phd-sweep-") as tmp, _worker_profiler_paused():
         for rel, text in launch_text.items():
             path = os.path.join(tmp, "launch", rel)
             os.makedirs(os.path.dirname(path), exist_ok=True)
@@ -209,6 +210,28 @@ def run_on_worker(launch_text: dict[str, str], launch_name: str, point: Point, f
                 with open(full, "rb") as fh:
                     files[os.path.relpath(full, run_dir)] = base64.b64encode(fh.read()).decode()
         return row, files
+
+
+@contextlib.contextmanager
+def _worker_profiler_paused():
+    """The Dask worker's sampling profiler (every 10 ms, ``distributed.worker.profile``) paused while a point runs in
+    its process: it walks the running thread's stack each time (a virtual_wall point of 1.2 s simulated on a fresh
+    one-thread worker: 25.4 s with it, 4.2 s paused; the next point 3.2 s against 2.2 s)."""
+    try:
+        from distributed import get_worker
+
+        worker = get_worker()
+        profile = worker.periodic_callbacks.get("profile")
+    except (ImportError, ValueError, AttributeError):  # not on a worker
+        profile = None
+    if profile is None:
+        yield
+        return
+    worker.loop.add_callback(profile.stop)  # the callback belongs to the worker's event loop
+    try:
+        yield
+    finally:
+        worker.loop.add_callback(profile.start)
 
 
 def launch_tree(launch_file: str) -> tuple[dict[str, str], str]:
