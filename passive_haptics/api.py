@@ -220,6 +220,8 @@ def run(desc: _launch.LaunchDescription, executor: str | None = None, run_dir: s
             summary, files = result.write_report(plots=plots)
         except Exception as exc:
             print(f"[launch] post-run step failed (the report: {type(exc).__name__}: {exc})", file=sys.stderr)
+        except KeyboardInterrupt:  # Ctrl-C ends the report; the run itself is complete and logged
+            print("[launch] post-run step failed (interrupted): the report", file=sys.stderr)
         else:
             if not quiet:  # what `phd report` prints
                 from passive_haptics.records.report import format_summary

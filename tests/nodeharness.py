@@ -1,4 +1,4 @@
-"""One node on the in-process executor's transport, for unit tests: publish to its ports, collect what it
+"""One node on the in-process executor (``graph.executors.InprocExecutor`` and its transport), for unit tests: publish to its ports, collect what it
 publishes, move its simulated time; its sockets are closed when the ``with`` block ends.
 
     with NodeHarness(Relay, {"keep_all": True}) as h:
@@ -15,6 +15,7 @@ from __future__ import annotations
 import tempfile
 
 from passive_haptics.graph.bus import topic_frame
+from passive_haptics.graph.executors import InprocExecutor
 from passive_haptics.graph.inproc import InprocBus, InprocPublisher, InprocSubscriber, InprocTransport, SimulatedTime, Slot
 from passive_haptics.graph.node import Node, NodeConfig
 from passive_haptics.graph.bus import split_topic
@@ -37,6 +38,8 @@ class NodeHarness:
                             run_dir=run_dir or self._tmp.name, clock=clock, rate_hz=rate_hz)
         self.node = cls(config, transport=InprocTransport(self.bus, self.slot))
         self.slot.node, self.slot.alive = self.node, True
+        self.ended: int | None = None  # the node's exit code once it stopped (its own request_stop, a failure)
+        self.executor = InprocExecutor([self.slot], self.bus.run_queue, lambda slot, code: setattr(self, "ended", code))
         self._types = {topics[p]: d.type for p, d in {**publishes, **subscribes}.items()}
         self._pub = InprocPublisher(self.bus, TEST_ENDPOINT)
         self._collector = InprocSubscriber(self.bus, None)  # takes everything the node publishes, wakes nobody
@@ -55,13 +58,9 @@ class NodeHarness:
         return out
 
     def deliver(self) -> None:
-        """The node's wake-ups for what is queued: its quiet inbox, then its waking inbox as one batch."""
-        node, queue = self.node, self.bus.run_queue
-        while queue:
-            queue.popleft().queued = False
-            for sub in (node.quiet_subscriber, node.subscriber):
-                if sub is not None and sub.readable():
-                    node.dispatch(sub.recv_pending())
+        """The node's wake-ups for what is queued (``InprocExecutor.deliver``): its quiet inbox, then its waking
+        inbox as one batch."""
+        self.executor.deliver()
 
     def advance(self, seconds: float) -> None:
         """Simulated time moves on by ``seconds``; each timer deadline on the way runs the node's timers."""
@@ -71,9 +70,10 @@ class NodeHarness:
             if not due or min(due) > end:
                 break
             self.time.advance(max(min(due), self.time.now_ns))
-            self.deliver()
-            self.node.run_timers()
-            self.deliver()
+            self.executor.deliver()
+            self.executor.next_deadline_ns()
+            self.executor.run_due(self.time.now_ns)
+            self.executor.deliver()
         self.time.advance(end)
 
     # -- out -------------------------------------------------------------
@@ -85,7 +85,8 @@ class NodeHarness:
         return list(self._seen.get(topic, []))
 
     def close(self) -> None:
-        self.node.close()
+        """The node's teardown and final status (``InprocExecutor.end``, unless it stopped already), its sockets closed."""
+        self.executor.end(self.slot)  # closes the node's sockets (nothing if it stopped already)
         self._collector.close()
         if self._tmp is not None:
             self._tmp.cleanup()

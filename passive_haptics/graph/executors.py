@@ -7,13 +7,16 @@ read a node's entity lists.
 
 - :class:`ProcessExecutor`: one node in its own process (``graph.runner``), a blocking ZeroMQ poll loop on
   the wall clock, stopped by SIGINT/SIGTERM or ``request_stop``.
-- The in-process executor (``graph.inproc``): every node of a graph in one process on simulated time.
+- :class:`InprocExecutor`: every node of a graph in one process on simulated time, scheduled by
+  ``graph.inproc`` (its bus, its simulated time, its launcher); the node test harness uses it too.
 """
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
+import sys
 import time
 import traceback
 
@@ -170,3 +173,125 @@ class ProcessExecutor:
             # wake up to 1 ms early, then sleep the rest: poll only has ms resolution
             return max(0, remaining_ns // 1_000_000 - 1), nxt.next_ns
         return min(MAX_POLL_MS, -(-remaining_ns // 1_000_000)), None
+
+
+class InprocExecutor:
+    """The nodes of one graph in this process, on simulated time: their set-up, readiness, wake-ups, timers and
+    stop, in the deterministic order of graph/inproc.py's scheduler (which owns the bus, the simulated time and
+    the launcher's bookkeeping). ``slots``: the nodes in launch order (``inproc.Slot``: ``node``, ``alive``,
+    ``queued``, ``first_ns``); ``run_queue``: the bus's slots with a waking message; ``on_end(slot, code)``: told
+    when a node has stopped (its own request, a failure: code 1, or the graph's end)."""
+
+    def __init__(self, slots: list, run_queue, on_end=lambda slot, code: None):
+        self.slots, self.run_queue, self.on_end = slots, run_queue, on_end
+
+    def fail(self, slot) -> None:
+        """The node raised outside its handlers (set-up, on_ready, on_start, teardown): it exits with 1."""
+        slot.node.info = last_error()
+        print(f"[{slot.node.name}] " + traceback.format_exc(), file=sys.stderr)
+        self.end(slot, 1)
+
+    def setup(self, slot) -> None:
+        node = slot.node
+        try:
+            node.setup()
+            if node.readers:
+                raise RuntimeError("reads file descriptors of its own (add_reader): it cannot run in one process")
+            node.publish_status()
+        except Exception:
+            self.fail(slot)
+
+    def ready(self, slot) -> bool:
+        node = slot.node
+        try:
+            if not node.wired():
+                return False
+            node.state = "ready"
+            node.on_ready()
+            node.publish_status()
+        except Exception:
+            self.fail(slot)
+        return True
+
+    def timers(self, slot) -> None:
+        node = slot.node
+        try:
+            quiet = node.quiet_subscriber
+            if quiet is not None and quiet.inbox:
+                node.dispatch(quiet.recv_pending())
+            node.run_timers()
+        except Exception:
+            self.fail(slot)
+            return
+        if node.stop_requested:
+            self.end(slot)
+
+    def end(self, slot, code: int | None = None) -> None:
+        """The node stops (its own request, a failure, or the graph's end): teardown, final status, exit code."""
+        if not slot.alive:
+            return
+        slot.alive = False
+        node = slot.node
+        node.state = "stopping"
+        if node.drain_on_stop_s > 0 and code is None:
+            with contextlib.suppress(Exception):
+                for sub in (node.quiet_subscriber, node.subscriber):
+                    if sub is not None and sub.inbox:
+                        node.dispatch(sub.recv_pending())
+        try:
+            node.teardown()
+        except Exception:
+            node.info = last_error()
+            print(f"[{node.name}] " + traceback.format_exc(), file=sys.stderr)
+            code = 1
+        with contextlib.suppress(Exception):
+            node.publish_status()
+        node.close()
+        self.on_end(slot, node.exit_code if code is None else code)
+
+    def deliver(self) -> None:
+        """Every queued wake-up, in queue order: the node's quiet inbox, then its waking inbox as one batch."""
+        queue = self.run_queue
+        pop = queue.popleft
+        while queue:
+            slot = pop()
+            slot.queued = False
+            if not slot.alive:
+                continue
+            node = slot.node  # the node's wake-up, here: one per delivery, about ten a device tick
+            try:
+                quiet = node.quiet_subscriber
+                if quiet is not None and quiet.inbox:
+                    batch, quiet.inbox = quiet.inbox, []
+                    node.dispatch(batch)  # before what woke it: the newest values
+                sub = node.subscriber
+                batch = sub.inbox
+                if batch:
+                    sub.inbox = []
+                    node.dispatch(batch)
+            except Exception:
+                self.fail(slot)
+                continue
+            if node.stop_requested:
+                self.end(slot)
+
+    def next_deadline_ns(self) -> int | None:
+        """The earliest timer deadline of any running node (None: no timer), each slot's own noted for run_due."""
+        next_ns = None
+        for slot in self.slots:  # each one's earliest deadline: only a node's own code changes its timers
+            first = None
+            if slot.alive:
+                for t in slot.node.timers:
+                    if t.active and (first is None or t.next_ns < first):
+                        first = t.next_ns
+                if first is not None and (next_ns is None or first < next_ns):
+                    next_ns = first
+            slot.first_ns = first
+        return next_ns
+
+    def run_due(self, now_ns: int) -> None:
+        """The timers of every node with one due at ``now_ns``, in launch order (after next_deadline_ns)."""
+        for slot in self.slots:
+            first = slot.first_ns
+            if first is not None and first <= now_ns and slot.alive:
+                self.timers(slot)

@@ -55,9 +55,10 @@ from collections import defaultdict, deque
 import zmq
 
 from passive_haptics.graph.bus import Publisher
+from passive_haptics.graph.executors import InprocExecutor
 from passive_haptics.graph.launch import EXECUTORS, LaunchDescription, LaunchError
 from passive_haptics.graph.launcher import Launcher, catch_signals
-from passive_haptics.graph.node import STATUS_TOPIC, NodeConfig, find_node_class
+from passive_haptics.graph.node import STATUS_TOPIC, NodeConfig, find_node_class, last_error
 from passive_haptics.graph.transport import Transport
 from passive_haptics.messages import Event
 
@@ -315,10 +316,6 @@ def check_inproc(desc: LaunchDescription) -> None:
                           + "; run it without --inproc (one process per node)")
 
 
-def _last_error() -> str:
-    return "".join(traceback.format_exception_only(*sys.exc_info()[:2])).strip()
-
-
 class InprocLauncher(Launcher):
     """Runs a launch description in this process; the run directory, graph.json, summary and post-run step
     are the multi-process launcher's."""
@@ -331,18 +328,13 @@ class InprocLauncher(Launcher):
         self.time = SimulatedTime()
         self.bus = InprocBus(self.time)
         self.slots = [Slot(i, c) for i, c in enumerate(self.children)]
+        self.driver = InprocExecutor(self.slots, self.bus.run_queue, self._ended)
         self._stopping = False
 
     def _log_path(self, c, stream: str) -> str:
         return os.path.join(self.run_dir, "logs", f"inproc.{stream}")  # one process: one stdout, one stderr
 
     # -- one node --------------------------------------------------------
-    def _fail(self, slot: Slot) -> None:
-        """The node raised outside its handlers (set-up, on_ready, on_start, teardown): it exits with 1."""
-        slot.node.info = _last_error()
-        print(f"[{slot.node.name}] " + traceback.format_exc(), file=sys.stderr)
-        self._end(slot, 1)
-
     def _construct(self, slot: Slot) -> bool:
         c = slot.child
         c.proc = _Process()
@@ -352,70 +344,17 @@ class InprocLauncher(Launcher):
             cls = find_node_class(importlib.import_module(config.module))
             slot.node = cls(config, transport=InprocTransport(self.bus, slot))
         except Exception:
-            c.start_error = f"cannot construct {c.spec.module}: {_last_error()}"
+            c.start_error = f"cannot construct {c.spec.module}: {last_error()}"
             print(f"[{c.spec.name}] " + traceback.format_exc(), file=sys.stderr)
             c.proc = None
             return False
         slot.alive = True
         return True
 
-    def _setup(self, slot: Slot) -> None:
-        node = slot.node
-        try:
-            node.setup()
-            if node.readers:
-                raise RuntimeError("reads file descriptors of its own (add_reader): it cannot run in one process")
-            node.publish_status()
-        except Exception:
-            self._fail(slot)
-
-    def _ready(self, slot: Slot) -> bool:
-        node = slot.node
-        try:
-            if not node.wired():
-                return False
-            node.state = "ready"
-            node.on_ready()
-            node.publish_status()
-        except Exception:
-            self._fail(slot)
-        return True
-
-    def _timers(self, slot: Slot) -> None:
-        node = slot.node
-        try:
-            quiet = node.quiet_subscriber
-            if quiet is not None and quiet.inbox:
-                node.dispatch(quiet.recv_pending())
-            node.run_timers()
-        except Exception:
-            self._fail(slot)
-            return
-        if node.stop_requested:
-            self._end(slot)
-
-    def _end(self, slot: Slot, code: int | None = None) -> None:
-        """The node stops (its own request, a failure, or the graph's end): teardown, final status, exit code."""
-        if not slot.alive:
-            return
-        slot.alive = False
+    def _ended(self, slot: Slot, code: int) -> None:
+        """A node stopped (the executor tore it down) with exit code ``code``: the launcher's bookkeeping."""
         node, c = slot.node, slot.child
-        node.state = "stopping"
-        if node.drain_on_stop_s > 0 and code is None:
-            with contextlib.suppress(Exception):
-                for sub in (node.quiet_subscriber, node.subscriber):
-                    if sub is not None and sub.inbox:
-                        node.dispatch(sub.recv_pending())
-        try:
-            node.teardown()
-        except Exception:
-            node.info = _last_error()
-            print(f"[{node.name}] " + traceback.format_exc(), file=sys.stderr)
-            code = 1
-        with contextlib.suppress(Exception):
-            node.publish_status()
-        node.close()
-        c.proc.returncode = node.exit_code if code is None else code
+        c.proc.returncode = code
         c.exit_codes.append(c.proc.returncode)
         if self._stopping:
             return
@@ -435,66 +374,31 @@ class InprocLauncher(Launcher):
                 self._stopping = True
 
     # -- the graph -------------------------------------------------------
-    def _deliver(self) -> None:
-        queue = self.bus.run_queue
-        pop = queue.popleft
-        while queue:
-            slot = pop()
-            slot.queued = False
-            if not slot.alive:
-                continue
-            node = slot.node  # the node's wake-up, here: one per delivery, about ten a device tick
-            try:
-                quiet = node.quiet_subscriber
-                if quiet is not None and quiet.inbox:
-                    batch, quiet.inbox = quiet.inbox, []
-                    node.dispatch(batch)  # before what woke it: the newest values
-                sub = node.subscriber
-                batch = sub.inbox
-                if batch:
-                    sub.inbox = []
-                    node.dispatch(batch)
-            except Exception:
-                self._fail(slot)
-                continue
-            if node.stop_requested:
-                self._end(slot)
-
     def _start(self, control: InprocPublisher) -> None:
         """Set-up, ready, start: the process loop's first steps, node by node in launch order."""
         for slot in self.slots:
-            self._setup(slot)  # every node set up before any handles a message, as each process's loop
-        self._deliver()
-        late = [s.child.spec.name for s in self.slots if s.alive and not self._ready(s)]
-        self._deliver()
+            self.driver.setup(slot)  # every node set up before any handles a message, as each process's loop
+        self.driver.deliver()
+        late = [s.child.spec.name for s in self.slots if s.alive and not self.driver.ready(s)]
+        self.driver.deliver()
         if late:
             self._say(f"[launch] not every node is wired: {', '.join(late)}; starting anyway")
         self.write_manifest("running")
         self._say(f"[launch] graph started in one process" +
                   (f", running for {self.desc.duration_s:g} s of simulated time" if self.desc.duration_s > 0 else ""))
         control.publish("graph_control", Event, Event.make(name="start"))
-        self._deliver()
+        self.driver.deliver()
 
     def _loop(self, stop: dict) -> None:
         end_ns = self.time.origin_ns + int(self.desc.duration_s * 1e9) if self.desc.duration_s > 0 else None
-        slots = self.slots
         while not self._stopping:
-            self._deliver()
+            self.driver.deliver()
             if self._stopping:
                 return
             if stop["sig"] is not None:
                 self._stop_reason = "interrupted (SIGINT)" if stop["sig"] == signal.SIGINT else "terminated (SIGTERM)"
                 return
-            next_ns = None
-            for slot in slots:  # each one's earliest deadline: only a node's own code changes its timers
-                first = None
-                if slot.alive:
-                    for t in slot.node.timers:
-                        if t.active and (first is None or t.next_ns < first):
-                            first = t.next_ns
-                    if first is not None and (next_ns is None or first < next_ns):
-                        next_ns = first
-                slot.first_ns = first
+            next_ns = self.driver.next_deadline_ns()
             if next_ns is None:
                 self._stop_reason = "nothing left to run (no timer, no message)"
                 return
@@ -502,11 +406,7 @@ class InprocLauncher(Launcher):
                 self._stop_reason = f"duration {self.desc.duration_s:g} s of simulated time reached"
                 return
             self.time.advance(max(next_ns, self.time.now_ns))
-            now = self.time.now_ns
-            for slot in slots:
-                first = slot.first_ns
-                if first is not None and first <= now and slot.alive:
-                    self._timers(slot)
+            self.driver.run_due(self.time.now_ns)
 
     def _stop_nodes(self) -> None:
         """The graph's end: every node still running stops, recorders last (they take the others' last words)."""
@@ -514,8 +414,8 @@ class InprocLauncher(Launcher):
         for recorders in (False, True):
             for slot in self.slots:
                 if slot.alive and slot.node.subscribes_all == recorders:
-                    self._end(slot)
-                    self._deliver()
+                    self.driver.end(slot)
+                    self.driver.deliver()
 
     def run(self) -> int:
         self._t0 = time.monotonic()
