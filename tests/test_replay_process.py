@@ -64,6 +64,10 @@ def test_replay_publishes_the_log_again_in_order_with_fresh_headers(recorded, tm
     # the chain of source stamps is carried over: every relayed sample names a replayed state
     states = {m["stamp_ns"] for m in messages(replayed, "joint_state")}
     assert all(m["source_stamp_ns"] in states for m in messages(replayed, "relayed"))
+    # the graph is built in code (api.LaunchDescription.build): no launch file written, none named
+    manifest = json.load(open(os.path.join(out_dir, "graph.json")))
+    assert manifest["launch_file"] == "<replay>" and not [f for f in os.listdir(os.path.join(out_dir, "config")) if f.endswith(".toml")]
+    assert [n["name"] for n in manifest["nodes"]] == ["replay", "logger"] and manifest["nodes"][0]["required"]
 
 
 def test_truncated_log_replays_up_to_its_last_complete_record(recorded, tmp_path):
