@@ -8,7 +8,7 @@ and parameters, the same post-run step. What changes is the transport
 (:mod:`passive_haptics.graph.transport`): a published message is stamped,
 validated and encoded by the bus's own ``Publisher.publish``, handed over in
 memory as its two frames, and decoded and validated by the subscriber's
-``Node._dispatch``, as on ZeroMQ; and the time: every node's clock reads one
+``Node.dispatch``, as on ZeroMQ; and the time: every node's clock reads one
 simulated time that passes only when the scheduler moves it on, so a run is a
 function of its launch file and arguments alone, its whole log included.
 
@@ -55,9 +55,10 @@ from collections import defaultdict, deque
 import zmq
 
 from passive_haptics.graph.bus import Publisher
+from passive_haptics.graph.executors import InprocExecutor
 from passive_haptics.graph.launch import EXECUTORS, LaunchDescription, LaunchError
-from passive_haptics.graph.launcher import Launcher
-from passive_haptics.graph.node import STATUS_TOPIC, NodeConfig, find_node_class
+from passive_haptics.graph.launcher import Launcher, catch_signals
+from passive_haptics.graph.node import STATUS_TOPIC, NodeConfig, find_node_class, last_error
 from passive_haptics.graph.transport import Transport
 from passive_haptics.messages import Event
 
@@ -88,7 +89,7 @@ class SimulatedTime:
         return (self.now_ns - self.origin_ns) / 1e9
 
 
-class _Slot:
+class Slot:
     """One node of the graph as the scheduler sees it."""
 
     __slots__ = ("index", "child", "node", "queued", "alive", "first_ns")
@@ -109,7 +110,7 @@ class InprocBus:
         self.subscribers: list[InprocSubscriber] = []
         self._routes: dict[bytes, list[InprocSubscriber]] = {}
         self._endpoint_routes: dict[str, dict[bytes, list[InprocSubscriber]]] = {}  # endpoint -> frame -> subscribers
-        self.run_queue: deque[_Slot] = deque()
+        self.run_queue: deque[Slot] = deque()
 
     def changed(self) -> None:
         """A subscription, connection or subscriber came or went: every route is worked out again."""
@@ -212,7 +213,7 @@ class InprocPublisher(Publisher):
 class InprocSubscriber:
     """A node's subscriber on the in-memory bus (the interface of ``bus.Subscriber``)."""
 
-    def __init__(self, bus: InprocBus, slot: _Slot | None, wakes: bool = True, **options):
+    def __init__(self, bus: InprocBus, slot: Slot | None, wakes: bool = True, **options):
         self.bus, self.slot, self.wakes = bus, slot, wakes and slot is not None
         self.endpoints: set[str] = set()
         self.topics: set[str] = set()
@@ -261,7 +262,7 @@ class InprocTransport(Transport):
 
     simulated_time = True
 
-    def __init__(self, bus: InprocBus, slot: _Slot):
+    def __init__(self, bus: InprocBus, slot: Slot):
         self.bus, self.slot = bus, slot
         self.time_ns = bus.time.time_ns  # the method below without its call (every clock look)
 
@@ -315,10 +316,6 @@ def check_inproc(desc: LaunchDescription) -> None:
                           + "; run it without --inproc (one process per node)")
 
 
-def _last_error() -> str:
-    return "".join(traceback.format_exception_only(*sys.exc_info()[:2])).strip()
-
-
 class InprocLauncher(Launcher):
     """Runs a launch description in this process; the run directory, graph.json, summary and post-run step
     are the multi-process launcher's."""
@@ -330,20 +327,15 @@ class InprocLauncher(Launcher):
         super().__init__(desc, run_dir, transport="inproc", console=False, quiet=quiet)
         self.time = SimulatedTime()
         self.bus = InprocBus(self.time)
-        self.slots = [_Slot(i, c) for i, c in enumerate(self.children)]
+        self.slots = [Slot(i, c) for i, c in enumerate(self.children)]
+        self.driver = InprocExecutor(self.slots, self.bus.run_queue, self._ended)
         self._stopping = False
 
     def _log_path(self, c, stream: str) -> str:
         return os.path.join(self.run_dir, "logs", f"inproc.{stream}")  # one process: one stdout, one stderr
 
     # -- one node --------------------------------------------------------
-    def _fail(self, slot: _Slot) -> None:
-        """The node raised outside its handlers (set-up, on_ready, on_start, teardown): it exits with 1."""
-        slot.node.info = _last_error()
-        print(f"[{slot.node.name}] " + traceback.format_exc(), file=sys.stderr)
-        self._end(slot, 1)
-
-    def _construct(self, slot: _Slot) -> bool:
+    def _construct(self, slot: Slot) -> bool:
         c = slot.child
         c.proc = _Process()
         c.started_at = time.monotonic()
@@ -352,74 +344,17 @@ class InprocLauncher(Launcher):
             cls = find_node_class(importlib.import_module(config.module))
             slot.node = cls(config, transport=InprocTransport(self.bus, slot))
         except Exception:
-            c.start_error = f"cannot construct {c.spec.module}: {_last_error()}"
+            c.start_error = f"cannot construct {c.spec.module}: {last_error()}"
             print(f"[{c.spec.name}] " + traceback.format_exc(), file=sys.stderr)
             c.proc = None
             return False
         slot.alive = True
         return True
 
-    def _setup(self, slot: _Slot) -> None:
-        node = slot.node
-        try:
-            node.setup()
-            if node._readers:
-                raise RuntimeError("reads file descriptors of its own (add_reader): it cannot run in one process")
-            node.publish_status()
-        except Exception:
-            self._fail(slot)
-
-    def _ready(self, slot: _Slot) -> bool:
-        node = slot.node
-        try:
-            if not node._wired():
-                return False
-            node.state = "ready"
-            node.on_ready()
-            node.publish_status()
-        except Exception:
-            self._fail(slot)
-        return True
-
-    def _timers(self, slot: _Slot) -> None:
-        node = slot.node
-        try:
-            quiet = node._quiet
-            if quiet is not None and quiet.inbox:
-                node._dispatch(quiet.recv_pending())
-            node._run_timers()
-        except Exception:
-            self._fail(slot)
-            return
-        if node._stop:
-            self._end(slot)
-
-    def _end(self, slot: _Slot, code: int | None = None) -> None:
-        """The node stops (its own request, a failure, or the graph's end): teardown, final status, exit code."""
-        if not slot.alive:
-            return
-        slot.alive = False
+    def _ended(self, slot: Slot, code: int) -> None:
+        """A node stopped (the executor tore it down) with exit code ``code``: the launcher's bookkeeping."""
         node, c = slot.node, slot.child
-        node.state = "stopping"
-        if node.drain_on_stop_s > 0 and code is None:
-            with contextlib.suppress(Exception):
-                for sub in (node._quiet, node._sub):
-                    if sub is not None and sub.inbox:
-                        node._dispatch(sub.recv_pending())
-        try:
-            node.teardown()
-        except Exception:
-            node.info = _last_error()
-            print(f"[{node.name}] " + traceback.format_exc(), file=sys.stderr)
-            code = 1
-        with contextlib.suppress(Exception):
-            node.publish_status()
-        for sub in (node._sub, node._quiet):
-            if sub is not None:
-                sub.close()
-        if node._pub is not None:
-            node._pub.close()
-        c.proc.returncode = node.exit_code if code is None else code
+        c.proc.returncode = code
         c.exit_codes.append(c.proc.returncode)
         if self._stopping:
             return
@@ -439,66 +374,31 @@ class InprocLauncher(Launcher):
                 self._stopping = True
 
     # -- the graph -------------------------------------------------------
-    def _deliver(self) -> None:
-        queue = self.bus.run_queue
-        pop = queue.popleft
-        while queue:
-            slot = pop()
-            slot.queued = False
-            if not slot.alive:
-                continue
-            node = slot.node  # the node's wake-up, here: one per delivery, about ten a device tick
-            try:
-                quiet = node._quiet
-                if quiet is not None and quiet.inbox:
-                    batch, quiet.inbox = quiet.inbox, []
-                    node._dispatch(batch)  # before what woke it: the newest values
-                sub = node._sub
-                batch = sub.inbox
-                if batch:
-                    sub.inbox = []
-                    node._dispatch(batch)
-            except Exception:
-                self._fail(slot)
-                continue
-            if node._stop:
-                self._end(slot)
-
     def _start(self, control: InprocPublisher) -> None:
         """Set-up, ready, start: the process loop's first steps, node by node in launch order."""
         for slot in self.slots:
-            self._setup(slot)  # every node set up before any handles a message, as each process's loop
-        self._deliver()
-        late = [s.child.spec.name for s in self.slots if s.alive and not self._ready(s)]
-        self._deliver()
+            self.driver.setup(slot)  # every node set up before any handles a message, as each process's loop
+        self.driver.deliver()
+        late = [s.child.spec.name for s in self.slots if s.alive and not self.driver.ready(s)]
+        self.driver.deliver()
         if late:
             self._say(f"[launch] not every node is wired: {', '.join(late)}; starting anyway")
         self.write_manifest("running")
         self._say(f"[launch] graph started in one process" +
                   (f", running for {self.desc.duration_s:g} s of simulated time" if self.desc.duration_s > 0 else ""))
         control.publish("graph_control", Event, Event.make(name="start"))
-        self._deliver()
+        self.driver.deliver()
 
     def _loop(self, stop: dict) -> None:
         end_ns = self.time.origin_ns + int(self.desc.duration_s * 1e9) if self.desc.duration_s > 0 else None
-        slots = self.slots
         while not self._stopping:
-            self._deliver()
+            self.driver.deliver()
             if self._stopping:
                 return
             if stop["sig"] is not None:
                 self._stop_reason = "interrupted (SIGINT)" if stop["sig"] == signal.SIGINT else "terminated (SIGTERM)"
                 return
-            next_ns = None
-            for slot in slots:  # each one's earliest deadline: only a node's own code changes its timers
-                first = None
-                if slot.alive:
-                    for t in slot.node._timers:
-                        if t.active and (first is None or t.next_ns < first):
-                            first = t.next_ns
-                    if first is not None and (next_ns is None or first < next_ns):
-                        next_ns = first
-                slot.first_ns = first
+            next_ns = self.driver.next_deadline_ns()
             if next_ns is None:
                 self._stop_reason = "nothing left to run (no timer, no message)"
                 return
@@ -506,11 +406,7 @@ class InprocLauncher(Launcher):
                 self._stop_reason = f"duration {self.desc.duration_s:g} s of simulated time reached"
                 return
             self.time.advance(max(next_ns, self.time.now_ns))
-            now = self.time.now_ns
-            for slot in slots:
-                first = slot.first_ns
-                if first is not None and first <= now and slot.alive:
-                    self._timers(slot)
+            self.driver.run_due(self.time.now_ns)
 
     def _stop_nodes(self) -> None:
         """The graph's end: every node still running stops, recorders last (they take the others' last words)."""
@@ -518,8 +414,8 @@ class InprocLauncher(Launcher):
         for recorders in (False, True):
             for slot in self.slots:
                 if slot.alive and slot.node.subscribes_all == recorders:
-                    self._end(slot)
-                    self._deliver()
+                    self.driver.end(slot)
+                    self.driver.deliver()
 
     def run(self) -> int:
         self._t0 = time.monotonic()
@@ -530,7 +426,7 @@ class InprocLauncher(Launcher):
         status.subscribe(STATUS_TOPIC)
         cwd, env = os.getcwd(), dict(os.environ)
         failed = []
-        with open(self._log_path(None, "stderr"), "a") as err, contextlib.redirect_stderr(err), _signal_flag() as stop:
+        with open(self._log_path(None, "stderr"), "a") as err, contextlib.redirect_stderr(err), _signal_flag(self._stop_request) as stop:
             try:
                 os.environ.update({"PHD_RUN_DIR": self.run_dir, "PHD_LAUNCH_CWD": cwd})
                 os.chdir(self.run_dir)  # where node processes run: relative paths of nodes resolve alike
@@ -564,10 +460,9 @@ class InprocLauncher(Launcher):
 
 
 @contextlib.contextmanager
-def _signal_flag():
+def _signal_flag(stop: dict):
     """SIGINT and SIGTERM only set ``["sig"]`` (the scheduler looks between instants); restored after."""
-    stop = {"sig": None}
-    old = {s: signal.signal(s, lambda signum, frame: stop.update(sig=signum)) for s in (signal.SIGINT, signal.SIGTERM)}
+    old = catch_signals(lambda signum, frame: stop.update(sig=signum))
     try:
         yield stop
     finally:
