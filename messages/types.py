@@ -59,6 +59,8 @@ Scene = register(MessageType(
         Field("moving", "bool", "", "true while a wall moves: the next scene follows within update_period_s"),
         Field("update_period_s", "float", "s", "the republishing period while a wall moves (the scene's age is at most "
               "this plus one hop)"),
+        Field("heartbeat_period_s", "float", "s", "the republishing period while nothing moves (0: not declared); a "
+              "renderer judges a scene stale past a few of the periods it declares", default=0.0),
     ),
 ))
 

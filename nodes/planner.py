@@ -24,8 +24,14 @@ device moves k toward it at its rate limit).
 
 Safety: a command is never computed from an invalid or stale state (the
 clock's staleness: on the lockstep clock the device waits, so no state goes
-stale), nor before the first scene came; the brakes are released instead, with
-the reason in ``release_reason``.
+stale), nor before the first scene came, nor from a stale scene: one whose
+publisher is gone (its connection dropped: the wall node exited or was killed,
+until a scene stamped after that comes), or older than ``max_scene_age_s``
+(0: three of the periods the scene declares, ``environment.scene_max_age_s``;
+the clock's staleness again, so never on the lockstep clock). The brakes are
+released instead, with the reason in ``release_reason`` (``no_scene``,
+``stale_scene``). With ``contact_node = "wall"`` a lost wall_contact publisher
+releases every state the same way (``stale_scene``).
 """
 
 from __future__ import annotations
@@ -33,7 +39,7 @@ from __future__ import annotations
 import json
 import math
 
-from passive_haptics.environment import scene_from_dict, state_contact
+from passive_haptics.environment import scene_from_dict, scene_max_age_s, state_contact
 from passive_haptics.graph.node import Node, Pub, Sub, param
 from passive_haptics.mechanism import (STRATEGIES, cvt_ratio_toward, endpoint_and_jacobian, joint_angles,
                                        plan_brake_torques, reference_labels)
@@ -67,6 +73,9 @@ class Planner(Node):
         stick_velocity_rad_s: float = param(0.02, unit="rad/s", doc="stick band δ of Eqs. 3-4", minimum=0.0)
         strategy: str = param("nearest_reference", doc="force approximation when F_Cd is not displayable", choices=STRATEGIES)
         max_state_age_s: float = param(0.005, unit="s", doc="a state older than this (by its stamp, in device time) is stale: release", minimum=0.0)
+        max_scene_age_s: float = param(0.0, unit="s", doc="a scene older than this (by its stamp, in device time) is stale: "
+                                       "release (stale_scene); 0: three of the republishing periods the scene declares "
+                                       "(1.5 s at the wall's 2 Hz heartbeat, 30 ms while a wall moves at 100 Hz)", minimum=0.0)
         locking_guard: bool = param(True, doc="when the device locks against the wall, release the brake whose SDOF line runs closest to it (Section 5)")
         guard_hold_samples: int = param(50, doc="locked for this many consecutive states (every brake stuck, penetrating, "
                                         "Fig. 9 verdict 'impossible', pushing along the wall) triggers the guard; samples, not "
@@ -109,9 +118,27 @@ class Planner(Node):
         self.diagnostics_due = self.clock.throttle(p.diagnostics_rate_hz)  # called once per planned state
         self.scene = None  # none before the wall node's first
         self.scene_version = None
+        self.scene_stamp_ns = 0
+        self.scene_max_age_s = math.inf
         self.renders = p.contact_node == "planner"
+        # the publisher of what this node's contact comes from: the scene's (or, three-hop, wall_contact's)
+        self.contact_publishers = set(self.publisher_endpoints("scene" if self.renders else "wall_contact"))
+        self.contact_lost_ns: int | None = None  # when its connection dropped; None while it is there
+
+    def on_publisher_lost(self, endpoint: str) -> None:
+        if endpoint in self.contact_publishers:
+            self.contact_lost_ns = self.clock.now_ns()
+            self.count("scene_publisher_lost")
+            self.warn(f"the scene's publisher is gone ({endpoint}): releasing every state until a new scene comes",
+                      key="scene_lost")
 
     def on_scene(self, msg: dict) -> None:
+        if self.contact_lost_ns is not None and msg["stamp_ns"] <= self.contact_lost_ns:
+            return  # sent before its publisher was lost: no sign that it is back
+        self.contact_lost_ns = None
+        self.scene_stamp_ns = msg["stamp_ns"]
+        self.scene_max_age_s = self.params.max_scene_age_s or scene_max_age_s(
+            msg["moving"], msg["update_period_s"], msg["heartbeat_period_s"])
         if msg["scene_version"] != self.scene_version:
             self.scene = scene_from_dict(json.loads(msg["scene_json"]))
             self.scene_version = msg["scene_version"]
@@ -122,6 +149,9 @@ class Planner(Node):
             self.render(msg)
             return
         stamp = msg["stamp_ns"]
+        if self.contact_lost_ns is not None:  # no wall_contact will come for it
+            self.release(stamp, "stale_scene", len(msg["q_rad"]))
+            return
         self.states[stamp] = msg
         self.order.append(stamp)
         if len(self.order) > KEEP_STATES:
@@ -160,6 +190,9 @@ class Planner(Node):
             if self.scene is None:
                 self.release(stamp, "no_scene", n)
                 return
+            if self.contact_lost_ns is not None or self.clock.is_stale(self.scene_stamp_ns, self.scene_max_age_s):
+                self.release(stamp, "stale_scene", n)
+                return
             if n != self.n:
                 self.plan(js, None)  # released: wrong joint count
                 return
@@ -172,6 +205,8 @@ class Planner(Node):
         self.publish("wall_contact", wc, source_stamp_ns=stamp)  # off the critical path: the command is out
 
     def on_wall_contact(self, wc: dict) -> None:
+        if self.contact_lost_ns is not None and wc["stamp_ns"] > self.contact_lost_ns:
+            self.contact_lost_ns = None  # its publisher is back
         stamp = wc["source_stamp_ns"]
         js = self.states.get(stamp)
         if js is None:

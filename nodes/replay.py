@@ -55,7 +55,8 @@ class Replay(Node):
     in_process = False  # paced on the wall clock
 
     class Params(NodeParams):
-        file: str = param("", doc="the MCAP log to play (e.g. runs/<run>/log.mcap)")
+        file: str = param("", doc="the MCAP log to play (e.g. runs/<run>/log.mcap); a relative path is relative to the "
+                          "launch file that sets it", path=True)
         topics: list[str] = param([], doc="topics to play (empty: every topic of the log but node_status)")
         rate: float = param(1.0, doc="speed factor on the recorded timing (0: as fast as possible)", minimum=0.0)
         start_s: float = param(0.0, unit="s", doc="start this far into the log", minimum=0.0)
@@ -68,16 +69,11 @@ class Replay(Node):
 
     params: Params
 
-    @staticmethod
-    def log_path(p: Params) -> str:
-        """The ``file`` parameter; a relative path is relative to where ``phd launch`` was run."""
-        return os.path.join(os.environ.get("PHD_LAUNCH_CWD", os.getcwd()), p.file)
-
     @classmethod
     def ports_for(cls, p: Params) -> tuple[dict, dict]:
         if not p.file:
             raise ParameterError("file", "the log to replay is required")
-        path = cls.log_path(p)
+        path = p.file  # resolved (Node.params_of)
         if not os.path.isfile(path):
             raise ParameterError("file", f"no such file {path}")
         topics = _log_topics(os.path.abspath(path), os.path.getmtime(path))
@@ -105,14 +101,14 @@ class Replay(Node):
         # (stamp, topic, body packed once, source stamp): read and checked here, so that publishing one is a
         # fresh header on bytes (graph.bus.pack_body), no encode and no check per message
         rows = [(m["stamp_ns"], topic, pack_body(self.publishes[topic].type, m), m["source_stamp_ns"])
-                for topic, _, m in LogReader(self.log_path(p)).messages(list(self.publishes))]
+                for topic, _, m in LogReader(p.file).messages(list(self.publishes))]
         rows.sort(key=lambda r: r[0])  # recorded publication order, across publishers
         if rows:
             t0 = rows[0][0] + int(p.start_s * 1e9)
             t1 = t0 + int(p.duration_s * 1e9) if p.duration_s else None
             rows = [r for r in rows if r[0] >= t0 and (t1 is None or r[0] < t1)]
         if not rows:
-            self.warn(f"nothing to replay in {self.log_path(p)} for start_s={p.start_s}, duration_s={p.duration_s}")
+            self.warn(f"nothing to replay in {p.file} for start_s={p.start_s}, duration_s={p.duration_s}")
         self.rows = rows
         self.i = 0
         self.stamp_map: dict[int, int] = {}

@@ -61,7 +61,8 @@ class Wall(Node):
     class Params(MechanismParams, ContactParams):
         walls: list[dict] = param([], doc="wall tables: id, type (half_plane|segment|polyline|polygon|circle), geometry, "
                                                 "stiffness_N_m, damping_N_s_m, optionally velocity_m_s, move_from_s, move_until_s")
-        scene_file: str = param("", doc="a scene TOML file with [[walls]] tables (instead of walls)")
+        scene_file: str = param("", doc="a scene TOML file with [[walls]] tables (instead of walls); a relative path is "
+                                "relative to the launch file that sets it", path=True)
         update_rate_hz: float = param(100.0, unit="Hz", doc="scene republished this often while a wall moves", minimum=0.1)
         heartbeat_rate_hz: float = param(2.0, unit="Hz", doc="scene republished this often while nothing moves", minimum=0.1)
 
@@ -123,7 +124,8 @@ class Wall(Node):
     def publish_scene(self, t_s: float) -> None:
         self.since_published_s = 0.0
         self.publish("scene", Scene.make(scene_version=self.version, scene_json=self.json, t_s=t_s,
-                                         moving=moving_at(self.table, t_s), update_period_s=self.update_period_s))
+                                         moving=moving_at(self.table, t_s), update_period_s=self.update_period_s,
+                                         heartbeat_period_s=self.heartbeat_period_s))
 
     def on_joint_state(self, js: dict) -> None:
         # the k of this state's brake coordinates (the tendon arm's CVT): the planner's and the device's

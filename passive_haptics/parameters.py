@@ -107,7 +107,8 @@ class CanBusParams(NodeParams):
     can_interface: str = param("remote", doc="python-can interface: socketcan, remote (python-can-remote), virtual, pcan, ...")
     can_channel: str = param("ws://127.0.0.1:54701/", doc="python-can channel: can0, or ws://127.0.0.1:PORT/ for remote")
     can_bitrate: int = param(1_000_000, unit="bit/s", doc="bus bitrate", minimum=10_000)
-    dbc_file: str = param("", doc="DBC of the boards ('' = the packaged passive_haptics/can/device.dbc)")
+    dbc_file: str = param("", doc="DBC of the boards ('' = the packaged passive_haptics/can/device.dbc); a relative path "
+                          "is relative to the launch file that sets it", path=True)
     can_connect_timeout_s: float = param(10.0, unit="s", doc="keep trying to open the bus this long (a server may still be starting)", minimum=0.0)
 
 

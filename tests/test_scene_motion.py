@@ -58,7 +58,8 @@ def _state(q=(0.785398, 1.570796)):
 
 
 def _scene(version, y_m):
-    return {"scene_version": version, "scene_json": json.dumps({"walls": [dict(FLOOR, point_m=[0.0, y_m])]})}
+    return {"scene_version": version, "scene_json": json.dumps({"walls": [dict(FLOOR, point_m=[0.0, y_m])]}),
+            "stamp_ns": time.monotonic_ns(), "moving": False, "update_period_s": 0.01, "heartbeat_period_s": 0.5}
 
 
 def test_the_planner_renders_each_state_against_the_newest_scene_and_logs_the_contact_after_the_command(tmp_path):
@@ -84,3 +85,51 @@ def test_the_planner_renders_each_state_against_the_newest_scene_and_logs_the_co
     assert node.counters["scene_updates"] == 2
     node._pub.close()
     node._sub.close()
+
+
+def test_a_stale_scene_is_released_never_rendered(tmp_path):
+    """The scene's age against the period it declares (realtime clock; never on the lockstep clock), and its
+    publisher's loss: each releases every brake (stale_scene) until a scene stamped after the loss comes."""
+    from passive_haptics.nodes.planner import Planner
+
+    def planner(clock, **params):
+        node = Planner(NodeConfig(name="planner", module="planner", run_dir=str(tmp_path), params=params,
+                                  pub_endpoint=ipc_endpoint(str(tmp_path), f"pl-{clock}-{len(params)}"), clock=clock,
+                                  connect={"scene": ["ipc:///wall"]}))
+        node.setup()
+        out = []
+        node.publish = lambda port, msg, source_stamp_ns=None: out.append(msg)
+        return node, out
+
+    def reason(node, out, scene_age_s, moving=False):
+        scene = dict(_scene(1, 0.42), stamp_ns=time.monotonic_ns() - int(scene_age_s * 1e9), moving=moving)
+        node.on_scene(scene)
+        out.clear()
+        node.on_joint_state(_state())
+        return out[0]["release_reason"]
+
+    node, out = planner("realtime")
+    # static: 3 heartbeats of 0.5 s; moving: 3 updates of 10 ms
+    assert [reason(node, out, 0.0), reason(node, out, 2.0), reason(node, out, 0.2), reason(node, out, 0.2, True)] == \
+        ["", "stale_scene", "", "stale_scene"]
+    assert reason(node, out, 0.02, True) == ""
+    fixed, fixed_out = planner("realtime", max_scene_age_s=5.0)  # declared: the scene's periods do not matter
+    assert [reason(fixed, fixed_out, 2.0), reason(fixed, fixed_out, 6.0)] == ["", "stale_scene"]
+    lockstep, lockstep_out = planner("lockstep")  # device time does not pass between samples: never stale by age
+    assert reason(lockstep, lockstep_out, 60.0) == ""
+    # the publisher gone: released, on either clock, whatever the scene's age; a scene sent before the loss (still
+    # queued) does not end it, the first one stamped after it does
+    for n, o in ((node, out), (lockstep, lockstep_out)):
+        before = dict(_scene(1, 0.42), stamp_ns=time.monotonic_ns())
+        n.on_publisher_lost("ipc:///other")  # another publisher of the planner's (the device): not the scene's
+        assert reason(n, o, 0.0) == ""
+        n.on_publisher_lost("ipc:///wall")
+        n.on_scene(before)
+        o.clear()
+        n.on_joint_state(_state())
+        assert o[0]["release_reason"] == "stale_scene" and o[0]["torque_N_m"] == [0.0, 0.0]
+        assert reason(n, o, 0.0) == ""  # a new scene: the wall node is back
+        assert n.counters["scene_publisher_lost"] == 1
+    for n in (node, fixed, lockstep):
+        n._pub.close()
+        n._sub.close()

@@ -360,6 +360,21 @@ def moving_at(table: Mapping[str, Any], t_s: float) -> bool:
     return False
 
 
+SCENE_PERIODS_LATE = 3.0  # a scene this many of its declared periods old: two republications missed
+
+
+def scene_max_age_s(moving: bool, update_period_s: float, heartbeat_period_s: float,
+                    periods: float = SCENE_PERIODS_LATE) -> float:
+    """The age [s] past which a scene message is stale: ``periods`` of the interval it declares to the next
+    one (``update_period_s`` while a wall moves, else ``heartbeat_period_s``); ∞ when it declares none (0 s).
+
+    >>> scene_max_age_s(False, 0.01, 0.5), scene_max_age_s(True, 0.01, 0.5), scene_max_age_s(False, 0.01, 0.0)
+    (1.5, 0.03, inf)
+    """
+    period = update_period_s if moving else heartbeat_period_s
+    return periods * period if period > 0 else math.inf
+
+
 def read_scene_table(path) -> dict:
     """The table of a scene TOML file (a top-level ``walls`` array and optional defaults), checked; errors name the file."""
     with open(path, "rb") as f:

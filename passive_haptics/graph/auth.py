@@ -193,11 +193,13 @@ class SocketWatch:
     ``counts["refused_peers"]``: handshakes that failed (a ZAP denial of an unknown key, a plain-tcp peer on a
     CURVE socket, a server whose key is not the one declared); ``counts["publisher_disconnects"]``: connections
     of the subscribing sockets that dropped (an oversized message cuts its publisher off; a publisher that
-    stopped counts too: ZeroMQ gives no reason)."""
+    stopped counts too: ZeroMQ gives no reason); ``lost``: the endpoints of those connections, oldest first,
+    for the node to take (``Node.on_publisher_lost``)."""
 
     def __init__(self):
         self.monitors: list[tuple[zmq.Socket, bool]] = []  # (monitor socket, of a subscribing socket)
         self.counts = {"refused_peers": 0, "publisher_disconnects": 0}
+        self.lost: list[str] = []
 
     def watch(self, sock: zmq.Socket, subscribing: bool) -> zmq.Socket:
         # a name of our own: pyzmq's default (the socket's address in memory) can still be bound by the monitor
@@ -209,13 +211,15 @@ class SocketWatch:
     def read(self, mon: zmq.Socket, subscribing: bool) -> None:
         while True:
             try:
-                event = parse_monitor_message(mon.recv_multipart(zmq.NOBLOCK))["event"]
+                msg = parse_monitor_message(mon.recv_multipart(zmq.NOBLOCK))
             except zmq.Again:
                 return
+            event = msg["event"]
             if event in _REFUSED:
                 self.counts["refused_peers"] += 1
             elif event == zmq.EVENT_DISCONNECTED and subscribing:
                 self.counts["publisher_disconnects"] += 1
+                self.lost.append(msg["endpoint"].decode(errors="replace"))
 
     def close(self) -> None:
         for mon, _ in self.monitors:

@@ -159,6 +159,7 @@ class _Loader:
         self.nodes: list[NodeSpec] = []
         self.externals: list[tuple[str, str, dict]] = []
         self.global_params: dict[str, tuple[Any, str, str]] = {}  # name -> (value, file, key)
+        self.global_raw: dict[str, Any] = {}  # name -> the value as written (before substitution)
         self.top_scope: dict[str, Any] = {}
         self.declared: dict[str, dict] = {}  # every argument of every file read, for --show-args
         # parameter names declared by the node modules of the launch; also those of nodes and includes
@@ -335,6 +336,7 @@ class _Loader:
             raise LaunchError(path, "params", "expected a table of global parameters")
         for k, v in self.subst(params, scope, path, "params").items():
             self.global_params.setdefault(k, (v, path, f"params.{k}"))  # the top file is read first: it wins
+            self.global_raw.setdefault(k, params[k])
         for i, inc in enumerate(_table_list(data, "include", path)):
             key = f"include[{i}]"
             _check_keys(inc, INCLUDE_KEYS, path, key)
@@ -440,7 +442,7 @@ class _Loader:
         values = {k: v for k, (v, _, _) in self.global_params.items() if k in cls.parameters}
         values.update(params)
         try:
-            typed = cls.params_of(values)
+            typed = cls.params_of(values, *self.path_bases(file, raw.get("params"), values, params))
         except ParameterError as exc:
             where = f"{key}.params.{exc.key}" if exc.key else f"{key}.params"
             if exc.key and exc.key not in params and exc.key in self.global_params:
@@ -488,6 +490,21 @@ class _Loader:
             spec.sample_rate_hz = float(cls.sample_rate_hz(typed))
         spec.output_files = {name: os.path.normpath(spec.params[name]) for name in getattr(cls, "output_params", ())}
         self.nodes.append(spec)
+
+    def path_bases(self, file: str, raw_params: Any, values: dict, params: dict) -> tuple[str, dict[str, str]]:
+        """Where a node's relative file parameters (``param(..., path=True)``) are resolved, for
+        ``Node.params_of``: the directory of the launch file that sets each (its node table, or the
+        ``[params]`` of a global one), as an include is; the directory ``phd launch`` runs in for a value that
+        is exactly an argument given on the command line (``scene=my.toml``: the user's path)."""
+        bases = {k: os.path.dirname(os.path.abspath(self.global_params[k][1]))
+                 for k in values if k not in params and k in self.global_params}
+        raw = raw_params if isinstance(raw_params, dict) else {}
+        for k in values:
+            given = raw.get(k) if k in params else self.global_raw.get(k)
+            whole = _SUBST.fullmatch(given) if isinstance(given, str) else None
+            if whole and whole.group(1) in self.overrides:
+                bases[k] = os.getcwd()
+        return os.path.dirname(os.path.abspath(file)), bases
 
     # -- declarations of left-out parts --------------------------------------
     def _declare_module(self, module_name: Any) -> None:

@@ -117,6 +117,7 @@ class Param:
     minimum: float | None = None
     maximum: float | None = None
     item_kind: type = float
+    path: bool = False  # a file the node reads: a relative path is resolved (resolve_paths)
 
     def describe(self) -> str:
         text = value_text(self.kind, self.item_kind)
@@ -173,20 +174,43 @@ _DECL = "node_param"  # field metadata: the Param of a field
 
 
 def param(default: Any, *, unit: str = "", doc: str = "", choices: tuple | None = None, length: int | None = None,
-          minimum: float | None = None, maximum: float | None = None) -> Any:
+          minimum: float | None = None, maximum: float | None = None, path: bool = False) -> Any:
     """One parameter of a node, a field of its ``Params`` class (a :class:`NodeParams`)::
 
         stiffness_N_m: float = param(2000.0, unit="N/m", doc="wall stiffness k", minimum=0.0)
 
     The field's annotation is the kind: ``float``, ``int``, ``bool``, ``str``, ``dict`` (a table),
     ``list[float]`` (``list[str]``, ``list[dict]``, ...; a bare ``list`` takes any items, which the
-    node checks itself). ``length`` fixes a list's length.
+    node checks itself). ``length`` fixes a list's length. ``path``: a str naming a file the node reads, which
+    :func:`resolve_paths` resolves (relative to the launch file that sets it).
     """
     spec = {"default": default, "unit": unit, "doc": doc, "choices": choices, "length": length,
-            "minimum": minimum, "maximum": maximum}
+            "minimum": minimum, "maximum": maximum, "path": path}
     if isinstance(default, (list, dict)):  # a fresh copy per instance, as dataclasses want
         return field(default_factory=lambda: copy.deepcopy(default), metadata={_DECL: spec})
     return field(default=default, metadata={_DECL: spec})
+
+
+def resolve_paths(decls: dict[str, Param], values: dict, base_dir: str, base_dirs: dict[str, str] | None = None) -> dict:
+    """``values`` with each file parameter (``param(..., path=True)``) that is a relative path made absolute:
+    joined to ``base_dirs[name]``, else ``base_dir`` (the directory of the launch file that sets it: the launch
+    check passes them); ``~`` expanded; '' (no file), absolute paths and other parameters as they are. The one
+    resolution of a file parameter: the launch check and the node both take their values through it
+    (``Node.params_of``), and the launcher hands the node the resolved value, so both read the same file."""
+    out = dict(values)
+    for name, value in values.items():
+        decl = decls.get(name)
+        if decl is not None and decl.path and isinstance(value, str) and value:
+            path = os.path.expanduser(value)
+            out[name] = path if os.path.isabs(path) else os.path.normpath(
+                os.path.join((base_dirs or {}).get(name, base_dir), path))
+    return out
+
+
+def launch_cwd() -> str:
+    """Where ``phd launch`` was run (a node runs in its run directory; the launcher tells it): what a file parameter
+    given to a node outside any launch file is relative to."""
+    return os.environ.get("PHD_LAUNCH_CWD") or os.getcwd()
 
 
 def _kind_of(hint: Any, where: str) -> tuple[type, type]:
@@ -369,10 +393,12 @@ class Node:
         return dict(cls.publishes), dict(cls.subscribes)
 
     @classmethod
-    def params_of(cls, values: dict) -> NodeParams:
-        """The typed parameters: defaults filled in, every value checked, then ``check_params``.
+    def params_of(cls, values: dict, base_dir: str | None = None, base_dirs: dict[str, str] | None = None) -> NodeParams:
+        """The typed parameters: file parameters resolved (:func:`resolve_paths`, against ``base_dir``/``base_dirs``,
+        by default :func:`launch_cwd`), defaults filled in, every value checked, then ``check_params``.
         Unknown names are errors (ParameterError naming the parameter)."""
         decls = cls.Params.__parameters__
+        values = resolve_paths(decls, values, launch_cwd() if base_dir is None else base_dir, base_dirs)
         unknown = set(values) - set(decls)
         if unknown:
             name = sorted(unknown)[0]
@@ -509,6 +535,14 @@ class Node:
         """Whether messages of ``port`` wake the node (its declaration's ``wakes``, unless the node says
         otherwise from its clock: a lockstep device must wake on the answers that pace it)."""
         return decl.wakes
+
+    def on_publisher_lost(self, endpoint: str) -> None:
+        """Called in the loop when the connection to a publisher this node subscribes to dropped (it exited or
+        was killed; ZeroMQ reconnects by itself if it comes back). :meth:`publisher_endpoints` says whose."""
+
+    def publisher_endpoints(self, port: str) -> list[str]:
+        """The endpoints of the publishers of a subscribed port (as the launcher wired them)."""
+        return list(self.config.connect.get(self._topic_of[port], []))
 
     def on_ready(self) -> None:
         """Called once when every expected subscriber is connected, before the graph starts: the moment
@@ -785,6 +819,8 @@ class Node:
                 for mon, subscribing in monitors.items():
                     if mon in events:
                         self._watch.read(mon, subscribing)
+                if self._watch.lost:
+                    self._publishers_lost()
                 if readers:
                     for fd, cb in readers.items():
                         if fd in events:
@@ -847,6 +883,15 @@ class Node:
             for s, h in old.items():
                 signal.signal(s, h)
         return self.exit_code if code is None else code
+
+    def _publishers_lost(self) -> None:
+        lost, self._watch.lost = self._watch.lost, []
+        for endpoint in lost:
+            try:
+                self.on_publisher_lost(endpoint)
+            except Exception:
+                self.counters["handler_errors"] += 1
+                self.warn(f"on_publisher_lost failed:\n{traceback.format_exc()}", key="handler:publisher_lost")
 
     def _drain_backlog(self, poller) -> None:
         end = time.monotonic() + self.drain_on_stop_s
