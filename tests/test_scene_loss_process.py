@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from graphutil import REPO, Graph, first_message
-from passive_haptics.messages import BrakeStatus
+from passive_haptics.messages import BrakeStatus, Event
 from passive_haptics.records.report import load_run
 
 pytestmark = pytest.mark.process
@@ -19,12 +19,16 @@ VIRTUAL_WALL = os.path.join(REPO, "launch", "virtual_wall.toml")
 
 
 def kill_mid_contact(run_dir: str, node: str, *args: str) -> tuple[int, str, int]:
-    """virtual_wall on the realtime clock; SIGKILL of ``node`` once the brakes hold the hand at the wall.
-    (exit code, summary, the kill's CLOCK_MONOTONIC ns: the clock of the log's stamps)."""
+    """virtual_wall on the realtime clock; SIGKILL of ``node`` in the slide (the hand slides along the wall from 2.0 to
+    3.5 s of simulated time), once the brakes hold. (exit code, summary, the kill's CLOCK_MONOTONIC ns: the clock of
+    the log's stamps)."""
     with Graph(VIRTUAL_WALL, run_dir, "clock=realtime", "sim_duration=4.0", *args) as g:
         manifest = g.wait_running(timeout=60)
-        brake = next(n["endpoint"] for n in manifest["nodes"] if n["name"] == "brake")
-        first_message(brake, "brake_status", BrakeStatus, timeout=60, what="engaged brakes",
+        endpoint = {t: n["endpoint"] for n in manifest["nodes"] for t in n["publishes"]}
+        # the device's phase events, a few a run (its 1 kHz truth would leave a loaded test behind)
+        first_message(endpoint["events"], "events", Event, timeout=60, what="the slide",
+                      predicate=lambda m: m["name"] == "phase" and m["detail"] == "slide")
+        first_message(endpoint["brake_status"], "brake_status", BrakeStatus, timeout=30, what="engaged brakes",
                       predicate=lambda m: not m["released"] and max(m["current_A"]) > 0.0)
         pid = g.node_pid(node)
         killed_ns = time.monotonic_ns()
