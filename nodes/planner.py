@@ -205,7 +205,9 @@ class Planner(Node):
         self.publish("wall_contact", wc, source_stamp_ns=stamp)  # off the critical path: the command is out
 
     def on_wall_contact(self, wc: dict) -> None:
-        if self.contact_lost_ns is not None and wc["stamp_ns"] > self.contact_lost_ns:
+        if self.contact_lost_ns is not None:
+            if wc["stamp_ns"] <= self.contact_lost_ns:
+                return  # sent before its publisher was lost: the states after it are released, never re-engaged
             self.contact_lost_ns = None  # its publisher is back
         stamp = wc["source_stamp_ns"]
         js = self.states.get(stamp)

@@ -133,3 +133,42 @@ def test_a_stale_scene_is_released_never_rendered(tmp_path):
     for n in (node, fixed, lockstep):
         n._pub.close()
         n._sub.close()
+
+
+def test_three_hop_a_lost_wall_contact_publisher_releases_each_state(tmp_path):
+    """contact_node = wall: the wall node renders; once its wall_contact publisher is gone each state is released
+    (stale_scene), and a contact sent before the loss never re-engages a brake after those releases."""
+    from passive_haptics.nodes.planner import Planner
+
+    node = Planner(NodeConfig(name="planner", module="planner", run_dir=str(tmp_path), params={"contact_node": "wall"},
+                              pub_endpoint=ipc_endpoint(str(tmp_path), "pl3"), clock="realtime",
+                              connect={"wall_contact": ["ipc:///wall"], "joint_state": ["ipc:///device"]}))
+    node.setup()
+    out = []
+    node.publish = lambda port, msg, source_stamp_ns=None: out.append((msg, source_stamp_ns)) if port == "brake_command" else None
+
+    def contact(js):
+        return {"source_stamp_ns": js["stamp_ns"], "stamp_ns": time.monotonic_ns(), "endpoint_m": [0.0, 0.4243],
+                "in_contact": True, "wall_id": "w", "penetration_m": 0.001, "normal": [0.0, -1.0],
+                "closest_point_m": [0.0, 0.4253], "force_desired_N": [0.0, -2.0]}
+
+    s1 = _state()
+    node.on_joint_state(s1)
+    early = contact(s1)  # computed before the wall died, delivered after
+    node.on_publisher_lost("ipc:///device")  # not wall_contact's publisher
+    node.on_publisher_lost("ipc:///wall")
+    s2 = _state()
+    node.on_joint_state(s2)
+    assert [(m["release_reason"], src) for m, src in out] == [("stale_scene", s2["stamp_ns"])]
+    node.on_wall_contact(early)
+    assert len(out) == 1
+    s3 = _state()
+    node.on_joint_state(s3)  # still gone: released, nothing stored to pair
+    node.on_wall_contact(contact(s3))  # a contact stamped after the loss: the wall node is back
+    assert [m["release_reason"] for m, _ in out] == ["stale_scene", "stale_scene"] and node.contact_lost_ns is None
+    s4 = _state()
+    node.on_joint_state(s4)
+    node.on_wall_contact(contact(s4))
+    assert out[-1][1] == s4["stamp_ns"] and out[-1][0]["release_reason"] == ""
+    node._pub.close()
+    node._sub.close()
