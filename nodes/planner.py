@@ -190,11 +190,8 @@ class Planner(Node):
             if self.scene is None:
                 self.release(stamp, "no_scene", n)
                 return
-            if self.contact_lost_ns is not None or self.clock.is_stale(self.scene_stamp_ns, self.scene_max_age_s):
-                self.release(stamp, "stale_scene", n)
-                return
-            if n != self.n:
-                self.plan(js, None)  # released: wrong joint count
+            if n != self.n or self.contact_lost_ns is not None or self.clock.is_stale(self.scene_stamp_ns, self.scene_max_age_s):
+                self.plan(js, None)  # released: a wrong joint count, a bad state, else the stale scene
                 return
             x, J, c = state_contact(self.scene, self.links, js["q_rad"], js["qdot_rad_s"], self.T_at(js.get("cvt_ratio", 0.0)))
             wc = WallContact.make(**c.message_fields(x))
@@ -226,7 +223,8 @@ class Planner(Node):
             raise  # counted and logged by the node base
 
     def plan(self, js: dict, wc: dict | None, J=None) -> None:
-        """The command for state ``js`` and its contact ``wc`` (None only with the wrong joint count)."""
+        """The command for state ``js`` and its contact ``wc`` (None: released, for the state's first fault, a wrong
+        joint count, an invalid or a stale state, else for the stale scene it would have been rendered against)."""
         stamp = js["stamp_ns"]
         n = len(js["q_rad"])
         if n != self.n:
@@ -238,6 +236,9 @@ class Planner(Node):
             return
         if self.clock.is_stale(stamp, self.params.max_state_age_s):
             self.release(stamp, "stale_state", n)
+            return
+        if wc is None:  # the state is good, the scene is not: no contact to plan from
+            self.release(stamp, "stale_scene", n)
             return
         if not wc["in_contact"]:
             self.guard.reset()
