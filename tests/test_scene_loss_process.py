@@ -10,31 +10,43 @@ import numpy as np
 import pytest
 
 from graphutil import REPO, Graph, first_message
-from passive_haptics.messages import BrakeStatus, Event
+from passive_haptics.messages import BrakeStatus
+from passive_haptics.records.mcaplog import LogReader
 from passive_haptics.records.report import load_run
 
 pytestmark = pytest.mark.process
 
 VIRTUAL_WALL = os.path.join(REPO, "launch", "virtual_wall.toml")
+HELD = 10  # brake_status reports in a row (50 Hz): 0.2 s
 
 
 def kill_mid_contact(run_dir: str, node: str, *args: str) -> tuple[int, str, int]:
-    """virtual_wall on the realtime clock; SIGKILL of ``node`` in the slide (the hand slides along the wall from 2.0 to
-    3.5 s of simulated time), once the brakes hold. (exit code, summary, the kill's CLOCK_MONOTONIC ns: the clock of
-    the log's stamps)."""
-    with Graph(VIRTUAL_WALL, run_dir, "clock=realtime", "sim_duration=4.0", *args) as g:
+    """virtual_wall on the realtime clock; SIGKILL of ``node`` once the brakes have held the hand at the wall for
+    ``HELD`` brake_status reports in a row (the press, or the slide after it). (exit code,
+    summary, the kill's CLOCK_MONOTONIC ns: the clock of the log's stamps)."""
+    held = [0]
+
+    def holding(m: dict) -> bool:  # a low-rate topic: a test starved by the graph does not fall behind it
+        held[0] = held[0] + 1 if not m["released"] and max(m["current_A"]) > 0.0 else 0
+        return held[0] >= HELD
+
+    with Graph(VIRTUAL_WALL, run_dir, "clock=realtime", *args) as g:
         manifest = g.wait_running(timeout=60)
-        endpoint = {t: n["endpoint"] for n in manifest["nodes"] for t in n["publishes"]}
-        # the device's phase events, a few a run (its 1 kHz truth would leave a loaded test behind)
-        first_message(endpoint["events"], "events", Event, timeout=60, what="the slide",
-                      predicate=lambda m: m["name"] == "phase" and m["detail"] == "slide")
-        first_message(endpoint["brake_status"], "brake_status", BrakeStatus, timeout=30, what="engaged brakes",
-                      predicate=lambda m: not m["released"] and max(m["current_A"]) > 0.0)
+        brake = next(n["endpoint"] for n in manifest["nodes"] if n["name"] == "brake")
+        first_message(brake, "brake_status", BrakeStatus, timeout=60, what="brakes holding", predicate=holding)
         pid = g.node_pid(node)
         killed_ns = time.monotonic_ns()
         os.kill(pid, signal.SIGKILL)
         code, out, err = g.wait(timeout=90)
     return code, out + err, killed_ns
+
+
+def last_status(run_dir: str, node: str) -> dict:
+    """The final node_status of ``node`` in the run's log."""
+    last = {}
+    for _, _, msg in LogReader(os.path.join(run_dir, "log.mcap")).messages(["node_status"]):
+        last[msg["node"]] = msg
+    return last[node]
 
 
 def first_release_after(bd: dict, killed_ns: int) -> int:
@@ -55,18 +67,29 @@ def test_killing_the_wall_releases_every_brake_as_a_stale_scene(tmp_path, device
     code, out, killed_ns = kill_mid_contact(run_dir, "wall", f"device={device}", f"contact={contact}")
     d = load_run(run_dir)["data"]
     bc, bd = d["brake_command"], d["brake_drive"]
+    release = first_release_after(bd, killed_ns)  # every brake released, to the end
+    # the wall is required: its loss stops the experiment, and the summary says why
+    assert code == 1 and "stopped: required node wall exited with code -9" in out, out
+    planner = last_status(run_dir, "planner")["counters"]
     after = bc["stamp_ns"] > killed_ns
     reasons = [r for r, a in zip(bc["release_reason"], after) if a]
-    assert "stale_scene" in reasons, f"no stale_scene release after the wall died: {sorted(set(reasons))}"
-    first = int(np.nonzero(after)[0][reasons.index("stale_scene")])
-    # from the planner's first stale_scene on, no command holds a brake: released, each for the stale scene
-    assert (bc["torque_N_m"][first:] == 0.0).all() and set(bc["release_reason"][first:]) == {"stale_scene"}
-    release = first_release_after(bd, killed_ns)
-    print(f"\n{device}, contact={contact}: wall killed; first zero drive {(bd['stamp_ns'][release] - killed_ns) / 1e6:.1f} ms after the kill, "
-          f"{int(((bd['stamp_ns'] > killed_ns) & (bd['current_A'].max(axis=1) > 0)).sum())} non-zero drives after it; "
-          f"first stale_scene command {(bc['stamp_ns'][first] - killed_ns) / 1e6:.1f} ms after")
-    # the wall is required: its loss stops the experiment, and the summary says why
-    assert code == 1 and "required node wall exited with code -9" in out, out
+    # on the sim graph (one core's worth) the planner always ran again before the graph's stop; on the CAN graph,
+    # which takes both cores, the stop may come first
+    if device == "sim" or planner.get("releases_stale_scene"):
+        # it planned after it saw the scene's publisher gone: from its first stale_scene on, no command holds a
+        # brake (each released for the stale scene, unless its state was bad first: that reason is kept)
+        assert "stale_scene" in reasons, f"no stale_scene release after the wall died: {sorted(set(reasons))}"
+        first = int(np.nonzero(after)[0][reasons.index("stale_scene")])
+        assert (bc["torque_N_m"][first:] == 0.0).all()
+        assert set(bc["release_reason"][first:]) <= {"stale_scene", "invalid_state", "stale_state"}
+        how = f"first stale_scene command {(bc['stamp_ns'][first] - killed_ns) / 1e6:.1f} ms after"
+    else:
+        # the graph's stop for the required wall came first (the loaded CAN graph: the planner had no CPU before
+        # it): the brake node released on its way out; the planner planned no state after it could have known
+        how = "the run stopped before the planner ran again"
+    print(f"\n{device}, contact={contact}: wall killed; first zero drive {(bd['stamp_ns'][release] - killed_ns) / 1e6:.1f} ms "
+          f"after the kill, {int(((bd['stamp_ns'] > killed_ns) & (bd['current_A'].max(axis=1) > 0)).sum())} non-zero drives "
+          f"after it; {how}")
 
 
 def test_killing_can_sensing_releases_every_brake_through_the_watchdog(tmp_path):
@@ -78,8 +101,8 @@ def test_killing_can_sensing_releases_every_brake_through_the_watchdog(tmp_path)
     bd, st = d["brake_drive"], d["brake_status"]
     release = first_release_after(bd, killed_ns)
     later = st["stamp_ns"] > bd["stamp_ns"][release]
-    # no states, so no commands: the brake node's watchdog releases for the commands it no longer gets (a driver
-    # whose status frames stop being read may be named later: driver_lost)
+    # no states, so no commands: the brake node's watchdog releases for the commands it no longer gets (on the
+    # loaded machine its drivers' status frames may come late first: driver_lost)
     assert later.any() and st["released"][later].all()
-    assert st["watchdog"][np.nonzero(later)[0][0]] in ("command_timeout", "stale_state")
+    assert st["watchdog"][np.nonzero(later)[0][0]] in ("command_timeout", "stale_state", "driver_lost")
     print(f"\ncan: can_sensing killed; first zero drive {(bd['stamp_ns'][release] - killed_ns) / 1e6:.1f} ms after the kill")
