@@ -100,9 +100,10 @@ def test_killing_can_sensing_releases_every_brake_through_the_watchdog(tmp_path)
     d = load_run(run_dir)["data"]
     bd, st = d["brake_drive"], d["brake_status"]
     release = first_release_after(bd, killed_ns)
-    later = st["stamp_ns"] > bd["stamp_ns"][release]
-    # no states, so no commands: the brake node's watchdog releases for the commands it no longer gets (on the
-    # loaded machine its drivers' status frames may come late first: driver_lost)
-    assert later.any() and st["released"][later].all()
-    assert st["watchdog"][np.nonzero(later)[0][0]] in ("command_timeout", "stale_state", "driver_lost")
+    # no states, so no commands: the brake node's watchdog releases for the commands it no longer gets, and stays
+    # released to the end (on the loaded machine its drivers' status frames may come late first: driver_lost)
+    released = np.nonzero((st["stamp_ns"] > killed_ns) & st["released"])[0]
+    assert len(released), "the watchdog never released after can_sensing died"
+    assert st["released"][released[0]:].all()
+    assert st["watchdog"][released[0]] in ("command_timeout", "stale_state", "driver_lost")
     print(f"\ncan: can_sensing killed; first zero drive {(bd['stamp_ns'][release] - killed_ns) / 1e6:.1f} ms after the kill")
