@@ -58,7 +58,8 @@ def _state(q=(0.785398, 1.570796)):
 
 
 def _scene(version, y_m):
-    return {"scene_version": version, "scene_json": json.dumps({"walls": [dict(FLOOR, point_m=[0.0, y_m])]})}
+    return {"scene_version": version, "scene_json": json.dumps({"walls": [dict(FLOOR, point_m=[0.0, y_m])]}),
+            "stamp_ns": time.monotonic_ns(), "moving": False, "update_period_s": 0.01, "heartbeat_period_s": 0.5}
 
 
 def test_the_planner_renders_each_state_against_the_newest_scene_and_logs_the_contact_after_the_command(tmp_path):
@@ -82,4 +83,89 @@ def test_the_planner_renders_each_state_against_the_newest_scene_and_logs_the_co
     assert node.counters["scene_updates"] == 2
     node.on_scene(_scene(2, 0.0))  # the same version is the same scene (a heartbeat): not parsed again
     assert node.counters["scene_updates"] == 2
+    node.close()
+
+
+def test_a_stale_scene_is_released_never_rendered(tmp_path):
+    """The scene's age against the period it declares (realtime clock; never on the lockstep clock), and its
+    publisher's loss: each releases every brake (stale_scene) until a scene stamped after the loss comes."""
+    from passive_haptics.nodes.planner import Planner
+
+    def planner(clock, **params):
+        node = Planner(NodeConfig(name="planner", module="planner", run_dir=str(tmp_path), params=params,
+                                  pub_endpoint=ipc_endpoint(str(tmp_path), f"pl-{clock}-{len(params)}"), clock=clock,
+                                  connect={"scene": ["ipc:///wall"]}))
+        node.setup()
+        out = []
+        node.publish = lambda port, msg, source_stamp_ns=None: out.append(msg)
+        return node, out
+
+    def reason(node, out, scene_age_s, moving=False):
+        scene = dict(_scene(1, 0.42), stamp_ns=time.monotonic_ns() - int(scene_age_s * 1e9), moving=moving)
+        node.on_scene(scene)
+        out.clear()
+        node.on_joint_state(_state())
+        return out[0]["release_reason"]
+
+    node, out = planner("realtime")
+    # static: 3 heartbeats of 0.5 s; moving: 3 updates of 10 ms
+    assert [reason(node, out, 0.0), reason(node, out, 2.0), reason(node, out, 0.2), reason(node, out, 0.2, True)] == \
+        ["", "stale_scene", "", "stale_scene"]
+    assert reason(node, out, 0.02, True) == ""
+    fixed, fixed_out = planner("realtime", max_scene_age_s=5.0)  # declared: the scene's periods do not matter
+    assert [reason(fixed, fixed_out, 2.0), reason(fixed, fixed_out, 6.0)] == ["", "stale_scene"]
+    lockstep, lockstep_out = planner("lockstep")  # device time does not pass between samples: never stale by age
+    assert reason(lockstep, lockstep_out, 60.0) == ""
+    # the publisher gone: released, on either clock, whatever the scene's age; a scene sent before the loss (still
+    # queued) does not end it, the first one stamped after it does
+    for n, o in ((node, out), (lockstep, lockstep_out)):
+        before = dict(_scene(1, 0.42), stamp_ns=time.monotonic_ns())
+        n.on_publisher_lost("ipc:///other")  # another publisher of the planner's (the device): not the scene's
+        assert reason(n, o, 0.0) == ""
+        n.on_publisher_lost("ipc:///wall")
+        n.on_scene(before)
+        o.clear()
+        n.on_joint_state(_state())
+        assert o[0]["release_reason"] == "stale_scene" and o[0]["torque_N_m"] == [0.0, 0.0]
+        assert reason(n, o, 0.0) == ""  # a new scene: the wall node is back
+        assert n.counters["scene_publisher_lost"] == 1
+    for n in (node, fixed, lockstep):
+        n.close()
+
+
+def test_three_hop_a_lost_wall_contact_publisher_releases_each_state(tmp_path):
+    """contact_node = wall: the wall node renders; once its wall_contact publisher is gone each state is released
+    (stale_scene), and a contact sent before the loss never re-engages a brake after those releases."""
+    from passive_haptics.nodes.planner import Planner
+
+    node = Planner(NodeConfig(name="planner", module="planner", run_dir=str(tmp_path), params={"contact_node": "wall"},
+                              pub_endpoint=ipc_endpoint(str(tmp_path), "pl3"), clock="realtime",
+                              connect={"wall_contact": ["ipc:///wall"], "joint_state": ["ipc:///device"]}))
+    node.setup()
+    out = []
+    node.publish = lambda port, msg, source_stamp_ns=None: out.append((msg, source_stamp_ns)) if port == "brake_command" else None
+
+    def contact(js):
+        return {"source_stamp_ns": js["stamp_ns"], "stamp_ns": time.monotonic_ns(), "endpoint_m": [0.0, 0.4243],
+                "in_contact": True, "wall_id": "w", "penetration_m": 0.001, "normal": [0.0, -1.0],
+                "closest_point_m": [0.0, 0.4253], "force_desired_N": [0.0, -2.0]}
+
+    s1 = _state()
+    node.on_joint_state(s1)
+    early = contact(s1)  # computed before the wall died, delivered after
+    node.on_publisher_lost("ipc:///device")  # not wall_contact's publisher
+    node.on_publisher_lost("ipc:///wall")
+    s2 = _state()
+    node.on_joint_state(s2)
+    assert [(m["release_reason"], src) for m, src in out] == [("stale_scene", s2["stamp_ns"])]
+    node.on_wall_contact(early)
+    assert len(out) == 1
+    s3 = _state()
+    node.on_joint_state(s3)  # still gone: released, nothing stored to pair
+    node.on_wall_contact(contact(s3))  # a contact stamped after the loss: the wall node is back
+    assert [m["release_reason"] for m, _ in out] == ["stale_scene", "stale_scene"] and node.contact_lost_ns is None
+    s4 = _state()
+    node.on_joint_state(s4)
+    node.on_wall_contact(contact(s4))
+    assert out[-1][1] == s4["stamp_ns"] and out[-1][0]["release_reason"] == ""
     node.close()

@@ -201,7 +201,8 @@ class SocketWatch:
     CURVE socket, a server whose key is not the one declared); ``counts["publisher_disconnects"]``: connections
     of the subscribing sockets that dropped (an oversized message cuts its publisher off; a publisher that
     stopped counts too: ZeroMQ gives no reason); ``counts["publisher_reconnects"]``: those :meth:`revive` made
-    again because ZeroMQ would not (the oversized message's)."""
+    again because ZeroMQ would not (the oversized message's); ``lost``: the endpoints of the dropped connections,
+    oldest first, for the node to take (``Node.on_publisher_lost``)."""
 
     def __init__(self):
         self.monitors: list[tuple[zmq.Socket, bool]] = []  # (monitor socket, of a subscribing socket)
@@ -210,6 +211,7 @@ class SocketWatch:
         self._handshaken: set[tuple[zmq.Socket, bytes]] = set()  # (monitor, endpoint) whose connection is up
         self._lost: dict[tuple[zmq.Socket, bytes], int] = {}  # (monitor, endpoint) -> when it dropped unretried
         self._on_peer: dict[zmq.Socket, object] = {}  # monitor -> on_peer(fd, accepted) of its publishing socket
+        self.lost: list[str] = []
 
     def watch(self, sock: zmq.Socket, subscribing: bool, reconnect=None, on_peer=None) -> zmq.Socket:
         """Monitor ``sock``; ``reconnect(endpoint)`` (a subscribing socket's, e.g. ``Subscriber.reconnect``):
@@ -242,6 +244,7 @@ class SocketWatch:
             key = (mon, event["endpoint"])
             if kind == zmq.EVENT_DISCONNECTED:
                 self.counts["publisher_disconnects"] += 1
+                self.lost.append(event["endpoint"].decode(errors="replace"))
                 if key in self._handshaken and mon in self._reconnect:  # a refused handshake is never retried
                     self._lost[key] = time.monotonic_ns()
                 self._handshaken.discard(key)

@@ -93,6 +93,8 @@ class ProcessExecutor:
                 for mon, subscribing in monitors.items():
                     if mon in events:
                         node.socket_watch.read(mon, subscribing)
+                if node.socket_watch.lost:
+                    node.publishers_lost()
                 if readers:
                     for fd, cb in readers.items():
                         if fd in events:

@@ -48,7 +48,8 @@ from passive_haptics.graph.clock import (DEFAULT_LOCKSTEP_TIMEOUT_S, DEFAULT_OFF
                                          PeerClock, make_clock)
 from passive_haptics.graph.transport import Transport, ZmqTransport
 # the parameter system and the timers have modules of their own; nodes import them from here too
-from passive_haptics.graph.params import NodeParams, Param, ParameterError, _params_class, param  # noqa: F401
+from passive_haptics.graph.params import (NodeParams, Param, ParameterError, _params_class, launch_cwd,  # noqa: F401
+                                          param, resolve_paths)
 from passive_haptics.graph.timer import Timer
 
 STATUS_TOPIC = "node_status"  # every node publishes it: the one topic with many publishers
@@ -156,10 +157,12 @@ class Node:
         return dict(cls.publishes), dict(cls.subscribes)
 
     @classmethod
-    def params_of(cls, values: dict) -> NodeParams:
-        """The typed parameters: defaults filled in, every value checked, then ``check_params``.
+    def params_of(cls, values: dict, base_dir: str | None = None, base_dirs: dict[str, str] | None = None) -> NodeParams:
+        """The typed parameters: file parameters resolved (:func:`resolve_paths`, against ``base_dir``/``base_dirs``,
+        by default :func:`launch_cwd`), defaults filled in, every value checked, then ``check_params``.
         Unknown names are errors (ParameterError naming the parameter)."""
         decls = cls.Params.__parameters__
+        values = resolve_paths(decls, values, launch_cwd() if base_dir is None else base_dir, base_dirs)
         unknown = set(values) - set(decls)
         if unknown:
             name = sorted(unknown)[0]
@@ -297,6 +300,14 @@ class Node:
         """Whether messages of ``port`` wake the node (its declaration's ``wakes``, unless the node says
         otherwise from its clock: a lockstep device must wake on the answers that pace it)."""
         return decl.wakes
+
+    def on_publisher_lost(self, endpoint: str) -> None:
+        """Called in the loop when the connection to a publisher this node subscribes to dropped (it exited or
+        was killed; ZeroMQ reconnects by itself if it comes back). :meth:`publisher_endpoints` says whose."""
+
+    def publisher_endpoints(self, port: str) -> list[str]:
+        """The endpoints of the publishers of a subscribed port (as the launcher wired them)."""
+        return list(self.config.connect.get(self._topic_of[port], []))
 
     def on_ready(self) -> None:
         """Called once when every expected subscriber is connected, before the graph starts: the moment
@@ -533,6 +544,17 @@ class Node:
             self.quiet_subscriber.close()
         if self.publisher is not None:
             self.publisher.close()
+
+    def publishers_lost(self) -> None:
+        """Hand each dropped publisher connection the socket watch saw to :meth:`on_publisher_lost` (the executor
+        calls it after reading the monitors)."""
+        lost, self.socket_watch.lost = self.socket_watch.lost, []
+        for endpoint in lost:
+            try:
+                self.on_publisher_lost(endpoint)
+            except Exception:
+                self.counters["handler_errors"] += 1
+                self.warn(f"on_publisher_lost failed:\n{traceback.format_exc()}", key="handler:publisher_lost")
 
 
 def to_stderr(text: str) -> None:

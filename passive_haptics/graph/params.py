@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import copy
 import math
+import os
 import typing
 from dataclasses import dataclass, field, fields
 from typing import Any, ClassVar
@@ -55,6 +56,7 @@ class Param:
     minimum: float | None = None
     maximum: float | None = None
     item_kind: type = float
+    path: bool = False  # a file the node reads: a relative path is resolved (resolve_paths)
 
     def describe(self) -> str:
         text = value_text(self.kind, self.item_kind)
@@ -111,20 +113,43 @@ _DECL = "node_param"  # field metadata: the Param of a field
 
 
 def param(default: Any, *, unit: str = "", doc: str = "", choices: tuple | None = None, length: int | None = None,
-          minimum: float | None = None, maximum: float | None = None) -> Any:
+          minimum: float | None = None, maximum: float | None = None, path: bool = False) -> Any:
     """One parameter of a node, a field of its ``Params`` class (a :class:`NodeParams`)::
 
         stiffness_N_m: float = param(2000.0, unit="N/m", doc="wall stiffness k", minimum=0.0)
 
     The field's annotation is the kind: ``float``, ``int``, ``bool``, ``str``, ``dict`` (a table),
     ``list[float]`` (``list[str]``, ``list[dict]``, ...; a bare ``list`` takes any items, which the
-    node checks itself). ``length`` fixes a list's length.
+    node checks itself). ``length`` fixes a list's length. ``path``: a str naming a file the node reads, which
+    :func:`resolve_paths` resolves (relative to the launch file that sets it).
     """
     spec = {"default": default, "unit": unit, "doc": doc, "choices": choices, "length": length,
-            "minimum": minimum, "maximum": maximum}
+            "minimum": minimum, "maximum": maximum, "path": path}
     if isinstance(default, (list, dict)):  # a fresh copy per instance, as dataclasses want
         return field(default_factory=lambda: copy.deepcopy(default), metadata={_DECL: spec})
     return field(default=default, metadata={_DECL: spec})
+
+
+def resolve_paths(decls: dict[str, Param], values: dict, base_dir: str, base_dirs: dict[str, str] | None = None) -> dict:
+    """``values`` with each file parameter (``param(..., path=True)``) that is a relative path made absolute:
+    joined to ``base_dirs[name]``, else ``base_dir`` (the directory of the launch file that sets it: the launch
+    check passes them); ``~`` expanded; '' (no file), absolute paths and other parameters as they are. The one
+    resolution of a file parameter: the launch check and the node both take their values through it
+    (``Node.params_of``), and the launcher hands the node the resolved value, so both read the same file."""
+    out = dict(values)
+    for name, value in values.items():
+        decl = decls.get(name)
+        if decl is not None and decl.path and isinstance(value, str) and value:
+            path = os.path.expanduser(value)
+            out[name] = path if os.path.isabs(path) else os.path.normpath(
+                os.path.join((base_dirs or {}).get(name, base_dir), path))
+    return out
+
+
+def launch_cwd() -> str:
+    """Where ``phd launch`` was run (a node runs in its run directory; the launcher tells it): what a file parameter
+    given to a node outside any launch file is relative to."""
+    return os.environ.get("PHD_LAUNCH_CWD") or os.getcwd()
 
 
 def _kind_of(hint: Any, where: str) -> tuple[type, type]:
