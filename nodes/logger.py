@@ -4,10 +4,13 @@ One channel per topic (message encoding ``msgpack``, a JSON Schema per message
 type). Frames are recorded as received, never decoded and packed again: a
 cheap framing check (a msgpack map with the topic's type name and integer
 ``seq`` and ``stamp_ns``; ``records.mcaplog.frame_header``) gives the MCAP
-record its ``publish_time`` = ``stamp_ns`` and ``sequence`` = ``seq``; a
-frame that fails it is counted (``bad_frames``), not written. ``log_time`` =
-receipt time on the epoch clock (``time.monotonic_ns()`` + the offset in the
-``clock`` metadata). The run's ``graph.json`` and launch files are attached
+record its ``sequence`` = ``seq`` and its times; a frame that fails it is
+counted (``bad_frames``), not written. Both times are on one clock, the
+epoch, and where they lie is the graph clock's (``Clock.timeline``): realtime,
+``log_time`` = receipt (``time.monotonic_ns()`` + the offset in the ``clock``
+metadata) and ``publish_time`` = ``stamp_ns`` + the same offset; lockstep,
+both = the run's start + the experiment's time, counted in the device's
+samples on ``sample_topic`` (the ``clock`` metadata says which). The run's ``graph.json`` and launch files are attached
 and its name and arguments stored as metadata when the graph starts.
 
 Nothing is lost silently: the queues toward the logger hold ``buffer_s`` of
@@ -62,6 +65,8 @@ class Logger(Node):
                                       "backlog waits (one wake-up per period, not per message; log times are "
                                       "receipt times of the batch, this late at most; 0: every message)",
                                       minimum=0.0, maximum=0.1)
+        sample_topic: str = param("joint_state", doc="the device's samples: on the lockstep clock the log's time "
+                                  "counts them (one period each)")
 
     params: Params
 
@@ -103,7 +108,11 @@ class Logger(Node):
         self.status_seq: dict[str, list] = {}  # node_status: one seq per publishing node
         self.status_frame = STATUS_TOPIC.encode() + b"\0"
         self.pending_drops: dict[tuple, dict] = {}  # (topic, publishing node on node_status) -> this flush period's losses
-        self.writer.add_clock_metadata("the logger")
+        self.timeline = self.clock.timeline(self.writer.clock_offset_ns, self.writer.now_ns())
+        sample_type = self.config.all_topics.get(p.sample_topic)
+        self.sample_frame = p.sample_topic.encode() + b"\0" if sample_type and self.timeline.counts_samples else None
+        self.sample_type = type_key(sample_type) if sample_type else b""
+        self.writer.add_clock_metadata("the logger", self.timeline, p.sample_topic)
         self.add_timer(p.flush_period_s, self.flush, gated=False)
         # on simulated time nothing gathers (Node.let_gather): no pause to compute per batch
         self.batch_ns = 0 if self.clock.simulated else int(p.batch_period_s * 1e9)
@@ -134,6 +143,8 @@ class Logger(Node):
         now_ns = time.monotonic_ns()
         log_ns = now_ns + self.writer.clock_offset_ns  # one receipt time for the batch: taken off the socket together
         routes, status_frame = self.routes, self.status_frame
+        sample_frame, timeline = self.sample_frame, self.timeline
+        offset = self.writer.clock_offset_ns
         rows = []  # as LogWriter.write_rows takes them
         add = rows.append
         size = 0
@@ -151,22 +162,32 @@ class Logger(Node):
             seq, stamp = head
             state = self.publisher_state(payload, route) if frame == status_frame else route
             expected = state[3]
+            if frame == sample_frame:
+                timeline.sample(stamp)
             if expected is not None and seq != expected:
                 if seq > expected:
                     self.lost(route[2], state, seq, stamp, log_ns)
                 else:
                     self.count("seq_restarts")  # a respawned publisher counts from 0 again
             state[3], state[4], state[5] = seq + 1, stamp, log_ns
-            add((route[0], seq & 0xFFFFFFFF, log_ns, stamp, payload))
+            # realtime: receipt and stamp on the epoch clock; lockstep: the timeline places them below
+            add((route[0], seq & 0xFFFFFFFF, log_ns, stamp + offset, payload))
             size += len(payload)
+        self.counters["received"] += len(rows)
+        if sample_frame is not None:
+            rows = self.placed(timeline.place([(r[3] - offset, r) for r in rows], now_ns))
+            size = sum(len(r[4]) for r in rows)
         if rows:
             self.writer.write_rows(rows, size)
-            self.counters["received"] += len(rows)
             self.counters["written"] += len(rows)
         if self.batch_ns and len(frames) < BACKLOG_FRAMES and self.state == "running":
             # no backlog: let the next period's frames gather before the next wake-up (a logger has no
             # deadline; it costs per wake-up far more than per message)
             self.let_gather((now_ns + self.batch_ns - time.monotonic_ns()) / 1e9)
+
+    @staticmethod
+    def placed(placed: list) -> list:
+        return [(r[0], r[1], log_t, pub_t, r[4]) for log_t, pub_t, (_, r) in placed]
 
     def publisher_state(self, payload: bytes, route: list) -> list:
         """node_status has a publisher per node, each with its own seq (a few messages a second: decoded)."""
@@ -215,6 +236,10 @@ class Logger(Node):
     def teardown(self) -> None:
         writer = getattr(self, "writer", None)
         if writer is not None:
+            rest = self.placed(self.timeline.finish())
+            if rest:
+                writer.write_rows(rest, sum(len(r[4]) for r in rest))
+                self.counters["written"] += len(rest)
             self.write_drops()
             c = self.counters
             writer.add_metadata("log_counts", {

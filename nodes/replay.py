@@ -3,8 +3,8 @@
 Its ports are the log's topics (``topics`` picks some; ``node_status`` is never
 replayed), with the log's message types, so a graph can take them as if the
 device were there: re-run a new planner on recorded sensor data, look at a run
-with ``phd topic echo``, record it again. Timing: the recorded publication
-stamps, scaled by ``rate`` (2.0 plays twice as fast; 0 as fast as the node can
+with ``phd topic echo``, record it again. Timing: the log's publish times
+(the experiment's time in a lockstep log, the stamps in a realtime one), scaled by ``rate`` (2.0 plays twice as fast; 0 as fast as the node can
 publish), from ``start_s`` into the log, for ``duration_s``, once or on a
 ``loop``. Every message gets a fresh header (stamp, seq) from this publisher;
 its ``source_stamp_ns`` is mapped to the fresh stamp of the replayed message it
@@ -104,16 +104,19 @@ class Replay(Node):
         p = self.params
         # (stamp, topic, body packed once, source stamp): read and checked here, so that publishing one is a
         # fresh header on bytes (graph.bus.pack_body), no encode and no check per message
-        rows = [(m["stamp_ns"], topic, pack_body(self.publishes[topic].type, m), m["source_stamp_ns"])
-                for topic, _, m in LogReader(self.log_path(p)).messages(list(self.publishes))]
-        rows.sort(key=lambda r: r[0])  # recorded publication order, across publishers
-        if rows:
-            t0 = rows[0][0] + int(p.start_s * 1e9)
+        timed = [(pub, m["stamp_ns"], topic, pack_body(self.publishes[topic].type, m), m["source_stamp_ns"])
+                 for topic, _, pub, m in LogReader(self.log_path(p)).timed_messages(list(self.publishes))]
+        # on the log's time axis (a lockstep log's is the experiment's, not the machine's), recorded publication
+        # order within one instant, across publishers
+        timed.sort(key=lambda r: (r[0], r[1]))
+        if timed:
+            t0 = timed[0][0] + int(p.start_s * 1e9)
             t1 = t0 + int(p.duration_s * 1e9) if p.duration_s else None
-            rows = [r for r in rows if r[0] >= t0 and (t1 is None or r[0] < t1)]
-        if not rows:
+            timed = [r for r in timed if r[0] >= t0 and (t1 is None or r[0] < t1)]
+        if not timed:
             self.warn(f"nothing to replay in {self.log_path(p)} for start_s={p.start_s}, duration_s={p.duration_s}")
-        self.rows = rows
+        self.times = [r[0] for r in timed]
+        self.rows = [r[1:] for r in timed]
         self.i = 0
         self.stamp_map: dict[int, int] = {}
         self.plays = 0
@@ -130,7 +133,7 @@ class Replay(Node):
     def begin(self) -> None:
         self.i = 0
         self.stamp_map.clear()
-        self.t_log0 = self.rows[0][0] if self.rows else 0
+        self.t_log0 = self.times[0] if self.times else 0
         self.t_wall0 = time.monotonic_ns()
         self.plays += 1
 
@@ -180,17 +183,16 @@ class Replay(Node):
         n = len(self.rows)
         if self.at_end():
             return
-        rows, play = self.rows, self.play
+        rows, times, play = self.rows, self.times, self.play
         if p.rate == 0:  # as fast as it goes, a burst per loop pass
             for row in rows[self.i:self.i + p.burst]:
                 play(*row)
             return
         now = time.monotonic_ns()
         while self.i < n:
-            row = rows[self.i]
-            if self.t_wall0 + (row[0] - self.t_log0) / p.rate > now:
+            if self.t_wall0 + (times[self.i] - self.t_log0) / p.rate > now:
                 break
-            play(*row)
+            play(*rows[self.i])
 
 
 NODE = Replay

@@ -238,3 +238,29 @@ def test_device_time_is_wall_time_realtime_and_samples_lockstep():
     for _ in range(30):
         ls.on_sample()
     assert ls.device_time_s() == pytest.approx(0.030)
+
+
+def test_sample_timeline_places_messages_on_the_experiments_time():
+    from passive_haptics.graph.clock import SampleTimeline
+
+    tl = make_clock("lockstep", rate_hz=1000.0).timeline(epoch_offset_ns=10**18, start_epoch_ns=5 * 10**18)
+    assert isinstance(tl, SampleTimeline) and tl.clock == "simulated"
+    # a message before the first sample waits; the samples (wall-clock stamps 7 ms apart: a slow machine)
+    # each count one period; a message read before the sample it followed is held until a later sample
+    assert tl.place([(100, "event")], 0) == []
+    for k, stamp in enumerate((1000, 8000, 15000)):
+        tl.sample(stamp)
+    placed = tl.place([(1000, "js0"), (8500, "cmd1"), (15000, "js2"), (15500, "cmd2")], 0)
+    assert [(t - 5 * 10**18, item[1]) for t, pub, item in placed] == [(0, "event"), (0, "js0"), (10**6, "cmd1"),
+                                                                       (2 * 10**6, "js2")]
+    assert all(t == pub for t, pub, _ in placed)  # both MCAP times on the one clock
+    assert tl.place([], 0) == []  # cmd2 still waits: its sample's successor may come later
+    tl.sample(22000)
+    assert [(t - 5 * 10**18, item[1]) for t, _, item in tl.place([], 0)] == [(2 * 10**6, "cmd2")]
+    tl.place([(30000, "last")], 0)
+    assert [(t - 5 * 10**18, item[1]) for t, _, item in tl.finish()] == [(3 * 10**6, "last")]
+
+
+def test_receipt_timeline_puts_receipt_and_stamp_on_the_epoch():
+    tl = make_clock("realtime").timeline(epoch_offset_ns=1000, start_epoch_ns=0)
+    assert tl.clock == "epoch" and tl.place([(50, "m")], 70) == [(1070, 1050, (50, "m"))]

@@ -136,4 +136,4 @@ def test_record_from_outside_a_running_graph(tmp_path):
     assert reader.metadata["clock"]["log_time_clock"] == "epoch" and offset > 0
     rows = [(log_ns, pub_ns) for log_ns, _, _, pub_ns, _ in reader.raw_messages()]
     assert all(abs(log_ns - time.time_ns()) < 3600e9 for log_ns, _ in rows)
-    assert all(0 <= log_ns - offset - pub_ns < 5e9 for log_ns, pub_ns in rows)  # received after it was published
+    assert all(0 <= log_ns - pub_ns < 5e9 for log_ns, pub_ns in rows)  # received after it was published (one clock)

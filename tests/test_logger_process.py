@@ -109,13 +109,13 @@ def test_every_published_message_is_in_the_log_with_no_seq_gaps(run):
         assert t["rate_hz"] == pytest.approx((len(log_ns) - 1) / ((log_ns[-1] - log_ns[0]) / 1e9), rel=1e-6)
     times = [x.log_time_ns for x in reader.messages()]
     assert times == sorted(times)
-    # publish_time and sequence of the MCAP records are the header's stamp_ns and seq; log_time is on the epoch
+    # publish_time and sequence of the MCAP records are the header's stamp_ns (on the epoch) and seq; log_time is on the epoch
     offset = reader.epoch_offset_ns()
     assert abs(offset - (time.time_ns() - time.monotonic_ns())) < 60e9  # the same offset as this host's, give or take a clock step
     for log_ns, cid, seq, pub_ns, _ in reader.raw_messages():
         if reader.channels[cid].topic == "joint_state":
-            assert (seq, pub_ns) == (by["joint_state"][seq].msg["seq"], by["joint_state"][seq].msg["stamp_ns"])
-            assert log_ns - offset >= pub_ns  # received after it was published (one monotonic clock)
+            assert (seq, pub_ns) == (by["joint_state"][seq].msg["seq"], by["joint_state"][seq].msg["stamp_ns"] + offset)
+            assert log_ns >= pub_ns  # received after it was published (one clock)
 
 
 def test_attachments_and_metadata(run):

@@ -164,7 +164,8 @@ def test_log_time_is_the_epoch_and_the_clock_metadata_maps_it(tmp_path):
     assert clock["log_time_clock"] == "epoch" and reader.epoch_offset_ns() == int(clock["epoch_offset_ns"])
     assert abs(log_ns - int(clock["wall_time_ns"])) < 3600e9  # a date of today, not seconds since boot
     assert log_ns - reader.epoch_offset_ns() >= int(clock["monotonic_ns"])  # on the logger's monotonic clock: after set-up
-    assert pub_ns == 1_000_000  # stamps stay as published
+    assert pub_ns == 1_000_000 + reader.epoch_offset_ns()  # the stamp, on the log time's clock (as rosbag2 has it)
+    assert clock["publish_time_clock"] == "epoch"
 
 
 # -- repair -------------------------------------------------------------------------------
@@ -286,3 +287,40 @@ params = { file = "%s" }
     with pytest.raises(LaunchError) as info:
         load_launch(str(path))
     assert (info.value.file, info.value.key) == (str(path), "node[2] (b).params.file")
+
+
+def test_a_lockstep_log_runs_on_the_experiments_time(tmp_path):
+    """Lockstep: log and publish times = run start + samples × period, however far apart the stamps (a slow
+    machine) and though a command is read before the sample it was computed from."""
+    run = tmp_path / "run"
+    run.mkdir()
+    config = NodeConfig(name="logger", module="logger", run_dir=str(run), params={"writer_thread": False},
+                        all_topics={"joint_state": "JointState", "wall_contact": "WallContact"},
+                        clock="lockstep", rate_hz=1000.0)
+    node = Logger(config)
+    node.setup()
+    try:
+        def at(topic, mtype, seq, stamp):
+            msg = sample(mtype, seq)
+            msg.update(seq=seq, stamp_ns=stamp)
+            return topic.encode() + b"\0", encode(msg)
+
+        # samples 5 ms apart on the wall clock; wall_contact k follows joint_state k
+        node.on_raw([at("wall_contact", REGISTRY["WallContact"], 0, 1_000_100), at("joint_state", JointState, 0, 1_000_000)])
+        for k in range(1, 10):
+            node.on_raw([at("joint_state", JointState, k, 1_000_000 + 5_000_000 * k),
+                         at("wall_contact", REGISTRY["WallContact"], k, 1_000_100 + 5_000_000 * k)])
+        node.teardown()
+    finally:
+        node._sub.close()
+    reader = LogReader(node.path)
+    s = reader.summary()
+    clock = reader.metadata["clock"]
+    assert clock["log_time_clock"] == "simulated" and int(clock["period_ns"]) == 1_000_000
+    start = int(clock["run_start_ns"])
+    for topic in ("joint_state", "wall_contact"):
+        times = [(log, pub) for log, cid, _, pub, _ in reader.raw_messages() if reader.channels[cid].topic == topic]
+        assert times == [(start + k * 1_000_000,) * 2 for k in range(10)]
+        assert s["topics"][topic]["rate_hz"] == pytest.approx(1000.0)
+    assert s["duration_s"] == pytest.approx(0.009)
+    assert [m["stamp_ns"] for _, _, m in reader.messages(["joint_state"])][1] == 6_000_000  # stamps as published

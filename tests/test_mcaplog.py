@@ -346,10 +346,12 @@ def test_logger_node_filters_attaches_and_closes(tmp_path, writer_thread):
     assert [a["name"] for a in s["attachments"]] == ["graph.json", "config/exp.toml"]
     assert s["metadata"]["run"]["name"] == "exp" and json.loads(s["metadata"]["run"]["args"]) == {"duration": 2.0}
     assert {"monotonic_ns", "wall_time_ns", "epoch_offset_ns"} <= set(s["metadata"]["clock"])
-    # frames are written as received: the very payloads, with their header's stamp and seq as publish time and sequence
+    # frames are written as received: the very payloads, with their header's seq as sequence and their stamp on
+    # the epoch clock (the log time's) as publish time
     reader = LogReader(str(run / "logs" / "out.mcap"))
     recorded = [(reader.channels[cid].topic, payload, seq, pub) for _, cid, seq, pub, payload in reader.raw_messages()]
-    assert recorded[:5] == [("joint_state", p, i, sample(JointState, i)["stamp_ns"]) for i, (_, p) in enumerate(frames)]
+    offset = reader.epoch_offset_ns()
+    assert recorded[:5] == [("joint_state", p, i, sample(JointState, i)["stamp_ns"] + offset) for i, (_, p) in enumerate(frames)]
     assert Logger.validate_params({})["include_status"] is True
     assert not Logger(NodeConfig(name="l", module="logger", params={"include_status": False, "topics": ["a"]})).wants_topic("node_status")
 

@@ -818,7 +818,8 @@ def cmd_record(args) -> int:
                 writer.flush()
                 continue
             topic, msg = item
-            writer.write(topic, msg)  # log time: receipt on the epoch clock, as the logger's
+            # log time: receipt on the epoch clock, publish time the stamp on it, as the logger's
+            writer.write(topic, msg, publish_time_ns=msg["stamp_ns"] + writer.clock_offset_ns)
             counts[topic] += 1
     finally:
         signal.signal(signal.SIGINT, old)

@@ -72,11 +72,14 @@ def _short(text: str, limit: int = 60) -> str:
     return text if len(text) <= limit else text[:limit - 1] + "…"
 
 
+EPOCH_CLOCKS = ("epoch", "simulated")  # log_time_clock values whose log times are epoch ns (a lockstep log's: run start + simulated time)
+
+
 def _wall_clock(summary: dict, mono_ns: int | None) -> str:
     clock = summary["metadata"].get("clock", {})
     try:
         # log times on the epoch clock are the date already; older logs' monotonic ones are mapped
-        wall_ns = mono_ns if clock.get("log_time_clock") == "epoch" else int(clock["wall_time_ns"]) + (mono_ns - int(clock["monotonic_ns"]))
+        wall_ns = mono_ns if clock.get("log_time_clock") in EPOCH_CLOCKS else int(clock["wall_time_ns"]) + (mono_ns - int(clock["monotonic_ns"]))
     except (KeyError, TypeError, ValueError):
         return ""
     return datetime.datetime.fromtimestamp(wall_ns / 1e9).isoformat(sep=" ", timespec="milliseconds")
@@ -105,11 +108,12 @@ def info_lines(s: dict) -> list[str]:
     if run:
         lines.append(f"run:         {run.get('name') or '-'}  launch file {run.get('launch_file') or '-'}  args {run.get('args', '{}')}")
     if s["start_ns"] is not None:
-        epoch = s["metadata"].get("clock", {}).get("log_time_clock") == "epoch"
+        clock = s["metadata"].get("clock", {}).get("log_time_clock")
+        label = {"epoch": "epoch", "simulated": "epoch, the experiment's time"}.get(clock, "monotonic")
         for name in ("start", "end"):
             ns = s[f"{name}_ns"]
             wall = _wall_clock(s, ns)
-            lines.append(f"{name + ':':<12} {ns / 1e9:.6f} s ({'epoch' if epoch else 'monotonic'})" + (f"  {wall}" if wall else ""))
+            lines.append(f"{name + ':':<12} {ns / 1e9:.6f} s ({label})" + (f"  {wall}" if wall else ""))
     lines.append(f"duration:    {s['duration_s']:.3f} s")
     lines.append(f"messages:    {s['message_count']}" + (f"  (skipped, failing the schema check: {s['bad_messages']})" if s["bad_messages"] else ""))
     for example in s["bad_examples"]:
@@ -227,8 +231,8 @@ def export_json_mcap(reader: LogReader, out_path: str, topics=None, start_ns=Non
             if ch.mtype is not None and (topics is None or topic in topics):
                 w.add_channel(topic, ch.mtype)
         with _progress(total, "phd log export") as bar:
-            for topic, log_ns, msg in reader.messages(topics, start_ns, end_ns):
-                w.write(topic, msg, log_time_ns=log_ns)
+            for topic, log_ns, pub_ns, msg in reader.timed_messages(topics, start_ns, end_ns):
+                w.write(topic, msg, log_time_ns=log_ns, publish_time_ns=pub_ns)
                 n += 1
                 bar.update()
         for a in reader.attachments:

@@ -43,6 +43,7 @@ check and the throttle need no host and no socket.
 
 from __future__ import annotations
 
+import bisect
 import time
 from typing import Callable, Hashable, Iterable
 
@@ -114,6 +115,12 @@ class Clock:
         """The ticks of a device node, each calling ``on_tick``; see :class:`Pacer`."""
         raise NotImplementedError
 
+    def timeline(self, epoch_offset_ns: int, start_epoch_ns: int) -> "Timeline":
+        """Where a recorder puts each message on its log's time axis (epoch ns): see :class:`Timeline`.
+        ``epoch_offset_ns``: the recorder's ``time.time_ns() - time.monotonic_ns()``; ``start_epoch_ns``: the
+        run's start on the epoch clock."""
+        raise NotImplementedError
+
     def supervise(self, period_s: float, callback: Callable[[], None]):
         """Run ``callback`` every ``period_s`` of wall-clock time, from the node's first moment: the
         supervision of wall-clock-timed hardware (drivers that must go on reporting, set-points they
@@ -145,6 +152,9 @@ class RealtimeClock(Clock):
 
     def pacer(self, on_tick: Callable[[], None]) -> "Pacer":
         return RealtimePacer(self, on_tick)
+
+    def timeline(self, epoch_offset_ns: int, start_epoch_ns: int) -> "Timeline":
+        return ReceiptTimeline(epoch_offset_ns, start_epoch_ns)
 
     def supervise(self, period_s: float, callback: Callable[[], None]):
         return self.host.add_timer(period_s, callback, gated=False)
@@ -178,6 +188,9 @@ class LockstepClock(Clock):
     def pacer(self, on_tick: Callable[[], None]) -> "Pacer":
         return LockstepPacer(self, on_tick)
 
+    def timeline(self, epoch_offset_ns: int, start_epoch_ns: int) -> "Timeline":
+        return SampleTimeline(epoch_offset_ns, start_epoch_ns, self.period_s)
+
     def _expired(self, d: "Deadline") -> bool:
         if self.samples - d.start_samples > d.timeout_s * self.rate_hz:
             return True
@@ -198,6 +211,109 @@ def make_clock(kind: str = "realtime", rate_hz: float = DEFAULT_RATE_HZ,
     if kind not in classes:
         raise ValueError(f"unknown clock {kind!r} (one of: {', '.join(CLOCKS)})")
     return classes[kind](rate_hz, lockstep_timeout_s, host, time_ns, simulated)
+
+
+class Timeline:
+    """The time axis of a log: a recorder gives it the stamp of every device sample it sees
+    (:meth:`sample`) and the messages it records (:meth:`place`), and writes each with the MCAP
+    ``log_time`` and ``publish_time`` it returns, both on one clock: the epoch (ns), as rosbag2 writes them.
+    ``clock`` names that clock in the log's ``clock`` metadata; ``counts_samples``: :meth:`sample` matters.
+    """
+
+    clock = ""
+    counts_samples = False
+
+    def __init__(self, epoch_offset_ns: int, start_epoch_ns: int):
+        self.epoch_offset_ns = int(epoch_offset_ns)
+        self.start_epoch_ns = int(start_epoch_ns)
+
+    def sample(self, stamp_ns: int) -> None:
+        """A device sample stamped ``stamp_ns`` was seen."""
+
+    def place(self, items: list, receipt_ns: int) -> list:
+        """``items`` (tuples, the stamp first), received at ``receipt_ns`` (the recorder's
+        ``time.monotonic_ns()``): those whose place is known now (of these and of the ones held back
+        before) as ``(log_time, publish_time, item)``; the others are held until it is (:meth:`finish`)."""
+        raise NotImplementedError
+
+    def finish(self) -> list:
+        """What is still held back, placed as well as it can be (the recording ends)."""
+        return []
+
+
+class ReceiptTimeline(Timeline):
+    """Realtime: log time = receipt, publish time = the stamp, each moved onto the epoch by the offset."""
+
+    clock = "epoch"
+
+    def place(self, items: list, receipt_ns: int) -> list:
+        log_t, off = receipt_ns + self.epoch_offset_ns, self.epoch_offset_ns
+        return [(log_t, item[0] + off, item) for item in items]
+
+
+class SampleTimeline(Timeline):
+    """Lockstep: the experiment's time, counted in device samples. A message stamped at or after the
+    k-th sample's stamp (k = 0, 1, ...) and before the next one's was computed from that sample or while
+    the device waited on it: both its times are ``start + k · period`` (before the first sample, the start).
+    So a 5.5 s experiment spans 5.5 s of the log however long the machine took, and a 1 kHz topic shows
+    1 kHz. Stamps stay wall-clock in the messages (latencies); this is only where the log puts them.
+
+    A recorder reads its publishers' queues in turn, so a message may come long before the sample it
+    followed (the device's queue behind the others'): a message stamped after the newest sample seen is
+    held back until a later sample comes (the device's samples come in order), at most ``hold`` of them
+    (then placed as they are: a graph whose device stopped or that has none)."""
+
+    clock = "simulated"
+    counts_samples = True
+    keep = 1 << 16  # sample stamps kept for placing a late message (65 s at 1 kHz); the earlier ones counted
+    hold = 200_000
+
+    def __init__(self, epoch_offset_ns: int, start_epoch_ns: int, period_s: float):
+        super().__init__(epoch_offset_ns, start_epoch_ns)
+        self.period_ns = round(period_s * 1e9)
+        self.stamps: list[int] = []
+        self.dropped = 0  # samples before the first kept stamp
+        self.held: list = []
+
+    def sample(self, stamp_ns: int) -> None:
+        stamps = self.stamps
+        if not stamps or stamp_ns > stamps[-1]:
+            stamps.append(stamp_ns)
+        elif stamp_ns != stamps[-1]:
+            i = bisect.bisect_left(stamps, stamp_ns)
+            if i == len(stamps) or stamps[i] != stamp_ns:
+                stamps.insert(i, stamp_ns)
+        if len(stamps) > 2 * self.keep:
+            self.dropped += len(stamps) - self.keep
+            del stamps[:len(stamps) - self.keep]
+
+    def _time(self, stamp_ns: int) -> int:
+        k = self.dropped + bisect.bisect_right(self.stamps, stamp_ns) - 1
+        return self.start_epoch_ns + max(k, 0) * self.period_ns
+
+    def place(self, items: list, receipt_ns: int) -> list:
+        held = self.held
+        held.extend(items)
+        if not self.stamps:
+            return self.finish() if len(held) > self.hold else []
+        newest = self.stamps[-1]
+        if len(held) > self.hold:
+            newest = max(item[0] for item in held)
+        out, keep = [], []
+        time_of = self._time
+        for item in held:
+            if item[0] <= newest:
+                t = time_of(item[0])
+                out.append((t, t, item))
+            else:
+                keep.append(item)
+        self.held = keep
+        return out
+
+    def finish(self) -> list:
+        out = [(t, t, item) for item in self.held for t in (self._time(item[0]),)]
+        self.held = []
+        return out
 
 
 class Deadline:

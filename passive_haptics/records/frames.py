@@ -83,7 +83,7 @@ def clock_of(reader) -> Clock:
         last = log_ns
     meta = reader.metadata.get("clock", {})
     try:
-        if meta.get("log_time_clock") == "epoch":  # the logger moved its monotonic readings onto the epoch already
+        if meta.get("log_time_clock") in ("epoch", "simulated"):  # the logger put its log times on the epoch already
             return Clock(0, first or 0, "clock metadata", int(meta["epoch_offset_ns"]))
         offset_ns = int(meta["wall_time_ns"]) - int(meta["monotonic_ns"])
         return Clock(offset_ns, first or 0, "clock metadata", offset_ns)

@@ -9,9 +9,11 @@ Layout of a log (see ``docs/records.md``):
   the type's fields with kinds, shapes and units (``json_schema``);
 - schemas and channels at the top level before the first chunk that uses
   them, and again in the summary;
-- per message: ``log_time`` = receipt time on the epoch clock (the logger's
-  ``time.monotonic_ns()`` + ``epoch_offset_ns`` of the ``clock`` metadata),
-  ``publish_time`` = the header's ``stamp_ns``, ``sequence`` = the header's ``seq``;
+- per message, both times on the epoch clock: realtime ``log_time`` = receipt
+  (the logger's ``time.monotonic_ns()`` + ``epoch_offset_ns`` of the ``clock``
+  metadata) and ``publish_time`` = the header's ``stamp_ns`` + the same offset;
+  lockstep both = ``run_start_ns`` + the experiment's time (``log_time_clock``
+  ``simulated``); ``sequence`` = the header's ``seq``;
 - attachments (``graph.json``, ``config/*.toml``) and metadata (``clock``,
   ``run``, ``log_drops`` drop records, ``log_counts``);
 - zstd chunks, closed on every :meth:`LogWriter.flush`: what was flushed is a
@@ -268,28 +270,44 @@ class LogWriter:
         self._do(self._record, channel)
         return cid
 
-    def add_clock_metadata(self, receipt: str) -> None:
-        """The ``clock`` metadata record: log times on the epoch clock (``receipt``: whose
-        ``time.monotonic_ns()`` at receipt, moved by ``epoch_offset_ns``), publish times the messages' stamps;
-        :meth:`LogReader.epoch_offset_ns` reads it back to compare log times with stamps."""
-        self.add_metadata("clock", {
-            "log_time": f"time.monotonic_ns() of {receipt} at receipt + epoch_offset_ns: the epoch clock",
-            "log_time_clock": "epoch",
-            "publish_time": "stamp_ns of the message (time.monotonic_ns() of the publishing host)",
+    def add_clock_metadata(self, receipt: str, timeline=None, sample_topic: str = "") -> None:
+        """The ``clock`` metadata record: which clock the log times and publish times are on
+        (``log_time_clock``): ``epoch`` (``receipt``: whose ``time.monotonic_ns()`` at receipt, moved by
+        ``epoch_offset_ns``; publish times the stamps moved by the same offset) or, with a lockstep
+        ``timeline`` (``graph.clock.SampleTimeline``), ``simulated`` (both times ``run_start_ns`` + the
+        experiment's time, counted in samples of ``sample_topic``); :meth:`LogReader.epoch_offset_ns` reads
+        it back to compare log times with stamps."""
+        simulated = timeline is not None and timeline.clock == "simulated"
+        values = {
+            "log_time": (f"run_start_ns + the experiment's time ({sample_topic} samples x period_ns) of the message: "
+                         "the epoch clock, simulated" if simulated else
+                         f"time.monotonic_ns() of {receipt} at receipt + epoch_offset_ns: the epoch clock"),
+            "log_time_clock": "simulated" if simulated else "epoch",
+            "publish_time": ("the same as log_time" if simulated else
+                             "stamp_ns of the message + epoch_offset_ns (the epoch clock)"),
+            "publish_time_clock": "simulated" if simulated else "epoch",
+            "stamp_ns": "time.monotonic_ns() of the publishing host (the messages' header stamps, as published)",
             "epoch_offset_ns": self.clock_offset_ns,
             "monotonic_ns": time.monotonic_ns(), "wall_time_ns": time.time_ns(), "host": socket.gethostname(),
-        })
+        }
+        if simulated:
+            values.update({"run_start_ns": timeline.start_epoch_ns, "period_ns": timeline.period_ns,
+                           "sample_topic": sample_topic})
+        self.add_metadata("clock", values)
 
     # -- messages -----------------------------------------------------------------
     def now_ns(self) -> int:
         """The log time of a message received now (epoch clock)."""
         return time.monotonic_ns() + self.clock_offset_ns
 
-    def write(self, topic: str, msg: dict, log_time_ns: int | None = None) -> None:
-        """One validated message (a map with its header), received at ``log_time_ns`` (default: now)."""
+    def write(self, topic: str, msg: dict, log_time_ns: int | None = None, publish_time_ns: int | None = None) -> None:
+        """One validated message (a map with its header), received at ``log_time_ns`` (default: now), published
+        at ``publish_time_ns`` (default: its ``stamp_ns`` as it is; a recorder that wrote :meth:`add_clock_metadata`
+        gives the stamp + ``clock_offset_ns``)."""
         known = self._channels.get(topic)
         cid = known[0] if known is not None and known[1] == msg["type"] else self.add_channel(topic, lookup(msg["type"]))
-        self.write_raw(cid, self._encode(msg), msg["stamp_ns"], msg["seq"], log_time_ns)
+        self.write_raw(cid, self._encode(msg), msg["stamp_ns"] if publish_time_ns is None else publish_time_ns,
+                       msg["seq"], log_time_ns)
 
     def write_raw(self, channel_id: int, payload: bytes, publish_time_ns: int, seq: int, log_time_ns: int | None = None) -> None:
         """A payload as it is, on a channel from :meth:`add_channel` (the logger's frames, replay, repair)."""
@@ -824,9 +842,15 @@ class LogReader:
     def messages(self, topics: Iterable[str] | None = None, start_ns: int | None = None,
                  end_ns: int | None = None) -> Iterator[LogMessage]:
         """(topic, log_time_ns, msg) in log-time order; ``topics`` limits the topics, the window is [start_ns, end_ns)."""
+        for topic, log_ns, _pub, msg in self.timed_messages(topics, start_ns, end_ns):
+            yield LogMessage(topic, log_ns, msg)
+
+    def timed_messages(self, topics: Iterable[str] | None = None, start_ns: int | None = None,
+                       end_ns: int | None = None) -> Iterator[tuple[str, int, int, dict]]:
+        """(topic, log_time_ns, publish_time_ns, msg): :meth:`messages` with the records' publish times."""
         wanted = set(topics) if topics is not None else None
         decoders: dict[int, Any] = {}
-        for log_ns, cid, _seq, _pub, payload in self.raw_messages():
+        for log_ns, cid, _seq, pub_ns, payload in self.raw_messages():
             if (start_ns is not None and log_ns < start_ns) or (end_ns is not None and log_ns >= end_ns):
                 continue
             ch = self.channels.get(cid)
@@ -843,7 +867,7 @@ class LogReader:
             except MessageError as exc:
                 self._bad_record(str(exc), ch.topic)
                 continue
-            yield LogMessage(ch.topic, log_ns, msg)
+            yield ch.topic, log_ns, pub_ns, msg
 
     def _decoder(self, ch: ChannelInfo):
         if ch.encoding == "msgpack":
