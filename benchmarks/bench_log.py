@@ -25,6 +25,10 @@ message per topic per tick (the virtual-wall loop's 5 topics at 1 kHz), for
 replayed messages' stamps (their moments of publication); beside it the raw
 floor, the same log's frames sent as they are from a pyzmq XPUB to the raw
 recorder (``--replay-repeat`` runs of each).
+
+Data frames (``--frames LOG``, nothing else runs): ``records.frames.to_dataframes`` of every topic of LOG
+against the path it replaced (rows of flattened dicts, ``DataFrame.from_records`` per topic, one scan of
+the log per topic), in one run, ``--repeat`` times each, interleaved; the median.
 """
 
 from __future__ import annotations
@@ -296,6 +300,40 @@ def median_run(runs: list[dict], key: str) -> dict:
     return out
 
 
+def frames_old_path(path: str) -> dict:
+    """to_dataframes as it was before the column path: a scan and a list of row dicts per topic."""
+    import pandas as pd
+
+    from passive_haptics.records.frames import clock_of, rows
+
+    reader = LogReader(path)
+    clock = clock_of(reader)
+    out = {}
+    for topic in sorted(reader.topics()):
+        order, table = rows(reader, topic, clock)
+        frame = pd.DataFrame.from_records(table, columns=order)
+        frame["wall_time"] = pd.to_datetime(frame["wall_time"].astype("int64"), unit="ns", utc=True)
+        out[topic] = frame
+    return out
+
+
+def frames_speed(path: str, repeat: int) -> dict:
+    import pandas  # noqa: F401 (imported before timing either path)
+
+    from passive_haptics.records.frames import to_dataframes
+
+    times: dict[str, list] = {"old": [], "new": []}
+    for _ in range(repeat):
+        for kind, fn in (("old", frames_old_path), ("new", to_dataframes)):
+            t = time.perf_counter()
+            frames = fn(path)
+            times[kind].append(time.perf_counter() - t)
+    n = sum(len(f) for f in frames.values())
+    med = {k: sorted(v)[len(v) // 2] for k, v in times.items()}
+    return {"log": path, "messages": n, "topics": len(frames), "old_s": med["old"], "new_s": med["new"],
+            "speedup": med["old"] / med["new"], "all_s": times}
+
+
 def main() -> None:
     if len(sys.argv) > 1 and sys.argv[1] in ("publish", "raw"):
         role, endpoint, topics, n = sys.argv[1], sys.argv[2], sys.argv[3].split(","), int(sys.argv[4])
@@ -314,7 +352,17 @@ def main() -> None:
     ap.add_argument("--no-replay", action="store_true")
     ap.add_argument("--replay-repeat", type=int, default=1, help="runs of the replay and its raw baseline")
     ap.add_argument("--json", action="store_true")
+    ap.add_argument("--frames", metavar="LOG", help="only the data frames of LOG: the column path against the old one")
     args = ap.parse_args()
+    if args.frames:
+        r = frames_speed(args.frames, args.repeat)
+        if args.json:
+            print(json.dumps(r, indent=1))
+        else:
+            print(f"to_dataframes of {r['log']}: {r['messages']} messages on {r['topics']} topics "
+                  f"(median of {args.repeat})\n  old path (rows per topic)  {r['old_s']:.3f} s\n"
+                  f"  columns (LogReader.columns) {r['new_s']:.3f} s\n  speed-up {r['speedup']:.1f}x")
+        return
     topics = topics_for(args.topics)
     kinds = args.kinds.split(",")
     results = {"burst": [], "paced": [], "replay": None}

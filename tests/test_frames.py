@@ -42,18 +42,22 @@ def make_log(path, clock=True, n=20):
 def test_to_dataframe_has_time_header_and_flattened_fields(tmp_path):
     path = make_log(str(tmp_path / "a.mcap"))
     df = to_dataframe(path, "joint_state")
-    assert list(df.columns) == ["t_s", "wall_time", "log_time_ns", "stamp_ns", "seq", "source_stamp_ns", "q_rad.0", "q_rad.1",
+    assert list(df.columns) == ["t_s", "receipt_time", "log_time_ns", "stamp_ns", "seq", "source_stamp_ns", "q_rad.0", "q_rad.1",
                                 "qdot_rad_s.0", "qdot_rad_s.1", "tau_h_N_m.0", "tau_h_N_m.1", "valid.0", "valid.1", "cvt_ratio"]
+    # the index is when the sample was taken (its stamp on the epoch clock), the receipt a column
+    assert df.index.name == "time" and str(df.index.tz) == "UTC" and str(df["receipt_time"].dt.tz) == "UTC"
+    assert df.index[0] == pd.Timestamp(WALL_NS + (FIRST_NS - 10 - MONO_NS), unit="ns", tz="UTC")
+    assert df["receipt_time"].iloc[0] == pd.Timestamp(WALL_NS + (FIRST_NS - MONO_NS), unit="ns", tz="UTC")
     assert len(df) == 20 and df["t_s"].iloc[0] == 0.0 and df["t_s"].iloc[5] == pytest.approx(0.005)
-    assert str(df["wall_time"].dt.tz) == "UTC"
-    expected = pd.Timestamp(WALL_NS + (FIRST_NS - MONO_NS), unit="ns", tz="UTC")
-    assert df["wall_time"].iloc[0] == expected
     assert df["q_rad.0"].tolist() == pytest.approx([0.1 * i for i in range(20)])
-    assert df["valid.1"].tolist() == [1 - i % 2 for i in range(20)]
+    assert df["valid.1"].tolist() == [i % 2 == 0 for i in range(20)]
+    assert df.attrs["units"]["q_rad.0"] == "rad" and df.attrs["units"]["qdot_rad_s.1"] == "rad/s"
+    assert df.attrs["units"]["t_s"] == "s" and df.attrs["type"] == "JointState" and df.attrs["topic"] == "joint_state"
     cmd = to_dataframe(LogReader(path), "brake_command")
-    assert cmd["t_s"].iloc[0] == pytest.approx(0.0005)  # one origin for every topic: the log's first message
+    # one origin for every topic, the log's first message; t_s from the stamp (15 ns after the state's), not the receipt
+    assert cmd["t_s"].iloc[0] == pytest.approx(15e-9) and cmd["log_time_ns"].iloc[0] == FIRST_NS + 500_000
     empty = to_dataframe(path, "brake_status")
-    assert len(empty) == 0 and list(empty.columns)[:6] == ["t_s", "wall_time", "log_time_ns", "stamp_ns", "seq", "source_stamp_ns"]
+    assert len(empty) == 0 and list(empty.columns)[:6] == ["t_s", "receipt_time", "log_time_ns", "stamp_ns", "seq", "source_stamp_ns"]
     with pytest.raises(KeyError):
         to_dataframe(path, "no_such_topic")
 
@@ -62,7 +66,25 @@ def test_to_dataframes_gives_every_topic(tmp_path):
     frames = to_dataframes(make_log(str(tmp_path / "a.mcap")))
     assert sorted(frames) == ["brake_command", "brake_status", "joint_state", "node_status"]
     assert frames["node_status"]["counters.received"].tolist() == [5]
-    assert frames["node_status"]["t_s"].tolist() == [pytest.approx(0.03)]
+    assert frames["node_status"]["log_time_ns"].tolist() == [FIRST_NS + 30_000_000]
+
+
+def test_a_lockstep_logs_frames_are_indexed_by_the_experiments_time(tmp_path):
+    """publish_time_clock simulated: the index is run start + the experiment's time, whatever the stamps."""
+    path = str(tmp_path / "ls.mcap")
+    start = 1_800_000_000 * 10**9
+    with LogWriter(path) as w:
+        w.add_metadata("clock", {"log_time_clock": "simulated", "publish_time_clock": "simulated",
+                                 "run_start_ns": str(start), "period_ns": "1000000", "epoch_offset_ns": "5"})
+        for k in range(10):
+            msg = JointState.make(q_rad=[0.1, 0.2], qdot_rad_s=[0.0, 1.0], tau_h_N_m=[0.5, -0.5], valid=[True, True])
+            t = start + 10**6 * k
+            w.write("joint_state", msg | {"seq": k, "stamp_ns": 10**9 + 300_000 * k, "source_stamp_ns": 1}, log_time_ns=t,
+                    publish_time_ns=t)
+    df = to_dataframes(path)["joint_state"]
+    assert df["t_s"].tolist() == pytest.approx([0.001 * k for k in range(10)])
+    assert df.index[3] == pd.Timestamp(start + 3_000_000, unit="ns", tz="UTC")
+    assert "simulated" in df.attrs["time"]
 
 
 def test_epoch_log_times_are_wall_times_already(tmp_path):
@@ -109,7 +131,7 @@ def test_csv_export_time_columns_and_sidecar(tmp_path, capsys):
     assert float(rows[1]["t_s"]) == pytest.approx(0.0015)
     assert rows[0]["wall_time"] == iso_time(WALL_NS + FIRST_NS + 500_000 - MONO_NS)
     df = to_dataframe(path, "brake_command")
-    assert pd.to_datetime(pd.Series([r["wall_time"] for r in rows])).tolist() == df["wall_time"].tolist()
+    assert pd.to_datetime(pd.Series([r["wall_time"] for r in rows])).tolist() == df["receipt_time"].tolist()
     with open(os.path.join(out, "meta.json")) as fh:
         meta = json.load(fh)
     assert meta["clock"]["offset_ns"] == WALL_NS - MONO_NS and meta["clock"]["source"] == "clock metadata"

@@ -81,6 +81,11 @@ def clock_of(reader) -> Clock:
     for log_ns, *_ in reader.raw_messages():
         first = log_ns if first is None else first
         last = log_ns
+    return _clock(reader, first, last)
+
+
+def _clock(reader, first: int | None, last: int | None) -> Clock:
+    """The clock mapping of a scanned log whose first and last log times are these."""
     meta = reader.metadata.get("clock", {})
     try:
         if meta.get("log_time_clock") in ("epoch", "simulated"):  # the logger put its log times on the epoch already
@@ -128,27 +133,74 @@ def column_order(reader, topic: str, names: dict[str, dict]) -> list[str]:
 
 
 def to_dataframe(reader, topic: str, start_ns=None, end_ns=None, clock: Clock | None = None):
-    """One topic of a log as a pandas DataFrame: ``t_s``, ``wall_time`` (UTC), the header, the fields flattened.
-
-    ``reader``: a :class:`~passive_haptics.records.mcaplog.LogReader` or a path. Booleans are 0/1 as
-    in the CSV export; a topic with no messages gives an empty frame with the time and header columns.
-    """
-    pd = _pandas()
+    """One topic of a log as a pandas DataFrame (:func:`to_dataframes`)."""
     reader = _reader(reader)
     if topic not in reader.topics():
         raise KeyError(topic)
-    order, table = rows(reader, topic, clock, start_ns, end_ns)
-    frame = pd.DataFrame.from_records(table, columns=order)
-    frame["wall_time"] = pd.to_datetime(frame["wall_time"].astype("int64"), unit="ns", utc=True)
-    return frame
+    return to_dataframes(reader, [topic], start_ns, end_ns)[topic]
+
+
+def time_axis(reader, cols: dict, clock: Clock):
+    """The sample times of a topic's columns on the log's time axis (epoch ns, numpy int64): the MCAP
+    publish times of a log that has them on the epoch (the stamps, or a lockstep log's experiment time:
+    ``publish_time_clock`` in the clock metadata), else the stamps moved onto the epoch by the clock."""
+    if reader.metadata.get("clock", {}).get("publish_time_clock") in ("epoch", "simulated"):
+        return cols["publish_time_ns"]
+    return cols["stamp_ns"] + clock.stamp_offset_ns
 
 
 def to_dataframes(reader, topics=None, start_ns=None, end_ns=None) -> dict:
-    """Every topic (or ``topics``) of a log as {topic: DataFrame}, all on the same ``t_s`` origin."""
+    """Every topic (or ``topics``) of a log as {topic: DataFrame}, from one scan of the log's columns
+    (:meth:`LogReader.columns`).
+
+    Index ``time`` (UTC): when the sample was taken, on the log's time axis (:func:`time_axis`: the
+    stamp on the epoch clock, or a lockstep run's simulated time). Columns: ``t_s`` (seconds of that axis
+    from the log's first message, one origin for every topic), ``receipt_time`` (UTC, the logger's
+    receipt), ``log_time_ns``, the header, the fields flattened (``q_rad.0``; booleans stay booleans, maps
+    by key). ``df.attrs``: ``topic``, ``type``, ``units`` (column -> unit, as the CSV sidecar's), ``time``
+    (what the index is). ``reader``: a :class:`~passive_haptics.records.mcaplog.LogReader` or a path.
+    """
+    pd = _pandas()
+    import numpy as np
+
     reader = _reader(reader)
-    clock = clock_of(reader)
-    wanted = topics if topics is not None else sorted(reader.topics())
-    return {t: to_dataframe(reader, t, start_ns, end_ns, clock) for t in wanted}
+    columns = reader.columns(topics, start_ns, end_ns)
+    first_log, first_pub, last_log = reader.first_times
+    clock = _clock(reader, first_log, last_log)
+    origin = {"publish_time_ns": np.array([first_pub or 0], dtype=np.int64),
+              "stamp_ns": np.array([first_pub or 0], dtype=np.int64)}
+    t0 = int(time_axis(reader, origin, clock)[0])
+    types = {c.topic: c.schema_name for c in reader.channels.values()}
+    meta = reader.metadata.get("clock", {})
+    what = ("simulated time of a lockstep run (run start + the experiment's time)" if meta.get("publish_time_clock") == "simulated"
+            else "the sample's stamp on the epoch clock")
+    out = {}
+    for topic, cols in columns.items():
+        t_ns = time_axis(reader, cols, clock)
+        data = {"t_s": (t_ns - t0) / 1e9,
+                "receipt_time": pd.to_datetime(cols["log_time_ns"] + clock.offset_ns, unit="ns", utc=True),
+                "log_time_ns": cols["log_time_ns"]}
+        for name, values in cols.items():
+            if name in ("log_time_ns", "publish_time_ns"):
+                continue
+            if isinstance(values, np.ndarray):
+                if values.ndim == 1:
+                    data[name] = values
+                else:  # per joint, a vector, pairs: one column per element, named as flatten names them
+                    for idx in np.ndindex(values.shape[1:]):
+                        data[".".join((name, *map(str, idx)))] = values[(slice(None), *idx)]
+            else:
+                flat = pd.DataFrame.from_records([flatten({name: v}) for v in values]) if values else None
+                if flat is not None:
+                    for c in flat.columns:
+                        data[c] = flat[c].to_numpy()
+        frame = pd.DataFrame(data, index=pd.DatetimeIndex(pd.to_datetime(t_ns, unit="ns", utc=True), name="time"))
+        type_name = types.get(topic, "")
+        frame.attrs.update({"topic": topic, "type": type_name, "time": what,
+                            "units": {c: column_unit(type_name, c) for c in frame.columns}})
+        frame.attrs["units"]["receipt_time"] = "UTC"
+        out[topic] = frame
+    return out
 
 
 def _reader(source):

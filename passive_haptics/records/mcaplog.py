@@ -35,6 +35,7 @@ from __future__ import annotations
 import heapq
 import io
 import json
+import operator
 import os
 import queue
 import socket
@@ -908,29 +909,76 @@ class LogReader:
         return out
 
     def arrays(self, topic: str, start_ns: int | None = None, end_ns: int | None = None) -> dict[str, Any]:
-        """One topic as columns: ``log_time_ns``, the header and every field, in log-time order.
+        """One topic as columns (:meth:`columns`)."""
+        return self.columns([topic], start_ns, end_ns)[topic]
+
+    def columns(self, topics: Iterable[str] | None = None, start_ns: int | None = None,
+                end_ns: int | None = None) -> dict[str, dict[str, Any]]:
+        """Topics (default: every topic of the log) as columns, in one scan: per topic ``log_time_ns``,
+        ``publish_time_ns``, the header and every field, in log-time order.
 
         Numbers and booleans become numpy arrays (shape (n,) or (n, k) for
         per-joint and vector fields); strings, maps and ragged arrays stay lists.
+        After it, ``first_times`` = (log time, publish time) of the log's first message and its last log
+        time (every topic).
         """
         import numpy as np
 
-        rows = [(t, m) for _, t, m in self.messages([topic], start_ns, end_ns)]
-        ch = next((c for c in self.channels.values() if c.topic == topic), None)
-        names = [f.name for f in HEADER if f.name not in ("type", "version")]
-        kinds = {f.name: f.kind for f in HEADER}
-        if ch is not None and ch.mtype is not None:
-            names += [f.name for f in ch.mtype.fields]
-            kinds.update({f.name: f.kind for f in ch.mtype.fields})
-        out: dict[str, Any] = {"log_time_ns": np.array([t for t, _ in rows], dtype=np.int64)}
+        wanted = set(topics) if topics is not None else None
+        got: dict[int, list] = {}
+        decoders: dict[int, Any] = {}
+        first_log = first_pub = last_log = None
+        for log_ns, cid, _seq, pub_ns, payload in self.raw_messages():
+            last_log = log_ns
+            if first_log is None:
+                first_log, first_pub = log_ns, pub_ns
+            if (start_ns is not None and log_ns < start_ns) or (end_ns is not None and log_ns >= end_ns):
+                continue
+            decode = decoders.get(cid)
+            if decode is None:
+                ch = self.channels.get(cid)
+                if ch is None:
+                    self._bad_record(f"message on unknown channel {cid}")
+                    continue
+                if wanted is not None and ch.topic not in wanted:
+                    decoders[cid] = False
+                    continue
+                decode = decoders[cid] = self._decoder(ch)
+                got[cid] = []
+            elif decode is False:
+                continue
+            try:
+                got[cid].append((log_ns, pub_ns, decode(payload)))
+            except MessageError as exc:
+                self._bad_record(str(exc), self.channels[cid].topic)
+        self.first_times = (first_log, first_pub, last_log)
+        by_topic = {c.topic: c for c in self.channels.values()}
+        out: dict[str, dict[str, Any]] = {}
         dtypes = {"float": np.float64, "int": np.int64, "bool": np.bool_}
-        for name in names:
-            values = [m[name] for _, m in rows]
-            base = kinds[name].split("[")[0]
-            if base in dtypes and not kinds[name].startswith("map") and len({len(v) if type(v) is list else -1 for v in values}) <= 1:
-                out[name] = np.array(values, dtype=dtypes[base]) if values else np.zeros(0, dtype=dtypes[base])
-            else:
-                out[name] = values
+        for topic in (sorted(by_topic) if topics is None else topics):
+            ch = by_topic.get(topic)
+            rows = got.get(ch.id, []) if ch is not None else []
+            names = [f.name for f in HEADER if f.name not in ("type", "version")]
+            kinds = {f.name: f.kind for f in HEADER}
+            if ch is not None and ch.mtype is not None:
+                names += [f.name for f in ch.mtype.fields]
+                kinds.update({f.name: f.kind for f in ch.mtype.fields})
+            cols: dict[str, Any] = {"log_time_ns": np.array([r[0] for r in rows], dtype=np.int64),
+                                    "publish_time_ns": np.array([r[1] for r in rows], dtype=np.int64)}
+            try:  # one pass over the messages for every field (validated messages carry them all)
+                fields = list(zip(*map(operator.itemgetter(*names), [r[2] for r in rows]))) if rows else [()] * len(names)
+            except KeyError:
+                fields = [[r[2].get(name) for r in rows] for name in names]
+            for name, values in zip(names, fields):
+                kind = kinds[name]
+                base = kind.split("[")[0]
+                cols[name] = list(values)
+                if base in dtypes and not kind.startswith("map"):
+                    try:  # ragged per-message arrays (a string field's, a None) stay lists
+                        cols[name] = np.array(values, dtype=dtypes[base]) if values else np.zeros(0, dtype=dtypes[base])
+                    except (ValueError, TypeError):
+                        pass
+            out[topic] = cols
         return out
 
     def topics(self) -> dict[str, str]:
