@@ -55,10 +55,12 @@ mutate: $(TSTAMP)
 # the lowest version of every dependency pyproject.toml allows (tools/min_constraints.py), installed into
 # .venv-min, then the tests that need no processes: a lower bound below an API the code uses fails here
 MIN := .venv-min
+# the compiled dependencies: from wheels only, so that a lower bound without one fails here at once (no compiler)
+MIN_BINARY := pyzmq,msgpack,numpy,zstandard,lz4,matplotlib,pandas,orjson,websockets,foxglove-sdk
 check-min:
 	$(PYTHON) -m venv $(MIN)
 	$(PYTHON) tools/min_constraints.py > $(MIN)/constraints.txt
-	$(MIN)/bin/python -m pip install --quiet -c $(MIN)/constraints.txt -e '.[test]'
+	$(MIN)/bin/python -m pip install --quiet --only-binary=$(MIN_BINARY) -c $(MIN)/constraints.txt -e '.[test]'
 	cat $(MIN)/constraints.txt
 	$(MIN)/bin/python -m pytest -q -m "not process" -p no:cacheprovider
 

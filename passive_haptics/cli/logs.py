@@ -249,7 +249,17 @@ def cmd_export(args) -> int:
     out = args.out
     if os.path.abspath(out) == os.path.abspath(args.log):
         raise CliError(f"--out {out}: is the log itself")
-    if args.format == "csv":
+    if args.format == "rosbag2":
+        from passive_haptics.records.rosbag2 import export_rosbag2
+
+        if os.path.exists(out):
+            raise CliError(f"--out {out}: exists (a ROS 2 bag is a new directory)")
+        try:
+            result = {"format": "rosbag2", "out": out, **export_rosbag2(reader, out, topics, start_ns, end_ns)}
+        except ImportError as exc:
+            raise CliError(f"--format rosbag2: {exc}") from None
+        messages = result["messages"]
+    elif args.format == "csv":
         if os.path.exists(out) and not os.path.isdir(out):
             raise CliError(f"--out {out}: exists and is not a directory (CSV export writes one file per topic)")
         result = {"format": "csv", "out": out, "topics": export_csv(reader, out, topics, start_ns, end_ns)}
@@ -300,15 +310,19 @@ def register_log(subparsers) -> None:
     add_json(p, "the summary as JSON")
     p.set_defaults(func=cmd_info)
 
-    p = sub.add_parser("export", help="write CSV files (one per topic) or a JSON-encoded MCAP (Foxglove)",
-                       description="csv: one file per topic in the --out directory; columns log_time_ns, stamp_ns, "
-                                   "seq, source_stamp_ns, then the fields flattened (q_rad.0, q_rad.1, ...; "
-                                   "booleans as 0/1). json-mcap: the same log with message encoding json and "
+    p = sub.add_parser("export", help="write CSV files (one per topic), a JSON-encoded MCAP (Foxglove) or a ROS 2 bag",
+                       description="csv: one file per topic in the --out directory and meta.json (units, legends, the "
+                                   "clock); columns t_s (s from the first message, log time), wall_time (ISO 8601 UTC), "
+                                   "log_time_ns, stamp_ns, seq, source_stamp_ns, then the fields flattened (q_rad.0, "
+                                   "q_rad.1, ...; booleans as 0/1). rosbag2: a ROS 2 bag directory (MCAP storage, CDR, "
+                                   "sensor_msgs/JointState, geometry_msgs/WrenchStamped, tf2_msgs/TFMessage, "
+                                   "rcl_interfaces/Log; the ros2 extra). json-mcap: the same log with message encoding json and "
                                    "jsonschema schemas, which Foxglove opens. foxglove: json-mcap with wall-clock log times and "
                                    "the live view's scene, transforms, joint states and log lines (docs/visualization.md).")
     p.add_argument("log", metavar="LOG", help="MCAP file")
-    p.add_argument("--format", required=True, choices=("csv", "json-mcap", "foxglove"), help="output format")
-    p.add_argument("--out", required=True, metavar="PATH", help="a directory (csv) or a file (json-mcap)")
+    p.add_argument("--format", required=True, choices=("csv", "json-mcap", "foxglove", "rosbag2"), help="output format (rosbag2: a ROS 2 bag directory, "
+                   "MCAP storage, standard message types; needs the ros2 extra)")
+    p.add_argument("--out", required=True, metavar="PATH", help="a directory (csv, rosbag2) or a file (json-mcap, foxglove)")
     _window_args(p)
     add_json(p, "what was written, as JSON")
     p.set_defaults(func=cmd_export)

@@ -508,7 +508,7 @@ def export_foxglove(reader, out_path: str, topics=None, start_ns=None, end_ns=No
     """
     from mcap.writer import CompressionType, Writer
 
-    from passive_haptics.records.frames import clock_of
+    from passive_haptics.records.frames import clock_of, publish_on_axis
     from passive_haptics.records.mcaplog import LIBRARY, SCHEMA_ENCODING, _json_bytes
 
     if not rate_hz > 0:
@@ -546,7 +546,8 @@ def export_foxglove(reader, out_path: str, topics=None, start_ns=None, end_ns=No
             counts[topic] += 1
 
         next_frame_ns = None
-        for topic, log_ns, msg in reader.messages(None, start_ns, end_ns):
+        on_axis = publish_on_axis(reader)
+        for topic, log_ns, pub_ns, msg in reader.timed_messages(None, start_ns, end_ns):
             if next_frame_ns is None:
                 next_frame_ns = log_ns
             while log_ns > next_frame_ns:  # the frames due before this message, from what came before it
@@ -559,8 +560,8 @@ def export_foxglove(reader, out_path: str, topics=None, start_ns=None, end_ns=No
                 put(LOG_TOPIC, line, wall_ns)
             if topic in graph_channels:
                 cid, pairs = graph_channels[topic]
-                w.add_message(cid, wall_ns, _json_bytes(viewer_message(msg, pairs)), clock.stamp_wall_ns(msg["stamp_ns"]),
-                              msg["seq"] & 0xFFFFFFFF)
+                w.add_message(cid, wall_ns, _json_bytes(viewer_message(msg, pairs)),
+                              pub_ns if on_axis else clock.stamp_wall_ns(msg["stamp_ns"]), msg["seq"] & 0xFFFFFFFF)
                 n += 1
             if progress is not None:
                 progress()

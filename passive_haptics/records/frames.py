@@ -140,11 +140,17 @@ def to_dataframe(reader, topic: str, start_ns=None, end_ns=None, clock: Clock | 
     return to_dataframes(reader, [topic], start_ns, end_ns)[topic]
 
 
+def publish_on_axis(reader) -> bool:
+    """True when the log's MCAP publish times are its time axis already (the clock metadata's
+    ``publish_time_clock``: the stamps on the epoch, or a lockstep run's simulated time)."""
+    return reader.metadata.get("clock", {}).get("publish_time_clock") in ("epoch", "simulated")
+
+
 def time_axis(reader, cols: dict, clock: Clock):
     """The sample times of a topic's columns on the log's time axis (epoch ns, numpy int64): the MCAP
     publish times of a log that has them on the epoch (the stamps, or a lockstep log's experiment time:
     ``publish_time_clock`` in the clock metadata), else the stamps moved onto the epoch by the clock."""
-    if reader.metadata.get("clock", {}).get("publish_time_clock") in ("epoch", "simulated"):
+    if publish_on_axis(reader):
         return cols["publish_time_ns"]
     return cols["stamp_ns"] + clock.stamp_offset_ns
 

@@ -1,0 +1,77 @@
+"""`phd log export --format rosbag2`: a ROS 2 bag that rosbags' AnyReader reads back, values equal to the log's."""
+
+import json
+
+import numpy as np
+import pytest
+
+pytest.importorskip("rosbags")
+from rosbags.highlevel import AnyReader  # noqa: E402
+from rosbags.typesys import Stores, get_typestore  # noqa: E402
+
+from passive_haptics.cli import main as phd_main  # noqa: E402
+from passive_haptics.messages import DeviceTruth, Event, JointState, BrakeCommand  # noqa: E402
+from passive_haptics.records.mcaplog import LogReader, LogWriter  # noqa: E402
+
+START = 1_800_000_000 * 10**9
+
+
+def lockstep_log(path, n=50):
+    """A lockstep log: both MCAP times run start + k ms; the stamps the machine's (0.3 ms apart)."""
+    with LogWriter(path) as w:
+        w.add_metadata("clock", {"log_time_clock": "simulated", "publish_time_clock": "simulated",
+                                 "run_start_ns": str(START), "period_ns": "1000000", "epoch_offset_ns": "0"})
+        for k in range(n):
+            t, stamp = START + 10**6 * k, 10**9 + 300_000 * k
+            head = {"seq": k, "stamp_ns": stamp, "source_stamp_ns": stamp}
+            w.write("joint_state", JointState.make(q_rad=[0.7 + 0.001 * k, 1.5], qdot_rad_s=[0.01 * k, -0.2],
+                                                   tau_h_N_m=[0.5, -0.1 * k], valid=[True, True]) | head,
+                    log_time_ns=t, publish_time_ns=t)
+            w.write("brake_command", BrakeCommand.make(torque_N_m=[0.2 * k, -0.1], mode=[1, 2], displayable=True)
+                    | head | {"stamp_ns": stamp + 10}, log_time_ns=t, publish_time_ns=t)
+            w.write("device_truth", DeviceTruth.make(sim_time_s=0.001 * k, q_rad=[0.7, 1.5], qdot_rad_s=[0.0, 0.0],
+                                                     brake_torque_N_m=[0.0, 0.0], brake_capacity_N_m=[1.0, 1.0],
+                                                     tau_h_N_m=[0.0, 0.0], endpoint_m=[0.0, 0.42],
+                                                     hand_force_N=[0.1 * k, -2.0], hand_target_m=[0.0, 0.5])
+                    | head, log_time_ns=t, publish_time_ns=t)
+        w.write("events", Event.make(name="experiment_start", detail="seed 3") | {"seq": 0, "stamp_ns": 10**9, "source_stamp_ns": 10**9},
+                log_time_ns=START, publish_time_ns=START)
+    return path
+
+
+def test_rosbag2_export_reads_back_through_rosbags_with_the_logs_values(tmp_path, capsys):
+    log = lockstep_log(str(tmp_path / "log.mcap"))
+    bag = str(tmp_path / "bag")
+    assert phd_main(["log", "export", log, "--format", "rosbag2", "--out", bag, "--json"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert result["bag_topics"] == {"/joint_states": 50, "/tf": 50, "/brake_torques": 50, "/hand_force": 50, "/rosout": 1}
+    source = LogReader(log).by_topic()
+    typestore = get_typestore(Stores.ROS2_HUMBLE)
+    got: dict[str, list] = {}
+    with AnyReader([tmp_path / "bag"], default_typestore=typestore) as reader:
+        assert reader.connections and all(c.msgtype for c in reader.connections)
+        for conn, t_ns, raw in reader.messages():
+            got.setdefault(conn.topic, []).append((t_ns, reader.deserialize(raw, conn.msgtype)))
+        assert {c.msgtype for c in reader.connections} == {"sensor_msgs/msg/JointState", "tf2_msgs/msg/TFMessage",
+                                                           "geometry_msgs/msg/WrenchStamped", "rcl_interfaces/msg/Log"}
+    js = got["/joint_states"]
+    for k, ((t_ns, m), src) in enumerate(zip(js, source["joint_state"])):
+        # the experiment's time in the bag and in the header, not the machine's stamps
+        assert t_ns == START + 10**6 * k == m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
+        assert np.array_equal(m.position, src.msg["q_rad"]) and np.array_equal(m.velocity, src.msg["qdot_rad_s"])
+        assert np.array_equal(m.effort, src.msg["tau_h_N_m"]) and list(m.name) == ["joint1", "joint2"]
+    assert [list(m.effort) for _, m in got["/brake_torques"]] == [src.msg["torque_N_m"] for src in source["brake_command"]]
+    assert [(m.wrench.force.x, m.wrench.force.y) for _, m in got["/hand_force"]] == [
+        tuple(src.msg["hand_force_N"]) for src in source["device_truth"]]
+    tf = got["/tf"][0][1].transforms
+    assert [t.child_frame_id for t in tf] == ["link1", "link2", "endpoint"] and tf[0].header.frame_id == "world"
+    assert tf[0].transform.rotation.z == pytest.approx(np.sin(0.7 / 2))  # link1 turned by q1
+    (t_log, line), = got["/rosout"]
+    assert (t_log, line.name, line.msg) == (START, "events", "experiment_start: seed 3")
+
+
+def test_rosbag2_export_refuses_an_existing_output(tmp_path, capsys):
+    log = lockstep_log(str(tmp_path / "log.mcap"), n=2)
+    (tmp_path / "bag").mkdir()
+    assert phd_main(["log", "export", log, "--format", "rosbag2", "--out", str(tmp_path / "bag")]) == 2
+    assert "exists" in capsys.readouterr().err
