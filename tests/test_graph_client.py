@@ -137,3 +137,28 @@ def test_record_from_outside_a_running_graph(tmp_path):
     rows = [(log_ns, pub_ns) for log_ns, _, _, pub_ns, _ in reader.raw_messages()]
     assert all(abs(log_ns - time.time_ns()) < 3600e9 for log_ns, _ in rows)
     assert all(0 <= log_ns - pub_ns < 5e9 for log_ns, pub_ns in rows)  # received after it was published (one clock)
+
+
+def test_subscription_ends_when_its_graphs_launcher_has_ended(graph):
+    """phd topic echo/hz must not wait forever on a stopped graph: the iteration ends, graph_stopped set."""
+    import subprocess
+    import sys
+
+    pub, run_dir = graph
+    launcher = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(600)"])
+    try:
+        manifest = json.loads(open(os.path.join(run_dir, "graph.json")).read())
+        manifest["launcher_pid"] = launcher.pid
+        with GraphClient(manifest).subscribe(["joint_state"], poll_ms=20) as sub:
+            wait_subscribed(pub, "joint_state")
+            pub.publish("joint_state", JointState, joint_state(0.1))
+            got = []
+            for item in sub:
+                got.append(item)
+                if launcher.poll() is None:
+                    launcher.kill()  # the graph stops after its first message
+                    launcher.wait()
+            assert sub.graph_stopped and [m["q_rad"][0] for _, m in got] == [0.1]
+    finally:
+        launcher.kill()
+        launcher.wait()

@@ -421,4 +421,4 @@ def test_phd_log_help(capsys):
         with pytest.raises(SystemExit) as exc:
             phd_main(["log", cmd, "--help"])
         assert exc.value.code == 0
-    assert "--format {csv,json-mcap,foxglove}" in capsys.readouterr().out
+    assert "--format {csv,json-mcap,foxglove,rosbag2}" in capsys.readouterr().out

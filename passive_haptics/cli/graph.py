@@ -196,7 +196,8 @@ def cmd_topic_list(args) -> int:
         print(json.dumps(rows, indent=1))
     else:
         for r in rows:
-            extra = f"  {r['publisher']} -> {', '.join(r['subscribers']) or '(no subscribers)'}" if args.verbose else ""
+            publisher = r["publisher"] or "(outside the graph: [[external]])"
+            extra = f"  {publisher} -> {', '.join(r['subscribers']) or '(no subscribers)'}" if args.verbose else ""
             print(f"{r['topic']}  [{r['type']}]{extra}")
     return 0
 
@@ -227,7 +228,15 @@ def cmd_topic_echo(args) -> int:
         sub.close()
     if not count and refused_error(sub, args.key, manifest):
         raise refused_error(sub, args.key, manifest)
+    if sub.graph_stopped:
+        print(graph_stopped_text(manifest, f"{count} message(s) on {args.topic!r}"), file=sys.stderr)
+        return 0 if count and args.count is None else 1
     return 0 if count or args.count is None else 1
+
+
+def graph_stopped_text(manifest: dict, what: str) -> str:
+    return (f"# graph {manifest.get('name', '')!r} stopped (its launcher, pid {manifest.get('launcher_pid')}, "
+            f"has ended): {what}; nothing more will come")
 
 
 def cmd_topic_hz(args) -> int:
@@ -256,6 +265,8 @@ def cmd_topic_hz(args) -> int:
         sub.close()
     if not stamps and refused_error(sub, args.key, manifest):
         raise refused_error(sub, args.key, manifest)
+    if sub.graph_stopped:
+        print(graph_stopped_text(manifest, f"{len(reports)} rate report(s) on {args.topic!r}"), file=sys.stderr)
     if args.json:
         print(json.dumps(reports[-1] if reports else {"rate_hz": 0.0, "window": 0}))
     return 0 if reports else 1

@@ -135,6 +135,9 @@ def topic_endpoints(manifest: dict, topic: str) -> tuple[str, list[str]]:
     return info["type"], [info["endpoint"]]
 
 
+GRAPH_LOOK_S = 0.5  # how often a quiet subscription looks whether its graph's launcher still runs
+
+
 class Subscription:
     """Messages of some topics of a running graph; iterate for ``(topic, msg)``, or ``None`` every
     ``tick_s`` (when given) so that a caller can report or flush while no message comes."""
@@ -173,6 +176,9 @@ class Subscription:
         self.on_rejected = on_rejected
         self.rejected = 0  # malformed frames, messages failing their schema, topics not asked for
         self._stopped = False
+        # the graph's end ends the iteration: nothing more can come (a manifest without a launcher: not watched)
+        self._manifest = manifest if manifest.get("launcher_pid") else None
+        self.graph_stopped = False
 
     @property
     def refused(self) -> int:
@@ -187,8 +193,14 @@ class Subscription:
         now = time.monotonic
         end = None if self.duration_s is None else now() + self.duration_s
         next_tick = None if self.tick_s is None else now() + self.tick_s
+        next_look = now() + GRAPH_LOOK_S
         while not self._stopped and (end is None or now() < end):
             ready = dict(self._poller.poll(self.poll_ms))
+            if self._manifest is not None and not ready and now() >= next_look:
+                next_look = now() + GRAPH_LOOK_S
+                if not launcher_alive(self._manifest):
+                    self.graph_stopped = True
+                    return
             if self._monitor is not None and self._monitor in ready:
                 self._watch.read(self._monitor, True)
             if self._sub.sock in ready:
