@@ -114,3 +114,38 @@ def test_topic_pub_and_info_refuse_bad_numbers_before_looking_for_a_graph(tmp_pa
     assert "--duration inf" in capsys.readouterr().err
     assert main(["topic", "info", "js", "--runs", str(tmp_path)]) == 2
     assert "no running graph" in capsys.readouterr().err
+
+
+def test_completion_offers_experiments_launch_arguments_and_running_topics(tmp_path, capsys):
+    import json
+
+    assert main(["completion", "--list", "experiments"]) == 0
+    assert "virtual_wall" in capsys.readouterr().out.split()
+    assert main(["completion", "--list", "launch-args", "virtual_wall"]) == 0
+    offered = capsys.readouterr().out.split()
+    assert {"stiffness=", "strategy=", "strategy=projection", "clock=lockstep"} <= set(offered)
+    run = tmp_path / "runs" / "g"
+    run.mkdir(parents=True)
+    (run / "graph.json").write_text(json.dumps({  # a running graph: this process as its launcher
+        "name": "g", "run_dir": str(run), "launcher_pid": os.getpid(), "state": "running", "nodes": [],
+        "topics": {"joint_state": {"type": "JointState", "endpoint": "ipc://x", "publisher": "d", "subscribers": []}}}))
+    assert main(["completion", "--list", "topics", str(run)]) == 0
+    assert capsys.readouterr().out.split() == ["joint_state"]
+    assert main(["completion", "fish"]) == 2
+    assert "shtab" in capsys.readouterr().err
+    if shutil.which("bash") is None:
+        pytest.skip("no bash to run the completion with")
+    assert main(["completion", "bash"]) == 0
+    script = capsys.readouterr().out
+    env = {**os.environ, "PATH": os.path.dirname(sys.executable) + os.pathsep + os.environ.get("PATH", "")}
+
+    def complete(*words):
+        r = subprocess.run(["bash", "-c", f'source /dev/stdin; COMP_WORDS=({" ".join(words)}); COMP_CWORD={len(words) - 1}; '
+                                          f'_shtab_phd; echo "${{COMPREPLY[@]}}"'],
+                           input=script, capture_output=True, text=True, timeout=60, env=env, cwd=str(tmp_path))
+        assert r.returncode == 0, r.stderr
+        return r.stdout.split()
+
+    assert complete("phd", "launch", "virtual_w") == ["virtual_wall"]
+    assert complete("phd", "launch", "virtual_wall", "seed=3", "strat") == ["strategy=", "strategy=nearest_reference",
+                                                                            "strategy=projection"]

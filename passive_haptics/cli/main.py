@@ -90,19 +90,122 @@ def gather_launch_arguments(argv: list[str]) -> list[str]:
 
 
 def cmd_completion(args) -> int:
-    """The shell completion script for ``phd`` (shtab), from the parser itself: every command and option."""
+    """The shell completion script for ``phd`` (shtab), from the parser itself: every command and option, and
+    the dynamic parts (experiment names, a launch file's arguments, a running graph's topics) from
+    ``phd completion --list KIND`` at completion time."""
+    if args.list:
+        print("\n".join(completion_candidates(args.list[0], args.list[1:])))
+        return 0
+    if args.shell is None:
+        raise CliError("SHELL: expected one of " + ", ".join(COMPLETION_SHELLS))
+    if args.shell == "fish":
+        raise CliError("SHELL fish: the completion library (shtab) writes no fish script; bash, zsh and tcsh only")
     import shtab
 
-    sys.stdout.write(shtab.complete(build_parser(), shell=args.shell))
+    parser = build_parser()
+    hook_dynamic_completion(parser)
+    sys.stdout.write(shtab.complete(parser, shell=args.shell))
     return 0
+
+
+COMPLETION_KINDS = ("experiments", "launch-args", "topics")
+
+
+def completion_candidates(kind: str, words: list[str]) -> list[str]:
+    """What ``phd completion --list KIND [WORD]`` prints, one a line; nothing (not an error) when there is none.
+
+    experiments: the packaged experiments' names; launch-args FILE: ``name=`` for each argument of the launch
+    file or experiment FILE, and ``name=choice`` for each declared choice; topics [RUN_DIR]: the topics of
+    the newest running graph under ./runs (or of RUN_DIR's)."""
+    from passive_haptics.cli.experiments import experiments, resolve
+
+    if kind not in COMPLETION_KINDS:
+        raise CliError(f"--list {kind}: expected one of {', '.join(COMPLETION_KINDS)}")
+    try:
+        if kind == "experiments":
+            return list(experiments())
+        if kind == "launch-args":
+            from passive_haptics.graph.launch import declared_args
+
+            if not words:
+                return []
+            out = []
+            for name, a in declared_args(resolve(words[0])).items():
+                out.append(f"{name}=")
+                out += [f"{name}={c}" for c in a["choices"] or ()]
+            return out
+        from passive_haptics.graph.client import load_manifest
+
+        return sorted(load_manifest(words[0] if words else None, "runs")["topics"])
+    except Exception:  # a half-typed file, no running graph: nothing to offer
+        return []
+
+
+_BASH_HOOKS = r"""
+_phd_experiments() { compgen -W "$(phd completion --list experiments 2>/dev/null)" -- "$1"; compgen -f -- "$1"; }
+_phd_launch_args() {
+  local i file=""
+  for ((i = 1; i < ${#COMP_WORDS[@]}; i++)); do
+    if [[ ${COMP_WORDS[i]} == launch ]]; then file=${COMP_WORDS[i + 1]}; break; fi
+  done
+  compgen -W "$(phd completion --list launch-args "$file" 2>/dev/null)" -- "$1"
+}
+_phd_topics() { compgen -W "$(phd completion --list topics 2>/dev/null)" -- "$1"; }
+"""
+_ZSH_HOOKS = r"""
+_phd_experiments() { local -a c; c=(${(f)"$(phd completion --list experiments 2>/dev/null)"}); compadd -a c; _files -g '*.toml' }
+_phd_launch_args() {
+  local i file=""
+  for ((i = 1; i < ${#words}; i++)); do
+    if [[ ${words[i]} == launch ]]; then file=${words[i + 1]}; break; fi
+  done
+  local -a c; c=(${(f)"$(phd completion --list launch-args "$file" 2>/dev/null)"}); compadd -S '' -a c
+}
+_phd_topics() { local -a c; c=(${(f)"$(phd completion --list topics 2>/dev/null)"}); compadd -a c }
+"""
+
+
+def hook_dynamic_completion(parser: argparse.ArgumentParser) -> None:
+    """Mark the arguments completed at completion time (shtab's ``complete``): ``phd launch FILE name=value``
+    and every ``phd topic ... TOPIC``."""
+    preamble = {"bash": _BASH_HOOKS, "zsh": _ZSH_HOOKS}
+
+    def hook(action, fn):
+        action.complete = {"bash": fn, "zsh": fn, "preamble": preamble}
+
+    commands = _subcommands(parser)
+    launch = commands.get("launch")
+    if launch is not None:
+        for action in launch._actions:
+            if action.dest == "file":
+                hook(action, "_phd_experiments")
+            elif action.dest == "arguments":
+                hook(action, "_phd_launch_args")
+    topic = commands.get("topic")
+    for sub in _subcommands(topic).values() if topic is not None else ():
+        for action in sub._actions:
+            if action.dest == "topic" and not action.option_strings:
+                hook(action, "_phd_topics")
+
+
+def _subcommands(parser: argparse.ArgumentParser) -> dict[str, argparse.ArgumentParser]:
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            return dict(action.choices)
+    return {}
 
 
 def register_completion(sub) -> None:
     p = sub.add_parser("completion", help="print the shell completion script (bash, zsh, tcsh)",
                        description="Print a completion script for phd. bash: add "
                                    "'eval \"$(phd completion bash)\"' to ~/.bashrc; zsh: "
-                                   "'phd completion zsh > ~/.zfunc/_phd' with ~/.zfunc on fpath before compinit.")
-    p.add_argument("shell", choices=COMPLETION_SHELLS)
+                                   "'phd completion zsh > ~/.zfunc/_phd' with ~/.zfunc on fpath before compinit. "
+                                   "bash and zsh complete experiment names, a launch file's arguments (name=, and "
+                                   "name=choice where declared) and a running graph's topics as you type, from "
+                                   "'phd completion --list KIND'. fish: shtab writes no fish script.")
+    p.add_argument("shell", nargs="?", choices=(*COMPLETION_SHELLS, "fish"))
+    p.add_argument("--list", nargs="+", metavar="KIND", help="print the candidates of KIND, one a line: experiments, "
+                   "'launch-args FILE', 'topics [RUN_DIR]' (what the scripts call)")
     p.set_defaults(func=cmd_completion)
 
 
