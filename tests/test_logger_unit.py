@@ -238,6 +238,7 @@ def test_a_watchdog_release_after_the_devices_last_state_is_the_runs_end_not_a_r
         return run_summary("run", run)
 
     assert summary(release_at_ns=350)["watchdog_releases"] == {}  # after the last state (300): the end
+    assert summary(release_at_ns=300)["watchdog_releases"] == {}  # at its time: a lockstep log's place for it
     assert summary(release_at_ns=280)["watchdog_releases"] == {"command_timeout": 1}  # while states came
     assert summary(release_at_ns=450)["watchdog_releases"] == {"command_timeout": 1}  # after the counters' heartbeat
 

@@ -198,7 +198,8 @@ def run_summary(run_dir: str, run: dict | None = None) -> dict:
                             default=0)
         prev = None
         for w, t in zip(bs["watchdog"], bs["log_time_ns"].tolist()):
-            if w != "ok" and prev == "ok" and end < t <= counted_until:  # only what the counters include
+            # end <= t: a lockstep log puts what came after the last state at that state's time
+            if w != "ok" and prev == "ok" and end <= t <= counted_until:  # only what the counters include
                 releases[w] -= 1
             prev = w
     out["watchdog_releases"] = {k: v for k, v in releases.items() if v > 0}
