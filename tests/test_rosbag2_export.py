@@ -10,13 +10,14 @@ from rosbags.highlevel import AnyReader  # noqa: E402
 from rosbags.typesys import Stores, get_typestore  # noqa: E402
 
 from passive_haptics.cli import main as phd_main  # noqa: E402
-from passive_haptics.messages import DeviceTruth, Event, JointState, BrakeCommand  # noqa: E402
+from passive_haptics.messages import BrakeCommand, DeviceTruth, Event, JointState, PlannerDiagnostics  # noqa: E402
+from test_mcaplog import sample  # noqa: E402
 from passive_haptics.records.mcaplog import LogReader, LogWriter  # noqa: E402
 
 START = 1_800_000_000 * 10**9
 
 
-def lockstep_log(path, n=50):
+def lockstep_log(path, n=50, graph=False):
     """A lockstep log: both MCAP times run start + k ms; the stamps the machine's (0.3 ms apart)."""
     with LogWriter(path) as w:
         w.add_metadata("clock", {"log_time_clock": "simulated", "publish_time_clock": "simulated",
@@ -34,6 +35,13 @@ def lockstep_log(path, n=50):
                                                      tau_h_N_m=[0.0, 0.0], endpoint_m=[0.0, 0.42],
                                                      hand_force_N=[0.1 * k, -2.0], hand_target_m=[0.0, 0.5])
                     | head, log_time_ns=t, publish_time_ns=t)
+        if graph:
+            w.attach("graph.json", json.dumps({"nodes": [{"name": "wall", "params": {"walls": [
+                {"id": "wall", "type": "half_plane", "point_m": [0.0, 0.45], "normal": [0.0, -1.0],
+                 "stiffness_N_m": 2000.0}]}}]}).encode(), "application/json")
+            diag = sample(PlannerDiagnostics, 0) | {"seq": 0, "stamp_ns": 10**9 + 5, "source_stamp_ns": 10**9,
+                                                     "cone_edges_N": [[1.0, 0.0], [0.0, 1.0]]}
+            w.write("planner_diagnostics", diag, log_time_ns=START, publish_time_ns=START)
         w.write("events", Event.make(name="experiment_start", detail="seed 3") | {"seq": 0, "stamp_ns": 10**9, "source_stamp_ns": 10**9},
                 log_time_ns=START, publish_time_ns=START)
     return path
@@ -75,3 +83,18 @@ def test_rosbag2_export_refuses_an_existing_output(tmp_path, capsys):
     (tmp_path / "bag").mkdir()
     assert phd_main(["log", "export", log, "--format", "rosbag2", "--out", str(tmp_path / "bag")]) == 2
     assert "exists" in capsys.readouterr().err
+
+
+def test_rosbag2_export_draws_the_walls_and_the_passive_fme_as_markers(tmp_path, capsys):
+    log = lockstep_log(str(tmp_path / "log.mcap"), n=3, graph=True)
+    assert phd_main(["log", "export", log, "--format", "rosbag2", "--out", str(tmp_path / "bag"), "--json"]) == 0
+    assert {"/walls": 1, "/passive_fme": 1, "/brake_force": 1}.items() <= json.loads(capsys.readouterr().out)["bag_topics"].items()
+    got = {}
+    with AnyReader([tmp_path / "bag"], default_typestore=get_typestore(Stores.ROS2_HUMBLE)) as reader:
+        for conn, t_ns, raw in reader.messages([c for c in reader.connections if c.topic in ("/walls", "/passive_fme")]):
+            got[conn.topic] = reader.deserialize(raw, conn.msgtype)
+    outline, hatching = got["/walls"].markers
+    assert (outline.type, hatching.type) == (4, 5)  # LINE_STRIP, LINE_LIST
+    assert {round(p.y, 9) for p in outline.points} == {0.45}  # the half-plane's edge y = 0.45 m
+    fme, sector = got["/passive_fme"].markers
+    assert fme.points[0].x == pytest.approx(fme.points[-1].x) and len(sector.points) > 4  # the FME closed; the sector

@@ -14,6 +14,9 @@ topic                   type                          from
 ``/wall_force``         ``geometry_msgs/WrenchStamped`` ``wall_contact``: force_desired_N, F_Cd of Eq. 1
 ``/hand_force``         ``geometry_msgs/WrenchStamped`` ``device_truth``: hand_force_N (the scripted hand)
 ``/tf``                 ``tf2_msgs/TFMessage``        ``joint_state``: world → link1 → ... → endpoint
+``/walls``              ``visualization_msgs/MarkerArray`` the walls' outlines and hatching (once, at the start)
+``/passive_fme``        ``visualization_msgs/MarkerArray`` ``planner_diagnostics`` with the newest ``joint_state``:
+                                                      the FME (Eq. 6) and its passive sector at the endpoint
 ``/rosout``             ``rcl_interfaces/Log``        every Event topic (INFO; logger name = the topic, text = name: detail)
 ======================  ============================  ==========================================================
 
@@ -24,11 +27,14 @@ at the experiment's pace. Forces are in N (``wrench.force``, frame ``world``), t
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import shutil
 
-from passive_haptics.records.foxglove import frame_transforms, geometry_from_manifest
+from passive_haptics.mechanism import endpoint_and_jacobian
+from passive_haptics.records.foxglove import (LINE_LIST, LINE_LOOP, _fme_entity_at, frame_transforms,
+                                              geometry_from_manifest)
 
 WORLD = "world"
 INFO = 20
@@ -89,12 +95,60 @@ def export_rosbag2(reader, out_dir: str, topics=None, start_ns=None, end_ns=None
         sec, nsec = divmod(int(t_ns), 1_000_000_000)
         return Log(stamp=Time(sec=sec, nanosec=nsec), level=INFO, name=name, msg=text, file="", function="", line=0)
 
+    MarkerArray = T["visualization_msgs/msg/MarkerArray"]
+
+    def build(typename: str, **given):
+        """A message of ``typename`` with ``given`` fields, the others zero, empty or their type's default."""
+        cls = T[typename]
+        values = {}
+        for f in dataclasses.fields(cls):
+            if str(f.type).startswith("ClassVar"):  # the type's constants
+                continue
+            if f.name in given:
+                values[f.name] = given[f.name]
+            elif f.type in ("str",):
+                values[f.name] = ""
+            elif f.type in ("int", "float", "bool"):
+                values[f.name] = {"int": 0, "float": 0.0, "bool": False}[f.type]
+            elif f.type.startswith("list["):
+                values[f.name] = []
+            elif f.type.startswith("np."):
+                values[f.name] = np.zeros(0, dtype=np.uint8 if "uint8" in f.type else np.float64)
+            else:
+                values[f.name] = build(f.type.replace("__msg__", "/msg/").replace("__", "/"))
+        return cls(**values)
+
+    def markers(t_ns, ns: str, lines: list[dict]):
+        out = []
+        for i, line in enumerate(lines):
+            pts = [build("geometry_msgs/msg/Point", x=p["x"], y=p["y"], z=0.0) for p in line["points"]]
+            if line["type"] == LINE_LOOP and pts:
+                pts.append(pts[0])
+            c = line["color"]
+            out.append(build("visualization_msgs/msg/Marker", header=header(t_ns), ns=ns, id=i,
+                             type=5 if line["type"] == LINE_LIST else 4, action=0,  # LINE_LIST, LINE_STRIP; ADD
+                             pose=build("geometry_msgs/msg/Pose", orientation=Quaternion(x=0.0, y=0.0, z=0.0, w=1.0)),
+                             scale=Vector3(x=float(line["thickness"]), y=0.0, z=0.0),
+                             color=build("std_msgs/msg/ColorRGBA", r=c["r"], g=c["g"], b=c["b"], a=c["a"]), points=pts))
+        return MarkerArray(markers=out)
+
+    state = {"js": None}
+
+    def passive_fme(t_ns, diag):
+        js = state["js"]
+        if js is None:
+            return None
+        T_ = geo.transmission_of(js)
+        (x, y), J = endpoint_and_jacobian(geo.links, js["q_rad"], T_ if T_ is not None else geo.transmission)
+        return markers(t_ns, "passive_fme", _fme_entity_at(x, y, J, t_ns, diag)["lines"])
+
     # graph message type -> [(bag topic, bag type, convert(t_ns, msg))]
     rules = {
         "JointState": [("/joint_states", JointState, lambda t, m, _: joints(t, len(m["q_rad"]), m["q_rad"], m["qdot_rad_s"], m["tau_h_N_m"])),
                        ("/tf", TFMessage, lambda t, m, _: tf(t, m))],
         "BrakeCommand": [("/brake_torques", JointState, lambda t, m, _: joints(t, len(m["torque_N_m"]), effort=m["torque_N_m"]))],
-        "PlannerDiagnostics": [("/brake_force", WrenchStamped, lambda t, m, _: wrench(t, m["force_displayed_N"]))],
+        "PlannerDiagnostics": [("/brake_force", WrenchStamped, lambda t, m, _: wrench(t, m["force_displayed_N"])),
+                               ("/passive_fme", MarkerArray, lambda t, m, _: passive_fme(t, m))],
         "WallContact": [("/wall_force", WrenchStamped, lambda t, m, _: wrench(t, m["force_desired_N"]))],
         "DeviceTruth": [("/hand_force", WrenchStamped, lambda t, m, _: wrench(t, m["hand_force_N"]))],
         "Event": [("/rosout", Log, lambda t, m, topic: log_line(t, topic, m["name"] + (f": {m['detail']}" if m["detail"] else "")))],
@@ -105,17 +159,30 @@ def export_rosbag2(reader, out_dir: str, topics=None, start_ns=None, end_ns=None
     try:
         with Writer(out_dir, version=8, storage_plugin=StoragePlugin.MCAP) as w:
             conns = {}
+
+            def put(bag_topic, cls, t_ns, out):
+                conn = conns.get(bag_topic)
+                if conn is None:
+                    conn = conns[bag_topic] = w.add_connection(bag_topic, cls.__msgtype__, typestore=ts)
+                    counts[bag_topic] = 0
+                w.write(conn, t_ns, ts.serialize_cdr(out, cls.__msgtype__))
+                counts[bag_topic] += 1
+
+            walls = None
             for topic, log_ns, pub_ns, msg in reader.timed_messages(topics, start_ns, end_ns):
                 t_ns = pub_ns if on_axis is None else on_axis(msg["stamp_ns"])
+                if walls is None:
+                    walls = geo.wall_lines[0]
+                    if walls:
+                        put("/walls", MarkerArray, t_ns, markers(t_ns, "walls", walls))
+                if msg["type"] == "JointState":
+                    state["js"] = msg
                 for bag_topic, cls, convert in rules.get(msg["type"], ()):
                     if bag_topic not in ("/tf", "/rosout") and topic != _own(msg["type"], topic):
                         bag_topic = "/" + topic + bag_topic  # a second topic of the type: under its own name
-                    conn = conns.get(bag_topic)
-                    if conn is None:
-                        conn = conns[bag_topic] = w.add_connection(bag_topic, cls.__msgtype__, typestore=ts)
-                        counts[bag_topic] = 0
-                    w.write(conn, t_ns, ts.serialize_cdr(convert(t_ns, msg, topic), cls.__msgtype__))
-                    counts[bag_topic] += 1
+                    out = convert(t_ns, msg, topic)
+                    if out is not None:
+                        put(bag_topic, cls, t_ns, out)
     except BaseException:
         shutil.rmtree(out_dir, ignore_errors=True)
         raise
