@@ -72,11 +72,14 @@ def _short(text: str, limit: int = 60) -> str:
     return text if len(text) <= limit else text[:limit - 1] + "…"
 
 
+EPOCH_CLOCKS = ("epoch", "simulated")  # log_time_clock values whose log times are epoch ns (a lockstep log's: run start + simulated time)
+
+
 def _wall_clock(summary: dict, mono_ns: int | None) -> str:
     clock = summary["metadata"].get("clock", {})
     try:
         # log times on the epoch clock are the date already; older logs' monotonic ones are mapped
-        wall_ns = mono_ns if clock.get("log_time_clock") == "epoch" else int(clock["wall_time_ns"]) + (mono_ns - int(clock["monotonic_ns"]))
+        wall_ns = mono_ns if clock.get("log_time_clock") in EPOCH_CLOCKS else int(clock["wall_time_ns"]) + (mono_ns - int(clock["monotonic_ns"]))
     except (KeyError, TypeError, ValueError):
         return ""
     return datetime.datetime.fromtimestamp(wall_ns / 1e9).isoformat(sep=" ", timespec="milliseconds")
@@ -105,11 +108,12 @@ def info_lines(s: dict) -> list[str]:
     if run:
         lines.append(f"run:         {run.get('name') or '-'}  launch file {run.get('launch_file') or '-'}  args {run.get('args', '{}')}")
     if s["start_ns"] is not None:
-        epoch = s["metadata"].get("clock", {}).get("log_time_clock") == "epoch"
+        clock = s["metadata"].get("clock", {}).get("log_time_clock")
+        label = {"epoch": "epoch", "simulated": "epoch, the experiment's time"}.get(clock, "monotonic")
         for name in ("start", "end"):
             ns = s[f"{name}_ns"]
             wall = _wall_clock(s, ns)
-            lines.append(f"{name + ':':<12} {ns / 1e9:.6f} s ({'epoch' if epoch else 'monotonic'})" + (f"  {wall}" if wall else ""))
+            lines.append(f"{name + ':':<12} {ns / 1e9:.6f} s ({label})" + (f"  {wall}" if wall else ""))
     lines.append(f"duration:    {s['duration_s']:.3f} s")
     lines.append(f"messages:    {s['message_count']}" + (f"  (skipped, failing the schema check: {s['bad_messages']})" if s["bad_messages"] else ""))
     for example in s["bad_examples"]:
@@ -227,8 +231,8 @@ def export_json_mcap(reader: LogReader, out_path: str, topics=None, start_ns=Non
             if ch.mtype is not None and (topics is None or topic in topics):
                 w.add_channel(topic, ch.mtype)
         with _progress(total, "phd log export") as bar:
-            for topic, log_ns, msg in reader.messages(topics, start_ns, end_ns):
-                w.write(topic, msg, log_time_ns=log_ns)
+            for topic, log_ns, pub_ns, msg in reader.timed_messages(topics, start_ns, end_ns):
+                w.write(topic, msg, log_time_ns=log_ns, publish_time_ns=pub_ns)
                 n += 1
                 bar.update()
         for a in reader.attachments:
@@ -245,7 +249,17 @@ def cmd_export(args) -> int:
     out = args.out
     if os.path.abspath(out) == os.path.abspath(args.log):
         raise CliError(f"--out {out}: is the log itself")
-    if args.format == "csv":
+    if args.format == "rosbag2":
+        from passive_haptics.records.rosbag2 import export_rosbag2
+
+        if os.path.exists(out):
+            raise CliError(f"--out {out}: exists (a ROS 2 bag is a new directory)")
+        try:
+            result = {"format": "rosbag2", "out": out, **export_rosbag2(reader, out, topics, start_ns, end_ns)}
+        except ImportError as exc:
+            raise CliError(f"--format rosbag2: {exc}") from None
+        messages = result["messages"]
+    elif args.format == "csv":
         if os.path.exists(out) and not os.path.isdir(out):
             raise CliError(f"--out {out}: exists and is not a directory (CSV export writes one file per topic)")
         result = {"format": "csv", "out": out, "topics": export_csv(reader, out, topics, start_ns, end_ns)}
@@ -296,15 +310,19 @@ def register_log(subparsers) -> None:
     add_json(p, "the summary as JSON")
     p.set_defaults(func=cmd_info)
 
-    p = sub.add_parser("export", help="write CSV files (one per topic) or a JSON-encoded MCAP (Foxglove)",
-                       description="csv: one file per topic in the --out directory; columns log_time_ns, stamp_ns, "
-                                   "seq, source_stamp_ns, then the fields flattened (q_rad.0, q_rad.1, ...; "
-                                   "booleans as 0/1). json-mcap: the same log with message encoding json and "
+    p = sub.add_parser("export", help="write CSV files (one per topic), a JSON-encoded MCAP (Foxglove) or a ROS 2 bag",
+                       description="csv: one file per topic in the --out directory and meta.json (units, legends, the "
+                                   "clock); columns t_s (s from the first message, log time), wall_time (ISO 8601 UTC), "
+                                   "log_time_ns, stamp_ns, seq, source_stamp_ns, then the fields flattened (q_rad.0, "
+                                   "q_rad.1, ...; booleans as 0/1). rosbag2: a ROS 2 bag directory (MCAP storage, CDR, "
+                                   "sensor_msgs/JointState, geometry_msgs/WrenchStamped, tf2_msgs/TFMessage, "
+                                   "rcl_interfaces/Log; the ros2 extra). json-mcap: the same log with message encoding json and "
                                    "jsonschema schemas, which Foxglove opens. foxglove: json-mcap with wall-clock log times and "
                                    "the live view's scene, transforms, joint states and log lines (docs/visualization.md).")
     p.add_argument("log", metavar="LOG", help="MCAP file")
-    p.add_argument("--format", required=True, choices=("csv", "json-mcap", "foxglove"), help="output format")
-    p.add_argument("--out", required=True, metavar="PATH", help="a directory (csv) or a file (json-mcap)")
+    p.add_argument("--format", required=True, choices=("csv", "json-mcap", "foxglove", "rosbag2"), help="output format (rosbag2: a ROS 2 bag directory, "
+                   "MCAP storage, standard message types; needs the ros2 extra)")
+    p.add_argument("--out", required=True, metavar="PATH", help="a directory (csv, rosbag2) or a file (json-mcap, foxglove)")
     _window_args(p)
     add_json(p, "what was written, as JSON")
     p.set_defaults(func=cmd_export)

@@ -9,9 +9,11 @@ Layout of a log (see ``docs/records.md``):
   the type's fields with kinds, shapes and units (``json_schema``);
 - schemas and channels at the top level before the first chunk that uses
   them, and again in the summary;
-- per message: ``log_time`` = receipt time on the epoch clock (the logger's
-  ``time.monotonic_ns()`` + ``epoch_offset_ns`` of the ``clock`` metadata),
-  ``publish_time`` = the header's ``stamp_ns``, ``sequence`` = the header's ``seq``;
+- per message, both times on the epoch clock: realtime ``log_time`` = receipt
+  (the logger's ``time.monotonic_ns()`` + ``epoch_offset_ns`` of the ``clock``
+  metadata) and ``publish_time`` = the header's ``stamp_ns`` + the same offset;
+  lockstep both = ``run_start_ns`` + the experiment's time (``log_time_clock``
+  ``simulated``); ``sequence`` = the header's ``seq``;
 - attachments (``graph.json``, ``config/*.toml``) and metadata (``clock``,
   ``run``, ``log_drops`` drop records, ``log_counts``);
 - zstd chunks, closed on every :meth:`LogWriter.flush`: what was flushed is a
@@ -33,6 +35,7 @@ from __future__ import annotations
 import heapq
 import io
 import json
+import operator
 import os
 import queue
 import socket
@@ -268,28 +271,44 @@ class LogWriter:
         self._do(self._record, channel)
         return cid
 
-    def add_clock_metadata(self, receipt: str) -> None:
-        """The ``clock`` metadata record: log times on the epoch clock (``receipt``: whose
-        ``time.monotonic_ns()`` at receipt, moved by ``epoch_offset_ns``), publish times the messages' stamps;
-        :meth:`LogReader.epoch_offset_ns` reads it back to compare log times with stamps."""
-        self.add_metadata("clock", {
-            "log_time": f"time.monotonic_ns() of {receipt} at receipt + epoch_offset_ns: the epoch clock",
-            "log_time_clock": "epoch",
-            "publish_time": "stamp_ns of the message (time.monotonic_ns() of the publishing host)",
+    def add_clock_metadata(self, receipt: str, timeline=None, sample_topic: str = "") -> None:
+        """The ``clock`` metadata record: which clock the log times and publish times are on
+        (``log_time_clock``): ``epoch`` (``receipt``: whose ``time.monotonic_ns()`` at receipt, moved by
+        ``epoch_offset_ns``; publish times the stamps moved by the same offset) or, with a lockstep
+        ``timeline`` (``graph.clock.SampleTimeline``), ``simulated`` (both times ``run_start_ns`` + the
+        experiment's time, counted in samples of ``sample_topic``); :meth:`LogReader.epoch_offset_ns` reads
+        it back to compare log times with stamps."""
+        simulated = timeline is not None and timeline.clock == "simulated"
+        values = {
+            "log_time": (f"run_start_ns + the experiment's time ({sample_topic} samples x period_ns) of the message: "
+                         "the epoch clock, simulated" if simulated else
+                         f"time.monotonic_ns() of {receipt} at receipt + epoch_offset_ns: the epoch clock"),
+            "log_time_clock": "simulated" if simulated else "epoch",
+            "publish_time": ("the same as log_time" if simulated else
+                             "stamp_ns of the message + epoch_offset_ns (the epoch clock)"),
+            "publish_time_clock": "simulated" if simulated else "epoch",
+            "stamp_ns": "time.monotonic_ns() of the publishing host (the messages' header stamps, as published)",
             "epoch_offset_ns": self.clock_offset_ns,
             "monotonic_ns": time.monotonic_ns(), "wall_time_ns": time.time_ns(), "host": socket.gethostname(),
-        })
+        }
+        if simulated:
+            values.update({"run_start_ns": timeline.start_epoch_ns, "period_ns": timeline.period_ns,
+                           "sample_topic": sample_topic})
+        self.add_metadata("clock", values)
 
     # -- messages -----------------------------------------------------------------
     def now_ns(self) -> int:
         """The log time of a message received now (epoch clock)."""
         return time.monotonic_ns() + self.clock_offset_ns
 
-    def write(self, topic: str, msg: dict, log_time_ns: int | None = None) -> None:
-        """One validated message (a map with its header), received at ``log_time_ns`` (default: now)."""
+    def write(self, topic: str, msg: dict, log_time_ns: int | None = None, publish_time_ns: int | None = None) -> None:
+        """One validated message (a map with its header), received at ``log_time_ns`` (default: now), published
+        at ``publish_time_ns`` (default: its ``stamp_ns`` as it is; a recorder that wrote :meth:`add_clock_metadata`
+        gives the stamp + ``clock_offset_ns``)."""
         known = self._channels.get(topic)
         cid = known[0] if known is not None and known[1] == msg["type"] else self.add_channel(topic, lookup(msg["type"]))
-        self.write_raw(cid, self._encode(msg), msg["stamp_ns"], msg["seq"], log_time_ns)
+        self.write_raw(cid, self._encode(msg), msg["stamp_ns"] if publish_time_ns is None else publish_time_ns,
+                       msg["seq"], log_time_ns)
 
     def write_raw(self, channel_id: int, payload: bytes, publish_time_ns: int, seq: int, log_time_ns: int | None = None) -> None:
         """A payload as it is, on a channel from :meth:`add_channel` (the logger's frames, replay, repair)."""
@@ -824,9 +843,15 @@ class LogReader:
     def messages(self, topics: Iterable[str] | None = None, start_ns: int | None = None,
                  end_ns: int | None = None) -> Iterator[LogMessage]:
         """(topic, log_time_ns, msg) in log-time order; ``topics`` limits the topics, the window is [start_ns, end_ns)."""
+        for topic, log_ns, _pub, msg in self.timed_messages(topics, start_ns, end_ns):
+            yield LogMessage(topic, log_ns, msg)
+
+    def timed_messages(self, topics: Iterable[str] | None = None, start_ns: int | None = None,
+                       end_ns: int | None = None) -> Iterator[tuple[str, int, int, dict]]:
+        """(topic, log_time_ns, publish_time_ns, msg): :meth:`messages` with the records' publish times."""
         wanted = set(topics) if topics is not None else None
         decoders: dict[int, Any] = {}
-        for log_ns, cid, _seq, _pub, payload in self.raw_messages():
+        for log_ns, cid, _seq, pub_ns, payload in self.raw_messages():
             if (start_ns is not None and log_ns < start_ns) or (end_ns is not None and log_ns >= end_ns):
                 continue
             ch = self.channels.get(cid)
@@ -843,7 +868,7 @@ class LogReader:
             except MessageError as exc:
                 self._bad_record(str(exc), ch.topic)
                 continue
-            yield LogMessage(ch.topic, log_ns, msg)
+            yield ch.topic, log_ns, pub_ns, msg
 
     def _decoder(self, ch: ChannelInfo):
         if ch.encoding == "msgpack":
@@ -884,29 +909,76 @@ class LogReader:
         return out
 
     def arrays(self, topic: str, start_ns: int | None = None, end_ns: int | None = None) -> dict[str, Any]:
-        """One topic as columns: ``log_time_ns``, the header and every field, in log-time order.
+        """One topic as columns (:meth:`columns`)."""
+        return self.columns([topic], start_ns, end_ns)[topic]
+
+    def columns(self, topics: Iterable[str] | None = None, start_ns: int | None = None,
+                end_ns: int | None = None) -> dict[str, dict[str, Any]]:
+        """Topics (default: every topic of the log) as columns, in one scan: per topic ``log_time_ns``,
+        ``publish_time_ns``, the header and every field, in log-time order.
 
         Numbers and booleans become numpy arrays (shape (n,) or (n, k) for
         per-joint and vector fields); strings, maps and ragged arrays stay lists.
+        After it, ``first_times`` = (log time, publish time) of the log's first message and its last log
+        time (every topic).
         """
         import numpy as np
 
-        rows = [(t, m) for _, t, m in self.messages([topic], start_ns, end_ns)]
-        ch = next((c for c in self.channels.values() if c.topic == topic), None)
-        names = [f.name for f in HEADER if f.name not in ("type", "version")]
-        kinds = {f.name: f.kind for f in HEADER}
-        if ch is not None and ch.mtype is not None:
-            names += [f.name for f in ch.mtype.fields]
-            kinds.update({f.name: f.kind for f in ch.mtype.fields})
-        out: dict[str, Any] = {"log_time_ns": np.array([t for t, _ in rows], dtype=np.int64)}
+        wanted = set(topics) if topics is not None else None
+        got: dict[int, list] = {}
+        decoders: dict[int, Any] = {}
+        first_log = first_pub = last_log = None
+        for log_ns, cid, _seq, pub_ns, payload in self.raw_messages():
+            last_log = log_ns
+            if first_log is None:
+                first_log, first_pub = log_ns, pub_ns
+            if (start_ns is not None and log_ns < start_ns) or (end_ns is not None and log_ns >= end_ns):
+                continue
+            decode = decoders.get(cid)
+            if decode is None:
+                ch = self.channels.get(cid)
+                if ch is None:
+                    self._bad_record(f"message on unknown channel {cid}")
+                    continue
+                if wanted is not None and ch.topic not in wanted:
+                    decoders[cid] = False
+                    continue
+                decode = decoders[cid] = self._decoder(ch)
+                got[cid] = []
+            elif decode is False:
+                continue
+            try:
+                got[cid].append((log_ns, pub_ns, decode(payload)))
+            except MessageError as exc:
+                self._bad_record(str(exc), self.channels[cid].topic)
+        self.first_times = (first_log, first_pub, last_log)
+        by_topic = {c.topic: c for c in self.channels.values()}
+        out: dict[str, dict[str, Any]] = {}
         dtypes = {"float": np.float64, "int": np.int64, "bool": np.bool_}
-        for name in names:
-            values = [m[name] for _, m in rows]
-            base = kinds[name].split("[")[0]
-            if base in dtypes and not kinds[name].startswith("map") and len({len(v) if type(v) is list else -1 for v in values}) <= 1:
-                out[name] = np.array(values, dtype=dtypes[base]) if values else np.zeros(0, dtype=dtypes[base])
-            else:
-                out[name] = values
+        for topic in (sorted(by_topic) if topics is None else topics):
+            ch = by_topic.get(topic)
+            rows = got.get(ch.id, []) if ch is not None else []
+            names = [f.name for f in HEADER if f.name not in ("type", "version")]
+            kinds = {f.name: f.kind for f in HEADER}
+            if ch is not None and ch.mtype is not None:
+                names += [f.name for f in ch.mtype.fields]
+                kinds.update({f.name: f.kind for f in ch.mtype.fields})
+            cols: dict[str, Any] = {"log_time_ns": np.array([r[0] for r in rows], dtype=np.int64),
+                                    "publish_time_ns": np.array([r[1] for r in rows], dtype=np.int64)}
+            try:  # one pass over the messages for every field (validated messages carry them all)
+                fields = list(zip(*map(operator.itemgetter(*names), [r[2] for r in rows]))) if rows else [()] * len(names)
+            except KeyError:
+                fields = [[r[2].get(name) for r in rows] for name in names]
+            for name, values in zip(names, fields):
+                kind = kinds[name]
+                base = kind.split("[")[0]
+                cols[name] = list(values)
+                if base in dtypes and not kind.startswith("map"):
+                    try:  # ragged per-message arrays (a string field's, a None) stay lists
+                        cols[name] = np.array(values, dtype=dtypes[base]) if values else np.zeros(0, dtype=dtypes[base])
+                    except (ValueError, TypeError):
+                        pass
+            out[topic] = cols
         return out
 
     def topics(self) -> dict[str, str]:
