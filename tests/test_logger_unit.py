@@ -313,7 +313,7 @@ def test_a_lockstep_log_runs_on_the_experiments_time(tmp_path):
                          at("wall_contact", REGISTRY["WallContact"], k, 1_000_100 + 5_000_000 * k)])
         node.teardown()
     finally:
-        node._sub.close()
+        node.close()
     reader = LogReader(node.path)
     s = reader.summary()
     clock = reader.metadata["clock"]
