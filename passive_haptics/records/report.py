@@ -17,6 +17,7 @@ from collections import Counter
 import numpy as np
 
 from passive_haptics.records.mcaplog import LogFileError, LogReader
+from passive_haptics.records.rendering import rendering_figures, worst
 from passive_haptics.messages import MODE_NAMES, REGISTRY, BrakeMode
 
 TOPICS = ("joint_state", "wall_contact", "brake_command", "brake_drive", "brake_status", "device_truth",
@@ -168,6 +169,10 @@ def run_summary(run_dir: str, run: dict | None = None) -> dict:
         out["sensing_to_brake"] = _percentiles((bd["stamp_ns"][keep] - bd["source_stamp_ns"][keep]) / 1e3)
     if bc is not None and wc is not None and truth is not None and len(truth["sim_time_s"]) > 1:
         out.update(lock_metrics(bc, wc, truth))
+    rendering = rendering_figures(d)
+    if rendering:
+        out["rendering"] = rendering
+        out.update(worst(rendering))
     diag = d.get("planner_diagnostics")
     if diag is not None and len(diag["angle_error_rad"]):
         out["angle_error_mean_deg"] = float(np.degrees(diag["angle_error_rad"]).mean())
@@ -277,6 +282,11 @@ def format_summary(s: dict) -> str:
     if "longest_lock_s" in s:
         lines.append(f"  locking            longest lock {s['longest_lock_s']:.3f} s (every brake stuck in a wall while the "
                      f"hand pushes along it); slid {s['slide_m'] * 1e3:.1f} mm along the wall")
+    for label, f in (s.get("rendering") or {}).items():
+        lines.append(f"  rendering {label:<8} {f['t_s'][0]:.1f}-{f['t_s'][1]:.1f} s: mode switches "
+                     + ", ".join(f"{x:.0f}" for x in f["mode_switches_hz"]) + " /s; torque ripple (> 20 Hz) "
+                     + ", ".join(f"{x * 1e3:.1f}" for x in f["torque_ripple_rms_N_m"]) + " mN·m rms; penetration ripple "
+                     f"{f['penetration_ripple_p2p_m'] * 1e3:.3f} mm p-p, {f['penetration_ripple_std_m'] * 1e3:.3f} mm std")
     lines.append(f"  loop period        {us('loop_period')}")
     lines.append(f"  sensing → brake    {us('sensing_to_brake')}")
     if s.get("watchdog_releases"):

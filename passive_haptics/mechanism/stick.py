@@ -1,0 +1,227 @@
+"""The stick/slip decision of Eqs. 3-4 on a noisy velocity estimate: filter, hysteresis, minimum dwell.
+
+Eqs. 3-4 split each brake into slip (|θ̇| ≥ δ, Eq. 3) and stick (|θ̇| < δ, Eq. 4).
+Applied literally to each sample of an encoder's velocity estimate whose noise
+is of the order of δ, the split flips every few samples while a joint creeps
+(virtual_wall, brake 2 in the slide: 109 switches a second, docs/experiments.md,
+"Rendering quality"). Eqs. 3-4 stay the reference model; only the velocity
+*pattern* s ∈ {−1, 0, +1}ⁿ they are evaluated with is decided here, per brake:
+
+1. velocity estimate v̂:
+   ``"window"``: the difference of the measured (quantised) angles over N
+   samples, v̂ₖ = (θₖ − θₖ₋ₙ)/(N T) (T the sample period). Each angle is off by
+   at most Δ/2 (Δ = 2π/counts the encoder's resolution), so v̂ is within
+   Δ/(N T) of the true mean velocity over the window (``window_error_bound_rad_s``):
+   N is chosen so that this is below the stick band, which no filter of the
+   device's estimate guarantees (a creeping joint's counts come tens of ms
+   apart, and each makes a spike of α Δ/T in the device's filtered
+   difference, 0.074 rad/s at 20 Hz: above δ). Its delay is (N/2) T.
+   ``"lowpass"``: a first-order low-pass of the measured θ̇,
+   v̂ₖ = v̂ₖ₋₁ + α (θ̇ₖ − v̂ₖ₋₁), α = 1 − e^(−2π f_c T); delay for slow
+   signals (1 − α)/α samples ≈ 1/(2π f_c) (``filter_delay_s``).
+   ``"none"``: v̂ = θ̇ (Eqs. 3-4 literally).
+2. hysteresis h: a brake at rest starts moving with sign σ when σ v̂ ≥ δ + h;
+   a moving brake keeps its sign while σ v̂ ≥ max(δ − h, 0).
+3. minimum dwell N: a new pattern entry is taken only after the previous one
+   has held N samples (N = 1: at once).
+
+With ``"none"`` the planner evaluates Eqs. 3-4 on each measured θ̇ as it is
+(hysteresis and dwell do not apply): its commands are those before the
+decision existed, bit for bit. (``stick_slip_step`` with α = 1, h = 0, N = 1
+gives ``velocity_pattern(θ̇, δ)`` sample for sample.)
+
+4. the hand torque's sign (Eq. 4's pullback test sgn τ_H = sgn τ_Cd): held
+   until τ_H passes the other way by a deadband b (``hand_torque_signs``), so
+   a brake asked for almost nothing does not hold and let go with the torque
+   sensor's noise (virtual_wall's press, brake 1: τ_Cd1 ≈ −1 mN·m, τ_H1 ±5 mN·m).
+
+Safety does not rest on the decision: the planner evaluates Eqs. 3-4 with the
+decided pattern, and then applies the sign rule on the measured θ̇ of the same
+sample (``sign_rule``): a torque along a measured velocity outside the stick
+band is zeroed, so a lagging estimate never makes a brake push along the
+motion. Pure: no clock, no I/O.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple, Sequence
+
+STICK_FILTERS = ("window", "lowpass", "none")
+
+
+def lowpass_gain(cutoff_Hz: float, period_s: float) -> float:
+    """α = 1 − e^(−2π f_c T) of the first-order low-pass (1.0: no filter, f_c = inf)."""
+    if math.isinf(cutoff_Hz):
+        return 1.0
+    return -math.expm1(-2.0 * math.pi * cutoff_Hz * period_s)
+
+
+def filter_delay_s(cutoff_Hz: float, period_s: float) -> float:
+    """Group delay at low frequency of v̂ₖ = v̂ₖ₋₁ + α (θ̇ₖ − v̂ₖ₋₁): (1 − α)/α samples, in s.
+
+    A ramp θ̇ = a t is followed at a t − a·delay once settled (10 Hz at 1 kHz: 15.4 ms).
+    """
+    a = lowpass_gain(cutoff_Hz, period_s)
+    return (1.0 - a) / a * period_s
+
+
+def window_error_bound_rad_s(counts_per_rev: int, window_samples: int, period_s: float) -> float:
+    """Worst-case error of the window estimate from quantisation: Δ/(N T), Δ = 2π/counts_per_rev
+    (10 000 counts, N = 50, 1 kHz: 0.0126 rad/s)."""
+    return 2.0 * math.pi / counts_per_rev / (window_samples * period_s)
+
+
+def window_delay_s(window_samples: int, period_s: float) -> float:
+    """Delay of the window estimate: a ramp is followed (N/2) T late (N = 50 at 1 kHz: 25 ms)."""
+    return window_samples * period_s / 2.0
+
+
+class StickSlipState(NamedTuple):
+    """The decision's state per brake: the estimate v̂ (rad/s), the pattern s, samples since s last changed,
+    and (window estimate) the last N + 1 angle vectors, oldest first."""
+
+    velocity_rad_s: tuple
+    pattern: tuple
+    held_samples: int
+    angles: tuple = ()
+
+
+def window_velocity(angles: tuple, q_rad: Sequence[float], window_samples: int, period_s: float):
+    """(v̂, angles'): the window estimate (θₖ − θₖ₋ₙ)/(N T) with the newest angles appended; over the
+    samples there are while fewer than N + 1 have come (None on the first: no estimate yet)."""
+    angles = (angles + (tuple(float(x) for x in q_rad),))[-(window_samples + 1):]
+    if len(angles) < 2:
+        return None, angles
+    span = (len(angles) - 1) * period_s
+    return tuple((b - a) / span for a, b in zip(angles[0], angles[-1])), angles
+
+
+def stick_slip_step(state: StickSlipState | None, qdot_rad_s: Sequence[float], delta_rad_s: float, alpha: float,
+                    hysteresis_rad_s: float = 0.0, min_dwell_samples: int = 1,
+                    window_velocity_rad_s: Sequence[float] | None = None, angles: tuple = ()) -> StickSlipState:
+    """One sample of the decision (module docstring, steps 1-3); ``state`` None: the first sample, v̂ = θ̇.
+    ``window_velocity_rad_s``: the window estimate, used as v̂ instead of the low-pass (None: the low-pass).
+
+    Example: a joint creeping at −0.03 rad/s with δ = 0.05 and h = 0.01 stays at rest; a push to −0.07
+    starts it moving (−1) and it keeps moving down to −0.04:
+
+    >>> s = None
+    >>> for v in (-0.03, -0.07, -0.045, -0.03):
+    ...     s = stick_slip_step(s, [v], 0.05, 1.0, 0.01)
+    ...     print(s.pattern)
+    (0,)
+    (-1,)
+    (-1,)
+    (0,)
+    """
+    if window_velocity_rad_s is not None:
+        v = tuple(window_velocity_rad_s)
+    elif state is None:
+        v = tuple(float(x) for x in qdot_rad_s)
+    else:
+        v = tuple(p + alpha * (float(x) - p) for p, x in zip(state.velocity_rad_s, qdot_rad_s))
+    old, held = (None, 0) if state is None else (state.pattern, state.held_samples)
+    upper = delta_rad_s + hysteresis_rad_s
+    lower = max(delta_rad_s - hysteresis_rad_s, 0.0)
+    pattern = []
+    for i, x in enumerate(v):
+        s = old[i] if old is not None else 0
+        if s != 0 and s * x >= lower and x != 0.0:
+            pattern.append(s)
+        elif x >= upper and x != 0.0:
+            pattern.append(1)
+        elif x <= -upper and x != 0.0:
+            pattern.append(-1)
+        else:
+            pattern.append(0)
+    new = tuple(pattern)
+    if old is None:
+        return StickSlipState(v, new, 1, angles)
+    if new == old or held < min_dwell_samples:
+        return StickSlipState(v, old, held + 1, angles)
+    return StickSlipState(v, new, 1, angles)
+
+
+def hand_torque_signs(previous: Sequence[int] | None, tau_h_N_m: Sequence[float], deadband_N_m: float) -> tuple[int, ...]:
+    """The sign σ_i of each hand torque with hysteresis: σ_i becomes ±1 when ±τ_H,i ≥ b (b = ``deadband_N_m``),
+    else stays (``previous`` None: the plain signs). b = 0: the plain signs of τ_H.
+
+    >>> hand_torque_signs((1,), [-0.01], 0.02), hand_torque_signs((1,), [-0.03], 0.02)
+    ((1,), (-1,))
+    """
+    out = []
+    for i, t in enumerate(tau_h_N_m):
+        plain = (t > 0) - (t < 0)
+        if previous is None or previous[i] == 0 or abs(t) >= deadband_N_m:
+            out.append(plain if plain != 0 or previous is None else previous[i])
+        else:
+            out.append(previous[i])
+    return tuple(out)
+
+
+def breakaway_by_velocity(modes: Sequence[int], pattern: Sequence[float], slip: int, stick: int) -> list[int]:
+    """The modes with Eq. 4's breakaway read from the decided velocity: a brake the decision keeps at rest
+    (s_i = 0) and that Eq. 4 calls slipping because this sample's |τ_H| exceeds |τ_Cd| is labelled stick.
+    The command is the same either way (the capacity |τ_Cd|, the sign of τ_Cd): only the label changes, which
+    otherwise flips with the torque sensor's noise while the hand pushes at the capacity (virtual_wall's slide).
+    The joint's real breakaway shows in its velocity, and the decision then moves it to slip."""
+    return [stick if m == slip and s == 0 else m for m, s in zip(modes, pattern)]
+
+
+def sign_rule(torque_N_m: Sequence[float], qdot_rad_s: Sequence[float], delta_rad_s: float) -> tuple[int, ...]:
+    """Brakes whose torque has the sign of the measured velocity outside the stick band (τ_i θ̇_i > 0 and
+    |θ̇_i| ≥ δ, the sign limit of Eq. 3): those must be released."""
+    return tuple(i for i, (t, v) in enumerate(zip(torque_N_m, qdot_rad_s)) if t * v > 0.0 and abs(v) >= delta_rad_s)
+
+
+class StickSlipDecision:
+    """Holds :func:`stick_slip_step`'s state between samples; :meth:`reset` after an invalid state or a release.
+
+    ``velocity(q, qdot)`` returns the velocities Eqs. 3-4 are to be evaluated with: with ``stick_filter = "none"``
+    the measured ones themselves (bit for bit; hysteresis and dwell do not apply); otherwise the decided pattern s ∈ {−1, 0, +1}, to
+    be used with the band ``PATTERN_BAND`` (|±1| ≥ ½: moving with that sign; 0: at rest).
+    """
+
+    PATTERN_BAND = 0.5
+
+    def __init__(self, stick_filter: str, delta_rad_s: float, cutoff_Hz: float, period_s: float,
+                 hysteresis_rad_s: float = 0.0, min_dwell_samples: int = 1, window_samples: int = 50,
+                 hand_deadband_N_m: float = 0.0):
+        if stick_filter not in STICK_FILTERS:
+            raise ValueError(f"stick_filter: expected one of {STICK_FILTERS}, got {stick_filter!r}")
+        self.delta = float(delta_rad_s)
+        self.window = int(window_samples) if stick_filter == "window" else 0
+        self.period_s = float(period_s)
+        self.alpha = lowpass_gain(cutoff_Hz, period_s) if stick_filter == "lowpass" else 1.0
+        self.hysteresis = float(hysteresis_rad_s)
+        self.dwell = int(min_dwell_samples)
+        self.literal = stick_filter == "none"  # Eqs. 3-4 on each sample: hysteresis and dwell do not apply
+        self.hand_deadband = float(hand_deadband_N_m)
+        self.state: StickSlipState | None = None
+        self.hand_signs: tuple | None = None
+
+    def reset(self) -> None:
+        self.state = None
+        self.hand_signs = None
+
+    def hand_torque(self, tau_h_N_m: Sequence[float]) -> Sequence[float]:
+        """The hand torques Eq. 4 is to be evaluated with: with ``"none"`` the measured ones; otherwise their
+        magnitudes with the held signs of :func:`hand_torque_signs`."""
+        if self.literal:
+            return tau_h_N_m
+        self.hand_signs = hand_torque_signs(self.hand_signs, tau_h_N_m, self.hand_deadband)
+        return tuple(s * abs(float(t)) for s, t in zip(self.hand_signs, tau_h_N_m))
+
+    def velocity(self, q_rad: Sequence[float], qdot_rad_s: Sequence[float]) -> tuple[Sequence[float], float]:
+        """(velocities, band) to evaluate Eqs. 3-4 with for this sample (see the class docstring)."""
+        if self.literal:
+            return qdot_rad_s, self.delta
+        window, angles = None, ()
+        if self.window:
+            window, angles = window_velocity(self.state.angles if self.state else (), q_rad, self.window, self.period_s)
+            if window is None:
+                window = tuple(float(x) for x in qdot_rad_s)  # the first sample: the device's estimate
+        self.state = stick_slip_step(self.state, qdot_rad_s, self.delta, self.alpha, self.hysteresis, self.dwell,
+                                     window, angles)
+        return tuple(float(s) for s in self.state.pattern), self.PATTERN_BAND

@@ -1,0 +1,181 @@
+"""Rendering quality of a run per contact phase: mode switches, torque ripple, penetration ripple.
+
+A brake-rendered wall should feel smooth: the stick/slip mode of each brake
+should not flicker, the commanded torque should not saw-tooth, and the
+endpoint should not buzz in and out of the wall. Pure numpy functions on the
+log's columns (``report.load_run``); ``rendering_figures`` assembles them for
+the report (``report.json`` key ``rendering``, docs/experiments.md
+"Rendering quality", where every formula is given with the command that
+measured it).
+
+Phases are the hand script's (the ``phase`` events' ``sim_time_s``); a phase
+is a contact phase when at least half of its samples are in contact. Each is
+trimmed by ``PHASE_TRIM_S`` at its start (the hand's change of target) and end.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+#: seconds cut from the start and the end of each phase: the transient of the hand's new target
+PHASE_TRIM_S = (0.2, 0.1)
+#: the slow trend of the penetration: its centred moving mean over this long (s); a boxcar of 0.1 s
+#: has its first zero at 10 Hz, so the ripple is what changes faster than about 5 Hz
+TREND_WINDOW_S = 0.1
+#: torque ripple: the commanded torque's RMS above this frequency (Hz)
+RIPPLE_CUTOFF_HZ = 20.0
+
+
+def mode_switch_rate_hz(modes, duration_s: float) -> np.ndarray:
+    """Mode switches per second per brake: r_i = #{k : m_k,i ≠ m_k−1,i} / D.
+
+    ``modes`` (N, n) the brake modes of N consecutive commands, D the time they span (s). (n,) in 1/s.
+    """
+    m = np.asarray(modes)
+    if m.ndim != 2 or len(m) < 2 or not duration_s > 0:
+        return np.zeros(m.shape[-1] if m.ndim == 2 else 0)
+    return np.count_nonzero(np.diff(m, axis=0) != 0, axis=0) / float(duration_s)
+
+
+def torque_step_rms(torque_N_m) -> np.ndarray:
+    """Torque ripple per tick: the RMS of the commanded torque's change per sample per brake,
+    ρ_i = √( (1/(N−1)) Σ_k (τ_k,i − τ_k−1,i)² ) in N·m. ``torque_N_m`` (N, n). A constant or a slow ramp
+    gives ≈ 0; a saw-tooth of amplitude A switched every m samples gives ≈ A/√m."""
+    t = np.asarray(torque_N_m, dtype=float)
+    if t.ndim != 2 or len(t) < 2:
+        return np.zeros(t.shape[-1] if t.ndim == 2 else 0)
+    return np.sqrt(np.mean(np.diff(t, axis=0) ** 2, axis=0))
+
+
+def highpass_rms(x, rate_hz: float, cutoff_Hz: float = RIPPLE_CUTOFF_HZ) -> np.ndarray:
+    """RMS of the part of ``x`` (N, ...) above ``cutoff_Hz``: by Parseval on its discrete Fourier transform
+    X_j (N samples at ``rate_hz``), √( Σ_{f_j > f_c} w_j |X_j|² ) / N, w_j = 2 except at 0 and Nyquist (1).
+    A sine of amplitude A above the cut-off gives A/√2; below it, 0."""
+    x = np.asarray(x, dtype=float)
+    n = len(x)
+    if n < 2:
+        return np.zeros(x.shape[1:])
+    X = np.fft.rfft(x, axis=0)
+    f = np.fft.rfftfreq(n, 1.0 / rate_hz)
+    w = np.where((f == 0) | ((n % 2 == 0) & (np.arange(len(f)) == len(f) - 1)), 1.0, 2.0)
+    keep = (f > cutoff_Hz) * w
+    return np.sqrt(np.tensordot(keep, np.abs(X) ** 2, axes=(0, 0))) / n
+
+
+def torque_spectrum(torque_N_m, rate_hz: float) -> tuple[np.ndarray, np.ndarray]:
+    """(f Hz, amplitude N·m (M, n)): the one-sided amplitude spectrum 2|X_j|/N of each brake's commanded
+    torque with its mean removed (the report's ripple figure)."""
+    t = np.asarray(torque_N_m, dtype=float)
+    n = len(t)
+    X = np.fft.rfft(t - t.mean(axis=0), axis=0)
+    return np.fft.rfftfreq(n, 1.0 / rate_hz), 2.0 * np.abs(X) / max(n, 1)
+
+
+def detrended(x, window_samples: int) -> np.ndarray:
+    """x minus its slow trend, the centred moving mean over ``window_samples`` (odd; made odd):
+    r_k = x_k − (1/W) Σ_{|j−k| ≤ W/2} x_j, for the samples whose window lies inside x (N − W + 1 of them)."""
+    x = np.asarray(x, dtype=float)
+    w = max(1, int(window_samples)) | 1
+    if len(x) < w:
+        return np.zeros(0)
+    trend = np.convolve(x, np.ones(w) / w, mode="valid")
+    return x[w // 2: len(x) - w // 2] - trend
+
+
+def penetration_ripple(penetration_m, window_samples: int) -> tuple[float, float]:
+    """(peak to peak, std) in m of the penetration after removing its slow trend (``detrended``):
+    max r − min r and √(mean (r − r̄)²). (0, 0) when the phase is shorter than the trend window."""
+    r = detrended(penetration_m, window_samples)
+    if len(r) == 0:
+        return 0.0, 0.0
+    return float(np.ptp(r)), float(np.std(r))
+
+
+def phase_windows(events: dict | None, end_s: float, trim_s: tuple[float, float] = PHASE_TRIM_S) -> list[tuple[str, float, float]]:
+    """(label, start s, end s) of each phase of the hand's script, trimmed, from the ``events`` columns
+    (``phase`` events, their ``sim_time_s``); the last one ends at ``end_s``. Empty when none."""
+    if events is None:
+        return []
+    marks = [(d, float(v.get("sim_time_s", np.nan))) for name, d, v in zip(events["name"], events["detail"], events["values"])
+             if name == "phase"]
+    marks = [(d, t) for d, t in marks if np.isfinite(t)]
+    out = []
+    for k, (label, t0) in enumerate(marks):
+        t1 = marks[k + 1][1] if k + 1 < len(marks) else end_s
+        a, b = t0 + trim_s[0], t1 - trim_s[1]
+        if b > a:
+            out.append((label, a, b))
+    return out
+
+
+def sample_times_s(source_stamp_ns, truth: dict | None, events: dict | None) -> np.ndarray:
+    """Device time (s) of each state (by its stamp): the simulator's ``sim_time_s`` of that state (the truth
+    with that source stamp, else the newest truth before it), or, without a truth, the stamp's seconds counted
+    from the first phase event's (NaN when neither is there)."""
+    src = np.asarray(source_stamp_ns, dtype=np.int64)
+    if truth is not None and len(truth.get("sim_time_s", ())):
+        by_src = dict(zip(truth["source_stamp_ns"].tolist(), truth["sim_time_s"].tolist()))
+        order = np.argsort(truth["stamp_ns"], kind="stable")
+        stamps, times = truth["stamp_ns"][order], truth["sim_time_s"][order]
+        i = np.searchsorted(stamps, src, side="right") - 1
+        near = np.where(i >= 0, times[np.maximum(i, 0)], np.nan)
+        return np.array([by_src.get(s, n) for s, n in zip(src.tolist(), near.tolist())], dtype=float)
+    if events is not None:
+        for name, st, v in zip(events["name"], events["stamp_ns"].tolist(), events["values"]):
+            if name == "phase" and "sim_time_s" in v:
+                return (src - st) / 1e9 + float(v["sim_time_s"])
+    return np.full(len(src), np.nan)
+
+
+def rendering_figures(data: dict, rate_hz: float | None = None) -> dict:
+    """The figures of every contact phase, by label: its window ``t_s``, ``mode_switches_hz`` (per brake),
+    ``torque_step_rms_N_m`` and ``torque_ripple_rms_N_m`` (above ``RIPPLE_CUTOFF_HZ``) per brake,
+    ``penetration_ripple_p2p_m`` and ``penetration_ripple_std_m``, ``penetration_mean_m``. ``data``: the
+    report's columns by topic; ``rate_hz`` the sample rate (None: from the samples' median spacing)."""
+    bc, wc = data.get("brake_command"), data.get("wall_contact")
+    if bc is None or wc is None or not len(bc["stamp_ns"]) or not len(wc["penetration_m"]):
+        return {}
+    truth, events = data.get("device_truth"), data.get("events")
+    t_cmd = sample_times_s(bc["source_stamp_ns"], truth, events)
+    t_wc = sample_times_s(wc["source_stamp_ns"], truth, events)
+    if not np.isfinite(t_cmd).any():
+        return {}
+    end = float(np.nanmax(t_cmd))
+    if rate_hz is None:
+        spacing = np.diff(t_cmd[np.isfinite(t_cmd)])
+        spacing = spacing[spacing > 0]
+        if not len(spacing):
+            return {}
+        rate_hz = 1.0 / float(np.median(spacing))
+    w = int(round(TREND_WINDOW_S * rate_hz))
+    out = {}
+    for label, a, b in phase_windows(events, end):
+        cmd = (t_cmd >= a) & (t_cmd <= b)
+        sel = (t_wc >= a) & (t_wc <= b)
+        if not cmd.any() or not sel.any() or wc["in_contact"][sel].mean() < 0.5:
+            continue
+        pen = wc["penetration_m"][sel & wc["in_contact"]]
+        p2p, std = penetration_ripple(pen, w)
+        tau = bc["torque_N_m"][cmd]
+        out[label] = {
+            "t_s": [a, b],
+            "mode_switches_hz": mode_switch_rate_hz(bc["mode"][cmd], b - a).tolist(),
+            "torque_step_rms_N_m": torque_step_rms(tau).tolist(),
+            "torque_ripple_rms_N_m": highpass_rms(tau, rate_hz).tolist(),
+            "penetration_ripple_p2p_m": p2p,
+            "penetration_ripple_std_m": std,
+            "penetration_mean_m": float(pen.mean()) if len(pen) else 0.0,
+        }
+    return out
+
+
+def worst(figures: dict) -> dict:
+    """The worst figure over contact phases and brakes (the flat keys of the report, the diff and the tables)."""
+    if not figures:
+        return {}
+    return {
+        "mode_switches_max_hz": max(max(f["mode_switches_hz"], default=0.0) for f in figures.values()),
+        "torque_ripple_max_N_m": max(max(f["torque_ripple_rms_N_m"], default=0.0) for f in figures.values()),
+        "penetration_ripple_p2p_max_m": max(f["penetration_ripple_p2p_m"] for f in figures.values()),
+        "penetration_ripple_std_max_m": max(f["penetration_ripple_std_m"] for f in figures.values()),
+    }
