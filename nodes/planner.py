@@ -36,10 +36,10 @@ import math
 from passive_haptics.environment import scene_from_dict, state_contact
 from passive_haptics.graph.node import Node, Pub, Sub, param
 from passive_haptics.mechanism import (STRATEGIES, cvt_ratio_toward, endpoint_and_jacobian, joint_angles,
-                                       plan_brake_torques, reference_labels)
+                                       reference_labels)
 from passive_haptics.mechanism.guard import LockingGuard, lock_verdict
-from passive_haptics.mechanism.stick import STICK_FILTERS, StickSlipDecision, breakaway_by_velocity, sign_rule
-from passive_haptics.messages import (MODE_FREE, MODE_RELEASED, MODE_SLIP, MODE_STICK, BrakeCommand, CvtRatio, JointState, PlannerDiagnostics,
+from passive_haptics.mechanism.stick import STICK_FILTERS, StickSlipDecision
+from passive_haptics.messages import (MODE_FREE, MODE_RELEASED, BrakeCommand, CvtRatio, JointState, PlannerDiagnostics,
                                       Scene, WallContact)
 from passive_haptics.parameters import ContactParams, MechanismParams, check_mechanism, resolve_design
 
@@ -82,6 +82,9 @@ class Planner(Node):
         hand_torque_deadband_N_m: float = param(0.02, unit="N·m", doc="stick_filter window/lowpass: the hand torque's "
                                                 "sign in Eq. 4's pullback test changes only past this (4× the torque "
                                                 "sensors' 5 mN·m noise)", minimum=0.0)
+        stick_creep_velocity_rad_s: float = param(0.005, unit="rad/s", doc="stick_filter window/lowpass: a brake "
+                                                  "at rest that Eq. 4 engages is labelled slip (broken away) while "
+                                                  "|v̂| exceeds this (window: any encoder count within the window)", minimum=0.0)
         strategy: str = param("nearest_reference", doc="force approximation when F_Cd is not displayable", choices=STRATEGIES)
         max_state_age_s: float = param(0.005, unit="s", doc="a state older than this (by its stamp, in device time) is stale: release", minimum=0.0)
         locking_guard: bool = param(True, doc="when the device locks against the wall, release the brake whose SDOF line runs closest to it (Section 5)")
@@ -125,7 +128,8 @@ class Planner(Node):
         self.guard = LockingGuard(p.guard_hold_samples, p.guard_min_tangential_N)
         self.decision = StickSlipDecision(p.stick_filter, p.stick_velocity_rad_s, p.velocity_filter_cutoff_Hz,
                                           self.clock.period_s, p.stick_hysteresis_rad_s, p.stick_min_dwell_samples,
-                                          p.velocity_window_samples, p.hand_torque_deadband_N_m)
+                                          p.velocity_window_samples, p.hand_torque_deadband_N_m,
+                                          p.stick_creep_velocity_rad_s)
         self.diagnostics_due = self.clock.throttle(p.diagnostics_rate_hz)  # called once per planned state
         self.scene = None  # none before the wall node's first
         self.scene_version = None
@@ -224,9 +228,8 @@ class Planner(Node):
             self.decision.reset()
             self.release(stamp, "stale_state", n)
             return
-        qdot_decided, band = self.decision.velocity(js["q_rad"], js["qdot_rad_s"])  # every valid state: the estimate stays warm
-        tau_h = self.decision.hand_torque(js["tau_h_N_m"])
         if not wc["in_contact"]:
+            self.decision.observe(js["q_rad"], js["qdot_rad_s"])  # every valid state: the estimate stays warm
             self.guard.reset()
             self.command(BrakeCommand.make(torque_N_m=[0.0] * n, mode=[MODE_FREE] * n, displayable=True), stamp)
             return
@@ -234,20 +237,19 @@ class Planner(Node):
         if J is None:
             _, J = endpoint_and_jacobian(self.links, js["q_rad"], T)
         p = self.params
-        plan = plan_brake_torques(J, qdot_decided, tau_h, wc["force_desired_N"], band, p.strategy)
+        # Eqs. 3-5, 8 on the stick/slip decision (mechanism.stick), with the sign rule on the measured velocity
+        decided = self.decision.command(J, js["q_rad"], js["qdot_rad_s"], js["tau_h_N_m"], wc["force_desired_N"], p.strategy)
+        plan = decided.plan
         diag_due = self.diagnostics_due.due()
         verdict = None
         if (p.locking_guard and self.guard.needs_verdict(plan.modes)) or diag_due:
             verdict = lock_verdict(self.links, js["q_rad"], T, J, wc["normal"], js["tau_h_N_m"])
         # the command's magnitude is the capacity to hold or slip with; its sign the desired torque's
-        torque = [math.copysign(c, d) if c > 0.0 else 0.0 for c, d in zip(plan.capacity, plan.desired_torque)]
-        modes = list(plan.modes) if self.decision.literal else breakaway_by_velocity(plan.modes, qdot_decided,
-                                                                                      MODE_SLIP, MODE_STICK)
+        torque, modes = decided.torque, decided.modes
         reason = ""
-        # the sign rule on this sample's measured velocity: a lagging decision never pushes along the motion
-        for i in sign_rule(torque, js["qdot_rad_s"], p.stick_velocity_rad_s):
-            torque[i], modes[i], reason = 0.0, MODE_RELEASED, "sign_rule"
-            self.count("sign_rule_releases")
+        if decided.sign_released:
+            reason = "sign_rule"
+            self.count("sign_rule_releases", len(decided.sign_released))
         if p.locking_guard:
             brake = self.guard.update(plan.modes, wc["penetration_m"], wc["normal"], J, js["tau_h_N_m"], verdict)
             if self.guard.activated:

@@ -298,7 +298,8 @@ def workspace_figure(links, w: WorkspaceMap, values_shown, unit: str, design: st
 
 
 def report_figures(run_dir: str, data: dict, walls) -> list[str]:
-    """report_path.png, report_forces.png, report_timing.png in ``run_dir``; returns their paths.
+    """report_path.png, report_forces.png, report_timing.png (and report_ripple.png, ``ripple_figure``) in
+    ``run_dir``; returns their paths.
 
     ``data``: columns per topic (``records.report.load_run``); ``walls``: the wall node's scene
     (a ``Scene``, or a ``walls`` list of wall tables; drawn on the path), or None / [].
@@ -411,7 +412,52 @@ def report_figures(run_dir: str, data: dict, walls) -> list[str]:
             ax2.set_xlabel("brake_drive stamp − joint_state stamp (µs)")
     paths.append(os.path.join(run_dir, "report_timing.png"))
     _save(plt, fig, paths[-1], format=None)
-    return paths
+    ripple = ripple_figure(run_dir, d)
+    return paths + ([ripple] if ripple else [])
+
+
+def ripple_figure(run_dir: str, data: dict) -> str | None:
+    """report_ripple.png: per contact phase (``records.rendering``), the commanded torque's amplitude spectrum
+    per brake and the penetration after removing its slow trend; None when the run has no contact phase."""
+    from passive_haptics.records.rendering import (RIPPLE_CUTOFF_HZ, TREND_WINDOW_S, detrended, rendering_figures,
+                                                   sample_times_s, torque_spectrum)
+
+    figures = rendering_figures(data)
+    if not figures:
+        return None
+    plt = _pyplot()
+    bc, wc = data["brake_command"], data["wall_contact"]
+    truth, events = data.get("device_truth"), data.get("events")
+    t_cmd = sample_times_s(bc["source_stamp_ns"], truth, events)
+    t_wc = sample_times_s(wc["source_stamp_ns"], truth, events)
+    rate = 1.0 / float(np.median(np.diff(t_cmd[np.isfinite(t_cmd)])))
+    fig, axes = plt.subplots(2, len(figures), figsize=(4.5 * len(figures), 6.5), squeeze=False)
+    for k, (label, f) in enumerate(figures.items()):
+        a, b = f["t_s"]
+        cmd = (t_cmd >= a) & (t_cmd <= b)
+        freq, amp = torque_spectrum(bc["torque_N_m"][cmd], rate)
+        ax = axes[0][k]
+        for j in range(amp.shape[1]):
+            ax.semilogy(freq[1:], np.maximum(amp[1:, j], 1e-7) * 1e3, lw=0.8,
+                        label=f"brake {j + 1}: {f['mode_switches_hz'][j]:.0f} switches/s, "
+                              f"{f['torque_ripple_rms_N_m'][j] * 1e3:.1f} mN·m > {RIPPLE_CUTOFF_HZ:.0f} Hz")
+        ax.axvline(RIPPLE_CUTOFF_HZ, color="0.6", ls=":", lw=0.8)
+        ax.set_xlabel("frequency (Hz)")
+        ax.set_ylabel("commanded torque amplitude (mN·m)")
+        ax.set_title(f"{label} {a:.1f}-{b:.1f} s: torque spectrum", fontsize=9)
+        ax.legend(fontsize=7)
+        sel = (t_wc >= a) & (t_wc <= b) & wc["in_contact"]
+        w = int(round(TREND_WINDOW_S * rate)) | 1
+        r = detrended(wc["penetration_m"][sel], w)
+        ax = axes[1][k]
+        ax.plot(t_wc[sel][w // 2: w // 2 + len(r)], r * 1e3, lw=0.8, color="tab:red")
+        ax.set_xlabel("simulated time (s)" if truth is not None else "t (s)")
+        ax.set_ylabel("penetration − trend (mm)")
+        ax.set_title(f"penetration ripple {f['penetration_ripple_p2p_m'] * 1e3:.3f} mm p-p, "
+                     f"{f['penetration_ripple_std_m'] * 1e3:.3f} mm std", fontsize=9)
+    path = os.path.join(run_dir, "report_ripple.png")
+    _save(plt, fig, path, format=None)
+    return path
 
 
 

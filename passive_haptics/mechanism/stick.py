@@ -34,6 +34,9 @@ gives ``velocity_pattern(θ̇, δ)`` sample for sample.)
    until τ_H passes the other way by a deadband b (``hand_torque_signs``), so
    a brake asked for almost nothing does not hold and let go with the torque
    sensor's noise (virtual_wall's press, brake 1: τ_Cd1 ≈ −1 mN·m, τ_H1 ±5 mN·m).
+5. Eq. 4's breakaway (slip of a brake at rest) read from the estimate, the joint
+   creeping (|v̂| > c), not from the sign of |τ_H| − |τ_Cd| on one noisy sample
+   (``breakaway_by_velocity``).
 
 Safety does not rest on the decision: the planner evaluates Eqs. 3-4 with the
 decided pattern, and then applies the sign rule on the measured θ̇ of the same
@@ -46,6 +49,9 @@ from __future__ import annotations
 
 import math
 from typing import NamedTuple, Sequence
+
+from passive_haptics.mechanism.passive import RELEASED, SLIP, STICK
+from passive_haptics.mechanism.planner import plan_brake_torques
 
 STICK_FILTERS = ("window", "lowpass", "none")
 
@@ -117,7 +123,7 @@ def stick_slip_step(state: StickSlipState | None, qdot_rad_s: Sequence[float], d
     """
     if window_velocity_rad_s is not None:
         v = tuple(window_velocity_rad_s)
-    elif state is None:
+    elif state is None or alpha == 1.0:  # exactly θ̇: p + (θ̇ − p) may round
         v = tuple(float(x) for x in qdot_rad_s)
     else:
         v = tuple(p + alpha * (float(x) - p) for p, x in zip(state.velocity_rad_s, qdot_rad_s))
@@ -160,19 +166,41 @@ def hand_torque_signs(previous: Sequence[int] | None, tau_h_N_m: Sequence[float]
     return tuple(out)
 
 
-def breakaway_by_velocity(modes: Sequence[int], pattern: Sequence[float], slip: int, stick: int) -> list[int]:
-    """The modes with Eq. 4's breakaway read from the decided velocity: a brake the decision keeps at rest
-    (s_i = 0) and that Eq. 4 calls slipping because this sample's |τ_H| exceeds |τ_Cd| is labelled stick.
-    The command is the same either way (the capacity |τ_Cd|, the sign of τ_Cd): only the label changes, which
-    otherwise flips with the torque sensor's noise while the hand pushes at the capacity (virtual_wall's slide).
-    The joint's real breakaway shows in its velocity, and the decision then moves it to slip."""
-    return [stick if m == slip and s == 0 else m for m, s in zip(modes, pattern)]
+def breakaway_by_velocity(modes: Sequence[int], pattern: Sequence[float], velocity_rad_s: Sequence[float],
+                          creep_rad_s: float, slip: int, stick: int) -> list[int]:
+    """Eq. 4's breakaway read from the estimate: a brake the decision keeps at rest (s_i = 0) that Eq. 4
+    engages (stick, or slip by breakaway |τ_H| > |τ_Cd|) is labelled slip when it creeps, |v̂_i| > c
+    (``creep_rad_s``; with the window estimate any count within the window, since v̂ is 0 or ≥ Δ/(N T)),
+    else stick. The command is the same either way (the capacity |τ_Cd| with the sign of τ_Cd): only the
+    label changes, which with Eq. 4's torque test flips with the torque sensor's noise while the hand
+    pushes at the capacity (virtual_wall's slide, brake 2); the estimate says whether the joint moves.
+
+    >>> breakaway_by_velocity([1, 2, 2, 3], [0.0, 0.0, 0.0, 0.0], [0.0, 0.0126, -0.001, 0.5], 0.005, 1, 2)
+    [2, 1, 2, 3]
+    """
+    return [(slip if abs(v) > creep_rad_s else stick) if s == 0 and m in (slip, stick) else m
+            for m, s, v in zip(modes, pattern, velocity_rad_s)]
 
 
 def sign_rule(torque_N_m: Sequence[float], qdot_rad_s: Sequence[float], delta_rad_s: float) -> tuple[int, ...]:
     """Brakes whose torque has the sign of the measured velocity outside the stick band (τ_i θ̇_i > 0 and
     |θ̇_i| ≥ δ, the sign limit of Eq. 3): those must be released."""
     return tuple(i for i, (t, v) in enumerate(zip(torque_N_m, qdot_rad_s)) if t * v > 0.0 and abs(v) >= delta_rad_s)
+
+
+class DecidedCommand(NamedTuple):
+    """One contact sample's command under the decision.
+
+    plan: the ``BrakePlan`` of Eqs. 3-5, 8 evaluated with the decided velocities and hand torques.
+    torque: commanded torques, N·m per brake: the capacity with the sign of τ_Cd, 0 where released.
+    modes: per brake FREE / SLIP / STICK / RELEASED (after ``breakaway_by_velocity`` and the sign rule).
+    sign_released: brakes the sign rule released on this sample's measured velocity.
+    """
+
+    plan: tuple
+    torque: list
+    modes: list
+    sign_released: tuple
 
 
 class StickSlipDecision:
@@ -187,7 +215,7 @@ class StickSlipDecision:
 
     def __init__(self, stick_filter: str, delta_rad_s: float, cutoff_Hz: float, period_s: float,
                  hysteresis_rad_s: float = 0.0, min_dwell_samples: int = 1, window_samples: int = 50,
-                 hand_deadband_N_m: float = 0.0):
+                 hand_deadband_N_m: float = 0.0, creep_rad_s: float = 0.005):
         if stick_filter not in STICK_FILTERS:
             raise ValueError(f"stick_filter: expected one of {STICK_FILTERS}, got {stick_filter!r}")
         self.delta = float(delta_rad_s)
@@ -198,6 +226,7 @@ class StickSlipDecision:
         self.dwell = int(min_dwell_samples)
         self.literal = stick_filter == "none"  # Eqs. 3-4 on each sample: hysteresis and dwell do not apply
         self.hand_deadband = float(hand_deadband_N_m)
+        self.creep = float(creep_rad_s)
         self.state: StickSlipState | None = None
         self.hand_signs: tuple | None = None
 
@@ -212,6 +241,29 @@ class StickSlipDecision:
             return tau_h_N_m
         self.hand_signs = hand_torque_signs(self.hand_signs, tau_h_N_m, self.hand_deadband)
         return tuple(s * abs(float(t)) for s, t in zip(self.hand_signs, tau_h_N_m))
+
+    def command(self, jacobian, q_rad: Sequence[float], qdot_rad_s: Sequence[float], tau_h_N_m: Sequence[float],
+                force_desired_N: Sequence[float], strategy: str) -> DecidedCommand:
+        """One sample in contact: update the decision (:meth:`velocity`, :meth:`hand_torque`), Eqs. 3-5, 8 with
+        it (``plan_brake_torques``), the command's torques (capacity, sign of τ_Cd), and the sign rule on the
+        measured ``qdot_rad_s``. With ``"none"``: the plain planner's command, bit for bit."""
+        qdot, band = self.velocity(q_rad, qdot_rad_s)
+        tau_h = self.hand_torque(tau_h_N_m)
+        plan = plan_brake_torques(jacobian, qdot, tau_h, force_desired_N, band, strategy)
+        torque = [math.copysign(c, d) if c > 0.0 else 0.0 for c, d in zip(plan.capacity, plan.desired_torque)]
+        if self.literal:
+            modes = list(plan.modes)
+        else:
+            modes = breakaway_by_velocity(plan.modes, qdot, self.state.velocity_rad_s, self.creep, SLIP, STICK)
+        released = sign_rule(torque, qdot_rad_s, self.delta)
+        for i in released:  # a lagging decision never pushes along the measured motion
+            torque[i], modes[i] = 0.0, RELEASED
+        return DecidedCommand(plan, torque, modes, released)
+
+    def observe(self, q_rad: Sequence[float], qdot_rad_s: Sequence[float]) -> None:
+        """A valid sample out of contact: the estimate follows it (no lag at the next contact)."""
+        if not self.literal:
+            self.velocity(q_rad, qdot_rad_s)
 
     def velocity(self, q_rad: Sequence[float], qdot_rad_s: Sequence[float]) -> tuple[Sequence[float], float]:
         """(velocities, band) to evaluate Eqs. 3-4 with for this sample (see the class docstring)."""

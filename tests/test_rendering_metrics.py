@@ -1,0 +1,135 @@
+"""Rendering-quality figures (records/rendering.py) on synthetic signals with known answers."""
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from passive_haptics.records.rendering import (detrended, highpass_rms, mode_switch_rate_hz, penetration_ripple,
+                                               phase_windows, rendering_figures, sample_times_s, torque_spectrum,
+                                               torque_step_rms, worst)
+
+RATE = 1000.0
+
+
+def test_mode_switches_per_second_per_brake():
+    modes = np.array([[1, 2], [1, 1], [1, 2], [1, 2], [2, 1]])
+    assert mode_switch_rate_hz(modes, 0.5).tolist() == [2.0, 6.0]
+    assert mode_switch_rate_hz(modes[:1], 0.5).tolist() == [0.0, 0.0]
+    assert mode_switch_rate_hz(modes, 0.0).tolist() == [0.0, 0.0]
+
+
+def test_a_mode_that_flips_every_m_samples():
+    for m in (1, 4, 9):
+        k = np.arange(1000)
+        modes = ((k // m) % 2)[:, None]
+        assert mode_switch_rate_hz(modes, 1.0)[0] == (999 // m)
+
+
+def test_torque_step_rms_of_a_square_wave_and_a_ramp():
+    k = np.arange(1200)
+    square = np.where((k // 6) % 2 == 0, 1.25, 1.5)  # 0.25 N·m steps every 6 samples
+    ramp = 1e-4 * k
+    rho = torque_step_rms(np.stack([square, ramp], 1))
+    steps = np.count_nonzero(np.diff(square))
+    assert rho[0] == pytest.approx(0.25 * math.sqrt(steps / 1199))
+    assert rho[1] == pytest.approx(1e-4)
+    assert torque_step_rms(np.zeros((1, 2))).tolist() == [0.0, 0.0]
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.floats(0.01, 2.0), st.integers(25, 200), st.floats(0.0, 3.0))
+def test_highpass_rms_of_a_sine_above_and_below_the_cutoff(amplitude, f_hz, offset):
+    t = np.arange(2000) / RATE  # 2 s: every integer frequency falls on a bin
+    x = offset + amplitude * np.sin(2 * np.pi * f_hz * t)
+    assert highpass_rms(x, RATE, 20.0) == pytest.approx(amplitude / math.sqrt(2), rel=1e-9)
+    assert highpass_rms(x, RATE, f_hz + 1.0) == pytest.approx(0.0, abs=1e-9 * (amplitude + offset))
+
+
+def test_highpass_rms_counts_nyquist_once():
+    x = np.array([1.0, -1.0] * 500)  # at Nyquist: RMS 1
+    assert highpass_rms(x, RATE, 20.0) == pytest.approx(1.0)
+    assert highpass_rms(x[:, None], RATE, 20.0).shape == (1,)
+
+
+def test_torque_spectrum_amplitude():
+    t = np.arange(1000) / RATE
+    f, a = torque_spectrum(np.stack([1.4 + 0.1 * np.sin(2 * np.pi * 50 * t), np.full(1000, 1.0)], 1), RATE)
+    assert f[np.argmax(a[:, 0])] == 50.0 and a[:, 0].max() == pytest.approx(0.1)
+    assert a[:, 1].max() == pytest.approx(0.0)
+
+
+def test_penetration_ripple_removes_the_slow_trend():
+    t = np.arange(1200) / RATE
+    ripple = 0.0002 * np.sin(2 * np.pi * 50 * t)  # 0.4 mm peak to peak at 50 Hz
+    pen = 0.0036 + 0.002 * t + ripple  # a slow ramp on top
+    p2p, std = penetration_ripple(pen, 101)
+    assert p2p == pytest.approx(0.0004, rel=0.02)
+    assert std == pytest.approx(0.0002 / math.sqrt(2), rel=0.02)
+    # a ramp alone has no ripple; a too-short phase gives 0
+    assert penetration_ripple(0.0036 + 0.002 * t, 101)[0] == pytest.approx(0.0, abs=1e-12)
+    assert penetration_ripple(pen[:50], 101) == (0.0, 0.0)
+    assert len(detrended(pen, 100)) == 1200 - 100  # the window made odd: 101
+
+
+EVENTS = {"name": ["experiment_start", "phase", "phase", "phase", "experiment_stop"],
+          "detail": ["", "rest", "press", "slide", ""],
+          "stamp_ns": np.array([0, 10_000, 1_010_000_000, 2_010_000_000, 4_000_000_000]),
+          "values": [{}, {"sim_time_s": 0.0}, {"sim_time_s": 1.0}, {"sim_time_s": 2.0}, {"sim_time_s": 4.0}]}
+
+
+def test_phase_windows_are_trimmed():
+    assert phase_windows(EVENTS, 3.5) == [("rest", 0.2, 0.9), ("press", 1.2, 1.9), ("slide", 2.2, 3.4)]
+    assert phase_windows(EVENTS, 3.5, (0.0, 0.0))[-1] == ("slide", 2.0, 3.5)
+    assert phase_windows(None, 3.5) == []
+
+
+def test_sample_times_from_the_truth_or_the_events():
+    truth = {"sim_time_s": np.array([0.0, 0.001, 0.002]), "source_stamp_ns": np.array([100, 200, 300]),
+             "stamp_ns": np.array([100, 200, 300])}
+    assert sample_times_s([200, 250, 300], truth, None).tolist() == [0.001, 0.001, 0.002]
+    assert sample_times_s([50], truth, None)[0] != sample_times_s([50], truth, None)[0]  # before any truth: NaN
+    assert sample_times_s([1_000_010_000], None, EVENTS).tolist() == [1.0]
+
+
+def synthetic_run(flip_every: int, ripple_m: float):
+    """A 4 s run: rest, press, slide (in contact from 1 s); brake 2 flips mode every ``flip_every`` samples in
+    the slide, the penetration ripples by ``ripple_m`` peak to peak at 40 Hz."""
+    n = 4000
+    k = np.arange(n)
+    t = k / RATE
+    stamps = 1_000_000 + k * 1_000_000
+    in_contact = t >= 1.0
+    modes = np.zeros((n, 2), dtype=np.int8)
+    modes[in_contact, 0] = 2
+    slide = t >= 2.0
+    modes[:, 1] = np.where(in_contact, 2, 0)
+    modes[slide, 1] = np.where((k[slide] // flip_every) % 2 == 0, 1, 2)
+    pen = np.where(in_contact, 0.0036 + 0.5 * ripple_m * np.sin(2 * np.pi * 40 * t), 0.0)
+    torque = np.stack([np.zeros(n), np.where(in_contact, 1.4, 0.0)], 1)
+    truth = {"sim_time_s": t, "source_stamp_ns": stamps, "stamp_ns": stamps}
+    events = dict(EVENTS, stamp_ns=np.array([0, 1_000_000, 1_001_000_000, 2_001_000_000, 4_001_000_000]))
+    return {"brake_command": {"stamp_ns": stamps, "source_stamp_ns": stamps, "mode": modes, "torque_N_m": torque},
+            "wall_contact": {"source_stamp_ns": stamps, "in_contact": in_contact, "penetration_m": pen},
+            "device_truth": truth, "events": events}
+
+
+def test_rendering_figures_per_contact_phase():
+    f = rendering_figures(synthetic_run(5, 0.0004), RATE)
+    assert list(f) == ["press", "slide"]  # rest is out of contact
+    slide = f["slide"]
+    assert slide["t_s"] == pytest.approx([2.2, 3.899])  # the last phase ends at the last sample, 3.999 s
+    assert slide["mode_switches_hz"][0] == 0.0
+    assert slide["mode_switches_hz"][1] == pytest.approx(np.count_nonzero(np.diff((np.arange(2200, 3900) // 5) % 2)) / 1.699)
+    assert slide["penetration_ripple_p2p_m"] == pytest.approx(0.0004, rel=0.02)
+    assert slide["torque_ripple_rms_N_m"] == pytest.approx([0.0, 0.0], abs=1e-12)
+    assert f["press"]["mode_switches_hz"] == [0.0, 0.0]
+    w = worst(f)
+    assert w["mode_switches_max_hz"] == slide["mode_switches_hz"][1]
+    assert w["penetration_ripple_p2p_max_m"] == pytest.approx(0.0004, rel=0.02)
+    g = rendering_figures(synthetic_run(5, 0.0004))  # the rate from the samples' spacing
+    assert g["slide"]["mode_switches_hz"] == slide["mode_switches_hz"]
+    assert g["slide"]["penetration_ripple_p2p_m"] == pytest.approx(slide["penetration_ripple_p2p_m"])
+    assert worst({}) == {} and rendering_figures({}) == {}

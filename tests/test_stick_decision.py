@@ -1,0 +1,210 @@
+"""The planner's stick/slip decision (mechanism/stick.py): estimate, hysteresis, dwell, hand-torque signs, sign rule."""
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import example, given, settings
+from hypothesis import strategies as st
+
+from passive_haptics.mechanism import MODE_NAMES, endpoint_and_jacobian, plan_brake_torques, velocity_pattern
+from passive_haptics.mechanism.passive import FREE, RELEASED, SLIP, STICK
+from passive_haptics.mechanism.stick import (StickSlipDecision, breakaway_by_velocity, filter_delay_s, hand_torque_signs,
+                                             lowpass_gain, sign_rule, stick_slip_step, window_delay_s,
+                                             window_error_bound_rad_s, window_velocity)
+
+VEL = st.one_of(st.just(0.0), st.floats(-0.3, 0.3))
+TOR = st.one_of(st.just(0.0), st.floats(-3.0, 3.0))
+
+
+# -- the decision step ------------------------------------------------------------------------------------------
+@settings(max_examples=80, deadline=None)
+@given(st.lists(st.tuples(VEL, VEL), min_size=1, max_size=30), st.floats(0.0, 0.2))
+@example([(0.05, -0.05), (0.0, -0.0), (0.049999, 0.05)], 0.05)
+@example([(0.0, 0.0)], 0.0)
+def test_without_filter_hysteresis_dwell_the_pattern_is_eqs_3_4s(samples, delta):
+    s = None
+    for qd in samples:
+        s = stick_slip_step(s, qd, delta, 1.0, 0.0, 1)
+        assert s.pattern == tuple(velocity_pattern(qd, delta).tolist())
+
+
+def test_hysteresis_enters_above_delta_plus_h_and_leaves_below_delta_minus_h():
+    s, seen = None, []
+    for v in (0.055, 0.061, 0.045, 0.041, 0.039, -0.059, -0.061, -0.041, 0.0):
+        s = stick_slip_step(s, [v], 0.05, 1.0, 0.01, 1)
+        seen.append(s.pattern[0])
+    assert seen == [0, 1, 1, 1, 0, 0, -1, -1, 0]
+
+
+def test_a_reversal_beyond_the_band_takes_the_new_sign_at_once():
+    s = stick_slip_step(None, [0.2], 0.05, 1.0, 0.01, 1)
+    assert stick_slip_step(s, [-0.2], 0.05, 1.0, 0.01, 1).pattern == (-1,)
+
+
+def test_hysteresis_larger_than_delta_keeps_a_moving_brake_until_it_reverses_or_stops():
+    s = stick_slip_step(None, [0.2], 0.05, 1.0, 0.1, 1)
+    assert stick_slip_step(s, [0.001], 0.05, 1.0, 0.1, 1).pattern == (1,)
+    assert stick_slip_step(s, [0.0], 0.05, 1.0, 0.1, 1).pattern == (0,)
+    assert stick_slip_step(s, [-0.001], 0.05, 1.0, 0.1, 1).pattern == (0,)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.tuples(VEL, VEL), min_size=2, max_size=60), st.integers(1, 12), st.floats(0.0, 0.05))
+def test_the_pattern_changes_at_most_once_per_dwell(samples, dwell, h):
+    s, changes = None, []
+    for k, qd in enumerate(samples):
+        prev = s
+        s = stick_slip_step(s, qd, 0.05, 1.0, h, dwell)
+        if prev is not None and s.pattern != prev.pattern:
+            changes.append(k)
+    assert all(b - a >= dwell for a, b in zip(changes, changes[1:]))
+
+
+def test_dwell_holds_then_takes_the_new_pattern():
+    s = stick_slip_step(None, [0.0], 0.05, 1.0, 0.0, 3)
+    seen = []
+    for v in (0.1, 0.1, 0.1, 0.0):
+        s = stick_slip_step(s, [v], 0.05, 1.0, 0.0, 3)
+        seen.append(s.pattern[0])
+    assert seen == [0, 0, 1, 1]  # held 3 samples at rest before moving; then the move holds 3 too
+
+
+def test_lowpass_gain_and_delay():
+    assert lowpass_gain(math.inf, 1e-3) == 1.0
+    a = lowpass_gain(10.0, 1e-3)
+    assert a == pytest.approx(1 - math.exp(-2 * math.pi * 0.01))
+    assert filter_delay_s(10.0, 1e-3) == pytest.approx((1 - a) / a * 1e-3)
+    assert filter_delay_s(10.0, 1e-3) == pytest.approx(1 / (2 * math.pi * 10), rel=0.04)
+
+
+def test_lowpass_follows_a_ramp_by_its_delay():
+    T, slope, alpha = 1e-3, 2.0, lowpass_gain(10.0, 1e-3)
+    s = None
+    for k in range(3000):
+        s = stick_slip_step(s, [slope * k * T], 0.05, alpha)
+    lag_s = (slope * 2999 * T - s.velocity_rad_s[0]) / slope
+    assert lag_s == pytest.approx(filter_delay_s(10.0, T), rel=1e-6)
+
+
+# -- the window estimate ---------------------------------------------------------------------------------------------
+@settings(max_examples=80, deadline=None)
+@given(st.floats(-0.5, 0.5), st.floats(-math.pi, math.pi), st.integers(1, 80), st.sampled_from([1000, 4096, 10000]))
+def test_window_estimate_is_within_resolution_over_window_of_the_true_velocity(v, q0, n, counts):
+    T, res = 1e-3, 2 * math.pi / counts
+    angles, est = (), None
+    for k in range(n + 5):
+        q = math.floor((q0 + v * k * T) / res + 0.5) * res  # the encoder's quantised angle
+        est, angles = window_velocity(angles, [q], n, T)
+    assert len(angles) == n + 1
+    assert abs(est[0] - v) <= window_error_bound_rad_s(counts, n, T) * (1 + 1e-9) + 1e-12
+
+
+def test_window_bound_and_delay_figures():
+    assert window_error_bound_rad_s(10000, 50, 1e-3) == pytest.approx(0.012566, rel=1e-4)
+    assert window_delay_s(50, 1e-3) == pytest.approx(0.025)
+    est, angles = window_velocity((), [0.0, 1.0], 50, 1e-3)
+    assert est is None and angles == ((0.0, 1.0),)
+    est, angles = window_velocity(angles, [0.001, 1.0], 50, 1e-3)
+    assert est == pytest.approx((1.0, 0.0))
+
+
+# -- hand-torque signs, breakaway, sign rule ----------------------------------------------------------------------
+def test_hand_torque_signs_with_a_deadband():
+    assert hand_torque_signs(None, [0.003, -0.003, 0.0], 0.02) == (1, -1, 0)
+    assert hand_torque_signs((1, -1, 0), [-0.019, 0.019, 0.001], 0.02) == (1, -1, 1)
+    assert hand_torque_signs((1, -1, 1), [-0.02, 0.02, 0.0], 0.02) == (-1, 1, 1)
+    assert hand_torque_signs((1,), [-0.001], 0.0) == (-1,)
+
+
+@settings(max_examples=80, deadline=None)
+@given(st.lists(st.tuples(TOR, TOR), min_size=1, max_size=20))
+def test_hand_torque_signs_without_deadband_are_the_signs(samples):
+    s = None
+    for tau in samples:
+        s = hand_torque_signs(s, tau, 0.0)
+        assert all(x == np.sign(t) or (t == 0 and x in (-1, 1)) for x, t in zip(s, tau))
+
+
+def test_breakaway_is_read_from_the_estimate():
+    modes = breakaway_by_velocity([SLIP, SLIP, STICK, STICK, RELEASED, FREE], [0.0, -1.0, 0.0, 0.0, 0.0, 0.0],
+                                  [0.005, -0.2, -0.0051, 0.0, 0.3, 0.3], 0.005, SLIP, STICK)
+    assert modes == [STICK, SLIP, SLIP, STICK, RELEASED, FREE]
+
+
+def test_sign_rule_names_the_brakes_that_would_push_along_the_motion():
+    assert sign_rule([1.0, -1.0, 1.0, 1.0, 0.0], [0.06, 0.06, 0.04, -0.2, 0.3], 0.05) == (0,)
+
+
+# -- the whole command -----------------------------------------------------------------------------------------
+state = st.tuples(st.floats(-math.pi, math.pi), st.floats(0.2, math.pi - 0.2))
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.tuples(state, st.tuples(VEL, VEL), st.tuples(TOR, TOR), st.tuples(TOR, TOR)), min_size=1, max_size=25),
+       st.sampled_from(["none", "window", "lowpass"]), st.floats(0.0, 0.1), st.floats(0.0, 0.05), st.integers(1, 10))
+def test_the_decided_command_never_pushes_along_the_measured_motion(samples, stick_filter, delta, h, dwell):
+    """Brakes never add energy: on every sample, whatever the decision's state (a lagging estimate, a held
+    pattern), τ_i θ̇_i ≤ 0 for every brake moving outside the stick band, and the torque's magnitude is the
+    capacity |τ_Cd| or 0."""
+    d = StickSlipDecision(stick_filter, delta, 10.0, 1e-3, h, dwell, 5, 0.02)
+    for q, qd, tau_h, force in samples:
+        _, J = endpoint_and_jacobian([0.3, 0.3], list(q))
+        c = d.command(J, list(q), list(qd), list(tau_h), list(force), "nearest_reference")
+        for t, v, m, cap in zip(c.torque, qd, c.modes, c.plan.capacity):
+            assert not (t * v > 0 and abs(v) >= delta), (t, v)
+            assert abs(t) in (0.0, cap) and (m in (SLIP, STICK) or t == 0.0), (t, cap, MODE_NAMES[m])
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.tuples(state, st.tuples(VEL, VEL), st.tuples(TOR, TOR), st.tuples(TOR, TOR)), min_size=1, max_size=10),
+       st.floats(0.0, 0.1))
+def test_none_is_the_plain_planner_bit_for_bit(samples, delta):
+    d = StickSlipDecision("none", delta, 10.0, 1e-3, 0.01, 10, 50, 0.02)
+    for q, qd, tau_h, force in samples:
+        _, J = endpoint_and_jacobian([0.3, 0.3], list(q))
+        c = d.command(J, list(q), list(qd), list(tau_h), list(force), "projection")
+        plan = plan_brake_torques(J, list(qd), list(tau_h), list(force), delta, "projection")
+        assert c.plan == plan and c.modes == list(plan.modes) and c.sign_released == ()
+        assert c.torque == [math.copysign(cap, t) if cap > 0 else 0.0 for cap, t in zip(plan.capacity, plan.desired_torque)]
+
+
+def test_a_lagging_estimate_is_released_by_the_sign_rule():
+    # joint 2 moved up at 1 rad/s, the brake opposing it (τ_2 < 0); the measured velocity reverses to −1 rad/s
+    # while the window estimate still says +1: Eqs. 3-4 on the decision keep τ_2 < 0, which now pushes along the
+    # motion; the sign rule on the measured velocity releases brake 2 on that very sample
+    d = StickSlipDecision("window", 0.05, 10.0, 1e-3, 0.0, 1, 10)
+    q = [0.8, 1.6]
+    _, J = endpoint_and_jacobian([0.3, 0.3], q)
+    force = (-np.array(J)[:, 1]).tolist()  # τ_Cd = Jᵀ F: τ_2 = −|J_2|² < 0
+    for k in range(12):
+        c = d.command(J, [q[0], q[1] + 0.001 * k], [0.0, 1.0], [0.0, 0.0], force, "nearest_reference")
+    assert c.torque[1] < 0.0 and c.modes[1] == SLIP and c.sign_released == ()
+    c = d.command(J, [q[0], q[1] + 0.0105], [0.0, -1.0], [0.0, 0.0], force, "nearest_reference")
+    assert d.state.pattern[1] == 1 and c.plan.torque[1] < 0.0  # the decision lags
+    assert c.sign_released == (1,) and c.torque[1] == 0.0 and c.modes[1] == RELEASED
+
+
+def test_reset_forgets_the_estimate_and_the_signs():
+    d = StickSlipDecision("lowpass", 0.05, 10.0, 1e-3, 0.0, 1, 50, 0.02)
+    d.velocity([0.0], [1.0])
+    d.hand_torque([0.5])
+    d.reset()
+    assert d.state is None and d.hand_signs is None
+    assert d.velocity([0.0], [0.01]) == ((0.0,), StickSlipDecision.PATTERN_BAND)
+
+
+def test_unknown_filter_is_refused():
+    with pytest.raises(ValueError, match="stick_filter"):
+        StickSlipDecision("kalman", 0.05, 10.0, 1e-3)
+
+
+def test_out_of_contact_samples_keep_the_estimate_warm():
+    d = StickSlipDecision("window", 0.05, 10.0, 1e-3, 0.0, 1, 4)
+    for k in range(6):
+        d.observe([0.001 * k], [1.0])
+    assert d.state.velocity_rad_s[0] == pytest.approx(1.0) and d.state.pattern == (1,)
+    literal = StickSlipDecision("none", 0.05, 10.0, 1e-3)
+    literal.observe([0.0], [1.0])
+    assert literal.state is None
+    assert FREE != STICK  # the modes are distinct ints
