@@ -12,7 +12,10 @@ figures per run are the experiment report's (``report.json`` in ``DIR/<task>-<de
 
 Per run: longest lock (every brake stuck in the wall while the hand pushes along it), slide
 along the wall (length of the path in contact), displayable fraction of the contact samples,
-mean angle error between desired and displayed force, peak penetration, guard activations.
+mean angle error between desired and displayed force, peak penetration, guard activations, and
+the rendering quality (worst over brakes and contact phases: mode switches per second, penetration
+ripple peak to peak; docs/experiments.md, "Rendering quality"). ``--args stick_filter=none``: the
+same study with the planner's stick/slip decision before issue 25.
 Prints a Markdown table (the one in docs/designs.md) and draws one figure.
 """
 
@@ -33,15 +36,17 @@ SEED = "seed=3"
 COLUMNS = (("longest_lock_s", "longest lock [s]", 1.0, "{:.3f}"), ("slide_m", "slide [mm]", 1e3, "{:.1f}"),
            ("displayable_fraction_in_contact", "displayable [%]", 100.0, "{:.0f}"),
            ("angle_error_mean_deg", "angle error [°]", 1.0, "{:.1f}"),
-           ("penetration_max_m", "peak penetration [mm]", 1e3, "{:.2f}"), ("guard_activations", "guard activations", 1, "{:d}"))
+           ("penetration_max_m", "peak penetration [mm]", 1e3, "{:.2f}"), ("guard_activations", "guard activations", 1, "{:d}"),
+           ("mode_switches_max_hz", "mode switches [/s]", 1.0, "{:.0f}"),
+           ("penetration_ripple_p2p_max_m", "penetration ripple p-p [mm]", 1e3, "{:.2f}"))
 
 
-def run(out: str, task: str, spec: str, guard: bool, reuse: bool = False) -> dict:
+def run(out: str, task: str, spec: str, guard: bool, reuse: bool = False, added: tuple = ()) -> dict:
     run_dir = os.path.join(out, f"{task}-{spec.replace(':', '_k', 1).replace(':', '_')}-guard_{'on' if guard else 'off'}")
     report_file = os.path.join(run_dir, "report.json")
     if not (reuse and os.path.isfile(report_file)):
         cmd = [sys.executable, "-m", "passive_haptics.cli", "launch", *TASKS[task], "clock=lockstep", SEED,
-               f"guard={'true' if guard else 'false'}", *launch_args(spec), "--run-dir", run_dir, "--quiet", "--no-console"]
+               f"guard={'true' if guard else 'false'}", *launch_args(spec), *added, "--run-dir", run_dir, "--quiet", "--no-console"]
         proc = subprocess.run(cmd, cwd=REPO, text=True, capture_output=True)
         if proc.returncode != 0:
             raise SystemExit(f"{' '.join(cmd)}: exit {proc.returncode}\n{proc.stderr}")
@@ -104,13 +109,16 @@ def main(argv=None) -> int:
     ap.add_argument("--jobs", type=int, default=2, help="runs at the same time (lockstep: the results do not depend on it)")
     ap.add_argument("--figure", default="docs/figures/design_study.png")
     ap.add_argument("--json", action="store_true", help="print the rows as JSON instead of the table")
+    ap.add_argument("--args", default="", help="launch arguments added to every run, comma-separated "
+                    "(e.g. stick_filter=none: the planner's stick/slip decision before issue 25)")
     ap.add_argument("--reuse", action="store_true", help="take a run whose report.json is already in --out (a study "
                     "interrupted, or refused for an incomplete log, goes on where it stopped: delete that run's directory)")
     a = ap.parse_args(argv)
     out = os.path.abspath(a.out)
     jobs = [(task, spec, guard) for task in TASKS for spec in a.designs.split(",") for guard in (False, True)]
     with ThreadPoolExecutor(max(1, a.jobs)) as pool:
-        rows = list(pool.map(lambda j: run(out, *j, reuse=a.reuse), jobs))
+        added = tuple(x for x in a.args.split(",") if x)
+        rows = list(pool.map(lambda j: run(out, *j, reuse=a.reuse, added=added), jobs))
     if a.json:
         print(json.dumps(rows, indent=2))
     else:
