@@ -229,7 +229,7 @@ class Planner(Node):
             self.release(stamp, "stale_state", n)
             return
         if not wc["in_contact"]:
-            self.decision.observe(js["q_rad"], js["qdot_rad_s"])  # every valid state: the estimate stays warm
+            self.decision.observe(js["q_rad"], js["qdot_rad_s"], js.get("cvt_ratio", 0.0))  # the estimate stays warm
             self.guard.reset()
             self.command(BrakeCommand.make(torque_N_m=[0.0] * n, mode=[MODE_FREE] * n, displayable=True), stamp)
             return
@@ -238,11 +238,12 @@ class Planner(Node):
             _, J = endpoint_and_jacobian(self.links, js["q_rad"], T)
         p = self.params
         # Eqs. 3-5, 8 on the stick/slip decision (mechanism.stick), with the sign rule on the measured velocity
-        decided = self.decision.command(J, js["q_rad"], js["qdot_rad_s"], js["tau_h_N_m"], wc["force_desired_N"], p.strategy)
+        decided = self.decision.command(J, js["q_rad"], js["qdot_rad_s"], js["tau_h_N_m"], wc["force_desired_N"], p.strategy,
+                                        js.get("cvt_ratio", 0.0))
         plan = decided.plan
         diag_due = self.diagnostics_due.due()
         verdict = None
-        if (p.locking_guard and self.guard.needs_verdict(plan.modes)) or diag_due:
+        if (p.locking_guard and self.guard.needs_verdict(decided.modes)) or diag_due:
             verdict = lock_verdict(self.links, js["q_rad"], T, J, wc["normal"], js["tau_h_N_m"])
         # the command's magnitude is the capacity to hold or slip with; its sign the desired torque's
         torque, modes = decided.torque, decided.modes
@@ -251,7 +252,7 @@ class Planner(Node):
             reason = "sign_rule"
             self.count("sign_rule_releases", len(decided.sign_released))
         if p.locking_guard:
-            brake = self.guard.update(plan.modes, wc["penetration_m"], wc["normal"], J, js["tau_h_N_m"], verdict)
+            brake = self.guard.update(decided.modes, wc["penetration_m"], wc["normal"], J, js["tau_h_N_m"], verdict)
             if self.guard.activated:
                 self.count("guard_activations")
             if brake is not None:

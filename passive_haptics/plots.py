@@ -437,20 +437,25 @@ def ripple_figure(run_dir: str, data: dict) -> str | None:
         cmd = (t_cmd >= a) & (t_cmd <= b)
         freq, amp = torque_spectrum(bc["torque_N_m"][cmd], rate)
         ax = axes[0][k]
+        ax.set_yscale("log")
+        ax.set_ylim(1e-4, max(float(amp.max()) * 1e3, 1e-3) * 2)  # fixed first: a constant torque's line is no axis
+        ax.set_autoscaley_on(False)
         for j in range(amp.shape[1]):
-            ax.semilogy(freq[1:], np.maximum(amp[1:, j], 1e-7) * 1e3, lw=0.8,
-                        label=f"brake {j + 1}: {f['mode_switches_hz'][j]:.0f} switches/s, "
-                              f"{f['torque_ripple_rms_N_m'][j] * 1e3:.1f} mN·m > {RIPPLE_CUTOFF_HZ:.0f} Hz")
+            ax.plot(freq[1:], np.maximum(amp[1:, j], 1e-7) * 1e3, lw=0.8,  # 1e-7 N·m: a floor for the log axis
+                    label=f"brake {j + 1}: {f['mode_switches_hz'][j]:.0f} switches/s, "
+                          f"{f['torque_ripple_rms_N_m'][j] * 1e3:.1f} mN·m > {RIPPLE_CUTOFF_HZ:.0f} Hz")
         ax.axvline(RIPPLE_CUTOFF_HZ, color="0.6", ls=":", lw=0.8)
         ax.set_xlabel("frequency (Hz)")
         ax.set_ylabel("commanded torque amplitude (mN·m)")
         ax.set_title(f"{label} {a:.1f}-{b:.1f} s: torque spectrum", fontsize=9)
-        ax.legend(fontsize=7)
+        ax.legend(fontsize=7, loc="upper right")
         sel = (t_wc >= a) & (t_wc <= b) & wc["in_contact"]
         w = int(round(TREND_WINDOW_S * rate)) | 1
         r = detrended(wc["penetration_m"][sel], w)
         ax = axes[1][k]
         ax.plot(t_wc[sel][w // 2: w // 2 + len(r)], r * 1e3, lw=0.8, color="tab:red")
+        if len(r) and np.ptp(r) < 1e-9:  # no ripple (a joint at rest): a fixed axis, not a singular one
+            ax.set_ylim(-0.01, 0.01)
         ax.set_xlabel("simulated time (s)" if truth is not None else "t (s)")
         ax.set_ylabel("penetration − trend (mm)")
         ax.set_title(f"penetration ripple {f['penetration_ripple_p2p_m'] * 1e3:.3f} mm p-p, "

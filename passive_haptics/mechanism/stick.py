@@ -229,6 +229,7 @@ class StickSlipDecision:
         self.creep = float(creep_rad_s)
         self.state: StickSlipState | None = None
         self.hand_signs: tuple | None = None
+        self.frame = 0.0
 
     def reset(self) -> None:
         self.state = None
@@ -243,11 +244,12 @@ class StickSlipDecision:
         return tuple(s * abs(float(t)) for s, t in zip(self.hand_signs, tau_h_N_m))
 
     def command(self, jacobian, q_rad: Sequence[float], qdot_rad_s: Sequence[float], tau_h_N_m: Sequence[float],
-                force_desired_N: Sequence[float], strategy: str) -> DecidedCommand:
+                force_desired_N: Sequence[float], strategy: str, frame: float = 0.0) -> DecidedCommand:
         """One sample in contact: update the decision (:meth:`velocity`, :meth:`hand_torque`), Eqs. 3-5, 8 with
         it (``plan_brake_torques``), the command's torques (capacity, sign of τ_Cd), and the sign rule on the
-        measured ``qdot_rad_s``. With ``"none"``: the plain planner's command, bit for bit."""
-        qdot, band = self.velocity(q_rad, qdot_rad_s)
+        measured ``qdot_rad_s``. ``frame``: what the angles are measured in (the CVT's ratio k; see :meth:`velocity`).
+        With ``"none"``: the plain planner's command, bit for bit."""
+        qdot, band = self.velocity(q_rad, qdot_rad_s, frame)
         tau_h = self.hand_torque(tau_h_N_m)
         plan = plan_brake_torques(jacobian, qdot, tau_h, force_desired_N, band, strategy)
         torque = [math.copysign(c, d) if c > 0.0 else 0.0 for c, d in zip(plan.capacity, plan.desired_torque)]
@@ -260,18 +262,22 @@ class StickSlipDecision:
             torque[i], modes[i] = 0.0, RELEASED
         return DecidedCommand(plan, torque, modes, released)
 
-    def observe(self, q_rad: Sequence[float], qdot_rad_s: Sequence[float]) -> None:
+    def observe(self, q_rad: Sequence[float], qdot_rad_s: Sequence[float], frame: float = 0.0) -> None:
         """A valid sample out of contact: the estimate follows it (no lag at the next contact)."""
         if not self.literal:
-            self.velocity(q_rad, qdot_rad_s)
+            self.velocity(q_rad, qdot_rad_s, frame)
 
-    def velocity(self, q_rad: Sequence[float], qdot_rad_s: Sequence[float]) -> tuple[Sequence[float], float]:
-        """(velocities, band) to evaluate Eqs. 3-4 with for this sample (see the class docstring)."""
+    def velocity(self, q_rad: Sequence[float], qdot_rad_s: Sequence[float], frame: float = 0.0) -> tuple[Sequence[float], float]:
+        """(velocities, band) to evaluate Eqs. 3-4 with for this sample (see the class docstring). ``frame``: the
+        coordinates the angles are in (the CVT's ratio k, whose change re-references the pulley's angle): the
+        window restarts when it changes, never differencing angles of two frames."""
         if self.literal:
             return qdot_rad_s, self.delta
         window, angles = None, ()
         if self.window:
-            window, angles = window_velocity(self.state.angles if self.state else (), q_rad, self.window, self.period_s)
+            history = self.state.angles if self.state is not None and frame == self.frame else ()
+            self.frame = frame
+            window, angles = window_velocity(history, q_rad, self.window, self.period_s)
             if window is None:
                 window = tuple(float(x) for x in qdot_rad_s)  # the first sample: the device's estimate
         self.state = stick_slip_step(self.state, qdot_rad_s, self.delta, self.alpha, self.hysteresis, self.dwell,
