@@ -192,7 +192,7 @@ class FoxgloveBridge(Node):
         # The runtime subscribed its socket to every topic for the launcher's wiring (which counts
         # subscriptions before the start); now wired, it need not wake up for the state topics read
         # on the frame timer. Best effort: a runtime without that socket only costs more CPU.
-        runtime_sub = getattr(getattr(self, "_sub", None), "sock", None)
+        runtime_sub = getattr(self.subscriber, "sock", None)
         if runtime_sub is not None:
             for topic in self.state_types:
                 runtime_sub.setsockopt(zmq.UNSUBSCRIBE, topic_frame(topic))

@@ -75,6 +75,7 @@ def node_private_names() -> set[str]:
 
 
 NODE_PRIVATE = node_private_names()
+NODE_DIR = os.path.join(REPO, "nodes") + os.sep
 
 
 @pytest.mark.parametrize("path", [p for p in files("passive_haptics/*.py") + files("passive_haptics/*/*.py") + files("nodes/*.py")
@@ -90,7 +91,13 @@ def test_only_the_node_module_touches_node_privates(path):
     own |= {n.name for n in ast.walk(tree) if isinstance(n, ast.FunctionDef)}
     bad = sorted({f"{ast.unparse(n)} (line {n.lineno})" for n in ast.walk(tree)
                   if isinstance(n, ast.Attribute) and n.attr in NODE_PRIVATE
-                  and not (isinstance(n.value, ast.Name) and n.value.id in ("self", "cls") and n.attr in own)})
+                  and not (isinstance(n.value, ast.Name) and n.value.id in ("self", "cls") and n.attr in own)}
+                 | {f"{ast.unparse(n)} (line {n.lineno})" for n in ast.walk(tree)  # by name: getattr(node, "_sub")
+                    if isinstance(n, ast.Call) and isinstance(n.func, ast.Name) and n.func.id in ("getattr", "hasattr")
+                    and len(n.args) >= 2 and isinstance(n.args[1], ast.Constant) and isinstance(n.args[1].value, str)
+                    # in a node module any private name it does not own is the runtime's (renamed or gone)
+                    and (n.args[1].value in NODE_PRIVATE or (path.startswith(NODE_DIR) and n.args[1].value.startswith("_")))
+                    and n.args[1].value not in own})
     assert not bad, f"{os.path.relpath(path, REPO)} touches Node's private members {bad}: use its public interface"
 
 
