@@ -18,12 +18,13 @@ CPR = 10000
 
 
 @pytest.fixture
-def sensing(tmp_path):
+def sensing(tmp_path, request):
     channel = f"cs-{uuid.uuid4().hex}"
+    timeout_s = getattr(request, "param", 10.0)  # frame_timeout_s (indirect parametrisation)
     node = CanSensing(NodeConfig(name="can_sensing", module="can_sensing", run_dir=str(tmp_path),
                                  pub_endpoint=ipc_endpoint(str(tmp_path), "cs"),
                                  params={"can_interface": "virtual", "can_channel": channel, "record_file": "",
-                                         "frame_timeout_s": 10.0, "device": {"counts_per_rev": CPR}}))
+                                         "frame_timeout_s": timeout_s, "device": {"counts_per_rev": CPR}}))
     node.setup()
     states = []
     node.publish = lambda topic, msg, **kw: states.append(msg)  # the states as published, without a transport
@@ -175,3 +176,31 @@ def test_brake_releases_while_a_driver_stops_reporting(tmp_path):
         node.teardown()
         node._pub.close()
         node._sub.close()
+
+
+@pytest.mark.parametrize("sensing", [0.5], indirect=True)
+@pytest.mark.parametrize("stopped", ["encoder", "torque"])
+def test_a_joint_is_late_when_either_of_its_frames_is_late(sensing, stopped):
+    """Joint 1's encoder (or torque sensor) stops while its other frame and joint 0's keep coming: past
+    frame_timeout_s the joint is late, one invalid state goes out and the warning names joint 1 alone."""
+    import time
+
+    node, board, states = sensing
+    codec = DeviceCodec(joints=2)
+    for t in range(1, 4):
+        send_tick(node, board, codec, t)
+    n = len(states)
+    node.check_timeouts()  # every frame just came: nothing is late
+    assert len(states) == n and "frame_timeouts" not in node.counters and all(states[-1]["valid"])
+    t, deadline = 4, time.monotonic() + 60
+    while not node.frames_due[stopped, 1].expired():  # the other frames keep coming meanwhile
+        assert time.monotonic() < deadline, "joint 1's deadline never expired"
+        send_tick(node, board, codec, t, skip={(stopped, 1)})
+        t += 1
+        time.sleep(0.02)  # the pacing of the frames
+    send_tick(node, board, codec, t, skip={(stopped, 1)})  # every frame but the stopped one fresh
+    n = len(states)
+    node.check_timeouts()
+    assert len(states) == n + 1 and not any(states[-1]["valid"])
+    assert node.counters["frame_timeouts"] == 1
+    assert node.info == "joint frames missing: joint 1; marking invalid"

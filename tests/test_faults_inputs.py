@@ -20,6 +20,9 @@ LAUNCH_CASES = {
     "empty": ("", "node", "at least one [[node]]"),
     "long_topic": (NODE.format(name="a", extra="remap = { joint_state = '" + "t" * 200 + "' }"),
                    "node[0] (a).publishes.joint_state", "at most 128 characters"),
+    # an integer literal beyond float range as a float argument's default: no OverflowError traceback
+    "argument_beyond_float_range": (f"[args.rate]\ndefault = {10**400}\n" + NODE.format(name="a", extra="params = { rate_hz = '${rate}' }"),
+                                    "node[0] (a).params.rate_hz", "expected a number"),
 }
 
 

@@ -49,6 +49,29 @@ CASES = {
     "rate_out_of_range": ("[launch]\nrate_hz = 0.5\n", "launch.rate_hz", "expected a sample rate from 1 to 20000 Hz"),
     "lockstep_timeout_negative": ("[launch]\nlockstep_timeout_s = -1.0\n", "launch.lockstep_timeout_s", "≥ 0"),
     "module_and_exec": ("[[node]]\nname = 'a'\nmodule = 'signal_source'\nexec = ['true']\n", "node[0] (a)", "exactly one of"),
+    "remap_onto_node_status": ("[[node]]\nname = 'a'\nmodule = 'signal_source'\nremap = { joint_state = 'node_status' }\n",
+                               "node[0] (a).remap.joint_state", "reserved for node heartbeats"),
+    "remap_onto_absolute_node_status": ("[[node]]\nname = 'a'\nmodule = 'signal_source'\nnamespace = 'left'\n"
+                                        "remap = { joint_state = '/node_status' }\n",
+                                        "node[0] (a).remap.joint_state", "reserved for node heartbeats"),
+    # numbers beyond float range: TOML's 1e400 is inf, an integer literal of 401 digits stays an int
+    "float_param_beyond_float_range": (f"[[node]]\nname = 'a'\nmodule = 'signal_source'\nparams = {{ rate_hz = {10**400} }}\n",
+                                       "node[0] (a).params.rate_hz", "expected a number"),
+    "float_list_item_beyond_float_range": (f"[[node]]\nname = 'w'\nmodule = 'wall'\nparams = {{ link_lengths_m = [{10**400}, 1.0] }}\n",
+                                           "node[0] (w).params.link_lengths_m", "expected a list of numbers"),
+    "float_argument_default_beyond_float_range": (f"[args.rate]\ndefault = {10**400}\n[[node]]\nname = 'a'\n"
+                                                  "module = 'signal_source'\nparams = { rate_hz = '${rate}' }\n",
+                                                  "node[0] (a).params.rate_hz", "expected a number"),
+    "launch_rate_beyond_float_range": (f"[launch]\nrate_hz = {10**400}\n", "launch.rate_hz", "expected a sample rate"),
+    "launch_duration_beyond_float_range": (f"[launch]\nduration_s = {10**400}\n", "launch.duration_s", "finite number of seconds"),
+    "respawn_delay_beyond_float_range": (f"[[node]]\nname = 'a'\nmodule = 'signal_source'\nrespawn_delay_s = {10**400}\n",
+                                         "node[0] (a).respawn_delay_s", "expected a finite delay"),
+    "wall_point_beyond_float_range": (f"[[node]]\nname = 'w'\nmodule = 'wall'\nparams = {{ walls = [{{ id = 'a', type = 'half_plane', "
+                                      f"point_m = [{10**400}, 0.0], normal = [0.0, -1.0] }}] }}\n",
+                                      "node[0] (w).params.walls", "walls[0].point_m[0]: expected a finite number"),
+    "device_constant_beyond_float_range": (f"[[node]]\nname = 'd'\nmodule = 'sim_device'\n"
+                                           f"params = {{ device = {{ brake_time_constant_s = {10**400} }} }}\n",
+                                           "node[0] (d).params.device", "brake_time_constant_s: expected a finite number"),
 }
 
 

@@ -25,8 +25,12 @@ def check_number(value: Any, key: str, *, minimum: float | None = None, strict: 
                  error: type[ConfigError] = DeviceConfigError) -> float:
     """``value`` as a finite float, ≥ ``minimum`` (> if ``strict``); else ``error`` naming ``key``."""
     bound = "" if minimum is None else f" {'>' if strict else '≥'} {minimum:g}"
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise error(key, f"expected a finite number{bound}, got {value!r}")
+    try:
+        finite = not isinstance(value, bool) and isinstance(value, (int, float)) and math.isfinite(value)
+    except OverflowError:  # an int beyond float range (10**400)
+        finite = False
+    if not finite:
+        raise error(key, f"expected a finite number{bound}, got {value!r:.80}")
     value = float(value)
     if minimum is not None and (value < minimum or (strict and value == minimum)):
         raise error(key, f"expected a number{bound}, got {value:g}")

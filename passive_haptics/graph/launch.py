@@ -321,9 +321,9 @@ class _Loader:
                                   "the executor is the top launch file's: not in an included file")
             if k == "clock" and v not in CLOCKS:
                 raise LaunchError(path, "launch.clock", f"expected one of {list(CLOCKS)}, got {v!r}")
-            if k == "rate_hz" and not (math.isfinite(v) and 1.0 <= v <= MAX_RATE_HZ):
+            if k == "rate_hz" and not (_finite(v) and 1.0 <= v <= MAX_RATE_HZ):
                 raise LaunchError(path, "launch.rate_hz", f"expected a sample rate from 1 to {MAX_RATE_HZ:g} Hz, got {v!r}")
-            if kind is not bool and kind is not str and not (math.isfinite(v) and v >= 0):
+            if kind is not bool and kind is not str and not (_finite(v) and v >= 0):
                 raise LaunchError(path, f"launch.{k}", f"expected a finite number of seconds ≥ 0, got {v!r}")
         if top:
             self.curve = _curve_keys(launch, path)
@@ -399,7 +399,7 @@ class _Loader:
                 setattr(spec, k, v)
         if spec.respawn_max < 0:
             raise LaunchError(file, f"{key}.respawn_max", f"expected a count ≥ 0 (0: no limit), got {spec.respawn_max}")
-        if not (math.isfinite(spec.respawn_delay_s) and spec.respawn_delay_s >= 0):
+        if not (_finite(spec.respawn_delay_s) and spec.respawn_delay_s >= 0):
             raise LaunchError(file, f"{key}.respawn_delay_s", f"expected a finite delay ≥ 0 s, got {spec.respawn_delay_s}")
         if not 0 <= spec.port <= 65535:
             raise LaunchError(file, f"{key}.port", f"expected a tcp port 1-65535 (0: a free one), got {spec.port}")
@@ -566,6 +566,14 @@ def _check_executable(cmd: str, env: dict, file: str, key: str) -> str:
         raise LaunchError(file, key, f"expected an executable as the command, but {cmd!r} is not found on PATH "
                                      f"(give a path, e.g. \"${{launch_dir}}/{cmd}\", or fix PATH)")
     return cmd
+
+
+def _finite(v: int | float) -> bool:
+    """Not ±inf or NaN, nor an int beyond float range (10**400: ``math.isfinite`` raises OverflowError)."""
+    try:
+        return math.isfinite(v)
+    except OverflowError:
+        return False
 
 
 def _check_topic_length(topic: str, file: str, key: str) -> None:

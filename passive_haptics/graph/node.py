@@ -137,7 +137,11 @@ class Param:
         kind = self.kind
         bad = ParameterError("", f"expected {self.describe()}, got {value!r:.80}")
         if kind is float:
-            if type(value) not in (int, float) or not math.isfinite(value):
+            try:
+                finite = type(value) in (int, float) and math.isfinite(value)
+            except OverflowError:  # an int beyond float range (10**400): no float at all
+                finite = False
+            if not finite:
                 raise bad
             value = float(value)
         elif kind is int:
@@ -156,7 +160,11 @@ class Param:
             if type(value) not in (list, tuple) or (self.length is not None and len(value) != self.length):
                 raise bad
             if self.item_kind is float:
-                if not all(type(x) in (int, float) and math.isfinite(x) for x in value):
+                try:
+                    finite = all(type(x) in (int, float) and math.isfinite(x) for x in value)
+                except OverflowError:  # an int beyond float range
+                    finite = False
+                if not finite:
                     raise bad
                 value = [float(x) for x in value]
             elif self.item_kind is not object and not all(type(x) is self.item_kind for x in value):
