@@ -38,8 +38,10 @@ bench: $(STAMP)
 
 # mutation testing of the safety-critical code (docs/safety.md, "Mutation testing"): mutmut in a copy of the
 # tree laid out as installed (messages/, nodes/ and launch/ inside passive_haptics/, so that the tests import
-# the mutants), each mutant against the unit tests that reach it, then the kill rate per module (exit 1 below 90 %)
+# the mutants), each mutant against the unit tests that reach it, then the kill rate per module (exit 1 when any
+# module is below 90 %). MUTATE_MODULES=guard,launch: only those modules of the scope (tools/mutation_report.py)
 MUTATE := build/mutate
+MUTATE_MODULES :=
 mutate: $(TSTAMP)
 	$(BIN)/python -m pip install --quiet -r tools/mutate/requirements.txt
 	rm -rf $(MUTATE) && mkdir -p $(MUTATE)
@@ -49,8 +51,8 @@ mutate: $(TSTAMP)
 	cp -r launch $(MUTATE)/passive_haptics/launch
 	cp tools/mutate/pyproject.toml $(MUTATE)/
 	find $(MUTATE) -name __pycache__ -prune -exec rm -rf {} +
-	cd $(MUTATE) && set -f && HYPOTHESIS_PROFILE=mutate nice -n 15 $(CURDIR)/$(BIN)/mutmut run $$($(CURDIR)/$(BIN)/python $(CURDIR)/tools/mutation_report.py --scope) > mutmut.log 2>&1
-	$(BIN)/python tools/mutation_report.py $(MUTATE) --survivors
+	cd $(MUTATE) && set -f && HYPOTHESIS_PROFILE=mutate nice -n 15 $(CURDIR)/$(BIN)/mutmut run $$($(CURDIR)/$(BIN)/python $(CURDIR)/tools/mutation_report.py --scope $(if $(MUTATE_MODULES),--modules $(MUTATE_MODULES))) > mutmut.log 2>&1
+	$(BIN)/python tools/mutation_report.py $(MUTATE) --survivors $(if $(MUTATE_MODULES),--modules $(MUTATE_MODULES))
 
 # the lowest version of every dependency pyproject.toml allows (tools/min_constraints.py), installed into
 # .venv-min, then the tests that need no processes: a lower bound below an API the code uses fails here

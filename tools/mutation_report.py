@@ -1,10 +1,12 @@
 """Kill rate per module of a `make mutate` run, from mutmut's result files (mutants/**/*.py.meta).
 
-    python tools/mutation_report.py [build/mutate] [--survivors] [--json]
+    python tools/mutation_report.py [build/mutate] [--survivors] [--json] [--modules guard,passive]
 
-Only the safety-critical scope counts (``SCOPE``: the mutant-name patterns `make mutate` runs). Killed: a test
-failed, or the mutant hung (timeout) or crashed; survived: every selected test passed; no tests: no selected test
-reaches the mutated function (a gap too: it counts against the rate). Exit 1 when the total is below ``--min``.
+Only the safety-critical scope counts (``SCOPE``: per module, the mutant-name patterns `make mutate` runs; a
+module's functions are named, not its whole file, where only some of them are on the safety path). Killed: a
+test failed, or the mutant hung (timeout) or crashed; survived: every selected test passed; no tests: no
+selected test reaches the mutated function (a gap too: it counts against the rate). Exit 1 when any module's
+kill rate is below ``--min`` (each module on its own: a good total cannot hide a weak module).
 """
 
 from __future__ import annotations
@@ -16,22 +18,40 @@ import json
 import os
 import sys
 
-# the mutant names `make mutate` runs (mutmut: module.x_function or module.xǁClassǁmethod, then __mutmut_N)
-SCOPE = (
-    "passive_haptics.device.brakes.*",
-    "passive_haptics.mechanism.guard.*",
-    "passive_haptics.can.cycle.*",
-    "passive_haptics.messages.schema.*",
-    "passive_haptics.mechanism.passive.x_passive_constraint__mutmut_*",
-    "passive_haptics.mechanism.passive.x_velocity_pattern__mutmut_*",
-)
+# module (its path in the package, as named in docs/safety.md) -> the mutant names `make mutate` runs (mutmut:
+# module.x_function or module.xǁClassǁmethod, then __mutmut_N)
+P = "passive_haptics."
+SCOPE = {
+    "device/brakes.py": (P + "device.brakes.*",),
+    "mechanism/guard.py": (P + "mechanism.guard.*",),
+    # Eqs. 3-4, from which every brake torque comes (the cone and the approximation only choose F_Cd)
+    "mechanism/passive.py": (P + "mechanism.passive.x_passive_constraint__mutmut_*",
+                             P + "mechanism.passive.x_velocity_pattern__mutmut_*"),
+    "can/cycle.py": (P + "can.cycle.*",),
+    "messages/schema.py": (P + "messages.schema.*",),
+    "nodes/can_sensing.py": (P + "nodes.can_sensing.*",),
+    "nodes/planner.py": (P + "nodes.planner.*",),
+    "nodes/brake.py": (P + "nodes.brake.*",),
+    # the launch checks that keep a graph safe: wiring (one publisher a topic, the reserved node_status, types,
+    # subscribers without a publisher), one file per writer, graph-wide parameters alike, bounded numbers
+    "graph/launch.py": (P + "graph.launch.x__wire__mutmut_*", P + "graph.launch.x__check_graph_wide__mutmut_*",
+                        P + "graph.launch.x__check_topic_length__mutmut_*", P + "graph.launch.x__finite__mutmut_*"),
+}
 KILLED = {1, 3, 36, -24, 24, 152, 255, -11, -9}
 SURVIVED = {0}
 NO_TESTS = {5, 33}
 
 
-def results(stage: str) -> dict[str, int | None]:
-    """mutant name -> exit code of its test run (None: not run yet), for the names in SCOPE."""
+def patterns(modules: list[str] | None = None) -> tuple[str, ...]:
+    """The mutant-name patterns of ``modules`` (names as in SCOPE, or their file's stem; None: all)."""
+    chosen = [m for m in SCOPE if modules is None or m in modules or os.path.splitext(os.path.basename(m))[0] in modules]
+    if modules is not None and not chosen:
+        sys.exit(f"no module of the scope in {modules} (the scope: {', '.join(SCOPE)})")
+    return tuple(p for m in chosen for p in SCOPE[m])
+
+
+def results(stage: str, scope: tuple[str, ...]) -> dict[str, int | None]:
+    """mutant name -> exit code of its test run (None: not run yet), for the names in ``scope``."""
     out = {}
     root = os.path.join(stage, "mutants")
     for meta in glob.glob(os.path.join(root, "**", "*.py.meta"), recursive=True):
@@ -40,13 +60,13 @@ def results(stage: str) -> dict[str, int | None]:
                 codes = json.load(fh)["exit_code_by_key"]
             except ValueError:  # being rewritten by a run in progress
                 continue
-        out.update({k: v for k, v in codes.items() if any(fnmatch.fnmatchcase(k, p) for p in SCOPE)})
+        out.update({k: v for k, v in codes.items() if any(fnmatch.fnmatchcase(k, p) for p in scope)})
     return out
 
 
-def module_of(name: str) -> str:
-    head = name.split("__mutmut_")[0]
-    return head.rsplit(".", 1)[0]
+def scope_module(name: str) -> str:
+    """The SCOPE module a mutant name belongs to."""
+    return next(m for m, pats in SCOPE.items() if any(fnmatch.fnmatchcase(name, p) for p in pats))
 
 
 def function_of(name: str) -> str:
@@ -57,7 +77,7 @@ def function_of(name: str) -> str:
 def summary(codes: dict[str, int | None]) -> dict[str, dict]:
     table: dict[str, dict] = {}
     for name, code in codes.items():
-        row = table.setdefault(module_of(name), {"mutants": 0, "killed": 0, "survived": [], "no_tests": [], "not_run": 0})
+        row = table.setdefault(scope_module(name), {"mutants": 0, "killed": 0, "survived": [], "no_tests": [], "not_run": 0})
         row["mutants"] += 1
         if code is None:
             row["not_run"] += 1
@@ -70,7 +90,7 @@ def summary(codes: dict[str, int | None]) -> dict[str, dict]:
     for row in table.values():
         judged = row["mutants"] - row["not_run"]
         row["kill_rate"] = row["killed"] / judged if judged else float("nan")
-    return dict(sorted(table.items()))
+    return {m: table[m] for m in SCOPE if m in table}
 
 
 def main() -> None:
@@ -78,33 +98,41 @@ def main() -> None:
     ap.add_argument("stage", nargs="?", default="build/mutate", help="the staged tree `make mutate` ran in")
     ap.add_argument("--survivors", action="store_true", help="list the surviving and untested mutants")
     ap.add_argument("--json", action="store_true")
-    ap.add_argument("--min", type=float, default=0.90, help="the kill rate below which the exit code is 1")
+    ap.add_argument("--min", type=float, default=0.90, help="the kill rate below which a module fails (exit code 1)")
+    ap.add_argument("--modules", help="comma-separated modules of the scope (guard, passive, launch, ... or "
+                                      "mechanism/guard.py); default: all")
     ap.add_argument("--scope", action="store_true", help="print the mutant-name patterns of the scope (for mutmut run)")
     args = ap.parse_args()
+    scope = patterns(args.modules.split(",") if args.modules else None)
     if args.scope:
-        print(" ".join(SCOPE))  # globs for mutmut: the Makefile turns off the shell's own (set -f)
+        print(" ".join(scope))  # globs for mutmut: the Makefile turns off the shell's own (set -f)
         return
-    codes = results(args.stage)
+    codes = results(args.stage, scope)
     if not codes:
         sys.exit(f"no mutmut results under {args.stage}/mutants: run `make mutate` first")
     table = summary(codes)
     killed = sum(r["killed"] for r in table.values())
     judged = sum(r["mutants"] - r["not_run"] for r in table.values())
     total = killed / judged if judged else 0.0
+    below = [m for m, r in table.items() if not r["kill_rate"] >= args.min]  # NaN (nothing judged yet) fails too
     if args.json:
-        print(json.dumps({"modules": table, "killed": killed, "judged": judged, "kill_rate": total}, indent=1))
+        print(json.dumps({"modules": table, "killed": killed, "judged": judged, "kill_rate": total, "min": args.min,
+                          "below_min": below}, indent=1))
     else:
-        print(f"{'module':<38} {'mutants':>7} {'killed':>6} {'survived':>8} {'no tests':>8} {'kill rate':>9}")
+        print(f"{'module':<22} {'mutants':>7} {'killed':>6} {'survived':>8} {'no tests':>8} {'kill rate':>9}")
         for module, r in table.items():
-            print(f"{module:<38} {r['mutants']:>7} {r['killed']:>6} {len(r['survived']):>8} {len(r['no_tests']):>8} "
-                  f"{r['kill_rate'] * 100:8.1f} %" + (f"  ({r['not_run']} not run)" if r["not_run"] else ""))
-        print(f"{'total':<38} {judged:>7} {killed:>6} {'':>8} {'':>8} {total * 100:8.1f} %")
+            print(f"{module:<22} {r['mutants']:>7} {r['killed']:>6} {len(r['survived']):>8} {len(r['no_tests']):>8} "
+                  f"{r['kill_rate'] * 100:8.1f} %" + (f"  ({r['not_run']} not run)" if r["not_run"] else "")
+                  + ("  BELOW" if module in below else ""))
+        print(f"{'total':<22} {judged:>7} {killed:>6} {'':>8} {'':>8} {total * 100:8.1f} %")
         if args.survivors:
             for module, r in table.items():
                 for kind in ("survived", "no_tests"):
                     for name in sorted(r[kind], key=lambda n: (function_of(n), int(n.rsplit("_", 1)[1]))):
                         print(f"{kind:<9} {name}")
-    sys.exit(0 if total >= args.min else 1)
+        if below:
+            print(f"below {args.min * 100:g} %: {', '.join(below)}", file=sys.stderr)
+    sys.exit(1 if below else 0)
 
 
 if __name__ == "__main__":
