@@ -3,6 +3,7 @@ state, a state with any invalid joint, the wrong joint count, no scene, a contac
 and the exact release it sends instead."""
 
 import json
+import math
 import time
 
 import pytest
@@ -153,3 +154,148 @@ def test_in_contact_the_command_holds_with_the_capacity_signed_as_the_desired_to
     assert wc["in_contact"] and src == s["stamp_ns"] and cmd["release_reason"] == ""
     plan = [(t, m) for t, m in zip(cmd["torque_N_m"], cmd["mode"])]
     assert all(m != MODE_RELEASED and m != MODE_FREE for _, m in plan) and any(t != 0.0 for t, _ in plan)
+
+
+# -- the three-hop loop (contact_node = "wall"): contacts paired with their states by source stamp ---------------
+LOCK_CONTACT = {"in_contact": True, "penetration_m": 0.002, "normal": [0.0, 1.0], "force_desired_N": [2.0, 2.0],
+                "endpoint_m": [0.0, 0.4243], "wall_id": "w", "closest_point_m": [0.0, 0.4243]}
+LOCK_TAU_H = (0.5, 0.3)  # Fig. 7(a): the hand pushes down-left, 1.18 N along the wall
+LOCK_Q = (math.pi / 4, math.pi / 2)  # exactly: SDOF line 1 runs along the wall (tests/test_guard.py)
+
+
+def contact(stamp, **fields):
+    return {**LOCK_CONTACT, "source_stamp_ns": stamp, **fields}
+
+
+def test_a_contact_before_its_state_waits_for_it(planner):
+    node, out = planner(contact_node="wall", link_lengths_m=[0.3, 0.3])
+    s = state(q=LOCK_Q, tau_h=LOCK_TAU_H)
+    node.on_wall_contact(contact(s["stamp_ns"]))
+    assert out == [] and node.waiting is not None
+    node.on_joint_state(s)  # its state comes: planned at once
+    (cmd, src), = commands(out)
+    assert src == s["stamp_ns"] and cmd["release_reason"] == "" and node.waiting is None
+
+
+def test_a_second_contact_without_a_state_releases_the_first(planner):
+    node, out = planner(contact_node="wall", link_lengths_m=[0.3, 0.3])
+    first, second = time.monotonic_ns(), time.monotonic_ns() + 1
+    node.on_wall_contact(contact(first))
+    node.on_wall_contact(contact(second))
+    assert_released(out, first, "unpaired_contact")
+    assert node.counters["unpaired_contacts"] == 1 and node.waiting["source_stamp_ns"] == second
+
+
+def test_the_remembered_states_are_bounded(planner):
+    from passive_haptics.nodes.planner import KEEP_STATES
+
+    node, out = planner(contact_node="wall", link_lengths_m=[0.3, 0.3])
+    states = [state(stamp_ns=1_000 + k) for k in range(KEEP_STATES + 1)]
+    for s in states:
+        node.on_joint_state(s)
+    assert len(node.states) == KEEP_STATES == len(node.order) and states[0]["stamp_ns"] not in node.states
+    assert states[1]["stamp_ns"] in node.states
+
+
+def test_a_failure_while_planning_a_paired_contact_releases_then_raises(planner):
+    node, out = planner(contact_node="wall", link_lengths_m=[0.3, 0.3])
+    s = state()
+    node.on_joint_state(s)
+    with pytest.raises(Exception):
+        node.on_wall_contact(contact(s["stamp_ns"], force_desired_N="north"))
+    assert_released(out, s["stamp_ns"], "planner_error")
+
+
+@pytest.mark.parametrize("locking_guard", [True, False])
+def test_the_locking_guard_releases_brake_0_after_its_hold_samples(planner, locking_guard):
+    """Every brake stuck in the wall of Fig. 7(a), the verdict impossible, the hand pushing along the wall:
+    after guard_hold_samples states the guard releases brake 0 (Section 5) with reason 'locking_guard'; without
+    the guard both keep holding."""
+    node, out = planner(contact_node="wall", link_lengths_m=[0.3, 0.3], guard_hold_samples=3,
+                        locking_guard=locking_guard, diagnostics_rate_hz=0.0)
+    for k in range(4):
+        s = state(q=LOCK_Q, tau_h=LOCK_TAU_H)
+        node.on_joint_state(s)
+        node.on_wall_contact(contact(s["stamp_ns"]))
+    cmds = [c for c, _ in commands(out)]
+    assert all(c["mode"] == [2, 2] for c in cmds[:2])  # stick, stick
+    if locking_guard:
+        assert [c["release_reason"] for c in cmds] == ["", "", "locking_guard", "locking_guard"]
+        assert cmds[2]["mode"] == [MODE_RELEASED, 2] and cmds[2]["torque_N_m"][0] == 0.0
+        assert cmds[2]["torque_N_m"][1] < 0.0  # brake 1 still holds: its capacity, signed as τ_Cd2 < 0
+        assert node.counters["guard_activations"] == 1
+    else:
+        assert [c["release_reason"] for c in cmds] == [""] * 4 and all(c["mode"] == [2, 2] for c in cmds)
+        assert "guard_activations" not in node.counters
+    assert all(c["torque_N_m"][1] == pytest.approx(-0.8485, abs=1e-3) for c in cmds)  # capacity |τ_Cd2| = |Jᵀ F|₂
+
+
+def test_leaving_the_wall_resets_the_guard(planner):
+    node, out = planner(contact_node="wall", link_lengths_m=[0.3, 0.3], guard_hold_samples=3)
+    for k in range(2):
+        s = state(q=LOCK_Q, tau_h=LOCK_TAU_H)
+        node.on_joint_state(s)
+        node.on_wall_contact(contact(s["stamp_ns"]))
+    s = state(q=LOCK_Q, tau_h=LOCK_TAU_H)
+    node.on_joint_state(s)
+    node.on_wall_contact(contact(s["stamp_ns"], in_contact=False))
+    assert commands(out)[-1][0]["mode"] == [MODE_FREE, MODE_FREE] and node.guard.locked_samples == 0
+    for k in range(2):
+        s = state(q=LOCK_Q, tau_h=LOCK_TAU_H)
+        node.on_joint_state(s)
+        node.on_wall_contact(contact(s["stamp_ns"]))
+    assert all(c["release_reason"] == "" for c, _ in commands(out))  # 2 + 2 locked states: not 3 in a row
+
+
+def test_diagnostics_of_a_planned_state(planner):
+    node, out = planner(contact_node="wall", link_lengths_m=[0.3, 0.3], diagnostics_rate_hz=1000.0)
+    s = state(q=LOCK_Q, tau_h=LOCK_TAU_H)
+    node.on_joint_state(s)
+    node.on_wall_contact(contact(s["stamp_ns"]))
+    assert [p for p, _, _ in out] == ["brake_command", "planner_diagnostics"]
+    _, d, src = out[1]
+    assert src == s["stamp_ns"] and d["force_desired_N"] == [2.0, 2.0] and d["guidance_possible"] is False
+    assert d["reference_labels"] == ["A", "B", "C", "D"] and len(d["reference_forces_N"]) == 4
+    assert d["cvt_ratio"] == 0.0 and d["displayable"] == out[0][1]["displayable"]
+    assert d["force_displayed_N"] != [0.0, 0.0] and d["angle_error_rad"] >= 0.0
+
+
+
+def test_cvt_mode_planner_sets_k_in_contact_and_holds_it_out_of_contact(planner):
+    """design cvt, cvt_mode planner: one cvt_ratio per state right after its brake_command (same source
+    stamp): in contact the ratio toward F_Cd (Fig. 11) within the actuator's range, out of contact and on a
+    release the last one held."""
+    node, out = planner(design="cvt", cvt_mode="planner", cvt_ratio=1.0)
+    node.on_scene(scene())
+    ratios = []
+    for q in (Q, [0.5, 1.2]):
+        s = state(q=q)
+        node.on_joint_state(s)
+        ports = [p for p, _, _ in out]
+        assert ports[:2] == ["brake_command", "cvt_ratio"] and out[1][2] == s["stamp_ns"]
+        ratios.append(out[1][1]["cvt_ratio"])
+        out.clear()
+    assert 0.5 <= ratios[0] <= 4.0 and 0.5 <= ratios[1] <= 4.0 and ratios[0] != 1.0 and ratios[0] != ratios[1]
+    node.on_scene(scene(2, wall=dict(WALL, point_m=[0.0, 0.9])))  # the endpoint is below the wall now: free
+    node.on_joint_state(state(q=[0.5, 1.2]))
+    assert [p for p, _, _ in out][:2] == ["brake_command", "cvt_ratio"] and out[1][1]["cvt_ratio"] == ratios[1]
+    out.clear()
+    node.on_joint_state(state(valid=(False, True)))  # a release: the ratio held too
+    assert [(p, m.get("cvt_ratio")) for p, m, _ in out][:2] == [("brake_command", None), ("cvt_ratio", ratios[1])]
+
+
+def test_without_cvt_mode_planner_no_ratio_is_sent(planner):
+    node, out = planner(design="cvt", cvt_ratio=1.0)
+    node.on_scene(scene())
+    node.on_joint_state(state())
+    assert "cvt_ratio" not in [p for p, _, _ in out] and "cvt_ratio" not in Planner.ports_for(node.params)[0]
+    assert "cvt_ratio" in Planner.ports_for(Planner.params_of({"design": "cvt", "cvt_mode": "planner"}))[0]
+
+
+def test_the_ports_of_each_loop():
+    two_hop = Planner.ports_for(Planner.params_of({}))
+    three_hop = Planner.ports_for(Planner.params_of({"contact_node": "wall"}))
+    assert set(two_hop[0]) == {"brake_command", "wall_contact", "planner_diagnostics"}
+    assert set(two_hop[1]) == {"joint_state", "scene"} and not two_hop[1]["scene"].wakes
+    assert set(three_hop[0]) == {"brake_command", "planner_diagnostics"}
+    assert set(three_hop[1]) == {"joint_state", "wall_contact"} and not three_hop[1]["joint_state"].latest
