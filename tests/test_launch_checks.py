@@ -1,0 +1,107 @@
+"""The launch checks that keep a graph on one device: every node resolves the graph-wide parameters (design, CVT)
+alike, and a disagreement is refused at the setting that departs from the rest, naming both sides."""
+
+import pytest
+
+from graphutil import write
+from passive_haptics.graph.launch import LaunchError, load_launch
+
+GRAPH = """
+[launch]
+name = "exp"
+clock = "lockstep"
+
+[params]
+design = "cvt"
+{global_params}
+
+[[node]]
+name = "sim_device"
+module = "sim_device"
+params = {{ {sim} }}
+
+[[node]]
+name = "brake"
+module = "brake"
+params = {{ {brake} }}
+
+[[node]]
+name = "wall"
+module = "wall"
+params = {{ walls = [{{ id = "w", type = "half_plane", point_m = [0.0, 0.45], normal = [0.0, -1.0] }}]{wall} }}
+
+[[node]]
+name = "planner"
+module = "planner"
+params = {{ {planner} }}
+"""
+
+
+def graph(tmp_path, global_params="", sim="", brake="", wall="", planner="") -> str:
+    return write(str(tmp_path / "exp.toml"), GRAPH.format(global_params=global_params, sim=sim, brake=brake,
+                                                           wall=", " + wall if wall else "", planner=planner))
+
+
+def refused(tmp_path, **settings) -> LaunchError:
+    path = graph(tmp_path, **settings)
+    with pytest.raises(LaunchError) as info:
+        load_launch(path)
+    info.value.path = path
+    return info.value
+
+
+def test_agreeing_nodes_are_one_graph(tmp_path):
+    desc = load_launch(graph(tmp_path, global_params="cvt_ratio = 2.0", planner="cvt_ratio = 2.0"))
+    assert {n.name: n.params["cvt_ratio"] for n in desc.nodes} == dict.fromkeys(("sim_device", "brake", "wall", "planner"), 2.0)
+
+
+def test_one_node_departing_from_the_global_value_is_refused_at_its_setting(tmp_path):
+    err = refused(tmp_path, global_params="cvt_ratio = 2.0", planner="cvt_ratio = 1.5")
+    assert (err.file, err.key) == (err.path, "node[3] (planner).params.cvt_ratio")
+    assert err.expected == ("node planner resolves cvt_ratio = 1.5, but brake, sim_device, wall resolve 2.0: every node "
+                            "of the graph serves one device; set cvt_ratio once, globally ([params] or the launch argument)")
+
+
+def test_the_global_value_is_the_common_one_even_in_the_minority(tmp_path):
+    err = refused(tmp_path, global_params="cvt_ratio = 2.0", sim="cvt_ratio = 1.5", brake="cvt_ratio = 1.5",
+                  wall="cvt_ratio = 1.5")
+    assert err.key == "node[0] (sim_device).params.cvt_ratio"
+    assert err.expected.startswith("node sim_device resolves cvt_ratio = 1.5, but planner resolves 2.0: ")
+
+
+def test_without_a_global_value_the_most_taken_one_is_common(tmp_path):
+    err = refused(tmp_path, brake="cvt_ratio = 1.5", wall="cvt_ratio = 1.5", planner="cvt_ratio = 1.5")
+    # the one that departs set nothing itself (its default): the error names the parameter in the top file
+    assert (err.file, err.key) == (err.path, "cvt_ratio")
+    assert err.expected.startswith("node sim_device resolves cvt_ratio = 1.0, but brake, planner, wall resolve 1.5: ")
+
+
+def test_a_departing_node_level_setting_is_named_before_a_default(tmp_path):
+    err = refused(tmp_path, brake="cvt_ratio = 1.5", wall="cvt_ratio = 1.5", planner="cvt_ratio = 3.0")
+    assert err.key == "node[3] (planner).params.cvt_ratio"  # sim_device's default departs too, but set nowhere
+    assert err.expected.startswith("node planner resolves cvt_ratio = 3.0, but brake, wall resolve 1.5: ")
+
+
+def test_two_nodes_writing_one_file_are_refused_at_the_second(tmp_path):
+    """A file of the run directory has one writer (here the logger's log and the sensing node's CAN record,
+    under two spellings of one path)."""
+    path = write(str(tmp_path / "two.toml"), """
+[[node]]
+name = "source"
+module = "signal_source"
+
+[[node]]
+name = "logger"
+module = "logger"
+params = { file = "records/x.mcap" }
+
+[[node]]
+name = "tap"
+module = "logger"
+params = { file = "./records//x.mcap" }
+""")
+    with pytest.raises(LaunchError) as info:
+        load_launch(path)
+    assert info.value.key == "node[2] (tap).params.file"
+    assert info.value.expected == (f"expected a file of its own in the run directory, but 'records/x.mcap' is also "
+                                   f"written by node 'logger' ({path}: node[1] (logger).params.file)")
