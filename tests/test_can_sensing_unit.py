@@ -20,11 +20,10 @@ CPR = 10000
 @pytest.fixture
 def sensing(tmp_path, request):
     channel = f"cs-{uuid.uuid4().hex}"
-    timeout_s = getattr(request, "param", 10.0)  # frame_timeout_s (indirect parametrisation)
+    params = {"can_interface": "virtual", "can_channel": channel, "record_file": "", "frame_timeout_s": 10.0,
+              "device": {"counts_per_rev": CPR}, **getattr(request, "param", {})}  # (indirect parametrisation)
     node = CanSensing(NodeConfig(name="can_sensing", module="can_sensing", run_dir=str(tmp_path),
-                                 pub_endpoint=ipc_endpoint(str(tmp_path), "cs"),
-                                 params={"can_interface": "virtual", "can_channel": channel, "record_file": "",
-                                         "frame_timeout_s": timeout_s, "device": {"counts_per_rev": CPR}}))
+                                 pub_endpoint=ipc_endpoint(str(tmp_path), "cs"), params=params))
     node.setup()
     states = []
     node.publish = lambda topic, msg, **kw: states.append(msg)  # the states as published, without a transport
@@ -178,7 +177,7 @@ def test_brake_releases_while_a_driver_stops_reporting(tmp_path):
         node._sub.close()
 
 
-@pytest.mark.parametrize("sensing", [0.5], indirect=True)
+@pytest.mark.parametrize("sensing", [{"frame_timeout_s": 0.5}], indirect=True)
 @pytest.mark.parametrize("stopped", ["encoder", "torque"])
 def test_a_joint_is_late_when_either_of_its_frames_is_late(sensing, stopped):
     """Joint 1's encoder (or torque sensor) stops while its other frame and joint 0's keep coming: past
@@ -204,3 +203,25 @@ def test_a_joint_is_late_when_either_of_its_frames_is_late(sensing, stopped):
     assert len(states) == n + 1 and not any(states[-1]["valid"])
     assert node.counters["frame_timeouts"] == 1
     assert node.info == "joint frames missing: joint 1; marking invalid"
+
+
+@pytest.mark.parametrize("sensing", [{"record_file": "can.asc"}], indirect=True)
+def test_unknown_and_bad_frames_are_counted_recorded_and_survived(sensing, tmp_path):
+    """Frames that are no joint sample (an unknown ID, a wrong DLC, the brake node's command, a board's
+    heartbeat) are counted or passed over; the cycles go on; the record holds every frame as it came."""
+    node, board, states = sensing
+    codec = DeviceCodec(joints=2)
+    for t in range(1, 3):
+        send_tick(node, board, codec, t)
+    board.send(can.Message(arbitration_id=0x123, is_extended_id=False, data=bytes(8)))
+    board.send(can.Message(arbitration_id=0x100, is_extended_id=False, data=bytes(4)))
+    board.send(codec.brake_command_frame(0, 1.0, True, 3))
+    board.send(codec.heartbeat_frame(0, 1, 3))
+    deliver(node)
+    send_tick(node, board, codec, 3)
+    assert node.counters["unknown_id"] == 1 and node.counters["wrong_dlc"] == 1
+    assert [ticks_in(s)[0] for s in states] == [1, 2, 3] and all(all(s["valid"]) for s in states)
+    node.teardown()
+    node.teardown = lambda: None  # the fixture's: done
+    text = (tmp_path / "can.asc").read_text()
+    assert " 123 " in text and text.count("Rx") == 4 * 3 + 4  # 4 joint frames a tick, and the 4 others
