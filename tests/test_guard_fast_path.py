@@ -52,3 +52,17 @@ def test_a_transmission_or_three_brakes_take_the_general_path():
     links3, q3 = [0.2, 0.2, 0.2], [0.4, 1.3, 0.6]
     _, J3 = endpoint_and_jacobian(links3, q3)
     assert_same(lock_verdict(links3, q3, None, J3, [0.0, -1.0], [1.0, -0.5, 0.2]), general(links3, q3, J3, [0.0, -1.0], [1.0, -0.5, 0.2]))
+
+
+def test_an_exact_zero_column_of_J_is_a_nan_tangent_on_both_paths():
+    """A column of J exactly zero (the endpoint on the base of an arm of equal links, J as the planner passes
+    it: lists of floats): its tangent is NaN and its signed tangent 0 (nan_to_num) on the fast path as on the
+    general one, whatever the push and the wall."""
+    links, q = [0.3, 0.3], [0.3, math.pi]
+    J = [[0.0, 0.3 * math.sin(0.3)], [0.0, -0.3 * math.cos(0.3)]]
+    for tau_h in ([1.0, -1.0], [1.0, 1.0], [-1.0, 0.0], [0.0, 1.0]):
+        for wall_angle in (0.0, math.pi / 2, -math.pi / 2, 2.0, math.pi):
+            normal = [math.cos(wall_angle), math.sin(wall_angle)]
+            fast = _lock_verdict_two(links, q, J, normal, tau_h)
+            assert_same(fast, general(links, q, J, normal, tau_h))
+            assert np.isnan(fast.tangents[0]).all() and (fast.signed_tangents[0] == 0.0).all()
