@@ -66,3 +66,17 @@ def test_an_exact_zero_column_of_J_is_a_nan_tangent_on_both_paths():
             fast = _lock_verdict_two(links, q, J, normal, tau_h)
             assert_same(fast, general(links, q, J, normal, tau_h))
             assert np.isnan(fast.tangents[0]).all() and (fast.signed_tangents[0] == 0.0).all()
+
+
+def test_a_tangent_exactly_at_the_tolerance_is_a_tie_on_both_paths():
+    """A signed tangent whose component along the wall normal is exactly TANGENT_TOL (1e-9: the column
+    (1e-9, 1) has norm 1.0 in floats) is the tie |a| ≤ tol of Fig. 9: outward when its stick circle bends
+    outward (bend ≥ 0 here), on the fast path as on the general one."""
+    from passive_haptics.mechanism.guidance import TANGENT_TOL
+
+    links, q = [0.3, 0.3], [math.pi, 0.0]
+    J = [[TANGENT_TOL, 0.3], [1.0, 0.5]]
+    fast = _lock_verdict_two(links, q, J, [1.0, 0.0], [1.0, 0.0])
+    assert fast.signed_tangents[0] @ [1.0, 0.0] == TANGENT_TOL and fast.bend[0] > 0.0
+    assert bool(fast.outward[0])
+    assert_same(fast, general(links, q, J, [1.0, 0.0], [1.0, 0.0]))
