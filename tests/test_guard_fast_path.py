@@ -80,3 +80,13 @@ def test_a_tangent_exactly_at_the_tolerance_is_a_tie_on_both_paths():
     assert fast.signed_tangents[0] @ [1.0, 0.0] == TANGENT_TOL and fast.bend[0] > 0.0
     assert bool(fast.outward[0])
     assert_same(fast, general(links, q, J, [1.0, 0.0], [1.0, 0.0]))
+
+
+def test_a_tangent_along_the_wall_with_a_flat_stick_circle_is_outward_on_both_paths():
+    """The tie (a = 0) with the stick circle's bend within ±TANGENT_TOL of 0 (here −3.7e-17: cos(π/2) in floats)
+    counts as outward: bend ≥ −tol, not ≥ +tol."""
+    links, q = [0.3, 0.3], [math.pi / 2, 0.0]
+    J = [[0.0, 0.3], [1.0, 0.5]]
+    fast = _lock_verdict_two(links, q, J, [1.0, 0.0], [1.0, 0.0])
+    assert fast.signed_tangents[0] @ [1.0, 0.0] == 0.0 and abs(fast.bend[0]) < 1e-15 and bool(fast.outward[0])
+    assert_same(fast, general(links, q, J, [1.0, 0.0], [1.0, 0.0]))
