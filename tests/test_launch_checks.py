@@ -105,3 +105,20 @@ params = { file = "./records//x.mcap" }
     assert info.value.key == "node[2] (tap).params.file"
     assert info.value.expected == (f"expected a file of its own in the run directory, but 'records/x.mcap' is also "
                                    f"written by node 'logger' ({path}: node[1] (logger).params.file)")
+
+
+@pytest.mark.parametrize("namespace, length", [("", 128), ("left", 128 - len("left/"))])
+def test_a_topic_of_at_most_128_bytes_namespace_included(tmp_path, namespace, length):
+    """A topic name is a ZeroMQ subscription prefix and an MCAP channel: at most 128 bytes with its namespace;
+    one more is refused at the port it came from."""
+    def launch(n):
+        return write(str(tmp_path / f"t{n}.toml"), f"[[node]]\nname = 'a'\nmodule = 'signal_source'\n"
+                                                  f"namespace = '{namespace}'\nremap = {{ joint_state = '{'t' * n}' }}\n")
+
+    desc = load_launch(launch(length))
+    assert len(desc.nodes[0].publishes["joint_state"]["topic"]) == 128
+    path = launch(length + 1)
+    with pytest.raises(LaunchError) as info:
+        load_launch(path)
+    assert (info.value.file, info.value.key) == (path, "node[0] (a).publishes.joint_state")
+    assert info.value.expected == "expected a topic name of at most 128 characters, namespace included, got 129"
