@@ -178,8 +178,8 @@ def test_brake_releases_while_a_driver_stops_reporting(tmp_path):
 
 
 @pytest.mark.parametrize("sensing", [{"frame_timeout_s": 0.5}], indirect=True)
-@pytest.mark.parametrize("stopped", ["encoder", "torque"])
-def test_a_joint_is_late_when_either_of_its_frames_is_late(sensing, stopped):
+@pytest.mark.parametrize("stopped, joints", [("encoder", (1,)), ("torque", (1,)), ("torque", (0, 1))])
+def test_a_joint_is_late_when_either_of_its_frames_is_late(sensing, stopped, joints):
     """Joint 1's encoder (or torque sensor) stops while its other frame and joint 0's keep coming: past
     frame_timeout_s the joint is late, one invalid state goes out and the warning names joint 1 alone."""
     import time
@@ -192,17 +192,18 @@ def test_a_joint_is_late_when_either_of_its_frames_is_late(sensing, stopped):
     node.check_timeouts()  # every frame just came: nothing is late
     assert len(states) == n and "frame_timeouts" not in node.counters and all(states[-1]["valid"])
     t, deadline = 4, time.monotonic() + 60
-    while not node.frames_due[stopped, 1].expired():  # the other frames keep coming meanwhile
-        assert time.monotonic() < deadline, "joint 1's deadline never expired"
-        send_tick(node, board, codec, t, skip={(stopped, 1)})
+    skip = {(stopped, j) for j in joints}
+    while not all(node.frames_due[stopped, j].expired() for j in joints):  # the other frames keep coming meanwhile
+        assert time.monotonic() < deadline, f"the deadlines of joints {joints} never expired"
+        send_tick(node, board, codec, t, skip=skip)
         t += 1
         time.sleep(0.02)  # the pacing of the frames
-    send_tick(node, board, codec, t, skip={(stopped, 1)})  # every frame but the stopped one fresh
+    send_tick(node, board, codec, t, skip=skip)  # every frame but the stopped ones fresh
     n = len(states)
     node.check_timeouts()
     assert len(states) == n + 1 and not any(states[-1]["valid"])
     assert node.counters["frame_timeouts"] == 1
-    assert node.info == "joint frames missing: joint 1; marking invalid"
+    assert node.info == "joint frames missing: " + ", ".join(f"joint {j}" for j in joints) + "; marking invalid"
 
 
 @pytest.mark.parametrize("sensing", [{"record_file": "can.asc"}], indirect=True)
@@ -225,3 +226,34 @@ def test_unknown_and_bad_frames_are_counted_recorded_and_survived(sensing, tmp_p
     node.teardown = lambda: None  # the fixture's: done
     text = (tmp_path / "can.asc").read_text()
     assert " 123 " in text and text.count("Rx") == 4 * 3 + 4  # 4 joint frames a tick, and the 4 others
+
+
+def test_a_lost_bus_stops_the_node_once_and_says_what_follows(sensing):
+    """The bus's connection gone (here its send fails with BrokenPipeError, as python-can-remote's does when
+    the server died): counted once, the node stops with exit code 1 and says the brake node releases."""
+    node, board, states = sensing
+    inner = node.bus.bus
+
+    class Gone:
+        def send(self, msg, timeout=None):
+            raise BrokenPipeError("server gone")
+
+        def recv(self, timeout=None):
+            return inner.recv(timeout)
+
+    node.bus.bus = Gone()
+    try:
+        node.bus.send(DeviceCodec(joints=2).brake_command_frame(0, 0.0, False, 0))
+        node.bus.send(DeviceCodec(joints=2).brake_command_frame(0, 0.0, False, 1))
+    finally:
+        node.bus.bus = inner
+    assert node.counters["can_bus_lost"] == 1 and node.exit_code == 1 and node.bus.unsent == 2
+    assert "CAN bus lost" in node.info and node.info.endswith("; no joint frames: the brake node releases on stale states")
+
+
+def test_teardown_closes_the_bus(sensing):
+    node, board, states = sensing
+    bus = node.bus.bus
+    node.teardown()
+    node.teardown = lambda: None  # the fixture's: done
+    assert bus._is_shutdown  # python-can's flag
