@@ -257,3 +257,16 @@ def test_teardown_closes_the_bus(sensing):
     node.teardown()
     node.teardown = lambda: None  # the fixture's: done
     assert bus._is_shutdown  # python-can's flag
+
+
+@pytest.mark.parametrize("sensing", [{"device": {"counts_per_rev": 4096, "velocity_cutoff_Hz": math.inf}}], indirect=True)
+def test_the_devices_encoder_resolution_and_velocity_filter_are_the_sensings(sensing):
+    """counts_per_rev and velocity_cutoff_Hz come from the device table (the simulated device's constants):
+    4096 counts a turn, no low-pass (f_c = ∞): the estimate is the finite difference itself."""
+    node, board, states = sensing
+    codec = DeviceCodec(joints=2)
+    for t in range(1, 4):
+        send_tick(node, board, codec, t)
+    rad = 2 * math.pi / 4096
+    assert states[-1]["q_rad"] == pytest.approx([counts_of(3, j) * rad for j in range(2)], rel=1e-12)
+    assert states[-1]["qdot_rad_s"] == pytest.approx([100 * rad / 0.001] * 2, rel=1e-9)  # 100 counts a period
