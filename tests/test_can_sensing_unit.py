@@ -26,7 +26,12 @@ def sensing(tmp_path, request):
                                  pub_endpoint=ipc_endpoint(str(tmp_path), "cs"), params=params))
     node.setup()
     states = []
-    node.publish = lambda topic, msg, **kw: states.append(msg)  # the states as published, without a transport
+
+    def publish(topic, msg, **kw):  # the states as published, without a transport
+        assert topic == "joint_state"
+        states.append(msg)
+
+    node.publish = publish
     board = can.Bus(interface="virtual", channel=channel)
     yield node, board, states
     board.shutdown()
@@ -219,13 +224,15 @@ def test_unknown_and_bad_frames_are_counted_recorded_and_survived(sensing, tmp_p
     board.send(codec.brake_command_frame(0, 1.0, True, 3))
     board.send(codec.heartbeat_frame(0, 1, 3))
     deliver(node)
-    send_tick(node, board, codec, 3)
+    board.send(codec.encoder_frame(0, counts_of(3, 0), 3))  # another heartbeat amid a sample's frames
+    board.send(codec.heartbeat_frame(1, 1, 4))
+    send_tick(node, board, codec, 3, skip={("encoder", 0)})
     assert node.counters["unknown_id"] == 1 and node.counters["wrong_dlc"] == 1
     assert [ticks_in(s)[0] for s in states] == [1, 2, 3] and all(all(s["valid"]) for s in states)
     node.teardown()
     node.teardown = lambda: None  # the fixture's: done
     text = (tmp_path / "can.asc").read_text()
-    assert " 123 " in text and text.count("Rx") == 4 * 3 + 4  # 4 joint frames a tick, and the 4 others
+    assert " 123 " in text and text.count("Rx") == 4 * 3 + 5  # 4 joint frames a tick, and the 5 others
 
 
 def test_a_lost_bus_stops_the_node_once_and_says_what_follows(sensing):
@@ -270,3 +277,21 @@ def test_the_devices_encoder_resolution_and_velocity_filter_are_the_sensings(sen
     rad = 2 * math.pi / 4096
     assert states[-1]["q_rad"] == pytest.approx([counts_of(3, j) * rad for j in range(2)], rel=1e-12)
     assert states[-1]["qdot_rad_s"] == pytest.approx([100 * rad / 0.001] * 2, rel=1e-9)  # 100 counts a period
+    assert states[-1]["tau_h_N_m"] == pytest.approx([0.0, 0.1]) and states[-1]["valid"] == [True, True]
+
+
+@pytest.mark.parametrize("sensing, period_s", [({"frame_timeout_s": 0.04}, 0.02), ({"frame_timeout_s": 0.0}, 0.001),
+                                               ({"record_file": "can.blf"}, 5.0)], indirect=["sensing"])
+def test_the_node_loop_reads_the_bus_and_checks_the_deadlines_at_half_the_timeout(sensing, period_s):
+    """The wiring of the node's loop (the other tests call read and check_timeouts themselves): the bus is a
+    reader; the deadlines are checked every frame_timeout_s / 2 once the graph is wired (so a late joint is
+    found within 1.5 timeouts; 1 ms for a timeout of 0); the CAN record is flushed every 0.5 s from the start."""
+    node, board, states = sensing
+    assert (node.rx, node.read) in node._readers
+    timers = {t.callback: t for t in node._timers}
+    assert timers[node.check_timeouts].period_ns == round(period_s * 1e9) and timers[node.check_timeouts] in node._gated_timers
+    if node.recorder is None:
+        assert not any(getattr(t.callback, "__name__", "") == "flush" for t in node._timers)
+    else:
+        flush = timers[node.recorder.flush]
+        assert flush.period_ns == 500_000_000 and flush not in node._gated_timers
