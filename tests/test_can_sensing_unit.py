@@ -295,3 +295,17 @@ def test_the_node_loop_reads_the_bus_and_checks_the_deadlines_at_half_the_timeou
     else:
         flush = timers[node.recorder.flush]
         assert flush.period_ns == 500_000_000 and flush not in node._gated_timers
+
+
+def test_a_brake_command_on_the_bus_makes_every_joint_frame_owed(sensing):
+    """The boards answer the brake node's command frames (lockstep: the answer's wall-clock deadline runs from
+    the newest command): each deadline is asked on a command frame and answered by its own joint frame."""
+    node, board, states = sensing
+    codec = DeviceCodec(joints=2)
+    send_tick(node, board, codec, 1)
+    assert all(d.asked_ns is None for d in node.frames_due.values())
+    board.send(codec.brake_command_frame(0, 1.0, True, 2))
+    deliver(node)
+    assert all(d.asked_ns is not None for d in node.frames_due.values()) and len(states) == 1
+    send_tick(node, board, codec, 2)
+    assert all(d.asked_ns is None for d in node.frames_due.values()) and len(states) == 2
