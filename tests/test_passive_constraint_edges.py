@@ -69,3 +69,9 @@ def test_one_velocity_and_one_human_torque_broadcast_over_the_joints():
         pc = mech.passive_constraint([v], [0.5, -0.5], [h], DELTA)
         want = [eq_3_4(v, d, h, DELTA) for d in (0.5, -0.5)]
         assert pc.mode.tolist() == [w[1] for w in want] and pc.torque.tolist() == [w[0] for w in want]
+
+
+def test_without_a_stick_band_any_motion_is_motion():
+    """The default δ is 0: a joint moving at 0.5 rad/s, or at 1e-9 rad/s, slips (Eq. 3), it does not stick."""
+    pc = mech.passive_constraint([0.5, -1e-9], [-0.3, 0.3], [0.0, 0.0])
+    assert pc.mode.tolist() == [mech.SLIP, mech.SLIP] and pc.torque.tolist() == [-0.3, 0.3]
