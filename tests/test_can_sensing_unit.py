@@ -309,3 +309,17 @@ def test_a_brake_command_on_the_bus_makes_every_joint_frame_owed(sensing):
     assert all(d.asked_ns is not None for d in node.frames_due.values()) and len(states) == 1
     send_tick(node, board, codec, 2)
     assert all(d.asked_ns is None for d in node.frames_due.values()) and len(states) == 2
+
+
+def test_the_lockstep_clock_runs_only_on_a_software_bus():
+    """Lockstep switches off the wall-clock frame timeouts that guard a real device: refused on a hardware bus
+    (KeyedError 'clock', a launch error), fine on the emulated one; the realtime clock runs on either."""
+    from passive_haptics.errors import KeyedError
+    from passive_haptics.graph.clock import make_clock
+
+    lockstep, realtime = make_clock("lockstep", 1000.0, 0.5), make_clock("realtime", 1000.0, 0.5)
+    CanSensing.check_clock(CanSensing.params_of({"can_interface": "virtual"}), lockstep)
+    with pytest.raises(KeyedError) as info:
+        CanSensing.check_clock(CanSensing.params_of({"can_interface": "socketcan"}), lockstep)
+    assert info.value.key == "clock" and "'socketcan'" in str(info.value)
+    CanSensing.check_clock(CanSensing.params_of({"can_interface": "socketcan"}), realtime)
