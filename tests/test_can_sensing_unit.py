@@ -323,3 +323,24 @@ def test_the_lockstep_clock_runs_only_on_a_software_bus():
         CanSensing.check_clock(CanSensing.params_of({"can_interface": "socketcan"}), lockstep)
     assert info.value.key == "clock" and "'socketcan'" in str(info.value)
     CanSensing.check_clock(CanSensing.params_of({"can_interface": "socketcan"}), realtime)
+
+
+def test_a_bus_that_cannot_be_opened_is_named_with_the_node(tmp_path):
+    """No python-can-remote server on the channel: after can_connect_timeout_s, a RuntimeError naming the node,
+    the interface and the channel (the launcher reports it as the node's start-up error)."""
+    import socket
+
+    with socket.socket() as s:  # a port nobody listens on
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    node = CanSensing(NodeConfig(name="can_sensing", module="can_sensing", run_dir=str(tmp_path),
+                                 pub_endpoint=ipc_endpoint(str(tmp_path), "cs"),
+                                 params={"can_channel": f"ws://127.0.0.1:{port}/", "can_connect_timeout_s": 0.0,
+                                         "record_file": ""}))
+    try:
+        with pytest.raises(RuntimeError) as info:
+            node.setup()
+        assert str(info.value).startswith(f"can_sensing: cannot open CAN bus interface=remote channel=ws://127.0.0.1:{port}/: ")
+    finally:
+        node._pub.close()
+        node._sub.close()
