@@ -102,7 +102,7 @@ params = { file = "./records//x.mcap" }
 """)
     with pytest.raises(LaunchError) as info:
         load_launch(path)
-    assert info.value.key == "node[2] (tap).params.file"
+    assert (info.value.file, info.value.key) == (path, "node[2] (tap).params.file")
     assert info.value.expected == (f"expected a file of its own in the run directory, but 'records/x.mcap' is also "
                                    f"written by node 'logger' ({path}: node[1] (logger).params.file)")
 
