@@ -122,3 +122,22 @@ def test_a_topic_of_at_most_128_bytes_namespace_included(tmp_path, namespace, le
         load_launch(path)
     assert (info.value.file, info.value.key) == (path, "node[0] (a).publishes.joint_state")
     assert info.value.expected == "expected a topic name of at most 128 characters, namespace included, got 129"
+
+
+EXTERNAL = "[[external]]\ntopic = '{topic}'\ntype = 'JointState'\nendpoint = 'tcp://127.0.0.1:1'\n"
+
+
+def test_an_external_topic_is_wired_with_its_endpoint_and_bounded_like_the_others(tmp_path):
+    relay = "[[node]]\nname = 'r'\nmodule = 'relay'\nremap = { output = 'out' }\n"
+    desc = load_launch(write(str(tmp_path / "ext.toml"), EXTERNAL.format(topic="joint_state") + relay))
+    assert desc.topics["joint_state"]["endpoint"] == "tcp://127.0.0.1:1" and desc.topics["joint_state"]["publisher"] is None
+    assert desc.topics["joint_state"]["subscribers"] == ["r"]
+    path = write(str(tmp_path / "long.toml"), EXTERNAL.format(topic="t" * 129) + relay)
+    with pytest.raises(LaunchError) as info:
+        load_launch(path)
+    assert (info.value.file, info.value.key) == (path, "external[0].topic") and "got 129" in info.value.expected
+    path = write(str(tmp_path / "two.toml"), EXTERNAL.format(topic="joint_state") + "[[node]]\nname = 'a'\nmodule = 'signal_source'\n")
+    with pytest.raises(LaunchError) as info:
+        load_launch(path)
+    assert info.value.key == "node[0] (a).publishes.joint_state"
+    assert info.value.expected == "topic 'joint_state' has two publishers: external endpoint tcp://127.0.0.1:1 and a"
