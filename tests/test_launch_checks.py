@@ -141,3 +141,22 @@ def test_an_external_topic_is_wired_with_its_endpoint_and_bounded_like_the_other
         load_launch(path)
     assert info.value.key == "node[0] (a).publishes.joint_state"
     assert info.value.expected == "topic 'joint_state' has two publishers: external endpoint tcp://127.0.0.1:1 and a"
+
+
+def test_the_wired_topics_carry_exactly_their_fields(tmp_path):
+    """desc.topics (graph.json's wiring): type, publisher, endpoint (an external's, else None), subscribers; an
+    external also its declaration; nothing of the checks' own bookkeeping."""
+    relay = "[[node]]\nname = 'r'\nmodule = 'relay'\nremap = { output = 'out' }\n"
+    desc = load_launch(write(str(tmp_path / "ext.toml"), EXTERNAL.format(topic="joint_state") + relay))
+    assert desc.topics["out"] == {"type": "JointState", "publisher": "r", "endpoint": None, "subscribers": []}
+    ext = desc.topics["joint_state"]
+    assert {"type", "publisher", "endpoint", "subscribers", "declared"} <= set(ext) and "where" not in ext
+
+
+def test_two_node_publishers_of_a_topic_are_named(tmp_path):
+    path = write(str(tmp_path / "two.toml"), "[[node]]\nname = 'a'\nmodule = 'signal_source'\n"
+                                             "[[node]]\nname = 'b'\nmodule = 'signal_source'\n")
+    with pytest.raises(LaunchError) as info:
+        load_launch(path)
+    assert (info.value.file, info.value.key) == (path, "node[1] (b).publishes.joint_state")
+    assert info.value.expected == "topic 'joint_state' has two publishers: a and b"

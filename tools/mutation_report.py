@@ -5,7 +5,8 @@
 Only the safety-critical scope counts (``SCOPE``: per module, the mutant-name patterns `make mutate` runs; a
 module's functions are named, not its whole file, where only some of them are on the safety path). Killed: a
 test failed, or the mutant hung (timeout) or crashed; survived: every selected test passed; no tests: no
-selected test reaches the mutated function (a gap too: it counts against the rate). Exit 1 when any module's
+selected test reaches the mutated function (a gap too: it counts against the rate); equivalent: a survivor read and
+listed in ``EQUIVALENT`` (left out of the rate: killed / (run − equivalent)). Exit 1 when any module's
 kill rate is below ``--min`` (each module on its own: a good total cannot hide a weak module).
 """
 
@@ -37,6 +38,31 @@ SCOPE = {
     "graph/launch.py": (P + "graph.launch.x__wire__mutmut_*", P + "graph.launch.x__check_graph_wide__mutmut_*",
                         P + "graph.launch.x__check_topic_length__mutmut_*", P + "graph.launch.x__finite__mutmut_*"),
 }
+# survivors read and found equivalent (no input can tell them from the code), each with its reason in
+# docs/safety.md ("Surviving mutants"): left out of the score's denominator. mutmut numbers a function's mutants in
+# source order, so a change to that function renumbers them: re-read its survivors and update these names.
+EQUIVALENT = frozenset(P + n for n in (
+    *(f"device.brakes.{f}" for f in ("xǁBrakeSupervisorǁ__init____mutmut_7", "xǁBrakeSupervisorǁcommanded__mutmut_14",
+                                     "xǁPassivityMonitorǁstate__mutmut_15", "xǁWatchdogǁ__init____mutmut_9",
+                                     "xǁWatchdogǁ__init____mutmut_17", "xǁWatchdogǁ__init____mutmut_34",
+                                     "x_velocity_noise_bound_rad_s__mutmut_6")),
+    *(f"mechanism.guard.x__lock_verdict_two__mutmut_{i}" for i in (25, 27, 31, 33, 39, 45)),
+    *(f"mechanism.guard.x_lock_verdict__mutmut_{i}" for i in (4, 5, 6, 7)),
+    *(f"mechanism.passive.x_passive_constraint__mutmut_{i}" for i in (4, 6, 9, 11, 14, 16, 77, 79, 80, 82)),
+    *(f"mechanism.passive.x_velocity_pattern__mutmut_{i}" for i in (4, 6)),
+    *(f"can.cycle.xǁCycleAssemblerǁ{f}" for f in ("__init____mutmut_14", "__init____mutmut_16", "__init____mutmut_18",
+                                                  "__init____mutmut_19", "__init____mutmut_24", "__init____mutmut_31",
+                                                  "__init____mutmut_34", "complete__mutmut_19", "complete__mutmut_21",
+                                                  "complete__mutmut_33", "join_cycle__mutmut_9", "join_cycle__mutmut_15",
+                                                  "join_cycle__mutmut_16")),
+    *(f"messages.schema.{f}" for f in ("x_clip_text__mutmut_2", "x_clip_text__mutmut_4", "xǁMessageTypeǁvalidate__mutmut_2",
+                                       "x__check_scalar__mutmut_22", "x_decode__mutmut_3", "x_decode__mutmut_6",
+                                       "x_decode__mutmut_7", "x_decode__mutmut_12", "x_decode__mutmut_20")),
+    *(f"nodes.can_sensing.xǁCanSensingǁ{f}" for f in ("check_timeouts__mutmut_20", "check_timeouts__mutmut_21",
+                                                       "read__mutmut_22", "setup__mutmut_32", "setup__mutmut_33",
+                                                       "setup__mutmut_34", "setup__mutmut_37", "setup__mutmut_39",
+                                                       "setup__mutmut_87")),
+))
 KILLED = {1, 3, 36, -24, 24, 152, 255, -11, -9}
 SURVIVED = {0}
 NO_TESTS = {5, 33}
@@ -77,18 +103,19 @@ def function_of(name: str) -> str:
 def summary(codes: dict[str, int | None]) -> dict[str, dict]:
     table: dict[str, dict] = {}
     for name, code in codes.items():
-        row = table.setdefault(scope_module(name), {"mutants": 0, "killed": 0, "survived": [], "no_tests": [], "not_run": 0})
+        row = table.setdefault(scope_module(name), {"mutants": 0, "killed": 0, "survived": [], "equivalent": [],
+                                                    "no_tests": [], "not_run": 0})
         row["mutants"] += 1
         if code is None:
             row["not_run"] += 1
         elif code in SURVIVED:
-            row["survived"].append(name)
+            row["equivalent" if name in EQUIVALENT else "survived"].append(name)
         elif code in NO_TESTS:
             row["no_tests"].append(name)
         else:
             row["killed"] += 1
     for row in table.values():
-        judged = row["mutants"] - row["not_run"]
+        judged = row["mutants"] - row["not_run"] - len(row["equivalent"])  # an equivalent mutant cannot be killed
         row["kill_rate"] = row["killed"] / judged if judged else float("nan")
     return {m: table[m] for m in SCOPE if m in table}
 
@@ -112,19 +139,19 @@ def main() -> None:
         sys.exit(f"no mutmut results under {args.stage}/mutants: run `make mutate` first")
     table = summary(codes)
     killed = sum(r["killed"] for r in table.values())
-    judged = sum(r["mutants"] - r["not_run"] for r in table.values())
+    judged = sum(r["mutants"] - r["not_run"] - len(r["equivalent"]) for r in table.values())
     total = killed / judged if judged else 0.0
     below = [m for m, r in table.items() if not r["kill_rate"] >= args.min]  # NaN (nothing judged yet) fails too
     if args.json:
         print(json.dumps({"modules": table, "killed": killed, "judged": judged, "kill_rate": total, "min": args.min,
                           "below_min": below}, indent=1))
     else:
-        print(f"{'module':<22} {'mutants':>7} {'killed':>6} {'survived':>8} {'no tests':>8} {'kill rate':>9}")
+        print(f"{'module':<22} {'mutants':>7} {'killed':>6} {'survived':>8} {'equivalent':>10} {'no tests':>8} {'kill rate':>9}")
         for module, r in table.items():
-            print(f"{module:<22} {r['mutants']:>7} {r['killed']:>6} {len(r['survived']):>8} {len(r['no_tests']):>8} "
+            print(f"{module:<22} {r['mutants']:>7} {r['killed']:>6} {len(r['survived']):>8} {len(r['equivalent']):>10} {len(r['no_tests']):>8} "
                   f"{r['kill_rate'] * 100:8.1f} %" + (f"  ({r['not_run']} not run)" if r["not_run"] else "")
                   + ("  BELOW" if module in below else ""))
-        print(f"{'total':<22} {judged:>7} {killed:>6} {'':>8} {'':>8} {total * 100:8.1f} %")
+        print(f"{'total':<22} {judged:>7} {killed:>6} {'':>8} {'':>10} {'':>8} {total * 100:8.1f} %")
         if args.survivors:
             for module, r in table.items():
                 for kind in ("survived", "no_tests"):
