@@ -160,3 +160,41 @@ def test_two_node_publishers_of_a_topic_are_named(tmp_path):
         load_launch(path)
     assert (info.value.file, info.value.key) == (path, "node[1] (b).publishes.joint_state")
     assert info.value.expected == "topic 'joint_state' has two publishers: a and b"
+
+
+def test_a_port_with_nothing_to_read_leaves_the_nodes_other_ports_wired(tmp_path):
+    """An optional port without a publisher, or a port on node_status (the heartbeats, not a graph topic), is
+    skipped; the node's later ports are still wired. The recorder (subscribes_all) is on every topic, once."""
+    desc = load_launch(write(str(tmp_path / "opt.toml"), """
+[[node]]
+name = "wall"
+module = "wall"
+params = { walls = [{ id = "w", type = "half_plane", point_m = [0.0, 0.45], normal = [0.0, -1.0] }] }
+
+[[node]]
+name = "planner"
+module = "planner"
+optional = ["joint_state"]
+
+[[node]]
+name = "r"
+module = "relay"
+remap = { joint_state = "node_status", output = "relayed" }
+
+[[node]]
+name = "logger"
+module = "logger"
+"""))
+    assert desc.topics["scene"]["subscribers"] == ["planner", "logger"]
+    assert "joint_state" not in desc.topics and "node_status" not in desc.topics
+    assert all(t["subscribers"].count("logger") == 1 for t in desc.topics.values())
+
+
+def test_a_type_mismatch_names_the_external_publisher(tmp_path):
+    path = write(str(tmp_path / "t.toml"), "[[external]]\ntopic = 'joint_state'\ntype = 'WallContact'\n"
+                                           "endpoint = 'tcp://127.0.0.1:1'\n[[node]]\nname = 'r'\nmodule = 'relay'\n"
+                                           "remap = { output = 'x' }\n")
+    with pytest.raises(LaunchError) as info:
+        load_launch(path)
+    assert info.value.expected == ("topic 'joint_state' carries WallContact (from an external endpoint) but this port "
+                                   "expects JointState")
