@@ -198,3 +198,16 @@ def test_a_type_mismatch_names_the_external_publisher(tmp_path):
         load_launch(path)
     assert info.value.expected == ("topic 'joint_state' carries WallContact (from an external endpoint) but this port "
                                    "expects JointState")
+
+
+def test_a_subscription_to_a_topic_beyond_128_bytes_is_refused_at_its_port(tmp_path):
+    path = write(str(tmp_path / "s.toml"), f"[[node]]\nname = 'r'\nmodule = 'relay'\nremap = {{ joint_state = '{'t' * 129}' }}\n")
+    with pytest.raises(LaunchError) as info:
+        load_launch(path)
+    assert (info.value.file, info.value.key) == (path, "node[0] (r).subscribes.joint_state")
+
+
+def test_one_node_alone_agrees_with_itself(tmp_path):
+    desc = load_launch(write(str(tmp_path / "one.toml"), "[[node]]\nname = 'planner'\nmodule = 'planner'\n"
+                                                         "optional = ['joint_state', 'scene']\n"))
+    assert [n.name for n in desc.nodes] == ["planner"] and desc.nodes[0].params["design"] == "2link"

@@ -62,6 +62,8 @@ EQUIVALENT = frozenset(P + n for n in (
                                                        "read__mutmut_22", "setup__mutmut_32", "setup__mutmut_33",
                                                        "setup__mutmut_34", "setup__mutmut_37", "setup__mutmut_39",
                                                        "setup__mutmut_87")),
+    "graph.launch.x__wire__mutmut_147", "graph.launch.x__check_graph_wide__mutmut_33",
+    "graph.launch.x__check_graph_wide__mutmut_35",
 ))
 KILLED = {1, 3, 36, -24, 24, 152, 255, -11, -9}
 SURVIVED = {0}
