@@ -150,7 +150,7 @@ def test_the_wired_topics_carry_exactly_their_fields(tmp_path):
     desc = load_launch(write(str(tmp_path / "ext.toml"), EXTERNAL.format(topic="joint_state") + relay))
     assert desc.topics["out"] == {"type": "JointState", "publisher": "r", "endpoint": None, "subscribers": []}
     ext = desc.topics["joint_state"]
-    assert {"type", "publisher", "endpoint", "subscribers", "declared"} <= set(ext) and "where" not in ext
+    assert sorted(ext) == ["clock", "clock_window", "declared", "endpoint", "publisher", "server_key", "subscribers", "type"]
 
 
 def test_two_node_publishers_of_a_topic_are_named(tmp_path):
