@@ -156,9 +156,9 @@ def main() -> None:
         print(f"{'total':<22} {judged:>7} {killed:>6} {'':>8} {'':>10} {'':>8} {total * 100:8.1f} %")
         if args.survivors:
             for module, r in table.items():
-                for kind in ("survived", "no_tests"):
+                for kind in ("survived", "no_tests", "equivalent"):
                     for name in sorted(r[kind], key=lambda n: (function_of(n), int(n.rsplit("_", 1)[1]))):
-                        print(f"{kind:<9} {name}")
+                        print(f"{kind:<10} {name}")
         if below:
             print(f"below {args.min * 100:g} %: {', '.join(below)}", file=sys.stderr)
     sys.exit(1 if below else 0)
