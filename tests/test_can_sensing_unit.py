@@ -18,15 +18,20 @@ CPR = 10000
 
 
 @pytest.fixture
-def sensing(tmp_path):
+def sensing(tmp_path, request):
     channel = f"cs-{uuid.uuid4().hex}"
+    params = {"can_interface": "virtual", "can_channel": channel, "record_file": "", "frame_timeout_s": 10.0,
+              "device": {"counts_per_rev": CPR}, **getattr(request, "param", {})}  # (indirect parametrisation)
     node = CanSensing(NodeConfig(name="can_sensing", module="can_sensing", run_dir=str(tmp_path),
-                                 pub_endpoint=ipc_endpoint(str(tmp_path), "cs"),
-                                 params={"can_interface": "virtual", "can_channel": channel, "record_file": "",
-                                         "frame_timeout_s": 10.0, "device": {"counts_per_rev": CPR}}))
+                                 pub_endpoint=ipc_endpoint(str(tmp_path), "cs"), params=params))
     node.setup()
     states = []
-    node.publish = lambda topic, msg, **kw: states.append(msg)  # the states as published, without a transport
+
+    def publish(topic, msg, **kw):  # the states as published, without a transport
+        assert topic == "joint_state"
+        states.append(msg)
+
+    node.publish = publish
     board = can.Bus(interface="virtual", channel=channel)
     yield node, board, states
     board.shutdown()
@@ -172,4 +177,167 @@ def test_brake_releases_while_a_driver_stops_reporting(tmp_path):
     finally:
         driver.shutdown()
         node.teardown()
+        node.close()
+
+
+@pytest.mark.parametrize("sensing", [{"frame_timeout_s": 0.5}], indirect=True)
+@pytest.mark.parametrize("stopped, joints", [("encoder", (1,)), ("torque", (1,)), ("torque", (0, 1))])
+def test_a_joint_is_late_when_either_of_its_frames_is_late(sensing, stopped, joints):
+    """Joint 1's encoder (or torque sensor) stops while its other frame and joint 0's keep coming: past
+    frame_timeout_s the joint is late, one invalid state goes out and the warning names joint 1 alone."""
+    import time
+
+    node, board, states = sensing
+    codec = DeviceCodec(joints=2)
+    for t in range(1, 4):
+        send_tick(node, board, codec, t)
+    n = len(states)
+    node.check_timeouts()  # every frame just came: nothing is late
+    assert len(states) == n and "frame_timeouts" not in node.counters and all(states[-1]["valid"])
+    t, deadline = 4, time.monotonic() + 60
+    skip = {(stopped, j) for j in joints}
+    while not all(node.frames_due[stopped, j].expired() for j in joints):  # the other frames keep coming meanwhile
+        assert time.monotonic() < deadline, f"the deadlines of joints {joints} never expired"
+        send_tick(node, board, codec, t, skip=skip)
+        t += 1
+        time.sleep(0.02)  # the pacing of the frames
+    send_tick(node, board, codec, t, skip=skip)  # every frame but the stopped ones fresh
+    n = len(states)
+    node.check_timeouts()
+    assert len(states) == n + 1 and not any(states[-1]["valid"])
+    assert node.counters["frame_timeouts"] == 1
+    assert node.info == "joint frames missing: " + ", ".join(f"joint {j}" for j in joints) + "; marking invalid"
+
+
+@pytest.mark.parametrize("sensing", [{"record_file": "can.asc"}], indirect=True)
+def test_unknown_and_bad_frames_are_counted_recorded_and_survived(sensing, tmp_path):
+    """Frames that are no joint sample (an unknown ID, a wrong DLC, the brake node's command, a board's
+    heartbeat) are counted or passed over; the cycles go on; the record holds every frame as it came."""
+    node, board, states = sensing
+    codec = DeviceCodec(joints=2)
+    for t in range(1, 3):
+        send_tick(node, board, codec, t)
+    board.send(can.Message(arbitration_id=0x123, is_extended_id=False, data=bytes(8)))
+    board.send(can.Message(arbitration_id=0x100, is_extended_id=False, data=bytes(4)))
+    board.send(codec.brake_command_frame(0, 1.0, True, 3))
+    board.send(codec.heartbeat_frame(0, 1, 3))
+    deliver(node)
+    board.send(codec.encoder_frame(0, counts_of(3, 0), 3))  # another heartbeat amid a sample's frames
+    board.send(codec.heartbeat_frame(1, 1, 4))
+    send_tick(node, board, codec, 3, skip={("encoder", 0)})
+    assert node.counters["unknown_id"] == 1 and node.counters["wrong_dlc"] == 1
+    assert [ticks_in(s)[0] for s in states] == [1, 2, 3] and all(all(s["valid"]) for s in states)
+    node.teardown()
+    node.teardown = lambda: None  # the fixture's: done
+    text = (tmp_path / "can.asc").read_text()
+    assert " 123 " in text and text.count("Rx") == 4 * 3 + 5  # 4 joint frames a tick, and the 5 others
+
+
+def test_a_lost_bus_stops_the_node_once_and_says_what_follows(sensing):
+    """The bus's connection gone (here its send fails with BrokenPipeError, as python-can-remote's does when
+    the server died): counted once, the node stops with exit code 1 and says the brake node releases."""
+    node, board, states = sensing
+    inner = node.bus.bus
+
+    class Gone:
+        def send(self, msg, timeout=None):
+            raise BrokenPipeError("server gone")
+
+        def recv(self, timeout=None):
+            return inner.recv(timeout)
+
+    node.bus.bus = Gone()
+    try:
+        node.bus.send(DeviceCodec(joints=2).brake_command_frame(0, 0.0, False, 0))
+        node.bus.send(DeviceCodec(joints=2).brake_command_frame(0, 0.0, False, 1))
+    finally:
+        node.bus.bus = inner
+    assert node.counters["can_bus_lost"] == 1 and node.exit_code == 1 and node.bus.unsent == 2
+    assert "CAN bus lost" in node.info and node.info.endswith("; no joint frames: the brake node releases on stale states")
+
+
+def test_teardown_closes_the_bus(sensing):
+    node, board, states = sensing
+    bus = node.bus.bus
+    node.teardown()
+    node.teardown = lambda: None  # the fixture's: done
+    assert bus._is_shutdown  # python-can's flag
+
+
+@pytest.mark.parametrize("sensing", [{"device": {"counts_per_rev": 4096, "velocity_cutoff_Hz": math.inf}}], indirect=True)
+def test_the_devices_encoder_resolution_and_velocity_filter_are_the_sensings(sensing):
+    """counts_per_rev and velocity_cutoff_Hz come from the device table (the simulated device's constants):
+    4096 counts a turn, no low-pass (f_c = ∞): the estimate is the finite difference itself."""
+    node, board, states = sensing
+    codec = DeviceCodec(joints=2)
+    for t in range(1, 4):
+        send_tick(node, board, codec, t)
+    rad = 2 * math.pi / 4096
+    assert states[-1]["q_rad"] == pytest.approx([counts_of(3, j) * rad for j in range(2)], rel=1e-12)
+    assert states[-1]["qdot_rad_s"] == pytest.approx([100 * rad / 0.001] * 2, rel=1e-9)  # 100 counts a period
+    assert states[-1]["tau_h_N_m"] == pytest.approx([0.0, 0.1]) and states[-1]["valid"] == [True, True]
+
+
+@pytest.mark.parametrize("sensing, period_s", [({"frame_timeout_s": 0.04}, 0.02), ({"frame_timeout_s": 0.0}, 0.001),
+                                               ({"record_file": "can.blf"}, 5.0)], indirect=["sensing"])
+def test_the_node_loop_reads_the_bus_and_checks_the_deadlines_at_half_the_timeout(sensing, period_s):
+    """The wiring of the node's loop (the other tests call read and check_timeouts themselves): the bus is a
+    reader; the deadlines are checked every frame_timeout_s / 2 once the graph is wired (so a late joint is
+    found within 1.5 timeouts; 1 ms for a timeout of 0); the CAN record is flushed every 0.5 s from the start."""
+    node, board, states = sensing
+    assert (node.rx, node.read) in node._readers
+    timers = {t.callback: t for t in node._timers}
+    assert timers[node.check_timeouts].period_ns == round(period_s * 1e9) and timers[node.check_timeouts] in node._gated_timers
+    if node.recorder is None:
+        assert not any(getattr(t.callback, "__name__", "") == "flush" for t in node._timers)
+    else:
+        flush = timers[node.recorder.flush]
+        assert flush.period_ns == 500_000_000 and flush not in node._gated_timers
+
+
+def test_a_brake_command_on_the_bus_makes_every_joint_frame_owed(sensing):
+    """The boards answer the brake node's command frames (lockstep: the answer's wall-clock deadline runs from
+    the newest command): each deadline is asked on a command frame and answered by its own joint frame."""
+    node, board, states = sensing
+    codec = DeviceCodec(joints=2)
+    send_tick(node, board, codec, 1)
+    assert all(d.asked_ns is None for d in node.frames_due.values())
+    board.send(codec.brake_command_frame(0, 1.0, True, 2))
+    deliver(node)
+    assert all(d.asked_ns is not None for d in node.frames_due.values()) and len(states) == 1
+    send_tick(node, board, codec, 2)
+    assert all(d.asked_ns is None for d in node.frames_due.values()) and len(states) == 2
+
+
+def test_the_lockstep_clock_runs_only_on_a_software_bus():
+    """Lockstep switches off the wall-clock frame timeouts that guard a real device: refused on a hardware bus
+    (KeyedError 'clock', a launch error), fine on the emulated one; the realtime clock runs on either."""
+    from passive_haptics.errors import KeyedError
+    from passive_haptics.graph.clock import make_clock
+
+    lockstep, realtime = make_clock("lockstep", 1000.0, 0.5), make_clock("realtime", 1000.0, 0.5)
+    CanSensing.check_clock(CanSensing.params_of({"can_interface": "virtual"}), lockstep)
+    with pytest.raises(KeyedError) as info:
+        CanSensing.check_clock(CanSensing.params_of({"can_interface": "socketcan"}), lockstep)
+    assert info.value.key == "clock" and "'socketcan'" in str(info.value)
+    CanSensing.check_clock(CanSensing.params_of({"can_interface": "socketcan"}), realtime)
+
+
+def test_a_bus_that_cannot_be_opened_is_named_with_the_node(tmp_path):
+    """No python-can-remote server on the channel: after can_connect_timeout_s, a RuntimeError naming the node,
+    the interface and the channel (the launcher reports it as the node's start-up error)."""
+    import socket
+
+    with socket.socket() as s:  # a port nobody listens on
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    node = CanSensing(NodeConfig(name="can_sensing", module="can_sensing", run_dir=str(tmp_path),
+                                 pub_endpoint=ipc_endpoint(str(tmp_path), "cs"),
+                                 params={"can_channel": f"ws://127.0.0.1:{port}/", "can_connect_timeout_s": 0.0,
+                                         "record_file": ""}))
+    try:
+        with pytest.raises(RuntimeError) as info:
+            node.setup()
+        assert str(info.value).startswith(f"can_sensing: cannot open CAN bus interface=remote channel=ws://127.0.0.1:{port}/: ")
+    finally:
         node.close()
