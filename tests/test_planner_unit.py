@@ -43,7 +43,9 @@ def state(stamp_ns=None, valid=(True, True), q=Q, qdot=(0.0, 0.0), tau_h=(0.0, 0
 
 
 def scene(version=1, wall=WALL):
-    return {"scene_version": version, "scene_json": json.dumps({"walls": [wall]})}
+    # a static scene as the wall node sends it: 2 Hz heartbeats, its header's stamp now
+    return {"scene_version": version, "scene_json": json.dumps({"walls": [wall]}), "stamp_ns": time.monotonic_ns(),
+            "moving": False, "update_period_s": 0.0, "heartbeat_period_s": 0.5}
 
 
 def commands(out):
