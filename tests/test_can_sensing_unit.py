@@ -285,11 +285,11 @@ def test_the_node_loop_reads_the_bus_and_checks_the_deadlines_at_half_the_timeou
     reader; the deadlines are checked every frame_timeout_s / 2 once the graph is wired (so a late joint is
     found within 1.5 timeouts; 1 ms for a timeout of 0); the CAN record is flushed every 0.5 s from the start."""
     node, board, states = sensing
-    assert (node.rx, node.read) in node._readers
-    timers = {t.callback: t for t in node._timers}
+    assert (node.rx, node.read) in node.readers
+    timers = {t.callback: t for t in node.timers}
     assert timers[node.check_timeouts].period_ns == round(period_s * 1e9) and timers[node.check_timeouts] in node._gated_timers
     if node.recorder is None:
-        assert not any(getattr(t.callback, "__name__", "") == "flush" for t in node._timers)
+        assert not any(getattr(t.callback, "__name__", "") == "flush" for t in node.timers)
     else:
         flush = timers[node.recorder.flush]
         assert flush.period_ns == 500_000_000 and flush not in node._gated_timers
