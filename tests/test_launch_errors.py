@@ -72,6 +72,9 @@ CASES = {
     "device_constant_beyond_float_range": (f"[[node]]\nname = 'd'\nmodule = 'sim_device'\n"
                                            f"params = {{ device = {{ brake_time_constant_s = {10**400} }} }}\n",
                                            "node[0] (d).params.device", "brake_time_constant_s: expected a finite number"),
+    "encoder_counts_beyond_float_range": (f"[[node]]\nname = 'd'\nmodule = 'sim_device'\n"
+                                          f"params = {{ device = {{ counts_per_rev = {10**400} }} }}\n",
+                                          "node[0] (d).params.device", "counts_per_rev: expected an integer from 1 to 2**32"),
 }
 
 

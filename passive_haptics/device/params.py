@@ -29,6 +29,9 @@ def _per_joint(value, n: int, key: str, minimum: float | None, strict: bool) -> 
     return tuple(check_number(v, f"{key}[{i}]", minimum=minimum, strict=strict) for i, v in enumerate(value))
 
 
+
+MAX_COUNTS_PER_REV = 2**32  # a 32-bit count, beyond any encoder: bounds the integer before any float is made of it
+
 @dataclass(frozen=True)
 class DeviceParams:
     """Physical and sensing constants of the simulated brake-based arm (SI units).
@@ -101,8 +104,10 @@ class DeviceParams:
         for name in ("joint_damping_N_m_s_rad", "torque_constant_N_m_A", "max_current_A"):
             put(name, _per_joint(getattr(self, name), n, name, 0.0, False))
         put("brake_time_constant_s", _per_joint(self.brake_time_constant_s, n, "brake_time_constant_s", 0.0, False))
-        if isinstance(self.counts_per_rev, bool) or not isinstance(self.counts_per_rev, int) or self.counts_per_rev < 1:
-            raise DeviceConfigError("counts_per_rev", f"expected an integer ≥ 1, got {self.counts_per_rev!r}")
+        if (isinstance(self.counts_per_rev, bool) or not isinstance(self.counts_per_rev, int)
+                or not 1 <= self.counts_per_rev <= MAX_COUNTS_PER_REV):
+            raise DeviceConfigError("counts_per_rev", f"expected an integer from 1 to 2**32 (an encoder's counts), "
+                                                      f"got {self.counts_per_rev!r:.80}")
         cutoff = self.velocity_cutoff_Hz
         if not (isinstance(cutoff, (int, float)) and not isinstance(cutoff, bool) and cutoff == math.inf):
             cutoff = check_number(cutoff, "velocity_cutoff_Hz", minimum=0.0, strict=True)
