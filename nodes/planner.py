@@ -72,7 +72,7 @@ class Planner(Node):
 
     class Params(MechanismParams, ContactParams):
         stick_velocity_rad_s: float = param(0.02, unit="rad/s", doc="stick band δ of Eqs. 3-4", minimum=0.0)
-        stick_filter: str = param("window", doc="the velocity estimate the stick/slip split of Eqs. 3-4 is decided on "
+        stick_filter: str = param("none", doc="the velocity estimate the stick/slip split of Eqs. 3-4 is decided on "
                                   "(mechanism.stick): window (angle difference over velocity_window_samples: error ≤ "
                                   "encoder resolution / window), lowpass (first-order on the measured velocity, "
                                   "velocity_filter_cutoff_Hz), none (Eqs. 3-4 on each measured sample as it is, no "
