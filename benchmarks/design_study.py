@@ -14,8 +14,8 @@ Per run: longest lock (every brake stuck in the wall while the hand pushes along
 along the wall (length of the path in contact), displayable fraction of the contact samples,
 mean angle error between desired and displayed force, peak penetration, guard activations, and
 the rendering quality (worst over brakes and contact phases: mode switches per second, penetration
-ripple peak to peak; docs/experiments.md, "Rendering quality"). ``--args stick_filter=none``: the
-same study with the paper's literal stick/slip split.
+ripple peak to peak; docs/experiments.md, "Rendering quality"). ``--args stick_filter=window``: the
+same study with the opt-in stick/slip decision of issue 25 (the default, ``none``, is the paper's literal split).
 Prints a Markdown table (the one in docs/designs.md) and draws one figure: ``DIR/design_study.png``
 (``--out``, default ``runs/design_study``), or the tracked ``docs/figures/design_study.png`` with
 ``--update-docs`` (the figure docs/designs.md shows: run it with the designs listed there).
@@ -115,7 +115,7 @@ def main(argv=None) -> int:
     where.add_argument("--update-docs", action="store_true", help=f"draw it as {DOCS_FIGURE}, the figure docs/designs.md shows")
     ap.add_argument("--json", action="store_true", help="print the rows as JSON instead of the table")
     ap.add_argument("--args", default="", help="launch arguments added to every run, comma-separated "
-                    "(e.g. stick_filter=none: the planner's stick/slip decision before issue 25)")
+                    "(e.g. stick_filter=window: the opt-in stick/slip decision of issue 25)")
     ap.add_argument("--reuse", action="store_true", help="take a run whose report.json is already in --out (a study "
                     "interrupted, or refused for an incomplete log, goes on where it stopped: delete that run's directory)")
     a = ap.parse_args(argv)

@@ -76,7 +76,7 @@ class Planner(Node):
                                   "(mechanism.stick): window (angle difference over velocity_window_samples: error ≤ "
                                   "encoder resolution / window), lowpass (first-order on the measured velocity, "
                                   "velocity_filter_cutoff_Hz), none (Eqs. 3-4 on each measured sample as it is, no "
-                                  "hysteresis nor dwell: the behaviour before issue 25)", choices=STICK_FILTERS)
+                                  "hysteresis nor dwell: the paper's literal split, the default; window is opt-in)", choices=STICK_FILTERS)
         velocity_window_samples: int = param(50, doc="stick_filter window: N, the estimate (θ_k - θ_k-N)/(N T); error ≤ "
                                              "2π/(counts N T) (10 000 counts, 1 kHz: 0.0126 rad/s), delay N T / 2", minimum=1)
         velocity_filter_cutoff_Hz: float = param(10.0, unit="Hz", doc="stick_filter lowpass: cut-off f_c; delay for slow "

@@ -2,7 +2,7 @@
 
     python tools/lockstep_logs.py record DIR      # the four runs into DIR/<name>/ (before a change)
     python tools/lockstep_logs.py check DIR       # the same runs again, each compared with DIR/<name>/log.mcap
-    python tools/lockstep_logs.py check DIR stick_filter=none   # ... with launch arguments added to every run
+    python tools/lockstep_logs.py check DIR stick_filter=window   # ... with launch arguments added to every run
 
 A change that must not alter behaviour (a refactoring) keeps the control topics
 identical message for message, header stamps aside (``phd log diff``). Exit code
