@@ -219,3 +219,23 @@ def test_the_window_restarts_when_the_cvt_ratio_changes():
     assert len(d.state.angles) == 1 and d.state.velocity_rad_s == (0.01,)
     d.velocity([0.3], [0.0], 1.5)
     assert d.state.velocity_rad_s == (0.0,) and len(d.state.angles) == 2
+
+
+# -- the default: the paper's literal Eqs. 3-4 until the decision meets issue 25's figures --------------------
+def test_the_default_is_the_literal_split_in_the_planner_and_every_launch_file():
+    import glob
+    import os
+    import tomllib
+
+    from passive_haptics.nodes.planner import Planner
+
+    assert Planner.Params().stick_filter == "none"
+    repo = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    defaults = {}
+    for path in sorted(glob.glob(os.path.join(repo, "launch", "*.toml"))):
+        with open(path, "rb") as fh:
+            arg = tomllib.load(fh).get("args", {}).get("stick_filter")
+        if arg is not None:
+            defaults[os.path.basename(path)] = arg["default"]
+    assert set(defaults) >= {"virtual_wall.toml", "path_guidance.toml", "wall_corner.toml", "replan.toml"}
+    assert set(defaults.values()) == {"none"}, defaults
