@@ -104,7 +104,9 @@ def cmd_completion(args) -> int:
 
     parser = build_parser()
     hook_dynamic_completion(parser)
-    sys.stdout.write(shtab.complete(parser, shell=args.shell))
+    # the hooks' functions as the script's preamble (shtab ≥ 1.6 takes it here; a preamble inside an action's
+    # ``complete`` is read only by later releases)
+    sys.stdout.write(shtab.complete(parser, shell=args.shell, preamble={"bash": _BASH_HOOKS, "zsh": _ZSH_HOOKS}))
     return 0
 
 
@@ -168,10 +170,8 @@ _phd_topics() { local -a c; c=(${(f)"$(phd completion --list topics 2>/dev/null)
 def hook_dynamic_completion(parser: argparse.ArgumentParser) -> None:
     """Mark the arguments completed at completion time (shtab's ``complete``): ``phd launch FILE name=value``
     and every ``phd topic ... TOPIC``."""
-    preamble = {"bash": _BASH_HOOKS, "zsh": _ZSH_HOOKS}
-
     def hook(action, fn):
-        action.complete = {"bash": fn, "zsh": fn, "preamble": preamble}
+        action.complete = {"bash": fn, "zsh": fn}
 
     commands = _subcommands(parser)
     launch = commands.get("launch")
