@@ -157,9 +157,10 @@ _phd_topics() { compgen -W "$(phd completion --list topics 2>/dev/null)" -- "$1"
 _ZSH_HOOKS = r"""
 _phd_experiments() { local -a c; c=(${(f)"$(phd completion --list experiments 2>/dev/null)"}); compadd -a c; _files -g '*.toml' }
 _phd_launch_args() {
-  local i file=""
-  for ((i = 1; i < ${#words}; i++)); do
-    if [[ ${words[i]} == launch ]]; then file=${words[i + 1]}; break; fi
+  # the whole line: within the file's arguments ``words`` holds only those (_arguments' ``*::``)
+  local i file="" ; local -a w; w=(${(z)LBUFFER})
+  for ((i = 1; i < ${#w}; i++)); do
+    if [[ ${w[i]} == launch ]]; then file=${w[i + 1]}; break; fi
   done
   local -a c; c=(${(f)"$(phd completion --list launch-args "$file" 2>/dev/null)"}); compadd -S '' -a c
 }
