@@ -202,6 +202,7 @@ class Planner(Node):
         self.publish("cvt_ratio", CvtRatio.make(cvt_ratio=self.cvt_setpoint), source_stamp_ns=state_stamp)
 
     def release(self, state_stamp: int, reason: str, n: int) -> None:
+        self.decision.reset()  # no velocity estimate across a sample not planned (StickSlipDecision)
         self.count("releases_" + reason)
         self.command(BrakeCommand.make(torque_N_m=[0.0] * n, mode=[MODE_RELEASED] * n, displayable=False,
                                        release_reason=reason), state_stamp)
@@ -256,11 +257,9 @@ class Planner(Node):
             self.release(stamp, "wrong_joint_count", n)
             return
         if not all(js["valid"]):
-            self.decision.reset()  # no estimate across invalid samples
             self.release(stamp, "invalid_state", n)
             return
         if self.clock.is_stale(stamp, self.params.max_state_age_s):
-            self.decision.reset()
             self.release(stamp, "stale_state", n)
             return
         if wc is None:  # the state is good, the scene is not: no contact to plan from

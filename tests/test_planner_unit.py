@@ -300,3 +300,18 @@ def test_the_ports_of_each_loop():
     assert set(two_hop[1]) == {"joint_state", "scene"} and not two_hop[1]["scene"].wakes
     assert set(three_hop[0]) == {"brake_command", "planner_diagnostics"}
     assert set(three_hop[1]) == {"joint_state", "wall_contact"} and not three_hop[1]["joint_state"].latest
+
+
+def test_every_release_restarts_the_stick_slip_estimate(planner):
+    """stick_filter = window: a released sample (here: no scene yet, then a scene past its age) leaves no
+    window behind, so the first estimate after the gap spans no unplanned samples."""
+    node, out = planner(stick_filter="window")
+    node.on_joint_state(state())  # no scene: released
+    assert node.decision.state is None
+    node.on_scene(scene())
+    for _ in range(3):
+        node.on_joint_state(state())
+    assert node.decision.state is not None
+    node.on_scene(dict(scene(), stamp_ns=time.monotonic_ns() - 10_000_000_000))  # a scene past its age
+    node.on_joint_state(state())
+    assert commands(out)[-1][0]["release_reason"] == "stale_scene" and node.decision.state is None
