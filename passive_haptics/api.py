@@ -328,15 +328,19 @@ class LiveGraph:
         _LIVE.add(self)
         deadline = time.monotonic() + start_timeout_s
         manifest = None
-        while time.monotonic() < deadline and not self._done.is_set():
-            manifest = self._manifest()
-            if manifest is not None and manifest.get("state") == "running":
-                break
-            time.sleep(0.02)
-        else:
-            if not self._done.is_set():
-                self.stop()
-                raise TimeoutError(f"{chosen.desc.name} did not start within {start_timeout_s:g} s ({self.run_dir})")
+        try:
+            while time.monotonic() < deadline and not self._done.is_set():
+                manifest = self._manifest()
+                if manifest is not None and manifest.get("state") == "running":
+                    break
+                time.sleep(0.02)
+            else:
+                if not self._done.is_set():
+                    self.stop()
+                    raise TimeoutError(f"{chosen.desc.name} did not start within {start_timeout_s:g} s ({self.run_dir})")
+        except KeyboardInterrupt:  # Ctrl-C while it starts: the caller has no handle yet, so stop it here
+            self.stop()
+            raise
         from passive_haptics.graph.client import GraphClient
 
         self.client = GraphClient(manifest or self._manifest() or {})
@@ -388,7 +392,11 @@ class LiveGraph:
         if info.get("publisher") is not None:
             raise ValueError(f"{topic}: published by node {info['publisher']}; only [[external]] topics take pub")
         ctx = zmq.Context()
-        pub = Publisher(ctx, info["endpoint"], validate=True)
+        try:
+            pub = Publisher(ctx, info["endpoint"], validate=True)
+        except BaseException:  # the endpoint taken or bad: no I/O thread left behind
+            ctx.destroy(linger=0)
+            raise
         try:
             end = time.monotonic() + wait_s
             while pub.subscriptions[topic] < len(info["subscribers"]) and time.monotonic() < end:
