@@ -183,3 +183,24 @@ def test_brake_status_rides_on_the_commands_on_the_lockstep_clock(tmp_path):
         assert node.status_timer.next_ns > time.monotonic_ns()  # put off by each command: no wake-up of its own
     finally:
         close(node)
+
+
+def test_the_watchdogs_periodic_look_releases_a_command_gone_stale(tmp_path):
+    """Realtime: commands and states stop coming (the planner and sensing died: no handler runs). The node's
+    periodic look (check_watchdog, its timer at half the timeout) releases every brake with reason
+    command_timeout and says so on brake_status; the brakes stay at zero."""
+    node = brake(tmp_path, command_timeout_s=0.02)
+    try:
+        node.on_brake_command({"source_stamp_ns": state(node), "torque_N_m": [0.5, -0.5]})
+        assert drives(node)[-1][0] > 0 and not node.watchdog.released
+        deadline = time.monotonic() + 30
+        while not node.watchdog.released:  # the command ages on the wall clock; only the look can see it
+            assert time.monotonic() < deadline, "the watchdog never released a command 30 s old"
+            node.check_watchdog()
+        assert node.watchdog.reason == "command_timeout" and drives(node)[-1] == [0.0, 0.0]
+        status = [m for p, m in node.sent if p == "brake_status"][-1]
+        assert status["released"] and status["watchdog"] == "command_timeout"
+        node.check_watchdog()  # released: the look does not engage anything again
+        assert drives(node)[-1] == [0.0, 0.0]
+    finally:
+        close(node)
