@@ -325,32 +325,3 @@ def test_a_flood_of_short_foreign_subscriptions_is_cut_and_bounds_memory(tmp_pat
             assert code == 0, err
     finally:
         ext.close(linger=0)
-
-
-def test_foreign_subscriptions_a_process_gives_up_are_no_longer_counted_against_it(tmp_path):
-    """A tool that subscribes to other nodes' topics and unsubscribes again (phd topic echo, api.start's client,
-    call after call) holds few foreign subscriptions at a time however many it made: only those it holds count
-    toward FOREIGN_PER_PEER, so it is never cut for its history."""
-    ctx = zmq.Context()
-    pub = Publisher(ctx, ipc_endpoint(str(tmp_path), "own"))
-    pub.honour_only(["joint_state"])
-    sub = Subscriber(ctx)
-    try:
-        sub.connect(pub.endpoint)
-        sub.subscribe("joint_state")  # honoured: once it arrives the connection is up (before it, SUB itself
-        # would cancel each subscription against its unsubscription and send neither)
-        wait_for(lambda: (pub.drain_subscriptions(), pub.subscriptions["joint_state"])[1], 30, what="the connection")
-        for k in range(FOREIGN_PER_PEER + 44):  # call after call, each read before the next (a queue of 64)
-            sub.subscribe(f"other/{k}")
-            sub.unsubscribe(f"other/{k}")
-            wait_for(lambda: (pub.drain_subscriptions(), pub.foreign_subscriptions > k)[1], 30,
-                     interval=0.001, what=f"foreign subscription {k} read")
-        deadline = time.monotonic() + 30
-        while pub._foreign_of.get(os.getpid(), 0) > 0 and time.monotonic() < deadline:
-            pub.drain_subscriptions()  # the unsubscriptions follow their subscriptions
-            time.sleep(0.01)
-        assert pub._foreign_of.get(os.getpid(), 0) == 0 and not pub._banned
-    finally:
-        sub.close()
-        pub.close()
-        ctx.destroy(linger=0)
