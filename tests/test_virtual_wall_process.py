@@ -10,12 +10,13 @@ determinism of a multi-process lockstep run.
 import json
 import os
 import signal
+import time
 
 import numpy as np
 import pytest
 
 from graphutil import REPO, Graph, first_message, run_inproc, run_processes
-from passive_haptics.messages import BrakeStatus
+from passive_haptics.messages import BrakeCommand
 from passive_haptics.records.mcaplog import LogReader
 from passive_haptics.records.report import load_run, run_summary
 
@@ -151,10 +152,12 @@ def test_killing_the_planner_releases_the_brakes_through_the_watchdog(tmp_path):
     run_dir = str(tmp_path / "run")
     with Graph(VIRTUAL_WALL, run_dir, "clock=realtime", "sim_duration=4.0") as g:
         manifest = g.wait_running()
-        # the hand presses on the wall from about 1 s of simulated time on: wait until the brakes hold
-        brake_endpoint = next(n["endpoint"] for n in manifest["nodes"] if n["name"] == "brake")
-        first_message(brake_endpoint, "brake_status", BrakeStatus, timeout=30, what="engaged brakes",
-                      predicate=lambda m: not m["released"] and max(m["current_A"]) > 0.0)
+        # the hand presses on the wall from about 1 s of simulated time on: wait until the planner commands a
+        # torque, read fresh (a starved test reads a queued, old command: by then the hand may have left the wall)
+        planner_endpoint = next(n["endpoint"] for n in manifest["nodes"] if n["name"] == "planner")
+        first_message(planner_endpoint, "brake_command", BrakeCommand, timeout=30, what="a fresh engaged command",
+                      predicate=lambda m: max(abs(t) for t in m["torque_N_m"]) > 0.0
+                      and time.monotonic_ns() - m["stamp_ns"] < 5_000_000)
         planner = g.node_pid("planner")
         os.kill(planner, signal.SIGKILL)
         code, out, err = g.wait(timeout=60)
