@@ -4,8 +4,9 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 TSTAMP := $(VENV)/.installed-test
+LSTAMP := $(VENV)/.installed-lint
 
-.PHONY: demo test explore venv bench clean check-min mutate
+.PHONY: demo test lint explore venv bench clean check-min mutate
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -19,6 +20,10 @@ $(TSTAMP): $(STAMP)
 	$(BIN)/python -m pip install --quiet -e '.[test]'
 	touch $@
 
+$(LSTAMP): $(STAMP)
+	$(BIN)/python -m pip install --quiet -e '.[lint]'
+	touch $@
+
 venv: $(STAMP)
 
 demo: $(STAMP)
@@ -26,6 +31,10 @@ demo: $(STAMP)
 
 test: $(TSTAMP)
 	$(BIN)/python -m pytest -q -n 2 --dist loadfile --no-loadscope-reorder  # one worker per core; a test file stays on one worker, the slowest files first (tests/conftest.py)
+
+# mistakes a reader should not have to find: unused names, shadowed loops, late-bound closures ([tool.ruff])
+lint: $(LSTAMP)
+	$(BIN)/ruff check .
 
 # the property tests on fresh random examples (CI runs a fixed sequence of them)
 explore: $(TSTAMP)

@@ -191,7 +191,7 @@ def main() -> None:
         row = summarise(np.concatenate(runs, axis=1))  # latency over every run
         row["throughput_msg_s"] = max(summarise(d)["throughput_msg_s"] or 0 for d in runs)  # best run
         table.setdefault(mode, {})[kind] = row
-    for mode, row in table.items():
+    for row in table.values():
         row["ratio_p50"] = row["ours"]["p50_us"] / row["raw"]["p50_us"]
         row["ratio_p99"] = row["ours"]["p99_us"] / row["raw"]["p99_us"]
     if args.json:

@@ -379,7 +379,7 @@ def main() -> None:
                     d = os.path.join(tmp, f"p{r}-{kind}")
                     os.makedirs(d)
                     runs.setdefault(("paced", kind), []).append(run_one(kind, topics, n, args.rate_hz, d))
-        for (mode, kind), rs in runs.items():
+        for (mode, _kind), rs in runs.items():
             results[mode].append(median_run(rs, "cpu_percent" if mode == "paced" else "throughput_msg_s"))
         log = next((r.get("log") for r in results["burst"] if r["kind"].startswith("logger")), None)
         if log and not args.no_replay:

@@ -260,7 +260,7 @@ def run_ours(rate_hz: float, seconds: float, tmp: str, tag: str, extra: list[str
     except subprocess.TimeoutExpired:
         os.killpg(proc.pid, signal.SIGINT)  # the launcher stops its nodes (and they die with it)
         rc = proc.wait(timeout=30)
-        raise RuntimeError(f"phd launch did not end within {seconds * 4 + 60:.0f} s (stopped; see {run_dir}/logs)")
+        raise RuntimeError(f"phd launch did not end within {seconds * 4 + 60:.0f} s (stopped; see {run_dir}/logs)") from None
     finally:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
@@ -471,10 +471,10 @@ def run_raw(rate_hz: float, seconds: float, templates: dict, tmp: str, tag: str,
         cpu.watch(procs["source"], lambda: {n: p.pid for n, p in procs.items()}, seconds * 4 + 30)
         time.sleep(0.2)  # the last samples through the chain and into the recorder
     finally:
-        for name, p in procs.items():  # every process we started, stopped by its pid
+        for p in procs.values():  # every process we started, stopped by its pid
             if p.poll() is None:
                 p.send_signal(signal.SIGTERM)
-        for name, p in procs.items():
+        for p in procs.values():
             try:
                 p.wait(timeout=5)
             except subprocess.TimeoutExpired:

@@ -35,7 +35,7 @@ def phd_together(commands: list[list[str]], timeout: float = 60) -> list[subproc
                               stderr=subprocess.PIPE, text=True, cwd=REPO) for args in commands]
     results = []
     try:
-        for args, p in zip(commands, procs):
+        for _args, p in zip(commands, procs):
             out, err = p.communicate(timeout=timeout)
             results.append(subprocess.CompletedProcess(p.args, p.returncode, out, err))
     finally:

@@ -104,7 +104,7 @@ class RemoteServer:
             except OSError:
                 if time.monotonic() > end:
                     self.stop()
-                    raise RuntimeError(f"can_remote did not accept on port {self.port} within 10 s: {self.log()}")
+                    raise RuntimeError(f"can_remote did not accept on port {self.port} within 10 s: {self.log()}") from None
                 time.sleep(0.05)
 
     def log(self) -> str:

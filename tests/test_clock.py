@@ -248,7 +248,7 @@ def test_sample_timeline_places_messages_on_the_experiments_time():
     # a message before the first sample waits; the samples (wall-clock stamps 7 ms apart: a slow machine)
     # each count one period; a message read before the sample it followed is held until a later sample
     assert tl.place([(100, "event")], 0) == []
-    for k, stamp in enumerate((1000, 8000, 15000)):
+    for _k, stamp in enumerate((1000, 8000, 15000)):
         tl.sample(stamp)
     placed = tl.place([(1000, "js0"), (8500, "cmd1"), (15000, "js2"), (15500, "cmd2")], 0)
     assert [(t - 5 * 10**18, item[1]) for t, pub, item in placed] == [(0, "event"), (0, "js0"), (10**6, "cmd1"),

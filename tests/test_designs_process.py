@@ -6,7 +6,6 @@ the cvt design, reference forces that follow Eq. 10 with the run's k, checked ag
 independent computation (finite differences of the endpoint in brake coordinates) from the logged state.
 """
 
-import math
 import os
 
 import numpy as np

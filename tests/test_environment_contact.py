@@ -40,8 +40,8 @@ def test_corner_sums_the_walls_and_reports_the_strongest():
     assert c.hits[1].force_N == pytest.approx((-10.0, 0.0))
     deep_side = contact(scene, (0.35, 0.245))
     assert deep_side.wall_id == "side" and deep_side.force_N == pytest.approx((-50.0, 10.0))
-    for c in (c, deep_side):
-        assert c.force_N[0] * c.normal[0] + c.force_N[1] * c.normal[1] >= 0
+    for hit in (c, deep_side):
+        assert hit.force_N[0] * hit.normal[0] + hit.force_N[1] * hit.normal[1] >= 0
 
 
 def test_scene_defaults_and_ids():

@@ -1,7 +1,6 @@
 """Bounded inputs: a maximum message size per SUB socket, only the graph's subscriptions honoured."""
 
 import contextlib
-import json
 import os
 import subprocess
 import sys

@@ -11,7 +11,6 @@ import sys
 import time
 
 import can
-import numpy as np
 import pytest
 
 from graphutil import REPO, Graph, TopicListener, first_message, member_bus, phd, pid_alive, wait_for

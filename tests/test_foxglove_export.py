@@ -63,7 +63,7 @@ def test_well_known_schemas_beside_the_json_topics(exported):
 
 def test_every_message_is_valid_json_of_its_schema_at_an_epoch_time(exported):
     validators = {}
-    for schema, channel, message in exported["messages"]:
+    for schema, _channel, message in exported["messages"]:
         assert message.log_time > EPOCH_2020_NS and message.publish_time > EPOCH_2020_NS
         v = validators.get(schema.id)
         if v is None:

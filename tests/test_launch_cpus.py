@@ -109,7 +109,7 @@ def test_a_realtime_run_puts_every_thread_of_each_node_where_the_launch_file_say
         for name, n in nodes.items():
             if name == "logger":
                 continue
-            wait_for(lambda: allowed_cpus(n["pid"]) == {AVAIL[-1]}, 10, what=f"{name}'s threads on CPU {AVAIL[-1]}")
+            wait_for(lambda n=n: allowed_cpus(n["pid"]) == {AVAIL[-1]}, 10, what=f"{name}'s threads on CPU {AVAIL[-1]}")
         assert [grp["cpus"] for grp in m["realtime"]["groups"]] == [[AVAIL[-1]], []]  # the chain; the logger
         code, _, _ = g.interrupt()
     assert code == 0

@@ -13,7 +13,7 @@ from passive_haptics.graph.launch import LaunchError, load_launch
 from passive_haptics.graph.node import NodeConfig
 from passive_haptics.messages import REGISTRY, JointState, NodeStatus, encode
 from passive_haptics.nodes.logger import Logger
-from passive_haptics.records.mcaplog import LogReader, LogWriter, frame_header, repair, type_key
+from passive_haptics.records.mcaplog import LogReader, frame_header, repair, type_key
 from passive_haptics.records.report import format_summary
 
 from test_mcaplog import ALL_TYPES, sample, write_log

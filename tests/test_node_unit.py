@@ -210,7 +210,7 @@ def test_brake_watchdog_runs_on_the_devices_clock(tmp_path, clock):
     node.on_joint_state(_state(t0))
     node.on_brake_command(_command(t0))
     assert not node.watchdog.released and node.current[0] > 0
-    for k in range(1, 4):
+    for _k in range(1, 4):
         time.sleep(0.05)  # the stall
         node.check_watchdog()
         stamp = time.monotonic_ns()
@@ -220,7 +220,7 @@ def test_brake_watchdog_runs_on_the_devices_clock(tmp_path, clock):
         assert node.counters.get("watchdog_command_timeout", 0) + node.counters.get("watchdog_stale_state", 0) >= 1
     else:
         assert not node.watchdog.released and node.current[0] > 0 and not any(k.startswith("watchdog_") for k in node.counters)
-        for k in range(10):  # the planner stops answering: the device moves on for 10 samples, held
+        for _k in range(10):  # the planner stops answering: the device moves on for 10 samples, held
             node.on_joint_state(_state(time.monotonic_ns()))
             assert not node.watchdog.released
         drives = []
@@ -229,7 +229,7 @@ def test_brake_watchdog_runs_on_the_devices_clock(tmp_path, clock):
         node.on_joint_state(_state(tripping))  # the 11th: more than 10 ms of device time
         assert node.watchdog.released and node.current == [0.0, 0.0] and node.counters["watchdog_command_timeout"] == 1
         assert ("brake_drive", tripping) in drives  # the release answers the state that tripped it
-        for k in range(5):
+        for _k in range(5):
             node.on_joint_state(_state(time.monotonic_ns()))
         assert [d for d in drives if d[0] == "brake_drive"] == [("brake_drive", tripping)]  # no repeated zeros
     node.close()
@@ -273,7 +273,7 @@ def test_planner_diagnostics_in_lockstep_come_every_nth_state(tmp_path):
     import time
 
     node, out = _planner(tmp_path, clock="lockstep", diagnostics_rate_hz=100.0, rate_hz=1000.0)
-    for k in range(35):
+    for _k in range(35):
         stamp = time.monotonic_ns()
         node.on_joint_state({"stamp_ns": stamp, "q_rad": [0.785, 1.571], "qdot_rad_s": [0.0, 0.0],
                              "tau_h_N_m": [0.0, 0.0], "valid": [True, True]})

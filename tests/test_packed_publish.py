@@ -94,7 +94,7 @@ def test_a_nodrop_publisher_waits_on_a_full_queue_instead_of_dropping(tmp_path):
                 if pub.subscriptions.get("js"):
                     break
             refused = 0
-            for i in range(100_000):  # far more than both queues and the socket buffers hold; nobody reads
+            for _i in range(100_000):  # far more than both queues and the socket buffers hold; nobody reads
                 try:
                     pub.sock.send(b"js\0", zmq.SNDMORE | zmq.NOBLOCK)
                     pub.sock.send(b"x" * 200)

@@ -214,7 +214,7 @@ def test_the_locking_guard_releases_brake_0_after_its_hold_samples(planner, lock
     the guard both keep holding."""
     node, out = planner(contact_node="wall", link_lengths_m=[0.3, 0.3], guard_hold_samples=3,
                         locking_guard=locking_guard, diagnostics_rate_hz=0.0)
-    for k in range(4):
+    for _k in range(4):
         s = state(q=LOCK_Q, tau_h=LOCK_TAU_H)
         node.on_joint_state(s)
         node.on_wall_contact(contact(s["stamp_ns"]))
@@ -233,7 +233,7 @@ def test_the_locking_guard_releases_brake_0_after_its_hold_samples(planner, lock
 
 def test_leaving_the_wall_resets_the_guard(planner):
     node, out = planner(contact_node="wall", link_lengths_m=[0.3, 0.3], guard_hold_samples=3)
-    for k in range(2):
+    for _k in range(2):
         s = state(q=LOCK_Q, tau_h=LOCK_TAU_H)
         node.on_joint_state(s)
         node.on_wall_contact(contact(s["stamp_ns"]))
@@ -241,7 +241,7 @@ def test_leaving_the_wall_resets_the_guard(planner):
     node.on_joint_state(s)
     node.on_wall_contact(contact(s["stamp_ns"], in_contact=False))
     assert commands(out)[-1][0]["mode"] == [MODE_FREE, MODE_FREE] and node.guard.locked_samples == 0
-    for k in range(2):
+    for _k in range(2):
         s = state(q=LOCK_Q, tau_h=LOCK_TAU_H)
         node.on_joint_state(s)
         node.on_wall_contact(contact(s["stamp_ns"]))

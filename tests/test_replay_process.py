@@ -6,7 +6,7 @@ import shutil
 
 import pytest
 
-from graphutil import REPO, Graph, phd, phd_here, write
+from graphutil import Graph, phd, phd_here, write
 from passive_haptics.records.mcaplog import LogReader
 
 pytestmark = pytest.mark.process

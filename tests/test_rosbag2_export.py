@@ -91,7 +91,7 @@ def test_rosbag2_export_draws_the_walls_and_the_passive_fme_as_markers(tmp_path,
     assert {"/walls": 1, "/passive_fme": 1, "/brake_force": 1}.items() <= json.loads(capsys.readouterr().out)["bag_topics"].items()
     got = {}
     with AnyReader([tmp_path / "bag"], default_typestore=get_typestore(Stores.ROS2_HUMBLE)) as reader:
-        for conn, t_ns, raw in reader.messages([c for c in reader.connections if c.topic in ("/walls", "/passive_fme")]):
+        for conn, _t_ns, raw in reader.messages([c for c in reader.connections if c.topic in ("/walls", "/passive_fme")]):
             got[conn.topic] = reader.deserialize(raw, conn.msgtype)
     outline, hatching = got["/walls"].markers
     assert (outline.type, hatching.type) == (4, 5)  # LINE_STRIP, LINE_LIST

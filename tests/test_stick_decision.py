@@ -213,7 +213,7 @@ def test_out_of_contact_samples_keep_the_estimate_warm():
 def test_the_window_restarts_when_the_cvt_ratio_changes():
     # a change of k re-references the pulley's angle: a difference across it is no velocity
     d = StickSlipDecision("window", 0.05, 10.0, 1e-3, 0.0, 1, 4)
-    for k in range(6):
+    for _k in range(6):
         d.observe([0.0], [0.0], 1.0)
     assert d.velocity([0.3], [0.01], 1.5) == ((0.0,), StickSlipDecision.PATTERN_BAND)  # the device's 0.01: at rest
     assert len(d.state.angles) == 1 and d.state.velocity_rad_s == (0.01,)

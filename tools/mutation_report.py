@@ -155,7 +155,7 @@ def main() -> None:
                   + ("  BELOW" if module in below else ""))
         print(f"{'total':<22} {judged:>7} {killed:>6} {'':>8} {'':>10} {'':>8} {total * 100:8.1f} %")
         if args.survivors:
-            for module, r in table.items():
+            for r in table.values():
                 for kind in ("survived", "no_tests", "equivalent"):
                     for name in sorted(r[kind], key=lambda n: (function_of(n), int(n.rsplit("_", 1)[1]))):
                         print(f"{kind:<10} {name}")

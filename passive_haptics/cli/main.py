@@ -36,8 +36,8 @@ _NUMBER = r"[-+]?(?:\d[\d.eE+\-]*|\.\d[\d.eE+\-]*|inf(?:inity)?|nan)"
 _NEGATIVE_VALUE = re.compile(rf"^(?=-){_NUMBER}(?:\s*[,;]\s*{_NUMBER})*$", re.IGNORECASE)
 
 
-from passive_haptics import __version__
-from passive_haptics.errors import CliError  # noqa: F401  (re-exported for command modules)
+from passive_haptics import __version__  # noqa: E402
+from passive_haptics.errors import CliError  # noqa: E402, F401  (re-exported for command modules)
 
 
 def join_negative_values(argv: list[str]) -> list[str]:

@@ -345,7 +345,7 @@ def scene_at(table: Mapping[str, Any], t_s: float) -> dict:
             (vx, vy), start, until = motion
             dt = min(max(t_s, start), until) - start
             name = _GEOMETRY_KEYS.get(w["type"], "points_m")
-            move = lambda p: [p[0] + vx * dt, p[1] + vy * dt]  # noqa: E731
+            move = lambda p: [p[0] + vx * dt, p[1] + vy * dt]  # noqa: E731, B023  (used at once)
             w[name] = [move(p) for p in w[name]] if name == "points_m" else move(w[name])
         walls.append(w)
     return {**table, "walls": walls}

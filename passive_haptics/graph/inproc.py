@@ -384,7 +384,7 @@ class InprocLauncher(Launcher):
         if late:
             self._say(f"[launch] not every node is wired: {', '.join(late)}; starting anyway")
         self.write_manifest("running")
-        self._say(f"[launch] graph started in one process" +
+        self._say("[launch] graph started in one process" +
                   (f", running for {self.desc.duration_s:g} s of simulated time" if self.desc.duration_s > 0 else ""))
         control.publish("graph_control", Event, Event.make(name="start"))
         self.driver.deliver()

@@ -302,7 +302,7 @@ class _Loader:
         launch = data.get("launch", {})
         if not isinstance(launch, dict):
             raise LaunchError(path, "launch", "expected a table")
-        for k, v in launch.items():
+        for k in launch:
             if k not in LAUNCH_KEYS:
                 raise LaunchError(path, f"launch.{k}", f"unknown key (expected one of: {', '.join(sorted(LAUNCH_KEYS))})")
         launch = self.subst(launch, scope, path, "launch")

@@ -260,7 +260,7 @@ class Launcher:
                     self.bind_endpoints[c.spec.name] = f"tcp://{self.bind}:{port}"
             if self.curve_on:
                 self._prepare_keys()
-        for topic, t in self.desc.topics.items():
+        for _topic, t in self.desc.topics.items():
             t["endpoint"] = t["endpoint"] or self.endpoints[t["publisher"]]
         sample_hz = max([c.spec.sample_rate_hz for c in self.children], default=0.0)
         if sample_hz > 0 and self.transport != "inproc":

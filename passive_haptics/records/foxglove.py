@@ -32,7 +32,7 @@ import functools
 import json
 import math
 import os
-from typing import Any, Iterable
+from typing import Iterable
 
 import numpy as np
 

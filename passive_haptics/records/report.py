@@ -18,7 +18,7 @@ import numpy as np
 
 from passive_haptics.records.mcaplog import LogFileError, LogReader
 from passive_haptics.records.rendering import rendering_figures, worst
-from passive_haptics.messages import MODE_NAMES, REGISTRY, BrakeMode
+from passive_haptics.messages import REGISTRY, BrakeMode
 
 TOPICS = ("joint_state", "wall_contact", "brake_command", "brake_drive", "brake_status", "device_truth",
           "planner_diagnostics", "events")

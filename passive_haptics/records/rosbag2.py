@@ -169,7 +169,7 @@ def export_rosbag2(reader, out_dir: str, topics=None, start_ns=None, end_ns=None
                 counts[bag_topic] += 1
 
             walls = None
-            for topic, log_ns, pub_ns, msg in reader.timed_messages(topics, start_ns, end_ns):
+            for topic, _log_ns, pub_ns, msg in reader.timed_messages(topics, start_ns, end_ns):
                 t_ns = pub_ns if on_axis is None else on_axis(msg["stamp_ns"])
                 if walls is None:
                     walls = geo.wall_lines[0]
