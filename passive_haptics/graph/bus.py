@@ -105,6 +105,16 @@ def pack_body(mtype: MessageType, body: dict) -> bytes:
     return out
 
 
+def process_start_ticks(pid: int) -> int | None:
+    """When process ``pid`` started (clock ticks since boot, /proc/PID/stat field 22); None if there is none.
+    With the pid it names one process for good: a pid reused by a later process has another start time."""
+    try:
+        with open(f"/proc/{pid}/stat") as fh:
+            return int(fh.read().rsplit(")", 1)[1].split()[19])
+    except (OSError, ValueError, IndexError):
+        return None
+
+
 class Publisher:
     """The node's one publishing socket. Stamps the header of every message.
 
@@ -144,7 +154,9 @@ class Publisher:
         self._peer_pid: dict[int, int] = {}  # accepted connection (fd) -> its process (ipc)
         self._conns_of: dict[int, int] = defaultdict(int)  # process -> its connections
         self._foreign_of: dict[int, int] = defaultdict(int)  # process -> foreign subscriptions of its connections
-        self._banned: set[int] = set()  # processes beyond FOREIGN_PER_PEER: every connection of theirs is cut
+        # processes beyond FOREIGN_PER_PEER, as (pid, start ticks): every connection of theirs is cut, and a later
+        # process that reuses the pid is not
+        self._banned: set[tuple[int, int | None]] = set()
         self.sample_sock: zmq.Socket | None = None  # the sampled feed (module docstring), when the graph has a viewer
         self.sample_endpoint = ""
         self.sampled: dict[str, int] = defaultdict(int)
@@ -236,6 +248,9 @@ class Publisher:
                 if note[0] == 1:
                     self.subscriptions[topic] += 1
 
+    def _is_banned(self, pid: int) -> bool:
+        return bool(self._banned) and (pid, process_start_ticks(pid)) in self._banned
+
     def _foreign_from(self, frame: zmq.Frame) -> None:
         """Count a foreign subscription against its process; beyond FOREIGN_PER_PEER, cut its connections."""
         try:
@@ -243,8 +258,8 @@ class Publisher:
         except (zmq.ZMQError, ValueError, IndexError):
             return  # no process named (an unsubscription ZeroMQ made for a closed connection)
         self._foreign_of[pid] += 1
-        if self._foreign_of[pid] > FOREIGN_PER_PEER and pid not in self._banned:
-            self._banned.add(pid)
+        if self._foreign_of[pid] > FOREIGN_PER_PEER and not self._is_banned(pid):
+            self._banned.add((pid, process_start_ticks(pid)))
             for fd in [fd for fd, p in self._peer_pid.items() if p == pid]:
                 self._cut_if(fd, lambda p: p == pid)
 
@@ -254,14 +269,14 @@ class Publisher:
         if not self._ipc_path:
             return
         if accepted:
-            self._cut_if(fd, lambda pid: pid in self._banned or self._conns_of[pid] > CONNECTIONS_PER_PEER)
+            self._cut_if(fd, lambda pid: self._is_banned(pid) or self._conns_of[pid] > CONNECTIONS_PER_PEER)
             return
         pid = self._peer_pid.pop(fd, None)
         if pid is not None:
             self._conns_of[pid] -= 1
             if not self._conns_of[pid]:
                 del self._conns_of[pid]
-                if pid not in self._banned:
+                if not self._is_banned(pid):
                     self._foreign_of.pop(pid, None)  # its last connection ended: ZeroMQ dropped its subscriptions
 
     def _cut_if(self, fd: int, cut) -> None:
@@ -269,8 +284,13 @@ class Publisher:
         reported may have been closed and reused since) and end the connection if ``cut(pid)``: ZeroMQ reads the
         end of the stream, ends the connection and frees its subscriptions."""
         try:
-            s = socket.socket(fileno=os.dup(fd))
+            dup = os.dup(fd)
         except OSError:
+            return
+        try:
+            s = socket.socket(fileno=dup)
+        except OSError:  # the descriptor now names no socket
+            os.close(dup)
             return
         try:
             if s.family != socket.AF_UNIX or s.getsockname() != self._ipc_path:

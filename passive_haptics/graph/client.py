@@ -21,7 +21,7 @@ from typing import Callable, Iterable, Iterator
 import zmq
 
 from passive_haptics.graph.auth import GraphCurve, SocketWatch
-from passive_haptics.graph.bus import Subscriber, split_topic
+from passive_haptics.graph.bus import Subscriber, process_start_ticks, split_topic
 from passive_haptics.graph.node import STATUS_TOPIC
 from passive_haptics.messages import MessageError, decode, lookup
 
@@ -62,16 +62,6 @@ def pid_alive(pid: int | None) -> bool:
     except PermissionError:
         return True
     return True
-
-
-def process_start_ticks(pid: int) -> int | None:
-    """When process ``pid`` started (clock ticks since boot, /proc/PID/stat field 22); None if there is none.
-    With the pid it names one process for good: a pid reused by a later process has another start time."""
-    try:
-        with open(f"/proc/{pid}/stat") as fh:
-            return int(fh.read().rsplit(")", 1)[1].split()[19])
-    except (OSError, ValueError, IndexError):
-        return None
 
 
 def launcher_alive(manifest: dict) -> bool:
