@@ -177,6 +177,11 @@ module = "planner"
 optional = ["joint_state"]
 
 [[node]]
+name = "p2"
+module = "planner"
+remap = { joint_state = "node_status", brake_command = "bc2", wall_contact = "wc2", planner_diagnostics = "pd2" }
+
+[[node]]
 name = "r"
 module = "relay"
 remap = { joint_state = "node_status", output = "relayed" }
@@ -185,7 +190,8 @@ remap = { joint_state = "node_status", output = "relayed" }
 name = "logger"
 module = "logger"
 """))
-    assert desc.topics["scene"]["subscribers"] == ["planner", "logger"]
+    # p2's scene port comes after its port on node_status: still wired
+    assert desc.topics["scene"]["subscribers"] == ["planner", "p2", "logger"]
     assert "joint_state" not in desc.topics and "node_status" not in desc.topics
     assert all(t["subscribers"].count("logger") == 1 for t in desc.topics.values())
 
