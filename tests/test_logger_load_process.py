@@ -16,7 +16,7 @@ import time
 
 import pytest
 
-from graphutil import REPO, Graph, phd, pid_alive, wait_for, write
+from graphutil import REPO, Graph, node_status, phd, pid_alive, wait_for, write
 from passive_haptics.records.mcaplog import LogReader
 
 pytestmark = pytest.mark.process
@@ -65,15 +65,17 @@ def test_a_logger_stopped_for_10_s_under_load_loses_nothing(tmp_path):
     log = os.path.join(run_dir, "log.mcap")
     hogs = burners()
     try:
-        with Graph(os.path.join(REPO, "launch", "virtual_wall.toml"), run_dir, "sim_duration=16") as g:
-            g.wait_running(timeout=60)
-            wait_for(lambda: live_count(log, "joint_state") >= 200, timeout=60, interval=0.2, what="the logger recording")
+        # no end of its own: a starved test must find the logger still running when it stops it (a 16 s run
+        # once ended before the test saw 200 states in the file)
+        with Graph(os.path.join(REPO, "launch", "virtual_wall.toml"), run_dir, "sim_duration=3600") as g:
+            logger = next(n for n in g.wait_running(timeout=60)["nodes"] if n["name"] == "logger")
+            # from the logger's own status, not by reading the file: on a loaded machine a reader of the growing
+            # file never reached its end while the run went on
+            node_status(logger["endpoint"], "logger", timeout=60, predicate=lambda st: st["counters"].get("written", 0) >= 200)
             stall(g.node_pid("logger"), 10.0)
-            # the load lasts the whole run; the post-run report after it (the manifest says stopped) needs none
-            wait_for(lambda: (g.manifest() or {}).get("state") == "stopped", timeout=180, interval=0.2,
-                     what="the graph stopped")
+            # the load lasts while the logger catches up and the graph stops (Ctrl-C, as a user ends a run)
+            code, out, err = g.interrupt(timeout=180)
             stop_burners(hogs)
-            code, out, err = g.wait(timeout=180)
     finally:
         stop_burners(hogs)
     assert code == 0, out + err
