@@ -24,7 +24,7 @@ settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "fixed"))
 SLOWEST_FIRST = (
     "test_can_process.py", "test_virtual_wall_process.py", "test_replan_process.py", "test_graph_process.py",
     "test_logger_load_process.py", "test_sweep.py", "test_designs_process.py", "test_replay_process.py",
-    "test_packaging.py", "test_faults_can_bus.py", "test_faults_processes.py", "test_inproc.py",
+    "test_packaging.py", "test_faults_can_bus.py", "test_faults_processes.py", "test_inproc.py", "test_doc_figures.py",
     "test_topic_pub_curve.py", "test_foxglove_process.py", "test_can_codec.py", "test_two_host_curve.py",
     "test_cli_habits.py", "test_launch_errors.py", "test_topic_pub_info.py", "test_graph_client.py",
     "test_brake_supervision_process.py", "test_mcaplog.py", "test_device_dynamics.py",
