@@ -27,6 +27,7 @@ import threading
 import time
 from typing import Any, Iterable
 
+from passive_haptics.errors import PassiveHapticsError
 from passive_haptics.graph import launch as _launch
 from passive_haptics.graph.launch import LaunchError
 
@@ -35,11 +36,12 @@ __all__ = ["LaunchDescription", "LaunchError", "LiveGraph", "RunDirError", "RunR
 BUILT = "<{}>"  # the name a description built in code goes by in errors and graph.json (it has no file)
 
 
-class RunDirError(ValueError):
-    """A run directory that cannot take this run (it holds one already, or cannot be made)."""
+class RunDirError(PassiveHapticsError, ValueError):
+    """A run directory that cannot take this run (it holds one already, or cannot be made): ``run_dir``
+    (also ``key``), ``reason``."""
 
     def __init__(self, run_dir: str, reason: str):
-        self.run_dir, self.reason = run_dir, reason
+        self.run_dir, self.reason, self.key = run_dir, reason, run_dir
         super().__init__(f"run directory {run_dir}: {reason}")
 
 

@@ -18,6 +18,8 @@ from typing import NamedTuple
 import can
 import cantools
 
+from passive_haptics.errors import PassiveHapticsError
+
 DEFAULT_DBC = os.path.join(os.path.dirname(os.path.abspath(__file__)), "device.dbc")
 
 #: The rolling counter of every frame counts modulo this (the DBC's counter
@@ -90,14 +92,16 @@ def counter_ok(prev: int | None, new: int) -> bool:
     return prev is None or new == next_counter(prev)
 
 
-class FrameError(ValueError):
+class FrameError(PassiveHapticsError, ValueError):
     """A frame of the frame set that cannot be used. ``reason`` is a short machine string
-    (one of :data:`FRAME_ERROR_REASONS`, used as a counter name); the message is readable."""
+    (one of :data:`FRAME_ERROR_REASONS`, used as a counter name); the message is readable; ``key``
+    the frame's arbitration ID (``0x101``; '' when unknown)."""
 
     def __init__(self, reason: str, text: str, arbitration_id: int | None = None):
         super().__init__(text)
         self.reason = reason
         self.arbitration_id = arbitration_id
+        self.key = "" if arbitration_id is None else f"0x{arbitration_id:X}"
 
 
 class Decoded(NamedTuple):

@@ -20,6 +20,7 @@ from typing import Callable, Iterable, Iterator
 
 import zmq
 
+from passive_haptics.errors import PassiveHapticsError
 from passive_haptics.graph.auth import GraphCurve, SocketWatch
 from passive_haptics.graph.bus import Subscriber, split_topic
 from passive_haptics.graph.node import STATUS_TOPIC
@@ -28,7 +29,7 @@ from passive_haptics.messages import MessageError, decode, lookup
 ACTIVE_STATES = ("starting", "running")
 
 
-class GraphNotFound(LookupError):
+class GraphNotFound(PassiveHapticsError, LookupError):
     """No running graph where one was asked for.
 
     ``reason``: ``"no_manifest"`` (``run_dir`` has no graph.json), ``"launcher_died"`` (its state says it
@@ -41,15 +42,17 @@ class GraphNotFound(LookupError):
                  state: str | None = None, dead: list[str] | None = None):
         super().__init__(reason, run_dir or runs_root)
         self.reason, self.run_dir, self.runs_root, self.state = reason, run_dir, runs_root, state
+        self.key = run_dir or runs_root or ""
         self.dead = dead or []
 
 
-class UnknownTopic(LookupError):
-    """``topic`` is not a topic of the graph; ``topics``: the ones it has (sorted; ``node_status`` aside)."""
+class UnknownTopic(PassiveHapticsError, LookupError):
+    """``topic`` (also ``key``) is not a topic of the graph; ``topics``: the ones it has (sorted; ``node_status``
+    aside)."""
 
     def __init__(self, topic: str, topics: list[str]):
         super().__init__(topic)
-        self.topic, self.topics = topic, topics
+        self.topic, self.topics, self.key = topic, topics, topic
 
 
 def pid_alive(pid: int | None) -> bool:

@@ -35,7 +35,7 @@ import tomllib
 from dataclasses import dataclass, field
 from typing import Any
 
-from passive_haptics.errors import KeyedError
+from passive_haptics.errors import KeyedError, PassiveHapticsError
 from passive_haptics.graph.auth import load_public, load_secret
 from passive_haptics.graph.clock import CLOCKS, DEFAULT_LOCKSTEP_TIMEOUT_S, DEFAULT_OFFSET_WINDOW, DEFAULT_RATE_HZ, PEER_CLOCKS, make_clock
 from passive_haptics.graph.node import STATUS_TOPIC, ParameterError, find_node_class
@@ -44,8 +44,8 @@ from passive_haptics.messages import REGISTRY, value_text
 from passive_haptics.messages.schema import NAME_MAX_BYTES
 
 
-class LaunchError(Exception):
-    """A mistake in a launch file: ``file: key: what was expected``."""
+class LaunchError(PassiveHapticsError):
+    """A mistake in a launch file: ``file: key: what was expected`` (``file``, ``key``, ``expected``)."""
 
     def __init__(self, file: str, key: str, expected: str):
         self.file, self.key, self.expected = file, key, expected

@@ -55,6 +55,7 @@ from mcap.records import (Attachment, AttachmentIndex, Channel, Chunk, ChunkInde
 from mcap.writer import LIBRARY_IDENTIFIER
 
 from passive_haptics import __version__
+from passive_haptics.errors import PassiveHapticsError
 from passive_haptics.messages import HEADER, REGISTRY, MessageError, MessageType, encode, lookup
 
 MAGIC = bytes((137, 77, 67, 65, 80, 48, 13, 10))
@@ -76,8 +77,13 @@ DROP_INT_FIELDS = frozenset(("lost", "gaps", "first_lost_seq", "last_lost_seq", 
                              "from_log_time_ns", "to_log_time_ns"))
 
 
-class LogFileError(Exception):
-    """A file that cannot be read as a log at all: missing, unreadable, or not MCAP."""
+class LogFileError(PassiveHapticsError):
+    """A file that cannot be read as a log at all: missing, unreadable, or not MCAP (``path``, ``reason``;
+    ``key`` is '': the whole file)."""
+
+    def __init__(self, path: str, reason: str):
+        super().__init__(f"{path}: {reason}")
+        self.path, self.reason = path, reason
 
 
 # -- schemas --------------------------------------------------------------------
@@ -201,7 +207,7 @@ class LogWriter:
             job(*args)
             return
         if self.error is not None:
-            raise LogWriterError(f"{self.path}: the writer thread failed: {self.error!r}") from self.error
+            raise LogWriterError(self.path, f"the writer thread failed: {self.error!r}") from self.error
         self._jobs.put((job, args))
 
     def _work(self) -> None:
@@ -222,7 +228,7 @@ class LogWriter:
         if self._jobs is not None:
             self._jobs.join()
         if self.error is not None:
-            raise LogWriterError(f"{self.path}: the writer thread failed: {self.error!r}") from self.error
+            raise LogWriterError(self.path, f"the writer thread failed: {self.error!r}") from self.error
 
     def _out(self, data: bytes) -> None:
         self._fh.write(data)
@@ -429,7 +435,7 @@ class LogWriter:
         if self._own:
             self._fh.close()
         if self.error is not None:
-            raise LogWriterError(f"{self.path}: writing failed: {self.error!r}") from self.error
+            raise LogWriterError(self.path, f"writing failed: {self.error!r}") from self.error
 
     def _finish(self) -> None:
         self._record(DataEnd(data_section_crc=0))
@@ -471,8 +477,12 @@ class LogWriter:
         self.close()
 
 
-class LogWriterError(Exception):
-    """Writing a log failed (in the writer thread: disk full, file closed under it)."""
+class LogWriterError(PassiveHapticsError):
+    """Writing a log failed (in the writer thread: disk full, file closed under it): ``path``, ``reason``."""
+
+    def __init__(self, path: str, reason: str):
+        super().__init__(f"{path}: {reason}")
+        self.path, self.reason = path, reason
 
 
 def _compressor(name: str):
@@ -651,13 +661,13 @@ class LogReader:
         self.path = "" if isinstance(source, (bytes, bytearray)) else os.fspath(source)
         if self.path:
             if not os.path.exists(self.path):
-                raise LogFileError(f"{self.path}: no such file")
+                raise LogFileError(self.path, "no such file")
             if os.path.isdir(self.path):
-                raise LogFileError(f"{self.path}: is a directory, not an MCAP file")
+                raise LogFileError(self.path, "is a directory, not an MCAP file")
         with self._open() as fh:
             head = fh.read(len(MAGIC))
         if head != MAGIC and not (len(head) < len(MAGIC) and MAGIC.startswith(head)):
-            raise LogFileError(f"{self.path or '<bytes>'}: not an MCAP file (bad magic {head[:8]!r})")
+            raise LogFileError(self.path or "<bytes>", f"not an MCAP file (bad magic {head[:8]!r})")
         self._reset()
 
     def _open(self) -> IO[bytes]:
@@ -665,7 +675,7 @@ class LogReader:
             try:
                 return open(self.path, "rb")
             except OSError as exc:
-                raise LogFileError(f"{self.path}: {exc.strerror}") from None
+                raise LogFileError(self.path, exc.strerror) from None
         return io.BytesIO(self.source)
 
     def _reset(self) -> None:

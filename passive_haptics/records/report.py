@@ -16,6 +16,7 @@ from collections import Counter
 
 import numpy as np
 
+from passive_haptics.errors import PassiveHapticsError
 from passive_haptics.records.mcaplog import LogFileError, LogReader
 from passive_haptics.records.rendering import rendering_figures, worst
 from passive_haptics.messages import REGISTRY, BrakeMode
@@ -28,7 +29,7 @@ TOPICS = ("joint_state", "wall_contact", "brake_command", "brake_drive", "brake_
 MAX_MAGNITUDE = 1e9
 
 
-class ReportError(Exception):
+class ReportError(PassiveHapticsError):
     """A log the report cannot be computed from: ``path`` (the file), ``key`` (``topic.field``, '' for the
     whole file) and ``reason``."""
 
