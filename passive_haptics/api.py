@@ -219,7 +219,7 @@ def run(desc: _launch.LaunchDescription, executor: str | None = None, run_dir: s
     started = not any(127 in n.get("exit_codes", []) for n in result.graph.get("nodes", []))
     if own_report and started:
         try:  # as the post-run step's: a failed report does not change the run's exit code
-            summary, files = result.write_report(plots=plots)
+            done = result.write_reports(plots=plots)
         except Exception as exc:
             print(f"[launch] post-run step failed (the report: {type(exc).__name__}: {exc})", file=sys.stderr)
         except KeyboardInterrupt:  # Ctrl-C ends the report; the run itself is complete and logged
@@ -228,7 +228,8 @@ def run(desc: _launch.LaunchDescription, executor: str | None = None, run_dir: s
             if not quiet:  # what `phd report` prints
                 from passive_haptics.records.report import format_summary
 
-                print(format_summary(summary) + "".join(f"\n  plot               {f}" for f in files), flush=True)
+                for summary, files in done:
+                    print(format_summary(summary) + "".join(f"\n  plot               {f}" for f in files), flush=True)
     return result
 
 
@@ -299,12 +300,23 @@ class RunResult:
         return self.write_report(plots)[0]
 
     def write_report(self, plots: bool = False) -> tuple[dict, list[str]]:
-        """(the report, its plot files), written into the run directory."""
+        """(the report, its plot files), written into the run directory (the log's one experiment:
+        ``records.report.ReportError`` when it holds several, under namespaces; :meth:`write_reports`)."""
         from passive_haptics.records.report import report
 
+        self._check_log()
+        return report(self.run_dir, plots=plots)
+
+    def write_reports(self, plots: bool = False) -> list[tuple[dict, list[str]]]:
+        """(the report, its plot files) of every experiment of the log, one per namespace (``records.report.reports``)."""
+        from passive_haptics.records.report import reports
+
+        self._check_log()
+        return reports(self.run_dir, plots=plots)
+
+    def _check_log(self) -> None:
         if not os.path.exists(self.log_path):
             raise FileNotFoundError(f"{self.log_path}: no log to report on (was a logger node in the graph?)")
-        return report(self.run_dir, plots=plots)
 
 
 # -- a live graph ---------------------------------------------------------------

@@ -485,19 +485,20 @@ def cmd_plot(args) -> int:
 
 
 def cmd_report(args) -> int:
-    from passive_haptics.records.report import ReportError, format_summary, report
+    from passive_haptics.records.report import ReportError, format_summary, reports
 
     if not os.path.isfile(os.path.join(args.run_dir, "log.mcap")):
         raise CliError(f"RUN_DIR {args.run_dir}: no log.mcap there (was a logger node in the launch file?)")
     try:
-        summary, files = report(args.run_dir, plots=not args.no_plots)
+        done = reports(args.run_dir, plots=not args.no_plots)  # one per experiment: per namespace
     except ReportError as exc:
         raise CliError(f"RUN_DIR {args.run_dir}: cannot report on {exc}") from None
     except OSError as exc:  # report.json or a plot could not be written (a full disk, a read-only directory)
         raise CliError(f"RUN_DIR {args.run_dir}: cannot write the report: {exc.strerror or exc}") from None
-    if args.json:
-        print(json.dumps(summary, indent=1))
-    else:
+    if args.json:  # one experiment: its summary; several: the list of them
+        print(json.dumps(done[0][0] if len(done) == 1 else [s for s, _ in done], indent=1))
+        return 0
+    for summary, files in done:
         print(format_summary(summary))
         for f in files:
             print(f"  plot               {f}")
@@ -508,7 +509,9 @@ def register_report(sub) -> None:
     p = sub.add_parser("report", help="summary and plots of an experiment run",
                        description="Figures of merit (penetration, brake power, displayability, modes, loop period, "
                                    "sensing-to-brake latency, lost messages) and plots from RUN_DIR/log.mcap; "
-                                   "writes report.json and report_*.png into RUN_DIR.")
+                                   "writes report.json and report_*.png into RUN_DIR. An experiment included under "
+                                   "a namespace NS (its topics NS/joint_state, ...) is reported into RUN_DIR/NS/, "
+                                   "one report per namespace.")
     p.add_argument("run_dir", help="run directory (holds log.mcap and graph.json)")
     add_json(p, "the summary as JSON")
     p.add_argument("--no-plots", action="store_true", help="only the summary")

@@ -23,6 +23,8 @@ from passive_haptics.messages import REGISTRY, BrakeMode
 
 TOPICS = ("joint_state", "wall_contact", "brake_command", "brake_drive", "brake_status", "device_truth",
           "planner_diagnostics", "events")
+# the topics that make an experiment of a namespace: its device's states, the planner's commands
+EXPERIMENT_TOPICS = ("joint_state", "brake_command")
 
 
 # Beyond this no logged quantity is physical (N·m, rad/s, m, A, s): a product of two would overflow.
@@ -72,25 +74,58 @@ def _percentiles(x_us: np.ndarray) -> dict:
             "mean_us": float(x_us.mean())}
 
 
-def load_run(run_dir: str, log_name: str = "log.mcap") -> dict:
-    """Columns of the report's topics (``LogReader.arrays``), the manifest and the reader's summary."""
+def namespaces(topics) -> list[str]:
+    """The namespaces holding an experiment (:data:`EXPERIMENT_TOPICS`): '' for the top one, ``left`` for
+    ``left/joint_state`` (an experiment included with ``namespace = "left"``), sorted."""
+    found = set()
+    for t in topics:
+        ns, _, name = t.rpartition("/")
+        if name in EXPERIMENT_TOPICS:
+            found.add(ns)
+    return sorted(found)
+
+
+def _in(namespace: str, name: str) -> str:
+    return f"{namespace}/{name}" if namespace else name
+
+
+def _relative(namespace: str, names: dict) -> dict:
+    """The entries of ``names`` (keyed by topic or node name) inside ``namespace``, keyed by their own name."""
+    if not namespace:
+        return {k: v for k, v in names.items() if "/" not in k}
+    return {k[len(namespace) + 1:]: v for k, v in names.items() if k.startswith(namespace + "/")
+            and "/" not in k[len(namespace) + 1:]}
+
+
+def log_namespaces(run_dir: str, log_name: str = "log.mcap") -> list[str]:
+    """:func:`namespaces` of a run's log."""
+    path = os.path.join(run_dir, log_name)
+    try:
+        return namespaces(LogReader(path).topics())
+    except LogFileError as exc:
+        raise ReportError(path, "", exc.reason) from None
+
+
+def load_run(run_dir: str, log_name: str = "log.mcap", namespace: str = "") -> dict:
+    """Columns of the report's topics (``LogReader.arrays``), the manifest and the reader's summary;
+    ``namespace``: of the experiment included under it (its topics, nodes and counters, by their own names)."""
     path = os.path.join(run_dir, log_name)
     try:
         reader = LogReader(path)
-        present = reader.topics()
+        present = _relative(namespace, reader.topics())
         data = {}
         for t in TOPICS:
             if t in present:
                 try:
-                    data[t] = reader.arrays(t)
+                    data[t] = reader.arrays(_in(namespace, t))
                 except OverflowError:  # numpy's int64 columns: a stamp or an integer ≥ 2⁶³
-                    raise ReportError(path, t, "an integer (a stamp, a sequence number) ≥ 2⁶³") from None
+                    raise ReportError(path, _in(namespace, t), "an integer (a stamp, a sequence number) ≥ 2⁶³") from None
     except LogFileError as exc:
-        raise ReportError(path, "", str(exc).removeprefix(f"{path}: ")) from None
+        raise ReportError(path, "", exc.reason) from None
     _check_columns(path, data, present)
     counters: dict = {}
     counters_at: dict = {}  # log time of each node's last heartbeat
-    if "node_status" in present:  # each node's last heartbeat holds its final counters
+    if "node_status" in reader.topics():  # each node's last heartbeat holds its final counters
         for _, t, msg in reader.messages(["node_status"]):
             counters[msg["node"]] = msg["counters"]
             counters_at[msg["node"]] = t
@@ -99,13 +134,15 @@ def load_run(run_dir: str, log_name: str = "log.mcap") -> dict:
     if os.path.isfile(gj):
         with open(gj) as fh:
             manifest = json.load(fh)
-    return {"data": data, "manifest": manifest, "log": reader.summary(), "path": path, "node_counters": counters,
-            "node_counters_at_ns": counters_at}
+    log = reader.summary()
+    log = dict(log, topics=_relative(namespace, log.get("topics", {})))
+    return {"data": data, "manifest": manifest, "log": log, "path": path, "namespace": namespace,
+            "node_counters": _relative(namespace, counters), "node_counters_at_ns": _relative(namespace, counters_at)}
 
 
-def _node_params(manifest: dict | None, module_suffix: str) -> dict:
+def _node_params(manifest: dict | None, module_suffix: str, namespace: str = "") -> dict:
     for n in (manifest or {}).get("nodes", []):
-        if (n.get("module") or "").endswith("." + module_suffix):
+        if (n.get("module") or "").endswith("." + module_suffix) and _relative(namespace, {n.get("name", ""): 1}):
             return n.get("params", {})
     return {}
 
@@ -116,8 +153,13 @@ def run_summary(run_dir: str, run: dict | None = None) -> dict:
     d = run["data"]
     js, wc, bc, bd = (d.get(t) for t in ("joint_state", "wall_contact", "brake_command", "brake_drive"))
     out: dict = {"run_dir": os.path.abspath(run_dir), "log": run["path"]}
+    ns = run.get("namespace", "")
+    if ns:
+        out["namespace"] = ns
     m = run["manifest"] or {}
     out["name"], out["args"] = m.get("name"), m.get("args", {})
+    clock = m.get("clock")  # the graph's clock (an included experiment's clock argument is not the top file's)
+    out["clock"] = clock.get("clock") if isinstance(clock, dict) else out["args"].get("clock")
     # nodes that exited while the graph ran (the launcher's record, graph.json), and the launcher's own errors
     out["lost_nodes"] = [{k: n.get(k) for k in ("name", "exit_code", "at_s", "respawned", "required")} for n in m.get("lost_nodes", [])]
     out["launcher_errors"] = list(m.get("errors", []))
@@ -154,7 +196,7 @@ def run_summary(run_dir: str, run: dict | None = None) -> dict:
             src = [index.get(s, -1) for s in bc["source_stamp_ns"].tolist()]
             found = np.array([i >= 0 for i in src])
             out["commands_traced_to_state"] = float(found.mean())
-            delta = float(_node_params(m, "planner").get("stick_velocity_rad_s", 0.0))
+            delta = float(_node_params(m, "planner", ns).get("stick_velocity_rad_s", 0.0))
             qd = js["qdot_rad_s"][[i for i in src if i >= 0]]
             tau = bc["torque_N_m"][found]
             moving = np.abs(qd) >= delta
@@ -257,7 +299,8 @@ def format_summary(s: dict) -> str:
         v = s.get(k) or {}
         return f"p50 {v['p50_us']:.0f} µs, p99 {v['p99_us']:.0f} µs, max {v['max_us']:.0f} µs (n = {v['n']})" if v.get("n") else "–"
 
-    lines = [f"run {s.get('name')}: {s['run_dir']}"]
+    lines = [f"run {s.get('name')}" + (f" (namespace {s['namespace']})" if s.get("namespace") else "")
+             + f": {s['run_dir']}"]
     if s.get("log_truncated"):
         lines.append(f"  log                TRUNCATED (no footer: the logger was killed or the file cut); read up to "
                      f"byte {s.get('log_bytes_read', 0)} of {s.get('log_file_size', 0)}: the figures below cover only "
@@ -294,7 +337,7 @@ def format_summary(s: dict) -> str:
     if s.get("watchdog_releases"):
         lines.append("  watchdog           " + ", ".join(f"{k.replace('_', ' ')} ×{v}" for k, v in s["watchdog_releases"].items())
                      + " (brakes released)")
-    if (s.get("args") or {}).get("clock") == "lockstep":
+    if "lockstep" in (s.get("clock"), (s.get("args") or {}).get("clock")):
         lines.append(f"  lockstep           {s.get('lockstep_timeouts', 0)} timeouts"
                      + (" (the device moved on without a command: not reproducible)" if s.get("lockstep_timeouts") else ""))
     for n in s.get("lost_nodes", []):
@@ -315,7 +358,7 @@ def write_plots(run_dir: str, run: dict | None = None) -> list[str]:
     from passive_haptics.plots import report_figures
 
     run = run or load_run(run_dir)
-    return report_figures(run_dir, run["data"], _scene_of(_node_params(run["manifest"], "wall")))
+    return report_figures(run_dir, run["data"], _scene_of(_node_params(run["manifest"], "wall", run.get("namespace", ""))))
 
 
 def _scene_of(wall: dict):
@@ -330,10 +373,41 @@ def _scene_of(wall: dict):
         return None
 
 
-def report(run_dir: str, plots: bool = True) -> tuple[dict, list[str]]:
-    run = load_run(run_dir)
+def report_dir(run_dir: str, namespace: str) -> str:
+    """Where the report of ``namespace`` goes: the run directory, or its sub-directory ``namespace``."""
+    return os.path.join(run_dir, namespace) if namespace else run_dir
+
+
+def report(run_dir: str, plots: bool = True, namespace: str | None = None) -> tuple[dict, list[str]]:
+    """The report of one experiment: ``namespace`` (None: the log's one experiment, a ReportError if it has
+    several or none), its report.json and plots in :func:`report_dir`."""
+    if namespace is None:
+        found = log_namespaces(run_dir)
+        if len(found) != 1:
+            raise _not_one(run_dir, found)
+        namespace = found[0]
+    run = load_run(run_dir, namespace=namespace)
     summary = run_summary(run_dir, run)
-    files = write_plots(run_dir, run) if plots else []
-    with open(os.path.join(run_dir, "report.json"), "w") as fh:
+    out = report_dir(run_dir, namespace)
+    os.makedirs(out, exist_ok=True)
+    files = write_plots(out, run) if plots else []
+    with open(os.path.join(out, "report.json"), "w") as fh:
         json.dump(summary, fh, indent=1)
     return summary, files
+
+
+def reports(run_dir: str, plots: bool = True) -> list[tuple[dict, list[str]]]:
+    """:func:`report` of every experiment of the log, one per namespace (a ReportError if it has none)."""
+    found = log_namespaces(run_dir)
+    if not found:
+        raise _not_one(run_dir, found)
+    return [report(run_dir, plots, ns) for ns in found]
+
+
+def _not_one(run_dir: str, found: list[str]) -> ReportError:
+    path = os.path.join(run_dir, "log.mcap")
+    if not found:
+        return ReportError(path, "", "no experiment in it: no " + " or ".join(EXPERIMENT_TOPICS)
+                           + " topic, at the top or under a namespace")
+    return ReportError(path, "", f"{len(found)} experiments in it, under the namespaces "
+                       + ", ".join(ns or "(top)" for ns in found) + ": report each (phd report RUN_DIR reports them all)")
