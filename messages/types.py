@@ -49,12 +49,30 @@ WallContact = register(MessageType(
 ))
 
 Scene = register(MessageType(
-    "Scene", 1,
+    "Scene", 2,
     "The virtual environment as the wall node has it now: published when it changes, while a wall moves every "
-    "update_period_s, and as a heartbeat. Who renders contact at the servo rate reads it (the planner).",
+    "update_period_s, and as a heartbeat. Who renders contact at the servo rate reads it (the planner). One entry "
+    "per wall in each per-wall array (length walls), in the scene's order; the walls' points in one list "
+    "(environment.scene_fields / scene_of_fields).",
     (
         Field("scene_version", "int", "", "counts the scene's changes: the same version, the same walls"),
-        Field("scene_json", "str", "", "the scene table at t_s (walls and defaults, the keys of a scene file) as JSON text"),
+        Field("wall_id", "str[]", "", "each wall's id", length="walls"),
+        Field("wall_type", "str[]", "", "each wall's type: half_plane, segment, polyline, polygon, circle", length="walls"),
+        Field("stiffness_N_m", "float[]", "N/m", "each wall's stiffness k (Eq. 1)", length="walls"),
+        Field("damping_N_s_m", "float[]", "N·s/m", "each wall's damping b (only against motion into it)", length="walls"),
+        Field("max_depth_m", "float[]", "m", "each wall's deepest penetration still in contact (0: unlimited)",
+              length="walls"),
+        Field("point_count", "int[]", "", "how many of points_m are each wall's (half_plane and circle: 1)",
+              length="walls"),
+        Field("points_m", "float[][2]", "m", "the walls' points in order: a half-plane's point, a circle's centre, "
+              "the points of a segment, polyline or polygon [[x, y], ...]"),
+        Field("normal", "float[][2]", "", "a half-plane's outward normal as given (not normalised); [0, 0] for "
+              "the others", length="walls"),
+        Field("normal_side", "str[]", "", "a segment's or polyline's outward side, left or right of first → last "
+              "point; '' for the others", length="walls"),
+        Field("radius_m", "float[]", "m", "a circle's radius; 0 for the others", length="walls"),
+        Field("inside", "bool[]", "", "a circle's solid lies outside it (an enclosure); false for the others",
+              length="walls"),
         Field("t_s", "float", "s", "scene time of this scene: since the wall node's start"),
         Field("moving", "bool", "", "true while a wall moves: the next scene follows within update_period_s"),
         Field("update_period_s", "float", "s", "the republishing period while a wall moves (the scene's age is at most "

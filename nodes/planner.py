@@ -36,10 +36,9 @@ releases every state the same way (``stale_scene``).
 
 from __future__ import annotations
 
-import json
 import math
 
-from passive_haptics.environment import scene_from_dict, scene_max_age_s, state_contact
+from passive_haptics.environment import scene_max_age_s, scene_of_fields, state_contact
 from passive_haptics.graph.node import Node, Pub, Sub, param
 from passive_haptics.mechanism import (STRATEGIES, cvt_ratio_toward, endpoint_and_jacobian, joint_angles,
                                        reference_labels)
@@ -164,7 +163,7 @@ class Planner(Node):
         self.scene_max_age_s = self.params.max_scene_age_s or scene_max_age_s(
             msg["moving"], msg["update_period_s"], msg["heartbeat_period_s"])
         if msg["scene_version"] != self.scene_version:
-            self.scene = scene_from_dict(json.loads(msg["scene_json"]))
+            self.scene = scene_of_fields(msg)
             self.scene_version = msg["scene_version"]
             self.count("scene_updates")
 

@@ -22,12 +22,13 @@ as ``wall_contact`` for the planner.
 
 from __future__ import annotations
 
-import json
 import os
 
-from passive_haptics.environment import SceneError, moving_at, read_scene_table, scene_at, scene_from_dict, state_contact
+from passive_haptics.environment import (SceneError, moving_at, read_scene_table, scene_at, scene_fields,
+                                         scene_from_dict, state_contact)
+from passive_haptics.graph.bus import pack_body
 from passive_haptics.graph.node import Node, ParameterError, Pub, Sub, param
-from passive_haptics.messages import JointState, Scene, WallContact
+from passive_haptics.messages import JointState, MessageError, Scene, WallContact
 from passive_haptics.parameters import ContactParams, MechanismParams, check_mechanism, resolve_design
 
 
@@ -48,6 +49,18 @@ def load_scene_table(p) -> dict:
     except SceneError as exc:
         raise ParameterError.of(exc, default="walls") from None
     return table
+
+
+def check_scene_fits(p, table: dict) -> None:
+    """A scene whose message is larger than the largest valid Scene (messages/schema.py's bounds) would be
+    refused at its first publication: a ParameterError before anything starts."""
+    body = Scene.make(scene_version=1, **scene_fields(scene_at(table, 0.0)), t_s=0.0, moving=False,
+                      update_period_s=1.0, heartbeat_period_s=1.0)
+    try:
+        pack_body(Scene, body)
+    except MessageError as exc:
+        raise ParameterError("scene_file" if p.scene_file else "walls", f"too large for a Scene message "
+                             f"({len(body['wall_id'])} walls, {len(body['points_m'])} points): {exc.reason}") from None
 
 
 class Wall(Node):
@@ -77,14 +90,14 @@ class Wall(Node):
     @classmethod
     def check_params(cls, p) -> None:
         check_mechanism(p)
-        load_scene_table(p)
+        check_scene_fits(p, load_scene_table(p))
 
     def setup(self) -> None:
         p = self.params
         self.table = load_scene_table(p)
         self.moves = any("velocity_m_s" in w for w in self.table["walls"])
         self.version = 0
-        self.json = ""
+        self.fields: dict = {}
         self.update(0.0)
         self.t0_ns: int | None = None  # scene time 0: the graph's start
         self.update_period_s = 1.0 / p.update_rate_hz
@@ -99,11 +112,11 @@ class Wall(Node):
     def update(self, t_s: float) -> bool:
         """The scene at scene time ``t_s``; True when it changed (a new version)."""
         static = scene_at(self.table, t_s)
-        text = json.dumps(static, separators=(",", ":"))
-        if text == self.json:
+        scene = scene_from_dict(static)
+        fields = scene_fields(static, scene)
+        if fields == self.fields:
             return False
-        self.json, self.version = text, self.version + 1
-        self.scene = scene_from_dict(static)
+        self.fields, self.version, self.scene = fields, self.version + 1, scene
         return True
 
     def on_ready(self) -> None:
@@ -123,7 +136,7 @@ class Wall(Node):
 
     def publish_scene(self, t_s: float) -> None:
         self.since_published_s = 0.0
-        self.publish("scene", Scene.make(scene_version=self.version, scene_json=self.json, t_s=t_s,
+        self.publish("scene", Scene.make(scene_version=self.version, **self.fields, t_s=t_s,
                                          moving=moving_at(self.table, t_s), update_period_s=self.update_period_s,
                                          heartbeat_period_s=self.heartbeat_period_s))
 

@@ -107,7 +107,7 @@ def test_the_wall_reads_the_launch_files_scene_from_another_directory(tmp_path):
         wall = next(n for n in json.load(fh)["nodes"] if n["name"] == "wall")
     assert wall["params"]["scene_file"] == str(tmp_path / "exp" / "scenes" / "disk.toml")
     scenes = [m for _, _, m in LogReader(os.path.join(run_dir, "log.mcap")).messages(["scene"])]
-    assert scenes and json.loads(scenes[0]["scene_json"])["walls"][0]["id"] == "disk"
+    assert scenes and scenes[0]["wall_id"] == ["disk"] and scenes[0]["wall_type"] == ["circle"]
 
 
 @pytest.mark.process

@@ -9,6 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from passive_haptics import messages as m
+from passive_haptics.environment import scene_fields
 from passive_haptics.errors import KeyedError
 from passive_haptics.messages.doc import render_markdown
 from graphutil import REPO
@@ -29,7 +30,8 @@ SAMPLES = {
     "JointState": lambda: joint_state(),
     "WallContact": lambda: stamped(m.WallContact.make(endpoint_m=[0.1, 0.2], in_contact=True, wall_id="w0", penetration_m=0.001,
                                                        normal=[0.0, 1.0], closest_point_m=[0.1, 0.201], force_desired_N=[0.0, 2.0])),
-    "Scene": lambda: stamped(m.Scene.make(scene_version=1, scene_json='{"walls":[]}', t_s=0.0, moving=False, update_period_s=0.01)),
+    "Scene": lambda: stamped(m.Scene.make(scene_version=1, **scene_fields({"walls": []}), t_s=0.0, moving=False,
+                                          update_period_s=0.01)),
     "BrakeCommand": lambda: stamped(m.BrakeCommand.make(torque_N_m=[-0.1, 0.0], mode=[1, 3], displayable=False)),
     "BrakeDrive": lambda: stamped(m.BrakeDrive.make(current_A=[0.1, 0.0], enable=[True, False])),
     "BrakeStatus": lambda: stamped(m.BrakeStatus.make(current_A=[0.1, 0.0], fault=[0, 0], watchdog="ok", released=False, command_age_s=0.001)),

@@ -2,12 +2,12 @@
 state, a state with any invalid joint, the wrong joint count, no scene, a contact whose state it never saw)
 and the exact release it sends instead."""
 
-import json
 import math
 import time
 
 import pytest
 
+from passive_haptics.environment import scene_fields
 from passive_haptics.graph.bus import ipc_endpoint
 from passive_haptics.graph.node import NodeConfig
 from passive_haptics.messages import MODE_FREE, MODE_RELEASED
@@ -44,7 +44,7 @@ def state(stamp_ns=None, valid=(True, True), q=Q, qdot=(0.0, 0.0), tau_h=(0.0, 0
 
 def scene(version=1, wall=WALL):
     # a static scene as the wall node sends it: 2 Hz heartbeats, its header's stamp now
-    return {"scene_version": version, "scene_json": json.dumps({"walls": [wall]}), "stamp_ns": time.monotonic_ns(),
+    return {"scene_version": version, **scene_fields({"walls": [wall]}), "stamp_ns": time.monotonic_ns(),
             "moving": False, "update_period_s": 0.0, "heartbeat_period_s": 0.5}
 
 

@@ -1,11 +1,10 @@
 """Walls that move (the wall node's scene over time) and the planner rendering contact against its scene."""
 
-import json
 import time
 
 import pytest
 
-from passive_haptics.environment import SceneError, contact, moving_at, scene_at, scene_from_dict
+from passive_haptics.environment import SceneError, contact, moving_at, scene_at, scene_fields, scene_from_dict
 from passive_haptics.graph.bus import ipc_endpoint
 from passive_haptics.graph.node import NodeConfig
 from passive_haptics.messages import MODE_RELEASED
@@ -58,7 +57,7 @@ def _state(q=(0.785398, 1.570796)):
 
 
 def _scene(version, y_m):
-    return {"scene_version": version, "scene_json": json.dumps({"walls": [dict(FLOOR, point_m=[0.0, y_m])]}),
+    return {"scene_version": version, **scene_fields({"walls": [dict(FLOOR, point_m=[0.0, y_m])]}),
             "stamp_ns": time.monotonic_ns(), "moving": False, "update_period_s": 0.01, "heartbeat_period_s": 0.5}
 
 

@@ -7,7 +7,6 @@ run one process per node: the watchdog test on the realtime clock, killing the p
 determinism of a multi-process lockstep run.
 """
 
-import json
 import os
 import signal
 import time
@@ -16,6 +15,7 @@ import numpy as np
 import pytest
 
 from graphutil import REPO, Graph, first_message, run_inproc, run_processes
+from passive_haptics.environment import scene_of_fields
 from passive_haptics.messages import BrakeCommand
 from passive_haptics.records.mcaplog import LogReader
 from passive_haptics.records.report import load_run, run_summary
@@ -249,8 +249,8 @@ def test_a_moving_wall_reaches_the_planner_through_the_scene(tmp_path):
     scenes = [m for _, _, m in LogReader(os.path.join(run_dir, "log.mcap")).messages(["scene"])]
     versions = [m["scene_version"] for m in scenes]
     assert versions == sorted(versions) and versions[-1] > 2 and any(m["moving"] for m in scenes)  # republished while it moved
-    final = json.loads(scenes[-1]["scene_json"])["walls"][0]
-    assert final["point_m"][1] == pytest.approx(0.42) and "velocity_m_s" not in final
+    final = scene_of_fields(scenes[-1]).walls[0]
+    assert final.point_m[1] == pytest.approx(0.42) and scenes[-1]["points_m"] == [list(final.point_m)]
     assert not wc["in_contact"][0]  # the wall above the endpoint at first
     # the planner rendered the moved wall: contact with its surface at 0.42 m once the motion ended
     later = [i for i, c in enumerate(wc["in_contact"]) if c and wc["closest_point_m"][i][1] == pytest.approx(0.42)]

@@ -415,3 +415,62 @@ def scene_from_dict(table: Mapping[str, Any], key: str = "") -> Scene:
 def scene_from_toml_file(path) -> Scene:
     """Read a scene TOML file (a top-level ``walls`` array and optional defaults); errors name the file."""
     return scene_from_dict(read_scene_table(path))
+
+
+# --------------------------------------------------------------------------- the scene as message fields
+#: The per-wall fields of the ``Scene`` message (messages/types.py), each one entry per wall, and the
+#: points of every wall in one list (``point_count`` of them per wall, in order).
+SCENE_FIELDS = ("wall_id", "wall_type", "stiffness_N_m", "damping_N_s_m", "max_depth_m", "point_count", "points_m",
+                "normal", "normal_side", "radius_m", "inside")
+
+
+def scene_fields(table: Mapping[str, Any], scene: Scene | None = None) -> dict:
+    """The fields of a ``Scene`` message for a static scene table (``scene_at``'s), checked: every wall's id,
+    type and common values with the scene's defaults applied (``max_depth_m`` 0: unlimited), and its geometry
+    as the table gives it (a half-plane's normal as written, not normalised), so that
+    :func:`scene_of_fields` builds the same walls bit for bit. ``scene``: the table's, when it is at hand.
+
+    >>> f = scene_fields({"walls": [{"id": "w", "type": "half_plane", "point_m": [0, 0.45], "normal": [0, -2]}]})
+    >>> f["wall_id"], f["points_m"], f["normal"], f["stiffness_N_m"], f["max_depth_m"]
+    (['w'], [[0.0, 0.45]], [[0.0, -2.0]], [2000.0], [0.0])
+    """
+    scene = scene or scene_from_dict(table)
+    out: dict = {name: [] for name in SCENE_FIELDS}
+    for w, wall in zip(table["walls"], scene.walls):
+        kind = w["type"]
+        points = [wall.point_m] if kind == "half_plane" else [wall.center_m] if kind == "circle" else wall.points_m
+        for name, value in (("wall_id", wall.id), ("wall_type", kind), ("stiffness_N_m", wall.stiffness_N_m),
+                            ("damping_N_s_m", wall.damping_N_s_m),
+                            ("max_depth_m", wall.max_depth_m if math.isfinite(wall.max_depth_m) else 0.0),
+                            ("point_count", len(points)),
+                            ("normal", [float(c) for c in w["normal"]] if kind == "half_plane" else [0.0, 0.0]),
+                            ("normal_side", getattr(wall, "normal_side", "")), ("radius_m", getattr(wall, "radius_m", 0.0)),
+                            ("inside", getattr(wall, "inside", False))):
+            out[name].append(value)
+        out["points_m"] += [list(p) for p in points]
+    return out
+
+
+def scene_of_fields(msg: Mapping[str, Any], key: str = "") -> Scene:
+    """The ``Scene`` of a ``Scene`` message's fields (:func:`scene_fields`), checked as a scene table is;
+    errors name the field (``point_count``) or the wall (``walls[1].radius_m``), after ``key``."""
+    counts, points = msg["point_count"], msg["points_m"]
+    if any(n < 1 for n in counts) or sum(counts) != len(points):
+        raise SceneError(f"{key}point_count", f"expected counts ≥ 1 summing to the {len(points)} points, got {counts}")
+    walls, start = [], 0
+    for i, kind in enumerate(msg["wall_type"]):
+        pts, start = points[start:start + counts[i]], start + counts[i]
+        w: dict = {"id": msg["wall_id"][i], "type": kind, "stiffness_N_m": msg["stiffness_N_m"][i],
+                   "damping_N_s_m": msg["damping_N_s_m"][i]}
+        if msg["max_depth_m"][i] > 0.0:
+            w["max_depth_m"] = msg["max_depth_m"][i]
+        if kind == "half_plane":
+            w.update(point_m=pts[0], normal=msg["normal"][i])
+        elif kind == "circle":
+            w.update(center_m=pts[0], radius_m=msg["radius_m"][i], inside=msg["inside"][i])
+        elif kind in ("segment", "polyline"):
+            w.update(points_m=pts, normal_side=msg["normal_side"][i])
+        else:
+            w["points_m"] = pts
+        walls.append(w)
+    return scene_from_dict({"walls": walls}, key)
