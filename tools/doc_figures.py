@@ -140,6 +140,19 @@ def _stick_filter_table(summaries: list[dict]) -> str:
     return "\n".join(text) + "\n"
 
 
+def _guard_table(summaries: list[dict]) -> str:
+    """docs/experiments.md, "Locking guard": Fig. 7's two cases, the guard off and on."""
+    text = ["| case | guard | longest lock [s] | slide [mm] | peak penetration [mm] | guard activations |",
+            "|---|---|---|---|---|---|"]
+    text += [f"| {case} | {guard} | {s['longest_lock_s']:.3f} | {s['slide_m'] * 1e3:.1f} | "
+             f"{s['penetration_max_m'] * 1e3:.2f} | {s['guard_activations']} |"
+             for (case, guard), s in zip(GUARD_CASES, summaries)]
+    return "\n".join(text) + "\n"
+
+
+GUARD_CASES = (("a", "false"), ("a", "true"), ("b", "false"), ("b", "true"))
+GUARD_RUNS = tuple(Run("launch/path_guidance.toml", (f"case={c}",) + (("guard=true",) if g == "true" else ()))
+                   for c, g in GUARD_CASES)
 VIRTUAL_WALL = Run("launch/virtual_wall.toml")
 WINDOW = ("stick_filter=window",)
 STICK_FILTER_RUNS = (VIRTUAL_WALL, Run("launch/virtual_wall.toml", WINDOW),
@@ -150,6 +163,7 @@ BLOCKS: dict[str, Block] = {
     "virtual_wall_summary": summary_block(VIRTUAL_WALL, "runs/<time>-virtual_wall"),
     "stick_filter_before_after": Block(STICK_FILTER_RUNS,
                                        lambda summaries: _source(STICK_FILTER_RUNS) + "\n" + _stick_filter_table(summaries)),
+    "guard_cases": Block(GUARD_RUNS, lambda summaries: _source(GUARD_RUNS) + "\n" + _guard_table(summaries)),
 }
 
 
