@@ -22,6 +22,8 @@ def render_markdown() -> str:
         "Decoding checks the type name, the schema version, that every required field is present, the lengths",
         "and that every number is finite; a message that fails is counted in `decode_errors` and dropped.",
         "A length named `joints` is shared by every field of the message that names it.",
+        "A message of an older version that the type knows how to upgrade (`MessageType.upgrades`: Scene 1, whose",
+        "walls were JSON text) is read as the current version, so older records replay and replan.",
         "",
         f"Every message is bounded: a `joints` array has at most {MAX_JOINTS} elements, any other array of any",
         f"length at most {MAX_ITEMS}, a map at most {MAP_MAX_ENTRIES} entries; a string field at most {TEXT_MAX_BYTES} bytes",

@@ -173,6 +173,9 @@ class MessageType:
     doc: str
     fields: tuple[Field, ...]
     _checks: list = field(default_factory=list, repr=False)
+    # older version -> a function that turns such a message into the next version's (rosbag2's message
+    # migration, in small): a record made by an older build is read, never dropped as invalid
+    upgrades: dict = field(default_factory=dict, repr=False)
 
     def __post_init__(self) -> None:
         names = [f.name for f in self.fields]
@@ -249,7 +252,10 @@ class MessageType:
             if msg[key] < 0:
                 raise MessageError(key, f"header field '{key}' must be an integer ≥ 0, got {msg[key]}", self.name)
         if msg["version"] != self.version:
-            raise MessageError("version", f"schema version {msg['version']}, this build reads {self.version}", self.name)
+            upgrade = self.upgrades.get(msg["version"])
+            if upgrade is None:
+                raise MessageError("version", f"schema version {msg['version']}, this build reads {self.version}", self.name)
+            return self.validate(upgrade(dict(msg)))
         dims: dict = {}
         for f, check in self._checks:
             if f.name not in msg:

@@ -9,7 +9,7 @@ directly driven arm the joint angles θ, for a coupled arm the brake angles β).
 
 from __future__ import annotations
 
-from .schema import Field, MessageType, register
+from .schema import Field, MessageError, MessageType, register
 
 from passive_haptics.mechanism.modes import MODE_NAMES, BrakeMode  # noqa: F401 - re-exported
 
@@ -81,6 +81,24 @@ Scene = register(MessageType(
               "renderer judges a scene stale past a few of the periods it declares", default=0.0),
     ),
 ))
+
+
+def _scene_v1_to_v2(msg: dict) -> dict:
+    """Scene version 1 carried the scene table as JSON text (``scene_json``); version 2 its walls as fields."""
+    import json
+
+    from passive_haptics.environment.scene import scene_fields  # the geometry's own conversion, only when needed
+
+    try:
+        table = json.loads(msg.pop("scene_json"))
+        msg.update(scene_fields(table))
+    except (KeyError, TypeError, ValueError) as exc:
+        raise MessageError("scene_json", f"a version 1 scene that is not a scene table ({exc})", "Scene") from None
+    msg["version"] = 2
+    return msg
+
+
+Scene.upgrades[1] = _scene_v1_to_v2
 
 BrakeCommand = register(MessageType(
     "BrakeCommand", 1,

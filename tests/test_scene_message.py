@@ -103,3 +103,31 @@ def test_a_logged_scene_is_read_back_and_exported_as_typed_columns(tmp_path):
     assert phd_here("log", "export", log, "--format", "json-mcap", "--out", str(tmp_path / "x.mcap")).returncode == 0
     (_, _, again), = LogReader(str(tmp_path / "x.mcap")).messages(["scene"])
     assert scene_of_fields(again) == scene_from_dict(TABLE)
+
+
+def v1_scene(scene_json: str) -> bytes:
+    """A Scene as builds before version 2 recorded it: the scene table as JSON text."""
+    return msgpack.packb({"type": "Scene", "version": 1, "stamp_ns": 5, "seq": 0, "source_stamp_ns": 5,
+                          "scene_version": 1, "scene_json": scene_json, "t_s": 0.0, "moving": False,
+                          "update_period_s": 0.01, "heartbeat_period_s": 0.5})
+
+
+def test_a_version_1_scene_from_an_older_record_is_read_as_the_same_walls():
+    """A log recorded before the typed scene replays and replans: its scenes are upgraded, not dropped as bad."""
+    import json
+
+    msg = decode(v1_scene(json.dumps(TABLE)), Scene)
+    assert msg["version"] == 2 and "scene_json" not in msg
+    assert scene_of_fields(msg) == scene_from_dict(TABLE)
+    assert msg["heartbeat_period_s"] == 0.5 and msg["scene_version"] == 1
+
+
+def test_a_version_1_scene_that_is_no_scene_table_is_refused_at_scene_json_and_unknown_versions_stay_refused():
+    with pytest.raises(MessageError) as info:
+        decode(v1_scene("[1, 2"), Scene)
+    assert info.value.key == "scene_json"
+    future = msgpack.unpackb(v1_scene("{}"))
+    future["version"] = 9
+    with pytest.raises(MessageError) as info:
+        decode(msgpack.packb(future), Scene)
+    assert info.value.key == "version"
