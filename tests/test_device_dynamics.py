@@ -7,8 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from passive_haptics.device import (ArmDynamics, DeviceParams, SimDevice, bias_2link, brake_step, brake_step_2,
-                                    mass_matrix_2link)
+from passive_haptics.device import ArmDynamics, DeviceParams, SimDevice, brake_step, brake_step_2
 
 angle = st.floats(-math.pi, math.pi)
 speed = st.floats(-8.0, 8.0)
@@ -30,17 +29,6 @@ def rk4_reference(arm, q, v, duration, dt=1e-4):
         k1 = f(x); k2 = f(x + dt / 2 * k1); k3 = f(x + dt / 2 * k2); k4 = f(x + dt * k3)
         x = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
     return x[:arm.n], x[arm.n:]
-
-
-@given(st.tuples(positive, positive), st.tuples(positive, positive), st.floats(0.0, 1.0), st.floats(0.0, 1.0),
-       st.tuples(st.floats(0.0, 0.1), st.floats(0.0, 0.1)), angle, angle, speed, speed)
-@settings(max_examples=150, deadline=None)
-def test_two_link_closed_form_matches_general(links, masses, f1, f2, inertia, q1, q2, v1, v2):
-    com = (f1 * links[0], f2 * links[1])
-    arm = ArmDynamics(links, masses, com, inertia)
-    m11, m12, m22 = mass_matrix_2link(links, masses, com, inertia, q2)
-    np.testing.assert_allclose([[m11, m12], [m12, m22]], arm.mass_matrix([q1, q2]), atol=1e-12)
-    np.testing.assert_allclose(bias_2link(links, masses, com, q2, v1, v2), arm.bias([q1, q2], [v1, v2]), atol=1e-10)
 
 
 def test_bias_is_the_christoffel_form_of_the_mass_matrix():

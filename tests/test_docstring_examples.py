@@ -10,6 +10,9 @@ import pytest
 # Modules whose docstrings carry ``>>>`` examples (the paper's worked example and friends).
 MODULES = (
     "passive_haptics.mechanism.kinematics",
+    "passive_haptics.mechanism.kernels.serial",
+    "passive_haptics.mechanism.kernels.two_link",
+    "passive_haptics.mechanism.kernels.sdof",
     "passive_haptics.mechanism.fme",
     "passive_haptics.mechanism.passive",
     "passive_haptics.mechanism.planner",

@@ -1,47 +1,29 @@
-"""The locking guard's verdict for two brakes in plain floats equals the general numpy one, field by field."""
+"""The locking guard's verdict: the general path for a transmission or three brakes; the two-brake kernel's edge cases
+(tests/test_kernels.py checks the kernel against the general path over random configurations)."""
 
 import math
 
 import numpy as np
-from hypothesis import example, given, settings
-from hypothesis import strategies as st
-
 from passive_haptics.mechanism import endpoint_and_jacobian
-from passive_haptics.mechanism.guard import _lock_verdict_two, lock_verdict
+from passive_haptics.mechanism.guard import lock_verdict
+from passive_haptics.mechanism.kernels import BOUND
 from passive_haptics.mechanism.guidance import guidance_verdict
 from passive_haptics.mechanism.kinematics import joint_angles, sdof_acceleration
-
-angle = st.floats(-math.pi, math.pi)
-length = st.floats(0.05, 1.5)
-torque = st.one_of(st.just(0.0), st.floats(-5.0, 5.0))
-direction = st.floats(-math.pi, math.pi)
-
 
 def general(links, q, J, normal, tau_h):
     return guidance_verdict(J, normal, tau_h, sdof_acceleration(links, joint_angles(q, None), None))
 
 
 def assert_same(fast, slow):
+    """Field by field within kernels.BOUND (the kernels' contract, tests/test_kernels.py); booleans equal."""
     assert fast._fields == slow._fields
     for name, a, b in zip(fast._fields, fast, slow):
         a, b = np.asarray(a), np.asarray(b)
         assert a.dtype == b.dtype and a.shape == b.shape, name
-        assert np.array_equal(a, b, equal_nan=a.dtype.kind == "f"), (name, a, b)
-
-
-@settings(max_examples=400, deadline=None)
-@given(length, length, angle, angle, direction, torque, torque)
-@example(0.3, 0.3, math.pi / 4, math.pi / 2, -math.pi / 2, 1.0, 1.0)  # the shipped wall above the paper's pose
-@example(0.3, 0.3, 0.3, math.pi, math.pi / 2, 1.0, -1.0)  # the endpoint on the base: a zero column, NaN tangent
-@example(0.3, 0.3, 0.0, 0.0, math.pi / 2, 1.0, 0.0)  # stretched out, the wall along both tangents
-def test_two_brake_verdict_is_the_general_one(l1, l2, q1, q2, wall_angle, tau1, tau2):
-    links, q = [l1, l2], [q1, q2]
-    _, J = endpoint_and_jacobian(links, q)
-    normal = [math.cos(wall_angle), math.sin(wall_angle)]
-    fast = _lock_verdict_two(links, q, J, normal, [tau1, tau2])
-    assert_same(fast, general(links, q, J, normal, [tau1, tau2]))
-    assert_same(lock_verdict(links, q, None, J, normal, [tau1, tau2]), fast)  # what the planner calls
-    assert_same(_lock_verdict_two(links, q, np.array(J), normal, [tau1, tau2]), fast)  # J as an array too
+        if a.dtype.kind == "f":
+            np.testing.assert_allclose(a, b, rtol=0, atol=BOUND, equal_nan=True, err_msg=name)
+        else:
+            assert np.array_equal(a, b), (name, a, b)
 
 
 def test_a_transmission_or_three_brakes_take_the_general_path():
@@ -63,7 +45,7 @@ def test_an_exact_zero_column_of_J_is_a_nan_tangent_on_both_paths():
     for tau_h in ([1.0, -1.0], [1.0, 1.0], [-1.0, 0.0], [0.0, 1.0]):
         for wall_angle in (0.0, math.pi / 2, -math.pi / 2, 2.0, math.pi):
             normal = [math.cos(wall_angle), math.sin(wall_angle)]
-            fast = _lock_verdict_two(links, q, J, normal, tau_h)
+            fast = lock_verdict(links, q, None, J, normal, tau_h)
             assert_same(fast, general(links, q, J, normal, tau_h))
             assert np.isnan(fast.tangents[0]).all() and (fast.signed_tangents[0] == 0.0).all()
 
@@ -71,12 +53,12 @@ def test_an_exact_zero_column_of_J_is_a_nan_tangent_on_both_paths():
 def test_a_tangent_exactly_at_the_tolerance_is_a_tie_on_both_paths():
     """A signed tangent whose component along the wall normal is exactly TANGENT_TOL (1e-9: the column
     (1e-9, 1) has norm 1.0 in floats) is the tie |a| ≤ tol of Fig. 9: outward when its stick circle bends
-    outward (bend ≥ 0 here), on the fast path as on the general one."""
+    outward (bend ≥ 0 here), on the kernel as on the general path."""
     from passive_haptics.mechanism.guidance import TANGENT_TOL
 
     links, q = [0.3, 0.3], [math.pi, 0.0]
     J = [[TANGENT_TOL, 0.3], [1.0, 0.5]]
-    fast = _lock_verdict_two(links, q, J, [1.0, 0.0], [1.0, 0.0])
+    fast = lock_verdict(links, q, None, J, [1.0, 0.0], [1.0, 0.0])
     assert fast.signed_tangents[0] @ [1.0, 0.0] == TANGENT_TOL and fast.bend[0] > 0.0
     assert bool(fast.outward[0])
     assert_same(fast, general(links, q, J, [1.0, 0.0], [1.0, 0.0]))
@@ -87,6 +69,6 @@ def test_a_tangent_along_the_wall_with_a_flat_stick_circle_is_outward_on_both_pa
     counts as outward: bend ≥ −tol, not ≥ +tol."""
     links, q = [0.3, 0.3], [math.pi / 2, 0.0]
     J = [[0.0, 0.3], [1.0, 0.5]]
-    fast = _lock_verdict_two(links, q, J, [1.0, 0.0], [1.0, 0.0])
+    fast = lock_verdict(links, q, None, J, [1.0, 0.0], [1.0, 0.0])
     assert fast.signed_tangents[0] @ [1.0, 0.0] == 0.0 and abs(fast.bend[0]) < 1e-15 and bool(fast.outward[0])
     assert_same(fast, general(links, q, J, [1.0, 0.0], [1.0, 0.0]))

@@ -55,6 +55,15 @@ def test_the_maths_imports_no_io_layer(path):
     assert not bad, f"mechanism/{os.path.basename(path)} imports {bad}: the maths is pure numpy"
 
 
+@pytest.mark.parametrize("path", files("passive_haptics/mechanism/kernels/*.py"), ids=os.path.basename)
+def test_a_kernel_imports_only_math_and_other_kernels(path):
+    tree = ast.parse(open(path).read(), path)
+    bad = sorted({a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names} - {"math"}
+                 | {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom) and n.level == 0}
+                 - {"__future__", "math"})
+    assert not bad, f"mechanism/kernels/{os.path.basename(path)} imports {bad}: a kernel is plain floats and math"
+
+
 @pytest.mark.parametrize("path", files("passive_haptics/device/*.py"), ids=os.path.basename)
 def test_the_device_library_imports_neither_the_runtime_nor_the_bus(path):
     bad = sorted(m for m in imports(path) if m.startswith(IO_LAYERS + ("passive_haptics.can",)))

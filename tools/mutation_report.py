@@ -25,6 +25,9 @@ P = "passive_haptics."
 SCOPE = {
     "device/brakes.py": (P + "device.brakes.*",),
     "mechanism/guard.py": (P + "mechanism.guard.*",),
+    # the locking guard's two-brake verdict (Fig. 9) and the curvature it reads
+    "mechanism/kernels/sdof.py": (P + "mechanism.kernels.sdof.*",),
+    "mechanism/kernels/two_link.py": (P + "mechanism.kernels.two_link.x_sdof_curvature__mutmut_*",),
     # Eqs. 3-4, from which every brake torque comes (the cone and the approximation only choose F_Cd)
     "mechanism/passive.py": (P + "mechanism.passive.x_passive_constraint__mutmut_*",
                              P + "mechanism.passive.x_velocity_pattern__mutmut_*"),
@@ -46,8 +49,6 @@ EQUIVALENT = frozenset(P + n for n in (
                                      "xǁPassivityMonitorǁstate__mutmut_15", "xǁWatchdogǁ__init____mutmut_9",
                                      "xǁWatchdogǁ__init____mutmut_17", "xǁWatchdogǁ__init____mutmut_34",
                                      "x_velocity_noise_bound_rad_s__mutmut_6")),
-    *(f"mechanism.guard.x__lock_verdict_two__mutmut_{i}" for i in (25, 27, 31, 33, 39, 45)),
-    *(f"mechanism.guard.x_lock_verdict__mutmut_{i}" for i in (4, 5, 6, 7)),
     *(f"mechanism.passive.x_passive_constraint__mutmut_{i}" for i in (4, 6, 9, 11, 14, 16, 77, 79, 80, 82)),
     *(f"mechanism.passive.x_velocity_pattern__mutmut_{i}" for i in (4, 6)),
     *(f"can.cycle.xǁCycleAssemblerǁ{f}" for f in ("__init____mutmut_14", "__init____mutmut_16", "__init____mutmut_18",

@@ -10,7 +10,7 @@ Pure computation: no I/O, no graph imports.
 """
 
 from .config import ConfigError, DeviceConfigError
-from .dynamics import ArmDynamics, bias_2link, brake_step, brake_step_2, mass_matrix_2link
+from .dynamics import ArmDynamics, brake_step, brake_step_2
 from .operator import ScriptedOperator, Waypoint, parse_waypoints
 from .params import DeviceParams
 from .sensors import Encoder, TorqueSensor, VelocityEstimator

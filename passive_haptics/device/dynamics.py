@@ -46,10 +46,8 @@ holds the pulley θ3, and θ2 = k θ3 − k θ1 still moves with θ1.
 
 from __future__ import annotations
 
-import math
 
 import numpy as np
-
 
 
 class ArmDynamics:
@@ -57,8 +55,8 @@ class ArmDynamics:
 
     links_m, com_m: link lengths and centre-of-mass distances from the proximal joint, m.
     masses_kg: link masses, kg. inertia_com_kg_m2: inertias about the centres of mass, kg·m².
-    This is the general reference; ``SimDevice`` uses ``TwoLinkDynamics`` (``mass_matrix_2link`` /
-    ``bias_2link``) for two links, which the tests check against it.
+    This is the general path; ``SimDevice`` uses the 2-link kernel ``mechanism.kernels.two_link.TwoLinkDynamics``
+    for two links, which agrees with it within ``kernels.BOUND`` (tests/test_kernels.py).
     """
 
     def __init__(self, links_m, masses_kg, com_m, inertia_com_kg_m2):
@@ -122,47 +120,6 @@ class ArmDynamics:
         """T = ½ q̇ᵀ M(q) q̇, J."""
         qdot = np.asarray(qdot, dtype=float)
         return 0.5 * float(qdot @ self.mass_matrix(q) @ qdot)
-
-
-class TwoLinkDynamics:
-    """M(q) and h(q, q̇) of the 2-link arm in plain floats, its constant products formed once.
-
-    M11 = I1 + m1 c1² + m2 l1² + M22 + 2 K, M12 = M22 + K, M22 = I2 + m2 c2², K = m2 l1 c2 cos q2;
-    h = (−S (2 q̇1 + q̇2) q̇2, S q̇1²), S = m2 l1 c2 sin q2. Each product is grouped exactly as the
-    formula reads left to right, so a value is the same float whether the constants are formed once
-    here or on every call (``mass_matrix_2link``, ``bias_2link``).
-    """
-
-    __slots__ = ("m11_const", "m22", "m2_l1_c2")
-
-    def __init__(self, links_m, masses_kg, com_m, inertia_com_kg_m2):
-        l1 = links_m[0]
-        m1, m2 = masses_kg
-        c1, c2 = com_m
-        i1, i2 = inertia_com_kg_m2
-        self.m22 = m22 = i2 + m2 * c2 * c2
-        self.m11_const = i1 + m1 * c1 * c1 + m2 * l1 * l1 + m22
-        self.m2_l1_c2 = m2 * l1 * c2
-
-    def mass_matrix(self, q2_rad: float):
-        """(M11, M12, M22), kg·m² (depends on q2 only)."""
-        k = self.m2_l1_c2 * math.cos(q2_rad)
-        return self.m11_const + 2 * k, self.m22 + k, self.m22
-
-    def bias(self, q2_rad: float, qd1: float, qd2: float):
-        """(h1, h2) Coriolis/centrifugal torques, N·m."""
-        s = self.m2_l1_c2 * math.sin(q2_rad)
-        return -s * (2 * qd1 + qd2) * qd2, s * qd1 * qd1
-
-
-def mass_matrix_2link(links_m, masses_kg, com_m, inertia_com_kg_m2, q2_rad: float):
-    """(M11, M12, M22) of the 2-link arm in plain floats, kg·m² (depends on q2 only)."""
-    return TwoLinkDynamics(links_m, masses_kg, com_m, inertia_com_kg_m2).mass_matrix(q2_rad)
-
-
-def bias_2link(links_m, masses_kg, com_m, q2_rad: float, qd1: float, qd2: float):
-    """(h1, h2) Coriolis/centrifugal torques of the 2-link arm in plain floats, N·m."""
-    return TwoLinkDynamics(links_m, masses_kg, com_m, (0.0, 0.0)).bias(q2_rad, qd1, qd2)
 
 
 def _soft(x: float, k: float) -> float:

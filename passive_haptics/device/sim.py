@@ -18,8 +18,9 @@ Integration (per substep of length h = dt / ceil(dt / max_substep_s)):
    so that T(q⁺, q̇⁺) = T(q, q̇) + W_H + ΔT_brakes+damping with the human work
    W_H = ½ h τ_H · (q̇ + w). Hence a free undamped arm keeps its energy, and with
    no human torque the kinetic energy never increases, to rounding.
-Two links take a plain-float path (numpy call overhead would dominate);
-``general=True`` forces the numpy n-link path, which the tests compare with it.
+Two links take the plain-float kernel ``mechanism.kernels.two_link`` (numpy's call overhead would
+dominate); ``general=True`` forces the numpy n-link path, which agrees with it within
+``kernels.BOUND`` on one substep (tests/test_kernels.py).
 
 With a transmission θ = T β (``DeviceParams.transmission``, the tendon-coupled
 arm of Eq. 10) the state is the brake coordinates β, β̇ (what the brakes act on
@@ -37,9 +38,11 @@ from typing import NamedTuple
 
 import numpy as np
 
-from passive_haptics.mechanism import endpoint_and_jacobian
+from passive_haptics.mechanism.kernels.serial import endpoint_and_jacobian
+from passive_haptics.mechanism.kernels import two_link
+from passive_haptics.mechanism.kernels.two_link import TwoLinkDynamics, kinetic_energy
 
-from .dynamics import ArmDynamics, TwoLinkDynamics, brake_step, brake_step_2
+from .dynamics import ArmDynamics, brake_step, brake_step_2
 from .operator import ScriptedOperator
 from .params import DeviceParams
 from .sensors import Encoder, TorqueSensor, VelocityEstimator
@@ -48,6 +51,13 @@ from .sensors import Encoder, TorqueSensor, VelocityEstimator
 _ENERGY_FLOOR_J = 1e-18
 # Largest rescaling factor; it only ever lowers energy further, so the guarantee holds.
 _MAX_SCALE = 1.1
+
+
+def _energy_scale(target_J: float, after_J: float) -> float:
+    """Step 5: the factor that brings the kinetic energy after the drift to the target (1 below the floor)."""
+    if after_J <= _ENERGY_FLOOR_J:
+        return 1.0
+    return min(math.sqrt(max(target_J, 0.0) / after_J), _MAX_SCALE)
 
 
 class DeviceState(NamedTuple):
@@ -115,6 +125,7 @@ class SimDevice:
         D = np.diag(p.joint_damping_N_m_s_rad)
         self._D = D if self._T is None else self._T.T @ D @ self._T
         self._links = list(p.link_lengths_m)
+        self._l1, self._l2 = (self._links + [0.0, 0.0])[:2]
         self._kt = list(p.torque_constant_N_m_A)
         self._imax = list(p.max_current_A)
         self._damp = list(p.joint_damping_N_m_s_rad)
@@ -208,12 +219,21 @@ class SimDevice:
         return self._arm.bias_beta(q, v, T)
 
     def _human_at(self, t_s: float) -> None:
-        # τ_H = Jᵀ F_hand + external torque, at the current (q, q̇).
+        """τ_H = Jᵀ F_hand + external torque (Eq. 5) at the current (q, q̇), with the endpoint x and ẋ = J q̇."""
+        if self._two:  # the same on two floats each: the 2-link device's every substep
+            (x, y), ((j11, j12), (j21, j22)) = two_link.endpoint_and_jacobian(self._l1, self._l2, *self._q)
+            v1, v2 = self._v
+            self._x, self._xdot = (x, y), (j11 * v1 + j12 * v2, j21 * v1 + j22 * v2)
+            e1, e2 = self._ext
+            if self.operator is None:
+                self._force, self._tau_h = (0.0, 0.0), [e1, e2]
+                return
+            fx, fy = self._force = self.operator.force(t_s, self._x, self._xdot)
+            self._tau_h = [j11 * fx + j21 * fy + e1, j12 * fx + j22 * fy + e2]
+            return
         (x, y), (jx, jy) = endpoint_and_jacobian(self._links, self._q, self._T_rows)
         v = self._v
-        vx = sum(map(mul, jx, v))  # the same sums as over a generator, a frame less per term
-        vy = sum(map(mul, jy, v))
-        self._x, self._xdot = (x, y), (vx, vy)
+        self._x, self._xdot = (x, y), (sum(map(mul, jx, v)), sum(map(mul, jy, v)))
         if self.operator is None:
             self._force = (0.0, 0.0)
             self._tau_h = list(self._ext)
@@ -234,65 +254,36 @@ class SimDevice:
         return [k * c * h for k, c in zip(self._kt, cur)]  # impulse bounds h c_i, N·m·s
 
     def _substep2(self, h: float, t_end_s: float) -> None:
-        # Steps 1-5 of the module docstring for two links, the helpers (_lag, TwoLinkDynamics, _scale,
-        # _finish, _human_at and endpoint_and_jacobian) written out: the same operations in the same
-        # order, so every float is theirs (tests/test_device_fast_path.py), without their calls.
+        # Steps 1-5 of the module docstring on two floats each (``_lag``, ``_substep_n`` and ``_finish`` for
+        # n joints); M, h, T and J from the 2-link kernel.
         if h != self._gain_h:
             self._lag_gains(h)
-        g1, g2 = self._gain
-        cmd1, cmd2 = self._i_cmd
-        cur = self._i
-        i1, i2 = cur
-        i1 += (cmd1 - i1) * g1
-        i2 += (cmd2 - i2) * g2
-        cur[0], cur[1] = i1, i2
-        kt1, kt2 = self._kt
+        (i1, i2), (g1, g2), (c1, c2) = self._i, self._gain, self._i_cmd
+        self._i = [i1 + (c1 - i1) * g1, i2 + (c2 - i2) * g2]  # 1. brake current lag
+        (kt1, kt2), (i1, i2) = self._kt, self._i
         k1, k2 = kt1 * i1 * h, kt2 * i2 * h  # impulse bounds h c_i, N·m·s
-        q1, q2 = self._q
-        v1, v2 = self._v
-        t1, t2 = self._tau_h
+        (q1, q2), (v1, v2), (t1, t2) = self._q, self._v, self._tau_h
         m11, m12, m22 = self._mass
         arm = self._arm2
-        sq = arm.m2_l1_c2 * math.sin(q2)  # h(q, q̇) of TwoLinkDynamics.bias
-        c1, c2 = -sq * (2 * v1 + v2) * v2, sq * v1 * v1
-        b1 = m11 * v1 + m12 * v2 + h * (t1 - c1)
-        b2 = m12 * v1 + m22 * v2 + h * (t2 - c2)
+        hq1, hq2 = arm.bias(q2, v1, v2)
+        b1 = m11 * v1 + m12 * v2 + h * (t1 - hq1)  # 2. b = M w = M q̇ + h (τ_H − h(q, q̇))
+        b2 = m12 * v1 + m22 * v2 + h * (t2 - hq2)
         d1, d2 = self._damp
-        u1, u2, p1, p2 = brake_step_2(m11 + h * d1, m12, m22 + h * d2, b1, b2, k1, k2)
+        u1, u2, p1, p2 = brake_step_2(m11 + h * d1, m12, m22 + h * d2, b1, b2, k1, k2)  # 3. brakes, damping
         det = m11 * m22 - m12 * m12
         w1, w2 = (m22 * b1 - m12 * b2) / det, (m11 * b2 - m12 * b1) / det  # w = M⁻¹ b, the brake-free velocity
-        t_before = 0.5 * (m11 * v1 * v1 + 2 * m12 * v1 * v2 + m22 * v2 * v2)
-        t_free = 0.5 * (b1 * w1 + b2 * w2)
-        t_braked = 0.5 * (m11 * u1 * u1 + 2 * m12 * u1 * u2 + m22 * u2 * u2)
-        target = t_before + 0.5 * h * (t1 * (v1 + w1) + t2 * (v2 + w2)) + t_braked - t_free
-        q1, q2 = q1 + h * u1, q2 + h * u2
-        kq = arm.m2_l1_c2 * math.cos(q2)  # M(q⁺) of TwoLinkDynamics.mass_matrix
-        n22 = arm.m22
-        n11, n12 = arm.m11_const + 2 * kq, n22 + kq
-        self._mass = n11, n12, n22
-        after = 0.5 * (n11 * u1 * u1 + 2 * n12 * u1 * u2 + n22 * u2 * u2)
-        sc = 1.0 if after <= _ENERGY_FLOOR_J else min(math.sqrt(max(target, 0.0) / after), _MAX_SCALE)
-        v1, v2 = sc * u1, sc * u2
+        work_h = 0.5 * h * (t1 * (v1 + w1) + t2 * (v2 + w2))  # W_H
+        braking = kinetic_energy(m11, m12, m22, u1, u2) - 0.5 * (b1 * w1 + b2 * w2)  # ΔT of brakes and damping
+        target = kinetic_energy(m11, m12, m22, v1, v2) + work_h + braking
+        q1, q2 = q1 + h * u1, q2 + h * u2  # 4. drift
+        self._mass = n11, n12, n22 = arm.mass_matrix(q2)
+        s = _energy_scale(target, kinetic_energy(n11, n12, n22, u1, u2))  # 5. energy consistency
+        v1, v2 = s * u1, s * u2
         self._q, self._v = [q1, q2], [v1, v2]
         self._tau_b = [p1 / h, p2 / h]
-        self._dissipated -= 0.0 + p1 * v1 + p2 * v2  # sum(): 0 + the first term, then the second
+        self._dissipated -= p1 * v1 + p2 * v2
         self.t_s = t_end_s
-        # τ_H = Jᵀ F_hand + external torque at (q⁺, q̇⁺), the endpoint as endpoint_and_jacobian forms it
-        l1, l2 = self._links
-        phi = 0.0 + q1
-        x1, y1 = l1 * math.cos(phi), l1 * math.sin(phi)
-        phi += q2
-        x2, y2 = 0.0 + l2 * math.cos(phi), 0.0 + l2 * math.sin(phi)
-        sx, sy = x2 + x1, y2 + y1
-        self._x = sx, sy
-        self._xdot = 0.0 + -sy * v1 + -y2 * v2, 0.0 + sx * v1 + x2 * v2
-        e1, e2 = self._ext
-        if self.operator is None:
-            self._force = (0.0, 0.0)
-            self._tau_h = [e1, e2]
-            return
-        fx, fy = self._force = self.operator.force(t_end_s, self._x, self._xdot)
-        self._tau_h = [-sy * fx + sx * fy + e1, -y2 * fx + x2 * fy + e2]
+        self._human_at(t_end_s)
 
     def _substep_n(self, h: float, t_end_s: float) -> None:
         k = np.array(self._lag(h))
@@ -310,14 +301,8 @@ class SimDevice:
         target = 0.5 * (v @ M @ v) + 0.5 * h * tau @ (v + w) + 0.5 * (u @ M @ u) - 0.5 * (b @ w)
         q = q + h * u
         self._mass = self._mass_matrix(q)
-        s = self._scale(target, 0.5 * (u @ self._mass @ u))
+        s = _energy_scale(target, 0.5 * (u @ self._mass @ u))
         self._finish(h, t_end_s, q.tolist(), (s * u).tolist(), p.tolist())
-
-    @staticmethod
-    def _scale(target: float, after: float) -> float:
-        if after <= _ENERGY_FLOOR_J:
-            return 1.0
-        return min(math.sqrt(max(target, 0.0) / after), _MAX_SCALE)
 
     def _finish(self, h: float, t_end_s: float, q, v, p) -> None:
         self._q, self._v = q, v
@@ -365,8 +350,7 @@ class SimDevice:
         """T = ½ q̇ᵀ M(q) q̇ of the current state, J."""
         v = self._v
         if self._two:
-            m11, m12, m22 = self._mass
-            return 0.5 * (m11 * v[0] * v[0] + 2 * m12 * v[0] * v[1] + m22 * v[1] * v[1])
+            return kinetic_energy(*self._mass, v[0], v[1])
         return 0.5 * float(np.asarray(v) @ self._mass @ np.asarray(v))
 
     def state(self) -> DeviceState:

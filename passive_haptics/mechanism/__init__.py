@@ -27,6 +27,8 @@ Jacobians (..., 2, n) w.r.t. the brake coordinates.
 - ``guidance``: SDOF lines, Eq. 9, the Fig. 9 verdict, the quasi-static wall simulation (Fig. 7).
 - ``workspace``: design indices over the workspace (Section 6).
 - ``cvt``: adjustable reference forces, the CVT ratio that turns the pulley brake's toward a force (Eq. 10, Fig. 11).
+- ``kernels``: the per-tick formulas of one configuration in plain floats, one module per mechanism
+  (``serial``, ``two_link``, ``sdof``), agreeing with the numpy functions within ``kernels.BOUND``.
 
 Input checks. The entry points that take a mechanism — ``forward_kinematics``,
 ``joint_positions``, ``jacobian``, ``brake_coordinates``, ``cvt_transmission``,
@@ -48,9 +50,10 @@ from .cvt import cvt_ratio_toward, line_angle, pulley_reference_line
 from .fme import FME, fme, fme_axes, force_metric, isotropy, manipulability
 from .guidance import (GuidanceRun, GuidanceVerdict, SDOFLines, guidance_verdict, sdof_coefficients,
                        sdof_tangents, simulate_guidance)
-from .kinematics import (brake_coordinates, cvt_transmission, endpoint_and_jacobian, forward_kinematics, jacobian, joint_angles,
-                         joint_jacobian, joint_points, joint_positions, require_regular, sdof_acceleration, theta_of, validate_angles,
-                         validate_links, validate_transmission)
+from .kernels.serial import endpoint_and_jacobian, joint_points, theta_of
+from .kinematics import (brake_coordinates, cvt_transmission, forward_kinematics, jacobian, joint_angles, joint_jacobian,
+                         joint_positions, require_regular, sdof_acceleration, validate_angles, validate_links,
+                         validate_transmission)
 from .passive import (FREE, MODE_NAMES, RELEASED, SLIP, STICK, STRATEGIES, Approximation, PassiveCone,
                       PassiveConstraint, ReferenceForces, approximate_force, is_displayable, passive_constraint,
                       passive_cone, reference_forces, reference_labels, velocity_pattern)

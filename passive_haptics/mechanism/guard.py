@@ -20,7 +20,8 @@ from typing import Sequence
 
 import numpy as np
 
-from passive_haptics.mechanism.guidance import TANGENT_TOL, GuidanceVerdict, guidance_verdict
+from passive_haptics.mechanism.guidance import GuidanceVerdict, guidance_verdict
+from passive_haptics.mechanism.kernels import sdof, two_link
 from passive_haptics.mechanism.kinematics import joint_angles, sdof_acceleration
 from passive_haptics.mechanism.passive import STICK  # = messages.MODE_STICK, a brake holding its joint
 
@@ -52,45 +53,20 @@ def tangential_push_N(J, tau_h_N_m: Sequence[float], normal: Sequence[float]) ->
 
 
 def lock_verdict(links: Sequence[float], q_rad: Sequence[float], T, J, normal: Sequence[float],
-                 tau_h_N_m: Sequence[float]):
-    """The Fig. 9 verdict for the wall in contact and the human torques (Eq. 9 signs from τ_H)."""
+                 tau_h_N_m: Sequence[float]) -> GuidanceVerdict:
+    """The Fig. 9 verdict for the wall in contact and the human torques (Eq. 9 signs from τ_H).
+
+    Two brakes on their joints (the planner's per-sample case) take the plain-float kernels
+    (``kernels.two_link.sdof_curvature``, ``kernels.sdof.verdict``: 10-15 µs a call instead of 60-200);
+    any other mechanism the general numpy path."""
     if T is None and len(q_rad) == 2 and len(links) == 2:
-        return _lock_verdict_two(links, q_rad, J, normal, tau_h_N_m)
+        q1, q2 = float(q_rad[0]), float(q_rad[1])
+        curvature = two_link.sdof_curvature(float(links[0]), float(links[1]), q1, q2)
+        tangents, normals, signs, signed, outward, possible, bend = sdof.verdict(J, normal, tau_h_N_m, curvature)
+        return GuidanceVerdict(np.array(tangents), np.array(normals), np.array(signs), np.array(signed),
+                               np.array(outward), np.bool_(possible), np.array(bend))
     curvature = sdof_acceleration(links, joint_angles(q_rad, T), T)
     return guidance_verdict(J, normal, tau_h_N_m, curvature)
-
-
-def _lock_verdict_two(links, q_rad, J, normal, tau_h_N_m) -> GuidanceVerdict:
-    """``lock_verdict`` of two brakes on their joints (the planner's per-sample case), in plain floats: the
-    operations of ``sdof_acceleration`` and ``guidance_verdict`` (with ``sdof_tangents``) one by one, in
-    their order, so each value is the same float (tests/test_guard_fast_path.py); numpy's cos and sin, as
-    ``sdof_acceleration`` takes them, and the verdict's arrays: 15 µs a call instead of 60-200 (on the loaded machine)."""
-    # sdof_acceleration with T = I: φ = (θ1, θ1 + θ2), w = [[1, 1], [0, 1]], row i = −Σ_m l_m w_im² (cos φ_m, sin φ_m)
-    q1, q2 = float(q_rad[0]), float(q_rad[1])
-    phi = np.array([q1, q1 + q2])
-    (c1, c2), (s1, s2) = np.cos(phi).tolist(), np.sin(phi).tolist()
-    l1, l2 = float(links[0]), float(links[1])
-    lc1, lc2, ls1, ls2 = l1 * c1, l2 * c2, l1 * s1, l2 * s2
-    curvature = ((-(lc1 * 1.0 + lc2 * 1.0), -(ls1 * 1.0 + ls2 * 1.0)), (-(lc1 * 0.0 + lc2 * 1.0), -(ls1 * 0.0 + ls2 * 1.0)))
-    # sdof_tangents: the unit columns of J (NaN for a zero column), their normals (−t_y, t_x)
-    tangents = []
-    for cx, cy in ((J[0][0], J[1][0]), (J[0][1], J[1][1])):
-        norm = math.sqrt(cx * cx + cy * cy)
-        tangents.append((cx / norm, cy / norm) if norm > 0 else (math.nan, math.nan))
-    normals = [(-ty, tx) for tx, ty in tangents]
-    # guidance_verdict: the unit wall normal, the signs of τ_H, the signed tangents and the Fig. 9 test
-    n0, n1 = float(normal[0]), float(normal[1])
-    scale = math.sqrt(n0 * n0 + n1 * n1)
-    nx, ny = n0 / scale, n1 / scale
-    signs = [float((t > 0) - (t < 0)) for t in (float(tau_h_N_m[0]), float(tau_h_N_m[1]))]
-    signed = [(0.0 if tx != tx else tx) * sg for (tx, _), sg in zip(tangents, signs)]  # nan_to_num
-    signed = [(a, (0.0 if ty != ty else ty) * sg) for a, (_, ty), sg in zip(signed, tangents, signs)]
-    along = [ax * nx + ay * ny for ax, ay in signed]
-    bend = [bx * nx + by * ny for bx, by in curvature]
-    outward = [a > TANGENT_TOL or (abs(a) <= TANGENT_TOL and sg != 0 and b >= -TANGENT_TOL)
-               for a, sg, b in zip(along, signs, bend)]
-    return GuidanceVerdict(np.array(tangents), np.array(normals), np.array(signs), np.array(signed), np.array(outward),
-                           np.bool_(outward[0] or outward[1]), np.array(bend))
 
 
 class LockingGuard:

@@ -27,10 +27,9 @@ from typing import NamedTuple
 import numpy as np
 
 from .errors import MechanismError
+from .kernels.sdof import TANGENT_TOL
 from .kinematics import _forward_kinematics, _jacobian, joint_angles, validate_angles, validate_links, validate_transmission
 from .passive import FREE, RELEASED, SLIP, STICK, passive_constraint
-
-TANGENT_TOL = 1e-9
 
 
 class SDOFLines(NamedTuple):
@@ -126,6 +125,9 @@ def guidance_verdict(jacobian, wall_normal, tau_h, curvature=None) -> GuidanceVe
     circle is tangent to the wall, and bends into it in (a), out of it in (b)).
     Guidance is impossible when every signed tangent points into the wall (none points out of it),
     possible when at least one points out.
+
+    One configuration in plain floats: ``kernels.sdof.verdict`` (the planner's per-sample guard,
+    ``guard.lock_verdict``), which agrees with this within ``kernels.BOUND``.
 
     Example: Fig. 7 at the paper's θ = (45°, 90°), l1 = l2 = 1 m, τ_H = (1, 1) N·m.
     In (a) the wall is below P (n_s along A, +y): t1 runs along the wall and

@@ -21,6 +21,10 @@ planner, the wall and the device nodes), ``joint_jacobian`` (the device
 dynamics, every physics step), ``joint_angles`` and ``sdof_acceleration``
 (the planner's locking guard). Their callers validate once, at start-up
 (the nodes check their parameters with the ``validate_*`` helpers).
+
+One configuration in plain floats: ``endpoint_and_jacobian``, ``joint_points`` and
+``theta_of`` are the kernels of ``kernels.serial`` (``kernels.two_link`` for two links),
+which agree with the numpy functions here within ``kernels.BOUND``.
 """
 
 from __future__ import annotations
@@ -285,78 +289,3 @@ def require_regular(jacobian_matrix, argument: str = "theta") -> None:
             argument, "singular configuration: the endpoint cannot move in some direction, "
             "so the FME and the reference forces are undefined there"
         )
-
-
-def theta_of(beta, transmission=None) -> list[float]:
-    """Joint angles θ = T β (rad) of ONE configuration in plain floats (``joint_angles`` without numpy's
-    per-call cost). ``transmission`` is a list of rows or None; assumes valid input."""
-    if transmission is None or len(transmission) == 0:
-        return [float(b) for b in beta]
-    n = len(beta)
-    return [sum(transmission[i][j] * beta[j] for j in range(n)) for i in range(n)]
-
-
-def joint_points(links, beta, transmission=None) -> list[tuple[float, float]]:
-    """The base, every joint and the endpoint (x, y) in m for ONE configuration in brake coordinates β, in
-    plain floats: ``joint_positions`` of θ = T β (Section 3) without numpy's per-call cost, for a display
-    drawing the arm 30-60 times a second. ``transmission`` is a list of rows or None; assumes valid input.
-
-    >>> import math
-    >>> from passive_haptics.mechanism import joint_points
-    >>> [(round(x, 3) + 0.0, round(y, 3) + 0.0) for x, y in joint_points([1.0, 1.0], [math.pi / 4, math.pi / 2])]
-    [(0.0, 0.0), (0.707, 0.707), (0.0, 1.414)]
-    """
-    theta = theta_of(beta, transmission)
-    out = [(0.0, 0.0)]
-    x = y = phi = 0.0
-    for i in range(len(links)):
-        phi += theta[i]
-        x += links[i] * math.cos(phi)
-        y += links[i] * math.sin(phi)
-        out.append((x, y))
-    return out
-
-
-def endpoint_and_jacobian(links, beta, transmission=None) -> tuple[tuple[float, float], list[list[float]]]:
-    """Endpoint (x, y) in m and J_β (2 × n, m/rad) for ONE configuration, in plain floats.
-
-    The per-tick path of the 1 kHz nodes: the same values as ``forward_kinematics``
-    and ``jacobian`` (Section 3; J_β = J_θ T), without numpy's per-call overhead,
-    which dominates for n = 2 or 3. ``transmission`` is a list of rows or None.
-    Assumes valid input (validate once with the ``validate_*`` helpers).
-
-    Example (the paper's θ = (45°, 90°), l1 = l2 = 1 m; compare ``jacobian``):
-
-    >>> import math
-    >>> from passive_haptics.mechanism import endpoint_and_jacobian
-    >>> p, J = endpoint_and_jacobian([1.0, 1.0], [math.pi / 4, math.pi / 2])
-    >>> [round(c, 3) + 0.0 for c in p], [[round(c, 3) + 0.0 for c in row] for row in J]
-    ([0.0, 1.414], [[-1.414, -0.707], [0.0, -0.707]])
-    """
-    n = len(links)
-    if n == 2 and not transmission:  # the sim device's and the planner's per-sample case, unrolled
-        l0, l1 = links
-        phi = 0.0 + float(beta[0])
-        x0, y0 = l0 * math.cos(phi), l0 * math.sin(phi)
-        phi += float(beta[1])
-        x1, y1 = 0.0 + l1 * math.cos(phi), 0.0 + l1 * math.sin(phi)
-        sx, sy = x1 + x0, y1 + y0
-        return (sx, sy), [[-sy, -y1], [sx, x1]]
-    theta = theta_of(beta, transmission)
-    phi = 0.0
-    lx, ly = [0.0] * n, [0.0] * n
-    for i in range(n):
-        phi += theta[i]
-        lx[i] = links[i] * math.cos(phi)
-        ly[i] = links[i] * math.sin(phi)
-    # column j: the links from j outwards turn about joint j
-    jx, jy = [0.0] * n, [0.0] * n
-    sx = sy = 0.0
-    for j in range(n - 1, -1, -1):
-        sx += lx[j]
-        sy += ly[j]
-        jx[j], jy[j] = -sy, sx
-    if transmission is not None and len(transmission):
-        jx = [sum(jx[i] * transmission[i][j] for i in range(n)) for j in range(n)]
-        jy = [sum(jy[i] * transmission[i][j] for i in range(n)) for j in range(n)]
-    return (sx, sy), [jx, jy]

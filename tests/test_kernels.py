@@ -1,0 +1,149 @@
+"""The plain-float kernels (``mechanism.kernels``) agree with the general numpy path within ``kernels.BOUND``.
+
+|kernel − general| ≤ BOUND · scale, the scale being the sum of the magnitudes of the terms the formula adds
+(stated per test). Booleans (the Fig. 9 verdict, the device's stuck joints) are equal wherever the value they
+test is further than the bound from its threshold. Hypothesis draws the configurations.
+"""
+
+import math
+
+import numpy as np
+from hypothesis import example, given, settings
+from hypothesis import strategies as st
+
+from passive_haptics.device import ArmDynamics, DeviceParams, SimDevice
+from passive_haptics.mechanism import cvt_transmission, forward_kinematics, jacobian, joint_angles, joint_positions
+from passive_haptics.mechanism.guard import lock_verdict
+from passive_haptics.mechanism.guidance import guidance_verdict
+from passive_haptics.mechanism.kernels import BOUND, serial, two_link
+from passive_haptics.mechanism.kernels.sdof import TANGENT_TOL
+from passive_haptics.mechanism.kinematics import sdof_acceleration
+
+angle = st.floats(-math.pi, math.pi)
+length = st.floats(0.05, 1.5)
+positive = st.floats(0.01, 2.0)
+
+
+def assert_within(kernel, general, scale, what=""):
+    kernel, general = np.asarray(kernel, dtype=float), np.asarray(general, dtype=float)
+    assert kernel.shape == general.shape, what
+    both_nan = np.isnan(kernel) & np.isnan(general)
+    err = np.abs(np.where(both_nan, 0.0, kernel - general))
+    assert not np.isnan(err).any() and (err <= BOUND * scale).all(), (what, kernel, general, err.max() / scale)
+
+
+@settings(max_examples=400, deadline=None)
+@given(length, length, angle, angle)
+@example(1.0, 1.0, math.pi / 4, math.pi / 2)  # the paper's worked example
+def test_two_link_endpoint_jacobian_and_curvature(l1, l2, q1, q2):
+    scale = l1 + l2
+    (x, y), J = two_link.endpoint_and_jacobian(l1, l2, q1, q2)
+    assert_within([x, y], forward_kinematics([l1, l2], [q1, q2]), scale, "endpoint")
+    assert_within(J, jacobian([l1, l2], [q1, q2]), scale, "jacobian")
+    assert_within(two_link.sdof_curvature(l1, l2, q1, q2), sdof_acceleration([l1, l2], [q1, q2]), scale, "curvature")
+
+
+@st.composite
+def serial_arms(draw):
+    n = draw(st.integers(1, 4))
+    links = draw(st.lists(length, min_size=n, max_size=n))
+    beta = draw(st.lists(angle, min_size=n, max_size=n))
+    k = draw(st.one_of(st.none(), st.floats(0.2, 5.0))) if n == 2 else None
+    return links, beta, None if k is None else cvt_transmission(k).tolist()
+
+
+@settings(max_examples=400, deadline=None)
+@given(serial_arms())
+def test_serial_arm_endpoint_jacobian_and_joint_points(arm):
+    links, beta, T = arm
+    theta = joint_angles(beta, T)
+    # J_β = J_θ T sums Σ l_m over each column of T: the scale is Σ l times T's largest column sum of |T_ij|
+    t_scale = 1.0 if T is None else float(np.abs(T).sum(axis=0).max())
+    scale = sum(links) * t_scale
+    assert_within(serial.theta_of(beta, T), theta, sum(abs(b) for b in beta) * t_scale, "theta")
+    (x, y), J = serial.endpoint_and_jacobian(links, beta, T)
+    assert_within([x, y], forward_kinematics(links, theta), scale, "endpoint")
+    assert_within(J, jacobian(links, theta, T), scale, "jacobian")
+    assert_within(serial.joint_points(links, beta, T), joint_positions(links, theta), scale, "joint points")
+
+
+def general_verdict(links, q, J, normal, tau_h):
+    return guidance_verdict(J, normal, tau_h, sdof_acceleration(links, joint_angles(q, None), None))
+
+
+def assert_verdicts_agree(fast, slow, links, normal):
+    """Floats within the bound; outward equal unless what it tests lies within the bound of its threshold."""
+    scale = sum(links)
+    for name in ("tangents", "normals", "signs", "signed_tangents"):
+        assert_within(getattr(fast, name), getattr(slow, name), 1.0, name)
+    assert_within(fast.bend, slow.bend, scale, "bend")
+    n_s = np.asarray(normal) / math.hypot(*normal)
+    decided = True
+    for i in range(len(links)):
+        along = float(np.asarray(slow.signed_tangents[i]) @ n_s)
+        margin = min(abs(abs(along) - TANGENT_TOL), abs(float(slow.bend[i]) + TANGENT_TOL) / scale)
+        if margin > 4 * BOUND:
+            assert bool(fast.outward[i]) == bool(slow.outward[i]), (i, fast, slow)
+        else:
+            decided = False
+    if decided:
+        assert bool(fast.possible) == bool(slow.possible)
+
+
+@settings(max_examples=400, deadline=None)
+@given(length, length, angle, angle, angle, st.one_of(st.just(0.0), st.floats(-5.0, 5.0)),
+       st.one_of(st.just(0.0), st.floats(-5.0, 5.0)))
+@example(0.3, 0.3, math.pi / 4, math.pi / 2, -math.pi / 2, 1.0, 1.0)  # the shipped wall above the paper's pose
+@example(0.3, 0.3, 0.3, math.pi, math.pi / 2, 1.0, -1.0)  # the endpoint on the base: a zero column, NaN tangent
+@example(0.3, 0.3, 0.0, 0.0, math.pi / 2, 1.0, 0.0)  # stretched out, the wall along both tangents
+def test_two_brake_verdict_agrees_with_the_general_one(l1, l2, q1, q2, wall_angle, tau1, tau2):
+    links, q = [l1, l2], [q1, q2]
+    _, J = serial.endpoint_and_jacobian(links, q)
+    normal = [math.cos(wall_angle), math.sin(wall_angle)]
+    fast = lock_verdict(links, q, None, J, normal, [tau1, tau2])  # what the planner calls
+    slow = general_verdict(links, q, J, normal, [tau1, tau2])
+    assert fast._fields == slow._fields
+    assert_verdicts_agree(fast, slow, links, normal)
+
+
+@settings(max_examples=400, deadline=None)
+@given(length, length, positive, positive, st.floats(0.1, 0.9), st.floats(0.1, 0.9), st.floats(0.0, 0.05),
+       st.floats(0.0, 0.05), angle, angle, st.floats(-10.0, 10.0), st.floats(-10.0, 10.0))
+def test_two_link_mass_matrix_bias_and_energy(l1, l2, m1, m2, f1, f2, i1, i2, q1, q2, v1, v2):
+    com, inertia = [f1 * l1, f2 * l2], [i1, i2]
+    kernel = two_link.TwoLinkDynamics([l1, l2], [m1, m2], com, inertia)
+    arm = ArmDynamics([l1, l2], [m1, m2], com, inertia)
+    m11, m12, m22 = kernel.mass_matrix(q2)
+    # the terms M adds: the inertias and every m_k |J_k|², at most m2 (l1 + c2)² for link 2
+    m_scale = i1 + i2 + m1 * com[0] ** 2 + m2 * (l1 + com[1]) ** 2
+    M = arm.mass_matrix([q1, q2])
+    assert_within([[m11, m12], [m12, m22]], M, m_scale, "mass matrix")
+    w2 = (abs(v1) + abs(v2)) ** 2
+    assert_within(kernel.bias(q2, v1, v2), arm.bias([q1, q2], [v1, v2]), m2 * (l1 + com[1]) ** 2 * w2, "bias")
+    assert_within(two_link.kinetic_energy(m11, m12, m22, v1, v2), arm.kinetic_energy([q1, q2], [v1, v2]),
+                  m_scale * w2, "kinetic energy")
+
+
+# One 1 ms step (two substeps) of the 2-link device on the kernels against the numpy n-link path, from the
+# same state: |Δq| ≤ BOUND rad, |Δq̇| ≤ 64 BOUND rad/s (9.1e-13) and the same joints stuck. Measured over
+# 1,000 random states: 1.1e-16 rad, 2.1e-14 rad/s, no stuck joint different.
+BOUND_QDOT = 64 * BOUND
+
+
+@settings(max_examples=150, deadline=None)
+@given(angle, st.floats(0.2, math.pi - 0.2), st.floats(-3.0, 3.0), st.floats(-3.0, 3.0),
+       st.floats(0.0, 1.0), st.floats(0.0, 1.0), st.floats(-0.5, 0.5), st.floats(-0.5, 0.5),
+       st.sampled_from([0.25e-3, 0.5e-3, 1e-3]), st.sampled_from([0.0, 0.01]))
+@example(math.pi / 4, math.pi / 2, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.5e-3, 0.0)  # at rest, nothing pushing
+def test_device_step_on_the_kernels_agrees_with_the_general_path(q1, q2, v1, v2, i1, i2, tau1, tau2, substep, lag):
+    p = DeviceParams(q0_rad=(q1, q2), qdot0_rad_s=(v1, v2), brake_time_constant_s=(lag, lag), max_substep_s=substep,
+                     seed=3)
+    fast, general = SimDevice(p), SimDevice(p, general=True)
+    assert fast._two and not general._two
+    for dev in (fast, general):
+        dev.step(0.001, [i1, i2], tau_h_N_m=[tau1, tau2])
+    a, b = fast.state(), general.state()
+    assert_within(a.q_rad, b.q_rad, 1.0, "q")
+    assert_within(a.qdot_rad_s, b.qdot_rad_s, 64.0, "qdot")
+    assert a.stuck == b.stuck
+    assert_within(a.endpoint_m, b.endpoint_m, sum(p.link_lengths_m), "endpoint")
