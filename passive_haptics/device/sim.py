@@ -221,7 +221,8 @@ class SimDevice:
     def _human_at(self, t_s: float) -> None:
         """τ_H = Jᵀ F_hand + external torque (Eq. 5) at the current (q, q̇), with the endpoint x and ẋ = J q̇."""
         if self._two:  # the same on two floats each: the 2-link device's every substep
-            (x, y), ((j11, j12), (j21, j22)) = two_link.endpoint_and_jacobian(self._l1, self._l2, *self._q)
+            q1, q2 = self._q
+            (x, y), ((j11, j12), (j21, j22)) = two_link.endpoint_and_jacobian(self._l1, self._l2, q1, q2)
             v1, v2 = self._v
             self._x, self._xdot = (x, y), (j11 * v1 + j12 * v2, j21 * v1 + j22 * v2)
             e1, e2 = self._ext
@@ -259,8 +260,9 @@ class SimDevice:
         if h != self._gain_h:
             self._lag_gains(h)
         (i1, i2), (g1, g2), (c1, c2) = self._i, self._gain, self._i_cmd
-        self._i = [i1 + (c1 - i1) * g1, i2 + (c2 - i2) * g2]  # 1. brake current lag
-        (kt1, kt2), (i1, i2) = self._kt, self._i
+        i1, i2 = i1 + (c1 - i1) * g1, i2 + (c2 - i2) * g2  # 1. brake current lag
+        self._i = [i1, i2]
+        kt1, kt2 = self._kt
         k1, k2 = kt1 * i1 * h, kt2 * i2 * h  # impulse bounds h c_i, N·m·s
         (q1, q2), (v1, v2), (t1, t2) = self._q, self._v, self._tau_h
         m11, m12, m22 = self._mass

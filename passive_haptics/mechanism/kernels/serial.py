@@ -27,12 +27,13 @@ def theta_of(beta, transmission=None) -> list[float]:
 
 
 def _links_xy(links, theta):
-    """Each link as a vector l_m (cos φ_m, sin φ_m), m."""
-    phi, out = 0.0, []
+    """Each link as a vector l_m (cos φ_m, sin φ_m): the lists of its x and y components, m."""
+    phi, lx, ly = 0.0, [], []
     for length, angle in zip(links, theta):
         phi += angle
-        out.append((length * math.cos(phi), length * math.sin(phi)))
-    return out
+        lx.append(length * math.cos(phi))
+        ly.append(length * math.sin(phi))
+    return lx, ly
 
 
 def joint_points(links, beta, transmission=None) -> list[tuple[float, float]]:
@@ -45,7 +46,7 @@ def joint_points(links, beta, transmission=None) -> list[tuple[float, float]]:
     """
     x = y = 0.0
     out = [(0.0, 0.0)]
-    for dx, dy in _links_xy(links, theta_of(beta, transmission)):
+    for dx, dy in zip(*_links_xy(links, theta_of(beta, transmission))):
         x, y = x + dx, y + dy
         out.append((x, y))
     return out
@@ -61,17 +62,18 @@ def endpoint_and_jacobian(links, beta, transmission=None) -> tuple[tuple[float, 
     >>> [round(c, 3) + 0.0 for c in p], [[round(c, 3) + 0.0 for c in row] for row in J]
     ([0.0, 1.414], [[-1.414, -0.707], [0.0, -0.707]])
     """
-    if len(links) == 2 and _on_joints(transmission):
+    on_joints = transmission is None or len(transmission) == 0
+    if on_joints and len(links) == 2:
         return two_link.endpoint_and_jacobian(links[0], links[1], float(beta[0]), float(beta[1]))
-    vectors = _links_xy(links, theta_of(beta, transmission))
-    n = len(vectors)
+    lx, ly = _links_xy(links, theta_of(beta, transmission))
+    n = len(lx)
     jx, jy = [0.0] * n, [0.0] * n
     sx = sy = 0.0
     for j in range(n - 1, -1, -1):
-        sx += vectors[j][0]
-        sy += vectors[j][1]
+        sx += lx[j]
+        sy += ly[j]
         jx[j], jy[j] = -sy, sx
-    if not _on_joints(transmission):
+    if not on_joints:
         jx = [sum(jx[i] * transmission[i][j] for i in range(n)) for j in range(n)]
         jy = [sum(jy[i] * transmission[i][j] for i in range(n)) for j in range(n)]
     return (sx, sy), [jx, jy]
