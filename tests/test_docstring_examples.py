@@ -15,6 +15,7 @@ MODULES = (
     "passive_haptics.mechanism.planner",
     "passive_haptics.mechanism.guidance",
     "passive_haptics.mechanism.workspace",
+    "passive_haptics.mechanism.fivebar",
     "passive_haptics.environment.walls",
     "passive_haptics.environment.scene",
     "passive_haptics.device.dynamics",

@@ -26,6 +26,8 @@ Jacobians (..., 2, n) w.r.t. the brake coordinates.
 - ``planner``: one planner tick, ``plan_brake_torques`` (Eqs. 3-5, 8).
 - ``guidance``: SDOF lines, Eq. 9, the Fig. 9 verdict, the quasi-static wall simulation (Fig. 7).
 - ``workspace``: design indices over the workspace (Section 6).
+- ``description``: the mechanism description (J, K) any of the above takes besides a bare serial J.
+- ``fivebar``: the planar five-bar with brakes on any of its joints (Section 5's parallel mechanism).
 - ``cvt``: adjustable reference forces, the CVT ratio that turns the pulley brake's toward a force (Eq. 10, Fig. 11).
 
 Input checks. The entry points that take a mechanism — ``forward_kinematics``,
@@ -44,6 +46,8 @@ at start-up, with ``validate_links``, ``validate_angles`` and
 """
 
 from .errors import MechanismError, SingularConfigurationError
+from . import fivebar
+from .description import BrakeKinematics
 from .cvt import cvt_ratio_toward, line_angle, pulley_reference_line
 from .fme import FME, fme, fme_axes, force_metric, isotropy, manipulability
 from .guidance import (GuidanceRun, GuidanceVerdict, SDOFLines, guidance_verdict, sdof_coefficients,

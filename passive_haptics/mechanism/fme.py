@@ -17,6 +17,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from .description import metric_jacobian
+
 
 class FME(NamedTuple):
     """Force manipulability ellipse (Eq. 6).
@@ -30,7 +32,7 @@ class FME(NamedTuple):
 
 
 def _metric_entries(jacobian):
-    J = np.asarray(jacobian, dtype=float)
+    J = metric_jacobian(jacobian)  # a bare J as is; a ``BrakeKinematics`` in the metric of its brakes
     jx, jy = J[..., 0, :], J[..., 1, :]
     return (jx * jx).sum(-1), (jx * jy).sum(-1), (jy * jy).sum(-1)
 

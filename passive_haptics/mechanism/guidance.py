@@ -26,6 +26,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from . import description as _general
+from .description import BrakeKinematics
 from .errors import MechanismError
 from .kinematics import _forward_kinematics, _jacobian, joint_angles, validate_angles, validate_links, validate_transmission
 from .passive import FREE, RELEASED, SLIP, STICK, passive_constraint
@@ -56,8 +58,10 @@ def sdof_tangents(jacobian) -> SDOFLines:
     >>> (lines.normals.round(3) + 0.0).tolist()
     [[0.0, -1.0], [0.707, -0.707]]
     """
-    J = np.asarray(jacobian, dtype=float)
-    cols = np.swapaxes(J, -1, -2)
+    if isinstance(jacobian, BrakeKinematics):  # any mechanism: J q̇_ℓ along each SDOF line (module ``description``)
+        cols = _general.sdof_lines(_general.describe(jacobian)).velocity
+    else:
+        cols = np.swapaxes(np.asarray(jacobian, dtype=float), -1, -2)
     norm = np.sqrt((cols**2).sum(-1, keepdims=True))
     with np.errstate(invalid="ignore", divide="ignore"):
         t = np.where(norm > 0, cols / norm, np.nan)
@@ -120,7 +124,9 @@ def guidance_verdict(jacobian, wall_normal, tau_h, curvature=None) -> GuidanceVe
     """Locking guard of Section 5: decompose along the SDOF tangents (Eq. 9) and apply Fig. 9.
 
     jacobian: (..., 2, n) m/rad; wall_normal: (..., 2) outward wall normal n_s;
-    tau_h: (..., n) human torques N·m (their signs set the signs of k_i);
+    tau_h: (..., n) human torques N·m (their signs set the signs of k_i); for a ``BrakeKinematics``
+    (module ``description``) the generalised human force Jᵀ F_H (..., f), whose power on each
+    line's q̇_ℓ sets the sign (the five-bar, q = P: F_H itself, in N);
     curvature: optional (..., n, 2) from ``kinematics.sdof_acceleration``, m/rad²,
     deciding a tangent that runs exactly along the wall (Fig. 7: the stick-mode
     circle is tangent to the wall, and bends into it in (a), out of it in (b)).
@@ -153,7 +159,12 @@ def guidance_verdict(jacobian, wall_normal, tau_h, curvature=None) -> GuidanceVe
     lines = sdof_tangents(jacobian)
     n_s = np.asarray(wall_normal, dtype=float)
     n_s = n_s / np.sqrt((n_s**2).sum(-1, keepdims=True))
-    signs = np.sign(np.asarray(tau_h, dtype=float))
+    if isinstance(jacobian, BrakeKinematics):
+        # tau_h is the generalised human force Jᵀ F_H (f,); line ℓ moves with the sign of its power on q̇_ℓ
+        q = _general.sdof_lines(_general.describe(jacobian)).qdot
+        signs = np.sign((q * np.asarray(tau_h, dtype=float)[..., None, :]).sum(-1))
+    else:
+        signs = np.sign(np.asarray(tau_h, dtype=float))
     signed = np.nan_to_num(lines.tangents) * signs[..., None]
     along = (signed * n_s[..., None, :]).sum(-1)
     outward = along > TANGENT_TOL

@@ -31,6 +31,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from . import description as _general
+from .description import BrakeKinematics
 from .modes import MODE_NAMES, BrakeMode  # noqa: F401 - MODE_NAMES re-exported
 
 # Per-joint brake modes returned by ``passive_constraint`` (see ``modes.BrakeMode``), as plain
@@ -184,6 +186,8 @@ def reference_forces(jacobian) -> ReferenceForces:
     >>> r.torques.tolist()
     [[0.0, -1.0], [1.0, 0.0], [0.0, 1.0], [-1.0, 0.0]]
     """
+    if isinstance(jacobian, BrakeKinematics):  # any mechanism (module ``description``)
+        return _general.reference_forces(_general.describe(jacobian))
     J = np.asarray(jacobian, dtype=float)
     if J.shape[-1] == 2:
         return _reference_forces_two(J)
@@ -265,6 +269,8 @@ def passive_cone(jacobian, pattern, refs: ReferenceForces | None = None) -> Pass
     >>> [label for label, bounds in zip(cone.labels, cone.mask.tolist()) if bounds], bool(cone.full)
     (['A', 'B'], False)
     """
+    if isinstance(jacobian, BrakeKinematics):
+        return _general.passive_cone(_general.describe(jacobian), pattern, refs)
     refs = reference_forces(jacobian) if refs is None else refs
     s = np.asarray(pattern, dtype=float)
     allowed = np.all(s[..., None, :] * refs.torques <= CONE_TOL, axis=-1)
@@ -290,6 +296,8 @@ def is_displayable(jacobian, pattern, force) -> np.ndarray:
     >>> round(float(np.dot([1.0, 0.0], J @ [-1.0, 1.0])), 3)
     0.707
     """
+    if isinstance(jacobian, BrakeKinematics):
+        return _general.is_displayable(_general.describe(jacobian), pattern, force)
     J = np.asarray(jacobian, dtype=float)
     F = np.asarray(force, dtype=float)
     tau = F[..., 0, None] * J[..., 0, :] + F[..., 1, None] * J[..., 1, :]
@@ -358,10 +366,12 @@ def approximate_force(jacobian, pattern, force, strategy: str = "nearest_referen
     """
     if strategy not in STRATEGIES:
         raise ValueError(f"strategy: expected one of {STRATEGIES}, got {strategy!r}")
-    J = np.asarray(jacobian, dtype=float)
+    general = isinstance(jacobian, BrakeKinematics)
     F = np.asarray(force, dtype=float)
-    cone = passive_cone(J, pattern) if cone is None else cone
-    inside = is_displayable(J, pattern, F) | cone.full
+    cone = passive_cone(jacobian, pattern) if cone is None else cone
+    inside = is_displayable(jacobian, pattern, F) | cone.full
+    # The torque metric: Ĵ Ĵᵀ = M of the FME (a bare J is its own, ‖Jᵀ F‖; module ``description``).
+    J = _general.metric_jacobian(jacobian)
     edges = np.nan_to_num(cone.edges)
     enorm = np.hypot(edges[..., 0], edges[..., 1])
     unit = edges / np.where(enorm > 0, enorm, 1.0)[..., None]
@@ -381,7 +391,10 @@ def approximate_force(jacobian, pattern, force, strategy: str = "nearest_referen
         tau_d = F[..., 0, None] * J[..., 0, :] + F[..., 1, None] * J[..., 1, :]
         tau_ref = np.nan_to_num(np.asarray(cone.edges) @ J)  # (..., 2n, n), unit norm
         # On the ray β F_k (‖Jᵀ F_k‖ = 1) the torque error is least at β = τ_k · τ_Cd.
-        gain = np.where(cone.mask, (tau_ref * tau_d[..., None, :]).sum(-1), -np.inf)
+        gain = (tau_ref * tau_d[..., None, :]).sum(-1)
+        if general:  # ‖Ĵᵀ F_k‖ ≤ 1 there (other torques may hold F_k with less): β = τ_k · τ_Cd / ‖τ_k‖²
+            gain = gain / np.maximum((tau_ref**2).sum(-1), 1e-300)
+        gain = np.where(cone.mask, gain, -np.inf)
         best = np.argmax(gain, axis=-1)
         best_gain = np.take_along_axis(gain, best[..., None], -1)[..., 0]
         # Nothing positive: the approximation is 0; report the angularly nearest edge.

@@ -27,6 +27,8 @@ from typing import Callable, NamedTuple
 
 import numpy as np
 
+from . import description as _general
+from .description import BrakeKinematics
 from .errors import MechanismError
 from .fme import isotropy, manipulability
 from .kinematics import validate_links
@@ -48,6 +50,8 @@ def velocity_patterns(jacobian, velocity) -> np.ndarray:
     P = C(n, 2) choices of the free pair (the others held); a pair that cannot
     produce the velocity (singular 2x2 block) gives an all-NaN pattern.
     """
+    if isinstance(jacobian, BrakeKinematics):  # f − 2 brakes held (module ``description``)
+        return _general.velocity_patterns(_general.describe(jacobian), velocity)
     J = np.asarray(jacobian, dtype=float)
     n = J.shape[-1]
     v = np.asarray(velocity, dtype=float)
@@ -74,9 +78,21 @@ def displayable_directions(jacobian, n_velocity: int = 24, n_force: int = 180) -
     A velocity direction no brake pair can produce (singular configuration)
     counts as nothing displayable; see ``realisable_velocities``.
     """
-    J = np.asarray(jacobian, dtype=float)
     f = _unit_circle(n_force)
     v = _unit_circle(n_velocity)
+    if isinstance(jacobian, BrakeKinematics):
+        desc = _general.describe(jacobian)
+        pats = _general.velocity_patterns(desc, v)  # (..., V, P, m)
+        out = np.zeros(pats.shape[:-2] + (n_force,), dtype=bool)
+        lead = (slice(None),) * (pats.ndim - 3)
+        for p in range(pats.shape[-2]):
+            s = pats[..., p, :]  # (..., V, m)
+            ok = _general.is_displayable(_general.BrakeKinematics(desc.endpoint[..., None, None, :, :],
+                                                                  desc.brakes[..., None, None, :, :]),
+                                         np.nan_to_num(s)[..., :, None, :], f[(None,) * (s.ndim - 1)])
+            out |= ok & ~np.isnan(s).any(-1)[lead + (slice(None), None)]
+        return out
+    J = np.asarray(jacobian, dtype=float)
     jf = np.einsum("...kn,fk->...nf", J, f)  # brake torques of each unit force
     tol = CONE_TOL * np.sqrt((J**2).sum((-2, -1)))[..., None, None]
     pats = velocity_patterns(J, v)  # (..., V, P, n)
