@@ -16,6 +16,7 @@ MODULES = (
     "passive_haptics.mechanism.guidance",
     "passive_haptics.mechanism.workspace",
     "passive_haptics.mechanism.fivebar",
+    "passive_haptics.mechanism.coulomb",
     "passive_haptics.environment.walls",
     "passive_haptics.environment.scene",
     "passive_haptics.device.dynamics",

@@ -23,6 +23,7 @@ from passive_haptics import mechanism as mech
 from passive_haptics import plots
 from passive_haptics.mechanism.guidance import TANGENT_TOL
 from passive_haptics.cli import args as cli_args
+from passive_haptics.cli import fivebar as cli_fivebar
 from passive_haptics.cli.args import LIMIT, in_range, int_between, numbers, plot_path, positive, require_finite
 from passive_haptics.errors import CliError
 from passive_haptics.mechanism import analysis
@@ -63,6 +64,11 @@ class Mechanism:
     """The mechanism named on the command line: links, transmission, angle units."""
 
     def __init__(self, args: argparse.Namespace):
+        if args.links is None:
+            raise CliError("--links: required for a serial arm (link lengths in m, e.g. --links 1,1)")
+        for opt in ("brakes",):
+            if getattr(args, opt, None) is not None:
+                raise CliError(f"--{opt}: only with --design fivebar (a serial arm has a brake on every joint)")
         self.links = np.array(numbers(args.links, "--links", what="link lengths", limit=None))
         if np.any(self.links <= 0):
             raise CliError(f"--links {args.links!r}: link lengths must be > 0 (m)")
@@ -157,8 +163,17 @@ def _print_json(payload: dict) -> None:
 
 
 def _common(p: argparse.ArgumentParser, transmission: bool = True) -> None:
-    p.add_argument("--links", required=True, metavar="L1,L2[,...]",
-                   help=f"two or more link lengths in m, each between {LINK_RANGE[0]:g} and {LINK_RANGE[1]:g}")
+    p.add_argument("--links", metavar="L1,L2[,...]",
+                   help=f"two or more link lengths in m, each between {LINK_RANGE[0]:g} and {LINK_RANGE[1]:g} "
+                        f"(required for a serial arm); with --design fivebar D,A,B or D,A0,A1,B0,B1 (base distance, "
+                        f"proximal, distal; default {cli_fivebar.DEFAULT_LINKS})")
+    p.add_argument("--design", choices=("serial", "fivebar"), default="serial",
+                   help="serial arm (default) or the planar five-bar (Section 5's parallel mechanism)")
+    p.add_argument("--brakes", metavar="I,J[,...]", help="with --design fivebar: the braked joints, 2-5 of 0 left base, "
+                   "1 right base, 2 left elbow, 3 right elbow, 4 endpoint (default 0,1)")
+    p.add_argument("--assembly", choices=("up", "down"), default="up",
+                   help="with --design fivebar: the endpoint on the left (up) or right of the line from the left "
+                        "elbow to the right one (default up)")
     if transmission:
         g = p.add_mutually_exclusive_group()
         g.add_argument("--transmission", metavar='"a,b;c,d"',
@@ -318,6 +333,8 @@ def _write_plot(path: str, draw) -> None:
 
 
 def cmd_fme(args) -> int:
+    if args.design == "fivebar":
+        return cli_fivebar.cmd_fme(args, _print_json)
     plot = plot_path(args.plot)
     m = Mechanism(args)
     theta = m.angles(args.q, "--q")
@@ -424,6 +441,8 @@ def _sdof_where(verdict, normal, i: int) -> str:
 
 
 def cmd_guide(args) -> int:
+    if args.design == "fivebar":
+        return cli_fivebar.cmd_guide(args, _print_json, _verdict_text)
     plot = plot_path(args.plot)
     m = Mechanism(args)
     theta = m.angles(args.q, "--q") if args.q is not None else np.radians([45.0, 90.0] if m.n == 2 else [45.0] + [90.0 / (m.n - 1)] * (m.n - 1))
@@ -526,6 +545,8 @@ def _progress_bar(desc: str):
 
 
 def cmd_workspace(args) -> int:
+    if args.design == "fivebar":
+        return cli_fivebar.cmd_workspace(args, _print_json)
     plot = plot_path(args.plot)
     m = Mechanism(args)  # rejects fewer than two links
     int_between(args.grid, "--grid", 2, 400)

@@ -25,7 +25,8 @@ from typing import Callable, Iterable
 
 import numpy as np
 
-from .errors import MechanismError
+from .description import BrakeKinematics, metric_jacobian
+from .errors import MechanismError, SingularConfigurationError
 from .fme import FME, fme, isotropy, manipulability
 from .guidance import GuidanceRun, GuidanceVerdict, guidance_verdict, simulate_guidance
 from .kinematics import (brake_coordinates, cvt_transmission, forward_kinematics, jacobian, require_regular,
@@ -121,9 +122,10 @@ def reference_force_table(refs: ReferenceForces) -> tuple[ReferenceForce, ...]:
 
 def _approximation(J, pattern, F, strategy, cone) -> ForceApproximation:
     a = approximate_force(J, pattern, F, strategy, cone=cone)
+    Jm = metric_jacobian(J)  # J itself for a serial arm: ‖Jᵀ ΔF‖; a description: the least brake torque of ΔF
     return ForceApproximation(a.force, cone.labels[a.edge] if a.edge >= 0 else None, float(a.angle_error),
                               float(a.magnitude_error), float(np.linalg.norm(a.force - F)),
-                              float(np.linalg.norm(J.T @ (a.force - F))))
+                              float(np.linalg.norm(Jm.T @ (a.force - F))))
 
 
 def analyse_fme(links_m, theta_rad, transmission=None, qdot_rad_s=None, desired_force_N=None,
@@ -139,14 +141,43 @@ def analyse_fme(links_m, theta_rad, transmission=None, qdot_rad_s=None, desired_
     require_regular(J, "theta")
     links = np.asarray(links_m, dtype=float)
     theta = np.asarray(theta_rad, dtype=float)
+    qd = np.zeros(links.size) if qdot_rad_s is None else np.asarray(qdot_rad_s, dtype=float)
+    return _analyse(J, qd, qd, qdot_rad_s is not None, desired_force_N, stick_band_rad_s, strategy,
+                    theta, brake_coordinates(theta, transmission), forward_kinematics(links, theta))
+
+
+def analyse_fme_fivebar(fb, q_base_rad, brakes, qdot_base_rad_s=None, desired_force_N=None,
+                        stick_band_rad_s: float = 0.0, strategy: str = "nearest_reference") -> FmeAnalysis:
+    """``analyse_fme`` of a five-bar (``fivebar``) at base angles ``q_base_rad`` (2,) with brakes on the
+    joints ``brakes``: its description (q = P, J = I, K = (g_i)) through the same analysis.
+
+    ``qdot_base_rad_s``: the base joints' rates (2,), the endpoint velocity v solving g_0 · v, g_1 · v = them.
+    ``theta_rad`` holds all five joint angles, ``beta_rad`` the braked ones', ``jacobian_m_rad`` K (m, 2) in rad/m.
+    Raises ``SingularConfigurationError`` (argument ``q``) at a type-1 singularity, or a type-2 one for these brakes.
+    """
+    from . import fivebar
+
+    brakes = fivebar.parse_brakes(brakes)
+    pose = fivebar.forward_kinematics(fb, q_base_rad)
+    if not np.all(pose.reachable):
+        raise SingularConfigurationError("q", "the distal links cannot meet: these base angles are out of reach")
+    desc = fivebar.require_regular(fb, pose.theta, brakes)
+    g = fivebar.rate_gradients(fb, pose.theta).gradients
+    v = np.zeros(2) if qdot_base_rad_s is None else np.linalg.solve(g[:2], np.asarray(qdot_base_rad_s, dtype=float))
+    return _analyse(desc, v, desc.brakes @ v, qdot_base_rad_s is not None, desired_force_N, stick_band_rad_s,
+                    strategy, pose.theta, pose.theta[list(brakes)], pose.endpoint)
+
+
+def _analyse(J, qd, brake_rates, moving: bool, desired_force_N, stick_band_rad_s, strategy, theta, beta,
+             endpoint) -> FmeAnalysis:
+    # J: a serial arm's Jacobian or a ``BrakeKinematics``; qd the generalised velocity, brake_rates = K q̇.
     refs = reference_forces(J)
-    n = links.size
-    qd = np.zeros(n) if qdot_rad_s is None else np.asarray(qdot_rad_s, dtype=float)
-    pattern = velocity_pattern(qd, stick_band_rad_s)
+    pattern = velocity_pattern(brake_rates, stick_band_rad_s)
     cone = passive_cone(J, pattern, refs)
-    v = J @ qd
+    Je, Jm = (J.endpoint, metric_jacobian(J)) if isinstance(J, BrakeKinematics) else (J, J)
+    v = Je @ qd
     passive = None
-    if qdot_rad_s is not None:
+    if moving:
         edges = cone.edges[cone.mask]
         passive = PassiveFME(pattern, edges, tuple(l for l, k in zip(cone.labels, cone.mask) if k),
                              bool(cone.full), v, _cone_opening_rad(edges, bool(cone.full)))
@@ -161,9 +192,18 @@ def analyse_fme(links_m, theta_rad, transmission=None, qdot_rad_s=None, desired_
         desired = DesiredForce(
             F, bool(a.displayable), dot_v, cone.labels[a.nearest] if a.nearest >= 0 else None,
             float(a.angle_to_nearest) if a.nearest >= 0 else None, strategy,
-            _approximation(J, pattern, F, strategy, cone), strategies, J.T @ F)
-    return FmeAnalysis(theta, brake_coordinates(theta, transmission), forward_kinematics(links, theta), J, fme(J),
-                       float(isotropy(J)), float(manipulability(J)), reference_force_table(refs), pattern, passive, desired)
+            _approximation(J, pattern, F, strategy, cone), strategies, _least_torque(J, F))
+    shown_J = J.brakes if isinstance(J, BrakeKinematics) else J
+    return FmeAnalysis(theta, beta, endpoint, shown_J, fme(J), float(isotropy(J)), float(manipulability(J)),
+                       reference_force_table(refs), pattern, passive, desired)
+
+
+def _least_torque(J, F):
+    """τ_Cd of F_Cd (Eq. 5): Jᵀ F for a serial arm; the least-norm τ with Kᵀ τ = Jᵀ F for a description."""
+    if not isinstance(J, BrakeKinematics):
+        return J.T @ F
+    K = J.brakes
+    return K @ np.linalg.solve(K.T @ K, J.endpoint.T @ F)
 
 
 @dataclass(frozen=True)
@@ -295,3 +335,26 @@ def workspace_map(links_m, index: str, grid: int, transmission=None, elbow: int 
             warnings.simplefilter("ignore", RuntimeWarning)
             best = pick(values, axis=-1)
     return WorkspaceMap(index, g.x, g.y, best)
+
+
+def workspace_map_fivebar(fb, brakes, index: str, grid: int, n_velocity: int = 24, n_force: int = 180,
+                          chunk: int = 64) -> WorkspaceMap:
+    """``index`` of a five-bar with brakes on ``brakes`` at every point of an N × N grid over its reach
+    (``fivebar.inverse_kinematics`` in ``fb.working`` modes); NaN where unreachable, at a type-1
+    singularity, or where the brakes' g's are parallel (type 2 for this brake set)."""
+    from . import fivebar
+
+    brakes = fivebar.parse_brakes(brakes)
+    xs, ys, theta = fivebar.reach_grid(fb, grid)
+    theta = theta.reshape(-1, 5)
+    ok = np.isfinite(theta).all(-1)
+    ok[ok] = ~fivebar.singularities(theta[ok]).type1.any(-1)
+    desc = fivebar.brake_kinematics(fb, np.where(ok[:, None], theta, 0.0), brakes)
+    ok &= fivebar.brake_rank(desc) == 2
+    values = np.full(theta.shape[0], np.nan)
+    func = _workspace.INDEX_FUNCTIONS[index]
+    todo = np.flatnonzero(ok)
+    for part in np.array_split(todo, max(1, len(todo) // chunk)):
+        if part.size:
+            values[part] = func(BrakeKinematics(desc.endpoint[part], desc.brakes[part]), n_velocity, n_force)
+    return WorkspaceMap(index, xs, ys, values.reshape(grid, grid))

@@ -332,3 +332,84 @@ def reach_grid(fb: FiveBar, grid: int):
     X, Y = np.meshgrid(xs, ys)
     pose = inverse_kinematics(fb, np.stack([X, Y], axis=-1))
     return xs, ys, pose.theta[:, :, None, :]
+
+
+def working_modes(fb: FiveBar, pose: Pose) -> tuple[int, int]:
+    """The leg modes (w_0, w_1) of a pose: the side of the line B_k → P its elbow E_k is on (+1 left)."""
+    r = np.asarray(pose.endpoint, dtype=float) - _bases(fb)
+    e = np.asarray(pose.elbows, dtype=float) - _bases(fb)
+    return tuple(1 if r[k, 0] * e[k, 1] - r[k, 1] * e[k, 0] >= 0 else -1 for k in range(2))
+
+
+def least_torques(desc: BrakeKinematics, force) -> np.ndarray:
+    """The least-norm brake torques (..., m), N·m, displaying the endpoint force ``force`` (..., 2) N:
+    τ = K (KᵀK)⁻¹ Jᵀ F, the solution of Kᵀ τ = Jᵀ F (Eq. 5 by virtual work) nearest to zero."""
+    J, K = np.asarray(desc.endpoint, dtype=float), np.asarray(desc.brakes, dtype=float)
+    w = np.einsum("...af,...a->...f", J, np.asarray(force, dtype=float))
+    return np.einsum("...mf,...f->...m", K, np.linalg.solve(np.swapaxes(K, -1, -2) @ K, w[..., None])[..., 0])
+
+
+def simulate_guidance(fb: FiveBar, q_base, brakes, wall_point, wall_normal, human_force, *, stiffness: float = 1000.0,
+                      damping: float = 1.0, dt: float = 1e-3, steps: int = 600, delta: float = 1e-3,
+                      until_rest: bool = False):
+    """Quasi-static wall following of the five-bar (Section 5, Fig. 7), as ``guidance.simulate_guidance``.
+
+    Per step: penetration d = max(0, (p_w − P) · n_s), F_Cd = k d n_s (Eq. 1 generalised), brake torques
+    τ_Cd = ``least_torques`` of F_Cd, capacities from the passive constraint with the previous rates
+    (Eqs. 3-4, τ_H the least-norm torques of F_H). Inertia neglected: the endpoint moves at the v of
+    ``coulomb.coulomb_step`` with A = D = b Σ_j g_j g_jᵀ (viscous damping b on all five joints), b = F_H
+    and the capacities as bounds — for a serial arm with brakes on its joints this is the decoupled
+    β̇ = (τ_H − sgn(τ_H) c)/b of ``guidance.simulate_guidance``. Braked rates inside the stick band δ
+    count as at rest. Returns ``guidance.GuidanceRun`` (``beta``, ``velocity``, the torques: the braked
+    joints'). Stops early at a type-1 singularity (the edge of the workspace).
+    """
+    from .coulomb import coulomb_step
+    from .guidance import GuidanceRun
+    from .passive import FREE, RELEASED, SLIP, STICK, passive_constraint
+
+    brakes = list(parse_brakes(brakes))
+    m = len(brakes)
+    pose = forward_kinematics(fb, q_base)
+    fb = fb._replace(working=working_modes(fb, pose))
+    P = np.asarray(pose.endpoint, dtype=float).copy()
+    n_s = np.asarray(wall_normal, dtype=float)
+    n_s = n_s / np.hypot(*n_s)
+    p_w = np.asarray(wall_point, dtype=float)
+    F_H = np.asarray(human_force, dtype=float)
+    rows = {k: np.zeros((steps, m)) for k in ("velocity", "brake_torque", "human_torque", "beta")}
+    endpoint, penetration = np.zeros((steps, 2)), np.zeros(steps)
+    modes = np.zeros((steps, m), dtype=np.int8)
+    qdot = np.zeros(m)
+    locked_step, n_rows, at_rest = -1, steps, False
+    for k in range(steps):
+        pose = inverse_kinematics(fb, P)
+        g = rate_gradients(fb, pose.theta).gradients
+        if not np.isfinite(g).all():
+            n_rows = k
+            break
+        desc = BrakeKinematics(np.eye(2), g[brakes])
+        d = max(0.0, float((p_w - P) @ n_s))
+        tau_h = least_torques(desc, F_H)
+        pc = passive_constraint(qdot, least_torques(desc, stiffness * d * n_s), tau_h, delta)
+        D = damping * g.T @ g
+        step = coulomb_step(D, F_H, desc.brakes, pc.capacity)
+        new = desc.brakes @ step.u
+        v = step.u
+        if np.all(np.abs(new) < delta):
+            v, new = np.zeros(2), np.zeros(m)
+        stuck = np.abs(new) < delta
+        engaged = pc.capacity > 0
+        modes[k] = np.where(engaged, np.where(stuck, STICK, SLIP), np.where(pc.mode == FREE, FREE, RELEASED))
+        if locked_step < 0 and d > 0 and not v.any():
+            locked_step = k
+        endpoint[k], penetration[k] = P, d
+        rows["velocity"][k], rows["brake_torque"][k] = new, step.impulse
+        rows["human_torque"][k], rows["beta"][k] = tau_h, pose.theta[brakes]
+        if until_rest and not v.any() and not qdot.any():
+            n_rows, at_rest = k + 1, True
+            break
+        P = P + v * dt
+        qdot = new
+    return GuidanceRun(endpoint[:n_rows], penetration[:n_rows], modes[:n_rows], rows["velocity"][:n_rows],
+                       rows["brake_torque"][:n_rows], rows["human_torque"][:n_rows], rows["beta"][:n_rows],
+                       locked_step >= 0, locked_step, at_rest)
