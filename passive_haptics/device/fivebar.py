@@ -1,0 +1,217 @@
+"""Closed-chain dynamics of the five-bar with brakes on any of its joints (the simulated device's physics).
+
+Generalised coordinates: the endpoint itself, q = P (m). The chain's other angles follow from P by the
+closed-form inverse kinematics (``mechanism.fivebar``) in the working modes of the initial pose, so the
+loop-closure constraint holds exactly at every step (no constraint drift, nothing to project), and every
+joint turns at θ̇_i = g_i(P) · v (F1 of ``mechanism.fivebar``). Horizontal plane, no gravity.
+
+Kinetic energy, per link (leg k: proximal link about its base, distal link from the elbow, com at c
+along the link, ω the absolute angular rate) and the handle mass m_h at P:
+
+    T = ½ Σ_k [ I_B,k α̇_k² + m_d,k ‖v_c,k‖² + I_d,k φ̇_k² ] + ½ m_h ‖v‖²,
+    I_B = I_p + m_p c_p²,  v_c,k = a_k α̇_k u'(α_k) + c_d,k φ̇_k u'(φ_k) = C_k v,
+    C_k = a_k u'(α_k) g_αkᵀ + c_d,k u'(φ_k) g_φkᵀ,
+
+so M(P) = Σ_k [ I_B g_α g_αᵀ + m_d C_kᵀ C_k + I_d g_φ g_φᵀ ] + m_h I (2 × 2, SPD away from type-1
+singularities). By Kane's method (d'Alembert with the partial velocities g_α, g_φ, C_k) the equations
+of motion are
+
+    M(P) v̇ + h(P, v) = F_H + Σ_i τ_i g_i − D(P) v,                                        (D1)
+    h = Σ_k [ I_B α̈⁰_k g_α + m_d C_kᵀ a⁰_c,k + I_d φ̈⁰_k g_φ ],
+    a⁰_c,k = a_k (α̈⁰ u'(α) − α̇² u(α)) + c_d (φ̈⁰ u'(φ) − φ̇² u(φ)),
+
+with α̈⁰, φ̈⁰ the angular accelerations at v̇ = 0 (``fivebar.second_rates``), D = Σ_j d_j g_j g_jᵀ the
+viscous damping d_j of all five joints, F_H the user's endpoint force and τ_i the torque of brake i
+(virtual work: τ_i θ̇_i = (τ_i g_i) · v).
+
+Brakes: the time-stepping (implicit) Coulomb law of ``device/dynamics.py``, on the braked joints'
+rates g_i · v⁺ instead of coordinates. Over a step h with A = M + h D and b = M v + h (F_H − h(P, v)),
+semi-implicit Euler with the brake impulses p_i = h τ_i taken at the end of the step:
+
+    A v⁺ = b + Σ_i p_i g_i,   p_i = −h c_i sgn(g_i · v⁺) (slip) or |p_i| ≤ h c_i, g_i · v⁺ = 0 (stick),
+
+which is the optimality condition of the strictly convex problem (C1) of ``mechanism.coulomb``:
+v⁺ = argmin ½ uᵀ A u − bᵀ u + h Σ c_i |g_i · u|. With redundant brakes (m > 2 rates, 2 degrees of
+freedom) the friction problem has more constraints than unknowns, but the minimiser — the motion — is
+unique, so the step is physical (each brake's power τ_i (g_i · v⁺) = −c_i |g_i · v⁺| ≤ 0: brakes only
+dissipate; held joints have g_i · v⁺ = 0 by construction) and deterministic (``coulomb_step`` is an
+exact finite enumeration, ties broken by a fixed order; held brakes' torques split by the least-norm
+rule). Then P⁺ = P + h v⁺. A step that would leave the workspace or come within ``EDGE_SINE`` of a
+type-1 singularity is an end stop: P stays, v⁺ = 0 (reported as ``at_edge``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from passive_haptics.mechanism import fivebar
+from passive_haptics.mechanism.coulomb import coulomb_step
+
+from .config import DeviceConfigError, check_number
+
+EDGE_SINE = 0.02  # |sin| of a leg's elbow angle at which the workspace ends (a mechanical end stop)
+
+
+def _pair(value, key):
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        return (check_number(value, key, minimum=0.0),) * 2
+    if isinstance(value, (str, bytes)) or not hasattr(value, "__len__") or len(value) != 2:
+        raise DeviceConfigError(key, f"expected a number or two numbers (left, right leg), got {value!r}")
+    return tuple(check_number(v, f"{key}[{i}]", minimum=0.0) for i, v in enumerate(value))
+
+
+@dataclass(frozen=True)
+class FiveBarParams:
+    """The five-bar device (SI units); per leg: a number for both legs or (left, right).
+
+    base_m, proximal_m, distal_m: geometry (``mechanism.fivebar.FiveBar``).
+    proximal_masses_kg, distal_masses_kg: link masses; *_com_m: com distance from the link's proximal joint
+    (None: half the length); *_inertia_kg_m2: about the com (None: m l² / 12, a uniform rod).
+    handle_mass_kg: mass at the endpoint. joint_damping_N_m_s_rad: viscous damping, one number or five.
+    brakes: the braked joints (2-5 of 0-4). q0_rad: initial base angles; assembly: +1 / −1.
+    """
+
+    base_m: float = 0.1
+    proximal_m: Any = 0.15
+    distal_m: Any = 0.2
+    proximal_masses_kg: Any = 0.1
+    distal_masses_kg: Any = 0.1
+    proximal_com_m: Any = None
+    distal_com_m: Any = None
+    proximal_inertia_kg_m2: Any = None
+    distal_inertia_kg_m2: Any = None
+    handle_mass_kg: float = 0.05
+    joint_damping_N_m_s_rad: Any = 0.002
+    brakes: Any = (0, 1, 2, 3)
+    q0_rad: Any = (2 * math.pi / 3, math.pi / 3)
+    assembly: int = 1
+
+    def __post_init__(self):
+        put = lambda name, value: object.__setattr__(self, name, value)  # noqa: E731
+        put("base_m", check_number(self.base_m, "base_m", minimum=0.0))
+        for name in ("proximal_m", "distal_m"):
+            put(name, _pair(getattr(self, name), name))
+            if min(getattr(self, name)) <= 0:
+                raise DeviceConfigError(name, "link lengths must be > 0 m")
+        for name in ("proximal_masses_kg", "distal_masses_kg"):
+            put(name, _pair(getattr(self, name), name))
+        for side in ("proximal", "distal"):
+            lengths, masses = getattr(self, f"{side}_m"), getattr(self, f"{side}_masses_kg")
+            com = getattr(self, f"{side}_com_m")
+            put(f"{side}_com_m", tuple(l / 2 for l in lengths) if com is None else _pair(com, f"{side}_com_m"))
+            inertia = getattr(self, f"{side}_inertia_kg_m2")
+            put(f"{side}_inertia_kg_m2", tuple(m * l * l / 12 for m, l in zip(masses, lengths)) if inertia is None
+                else _pair(inertia, f"{side}_inertia_kg_m2"))
+        put("handle_mass_kg", check_number(self.handle_mass_kg, "handle_mass_kg", minimum=0.0))
+        d = self.joint_damping_N_m_s_rad
+        d = (d,) * 5 if isinstance(d, (int, float)) and not isinstance(d, bool) else tuple(d)
+        if len(d) != 5:
+            raise DeviceConfigError("joint_damping_N_m_s_rad", f"expected a number or five, got {len(d)}")
+        put("joint_damping_N_m_s_rad", tuple(check_number(x, f"joint_damping_N_m_s_rad[{i}]", minimum=0.0)
+                                             for i, x in enumerate(d)))
+        try:
+            put("brakes", fivebar.parse_brakes(self.brakes))
+        except fivebar.MechanismError as exc:
+            raise DeviceConfigError("brakes", exc.reason) from None
+        q0 = tuple(self.q0_rad)
+        if len(q0) != 2:
+            raise DeviceConfigError("q0_rad", f"expected the two base angles in rad, got {q0!r}")
+        put("q0_rad", tuple(check_number(x, f"q0_rad[{i}]") for i, x in enumerate(q0)))
+        if self.assembly not in (1, -1):
+            raise DeviceConfigError("assembly", f"expected +1 or −1, got {self.assembly!r}")
+
+    def geometry(self) -> fivebar.FiveBar:
+        return fivebar.make_fivebar(self.base_m, self.proximal_m, self.distal_m, self.assembly)
+
+
+def _perp(x):
+    return np.stack([-np.sin(x), np.cos(x)], axis=-1)
+
+
+def _u(x):
+    return np.stack([np.cos(x), np.sin(x)], axis=-1)
+
+
+class Step(NamedTuple):
+    """One physics step: v (2,) m/s after it; brake_torque (m,) N·m; brake_rate (m,) rad/s; held (m,) bool;
+    brake_power_W (m,) τ_i θ̇_i ≤ 0; at_edge: an end stop held P."""
+
+    v: np.ndarray
+    brake_torque: np.ndarray
+    brake_rate: np.ndarray
+    held: np.ndarray
+    brake_power_W: np.ndarray
+    at_edge: bool
+
+
+class FiveBarDynamics:
+    """The five-bar's state (P, v) and its step (D1) under the implicit Coulomb law (module docstring)."""
+
+    def __init__(self, params: FiveBarParams):
+        self.params = params
+        fb = params.geometry()
+        pose = fivebar.forward_kinematics(fb, params.q0_rad)
+        if not pose.reachable:
+            raise DeviceConfigError("q0_rad", "the distal links cannot meet at these base angles")
+        self.fb = fb._replace(working=fivebar.working_modes(fb, pose))
+        if np.any(np.abs(fivebar.singularities(pose.theta).leg_sine) <= EDGE_SINE):
+            raise DeviceConfigError("q0_rad", "the initial pose is at the edge of the workspace (type-1 singularity)")
+        self.brakes = list(params.brakes)
+        self.P = np.asarray(pose.endpoint, dtype=float).copy()
+        self.v = np.zeros(2)
+        self.theta = pose.theta.copy()
+        self._IB = np.array([i + m * c * c for i, m, c in zip(params.proximal_inertia_kg_m2, params.proximal_masses_kg,
+                                                                params.proximal_com_m)])
+        self._d = np.asarray(params.joint_damping_N_m_s_rad)
+
+    def gradients(self, theta=None) -> np.ndarray:
+        """g_i of all five joints (5, 2), rad/m, at ``theta`` (default the current pose)."""
+        return fivebar.rate_gradients(self.fb, self.theta if theta is None else theta).gradients
+
+    def mass_and_bias(self, theta, v):
+        """M(P) (2, 2) kg and h(P, v) (2,) N of (D1) at a pose's joint angles ``theta``."""
+        p = self.params
+        g = self.gradients(theta)
+        acc0 = fivebar.second_rates(self.fb, theta, v)
+        M = p.handle_mass_kg * np.eye(2)
+        h = np.zeros(2)
+        for k in range(2):
+            alpha, phi = theta[k], theta[k] + theta[2 + k]
+            ga, gp = g[k], g[k] + g[2 + k]
+            ad, pd = ga @ v, gp @ v
+            add, pdd = acc0[k], acc0[k] + acc0[2 + k]
+            a, c, md, Id = p.proximal_m[k], p.distal_com_m[k], p.distal_masses_kg[k], p.distal_inertia_kg_m2[k]
+            C = a * np.outer(_perp(alpha), ga) + c * np.outer(_perp(phi), gp)
+            a_c0 = a * (add * _perp(alpha) - ad * ad * _u(alpha)) + c * (pdd * _perp(phi) - pd * pd * _u(phi))
+            M += self._IB[k] * np.outer(ga, ga) + md * C.T @ C + Id * np.outer(gp, gp)
+            h += self._IB[k] * add * ga + md * C.T @ a_c0 + Id * pdd * gp
+        return M, h
+
+    def kinetic_energy(self) -> float:
+        M, _ = self.mass_and_bias(self.theta, self.v)
+        return 0.5 * float(self.v @ M @ self.v)
+
+    def step(self, dt: float, human_force, capacity) -> Step:
+        """Advance by ``dt`` s with the user's endpoint force (2,) N and brake capacities c_i (m,) N·m ≥ 0."""
+        g = self.gradients()
+        K = g[self.brakes]
+        M, h = self.mass_and_bias(self.theta, self.v)
+        D = (self._d[:, None, None] * np.einsum("ja,jb->jab", g, g)).sum(0)
+        A = M + dt * D
+        b = M @ self.v + dt * (np.asarray(human_force, dtype=float) - h)
+        s = coulomb_step(A, b, K, dt * np.asarray(capacity, dtype=float))
+        P_new = self.P + dt * s.u
+        pose = fivebar.inverse_kinematics(self.fb, P_new)
+        edge = not (np.isfinite(pose.theta).all()
+                    and np.all(np.abs(fivebar.singularities(pose.theta).leg_sine) > EDGE_SINE))
+        u = np.zeros(2) if edge else s.u
+        if not edge:
+            self.P, self.theta = P_new, pose.theta
+        self.v = u
+        rate = K @ u
+        torque = s.impulse / dt
+        return Step(u.copy(), torque, rate, s.held, torque * rate, edge)
