@@ -249,3 +249,24 @@ def test_description_lines_of_a_fivebar_are_numbered_by_the_locked_brake():
     lines = D.sdof_lines(F.brake_kinematics(fb, th, (0, 1, 2, 3)))
     assert lines.locked.ravel().tolist() == [0, 1, 2, 3]
     assert mech.reference_forces(F.brake_kinematics(fb, th, (0, 1, 2))).labels == ("G1-", "G1+", "G2-", "G2+", "G3-", "G3+")
+
+
+@settings(max_examples=40)
+@given(seed=st.integers(0, 2**32 - 1), brakes=st.sampled_from(BRAKE_SETS),
+       strategy=st.sampled_from(mech.STRATEGIES))
+def test_planner_torques_show_the_approximated_force_and_oppose_every_moving_joint(seed, brakes, strategy):
+    rng = np.random.default_rng(seed)
+    fb, pose = _random_pose(rng)
+    desc = F.brake_kinematics(fb, pose.theta, brakes)
+    rates = desc.brakes @ rng.normal(size=2)
+    Fd = rng.normal(size=2)
+    plan = F.plan_brake_torques(desc, rates, Fd, strategy=strategy)
+    shown = mech.approximate_force(desc, mech.velocity_pattern(rates), Fd, strategy).force
+    assert np.allclose(plan.force, shown, atol=1e-9 * max(1.0, float(np.abs(Fd).max())))  # Σ τ_i g_i = F
+    assert np.all(plan.torque * rates <= 0.0)  # Eq. 3: never along a joint's motion
+    # least norm: no other sign-feasible split of the same force is shorter (random feasible perturbations)
+    null = np.linalg.svd(desc.brakes.T)[2][2:]  # directions with Σ δτ_i g_i = 0
+    for _ in range(20):
+        other = plan.torque + null.T @ rng.normal(size=null.shape[0]) * 0.01 if null.size else plan.torque
+        if np.all(other * rates <= 0.0):
+            assert other @ other >= plan.torque @ plan.torque - 1e-12

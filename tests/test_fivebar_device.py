@@ -9,7 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from passive_haptics.device.config import DeviceConfigError
-from passive_haptics.device.fivebar import FiveBarDynamics, FiveBarParams
+from passive_haptics.device.fivebar import FiveBarDynamics, FiveBarParams, simulate_wall
 from passive_haptics.mechanism import fivebar as F
 from passive_haptics.mechanism.coulomb import coulomb_step
 
@@ -118,3 +118,15 @@ def test_bad_parameters_name_their_field(field, value):
     with pytest.raises(DeviceConfigError) as err:
         FiveBarParams(**{field: value})
     assert err.value.key.startswith(field)
+
+
+def test_closed_loop_wall_brakes_only_dissipate_and_the_run_repeats():
+    # the wall y = 0.29 m just above the start (0, 0.286 m), outward normal −y; the hand presses up, then slides
+    def hand(t, P):
+        return np.array([0.0, 1.0]) if t < 0.15 else np.array([1.0, 1.0])
+
+    a = simulate_wall(FiveBarParams(brakes=(0, 1, 2, 3)), [0.0, 0.29], [0.0, -1.0], hand, steps=250)
+    b = simulate_wall(FiveBarParams(brakes=(0, 1, 2, 3)), [0.0, 0.29], [0.0, -1.0], hand, steps=250)
+    assert a.penetration.max() > 0  # the wall was met
+    assert np.all(a.brake_power_W <= 0.0)  # τ_i θ̇_i ≤ 0 on every braked joint at every step
+    assert all(np.array_equal(x, y) for x, y in zip(a, b))

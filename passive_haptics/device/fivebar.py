@@ -50,6 +50,7 @@ import numpy as np
 
 from passive_haptics.mechanism import fivebar
 from passive_haptics.mechanism.coulomb import coulomb_step
+from passive_haptics.mechanism.passive import passive_constraint
 
 from .config import DeviceConfigError, check_number
 
@@ -212,6 +213,52 @@ class FiveBarDynamics:
         if not edge:
             self.P, self.theta = P_new, pose.theta
         self.v = u
-        rate = K @ u
+        rate = np.where(s.held, 0.0, K @ u)  # held: g_i · u = 0 by construction (u ∥ t_i ⊥ g_i), not its rounding
         torque = s.impulse / dt
         return Step(u.copy(), torque, rate, s.held, torque * rate, edge)
+
+
+class WallRun(NamedTuple):
+    """A closed-loop wall run of the simulated five-bar, one row per step.
+
+    endpoint: (N, 2) m; penetration: (N,) m ≥ 0; brake_torque, brake_rate, brake_power_W: (N, m) N·m,
+    rad/s, W (τ_i θ̇_i, ≤ 0); displayable: (N,) F_Cd was displayable; held: (N,) every brake held.
+    """
+
+    endpoint: np.ndarray
+    penetration: np.ndarray
+    brake_torque: np.ndarray
+    brake_rate: np.ndarray
+    brake_power_W: np.ndarray
+    displayable: np.ndarray
+    held: np.ndarray
+
+
+def simulate_wall(params: FiveBarParams, wall_point, wall_normal, hand, *, steps: int = 2000, dt: float = 1e-3,
+                  stiffness: float = 2000.0, delta: float = 0.05, strategy: str = "nearest_reference") -> WallRun:
+    """The virtual wall in closed loop, without the node graph: per sample, the penetration
+    d = max(0, (p_w − P) · n_s) gives F_Cd = k d n_s (Eq. 1), ``fivebar.plan_brake_torques`` turns it into
+    capacities from the sensed rates (Eqs. 3-5, 8), and the brakes hold them over the next sample (one
+    sample late, as a real loop; Eq. 4's pullback release from the least-norm split of the hand's force) while ``FiveBarDynamics.step`` moves the chain under the hand's force
+    ``hand(t, P)`` (N). Deterministic."""
+    dyn = FiveBarDynamics(params)
+    m = len(dyn.brakes)
+    n_s = np.asarray(wall_normal, dtype=float)
+    n_s = n_s / np.hypot(*n_s)
+    p_w = np.asarray(wall_point, dtype=float)
+    out = {k: np.zeros((steps, m)) for k in ("torque", "rate", "power")}
+    endpoint, pen = np.zeros((steps, 2)), np.zeros(steps)
+    shown, held = np.zeros(steps, dtype=bool), np.zeros(steps, dtype=bool)
+    capacity = np.zeros(m)
+    for k in range(steps):
+        push = np.asarray(hand(k * dt, dyn.P.copy()), dtype=float)
+        s = dyn.step(dt, push, capacity)
+        d = max(0.0, float((p_w - dyn.P) @ n_s))
+        desc = fivebar.BrakeKinematics(np.eye(2), dyn.gradients()[dyn.brakes])
+        plan = fivebar.plan_brake_torques(desc, s.brake_rate, stiffness * d * n_s, delta, strategy)
+        # Eq. 4 at rest: a joint's brake lets go when the user's torque there (the least-norm split of the
+        # sensed push) has the sign of the planned one, i.e. the user pulls back from the wall
+        capacity = passive_constraint(s.brake_rate, plan.torque, fivebar.least_torques(desc, push), delta).capacity
+        endpoint[k], pen[k], shown[k], held[k] = dyn.P, d, plan.displayable, bool(s.held.all())
+        out["torque"][k], out["rate"][k], out["power"][k] = s.brake_torque, s.brake_rate, s.brake_power_W
+    return WallRun(endpoint, pen, out["torque"], out["rate"], out["power"], shown, held)

@@ -413,3 +413,59 @@ def simulate_guidance(fb: FiveBar, q_base, brakes, wall_point, wall_normal, huma
     return GuidanceRun(endpoint[:n_rows], penetration[:n_rows], modes[:n_rows], rows["velocity"][:n_rows],
                        rows["brake_torque"][:n_rows], rows["human_torque"][:n_rows], rows["beta"][:n_rows],
                        locked_step >= 0, locked_step, at_rest)
+
+
+class FiveBarPlan(NamedTuple):
+    """One planner tick of a five-bar (Eqs. 3-5, 8 through its description).
+
+    torque: (m,) brake torques, N·m, never of the sign of a moving joint's rate (s_i τ_i ≤ 0);
+    capacity: (m,) |torque|, the friction to command, N·m; force: (2,) the displayed endpoint force
+    Σ τ_i g_i, N (F_Cd when displayable, else ``approximate_force``'s); displayable: F_Cd was;
+    pattern: (m,) the rates' sign pattern.
+    """
+
+    torque: np.ndarray
+    capacity: np.ndarray
+    force: np.ndarray
+    displayable: bool
+    pattern: np.ndarray
+
+
+def plan_brake_torques(desc: BrakeKinematics, rates, force, delta: float = 0.0,
+                       strategy: str = "nearest_reference") -> FiveBarPlan:
+    """Brake torques displaying the desired endpoint force ``force`` (2,) N with the braked joints turning
+    at ``rates`` (m,) rad/s (``|rate| < delta`` counts as at rest).
+
+    The force shown is F_Cd if it lies in the passive FME of the rates' pattern, else its approximation
+    (``passive.approximate_force``, ``strategy``); by virtual work it needs Σ τ_i g_i = F with s_i τ_i ≤ 0
+    for the moving joints. With more brakes than two the split is not unique: the least-norm split
+    under those signs, min ‖τ‖ s.t. G τ = F, s_i τ_i ≤ 0, whose KKT form is τ_i = g_i · λ on the joints
+    it uses; the planner enumerates which moving joints carry torque (at most 2^m sets), solves the
+    2 × 2 system (Σ_used g_i g_iᵀ) λ = F of each and keeps the least-norm sign-feasible one — exact and
+    deterministic. Assumes a regular description (``require_regular``).
+    """
+    from itertools import product
+
+    from .passive import approximate_force, velocity_pattern
+
+    K = np.asarray(desc.brakes, dtype=float)
+    m = K.shape[0]
+    pattern = velocity_pattern(rates, delta)
+    a = approximate_force(desc, pattern, np.asarray(force, dtype=float), strategy)
+    F = np.asarray(a.force, dtype=float)
+    s = pattern.astype(float)
+    best, best_norm = np.zeros(m), np.inf
+    if np.any(F != 0.0):
+        moving = [i for i in range(m) if s[i] != 0]
+        for use in product((False, True), repeat=len(moving)):
+            on = (s == 0).copy()
+            on[[i for i, u in zip(moving, use) if u]] = True
+            Ku = K[on]
+            Gm = Ku.T @ Ku
+            if abs(np.linalg.det(Gm)) <= 1e-12 * float(np.trace(Gm)) ** 2:
+                continue
+            tau = np.zeros(m)
+            tau[on] = Ku @ np.linalg.solve(Gm, F)
+            if np.all(s * tau <= 1e-12 * np.abs(tau).max()) and (n := float(tau @ tau)) < best_norm:
+                best, best_norm = np.where(s * tau > 0, 0.0, tau), n
+    return FiveBarPlan(best, np.abs(best), best @ K, bool(a.displayable), pattern)
