@@ -28,7 +28,8 @@ def sample(mtype, i: int, joints: int = 2) -> dict:
             "float": x, "int": i, "bool": i % 2 == 0, "str": f"s{i}",
             "float[]": [x + k for k in range(n)], "int[]": [i + k for k in range(n)],
             "bool[]": [(i + k) % 2 == 0 for k in range(n)], "str[]": [f"l{k}" for k in range(n)],
-            "float[][2]": [[x, -x], [k + 0.5, 1.0]] if (k := i % 3) else [],
+            "float[][2]": ([[x + k, -x] for k in range(n)] if f.length  # one pair per wall, say
+                           else [[x, -x], [k + 0.5, 1.0]] if (k := i % 3) else []),
             "map[str,float]": {"a_s": x, "b_N": -x}, "map[str,int]": {"received": i, "dropped": 0},
         }[f.kind]
     msg = mtype.make(**values)
