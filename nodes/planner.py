@@ -44,7 +44,7 @@ from passive_haptics.graph.node import Node, Pub, Sub, param
 from passive_haptics.mechanism import (STRATEGIES, cvt_ratio_toward, endpoint_and_jacobian, joint_angles,
                                        reference_labels)
 from passive_haptics.mechanism.guard import LockingGuard, lock_verdict
-from passive_haptics.mechanism.stick import STICK_FILTERS, StickSlipDecision
+from passive_haptics.mechanism.stick import STICK_FILTERS, BrakeLagCompensation, StickSlipDecision
 from passive_haptics.messages import (MODE_FREE, MODE_RELEASED, BrakeCommand, CvtRatio, JointState, PlannerDiagnostics,
                                       Scene, WallContact)
 from passive_haptics.parameters import ContactParams, MechanismParams, check_mechanism, resolve_design
@@ -91,6 +91,13 @@ class Planner(Node):
         stick_creep_velocity_rad_s: float = param(0.005, unit="rad/s", doc="stick_filter window/lowpass: a brake "
                                                   "at rest that Eq. 4 engages is labelled slip (broken away) while "
                                                   "|v̂| exceeds this (window: any encoder count within the window)", minimum=0.0)
+        brake_lag_s: float = param(0.0, unit="s", doc="the brakes' current lag τ to compensate in the command "
+                                   "(mechanism.stick.BrakeLagCompensation; the simulated device's brake_time_constant_s, "
+                                   "0.01); 0: none, the command is the plan's", minimum=0.0)
+        brake_lag_target_s: float = param(0.002, unit="s", doc="brake_lag_s > 0: the lag τ_f < τ the brakes' capacity "
+                                          "follows the plan with instead", minimum=0.0)
+        brake_lag_limit_N_m: float = param(2.0, unit="N·m", doc="brake_lag_s > 0: the largest advanced command (the brake "
+                                           "node's max_torque_N_m)", minimum=0.0)
         strategy: str = param("nearest_reference", doc="force approximation when F_Cd is not displayable", choices=STRATEGIES)
         max_state_age_s: float = param(0.005, unit="s", doc="a state older than this (by its stamp, in device time) is stale: release", minimum=0.0)
         max_scene_age_s: float = param(0.0, unit="s", doc="a scene older than this (by its stamp, in device time) is stale: "
@@ -139,6 +146,9 @@ class Planner(Node):
                                           self.clock.period_s, p.stick_hysteresis_rad_s, p.stick_min_dwell_samples,
                                           p.velocity_window_samples, p.hand_torque_deadband_N_m,
                                           p.stick_creep_velocity_rad_s)
+        # the brakes' current lag, advanced in every command (None: the plan's torques as they are)
+        self.lag = BrakeLagCompensation(self.n, p.brake_lag_s, p.brake_lag_target_s, self.clock.period_s,
+                                        p.brake_lag_limit_N_m) if p.brake_lag_s > 0.0 else None
         self.diagnostics_due = self.clock.throttle(p.diagnostics_rate_hz)  # called once per planned state
         self.scene = None  # none before the wall node's first
         self.scene_version = None
@@ -187,7 +197,10 @@ class Planner(Node):
     def command(self, cmd: dict, state_stamp: int, contact: tuple | None = None) -> None:
         """The brake command of a state; then, with cvt_mode planner, the CVT's set-point for it: in contact
         (``contact`` = (β, T of the state, F_Cd)) the ratio that turns the pulley brake's reference forces
-        toward F_Cd (Fig. 11; the device rate-limits), else the last one."""
+        toward F_Cd (Fig. 11; the device rate-limits), else the last one. With ``brake_lag_s`` the torques are
+        advanced against the brakes' current lag (signs and zeros kept)."""
+        if self.lag is not None:
+            cmd["torque_N_m"] = self.lag.apply(cmd["torque_N_m"])
         self.publish("brake_command", cmd, source_stamp_ns=state_stamp)
         if not self.sets_cvt:
             return

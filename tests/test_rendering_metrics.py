@@ -133,3 +133,22 @@ def test_rendering_figures_per_contact_phase():
     assert g["slide"]["mode_switches_hz"] == slide["mode_switches_hz"]
     assert g["slide"]["penetration_ripple_p2p_m"] == pytest.approx(slide["penetration_ripple_p2p_m"])
     assert worst({}) == {} and rendering_figures({}) == {}
+
+
+def test_true_penetration_ripple_from_the_device_truth():
+    """The ripple the hand feels: the true endpoint's penetration, without the encoder's count steps."""
+    run = synthetic_run(5, 0.0001)
+    wc, truth = run["wall_contact"], run["device_truth"]
+    n = len(wc["penetration_m"])
+    true_pen = wc["penetration_m"].copy()
+    measured = np.where(wc["in_contact"], np.round(true_pen / 0.00013) * 0.00013, 0.0)  # a 0.13 mm count
+    wc["penetration_m"] = measured
+    wc["normal"] = np.tile([0.0, -1.0], (n, 1))  # a ceiling at y = 0.45: penetration = y - 0.45
+    wc["endpoint_m"] = np.stack([np.zeros(n), 0.45 + measured], 1)
+    truth["endpoint_m"] = np.stack([np.zeros(n), 0.45 + true_pen], 1)
+    f = rendering_figures(run, RATE)["slide"]
+    assert f["penetration_ripple_true_p2p_m"] == pytest.approx(0.0001, rel=0.02)
+    assert f["penetration_ripple_p2p_m"] > 0.00012  # the logged one carries the count steps
+    assert worst({"slide": f})["penetration_ripple_true_p2p_max_m"] == f["penetration_ripple_true_p2p_m"]
+    del truth["endpoint_m"]  # no truth to read: no figure
+    assert rendering_figures(run, RATE)["slide"]["penetration_ripple_true_p2p_m"] is None

@@ -34,3 +34,25 @@ def test_scene_file_walls_are_the_reports_walls(tmp_path):
     assert [w.id for w in _scene_of({"walls": [{"id": "w", "type": "half_plane", "point_m": [0, 0.45],
                                                 "normal": [0, -1], "stiffness_N_m": 10.0}]}).walls] == ["w"]
     assert _scene_of({"scene_file": str(tmp_path / "missing.toml")}) is None
+
+
+def test_a_push_into_a_corner_is_a_hold_not_a_lock():
+    """Every brake stuck, the hand pushing 3 N along the top wall: a lock on the top wall alone, but not in
+    wall_corner's corner, where that push runs into the side wall (60° wedge; issue 25: the old figure counted
+    the corner's hold, 0.051 s with flickering labels, 0.875 s with steady ones)."""
+    from passive_haptics.environment import scene_from_dict
+
+    n = 200
+    stamps = np.arange(n, dtype=np.int64) * 1_000_000
+    corner = (-0.0605, 0.4505)  # just inside both walls
+    wc = {"source_stamp_ns": stamps, "penetration_m": np.full(n, 5e-4), "normal": np.tile([0.0, -1.0], (n, 1)),
+          "endpoint_m": np.tile(corner, (n, 1)), "in_contact": np.ones(n, dtype=bool)}
+    bc = {"source_stamp_ns": stamps, "mode": np.full((n, 2), 2, dtype=int)}  # STICK
+    truth = {"source_stamp_ns": stamps, "stamp_ns": stamps, "sim_time_s": stamps * 1e-9,
+             "hand_force_N": np.tile([-3.0, 7.0], (n, 1))}  # left along the top wall, and up into it
+    top = {"id": "top", "type": "half_plane", "point_m": [0.0, 0.45], "normal": [0.0, -1.0], "stiffness_N_m": 2000.0}
+    side = {"id": "side", "type": "half_plane", "point_m": [-0.06, 0.45], "normal": [0.8660254, 0.5],
+            "stiffness_N_m": 2000.0}
+    assert lock_metrics(bc, wc, truth)["longest_lock_s"] == pytest.approx(0.2, abs=2e-3)
+    assert lock_metrics(bc, wc, truth, scene=scene_from_dict({"walls": [top]}))["longest_lock_s"] == pytest.approx(0.2, abs=2e-3)
+    assert lock_metrics(bc, wc, truth, scene=scene_from_dict({"walls": [top, side]}))["longest_lock_s"] == 0.0

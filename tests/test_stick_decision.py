@@ -9,9 +9,9 @@ from hypothesis import strategies as st
 
 from passive_haptics.mechanism import MODE_NAMES, endpoint_and_jacobian, plan_brake_torques, velocity_pattern
 from passive_haptics.mechanism.passive import FREE, RELEASED, SLIP, STICK
-from passive_haptics.mechanism.stick import (StickSlipDecision, breakaway_by_velocity, filter_delay_s, hand_torque_signs,
+from passive_haptics.mechanism.stick import (BrakeLagCompensation, StickSlipDecision, breakaway_by_velocity, filter_delay_s, hand_torque_signs,
                                              lowpass_gain, sign_rule, stick_slip_step, window_delay_s,
-                                             window_error_bound_rad_s, window_velocity)
+                                             lag_gain, window_error_bound_rad_s, window_velocity)
 
 VEL = st.one_of(st.just(0.0), st.floats(-0.3, 0.3))
 TOR = st.one_of(st.just(0.0), st.floats(-3.0, 3.0))
@@ -239,3 +239,70 @@ def test_the_default_is_the_literal_split_in_the_planner_and_every_launch_file()
             defaults[os.path.basename(path)] = arg["default"]
     assert set(defaults) >= {"virtual_wall.toml", "path_guidance.toml", "wall_corner.toml", "replan.toml"}
     assert set(defaults.values()) == {"none"}, defaults
+
+
+# -- the brakes' current lag, compensated in the command ----------------------------------------------------------
+def brake_capacity(commands, tau_s, period_s=1e-3, substeps=2):
+    """What the simulated brake's capacity does with these commanded magnitudes (SimDevice, step 1: the exact
+    first-order lag per substep), sampled at the end of each period."""
+    from passive_haptics.device.params import DeviceParams
+    from passive_haptics.device.sim import SimDevice
+
+    sim = SimDevice(DeviceParams(brake_time_constant_s=tau_s, link_masses_kg=1e3, max_current_A=10.0))
+    out = []
+    for u in commands:
+        sim.step(period_s, current_A=[abs(x) for x in u])
+        out.append(sim.state().brake_capacity_N_m)
+    return np.array(out)
+
+
+def test_the_compensated_brake_follows_the_plan_with_the_target_lag():
+    """A step of the plan by 0.15 N·m: through the device's 10 ms current lag the plain command reaches 63 % in
+    10 ms; the compensated one (τ_f = 2 ms) in 2 ms: the brake's capacity is the plan low-passed at τ_f. A step
+    too large for the limit (1.2 N·m) is sent at the limit until the model catches up, still faster than plain."""
+    lag = BrakeLagCompensation(2, 0.010, 0.002, 1e-3, 2.0)
+    plan = [[0.0, 0.15]] * 40
+    sent = [lag.apply(t) for t in plan]
+    plain, advanced = brake_capacity(plan, 0.010)[:, 1], brake_capacity(sent, 0.010)[:, 1]
+    assert plain[9] == pytest.approx(0.15 * (1 - math.exp(-1.0)), rel=1e-6)  # 10 ms: 63 %
+    assert advanced == pytest.approx(0.15 * (1 - np.exp(-np.arange(1, 41) / 2.0)), rel=1e-9)  # τ_f = 2 ms
+    assert max(abs(t[1]) for t in sent) < 0.15 * 0.394 / 0.0952 + 1e-9  # the first, g_f/g times the step
+    lag = BrakeLagCompensation(2, 0.010, 0.002, 1e-3, 2.0)
+    sent = [lag.apply(t) for t in [[0.0, 1.2]] * 40]
+    big = brake_capacity(sent, 0.010)[:, 1]
+    assert [t[1] for t in sent[:3]] == [2.0, 2.0, 2.0] and max(abs(t[1]) for t in sent) == 2.0
+    assert np.all(big >= brake_capacity([[0.0, 1.2]] * 40, 0.010)[:, 1] - 1e-12) and big[20] == pytest.approx(1.2, rel=1e-3)
+
+
+def test_the_compensation_keeps_signs_zeros_and_the_limit():
+    lag = BrakeLagCompensation(2, 0.010, 0.002, 1e-3, 2.0)
+    assert lag.apply([-1.0, 0.0]) == [-2.0, 0.0]  # a step: the limit, the plan's sign; a free brake stays 0
+    assert lag.apply([0.0, 0.5])[0] == 0.0  # released at once, whatever the brake still holds
+    assert lag.apply([0.0]) == [0.0]  # a release for a wrong joint count
+    off = BrakeLagCompensation(2, 0.010, 0.010, 1e-3, 2.0)  # τ_f = τ: the plan itself
+    assert off.apply([0.7, -0.3]) == pytest.approx([0.7, -0.3]) and lag_gain(0.0, 1e-3) == 1.0
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.tuples(state, st.tuples(VEL, VEL), st.tuples(TOR, TOR), st.tuples(TOR, TOR)), min_size=1, max_size=25),
+       st.sampled_from(["none", "window", "lowpass"]), st.floats(0.0, 0.1), st.floats(0.0005, 0.02), st.floats(0.0, 0.02))
+def test_the_lag_compensated_command_never_pushes_along_the_measured_motion(samples, stick_filter, delta, tau, tau_f):
+    """Brakes never add energy with the compensation too: it changes only the magnitude of an engaged brake,
+    within [0, limit], never its sign, so τ_i θ̇_i ≤ 0 outside the stick band on every sample, and a zero stays zero."""
+    d = StickSlipDecision(stick_filter, delta, 10.0, 1e-3, 0.01, 10, 5, 0.02)
+    lag = BrakeLagCompensation(2, tau, tau_f, 1e-3, 2.0)
+    for q, qd, tau_h, force in samples:
+        _, J = endpoint_and_jacobian([0.3, 0.3], list(q))
+        c = d.command(J, list(q), list(qd), list(tau_h), list(force), "nearest_reference")
+        sent = lag.apply(c.torque)
+        for t, planned, v in zip(sent, c.torque, qd):
+            assert not (t * v > 0 and abs(v) >= delta), (t, v)
+            # a zero stays zero; an engaged brake keeps the plan's sign (or is let go at once to drop faster)
+            assert (planned != 0.0 or t == 0.0) and (t == 0.0 or math.copysign(1, t) == math.copysign(1, planned))
+            assert 0.0 <= abs(t) <= 2.0
+
+
+def test_the_default_planner_has_no_lag_compensation():
+    from passive_haptics.nodes.planner import Planner
+
+    assert Planner.Params().brake_lag_s == 0.0

@@ -283,3 +283,61 @@ class StickSlipDecision:
         self.state = stick_slip_step(self.state, qdot_rad_s, self.delta, self.alpha, self.hysteresis, self.dwell,
                                      window, angles)
         return tuple(float(s) for s in self.state.pattern), self.PATTERN_BAND
+
+
+# -- the brake current's lag, compensated in the command -----------------------------------------------------
+def lag_gain(time_constant_s: float, period_s: float) -> float:
+    """g = 1 − e^(−T/τ): the share of a step a first-order lag of time constant τ follows in one sample T
+    (1.0 for τ = 0: no lag)."""
+    return 1.0 if time_constant_s <= 0.0 else -math.expm1(-period_s / time_constant_s)
+
+
+def lag_compensated_magnitude(model_N_m: float, wanted_N_m: float, gain: float, target_gain: float,
+                              limit_N_m: float) -> tuple[float, float]:
+    """(command, model') of one brake: the capacity to command so that the brake's capacity, which follows a
+    command u through the first-order current lag cₖ₊₁ = cₖ + g (uₖ − cₖ) (``device.sim``, step 1; g =
+    ``lag_gain(τ, T)``), follows the wanted capacity w through a faster lag of gain g_f (``target_gain``):
+    u = ĉ + (w − ĉ) g_f / g, clipped to [0, ``limit_N_m``] (the brake node's magnitude limit), and the model ĉ
+    stepped with the u sent. w = 0 (free, released, a sign-rule release) commands 0 at once: the
+    compensation never engages a brake the plan lets go (and may let one go for a sample, to drop faster). The gain is bounded, |u − w| ≤ (g_f/g − 1)|w − ĉ|.
+
+    >>> g = lag_gain(0.010, 0.001)
+    >>> u, c = lag_compensated_magnitude(0.0, 1.0, g, 1.0, 2.0)   # dead-beat: the model is at w after one step
+    >>> round(u, 3), round(c, 6)
+    (2.0, 0.190325)
+    >>> lag_compensated_magnitude(0.5, 0.0, g, 1.0, 2.0)[0]
+    0.0
+    """
+    if wanted_N_m <= 0.0:
+        u = 0.0
+    else:
+        u = min(max(model_N_m + (wanted_N_m - model_N_m) * target_gain / gain, 0.0), limit_N_m)
+    return u, model_N_m + (u - model_N_m) * gain
+
+
+class BrakeLagCompensation:
+    """The commanded torques advanced against the brakes' known current lag (``lag_compensated_magnitude``).
+
+    ``time_constant_s`` τ: the brake current's lag (the simulated device's ``brake_time_constant_s``, 10 ms);
+    ``target_s`` τ_f < τ: the lag the brake's capacity follows the plan with instead; ``limit_N_m``: the brake
+    node's magnitude limit. The sign of each command is the plan's, and a zero stays zero, so the sign rule and
+    every release hold as planned; only the magnitude of an engaged brake is advanced. The model holds every
+    command sent (releases too): call :meth:`apply` on every command of the node.
+    """
+
+    def __init__(self, n: int, time_constant_s: float, target_s: float, period_s: float, limit_N_m: float):
+        self.gain = lag_gain(time_constant_s, period_s)
+        self.target_gain = lag_gain(min(target_s, time_constant_s), period_s)
+        self.limit = float(limit_N_m)
+        self.model = [0.0] * n
+
+    def apply(self, torque_N_m: Sequence[float]) -> list[float]:
+        """The torques to command for the planned ones (same signs, zeros kept)."""
+        if len(torque_N_m) != len(self.model):  # a release for a wrong joint count: nothing to advance
+            return [0.0] * len(torque_N_m)
+        out = []
+        for i, t in enumerate(torque_N_m):
+            u, self.model[i] = lag_compensated_magnitude(self.model[i], abs(float(t)), self.gain, self.target_gain,
+                                                         self.limit)
+            out.append(math.copysign(u, t) if u > 0.0 else 0.0)
+        return out

@@ -246,6 +246,7 @@ MERITS = (
     ("torque_ripple_max_N_m", "torque ripple > 20 Hz (worst)", 1e3, "mN·m"),
     ("penetration_ripple_p2p_max_m", "penetration ripple p-p (worst)", 1e3, "mm"),
     ("penetration_ripple_std_max_m", "penetration ripple std (worst)", 1e3, "mm"),
+    ("penetration_ripple_true_p2p_max_m", "true penetration ripple p-p (worst)", 1e3, "mm"),
     ("sensing_to_brake.p50_us", "sensing → brake p50", 1.0, "µs"),
     ("sensing_to_brake.p99_us", "sensing → brake p99", 1.0, "µs"),
     ("lockstep_timeouts", "lockstep timeouts", 1.0, ""),

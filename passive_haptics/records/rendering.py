@@ -127,6 +127,32 @@ def sample_times_s(source_stamp_ns, truth: dict | None, events: dict | None) -> 
     return np.full(len(src), np.nan)
 
 
+def truth_rows(source_stamp_ns, truth: dict) -> np.ndarray:
+    """The device_truth row of each state (by its stamp): the truth with that source stamp (sim_device), else the
+    newest truth published before it (the CAN emulator stamps its own); −1 when none."""
+    by_src = {s: i for i, s in enumerate(truth["source_stamp_ns"].tolist())}
+    order = np.argsort(truth["stamp_ns"], kind="stable")
+    src = np.asarray(source_stamp_ns, dtype=np.int64)
+    i = np.searchsorted(truth["stamp_ns"][order], src, side="right") - 1
+    near = np.where(i >= 0, order[np.maximum(i, 0)], -1)
+    return np.array([by_src.get(s, n) for s, n in zip(src.tolist(), near.tolist())], dtype=np.int64)
+
+
+def true_penetration(wc: dict, truth: dict | None):
+    """The penetration at the device's true endpoint, per wall_contact sample (m; NaN without its truth): the
+    logged one (from the encoders' angles) moved by the true endpoint's offset along the contact's normal,
+    p_true = p − n · (x_true − x), n the outward normal (first order in the offset, exact for a half-plane).
+    What the hand feels, free of the encoder's quantisation (one count of θ₂ is 0.13 mm on virtual_wall)."""
+    n = len(wc["penetration_m"])
+    if truth is None or not len(truth.get("sim_time_s", ())) or "endpoint_m" not in truth or "endpoint_m" not in wc:
+        return np.full(n, np.nan)
+    idx = truth_rows(wc["source_stamp_ns"], truth)
+    found = idx >= 0
+    offset = truth["endpoint_m"][np.maximum(idx, 0)] - wc["endpoint_m"]
+    p = wc["penetration_m"] - np.einsum("ij,ij->i", wc["normal"], offset)
+    return np.where(found, p, np.nan)
+
+
 def rendering_figures(data: dict, rate_hz: float | None = None) -> dict:
     """The figures of every contact phase, by label: its window ``t_s``, ``mode_switches_hz`` (per brake),
     ``torque_step_rms_N_m`` and ``torque_ripple_rms_N_m`` (above ``RIPPLE_CUTOFF_HZ``) per brake,
@@ -148,6 +174,7 @@ def rendering_figures(data: dict, rate_hz: float | None = None) -> dict:
             return {}
         rate_hz = 1.0 / float(np.median(spacing))
     w = int(round(TREND_WINDOW_S * rate_hz))
+    p_true = true_penetration(wc, truth)
     out = {}
     for label, a, b in phase_windows(events, end):
         cmd = (t_cmd >= a) & (t_cmd <= b)
@@ -157,6 +184,8 @@ def rendering_figures(data: dict, rate_hz: float | None = None) -> dict:
         pen = wc["penetration_m"][sel & wc["in_contact"]]
         p2p, std = penetration_ripple(pen, w)
         tau = bc["torque_N_m"][cmd]
+        true = p_true[sel & wc["in_contact"]]
+        true_p2p, true_std = penetration_ripple(true, w) if len(true) and np.isfinite(true).all() else (None, None)
         out[label] = {
             "t_s": [a, b],
             "mode_switches_hz": mode_switch_rate_hz(bc["mode"][cmd], b - a).tolist(),
@@ -164,6 +193,8 @@ def rendering_figures(data: dict, rate_hz: float | None = None) -> dict:
             "torque_ripple_rms_N_m": highpass_rms(tau, rate_hz).tolist(),
             "penetration_ripple_p2p_m": p2p,
             "penetration_ripple_std_m": std,
+            "penetration_ripple_true_p2p_m": true_p2p,
+            "penetration_ripple_true_std_m": true_std,
             "penetration_mean_m": float(pen.mean()) if len(pen) else 0.0,
         }
     return out
@@ -178,4 +209,6 @@ def worst(figures: dict) -> dict:
         "torque_ripple_max_N_m": max(max(f["torque_ripple_rms_N_m"], default=0.0) for f in figures.values()),
         "penetration_ripple_p2p_max_m": max(f["penetration_ripple_p2p_m"] for f in figures.values()),
         "penetration_ripple_std_max_m": max(f["penetration_ripple_std_m"] for f in figures.values()),
+        "penetration_ripple_true_p2p_max_m": max((f["penetration_ripple_true_p2p_m"] for f in figures.values()
+                                                  if f.get("penetration_ripple_true_p2p_m") is not None), default=None),
     }

@@ -17,6 +17,7 @@ from collections import Counter
 import numpy as np
 
 from passive_haptics.records.mcaplog import LogFileError, LogReader
+from passive_haptics.environment import contact
 from passive_haptics.records.rendering import rendering_figures, worst
 from passive_haptics.messages import REGISTRY, BrakeMode
 
@@ -168,7 +169,7 @@ def run_summary(run_dir: str, run: dict | None = None) -> dict:
         keep = np.array([s in states for s in bd["source_stamp_ns"].tolist()], dtype=bool)
         out["sensing_to_brake"] = _percentiles((bd["stamp_ns"][keep] - bd["source_stamp_ns"][keep]) / 1e3)
     if bc is not None and wc is not None and truth is not None and len(truth["sim_time_s"]) > 1:
-        out.update(lock_metrics(bc, wc, truth))
+        out.update(lock_metrics(bc, wc, truth, scene=_scene_of(_node_params(m, "wall"))))
     rendering = rendering_figures(d)
     if rendering:
         out["rendering"] = rendering
@@ -211,9 +212,31 @@ def run_summary(run_dir: str, run: dict | None = None) -> dict:
     return out
 
 
-def lock_metrics(bc: dict, wc: dict, truth: dict, min_push_N: float = 1.0) -> dict:
+def free_push_N(force_N, normals) -> float:
+    """The hand force's push along a wall that the walls would let the endpoint follow: the largest |F · t_j|
+    over the walls j in contact (t_j the tangent (−n_y, n_x) of wall j's outward normal n_j) whose direction of
+    push, sgn(F · t_j) t_j, runs into no other wall in contact (d · n_k ≥ 0 for every k ≠ j). One wall: |F · t|.
+    In a corner, a push along one wall into the other is a hold, not a lock (0).
+
+    >>> free_push_N((2.0, 1.0), [(0.0, -1.0)])
+    2.0
+    >>> free_push_N((-2.0, 1.0), [(0.0, -1.0), (0.866, 0.5)])  # wall_corner's corner: either way runs into the other
+    0.0
+    """
+    fx, fy = float(force_N[0]), float(force_N[1])
+    best = 0.0
+    for j, (nx, ny) in enumerate(normals):
+        along = -ny * fx + nx * fy
+        dx, dy = (-ny, nx) if along >= 0 else (ny, -nx)
+        if all(dx * mx + dy * my >= -1e-9 for k, (mx, my) in enumerate(normals) if k != j):
+            best = max(best, abs(along))
+    return best
+
+
+def lock_metrics(bc: dict, wc: dict, truth: dict, min_push_N: float = 1.0, scene=None) -> dict:
     """Locking (Section 5): the longest stretch of samples with every brake stuck, the endpoint in a
-    wall and the hand pushing along it (≥ ``min_push_N``); and how far the endpoint slid along the wall:
+    wall and the hand pushing along it (≥ ``min_push_N``; with the ``scene``, along a wall in a direction no
+    other wall in contact blocks, ``free_push_N``); and how far the endpoint slid along the wall:
     the length of its path in contact, Σ |t · Δx| over consecutive samples in contact (t the wall's tangent
     at the sample), so a corner or a curved wall counts the path, not a projection on one tangent."""
     t_of = dict(zip(truth["source_stamp_ns"].tolist(), range(len(truth["sim_time_s"]))))
@@ -239,6 +262,9 @@ def lock_metrics(bc: dict, wc: dict, truth: dict, min_push_N: float = 1.0) -> di
         f = truth["hand_force_N"][i]
         push = abs(-n[1] * f[0] + n[0] * f[1])
         locked = wc["in_contact"][j] and bool((bc["mode"][k] == BrakeMode.STICK).all()) and push >= min_push_N
+        if locked and scene is not None:
+            hits = contact(scene, wc["endpoint_m"][j]).hits
+            locked = len(hits) < 2 or free_push_N(f, [h.normal for h in hits]) >= min_push_N
         cur = cur + period if locked else 0.0
         best = max(best, cur)
         if wc["in_contact"][j]:
