@@ -44,7 +44,7 @@ from passive_haptics.graph.node import Node, Pub, Sub, param
 from passive_haptics.mechanism import (STRATEGIES, cvt_ratio_toward, endpoint_and_jacobian, joint_angles,
                                        reference_labels)
 from passive_haptics.mechanism.guard import LockingGuard, lock_verdict
-from passive_haptics.mechanism.stick import STICK_FILTERS, BrakeLagCompensation, StickSlipDecision
+from passive_haptics.mechanism.stick import STICK_FILTERS, BrakeLagCompensation, StickSlipDecision, frame_change
 from passive_haptics.messages import (MODE_FREE, MODE_RELEASED, BrakeCommand, CvtRatio, JointState, PlannerDiagnostics,
                                       Scene, WallContact)
 from passive_haptics.parameters import ContactParams, MechanismParams, check_mechanism, resolve_design
@@ -145,7 +145,7 @@ class Planner(Node):
         self.decision = StickSlipDecision(p.stick_filter, p.stick_velocity_rad_s, p.velocity_filter_cutoff_Hz,
                                           self.clock.period_s, p.stick_hysteresis_rad_s, p.stick_min_dwell_samples,
                                           p.velocity_window_samples, p.hand_torque_deadband_N_m,
-                                          p.stick_creep_velocity_rad_s)
+                                          p.stick_creep_velocity_rad_s, reframe=self.reframe if self.cvt_range else None)
         # the brakes' current lag, advanced in every command (None: the plan's torques as they are)
         self.lag = BrakeLagCompensation(self.n, p.brake_lag_s, p.brake_lag_target_s, self.clock.period_s,
                                         p.brake_lag_limit_N_m) if p.brake_lag_s > 0.0 else None
@@ -158,6 +158,10 @@ class Planner(Node):
         # the publisher of what this node's contact comes from: the scene's (or, three-hop, wall_contact's)
         self.contact_publishers = set(self.publisher_endpoints("scene" if self.renders else "wall_contact"))
         self.contact_lost_ns: int | None = None  # when its connection dropped; None while it is there
+
+    def reframe(self, k_old: float, k_new: float):
+        """A with β' = A β across a change of the CVT's ratio (θ = T(k) β = T(k') β', Eq. 10): A = T(k')⁻¹ T(k)."""
+        return frame_change(self.T_at(k_old or self.k_default), self.T_at(k_new or self.k_default))
 
     def on_publisher_lost(self, endpoint: str) -> None:
         if endpoint in self.contact_publishers:

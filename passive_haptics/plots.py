@@ -420,7 +420,7 @@ def ripple_figure(run_dir: str, data: dict) -> str | None:
     """report_ripple.png: per contact phase (``records.rendering``), the commanded torque's amplitude spectrum
     per brake and the penetration after removing its slow trend; None when the run has no contact phase."""
     from passive_haptics.records.rendering import (RIPPLE_CUTOFF_HZ, TREND_WINDOW_S, detrended, rendering_figures,
-                                                   sample_times_s, torque_spectrum)
+                                                   sample_times_s, torque_spectrum, true_penetration)
 
     figures = rendering_figures(data)
     if not figures:
@@ -453,7 +453,12 @@ def ripple_figure(run_dir: str, data: dict) -> str | None:
         w = int(round(TREND_WINDOW_S * rate)) | 1
         r = detrended(wc["penetration_m"][sel], w)
         ax = axes[1][k]
-        ax.plot(t_wc[sel][w // 2: w // 2 + len(r)], r * 1e3, lw=0.8, color="tab:red")
+        ax.plot(t_wc[sel][w // 2: w // 2 + len(r)], r * 1e3, lw=0.8, color="tab:red", label="logged (encoder angles)")
+        if f.get("penetration_ripple_true_p2p_m") is not None:  # the true endpoint's, without the count steps
+            rt = detrended(true_penetration(wc, truth)[sel], w)
+            ax.plot(t_wc[sel][w // 2: w // 2 + len(rt)], rt * 1e3, lw=0.8, color="tab:blue",
+                    label=f"true: {f['penetration_ripple_true_p2p_m'] * 1e3:.3f} mm p-p")
+            ax.legend(fontsize=7, loc="upper right")
         if len(r) and np.ptp(r) < 1e-9:  # no ripple (a joint at rest): a fixed axis, not a singular one
             ax.set_ylim(-0.01, 0.01)
         ax.set_xlabel("simulated time (s)" if truth is not None else "t (s)")

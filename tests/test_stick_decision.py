@@ -9,7 +9,7 @@ from hypothesis import strategies as st
 
 from passive_haptics.mechanism import MODE_NAMES, endpoint_and_jacobian, plan_brake_torques, velocity_pattern
 from passive_haptics.mechanism.passive import FREE, RELEASED, SLIP, STICK
-from passive_haptics.mechanism.stick import (BrakeLagCompensation, StickSlipDecision, breakaway_by_velocity, filter_delay_s, hand_torque_signs,
+from passive_haptics.mechanism.stick import (BrakeLagCompensation, StickSlipDecision, breakaway_by_velocity, frame_change, filter_delay_s, hand_torque_signs,
                                              lowpass_gain, sign_rule, stick_slip_step, window_delay_s,
                                              lag_gain, window_error_bound_rad_s, window_velocity)
 
@@ -219,6 +219,23 @@ def test_the_window_restarts_when_the_cvt_ratio_changes():
     assert len(d.state.angles) == 1 and d.state.velocity_rad_s == (0.01,)
     d.velocity([0.3], [0.0], 1.5)
     assert d.state.velocity_rad_s == (0.0,) and len(d.state.angles) == 2
+
+
+def test_the_window_is_re_expressed_across_a_change_of_the_cvt_ratio():
+    """cvt_mode=planner changes k every few samples: the window's angles are mapped into the new brake
+    coordinates (β' = T(k')⁻¹ T(k) β, Eq. 10), so a steady motion reads as its velocity across the change,
+    with the whole window, not a restart."""
+    def T(k):
+        return [[1.0, 0.0], [-k, k]]  # the tendon arm: θ2 = k θ3 − k θ1, β = (θ1, θ3)
+
+    d = StickSlipDecision("window", 0.05, 10.0, 1e-3, 0.0, 1, 10, reframe=lambda a, b: frame_change(T(a), T(b)))
+    theta_dot = np.array([0.2, -0.1])
+    for i in range(30):
+        k = 1.0 if i < 15 else 1.5
+        beta = np.linalg.solve(T(k), theta_dot * i * 1e-3)
+        d.velocity(beta.tolist(), [0.0, 0.0], k)
+        assert len(d.state.angles) == min(i + 1, 11)
+        assert d.state.velocity_rad_s == pytest.approx(np.linalg.solve(T(k), theta_dot).tolist(), abs=1e-9) or i == 0
 
 
 # -- the default: the paper's literal Eqs. 3-4 until the decision meets issue 25's figures --------------------

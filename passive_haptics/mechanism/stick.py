@@ -50,6 +50,8 @@ from __future__ import annotations
 import math
 from typing import NamedTuple, Sequence
 
+import numpy as np
+
 from passive_haptics.mechanism.passive import RELEASED, SLIP, STICK
 from passive_haptics.mechanism.planner import plan_brake_torques
 
@@ -81,6 +83,23 @@ def window_error_bound_rad_s(counts_per_rev: int, window_samples: int, period_s:
 def window_delay_s(window_samples: int, period_s: float) -> float:
     """Delay of the window estimate: a ramp is followed (N/2) T late (N = 50 at 1 kHz: 25 ms)."""
     return window_samples * period_s / 2.0
+
+
+def reframed(angles: tuple, A) -> tuple:
+    """The window's angle vectors in new coordinates β' = A β (the CVT's change of k: A = T(k')⁻¹ T(k), Eq. 10):
+    a re-referenced coordinate is no motion. Each angle's quantisation error becomes A's row times the old ones,
+    so the window's bound grows to (‖A‖∞ + 1) Δ/(2 N T) for a window that spans a change."""
+    return tuple(tuple(sum(float(a) * float(x) for a, x in zip(row, q)) for row in A) for q in angles)
+
+
+def frame_change(T_old, T_new) -> list:
+    """A = T_new⁻¹ T_old (rows): brake coordinates β' = A β across a change of transmission, θ = T β = T' β'
+    (Eq. 10; the device's ``SimDevice.set_transmission`` maps its state the same way).
+
+    >>> frame_change([[1.0, 0.0], [-1.0, 1.0]], [[1.0, 0.0], [-2.0, 2.0]]) == [[1.0, 0.0], [0.5, 0.5]]
+    True
+    """
+    return np.linalg.solve(np.array(T_new, dtype=float), np.array(T_old, dtype=float)).tolist()
 
 
 class StickSlipState(NamedTuple):
@@ -215,7 +234,7 @@ class StickSlipDecision:
 
     def __init__(self, stick_filter: str, delta_rad_s: float, cutoff_Hz: float, period_s: float,
                  hysteresis_rad_s: float = 0.0, min_dwell_samples: int = 1, window_samples: int = 50,
-                 hand_deadband_N_m: float = 0.0, creep_rad_s: float = 0.005):
+                 hand_deadband_N_m: float = 0.0, creep_rad_s: float = 0.005, reframe=None):
         if stick_filter not in STICK_FILTERS:
             raise ValueError(f"stick_filter: expected one of {STICK_FILTERS}, got {stick_filter!r}")
         self.delta = float(delta_rad_s)
@@ -227,6 +246,7 @@ class StickSlipDecision:
         self.literal = stick_filter == "none"  # Eqs. 3-4 on each sample: hysteresis and dwell do not apply
         self.hand_deadband = float(hand_deadband_N_m)
         self.creep = float(creep_rad_s)
+        self.reframe = reframe  # (old frame, new frame) -> A with angles' = A angles; None: restart the window
         self.state: StickSlipState | None = None
         self.hand_signs: tuple | None = None
         self.frame = 0.0
@@ -269,13 +289,16 @@ class StickSlipDecision:
 
     def velocity(self, q_rad: Sequence[float], qdot_rad_s: Sequence[float], frame: float = 0.0) -> tuple[Sequence[float], float]:
         """(velocities, band) to evaluate Eqs. 3-4 with for this sample (see the class docstring). ``frame``: the
-        coordinates the angles are in (the CVT's ratio k, whose change re-references the pulley's angle): the
-        window restarts when it changes, never differencing angles of two frames."""
+        coordinates the angles are in (the CVT's ratio k, whose change re-references the pulley's angle): when it
+        changes the window's angles are re-expressed in the new frame (``reframe``, as the device's estimator
+        does), or without ``reframe`` the window restarts; never are angles of two frames differenced."""
         if self.literal:
             return qdot_rad_s, self.delta
         window, angles = None, ()
         if self.window:
-            history = self.state.angles if self.state is not None and frame == self.frame else ()
+            history = self.state.angles if self.state is not None else ()
+            if frame != self.frame:
+                history = reframed(history, self.reframe(self.frame, frame)) if self.reframe and history else ()
             self.frame = frame
             window, angles = window_velocity(history, q_rad, self.window, self.period_s)
             if window is None:
