@@ -56,3 +56,23 @@ def test_a_push_into_a_corner_is_a_hold_not_a_lock():
     assert lock_metrics(bc, wc, truth)["longest_lock_s"] == pytest.approx(0.2, abs=2e-3)
     assert lock_metrics(bc, wc, truth, scene=scene_from_dict({"walls": [top]}))["longest_lock_s"] == pytest.approx(0.2, abs=2e-3)
     assert lock_metrics(bc, wc, truth, scene=scene_from_dict({"walls": [top, side]}))["longest_lock_s"] == 0.0
+
+
+def test_a_lock_is_the_devices_truth_not_the_labels():
+    """The modes' labels flicker with noise while the device stays held (the 3-link on Fig. 7(a): 0.125 s by the
+    labels of stick_filter=none, 0.663 s in the truth); the truth decides when the log has it."""
+    n = 300
+    stamps = np.arange(n, dtype=np.int64) * 1_000_000
+    wc = {"source_stamp_ns": stamps, "penetration_m": np.full(n, 1e-3), "normal": np.tile([0.0, -1.0], (n, 1)),
+          "endpoint_m": np.tile([0.0, 0.451], (n, 1)), "in_contact": np.ones(n, dtype=bool)}
+    modes = np.full((n, 2), 2, dtype=int)
+    modes[::20, 0] = 1  # a slip label every 20 samples
+    bc = {"source_stamp_ns": stamps, "mode": modes}
+    truth = {"source_stamp_ns": stamps, "stamp_ns": stamps, "sim_time_s": stamps * 1e-9,
+             "hand_force_N": np.tile([3.0, 7.0], (n, 1)), "qdot_rad_s": np.zeros((n, 2)),
+             "brake_capacity_N_m": np.ones((n, 2))}
+    assert lock_metrics(bc, wc, truth)["longest_lock_s"] == pytest.approx(0.3, abs=2e-3)
+    truth["qdot_rad_s"][150] = [0.0, 1e-4]  # joint 2 moves for one sample
+    assert lock_metrics(bc, wc, truth)["longest_lock_s"] == pytest.approx(0.149, abs=2e-3)
+    del truth["qdot_rad_s"]  # no truth of the velocities: the labels
+    assert lock_metrics(bc, wc, truth)["longest_lock_s"] == pytest.approx(0.019, abs=2e-3)

@@ -234,7 +234,8 @@ def free_push_N(force_N, normals) -> float:
 
 
 def lock_metrics(bc: dict, wc: dict, truth: dict, min_push_N: float = 1.0, scene=None) -> dict:
-    """Locking (Section 5): the longest stretch of samples with every brake stuck, the endpoint in a
+    """Locking (Section 5): the longest stretch of samples with every brake stuck (in the device's truth, every
+    brake coordinate at rest with its brake engaged; without it the commands' modes, all STICK), the endpoint in a
     wall and the hand pushing along it (≥ ``min_push_N``; with the ``scene``, along a wall in a direction no
     other wall in contact blocks, ``free_push_N``); and how far the endpoint slid along the wall:
     the length of its path in contact, Σ |t · Δx| over consecutive samples in contact (t the wall's tangent
@@ -251,6 +252,7 @@ def lock_metrics(bc: dict, wc: dict, truth: dict, min_push_N: float = 1.0, scene
         return i if i >= 0 else None
 
     w_of = dict(zip(wc["source_stamp_ns"].tolist(), range(len(wc["penetration_m"]))))
+    physical = "qdot_rad_s" in truth and "brake_capacity_N_m" in truth
     best = cur = 0.0
     period = float(np.median(np.diff(truth["sim_time_s"])))
     slide, last = 0.0, None  # last: the previous endpoint in contact
@@ -261,7 +263,11 @@ def lock_metrics(bc: dict, wc: dict, truth: dict, min_push_N: float = 1.0, scene
         n = wc["normal"][j]
         f = truth["hand_force_N"][i]
         push = abs(-n[1] * f[0] + n[0] * f[1])
-        locked = wc["in_contact"][j] and bool((bc["mode"][k] == BrakeMode.STICK).all()) and push >= min_push_N
+        if physical:  # the device's truth: every brake holds its joint (velocity exactly 0, the brake engaged)
+            held = bool((truth["qdot_rad_s"][i] == 0.0).all() and (truth["brake_capacity_N_m"][i] > 0.0).all())
+        else:
+            held = bool((bc["mode"][k] == BrakeMode.STICK).all())
+        locked = wc["in_contact"][j] and held and push >= min_push_N
         if locked and scene is not None:
             hits = contact(scene, wc["endpoint_m"][j]).hits
             locked = len(hits) < 2 or free_push_N(f, [h.normal for h in hits]) >= min_push_N
