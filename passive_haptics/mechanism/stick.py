@@ -50,6 +50,8 @@ from __future__ import annotations
 import math
 from typing import NamedTuple, Sequence
 
+import numpy as np
+
 from passive_haptics.mechanism.passive import RELEASED, SLIP, STICK
 from passive_haptics.mechanism.planner import plan_brake_torques
 
@@ -81,6 +83,23 @@ def window_error_bound_rad_s(counts_per_rev: int, window_samples: int, period_s:
 def window_delay_s(window_samples: int, period_s: float) -> float:
     """Delay of the window estimate: a ramp is followed (N/2) T late (N = 50 at 1 kHz: 25 ms)."""
     return window_samples * period_s / 2.0
+
+
+def reframed(angles: tuple, A) -> tuple:
+    """The window's angle vectors in new coordinates β' = A β (the CVT's change of k: A = T(k')⁻¹ T(k), Eq. 10):
+    a re-referenced coordinate is no motion. Each angle's quantisation error becomes A's row times the old ones,
+    so the window's bound grows to (‖A‖∞ + 1) Δ/(2 N T) for a window that spans a change."""
+    return tuple(tuple(sum(float(a) * float(x) for a, x in zip(row, q)) for row in A) for q in angles)
+
+
+def frame_change(T_old, T_new) -> list:
+    """A = T_new⁻¹ T_old (rows): brake coordinates β' = A β across a change of transmission, θ = T β = T' β'
+    (Eq. 10; the device's ``SimDevice.set_transmission`` maps its state the same way).
+
+    >>> frame_change([[1.0, 0.0], [-1.0, 1.0]], [[1.0, 0.0], [-2.0, 2.0]]) == [[1.0, 0.0], [0.5, 0.5]]
+    True
+    """
+    return np.linalg.solve(np.array(T_new, dtype=float), np.array(T_old, dtype=float)).tolist()
 
 
 class StickSlipState(NamedTuple):
@@ -215,7 +234,7 @@ class StickSlipDecision:
 
     def __init__(self, stick_filter: str, delta_rad_s: float, cutoff_Hz: float, period_s: float,
                  hysteresis_rad_s: float = 0.0, min_dwell_samples: int = 1, window_samples: int = 50,
-                 hand_deadband_N_m: float = 0.0, creep_rad_s: float = 0.005):
+                 hand_deadband_N_m: float = 0.0, creep_rad_s: float = 0.005, reframe=None):
         if stick_filter not in STICK_FILTERS:
             raise ValueError(f"stick_filter: expected one of {STICK_FILTERS}, got {stick_filter!r}")
         self.delta = float(delta_rad_s)
@@ -227,6 +246,7 @@ class StickSlipDecision:
         self.literal = stick_filter == "none"  # Eqs. 3-4 on each sample: hysteresis and dwell do not apply
         self.hand_deadband = float(hand_deadband_N_m)
         self.creep = float(creep_rad_s)
+        self.reframe = reframe  # (old frame, new frame) -> A with angles' = A angles; None: restart the window
         self.state: StickSlipState | None = None
         self.hand_signs: tuple | None = None
         self.frame = 0.0
@@ -269,13 +289,16 @@ class StickSlipDecision:
 
     def velocity(self, q_rad: Sequence[float], qdot_rad_s: Sequence[float], frame: float = 0.0) -> tuple[Sequence[float], float]:
         """(velocities, band) to evaluate Eqs. 3-4 with for this sample (see the class docstring). ``frame``: the
-        coordinates the angles are in (the CVT's ratio k, whose change re-references the pulley's angle): the
-        window restarts when it changes, never differencing angles of two frames."""
+        coordinates the angles are in (the CVT's ratio k, whose change re-references the pulley's angle): when it
+        changes the window's angles are re-expressed in the new frame (``reframe``, as the device's estimator
+        does), or without ``reframe`` the window restarts; never are angles of two frames differenced."""
         if self.literal:
             return qdot_rad_s, self.delta
         window, angles = None, ()
         if self.window:
-            history = self.state.angles if self.state is not None and frame == self.frame else ()
+            history = self.state.angles if self.state is not None else ()
+            if frame != self.frame:
+                history = reframed(history, self.reframe(self.frame, frame)) if self.reframe and history else ()
             self.frame = frame
             window, angles = window_velocity(history, q_rad, self.window, self.period_s)
             if window is None:
@@ -283,3 +306,61 @@ class StickSlipDecision:
         self.state = stick_slip_step(self.state, qdot_rad_s, self.delta, self.alpha, self.hysteresis, self.dwell,
                                      window, angles)
         return tuple(float(s) for s in self.state.pattern), self.PATTERN_BAND
+
+
+# -- the brake current's lag, compensated in the command -----------------------------------------------------
+def lag_gain(time_constant_s: float, period_s: float) -> float:
+    """g = 1 − e^(−T/τ): the share of a step a first-order lag of time constant τ follows in one sample T
+    (1.0 for τ = 0: no lag)."""
+    return 1.0 if time_constant_s <= 0.0 else -math.expm1(-period_s / time_constant_s)
+
+
+def lag_compensated_magnitude(model_N_m: float, wanted_N_m: float, gain: float, target_gain: float,
+                              limit_N_m: float) -> tuple[float, float]:
+    """(command, model') of one brake: the capacity to command so that the brake's capacity, which follows a
+    command u through the first-order current lag cₖ₊₁ = cₖ + g (uₖ − cₖ) (``device.sim``, step 1; g =
+    ``lag_gain(τ, T)``), follows the wanted capacity w through a faster lag of gain g_f (``target_gain``):
+    u = ĉ + (w − ĉ) g_f / g, clipped to [0, ``limit_N_m``] (the brake node's magnitude limit), and the model ĉ
+    stepped with the u sent. w = 0 (free, released, a sign-rule release) commands 0 at once: the
+    compensation never engages a brake the plan lets go (and may let one go for a sample, to drop faster). The gain is bounded, |u − w| ≤ (g_f/g − 1)|w − ĉ|.
+
+    >>> g = lag_gain(0.010, 0.001)
+    >>> u, c = lag_compensated_magnitude(0.0, 1.0, g, 1.0, 2.0)   # dead-beat: the model is at w after one step
+    >>> round(u, 3), round(c, 6)
+    (2.0, 0.190325)
+    >>> lag_compensated_magnitude(0.5, 0.0, g, 1.0, 2.0)[0]
+    0.0
+    """
+    if wanted_N_m <= 0.0:
+        u = 0.0
+    else:
+        u = min(max(model_N_m + (wanted_N_m - model_N_m) * target_gain / gain, 0.0), limit_N_m)
+    return u, model_N_m + (u - model_N_m) * gain
+
+
+class BrakeLagCompensation:
+    """The commanded torques advanced against the brakes' known current lag (``lag_compensated_magnitude``).
+
+    ``time_constant_s`` τ: the brake current's lag (the simulated device's ``brake_time_constant_s``, 10 ms);
+    ``target_s`` τ_f < τ: the lag the brake's capacity follows the plan with instead; ``limit_N_m``: the brake
+    node's magnitude limit. The sign of each command is the plan's, and a zero stays zero, so the sign rule and
+    every release hold as planned; only the magnitude of an engaged brake is advanced. The model holds every
+    command sent (releases too): call :meth:`apply` on every command of the node.
+    """
+
+    def __init__(self, n: int, time_constant_s: float, target_s: float, period_s: float, limit_N_m: float):
+        self.gain = lag_gain(time_constant_s, period_s)
+        self.target_gain = lag_gain(min(target_s, time_constant_s), period_s)
+        self.limit = float(limit_N_m)
+        self.model = [0.0] * n
+
+    def apply(self, torque_N_m: Sequence[float]) -> list[float]:
+        """The torques to command for the planned ones (same signs, zeros kept)."""
+        if len(torque_N_m) != len(self.model):  # a release for a wrong joint count: nothing to advance
+            return [0.0] * len(torque_N_m)
+        out = []
+        for i, t in enumerate(torque_N_m):
+            u, self.model[i] = lag_compensated_magnitude(self.model[i], abs(float(t)), self.gain, self.target_gain,
+                                                         self.limit)
+            out.append(math.copysign(u, t) if u > 0.0 else 0.0)
+        return out
