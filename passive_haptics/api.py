@@ -182,14 +182,16 @@ _INPROC = threading.Lock()
 
 
 def run(desc: _launch.LaunchDescription, executor: str | None = None, run_dir: str | None = None, *,
-        report: bool = False, plots: bool = True, runs: str = "runs", transport: str = "ipc", quiet: bool = True,
+        report: bool = False, plots: bool | str = True, runs: str = "runs", transport: str = "ipc", quiet: bool = True,
         console: bool | None = False, bind: str = "127.0.0.1", timeout_s: float | None = None) -> "RunResult":
     """Run ``desc`` to its end (its duration, a required node's exit, Ctrl-C) and return its :class:`RunResult`.
 
     ``executor``: ``"inproc"`` (every node in this process, simulated time: a lockstep graph) or ``"processes"``
     (one process per node); None: the description's (``[launch] executor``). ``run_dir``: a new directory
     (None: ``runs/<time>-<name>``). ``report``: the launch file's post-run step after the run: its report
-    (``report = true``) computed in this process (``plots``: with its figures), or its ``post_run`` command.
+    (``report = true``) computed in this process (``plots``: with its figures; ``"background"``: they are drawn
+    by a process of their own once report.json is written, and ``run`` does not wait for them), or its
+    ``post_run`` command.
     ``quiet`` False: the launcher's lines as ``phd launch`` prints them. ``timeout_s``: stopped (as by SIGTERM)
     after this many seconds of wall-clock time (``RunResult.timed_out``)."""
     chosen = launcher(desc, executor, run_dir, runs=runs, report=report, transport=transport, quiet=quiet,
@@ -224,9 +226,12 @@ def run(desc: _launch.LaunchDescription, executor: str | None = None, run_dir: s
             print("[launch] post-run step failed (interrupted): the report", file=sys.stderr)
         else:
             if not quiet:  # what `phd report` prints
-                from passive_haptics.records.report import format_summary
+                from passive_haptics.records.report import PLOTS_LOG, format_summary
 
-                print(format_summary(summary) + "".join(f"\n  plot               {f}" for f in files), flush=True)
+                print(format_summary(summary) + "".join(f"\n  plot               {f}" for f in files)
+                      + (f"\n  plots              being drawn in the background (their output: "
+                         f"{os.path.join(result.run_dir, PLOTS_LOG)})" if plots == "background" and files else ""),
+                      flush=True)
     return result
 
 
@@ -296,8 +301,8 @@ class RunResult:
         """The experiment report (``records.report``: ``phd report``), written to report.json (and its plots)."""
         return self.write_report(plots)[0]
 
-    def write_report(self, plots: bool = False) -> tuple[dict, list[str]]:
-        """(the report, its plot files), written into the run directory."""
+    def write_report(self, plots: bool | str = False) -> tuple[dict, list[str]]:
+        """(the report, its plot files), written into the run directory (``plots``: ``records.report.report``'s)."""
         from passive_haptics.records.report import report
 
         if not os.path.exists(self.log_path):

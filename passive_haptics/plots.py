@@ -48,12 +48,17 @@ def _figure(ncols: int = 1, size=(6.0, 5.5)):
 
 
 def _save(plt, fig, path: str, format: str | None = "png") -> None:
-    """tight_layout, write at 110 dpi, close; ``format`` None: from the file name."""
+    """tight_layout, write at 110 dpi, close; ``format`` None: from the file name. Written to a temporary name
+    and renamed: a figure file that exists is whole (the report's figures may be drawn in the background)."""
     fig.tight_layout()
+    part = f"{path}.part"
     try:
-        fig.savefig(path, dpi=110, format=format)
+        fig.savefig(part, dpi=110, format=format or os.path.splitext(path)[1][1:] or "png")
+        os.replace(part, path)
     finally:
         plt.close(fig)
+        if os.path.exists(part):
+            os.unlink(part)
 
 
 def _arc_runs(ok: np.ndarray) -> list[np.ndarray]:
@@ -297,6 +302,16 @@ def workspace_figure(links, w: WorkspaceMap, values_shown, unit: str, design: st
     _save(plt, fig, path)
 
 
+REPORT_FIGURES = ("report_path.png", "report_forces.png", "report_timing.png")
+RIPPLE_FIGURE = "report_ripple.png"
+
+
+def report_figure_files(run_dir: str, summary: dict) -> list[str]:
+    """The files ``report_figures`` writes for a run whose report is ``summary`` (``records.report.run_summary``):
+    the ripple figure when the run has a contact phase."""
+    return [os.path.join(run_dir, f) for f in REPORT_FIGURES + ((RIPPLE_FIGURE,) if summary.get("rendering") else ())]
+
+
 def report_figures(run_dir: str, data: dict, walls) -> list[str]:
     """report_path.png, report_forces.png, report_timing.png (and report_ripple.png, ``ripple_figure``) in
     ``run_dir``; returns their paths.
@@ -359,7 +374,7 @@ def report_figures(run_dir: str, data: dict, walls) -> list[str]:
         ax2.set_ylabel("penetration Δx (mm)")
         ax2.set_title("penetration")
         phases(ax2)
-    paths.append(os.path.join(run_dir, "report_path.png"))
+    paths.append(os.path.join(run_dir, REPORT_FIGURES[0]))
     _save(plt, fig, paths[-1], format=None)
 
     # 2. forces, torques, modes
@@ -388,7 +403,7 @@ def report_figures(run_dir: str, data: dict, walls) -> list[str]:
     axes[2].set_xlabel("simulated time (s)" if sim else "t (s)")
     for ax in axes:
         phases(ax)
-    paths.append(os.path.join(run_dir, "report_forces.png"))
+    paths.append(os.path.join(run_dir, REPORT_FIGURES[1]))
     _save(plt, fig, paths[-1], format=None)
 
     # 3. timing
@@ -410,7 +425,7 @@ def report_figures(run_dir: str, data: dict, walls) -> list[str]:
             p50, p99 = np.percentile(lat, [50, 99])
             ax2.set_title(f"sensing → brake latency: p50 {p50:.0f} µs, p99 {p99:.0f} µs")
             ax2.set_xlabel("brake_drive stamp − joint_state stamp (µs)")
-    paths.append(os.path.join(run_dir, "report_timing.png"))
+    paths.append(os.path.join(run_dir, REPORT_FIGURES[2]))
     _save(plt, fig, paths[-1], format=None)
     ripple = ripple_figure(run_dir, d)
     return paths + ([ripple] if ripple else [])
@@ -460,7 +475,7 @@ def ripple_figure(run_dir: str, data: dict) -> str | None:
         ax.set_ylabel("penetration − trend (mm)")
         ax.set_title(f"penetration ripple {f['penetration_ripple_p2p_m'] * 1e3:.3f} mm p-p, "
                      f"{f['penetration_ripple_std_m'] * 1e3:.3f} mm std", fontsize=9)
-    path = os.path.join(run_dir, "report_ripple.png")
+    path = os.path.join(run_dir, RIPPLE_FIGURE)
     _save(plt, fig, path, format=None)
     return path
 

@@ -35,7 +35,7 @@ def run_graph(launch, run_dir, *args, timeout=180, inproc=True, report=False):
         assert code == 0, out
         run = load_run(run_dir)
         return run, run_summary(run_dir, run), out
-    with Graph(launch, run_dir, *args, "--inproc" if inproc else "--processes", report=True) as g:
+    with Graph(launch, run_dir, *args, "--inproc" if inproc else "--processes", "--plots", "wait", report=True) as g:
         code, out, err = g.wait(timeout=timeout)
     assert code == 0, f"{out}\n{err}"
     run = load_run(run_dir)

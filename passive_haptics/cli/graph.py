@@ -79,6 +79,10 @@ def refused_error(sub: Subscription, key: str | None, manifest: dict) -> CliErro
 
 
 # -- phd launch ---------------------------------------------------------------
+#: --plots: how the report's figures are drawn (api.run's ``plots``)
+LAUNCH_PLOTS = {"background": "background", "wait": True, "none": False}
+
+
 def cmd_launch(args) -> int:
     from passive_haptics import api
     from passive_haptics.graph.launch import LaunchError, parse_overrides
@@ -108,7 +112,7 @@ def cmd_launch(args) -> int:
         # the transport against the file's peers (CURVE keys), then the run directory, before anything is created
         return api.run(desc, executor, args.run_dir, runs=args.runs, report=not args.no_report, transport=args.transport,
                        quiet=args.quiet, console=False if args.no_console else None, bind=args.bind or "127.0.0.1",
-                       plots=True).exit_code
+                       plots=LAUNCH_PLOTS[args.plots]).exit_code
     except LaunchError as exc:
         print(f"phd launch: error: {exc}", file=sys.stderr)
         return 2
@@ -575,6 +579,11 @@ def register(sub) -> None:
     p.add_argument("--no-report", action="store_true",
                    help="skip the file's post-run step ([launch] report or post_run): a quick check; "
                         "'phd report RUN_DIR' reports the run later")
+    p.add_argument("--plots", choices=tuple(LAUNCH_PLOTS), default="background",
+                   help="the report's figures (report = true): 'background' (the default) drawn by a process of "
+                        "their own after the summary and report.json, each file there once whole; 'wait' drawn "
+                        "before the command ends (a script that opens them next); 'none' not drawn "
+                        "('phd report RUN_DIR' draws them)")
     p.set_defaults(func=cmd_launch)
 
     i = sub.add_parser("init", help="copy the packaged experiments into a directory to edit",

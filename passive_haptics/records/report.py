@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import json
 import os
+import subprocess
+import sys
 from collections import Counter
 
 import numpy as np
@@ -329,10 +331,32 @@ def _scene_of(wall: dict):
         return None
 
 
-def report(run_dir: str, plots: bool = True) -> tuple[dict, list[str]]:
+# what the background process runs: the figures only (report.json is the parent's, already written)
+_DRAW_PLOTS = "import sys; from passive_haptics.records.report import write_plots; write_plots(sys.argv[1])"
+PLOTS_LOG = os.path.join("logs", "report_plots.log")
+
+
+def plots_in_background(run_dir: str, summary: dict) -> tuple[subprocess.Popen, list[str]]:
+    """Start a process of its own that draws the report's figures into ``run_dir`` (its output in
+    ``logs/report_plots.log``): (the process, the files it writes). It outlives its caller, in a session of its
+    own; each file appears whole (``plots._save``) once drawn."""
+    from passive_haptics.plots import report_figure_files
+
+    os.makedirs(os.path.join(run_dir, "logs"), exist_ok=True)
+    with open(os.path.join(run_dir, PLOTS_LOG), "wb") as log:
+        proc = subprocess.Popen([sys.executable, "-c", _DRAW_PLOTS, run_dir], stdin=subprocess.DEVNULL, stdout=log,
+                                stderr=subprocess.STDOUT, start_new_session=True)
+    return proc, report_figure_files(run_dir, summary)
+
+
+def report(run_dir: str, plots: bool | str = True) -> tuple[dict, list[str]]:
+    """The run's summary, written to report.json, and its figures: ``plots`` True drawn here before it returns,
+    ``"background"`` drawn by a process of their own after report.json is written (``plots_in_background``;
+    the files are listed at once), False none. Returns (the summary, the figure files)."""
     run = load_run(run_dir)
     summary = run_summary(run_dir, run)
-    files = write_plots(run_dir, run) if plots else []
     with open(os.path.join(run_dir, "report.json"), "w") as fh:
         json.dump(summary, fh, indent=1)
-    return summary, files
+    if plots == "background":
+        return summary, plots_in_background(run_dir, summary)[1]
+    return summary, write_plots(run_dir, run) if plots else []
