@@ -79,13 +79,16 @@ def load_run(run_dir: str, log_name: str = "log.mcap") -> dict:
     try:
         reader = LogReader(path)
         present = reader.topics()
-        data = {}
-        for t in TOPICS:
-            if t in present:
+        wanted = [t for t in TOPICS if t in present]
+        try:
+            data = reader.columns(wanted)  # one scan of the log for every topic
+        except OverflowError:  # numpy's int64 columns: a stamp or an integer ≥ 2⁶³; which topic, one at a time
+            for t in wanted:
                 try:
-                    data[t] = reader.arrays(t)
-                except OverflowError:  # numpy's int64 columns: a stamp or an integer ≥ 2⁶³
+                    reader.arrays(t)
+                except OverflowError:
                     raise ReportError(path, t, "an integer (a stamp, a sequence number) ≥ 2⁶³") from None
+            raise
     except LogFileError as exc:
         raise ReportError(path, "", str(exc).removeprefix(f"{path}: ")) from None
     _check_columns(path, data, present)
