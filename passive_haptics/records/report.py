@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import json
 import os
+import subprocess
+import sys
 from collections import Counter
 
 import numpy as np
@@ -114,13 +116,17 @@ def load_run(run_dir: str, log_name: str = "log.mcap", namespace: str = "") -> d
     try:
         reader = LogReader(path)
         present = _relative(namespace, reader.topics())
-        data = {}
-        for t in TOPICS:
-            if t in present:
+        wanted = [t for t in TOPICS if t in present]
+        try:
+            columns = reader.columns([_in(namespace, t) for t in wanted])  # one scan of the log for every topic
+        except OverflowError:  # numpy's int64 columns: a stamp or an integer ≥ 2⁶³; which topic, one at a time
+            for t in wanted:
                 try:
-                    data[t] = reader.arrays(_in(namespace, t))
-                except OverflowError:  # numpy's int64 columns: a stamp or an integer ≥ 2⁶³
+                    reader.arrays(_in(namespace, t))
+                except OverflowError:
                     raise ReportError(path, _in(namespace, t), "an integer (a stamp, a sequence number) ≥ 2⁶³") from None
+            raise
+        data = {t: columns[_in(namespace, t)] for t in wanted if _in(namespace, t) in columns}
     except LogFileError as exc:
         raise ReportError(path, "", exc.reason) from None
     _check_columns(path, data, present)
@@ -410,9 +416,35 @@ def report_dir(run_dir: str, namespace: str) -> str:
     return os.path.join(run_dir, namespace) if namespace else run_dir
 
 
-def report(run_dir: str, plots: bool = True, namespace: str | None = None) -> tuple[dict, list[str]]:
+# what the background process runs: the figures only (report.json is the parent's, already written)
+_DRAW_PLOTS = "import sys; from passive_haptics.records.report import draw_plots; draw_plots(sys.argv[1], sys.argv[2])"
+PLOTS_LOG = os.path.join("logs", "report_plots.log")
+
+
+def draw_plots(run_dir: str, namespace: str = "") -> list[str]:
+    """The figures of one experiment of the log, drawn into :func:`report_dir`."""
+    return write_plots(report_dir(run_dir, namespace), load_run(run_dir, namespace=namespace))
+
+
+def plots_in_background(run_dir: str, summary: dict, namespace: str = "") -> tuple[subprocess.Popen, list[str]]:
+    """Start a process of its own that draws the report's figures into :func:`report_dir` (its output in
+    ``logs/report_plots.log``): (the process, the files it writes). It outlives its caller, in a session of its
+    own; each file appears whole (``plots._save``) once drawn."""
+    from passive_haptics.plots import report_figure_files
+
+    os.makedirs(os.path.join(run_dir, "logs"), exist_ok=True)
+    name = PLOTS_LOG if not namespace else os.path.join("logs", f"report_plots_{namespace.replace('/', '_')}.log")
+    with open(os.path.join(run_dir, name), "wb") as log:
+        proc = subprocess.Popen([sys.executable, "-c", _DRAW_PLOTS, run_dir, namespace], stdin=subprocess.DEVNULL,
+                                stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+    return proc, report_figure_files(report_dir(run_dir, namespace), summary)
+
+
+def report(run_dir: str, plots: bool | str = True, namespace: str | None = None) -> tuple[dict, list[str]]:
     """The report of one experiment: ``namespace`` (None: the log's one experiment, a ReportError if it has
-    several or none), its report.json and plots in :func:`report_dir`."""
+    several or none), its report.json and figures in :func:`report_dir`: ``plots`` True drawn here before it
+    returns, ``"background"`` drawn by a process of their own after report.json is written
+    (``plots_in_background``; the files are listed at once), False none. Returns (the summary, the figure files)."""
     if namespace is None:
         found = log_namespaces(run_dir)
         if len(found) != 1:
@@ -422,13 +454,14 @@ def report(run_dir: str, plots: bool = True, namespace: str | None = None) -> tu
     summary = run_summary(run_dir, run)
     out = report_dir(run_dir, namespace)
     os.makedirs(out, exist_ok=True)
-    files = write_plots(out, run) if plots else []
     with open(os.path.join(out, "report.json"), "w") as fh:
         json.dump(summary, fh, indent=1)
-    return summary, files
+    if plots == "background":
+        return summary, plots_in_background(run_dir, summary, namespace)[1]
+    return summary, write_plots(out, run) if plots else []
 
 
-def reports(run_dir: str, plots: bool = True) -> list[tuple[dict, list[str]]]:
+def reports(run_dir: str, plots: bool | str = True) -> list[tuple[dict, list[str]]]:
     """:func:`report` of every experiment of the log, one per namespace (a ReportError if it has none)."""
     found = log_namespaces(run_dir)
     if not found:
