@@ -42,6 +42,8 @@ FAULT_KEYS = {"drop_rate", "stuck_joint", "stuck_at_s", "bad_counter_joint", "ba
 class DeviceEmulator(Node):
     description = "Plays the encoder, torque and brake-driver boards on a CAN bus, with the sim_device physics."
     in_process = False  # a CAN bus of its own
+    composable = False
+    separate_because = "it plays the device's boards, apart from the host (as the real boards are)"
     publishes = {
         "device_truth": Pub(DeviceTruth, "true state per tick"),
         "events": Pub(Event, "experiment_start, phase changes of the hand's script, experiment_stop"),

@@ -53,6 +53,8 @@ def _log_topics(path: str, mtime: float) -> dict:
 class Replay(Node):
     description = "Publishes a recorded MCAP log back into the graph at recorded timing (rate, start, duration, loop)."
     in_process = False  # paced on the wall clock
+    composable = False
+    separate_because = "it sends recorded bodies packed once (publish_packed): no checked map to hand over"
 
     class Params(NodeParams):
         file: str = param("", doc="the MCAP log to play (e.g. runs/<run>/log.mcap); a relative path is relative to the "

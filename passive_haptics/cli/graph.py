@@ -444,13 +444,14 @@ def cmd_node_list(args) -> int:
              "restarts": n["restarts"], "endpoint": n["endpoint"],
              "publishes": sorted(p["topic"] for p in n["publishes"].values()),
              "subscribes": _node_subscriptions(manifest, n),
-             "subscribes_all": bool(n.get("subscribes_all"))} for n in manifest["nodes"]]
+             "subscribes_all": bool(n.get("subscribes_all")), "container": n.get("container")} for n in manifest["nodes"]]
     if args.json:
         print(json.dumps(rows, indent=1))
     else:
         for r in rows:
             what = r["module"] or " ".join(r["exec"])
-            print(f"{r['name']:<22} pid {r['pid']!s:<8} {'alive' if r['alive'] else 'dead':<6} {what}")
+            where = f"  (container {r['container']})" if r["container"] else ""  # composed: its process is the container's
+            print(f"{r['name']:<22} pid {r['pid']!s:<8} {'alive' if r['alive'] else 'dead':<6} {what}{where}")
             if args.verbose:
                 subs = ", ".join(r["subscribes"]) or "-"
                 if r["subscribes_all"]:

@@ -98,11 +98,7 @@ class ProcessExecutor:
                 if readers:
                     for fd, cb in readers.items():
                         if fd in events:
-                            try:
-                                cb()
-                            except Exception:
-                                node.counters["handler_errors"] += 1
-                                node.warn(f"reader callback failed:\n{traceback.format_exc()}", key=f"reader:{fd}")
+                            _read(node, fd, cb)
                 if quiet is not None and quiet.readable():
                     node.dispatch(quiet.recv_pending())  # before what woke the node: it reads the newest values
                 if node.subscriber.sock in events:
@@ -166,15 +162,29 @@ class ProcessExecutor:
         for t in node.timers:  # every loop pass: no list, no lambda
             if t.active and (nxt is None or t.next_ns < nxt.next_ns):
                 nxt = t
-        if nxt is None:
-            return MAX_POLL_MS, None
-        remaining_ns = nxt.next_ns - node.clock.now_ns()
-        if remaining_ns <= 0:
-            return 0, None
-        if nxt.precise:
-            # wake up to 1 ms early, then sleep the rest: poll only has ms resolution
-            return max(0, remaining_ns // 1_000_000 - 1), nxt.next_ns
-        return min(MAX_POLL_MS, -(-remaining_ns // 1_000_000)), None
+        return _timeout_to(nxt, node.clock.now_ns())
+
+
+def _read(node: Node, fd: int, callback) -> None:
+    """A node's reader callback (add_reader): a failure is counted and said, the loop goes on."""
+    try:
+        callback()
+    except Exception:
+        node.counters["handler_errors"] += 1
+        node.warn(f"reader callback failed:\n{traceback.format_exc()}", key=f"reader:{fd}")
+
+
+def _timeout_to(nxt, now_ns: int) -> tuple[int, int | None]:
+    """Poll's timeout (ms) toward the timer ``nxt`` (None: none), and the deadline to sleep to if it is precise."""
+    if nxt is None:
+        return MAX_POLL_MS, None
+    remaining_ns = nxt.next_ns - now_ns
+    if remaining_ns <= 0:
+        return 0, None
+    if nxt.precise:
+        # wake up to 1 ms early, then sleep the rest: poll only has ms resolution
+        return max(0, remaining_ns // 1_000_000 - 1), nxt.next_ns
+    return min(MAX_POLL_MS, -(-remaining_ns // 1_000_000)), None
 
 
 class InprocExecutor:
@@ -183,6 +193,8 @@ class InprocExecutor:
     the launcher's bookkeeping). ``slots``: the nodes in launch order (``inproc.Slot``: ``node``, ``alive``,
     ``queued``, ``first_ns``); ``run_queue``: the bus's slots with a waking message; ``on_end(slot, code)``: told
     when a node has stopped (its own request, a failure: code 1, or the graph's end)."""
+
+    reads_descriptors = False  # a node's own descriptors (add_reader) need a poll on the wall clock
 
     def __init__(self, slots: list, run_queue, on_end=lambda slot, code: None):
         self.slots, self.run_queue, self.on_end = slots, run_queue, on_end
@@ -197,7 +209,7 @@ class InprocExecutor:
         node = slot.node
         try:
             node.setup()
-            if node.readers:
+            if node.readers and not self.reads_descriptors:
                 raise RuntimeError("reads file descriptors of its own (add_reader): it cannot run in one process")
             node.publish_status()
         except Exception:
@@ -251,11 +263,16 @@ class InprocExecutor:
         node.close()
         self.on_end(slot, node.exit_code if code is None else code)
 
-    def deliver(self) -> None:
-        """Every queued wake-up, in queue order: the node's quiet inbox, then its waking inbox as one batch."""
+    def deliver(self, limit: int = 0) -> None:
+        """Every queued wake-up, in queue order: the node's quiet inbox, then its waking inbox as one batch
+        (``limit`` > 0: at most that many, so that a container's loop also reads its sockets and timers)."""
         queue = self.run_queue
         pop = queue.popleft
+        done = 0
         while queue:
+            if done == limit and limit:
+                return
+            done += 1
             slot = pop()
             slot.queued = False
             if not slot.alive:
@@ -297,3 +314,162 @@ class InprocExecutor:
             first = slot.first_ns
             if first is not None and first <= now_ns and slot.alive:
                 self.timers(slot)
+
+
+class ContainerSlot:
+    """One node of a container as its executor sees it (what ``inproc.Slot`` is to the in-process executor)."""
+
+    __slots__ = ("index", "name", "node", "queued", "alive", "first_ns")
+
+    def __init__(self, index: int, name: str):
+        self.index, self.name = index, name
+        self.node = None
+        self.queued = False
+        self.alive = False
+        self.first_ns: int | None = None
+
+
+# wake-ups delivered per pass of a container's loop before it reads its sockets and timers again: on the lockstep
+# clock the chain answers itself (device, planner, brake, device...) and would never leave the run queue
+CONTAINER_DELIVERIES = 64
+
+
+class ContainerExecutor(InprocExecutor):
+    """The nodes of a ``[[container]]`` (graph/container.py) in one process, on the graph's clock: the in-process
+    executor's run queue for what they hand each other in memory, one ZeroMQ poller for everything else (their
+    other subscriptions, subscription notices, socket monitors, their readers, the launcher's signals), their
+    timers on the wall clock with the process executor's precise wait. The nodes share a fate, as a process's
+    do: when one ends (its own stop, a failure), the others are stopped and torn down too (the brake releases),
+    and the container exits with the first non-zero code of its nodes."""
+
+    reads_descriptors = True
+
+    def __init__(self, slots: list, run_queue):
+        super().__init__(slots, run_queue, self._ended)
+        self.codes: list[int] = []
+        self.stopping = False
+
+    def _ended(self, slot, code: int) -> None:
+        self.codes.append(code)
+        self.stopping = True
+
+    def _poll_timeout(self) -> tuple[int, int | None]:
+        nxt = None
+        for slot in self.slots:
+            if slot.alive:
+                for t in slot.node.timers:
+                    if t.active and (nxt is None or t.next_ns < nxt.next_ns):
+                        nxt = t
+        return _timeout_to(nxt, time.monotonic_ns())
+
+    def _start_ready(self) -> None:
+        """Each node not started yet: ready once wired (on_ready, a status), then started by the launcher's signal."""
+        for slot in self.slots:
+            node = slot.node
+            if not slot.alive or node.started:
+                continue
+            try:
+                if not node.wired():
+                    continue
+                if node.state != "ready":
+                    node.state = "ready"
+                    node.on_ready()
+                    node.publish_status()
+                if not node.config.control_endpoint:
+                    node.start_running()
+            except Exception:
+                self.fail(slot)
+
+    def run(self) -> int:
+        """Set up every node, then loop until a signal or one node's end. Returns the exit code."""
+        signalled = False
+
+        def on_signal(signum, frame):
+            nonlocal signalled
+            signalled = True
+
+        old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+        wake_r, wake_w = os.pipe()
+        os.set_blocking(wake_r, False)
+        os.set_blocking(wake_w, False)
+        try:
+            old_wakeup = signal.set_wakeup_fd(wake_w)
+        except ValueError:
+            old_wakeup = None
+        poller = zmq.Poller()
+        poller.register(wake_r, zmq.POLLIN)
+        code = None
+        gc = None
+        try:
+            for slot in self.slots:
+                self.setup(slot)
+            freeze_setup_heap()
+            gc = self.slots[0].node.gc_pauses = GcPauses().start()  # the process's collections: the first node says
+            subs, publishers, monitors, readers = {}, {}, {}, {}
+            for slot in self.slots:
+                node = slot.node
+                for sub in (node.subscriber, node.quiet_subscriber):
+                    if sub is not None:
+                        subs[sub.sock] = (slot, sub)
+                if node.publisher is not None:
+                    publishers[node.publisher.sock] = node
+                for mon, subscribing in node.socket_watch.monitors:
+                    monitors[mon] = (node, subscribing)
+                for source, cb in node.readers:
+                    readers[source if isinstance(source, int) else source.fileno()] = (node, cb)
+            for sock in (*subs, *publishers, *monitors, *readers):
+                poller.register(sock, zmq.POLLIN)
+            queue = self.run_queue
+            while not self.stopping and not signalled:
+                self._start_ready()
+                timeout_ms, precise_ns = (0, None) if queue else self._poll_timeout()
+                events = dict(poller.poll(timeout_ms))
+                if signalled:
+                    break
+                if events:
+                    if wake_r in events:
+                        os.read(wake_r, 512)
+                    for sock, node in publishers.items():
+                        if sock in events:
+                            node.publisher.drain_subscriptions()
+                    for mon, (node, subscribing) in monitors.items():
+                        if mon in events:
+                            node.socket_watch.read(mon, subscribing)
+                            if node.socket_watch.lost:
+                                node.publishers_lost()
+                    for fd, (node, cb) in readers.items():
+                        if fd in events:
+                            _read(node, fd, cb)
+                    for sock, (slot, sub) in subs.items():
+                        if sock in events and slot.alive:
+                            sub.take_zmq()  # behind what was handed over; a quiet port's waits for a wake-up
+                            if sub.wakes and sub.inbox and not slot.queued:
+                                slot.queued = True
+                                queue.append(slot)
+                elif precise_ns is not None:
+                    remaining = precise_ns - time.monotonic_ns()
+                    if 0 < remaining < 2_000_000:
+                        time.sleep(remaining / 1e9)
+                self.deliver(CONTAINER_DELIVERIES)
+                if self.next_deadline_ns() is not None:
+                    self.run_due(time.monotonic_ns())
+                    self.deliver(CONTAINER_DELIVERIES)
+        except Exception:
+            to_stderr(traceback.format_exc())
+            code = 1
+        finally:
+            poller.unregister(wake_r)
+            for slot in self.slots:  # graph order: each torn down (the brake releases), its last status, closed
+                if slot.alive:
+                    self.end(slot)
+            if gc is not None:
+                gc.stop()
+            if old_wakeup is not None:
+                signal.set_wakeup_fd(old_wakeup)
+            os.close(wake_r)
+            os.close(wake_w)
+            for s, h in old.items():
+                signal.signal(s, h)
+        if code is not None:
+            return code
+        return next((c for c in self.codes if c), 0)

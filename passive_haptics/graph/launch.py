@@ -4,8 +4,8 @@ A launch file has the tables ``[launch]`` (name, description, duration_s,
 startup_timeout_s, and the graph's clock: ``clock``, ``rate_hz``,
 ``lockstep_timeout_s``, read from the top file only), ``[args.NAME]`` (default, choices, doc), ``[params]``
 (global parameters, given to every node that declares them), ``[[include]]``
-(file, namespace, args), ``[[node]]`` and ``[[external]]`` (topics published
-outside this graph). ``${name}`` substitutes an argument; a value that is
+(file, namespace, args), ``[[node]]``, ``[[external]]`` (topics published
+outside this graph) and ``[[container]]`` (nodes composed into one process: :class:`ContainerSpec`). ``${name}`` substitutes an argument; a value that is
 exactly ``"${name}"`` takes the argument's type. Built-ins: ``${run_dir}``,
 ``${launch_dir}``, ``${python}`` (this interpreter), ``${env:NAME}``,
 ``${free_port:NAME}`` (a free TCP port on 127.0.0.1, the same for every use of
@@ -71,7 +71,9 @@ EXTERNAL_KEYS = {"topic", "type", "endpoint"}
 EXTERNAL_OPTIONAL_KEYS = {"server_key", "clock", "clock_window"}
 # how a subscriber judges the staleness of an external publisher's stamps (graph/clock.py PeerClock)
 EXTERNAL_CLOCKS = PEER_CLOCKS
-TOP_KEYS = {"launch", "args", "params", "include", "node", "external"}
+CONTAINER_KEYS = {"name", "nodes", "realtime_priority", "realtime_cpus", "stall_timeout_s", "if", "unless"}
+DEFAULT_STALL_TIMEOUT_S = 2.0  # a container's node_status silent this long (realtime clock): stalled, killed
+TOP_KEYS = {"launch", "args", "params", "include", "node", "external", "container"}
 _SUBST = re.compile(r"\$\{([^}]*)\}")
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 _TOPIC = re.compile(r"^[A-Za-z_][A-Za-z0-9_/]*$")
@@ -105,10 +107,28 @@ class NodeSpec:
     queue_hwm: int = 0  # a recorder's: the ZeroMQ queues toward it must hold this many messages per peer (0: default)
     sample_rate_hz: float = 0.0  # a viewer's: the sampled feed it reads, samples per second per topic (0: none)
     output_files: dict = field(default_factory=dict)  # parameter -> file in the run directory only this node writes
+    # why it cannot share a process with other nodes ('' when it can; Node.composable_reason)
+    separate: str = ""
+    container: str = ""  # the [[container]] it runs in ('' : a process of its own)
 
     @property
     def is_exec(self) -> bool:
         return not self.module
+
+
+@dataclass
+class ContainerSpec:
+    """One process that runs several nodes on the container executor (graph/container.py), as ROS 2's
+    component container: the nodes' own names, topics and parameters, one loop, one SCHED_FIFO priority."""
+
+    name: str
+    file: str
+    key: str
+    nodes: list  # full names, in the graph's order
+    realtime_priority: int = 0  # 0 in the file: the highest of its nodes'
+    realtime_cpus: tuple | None = None  # None: its nodes' (node_cpus)
+    stall_timeout_s: float = DEFAULT_STALL_TIMEOUT_S
+    required: bool = False  # one of its nodes is: its death stops the run
 
 
 @dataclass
@@ -134,12 +154,16 @@ class LaunchDescription:
     # "allowed": [{"file", "public_key"}], "insecure_plain_tcp", "file"} (paths absolute, keys Z85 text)
     curve: dict = field(default_factory=dict)
     executor: str = "processes"  # [launch] executor of the top file; phd launch --inproc / --processes override it
+    containers: list = field(default_factory=list)  # [[container]]: ContainerSpec, each node in at most one
     # what it was loaded from, to load it again once the run directory is known (``${run_dir}``):
     # {"path", "overrides", "document", "run_dir"} (document: the top file's tables when built in code, else None)
     source: dict = field(default_factory=dict)
 
     def node(self, name: str) -> NodeSpec:
         return next(n for n in self.nodes if n.name == name)
+
+    def container(self, name: str) -> ContainerSpec:
+        return next(c for c in self.containers if c.name == name)
 
 
 def _type_name(kind) -> str:
@@ -162,6 +186,7 @@ class _Loader:
         self.realtime_cpus: tuple = ()
         self.nodes: list[NodeSpec] = []
         self.externals: list[tuple[str, str, dict]] = []
+        self.containers: list[tuple[str, str, dict]] = []  # (file, key, table with full node names)
         self.global_params: dict[str, tuple[Any, str, str]] = {}  # name -> (value, file, key)
         self.global_raw: dict[str, Any] = {}  # name -> the value as written (before substitution)
         self.top_scope: dict[str, Any] = {}
@@ -386,7 +411,38 @@ class _Loader:
             if not re.match(r"^(ipc|tcp)://", ext["endpoint"]):
                 raise LaunchError(path, f"{key}.endpoint", "expected an ipc:// or tcp:// endpoint")
             self.externals.append((path, key, ext))
+        for i, con in enumerate(_table_list(data, "container", path)):
+            self.container(con, scope, path, f"container[{i}]", namespace)
         return launch
+
+    def container(self, raw: dict, scope: dict, file: str, key: str, namespace: str) -> None:
+        """A [[container]] table, substituted and checked on its own; its nodes are checked against the graph
+        once every file is read (:func:`_containers`). Node names are relative to the file's namespace."""
+        _check_keys(raw, CONTAINER_KEYS, file, key)
+        con = self.subst(raw, scope, file, key)
+        if not _condition(con, file, key):
+            return
+        name = con.get("name")
+        if not isinstance(name, str) or not _NAME.match(name):
+            raise LaunchError(file, f"{key}.name", f"expected a container name (letters, digits, _), got {name!r}")
+        key = f"{key} ({name})"
+        nodes = con.get("nodes")
+        if not isinstance(nodes, list) or not nodes or not all(isinstance(n, str) and n for n in nodes):
+            raise LaunchError(file, f"{key}.nodes", f"expected a non-empty list of node names, got {nodes!r}")
+        con["name"] = _join_ns(namespace, name)
+        con["nodes"] = [n.lstrip("/") if n.startswith("/") else _join_ns(namespace, n) for n in nodes]
+        for k, kind in (("realtime_priority", int), ("stall_timeout_s", (int, float))):
+            v = con.get(k)
+            if v is not None and (not isinstance(v, kind) or isinstance(v, bool)):
+                raise LaunchError(file, f"{key}.{k}", f"expected {_type_name(kind)}, got {_describe(v)}")
+        if not 0 <= con.get("realtime_priority", 0) <= 99:
+            raise LaunchError(file, f"{key}.realtime_priority", f"expected 0 (its nodes' highest) or a SCHED_FIFO "
+                                                                f"priority 1-99, got {con['realtime_priority']}")
+        if not (_finite(con.get("stall_timeout_s", 1.0)) and con.get("stall_timeout_s", 1.0) > 0):
+            raise LaunchError(file, f"{key}.stall_timeout_s", f"expected a finite time > 0 s, got {con['stall_timeout_s']!r}")
+        if "realtime_cpus" in con:
+            con["realtime_cpus"] = cpu_set(con["realtime_cpus"], file, f"{key}.realtime_cpus")
+        self.containers.append((file, key, con))
 
     def node(self, raw: dict, scope: dict, file: str, key: str, namespace: str) -> None:
         name = raw.get("name")
@@ -432,6 +488,7 @@ class _Loader:
                 if k in node:
                     raise LaunchError(file, f"{key}.{k}", "only node modules take params, remaps and optional ports; this node is an 'exec' command")
             spec.exec = _command(node["exec"], env, file, f"{key}.exec")
+            spec.separate = "a plain executable (a process of its own)"
             self.nodes.append(spec)
             return
         module_name = node["module"]
@@ -510,6 +567,7 @@ class _Loader:
         if callable(getattr(cls, "sample_rate_hz", None)):
             spec.sample_rate_hz = float(cls.sample_rate_hz(typed))
         spec.output_files = {name: os.path.normpath(spec.params[name]) for name in getattr(cls, "output_params", ())}
+        spec.separate = cls.composable_reason(typed)
         self.nodes.append(spec)
 
     def path_bases(self, file: str, raw_params: Any, values: dict, params: dict) -> tuple[str, dict[str, str]]:
@@ -741,6 +799,7 @@ def load_launch(path: str, overrides: dict[str, str] | None = None, run_dir: str
     _check_graph_wide(loader)
     _check_device_facts(loader)
     topics = _wire(loader)
+    containers = _containers(loader)
     duration = float(launch.get("duration_s", 0.0))  # finite and ≥ 0: checked with the [launch] table
     return LaunchDescription(
         name=launch.get("name") or os.path.splitext(os.path.basename(path))[0],
@@ -762,6 +821,7 @@ def load_launch(path: str, overrides: dict[str, str] | None = None, run_dir: str
         curve=loader.curve,
         executor=launch.get("executor", "processes"),
         realtime_cpus=loader.realtime_cpus,
+        containers=containers,
         source={"path": path, "overrides": dict(overrides or {}), "document": document, "run_dir": run_dir},
     )
 
@@ -801,6 +861,42 @@ def cpu_set(value: Any, path: str, key: str, cpus: list[int] | None = None) -> t
     return tuple(sorted(out))
 
 
+def _containers(loader: _Loader) -> list[ContainerSpec]:
+    """The [[container]] tables against the graph: each names nodes of the graph, none twice, none that must keep
+    a process of its own (a plain executable, a recorder, a respawned node, a device of its own); LaunchError at
+    the container's entry otherwise."""
+    names = {n.name: n for n in loader.nodes}
+    out: list[ContainerSpec] = []
+    held: dict[str, tuple[str, str, str]] = {}  # node -> (container, file, key)
+    for file, key, con in loader.containers:
+        if con["name"] in names or any(c.name == con["name"] for c in out):
+            raise LaunchError(file, f"{key}.name", f"expected a name of its own: {con['name']!r} already names a "
+                                                   f"{'node' if con['name'] in names else 'container'} of the graph")
+        for i, name in enumerate(con["nodes"]):
+            where = f"{key}.nodes[{i}]"
+            spec = names.get(name)
+            if spec is None:
+                raise LaunchError(file, where, f"no node {name!r} in the graph (its nodes: {', '.join(sorted(names))})")
+            if name in held:
+                other, ofile, okey = held[name]
+                raise LaunchError(file, where, f"node {name!r} is already in container {other!r} ({ofile}: {okey}); "
+                                               f"a node runs in one process")
+            reason = spec.separate or ("respawn = true (a container is not restarted node by node)" if spec.respawn else "")
+            if reason:
+                raise LaunchError(file, where, f"node {name!r} must run in a process of its own: {reason}")
+            held[name] = (con["name"], file, key)
+        members = [n for n in loader.nodes if n.name in con["nodes"]]  # the graph's order
+        spec = ContainerSpec(name=con["name"], file=file, key=key, nodes=[n.name for n in members],
+                             realtime_priority=con.get("realtime_priority", 0) or max(n.realtime_priority for n in members),
+                             realtime_cpus=con.get("realtime_cpus"),
+                             stall_timeout_s=float(con.get("stall_timeout_s", DEFAULT_STALL_TIMEOUT_S)),
+                             required=any(n.required for n in members))
+        for n in members:
+            n.container = spec.name
+        out.append(spec)
+    return out
+
+
 def node_cpus(desc: "LaunchDescription", spec: NodeSpec) -> tuple:
     """The CPUs a node runs on: on the realtime clock with ``[launch] realtime_cpus`` set, a node's own
     ``realtime_cpus``, else the graph's for a node with a realtime priority; otherwise () (any CPU). A lockstep
@@ -811,6 +907,16 @@ def node_cpus(desc: "LaunchDescription", spec: NodeSpec) -> tuple:
     if spec.realtime_cpus is not None:
         return spec.realtime_cpus
     return desc.realtime_cpus if spec.realtime_priority > 0 else ()
+
+
+def container_cpus(desc: "LaunchDescription", con: ContainerSpec) -> tuple:
+    """The CPUs a container runs on: its own ``realtime_cpus``, else those of its first node that has CPUs
+    (node_cpus), else () (any CPU)."""
+    if desc.clock != "realtime" or not desc.realtime_cpus and con.realtime_cpus is None:
+        return ()
+    if con.realtime_cpus is not None:
+        return con.realtime_cpus
+    return next((cpus for n in desc.nodes if n.name in con.nodes for cpus in (node_cpus(desc, n),) if cpus), ())
 
 
 def _key_file(value: Any, path: str, key: str, secret: bool) -> tuple[str, str]:

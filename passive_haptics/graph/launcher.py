@@ -41,7 +41,7 @@ import zmq
 from passive_haptics.graph.auth import GraphCurve, create_keypair, load_secret, stop_authenticator, write_public
 from passive_haptics.graph.bus import Publisher, Subscriber, ipc_endpoint, split_topic
 from passive_haptics.graph.client import dead_graphs, launcher_alive, process_start_ticks
-from passive_haptics.graph.launch import LaunchDescription, LaunchError, NodeSpec, node_cpus
+from passive_haptics.graph.launch import ContainerSpec, LaunchDescription, LaunchError, NodeSpec, container_cpus, node_cpus
 from passive_haptics.graph.node import CONTROL_TOPIC, STATUS_TOPIC, NodeConfig
 from passive_haptics.graph.runsecret import child_env, given_secret, secret_pipe
 from passive_haptics.graph.rtbudget import RealtimeBudget, demote, is_fifo, kernel_budget_cores, process_cpu_s
@@ -193,6 +193,8 @@ class Launcher:
         self.colour = self.colour and self.console
         self.quiet = quiet
         self.children = [Child(n) for n in desc.nodes]
+        # [[container]]s: one process for several nodes (graph/container.py); one process per node in graph.inproc
+        self.containers: dict[str, ContainerSpec] = {c.name: c for c in desc.containers} if transport != "inproc" else {}
         self.ctx = zmq.Context()
         self.ipc_dir = ""
         self.endpoints: dict[str, str] = {}  # node -> where its publisher is reached
@@ -210,16 +212,38 @@ class Launcher:
         # the kernel budgets each CPU: one watch per set of CPUs the FIFO nodes are pinned to (): unpinned, every CPU
         self.rt_budgets: dict[tuple, RealtimeBudget] = {}
         for c in self.children:
-            if c.spec.realtime_priority > 0:
-                cpus = node_cpus(self.desc, c.spec)
+            if self._priority(c) > 0:
+                cpus = self._cpus(c)
                 if cpus not in self.rt_budgets:
                     self.rt_budgets[cpus] = RealtimeBudget(kernel_budget_cores(cpus=len(cpus) if cpus else None))
+        self.stalled: dict[str, float] = {}  # container -> how long it was silent when the launcher killed it
         self.demoted: list[dict] = []  # FIFO nodes moved to the normal scheduler to stay within the budget
         self.over_budget = False  # over the limit with only the top-priority nodes left (reported once)
         # given to every child through an inherited pipe (graph/runsecret.py): the emulated CAN bus serves only
         # this run; a parent that gave the launcher one (a test playing a member of the bus) shares it
         self.run_secret = given_secret() or secrets.token_urlsafe(24)
         self._stop_request = {"sig": None}  # set by SIGINT/SIGTERM, or by request_stop from another thread
+
+    def container_of(self, c: Child) -> ContainerSpec | None:
+        """The container a node runs in (None: a process of its own)."""
+        return self.containers.get(c.spec.container) if self.containers else None
+
+    def _priority(self, c: Child) -> int:
+        con = self.container_of(c)
+        return c.spec.realtime_priority if con is None else con.realtime_priority
+
+    def _cpus(self, c: Child) -> tuple:
+        con = self.container_of(c)
+        return node_cpus(self.desc, c.spec) if con is None else container_cpus(self.desc, con)
+
+    def _process_name(self, c: Child) -> str:
+        con = self.container_of(c)
+        return c.spec.name if con is None else con.name
+
+    def _required(self, c: Child) -> bool:
+        """A required node, or one in a container with one: the container's death is a required node's."""
+        con = self.container_of(c)
+        return c.spec.required or (con is not None and con.required)
 
     def request_stop(self, sig: int = signal.SIGTERM) -> None:
         """Stop the graph as SIGTERM (SIGINT) would: from another thread than the one in ``run`` (api.start)."""
@@ -308,6 +332,11 @@ class Launcher:
             )
             with open(self._config_path(c), "w") as fh:
                 json.dump(config.__dict__, fh, indent=1)
+        for con in self.containers.values():  # the container process's own config: its nodes' configs, their endpoints
+            members = [c for c in self.children if c.spec.container == con.name]
+            with open(self._container_path(con), "w") as fh:
+                json.dump({"name": con.name, "configs": [self._config_path(c) for c in members],
+                           "reached_at": {c.spec.name: self.endpoints[c.spec.name] for c in members}}, fh, indent=1)
         for f in self.desc.files:
             shutil.copy(f, os.path.join(self.run_dir, "config", os.path.basename(f)))
 
@@ -343,8 +372,12 @@ class Launcher:
     def _config_path(self, c: Child) -> str:
         return os.path.join(self.run_dir, "config", c.spec.name.replace("/", ".") + ".json")
 
+    def _container_path(self, con: ContainerSpec) -> str:
+        return os.path.join(self.run_dir, "config", con.name.replace("/", ".") + ".container.json")
+
     def _log_path(self, c: Child, stream: str) -> str:
-        return os.path.join(self.run_dir, "logs", f"{c.spec.name.replace('/', '.')}.{stream}")
+        con = self.container_of(c)  # a container's nodes write to its one stdout and stderr
+        return os.path.join(self.run_dir, "logs", f"{(c.spec.name if con is None else con.name).replace('/', '.')}.{stream}")
 
     def manifest(self, state: str) -> dict:
         return {
@@ -371,8 +404,17 @@ class Launcher:
             "written_at": datetime.now().isoformat(timespec="milliseconds"),
             "stop_reason": self._stop_reason,
             "lost_nodes": self.lost,
+            "stalled_containers": self.stalled,
             "errors": self.errors,
             "realtime": self._realtime_record(),
+            "containers": [
+                {"name": con.name, "nodes": con.nodes, "required": con.required,
+                 "realtime_priority": con.realtime_priority, "cpus": list(container_cpus(self.desc, con)),
+                 "stall_timeout_s": con.stall_timeout_s,
+                 "pid": next((c.proc.pid for c in self.children if c.spec.container == con.name and c.proc), None),
+                 "config": self._container_path(con)}
+                for con in self.containers.values()
+            ],
             "nodes": [
                 {
                     "name": c.spec.name,
@@ -387,9 +429,10 @@ class Launcher:
                     "subscribes_all": c.spec.subscribes_all,
                     "params": c.spec.params,
                     "respawn": c.spec.respawn,
-                    "required": c.spec.required,
-                    "realtime_priority": c.spec.realtime_priority,
-                    "cpus": list(node_cpus(self.desc, c.spec)),
+                    "required": self._required(c),
+                    "container": c.spec.container if self.container_of(c) else None,
+                    "realtime_priority": self._priority(c),
+                    "cpus": list(self._cpus(c)),
                     "restarts": c.restarts,
                     "exit_codes": c.exit_codes,
                     "stdout": self._log_path(c, "stdout"),
@@ -443,13 +486,21 @@ class Launcher:
 
     # -- processes --------------------------------------------------------
     def _spawn(self, c: Child) -> bool:
-        cpus = node_cpus(self.desc, c.spec)
-        if c.spec.is_exec:
+        cpus = self._cpus(c)
+        con = self.container_of(c)
+        if con is not None:
+            shared = next((o for o in self.children if o is not c and o.spec.container == con.name and o.alive), None)
+            if shared is not None:  # its container runs already: the node is in that process
+                c.proc, c.start_error, c.started_at, c.respawn_at, c.status = shared.proc, "", time.monotonic(), None, None
+                return True
+            argv = [sys.executable, "-m", "passive_haptics.graph.container", self._container_path(con)]
+        elif c.spec.is_exec:
             argv = c.spec.exec
         else:
             argv = [sys.executable, "-m", "passive_haptics.graph.runner", self._config_path(c)]
-        env = {**os.environ, **c.spec.env, "PHD_RUN_DIR": self.run_dir, "PHD_NODE": c.spec.name, "PYTHONUNBUFFERED": "1",
-               "PHD_REALTIME_PRIORITY": str(c.spec.realtime_priority), "PHD_CPUS": ",".join(map(str, cpus)),
+        env = {**os.environ, **c.spec.env, "PHD_RUN_DIR": self.run_dir, "PHD_NODE": c.spec.name if con is None else con.name,
+               "PYTHONUNBUFFERED": "1",
+               "PHD_REALTIME_PRIORITY": str(self._priority(c)), "PHD_CPUS": ",".join(map(str, cpus)),
                "PHD_LAUNCH_CWD": os.getcwd()}  # nodes run in the run directory; user paths are relative to here
         out = open(self._log_path(c, "stdout"), "ab")
         err = open(self._log_path(c, "stderr"), "ab")
@@ -575,7 +626,7 @@ class Launcher:
                     self.write_manifest("running")
                     self._say(f"[launch] graph started after {now - t0:.2f} s" + (f", running for {self.desc.duration_s:g} s" if deadline else ", Ctrl-C to stop"))
                     for cpus, budget in self.rt_budgets.items():
-                        fifo = sum(1 for c in self.children if c.spec.realtime_priority > 0 and node_cpus(self.desc, c.spec) == cpus)
+                        fifo = len({self._process_name(c) for c in self.children if self._priority(c) > 0 and self._cpus(c) == cpus})
                         if fifo > budget.budget_cores:  # each could take a core: only their measured share is watched
                             self._say(f"[launch] {fifo} SCHED_FIFO nodes on {budget.budget_cores:.2f} cores of realtime "
                                       f"budget{_on_cpus(cpus)}: past {budget.limit_cores:.2f} cores the lower priorities go "
@@ -589,7 +640,7 @@ class Launcher:
                 return
             if self._watch_children(now):
                 return
-            ending = [c for c in self.children if c.spec.required and c.alive and c.status
+            ending = [c for c in self.children if self._required(c) and c.alive and c.status
                       and c.status["state"] == "stopping"]
             if ending:  # it ends the run on its own and says so before its teardown: the rest stop beside it
                 self._ending = ending
@@ -598,10 +649,27 @@ class Launcher:
                 return
             if started:
                 self._check_realtime_budget(now)
+                self._check_stalls(now)
             if self.console and now - last_draw > 0.5:
                 self._draw()
                 last_draw = now
             time.sleep(0.02)
+
+    def _check_stalls(self, now: float) -> None:
+        """A container none of whose nodes said a word (node_status, every status period) for its ``stall_timeout_s``
+        is stalled: it is killed (SIGKILL), and its end is a required node's death, seen by the next watch. Its brake
+        cannot release from a stalled loop: the device's driver timeout is the backstop meanwhile (docs/safety.md)."""
+        for con in self.containers.values():
+            members = [c for c in self.children if c.spec.container == con.name and c.alive]
+            if not members or con.name in self.stalled:
+                continue
+            silent_s = now - max(max(c.status_at, c.started_at) for c in members)
+            if silent_s > con.stall_timeout_s:
+                self.stalled[con.name] = round(silent_s, 3)
+                self._say(f"[launch] container {con.name}: no node_status from its nodes for {silent_s:.2f} s "
+                          f"(stall_timeout_s = {con.stall_timeout_s:g}): stalled, killed")
+                self._signal(members[0], signal.SIGKILL)
+                self.write_manifest("running")
 
     def _post_run(self) -> None:
         """The launch file's post-run step (``report = true``: ``phd report`` on the run): a child process,
@@ -657,12 +725,13 @@ class Launcher:
                 c.exit_codes.append(code)
                 changed = True
                 self._say(f"[launch] {c.spec.name}: {what}")
-                if not c.spec.required or code != 0:  # a required node's failure too: it is what ended the run
-                    respawn = not c.spec.required and c.spec.respawn and (c.spec.respawn_max <= 0 or c.restarts < c.spec.respawn_max)
+                required = self._required(c)
+                if not required or code != 0:  # a required node's failure too: it is what ended the run
+                    respawn = not required and c.spec.respawn and (c.spec.respawn_max <= 0 or c.restarts < c.spec.respawn_max)
                     self.lost.append({"name": c.spec.name, "exit_code": code, "at_s": round(now - self._t0, 3),
-                                      "respawned": respawn, "required": c.spec.required,
+                                      "respawned": respawn, "required": required,
                                       "info": (c.status or {}).get("info", "")})
-                if c.spec.required:
+                if required:
                     stop_for.append((c, code, what))
                     continue
                 if c.spec.respawn and (c.spec.respawn_max <= 0 or c.restarts < c.spec.respawn_max):
@@ -757,11 +826,12 @@ class Launcher:
                 continue  # no /proc reads between windows
             fifo, pids = {}, {}
             for c in self.children:
-                if (c.alive and c.spec.realtime_priority > 0 and node_cpus(self.desc, c.spec) == cpus
+                name = self._process_name(c)  # a container once, under its own name
+                if (c.alive and name not in fifo and self._priority(c) > 0 and self._cpus(c) == cpus
                         and is_fifo(c.proc.pid)):
                     cpu = process_cpu_s(c.proc.pid)
                     if cpu is not None:
-                        fifo[c.spec.name], pids[c.spec.name] = (c.spec.realtime_priority, cpu), c.proc.pid
+                        fifo[name], pids[name] = (self._priority(c), cpu), c.proc.pid
             share = budget.sample(time.monotonic(), fifo)  # the time of the reads: a loaded launcher lags its loop
             if share is None or not share.over:
                 continue

@@ -138,6 +138,10 @@ class Node:
     # False: the node needs the wall clock or descriptors of its own (a CAN bus, a WebSocket), so it cannot run on
     # the in-process executor's simulated time (graph.inproc); see runs_in_process
     in_process: bool = True
+    # False: the node keeps a process of its own, never composed into a [[container]] with others (the reason in
+    # ``separate_because``); see composable_reason
+    composable: bool = True
+    separate_because: str = ""
 
     def __init_subclass__(cls, **kwargs: Any) -> None:
         super().__init_subclass__(**kwargs)
@@ -195,6 +199,16 @@ class Node:
     def runs_in_process(cls, params: NodeParams) -> bool:
         """Whether the node with these parameters can run in one process with the others (``in_process``)."""
         return cls.in_process
+
+    @classmethod
+    def composable_reason(cls, params: NodeParams) -> str:
+        """Why the node with these parameters cannot share a process with others in a ``[[container]]`` ('' when it
+        can): a recorder or viewer of the whole graph reads every topic off the bus, apart from the loop it watches."""
+        if cls.subscribes_all:
+            return "it records or shows the whole graph (subscribes_all), apart from the loop it watches"
+        if not cls.composable:
+            return cls.separate_because or "the node says so (composable = False)"
+        return ""
 
     @classmethod
     def check_clock(cls, params: "Params", clock: Clock) -> None:
@@ -496,12 +510,15 @@ class Node:
                 counters["decode_errors"] += 1
                 self.warn(f"malformed frames on '{topic}'", key="frames:" + port)
                 continue
-            try:
-                msg = decode(payload, mtype)
-            except MessageError as exc:
-                counters["decode_errors"] += 1
-                self.warn(f"rejected message on '{topic}': {exc}", key=f"decode:{port}:{exc.key}")  # rate-limited per wrong field
-                continue
+            if payload.__class__ is dict:  # handed over in one process (graph/container.py): checked when published
+                msg = payload
+            else:
+                try:
+                    msg = decode(payload, mtype)
+                except MessageError as exc:
+                    counters["decode_errors"] += 1
+                    self.warn(f"rejected message on '{topic}': {exc}", key=f"decode:{port}:{exc.key}")  # rate-limited per wrong field
+                    continue
             counters["received"] += 1
             if self._peer_clocks and frame in self._peer_clocks:
                 self._peer_clocks[frame].translate(msg, time.monotonic_ns())
