@@ -12,11 +12,15 @@ import pytest
 import zmq
 
 from graphutil import REPO, Graph, phd, wait_for, write
+from passive_haptics import api
 from passive_haptics.graph.container import build
 from passive_haptics.graph.launch import LaunchError, load_launch
 from passive_haptics.graph.node import NodeConfig
 from passive_haptics.messages import JointState, encode
+from passive_haptics.records.compare import compare_logs
 from passive_haptics.records.mcaplog import LogReader
+
+CONTROL_TOPICS = ("joint_state", "wall_contact", "brake_command", "brake_drive", "device_truth")
 
 GRAPH = """
 [launch]
@@ -168,3 +172,27 @@ def test_a_composed_realtime_run_records_every_topic_and_names_its_container(tmp
     assert samples > 1000
     for topic in ("device_truth", "wall_contact", "brake_command", "brake_drive"):  # every one on ZeroMQ too
         assert counts[topic] >= samples - 5 and per[topic]["seq_gaps"] == 0, per[topic]
+
+
+def lockstep_run(file: str, run_dir: str, *args: str) -> str:
+    """One lockstep run (seed 3) in processes by ``api.run``, without its report; the log's path."""
+    overrides = dict(a.split("=", 1) for a in ("clock=lockstep", "seed=3", *args))
+    desc = api.LaunchDescription.load(os.path.join(REPO, "launch", file), run_dir=run_dir, **overrides)
+    assert api.run(desc, "processes", run_dir).exit_code == 0
+    return os.path.join(run_dir, "log.mcap")
+
+
+@pytest.mark.process
+@pytest.mark.timeout(400)
+@pytest.mark.parametrize("file,args", [
+    ("virtual_wall.toml", ("sim_duration=2.5",)),
+    ("wall_corner.toml", ("sim_duration=2.5",)),
+    ("virtual_wall.toml", ("device=can", "sim_duration=2.0")),
+], ids=["virtual_wall", "wall_corner", "virtual_wall_can"])
+def test_a_composed_lockstep_run_gives_the_process_runs_control_topics(tmp_path, file, args):
+    processes = lockstep_run(file, str(tmp_path / "processes"), *args)
+    composed = lockstep_run(file, str(tmp_path / "composed"), *args, "compose=loop")
+    diffs = compare_logs(processes, composed, topics=CONTROL_TOPICS)
+    assert all(d.identical and d.count_a > 100 for d in diffs), "\n".join(map(str, diffs))
+    manifest = json.load(open(tmp_path / "composed" / "graph.json"))
+    assert [c["name"] for c in manifest["containers"]] == ["loop"] and manifest["state"] == "stopped"

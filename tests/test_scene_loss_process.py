@@ -20,9 +20,9 @@ VIRTUAL_WALL = os.path.join(REPO, "launch", "virtual_wall.toml")
 HELD = 10  # brake_status reports in a row (50 Hz): 0.2 s
 
 
-def kill_mid_contact(run_dir: str, node: str, *args: str) -> tuple[int, str, int]:
-    """virtual_wall on the realtime clock; SIGKILL of ``node`` once the brakes have held the hand at the wall for
-    ``HELD`` brake_status reports in a row (the press, or the slide after it). (exit code,
+def kill_mid_contact(run_dir: str, node: str, *args: str, sig: int = signal.SIGKILL) -> tuple[int, str, int]:
+    """virtual_wall on the realtime clock; SIGKILL (or ``sig``) of ``node`` once the brakes have held the hand at the
+    wall for ``HELD`` brake_status reports in a row (the press, or the slide after it). (exit code,
     summary, the kill's CLOCK_MONOTONIC ns: the clock of the log's stamps)."""
     held = [0]
 
@@ -36,7 +36,7 @@ def kill_mid_contact(run_dir: str, node: str, *args: str) -> tuple[int, str, int
         first_message(brake, "brake_status", BrakeStatus, timeout=60, what="brakes holding", predicate=holding)
         pid = g.node_pid(node)
         killed_ns = time.monotonic_ns()
-        os.kill(pid, signal.SIGKILL)
+        os.kill(pid, sig)
         code, out, err = g.wait(timeout=90)
     return code, out + err, killed_ns
 

@@ -1,0 +1,63 @@
+"""A component container killed mid-contact, as a real graph on the realtime clock (device=can compose=loop):
+the brake node dies with the container, so the drivers' own command timeout releases (in the device emulator,
+a process apart, as the real boards are). The time from the kill to the brakes' release is printed (the figure
+of docs/safety.md), never asserted."""
+
+import json
+import os
+import signal
+
+import numpy as np
+import pytest
+
+from test_scene_loss_process import kill_mid_contact, last_status
+from passive_haptics.records.report import load_run
+
+pytestmark = pytest.mark.process
+
+RELEASED = 0.05  # of the capacity the brakes held at the kill: released (the coil current's lag makes it a decay)
+
+
+def released_after(truth: dict, killed_ns: int) -> float:
+    """Seconds from the kill to the first true state from which every brake's capacity stays below RELEASED of
+    what it held at the kill (the emulator's device_truth: the physics, not a command)."""
+    stamps, capacity = truth["stamp_ns"], np.asarray(truth["brake_capacity_N_m"])
+    before = stamps <= killed_ns
+    assert before.any() and (~before).any(), "no true state on both sides of the kill"
+    held = capacity[before][-1]
+    assert held.max() > 0.0, "the brakes held nothing at the kill"
+    low = (capacity <= RELEASED * held.max()).all(axis=1) & ~before
+    assert low[-1], f"a brake still held {capacity[-1]} N·m at the log's end"
+    first = len(low) - int(np.argmin(low[::-1]))  # the start of the last run of released states
+    return (stamps[first] - killed_ns) / 1e9
+
+
+def test_killing_the_container_mid_contact_releases_through_the_drivers_timeout(tmp_path):
+    run_dir = str(tmp_path / "run")
+    code, out, killed_ns = kill_mid_contact(run_dir, "brake", "device=can", "compose=loop")
+    # the container holds the required brake and wall: its death is theirs, the run stops and says so
+    assert code == 1 and "required node" in out and "exited with code -9" in out, out
+    assert "lost brake: exit code -9" in out and "lost planner: exit code -9" in out, out
+    data = load_run(run_dir)["data"]
+    delay_s = released_after(data["device_truth"], killed_ns)
+    last_drive_s = (killed_ns - data["brake_drive"]["stamp_ns"][-1]) / 1e9
+    emulator = last_status(run_dir, "device_emulator")["counters"]
+    assert emulator.get("driver_timeouts", 0) >= 1, emulator  # the drivers' timeout released, nothing else could
+    print(f"\ncan, compose=loop: container killed; brakes below {RELEASED:.0%} of their capacity {delay_s * 1e3:.1f} ms "
+          f"after the kill (the last brake_drive {last_drive_s * 1e3:.1f} ms before it); driver timeouts "
+          f"{emulator['driver_timeouts']}")
+
+
+def test_a_stalled_container_is_killed_by_the_launcher_and_the_drivers_release(tmp_path):
+    run_dir = str(tmp_path / "run")
+    code, out, stopped_ns = kill_mid_contact(run_dir, "brake", "device=can", "compose=loop", sig=signal.SIGSTOP)
+    manifest = json.load(open(os.path.join(run_dir, "graph.json")))
+    # silent for its stall_timeout_s (2 s): killed, and that is a required node's death
+    assert "container loop: no node_status" in out and "stalled, killed" in out, out
+    assert manifest["stalled_containers"]["loop"] > 2.0 and code == 1, out
+    assert "exited with code -9" in out, out
+    delay_s = released_after(load_run(run_dir)["data"]["device_truth"], stopped_ns)
+    assert last_status(run_dir, "device_emulator")["counters"].get("driver_timeouts", 0) >= 1
+    print(f"\ncan, compose=loop: container stopped (SIGSTOP); brakes below {RELEASED:.0%} of their capacity "
+          f"{delay_s * 1e3:.1f} ms after; killed by the launcher {manifest['stalled_containers']['loop']:.2f} s after "
+          f"its last node_status")
