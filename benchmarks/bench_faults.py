@@ -1,7 +1,8 @@
 """The realtime soak: the virtual-wall graph on the simulated device and on the CAN back-end, each for a long
 run, and what must not happen in one (docs/safety.md, "The soak").
 
-    python benchmarks/bench_faults.py [--seconds 600] [--devices sim,can] [--json] [--keep]
+    python benchmarks/bench_faults.py [--seconds 600] [--devices sim,can] [--compose none] [--json] [--keep]
+    python benchmarks/bench_faults.py --seconds 300 --devices sim --compose none,loop   # issue 20: composed beside processes
 
 Per device (``launch/virtual_wall.toml device=sim`` and ``device=can``, realtime clock, 1 kHz, logger on):
 
@@ -14,6 +15,9 @@ Per device (``launch/virtual_wall.toml device=sim`` and ``device=can``, realtime
   run is warm (``--warmup`` s after the first joint_state), and that growth per minute;
 - the loop's sensing-to-brake latency p50/p99/max (brake_drive stamp − its joint_state stamp, from the log).
 
+``--compose none,loop`` soaks each device's graph in processes and with ``compose=loop`` (the control chain in
+one container, docs/launch.md), one after the other in the same invocation; issue 20's target: the composed
+graph's releases without a fault ≤ 1/5 of the process graph's.
 The default 600 s is the soak the lead runs on a quiet machine; ``--seconds 30`` is a smoke run. Figures taken
 while other work loads the machine say little about the realtime path (releases, p99) but do tell memory growth.
 """
@@ -58,10 +62,12 @@ def rss_growth(cpu: CpuSampler, start_ns: int, end_ns: int) -> dict[str, dict]:
     return out
 
 
-def soak(device: str, seconds: float, warmup_s: float, tmp: str, keep: bool, explain: bool = False) -> dict:
+def soak(device: str, seconds: float, warmup_s: float, tmp: str, keep: bool, explain: bool = False,
+         compose: str = "none") -> dict:
     cpu = StallProbe() if explain else CpuSampler()
     try:
-        cols, cores, log = run_ours(1000.0, seconds, tmp, f"soak-{device}", extra=[f"device={device}"], cpu=cpu)
+        cols, cores, log = run_ours(1000.0, seconds, tmp, f"soak-{device}-{compose}",
+                                    extra=[f"device={device}", f"compose={compose}"], cpu=cpu)
     finally:
         if explain:
             cpu.stop()
@@ -81,20 +87,20 @@ def soak(device: str, seconds: float, warmup_s: float, tmp: str, keep: bool, exp
                                  "max_us": float(lat_us.max()) if len(lat_us) else float("nan")},
             "rss": rss_growth(cpu, *window), "cpu_cores": cores,
             "run_dir": os.path.dirname(log) if keep else None,
-            **({"explained": explained(log, cpu, device, window)} if explain else {}),
+            **({"explained": explained(log, cpu, device, window, compose)} if explain else {}),
         }
     finally:
         if not keep:
             shutil.rmtree(os.path.dirname(log), ignore_errors=True)
 
 
-def explained(log: str, probe: StallProbe, device: str, window: tuple[int, int]) -> dict:
+def explained(log: str, probe: StallProbe, device: str, window: tuple[int, int], compose: str = "none") -> dict:
     """Each release without a fault of the run, explained from the probe (stalls.py), the machine's steal share
     over the run, and how often the steal test fires at a random instant (the chance a 'vcpu_stolen' is one)."""
     reader = LogReader(log)
     out = explain_releases(release_events(reader), reader.arrays("joint_state")["stamp_ns"],
                            reader.arrays("brake_command")["stamp_ns"], probe,
-                           device_node="sim_device" if device == "sim" else "can_sensing")
+                           device_node="loop" if compose == "loop" else "sim_device" if device == "sim" else "can_sensing")
     out["steal_share"] = probe.steal_share()
     out["steal_by_chance"] = chance_of_steal(probe, *window)
     return out
@@ -105,6 +111,8 @@ def main() -> None:
     ap.add_argument("--seconds", type=float, default=600.0, help="realtime seconds per device (default 600)")
     ap.add_argument("--devices", default="sim,can", help="comma-separated: sim, can")
     ap.add_argument("--warmup", type=float, default=5.0, help="seconds before the RSS baseline is taken")
+    ap.add_argument("--compose", default="none", help="comma-separated: none (a process per node), loop (the chain in "
+                    "one container); both: each device's graph both ways, one after the other")
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--keep", action="store_true", help="keep the run directories")
     ap.add_argument("--explain", action="store_true", help="probe the loop's nodes every 1 ms (benchmarks/stalls.py: "
@@ -117,8 +125,12 @@ def main() -> None:
         ap.error(f"--devices: unknown device(s) {bad or devices}; use sim and/or can")
     if args.seconds <= args.warmup:
         ap.error(f"--seconds ({args.seconds:g}) must exceed --warmup ({args.warmup:g})")
+    composes = [c.strip() for c in args.compose.split(",") if c.strip()]
+    if not composes or any(c not in ("none", "loop") for c in composes):
+        ap.error(f"--compose: expected none and/or loop, got {args.compose!r}")
     tmp = tempfile.mkdtemp(prefix="phd-bench-faults-")
-    out = {d: soak(d, args.seconds, args.warmup, tmp, args.keep, args.explain) for d in devices}  # each removes its run dir
+    out = {d if c == "none" else f"{d}+{c}": soak(d, args.seconds, args.warmup, tmp, args.keep, args.explain, c)
+           for d in devices for c in composes}  # each removes its run dir
     if not args.keep:
         os.rmdir(tmp)
     if args.json:
@@ -140,6 +152,11 @@ def main() -> None:
             print(f"      releases by silent node and cause: {e['by_cause'] or 'none'}; steal "
                   f"{100 * e['steal_share']:.2f} % of the CPUs' time, the steal test true at "
                   f"{100 * e['steal_by_chance']:.1f} % of random instants")
+    for d in devices:  # issue 20: the composed graph's releases ≤ 1/5 of the process graph's
+        if d in out and f"{d}+loop" in out:
+            a, b = out[d]["releases_without_fault"], out[f"{d}+loop"]["releases_without_fault"]
+            print(f"  {d}: composed releases without a fault {b} against {a} in processes: "
+                  f"{'met' if 5 * b <= a else 'NOT MET'} (target ≤ 1/5)")
 
 
 if __name__ == "__main__":

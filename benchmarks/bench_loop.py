@@ -1,6 +1,7 @@
 """The closed loop of the virtual-wall experiment versus a raw-pyzmq chain of the same hops, in one run.
 
     python benchmarks/bench_loop.py [--seconds 5] [--rates 1000,2000] [--repeat 1] [--loops planner,wall] [--designs 3link,cvt:2] [--json] [--keep]
+    python benchmarks/bench_loop.py --loops composed,can-composed --rates 1000 --repeat 5 --designs ''   # issue 20
 
 At 1 kHz the same experiment also runs on the other designs (``--designs``, docs/designs.md),
 ours only, with the same targets as the 2-link (p99 sensing-to-brake, no lost messages).
@@ -57,6 +58,16 @@ that never produced a brake_drive (dropped by a latest-value port somewhere
 down the chain), not counting those after the last answered one (in flight
 when the device stopped the run).
 
+"ours-composed" (``--loops composed``): the default loop with ``compose=loop``, the device, wall, planner and
+brake in one process (a component container, docs/launch.md), run beside "ours" and, in the same turn, the
+lone sleeper of ``bench_wakeup.py`` (one SCHED_FIFO 50 process per CPU sleeping to 1 ms deadlines: the
+machine's own wake-up lateness, the floor of any loop). ``--loops can-composed``: the same on ``device=can``
+("ours-can-composed" beside "ours-can"; the raw chain and the sleeper as for the sim graph). Issue 20's
+targets, each a ratio within the invocation: composed p99 ≤ 1.5× the sleeper's p99; the composed loop's CPU
+(the container) ≤ 0.6× that of the chain's processes in the process graph (printed for the whole graph too);
+the process loop's p99 and CPU ≤ 1.0× the raw chain's. Per run and pooled: releases without a fault
+(``bench_can.releases_without_fault``) and superseded states beside the latencies and CPU.
+
 Runs are interleaved (per rate: ours, ours-3hop, raw, ours, ...) and pooled.
 Targets (issue 14; ours): 1 kHz p99 sensing-to-brake ≤ 1 ms in every run, p50 ≤
 400 µs, zero seq gaps, superseded states ≤ 0.1 %, graph CPU ≤ 0.9 cores and ≤
@@ -103,8 +114,17 @@ HOPS_2 = (("device→planner", "joint_state", "brake_command"), ("planner→brak
 OURS = {"ours": (["contact=planner"], HOPS_2), "ours-3hop": (["contact=wall"], HOPS),
         "ours-viz": (["contact=planner", "viz=foxglove"], HOPS_2),
         "ours-viz-every": (["contact=planner", "viz=foxglove", "viz_sampled=false"], HOPS_2),
-        "ours-pinned": (["contact=planner", "loop_cpus=last"], HOPS_2)}
-LOOPS = {"planner": "ours", "wall": "ours-3hop", "viz": "ours-viz", "viz-every": "ours-viz-every", "pinned": "ours-pinned"}
+        "ours-pinned": (["contact=planner", "loop_cpus=last"], HOPS_2),
+        "ours-composed": (["contact=planner", "compose=loop"], HOPS_2),
+        "ours-can": (["contact=planner", "device=can"], HOPS_2),
+        "ours-can-composed": (["contact=planner", "device=can", "compose=loop"], HOPS_2)}
+LOOPS = {"planner": "ours", "wall": "ours-3hop", "viz": "ours-viz", "viz-every": "ours-viz-every", "pinned": "ours-pinned",
+         "composed": "ours-composed", "can-composed": "ours-can-composed"}
+# a composed loop is run beside its graph in processes (the comparison its targets make)
+COMPOSED_BESIDE = {"ours-composed": "ours", "ours-can-composed": "ours-can"}
+# the processes of the chain a container holds (compose=loop): what "the loop's CPU" sums in the process graph
+LOOP_NODES = {"ours": ("sim_device", "wall", "planner", "brake"), "ours-can": ("can_sensing", "wall", "planner", "brake")}
+SLEEPER = "lone sleeper"  # bench_wakeup.py's: one SCHED_FIFO 50 process per CPU that only sleeps to 1 ms deadlines
 # where the raw chain's processes run: any CPU, as our loop by default, or all on the last CPU (loop_cpus=last)
 RAW_PLACEMENTS = {"any": "raw", "last": "raw-pinned"}
 # The raw chain: our graph's per-tick wiring. name -> (published topic(s), subscribed topics, trigger topic)
@@ -248,8 +268,8 @@ def run_ours(rate_hz: float, seconds: float, tmp: str, tag: str, extra: list[str
             try:
                 with open(os.path.join(run_dir, "graph.json")) as fh:
                     nodes = json.load(fh)["nodes"]
-                if all(n.get("pid") for n in nodes):
-                    pids.update({n["name"]: n["pid"] for n in nodes})
+                if all(n.get("pid") for n in nodes):  # a container's nodes: one process, sampled once by its name
+                    pids.update({n.get("container") or n["name"]: n["pid"] for n in nodes})
             except (OSError, ValueError, KeyError):
                 pass
         return pids
@@ -523,6 +543,21 @@ def analyse(cols: dict, cpu: dict, rate_hz: float, hops: tuple = HOPS) -> dict:
             "seq_gaps": gaps, "unanswered": unanswered, "unanswered_at": stopped, "in_flight_at_stop": int(len(states) - 1 - last)}
 
 
+def releases_of(log: str) -> int:
+    """Releases without a fault in a run's log (bench_can.releases_without_fault: the watchdog turning released
+    while the device samples, no brake fault behind it, and the drivers' own command timeouts)."""
+    from bench_can import releases_without_fault  # bench_can imports this module
+    return int(sum(releases_without_fault(log).values()))
+
+
+def loop_cores(kind: str, cpu: dict) -> float:
+    """The CPU of the control chain: the container (compose=loop), or the chain's node processes."""
+    if "loop" in cpu:
+        return float(cpu["loop"])
+    base = COMPOSED_BESIDE.get(kind, kind)
+    return float(sum(cpu.get(n, 0.0) for n in LOOP_NODES.get(base, ())))
+
+
 def pool(runs: list[dict]) -> dict:
     """The runs of one kind at one rate, pooled: every sample of every run."""
     rate = runs[0]["rate_hz"]
@@ -543,7 +578,48 @@ def pool(runs: list[dict]) -> dict:
         "lost_control_messages": sum(gaps.values()) + sum(r["unanswered"] for r in runs),
         "cpu_cores": {n: float(np.mean([r["cpu"].get(n, np.nan) for r in runs])) for n in runs[0]["cpu"]},
         "per_run_cpu_total": [float(sum(r["cpu"].values())) for r in runs],
+        "per_run_superseded": [r["unanswered"] for r in runs],
+        "per_run_releases": [r.get("releases") for r in runs],
+        "releases_without_fault": sum(r.get("releases") or 0 for r in runs),
+        "loop_cores": float(np.mean([r.get("loop_cores", np.nan) for r in runs])),
     }
+
+
+def pool_sleeper(runs: list[np.ndarray]) -> dict:
+    """The lone sleeper's runs pooled: how late each wake-up was, every CPU (µs), p50 / p99 per run and pooled."""
+    per = [_pct(r) for r in runs]
+    return {"runs": len(runs), "wake_up_late": _pct(np.concatenate(runs)),
+            "per_run_p50_us": [p["p50_us"] for p in per], "per_run_p99_us": [p["p99_us"] for p in per]}
+
+
+def composed_targets(table: dict, sleeper: dict | None) -> list[dict]:
+    """Issue 20's: the composed loop against the lone sleeper and its own graph in processes, the process loop
+    against the raw chain; each a ratio of figures of the same invocation."""
+    out = []
+    row = table.get("1000")
+    if row is None or sleeper is None:
+        return out
+    wake = sleeper["wake_up_late"]["p99_us"]
+    for composed, beside in COMPOSED_BESIDE.items():
+        if composed not in row or beside not in row:
+            continue
+        c, p = row[composed], row[beside]
+        p99 = c["sensing_to_brake"]["p99_us"]
+        out.append({"target": f"1 kHz {composed}: p99 ≤ 1.5× the lone sleeper's", "value": f"{p99 / wake:.2f}×",
+                    "met": p99 <= 1.5 * wake, "note": f"{p99:.0f} µs against {wake:.0f} µs"})
+        cc, pc = c["loop_cores"], p["loop_cores"]
+        out.append({"target": f"1 kHz {composed}: loop CPU ≤ 0.6× {beside}'s", "value": f"{cc / pc:.2f}×",
+                    "met": cc <= 0.6 * pc, "note": f"{cc:.2f} against {pc:.2f} cores (the chain's processes)"})
+        gc, gp = sum(c["cpu_cores"].values()), sum(p["cpu_cores"].values())
+        out.append({"target": f"1 kHz {composed}: graph CPU ≤ 0.6× {beside}'s", "value": f"{gc / gp:.2f}×",
+                    "met": gc <= 0.6 * gp, "note": f"{gc:.2f} against {gp:.2f} cores (every process of the run)"})
+    if "ours" in row and "raw" in row:
+        o, w = row["ours"], row["raw"]
+        r99 = o["sensing_to_brake"]["p99_us"] / w["sensing_to_brake"]["p99_us"]
+        rcpu = sum(o["cpu_cores"].values()) / sum(w["cpu_cores"].values())
+        out += [{"target": "1 kHz ours: p99 ≤ 1.0× the raw chain's", "value": f"{r99:.2f}×", "met": r99 <= 1.0},
+                {"target": "1 kHz ours: CPU ≤ 1.0× the raw chain's", "value": f"{rcpu:.2f}×", "met": rcpu <= 1.0}]
+    return out
 
 
 def targets(table: dict) -> list[dict]:
@@ -606,7 +682,7 @@ def design_targets(spec: str, ours: dict) -> list[dict]:
             {"target": f"1 kHz {spec}: zero lost control messages", "value": str(gaps), "met": gaps == 0}]
 
 
-def print_table(table: dict, seconds: float, repeat: int, tgts: list[dict]) -> None:
+def print_table(table: dict, seconds: float, repeat: int, tgts: list[dict], sleeper: dict | None = None) -> None:
     print(f"virtual wall, realtime clock, logger on: {seconds:g} s simulated per run, {repeat} run(s) per rate and kind, "
           "ours and raw interleaved")
     print("sensing-to-brake = brake_drive stamp − its joint_state's stamp: ours device → planner → brake (2 hops); "
@@ -614,17 +690,31 @@ def print_table(table: dict, seconds: float, repeat: int, tgts: list[dict]) -> N
     for rate, row in table.items():
         print(f"\n{rate} Hz")
         print(f"  {'':<12} {'sensing-to-brake µs':^30} | {'tick period µs':^40} | lost")
-        print(f"  {'':<12} {'n':>6} {'p50':>7} {'p99':>7} {'max':>8} | {'mean':>7} {'std':>7} {'p99':>7} {'max':>8} {'>1.5T':>7} |"
+        print(f"  {'':<16} {'n':>6} {'p50':>7} {'p99':>7} {'max':>8} | {'mean':>7} {'std':>7} {'p99':>7} {'max':>8} {'>1.5T':>7} |"
               f" {'total':>5}  (seq gaps, unanswered; in flight at stop)")
         kinds = [k for k in (*OURS, *RAW_PLACEMENTS.values()) if k in row]
         for kind in kinds:
             s, p = row[kind]["sensing_to_brake"], row[kind]["tick_period"]
             r = row[kind]
-            print(f"  {kind:<14} {s['n']:>6} {s['p50_us']:7.0f} {s['p99_us']:7.0f} {s['max_us']:8.0f} | {p['mean_us']:7.1f} "
+            print(f"  {kind:<18} {s['n']:>6} {s['p50_us']:7.0f} {s['p99_us']:7.0f} {s['max_us']:8.0f} | {p['mean_us']:7.1f} "
                   f"{p['std_us']:7.1f} {p['p99_us']:7.0f} {p['max_us']:8.0f} {p['late_gt_1.5T']:>7} | "
                   f"{r['lost_control_messages']:>5}  ({sum(r['seq_gaps'].values())}, {r['unanswered_joint_states']}; "
                   f"{r['in_flight_at_stop']})")
-        print(f"  ours/raw: p50 {row['ratio_p50']:.2f}×, p99 {row['ratio_p99']:.2f}×")
+        if "ratio_p50" in row:
+            print(f"  ours/raw: p50 {row['ratio_p50']:.2f}×, p99 {row['ratio_p99']:.2f}×")
+        if sleeper is not None and rate == "1000":
+            w = sleeper["wake_up_late"]
+            print(f"  {SLEEPER}: wake-up lateness p50 {w['p50_us']:.0f} µs, p99 {w['p99_us']:.0f} µs, max {w['max_us']:.0f} µs "
+                  f"(n = {w['n']}); per run p50 / p99 µs: " + ", ".join(
+                      f"{a:.0f} / {b:.0f}" for a, b in zip(sleeper["per_run_p50_us"], sleeper["per_run_p99_us"])))
+        print("  per run: p50 / p99 µs, superseded states, releases without a fault, CPU cores (graph; loop):")
+        for kind in kinds:
+            r = row[kind]
+            if "per_run_superseded" in r and kind in OURS:
+                print(f"    {kind:<18} " + "; ".join(
+                    f"{a:.0f} / {b:.0f}, {s}, {rel}, {c:.2f}" for a, b, s, rel, c in zip(
+                        r["per_run_p50_us"], r["per_run_p99_us"], r["per_run_superseded"], r["per_run_releases"],
+                        r["per_run_cpu_total"])) + f"  (loop {r['loop_cores']:.2f}; releases pooled {r['releases_without_fault']})")
         for viz in ("ours-viz", "ours-viz-every"):
             if "ours" in row and viz in row:
                 a, b = row["ours"], row[viz]
@@ -637,13 +727,13 @@ def print_table(table: dict, seconds: float, repeat: int, tgts: list[dict]) -> N
                 print(f"  {kind}, p99 per run µs: " + ", ".join(f"{v:.0f}" for v in row[kind]["per_run_p99_us"]))
         print("  per hop, p50 / p99 µs (stamp of a hop's output − stamp of its input, same source):")
         for kind in kinds:
-            print(f"    {kind:<14} " + "   ".join(f"{h} {v['p50_us']:5.0f} / {v['p99_us']:5.0f}" for h, v in row[kind]["hops"].items()))
+            print(f"    {kind:<18} " + "   ".join(f"{h} {v['p50_us']:5.0f} / {v['p99_us']:5.0f}" for h, v in row[kind]["hops"].items()))
         print("  CPU, % of one core, steady state:")
         for kind in kinds:
             c = row[kind]["cpu_cores"]
-            print(f"    {kind:<14} " + ", ".join(f"{n} {v * 100:.0f}" for n, v in sorted(c.items())) + f"  (total {sum(c.values()) * 100:.0f})")
-        un = row["ours"]["unanswered_stopped_before"]
-        if row["ours"]["unanswered_joint_states"]:
+            print(f"    {kind:<18} " + ", ".join(f"{n} {v * 100:.0f}" for n, v in sorted(c.items())) + f"  (total {sum(c.values()) * 100:.0f})")
+        un = row["ours"]["unanswered_stopped_before"] if "ours" in row else {}
+        if un and row["ours"]["unanswered_joint_states"]:
             print("  ours, unanswered joint_states got no " + ", ".join(f"{t} {n}" for t, n in un.items()))
     if tgts:
         print("\ntargets")
@@ -662,6 +752,8 @@ def main() -> None:
     ap.add_argument("--loops", default="planner,wall", help="our loops to run: planner (two hops, the default loop), "
                     "wall (the three-hop loop, contact=wall), viz (the default loop with the Foxglove bridge and a "
                     "viewer subscribed to every channel), viz-every (the same, the bridge reading every 1 kHz message rather than the sampled feed), pinned (the default loop on the last CPU, loop_cpus=last); "
+                    "composed (compose=loop: the chain in one container, run beside the default loop in processes and "
+                    "bench_wakeup's lone sleeper), can-composed (the same on device=can, beside device=can in processes); "
                     "comma-separated (default planner,wall)")
     ap.add_argument("--raw", default="any", help="where the raw chain runs: any (any CPU, as our loop by default: the "
                     "chain compared with ours), last (every process on the last CPU, as loop_cpus=last puts ours: "
@@ -689,6 +781,10 @@ def main() -> None:
         return raw_relay(cfg, args.role)
     rates = [float(r) for r in args.rates.split(",") if r.strip()]
     kinds = [LOOPS[x.strip()] for x in args.loops.split(",") if x.strip()]
+    for composed, beside in COMPOSED_BESIDE.items():  # each composed loop beside its graph in processes
+        if composed in kinds and beside not in kinds:
+            kinds.insert(kinds.index(composed), beside)
+    sleeper_runs: list[np.ndarray] = []
     tmp = tempfile.mkdtemp(prefix="phd-bench-loop-")
     runs: dict[tuple, list] = {}
     templates = None
@@ -700,9 +796,15 @@ def main() -> None:
                 for kind in kinds:
                     extra, hops = OURS[kind]
                     cols, cpu, log = run_ours(rate, args.seconds, tmp, f"{kind}-{tag}", extra)
-                    runs.setdefault((rate, kind), []).append(analyse(cols, cpu, rate, hops))
-                    templates = templates or templates_from_log(log)
-                for placement in args.raw.split(","):
+                    one = analyse(cols, cpu, rate, hops)
+                    one["releases"], one["loop_cores"] = releases_of(log), loop_cores(kind, cpu)
+                    runs.setdefault((rate, kind), []).append(one)
+                    if kind in ("ours", "ours-3hop"):  # the raw chain's payloads: a sim graph's messages
+                        templates = templates or templates_from_log(log)
+                if rate == 1000.0 and any(k in COMPOSED_BESIDE for k in kinds):  # bench_wakeup.py's, in the same turn
+                    from bench_wakeup import lateness  # it imports stalls, which imports this module
+                    sleeper_runs.append(np.concatenate([late for _, _, late in lateness(args.seconds)]))
+                for placement in args.raw.split(",") if templates is not None else ():
                     cols, cpu = run_raw(rate, args.seconds, templates, tmp, tag, placement)
                     runs.setdefault((rate, RAW_PLACEMENTS[placement]), []).append(analyse(cols, cpu, rate))
                 for spec in [s for s in args.designs.split(",") if s.strip()] if rate == 1000.0 else []:
@@ -721,15 +823,20 @@ def main() -> None:
         else:
             designs[kind] = pool(rs)
     for row in table.values():
-        o, w = row[kinds[0]]["sensing_to_brake"], (row.get("raw") or row["raw-pinned"])["sensing_to_brake"]
+        raw = row.get("raw") or row.get("raw-pinned")
+        if raw is None:
+            continue
+        o, w = row[kinds[0]]["sensing_to_brake"], raw["sensing_to_brake"]
         row["ratio_p50"] = o["p50_us"] / w["p50_us"]
         row["ratio_p99"] = o["p99_us"] / w["p99_us"]
-    tgts = targets(table)
+    sleeper = pool_sleeper(sleeper_runs) if sleeper_runs else None
+    tgts = targets(table) + composed_targets(table, sleeper)
     for spec, d in designs.items():
         tgts += design_targets(spec, d)
     if args.json:
         sizes = {t: len(msgpack.packb(m)) for t, m in (templates or {}).items()}
         print(json.dumps({"seconds": args.seconds, "repeat": args.repeat, "payload_bytes": sizes, "rates": table,
+                          "lone_sleeper_1000Hz": sleeper,
                           "designs_1000Hz": designs, "targets": tgts, "wall_time_s": time.monotonic() - t0}, indent=1))
         return
     if designs:
@@ -739,7 +846,7 @@ def main() -> None:
             print(f"  {spec:<7} sensing-to-brake p50 {s['p50_us']:.0f} µs, p99 {s['p99_us']:.0f} µs; tick period mean "
                   f"{p['mean_us']:.1f} µs, p99 {p['p99_us']:.0f} µs; lost {d['lost_control_messages']}")
         print()
-    print_table(table, args.seconds, args.repeat, tgts)
+    print_table(table, args.seconds, args.repeat, tgts, sleeper)
     print(f"\n(wall time {time.monotonic() - t0:.0f} s)")
 
 

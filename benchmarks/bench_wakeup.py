@@ -52,6 +52,20 @@ def _sleeper(cpu: int, seconds: float, priority: int, period_ns: int, out) -> No
     out.put((cpu, policy, late.tobytes()))
 
 
+def lateness(seconds: float, priority: int = 50, period_us: int = 1000) -> list[tuple[int, str, np.ndarray]]:
+    """One sleeper per CPU for ``seconds``: (cpu, scheduling policy, how late each wake-up was, µs), by CPU
+    (benchmarks/bench_loop.py runs it beside the loops it compares)."""
+    cpus = sorted(os.sched_getaffinity(0))
+    q = mp.Queue()
+    procs = [mp.Process(target=_sleeper, args=(c, seconds, priority, period_us * 1000, q)) for c in cpus]
+    for p in procs:
+        p.start()
+    results = [q.get(timeout=seconds * 3 + 30) for _ in procs]
+    for p in procs:
+        p.join()
+    return [(cpu, policy, np.frombuffer(raw, dtype=np.int64) / 1e3) for cpu, policy, raw in sorted(results)]
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--seconds", type=float, default=60.0, help="how long each sleeper runs")
@@ -60,19 +74,12 @@ def main() -> None:
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
     cpus = sorted(os.sched_getaffinity(0))
-    q = mp.Queue()
     steal0, t0 = sum(cpu_steal_ticks()), time.monotonic()
-    procs = [mp.Process(target=_sleeper, args=(c, args.seconds, args.priority, args.period_us * 1000, q)) for c in cpus]
-    for p in procs:
-        p.start()
-    results = [q.get(timeout=args.seconds * 3 + 30) for _ in procs]
-    for p in procs:
-        p.join()
+    results = lateness(args.seconds, args.priority, args.period_us)
     wall_s = time.monotonic() - t0
     steal_share = (sum(cpu_steal_ticks()) - steal0) * 0.01 / (wall_s * len(cpus))
     out = {"seconds": args.seconds, "period_us": args.period_us, "steal_share": steal_share, "cpus": {}}
-    for cpu, policy, raw in sorted(results):
-        late_us = np.frombuffer(raw, dtype=np.int64) / 1e3
+    for cpu, policy, late_us in results:
         minutes = args.seconds / 60
         out["cpus"][cpu] = {
             "policy": policy, "wakeups": int(len(late_us)),

@@ -7,6 +7,7 @@ running: graph.json and ``phd node list`` name the container, every topic reache
 
 import json
 import os
+import time
 
 import pytest
 import zmq
@@ -16,7 +17,7 @@ from passive_haptics import api
 from passive_haptics.graph.container import build
 from passive_haptics.graph.launch import LaunchError, load_launch
 from passive_haptics.graph.node import NodeConfig
-from passive_haptics.messages import JointState, encode
+from passive_haptics.messages import BrakeCommand, JointState, encode
 from passive_haptics.records.compare import compare_logs
 from passive_haptics.records.mcaplog import LogReader
 
@@ -122,7 +123,8 @@ def test_the_handed_over_map_is_the_published_one_and_zeromq_carries_its_bytes(t
     source = NodeConfig(name="source", module="passive_haptics.nodes.signal_source", pub_endpoint=source_ep,
                         topics={"joint_state": "joint_state"}, expected_subscribers={"joint_state": 2})
     probe = NodeConfig(name="probe", module="containerprobe", pub_endpoint=probe_ep,
-                       topics={"joint_state": "joint_state"}, connect={"joint_state": [source_ep]})
+                       topics={"joint_state": "joint_state", "state": "probe_state", "command": "probe_command"},
+                       connect={"joint_state": [source_ep]})
     executor = build([source, probe], {"source": source_ep, "probe": probe_ep})
     assert source.expected_subscribers == {"joint_state": 1}  # the probe's subscription is made in memory
     src, prb = (s.node for s in executor.slots)
@@ -144,6 +146,39 @@ def test_the_handed_over_map_is_the_published_one_and_zeromq_carries_its_bytes(t
         assert outside.recv_multipart() == [b"joint_state\0", encode(sent)]  # byte for byte
     finally:
         outside.close()
+        for slot in executor.slots:
+            executor.end(slot)
+
+
+def test_the_brakes_watchdog_looks_inside_the_container_and_releases_a_command_gone_stale(tmp_path):
+    """A command drives the brakes, then none comes: the brake node's periodic watchdog look, one of its timers, runs
+    on the container executor's wall-clock timers and releases (no message wakes it)."""
+    probe_ep, brake_ep = f"ipc://{tmp_path}/probe.sock", f"ipc://{tmp_path}/brake.sock"
+    probe = NodeConfig(name="probe", module="containerprobe", pub_endpoint=probe_ep,
+                       topics={"state": "joint_state", "command": "brake_command", "joint_state": "unused"})
+    brake = NodeConfig(name="brake", module="passive_haptics.nodes.brake", pub_endpoint=brake_ep,
+                       topics={"brake_command": "brake_command", "joint_state": "joint_state"},
+                       connect={"brake_command": [probe_ep], "joint_state": [probe_ep]})
+    executor = build([probe, brake], {"probe": probe_ep, "brake": brake_ep})
+    prb, brk = (s.node for s in executor.slots)
+    try:
+        for slot in executor.slots:
+            executor.setup(slot)
+            slot.node.start_running()
+        state = prb.publish("state", JointState.make(q_rad=[0.8, 1.6], qdot_rad_s=[0.0, 0.0], tau_h_N_m=[0.0, 0.0],
+                                                     valid=[True, True]))
+        prb.publish("command", BrakeCommand.make(torque_N_m=[0.5, 0.5], mode=[2, 2], displayable=True),
+                    source_stamp_ns=state["stamp_ns"])
+        executor.deliver()
+        assert min(brk.current) > 0.0 and not brk.watchdog.released  # driven, from the state it was computed from
+        end = time.monotonic() + 30
+        while not brk.watchdog.released and time.monotonic() < end:  # the container's timers, as its loop runs them
+            if executor.next_deadline_ns() is not None:
+                executor.run_due(time.monotonic_ns())
+            executor.deliver()
+        assert brk.watchdog.released and brk.watchdog.reason in ("command_timeout", "stale_state")
+        assert brk.current == [0.0, 0.0]
+    finally:
         for slot in executor.slots:
             executor.end(slot)
 
