@@ -257,7 +257,8 @@ def run_ours(rate_hz: float, seconds: float, tmp: str, tag: str, extra: list[str
         viewer_stop, viewer_counts = threading.Event(), {}
         viewer = threading.Thread(target=client, args=(port, viewer_stop, viewer_counts), daemon=True)
     cmd = phd_command() + ["launch", experiment_file(rate_hz, tmp), "clock=realtime", f"sim_duration={seconds}",
-                           *extra, "--run-dir", run_dir, "--no-console", "--quiet"]
+                           *extra, "--run-dir", run_dir, "--no-console", "--quiet",
+                           "--no-report"]  # the post-run plots are not measured (minutes on a loaded machine)
     proc = subprocess.Popen(cmd, start_new_session=True)
     if viewer is not None:
         viewer.start()

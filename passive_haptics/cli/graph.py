@@ -156,13 +156,17 @@ def _print_wiring(desc, as_json: bool) -> None:
         print(json.dumps({"name": desc.name, "args": desc.args, "duration_s": desc.duration_s,
                           "nodes": [{"name": n.name, "module": n.module or None, "exec": n.exec or None,
                                      "params": n.params, "publishes": n.publishes, "subscribes": n.subscribes,
-                                     "subscribes_all": n.subscribes_all}
+                                     "subscribes_all": n.subscribes_all, "container": n.container or None}
                                     for n in desc.nodes],
+                          "containers": [{"name": c.name, "nodes": c.nodes, "realtime_priority": c.realtime_priority,
+                                          "required": c.required} for c in desc.containers],
                           "topics": desc.topics}, indent=1))
         return
     print(f"{desc.name}: {len(desc.nodes)} nodes, duration {desc.duration_s:g} s (0: until Ctrl-C)")
+    for c in desc.containers:
+        print(f"  container {c.name}: {', '.join(c.nodes)} in one process (SCHED_FIFO {c.realtime_priority})")
     for n in desc.nodes:
-        print(f"  {n.name}  ({n.module or ' '.join(n.exec)})")
+        print(f"  {n.name}  ({n.module or ' '.join(n.exec)})" + (f"  [container {n.container}]" if n.container else ""))
         for port, p in n.publishes.items():
             print(f"    pub {port} -> {p['topic']} [{p['type']}]")
         for port, s in n.subscribes.items():
