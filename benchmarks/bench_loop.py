@@ -802,12 +802,16 @@ def main() -> None:
                     runs.setdefault((rate, kind), []).append(one)
                     if kind in ("ours", "ours-3hop"):  # the raw chain's payloads: a sim graph's messages
                         templates = templates or templates_from_log(log)
+                for placement in args.raw.split(",") if templates is not None else ():
+                    try:
+                        cols, cpu = run_raw(rate, args.seconds, templates, tmp, tag, placement)
+                    except RuntimeError as exc:  # a loaded machine: said, and the turn goes on without it
+                        print(f"bench_loop: raw chain, turn {tag}: {exc}", file=sys.stderr)
+                        continue
+                    runs.setdefault((rate, RAW_PLACEMENTS[placement]), []).append(analyse(cols, cpu, rate))
                 if rate == 1000.0 and any(k in COMPOSED_BESIDE for k in kinds):  # bench_wakeup.py's, in the same turn
                     from bench_wakeup import lateness  # it imports stalls, which imports this module
                     sleeper_runs.append(np.concatenate([late for _, _, late in lateness(args.seconds)]))
-                for placement in args.raw.split(",") if templates is not None else ():
-                    cols, cpu = run_raw(rate, args.seconds, templates, tmp, tag, placement)
-                    runs.setdefault((rate, RAW_PLACEMENTS[placement]), []).append(analyse(cols, cpu, rate))
                 for spec in [s for s in args.designs.split(",") if s.strip()] if rate == 1000.0 else []:
                     cols, cpu, _ = run_ours(rate, args.seconds, tmp, f"{tag}-{spec.replace(':', '_k')}", launch_args(spec))
                     runs.setdefault((rate, spec), []).append(analyse(cols, cpu, rate))
