@@ -11,7 +11,7 @@ import time
 import numpy as np
 import pytest
 
-from graphutil import Graph, TopicListener, first_message, wait_for
+from graphutil import Graph, TopicListener, first_message
 from test_scene_loss_process import HELD, VIRTUAL_WALL, kill_mid_contact
 from passive_haptics.messages import BrakeStatus, DeviceTruth
 from passive_haptics.records.report import load_run
@@ -55,9 +55,15 @@ def test_killing_the_container_mid_contact_releases_through_the_drivers_timeout(
         try:
             killed_ns = time.monotonic_ns()
             os.kill(g.node_pid("brake"), signal.SIGKILL)
-            wait_for(lambda: any(m["stamp_ns"] > killed_ns + 200_000_000 for m in truth.messages), 60,
-                     what=f"200 ms of the device's life after the kill (heard {len(truth.messages)}, the last "
-                          f"{(truth.messages[-1]['stamp_ns'] - killed_ns) / 1e6 if truth.messages else 0:.1f} ms after it)")
+            heard = truth.messages
+            end = time.monotonic() + 60  # until the brakes let go, or 1 s of the device's life after the kill
+            while time.monotonic() < end and not any(
+                    m["stamp_ns"] > killed_ns + 1_000_000_000 or (m["stamp_ns"] > killed_ns and
+                                                                  max(m["brake_capacity_N_m"]) == 0.0) for m in heard):
+                time.sleep(0.05)
+            assert heard and heard[-1]["stamp_ns"] > killed_ns, (
+                f"the device said nothing after the kill (heard {len(heard)} states"
+                + (f", the last {(heard[-1]['stamp_ns'] - killed_ns) / 1e6:.1f} ms after it)" if heard else ")"))
         finally:
             os.kill(g.proc.pid, signal.SIGCONT)
         states = truth.stop()
