@@ -362,6 +362,18 @@ class ContainerExecutor(InprocExecutor):
                         nxt = t
         return _timeout_to(nxt, time.monotonic_ns())
 
+    def run_due(self, now_ns: int) -> None:
+        """The due timers node by node in the graph's order, each node's hand-overs delivered before the next node's
+        timers: after a stall of the whole process the device's tick reaches the brake, as a command computed from
+        a fresh state, before the brake's watchdog looks (else every stall longer than its command timeout would
+        release once)."""
+        for slot in self.slots:
+            first = slot.first_ns
+            if first is not None and first <= now_ns and slot.alive:
+                self.timers(slot)
+                if self.run_queue:
+                    self.deliver(CONTAINER_DELIVERIES)
+
     def _start_ready(self) -> None:
         """Each node not started yet: ready once wired (on_ready, a status), then started by the launcher's signal."""
         for slot in self.slots:
