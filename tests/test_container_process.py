@@ -51,6 +51,7 @@ def test_killing_the_container_mid_contact_releases_through_the_drivers_timeout(
         first_message(endpoint["brake"], "brake_status", BrakeStatus, timeout=60, what="brakes holding", predicate=holding)
         truth = TopicListener(endpoint["device_emulator"], "device_truth", DeviceTruth)
         first_message(endpoint["device_emulator"], "device_truth", DeviceTruth, timeout=30)  # the listener's peer is up
+        assert g.proc.poll() is None, "the run ended before the kill (the hold came at its end, on a loaded machine)"
         os.kill(g.proc.pid, signal.SIGSTOP)
         try:
             killed_ns = time.monotonic_ns()
