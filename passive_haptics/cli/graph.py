@@ -160,13 +160,17 @@ def _print_wiring(desc, as_json: bool) -> None:
         print(json.dumps({"name": desc.name, "args": desc.args, "duration_s": desc.duration_s,
                           "nodes": [{"name": n.name, "module": n.module or None, "exec": n.exec or None,
                                      "params": n.params, "publishes": n.publishes, "subscribes": n.subscribes,
-                                     "subscribes_all": n.subscribes_all}
+                                     "subscribes_all": n.subscribes_all, "container": n.container or None}
                                     for n in desc.nodes],
+                          "containers": [{"name": c.name, "nodes": c.nodes, "realtime_priority": c.realtime_priority,
+                                          "required": c.required} for c in desc.containers],
                           "topics": desc.topics}, indent=1))
         return
     print(f"{desc.name}: {len(desc.nodes)} nodes, duration {desc.duration_s:g} s (0: until Ctrl-C)")
+    for c in desc.containers:
+        print(f"  container {c.name}: {', '.join(c.nodes)} in one process (SCHED_FIFO {c.realtime_priority})")
     for n in desc.nodes:
-        print(f"  {n.name}  ({n.module or ' '.join(n.exec)})")
+        print(f"  {n.name}  ({n.module or ' '.join(n.exec)})" + (f"  [container {n.container}]" if n.container else ""))
         for port, p in n.publishes.items():
             print(f"    pub {port} -> {p['topic']} [{p['type']}]")
         for port, s in n.subscribes.items():
@@ -448,13 +452,14 @@ def cmd_node_list(args) -> int:
              "restarts": n["restarts"], "endpoint": n["endpoint"],
              "publishes": sorted(p["topic"] for p in n["publishes"].values()),
              "subscribes": _node_subscriptions(manifest, n),
-             "subscribes_all": bool(n.get("subscribes_all"))} for n in manifest["nodes"]]
+             "subscribes_all": bool(n.get("subscribes_all")), "container": n.get("container")} for n in manifest["nodes"]]
     if args.json:
         print(json.dumps(rows, indent=1))
     else:
         for r in rows:
             what = r["module"] or " ".join(r["exec"])
-            print(f"{r['name']:<22} pid {r['pid']!s:<8} {'alive' if r['alive'] else 'dead':<6} {what}")
+            where = f"  (container {r['container']})" if r["container"] else ""  # composed: its process is the container's
+            print(f"{r['name']:<22} pid {r['pid']!s:<8} {'alive' if r['alive'] else 'dead':<6} {what}{where}")
             if args.verbose:
                 subs = ", ".join(r["subscribes"]) or "-"
                 if r["subscribes_all"]:
