@@ -6,6 +6,8 @@ publishes, move its simulated time; its sockets are closed when the ``with`` blo
         h.published("joint_state")             # what the node published there, decoded
         h.advance(0.5)                         # 0.5 s of simulated time: its timers run on their deadlines
 
+``publishers``: port -> more endpoints the node is told publish there (beside the test's own), e.g. to lose one.
+
 The node sees what a node of an ``--inproc`` graph sees (graph/inproc.py): messages encoded and checked by
 the bus's Publisher, decoded and checked by ``Node.dispatch``, a clock on simulated time.
 """
@@ -26,7 +28,8 @@ TEST_ENDPOINT = "inproc://test"  # the test's publisher, to every port the node 
 
 class NodeHarness:
     def __init__(self, cls: type[Node], params: dict | None = None, *, name: str = "node", run_dir: str | None = None,
-                 clock: str = "lockstep", rate_hz: float = 1000.0, topics: dict | None = None, setup: bool = True):
+                 clock: str = "lockstep", rate_hz: float = 1000.0, topics: dict | None = None, setup: bool = True,
+                 publishers: dict | None = None):
         self._tmp = tempfile.TemporaryDirectory(prefix="phd-harness-") if run_dir is None else None
         self.time = SimulatedTime()
         self.bus = InprocBus(self.time)
@@ -34,7 +37,7 @@ class NodeHarness:
         publishes, subscribes = cls.ports_for(cls.params_of(params or {}))
         topics = {**{p: p for p in {**publishes, **subscribes}}, **(topics or {})}
         config = NodeConfig(name=name, module=cls.__module__, params=dict(params or {}), pub_endpoint=f"inproc://{name}",
-                            topics=topics, connect={topics[p]: [TEST_ENDPOINT] for p in subscribes},
+                            topics=topics, connect={topics[p]: [TEST_ENDPOINT, *(publishers or {}).get(p, ())] for p in subscribes},
                             run_dir=run_dir or self._tmp.name, clock=clock, rate_hz=rate_hz)
         self.node = cls(config, transport=InprocTransport(self.bus, self.slot))
         self.slot.node, self.slot.alive = self.node, True

@@ -10,8 +10,10 @@ import pytest
 
 from passive_haptics.graph.bus import ipc_endpoint
 from passive_haptics.graph.node import NodeConfig
-from passive_haptics.messages import MODE_FREE, MODE_RELEASED
+from passive_haptics.mechanism import endpoint_and_jacobian
+from passive_haptics.messages import MODE_FREE, MODE_RELEASED, JointState, Scene
 from passive_haptics.nodes.planner import Planner
+from nodeharness import TEST_ENDPOINT, NodeHarness
 
 Q = [0.785398, 1.570796]  # the endpoint (0, 0.4243) of the default arm: a wall at y = 0.42 is in contact
 WALL = {"id": "w", "type": "half_plane", "point_m": [0.0, 0.42], "normal": [0.0, -1.0]}
@@ -19,13 +21,15 @@ WALL = {"id": "w", "type": "half_plane", "point_m": [0.0, 0.42], "normal": [0.0,
 
 @pytest.fixture
 def planner(tmp_path):
-    """A planner on the realtime clock, its published messages as (port, message, source stamp)."""
+    """A planner on the realtime clock, its published messages as (port, message, source stamp); a state is stale
+    after 60 s unless the test says otherwise."""
     made = []
 
-    def make(**params):
+    def make(connect=None, **params):
+        params.setdefault("max_state_age_s", 60.0)  # fresh on a loaded machine too (5 ms by default); stale: 10 s old
         node = Planner(NodeConfig(name="planner", module="planner", run_dir=str(tmp_path),
                                   pub_endpoint=ipc_endpoint(str(tmp_path), f"pl{len(made)}"), clock="realtime",
-                                  params=params))
+                                  params=params, connect=connect or {}))
         node.setup()
         out = []
         node.publish = lambda port, msg, source_stamp_ns=None: out.append((port, msg, source_stamp_ns))
@@ -55,7 +59,7 @@ def commands(out):
 def assert_released(out, stamp, reason, n=2):
     (cmd, src), = commands(out)
     assert cmd["release_reason"] == reason
-    assert cmd["torque_N_m"] == [0.0] * n and cmd["mode"] == [MODE_RELEASED] * n and not cmd["displayable"]
+    assert cmd["torque_N_m"] == [0.0] * n and cmd["mode"] == [MODE_RELEASED] * n and cmd["displayable"] is False
     assert src == stamp
 
 
@@ -315,3 +319,287 @@ def test_every_release_restarts_the_stick_slip_estimate(planner):
     node.on_scene(dict(scene(), stamp_ns=time.monotonic_ns() - 10_000_000_000))  # a scene past its age
     node.on_joint_state(state())
     assert commands(out)[-1][0]["release_reason"] == "stale_scene" and node.decision.state is None
+
+
+# -- what each planned or released state carries, field by field --------------------------------------------------
+def test_out_of_contact_every_brake_is_free_with_zero_torque(planner):
+    node, out = planner()
+    node.on_scene(scene(wall=dict(WALL, point_m=[0.0, 0.45])))  # the endpoint is below the wall: free
+    s = state()
+    node.on_joint_state(s)
+    (cmd, src), = commands(out)
+    assert cmd["torque_N_m"] == [0.0, 0.0] and cmd["mode"] == [MODE_FREE, MODE_FREE] and cmd["displayable"] is True
+    assert cmd["release_reason"] == "" and src == s["stamp_ns"]
+
+
+def test_a_stale_scene_releases_the_state_it_was_rendered_for(planner):
+    node, out = planner()
+    node.on_scene(dict(scene(), stamp_ns=time.monotonic_ns() - 10_000_000_000))  # 10 s: past 3 heartbeats
+    s = state()
+    node.on_joint_state(s)
+    assert_released(out, s["stamp_ns"], "stale_scene")
+    assert node.counters["releases_stale_scene"] == 1
+
+
+def test_a_state_seen_twice_is_remembered_once_and_forgotten_without_error(planner):
+    """Three-hop: a duplicated joint_state (the same stamp twice) leaves two entries in the order of states; the
+    second one's turn to be forgotten comes after the first removed the state: nothing to remove, no error."""
+    from passive_haptics.nodes.planner import KEEP_STATES
+
+    node, out = planner(contact_node="wall", link_lengths_m=[0.3, 0.3])
+    twice = state(stamp_ns=500)
+    node.on_joint_state(twice)
+    node.on_joint_state(twice)
+    for k in range(KEEP_STATES):
+        node.on_joint_state(state(stamp_ns=1_000 + k))
+    assert 500 not in node.states and len(node.states) == KEEP_STATES and out == []
+
+
+def harness_state(n=2, q=Q):
+    return JointState.make(q_rad=list(q)[:n] + [0.1] * (n - len(q)), qdot_rad_s=[0.0] * n, tau_h_N_m=[0.0] * n,
+                           valid=[True] * n)
+
+
+def harness_scene(version=1, wall=WALL):
+    return Scene.make(scene_version=version, scene_json=json.dumps({"walls": [wall]}), t_s=0.0, moving=False,
+                      update_period_s=0.0, heartbeat_period_s=0.5)
+
+
+def test_the_wrong_joint_count_warns_with_both_counts_once_per_second(capsys):
+    """The warning names the state's joints and the arm's; one key for every wrong count, so a stream of them
+    (3, then 4 joints) writes one line a second (simulated time stands still here), not one per count."""
+    with NodeHarness(Planner) as h:
+        h.publish("scene", harness_scene())
+        h.publish("joint_state", harness_state(3))
+        h.publish("joint_state", harness_state(4))
+        assert h.node.info == "joint_state has 4 joints, link_lengths_m has 2: releasing"
+        assert [c["release_reason"] for c in h.published("brake_command")] == ["wrong_joint_count"] * 2
+    lines = [ln for ln in capsys.readouterr().err.splitlines() if "joints" in ln]
+    assert lines == ["[node] joint_state has 3 joints, link_lengths_m has 2: releasing"]
+
+
+# -- the scene's publisher lost: the loss ends only with a scene stamped after it --------------------------------
+def test_a_scene_stamped_at_the_instant_of_the_loss_does_not_end_it(capsys):
+    """A scene stamped at the very instant of the loss (one queued since then) does not end the loss, the one
+    stamped a nanosecond later does. Two publishers of the scene lost within a second: one warning line."""
+    with NodeHarness(Planner, publishers={"scene": ["inproc://wall-b"]}) as h:
+        h.publish("scene", harness_scene())
+        h.publish("joint_state", harness_state())  # the scene is read when a state comes
+        assert h.published("brake_command")[-1]["release_reason"] == ""
+        h.advance(0.001)
+        h.node.on_publisher_lost(TEST_ENDPOINT)
+        h.node.on_publisher_lost("inproc://wall-b")
+        assert h.node.counters["scene_publisher_lost"] == 2
+        assert h.node.info == ("the scene's publisher is gone (inproc://wall-b): releasing every state until a new "
+                               "scene comes")
+        lost = h.node.contact_lost_ns
+        h.node.on_scene(dict(harness_scene(2), stamp_ns=lost))  # stamped at the loss: no sign the wall is back
+        h.publish("joint_state", harness_state())
+        assert h.published("brake_command")[-1]["release_reason"] == "stale_scene"
+        h.node.on_scene(dict(harness_scene(2), stamp_ns=lost + 1))
+        h.publish("joint_state", harness_state())
+        assert h.published("brake_command")[-1]["release_reason"] == "" and h.node.contact_lost_ns is None
+    lines = [ln for ln in capsys.readouterr().err.splitlines() if "publisher is gone" in ln]
+    assert lines == [f"[node] the scene's publisher is gone ({TEST_ENDPOINT}): releasing every state until a new scene comes"]
+
+
+def test_three_hop_a_contact_stamped_at_the_instant_of_the_loss_does_not_end_it(planner):
+    node, out = planner(contact_node="wall", link_lengths_m=[0.3, 0.3], connect={"wall_contact": ["ipc:///wall"]})
+    node.on_publisher_lost("ipc:///wall")
+    lost = node.contact_lost_ns
+    s = state(q=LOCK_Q, tau_h=LOCK_TAU_H)
+    node.on_wall_contact(dict(contact(s["stamp_ns"]), stamp_ns=lost))
+    assert node.contact_lost_ns == lost and node.waiting is None and out == []
+    node.on_wall_contact(dict(contact(s["stamp_ns"]), stamp_ns=lost + 1))
+    assert node.contact_lost_ns is None
+
+
+# -- planner_diagnostics ------------------------------------------------------------------------------------------
+def test_diagnostics_carry_the_cone_the_displayed_force_and_a_possible_verdict(planner):
+    """A contact whose Fig. 9 verdict is possible: the diagnostics say so; the cone's edges are the reference forces the plan's mask selects."""
+    from passive_haptics.mechanism import plan_brake_torques
+
+    node, out = planner(contact_node="wall", link_lengths_m=[0.3, 0.3], diagnostics_rate_hz=1000.0)
+    tau_h = (0.05, -0.03)  # Fig. 9: this push's signed tangents leave the wall (possible)
+    qdot = (0.5, 0.5)  # both brakes slip: two edges of the cone
+    s = state(q=LOCK_Q, qdot=qdot, tau_h=tau_h)
+    node.on_joint_state(s)
+    node.on_wall_contact(contact(s["stamp_ns"]))
+    (_, d, _), = [o for o in out if o[0] == "planner_diagnostics"]
+    _, J = endpoint_and_jacobian([0.3, 0.3], LOCK_Q)
+    plan = plan_brake_torques(J, list(qdot), list(tau_h), LOCK_CONTACT["force_desired_N"], 0.02, "nearest_reference")
+    refs = [list(r) for r in plan.reference_forces]
+    assert d["guidance_possible"] is True
+    assert d["reference_forces_N"] == refs  # the same operations on the same state: the same floats
+    assert d["cone_edges_N"] == [r for r, m in zip(refs, plan.cone_mask) if m] and len(d["cone_edges_N"]) == 2
+    assert d["force_displayed_N"] == pytest.approx(list(plan.force))
+    assert d["angle_error_rad"] == pytest.approx(float(plan.angle_error))
+
+
+def test_a_diagnostics_failure_is_counted_and_warned_after_the_command(planner):
+    node, out = planner(contact_node="wall", link_lengths_m=[0.3, 0.3], diagnostics_rate_hz=1000.0)
+    sent = node.publish
+
+    def publish(port, msg, source_stamp_ns=None):
+        if port == "planner_diagnostics":
+            raise OSError("disk full")
+        sent(port, msg, source_stamp_ns)
+
+    node.publish = publish
+    s = state(q=LOCK_Q, tau_h=LOCK_TAU_H)
+    node.on_joint_state(s)
+    node.on_wall_contact(contact(s["stamp_ns"]))
+    (cmd, src), = commands(out)
+    assert src == s["stamp_ns"] and cmd["release_reason"] == ""
+    assert node.counters["diagnostics_errors"] == 1 and "planner_errors" not in node.counters
+    assert node.info == "planner_diagnostics not published: OSError: disk full"
+
+
+# -- the tendon arm's CVT: each state in the ratio k it carries (0 or none: the design's own) ---------------------
+K_DESIGN, K_STATE = 2.0, 3.0
+BETA = (math.pi / 4, math.pi / 2)  # brake angles; the joints' θ = T(k) β differ with k
+
+
+def T_at(k):
+    from passive_haptics.device.designs import design
+
+    return design("cvt", K_DESIGN).transmission_rows_at(k)
+
+
+def test_each_state_is_rendered_in_the_cvt_ratio_it_carries(planner):
+    """Two-hop: the contact (the endpoint the wall sees) of a state with cvt_ratio k is at T(k) β; of a state
+    without one (0), at the design's own k."""
+    node, out = planner(design="cvt", cvt_ratio=K_DESIGN)
+    node.on_scene(scene(wall=dict(WALL, point_m=[0.0, 2.0])))  # far away: free, the endpoint still reported
+    for k in (K_STATE, None):
+        s = dict(state(q=BETA), **({"cvt_ratio": k} if k else {}))
+        node.on_joint_state(s)
+        (x, _), = [endpoint_and_jacobian([0.3, 0.3], BETA, T_at(k or K_DESIGN))]
+        wc = [m for p, m, _ in out if p == "wall_contact"][-1]
+        assert wc["endpoint_m"] == pytest.approx(list(x), abs=1e-12)
+    ends = [m["endpoint_m"] for p, m, _ in out if p == "wall_contact"]
+    assert ends[0] != pytest.approx(ends[1], abs=1e-3)  # k matters here
+
+
+@pytest.mark.parametrize("k", [K_STATE, None])
+def test_three_hop_plans_each_state_in_the_cvt_ratio_it_carries(planner, k):
+    """Three-hop (J from the state, not from the wall node): at rest every brake sticks and holds its capacity
+    |τ_Cd| signed as τ_Cd = J_β(k)ᵀ F_Cd (Eqs. 3-5), J_β at the state's k, or the design's without one."""
+    node, out = planner(contact_node="wall", design="cvt", cvt_ratio=K_DESIGN, diagnostics_rate_hz=1000.0)
+    s = dict(state(q=BETA), **({"cvt_ratio": k} if k else {}))
+    node.on_joint_state(s)
+    node.on_wall_contact(contact(s["stamp_ns"]))
+    (cmd, _), = commands(out)
+    _, J = endpoint_and_jacobian([0.3, 0.3], BETA, T_at(k or K_DESIGN))
+    tau_cd = [J[0][i] * 2.0 + J[1][i] * 2.0 for i in range(2)]  # F_Cd = (2, 2)
+    assert cmd["mode"] == [2, 2] and cmd["torque_N_m"] == pytest.approx(tau_cd, rel=1e-9)
+    (_, d, _), = [o for o in out if o[0] == "planner_diagnostics"]
+    assert d["cvt_ratio"] == (k or K_DESIGN)  # the k this state was planned in
+
+
+@pytest.mark.parametrize("k", [K_STATE, None])
+def test_cvt_mode_planner_turns_k_toward_the_desired_force_from_the_states_joint_angles(planner, k):
+    """cvt_ratio_toward (Fig. 11) on the joint Jacobian at θ = T(k) β of the state's own k."""
+    from passive_haptics.mechanism import cvt_ratio_toward, joint_angles
+
+    node, out = planner(contact_node="wall", design="cvt", cvt_mode="planner", cvt_ratio=K_DESIGN)
+    s = dict(state(q=BETA), **({"cvt_ratio": k} if k else {}))
+    node.on_joint_state(s)
+    force = [1.0, -2.0]  # at k = 3 the ratio toward it from T(k) β is 0.5, from β taken as θ it would be 4
+    node.on_wall_contact(contact(s["stamp_ns"], force_desired_N=force))
+    _, Jt = endpoint_and_jacobian([0.3, 0.3], joint_angles(BETA, T_at(k or K_DESIGN)).tolist(), None)
+    expected, _ = cvt_ratio_toward(Jt, force, (0.5, 4.0))
+    (_, ratio, src), = [o for o in out if o[0] == "cvt_ratio"]
+    assert ratio["cvt_ratio"] == pytest.approx(expected) and src == s["stamp_ns"] and expected != K_DESIGN
+
+
+def test_cvt_mode_planner_holds_the_designs_k_until_the_first_contact(planner):
+    node, out = planner(design="cvt", cvt_mode="planner", cvt_ratio=K_DESIGN)
+    node.on_scene(scene(wall=dict(WALL, point_m=[0.0, 2.0])))  # free
+    node.on_joint_state(state(q=BETA))
+    assert [(p, m.get("cvt_ratio")) for p, m, _ in out if p == "cvt_ratio"] == [("cvt_ratio", K_DESIGN)]
+
+
+def test_a_singular_joint_jacobian_holds_k_and_says_why(planner):
+    """β1 = β2: θ2 = k (β2 - β1) = 0, the arm stretched, J_θ singular: the ratio is held, counted and warned;
+    the brake command went out before."""
+    node, out = planner(contact_node="wall", design="cvt", cvt_mode="planner", cvt_ratio=K_DESIGN,
+                        diagnostics_rate_hz=0.0)
+    s = state(q=(0.5, 0.5))
+    node.on_joint_state(s)
+    node.on_wall_contact(contact(s["stamp_ns"]))
+    assert [p for p, _, _ in out] == ["brake_command", "cvt_ratio"] and out[1][1]["cvt_ratio"] == K_DESIGN
+    assert node.counters["cvt_setpoint_errors"] == 1
+    assert node.info == "cvt_ratio held: LinAlgError: Singular matrix"
+
+
+# -- the stick/slip decision (mechanism.stick) as the planner sets it up and feeds it -----------------------------
+def test_the_decision_gets_the_planners_parameters_and_the_clocks_period(planner):
+    from passive_haptics.mechanism.stick import lowpass_gain
+
+    node, _ = planner(stick_filter="window", stick_velocity_rad_s=0.03, velocity_window_samples=7,
+                      stick_hysteresis_rad_s=0.004, stick_min_dwell_samples=5, hand_torque_deadband_N_m=0.06,
+                      stick_creep_velocity_rad_s=0.002)
+    d = node.decision
+    assert (d.delta, d.window, d.period_s, d.hysteresis, d.dwell, d.hand_deadband, d.creep, d.literal) == \
+        (0.03, 7, node.clock.period_s, 0.004, 5, 0.06, 0.002, False)
+    lowpass, _ = planner(stick_filter="lowpass", velocity_filter_cutoff_Hz=25.0)
+    assert lowpass.decision.alpha == lowpass_gain(25.0, lowpass.clock.period_s) and lowpass.decision.window == 0
+
+
+def moving_states(n, k, start=0):
+    # joint 1 turning at 1 rad/s (one sample a ms), the device's own estimate saying so; in the CVT's ratio k
+    return [dict(state(q=(BETA[0] + 0.001 * (start + i), BETA[1]), qdot=(1.0, 0.0)), cvt_ratio=k) for i in range(n)]
+
+
+def test_out_of_contact_states_keep_the_window_warm_and_a_new_k_restarts_it(planner):
+    """stick_filter window: free states feed the estimate (angles and velocity in the state's k); a state in
+    another k starts a new window (angles of two frames are never differenced)."""
+    node, out = planner(stick_filter="window", velocity_window_samples=4, design="cvt", cvt_ratio=K_DESIGN)
+    node.on_scene(scene(wall=dict(WALL, point_m=[0.0, 2.0])))  # free
+    for s in moving_states(5, 2.5):
+        node.on_joint_state(s)
+    d = node.decision.state
+    assert len(d.angles) == 5 and d.angles[-1] == (BETA[0] + 0.004, BETA[1])
+    assert d.velocity_rad_s == pytest.approx((1.0, 0.0)) and d.pattern == (1, 0)
+    node.on_joint_state(moving_states(1, 3.0, 5)[0])
+    assert len(node.decision.state.angles) == 1
+    assert all(c["mode"] == [MODE_FREE] * 2 for c, _ in commands(out))
+
+
+def test_in_contact_the_window_follows_the_states_k(planner):
+    node, out = planner(contact_node="wall", stick_filter="window", velocity_window_samples=4, design="cvt",
+                        cvt_ratio=K_DESIGN, diagnostics_rate_hz=0.0)
+    for s in moving_states(3, 2.5):
+        node.on_joint_state(s)
+        node.on_wall_contact(contact(s["stamp_ns"]))
+    assert len(node.decision.state.angles) == 3
+    s = moving_states(1, 3.0, 3)[0]
+    node.on_joint_state(s)
+    node.on_wall_contact(contact(s["stamp_ns"]))
+    assert len(node.decision.state.angles) == 1 and len(commands(out)) == 4
+
+
+def test_a_lagging_window_estimate_is_released_by_the_sign_rule_with_its_reason(planner):
+    """tests/test_stick_decision.py's lagging estimate, through the node: joint 2 moved up at 1 rad/s, the brake
+    opposing it; the measured velocity reverses while the window still says up: brake 2 is released on that
+    sample, the command says why, and the node counts it."""
+    node, out = planner(contact_node="wall", stick_filter="window", stick_velocity_rad_s=0.05,
+                        stick_hysteresis_rad_s=0.0, stick_min_dwell_samples=1, velocity_window_samples=10,
+                        diagnostics_rate_hz=0.0)
+    q = [0.8, 1.6]
+    _, J = endpoint_and_jacobian([0.3, 0.3], q)
+    force = [-J[0][1], -J[1][1]]  # τ_Cd = Jᵀ F: τ_2 = −|J_2|² < 0
+
+    def step(q2, v2):
+        s = state(q=(q[0], q2), qdot=(0.0, v2))
+        node.on_joint_state(s)
+        node.on_wall_contact(contact(s["stamp_ns"], force_desired_N=force))
+        return commands(out)[-1][0]
+
+    for k in range(12):
+        cmd = step(q[1] + 0.001 * k, 1.0)
+    assert cmd["release_reason"] == "" and cmd["torque_N_m"][1] < 0.0 and "sign_rule_releases" not in node.counters
+    cmd = step(q[1] + 0.0105, -1.0)
+    assert cmd["release_reason"] == "sign_rule" and cmd["mode"][1] == MODE_RELEASED and cmd["torque_N_m"][1] == 0.0
+    assert node.counters["sign_rule_releases"] == 1

@@ -92,6 +92,7 @@ def test_a_stale_scene_is_released_never_rendered(tmp_path):
     from passive_haptics.nodes.planner import Planner
 
     def planner(clock, **params):
+        params.setdefault("max_state_age_s", 60.0)  # the states fresh on a loaded machine too: only the scene ages
         node = Planner(NodeConfig(name="planner", module="planner", run_dir=str(tmp_path), params=params,
                                   pub_endpoint=ipc_endpoint(str(tmp_path), f"pl-{clock}-{len(params)}"), clock=clock,
                                   connect={"scene": ["ipc:///wall"]}))
@@ -138,7 +139,7 @@ def test_three_hop_a_lost_wall_contact_publisher_releases_each_state(tmp_path):
     (stale_scene), and a contact sent before the loss never re-engages a brake after those releases."""
     from passive_haptics.nodes.planner import Planner
 
-    node = Planner(NodeConfig(name="planner", module="planner", run_dir=str(tmp_path), params={"contact_node": "wall"},
+    node = Planner(NodeConfig(name="planner", module="planner", run_dir=str(tmp_path), params={"contact_node": "wall", "max_state_age_s": 60.0},
                               pub_endpoint=ipc_endpoint(str(tmp_path), "pl3"), clock="realtime",
                               connect={"wall_contact": ["ipc:///wall"], "joint_state": ["ipc:///device"]}))
     node.setup()
