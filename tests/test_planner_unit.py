@@ -603,3 +603,18 @@ def test_a_lagging_window_estimate_is_released_by_the_sign_rule_with_its_reason(
     cmd = step(q[1] + 0.0105, -1.0)
     assert cmd["release_reason"] == "sign_rule" and cmd["mode"][1] == MODE_RELEASED and cmd["torque_N_m"][1] == 0.0
     assert node.counters["sign_rule_releases"] == 1
+
+
+def test_the_sign_rule_counts_every_brake_it_releases(planner):
+    """Both joints moved up at 1 rad/s against F_Cd = (1, 1), then both reverse: both brakes released on that
+    sample, counted two."""
+    node, out = planner(contact_node="wall", stick_filter="window", stick_velocity_rad_s=0.05,
+                        stick_hysteresis_rad_s=0.0, stick_min_dwell_samples=1, velocity_window_samples=10,
+                        diagnostics_rate_hz=0.0)
+    for k, v in [*((k, 1.0) for k in range(12)), (10.5, -1.0)]:
+        s = state(q=(0.8 + 0.001 * k, 1.6 + 0.001 * k), qdot=(v, v))
+        node.on_joint_state(s)
+        node.on_wall_contact(contact(s["stamp_ns"], force_desired_N=[1.0, 1.0]))
+    cmd = commands(out)[-1][0]
+    assert cmd["release_reason"] == "sign_rule" and cmd["mode"] == [MODE_RELEASED] * 2
+    assert node.counters["sign_rule_releases"] == 2

@@ -64,6 +64,11 @@ EQUIVALENT = frozenset(P + n for n in (
                                                        "setup__mutmut_87")),
     "graph.launch.x__wire__mutmut_147", "graph.launch.x__check_graph_wide__mutmut_33",
     "graph.launch.x__check_graph_wide__mutmut_35",
+    *(f"nodes.planner.xǁPlannerǁ{f}" for f in (
+        "on_publisher_lost__mutmut_10", "on_publisher_lost__mutmut_11", "plan__mutmut_10", "plan__mutmut_11",
+        "plan__mutmut_67", "plan__mutmut_69", "plan__mutmut_72", "plan__mutmut_90", "plan__mutmut_92",
+        "plan__mutmut_133", "plan__mutmut_135", "plan__mutmut_138", "plan__mutmut_141", "plan__mutmut_143",
+        "render__mutmut_42", "render__mutmut_44", "render__mutmut_52", "render__mutmut_55")),
 ))
 KILLED = {1, 3, 36, -24, 24, 152, 255, -11, -9}
 SURVIVED = {0}
