@@ -361,7 +361,7 @@ def harness_state(n=2, q=Q):
 
 
 def harness_scene(version=1, wall=WALL):
-    return Scene.make(scene_version=version, scene_json=json.dumps({"walls": [wall]}), t_s=0.0, moving=False,
+    return Scene.make(scene_version=version, **scene_fields({"walls": [wall]}), t_s=0.0, moving=False,
                       update_period_s=0.0, heartbeat_period_s=0.5)
 
 
@@ -552,9 +552,10 @@ def moving_states(n, k, start=0):
     return [dict(state(q=(BETA[0] + 0.001 * (start + i), BETA[1]), qdot=(1.0, 0.0)), cvt_ratio=k) for i in range(n)]
 
 
-def test_out_of_contact_states_keep_the_window_warm_and_a_new_k_restarts_it(planner):
+def test_out_of_contact_states_keep_the_window_warm_and_a_new_k_re_expresses_it(planner):
     """stick_filter window: free states feed the estimate (angles and velocity in the state's k); a state in
-    another k starts a new window (angles of two frames are never differenced)."""
+    another k keeps the window, its angles re-expressed in the new frame (mechanism/stick.py ``reframed``:
+    angles of two frames are never differenced)."""
     node, out = planner(stick_filter="window", velocity_window_samples=4, design="cvt", cvt_ratio=K_DESIGN)
     node.on_scene(scene(wall=dict(WALL, point_m=[0.0, 2.0])))  # free
     for s in moving_states(5, 2.5):
@@ -563,7 +564,9 @@ def test_out_of_contact_states_keep_the_window_warm_and_a_new_k_restarts_it(plan
     assert len(d.angles) == 5 and d.angles[-1] == (BETA[0] + 0.004, BETA[1])
     assert d.velocity_rad_s == pytest.approx((1.0, 0.0)) and d.pattern == (1, 0)
     node.on_joint_state(moving_states(1, 3.0, 5)[0])
-    assert len(node.decision.state.angles) == 1
+    kept = node.decision.state
+    assert len(kept.angles) == 5 and all(math.isfinite(v) for v in kept.velocity_rad_s)
+    assert kept.angles[0] != d.angles[0]  # re-expressed, not left in the old frame
     assert all(c["mode"] == [MODE_FREE] * 2 for c, _ in commands(out))
 
 
@@ -577,7 +580,8 @@ def test_in_contact_the_window_follows_the_states_k(planner):
     s = moving_states(1, 3.0, 3)[0]
     node.on_joint_state(s)
     node.on_wall_contact(contact(s["stamp_ns"]))
-    assert len(node.decision.state.angles) == 1 and len(commands(out)) == 4
+    # the state's own k: the window kept across the change, re-expressed (one more sample)
+    assert len(node.decision.state.angles) == 4 and len(commands(out)) == 4
 
 
 def test_a_lagging_window_estimate_is_released_by_the_sign_rule_with_its_reason(planner):
