@@ -139,3 +139,55 @@ def test_the_sim_driver_reports_every_brake_of_one_message_and_counts_a_wrong_le
     loop = Loop()
     driver.attach(loop, lambda: None, lambda: 1)
     assert loop.readers == loop.timers == []
+
+
+def open_fds():
+    import os
+
+    return set(os.listdir("/proc/self/fd"))
+
+
+@pytest.mark.parametrize("failure", ["no file descriptor", "no thread"])
+def test_a_driver_whose_receiver_cannot_start_closes_its_bus_and_leaves_nothing_open(monkeypatch, failure):
+    """A virtual bus has no descriptor, so the receiver reads it from a thread through a pipe: when the process
+    has no descriptor left for the pipe (EMFILE), or no thread to spare, the construction fails and the bus it
+    opened is shut down (off python-can's virtual channel), and no pipe end is left behind."""
+    import errno
+    import os
+    import threading
+
+    from can.interfaces import virtual
+
+    from passive_haptics.nodes.brake import Brake
+
+    channel = f"phd-test-brake-driver-{next(_channels)}"
+    p = Brake.params_of({"output": "can", "can_interface": "virtual", "can_channel": channel})
+    before = open_fds()
+    if failure == "no file descriptor":
+        def pipe():
+            raise OSError(errno.EMFILE, os.strerror(errno.EMFILE))
+        monkeypatch.setattr(os, "pipe", pipe)
+    else:
+        def start(self):
+            raise RuntimeError("can't start new thread")
+        monkeypatch.setattr(threading.Thread, "start", start)
+    with pytest.raises((OSError, RuntimeError)) as failed:
+        CanBrakeDriver.from_params(p, 2, "brake")
+    monkeypatch.undo()
+    # the error's traceback keeps what the construction made alive (as a node's error report does until it is
+    # written): the bus must be shut down by the failure itself, not by a later garbage collection
+    assert failed.traceback and not virtual.channels.get(channel), "the bus of a driver that never started is open"
+    assert open_fds() == before
+
+
+def test_a_driver_whose_loop_refuses_it_closes_its_receiver_and_its_bus(wire):
+    """attach fails (the loop cannot take its timer): the driver stops its receiver thread and shuts its bus."""
+    driver = wire[0]
+
+    class FullLoop(Loop):
+        def add_timer(self, period_s, callback, precise=False, gated=True):
+            raise RuntimeError("no timer left")
+
+    with pytest.raises(RuntimeError):
+        driver.attach(FullLoop(), lambda: None, lambda: BoardState.OPERATIONAL)
+    assert driver.bus._is_shutdown and not driver.rx.threaded

@@ -42,15 +42,24 @@ class CanBrakeDriver(BrakeDriver):
                     on_lost: Callable[[str], None] | None = None) -> CanBrakeDriver:
         codec = make_codec(p, n)
         # the drivers' status frames only: the 4 k/s sensor frames are can_sensing's (which records the whole bus)
-        return cls(connect_bus(p, who, codec.filters("brake_status"), on_lost=on_lost), codec, n, count)
+        bus = connect_bus(p, who, codec.filters("brake_status"), on_lost=on_lost)
+        try:
+            return cls(bus, codec, n, count)
+        except BaseException:  # its receiver did not start: the node has no driver to close, so close the bus here
+            close_bus(bus)
+            raise
 
     @classmethod
     def check_clock(cls, p, clock) -> None:
         require_software_bus(clock, p.can_interface)
 
     def attach(self, loop: DriverLoop, on_reports: Callable[[], None], heartbeat_state: Callable[[], int]) -> None:
-        loop.add_reader(self.rx, on_reports)
-        loop.add_timer(HEARTBEAT_PERIOD_S, lambda: self.heartbeat(heartbeat_state()), gated=False)
+        try:
+            loop.add_reader(self.rx, on_reports)
+            loop.add_timer(HEARTBEAT_PERIOD_S, lambda: self.heartbeat(heartbeat_state()), gated=False)
+        except BaseException:  # not started: the receiver's thread and the bus go with it
+            self.close()
+            raise
 
     def send(self, current_A: list[float], enable: list[bool]) -> None:
         for i, c in enumerate(current_A):

@@ -119,8 +119,14 @@ class BusReceiver:
         os.set_blocking(self._rfd, False)
         os.set_blocking(self._wfd, False)
         self._timeout = recv_timeout_s
-        self._thread = threading.Thread(target=self._run, name="can-rx", daemon=True)
-        self._thread.start()
+        thread = threading.Thread(target=self._run, name="can-rx", daemon=True)
+        try:
+            thread.start()
+        except BaseException:  # no thread (the process's limit): nothing to read the pipe, so no pipe either
+            os.close(self._rfd)
+            os.close(self._wfd)
+            raise
+        self._thread = thread
 
     @property
     def threaded(self) -> bool:
