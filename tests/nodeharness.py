@@ -53,9 +53,14 @@ class NodeHarness:
     # -- in --------------------------------------------------------------
     def publish(self, topic: str, msg: dict, source_stamp_ns: int | None = None) -> dict:
         """``msg`` on ``topic`` (a subscribed port's topic) from the test, handled by the node at once."""
-        out = self._pub.publish(topic, self._types[topic], dict(msg), source_stamp_ns)
+        out = self.queue(topic, msg, source_stamp_ns)
         self.deliver()
         return out
+
+    def queue(self, topic: str, msg: dict, source_stamp_ns: int | None = None) -> dict:
+        """``msg`` on ``topic`` from the test, queued in the node's inbox but not handled: what came while the
+        node was busy (it reads it at its next wake-up, or within this one: ``Node.read_quiet``)."""
+        return self._pub.publish(topic, self._types[topic], dict(msg), source_stamp_ns)
 
     def deliver(self) -> None:
         """The node's wake-ups for what is queued (``InprocExecutor.deliver``): its quiet inbox, then its waking

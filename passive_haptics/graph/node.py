@@ -378,8 +378,10 @@ class Node:
         quiet = self.quiet_subscriber
         if quiet is None:
             return False
-        if not quiet.readable() and not quiet.sock.poll(max(0, math.ceil(timeout_s * 1000)), zmq.POLLIN):
-            return False
+        if not quiet.readable():
+            sock = getattr(quiet, "sock", None)  # none in process (graph/inproc.py): nothing comes while a node runs
+            if sock is None or not sock.poll(max(0, math.ceil(timeout_s * 1000)), zmq.POLLIN):
+                return False
         self.dispatch(quiet.recv_pending())
         return True
 
