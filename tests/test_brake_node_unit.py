@@ -416,13 +416,29 @@ def test_the_back_end_decides_the_ports_the_process_and_the_clock():
 _channels = itertools.count()
 
 
+class Wall:
+    """The node's wall clock, moved by the test (``Clock.now_ns`` is injectable): the driver timeouts without
+    waiting for them."""
+
+    def __init__(self):
+        self.ns = time.monotonic_ns()
+
+    def __call__(self) -> int:
+        return self.ns
+
+    def advance(self, seconds: float) -> None:
+        self.ns += int(seconds * 1e9)
+
+
 @pytest.fixture
 def on_can(tmp_path, request):
-    """(node, boards' bus, codec, published): a brake node with output = can, realtime, and the boards' end."""
+    """(node, boards' bus, codec, published): a brake node with output = can, realtime on a clock of the test's
+    (``node.wall``), and the boards' end."""
     channel = f"phd-test-brake-node-{next(_channels)}"
     node = Brake(NodeConfig(name="brake", module="brake", run_dir=str(tmp_path), pub_endpoint=ipc_endpoint(str(tmp_path), "b"),
                             params={"output": "can", "can_interface": "virtual", "can_channel": channel,
                                     "command_timeout_s": 10.0, "state_timeout_s": 10.0, **getattr(request, "param", {})}))
+    node.wall = node.clock.now_ns = Wall()
     boards = can.Bus(interface="virtual", channel=channel)
     node.setup()
     published = []
@@ -438,19 +454,20 @@ def frames(boards, codec, kind):
 
 
 def can_state(node, qdot=DISSIPATING):
-    t = time.monotonic_ns()
+    t = node.clock.now_ns()
     node.on_joint_state({"stamp_ns": t, "q_rad": [0.0, 0.0], "qdot_rad_s": list(qdot), "tau_h_N_m": [0.0, 0.0],
                          "valid": [True, True]})
     return t
 
 
-def report(node, boards, codec, current_A, fault=(0, 0), counter=0):
-    """Each board's status frame, read by the node (the virtual bus's reader thread hands them over: bounded)."""
-    for b in range(2):
+def report(node, boards, codec, current_A, fault=(0, 0), counter=0, brakes=(0, 1)):
+    """The status frames of ``brakes``, read by the node (the virtual bus's reader thread hands them over:
+    bounded)."""
+    for b in brakes:
         boards.send(codec.brake_status_frame(b, current_A[b], fault[b], counter))
-    want = [pytest.approx(c, abs=2e-3) for c in current_A]
+    want = [pytest.approx(current_A[b], abs=2e-3) for b in brakes]
     end = time.monotonic() + 30
-    while not (node.measured == want and node.fault == list(fault)):
+    while not ([node.measured[b] for b in brakes] == want and [node.fault[b] for b in brakes] == [fault[b] for b in brakes]):
         assert time.monotonic() < end, f"the status frames never came: {node.measured}"
         select.select([node.driver.rx], [], [], 0.02)
         node.read_reports()
@@ -484,17 +501,42 @@ def test_can_heartbeat_says_fault_while_released_and_operational_while_engaged(o
     assert node.heartbeat_state() == BoardState.OPERATIONAL
 
 
-def test_can_a_driver_never_reporting_is_lost_and_named(on_can):
+def test_can_a_driver_never_reporting_is_lost_and_named(on_can, capfd):
+    """Driver status timeout 50 ms: 10 of them after the first command for a board that never reported."""
     node, boards, codec, published = on_can
     node.on_brake_command({"source_stamp_ns": can_state(node), "torque_N_m": list(TORQUE)})
-    end = time.monotonic() + 30
-    while "driver_status_timeouts" not in node.counters:  # 10 timeouts of 50 ms after the first command
-        assert time.monotonic() < end, "no driver was found lost"
-        select.select([], [], [], 0.01)
-        node.check_watchdog()
-    assert node.info == "watchdog: driver lost, brakes released"
+    node.check_watchdog()  # the first look after the first command: the grace starts
+    node.wall.advance(0.5)
+    node.check_watchdog()
+    assert "driver_status_timeouts" not in node.counters and not node.watchdog.released
+    lines(capfd)
+    node.wall.advance(0.0011)
+    node.check_watchdog()
+    assert lines(capfd) == ["[brake] brake driver status frames stopped: brake 0, brake 1",
+                            "[brake] watchdog: driver lost, brakes released"]
     assert [m for p, m in published if p == "brake_status"][-1]["watchdog"] == "driver_lost"
-    assert node.counters["watchdog_driver_lost"] == 1
+    assert node.counters["watchdog_driver_lost"] == 1 and node.counters["driver_status_timeouts"] == 1
+
+
+def test_can_a_second_driver_loss_within_a_second_is_counted_not_said_again(on_can, capfd):
+    node, boards, codec, published = on_can
+    report(node, boards, codec, (0.05, 0.05))  # (each report's currents new: the node has read it)
+    node.on_brake_command({"source_stamp_ns": can_state(node), "torque_N_m": list(TORQUE)})
+    node.wall.advance(0.06)  # both silent for 60 ms
+    node.check_watchdog()
+    assert node.counters["driver_status_timeouts"] == 1
+    report(node, boards, codec, (0.08, 0.08), counter=1)  # both back
+    node.check_watchdog()
+    node.on_brake_command({"source_stamp_ns": can_state(node), "torque_N_m": list(TORQUE)})
+    assert not node.watchdog.released
+    node.wall.advance(0.03)
+    report(node, boards, codec, (0.08, 0.5), counter=2, brakes=(1,))  # brake 1 goes on reporting, brake 0 stops
+    lines(capfd)
+    node.wall.advance(0.03)
+    node.check_watchdog()
+    assert node.counters["driver_status_timeouts"] == 2 and node.watchdog.reason == "driver_lost"
+    assert node.info == "watchdog: driver lost, brakes released"
+    assert lines(capfd) == []  # within a second of the first loss: its line stands for this one
 
 
 def test_can_a_send_that_fails_is_counted_said_and_recorded(on_can):
@@ -550,3 +592,60 @@ def test_a_bus_that_does_not_open_names_the_node_and_teardown_has_nothing_to_zer
         node.teardown()
     finally:
         node.close()
+
+
+# -- what goes to stderr: each warning's key limits it to one line a second, whatever its text ---------------------
+def lines(capfd):
+    return [ln for ln in capfd.readouterr().err.splitlines() if ln.startswith("[brake] ")]
+
+
+def test_wrong_length_commands_are_one_line_a_second(capfd):
+    with harness() as h:
+        lines(capfd)
+        command(h, torque=(0.5, 0.5, 0.5))
+        command(h, torque=(0.5, 0.5, 0.5, 0.5))
+        assert lines(capfd) == ["[brake] brake_command for 3 brakes, this node drives 2: ignored"]
+        h.advance(1.0)
+        command(h, torque=(0.5,))
+        assert lines(capfd) == ["[brake] brake_command for 1 brakes, this node drives 2: ignored"]
+
+
+def test_watchdog_releases_are_one_line_a_second_whatever_the_reason(capfd):
+    with harness(state_timeout_s=0.5) as h:
+        old = state(h, DISSIPATING)
+        h.advance(1.0)
+        lines(capfd)
+        command(h, source=old)  # stale
+        command(h, source=h.time.now_ns + 10**9)  # from the future
+        assert lines(capfd) == ["[brake] watchdog: stale state, brakes released"]
+        assert h.node.info == "watchdog: future stamp, brakes released"
+
+
+def test_deficits_are_one_line_a_second_whatever_the_brake(capfd):
+    with harness("lockstep", current_settle_s=0.01, command_timeout_s=1.0) as h:
+        command(h, torque=(1.0, -1.0))
+        for _ in range(12):
+            state(h)
+        lines(capfd)
+        measured(h, [0.0, 0.0])  # both brakes short: two deficits
+        assert h.node.counters["brake_current_deficit"] == 2
+        assert lines(capfd) == ["[brake] brake 0: 0.000 A measured, commanded ≥ 1.000 A"]
+
+
+def test_can_failed_sends_are_one_line_a_second_whatever_the_error(on_can, capfd):
+    node, boards, codec, _ = on_can
+    inner = node.driver.bus.bus
+    errors = iter(["transmit buffer full", "bus off"])
+
+    class Refusing:
+        def send(self, msg, timeout=None):
+            raise can.CanOperationError(next(errors))
+
+    node.driver.bus.bus = Refusing()
+    try:
+        lines(capfd)
+        node.drive([0.0, 0.0], None)
+        node.drive([0.0, 0.0], None)
+    finally:
+        node.driver.bus.bus = inner
+    assert lines(capfd) == ["[brake] CAN send failed: transmit buffer full"] and node.counters["can_send_errors"] == 2
