@@ -98,6 +98,10 @@ def test_a_partly_invalid_state_is_no_fresh_state():
     """Realtime: only invalid states for longer than state_timeout_s: the watchdog's look releases (stale_state)."""
     with harness(state_timeout_s=0.02, watchdog_period_s=0.002) as h:
         command(h)
+        for _ in range(15):  # valid states keep it fresh
+            h.advance(0.002)
+            state(h, DISSIPATING)
+        assert drives(h)[-1][0] > 0 and "watchdog_stale_state" not in h.node.counters
         for _ in range(15):
             h.advance(0.002)
             state(h, DISSIPATING, (False, True))
@@ -260,8 +264,8 @@ def test_brake_status_before_any_command():
 def test_nothing_held_before_the_first_command_is_no_active_power():
     with harness() as h:
         for _ in range(5):
-            state(h, REVERSED)
-        assert "active_power_alarms" not in h.node.counters
+            state(h, (1.0, 1.0))
+        assert "active_power_alarms" not in h.node.counters and h.node.counters["handler_errors"] == 0
 
 
 # -- what the drivers report -----------------------------------------------------------------------------
@@ -480,6 +484,43 @@ def test_can_status_gives_the_measured_currents_and_fault_bits(on_can):
     node.publish_brake_status()
     s = [m for p, m in published if p == "brake_status"][-1]
     assert s["current_A"] == [pytest.approx(0.45, abs=2e-3), pytest.approx(0.5, abs=2e-3)] and s["fault"] == [4, 0]
+
+
+def test_can_status_before_any_report_is_no_current_and_no_fault(on_can):
+    node, boards, codec, published = on_can
+    node.publish_brake_status()
+    s = [m for p, m in published if p == "brake_status"][-1]
+    assert s["current_A"] == [0.0, 0.0] and s["fault"] == [0, 0] and s["watchdog"] == "command_timeout"
+
+
+def test_can_the_loop_reads_reports_and_beats_through_what_the_node_registered(on_can):
+    """The executor calls the reader registered for the bus and the heartbeat timer; nothing else reads them."""
+    from passive_haptics.can.brake_driver import HEARTBEAT_PERIOD_S
+
+    node, boards, codec, _ = on_can
+    (read,) = [cb for source, cb in node.readers if source is node.driver.rx]
+    boards.send(codec.brake_status_frame(1, 0.05, 0, 0))  # within the tolerance of the 0 A commanded
+    end = time.monotonic() + 30
+    while node.measured[1] != pytest.approx(0.05, abs=2e-3):
+        assert time.monotonic() < end, "the registered reader never read the status frame"
+        select.select([node.driver.rx], [], [], 0.02)
+        read()
+    (beat,) = [t for t in node.timers if t.period_ns == int(HEARTBEAT_PERIOD_S * 1e9)]
+    beat.callback()
+    node.on_brake_command({"source_stamp_ns": can_state(node), "torque_N_m": list(TORQUE)})
+    beat.callback()
+    beats = frames(boards, codec, "heartbeat")
+    assert [int(d.values["state"]) for d in beats] == [BoardState.FAULT, BoardState.OPERATIONAL]
+
+
+def test_can_the_look_keeps_its_period_while_commands_come(on_can):
+    """Driver boards to watch: a command does not put the look off (it must see a board go quiet)."""
+    node, boards, codec, _ = on_can
+    node.watchdog_look.start(node.wall())
+    due = node.watchdog_look.next_ns
+    node.wall.advance(0.001)
+    node.on_brake_command({"source_stamp_ns": can_state(node), "torque_N_m": list(TORQUE)})
+    assert node.watchdog_look.next_ns == due
 
 
 def test_can_a_released_look_repeats_zero_to_the_boards_once_commanded(on_can):
