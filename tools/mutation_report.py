@@ -62,6 +62,19 @@ EQUIVALENT = frozenset(P + n for n in (
                                                        "read__mutmut_22", "setup__mutmut_32", "setup__mutmut_33",
                                                        "setup__mutmut_34", "setup__mutmut_37", "setup__mutmut_39",
                                                        "setup__mutmut_87")),
+    # nodes/brake.py: a warning's key renamed (each key is its warning's own: no other warning shares it), and the
+    # rest as docs/safety.md says
+    *(f"nodes.brake.xǁBrakeǁ{f}" for f in ("check_watchdog__mutmut_14", "check_watchdog__mutmut_15",
+                                             "on_brake_command__mutmut_6", "on_brake_command__mutmut_7",
+                                             "on_brake_fault__mutmut_51", "on_brake_fault__mutmut_52",
+                                             "set_released__mutmut_16", "set_released__mutmut_17",
+                                             "drive__mutmut_24", "drive__mutmut_25",
+                                             "on_brake_fault__mutmut_60", "on_brake_fault__mutmut_62",
+                                             "on_brake_fault__mutmut_76", "on_brake_fault__mutmut_77",
+                                             "heartbeat_state__mutmut_4", "heartbeat_state__mutmut_6",
+                                             "heartbeat_state__mutmut_7", "on_brake_measured__mutmut_1",
+                                             "on_brake_measured__mutmut_5", "on_brake_measured__mutmut_6",
+                                             "publish_brake_status__mutmut_27", "setup__mutmut_9", "setup__mutmut_11")),
     "graph.launch.x__wire__mutmut_147", "graph.launch.x__check_graph_wide__mutmut_33",
     "graph.launch.x__check_graph_wide__mutmut_35",
 ))
