@@ -397,6 +397,13 @@ def test_one_calibration_value_serves_every_brake_and_a_wrong_count_is_refused()
         Brake.check_params(Brake.params_of({"gain_N_m_A": [1.0, 1.0, 1.0]}))
 
 
+def test_the_stick_band_is_the_nodes_parameter():
+    """Inside δ = stick_velocity_rad_s a torque may hold along the (noise) velocity: 0.3 rad/s is in a 0.5 rad/s band."""
+    with harness(stick_velocity_rad_s=0.5) as h:
+        command(h, source=state(h, (0.3, -0.3)))
+        assert drives(h)[-1] == [0.5, 0.5] and "sign_limited" not in h.node.counters
+
+
 def test_the_drive_limit_is_the_calibrations_saturation_per_brake():
     p = Brake.params_of({"max_current_A": [1.5]})
     assert p.device_facts() == {"drive_max_current_A": ((1.5, 1.5), "max_current_A")}
