@@ -79,7 +79,7 @@ def test_init_copies_the_tree_and_refuses_to_overwrite(tmp_path, capsys):
     assert not list(dest.rglob("*.py"))
     (dest / "demo.toml").write_text("# edited\n")
     code, _, err = run(capsys, "init", str(dest))
-    assert code == 2 and "--force" in err and "demo.toml" in err
+    assert code == 2 and "--force" in err and "1 of them edited (demo.toml" in err
     assert (dest / "demo.toml").read_text() == "# edited\n"  # untouched
     code, _, err = run(capsys, "init", str(dest), "--force", "--quiet")
     assert code == 0 and (dest / "demo.toml").read_text().startswith("#")

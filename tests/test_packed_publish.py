@@ -55,8 +55,9 @@ class Waiter(Node):
 
 def test_read_quiet_waits_for_a_quiet_port_and_runs_its_handler_now(tmp_path):
     ep = ipc_endpoint(str(tmp_path), "src")
-    pub = Publisher(zmq.Context.instance(), ep)
-    node = Waiter(NodeConfig(name="w", module="x", run_dir=str(tmp_path), connect={"state": [ep]}))
+    ctx = zmq.Context()  # its own: after test_container.py's in-process hand-over the shared instance did not connect
+    pub = Publisher(ctx, ep)
+    node = Waiter(NodeConfig(name="w", module="x", run_dir=str(tmp_path), connect={"state": [ep]}), ctx=ctx)
     node.setup()
     try:
         assert not node.read_quiet(0.0)  # nothing queued, no wait
@@ -74,12 +75,13 @@ def test_read_quiet_waits_for_a_quiet_port_and_runs_its_handler_now(tmp_path):
     finally:
         node.close()
         pub.close()
+        ctx.term()
 
 
 def test_a_nodrop_publisher_waits_on_a_full_queue_instead_of_dropping(tmp_path):
     """The replay's back-pressure at rate 0: with nodrop a send to a subscriber whose queue is full does not
     go (EAGAIN, without blocking here) instead of being dropped; without it, it is dropped and the send 'succeeds'."""
-    ctx = zmq.Context.instance()
+    ctx = zmq.Context()  # its own, as above
     for nodrop in (True, False):
         ep = ipc_endpoint(str(tmp_path), f"nd{nodrop}")
         pub = Publisher(ctx, ep, hwm=10, nodrop=nodrop)
@@ -105,3 +107,4 @@ def test_a_nodrop_publisher_waits_on_a_full_queue_instead_of_dropping(tmp_path):
         finally:
             sub.close(linger=0)
             pub.close()
+    ctx.term()

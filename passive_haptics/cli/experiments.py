@@ -64,6 +64,14 @@ def launch_files() -> list[str]:
     return sorted(out)
 
 
+def _same_file(a: str, b: str) -> bool:
+    try:
+        with open(a, "rb") as fa, open(b, "rb") as fb:
+            return fa.read() == fb.read()
+    except OSError:
+        return False
+
+
 def copy_to(dest: str, force: bool = False) -> list[str]:
     """Copy every packaged launch file into ``dest`` (keeping the tree, so includes still resolve);
     the paths written. Refuses (``CliError``) to overwrite an existing file unless ``force``."""
@@ -73,8 +81,11 @@ def copy_to(dest: str, force: bool = False) -> list[str]:
         raise CliError(f"DIR {dest}: exists and is not a directory")
     existing = [f for f in files if os.path.exists(os.path.join(dest, f))]
     if existing and not force:
-        raise CliError(f"DIR {dest}: would overwrite {len(existing)} file(s) ({', '.join(existing[:3])}"
-                       f"{', ...' if len(existing) > 3 else ''}); give --force to replace them")
+        # the files a user edited first: what --force would lose
+        edited = [f for f in existing if not _same_file(os.path.join(dest, f), os.path.join(root, f))]
+        named = edited + [f for f in existing if f not in edited]
+        raise CliError(f"DIR {dest}: would overwrite {len(existing)} file(s), {len(edited)} of them edited "
+                       f"({', '.join(named[:3])}{', ...' if len(named) > 3 else ''}); give --force to replace them")
     written = []
     try:
         for f in files:
