@@ -82,7 +82,9 @@ def test_killing_the_container_mid_contact_releases_through_the_drivers_timeout(
 
 def test_a_stalled_container_is_killed_by_the_launcher_and_the_drivers_release(tmp_path):
     run_dir = str(tmp_path / "run")
-    code, out, stopped_ns = kill_mid_contact(run_dir, "brake", "device=can", "compose=loop", sig=signal.SIGSTOP)
+    # a run long enough to outlast the stall timeout: at 5.5 s the device once ended the run first
+    code, out, stopped_ns = kill_mid_contact(run_dir, "brake", "device=can", "compose=loop", "sim_duration=60",
+                                             sig=signal.SIGSTOP)
     manifest = json.load(open(os.path.join(run_dir, "graph.json")))
     # silent for its stall_timeout_s (2 s): killed, and that is a required node's death
     assert "container loop: no node_status" in out and "stalled, killed" in out, out
