@@ -28,6 +28,9 @@ SLOWEST_FIRST = (
     "test_topic_pub_curve.py", "test_foxglove_process.py", "test_can_codec.py", "test_two_host_curve.py",
     "test_cli_habits.py", "test_launch_errors.py", "test_topic_pub_info.py", "test_graph_client.py",
     "test_brake_supervision_process.py", "test_mcaplog.py", "test_device_dynamics.py",
+    # this round's slow files, early too: run last, each one kept one worker busy after the other had finished
+    "test_container.py", "test_container_process.py", "test_fivebar_device.py", "test_scene_loss_process.py",
+    "test_report_namespaces.py", "test_launch_plots.py", "test_fivebar_cli.py",
 )
 
 
