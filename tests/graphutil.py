@@ -275,3 +275,38 @@ class TopicListener:
             self.messages.extend(decode(p, self._mtype) for _, p in self._sub.recv_pending(100000))
         self._sub.close()
         return self.messages
+
+
+class BusListener:
+    """Every frame of the run's emulated CAN bus, read by a member of the run (``member_bus``) in a thread from
+    now until ``stop()``, each with the test's monotonic time of receipt: what a test reads the brake's last
+    frames from when every node of the run, the logger and the CAN recorder included, stops at once."""
+
+    def __init__(self, manifest: dict, secret: str):
+        import threading
+
+        self.frames: list[tuple[int, object]] = []
+        self._stop = threading.Event()
+        self._bus = member_bus(manifest, secret)
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            try:
+                msg = self._bus.recv(timeout=0.05)
+            except Exception:  # the bus server ended (it outlives the run's nodes only)
+                return
+            if msg is not None:
+                self.frames.append((time.monotonic_ns(), msg))
+
+    def stop(self) -> list[tuple[int, object]]:
+        self._stop.set()
+        self._thread.join(timeout=10)
+        import can
+
+        try:
+            self._bus.shutdown()
+        except OSError:  # the server has gone first: the socket is closed already; only the bus's own state is left
+            can.BusABC.shutdown(self._bus)
+        return self.frames

@@ -13,7 +13,7 @@ import time
 import can
 import pytest
 
-from graphutil import REPO, Graph, TopicListener, first_message, member_bus, phd, pid_alive, wait_for
+from graphutil import REPO, BusListener, Graph, TopicListener, first_message, member_bus, phd, pid_alive, wait_for
 from passive_haptics.can import DeviceCodec, open_bus
 from passive_haptics.can.remote_server import RUN_SECRET_ENV, run_channel
 from passive_haptics.messages import BrakeDrive
@@ -167,25 +167,39 @@ def test_a_dead_can_server_ends_the_run_with_one_line_per_node_and_released_brak
 
 def test_a_killed_launcher_leaves_no_process_and_the_brakes_release_through_a_live_bus(tmp_path):
     """SIGKILL of the launcher: every node takes its death signal at once; the bus server (through
-    graph.outlive) stays up until the nodes have exited, so the brake's zero-current frames find the bus."""
+    graph.outlive) stays up until the nodes have exited, so the brake's zero-current frames find the bus.
+    The evidence is the bus itself, read by a member of the run: the logger and the CAN recorder stop with the
+    brake, and on a loaded machine either can miss its last frames."""
     run_dir = str(tmp_path / "run")
+    codec = DeviceCodec(joints=2)
     with Graph(VIRTUAL_WALL, run_dir, "device=can", "sim_duration=0") as g:
         m = g.wait_running(timeout=60)
         pids = {n["name"]: n["pid"] for n in m["nodes"]}
         brake = next(n["endpoint"] for n in m["nodes"] if n["name"] == "brake")
-        drives = TopicListener(brake, "brake_drive", BrakeDrive)  # its last word: heard, and logged (last_drive)
+        bus = BusListener(m, g.secret)
         first_message(brake, "brake_drive", BrakeDrive, timeout=60, predicate=lambda d: d["seq"] >= 20)
-        kill_ns = time.monotonic_ns()
+        kill_ns, kill_s = time.monotonic_ns(), time.time()
         g.proc.kill()  # SIGKILL: no stop of its own
         g.proc.communicate(timeout=30)
         wait_for(lambda: not any(pid_alive(p) for p in pids.values()), 60, what="every node to follow its launcher")
-        heard = drives.stop()
+        frames = bus.stop()
     brake = open(os.path.join(run_dir, "logs", "brake.stderr")).read()
     assert "CAN bus lost" not in brake and "Traceback" not in brake, brake  # its teardown's frames were sent
     server = open(os.path.join(run_dir, "logs", "can_server.stderr")).read()
     assert "outlive: the launcher is gone; staying up until" in server, server
     late = re.search(r"node pids \[([\d, ]*)\] still run", server)  # a loaded logger's drain can take longer
     assert not late or str(pids["brake"]) not in late.group(1).split(", "), server
-    last = last_drive(run_dir, heard)
-    assert last["current_A"] == [0.0, 0.0] and last["stamp_ns"] > kill_ns, (last, heard[-3:])  # its teardown's
-    print(f"the brake's teardown release {(last['stamp_ns'] - kill_ns) / 1e6:.1f} ms after the kill")
+    commands = [(at_ns, d) for at_ns, f in frames if (d := codec.decode(f)) is not None and d.kind == "brake_command"]
+    assert any(at_ns > kill_ns for at_ns, _ in commands), "no BRAKE_CMD on the bus after the kill"
+    last = {d.index: d for _, d in commands}  # each brake's last command frame on the bus
+    assert sorted(last) == [0, 1], sorted(last)
+    for i, d in last.items():
+        assert d.values["current"] == 0.0 and d.values["enable"] is False, (i, d)  # its teardown's release
+    # the figure on the server's clock (python-can stamps a frame with time.time() as the bus takes it)
+    engaged = [d.timestamp for _, d in commands if d.values["current"] > 0.0]
+    after = [d.timestamp for _, d in commands if engaged and d.timestamp > engaged[-1]]
+    if engaged and after and engaged[-1] > kill_s:
+        print(f"the brakes held until {(engaged[-1] - kill_s) * 1e3:.1f} ms after the kill, zero from "
+              f"{(after[0] - kill_s) * 1e3:.1f} ms")
+    else:
+        print("no brake held at the kill; every BRAKE_CMD after it zero")
