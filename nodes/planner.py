@@ -38,12 +38,14 @@ from __future__ import annotations
 
 import math
 
+from passive_haptics.device import DeviceParams
 from passive_haptics.environment import scene_max_age_s, scene_of_fields, state_contact
 from passive_haptics.graph.node import Node, Pub, Sub, param
 from passive_haptics.mechanism import (STRATEGIES, cvt_ratio_toward, endpoint_and_jacobian, joint_angles,
                                        reference_labels)
 from passive_haptics.mechanism.guard import LockingGuard, lock_verdict
-from passive_haptics.mechanism.stick import STICK_FILTERS, BrakeLagCompensation, StickSlipDecision, frame_change
+from passive_haptics.mechanism.stick import (STICK_FILTERS, BrakeLagCompensation, StickSlipDecision, SubCountAngles,
+                                            frame_change)
 from passive_haptics.messages import (MODE_FREE, MODE_RELEASED, BrakeCommand, CvtRatio, JointState, PlannerDiagnostics,
                                       Scene, WallContact)
 from passive_haptics.parameters import ContactParams, MechanismParams, check_mechanism, resolve_design
@@ -97,6 +99,13 @@ class Planner(Node):
                                           "follows the plan with instead", minimum=0.0)
         brake_lag_limit_N_m: float = param(2.0, unit="N·m", doc="brake_lag_s > 0: the largest advanced command (the brake "
                                            "node's max_torque_N_m)", minimum=0.0)
+        subcount_angles: bool = param(False, doc="the contact law reads the angles between encoder counts "
+                                      "(mechanism.stick.subcount_step: from the count boundary last crossed, at the last "
+                                      "interval's velocity while the brake slips, within the count's cell); false: the "
+                                      "counts as measured (the default)")
+        subcount_margin_N_m: float = param(0.01, unit="N·m", doc="subcount_angles: a brake slips while |τ_H| exceeds "
+                                           "its modelled capacity by this (2σ of the simulated torque sensor's noise)", minimum=0.0)
+        device: dict = param({}, doc="the device's constants (DeviceParams fields); subcount_angles reads counts_per_rev")
         strategy: str = param("nearest_reference", doc="force approximation when F_Cd is not displayable", choices=STRATEGIES)
         max_state_age_s: float = param(0.005, unit="s", doc="a state older than this (by its stamp, in device time) is stale: release", minimum=0.0)
         max_scene_age_s: float = param(0.0, unit="s", doc="a scene older than this (by its stamp, in device time) is stale: "
@@ -148,6 +157,12 @@ class Planner(Node):
         # the brakes' current lag, advanced in every command (None: the plan's torques as they are)
         self.lag = BrakeLagCompensation(self.n, p.brake_lag_s, p.brake_lag_target_s, self.clock.period_s,
                                         p.brake_lag_limit_N_m) if p.brake_lag_s > 0.0 else None
+        self.sent = [0.0] * self.n  # the last command's magnitudes: the capacities without a lag model
+        self.subcount = None  # the angles between counts for the contact law (None: the counts as measured)
+        if p.subcount_angles:
+            counts = DeviceParams(link_lengths_m=[1.0] * self.n, q0_rad=[0.0] * self.n,
+                                  **{k: v for k, v in p.device.items() if k == "counts_per_rev"}).counts_per_rev
+            self.subcount = SubCountAngles(2 * math.pi / counts, self.clock.period_s, p.subcount_margin_N_m)
         self.diagnostics_due = self.clock.throttle(p.diagnostics_rate_hz)  # called once per planned state
         self.scene = None  # none before the wall node's first
         self.scene_version = None
@@ -204,6 +219,8 @@ class Planner(Node):
         advanced against the brakes' current lag (signs and zeros kept)."""
         if self.lag is not None:
             cmd["torque_N_m"] = self.lag.apply(cmd["torque_N_m"])
+        if len(cmd["torque_N_m"]) == self.n:
+            self.sent = [abs(float(t)) for t in cmd["torque_N_m"]]
         self.publish("brake_command", cmd, source_stamp_ns=state_stamp)
         if not self.sets_cvt:
             return
@@ -219,6 +236,8 @@ class Planner(Node):
 
     def release(self, state_stamp: int, reason: str, n: int) -> None:
         self.decision.reset()  # no velocity estimate across a sample not planned (StickSlipDecision)
+        if self.subcount is not None:
+            self.subcount.reset()  # nor an angle between counts
         self.count("releases_" + reason)
         self.command(BrakeCommand.make(torque_N_m=[0.0] * n, mode=[MODE_RELEASED] * n, displayable=False,
                                        release_reason=reason), state_stamp)
@@ -234,13 +253,25 @@ class Planner(Node):
             if n != self.n or self.contact_lost_ns is not None or self.clock.is_stale(self.scene_stamp_ns, self.scene_max_age_s):
                 self.plan(js, None)  # released: a wrong joint count, a bad state, else the stale scene
                 return
-            x, J, c = state_contact(self.scene, self.links, js["q_rad"], js["qdot_rad_s"], self.T_at(js.get("cvt_ratio", 0.0)))
+            x, J, c = state_contact(self.scene, self.links, self.contact_angles(js), js["qdot_rad_s"],
+                                    self.T_at(js.get("cvt_ratio", 0.0)))
             wc = WallContact.make(**c.message_fields(x))
             self.plan(js, wc, J)
         except Exception:
             self.release(stamp, "planner_error", n)  # never leave the last command standing
             raise  # counted and logged by the node base
         self.publish("wall_contact", wc, source_stamp_ns=stamp)  # off the critical path: the command is out
+
+    def contact_angles(self, js: dict):
+        """The angles the contact law is evaluated at: the measured counts, or with ``subcount_angles`` the angles
+        between them (``SubCountAngles``, fed with every valid state; an invalid one restarts it)."""
+        if self.subcount is None:
+            return js["q_rad"]
+        if not all(js["valid"]):
+            self.subcount.reset()
+            return js["q_rad"]
+        capacity = self.lag.model if self.lag is not None else self.sent
+        return self.subcount.angles(js["q_rad"], js["tau_h_N_m"], capacity, js.get("cvt_ratio", 0.0))
 
     def on_wall_contact(self, wc: dict) -> None:
         if self.contact_lost_ns is not None:

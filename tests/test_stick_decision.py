@@ -323,3 +323,71 @@ def test_the_default_planner_has_no_lag_compensation():
     from passive_haptics.nodes.planner import Planner
 
     assert Planner.Params().brake_lag_s == 0.0
+
+
+# -- the angle between encoder counts (subcount_step) --------------------------------------------------------------
+def encoder_run(truth, counts=10000):
+    from passive_haptics.device.sensors import Encoder
+
+    enc = Encoder(counts)
+    return [enc.angle(x) for x in truth], enc.resolution_rad
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.tuples(st.floats(-0.05, 0.05), st.booleans()), min_size=2, max_size=200), st.floats(-1.0, 1.0))
+def test_the_subcount_angle_never_leaves_the_measured_counts_cell(steps, q0):
+    from passive_haptics.mechanism.stick import subcount_step
+
+    truth = list(q0 + np.cumsum([v * 1e-3 * 20 for v, _ in steps]))
+    measured, res = encoder_run(truth)
+    state = None
+    for q, true, (_, moving) in zip(measured, truth, steps):
+        state, (qh,) = subcount_step(state, [q], [moving], res, 1e-3)
+        assert abs(qh - q) <= res / 2 * (1 + 1e-9)
+        assert abs(qh - true) <= res * (1 + 1e-9)
+
+
+def test_the_subcount_angle_starts_at_the_boundary_crossed_and_holds_while_the_brake_sticks():
+    from passive_haptics.mechanism.stick import subcount_step
+
+    res = 1.0
+    state, _ = subcount_step(None, [0.0], [True], res, 0.1)
+    state, (q,) = subcount_step(state, [1.0], [False], res, 0.1)
+    assert q == 0.5  # the count 0 → 1 changes at 0.5
+    for _ in range(5):
+        state, (q,) = subcount_step(state, [1.0], [False], res, 0.1)
+        assert q == 0.5  # stuck: no motion between counts
+    state, (q,) = subcount_step(state, [0.0], [True], res, 0.1)
+    assert q == 0.5  # a reversal: at the same boundary, no velocity
+
+
+def test_the_subcount_angle_resolves_a_slow_ramp_finer_than_the_counts():
+    from passive_haptics.mechanism.stick import subcount_step
+
+    truth = [0.3e-4 + 0.022 * 1e-3 * k for k in range(600)]  # virtual_wall's slide: joint 2 at -0.022 rad/s, 1 kHz
+    measured, res = encoder_run(truth)
+    state, est = None, []
+    for q in measured:
+        state, (qh,) = subcount_step(state, [q], [True], res, 1e-3)
+        est.append(qh)
+    after = slice(200, None)  # once two counts have given a velocity
+    count_error = np.abs(np.array(measured) - truth)[after].mean()
+    subcount_error = np.abs(np.array(est) - truth)[after].mean()
+    assert count_error > 0.2 * res and subcount_error < 0.05 * res, (count_error / res, subcount_error / res)
+
+
+def test_subcount_angles_restart_on_a_change_of_frame_and_gate_on_the_capacity():
+    from passive_haptics.mechanism.stick import SubCountAngles, slipping
+
+    assert slipping([1.0, -1.0, 0.3], [0.95, 0.9, 0.0], 0.01) == (True, True, True)
+    assert slipping([0.95, -0.905], [0.95, 0.9], 0.01) == (False, False)
+    sub = SubCountAngles(1.0, 0.1, 0.01)
+    sub.angles([0.0], [0.0], [0.0])
+    assert sub.angles([1.0], [0.0], [0.0]) == (0.5,)
+    assert sub.angles([3.0], [0.0], [0.0], frame=2.0) == (3.0,)  # the CVT's k re-referenced the angle: no motion
+
+
+def test_the_default_planner_reads_the_counts_as_measured():
+    from passive_haptics.nodes.planner import Planner
+
+    assert Planner.Params().subcount_angles is False

@@ -364,3 +364,90 @@ class BrakeLagCompensation:
                                                          self.limit)
             out.append(math.copysign(u, t) if u > 0.0 else 0.0)
         return out
+
+
+# -- the angle between encoder counts, for the contact law -------------------------------------------------
+class SubCountState(NamedTuple):
+    """Per brake coordinate: the last count read (rad), the count boundary last crossed (rad; None before the
+    first crossing), the time since that crossing (s), the angle moved since it (rad), and the velocity of the
+    last count interval (rad/s)."""
+
+    count_rad: tuple
+    boundary_rad: tuple
+    elapsed_s: tuple
+    moved_rad: tuple
+    velocity_rad_s: tuple
+
+
+def subcount_step(state: SubCountState | None, q_rad: Sequence[float], moving: Sequence[bool],
+                  resolution_rad: float, period_s: float) -> tuple[SubCountState, tuple]:
+    """(state', q̂): the angles between encoder counts. A count that changes from a to b (rounded to the
+    nearest, ``device.sensors.Encoder``) says the joint is at the boundary b − sgn(b − a) Δ/2 now (Δ the
+    resolution). From there q̂ moves on at the last interval's velocity (boundary to boundary over the time
+    between the two crossings; 0 after a reversal or on the first crossing) on each sample ``moving`` says the
+    joint slips, and stays where it is on a sample it sticks. q̂ never leaves the measured count's cell,
+    |q̂ − q| ≤ Δ/2, so it is within Δ of the true angle as q is within Δ/2. ``state`` None: q̂ = q.
+
+    >>> s, q = subcount_step(None, [0.0], [True], 1.0, 0.1)
+    >>> s, q = subcount_step(s, [1.0], [True], 1.0, 0.1); q          # crossed the boundary 0.5
+    (0.5,)
+    >>> for _ in range(3): s, q = subcount_step(s, [1.0], [True], 1.0, 0.1)
+    >>> s, q = subcount_step(s, [2.0], [True], 1.0, 0.1); q          # 1.5 after 0.4 s: 2.5 rad/s, one step on
+    (1.75,)
+    >>> subcount_step(s, [2.0], [True], 1.0, 0.1)[1], subcount_step(s, [2.0], [False], 1.0, 0.1)[1]
+    ((2.0,), (1.75,))
+    """
+    q = tuple(float(x) for x in q_rad)
+    n = len(q)
+    if state is None:
+        return SubCountState(q, (None,) * n, (0.0,) * n, (0.0,) * n, (0.0,) * n), q
+    half = 0.5 * resolution_rad
+    rows = []
+    for x, old, b, t, m, v, slipping in zip(q, state.count_rad, state.boundary_rad, state.elapsed_s,
+                                            state.moved_rad, state.velocity_rad_s, moving):
+        t += period_s
+        if x != old:
+            crossed = x - math.copysign(half, x - old)
+            same_way = b is not None and (x - old) * (old - b) > 0.0
+            v = (crossed - b) / t if same_way else 0.0
+            b, t, m = crossed, 0.0, 0.0
+        if b is not None and slipping:
+            m += v * period_s
+        rows.append((x, b, t, m, v, x if b is None else min(max(b + m, x - half), x + half)))
+    counts, boundaries, elapsed, moved, velocities, out = zip(*rows)
+    return SubCountState(counts, boundaries, elapsed, moved, velocities), out
+
+
+def slipping(tau_h_N_m: Sequence[float], capacity_N_m: Sequence[float], margin_N_m: float) -> tuple[bool, ...]:
+    """Eq. 4's breakaway on the brake's modelled capacity c: a joint slips while |τ_H| > c + m (m: the torque
+    sensor's noise, a margin), and always with its brake off (c = 0).
+
+    >>> slipping([1.0, 0.5, 0.2], [0.9, 0.9, 0.0], 0.05)
+    (True, False, True)
+    """
+    return tuple(c <= 0.0 or abs(float(h)) > c + margin_N_m for h, c in zip(tau_h_N_m, capacity_N_m))
+
+
+class SubCountAngles:
+    """Holds :func:`subcount_step`'s state: :meth:`angles` on every valid sample (in contact or not), with the
+    hand torques and the brakes' modelled capacities (``BrakeLagCompensation.model``, else the last command's
+    magnitudes); :meth:`reset` after an invalid sample, a release, or a change of frame (the CVT's k re-references
+    the angles: a jump that is no motion)."""
+
+    def __init__(self, resolution_rad: float, period_s: float, margin_N_m: float):
+        self.resolution = float(resolution_rad)
+        self.period_s = float(period_s)
+        self.margin = float(margin_N_m)
+        self.state: SubCountState | None = None
+        self.frame = 0.0
+
+    def reset(self) -> None:
+        self.state = None
+
+    def angles(self, q_rad: Sequence[float], tau_h_N_m: Sequence[float], capacity_N_m: Sequence[float],
+               frame: float = 0.0) -> tuple:
+        if frame != self.frame:
+            self.state, self.frame = None, frame
+        self.state, out = subcount_step(self.state, q_rad, slipping(tau_h_N_m, capacity_N_m, self.margin),
+                                        self.resolution, self.period_s)
+        return out
