@@ -622,3 +622,26 @@ def test_the_sign_rule_counts_every_brake_it_releases(planner):
     cmd = commands(out)[-1][0]
     assert cmd["release_reason"] == "sign_rule" and cmd["mode"] == [MODE_RELEASED] * 2
     assert node.counters["sign_rule_releases"] == 2
+
+
+# -- subcount_angles: the contact law at the angle between encoder counts -----------------------------------------
+def test_subcount_angles_render_the_contact_at_the_boundary_crossed_and_restart_after_an_invalid_state(planner):
+    from passive_haptics.environment import scene_of_fields, state_contact
+
+    res = 2 * math.pi / 10000
+    q0 = [round(x / res) * res for x in Q]  # on counts, as the encoder gives them
+    q1 = [q0[0], q0[1] + res]
+    wall = scene_of_fields(scene())
+
+    def penetration(q):
+        return state_contact(wall, [0.3, 0.3], q, [0.0, 0.0])[2].penetration_m
+
+    for subcount, at in ((False, q1), (True, [q0[0], q0[1] + res / 2])):
+        node, out = planner(subcount_angles=subcount)
+        node.on_scene(scene())
+        for q in (q0, q1):
+            node.on_joint_state(state(q=q))
+        wc = [m for p, m, _ in out if p == "wall_contact"][-1]
+        assert wc["penetration_m"] == pytest.approx(penetration(at), abs=1e-12), subcount
+    node.on_joint_state(state(q=q1, valid=(True, False)))
+    assert node.subcount.state is None  # no angle between counts across an invalid state
