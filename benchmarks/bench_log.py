@@ -28,7 +28,8 @@ recorder (``--replay-repeat`` runs of each).
 
 Data frames (``--frames LOG``, nothing else runs): ``records.frames.to_dataframes`` of every topic of LOG
 against the path it replaced (rows of flattened dicts, ``DataFrame.from_records`` per topic, one scan of
-the log per topic), in one run, ``--repeat`` times each, interleaved; the median.
+the log per topic), in one run, ``--repeat`` times each, interleaved; the median of the wall and of the
+process's CPU time (the fair measure on a shared machine).
 """
 
 from __future__ import annotations
@@ -322,16 +323,21 @@ def frames_speed(path: str, repeat: int) -> dict:
 
     from passive_haptics.records.frames import to_dataframes
 
+    # wall and CPU time of this process: on a shared machine the wall time waits for the CPU, the CPU time not
     times: dict[str, list] = {"old": [], "new": []}
+    cpu: dict[str, list] = {"old": [], "new": []}
     for _ in range(repeat):
         for kind, fn in (("old", frames_old_path), ("new", to_dataframes)):
-            t = time.perf_counter()
+            t, c = time.perf_counter(), time.process_time()
             frames = fn(path)
             times[kind].append(time.perf_counter() - t)
+            cpu[kind].append(time.process_time() - c)
     n = sum(len(f) for f in frames.values())
     med = {k: sorted(v)[len(v) // 2] for k, v in times.items()}
+    med_cpu = {k: sorted(v)[len(v) // 2] for k, v in cpu.items()}
     return {"log": path, "messages": n, "topics": len(frames), "old_s": med["old"], "new_s": med["new"],
-            "speedup": med["old"] / med["new"], "all_s": times}
+            "speedup": med["old"] / med["new"], "old_cpu_s": med_cpu["old"], "new_cpu_s": med_cpu["new"],
+            "cpu_speedup": med_cpu["old"] / med_cpu["new"], "all_s": times, "all_cpu_s": cpu}
 
 
 def main() -> None:
@@ -360,8 +366,10 @@ def main() -> None:
             print(json.dumps(r, indent=1))
         else:
             print(f"to_dataframes of {r['log']}: {r['messages']} messages on {r['topics']} topics "
-                  f"(median of {args.repeat})\n  old path (rows per topic)  {r['old_s']:.3f} s\n"
-                  f"  columns (LogReader.columns) {r['new_s']:.3f} s\n  speed-up {r['speedup']:.1f}x")
+                  f"(median of {args.repeat}; wall s, CPU s)\n"
+                  f"  old path (rows per topic)    {r['old_s']:.3f}  {r['old_cpu_s']:.3f}\n"
+                  f"  columns (LogReader.columns)  {r['new_s']:.3f}  {r['new_cpu_s']:.3f}\n"
+                  f"  speed-up {r['speedup']:.1f}x wall, {r['cpu_speedup']:.1f}x CPU")
         return
     topics = topics_for(args.topics)
     kinds = args.kinds.split(",")

@@ -59,6 +59,10 @@ def test_manifest_lookup(graph, tmp_path):
         load_manifest(str(done))
     assert (e.value.reason, e.value.state) == ("not_running", "stopped")
     assert load_manifest(str(done), need_running=False)["state"] == "stopped"
+    (done / "graph.json").write_text(json.dumps({"state": "stopped", "launcher_pid": os.getpid()}))
+    with pytest.raises(GraphNotFound) as e:  # a launcher that lived on after its graph (api.start)
+        load_manifest(str(done))
+    assert (e.value.reason, e.value.state) == ("not_running", "stopped")
 
 
 def test_subscription_yields_checked_messages_and_counts_bad_frames(graph):
@@ -162,3 +166,20 @@ def test_subscription_ends_when_its_graphs_launcher_has_ended(graph):
     finally:
         launcher.kill()
         launcher.wait()
+
+
+def test_subscription_ends_when_graph_json_says_stopped_though_its_launcher_lives_on(graph):
+    """A launcher that outlives its graph (api.start in a Python session: this process here) writes
+    "stopped" into graph.json at the end: echo/hz end on that too."""
+    pub, run_dir = graph
+    path = os.path.join(run_dir, "graph.json")
+    manifest = json.loads(open(path).read())
+    with GraphClient(manifest).subscribe(["joint_state"], poll_ms=20) as sub:
+        wait_subscribed(pub, "joint_state")
+        pub.publish("joint_state", JointState, joint_state(0.2))
+        got = []
+        for item in sub:
+            got.append(item)
+            with open(path, "w") as fh:
+                json.dump(manifest | {"state": "stopped"}, fh)
+        assert sub.graph_stopped and [m["q_rad"][0] for _, m in got] == [0.2]

@@ -43,9 +43,9 @@ def test_pub_echo_and_hz_on_a_curve_graph_with_its_key_pair_or_a_key_and_a_refus
     run_dir = str(tmp_path / "run")
     with Graph(launch, run_dir, transport="tcp") as g:
         assert g.wait_running()["curve"]["on"]
-        r = phd("topic", "pub", "joint_state", "JointState", STATE, "-n", "3", "--rate", "20", "--run-dir", run_dir)
+        r = phd("topic", "pub", "joint_state", "JointState", STATE, "-n", "3", "--rate", "20", "-p", "1", "--run-dir", run_dir)
         assert r.returncode == 0, r.stderr
-        assert r.stdout.count("publishing #") == 3 and "subscribers connected" not in r.stderr
+        assert r.stdout.count("publishing #") == 3 and "subscribers connected" not in r.stderr  # -p 1: each
         wait_for(lambda: len([m for m in read_tap(run_dir) if m["topic"] == "joint_state"]) >= 3, 20,
                  what="3 states through CURVE")
 

@@ -50,7 +50,8 @@ def test_pub_feeds_an_external_topic_and_info_describes_it(external_graph):
 
     r = phd("topic", "pub", "joint_state", "JointState", STATE, "-n", "3", "--rate", "20", "--run-dir", run_dir)
     assert r.returncode == 0, r.stderr
-    assert r.stdout.count("publishing #") == 3 and "subscribers connected" not in r.stderr
+    assert r.stdout.count("publishing #") == 1 and "published 3 messages on 'joint_state'" in r.stdout  # not 3 JSON lines
+    assert "subscribers connected" not in r.stderr
     wait_for(lambda: len([m for m in read_tap(run_dir) if m["topic"] == "output"]) >= 3, 20, what="3 relayed states")
     relayed = [m["msg"] for m in read_tap(run_dir) if m["topic"] == "output"]
     assert all(m["q_rad"] == [0.5, 0.6] for m in relayed) and [m["seq"] for m in relayed][:3] == [0, 1, 2]

@@ -228,8 +228,9 @@ def cmd_topic_echo(args) -> int:
 
 
 def graph_stopped_text(manifest: dict, what: str) -> str:
-    return (f"# graph {manifest.get('name', '')!r} stopped (its launcher, pid {manifest.get('launcher_pid')}, "
-            f"has ended): {what}; nothing more will come")
+    pid = manifest.get("launcher_pid")
+    why = f"its launcher, pid {pid}, has ended" if not pid_alive(pid) else "its graph.json says stopped"
+    return f"# graph {manifest.get('name', '')!r} stopped ({why}): {what}; nothing more will come"
 
 
 def cmd_topic_hz(args) -> int:
@@ -420,7 +421,7 @@ def cmd_topic_pub(args) -> int:
         while not stop["now"] and (count is None or sent < count):
             msg = pub.publish(args.topic, mtype, dict(body))
             sent += 1
-            if not args.quiet:
+            if not args.quiet and (sent == 1 if args.print is None else args.print and sent % args.print == 0):
                 print(f"publishing #{sent}: {json.dumps({k: v for k, v in msg.items() if k != 'type'})}", flush=True)
             if count is not None and sent >= count:
                 break
@@ -434,6 +435,9 @@ def cmd_topic_pub(args) -> int:
             pub.close()  # lingers 200 ms: the last message still goes out
         stop_authenticator(ctx)
         ctx.term()
+    if not args.quiet and sent > 1:
+        shown = " (the first shown; -p 1: each)" if args.print is None else ""
+        print(f"published {sent} messages on {args.topic!r}{shown}", flush=True)
     return 0
 
 
@@ -648,6 +652,8 @@ def register(sub) -> None:
     tp.add_argument("-r", "--rate", type=float, default=0.0, help="publish at this many Hz (default: once)")
     tp.add_argument("-n", "--count", type=int_at_least(1), default=None,
                     help="publish N ≥ 1 messages (default: 1, or until Ctrl-C with --rate)")
+    tp.add_argument("-p", "--print", type=int_at_least(0), default=None, metavar="N",
+                    help="print every N-th message sent (0: none; default: the first, then a count at the end)")
     tp.add_argument("--wait", type=float, default=5.0,
                     help="seconds to wait for the topic's subscribers to connect (default: 5)")
     add_key(tp, "the key pair to serve the endpoint with, the one whose public key the [[external]]'s "

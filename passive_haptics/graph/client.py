@@ -77,6 +77,18 @@ def launcher_alive(manifest: dict) -> bool:
     return ticks is None or process_start_ticks(pid) in (ticks, None)
 
 
+def graph_ended(manifest: dict) -> bool:
+    """The graph of ``manifest`` has ended: its launcher is gone, or its graph.json now says "stopped" (a
+    launcher that lives on after its graph, such as a Python session's ``api.start``)."""
+    if not launcher_alive(manifest):
+        return True
+    try:
+        with open(os.path.join(manifest["run_dir"], "graph.json")) as fh:
+            return json.load(fh).get("state") == "stopped"
+    except (KeyError, TypeError, OSError, ValueError):  # no run_dir, or graph.json mid-replace: not a verdict
+        return False
+
+
 def dead_graphs(runs_root: str) -> list[dict]:
     """Manifests under ``runs_root`` that say their graph runs although its launcher is gone (killed)."""
     out = []
@@ -100,8 +112,8 @@ def load_manifest(run_dir: str | None, runs_root: str = "runs", need_running: bo
             raise GraphNotFound("no_manifest", run_dir=run_dir)
         with open(path) as fh:
             manifest = json.load(fh)
-        if need_running and not launcher_alive(manifest):
-            state = manifest.get("state")
+        state = manifest.get("state")
+        if need_running and (state == "stopped" or not launcher_alive(manifest)):
             raise GraphNotFound("launcher_died" if state in (*ACTIVE_STATES, "stopping") else "not_running",
                                 run_dir=run_dir, state=state)
         return manifest
@@ -191,7 +203,7 @@ class Subscription:
             ready = dict(self._poller.poll(self.poll_ms))
             if self._manifest is not None and not ready and now() >= next_look:
                 next_look = now() + GRAPH_LOOK_S
-                if not launcher_alive(self._manifest):
+                if graph_ended(self._manifest):
                     self.graph_stopped = True
                     return
             if self._monitor is not None and self._monitor in ready:
@@ -258,4 +270,4 @@ class GraphClient:
 
 
 __all__ = ["ACTIVE_STATES", "GraphClient", "GraphNotFound", "Subscription", "UnknownTopic", "dead_graphs",
-           "launcher_alive", "load_manifest", "pid_alive", "process_start_ticks", "topic_endpoints"]
+           "graph_ended", "launcher_alive", "load_manifest", "pid_alive", "process_start_ticks", "topic_endpoints"]
