@@ -1,6 +1,7 @@
 """`phd log export --format rosbag2`: a ROS 2 bag that rosbags' AnyReader reads back, values equal to the log's."""
 
 import json
+import sys
 
 import numpy as np
 import pytest
@@ -10,7 +11,8 @@ from rosbags.highlevel import AnyReader  # noqa: E402
 from rosbags.typesys import Stores, get_typestore  # noqa: E402
 
 from passive_haptics.cli import main as phd_main  # noqa: E402
-from passive_haptics.messages import BrakeCommand, DeviceTruth, Event, JointState, PlannerDiagnostics  # noqa: E402
+from passive_haptics.messages import (BrakeCommand, DeviceTruth, Event, JointState, PlannerDiagnostics,  # noqa: E402
+                                     WallContact)
 from test_mcaplog import sample  # noqa: E402
 from passive_haptics.records.mcaplog import LogReader, LogWriter  # noqa: E402
 
@@ -42,6 +44,8 @@ def lockstep_log(path, n=50, graph=False):
             diag = sample(PlannerDiagnostics, 0) | {"seq": 0, "stamp_ns": 10**9 + 5, "source_stamp_ns": 10**9,
                                                      "cone_edges_N": [[1.0, 0.0], [0.0, 1.0]]}
             w.write("planner_diagnostics", diag, log_time_ns=START, publish_time_ns=START)
+            contact = sample(WallContact, 1) | {"seq": 0, "stamp_ns": 10**9 + 6, "source_stamp_ns": 10**9}
+            w.write("wall_contact", contact, log_time_ns=START + 10**6, publish_time_ns=START + 10**6)
         w.write("events", Event.make(name="experiment_start", detail="seed 3") | {"seq": 0, "stamp_ns": 10**9, "source_stamp_ns": 10**9},
                 log_time_ns=START, publish_time_ns=START)
     return path
@@ -88,13 +92,32 @@ def test_rosbag2_export_refuses_an_existing_output(tmp_path, capsys):
 def test_rosbag2_export_draws_the_walls_and_the_passive_fme_as_markers(tmp_path, capsys):
     log = lockstep_log(str(tmp_path / "log.mcap"), n=3, graph=True)
     assert phd_main(["log", "export", log, "--format", "rosbag2", "--out", str(tmp_path / "bag"), "--json"]) == 0
-    assert {"/walls": 1, "/passive_fme": 1, "/brake_force": 1}.items() <= json.loads(capsys.readouterr().out)["bag_topics"].items()
-    got = {}
+    assert {"/walls": 1, "/passive_fme": 1, "/brake_force": 1, "/wall_force": 1}.items() <= json.loads(
+        capsys.readouterr().out)["bag_topics"].items()
+    got, times = {}, {}
     with AnyReader([tmp_path / "bag"], default_typestore=get_typestore(Stores.ROS2_HUMBLE)) as reader:
-        for conn, _t_ns, raw in reader.messages([c for c in reader.connections if c.topic in ("/walls", "/passive_fme")]):
-            got[conn.topic] = reader.deserialize(raw, conn.msgtype)
+        for conn, t_ns, raw in reader.messages([c for c in reader.connections if c.topic in (
+                "/walls", "/passive_fme", "/brake_force", "/wall_force")]):
+            got[conn.topic], times[conn.topic] = reader.deserialize(raw, conn.msgtype), t_ns
+    source = LogReader(log).by_topic()
+    for bag_topic, topic, field in (("/brake_force", "planner_diagnostics", "force_displayed_N"),
+                                    ("/wall_force", "wall_contact", "force_desired_N")):
+        (src,), m = source[topic], got[bag_topic]
+        assert (m.wrench.force.x, m.wrench.force.y, m.wrench.force.z) == (*src.msg[field], 0.0), bag_topic
+        assert times[bag_topic] == src.log_time_ns == m.header.stamp.sec * 10**9 + m.header.stamp.nanosec  # lockstep: one axis
     outline, hatching = got["/walls"].markers
     assert (outline.type, hatching.type) == (4, 5)  # LINE_STRIP, LINE_LIST
     assert {round(p.y, 9) for p in outline.points} == {0.45}  # the half-plane's edge y = 0.45 m
     fme, sector = got["/passive_fme"].markers
     assert fme.points[0].x == pytest.approx(fme.points[-1].x) and len(sector.points) > 4  # the FME closed; the sector
+
+
+def test_rosbag2_export_without_the_extra_names_it(tmp_path, capsys, monkeypatch):
+    """Without rosbags (the ros2 extra not installed): exit 2 naming the extra, no traceback, no bag left."""
+    log = lockstep_log(str(tmp_path / "log.mcap"), n=2)
+    for name in ("rosbags", "rosbags.rosbag2", "rosbags.typesys"):
+        monkeypatch.setitem(sys.modules, name, None)  # what `import` finds for a package that is not installed
+    assert phd_main(["log", "export", log, "--format", "rosbag2", "--out", str(tmp_path / "bag")]) == 2
+    err = capsys.readouterr().err
+    assert "pip install 'passive-haptics[ros2]'" in err and "Traceback" not in err
+    assert not (tmp_path / "bag").exists()

@@ -316,7 +316,8 @@ def register_log(subparsers) -> None:
                                    "log_time_ns, stamp_ns, seq, source_stamp_ns, then the fields flattened (q_rad.0, "
                                    "q_rad.1, ...; booleans as 0/1). rosbag2: a ROS 2 bag directory (MCAP storage, CDR, "
                                    "sensor_msgs/JointState, geometry_msgs/WrenchStamped, tf2_msgs/TFMessage, "
-                                   "rcl_interfaces/Log; the ros2 extra). json-mcap: the same log with message encoding json and "
+                                   "visualization_msgs/MarkerArray, rcl_interfaces/Log; header stamps on the log's time "
+                                   "axis; the ros2 extra). json-mcap: the same log with message encoding json and "
                                    "jsonschema schemas, which Foxglove opens. foxglove: json-mcap with wall-clock log times and "
                                    "the live view's scene, transforms, joint states and log lines (docs/visualization.md).")
     p.add_argument("log", metavar="LOG", help="MCAP file")
