@@ -131,8 +131,7 @@ def test_completion_offers_experiments_launch_arguments_and_running_topics(tmp_p
         "topics": {"joint_state": {"type": "JointState", "endpoint": "ipc://x", "publisher": "d", "subscribers": []}}}))
     assert main(["completion", "--list", "topics", str(run)]) == 0
     assert capsys.readouterr().out.split() == ["joint_state"]
-    assert main(["completion", "fish"]) == 2
-    assert "shtab" in capsys.readouterr().err
+
     if shutil.which("bash") is None:
         pytest.skip("no bash to run the completion with")
     assert main(["completion", "bash"]) == 0
@@ -149,3 +148,31 @@ def test_completion_offers_experiments_launch_arguments_and_running_topics(tmp_p
     assert complete("phd", "launch", "virtual_w") == ["virtual_wall"]
     assert complete("phd", "launch", "virtual_wall", "seed=3", "strat") == ["strategy=", "strategy=nearest_reference",
                                                                             "strategy=projection"]
+
+
+def test_completion_of_a_command_line_from_the_parser_for_fish(capsys):
+    """fish (shtab writes no script for it): every candidate from ``phd completion --list line TEXT``."""
+    from passive_haptics.cli.main import FILES, line_candidates
+
+    def words(text):
+        return [c.split("\t")[0] for c in line_candidates(text)]
+
+    assert words("phd la") == ["launch"] and "\t" in line_candidates("phd la")[0]  # with its help for fish
+    assert {"virtual_wall", FILES} <= set(words("phd launch virt"))
+    assert words("phd launch virtual_wall seed=3 strat") == ["strategy=", "strategy=nearest_reference",
+                                                            "strategy=projection"]
+    assert words("phd launch --run-dir runs/x virtual_wall --inproc strat")[0] == "strategy="  # options skipped
+    assert words("phd log export x.mcap --format ") == ["csv", "json-mcap", "foxglove", "rosbag2"]
+    assert words("phd log export x.mcap --fo") == ["--format"]
+    assert words("phd launch virtual_wall --run-dir ") == [FILES] and words("phd log info ") == [FILES]
+    assert words("phd log ")[:2] == ["info", "export"] and words("phd completion f") == ["fish"]
+    assert main(["completion", "fish"]) == 0
+    script = capsys.readouterr().out
+    assert "complete -c phd" in script and "phd completion --list line (commandline -cp)" in script
+    if shutil.which("fish") is None:
+        pytest.skip("no fish to run the completion with")
+    env = dict(os.environ, PATH=os.path.dirname(sys.executable) + os.pathsep + os.environ.get("PATH", ""))
+    r = subprocess.run(["fish", "--no-config", "-c", "source; complete -C 'phd launch virtual_wall stra'"],
+                       input=script, capture_output=True, text=True, timeout=60, env=env, cwd=REPO)  # source: stdin
+    assert r.returncode == 0 and r.stdout.split() == ["strategy=", "strategy=nearest_reference",
+                                                      "strategy=projection"], r.stdout + r.stderr

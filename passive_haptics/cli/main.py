@@ -98,8 +98,9 @@ def cmd_completion(args) -> int:
         return 0
     if args.shell is None:
         raise CliError("SHELL: expected one of " + ", ".join(COMPLETION_SHELLS))
-    if args.shell == "fish":
-        raise CliError("SHELL fish: the completion library (shtab) writes no fish script; bash, zsh and tcsh only")
+    if args.shell == "fish":  # shtab writes none: a fish function asks phd for every candidate (--list line)
+        sys.stdout.write(_FISH_SCRIPT)
+        return 0
     import shtab
 
     parser = build_parser()
@@ -110,7 +111,8 @@ def cmd_completion(args) -> int:
     return 0
 
 
-COMPLETION_KINDS = ("experiments", "launch-args", "topics")
+COMPLETION_KINDS = ("experiments", "launch-args", "topics", "line")
+FILES = "<files>"  # what --list line prints where a path is expected: the shell completes it
 
 
 def completion_candidates(kind: str, words: list[str]) -> list[str]:
@@ -118,12 +120,15 @@ def completion_candidates(kind: str, words: list[str]) -> list[str]:
 
     experiments: the packaged experiments' names; launch-args FILE: ``name=`` for each argument of the launch
     file or experiment FILE, and ``name=choice`` for each declared choice; topics [RUN_DIR]: the topics of
-    the newest running graph under ./runs (or of RUN_DIR's)."""
+    the newest running graph under ./runs (or of RUN_DIR's); line TEXT: what may follow the command line TEXT
+    (``phd launch virtual_wall st``), each ``candidate<TAB>help``, from the parser itself (fish)."""
     from passive_haptics.cli.experiments import experiments, resolve
 
     if kind not in COMPLETION_KINDS:
         raise CliError(f"--list {kind}: expected one of {', '.join(COMPLETION_KINDS)}")
     try:
+        if kind == "line":
+            return line_candidates(" ".join(words))
         if kind == "experiments":
             return list(experiments())
         if kind == "launch-args":
@@ -168,6 +173,103 @@ _phd_topics() { local -a c; c=(${(f)"$(phd completion --list topics 2>/dev/null)
 """
 
 
+def line_candidates(text: str) -> list[str]:
+    """The words that may complete the last word of the command line ``text`` (``"phd log export x --f"``),
+    walking phd's own parser: subcommands and options with their help, an option's or a positional's choices,
+    experiments, a launch file's ``name=`` arguments, a running graph's topics; ``FILES`` where a path goes."""
+    import shlex
+
+    try:
+        words = shlex.split(text)
+    except ValueError:  # an open quote
+        words = text.split()
+    if text[-1:].isspace() or not words:
+        words.append("")
+    done, current = words[1:-1], words[-1]
+    parser, path, positionals, i = build_parser(), [], [], 0
+    while i < len(done):
+        word = done[i]
+        action = _option_action(parser, word)
+        if action is not None:
+            i += 1 + (action.nargs != 0 and "=" not in word)  # an option and its value
+            continue
+        sub = _subcommands(parser).get(word)
+        if sub is not None and not positionals:
+            parser, path = sub, [*path, word]
+        else:
+            positionals.append(word)
+        i += 1
+    if done and not current.startswith("-"):
+        prev = _option_action(parser, done[-1])
+        if prev is not None and prev.nargs != 0 and "=" not in done[-1]:
+            return _matching([str(c) for c in prev.choices] if prev.choices else [FILES], current)
+    if current.startswith("-"):
+        return _matching([f"{o}\t{a.help or ''}" for a in parser._actions for o in a.option_strings
+                          if a.help != argparse.SUPPRESS], current)
+    subs = _subcommands(parser)
+    if subs and not positionals:
+        helps = {a.dest: a.help for a in next(a for a in parser._actions
+                                              if isinstance(a, argparse._SubParsersAction))._choices_actions}
+        return _matching([f"{name}\t{helps.get(name) or ''}" for name in subs], current)
+    action = _positional_at(parser, len(positionals))
+    if action is None:
+        return []
+    if path == ["launch"] and action.dest == "file":
+        return _matching(list(experiments_or_none()), current) + [FILES]
+    if path == ["launch"] and action.dest == "arguments" and positionals:
+        return _matching(completion_candidates("launch-args", positionals[:1]), current)
+    if path[:1] == ["topic"] and action.dest == "topic":
+        return _matching(completion_candidates("topics", []), current)
+    if action.choices:
+        return _matching([str(c) for c in action.choices], current)
+    return [FILES]
+
+
+def experiments_or_none() -> list[str]:
+    from passive_haptics.cli.experiments import experiments
+
+    return list(experiments())
+
+
+def _matching(candidates: list[str], current: str) -> list[str]:
+    return [c for c in candidates if c.startswith(current)]
+
+
+def _option_action(parser: argparse.ArgumentParser, word: str):
+    if not word.startswith("-") or word == "-":
+        return None
+    name = word.split("=", 1)[0]
+    return next((a for a in parser._actions if name in a.option_strings), None)
+
+
+def _positional_at(parser: argparse.ArgumentParser, index: int):
+    """The positional argument that the ``index``-th positional word fills (one taking many: the rest)."""
+    k = 0
+    for action in parser._actions:
+        if action.option_strings or isinstance(action, argparse._SubParsersAction):
+            continue
+        many = action.nargs in ("*", "+", argparse.REMAINDER)
+        width = 1 if action.nargs in (None, "?") or many else int(action.nargs)
+        if many or index < k + width:
+            return action
+        k += width
+    return None
+
+
+_FISH_SCRIPT = r"""# phd completion fish > ~/.config/fish/completions/phd.fish
+function __phd_complete
+    for c in (phd completion --list line (commandline -cp) 2>/dev/null)
+        if test "$c" = "<files>"
+            __fish_complete_path (commandline -ct)
+        else
+            echo $c
+        end
+    end
+end
+complete -c phd -f -a '(__phd_complete)'
+"""
+
+
 def hook_dynamic_completion(parser: argparse.ArgumentParser) -> None:
     """Mark the arguments completed at completion time (shtab's ``complete``): ``phd launch FILE name=value``
     and every ``phd topic ... TOPIC``."""
@@ -197,16 +299,17 @@ def _subcommands(parser: argparse.ArgumentParser) -> dict[str, argparse.Argument
 
 
 def register_completion(sub) -> None:
-    p = sub.add_parser("completion", help="print the shell completion script (bash, zsh, tcsh)",
+    p = sub.add_parser("completion", help="print the shell completion script (bash, zsh, tcsh, fish)",
                        description="Print a completion script for phd. bash: add "
                                    "'eval \"$(phd completion bash)\"' to ~/.bashrc; zsh: "
                                    "'phd completion zsh > ~/.zfunc/_phd' with ~/.zfunc on fpath before compinit. "
                                    "bash and zsh complete experiment names, a launch file's arguments (name=, and "
                                    "name=choice where declared) and a running graph's topics as you type, from "
-                                   "'phd completion --list KIND'. fish: shtab writes no fish script.")
+                                   "'phd completion --list KIND'. fish: 'phd completion fish > "
+                                   "~/.config/fish/completions/phd.fish' (every word from 'phd completion --list line').")
     p.add_argument("shell", nargs="?", choices=(*COMPLETION_SHELLS, "fish"))
     p.add_argument("--list", nargs="+", metavar="KIND", help="print the candidates of KIND, one a line: experiments, "
-                   "'launch-args FILE', 'topics [RUN_DIR]' (what the scripts call)")
+                   "'launch-args FILE', 'topics [RUN_DIR]', 'line TEXT' (what the scripts call)")
     p.set_defaults(func=cmd_completion)
 
 
