@@ -183,3 +183,53 @@ def test_subscription_ends_when_graph_json_says_stopped_though_its_launcher_live
             with open(path, "w") as fh:
                 json.dump(manifest | {"state": "stopped"}, fh)
         assert sub.graph_stopped and [m["q_rad"][0] for _, m in got] == [0.2]
+
+
+def test_topic_echo_says_its_graph_stopped_and_ends(graph, capsys, monkeypatch):
+    """`phd topic echo` on a graph whose launcher ends while it listens: the message it got, then a line saying
+    the graph stopped, and it returns (it waited forever before)."""
+    import io
+    import subprocess
+    import sys
+    import threading
+
+    class Printed(io.StringIO):  # echo's stdout: the launcher ends once the message is printed
+        def __init__(self):
+            super().__init__()
+            self.event = threading.Event()
+
+        def write(self, text):
+            self.event.set()
+            return super().write(text)
+
+    printed = Printed()
+    monkeypatch.setattr(sys, "stdout", printed)
+
+    from passive_haptics.cli import main as phd_main
+
+    pub, run_dir = graph
+    launcher = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(600)"])
+    path = os.path.join(run_dir, "graph.json")
+    manifest = json.loads(open(path).read()) | {"launcher_pid": launcher.pid}
+    with open(path, "w") as fh:
+        json.dump(manifest, fh)
+
+    def stop_after_one():
+        wait_subscribed(pub, "joint_state")
+        pub.publish("joint_state", JointState, joint_state(0.3))
+        printed.event.wait(60)
+        launcher.kill()
+        launcher.wait()
+
+    stopper = threading.Thread(target=stop_after_one)
+    stopper.start()
+    try:
+        assert phd_main(["topic", "echo", "joint_state", "--run-dir", run_dir, "--json"]) == 0
+    finally:
+        stopper.join(timeout=60)
+        launcher.kill()
+        launcher.wait()
+    err = capsys.readouterr().err
+    assert [json.loads(line)["q_rad"][0] for line in printed.getvalue().splitlines()] == [0.3]
+    assert (f"# graph 'fake' stopped (its launcher, pid {launcher.pid}, has ended): 1 message(s) on 'joint_state'; "
+            "nothing more will come") in err
