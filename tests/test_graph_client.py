@@ -233,3 +233,20 @@ def test_topic_echo_says_its_graph_stopped_and_ends(graph, capsys, monkeypatch):
     assert [json.loads(line)["q_rad"][0] for line in printed.getvalue().splitlines()] == [0.3]
     assert (f"# graph 'fake' stopped (its launcher, pid {launcher.pid}, has ended): 1 message(s) on 'joint_state'; "
             "nothing more will come") in err
+
+
+def test_topic_list_verbose_names_an_external_publisher(graph, capsys):
+    """`phd topic list -v`: a topic published outside the graph ([[external]]) says so, not `None`."""
+    from passive_haptics.cli import main as phd_main
+
+    pub, run_dir = graph
+    path = os.path.join(run_dir, "graph.json")
+    manifest = json.loads(open(path).read())
+    manifest["topics"]["cvt_ratio"] = {"type": "CvtRatio", "endpoint": "tcp://127.0.0.1:1", "publisher": None,
+                                       "subscribers": ["sim_device"]}
+    with open(path, "w") as fh:
+        json.dump(manifest, fh)
+    assert phd_main(["topic", "list", "-v", "--run-dir", run_dir]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines == ["cvt_ratio  [CvtRatio]  (outside the graph: [[external]]) -> sim_device",
+                     "joint_state  [JointState]  p -> (no subscribers)"]
