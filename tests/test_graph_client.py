@@ -59,6 +59,10 @@ def test_manifest_lookup(graph, tmp_path):
         load_manifest(str(done))
     assert (e.value.reason, e.value.state) == ("not_running", "stopped")
     assert load_manifest(str(done), need_running=False)["state"] == "stopped"
+    (done / "graph.json").write_text(json.dumps({"state": "stopped", "launcher_pid": os.getpid()}))
+    with pytest.raises(GraphNotFound) as e:  # a launcher that lived on after its graph (api.start)
+        load_manifest(str(done))
+    assert (e.value.reason, e.value.state) == ("not_running", "stopped")
 
 
 def test_subscription_yields_checked_messages_and_counts_bad_frames(graph):
@@ -162,3 +166,87 @@ def test_subscription_ends_when_its_graphs_launcher_has_ended(graph):
     finally:
         launcher.kill()
         launcher.wait()
+
+
+def test_subscription_ends_when_graph_json_says_stopped_though_its_launcher_lives_on(graph):
+    """A launcher that outlives its graph (api.start in a Python session: this process here) writes
+    "stopped" into graph.json at the end: echo/hz end on that too."""
+    pub, run_dir = graph
+    path = os.path.join(run_dir, "graph.json")
+    manifest = json.loads(open(path).read())
+    with GraphClient(manifest).subscribe(["joint_state"], poll_ms=20) as sub:
+        wait_subscribed(pub, "joint_state")
+        pub.publish("joint_state", JointState, joint_state(0.2))
+        got = []
+        for item in sub:
+            got.append(item)
+            with open(path, "w") as fh:
+                json.dump(manifest | {"state": "stopped"}, fh)
+        assert sub.graph_stopped and [m["q_rad"][0] for _, m in got] == [0.2]
+
+
+def test_topic_echo_says_its_graph_stopped_and_ends(graph, capsys, monkeypatch):
+    """`phd topic echo` on a graph whose launcher ends while it listens: the message it got, then a line saying
+    the graph stopped, and it returns (it waited forever before)."""
+    import io
+    import subprocess
+    import sys
+    import threading
+
+    class Printed(io.StringIO):  # echo's stdout: the launcher ends once the message is printed
+        def __init__(self):
+            super().__init__()
+            self.event = threading.Event()
+
+        def write(self, text):
+            self.event.set()
+            return super().write(text)
+
+    printed = Printed()
+    monkeypatch.setattr(sys, "stdout", printed)
+
+    from passive_haptics.cli import main as phd_main
+
+    pub, run_dir = graph
+    launcher = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(600)"])
+    path = os.path.join(run_dir, "graph.json")
+    manifest = json.loads(open(path).read()) | {"launcher_pid": launcher.pid}
+    with open(path, "w") as fh:
+        json.dump(manifest, fh)
+
+    def stop_after_one():
+        wait_subscribed(pub, "joint_state")
+        pub.publish("joint_state", JointState, joint_state(0.3))
+        printed.event.wait(60)
+        launcher.kill()
+        launcher.wait()
+
+    stopper = threading.Thread(target=stop_after_one)
+    stopper.start()
+    try:
+        assert phd_main(["topic", "echo", "joint_state", "--run-dir", run_dir, "--json"]) == 0
+    finally:
+        stopper.join(timeout=60)
+        launcher.kill()
+        launcher.wait()
+    err = capsys.readouterr().err
+    assert [json.loads(line)["q_rad"][0] for line in printed.getvalue().splitlines()] == [0.3]
+    assert (f"# graph 'fake' stopped (its launcher, pid {launcher.pid}, has ended): 1 message(s) on 'joint_state'; "
+            "nothing more will come") in err
+
+
+def test_topic_list_verbose_names_an_external_publisher(graph, capsys):
+    """`phd topic list -v`: a topic published outside the graph ([[external]]) says so, not `None`."""
+    from passive_haptics.cli import main as phd_main
+
+    pub, run_dir = graph
+    path = os.path.join(run_dir, "graph.json")
+    manifest = json.loads(open(path).read())
+    manifest["topics"]["cvt_ratio"] = {"type": "CvtRatio", "endpoint": "tcp://127.0.0.1:1", "publisher": None,
+                                       "subscribers": ["sim_device"]}
+    with open(path, "w") as fh:
+        json.dump(manifest, fh)
+    assert phd_main(["topic", "list", "-v", "--run-dir", run_dir]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines == ["cvt_ratio  [CvtRatio]  (outside the graph: [[external]]) -> sim_device",
+                     "joint_state  [JointState]  p -> (no subscribers)"]
