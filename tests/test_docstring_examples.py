@@ -13,6 +13,7 @@ MODULES = (
     "passive_haptics.mechanism.kernels.serial",
     "passive_haptics.mechanism.kernels.two_link",
     "passive_haptics.mechanism.kernels.sdof",
+    "passive_haptics.mechanism.kernels.two_brakes",
     "passive_haptics.mechanism.fme",
     "passive_haptics.mechanism.passive",
     "passive_haptics.mechanism.planner",

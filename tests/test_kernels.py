@@ -8,16 +8,19 @@ test is further than the bound from its threshold. Hypothesis draws the configur
 import math
 
 import numpy as np
-from hypothesis import example, given, settings
+from hypothesis import assume, example, given, settings
 from hypothesis import strategies as st
 
 from passive_haptics.device import ArmDynamics, DeviceParams, SimDevice
-from passive_haptics.mechanism import cvt_transmission, forward_kinematics, jacobian, joint_angles, joint_positions
+from passive_haptics.mechanism import (MODE_NAMES, STRATEGIES, cvt_transmission, forward_kinematics, jacobian,
+                                      joint_angles, joint_positions, plan_brake_torques, plan_brake_torques_batch,
+                                      reference_forces)
 from passive_haptics.mechanism.guard import lock_verdict
 from passive_haptics.mechanism.guidance import guidance_verdict
-from passive_haptics.mechanism.kernels import BOUND, serial, two_link
+from passive_haptics.mechanism.kernels import BOUND, serial, two_brakes, two_link
 from passive_haptics.mechanism.kernels.sdof import TANGENT_TOL
 from passive_haptics.mechanism.kinematics import sdof_acceleration
+from passive_haptics.mechanism.passive import _reference_forces_general
 
 angle = st.floats(-math.pi, math.pi)
 length = st.floats(0.05, 1.5)
@@ -147,3 +150,88 @@ def test_device_step_on_the_kernels_agrees_with_the_general_path(q1, q2, v1, v2,
     assert_within(a.qdot_rad_s, b.qdot_rad_s, 64.0, "qdot")
     assert a.stuck == b.stuck
     assert_within(a.endpoint_m, b.endpoint_m, sum(p.link_lengths_m), "endpoint")
+
+
+@st.composite
+def two_brake_jacobians(draw):
+    """J of the 2-link on its joints or through the tendon coupling (Eq. 10), away from singular ones."""
+    links, q = draw(st.lists(length, min_size=2, max_size=2)), draw(st.lists(angle, min_size=2, max_size=2))
+    k = draw(st.one_of(st.none(), st.floats(0.2, 5.0)))
+    J = jacobian(links, q, None if k is None else cvt_transmission(k))
+    assume(abs(np.linalg.det(J)) > 1e-6 * (J**2).sum())
+    return J
+
+
+def inverse_scale(J):
+    # ‖J⁻¹‖_F = ‖J‖_F / |det J| for 2 × 2: the size of the entries of J⁻ᵀ, which the reference forces are
+    return math.sqrt((J**2).sum()) / abs(float(np.linalg.det(J)))
+
+
+@settings(max_examples=400, deadline=None)
+@given(two_brake_jacobians())
+@example(jacobian([1.0, 1.0], [math.pi / 4, math.pi / 2]))  # the paper's worked example
+def test_two_brake_reference_forces_agree_with_the_general_formula(J):
+    fast, general = reference_forces(J), _reference_forces_general(J)  # fast: the kernel on arrays
+    assert_within(fast.forces, general.forces, inverse_scale(J), "reference forces")
+    assert_within(fast.torques, general.torques, 1.0, "torques")  # unit norm
+    assert fast.labels == general.labels
+    assert (fast.released == general.released).all()
+    rows = J.tolist()
+    plain = two_brakes.reference_forces(rows, two_brakes.determinant(rows))  # on floats: the same floats
+    assert np.array_equal(np.array(plain), fast.forces)
+
+
+force_component = st.one_of(st.just(0.0), st.floats(-10.0, 10.0).filter(lambda f: abs(f) > 1e-6))
+velocity = st.one_of(st.just(0.0), st.floats(-3.0, 3.0))
+
+
+@settings(max_examples=400, deadline=None)
+@given(two_brake_jacobians(), st.tuples(velocity, velocity), st.tuples(st.floats(-2, 2), st.floats(-2, 2)),
+       st.tuples(force_component, force_component), st.sampled_from([0.0, 0.01, 0.5]), st.sampled_from(STRATEGIES))
+@example(jacobian([1.0, 1.0], [math.pi / 4, math.pi / 2]), (-1.0, 1.0), (0.0, 0.0), (-1.0, 0.0), 0.0,
+         "nearest_reference")  # Section 4: −x in region 2, displayed along B
+def test_two_brake_plan_agrees_with_the_general_planner(J, qdot, tau_h, F, delta, strategy):
+    """Floats within BOUND of their scale; every choice (displayable, edge, modes) equal where the value it tests
+    is further than the bound from its threshold (else the rest is not compared). The scales: the reference forces
+    ‖J⁻¹‖; the force |F| ‖J‖ ‖J⁻¹‖ (the projection scales a torque gain by a reference force); torques ‖J‖ times
+    that; the angle error √(2 BOUND) (acos near 0 turns a bound on the cosine into its square root)."""
+    fast = plan_brake_torques(J, qdot, tau_h, F, delta, strategy)  # the kernel, as the planner node calls it
+    slow = plan_brake_torques_batch(J, qdot, tau_h, F, delta, strategy)
+    n_j, f_norm = math.sqrt((J**2).sum()), math.hypot(*F)
+    s_force = f_norm * n_j * inverse_scale(J)
+    s_torque = n_j * s_force
+    assert fast.cone_mask == tuple(slow.cone_mask.tolist())
+    assert_within(fast.reference_forces, slow.reference_forces, inverse_scale(J), "reference forces")
+    pattern = [np.sign(v) if abs(v) >= delta and v != 0 else 0.0 for v in qdot]
+    tol = two_brakes.CONE_TOL * n_j * f_norm
+    tau_d = J.T @ np.asarray(F)
+    if any(abs(s * t - tol) <= BOUND * n_j * f_norm for s, t in zip(pattern, tau_d) if s != 0):
+        return  # on the cone's boundary within the bound: either answer is right
+    assert fast.displayable == bool(slow.displayable)
+    if not fast.displayable:
+        edges = np.nan_to_num(np.asarray(slow.reference_forces))[list(np.flatnonzero(slow.cone_mask))]
+        if strategy == "nearest_reference":
+            score = edges @ np.asarray(F) / (np.hypot(edges[:, 0], edges[:, 1]) * f_norm)
+            spread = BOUND
+        else:
+            score = (edges @ J) @ tau_d
+            spread = BOUND * s_torque
+        if len(score) > 1 and abs(score[0] - score[1]) <= 4 * spread:
+            return  # two edges tie within the bound
+        assert fast.edge == int(slow.edge)
+    assert_within(fast.force, slow.force, s_force, "force")
+    assert abs(fast.angle_error - float(slow.angle_error)) <= math.sqrt(2 * BOUND), "angle error"
+    assert_within(fast.desired_torque, slow.desired_torque, s_torque, "desired torque")
+    noise = two_brakes.CONE_TOL * n_j * math.hypot(*slow.force)
+    for d, th in zip(slow.desired_torque.tolist(), tau_h):
+        if abs(abs(d) - noise) <= BOUND * s_torque or (d != 0 and abs(abs(th) - abs(d)) <= BOUND * s_torque):
+            return  # a desired torque at the noise floor, or a push at the capacity: either mode is right
+    assert [MODE_NAMES[m] for m in fast.modes] == [MODE_NAMES[m] for m in slow.modes.tolist()]
+    assert_within(fast.torque, slow.torque, s_torque, "torque")
+    assert_within(fast.capacity, slow.capacity, s_torque, "capacity")
+
+
+def test_the_two_brake_kernels_mode_labels_are_the_brake_modes():
+    labels = {two_brakes.brake(qd, tcd, th, 0.01)[2] for qd in (-1.0, 0.0, 1.0) for tcd in (-0.5, 0.0, 0.5)
+              for th in (-1.0, -0.2, 0.2, 1.0)}
+    assert labels == set(MODE_NAMES.values())

@@ -33,6 +33,8 @@ import numpy as np
 
 from . import description as _general
 from .description import BrakeKinematics
+from .kernels import two_brakes
+from .kernels.two_brakes import CONE_TOL
 from .modes import MODE_NAMES, BrakeMode  # noqa: F401 - MODE_NAMES re-exported
 
 # Per-joint brake modes returned by ``passive_constraint`` (see ``modes.BrakeMode``), as plain
@@ -41,10 +43,6 @@ FREE = BrakeMode.FREE.value
 SLIP = BrakeMode.SLIP.value
 STICK = BrakeMode.STICK.value
 RELEASED = BrakeMode.RELEASED.value
-
-# Relative tolerance for "on the boundary of the cone": a force along a reference
-# force (one brake torque exactly 0) must count as displayable despite rounding.
-CONE_TOL = 1e-9
 
 
 class PassiveConstraint(NamedTuple):
@@ -198,16 +196,14 @@ _TWO_TORQUES = np.array([[0.0, -1.0], [1.0, 0.0], [0.0, 1.0], [-1.0, 0.0]])
 
 
 def _reference_forces_two(J):
-    # Two brakes: A..D are J⁻ᵀ applied to their torques, i.e. ± the rows of J⁻¹ rotated.
     j00, j01, j10, j11 = J[..., 0, 0], J[..., 0, 1], J[..., 1, 0], J[..., 1, 1]
-    det = j00 * j11 - j01 * j10
+    rows = ((j00, j01), (j10, j11))
+    det = two_brakes.determinant(rows)
     scale = np.abs(j00) + np.abs(j01) + np.abs(j10) + np.abs(j11)
-    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):  # the singular ones are masked to NaN
-        inv = np.where(np.abs(det) > 1e-12 * scale**2, 1.0 / det, np.nan)
-    ax, ay, bx, by = j10 * inv, -j00 * inv, j11 * inv, -j01 * inv
-    forces = np.stack([np.stack([ax, ay], -1), np.stack([bx, by], -1),
-                       np.stack([-ax, -ay], -1), np.stack([-bx, -by], -1)], -2)
-    torques = np.where(np.isnan(inv)[..., None, None], np.nan, _TWO_TORQUES)
+    det = np.where(np.abs(det) > 1e-12 * scale**2, det, np.nan)  # singular: NaN forces
+    with np.errstate(invalid="ignore", over="ignore"):  # NaN where singular; a tiny J may overflow to inf
+        forces = np.stack([np.stack(f, -1) for f in two_brakes.reference_forces(rows, det)], -2)
+    torques = np.where(np.isnan(det)[..., None, None], np.nan, _TWO_TORQUES)
     return ReferenceForces(forces, torques, np.array([0, 1, 0, 1]), reference_labels(2))
 
 

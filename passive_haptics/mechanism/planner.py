@@ -24,8 +24,10 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .passive import (CONE_TOL, FREE, RELEASED, SLIP, STICK, STRATEGIES, approximate_force,
-                      passive_constraint, passive_cone, reference_labels, velocity_pattern)
+from .kernels import two_brakes
+from .modes import BrakeMode
+from .passive import (CONE_TOL, STRATEGIES, approximate_force, passive_constraint, passive_cone, reference_labels,
+                      velocity_pattern)
 
 
 #: Desired forces smaller than this are zero (N): far below any brake's resolution, and a force near the
@@ -130,83 +132,17 @@ def plan_brake_torques(jacobian, qdot, tau_h, f_desired, delta: float = 0.0,
                      tuple(p.cone_mask.tolist()), int(p.edge))
 
 
-def _sign(x: float) -> int:
-    return (x > 0) - (x < 0)
-
-
-def _brake(qd: float, tcd: float, th: float, delta: float):
-    # Eqs. 3-4 for one joint: (torque, capacity, mode); see passive.passive_constraint.
-    if tcd == 0.0:
-        return 0.0, 0.0, FREE
-    if qd != 0.0 and abs(qd) >= delta:
-        if _sign(qd) != _sign(tcd):
-            return tcd, abs(tcd), SLIP
-        return 0.0, 0.0, RELEASED
-    if _sign(th) != _sign(tcd):
-        if abs(th) > abs(tcd):
-            return tcd, abs(tcd), SLIP
-        return -th, abs(tcd), STICK
-    return 0.0, 0.0, RELEASED
+# The kernel's mode labels as the ints of ``modes.BrakeMode`` that messages carry.
+_MODE = {m.label: m.value for m in BrakeMode}
 
 
 def _plan_two_brakes(rows, qdot, tau_h, f_desired, delta, strategy):
-    (j00, j01), (j10, j11) = rows
-    det = j00 * j11 - j01 * j10
-    scale_j = j00 * j00 + j01 * j01 + j10 * j10 + j11 * j11
-    if not abs(det) > 1e-9 * scale_j:
-        return None  # singular: the general path copes
-    q1, q2 = float(qdot[0]), float(qdot[1])
     fx, fy = float(f_desired[0]), float(f_desired[1])
     if math.hypot(fx, fy) < FORCE_FLOOR_N:
         fx = fy = 0.0
-    s1 = _sign(q1) if abs(q1) >= delta else 0
-    s2 = _sign(q2) if abs(q2) >= delta else 0
-    # Reference forces are the rows of J⁻ᵀ: A = J⁻ᵀ(0, −1), B = J⁻ᵀ(1, 0), C = −A, D = −B.
-    ax, ay = j10 / det, -j00 / det
-    bx, by = j11 / det, -j01 / det
-    refs = ((ax, ay), (bx, by), (-ax, -ay), (-bx, -by))
-    mask = (s1 != 0 and s2 >= 0, s2 != 0 and s1 <= 0, s1 != 0 and s2 <= 0, s2 != 0 and s1 >= 0)
-    t1 = fx * j00 + fy * j10
-    t2 = fx * j01 + fy * j11
-    fnorm = math.hypot(fx, fy)
-    tol = CONE_TOL * math.sqrt(scale_j) * fnorm
-    inside = s1 * t1 <= tol and s2 * t2 <= tol
-    edge = -1
-    angle_error = 0.0
-    if inside:
-        gx, gy = fx, fy
-    else:
-        # cos to each bounding edge; the torques of A..D are (0,−1), (1,0), (0,1), (−1,0).
-        best_cos, nearest = -2.0, -1
-        for k in range(4):
-            if mask[k]:
-                ex, ey = refs[k]
-                c = (ex * fx + ey * fy) / (math.hypot(ex, ey) * fnorm)
-                if c > best_cos:
-                    best_cos, nearest = c, k
-        edge = nearest
-        ex, ey = refs[edge]
-        if strategy == "nearest_reference":
-            en = math.hypot(ex, ey)
-            g = max((ex * fx + ey * fy) / en, 0.0) / en
-        else:
-            gains = (-t2, t1, t2, -t1)
-            best = max((gains[k], k) for k in range(4) if mask[k])
-            if best[0] > 0:
-                edge = best[1]
-                ex, ey = refs[edge]
-                best_cos = (ex * fx + ey * fy) / (math.hypot(ex, ey) * fnorm)
-            g = max(best[0], 0.0)
-        gx, gy = g * ex, g * ey
-        angle_error = math.acos(max(-1.0, min(1.0, best_cos)))
-    d1 = gx * j00 + gy * j10
-    d2 = gx * j01 + gy * j11
-    noise = CONE_TOL * math.sqrt(scale_j) * math.hypot(gx, gy)
-    if abs(d1) <= noise:
-        d1 = 0.0
-    if abs(d2) <= noise:
-        d2 = 0.0
-    b1 = _brake(q1, d1, float(tau_h[0]), delta)
-    b2 = _brake(q2, d2, float(tau_h[1]), delta)
-    return BrakePlan((b1[0], b2[0]), (b1[1], b2[1]), (b1[2], b2[2]), inside, (gx, gy), angle_error,
-                     (d1, d2), refs, mask, edge)
+    plan = two_brakes.plan(rows, (float(qdot[0]), float(qdot[1])), (float(tau_h[0]), float(tau_h[1])), (fx, fy),
+                           delta, strategy)
+    if plan is None:
+        return None  # singular: the general path copes
+    torque, capacity, (m1, m2), *rest = plan
+    return BrakePlan(torque, capacity, (_MODE[m1], _MODE[m2]), *rest)

@@ -11,6 +11,8 @@ but ``math`` and check nothing (their callers validate once, at start-up).
 - ``two_link``: the 2-link arm in closed form (Section 3, Eq. 2): endpoint and Jacobian, the SDOF
   lines' curvature, the mass matrix, the Coriolis/centrifugal torques, the kinetic energy.
 - ``sdof``: the Fig. 9 verdict (Eq. 9) of one Jacobian, whatever the mechanism.
+- ``two_brakes``: the passive planner's tick for any mechanism with two brakes (Sections 2 and 4, Eqs. 3-5,
+  8): the reference forces A-D, the passive cone, displayability, the force approximation, Eqs. 3-4.
 
 A new mechanism (a five-bar) gets its own module here, with the same contract.
 
