@@ -2,7 +2,8 @@
 
 The generated blocks (``<!-- figures: NAME -->`` ... ``<!-- /figures -->``) are regenerated from their lockstep
 runs, each run once, and compared with the files: a figure edited by hand or drifted with the code fails here,
-with the diff and the command that rewrites it. docs/experiments.md, "Figures in the docs"."""
+with the diff and the command that rewrites it. So do the figures quoted in prose and hand-written tables
+(``QUOTES``), from the same runs. docs/experiments.md, "Figures in the docs"."""
 
 import importlib.util
 import os
@@ -68,6 +69,44 @@ def test_a_changed_figure_is_found_and_rewritten(tmp_path):
         TOOL.check(runs, blocks, str(tmp_path))
 
 
+def test_quotes_make_no_run_of_their_own():
+    """The CI budget: a quoted figure comes from a run that a block makes anyway."""
+    block_runs = {r for b in TOOL.BLOCKS.values() for r in b.runs}
+    assert {r for q in TOOL.QUOTES for r in q.runs} <= block_runs
+
+
+def test_every_quote_is_found_outside_the_blocks():
+    for q in TOOL.QUOTES:
+        with open(os.path.join(REPO, q.file), encoding="utf-8") as fh:
+            text = fh.read()
+        spans = [(b.start, b.end) for b in TOOL.find_blocks(q.file, text)]
+        found = [m for m in q.regex().finditer(text) if not any(a <= m.start() < b for a, b in spans)]
+        assert found, (q.file, q.text)
+        assert len(found[0].groups()) == q.text.count("{}")
+
+
+def test_a_changed_quoted_figure_is_found_and_rewritten(tmp_path):
+    run = TOOL.Run("launch/x.toml")
+    quote = TOOL.Quote("docs/x.md", "locks for {} s with every brake {} stuck", (run,),
+                       lambda s: (f"{s[0]['longest_lock_s']:.3f}", "still"), pattern=r"[-+\d.]+|\w+")
+    (tmp_path / "docs").mkdir()
+    doc = tmp_path / "docs" / "x.md"
+    block = "<!-- figures: peak -->\nlocks for 0.500 s with every brake still stuck\n<!-- /figures -->\n"
+    doc.write_text(block + "The arm locks for 0.662 s with\nevery brake still stuck.\n")
+    blocks = {"peak": TOOL.Block((run,), lambda s: "locks for 0.500 s with every brake still stuck\n")}
+    runs = FakeRuns({run: {"longest_lock_s": 0.662}})
+    assert TOOL.check(runs, blocks, str(tmp_path), quotes=(quote,)) == []
+    runs.summaries[run] = {"longest_lock_s": 0.674}
+    diff = TOOL.check(runs, blocks, str(tmp_path), quotes=(quote,))
+    assert len(diff) == 1 and "-The arm locks for 0.662 s with" in diff[0] and "+The arm locks for 0.674 s with" in diff[0]
+    assert "+locks for" not in diff[0] and "-locks for" not in diff[0]  # the block's own text is the block's, never a quote's
+    TOOL.check(runs, blocks, str(tmp_path), update=True, quotes=(quote,))
+    assert doc.read_text() == block + "The arm locks for 0.674 s with\nevery brake still stuck.\n"  # the line break kept
+    doc.write_text(block + "The arm locks for 0.662 s with a brake stuck.\n")
+    with pytest.raises(SystemExit, match="x.md: quoted figures not found"):
+        TOOL.check(runs, blocks, str(tmp_path), quotes=(quote,))
+
+
 def test_timing_is_shown_as_dots():
     assert TOOL._untimed("  loop period        p50 1000 µs, p99 1000 µs") == "  loop period        ..."
     assert TOOL._untimed("  sensing → brake    p50 0 µs") == "  sensing → brake    ..."
@@ -77,6 +116,6 @@ def test_timing_is_shown_as_dots():
 @pytest.mark.process
 @pytest.mark.timeout(1200)
 def test_the_documented_figures_are_what_their_commands_print(tmp_path):
-    diffs = TOOL.check(TOOL.Runs(str(tmp_path)))
+    diffs = TOOL.check(TOOL.Runs(str(tmp_path)), quotes=TOOL.QUOTES)
     assert not diffs, ("figures in the docs differ from what their commands print (if the change is meant: "
                        "python tools/doc_figures.py --update):\n" + "".join(diffs))

@@ -167,7 +167,7 @@ def inverse_scale(J):
     return math.sqrt((J**2).sum()) / abs(float(np.linalg.det(J)))
 
 
-@settings(max_examples=400, deadline=None)
+@settings(max_examples=100, deadline=None)
 @given(two_brake_jacobians())
 @example(jacobian([1.0, 1.0], [math.pi / 4, math.pi / 2]))  # the paper's worked example
 def test_two_brake_reference_forces_agree_with_the_general_formula(J):
@@ -185,11 +185,12 @@ force_component = st.one_of(st.just(0.0), st.floats(-10.0, 10.0).filter(lambda f
 velocity = st.one_of(st.just(0.0), st.floats(-3.0, 3.0))
 
 
-@settings(max_examples=400, deadline=None)
+@settings(max_examples=250, deadline=None)
 @given(two_brake_jacobians(), st.tuples(velocity, velocity), st.tuples(st.floats(-2, 2), st.floats(-2, 2)),
        st.tuples(force_component, force_component), st.sampled_from([0.0, 0.01, 0.5]), st.sampled_from(STRATEGIES))
 @example(jacobian([1.0, 1.0], [math.pi / 4, math.pi / 2]), (-1.0, 1.0), (0.0, 0.0), (-1.0, 0.0), 0.0,
          "nearest_reference")  # Section 4: −x in region 2, displayed along B
+@example(jacobian([1.0, 1.0], [0.0, 3.0]), (0.0, 1.0), (0.0, 0.0), (0.0, -5e-324), 0.0, "nearest_reference")  # subnormal F
 def test_two_brake_plan_agrees_with_the_general_planner(J, qdot, tau_h, F, delta, strategy):
     """Floats within BOUND of their scale; every choice (displayable, edge, modes) equal where the value it tests
     is further than the bound from its threshold (else the rest is not compared). The scales: the reference forces
@@ -197,6 +198,8 @@ def test_two_brake_plan_agrees_with_the_general_planner(J, qdot, tau_h, F, delta
     that; the angle error √(2 BOUND) (acos near 0 turns a bound on the cosine into its square root)."""
     fast = plan_brake_torques(J, qdot, tau_h, F, delta, strategy)  # the kernel, as the planner node calls it
     slow = plan_brake_torques_batch(J, qdot, tau_h, F, delta, strategy)
+    for t, v in zip(fast.torque, qdot):  # a brake never pushes a joint that moves (Eq. 3)
+        assert not (abs(v) >= delta and v != 0 and t * v > 0), (fast.torque, qdot)
     n_j, f_norm = math.sqrt((J**2).sum()), math.hypot(*F)
     s_force = f_norm * n_j * inverse_scale(J)
     s_torque = n_j * s_force

@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from hypothesis import assume, example, given, settings, strategies as st
+from hypothesis import assume, given, settings, strategies as st
 
 from passive_haptics import mechanism as mech
 from passive_haptics.mechanism import FREE, RELEASED, SLIP, STICK
@@ -234,37 +234,5 @@ def test_planner_at_a_singular_configuration_releases_rather_than_fails():
     assert all(t * v <= 0 for t, v in zip(plan.torque, (0.3, 0.3)))
 
 
-@settings(max_examples=200, deadline=None)
-@given(state(2, 2), st.tuples(TOR, TOR), st.floats(0, 0.5), st.sampled_from(mech.STRATEGIES))
-@example(([1.0, 1.0], [0.0, 3.0], [0.0, 1.0], (0.0, -5e-324)), (0.0, 0.0), 0.0, "nearest_reference")  # a subnormal force
-def test_fast_planner_agrees_with_the_vectorised_one_and_never_pushes(case, tau_h, delta, strategy):
-    links, theta, qdot, F = case
-    J = mech.jacobian(links, theta)
-    fast = mech.plan_brake_torques(J, qdot, tau_h, F, delta, strategy)
-    slow = mech.plan_brake_torques_batch(J, qdot, tau_h, F, delta, strategy)
-    assert fast.displayable == bool(slow.displayable)
-    assert fast.modes == tuple(slow.modes.tolist())
-    assert fast.cone_mask == tuple(slow.cone_mask.tolist())
-    assert fast.edge == int(slow.edge)
-    scale = 1 + np.linalg.norm(F) * np.linalg.norm(J)
-    assert np.allclose(fast.torque, slow.torque, atol=1e-9 * scale)
-    assert np.allclose(fast.force, slow.force, atol=1e-9 * (1 + np.linalg.norm(F)))
-    assert np.isclose(fast.angle_error, float(slow.angle_error), atol=1e-7)
-    if mech.isotropy(J) > 1e-6:
-        assert np.allclose(fast.reference_forces, slow.reference_forces, rtol=1e-9, atol=1e-9)
-    for t, v in zip(fast.torque, qdot):
-        if abs(v) >= delta and v != 0:
-            assert t * v <= 0
-
-
-@settings(max_examples=60, deadline=None)
-@given(state(2, 2))
-def test_two_brake_reference_forces_match_the_general_formula(case):
-    from passive_haptics.mechanism.passive import _reference_forces_general
-
-    links, theta, _, _ = case
-    J = mech.jacobian(links, theta, mech.cvt_transmission(1.7))
-    assume(mech.isotropy(J) > 1e-6)
-    fast, general = mech.reference_forces(J), _reference_forces_general(J)
-    assert np.allclose(fast.forces, general.forces) and np.allclose(fast.torques, general.torques)
-    assert fast.labels == general.labels and (fast.released == general.released).all()
+# The two-brake fast path against the general planner, and that it never pushes:
+# tests/test_kernels.py::test_two_brake_plan_agrees_with_the_general_planner (within kernels.BOUND).

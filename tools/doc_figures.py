@@ -16,6 +16,11 @@ control topics as one process per node, ``tests/test_inproc.py``), made once per
 blocks that quote it; its figures are the report's (``records/report.py run_summary``). Each block names its
 commands in its first line. ``tests/test_doc_figures.py`` runs the check in ``make test``, so a figure that
 drifts from what its command prints fails the suite.
+
+A figure in prose or in a hand-written table (outside the blocks) is a :class:`Quote`: its text in the file, with
+``{}`` where the figures stand, and the run they come from. The check finds the text (white space may differ,
+line breaks included), compares the figures with the run's and, with ``--update``, rewrites them. A quote may
+only name a run that a block already makes (``tests/test_doc_figures.py``), so quotes cost no run.
 """
 
 from __future__ import annotations
@@ -23,6 +28,7 @@ from __future__ import annotations
 import argparse
 import difflib
 import glob
+import importlib.util
 import os
 import re
 import sys
@@ -167,6 +173,128 @@ BLOCKS: dict[str, Block] = {
 }
 
 
+class Quote(NamedTuple):
+    """Figures quoted outside the blocks: ``text`` in ``file``, each ``{}`` standing for one of ``value(summaries)``.
+
+    ``value`` takes the summaries of ``runs`` and returns the figures as text, one per ``{}``; ``pattern`` is what a
+    figure looks like in the file (a number, unless said), so that a drifted one is found and shown."""
+
+    file: str
+    text: str
+    runs: tuple[Run, ...]
+    value: Callable[[list[dict]], tuple[str, ...]]
+    pattern: str = r"[-+−]?\d[\d,.]*"
+
+    def regex(self) -> re.Pattern:
+        def literal(piece: str) -> str:  # any run of white space matches any other (a quote may be re-wrapped)
+            return "".join(r"\s+" if part.isspace() else re.escape(part) for part in re.split(r"(\s+)", piece) if part)
+
+        return re.compile(f"({self.pattern})".join(literal(piece) for piece in self.text.split("{}")))
+
+
+def requote(text: str, file: str, runs: Runs, quotes: tuple[Quote, ...]) -> str:
+    """``text`` with the figures of every quote of ``file`` written anew (a quote not found is an error)."""
+    for q in quotes:
+        if q.file != file:
+            continue
+        blocks = [(b.start, b.end) for b in find_blocks(file, text)]
+        m = next((m for m in q.regex().finditer(text) if not any(a <= m.start() < b for a, b in blocks)), None)
+        if m is None:
+            raise SystemExit(f"{file}: quoted figures not found: {q.text!r} (the text around them changed: edit QUOTES)")
+        figures = q.value([runs.summary(r) for r in q.runs])
+        out, last = [], m.start()
+        for i, figure in enumerate(figures, 1):
+            out += [text[last:m.start(i)], figure]
+            last = m.end(i)
+        text = text[:m.start()] + "".join(out) + text[last:]
+    return text
+
+
+def _design_study():
+    spec = importlib.util.spec_from_file_location("design_study", os.path.join(REPO, "benchmarks", "design_study.py"))
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def design_row(task: str, guard: bool, run: Run) -> Quote:
+    """A row of docs/designs.md's table (``benchmarks/design_study.py``'s format) whose run a block makes anyway:
+    the 2-link's (``design=2link`` and ``guard=false`` are the launch files' defaults)."""
+    prefix = f"| {task} | 2link | {'on' if guard else 'off'} | "
+
+    def value(summaries: list[dict]) -> tuple[str, ...]:
+        line = _design_study().table([dict(summaries[0], task=task, design="2link", guard=guard)]).splitlines()[2]
+        return (line[len(prefix):],)
+
+    return Quote("docs/designs.md", prefix + "{}", (run,), value, pattern=r"[^\n]*")
+
+
+PG_A, PG_A_GUARD, PG_B, PG_B_GUARD = GUARD_RUNS
+VW_WINDOW, PG_A_WINDOW = STICK_FILTER_RUNS[1], STICK_FILTER_RUNS[3]
+WALL_CORNER, WC_WINDOW = STICK_FILTER_RUNS[4], STICK_FILTER_RUNS[5]
+
+
+def _f(fmt: str, *path):
+    """The figure at ``path`` in a summary (keys, list indices; a number last scales it), formatted."""
+    *keys, scale = path if isinstance(path[-1], float) else (*path, None)
+
+    def get(s: dict) -> str:
+        for k in keys:
+            s = s[k]
+        return fmt.format(s if scale is None else s * scale)
+
+    return get
+
+
+def _q(file: str, text: str, runs, *getters) -> Quote:
+    """A quote of one run (``runs`` a Run) or of several, each giving every getter's figure in turn."""
+    runs = (runs,) if isinstance(runs, Run) else tuple(runs)
+    return Quote(file, text, runs, lambda summaries: tuple(g(s) for s in summaries for g in getters))
+
+
+LOCK, SLIDE_MM, PEN_MM = (lambda fmt: _f(fmt, "longest_lock_s")), (lambda fmt: _f(fmt, "slide_m", 1e3)), \
+    (lambda fmt: _f(fmt, "penetration_max_m", 1e3))
+ANGLE, DISPLAYABLE = _f("{:.1f}", "angle_error_mean_deg"), _f("{:.0f}", "displayable_fraction_in_contact", 100.0)
+EXP, DES = "docs/experiments.md", "docs/designs.md"
+QUOTES: tuple[Quote, ...] = (
+    # docs/experiments.md, "Before and after, with the lag compensation": the columns of runs the blocks make
+    _q(EXP, "| virtual_wall | slide: mode switches brake 2 [/s] | {} | {} |", (VIRTUAL_WALL, VW_WINDOW),
+       _f("{:.0f}", "rendering", "slide", "mode_switches_hz", 1)),
+    _q(EXP, "| virtual_wall | slide: penetration ripple p-p, logged / true [mm] | {} / {} | {} / {} |",
+       (VIRTUAL_WALL, VW_WINDOW), _f("{:.3f}", "rendering", "slide", "penetration_ripple_p2p_m", 1e3),
+       _f("{:.3f}", "rendering", "slide", "penetration_ripple_true_p2p_m", 1e3)),
+    _q(EXP, "| virtual_wall | slide: torque ripple > 20 Hz, brake 2 [mN·m] | {} | {} |", (VIRTUAL_WALL, VW_WINDOW),
+       _f("{:.1f}", "rendering", "slide", "torque_ripple_rms_N_m", 1, 1e3)),
+    _q(EXP, "| virtual_wall | peak penetration [mm], mean angle error [°], slide [mm] | {}, {}, {} | {}, {}, {} | 3.810",
+       (VIRTUAL_WALL, VW_WINDOW), PEN_MM("{:.3f}"), _f("{:.2f}", "angle_error_mean_deg"), SLIDE_MM("{:.1f}")),
+    _q(EXP, "| virtual_wall | mode switches, worst (approach, brake 1) [/s] | {} | {} |", (VIRTUAL_WALL, VW_WINDOW),
+       _f("{:.0f}", "rendering", "approach", "mode_switches_hz", 0)),
+    _q(EXP, "| path_guidance case=a | longest lock [s] (truth), slide [mm], peak penetration [mm] | {}, {}, {} |",
+       PG_A, LOCK("{:.3f}"), SLIDE_MM("{:.1f}"), PEN_MM("{:.3f}")),
+    _q(EXP, "| path_guidance case=a | penetration ripple p-p, logged / true [mm] | {} / {} | {} / {} |",
+       (PG_A, PG_A_WINDOW), _f("{:.3f}", "penetration_ripple_p2p_max_m", 1e3),
+       _f("{:.3f}", "penetration_ripple_true_p2p_max_m", 1e3)),
+    _q(EXP, "| wall_corner | longest lock [s] (truth, corner-aware), slide [mm], peak penetration [mm] | {}, {}, {} | "
+       "{}, {}, {} |", (WALL_CORNER, WC_WINDOW), LOCK("{:g}"), SLIDE_MM("{:.1f}"), PEN_MM("{:.2f}")),
+    _q(EXP, "Fig. 7(a) 2-link: 0.674 → {} s; with the guard 0.049 → {} s.", (PG_A, PG_A_GUARD), LOCK("{:.3f}")),
+    _q(EXP, "raises the peak penetration ({} →", VIRTUAL_WALL, PEN_MM("{:.2f}")),
+    _q(EXP, "sign_rule_releases`; {} of {} commands of the virtual_wall run with `stick_filter=window`", VW_WINDOW,
+       _f("{:d}", "release_reasons", "sign_rule"), _f("{:,d}", "ticks")),
+    # docs/designs.md, the prose on the 2-link
+    _q(DES, "**The 2-link locks against the Fig. 7(a) wall** ({} s with every brake stuck", PG_A, LOCK("{:.3f}")),
+    _q(DES, "its 50-sample hold ({} s of every brake at rest in the device's truth), at the price of penetration ({} mm)",
+       PG_A_GUARD, LOCK("{:.3f}"), PEN_MM("{:.0f}")),
+    _q(DES, "against {} s, at the same penetration", PG_A, LOCK("{:.3f}")),
+    _q(DES, "and 2, and {} s for the 2-link)", PG_A, LOCK("{:.3f}")),
+    _q(DES, "the 2-link {} mm) at", PG_A, SLIDE_MM("{:.0f}")),
+    _q(DES, "2-link {} %) at 5.1° mean angle error (18.5° and 22.2° fixed, the 2-link {}°)", VIRTUAL_WALL, DISPLAYABLE,
+       ANGLE),
+    _q(DES, "four times the 2-link's {} mm)", VIRTUAL_WALL, PEN_MM("{:.1f}")),
+    _q(DES, "(44 % vs {} % of the contact samples displayable, 3.5° vs {}° mean angle error)", VIRTUAL_WALL, DISPLAYABLE,
+       ANGLE),
+    design_row("fig7a", False, PG_A), design_row("fig7a", True, PG_A_GUARD), design_row("virtual_wall", False, VIRTUAL_WALL),
+)
+
 class Found(NamedTuple):
     """A block in a file: its name, and the span of its text between the markers."""
 
@@ -202,14 +330,15 @@ def regenerate(text: str, file: str, runs: Runs, blocks: dict[str, Block]) -> st
     return "".join(out) + text[last:]
 
 
-def check(runs: Runs, blocks: dict[str, Block] = BLOCKS, repo: str = REPO, update: bool = False) -> list[str]:
-    """The diff of every file whose blocks changed (``update``: those files rewritten)."""
+def check(runs: Runs, blocks: dict[str, Block] = BLOCKS, repo: str = REPO, update: bool = False,
+          quotes: tuple[Quote, ...] = ()) -> list[str]:
+    """The diff of every file whose blocks or quoted figures changed (``update``: those files rewritten)."""
     diffs = []
     for file in doc_files(repo):
         path = os.path.join(repo, file)
         with open(path, encoding="utf-8") as fh:
             text = fh.read()
-        new = regenerate(text, file, runs, blocks)
+        new = requote(regenerate(text, file, runs, blocks), file, runs, quotes)
         if new != text:
             diffs.append("".join(difflib.unified_diff(text.splitlines(True), new.splitlines(True), file, file + " (now)")))
             if update:
@@ -229,9 +358,11 @@ def main(argv: list[str]) -> int:
             with open(os.path.join(REPO, file), encoding="utf-8") as fh:
                 for b in find_blocks(file, fh.read()):
                     print(f"{file}: {b.name}: " + "; ".join(r.command for r in BLOCKS[b.name].runs))
+        for q in QUOTES:
+            print(f"{q.file}: quote {q.text!r}: " + "; ".join(r.command for r in q.runs))
         return 0
     with tempfile.TemporaryDirectory(prefix="phd-doc-figures-") as base:
-        diffs = check(Runs(base), update=a.update)
+        diffs = check(Runs(base), update=a.update, quotes=QUOTES)
     print("".join(diffs), end="")
     if diffs and not a.update:
         print("figures changed: run 'python tools/doc_figures.py --update' if the change is meant", file=sys.stderr)
