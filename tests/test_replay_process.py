@@ -145,24 +145,33 @@ def test_record_attaches_to_a_running_graph(tmp_path):
     assert r2.returncode == 2 and "no such topic" in r2.stderr
 
 
-def test_replay_window_and_pace_follow_the_logs_time_not_the_stamps(tmp_path):
-    """A lockstep log: publish times 1 ms apart (the experiment's), stamps and receipts 0.4 ms apart (the
-    machine ran faster). --start/--duration and the pace are in the log's time: 1 s of it is 1,000 samples."""
+# the clock metadata of a lockstep log, and of every log written before publish times were on the log's clock
+# (log times the receipt on the epoch, publish times the raw monotonic stamps, no publish_time_clock)
+LOCKSTEP_CLOCK = {"log_time_clock": "simulated", "publish_time_clock": "simulated", "period_ns": "1000000"}
+OLD_CLOCK = {"log_time_clock": "epoch", "epoch_offset_ns": "0"}
+
+
+@pytest.mark.parametrize("clock", [LOCKSTEP_CLOCK, OLD_CLOCK], ids=["lockstep", "written_before_publish_time_clock"])
+def test_replay_window_and_pace_follow_the_logs_time_not_the_stamps(tmp_path, clock):
+    """A lockstep log: publish times 1 ms apart (the experiment's), stamps 0.4 ms apart (the machine ran
+    faster). --start/--duration and the pace are in the log's time: 1 s of it is 1,000 samples. A log written
+    before publish_time_clock (publish times = the stamps) replays 1 s of stamps, 2,500 samples, as it did."""
     from passive_haptics.messages import JointState
     from passive_haptics.records.mcaplog import LogWriter
 
+    old = "publish_time_clock" not in clock
     path = str(tmp_path / "lockstep.mcap")
     start = 1_800_000_000 * 10**9
     with LogWriter(path) as w:
-        w.add_metadata("clock", {"log_time_clock": "simulated", "publish_time_clock": "simulated",
-                                 "run_start_ns": str(start), "period_ns": "1000000"})
-        for k in range(3000):
+        w.add_metadata("clock", {**clock, "run_start_ns": str(start)})
+        for k in range(5000):
             stamp = 10**9 + 400_000 * k
             msg = JointState.make(q_rad=[0.001 * k, 0.2], qdot_rad_s=[0.0, 1.0], tau_h_N_m=[0.5, -0.5],
                                   valid=[True, True]) | {"stamp_ns": stamp, "seq": k, "source_stamp_ns": stamp}
-            w.write("joint_state", msg, log_time_ns=start + 10**6 * k, publish_time_ns=start + 10**6 * k)
+            w.write("joint_state", msg, log_time_ns=start + 10**6 * k, publish_time_ns=stamp if old else start + 10**6 * k)
     out_dir = str(tmp_path / "replay")
     r = phd("replay", path, "--start", "1", "--duration", "1", "--rate", "4", "--record", "--run-dir", out_dir, timeout=60)
     assert r.returncode == 0, r.stderr
     q = [m["q_rad"][0] for m in messages(os.path.join(out_dir, "log.mcap"), "joint_state")]
-    assert len(q) == 1000 and q[0] == pytest.approx(1.0) and q[-1] == pytest.approx(1.999)
+    first, n = (2500, 2500) if old else (1000, 1000)
+    assert len(q) == n and q[0] == pytest.approx(0.001 * first) and q[-1] == pytest.approx(0.001 * (first + n - 1))

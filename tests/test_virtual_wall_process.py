@@ -14,7 +14,7 @@ import time
 import numpy as np
 import pytest
 
-from graphutil import REPO, Graph, first_message, run_inproc, run_processes
+from graphutil import REPO, Graph, first_message, phd, run_inproc, run_processes
 from passive_haptics.environment import scene_of_fields
 from passive_haptics.messages import BrakeCommand
 from passive_haptics.records.mcaplog import LogReader
@@ -131,6 +131,56 @@ def test_every_command_traces_to_its_state_without_gaps(wall_run):
     assert summary["lost_control_messages"] == 0
 
 
+def official_times(path):
+    """(log times, publish times) per topic and the timeline (the statistics' first and last message time) of
+    a log as the official MCAP reader (python ``mcap``) reads it: what Foxglove and ``mcap info`` show."""
+    from mcap.reader import make_reader
+
+    times = {}
+    with open(path, "rb") as fh:
+        reader = make_reader(fh)
+        stats = reader.get_summary().statistics
+        for _, channel, m in reader.iter_messages():
+            log, pub = times.setdefault(channel.topic, ([], []))
+            log.append(m.log_time)
+            pub.append(m.publish_time)
+    return times, stats.message_end_time - stats.message_start_time
+
+
+def assert_on_the_experiments_time(path, sim_duration_s):
+    """A lockstep log: the timeline is the experiment's, each 1 kHz topic one message per ms in log and publish
+    time (issue 23: receipt times made 5.5 s of experiment 2.23 s of timeline, 2,698 Hz)."""
+    times, span_ns = official_times(path)
+    assert span_ns == round(sim_duration_s * 1e9)
+    for topic in ("joint_state", "brake_command", "wall_contact"):
+        log, pub = times[topic]
+        assert log == pub, topic
+        assert set(np.diff(log).tolist()) == {1_000_000} and len(log) == round(sim_duration_s * 1000) + 1, topic
+    return times
+
+
+def test_the_lockstep_log_is_on_the_experiments_time_for_the_official_reader(wall_run):
+    run, summary, _ = wall_run
+    times = assert_on_the_experiments_time(os.path.join(summary["run_dir"], "log.mcap"), 5.5)
+    stamps = run["data"]["joint_state"]["stamp_ns"]
+    assert stamps[0] < 10**17 < times["joint_state"][1][0]  # the stamps as published: the graph's clock, not the epoch
+
+
+def test_phd_replay_of_a_lockstep_log_plays_a_second_of_the_experiment(wall_run, tmp_path):
+    """`phd replay --start 2 --duration 1`: 1,000 samples, from the state at 2 s of the experiment on (1,641 of
+    a multi-process lockstep log when the window was in the machine's seconds). The stamps of this in-process
+    run are simulated time too; the window on a log whose stamps and experiment disagree:
+    tests/test_replay_process.py."""
+    run, summary, _ = wall_run
+    out = str(tmp_path / "replay")
+    r = phd("replay", os.path.join(summary["run_dir"], "log.mcap"), "--start", "2", "--duration", "1",
+            "--topics", "joint_state", "--record", "--run-dir", out, "--quiet", timeout=120)
+    assert r.returncode == 0, r.stderr
+    q = LogReader(os.path.join(out, "log.mcap")).arrays("joint_state")["q_rad"]
+    assert abs(len(q) - 1000) <= 1
+    assert np.array_equal(q[0], run["data"]["joint_state"]["q_rad"][2000])
+
+
 def test_fig7a_locks_without_the_guard_and_the_guard_frees_it(tmp_path):
     run_a, off, _ = run_graph(PATH_GUIDANCE, str(tmp_path / "a_off"), "case=a", "guard=false", "clock=lockstep")
     run_g, on, _ = run_graph(PATH_GUIDANCE, str(tmp_path / "a_on"), "case=a", "guard=true", "clock=lockstep")
@@ -198,6 +248,8 @@ def test_lockstep_runs_are_deterministic_for_a_seed(tmp_path):
     b, sb, _ = run_graph(VIRTUAL_WALL, str(tmp_path / "b"), "clock=lockstep", "seed=4", "sim_duration=1.2", inproc=False)
     for s in (sa, sb):
         assert s["lockstep_timeouts"] == 0 and not s["watchdog_releases"], s["node_counters"]
+        # one process per node: the logger reads a command before the sample it followed at times, and places it
+        assert_on_the_experiments_time(os.path.join(s["run_dir"], "log.mcap"), 1.2)
     assert (np.abs(a["data"]["brake_command"]["torque_N_m"]) > 0).any()  # the runs compared include the brakes acting
     for topic, field in (("device_truth", "endpoint_m"), ("device_truth", "brake_torque_N_m"),
                          ("joint_state", "qdot_rad_s"), ("brake_command", "torque_N_m"), ("brake_command", "mode")):
