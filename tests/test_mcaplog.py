@@ -399,6 +399,35 @@ def test_phd_log_info_cat_export(small_log, tmp_path, capsys):
     assert read_log(out_mcap, ["joint_state"])["joint_state"][0].msg == js[0][1]
 
 
+WALL_NS = 1_797_300_000_000_000_000  # 2026-12-13: the wall clock when an old logger started
+# clock metadata of the logs of before: monotonic log times (no log_time_clock); epoch log times with the raw
+# monotonic stamps as publish times (no publish_time_clock)
+OLD_CLOCKS = {"monotonic": {"monotonic_ns": "5000000000", "wall_time_ns": str(WALL_NS)},
+              "epoch": {"log_time_clock": "epoch", "epoch_offset_ns": str(WALL_NS - 5_000_000_000),
+                        "monotonic_ns": "5000000000", "wall_time_ns": str(WALL_NS)}}
+
+
+@pytest.mark.parametrize("clock", list(OLD_CLOCKS))
+def test_logs_of_before_the_publish_time_clock_read_as_they_did(tmp_path, capsys, clock):
+    """No publish_time_clock: log times are what they were (rates, dates), publish times the stamps as written."""
+    meta = OLD_CLOCKS[clock]
+    start = 5_000_000_000 + (int(meta["epoch_offset_ns"]) if clock == "epoch" else 0)
+    path = str(tmp_path / "old.mcap")
+    with LogWriter(path) as w:
+        w.add_metadata("clock", meta)
+        for k in range(100):
+            msg = sample(JointState, k) | {"stamp_ns": 5_000_000_000 + 400_000 * k, "source_stamp_ns": 5_000_000_000 + 400_000 * k}
+            w.write("joint_state", msg, log_time_ns=start + 10**6 * k)  # publish time: the stamp as it is
+    assert phd_main(["log", "info", path, "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["topics"]["joint_state"]["rate_hz"] == pytest.approx(1000.0)
+    assert phd_main(["log", "info", path]) == 0
+    out = capsys.readouterr().out
+    assert f"({clock})  2026-12-1" in out and "experiment" not in out
+    reader = LogReader(path)
+    assert [pub for _, _, pub, _ in reader.timed_messages()][:2] == [5_000_000_000, 5_000_400_000]
+    assert reader.epoch_offset_ns() == (WALL_NS - 5_000_000_000 if clock == "epoch" else 0)
+
+
 @pytest.mark.parametrize("argv,fragment", [
     (["log", "info", "{missing}"], "LOG {missing}: no such file"),
     (["log", "info", "{junk}"], "not an MCAP file"),
