@@ -10,7 +10,8 @@ epoch, and where they lie is the graph clock's (``Clock.timeline``): realtime,
 ``log_time`` = receipt (``time.monotonic_ns()`` + the offset in the ``clock``
 metadata) and ``publish_time`` = ``stamp_ns`` + the same offset; lockstep,
 both = the run's start + the experiment's time, counted in the device's
-samples on ``sample_topic`` (the ``clock`` metadata says which). The run's ``graph.json`` and launch files are attached
+samples on ``sample_topic``, recorded or not (a graph without it: receipt times; the ``clock`` metadata
+says which). The run's ``graph.json`` and launch files are attached
 and its name and arguments stored as metadata when the graph starts.
 
 Nothing is lost silently: the queues toward the logger hold ``buffer_s`` of
@@ -112,7 +113,9 @@ class Logger(Node):
         sample_type = self.config.all_topics.get(p.sample_topic)
         self.sample_frame = p.sample_topic.encode() + b"\0" if sample_type and self.timeline.counts_samples else None
         self.sample_type = type_key(sample_type) if sample_type else b""
-        self.writer.add_clock_metadata("the logger", self.timeline, p.sample_topic)
+        # no samples to count (a graph without sample_topic): receipt times, and the metadata says so
+        counted = self.sample_frame is not None or not self.timeline.counts_samples
+        self.writer.add_clock_metadata("the logger", self.timeline if counted else None, p.sample_topic)
         self.add_timer(p.flush_period_s, self.flush, gated=False)
         # on simulated time nothing gathers (Node.let_gather): no pause to compute per batch
         self.batch_ns = 0 if self.clock.simulated else int(p.batch_period_s * 1e9)
@@ -151,6 +154,10 @@ class Logger(Node):
         for frame, payload in frames:
             route = routes.get(frame, False)
             if route is None:
+                if frame == sample_frame:  # not recorded, yet the samples are the log's clock
+                    head = frame_header(payload, self.sample_type)
+                    if head is not None:
+                        timeline.sample(head[1])
                 continue  # a topic this logger does not record
             if route is False:
                 self.counters["dropped"] += 1  # a frame of no topic of the graph

@@ -290,38 +290,69 @@ params = { file = "%s" }
     assert (info.value.file, info.value.key) == (str(path), "node[2] (b).params.file")
 
 
-def test_a_lockstep_log_runs_on_the_experiments_time(tmp_path):
-    """Lockstep: log and publish times = run start + samples × period, however far apart the stamps (a slow
-    machine) and though a command is read before the sample it was computed from."""
+def lockstep_log(tmp_path, all_topics: dict, params: dict | None = None) -> LogReader:
+    """A lockstep logger fed 10 device samples 5 ms apart on the wall clock (a slow machine), each followed by
+    a wall contact, the first contact read before its sample: its log, read back."""
     run = tmp_path / "run"
     run.mkdir()
-    config = NodeConfig(name="logger", module="logger", run_dir=str(run), params={"writer_thread": False},
-                        all_topics={"joint_state": "JointState", "wall_contact": "WallContact"},
-                        clock="lockstep", rate_hz=1000.0)
+    config = NodeConfig(name="logger", module="logger", run_dir=str(run), params={"writer_thread": False, **(params or {})},
+                        all_topics=all_topics, clock="lockstep", rate_hz=1000.0)
     node = Logger(config)
     node.setup()
     try:
-        def at(topic, mtype, seq, stamp):
+        def at(topic, seq, stamp):
+            mtype = REGISTRY[all_topics[topic]]
             msg = sample(mtype, seq)
             msg.update(seq=seq, stamp_ns=stamp)
             return topic.encode() + b"\0", encode(msg)
 
-        # samples 5 ms apart on the wall clock; wall_contact k follows joint_state k
-        node.on_raw([at("wall_contact", REGISTRY["WallContact"], 0, 1_000_100), at("joint_state", JointState, 0, 1_000_000)])
+        samples = "joint_state" in all_topics
+        node.on_raw([at("wall_contact", 0, 1_000_100)] + ([at("joint_state", 0, 1_000_000)] if samples else []))
         for k in range(1, 10):
-            node.on_raw([at("joint_state", JointState, k, 1_000_000 + 5_000_000 * k),
-                         at("wall_contact", REGISTRY["WallContact"], k, 1_000_100 + 5_000_000 * k)])
+            node.on_raw(([at("joint_state", k, 1_000_000 + 5_000_000 * k)] if samples else [])
+                        + [at("wall_contact", k, 1_000_100 + 5_000_000 * k)])
         node.teardown()
     finally:
         node.close()
     reader = LogReader(node.path)
+    reader.topics()  # a scan: the metadata read
+    return reader
+
+
+def times_of(reader: LogReader, topic: str) -> list[tuple[int, int]]:
+    return [(log, pub) for log, cid, _, pub, _ in reader.raw_messages() if reader.channels[cid].topic == topic]
+
+
+def test_a_lockstep_log_runs_on_the_experiments_time(tmp_path):
+    """Lockstep: log and publish times = run start + samples × period, however far apart the stamps (a slow
+    machine) and though a command is read before the sample it was computed from."""
+    reader = lockstep_log(tmp_path, {"joint_state": "JointState", "wall_contact": "WallContact"})
     s = reader.summary()
     clock = reader.metadata["clock"]
     assert clock["log_time_clock"] == "simulated" and int(clock["period_ns"]) == 1_000_000
     start = int(clock["run_start_ns"])
     for topic in ("joint_state", "wall_contact"):
-        times = [(log, pub) for log, cid, _, pub, _ in reader.raw_messages() if reader.channels[cid].topic == topic]
-        assert times == [(start + k * 1_000_000,) * 2 for k in range(10)]
+        assert times_of(reader, topic) == [(start + k * 1_000_000,) * 2 for k in range(10)]
         assert s["topics"][topic]["rate_hz"] == pytest.approx(1000.0)
     assert s["duration_s"] == pytest.approx(0.009)
     assert [m["stamp_ns"] for _, _, m in reader.messages(["joint_state"])][1] == 6_000_000  # stamps as published
+
+
+def test_the_samples_are_the_lockstep_logs_clock_when_not_recorded(tmp_path):
+    """A logger that records wall_contact only still counts the device's samples (before: every message at the
+    run's start, 0 Hz)."""
+    reader = lockstep_log(tmp_path, {"joint_state": "JointState", "wall_contact": "WallContact"},
+                          {"topics": ["wall_contact"]})
+    start = int(reader.metadata["clock"]["run_start_ns"])
+    assert times_of(reader, "wall_contact") == [(start + k * 1_000_000,) * 2 for k in range(10)]
+    assert times_of(reader, "joint_state") == []
+
+
+def test_a_lockstep_graph_without_device_samples_is_logged_on_receipt_and_says_so(tmp_path):
+    """No sample_topic in the graph: no experiment's time to count; receipt times, and clock metadata epoch
+    (before: 'simulated' over receipt times)."""
+    reader = lockstep_log(tmp_path, {"wall_contact": "WallContact"})
+    clock = reader.metadata["clock"]
+    assert clock["log_time_clock"] == clock["publish_time_clock"] == "epoch" and "run_start_ns" not in clock
+    offset = reader.epoch_offset_ns()
+    assert [pub - offset for _, pub in times_of(reader, "wall_contact")] == [1_000_100 + 5_000_000 * k for k in range(10)]
