@@ -145,6 +145,35 @@ def test_record_attaches_to_a_running_graph(tmp_path):
     assert r2.returncode == 2 and "no such topic" in r2.stderr
 
 
+def test_record_of_a_lockstep_graph_is_on_its_samples_time(tmp_path):
+    """A lockstep graph: `phd record` of a topic computed from the device's samples (the relay's) puts each
+    message where the graph's own logger does, on the samples' count, though it does not record the samples
+    (on receipt times the two recorders disagree by the machine's jitter)."""
+    text = RECORD.replace("duration_s = 1.5", 'duration_s = 0.0\nclock = "lockstep"')
+    launch = write(str(tmp_path / "g.toml"), text)
+    run_dir, out = str(tmp_path / "run"), str(tmp_path / "rec.mcap")
+    with Graph(launch, run_dir) as g:
+        g.wait_running()
+        r = phd("record", "--run-dir", run_dir, "--topics", "relayed", "-o", out, "--duration", "1.5", timeout=60)
+        g.interrupt()
+        g.wait(timeout=60)
+    assert r.returncode == 0, r.stderr
+
+    def relayed(path):
+        reader = LogReader(path)
+        return reader, {seq: log for log, cid, seq, pub, _ in reader.raw_messages()
+                        if reader.channels[cid].topic == "relayed" and log == pub}
+
+    reader, recorded = relayed(out)
+    _, logged = relayed(os.path.join(run_dir, "log.mcap"))
+    clock = reader.metadata["clock"]
+    assert clock["log_time_clock"] == "simulated" and clock["sample_topic"] == "joint_state"
+    assert reader.topics() == {"relayed": "JointState"}
+    common = sorted(set(recorded) & set(logged))[2:-2]  # not the first (before record's first sample) nor the last
+    assert len(common) > 20
+    assert len({recorded[s] - logged[s] for s in common}) == 1  # the same experiment's time, from another start
+
+
 # the clock metadata of a lockstep log, and of every log written before publish times were on the log's clock
 # (log times the receipt on the epoch, publish times the raw monotonic stamps, no publish_time_clock)
 LOCKSTEP_CLOCK = {"log_time_clock": "simulated", "publish_time_clock": "simulated", "period_ns": "1000000"}

@@ -793,13 +793,23 @@ def register_replay(sub) -> None:
     p.set_defaults(func=cmd_replay)
 
 
+SAMPLE_TOPIC = "joint_state"  # the device's samples: the logger's default sample_topic
+
+
 def cmd_record(args) -> int:
-    """Record topics of a running graph from outside it (like `ros2 bag record`), into one MCAP file."""
+    """Record topics of a running graph from outside it (like `ros2 bag record`), into one MCAP file, on the
+    graph's time as its logger would (a lockstep graph: the experiment's, counted in its device's samples)."""
+    from passive_haptics.graph.clock import make_clock
     from passive_haptics.records.mcaplog import LogWriter
 
     manifest = manifest_of(args)
     topics = split_list(args.topics) or sorted(manifest["topics"])
-    sub = subscribe(manifest, topics, duration_s=args.duration or None, tick_s=0.1)
+    spec = manifest.get("clock") or {}
+    clock = make_clock(spec.get("clock", "realtime"), spec.get("rate_hz", 1000.0))
+    # the device's samples, counted (recorded or not) when they are the log's time
+    counted = SAMPLE_TOPIC if clock.timeline(0, 0).counts_samples and SAMPLE_TOPIC in manifest["topics"] else None
+    sub = subscribe(manifest, topics + ([counted] if counted and counted not in topics else []),
+                    duration_s=args.duration or None, tick_s=0.1)
     out = args.output or os.path.join(manifest["run_dir"], f"record-{time.strftime('%Y%m%d-%H%M%S')}.mcap")
     try:
         writer = LogWriter(out)
@@ -812,9 +822,18 @@ def cmd_record(args) -> int:
     with open(gj, "rb") as fh:
         writer.attach("graph.json", fh.read(), "application/json")
     writer.add_metadata("record", {"graph": manifest["name"], "run_dir": manifest["run_dir"], "topics": ",".join(topics)})
-    writer.add_clock_metadata("phd record")
+    # realtime: receipt and stamp on the epoch clock; lockstep: the experiment's time (no samples: receipt)
+    timeline = (clock if counted else make_clock("realtime")).timeline(writer.clock_offset_ns, writer.now_ns())
+    writer.add_clock_metadata("phd record", timeline, counted or "")
     old = signal.signal(signal.SIGINT, lambda *a: sub.stop())
     counts = {t: 0 for t in topics}
+    wanted = set(topics)
+
+    def write(placed) -> None:
+        for log_ns, pub_ns, (_, topic, msg) in placed:
+            writer.write(topic, msg, log_time_ns=log_ns, publish_time_ns=pub_ns)
+            counts[topic] += 1
+
     print(f"recording {len(topics)} topics of {manifest['name']} into {out} (Ctrl-C to stop)", file=sys.stderr)
     try:
         for item in sub:
@@ -822,9 +841,10 @@ def cmd_record(args) -> int:
                 writer.flush()
                 continue
             topic, msg = item
-            # log time: receipt on the epoch clock, publish time the stamp on it, as the logger's
-            writer.write(topic, msg, publish_time_ns=msg["stamp_ns"] + writer.clock_offset_ns)
-            counts[topic] += 1
+            if topic == counted:
+                timeline.sample(msg["stamp_ns"])
+            write(timeline.place([(msg["stamp_ns"], topic, msg)] if topic in wanted else [], time.monotonic_ns()))
+        write(timeline.finish())
     finally:
         signal.signal(signal.SIGINT, old)
         writer.close()
