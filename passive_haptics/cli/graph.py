@@ -863,7 +863,8 @@ def register_record(sub) -> None:
                        description="Attach to the newest running graph (or --run-dir), record its topics "
                                    "(all, or --topics) into one MCAP file until Ctrl-C or --duration; flushed "
                                    "every 100 ms. The experiments' own logger node records from inside the graph; "
-                                   "this records from outside, e.g. a graph launched without one.")
+                                   "this records from outside, e.g. a graph launched without one. Log times as the "
+                                   "logger's: receipt on the epoch clock, on a lockstep graph the experiment's time.")
     p.add_argument("--topics", nargs="*", help="topics to record (default: every topic of the graph)")
     p.add_argument("-o", "--output", help="MCAP file (default: record-<time>.mcap in the graph's run directory)")
     p.add_argument("--duration", type=float, default=0.0, help="stop after this many seconds")
