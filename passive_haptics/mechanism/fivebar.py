@@ -349,70 +349,72 @@ def least_torques(desc: BrakeKinematics, force) -> np.ndarray:
     return np.einsum("...mf,...f->...m", K, np.linalg.solve(np.swapaxes(K, -1, -2) @ K, w[..., None])[..., 0])
 
 
+class FiveBarGuidance:
+    """``guidance.GuidanceStep`` of the five-bar (q = P): the brakes' description from the pose, τ = ``least_torques``,
+    and the quasi-static Coulomb step of ``coulomb.coulomb_step`` with A = D = b Σ_j g_j g_jᵀ (viscous damping b on
+    all five joints), b = F_H and the capacities as bounds (its impulses are the torques: no time in a quasi-static
+    step). Braked rates all inside the stick band δ: the endpoint is at rest (every brake stuck). The edge of the
+    workspace: a type-1 singularity."""
+
+    def __init__(self, fb: FiveBar, P, brakes, human_force, damping: float):
+        self.fb, self.P, self.brakes = fb, P, brakes
+        self.F_H, self.damping = human_force, damping
+        self.pose()
+
+    def pose(self):
+        self.theta = inverse_kinematics(self.fb, self.P).theta
+        self.g = rate_gradients(self.fb, self.theta).gradients
+        if not np.isfinite(self.g).all():
+            return None
+        self.desc = BrakeKinematics(np.eye(2), self.g[self.brakes])
+        return self.P
+
+    def brake_torques(self, force):
+        return least_torques(self.desc, force)
+
+    def human_torques(self):
+        return least_torques(self.desc, self.F_H)
+
+    def move(self, tau_h, capacity, delta):
+        from .coulomb import coulomb_step
+
+        step = coulomb_step(self.damping * self.g.T @ self.g, self.F_H, self.desc.brakes, capacity)
+        new, self.v = self.desc.brakes @ step.u, step.u
+        if np.all(np.abs(new) < delta) or not step.u.any():
+            self.v, new = np.zeros(2), np.zeros(len(self.brakes))
+            return new, step.impulse, np.ones(len(self.brakes), dtype=bool)
+        return new, step.impulse, np.abs(new) < delta
+
+    def advance(self, rates, dt):
+        self.P = self.P + self.v * dt
+
+    def coordinates(self):
+        return self.theta[self.brakes]
+
+
 def simulate_guidance(fb: FiveBar, q_base, brakes, wall_point, wall_normal, human_force, *, stiffness: float = 1000.0,
                       damping: float = 1.0, dt: float = 1e-3, steps: int = 600, delta: float = 1e-3,
                       until_rest: bool = False):
-    """Quasi-static wall following of the five-bar (Section 5, Fig. 7), as ``guidance.simulate_guidance``.
+    """Quasi-static wall following of the five-bar (Section 5, Fig. 7): ``guidance.guidance_loop`` with
+    ``FiveBarGuidance``, from the base angles ``q_base`` (rad).
 
     Per step: penetration d = max(0, (p_w − P) · n_s), F_Cd = k d n_s (Eq. 1 generalised), brake torques
     τ_Cd = ``least_torques`` of F_Cd, capacities from the passive constraint with the previous rates
-    (Eqs. 3-4, τ_H the least-norm torques of F_H). Inertia neglected: the endpoint moves at the v of
-    ``coulomb.coulomb_step`` with A = D = b Σ_j g_j g_jᵀ (viscous damping b on all five joints), b = F_H
-    and the capacities as bounds — for a serial arm with brakes on its joints this is the decoupled
-    β̇ = (τ_H − sgn(τ_H) c)/b of ``guidance.simulate_guidance``. Braked rates inside the stick band δ
-    count as at rest. Returns ``guidance.GuidanceRun`` (``beta``, ``velocity``, the torques: the braked
-    joints'). Stops early at a type-1 singularity (the edge of the workspace).
+    (Eqs. 3-4, τ_H the least-norm torques of F_H), the step of ``FiveBarGuidance`` — for a serial arm with
+    brakes on its joints this is the decoupled β̇ = (τ_H − sgn(τ_H) c)/b of ``guidance.SerialGuidance``.
+    Returns ``guidance.GuidanceRun`` (``beta``, ``velocity``, the torques: the braked joints'). Stops early at a
+    type-1 singularity (the edge of the workspace).
     """
-    from .coulomb import coulomb_step
-    from .guidance import GuidanceRun
-    from .passive import FREE, RELEASED, SLIP, STICK, passive_constraint
+    from .guidance import guidance_loop
 
     brakes = list(parse_brakes(brakes))
-    m = len(brakes)
     pose = forward_kinematics(fb, q_base)
     fb = fb._replace(working=working_modes(fb, pose))
-    P = np.asarray(pose.endpoint, dtype=float).copy()
     n_s = np.asarray(wall_normal, dtype=float)
     n_s = n_s / np.hypot(*n_s)
-    p_w = np.asarray(wall_point, dtype=float)
-    F_H = np.asarray(human_force, dtype=float)
-    rows = {k: np.zeros((steps, m)) for k in ("velocity", "brake_torque", "human_torque", "beta")}
-    endpoint, penetration = np.zeros((steps, 2)), np.zeros(steps)
-    modes = np.zeros((steps, m), dtype=np.int8)
-    qdot = np.zeros(m)
-    locked_step, n_rows, at_rest = -1, steps, False
-    for k in range(steps):
-        pose = inverse_kinematics(fb, P)
-        g = rate_gradients(fb, pose.theta).gradients
-        if not np.isfinite(g).all():
-            n_rows = k
-            break
-        desc = BrakeKinematics(np.eye(2), g[brakes])
-        d = max(0.0, float((p_w - P) @ n_s))
-        tau_h = least_torques(desc, F_H)
-        pc = passive_constraint(qdot, least_torques(desc, stiffness * d * n_s), tau_h, delta)
-        D = damping * g.T @ g
-        step = coulomb_step(D, F_H, desc.brakes, pc.capacity)
-        new = desc.brakes @ step.u
-        v = step.u
-        if np.all(np.abs(new) < delta):
-            v, new = np.zeros(2), np.zeros(m)
-        stuck = np.abs(new) < delta
-        engaged = pc.capacity > 0
-        modes[k] = np.where(engaged, np.where(stuck, STICK, SLIP), np.where(pc.mode == FREE, FREE, RELEASED))
-        if locked_step < 0 and d > 0 and not v.any():
-            locked_step = k
-        endpoint[k], penetration[k] = P, d
-        rows["velocity"][k], rows["brake_torque"][k] = new, step.impulse
-        rows["human_torque"][k], rows["beta"][k] = tau_h, pose.theta[brakes]
-        if until_rest and not v.any() and not qdot.any():
-            n_rows, at_rest = k + 1, True
-            break
-        P = P + v * dt
-        qdot = new
-    return GuidanceRun(endpoint[:n_rows], penetration[:n_rows], modes[:n_rows], rows["velocity"][:n_rows],
-                       rows["brake_torque"][:n_rows], rows["human_torque"][:n_rows], rows["beta"][:n_rows],
-                       locked_step >= 0, locked_step, at_rest)
+    mech = FiveBarGuidance(fb, np.asarray(pose.endpoint, dtype=float).copy(), brakes,
+                           np.asarray(human_force, dtype=float), damping)
+    return guidance_loop(mech, np.asarray(wall_point, dtype=float), n_s, stiffness, dt, steps, delta, until_rest)
 
 
 class FiveBarPlan(NamedTuple):

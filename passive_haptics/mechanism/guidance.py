@@ -22,7 +22,7 @@ per-tick locking guard.
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from typing import NamedTuple, Protocol
 
 import numpy as np
 
@@ -263,38 +263,103 @@ def simulate_guidance(links, beta0, wall_point, wall_normal, *, human_force=None
             raise MechanismError(name, f"must be a finite number {'≥' if low_ok else '>'} 0, got {value}")
     if isinstance(steps, bool) or not _scalar(steps, "steps").is_integer() or steps < 1:
         raise MechanismError("steps", f"must be a whole number ≥ 1, got {steps}")
-    steps = int(steps)
-    qdot = np.zeros(n)
-    out = {k: np.zeros((steps, n)) for k in ("velocity", "brake_torque", "human_torque", "beta")}
+    return guidance_loop(SerialGuidance(links, beta, T, human_force, human_torque, b), p_w, n_s, stiffness, dt,
+                         int(steps), delta, until_rest)
+
+
+class GuidanceStep(Protocol):
+    """One mechanism in the quasi-static guidance loop (``guidance_loop``): m brakes, one configuration.
+
+    pose(): the endpoint (2,) m at the current configuration, its description made ready for the
+    calls below; None at the edge of the workspace (the run ends there).
+    brake_torques(force): the brake torques (m,) N·m displaying the endpoint force (2,) N (Eq. 5).
+    human_torques(): the user's torques τ_H (m,) N·m on the brakes.
+    move(tau_h, capacity, delta): the quasi-static Coulomb step under brake capacities (m,) N·m:
+    (rates (m,) rad/s, inside the stick band δ already 0; brake torques (m,) N·m; stuck (m,) bool).
+    advance(rates, dt): the configuration after the step of ``move``.
+    coordinates(): the braked coordinates (m,) rad, recorded as ``GuidanceRun.beta``.
+    """
+
+    def pose(self) -> np.ndarray | None: ...
+    def brake_torques(self, force) -> np.ndarray: ...
+    def human_torques(self) -> np.ndarray: ...
+    def move(self, tau_h, capacity, delta: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]: ...
+    def advance(self, rates, dt: float) -> None: ...
+    def coordinates(self) -> np.ndarray: ...
+
+
+class SerialGuidance:
+    """``GuidanceStep`` of a serial arm with brakes on β (θ = T β): J of the brake coordinates, τ = Jᵀ F, and
+    each brake decoupled, β̇_i = (τ_H,i − sgn(τ_H,i) c_i) / b_i beyond its capacity, else 0 (stuck)."""
+
+    def __init__(self, links, beta, transmission, human_force, human_torque, damping):
+        self.links, self.beta, self.T = links, beta, transmission
+        self.F_H, self.tau_H, self.b = human_force, human_torque, damping
+
+    def pose(self):
+        theta = joint_angles(self.beta, self.T)
+        self.J = _jacobian(self.links, theta, self.T)
+        return _forward_kinematics(self.links, theta)
+
+    def brake_torques(self, force):
+        return self.J.T @ force
+
+    def human_torques(self):
+        return self.tau_H if self.F_H is None else self.J.T @ self.F_H
+
+    def move(self, tau_h, capacity, delta):
+        excess = np.abs(tau_h) - capacity
+        new = np.where(excess > 0, np.sign(tau_h) * excess / self.b, 0.0)
+        stuck = np.abs(new) < delta
+        new[stuck] = 0.0
+        torque = np.where(stuck, -tau_h, -np.sign(tau_h) * np.minimum(capacity, np.abs(tau_h)))
+        return new, np.where((capacity > 0) | stuck, torque, 0.0), stuck
+
+    def advance(self, rates, dt):
+        self.beta = self.beta + rates * dt
+
+    def coordinates(self):
+        return self.beta
+
+
+def guidance_loop(mech: GuidanceStep, p_w, n_s, stiffness: float, dt: float, steps: int, delta: float,
+                  until_rest: bool) -> GuidanceRun:
+    """The stepping and recording of ``simulate_guidance`` for any mechanism (``GuidanceStep``), arguments valid.
+
+    Per step: d = max(0, (p_w − x) · n_s), τ_Cd = the brake torques of F_Cd = k d n_s, capacities from the
+    passive constraint with the previous rates (Eqs. 3-4), the mechanism's Coulomb step, one row; the run is
+    locked at the first step every brake is stuck while penetrating, at rest (``until_rest``) after the first
+    step whose rates and the previous ones are all 0, and ends early where ``pose`` reports the edge.
+    """
+    m = mech.coordinates().size
+    qdot = np.zeros(m)
+    out = {k: np.zeros((steps, m)) for k in ("velocity", "brake_torque", "human_torque", "beta")}
     endpoint = np.zeros((steps, 2))
     penetration = np.zeros(steps)
-    modes = np.zeros((steps, n), dtype=np.int8)
+    modes = np.zeros((steps, m), dtype=np.int8)
     locked_step = -1
     rows, at_rest = steps, False
     for k in range(steps):
-        theta = joint_angles(beta, T)
-        x = _forward_kinematics(links, theta)
-        J = _jacobian(links, theta, T)
+        x = mech.pose()
+        if x is None:
+            rows = k
+            break
         d = max(0.0, float((p_w - x) @ n_s))
-        tau_h = human_torque if human_force is None else J.T @ human_force
-        pc = passive_constraint(qdot, J.T @ (stiffness * d * n_s), tau_h, delta)
-        excess = np.abs(tau_h) - pc.capacity
-        new = np.where(excess > 0, np.sign(tau_h) * excess / b, 0.0)
-        stuck = np.abs(new) < delta
-        new[stuck] = 0.0
+        tau_h = mech.human_torques()
+        pc = passive_constraint(qdot, mech.brake_torques(stiffness * d * n_s), tau_h, delta)
+        new, torque, stuck = mech.move(tau_h, pc.capacity, delta)
         engaged = pc.capacity > 0
         mode = np.where(engaged, np.where(stuck, STICK, SLIP), np.where(pc.mode == FREE, FREE, RELEASED))
-        torque = np.where(stuck, -tau_h, -np.sign(tau_h) * np.minimum(pc.capacity, np.abs(tau_h)))
         if locked_step < 0 and d > 0 and stuck.all():
             locked_step = k
         endpoint[k], penetration[k], modes[k] = x, d, mode
-        out["velocity"][k], out["brake_torque"][k] = new, np.where(engaged | stuck, torque, 0.0)
-        out["human_torque"][k], out["beta"][k] = tau_h, beta
+        out["velocity"][k], out["brake_torque"][k] = new, torque
+        out["human_torque"][k], out["beta"][k] = tau_h, mech.coordinates()
         if until_rest and not new.any() and not qdot.any():
-            # Step k + 1 would see the same β and θ̇ as step k: a fixed point, nothing changes any more.
+            # Step k + 1 would see the same state and rates as step k: a fixed point, nothing changes any more.
             rows, at_rest = k + 1, True
             break
-        beta = beta + new * dt
+        mech.advance(new, dt)
         qdot = new
     return GuidanceRun(endpoint[:rows], penetration[:rows], modes[:rows], out["velocity"][:rows],
                        out["brake_torque"][:rows], out["human_torque"][:rows], out["beta"][:rows],
