@@ -8,8 +8,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from passive_haptics.device import DeviceParams
 from passive_haptics.device.config import DeviceConfigError
-from passive_haptics.device.fivebar import FiveBarDynamics, FiveBarParams, simulate_wall
+from passive_haptics.device.fivebar import FiveBarDynamics, fivebar_params, simulate_wall
 from passive_haptics.mechanism import fivebar as F
 from passive_haptics.mechanism.coulomb import coulomb_step
 
@@ -36,7 +37,7 @@ def test_coulomb_step_meets_the_optimality_conditions_with_more_brakes_than_degr
 
 def test_bias_is_the_lagrangian_one_and_free_motion_keeps_its_energy():
     rng = np.random.default_rng(1)
-    d = FiveBarDynamics(FiveBarParams(joint_damping_N_m_s_rad=0.0, brakes=(0, 1)))
+    d = FiveBarDynamics(fivebar_params(joint_damping_N_m_s_rad=0.0, brakes=(0, 1)))
     for _ in range(10):
         P = d.P + rng.uniform(-0.03, 0.03, 2)
         v = rng.normal(size=2)
@@ -63,7 +64,7 @@ def test_bias_is_the_lagrangian_one_and_free_motion_keeps_its_energy():
 def test_brakes_never_add_energy_in_the_closed_chain(seed, brakes):
     # the dissipated power −τ_i θ̇_i is never negative, whatever the pushes and the capacities
     rng = np.random.default_rng(seed)
-    d = FiveBarDynamics(FiveBarParams(brakes=brakes))
+    d = FiveBarDynamics(fivebar_params(brakes=brakes))
     for _ in range(100):
         s = d.step(1e-3, rng.normal(size=2) * 3.0, rng.uniform(0, 0.3, len(brakes)))
         scale = max(1e-12, float(np.abs(s.brake_torque).max() * np.abs(s.brake_rate).max()))
@@ -72,7 +73,7 @@ def test_brakes_never_add_energy_in_the_closed_chain(seed, brakes):
 
 @pytest.mark.parametrize("brakes", BRAKE_SETS)
 def test_held_brakes_keep_the_endpoint_still_below_breakaway_and_balance_the_push(brakes):
-    d = FiveBarDynamics(FiveBarParams(brakes=brakes))
+    d = FiveBarDynamics(fivebar_params(brakes=brakes))
     K = d.gradients()[list(brakes)]
     push = np.array([0.8, -0.5])
     need = np.abs(F.least_torques(F.BrakeKinematics(np.eye(2), K), push))
@@ -93,7 +94,7 @@ def test_held_brakes_keep_the_endpoint_still_below_breakaway_and_balance_the_pus
 
 def test_steps_are_deterministic():
     def run():
-        d = FiveBarDynamics(FiveBarParams(brakes=(0, 1, 2, 3, 4)))
+        d = FiveBarDynamics(fivebar_params(brakes=(0, 1, 2, 3, 4)))
         rng = np.random.default_rng(4)
         out = []
         for _ in range(150):
@@ -105,18 +106,20 @@ def test_steps_are_deterministic():
 
 
 def test_the_workspace_edge_is_an_end_stop():
-    d = FiveBarDynamics(FiveBarParams(brakes=(0, 1)))
+    d = FiveBarDynamics(fivebar_params(brakes=(0, 1)))
     for _ in range(400):
         s = d.step(1e-3, [0.0, 20.0], [0.0, 0.0])  # pulled straight out until a leg stretches
     assert s.at_edge and not s.v.any()
     assert np.all(np.abs(F.singularities(d.theta).leg_sine) > 0.02)
 
 
-@pytest.mark.parametrize("field,value", [("brakes", (0,)), ("proximal_m", (0.1, -0.1)), ("q0_rad", (0.0,)),
-                                         ("joint_damping_N_m_s_rad", (0.1, 0.1)), ("assembly", 2)])
+@pytest.mark.parametrize("field,value", [("brakes", (0,)), ("link_lengths_m", (0.1, -0.1, 0.2, 0.2)),
+                                         ("link_lengths_m", (0.1, 0.1, 0.2)), ("q0_rad", (0.0,)),
+                                         ("joint_damping_N_m_s_rad", (0.1, 0.1)), ("assembly", 2),
+                                         ("max_current_A", (1.0, 1.0)), ("qdot0_rad_s", (0.0, 0.0))])
 def test_bad_parameters_name_their_field(field, value):
     with pytest.raises(DeviceConfigError) as err:
-        FiveBarParams(**{field: value})
+        fivebar_params(**{field: value})
     assert err.value.key.startswith(field)
 
 
@@ -125,8 +128,26 @@ def test_closed_loop_wall_brakes_only_dissipate_and_the_run_repeats():
     def hand(t, P):
         return np.array([0.0, 1.0]) if t < 0.15 else np.array([1.0, 1.0])
 
-    a = simulate_wall(FiveBarParams(brakes=(0, 1, 2, 3)), [0.0, 0.29], [0.0, -1.0], hand, steps=250)
-    b = simulate_wall(FiveBarParams(brakes=(0, 1, 2, 3)), [0.0, 0.29], [0.0, -1.0], hand, steps=250)
+    a = simulate_wall(fivebar_params(brakes=(0, 1, 2, 3)), [0.0, 0.29], [0.0, -1.0], hand, steps=250)
+    b = simulate_wall(fivebar_params(brakes=(0, 1, 2, 3)), [0.0, 0.29], [0.0, -1.0], hand, steps=250)
     assert a.penetration.max() > 0  # the wall was met
     assert np.all(a.brake_power_W <= 0.0)  # τ_i θ̇_i ≤ 0 on every braked joint at every step
     assert all(np.array_equal(x, y) for x, y in zip(a, b))
+
+
+def test_the_fivebar_is_a_device_params_with_its_own_defaults_and_the_serial_arm_keeps_its_own():
+    p = fivebar_params()
+    assert p.mechanism == "fivebar" and p.joints == 5 and p.braked_joints == (0, 1, 2, 3)
+    assert p.link_lengths_m == (0.15, 0.15, 0.2, 0.2) and p.handle_mass_kg == 0.05
+    assert p.inertia_com_kg_m2 == pytest.approx(tuple(0.1 * x * x / 12 for x in p.link_lengths_m))
+    assert p.max_capacity_N_m == (2.0,) * 4 and p.joint_damping_N_m_s_rad == (0.002,) * 5
+    assert fivebar_params(brakes=(4, 0)).braked_joints == (0, 4)
+    serial = DeviceParams()
+    assert serial.mechanism == "serial" and serial.braked_joints == (0, 1) and serial.handle_mass_kg == 0.0
+    for field, value in (("brakes", (0, 1)), ("base_m", 0.1), ("handle_mass_kg", 0.1), ("mechanism", "delta")):
+        with pytest.raises(DeviceConfigError) as err:
+            DeviceParams(**{field: value})
+        assert err.value.key == field
+    with pytest.raises(DeviceConfigError) as err:
+        FiveBarDynamics(serial)
+    assert err.value.key == "mechanism"

@@ -42,9 +42,7 @@ type-1 singularity is an end stop: P stays, v⁺ = 0 (reported as ``at_edge``).
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass
-from typing import Any, NamedTuple
+from typing import NamedTuple
 
 import numpy as np
 
@@ -52,81 +50,21 @@ from passive_haptics.mechanism import fivebar
 from passive_haptics.mechanism.coulomb import coulomb_step
 from passive_haptics.mechanism.passive import passive_constraint
 
-from .config import DeviceConfigError, check_number
+from .config import DeviceConfigError
+from .params import DeviceParams
 
 EDGE_SINE = 0.02  # |sin| of a leg's elbow angle at which the workspace ends (a mechanical end stop)
 
 
-def _pair(value, key):
-    if isinstance(value, (int, float)) and not isinstance(value, bool):
-        return (check_number(value, key, minimum=0.0),) * 2
-    if isinstance(value, (str, bytes)) or not hasattr(value, "__len__") or len(value) != 2:
-        raise DeviceConfigError(key, f"expected a number or two numbers (left, right leg), got {value!r}")
-    return tuple(check_number(v, f"{key}[{i}]", minimum=0.0) for i, v in enumerate(value))
+def fivebar_params(**fields) -> DeviceParams:
+    """The five-bar's ``DeviceParams`` (mechanism "fivebar", its defaults for every field not given)."""
+    return DeviceParams(mechanism="fivebar", **fields)
 
 
-@dataclass(frozen=True)
-class FiveBarParams:
-    """The five-bar device (SI units); per leg: a number for both legs or (left, right).
-
-    base_m, proximal_m, distal_m: geometry (``mechanism.fivebar.FiveBar``).
-    proximal_masses_kg, distal_masses_kg: link masses; *_com_m: com distance from the link's proximal joint
-    (None: half the length); *_inertia_kg_m2: about the com (None: m l² / 12, a uniform rod).
-    handle_mass_kg: mass at the endpoint. joint_damping_N_m_s_rad: viscous damping, one number or five.
-    brakes: the braked joints (2-5 of 0-4). q0_rad: initial base angles; assembly: +1 / −1.
-    """
-
-    base_m: float = 0.1
-    proximal_m: Any = 0.15
-    distal_m: Any = 0.2
-    proximal_masses_kg: Any = 0.1
-    distal_masses_kg: Any = 0.1
-    proximal_com_m: Any = None
-    distal_com_m: Any = None
-    proximal_inertia_kg_m2: Any = None
-    distal_inertia_kg_m2: Any = None
-    handle_mass_kg: float = 0.05
-    joint_damping_N_m_s_rad: Any = 0.002
-    brakes: Any = (0, 1, 2, 3)
-    q0_rad: Any = (2 * math.pi / 3, math.pi / 3)
-    assembly: int = 1
-
-    def __post_init__(self):
-        put = lambda name, value: object.__setattr__(self, name, value)  # noqa: E731
-        put("base_m", check_number(self.base_m, "base_m", minimum=0.0))
-        for name in ("proximal_m", "distal_m"):
-            put(name, _pair(getattr(self, name), name))
-            if min(getattr(self, name)) <= 0:
-                raise DeviceConfigError(name, "link lengths must be > 0 m")
-        for name in ("proximal_masses_kg", "distal_masses_kg"):
-            put(name, _pair(getattr(self, name), name))
-        for side in ("proximal", "distal"):
-            lengths, masses = getattr(self, f"{side}_m"), getattr(self, f"{side}_masses_kg")
-            com = getattr(self, f"{side}_com_m")
-            put(f"{side}_com_m", tuple(l / 2 for l in lengths) if com is None else _pair(com, f"{side}_com_m"))
-            inertia = getattr(self, f"{side}_inertia_kg_m2")
-            put(f"{side}_inertia_kg_m2", tuple(m * l * l / 12 for m, l in zip(masses, lengths)) if inertia is None
-                else _pair(inertia, f"{side}_inertia_kg_m2"))
-        put("handle_mass_kg", check_number(self.handle_mass_kg, "handle_mass_kg", minimum=0.0))
-        d = self.joint_damping_N_m_s_rad
-        d = (d,) * 5 if isinstance(d, (int, float)) and not isinstance(d, bool) else tuple(d)
-        if len(d) != 5:
-            raise DeviceConfigError("joint_damping_N_m_s_rad", f"expected a number or five, got {len(d)}")
-        put("joint_damping_N_m_s_rad", tuple(check_number(x, f"joint_damping_N_m_s_rad[{i}]", minimum=0.0)
-                                             for i, x in enumerate(d)))
-        try:
-            put("brakes", fivebar.parse_brakes(self.brakes))
-        except fivebar.MechanismError as exc:
-            raise DeviceConfigError("brakes", exc.reason) from None
-        q0 = tuple(self.q0_rad)
-        if len(q0) != 2:
-            raise DeviceConfigError("q0_rad", f"expected the two base angles in rad, got {q0!r}")
-        put("q0_rad", tuple(check_number(x, f"q0_rad[{i}]") for i, x in enumerate(q0)))
-        if self.assembly not in (1, -1):
-            raise DeviceConfigError("assembly", f"expected +1 or −1, got {self.assembly!r}")
-
-    def geometry(self) -> fivebar.FiveBar:
-        return fivebar.make_fivebar(self.base_m, self.proximal_m, self.distal_m, self.assembly)
+def geometry(params: DeviceParams) -> fivebar.FiveBar:
+    """The ``mechanism.fivebar.FiveBar`` of five-bar device parameters (links: left, right proximal; left, right distal)."""
+    L = params.link_lengths_m
+    return fivebar.make_fivebar(params.base_m, L[:2], L[2:], params.assembly)
 
 
 def _perp(x):
@@ -152,9 +90,11 @@ class Step(NamedTuple):
 class FiveBarDynamics:
     """The five-bar's state (P, v) and its step (D1) under the implicit Coulomb law (module docstring)."""
 
-    def __init__(self, params: FiveBarParams):
+    def __init__(self, params: DeviceParams):
+        if params.mechanism != "fivebar":
+            raise DeviceConfigError("mechanism", f"the five-bar's dynamics need mechanism = \"fivebar\", got {params.mechanism!r}")
         self.params = params
-        fb = params.geometry()
+        fb = geometry(params)
         pose = fivebar.forward_kinematics(fb, params.q0_rad)
         if not pose.reachable:
             raise DeviceConfigError("q0_rad", "the distal links cannot meet at these base angles")
@@ -165,8 +105,9 @@ class FiveBarDynamics:
         self.P = np.asarray(pose.endpoint, dtype=float).copy()
         self.v = np.zeros(2)
         self.theta = pose.theta.copy()
-        self._IB = np.array([i + m * c * c for i, m, c in zip(params.proximal_inertia_kg_m2, params.proximal_masses_kg,
-                                                                params.proximal_com_m)])
+        # per leg k: proximal link k, distal link 2 + k (``DeviceParams``' order of the links)
+        self._IB = np.array([i + m * c * c for i, m, c in zip(params.inertia_com_kg_m2[:2], params.link_masses_kg[:2],
+                                                                params.com_m[:2])])
         self._d = np.asarray(params.joint_damping_N_m_s_rad)
 
     def gradients(self, theta=None) -> np.ndarray:
@@ -185,7 +126,7 @@ class FiveBarDynamics:
             ga, gp = g[k], g[k] + g[2 + k]
             ad, pd = ga @ v, gp @ v
             add, pdd = acc0[k], acc0[k] + acc0[2 + k]
-            a, c, md, Id = p.proximal_m[k], p.distal_com_m[k], p.distal_masses_kg[k], p.distal_inertia_kg_m2[k]
+            a, c, md, Id = p.link_lengths_m[k], p.com_m[2 + k], p.link_masses_kg[2 + k], p.inertia_com_kg_m2[2 + k]
             C = a * np.outer(_perp(alpha), ga) + c * np.outer(_perp(phi), gp)
             a_c0 = a * (add * _perp(alpha) - ad * ad * _u(alpha)) + c * (pdd * _perp(phi) - pd * pd * _u(phi))
             M += self._IB[k] * np.outer(ga, ga) + md * C.T @ C + Id * np.outer(gp, gp)
@@ -234,7 +175,7 @@ class WallRun(NamedTuple):
     held: np.ndarray
 
 
-def simulate_wall(params: FiveBarParams, wall_point, wall_normal, hand, *, steps: int = 2000, dt: float = 1e-3,
+def simulate_wall(params: DeviceParams, wall_point, wall_normal, hand, *, steps: int = 2000, dt: float = 1e-3,
                   stiffness: float = 2000.0, delta: float = 0.05, strategy: str = "nearest_reference") -> WallRun:
     """The virtual wall in closed loop, without the node graph: per sample, the penetration
     d = max(0, (p_w − P) · n_s) gives F_Cd = k d n_s (Eq. 1), ``fivebar.plan_brake_torques`` turns it into
