@@ -38,10 +38,11 @@ from __future__ import annotations
 
 import math
 
-from passive_haptics.environment import scene_max_age_s, scene_of_fields, state_contact
-from passive_haptics.graph.node import Node, Pub, Sub, param
-from passive_haptics.mechanism import (STRATEGIES, cvt_ratio_toward, endpoint_and_jacobian, joint_angles,
-                                       reference_labels)
+from passive_haptics.environment import contact, scene_max_age_s, scene_of_fields, state_contact
+from passive_haptics.graph.node import Node, ParameterError, Pub, Sub, param
+from passive_haptics.mechanism import (STRATEGIES, cvt_ratio_toward, endpoint_and_jacobian, fivebar, joint_angles,
+                                       passive_constraint, reference_labels)
+from passive_haptics.mechanism.fivebar import SensedFiveBar
 from passive_haptics.mechanism.guard import LockingGuard, lock_verdict
 from passive_haptics.mechanism.stick import STICK_FILTERS, BrakeLagCompensation, StickSlipDecision, frame_change
 from passive_haptics.messages import (MODE_FREE, MODE_RELEASED, BrakeCommand, CvtRatio, JointState, PlannerDiagnostics,
@@ -126,12 +127,17 @@ class Planner(Node):
     @classmethod
     def check_params(cls, p) -> None:
         check_mechanism(p)
+        if resolve_design(p).mechanism == "fivebar" and p.contact_node != "planner":
+            raise ParameterError("contact_node", "the five-bar's contact is rendered in the planner: contact_node planner")
 
     def setup(self) -> None:
         p = self.params
         arm = resolve_design(p)
         self.links, self.T_at = list(arm.link_lengths_m), arm.transmission_rows_at
-        self.n = len(self.links)
+        self.n = arm.brakes
+        # the five-bar (a closed chain): its pose from the braked joints' sensors, planned through its description
+        self.closed_chain = None if arm.mechanism != "fivebar" else SensedFiveBar(arm.geometry(), arm.braked_joints)
+        self.render_state = self.render_serial if self.closed_chain is None else self.render_closed_chain
         self.sets_cvt = p.cvt_mode == "planner"
         self.cvt_range = arm.cvt_ratio_range
         self.cvt_setpoint = arm.cvt_ratio  # held out of contact
@@ -234,13 +240,44 @@ class Planner(Node):
             if n != self.n or self.contact_lost_ns is not None or self.clock.is_stale(self.scene_stamp_ns, self.scene_max_age_s):
                 self.plan(js, None)  # released: a wrong joint count, a bad state, else the stale scene
                 return
-            x, J, c = state_contact(self.scene, self.links, js["q_rad"], js["qdot_rad_s"], self.T_at(js.get("cvt_ratio", 0.0)))
-            wc = WallContact.make(**c.message_fields(x))
-            self.plan(js, wc, J)
+            wc = self.render_state(js)
         except Exception:
             self.release(stamp, "planner_error", n)  # never leave the last command standing
             raise  # counted and logged by the node base
-        self.publish("wall_contact", wc, source_stamp_ns=stamp)  # off the critical path: the command is out
+        if wc is not None:
+            self.publish("wall_contact", wc, source_stamp_ns=stamp)  # off the critical path: the command is out
+
+    def render_serial(self, js: dict) -> dict:
+        """A serial arm's state (``render_state``): contact through its Jacobian, the command (``plan``)."""
+        x, J, c = state_contact(self.scene, self.links, js["q_rad"], js["qdot_rad_s"], self.T_at(js.get("cvt_ratio", 0.0)))
+        wc = WallContact.make(**c.message_fields(x))
+        self.plan(js, wc, J)
+        return wc
+
+    def render_closed_chain(self, js: dict) -> dict | None:
+        """A five-bar's state (``render_state``): the pose from its sensors (``SensedFiveBar``), contact, the
+        least-norm brake torques of F_Cd or of its approximation (``fivebar.plan_brake_torques``, Eqs. 3-5, 8
+        through the description), Eq. 4's pullback release on the sensed τ_H. An invalid or stale state is
+        released by ``plan``'s rules, a pose that is not regular with ``singular`` (no contact for the log)."""
+        stamp, n, p = js["stamp_ns"], len(js["q_rad"]), self.params
+        if not all(js["valid"]) or self.clock.is_stale(stamp, p.max_state_age_s):
+            self.plan(js, None)
+            return None
+        sensed = self.closed_chain.sense(js["q_rad"], js["qdot_rad_s"])
+        if sensed is None:
+            self.release(stamp, "singular", n)
+            return None
+        x = (float(sensed.endpoint[0]), float(sensed.endpoint[1]))
+        wc = WallContact.make(**contact(self.scene, x, (float(sensed.velocity[0]), float(sensed.velocity[1]))).message_fields(x))
+        if not wc["in_contact"]:
+            self.command(BrakeCommand.make(torque_N_m=[0.0] * n, mode=[MODE_FREE] * n, displayable=True), stamp)
+            return wc
+        plan = fivebar.plan_brake_torques(sensed.desc, js["qdot_rad_s"], wc["force_desired_N"], p.stick_velocity_rad_s,
+                                          p.strategy)
+        pc = passive_constraint(js["qdot_rad_s"], plan.torque, js["tau_h_N_m"], p.stick_velocity_rad_s)
+        self.command(BrakeCommand.make(torque_N_m=pc.torque.tolist(), mode=pc.mode.tolist(),
+                                       displayable=plan.displayable), stamp)
+        return wc
 
     def on_wall_contact(self, wc: dict) -> None:
         if self.contact_lost_ns is not None:

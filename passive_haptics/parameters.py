@@ -40,9 +40,11 @@ class DesignParams(NodeParams):
     cvt_ratio_range: list[float] = param([], doc="[min, max] of k the CVT's actuator reaches ([]: the design's, 0.5-4)")
     cvt_rate_limit_per_s: float = param(0.0, unit="1/s", doc="the CVT actuator's largest |dk/dt| (0: the design's, 4)",
                                         minimum=0.0)
+    brakes: str = param("", doc="design fivebar: the braked joints 'I,J,...' (0 left base, 1 right base, 2 left elbow, "
+                        "3 right elbow, 4 endpoint; both base joints among them); '': the design's, 0,1,2,3")
     # every node of a graph serves one arm: a launch where two nodes resolve any of these differently is refused
     graph_wide: ClassVar[tuple] = ("design", "cvt_ratio", "cvt_mode", "cvt_schedule", "cvt_ratio_range",
-                                   "cvt_rate_limit_per_s")
+                                   "cvt_rate_limit_per_s", "brakes")
 
 
 def resolve_design(p) -> Design:
@@ -52,7 +54,7 @@ def resolve_design(p) -> Design:
     and replaces its lengths. ParameterError naming the parameter that disagrees.
     """
     try:
-        d = design(p.design, p.cvt_ratio, p.cvt_ratio_range, p.cvt_rate_limit_per_s)
+        d = design(p.design, p.cvt_ratio, p.cvt_ratio_range, p.cvt_rate_limit_per_s, p.brakes)
         schedule = parse_schedule(p.cvt_schedule)
     except DesignError as exc:
         raise ParameterError(exc.key, exc.reason) from None
@@ -67,7 +69,10 @@ def resolve_design(p) -> Design:
     links = list(getattr(p, "link_lengths_m", []) or [])
     if not links:
         return d
-    if len(links) != d.brakes:
+    if d.mechanism == "fivebar" and len(links) != 4:
+        raise ParameterError("link_lengths_m", f"the five-bar has 4 links (left, right proximal; left, right distal), "
+                                               f"link_lengths_m gives {len(links)}")
+    if d.mechanism != "fivebar" and len(links) != d.brakes:
         raise ParameterError("link_lengths_m", f"design {d.name!r} has {d.brakes} links (one brake each), "
                                                f"link_lengths_m gives {len(links)}: set design, or leave "
                                                f"link_lengths_m out to take the design's")
@@ -131,10 +136,11 @@ class SimDeviceParams(DesignParams):
 def device_params(p) -> DeviceParams:
     """The DeviceParams of the node parameters: the design's, ``device`` over them."""
     d = resolve_design(p)
-    if "transmission" in p.device:
-        raise DeviceConfigError("transmission", "the transmission is the design's (design, cvt_ratio), not a device field")
+    for key in ("transmission", "mechanism", "base_m", "brakes"):
+        if key in p.device:
+            raise DeviceConfigError(key, f"the {key} is the design's (design, cvt_ratio, brakes), not a device field")
     # the design gives the masses, the transmission and the initial pose; 'device' may override the first and last
-    table = {"link_masses_kg": d.link_masses_kg, "q0_rad": d.q0_rad, **p.device, "transmission": d.transmission}
+    table = {"link_masses_kg": d.link_masses_kg, "q0_rad": d.q0_rad, **p.device, **d.device_fields()}
     params = DeviceParams(link_lengths_m=d.link_lengths_m, seed=p.seed, **table)
     return params
 
@@ -143,6 +149,10 @@ def build_device(p) -> SimDevice:
     """The SimDevice of the node parameters (DeviceConfigError naming the key on a mistake)."""
     params = device_params(p)
     operator = ScriptedOperator.from_config(p.operator, "operator.") if p.operator else None
+    if params.mechanism == "fivebar":  # the design picks the physics: the closed chain (device.fivebar)
+        from passive_haptics.device.fivebar import FiveBarSimDevice
+
+        return FiveBarSimDevice(params, operator)
     return SimDevice(params, operator)
 
 

@@ -25,6 +25,11 @@ cvt_ratio)`` gives one of ``DESIGNS``:
   range, default 0.5-4) and ``cvt_rate_limit_per_s`` (how fast it changes k,
   default 4 per second) are the actuator's (``passive_haptics.device.cvt``).
 
+- ``fivebar``: the planar five-bar of Section 5's parallel mechanism (``mechanism.fivebar``): base
+  joints 0.1 m apart, proximal links 0.2 m, distal 0.3 m, 0.15 kg each, the endpoint at
+  (0, 0.4243) m with both elbows outwards; brakes on ``brakes`` (default 0-3: both base joints,
+  which the live path needs for the pose, and both elbows). One encoder per braked joint.
+
 Every design starts with its endpoint at the same point, so the same walls and
 the same scripted hand give runs that compare.
 """
@@ -35,7 +40,7 @@ import math
 from dataclasses import dataclass, replace
 
 from passive_haptics.errors import KeyedError
-from passive_haptics.mechanism import MechanismError, cvt_transmission
+from passive_haptics.mechanism import MechanismError, cvt_transmission, fivebar
 
 
 class DesignError(KeyedError):
@@ -60,11 +65,28 @@ class Design:
     cvt_ratio: float | None = None
     cvt_ratio_range: tuple | None = None
     cvt_rate_limit_per_s: float | None = None
+    mechanism: str = "serial"
+    braked_joints: tuple | None = None
+    base_m: float | None = None
 
     @property
     def brakes(self) -> int:
-        """Number of brakes (one per brake coordinate; T is square)."""
-        return len(self.link_lengths_m)
+        """Number of brakes (one per brake coordinate; T is square; the five-bar: its braked joints)."""
+        return len(self.braked_joints) if self.mechanism == "fivebar" else len(self.link_lengths_m)
+
+    def device_fields(self) -> dict:
+        """The ``DeviceParams`` fields this design fixes (besides the links, masses and pose)."""
+        if self.mechanism == "fivebar":
+            return {"mechanism": "fivebar", "base_m": self.base_m, "brakes": self.braked_joints}
+        return {"transmission": self.transmission}
+
+    def geometry(self):
+        """The five-bar's ``mechanism.fivebar.FiveBar`` in the modes of its initial pose (None: a serial arm)."""
+        if self.mechanism != "fivebar":
+            return None
+        L = self.link_lengths_m
+        fb = fivebar.make_fivebar(self.base_m, L[:2], L[2:])
+        return fb._replace(working=fivebar.working_modes(fb, fivebar.forward_kinematics(fb, self.q0_rad)))
 
     @property
     def encoders(self) -> int:
@@ -109,10 +131,33 @@ def _cvt(cvt_ratio: float) -> Design:
                   tuple(tuple(float(x) for x in row) for row in T.tolist()), k, CVT_RATIO_RANGE, CVT_RATE_LIMIT_PER_S)
 
 
-DESIGNS = {"2link": _two_link, "3link": _three_link, "cvt": _cvt}
+FIVEBAR_BRAKES = (0, 1, 2, 3)  # both base joints (the pose) and both elbows: six reference forces beyond the base pair
 
 
-def design(name: str, cvt_ratio: float = 1.0, cvt_ratio_range=None, cvt_rate_limit_per_s: float | None = None) -> Design:
+def _fivebar(cvt_ratio: float, brakes=None) -> Design:
+    # d = 0.1 m, proximal 0.2 m, distal 0.3 m: the endpoint at the 2-link's (0, 0.4243) m, both elbows outwards
+    L, start = (0.2, 0.2, 0.3, 0.3), (0.0, 0.4243)
+    fb = fivebar.make_fivebar(0.1, L[:2], L[2:])
+    q0 = tuple(float(x) for x in fivebar.inverse_kinematics(fb, start).theta[:2])
+    try:
+        if isinstance(brakes, str):
+            brakes = [int(x) for x in brakes.split(",")]
+        joints = fivebar.parse_brakes(FIVEBAR_BRAKES if brakes is None else brakes)
+    except ValueError:
+        raise DesignError("brakes", f"expected joint indices 'I,J,...' (0-4), got {brakes!r}") from None
+    except MechanismError as exc:
+        raise DesignError("brakes", exc.reason) from None
+    if joints[:2] != (0, 1):
+        raise DesignError("brakes", f"the live five-bar brakes both base joints 0 and 1 (their encoders give the pose), "
+                                    f"got {list(joints)}")
+    return Design("fivebar", L, (0.15,) * 4, q0, mechanism="fivebar", braked_joints=joints, base_m=0.1)
+
+
+DESIGNS = {"2link": _two_link, "3link": _three_link, "cvt": _cvt, "fivebar": _fivebar}
+
+
+def design(name: str, cvt_ratio: float = 1.0, cvt_ratio_range=None, cvt_rate_limit_per_s: float | None = None,
+           brakes=None) -> Design:
     """The design ``name`` (a key of ``DESIGNS``); ``cvt_ratio`` is k of Eq. 10 and only the cvt design has one.
 
     ``cvt_ratio_range`` ([min, max]) and ``cvt_rate_limit_per_s`` replace the CVT actuator's (None or
@@ -131,7 +176,9 @@ def design(name: str, cvt_ratio: float = 1.0, cvt_ratio_range=None, cvt_rate_lim
                                        f"cvt_ratio is for design = \"cvt\", got {cvt_ratio:g}")
     if isinstance(cvt_ratio, bool) or not isinstance(cvt_ratio, (int, float)) or not math.isfinite(cvt_ratio):
         raise DesignError("cvt_ratio", f"expected a finite number, got {cvt_ratio!r}")
-    d = DESIGNS[name](cvt_ratio)
+    if brakes and name != "fivebar":
+        raise DesignError("brakes", f"the {name} design brakes every joint: brakes is for design = \"fivebar\"")
+    d = _fivebar(cvt_ratio, brakes or None) if name == "fivebar" else DESIGNS[name](cvt_ratio)
     if d.cvt_ratio is None:
         if cvt_ratio_range or cvt_rate_limit_per_s:
             raise DesignError("cvt_ratio_range" if cvt_ratio_range else "cvt_rate_limit_per_s",

@@ -42,6 +42,7 @@ type-1 singularity is an end stop: P stays, v⁺ = 0 (reported as ``at_edge``).
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import numpy as np
@@ -52,6 +53,7 @@ from passive_haptics.mechanism.passive import passive_constraint
 
 from .config import DeviceConfigError
 from .params import DeviceParams
+from .sim import DeviceState, Measurement
 
 EDGE_SINE = 0.02  # |sin| of a leg's elbow angle at which the workspace ends (a mechanical end stop)
 
@@ -105,19 +107,24 @@ class FiveBarDynamics:
         self.P = np.asarray(pose.endpoint, dtype=float).copy()
         self.v = np.zeros(2)
         self.theta = pose.theta.copy()
+        self._g_of = None
         # per leg k: proximal link k, distal link 2 + k (``DeviceParams``' order of the links)
         self._IB = np.array([i + m * c * c for i, m, c in zip(params.inertia_com_kg_m2[:2], params.link_masses_kg[:2],
                                                                 params.com_m[:2])])
         self._d = np.asarray(params.joint_damping_N_m_s_rad)
 
     def gradients(self, theta=None) -> np.ndarray:
-        """g_i of all five joints (5, 2), rad/m, at ``theta`` (default the current pose)."""
-        return fivebar.rate_gradients(self.fb, self.theta if theta is None else theta).gradients
+        """g_i of all five joints (5, 2), rad/m, at ``theta`` (default the current pose, computed once per pose)."""
+        if theta is not None:
+            return fivebar.rate_gradients(self.fb, theta).gradients
+        if self._g_of is not self.theta:
+            self._g, self._g_of = fivebar.rate_gradients(self.fb, self.theta).gradients, self.theta
+        return self._g
 
-    def mass_and_bias(self, theta, v):
-        """M(P) (2, 2) kg and h(P, v) (2,) N of (D1) at a pose's joint angles ``theta``."""
+    def mass_and_bias(self, theta, v, g=None):
+        """M(P) (2, 2) kg and h(P, v) (2,) N of (D1) at a pose's joint angles ``theta`` (``g``: its gradients)."""
         p = self.params
-        g = self.gradients(theta)
+        g = self.gradients(theta) if g is None else g
         acc0 = fivebar.second_rates(self.fb, theta, v)
         M = p.handle_mass_kg * np.eye(2)
         h = np.zeros(2)
@@ -141,7 +148,7 @@ class FiveBarDynamics:
         """Advance by ``dt`` s with the user's endpoint force (2,) N and brake capacities c_i (m,) N·m ≥ 0."""
         g = self.gradients()
         K = g[self.brakes]
-        M, h = self.mass_and_bias(self.theta, self.v)
+        M, h = self.mass_and_bias(self.theta, self.v, g)
         D = (self._d[:, None, None] * np.einsum("ja,jb->jab", g, g)).sum(0)
         A = M + dt * D
         b = M @ self.v + dt * (np.asarray(human_force, dtype=float) - h)
@@ -203,3 +210,92 @@ def simulate_wall(params: DeviceParams, wall_point, wall_normal, hand, *, steps:
         endpoint[k], pen[k], shown[k], held[k] = dyn.P, d, plan.displayable, bool(s.held.all())
         out["torque"][k], out["rate"][k], out["power"][k] = s.brake_torque, s.brake_rate, s.brake_power_W
     return WallRun(endpoint, pen, out["torque"], out["rate"], out["power"], shown, held)
+
+
+class FiveBarSimDevice:
+    """The simulated five-bar as a device: what ``sim_device`` steps (``SimDevice``'s interface: ``n`` brakes,
+    ``command``, ``step``, ``measurement``, ``state``, ``t_s``, ``operator``), one sample per step.
+
+    Per substep h (``max_substep_s``): the brake currents' lag (exact for a held command), c_i = k_t,i i_i;
+    the hand's endpoint force F_H at the start of the substep; ``FiveBarDynamics.step``. The sensors, one per
+    braked joint (in ``brakes`` order): an encoder on its angle, the velocity estimator, and a torque sensor
+    reading the least-norm split of F_H over the braked joints (``fivebar.least_torques``, what the planner's
+    Eq. 4 takes as τ_H). The first two braked joints are the base joints (``parse_brakes`` sorts; the live
+    five-bar brakes both): their angles give the pose by forward kinematics.
+    """
+
+    def __init__(self, params: DeviceParams, operator=None):
+        from .sensors import Encoder, TorqueSensor, VelocityEstimator
+
+        self.params, self.operator = params, operator
+        self.dyn = FiveBarDynamics(params)
+        self.brakes = list(params.brakes)
+        self.n = m = len(self.brakes)
+        self.rng = np.random.default_rng(params.seed)
+        self.encoders = [Encoder(params.counts_per_rev) for _ in range(m)]
+        self.estimator = VelocityEstimator(m, params.velocity_cutoff_Hz)
+        self.torque_sensor = TorqueSensor(params.torque_noise_N_m, self.rng)
+        tau = np.asarray(params.brake_time_constant_s)
+        self._tau_lag, self._kt = tau, np.asarray(params.torque_constant_N_m_A)
+        self._i_cmd, self._i, self._tau_b, self._rate = np.zeros(m), np.zeros(m), np.zeros(m), np.zeros(m)
+        self._held = np.zeros(m, dtype=bool)
+        self._t_ns, self.t_s, self._dissipated = 0, 0.0, 0.0
+        self._human()
+        q = [e.angle(x) for e, x in zip(self.encoders, self.dyn.theta[self.brakes])]
+        self.estimator.reset(q, [0.0] * m)
+        self.measurement = Measurement(0.0, tuple(q), (0.0,) * m, self.torque_sensor.measure(self._tau_h), (True,) * m)
+
+    def command(self, current_A, enable=None) -> None:
+        """Brake-driver set-points (A, clipped to [0, max_current_A]; a disabled brake's current goes to 0)."""
+        if len(current_A) != self.n or (enable is not None and len(enable) != self.n):
+            raise ValueError(f"current_A, enable: expected {self.n} values each")
+        cur = np.asarray(current_A, dtype=float)
+        if not np.isfinite(cur).all():
+            raise ValueError(f"current_A: expected finite currents in A, got {list(current_A)}")
+        on = np.ones(self.n, dtype=bool) if enable is None else np.asarray(enable, dtype=bool)
+        self._i_cmd = np.where(on, np.clip(cur, 0.0, self.params.max_current_A), 0.0)
+
+    def _human(self) -> None:
+        P, v = self.dyn.P, self.dyn.v
+        self._force = (0.0, 0.0) if self.operator is None else tuple(
+            float(f) for f in self.operator.force(self.t_s, tuple(P.tolist()), tuple(v.tolist())))
+        desc = fivebar.BrakeKinematics(np.eye(2), self.dyn.gradients()[self.brakes])
+        self._tau_h = fivebar.least_torques(desc, np.asarray(self._force, dtype=float)).tolist()
+
+    def step(self, dt_s: float, current_A=None, enable=None) -> Measurement:
+        """Advance by ``dt_s`` (s) and sample the sensors once at the end."""
+        if not dt_s > 0 or not math.isfinite(dt_s):
+            raise ValueError(f"dt_s: expected a step > 0 s, got {dt_s!r}")
+        if current_A is not None:
+            self.command(current_A, enable)
+        steps = max(1, math.ceil(dt_s / self.params.max_substep_s - 1e-9))
+        h, dt_ns = dt_s / steps, round(dt_s * 1e9)
+        gain = np.where(self._tau_lag == 0, 1.0, -np.expm1(-h / np.where(self._tau_lag == 0, 1.0, self._tau_lag)))
+        t0 = self._t_ns
+        for k in range(1, steps + 1):
+            self._i = self._i + (self._i_cmd - self._i) * gain
+            s = self.dyn.step(h, self._force, self._kt * self._i)
+            self._tau_b, self._rate, self._held = s.brake_torque, s.brake_rate, s.held
+            self._dissipated -= h * float(s.brake_power_W.sum())
+            self.t_s = (t0 + dt_ns * k // steps) * 1e-9
+            self._human()
+        self._t_ns = t0 + dt_ns
+        q = [e.angle(x) for e, x in zip(self.encoders, self.dyn.theta[self.brakes])]
+        qdot = self.estimator.update(q, dt_s)
+        self.measurement = Measurement(self.t_s, tuple(q), qdot, self.torque_sensor.measure(self._tau_h),
+                                       (self.estimator.primed,) * self.n)
+        return self.measurement
+
+    def kinetic_energy(self) -> float:
+        return self.dyn.kinetic_energy()
+
+    def state(self) -> DeviceState:
+        """The true state (``DeviceState``; per braked joint: angles, rates, currents, torques, stuck)."""
+        cap = self._kt * self._i
+        P, v = self.dyn.P, self.dyn.v
+        target = tuple(P) if self.operator is None else self.operator.target(self.t_s)
+        return DeviceState(self.t_s, tuple(self.dyn.theta[self.brakes].tolist()), tuple(self._rate.tolist()),
+                           tuple(self._i.tolist()), tuple(cap.tolist()), tuple(self._tau_b.tolist()),
+                           tuple(bool(h and c > 0) for h, c in zip(self._held, cap)), tuple(self._tau_h),
+                           tuple(self._force), tuple(target), tuple(P.tolist()), tuple(v.tolist()),
+                           self.kinetic_energy(), self._dissipated)

@@ -417,6 +417,40 @@ def simulate_guidance(fb: FiveBar, q_base, brakes, wall_point, wall_normal, huma
     return guidance_loop(mech, np.asarray(wall_point, dtype=float), n_s, stiffness, dt, steps, delta, until_rest)
 
 
+class SensedPose(NamedTuple):
+    """The five-bar from its braked joints' sensors: endpoint (2,) m, velocity (2,) m/s, desc its description."""
+
+    endpoint: np.ndarray
+    velocity: np.ndarray
+    desc: BrakeKinematics
+
+
+class SensedFiveBar:
+    """The pose of a five-bar whose braked joints ``brakes`` (both base joints first) carry the encoders:
+    P by forward kinematics from the base angles, K = (g_i) of the braked joints, and v the least-squares
+    solution of K v = θ̇ (the m measured rates, 2 unknowns: (F1) read backwards)."""
+
+    def __init__(self, fb: FiveBar, brakes):
+        self.fb, self.brakes = fb, list(parse_brakes(brakes))
+        if self.brakes[:2] != [0, 1]:
+            raise MechanismError("brakes", f"the pose needs both base joints' encoders: brakes 0 and 1, got {self.brakes}")
+
+    def sense(self, q_rad, qdot_rad_s) -> SensedPose | None:
+        """The pose of one sample (angles and rates of the braked joints, rad and rad/s); None where it is not
+        regular (out of reach, a type-1 singularity, or the brakes' reference forces parallel: type 2)."""
+        pose = forward_kinematics(self.fb, np.asarray(q_rad[:2], dtype=float))
+        if not pose.reachable:
+            return None
+        rates = rate_gradients(self.fb, pose.theta)
+        if rates.singular:
+            return None
+        desc = BrakeKinematics(np.eye(2), rates.gradients[self.brakes])
+        if brake_rank(desc) < 2:
+            return None
+        v = np.linalg.lstsq(desc.brakes, np.asarray(qdot_rad_s, dtype=float), rcond=None)[0]
+        return SensedPose(pose.endpoint, v, desc)
+
+
 class FiveBarPlan(NamedTuple):
     """One planner tick of a five-bar (Eqs. 3-5, 8 through its description).
 
