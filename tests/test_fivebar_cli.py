@@ -54,3 +54,14 @@ def test_guide_and_workspace_take_the_fivebar():
 def test_bad_fivebar_input_is_a_clear_error(args, message):
     proc = phd(*args, code=2)
     assert message in proc.stderr
+
+
+def test_the_guidance_verdict_and_the_quasi_static_run_agree_on_a_wall_along_a_reference_force():
+    # brakes 0,1, wall normal along C: SDOF1 runs along the wall and bends into it, SDOF2 points into it, so Eq. 9
+    # says impossible; the run slides 40 mm with the penetration growing and locks at 16.5 s of quasi-static time
+    # (the default 5000 steps of 1 ms end before: "still moving", not a disagreement)
+    out = json.loads(phd("guide", "--design", "fivebar", "--brakes", "0,1", "--wall-normal", "C", "--dt", "0.005",
+                         "--json").stdout)
+    assert out["guidance_possible"] is False
+    assert out["locked"] is True and out["locked_step"] == 3300 and out["at_rest"] is True
+    assert out["max_penetration"] == pytest.approx(4.072e-3, abs=1e-6)

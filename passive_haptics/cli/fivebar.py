@@ -170,7 +170,7 @@ def cmd_guide(args, print_json, verdict_text) -> int:
     out = {**f.header(), "q": f.out_angle(q), "wall": {"point": point, "normal": normal, "normal_from_reference": label,
                                                         "stiffness": stiffness},
            "human": {"force": FH, "presses_into_wall": bool(FH @ normal < 0)}, "steps": int(run.penetration.size),
-           "locked": run.locked, "locked_step": run.locked_step if run.locked else None,
+           "locked": run.locked, "locked_step": run.locked_step if run.locked else None, "at_rest": run.at_rest,
            "max_penetration": float(run.penetration.max()) if run.penetration.size else 0.0,
            "modes": [[mech.MODE_NAMES[int(c)] for c in row] for row in run.modes],
            "sdof": {"locked_brake": list(f.brakes), "tangents": verdict.tangents, "signs": verdict.signs,
@@ -182,8 +182,11 @@ def cmd_guide(args, print_json, verdict_text) -> int:
         return 0
     print(f"wall          point {_fmt(point)} m, normal {_fmt(normal)}" + (f" (reference force {label})" if label else ""))
     print(f"human         F_H = {_fmt(FH)} N" + (" (pressing into the wall)" if out["human"]["presses_into_wall"] else ""))
-    state = f"LOCKED at step {run.locked_step}" if run.locked else "did not lock"
-    print(f"run           {out['steps']} steps of {dt:g} s: {state}; max penetration {out['max_penetration'] * 1000:.3f} mm")
+    state = f"LOCKED at step {run.locked_step} (t = {run.locked_step * dt:.3f} s)" if run.locked else "did not lock"
+    # the step limit is no verdict: a signed SDOF line that bends into the wall locks only after a long slide
+    # (brakes 0,1 on walls C and D: 16.5 s and 20.4 s of quasi-static time, --dt 0.005 shows it)
+    stop = "" if args.steps is not None or run.locked or run.at_rest else f" (the {steps}-step limit: still moving)"
+    print(f"run           {out['steps']} steps of {dt:g} s{stop}: {state}; max penetration {out['max_penetration'] * 1000:.3f} mm")
     for i, j in enumerate(f.brakes):
         print(f"SDOF{i + 1:<9d} ({fb_mod.JOINTS[j]} locked) t = {_fmt(verdict.tangents[i])}, sign {int(verdict.signs[i]):+d}, "
               f"{'out of' if verdict.outward[i] else 'into'} the wall")
