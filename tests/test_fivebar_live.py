@@ -1,6 +1,7 @@
 """The five-bar live on the simulated device (issue 22 item 3): ``phd launch virtual_wall design=fivebar`` in
 lockstep, in one process (the in-process executor: the same control topics as one process per node,
-tests/test_inproc.py).
+tests/test_inproc.py), and once over CAN (one process per node: the emulator serves a board per brake,
+can_sensing and the brake node take the design's brake count).
 
 One module-scoped pair of runs (approach and press, 1.5 s of simulated time): a
 command per state for every brake; the wall rendered (the endpoint stops within millimetres of it
@@ -13,7 +14,7 @@ import os
 import numpy as np
 import pytest
 
-from graphutil import REPO, run_inproc
+from graphutil import REPO, run_inproc, run_processes
 from passive_haptics.records.compare import compare_logs
 from passive_haptics.records.report import load_run
 
@@ -34,8 +35,18 @@ def runs(tmp_path_factory):
     return out
 
 
-def test_the_fivebar_renders_the_wall_and_its_brakes_only_dissipate(runs):
-    data = load_run(runs[0])["data"]
+@pytest.fixture(scope="module")
+def can_run(tmp_path_factory):
+    run_dir = str(tmp_path_factory.mktemp("fivebar-can") / "run")
+    code, text = run_processes(os.path.join(REPO, "launch", "virtual_wall.toml"), run_dir, *ARGS, "device=can")
+    assert code == 0, text
+    return run_dir
+
+
+@pytest.mark.parametrize("device", ["sim", "can"])
+def test_the_fivebar_renders_the_wall_and_its_brakes_only_dissipate(request, device):
+    run_dir = request.getfixturevalue("runs")[0] if device == "sim" else request.getfixturevalue("can_run")
+    data = load_run(run_dir)["data"]
     js, bc, truth, wc = (data[t] for t in ("joint_state", "brake_command", "device_truth", "wall_contact"))
     assert js["q_rad"].shape[1] == 4 and bc["torque_N_m"].shape[1] == 4  # one encoder and one brake per braked joint
     assert sorted(bc["source_stamp_ns"].tolist()) == sorted(js["stamp_ns"].tolist())
