@@ -69,12 +69,10 @@ def geometry(params: DeviceParams) -> fivebar.FiveBar:
     return fivebar.make_fivebar(params.base_m, L[:2], L[2:], params.assembly)
 
 
-def _perp(x):
-    return np.stack([-np.sin(x), np.cos(x)], axis=-1)
-
-
-def _u(x):
-    return np.stack([np.cos(x), np.sin(x)], axis=-1)
+def _u_perp(x: float):
+    """u(x) = (cos x, sin x) and u'(x) = (−sin x, cos x) of one angle (plain floats: no array call per number)."""
+    c, s = math.cos(x), math.sin(x)
+    return np.array((c, s)), np.array((-s, c))
 
 
 class Step(NamedTuple):
@@ -134,8 +132,9 @@ class FiveBarDynamics:
             ad, pd = ga @ v, gp @ v
             add, pdd = acc0[k], acc0[k] + acc0[2 + k]
             a, c, md, Id = p.link_lengths_m[k], p.com_m[2 + k], p.link_masses_kg[2 + k], p.inertia_com_kg_m2[2 + k]
-            C = a * np.outer(_perp(alpha), ga) + c * np.outer(_perp(phi), gp)
-            a_c0 = a * (add * _perp(alpha) - ad * ad * _u(alpha)) + c * (pdd * _perp(phi) - pd * pd * _u(phi))
+            (ua, pa), (up, pp) = _u_perp(float(alpha)), _u_perp(float(phi))
+            C = a * np.outer(pa, ga) + c * np.outer(pp, gp)
+            a_c0 = a * (add * pa - ad * ad * ua) + c * (pdd * pp - pd * pd * up)
             M += self._IB[k] * np.outer(ga, ga) + md * C.T @ C + Id * np.outer(gp, gp)
             h += self._IB[k] * add * ga + md * C.T @ a_c0 + Id * pdd * gp
         return M, h
