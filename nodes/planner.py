@@ -40,8 +40,9 @@ import math
 
 from passive_haptics.environment import contact, scene_max_age_s, scene_of_fields, state_contact
 from passive_haptics.graph.node import Node, ParameterError, Pub, Sub, param
-from passive_haptics.mechanism import (STRATEGIES, cvt_ratio_toward, endpoint_and_jacobian, fivebar, joint_angles,
-                                       passive_constraint, reference_labels)
+from passive_haptics.mechanism import (STRATEGIES, approximate_force, cvt_ratio_toward, endpoint_and_jacobian, fivebar,
+                                       guidance_verdict, joint_angles, passive_cone, passive_constraint, reference_forces,
+                                       reference_labels)
 from passive_haptics.mechanism.fivebar import SensedFiveBar
 from passive_haptics.mechanism.guard import LockingGuard, lock_verdict
 from passive_haptics.mechanism.stick import STICK_FILTERS, BrakeLagCompensation, StickSlipDecision, frame_change
@@ -277,7 +278,30 @@ class Planner(Node):
         pc = passive_constraint(js["qdot_rad_s"], plan.torque, js["tau_h_N_m"], p.stick_velocity_rad_s)
         self.command(BrakeCommand.make(torque_N_m=pc.torque.tolist(), mode=pc.mode.tolist(),
                                        displayable=plan.displayable), stamp)
+        if self.diagnostics_due.due():
+            try:  # the command is out: a diagnostics failure must not reach it
+                self.closed_chain_diagnostics(sensed, plan, wc, js["tau_h_N_m"], stamp)
+            except Exception as exc:
+                self.count("diagnostics_errors")
+                self.warn(f"planner_diagnostics not published: {type(exc).__name__}: {exc}", key="diag")
         return wc
+
+    def closed_chain_diagnostics(self, sensed, plan, wc: dict, tau_h, stamp: int) -> None:
+        """The five-bar's planner_diagnostics: its 2m reference forces ±g_i, the cone of the rates' pattern, and
+        the Fig. 9 verdict of its description with the sensed hand force F_H = Kᵀ τ_H (the split's inverse)."""
+        desc, F_Cd = sensed.desc, wc["force_desired_N"]
+        refs = reference_forces(desc)
+        cone = passive_cone(desc, plan.pattern, refs)
+        error = approximate_force(desc, plan.pattern, F_Cd, self.params.strategy, cone=cone).angle_error
+        force_h = desc.brakes.T @ tau_h
+        bend = fivebar.sdof_curvature(self.closed_chain.fb, sensed.theta, self.closed_chain.brakes)
+        verdict = guidance_verdict(desc, wc["normal"], force_h, bend)
+        forces = refs.forces.tolist()
+        self.publish("planner_diagnostics", PlannerDiagnostics.make(
+            reference_labels=list(refs.labels), reference_forces_N=forces,
+            cone_edges_N=[f for f, m in zip(forces, cone.mask.tolist()) if m], force_desired_N=list(F_Cd),
+            force_displayed_N=plan.force.tolist(), angle_error_rad=float(error), displayable=bool(plan.displayable),
+            guidance_possible=bool(verdict.possible), cvt_ratio=0.0), source_stamp_ns=stamp)
 
     def on_wall_contact(self, wc: dict) -> None:
         if self.contact_lost_ns is not None:

@@ -20,7 +20,7 @@ from passive_haptics.records.report import load_run
 
 pytestmark = [pytest.mark.process, pytest.mark.timeout(600)]
 
-CONTROL_TOPICS = ("joint_state", "wall_contact", "brake_command", "brake_drive", "device_truth")
+CONTROL_TOPICS = ("joint_state", "wall_contact", "brake_command", "brake_drive", "device_truth", "planner_diagnostics")
 ARGS = ("clock=lockstep", "seed=2", "sim_duration=1.5", "design=fivebar", "brakes=0,1,2,3")
 
 
@@ -57,10 +57,13 @@ def test_the_fivebar_renders_the_wall_and_its_brakes_only_dissipate(request, dev
     # endpoint stays within 6 mm of the surface (measured 3.8 mm)
     assert wc["in_contact"].any() and 0 < wc["penetration_m"].max() < 0.006
     assert truth["endpoint_m"][:, 1].max() < 0.456 and truth["hand_target_m"][:, 1].max() > 0.48
+    # the planner's diagnostics in contact: the 2m = 8 reference forces ±g_i and the Fig. 9 verdict
+    diag = data["planner_diagnostics"]
+    assert np.shape(diag["reference_forces_N"])[1:] == (8, 2) and len(diag["guidance_possible"]) > 5
 
 
 def test_two_fivebar_runs_are_identical(runs):
     a, b = (os.path.join(r, "log.mcap") for r in runs)
     diffs = compare_logs(a, b, topics=CONTROL_TOPICS)
     assert all(d.identical for d in diffs), "\n".join(map(str, diffs))
-    assert all(d.count_a > 1000 for d in diffs)  # 1500 states
+    assert all(d.count_a > 1000 for d in diffs if d.topic != "planner_diagnostics")  # 1500 states

@@ -418,11 +418,13 @@ def simulate_guidance(fb: FiveBar, q_base, brakes, wall_point, wall_normal, huma
 
 
 class SensedPose(NamedTuple):
-    """The five-bar from its braked joints' sensors: endpoint (2,) m, velocity (2,) m/s, desc its description."""
+    """The five-bar from its braked joints' sensors: endpoint (2,) m, velocity (2,) m/s, desc its description,
+    theta (5,) rad the joint angles of the pose."""
 
     endpoint: np.ndarray
     velocity: np.ndarray
     desc: BrakeKinematics
+    theta: np.ndarray
 
 
 class SensedFiveBar:
@@ -448,7 +450,7 @@ class SensedFiveBar:
         if brake_rank(desc) < 2:
             return None
         v = np.linalg.lstsq(desc.brakes, np.asarray(qdot_rad_s, dtype=float), rcond=None)[0]
-        return SensedPose(pose.endpoint, v, desc)
+        return SensedPose(pose.endpoint, v, desc, pose.theta)
 
 
 class FiveBarPlan(NamedTuple):
