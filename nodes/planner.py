@@ -39,10 +39,12 @@ from __future__ import annotations
 import math
 
 from passive_haptics.device import DeviceParams
-from passive_haptics.environment import scene_max_age_s, scene_of_fields, state_contact
-from passive_haptics.graph.node import Node, Pub, Sub, param
-from passive_haptics.mechanism import (STRATEGIES, cvt_ratio_toward, endpoint_and_jacobian, joint_angles,
+from passive_haptics.environment import contact, scene_max_age_s, scene_of_fields, state_contact
+from passive_haptics.graph.node import Node, ParameterError, Pub, Sub, param
+from passive_haptics.mechanism import (STRATEGIES, approximate_force, cvt_ratio_toward, endpoint_and_jacobian, fivebar,
+                                       guidance_verdict, joint_angles, passive_cone, passive_constraint, reference_forces,
                                        reference_labels)
+from passive_haptics.mechanism.fivebar import SensedFiveBar
 from passive_haptics.mechanism.guard import LockingGuard, lock_verdict
 from passive_haptics.mechanism.stick import (STICK_FILTERS, BrakeLagCompensation, StickSlipDecision, SubCountAngles,
                                             frame_change)
@@ -135,12 +137,17 @@ class Planner(Node):
     @classmethod
     def check_params(cls, p) -> None:
         check_mechanism(p)
+        if resolve_design(p).mechanism == "fivebar" and p.contact_node != "planner":
+            raise ParameterError("contact_node", "the five-bar's contact is rendered in the planner: contact_node planner")
 
     def setup(self) -> None:
         p = self.params
         arm = resolve_design(p)
         self.links, self.T_at = list(arm.link_lengths_m), arm.transmission_rows_at
-        self.n = len(self.links)
+        self.n = arm.brakes
+        # the five-bar (a closed chain): its pose from the braked joints' sensors, planned through its description
+        self.closed_chain = None if arm.mechanism != "fivebar" else SensedFiveBar(arm.geometry(), arm.braked_joints)
+        self.render_state = self.render_serial if self.closed_chain is None else self.render_closed_chain
         self.sets_cvt = p.cvt_mode == "planner"
         self.cvt_range = arm.cvt_ratio_range
         self.cvt_setpoint = arm.cvt_ratio  # held out of contact
@@ -253,14 +260,68 @@ class Planner(Node):
             if n != self.n or self.contact_lost_ns is not None or self.clock.is_stale(self.scene_stamp_ns, self.scene_max_age_s):
                 self.plan(js, None)  # released: a wrong joint count, a bad state, else the stale scene
                 return
-            x, J, c = state_contact(self.scene, self.links, self.contact_angles(js), js["qdot_rad_s"],
-                                    self.T_at(js.get("cvt_ratio", 0.0)))
-            wc = WallContact.make(**c.message_fields(x))
-            self.plan(js, wc, J)
+            wc = self.render_state(js)
         except Exception:
             self.release(stamp, "planner_error", n)  # never leave the last command standing
             raise  # counted and logged by the node base
-        self.publish("wall_contact", wc, source_stamp_ns=stamp)  # off the critical path: the command is out
+        if wc is not None:
+            self.publish("wall_contact", wc, source_stamp_ns=stamp)  # off the critical path: the command is out
+
+    def render_serial(self, js: dict) -> dict:
+        """A serial arm's state (``render_state``): contact through its Jacobian, the command (``plan``)."""
+        x, J, c = state_contact(self.scene, self.links, self.contact_angles(js), js["qdot_rad_s"],
+                                self.T_at(js.get("cvt_ratio", 0.0)))
+        wc = WallContact.make(**c.message_fields(x))
+        self.plan(js, wc, J)
+        return wc
+
+    def render_closed_chain(self, js: dict) -> dict | None:
+        """A five-bar's state (``render_state``): the pose from its sensors (``SensedFiveBar``), contact, the
+        least-norm brake torques of F_Cd or of its approximation (``fivebar.plan_brake_torques``, Eqs. 3-5, 8
+        through the description), Eq. 4's pullback release on the sensed τ_H. An invalid or stale state is
+        released by ``plan``'s rules, a pose that is not regular with ``singular`` (no contact for the log)."""
+        stamp, n, p = js["stamp_ns"], len(js["q_rad"]), self.params
+        if not all(js["valid"]) or self.clock.is_stale(stamp, p.max_state_age_s):
+            self.plan(js, None)
+            return None
+        sensed = self.closed_chain.sense(js["q_rad"], js["qdot_rad_s"])
+        if sensed is None:
+            self.release(stamp, "singular", n)
+            return None
+        x = (float(sensed.endpoint[0]), float(sensed.endpoint[1]))
+        wc = WallContact.make(**contact(self.scene, x, (float(sensed.velocity[0]), float(sensed.velocity[1]))).message_fields(x))
+        if not wc["in_contact"]:
+            self.command(BrakeCommand.make(torque_N_m=[0.0] * n, mode=[MODE_FREE] * n, displayable=True), stamp)
+            return wc
+        plan = fivebar.plan_brake_torques(sensed.desc, js["qdot_rad_s"], wc["force_desired_N"], p.stick_velocity_rad_s,
+                                          p.strategy)
+        pc = passive_constraint(js["qdot_rad_s"], plan.torque, js["tau_h_N_m"], p.stick_velocity_rad_s)
+        self.command(BrakeCommand.make(torque_N_m=pc.torque.tolist(), mode=pc.mode.tolist(),
+                                       displayable=plan.displayable), stamp)
+        if self.diagnostics_due.due():
+            try:  # the command is out: a diagnostics failure must not reach it
+                self.closed_chain_diagnostics(sensed, plan, wc, js["tau_h_N_m"], stamp)
+            except Exception as exc:
+                self.count("diagnostics_errors")
+                self.warn(f"planner_diagnostics not published: {type(exc).__name__}: {exc}", key="diag")
+        return wc
+
+    def closed_chain_diagnostics(self, sensed, plan, wc: dict, tau_h, stamp: int) -> None:
+        """The five-bar's planner_diagnostics: its 2m reference forces ±g_i, the cone of the rates' pattern, and
+        the Fig. 9 verdict of its description with the sensed hand force F_H = Kᵀ τ_H (the split's inverse)."""
+        desc, F_Cd = sensed.desc, wc["force_desired_N"]
+        refs = reference_forces(desc)
+        cone = passive_cone(desc, plan.pattern, refs)
+        error = approximate_force(desc, plan.pattern, F_Cd, self.params.strategy, cone=cone).angle_error
+        force_h = desc.brakes.T @ tau_h
+        bend = fivebar.sdof_curvature(self.closed_chain.fb, sensed.theta, self.closed_chain.brakes)
+        verdict = guidance_verdict(desc, wc["normal"], force_h, bend)
+        forces = refs.forces.tolist()
+        self.publish("planner_diagnostics", PlannerDiagnostics.make(
+            reference_labels=list(refs.labels), reference_forces_N=forces,
+            cone_edges_N=[f for f, m in zip(forces, cone.mask.tolist()) if m], force_desired_N=list(F_Cd),
+            force_displayed_N=plan.force.tolist(), angle_error_rad=float(error), displayable=bool(plan.displayable),
+            guidance_possible=bool(verdict.possible), cvt_ratio=0.0), source_stamp_ns=stamp)
 
     def contact_angles(self, js: dict):
         """The angles the contact law is evaluated at: the measured counts, or with ``subcount_angles`` the angles

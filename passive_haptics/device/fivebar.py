@@ -43,8 +43,7 @@ type-1 singularity is an end stop: P stays, v⁺ = 0 (reported as ``at_edge``).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-from typing import Any, NamedTuple
+from typing import NamedTuple
 
 import numpy as np
 
@@ -52,89 +51,28 @@ from passive_haptics.mechanism import fivebar
 from passive_haptics.mechanism.coulomb import coulomb_step
 from passive_haptics.mechanism.passive import passive_constraint
 
-from .config import DeviceConfigError, check_number
+from .config import DeviceConfigError
+from .params import DeviceParams
+from .sim import DeviceState, Measurement
 
 EDGE_SINE = 0.02  # |sin| of a leg's elbow angle at which the workspace ends (a mechanical end stop)
 
 
-def _pair(value, key):
-    if isinstance(value, (int, float)) and not isinstance(value, bool):
-        return (check_number(value, key, minimum=0.0),) * 2
-    if isinstance(value, (str, bytes)) or not hasattr(value, "__len__") or len(value) != 2:
-        raise DeviceConfigError(key, f"expected a number or two numbers (left, right leg), got {value!r}")
-    return tuple(check_number(v, f"{key}[{i}]", minimum=0.0) for i, v in enumerate(value))
+def fivebar_params(**fields) -> DeviceParams:
+    """The five-bar's ``DeviceParams`` (mechanism "fivebar", its defaults for every field not given)."""
+    return DeviceParams(mechanism="fivebar", **fields)
 
 
-@dataclass(frozen=True)
-class FiveBarParams:
-    """The five-bar device (SI units); per leg: a number for both legs or (left, right).
-
-    base_m, proximal_m, distal_m: geometry (``mechanism.fivebar.FiveBar``).
-    proximal_masses_kg, distal_masses_kg: link masses; *_com_m: com distance from the link's proximal joint
-    (None: half the length); *_inertia_kg_m2: about the com (None: m l² / 12, a uniform rod).
-    handle_mass_kg: mass at the endpoint. joint_damping_N_m_s_rad: viscous damping, one number or five.
-    brakes: the braked joints (2-5 of 0-4). q0_rad: initial base angles; assembly: +1 / −1.
-    """
-
-    base_m: float = 0.1
-    proximal_m: Any = 0.15
-    distal_m: Any = 0.2
-    proximal_masses_kg: Any = 0.1
-    distal_masses_kg: Any = 0.1
-    proximal_com_m: Any = None
-    distal_com_m: Any = None
-    proximal_inertia_kg_m2: Any = None
-    distal_inertia_kg_m2: Any = None
-    handle_mass_kg: float = 0.05
-    joint_damping_N_m_s_rad: Any = 0.002
-    brakes: Any = (0, 1, 2, 3)
-    q0_rad: Any = (2 * math.pi / 3, math.pi / 3)
-    assembly: int = 1
-
-    def __post_init__(self):
-        put = lambda name, value: object.__setattr__(self, name, value)  # noqa: E731
-        put("base_m", check_number(self.base_m, "base_m", minimum=0.0))
-        for name in ("proximal_m", "distal_m"):
-            put(name, _pair(getattr(self, name), name))
-            if min(getattr(self, name)) <= 0:
-                raise DeviceConfigError(name, "link lengths must be > 0 m")
-        for name in ("proximal_masses_kg", "distal_masses_kg"):
-            put(name, _pair(getattr(self, name), name))
-        for side in ("proximal", "distal"):
-            lengths, masses = getattr(self, f"{side}_m"), getattr(self, f"{side}_masses_kg")
-            com = getattr(self, f"{side}_com_m")
-            put(f"{side}_com_m", tuple(l / 2 for l in lengths) if com is None else _pair(com, f"{side}_com_m"))
-            inertia = getattr(self, f"{side}_inertia_kg_m2")
-            put(f"{side}_inertia_kg_m2", tuple(m * l * l / 12 for m, l in zip(masses, lengths)) if inertia is None
-                else _pair(inertia, f"{side}_inertia_kg_m2"))
-        put("handle_mass_kg", check_number(self.handle_mass_kg, "handle_mass_kg", minimum=0.0))
-        d = self.joint_damping_N_m_s_rad
-        d = (d,) * 5 if isinstance(d, (int, float)) and not isinstance(d, bool) else tuple(d)
-        if len(d) != 5:
-            raise DeviceConfigError("joint_damping_N_m_s_rad", f"expected a number or five, got {len(d)}")
-        put("joint_damping_N_m_s_rad", tuple(check_number(x, f"joint_damping_N_m_s_rad[{i}]", minimum=0.0)
-                                             for i, x in enumerate(d)))
-        try:
-            put("brakes", fivebar.parse_brakes(self.brakes))
-        except fivebar.MechanismError as exc:
-            raise DeviceConfigError("brakes", exc.reason) from None
-        q0 = tuple(self.q0_rad)
-        if len(q0) != 2:
-            raise DeviceConfigError("q0_rad", f"expected the two base angles in rad, got {q0!r}")
-        put("q0_rad", tuple(check_number(x, f"q0_rad[{i}]") for i, x in enumerate(q0)))
-        if self.assembly not in (1, -1):
-            raise DeviceConfigError("assembly", f"expected +1 or −1, got {self.assembly!r}")
-
-    def geometry(self) -> fivebar.FiveBar:
-        return fivebar.make_fivebar(self.base_m, self.proximal_m, self.distal_m, self.assembly)
+def geometry(params: DeviceParams) -> fivebar.FiveBar:
+    """The ``mechanism.fivebar.FiveBar`` of five-bar device parameters (links: left, right proximal; left, right distal)."""
+    L = params.link_lengths_m
+    return fivebar.make_fivebar(params.base_m, L[:2], L[2:], params.assembly)
 
 
-def _perp(x):
-    return np.stack([-np.sin(x), np.cos(x)], axis=-1)
-
-
-def _u(x):
-    return np.stack([np.cos(x), np.sin(x)], axis=-1)
+def _u_perp(x: float):
+    """u(x) = (cos x, sin x) and u'(x) = (−sin x, cos x) of one angle (plain floats: no array call per number)."""
+    c, s = math.cos(x), math.sin(x)
+    return np.array((c, s)), np.array((-s, c))
 
 
 class Step(NamedTuple):
@@ -152,9 +90,11 @@ class Step(NamedTuple):
 class FiveBarDynamics:
     """The five-bar's state (P, v) and its step (D1) under the implicit Coulomb law (module docstring)."""
 
-    def __init__(self, params: FiveBarParams):
+    def __init__(self, params: DeviceParams):
+        if params.mechanism != "fivebar":
+            raise DeviceConfigError("mechanism", f"the five-bar's dynamics need mechanism = \"fivebar\", got {params.mechanism!r}")
         self.params = params
-        fb = params.geometry()
+        fb = geometry(params)
         pose = fivebar.forward_kinematics(fb, params.q0_rad)
         if not pose.reachable:
             raise DeviceConfigError("q0_rad", "the distal links cannot meet at these base angles")
@@ -165,18 +105,24 @@ class FiveBarDynamics:
         self.P = np.asarray(pose.endpoint, dtype=float).copy()
         self.v = np.zeros(2)
         self.theta = pose.theta.copy()
-        self._IB = np.array([i + m * c * c for i, m, c in zip(params.proximal_inertia_kg_m2, params.proximal_masses_kg,
-                                                                params.proximal_com_m)])
+        self._g_of = None
+        # per leg k: proximal link k, distal link 2 + k (``DeviceParams``' order of the links)
+        self._IB = np.array([i + m * c * c for i, m, c in zip(params.inertia_com_kg_m2[:2], params.link_masses_kg[:2],
+                                                                params.com_m[:2])])
         self._d = np.asarray(params.joint_damping_N_m_s_rad)
 
     def gradients(self, theta=None) -> np.ndarray:
-        """g_i of all five joints (5, 2), rad/m, at ``theta`` (default the current pose)."""
-        return fivebar.rate_gradients(self.fb, self.theta if theta is None else theta).gradients
+        """g_i of all five joints (5, 2), rad/m, at ``theta`` (default the current pose, computed once per pose)."""
+        if theta is not None:
+            return fivebar.rate_gradients(self.fb, theta).gradients
+        if self._g_of is not self.theta:
+            self._g, self._g_of = fivebar.rate_gradients(self.fb, self.theta).gradients, self.theta
+        return self._g
 
-    def mass_and_bias(self, theta, v):
-        """M(P) (2, 2) kg and h(P, v) (2,) N of (D1) at a pose's joint angles ``theta``."""
+    def mass_and_bias(self, theta, v, g=None):
+        """M(P) (2, 2) kg and h(P, v) (2,) N of (D1) at a pose's joint angles ``theta`` (``g``: its gradients)."""
         p = self.params
-        g = self.gradients(theta)
+        g = self.gradients(theta) if g is None else g
         acc0 = fivebar.second_rates(self.fb, theta, v)
         M = p.handle_mass_kg * np.eye(2)
         h = np.zeros(2)
@@ -185,9 +131,10 @@ class FiveBarDynamics:
             ga, gp = g[k], g[k] + g[2 + k]
             ad, pd = ga @ v, gp @ v
             add, pdd = acc0[k], acc0[k] + acc0[2 + k]
-            a, c, md, Id = p.proximal_m[k], p.distal_com_m[k], p.distal_masses_kg[k], p.distal_inertia_kg_m2[k]
-            C = a * np.outer(_perp(alpha), ga) + c * np.outer(_perp(phi), gp)
-            a_c0 = a * (add * _perp(alpha) - ad * ad * _u(alpha)) + c * (pdd * _perp(phi) - pd * pd * _u(phi))
+            a, c, md, Id = p.link_lengths_m[k], p.com_m[2 + k], p.link_masses_kg[2 + k], p.inertia_com_kg_m2[2 + k]
+            (ua, pa), (up, pp) = _u_perp(float(alpha)), _u_perp(float(phi))
+            C = a * np.outer(pa, ga) + c * np.outer(pp, gp)
+            a_c0 = a * (add * pa - ad * ad * ua) + c * (pdd * pp - pd * pd * up)
             M += self._IB[k] * np.outer(ga, ga) + md * C.T @ C + Id * np.outer(gp, gp)
             h += self._IB[k] * add * ga + md * C.T @ a_c0 + Id * pdd * gp
         return M, h
@@ -200,7 +147,7 @@ class FiveBarDynamics:
         """Advance by ``dt`` s with the user's endpoint force (2,) N and brake capacities c_i (m,) N·m ≥ 0."""
         g = self.gradients()
         K = g[self.brakes]
-        M, h = self.mass_and_bias(self.theta, self.v)
+        M, h = self.mass_and_bias(self.theta, self.v, g)
         D = (self._d[:, None, None] * np.einsum("ja,jb->jab", g, g)).sum(0)
         A = M + dt * D
         b = M @ self.v + dt * (np.asarray(human_force, dtype=float) - h)
@@ -234,7 +181,7 @@ class WallRun(NamedTuple):
     held: np.ndarray
 
 
-def simulate_wall(params: FiveBarParams, wall_point, wall_normal, hand, *, steps: int = 2000, dt: float = 1e-3,
+def simulate_wall(params: DeviceParams, wall_point, wall_normal, hand, *, steps: int = 2000, dt: float = 1e-3,
                   stiffness: float = 2000.0, delta: float = 0.05, strategy: str = "nearest_reference") -> WallRun:
     """The virtual wall in closed loop, without the node graph: per sample, the penetration
     d = max(0, (p_w − P) · n_s) gives F_Cd = k d n_s (Eq. 1), ``fivebar.plan_brake_torques`` turns it into
@@ -262,3 +209,92 @@ def simulate_wall(params: FiveBarParams, wall_point, wall_normal, hand, *, steps
         endpoint[k], pen[k], shown[k], held[k] = dyn.P, d, plan.displayable, bool(s.held.all())
         out["torque"][k], out["rate"][k], out["power"][k] = s.brake_torque, s.brake_rate, s.brake_power_W
     return WallRun(endpoint, pen, out["torque"], out["rate"], out["power"], shown, held)
+
+
+class FiveBarSimDevice:
+    """The simulated five-bar as a device: what ``sim_device`` steps (``SimDevice``'s interface: ``n`` brakes,
+    ``command``, ``step``, ``measurement``, ``state``, ``t_s``, ``operator``), one sample per step.
+
+    Per substep h (``max_substep_s``): the brake currents' lag (exact for a held command), c_i = k_t,i i_i;
+    the hand's endpoint force F_H at the start of the substep; ``FiveBarDynamics.step``. The sensors, one per
+    braked joint (in ``brakes`` order): an encoder on its angle, the velocity estimator, and a torque sensor
+    reading the least-norm split of F_H over the braked joints (``fivebar.least_torques``, what the planner's
+    Eq. 4 takes as τ_H). The first two braked joints are the base joints (``parse_brakes`` sorts; the live
+    five-bar brakes both): their angles give the pose by forward kinematics.
+    """
+
+    def __init__(self, params: DeviceParams, operator=None):
+        from .sensors import Encoder, TorqueSensor, VelocityEstimator
+
+        self.params, self.operator = params, operator
+        self.dyn = FiveBarDynamics(params)
+        self.brakes = list(params.brakes)
+        self.n = m = len(self.brakes)
+        self.rng = np.random.default_rng(params.seed)
+        self.encoders = [Encoder(params.counts_per_rev) for _ in range(m)]
+        self.estimator = VelocityEstimator(m, params.velocity_cutoff_Hz)
+        self.torque_sensor = TorqueSensor(params.torque_noise_N_m, self.rng)
+        tau = np.asarray(params.brake_time_constant_s)
+        self._tau_lag, self._kt = tau, np.asarray(params.torque_constant_N_m_A)
+        self._i_cmd, self._i, self._tau_b, self._rate = np.zeros(m), np.zeros(m), np.zeros(m), np.zeros(m)
+        self._held = np.zeros(m, dtype=bool)
+        self._t_ns, self.t_s, self._dissipated = 0, 0.0, 0.0
+        self._human()
+        q = [e.angle(x) for e, x in zip(self.encoders, self.dyn.theta[self.brakes])]
+        self.estimator.reset(q, [0.0] * m)
+        self.measurement = Measurement(0.0, tuple(q), (0.0,) * m, self.torque_sensor.measure(self._tau_h), (True,) * m)
+
+    def command(self, current_A, enable=None) -> None:
+        """Brake-driver set-points (A, clipped to [0, max_current_A]; a disabled brake's current goes to 0)."""
+        if len(current_A) != self.n or (enable is not None and len(enable) != self.n):
+            raise ValueError(f"current_A, enable: expected {self.n} values each")
+        cur = np.asarray(current_A, dtype=float)
+        if not np.isfinite(cur).all():
+            raise ValueError(f"current_A: expected finite currents in A, got {list(current_A)}")
+        on = np.ones(self.n, dtype=bool) if enable is None else np.asarray(enable, dtype=bool)
+        self._i_cmd = np.where(on, np.clip(cur, 0.0, self.params.max_current_A), 0.0)
+
+    def _human(self) -> None:
+        P, v = self.dyn.P, self.dyn.v
+        self._force = (0.0, 0.0) if self.operator is None else tuple(
+            float(f) for f in self.operator.force(self.t_s, tuple(P.tolist()), tuple(v.tolist())))
+        desc = fivebar.BrakeKinematics(np.eye(2), self.dyn.gradients()[self.brakes])
+        self._tau_h = fivebar.least_torques(desc, np.asarray(self._force, dtype=float)).tolist()
+
+    def step(self, dt_s: float, current_A=None, enable=None) -> Measurement:
+        """Advance by ``dt_s`` (s) and sample the sensors once at the end."""
+        if not dt_s > 0 or not math.isfinite(dt_s):
+            raise ValueError(f"dt_s: expected a step > 0 s, got {dt_s!r}")
+        if current_A is not None:
+            self.command(current_A, enable)
+        steps = max(1, math.ceil(dt_s / self.params.max_substep_s - 1e-9))
+        h, dt_ns = dt_s / steps, round(dt_s * 1e9)
+        gain = np.where(self._tau_lag == 0, 1.0, -np.expm1(-h / np.where(self._tau_lag == 0, 1.0, self._tau_lag)))
+        t0 = self._t_ns
+        for k in range(1, steps + 1):
+            self._i = self._i + (self._i_cmd - self._i) * gain
+            s = self.dyn.step(h, self._force, self._kt * self._i)
+            self._tau_b, self._rate, self._held = s.brake_torque, s.brake_rate, s.held
+            self._dissipated -= h * float(s.brake_power_W.sum())
+            self.t_s = (t0 + dt_ns * k // steps) * 1e-9
+            self._human()
+        self._t_ns = t0 + dt_ns
+        q = [e.angle(x) for e, x in zip(self.encoders, self.dyn.theta[self.brakes])]
+        qdot = self.estimator.update(q, dt_s)
+        self.measurement = Measurement(self.t_s, tuple(q), qdot, self.torque_sensor.measure(self._tau_h),
+                                       (self.estimator.primed,) * self.n)
+        return self.measurement
+
+    def kinetic_energy(self) -> float:
+        return self.dyn.kinetic_energy()
+
+    def state(self) -> DeviceState:
+        """The true state (``DeviceState``; per braked joint: angles, rates, currents, torques, stuck)."""
+        cap = self._kt * self._i
+        P, v = self.dyn.P, self.dyn.v
+        target = tuple(P) if self.operator is None else self.operator.target(self.t_s)
+        return DeviceState(self.t_s, tuple(self.dyn.theta[self.brakes].tolist()), tuple(self._rate.tolist()),
+                           tuple(self._i.tolist()), tuple(cap.tolist()), tuple(self._tau_b.tolist()),
+                           tuple(bool(h and c > 0) for h, c in zip(self._held, cap)), tuple(self._tau_h),
+                           tuple(self._force), tuple(target), tuple(P.tolist()), tuple(v.tolist()),
+                           self.kinetic_energy(), self._dissipated)
