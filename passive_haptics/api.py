@@ -31,7 +31,8 @@ from passive_haptics.errors import PassiveHapticsError
 from passive_haptics.graph import launch as _launch
 from passive_haptics.graph.launch import LaunchError
 
-__all__ = ["LaunchDescription", "LaunchError", "LiveGraph", "RunDirError", "RunResult", "node", "run", "start"]
+__all__ = ["LaunchDescription", "LaunchError", "LiveGraph", "RunDirError", "RunResult", "container", "node", "run",
+           "start"]
 
 BUILT = "<{}>"  # the name a description built in code goes by in errors and graph.json (it has no file)
 
@@ -78,6 +79,26 @@ def node(module: Any, name: str | None = None, *, params: dict | None = None, re
     return table
 
 
+def container(name: str, nodes: Iterable[str | dict], *, priority: int = 0, **options: Any) -> dict:
+    """One ``[[container]]`` of a description built in code: the nodes ``nodes`` (their full names, or their
+    :func:`node` tables) composed into one process; ``priority`` is ``realtime_priority`` (0: the highest of its
+    nodes'); ``options`` are the table's other keys (``realtime_cpus``, ``stall_timeout_s``, ``if``, ``unless``),
+    checked as in a launch file (``container[i] (name)...`` keys)."""
+    table: dict[str, Any] = {"name": name, "nodes": [_full_name(n) for n in nodes]}
+    if priority:
+        table["realtime_priority"] = priority
+    table.update(options)
+    return table
+
+
+def _full_name(entry: Any) -> Any:
+    """A container's entry: a node's name as written, or the full name of a :func:`node` table (other values are
+    left for the launch's check to name)."""
+    if isinstance(entry, dict) and isinstance(entry.get("name"), str):
+        return _launch._join_ns(entry.get("namespace", ""), entry["name"])
+    return entry
+
+
 @dataclasses.dataclass
 class LaunchDescription(_launch.LaunchDescription):
     """A checked, wired graph (``graph.launch.LaunchDescription``), made from a file, a packaged experiment or code."""
@@ -98,14 +119,16 @@ class LaunchDescription(_launch.LaunchDescription):
 
     @classmethod
     def build(cls, name: str, nodes: Iterable[dict], *, params: dict | None = None, external: Iterable[dict] = (),
-              include: Iterable[dict] = (), run_dir: str = "", **launch: Any) -> "LaunchDescription":
-        """A description built in code: ``nodes`` (:func:`node` tables), global ``params``, ``[[external]]`` and
-        ``[[include]]`` tables, and the ``[launch]`` keys (``duration_s``, ``clock``, ``rate_hz``, ``description``,
-        ``report``...). Checked as a file would be; errors name the file ``<name>``."""
+              include: Iterable[dict] = (), containers: Iterable[dict] = (), run_dir: str = "",
+              **launch: Any) -> "LaunchDescription":
+        """A description built in code: ``nodes`` (:func:`node` tables), global ``params``, ``[[external]]``,
+        ``[[include]]`` and ``[[container]]`` (:func:`container`) tables, and the ``[launch]`` keys (``duration_s``,
+        ``clock``, ``rate_hz``, ``description``, ``report``...). Checked as a file would be; errors name the file
+        ``<name>``."""
         document: dict[str, Any] = {"launch": {"name": name, **launch}, "node": [dict(n) for n in nodes]}
         if params:
             document["params"] = dict(params)
-        for key, tables in (("external", external), ("include", include)):
+        for key, tables in (("external", external), ("include", include), ("container", containers)):
             if tables:
                 document[key] = [dict(t) for t in tables]
         return cls.of(_launch.load_launch(BUILT.format(name), run_dir=os.path.abspath(run_dir) if run_dir else "",

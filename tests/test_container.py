@@ -231,3 +231,34 @@ def test_a_composed_lockstep_run_gives_the_process_runs_control_topics(tmp_path,
     assert all(d.identical and d.count_a > 100 for d in diffs), "\n".join(map(str, diffs))
     manifest = json.load(open(tmp_path / "composed" / "graph.json"))
     assert [c["name"] for c in manifest["containers"]] == ["loop"] and manifest["state"] == "stopped"
+
+
+@pytest.mark.parametrize("clock,killed", [("realtime", True), ("lockstep", False)])
+def test_a_silent_container_is_stalled_on_the_realtime_clock_only(tmp_path, clock, killed):
+    """On the lockstep clock a node's heartbeats run on simulated time, which stands still until the graph starts
+    (a slow logger's start-up: 15 s once under load) and while any node is late: no silence there is a stall."""
+    import subprocess
+    import sys
+
+    from passive_haptics.graph.launcher import Launcher
+
+    desc = load_launch(os.path.join(REPO, "launch", "virtual_wall.toml"), {"compose": "loop", "clock": clock})
+    launcher = Launcher(desc, str(tmp_path / "run"))
+    os.makedirs(launcher.run_dir)
+    # the container, alive and silent, in a session of its own as the launcher starts it
+    proc = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"], start_new_session=True)
+    try:
+        now = time.monotonic()
+        for c in launcher.children:
+            if c.spec.container == "loop":
+                c.proc, c.started_at, c.status_at = proc, now - 20.0, now - 15.0
+        launcher.graph_started_at = now - 1.0  # started a second ago: silent since the start for the realtime check
+        launcher._check_stalls(now)
+        assert launcher.stalled == {}
+        launcher._check_stalls(now + 2.5)
+        assert (launcher.stalled == {"loop": 3.5}) is killed, launcher.stalled
+        assert (proc.wait(timeout=30) == -9) if killed else proc.poll() is None
+    finally:
+        proc.kill()
+        proc.wait()
+        launcher.ctx.term()

@@ -217,6 +217,7 @@ class Launcher:
                 if cpus not in self.rt_budgets:
                     self.rt_budgets[cpus] = RealtimeBudget(kernel_budget_cores(cpus=len(cpus) if cpus else None))
         self.stalled: dict[str, float] = {}  # container -> how long it was silent when the launcher killed it
+        self.graph_started_at = 0.0  # time.monotonic() when the graph was started (0: not yet)
         self.demoted: list[dict] = []  # FIFO nodes moved to the normal scheduler to stay within the budget
         self.over_budget = False  # over the limit with only the top-priority nodes left (reported once)
         # given to every child through an inherited pipe (graph/runsecret.py): the emulated CAN bus serves only
@@ -621,6 +622,7 @@ class Launcher:
                         late = [c.spec.name for c in module_children if not (c.status and c.status["state"] in ("ready", "running"))]
                         self._say(f"[launch] not every node reported ready within {self.desc.startup_timeout_s:g} s: {', '.join(late)}; starting anyway")
                     started = True
+                    self.graph_started_at = now
                     if self.desc.duration_s > 0:
                         deadline = now + self.desc.duration_s
                     self.write_manifest("running")
@@ -658,12 +660,16 @@ class Launcher:
     def _check_stalls(self, now: float) -> None:
         """A container none of whose nodes said a word (node_status, every status period) for its ``stall_timeout_s``
         is stalled: it is killed (SIGKILL), and its end is a required node's death, seen by the next watch. Its brake
-        cannot release from a stalled loop: the device's driver timeout is the backstop meanwhile (docs/safety.md)."""
+        cannot release from a stalled loop: the device's driver timeout is the backstop meanwhile (docs/safety.md).
+        On the realtime clock only, silence counted from the graph's start: a lockstep node's heartbeats run on
+        simulated time, which stands still before the start and whenever any node of the graph is late."""
+        if self.desc.clock != "realtime":
+            return
         for con in self.containers.values():
             members = [c for c in self.children if c.spec.container == con.name and c.alive]
             if not members or con.name in self.stalled:
                 continue
-            silent_s = now - max(max(c.status_at, c.started_at) for c in members)
+            silent_s = now - max(self.graph_started_at, *(max(c.status_at, c.started_at) for c in members))
             if silent_s > con.stall_timeout_s:
                 self.stalled[con.name] = round(silent_s, 3)
                 self._say(f"[launch] container {con.name}: no node_status from its nodes for {silent_s:.2f} s "
