@@ -133,3 +133,21 @@ def test_a_log_without_a_manifest_is_refused(tmp_path):
     assert r.returncode == 2 and "graph.json" in r.stderr and not os.path.exists(str(tmp_path / "x"))
     r = phd("replay", path, "--replan", "--topics", "joint_state")
     assert r.returncode == 2 and "--topics" in r.stderr
+
+
+def test_a_composed_replan_gives_the_process_replans_log(example, tmp_path):
+    """``--replan compose=loop``: the wall, planner and brake in one container, the replay node and the logger apart."""
+    runs, _ = example
+    run_dir = str(tmp_path / "composed")
+    r = phd("replay", os.path.join(runs, "vw", "log.mcap"), "--replan", "compose=loop", "--run-dir", run_dir,
+            "--quiet", timeout=180)
+    assert r.returncode == 0, r.stderr
+    with open(os.path.join(run_dir, "graph.json")) as fh:
+        manifest = json.load(fh)
+    assert [sorted(c["nodes"]) for c in manifest["containers"]] == [["brake", "planner", "wall"]]
+    assert {n["name"]: n["container"] for n in manifest["nodes"]}["replay"] is None
+    for d in compare_logs(os.path.join(runs, "vw-nearest", "log.mcap"), os.path.join(run_dir, "log.mcap")):
+        if d.topic == "brake_drive":  # see BRAKE_DRIVE
+            assert d.count_a == d.count_b == d.matched
+        else:
+            assert d.identical, d
