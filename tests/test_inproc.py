@@ -150,3 +150,31 @@ def test_the_executor_key_is_the_top_files_and_checked(tmp_path):
         load_launch(bad)
     desc = load_launch(os.path.join(REPO, "launch", "virtual_wall.toml"), {"clock": "lockstep"})
     assert desc.executor == "processes" and refusals(desc) == []
+
+
+def test_a_node_in_one_process_is_handed_the_published_map_and_a_recorder_its_bytes(tmp_path):
+    """The in-process bus hands a decoding subscriber the checked map itself (as a container does), a recorder
+    (``records_raw``) and the launcher the encoded payload, byte for byte what ZeroMQ would carry."""
+    from passive_haptics.graph.inproc import InprocBus, InprocLauncher, InprocPublisher, InprocSubscriber, SimulatedTime, Slot
+    from passive_haptics.messages import JointState, encode
+
+    bus = InprocBus(SimulatedTime())
+    pub = InprocPublisher(bus, "inproc://source")
+    decoding, raw = InprocSubscriber(bus, Slot(0, None)), InprocSubscriber(bus, Slot(1, None))
+    decoding.takes_maps = True
+    for sub in (decoding, raw):
+        sub.connect("inproc://source")
+        sub.subscribe("joint_state")
+    sent = pub.publish("joint_state", JointState, JointState.make(q_rad=[0.1, 0.2], qdot_rad_s=[0.0, 0.0],
+                                                                  tau_h_N_m=[0.0, 0.0], valid=[True, True]))
+    assert decoding.inbox == [(b"joint_state\0", sent)] and decoding.inbox[0][1] is sent
+    assert raw.inbox == [(b"joint_state\0", encode(sent))]
+
+    desc = api.LaunchDescription.load("virtual_wall", run_dir=str(tmp_path / "run"), clock="lockstep", sim_duration=0.3)
+    desc.post_run = []
+    launcher = InprocLauncher(desc, str(tmp_path / "run"), quiet=True, console=False)
+    assert launcher.run() == 0
+    nodes = {s.child.spec.name: s.node for s in launcher.slots}
+    assert nodes["planner"].subscriber.takes_maps and not nodes["logger"].subscriber.takes_maps
+    counts = {t: s["count"] for t, s in LogReader(str(tmp_path / "run" / "log.mcap")).summary()["topics"].items()}
+    assert counts["brake_command"] == counts["joint_state"] > 200 and nodes["planner"].counters["decode_errors"] == 0

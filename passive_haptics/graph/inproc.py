@@ -6,9 +6,12 @@ same checks (``load_launch``), the same run directory, ``config/*.json`` node
 configs and ``graph.json`` (``"executor": "inproc"``), the same node classes
 and parameters, the same post-run step. What changes is the transport
 (:mod:`passive_haptics.graph.transport`): a published message is stamped,
-validated and encoded by the bus's own ``Publisher.publish``, handed over in
-memory as its two frames, and decoded and validated by the subscriber's
-``Node.dispatch``, as on ZeroMQ; and the time: every node's clock reads one
+validated and encoded by the bus's own ``Publisher.publish`` and handed over in
+memory: to a node that decodes, as the checked map itself (checked once, when
+published, as between the nodes of a container: graph/container.py; the
+published map is not changed afterwards, by its publisher or a subscriber), to
+a recorder (``records_raw``) and the launcher as its two frames, byte for byte
+what ZeroMQ would carry; and the time: every node's clock reads one
 simulated time that passes only when the scheduler moves it on, so a run is a
 function of its launch file and arguments alone, its whole log included.
 
@@ -129,7 +132,10 @@ class InprocBus:
         (kept by the publisher's handover, emptied by :meth:`changed`)."""
         return self._endpoint_routes.setdefault(endpoint, {})
 
-    def send(self, endpoint: str, frame: bytes, payload: bytes, routes: dict | None = None) -> None:
+    def send(self, endpoint: str, frame: bytes, payload: bytes, routes: dict | None = None, msg: dict | None = None) -> None:
+        """``payload`` to the subscribers of ``frame`` at ``endpoint``; ``msg``, the checked map it encodes, to the
+        nodes that decode (handed over as that map, as graph/container.py does: checked once, when published), the
+        payload to recorders (``records_raw``) and the launcher."""
         if routes is None:
             routes = self.routes_of(endpoint)
         subs = routes.get(frame)
@@ -141,7 +147,7 @@ class InprocBus:
         size = len(payload)
         for sub in subs:
             if size <= sub.max_bytes:  # bigger: ZeroMQ drops the peer's message
-                sub.inbox.append((frame, payload))
+                sub.inbox.append((frame, msg if msg is not None and sub.takes_maps else payload))
                 slot = sub.slot
                 if sub.wakes and not slot.queued:
                     slot.queued = True
@@ -165,6 +171,7 @@ class _Handover:
         self.endpoint = ""
         self._frame = b""
         self._routes: dict = {}
+        self.map: dict | None = None  # the checked map of the message being sent (InprocPublisher.publish)
 
     def setsockopt(self, option, value) -> None:
         pass
@@ -177,7 +184,7 @@ class _Handover:
         if flags & _SNDMORE:
             self._frame = data
         else:
-            self.bus.send(self.endpoint, self._frame, data, self._routes)
+            self.bus.send(self.endpoint, self._frame, data, self._routes, self.map)
 
     def recv(self, flags: int = 0):
         raise zmq.Again()  # no subscription notices: InprocPublisher counts its subscribers from the bus
@@ -198,10 +205,21 @@ class InprocPublisher(Publisher):
     """The bus's Publisher (header, validation, encoding, size check: its ``publish``) on a handover socket,
     stamping with simulated time."""
 
-    def __init__(self, bus: InprocBus, endpoint: str, **options):
+    def __init__(self, bus: InprocBus, endpoint: str, hands_maps: bool = True, **options):
         super().__init__(_HandoverContext(bus), endpoint, **options)
         self.bus = bus
         self.time_ns = bus.time.stamp_ns
+        self.hands_maps = hands_maps  # False: its subscribers get the encoded payload only (the launcher's control)
+
+    def publish(self, topic: str, mtype, msg: dict, source_stamp_ns: int | None = None) -> dict:
+        if not self.hands_maps:
+            return super().publish(topic, mtype, msg, source_stamp_ns)
+        handover = self.sock
+        handover.map = msg  # what Publisher.publish checks and returns: handed over beside its encoding
+        try:
+            return super().publish(topic, mtype, msg, source_stamp_ns)
+        finally:
+            handover.map = None
 
     def drain_subscriptions(self) -> None:
         self.subscriptions = self.bus.subscriptions_of(self.endpoint)
@@ -220,6 +238,7 @@ class InprocSubscriber:
         self.prefixes: list[bytes] = []
         self.max_bytes = float("inf")
         self.inbox: list = []
+        self.takes_maps = False  # a node that decodes (InprocTransport): handed the published map itself
         self.order = (slot.index if slot is not None else -1, len(bus.subscribers))
         bus.subscribers.append(self)
         bus.subscribers.sort(key=lambda s: s.order)  # launch order, then the node's own order of subscribers
@@ -262,8 +281,9 @@ class InprocTransport(Transport):
 
     simulated_time = True
 
-    def __init__(self, bus: InprocBus, slot: Slot):
+    def __init__(self, bus: InprocBus, slot: Slot, takes_maps: bool = False):
         self.bus, self.slot = bus, slot
+        self.takes_maps = takes_maps  # its subscribers are handed the published maps (not a recorder's raw frames)
         self.time_ns = bus.time.time_ns  # the method below without its call (every clock look)
 
     def time_ns(self) -> int:
@@ -273,7 +293,9 @@ class InprocTransport(Transport):
         return InprocPublisher(self.bus, endpoint, **options)
 
     def subscriber(self, wakes: bool = True, **options) -> InprocSubscriber:
-        return InprocSubscriber(self.bus, self.slot, wakes)
+        sub = InprocSubscriber(self.bus, self.slot, wakes)
+        sub.takes_maps = self.takes_maps
+        return sub
 
 
 class _Process:
@@ -342,7 +364,7 @@ class InprocLauncher(Launcher):
         try:
             config = NodeConfig.load(self._config_path(c))  # what a node process would load
             cls = find_node_class(importlib.import_module(config.module))
-            slot.node = cls(config, transport=InprocTransport(self.bus, slot))
+            slot.node = cls(config, transport=InprocTransport(self.bus, slot, takes_maps=not cls.records_raw))
         except Exception:
             c.start_error = f"cannot construct {c.spec.module}: {last_error()}"
             print(f"[{c.spec.name}] " + traceback.format_exc(), file=sys.stderr)
@@ -420,7 +442,7 @@ class InprocLauncher(Launcher):
     def run(self) -> int:
         self._t0 = time.monotonic()
         self._prepare()
-        control = InprocPublisher(self.bus, self.control_endpoint)
+        control = InprocPublisher(self.bus, self.control_endpoint, hands_maps=False)  # nodes decode graph_control
         status = InprocSubscriber(self.bus, None)  # the launcher's: the summary's counters
         status.endpoints.update(self.endpoints.values())
         status.subscribe(STATUS_TOPIC)
