@@ -77,7 +77,7 @@ check-min:
 	$(PYTHON) tools/min_constraints.py > $(MIN)/constraints.txt
 	$(MIN)/bin/python -m pip install --quiet --only-binary=$(MIN_BINARY) -c $(MIN)/constraints.txt -e '.[test]'
 	cat $(MIN)/constraints.txt
-	$(MIN)/bin/python -m pytest -q -m "not process" -p no:cacheprovider
+	PHD_TESTS_START_NO_PROCESS=1 $(MIN)/bin/python -m pytest -q -n 2 --dist loadfile -m "not process" -p no:cacheprovider -rfE  # a test that starts a process is skipped (tests/conftest.py)
 
 clean:
 	rm -rf $(VENV) $(MIN) build *.egg-info runs

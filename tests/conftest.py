@@ -1,6 +1,8 @@
 import os
+import subprocess
 import sys
 
+import pytest
 from hypothesis import Phase, settings
 
 sys.path.insert(0, os.path.dirname(__file__))
@@ -37,3 +39,26 @@ SLOWEST_FIRST = (
 def pytest_collection_modifyitems(items):
     rank = {name: i for i, name in enumerate(SLOWEST_FIRST)}
     items.sort(key=lambda item: rank.get(item.path.name, len(SLOWEST_FIRST)))  # stable: a file's tests in order
+
+
+# `make check-min` runs the tests that start no process, on the lowest versions of the dependencies: there, a test
+# that starts one (a `phd` command, a graph) is skipped at its first subprocess, whatever its marks say, so that the
+# check stays the library's own calls and does not run the process tests a second time (`make test` runs them).
+NO_PROCESS_ENV = "PHD_TESTS_START_NO_PROCESS"
+
+
+@pytest.fixture(autouse=True, scope="session")
+def _no_process_where_asked():
+    if not os.environ.get(NO_PROCESS_ENV):
+        yield
+        return
+
+    def refuse(self, *args, **kwargs):
+        pytest.skip(f"starts a process ({NO_PROCESS_ENV} is set: make check-min)")
+
+    started = subprocess.Popen.__init__
+    subprocess.Popen.__init__ = refuse
+    try:
+        yield
+    finally:
+        subprocess.Popen.__init__ = started

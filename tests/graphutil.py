@@ -49,7 +49,7 @@ def phd_together(commands: list[list[str]], timeout: float = 60) -> list[subproc
 def phd_here(*args: str) -> subprocess.CompletedProcess:
     """`phd ARGS` by the CLI's main() in this process, as a subprocess would show it: the exit code (argparse's
     SystemExit too), stdout, and stderr with every Python warning raised written to it (as the interpreter
-    would print it), on an 80-column help. For the commands that start no graph: no interpreter start-up per call."""
+    would print it; another package's DeprecationWarning is not, as by the interpreter's default filters), on an 80-column help. For the commands that start no graph: no interpreter start-up per call."""
     import contextlib
     import io
     import warnings
@@ -63,6 +63,10 @@ def phd_here(*args: str) -> subprocess.CompletedProcess:
         with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err), \
                 warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
+            # as the interpreter: another package's DeprecationWarning is not shown (matplotlib 3.7 under
+            # pyparsing 3.3, make check-min); the project's own always is
+            warnings.filterwarnings("ignore", category=DeprecationWarning)
+            warnings.filterwarnings("always", category=DeprecationWarning, module=r"(passive_haptics|nodes|messages)(\.|$)")
             try:
                 code = main(list(args))
             except SystemExit as exc:
