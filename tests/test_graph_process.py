@@ -12,6 +12,8 @@ import pytest
 import zmq
 
 from graphutil import Graph, node_status, phd, phd_together, pid_alive, wait_for, write
+from passive_haptics.graph.launch import load_launch
+from passive_haptics.graph.launcher import Launcher
 
 pytestmark = pytest.mark.process
 
@@ -370,9 +372,10 @@ def test_required_executable_exit_codes(tmp_path):
     assert code == 1 and "required node device exited with code 4" in out, (out, err)
 
 
+@pytest.mark.timeout(240)
 def test_graph_of_failed_nodes_does_not_report_success(tmp_path):
     """Every node exited, one of them with an error: not a success."""
-    launch = write(str(tmp_path / "g.toml"), """
+    failing = write(str(tmp_path / "g.toml"), """
         [[node]]
         name = "ok"
         exec = ["python3", "-c", "pass"]
@@ -381,18 +384,58 @@ def test_graph_of_failed_nodes_does_not_report_success(tmp_path):
         name = "fails"
         exec = ["python3", "-c", "import sys; sys.exit(3)"]
     """)
-    with Graph(launch, str(tmp_path / "run")) as g:
-        code, out, err = g.wait(timeout=60)
-    assert code == 1, (out, err)
-    assert "all nodes exited (fails with an error)" in out
-    launch = write(str(tmp_path / "g2.toml"), """
+    succeeding = write(str(tmp_path / "g2.toml"), """
         [[node]]
         name = "ok"
         exec = ["python3", "-c", "pass"]
     """)
-    with Graph(launch, str(tmp_path / "run2")) as g:
-        code, out, err = g.wait(timeout=60)
-    assert code == 0 and "all nodes exited" in out, (out, err)
+    # the two graphs side by side; a launcher's own start and end took 10-36 s of a 2-core machine at load 20
+    # (imports, launch check) and once outlasted 60 s: the bound is only there to fail a launcher that never stops
+    with Graph(failing, str(tmp_path / "run")) as g, Graph(succeeding, str(tmp_path / "run2")) as g2:
+        (code, out, err), (code2, out2, err2) = g.wait(timeout=200), g2.wait(timeout=200)
+    assert code == 1, (out, err)
+    assert "all nodes exited (fails with an error)" in out
+    assert code2 == 0 and "all nodes exited" in out2, (out2, err2)
+
+
+class _ExitInTheWindow(Launcher):
+    """The launcher, with node ``late`` made to exit in the window between its poll and the pass's decision: the
+    graph.json written in that pass (state ``when``, once another node's exit is seen) waits until ``late`` has
+    exited (waitid WNOWAIT: not reaped, so the launcher's next poll is the first to see it)."""
+
+    def __init__(self, desc, run_dir, late: str, when: str):
+        super().__init__(desc, run_dir, console=False)
+        self.late, self.when = late, when
+
+    def write_manifest(self, state: str) -> None:
+        late = next(c for c in self.children if c.spec.name == self.late)
+        if (state == self.when and late.proc is not None and not late.exit_codes
+                and any(c.exit_codes for c in self.children if c is not late)):
+            open(os.path.join(self.run_dir, "go"), "w").close()
+            os.waitid(os.P_PID, late.proc.pid, os.WEXITED | os.WNOWAIT)
+        super().write_manifest(state)
+
+
+LATE = '''
+[[node]]
+name = "late"
+exec = ["sh", "-c", "while [ ! -e go ]; do sleep 0.01; done; exit 3"]
+'''
+
+
+@pytest.mark.parametrize("other, when, reason", [
+    ('[[node]]\nname = "ok"\nexec = ["true"]\n', "running", "all nodes exited (late with an error)"),
+    ('[[node]]\nname = "device"\nexec = ["true"]\nrequired = true\n', "stopping", "required node device exited with code 0"),
+], ids=["all_exited", "required_ended"])
+def test_a_failure_seen_after_the_pass_that_decided_to_stop_still_fails_the_graph(tmp_path, capsys, other, when, reason):
+    """The node fails after the launcher polled it, before it decided (every node gone, or a required one): it
+    is not taken for a success (issue 21: the graph of a node that exited with 3 once returned 0)."""
+    desc = load_launch(write(str(tmp_path / "g.toml"), other + LATE))
+    launcher = _ExitInTheWindow(desc, str(tmp_path / "run"), "late", when)
+    code = launcher.run()
+    out = capsys.readouterr().out
+    assert code == 1 and f"stopped: {reason}" in out, out
+    assert [(n["name"], n["exit_code"]) for n in launcher.lost if n["exit_code"]] == [("late", 3)]
 
 
 def test_recorder_subscriptions_are_shown(tmp_path):

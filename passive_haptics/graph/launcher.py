@@ -722,16 +722,9 @@ class Launcher:
             else:
                 code, what = c.proc.returncode, f"exited with code {c.proc.returncode}"
             if len(c.exit_codes) == c.restarts:
-                c.exit_codes.append(code)
+                self._record_exit(c, code, what, now)
                 changed = True
-                self._say(f"[launch] {c.spec.name}: {what}")
-                required = self._required(c)
-                if not required or code != 0:  # a required node's failure too: it is what ended the run
-                    respawn = not required and c.spec.respawn and (c.spec.respawn_max <= 0 or c.restarts < c.spec.respawn_max)
-                    self.lost.append({"name": c.spec.name, "exit_code": code, "at_s": round(now - self._t0, 3),
-                                      "respawned": respawn, "required": required,
-                                      "info": (c.status or {}).get("info", "")})
-                if required:
+                if self._required(c):
                     stop_for.append((c, code, what))
                     continue
                 if c.spec.respawn and (c.spec.respawn_max <= 0 or c.restarts < c.spec.respawn_max):
@@ -747,14 +740,37 @@ class Launcher:
             return True
         if changed:
             self.write_manifest("running")
-        if all(not c.alive and c.respawn_at is None for c in self.children):
+        # every exit recorded, by this pass or an earlier one: a node that exited after its poll above (while
+        # graph.json was written) is not alive now, but its code is not yet in exit_codes; the next pass has it
+        if all(len(c.exit_codes) > c.restarts and c.respawn_at is None for c in self.children):
             failed = [c.spec.name for c in self.children if c.exit_codes and c.exit_codes[-1] != 0]
             self._stop_reason = "all nodes exited" + (f" ({', '.join(failed)} with an error)" if failed else "")
             self._exit_code = 1 if failed else 0
             return True
         return False
 
+    def _record_exit(self, c: Child, code: int, what: str, now: float) -> None:
+        """A node's exit, seen: its code, and in ``lost`` unless a required node ended with 0."""
+        c.exit_codes.append(code)
+        self._say(f"[launch] {c.spec.name}: {what}")
+        required = self._required(c)
+        if not required or code != 0:  # a required node's failure too: it is what ended the run
+            respawn = not required and c.spec.respawn and (c.spec.respawn_max <= 0 or c.restarts < c.spec.respawn_max)
+            self.lost.append({"name": c.spec.name, "exit_code": code, "at_s": round(now - self._t0, 3),
+                              "respawned": respawn, "required": required, "info": (c.status or {}).get("info", "")})
+
+    def _record_unseen_exits(self) -> None:
+        """The nodes that exited on their own after the last watch, before the graph is stopped (the pass that
+        decided to stop polled them still running): recorded as a watch would have; only the exits of the
+        launcher's signals are left to ``_stop_all``."""
+        now = time.monotonic()
+        for c in self.children:
+            if (c.proc is not None and not c.alive and len(c.exit_codes) == c.restarts and c.respawn_at is None
+                    and c not in self._ending):  # a required node ending the run: its exit is the run's (run)
+                self._record_exit(c, c.proc.returncode, f"exited with code {c.proc.returncode}", now)
+
     def _stop_all(self) -> None:
+        self._record_unseen_exits()
         # node modules first, then plain executables: those are often the infrastructure the
         # nodes use (a CAN bus server), and a node's teardown still needs it (zero brake current);
         # the recorders (subscribes_all: the logger, the live view) after the other modules, so that
