@@ -252,6 +252,55 @@ def test_a_publisher_cut_off_by_an_oversized_message_is_counted_in_node_status(t
         pub.close(linger=0)
 
 
+class _ConnectedBeforeWatched(_Listener):
+    """A node whose constructor goes on only once its first port's publisher has its subscription (the handshake
+    done): as a loaded machine may, before the node's socket monitors exist."""
+    subscribes = {"joint_state": Sub(JointState), "later": Sub(JointState)}
+    publisher_sock = None
+
+    def wakes(self, port, decl):
+        if port == "later":
+            assert self.publisher_sock.poll(20000) and self.publisher_sock.recv() == b"\x01joint_state\0"
+        return super().wakes(port, decl)
+
+
+def test_a_publisher_connected_before_the_node_watched_it_is_revived_after_an_oversized_message(tmp_path):
+    """The handshake is done before the node's constructor reaches its monitors: its connection, cut by a 13 MB
+    message, is connected again and the next valid message arrives (the relay was once never heard again)."""
+    ctx = zmq.Context.instance()
+    pub = ctx.socket(zmq.XPUB)
+    port = pub.bind_to_random_port("tcp://127.0.0.1")
+    _ConnectedBeforeWatched.publisher_sock = pub
+    node = _ConnectedBeforeWatched(NodeConfig(name="l", module="x", run_dir=str(tmp_path),
+                                              pub_endpoint=ipc_endpoint(str(tmp_path), "l"),
+                                              connect={"joint_state": [f"tcp://127.0.0.1:{port}"]}), ctx=ctx)
+    try:
+        pub.send_multipart([topic_frame("joint_state"), b"\x00" * 13_000_000])
+        [(mon, subscribing)] = [m for m in node.socket_watch.monitors if m[1]]
+
+        def revived():  # what the node's loop does: its monitor when readable, revive on its status timer
+            if mon.poll(50):
+                node.socket_watch.read(mon, subscribing)
+            node.socket_watch.revive()
+            return node.socket_watch.counts["publisher_reconnects"]
+
+        wait_for(revived, 20, interval=0, what="the publisher connected again")
+        valid = encode(dict(JointState.make(q_rad=[0.1], qdot_rad_s=[0.0], tau_h_N_m=[0.0], valid=[True]),
+                            seq=0, stamp_ns=1, source_stamp_ns=1))
+
+        def heard():  # a fresh connection may lose its first messages: publish until one comes (bounded)
+            while pub.poll(0):
+                pub.recv()  # the subscription again
+            pub.send_multipart([topic_frame("joint_state"), valid])
+            return node.subscriber.sock.poll(50) and node.subscriber.recv_pending()
+
+        assert wait_for(heard, 20, interval=0, what="a valid message after the 13 MB one")[0][1] == valid
+        assert node.socket_watch.counts["publisher_disconnects"] == 1
+    finally:
+        node.close()
+        pub.close(linger=0)
+
+
 @pytest.mark.process
 def test_an_external_publisher_cut_off_by_a_13_MB_message_is_heard_again(tmp_path):
     """ZeroMQ ends a connection on a message part beyond MAXMSGSIZE as on a protocol error, and does not retry

@@ -252,10 +252,19 @@ class Node:
         options = {**hwm, **self.publisher_options()}
         if config.sample_endpoint:
             options.update(sample_endpoint=config.sample_endpoint, sample_period_ns=int(round(config.sample_period_s * 1e9)))
+        # refused peers, lost publisher connections: counted in node_status. A socket is watched before it
+        # connects: a handshake done before its monitor is missed, and a connection dropped after it unseen
+        # is never revived (SocketWatch.read), so a 13 MB message cut an [[external]] publisher off for good
+        self.socket_watch = SocketWatch()
+        watched = isinstance(self.transport, ZmqTransport)  # in one process there are no connections to watch
         self.publisher = self.transport.publisher(config.pub_endpoint, **options) if config.pub_endpoint else None
         if self.publisher is not None:  # bounded: only subscriptions to what this node publishes are kept
             self.publisher.honour_only([*(self._topic_of[p] for p in self.publishes), STATUS_TOPIC])
+            if watched:
+                self.socket_watch.watch(self.publisher.sock, subscribing=False, on_peer=self.publisher.peer_event)
         self.subscriber = self.transport.subscriber(**hwm)
+        if watched:
+            self.socket_watch.watch(self.subscriber.sock, subscribing=True, reconnect=self.subscriber.reconnect)
         max_size = max(t.max_size_bytes for t in (
             Event, *(d.type for d in self.subscribes.values()), *map(lookup, config.all_topics.values())))
         self.subscriber.limit_message_size(max_size)
@@ -268,6 +277,9 @@ class Node:
                 if self.quiet_subscriber is None:
                     self.quiet_subscriber = self.transport.subscriber(wakes=False, **hwm)
                     self.quiet_subscriber.limit_message_size(max_size)
+                    if watched:
+                        self.socket_watch.watch(self.quiet_subscriber.sock, subscribing=True,
+                                                reconnect=self.quiet_subscriber.reconnect)
                 sub = self.quiet_subscriber
             for ep in config.connect.get(topic, []):
                 sub.connect(ep)
@@ -296,13 +308,6 @@ class Node:
         self._last_status_ns = self._start_ns
         self._sent_at_status: dict[str, int] = {}
         self._status_timer = self.add_timer(config.status_period_s, self.publish_status, gated=False)
-        self.socket_watch = SocketWatch()  # refused peers, lost publisher connections: counted in node_status
-        if isinstance(self.transport, ZmqTransport):  # in one process there are no connections to watch
-            if self.publisher is not None:
-                self.socket_watch.watch(self.publisher.sock, subscribing=False, on_peer=self.publisher.peer_event)
-            for s in (self.subscriber, self.quiet_subscriber):
-                if s is not None:
-                    self.socket_watch.watch(s.sock, subscribing=True, reconnect=s.reconnect)
 
     # -- API for subclasses ---------------------------------------------
     def publisher_options(self) -> dict:
