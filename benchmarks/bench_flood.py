@@ -27,9 +27,17 @@ from test_faults_bounds import flooding, rss_bytes  # noqa: E402
 VIRTUAL_WALL = os.path.join(REPO, "launch", "virtual_wall.toml")
 
 
+def counters_of(endpoint: str, node: str) -> dict:
+    """The node's counters; {"status": "none"} when no status reached us in 30 s (its loop starved)."""
+    try:
+        return node_status(endpoint, node, timeout=30)["counters"]
+    except AssertionError:
+        return {"status": "none within 30 s"}
+
+
 def releases(endpoint: str, node: str) -> dict:
-    counters = node_status(endpoint, node, timeout=30)["counters"]
-    return {k: v for k, v in counters.items() if k.startswith("watchdog_") or k == "driver_timeouts"}
+    counters = counters_of(endpoint, node)
+    return {k: v for k, v in counters.items() if k.startswith(("watchdog_", "status")) or k == "driver_timeouts"}
 
 
 def one_run(base: str, connections: int, subscriptions: int, seconds: float, transport: str = "ipc") -> dict:
@@ -46,7 +54,7 @@ def one_run(base: str, connections: int, subscriptions: int, seconds: float, tra
                 while time.monotonic() < end:
                     peak = max(peak, rss_bytes(device["pid"]))
                     time.sleep(0.1)
-                st = node_status(device["endpoint"], "sim_device", timeout=30)["counters"]
+                st = counters_of(device["endpoint"], "sim_device")
                 out.update(peers_cut=st.get("peers_cut", 0), foreign_subscriptions=st.get("foreign_subscriptions", 0),
                            foreign_held=st.get("foreign_held", 0))
         else:

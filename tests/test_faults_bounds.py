@@ -376,7 +376,7 @@ def test_a_client_in_the_publishers_process_subscribing_and_unsubscribing_1000_t
         pub.close()
 
 
-def test_on_tcp_the_foreign_subscriptions_held_at_once_are_bounded(tmp_path):
+def test_on_tcp_the_connection_holding_the_most_foreign_subscriptions_is_cut_beyond_the_cap(tmp_path):
     """On tcp no notice names a process: the bound is on what every connection holds at once. Two connections
     subscribe 3,000 foreign topics each, and unsubscribe topics they never held (which free nothing in ZeroMQ's
     table, so they must not lower the count): the one that holds the most is cut once all hold FOREIGN_HELD_MAX."""
