@@ -291,31 +291,47 @@ class Planner(Node):
         x = (float(sensed.endpoint[0]), float(sensed.endpoint[1]))
         wc = WallContact.make(**contact(self.scene, x, (float(sensed.velocity[0]), float(sensed.velocity[1]))).message_fields(x))
         if not wc["in_contact"]:
+            self.guard.reset()
             self.command(BrakeCommand.make(torque_N_m=[0.0] * n, mode=[MODE_FREE] * n, displayable=True), stamp)
             return wc
         plan = fivebar.plan_brake_torques(sensed.desc, js["qdot_rad_s"], wc["force_desired_N"], p.stick_velocity_rad_s,
                                           p.strategy)
         pc = passive_constraint(js["qdot_rad_s"], plan.torque, js["tau_h_N_m"], p.stick_velocity_rad_s)
-        self.command(BrakeCommand.make(torque_N_m=pc.torque.tolist(), mode=pc.mode.tolist(),
-                                       displayable=plan.displayable), stamp)
-        if self.diagnostics_due.due():
+        torque, modes, reason = pc.torque.tolist(), pc.mode.tolist(), ""
+        diag_due = self.diagnostics_due.due()
+        verdict = None
+        if (p.locking_guard and self.guard.needs_verdict(modes)) or diag_due:
+            verdict = self.closed_chain_verdict(sensed, wc, js["tau_h_N_m"])
+        if p.locking_guard:  # the guard of the serial arms, on the description: it releases the chosen line's free brakes
+            if self.guard.update(modes, wc["penetration_m"], wc["normal"], sensed.desc, js["tau_h_N_m"], verdict) is not None:
+                for i in self.guard.released:
+                    torque[i], modes[i] = 0.0, MODE_RELEASED
+                reason = "locking_guard"
+            if self.guard.activated:
+                self.count("guard_activations")
+        self.command(BrakeCommand.make(torque_N_m=torque, mode=modes, displayable=plan.displayable,
+                                       release_reason=reason), stamp)
+        if diag_due:
             try:  # the command is out: a diagnostics failure must not reach it
-                self.closed_chain_diagnostics(sensed, plan, wc, js["tau_h_N_m"], stamp)
+                self.closed_chain_diagnostics(sensed, plan, wc, verdict, stamp)
             except Exception as exc:
                 self.count("diagnostics_errors")
                 self.warn(f"planner_diagnostics not published: {type(exc).__name__}: {exc}", key="diag")
         return wc
 
-    def closed_chain_diagnostics(self, sensed, plan, wc: dict, tau_h, stamp: int) -> None:
+    def closed_chain_verdict(self, sensed, wc: dict, tau_h):
+        """The Fig. 9 verdict of a five-bar's state: its description, the wall's normal and the sensed hand force
+        F_H = Kᵀ τ_H (the split's inverse), the SDOF lines' bend deciding a tangent along the wall."""
+        bend = fivebar.sdof_curvature(self.closed_chain.fb, sensed.theta, self.closed_chain.brakes)
+        return guidance_verdict(sensed.desc, wc["normal"], sensed.desc.brakes.T @ tau_h, bend)
+
+    def closed_chain_diagnostics(self, sensed, plan, wc: dict, verdict, stamp: int) -> None:
         """The five-bar's planner_diagnostics: its 2m reference forces ±g_i, the cone of the rates' pattern, and
-        the Fig. 9 verdict of its description with the sensed hand force F_H = Kᵀ τ_H (the split's inverse)."""
+        the state's Fig. 9 verdict (``closed_chain_verdict``)."""
         desc, F_Cd = sensed.desc, wc["force_desired_N"]
         refs = reference_forces(desc)
         cone = passive_cone(desc, plan.pattern, refs)
         error = approximate_force(desc, plan.pattern, F_Cd, self.params.strategy, cone=cone).angle_error
-        force_h = desc.brakes.T @ tau_h
-        bend = fivebar.sdof_curvature(self.closed_chain.fb, sensed.theta, self.closed_chain.brakes)
-        verdict = guidance_verdict(desc, wc["normal"], force_h, bend)
         forces = refs.forces.tolist()
         self.publish("planner_diagnostics", PlannerDiagnostics.make(
             reference_labels=list(refs.labels), reference_forces_N=forces,

@@ -109,3 +109,53 @@ def test_reset_out_of_contact():
     guard.reset()
     assert guard.locked_samples == 0 and guard.brake is None
     assert guard.update(STUCK, 0.002, NORMAL_A, J, TAU_H, v) is None  # the count starts again
+
+
+# -- any mechanism through its description (mechanism.description): the five-bar ---------------------------------
+def fivebar_at_design_pose(brakes):
+    from passive_haptics.device.designs import design
+    from passive_haptics.mechanism import fivebar
+
+    d = design("fivebar", 1.0, [], 0.0, ",".join(map(str, brakes)))
+    fb = d.geometry()
+    theta = fivebar.forward_kinematics(fb, np.array(d.q0_rad)).theta
+    return fivebar.require_regular(fb, theta, brakes), fivebar.sdof_curvature(fb, theta, brakes)
+
+
+def test_the_fivebar_guard_releases_where_the_serial_one_would():
+    """Brakes on the five-bar's base joints only: v = K⁻¹ β̇, so it is the serial arm of Jacobian J = K⁻¹. Pressed
+    into the wall below (n_s = +y) and pushing along it, the guard given the five-bar's description (I, K) counts,
+    engages and releases exactly as the guard given that serial Jacobian, on the same sensed torques."""
+    from passive_haptics.mechanism import guidance_verdict
+
+    desc, bend = fivebar_at_design_pose([0, 1])
+    K = np.asarray(desc.brakes)
+    J_serial = np.linalg.inv(K)
+    tau = np.linalg.solve(K.T, [1.0, -3.0])  # the hand: 3 N down into the wall, 1 N along it
+    serial = guidance_verdict(J_serial, NORMAL_A, tau, bend)
+    closed = guidance_verdict(desc, NORMAL_A, K.T @ tau, bend)
+    assert not serial.possible and not closed.possible
+    assert tangential_push_N(desc, tau, NORMAL_A) == pytest.approx(tangential_push_N(J_serial, tau, NORMAL_A)) == pytest.approx(1.0)
+    guards = [LockingGuard(hold_samples=3, min_tangential_N=0.5) for _ in range(2)]
+    out = [[g.update(STUCK, 0.002, NORMAL_A, jac, tau, v) for _ in range(4)]
+           for g, jac, v in zip(guards, (J_serial, desc), (serial, closed))]
+    assert out[0] == out[1] and out[0][:2] == [None, None] and out[0][2] is not None
+    assert guards[0].released == guards[1].released == (out[0][2],)
+
+
+def test_a_redundant_fivebar_guard_keeps_only_the_chosen_lines_brake():
+    """Brakes 0-3: SDOF line ℓ is brake ℓ alone locked (the endpoint ⊥ g_ℓ); released are the other three."""
+    from passive_haptics.mechanism import guidance_verdict
+
+    desc, bend = fivebar_at_design_pose([0, 1, 2, 3])
+    K = np.asarray(desc.brakes)
+    normal = [1.0, 0.0]  # the wall to the left, pushed into and down along (a locked case at this pose)
+    tau = np.linalg.lstsq(K.T, [-3.0, 1.0], rcond=None)[0]
+    v = guidance_verdict(desc, normal, K.T @ tau, bend)
+    assert not v.possible
+    guard = LockingGuard(hold_samples=1, min_tangential_N=0.5)
+    line = guard.update([STICK] * 4, 0.002, normal, desc, tau, v)
+    assert line == int(np.argmax(v.signed_tangents @ normal)) and guard.activated
+    assert guard.released == tuple(i for i in range(4) if i != line)
+    guard.reset()
+    assert guard.released == () and guard.brake is None

@@ -645,3 +645,34 @@ def test_subcount_angles_render_the_contact_at_the_boundary_crossed_and_restart_
         assert wc["penetration_m"] == pytest.approx(penetration(at), abs=1e-12), subcount
     node.on_joint_state(state(q=q1, valid=(True, False)))
     assert node.subcount.state is None  # no angle between counts across an invalid state
+
+
+@pytest.mark.parametrize("locking_guard", [True, False])
+def test_the_fivebar_planner_acts_on_its_locking_guard(planner, locking_guard):
+    """design=fivebar brakes=0,1 at its initial pose, 4 mm into a wall below (n_s = +y: 8 N up), the hand pushing
+    3 N into it and 1 N along it, both brakes stuck: the Fig. 9 verdict of the five-bar's description is impossible,
+    and after guard_hold_samples states the guard releases a brake ('locking_guard'), as the serial arm's does."""
+    import numpy as np
+
+    from passive_haptics.device.designs import design
+    from passive_haptics.mechanism import fivebar
+
+    d = design("fivebar", 1.0, [], 0.0, "0,1")
+    theta = fivebar.forward_kinematics(d.geometry(), np.array(d.q0_rad)).theta
+    K = np.asarray(fivebar.require_regular(d.geometry(), theta, [0, 1]).brakes)
+    tau_h = np.linalg.solve(K.T, [1.0, -3.0]).tolist()
+    node, out = planner(design="fivebar", brakes="0,1", guard_hold_samples=3, locking_guard=locking_guard,
+                        diagnostics_rate_hz=0.0)
+    wall = {"id": "w", "type": "half_plane", "point_m": [0.0, 0.4283], "normal": [0.0, 1.0]}
+    node.on_scene(scene(wall=wall))
+    for _k in range(4):
+        node.on_joint_state(state(q=d.q0_rad, tau_h=tau_h))
+    cmds = [c for c, _ in commands(out)]
+    assert all(c["mode"] == [2, 2] for c in cmds[:2])  # stick, stick
+    if locking_guard:
+        assert [c["release_reason"] for c in cmds] == ["", "", "locking_guard", "locking_guard"]
+        released = [i for i, m in enumerate(cmds[2]["mode"]) if m == MODE_RELEASED]
+        assert released == list(node.guard.released) and len(released) == 1
+        assert cmds[2]["torque_N_m"][released[0]] == 0.0 and node.counters["guard_activations"] == 1
+    else:
+        assert [c["release_reason"] for c in cmds] == [""] * 4 and all(c["mode"] == [2, 2] for c in cmds)

@@ -101,6 +101,12 @@ def _line_sets(m: int, f: int):
             np.array([free[i] for i in order], dtype=int), np.array([key[i] for i in order]))
 
 
+def free_brakes(desc: BrakeKinematics) -> tuple[tuple[int, ...], ...]:
+    """The brakes free along each SDOF line, in line order (``Lines.free``): what to release to move on it."""
+    m, f = np.shape(desc.brakes)[-2:]
+    return tuple(tuple(int(i) for i in row) for row in _line_sets(m, f)[1])
+
+
 def sdof_lines(desc: BrakeKinematics) -> Lines:
     """The SDOF lines (Fig. 8) of a description: f − 1 brakes locked, one degree of freedom left."""
     J, K = desc.endpoint, desc.brakes

@@ -20,6 +20,7 @@ from typing import Sequence
 
 import numpy as np
 
+from passive_haptics.mechanism.description import BrakeKinematics, free_brakes
 from passive_haptics.mechanism.guidance import GuidanceVerdict, guidance_verdict
 from passive_haptics.mechanism.kernels import sdof, two_link
 from passive_haptics.mechanism.kinematics import joint_angles, sdof_acceleration
@@ -27,10 +28,17 @@ from passive_haptics.mechanism.passive import STICK  # = messages.MODE_STICK, a 
 
 
 def hand_force_N(J, tau_h_N_m: Sequence[float]) -> tuple[float, float] | None:
-    """F_H from the torque sensors: the solution of Jᵀ F = τ_H (Eq. 5 inverted), for 2 brakes.
+    """F_H from the torque sensors: the solution of Jᵀ F = τ_H (Eq. 5 inverted), for 2 brakes; for a
+    ``BrakeKinematics`` (J, K) of two generalised coordinates, of Jᵀ F = Kᵀ τ_H (the five-bar: F = Kᵀ τ_H).
 
-    None with more or fewer than 2 brakes (no unique hand force); (0, 0) at a singular J.
+    None with more or fewer than 2 brakes (a bare J), or generalised coordinates (a description): no unique
+    hand force; (0, 0) at a singular J.
     """
+    if isinstance(J, BrakeKinematics):
+        if np.shape(J.endpoint) != (2, 2):
+            return None
+        w = np.asarray(J.brakes, dtype=float).T @ np.asarray(tau_h_N_m, dtype=float)
+        return hand_force_N(J.endpoint, w.tolist())
     if len(tau_h_N_m) != 2:
         return None
     (a, b), (c, d) = J
@@ -72,7 +80,8 @@ def lock_verdict(links: Sequence[float], q_rad: Sequence[float], T, J, normal: S
 class LockingGuard:
     """The guard's state machine; one :meth:`update` per planned sample in contact.
 
-    ``brake``: the brake held released (None: not acting). ``activated``: the last update engaged it.
+    ``brake``: the SDOF line whose brakes are held released (None: not acting; for a serial arm the brake
+    itself); ``released``: those brakes (() when not acting). ``activated``: the last update engaged it.
     """
 
     def __init__(self, hold_samples: int, min_tangential_N: float):
@@ -80,6 +89,7 @@ class LockingGuard:
         self.min_tangential_N = float(min_tangential_N)
         self.locked_samples = 0
         self.brake: int | None = None
+        self.released: tuple[int, ...] = ()
         self.activated = False
 
     def needs_verdict(self, modes: Sequence[int]) -> bool:
@@ -88,12 +98,13 @@ class LockingGuard:
 
     def reset(self) -> None:
         """Out of contact: not locked, nothing held."""
-        self.locked_samples, self.brake, self.activated = 0, None, False
+        self.locked_samples, self.brake, self.released, self.activated = 0, None, (), False
 
     def update(self, modes: Sequence[int], penetration_m: float, normal: Sequence[float], J,
                tau_h_N_m: Sequence[float], verdict=None) -> int | None:
         """The brake to release for this sample, or None. ``verdict`` None: not computed, since not every
-        brake is stuck and the guard is not engaged (see :meth:`needs_verdict`): not locked."""
+        brake is stuck and the guard is not engaged (see :meth:`needs_verdict`): not locked. ``J``: a serial arm's
+        Jacobian, or any mechanism's ``BrakeKinematics`` (then :attr:`released` names the brakes to release)."""
         self.activated = False
         if verdict is None:
             self.locked_samples = 0
@@ -101,7 +112,7 @@ class LockingGuard:
         push = tangential_push_N(J, tau_h_N_m, normal)
         if self.brake is not None:
             if verdict.possible or push < self.min_tangential_N:
-                self.brake = None
+                self.brake, self.released = None, ()
             return self.brake
         locked = (penetration_m > 0.0 and all(m == STICK for m in modes)
                   and not verdict.possible and push >= self.min_tangential_N)
@@ -109,6 +120,7 @@ class LockingGuard:
         if self.locked_samples >= self.hold_samples:
             along = (verdict.signed_tangents @ [normal[0], normal[1]]).tolist()
             self.brake = max(range(len(along)), key=lambda i: along[i])
+            self.released = (free_brakes(J)[self.brake] if isinstance(J, BrakeKinematics) else (self.brake,))
             self.locked_samples = 0
             self.activated = True
         return self.brake
