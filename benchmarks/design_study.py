@@ -16,6 +16,11 @@ mean angle error between desired and displayed force, peak penetration, guard ac
 the rendering quality (worst over brakes and contact phases: mode switches per second, penetration
 ripple peak to peak; docs/experiments.md, "Rendering quality"). ``--args stick_filter=window``: the
 same study with the opt-in stick/slip decision of issue 25 (the default, ``none``, is the paper's literal split).
+``--workspace``: also the displayable fraction over each design's workspace beside its brake count
+(``phd workspace --json`` at the design's links, a 21 × 21 grid: the mean over reachable points of the
+fraction of force directions in the passive FME, averaged over velocity directions; the analysis, not a
+run; a ``cvt:K:planner`` design, whose k moves, has none). ``fivebar:IJ...`` is the five-bar braked on the
+joints of those digits (``fivebar:0123``: brakes 0,1,2,3).
 Prints a Markdown table (the one in docs/designs.md) and draws one figure: ``DIR/design_study.png``
 (``--out``, default ``runs/design_study``), or the tracked ``docs/figures/design_study.png`` with
 ``--update-docs`` (the figure docs/designs.md shows: run it with the designs listed there).
@@ -45,7 +50,8 @@ COLUMNS = (("longest_lock_s", "longest lock [s]", 1.0, "{:.3f}"), ("slide_m", "s
 
 
 def run(out: str, task: str, spec: str, guard: bool, reuse: bool = False, added: tuple = ()) -> dict:
-    run_dir = os.path.join(out, f"{task}-{spec.replace(':', '_k', 1).replace(':', '_')}-guard_{'on' if guard else 'off'}")
+    name = spec.replace(":", "_b", 1) if spec.startswith("fivebar:") else spec.replace(":", "_k", 1).replace(":", "_")
+    run_dir = os.path.join(out, f"{task}-{name}-guard_{'on' if guard else 'off'}")
     report_file = os.path.join(run_dir, "report.json")
     if not (reuse and os.path.isfile(report_file)):
         cmd = [sys.executable, "-m", "passive_haptics.cli", "launch", *TASKS[task], "clock=lockstep", SEED,
@@ -62,6 +68,48 @@ def run(out: str, task: str, spec: str, guard: bool, reuse: bool = False, added:
                          f"run it again")
     return {"task": task, "design": spec, "guard": guard, "run_dir": run_dir,
             **{k: report.get(k) for k, *_ in COLUMNS}, "lockstep_timeouts": report.get("lockstep_timeouts", 0)}
+
+
+def workspace_args(spec: str) -> list[str] | None:
+    """``phd workspace`` arguments of a design spec at the design's links (None: a CVT whose k moves)."""
+    from passive_haptics.device.designs import design
+
+    name, _, rest = spec.partition(":")
+    if name == "fivebar":
+        d = design(name, 1.0, [], 0.0, ",".join(rest))
+        return ["--design", "fivebar", "--links", ",".join(str(x) for x in (d.base_m, *d.link_lengths_m)),
+                "--brakes", ",".join(str(j) for j in d.braked_joints)]
+    k, _, mode = rest.partition(":")
+    if mode:
+        return None
+    d = design(name, float(k or 1.0))
+    return ["--links", ",".join(str(x) for x in d.link_lengths_m)] + (["--cvt", k] if k else [])
+
+
+def workspace_row(spec: str, grid: int = 21) -> dict:
+    """Brake count and displayable fraction over the workspace of one design (``phd workspace --json``)."""
+    from passive_haptics.device.designs import design
+
+    name, _, rest = spec.partition(":")
+    d = design(name, 1.0, [], 0.0, ",".join(rest)) if name == "fivebar" else design(name, 1.0)
+    args = workspace_args(spec)
+    row = {"design": spec, "brakes": d.brakes, "workspace_displayable": None, "reachable": None}
+    if args is None:
+        return row
+    proc = subprocess.run([sys.executable, "-m", "passive_haptics.cli", "workspace", *args, "--grid", str(grid), "--json"],
+                          cwd=REPO, text=True, capture_output=True)
+    if proc.returncode != 0:
+        raise SystemExit(f"phd workspace {' '.join(args)}: exit {proc.returncode}\n{proc.stderr}")
+    summary = json.loads(proc.stdout)["summary"]
+    return {**row, "workspace_displayable": summary["mean"], "reachable": summary["reachable_fraction"]}
+
+
+def workspace_table(rows: list[dict]) -> str:
+    lines = ["| design | brakes | displayable over the workspace [%] | grid points reachable [%] |", "|---|---|---|---|"]
+    for r in rows:
+        cells = ["–" if r[k] is None else f"{r[k] * 100:.1f}" for k in ("workspace_displayable", "reachable")]
+        lines.append(f"| {r['design']} | {r['brakes']} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
 
 
 def table(rows: list[dict]) -> str:
@@ -118,16 +166,21 @@ def main(argv=None) -> int:
                     "(e.g. stick_filter=window: the opt-in stick/slip decision of issue 25)")
     ap.add_argument("--reuse", action="store_true", help="take a run whose report.json is already in --out (a study "
                     "interrupted, or refused for an incomplete log, goes on where it stopped: delete that run's directory)")
+    ap.add_argument("--workspace", action="store_true", help="also print each design's brake count and displayable "
+                    "fraction over its workspace (phd workspace, 21 x 21)")
     a = ap.parse_args(argv)
     out = os.path.abspath(a.out)
     jobs = [(task, spec, guard) for task in TASKS for spec in a.designs.split(",") for guard in (False, True)]
     with ThreadPoolExecutor(max(1, a.jobs)) as pool:
         added = tuple(x for x in a.args.split(",") if x)
         rows = list(pool.map(lambda j: run(out, *j, reuse=a.reuse, added=added), jobs))
+    space = [workspace_row(spec) for spec in a.designs.split(",")] if a.workspace else []
     if a.json:
-        print(json.dumps(rows, indent=2))
+        print(json.dumps({"runs": rows, "workspace": space} if a.workspace else rows, indent=2))
     else:
         print(table(rows))
+        if space:
+            print("\n" + workspace_table(space))
     if a.update_docs:
         path = os.path.join(REPO, DOCS_FIGURE)
     else:  # a study of a few designs must not replace the tracked figure

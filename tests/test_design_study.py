@@ -59,3 +59,13 @@ def test_update_docs_draws_the_docs_figure(study, tmp_path, monkeypatch):
     assert study.main(["--out", str(tmp_path / "runs"), "--designs", "2link", "--reuse", "--update-docs"]) == 0
     assert (tmp_path / "docs" / "figures" / "design_study.png").stat().st_size > 0
     assert not (tmp_path / "runs" / "design_study.png").exists()
+
+
+def test_a_fivebar_spec_runs_and_is_analysed_at_the_live_designs_links(study):
+    from passive_haptics.device.designs import launch_args
+
+    assert launch_args("fivebar:0123") == ["design=fivebar", "brakes=0,1,2,3"]
+    assert study.workspace_args("fivebar:012") == ["--design", "fivebar", "--links", "0.1,0.2,0.2,0.3,0.3",
+                                                   "--brakes", "0,1,2"]
+    assert study.workspace_args("cvt:2") == ["--links", "0.3,0.3", "--cvt", "2"]
+    assert study.workspace_args("cvt:1:planner") is None  # k moves: no one workspace

@@ -200,13 +200,18 @@ def _ratio_range(value) -> tuple[float, float]:
 
 
 def launch_args(spec: str) -> list[str]:
-    """The experiments' launch arguments of a design written ``NAME``, ``cvt:K`` (the tendon arm at ratio K)
-    or ``cvt:K:MODE`` (its CVT in ``cvt_mode`` MODE from K on, e.g. ``cvt:1:planner``).
+    """The experiments' launch arguments of a design written ``NAME``, ``cvt:K`` (the tendon arm at ratio K),
+    ``cvt:K:MODE`` (its CVT in ``cvt_mode`` MODE from K on, e.g. ``cvt:1:planner``) or ``fivebar:IJ...`` (the
+    five-bar braked on the joints of those digits, no commas, so a list of designs stays comma-separated).
 
     >>> launch_args("cvt:2"), launch_args("3link"), launch_args("cvt:1:planner")
     (['design=cvt', 'cvt_ratio=2'], ['design=3link'], ['design=cvt', 'cvt_ratio=1', 'cvt_mode=planner'])
+    >>> launch_args("fivebar:012")
+    ['design=fivebar', 'brakes=0,1,2']
     """
     name, _, rest = spec.partition(":")
+    if name == "fivebar":
+        return [f"design={name}"] + ([f"brakes={','.join(rest)}"] if rest else [])
     k, _, mode = rest.partition(":")
     return [f"design={name}"] + ([f"cvt_ratio={k}"] if k else []) + ([f"cvt_mode={mode}"] if mode else [])
 
