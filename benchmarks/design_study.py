@@ -20,7 +20,9 @@ same study with the opt-in stick/slip decision of issue 25 (the default, ``none`
 (``phd workspace --json`` at the design's links, a 21 × 21 grid: the mean over reachable points of the
 fraction of force directions in the passive FME, averaged over velocity directions; the analysis, not a
 run; a ``cvt:K:planner`` design, whose k moves, has none). ``fivebar:IJ...`` is the five-bar braked on the
-joints of those digits (``fivebar:0123``: brakes 0,1,2,3).
+joints of those digits (``fivebar:0123``: brakes 0,1,2,3). With ``--workspace`` a second figure,
+``design_pareto.png`` beside the first: capability (displayable over the workspace; runs without a lock)
+against brake count.
 Prints a Markdown table (the one in docs/designs.md) and draws one figure: ``DIR/design_study.png``
 (``--out``, default ``runs/design_study``), or the tracked ``docs/figures/design_study.png`` with
 ``--update-docs`` (the figure docs/designs.md shows: run it with the designs listed there).
@@ -41,6 +43,7 @@ REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 TASKS = {"fig7a": ["launch/path_guidance.toml", "case=a"], "virtual_wall": ["launch/virtual_wall.toml"]}
 SEED = "seed=3"
 DOCS_FIGURE = "docs/figures/design_study.png"
+LOCK_S = 0.05  # a run "without a lock": its longest lock shorter than the guard's hold (50 samples at 1 kHz)
 COLUMNS = (("longest_lock_s", "longest lock [s]", 1.0, "{:.3f}"), ("slide_m", "slide [mm]", 1e3, "{:.1f}"),
            ("displayable_fraction_in_contact", "displayable [%]", 100.0, "{:.0f}"),
            ("angle_error_mean_deg", "angle error [°]", 1.0, "{:.1f}"),
@@ -152,6 +155,43 @@ def figure(rows: list[dict], path: str) -> None:
     fig.savefig(path, dpi=110)
 
 
+def pareto(rows: list[dict], space: list[dict], path: str) -> None:
+    """Capability against brake count: displayable over the workspace (analysis) and the share of runs
+    (tasks × guard) without a lock (longest lock under ``LOCK_S``), per design, each point labelled; the designs no other beats on both
+    axes at no more brakes are joined (the Pareto front)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(9.5, 3.8))
+    free = {r["design"]: [] for r in rows}
+    for r in rows:
+        free[r["design"]].append((r["longest_lock_s"] or 0.0) < LOCK_S)
+    series = (("displayable over the workspace [%]", {w["design"]: 100 * w["workspace_displayable"] for w in space
+                                                       if w["workspace_displayable"] is not None}),
+              ("runs without a lock [%]", {d: 100 * sum(v) / len(v) for d, v in free.items()}))
+    count = {w["design"]: w["brakes"] for w in space}
+    for ax, (label, values) in zip(axes, series):
+        pts = sorted((count[d], v, d) for d, v in values.items() if d in count)
+        front, best = [], -1.0
+        for n, v, _ in pts:
+            if v > best:
+                front.append((n, v))
+                best = v
+        ax.plot([p[0] for p in front], [p[1] for p in front], "-", color="0.7", zorder=1)
+        for n, v, d in pts:
+            ax.scatter(n, v, color="tab:green" if d.startswith("fivebar") else "tab:blue", zorder=2)
+            ax.annotate(d, (n, v), fontsize=7, xytext=(4, 2), textcoords="offset points")
+        ax.set_xlabel("brakes")
+        ax.set_ylabel(label)
+        ax.set_xticks(range(2, 6))
+    fig.suptitle("capability against brake count (benchmarks/design_study.py --workspace)", fontsize=10)
+    fig.tight_layout()
+    os.makedirs(os.path.dirname(path) or ".", exist_ok=True)
+    fig.savefig(path, dpi=110)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", default="runs/design_study", help="run directories go here")
@@ -188,6 +228,10 @@ def main(argv=None) -> int:
     if path:
         figure(rows, path)
         print(f"figure: {path}", file=sys.stderr)
+        if space:
+            front = os.path.join(os.path.dirname(path), "design_pareto.png")
+            pareto(rows, space, front)
+            print(f"figure: {front}", file=sys.stderr)
     return 0
 
 
