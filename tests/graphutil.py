@@ -304,7 +304,11 @@ class BusListener:
             if msg is not None:
                 self.frames.append((time.monotonic_ns(), msg))
 
-    def stop(self) -> list[tuple[int, object]]:
+    def stop(self, until_closed_s: float = 0.0) -> list[tuple[int, object]]:
+        """The frames heard; with ``until_closed_s``, once the server has closed the connection (it relays
+        what its clients sent to the end first), at most that long."""
+        if until_closed_s:
+            self._thread.join(timeout=until_closed_s)
         self._stop.set()
         self._thread.join(timeout=10)
         import can

@@ -182,7 +182,8 @@ def test_a_killed_launcher_leaves_no_process_and_the_brakes_release_through_a_li
         g.proc.kill()  # SIGKILL: no stop of its own
         g.proc.communicate(timeout=30)
         wait_for(lambda: not any(pid_alive(p) for p in pids.values()), 60, what="every node to follow its launcher")
-        frames = bus.stop()
+        frames = bus.stop(until_closed_s=30)  # the server relays its clients' last frames, then ends
+        assert not pid_alive(pids["can_server"]), "the bus server outlived its drain"
     brake = open(os.path.join(run_dir, "logs", "brake.stderr")).read()
     assert "CAN bus lost" not in brake and "Traceback" not in brake, brake  # its teardown's frames were sent
     server = open(os.path.join(run_dir, "logs", "can_server.stderr")).read()

@@ -76,6 +76,15 @@ def run_secret(environ=os.environ) -> str:
     return secret
 
 
+def clients_left(server, timeout_s: float) -> bool:
+    """Wait until every client of ``server`` has left (at most ``timeout_s``): a client's thread leaves the list
+    once it has read its connection to the end, so every frame it sent has been put on the bus."""
+    end = time.monotonic() + timeout_s
+    while server.clients and time.monotonic() < end:
+        time.sleep(0.005)
+    return not server.clients
+
+
 class ServedBus:
     """A run's emulated bus served from a thread of this process (:func:`serve_bus`)."""
 
@@ -90,9 +99,7 @@ class ServedBus:
         """Stop serving once the clients have left (or after ``clients_leave_s``): when the emulated device
         ends a run, the host's nodes are being stopped and close their buses; the wire stays up till then,
         so their last frames (the brakes' release) reach it and none of them sees the bus vanish."""
-        end = time.monotonic() + clients_leave_s
-        while self.server.clients and time.monotonic() < end:
-            time.sleep(0.01)
+        clients_left(self.server, clients_leave_s)
         self.server.shutdown()
         self.server.server_close()
 
@@ -128,6 +135,9 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     logging.basicConfig(format="%(asctime)-15s %(message)s", level=logging.INFO)
     server = make_server(args.host, args.port, secret, channel=args.channel, bustype=args.interface)
+    from passive_haptics.graph import outlive
+
+    outlive.before_end(lambda timeout_s: clients_left(server, timeout_s))  # the brake's last frames relayed
     try:
         server.serve_forever()
     except KeyboardInterrupt:

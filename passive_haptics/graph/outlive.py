@@ -28,6 +28,16 @@ import time
 from passive_haptics.graph.runsecret import given_secret
 
 OUTLIVE_TIMEOUT_S = 5.0  # the longest a node's teardown is waited for (the launcher's stop waits that long by default)
+DRAIN_S = 1.0  # after the node modules have exited: the longest the module's own drains are waited for
+
+_drains: list = []
+
+
+def before_end(drain) -> None:
+    """``drain(timeout_s)`` runs after the node modules have exited and before this process ends, when the
+    launcher is gone: what the module still owes them (a bus server relays the last frames a node sent before it
+    exited: its clients' threads must read them to the end). At most ``DRAIN_S`` for all of them."""
+    _drains.append(drain)
 
 
 def node_module_pids(run_dir: str) -> list[int]:
@@ -93,6 +103,9 @@ class Outliver:
             if left:
                 print(f"outlive: node pids {left} still run after {self.timeout_s:g} s: stopping anyway",
                       file=sys.stderr, flush=True)
+            end = time.monotonic() + DRAIN_S
+            for drain in _drains:
+                drain(max(0.0, end - time.monotonic()))
         self.done = True
         os.kill(os.getpid(), signum)  # the handler, in the main thread, ends the process
 
@@ -110,6 +123,8 @@ def main(argv: list[str] | None = None) -> None:
         print(f"{usage}\n(--timeout-s: seconds to wait for the node modules, default {OUTLIVE_TIMEOUT_S:g})",
               file=sys.stderr)
         sys.exit(2)
+    # run as __main__ (python -m): the module it runs finds this copy under its own name (before_end)
+    sys.modules.setdefault("passive_haptics.graph.outlive", sys.modules[__name__])
     given_secret()  # the run's secret out of its pipe at once (graph/runsecret.py), for the module run below
     outliver = Outliver(os.getppid(), os.environ.get("PHD_RUN_DIR", "."), timeout_s)
     signal.signal(signal.SIGTERM, outliver.on_term)
