@@ -184,6 +184,7 @@ class Quote(NamedTuple):
     runs: tuple[Run, ...]
     value: Callable[[list[dict]], tuple[str, ...]]
     pattern: str = r"[-+−]?\d[\d,.]*"
+    after: str = ""  # the quote is the first match after this text (two tables may share a row's words)
 
     def regex(self) -> re.Pattern:
         def literal(piece: str) -> str:  # any run of white space matches any other (a quote may be re-wrapped)
@@ -198,7 +199,10 @@ def requote(text: str, file: str, runs: Runs, quotes: tuple[Quote, ...]) -> str:
         if q.file != file:
             continue
         blocks = [(b.start, b.end) for b in find_blocks(file, text)]
-        m = next((m for m in q.regex().finditer(text) if not any(a <= m.start() < b for a, b in blocks)), None)
+        start = text.find(q.after) if q.after else 0
+        if start < 0:
+            raise SystemExit(f"{file}: the text a quote comes after is not found: {q.after!r} (edit QUOTES)")
+        m = next((m for m in q.regex().finditer(text, start) if not any(a <= m.start() < b for a, b in blocks)), None)
         if m is None:
             raise SystemExit(f"{file}: quoted figures not found: {q.text!r} (the text around them changed: edit QUOTES)")
         figures = q.value([runs.summary(r) for r in q.runs])
@@ -246,36 +250,37 @@ def _f(fmt: str, *path):
     return get
 
 
-def _q(file: str, text: str, runs, *getters) -> Quote:
+def _q(file: str, text: str, runs, *getters, after: str = "") -> Quote:
     """A quote of one run (``runs`` a Run) or of several, each giving every getter's figure in turn."""
     runs = (runs,) if isinstance(runs, Run) else tuple(runs)
-    return Quote(file, text, runs, lambda summaries: tuple(g(s) for s in summaries for g in getters))
+    return Quote(file, text, runs, lambda summaries: tuple(g(s) for s in summaries for g in getters), after=after)
 
 
 LOCK, SLIDE_MM, PEN_MM = (lambda fmt: _f(fmt, "longest_lock_s")), (lambda fmt: _f(fmt, "slide_m", 1e3)), \
     (lambda fmt: _f(fmt, "penetration_max_m", 1e3))
 ANGLE, DISPLAYABLE = _f("{:.1f}", "angle_error_mean_deg"), _f("{:.0f}", "displayable_fraction_in_contact", 100.0)
 EXP, DES = "docs/experiments.md", "docs/designs.md"
+LAG = "**Before and after, with the lag compensation**"
 QUOTES: tuple[Quote, ...] = (
     # docs/experiments.md, "Before and after, with the lag compensation": the columns of runs the blocks make
     _q(EXP, "| virtual_wall | slide: mode switches brake 2 [/s] | {} | {} |", (VIRTUAL_WALL, VW_WINDOW),
-       _f("{:.0f}", "rendering", "slide", "mode_switches_hz", 1)),
+       _f("{:.0f}", "rendering", "slide", "mode_switches_hz", 1), after=LAG),
     _q(EXP, "| virtual_wall | slide: penetration ripple p-p, logged / true [mm] | {} / {} | {} / {} |",
        (VIRTUAL_WALL, VW_WINDOW), _f("{:.3f}", "rendering", "slide", "penetration_ripple_p2p_m", 1e3),
-       _f("{:.3f}", "rendering", "slide", "penetration_ripple_true_p2p_m", 1e3)),
+       _f("{:.3f}", "rendering", "slide", "penetration_ripple_true_p2p_m", 1e3), after=LAG),
     _q(EXP, "| virtual_wall | slide: torque ripple > 20 Hz, brake 2 [mN·m] | {} | {} |", (VIRTUAL_WALL, VW_WINDOW),
-       _f("{:.1f}", "rendering", "slide", "torque_ripple_rms_N_m", 1, 1e3)),
+       _f("{:.1f}", "rendering", "slide", "torque_ripple_rms_N_m", 1, 1e3), after=LAG),
     _q(EXP, "| virtual_wall | peak penetration [mm], mean angle error [°], slide [mm] | {}, {}, {} | {}, {}, {} | 3.810",
-       (VIRTUAL_WALL, VW_WINDOW), PEN_MM("{:.3f}"), _f("{:.2f}", "angle_error_mean_deg"), SLIDE_MM("{:.1f}")),
+       (VIRTUAL_WALL, VW_WINDOW), PEN_MM("{:.3f}"), _f("{:.2f}", "angle_error_mean_deg"), SLIDE_MM("{:.1f}"), after=LAG),
     _q(EXP, "| virtual_wall | mode switches, worst (approach, brake 1) [/s] | {} | {} |", (VIRTUAL_WALL, VW_WINDOW),
-       _f("{:.0f}", "rendering", "approach", "mode_switches_hz", 0)),
+       _f("{:.0f}", "rendering", "approach", "mode_switches_hz", 0), after=LAG),
     _q(EXP, "| path_guidance case=a | longest lock [s] (truth), slide [mm], peak penetration [mm] | {}, {}, {} |",
-       PG_A, LOCK("{:.3f}"), SLIDE_MM("{:.1f}"), PEN_MM("{:.3f}")),
+       PG_A, LOCK("{:.3f}"), SLIDE_MM("{:.1f}"), PEN_MM("{:.3f}"), after=LAG),
     _q(EXP, "| path_guidance case=a | penetration ripple p-p, logged / true [mm] | {} / {} | {} / {} |",
        (PG_A, PG_A_WINDOW), _f("{:.3f}", "penetration_ripple_p2p_max_m", 1e3),
-       _f("{:.3f}", "penetration_ripple_true_p2p_max_m", 1e3)),
+       _f("{:.3f}", "penetration_ripple_true_p2p_max_m", 1e3), after=LAG),
     _q(EXP, "| wall_corner | longest lock [s] (truth, corner-aware), slide [mm], peak penetration [mm] | {}, {}, {} | "
-       "{}, {}, {} |", (WALL_CORNER, WC_WINDOW), LOCK("{:g}"), SLIDE_MM("{:.1f}"), PEN_MM("{:.2f}")),
+       "{}, {}, {} |", (WALL_CORNER, WC_WINDOW), LOCK("{:g}"), SLIDE_MM("{:.1f}"), PEN_MM("{:.2f}"), after=LAG),
     _q(EXP, "Fig. 7(a) 2-link: 0.674 → {} s; with the guard 0.049 → {} s.", (PG_A, PG_A_GUARD), LOCK("{:.3f}")),
     _q(EXP, "raises the peak penetration ({} →", VIRTUAL_WALL, PEN_MM("{:.2f}")),
     _q(EXP, "sign_rule_releases`; {} of {} commands of the virtual_wall run with `stick_filter=window`", VW_WINDOW,
