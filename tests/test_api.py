@@ -73,9 +73,12 @@ def test_ctrl_c_while_waiting_stops_the_live_graph_and_leaves_no_node(tmp_path):
     assert pids and all(pid_alive(p) for p in pids)
 
     main = threading.main_thread().ident
+    heard: list = []
 
     def interrupt() -> None:  # once the main thread waits in wait(): Ctrl-C, as a notebook's interrupt
-        assert graph.echo("joint_state", count=1)
+        # no assert here: a failure in this thread would only leave wait() to its 60 s end (seen under load:
+        # the 10 s echo timed out, and no Ctrl-C came); what it heard is checked below
+        heard.extend(graph.echo("joint_state", count=1, timeout_s=50.0))
         for _ in range(6000):
             frame = sys._current_frames().get(main)
             names = set()
@@ -90,6 +93,7 @@ def test_ctrl_c_while_waiting_stops_the_live_graph_and_leaves_no_node(tmp_path):
     threading.Thread(target=interrupt, daemon=True).start()
     with pytest.raises(KeyboardInterrupt):
         graph.wait()
+    assert heard, "the live graph published no joint_state"
     assert not graph.running
     assert not [p for p in pids if pid_alive(p)]
     result = api.RunResult(graph.run_dir, 1)

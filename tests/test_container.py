@@ -12,12 +12,12 @@ import time
 import pytest
 import zmq
 
-from graphutil import REPO, Graph, phd, wait_for, write
+from graphutil import REPO, Graph, first_message, phd, wait_for, write
 from passive_haptics import api
 from passive_haptics.graph.container import build
 from passive_haptics.graph.launch import LaunchError, load_launch
 from passive_haptics.graph.node import NodeConfig
-from passive_haptics.messages import BrakeCommand, JointState, encode
+from passive_haptics.messages import BrakeCommand, BrakeDrive, JointState, encode
 from passive_haptics.records.compare import compare_logs
 from passive_haptics.records.mcaplog import LogReader
 
@@ -187,11 +187,15 @@ def test_the_brakes_watchdog_looks_inside_the_container_and_releases_a_command_g
 @pytest.mark.timeout(180)
 def test_a_composed_realtime_run_records_every_topic_and_names_its_container(tmp_path):
     run_dir = str(tmp_path / "run")
-    with Graph(os.path.join(REPO, "launch", "virtual_wall.toml"), run_dir, "compose=loop", "sim_duration=1.5") as g:
+    # no end of its own (a 1.5 s run once ended under load before `phd node list` asked): stopped with Ctrl-C once
+    # the brake has driven 1,500 commands, so that the log holds more than a second of the loop
+    with Graph(os.path.join(REPO, "launch", "virtual_wall.toml"), run_dir, "compose=loop", "sim_duration=120") as g:
         manifest = g.wait_running()
         listed = phd("node", "list", "--run-dir", run_dir)
         listed_json = json.loads(phd("node", "list", "--run-dir", run_dir, "--json").stdout)
-        code, out, err = g.wait(timeout=120)
+        brake = next(n["endpoint"] for n in manifest["nodes"] if n["name"] == "brake")
+        first_message(brake, "brake_drive", BrakeDrive, timeout=120, predicate=lambda d: d["seq"] >= 1500)
+        code, out, err = g.interrupt(timeout=60)
     assert code == 0, out + err
     (con,) = manifest["containers"]
     assert con["name"] == "loop" and sorted(con["nodes"]) == ["brake", "planner", "sim_device", "wall"]
