@@ -12,9 +12,7 @@ import zmq
 from zmq.utils.monitor import recv_monitor_message
 
 from graphutil import Graph, node_status, wait_for, write
-from passive_haptics.graph.auth import SocketWatch
-from passive_haptics.graph.bus import (FOREIGN_HELD_MAX, FOREIGN_PER_PEER, Publisher, Subscriber, ipc_endpoint,
-                                      topic_frame)
+from passive_haptics.graph.bus import FOREIGN_PER_PEER, Publisher, Subscriber, ipc_endpoint, topic_frame
 from passive_haptics.graph.node import Node, NodeConfig, Sub
 from passive_haptics.messages import REGISTRY, JointState, MessageError, decode, encode
 from passive_haptics.messages.schema import MAP_MAX_ENTRIES, MAX_ITEMS, MAX_JOINTS, NAME_MAX_BYTES, TEXT_MAX_BYTES
@@ -376,84 +374,3 @@ def test_a_flood_of_short_foreign_subscriptions_is_cut_and_bounds_memory(tmp_pat
             assert code == 0, err
     finally:
         ext.close(linger=0)
-
-
-def watched(pub: Publisher):
-    """The publisher's socket monitor, as a node's executor has it: ``pump()`` reads accepts, ends and notices."""
-    watch = SocketWatch()
-    mon = watch.watch(pub.sock, subscribing=False, on_peer=pub.peer_event)
-
-    def pump():
-        watch.read(mon, False)
-        pub.drain_subscriptions()
-    return watch, pump
-
-
-def test_a_client_in_the_publishers_process_subscribing_and_unsubscribing_1000_times_is_never_cut(tmp_path):
-    """A notebook's LiveGraph: launcher and client in one process, 1,000 short foreign subscriptions over its run.
-    What it holds at once (one) is counted, not what it ever made: its connection is never cut (with a lifetime
-    count per process it was cut at FOREIGN_PER_PEER) and the graph's topic still reaches it."""
-    ctx = zmq.Context.instance()
-    pub = Publisher(ctx, ipc_endpoint(str(tmp_path), "node"))
-    pub.honour_only(["joint_state", "node_status"])
-    watch, pump = watched(pub)
-    sub = Subscriber(ctx)
-    try:
-        sub.connect(pub.endpoint)
-        sub.subscribe("node_status")  # once the connection is up, each notice goes out as it is made
-        wait_for(lambda: (pump(), pub.subscriptions["node_status"])[1], 60, what="the client connected")
-        end = time.monotonic() + 60
-        for i in range(1000):  # one at a time, as a user's: a SUB socket drops notices beyond its SNDHWM
-            sub.subscribe(f"scratch/{i}")
-            sub.unsubscribe(f"scratch/{i}")
-            while pub.foreign_subscriptions <= i and time.monotonic() < end:
-                pub.sock.poll(100)
-                pump()
-                sub.readable()  # as a client's reads do: its socket takes ZeroMQ's credit for the notices sent
-            assert pub.foreign_subscriptions > i, f"subscription {i} never read; {pub.peers_cut} connection(s) cut"
-        wait_for(lambda: (pump(), pub.foreign_subscriptions == 1000 and not pub.foreign_held)[1], 60,
-                 what="the 1,000 notices read")
-        assert pub.peers_cut == 0 and pub.foreign_held == 0
-        sub.subscribe("joint_state")
-        wait_for(lambda: (pump(), pub.subscriptions["joint_state"])[1], 60, what="joint_state subscribed")
-        pub.publish("joint_state", JointState, JointState.make(q_rad=[0.0], qdot_rad_s=[0.0], tau_h_N_m=[0.0],
-                                                                valid=[True]))
-        assert sub.sock.poll(20000) and decode(sub.sock.recv_multipart()[1])["q_rad"] == [0.0]
-    finally:
-        sub.close()
-        watch.close()
-        pub.close()
-
-
-def test_on_tcp_the_connection_holding_the_most_foreign_subscriptions_is_cut_beyond_the_cap(tmp_path):
-    """On tcp no notice names a process: the bound is on what every connection holds at once. Two connections
-    subscribe 3,000 foreign topics each, and unsubscribe topics they never held (which free nothing in ZeroMQ's
-    table, so they must not lower the count): the one that holds the most is cut once all hold FOREIGN_HELD_MAX."""
-    ctx = zmq.Context.instance()
-    pub = Publisher(ctx, "tcp://127.0.0.1:*")
-    pub.honour_only(["joint_state", "node_status"])
-    watch, pump = watched(pub)
-    socks = [ctx.socket(zmq.SUB) for _ in range(2)]
-    try:
-        mons = [s.get_monitor_socket(zmq.EVENT_DISCONNECTED) for s in socks]
-        for s in socks:
-            s.setsockopt(zmq.SNDHWM, 0)
-            s.connect(pub.endpoint)
-        for k in range(3000):
-            for j, s in enumerate(socks):
-                s.setsockopt(zmq.SUBSCRIBE, f"foreign/{j}/{k:06d}/".encode() + b"z" * 100)
-                s.setsockopt(zmq.UNSUBSCRIBE, f"never/{j}/{k:06d}".encode())
-            if k % 64 == 0:
-                pump()
-        wait_for(lambda: (pump(), pub.peers_cut)[1], 60, what="a connection cut")
-        assert pub.foreign_held <= FOREIGN_HELD_MAX
-        assert any(m.poll(20000) for m in mons), "no connection was cut"
-        for s in socks:
-            s.disable_monitor()
-        for m in mons:
-            m.close()
-    finally:
-        for s in socks:
-            s.close(linger=0)
-        watch.close()
-        pub.close()

@@ -57,15 +57,11 @@ SUBSCRIPTION_MAX_BYTES = len(b"\x09SUBSCRIBE") + NAME_MAX_BYTES + len(TOPIC_END)
 # about 300 with its metadata) and every message boxed in a MESSAGE command (name, nonce, MAC, flags).
 CURVE_HANDSHAKE_MAX_BYTES = 1024
 CURVE_MESSAGE_OVERHEAD_BYTES = 64
-# Foreign subscriptions a peer process may hold at once on one publisher before its connections are cut: above a
+# Foreign subscriptions a peer process may hold on one publisher before its connections are cut: above a
 # recorder's (every topic of the graph) and a tool's. ZeroMQ keeps each in XPUB_MANUAL's table (about 6 kB for
-# a 115-byte name) until its connection unsubscribes it or ends. A notice names its connection (ZMQ_SRCFD, the
-# descriptor the socket monitor reported at accept), and on ipc its process (SO_PEERCRED of that descriptor).
+# a 115-byte name), freed only when its connection ends. A notice names its process on ipc (ZeroMQ's
+# Peer-Address property, ":uid:gid:pid" from SO_PEERCRED).
 FOREIGN_PER_PEER = 256
-# Foreign subscriptions all connections may hold at once on one publisher (about 24 MB of ZeroMQ's table): beyond,
-# the connection that holds the most is cut. The bound that holds on tcp, where no notice names a process, and
-# against many processes each under FOREIGN_PER_PEER.
-FOREIGN_HELD_MAX = 4096
 # Connections one process may hold to a publisher (a node has two SUB sockets, a tool one or two, a test a few): the
 # rest are cut as they are accepted, before they subscribe (each costs ZeroMQ about 23 kB, and could bring up to
 # NOTICES_QUEUED notices into the table before the first is read). Notices queued per connection: more wait in
@@ -107,22 +103,6 @@ def pack_body(mtype: MessageType, body: dict) -> bytes:
     if len(out) + _HEADER_TAIL_MAX_BYTES > mtype.max_size_bytes:
         raise MessageError("", f"{len(out)} bytes packed, more than the largest valid {mtype.name}", mtype.name)
     return out
-
-
-def _tcp_address(endpoint: str) -> tuple[str, int] | None:
-    """(host, port) a socket accepted on a tcp ``endpoint`` names as its own; None for another transport."""
-    if not endpoint.startswith("tcp://"):
-        return None
-    host, _, port = endpoint[len("tcp://"):].rpartition(":")
-    try:
-        return host.strip("[]"), int(port)
-    except ValueError:
-        return None
-
-
-def _is_local(name: tuple, local: tuple[str, int]) -> bool:
-    """Whether a socket's getsockname() is our tcp endpoint's: its port, and its host unless we bound them all."""
-    return name[1] == local[1] and (local[0] in ("*", "0.0.0.0", "::") or name[0] == local[0])
 
 
 def process_start_ticks(pid: int) -> int | None:
@@ -169,18 +149,11 @@ class Publisher:
         self.subscriptions: dict[str, int] = defaultdict(int)  # topic -> subscriptions seen
         self._honoured: tuple[bytes, ...] | None = None  # honour_only: the topic frames subscriptions may match
         self.foreign_subscriptions = 0
-        self.peers_cut = 0  # connections cut: beyond FOREIGN_PER_PEER, FOREIGN_HELD_MAX or CONNECTIONS_PER_PEER
+        self.peers_cut = 0  # connections cut: of a process beyond FOREIGN_PER_PEER or CONNECTIONS_PER_PEER
         self._ipc_path = self.endpoint[len("ipc://"):] if self.endpoint.startswith("ipc://") else ""
-        self._local = self._ipc_path or _tcp_address(self.endpoint)  # what an accepted socket's getsockname() is
         self._peer_pid: dict[int, int] = {}  # accepted connection (fd) -> its process (ipc)
         self._conns_of: dict[int, int] = defaultdict(int)  # process -> its connections
-        # connection (fd) -> the foreign prefixes it holds: a copy of its part of XPUB_MANUAL's table, which
-        # adds a prefix once and drops it on one unsubscription (so an unsubscription of what it does not hold
-        # frees nothing, here as there)
-        self._held: dict[int, set[bytes]] = {}
-        self._held_total = 0
-        self._shut: set[int] = set()  # connections cut whose end ZeroMQ has not reported yet: their notices are moot
-        self._foreign_of: dict[int, int] = defaultdict(int)  # process -> foreign subscriptions its connections hold
+        self._foreign_of: dict[int, int] = defaultdict(int)  # process -> foreign subscriptions of its connections
         # processes beyond FOREIGN_PER_PEER, as (pid, start ticks): every connection of theirs is cut, and a later
         # process that reuses the pid is not
         self._banned: set[tuple[int, int | None]] = set()
@@ -267,8 +240,8 @@ class Publisher:
                 return
             note = frame.bytes
             if self._honoured is not None and not self._honour(note):
-                if self._local and note[:1] in (b"\x00", b"\x01"):
-                    self._foreign_from(frame, note)
+                if note[:1] == b"\x01" and self._ipc_path:
+                    self._foreign_from(frame)
                 continue
             if len(note) >= 2 and note.endswith(TOPIC_END):
                 topic = note[1:-1].decode(errors="replace")
@@ -278,67 +251,26 @@ class Publisher:
     def _is_banned(self, pid: int) -> bool:
         return bool(self._banned) and (pid, process_start_ticks(pid)) in self._banned
 
-    def _foreign_from(self, frame: zmq.Frame, note: bytes) -> None:
-        """Apply a foreign (un)subscription to what its connection holds; cut a connection beyond FOREIGN_HELD_MAX
-        (the one that holds the most) and, on ipc, every connection of a process beyond FOREIGN_PER_PEER."""
+    def _foreign_from(self, frame: zmq.Frame) -> None:
+        """Count a foreign subscription against its process; beyond FOREIGN_PER_PEER, cut its connections."""
         try:
-            fd = frame.get(zmq.SRCFD)
-        except zmq.ZMQError:
-            return  # no connection named: ZeroMQ's unsubscription for one that ended (its table entry is gone)
-        if fd in self._shut:
-            return  # queued before its cut: ZeroMQ frees it with the connection
-        held = self._held.get(fd)
-        if held is None:
-            if self._ipc_path:
-                self._cut_if(fd, lambda pid: False)  # note its process (its accept may not be read yet)
-            held = self._held[fd] = set()
-        prefix = note[1:]
-        before = len(held)
-        if note[0] == 1:
-            held.add(prefix)
-        else:
-            held.discard(prefix)
-        change = len(held) - before
-        if not change:
-            return
-        self._held_total += change
-        pid = self._peer_pid.get(fd)
-        if pid is not None:
-            self._foreign_of[pid] += change
-            if self._foreign_of[pid] > FOREIGN_PER_PEER and not self._is_banned(pid):
-                self._banned.add((pid, process_start_ticks(pid)))
-                for other in [c for c, p in self._peer_pid.items() if p == pid]:
-                    self._cut_if(other, lambda p: p == pid)
-        if self._held_total > FOREIGN_HELD_MAX:
-            heaviest = max(self._held, key=lambda c: len(self._held[c]))
-            self._cut_if(heaviest, lambda p: True)
-            self._drop_held(heaviest)  # cut, or a descriptor that names no connection of ours any more
-
-    @property
-    def foreign_held(self) -> int:
-        """Foreign subscriptions the connections hold now (what ZeroMQ's table keeps of them)."""
-        return self._held_total
-
-    def _drop_held(self, fd: int) -> None:
-        held = self._held.pop(fd, None)
-        if held:
-            self._held_total -= len(held)
-            pid = self._peer_pid.get(fd)
-            if pid is not None and pid in self._foreign_of:
-                self._foreign_of[pid] -= len(held)
+            pid = int(frame.get("Peer-Address").rsplit(":", 1)[1])
+        except (zmq.ZMQError, ValueError, IndexError):
+            return  # no process named (an unsubscription ZeroMQ made for a closed connection)
+        self._foreign_of[pid] += 1
+        if self._foreign_of[pid] > FOREIGN_PER_PEER and not self._is_banned(pid):
+            self._banned.add((pid, process_start_ticks(pid)))
+            for fd in [fd for fd, p in self._peer_pid.items() if p == pid]:
+                self._cut_if(fd, lambda p: p == pid)
 
     def peer_event(self, fd: int, accepted: bool) -> None:
         """A connection accepted or ended (the socket monitor's ACCEPTED / DISCONNECTED, with its descriptor):
         one of a banned process, or beyond CONNECTIONS_PER_PEER of its process, is cut at once."""
-        if not self._local:
+        if not self._ipc_path:
             return
         if accepted:
-            self._shut.discard(fd)  # a new connection on the descriptor: the cut one has ended
-            self._cut_if(fd, lambda pid: pid is not None and (self._is_banned(pid)
-                                                              or self._conns_of[pid] > CONNECTIONS_PER_PEER))
+            self._cut_if(fd, lambda pid: self._is_banned(pid) or self._conns_of[pid] > CONNECTIONS_PER_PEER)
             return
-        self._drop_held(fd)
-        self._shut.discard(fd)
         pid = self._peer_pid.pop(fd, None)
         if pid is not None:
             self._conns_of[pid] -= 1
@@ -361,11 +293,6 @@ class Publisher:
             os.close(dup)
             return
         try:
-            if not self._ipc_path:  # tcp: no process to name
-                if s.family in (socket.AF_INET, socket.AF_INET6) and _is_local(s.getsockname(), self._local) \
-                        and cut(None):
-                    self._shut_down(s, fd)
-                return
             if s.family != socket.AF_UNIX or s.getsockname() != self._ipc_path:
                 return
             pid = _UCRED.unpack(s.getsockopt(socket.SOL_SOCKET, socket.SO_PEERCRED, _UCRED.size))[0]
@@ -375,17 +302,12 @@ class Publisher:
                 self._peer_pid[fd] = pid
                 self._conns_of[pid] += 1
             if cut(pid):
-                self._shut_down(s, fd)
+                s.shutdown(socket.SHUT_RDWR)
+                self.peers_cut += 1
         except OSError:
             pass
         finally:
             s.close()  # the duplicate only: ZeroMQ's descriptor stays open until it sees the end
-
-    def _shut_down(self, s: socket.socket, fd: int) -> None:
-        s.shutdown(socket.SHUT_RDWR)
-        self.peers_cut += 1
-        self._drop_held(fd)
-        self._shut.add(fd)
 
     def honour_only(self, topics) -> None:
         """Keep only subscriptions that can match these topics (a node's own and ``node_status``).

@@ -443,9 +443,6 @@ class Node:
             self.counters["foreign_subscriptions"] = self.publisher.foreign_subscriptions
         if getattr(self.publisher, "peers_cut", 0):  # a bus of sockets only (graph/bus.py FOREIGN_PER_PEER)
             self.counters["peers_cut"] = self.publisher.peers_cut
-        held = getattr(self.publisher, "foreign_held", 0)  # what ZeroMQ's table keeps of them now
-        if held or "foreign_held" in self.counters:
-            self.counters["foreign_held"] = held
         implausible = sum(c.offset.implausible for c in self._peer_clocks.values() if c.offset is not None)
         if implausible:
             self.counters["implausible_peer_stamps"] = implausible

@@ -10,8 +10,8 @@ the executor's simulated time).
 
 A publisher has the interface of :class:`passive_haptics.graph.bus.Publisher`
 (``publish``, ``sent``, ``subscriptions``, ``drain_subscriptions``,
-``honour_only``, ``foreign_subscriptions``, ``close``; on ZeroMQ also ``peer_event``,
-``peers_cut``, the connections it cuts, and ``foreign_held``), a subscriber that of
+``honour_only``, ``foreign_subscriptions``, ``close``; on ZeroMQ also ``peer_event``
+and ``peers_cut``, the connections it cuts), a subscriber that of
 :class:`passive_haptics.graph.bus.Subscriber` (``connect``, ``subscribe``,
 ``limit_message_size``, ``readable``, ``recv_pending``, ``close``; on ZeroMQ also
 ``reconnect``).
