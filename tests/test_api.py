@@ -67,7 +67,10 @@ def test_a_run_directory_that_holds_a_run_is_refused(tmp_path):
 
 @pytest.mark.process
 @pytest.mark.timeout(300)
-def test_ctrl_c_while_waiting_stops_the_live_graph_and_leaves_no_node(tmp_path):
+def test_ctrl_c_while_waiting_stops_the_live_graph_and_leaves_no_node(tmp_path, request):
+    # Ctrl-C as the interpreter has it, whatever an earlier in-process command of this worker left behind
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    request.addfinalizer(lambda: signal.signal(signal.SIGINT, previous))
     graph = api.start(api.LaunchDescription.load("virtual_wall", sim_duration=60.0), run_dir=str(tmp_path / "run"))
     pids = [n["pid"] for n in graph.client.manifest["nodes"]]
     assert pids and all(pid_alive(p) for p in pids)

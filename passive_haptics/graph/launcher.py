@@ -568,17 +568,19 @@ class Launcher:
                 self._say(f"[launch] {self.desc.name}: {len(self.children)} nodes, run directory {self.run_dir}")
                 self._loop(control, status, stop)
         finally:
-            if old:
-                signal.signal(signal.SIGINT, lambda *a: None)  # a second Ctrl-C must not leave orphans
-            self._stop_all()
-            time.sleep(0.05)
-            self._read_status(status)  # the final counters, for the summary
-            control.close()
-            status.close()
-            stop_authenticator(self.ctx)
-            self.ctx.term()
-            for s, h in old.items():
-                signal.signal(s, h)
+            try:
+                if old:
+                    signal.signal(signal.SIGINT, lambda *a: None)  # a second Ctrl-C must not leave orphans
+                self._stop_all()
+                time.sleep(0.05)
+                self._read_status(status)  # the final counters, for the summary
+                control.close()
+                status.close()
+                stop_authenticator(self.ctx)
+                self.ctx.term()
+            finally:  # whatever failed above: Ctrl-C is the caller's again (a launch from Python, a notebook)
+                for s, h in old.items():
+                    signal.signal(s, h)
             self._cleanup_sockets()
             for c in self._ending:  # a required node that ended the run: its exit code is the run's, as when seen exiting
                 code = c.exit_codes[-1] if c.exit_codes else None
