@@ -63,11 +63,17 @@ CURVE_MESSAGE_OVERHEAD_BYTES = 64
 # Peer-Address property, ":uid:gid:pid" from SO_PEERCRED).
 FOREIGN_PER_PEER = 256
 # Connections one process may hold to a publisher (a node has two SUB sockets, a tool one or two, a test a few): the
-# rest are cut as they are accepted, before they subscribe (each costs ZeroMQ about 23 kB, and could bring up to
-# NOTICES_QUEUED notices into the table before the first is read). Notices queued per connection: more wait in
-# the peer (ZeroMQ's back-pressure from SUB to XPUB loses no subscription).
+# rest are cut as they are accepted, before they subscribe (each costs ZeroMQ about 23 kB). Notices queued per
+# connection: more wait in the peer (ZeroMQ's back-pressure from SUB to XPUB loses no subscription). ZeroMQ moves
+# what is queued into its table whenever the node polls, before the node has read a notice or seen the connection:
+# a flood whose connections all arrive while the node is not running (a loaded machine) brings NOTICES_QUEUED
+# notices per connection into the table at once, about 900 x 8 x 6 kB = 43 MB for 900 connections (with 64, the
+# whole flood: +212 MB in one CI run).
 CONNECTIONS_PER_PEER = 32
 NOTICES_QUEUED = 64
+# A notice from a banned process searches the descriptors for its connections at most this often (about 5 ms a
+# search with 1,000 descriptors open).
+SEARCH_PERIOD_NS = 100_000_000
 NOTICES_PER_DRAIN = 512  # notices read per pass of the loop: a flood is read between the node's timers
 _UCRED = struct.Struct("3i")  # struct ucred: pid, uid, gid
 
@@ -157,6 +163,7 @@ class Publisher:
         # processes beyond FOREIGN_PER_PEER, as (pid, start ticks): every connection of theirs is cut, and a later
         # process that reuses the pid is not
         self._banned: set[tuple[int, int | None]] = set()
+        self._searched_ns = 0  # when the descriptors were last searched for a banned process's connections
         self.sample_sock: zmq.Socket | None = None  # the sampled feed (module docstring), when the graph has a viewer
         self.sample_endpoint = ""
         self.sampled: dict[str, int] = defaultdict(int)
@@ -258,10 +265,24 @@ class Publisher:
         except (zmq.ZMQError, ValueError, IndexError):
             return  # no process named (an unsubscription ZeroMQ made for a closed connection)
         self._foreign_of[pid] += 1
-        if self._foreign_of[pid] > FOREIGN_PER_PEER and not self._is_banned(pid):
+        if self._is_banned(pid):  # a connection of a banned process is still up: one whose accept went unseen
+            if time.monotonic_ns() - self._searched_ns >= SEARCH_PERIOD_NS:
+                self._cut_process(pid)
+        elif self._foreign_of[pid] > FOREIGN_PER_PEER:
             self._banned.add((pid, process_start_ticks(pid)))
-            for fd in [fd for fd, p in self._peer_pid.items() if p == pid]:
-                self._cut_if(fd, lambda p: p == pid)
+            self._cut_process(pid)
+
+    def _cut_process(self, pid: int) -> None:
+        """End every connection of process ``pid`` to our endpoint, found among this process's descriptors: the
+        monitor drops events once its queue is full (a flood of connections on a loaded machine), so a connection
+        it never reported would keep its notices in ZeroMQ's table (+212 MB in one such run)."""
+        self._searched_ns = time.monotonic_ns()
+        try:
+            fds = [int(name) for name in os.listdir("/proc/self/fd")]
+        except OSError:  # no /proc: the connections the monitor reported
+            fds = list(self._peer_pid)
+        for fd in fds:
+            self._cut_if(fd, lambda p: p == pid)
 
     def peer_event(self, fd: int, accepted: bool) -> None:
         """A connection accepted or ended (the socket monitor's ACCEPTED / DISCONNECTED, with its descriptor):
@@ -295,6 +316,7 @@ class Publisher:
         try:
             if s.family != socket.AF_UNIX or s.getsockname() != self._ipc_path:
                 return
+            s.getpeername()  # the listening socket has no peer (OSError): only accepted connections go on
             pid = _UCRED.unpack(s.getsockopt(socket.SOL_SOCKET, socket.SO_PEERCRED, _UCRED.size))[0]
             if self._peer_pid.get(fd) != pid:
                 if fd in self._peer_pid:  # a reused descriptor whose end we did not see
