@@ -28,12 +28,19 @@ $(LSTAMP): $(STAMP)
 	$(BIN)/python -m pip install --quiet -e '.[lint]'
 	touch $@
 
+# The project's modules compiled to bytecode (__pycache__, ignored by git), only those changed since: where
+# PYTHONDONTWRITEBYTECODE is set (this machine's image sets it) every process would compile them from source
+# again, 0.6 of the 1.2 CPU seconds of a short `phd launch` and 0.2 of each node's 0.6 (docs/performance.md)
+BYTECODE := $(BIN)/python -m compileall -q -j 0 passive_haptics nodes messages > /dev/null
+
 venv: $(STAMP)
 
 demo: $(STAMP)
+	$(BYTECODE)
 	$(BIN)/phd launch launch/virtual_wall.toml
 
 test: $(TSTAMP)
+	$(BYTECODE)
 	$(BIN)/python -m pytest -q -n 2 --dist loadfile --no-loadscope-reorder  # one worker per core; a test file stays on one worker, the slowest files first (tests/conftest.py)
 
 # mistakes a reader should not have to find: unused names, shadowed loops, late-bound closures ([tool.ruff])
@@ -77,6 +84,7 @@ check-min:
 	$(PYTHON) tools/min_constraints.py > $(MIN)/constraints.txt
 	$(MIN)/bin/python -m pip install --quiet --only-binary=$(MIN_BINARY) -c $(MIN)/constraints.txt -e '.[test]'
 	cat $(MIN)/constraints.txt
+	$(MIN)/bin/python -m compileall -q -j 0 passive_haptics nodes messages > /dev/null
 	PHD_TESTS_START_NO_PROCESS=1 $(MIN)/bin/python -m pytest -q -n 2 --dist loadfile -m "not process" -p no:cacheprovider -rfE  # a test that starts a process is skipped (tests/conftest.py)
 
 clean:
