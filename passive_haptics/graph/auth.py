@@ -34,14 +34,35 @@ from __future__ import annotations
 
 import itertools
 import os
+import struct
 import threading
 import time
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import zmq
-import zmq.auth
-from zmq.auth.thread import ThreadAuthenticator
-from zmq.utils.monitor import parse_monitor_message
+
+if TYPE_CHECKING:
+    from zmq.auth.thread import ThreadAuthenticator
+
+
+_EVENT = struct.Struct("=hi")  # a monitor event's first frame: event id, value (ZeroMQ's zmq_socket_monitor)
+
+
+def parse_monitor_message(frames: list[bytes]) -> dict:
+    """A monitor event as ``{"event", "value", "endpoint"}``: what ``zmq.utils.monitor`` gives, whose module
+    imports asyncio (0.03-0.07 s of every node's start) for its own asynchronous helpers."""
+    if len(frames) != 2 or len(frames[0]) != _EVENT.size:
+        raise ValueError(f"not a monitor event: {frames!r}")
+    event, value = _EVENT.unpack(frames[0])
+    return {"event": event, "value": value, "endpoint": frames[1]}
+
+
+def _auth():
+    """``zmq.auth``, imported when a key is first made or read: with its ZAP thread it imports asyncio and ssl
+    (30-70 ms of every process's start), which a graph without CURVE never uses."""
+    import zmq.auth
+
+    return zmq.auth
 
 
 class KeyFiles(NamedTuple):
@@ -60,9 +81,9 @@ def create_keypair(directory: str, name: str) -> KeyFiles:
     for suffix in (".key", ".key_secret"):
         if os.path.exists(os.path.join(directory, name + suffix)):
             raise FileExistsError(os.path.join(directory, name + suffix))
-    public_file, secret_file = zmq.auth.create_certificates(directory, name)
+    public_file, secret_file = _auth().create_certificates(directory, name)
     os.chmod(secret_file, 0o600)
-    public, _ = zmq.auth.load_certificate(public_file)
+    public, _ = _auth().load_certificate(public_file)
     return KeyFiles(name, public_file, secret_file, public)
 
 
@@ -75,7 +96,7 @@ def list_keys(directory: str) -> list[KeyFiles]:
         if not f.endswith(".key"):
             continue
         name = f[:-len(".key")]
-        public, _ = zmq.auth.load_certificate(os.path.join(directory, f))
+        public, _ = _auth().load_certificate(os.path.join(directory, f))
         secret = os.path.join(directory, name + ".key_secret")
         out.append(KeyFiles(name, os.path.join(directory, f), secret if os.path.exists(secret) else "", public))
     return out
@@ -83,7 +104,7 @@ def list_keys(directory: str) -> list[KeyFiles]:
 
 def load_secret(secret_file: str) -> tuple[bytes, bytes]:
     """(public, secret) of a ``.key_secret`` file."""
-    public, secret = zmq.auth.load_certificate(secret_file)
+    public, secret = _auth().load_certificate(secret_file)
     if secret is None:
         raise ValueError(f"{secret_file}: no secret key in it")
     return public, secret
@@ -92,6 +113,8 @@ def load_secret(secret_file: str) -> tuple[bytes, bytes]:
 def start_authenticator(ctx: zmq.Context, allowed_dir: str) -> ThreadAuthenticator:
     """ZAP for every CURVE server socket of ``ctx``: only the public keys in ``allowed_dir`` (``*.key``)
     are admitted. Stop it with ``.stop()`` before the context terminates."""
+    from zmq.auth.thread import ThreadAuthenticator
+
     auth = ThreadAuthenticator(ctx)
     auth.start()
     auth.configure_curve(domain="*", location=allowed_dir)
@@ -112,7 +135,7 @@ def curve_client(sock: zmq.Socket, public: bytes, secret: bytes, server_public: 
 
 def load_public(public_file: str) -> bytes:
     """The Z85 public key of a ``.key`` (or ``.key_secret``) file; ValueError when it holds none."""
-    public, _ = zmq.auth.load_certificate(public_file)
+    public, _ = _auth().load_certificate(public_file)
     if not public:
         raise ValueError(f"{public_file}: no public key in it")
     return public
