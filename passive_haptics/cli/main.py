@@ -15,17 +15,18 @@ import os
 import re
 import sys
 
-# (module, function) adding subcommands, in help order.
+# (module, function, the commands it adds), in help order. A command names its module, so that its start imports
+# that module alone (tests/test_cli_commands.py checks the names against what each function adds).
 COMMANDS = (
-    ("passive_haptics.cli.analysis", "register"),         # fme, guide, workspace
-    ("passive_haptics.cli.graph", "register"),            # launch, topic, node, msg
-    ("passive_haptics.cli.logs", "register_report"),      # report
-    ("passive_haptics.cli.graph", "register_replay"),     # replay
-    ("passive_haptics.cli.graph", "register_record"),     # record
-    ("passive_haptics.cli.logs", "register_log"),         # log info|export|plot|cat|diff
-    ("passive_haptics.cli.sweep", "register_sweep"),      # sweep
-    ("passive_haptics.cli.keys", "register"),             # keys create|list
-    ("passive_haptics.cli.main", "register_completion"),  # completion bash|zsh
+    ("passive_haptics.cli.analysis", "register", ("fme", "guide", "workspace")),
+    ("passive_haptics.cli.graph", "register", ("launch", "init", "topic", "node", "msg")),
+    ("passive_haptics.cli.logs", "register_report", ("report",)),
+    ("passive_haptics.cli.graph", "register_replay", ("replay",)),
+    ("passive_haptics.cli.graph", "register_record", ("record",)),
+    ("passive_haptics.cli.logs", "register_log", ("log",)),  # log info|export|plot|cat|diff
+    ("passive_haptics.cli.sweep", "register_sweep", ("sweep",)),
+    ("passive_haptics.cli.keys", "register", ("keys",)),  # keys create|list
+    ("passive_haptics.cli.main", "register_completion", ("completion",)),  # completion bash|zsh|tcsh|fish
 )
 
 COMPLETION_SHELLS = ("bash", "zsh", "tcsh")
@@ -313,14 +314,20 @@ def register_completion(sub) -> None:
     p.set_defaults(func=cmd_completion)
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The parser of every command, or with ``command`` (a name of COMMANDS) only of the commands its module adds:
+    `phd launch` then does not import what `phd log` or `phd fme` need (mcap, cantools, matplotlib: a third of a
+    launch's start-up)."""
     parser = argparse.ArgumentParser(
         prog="phd",
         description="passive-haptics: analysis, experiments and records for planar brake-based haptic devices.",
     )
     parser.add_argument("--version", action="version", version=f"passive-haptics {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    for name, function in COMMANDS:
+    only = command if any(command in names for _, _, names in COMMANDS) else None
+    for name, function, names in COMMANDS:
+        if only is not None and only not in names:
+            continue
         try:
             module = importlib.import_module(name)
         except ModuleNotFoundError as exc:
@@ -333,7 +340,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     argv = gather_launch_arguments(join_negative_values(list(sys.argv[1:] if argv is None else argv)))
-    parser = build_parser()
+    parser = build_parser(argv[0] if argv else None)
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
         parser.print_help()
