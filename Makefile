@@ -85,7 +85,7 @@ check-min:
 	$(MIN)/bin/python -m pip install --quiet --only-binary=$(MIN_BINARY) -c $(MIN)/constraints.txt -e '.[test]'
 	cat $(MIN)/constraints.txt
 	$(MIN)/bin/python -m compileall -q -j 0 passive_haptics nodes messages > /dev/null
-	PHD_TESTS_START_NO_PROCESS=1 $(MIN)/bin/python -m pytest -q -n 2 --dist loadfile -m "not process" -p no:cacheprovider -rfE  # a test that starts a process is skipped (tests/conftest.py)
+	HYPOTHESIS_PROFILE=min PHD_TESTS_START_NO_PROCESS=1 $(MIN)/bin/python -m pytest -q -n 2 --dist loadfile -m "not process" -p no:cacheprovider -rfE  # a test that starts a process is skipped (tests/conftest.py)
 
 clean:
 	rm -rf $(VENV) $(MIN) build *.egg-info runs

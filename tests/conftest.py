@@ -17,6 +17,9 @@ settings.register_profile("explore", derandomize=False, print_blob=True, deadlin
 # `make mutate`: the fixed sequence, and a failure is enough (no shrinking: a killed mutant need not be explained)
 settings.register_profile("mutate", derandomize=True, database=None, deadline=None,
                           phases=[Phase.explicit, Phase.reuse, Phase.generate])
+# `make check-min`: the lowest versions of the dependencies, where the question is whether the code runs on them,
+# not what the fixed sequence finds (make test asks that): ten of its examples per property
+settings.register_profile("min", derandomize=True, print_blob=True, deadline=None, max_examples=10)
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "fixed"))
 
 # `make test` hands whole files to two workers (--dist loadfile --no-loadscope-reorder) in the order collected:
