@@ -51,8 +51,15 @@ def connect(port: int, deadline: float):
             time.sleep(0.2)
 
 
+# Published now and then: events; planner_diagnostics only in contact, at ~35 Hz of simulated time, sampled at 30 Hz
+# of wall time while a lockstep run outruns the clock (once the run's contact ended before a fifth one reached the
+# viewer, 1 run in 25 with two CPU burners)
+SOMETIMES = {"events", "planner_diagnostics"}
+
+
 def read_live(port: int, want: set[str], deadline: float) -> tuple[dict, dict[str, list], dict]:
-    """(channels by topic, decoded messages by topic, serverInfo) until every topic in ``want`` has 5 messages."""
+    """(channels by topic, decoded messages by topic, serverInfo) until every topic in ``want`` has 5 messages
+    (one of those in SOMETIMES)."""
     with connect(port, deadline) as ws:
         assert ws.subprotocol in SUBPROTOCOLS
         channels, info, subscribed = {}, {}, {}
@@ -81,7 +88,7 @@ def read_live(port: int, want: set[str], deadline: float) -> tuple[dict, dict[st
             sid, log_time_ns = struct.unpack_from("<IQ", frame, 1)
             topic = next(t for t, ch in channels.items() if ch["id"] == subscribed[sid])
             got.setdefault(topic, []).append((log_time_ns, json.loads(frame[13:])))
-            if all(len(got.get(t, ())) >= 5 for t in want - {"events"}) and (got.get("events") or "events" not in want):
+            if all(len(got.get(t, ())) >= (1 if t in SOMETIMES else 5) for t in want):
                 break
         return channels, got, info
 
