@@ -45,6 +45,7 @@ from passive_haptics.mechanism import (STRATEGIES, approximate_force, cvt_ratio_
                                        guidance_verdict, joint_angles, passive_cone, passive_constraint, reference_forces,
                                        reference_labels)
 from passive_haptics.mechanism.fivebar import SensedFiveBar
+from passive_haptics.mechanism.kernels.two_link import TwoLinkDynamics
 from passive_haptics.mechanism.guard import LockingGuard, lock_verdict
 from passive_haptics.mechanism.stick import (STICK_FILTERS, BrakeLagCompensation, StickSlipDecision, SubCountAngles,
                                             frame_change)
@@ -53,6 +54,7 @@ from passive_haptics.messages import (MODE_FREE, MODE_RELEASED, BrakeCommand, Cv
 from passive_haptics.parameters import ContactParams, MechanismParams, check_mechanism, resolve_design
 
 KEEP_STATES = 64  # joint states remembered to pair with their wall_contact
+SUBCOUNT_DEVICE_FIELDS = ("counts_per_rev", "link_masses_kg", "com_m", "inertia_com_kg_m2", "joint_damping_N_m_s_rad")
 
 
 class Planner(Node):
@@ -107,6 +109,13 @@ class Planner(Node):
                                       "counts as measured (the default)")
         subcount_margin_N_m: float = param(0.01, unit="N·m", doc="subcount_angles: a brake slips while |τ_H| exceeds "
                                            "its modelled capacity by this (2σ of the simulated torque sensor's noise)", minimum=0.0)
+        subcount_observer: str = param("interval", doc="subcount_angles: the velocity q̂ moves on with between counts: "
+                                       "interval (the last count interval's, while the brake slips; the default), arm "
+                                       "(the 2-link arm's dynamics on the measured τ_H and the brakes' modelled "
+                                       "capacities, mechanism.stick.arm_velocity_step; the masses from device)",
+                                       choices=("interval", "arm"))
+        subcount_velocity_gain: float = param(0.05, doc="subcount_observer arm: a free joint's model velocity is pulled "
+                                              "toward the measured one by this share per state", minimum=0.0, maximum=1.0)
         device: dict = param({}, doc="the device's constants (DeviceParams fields); subcount_angles reads counts_per_rev")
         strategy: str = param("nearest_reference", doc="force approximation when F_Cd is not displayable", choices=STRATEGIES)
         max_state_age_s: float = param(0.005, unit="s", doc="a state older than this (by its stamp, in device time) is stale: release", minimum=0.0)
@@ -139,6 +148,9 @@ class Planner(Node):
         check_mechanism(p)
         if resolve_design(p).mechanism == "fivebar" and p.contact_node != "planner":
             raise ParameterError("contact_node", "the five-bar's contact is rendered in the planner: contact_node planner")
+        if p.subcount_observer == "arm" and (len(resolve_design(p).link_lengths_m) != 2 or resolve_design(p).brakes != 2
+                                             or resolve_design(p).cvt_ratio_range):
+            raise ParameterError("subcount_observer", "arm: the 2-link serial arm (design 2link)")
 
     def setup(self) -> None:
         p = self.params
@@ -167,9 +179,14 @@ class Planner(Node):
         self.sent = [0.0] * self.n  # the last command's magnitudes: the capacities without a lag model
         self.subcount = None  # the angles between counts for the contact law (None: the counts as measured)
         if p.subcount_angles:
-            counts = DeviceParams(link_lengths_m=[1.0] * self.n, q0_rad=[0.0] * self.n,
-                                  **{k: v for k, v in p.device.items() if k == "counts_per_rev"}).counts_per_rev
-            self.subcount = SubCountAngles(2 * math.pi / counts, self.clock.period_s, p.subcount_margin_N_m)
+            arm_links = self.links if p.subcount_observer == "arm" else [1.0] * self.n  # else only the counts are read
+            dev = DeviceParams(link_lengths_m=arm_links, q0_rad=[0.0] * self.n,
+                               **{k: v for k, v in p.device.items() if k in SUBCOUNT_DEVICE_FIELDS})
+            arm = None
+            if p.subcount_observer == "arm":  # check_params: the 2-link serial arm
+                arm = TwoLinkDynamics(dev.link_lengths_m, dev.link_masses_kg, dev.com_m, dev.inertia_com_kg_m2)
+            self.subcount = SubCountAngles(2 * math.pi / dev.counts_per_rev, self.clock.period_s, p.subcount_margin_N_m,
+                                           arm, dev.joint_damping_N_m_s_rad, p.subcount_velocity_gain)
         self.diagnostics_due = self.clock.throttle(p.diagnostics_rate_hz)  # called once per planned state
         self.scene = None  # none before the wall node's first
         self.scene_version = None
@@ -348,7 +365,7 @@ class Planner(Node):
             self.subcount.reset()
             return js["q_rad"]
         capacity = self.lag.model if self.lag is not None else self.sent
-        return self.subcount.angles(js["q_rad"], js["tau_h_N_m"], capacity, js.get("cvt_ratio", 0.0))
+        return self.subcount.angles(js["q_rad"], js["tau_h_N_m"], capacity, js.get("cvt_ratio", 0.0), js["qdot_rad_s"])
 
     def on_wall_contact(self, wc: dict) -> None:
         if self.contact_lost_ns is not None:

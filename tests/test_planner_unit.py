@@ -647,6 +647,28 @@ def test_subcount_angles_render_the_contact_at_the_boundary_crossed_and_restart_
     assert node.subcount.state is None  # no angle between counts across an invalid state
 
 
+def test_the_arm_observer_moves_the_contact_angle_of_a_joint_the_hand_pushes_past_its_brake(planner):
+    """subcount_observer arm: after a count of joint 2 (at rest, its brake off, the hand's torque on it) the contact
+    is rendered from the boundary crossed plus the motion the arm's dynamics give the next state; the interval
+    observer has no velocity yet and renders the boundary."""
+    from passive_haptics.environment import scene_of_fields, state_contact
+
+    res = 2 * math.pi / 10000
+    q0 = [round(x / res) * res for x in Q]
+    q1 = [q0[0], q0[1] + res]
+    wall = scene_of_fields(scene())
+    got = {}
+    for observer in ("interval", "arm"):
+        node, out = planner(subcount_angles=True, subcount_observer=observer)
+        node.on_scene(scene())
+        for q in (q0, q1, q1):
+            node.on_joint_state(state(q=q, tau_h=[0.0, 0.5]))
+        got[observer] = [m for p, m, _ in out if p == "wall_contact"][-1]["penetration_m"]
+    boundary = state_contact(wall, [0.3, 0.3], [q0[0], q0[1] + res / 2], [0.0, 0.0])[2].penetration_m
+    assert got["interval"] == pytest.approx(boundary, abs=1e-12)
+    assert got["arm"] != pytest.approx(boundary, abs=1e-9)
+
+
 @pytest.mark.parametrize("locking_guard", [True, False])
 def test_the_fivebar_planner_acts_on_its_locking_guard(planner, locking_guard):
     """design=fivebar brakes=0,1 at its initial pose, 4 mm into a wall below (n_s = +y: 8 N up), the hand pushing

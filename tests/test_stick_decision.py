@@ -391,3 +391,85 @@ def test_the_default_planner_reads_the_counts_as_measured():
     from passive_haptics.nodes.planner import Planner
 
     assert Planner.Params().subcount_angles is False
+
+
+# -- the angle between counts from the arm's dynamics (subcount_observer arm) ---------------------------------------
+def two_link_arm():
+    from passive_haptics.device import DeviceParams
+    from passive_haptics.mechanism.kernels.two_link import TwoLinkDynamics
+
+    p = DeviceParams(link_lengths_m=[0.3, 0.3], q0_rad=[0.785, 1.571])
+    return p, TwoLinkDynamics(p.link_lengths_m, p.link_masses_kg, p.com_m, p.inertia_com_kg_m2)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.tuples(st.floats(-0.05, 0.05), st.floats(-2.0, 2.0)), min_size=2, max_size=200), st.floats(-1.0, 1.0))
+def test_the_dynamics_subcount_angle_never_leaves_the_measured_counts_cell(steps, q0):
+    from passive_haptics.mechanism.stick import subcount_dynamics_step
+
+    truth = list(q0 + np.cumsum([v * 1e-3 * 20 for v, _ in steps]))
+    measured, res = encoder_run(truth)
+    state = None
+    for q, true, (_, model_v) in zip(measured, truth, steps):  # any modelled velocity, however wrong
+        state, (qh,) = subcount_dynamics_step(state, [q], lambda v, mv=model_v: [mv], res, 1e-3)
+        assert abs(qh - q) <= res / 2 * (1 + 1e-9)
+        assert abs(qh - true) <= res * (1 + 1e-9)
+
+
+@settings(max_examples=80, deadline=None)
+@given(st.tuples(st.floats(-0.5, 0.5), st.floats(-0.5, 0.5)), st.tuples(st.floats(0.2, 2.8), st.floats(0.2, 2.8)),
+       st.tuples(st.floats(-2.0, 2.0), st.floats(-2.0, 2.0)), st.tuples(st.floats(0.0, 2.0), st.floats(0.0, 2.0)))
+def test_the_arm_observers_brakes_never_add_energy(v, q, tau_h, capacity):
+    """The model's brakes only take energy out: its kinetic energy after a step is at most what the hand's
+    torque alone (brakes off) leaves it with."""
+    from passive_haptics.mechanism.kernels.two_link import kinetic_energy
+    from passive_haptics.mechanism.stick import arm_velocity_step
+
+    _, arm = two_link_arm()
+    m = arm.mass_matrix(q[1])
+    braked = arm_velocity_step(arm, (0.0, 0.0), 1e-3, 0.0, list(v), q, tau_h, capacity, (0.0, 0.0))
+    free = arm_velocity_step(arm, (0.0, 0.0), 1e-3, 0.0, list(v), q, tau_h, (0.0, 0.0), (0.0, 0.0))
+    assert kinetic_energy(*m, *braked) <= kinetic_energy(*m, *free) + 1e-12
+
+
+def test_the_arm_observer_follows_a_braked_joint_breaking_away_between_counts():
+    """The simulated 2-link device, brake 2 holding at 1 N·m, brake 1 off, the hand's torque on joint 2 rising past
+    the capacity: joint 2 breaks away. The model's velocity follows the joint's within 10 % once it slips, and
+    its angle moves before the first count changes (the interval's cannot: it has no velocity until two counts)."""
+    from passive_haptics.device.sim import SimDevice
+    from passive_haptics.mechanism.stick import SubCountAngles
+
+    p, arm = two_link_arm()
+    dev = SimDevice(p)
+    res = 2 * math.pi / p.counts_per_rev
+    dyn = SubCountAngles(res, 1e-3, 0.01, arm, p.joint_damping_N_m_s_rad, 0.05)
+    dev.command([0.0, 1.0 / p.torque_constant_N_m_A[1]])
+    model_v, true_v, moved_before_count, q, held_count, held_angle = [], [], None, None, None, None
+    for k in range(400):
+        tau = (0.01, -0.5 if k < 100 else -(0.95 + 0.1 * (k - 100) / 300))  # held while the current settles
+        m = dev.step(1e-3, tau_h_N_m=tau)
+        true = dev.state()
+        if k == 100:
+            held_count = m.q_rad[1]
+        if k > 120 and moved_before_count is None and m.q_rad[1] != held_count:
+            moved_before_count = q[1] < held_angle - 0.05 * res  # the last angle before the first count: moving?
+        q = dyn.angles(m.q_rad, m.tau_h_N_m, true.brake_capacity_N_m, qdot_rad_s=m.qdot_rad_s)
+        if k <= 120:
+            held_angle = q[1]
+            continue
+        if true.qdot_rad_s[1] < -0.01:
+            model_v.append(dyn.state.velocity_rad_s[1])
+            true_v.append(true.qdot_rad_s[1])
+    assert len(true_v) > 50 and moved_before_count
+    error = np.abs(np.array(model_v) - true_v).mean() / np.abs(true_v).mean()
+    assert error < 0.1, error
+
+
+def test_the_arm_observer_is_for_the_2link_arm_and_off_by_default():
+    from passive_haptics.graph.node import ParameterError
+    from passive_haptics.nodes.planner import Planner
+
+    assert Planner.Params().subcount_observer == "interval"
+    p = Planner.Params(subcount_observer="arm", design="3link")
+    with pytest.raises(ParameterError, match="subcount_observer"):
+        Planner.check_params(p)

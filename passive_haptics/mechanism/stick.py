@@ -379,6 +379,17 @@ class SubCountState(NamedTuple):
     velocity_rad_s: tuple
 
 
+def _subcount_start(q: tuple) -> tuple[SubCountState, tuple]:
+    n = len(q)
+    return SubCountState(q, (None,) * n, (0.0,) * n, (0.0,) * n, (0.0,) * n), q
+
+
+def _subcount_rows(rows: list) -> tuple[SubCountState, tuple]:
+    """(state, q̂) from per-coordinate rows (count, boundary, elapsed, moved, velocity, q̂)."""
+    counts, boundaries, elapsed, moved, velocities, out = zip(*rows)
+    return SubCountState(counts, boundaries, elapsed, moved, velocities), out
+
+
 def subcount_step(state: SubCountState | None, q_rad: Sequence[float], moving: Sequence[bool],
                   resolution_rad: float, period_s: float) -> tuple[SubCountState, tuple]:
     """(state', q̂): the angles between encoder counts. A count that changes from a to b (rounded to the
@@ -398,9 +409,8 @@ def subcount_step(state: SubCountState | None, q_rad: Sequence[float], moving: S
     ((2.0,), (1.75,))
     """
     q = tuple(float(x) for x in q_rad)
-    n = len(q)
     if state is None:
-        return SubCountState(q, (None,) * n, (0.0,) * n, (0.0,) * n, (0.0,) * n), q
+        return _subcount_start(q)
     half = 0.5 * resolution_rad
     rows = []
     for x, old, b, t, m, v, slipping in zip(q, state.count_rad, state.boundary_rad, state.elapsed_s,
@@ -413,9 +423,73 @@ def subcount_step(state: SubCountState | None, q_rad: Sequence[float], moving: S
             b, t, m = crossed, 0.0, 0.0
         if b is not None and slipping:
             m += v * period_s
-        rows.append((x, b, t, m, v, x if b is None else min(max(b + m, x - half), x + half)))
-    counts, boundaries, elapsed, moved, velocities, out = zip(*rows)
-    return SubCountState(counts, boundaries, elapsed, moved, velocities), out
+        rows.append((x, b, t, m, float(v), x if b is None else min(max(b + m, x - half), x + half)))
+    return _subcount_rows(rows)
+
+
+def arm_velocity_step(arm, damping_N_m_s_rad: Sequence[float], period_s: float, gain: float, v_rad_s: Sequence[float],
+                      q_rad: Sequence[float], tau_h_N_m: Sequence[float], capacity_N_m: Sequence[float],
+                      qdot_rad_s: Sequence[float]) -> list[float]:
+    """One step of a 2-link arm's joint velocities from its own dynamics, the simulated device's step 2-3
+    (``device.dynamics.brake_step_2``): M(q) u = M v + T (τ_H − h(q, v)) + p, A = M + T D, the brakes' impulses
+    |p_i| ≤ T c_i (each joint held or slipping against its brake), on the measured τ_H, the brakes' modelled
+    capacities c and the measured angles q (``arm``: ``kernels.two_link.TwoLinkDynamics``). A joint whose
+    brake is off (c_i = 0) has no brake to stop it and its velocity is pulled toward the device's measured
+    θ̇_i by ``gain`` per sample (its counts come often); a braked joint's is the model's alone: it sees a
+    breakaway between two counts, and the free joint's pull through M's coupling m₁₂ (a one-joint model I v̇ =
+    τ_H − c misses it and runs 10× ahead of the joint's velocity at virtual_wall's first breakaway).
+    The brakes' impulses only take energy out of the model, as in the device.
+
+    >>> from passive_haptics.mechanism.kernels.two_link import TwoLinkDynamics
+    >>> arm = TwoLinkDynamics((0.3, 0.3), (0.3, 0.3), (0.15, 0.15), (0.00225, 0.00225))
+    >>> arm_velocity_step(arm, (0.0, 0.0), 0.001, 0.0, [0.0, 0.0], [0.8, 1.6], [0.0, 0.5], [0.0, 1.0], [0.0, 0.0])
+    [0.0, 0.0]
+    """
+    from passive_haptics.device.dynamics import brake_step_2  # the device's own friction step: one implementation
+
+    h = period_s
+    m11, m12, m22 = arm.mass_matrix(float(q_rad[1]))
+    hq1, hq2 = arm.bias(float(q_rad[1]), float(v_rad_s[0]), float(v_rad_s[1]))
+    b1 = m11 * v_rad_s[0] + m12 * v_rad_s[1] + h * (float(tau_h_N_m[0]) - hq1)
+    b2 = m12 * v_rad_s[0] + m22 * v_rad_s[1] + h * (float(tau_h_N_m[1]) - hq2)
+    c1, c2 = (max(float(c), 0.0) for c in capacity_N_m)
+    u = list(brake_step_2(m11 + h * damping_N_m_s_rad[0], m12, m22 + h * damping_N_m_s_rad[1], b1, b2, c1 * h, c2 * h)[:2])
+    for i, c in enumerate((c1, c2)):
+        if c <= 0.0:
+            u[i] += gain * (float(qdot_rad_s[i]) - u[i])
+    return u
+
+
+def subcount_dynamics_step(state: SubCountState | None, q_rad: Sequence[float], velocity_step,
+                           resolution_rad: float, period_s: float) -> tuple[SubCountState, tuple]:
+    """(state', q̂): the angles between encoder counts from the joints' modelled velocities: q̂ starts at the
+    count boundary last crossed (as ``subcount_step``) and moves on by the integral of the velocity
+    ``velocity_step(v)`` gives each sample (``arm_velocity_step``), so a joint that breaks away between two
+    counts is seen moving at once, not a count later. At a count change a velocity against the count's motion
+    is zeroed first; q̂ never leaves the measured count's cell, |q̂ − q| ≤ Δ/2. ``state`` None: q̂ = q.
+
+    >>> step = lambda v: [1.0]                                   # a joint moving at 1 rad/s
+    >>> s, q = subcount_dynamics_step(None, [0.0], step, 1.0, 0.001)
+    >>> s, q = subcount_dynamics_step(s, [1.0], step, 1.0, 0.001); q   # crossed 0.5, then 1 ms at 1 rad/s
+    (0.501,)
+    >>> s, q = subcount_dynamics_step(s, [0.0], lambda v: v, 1.0, 0.001); q, s.velocity_rad_s   # back: stopped
+    ((0.5,), (0.0,))
+    """
+    q = tuple(float(x) for x in q_rad)
+    if state is None:
+        return _subcount_start(q)
+    half = 0.5 * resolution_rad
+    vel = [0.0 if x != old and v * (x - old) < 0.0 else v for x, old, v in zip(q, state.count_rad, state.velocity_rad_s)]
+    vel = velocity_step(vel)
+    rows = []
+    for x, old, b, t, m, v in zip(q, state.count_rad, state.boundary_rad, state.elapsed_s, state.moved_rad, vel):
+        t += period_s
+        if x != old:
+            b, t, m = x - math.copysign(half, x - old), 0.0, 0.0
+        if b is not None:
+            m += v * period_s
+        rows.append((x, b, t, m, float(v), x if b is None else min(max(b + m, x - half), x + half)))
+    return _subcount_rows(rows)
 
 
 def slipping(tau_h_N_m: Sequence[float], capacity_N_m: Sequence[float], margin_N_m: float) -> tuple[bool, ...]:
@@ -434,8 +508,12 @@ class SubCountAngles:
     magnitudes); :meth:`reset` after an invalid sample, a release, or a change of frame (the CVT's k re-references
     the angles: a jump that is no motion)."""
 
-    def __init__(self, resolution_rad: float, period_s: float, margin_N_m: float):
+    def __init__(self, resolution_rad: float, period_s: float, margin_N_m: float, arm=None,
+                 damping_N_m_s_rad: Sequence[float] = (0.0, 0.0), velocity_gain: float = 0.05):
         self.resolution = float(resolution_rad)
+        # arm (a TwoLinkDynamics): the velocities between counts from its dynamics (arm_velocity_step); None: the
+        # last count interval's, gated on the brake's slip (subcount_step)
+        self.arm, self.damping, self.velocity_gain = arm, tuple(damping_N_m_s_rad), float(velocity_gain)
         self.period_s = float(period_s)
         self.margin = float(margin_N_m)
         self.state: SubCountState | None = None
@@ -445,9 +523,15 @@ class SubCountAngles:
         self.state = None
 
     def angles(self, q_rad: Sequence[float], tau_h_N_m: Sequence[float], capacity_N_m: Sequence[float],
-               frame: float = 0.0) -> tuple:
+               frame: float = 0.0, qdot_rad_s=None) -> tuple:
         if frame != self.frame:
             self.state, self.frame = None, frame
+        if self.arm is not None:
+            def step(v):
+                return arm_velocity_step(self.arm, self.damping, self.period_s, self.velocity_gain, v, q_rad,
+                                         tau_h_N_m, capacity_N_m, qdot_rad_s)
+            self.state, out = subcount_dynamics_step(self.state, q_rad, step, self.resolution, self.period_s)
+            return out
         self.state, out = subcount_step(self.state, q_rad, slipping(tau_h_N_m, capacity_N_m, self.margin),
                                         self.resolution, self.period_s)
         return out
