@@ -116,6 +116,9 @@ class Planner(Node):
                                        choices=("interval", "arm"))
         subcount_velocity_gain: float = param(0.05, doc="subcount_observer arm: a free joint's model velocity is pulled "
                                               "toward the measured one by this share per state", minimum=0.0, maximum=1.0)
+        subcount_braked_velocity_gain: float = param(0.02, doc="subcount_observer arm: a braked joint's model velocity "
+                                                     "is pulled toward the measured one by this share per state (the "
+                                                     "model's drift)", minimum=0.0, maximum=1.0)
         device: dict = param({}, doc="the device's constants (DeviceParams fields); subcount_angles reads counts_per_rev")
         strategy: str = param("nearest_reference", doc="force approximation when F_Cd is not displayable", choices=STRATEGIES)
         max_state_age_s: float = param(0.005, unit="s", doc="a state older than this (by its stamp, in device time) is stale: release", minimum=0.0)
@@ -186,7 +189,8 @@ class Planner(Node):
             if p.subcount_observer == "arm":  # check_params: the 2-link serial arm
                 arm = TwoLinkDynamics(dev.link_lengths_m, dev.link_masses_kg, dev.com_m, dev.inertia_com_kg_m2)
             self.subcount = SubCountAngles(2 * math.pi / dev.counts_per_rev, self.clock.period_s, p.subcount_margin_N_m,
-                                           arm, dev.joint_damping_N_m_s_rad, p.subcount_velocity_gain)
+                                           arm, dev.joint_damping_N_m_s_rad, p.subcount_velocity_gain,
+                                           p.subcount_braked_velocity_gain)
         self.diagnostics_due = self.clock.throttle(p.diagnostics_rate_hz)  # called once per planned state
         self.scene = None  # none before the wall node's first
         self.scene_version = None

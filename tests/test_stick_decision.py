@@ -432,17 +432,20 @@ def test_the_arm_observers_brakes_never_add_energy(v, q, tau_h, capacity):
     assert kinetic_energy(*m, *braked) <= kinetic_energy(*m, *free) + 1e-12
 
 
-def test_the_arm_observer_follows_a_braked_joint_breaking_away_between_counts():
+@pytest.mark.parametrize("bias_N_m, braked_gain, limit", [(0.0, 0.0, 0.1), (0.004, 0.02, 0.1), (0.004, 0.0, None)])
+def test_the_arm_observer_follows_a_braked_joint_breaking_away_between_counts(bias_N_m, braked_gain, limit):
     """The simulated 2-link device, brake 2 holding at 1 N·m, brake 1 off, the hand's torque on joint 2 rising past
     the capacity: joint 2 breaks away. The model's velocity follows the joint's within 10 % once it slips, and
-    its angle moves before the first count changes (the interval's cannot: it has no velocity until two counts)."""
+    its angle moves before the first count changes (the interval's cannot: it has no velocity until two counts).
+    A torque sensor biased by 4 mN·m on joint 2 makes the model drift ahead (more than 10 %) unless its braked
+    joint is pulled toward the measured velocity (``braked_gain``, the planner's 0.02)."""
     from passive_haptics.device.sim import SimDevice
     from passive_haptics.mechanism.stick import SubCountAngles
 
     p, arm = two_link_arm()
     dev = SimDevice(p)
     res = 2 * math.pi / p.counts_per_rev
-    dyn = SubCountAngles(res, 1e-3, 0.01, arm, p.joint_damping_N_m_s_rad, 0.05)
+    dyn = SubCountAngles(res, 1e-3, 0.01, arm, p.joint_damping_N_m_s_rad, 0.05, braked_gain)
     dev.command([0.0, 1.0 / p.torque_constant_N_m_A[1]])
     model_v, true_v, moved_before_count, q, held_count, held_angle = [], [], None, None, None, None
     for k in range(400):
@@ -453,7 +456,7 @@ def test_the_arm_observer_follows_a_braked_joint_breaking_away_between_counts():
             held_count = m.q_rad[1]
         if k > 120 and moved_before_count is None and m.q_rad[1] != held_count:
             moved_before_count = q[1] < held_angle - 0.05 * res  # the last angle before the first count: moving?
-        q = dyn.angles(m.q_rad, m.tau_h_N_m, true.brake_capacity_N_m, qdot_rad_s=m.qdot_rad_s)
+        q = dyn.angles(m.q_rad, (m.tau_h_N_m[0], m.tau_h_N_m[1] - bias_N_m), true.brake_capacity_N_m, qdot_rad_s=m.qdot_rad_s)
         if k <= 120:
             held_angle = q[1]
             continue
@@ -462,7 +465,7 @@ def test_the_arm_observer_follows_a_braked_joint_breaking_away_between_counts():
             true_v.append(true.qdot_rad_s[1])
     assert len(true_v) > 50 and moved_before_count
     error = np.abs(np.array(model_v) - true_v).mean() / np.abs(true_v).mean()
-    assert error < 0.1, error
+    assert (error < limit) if limit else (error > 0.1), error
 
 
 def test_the_arm_observer_is_for_the_2link_arm_and_off_by_default():

@@ -429,15 +429,17 @@ def subcount_step(state: SubCountState | None, q_rad: Sequence[float], moving: S
 
 def arm_velocity_step(arm, damping_N_m_s_rad: Sequence[float], period_s: float, gain: float, v_rad_s: Sequence[float],
                       q_rad: Sequence[float], tau_h_N_m: Sequence[float], capacity_N_m: Sequence[float],
-                      qdot_rad_s: Sequence[float]) -> list[float]:
+                      qdot_rad_s: Sequence[float], braked_gain: float = 0.0) -> list[float]:
     """One step of a 2-link arm's joint velocities from its own dynamics, the simulated device's step 2-3
     (``device.dynamics.brake_step_2``): M(q) u = M v + T (τ_H − h(q, v)) + p, A = M + T D, the brakes' impulses
     |p_i| ≤ T c_i (each joint held or slipping against its brake), on the measured τ_H, the brakes' modelled
     capacities c and the measured angles q (``arm``: ``kernels.two_link.TwoLinkDynamics``). A joint whose
     brake is off (c_i = 0) has no brake to stop it and its velocity is pulled toward the device's measured
-    θ̇_i by ``gain`` per sample (its counts come often); a braked joint's is the model's alone: it sees a
-    breakaway between two counts, and the free joint's pull through M's coupling m₁₂ (a one-joint model I v̇ =
-    τ_H − c misses it and runs 10× ahead of the joint's velocity at virtual_wall's first breakaway).
+    θ̇_i by ``gain`` per sample (its counts come often); a braked joint's is the model's, pulled by the smaller
+    ``braked_gain`` only (the device's estimate spikes at each of its rare counts; the pull removes the model's
+    slow drift): it sees a breakaway between two counts, and the free joint's pull through M's coupling m₁₂ (a
+    one-joint model I v̇ = τ_H − c misses it and runs 10× ahead of the joint's velocity at virtual_wall's first
+    breakaway).
     The brakes' impulses only take energy out of the model, as in the device.
 
     >>> from passive_haptics.mechanism.kernels.two_link import TwoLinkDynamics
@@ -455,8 +457,7 @@ def arm_velocity_step(arm, damping_N_m_s_rad: Sequence[float], period_s: float, 
     c1, c2 = (max(float(c), 0.0) for c in capacity_N_m)
     u = list(brake_step_2(m11 + h * damping_N_m_s_rad[0], m12, m22 + h * damping_N_m_s_rad[1], b1, b2, c1 * h, c2 * h)[:2])
     for i, c in enumerate((c1, c2)):
-        if c <= 0.0:
-            u[i] += gain * (float(qdot_rad_s[i]) - u[i])
+        u[i] += (gain if c <= 0.0 else braked_gain) * (float(qdot_rad_s[i]) - u[i])
     return u
 
 
@@ -509,11 +510,13 @@ class SubCountAngles:
     the angles: a jump that is no motion)."""
 
     def __init__(self, resolution_rad: float, period_s: float, margin_N_m: float, arm=None,
-                 damping_N_m_s_rad: Sequence[float] = (0.0, 0.0), velocity_gain: float = 0.05):
+                 damping_N_m_s_rad: Sequence[float] = (0.0, 0.0), velocity_gain: float = 0.05,
+                 braked_velocity_gain: float = 0.0):
         self.resolution = float(resolution_rad)
         # arm (a TwoLinkDynamics): the velocities between counts from its dynamics (arm_velocity_step); None: the
         # last count interval's, gated on the brake's slip (subcount_step)
         self.arm, self.damping, self.velocity_gain = arm, tuple(damping_N_m_s_rad), float(velocity_gain)
+        self.braked_velocity_gain = float(braked_velocity_gain)
         self.period_s = float(period_s)
         self.margin = float(margin_N_m)
         self.state: SubCountState | None = None
@@ -529,7 +532,7 @@ class SubCountAngles:
         if self.arm is not None:
             def step(v):
                 return arm_velocity_step(self.arm, self.damping, self.period_s, self.velocity_gain, v, q_rad,
-                                         tau_h_N_m, capacity_N_m, qdot_rad_s)
+                                         tau_h_N_m, capacity_N_m, qdot_rad_s, self.braked_velocity_gain)
             self.state, out = subcount_dynamics_step(self.state, q_rad, step, self.resolution, self.period_s)
             return out
         self.state, out = subcount_step(self.state, q_rad, slipping(tau_h_N_m, capacity_N_m, self.margin),
