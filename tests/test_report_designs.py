@@ -26,6 +26,24 @@ def test_slide_is_the_length_of_the_contact_path_round_a_corner():
     assert lock_metrics(bc, wc, truth)["slide_m"] == pytest.approx(0.148, abs=1e-9)
 
 
+def test_the_true_slide_is_the_path_of_the_true_endpoint_without_the_counts_back_and_forth():
+    """The logged endpoint steps 0.2 mm back and forth along the wall (+0.1, −0.3 mm) while the true one moves 10 cm
+    smoothly: the logged path is 0.2 m, the true one 0.1 m; without the truth's endpoint no true slide."""
+    n = 1001
+    true_x = -1e-4 * np.arange(n)
+    xy = np.stack([true_x + 2e-4 * (np.arange(n) % 2), np.full(n, 0.45)], axis=1)
+    stamps = np.arange(n, dtype=np.int64) * 1000
+    wc = {"source_stamp_ns": stamps, "penetration_m": np.full(n, 1e-3), "normal": np.tile([0.0, -1.0], (n, 1)),
+          "endpoint_m": xy, "in_contact": np.ones(n, dtype=bool)}
+    bc = {"source_stamp_ns": stamps, "mode": np.zeros((n, 2), dtype=int)}
+    truth = {"source_stamp_ns": stamps, "stamp_ns": stamps, "sim_time_s": stamps * 1e-9,
+             "hand_force_N": np.zeros((n, 2)), "endpoint_m": np.stack([true_x, np.full(n, 0.45)], axis=1)}
+    out = lock_metrics(bc, wc, truth)
+    assert out["slide_m"] == pytest.approx(0.2, abs=1e-9) and out["slide_true_m"] == pytest.approx(0.1, abs=1e-9)
+    del truth["endpoint_m"]
+    assert lock_metrics(bc, wc, truth)["slide_true_m"] is None
+
+
 def test_scene_file_walls_are_the_reports_walls(tmp_path):
     scene = tmp_path / "scene.toml"
     scene.write_text('[[walls]]\nid = "ring"\ntype = "circle"\ncenter_m = [0.0, 0.5]\nradius_m = 0.05\nstiffness_N_m = 1000.0\n')

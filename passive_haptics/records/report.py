@@ -282,13 +282,21 @@ def free_push_N(force_N, normals) -> float:
     return best
 
 
+def _along(n, x, last) -> float:
+    """|t · (x − last)|, t = (−n_y, n_x) the wall's tangent at outward normal n."""
+    return abs(-n[1] * (x[0] - last[0]) + n[0] * (x[1] - last[1]))
+
+
 def lock_metrics(bc: dict, wc: dict, truth: dict, min_push_N: float = 1.0, scene=None) -> dict:
     """Locking (Section 5): the longest stretch of samples with every brake stuck (in the device's truth, every
     brake coordinate at rest with its brake engaged; without it the commands' modes, all STICK), the endpoint in a
     wall and the hand pushing along it (≥ ``min_push_N``; with the ``scene``, along a wall in a direction no
     other wall in contact blocks, ``free_push_N``); and how far the endpoint slid along the wall:
     the length of its path in contact, Σ |t · Δx| over consecutive samples in contact (t the wall's tangent
-    at the sample), so a corner or a curved wall counts the path, not a projection on one tangent."""
+    at the sample), so a corner or a curved wall counts the path, not a projection on one tangent; with the
+    device's truth also ``slide_true_m``, the same path of the true endpoint (``endpoint_m`` of the truth): the
+    logged endpoint, from the encoders' counts, steps back and forth by a count as a joint creeps, which the
+    path adds up (virtual_wall: 103.4 mm logged, 86.7 mm true); None without it."""
     t_of = dict(zip(truth["source_stamp_ns"].tolist(), range(len(truth["sim_time_s"]))))
     truth_stamps = truth["stamp_ns"]
 
@@ -305,6 +313,8 @@ def lock_metrics(bc: dict, wc: dict, truth: dict, min_push_N: float = 1.0, scene
     best = cur = 0.0
     period = float(np.median(np.diff(truth["sim_time_s"])))
     slide, last = 0.0, None  # last: the previous endpoint in contact
+    true_xy = truth.get("endpoint_m")
+    slide_true, last_true = (0.0 if true_xy is not None else None), None
     for k, src in enumerate(bc["source_stamp_ns"].tolist()):
         i, j = truth_index(src), w_of.get(src)
         if i is None or j is None:
@@ -325,11 +335,15 @@ def lock_metrics(bc: dict, wc: dict, truth: dict, min_push_N: float = 1.0, scene
         if wc["in_contact"][j]:
             x = wc["endpoint_m"][j]
             if last is not None:
-                slide += abs(-n[1] * (x[0] - last[0]) + n[0] * (x[1] - last[1]))
+                slide += _along(n, x, last)
+                if slide_true is not None:
+                    slide_true += _along(n, true_xy[i], last_true)
             last = x
+            last_true = None if true_xy is None else true_xy[i]
         else:
             last = None
-    return {"longest_lock_s": best, "slide_m": float(slide)}
+    return {"longest_lock_s": best, "slide_m": float(slide),
+            "slide_true_m": None if slide_true is None else float(slide_true)}
 
 
 def format_summary(s: dict) -> str:
