@@ -4,7 +4,9 @@ Timed (one configuration each, hot, the best of ``--rounds`` rounds of ``timeit`
 time, ``time.process_time``, so that time spent descheduled on a loaded machine does not count):
 - ``endpoint_and_jacobian`` of the 2-link, of the 3-link and of the CVT arm (a transmission);
 - ``lock_verdict`` of the 2-link (the planner's locking guard, Fig. 9);
-- ``SimDevice.step`` of the 2-link with the scripted hand (one 1 ms step: the device node's physics).
+- ``SimDevice.step`` of the 2-link with the scripted hand (one 1 ms step: the device node's physics);
+- ``FiveBarSimDevice.step`` of ``design=fivebar brakes=0,1,2,3`` (two 0.5 ms substeps of the closed chain
+  with four brakes), with the same hand and the brakes on, sliding.
 
 Usage: python benchmarks/bench_kernels.py [--baseline DIR] [--rounds 5] [--json]
 ``--baseline DIR``: a checkout of another commit (``git worktree add DIR REV`` or ``git archive REV``);
@@ -30,6 +32,8 @@ HERE = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 def cases():
     """name -> (callable, calls per timing)."""
     from passive_haptics.device import DeviceParams, ScriptedOperator, SimDevice
+    from passive_haptics.device.designs import design
+    from passive_haptics.device.fivebar import FiveBarSimDevice
     from passive_haptics.mechanism import endpoint_and_jacobian
     from passive_haptics.mechanism.guard import lock_verdict
 
@@ -38,12 +42,18 @@ def cases():
     waypoints = [{"t_s": 0.0, "x_m": 0.0, "y_m": 0.4243}, {"t_s": 1e6, "x_m": 0.05, "y_m": 0.43}]
     dev = SimDevice(DeviceParams(q0_rad=(math.pi / 4, math.pi / 2), seed=3), ScriptedOperator(waypoints, 200.0, 4.0, 8.0))
     dev.command([0.3, 0.2])
+    fb = design("fivebar")
+    five = FiveBarSimDevice(DeviceParams(link_lengths_m=fb.link_lengths_m, link_masses_kg=fb.link_masses_kg,
+                                         q0_rad=fb.q0_rad, seed=3, **fb.device_fields()),
+                            ScriptedOperator(waypoints, 200.0, 4.0, 8.0))
+    five.command([0.3, 0.2, 0.1, 0.1])
     return {
         "endpoint_and_jacobian 2-link": (lambda: endpoint_and_jacobian([0.3, 0.3], q2), 50_000),
         "endpoint_and_jacobian 3-link": (lambda: endpoint_and_jacobian([0.2, 0.2, 0.2], q3), 20_000),
         "endpoint_and_jacobian cvt": (lambda: endpoint_and_jacobian([0.3, 0.3], q2, cvt_rows), 20_000),
         "lock_verdict 2-link": (lambda: lock_verdict([0.3, 0.3], q2, None, J, [0.0, -1.0], [0.4, -0.2]), 10_000),
         "SimDevice.step 2-link": (lambda: dev.step(0.001), 5_000),
+        "FiveBarSimDevice.step 0123": (lambda: five.step(0.001), 500),
     }
 
 

@@ -14,6 +14,7 @@ MODULES = (
     "passive_haptics.mechanism.kernels.two_link",
     "passive_haptics.mechanism.kernels.sdof",
     "passive_haptics.mechanism.kernels.two_brakes",
+    "passive_haptics.mechanism.kernels.coulomb",
     "passive_haptics.mechanism.fme",
     "passive_haptics.mechanism.passive",
     "passive_haptics.mechanism.planner",

@@ -238,3 +238,82 @@ def test_the_two_brake_kernels_mode_labels_are_the_brake_modes():
     labels = {two_brakes.brake(qd, tcd, th, 0.01)[2] for qd in (-1.0, 0.0, 1.0) for tcd in (-0.5, 0.0, 0.5)
               for th in (-1.0, -0.2, 0.2, 1.0)}
     assert labels == set(MODE_NAMES.values())
+
+
+# -- the five-bar (kernels.fivebar, kernels.coulomb) against the general numpy path of mechanism.fivebar --
+
+def _fivebar_reference_mass_and_bias(fb, p, theta, v):
+    """M, h of (D1) from the general numpy rates (``rate_gradients``, ``second_rates``), as device.fivebar reads."""
+    from passive_haptics.mechanism import fivebar as F
+
+    g = F.rate_gradients(fb, theta).gradients
+    acc = F.second_rates(fb, theta, v)
+    alpha = theta[:2]
+    phi = alpha + theta[2:4]
+    M, h = p.handle_mass_kg * np.eye(2), np.zeros(2)
+    for k in range(2):
+        ga, gp = g[k], g[k] + g[2 + k]
+        add, pdd = acc[k], acc[k] + acc[2 + k]
+        a, c, md, Id = p.link_lengths_m[k], p.com_m[2 + k], p.link_masses_kg[2 + k], p.inertia_com_kg_m2[2 + k]
+        IB = p.inertia_com_kg_m2[k] + p.link_masses_kg[k] * p.com_m[k] ** 2
+        ua, pa = np.array([np.cos(alpha[k]), np.sin(alpha[k])]), np.array([-np.sin(alpha[k]), np.cos(alpha[k])])
+        up, pp = np.array([np.cos(phi[k]), np.sin(phi[k])]), np.array([-np.sin(phi[k]), np.cos(phi[k])])
+        C = a * np.outer(pa, ga) + c * np.outer(pp, gp)
+        a_c0 = a * (add * pa - (ga @ v) ** 2 * ua) + c * (pdd * pp - (gp @ v) ** 2 * up)
+        M += IB * np.outer(ga, ga) + md * C.T @ C + Id * np.outer(gp, gp)
+        h += IB * add * ga + md * C.T @ a_c0 + Id * pdd * gp
+    return M, h, g
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.floats(-0.12, 0.12), st.floats(0.25, 0.47), st.floats(-1.0, 1.0), st.floats(-1.0, 1.0),
+       st.sampled_from([(0, 1), (0, 1, 2), (0, 1, 2, 3), (0, 1, 2, 3, 4)]))
+def test_fivebar_kinematics_dynamics_and_step(x, y, vx, vy, brakes):
+    """The live design's five-bar at a random reachable endpoint and velocity: the kernel's pose, rates, second
+    rates, least-norm torques, M and h within BOUND of their scale; its device step within BOUND of one assembled
+    from the general path (numpy IK and rates, ``coulomb.coulomb_step`` on the reference M, h)."""
+    from passive_haptics.device.designs import design
+    from passive_haptics.device.fivebar import EDGE_SINE, FiveBarDynamics
+    from passive_haptics.mechanism import fivebar as F
+    from passive_haptics.mechanism.coulomb import coulomb_step
+    from passive_haptics.mechanism.kernels import fivebar as kf
+
+    d = design("fivebar", brakes=list(brakes))
+    p = DeviceParams(link_lengths_m=d.link_lengths_m, link_masses_kg=d.link_masses_kg, q0_rad=d.q0_rad,
+                     **d.device_fields())
+    dyn = FiveBarDynamics(p)
+    fb, kern = dyn.fb, dyn.kernel
+    pose = F.inverse_kinematics(fb, [x, y])
+    legs = kern.legs(x, y)
+    assume(legs is not None and pose.reachable and np.isfinite(pose.theta).all())
+    theta = pose.theta
+    assume(np.all(np.abs(F.singularities(theta).leg_sine) > 0.05))
+    reach = max(p.link_lengths_m) + p.base_m
+    assert_within(kf.joint_angles(legs), theta, math.pi, "joint angles")
+    v = np.array([vx, vy])
+    M, h, g = _fivebar_reference_mass_and_bias(fb, p, theta, v)
+    grads = kern.gradients(legs)
+    g_scale = float(np.abs(g).max())  # rad/m: 1 / (a s) at most
+    assert_within(grads[2], g, g_scale, "rate gradients")
+    acc = F.second_rates(fb, theta, v)
+    acc_legs = [acc[0], acc[1], acc[0] + acc[2], acc[1] + acc[3]]
+    assert_within(kf.second_rates(fb.proximal_m, fb.distal_m, legs, vx, vy), acc_legs,
+                  g_scale**2 * reach * float(v @ v) + 1e-300, "second rates")
+    K = g[list(brakes)]
+    assert_within(kf.least_torques([grads[2][i] for i in brakes], 0.7, -0.4),
+                  F.least_torques(F.BrakeKinematics(np.eye(2), K), [0.7, -0.4]), 1.0 / g_scale * 10, "least torques")
+    (m11, m12, m22), hk = kern.mass_and_bias(legs, grads, vx, vy)
+    inertia = sum(p.link_masses_kg) * reach**2 * g_scale**2 + p.handle_mass_kg
+    assert_within([[m11, m12], [m12, m22]], M, inertia, "mass matrix")
+    assert_within(hk, h, inertia * g_scale * reach * float(v @ v) + 1e-300, "bias")
+    # one 0.5 ms step under a push with mid-range capacities, against the general path's
+    dt, push, cap = 5e-4, np.array([1.5, -2.0]), np.linspace(0.05, 0.2, len(brakes))
+    D = sum(dj * np.outer(gj, gj) for dj, gj in zip(p.joint_damping_N_m_s_rad, g))
+    s = coulomb_step(M + dt * D, M @ v + dt * (push - h), K, dt * cap)
+    P, u, _, _, torque, rate, held, edge = kern.step((x, y), (vx, vy), legs, grads, list(brakes), dt, *push,
+                                                     cap.tolist(), EDGE_SINE)
+    assume(not edge)
+    assert held == s.held.tolist()
+    assert_within(u, s.u, inertia * (float(np.abs(v).max()) + 1.0) / float(np.linalg.eigvalsh(M)[0]), "velocity")
+    assert_within(torque, s.impulse / dt, float(cap.max()) * 10, "brake torques")
+    assert_within(P, np.array([x, y]) + dt * s.u, reach, "endpoint")

@@ -48,7 +48,7 @@ from typing import NamedTuple
 import numpy as np
 
 from passive_haptics.mechanism import fivebar
-from passive_haptics.mechanism.coulomb import coulomb_step
+from passive_haptics.mechanism.kernels import fivebar as kfivebar
 from passive_haptics.mechanism.passive import passive_constraint
 
 from .config import DeviceConfigError
@@ -69,12 +69,6 @@ def geometry(params: DeviceParams) -> fivebar.FiveBar:
     return fivebar.make_fivebar(params.base_m, L[:2], L[2:], params.assembly)
 
 
-def _u_perp(x: float):
-    """u(x) = (cos x, sin x) and u'(x) = (−sin x, cos x) of one angle (plain floats: no array call per number)."""
-    c, s = math.cos(x), math.sin(x)
-    return np.array((c, s)), np.array((-s, c))
-
-
 class Step(NamedTuple):
     """One physics step: v (2,) m/s after it; brake_torque (m,) N·m; brake_rate (m,) rad/s; held (m,) bool;
     brake_power_W (m,) τ_i θ̇_i ≤ 0; at_edge: an end stop held P."""
@@ -88,7 +82,11 @@ class Step(NamedTuple):
 
 
 class FiveBarDynamics:
-    """The five-bar's state (P, v) and its step (D1) under the implicit Coulomb law (module docstring)."""
+    """The five-bar's state (P, v) and its step (D1) under the implicit Coulomb law (module docstring).
+
+    The step is the plain-float kernel ``mechanism.kernels.fivebar.FiveBarStep`` (one configuration at 1 kHz,
+    where numpy's per-call cost would dominate); it agrees with the general numpy path of ``mechanism.fivebar``
+    within ``kernels.BOUND`` (``tests/test_kernels.py``). P, v and θ read as arrays."""
 
     def __init__(self, params: DeviceParams):
         if params.mechanism != "fivebar":
@@ -102,67 +100,64 @@ class FiveBarDynamics:
         if np.any(np.abs(fivebar.singularities(pose.theta).leg_sine) <= EDGE_SINE):
             raise DeviceConfigError("q0_rad", "the initial pose is at the edge of the workspace (type-1 singularity)")
         self.brakes = list(params.brakes)
-        self.P = np.asarray(pose.endpoint, dtype=float).copy()
-        self.v = np.zeros(2)
-        self.theta = pose.theta.copy()
-        self._g_of = None
-        # per leg k: proximal link k, distal link 2 + k (``DeviceParams``' order of the links)
-        self._IB = np.array([i + m * c * c for i, m, c in zip(params.inertia_com_kg_m2[:2], params.link_masses_kg[:2],
-                                                                params.com_m[:2])])
-        self._d = np.asarray(params.joint_damping_N_m_s_rad)
+        self.kernel = kfivebar.FiveBarStep(params.base_m, params.link_lengths_m, params.link_masses_kg, params.com_m,
+                                           params.inertia_com_kg_m2, params.handle_mass_kg,
+                                           params.joint_damping_N_m_s_rad, self.fb.working)
+        theta = pose.theta
+        self._P = tuple(float(x) for x in pose.endpoint)
+        self._v = (0.0, 0.0)
+        self.legs = (float(theta[0]), float(theta[1]), float(theta[0] + theta[2]), float(theta[1] + theta[3]))
+        self.grads = self.kernel.gradients(self.legs)
+
+    @property
+    def P(self) -> np.ndarray:
+        """The endpoint (2,), m."""
+        return np.array(self._P)
+
+    @property
+    def v(self) -> np.ndarray:
+        """The endpoint velocity (2,), m/s."""
+        return np.array(self._v)
+
+    @v.setter
+    def v(self, value) -> None:
+        self._v = tuple(float(x) for x in value)
+
+    @property
+    def theta(self) -> np.ndarray:
+        """The five joint angles (5,), rad (``mechanism.fivebar.JOINTS``)."""
+        return np.array(kfivebar.joint_angles(self.legs))
 
     def gradients(self, theta=None) -> np.ndarray:
-        """g_i of all five joints (5, 2), rad/m, at ``theta`` (default the current pose, computed once per pose)."""
+        """g_i of all five joints (5, 2), rad/m, at ``theta`` (default the current pose)."""
         if theta is not None:
             return fivebar.rate_gradients(self.fb, theta).gradients
-        if self._g_of is not self.theta:
-            self._g, self._g_of = fivebar.rate_gradients(self.fb, self.theta).gradients, self.theta
-        return self._g
+        return np.array(self.grads[2])
 
-    def mass_and_bias(self, theta, v, g=None):
-        """M(P) (2, 2) kg and h(P, v) (2,) N of (D1) at a pose's joint angles ``theta`` (``g``: its gradients)."""
-        p = self.params
-        g = self.gradients(theta) if g is None else g
-        acc0 = fivebar.second_rates(self.fb, theta, v)
-        M = p.handle_mass_kg * np.eye(2)
-        h = np.zeros(2)
-        for k in range(2):
-            alpha, phi = theta[k], theta[k] + theta[2 + k]
-            ga, gp = g[k], g[k] + g[2 + k]
-            ad, pd = ga @ v, gp @ v
-            add, pdd = acc0[k], acc0[k] + acc0[2 + k]
-            a, c, md, Id = p.link_lengths_m[k], p.com_m[2 + k], p.link_masses_kg[2 + k], p.inertia_com_kg_m2[2 + k]
-            (ua, pa), (up, pp) = _u_perp(float(alpha)), _u_perp(float(phi))
-            C = a * np.outer(pa, ga) + c * np.outer(pp, gp)
-            a_c0 = a * (add * pa - ad * ad * ua) + c * (pdd * pp - pd * pd * up)
-            M += self._IB[k] * np.outer(ga, ga) + md * C.T @ C + Id * np.outer(gp, gp)
-            h += self._IB[k] * add * ga + md * C.T @ a_c0 + Id * pdd * gp
-        return M, h
+    def mass_and_bias(self, theta, v):
+        """M(P) (2, 2) kg and h(P, v) (2,) N of (D1) at a pose's joint angles ``theta``."""
+        th = [float(x) for x in theta]
+        legs = (th[0], th[1], th[0] + th[2], th[1] + th[3])
+        (m11, m12, m22), h = self.kernel.mass_and_bias(legs, self.kernel.gradients(legs), *(float(x) for x in v))
+        return np.array([[m11, m12], [m12, m22]]), np.array(h)
 
     def kinetic_energy(self) -> float:
-        M, _ = self.mass_and_bias(self.theta, self.v)
-        return 0.5 * float(self.v @ M @ self.v)
+        (m11, m12, m22), _ = self.kernel.mass_and_bias(self.legs, self.grads, *self._v)
+        vx, vy = self._v
+        return 0.5 * (m11 * vx * vx + 2 * m12 * vx * vy + m22 * vy * vy)
+
+    def step_floats(self, dt: float, fx: float, fy: float, capacity):
+        """``step`` in plain floats: (torque, rate, held, at_edge) per braked joint, lists."""
+        self._P, self._v, self.legs, self.grads, torque, rate, held, edge = self.kernel.step(
+            self._P, self._v, self.legs, self.grads, self.brakes, dt, fx, fy, capacity, EDGE_SINE)
+        return torque, rate, held, edge
 
     def step(self, dt: float, human_force, capacity) -> Step:
         """Advance by ``dt`` s with the user's endpoint force (2,) N and brake capacities c_i (m,) N·m ≥ 0."""
-        g = self.gradients()
-        K = g[self.brakes]
-        M, h = self.mass_and_bias(self.theta, self.v, g)
-        D = (self._d[:, None, None] * np.einsum("ja,jb->jab", g, g)).sum(0)
-        A = M + dt * D
-        b = M @ self.v + dt * (np.asarray(human_force, dtype=float) - h)
-        s = coulomb_step(A, b, K, dt * np.asarray(capacity, dtype=float))
-        P_new = self.P + dt * s.u
-        pose = fivebar.inverse_kinematics(self.fb, P_new)
-        edge = not (np.isfinite(pose.theta).all()
-                    and np.all(np.abs(fivebar.singularities(pose.theta).leg_sine) > EDGE_SINE))
-        u = np.zeros(2) if edge else s.u
-        if not edge:
-            self.P, self.theta = P_new, pose.theta
-        self.v = u
-        rate = np.where(s.held, 0.0, K @ u)  # held: g_i · u = 0 by construction (u ∥ t_i ⊥ g_i), not its rounding
-        torque = s.impulse / dt
-        return Step(u.copy(), torque, rate, s.held, torque * rate, edge)
+        fx, fy = (float(f) for f in human_force)
+        torque, rate, held, edge = self.step_floats(dt, fx, fy, [float(c) for c in capacity])
+        torque, rate = np.array(torque), np.array(rate)
+        return Step(self.v, torque, rate, np.array(held, dtype=bool), torque * rate, edge)
 
 
 class WallRun(NamedTuple):
@@ -234,10 +229,10 @@ class FiveBarSimDevice:
         self.encoders = [Encoder(params.counts_per_rev) for _ in range(m)]
         self.estimator = VelocityEstimator(m, params.velocity_cutoff_Hz)
         self.torque_sensor = TorqueSensor(params.torque_noise_N_m, self.rng)
-        tau = np.asarray(params.brake_time_constant_s)
-        self._tau_lag, self._kt = tau, np.asarray(params.torque_constant_N_m_A)
-        self._i_cmd, self._i, self._tau_b, self._rate = np.zeros(m), np.zeros(m), np.zeros(m), np.zeros(m)
-        self._held = np.zeros(m, dtype=bool)
+        self._tau_lag, self._kt = np.asarray(params.brake_time_constant_s), [float(k) for k in params.torque_constant_N_m_A]
+        # per braked joint, plain floats: the step runs at 1 kHz (``kernels.fivebar``)
+        self._i_cmd, self._i, self._tau_b, self._rate = [0.0] * m, [0.0] * m, [0.0] * m, [0.0] * m
+        self._held = [False] * m
         self._t_ns, self.t_s, self._dissipated = 0, 0.0, 0.0
         self._human()
         q = [e.angle(x) for e, x in zip(self.encoders, self.dyn.theta[self.brakes])]
@@ -252,14 +247,13 @@ class FiveBarSimDevice:
         if not np.isfinite(cur).all():
             raise ValueError(f"current_A: expected finite currents in A, got {list(current_A)}")
         on = np.ones(self.n, dtype=bool) if enable is None else np.asarray(enable, dtype=bool)
-        self._i_cmd = np.where(on, np.clip(cur, 0.0, self.params.max_current_A), 0.0)
+        self._i_cmd = np.where(on, np.clip(cur, 0.0, self.params.max_current_A), 0.0).tolist()
 
     def _human(self) -> None:
-        P, v = self.dyn.P, self.dyn.v
         self._force = (0.0, 0.0) if self.operator is None else tuple(
-            float(f) for f in self.operator.force(self.t_s, tuple(P.tolist()), tuple(v.tolist())))
-        desc = fivebar.BrakeKinematics(np.eye(2), self.dyn.gradients()[self.brakes])
-        self._tau_h = fivebar.least_torques(desc, np.asarray(self._force, dtype=float)).tolist()
+            float(f) for f in self.operator.force(self.t_s, self.dyn._P, self.dyn._v))
+        g = self.dyn.grads[2]
+        self._tau_h = kfivebar.least_torques([g[i] for i in self.brakes], *self._force)
 
     def step(self, dt_s: float, current_A=None, enable=None) -> Measurement:
         """Advance by ``dt_s`` (s) and sample the sensors once at the end."""
@@ -269,17 +263,19 @@ class FiveBarSimDevice:
             self.command(current_A, enable)
         steps = max(1, math.ceil(dt_s / self.params.max_substep_s - 1e-9))
         h, dt_ns = dt_s / steps, round(dt_s * 1e9)
-        gain = np.where(self._tau_lag == 0, 1.0, -np.expm1(-h / np.where(self._tau_lag == 0, 1.0, self._tau_lag)))
+        gain = np.where(self._tau_lag == 0, 1.0,
+                        -np.expm1(-h / np.where(self._tau_lag == 0, 1.0, self._tau_lag))).tolist()
+        kt = self._kt
         t0 = self._t_ns
         for k in range(1, steps + 1):
-            self._i = self._i + (self._i_cmd - self._i) * gain
-            s = self.dyn.step(h, self._force, self._kt * self._i)
-            self._tau_b, self._rate, self._held = s.brake_torque, s.brake_rate, s.held
-            self._dissipated -= h * float(s.brake_power_W.sum())
+            self._i = [i + (c - i) * g for i, c, g in zip(self._i, self._i_cmd, gain)]
+            self._tau_b, self._rate, self._held, _ = self.dyn.step_floats(h, *self._force, [t * i for t, i in zip(kt, self._i)])
+            self._dissipated -= h * sum(t * r for t, r in zip(self._tau_b, self._rate))
             self.t_s = (t0 + dt_ns * k // steps) * 1e-9
             self._human()
         self._t_ns = t0 + dt_ns
-        q = [e.angle(x) for e, x in zip(self.encoders, self.dyn.theta[self.brakes])]
+        theta = kfivebar.joint_angles(self.dyn.legs)
+        q = [e.angle(theta[i]) for e, i in zip(self.encoders, self.brakes)]
         qdot = self.estimator.update(q, dt_s)
         self.measurement = Measurement(self.t_s, tuple(q), qdot, self.torque_sensor.measure(self._tau_h),
                                        (self.estimator.primed,) * self.n)
@@ -290,11 +286,10 @@ class FiveBarSimDevice:
 
     def state(self) -> DeviceState:
         """The true state (``DeviceState``; per braked joint: angles, rates, currents, torques, stuck)."""
-        cap = self._kt * self._i
-        P, v = self.dyn.P, self.dyn.v
-        target = tuple(P) if self.operator is None else self.operator.target(self.t_s)
-        return DeviceState(self.t_s, tuple(self.dyn.theta[self.brakes].tolist()), tuple(self._rate.tolist()),
-                           tuple(self._i.tolist()), tuple(cap.tolist()), tuple(self._tau_b.tolist()),
-                           tuple(bool(h and c > 0) for h, c in zip(self._held, cap)), tuple(self._tau_h),
-                           tuple(self._force), tuple(target), tuple(P.tolist()), tuple(v.tolist()),
-                           self.kinetic_energy(), self._dissipated)
+        cap = [k * i for k, i in zip(self._kt, self._i)]
+        P = self.dyn._P
+        target = P if self.operator is None else self.operator.target(self.t_s)
+        theta = kfivebar.joint_angles(self.dyn.legs)
+        return DeviceState(self.t_s, tuple(theta[i] for i in self.brakes), tuple(self._rate), tuple(self._i), tuple(cap),
+                           tuple(self._tau_b), tuple(bool(h and c > 0) for h, c in zip(self._held, cap)), tuple(self._tau_h),
+                           tuple(self._force), tuple(target), P, self.dyn._v, self.kinetic_energy(), self._dissipated)
