@@ -42,7 +42,7 @@ from passive_haptics.device import DeviceParams
 from passive_haptics.environment import contact, scene_max_age_s, scene_of_fields, state_contact
 from passive_haptics.graph.node import Node, ParameterError, Pub, Sub, param
 from passive_haptics.mechanism import (STRATEGIES, approximate_force, cvt_ratio_toward, endpoint_and_jacobian, fivebar,
-                                       guidance_verdict, joint_angles, passive_cone, passive_constraint, reference_forces,
+                                       joint_angles, passive_cone, passive_constraint, reference_forces,
                                        reference_labels)
 from passive_haptics.mechanism.fivebar import SensedFiveBar
 from passive_haptics.mechanism.guard import LockingGuard, lock_verdict
@@ -322,8 +322,7 @@ class Planner(Node):
     def closed_chain_verdict(self, sensed, wc: dict, tau_h):
         """The Fig. 9 verdict of a five-bar's state: its description, the wall's normal and the sensed hand force
         F_H = Kᵀ τ_H (the split's inverse), the SDOF lines' bend deciding a tangent along the wall."""
-        bend = fivebar.sdof_curvature(self.closed_chain.fb, sensed.theta, self.closed_chain.brakes)
-        return guidance_verdict(sensed.desc, wc["normal"], sensed.desc.brakes.T @ tau_h, bend)
+        return fivebar.lock_verdict(self.closed_chain.fb, self.closed_chain.brakes, sensed, wc["normal"], tau_h)
 
     def closed_chain_diagnostics(self, sensed, plan, wc: dict, verdict, stamp: int) -> None:
         """The five-bar's planner_diagnostics: its 2m reference forces ±g_i, the cone of the rates' pattern, and

@@ -261,7 +261,9 @@ def test_planner_torques_show_the_approximated_force_and_oppose_every_moving_joi
     rates = desc.brakes @ rng.normal(size=2)
     Fd = rng.normal(size=2)
     plan = F.plan_brake_torques(desc, rates, Fd, strategy=strategy)
-    shown = mech.approximate_force(desc, mech.velocity_pattern(rates), Fd, strategy).force
+    approx = mech.approximate_force(desc, mech.velocity_pattern(rates), Fd, strategy)
+    shown = approx.force
+    assert plan.displayable == bool(approx.displayable)  # a sign-feasible split of F_Cd: the FME's own test
     assert np.allclose(plan.force, shown, atol=1e-9 * max(1.0, float(np.abs(Fd).max())))  # Σ τ_i g_i = F
     assert np.all(plan.torque * rates <= 0.0)  # Eq. 3: never along a joint's motion
     # least norm: no other sign-feasible split of the same force is shorter (random feasible perturbations)

@@ -289,7 +289,14 @@ def test_fivebar_kinematics_dynamics_and_step(x, y, vx, vy, brakes):
     theta = pose.theta
     assume(np.all(np.abs(F.singularities(theta).leg_sine) > 0.05))
     reach = max(p.link_lengths_m) + p.base_m
-    assert_within(kf.joint_angles(legs), theta, math.pi, "joint angles")
+    def wrapped(angles):  # the difference from theta on the circle (±π are one angle)
+        return theta + np.mod(np.asarray(angles) - theta + math.pi, 2 * math.pi) - math.pi
+
+    assert_within(wrapped(kf.joint_angles(legs)), theta, math.pi, "joint angles")
+    fk = kf.forward(fb.base_m, fb.proximal_m, fb.distal_m, fb.assembly, legs[0], legs[1])
+    assert fk is not None
+    assert_within(fk[0], F.forward_kinematics(fb, theta[:2]).endpoint, reach, "forward kinematics")
+    assert_within(wrapped(kf.joint_angles(fk[1])), theta, math.pi, "forward kinematics' joint angles")
     v = np.array([vx, vy])
     M, h, g = _fivebar_reference_mass_and_bias(fb, p, theta, v)
     grads = kern.gradients(legs)
@@ -317,3 +324,33 @@ def test_fivebar_kinematics_dynamics_and_step(x, y, vx, vy, brakes):
     assert_within(u, s.u, inertia * (float(np.abs(v).max()) + 1.0) / float(np.linalg.eigvalsh(M)[0]), "velocity")
     assert_within(torque, s.impulse / dt, float(cap.max()) * 10, "brake torques")
     assert_within(P, np.array([x, y]) + dt * s.u, reach, "endpoint")
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.floats(-0.12, 0.12), st.floats(0.25, 0.47), angle, st.floats(-1.0, 1.0), st.floats(-1.0, 1.0),
+       st.floats(-1.0, 1.0), st.floats(-1.0, 1.0), st.sampled_from([(0, 1), (0, 1, 2), (0, 1, 2, 3), (0, 1, 2, 3, 4)]))
+@example(0.0, 0.4243, -math.pi / 2, 0.1, -0.1, 0.05, 0.0, (0, 1, 2, 3))  # the live design's start, the shipped wall
+def test_fivebar_verdict_agrees_with_the_general_one(x, y, wall_angle, t0, t1, t2, t3, brakes):
+    """The planner's five-bar verdict (``fivebar.lock_verdict``, plain floats) against ``guidance_verdict`` of
+    the description with F_H = Kᵀ τ_H and ``fivebar.sdof_curvature``."""
+    from passive_haptics.device.designs import design
+    from passive_haptics.mechanism import fivebar as F
+
+    fb = design("fivebar", brakes=list(brakes)).geometry()
+    sensed_fb = F.SensedFiveBar(fb, brakes)
+    pose = F.inverse_kinematics(fb, [x, y])
+    assume(bool(pose.reachable) and np.isfinite(pose.theta).all())
+    assume(np.all(np.abs(F.singularities(pose.theta).leg_sine) > 0.05))
+    sensed = sensed_fb.sense(pose.theta[list(brakes)].tolist(), [0.0] * len(brakes))
+    assume(sensed is not None)
+    tau_h = np.array([t0, t1, t2, t3, 0.3])[: len(brakes)]
+    normal = [math.cos(wall_angle), math.sin(wall_angle)]
+    fast = F.lock_verdict(fb, brakes, sensed, normal, tau_h.tolist())
+    bend = F.sdof_curvature(fb, sensed.theta, brakes)
+    F_H = sensed.desc.brakes.T @ tau_h
+    slow = guidance_verdict(sensed.desc, normal, F_H, bend)
+    # a line's sign is its power q̇_ℓ · F_H: where that is 0 but for rounding, either sign is right
+    assume(np.all(np.abs(slow.tangents @ F_H) > 1e-9 * (np.hypot(*F_H) + 1e-300)))
+    assert fast._fields == slow._fields
+    # the bend's scale: 1/m of the SDOF lines' curvature, |θ̈| / ‖g‖ at unit speed
+    assert_verdicts_agree(fast, slow, [float(np.abs(bend).max()) + 1.0] * len(brakes), normal)

@@ -313,14 +313,18 @@ def sdof_curvature(fb: FiveBar, theta, brakes) -> np.ndarray:
 
     Along the line θ_ℓ is constant: g_ℓ · x' = 0 and, differentiating, x'ᵀ H_ℓ x' + g_ℓ · x'' = 0
     (H_ℓ the Hessian of θ_ℓ(P)); x'' ⊥ x' so x'' = −(θ̈_ℓ / ‖g_ℓ‖²) g_ℓ, θ̈_ℓ from ``second_rates`` at
-    v = t_ℓ. For ``guidance_verdict``'s ``curvature`` (only its sign across the wall counts).
+    v = t_ℓ. For ``guidance_verdict``'s ``curvature`` (only its sign across the wall counts): rows in the
+    description's line order (``description.sdof_lines``; two brakes: line 0 locks the second brake).
     """
+    from .description import _line_sets
+
     brakes = parse_brakes(brakes)
-    g = rate_gradients(fb, theta).gradients[..., list(brakes), :]
+    locked = [brakes[i] for i in _line_sets(len(brakes), 2)[0][:, 0]]
+    g = rate_gradients(fb, theta).gradients[..., locked, :]
     t = np.stack([-g[..., 1], g[..., 0]], axis=-1)
     t = t / np.sqrt((t**2).sum(-1, keepdims=True))
     th = np.asarray(theta, dtype=float)[..., None, :]
-    acc = second_rates(fb, th, t)[..., np.arange(len(brakes)), list(brakes)]
+    acc = second_rates(fb, th, t)[..., np.arange(len(brakes)), locked]
     return -(acc / (g**2).sum(-1))[..., None] * g
 
 
@@ -430,7 +434,8 @@ class SensedPose(NamedTuple):
 class SensedFiveBar:
     """The pose of a five-bar whose braked joints ``brakes`` (both base joints first) carry the encoders:
     P by forward kinematics from the base angles, K = (g_i) of the braked joints, and v the least-squares
-    solution of K v = θ̇ (the m measured rates, 2 unknowns: (F1) read backwards)."""
+    solution of K v = θ̇ (the m measured rates, 2 unknowns: (F1) read backwards). One sample per planner tick:
+    the pose and rates in plain floats (``kernels.fivebar.forward``, ``gradients``)."""
 
     def __init__(self, fb: FiveBar, brakes):
         self.fb, self.brakes = fb, list(parse_brakes(brakes))
@@ -440,17 +445,54 @@ class SensedFiveBar:
     def sense(self, q_rad, qdot_rad_s) -> SensedPose | None:
         """The pose of one sample (angles and rates of the braked joints, rad and rad/s); None where it is not
         regular (out of reach, a type-1 singularity, or the brakes' reference forces parallel: type 2)."""
-        pose = forward_kinematics(self.fb, np.asarray(q_rad[:2], dtype=float))
-        if not pose.reachable:
+        from .kernels import fivebar as kernel
+
+        fb = self.fb
+        pose = kernel.forward(fb.base_m, fb.proximal_m, fb.distal_m, fb.assembly, float(q_rad[0]), float(q_rad[1]))
+        if pose is None:
             return None
-        rates = rate_gradients(self.fb, pose.theta)
-        if rates.singular:
-            return None
-        desc = BrakeKinematics(np.eye(2), rates.gradients[self.brakes])
-        if brake_rank(desc) < 2:
-            return None
-        v = np.linalg.lstsq(desc.brakes, np.asarray(qdot_rad_s, dtype=float), rcond=None)[0]
-        return SensedPose(pose.endpoint, v, desc, pose.theta)
+        P, legs = pose
+        if not all(abs(s) > SINGULAR_TOL for s in kernel.leg_sines(legs)):
+            return None  # type 1
+        g = kernel.gradients(fb.proximal_m, fb.distal_m, legs)[2]
+        K = [g[i] for i in self.brakes]
+        s11 = sum(gx * gx for gx, _ in K)
+        s12 = sum(gx * gy for gx, gy in K)
+        s22 = sum(gy * gy for _, gy in K)
+        det, tr = s11 * s22 - s12 * s12, s11 + s22
+        if not det > SINGULAR_TOL * tr * tr:
+            return None  # type 2 for these brakes (``brake_rank`` < 2)
+        # v = (KᵀK)⁻¹ Kᵀ θ̇, the least-squares solution of K v = θ̇
+        wx = sum(gx * float(r) for (gx, _), r in zip(K, qdot_rad_s))
+        wy = sum(gy * float(r) for (_, gy), r in zip(K, qdot_rad_s))
+        v = np.array([(s22 * wx - s12 * wy) / det, (s11 * wy - s12 * wx) / det])
+        desc = BrakeKinematics(np.eye(2), np.array(K))
+        return SensedPose(np.array(P), v, desc, np.array(kernel.joint_angles(legs)))
+
+
+def lock_verdict(fb: FiveBar, brakes, sensed: "SensedPose", normal, tau_h):
+    """The Fig. 9 verdict of a sensed five-bar state (``guidance.guidance_verdict`` of its description, the
+    wall's ``normal`` and F_H = Kᵀ τ_H, the SDOF lines' bend from ``sdof_curvature``) in plain floats, one
+    state per planner tick: the lines' q̇_ℓ (``kernels.fivebar.sdof_velocities``) are the columns of
+    ``kernels.sdof.verdict``'s J (q = P: J q̇_ℓ = q̇_ℓ) and q̇_ℓ · F_H its torques (the sign of the line's
+    power). Agrees with the general path within ``kernels.BOUND`` (``tests/test_kernels.py``)."""
+    from .description import TOL
+    from .guidance import GuidanceVerdict
+    from .kernels import fivebar as kernel
+    from .kernels import sdof
+
+    K = sensed.desc.brakes.tolist()
+    th = sensed.theta.tolist()
+    legs = (th[0], th[1], th[0] + th[2], th[1] + th[3])
+    fx = sum(gx * float(t) for (gx, _), t in zip(K, tau_h))
+    fy = sum(gy * float(t) for (_, gy), t in zip(K, tau_h))
+    lines = kernel.sdof_velocities(K, TOL)
+    J = [[q[0] for q in lines], [q[1] for q in lines]]
+    power = [qx * fx + qy * fy for qx, qy in lines]
+    bend = kernel.sdof_curvature(fb.proximal_m, fb.distal_m, legs, list(brakes))
+    tangents, normals, signs, signed, outward, possible, b = sdof.verdict(J, normal, power, bend)
+    return GuidanceVerdict(np.array(tangents), np.array(normals), np.array(signs), np.array(signed),
+                           np.array(outward), np.bool_(possible), np.array(b))
 
 
 class FiveBarPlan(NamedTuple):
@@ -480,30 +522,24 @@ def plan_brake_torques(desc: BrakeKinematics, rates, force, delta: float = 0.0,
     under those signs, min ‖τ‖ s.t. G τ = F, s_i τ_i ≤ 0, whose KKT form is τ_i = g_i · λ on the joints
     it uses; the planner enumerates which moving joints carry torque (at most 2^m sets), solves the
     2 × 2 system (Σ_used g_i g_iᵀ) λ = F of each and keeps the least-norm sign-feasible one — exact and
-    deterministic. Assumes a regular description (``require_regular``).
+    deterministic (``kernels.fivebar.least_norm_split``, plain floats: one state per tick). F_Cd itself
+    having such a split is the FME's definition, so it is displayable without ``approximate_force``'s cone
+    (which runs only when it has none). Assumes a regular description (``require_regular``).
     """
-    from itertools import product
-
+    from .kernels.fivebar import least_norm_split
     from .passive import approximate_force, velocity_pattern
 
     K = np.asarray(desc.brakes, dtype=float)
     m = K.shape[0]
     pattern = velocity_pattern(rates, delta)
-    a = approximate_force(desc, pattern, np.asarray(force, dtype=float), strategy)
-    F = np.asarray(a.force, dtype=float)
-    s = pattern.astype(float)
-    best, best_norm = np.zeros(m), np.inf
-    if np.any(F != 0.0):
-        moving = [i for i in range(m) if s[i] != 0]
-        for use in product((False, True), repeat=len(moving)):
-            on = (s == 0).copy()
-            on[[i for i, u in zip(moving, use) if u]] = True
-            Ku = K[on]
-            Gm = Ku.T @ Ku
-            if abs(np.linalg.det(Gm)) <= 1e-12 * float(np.trace(Gm)) ** 2:
-                continue
-            tau = np.zeros(m)
-            tau[on] = Ku @ np.linalg.solve(Gm, F)
-            if np.all(s * tau <= 1e-12 * np.abs(tau).max()) and (n := float(tau @ tau)) < best_norm:
-                best, best_norm = np.where(s * tau > 0, 0.0, tau), n
-    return FiveBarPlan(best, np.abs(best), best @ K, bool(a.displayable), pattern)
+    rows, s = K.tolist(), pattern.tolist()
+    F = np.asarray(force, dtype=float)
+    # F_Cd has a sign-feasible split exactly when it is in the passive FME: then no approximation is needed
+    split = least_norm_split(rows, s, float(F[0]), float(F[1])) if np.any(F != 0.0) else [0.0] * m
+    displayable = split is not None
+    if not displayable:
+        a = approximate_force(desc, pattern, F, strategy)
+        F, displayable = np.asarray(a.force, dtype=float), bool(a.displayable)
+        split = least_norm_split(rows, s, float(F[0]), float(F[1])) if np.any(F != 0.0) else None
+    best = np.zeros(m) if split is None else np.array(split)
+    return FiveBarPlan(best, np.abs(best), best @ K, displayable, pattern)

@@ -3,8 +3,9 @@
 A configuration is its absolute link angles ``legs`` = (α_0, α_1, φ_0, φ_1), rad (proximal, distal; leg k
 from base B_k = (∓d/2, 0)); the joint angles θ (``mechanism.fivebar.JOINTS``) follow by ``joint_angles``.
 The general paths these agree with (within ``kernels.BOUND`` of their scale, ``tests/test_kernels.py``):
-``fivebar.inverse_kinematics``, ``rate_gradients``, ``second_rates``, ``least_torques`` and the mass
-matrix and bias of (D1) assembled from them. ``FiveBarStep.step`` is the simulated device's step
+``fivebar.forward_kinematics``, ``inverse_kinematics``, ``rate_gradients``, ``second_rates``,
+``least_torques`` and the mass matrix and bias of (D1) assembled from them. ``least_norm_split`` is the
+planner's split (``fivebar.plan_brake_torques`` calls it: one implementation). ``FiveBarStep.step`` is the simulated device's step
 (``device.fivebar.FiveBarDynamics``): (D1) under the implicit Coulomb law (``kernels.coulomb``).
 """
 
@@ -42,6 +43,28 @@ def legs(base_m: float, proximal_m, distal_m, working, x: float, y: float):
         out[k] = alpha
         out[2 + k] = math.atan2(y - a * math.sin(alpha), rx - a * math.cos(alpha))
     return tuple(out)
+
+
+def forward(base_m: float, proximal_m, distal_m, assembly: int, alpha0: float, alpha1: float):
+    """(P, legs) from the base angles (``fivebar.forward_kinematics``), or None where the distal links cannot
+    meet: E_k = B_k + a_k u(α_k), c = E_1 − E_0, ρ = ‖c‖, p = (ρ² + b_0² − b_1²)/(2ρ), h = √(b_0² − p²),
+    P = E_0 + p ĉ + assembly · h R(+90°) ĉ, φ_k = atan2(P − E_k)."""
+    a0, a1 = proximal_m
+    b0, b1 = distal_m
+    e0x, e0y = -0.5 * base_m + a0 * math.cos(alpha0), a0 * math.sin(alpha0)
+    e1x, e1y = 0.5 * base_m + a1 * math.cos(alpha1), a1 * math.sin(alpha1)
+    cx, cy = e1x - e0x, e1y - e0y
+    rho = math.hypot(cx, cy)
+    if not rho > 0:
+        return None
+    p = (rho * rho + b0 * b0 - b1 * b1) / (2 * rho)
+    h2 = b0 * b0 - p * p
+    if not h2 >= 0:
+        return None
+    h = assembly * math.sqrt(h2)
+    ux, uy = cx / rho, cy / rho
+    x, y = e0x + p * ux - h * uy, e0y + p * uy + h * ux
+    return (x, y), (alpha0, alpha1, math.atan2(y - e0y, x - e0x), math.atan2(y - e1y, x - e1x))
 
 
 def joint_angles(legs):
@@ -185,3 +208,80 @@ class FiveBarStep:
             P, legs, grads = (x, y), new, self.gradients(new)
         rate = [0.0 if h else gx * ux + gy * uy for (gx, gy), h in zip(K, held)]
         return P, (ux, uy), legs, grads, [p / dt for p in impulse], rate, held, edge
+
+
+def pattern(rates, delta: float):
+    """s_i ∈ {−1, 0, +1} of the braked joints' rates (``passive.velocity_pattern``): 0 where |θ̇_i| < δ."""
+    return [0 if not (abs(r) >= delta and r != 0) else (1 if r > 0 else -1) for r in rates]
+
+
+def least_norm_split(K, s, fx: float, fy: float):
+    """The least-norm brake torques τ with Σ τ_i g_i = F and s_i τ_i ≤ 0 on the moving joints, or None when
+    no such split exists (F outside the passive FME of the pattern s; ``fivebar.plan_brake_torques``):
+    each set of moving joints allowed torque (the stuck ones always are), in ``product((False, True))``
+    order, solves (Σ_used g_i g_iᵀ) λ = F, τ_i = g_i · λ; the first least-norm sign-feasible one is kept, a
+    torque of the forbidden sign within rounding zeroed."""
+    from itertools import product
+
+    m = len(K)
+    moving = [i for i in range(m) if s[i] != 0]
+    best, best_norm = None, math.inf
+    for use in product((False, True), repeat=len(moving)):
+        on = [s[i] == 0 for i in range(m)]
+        for i, u in zip(moving, use):
+            if u:
+                on[i] = True
+        s11 = s12 = s22 = 0.0
+        for (gx, gy), o in zip(K, on):
+            if o:
+                s11 += gx * gx
+                s12 += gx * gy
+                s22 += gy * gy
+        det, tr = s11 * s22 - s12 * s12, s11 + s22
+        if abs(det) <= 1e-12 * tr * tr:
+            continue
+        lx, ly = (s22 * fx - s12 * fy) / det, (s11 * fy - s12 * fx) / det
+        tau = [gx * lx + gy * ly if o else 0.0 for (gx, gy), o in zip(K, on)]
+        big = max(abs(t) for t in tau)
+        if all(si * t <= 1e-12 * big for si, t in zip(s, tau)):
+            n = sum(t * t for t in tau)
+            if n < best_norm:
+                best, best_norm = [0.0 if si * t > 0 else t for si, t in zip(s, tau)], n
+    return best
+
+
+def line_order(m: int):
+    """The locked brake (an index into the braked joints) of each SDOF line, in the description's order
+    (``description._line_sets`` with f = 2: two brakes are numbered by the free one, more by the locked one)."""
+    return (1, 0) if m == 2 else tuple(range(m))
+
+
+def sdof_velocities(K, tol: float = 1e-9):
+    """q̇ of each SDOF line (``line_order``), brake ℓ locked (``description.sdof_lines``, f = 2, J = I): q ⊥ g_ℓ,
+    signed so that the first other brake's rate g_j · q not below ``tol`` (``description.TOL``) of the
+    largest is positive."""
+    out = []
+    for ell in line_order(len(K)):
+        gx, gy = K[ell]
+        n = max(math.hypot(gx, gy), 1e-300)
+        qx, qy = -gy / n, gx / n
+        rates = [0.0 if j == ell else hx * qx + hy * qy for j, (hx, hy) in enumerate(K)]
+        scale = max(abs(r) for r in rates)
+        first = next((r for r in rates if abs(r) > tol * scale), rates[0])
+        out.append((-qx, -qy) if first < 0 else (qx, qy))
+    return out
+
+
+def sdof_curvature(proximal_m, distal_m, legs, brakes):
+    """x''_ℓ (rows, 1/m) of each SDOF line (``line_order``) at unit speed (``fivebar.sdof_curvature``): along t_ℓ ⊥ g_ℓ,
+    x'' = −(θ̈_ℓ / ‖g_ℓ‖²) g_ℓ with θ̈_ℓ the locked joint's second rate at v = t_ℓ (``second_rates``)."""
+    g = gradients(proximal_m, distal_m, legs)[2]
+    out = []
+    for ell in (brakes[i] for i in line_order(len(brakes))):
+        gx, gy = g[ell]
+        n2 = gx * gx + gy * gy
+        n = math.sqrt(n2)
+        a0, a1, p0, p1 = second_rates(proximal_m, distal_m, legs, -gy / n, gx / n)
+        acc = (a0, a1, p0 - a0, p1 - a1, p1 - p0)[ell]
+        out.append((-acc / n2 * gx, -acc / n2 * gy))
+    return out
