@@ -6,7 +6,10 @@ time, ``time.process_time``, so that time spent descheduled on a loaded machine 
 - ``lock_verdict`` of the 2-link (the planner's locking guard, Fig. 9);
 - ``SimDevice.step`` of the 2-link with the scripted hand (one 1 ms step: the device node's physics);
 - ``FiveBarSimDevice.step`` of ``design=fivebar brakes=0,1,2,3`` (two 0.5 ms substeps of the closed chain
-  with four brakes), with the same hand and the brakes on, sliding.
+  with four brakes), with the same hand and the brakes on, sliding;
+- the planner's five-bar tick in contact (``nodes/planner.py`` ``render_closed_chain``'s library calls:
+  ``SensedFiveBar.sense``, ``fivebar.plan_brake_torques``, ``passive_constraint``) and its Fig. 9 verdict
+  (``fivebar.lock_verdict``; a checkout without it: ``sdof_curvature`` and ``guidance_verdict``, as its planner).
 
 Usage: python benchmarks/bench_kernels.py [--baseline DIR] [--rounds 5] [--json]
 ``--baseline DIR``: a checkout of another commit (``git worktree add DIR REV`` or ``git archive REV``);
@@ -47,6 +50,7 @@ def cases():
                                          q0_rad=fb.q0_rad, seed=3, **fb.device_fields()),
                             ScriptedOperator(waypoints, 200.0, 4.0, 8.0))
     five.command([0.3, 0.2, 0.1, 0.1])
+    tick, verdict = fivebar_planner(fb)
     return {
         "endpoint_and_jacobian 2-link": (lambda: endpoint_and_jacobian([0.3, 0.3], q2), 50_000),
         "endpoint_and_jacobian 3-link": (lambda: endpoint_and_jacobian([0.2, 0.2, 0.2], q3), 20_000),
@@ -54,7 +58,38 @@ def cases():
         "lock_verdict 2-link": (lambda: lock_verdict([0.3, 0.3], q2, None, J, [0.0, -1.0], [0.4, -0.2]), 10_000),
         "SimDevice.step 2-link": (lambda: dev.step(0.001), 5_000),
         "FiveBarSimDevice.step 0123": (lambda: five.step(0.001), 500),
+        "five-bar planner tick 0123": (tick, 500),
+        "five-bar verdict 0123": (verdict, 500),
     }
+
+
+def fivebar_planner(d):
+    """(tick, verdict) of the planner's five-bar path at the design's start, the joints moving, 8 N into a wall."""
+    import numpy as np
+
+    from passive_haptics.mechanism import fivebar
+    from passive_haptics.mechanism.guidance import guidance_verdict
+    from passive_haptics.mechanism.passive import passive_constraint
+
+    fb = d.geometry()
+    sensed = fivebar.SensedFiveBar(fb, d.braked_joints)
+    q = fivebar.forward_kinematics(fb, np.array(d.q0_rad)).theta[list(d.braked_joints)].tolist()
+    qd, tau_h = [0.01, -0.02, 0.0, 0.03], [0.1, -0.1, 0.05, 0.0]
+
+    def tick():
+        s = sensed.sense(q, qd)
+        plan = fivebar.plan_brake_torques(s.desc, qd, [0.0, -8.0], 0.05, "nearest_reference")
+        return passive_constraint(qd, plan.torque, tau_h, 0.05)
+
+    s = sensed.sense(q, qd)
+    if hasattr(fivebar, "lock_verdict"):
+        def verdict():
+            return fivebar.lock_verdict(fb, sensed.brakes, s, [0.0, 1.0], tau_h)
+    else:
+        def verdict():
+            bend = fivebar.sdof_curvature(fb, s.theta, sensed.brakes)
+            return guidance_verdict(s.desc, [0.0, 1.0], s.desc.brakes.T @ np.array(tau_h), bend)
+    return tick, verdict
 
 
 def time_round() -> dict[str, float]:

@@ -356,3 +356,13 @@ def test_a_lockstep_graph_without_device_samples_is_logged_on_receipt_and_says_s
     assert clock["log_time_clock"] == clock["publish_time_clock"] == "epoch" and "run_start_ns" not in clock
     offset = reader.epoch_offset_ns()
     assert [pub - offset for _, pub in times_of(reader, "wall_contact")] == [1_000_100 + 5_000_000 * k for k in range(10)]
+
+
+def test_report_names_the_ticks_a_realtime_node_skipped():
+    # a device too slow for its rate skips deadlines (graph/timer.py): the report says so on the realtime clock
+    s = {"name": "x", "run_dir": "/r", "lost_control_messages": 0, "clock": "realtime",
+         "timer_overruns": {"sim_device": 102, "brake": 3}}
+    text = format_summary(s)
+    assert "timer overruns     brake ×3, sim_device ×102 (ticks skipped" in text
+    assert "timer overruns" not in format_summary({**s, "clock": "lockstep"})  # its pacer waits: no deadline
+    assert "timer overruns" not in format_summary({**s, "timer_overruns": {}})

@@ -243,6 +243,9 @@ def run_summary(run_dir: str, run: dict | None = None) -> dict:
     counters = run.get("node_counters") or {}
     out["node_counters"] = counters
     out["lockstep_timeouts"] = int(sum(c.get("lockstep_timeouts", 0) for c in counters.values()))
+    # a timer's deadlines missed by more than a period are skipped (graph/timer.py): a realtime device that
+    # cannot keep its rate loses those ticks, its simulated time falling behind the wall clock
+    out["timer_overruns"] = {n: int(c["timer_overruns"]) for n, c in counters.items() if c.get("timer_overruns")}
     releases = Counter({k[len("watchdog_"):]: v for c in counters.values() for k, v in c.items() if k.startswith("watchdog_")})
     bs = d.get("brake_status")
     if bs is not None and js is not None and len(js["log_time_ns"]) and len(bs["log_time_ns"]):
@@ -375,7 +378,12 @@ def format_summary(s: dict) -> str:
     if s.get("watchdog_releases"):
         lines.append("  watchdog           " + ", ".join(f"{k.replace('_', ' ')} ×{v}" for k, v in s["watchdog_releases"].items())
                      + " (brakes released)")
-    if "lockstep" in (s.get("clock"), (s.get("args") or {}).get("clock")):
+    lockstep = "lockstep" in (s.get("clock"), (s.get("args") or {}).get("clock"))
+    if s.get("timer_overruns") and not lockstep:
+        lines.append("  timer overruns     " + ", ".join(f"{n} ×{k}" for n, k in sorted(s["timer_overruns"].items()))
+                     + " (ticks skipped: the node could not keep its rate; a device's simulated time fell that many "
+                       "periods behind the wall clock)")
+    if lockstep:
         lines.append(f"  lockstep           {s.get('lockstep_timeouts', 0)} timeouts"
                      + (" (the device moved on without a command: not reproducible)" if s.get("lockstep_timeouts") else ""))
     for n in s.get("lost_nodes", []):
