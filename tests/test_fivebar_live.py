@@ -67,3 +67,56 @@ def test_two_fivebar_runs_are_identical(runs):
     diffs = compare_logs(a, b, topics=CONTROL_TOPICS)
     assert all(d.identical for d in diffs), "\n".join(map(str, diffs))
     assert all(d.count_a > 1000 for d in diffs if d.topic != "planner_diagnostics")  # 1500 states
+
+
+def test_a_fivebar_runs_foxglove_export_draws_its_closed_chain_and_its_report_its_figures(runs, tmp_path):
+    """The export of a five-bar run (docs/records.md): every message valid JSON of its schema; the arm both
+    legs B_0 E_0 P E_1 B_1 with the links' lengths (the chain closed), its endpoint the device's within the
+    encoders' resolution; the FME of its description; the frames each leg's links, the left chain's
+    endpoint where the arm's is drawn. Then the report's figures of the same run."""
+    import json
+    import math
+
+    jsonschema = pytest.importorskip("jsonschema")
+    from mcap.reader import make_reader
+
+    from graphutil import phd
+    from passive_haptics.records.mcaplog import LogReader
+    from passive_haptics.records.report import write_plots
+
+    log = os.path.join(runs[0], "log.mcap")
+    out = str(tmp_path / "fivebar.foxglove.mcap")
+    r = phd("log", "export", log, "--format", "foxglove", "--out", out, "--json")
+    assert r.returncode == 0, r.stderr
+    with open(out, "rb") as fh:
+        messages = list(make_reader(fh).iter_messages(log_time_order=True))
+    validators = {}
+    for schema, _, message in messages:
+        v = validators.setdefault(schema.id, jsonschema.Draft202012Validator(json.loads(schema.data)))
+        v.validate(json.loads(message.data))
+    truth = [m["endpoint_m"] for _, _, m in LogReader(log).messages(["device_truth"])]
+    scenes = [json.loads(m.data) for _, c, m in messages if c.topic == "/scene"]
+    tfs = [json.loads(m.data) for _, c, m in messages if c.topic == "/tf"]
+    assert len(scenes) == len(tfs) > 10
+    a, b, d = 0.2, 0.3, 0.1  # the live design: proximal, distal, base
+    for scene, tf in list(zip(scenes, tfs))[:: max(1, len(scenes) // 10)]:
+        ents = {e["id"]: e for e in scene["entities"]}
+        (line,) = ents["arm"]["lines"]
+        B0, E0, P, E1, B1 = (np.array([p["x"], p["y"]]) for p in line["points"])
+        np.testing.assert_allclose([B0, B1], [[-d / 2, 0.0], [d / 2, 0.0]], atol=1e-15)
+        for B, E in ((B0, E0), (B1, E1)):
+            assert abs(np.hypot(*(E - B)) - a) < 1e-12 and abs(np.hypot(*(P - E)) - b) < 1e-12
+        assert min(np.hypot(*(P - np.array(t))) for t in truth) < 2e-3  # quantised encoders: the true pose nearby
+        assert ents["passive_fme"]["lines"] and len(ents["arm"]["spheres"]) == 5
+        frames = {t["child_frame_id"]: t for t in tf["transforms"]}
+        assert set(frames) == {"left_proximal", "left_distal", "endpoint", "right_proximal", "right_distal"}
+        x, y, yaw = 0.0, 0.0, 0.0
+        for name in ("left_proximal", "left_distal", "endpoint"):  # compose world → endpoint along the left leg
+            t = frames[name]
+            tx, ty = t["translation"]["x"], t["translation"]["y"]
+            x, y = x + tx * math.cos(yaw) - ty * math.sin(yaw), y + tx * math.sin(yaw) + ty * math.cos(yaw)
+            q = t["rotation"]
+            yaw += 2 * math.atan2(q["z"], q["w"])
+        np.testing.assert_allclose([x, y], P, atol=1e-12)
+    paths = write_plots(runs[0])
+    assert paths and all(os.path.getsize(p) > 0 for p in paths)

@@ -30,7 +30,7 @@ Jacobians (..., 2, n) w.r.t. the brake coordinates.
 - ``fivebar``: the planar five-bar with brakes on any of its joints (Section 5's parallel mechanism).
 - ``cvt``: adjustable reference forces, the CVT ratio that turns the pulley brake's toward a force (Eq. 10, Fig. 11).
 - ``kernels``: the per-tick formulas of one configuration in plain floats, one module per mechanism
-  (``serial``, ``two_link``, ``sdof``), agreeing with the numpy functions within ``kernels.BOUND``.
+  (``serial``, ``two_link``, ``sdof``, ``two_brakes``, ``fivebar``, ``coulomb``), agreeing with the numpy functions within ``kernels.BOUND``.
 
 Input checks. The entry points that take a mechanism — ``forward_kinematics``,
 ``joint_positions``, ``jacobian``, ``brake_coordinates``, ``cvt_transmission``,

@@ -16,6 +16,8 @@ as arrows of ``FORCE_SCALE_M_PER_N`` m per N (10 N is 0.1 m). Entities:
 
 - ``arm``: the links as a line strip through the base, the joints and the
   endpoint (``mechanism.joint_points``: the positions of θ = T β), joints and endpoint as spheres;
+  a five-bar (``FiveBarDrawing``): both legs, base → elbow → endpoint ← elbow ← base, its pose read as
+  the planner reads it (``fivebar.SensedFiveBar``);
 - ``walls``: each wall's outline (``environment.wall_outline``), clipped to
   the arm's reach, with ticks along its outward normal;
 - ``forces``: the desired force F_Cd (``wall_contact.force_desired_N``, red)
@@ -213,17 +215,117 @@ def entity(entity_id: str, wall_ns: int, **primitives) -> dict:
 
 
 # -- geometry of a run ---------------------------------------------------------------
-class Geometry:
-    """What the scene needs to know of a run: link lengths, transmission, walls, the drawing's extent."""
+class SerialDrawing:
+    """How a serial arm is drawn: its links from the base through each joint (``mechanism.joint_points`` of
+    θ = T β; a CVT's T at each sample's ratio), the FME of its Jacobian, a frame per link turned by its θ."""
 
-    def __init__(self, link_lengths_m, transmission=None, scene=None, design=None):
+    def __init__(self, links, transmission=None, design=None):
+        self.links, self.transmission, self.design = links, transmission, design
+        self.joint_names = [f"joint{i + 1}" for i in range(len(links))]
+
+    def transmission_of(self, joint_state: dict):
+        """T of one sample: a CVT's at the sample's ``cvt_ratio`` (the ratio its brake coordinates are in)."""
+        if self.design is None:
+            return self.transmission
+        return self.design.transmission_rows_at(joint_state.get("cvt_ratio", 0.0))
+
+    def _T(self, T):
+        return T if T is not None else self.transmission
+
+    def outline(self, q_rad, T=None):
+        """(polylines, joints, endpoint): the links as one polyline, the joints' points, the endpoint (m)."""
+        pts = joint_points(self.links, q_rad, self._T(T))
+        return [pts], pts[:-1], pts[-1]
+
+    def fme_jacobian(self, q_rad, T=None):
+        """((x, y), J): the endpoint and the Jacobian whose FME is drawn (Eq. 6)."""
+        return endpoint_and_jacobian(self.links, q_rad, self._T(T))
+
+    def frames(self, joint_state: dict):
+        """[(parent, child, (x, y) in the parent, yaw)]: world → link1 → link2 ... → endpoint."""
+        theta = theta_of(joint_state["q_rad"], self.transmission_of(joint_state))
+        out, parent, offset = [], WORLD_FRAME, 0.0
+        for i, angle in enumerate(theta):
+            child = f"link{i + 1}"
+            out.append((parent, child, (offset, 0.0), float(angle)))
+            parent, offset = child, self.links[i]
+        return out + [(parent, "endpoint", (offset, 0.0), 0.0)]
+
+
+class FiveBarDrawing:
+    """How a five-bar is drawn, from the planner's own reading of its sensors (``fivebar.SensedFiveBar``:
+    the pose by forward kinematics of the base encoders): both legs B_k → E_k → P as one polyline
+    B_0 E_0 P E_1 B_1, the FME of its description (``description.metric_jacobian``: Ĵ Ĵᵀ = (KᵀK)⁻¹, the
+    forces Σ τ_i g_i of ‖τ‖ ≤ 1), a frame per link (each proximal link from its base turned by α_k, its
+    distal link from the elbow turned by the elbow angle; the endpoint on the left leg's distal link).
+    A pose that is not regular is drawn without links (nothing to read it by)."""
+
+    def __init__(self, d):
+        from passive_haptics.mechanism.fivebar import JOINTS, SensedFiveBar
+
+        self.fb = d.geometry()
+        self.sensed = SensedFiveBar(self.fb, d.braked_joints)
+        self.transmission = None
+        self.joint_names = [JOINTS[i].replace(" ", "_") for i in d.braked_joints]
+
+    def transmission_of(self, joint_state: dict):
+        return None
+
+    def _pose(self, q_rad):
+        from passive_haptics.mechanism.kernels import fivebar as kernel
+
+        fb = self.fb
+        pose = kernel.forward(fb.base_m, fb.proximal_m, fb.distal_m, fb.assembly, float(q_rad[0]), float(q_rad[1]))
+        if pose is None:
+            return None
+        (x, y), (a0, a1, _, _) = pose
+        b0, b1 = -0.5 * fb.base_m, 0.5 * fb.base_m
+        e0 = (b0 + fb.proximal_m[0] * math.cos(a0), fb.proximal_m[0] * math.sin(a0))
+        e1 = (b1 + fb.proximal_m[1] * math.cos(a1), fb.proximal_m[1] * math.sin(a1))
+        return (b0, 0.0), e0, (x, y), e1, (b1, 0.0), pose[1]
+
+    def outline(self, q_rad, T=None):
+        pose = self._pose(q_rad)
+        if pose is None:
+            return [], [], (math.nan, math.nan)
+        B0, E0, P, E1, B1, _ = pose
+        return [np.array([B0, E0, P, E1, B1])], [B0, E0, E1, B1], P
+
+    def fme_jacobian(self, q_rad, T=None):
+        from passive_haptics.mechanism.description import metric_jacobian
+
+        s = self.sensed.sense(q_rad, [0.0] * len(q_rad))
+        if s is None:
+            return (math.nan, math.nan), None
+        return (float(s.endpoint[0]), float(s.endpoint[1])), metric_jacobian(s.desc).tolist()
+
+    def frames(self, joint_state: dict):
+        from passive_haptics.mechanism.kernels import fivebar as kernel
+
+        pose = self._pose(joint_state["q_rad"])
+        if pose is None:
+            return []
+        B0, _, _, _, B1, legs = pose
+        theta = kernel.joint_angles(legs)
+        (a0, a1), (b0, _) = self.fb.proximal_m, self.fb.distal_m
+        return [(WORLD_FRAME, "left_proximal", B0, theta[0]), ("left_proximal", "left_distal", (a0, 0.0), theta[2]),
+                ("left_distal", "endpoint", (b0, 0.0), 0.0),
+                (WORLD_FRAME, "right_proximal", B1, theta[1]), ("right_proximal", "right_distal", (a1, 0.0), theta[3])]
+
+
+class Geometry:
+    """What the scene needs to know of a run: the arm's drawing (``SerialDrawing`` or ``FiveBarDrawing``,
+    picked once from the design), walls, the drawing's extent."""
+
+    def __init__(self, link_lengths_m, transmission=None, scene=None, design=None, drawing=None):
         self.links = [float(x) for x in link_lengths_m]
         self.transmission = [[float(x) for x in row] for row in transmission] if transmission else None
         self.design = design  # a CVT's T turns with each sample's ratio (``transmission_of``)
+        self.arm = drawing or SerialDrawing(self.links, self.transmission, design)
         self.walls = tuple(scene.walls) if scene is not None else ()
         reach = 1.25 * sum(self.links)
         self.extent = (-reach, reach, -reach, reach)
-        self.joint_names = [f"joint{i + 1}" for i in range(len(self.links))]
+        self.joint_names = self.arm.joint_names
 
     @functools.cached_property
     def wall_lines(self) -> tuple[list[dict], dict]:
@@ -231,10 +333,8 @@ class Geometry:
         return wall_lines(self)
 
     def transmission_of(self, joint_state: dict):
-        """T of one sample: a CVT's at the sample's ``cvt_ratio`` (the ratio its brake coordinates are in)."""
-        if self.design is None:
-            return self.transmission
-        return self.design.transmission_rows_at(joint_state.get("cvt_ratio", 0.0))
+        """T of one sample (``SerialDrawing.transmission_of``; the five-bar: None)."""
+        return self.arm.transmission_of(joint_state)
 
 
 def geometry_from_manifest(manifest: dict, run_dir: str = "") -> Geometry:
@@ -251,11 +351,12 @@ def geometry_from_manifest(manifest: dict, run_dir: str = "") -> Geometry:
     if wall is not None:
         scene = _scene(wall, run_dir or manifest.get("run_dir", ""))
     links, transmission = arm_of(arm)  # the node's design (its links and transmission), as it resolved them
-    cvt = None
+    cvt, drawing = None, None
     if "design" in arm:
-        d = design(arm["design"], arm.get("cvt_ratio", 1.0))
+        d = design(arm["design"], arm.get("cvt_ratio", 1.0), brakes=arm.get("brakes") or None)
         cvt = d if d.cvt_ratio is not None else None
-    return Geometry(links, transmission, scene, cvt)
+        drawing = FiveBarDrawing(d) if d.mechanism == "fivebar" else None
+    return Geometry(links, transmission, scene, cvt, drawing)
 
 
 def _scene(params: dict, run_dir: str):
@@ -273,9 +374,9 @@ def _scene(params: dict, run_dir: str):
 
 # -- messages of one moment ---------------------------------------------------------------
 def arm_entity(geo: Geometry, q_rad, wall_ns: int, transmission=None) -> dict:
-    pts = joint_points(geo.links, q_rad, transmission if transmission is not None else geo.transmission)
-    spheres = [_sphere(x, y, 0.025, "joint") for x, y in pts[:-1]] + [_sphere(*pts[-1], 0.02, "endpoint")]
-    return entity("arm", wall_ns, lines=[_line(pts, "link", 0.012)], spheres=spheres)
+    lines, joints, end = geo.arm.outline(q_rad, transmission)
+    spheres = [_sphere(x, y, 0.025, "joint") for x, y in joints] + ([_sphere(*end, 0.02, "endpoint")] if lines else [])
+    return entity("arm", wall_ns, lines=[_line(pts, "link", 0.012) for pts in lines], spheres=spheres)
 
 
 def walls_entity(geo: Geometry, wall_ns: int) -> dict:
@@ -337,11 +438,13 @@ def passive_sector(outline: np.ndarray, edges) -> np.ndarray:
 
 
 def fme_entity(geo: Geometry, q_rad, wall_ns: int, diagnostics: dict | None, transmission=None) -> dict:
-    (x, y), J = endpoint_and_jacobian(geo.links, q_rad, transmission if transmission is not None else geo.transmission)
+    (x, y), J = geo.arm.fme_jacobian(q_rad, transmission)
     return _fme_entity_at(x, y, J, wall_ns, diagnostics)
 
 
 def _fme_entity_at(x: float, y: float, J, wall_ns: int, diagnostics: dict | None) -> dict:
+    if J is None:  # a pose that is not regular: no FME
+        return entity("passive_fme", wall_ns)
     s = FORCE_SCALE_M_PER_N
     outline = fme_outline(J)
     lines = [_line(np.array([x, y]) + s * outline, "fme", 0.002, LINE_LOOP)]
@@ -361,7 +464,7 @@ def scene_update(geo: Geometry, wall_ns: int, joint_state: dict, wall_contact: d
                  diagnostics: dict | None = None) -> dict:
     """The ``foxglove.SceneUpdate`` of one moment: arm, walls, force arrows, FME and passive FME."""
     T = geo.transmission_of(joint_state)
-    (x, y), J = endpoint_and_jacobian(geo.links, joint_state["q_rad"], T if T is not None else geo.transmission)
+    (x, y), J = geo.arm.fme_jacobian(joint_state["q_rad"], T)
     return {"deletions": [], "entities": [
         arm_entity(geo, joint_state["q_rad"], wall_ns, T), walls_entity(geo, wall_ns),
         forces_entity((x, y), wall_ns, wall_contact, diagnostics), _fme_entity_at(x, y, J, wall_ns, diagnostics),
@@ -369,18 +472,12 @@ def scene_update(geo: Geometry, wall_ns: int, joint_state: dict, wall_contact: d
 
 
 def frame_transforms(geo: Geometry, wall_ns: int, joint_state: dict) -> dict:
-    """``foxglove.FrameTransforms``: world → link1 → link2 ... → endpoint, each link's frame turned by its θ."""
-    theta = theta_of(joint_state["q_rad"], geo.transmission_of(joint_state))
+    """``foxglove.FrameTransforms`` of the arm's frames (``SerialDrawing.frames``: world → link1 → link2 ... →
+    endpoint, each link's frame turned by its θ; ``FiveBarDrawing.frames``: both legs' links)."""
     ts = timestamp(wall_ns)
-    out, parent, offset = [], WORLD_FRAME, 0.0
-    for i, angle in enumerate(theta):
-        child = f"link{i + 1}"
-        out.append({"timestamp": ts, "parent_frame_id": parent, "child_frame_id": child,
-                    "translation": _vec(offset, 0.0), "rotation": _yaw(float(angle))})
-        parent, offset = child, geo.links[i]
-    out.append({"timestamp": ts, "parent_frame_id": parent, "child_frame_id": "endpoint",
-                "translation": _vec(offset, 0.0), "rotation": _yaw(0.0)})
-    return {"transforms": out}
+    return {"transforms": [{"timestamp": ts, "parent_frame_id": parent, "child_frame_id": child,
+                            "translation": _vec(*offset), "rotation": _yaw(float(yaw))}
+                           for parent, child, offset, yaw in geo.arm.frames(joint_state)]}
 
 
 def joint_states(geo: Geometry, wall_ns: int, joint_state: dict) -> dict:

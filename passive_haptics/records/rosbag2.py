@@ -32,7 +32,6 @@ import json
 import os
 import shutil
 
-from passive_haptics.mechanism import endpoint_and_jacobian
 from passive_haptics.records.foxglove import (LINE_LIST, LINE_LOOP, _fme_entity_at, frame_transforms,
                                               geometry_from_manifest)
 
@@ -138,8 +137,7 @@ def export_rosbag2(reader, out_dir: str, topics=None, start_ns=None, end_ns=None
         js = state["js"]
         if js is None:
             return None
-        T_ = geo.transmission_of(js)
-        (x, y), J = endpoint_and_jacobian(geo.links, js["q_rad"], T_ if T_ is not None else geo.transmission)
+        (x, y), J = geo.arm.fme_jacobian(js["q_rad"], geo.transmission_of(js))
         return markers(t_ns, "passive_fme", _fme_entity_at(x, y, J, t_ns, diag)["lines"])
 
     # graph message type -> [(bag topic, bag type, convert(t_ns, msg))]

@@ -14,7 +14,13 @@ but ``math`` and check nothing (their callers validate once, at start-up).
 - ``two_brakes``: the passive planner's tick for any mechanism with two brakes (Sections 2 and 4, Eqs. 3-5,
   8): the reference forces A-D, the passive cone, displayability, the force approximation, Eqs. 3-4.
 
-A new mechanism (a five-bar) gets its own module here, with the same contract.
+- ``fivebar``: the five-bar in one configuration (Section 5): the pose both ways, the joint rates (F1)
+  and second rates, the least-norm torques and split, the SDOF lines and their bend, the mass matrix
+  and bias of the closed chain (D1) and the simulated device's step.
+- ``coulomb``: the implicit Coulomb step (C1) of brakes on joints turning at g_i · u, the one
+  implementation (``mechanism.coulomb.coulomb_step`` is its arrays' form).
+
+A new mechanism gets its own module here, with the same contract.
 
 The contract. A kernel agrees with the general path within ``BOUND`` (below) of the scale of the
 terms it sums, not to the bit: the two may round in a different order. ``tests/test_kernels.py``
