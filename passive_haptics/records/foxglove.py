@@ -465,6 +465,8 @@ def scene_update(geo: Geometry, wall_ns: int, joint_state: dict, wall_contact: d
     """The ``foxglove.SceneUpdate`` of one moment: arm, walls, force arrows, FME and passive FME."""
     T = geo.transmission_of(joint_state)
     (x, y), J = geo.arm.fme_jacobian(joint_state["q_rad"], T)
+    if J is None:  # a five-bar pose that is not regular: no endpoint to draw forces from
+        wall_contact = diagnostics = None
     return {"deletions": [], "entities": [
         arm_entity(geo, joint_state["q_rad"], wall_ns, T), walls_entity(geo, wall_ns),
         forces_entity((x, y), wall_ns, wall_contact, diagnostics), _fme_entity_at(x, y, J, wall_ns, diagnostics),
