@@ -3,27 +3,36 @@
 The one implementation of (C1): ``coulomb.coulomb_step`` (arrays in and out) calls ``step``; the five-bar's
 simulated device (``kernels.fivebar``) calls it directly. The derivation, the candidates and the held brakes'
 least-norm split are in ``mechanism.coulomb``'s docstring; the candidates are tried in its order (0, then the
-lines, then the cells in ``itertools.product((−1, +1), repeat=m)`` order), the first least one taken.
+lines, then the cells in ``itertools.product((−1, +1), repeat=m)`` order: ``_signs``), the first least one taken.
 """
 
 from __future__ import annotations
 
 import math
-from functools import lru_cache
-from itertools import combinations, product
 
 EPS = 2.220446049250313e-16  # double precision's unit roundoff ×2 (numpy's finfo(float).eps), as lstsq's rcond
+_SIGNS: dict = {}
+_SPLITS: dict = {}
 
 
-@lru_cache(maxsize=None)
+def subsets(m: int):
+    """Every m-tuple of bools, ``itertools.product((False, True), repeat=m)``'s order (the first slowest)."""
+    return [tuple(bool(k >> (m - 1 - j) & 1) for j in range(m)) for k in range(1 << m)]
+
+
 def _signs(m: int):
-    return tuple(product((-1.0, 1.0), repeat=m))
+    """Every sign pattern of m entries, (−1, ..., −1) first, in ``subsets`` order."""
+    if m not in _SIGNS:
+        _SIGNS[m] = tuple(tuple(1.0 if b else -1.0 for b in use) for use in subsets(m))
+    return _SIGNS[m]
 
 
-@lru_cache(maxsize=None)
 def _splits(n: int):
-    """(pair, rest) index tuples of the basic splits of n held brakes (``combinations`` order)."""
-    return tuple((pr, tuple(j for j in range(n) if j not in pr)) for pr in combinations(range(n), 2))
+    """(pair, rest) index tuples of the basic splits of n held brakes (pairs i < j, lexicographic)."""
+    if n not in _SPLITS:
+        _SPLITS[n] = tuple(((i, j), tuple(r for r in range(n) if r not in (i, j)))
+                           for i in range(n) for j in range(i + 1, n))
+    return _SPLITS[n]
 
 
 def _sign(x: float) -> float:

@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 
 from .coulomb import step as coulomb_step
+from .coulomb import subsets
 
 _TWO_PI = 2 * math.pi
 
@@ -218,15 +219,13 @@ def pattern(rates, delta: float):
 def least_norm_split(K, s, fx: float, fy: float):
     """The least-norm brake torques τ with Σ τ_i g_i = F and s_i τ_i ≤ 0 on the moving joints, or None when
     no such split exists (F outside the passive FME of the pattern s; ``fivebar.plan_brake_torques``):
-    each set of moving joints allowed torque (the stuck ones always are), in ``product((False, True))``
+    each set of moving joints allowed torque (the stuck ones always are), in ``coulomb.subsets``
     order, solves (Σ_used g_i g_iᵀ) λ = F, τ_i = g_i · λ; the first least-norm sign-feasible one is kept, a
     torque of the forbidden sign within rounding zeroed."""
-    from itertools import product
-
     m = len(K)
     moving = [i for i in range(m) if s[i] != 0]
     best, best_norm = None, math.inf
-    for use in product((False, True), repeat=len(moving)):
+    for use in subsets(len(moving)):
         on = [s[i] == 0 for i in range(m)]
         for i, u in zip(moving, use):
             if u:
