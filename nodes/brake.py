@@ -91,7 +91,8 @@ class Brake(Node):
         status_rate_hz: float = param(50.0, unit="Hz", doc="brake_status rate (sent with a command when due; "
                                       "a timer of the same period only while commands stop)", minimum=0.1)
         state_wait_s: float = param(0.002, unit="s", doc="how long a command waits for the state it was computed "
-                                    "from, when that state has not come yet (then the command is released)", minimum=0.0)
+                                    "from, when that state has not come yet (then the command is released; lockstep: "
+                                    "until it comes)", minimum=0.0)
         driver_status_timeout_s: float = param(0.05, unit="s", doc="output can, realtime: a driver whose BRAKE_STATUS "
                                                "frames stop this long, or that has not reported 10 timeouts after the first "
                                                "command, is lost: brakes released until it reports (0: not watched)", minimum=0.0)
@@ -207,11 +208,12 @@ class Brake(Node):
 
     def velocity_for(self, source_ns: int) -> list | None:
         """The velocity the sign limit judges a command by: that of the state it was computed from (a ring by
-        stamp, ``StateRing``), a source not come yet waited for up to state_wait_s within this wake-up; None
+        stamp, ``StateRing``), a source not come yet waited for within this wake-up up to state_wait_s (the
+        clock's ``answer_wait_s``: on the lockstep clock until it comes, however loaded the machine); None
         when no valid state as new as the source is here."""
         qdot = self.states.velocity_for(source_ns)
         if qdot is None and not self.states.arrived(source_ns):
-            end_ns = self.clock.now_ns() + int(self.params.state_wait_s * 1e9)
+            end_ns = self.clock.now_ns() + self.clock.answer_wait_s(self.params.state_wait_s) * 1e9
             while not self.states.arrived(source_ns):
                 left_s = (end_ns - self.clock.now_ns()) / 1e9
                 if left_s <= 0 or not self.read_quiet(left_s):

@@ -5,9 +5,10 @@ Reads the frames of the DBC (``passive_haptics.can``) from any python-can bus
 interface without hardware) and publishes one ``joint_state`` per cycle of
 frames, assembled by ``passive_haptics.can.cycle`` (counters, lost, repeated
 and late frames, the velocity estimate). A joint whose frames stop
-(``frame_timeout_s`` of device time; on the lockstep clock the boards answer
-the brake frames, so the timeout counts from the newest of them and is at
-least the clock's ``lockstep_timeout_s``) is marked invalid, so nothing
+(``frame_timeout_s`` of device time; on the lockstep clock device time stands
+still while the boards wait for the brake frames, so a late frame is the
+machine's load and no timeout runs: a silence is caught by the frames'
+counters) is marked invalid, so nothing
 downstream acts on it. Unknown IDs, wrong DLCs and error frames are counted and
 survived. This node sees every frame on the bus, so it also records the raw
 traffic (``record_file``, .blf or .asc) with python-can's writers.
@@ -36,7 +37,7 @@ class CanSensing(Node):
         joints: int = param(0, doc="number of encoders (0: the design's, one per brake; else it must agree with it)", minimum=0, maximum=8)
         device: dict = param({}, doc="the device's constants (DeviceParams fields); counts_per_rev and velocity_cutoff_Hz are read from it")
         frame_timeout_s: float = param(0.005, unit="s", doc="a joint without frames for this long is invalid "
-                                                                   "(lockstep: this long after a brake command)", minimum=0.0)
+                                                                   "(device time)", minimum=0.0)
         record_file: str = param("can.blf", doc="raw CAN traffic, relative to the run directory (.blf or .asc; '' = none)")
 
     params: Params
@@ -82,8 +83,6 @@ class CanSensing(Node):
                 self.count("unknown_id")
                 continue
             if d.kind == "brake_command":
-                for due in self.frames_due.values():
-                    due.asked()  # the boards answer these (lockstep)
                 continue
             if d.kind not in ("encoder", "torque") or d.index >= self.n:
                 continue

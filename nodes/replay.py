@@ -20,9 +20,9 @@ Paced (``answer`` names the port whose message answers a state, e.g.
 lockstep clock a tick when the previous one was answered. Each tick publishes the
 next message of ``paced_topic`` (``joint_state``) with the messages recorded
 after it up to the next one (its ``device_truth``, ``events``), then waits for
-(lockstep) the answer whose ``source_stamp_ns`` is that state's fresh stamp, or the
-clock's ``lockstep_timeout_s`` (counted ``lockstep_timeouts``), as a lockstep
-device waits for the drive computed from its sample. So every recorded state
+(lockstep) the answer whose ``source_stamp_ns`` is that state's fresh stamp, however
+late (without it only once its publisher is gone, counted ``lockstep_timeouts``),
+as a lockstep device waits for the drive computed from its sample. So every recorded state
 reaches the chain, one at a time, and two re-plans of one log are identical.
 Counters: ``states_released``, ``states_answered``, ``unmatched_answers``.
 """
@@ -175,6 +175,10 @@ class Replay(Node):
         self.pacer.answered(msg["source_stamp_ns"])
 
     on_brake_drive = on_brake_command = on_answer
+
+    def on_publisher_lost(self, endpoint: str) -> None:
+        if self.pacer is not None and endpoint in self.publisher_endpoints(self.params.answer):
+            self.pacer.peer_lost()  # lockstep: its answers cannot come, the ticks go on without them
 
     def tick(self) -> None:
         p = self.params

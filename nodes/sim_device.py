@@ -14,9 +14,10 @@ graph's clock paces the ticks (``Node.clock.pacer``): on the realtime clock at
 ``rate_hz`` on absolute wall-clock deadlines; on the lockstep clock as soon as
 the brake_drive computed from the tick's own sample (matched by source stamp)
 came (and, with ``cvt_mode = planner``, the planner's ``cvt_ratio`` of that
-sample), so a run is deterministic for a seed and as fast as the graph goes, a
-drive that does not come within the clock's ``lockstep_timeout_s`` being
-counted (``lockstep_timeouts``; the report names them). With
+sample), however late, so a run is deterministic for a seed and as fast as the
+graph goes; only when the drive's publisher is gone (its connection dropped)
+do the ticks go on without it, counted (``lockstep_timeouts``; the report
+names them), and the drivers' own timeout releases the brakes. With
 ``sim_duration_s`` > 0 the node stops itself at that simulated time (mark it
 ``required`` so the graph stops with it).
 
@@ -109,6 +110,11 @@ class SimDeviceNode(Node):
             return
         self.pending = msg
         self.pacer.answered(msg["source_stamp_ns"])
+
+    def on_publisher_lost(self, endpoint: str) -> None:
+        answering = self.publisher_endpoints("brake_drive") + (self.publisher_endpoints("cvt_ratio") if self.cvt_answers else [])
+        if endpoint in answering:
+            self.pacer.peer_lost()  # lockstep: its answers cannot come, the ticks go on without them
 
     def on_cvt_ratio(self, msg: dict) -> None:
         if self.cvt_answers and not self.pacer.expects(("cvt", msg["source_stamp_ns"])):

@@ -295,18 +295,35 @@ def test_the_node_loop_reads_the_bus_and_checks_the_deadlines_at_half_the_timeou
         assert flush.period_ns == 500_000_000 and flush not in node._gated_timers
 
 
-def test_a_brake_command_on_the_bus_makes_every_joint_frame_owed(sensing):
-    """The boards answer the brake node's command frames (lockstep: the answer's wall-clock deadline runs from
-    the newest command): each deadline is asked on a command frame and answered by its own joint frame."""
-    node, board, states = sensing
-    codec = DeviceCodec(joints=2)
-    send_tick(node, board, codec, 1)
-    assert all(d.asked_ns is None for d in node.frames_due.values())
-    board.send(codec.brake_command_frame(0, 1.0, True, 2))
-    deliver(node)
-    assert all(d.asked_ns is not None for d in node.frames_due.values()) and len(states) == 1
-    send_tick(node, board, codec, 2)
-    assert all(d.asked_ns is None for d in node.frames_due.values()) and len(states) == 2
+def test_on_the_lockstep_clock_a_joint_is_never_late_on_the_wall_clock(tmp_path):
+    """The boards answer the brake node's command frames; on the lockstep clock device time stands still until
+    they do, so a frame late on the wall clock is the machine's load: no joint is marked invalid for it, however
+    long after a brake command (it once was 0.5 s after one: a stalled emulator changed the run)."""
+    channel = f"cs-{uuid.uuid4().hex}"
+    node = CanSensing(NodeConfig(name="can_sensing", module="can_sensing", run_dir=str(tmp_path), clock="lockstep",
+                                 pub_endpoint=ipc_endpoint(str(tmp_path), "cs"),
+                                 params={"can_interface": "virtual", "can_channel": channel, "record_file": "",
+                                         "device": {"counts_per_rev": CPR}}))
+    node.setup()
+    states = []
+    node.publish = lambda topic, msg, **kw: states.append(msg)
+    wall = [node.clock.now_ns()]
+    node.clock.now_ns = lambda: wall[0]
+    board = can.Bus(interface="virtual", channel=channel)
+    try:
+        codec = DeviceCodec(joints=2)
+        send_tick(node, board, codec, 1)
+        board.send(codec.brake_command_frame(0, 1.0, True, 2))
+        deliver(node)
+        wall[0] += 3600 * 10**9
+        node.check_timeouts()
+        assert len(states) == 1 and all(states[0]["valid"])
+        send_tick(node, board, codec, 2)
+        assert len(states) == 2 and all(states[1]["valid"]) and "frame_timeouts" not in node.counters
+    finally:
+        board.shutdown()
+        node.teardown()
+        node.close()
 
 
 def test_the_lockstep_clock_runs_only_on_a_software_bus():

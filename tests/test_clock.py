@@ -21,13 +21,16 @@ class Host:
     """What a clock asks of its node: timers it can fire by hand, counters."""
 
     def __init__(self):
-        self.timers, self.counters = [], {}
+        self.timers, self.counters, self.warnings = [], {}, []
 
     def add_timer(self, period_s, callback, precise=False, gated=True):
         self.timers.append((period_s, callback, precise, gated))
 
     def count(self, name, n=1):
         self.counters[name] = self.counters.get(name, 0) + n
+
+    def warn(self, text, key=None):
+        self.warnings.append(text)
 
     def fire(self):
         for _, callback, _, _ in self.timers:
@@ -37,6 +40,16 @@ class Host:
 def clocks(kind, rate_hz=1000.0, lockstep_timeout_s=0.5):
     t, host = FakeTime(), Host()
     return make_clock(kind, rate_hz, lockstep_timeout_s, host=host, time_ns=t), t, host
+
+
+def paced(kind="lockstep", simulated=False):
+    """A started pacer (1 kHz, lockstep_timeout_s 0.5) and its ticks, wall clock and host."""
+    t, host = FakeTime(), Host()
+    clock = make_clock(kind, 1000.0, 0.5, host=host, time_ns=t, simulated=simulated)
+    ticks = []
+    pacer = clock.pacer(lambda: ticks.append(1))
+    pacer.start()
+    return pacer, ticks, t, host
 
 
 def test_make_clock_names_and_rejects():
@@ -62,7 +75,6 @@ def test_realtime_deadline_expires_on_wall_time_only():
     clock, t, _ = clocks("realtime")
     d = clock.deadline(0.01)
     d.restart()
-    d.asked()  # nor is an ask: the device runs on by itself
     for _ in range(100):
         clock.on_sample()  # samples are no time on the realtime clock
     t.advance_s(0.01)
@@ -87,29 +99,28 @@ def test_lockstep_deadline_expires_after_exactly_n_samples_whatever_the_wall_clo
     assert not d.expired()
 
 
-def test_lockstep_deadline_asked_and_unanswered_expires_after_the_answer_timeout():
+def test_a_lockstep_deadline_never_expires_on_the_wall_clock():
+    """An answer late on the wall clock is the machine's load: only samples expire a lockstep deadline (an
+    ask of can_sensing's once expired it 0.5 s after a brake frame, so a stalled emulator changed the run)."""
     clock, t, _ = clocks("lockstep", lockstep_timeout_s=0.5)
     d = clock.deadline(0.005)
     d.restart()
-    t.advance_s(10.0)
-    assert not d.expired()  # nothing asked: the device owes nothing
-    d.asked()
-    t.advance_s(0.3)
-    d.asked()  # counts from the newest ask
-    t.advance_s(0.5)
-    assert not d.expired()
-    t.advance_s(0.001)
+    t.advance_s(3600.0)
+    assert not d.expired() and not hasattr(d, "asked")
+    for _ in range(6):
+        clock.on_sample()
     assert d.expired()
-    d.restart()  # the answer came
-    t.advance_s(5.0)
-    assert not d.expired()
-    longer = clock.deadline(2.0)  # a timeout longer than the answer timeout wins
-    longer.restart()
-    longer.asked()
-    t.advance_s(1.0)
-    assert not longer.expired()
-    t.advance_s(1.01)
-    assert longer.expired()
+
+
+@pytest.mark.parametrize("simulated", [False, True])
+def test_only_a_lockstep_clock_of_processes_waits_for_a_message_on_its_way_as_long_as_it_takes(simulated):
+    import math
+
+    rt = make_clock("realtime", simulated=simulated)
+    ls = make_clock("lockstep", simulated=simulated)
+    assert rt.answer_wait_s(0.002) == 0.002
+    assert ls.answer_wait_s(0.002) == (0.002 if simulated else math.inf)  # in one process nothing comes meanwhile
+    assert ls.waits_for_graph and not rt.waits_for_graph
 
 
 def test_staleness():
@@ -174,11 +185,52 @@ def test_lockstep_pacer_ticks_on_the_last_answer():
     assert ticks == [1] and not pacer.expects(1)
 
 
-def test_lockstep_pacer_times_out_and_counts():
-    clock, t, host = clocks("lockstep", lockstep_timeout_s=0.5)
-    ticks = []
-    pacer = clock.pacer(lambda: ticks.append(1))
-    pacer.start()
+def test_lockstep_pacer_waits_for_its_answer_however_late_and_says_so_once():
+    pacer, ticks, t, host = paced()
+    pacer.wait_for([42])
+    t.advance_s(0.5)
+    host.fire()
+    assert host.counters == {} and host.warnings == []
+    for _ in range(100):  # a peer stopped for a minute: the tick waits on (it went on after 0.5 s before)
+        t.advance_s(0.6)
+        host.fire()
+    assert ticks == [] and host.counters == {"lockstep_long_waits": 1} and len(host.warnings) == 1
+    pacer.answered(42)
+    assert ticks == [1] and host.counters == {"lockstep_long_waits": 1}
+
+
+def test_lockstep_pacer_goes_on_without_the_answers_of_a_lost_peer_until_one_comes():
+    pacer, ticks, t, host = paced()
+    pacer.wait_for([1])
+    pacer.peer_lost()
+    t.advance_s(0.0009)
+    host.fire()
+    assert ticks == []  # a tick lasts one period at least
+    t.advance_s(0.0001)
+    host.fire()
+    assert ticks == [1] and host.counters == {"lockstep_timeouts": 1}
+    pacer.wait_for([2])
+    t.advance_s(0.001)
+    host.fire()
+    assert ticks == [1, 1] and host.counters == {"lockstep_timeouts": 2}
+    pacer.wait_for([3])
+    pacer.answered(3)  # it is back (a respawned peer): the waits are whole again
+    pacer.wait_for([4])
+    t.advance_s(0.1)
+    host.fire()
+    assert ticks == [1, 1, 1] and host.counters == {"lockstep_timeouts": 2}
+
+
+def test_a_lost_peer_changes_nothing_on_the_realtime_clock():
+    pacer, _, _, host = paced("realtime")
+    pacer.wait_for([1])
+    pacer.peer_lost()
+    assert pacer.expects(1) and host.counters == {}
+
+
+def test_on_simulated_time_an_unanswered_lockstep_tick_goes_on_after_the_timeout():
+    """In one process a wait is on simulated time, the same in every run: there the timeout ends it."""
+    pacer, ticks, t, host = paced(simulated=True)
     pacer.wait_for([42])
     t.advance_s(0.5)
     host.fire()
@@ -186,8 +238,6 @@ def test_lockstep_pacer_times_out_and_counts():
     t.advance_s(0.001)
     host.fire()
     assert ticks == [1] and host.counters == {"lockstep_timeouts": 1}
-    host.fire()
-    assert ticks == [1]  # not waiting after the tick
 
 
 def test_lockstep_silent_tick_lasts_one_period_uncounted():

@@ -14,7 +14,7 @@ import time
 import numpy as np
 import pytest
 
-from graphutil import REPO, Graph, first_message, phd, run_inproc, run_processes
+from graphutil import REPO, Graph, first_message, phd, run_inproc, run_processes, wait_for
 from passive_haptics.environment import scene_of_fields
 from passive_haptics.messages import BrakeCommand
 from passive_haptics.records.mcaplog import LogReader
@@ -242,10 +242,19 @@ def test_wall_corner_renders_both_walls(tmp_path):
     assert both and all(wc["force_desired_N"][i][1] < 0 and wc["force_desired_N"][i][0] > 0 for i in both)
 
 
-def test_lockstep_runs_are_deterministic_for_a_seed(tmp_path):
-    # 1.2 s: the approach and 0.3 s of the press, the brakes engaged in every mode (measured: from sample 895)
-    a, sa, _ = run_graph(VIRTUAL_WALL, str(tmp_path / "a"), "clock=lockstep", "seed=4", "sim_duration=1.2", inproc=False)
-    b, sb, _ = run_graph(VIRTUAL_WALL, str(tmp_path / "b"), "clock=lockstep", "seed=4", "sim_duration=1.2", inproc=False)
+# 1.2 s: the approach and 0.3 s of the press, the brakes engaged in every mode (measured: from sample 895)
+SEED4 = ("clock=lockstep", "seed=4", "sim_duration=1.2")
+
+
+@pytest.fixture(scope="module")
+def seed4_run(tmp_path_factory):
+    """One undisturbed lockstep run in processes, the reference of the runs below."""
+    return run_graph(VIRTUAL_WALL, str(tmp_path_factory.mktemp("seed4") / "a"), *SEED4, inproc=False)
+
+
+def test_lockstep_runs_are_deterministic_for_a_seed(seed4_run, tmp_path):
+    a, sa, _ = seed4_run
+    b, sb, _ = run_graph(VIRTUAL_WALL, str(tmp_path / "b"), *SEED4, inproc=False)
     for s in (sa, sb):
         assert s["lockstep_timeouts"] == 0 and not s["watchdog_releases"], s["node_counters"]
         # one process per node: the logger reads a command before the sample it followed at times, and places it
@@ -254,6 +263,57 @@ def test_lockstep_runs_are_deterministic_for_a_seed(tmp_path):
     for topic, field in (("device_truth", "endpoint_m"), ("device_truth", "brake_torque_N_m"),
                          ("joint_state", "qdot_rad_s"), ("brake_command", "torque_N_m"), ("brake_command", "mode")):
         assert np.array_equal(a["data"][topic][field], b["data"][topic][field]), f"{topic}.{field} differs"
+
+
+
+def test_a_lockstep_run_whose_brake_stops_longer_than_any_wait_is_the_undisturbed_run(seed4_run, tmp_path):
+    """Load makes a lockstep run slower, never different: the brake SIGSTOPped mid-run until the device says its
+    tick has waited more than lockstep_timeout_s (0.5 s: where the tick once went on without its drive, so a
+    loaded hour gave lockstep timeouts and a different log), then SIGCONT: the control topics are the
+    undisturbed run's, message for message."""
+    from passive_haptics.records.compare import DETERMINISTIC_TOPICS, compare_logs
+
+    run_dir = str(tmp_path / "stopped")
+    stderr = os.path.join(run_dir, "logs", "sim_device.stderr")
+
+    def device_says_it_waits():
+        with open(stderr) as fh:
+            return "waits for its answer for more than 0.5 s" in fh.read()
+
+    with Graph(VIRTUAL_WALL, run_dir, *SEED4, "--processes") as g:
+        g.wait_running()
+        brake = g.node_pid("brake")
+        os.kill(brake, signal.SIGSTOP)
+        try:
+            wait_for(device_says_it_waits, 120, what="the device waiting past lockstep_timeout_s")
+        finally:
+            os.kill(brake, signal.SIGCONT)
+        code, out, err = g.wait(timeout=180)
+    assert code == 0, f"{out}\n{err}"
+    summary = run_summary(run_dir, load_run(run_dir))
+    assert summary["lockstep_timeouts"] == 0 and summary["node_counters"]["sim_device"]["lockstep_long_waits"] == 1
+    diffs = compare_logs(os.path.join(seed4_run[1]["run_dir"], "log.mcap"), os.path.join(run_dir, "log.mcap"),
+                         topics=DETERMINISTIC_TOPICS)
+    assert all(d.identical for d in diffs) and {d.topic: d.count_a for d in diffs}["joint_state"] == 1201, \
+        "\n".join(map(str, diffs))
+
+
+def test_a_lost_node_ends_a_lockstep_run_and_the_brakes_release(tmp_path):
+    """A real loss is still a fault: the planner (not required) killed mid-run ends a lockstep run as a required
+    node's loss does (its ticks would wait for it for ever), exit code 1, and the brake's last drive is zero."""
+    run_dir = str(tmp_path / "run")
+    with Graph(VIRTUAL_WALL, run_dir, "clock=lockstep", "sim_duration=30") as g:
+        manifest = g.wait_running()
+        planner_endpoint = next(n["endpoint"] for n in manifest["nodes"] if n["name"] == "planner")
+        first_message(planner_endpoint, "brake_command", BrakeCommand, timeout=60, what="an engaged command",
+                      predicate=lambda m: max(abs(t) for t in m["torque_N_m"]) > 0.0)
+        killed_ns = time.monotonic_ns()
+        os.kill(g.node_pid("planner"), signal.SIGKILL)
+        code, out, err = g.wait(timeout=120)
+    assert code == 1 and "node planner exited with code -9" in out, out
+    bd = load_run(run_dir)["data"]["brake_drive"]
+    assert bd["current_A"].max() > 0 and not bd["current_A"][-1].any() and not bd["enable"][-1].any()
+    print(f"lockstep, planner killed: the brake's zero drive {(int(bd['stamp_ns'][-1]) - killed_ns) / 1e6:.1f} ms after the kill")
 
 
 MOVING_WALL = """

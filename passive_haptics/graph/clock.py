@@ -20,12 +20,16 @@ Device time is what the clocks disagree on, and the reason there are two:
   Wall-clock ages say nothing there (releasing the brakes on them made runs
   irreproducible), so device time is counted in the samples a node sees
   (:meth:`Clock.on_sample`): a deadline of 10 ms at 1 kHz expires on the 11th
-  sample without a restart, and no stamp is ever stale. Only the wait for an
-  answer runs on the wall clock: a device tick that is not answered within
-  ``lockstep_timeout_s`` goes on without it (counted ``lockstep_timeouts``:
-  such a run is no longer reproducible), and a deadline the node armed with
-  :meth:`Deadline.asked` (it asked the device for a sample) expires when the
-  answer is that late.
+  sample without a restart, and no stamp is ever stale. Nothing the graph
+  computes depends on the wall clock, so a loaded machine makes a run slower,
+  never different: a device tick waits for its answer however long it takes
+  (after ``lockstep_timeout_s`` the device says it still waits, counted
+  ``lockstep_long_waits``); it goes on without it only when the answer cannot
+  come, its publisher gone (:meth:`Pacer.peer_lost`, counted
+  ``lockstep_timeouts``: such a run is no longer reproducible), and a node
+  waiting for a message already on its way waits for it
+  (:meth:`Clock.answer_wait_s`). A peer that stops for good is its exit: the
+  launcher stops the graph when a required node ends.
 
 Header stamps are wall-clock on both clocks (``now_ns``): latencies stay
 measurable. ``name`` is for records (an event's detail), never for a branch:
@@ -36,20 +40,21 @@ device's time cannot wait, and lockstep switches off the wall-clock watchdogs
 that guard it (see ``passive_haptics.can.require_software_bus``).
 
 Timers of the pacer and of :meth:`Clock.supervise` are the node's (the ``host``:
-anything with ``add_timer(period_s, callback, precise=False, gated=True)`` and
-``count(name)``), so they run in the node's one loop; the deadlines, the stale
+anything with ``add_timer(period_s, callback, precise=False, gated=True)``,
+``count(name)`` and ``warn(text, key)``), so they run in the node's one loop; the deadlines, the stale
 check and the throttle need no host and no socket.
 """
 
 from __future__ import annotations
 
 import bisect
+import math
 import time
 from typing import Callable, Hashable, Iterable
 
 CLOCKS = ("realtime", "lockstep")
 DEFAULT_RATE_HZ = 1000.0
-DEFAULT_LOCKSTEP_TIMEOUT_S = 0.5  # a stall of a loaded machine, not a slow graph
+DEFAULT_LOCKSTEP_TIMEOUT_S = 0.5  # a wait this long is said (a stalled machine or peer), never cut short
 LOCKSTEP_CHECK_S = 0.001  # how often a lockstep pacer looks at its wait (wall clock)
 # A stamp later than now by more than this is from the future: invalid, never fresh. Every stamp of a graph
 # on one host is CLOCK_MONOTONIC read before the message was sent, so a true one is never later than its
@@ -60,9 +65,9 @@ FUTURE_TOLERANCE_NS = 1_000_000
 class Clock:
     """The time service of one node (the base of :class:`RealtimeClock` and :class:`LockstepClock`).
 
-    ``rate_hz``: the device's sample rate; ``lockstep_timeout_s``: the longest wall-clock wait for an
-    answer on the lockstep clock; ``host``: the node whose timers pace and supervise; ``time_ns``: the
-    wall clock (monotonic ns), injectable: for tests, and for an executor that simulates the graph's time
+    ``rate_hz``: the device's sample rate; ``lockstep_timeout_s``: on the lockstep clock, the wait for an
+    answer after which the node says it still waits (on simulated time: the longest wait); ``host``: the
+    node whose timers pace and supervise; ``time_ns``: the wall clock (monotonic ns), injectable: for tests, and for an executor that simulates the graph's time
     (``simulated``: the in-process executor, ``passive_haptics.graph.inproc``, where time passes only when
     the executor moves it on, so waiting costs nothing).
     """
@@ -70,6 +75,7 @@ class Clock:
     name = ""
     emulated_only = False  # True: only an emulated device can keep this clock
     paced_by_answers = False  # True: a device ticks when its answers come, so they must wake it
+    waits_for_graph = False  # True: a run starts only with every node ready (the launcher), however long that takes
 
     def __init__(self, rate_hz: float = DEFAULT_RATE_HZ, lockstep_timeout_s: float = DEFAULT_LOCKSTEP_TIMEOUT_S,
                  host=None, time_ns: Callable[[], int] = time.monotonic_ns, simulated: bool = False):
@@ -106,6 +112,13 @@ class Clock:
     def device_time_s(self) -> float:
         """Device time in seconds since an arbitrary origin: realtime the wall clock, lockstep the samples seen."""
         raise NotImplementedError
+
+    def answer_wait_s(self, wait_s: float) -> float:
+        """How long a node may wait, within one wake-up, for a message already on its way (the state a command
+        was computed from): realtime ``wait_s`` (it ages meanwhile); lockstep as long as it takes (``math.inf``:
+        no device time passes, so a late message is the machine's load, and acting without it would make the
+        run differ), except on simulated time, where nothing comes while a node runs."""
+        return wait_s
 
     def throttle(self, rate_hz: float) -> "Throttle":
         """``due()`` at most ``rate_hz`` times per second of device time, for a node calling it once per sample."""
@@ -176,6 +189,7 @@ class LockstepClock(Clock):
     name = "lockstep"
     emulated_only = True
     paced_by_answers = True
+    waits_for_graph = True
 
     def is_stale(self, stamp_ns: int, max_age_s: float) -> bool:
         # the device waits for the graph: no device time passes between a sample and its answer; a stamp
@@ -185,6 +199,9 @@ class LockstepClock(Clock):
     def device_time_s(self) -> float:
         return self.samples * self.period_s
 
+    def answer_wait_s(self, wait_s: float) -> float:
+        return wait_s if self.simulated else math.inf
+
     def pacer(self, on_tick: Callable[[], None]) -> "Pacer":
         return LockstepPacer(self, on_tick)
 
@@ -192,25 +209,26 @@ class LockstepClock(Clock):
         return SampleTimeline(epoch_offset_ns, start_epoch_ns, self.period_s)
 
     def _expired(self, d: "Deadline") -> bool:
-        if self.samples - d.start_samples > d.timeout_s * self.rate_hz:
-            return True
-        # asked for a sample and not answered: the device went on without this node (a silent or stalled
-        # emulator), after at least the stall an emulated board may take to answer
-        wait_s = max(d.timeout_s, self.lockstep_timeout_s)
-        return d.asked_ns is not None and self.now_ns() - d.asked_ns > wait_s * 1e9
+        # samples only: an answer late on the wall clock is the machine's load, never device time
+        return self.samples - d.start_samples > d.timeout_s * self.rate_hz
 
     def _due(self, t: "Throttle") -> bool:
         return (t.calls - 1) % max(1, round(self.rate_hz / t.rate_hz)) == 0
+
+
+def clock_class(kind: str) -> type[Clock]:
+    """The class of the clock named ``kind`` (one of :data:`CLOCKS`): what a launcher asks of a graph's clock."""
+    classes = {"realtime": RealtimeClock, "lockstep": LockstepClock}
+    if kind not in classes:
+        raise ValueError(f"unknown clock {kind!r} (one of: {', '.join(CLOCKS)})")
+    return classes[kind]
 
 
 def make_clock(kind: str = "realtime", rate_hz: float = DEFAULT_RATE_HZ,
                lockstep_timeout_s: float = DEFAULT_LOCKSTEP_TIMEOUT_S, host=None,
                time_ns: Callable[[], int] = time.monotonic_ns, simulated: bool = False) -> Clock:
     """The clock named ``kind`` (one of :data:`CLOCKS`)."""
-    classes = {"realtime": RealtimeClock, "lockstep": LockstepClock}
-    if kind not in classes:
-        raise ValueError(f"unknown clock {kind!r} (one of: {', '.join(CLOCKS)})")
-    return classes[kind](rate_hz, lockstep_timeout_s, host, time_ns, simulated)
+    return clock_class(kind)(rate_hz, lockstep_timeout_s, host, time_ns, simulated)
 
 
 class Timeline:
@@ -320,9 +338,7 @@ class Deadline:
     """Expires ``timeout_s`` of device time after the last :meth:`restart` (the awaited thing came).
 
     Realtime: wall-clock time. Lockstep: more than ``timeout_s · rate_hz`` samples (``clock.on_sample``)
-    since the restart, or, once the node said it :meth:`asked` the device for a sample, the answer
-    later than ``max(timeout_s, lockstep_timeout_s)`` of wall-clock time after the newest ask.
-    Expired until the first restart: nothing has come yet.
+    since the restart. Expired until the first restart: nothing has come yet.
     """
 
     def __init__(self, clock: Clock, timeout_s: float):
@@ -331,17 +347,11 @@ class Deadline:
         self.restarted = False
         self.start_ns = 0  # wall clock of the last restart
         self.start_samples = 0  # device samples at the last restart
-        self.asked_ns: int | None = None  # newest ask not yet answered by a restart
 
     def restart(self) -> None:
         self.restarted = True
         self.start_ns = self.clock.now_ns()
         self.start_samples = self.clock.samples
-        self.asked_ns = None
-
-    def asked(self) -> None:
-        """The node asked the device for a sample (sent a command it answers): an answer is owed from now."""
-        self.asked_ns = self.clock.now_ns()
 
     def expired(self) -> bool:
         return not self.restarted or self.clock._expired(self)
@@ -375,12 +385,17 @@ class Pacer:
     Realtime: ``on_tick`` runs on a precise timer at ``rate_hz`` (absolute deadlines, no drift); answers
     are held by the node for the next tick. Lockstep: after a tick's output the node calls
     :meth:`wait_for` with the answers that end the tick (the stamp of the sample it published, or one
-    key per brake); the next tick runs as soon as the last of them came (:meth:`answered`), or after
-    ``lockstep_timeout_s`` without them (counted ``lockstep_timeouts``); a tick that awaits nothing (a
-    silent device: nothing was sent, so nothing comes back) lasts one period of wall-clock time.
+    key per brake); the next tick runs as soon as the last of them came (:meth:`answered`), however late
+    (a wait longer than ``lockstep_timeout_s`` is said once, counted ``lockstep_long_waits``); without
+    them only once the node said their publisher is gone (:meth:`peer_lost`: the tick, and each tick
+    after it until an answer comes again, goes on after one period, counted ``lockstep_timeouts``). A
+    tick that awaits nothing (a silent device: nothing was sent, so nothing comes back) lasts one period
+    of wall-clock time.
     On simulated time (``Clock.simulated``) a tick lasts one period at least: an answered tick waits for the
     next period as a silent one does (waiting costs nothing there), so simulated time is device time and the
-    graph's other timers (heartbeats, status, a moving wall) run on it.
+    graph's other timers (heartbeats, status, a moving wall) run on it; there a tick not answered within
+    ``lockstep_timeout_s`` of simulated time goes on (counted ``lockstep_timeouts``): nothing else could
+    end the wait, and simulated time does not depend on the machine.
     Call :meth:`start` when the graph starts (on_start), after the first sample went out.
     """
 
@@ -389,6 +404,8 @@ class Pacer:
         self.on_tick = on_tick
         self.awaiting: set | None = None  # None: not waiting (before the first tick's output, or stopped)
         self.since_ns = 0
+        self.lost = False  # the answers' publisher is gone (peer_lost) and no answer has come since
+        self.said = False  # this wait's length was said (lockstep_long_waits)
 
     def start(self) -> None:
         raise NotImplementedError
@@ -402,6 +419,11 @@ class Pacer:
 
     def answered(self, answer: Hashable) -> None:
         """An answer came (after the node acted on it); the tick's last one runs the next tick at once (lockstep)."""
+
+    def peer_lost(self) -> None:
+        """The publisher of this node's answers is gone (its connection dropped: ``Node.on_publisher_lost``):
+        lockstep, the ticks go on without its answers until one comes again; realtime, nothing (the ticks
+        never waited)."""
 
     def _tick(self) -> None:
         self.awaiting = None
@@ -420,26 +442,42 @@ class LockstepPacer(Pacer):
     def wait_for(self, answers: Iterable[Hashable]) -> None:
         self.awaiting = set(answers)
         self.since_ns = self.clock.now_ns()
+        self.said = False
 
     def expects(self, answer: Hashable) -> bool:
         return self.awaiting is not None and answer in self.awaiting
 
     def answered(self, answer: Hashable) -> None:
         if self.awaiting and answer in self.awaiting:
+            self.lost = False
             self.awaiting.discard(answer)
             if not self.awaiting and not self.clock.simulated:
                 self._tick()
 
+    def peer_lost(self) -> None:
+        self.lost = True
+
     def _check(self) -> None:
         if self.awaiting is None:
             return
-        waited_ns = self.clock.now_ns() - self.since_ns
+        clock = self.clock
+        waited_ns = clock.now_ns() - self.since_ns
+        period_ns = round(clock.period_s * 1e9)  # the period as a timer counts it
         if not self.awaiting:  # a silent tick: nothing will answer it
-            if waited_ns >= round(self.clock.period_s * 1e9):  # the period as a timer counts it
+            if waited_ns >= period_ns:
                 self._tick()
-        elif waited_ns > self.clock.lockstep_timeout_s * 1e9:
-            self.clock.host.count("lockstep_timeouts")
+        elif self.lost and waited_ns >= period_ns:  # nothing left to answer it
+            clock.host.count("lockstep_timeouts")
             self._tick()
+        elif waited_ns > clock.lockstep_timeout_s * 1e9:
+            if clock.simulated:
+                clock.host.count("lockstep_timeouts")
+                self._tick()
+            elif not self.said:
+                self.said = True
+                clock.host.count("lockstep_long_waits")
+                clock.host.warn(f"lockstep: a tick waits for its answer for more than {clock.lockstep_timeout_s:g} s "
+                                f"(a loaded or stopped peer; the run waits on)", key="lockstep_wait")
 
 
 # ---------------------------------------------------------------------------------------------------------

@@ -41,6 +41,7 @@ import zmq
 from passive_haptics.graph.auth import GraphCurve, create_keypair, load_secret, stop_authenticator, write_public
 from passive_haptics.graph.bus import Publisher, Subscriber, ipc_endpoint, split_topic
 from passive_haptics.graph.client import dead_graphs, launcher_alive, process_start_ticks
+from passive_haptics.graph.clock import clock_class
 from passive_haptics.graph.launch import ContainerSpec, LaunchDescription, LaunchError, NodeSpec, container_cpus, node_cpus
 from passive_haptics.graph.node import CONTROL_TOPIC, STATUS_TOPIC, NodeConfig
 from passive_haptics.graph.runsecret import child_env, given_secret, secret_pipe
@@ -204,6 +205,7 @@ class Launcher:
         self.control_endpoint = ""
         self._stop_reason = ""
         self._exit_code = 0
+        self.waits_for_graph = clock_class(self.desc.clock).waits_for_graph  # lockstep: see _required, _loop
         self._ending: list[Child] = []  # required nodes that said they were stopping (the reason the run ended)
         self._lines_drawn = 0
         self._t0 = time.monotonic()
@@ -242,7 +244,14 @@ class Launcher:
         return c.spec.name if con is None else con.name
 
     def _required(self, c: Child) -> bool:
-        """A required node, or one in a container with one: the container's death is a required node's."""
+        """A required node, or one in a container with one: the container's death is a required node's. On
+        a clock that waits for the graph (lockstep) every node: a tick may wait for any of them (the device
+        for the brake's drive, the brake for the planner's command), so a lost one ends the run, as a
+        required node's loss does (the brake releases at its teardown), instead of a run that waits forever or
+        goes on without it, differing from every other."""
+        return self._declared_required(c) or self.waits_for_graph
+
+    def _declared_required(self, c: Child) -> bool:
         con = self.container_of(c)
         return c.spec.required or (con is not None and con.required)
 
@@ -430,7 +439,7 @@ class Launcher:
                     "subscribes_all": c.spec.subscribes_all,
                     "params": c.spec.params,
                     "respawn": c.spec.respawn,
-                    "required": self._required(c),
+                    "required": self._declared_required(c),
                     "container": c.spec.container if self.container_of(c) else None,
                     "realtime_priority": self._priority(c),
                     "cpus": list(self._cpus(c)),
@@ -607,6 +616,8 @@ class Launcher:
         """Start the graph once every node is ready, then watch it until a reason to stop."""
         t0 = time.monotonic()
         started = False
+        # lockstep: a run never starts with a node not ready (its first samples would go unheard), however loaded
+        waits, said_late = self.waits_for_graph, False
         deadline = None
         last_start_sent = 0.0
         last_draw = 0.0
@@ -617,11 +628,17 @@ class Launcher:
                 self._stop_reason = "interrupted (SIGINT)" if stop["sig"] == signal.SIGINT else "terminated (SIGTERM)"
                 return
             if not started:
-                module_children = [c for c in self.children if not c.spec.is_exec]
-                ready = all(c.status and c.status["state"] in ("ready", "running") for c in module_children)
-                if ready or now - t0 > self.desc.startup_timeout_s:
-                    if not ready:
-                        late = [c.spec.name for c in module_children if not (c.status and c.status["state"] in ("ready", "running"))]
+                late = [c.spec.name for c in self.children if not c.spec.is_exec
+                        and not (c.status and c.status["state"] in ("ready", "running"))
+                        and (c.alive or not waits)]  # lockstep: a node that ended unready is the watch's (below)
+                overdue = late and now - t0 > self.desc.startup_timeout_s
+                if overdue and waits and not said_late:
+                    said_late = True
+                    self._say(f"[launch] not every node reported ready within {self.desc.startup_timeout_s:g} s: "
+                              f"{', '.join(late)}; the {self.desc.clock} clock waits for them (a run started without "
+                              f"them would differ)")
+                if not late or (overdue and not waits):
+                    if late:
                         self._say(f"[launch] not every node reported ready within {self.desc.startup_timeout_s:g} s: {', '.join(late)}; starting anyway")
                     started = True
                     self.graph_started_at = now

@@ -55,6 +55,7 @@ from passive_haptics.graph.timer import Timer
 STATUS_TOPIC = "node_status"  # every node publishes it: the one topic with many publishers
 CONTROL_TOPIC = "graph_control"  # the launcher's start signal
 _CONTROL_FRAME = topic_frame(CONTROL_TOPIC)
+QUIET_SLICE_S = 0.05  # read_quiet's longest poll: how soon a stop is seen in an unbounded wait
 
 
 @dataclass(frozen=True)
@@ -393,14 +394,20 @@ class Node:
 
     def read_quiet(self, timeout_s: float = 0.0) -> bool:
         """Wait up to ``timeout_s`` for a message of the ports that do not wake the node (``Sub.wakes``
-        False) and run their handlers on what is queued, now, within this wake-up. True when one came."""
+        False) and run their handlers on what is queued, now, within this wake-up. True when one came.
+        ``timeout_s`` may be ``math.inf`` (``Clock.answer_wait_s``): then a stop request ends the wait."""
         quiet = self.quiet_subscriber
         if quiet is None:
             return False
         if not quiet.readable():
             sock = getattr(quiet, "sock", None)  # none in process (graph/inproc.py): nothing comes while a node runs
-            if sock is None or not sock.poll(max(0, math.ceil(timeout_s * 1000)), zmq.POLLIN):
+            if sock is None:
                 return False
+            end_s = time.monotonic() + timeout_s
+            # a long wait in slices: a stop signal only sets a flag, seen at the next slice
+            while not sock.poll(max(0, math.ceil(min(end_s - time.monotonic(), QUIET_SLICE_S) * 1000)), zmq.POLLIN):
+                if self.stop_requested or time.monotonic() >= end_s:
+                    return False
         self.dispatch(quiet.recv_pending())
         return True
 
