@@ -298,6 +298,29 @@ def test_a_lockstep_run_whose_brake_stops_longer_than_any_wait_is_the_undisturbe
         "\n".join(map(str, diffs))
 
 
+
+def test_a_lockstep_graph_never_starts_before_every_node_is_ready(seed4_run, tmp_path):
+    """With startup_timeout_s 0 every node is late: a realtime graph would start at once (its first samples
+    unheard); a lockstep one waits for them all, so its log is the undisturbed run's, from the first sample on
+    (a logger that took 15 s to start under load once gave 5,500 samples instead of 5,501)."""
+    import contextlib
+    import dataclasses
+    import io
+
+    from passive_haptics import api
+    from passive_haptics.records.compare import DETERMINISTIC_TOPICS, compare_logs
+
+    run_dir = str(tmp_path / "late")
+    desc = api.LaunchDescription.load(VIRTUAL_WALL, run_dir=run_dir, clock="lockstep", seed=4, sim_duration=1.2)
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        result = api.run(dataclasses.replace(desc, startup_timeout_s=0.0), "processes", run_dir, quiet=False, console=None)
+    assert result.exit_code == 0 and "the lockstep clock waits for them" in out.getvalue(), out.getvalue()
+    diffs = compare_logs(os.path.join(seed4_run[1]["run_dir"], "log.mcap"), os.path.join(run_dir, "log.mcap"),
+                         topics=DETERMINISTIC_TOPICS)
+    assert all(d.identical for d in diffs), "\n".join(map(str, diffs))
+
+
 def test_a_lost_node_ends_a_lockstep_run_and_the_brakes_release(tmp_path):
     """A real loss is still a fault: the planner (not required) killed mid-run ends a lockstep run as a required
     node's loss does (its ticks would wait for it for ever), exit code 1, and the brake's last drive is zero."""
