@@ -173,6 +173,32 @@ def test_a_command_whose_state_never_comes_is_released_after_the_wait(tmp_path):
         close(node)
 
 
+def test_on_the_lockstep_clock_a_command_waits_for_its_state_until_a_stop_request(tmp_path):
+    """No device time passes while the device waits: the state a command was computed from is waited for however
+    late (a 2 ms wait cut short by load released the command, and the run differed); only a stop request ends it."""
+    import threading
+
+    node = brake(tmp_path, "lockstep", state_wait_s=0.002)
+    stop_at = []
+
+    def stop_later():
+        time.sleep(0.05)  # the stimulus only: a wait ended by the 2 ms bound returns before this
+        stop_at.append(time.monotonic())
+        node.request_stop()
+
+    try:
+        now = state(node, qdot=(-1.0, 1.0))
+        stopper = threading.Thread(target=stop_later)
+        stopper.start()
+        node.on_brake_command({"source_stamp_ns": now + 1, "torque_N_m": [0.5, -0.5]})  # its state is not here
+        returned_at = time.monotonic()
+        stopper.join()
+        assert stop_at and returned_at >= stop_at[0], "the wait ended before the stop request"
+        assert drives(node)[-1] == [0.0, 0.0] and node.counters["sign_state_missing"] == 1
+    finally:
+        close(node)
+
+
 def test_brake_status_rides_on_the_commands_on_the_lockstep_clock(tmp_path):
     node = brake(tmp_path, "lockstep")  # 1 kHz, 50 Hz status: every 20th command
     try:
