@@ -25,7 +25,10 @@ joints of those digits (``fivebar:0123``: brakes 0,1,2,3). With ``--workspace`` 
 against brake count.
 Prints a Markdown table (the one in docs/designs.md) and draws one figure: ``DIR/design_study.png``
 (``--out``, default ``runs/design_study``), or the tracked ``docs/figures/design_study.png`` with
-``--update-docs`` (the figure docs/designs.md shows: run it with the designs listed there).
+``--update-docs`` (the figure docs/designs.md shows). ``--update-docs`` also merges the rows into the tracked
+``docs/figures/design_study.json`` (a row per task, design and guard; the runs of the designs given replace theirs,
+the others stay) and renders docs/designs.md's two tables from that file, so a study of one design updates its rows
+and the figures show every row (``tests/test_design_study.py`` checks the page against the file).
 """
 
 from __future__ import annotations
@@ -43,6 +46,9 @@ REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 TASKS = {"fig7a": ["launch/path_guidance.toml", "case=a"], "virtual_wall": ["launch/virtual_wall.toml"]}
 SEED = "seed=3"
 DOCS_FIGURE = "docs/figures/design_study.png"
+DOCS_JSON = "docs/figures/design_study.json"  # the rows docs/designs.md's tables render (written with --update-docs)
+DOCS_PAGE = "docs/designs.md"
+ROW_KEYS = ("task", "design", "guard")
 LOCK_S = 0.05  # a run "without a lock": its longest lock shorter than the guard's hold (50 samples at 1 kHz)
 COLUMNS = (("longest_lock_s", "longest lock [s]", 1.0, "{:.3f}"), ("slide_m", "slide [mm]", 1e3, "{:.1f}"),
            ("displayable_fraction_in_contact", "displayable [%]", 100.0, "{:.0f}"),
@@ -125,6 +131,61 @@ def table(rows: list[dict]) -> str:
             cells.append("–" if v is None else fmt.format(int(v) if fmt == "{:d}" else v * scale))
         lines.append(f"| {r['task']} | {r['design']} | {'on' if r['guard'] else 'off'} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
+
+
+def tracked_rows(rows: list[dict]) -> list[dict]:
+    """The rows as docs/figures/design_study.json keeps them: the table's fields, no run directory."""
+    return [{k: r[k] for k in (*ROW_KEYS, *(c[0] for c in COLUMNS))} for r in rows]
+
+
+def merged(old: list[dict], new: list[dict], keys=ROW_KEYS) -> list[dict]:
+    """``old`` with the rows of ``new`` in place of those of the same keys, the others of ``new`` appended: a study
+    of a few designs updates their rows and keeps the rest."""
+    fresh = {tuple(r[k] for k in keys): r for r in new}
+    out = [fresh.pop(tuple(r[k] for k in keys), r) for r in old]
+    return out + list(fresh.values())
+
+
+def replace_table(text: str, header: str, rendered: str) -> str:
+    """``text`` with the Markdown table whose first line is ``header`` replaced by ``rendered``."""
+    start = text.find(header + "\n")
+    if start < 0:
+        raise SystemExit(f"{DOCS_PAGE}: no table starting {header!r}")
+    end = start
+    while end < len(text) and text.startswith("|", end):
+        end = text.find("\n", end) + 1 or len(text)
+    return text[:start] + rendered + "\n" + text[end:]
+
+
+def docs_page(text: str, data: dict) -> str:
+    """docs/designs.md with its study tables rendered from ``data`` (docs/figures/design_study.json)."""
+    text = replace_table(text, table([]).splitlines()[0], table(data["runs"]))
+    if data.get("workspace"):
+        text = replace_table(text, workspace_table([]).splitlines()[0], workspace_table(data["workspace"]))
+    return text
+
+
+def update_docs(repo: str, rows: list[dict], space: list[dict]) -> dict:
+    """Merge the rows into docs/figures/design_study.json and render docs/designs.md's tables from it; the merged
+    rows ({"runs": [...], "workspace": [...]}) are returned, for the figures."""
+    path = os.path.join(repo, DOCS_JSON)
+    data = {"runs": [], "workspace": []}
+    if os.path.isfile(path):
+        with open(path) as f:
+            data = json.load(f)
+    data["runs"] = merged(data["runs"], tracked_rows(rows))
+    data["workspace"] = merged(data.get("workspace", []), space, ("design",))
+    os.makedirs(os.path.dirname(path), exist_ok=True)
+    with open(path, "w") as f:
+        json.dump(data, f, indent=1)
+        f.write("\n")
+    page = os.path.join(repo, DOCS_PAGE)
+    if os.path.isfile(page):
+        with open(page) as f:
+            text = f.read()
+        with open(page, "w") as f:
+            f.write(docs_page(text, data))
+    return data
 
 
 def figure(rows: list[dict], path: str) -> None:
@@ -222,6 +283,8 @@ def main(argv=None) -> int:
         if space:
             print("\n" + workspace_table(space))
     if a.update_docs:
+        data = update_docs(REPO, rows, space)
+        rows, space = data["runs"], data["workspace"] or space
         path = os.path.join(REPO, DOCS_FIGURE)
     else:  # a study of a few designs must not replace the tracked figure
         path = os.path.join(out, "design_study.png") if a.figure is None else a.figure

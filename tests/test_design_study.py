@@ -69,3 +69,41 @@ def test_a_fivebar_spec_runs_and_is_analysed_at_the_live_designs_links(study):
                                                    "--brakes", "0,1,2"]
     assert study.workspace_args("cvt:2") == ["--links", "0.3,0.3", "--cvt", "2"]
     assert study.workspace_args("cvt:1:planner") is None  # k moves: no one workspace
+
+
+def tracked():
+    with open(os.path.join(REPO, "docs", "figures", "design_study.json")) as f:
+        return json.load(f)
+
+
+def test_the_docs_tables_are_what_the_tracked_rows_render(study):
+    with open(os.path.join(REPO, "docs", "designs.md")) as f:
+        text = f.read()
+    data = tracked()
+    assert study.docs_page(text, data) == text
+    assert study.table(data["runs"]) in text and study.workspace_table(data["workspace"]) in text
+    # one row changed in the file would change the page
+    data["runs"][-1] = dict(data["runs"][-1], slide_m=data["runs"][-1]["slide_m"] + 1e-3)
+    assert study.docs_page(text, data) != text
+
+
+def test_update_docs_replaces_the_rows_of_the_designs_run_and_keeps_the_others(study, tmp_path):
+    (tmp_path / "docs" / "figures").mkdir(parents=True)
+    with open(os.path.join(REPO, "docs", "designs.md")) as f:
+        (tmp_path / "docs" / "designs.md").write_text(f.read())
+    data = tracked()
+    (tmp_path / "docs" / "figures" / "design_study.json").write_text(json.dumps(data))
+    row = dict(next(r for r in data["runs"] if r["design"] == "3link"), slide_m=0.5)
+    merged = study.update_docs(str(tmp_path), [dict(row, run_dir="x")], [])
+    assert len(merged["runs"]) == len(data["runs"]) and row in merged["runs"]
+    page = (tmp_path / "docs" / "designs.md").read_text()
+    assert f"| {row['task']} | 3link | {'on' if row['guard'] else 'off'} | 0.663 | 500.0 |" in page
+    assert page.count("| fig7a | 2link | off |") == 1
+
+
+@pytest.mark.process
+def test_one_lockstep_row_runs_again_to_its_tracked_figures(study, tmp_path):
+    """The cheapest run of the table (the 2-link on the virtual wall, guard on: 5.5 s simulated), run again,
+    gives its tracked row exactly (lockstep, seed 3)."""
+    row = next(r for r in tracked()["runs"] if (r["task"], r["design"], r["guard"]) == ("virtual_wall", "2link", True))
+    assert study.tracked_rows([study.run(str(tmp_path), "virtual_wall", "2link", True)]) == [row]
