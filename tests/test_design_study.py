@@ -107,3 +107,59 @@ def test_one_lockstep_row_runs_again_to_its_tracked_figures(study, tmp_path):
     gives its tracked row exactly (lockstep, seed 3)."""
     row = next(r for r in tracked()["runs"] if (r["task"], r["design"], r["guard"]) == ("virtual_wall", "2link", True))
     assert study.tracked_rows([study.run(str(tmp_path), "virtual_wall", "2link", True)]) == [row]
+
+
+@pytest.mark.parametrize("spec", ["2link:ratio=0.5", "2link:ratio=1.5", "fivebar:0123:ratio=1", "fivebar:0123:ratio=2"])
+def test_a_link_ratio_variant_keeps_the_reach_and_starts_at_the_designs_endpoint(study, spec):
+    import numpy as np
+
+    from passive_haptics.mechanism import fivebar, forward_kinematics
+
+    d, base = study.arm(spec), study.arm(spec.rsplit(":", 1)[0])
+    ratio = float(spec.rsplit("=", 1)[1])
+    L = d.link_lengths_m
+    if d.mechanism == "fivebar":
+        assert L[2] / L[0] == pytest.approx(ratio) and L[0] + L[2] == pytest.approx(base.link_lengths_m[0] + base.link_lengths_m[2])
+        endpoint = fivebar.forward_kinematics(d.geometry(), d.q0_rad).endpoint
+    else:
+        assert L[1] / L[0] == pytest.approx(ratio) and sum(L) == pytest.approx(sum(base.link_lengths_m))
+        endpoint = forward_kinematics(L, d.q0_rad)
+    np.testing.assert_allclose(endpoint, study.START_M, atol=1e-9)
+    assert not study.live(spec) and study.live(spec.rsplit(":", 1)[0])
+
+
+def test_a_link_ratio_is_only_for_the_2link_and_the_fivebar(study):
+    with pytest.raises(SystemExit, match="2link:ratio=R"):
+        study.arm("3link:ratio=2")
+    with pytest.raises(SystemExit, match="ratio > 0"):
+        study.arm("2link:ratio=0")
+
+
+@pytest.mark.parametrize("spec", ["2link", "3link", "cvt:2", "fivebar:012"])
+def test_the_sweep_starts_every_design_on_each_wall(study, spec):
+    import numpy as np
+
+    from passive_haptics.mechanism import fivebar, forward_kinematics, joint_angles
+
+    d = study.arm(spec)
+    for place in study.PLACES_M:
+        q = study.start_pose(d, place)
+        if d.mechanism == "fivebar":
+            endpoint = fivebar.forward_kinematics(d.geometry(), q).endpoint
+        else:
+            endpoint = forward_kinematics(d.link_lengths_m, joint_angles(q, d.transmission))
+        np.testing.assert_allclose(endpoint, place, atol=1e-9)
+
+
+def test_the_2link_locks_on_the_fig7a_wall_of_the_sweep_and_follows_the_opposite_one(study):
+    """Through the start point, normal +y (the wall of Fig. 7(a), the hand pushing down and to −x) every SDOF
+    tangent points into the wall: the 2-link locks, as ``phd guide`` says; the wall above (normal −y, pushing up
+    and to +x) it follows."""
+    d = study.arm("2link")
+    below, above = (study.follow_wall(d, study.PLACES_M[0], deg) for deg in (90, 270))
+    assert below["locked"] and not above["locked"]
+    assert above["slide_m"] > below["slide_m"] and above["penetration_max_m"] > 0
+    rows = [{"design": "x", "brakes": 2, "walls": 24, "reached": 2, "unlocked": 1, "slide_mean_m": 0.1,
+             "penetration_mean_m": 0.005, "angle_error_mean_deg": 3.0}, dict(study.orientation_row("cvt:1:planner"))]
+    assert study.orientation_table(rows).splitlines()[2:] == ["| x | 2 | 2/24 | 1/2 | 100.0 | 5.00 | 3.0 |",
+                                                              "| cvt:1:planner | 2 | – | – | – | – | – |"]
