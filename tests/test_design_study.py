@@ -163,3 +163,8 @@ def test_the_2link_locks_on_the_fig7a_wall_of_the_sweep_and_follows_the_opposite
              "penetration_mean_m": 0.005, "angle_error_mean_deg": 3.0}, dict(study.orientation_row("cvt:1:planner"))]
     assert study.orientation_table(rows).splitlines()[2:] == ["| x | 2 | 2/24 | 1/2 | 100.0 | 5.00 | 3.0 |",
                                                               "| cvt:1:planner | 2 | – | – | – | – | – |"]
+
+
+def test_a_workspace_row_is_analysed_again_to_its_tracked_figures(study):
+    """The analysis is deterministic: the 2-link's workspace row (phd workspace, 21 x 21) is the tracked one exactly."""
+    assert study.workspace_row("2link") == next(w for w in tracked()["workspace"] if w["design"] == "2link")
