@@ -101,7 +101,7 @@ def arm(spec: str):
     from passive_haptics.mechanism import fivebar, inverse_kinematics_2link
 
     parts = spec.split(":")
-    ratio = float(parts.pop()[len("ratio="):]) if parts[-1].startswith("ratio=") else None
+    ratio = float(parts.pop()[len("ratio="):]) if parts[-1].startswith("ratio=") else None  # ValueError: not a number
     name, rest = parts[0], parts[1:]
     if name == "fivebar":
         d = design(name, 1.0, [], 0.0, ",".join(rest[0]) if rest else None)
@@ -110,7 +110,7 @@ def arm(spec: str):
     if ratio is None:
         return d
     if not ratio > 0 or (name, rest[1:]) not in (("2link", []), ("fivebar", [])):
-        raise SystemExit(f"{spec}: a link ratio > 0 is for 2link:ratio=R and fivebar:IJ...:ratio=R")
+        raise ValueError(f"a link ratio > 0 is for 2link:ratio=R and fivebar:IJ...:ratio=R, got {spec!r}")
     if name == "2link":
         l1 = sum(d.link_lengths_m) / (1 + ratio)
         links = (round(l1, 12), round(ratio * l1, 12))

@@ -128,11 +128,16 @@ def test_a_link_ratio_variant_keeps_the_reach_and_starts_at_the_designs_endpoint
     assert not study.live(spec) and study.live(spec.rsplit(":", 1)[0])
 
 
-def test_a_link_ratio_is_only_for_the_2link_and_the_fivebar(study):
-    with pytest.raises(SystemExit, match="2link:ratio=R"):
+def test_a_link_ratio_is_only_for_the_2link_and_the_fivebar(study, capsys):
+    with pytest.raises(ValueError, match="2link:ratio=R"):
         study.arm("3link:ratio=2")
-    with pytest.raises(SystemExit, match="ratio > 0"):
+    with pytest.raises(ValueError, match="ratio > 0"):
         study.arm("2link:ratio=0")
+    for argv, named in ((["--designs", "3link:ratio=2"], "'3link:ratio=2'"), (["--designs", "2link:ratio=x"], "'2link:ratio=x'"),
+                        (["--designs", "4link"], "'4link'"), (["--tasks", "fig7b"], "'fig7b'")):
+        with pytest.raises(SystemExit) as exc:
+            study.main(["--tasks", "", *argv])
+        assert exc.value.code == 2 and named in capsys.readouterr().err
 
 
 @pytest.mark.parametrize("spec", ["2link", "3link", "cvt:2", "fivebar:012"])
