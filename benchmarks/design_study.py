@@ -456,7 +456,7 @@ def main(argv=None) -> int:
     space = [workspace_row(spec) for spec in specs] if a.workspace else []
     sweep = [orientation_row(spec) for spec in specs] if a.orientations else []
     if a.json:
-        print(json.dumps({"runs": rows, "workspace": space, "orientations": sweep}, indent=2))
+        print(json.dumps({"runs": rows, "workspace": space, "orientations": sweep} if space or sweep else rows, indent=2))
     else:
         for rendered in ([table(rows)] if rows else []) + ([workspace_table(space)] if space else []) + \
                         ([orientation_table(sweep)] if sweep else []):
