@@ -24,8 +24,8 @@ run; a ``cvt:K:planner`` design, whose k moves, has none). ``fivebar:IJ...`` is 
 joints of those digits (``fivebar:0123``: brakes 0,1,2,3). With ``--workspace`` a second figure,
 ``design_pareto.png`` beside the first: capability (displayable over the workspace; runs without a lock)
 against brake count.
-``2link:ratio=R`` and ``fivebar:IJ...:ratio=R`` are link-ratio variants (``arm``): analysed (``--workspace``,
-``--orientations``), never launched. ``--orientations``: straight walls at 8 orientations through 3 places, each
+``2link:ratio=R`` and ``fivebar:IJ...:ratio=R`` are link-ratio variants (``arm``): the 2-link's are launched through
+a generated launch file (``variant_launch``), the five-bar's only analysed (``--workspace``, ``--orientations``). ``--orientations``: straight walls at 8 orientations through 3 places, each
 followed by the quasi-static guidance loop of ``phd guide`` (``follow_wall``), per design the walls followed without
 locking, mean slide, peak penetration and angle error (a third table, and a third panel of ``design_pareto.png``).
 ``--tasks ''`` runs no closed-loop task (the run figure is then not redrawn).
@@ -65,12 +65,17 @@ COLUMNS = (("longest_lock_s", "longest lock [s]", 1.0, "{:.3f}"), ("slide_m", "s
 
 
 def run(out: str, task: str, spec: str, guard: bool, reuse: bool = False, added: tuple = ()) -> dict:
-    name = spec.replace(":", "_b", 1) if spec.startswith("fivebar:") else spec.replace(":", "_k", 1).replace(":", "_")
+    base, _, ratio = spec.partition(":ratio=")
+    name = base.replace(":", "_b", 1) if base.startswith("fivebar:") else base.replace(":", "_k", 1).replace(":", "_")
+    name += f"_ratio{ratio}" if ratio else ""
     run_dir = os.path.join(out, f"{task}-{name}-guard_{'on' if guard else 'off'}")
     report_file = os.path.join(run_dir, "report.json")
     if not (reuse and os.path.isfile(report_file)):
-        cmd = [sys.executable, "-m", "passive_haptics.cli", "launch", *TASKS[task], "clock=lockstep", SEED,
-               f"guard={'true' if guard else 'false'}", *launch_args(spec), *added, "--run-dir", run_dir, "--quiet", "--no-console"]
+        file, *case = TASKS[task]
+        if ratio:
+            file = variant_launch(spec, os.path.join(REPO, file), run_dir + ".toml")
+        cmd = [sys.executable, "-m", "passive_haptics.cli", "launch", file, *case, "clock=lockstep", SEED,
+               f"guard={'true' if guard else 'false'}", *launch_args(base), *added, "--run-dir", run_dir, "--quiet", "--no-console"]
         proc = subprocess.run(cmd, cwd=REPO, text=True, capture_output=True)
         if proc.returncode != 0:
             raise SystemExit(f"{' '.join(cmd)}: exit {proc.returncode}\n{proc.stderr}")
@@ -91,8 +96,8 @@ START_M = (0.0, 0.4243)  # every design's initial endpoint (device/designs.py), 
 def arm(spec: str):
     """The ``Design`` of a spec: ``NAME``, ``cvt:K[:planner]``, ``fivebar:IJ...``, and the link-ratio variants
     ``2link:ratio=R`` (l2/l1 = R, l1 + l2 the 2-link's 0.6 m) and ``fivebar:IJ...:ratio=R`` (distal/proximal = R,
-    their sum the five-bar's 0.5 m), whose initial pose puts the endpoint at ``START_M`` as the designs do. A variant
-    has no live device (the link lengths are not a launch argument): it is analysed, never launched."""
+    their sum the five-bar's 0.5 m), whose initial pose puts the endpoint at ``START_M`` as the designs do. The 2-link's
+    run through ``variant_launch``; the five-bar's are analysed only (``live``)."""
     from dataclasses import replace
 
     import numpy as np
@@ -123,8 +128,31 @@ def arm(spec: str):
 
 
 def live(spec: str) -> bool:
-    """A spec the closed-loop tasks can launch (not a link-ratio variant)."""
-    return ":ratio=" not in spec
+    """A spec the closed-loop tasks can launch: every design, and the 2-link's link-ratio variants (``variant_launch``);
+    not the five-bar's (its planner takes its elbow modes from the design's own initial pose)."""
+    return not (spec.startswith("fivebar:") and ":ratio=" in spec)
+
+
+def variant_launch(spec: str, task_file: str, path: str) -> str:
+    """A launch file running ``task_file`` with the link-ratio variant ``spec``: the variant's link lengths
+    (``link_lengths_m``, taken by every node that serves the arm) and initial pose (the device's ``q0_rad``) as
+    global parameters, the task file included (its arguments given on the command line reach it). Written to
+    ``path`` (beside the run directory); returns it."""
+    d = arm(spec)
+    import tomllib
+
+    with open(task_file, "rb") as f:
+        task = tomllib.load(f)
+    # the top file's global wins whole: the task's own device table goes in with the pose
+    device = {**task.get("params", {}).get("device", {}), "q0_rad": list(d.q0_rad)}
+    table = ", ".join(f"{k} = {json.dumps(v)}" for k, v in device.items())
+    text = (f'# {spec}: written by benchmarks/design_study.py\n[launch]\nname = "{task.get("launch", {}).get("name", "task")}"\n'
+            f'clock = "lockstep"\nreport = true\n\n[params]\nlink_lengths_m = {list(d.link_lengths_m)}\n'
+            f'device = {{ {table} }}\n\n[[include]]\nfile = "{task_file}"\nargs = {{ clock = "lockstep" }}\n')
+    os.makedirs(os.path.dirname(path), exist_ok=True)
+    with open(path, "w") as f:
+        f.write(text)
+    return path
 
 
 def workspace_args(spec: str) -> list[str] | None:
@@ -448,7 +476,7 @@ def main(argv=None) -> int:
             ap.error(f"--designs: {spec!r}: {getattr(exc, 'reason', exc)}")
     skipped = [spec for spec in specs if not live(spec)]
     if skipped and tasks:
-        print(f"not launched (link-ratio variants have no live device): {','.join(skipped)}", file=sys.stderr)
+        print(f"not launched (the five-bar's link-ratio variants are analysed only): {','.join(skipped)}", file=sys.stderr)
     jobs = [(task, spec, guard) for task in tasks for spec in specs if live(spec) for guard in (False, True)]
     with ThreadPoolExecutor(max(1, a.jobs)) as pool:
         added = tuple(x for x in a.args.split(",") if x)

@@ -125,7 +125,21 @@ def test_a_link_ratio_variant_keeps_the_reach_and_starts_at_the_designs_endpoint
         assert L[1] / L[0] == pytest.approx(ratio) and sum(L) == pytest.approx(sum(base.link_lengths_m))
         endpoint = forward_kinematics(L, d.q0_rad)
     np.testing.assert_allclose(endpoint, study.START_M, atol=1e-9)
-    assert not study.live(spec) and study.live(spec.rsplit(":", 1)[0])
+    assert study.live(spec) == (d.mechanism != "fivebar") and study.live(spec.rsplit(":", 1)[0])
+
+
+def test_a_2link_variant_is_launched_with_its_links_and_pose_and_the_tasks_own_device_table(study, tmp_path):
+    import tomllib
+
+    task = os.path.join(REPO, "launch", "virtual_wall.toml")
+    with open(study.variant_launch("2link:ratio=0.5", task, str(tmp_path / "v.toml")), "rb") as f:
+        wrapper = tomllib.load(f)
+    with open(task, "rb") as f:
+        own = tomllib.load(f)["params"]["device"]
+    d = study.arm("2link:ratio=0.5")
+    assert wrapper["params"]["link_lengths_m"] == list(d.link_lengths_m) == [0.4, 0.2]
+    assert wrapper["params"]["device"] == {**own, "q0_rad": list(d.q0_rad)}  # the top file's table replaces the task's
+    assert wrapper["include"] == [{"file": task, "args": {"clock": "lockstep"}}] and wrapper["launch"]["clock"] == "lockstep"
 
 
 def test_a_link_ratio_is_only_for_the_2link_and_the_fivebar(study, capsys):
