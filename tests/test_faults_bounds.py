@@ -12,7 +12,8 @@ import zmq
 from zmq.utils.monitor import recv_monitor_message
 
 from graphutil import Graph, node_status, wait_for, write
-from passive_haptics.graph.bus import FOREIGN_PER_PEER, Publisher, Subscriber, ipc_endpoint, topic_frame
+from passive_haptics.graph.bus import (CONNECTIONS_PER_PEER, FOREIGN_PER_PEER, Publisher, Subscriber, gate_peers, ipc_endpoint,
+                                      process_start_ticks, topic_frame)
 from passive_haptics.graph.node import Node, NodeConfig, Sub
 from passive_haptics.messages import REGISTRY, JointState, MessageError, decode, encode
 from passive_haptics.messages.schema import MAP_MAX_ENTRIES, MAX_ITEMS, MAX_JOINTS, NAME_MAX_BYTES, TEXT_MAX_BYTES
@@ -138,6 +139,58 @@ def test_a_banned_process_loses_the_connections_its_monitor_never_reported(tmp_p
         for mon in mons:
             mon.close()
         pub.close()
+
+
+def test_the_gate_refuses_a_process_beyond_its_connections_and_a_banned_one_in_the_handshake(tmp_path):
+    """With the gate (a node process's), ZeroMQ asks the publisher in each handshake: of 40 connections of one
+    process (this one), CONNECTIONS_PER_PEER finish it and the rest are refused before anything they send is
+    read; a banned process is refused outright. Without the gate every one would finish (the node's own cut comes
+    later, from its monitor, after ZeroMQ has read what they queued)."""
+    ctx = zmq.Context()  # a context of its own: its ZAP endpoint is the gate's
+    gate_peers()
+    try:
+        pub = Publisher(ctx, ipc_endpoint(str(tmp_path), "pub"))
+    finally:
+        gate_peers(False)
+    subs, mons, outcome = [], [], {}
+    finished = (zmq.EVENT_HANDSHAKE_SUCCEEDED, zmq.EVENT_HANDSHAKE_FAILED_AUTH, zmq.EVENT_HANDSHAKE_FAILED_PROTOCOL,
+                zmq.EVENT_HANDSHAKE_FAILED_NO_DETAIL, zmq.EVENT_DISCONNECTED)
+
+    def connect(n):
+        for _ in range(n):
+            sub = ctx.socket(zmq.SUB)
+            sub.setsockopt(zmq.RECONNECT_IVL, -1)  # a refused connection stays refused
+            mons.append(sub.get_monitor_socket(sum(finished)))
+            sub.connect(pub.endpoint)
+            subs.append(sub)
+
+    def settled():
+        for i, mon in enumerate(mons):
+            while i not in outcome and mon.poll(0):
+                event = recv_monitor_message(mon)["event"]
+                if event in finished:
+                    outcome[i] = event
+        return len(outcome) == len(mons)
+
+    try:
+        connect(40)
+        wait_for(settled, timeout=60, what="every handshake to end")
+        ok = sum(e == zmq.EVENT_HANDSHAKE_SUCCEEDED for e in outcome.values())
+        assert ok == CONNECTIONS_PER_PEER, outcome
+        pub._banned.add((os.getpid(), process_start_ticks(os.getpid())))
+        pub._live_counted.clear()
+        pub._handshakes.clear()
+        connect(1)
+        wait_for(settled, timeout=60, what="the banned process's handshake to end")
+        assert outcome[40] != zmq.EVENT_HANDSHAKE_SUCCEEDED
+    finally:
+        for sub in subs:
+            sub.disable_monitor()
+            sub.close(linger=0)
+        for mon in mons:
+            mon.close(linger=0)
+        pub.close()
+        ctx.term()
 
 
 FLOOD = """

@@ -24,6 +24,7 @@ from __future__ import annotations
 import os
 import socket
 import struct
+import threading
 import time
 from collections import defaultdict
 
@@ -121,6 +122,104 @@ def process_start_ticks(pid: int) -> int | None:
         return None
 
 
+ZAP_ENDPOINT = "inproc://zeromq.zap.01"  # ZeroMQ's: one ZAP handler per context
+_GATE_PEERS = False
+
+
+def gate_peers(on: bool = True) -> None:
+    """Let this process's ipc publishers admit each connection in its handshake (:class:`PeerGate`). A node
+    process turns it on (graph.runner, graph.container); off elsewhere, since a context takes one ZAP handler and a
+    CURVE graph's authenticator needs it."""
+    global _GATE_PEERS
+    _GATE_PEERS = on
+
+
+class PeerGate(threading.Thread):
+    """The ZAP handler of one context, for its publishers' plain ipc endpoints (ZAP domain: the endpoint).
+
+    ZeroMQ asks it in each connection's handshake, before reading anything the peer sends, whether to admit it;
+    on ipc the request names the peer's process (``Address`` = ``localhost:UID:GID:PID``, ``SO_PEERCRED``). A
+    connection of a banned process, or beyond CONNECTIONS_PER_PEER live connections of one process, is refused
+    there (:meth:`Publisher.admits`), so a flood's subscriptions never reach ZeroMQ's table, whether or not the
+    node was running when its connections came: the node's own cut comes after ZeroMQ has read what they queued.
+    A request it cannot judge (no process named, an error) is admitted: the node's cut still applies."""
+
+    _of: dict[int, "PeerGate"] = {}
+    _lock = threading.Lock()
+
+    @classmethod
+    def of(cls, ctx: zmq.Context) -> "PeerGate | None":
+        """The context's gate, started at its first publisher; None if the context has a ZAP handler of its own."""
+        with cls._lock:
+            gate = cls._of.get(id(ctx))
+            if gate is None or not gate.is_alive():
+                try:
+                    gate = cls(ctx)
+                except zmq.ZMQError:  # ZAP_ENDPOINT bound already: CURVE's authenticator
+                    return None
+                cls._of[id(ctx)] = gate
+                gate.start()
+            return gate
+
+    def __init__(self, ctx: zmq.Context):
+        super().__init__(name="phd-peer-gate", daemon=True)
+        self.publishers: dict[bytes, Publisher] = {}
+        self.sock = ctx.socket(zmq.REP)  # handed to the thread at start (a full barrier), used there only
+        self.sock.setsockopt(zmq.LINGER, 0)
+        self.sock.bind(ZAP_ENDPOINT)
+        wake = f"inproc://phd-peer-gate-{id(self)}"
+        self._wake_r = ctx.socket(zmq.PAIR)
+        self._wake_r.bind(wake)
+        self._wake_w = ctx.socket(zmq.PAIR)
+        self._wake_w.connect(wake)
+        self.ctx = ctx
+
+    def add(self, domain: bytes, publisher: "Publisher") -> None:
+        self.publishers[domain] = publisher
+
+    def remove(self, domain: bytes) -> None:
+        """A publisher closed; the last one stops the gate (before its context is terminated)."""
+        with PeerGate._lock:
+            self.publishers.pop(domain, None)
+            if self.publishers:
+                return
+            PeerGate._of.pop(id(self.ctx), None)
+        self._wake_w.send(b"")
+        self.join(timeout=2.0)
+        self._wake_w.close(linger=0)
+
+    def run(self) -> None:
+        poller = zmq.Poller()
+        poller.register(self.sock, zmq.POLLIN)
+        poller.register(self._wake_r, zmq.POLLIN)
+        try:
+            while True:
+                events = dict(poller.poll())
+                if self._wake_r in events:
+                    return
+                request = self.sock.recv_multipart()
+                self.sock.send_multipart(self.reply(request))
+        finally:
+            self.sock.close(linger=0)
+            self._wake_r.close(linger=0)
+
+    def reply(self, request: list[bytes]) -> list[bytes]:
+        """The ZAP reply (RFC 27) to one request: 200, or 400 for a connection its publisher refuses."""
+        version, request_id = (request + [b"1.0", b""])[:2]
+        admitted = True
+        try:
+            domain, address = request[2], request[3]
+            publisher = self.publishers.get(domain)
+            if publisher is not None and address.count(b":") == 3:
+                admitted = publisher.admits(int(address.rsplit(b":", 1)[1]))
+        except (IndexError, ValueError):
+            pass
+        except Exception:  # never a handshake left unanswered: the node's cut is the backstop
+            admitted = True
+        return [version, request_id, b"200" if admitted else b"400", b"OK" if admitted else b"beyond its limits",
+                b"", b""]
+
+
 class Publisher:
     """The node's one publishing socket. Stamps the header of every message.
 
@@ -145,6 +244,14 @@ class Publisher:
         self.sock.setsockopt(zmq.LINGER, BACKLOG_LINGER_MS if nodrop or hwm > DEFAULT_HWM else 200)
         # before bind: accepted peers take it (a CURVE peer has passed the allow-list before it subscribes)
         self.sock.setsockopt(zmq.MAXMSGSIZE, SUBSCRIPTION_MAX_BYTES if curve is None else CURVE_HANDSHAKE_MAX_BYTES)
+        self._gate: PeerGate | None = None
+        self._handshakes: dict[int, int] = {}  # the gate's: process -> connections admitted (its thread only)
+        self._live_counted: dict[int, tuple[int, int]] = {}  # the gate's: process -> (when, live connections)
+        if _GATE_PEERS and curve is None and endpoint.startswith("ipc://"):
+            self._gate = PeerGate.of(ctx)
+            if self._gate is not None:
+                self.sock.setsockopt(zmq.ZAP_DOMAIN, endpoint.encode())
+                self._gate.add(endpoint.encode(), self)
         self.sock.bind(endpoint)
         self.endpoint = self.sock.getsockopt_string(zmq.LAST_ENDPOINT) if endpoint.endswith(":*") else endpoint
         self.validate = validate
@@ -300,6 +407,54 @@ class Publisher:
                 if not self._is_banned(pid):
                     self._foreign_of.pop(pid, None)  # its last connection ended: ZeroMQ dropped its subscriptions
 
+    def admits(self, pid: int) -> bool:
+        """Whether a connection of process ``pid`` may finish its handshake (:class:`PeerGate`, in its thread): not
+        when the process is banned, nor when it holds CONNECTIONS_PER_PEER live connections already (counted
+        among the descriptors once it has been admitted that often, at most every SEARCH_PERIOD_NS)."""
+        if self._is_banned(pid):
+            return False
+        admitted = self._handshakes[pid] = self._handshakes.get(pid, 0) + 1
+        if admitted <= CONNECTIONS_PER_PEER:
+            return True
+        now = time.monotonic_ns()
+        at, live = self._live_counted.get(pid, (0, 0))
+        if now - at >= SEARCH_PERIOD_NS:
+            at, live = now, self._live_connections(pid)
+        if live >= CONNECTIONS_PER_PEER:
+            self._live_counted[pid] = (at, live)
+            return False
+        self._live_counted[pid] = (at, live + 1)
+        return True
+
+    def _live_connections(self, pid: int) -> int:
+        """The connections process ``pid`` holds to our endpoint now, from this process's descriptors."""
+        try:
+            fds = [int(name) for name in os.listdir("/proc/self/fd")]
+        except OSError:
+            return 0
+        return sum(self._peer_of(fd) == pid for fd in fds)
+
+    def _peer_of(self, fd: int) -> int | None:
+        """The process at the other end of ``fd`` if it is a connection accepted on our ipc endpoint, else None."""
+        try:
+            dup = os.dup(fd)
+        except OSError:
+            return None
+        try:
+            s = socket.socket(fileno=dup)
+        except OSError:
+            os.close(dup)
+            return None
+        try:
+            if s.family != socket.AF_UNIX or s.getsockname() != self._ipc_path:
+                return None
+            s.getpeername()
+            return _UCRED.unpack(s.getsockopt(socket.SOL_SOCKET, socket.SO_PEERCRED, _UCRED.size))[0]
+        except OSError:
+            return None
+        finally:
+            s.close()
+
     def _cut_if(self, fd: int, cut) -> None:
         """Note the process at the other end of ``fd`` (a connection to our ipc endpoint: a descriptor ZeroMQ
         reported may have been closed and reused since) and end the connection if ``cut(pid)``: ZeroMQ reads the
@@ -356,6 +511,9 @@ class Publisher:
 
     def close(self) -> None:
         self.sock.close()
+        if self._gate is not None:
+            self._gate.remove(self.endpoint.encode())
+            self._gate = None
         if self.sample_sock is not None:
             self.sample_sock.close()
         for ep in (self.endpoint, self.sample_endpoint):

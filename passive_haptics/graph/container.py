@@ -179,6 +179,7 @@ def build(configs: list[NodeConfig], reached_at: dict[str, str]) -> ContainerExe
 def main(argv: list[str] | None = None) -> int:
     """``python -m passive_haptics.graph.container CONFIG.json``: {"name", "configs": [node config paths],
     "reached_at": {node: endpoint}}, written by the launcher."""
+    from passive_haptics.graph.bus import gate_peers
     from passive_haptics.graph.runner import die_with_parent, resolve_module, set_cpus, set_realtime_priority
     from passive_haptics.graph.runsecret import given_secret
 
@@ -195,6 +196,7 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     cpus = [int(c) for c in os.environ.get("PHD_CPUS", "").split(",") if c]
     warning = " ".join(w for w in (set_cpus(cpus), set_realtime_priority(int(os.environ.get("PHD_REALTIME_PRIORITY", "0") or 0))) if w)
+    gate_peers()  # as a node process's (graph/runner.py)
     configs = [NodeConfig.load(p) for p in spec["configs"]]
     for c in configs:
         c.module = resolve_module(c.module)

@@ -14,6 +14,7 @@ import sys
 
 import zmq
 
+from passive_haptics.graph.bus import gate_peers
 from passive_haptics.graph.executors import ProcessExecutor
 from passive_haptics.graph.node import NodeConfig, find_node_class
 from passive_haptics.graph.runsecret import given_secret
@@ -76,6 +77,7 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     cpus = [int(c) for c in os.environ.get("PHD_CPUS", "").split(",") if c]
     warning = " ".join(w for w in (set_cpus(cpus), set_realtime_priority(int(os.environ.get("PHD_REALTIME_PRIORITY", "0") or 0))) if w)
+    gate_peers()  # this process's ipc publishers admit each connection in its handshake (graph/bus.py PeerGate)
     module = importlib.import_module(resolve_module(config.module))
     node = find_node_class(module)(config)
     if warning:
