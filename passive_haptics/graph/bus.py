@@ -434,45 +434,43 @@ class Publisher:
             return 0
         return sum(self._peer_of(fd) == pid for fd in fds)
 
-    def _peer_of(self, fd: int) -> int | None:
-        """The process at the other end of ``fd`` if it is a connection accepted on our ipc endpoint, else None."""
+    def _connection(self, fd: int) -> tuple[socket.socket, int] | None:
+        """(a duplicate of ``fd``, the process at its other end) if ``fd`` is a connection accepted on our ipc
+        endpoint (a descriptor ZeroMQ reported may have been closed and reused since), else None. The caller closes
+        the duplicate; ZeroMQ's own descriptor stays open until it sees the end."""
         try:
             dup = os.dup(fd)
         except OSError:
             return None
         try:
             s = socket.socket(fileno=dup)
-        except OSError:
+        except OSError:  # the descriptor names no socket
             os.close(dup)
             return None
         try:
-            if s.family != socket.AF_UNIX or s.getsockname() != self._ipc_path:
-                return None
-            s.getpeername()
-            return _UCRED.unpack(s.getsockopt(socket.SOL_SOCKET, socket.SO_PEERCRED, _UCRED.size))[0]
+            if s.family == socket.AF_UNIX and s.getsockname() == self._ipc_path:
+                s.getpeername()  # the listening socket has no peer (OSError): only accepted connections go on
+                return s, _UCRED.unpack(s.getsockopt(socket.SOL_SOCKET, socket.SO_PEERCRED, _UCRED.size))[0]
         except OSError:
+            pass
+        s.close()
+        return None
+
+    def _peer_of(self, fd: int) -> int | None:
+        found = self._connection(fd)
+        if found is None:
             return None
-        finally:
-            s.close()
+        found[0].close()
+        return found[1]
 
     def _cut_if(self, fd: int, cut) -> None:
-        """Note the process at the other end of ``fd`` (a connection to our ipc endpoint: a descriptor ZeroMQ
-        reported may have been closed and reused since) and end the connection if ``cut(pid)``: ZeroMQ reads the
-        end of the stream, ends the connection and frees its subscriptions."""
-        try:
-            dup = os.dup(fd)
-        except OSError:
+        """Note the process at the other end of ``fd`` (:meth:`_connection`) and end the connection if
+        ``cut(pid)``: ZeroMQ reads the end of the stream, ends the connection and frees its subscriptions."""
+        found = self._connection(fd)
+        if found is None:
             return
+        s, pid = found
         try:
-            s = socket.socket(fileno=dup)
-        except OSError:  # the descriptor now names no socket
-            os.close(dup)
-            return
-        try:
-            if s.family != socket.AF_UNIX or s.getsockname() != self._ipc_path:
-                return
-            s.getpeername()  # the listening socket has no peer (OSError): only accepted connections go on
-            pid = _UCRED.unpack(s.getsockopt(socket.SOL_SOCKET, socket.SO_PEERCRED, _UCRED.size))[0]
             if self._peer_pid.get(fd) != pid:
                 if fd in self._peer_pid:  # a reused descriptor whose end we did not see
                     self.peer_event(fd, False)
@@ -484,7 +482,7 @@ class Publisher:
         except OSError:
             pass
         finally:
-            s.close()  # the duplicate only: ZeroMQ's descriptor stays open until it sees the end
+            s.close()
 
     def honour_only(self, topics) -> None:
         """Keep only subscriptions that can match these topics (a node's own and ``node_status``).
