@@ -212,10 +212,8 @@ class PeerGate(threading.Thread):
             publisher = self.publishers.get(domain)
             if publisher is not None and address.count(b":") == 3:
                 admitted = publisher.admits(int(address.rsplit(b":", 1)[1]))
-        except (IndexError, ValueError):
+        except Exception:  # a request it cannot read, or an error: never a handshake left unanswered
             pass
-        except Exception:  # never a handshake left unanswered: the node's cut is the backstop
-            admitted = True
         return [version, request_id, b"200" if admitted else b"400", b"OK" if admitted else b"beyond its limits",
                 b"", b""]
 
@@ -250,8 +248,9 @@ class Publisher:
         if _GATE_PEERS and curve is None and endpoint.startswith("ipc://"):
             self._gate = PeerGate.of(ctx)
             if self._gate is not None:
-                self.sock.setsockopt(zmq.ZAP_DOMAIN, endpoint.encode())
-                self._gate.add(endpoint.encode(), self)
+                domain = endpoint.encode()
+                self.sock.setsockopt(zmq.ZAP_DOMAIN, domain)
+                self._gate.add(domain, self)
         self.sock.bind(endpoint)
         self.endpoint = self.sock.getsockopt_string(zmq.LAST_ENDPOINT) if endpoint.endswith(":*") else endpoint
         self.validate = validate
@@ -384,12 +383,15 @@ class Publisher:
         monitor drops events once its queue is full (a flood of connections on a loaded machine), so a connection
         it never reported would keep its notices in ZeroMQ's table (+212 MB in one such run)."""
         self._searched_ns = time.monotonic_ns()
-        try:
-            fds = [int(name) for name in os.listdir("/proc/self/fd")]
-        except OSError:  # no /proc: the connections the monitor reported
-            fds = list(self._peer_pid)
-        for fd in fds:
+        for fd in self._descriptors():
             self._cut_if(fd, lambda p: p == pid)
+
+    def _descriptors(self) -> list[int]:
+        """This process's open descriptors (``/proc/self/fd``); without /proc, the connections the monitor reported."""
+        try:
+            return [int(name) for name in os.listdir("/proc/self/fd")]
+        except OSError:
+            return list(self._peer_pid)
 
     def peer_event(self, fd: int, accepted: bool) -> None:
         """A connection accepted or ended (the socket monitor's ACCEPTED / DISCONNECTED, with its descriptor):
@@ -428,11 +430,7 @@ class Publisher:
 
     def _live_connections(self, pid: int) -> int:
         """The connections process ``pid`` holds to our endpoint now, from this process's descriptors."""
-        try:
-            fds = [int(name) for name in os.listdir("/proc/self/fd")]
-        except OSError:
-            return 0
-        return sum(self._peer_of(fd) == pid for fd in fds)
+        return sum(self._peer_of(fd) == pid for fd in self._descriptors())
 
     def _connection(self, fd: int) -> tuple[socket.socket, int] | None:
         """(a duplicate of ``fd``, the process at its other end) if ``fd`` is a connection accepted on our ipc
