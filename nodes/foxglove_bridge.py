@@ -147,8 +147,8 @@ class FoxgloveBridge(Node):
         self.encode = json_encoder()  # once per message sent: the SDK's own encoding is the standard library's
         self.fox_ctx = fox.Context()
         self.replay_status = False
-        self.server = fox.start_server(name=f"passive-haptics {self.name}", host=p.host, port=p.port, context=self.fox_ctx,
-                                       server_listener=_Listener(self))
+        # every channel before the server: a viewer that connects while channels are still being made can
+        # lose its subscriptions to them without a word from the SDK (2 of 30 early connections lost some)
         self.channels = {}
         for topic, name in TOPIC_SCHEMAS.items():
             self.channels[topic] = self._channel(fox, topic, name, schema_bytes(name))
@@ -163,6 +163,8 @@ class FoxgloveBridge(Node):
             self.pairs[topic] = pair_fields(mtype)
             if mtype.name == "Event":
                 self.every.add(topic)
+        self.server = fox.start_server(name=f"passive-haptics {self.name}", host=p.host, port=p.port, context=self.fox_ctx,
+                                       server_listener=_Listener(self))
         self.state_sub = self.own_subscriber(hwm=STATE_DRAIN_LIMIT)  # a backlog of at most one drain
         self.state_types = {}
         sampled = 0

@@ -105,3 +105,36 @@ def test_the_json_is_what_the_standard_library_reads_and_valid_against_the_schem
     graph_msg = {**contact(), "penetration_m": np.float64(0.005), "normal": np.array([0.0, -1.0])}
     assert json.loads(encode_json(graph_msg)) == json.loads(json.dumps(contact()))  # numpy values as numbers
     assert json.loads(encode_json({"x": 1e-5, "big": 2 ** 62, "pi": math.pi})) == {"x": 1e-5, "big": 2 ** 62, "pi": math.pi}
+
+
+def test_a_viewer_that_connects_as_the_server_opens_is_offered_every_channel(monkeypatch):
+    """The SDK can drop a viewer's subscription to a channel made while that viewer connects (no status says
+    so; a CI run's viewer got /joint_states but never joint_state): the bridge makes every channel first."""
+    import foxglove
+    from websockets.sync.client import connect
+
+    from nodeharness import NodeHarness
+    from passive_haptics.nodes.foxglove_bridge import FoxgloveBridge
+
+    first_offer: list[str] = []
+    start_server = foxglove.start_server
+
+    def start_and_connect(**kwargs):
+        server = start_server(**kwargs)
+        with connect(f"ws://127.0.0.1:{server.port}", subprotocols=["foxglove.sdk.v1", "foxglove.websocket.v1"], open_timeout=5) as ws:
+            end = time.monotonic() + 5
+            while not first_offer and time.monotonic() < end:
+                try:
+                    op = json.loads(ws.recv(timeout=0.2))
+                except TimeoutError:
+                    continue
+                if op["op"] == "advertise":
+                    first_offer.extend(ch["topic"] for ch in op["channels"])
+        return server
+
+    monkeypatch.setattr(foxglove, "start_server", start_and_connect)
+    with NodeHarness(FoxgloveBridge, {"port": 0}, name="foxglove_bridge", setup=False) as h:
+        h.node.config.all_topics = {"joint_state": "JointState", "wall_contact": "WallContact", "events": "Event"}
+        h.node.setup()
+        assert sorted(first_offer) == sorted(h.node.channels)
+        assert {"joint_state", "wall_contact", "events", fx.JOINTS_TOPIC, fx.SCENE_TOPIC} <= set(first_offer)
