@@ -249,6 +249,26 @@ def node_status(endpoint: str, node: str, timeout: float = 10, predicate=lambda 
                          what=f"node_status from {node}")
 
 
+def curve_node_status(manifest: dict, node: str, timeout: float = 30, predicate=lambda s: True) -> dict:
+    """``node_status`` of a CURVE graph: read as the run's own tools read it, with the graph's key pair."""
+    import zmq
+
+    from passive_haptics.graph.auth import stop_authenticator
+    from passive_haptics.graph.client import Subscription
+
+    ctx = zmq.Context()  # a context admits one graph's keys: one of its own per look
+    sub = Subscription(manifest, ["node_status"], duration_s=timeout, context=ctx)
+    try:
+        for item in sub:
+            if item is not None and item[1]["node"] == node and predicate(item[1]):
+                return item[1]
+    finally:
+        sub.close()
+        stop_authenticator(ctx)
+        ctx.term()
+    raise AssertionError(f"no matching node_status from {node} within {timeout} s")
+
+
 class TopicListener:
     """Every message on ``topic`` from ``endpoint``, collected in a thread from now until ``stop()``: what a
     test reads a node's last words from when the graph's logger stops at the same time as the node."""

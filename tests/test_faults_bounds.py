@@ -195,11 +195,14 @@ def test_the_gate_refuses_a_process_beyond_its_connections_and_a_banned_one_in_t
 
 FLOOD = """
 import sys, time, zmq
-endpoint, connections, subscriptions = sys.argv[1], int(sys.argv[2]), int(sys.argv[3])
+endpoint, connections, subscriptions, server_key = sys.argv[1], int(sys.argv[2]), int(sys.argv[3]), sys.argv[4]
 ctx = zmq.Context()
 socks = []
 for i in range(connections):
     s = ctx.socket(zmq.SUB)
+    if server_key:  # a CURVE client with a key of its own, which the graph does not admit
+        s.curve_publickey, s.curve_secretkey = zmq.curve_keypair()
+        s.curve_serverkey = server_key.encode()
     s.setsockopt(zmq.SNDHWM, 0)  # every subscription goes out
     s.setsockopt(zmq.LINGER, 0)
     s.connect(endpoint)
@@ -217,10 +220,11 @@ def rss_bytes(pid: int) -> int:
 
 
 @contextlib.contextmanager
-def flooding(endpoint: str, connections: int, subscriptions: int):
+def flooding(endpoint: str, connections: int, subscriptions: int, server_key: str = ""):
     """Another process floods ``endpoint`` with foreign subscriptions (not this one: it reads the node's status,
-    and the node cuts the flooding process) and holds its sockets open until the block ends."""
-    flood = subprocess.Popen([sys.executable, "-c", FLOOD, endpoint, str(connections), str(subscriptions)],
+    and the node cuts the flooding process) and holds its sockets open until the block ends; with ``server_key``
+    (a CURVE publisher's public key) as CURVE clients of keys of their own."""
+    flood = subprocess.Popen([sys.executable, "-c", FLOOD, endpoint, str(connections), str(subscriptions), server_key],
                              stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
     try:
         assert flood.stdout.readline() == "sent\n"
@@ -467,3 +471,42 @@ def test_a_flood_of_short_foreign_subscriptions_is_cut_and_bounds_memory(tmp_pat
             assert code == 0, err
     finally:
         ext.close(linger=0)
+
+
+CURVE_SOURCE = """
+[launch]
+name = "flood_curve"
+curve_key = "keys/g.key_secret"
+
+[[node]]
+name = "source"
+module = "signal_source"
+params = { rate_hz = 200.0, joints = 2 }
+"""
+
+
+@pytest.mark.process
+def test_on_curve_a_flood_of_plain_and_wrong_key_peers_reads_no_subscription(tmp_path):
+    """On tcp the notices name only the host, so the per-process bound of ipc cannot apply; a graph on tcp off
+    loopback is CURVE, where a peer without an admitted key completes no handshake: none of its subscriptions is
+    ever read into ZeroMQ's table, each refusal is counted (bench_flood.py --transport curve: 900 connections of
+    50,000 subscriptions)."""
+    from graphutil import curve_node_status
+    from passive_haptics.graph.auth import create_keypair
+
+    create_keypair(str(tmp_path / "keys"), "g")
+    launch = write(str(tmp_path / "flood_curve.toml"), CURVE_SOURCE)
+    with Graph(launch, str(tmp_path / "run"), transport="tcp") as g:
+        manifest = g.wait_running()
+        source = next(n for n in manifest["nodes"] if n["name"] == "source")
+        assert manifest["curve"]["on"] and source["endpoint"].startswith("tcp://")
+        refused = 0
+        for server_key in ("", manifest["curve"]["public_key"]):  # plain peers, then CURVE peers of their own keys
+            with flooding(source["endpoint"], 60, 6000, server_key):
+                st = curve_node_status(manifest, "source", timeout=60,
+                                       predicate=lambda s, before=refused: s["counters"].get("refused_peers", 0) >= before + 60)
+            refused = st["counters"]["refused_peers"]
+            assert st["counters"].get("foreign_subscriptions", 0) == 0, st["counters"]
+            assert st["state"] == "running" and st["counters"]["handler_errors"] == 0
+        code, _, err = g.interrupt()
+        assert code == 0, err
