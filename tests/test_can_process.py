@@ -154,12 +154,12 @@ def test_unknown_ids_wrong_dlc_and_error_frames_are_counted_and_survived(tmp_pat
             c = node_status(sensing["endpoint"], "can_sensing", timeout=90, predicate=lambda s: (
                 s["counters"].get("unknown_id", 0) >= 5 and s["counters"].get("wrong_dlc", 0) >= 3
                 and s["counters"].get("error_frame", 0) >= 2))["counters"]
-            code, out, err = g.interrupt()
         finally:
-            try:
+            try:  # while the bus server runs: shut down after it, the client's close fails and its __del__ again
                 bus.shutdown()
             except OSError:  # the server went with the run
                 pass
+        code, out, err = g.interrupt()
     assert code == 0, err
     summary = summary_of(run_dir)
     assert summary["sim_time_s"] > 0 and not summary["lost_nodes"], summary  # the graph ran on, nothing lost
