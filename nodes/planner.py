@@ -96,6 +96,11 @@ class Planner(Node):
         stick_creep_velocity_rad_s: float = param(0.005, unit="rad/s", doc="stick_filter window/lowpass: a brake "
                                                   "at rest that Eq. 4 engages is labelled slip (broken away) while "
                                                   "|v̂| exceeds this (window: any encoder count within the window)", minimum=0.0)
+        stick_rest_capacity_N_m: float = param(0.0, unit="N·m", doc="stick_filter window/lowpass: a brake Eq. 4 holds "
+                                               "while the hand's torque on its joint is inside hand_torque_deadband_N_m "
+                                               "is commanded at most this (mechanism.stick.rest_capped: less to bleed "
+                                               "off through the brake's lag when the hand pulls back); 0: off, the "
+                                               "capacity |τ_Cd|", minimum=0.0)
         brake_lag_s: float = param(0.0, unit="s", doc="the brakes' current lag τ to compensate in the command "
                                    "(mechanism.stick.BrakeLagCompensation; the simulated device's brake_time_constant_s, "
                                    "0.01); 0: none, the command is the plan's", minimum=0.0)
@@ -175,7 +180,8 @@ class Planner(Node):
         self.decision = StickSlipDecision(p.stick_filter, p.stick_velocity_rad_s, p.velocity_filter_cutoff_Hz,
                                           self.clock.period_s, p.stick_hysteresis_rad_s, p.stick_min_dwell_samples,
                                           p.velocity_window_samples, p.hand_torque_deadband_N_m,
-                                          p.stick_creep_velocity_rad_s, reframe=self.reframe if self.cvt_range else None)
+                                          p.stick_creep_velocity_rad_s, reframe=self.reframe if self.cvt_range else None,
+                                          rest_capacity_N_m=p.stick_rest_capacity_N_m)
         # the brakes' current lag, advanced in every command (None: the plan's torques as they are)
         self.lag = BrakeLagCompensation(self.n, p.brake_lag_s, p.brake_lag_target_s, self.clock.period_s,
                                         p.brake_lag_limit_N_m) if p.brake_lag_s > 0.0 else None

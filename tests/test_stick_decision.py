@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 from passive_haptics.mechanism import MODE_NAMES, endpoint_and_jacobian, plan_brake_torques, velocity_pattern
 from passive_haptics.mechanism.passive import FREE, RELEASED, SLIP, STICK
 from passive_haptics.mechanism.stick import (BrakeLagCompensation, StickSlipDecision, breakaway_by_velocity, frame_change, filter_delay_s, hand_torque_signs,
-                                             lowpass_gain, sign_rule, stick_slip_step, window_delay_s,
+                                             lowpass_gain, rest_capped, sign_rule, stick_slip_step, window_delay_s,
                                              lag_gain, window_error_bound_rad_s, window_velocity)
 
 VEL = st.one_of(st.just(0.0), st.floats(-0.3, 0.3))
@@ -167,6 +167,52 @@ def test_none_is_the_plain_planner_bit_for_bit(samples, delta):
         plan = plan_brake_torques(J, list(qd), list(tau_h), list(force), delta, "projection")
         assert c.plan == plan and c.modes == list(plan.modes) and c.sign_released == ()
         assert c.torque == [math.copysign(cap, t) if cap > 0 else 0.0 for cap, t in zip(plan.capacity, plan.desired_torque)]
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.tuples(state, st.tuples(VEL, VEL), st.tuples(TOR, TOR), st.tuples(TOR, TOR)), min_size=1, max_size=25),
+       st.sampled_from(["none", "window", "lowpass"]), st.floats(0.0, 0.1), st.floats(0.0, 0.5), st.floats(0.0, 0.2))
+@example([((0.8, 1.6), (0.0, 0.0), (0.0, 0.004), (0.0, 20.0))], "window", 0.05, 0.05, 0.02)
+def test_the_rest_capped_command_never_pushes_along_the_measured_motion(samples, stick_filter, delta, rest, deadband):
+    """Brakes never add energy with the rest capacity too: it only lowers the magnitude of a held brake whose hand
+    torque is inside the deadband, to c_r, with τ_Cd's sign; every other torque is the capacity |τ_Cd| or 0."""
+    d = StickSlipDecision(stick_filter, delta, 10.0, 1e-3, 0.01, 10, 5, deadband, rest_capacity_N_m=rest)
+    for q, qd, tau_h, force in samples:
+        _, J = endpoint_and_jacobian([0.3, 0.3], list(q))
+        c = d.command(J, list(q), list(qd), list(tau_h), list(force), "nearest_reference")
+        for t, v, m, cap, h, want in zip(c.torque, qd, c.modes, c.plan.capacity, tau_h, c.plan.desired_torque):
+            assert not (t * v > 0 and abs(v) >= delta), (t, v)
+            capped = stick_filter != "none" and m == STICK and abs(h) < deadband and 0.0 < rest < cap
+            assert abs(t) in ((rest,) if capped else (0.0, cap)), (t, cap, rest, MODE_NAMES[m])
+            assert t == 0.0 or math.copysign(1, t) == math.copysign(1, want)
+
+
+def test_a_held_brake_the_hand_barely_pushes_is_commanded_the_rest_capacity():
+    # wall_corner's corner: brake 2 held (τ_Cd2 < 0) while the hand's torque on joint 2 is noise around 0
+    assert rest_capped([-1.11, -1.11, 0.8, -0.03], [STICK, SLIP, STICK, STICK], [0.004, 0.004, 0.02, 0.0], 0.02, 0.05,
+                       STICK) == [-0.05, -1.11, 0.8, -0.03]
+    assert rest_capped([-1.11], [STICK], [0.0], 0.02, 0.0, STICK) == [-1.11]  # c_r = 0: off
+    q = [0.8, 1.6]
+    _, J = endpoint_and_jacobian([0.3, 0.3], q)
+    force = (-np.array(J)[:, 1] * 20.0).tolist()  # τ_Cd2 = −20 |J_2|² < 0, the joints at rest
+
+    def held(rest, tau_h2):
+        d = StickSlipDecision("window", 0.05, 10.0, 1e-3, 0.01, 10, 5, 0.02, rest_capacity_N_m=rest)
+        c = d.command(J, q, [0.0, 0.0], [0.0, tau_h2], force, "nearest_reference")
+        assert c.modes[1] == STICK and c.plan.capacity[1] > 0.05
+        return c.torque[1], c.plan.capacity[1]
+
+    assert held(0.05, 0.004)[0] == -0.05  # the hand barely pushes: the rest capacity
+    t, cap = held(0.05, 0.3)
+    assert t == -cap  # the hand pushes: the full capacity
+    t, cap = held(0.0, 0.004)
+    assert t == -cap  # off: the capacity as before
+
+
+def test_the_default_planner_has_no_rest_capacity():
+    from passive_haptics.nodes.planner import Planner
+
+    assert Planner.Params().stick_rest_capacity_N_m == 0.0
 
 
 def test_a_lagging_estimate_is_released_by_the_sign_rule():

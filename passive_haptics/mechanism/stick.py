@@ -201,6 +201,23 @@ def breakaway_by_velocity(modes: Sequence[int], pattern: Sequence[float], veloci
             for m, s, v in zip(modes, pattern, velocity_rad_s)]
 
 
+def rest_capped(torque_N_m: Sequence[float], modes: Sequence[int], tau_h_N_m: Sequence[float], deadband_N_m: float,
+                rest_N_m: float, stick: int) -> list[float]:
+    """The torques with each held brake (mode ``stick``, Eq. 4) whose hand torque is inside the deadband,
+    |τ_H,i| < b, commanded at most the rest capacity c_r (its sign kept). Such a brake carries −τ_H,i, less than
+    b: the capacity |τ_Cd,i| above it only has to bleed off through the brake's current lag before the joint
+    can move when the hand pulls back (Eq. 4's pullback release; wall_corner's corner: 1.11 N·m, 32 ms).
+    Only a magnitude is lowered, never a sign changed nor a brake engaged. c_r = 0: the torques as they are.
+
+    >>> rest_capped([-1.1, 0.8, -1.1], [2, 2, 1], [0.004, 0.5, 0.0], 0.02, 0.05, 2)
+    [-0.05, 0.8, -1.1]
+    """
+    if rest_N_m <= 0.0:
+        return list(torque_N_m)
+    return [math.copysign(rest_N_m, t) if m == stick and abs(float(h)) < deadband_N_m and abs(t) > rest_N_m else t
+            for t, m, h in zip(torque_N_m, modes, tau_h_N_m)]
+
+
 def sign_rule(torque_N_m: Sequence[float], qdot_rad_s: Sequence[float], delta_rad_s: float) -> tuple[int, ...]:
     """Brakes whose torque has the sign of the measured velocity outside the stick band (τ_i θ̇_i > 0 and
     |θ̇_i| ≥ δ, the sign limit of Eq. 3): those must be released."""
@@ -234,7 +251,7 @@ class StickSlipDecision:
 
     def __init__(self, stick_filter: str, delta_rad_s: float, cutoff_Hz: float, period_s: float,
                  hysteresis_rad_s: float = 0.0, min_dwell_samples: int = 1, window_samples: int = 50,
-                 hand_deadband_N_m: float = 0.0, creep_rad_s: float = 0.005, reframe=None):
+                 hand_deadband_N_m: float = 0.0, creep_rad_s: float = 0.005, reframe=None, rest_capacity_N_m: float = 0.0):
         if stick_filter not in STICK_FILTERS:
             raise ValueError(f"stick_filter: expected one of {STICK_FILTERS}, got {stick_filter!r}")
         self.delta = float(delta_rad_s)
@@ -246,6 +263,7 @@ class StickSlipDecision:
         self.literal = stick_filter == "none"  # Eqs. 3-4 on each sample: hysteresis and dwell do not apply
         self.hand_deadband = float(hand_deadband_N_m)
         self.creep = float(creep_rad_s)
+        self.rest_capacity = float(rest_capacity_N_m)  # rest_capped's c_r (0: off)
         self.reframe = reframe  # (old frame, new frame) -> A with angles' = A angles; None: restart the window
         self.state: StickSlipState | None = None
         self.hand_signs: tuple | None = None
@@ -277,6 +295,7 @@ class StickSlipDecision:
             modes = list(plan.modes)
         else:
             modes = breakaway_by_velocity(plan.modes, qdot, self.state.velocity_rad_s, self.creep, SLIP, STICK)
+            torque = rest_capped(torque, modes, tau_h_N_m, self.hand_deadband, self.rest_capacity, STICK)
         released = sign_rule(torque, qdot_rad_s, self.delta)
         for i in released:  # a lagging decision never pushes along the measured motion
             torque[i], modes[i] = 0.0, RELEASED
