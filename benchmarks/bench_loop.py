@@ -62,7 +62,13 @@ when the device stopped the run).
 brake in one process (a component container, docs/launch.md), run beside "ours" and, in the same turn, the
 lone sleeper of ``bench_wakeup.py`` (one SCHED_FIFO 50 process per CPU sleeping to 1 ms deadlines: the
 machine's own wake-up lateness, the floor of any loop). ``--loops can-composed``: the same on ``device=can``
-("ours-can-composed" beside "ours-can"; the raw chain and the sleeper as for the sim graph). Issue 20's
+("ours-can-composed" beside "ours-can"; the raw chain and the sleeper as for the sim graph, and in each turn
+``bench_wakeup.py --busy``'s busy FIFO process for 3 s: the CAN graph keeps both CPUs busy, and on Linux ≥ 6.12
+the kernel's fair server stops FIFO work on a CPU whose normal tasks it starves for up to 50 ms a second).
+Per run and pooled beside the releases: their reasons, the run's freezes (≥ 20 ms in which no node, the
+device included, published a per-tick message: ``stalls.graph_freezes``) and how many of the watchdog's
+turns to a release came in one or within 20 ms of its end, and for each turn the first publisher of the chain
+silent for 5 ms before it (``stalls.silent_before``: device, sensing, planner, else the brake). Issue 20's
 targets, each a ratio within the invocation: composed p99 ≤ 1.5× the sleeper's p99; the composed loop's CPU
 (the container) ≤ 0.6× that of the chain's processes in the process graph (printed for the whole graph too);
 the process loop's p99 and CPU ≤ 1.0× the raw chain's. Per run and pooled: releases without a fault
@@ -124,6 +130,7 @@ LOOPS = {"planner": "ours", "wall": "ours-3hop", "viz": "ours-viz", "viz-every":
 COMPOSED_BESIDE = {"ours-composed": "ours", "ours-can-composed": "ours-can"}
 # the processes of the chain a container holds (compose=loop): what "the loop's CPU" sums in the process graph
 LOOP_NODES = {"ours": ("sim_device", "wall", "planner", "brake"), "ours-can": ("can_sensing", "wall", "planner", "brake")}
+BUSY_SECONDS = 3.0  # bench_wakeup.off_cpu per turn: a CPU left to one FIFO process that never sleeps, so kept short
 SLEEPER = "lone sleeper"  # bench_wakeup.py's: one SCHED_FIFO 50 process per CPU that only sleeps to 1 ms deadlines
 # where the raw chain's processes run: any CPU, as our loop by default, or all on the last CPU (loop_cpus=last)
 RAW_PLACEMENTS = {"any": "raw", "last": "raw-pinned"}
@@ -544,11 +551,21 @@ def analyse(cols: dict, cpu: dict, rate_hz: float, hops: tuple = HOPS) -> dict:
             "seq_gaps": gaps, "unanswered": unanswered, "unanswered_at": stopped, "in_flight_at_stop": int(len(states) - 1 - last)}
 
 
-def releases_of(log: str) -> int:
+def releases_of(log: str) -> dict:
     """Releases without a fault in a run's log (bench_can.releases_without_fault: the watchdog turning released
-    while the device samples, no brake fault behind it, and the drivers' own command timeouts)."""
-    from bench_can import releases_without_fault  # bench_can imports this module
-    return int(sum(releases_without_fault(log).values()))
+    while the device samples, no brake fault behind it, and the drivers' own command timeouts): their total, by
+    reason, and beside them the run's freezes (stalls.graph_freezes: ≥ 20 ms without any per-tick message, the
+    device's included) and how many of the watchdog's turns came in one or within 20 ms of its end."""
+    from bench_can import release_events, releases_without_fault  # bench_can imports this module
+    from stalls import graph_freezes, releases_in_freezes, silent_before
+    reader = LogReader(log)
+    by_reason = releases_without_fault(log)
+    events = release_events(reader)
+    stamps = {t: np.sort(reader.arrays(t)["stamp_ns"]) for t in (*CONTROL, "device_truth")}
+    freezes = graph_freezes(np.concatenate(list(stamps.values())))
+    return {"total": int(sum(by_reason.values())), "by_reason": by_reason, "watchdog_turns": len(events),
+            "silent_before": silent_before(events, stamps), "freezes_ns": freezes,
+            "in_freeze": releases_in_freezes(events, freezes)}
 
 
 def loop_cores(kind: str, cpu: dict) -> float:
@@ -582,8 +599,45 @@ def pool(runs: list[dict]) -> dict:
         "per_run_superseded": [r["unanswered"] for r in runs],
         "per_run_releases": [r.get("releases") for r in runs],
         "releases_without_fault": sum(r.get("releases") or 0 for r in runs),
+        **pool_releases(runs),
         "loop_cores": float(np.mean([r.get("loop_cores", np.nan) for r in runs])),
     }
+
+
+def pool_releases(runs: list[dict]) -> dict:
+    """The releases' reasons and the freezes behind them, pooled over runs (``releases_of``); {} for the raw chain."""
+    rel = [r["release_detail"] for r in runs if "release_detail" in r]
+    if not rel:
+        return {}
+    freezes = [r["freezes_ns"] for r in rel]
+    lengths = np.concatenate([f[:, 1] for f in freezes]) / 1e6
+    spacing = np.concatenate([np.diff(f[:, 0]) for f in freezes]) / 1e9
+    reasons = sorted({k for r in rel for k in r["by_reason"]})
+    silent = sorted({k for r in rel for k in r["silent_before"]})
+    return {"releases_by_reason": {k: sum(r["by_reason"].get(k, 0) for r in rel) for k in reasons},
+            "watchdog_turns_by_silent_node": {k: sum(r["silent_before"].get(k, 0) for r in rel) for k in silent},
+            "watchdog_turns": sum(r["watchdog_turns"] for r in rel),
+            "watchdog_turns_in_freeze": sum(r["in_freeze"] for r in rel),
+            "freezes": {"n": int(len(lengths)), "per_run": [int(len(f)) for f in freezes],
+                        "median_ms": float(np.median(lengths)) if len(lengths) else float("nan"),
+                        "max_ms": float(lengths.max()) if len(lengths) else float("nan"),
+                        "median_spacing_s": float(np.median(spacing)) if len(spacing) else float("nan")}}
+
+
+def pool_busy(runs: list[dict]) -> dict:
+    """bench_wakeup.off_cpu's runs pooled: the busy FIFO process's stretches off its CPU, those as long as a
+    freeze (stalls.FREEZE_NS) apart."""
+    from stalls import FREEZE_NS  # stalls imports this module
+    gaps = [g for r in runs for g in r["gaps"]]
+    long = np.array([b for _, b in gaps if b * 1e6 >= FREEZE_NS])
+    spacing = np.concatenate([np.diff([a for a, b in r["gaps"] if b * 1e6 >= FREEZE_NS]) for r in runs])
+    seconds = sum(r["seconds"] for r in runs)
+    return {"runs": len(runs), "seconds": seconds, "cpu": runs[0]["cpu"], "policy": runs[0]["policy"],
+            "lost_share": sum(b for _, b in gaps) / (seconds * 1e3), "long_ms": FREEZE_NS / 1e6, "long_gaps": int(len(long)),
+            "long_gaps_per_s": len(long) / seconds,
+            "median_ms": float(np.median(long)) if len(long) else float("nan"),
+            "max_ms": float(long.max()) if len(long) else float("nan"),
+            "median_spacing_s": float(np.median(spacing)) if len(spacing) else float("nan")}
 
 
 def pool_sleeper(runs: list[np.ndarray]) -> dict:
@@ -683,7 +737,8 @@ def design_targets(spec: str, ours: dict) -> list[dict]:
             {"target": f"1 kHz {spec}: zero lost control messages", "value": str(gaps), "met": gaps == 0}]
 
 
-def print_table(table: dict, seconds: float, repeat: int, tgts: list[dict], sleeper: dict | None = None) -> None:
+def print_table(table: dict, seconds: float, repeat: int, tgts: list[dict], sleeper: dict | None = None,
+                busy: dict | None = None) -> None:
     print(f"virtual wall, realtime clock, logger on: {seconds:g} s simulated per run, {repeat} run(s) per rate and kind, "
           "ours and raw interleaved")
     print("sensing-to-brake = brake_drive stamp − its joint_state's stamp: ours device → planner → brake (2 hops); "
@@ -708,6 +763,11 @@ def print_table(table: dict, seconds: float, repeat: int, tgts: list[dict], slee
             print(f"  {SLEEPER}: wake-up lateness p50 {w['p50_us']:.0f} µs, p99 {w['p99_us']:.0f} µs, max {w['max_us']:.0f} µs "
                   f"(n = {w['n']}); per run p50 / p99 µs: " + ", ".join(
                       f"{a:.0f} / {b:.0f}" for a, b in zip(sleeper["per_run_p50_us"], sleeper["per_run_p99_us"])))
+        if busy is not None and rate == "1000":
+            print(f"  busy FIFO process ({busy['policy']} on cpu{busy['cpu']} that never sleeps, a nice-19 task waiting "
+                  f"beside it, {busy['seconds']:g} s): off its CPU {100 * busy['lost_share']:.2f} % of the time; "
+                  f"{busy['long_gaps']} stretches ≥ {busy['long_ms']:g} ms ({busy['long_gaps_per_s']:.2f} a second), "
+                  f"median {busy['median_ms']:.1f} ms, max {busy['max_ms']:.1f} ms, {busy['median_spacing_s']:.2f} s apart")
         print("  per run: p50 / p99 µs, superseded states, releases without a fault, CPU cores (graph; loop):")
         for kind in kinds:
             r = row[kind]
@@ -716,6 +776,18 @@ def print_table(table: dict, seconds: float, repeat: int, tgts: list[dict], slee
                     f"{a:.0f} / {b:.0f}, {s}, {rel}, {c:.2f}" for a, b, s, rel, c in zip(
                         r["per_run_p50_us"], r["per_run_p99_us"], r["per_run_superseded"], r["per_run_releases"],
                         r["per_run_cpu_total"])) + f"  (loop {r['loop_cores']:.2f}; releases pooled {r['releases_without_fault']})")
+        print("  releases without a fault by reason; freezes (≥ 20 ms without any per-tick message, the device's own "
+              "included: stalls.graph_freezes); the watchdog's turns during a freeze or ≤ 20 ms after it:")
+        for kind in kinds:
+            r = row[kind]
+            if "freezes" in r:
+                f = r["freezes"]
+                print(f"    {kind:<18} " + (", ".join(f"{k} {n}" for k, n in r["releases_by_reason"].items()) or "none")
+                      + f"; freezes {f['n']} (per run {', '.join(map(str, f['per_run']))}; median {f['median_ms']:.1f} ms, "
+                      f"max {f['max_ms']:.1f} ms, {f['median_spacing_s']:.2f} s apart); watchdog turns in a freeze "
+                      f"{r['watchdog_turns_in_freeze']} of {r['watchdog_turns']}")
+                print(f"    {'':<18} the watchdog's turns by reason and the first node of the chain silent ≥ 5 ms before "
+                      "it: " + (", ".join(f"{k} {n}" for k, n in r["watchdog_turns_by_silent_node"].items()) or "none"))
         for viz in ("ours-viz", "ours-viz-every"):
             if "ours" in row and viz in row:
                 a, b = row["ours"], row[viz]
@@ -786,6 +858,7 @@ def main() -> None:
         if composed in kinds and beside not in kinds:
             kinds.insert(kinds.index(composed), beside)
     sleeper_runs: list[np.ndarray] = []
+    busy_runs: list[dict] = []
     tmp = tempfile.mkdtemp(prefix="phd-bench-loop-")
     runs: dict[tuple, list] = {}
     templates = None
@@ -798,7 +871,8 @@ def main() -> None:
                     extra, hops = OURS[kind]
                     cols, cpu, log = run_ours(rate, args.seconds, tmp, f"{kind}-{tag}", extra)
                     one = analyse(cols, cpu, rate, hops)
-                    one["releases"], one["loop_cores"] = releases_of(log), loop_cores(kind, cpu)
+                    one["release_detail"] = releases_of(log)
+                    one["releases"], one["loop_cores"] = one["release_detail"]["total"], loop_cores(kind, cpu)
                     runs.setdefault((rate, kind), []).append(one)
                     if kind in ("ours", "ours-3hop"):  # the raw chain's payloads: a sim graph's messages
                         templates = templates or templates_from_log(log)
@@ -812,6 +886,9 @@ def main() -> None:
                 if rate == 1000.0 and any(k in COMPOSED_BESIDE for k in kinds):  # bench_wakeup.py's, in the same turn
                     from bench_wakeup import lateness  # it imports stalls, which imports this module
                     sleeper_runs.append(np.concatenate([late for _, _, late in lateness(args.seconds)]))
+                    if "ours-can-composed" in kinds:  # the CAN graph keeps the CPUs busy: the floor of busy FIFO work
+                        from bench_wakeup import off_cpu
+                        busy_runs.append(off_cpu(min(args.seconds, BUSY_SECONDS)))
                 for spec in [s for s in args.designs.split(",") if s.strip()] if rate == 1000.0 else []:
                     cols, cpu, _ = run_ours(rate, args.seconds, tmp, f"{tag}-{spec.replace(':', '_k')}", launch_args(spec))
                     runs.setdefault((rate, spec), []).append(analyse(cols, cpu, rate))
@@ -835,13 +912,14 @@ def main() -> None:
         row["ratio_p50"] = o["p50_us"] / w["p50_us"]
         row["ratio_p99"] = o["p99_us"] / w["p99_us"]
     sleeper = pool_sleeper(sleeper_runs) if sleeper_runs else None
+    busy = pool_busy(busy_runs) if busy_runs else None
     tgts = targets(table) + composed_targets(table, sleeper)
     for spec, d in designs.items():
         tgts += design_targets(spec, d)
     if args.json:
         sizes = {t: len(msgpack.packb(m)) for t, m in (templates or {}).items()}
         print(json.dumps({"seconds": args.seconds, "repeat": args.repeat, "payload_bytes": sizes, "rates": table,
-                          "lone_sleeper_1000Hz": sleeper,
+                          "lone_sleeper_1000Hz": sleeper, "busy_fifo_1000Hz": busy,
                           "designs_1000Hz": designs, "targets": tgts, "wall_time_s": time.monotonic() - t0}, indent=1))
         return
     if designs:
@@ -851,7 +929,7 @@ def main() -> None:
             print(f"  {spec:<7} sensing-to-brake p50 {s['p50_us']:.0f} µs, p99 {s['p99_us']:.0f} µs; tick period mean "
                   f"{p['mean_us']:.1f} µs, p99 {p['p99_us']:.0f} µs; lost {d['lost_control_messages']}")
         print()
-    print_table(table, args.seconds, args.repeat, tgts, sleeper)
+    print_table(table, args.seconds, args.repeat, tgts, sleeper, busy)
     print(f"\n(wall time {time.monotonic() - t0:.0f} s)")
 
 

@@ -166,6 +166,49 @@ def explain_releases(releases: list[tuple[int, str]], states_ns: np.ndarray, com
     return {"by_cause": dict(counts), "releases": rows}
 
 
+FREEZE_NS = 20_000_000  # a graph freeze: this long without any per-tick message from any node, device included
+AFTER_FREEZE_NS = 20_000_000  # a release this soon after a freeze's end answers it (the brake looks once it runs again)
+
+
+def graph_freezes(stamps_ns: np.ndarray, min_ns: int = FREEZE_NS) -> np.ndarray:
+    """The stretches of at least ``min_ns`` in which no message was stamped (``stamps_ns``: every per-tick topic
+    of a run, the device's own ``device_truth`` included): rows of (start_ns, length_ns), in time order. Not one
+    node's silence: the device and the host's chain alike did not run (a freeze of the machine's FIFO work)."""
+    s = np.unique(np.asarray(stamps_ns, dtype=np.int64))
+    if len(s) < 2:
+        return np.zeros((0, 2), dtype=np.int64)
+    d = np.diff(s)
+    i = np.flatnonzero(d >= min_ns)
+    return np.stack([s[i], d[i]], axis=1)
+
+
+def releases_in_freezes(releases: list[tuple[int, str]], freezes: np.ndarray,
+                        after_ns: int = AFTER_FREEZE_NS) -> int:
+    """How many releases (stamp_ns, reason) came during a freeze or within ``after_ns`` of its end."""
+    if not len(freezes):
+        return 0
+    start, end = freezes[:, 0], freezes[:, 0] + freezes[:, 1] + after_ns
+    return sum(bool(np.any((start <= t) & (t <= end))) for t, _ in releases)
+
+
+# the chain in order, each with the topic it publishes per tick: the first one silent before a release is the one
+# the release waited for (a node after it starves because of it)
+CHAIN = (("device", "device_truth"), ("sensing", "joint_state"), ("planner", "brake_command"))
+
+
+def silent_before(releases: list[tuple[int, str]], stamps: dict[str, np.ndarray]) -> Counter:
+    """For each release (stamp_ns, reason), the first publisher of the chain that had been silent for SILENT_NS
+    within WINDOW_NS before it: ``device`` (the device's own ticks, ``device_truth``: sim_device or the CAN
+    boards' emulator), ``sensing`` (``joint_state`` while the device ticked: on CAN the bus and can_sensing),
+    ``planner`` (``brake_command``), else ``brake`` (the brake itself, or a driver's status frames: driver_lost);
+    counted as "reason@node". ``stamps``: topic -> sorted stamps."""
+    out = Counter()
+    for t, reason in releases:
+        node = next((n for n, topic in CHAIN if _max_gap(stamps[topic], t - WINDOW_NS, t) > SILENT_NS), "brake")
+        out[f"{reason}@{node}"] += 1
+    return out
+
+
 def chance_of_steal(probe: StallProbe, t0: int, t1: int, n: int = 2000, seed: int = 0) -> float:
     """The share of random instants in [t0, t1] whose window would find steal as :func:`explain_releases`
     does for a release (of ``SILENT_NS``): the rate at which 'vcpu_stolen' would be said by chance."""
