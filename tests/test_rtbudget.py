@@ -6,7 +6,7 @@ import os
 
 import pytest
 
-from passive_haptics.graph.rtbudget import RealtimeBudget, is_fifo, kernel_budget_cores, process_cpu_s
+from passive_haptics.graph.rtbudget import RealtimeBudget, fair_server_share, is_fifo, kernel_budget_cores, process_cpu_s
 
 
 def kernel(tmp_path, runtime, period):
@@ -16,9 +16,33 @@ def kernel(tmp_path, runtime, period):
 
 
 def test_budget_is_cores_times_runtime_over_period(tmp_path):
-    assert kernel_budget_cores(kernel(tmp_path, 950000, 1000000), cpus=2) == pytest.approx(1.9)
-    assert kernel_budget_cores(kernel(tmp_path, -1, 1000000), cpus=2) == math.inf  # throttling off
-    assert kernel_budget_cores(str(tmp_path / "missing"), cpus=2) == math.inf
+    assert kernel_budget_cores(kernel(tmp_path, 950000, 1000000), cpus=2, fair_share=0.0) == pytest.approx(1.9)
+    assert kernel_budget_cores(kernel(tmp_path, -1, 1000000), cpus=2, fair_share=0.0) == math.inf  # throttling off
+    assert kernel_budget_cores(kernel(tmp_path, 1000000, 1000000), cpus=2, fair_share=0.0) == math.inf
+    assert kernel_budget_cores(str(tmp_path / "missing"), cpus=2, fair_share=0.0) == math.inf
+
+
+def test_the_fair_server_limits_fifo_time_whatever_the_rt_budget_says(tmp_path):
+    # Linux >= 6.12 stops a CPU's FIFO tasks for 50 ms of every second when they leave normal tasks nothing: a
+    # busy FIFO process lost 54 ms every 1.00 s on Linux 7.3 with sched_rt_runtime_us = period
+    # (benchmarks/bench_wakeup.py --busy)
+    assert kernel_budget_cores(kernel(tmp_path, 1000000, 1000000), cpus=2, fair_share=0.05) == pytest.approx(1.9)
+    assert kernel_budget_cores(kernel(tmp_path, -1, 1000000), cpus=2, fair_share=0.05) == pytest.approx(1.9)
+    assert kernel_budget_cores(kernel(tmp_path, 900000, 1000000), cpus=2, fair_share=0.05) == pytest.approx(1.8)
+    assert kernel_budget_cores(str(tmp_path / "missing"), cpus=2, fair_share=0.05) == pytest.approx(1.9)
+
+
+def test_the_fair_servers_share_is_read_from_debugfs_else_known_from_the_kernel_release(tmp_path):
+    for cpu, runtime_ns in (("cpu0", 50_000_000), ("cpu1", 100_000_000)):
+        (tmp_path / cpu).mkdir()
+        (tmp_path / cpu / "runtime").write_text(f"{runtime_ns}\n")
+        (tmp_path / cpu / "period").write_text("1000000000\n")
+    assert fair_server_share(str(tmp_path), release="7.3.0") == pytest.approx(0.1)  # the largest over the CPUs
+    missing = str(tmp_path / "not_mounted")
+    assert fair_server_share(missing, release="7.3.0-fc-v793") == pytest.approx(0.05)
+    assert fair_server_share(missing, release="6.12.0") == pytest.approx(0.05)
+    assert fair_server_share(missing, release="6.11.9") == 0.0
+    assert fair_server_share(missing, release="5.15.0-100-generic") == 0.0
 
 
 def test_within_the_limit_nobody_is_demoted_and_samples_wait_for_the_window():

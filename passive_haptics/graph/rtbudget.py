@@ -2,7 +2,10 @@
 
 Linux gives SCHED_FIFO tasks ``sched_rt_runtime_us`` of every
 ``sched_rt_period_us`` on each CPU (950 ms of 1 s by default); past that it
-throttles every realtime task until the next period. A graph whose FIFO nodes
+throttles every realtime task until the next period. Since 6.12 a second limit
+holds whatever those say (:func:`fair_server_share`): the fair server runs the
+normal scheduler's tasks for 50 ms of every second on a CPU where FIFO work
+left them none, and that CPU's FIFO tasks stop meanwhile. A graph whose FIFO nodes
 use more than that freezes all of them at once: on the 2-core machine the CAN
 graph's seven FIFO processes used 182 % of the two cores, and every one of them
 stopped for 37–50 ms about once a second (the brake watchdog released, the
@@ -26,26 +29,58 @@ from __future__ import annotations
 
 import math
 import os
+import re
 from typing import Hashable, NamedTuple
 
 LIMIT_FRACTION = 0.75  # leave a quarter of the budget: the kernel throttles per period, our window is longer
 WINDOW_S = 1.0
+FAIR_SERVER_DIR = "/sys/kernel/debug/sched/fair_server"  # cpuN/runtime, cpuN/period (ns), when debugfs is mounted
+FAIR_SERVER_SINCE = (6, 12)
+FAIR_SERVER_DEFAULT_SHARE = 0.05  # the kernel's default: 50 ms of every 1 s
 
 
-def kernel_budget_cores(proc_dir: str = "/proc/sys/kernel", cpus: int | None = None) -> float:
-    """CPUs' worth of SCHED_FIFO time the kernel allows: cores × runtime / period (inf when unlimited or unknown)."""
+def fair_server_share(debug_dir: str = FAIR_SERVER_DIR, release: str | None = None) -> float:
+    """The share of each CPU the kernel keeps for the normal scheduler's tasks however busy its FIFO tasks are:
+    Linux 6.12's fair server, a deadline server that runs them for ``runtime`` of every ``period`` when they got
+    less (and stops the CPU's FIFO tasks meanwhile). Read from debugfs (the largest over the CPUs) when it is
+    mounted; else the default share on a kernel ``release`` (``os.uname().release``) of 6.12 or later, 0 before."""
+    shares = []
+    try:
+        for cpu in os.listdir(debug_dir):
+            with open(os.path.join(debug_dir, cpu, "runtime")) as f:
+                runtime_ns = int(f.read())
+            with open(os.path.join(debug_dir, cpu, "period")) as f:
+                period_ns = int(f.read())
+            if period_ns > 0:
+                shares.append(min(max(runtime_ns / period_ns, 0.0), 1.0))
+    except (OSError, ValueError):
+        shares = []
+    if shares:
+        return max(shares)
+    m = re.match(r"(\d+)\.(\d+)", os.uname().release if release is None else release)
+    return FAIR_SERVER_DEFAULT_SHARE if m and (int(m[1]), int(m[2])) >= FAIR_SERVER_SINCE else 0.0
+
+
+def kernel_budget_cores(proc_dir: str = "/proc/sys/kernel", cpus: int | None = None,
+                        fair_share: float | None = None) -> float:
+    """CPUs' worth of SCHED_FIFO time the kernel allows: cores × the smaller of runtime / period and what the fair
+    server leaves (``fair_share``: :func:`fair_server_share` when None); inf when neither limits it."""
+    share = 1.0
     try:
         with open(os.path.join(proc_dir, "sched_rt_runtime_us")) as f:
             runtime_us = int(f.read())
         with open(os.path.join(proc_dir, "sched_rt_period_us")) as f:
             period_us = int(f.read())
+        if runtime_us >= 0 and period_us > 0:  # -1: no throttling
+            share = runtime_us / period_us
     except (OSError, ValueError):
+        pass
+    share = min(share, 1.0 - (fair_server_share() if fair_share is None else fair_share))
+    if share >= 1.0:
         return math.inf
-    if runtime_us < 0 or period_us <= 0:
-        return math.inf  # -1: no throttling
     if cpus is None:
         cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
-    return cpus * runtime_us / period_us
+    return cpus * share
 
 
 def process_cpu_s(pid: int) -> float | None:
