@@ -222,6 +222,17 @@ def member_bus(manifest: dict, secret: str):
     return can.Bus(interface="remote", channel=f"{channel}/{secret}", bitrate=1_000_000)
 
 
+def shutdown_bus(bus) -> None:
+    """Shut down a member bus, also once the run's bus server has gone: the socket is closed already and only the
+    bus's own state is left (else python-can's ``__del__`` tries again and warns)."""
+    import can
+
+    try:
+        bus.shutdown()
+    except OSError:
+        can.BusABC.shutdown(bus)
+
+
 def first_message(endpoint: str, topic: str, mtype, timeout: float = 10, predicate=lambda m: True,
                   what: str = "") -> dict:
     """The first message on ``topic`` read from ``endpoint`` (decoded as ``mtype``) that satisfies ``predicate``:
@@ -331,10 +342,5 @@ class BusListener:
             self._thread.join(timeout=until_closed_s)
         self._stop.set()
         self._thread.join(timeout=10)
-        import can
-
-        try:
-            self._bus.shutdown()
-        except OSError:  # the server has gone first: the socket is closed already; only the bus's own state is left
-            can.BusABC.shutdown(self._bus)
+        shutdown_bus(self._bus)
         return self.frames

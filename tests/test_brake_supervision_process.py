@@ -10,7 +10,7 @@ import can
 import numpy as np
 import pytest
 
-from graphutil import REPO, Graph, member_bus
+from graphutil import REPO, Graph, member_bus, shutdown_bus
 from passive_haptics.can import DeviceCodec
 from passive_haptics.records.mcaplog import LogReader
 from passive_haptics.records.report import load_run
@@ -37,10 +37,7 @@ def test_foreign_brake_frames_are_detected_released_reported_and_stop_the_run(tm
                 sent += 1
                 time.sleep(0.001)
         finally:
-            try:
-                bus.shutdown()
-            except OSError:
-                pass
+            shutdown_bus(bus)
         code, out, err = g.wait(timeout=60)
     assert sent > 0
     assert code == 1, f"{out}\n{err}"  # the brake node, required, exited 1

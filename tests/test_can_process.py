@@ -9,7 +9,7 @@ import can
 import numpy as np
 import pytest
 
-from graphutil import REPO, Graph, member_bus, node_status, run_inproc, run_processes
+from graphutil import REPO, Graph, member_bus, node_status, run_inproc, run_processes, shutdown_bus
 from passive_haptics.can import DEFAULT_DBC, read_frames
 from passive_haptics.records.report import load_run, run_summary
 
@@ -155,10 +155,7 @@ def test_unknown_ids_wrong_dlc_and_error_frames_are_counted_and_survived(tmp_pat
                 s["counters"].get("unknown_id", 0) >= 5 and s["counters"].get("wrong_dlc", 0) >= 3
                 and s["counters"].get("error_frame", 0) >= 2))["counters"]
         finally:
-            try:  # while the bus server runs: shut down after it, the client's close fails and its __del__ again
-                bus.shutdown()
-            except OSError:  # the server went with the run
-                pass
+            shutdown_bus(bus)
         code, out, err = g.interrupt()
     assert code == 0, err
     summary = summary_of(run_dir)
