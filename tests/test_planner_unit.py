@@ -577,11 +577,16 @@ def test_in_contact_the_window_follows_the_states_k(planner):
         node.on_joint_state(s)
         node.on_wall_contact(contact(s["stamp_ns"]))
     assert len(node.decision.state.angles) == 3
+    before = node.decision.state.angles
     s = moving_states(1, 3.0, 3)[0]
     node.on_joint_state(s)
     node.on_wall_contact(contact(s["stamp_ns"]))
-    # the state's own k: the window kept across the change, re-expressed (one more sample)
+    # the state's own k: the window kept across the change, re-expressed (one more sample), A = T(3)⁻¹ T(2.5)
     assert len(node.decision.state.angles) == 4 and len(commands(out)) == 4
+    from passive_haptics.mechanism.stick import frame_change, reframed
+
+    A = frame_change(T_at(2.5), T_at(3.0))
+    assert flat(node.decision.state.angles) == pytest.approx(flat((*reframed(before, A), s["q_rad"])), abs=1e-15)
 
 
 def test_a_lagging_window_estimate_is_released_by_the_sign_rule_with_its_reason(planner):
@@ -698,3 +703,185 @@ def test_the_fivebar_planner_acts_on_its_locking_guard(planner, locking_guard):
         assert cmds[2]["torque_N_m"][released[0]] == 0.0 and node.counters["guard_activations"] == 1
     else:
         assert [c["release_reason"] for c in cmds] == [""] * 4 and all(c["mode"] == [2, 2] for c in cmds)
+
+
+# -- the brakes' current lag compensated in the command (brake_lag_s) ------------------------------------------------
+def test_the_brake_lag_compensation_advances_every_command_with_the_planners_parameters(planner):
+    """brake_lag_s > 0: each command (releases too) goes through BrakeLagCompensation made of the planner's τ, τ_f,
+    limit and the clock's period: the torques of the plain planner's commands for the same states, advanced."""
+    from passive_haptics.mechanism.stick import BrakeLagCompensation
+
+    lagged, out = planner(brake_lag_s=0.01, brake_lag_target_s=0.004, brake_lag_limit_N_m=1.5)
+    plain, plain_out = planner()
+    states = [state(tau_h=(0.0, -0.05)) for _ in range(3)] + [state(valid=(True, False)), state(tau_h=(0.0, -0.05))]
+    for node in (lagged, plain):
+        node.on_scene(scene())
+        for s in states:
+            node.on_joint_state(dict(s))
+    reference = BrakeLagCompensation(2, 0.01, 0.004, lagged.clock.period_s, 1.5)
+    want = [reference.apply(c["torque_N_m"]) for c, _ in commands(plain_out)]
+    got = [c["torque_N_m"] for c, _ in commands(out)]
+    flat = [t for c in got for t in c]
+    assert flat == pytest.approx([t for c in want for t in c], abs=1e-12)
+    assert flat != pytest.approx([t for c, _ in commands(plain_out) for t in c["torque_N_m"]])
+    assert 1.5 in [abs(t) for c in got for t in c] and got[3] == [0.0, 0.0]  # the limit reached; a release stays 0
+    assert lagged.lag.model == pytest.approx(reference.model) and plain.lag is None
+
+
+def test_without_brake_lag_the_command_is_the_plans_whatever_its_size(planner):
+    """brake_lag_s 0 (the default): no compensation at all, so no limit either: a stiff contact's 8 N·m hold is
+    commanded as planned (the brake node limits magnitudes, not the planner)."""
+    node, out = planner(contact_node="wall", link_lengths_m=[0.3, 0.3], diagnostics_rate_hz=0.0)
+    s = state(q=LOCK_Q)
+    node.on_joint_state(s)
+    node.on_wall_contact(contact(s["stamp_ns"], force_desired_N=[20.0, 20.0]))
+    (cmd, _), = commands(out)
+    _, J = endpoint_and_jacobian([0.3, 0.3], LOCK_Q)
+    tau_cd = [J[0][i] * 20.0 + J[1][i] * 20.0 for i in range(2)]
+    assert node.lag is None and cmd["torque_N_m"] == pytest.approx(tau_cd, rel=1e-12) and max(map(abs, tau_cd)) > 2.0
+
+
+@pytest.mark.parametrize("lag", [0.0, 0.01])
+def test_subcount_angles_read_each_brakes_capacity_from_the_last_command_or_the_lag_model(planner, lag):
+    """Joint 2 counts up twice in a row (one count a sample) with the hand's 0.5 N·m on it: at the second count
+    it slips on (the angle one interval further: the count's upper edge) when its brake's modelled capacity is below
+    the hand torque, else sticks at the boundary crossed. Without a lag model the capacity is the last command's
+    magnitude (1.78 N·m: it sticks); with brake_lag_s the lag model's (0.36 N·m after two samples: it slips),
+    not the advanced command's (2 N·m)."""
+    from passive_haptics.environment import scene_of_fields, state_contact
+
+    res = 2 * math.pi / 10000
+    q0 = [round(x / res) * res for x in Q]
+    node, out = planner(subcount_angles=True, brake_lag_s=lag)
+    node.on_scene(scene())
+    for k in range(3):
+        node.on_joint_state(state(q=(q0[0], q0[1] + k * res), tau_h=(0.0, -0.5)))
+    last = q0[1] + 2 * res
+    edge = last + res / 2 if lag else last - res / 2
+    wc = [m for p, m, _ in out if p == "wall_contact"][-1]
+    want = state_contact(scene_of_fields(scene()), [0.3, 0.3], [q0[0], edge], [0.0, 0.0])[2].penetration_m
+    assert wc["penetration_m"] == pytest.approx(want, abs=1e-12)
+    assert node.sent == [abs(t) for t in commands(out)[-1][0]["torque_N_m"]]
+
+
+def test_subcount_angles_take_the_devices_encoder_resolution(planner):
+    """device.counts_per_rev (4096 here, not the default 10 000) sets the count's cell the angle is placed in."""
+    from passive_haptics.environment import scene_of_fields, state_contact
+
+    res = 2 * math.pi / 4096
+    q0 = [round(x / res) * res for x in Q]
+    node, out = planner(subcount_angles=True, device={"counts_per_rev": 4096, "max_current_A": 1.0})
+    node.on_scene(scene())
+    for q in (q0, [q0[0], q0[1] + res]):
+        node.on_joint_state(state(q=q))
+    wc = [m for p, m, _ in out if p == "wall_contact"][-1]
+    want = state_contact(scene_of_fields(scene()), [0.3, 0.3], [q0[0], q0[1] + res / 2], [0.0, 0.0])[2].penetration_m
+    assert wc["penetration_m"] == pytest.approx(want, abs=1e-12)
+
+
+def test_subcount_angles_on_a_three_link_arm(planner):
+    """The angles between counts for every joint the arm has (three here: its own links and joint count for the
+    encoder model's device constants)."""
+    q = [0.4480906819676813, 1.3181160716528182, 0.5899877365718453]
+    node, out = planner(design="3link", subcount_angles=True)
+    node.on_scene(scene())
+    node.on_joint_state(state(q=q, valid=(True,) * 3, qdot=(0.0,) * 3, tau_h=(0.0,) * 3))
+    (cmd, _), = commands(out)
+    assert cmd["release_reason"] == "" and len(cmd["torque_N_m"]) == 3 and node.subcount.state is not None
+
+
+def test_the_arm_observer_runs_the_arms_own_dynamics_with_the_planners_gains(planner):
+    """subcount_observer arm on a 2-link arm of its own lengths and the device's masses: the contact angles are those
+    of a SubCountAngles on TwoLinkDynamics of these links, masses and the device's other constants, with the
+    planner's two gains and period, fed the same states and the last commands' capacities."""
+    from passive_haptics.device import DeviceParams
+    from passive_haptics.environment import scene_of_fields, state_contact
+    from passive_haptics.mechanism.kernels.two_link import TwoLinkDynamics
+    from passive_haptics.mechanism.stick import SubCountAngles
+
+    links, masses = [0.35, 0.25], [0.5, 0.4]
+    node, out = planner(link_lengths_m=links, subcount_angles=True, subcount_observer="arm", subcount_velocity_gain=0.3,
+                        subcount_braked_velocity_gain=0.1, device={"link_masses_kg": masses})
+    dev = DeviceParams(link_lengths_m=links, q0_rad=[0.0, 0.0], link_masses_kg=masses)
+    ref = SubCountAngles(2 * math.pi / dev.counts_per_rev, node.clock.period_s, 0.01,
+                         TwoLinkDynamics(links, masses, dev.com_m, dev.inertia_com_kg_m2), dev.joint_damping_N_m_s_rad,
+                         0.3, 0.1)
+    wall = dict(WALL, point_m=[0.0, 0.40])
+    node.on_scene(scene(wall=wall))
+    res = 2 * math.pi / dev.counts_per_rev
+    q0 = [round(x / res) * res for x in (0.9, 1.4)]
+    capacity, got, want = [0.0, 0.0], [], []
+    for k in (0, 1, 1, 2, 2, 2):
+        s = state(q=(q0[0], q0[1] + k * res), qdot=(0.0, 0.4), tau_h=(0.1, 0.6))
+        node.on_joint_state(s)
+        q_hat = ref.angles(s["q_rad"], s["tau_h_N_m"], capacity, 0.0, s["qdot_rad_s"])
+        want.append(state_contact(scene_of_fields(scene(wall=wall)), links, q_hat, [0.0, 0.0])[2].penetration_m)
+        got.append([m for p, m, _ in out if p == "wall_contact"][-1]["penetration_m"])
+        capacity = [abs(t) for t in commands(out)[-1][0]["torque_N_m"]]
+    assert got == pytest.approx(want, abs=1e-12) and any(c > 0.0 for c in capacity) and len(set(got)) > 2
+
+
+# -- the CVT's k across the stick/slip window: each change re-expresses the window's angles ---------------------
+def flat(angles):
+    return [float(x) for q in angles for x in q]
+
+
+def test_a_new_k_re_expresses_the_windows_angles_out_of_contact_exactly(planner):
+    """Free states in k = 2.5, then one in k = 3: the window's angles are the old ones in the new frame,
+    β' = A β with A = T(3)⁻¹ T(2.5) (mechanism/stick.py ``frame_change``), then the new sample; not the design's
+    own k (2) on either side."""
+    from passive_haptics.mechanism.stick import frame_change, reframed
+
+    node, out = planner(stick_filter="window", velocity_window_samples=4, design="cvt", cvt_ratio=K_DESIGN)
+    node.on_scene(scene(wall=dict(WALL, point_m=[0.0, 2.0])))  # free
+    for s in moving_states(5, 2.5):
+        node.on_joint_state(s)
+    before = node.decision.state.angles
+    new = moving_states(1, 3.0, 5)[0]
+    node.on_joint_state(new)
+    A = frame_change(T_at(2.5), T_at(3.0))
+    assert flat(node.decision.state.angles) == pytest.approx(flat((*reframed(before, A)[1:], new["q_rad"])), abs=1e-15)
+    assert flat(A) != pytest.approx(flat(frame_change(T_at(K_DESIGN), T_at(3.0)))) and node.decision.frame == 3.0
+
+
+def fail_diagnostics(node, *errors):
+    """The node's planner_diagnostics publishing fails with each of ``errors`` in turn; its other ports publish."""
+    sent, left = node.publish, iter(errors)
+
+    def publish(port, msg, source_stamp_ns=None):
+        if port == "planner_diagnostics":
+            raise next(left)
+        return sent(port, msg, source_stamp_ns)
+
+    node.publish = publish
+
+
+def test_the_serial_diagnostics_warning_is_one_line_a_second_whatever_its_text(capsys):
+    """Two diagnostics failures of different texts within a second (simulated time stands still): one key,
+    one line on stderr; node_status shows the latest."""
+    with NodeHarness(Planner, {"diagnostics_rate_hz": 1000.0}) as h:
+        fail_diagnostics(h.node, OSError("disk full"), ValueError("bad cone"))
+        h.publish("scene", harness_scene())
+        h.publish("joint_state", harness_state())
+        h.publish("joint_state", harness_state())
+        assert h.node.counters["diagnostics_errors"] == 2 and len(h.published("brake_command")) == 2
+        assert h.node.info == "planner_diagnostics not published: ValueError: bad cone"
+    lines = [ln for ln in capsys.readouterr().err.splitlines() if "planner_diagnostics" in ln]
+    assert lines == ["[node] planner_diagnostics not published: OSError: disk full"]
+
+
+def test_subcount_angles_restart_when_the_states_k_changes(planner):
+    """design cvt: a count of joint 2 in k = 2.5 places its angle at the boundary crossed; the next state, at the
+    same count but in k = 3 (the CVT re-referenced the coordinates: a jump that is no motion), restarts the angles
+    between counts: the contact is rendered at the count itself, in the state's own T(k)."""
+    res = 2 * math.pi / 10000
+    q0 = [round(x / res) * res for x in BETA]
+    q1 = [q0[0], q0[1] + res]
+    node, out = planner(subcount_angles=True, design="cvt", cvt_ratio=K_DESIGN)
+    node.on_scene(scene(wall=dict(WALL, point_m=[0.0, 2.0])))  # free: the endpoint is still reported
+    for q, k in ((q0, 2.5), (q1, 2.5), (q1, 3.0)):
+        node.on_joint_state(dict(state(q=q), cvt_ratio=k))
+    ends = [m["endpoint_m"] for p, m, _ in out if p == "wall_contact"]
+    boundary = [q0[0], q0[1] + res / 2]
+    assert ends[1] == pytest.approx(list(endpoint_and_jacobian([0.3, 0.3], boundary, T_at(2.5))[0]), abs=1e-12)
+    assert ends[2] == pytest.approx(list(endpoint_and_jacobian([0.3, 0.3], q1, T_at(3.0))[0]), abs=1e-12)
