@@ -885,3 +885,28 @@ def test_subcount_angles_restart_when_the_states_k_changes(planner):
     boundary = [q0[0], q0[1] + res / 2]
     assert ends[1] == pytest.approx(list(endpoint_and_jacobian([0.3, 0.3], boundary, T_at(2.5))[0]), abs=1e-12)
     assert ends[2] == pytest.approx(list(endpoint_and_jacobian([0.3, 0.3], q1, T_at(3.0))[0]), abs=1e-12)
+
+
+# -- the planner's own parameter checks (Planner.check_params, run by params_of) -------------------------------
+FIVEBAR_WALL = "the five-bar's contact is rendered in the planner: contact_node planner"
+ARM_ONLY = "arm: the 2-link serial arm (design 2link)"
+
+
+@pytest.mark.parametrize("params, key, reason", [
+    ({"design": "fivebar", "brakes": "0,1", "contact_node": "wall"}, "contact_node", FIVEBAR_WALL),
+    ({"subcount_observer": "arm", "design": "3link"}, "subcount_observer", ARM_ONLY),
+    ({"subcount_observer": "arm", "design": "cvt"}, "subcount_observer", ARM_ONLY),  # two links, two brakes, a CVT
+    ({"subcount_observer": "arm", "design": "fivebar", "brakes": "0,1"}, "subcount_observer", ARM_ONLY),  # two brakes
+])
+def test_the_planner_refuses_what_it_cannot_plan_naming_the_parameter(params, key, reason):
+    from passive_haptics.graph.node import ParameterError
+
+    with pytest.raises(ParameterError) as err:
+        Planner.params_of(params)
+    assert (err.value.key, err.value.reason) == (key, reason)
+
+
+@pytest.mark.parametrize("params", [{"design": "fivebar", "brakes": "0,1"}, {"subcount_observer": "arm"},
+                                    {"design": "3link", "subcount_angles": True}, {"contact_node": "wall"}])
+def test_the_planner_accepts_each_mechanism_it_plans(params):
+    assert Planner.params_of(params).contact_node == params.get("contact_node", "planner")

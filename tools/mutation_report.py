@@ -82,10 +82,13 @@ EQUIVALENT = frozenset(P + n for n in (
         "on_publisher_lost__mutmut_10", "on_publisher_lost__mutmut_11", "plan__mutmut_10", "plan__mutmut_11",
         "plan__mutmut_67", "plan__mutmut_69", "plan__mutmut_72", "plan__mutmut_90", "plan__mutmut_92",
         "plan__mutmut_133", "plan__mutmut_135", "plan__mutmut_138", "plan__mutmut_141",
-        "render__mutmut_42", "render__mutmut_44", "render__mutmut_52", "render__mutmut_55", "command__mutmut_17",
-        "command__mutmut_37", "command__mutmut_38", "plan__mutmut_234", "plan__mutmut_236", "plan__mutmut_241",
-        "plan__mutmut_243", "plan__mutmut_255", "plan__mutmut_256", "setup__mutmut_49", "setup__mutmut_50",
-        "setup__mutmut_51", "setup__mutmut_52")),
+        "plan__mutmut_234", "plan__mutmut_236", "plan__mutmut_241", "plan__mutmut_243", "plan__mutmut_255",
+        "plan__mutmut_256", "render_serial__mutmut_17", "render_serial__mutmut_19", "render_serial__mutmut_27",
+        "render_serial__mutmut_30", "contact_angles__mutmut_30", "contact_angles__mutmut_32",
+        "contact_angles__mutmut_35", "command__mutmut_33", "render_closed_chain__mutmut_101",
+        "render_closed_chain__mutmut_103", "render_closed_chain__mutmut_173", "render_closed_chain__mutmut_174",
+        "setup__mutmut_63", "setup__mutmut_81", "setup__mutmut_90", "setup__mutmut_98", "setup__mutmut_134",
+        "setup__mutmut_135", "setup__mutmut_136", "setup__mutmut_137")),
 ))
 KILLED = {1, 3, 36, -24, 24, 152, 255, -11, -9}
 SURVIVED = {0}
