@@ -910,3 +910,24 @@ def test_the_planner_refuses_what_it_cannot_plan_naming_the_parameter(params, ke
                                     {"design": "3link", "subcount_angles": True}, {"contact_node": "wall"}])
 def test_the_planner_accepts_each_mechanism_it_plans(params):
     assert Planner.params_of(params).contact_node == params.get("contact_node", "planner")
+
+
+def test_the_cvt_arms_verdict_bends_its_sdof_lines_through_the_states_transmission(planner):
+    """Three-hop, design cvt, a state in k = 3: a wall along SDOF line 1 (its normal ⟂ J_β's first column, the
+    tie of Fig. 7(b)) is decided by the lines' curvature, which goes through T(k): the diagnostics' verdict is
+    lock_verdict's with the state's T; without T (the joints' own curvature) it would be the opposite here."""
+    from passive_haptics.mechanism.guard import lock_verdict
+
+    q, tau_h = [0.760639462230231, 2.4009273926518704], [-0.7116807745607325, 0.8972988942744877]
+    T = T_at(3.0)
+    _, J = endpoint_and_jacobian([0.3, 0.3], q, T)
+    c = math.hypot(J[0][0], J[1][0])
+    normal = [-J[1][0] / c, J[0][0] / c]
+    want = bool(lock_verdict([0.3, 0.3], q, T, J, normal, tau_h).possible)
+    assert want != bool(lock_verdict([0.3, 0.3], q, None, J, normal, tau_h).possible)
+    node, out = planner(contact_node="wall", design="cvt", cvt_ratio=K_DESIGN, diagnostics_rate_hz=1000.0)
+    s = dict(state(q=q, tau_h=tau_h), cvt_ratio=3.0)
+    node.on_joint_state(s)
+    node.on_wall_contact(contact(s["stamp_ns"], normal=normal, force_desired_N=[2.0 * x for x in normal]))
+    (_, d, src), = [o for o in out if o[0] == "planner_diagnostics"]
+    assert d["guidance_possible"] is want and src == s["stamp_ns"]
