@@ -806,19 +806,19 @@ def test_the_arm_observer_runs_the_arms_own_dynamics_with_the_planners_gains(pla
     ref = SubCountAngles(2 * math.pi / dev.counts_per_rev, node.clock.period_s, 0.01,
                          TwoLinkDynamics(links, masses, dev.com_m, dev.inertia_com_kg_m2), dev.joint_damping_N_m_s_rad,
                          0.3, 0.1)
-    wall = dict(WALL, point_m=[0.0, 0.40])
+    wall = dict(WALL, point_m=[0.0, 0.4576])  # 3 mm into it: brake 2 slips against joint 2's motion, 1 N·m
     node.on_scene(scene(wall=wall))
     res = 2 * math.pi / dev.counts_per_rev
     q0 = [round(x / res) * res for x in (0.9, 1.4)]
     capacity, got, want = [0.0, 0.0], [], []
     for k in (0, 1, 1, 2, 2, 2):
-        s = state(q=(q0[0], q0[1] + k * res), qdot=(0.0, 0.4), tau_h=(0.1, 0.6))
+        s = state(q=(q0[0], q0[1] - k * res), qdot=(0.0, -0.4), tau_h=(0.1, 0.6))
         node.on_joint_state(s)
         q_hat = ref.angles(s["q_rad"], s["tau_h_N_m"], capacity, 0.0, s["qdot_rad_s"])
         want.append(state_contact(scene_of_fields(scene(wall=wall)), links, q_hat, [0.0, 0.0])[2].penetration_m)
         got.append([m for p, m, _ in out if p == "wall_contact"][-1]["penetration_m"])
         capacity = [abs(t) for t in commands(out)[-1][0]["torque_N_m"]]
-    assert got == pytest.approx(want, abs=1e-12) and any(c > 0.0 for c in capacity) and len(set(got)) > 2
+    assert got == pytest.approx(want, abs=1e-12) and capacity[1] > 0.5 and len(set(got)) > 2
 
 
 # -- the CVT's k across the stick/slip window: each change re-expresses the window's angles ---------------------
