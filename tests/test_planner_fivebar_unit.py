@@ -32,6 +32,7 @@ DELTA = 0.05  # the stick band of these tests (not the default 0.02: joint 2 bel
 # endpoint velocities (m/s): into the wall, F_Cd displayable; and one whose F_Cd the rates' pattern cannot display
 V_DISPLAYABLE = (0.05, -0.01)
 V_APPROXIMATED = (0.05 * math.cos(4.189), 0.05 * math.sin(4.189))
+V_PROJECTED = (0.05 * math.cos(2.5307), 0.05 * math.sin(2.5307))  # the two strategies approximate along other edges
 
 
 def scene(wall=WALL, version=1):
@@ -140,16 +141,18 @@ LOCK_SENSED = fivebar.SensedFiveBar(LOCK_DESIGN.geometry(), LOCK_DESIGN.braked_j
 LOCK_WALL = {"id": "w", "type": "half_plane", "point_m": [0.0, 0.4283], "normal": [0.0, 1.0]}
 
 
-@pytest.mark.parametrize("case", ["approximated", "locked"])
+@pytest.mark.parametrize("case", ["approximated", "projection", "locked"])
 def test_fivebar_diagnostics_carry_its_reference_forces_its_cone_and_its_verdict(planner, case):  # noqa: F811
     """planner_diagnostics after the command, with the state's stamp: the 2m reference forces ±g_i of the
     description and their labels, the cone's edges (the pattern's mask), F_Cd and the displayed force, the
     approximation's angle error, and the Fig. 9 verdict of the state (possible while moving out of the corner of
     the approximation; impossible for the locked state of test_planner_unit.py's five-bar guard test)."""
-    if case == "approximated":
-        node, out = planner(design="fivebar", brakes="0,1,2", stick_velocity_rad_s=DELTA, diagnostics_rate_hz=1000.0)
+    strategy = "projection" if case == "projection" else "nearest_reference"
+    if case != "locked":
+        node, out = planner(design="fivebar", brakes="0,1,2", stick_velocity_rad_s=DELTA, diagnostics_rate_hz=1000.0,
+                            strategy=strategy)
         node.on_scene(scene())
-        s, sensed_fb, wall = state(V_APPROXIMATED), SENSED, WALL
+        s, sensed_fb, wall = state(V_PROJECTED if case == "projection" else V_APPROXIMATED), SENSED, WALL
     else:
         rest = LOCK_SENSED.sense(LOCK_DESIGN.q0_rad, [0.0, 0.0])
         tau_h = np.linalg.solve(np.asarray(rest.desc.brakes).T, [1.0, -3.0]).tolist()
@@ -161,10 +164,10 @@ def test_fivebar_diagnostics_carry_its_reference_forces_its_cone_and_its_verdict
     node.on_joint_state(s)
     sensed = sensed_fb.sense(s["q_rad"], s["qdot_rad_s"])
     c = contact(scene_of_fields(scene(wall)), sensed.endpoint, sensed.velocity)
-    plan = fivebar.plan_brake_torques(sensed.desc, s["qdot_rad_s"], c.force_N, DELTA, "nearest_reference")
+    plan = fivebar.plan_brake_torques(sensed.desc, s["qdot_rad_s"], c.force_N, DELTA, strategy)
     refs = reference_forces(sensed.desc)
     cone = passive_cone(sensed.desc, plan.pattern, refs)
-    error = approximate_force(sensed.desc, plan.pattern, c.force_N, "nearest_reference", cone=cone).angle_error
+    error = approximate_force(sensed.desc, plan.pattern, c.force_N, strategy, cone=cone).angle_error
     verdict = fivebar.lock_verdict(sensed_fb.fb, sensed_fb.brakes, sensed, c.normal, s["tau_h_N_m"])
     assert [p for p, _, _ in out] == ["brake_command", "planner_diagnostics", "wall_contact"]
     _, d, src = out[1]
@@ -175,8 +178,11 @@ def test_fivebar_diagnostics_carry_its_reference_forces_its_cone_and_its_verdict
     assert d["force_desired_N"] == pytest.approx(list(c.force_N)) and d["force_displayed_N"] == pytest.approx(plan.force.tolist())
     assert d["angle_error_rad"] == pytest.approx(float(error)) and d["displayable"] is bool(plan.displayable)
     assert d["guidance_possible"] is bool(verdict.possible) and d["cvt_ratio"] == 0.0
-    if case == "approximated":
-        assert d["displayable"] is False and d["angle_error_rad"] > 0.01 and d["guidance_possible"] is True
+    if case == "projection":  # the planner's strategy, not the default, decides the angle error here
+        assert error != pytest.approx(approximate_force(sensed.desc, plan.pattern, c.force_N).angle_error)
+    if case != "locked":
+        assert d["displayable"] is False and d["angle_error_rad"] > 0.01
+        assert d["guidance_possible"] is True or case == "projection"
         assert 0 < len(d["cone_edges_N"]) < 2 * m  # a moving joint's sign bounds the cone
     else:
         assert d["displayable"] is True and d["guidance_possible"] is False and d["cone_edges_N"] == []  # all stuck
