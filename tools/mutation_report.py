@@ -88,7 +88,10 @@ EQUIVALENT = frozenset(P + n for n in (
         "contact_angles__mutmut_35", "command__mutmut_33", "render_closed_chain__mutmut_101",
         "render_closed_chain__mutmut_103", "render_closed_chain__mutmut_173", "render_closed_chain__mutmut_174",
         "setup__mutmut_63", "setup__mutmut_81", "setup__mutmut_90", "setup__mutmut_98", "setup__mutmut_134",
-        "setup__mutmut_135", "setup__mutmut_136", "setup__mutmut_137")),
+        "setup__mutmut_135", "setup__mutmut_136", "setup__mutmut_137", "command__mutmut_53", "command__mutmut_54",
+        "closed_chain_diagnostics__mutmut_10", "closed_chain_diagnostics__mutmut_13",
+        "closed_chain_diagnostics__mutmut_19", "closed_chain_diagnostics__mutmut_24",
+        "closed_chain_diagnostics__mutmut_51")),
 ))
 KILLED = {1, 3, 36, -24, 24, 152, 255, -11, -9}
 SURVIVED = {0}
