@@ -328,3 +328,18 @@ def test_state_ring_is_bounded():
     with pytest.raises(KeyedError) as exc:
         StateRing(size=0)
     assert exc.value.key == "size"
+
+
+def test_state_ring_holds_64_states_by_default_and_at_least_one():
+    """The default ring keeps the last 64 states (the 65th pushes the first out: its source is then judged
+    by the newest state); a ring of one is allowed, of none refused with its key and size."""
+    ring = StateRing()
+    for k in range(65):
+        ring.add(1_000 * (k + 1), [float(k)])
+    assert ring.velocity_for(1_000) == [64.0] and ring.velocity_for(2_000) == [1.0]
+    one = StateRing(1)
+    one.add(1_000, [0.5])
+    assert one.velocity_for(1_000) == [0.5]
+    with pytest.raises(KeyedError) as err:
+        StateRing(0)
+    assert err.value.key == "size" and "got 0" in str(err.value)

@@ -207,6 +207,7 @@ def test_a_joint_is_late_when_either_of_its_frames_is_late(sensing, stopped, joi
     assert len(states) == n + 1 and not any(states[-1]["valid"])
     assert node.counters["frame_timeouts"] == 1
     assert node.info == "joint frames missing: " + ", ".join(f"joint {j}" for j in joints) + "; marking invalid"
+    assert "timeout" in node._last_warn  # rate-limited under one key, whichever joints are late
 
 
 @pytest.mark.parametrize("sensing", [{"record_file": "can.asc"}], indirect=True)

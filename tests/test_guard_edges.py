@@ -103,3 +103,16 @@ def test_on_a_wall_along_an_sdof_line_the_curvature_in_brake_coordinates_decides
     theta = joint_angles(beta, T)
     wrong = (sdof_acceleration(links, theta, None), sdof_acceleration(links, np.asarray(beta), T))
     assert any(bool(guidance_verdict(Jb, n, tau, c).possible) is not possible for c in wrong)
+
+
+def test_a_fresh_guard_holds_nothing_released():
+    """Before any update the guard is not acting: ``released`` is the empty tuple a caller may iterate."""
+    assert LockingGuard(3, 1.0).released == ()
+
+
+@pytest.mark.parametrize("links, q", [(LINKS, (*Q, 0.3)), ((*LINKS, 1.0), Q)])
+def test_lock_verdict_refuses_links_and_angles_of_different_lengths(links, q):
+    """The two-brake fast path is taken only for 2 links and 2 angles: a mismatched mechanism goes to the
+    general path, which refuses it, instead of a verdict of its first two joints."""
+    with pytest.raises(ValueError):
+        lock_verdict(links, q, None, J, NORMAL_A, TAU_H)

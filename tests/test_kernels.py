@@ -8,6 +8,7 @@ test is further than the bound from its threshold. Hypothesis draws the configur
 import math
 
 import numpy as np
+import pytest
 from hypothesis import assume, example, given, settings
 from hypothesis import strategies as st
 
@@ -354,3 +355,19 @@ def test_fivebar_verdict_agrees_with_the_general_one(x, y, wall_angle, t0, t1, t
     assert fast._fields == slow._fields
     # the bend's scale: 1/m of the SDOF lines' curvature, |θ̈| / ‖g‖ at unit speed
     assert_verdicts_agree(fast, slow, [float(np.abs(bend).max()) + 1.0] * len(brakes), normal)
+
+
+def test_the_two_brake_verdict_normalises_the_wall_normal_and_its_tolerance_edges():
+    """sdof.verdict's n̂_s = n_s / ‖n_s‖ (bend_i = x''_i · n̂_s for a normal of any length), and its two edges:
+    along_i exactly TANGENT_TOL is not outward by itself (the bend decides, here −1: not outward); a bend
+    exactly −TANGENT_TOL along the wall still lets the line out."""
+    from passive_haptics.mechanism.kernels import sdof
+
+    bend = sdof.verdict(((1.0,), (1.0,)), (3.0, 4.0), (1.0,), ((1.0, 1.0),))[6]
+    assert bend[0] == pytest.approx(1.4)
+    # column (1e-9, 1): ‖J_i‖ = 1.0 exactly, t_ix = 1e-9; n_s = x: along = TANGENT_TOL exactly
+    outward = sdof.verdict(((TANGENT_TOL,), (1.0,)), (1.0, 0.0), (1.0,), ((-1.0, 0.0),))[4]
+    assert outward == [False]
+    # column along x, wall normal y: along = 0, bend = −TANGENT_TOL exactly
+    outward = sdof.verdict(((1.0,), (0.0,)), (0.0, 1.0), (1.0,), ((0.0, -TANGENT_TOL),))[4]
+    assert outward == [True]
