@@ -697,3 +697,21 @@ def test_can_failed_sends_are_one_line_a_second_whatever_the_error(on_can, capfd
     finally:
         node.driver.bus.bus = inner
     assert lines(capfd) == ["[brake] CAN send failed: transmit buffer full"] and node.counters["can_send_errors"] == 2
+
+
+def test_the_wait_for_a_commands_state_asks_for_state_wait_s_and_ends_at_its_deadline():
+    """The wait is state_wait_s long: the node asks its inbox for the whole of it at first, and once the
+    clock reaches the deadline it stops waiting (nothing came) and judges without the state."""
+    with harness(state_wait_s=1.0) as h:
+        state(h)
+        start, asked = h.time.now_ns, []
+
+        def read_quiet(timeout_s=0.0):
+            asked.append(timeout_s)
+            assert len(asked) == 1, f"asked again at the deadline: {asked}"
+            h.time.advance(start + 1_000_000_000)  # the whole wait passes, nothing comes
+            return True
+
+        h.node.read_quiet = read_quiet
+        assert h.node.velocity_for(start + 1_000) is None
+        assert asked == [1.0] and h.node.counters["state_waits"] == 1
