@@ -307,3 +307,29 @@ def test_decode_refuses_keys_that_are_no_strings_and_a_missing_type():
     with pytest.raises(MessageError) as info:
         s.decode(msgpack.packb({"version": 1}))
     assert (info.value.key, str(info.value)) == ("type", "header field 'type' missing or not a string")
+
+
+def test_an_older_version_is_upgraded_then_validated():
+    """A message of a version the type knows how to upgrade is upgraded (on a copy: the caller's map is left
+    as it came) and validated as the current version; one of a version it does not know is refused."""
+    fields = (Field("a", "float", "", ""), Field("b", "float", "", ""))
+    mt = MessageType("Upgraded", 2, "", fields, upgrades={1: lambda m: {**m, "version": 2, "b": 0.0}})
+    old = {**HEADER, "type": "Upgraded", "version": 1, "a": 1.5}
+    assert mt.validate(old) == {**old, "version": 2, "b": 0.0}
+    assert old["version"] == 1 and "b" not in old
+    with pytest.raises(MessageError) as info:
+        mt.validate({**old, "version": 0})
+    assert info.value.key == "version"
+
+
+def test_a_field_of_fixed_length_one_takes_the_fast_path():
+    """A fixed length of 1 unrolls to a one-element unpacking (``x0, = v``): the fast path accepts a valid
+    value, and both paths refuse a non-finite one."""
+    mt = MessageType("One", 1, "", (Field("a", "float[]", "", "", length=1),))
+    ok = {**HEADER, "type": "One", "version": 1, "a": [0.25]}
+    assert mt._fast(ok) and mt.validate(copy.deepcopy(ok)) == ok
+    bad = {**ok, "a": [math.nan]}
+    assert not mt._fast(bad)
+    with pytest.raises(MessageError) as info:
+        mt.validate(bad)
+    assert info.value.key == "a"
