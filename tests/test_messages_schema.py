@@ -333,3 +333,23 @@ def test_a_field_of_fixed_length_one_takes_the_fast_path():
     with pytest.raises(MessageError) as info:
         mt.validate(bad)
     assert info.value.key == "a"
+
+
+def test_the_fast_path_of_lengths_beyond_the_unrolled_ones():
+    """The fast path where it does not unroll: a fixed length of 0 or 4, a shared length of 4 joints, and
+    pairs sharing a named length; a second array of the shared name with another length is refused by both
+    paths (the fast path must not pass what the slow one refuses)."""
+    mt = MessageType("Long", 1, "", (Field("z", "float[]", "", "", length=0), Field("four", "int[]", "", "", length=4),
+                                     Field("a", "float[]", "", "", length="joints"),
+                                     Field("b", "float[]", "", "", length="joints"),
+                                     Field("w", "float[]", "", "", length="walls"),
+                                     Field("p", "float[][2]", "", "", length="walls")))
+    ok = {**HEADER, "type": "Long", "version": 1, "z": [], "four": [1, 2, 3, 4], "a": [0.0] * 4, "b": [1.0] * 4,
+          "w": [0.5], "p": [[0.0, 1.0]]}
+    assert mt._fast(ok) and mt.validate(copy.deepcopy(ok)) == ok
+    for key, value in (("four", [1, 2, 3]), ("b", [1.0] * 5), ("p", [[0.0, 1.0]] * 2)):
+        bad = {**ok, key: value}
+        assert not mt._fast(bad), key
+        with pytest.raises(MessageError) as info:
+            mt.validate(bad)
+        assert info.value.key == key
