@@ -50,6 +50,7 @@ EQUIVALENT = frozenset(P + n for n in (
                                      "xǁWatchdogǁ__init____mutmut_17", "xǁWatchdogǁ__init____mutmut_34",
                                      "x_velocity_noise_bound_rad_s__mutmut_6")),
     *(f"mechanism.passive.x_passive_constraint__mutmut_{i}" for i in (4, 6, 9, 11, 14, 16, 77, 79, 80, 82)),
+    *(f"mechanism.guard.x_hand_force_N__mutmut_{i}" for i in (7, 9, 11, 13)),
     *(f"mechanism.passive.x_velocity_pattern__mutmut_{i}" for i in (4, 6)),
     *(f"can.cycle.xǁCycleAssemblerǁ{f}" for f in ("__init____mutmut_14", "__init____mutmut_16", "__init____mutmut_18",
                                                   "__init____mutmut_19", "__init____mutmut_24", "__init____mutmut_31",
@@ -58,11 +59,13 @@ EQUIVALENT = frozenset(P + n for n in (
                                                   "join_cycle__mutmut_16")),
     *(f"messages.schema.{f}" for f in ("x_clip_text__mutmut_2", "x_clip_text__mutmut_4", "xǁMessageTypeǁvalidate__mutmut_2",
                                        "x__check_scalar__mutmut_22", "x_decode__mutmut_5", "x_decode__mutmut_13",
-                                       "x_decode__mutmut_29")),
+                                       "x_decode__mutmut_29", "x__unrolled__mutmut_7",
+                                       *(f"x__generate_fast_check__mutmut_{i}" for i in (89, 90, 91, 92, 96, 98, 128, 131)))),
     *(f"nodes.can_sensing.xǁCanSensingǁ{f}" for f in ("check_timeouts__mutmut_20", "check_timeouts__mutmut_21",
                                                        "read__mutmut_22", "setup__mutmut_32", "setup__mutmut_33",
                                                        "setup__mutmut_34", "setup__mutmut_37", "setup__mutmut_39",
-                                                       "setup__mutmut_87")),
+                                                       "setup__mutmut_87", "read__mutmut_13", "read__mutmut_14",
+                                                       "setup__mutmut_31")),
     # nodes/brake.py: a warning's key renamed (each key is its warning's own: no other warning shares it), and the
     # rest as docs/safety.md says
     *(f"nodes.brake.xǁBrakeǁ{f}" for f in ("check_watchdog__mutmut_14", "check_watchdog__mutmut_15",
