@@ -539,10 +539,10 @@ def test_the_decision_gets_the_planners_parameters_and_the_clocks_period(planner
 
     node, _ = planner(stick_filter="window", stick_velocity_rad_s=0.03, velocity_window_samples=7,
                       stick_hysteresis_rad_s=0.004, stick_min_dwell_samples=5, hand_torque_deadband_N_m=0.06,
-                      stick_creep_velocity_rad_s=0.002)
+                      stick_creep_velocity_rad_s=0.002, stick_rest_capacity_N_m=0.07)
     d = node.decision
-    assert (d.delta, d.window, d.period_s, d.hysteresis, d.dwell, d.hand_deadband, d.creep, d.literal) == \
-        (0.03, 7, node.clock.period_s, 0.004, 5, 0.06, 0.002, False)
+    assert (d.delta, d.window, d.period_s, d.hysteresis, d.dwell, d.hand_deadband, d.creep, d.literal,
+            d.rest_capacity) == (0.03, 7, node.clock.period_s, 0.004, 5, 0.06, 0.002, False, 0.07)
     lowpass, _ = planner(stick_filter="lowpass", velocity_filter_cutoff_Hz=25.0)
     assert lowpass.decision.alpha == lowpass_gain(25.0, lowpass.clock.period_s) and lowpass.decision.window == 0
 
