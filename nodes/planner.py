@@ -54,6 +54,7 @@ from passive_haptics.messages import (MODE_FREE, MODE_RELEASED, BrakeCommand, Cv
 from passive_haptics.parameters import ContactParams, MechanismParams, check_mechanism, resolve_design
 
 KEEP_STATES = 64  # joint states remembered to pair with their wall_contact
+UNIT_NORMAL_TOL = 1e-6  # |‖n_s‖ − 1| a contact's normal may have (WallContact: a unit normal; walls send 1 to ~1e-16)
 SUBCOUNT_DEVICE_FIELDS = ("counts_per_rev", "link_masses_kg", "com_m", "inertia_com_kg_m2", "joint_damping_N_m_s_rad")
 
 
@@ -390,6 +391,10 @@ class Planner(Node):
                 self.count("unpaired_contacts")
                 self.release(self.waiting["source_stamp_ns"], "unpaired_contact", self.n)
             self.waiting = wc
+            return
+        if wc["in_contact"] and not abs(math.hypot(*wc["normal"]) - 1.0) <= UNIT_NORMAL_TOL:  # NaN too
+            self.warn(f"wall_contact normal {wc['normal']} is not a unit vector: releasing", key="normal")
+            self.release(stamp, "invalid_contact", self.n)  # no wall to plan the brakes against
             return
         try:
             self.plan(js, wc)

@@ -172,6 +172,22 @@ def contact(stamp, **fields):
     return {**LOCK_CONTACT, "source_stamp_ns": stamp, **fields}
 
 
+@pytest.mark.parametrize("normal", [[0.0, 0.0], [0.0, 2.0], [float("nan"), 1.0]])
+def test_a_contact_whose_normal_is_not_a_unit_vector_is_released_never_planned(planner, normal):
+    """A wall_contact in contact with a zero, a long or a NaN normal (a wall node's bug): no wall to plan the
+    brakes against, whether or not the locking guard would have read it; the state is released with its reason."""
+    for guard in (True, False):
+        node, out = planner(contact_node="wall", link_lengths_m=[0.3, 0.3], locking_guard=guard)
+        s = state(q=LOCK_Q, tau_h=LOCK_TAU_H)
+        node.on_joint_state(s)
+        node.on_wall_contact(contact(s["stamp_ns"], normal=normal))
+        assert_released(out, s["stamp_ns"], "invalid_contact")
+        assert node.counters["releases_invalid_contact"] == 1 and node.counters["handler_errors"] == 0
+        assert node.info == f"wall_contact normal {normal} is not a unit vector: releasing"
+        node.on_wall_contact(contact(s["stamp_ns"], normal=[0.0, 1.0 + 1e-9]))  # a unit normal, rounded: planned
+        assert commands(out)[-1][0]["release_reason"] == ""
+
+
 def test_a_contact_before_its_state_waits_for_it(planner):
     node, out = planner(contact_node="wall", link_lengths_m=[0.3, 0.3])
     s = state(q=LOCK_Q, tau_h=LOCK_TAU_H)
@@ -511,6 +527,29 @@ def test_cvt_mode_planner_turns_k_toward_the_desired_force_from_the_states_joint
     expected, _ = cvt_ratio_toward(Jt, force, (0.5, 4.0))
     (_, ratio, src), = [o for o in out if o[0] == "cvt_ratio"]
     assert ratio["cvt_ratio"] == pytest.approx(expected) and src == s["stamp_ns"] and expected != K_DESIGN
+
+
+def test_the_cvt_set_points_warning_is_one_line_a_second_whatever_its_text(capsys, monkeypatch):
+    """Two set-point failures of different texts within a second (simulated time stands still): one key, one
+    line on stderr; each counted, k held, the brake command out before; node_status shows the latest."""
+    import passive_haptics.nodes.planner as planner_module
+
+    errors = iter([FloatingPointError("overflow"), ValueError("no ratio")])
+
+    def failing(*args, **kwargs):
+        raise next(errors)
+
+    monkeypatch.setattr(planner_module, "cvt_ratio_toward", failing)
+    with NodeHarness(Planner, {"contact_node": "wall", "design": "cvt", "cvt_mode": "planner", "cvt_ratio": K_DESIGN,
+                               "diagnostics_rate_hz": 0.0}) as h:
+        for _ in range(2):
+            js = h.publish("joint_state", harness_state(q=BETA))
+            h.publish("wall_contact", contact(js["stamp_ns"]), source_stamp_ns=js["stamp_ns"])
+        assert h.node.counters["cvt_setpoint_errors"] == 2 and len(h.published("brake_command")) == 2
+        assert [m["cvt_ratio"] for m in h.published("cvt_ratio")] == [K_DESIGN, K_DESIGN]
+        assert h.node.info == "cvt_ratio held: ValueError: no ratio"
+    lines = [ln for ln in capsys.readouterr().err.splitlines() if "cvt_ratio held" in ln]
+    assert lines == ["[node] cvt_ratio held: FloatingPointError: overflow"]
 
 
 def test_cvt_mode_planner_holds_the_designs_k_until_the_first_contact(planner):
