@@ -6,6 +6,7 @@ they started, by pid (the launcher, then any node pid its manifest names).
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import secrets
@@ -220,6 +221,23 @@ def member_bus(manifest: dict, secret: str):
     member = next(n for n in manifest["nodes"] if n["params"].get("can_channel"))  # any node on the bus
     channel = member["params"]["can_channel"].rstrip("/")
     return can.Bus(interface="remote", channel=f"{channel}/{secret}", bitrate=1_000_000)
+
+
+@contextlib.contextmanager
+def above_the_graph(priority: int = 60):
+    """This thread on SCHED_FIFO above the graph's control nodes (50) while the block runs, where permitted (root,
+    as in CI): a test that must act on what the graph does *now* (a fresh message) keeps up with a 1 kHz graph that
+    would otherwise starve it on a loaded 2-core machine; elsewhere the normal scheduler, as before."""
+    try:
+        before = os.sched_getscheduler(0), os.sched_getparam(0)
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except (AttributeError, OSError):
+        yield
+        return
+    try:
+        yield
+    finally:
+        os.sched_setscheduler(0, before[0], before[1])
 
 
 def shutdown_bus(bus) -> None:

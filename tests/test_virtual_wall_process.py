@@ -14,7 +14,7 @@ import time
 import numpy as np
 import pytest
 
-from graphutil import REPO, Graph, first_message, phd, run_inproc, run_processes, wait_for
+from graphutil import REPO, Graph, above_the_graph, first_message, phd, run_inproc, run_processes, wait_for
 from passive_haptics.environment import scene_of_fields
 from passive_haptics.messages import BrakeCommand
 from passive_haptics.records.mcaplog import LogReader
@@ -204,12 +204,15 @@ def test_killing_the_planner_releases_the_brakes_through_the_watchdog(tmp_path):
         manifest = g.wait_running()
         # the hand presses on the wall from about 1 s of simulated time on: wait until the planner commands a
         # torque, read fresh (a starved test reads a queued, old command: by then the hand may have left the wall)
+        # (above the graph's SCHED_FIFO nodes where permitted: a test starved behind them reads only a backlog of
+        # stale commands until the hand has left the wall; CI once, beside two burners and more)
         planner_endpoint = next(n["endpoint"] for n in manifest["nodes"] if n["name"] == "planner")
-        first_message(planner_endpoint, "brake_command", BrakeCommand, timeout=30, what="a fresh engaged command",
-                      predicate=lambda m: max(abs(t) for t in m["torque_N_m"]) > 0.0
-                      and time.monotonic_ns() - m["stamp_ns"] < 5_000_000)
         planner = g.node_pid("planner")
-        os.kill(planner, signal.SIGKILL)
+        with above_the_graph():
+            first_message(planner_endpoint, "brake_command", BrakeCommand, timeout=30, what="a fresh engaged command",
+                          predicate=lambda m: max(abs(t) for t in m["torque_N_m"]) > 0.0
+                          and time.monotonic_ns() - m["stamp_ns"] < 5_000_000)
+            os.kill(planner, signal.SIGKILL)
         code, out, err = g.wait(timeout=60)
     assert code == 1, err  # the graph went on without the planner and ended at sim_duration, and says so
     assert "lost planner: exit code -9" in out
