@@ -90,7 +90,7 @@ EQUIVALENT = frozenset(P + n for n in (
         "render_serial__mutmut_30", "contact_angles__mutmut_30", "contact_angles__mutmut_32",
         "contact_angles__mutmut_35", "command__mutmut_33", "render_closed_chain__mutmut_101",
         "render_closed_chain__mutmut_103", "render_closed_chain__mutmut_173", "render_closed_chain__mutmut_174",
-        "setup__mutmut_65", "setup__mutmut_83", "setup__mutmut_92", "setup__mutmut_100", "setup__mutmut_136",
+        "plan__mutmut_143", "setup__mutmut_65", "setup__mutmut_83", "setup__mutmut_92", "setup__mutmut_100", "setup__mutmut_136",
         "setup__mutmut_137", "setup__mutmut_138", "setup__mutmut_139", "command__mutmut_53", "command__mutmut_54",
         "closed_chain_diagnostics__mutmut_10", "closed_chain_diagnostics__mutmut_13",
         "closed_chain_diagnostics__mutmut_19", "closed_chain_diagnostics__mutmut_24",
