@@ -619,9 +619,15 @@ def pool_releases(runs: list[dict]) -> dict:
             "watchdog_turns": sum(r["watchdog_turns"] for r in rel),
             "watchdog_turns_in_freeze": sum(r["in_freeze"] for r in rel),
             "freezes": {"n": int(len(lengths)), "per_run": [int(len(f)) for f in freezes],
-                        "median_ms": float(np.median(lengths)) if len(lengths) else float("nan"),
-                        "max_ms": float(lengths.max()) if len(lengths) else float("nan"),
-                        "median_spacing_s": float(np.median(spacing)) if len(spacing) else float("nan")}}
+                        **stretches(lengths, spacing)}}
+
+
+def stretches(lengths_ms: np.ndarray, spacing_s: np.ndarray) -> dict:
+    """Median and longest of some stretches (ms) and the median time between them (s); NaN where there are none."""
+    nan = float("nan")
+    return {"median_ms": float(np.median(lengths_ms)) if len(lengths_ms) else nan,
+            "max_ms": float(np.max(lengths_ms)) if len(lengths_ms) else nan,
+            "median_spacing_s": float(np.median(spacing_s)) if len(spacing_s) else nan}
 
 
 def pool_busy(runs: list[dict]) -> dict:
@@ -634,10 +640,7 @@ def pool_busy(runs: list[dict]) -> dict:
     seconds = sum(r["seconds"] for r in runs)
     return {"runs": len(runs), "seconds": seconds, "cpu": runs[0]["cpu"], "policy": runs[0]["policy"],
             "lost_share": sum(b for _, b in gaps) / (seconds * 1e3), "long_ms": FREEZE_NS / 1e6, "long_gaps": int(len(long)),
-            "long_gaps_per_s": len(long) / seconds,
-            "median_ms": float(np.median(long)) if len(long) else float("nan"),
-            "max_ms": float(long.max()) if len(long) else float("nan"),
-            "median_spacing_s": float(np.median(spacing)) if len(spacing) else float("nan")}
+            "long_gaps_per_s": len(long) / seconds, **stretches(long, spacing)}
 
 
 def pool_sleeper(runs: list[np.ndarray]) -> dict:

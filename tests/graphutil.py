@@ -280,8 +280,6 @@ def node_status(endpoint: str, node: str, timeout: float = 10, predicate=lambda 
 
 def curve_node_status(manifest: dict, node: str, timeout: float = 30, predicate=lambda s: True) -> dict:
     """``node_status`` of a CURVE graph: read as the run's own tools read it, with the graph's key pair."""
-    import zmq
-
     from passive_haptics.graph.auth import stop_authenticator
     from passive_haptics.graph.client import Subscription
 
