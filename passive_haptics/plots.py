@@ -432,8 +432,9 @@ def report_figures(run_dir: str, data: dict, walls) -> list[str]:
 
 
 def ripple_figure(run_dir: str, data: dict) -> str | None:
-    """report_ripple.png: per contact phase (``records.rendering``), the commanded torque's amplitude spectrum
-    per brake and the penetration after removing its slow trend; None when the run has no contact phase."""
+    """report_ripple.png: per contact phase (``records.rendering``), the amplitude spectrum of each brake's
+    commanded torque less its slow trend (what the torque ripple measures) and the penetration less its slow
+    trend; None when the run has no contact phase."""
     from passive_haptics.records.rendering import (RIPPLE_CUTOFF_HZ, TREND_WINDOW_S, detrended, rendering_figures,
                                                    sample_times_s, torque_spectrum, true_penetration)
 
@@ -450,7 +451,10 @@ def ripple_figure(run_dir: str, data: dict) -> str | None:
     for k, (label, f) in enumerate(figures.items()):
         a, b = f["t_s"]
         cmd = (t_cmd >= a) & (t_cmd <= b)
-        freq, amp = torque_spectrum(bc["torque_N_m"][cmd], rate)
+        w = int(round(TREND_WINDOW_S * rate)) | 1
+        tau = bc["torque_N_m"][cmd]
+        ripple = detrended(tau, w)
+        freq, amp = torque_spectrum(ripple if len(ripple) >= 2 else tau, rate)  # a phase shorter than the window: as is
         ax = axes[0][k]
         ax.set_yscale("log")
         ax.set_ylim(1e-4, max(float(amp.max()) * 1e3, 1e-3) * 2)  # fixed first: a constant torque's line is no axis
@@ -461,11 +465,10 @@ def ripple_figure(run_dir: str, data: dict) -> str | None:
                           f"{f['torque_ripple_rms_N_m'][j] * 1e3:.1f} mN·m > {RIPPLE_CUTOFF_HZ:.0f} Hz")
         ax.axvline(RIPPLE_CUTOFF_HZ, color="0.6", ls=":", lw=0.8)
         ax.set_xlabel("frequency (Hz)")
-        ax.set_ylabel("commanded torque amplitude (mN·m)")
+        ax.set_ylabel("commanded torque − trend, amplitude (mN·m)")
         ax.set_title(f"{label} {a:.1f}-{b:.1f} s: torque spectrum", fontsize=9)
         ax.legend(fontsize=7, loc="upper right")
         sel = (t_wc >= a) & (t_wc <= b) & wc["in_contact"]
-        w = int(round(TREND_WINDOW_S * rate)) | 1
         r = detrended(wc["penetration_m"][sel], w)
         ax = axes[1][k]
         ax.plot(t_wc[sel][w // 2: w // 2 + len(r)], r * 1e3, lw=0.8, color="tab:red", label="logged (encoder angles)")

@@ -9,7 +9,7 @@ from hypothesis import strategies as st
 
 from passive_haptics.records.rendering import (detrended, highpass_rms, mode_switch_rate_hz, penetration_ripple,
                                                phase_windows, rendering_figures, sample_times_s, torque_spectrum,
-                                               torque_step_rms, worst)
+                                               torque_ripple, torque_step_rms, worst)
 
 RATE = 1000.0
 
@@ -72,6 +72,23 @@ def test_penetration_ripple_removes_the_slow_trend():
     assert penetration_ripple(0.0036 + 0.002 * t, 101)[0] == pytest.approx(0.0, abs=1e-12)
     assert penetration_ripple(pen[:50], 101) == (0.0, 0.0)
     assert len(detrended(pen, 100)) == 1200 - 100  # the window made odd: 101
+
+
+def test_a_torque_that_ramps_over_the_phase_has_no_ripple_and_a_saw_tooth_on_it_does():
+    # path_guidance's push: brake 2 ramps from -0.52 to -4.17 N·m; the DFT of the phase as it is reads the
+    # ramp's start-to-end step as a saw-tooth of the phase's period, 118 mN·m above 20 Hz
+    ramp = np.linspace(-0.5207, -4.1692, 2401)
+    assert highpass_rms(ramp, RATE) == pytest.approx(0.1179, abs=5e-4)
+    k = np.arange(2401)
+    saw = 0.01 * np.sin(2 * np.pi * 50 * k / RATE)
+    tau = np.stack([ramp, ramp + saw, np.full(2401, 1.4)], 1)
+    rho = torque_ripple(tau, RATE, 101)
+    assert rho[0] == pytest.approx(0.0, abs=1e-12)
+    assert rho[1] == pytest.approx(0.01 / math.sqrt(2), rel=0.02)
+    assert rho[2] == pytest.approx(0.0, abs=1e-12)
+    assert torque_ripple(tau[:50], RATE, 101).tolist() == [0.0, 0.0, 0.0]  # shorter than the trend window
+    assert detrended(tau, 101).shape == (2401 - 100, 3)
+    assert np.array_equal(detrended(tau, 101)[:, 1], detrended(tau[:, 1], 101))
 
 
 EVENTS = {"name": ["experiment_start", "phase", "phase", "phase", "experiment_stop"],

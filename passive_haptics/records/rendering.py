@@ -22,7 +22,8 @@ PHASE_TRIM_S = (0.2, 0.1)
 #: the slow trend of the penetration: its centred moving mean over this long (s); a boxcar of 0.1 s
 #: has its first zero at 10 Hz, so the ripple is what changes faster than about 5 Hz
 TREND_WINDOW_S = 0.1
-#: torque ripple: the commanded torque's RMS above this frequency (Hz)
+#: torque ripple: the RMS above this frequency (Hz) of the commanded torque less its slow trend (the same
+#: moving mean over TREND_WINDOW_S as the penetration's)
 RIPPLE_CUTOFF_HZ = 20.0
 
 
@@ -63,8 +64,8 @@ def highpass_rms(x, rate_hz: float, cutoff_Hz: float = RIPPLE_CUTOFF_HZ) -> np.n
 
 
 def torque_spectrum(torque_N_m, rate_hz: float) -> tuple[np.ndarray, np.ndarray]:
-    """(f Hz, amplitude N·m (M, n)): the one-sided amplitude spectrum 2|X_j|/N of each brake's commanded
-    torque with its mean removed (the report's ripple figure)."""
+    """(f Hz, amplitude N·m (M, n)): the one-sided amplitude spectrum 2|X_j|/N of each column with its mean
+    removed (the report's ripple figure draws it of the detrended torque, ``torque_ripple``'s signal)."""
     t = np.asarray(torque_N_m, dtype=float)
     n = len(t)
     X = np.fft.rfft(t - t.mean(axis=0), axis=0)
@@ -72,14 +73,28 @@ def torque_spectrum(torque_N_m, rate_hz: float) -> tuple[np.ndarray, np.ndarray]
 
 
 def detrended(x, window_samples: int) -> np.ndarray:
-    """x minus its slow trend, the centred moving mean over ``window_samples`` (odd; made odd):
-    r_k = x_k − (1/W) Σ_{|j−k| ≤ W/2} x_j, for the samples whose window lies inside x (N − W + 1 of them)."""
+    """x (N,) or (N, n) minus its slow trend, the centred moving mean over ``window_samples`` (odd; made odd),
+    per column: r_k = x_k − (1/W) Σ_{|j−k| ≤ W/2} x_j, for the samples whose window lies inside x (N − W + 1)."""
     x = np.asarray(x, dtype=float)
     w = max(1, int(window_samples)) | 1
     if len(x) < w:
-        return np.zeros(0)
+        return np.zeros((0,) + x.shape[1:])
+    if x.ndim == 2:
+        return np.stack([detrended(x[:, j], w) for j in range(x.shape[1])], axis=1)
     trend = np.convolve(x, np.ones(w) / w, mode="valid")
     return x[w // 2: len(x) - w // 2] - trend
+
+
+def torque_ripple(torque_N_m, rate_hz: float, window_samples: int, cutoff_Hz: float = RIPPLE_CUTOFF_HZ) -> np.ndarray:
+    """Torque ripple per brake (N·m): the RMS above ``cutoff_Hz`` (``highpass_rms``) of the commanded torque
+    less its slow trend (``detrended``, the penetration's window). A torque that ramps over the phase has no
+    ripple: without the trend removed, the DFT reads a ramp's start-to-end step as a saw-tooth of the phase's
+    period (path_guidance's push: 118 mN·m of a straight line). ``torque_N_m`` (N, n); zeros when the phase
+    is shorter than the window."""
+    r = detrended(np.asarray(torque_N_m, dtype=float), window_samples)
+    if len(r) < 2:
+        return np.zeros(r.shape[1:])
+    return highpass_rms(r, rate_hz, cutoff_Hz)
 
 
 def penetration_ripple(penetration_m, window_samples: int) -> tuple[float, float]:
@@ -155,7 +170,7 @@ def true_penetration(wc: dict, truth: dict | None):
 
 def rendering_figures(data: dict, rate_hz: float | None = None) -> dict:
     """The figures of every contact phase, by label: its window ``t_s``, ``mode_switches_hz`` (per brake),
-    ``torque_step_rms_N_m`` and ``torque_ripple_rms_N_m`` (above ``RIPPLE_CUTOFF_HZ``) per brake,
+    ``torque_step_rms_N_m`` and ``torque_ripple_rms_N_m`` (``torque_ripple``: detrended, above ``RIPPLE_CUTOFF_HZ``) per brake,
     ``penetration_ripple_p2p_m`` and ``penetration_ripple_std_m``, ``penetration_mean_m``. ``data``: the
     report's columns by topic; ``rate_hz`` the sample rate (None: from the samples' median spacing)."""
     bc, wc = data.get("brake_command"), data.get("wall_contact")
@@ -190,7 +205,7 @@ def rendering_figures(data: dict, rate_hz: float | None = None) -> dict:
             "t_s": [a, b],
             "mode_switches_hz": mode_switch_rate_hz(bc["mode"][cmd], b - a).tolist(),
             "torque_step_rms_N_m": torque_step_rms(tau).tolist(),
-            "torque_ripple_rms_N_m": highpass_rms(tau, rate_hz).tolist(),
+            "torque_ripple_rms_N_m": torque_ripple(tau, rate_hz, w).tolist(),
             "penetration_ripple_p2p_m": p2p,
             "penetration_ripple_std_m": std,
             "penetration_ripple_true_p2p_m": true_p2p,
