@@ -118,8 +118,9 @@ class Planner(Node):
         subcount_observer: str = param("interval", doc="subcount_angles: the velocity q̂ moves on with between counts: "
                                        "interval (the last count interval's, while the brake slips; the default), arm "
                                        "(the 2-link arm's dynamics on the measured τ_H and the brakes' modelled "
-                                       "capacities, mechanism.stick.arm_velocity_step; the masses from device)",
-                                       choices=("interval", "arm"))
+                                       "capacities, mechanism.stick.arm_velocity_step; the masses from device), auto "
+                                       "(arm on the 2-link serial arm, interval on every other design)",
+                                       choices=("interval", "arm", "auto"))
         subcount_velocity_gain: float = param(0.05, doc="subcount_observer arm: a free joint's model velocity is pulled "
                                               "toward the measured one by this share per state", minimum=0.0, maximum=1.0)
         subcount_braked_velocity_gain: float = param(0.02, doc="subcount_observer arm: a braked joint's model velocity "
@@ -157,9 +158,21 @@ class Planner(Node):
         check_mechanism(p)
         if resolve_design(p).mechanism == "fivebar" and p.contact_node != "planner":
             raise ParameterError("contact_node", "the five-bar's contact is rendered in the planner: contact_node planner")
-        if p.subcount_observer == "arm" and (len(resolve_design(p).link_lengths_m) != 2 or resolve_design(p).brakes != 2
-                                             or resolve_design(p).cvt_ratio_range):
+        if p.subcount_observer == "arm" and not cls.two_link_serial(p):
             raise ParameterError("subcount_observer", "arm: the 2-link serial arm (design 2link)")
+
+    @staticmethod
+    def two_link_serial(p) -> bool:
+        """The design is the 2-link serial arm: the one the arm observer models."""
+        arm = resolve_design(p)
+        return len(arm.link_lengths_m) == 2 and arm.brakes == 2 and not arm.cvt_ratio_range and arm.mechanism != "fivebar"
+
+    @classmethod
+    def observer_of(cls, p) -> str:
+        """The subcount observer the parameters ask for, ``auto`` resolved by the design."""
+        if p.subcount_observer != "auto":
+            return p.subcount_observer
+        return "arm" if cls.two_link_serial(p) else "interval"
 
     def setup(self) -> None:
         p = self.params
@@ -189,11 +202,12 @@ class Planner(Node):
         self.sent = [0.0] * self.n  # the last command's magnitudes: the capacities without a lag model
         self.subcount = None  # the angles between counts for the contact law (None: the counts as measured)
         if p.subcount_angles:
-            arm_links = self.links if p.subcount_observer == "arm" else [1.0] * self.n  # else only the counts are read
+            observer = self.observer_of(p)
+            arm_links = self.links if observer == "arm" else [1.0] * self.n  # else only the counts are read
             dev = DeviceParams(link_lengths_m=arm_links, q0_rad=[0.0] * self.n,
                                **{k: v for k, v in p.device.items() if k in SUBCOUNT_DEVICE_FIELDS})
             arm = None
-            if p.subcount_observer == "arm":  # check_params: the 2-link serial arm
+            if observer == "arm":  # check_params: the 2-link serial arm
                 arm = TwoLinkDynamics(dev.link_lengths_m, dev.link_masses_kg, dev.com_m, dev.inertia_com_kg_m2)
             self.subcount = SubCountAngles(2 * math.pi / dev.counts_per_rev, self.clock.period_s, p.subcount_margin_N_m,
                                            arm, dev.joint_damping_N_m_s_rad, p.subcount_velocity_gain,

@@ -951,6 +951,17 @@ def test_the_planner_accepts_each_mechanism_it_plans(params):
     assert Planner.params_of(params).contact_node == params.get("contact_node", "planner")
 
 
+@pytest.mark.parametrize("params, observer", [({}, "arm"), ({"design": "3link"}, "interval"),
+                                              ({"design": "cvt"}, "interval"),
+                                              ({"design": "fivebar", "brakes": "0,1"}, "interval")])
+def test_the_auto_observer_is_the_arm_on_the_2link_serial_arm_and_the_interval_elsewhere(params, observer):
+    """subcount_observer auto (launch/rendering/smooth.toml's): the arm's dynamics where the planner has that model,
+    the count interval's velocity on every other design; never refused, as arm is off the 2-link."""
+    p = Planner.params_of({**params, "subcount_observer": "auto", "subcount_angles": True})
+    assert Planner.observer_of(p) == observer
+    assert Planner.observer_of(Planner.params_of({**params, "subcount_observer": "interval"})) == "interval"
+
+
 def test_the_cvt_arms_verdict_bends_its_sdof_lines_through_the_states_transmission(planner):
     """Three-hop, design cvt, a state in k = 3: a wall along SDOF line 1 (its normal ⟂ J_β's first column, the
     tie of Fig. 7(b)) is decided by the lines' curvature, which goes through T(k): the diagnostics' verdict is

@@ -285,23 +285,39 @@ def test_the_window_is_re_expressed_across_a_change_of_the_cvt_ratio():
 
 
 # -- the default: the paper's literal Eqs. 3-4 until the decision meets issue 25's figures --------------------
-def test_the_default_is_the_literal_split_in_the_planner_and_every_launch_file():
+def test_the_shipped_experiments_render_smooth_and_the_paper_preset_is_the_planners_literal_defaults():
     import glob
     import os
     import tomllib
 
     from passive_haptics.nodes.planner import Planner
 
-    assert Planner.Params().stick_filter == "none"
     repo = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    defaults = {}
+    presets = {}
+    for name in ("smooth", "paper"):
+        with open(os.path.join(repo, "launch", "rendering", f"{name}.toml"), "rb") as fh:
+            data = tomllib.load(fh)
+        args = {k: v["default"] for k, v in data["args"].items()}
+        # each global parameter is its argument's value
+        presets[name] = {k: args[v[2:-1]] for k, v in data["params"].items()}
+    node = Planner.Params()
+    # rendering=paper is the planner node's own defaults: Eqs. 3-4 on each sample, as before the preset
+    assert presets["paper"] == {k: getattr(node, k) for k in presets["paper"]}
+    assert node.stick_filter == "none" and not node.subcount_angles and node.stick_rest_capacity_N_m == 0.0
+    assert presets["smooth"] == {"stick_filter": "window", "brake_lag_s": 0.0, "subcount_angles": True,
+                                 "subcount_observer": "auto", "stick_rest_capacity_N_m": 0.05}
+    shipped = {}
     for path in sorted(glob.glob(os.path.join(repo, "launch", "*.toml"))):
         with open(path, "rb") as fh:
-            arg = tomllib.load(fh).get("args", {}).get("stick_filter")
-        if arg is not None:
-            defaults[os.path.basename(path)] = arg["default"]
-    assert set(defaults) >= {"virtual_wall.toml", "path_guidance.toml", "wall_corner.toml", "replan.toml"}
-    assert set(defaults.values()) == {"none"}, defaults
+            data = tomllib.load(fh)
+        if any(n.get("module") == "planner" for n in data.get("node", [])):
+            shipped[os.path.basename(path)] = (data["args"]["rendering"]["default"],
+                                               [i["file"] for i in data.get("include", [])])
+            planner = next(n for n in data["node"] if n.get("module") == "planner")
+            assert not set(planner.get("params", {})) & set(presets["smooth"]), path  # the preset's, not the node's
+    assert set(shipped) == {"virtual_wall.toml", "path_guidance.toml", "wall_corner.toml", "replan.toml"}
+    for name, (default, includes) in shipped.items():
+        assert default == "smooth" and "rendering/${rendering}.toml" in includes, name
 
 
 # -- the brakes' current lag, compensated in the command ----------------------------------------------------------

@@ -14,8 +14,11 @@ the launch file that could drift from it.
 
 from __future__ import annotations
 
+import glob
 import importlib
 import json
+import os
+import re
 import tomllib
 
 from passive_haptics.errors import KeyedError
@@ -36,11 +39,28 @@ def recorded_manifest(log_path: str) -> dict:
 
 
 def _explicit_params(launch_path: str) -> tuple[set, dict]:
-    """The global parameter names and, per node name, the parameter names the launch file itself gives."""
+    """The global parameter names and, per node name, the parameter names the launch file itself gives. Its
+    global ones include those of the files it includes, for any value of their arguments
+    (``rendering/${rendering}.toml``: the new planner's rendering is the re-plan's, not the recording's)."""
     with open(launch_path, "rb") as fh:
         data = tomllib.load(fh)
     nodes = {n.get("name"): set(n.get("params", {})) for n in data.get("node", []) if isinstance(n, dict)}
-    return set(data.get("params", {})), nodes
+    return set(data.get("params", {})) | _included_globals(launch_path, data, {os.path.abspath(launch_path)}), nodes
+
+
+def _included_globals(launch_path: str, data: dict, seen: set) -> set:
+    """The ``[params]`` names of every file ``data``'s includes may name (``${...}`` read as any text)."""
+    names: set = set()
+    for inc in data.get("include", []) if isinstance(data.get("include"), list) else ():
+        pattern = re.sub(r"\$\{[^}]*\}", "*", str(inc.get("file", "")) if isinstance(inc, dict) else "")
+        for path in sorted(glob.glob(os.path.join(os.path.dirname(os.path.abspath(launch_path)), pattern))):
+            if os.path.abspath(path) in seen:
+                continue
+            seen.add(os.path.abspath(path))
+            with open(path, "rb") as fh:
+                sub = tomllib.load(fh)
+            names |= set(sub.get("params", {})) | _included_globals(path, sub, seen)
+    return names
 
 
 def apply_recording(desc, launch_path: str, log_path: str) -> dict:
