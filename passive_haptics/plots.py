@@ -427,18 +427,20 @@ def report_figures(run_dir: str, data: dict, walls) -> list[str]:
             ax2.set_xlabel("brake_drive stamp − joint_state stamp (µs)")
     paths.append(os.path.join(run_dir, REPORT_FIGURES[2]))
     _save(plt, fig, paths[-1], format=None)
-    ripple = ripple_figure(run_dir, d)
+    scene = walls if hasattr(walls, "walls") else scene_from_dict({"walls": walls}) if walls else None
+    ripple = ripple_figure(run_dir, d, scene)
     return paths + ([ripple] if ripple else [])
 
 
-def ripple_figure(run_dir: str, data: dict) -> str | None:
+def ripple_figure(run_dir: str, data: dict, scene=None) -> str | None:
     """report_ripple.png: per contact phase (``records.rendering``), the amplitude spectrum of each brake's
     commanded torque less its slow trend (what the torque ripple measures) and the penetration less its slow
-    trend; None when the run has no contact phase."""
-    from passive_haptics.records.rendering import (RIPPLE_CUTOFF_HZ, TREND_WINDOW_S, detrended, rendering_figures,
-                                                   sample_times_s, torque_spectrum, true_penetration)
+    trend; None when the run has no contact phase. ``scene``: the run's walls, which cut a phase where the walls in
+    contact change, as the report's figures are (``rendering.rendering_figures``)."""
+    from passive_haptics.records.rendering import (RIPPLE_CUTOFF_HZ, TREND_WINDOW_S, detrended, phase_trend_samples,
+                                                   rendering_figures, sample_times_s, torque_spectrum, true_penetration)
 
-    figures = rendering_figures(data)
+    figures = rendering_figures(data, scene=scene)
     if not figures:
         return None
     plt = _pyplot()
@@ -451,9 +453,8 @@ def ripple_figure(run_dir: str, data: dict) -> str | None:
     for k, (label, f) in enumerate(figures.items()):
         a, b = f["t_s"]
         cmd = (t_cmd >= a) & (t_cmd <= b)
-        w = int(round(TREND_WINDOW_S * rate)) | 1
         tau = bc["torque_N_m"][cmd]
-        ripple = detrended(tau, w)
+        ripple = detrended(tau, phase_trend_samples(int(round(TREND_WINDOW_S * rate)), len(tau)))
         freq, amp = torque_spectrum(ripple if len(ripple) >= 2 else tau, rate)  # a phase shorter than the window: as is
         ax = axes[0][k]
         ax.set_yscale("log")
@@ -469,6 +470,7 @@ def ripple_figure(run_dir: str, data: dict) -> str | None:
         ax.set_title(f"{label} {a:.1f}-{b:.1f} s: torque spectrum", fontsize=9)
         ax.legend(fontsize=7, loc="upper right")
         sel = (t_wc >= a) & (t_wc <= b) & wc["in_contact"]
+        w = phase_trend_samples(int(round(TREND_WINDOW_S * rate)), int(sel.sum()))
         r = detrended(wc["penetration_m"][sel], w)
         ax = axes[1][k]
         ax.plot(t_wc[sel][w // 2: w // 2 + len(r)], r * 1e3, lw=0.8, color="tab:red", label="logged (encoder angles)")

@@ -7,9 +7,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from passive_haptics.records.rendering import (detrended, highpass_rms, mode_switch_rate_hz, penetration_ripple,
-                                               phase_windows, rendering_figures, sample_times_s, torque_spectrum,
-                                               torque_ripple, torque_step_rms, worst)
+from passive_haptics.records.rendering import (contact_pieces, detrended, highpass_rms, mode_switch_rate_hz,
+                                               penetration_ripple, phase_trend_samples, phase_windows,
+                                               quadratic_trend_weights, rendering_figures, sample_times_s,
+                                               torque_spectrum, torque_ripple, torque_step_rms, walls_in_contact, worst)
 
 RATE = 1000.0
 
@@ -65,13 +66,14 @@ def test_penetration_ripple_removes_the_slow_trend():
     t = np.arange(1200) / RATE
     ripple = 0.0002 * np.sin(2 * np.pi * 50 * t)  # 0.4 mm peak to peak at 50 Hz
     pen = 0.0036 + 0.002 * t + ripple  # a slow ramp on top
-    p2p, std = penetration_ripple(pen, 101)
+    p2p, std = penetration_ripple(pen, 201)
     assert p2p == pytest.approx(0.0004, rel=0.02)
     assert std == pytest.approx(0.0002 / math.sqrt(2), rel=0.02)
-    # a ramp alone has no ripple; a too-short phase gives 0
-    assert penetration_ripple(0.0036 + 0.002 * t, 101)[0] == pytest.approx(0.0, abs=1e-12)
-    assert penetration_ripple(pen[:50], 101) == (0.0, 0.0)
-    assert len(detrended(pen, 100)) == 1200 - 100  # the window made odd: 101
+    # a ramp and a bend (the endpoint accelerating into the wall) are trend, no ripple; a too-short phase gives 0
+    bend = 0.0036 + 0.002 * t + 0.5 * t ** 2
+    assert penetration_ripple(bend, 201) == pytest.approx((0.0, 0.0), abs=1e-12)
+    assert penetration_ripple(pen[:150], 201) == (0.0, 0.0)
+    assert len(detrended(pen, 200)) == 1200 - 200  # the window made odd: 201
 
 
 def test_a_torque_that_ramps_over_the_phase_has_no_ripple_and_a_saw_tooth_on_it_does():
@@ -82,13 +84,45 @@ def test_a_torque_that_ramps_over_the_phase_has_no_ripple_and_a_saw_tooth_on_it_
     k = np.arange(2401)
     saw = 0.01 * np.sin(2 * np.pi * 50 * k / RATE)
     tau = np.stack([ramp, ramp + saw, np.full(2401, 1.4)], 1)
-    rho = torque_ripple(tau, RATE, 101)
+    rho = torque_ripple(tau, RATE, 201)
     assert rho[0] == pytest.approx(0.0, abs=1e-12)
     assert rho[1] == pytest.approx(0.01 / math.sqrt(2), rel=0.02)
     assert rho[2] == pytest.approx(0.0, abs=1e-12)
-    assert torque_ripple(tau[:50], RATE, 101).tolist() == [0.0, 0.0, 0.0]  # shorter than the trend window
-    assert detrended(tau, 101).shape == (2401 - 100, 3)
-    assert np.array_equal(detrended(tau, 101)[:, 1], detrended(tau[:, 1], 101))
+    assert torque_ripple(tau[:150], RATE, 201).tolist() == [0.0, 0.0, 0.0]  # shorter than the trend window
+    assert detrended(tau, 201).shape == (2401 - 200, 3)
+    assert np.array_equal(detrended(tau, 201)[:, 1], detrended(tau[:, 1], 201))
+
+
+def test_the_quadratic_trend_keeps_a_parabola_and_a_short_phase_keeps_half_its_samples():
+    c = quadratic_trend_weights(201)
+    j = np.arange(-100, 101)
+    assert c.sum() == pytest.approx(1.0) and (c * j).sum() == pytest.approx(0.0, abs=1e-12)
+    assert (c * j ** 2).sum() == pytest.approx(0.0, abs=1e-9)
+    assert [phase_trend_samples(201, n) for n in (1200, 400, 201, 4)] == [201, 201, 101, 3]
+
+
+def test_a_phase_is_cut_where_the_walls_in_contact_change_not_where_contact_is_lost():
+    t = np.arange(1200, 2400) / RATE
+    walls = [("top",) if x < 1.98 else ("left", "top") for x in t]
+    walls[100:110] = [()] * 10  # out of contact for 10 ms: no cut
+    pieces = contact_pieces("slide", 1.2, 2.4, t, walls)
+    assert [(n, round(a, 3), round(b, 3)) for n, a, b in pieces] == [("slide", 1.2, 1.88), ("slide (left+top)", 2.18, 2.4)]
+    # the second wall for 0.2 s, shorter than the trims (no piece of it), then the first walls again: of the two
+    # pieces of "slide" the longer is kept
+    back = [("top",) if x < 1.5 or x > 1.7 else ("left", "top") for x in t]
+    assert [(n, round(a, 3), round(b, 3)) for n, a, b in contact_pieces("slide", 1.2, 2.4, t, back)] == [("slide", 1.901, 2.4)]
+    assert contact_pieces("press", 1.2, 2.4, t, [("top",)] * len(t)) == [("press", 1.2, 2.4)]
+
+
+def test_the_walls_in_contact_are_the_scenes_hits_at_the_endpoint():
+    from passive_haptics.environment import scene_from_dict
+
+    scene = scene_from_dict({"walls": [
+        {"id": "top", "type": "half_plane", "point_m": [0.0, 0.45], "normal": [0.0, -1.0], "stiffness_N_m": 2000.0},
+        {"id": "left", "type": "half_plane", "point_m": [-0.06, 0.45], "normal": [0.866, 0.5], "stiffness_N_m": 2000.0}]})
+    wc = {"in_contact": np.array([True, True, False]),
+          "endpoint_m": np.array([[0.0, 0.452], [-0.07, 0.452], [0.0, 0.40]])}
+    assert walls_in_contact(wc, scene) == [("top",), ("left", "top"), ()]
 
 
 EVENTS = {"name": ["experiment_start", "phase", "phase", "phase", "experiment_stop"],

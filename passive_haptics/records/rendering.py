@@ -10,7 +10,9 @@ measured it).
 
 Phases are the hand script's (the ``phase`` events' ``sim_time_s``); a phase
 is a contact phase when at least half of its samples are in contact. Each is
-trimmed by ``PHASE_TRIM_S`` at its start (the hand's change of target) and end.
+trimmed by ``PHASE_TRIM_S`` at its start (the hand's change of target) and end,
+and, given the scene, cut where the walls in contact change (a second wall
+reached in a corner: ``contact_pieces``), each piece trimmed the same way.
 """
 
 from __future__ import annotations
@@ -19,11 +21,12 @@ import numpy as np
 
 #: seconds cut from the start and the end of each phase: the transient of the hand's new target
 PHASE_TRIM_S = (0.2, 0.1)
-#: the slow trend of the penetration: its centred moving mean over this long (s); a boxcar of 0.1 s
-#: has its first zero at 10 Hz, so the ripple is what changes faster than about 5 Hz
-TREND_WINDOW_S = 0.1
+#: the slow trend of the penetration and the torque: a least-squares quadratic through each sample's centred
+#: window of this long (s; Savitzky-Golay, ``quadratic_trend_weights``), so a ramp or a bend of the slow motion
+#: (the endpoint accelerating into a wall) is trend, not ripple; it passes what changes faster than about 10 Hz
+TREND_WINDOW_S = 0.2
 #: torque ripple: the RMS above this frequency (Hz) of the commanded torque less its slow trend (the same
-#: moving mean over TREND_WINDOW_S as the penetration's)
+#: quadratic over TREND_WINDOW_S as the penetration's)
 RIPPLE_CUTOFF_HZ = 20.0
 
 
@@ -72,29 +75,49 @@ def torque_spectrum(torque_N_m, rate_hz: float) -> tuple[np.ndarray, np.ndarray]
     return np.fft.rfftfreq(n, 1.0 / rate_hz), 2.0 * np.abs(X) / max(n, 1)
 
 
+def quadratic_trend_weights(window_samples: int) -> np.ndarray:
+    """The weights of the centre value of a least-squares quadratic through W = 2m + 1 equally spaced samples
+    (Savitzky & Golay 1964): c_j = (3(3m² + 3m − 1) − 15 j²) / ((2m − 1)(2m + 1)(2m + 3)), j = −m..m. Σ c_j = 1
+    and Σ j² c_j = 0, so a constant, a ramp and a parabola are their own trend. ``window_samples`` made odd.
+
+    >>> (quadratic_trend_weights(5) * 35).round(9).tolist()
+    [-3.0, 12.0, 17.0, 12.0, -3.0]
+    """
+    m = max(1, int(window_samples)) // 2
+    j = np.arange(-m, m + 1, dtype=float)
+    return (3.0 * (3 * m * m + 3 * m - 1) - 15.0 * j * j) / ((2 * m - 1) * (2 * m + 1) * (2 * m + 3))
+
+
 def detrended(x, window_samples: int) -> np.ndarray:
-    """x (N,) or (N, n) minus its slow trend, the centred moving mean over ``window_samples`` (odd; made odd),
-    per column: r_k = x_k − (1/W) Σ_{|j−k| ≤ W/2} x_j, for the samples whose window lies inside x (N − W + 1)."""
+    """x (N,) or (N, n) minus its slow trend, per column: r_k = x_k − Σ_j c_j x_k+j, the least-squares quadratic
+    through the centred window of ``window_samples`` (odd; made odd) at k (``quadratic_trend_weights``), for the
+    samples whose window lies inside x (N − W + 1 of them)."""
     x = np.asarray(x, dtype=float)
     w = max(1, int(window_samples)) | 1
     if len(x) < w:
         return np.zeros((0,) + x.shape[1:])
     if x.ndim == 2:
         return np.stack([detrended(x[:, j], w) for j in range(x.shape[1])], axis=1)
-    trend = np.convolve(x, np.ones(w) / w, mode="valid")
+    trend = np.convolve(x, quadratic_trend_weights(w), mode="valid")  # symmetric weights: no reversal needed
     return x[w // 2: len(x) - w // 2] - trend
 
 
 def torque_ripple(torque_N_m, rate_hz: float, window_samples: int, cutoff_Hz: float = RIPPLE_CUTOFF_HZ) -> np.ndarray:
     """Torque ripple per brake (N·m): the RMS above ``cutoff_Hz`` (``highpass_rms``) of the commanded torque
-    less its slow trend (``detrended``, the penetration's window). A torque that ramps over the phase has no
-    ripple: without the trend removed, the DFT reads a ramp's start-to-end step as a saw-tooth of the phase's
+    less its slow trend (``detrended``, the penetration's). A torque that ramps over the phase has no ripple: without the trend removed, the DFT reads a ramp's start-to-end step as a saw-tooth of the phase's
     period (path_guidance's push: 118 mN·m of a straight line). ``torque_N_m`` (N, n); zeros when the phase
     is shorter than the window."""
     r = detrended(np.asarray(torque_N_m, dtype=float), window_samples)
     if len(r) < 2:
         return np.zeros(r.shape[1:])
     return highpass_rms(r, rate_hz, cutoff_Hz)
+
+
+def phase_trend_samples(window_samples: int, phase_samples: int) -> int:
+    """The trend window of a phase of ``phase_samples``: ``window_samples`` (TREND_WINDOW_S), at most half the
+    phase (odd), so that a short phase (virtual_wall's press, 0.2 s; a corner's piece) keeps half its samples
+    measured; at least 3."""
+    return max(3, min(int(window_samples), int(phase_samples) // 2)) | 1
 
 
 def penetration_ripple(penetration_m, window_samples: int) -> tuple[float, float]:
@@ -121,6 +144,47 @@ def phase_windows(events: dict | None, end_s: float, trim_s: tuple[float, float]
         if b > a:
             out.append((label, a, b))
     return out
+
+
+def walls_in_contact(wc: dict, scene) -> list[tuple[str, ...]]:
+    """The ids of the scene's walls in contact at each wall_contact sample's endpoint (``environment.contact``'s
+    hits, sorted; () out of contact)."""
+    from passive_haptics.environment import contact
+
+    return [tuple(sorted(h.wall_id for h in contact(scene, x).hits)) if c else ()
+            for c, x in zip(wc["in_contact"].tolist(), wc["endpoint_m"].tolist())]
+
+
+def contact_pieces(label: str, a: float, b: float, t_s, walls, trim_s: tuple[float, float] = PHASE_TRIM_S
+                   ) -> list[tuple[str, float, float]]:
+    """The phase (``label``, ``a``, ``b``) cut where the walls in contact change from one set to another while in
+    contact (a corner's second wall reached or left; making or losing contact does not cut): the endpoint's
+    arrival at a wall steps the penetration's trend, as the hand's change of target does at a phase's start,
+    so each piece is trimmed as a phase is (``trim_s`` after the change, before the next). ``t_s`` and ``walls``
+    (``walls_in_contact``) per sample, in time order. The piece with the phase's first walls keeps ``label``,
+    one with others is ``label (id+id)``; of two pieces of one label the longer is kept."""
+    t = np.asarray(t_s, dtype=float)
+    inside = np.nonzero((t >= a) & (t <= b))[0]
+    cuts, current = [], None
+    for k in inside.tolist():
+        w = tuple(walls[k])
+        if not w:
+            continue  # out of contact: no cut
+        if current is not None and w != current:
+            cuts.append((float(t[k]), w))
+        current = w
+    first = next((tuple(walls[k]) for k in inside.tolist() if walls[k]), ())
+    spans = [(a, cuts[0][0] - trim_s[1] if cuts else b, first)]
+    for i, (tc, w) in enumerate(cuts):
+        spans.append((tc + trim_s[0], cuts[i + 1][0] - trim_s[1] if i + 1 < len(cuts) else b, w))
+    out: dict[str, tuple[str, float, float]] = {}
+    for start, end, w in spans:
+        if end <= start:
+            continue
+        name = label if w == first else f"{label} ({'+'.join(w)})"
+        if name not in out or end - start > out[name][2] - out[name][1]:
+            out[name] = (name, start, end)
+    return sorted(out.values(), key=lambda p: p[1])
 
 
 def sample_times_s(source_stamp_ns, truth: dict | None, events: dict | None) -> np.ndarray:
@@ -168,11 +232,13 @@ def true_penetration(wc: dict, truth: dict | None):
     return np.where(found, p, np.nan)
 
 
-def rendering_figures(data: dict, rate_hz: float | None = None) -> dict:
+def rendering_figures(data: dict, rate_hz: float | None = None, scene=None) -> dict:
     """The figures of every contact phase, by label: its window ``t_s``, ``mode_switches_hz`` (per brake),
     ``torque_step_rms_N_m`` and ``torque_ripple_rms_N_m`` (``torque_ripple``: detrended, above ``RIPPLE_CUTOFF_HZ``) per brake,
     ``penetration_ripple_p2p_m`` and ``penetration_ripple_std_m``, ``penetration_mean_m``. ``data``: the
-    report's columns by topic; ``rate_hz`` the sample rate (None: from the samples' median spacing)."""
+    report's columns by topic; ``rate_hz`` the sample rate (None: from the samples' median spacing); ``scene``
+    (``environment.Scene``, the run's walls) cuts a phase where the walls in contact change (``contact_pieces``;
+    None: the phases whole)."""
     bc, wc = data.get("brake_command"), data.get("wall_contact")
     if bc is None or wc is None or not len(bc["stamp_ns"]) or not len(wc["penetration_m"]):
         return {}
@@ -190,22 +256,27 @@ def rendering_figures(data: dict, rate_hz: float | None = None) -> dict:
         rate_hz = 1.0 / float(np.median(spacing))
     w = int(round(TREND_WINDOW_S * rate_hz))
     p_true = true_penetration(wc, truth)
+    walls = walls_in_contact(wc, scene) if scene is not None and len(scene.walls) > 1 else None
+    windows = phase_windows(events, end)
+    if walls is not None:
+        windows = [p for label, a, b in windows for p in contact_pieces(label, a, b, t_wc, walls)]
     out = {}
-    for label, a, b in phase_windows(events, end):
+    for label, a, b in windows:
         cmd = (t_cmd >= a) & (t_cmd <= b)
         sel = (t_wc >= a) & (t_wc <= b)
         if not cmd.any() or not sel.any() or wc["in_contact"][sel].mean() < 0.5:
             continue
         pen = wc["penetration_m"][sel & wc["in_contact"]]
-        p2p, std = penetration_ripple(pen, w)
         tau = bc["torque_N_m"][cmd]
+        wp = phase_trend_samples(w, len(pen))
+        p2p, std = penetration_ripple(pen, wp)
         true = p_true[sel & wc["in_contact"]]
-        true_p2p, true_std = penetration_ripple(true, w) if len(true) and np.isfinite(true).all() else (None, None)
+        true_p2p, true_std = penetration_ripple(true, wp) if len(true) and np.isfinite(true).all() else (None, None)
         out[label] = {
             "t_s": [a, b],
             "mode_switches_hz": mode_switch_rate_hz(bc["mode"][cmd], b - a).tolist(),
             "torque_step_rms_N_m": torque_step_rms(tau).tolist(),
-            "torque_ripple_rms_N_m": torque_ripple(tau, rate_hz, w).tolist(),
+            "torque_ripple_rms_N_m": torque_ripple(tau, rate_hz, phase_trend_samples(w, len(tau))).tolist(),
             "penetration_ripple_p2p_m": p2p,
             "penetration_ripple_std_m": std,
             "penetration_ripple_true_p2p_m": true_p2p,

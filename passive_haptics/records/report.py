@@ -217,9 +217,10 @@ def run_summary(run_dir: str, run: dict | None = None) -> dict:
         states = set(js["stamp_ns"].tolist())
         keep = np.array([s in states for s in bd["source_stamp_ns"].tolist()], dtype=bool)
         out["sensing_to_brake"] = _percentiles((bd["stamp_ns"][keep] - bd["source_stamp_ns"][keep]) / 1e3)
+    scene = _scene_of(_node_params(m, "wall"))
     if bc is not None and wc is not None and truth is not None and len(truth["sim_time_s"]) > 1:
-        out.update(lock_metrics(bc, wc, truth, scene=_scene_of(_node_params(m, "wall"))))
-    rendering = rendering_figures(d)
+        out.update(lock_metrics(bc, wc, truth, scene=scene))
+    rendering = rendering_figures(d, scene=scene)
     if rendering:
         out["rendering"] = rendering
         out.update(worst(rendering))
