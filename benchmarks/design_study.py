@@ -15,8 +15,9 @@ Per run: longest lock (every brake stuck in the wall while the hand pushes along
 along the wall (length of the path in contact), displayable fraction of the contact samples,
 mean angle error between desired and displayed force, peak penetration, guard activations, and
 the rendering quality (worst over brakes and contact phases: mode switches per second, penetration
-ripple peak to peak; docs/experiments.md, "Rendering quality"). ``--args stick_filter=window``: the
-same study with the opt-in stick/slip decision of issue 25 (the default, ``none``, is the paper's literal split).
+ripple peak to peak, logged and true, torque ripple; docs/experiments.md, "Rendering quality"). The runs render
+with the experiments' default, ``rendering=smooth``; ``--args rendering=paper``: the same study with the planner as
+the paper writes it (Eqs. 3-4 on each sample).
 ``--workspace``: also the displayable fraction over each design's workspace beside its brake count
 (``phd workspace --json`` at the design's links, a 21 × 21 grid: the mean over reachable points of the
 fraction of force directions in the passive FME, averaged over velocity directions; the analysis, not a
@@ -61,7 +62,9 @@ COLUMNS = (("longest_lock_s", "longest lock [s]", 1.0, "{:.3f}"), ("slide_m", "s
            ("angle_error_mean_deg", "angle error [°]", 1.0, "{:.1f}"),
            ("penetration_max_m", "peak penetration [mm]", 1e3, "{:.2f}"), ("guard_activations", "guard activations", 1, "{:d}"),
            ("mode_switches_max_hz", "mode switches [/s]", 1.0, "{:.0f}"),
-           ("penetration_ripple_p2p_max_m", "penetration ripple p-p [mm]", 1e3, "{:.2f}"))
+           ("torque_ripple_max_N_m", "torque ripple [mN·m]", 1e3, "{:.1f}"),
+           ("penetration_ripple_p2p_max_m", "penetration ripple p-p [mm]", 1e3, "{:.2f}"),
+           ("penetration_ripple_true_p2p_max_m", "true ripple p-p [mm]", 1e3, "{:.2f}"))
 
 
 def run(out: str, task: str, spec: str, guard: bool, reuse: bool = False, added: tuple = ()) -> dict:
@@ -74,20 +77,31 @@ def run(out: str, task: str, spec: str, guard: bool, reuse: bool = False, added:
         file, *case = TASKS[task]
         if ratio:
             file = variant_launch(spec, os.path.join(REPO, file), run_dir + ".toml")
-        cmd = [sys.executable, "-m", "passive_haptics.cli", "launch", file, *case, "clock=lockstep", SEED,
-               f"guard={'true' if guard else 'false'}", *launch_args(base), *added, "--run-dir", run_dir, "--quiet", "--no-console"]
-        proc = subprocess.run(cmd, cwd=REPO, text=True, capture_output=True)
-        if proc.returncode != 0:
-            raise SystemExit(f"{' '.join(cmd)}: exit {proc.returncode}\n{proc.stderr}")
-    with open(report_file) as f:
+        launched([sys.executable, "-m", "passive_haptics.cli", "launch", file, *case, "clock=lockstep", SEED,
+                  f"guard={'true' if guard else 'false'}", *launch_args(base), *added, "--run-dir", run_dir, "--quiet",
+                  "--no-console"])
+    report = complete_report(run_dir)
+    return {"task": task, "design": spec, "guard": guard, "run_dir": run_dir,
+            **{k: report.get(k) for k, *_ in COLUMNS}, "lockstep_timeouts": report.get("lockstep_timeouts", 0)}
+
+
+def launched(cmd: list[str]) -> None:
+    """Run a ``phd launch`` command line from the checkout; its failure ends the study, naming it."""
+    proc = subprocess.run(cmd, cwd=REPO, text=True, capture_output=True)
+    if proc.returncode != 0:
+        raise SystemExit(f"{' '.join(cmd)}: exit {proc.returncode}\n{proc.stderr}")
+
+
+def complete_report(run_dir: str) -> dict:
+    """The run's report.json; a lockstep run answers every state, so a log without some of them (a logger that
+    fell behind) is no result: refused, naming the run."""
+    with open(os.path.join(run_dir, "report.json")) as f:
         report = json.load(f)
-    # a lockstep run answers every state; a log without some of them (a logger that fell behind) is no result
     if report.get("commands_traced_to_state") != 1.0 or report.get("lockstep_timeouts"):
         raise SystemExit(f"{run_dir}: only {report.get('commands_traced_to_state', 0) * 100:.1f} % of the commands trace to a "
                          f"logged state ({report.get('lockstep_timeouts', 0)} lockstep timeouts): the log is incomplete, "
                          f"run it again")
-    return {"task": task, "design": spec, "guard": guard, "run_dir": run_dir,
-            **{k: report.get(k) for k, *_ in COLUMNS}, "lockstep_timeouts": report.get("lockstep_timeouts", 0)}
+    return report
 
 
 START_M = (0.0, 0.4243)  # every design's initial endpoint (device/designs.py), kept by the link-ratio variants
@@ -359,17 +373,23 @@ def update_docs(repo: str, rows: list[dict], space: list[dict], sweep: list[dict
     data["workspace"] = merged(data.get("workspace", []), space, ("design",))
     if sweep or data.get("orientations"):
         data["orientations"] = merged(data.get("orientations", []), list(sweep), ("design",))
+    write_tracked(data, path, os.path.join(repo, DOCS_PAGE), docs_page)
+    return data
+
+
+def write_tracked(data: dict, path: str, page: str, render) -> None:
+    """Write the study's rows to ``path`` (JSON) and the page's tables rendered from them (``render(text, data)``)
+    to ``page``, if there is one; the page is rendered before it is opened for writing, so a page it cannot
+    render (a table's header changed) stays whole."""
     os.makedirs(os.path.dirname(path), exist_ok=True)
     with open(path, "w") as f:
         json.dump(data, f, indent=1)
         f.write("\n")
-    page = os.path.join(repo, DOCS_PAGE)
     if os.path.isfile(page):
         with open(page) as f:
-            text = f.read()
+            text = render(f.read(), data)
         with open(page, "w") as f:
-            f.write(docs_page(text, data))
-    return data
+            f.write(text)
 
 
 def figure(rows: list[dict], path: str) -> None:
@@ -452,7 +472,7 @@ def main(argv=None) -> int:
     where.add_argument("--update-docs", action="store_true", help=f"draw it as {DOCS_FIGURE}, the figure docs/designs.md shows")
     ap.add_argument("--json", action="store_true", help="print the rows as JSON instead of the table")
     ap.add_argument("--args", default="", help="launch arguments added to every run, comma-separated "
-                    "(e.g. stick_filter=window: the opt-in stick/slip decision of issue 25)")
+                    "(e.g. rendering=paper: the planner as the paper writes it, Eqs. 3-4 on each sample)")
     ap.add_argument("--reuse", action="store_true", help="take a run whose report.json is already in --out (a study "
                     "interrupted, or refused for an incomplete log, goes on where it stopped: delete that run's directory)")
     ap.add_argument("--workspace", action="store_true", help="also print each design's brake count and displayable "

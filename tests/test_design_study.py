@@ -97,8 +97,20 @@ def test_update_docs_replaces_the_rows_of_the_designs_run_and_keeps_the_others(s
     merged = study.update_docs(str(tmp_path), [dict(row, run_dir="x")], [])
     assert len(merged["runs"]) == len(data["runs"]) and row in merged["runs"]
     page = (tmp_path / "docs" / "designs.md").read_text()
-    assert f"| {row['task']} | 3link | {'on' if row['guard'] else 'off'} | 0.663 | 500.0 |" in page
+    assert f"| {row['task']} | 3link | {'on' if row['guard'] else 'off'} | {row['longest_lock_s']:.3f} | 500.0 |" in page
     assert page.count("| fig7a | 2link | off |") == 1
+
+
+def test_a_page_without_the_studys_table_is_refused_and_left_whole(study, tmp_path):
+    """A page whose table header is not the study's (columns added since) is an error naming the header, and the
+    page is as it was: it is rendered before the file is opened for writing."""
+    (tmp_path / "docs" / "figures").mkdir(parents=True)
+    page = tmp_path / "docs" / "designs.md"
+    page.write_text("# Designs\n\n| task | design | guard | longest lock [s] |\n|---|---|---|---|\n")
+    (tmp_path / "docs" / "figures" / "design_study.json").write_text(json.dumps(tracked()))
+    with pytest.raises(SystemExit, match="no table starting"):
+        study.update_docs(str(tmp_path), [], [])
+    assert page.read_text() == "# Designs\n\n| task | design | guard | longest lock [s] |\n|---|---|---|---|\n"
 
 
 @pytest.mark.process
