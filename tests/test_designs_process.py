@@ -66,7 +66,8 @@ CASES = [(n, e, "sim") for n in DESIGN_ARGS for e in EXPERIMENTS] + [("3link", "
 def test_design_in_closed_loop(tmp_path_factory, name, experiment, device):
     d = design(name, 2.0 if name == "cvt" else 1.0)
     n = d.brakes
-    data = run_of(tmp_path_factory, name, experiment, device)["data"]
+    run = run_of(tmp_path_factory, name, experiment, device)
+    data = run["data"]
     js, bc, truth, diag = (data[t] for t in ("joint_state", "brake_command", "device_truth", "planner_diagnostics"))
     assert js["q_rad"].shape[1] == n and truth["q_rad"].shape[1] == n
     # one command per state, for every brake
@@ -91,9 +92,13 @@ def test_design_in_closed_loop(tmp_path_factory, name, experiment, device):
             continue
         J = endpoint_jacobian_fd(d.link_lengths_m, np.asarray(q_of[src]), T)
         tau = refs @ J  # (2n, n): J_βᵀ F per force
-        assert np.linalg.norm(tau, axis=1) == pytest.approx(np.ones(2 * n), abs=1e-4)
+        # the planner renders at the angles between encoder counts (rendering=smooth's subcount_angles: within one
+        # count, 0.63 mrad, of the measured angles this J is taken at), so J_βᵀ F is 1 and 0 to a count's change
+        planner = next(n["params"] for n in run["manifest"]["nodes"] if (n["module"] or "").endswith("planner"))
+        tol = 2e-3 if planner["subcount_angles"] else 1e-4
+        assert np.linalg.norm(tau, axis=1) == pytest.approx(np.ones(2 * n), abs=tol)
         released = np.argmin(np.abs(tau), axis=1)
-        assert np.abs(tau[np.arange(2 * n), released]).max() < 1e-4
+        assert np.abs(tau[np.arange(2 * n), released]).max() < tol
         assert sorted(released.tolist()) == sorted(list(range(n)) * 2)
         if name == "cvt":
             # Eq. 10: column 1 of J_β is J_θ,1 − k J_θ,2, so the forces of released brake 1 are normal to it
@@ -101,7 +106,7 @@ def test_design_in_closed_loop(tmp_path_factory, name, experiment, device):
             Jt = endpoint_jacobian_fd(d.link_lengths_m, theta, None)
             col = Jt[:, 0] - d.cvt_ratio * Jt[:, 1]
             for f in refs[released == 0]:
-                assert abs(f @ col) < 1e-4 * max(1.0, np.linalg.norm(f))
+                assert abs(f @ col) < tol * max(1.0, np.linalg.norm(f))
         checked += 1
     assert checked > 0
 

@@ -103,7 +103,9 @@ def test_two_replans_of_one_log_are_identical(example):
                 assert d.identical, (a, b, d)
     by_topic = {d.topic: d for d in compare_logs(log("vw-nearest"), log("vw-projection"))}
     assert {t for t, d in by_topic.items() if not d.identical} >= {"brake_command", "planner_diagnostics"}
-    assert by_topic["joint_state"].identical and by_topic["wall_contact"].identical  # the same input
+    # the same input; the contact (the planner's, rendered at the angles between counts under rendering=smooth,
+    # which move with the brakes' commanded capacities) follows the new commands
+    assert by_topic["joint_state"].identical and by_topic["device_truth"].identical
 
 
 def test_the_settings_come_from_the_recording(example):

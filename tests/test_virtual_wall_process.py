@@ -92,7 +92,9 @@ def test_brakes_never_add_energy(wall_run):
 def test_pulling_back_releases_the_brakes(wall_run):
     """Pullback release (Eq. 4): a brake in the stick band is let go once the hand's torque at its joint
     has turned to the side the wall pushes (sgn τ_H = sgn τ_Cd), within 3 samples of the turn
-    (3 ms: torque-sensor noise and the estimator), so a stuck joint never traps the hand."""
+    (3 ms: torque-sensor noise and the estimator), so a stuck joint never traps the hand; a joint the pull
+    already moves (θ̇ with the pull, Eq. 3's sign) is let go too. A joint still moving against the pull may
+    be braked (Eq. 3: the brake opposes its motion)."""
     run, _, _ = wall_run
     d = run["data"]
     truth, bc, js = d["device_truth"], d["brake_command"], d["joint_state"]
@@ -105,7 +107,7 @@ def test_pulling_back_releases_the_brakes(wall_run):
         for i in range(cmd.shape[1]):
             side = np.sign(cmd[k - 3, i])  # the side the wall pushes this joint to (sgn τ_Cd)
             pulling = side != 0 and all(tau_h[j, i] * side > margin for j in range(k - 2, k + 1))
-            if not pulling or abs(qdot[k, i]) >= delta:
+            if not pulling or (abs(qdot[k, i]) >= delta and qdot[k, i] * side < 0):
                 continue
             if cmd[k, i] != 0.0:
                 held_against_pull += 1
@@ -187,9 +189,13 @@ def test_fig7a_locks_without_the_guard_and_the_guard_frees_it(tmp_path):
     run_b, b, _ = run_graph(PATH_GUIDANCE, str(tmp_path / "b_off"), "case=b", "guard=false", "clock=lockstep")
     # (a): every brake stuck in the wall while the hand keeps pushing along it, for most of the push
     assert off["longest_lock_s"] > 0.3
-    hold = node_params(run_g, "planner")["guard_hold_samples"] / 1000.0
-    # the guard lets go after guard_hold_samples: no lock lasts longer, and the hand slides on
-    assert on["longest_lock_s"] <= hold + 0.002
+    planner = node_params(run_g, "planner")
+    hold = planner["guard_hold_samples"] / 1000.0
+    # the guard lets go after guard_hold_samples of every brake stuck by the commands' modes: no lock lasts longer,
+    # and the hand slides on. With the window's decision (rendering=smooth) a brake's mode says slip while a count
+    # of its joint is in the window, so the guard sees a lock up to the window after the device's truth does
+    late = planner["velocity_window_samples"] / 1000.0 if planner["stick_filter"] == "window" else 0.0
+    assert on["longest_lock_s"] <= hold + late + 0.002
     assert on["guard_activations"] >= 1 and on["slide_m"] > off["slide_m"] + 0.03
     assert off.get("guard_activations", 0) == 0
     # the price, as documented: with the guard the hand sinks deeper into the wall
