@@ -11,6 +11,9 @@ ours only, with the same targets as the 2-link (p99 sensing-to-brake, no lost me
 sample's contact against the wall node's scene (device → planner → brake, two
 hops); "ours-3hop": the same with ``contact=wall``, the wall node computing
 the contact per sample (device → wall → planner → brake, the earlier loop);
+"ours-paper" (``--loops planner,paper``): the default loop with the planner as the paper writes it
+(``rendering=paper``, Eqs. 3-4 on each sample; the default ``rendering=smooth`` is what "ours" runs), what
+the smooth rendering's per-tick work costs the loop;
 "ours-viz" (``--loops planner,viz``): the default loop with ``viz=foxglove``
 and a Foxglove WebSocket client subscribed to every channel, reading all it
 is sent (what a watched live view costs the loop); "ours-viz-every"
@@ -121,10 +124,12 @@ OURS = {"ours": (["contact=planner"], HOPS_2), "ours-3hop": (["contact=wall"], H
         "ours-viz": (["contact=planner", "viz=foxglove"], HOPS_2),
         "ours-viz-every": (["contact=planner", "viz=foxglove", "viz_sampled=false"], HOPS_2),
         "ours-pinned": (["contact=planner", "loop_cpus=last"], HOPS_2),
+        "ours-paper": (["contact=planner", "rendering=paper"], HOPS_2),
         "ours-composed": (["contact=planner", "compose=loop"], HOPS_2),
         "ours-can": (["contact=planner", "device=can"], HOPS_2),
         "ours-can-composed": (["contact=planner", "device=can", "compose=loop"], HOPS_2)}
 LOOPS = {"planner": "ours", "wall": "ours-3hop", "viz": "ours-viz", "viz-every": "ours-viz-every", "pinned": "ours-pinned",
+         "paper": "ours-paper",
          "composed": "ours-composed", "can-composed": "ours-can-composed"}
 # a composed loop is run beside its graph in processes (the comparison its targets make)
 COMPOSED_BESIDE = {"ours-composed": "ours", "ours-can-composed": "ours-can"}
@@ -828,6 +833,7 @@ def main() -> None:
     ap.add_argument("--loops", default="planner,wall", help="our loops to run: planner (two hops, the default loop), "
                     "wall (the three-hop loop, contact=wall), viz (the default loop with the Foxglove bridge and a "
                     "viewer subscribed to every channel), viz-every (the same, the bridge reading every 1 kHz message rather than the sampled feed), pinned (the default loop on the last CPU, loop_cpus=last); "
+                    "paper (the default loop with rendering=paper: the planner's Eqs. 3-4 on each sample); "
                     "composed (compose=loop: the chain in one container, run beside the default loop in processes and "
                     "bench_wakeup's lone sleeper), can-composed (the same on device=can, beside device=can in processes); "
                     "comma-separated (default planner,wall)")
