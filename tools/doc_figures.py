@@ -109,39 +109,39 @@ def _phase(s: dict, phase: str, key: str, scale: float, fmt: str) -> str:
     return ", ".join(fmt.format(x * scale) for x in s["rendering"][phase][key])
 
 
-def _stick_filter_table(summaries: list[dict]) -> str:
-    """docs/experiments.md, "Before and after": each experiment with the default split and with the window."""
-    vw, vw_w, pg, pg_w, wc, wc_w = summaries
+def _rendering_table(summaries: list[dict]) -> str:
+    """docs/experiments.md, "Before and after": each experiment rendered smooth (the default) and as the paper writes it."""
+    vw, vw_p, pg, pg_p, wc, wc_p = summaries
     mm = 1e3
-    rows = [
-        ("virtual_wall", "slide: mode switches brake 1, 2 [/s]",
-         lambda s: _phase(s, "slide", "mode_switches_hz", 1, "{:.0f}"), (vw, vw_w)),
-        ("virtual_wall", "approach: mode switches brake 1, 2 [/s]",
-         lambda s: _phase(s, "approach", "mode_switches_hz", 1, "{:.0f}"), (vw, vw_w)),
-        ("virtual_wall", "slide: torque ripple > 20 Hz, brake 2 [mN·m]",
-         lambda s: f"{s['rendering']['slide']['torque_ripple_rms_N_m'][1] * mm:.1f}", (vw, vw_w)),
-        ("virtual_wall", "slide: penetration ripple p-p, std [mm]",
-         lambda s: f"{s['rendering']['slide']['penetration_ripple_p2p_m'] * mm:.3f}, "
-                   f"{s['rendering']['slide']['penetration_ripple_std_m'] * mm:.3f}", (vw, vw_w)),
-        ("virtual_wall", "peak penetration [mm], mean angle error [°], slide [mm]",
-         lambda s: f"{s['penetration_max_m'] * mm:.3f}, {s['angle_error_mean_deg']:.2f}, {s['slide_m'] * mm:.1f}",
-         (vw, vw_w)),
-        ("path_guidance case=a", "mode switches, worst [/s]", lambda s: f"{s['mode_switches_max_hz']:.1f}", (pg, pg_w)),
-        ("path_guidance case=a", "longest lock [s], slide [mm], peak penetration [mm]",
-         lambda s: f"{s['longest_lock_s']:.3f}, {s['slide_m'] * mm:.1f}, {s['penetration_max_m'] * mm:.3f}", (pg, pg_w)),
-        ("path_guidance case=a", "penetration ripple p-p, std [mm]",
-         lambda s: f"{s['penetration_ripple_p2p_max_m'] * mm:.4f}, {s['penetration_ripple_std_max_m'] * mm:.4f}",
-         (pg, pg_w)),
-        ("wall_corner", "mode switches, worst [/s]", lambda s: f"{s['mode_switches_max_hz']:.1f}", (wc, wc_w)),
-        ("wall_corner", "torque ripple > 20 Hz, worst [mN·m]", lambda s: f"{s['torque_ripple_max_N_m'] * mm:.1f}",
-         (wc, wc_w)),
-        ("wall_corner", "penetration ripple p-p, std, worst [mm]",
-         lambda s: f"{s['penetration_ripple_p2p_max_m'] * mm:.3f}, {s['penetration_ripple_std_max_m'] * mm:.3f}",
-         (wc, wc_w)),
-        ("wall_corner", "longest lock [s], slide [mm], peak penetration [mm]",
-         lambda s: f"{s['longest_lock_s']:.3f}, {s['slide_m'] * mm:.1f}, {s['penetration_max_m'] * mm:.2f}", (wc, wc_w)),
-    ]
-    text = ["| run | figure | `stick_filter=none` (default) | `stick_filter=window` |", "|---|---|---|---|"]
+
+    def phase(name, key, scale, fmt):
+        return lambda s: _phase(s, name, key, scale, fmt)
+
+    def ripple(name):
+        return lambda s: (f"{s['rendering'][name]['penetration_ripple_p2p_m'] * mm:.3f} / "
+                          f"{s['rendering'][name]['penetration_ripple_true_p2p_m'] * mm:.3f}")
+
+    def merits(pen_fmt):
+        return lambda s: (f"{s['penetration_max_m'] * mm:{pen_fmt}}, {s['angle_error_mean_deg']:.2f}, "
+                          f"{s['slide_m'] * mm:.1f} / {s['slide_true_m'] * mm:.1f}, {s['longest_lock_s']:.3f}")
+
+    rows = []
+    for run, (a, b), main in (("virtual_wall", (vw_p, vw), "slide"), ("path_guidance case=a", (pg_p, pg), "push"),
+                              ("wall_corner", (wc_p, wc), "slide")):
+        rows += [
+            (run, f"{main}: mode switches per brake [/s]", phase(main, "mode_switches_hz", 1, "{:.1f}"), (a, b)),
+            (run, f"{main}: torque ripple per brake [mN·m]", phase(main, "torque_ripple_rms_N_m", 1e3, "{:.1f}"), (a, b)),
+            (run, f"{main}: penetration ripple p-p, logged / true [mm]", ripple(main), (a, b)),
+            (run, "worst phase: mode switches [/s], torque ripple [mN·m], true ripple p-p [mm]",
+             lambda s: f"{s['mode_switches_max_hz']:.1f}, {s['torque_ripple_max_N_m'] * mm:.1f}, "
+                       f"{s['penetration_ripple_true_p2p_max_m'] * mm:.3f}", (a, b)),
+            (run, "peak penetration [mm], mean angle error [°], slide logged / true [mm], longest lock [s]",
+             merits(".3f"), (a, b)),
+            (run, "brake power max [W], passivity releases (active_power)",
+             lambda s: f"{0.0 if s['brake_power_max_W'] <= 0.0 else s['brake_power_max_W']:.3f}, "
+                       f"{s['release_reasons'].get('active_power', 0)}", (a, b)),
+        ]
+    text = ["| run | figure | `rendering=paper` | `rendering=smooth` (default) |", "|---|---|---|---|"]
     text += [f"| {run} | {figure} | {value(a)} | {value(b)} |" for run, figure, value, (a, b) in rows]
     return "\n".join(text) + "\n"
 
@@ -160,15 +160,15 @@ GUARD_CASES = (("a", "false"), ("a", "true"), ("b", "false"), ("b", "true"))
 GUARD_RUNS = tuple(Run("launch/path_guidance.toml", (f"case={c}",) + (("guard=true",) if g == "true" else ()))
                    for c, g in GUARD_CASES)
 VIRTUAL_WALL = Run("launch/virtual_wall.toml")
-WINDOW = ("stick_filter=window",)
-STICK_FILTER_RUNS = (VIRTUAL_WALL, Run("launch/virtual_wall.toml", WINDOW),
-                     Run("launch/path_guidance.toml", ("case=a",)), Run("launch/path_guidance.toml", ("case=a", *WINDOW)),
-                     Run("launch/wall_corner.toml"), Run("launch/wall_corner.toml", WINDOW))
+PAPER = ("rendering=paper",)
+RENDERING_RUNS = (VIRTUAL_WALL, Run("launch/virtual_wall.toml", PAPER),
+                  Run("launch/path_guidance.toml", ("case=a",)), Run("launch/path_guidance.toml", ("case=a", *PAPER)),
+                  Run("launch/wall_corner.toml"), Run("launch/wall_corner.toml", PAPER))
 
 BLOCKS: dict[str, Block] = {
     "virtual_wall_summary": summary_block(VIRTUAL_WALL, "runs/<time>-virtual_wall"),
-    "stick_filter_before_after": Block(STICK_FILTER_RUNS,
-                                       lambda summaries: _source(STICK_FILTER_RUNS) + "\n" + _stick_filter_table(summaries)),
+    "rendering_before_after": Block(RENDERING_RUNS,
+                                    lambda summaries: _source(RENDERING_RUNS) + "\n" + _rendering_table(summaries)),
     "guard_cases": Block(GUARD_RUNS, lambda summaries: _source(GUARD_RUNS) + "\n" + _guard_table(summaries)),
 }
 
@@ -234,8 +234,7 @@ def design_row(task: str, guard: bool, run: Run) -> Quote:
 
 
 PG_A, PG_A_GUARD, PG_B, PG_B_GUARD = GUARD_RUNS
-VW_WINDOW, PG_A_WINDOW = STICK_FILTER_RUNS[1], STICK_FILTER_RUNS[3]
-WALL_CORNER, WC_WINDOW = STICK_FILTER_RUNS[4], STICK_FILTER_RUNS[5]
+VW_PAPER, PG_A_PAPER = RENDERING_RUNS[1], RENDERING_RUNS[3]
 
 
 def _f(fmt: str, *path):
@@ -260,30 +259,10 @@ LOCK, SLIDE_MM, PEN_MM = (lambda fmt: _f(fmt, "longest_lock_s")), (lambda fmt: _
     (lambda fmt: _f(fmt, "penetration_max_m", 1e3))
 ANGLE, DISPLAYABLE = _f("{:.1f}", "angle_error_mean_deg"), _f("{:.0f}", "displayable_fraction_in_contact", 100.0)
 EXP, DES = "docs/experiments.md", "docs/designs.md"
-LAG = "**Before and after, with the lag compensation**"
 QUOTES: tuple[Quote, ...] = (
-    # docs/experiments.md, "Before and after, with the lag compensation": the columns of runs the blocks make
-    _q(EXP, "| virtual_wall | slide: mode switches brake 2 [/s] | {} | {} |", (VIRTUAL_WALL, VW_WINDOW),
-       _f("{:.0f}", "rendering", "slide", "mode_switches_hz", 1), after=LAG),
-    _q(EXP, "| virtual_wall | slide: penetration ripple p-p, logged / true [mm] | {} / {} | {} / {} |",
-       (VIRTUAL_WALL, VW_WINDOW), _f("{:.3f}", "rendering", "slide", "penetration_ripple_p2p_m", 1e3),
-       _f("{:.3f}", "rendering", "slide", "penetration_ripple_true_p2p_m", 1e3), after=LAG),
-    _q(EXP, "| virtual_wall | slide: torque ripple > 20 Hz, brake 2 [mN·m] | {} | {} |", (VIRTUAL_WALL, VW_WINDOW),
-       _f("{:.1f}", "rendering", "slide", "torque_ripple_rms_N_m", 1, 1e3), after=LAG),
-    _q(EXP, "| virtual_wall | peak penetration [mm], mean angle error [°], slide [mm] | {}, {}, {} | {}, {}, {} | 3.810",
-       (VIRTUAL_WALL, VW_WINDOW), PEN_MM("{:.3f}"), _f("{:.2f}", "angle_error_mean_deg"), SLIDE_MM("{:.1f}"), after=LAG),
-    _q(EXP, "| virtual_wall | mode switches, worst (approach, brake 1) [/s] | {} | {} |", (VIRTUAL_WALL, VW_WINDOW),
-       _f("{:.0f}", "rendering", "approach", "mode_switches_hz", 0), after=LAG),
-    _q(EXP, "| path_guidance case=a | longest lock [s] (truth), slide [mm], peak penetration [mm] | {}, {}, {} |",
-       PG_A, LOCK("{:.3f}"), SLIDE_MM("{:.1f}"), PEN_MM("{:.3f}"), after=LAG),
-    _q(EXP, "| path_guidance case=a | penetration ripple p-p, logged / true [mm] | {} / {} | {} / {} |",
-       (PG_A, PG_A_WINDOW), _f("{:.3f}", "penetration_ripple_p2p_max_m", 1e3),
-       _f("{:.3f}", "penetration_ripple_true_p2p_max_m", 1e3), after=LAG),
-    _q(EXP, "| wall_corner | longest lock [s] (truth, corner-aware), slide [mm], peak penetration [mm] | {}, {}, {} | "
-       "{}, {}, {} |", (WALL_CORNER, WC_WINDOW), LOCK("{:g}"), SLIDE_MM("{:.1f}"), PEN_MM("{:.2f}"), after=LAG),
-    _q(EXP, "Fig. 7(a) 2-link: 0.674 → {} s; with the guard 0.049 → {} s.", (PG_A, PG_A_GUARD), LOCK("{:.3f}")),
-    _q(EXP, "raises the peak penetration ({} →", VIRTUAL_WALL, PEN_MM("{:.2f}")),
-    _q(EXP, "sign_rule_releases`; {} of {} commands of the virtual_wall run with `stick_filter=window`", VW_WINDOW,
+    _q(EXP, "Fig. 7(a) 2-link, `rendering=paper`: 0.674 s by the labels, {} s in the truth.", PG_A_PAPER, LOCK("{:.3f}")),
+    _q(EXP, "raises the peak penetration ({} →", VW_PAPER, PEN_MM("{:.2f}")),
+    _q(EXP, "sign_rule_releases`; {} of {} commands of the virtual_wall run, rendered smooth", VIRTUAL_WALL,
        _f("{:d}", "release_reasons", "sign_rule"), _f("{:,d}", "ticks")),
     # docs/designs.md, the prose on the 2-link
     _q(DES, "**The 2-link locks against the Fig. 7(a) wall** ({} s with every brake stuck", PG_A, LOCK("{:.3f}")),
@@ -292,10 +271,10 @@ QUOTES: tuple[Quote, ...] = (
     _q(DES, "against {} s, at the same penetration", PG_A, LOCK("{:.3f}")),
     _q(DES, "and 2, and {} s for the 2-link)", PG_A, LOCK("{:.3f}")),
     _q(DES, "the 2-link {} mm) at", PG_A, SLIDE_MM("{:.0f}")),
-    _q(DES, "2-link {} %) at 5.1° mean angle error (18.5° and 22.2° fixed, the 2-link {}°)", VIRTUAL_WALL, DISPLAYABLE,
+    _q(DES, "2-link {} %) at 5.1° mean angle error (18.2° and 21.9° fixed, the 2-link {}°)", VIRTUAL_WALL, DISPLAYABLE,
        ANGLE),
     _q(DES, "four times the 2-link's {} mm)", VIRTUAL_WALL, PEN_MM("{:.1f}")),
-    _q(DES, "(44 % vs {} % of the contact samples displayable, 3.5° vs {}° mean angle error)", VIRTUAL_WALL, DISPLAYABLE,
+    _q(DES, "(46 % vs {} % of the contact samples displayable, 2.9° vs {}° mean angle error)", VIRTUAL_WALL, DISPLAYABLE,
        ANGLE),
     design_row("fig7a", False, PG_A), design_row("fig7a", True, PG_A_GUARD), design_row("virtual_wall", False, VIRTUAL_WALL),
 )
