@@ -11,7 +11,7 @@ import time
 import numpy as np
 import pytest
 
-from graphutil import Graph, TopicListener, first_message
+from graphutil import Graph, TopicListener, above_the_graph, first_message
 from test_scene_loss_process import HELD, VIRTUAL_WALL, kill_mid_contact
 from passive_haptics.messages import BrakeStatus, DeviceTruth
 from passive_haptics.records.report import load_run
@@ -48,9 +48,13 @@ def test_killing_the_container_mid_contact_releases_through_the_drivers_timeout(
     with Graph(VIRTUAL_WALL, run_dir, "clock=realtime", "device=can", "compose=loop") as g:
         manifest = g.wait_running(timeout=60)
         endpoint = {n["name"]: n["endpoint"] for n in manifest["nodes"]}
-        first_message(endpoint["brake"], "brake_status", BrakeStatus, timeout=60, what="brakes holding", predicate=holding)
-        truth = TopicListener(endpoint["device_emulator"], "device_truth", DeviceTruth)
-        first_message(endpoint["device_emulator"], "device_truth", DeviceTruth, timeout=30)  # the listener's peer is up
+        # above the graph's SCHED_FIFO nodes where permitted: starved behind them on a loaded machine the test saw
+        # the hold and set up its listener only as the run ended (CI, twice, beside two burners and another test)
+        with above_the_graph():
+            first_message(endpoint["brake"], "brake_status", BrakeStatus, timeout=60, what="brakes holding",
+                          predicate=holding)
+            truth = TopicListener(endpoint["device_emulator"], "device_truth", DeviceTruth)
+            first_message(endpoint["device_emulator"], "device_truth", DeviceTruth, timeout=30)  # the listener's peer is up
         assert g.proc.poll() is None, "the run ended before the kill (the hold came at its end, on a loaded machine)"
         os.kill(g.proc.pid, signal.SIGSTOP)
         try:

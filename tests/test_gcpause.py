@@ -36,7 +36,9 @@ def test_a_frozen_heap_is_not_traversed_by_a_full_collection():
     kept = cycles(20_000)  # alive at setup: frozen
     try:
         frozen = freeze_setup_heap()
-        assert frozen >= 40_000 and gc.get_freeze_count() == frozen
+        # frozen objects are only ever freed (another thread of the test worker may drop some meanwhile: 4 of
+        # 388,595 once in CI), never added without another freeze
+        assert frozen >= 40_000 and frozen - 1_000 <= gc.get_freeze_count() <= frozen
         tracked_after = len(gc.get_objects())
         assert tracked_after < frozen  # what a full collection now traverses
         del kept

@@ -89,32 +89,48 @@ def test_brakes_never_add_energy(wall_run):
     assert (np.abs(run["data"]["brake_command"]["torque_N_m"]) > 0).any()
 
 
-def test_pulling_back_releases_the_brakes(wall_run):
-    """Pullback release (Eq. 4): a brake in the stick band is let go once the hand's torque at its joint
-    has turned to the side the wall pushes (sgn τ_H = sgn τ_Cd), within 3 samples of the turn
-    (3 ms: torque-sensor noise and the estimator), so a stuck joint never traps the hand; a joint the pull
-    already moves (θ̇ with the pull, Eq. 3's sign) is let go too. A joint still moving against the pull may
-    be braked (Eq. 3: the brake opposes its motion)."""
-    run, _, _ = wall_run
+def pulls(run) -> tuple[int, int]:
+    """(held, released): samples where the hand has pulled for 3 samples (past 4× the torque-sensor noise) to the
+    side the wall pushes a joint (sgn τ_H = sgn τ_Cd of the command 3 samples before) whose joint is at rest or
+    moving with the pull, its brake still engaged or let go."""
     d = run["data"]
     truth, bc, js = d["device_truth"], d["brake_command"], d["joint_state"]
     delta = node_params(run, "planner")["stick_velocity_rad_s"]
     assert (bc["source_stamp_ns"] == truth["source_stamp_ns"]).all() and (js["stamp_ns"] == truth["source_stamp_ns"]).all()
     cmd, tau_h, qdot = bc["torque_N_m"], truth["tau_h_N_m"], js["qdot_rad_s"]
     margin = 0.02  # N·m, four times the torque-sensor noise
-    held_against_pull, released_on_pull = 0, 0
+    held, released = 0, 0
     for k in range(3, len(cmd)):
         for i in range(cmd.shape[1]):
             side = np.sign(cmd[k - 3, i])  # the side the wall pushes this joint to (sgn τ_Cd)
             pulling = side != 0 and all(tau_h[j, i] * side > margin for j in range(k - 2, k + 1))
             if not pulling or (abs(qdot[k, i]) >= delta and qdot[k, i] * side < 0):
-                continue
+                continue  # a joint still moving against the pull may be braked (Eq. 3: the brake opposes its motion)
             if cmd[k, i] != 0.0:
-                held_against_pull += 1
+                held += 1
             else:
-                released_on_pull += 1
-    assert released_on_pull > 0, "the script never pulls back on an engaged brake"
-    assert held_against_pull == 0
+                released += 1
+    return held, released
+
+
+@pytest.fixture(scope="module")
+def paper_pull_run(tmp_path_factory):
+    """virtual_wall seed 1 with the paper's planner, to its first pull at 1.017 s (joint 1 at rest, its brake on)."""
+    run_dir = str(tmp_path_factory.mktemp("vw-paper") / "run")
+    return run_graph(VIRTUAL_WALL, run_dir, "clock=lockstep", "seed=1", "rendering=paper", "sim_duration=1.2")[0]
+
+
+def test_pulling_back_releases_the_brakes(wall_run, paper_pull_run):
+    """Pullback release (Eq. 4): a brake in the stick band is let go once the hand's torque at its joint
+    has turned to the side the wall pushes (sgn τ_H = sgn τ_Cd), within 3 samples of the turn
+    (3 ms: torque-sensor noise and the estimator), so a stuck joint never traps the hand. The paper's planner
+    meets such a pull in this script; the default's (rendering=smooth) has let that brake go before (the
+    decision reads joint 1 moving): neither holds a brake against a pull."""
+    held, released = pulls(paper_pull_run)
+    assert released > 0, "the script never pulls back on an engaged brake"
+    assert held == 0
+    held, _ = pulls(wall_run[0])
+    assert held == 0
 
 
 def test_every_command_traces_to_its_state_without_gaps(wall_run):
