@@ -165,7 +165,7 @@ class Planner(Node):
     def two_link_serial(p) -> bool:
         """The design is the 2-link serial arm: the one the arm observer models."""
         arm = resolve_design(p)
-        return len(arm.link_lengths_m) == 2 and arm.brakes == 2 and not arm.cvt_ratio_range and arm.mechanism != "fivebar"
+        return len(arm.link_lengths_m) == 2 and arm.brakes == 2 and not arm.cvt_ratio_range
 
     @classmethod
     def observer_of(cls, p) -> str:
