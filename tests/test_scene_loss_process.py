@@ -9,7 +9,7 @@ import time
 import numpy as np
 import pytest
 
-from graphutil import REPO, Graph, first_message
+from graphutil import REPO, Graph, above_the_graph, first_message
 from passive_haptics.messages import BrakeStatus
 from passive_haptics.records.mcaplog import LogReader
 from passive_haptics.records.report import load_run
@@ -33,10 +33,11 @@ def kill_mid_contact(run_dir: str, node: str, *args: str, sig: int = signal.SIGK
     with Graph(VIRTUAL_WALL, run_dir, "clock=realtime", *args) as g:
         manifest = g.wait_running(timeout=60)
         brake = next(n["endpoint"] for n in manifest["nodes"] if n["name"] == "brake")
-        first_message(brake, "brake_status", BrakeStatus, timeout=60, what="brakes holding", predicate=holding)
-        pid = g.node_pid(node)
-        killed_ns = time.monotonic_ns()
-        os.kill(pid, sig)
+        with above_the_graph():  # the kill mid-contact, not after a starved test caught up (graphutil.above_the_graph)
+            first_message(brake, "brake_status", BrakeStatus, timeout=60, what="brakes holding", predicate=holding)
+            pid = g.node_pid(node)
+            killed_ns = time.monotonic_ns()
+            os.kill(pid, sig)
         code, out, err = g.wait(timeout=90)
     return code, out + err, killed_ns
 
@@ -73,16 +74,20 @@ def test_killing_the_wall_releases_every_brake_as_a_stale_scene(tmp_path, device
     planner = last_status(run_dir, "planner")["counters"]
     after = bc["stamp_ns"] > killed_ns
     reasons = [r for r, a in zip(bc["release_reason"], after) if a]
-    # on the sim graph (one core's worth) the planner always ran again before the graph's stop; on the CAN graph,
-    # which takes both cores, the stop may come first
-    if device == "sim" or planner.get("releases_stale_scene"):
+    # on the sim graph (one core's worth) the planner always ran again before the graph's stop, and the logger
+    # recorded it; on the CAN graph, which takes both cores, the stop may come first, or the planner's stale_scene
+    # releases after the logger's last record (its counter says so; CI once, beside two burners)
+    if device == "sim":
+        assert "stale_scene" in reasons, f"no stale_scene release after the wall died: {sorted(set(reasons))}"
+    if "stale_scene" in reasons:
         # it planned after it saw the scene's publisher gone: from its first stale_scene on, no command holds a
         # brake (each released for the stale scene, unless its state was bad first: that reason is kept)
-        assert "stale_scene" in reasons, f"no stale_scene release after the wall died: {sorted(set(reasons))}"
         first = int(np.nonzero(after)[0][reasons.index("stale_scene")])
         assert (bc["torque_N_m"][first:] == 0.0).all()
         assert set(bc["release_reason"][first:]) <= {"stale_scene", "invalid_state", "stale_state"}
         how = f"first stale_scene command {(bc['stamp_ns'][first] - killed_ns) / 1e6:.1f} ms after"
+    elif planner.get("releases_stale_scene"):
+        how = "the planner released for the stale scene after the logger's last record"
     else:
         # the graph's stop for the required wall came first (the loaded CAN graph: the planner had no CPU before
         # it): the brake node released on its way out; the planner planned no state after it could have known
