@@ -106,8 +106,11 @@ def test_killing_can_sensing_releases_every_brake_through_the_watchdog(tmp_path)
     bd, st = d["brake_drive"], d["brake_status"]
     release = first_release_after(bd, killed_ns)
     # no states, so no commands: the brake node's watchdog releases for the commands it no longer gets, and stays
-    # released to the end (on the loaded machine its drivers' status frames may come late first: driver_lost)
-    released = np.nonzero((st["stamp_ns"] > killed_ns) & st["released"])[0]
+    # released to the end (on the loaded machine its drivers' status frames may come late first: driver_lost). A
+    # command of a state sensed before the kill may still arrive and engage after a first release (CI once: a
+    # status released, the next engaged): from the last command on, every status is released
+    last_command = int(d["brake_command"]["stamp_ns"].max())
+    released = np.nonzero((st["stamp_ns"] > max(killed_ns, last_command)) & st["released"])[0]
     assert len(released), "the watchdog never released after can_sensing died"
     assert st["released"][released[0]:].all()
     assert st["watchdog"][released[0]] in ("command_timeout", "stale_state", "driver_lost")
