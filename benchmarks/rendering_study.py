@@ -68,6 +68,7 @@ FIGURES = (
     ("brake_power_max_W", "brake power max [W] (0: ≤ 0, only dissipating)", 1.0, "{:.3f}"),
     ("active_power_releases", "active-power releases", 1, "{:d}"),
 )
+FIGURE = {f[0]: f for f in FIGURES}  # key -> (key, header, scale, format)
 #: figures a larger value of which is no worse (the path along the wall the hand got)
 MORE_IS_BETTER = ("slide_m", "slide_true_m")
 
@@ -101,7 +102,7 @@ def run(out: str, experiment: str, variant: str, seed: int, reuse: bool = False)
 
 
 def cell(row: dict, key: str) -> str:
-    _, _, scale, fmt = next(f for f in FIGURES if f[0] == key)
+    _, _, scale, fmt = FIGURE[key]
     v = row[key]
     if key == "brake_power_max_W" and v is not None:
         v = 0.0 if v <= 0.0 else v  # ≤ 0 W: the brakes only took energy out; its rounding's sign is no figure
@@ -124,8 +125,8 @@ SEEDS_FIGURES = ("switches_hz", "ripple_true_p2p_m", "penetration_max_m", "angle
 def seeds_table(rows: list[dict]) -> str:
     """The main figures per seed: the phase's worst switches and true ripple, the peak penetration, the angle error."""
     seeds = sorted({r["seed"] for r in rows})
-    head = "| run | rendering | " + " | ".join(f"{next(f[1] for f in FIGURES if f[0] == k)}, seeds "
-                                               f"{', '.join(map(str, seeds))}" for k in SEEDS_FIGURES) + " |"
+    head = "| run | rendering | " + " | ".join(f"{FIGURE[k][1]}, seeds {', '.join(map(str, seeds))}"
+                                               for k in SEEDS_FIGURES) + " |"
     lines = [head, "|" + "---|" * (2 + len(SEEDS_FIGURES))]
     for (experiment, variant) in dict.fromkeys((r["experiment"], r["variant"]) for r in rows):
         by_seed = {r["seed"]: r for r in rows if (r["experiment"], r["variant"]) == (experiment, variant)}
@@ -157,7 +158,7 @@ def worse_table(rows: list[dict]) -> str:
     head = "| run | seed | figure | `paper` | `smooth` |"
     lines = [head, "|---|---|---|---|---|"]
     for experiment, seed, key, a, b in worse(rows):
-        lines.append(f"| {experiment} | {seed} | {next(f[1] for f in FIGURES if f[0] == key)} | {a} | {b} |")
+        lines.append(f"| {experiment} | {seed} | {FIGURE[key][1]} | {a} | {b} |")
     return "\n".join(lines)
 
 

@@ -345,18 +345,17 @@ def report_figures(run_dir: str, data: dict, walls) -> list[str]:
                 ax.axvline(ts, color="0.7", lw=0.8, ls=":")
                 ax.text(ts, ax.get_ylim()[1], f" {detail}", rotation=90, va="top", ha="left", fontsize=7, color="0.4")
 
+    scene = walls if hasattr(walls, "walls") else scene_from_dict({"walls": walls or []})
     # 1. path and penetration
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(12, 5))
     if wc is not None and len(wc["endpoint_m"]):
         xy = wc["endpoint_m"]
         pad = 0.05
         extent = (xy[:, 0].min() - pad, xy[:, 0].max() + pad, xy[:, 1].min() - pad, xy[:, 1].max() + pad)
-        scene = walls if hasattr(walls, "walls") else scene_from_dict({"walls": walls or []})
-        if scene is not None:
-            for w in scene.walls:
-                pts = wall_outline(w, extent)
-                ax1.plot(pts[:, 0], pts[:, 1], "k-", lw=2)
-                ax1.text(pts[0, 0], pts[0, 1], f" {w.id}", fontsize=8)
+        for w in scene.walls:
+            pts = wall_outline(w, extent)
+            ax1.plot(pts[:, 0], pts[:, 1], "k-", lw=2)
+            ax1.text(pts[0, 0], pts[0, 1], f" {w.id}", fontsize=8)
         if truth is not None:
             ax1.plot(truth["hand_target_m"][:, 0], truth["hand_target_m"][:, 1], color="tab:orange", lw=1, ls="--", label="hand target")
         contact = wc["in_contact"]
@@ -427,7 +426,6 @@ def report_figures(run_dir: str, data: dict, walls) -> list[str]:
             ax2.set_xlabel("brake_drive stamp − joint_state stamp (µs)")
     paths.append(os.path.join(run_dir, REPORT_FIGURES[2]))
     _save(plt, fig, paths[-1], format=None)
-    scene = walls if hasattr(walls, "walls") else scene_from_dict({"walls": walls}) if walls else None
     ripple = ripple_figure(run_dir, d, scene)
     return paths + ([ripple] if ripple else [])
 

@@ -121,9 +121,9 @@ def _rendering_table(summaries: list[dict]) -> str:
         return lambda s: (f"{s['rendering'][name]['penetration_ripple_p2p_m'] * mm:.3f} / "
                           f"{s['rendering'][name]['penetration_ripple_true_p2p_m'] * mm:.3f}")
 
-    def merits(pen_fmt):
-        return lambda s: (f"{s['penetration_max_m'] * mm:{pen_fmt}}, {s['angle_error_mean_deg']:.2f}, "
-                          f"{s['slide_m'] * mm:.1f} / {s['slide_true_m'] * mm:.1f}, {s['longest_lock_s']:.3f}")
+    def merits(s):
+        return (f"{s['penetration_max_m'] * mm:.3f}, {s['angle_error_mean_deg']:.2f}, "
+                f"{s['slide_m'] * mm:.1f} / {s['slide_true_m'] * mm:.1f}, {s['longest_lock_s']:.3f}")
 
     rows = []
     for run, (a, b), main in (("virtual_wall", (vw_p, vw), "slide"), ("path_guidance case=a", (pg_p, pg), "push"),
@@ -136,7 +136,7 @@ def _rendering_table(summaries: list[dict]) -> str:
              lambda s: f"{s['mode_switches_max_hz']:.1f}, {s['torque_ripple_max_N_m'] * mm:.1f}, "
                        f"{s['penetration_ripple_true_p2p_max_m'] * mm:.3f}", (a, b)),
             (run, "peak penetration [mm], mean angle error [°], slide logged / true [mm], longest lock [s]",
-             merits(".3f"), (a, b)),
+             merits, (a, b)),
             (run, "brake power max [W], passivity releases (active_power)",
              lambda s: f"{0.0 if s['brake_power_max_W'] <= 0.0 else s['brake_power_max_W']:.3f}, "
                        f"{s['release_reasons'].get('active_power', 0)}", (a, b)),

@@ -23,7 +23,8 @@ import numpy as np
 PHASE_TRIM_S = (0.2, 0.1)
 #: the slow trend of the penetration and the torque: a least-squares quadratic through each sample's centred
 #: window of this long (s; Savitzky-Golay, ``quadratic_trend_weights``), so a ramp or a bend of the slow motion
-#: (the endpoint accelerating into a wall) is trend, not ripple; it passes what changes faster than about 10 Hz
+#: (the endpoint accelerating into a wall) is trend, not ripple; the ripple is what changes faster than about 6 Hz
+#: (the trend's gain: 0.76 at 5 Hz, −0.21 at 12 Hz)
 TREND_WINDOW_S = 0.2
 #: torque ripple: the RMS above this frequency (Hz) of the commanded torque less its slow trend (the same
 #: quadratic over TREND_WINDOW_S as the penetration's)
@@ -104,8 +105,9 @@ def detrended(x, window_samples: int) -> np.ndarray:
 
 def torque_ripple(torque_N_m, rate_hz: float, window_samples: int, cutoff_Hz: float = RIPPLE_CUTOFF_HZ) -> np.ndarray:
     """Torque ripple per brake (N·m): the RMS above ``cutoff_Hz`` (``highpass_rms``) of the commanded torque
-    less its slow trend (``detrended``, the penetration's). A torque that ramps over the phase has no ripple: without the trend removed, the DFT reads a ramp's start-to-end step as a saw-tooth of the phase's
-    period (path_guidance's push: 118 mN·m of a straight line). ``torque_N_m`` (N, n); zeros when the phase
+    less its slow trend (``detrended``, the penetration's). A torque that ramps over the phase has no ripple:
+    without the trend removed, the DFT reads a ramp's start-to-end step as a saw-tooth of the phase's period
+    (path_guidance's push: 118 mN·m of a straight line). ``torque_N_m`` (N, n); zeros when the phase
     is shorter than the window."""
     r = detrended(np.asarray(torque_N_m, dtype=float), window_samples)
     if len(r) < 2:
@@ -165,15 +167,16 @@ def contact_pieces(label: str, a: float, b: float, t_s, walls, trim_s: tuple[flo
     one with others is ``label (id+id)``; of two pieces of one label the longer is kept."""
     t = np.asarray(t_s, dtype=float)
     inside = np.nonzero((t >= a) & (t <= b))[0]
-    cuts, current = [], None
+    cuts, first, current = [], (), None
     for k in inside.tolist():
         w = tuple(walls[k])
         if not w:
             continue  # out of contact: no cut
-        if current is not None and w != current:
+        if current is None:
+            first = w
+        elif w != current:
             cuts.append((float(t[k]), w))
         current = w
-    first = next((tuple(walls[k]) for k in inside.tolist() if walls[k]), ())
     spans = [(a, cuts[0][0] - trim_s[1] if cuts else b, first)]
     for i, (tc, w) in enumerate(cuts):
         spans.append((tc + trim_s[0], cuts[i + 1][0] - trim_s[1] if i + 1 < len(cuts) else b, w))
